@@ -1,0 +1,1 @@
+"""The project DBC file(s), shipped as package data."""

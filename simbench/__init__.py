@@ -1,0 +1,1 @@
+"""The engine simulator (plant, controller, scenarios), the simulator ECU and the benchmarks."""

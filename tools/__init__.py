@@ -1,0 +1,1 @@
+"""User-facing command-line tools: the idlemon entry point and its subcommands."""

@@ -1,0 +1,45 @@
+"""The `idlemon` command: one subcommand per module, each with add_subparser() (cantools style).
+
+Errors in user input raise ConfigError, printed as one line with exit code 2; tracebacks only with --debug.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from idlemon import __version__
+from idlemon.errors import ConfigError
+
+# Module paths of the subcommands, in --help order. Each defines add_subparser(subparsers).
+SUBCOMMANDS = [
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="idlemon", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"idlemon {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name in SUBCOMMANDS:
+        importlib.import_module(name).add_subparser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ConfigError as exc:
+        if args.debug:
+            raise
+        print(f"idlemon {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
