@@ -43,20 +43,20 @@ TR_TFD, TR_PM, TR_N, TR_TM, TR_LOAD = 0, 1, 2, 3, 4
 NTRUTH = 5
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def _t_fw(n):
     return P.F0 + P.F1 * n + P.F2 * n * n
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def _cold(t, z):
-    w = t / P.WARMUP_S
+    w = t * _INV_WARM
     if w > 1.0:
         w = 1.0
     return z * (1.0 - w)
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def _mdot_thr(theta_act):
     th = theta_act
     if th < P.TH_MIN:
@@ -66,40 +66,50 @@ def _mdot_thr(theta_act):
     return P.K_THR * math.sqrt(P.A1 * th * th + P.A2 * th + P.A3)
 
 
-@nb.njit(cache=True, inline="always")
-def _pm_delayed(hist, j, h, pm_init, td):
+_MASK = NH - 1
+_R_VM = P.R / P.VM
+_PORT = P.VD / (120.0 * P.R)
+_KT0 = P.KAPPA * P.T0
+_INV_WARM = 1.0 / P.WARMUP_S
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _pm_delayed(hist, j, inv_h, pm_init, td):
     # td is never later than the newest history entry (tau >= TAU_MIN >= h)
     if td <= 0.0:
         return pm_init
-    u = td / h
+    u = td * inv_h
     i0 = int(u)
-    fr = u - i0
     if i0 >= j:
-        return hist[j % NH]
-    return hist[i0 % NH] * (1.0 - fr) + hist[(i0 + 1) % NH] * fr
+        return hist[j & _MASK]
+    fr = u - i0
+    return hist[i0 & _MASK] * (1.0 - fr) + hist[(i0 + 1) & _MASK] * fr
 
 
-@nb.njit(cache=True, inline="always")
-def _deriv(t, m, tm, n, mdot_thr, t_load, z, kv0, hist, j, h, pm_init, out):
-    pm = m * P.R * tm / P.VM
-    cold = _cold(t, z)
-    kv = kv0 * (1.0 + P.KV_COLD_GAIN * cold)
-    mdot_port = P.VD * n / (120.0 * P.R * tm) * (P.A4 * pm - P.A5) * kv
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _deriv(t, m, tm, n, mdot_thr, t_load, z, kv0, hist, j, inv_h, pm_init):
+    """(dm/dt, dTm/dt, dN/dt) of e2..e9 with the delayed pressure from the history."""
+    pm = m * tm * _R_VM
+    w = t * _INV_WARM
+    cold = z * (1.0 - w) if w < 1.0 else 0.0
+    mdot_port = _PORT * n / tm * (P.A4 * pm - P.A5) * (kv0 * (1.0 + P.KV_COLD_GAIN * cold))
     if n > 30.0 / P.TAU_MAX:
         tau = 30.0 / n
         if tau < P.TAU_MIN:
             tau = P.TAU_MIN
     else:
         tau = P.TAU_MAX
-    pm_d = _pm_delayed(hist, j, h, pm_init, t - tau)
+    pm_d = _pm_delayed(hist, j, inv_h, pm_init, t - tau)
     t_ind = P.G * (P.A6 * pm_d + P.A7)
     t_fri = _t_fw(n) * (1.0 + P.COLD_GAIN * cold)
-    out[0] = mdot_thr - mdot_port
-    out[1] = (mdot_thr * (P.KAPPA * P.T0 - tm) - mdot_port * (P.KAPPA - 1.0) * tm) / m
-    out[2] = (t_ind - t_fri - t_load) * P.K_N
+    return (
+        mdot_thr - mdot_port,
+        (mdot_thr * (_KT0 - tm) - mdot_port * (P.KAPPA - 1.0) * tm) / m,
+        (t_ind - t_fri - t_load) * P.K_N,
+    )
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def _splitmix(rng):
     rng[0] += np.uint64(0x9E3779B97F4A7C15)
     zz = rng[0]
@@ -108,7 +118,7 @@ def _splitmix(rng):
     return zz ^ (zz >> np.uint64(31))
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def _gauss_pair(rng, out):
     u1 = ((_splitmix(rng) >> np.uint64(11)) + np.uint64(1)) * (1.0 / 9007199254740992.0)  # (0, 1]
     u2 = (_splitmix(rng) >> np.uint64(11)) * (1.0 / 9007199254740992.0)
@@ -117,7 +127,7 @@ def _gauss_pair(rng, out):
     out[1] = r * math.sin(2.0 * math.pi * u2)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def equilibrium(t_extra, kv, f_valve):
     """(Pm Pa, m kg, theta_cmd %) at 800 rpm, Tm = T0, carrying t_extra Nm above warm friction."""
     t_tot = _t_fw(P.N_SET) + t_extra
@@ -129,7 +139,7 @@ def equilibrium(t_extra, kv, f_valve):
     return pm, pm * P.VM / (P.R * P.T0), th - f_valve
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def init_state(row, x, hist, rng):
     """Start a run at t = 0 in equilibrium with its initial cold friction (no load, no fault before 2 s)."""
     z = row[S.COL_Z]
@@ -153,18 +163,17 @@ def init_state(row, x, hist, rng):
     rng[0] = np.uint64(int(row[S.COL_SEED])) * np.uint64(0x2545F4914F6CDD1D) + np.uint64(0x1D1E)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _advance(row, x, hist, rng, n_samples, nsub, y1, y2, th_out, truth, want_truth, o0):
     """Simulate n_samples samples from x[X_K]; write them to outputs at o0.. (o0 < 0: skip until >= 0)."""
     h = P.TS / nsub
     z = row[S.COL_Z]
     kv0 = row[S.COL_KV0]
     noise = row[S.COL_NOISE]
+    inv_h = 1.0 / h
+    hh = 0.5 * h
+    h6 = h / 6.0
     a_d = P.TF_D / (P.TF_D + P.TS)
-    k1 = np.empty(3)
-    k2 = np.empty(3)
-    k3 = np.empty(3)
-    k4 = np.empty(3)
     g = np.empty(2)
     m = x[X_M]
     tm = x[X_TM]
@@ -178,7 +187,7 @@ def _advance(row, x, hist, rng, n_samples, nsub, y1, y2, th_out, truth, want_tru
     for s in range(n_samples):
         t = k * P.TS
         # measurement
-        pm = m * P.R * tm / P.VM
+        pm = m * tm * _R_VM
         _gauss_pair(rng, g)
         y1_k = pm * 1e-3 + noise * P.SIGMA_P * 1e-3 * g[0]
         if t >= row[S.COL_T_PRESS]:
@@ -219,22 +228,22 @@ def _advance(row, x, hist, rng, n_samples, nsub, y1, y2, th_out, truth, want_tru
         # RK4 over nsub sub-steps
         for _ in range(nsub):
             ts = j * h
-            _deriv(ts, m, tm, n, mdot_thr, t_load, z, kv0, hist, j, h, pm_init, k1)
-            _deriv(ts + 0.5 * h, m + 0.5 * h * k1[0], tm + 0.5 * h * k1[1], n + 0.5 * h * k1[2],
-                   mdot_thr, t_load, z, kv0, hist, j, h, pm_init, k2)  # fmt: skip
-            _deriv(ts + 0.5 * h, m + 0.5 * h * k2[0], tm + 0.5 * h * k2[1], n + 0.5 * h * k2[2],
-                   mdot_thr, t_load, z, kv0, hist, j, h, pm_init, k3)  # fmt: skip
-            _deriv(ts + h, m + h * k3[0], tm + h * k3[1], n + h * k3[2],
-                   mdot_thr, t_load, z, kv0, hist, j, h, pm_init, k4)  # fmt: skip
-            m += h / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
-            tm += h / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
-            n += h / 6.0 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
+            a0, a1, a2 = _deriv(ts, m, tm, n, mdot_thr, t_load, z, kv0, hist, j, inv_h, pm_init)
+            b0, b1, b2 = _deriv(ts + hh, m + hh * a0, tm + hh * a1, n + hh * a2,
+                                mdot_thr, t_load, z, kv0, hist, j, inv_h, pm_init)  # fmt: skip
+            c0, c1, c2 = _deriv(ts + hh, m + hh * b0, tm + hh * b1, n + hh * b2,
+                                mdot_thr, t_load, z, kv0, hist, j, inv_h, pm_init)  # fmt: skip
+            d0, d1, d2 = _deriv(ts + h, m + h * c0, tm + h * c1, n + h * c2,
+                                mdot_thr, t_load, z, kv0, hist, j, inv_h, pm_init)  # fmt: skip
+            m += h6 * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
+            tm += h6 * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
+            n += h6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
             if m < 1e-6:  # keep the state physical if the engine dies
                 m = 1e-6
             if n < 0.0:
                 n = 0.0
             j += 1
-            hist[j % NH] = m * P.R * tm / P.VM
+            hist[j & _MASK] = m * tm * _R_VM
         k += 1
         if n < x[X_NMIN]:
             x[X_NMIN] = n
@@ -250,7 +259,7 @@ def _advance(row, x, hist, rng, n_samples, nsub, y1, y2, th_out, truth, want_tru
     x[X_K] = k
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, error_model="numpy")
 def _batch(table, k_keep, n_keep, nsub, y1, y2, th, truth, want_truth, stall_t, n_min):
     n_runs = table.shape[0]
     for r in nb.prange(n_runs):
