@@ -166,8 +166,18 @@ def from_args(
         raise ConfigError("load_pulses", f"at most 2 load pulses, got {len(load_pulses)}")
     for (on, off), (c_on, c_off) in zip(load_pulses, ((COL_ON1, COL_OFF1), (COL_ON2, COL_OFF2)), strict=False):
         row[c_on], row[c_off] = on, off
-    validate_row(row)
+    try:
+        validate_row(row)
+    except ConfigError as exc:  # name the field as the caller spelled it
+        alias = _ARG_NAMES.get(exc.field, exc.field)
+        raise ConfigError(alias, str(exc).split(": ", 1)[1]) from None
     return Scenarios(row[None, :].copy(), name="custom", seed=seed)
+
+
+_ARG_NAMES = {
+    "z": "cold", "t_valve": "valve_fault_at", "t_press": "pressure_fault_at", "on1": "load_pulses",
+    "off1": "load_pulses", "on2": "load_pulses", "off2": "load_pulses", "load": "load_nm",
+}  # fmt: skip
 
 
 def _fig3(faulty: bool, seed: int) -> Scenarios:
@@ -251,3 +261,36 @@ def training_set(seed: int = 0, n_per_class: int = 800) -> Scenarios:
     tab[loaded, COL_ON1] = P.T_KEEP_S
     tab[loaded, COL_OFF1] = INF
     return Scenarios(tab, name="training", seed=seed, label=label, meta={"loaded": loaded})
+
+
+_TOML_KEYS = {
+    "seed", "cold", "kv0", "valve_fault_at", "pressure_fault_at", "load_pulses", "duration", "noise", "load_nm",
+}  # fmt: skip
+
+
+def from_toml(path) -> Scenarios:
+    """One run from a TOML file with the keys of from_args (load_pulses = [[on, off], ...]), or `scenario = NAME`."""
+    import tomllib
+    from pathlib import Path
+
+    p = Path(path)
+    try:
+        doc = tomllib.loads(p.read_text())
+    except FileNotFoundError:
+        raise ConfigError("scenario_file", f"{p} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError("scenario_file", f"{p} is not valid TOML: {exc}") from None
+    if "scenario" in doc:
+        return named(str(doc["scenario"]), int(doc.get("seed", 0)))
+    unknown = set(doc) - _TOML_KEYS
+    if unknown:
+        raise ConfigError(sorted(unknown)[0], f"unknown key in {p}; known: {', '.join(sorted(_TOML_KEYS))}")
+    kw = dict(doc)
+    if "load_pulses" in kw:
+        try:
+            kw["load_pulses"] = [(float(a), float(b)) for a, b in kw["load_pulses"]]
+        except (TypeError, ValueError):
+            raise ConfigError("load_pulses", "must be a list of [on, off] pairs in seconds") from None
+    sc = from_args(**kw)
+    sc.name = p.stem
+    return sc

@@ -14,6 +14,10 @@ from idlemon.errors import ConfigError
 
 # Module paths of the subcommands, in --help order. Each defines add_subparser(subparsers).
 SUBCOMMANDS = [
+    "idlemon.tools.cmd_demo",
+    "idlemon.tools.cmd_sim",
+    "idlemon.tools.cmd_linearize",
+    "idlemon.tools.cmd_bench",
 ]
 
 
