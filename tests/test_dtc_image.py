@@ -42,7 +42,7 @@ def test_layout_of_a_fresh_image(cal):
     assert img[:24].hex() == "494454430103050000000000" "00000001" "0000" "00" "00" "00000000"
     # first entry: code 0507, status 50, all counters and the freeze frame zero (coolant stored as C+40)
     assert img[24:48].hex() == "050750" + "00" * 14 + "28" + "00" * 6
-    assert img[120:130].hex() == "e1800300000000000000"
+    assert img[96:106].hex() == "e1800300000000000000"
     assert struct.unpack(">I", img[-4:])[0] == zlib.crc32(img[:-4])
 
 
