@@ -8,7 +8,9 @@ import numpy as np
 
 
 def add_subparser(subparsers) -> None:
-    p = subparsers.add_parser("linearize", help="linearise the plant at the nominal point (paper section 3.1)")
+    p = subparsers.add_parser(
+        "linearize", help="linearise the plant at the nominal point (paper section 3.1)"
+    )
     p.add_argument("--json", action="store_true", help="print A, B, E, C and the nominal point as JSON")
     p.set_defaults(func=run)
 

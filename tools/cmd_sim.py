@@ -24,7 +24,9 @@ def run(args) -> int:
     out = Path(args.out)
     suffix = out.suffix.lower()
     if suffix not in (".npz", ".csv", *CAN_LOG_SUFFIXES):
-        raise ConfigError("out", f"unknown output type {out.suffix!r}: use .npz, .csv, .blf, .asc, .log or .trc")
+        raise ConfigError(
+            "out", f"unknown output type {out.suffix!r}: use .npz, .csv, .blf, .asc, .log or .trc"
+        )
     sc = scenario_from_args(args)
     if suffix in CAN_LOG_SUFFIXES:
         from idlemon.simbench import canlog

@@ -34,15 +34,28 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--kv0", type=float, default=1.0, help="volumetric efficiency factor (default 1)")
     g.add_argument("--duration", type=float, default=P.DURATION_S, help="run length, s (default 120)")
     g.add_argument("--load-nm", type=float, default=P.LOAD_NM, help="load pulse torque, Nm (default 10)")
-    g.add_argument("--noise", type=float, default=1.0, help="sensor noise scale (1 = the paper's SNRs, 0 = none)")
+    g.add_argument(
+        "--noise", type=float, default=1.0, help="sensor noise scale (1 = the paper's SNRs, 0 = none)"
+    )
 
 
 def scenario_from_args(args: argparse.Namespace) -> S.Scenarios:
     explicit = (args.valve_fault_at is not None or args.pressure_fault_at is not None or args.load_pulse
                 or args.cold is not None or args.warm)  # fmt: skip
     if sum(bool(x) for x in (args.scenario, args.scenario_file, explicit)) > 1:
-        raise ConfigError("scenario", "give a --scenario name, a --scenario-file, or explicit settings, not several")
-    for name in ("seed", "valve_fault_at", "pressure_fault_at", "kv0", "duration", "noise", "cold", "load_nm"):
+        raise ConfigError(
+            "scenario", "give a --scenario name, a --scenario-file, or explicit settings, not several"
+        )
+    for name in (
+        "seed",
+        "valve_fault_at",
+        "pressure_fault_at",
+        "kv0",
+        "duration",
+        "noise",
+        "cold",
+        "load_nm",
+    ):
         v = getattr(args, name)
         if isinstance(v, float) and not math.isfinite(v):
             raise ConfigError(name, f"must be a finite number, got {v}")
