@@ -179,6 +179,7 @@ class EcuCore:
         self._end_cycle_requested = False
         self.coolant = coolant_c(row[S.COL_Z], 0.0)
         self.counters.cycles_started += 1
+        self._refill()  # the first plant call (and, once per process, the kernel load) happens here
 
     def _apply_overrides_to_row(self, row: np.ndarray) -> None:
         base = self.base_row
@@ -385,6 +386,7 @@ class SimulatorEcu:
         block: int | None = None,
         send_timeout_s: float | None = None,
         resync_s: float = 0.25,
+        spin_s: float = 0.0,
         max_slots: int | None = None,
         first_cycle: int = 1,
         on_event: Callable[[int, str], None] | None = None,
@@ -398,6 +400,7 @@ class SimulatorEcu:
         # realtime: never block a slot on a full buffer; fast: wait for the bus, but not forever
         self.send_timeout_s = send_timeout_s if send_timeout_s is not None else (0.0 if realtime else 1.0)
         self.resync_s = resync_s
+        self.spin_s = spin_s  # realtime: busy-wait this long before each deadline (less wake-up latency)
         self.max_slots = max_slots
         self.timing = Timing()
         self.on_event = on_event
@@ -511,10 +514,12 @@ class SimulatorEcu:
             if realtime:
                 deadline = t0 + rel * SLOT_S
                 now = time.monotonic()
-                if now < deadline:
-                    self._drain(deadline - now)
-                    while (now := time.monotonic()) < deadline:  # recv may wake a little early
-                        pass
+                if now < deadline - self.spin_s:
+                    self._drain(deadline - self.spin_s - now)
+                else:
+                    self._drain(0.0)  # late: still read what has come in
+                while (now := time.monotonic()) < deadline:  # spin the rest (recv may also wake early)
+                    pass
                 late = now - deadline
                 if late > self.resync_s:
                     self.counters.resyncs += 1
