@@ -438,6 +438,10 @@ class SimulatorEcu:
             raise self.error
         return True
 
+    def request_stop(self) -> None:
+        """Ask the run to end after the current slot (safe from signal handlers and other threads)."""
+        self._stop.set()
+
     def stop(self, timeout: float = 5.0) -> None:
         """Ask the run to end after the current slot and wait for it."""
         self._stop.set()
@@ -507,6 +511,14 @@ class SimulatorEcu:
         sim_t0 = time.time()  # timestamps of the frames: wall clock at start + slot time (fast mode too)
         prev_send = None
         slot0 = core.slot
+        try:
+            self._loop(core, send, stop, tm, realtime, max_slots, wall0, t0, sim_t0, prev_send, slot0)
+        finally:
+            self.wall_s = time.monotonic() - wall0
+            self._report_events()
+        return self.counters
+
+    def _loop(self, core, send, stop, tm, realtime, max_slots, wall0, t0, sim_t0, prev_send, slot0) -> None:
         while not stop.is_set() and not core.done:
             if max_slots is not None and core.slot - slot0 >= max_slots:
                 break
@@ -547,9 +559,6 @@ class SimulatorEcu:
                 send(fid, data, ts)
             if self.on_event is not None and self._events_seen < len(self.counters.events):
                 self._report_events()
-        self.wall_s = time.monotonic() - wall0
-        self._report_events()
-        return self.counters
 
     def summary(self) -> dict:
         d = {"mode": "realtime" if self.realtime else "fast", "wall_s": self.wall_s}

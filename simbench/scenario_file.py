@@ -1,0 +1,104 @@
+"""Scenario files (TOML) for the simulator ECU: one scenario, or one per operation cycle.
+
+Keys (all optional; the same as the ``idlemon ecu`` flags)::
+
+    scenario = "fig3-faulty"        # a named scenario as the base (then only `seed` may be given with it)
+    seed = 3                        # noise seed (integer)
+    cold = 0.7                      # cold-start level z in [0, 1]; or `warm = true` for z = 0
+    kv0 = 1.0                       # volumetric efficiency factor
+    valve_fault_at = 20.0           # s after ignition on; omit for no fault
+    pressure_fault_at = 80.0
+    load_pulses = [[40, 60], [75, 90]]   # at most two [on, off] pairs, s
+    load_nm = 10.0                  # torque of the load pulses
+    duration = 120.0                # s of the operation cycle
+    noise = 1.0                     # sensor noise scale (1 = the paper's SNRs)
+
+    [[cycle]]                       # optional: one table per operation cycle; top-level keys are defaults
+    valve_fault_at = 20.0
+    [[cycle]]
+    warm = true
+
+Unknown keys and bad values raise ConfigError naming the key (and the cycle).
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+import numpy as np
+from idlemon.simbench import scenarios as S
+
+from idlemon.errors import ConfigError
+
+KEYS = {
+    "scenario": str, "seed": int, "cold": float, "warm": bool, "kv0": float, "valve_fault_at": float,
+    "pressure_fault_at": float, "load_pulses": list, "load_nm": float, "duration": float, "noise": float,
+}  # fmt: skip
+
+
+def row_from_settings(settings: dict, where: str = "") -> np.ndarray:
+    """One validated scenario row from a dict of the keys above."""
+    pre = f"{where}." if where else ""
+    for key, val in settings.items():
+        if key not in KEYS:
+            raise ConfigError(pre + key, f"unknown key (known: {', '.join(sorted(KEYS))})")
+        want = KEYS[key]
+        ok = isinstance(val, want) and not (want is int and isinstance(val, bool))
+        if want is float:
+            ok = isinstance(val, int | float) and not isinstance(val, bool)
+        if not ok:
+            raise ConfigError(pre + key, f"must be {want.__name__}, got {val!r}")
+    seed = settings.get("seed", 0)
+    if "scenario" in settings:
+        extra = sorted(set(settings) - {"scenario", "seed"})
+        if extra:
+            raise ConfigError(pre + extra[0], "cannot be combined with a named scenario (only seed can)")
+        return S.named(settings["scenario"], seed=seed).table[0].copy()
+    if "warm" in settings and "cold" in settings:
+        raise ConfigError(pre + "warm", "give either warm or cold, not both")
+    kw: dict = {"seed": seed}
+    if settings.get("warm"):
+        kw["cold"] = 0.0
+    for key in ("cold", "kv0", "valve_fault_at", "pressure_fault_at", "load_nm", "duration", "noise"):
+        if key in settings:
+            kw[key] = float(settings[key])
+    if "load_pulses" in settings:
+        pulses = []
+        for p in settings["load_pulses"]:
+            if not (isinstance(p, list) and len(p) == 2 and all(isinstance(v, int | float) for v in p)):
+                raise ConfigError(pre + "load_pulses", f"each pulse is [on, off] in s, got {p!r}")
+            pulses.append((float(p[0]), float(p[1])))
+        kw["load_pulses"] = pulses
+    try:
+        sc = S.from_args(**kw)
+    except ConfigError as exc:
+        raise ConfigError(pre + exc.field, str(exc).split(": ", 1)[-1]) from None
+    return sc.table[0].copy()
+
+
+def load(path: str | Path) -> list[np.ndarray]:
+    """The scenario rows of a TOML file: one per [[cycle]] table, or a single one.
+
+    A single scenario is read by scenarios.from_toml (as ``idlemon sim`` does), unless it uses ``warm``."""
+    try:
+        with open(path, "rb") as fh:
+            doc = tomllib.load(fh)
+    except OSError as exc:
+        raise ConfigError("scenario-file", f"cannot read {str(path)!r}: {exc.strerror}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError("scenario-file", f"{str(path)!r} is not valid TOML: {exc}") from None
+    cycles = doc.pop("cycle", None)
+    if cycles is None:
+        if "warm" in doc:
+            return [row_from_settings(doc)]
+        return [S.from_toml(path).table[0].copy()]
+    if not (isinstance(cycles, list) and cycles and all(isinstance(c, dict) for c in cycles)):
+        raise ConfigError("cycle", "must be a non-empty array of tables ([[cycle]])")
+    rows = []
+    for i, c in enumerate(cycles, start=1):
+        # top-level keys are defaults; a cycle naming its own scenario keeps only the top-level seed
+        merged = {k: v for k, v in doc.items() if k == "seed"} if "scenario" in c else dict(doc)
+        merged.update(c)
+        rows.append(row_from_settings(merged, where=f"cycle[{i}]"))
+    return rows

@@ -1,0 +1,162 @@
+"""`idlemon ecu`: the engine simulator as an ECU on a CAN bus (DBC frames, operation cycles, harness frame).
+
+Sends EngineSensors + SimTruth every 5 ms and EngineStatus every 100 ms (dbc/idlemon.dbc), listens for
+HarnessCommand frames, and prints what it did (frames, send errors, saturated values, harness events, pacing
+jitter) at the end. Ctrl-C or SIGTERM ends the run after the current slot, with the summary.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import signal
+import sys
+import threading
+
+import numpy as np
+from idlemon.simbench import scenarios as S
+from idlemon.tools import busargs
+from idlemon.tools.scenario_args import add_scenario_arguments, scenario_from_args
+
+from idlemon.errors import ConfigError
+
+
+def add_subparser(subparsers) -> None:
+    p = subparsers.add_parser("ecu", help="run the engine simulator as an ECU on a CAN bus",
+                              description=__doc__.splitlines()[0])  # fmt: skip
+    busargs.add_bus_arguments(p)
+    add_scenario_arguments(p)
+    g = p.add_argument_group("ECU")
+    mode = g.add_mutually_exclusive_group()
+    mode.add_argument("--realtime", dest="realtime", action="store_true", default=True,
+                      help="pace the frames at 5 ms against a monotonic clock (default)")  # fmt: skip
+    mode.add_argument("--fast", dest="realtime", action="store_false",
+                      help="send as fast as the bus takes the frames")  # fmt: skip
+    g.add_argument("--cycles", type=int, default=None, metavar="N",
+                   help="operation cycles (ignition on/off) to run (default 1, or the file's [[cycle]]s)")
+    g.add_argument("--off-time", type=float, default=1.0, metavar="S",
+                   help="ignition-off time after each cycle, s (status frames only; default 1)")  # fmt: skip
+    g.add_argument("--first-cycle", type=int, default=1, metavar="N",
+                   help="operation cycle number of the first cycle (default 1)")  # fmt: skip
+    g.add_argument("--no-truth", dest="truth", action="store_false", help="do not send SimTruth frames")
+    g.add_argument("--spin-us", type=float, default=0.0, metavar="US",
+                   help="realtime: busy-wait the last US microseconds before each deadline (default 0)")
+    g.add_argument("--max-seconds", type=float, default=None, metavar="S",
+                   help="stop after S seconds of simulated time (slots), whatever the scenario says")
+    g.add_argument("--json", metavar="FILE", help="also write the summary as JSON ('-' = stdout)")
+    g.add_argument("-q", "--quiet", action="store_true", help="print events only at the end")
+    p.set_defaults(func=run)
+
+
+def cycle_rows(args: argparse.Namespace) -> list[np.ndarray]:
+    """One scenario row per operation cycle, from the scenario arguments and --cycles."""
+    if getattr(args, "scenario_file", None):
+        explicit = (args.valve_fault_at is not None or args.pressure_fault_at is not None or args.load_pulse
+                    or args.cold is not None or args.warm or args.scenario)  # fmt: skip
+        if explicit:
+            raise ConfigError("scenario", "give a --scenario name, a --scenario-file, or explicit settings")
+        from idlemon.simbench import scenario_file
+
+        rows = scenario_file.load(args.scenario_file)
+    else:
+        rows = [scenario_from_args(args).table[0].copy()]
+    n = args.cycles if args.cycles is not None else len(rows)
+    if not 1 <= n <= 65535:
+        raise ConfigError("cycles", f"must be in 1..65535, got {n}")
+    out = []
+    for i in range(n):
+        row = rows[i % len(rows)].copy()
+        row[S.COL_SEED] = row[S.COL_SEED] + i  # each cycle its own noise
+        S.validate_row(row)
+        out.append(row)
+    return out
+
+
+def _fmt_summary(d: dict) -> list[str]:
+    lines = [
+        f"mode {d['mode']}, {d['wall_s']:.2f} s wall, {d['slots']} slots, {d['samples']} samples, "
+        f"cycles {d['cycles_started']} started / {d['cycles_done']} completed"
+        + ("" if d["done"] else " (stopped early)"),
+        "frames sent: " + (", ".join(f"{k} {v}" for k, v in sorted(d["sent"].items())) or "none"),
+    ]
+    if d.get("frames_per_s") is not None:
+        lines.append(f"throughput: {d['frames_per_s']:.0f} frames/s")
+    if d["send_errors"]:
+        lines.append("NOT SENT (buffer full / bus error): "
+                     + ", ".join(f"{k} {v}" for k, v in sorted(d["send_errors"].items())))  # fmt: skip
+    if d["range_events"]:
+        lines.append("sent saturated with range flag: "
+                     + ", ".join(f"{k} {v}" for k, v in sorted(d["range_events"].items())))  # fmt: skip
+    harn = [f"{k[8:]} {d[k]}" for k in ("harness_ok", "harness_bad_crc", "harness_bad_dlc", "harness_bad_cmd",
+                                        "harness_counter_errors") if d[k]]  # fmt: skip
+    if harn:
+        lines.append("harness frames: " + ", ".join(harn))
+    if d["stalls"]:
+        lines.append(f"WARNING: the engine stalled in {d['stalls']} cycle(s)")
+    tm = d.get("timing")
+    if tm and tm.get("n"):
+        pj, lt = tm["period_jitter_us"], tm["lateness_us"]
+        lines.append(f"period jitter |T - 5 ms| (us): median {pj['median']:.0f}, p99 {pj['p99']:.0f}, "
+                     f"max {pj['max']:.0f}; mean period {tm['period_mean_us']:.2f} us")  # fmt: skip
+        lines.append(f"lateness vs schedule (us): median {lt['median']:.0f}, p99 {lt['p99']:.0f}, "
+                     f"max {lt['max']:.0f}; late slots {d['late_slots']}, resyncs {d['resyncs']}")
+    return lines
+
+
+def run(args: argparse.Namespace) -> int:
+    from idlemon.simbench import ecu as E
+
+    rows = cycle_rows(args)
+    if not (math.isfinite(args.off_time) and args.off_time >= 0.1):
+        raise ConfigError("off-time", f"must be at least 0.1 s, got {args.off_time}")
+    if not (math.isfinite(args.spin_us) and 0 <= args.spin_us <= 5000):
+        raise ConfigError("spin-us", f"must be in [0, 5000] us, got {args.spin_us}")
+    max_slots = None
+    if args.max_seconds is not None:
+        if not (math.isfinite(args.max_seconds) and args.max_seconds > 0):
+            raise ConfigError("max-seconds", f"must be a positive number, got {args.max_seconds}")
+        max_slots = int(round(args.max_seconds / E.SLOT_S))
+    out = sys.stdout
+
+    def on_event(slot: int, text: str) -> None:
+        if not args.quiet:
+            print(f"[{slot * E.SLOT_S:9.3f} s] {text}", file=sys.stderr, flush=True)
+
+    config = busargs.bus_config(args)
+    with busargs.open_bus(args) as bus:
+        ecu = E.SimulatorEcu(bus, rows, realtime=args.realtime, truth=args.truth, off_time_s=args.off_time,
+                             spin_s=args.spin_us * 1e-6, max_slots=max_slots, first_cycle=args.first_cycle,
+                             on_event=on_event)  # fmt: skip
+        dur = sum(r[S.COL_DURATION] for r in rows)
+        mode = "realtime" if args.realtime else "fast"
+        print(f"idlemon ecu on {busargs.describe(config)}: {len(rows)} cycle(s), {dur:g} s with the ignition "
+              f"on, {mode}; Ctrl-C stops", file=out, flush=True)  # fmt: skip
+        old = None
+        if threading.current_thread() is threading.main_thread():
+            old = signal.signal(signal.SIGTERM, lambda *_: ecu.request_stop())
+        rc = 0
+        try:
+            ecu.run()
+        except KeyboardInterrupt:
+            rc = 130
+        except Exception as exc:  # the bus failed under us: say so, with the summary of what was sent
+            print(f"idlemon ecu: error: {type(exc).__name__}: {exc}", file=sys.stderr)
+            rc = 1
+        finally:
+            if old is not None:
+                signal.signal(signal.SIGTERM, old)
+    summary = ecu.summary()
+    if args.quiet and summary["events"]:
+        for ev in summary["events"]:
+            print(ev, file=sys.stderr)
+    for line in _fmt_summary(summary):
+        print(line, file=out)
+    if args.json:
+        text = json.dumps(summary, indent=1)
+        if args.json == "-":
+            print(text, file=out)
+        else:
+            with open(args.json, "w", encoding="utf-8") as fh:
+                fh.write(text + "\n")
+    return rc
