@@ -1,0 +1,112 @@
+"""Host layer: persistence of the DTC memory image in a file, written atomically.
+
+``Nvm(path, cal)``:
+
+- ``load() -> (state, status)`` at start: reads the file, checks it with ``dtc.from_image`` (magic, size,
+  layout, codes, CRC-32). A missing file is ``IMG_EMPTY`` (first start); a corrupt or foreign one is reported
+  (``status``, ``load_message``, a warning in the log), moved aside to ``<path>.bad`` for inspection, and a fresh
+  memory is returned. It never raises for bad content; an unreadable path (permissions) is reported the same way.
+  A leftover ``<path>.tmp`` (a write cut short) is removed: the previous complete image is still in ``path``.
+- ``save(state)``: write the image to ``<path>.tmp``, ``fsync``, ``os.replace`` over ``path``, ``fsync`` the
+  directory. A crash at any point leaves either the old or the new complete image.
+- ``save_if_changed(state)``: ``save`` when ``state.generation`` differs from the last generation written
+  (call it after each ``dtc.report`` / cycle / clear event, or from a host thread); returns True if written.
+- ``close(state)``: final ``save`` at shutdown if the bytes differ (mode 06 results, which do not bump the
+  generation, are stored here).
+
+Write errors (disk full, read-only) are counted in ``write_errors`` / ``last_error`` and returned as False;
+the monitor keeps running with its memory in RAM.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from pathlib import Path
+
+from idlemon.firmware import dtc
+
+log = logging.getLogger(__name__)
+
+
+class Nvm:
+    def __init__(self, path, cal: dtc.DtcCal):
+        self.path = Path(path)
+        self.tmp = self.path.with_name(self.path.name + ".tmp")
+        self.bad = self.path.with_name(self.path.name + ".bad")
+        self.cal = cal
+        self.written_generation: int | None = None
+        self.written_image: bytes | None = None
+        self.writes = 0
+        self.write_errors = 0
+        self.last_error: OSError | None = None
+        self.load_status: int | None = None
+        self.load_message = ""
+
+    def load(self) -> tuple[dtc.DtcState, int]:
+        try:
+            self.tmp.unlink(missing_ok=True)
+        except OSError:
+            pass
+        try:
+            data = self.path.read_bytes()
+        except FileNotFoundError:
+            data = b""
+        except OSError as exc:
+            self.load_status = dtc.IMG_EMPTY
+            self.load_message = f"cannot read {self.path}: {exc.strerror}; starting with an empty DTC memory"
+            log.warning(self.load_message)
+            return dtc.init(self.cal), dtc.IMG_EMPTY
+        st, status = dtc.from_image(data, self.cal)
+        self.load_status = status
+        if status == dtc.IMG_OK:
+            self.load_message = f"DTC memory loaded from {self.path} (generation {st.generation})"
+            self.written_generation, self.written_image = st.generation, data
+        elif status == dtc.IMG_EMPTY:
+            self.load_message = f"no DTC memory image at {self.path}: starting empty"
+        else:
+            self.load_message = (f"DTC memory image {self.path} rejected ({dtc.IMG_STATUS_NAMES[status]}, "
+                                 f"{len(data)} bytes): starting empty, the file is kept as {self.bad}")
+            log.warning(self.load_message)
+            try:
+                os.replace(self.path, self.bad)
+            except OSError:
+                pass
+        return st, status
+
+    def save(self, st: dtc.DtcState) -> bool:
+        img = dtc.to_image(st)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            fd = os.open(self.tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+            try:
+                view = memoryview(img)
+                while view:
+                    view = view[os.write(fd, view):]
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+            os.replace(self.tmp, self.path)
+            dfd = os.open(self.path.parent, os.O_RDONLY)
+            try:
+                os.fsync(dfd)
+            finally:
+                os.close(dfd)
+        except OSError as exc:
+            self.write_errors += 1
+            self.last_error = exc
+            log.warning("cannot write DTC memory image %s: %s", self.path, exc)
+            return False
+        self.writes += 1
+        self.written_generation, self.written_image = st.generation, img
+        return True
+
+    def save_if_changed(self, st: dtc.DtcState) -> bool:
+        if st.generation == self.written_generation:
+            return False
+        return self.save(st)
+
+    def close(self, st: dtc.DtcState) -> bool:
+        if self.written_image == dtc.to_image(st):
+            return False
+        return self.save(st)

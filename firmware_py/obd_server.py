@@ -1,0 +1,161 @@
+"""Host layer: the OBD-II ISO-TP server of the monitor ECU (can-isotp on a python-can bus).
+
+Two ISO-TP stacks on the host's bus and ``can.Notifier`` (``NotifierBasedCanStack``: they read through the
+notifier and never call ``bus.recv``, so the monitor's own listener keeps receiving sensor frames):
+
+- functional: receive-only (listen mode) on 0x7DF; a functional request is always a single frame;
+- physical: rx 0x7E0, tx 0x7E8; it sends every answer (also to functional requests) and the flow control
+  for physical multi-frame requests; frames padded to 8 bytes with 0x55; STmin/block size from the "obd"
+  calibrations.
+
+Each stack has one worker thread blocking on its receive queue; both call the portable service handler
+(``obd_service.handle``) under ``lock``, the lock the monitor host also holds while it calls ``dtc.report`` and
+the cycle functions, so a request always sees a consistent memory.
+
+Use from the monitor host::
+
+    lock = threading.RLock()
+    server = ObdServer(bus, notifier, state_fn=lambda: memory, live_fn=current_live, lock=lock,
+                       on_change=persist)            # on_change(state) after a request changed the memory (04)
+    server.start()
+    ...
+    server.stop()
+
+``state_fn`` returns the current ``DtcState`` (the host may replace the object, e.g. after loading the NVM
+image); ``live_fn`` returns an ``obd_service.Live``. Counters: ``requests``, ``answers``, ``silent``,
+``errors`` (ISO-TP faults reported by can-isotp, kept in ``last_error``; never raised).
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections.abc import Callable
+
+import can
+import isotp
+
+from idlemon.firmware import obd_service
+from idlemon.firmware.calibration import TABLE
+
+log = logging.getLogger(__name__)
+
+
+def isotp_params(table=None) -> dict:
+    """can-isotp parameters from the "obd" calibration section."""
+    sec = (table or TABLE)["obd"]
+    return dict(
+        tx_padding=int(sec["tx_padding"].value),
+        tx_data_min_length=8,
+        tx_data_length=8,
+        stmin=int(sec["stmin_ms"].value),
+        blocksize=int(sec["blocksize"].value),
+        wftmax=0,
+        max_frame_size=4095,
+        rx_flowcontrol_timeout=1000,
+        rx_consecutive_frame_timeout=1000,
+    )
+
+
+class ObdServer:
+    """OBD-II server: answers 0x7DF / 0x7E0 requests on 0x7E8 from the DTC memory and live values."""
+
+    def __init__(self, bus: can.BusABC, notifier: can.Notifier, state_fn: Callable, live_fn: Callable,
+                 lock=None, on_change: Callable | None = None, table=None):
+        table = table or TABLE
+        sec = table["obd"]
+        self.bus = bus
+        self.notifier = notifier
+        self.state_fn = state_fn
+        self.live_fn = live_fn
+        self.lock = lock if lock is not None else threading.RLock()
+        self.on_change = on_change
+        self.cal = obd_service.make_cal(table)
+        self.functional_id = int(sec["functional_id"].value)
+        self.rx_id = int(sec["physical_rx_id"].value)
+        self.tx_id = int(sec["physical_tx_id"].value)
+        self.params = isotp_params(table)
+        self.requests = 0
+        self.answers = 0
+        self.silent = 0
+        self.errors = 0
+        self.last_error: Exception | None = None
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self.physical: isotp.NotifierBasedCanStack | None = None
+        self.functional: isotp.NotifierBasedCanStack | None = None
+
+    # -- life cycle -----------------------------------------------------------------------------------------
+    def start(self) -> None:
+        if self._threads:
+            raise RuntimeError("ObdServer already started")
+        addr = isotp.Address(isotp.AddressingMode.Normal_11bits, txid=self.tx_id, rxid=self.rx_id)
+        self.physical = isotp.NotifierBasedCanStack(self.bus, self.notifier, address=addr,
+                                                    error_handler=self._on_error, params=self.params)
+        faddr = isotp.Address(isotp.AddressingMode.Normal_11bits, txid=self.tx_id, rxid=self.functional_id)
+        self.functional = isotp.NotifierBasedCanStack(self.bus, self.notifier, address=faddr,
+                                                      error_handler=self._on_error,
+                                                      params=dict(self.params, listen_mode=True))
+        self.physical.start()
+        self.functional.start()
+        self._stop.clear()
+        for stack, functional in ((self.physical, False), (self.functional, True)):
+            t = threading.Thread(target=self._serve, args=(stack, functional), daemon=True,
+                                 name=f"obd-server-{'functional' if functional else 'physical'}")
+            t.start()
+            self._threads.append(t)
+
+    def stop(self) -> None:
+        self._stop.set()
+        for t in self._threads:
+            t.join(timeout=2.0)
+        self._threads = []
+        for stack in (self.functional, self.physical):
+            if stack is not None:
+                stack.stop()
+        self.functional = self.physical = None
+
+    def __enter__(self) -> ObdServer:
+        self.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    # -- work -----------------------------------------------------------------------------------------------
+    def _on_error(self, error: Exception) -> None:
+        self.errors += 1
+        self.last_error = error
+        log.debug("ISO-TP: %s", error)
+
+    def answer(self, request: bytes, functional: bool) -> bytes | None:
+        """Run the service handler on one request under the memory lock (also usable without a bus)."""
+        with self.lock:
+            st = self.state_fn()
+            before = st.generation
+            ans = obd_service.handle(request, functional, st, self.live_fn(), self.cal)
+            changed = st.generation != before
+            if changed and self.on_change is not None:
+                self.on_change(st)
+        return ans
+
+    def _serve(self, stack: isotp.NotifierBasedCanStack, functional: bool) -> None:
+        while not self._stop.is_set():
+            req = stack.recv(block=True, timeout=0.1)
+            if req is None:
+                continue
+            self.requests += 1
+            try:
+                ans = self.answer(bytes(req), functional)
+            except Exception as exc:  # a bug must not kill the server thread: count it
+                self._on_error(exc)
+                log.exception("OBD service handler failed on %s", bytes(req).hex())
+                continue
+            if ans is None:
+                self.silent += 1
+                continue
+            try:
+                self.physical.send(ans)
+                self.answers += 1
+            except Exception as exc:
+                self._on_error(exc)
