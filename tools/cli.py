@@ -20,6 +20,7 @@ SUBCOMMANDS = [
     "idlemon.tools.cmd_linearize",
     "idlemon.tools.cmd_bench",
     "idlemon.tools.cmd_structural",
+    "idlemon.tools.cmd_obd",
 ]
 
 
