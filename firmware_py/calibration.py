@@ -52,10 +52,73 @@ TABLE: dict[str, dict[str, Cal]] = {
         Cal("e2e_max_delta_counter", 3, "-", "raw",
             "largest counter step accepted (2..3 = frames lost, counted); larger = wrong sequence"),
     ),
-    "uio": _section(),
-    "smo": _section(),
-    "cusum_model": _section(),
-    "lda": _section(),
+    "uio": _section(
+        # Owned by firmware_py/uio.py (and input_check.py for the in_* ranges, shared with the LDA detector).
+        # The paper's linearised model in scaled deviation units: p = Pm - p0 [kPa], n = N - n0 [rpm],
+        # u = theta_cmd - th0 [%]; a12 = C11*A12, b11 = C11*B11, a21 = A21/C11 (kPa instead of kg).
+        Cal("a11", -5.5482, "1/s", "scaled", "manifold pole, paper A11"),
+        Cal("a12", -0.133472, "kPa/(rpm*s)", "scaled", "speed -> manifold pressure rate, C11*A12"),
+        Cal("b11", 33.1991, "kPa/(%*s)", "scaled", "IAC opening -> manifold pressure rate, C11*B11"),
+        Cal("a21", 420.487, "rpm/(s*kPa)", "scaled", "manifold pressure -> speed rate, A21/C11"),
+        Cal("a22", -0.3349, "1/s", "scaled", "speed pole, paper A22"),
+        Cal("e_t", -121.0304, "rpm/(s*Nm)", "scaled", "T_fri+dist -> speed rate, paper E = -30/(J*pi)"),
+        Cal("p0", 22.462, "kPa", "scaled", "nominal manifold pressure"),
+        Cal("n0", 800.0, "rpm", "scaled", "nominal (set point) speed"),
+        Cal("th0", 4.9345, "%", "scaled", "nominal IAC opening of the linear model's equilibrium"),
+        Cal("ts", 0.005, "s", "scaled", "frame period the observers are discretised for"),
+        Cal("k1", 20.0, "1/s", "scaled",
+            "UIO output injection on the (accommodated) pressure: pole a11 - k1 = -25.5 /s"),
+        Cal("tau_t", 0.1, "s", "scaled", "low-pass of the torque estimate for display (Fig. 8)"),
+        Cal("in_y1_min", 10.0, "kPa", "scaled", "input check: lowest accepted MAP"),
+        Cal("in_y1_max", 100.0, "kPa", "scaled", "input check: highest accepted MAP (about ambient)"),
+        Cal("in_y2_min", 300.0, "rpm", "scaled", "input check: lowest accepted speed (below = stalling)"),
+        Cal("in_y2_max", 2000.0, "rpm", "scaled", "input check: highest accepted speed (idle model range)"),
+        Cal("in_th_min", 0.0, "%", "scaled", "input check: lowest accepted IAC command"),
+        Cal("in_th_max", 15.0, "%", "scaled", "input check: highest accepted IAC command (choked-flow model)"),
+    ),
+    "smo": _section(
+        # Owned by firmware_py/smo.py. Boundary-layer injection v = rho*sat(r_N/phi); rho/phi = 10 /s.
+        Cal("rho", 1500.0, "rpm/s", "scaled", "switching gain (bounds the speed-channel injection)"),
+        Cal("phi", 150.0, "rpm", "scaled", "boundary-layer width (linear injection inside, no chattering)"),
+    ),
+    "cusum_model": _section(
+        # Owned by firmware_py/model_fdi.py and cusum.py. v_* = valve test on r_v [rpm], p_* = pressure
+        # test on r_pb [kPa]: fitted normals (mu0 healthy, mu1 faulty, pooled sigma) and the threshold h.
+        Cal("jump_gate", 0.9, "kPa", "scaled",
+            "one-sample pressure step the engine cannot produce: accommodated as a sensor bias"),
+        Cal("tau_base", 20.0, "s", "scaled", "time constant of the slow mean of r_N (per-engine offset)"),
+        Cal("n_warm", 100, "frames", "raw", "observer warm-up after start/restart: tests held"),
+        Cal("n_hold", 4, "frames", "raw", "tests held after a short gap (skipped ticks)"),
+        Cal("gap_reset", 40, "ticks", "raw", "gap above which the observers restart"),
+        Cal("v_mu0", 0.0, "rpm", "scaled", "valve residual mean, healthy"),
+        Cal("v_mu1", 40.0, "rpm", "scaled", "valve residual mean, faulty"),
+        Cal("v_sigma", 10.0, "rpm", "scaled", "valve residual pooled standard deviation"),
+        Cal("v_h", 200.0, "-", "scaled", "valve CUSUM threshold"),
+        Cal("v_smax", 400.0, "-", "scaled", "valve CUSUM clamp"),
+        Cal("p_mu0", 0.0, "kPa", "scaled", "pressure residual mean, healthy"),
+        Cal("p_mu1", 1.797, "kPa", "scaled", "pressure residual mean, faulty"),
+        Cal("p_sigma", 0.1, "kPa", "scaled", "pressure residual pooled standard deviation"),
+        Cal("p_h", 500.0, "-", "scaled", "pressure CUSUM threshold"),
+        Cal("p_smax", 1000.0, "-", "scaled", "pressure CUSUM clamp"),
+    ),
+    "lda": _section(
+        # Owned by firmware_py/lda_detector.py (core) and lda_cal.py (file); see docs/data-driven.md.
+        # idlemon train copies these into the calibration file's "detector" block; the monitor uses the file.
+        # Input ranges: the shared input check (section "uio", in_*).
+        Cal("file", "lda_cal.json", "-", "raw", "versioned LDA calibration shipped in firmware_py/ (lda_cal.py)"),
+        Cal("format_version", 1, "-", "raw", "calibration file format version the monitor reads"),
+        Cal("train_seed", 0, "-", "raw", "seed of the shipped calibration's training set"),
+        Cal("train_n_per_class", 800, "runs", "raw", "runs per class of the shipped calibration's training set"),
+        Cal("min_half", 45, "samples", "raw", "valid samples needed in each 0.25 s half of a 0.5 s frame"),
+        Cal("alpha", 0.05, "1/frame", "scaled", "reference adaptation gain (0 = the paper's fixed healthy mean)"),
+        Cal("rclip", 0.1, "z", "scaled", "largest reference innovation per frame, in discriminant units"),
+        Cal("n_init", 2, "frames", "raw", "frames averaged into a run's initial reference"),
+        Cal("lclip", 1.0, "-", "scaled", "clip of the normalised per-frame log-likelihood ratio"),
+        Cal("h1", 2.0, "-", "scaled", "stage-1 CUSUM threshold, healthy vs non-healthy (ROC-tuned)"),
+        Cal("h2", 2.0, "-", "scaled", "stage-2 CUSUM threshold, valve vs pressure (ROC-tuned)"),
+        Cal("h3", 2.0, "-", "scaled", "threshold for the other fault once a first one is named"),
+        Cal("n_gate", 15.0, "rpm", "scaled", "frames with |mean speed - 800 rpm| above this are transients, skipped"),
+    ),
     "dtc": _section(
         # DTC memory (firmware_py/dtc.py). Codes in J2012 text form; the doc string is the description.
         Cal("code_valve", "P0507", "DTC", "raw", "Idle Control System RPM Higher Than Expected"),
@@ -89,11 +152,17 @@ TABLE: dict[str, dict[str, Cal]] = {
         Cal("tid_frames_gap", 0x80, "TID", "raw", "longest sensor frame gap vs timeout"),
         Cal("uasid_frames_gap", 0x10, "UASID", "raw", "unsigned, 1 ms per bit"),
     ),
+    "monitor": _section(
+        # The composition of the monitor core (firmware_py/monitor_core.py).
+        Cal("dtc_source_valve", "model", "-", "raw",
+            "detector whose decision drives P0507: model, lda, either (OR), both (AND)"),
+        Cal("dtc_source_pressure", "model", "-", "raw",
+            "detector whose decision drives P0106: model, lda, either (OR), both (AND)"),
+        Cal("mode06_every_frames", 50, "frames", "raw", "mode 06 test values refreshed every 50 frames (0.25 s)"),
+    ),
     "obd": _section(
         # OBD service handler (firmware_py/obd_service.py) and its ISO-TP server (firmware_py/obd_server.py).
-        Cal("functional_id", 0x7DF, "CAN ID", "raw", "functional (broadcast) request ID"),
-        Cal("physical_rx_id", 0x7E0, "CAN ID", "raw", "physical request ID of this ECU"),
-        Cal("physical_tx_id", 0x7E8, "CAN ID", "raw", "answer ID of this ECU"),
+        # CAN IDs: in the "frames" section (obd_functional_id, obd_request_id, obd_response_id).
         Cal("tx_padding", 0x55, "byte", "raw", "ISO-TP padding byte (frames padded to 8 bytes)"),
         Cal("stmin_ms", 0, "ms", "raw", "STmin this ECU asks for in its flow control frames"),
         Cal("blocksize", 0, "frames", "raw", "block size in this ECU's flow control frames (0 = no limit)"),

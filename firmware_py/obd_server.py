@@ -3,7 +3,7 @@
 Two ISO-TP stacks on the host's bus and ``can.Notifier`` (``NotifierBasedCanStack``: they read through the
 notifier and never call ``bus.recv``, so the monitor's own listener keeps receiving sensor frames):
 
-- functional: receive-only (listen mode) on 0x7DF; a functional request is always a single frame;
+- functional: receive-only (listen mode) on 0x7DF (IDs from the "frames" calibrations); a functional request is always a single frame;
 - physical: rx 0x7E0, tx 0x7E8; it sends every answer (also to functional requests) and the flow control
   for physical multi-frame requests; frames padded to 8 bytes with 0x55; STmin/block size from the "obd"
   calibrations.
@@ -63,7 +63,7 @@ class ObdServer:
     def __init__(self, bus: can.BusABC, notifier: can.Notifier, state_fn: Callable, live_fn: Callable,
                  lock=None, on_change: Callable | None = None, table=None):
         table = table or TABLE
-        sec = table["obd"]
+        sec, ids = table["obd"], table["frames"]
         self.bus = bus
         self.notifier = notifier
         self.state_fn = state_fn
@@ -71,9 +71,9 @@ class ObdServer:
         self.lock = lock if lock is not None else threading.RLock()
         self.on_change = on_change
         self.cal = obd_service.make_cal(table)
-        self.functional_id = int(sec["functional_id"].value)
-        self.rx_id = int(sec["physical_rx_id"].value)
-        self.tx_id = int(sec["physical_tx_id"].value)
+        self.functional_id = int(ids["obd_functional_id"].value)
+        self.rx_id = int(ids["obd_request_id"].value)
+        self.tx_id = int(ids["obd_response_id"].value)
         self.params = isotp_params(table)
         self.requests = 0
         self.answers = 0

@@ -71,11 +71,11 @@ class ObdError(Exception):
 
 class ObdClient:
     def __init__(self, bus: can.BusABC, notifier: can.Notifier, table=None, timeout: float = 1.0):
-        sec = (table or TABLE)["obd"]
+        sec, ids = (table or TABLE)["obd"], (table or TABLE)["frames"]
         self.bus = bus
-        self.functional_id = int(sec["functional_id"].value)
-        self.tx_id = int(sec["physical_rx_id"].value)
-        self.rx_id = int(sec["physical_tx_id"].value)
+        self.functional_id = int(ids["obd_functional_id"].value)
+        self.tx_id = int(ids["obd_request_id"].value)
+        self.rx_id = int(ids["obd_response_id"].value)
         self.padding = int(sec["tx_padding"].value)
         self.timeout = timeout
         addr = isotp.Address(isotp.AddressingMode.Normal_11bits, txid=self.tx_id, rxid=self.rx_id)
