@@ -44,6 +44,8 @@ def add_subparser(subparsers) -> None:
                    help="realtime: busy-wait the last US microseconds before each deadline (default 0)")
     g.add_argument("--max-seconds", type=float, default=None, metavar="S",
                    help="stop after S seconds of simulated time (slots), whatever the scenario says")
+    g.add_argument("--dbc", metavar="FILE", default=None,
+                   help="DBC to check the frame codec against before starting (default: the packaged one)")
     g.add_argument("--json", metavar="FILE", help="also write the summary as JSON ('-' = stdout)")
     g.add_argument("-q", "--quiet", action="store_true", help="print events only at the end")
     p.set_defaults(func=run)
@@ -105,8 +107,10 @@ def _fmt_summary(d: dict) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from idlemon.dbc import loader
     from idlemon.simbench import ecu as E
 
+    loader.load_checked(args.dbc)  # refuse to start on a DBC that does not load or does not match the codec
     rows = cycle_rows(args)
     if not (math.isfinite(args.off_time) and args.off_time >= 0.1):
         raise ConfigError("off-time", f"must be at least 0.1 s, got {args.off_time}")
