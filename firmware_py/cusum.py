@@ -1,0 +1,65 @@
+"""One-sided CUSUM (Page) test of a Gaussian mean shift, on the log-likelihood ratio of two fitted normals.
+
+With the residual fitted as N(mu0, sigma) when healthy and N(mu1, sigma) when faulty (pooled sigma), the
+per-sample log-likelihood ratio is  l(r) = (mu1 - mu0) / sigma^2 * (r - (mu0 + mu1) / 2), and
+
+    s[k] = min(s_max, max(0, s[k-1] + l(r[k])))      alarm while s[k] >= h
+
+The fitted parameters are calibrations (section "cusum_model"); h is set by the ROC on the validation set.
+``hold`` freezes the statistic (used after bad input and during observer warm-up).
+
+cal (``NC``): C_GAIN = (mu1 - mu0)/sigma^2 [1/unit^2 of r], C_MID = (mu0 + mu1)/2 [unit of r], C_H [-],
+C_SMAX [-] (the clamp, >= h, so that the statistic fits a fixed-point format; the alarm clears at most
+(s_max - h) / l_min samples after the residual returns to healthy).
+state (``NS``): S_S the statistic [-].
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+C_GAIN, C_MID, C_H, C_SMAX = range(4)
+NC = 4
+S_S = 0
+NS = 1
+
+
+def make_cal(mu0: float, mu1: float, sigma: float, h: float, s_max: float, dtype=np.float64) -> np.ndarray:
+    if not sigma > 0:
+        raise ValueError(f"sigma must be positive, got {sigma}")
+    if not s_max >= h:
+        raise ValueError(f"s_max ({s_max}) must be >= h ({h})")
+    cal = np.empty(NC, dtype=dtype)
+    cal[C_GAIN] = (mu1 - mu0) / sigma**2
+    cal[C_MID] = 0.5 * (mu0 + mu1)
+    cal[C_H] = h
+    cal[C_SMAX] = s_max
+    return cal
+
+
+@nb.njit(cache=True)
+def init(st, cal):
+    st[S_S] = cal[C_H] - cal[C_H]
+
+
+@nb.njit(cache=True)
+def reset(st, cal):
+    init(st, cal)
+
+
+@nb.njit(cache=True)
+def step(st, cal, r):
+    """Update with one residual sample; return True while the statistic is at or above the threshold."""
+    s = st[S_S] + cal[C_GAIN] * (r - cal[C_MID])
+    if s < np.float32(0.0):
+        s = s - s
+    if s > cal[C_SMAX]:
+        s = cal[C_SMAX]
+    st[S_S] = s
+    return s >= cal[C_H]
+
+
+@nb.njit(cache=True)
+def alarm(st, cal):
+    return st[S_S] >= cal[C_H]

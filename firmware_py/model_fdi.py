@@ -1,0 +1,322 @@
+"""Model-based FDI core: input check -> UIO -> SMO -> residuals -> two CUSUM tests, one frame at a time.
+
+``step(st, ist, cal, y1, y2, theta_cmd, tick) -> decision bits`` is the one entry: the bus monitor host calls it
+per received frame, the batch evaluation calls the same function in a jitted loop (``run_batch``).
+y1 = measured MAP [kPa], y2 = measured speed [rpm], theta_cmd = commanded IAC opening [%], tick = 5 ms frame
+counter (int64). ``st`` (float32 or float64, ``NF``) holds every observer state and the residual outputs,
+``ist`` (int64, ``NI``) the counters and ticks, ``cal`` (same float type as ``st``, ``NC``) the constants
+built once by ``make_cal()`` from the calibration table. Nothing is allocated, raised or printed per frame.
+
+Per accepted frame (deviations p = y1 - Pm0, n = y2 - N0, u = theta_cmd - theta0):
+  1. pressure residual r_p = p - pm_hat (SMO manifold model, which never uses the pressure sensor), and its
+     accommodated form r_pc = r_p - b_hat;
+  2. jump test: r_j = r_pc - r_N[k-1] / g (r_N is r_p seen through the slow crankshaft channel, so r_j is the
+     part of r_p that the engine dynamics cannot have produced in one sample). |r_j| > gate means a step in the
+     sensor: the bias estimate b_hat takes it (accommodation), so the UIO's torque estimate and the speed residual
+     stay clean of the sensor fault (fdi-notes item 4);
+  3. UIO (torque estimate from the accommodated pressure) and SMO (pm_hat, n_hat, r_N);
+  4. pressure-fault residual r_pb = r_p - r_N / g  (= b_hat + r_j): the sensor bias the speed channel does not
+     confirm; valve-fault residual r_v = r_N - base, base = slow mean of r_N (time constant tau_base, frozen while
+     the valve CUSUM is above zero) that removes each engine's own volumetric-efficiency offset;
+  5. CUSUM on r_v (valve) and on r_pb (pressure); alarm bits while each statistic is at or above its threshold,
+     first alarm ticks latched in ``ist``.
+Bad input (see input_check): a rejected frame changes nothing but its counter; the first frame after skipped
+ticks re-anchors the observers without differentiating across the gap and holds the tests for n_hold frames;
+a gap longer than gap_reset ticks restarts the observers (warm-up, tests held) but keeps b_hat, base and the
+CUSUM statistics. Neither can raise an alarm by itself.
+
+Decision bits: D_VALVE, D_PRESS (alarm now), D_REJECTED (this frame was rejected), D_HOLD (tests held).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from idlemon.firmware import calibration as CAL
+from idlemon.firmware import cusum, input_check, smo, uio
+
+# ---- float state layout ----
+F_IN_Y1, F_IN_Y2, F_IN_TH = 0, 1, 2  # the frame's inputs in the state's float type
+F_UIO = 3
+F_SMO = F_UIO + uio.NS
+F_CV = F_SMO + smo.NS  # valve CUSUM
+F_CP = F_CV + cusum.NS  # pressure CUSUM
+_O = F_CP + cusum.NS
+F_BHAT = _O  # pressure-sensor bias estimate [kPa]
+F_BASE = _O + 1  # slow mean of r_N [rpm]
+F_RP = _O + 2  # r_p = y1 - Pm_hat (the paper's pressure residual, not accommodated) [kPa]
+F_RN = _O + 3  # r_N = y2 - N_hat [rpm]
+F_RJ = _O + 4  # jump residual [kPa]
+F_RPB = _O + 5  # pressure-fault residual [kPa]
+F_RV = _O + 6  # valve-fault residual [rpm]
+F_PMHAT = _O + 7  # Pm_hat [kPa absolute]
+F_NHAT = _O + 8  # N_hat [rpm absolute]
+F_THAT = _O + 9  # T_fri+dist estimate, low-passed [Nm]
+NF = _O + 10
+
+# ---- int64 state layout ----
+I_IC = 0  # input check counters (input_check.NI entries)
+_J = input_check.NI
+I_STARTED = _J  # 0 until the first accepted frame initialised the observers
+I_WARM = _J + 1  # warm-up frames left (tests held, base follows r_N)
+I_HOLD = _J + 2  # hold frames left after a gap
+I_FIRST_V = _J + 3  # tick of the first valve alarm (-1 = none)
+I_FIRST_P = _J + 4  # tick of the first pressure alarm (-1 = none)
+I_N_ACCOM = _J + 5  # pressure jumps accommodated
+I_N_RESYNC = _J + 6  # frames that re-anchored after a short gap
+I_N_RESTART = _J + 7  # observer restarts after a long gap
+NI = _J + 8
+
+# ---- cal layout ----
+K_IC = 0
+K_UIO = K_IC + input_check.NC
+K_SMO = K_UIO + uio.NC
+K_CV = K_SMO + smo.NC
+K_CP = K_CV + cusum.NC
+_K = K_CP + cusum.NC
+K_P0, K_N0, K_TH0, K_INV_G, K_GATE, K_ALPHA_B, K_N_WARM, K_N_HOLD, K_GAP_RESET = range(_K, _K + 9)
+NC = _K + 9
+
+# ---- decision bits ----
+D_VALVE = 1
+D_PRESS = 2
+D_REJECTED = 4
+D_HOLD = 8
+
+FAULTS = ("valve", "pressure")
+
+
+def cusum_params(section: dict | None = None) -> dict[str, dict[str, float]]:
+    """The fitted CUSUM parameters per fault from the "cusum_model" section (or an override dict)."""
+    v = CAL.TABLE["cusum_model"] if section is None else section
+    out = {}
+    for f, tag in (("valve", "v"), ("pressure", "p")):
+        out[f] = {k: float(v[f"{tag}_{k}"].value) for k in ("mu0", "mu1", "sigma", "h", "smax")}
+    return out
+
+
+def make_cal(dtype=np.float64, thresholds: dict[str, float] | None = None,
+             fits: dict[str, dict[str, float]] | None = None) -> np.ndarray:  # fmt: skip
+    """Build the constant array. thresholds / fits override the table's CUSUM h / fitted normals (for tuning)."""
+    cal = np.empty(NC, dtype=dtype)
+    cal[K_IC:K_UIO] = input_check.make_cal(dtype)
+    cal[K_UIO:K_SMO] = uio.make_cal(dtype)
+    cal[K_SMO:K_CV] = smo.make_cal(dtype)
+    cp = cusum_params()
+    if fits:
+        for f, d in fits.items():
+            cp[f].update(d)
+    if thresholds:
+        for f, h in thresholds.items():
+            cp[f]["h"] = float(h)
+            cp[f]["smax"] = max(cp[f]["smax"], 2.0 * float(h) if math.isfinite(h) else cp[f]["smax"])
+    for f, k0 in (("valve", K_CV), ("pressure", K_CP)):
+        d = cp[f]
+        h = d["h"] if math.isfinite(d["h"]) else 1e30
+        cal[k0:k0 + cusum.NC] = cusum.make_cal(d["mu0"], d["mu1"], d["sigma"], h, max(d["smax"], h), dtype)
+    m = uio.model_coefficients()
+    c = CAL.TABLE["cusum_model"]
+    cal[K_P0] = m["p0"]
+    cal[K_N0] = m["n0"]
+    cal[K_TH0] = m["th0"]
+    cal[K_INV_G] = 1.0 / smo.static_gain()
+    cal[K_GATE] = c["jump_gate"].value
+    cal[K_ALPHA_B] = 1.0 - math.exp(-m["ts"] / float(c["tau_base"].value))
+    cal[K_N_WARM] = c["n_warm"].value
+    cal[K_N_HOLD] = c["n_hold"].value
+    cal[K_GAP_RESET] = c["gap_reset"].value
+    return cal
+
+
+def make_state(dtype=np.float64) -> tuple[np.ndarray, np.ndarray]:
+    """Fresh (st, ist) arrays; the observers start on the first accepted frame."""
+    st = np.zeros(NF, dtype=dtype)
+    ist = np.zeros(NI, dtype=np.int64)
+    reset(st, ist)
+    return st, ist
+
+
+@nb.njit(cache=True)
+def reset(st, ist):
+    """Back to power-on: counters cleared, no bias, no baseline, observers restart on the next frame."""
+    st[:] = 0
+    ist[:] = 0
+    input_check.reset(ist[I_IC:I_IC + input_check.NI])
+    ist[I_FIRST_V] = -1
+    ist[I_FIRST_P] = -1
+
+
+@nb.njit(cache=True, inline="always")
+def _alarm_bits(st, cal):
+    d = 0
+    if cusum.alarm(st[F_CV:F_CV + cusum.NS], cal[K_CV:K_CV + cusum.NC]):
+        d |= D_VALVE
+    if cusum.alarm(st[F_CP:F_CP + cusum.NS], cal[K_CP:K_CP + cusum.NC]):
+        d |= D_PRESS
+    return d
+
+
+@nb.njit(cache=True)
+def step(st, ist, cal, y1, y2, theta_cmd, tick):
+    """Process one frame; return the decision bits (see the module doc)."""
+    st[F_IN_Y1] = y1
+    st[F_IN_Y2] = y2
+    st[F_IN_TH] = theta_cmd
+    y1 = st[F_IN_Y1]
+    y2 = st[F_IN_Y2]
+    th = st[F_IN_TH]
+    status = input_check.step(ist[I_IC:I_IC + input_check.NI], cal[K_IC:K_UIO], y1, y2, th, tick)
+    if status > input_check.GAP:
+        return _alarm_bits(st, cal) | D_REJECTED
+    su = st[F_UIO:F_UIO + uio.NS]
+    ss = st[F_SMO:F_SMO + smo.NS]
+    cu = cal[K_UIO:K_SMO]
+    cs = cal[K_SMO:K_CV]
+    p = y1 - cal[K_P0]
+    n = y2 - cal[K_N0]
+    u = th - cal[K_TH0]
+    gap = ist[I_IC + input_check.I_GAP]
+    if ist[I_STARTED] == 0 or gap > cal[K_GAP_RESET]:
+        if ist[I_STARTED] != 0:
+            ist[I_N_RESTART] += 1
+        ist[I_STARTED] = 1
+        pc = p - st[F_BHAT]
+        uio.init(su, cu, pc, n)
+        smo.init(ss, cs, pc, n)
+        ist[I_WARM] = np.int64(cal[K_N_WARM])
+        ist[I_HOLD] = 0
+        st[F_RP] = st[F_BHAT]  # r_p = p - pm_hat with pm_hat = p - b_hat
+        st[F_PMHAT] = y1 - st[F_BHAT]
+        st[F_NHAT] = y2
+        return _alarm_bits(st, cal) | D_HOLD
+    if status == input_check.GAP:
+        ist[I_N_RESYNC] += 1
+        pc = p - st[F_BHAT]
+        st[F_RP] = p - ss[smo.S_PM]
+        uio.resync(su, cu, pc, n, u)
+        smo.resync(ss, cs, n, u)
+        ist[I_HOLD] = np.int64(cal[K_N_HOLD])
+        return _alarm_bits(st, cal) | D_HOLD
+
+    bhat = st[F_BHAT]
+    pm = ss[smo.S_PM]  # pressure estimate for this tick
+    rp = p - pm
+    rj = rp - st[F_RP]  # one-frame innovation of the pressure residual
+    held = ist[I_WARM] > 0 or ist[I_HOLD] > 0
+    jump = rj > cal[K_GATE] or rj < -cal[K_GATE]
+    if jump and not held:
+        bhat = bhat + rj
+        st[F_BHAT] = bhat
+        ist[I_N_ACCOM] += 1
+    t_raw = uio.step(su, cu, p - bhat, n, u)
+    rn = smo.step(ss, cs, n, u, t_raw)
+    if jump:
+        rj = rj - rj  # the jump went into b_hat (or is ignored while held): keep it out of r_pb
+    rpb = bhat + rj
+    rv = rn - st[F_BASE]
+    st[F_RP] = rp
+    st[F_RN] = rn
+    st[F_RJ] = rj
+    st[F_RPB] = rpb
+    st[F_RV] = rv
+    st[F_PMHAT] = pm + cal[K_P0]
+    st[F_NHAT] = ss[smo.S_NH] + cal[K_N0]
+    st[F_THAT] = su[uio.S_TF]
+    if ist[I_WARM] > 0:
+        ist[I_WARM] -= 1
+        st[F_BASE] = rn
+        return _alarm_bits(st, cal) | D_HOLD
+    if ist[I_HOLD] > 0:
+        ist[I_HOLD] -= 1
+        return _alarm_bits(st, cal) | D_HOLD
+    d = 0
+    scv = st[F_CV:F_CV + cusum.NS]
+    if cusum.step(scv, cal[K_CV:K_CP], rv):
+        d |= D_VALVE
+        if ist[I_FIRST_V] < 0:
+            ist[I_FIRST_V] = tick
+    if scv[cusum.S_S] <= np.float32(0.0):
+        st[F_BASE] += cal[K_ALPHA_B] * (rn - st[F_BASE])
+    if cusum.step(st[F_CP:F_CP + cusum.NS], cal[K_CP:_K], rpb):
+        d |= D_PRESS
+        if ist[I_FIRST_P] < 0:
+            ist[I_FIRST_P] = tick
+    return d
+
+
+# ---- batch evaluation: the same step over many runs ----
+# per-run outputs of run_batch: for each fault j (0 valve, 1 pressure)
+#   first[i, j]   first alarm frame index (-1 = none)
+#   pre[i, j]     max of the CUSUM statistic over frames [0, onset_k[i, j]) (whole run if no onset)
+#   win[i, j]     max over [onset_k, onset_k + win_k) (0 if no onset)
+#   env[i, j, m]  running max of the statistic from onset_k, sampled every env_step frames (m < env.shape[2])
+@nb.njit(cache=True, parallel=True)
+def run_batch(y1, y2, th, cal, onset_k, win_k, env_step, first, pre, win, env, trace_rv, trace_rpb):
+    n_runs, n_k = y1.shape
+    n_env = env.shape[2]
+    for i in nb.prange(n_runs):
+        st = np.zeros(NF, dtype=cal.dtype)
+        ist = np.zeros(NI, dtype=np.int64)
+        _run_one(st, ist, cal, y1[i], y2[i], th[i], onset_k[i], win_k, env_step, first[i], pre[i], win[i],
+                 env[i], n_env, n_k, trace_rv, trace_rpb, i)  # fmt: skip
+
+
+@nb.njit(cache=True)
+def _run_one(st, ist, cal, y1, y2, th, onset_k, win_k, env_step, first, pre, win, env, n_env, n_k,
+             trace_rv, trace_rpb, i):  # fmt: skip
+    reset(st, ist)
+    for j in range(2):
+        first[j] = -1
+        pre[j] = 0.0
+        win[j] = 0.0
+        for m in range(n_env):
+            env[j, m] = 0.0
+    run_max0 = 0.0
+    run_max1 = 0.0
+    keep = trace_rv.shape[0] > i
+    for k in range(n_k):
+        d = step(st, ist, cal, y1[k], y2[k], th[k], k)
+        for j in range(2):
+            s = st[F_CV] if j == 0 else st[F_CP]
+            if first[j] < 0 and ((d & (1 << j)) != 0):
+                first[j] = k
+            ok = onset_k[j]
+            if ok < 0 or k < ok:
+                if s > pre[j]:
+                    pre[j] = s
+            else:
+                if k < ok + win_k and s > win[j]:
+                    win[j] = s
+                if j == 0:
+                    if s > run_max0:
+                        run_max0 = s
+                    rm = run_max0
+                else:
+                    if s > run_max1:
+                        run_max1 = s
+                    rm = run_max1
+                q = k - ok
+                if q % env_step == 0 and q // env_step < n_env:
+                    env[j, q // env_step] = rm
+        if keep:
+            trace_rv[i, k] = st[F_RV]
+            trace_rpb[i, k] = st[F_RPB]
+
+
+@nb.njit(cache=True)
+def run_frames(st, ist, cal, y1, y2, th, ticks, dec):
+    """Plain jitted loop: one step per frame (the allocation test and the speed benchmark drive this)."""
+    for k in range(y1.shape[0]):
+        dec[k] = step(st, ist, cal, y1[k], y2[k], th[k], ticks[k])
+
+
+@nb.njit(cache=True)
+def run_trace(st, ist, cal, y1, y2, th, ticks, dec, out):
+    """Like run_frames, also copying the float state after each frame into out[k, :NF] (plots, vectors)."""
+    for k in range(y1.shape[0]):
+        dec[k] = step(st, ist, cal, y1[k], y2[k], th[k], ticks[k])
+        for j in range(NF):
+            out[k, j] = st[j]

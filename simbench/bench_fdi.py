@@ -1,0 +1,211 @@
+"""FDI evaluation as in the paper (ROC-tuned thresholds on validation runs, rates on test runs)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from idlemon.errors import ConfigError
+from idlemon.simbench import fdi_eval as E
+from idlemon.simbench import params as P
+from idlemon.simbench import plant
+from idlemon.simbench import scenarios as S
+
+METHODS = ("model", "lda", "all")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--method", choices=METHODS, default="model", help="which detector(s) (default model)")
+    p.add_argument("--seed", type=int, default=0, help="scenario seed of the validation/test set (default 0)")
+    p.add_argument("--n-val", type=int, default=1000, help="validation runs (default 1000)")
+    p.add_argument("--n-test", type=int, default=1000, help="test runs (default 1000)")
+    p.add_argument("--n-fit", type=int, default=250, help="validation runs used to fit the residual normals")
+    p.add_argument("--chunk", type=int, default=200, help="runs simulated at a time (memory ~ 0.6 MB per run)")
+    p.add_argument("--json", action="store_true", help="print the results as JSON")
+    p.add_argument("--plots", metavar="DIR", help="write Figures 8-11 as PNG files into DIR")
+    p.add_argument("--float32", action="store_true",
+                   help="also run the test set with the float32 core and compare the alarm frames")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _method(name: str, dtype=np.float64):
+    if name == "model":
+        from idlemon.simbench.fdi_model import ModelMethod
+
+        return ModelMethod(dtype)
+    if name == "lda":
+        try:
+            from idlemon.simbench.fdi_lda import LdaMethod  # provided by the data-driven detector
+        except ImportError as exc:
+            raise ConfigError("method", f"the lda method is not available ({exc})") from exc
+        return LdaMethod()
+    raise ConfigError("method", f"unknown method {name!r}")
+
+
+def _chunks(table: np.ndarray, size: int, bar=None, keep_truth: bool = False):
+    for a in range(0, table.shape[0], size):
+        rows = table[a:a + size]
+        b = plant.simulate_batch(rows, keep_truth=keep_truth)
+        yield E.Chunk(b.t, b.y1, b.y2, b.theta, E.onset_frames(rows, b.t[0]), rows, b if keep_truth else None)
+        if bar is not None:
+            bar.update(rows.shape[0])
+
+
+def _bar(total: int, desc: str, off: bool):
+    if off:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="run", file=sys.stderr, leave=False)
+
+
+def evaluate(method, val: np.ndarray, test: np.ndarray, n_fit: int, chunk: int, progress: bool = True,
+             float32: bool = False) -> dict:  # fmt: skip
+    """Fit, tune on validation, rate on test. Returns the result dict of one method (JSON-ready)."""
+    t0 = time.perf_counter()
+    out: dict = {"method": method.name}
+    bar = _bar(min(n_fit, len(val)), f"{method.name}: fit", not progress)
+    fits = method.fit(_chunks(val[:n_fit], chunk, bar))
+    if bar is not None:
+        bar.close()
+    out["fits"] = fits
+    bar = _bar(len(val), f"{method.name}: validation", not progress)
+    vst = E.concat([method.statistics(c, None) for c in _chunks(val, chunk, bar)])
+    if bar is not None:
+        bar.close()
+    von = E.onset_frames(val, P.T_KEEP_S)
+    thresholds, rocs = {}, {}
+    for j, f in enumerate(E.FAULTS):
+        rocs[f] = E.roc(vst.pre[:, j], vst.win[:, j], von[:, j])
+        thresholds[f] = rocs[f]["threshold"]
+    bar = _bar(len(test), f"{method.name}: test", not progress)
+    tst = E.concat([method.statistics(c, thresholds) for c in _chunks(test, chunk, bar)])
+    if bar is not None:
+        bar.close()
+    ton = E.onset_frames(test, P.T_KEEP_S)
+    faults = {}
+    for j, f in enumerate(E.FAULTS):
+        faults[f] = {
+            "validation": E.rates_from_envelopes(vst, j, thresholds[f], von[:, j], von[:, 1 - j]),
+            "test": E.rates(tst.first[:, j], ton[:, j], ton[:, 1 - j]),
+            "threshold": thresholds[f],
+            "validation_min_error": rocs[f]["min_error"],
+        }
+        te = faults[f]["test"]
+        faults[f]["test"]["false_alarm_ci95"] = E.binomial_ci(te["n_false_alarm"], te["n_runs"])
+        faults[f]["test"]["detection_ci95"] = E.binomial_ci(te["n_detected"], te["n_with_fault"])
+    out["faults"] = faults
+    out["seconds"] = time.perf_counter() - t0
+    if float32 and hasattr(method, "dtype"):
+        m32 = type(method)(np.float32)
+        m32.fits = method.fits
+        bar = _bar(len(test), f"{method.name}: float32", not progress)
+        t32 = E.concat([m32.statistics(c, thresholds) for c in _chunks(test, chunk, bar)])
+        if bar is not None:
+            bar.close()
+        d = np.abs(t32.first - tst.first)
+        same = ((t32.first < 0) == (tst.first < 0)) & ((tst.first < 0) | (d <= 1))
+        out["float32"] = {"runs_agreeing": float(100.0 * same.all(axis=1).mean()),
+                          "max_frame_difference": int(d[(t32.first >= 0) & (tst.first >= 0)].max(initial=0))}  # fmt: skip
+    method._rocs = rocs
+    method._vst = vst
+    return out
+
+
+def step_ns_per_frame(dtype=np.float64, n_frames: int = 23600, repeat: int = 20) -> float:
+    """Time of model_fdi.step in the jitted single-run loop (median of repeats), ns per frame."""
+    from idlemon.firmware import model_fdi as M
+
+    b = plant.simulate_batch(S.named("fig3-faulty").table)
+    y1, y2, th = (np.ascontiguousarray(a[0, :n_frames], dtype=dtype) for a in (b.y1, b.y2, b.theta))
+    ticks = np.arange(y1.size, dtype=np.int64)
+    dec = np.empty(y1.size, np.int64)
+    cal = M.make_cal(dtype)
+    st, ist = M.make_state(dtype)
+    M.run_frames(st, ist, cal, y1, y2, th, ticks, dec)
+    times = []
+    for _ in range(repeat):
+        M.reset(st, ist)
+        t = time.perf_counter()
+        M.run_frames(st, ist, cal, y1, y2, th, ticks, dec)
+        times.append(time.perf_counter() - t)
+    return 1e9 * float(np.median(times)) / y1.size
+
+
+def _table(res: dict, paper: dict) -> str:
+    lines = [f"method {res['method']}: thresholds from the validation ROC (minimum average error), rates in %"]
+    lines.append(f"{'fault':<9} {'set':<10} {'false alarm':>11} {'detection':>9} {'missed':>7} {'late':>6} "
+                 f"{'delay med/p95 s':>16} {'isolation':>9}  {'paper FA/det':>12}")  # fmt: skip
+    for f in E.FAULTS:
+        for s in ("validation", "test"):
+            r = res["faults"][f][s]
+            pp = paper.get(f, {}).get(s)
+            ps = f"{pp['false_alarm']:.1f}/{pp['detection']:.1f}" if pp else "-"
+            iso = f"{r['isolation']:.1f}" if "isolation" in r and not math.isnan(r["isolation"]) else "-"
+            lines.append(f"{f:<9} {s:<10} {r['false_alarm']:>11.2f} {r['detection']:>9.2f} {r['missed']:>7.2f} "
+                         f"{r['late']:>6.2f} {r['delay_median_s']:>7.3f}/{r['delay_p95_s']:<8.3f} {iso:>9}  "
+                         f"{ps:>12}")  # fmt: skip
+        lines.append(f"{'':<9} threshold h = {res['faults'][f]['threshold']:.4g}")
+    return "\n".join(lines)
+
+
+def run(args) -> int:
+    for name in ("n_val", "n_test"):
+        if getattr(args, name) < 10:
+            raise ConfigError(name.replace("_", "-"), "needs at least 10 runs")
+    if args.chunk < 1:
+        raise ConfigError("chunk", "must be positive")
+    t_all = time.perf_counter()
+    n_half = max(args.n_val, args.n_test)
+    sc = S.validation_test_set(seed=args.seed, n_runs=2 * n_half)
+    val = sc.table[:args.n_val]
+    test = sc.table[n_half:n_half + args.n_test]
+    names = ("model", "lda") if args.method == "all" else (args.method,)
+    results = {}
+    for name in names:
+        m = _method(name)
+        results[name] = evaluate(m, val, test, min(args.n_fit, args.n_val), args.chunk, not args.no_progress,
+                                 args.float32)  # fmt: skip
+        results[name]["step_ns_per_frame"] = step_ns_per_frame() if name == "model" else None
+        if args.plots:
+            from idlemon.simbench import fdi_plots
+
+            fdi_plots.write_all(Path(args.plots), m, results[name])
+    total = time.perf_counter() - t_all
+    doc = {"seed": args.seed, "n_val": args.n_val, "n_test": args.n_test, "seconds": total}
+    if len(names) == 1:
+        r = results[names[0]]
+        doc = {"method": names[0], **doc, "faults": r["faults"], "paper": E.PAPER.get(names[0], {}),
+               "fits": r["fits"], "step_ns_per_frame": r["step_ns_per_frame"]}  # fmt: skip
+        if "float32" in r:
+            doc["float32"] = r["float32"]
+    else:
+        doc = {"method": "all", **doc, "methods": results, "paper": E.PAPER}
+    if args.json:
+        print(json.dumps(doc, indent=2, default=_jsonable))
+    else:
+        for name in names:
+            print(_table(results[name], E.PAPER.get(name, {})))
+            if results[name].get("step_ns_per_frame"):
+                print(f"step: {results[name]['step_ns_per_frame']:.1f} ns/frame (jitted loop, float64)")
+            if "float32" in results[name]:
+                print(f"float32 core: {results[name]['float32']['runs_agreeing']:.2f} % of test runs with the same "
+                      f"alarms within one frame")  # fmt: skip
+        print(f"paper ({E.PAPER['model']['source']}): model-based test set pressure 100/0, valve 100/4.6 "
+              "(detection/false alarm %)")  # fmt: skip
+        print(f"total {total:.1f} s")
+    return 0
+
+
+def _jsonable(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)
