@@ -164,10 +164,12 @@ def _freeze(client, functional, _):
         first = oc.decode_freeze(ans)[0]
         if first["value"] is None:
             break
-        req = bytearray((0x02,))
-        for pid in FREEZE_PIDS:
-            req += bytes((pid, n))
-        values = oc.decode_freeze(_ask(client, bytes(req), functional))
+        values = []
+        for k in range(0, len(FREEZE_PIDS), 3):  # 3 PID/frame pairs fill one single frame (7 bytes)
+            req = bytearray((0x02,))
+            for pid in FREEZE_PIDS[k:k + 3]:
+                req += bytes((pid, n))
+            values += oc.decode_freeze(_ask(client, bytes(req), functional))
         frames.append({"frame": n, "dtc": first["value"], "values": values})
         lines.append(
             f"frame {n}: stored by {first['value']} {oc.DTC_TEXT.get(oc.dtcm.dtc_from_str(first['value']), '')}"
