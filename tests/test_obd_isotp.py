@@ -322,3 +322,13 @@ def test_socketcan_vcan0():
     finally:
         tester.close()
         ecu.close()
+
+
+def test_latency_benchmark_runs_and_reports_every_kind():
+    from idlemon.simbench import bench_obd
+
+    res = bench_obd.measure(requests=5, rate=200.0, transport="virtual")
+    assert set(res["kinds"]) == set(bench_obd.REQUESTS)
+    for r in res["kinds"].values():
+        assert r["n"] + r["timeouts"] == 5 and r["answer_median_ms"] > 0
+    assert res["sensor_frames_seen_by_monitor"] == res["sensor_frames_sent"] > 0
