@@ -15,6 +15,7 @@ from idlemon.errors import ConfigError
 # Module paths of the subcommands, in --help order. Each defines add_subparser(subparsers).
 SUBCOMMANDS = [
     "idlemon.tools.cmd_demo",
+    "idlemon.tools.cmd_monitor",
     "idlemon.tools.cmd_sim",
     "idlemon.tools.cmd_ecu",
     "idlemon.tools.cmd_linearize",

@@ -1,0 +1,329 @@
+"""Host layer: the monitor ECU on a python-can bus.
+
+One `can.Notifier` on the bus feeds three listeners: this monitor (sensor, status and truth frames) and the
+OBD server's two ISO-TP stacks. Every frame goes through the portable core (`MonitorCore`) under one lock that
+the OBD server also takes, so a scan tool always sees a consistent DTC memory. The DTC image is persisted
+atomically whenever it changes and at shutdown; the recording is written in column batches.
+
+Clocks (`clock=`):
+  "bus"  real time: the frames' bus timestamps (HIL, hardware, a real-time simulator)
+  "sim"  simulated time for fast-forwarded runs: every EngineStatus frame is 100 ms, every sensor frame after it
+         5 ms more; when nothing arrives at all, time runs at wall-clock speed, so silence still times out.
+A watchdog thread calls the core's `on_time` every `tick_s` so that silence is noticed without any frame.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from pathlib import Path
+
+import can
+import numpy as np
+
+from idlemon.firmware import cusum, dtc, frames, lda_detector, model_fdi, monitor_core
+from idlemon.firmware import supervision as SV
+from idlemon.firmware.monitor_core import MonitorCore
+
+log = logging.getLogger(__name__)
+
+# recording channels, in the order of the per-frame row
+CHANNELS = (
+    "signals/y1_kpa", "signals/y2_rpm", "signals/theta_cmd_pct",
+    "truth/tfd_nm", "truth/load_nm", "truth/valve_fault", "truth/pressure_fault",
+    "model/tfd_hat_nm", "model/pm_hat_kpa", "model/n_hat_rpm", "model/r_p_kpa", "model/r_n_rpm",
+    "model/r_v_rpm", "model/r_pb_kpa", "model/cusum_valve", "model/h_valve", "model/cusum_pressure", "model/h_pressure",
+    "lda/projection", "lda/projection_2", "lda/cusum_fault", "lda/h_fault", "lda/cusum_isolate_valve",
+    "lda/cusum_isolate_pressure", "lda/h_isolate",
+    "decisions/model_valve", "decisions/model_pressure", "decisions/lda_valve", "decisions/lda_pressure",
+    "decisions/dtc_valve", "decisions/dtc_pressure", "dtc/mil",
+    "supervision/rx", "supervision/used", "supervision/rejected", "supervision/lost_frames",
+    "supervision/late", "supervision/timeouts", "supervision/resyncs",
+)  # fmt: skip
+_CH = {c: i for i, c in enumerate(CHANNELS)}
+
+
+class _Rx(can.Listener):
+    """The monitor's listener on the notifier (kept apart: can.Listener.stop means something else)."""
+
+    def __init__(self, ecu: MonitorEcu):
+        self.ecu = ecu
+
+    def on_message_received(self, msg: can.Message) -> None:
+        self.ecu.on_message_received(msg)
+
+    def on_error(self, exc: Exception) -> None:
+        self.ecu.on_error(exc)
+
+
+class MonitorEcu:
+    """The monitor ECU: receive, supervise, detect, keep DTCs, serve OBD, persist, record."""
+
+    def __init__(self, bus: can.BusABC, *, nvm_path: str | Path | None = None, recording=None,
+                 clock: str = "bus", serve_obd: bool = True, lda_calibration: dict | None = None,
+                 tick_s: float = 0.05, dtype=np.float64):  # fmt: skip
+        if clock not in ("bus", "sim"):
+            raise ValueError(f"clock must be 'bus' or 'sim', got {clock!r}")
+        self.bus = bus
+        self.clock = clock
+        self.lock = threading.RLock()
+        self.nvm = None
+        state = None
+        self.nvm_status = None
+        if nvm_path is not None:
+            from idlemon.firmware.nvm import Nvm
+
+            self.nvm = Nvm(nvm_path, dtc.make_cal())
+            state, self.nvm_status = self.nvm.load()
+        self.core = MonitorCore(dtype=dtype, lda_calibration=lda_calibration, dtc_state=state)
+        self.recording = recording
+        self.serve_obd = serve_obd
+        self.tick_s = tick_s
+        self.notifier: can.Notifier | None = None
+        self.obd = None
+        self.events: list[tuple[float, str]] = []  # (sim time s, text): the timeline of what happened
+        self.timeline_limit = 10_000
+        self.errors = 0  # exceptions caught in the receive path (counted, logged, never fatal)
+        self.last_error: BaseException | None = None
+        self.frames_other = 0
+        self.truth = [math.nan] * 4  # tfd, load, valve, pressure
+        self._t0_bus: float | None = None
+        self._sim_ms = -frames.STATUS_PERIOD_MS  # the first EngineStatus frame is t = 0
+        self._sens_since_status = 0
+        self._last_rx_wall = time.monotonic()
+        self._stop = threading.Event()
+        self._watchdog: threading.Thread | None = None
+        self._prev_status = [0] * 3
+        self._prev_dec = (False, False, False, False)
+        self._first_alarm: dict[str, float] = {}
+
+    # ---- life cycle ----
+    def start(self) -> MonitorEcu:
+        self.notifier = can.Notifier(self.bus, [_Rx(self)], timeout=0.05)
+        if self.serve_obd:
+            from idlemon.firmware.obd_server import ObdServer
+
+            self.obd = ObdServer(self.bus, self.notifier, state_fn=lambda: self.core.dtc,
+                                 live_fn=self.core.live_values, lock=self.lock, on_change=self._persist)  # fmt: skip
+            self.obd.start()
+        self._stop.clear()
+        self._watchdog = threading.Thread(target=self._watch, name="monitor-watchdog", daemon=True)
+        self._watchdog.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop receiving, persist the memory, close the recording. Safe to call twice."""
+        self._stop.set()
+        if self._watchdog is not None:
+            self._watchdog.join(timeout=2.0)
+            self._watchdog = None
+        if self.obd is not None:
+            self.obd.stop()
+            self.obd = None
+        if self.notifier is not None:
+            self.notifier.stop(timeout=2.0)
+            self.notifier = None
+        with self.lock:
+            if self.nvm is not None:
+                self.nvm.close(self.core.dtc)
+            if self.recording is not None:
+                self.recording.close()
+                self.recording = None
+
+    def __enter__(self) -> MonitorEcu:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    # ---- clock ----
+    def _now_ms(self, msg: can.Message) -> int:
+        if self.clock == "bus":
+            if self._t0_bus is None:
+                self._t0_bus = msg.timestamp
+            return int(round((msg.timestamp - self._t0_bus) * 1000.0))
+        return self._sim_ms + frames.SENSOR_PERIOD_MS * self._sens_since_status
+
+    @property
+    def sim_time_s(self) -> float:
+        return (self._sim_ms + frames.SENSOR_PERIOD_MS * self._sens_since_status) / 1000.0
+
+    def _watch(self) -> None:
+        while not self._stop.wait(self.tick_s):
+            with self.lock:
+                idle = time.monotonic() - self._last_rx_wall
+                if self.clock == "sim":
+                    if idle > self.tick_s:  # nothing arrives: simulated time runs at wall speed
+                        self._sim_ms += int(self.tick_s * 1000)
+                    now = self._sim_ms
+                else:
+                    now = self.core.last_now_ms + int(idle * 1000) if self._t0_bus is not None else 0
+                if self.core.sup[SV.S_LAST_RX_MS] >= 0:  # no silence before the first frame
+                    self._after(self.core.on_time(now), now)
+
+    # ---- receive ----
+    def on_message_received(self, msg: can.Message) -> None:
+        try:
+            with self.lock:
+                self._receive(msg)
+        except Exception as exc:  # a host bug must not kill the receive thread: count, log, go on
+            self.errors += 1
+            self.last_error = exc
+            log.exception("monitor: error handling frame %s", msg)
+
+    def on_error(self, exc: Exception) -> bool:
+        self.errors += 1
+        self.last_error = exc
+        log.error("monitor: bus error: %s", exc)
+        return True
+
+    def _receive(self, msg: can.Message) -> None:
+        self._last_rx_wall = time.monotonic()
+        if msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id:
+            self.frames_other += 1
+            return
+        fid = msg.arbitration_id
+        if fid == frames.SENSOR_ID:
+            now = self._now_ms(msg)
+            if self.clock == "sim":
+                self._sens_since_status += 1
+            out = self.core.on_sensor(now, bytes(msg.data))
+            self._after(out.events, now, out)
+            if self.recording is not None and out.verdict < SV.V_REJ_DLC:
+                self._record(now, out)
+        elif fid == frames.STATUS_ID:
+            if self.clock == "sim":
+                self._sim_ms += frames.STATUS_PERIOD_MS
+                self._sens_since_status = 0
+            now = self._now_ms(msg)
+            self._after(self.core.on_status(now, bytes(msg.data)), now)
+        elif fid == frames.TRUTH_ID:
+            tr = frames.unpack_truth(bytes(msg.data))
+            if tr.status == frames.E2E_OK:
+                self.truth = [tr.tfd_nm, tr.load_nm, float(tr.valve_fault), float(tr.pressure_fault)]
+        else:
+            self.frames_other += 1
+
+    # ---- events, persistence, recording ----
+    def _event(self, now_ms: int, text: str, level: str = "INFO") -> None:
+        t = now_ms / 1000.0
+        if len(self.events) < self.timeline_limit:
+            self.events.append((t, text))
+        log.info("t=%.3f s %s", t, text)
+        if self.recording is not None:
+            self.recording.event(t, "monitor", text, level)
+
+    def _after(self, ev: int, now_ms: int, out=None) -> None:
+        if ev == 0:
+            if out is not None:
+                self._decisions(now_ms, out)
+            return
+        if ev & monitor_core.EV_TIMEOUT:
+            self._event(now_ms, "sensor frames timed out: detectors frozen, U0100 test failing", "WARN")
+        if ev & monitor_core.EV_RESYNC:
+            self._event(now_ms, "sensor frames back: detectors re-initialised")
+        if ev & monitor_core.EV_CYCLE_END:
+            self._event(now_ms, f"operation cycle {self.core.op_cycle} ended (ignition off)")
+        if ev & monitor_core.EV_CYCLE_START:
+            self._event(now_ms, f"operation cycle {self.core.op_cycle} started (ignition on)")
+        if out is not None:
+            self._decisions(now_ms, out)
+        if ev & monitor_core.EV_DTC:
+            self._dtc_changes(now_ms)
+            self._persist(self.core.dtc)
+
+    def _decisions(self, now_ms: int, out) -> None:
+        dec = (bool(out.model_bits & model_fdi.D_VALVE), bool(out.model_bits & model_fdi.D_PRESS),
+               self.core.l_si[lda_detector.I_ALARM_V] >= 0, self.core.l_si[lda_detector.I_ALARM_P] >= 0)  # fmt: skip
+        if dec == self._prev_dec:
+            return
+        names = ("model-based valve alarm", "model-based pressure alarm", "data-driven valve alarm",
+                 "data-driven pressure alarm")  # fmt: skip
+        for name, was, now in zip(names, self._prev_dec, dec, strict=True):
+            if now and not was:
+                self._event(now_ms, f"{name} raised")
+            elif was and not now:
+                self._event(now_ms, f"{name} cleared")
+        self._prev_dec = dec
+
+    def _dtc_changes(self, now_ms: int) -> None:
+        st = self.core.dtc
+        for i in range(3):
+            new = st.status(i)
+            old = self._prev_status[i]
+            if new == old:
+                continue
+            code = dtc.dtc_to_str(st.code(i))
+            parts = []
+            for bit, name in ((0x04, "pending"), (0x08, "confirmed"), (0x80, "MIL on")):
+                if new & bit and not old & bit:
+                    parts.append(name)
+                elif old & bit and not new & bit:
+                    parts.append(f"no longer {name}" if name != "MIL on" else "MIL off")
+            if parts:
+                self._event(now_ms, f"{code}: {', '.join(parts)} (status 0x{new:02X})")
+            self._prev_status[i] = new
+
+    def _persist(self, state) -> None:
+        if self.nvm is not None:
+            self.nvm.save_if_changed(state)
+
+    def _record(self, now_ms: int, out) -> None:
+        core = self.core
+        row = self.recording.row()
+        st, cal, sf, si, lc = core.m_st, core.m_cal, core.l_sf, core.l_si, core.l_cal
+        row[0], row[1], row[2] = out.y1, out.y2, out.theta
+        row[3:7] = self.truth
+        row[7] = st[model_fdi.F_THAT]
+        row[8] = st[model_fdi.F_PMHAT]
+        row[9] = st[model_fdi.F_NHAT]
+        row[10] = st[model_fdi.F_RP]
+        row[11] = st[model_fdi.F_RN]
+        row[12] = st[model_fdi.F_RV]
+        row[13] = st[model_fdi.F_RPB]
+        row[14] = st[model_fdi.F_CV]
+        row[15] = cal[model_fdi.K_CV + cusum.C_H]
+        row[16] = st[model_fdi.F_CP]
+        row[17] = cal[model_fdi.K_CP + cusum.C_H]
+        if out.lda_bits & lda_detector.ST_FRAME:
+            row[18] = sf[lda_detector.F_Z1]
+            row[19] = sf[lda_detector.F_Z2]
+            row[20] = sf[lda_detector.F_S1]
+            row[21] = lc[lda_detector.K_H1]
+            row[22] = sf[lda_detector.F_SV]
+            row[23] = sf[lda_detector.F_SPR]
+            row[24] = lc[lda_detector.K_H2]
+        row[25] = float(bool(out.model_bits & model_fdi.D_VALVE))
+        row[26] = float(bool(out.model_bits & model_fdi.D_PRESS))
+        row[27] = float(si[lda_detector.I_ALARM_V] >= 0)
+        row[28] = float(si[lda_detector.I_ALARM_P] >= 0)
+        row[29] = float(out.valve)
+        row[30] = float(out.pressure)
+        row[31] = float(dtc.mil_on(core.dtc))
+        if out.tick % 20 == 0:  # counters change slowly: every 100 ms is enough
+            sup = core.sup
+            row[32] = sup[SV.S_N_RX]
+            row[33] = sup[SV.S_N_USED]
+            row[34] = sup[SV.S_N_DLC] + sup[SV.S_N_CRC] + sup[SV.S_N_REPEATED] + sup[SV.S_N_RANGE]
+            row[35] = sup[SV.S_N_LOST]
+            row[36] = sup[SV.S_N_LATE]
+            row[37] = sup[SV.S_N_TIMEOUTS]
+            row[38] = sup[SV.S_N_RESYNC]
+        self.recording.commit(now_ms / 1000.0)
+
+    # ---- reporting ----
+    def status(self) -> dict:
+        """Counters and DTCs, for the command line and tests."""
+        with self.lock:
+            st = self.core.dtc
+            return {
+                "supervision": SV.counters(self.core.sup),
+                "status_frames": self.core.n_status, "status_frames_bad": self.core.n_status_bad,
+                "other_frames": self.frames_other, "host_errors": self.errors,
+                "alarms": self.core.alarms,
+                "dtcs": {dtc.dtc_to_str(st.code(i)): st.status(i) for i in range(3)},
+                "mil": dtc.mil_on(st),
+                "obd_requests": self.obd.requests if self.obd else 0,
+            }  # fmt: skip
