@@ -118,6 +118,7 @@ TABLE: dict[str, dict[str, Cal]] = {
         Cal("h2", 2.0, "-", "scaled", "stage-2 CUSUM threshold, valve vs pressure (ROC-tuned)"),
         Cal("h3", 2.0, "-", "scaled", "threshold for the other fault once a first one is named"),
         Cal("n_gate", 15.0, "rpm", "scaled", "frames with |mean speed - 800 rpm| above this are transients, skipped"),
+        Cal("hold", 4, "frames", "raw", "frames also skipped after a transient (its tail)"),
     ),
     "dtc": _section(
         # DTC memory (firmware_py/dtc.py). Codes in J2012 text form; the doc string is the description.
@@ -158,6 +159,8 @@ TABLE: dict[str, dict[str, Cal]] = {
             "detector whose decision drives P0507: model, lda, either (OR), both (AND)"),
         Cal("dtc_source_pressure", "model", "-", "raw",
             "detector whose decision drives P0106: model, lda, either (OR), both (AND)"),
+        Cal("report_every_ms", 50, "ms", "scaled",
+            "test results go to the DTC memory when they change and at least this often (its debouncing is in ms)"),
         Cal("mode06_every_frames", 50, "frames", "raw", "mode 06 test values refreshed every 50 frames (0.25 s)"),
     ),
     "obd": _section(
