@@ -2,8 +2,8 @@
 
 Portable core block (what a C port copies): fixed-size memory, one entry per monitored fault, no allocation
 after ``init``, no I/O, no clock (time is the ``tick`` argument), faults reported as return codes. The step
-kernels (``_report_k``, ``_cycle_end_k``, ...) take only integer arrays and scalars and are compiled with numba;
-the public functions below are thin wrappers the host calls.
+kernels (``_report_k``, ``_cycle_end_k``, ...) take only integer arrays and scalars and are compiled with
+numba; the public functions below are thin wrappers the host calls.
 
 Entries (calibration section "dtc", indices ``VALVE``, ``PRESSURE``, ``LOST_COMM``):
 
@@ -24,9 +24,9 @@ API the monitor host calls
   (``fail_ms_*`` / ``pass_ms_*``; tick = ``tick_ms`` ms). The freeze values are the current scaled values;
   they are copied only when a DTC is stored. ``events`` is a bit set (``EV_*``) of what changed.
 - ``operation_cycle_start(st)`` at ignition on (the simulator ECU's operation-cycle frame);
-  ``operation_cycle_end(st, warm_up)`` at ignition off, ``warm_up`` = the cycle was a warm-up cycle (coolant rose
-  >= 22 C and reached >= 71 C; the host decides). A start while a cycle is still open first ends that cycle as a
-  non-warm-up cycle, so a failure seen in a cycle cut short by a crash or power loss still counts.
+  ``operation_cycle_end(st, warm_up)`` at ignition off, ``warm_up`` = the cycle was a warm-up cycle (coolant
+  rose >= 22 C and reached >= 71 C; the host decides). A start while a cycle is still open first ends that
+  cycle as a non-warm-up cycle, so a failure seen in a cycle cut short by a crash or power loss still counts.
 - ``clear(st)``: service 04 (DTCs, freeze frames, mode 06 results, readiness; permanent DTCs stay).
 - ``set_monitor_result(st, mid, tid, value, vmin, vmax) -> status``: latest mode 06 result of one test, scaled
   values encoded with the test's unit/scaling ID (saturating). Mode 06 results do not bump ``generation``
@@ -51,11 +51,11 @@ Life cycle (J1979 / CARB two-trip practice; cycle counts are calibrations)
   confirmation (CARB allows retaining or updating a pending frame; we update it).
 - At the end of a cycle in which the test completed without failing: pendingDTC is cleared (a pending-only
   DTC also loses its freeze frame); with WIR on the passing-cycle count rises and after ``mil_off_cycles``
-  consecutive passing cycles WIR goes off and the permanent DTC is erased. A permanent DTC without WIR (after a
-  clear) is erased by one such passing cycle ("the monitor passes again").
+  consecutive passing cycles WIR goes off and the permanent DTC is erased. A permanent DTC without WIR
+  (after a clear) is erased by one such passing cycle ("the monitor passes again").
 - A cycle in which the test did not complete changes no count (it neither fails nor heals).
-- Aging: once WIR is off, each later warm-up cycle without a failure counts; after ``erase_warmups`` of them the
-  DTC is erased (confirmed, pending, freeze frame; TFSLC is kept as history).
+- Aging: once WIR is off, each later warm-up cycle without a failure counts; after ``erase_warmups`` of
+  them the DTC is erased (confirmed, pending, freeze frame; TFSLC is kept as history).
 
 Fixed-point formats (freeze frame and mode 06 storage)
 ------------------------------------------------------
@@ -65,8 +65,8 @@ Mode 06 values are 16-bit raw values of the test's UASID (signed IDs two's compl
 
 Persistent image (big-endian, fixed layout for a given calibration; ``image_size(cal)`` bytes)
 -----------------------------------------------------------------------------------------
-offset 0: magic b"IDTC", u8 layout version (1), u8 n_dtc, u8 n_mon, u8 0, u32 generation, u32 next freeze-frame
-sequence, u16 warm-ups since clear, u8 in-cycle flag, u8 0, u32 operation cycles seen;
+offset 0: magic b"IDTC", u8 layout version (1), u8 n_dtc, u8 n_mon, u8 0, u32 generation, u32 next
+freeze-frame sequence, u16 warm-ups since clear, u8 in-cycle flag, u8 0, u32 operation cycles seen;
 then per DTC 24 bytes: u16 code, u8 status, u8 failing cycles, u8 passing cycles, u8 warm-ups, u8 permanent,
 u8 0, u32 freeze-frame sequence (0 = none), u16 FF MAP, u16 FF rpm, u8 FF speed, u8 FF coolant+40, u16 FF IAC,
 u32 FF tick; then per mode 06 test 10 bytes: u8 MID, u8 TID, u8 UASID, u8 valid, u16 value, u16 min, u16 max;
@@ -502,12 +502,33 @@ def init(cal: DtcCal) -> DtcState:
     return st
 
 
-def report(st: DtcState, idx: int, failed: bool, tick: int, map_kpa: float = float("nan"),
-           rpm: float = float("nan"), speed_kph: float = float("nan"), iac_pct: float = float("nan"),
-           coolant_c: float = float("nan")) -> int:
+def report(
+    st: DtcState,
+    idx: int,
+    failed: bool,
+    tick: int,
+    map_kpa: float = float("nan"),
+    rpm: float = float("nan"),
+    speed_kph: float = float("nan"),
+    iac_pct: float = float("nan"),
+    coolant_c: float = float("nan"),
+) -> int:
     """One test result of entry ``idx`` at ``tick``; returns EV_* bits (EV_BAD_INDEX for a bad idx)."""
-    return int(_report_k(st.d, st.g, st.cal.c, int(idx), bool(failed), int(tick), float(map_kpa),
-                         float(rpm), float(speed_kph), float(iac_pct), float(coolant_c)))
+    return int(
+        _report_k(
+            st.d,
+            st.g,
+            st.cal.c,
+            int(idx),
+            bool(failed),
+            int(tick),
+            float(map_kpa),
+            float(rpm),
+            float(speed_kph),
+            float(iac_pct),
+            float(coolant_c),
+        )
+    )
 
 
 def operation_cycle_start(st: DtcState) -> np.ndarray:
@@ -534,8 +555,11 @@ def clear(st: DtcState) -> None:
 
 def set_monitor_result(st: DtcState, mid: int, tid: int, value: float, vmin: float, vmax: float) -> int:
     """Store the latest result of test (mid, tid); MON_OK, MON_SATURATED or MON_UNKNOWN."""
-    return int(_set_mon_k(st.m, st.cal.mon, st.cal.mon_scale, int(mid), int(tid), float(value),
-                          float(vmin), float(vmax)))
+    return int(
+        _set_mon_k(
+            st.m, st.cal.mon, st.cal.mon_scale, int(mid), int(tid), float(value), float(vmin), float(vmax)
+        )
+    )
 
 
 # --- queries the service handler uses ---------------------------------------------------------------------
@@ -559,9 +583,18 @@ def freeze_frames(st: DtcState) -> list[dict]:
     out = []
     for i in rows:
         d = st.d[i]
-        out.append(dict(index=i, code=int(st.cal.c[i, C_CODE]), map_kpa=d[D_FF_MAP] / 100.0,
-                        rpm=d[D_FF_RPM] / 4.0, speed_kph=int(d[D_FF_SPEED]), iac_pct=d[D_FF_IAC] / 100.0,
-                        coolant_c=int(d[D_FF_COOLANT]), tick=int(d[D_FF_TICK])))
+        out.append(
+            dict(
+                index=i,
+                code=int(st.cal.c[i, C_CODE]),
+                map_kpa=d[D_FF_MAP] / 100.0,
+                rpm=d[D_FF_RPM] / 4.0,
+                speed_kph=int(d[D_FF_SPEED]),
+                iac_pct=d[D_FF_IAC] / 100.0,
+                coolant_c=int(d[D_FF_COOLANT]),
+                tick=int(d[D_FF_TICK]),
+            )
+        )
     return out
 
 
@@ -571,8 +604,16 @@ def monitor_results(st: DtcState) -> list[tuple[int, int, int, int, int, int]]:
     for j in range(N_MON):
         mc, m = st.cal.mon[j], st.m[j]
         if m[M_VALID]:
-            out.append((int(mc[MC_MID]), int(mc[MC_TID]), int(mc[MC_UASID]),
-                        int(m[M_VALUE]), int(m[M_MIN]), int(m[M_MAX])))
+            out.append(
+                (
+                    int(mc[MC_MID]),
+                    int(mc[MC_TID]),
+                    int(mc[MC_UASID]),
+                    int(m[M_VALUE]),
+                    int(m[M_MIN]),
+                    int(m[M_MAX]),
+                )
+            )
         else:
             out.append((int(mc[MC_MID]), int(mc[MC_TID]), int(mc[MC_UASID]), 0, 0, 0))
     return out
@@ -615,19 +656,54 @@ def image_size(cal: DtcCal) -> int:
 def to_image(st: DtcState) -> bytes:
     """The fixed-layout persistent image (see module docstring) ending in its CRC-32."""
     g = st.g
-    parts = [_HEAD.pack(MAGIC, LAYOUT_VERSION, N_DTC, N_MON, 0, int(g[G_GEN]) & 0xFFFFFFFF,
-                        int(g[G_FF_SEQ]) & 0xFFFFFFFF, int(g[G_WARMUPS_CLR]), int(g[G_IN_CYCLE]), 0,
-                        int(g[G_CYCLES]) & 0xFFFFFFFF)]
+    parts = [
+        _HEAD.pack(
+            MAGIC,
+            LAYOUT_VERSION,
+            N_DTC,
+            N_MON,
+            0,
+            int(g[G_GEN]) & 0xFFFFFFFF,
+            int(g[G_FF_SEQ]) & 0xFFFFFFFF,
+            int(g[G_WARMUPS_CLR]),
+            int(g[G_IN_CYCLE]),
+            0,
+            int(g[G_CYCLES]) & 0xFFFFFFFF,
+        )
+    ]
     for i in range(N_DTC):
         d = [int(x) for x in st.d[i]]
-        parts.append(_ENTRY.pack(int(st.cal.c[i, C_CODE]), d[D_STATUS] & 0xFF, d[D_FAIL_CYC], d[D_PASS_CYC],
-                                 d[D_WARMUPS], d[D_PERM], 0, d[D_FF_SEQ] & 0xFFFFFFFF, d[D_FF_MAP],
-                                 d[D_FF_RPM], d[D_FF_SPEED], d[D_FF_COOLANT] + 40, d[D_FF_IAC],
-                                 d[D_FF_TICK] & 0xFFFFFFFF))
+        parts.append(
+            _ENTRY.pack(
+                int(st.cal.c[i, C_CODE]),
+                d[D_STATUS] & 0xFF,
+                d[D_FAIL_CYC],
+                d[D_PASS_CYC],
+                d[D_WARMUPS],
+                d[D_PERM],
+                0,
+                d[D_FF_SEQ] & 0xFFFFFFFF,
+                d[D_FF_MAP],
+                d[D_FF_RPM],
+                d[D_FF_SPEED],
+                d[D_FF_COOLANT] + 40,
+                d[D_FF_IAC],
+                d[D_FF_TICK] & 0xFFFFFFFF,
+            )
+        )
     for j in range(N_MON):
         mc, m = st.cal.mon[j], st.m[j]
-        parts.append(_MON.pack(int(mc[MC_MID]), int(mc[MC_TID]), int(mc[MC_UASID]), int(m[M_VALID]),
-                               int(m[M_VALUE]), int(m[M_MIN]), int(m[M_MAX])))
+        parts.append(
+            _MON.pack(
+                int(mc[MC_MID]),
+                int(mc[MC_TID]),
+                int(mc[MC_UASID]),
+                int(m[M_VALID]),
+                int(m[M_VALUE]),
+                int(m[M_MIN]),
+                int(m[M_MAX]),
+            )
+        )
     body = b"".join(parts)
     return body + _CRC.pack(crc32(body))
 

@@ -4,8 +4,9 @@
 
 - ``load() -> (state, status)`` at start: reads the file, checks it with ``dtc.from_image`` (magic, size,
   layout, codes, CRC-32). A missing file is ``IMG_EMPTY`` (first start); a corrupt or foreign one is reported
-  (``status``, ``load_message``, a warning in the log), moved aside to ``<path>.bad`` for inspection, and a fresh
-  memory is returned. It never raises for bad content; an unreadable path (permissions) is reported the same way.
+  (``status``, ``load_message``, a warning in the log), moved aside to ``<path>.bad`` for inspection, and a
+  fresh memory is returned. It never raises for bad content; an unreadable path (permissions) is reported the
+  same way.
   A leftover ``<path>.tmp`` (a write cut short) is removed: the previous complete image is still in ``path``.
 - ``save(state)``: write the image to ``<path>.tmp``, ``fsync``, ``os.replace`` over ``path``, ``fsync`` the
   directory. A crash at any point leaves either the old or the new complete image.
@@ -65,8 +66,10 @@ class Nvm:
         elif status == dtc.IMG_EMPTY:
             self.load_message = f"no DTC memory image at {self.path}: starting empty"
         else:
-            self.load_message = (f"DTC memory image {self.path} rejected ({dtc.IMG_STATUS_NAMES[status]}, "
-                                 f"{len(data)} bytes): starting empty, the file is kept as {self.bad}")
+            self.load_message = (
+                f"DTC memory image {self.path} rejected ({dtc.IMG_STATUS_NAMES[status]}, "
+                f"{len(data)} bytes): starting empty, the file is kept as {self.bad}"
+            )
             log.warning(self.load_message)
             try:
                 os.replace(self.path, self.bad)
@@ -82,7 +85,7 @@ class Nvm:
             try:
                 view = memoryview(img)
                 while view:
-                    view = view[os.write(fd, view):]
+                    view = view[os.write(fd, view) :]
                 os.fsync(fd)
             finally:
                 os.close(fd)

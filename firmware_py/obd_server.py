@@ -3,20 +3,21 @@
 Two ISO-TP stacks on the host's bus and ``can.Notifier`` (``NotifierBasedCanStack``: they read through the
 notifier and never call ``bus.recv``, so the monitor's own listener keeps receiving sensor frames):
 
-- functional: receive-only (listen mode) on 0x7DF (IDs from the "frames" calibrations); a functional request is always a single frame;
+- functional: receive-only (listen mode) on 0x7DF (IDs from the "frames" calibrations); a functional request
+  is always a single frame;
 - physical: rx 0x7E0, tx 0x7E8; it sends every answer (also to functional requests) and the flow control
   for physical multi-frame requests; frames padded to 8 bytes with 0x55; STmin/block size from the "obd"
   calibrations.
 
 Each stack has one worker thread blocking on its receive queue; both call the portable service handler
-(``obd_service.handle``) under ``lock``, the lock the monitor host also holds while it calls ``dtc.report`` and
-the cycle functions, so a request always sees a consistent memory.
+(``obd_service.handle``) under ``lock``, the lock the monitor host also holds while it calls ``dtc.report``
+and the cycle functions, so a request always sees a consistent memory.
 
 Use from the monitor host::
 
     lock = threading.RLock()
     server = ObdServer(bus, notifier, state_fn=lambda: memory, live_fn=current_live, lock=lock,
-                       on_change=persist)            # on_change(state) after a request changed the memory (04)
+                       on_change=persist)  # on_change(state) after a request changed the memory (04)
     server.start()
     ...
     server.stop()
@@ -34,7 +35,6 @@ from collections.abc import Callable
 
 import can
 import isotp
-
 from idlemon.firmware import obd_service
 from idlemon.firmware.calibration import TABLE
 
@@ -60,10 +60,18 @@ def isotp_params(table=None) -> dict:
 class ObdServer:
     """OBD-II server: answers 0x7DF / 0x7E0 requests on 0x7E8 from the DTC memory and live values."""
 
-    def __init__(self, bus: can.BusABC, notifier: can.Notifier, state_fn: Callable, live_fn: Callable,
-                 lock=None, on_change: Callable | None = None, table=None):
+    def __init__(
+        self,
+        bus: can.BusABC,
+        notifier: can.Notifier,
+        state_fn: Callable,
+        live_fn: Callable,
+        lock=None,
+        on_change: Callable | None = None,
+        table=None,
+    ):
         table = table or TABLE
-        sec, ids = table["obd"], table["frames"]
+        ids = table["frames"]
         self.bus = bus
         self.notifier = notifier
         self.state_fn = state_fn
@@ -90,18 +98,27 @@ class ObdServer:
         if self._threads:
             raise RuntimeError("ObdServer already started")
         addr = isotp.Address(isotp.AddressingMode.Normal_11bits, txid=self.tx_id, rxid=self.rx_id)
-        self.physical = isotp.NotifierBasedCanStack(self.bus, self.notifier, address=addr,
-                                                    error_handler=self._on_error, params=self.params)
+        self.physical = isotp.NotifierBasedCanStack(
+            self.bus, self.notifier, address=addr, error_handler=self._on_error, params=self.params
+        )
         faddr = isotp.Address(isotp.AddressingMode.Normal_11bits, txid=self.tx_id, rxid=self.functional_id)
-        self.functional = isotp.NotifierBasedCanStack(self.bus, self.notifier, address=faddr,
-                                                      error_handler=self._on_error,
-                                                      params=dict(self.params, listen_mode=True))
+        self.functional = isotp.NotifierBasedCanStack(
+            self.bus,
+            self.notifier,
+            address=faddr,
+            error_handler=self._on_error,
+            params=dict(self.params, listen_mode=True),
+        )
         self.physical.start()
         self.functional.start()
         self._stop.clear()
         for stack, functional in ((self.physical, False), (self.functional, True)):
-            t = threading.Thread(target=self._serve, args=(stack, functional), daemon=True,
-                                 name=f"obd-server-{'functional' if functional else 'physical'}")
+            t = threading.Thread(
+                target=self._serve,
+                args=(stack, functional),
+                daemon=True,
+                name=f"obd-server-{'functional' if functional else 'physical'}",
+            )
             t.start()
             self._threads.append(t)
 

@@ -27,9 +27,9 @@ Services
 - 03 confirmed, 07 pending, 0A permanent DTCs: ``43 <count> <hi lo>...`` (``43 00`` when none).
 - 04 clear: ``44`` (DTC memory ``clear``; permanent DTCs survive). With ``refuse_clear_running`` = 1 and
   ``live.engine_running`` the answer is ``7F 04 22``.
-- 06 on-board monitor results: bitmap MIDs (00 20 ... E0; up to 6 in one request) answer ``46 MID b1 b2 b3 b4``
-  each; one test MID answers ``46`` + one 9-byte block ``MID TID UASID value min max`` per test (zeros until the
-  test has completed since a clear).
+- 06 on-board monitor results: bitmap MIDs (00 20 ... E0; up to 6 in one request) answer
+  ``46 MID b1 b2 b3 b4`` each; one test MID answers ``46`` + one 9-byte block ``MID TID UASID value min max``
+  per test (zeros until the test has completed since a clear).
 - 09 vehicle information, one InfoType per request: 00 bitmap, 02 VIN (``49 02 01`` + 17 ASCII),
   04 CALID (``49 04 01`` + 16 bytes, 00-padded), 06 CVN (``49 06 01`` + 4 bytes: CRC-32 of the calibration
   table), 0A ECU name (``49 0A 01`` + 20 bytes, 00-padded).
@@ -45,8 +45,9 @@ import math
 import struct
 from dataclasses import dataclass
 
-from idlemon.errors import ConfigError
 from idlemon.firmware import dtc as dtcm
+
+from idlemon.errors import ConfigError
 
 NRC_SERVICE_NOT_SUPPORTED = 0x11
 NRC_SUBFUNCTION_NOT_SUPPORTED = 0x12  # also "invalid format" in J1979 practice
@@ -103,7 +104,9 @@ def make_cal(table=None) -> ObdCal:
     def text(name, n, exact):
         v = str(sec[name].value)
         if not v.isascii() or (len(v) != n if exact else len(v) > n):
-            raise ConfigError(f"obd.{name}", f"{v!r} must be {'exactly' if exact else 'at most'} {n} ASCII characters")
+            raise ConfigError(
+                f"obd.{name}", f"{v!r} must be {'exactly' if exact else 'at most'} {n} ASCII characters"
+            )
         return v.encode().ljust(n, b"\0")
 
     def integer(name, lo, hi):
@@ -112,10 +115,15 @@ def make_cal(table=None) -> ObdCal:
             raise ConfigError(f"obd.{name}", f"{v!r} is not an integer in [{lo}, {hi}]")
         return int(v)
 
-    return ObdCal(vin=text("vin", 17, True), calid=text("calid", 16, False), cvn=table_cvn(table),
-                  ecu_name=text("ecu_name", 20, False), max_pids=integer("max_pids", 1, 6),
-                  obd_standard=integer("obd_standard", 1, 255),
-                  refuse_clear_running=bool(integer("refuse_clear_running", 0, 1)))
+    return ObdCal(
+        vin=text("vin", 17, True),
+        calid=text("calid", 16, False),
+        cvn=table_cvn(table),
+        ecu_name=text("ecu_name", 20, False),
+        max_pids=integer("max_pids", 1, 6),
+        obd_standard=integer("obd_standard", 1, 255),
+        refuse_clear_running=bool(integer("refuse_clear_running", 0, 1)),
+    )
 
 
 _DEFAULT_CAL: ObdCal | None = None
@@ -291,14 +299,23 @@ def _service_22(req, functional, st, live, cal):
         return _neg(0x22, NRC_SUBFUNCTION_NOT_SUPPORTED, functional)
     did = (req[1] << 8) | req[2]
     if did == DID_COUNTERS:
-        vals = [int(v) & 0xFFFFFFFF for v in (live.frames_rx, live.frames_rejected, live.frame_gaps, live.alarms)]
+        vals = [
+            int(v) & 0xFFFFFFFF for v in (live.frames_rx, live.frames_rejected, live.frame_gaps, live.alarms)
+        ]
         return b"\x62" + req[1:3] + struct.pack(">IIII", *vals)
     if did == DID_DTC_RECORDS:
         out = bytearray(b"\x62" + req[1:3] + bytes((dtcm.N_DTC,)))
         for i in range(dtcm.N_DTC):
             d = st.d[i]
-            out += struct.pack(">HBBBBB", st.code(i), int(d[dtcm.D_STATUS]) & 0xFF, int(d[dtcm.D_FAIL_CYC]),
-                               int(d[dtcm.D_PASS_CYC]), int(d[dtcm.D_WARMUPS]), int(d[dtcm.D_PERM]))
+            out += struct.pack(
+                ">HBBBBB",
+                st.code(i),
+                int(d[dtcm.D_STATUS]) & 0xFF,
+                int(d[dtcm.D_FAIL_CYC]),
+                int(d[dtcm.D_PASS_CYC]),
+                int(d[dtcm.D_WARMUPS]),
+                int(d[dtcm.D_PERM]),
+            )
         return bytes(out)
     return _neg(0x22, NRC_REQUEST_OUT_OF_RANGE, functional)
 
@@ -327,8 +344,9 @@ SERVICES = {
 }
 
 
-def handle(request: bytes, functional: bool, dtc_state, live: Live | None = None,
-           cal: ObdCal | None = None) -> bytes | None:
+def handle(
+    request: bytes, functional: bool, dtc_state, live: Live | None = None, cal: ObdCal | None = None
+) -> bytes | None:
     """The answer to one request (bytes), or None to stay silent. Never raises on request content."""
     if not request:
         return None

@@ -20,22 +20,29 @@ import threading
 import time
 
 import can
-
 from idlemon.firmware import dtc, frames, obd_service
 from idlemon.firmware.calibration import TABLE
 from idlemon.firmware.obd_server import ObdServer
 from idlemon.tools.obd_client import ObdClient
 
-REQUESTS = {"03 (3 DTCs, 2 frames)": (b"\x03", True), "01 0C (1 frame)": (b"\x01\x0c", True),
-            "09 02 VIN (3 frames)": (b"\x09\x02", True), "03 physical": (b"\x03", False)}
+REQUESTS = {
+    "03 (3 DTCs, 2 frames)": (b"\x03", True),
+    "01 0C (1 frame)": (b"\x01\x0c", True),
+    "09 02 VIN (3 frames)": (b"\x09\x02", True),
+    "03 physical": (b"\x03", False),
+}
 P2_LIMIT_MS = 50.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--requests", type=int, default=300, help="requests per kind (default 300)")
     parser.add_argument("--rate", type=float, default=200.0, help="sensor frame rate in Hz (default 200)")
-    parser.add_argument("--transport", choices=("virtual", "hub"), default="virtual",
-                        help="virtual bus in-process, or a python-can-remote hub on 127.0.0.1")
+    parser.add_argument(
+        "--transport",
+        choices=("virtual", "hub"),
+        default="virtual",
+        help="virtual bus in-process, or a python-can-remote hub on 127.0.0.1",
+    )
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
 
 
@@ -142,10 +149,14 @@ def measure(requests: int = 300, rate: float = 200.0, transport: str = "virtual"
                     p2.append((first.t - t0) * 1e3)
                 time.sleep(0.002)
             results[name] = dict(
-                n=len(total), timeouts=timeouts,
-                answer_median_ms=statistics.median(total), answer_p99_ms=_pct(total, 0.99),
+                n=len(total),
+                timeouts=timeouts,
+                answer_median_ms=statistics.median(total),
+                answer_p99_ms=_pct(total, 0.99),
                 answer_max_ms=max(total),
-                p2_median_ms=statistics.median(p2) if p2 else None, p2_p99_ms=_pct(p2, 0.99) if p2 else None)
+                p2_median_ms=statistics.median(p2) if p2 else None,
+                p2_p99_ms=_pct(p2, 0.99) if p2 else None,
+            )
     finally:
         stop.set()
         streamer.join(timeout=2)
@@ -160,9 +171,17 @@ def measure(requests: int = 300, rate: float = 200.0, transport: str = "virtual"
             hub.server_close()
             hub_thread.join(timeout=2)
     duration = sum(r["n"] for r in results.values())
-    return dict(transport=transport, rate_hz=rate, requests_per_kind=requests, sensor_frames_sent=sent[0],
-                sensor_frames_seen_by_monitor=monitor.frames, server_errors=server.errors,
-                p2_limit_ms=P2_LIMIT_MS, kinds=results, answers=duration)
+    return dict(
+        transport=transport,
+        rate_hz=rate,
+        requests_per_kind=requests,
+        sensor_frames_sent=sent[0],
+        sensor_frames_seen_by_monitor=monitor.frames,
+        server_errors=server.errors,
+        p2_limit_ms=P2_LIMIT_MS,
+        kinds=results,
+        answers=duration,
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -174,13 +193,22 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(res, indent=2))
         return 0
-    print(f"OBD latency on {res['transport']}, sensor frames at {res['rate_hz']:g} Hz "
-          f"({res['sensor_frames_sent']} sent, {res['sensor_frames_seen_by_monitor']} seen by the monitor listener), "
-          f"{res['requests_per_kind']} requests per kind")
-    print(f"{'request':<24} {'answer median':>14} {'p99':>8} {'max':>8}   {'P2 median':>10} {'p99':>8}  timeouts")
+    print(
+        f"OBD latency on {res['transport']}, sensor frames at {res['rate_hz']:g} Hz "
+        f"({res['sensor_frames_sent']} sent, {res['sensor_frames_seen_by_monitor']} seen by the monitor "
+        f"listener), "
+        f"{res['requests_per_kind']} requests per kind"
+    )
+    print(
+        f"{'request':<24} {'answer median':>14} {'p99':>8} {'max':>8}   "
+        f"{'P2 median':>10} {'p99':>8}  timeouts"
+    )
     for name, r in res["kinds"].items():
-        print(f"{name:<24} {r['answer_median_ms']:>11.3f} ms {r['answer_p99_ms']:>5.3f} ms {r['answer_max_ms']:>5.2f} ms"
-              f"   {r['p2_median_ms']:>7.3f} ms {r['p2_p99_ms']:>5.3f} ms  {r['timeouts']}")
+        print(
+            f"{name:<24} {r['answer_median_ms']:>11.3f} ms {r['answer_p99_ms']:>5.3f} ms "
+            f"{r['answer_max_ms']:>5.2f} ms"
+            f"   {r['p2_median_ms']:>7.3f} ms {r['p2_p99_ms']:>5.3f} ms  {r['timeouts']}"
+        )
     print(f"J1979 P2 limit: {P2_LIMIT_MS:g} ms; server ISO-TP errors: {res['server_errors']}")
     return 0
 

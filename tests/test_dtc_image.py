@@ -1,4 +1,4 @@
-"""Persistent image of the DTC memory: fixed layout, CRC-32, corrupt/foreign images detected, never raising."""
+"""Persistent image of the DTC memory: fixed layout, CRC-32, corrupt/foreign images detected, no raising."""
 
 import dataclasses
 import struct
@@ -7,7 +7,6 @@ import zlib
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as hst
-
 from idlemon.firmware import dtc
 from idlemon.firmware.calibration import TABLE
 
@@ -39,7 +38,7 @@ def test_crc32_matches_zlib():
 def test_layout_of_a_fresh_image(cal):
     img = dtc.to_image(dtc.init(cal))
     assert len(img) == dtc.image_size(cal) == 24 + 3 * 24 + 5 * 10 + 4
-    assert img[:24].hex() == "494454430103050000000000" "00000001" "0000" "00" "00" "00000000"
+    assert img[:24].hex() == "494454430103050000000000000000010000000000000000"
     # first entry: code 0507, status 50, all counters and the freeze frame zero (coolant stored as C+40)
     assert img[24:48].hex() == "050750" + "00" * 14 + "28" + "00" * 6
     assert img[96:106].hex() == "e1800300000000000000"

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as hst
-
 from idlemon.firmware import dtc
 from idlemon.firmware.calibration import TABLE
 
@@ -145,8 +144,9 @@ def test_freeze_frame_stored_at_pending_and_refreshed_at_confirmation(cal):
     dtc.report(st, dtc.PRESSURE, True, 105, map_kpa=99.0, rpm=9999.0, speed_kph=0, iac_pct=50, coolant_c=0)
     dtc.operation_cycle_end(st, False)
     ff = dtc.freeze_frames(st)
-    assert ff == [dict(index=1, code=0x0106, map_kpa=24.26, rpm=801.0, speed_kph=0, iac_pct=4.9,
-                       coolant_c=60, tick=100)]
+    assert ff == [
+        dict(index=1, code=0x0106, map_kpa=24.26, rpm=801.0, speed_kph=0, iac_pct=4.9, coolant_c=60, tick=100)
+    ]
     dtc.operation_cycle_start(st)
     dtc.report(st, dtc.VALVE, True, 200, map_kpa=22.5, rpm=846.25, speed_kph=3, iac_pct=4.72, coolant_c=-50)
     dtc.report(st, dtc.PRESSURE, True, 300, map_kpa=24.3, rpm=799.75, speed_kph=0, iac_pct=4.95, coolant_c=88)
@@ -197,8 +197,11 @@ def test_generation_moves_only_with_persistent_changes(cal):
 
 
 @settings(max_examples=60, deadline=None)
-@given(hst.lists(hst.tuples(hst.integers(0, 3), hst.integers(0, 2), hst.booleans(), hst.integers(0, 2000)),
-                 max_size=60))
+@given(
+    hst.lists(
+        hst.tuples(hst.integers(0, 3), hst.integers(0, 2), hst.booleans(), hst.integers(0, 2000)), max_size=60
+    )
+)
 def test_jitted_kernels_match_the_python_reference(ops):
     """The numba kernels and their plain-Python bodies agree on random operation sequences."""
     cal = dtc.make_cal(TABLE)

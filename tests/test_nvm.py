@@ -3,7 +3,6 @@
 import os
 
 import pytest
-
 from idlemon.firmware import dtc
 from idlemon.firmware.calibration import TABLE
 from idlemon.firmware.nvm import Nvm
@@ -60,19 +59,23 @@ def test_save_goes_through_tmp_fsync_and_rename(tmp_path, cal, monkeypatch):
     calls = []
     real_fsync, real_replace = os.fsync, os.replace
     monkeypatch.setattr(os, "fsync", lambda fd: (calls.append(("fsync", fd)), real_fsync(fd))[1])
-    monkeypatch.setattr(os, "replace", lambda a, b: (calls.append(("replace", str(a), str(b))),
-                                                     real_replace(a, b))[1])
+    monkeypatch.setattr(
+        os, "replace", lambda a, b: (calls.append(("replace", str(a), str(b))), real_replace(a, b))[1]
+    )
     Nvm(tmp_path / "dtc.img", cal).save(dtc.init(cal))
     kinds = [c[0] for c in calls]
     assert kinds == ["fsync", "replace", "fsync"]  # file data, rename, directory entry
     assert calls[1][1:] == (str(tmp_path / "dtc.img.tmp"), str(tmp_path / "dtc.img"))
 
 
-@pytest.mark.parametrize("content, status", [
-    (b"garbage", dtc.IMG_BAD_MAGIC),
-    ("flip", dtc.IMG_BAD_CRC),
-    ("truncate", dtc.IMG_BAD_SIZE),
-])
+@pytest.mark.parametrize(
+    "content, status",
+    [
+        (b"garbage", dtc.IMG_BAD_MAGIC),
+        ("flip", dtc.IMG_BAD_CRC),
+        ("truncate", dtc.IMG_BAD_SIZE),
+    ],
+)
 def test_corrupt_image_is_reported_and_moved_aside(tmp_path, cal, content, status):
     path = tmp_path / "dtc.img"
     img = dtc.to_image(confirmed_state(cal))

@@ -12,7 +12,6 @@ import sys
 import time
 
 import pytest
-
 from idlemon.firmware import dtc
 from idlemon.firmware.calibration import TABLE
 
@@ -62,8 +61,9 @@ def test_sigkill_at_random_points_never_loses_a_confirmed_dtc(tmp_path):
     last_gen, last_mask, total_acks = -1, 0, 0
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     for _ in range(KILLS):
-        proc = subprocess.Popen([sys.executable, "-c", CHILD, str(path)], stdout=subprocess.PIPE, text=True,
-                                env=env)
+        proc = subprocess.Popen(
+            [sys.executable, "-c", CHILD, str(path)], stdout=subprocess.PIPE, text=True, env=env
+        )
         try:
             ready = proc.stdout.readline().split()
             assert ready[0] == "ready", ready

@@ -16,7 +16,6 @@ from pathlib import Path
 
 import can
 import pytest
-
 from idlemon.firmware import dtc, obd_service
 from idlemon.firmware.calibration import TABLE
 from idlemon.firmware.obd_server import ObdServer
@@ -136,9 +135,9 @@ def test_functional_mode03_three_dtcs_is_multi_frame_with_flow_control(virtual_b
 
 def test_physical_single_frame_and_negative_answer(virtual_bus):
     ecu, tester, sniff, _ = virtual_bus
-    assert tester.client.request(b"\x01\x0C", functional=False).hex() == "410c0c80"
+    assert tester.client.request(b"\x01\x0c", functional=False).hex() == "410c0c80"
     with pytest.raises(oc.ObdError) as err:
-        tester.client.request(b"\x3E\x00", functional=False)
+        tester.client.request(b"\x3e\x00", functional=False)
     assert err.value.nrc == 0x11
     assert settle(sniff, 4) == [
         "7E0 02 01 0C 55 55 55 55 55",
@@ -150,7 +149,7 @@ def test_physical_single_frame_and_negative_answer(virtual_bus):
 
 def test_functional_unsupported_is_silent(virtual_bus):
     ecu, tester, sniff, _ = virtual_bus
-    assert tester.client.request(b"\x3E\x00", functional=True, timeout=0.3) is None
+    assert tester.client.request(b"\x3e\x00", functional=True, timeout=0.3) is None
     assert settle(sniff, 1) == ["7DF 02 3E 00 55 55 55 55 55"]
     assert ecu.server.silent == 1 and ecu.server.answers == 0
 
@@ -169,7 +168,7 @@ def test_clear_over_the_bus_keeps_permanent(virtual_bus):
     ecu, tester, sniff, _ = virtual_bus
     assert tester.client.request(b"\x04") == b"\x44"
     assert tester.client.request(b"\x03") == b"\x43\x00"
-    assert tester.client.request(b"\x0A").hex() == "4a0305070106c100"
+    assert tester.client.request(b"\x0a").hex() == "4a0305070106c100"
 
 
 def test_cli_dtc_json_and_text(virtual_bus, capsys):
@@ -184,7 +183,10 @@ def test_cli_dtc_json_and_text(virtual_bus, capsys):
     assert "  P0106  MAP/Barometric Pressure Circuit Range/Performance" in text
     assert cli.main(["obd", "-i", "virtual", "-c", channel, "pid", "0C", "05", "4C"]) == 0
     assert capsys.readouterr().out.splitlines() == [
-        "0C engine speed: 800.0 rpm", "05 coolant temperature: 85 C", "4C commanded throttle actuator (IAC): 5.1 %"]
+        "0C engine speed: 800.0 rpm",
+        "05 coolant temperature: 85 C",
+        "4C commanded throttle actuator (IAC): 5.1 %",
+    ]
 
 
 def test_cli_every_action(virtual_bus, capsys):
@@ -250,9 +252,26 @@ def _env():
 def test_cli_in_another_process_through_the_hub(hub):
     ecu = Ecu(dict(interface="virtual", channel="obd-hub"), three_confirmed())  # joins the hub in-process
     try:
-        proc = subprocess.run([sys.executable, "-m", "idlemon.tools.cli", "obd", "-i", "remote", "-c", hub,
-                               "dtc", "--json", "--timeout", "3"], capture_output=True, text=True, timeout=60,
-                              env=_env())
+        proc = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "idlemon.tools.cli",
+                "obd",
+                "-i",
+                "remote",
+                "-c",
+                hub,
+                "dtc",
+                "--json",
+                "--timeout",
+                "3",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=60,
+            env=_env(),
+        )
     finally:
         ecu.close()
     assert proc.returncode == 0, proc.stderr
@@ -283,8 +302,13 @@ print("served", server.requests, server.answers, flush=True)
 
 
 def test_server_in_another_process_through_the_hub(hub):
-    proc = subprocess.Popen([sys.executable, "-c", ECU_CHILD, hub], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                            text=True, env=_env())
+    proc = subprocess.Popen(
+        [sys.executable, "-c", ECU_CHILD, hub],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        env=_env(),
+    )
     try:
         assert proc.stdout.readline().strip() == "ready"
         tester = ScanTool(dict(interface="remote", channel=hub), timeout=3.0)
@@ -311,8 +335,11 @@ def _has_vcan0():
         return False
 
 
-@pytest.mark.skipif(not _has_vcan0(), reason="no SocketCAN vcan0 on this kernel (AF_CAN unsupported or "
-                    "no vcan0: ip link add dev vcan0 type vcan && ip link set up vcan0)")
+@pytest.mark.skipif(
+    not _has_vcan0(),
+    reason="no SocketCAN vcan0 on this kernel (AF_CAN unsupported or "
+    "no vcan0: ip link add dev vcan0 type vcan && ip link set up vcan0)",
+)
 def test_socketcan_vcan0():
     kwargs = dict(interface="socketcan", channel="vcan0")
     ecu = Ecu(kwargs, three_confirmed())

@@ -6,13 +6,22 @@ Bitmaps worked by hand: PIDs 01 05 0B 0C 0D 1C 20 -> 88 38 00 11; 30 40 -> 00 01
 import struct
 
 import pytest
-
 from idlemon.firmware import dtc
 from idlemon.firmware import obd_service as obd
 from idlemon.firmware.calibration import TABLE
 
-LIVE = obd.Live(map_kpa=22.46, rpm=800.5, speed_kph=0, coolant_c=85, iac_pct=4.93, engine_running=True,
-                frames_rx=23600, frames_rejected=3, frame_gaps=1, alarms=2)
+LIVE = obd.Live(
+    map_kpa=22.46,
+    rpm=800.5,
+    speed_kph=0,
+    coolant_c=85,
+    iac_pct=4.93,
+    engine_running=True,
+    frames_rx=23600,
+    frames_rejected=3,
+    frame_gaps=1,
+    alarms=2,
+)
 
 
 @pytest.fixture(scope="module")
@@ -106,8 +115,10 @@ def test_02_freeze_frames(three_confirmed):
     assert ask("02 02", st) == "42 02 01 06"
     assert ask("02 0B 00 0C 00 05 00", st) == "42 0B 00 18 0C 00 0C 84 05 00 64"
     assert ask("02 0C", st) == "42 0C 0C 84"
-    # frame 1 = P0507: 846.25 rpm -> 3385 = 0D 39, speed 3, IAC 4.72 % -> 12.04 -> 0C, MAP 22.5 -> 16 (22.5 -> 22)
-    assert ask("02 02 01 0C 01 0D 01 4C 01 0B 01", st) == "42 02 01 05 07 0C 01 0D 39 0D 01 03 4C 01 0C 0B 01 16"
+    # frame 1 = P0507: 846.25 rpm -> 3385 = 0D 39, speed 3, IAC 4.72 % -> 12.04 -> 0C, MAP 22.5 -> 22 = 16
+    assert (
+        ask("02 02 01 0C 01 0D 01 4C 01 0B 01", st) == "42 02 01 05 07 0C 01 0D 39 0D 01 03 4C 01 0C 0B 01 16"
+    )
     # frame 2 = U0100, snapshot taken when the 1000 ms debounce ran out (coolant 62 -> 66)
     assert ask("02 02 02 05 02", st) == "42 02 02 C1 00 05 02 66"
     assert ask("02 02 03", st) == "7F 02 31"  # no frame 3

@@ -1,8 +1,7 @@
-"""Property tests of the service handler: any request bytes, any memory state -> a well-formed answer or silence."""
+"""Property tests of the service handler: any request, any memory state -> a well-formed answer or silence."""
 
 from hypothesis import given, settings
 from hypothesis import strategies as hst
-
 from idlemon.firmware import dtc
 from idlemon.firmware import obd_service as obd
 from idlemon.firmware.calibration import TABLE
@@ -28,7 +27,8 @@ ops = hst.lists(hst.tuples(hst.integers(0, 2), hst.integers(0, 2), hst.booleans(
 requests = hst.one_of(
     hst.binary(max_size=12),
     hst.tuples(hst.sampled_from([1, 2, 3, 4, 6, 7, 9, 10, 0x22]), hst.binary(max_size=8)).map(
-        lambda t: bytes([t[0]]) + t[1]),
+        lambda t: bytes([t[0]]) + t[1]
+    ),
 )
 
 

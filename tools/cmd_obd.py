@@ -10,10 +10,10 @@ import json
 import sys
 
 import can
-
-from idlemon.errors import ConfigError
 from idlemon.tools import busargs
 from idlemon.tools import obd_client as oc
+
+from idlemon.errors import ConfigError
 
 ACTIONS = ("dtc", "pending", "permanent", "clear", "status", "freeze", "mode6", "pid", "vin")
 FREEZE_PIDS = (0x0B, 0x0C, 0x0D, 0x05, 0x4C)
@@ -73,7 +73,8 @@ def run(args: argparse.Namespace) -> int:
         result, text = ACTION_FUNCS[args.action](client, not args.physical, pids)
     except NoData as exc:
         print(
-            f"NO DATA ({exc}: no answer within {args.timeout:g} s on {busargs.describe(busargs.bus_config(args))})",
+            f"NO DATA ({exc}: no answer within {args.timeout:g} s on "
+            f"{busargs.describe(busargs.bus_config(args))})",
             file=sys.stderr,
         )
         return 1
@@ -167,12 +168,13 @@ def _freeze(client, functional, _):
         values = []
         for k in range(0, len(FREEZE_PIDS), 3):  # 3 PID/frame pairs fill one single frame (7 bytes)
             req = bytearray((0x02,))
-            for pid in FREEZE_PIDS[k:k + 3]:
+            for pid in FREEZE_PIDS[k : k + 3]:
                 req += bytes((pid, n))
             values += oc.decode_freeze(_ask(client, bytes(req), functional))
         frames.append({"frame": n, "dtc": first["value"], "values": values})
         lines.append(
-            f"frame {n}: stored by {first['value']} {oc.DTC_TEXT.get(oc.dtcm.dtc_from_str(first['value']), '')}"
+            f"frame {n}: stored by {first['value']} "
+            f"{oc.DTC_TEXT.get(oc.dtcm.dtc_from_str(first['value']), '')}"
         )
         lines += [f"  {v['name']}: {v['value']} {v['unit']}" for v in values]
     if not frames:

@@ -15,7 +15,6 @@ import time
 
 import can
 import isotp
-
 from idlemon.firmware import dtc as dtcm
 from idlemon.firmware import obd_server
 from idlemon.firmware.calibration import TABLE
