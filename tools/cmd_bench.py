@@ -10,6 +10,7 @@ import importlib
 # name -> module path
 BENCHES = {
     "plant": "idlemon.simbench.bench_plant",
+    "monitor": "idlemon.simbench.bench_monitor",
     "fdi": "idlemon.simbench.bench_fdi",
 }
 
