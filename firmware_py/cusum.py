@@ -48,18 +48,28 @@ def reset(st, cal):
     init(st, cal)
 
 
-@nb.njit(cache=True)
-def step(st, cal, r):
+@nb.njit(cache=True, inline="always")
+def step_at(st, o, cal, c, r):
     """Update with one residual sample; return True while the statistic is at or above the threshold."""
-    s = st[S_S] + cal[C_GAIN] * (r - cal[C_MID])
+    s = st[o + S_S] + cal[c + C_GAIN] * (r - cal[c + C_MID])
     if s < np.float32(0.0):
         s = s - s
-    if s > cal[C_SMAX]:
-        s = cal[C_SMAX]
-    st[S_S] = s
-    return s >= cal[C_H]
+    if s > cal[c + C_SMAX]:
+        s = cal[c + C_SMAX]
+    st[o + S_S] = s
+    return s >= cal[c + C_H]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
+def alarm_at(st, o, cal, c):
+    return st[o + S_S] >= cal[c + C_H]
+
+
+@nb.njit(cache=True, inline="always")
+def step(st, cal, r):
+    return step_at(st, 0, cal, 0, r)
+
+
+@nb.njit(cache=True, inline="always")
 def alarm(st, cal):
-    return st[S_S] >= cal[C_H]
+    return alarm_at(st, 0, cal, 0)

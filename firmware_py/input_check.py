@@ -18,7 +18,7 @@ Layout (CMSIS style: the caller owns the arrays; derived nothing, so init only c
 
 ``step(ist, cal, y1, y2, th, tick)`` returns a status: ``OK`` (0), or one of ``REJ_NONFINITE``, ``REJ_RANGE``,
 ``REJ_TICK`` (rejected), or ``GAP`` (accepted after skipped ticks; ``ist[I_GAP]`` holds the gap in ticks,
-1 for consecutive frames). The counters saturate at 2**62 (no wrap). Ticks are int64.
+1 for consecutive frames). Counters and ticks are int64 (at 200 frames/s they cannot wrap).
 Use ``accepted(status)`` to test a status.
 """
 
@@ -45,9 +45,6 @@ GAP = 1
 REJ_NONFINITE = 2
 REJ_RANGE = 3
 REJ_TICK = 4
-
-_CNT_MAX = 2**62
-
 
 def make_cal(dtype=np.float64) -> np.ndarray:
     """The constant array from the "input" entries of the "uio" section of the calibration table."""
@@ -82,33 +79,30 @@ def accepted(status):
 
 
 @nb.njit(cache=True, inline="always")
-def _inc(ist, i, by):
-    if ist[i] < _CNT_MAX - by:
-        ist[i] += by
-    else:
-        ist[i] = _CNT_MAX
-
-
-@nb.njit(cache=True)
-def step(ist, cal, y1, y2, th, tick):
+def step_at(ist, o, cal, c, y1, y2, th, tick):
     """Check one frame; update the counters; return the status (see the module doc)."""
     if not (math.isfinite(y1) and math.isfinite(y2) and math.isfinite(th)):
-        _inc(ist, I_N_NONFINITE, 1)
+        ist[o + I_N_NONFINITE] += 1
         return REJ_NONFINITE
-    if not (cal[C_Y1_MIN] <= y1 <= cal[C_Y1_MAX] and cal[C_Y2_MIN] <= y2 <= cal[C_Y2_MAX]
-            and cal[C_TH_MIN] <= th <= cal[C_TH_MAX]):  # fmt: skip
-        _inc(ist, I_N_RANGE, 1)
+    if not (cal[c + C_Y1_MIN] <= y1 <= cal[c + C_Y1_MAX] and cal[c + C_Y2_MIN] <= y2 <= cal[c + C_Y2_MAX]
+            and cal[c + C_TH_MIN] <= th <= cal[c + C_TH_MAX]):  # fmt: skip
+        ist[o + I_N_RANGE] += 1
         return REJ_RANGE
-    last = ist[I_LAST_TICK]
+    last = ist[o + I_LAST_TICK]
     if last >= 0 and tick <= last:
-        _inc(ist, I_N_TICK, 1)
+        ist[o + I_N_TICK] += 1
         return REJ_TICK
     gap = 1 if last < 0 else tick - last
-    ist[I_LAST_TICK] = tick
-    ist[I_GAP] = gap
-    _inc(ist, I_N_OK, 1)
+    ist[o + I_LAST_TICK] = tick
+    ist[o + I_GAP] = gap
+    ist[o + I_N_OK] += 1
     if gap > 1:
-        _inc(ist, I_N_SKIPPED, gap - 1)
-        _inc(ist, I_N_GAPS, 1)
+        ist[o + I_N_SKIPPED] += gap - 1
+        ist[o + I_N_GAPS] += 1
         return GAP
     return OK
+
+
+@nb.njit(cache=True, inline="always")
+def step(ist, cal, y1, y2, th, tick):
+    return step_at(ist, 0, cal, 0, y1, y2, th, tick)

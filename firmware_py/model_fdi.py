@@ -152,9 +152,9 @@ def reset(st, ist):
 @nb.njit(cache=True, inline="always")
 def _alarm_bits(st, cal):
     d = 0
-    if cusum.alarm(st[F_CV:F_CV + cusum.NS], cal[K_CV:K_CV + cusum.NC]):
+    if cusum.alarm_at(st, F_CV, cal, K_CV):
         d |= D_VALVE
-    if cusum.alarm(st[F_CP:F_CP + cusum.NS], cal[K_CP:K_CP + cusum.NC]):
+    if cusum.alarm_at(st, F_CP, cal, K_CP):
         d |= D_PRESS
     return d
 
@@ -168,63 +168,43 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
     y1 = st[F_IN_Y1]
     y2 = st[F_IN_Y2]
     th = st[F_IN_TH]
-    status = input_check.step(ist[I_IC:I_IC + input_check.NI], cal[K_IC:K_UIO], y1, y2, th, tick)
+    status = input_check.step_at(ist, I_IC, cal, K_IC, y1, y2, th, tick)
     if status > input_check.GAP:
         return _alarm_bits(st, cal) | D_REJECTED
-    su = st[F_UIO:F_UIO + uio.NS]
-    ss = st[F_SMO:F_SMO + smo.NS]
-    cu = cal[K_UIO:K_SMO]
-    cs = cal[K_SMO:K_CV]
     p = y1 - cal[K_P0]
     n = y2 - cal[K_N0]
     u = th - cal[K_TH0]
-    gap = ist[I_IC + input_check.I_GAP]
-    if ist[I_STARTED] == 0 or gap > cal[K_GAP_RESET]:
-        if ist[I_STARTED] != 0:
-            ist[I_N_RESTART] += 1
-        ist[I_STARTED] = 1
-        pc = p - st[F_BHAT]
-        uio.init(su, cu, pc, n)
-        smo.init(ss, cs, pc, n)
-        ist[I_WARM] = np.int64(cal[K_N_WARM])
-        ist[I_HOLD] = 0
-        st[F_RP] = st[F_BHAT]  # r_p = p - pm_hat with pm_hat = p - b_hat
-        st[F_PMHAT] = y1 - st[F_BHAT]
-        st[F_NHAT] = y2
-        return _alarm_bits(st, cal) | D_HOLD
+    if ist[I_STARTED] == 0 or ist[I_IC + input_check.I_GAP] > cal[K_GAP_RESET]:
+        return _start(st, ist, cal, y1, y2, p, n)
     if status == input_check.GAP:
         ist[I_N_RESYNC] += 1
-        pc = p - st[F_BHAT]
-        st[F_RP] = p - ss[smo.S_PM]
-        uio.resync(su, cu, pc, n, u)
-        smo.resync(ss, cs, n, u)
+        st[F_RP] = p - st[F_SMO + smo.S_PM]
+        uio.resync_at(st, F_UIO, cal, K_UIO, p - st[F_BHAT], n, u)
+        smo.resync_at(st, F_SMO, cal, K_SMO, n, u)
         ist[I_HOLD] = np.int64(cal[K_N_HOLD])
         return _alarm_bits(st, cal) | D_HOLD
 
     bhat = st[F_BHAT]
-    pm = ss[smo.S_PM]  # pressure estimate for this tick
+    pm = st[F_SMO + smo.S_PM]  # pressure estimate for this tick
     rp = p - pm
     rj = rp - st[F_RP]  # one-frame innovation of the pressure residual
-    held = ist[I_WARM] > 0 or ist[I_HOLD] > 0
     jump = rj > cal[K_GATE] or rj < -cal[K_GATE]
-    if jump and not held:
+    if jump:
         bhat = bhat + rj
         st[F_BHAT] = bhat
         ist[I_N_ACCOM] += 1
-    t_raw = uio.step(su, cu, p - bhat, n, u)
-    rn = smo.step(ss, cs, n, u, t_raw)
-    if jump:
-        rj = rj - rj  # the jump went into b_hat (or is ignored while held): keep it out of r_pb
-    rpb = bhat + rj
+        rj = rj - rj  # the jump went into b_hat: keep it out of r_pb
+    t_raw = uio.step_at(st, F_UIO, cal, K_UIO, p - bhat, n, u)
+    rn = smo.step_at(st, F_SMO, cal, K_SMO, n, u, t_raw)
     rv = rn - st[F_BASE]
     st[F_RP] = rp
     st[F_RN] = rn
     st[F_RJ] = rj
-    st[F_RPB] = rpb
+    st[F_RPB] = bhat + rj
     st[F_RV] = rv
     st[F_PMHAT] = pm + cal[K_P0]
-    st[F_NHAT] = ss[smo.S_NH] + cal[K_N0]
-    st[F_THAT] = su[uio.S_TF]
+    st[F_NHAT] = st[F_SMO + smo.S_NH] + cal[K_N0]
+    st[F_THAT] = st[F_UIO + uio.S_TF]
     if ist[I_WARM] > 0:
         ist[I_WARM] -= 1
         st[F_BASE] = rn
@@ -233,18 +213,34 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
         ist[I_HOLD] -= 1
         return _alarm_bits(st, cal) | D_HOLD
     d = 0
-    scv = st[F_CV:F_CV + cusum.NS]
-    if cusum.step(scv, cal[K_CV:K_CP], rv):
+    if cusum.step_at(st, F_CV, cal, K_CV, rv):
         d |= D_VALVE
         if ist[I_FIRST_V] < 0:
             ist[I_FIRST_V] = tick
-    if scv[cusum.S_S] <= np.float32(0.0):
+    if st[F_CV + cusum.S_S] <= np.float32(0.0):
         st[F_BASE] += cal[K_ALPHA_B] * (rn - st[F_BASE])
-    if cusum.step(st[F_CP:F_CP + cusum.NS], cal[K_CP:_K], rpb):
+    if cusum.step_at(st, F_CP, cal, K_CP, bhat + rj):
         d |= D_PRESS
         if ist[I_FIRST_P] < 0:
             ist[I_FIRST_P] = tick
     return d
+
+
+@nb.njit(cache=True)
+def _start(st, ist, cal, y1, y2, p, n):
+    """First accepted frame, or the first after a long gap: (re)start the observers, hold the tests."""
+    if ist[I_STARTED] != 0:
+        ist[I_N_RESTART] += 1
+    ist[I_STARTED] = 1
+    pc = p - st[F_BHAT]
+    uio.init(st[F_UIO:F_UIO + uio.NS], cal[K_UIO:K_SMO], pc, n)
+    smo.init(st[F_SMO:F_SMO + smo.NS], cal[K_SMO:K_CV], pc, n)
+    ist[I_WARM] = np.int64(cal[K_N_WARM])
+    ist[I_HOLD] = 0
+    st[F_RP] = st[F_BHAT]  # r_p = p - pm_hat with pm_hat = p - b_hat
+    st[F_PMHAT] = y1 - st[F_BHAT]
+    st[F_NHAT] = y2
+    return _alarm_bits(st, cal) | D_HOLD
 
 
 # ---- batch evaluation: the same step over many runs ----

@@ -88,27 +88,37 @@ def _sat(x):
     return x
 
 
-@nb.njit(cache=True)
-def step(st, cal, n, u, t_raw):
+@nb.njit(cache=True, inline="always")
+def step_at(st, o, cal, c, n, u, t_raw):
     """One frame: n speed deviation, u command deviation, t_raw the UIO's torque over the last interval.
 
     Returns r_N [rpm]; pm_hat (the pressure estimate of this tick, before the update) stays in S_PMPREV."""
-    nh = st[S_NH] + cal[C_TS] * (cal[C_A21] * st[S_PMPREV] + cal[C_A22] * st[S_NH] + cal[C_E_T] * t_raw + st[S_V])
-    st[S_NH] = nh
+    nh = st[o + S_NH] + cal[c + C_TS] * (cal[c + C_A21] * st[o + S_PMPREV] + cal[c + C_A22] * st[o + S_NH] + cal[c + C_E_T] * t_raw + st[o + S_V])
+    st[o + S_NH] = nh
     rn = n - nh
-    st[S_RN] = rn
-    st[S_V] = cal[C_RHO] * _sat(rn * cal[C_INV_PHI])
-    pm = st[S_PM]
-    st[S_PMPREV] = pm
-    st[S_PM] = cal[C_PHI_P] * pm + cal[C_GN] * n + cal[C_GU] * u
+    st[o + S_RN] = rn
+    st[o + S_V] = cal[c + C_RHO] * _sat(rn * cal[c + C_INV_PHI])
+    pm = st[o + S_PM]
+    st[o + S_PMPREV] = pm
+    st[o + S_PM] = cal[c + C_PHI_P] * pm + cal[c + C_GN] * n + cal[c + C_GU] * u
     return rn
 
 
-@nb.njit(cache=True)
-def resync(st, cal, n, u):
+@nb.njit(cache=True, inline="always")
+def resync_at(st, o, cal, c, n, u):
     """First frame after a gap: keep the speed error (re-anchor n_hat on n), advance the pressure model once."""
-    st[S_NH] = n - st[S_RN]
-    pm = st[S_PM]
-    st[S_PMPREV] = pm
-    st[S_PM] = cal[C_PHI_P] * pm + cal[C_GN] * n + cal[C_GU] * u
-    return st[S_RN]
+    st[o + S_NH] = n - st[o + S_RN]
+    pm = st[o + S_PM]
+    st[o + S_PMPREV] = pm
+    st[o + S_PM] = cal[c + C_PHI_P] * pm + cal[c + C_GN] * n + cal[c + C_GU] * u
+    return st[o + S_RN]
+
+
+@nb.njit(cache=True, inline="always")
+def step(st, cal, n, u, t_raw):
+    return step_at(st, 0, cal, 0, n, u, t_raw)
+
+
+@nb.njit(cache=True, inline="always")
+def resync(st, cal, n, u):
+    return resync_at(st, 0, cal, 0, n, u)

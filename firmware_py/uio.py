@@ -91,28 +91,38 @@ def reset(st, cal, p, n):
     init(st, cal, p, n)
 
 
-@nb.njit(cache=True)
-def step(st, cal, p, n, u):
+@nb.njit(cache=True, inline="always")
+def step_at(st, o, cal, c, p, n, u):
     """One frame: p = accommodated measured pressure deviation, n speed deviation, u command deviation.
 
     Returns T_raw [Nm]; T_f and the pressure estimate p_u are in the state."""
-    t_raw = ((n - st[S_NPREV]) * cal[C_INV_TS] - cal[C_A21] * st[S_PPREV] - cal[C_A22] * st[S_NPREV]) * cal[C_INV_E]
-    st[S_TRAW] = t_raw
-    st[S_TF] += cal[C_ALPHA_T] * (t_raw - st[S_TF])
-    pu = st[S_Z]
-    st[S_PU] = pu
-    st[S_PPREV] = pu
-    st[S_NPREV] = n
-    st[S_Z] = cal[C_PHI] * pu + cal[C_GN] * n + cal[C_GU] * u + cal[C_GY] * p
+    t_raw = ((n - st[o + S_NPREV]) * cal[c + C_INV_TS] - cal[c + C_A21] * st[o + S_PPREV] - cal[c + C_A22] * st[o + S_NPREV]) * cal[c + C_INV_E]
+    st[o + S_TRAW] = t_raw
+    st[o + S_TF] += cal[c + C_ALPHA_T] * (t_raw - st[o + S_TF])
+    pu = st[o + S_Z]
+    st[o + S_PU] = pu
+    st[o + S_PPREV] = pu
+    st[o + S_NPREV] = n
+    st[o + S_Z] = cal[c + C_PHI] * pu + cal[c + C_GN] * n + cal[c + C_GU] * u + cal[c + C_GY] * p
     return t_raw
 
 
-@nb.njit(cache=True)
-def resync(st, cal, p, n, u):
+@nb.njit(cache=True, inline="always")
+def resync_at(st, o, cal, c, p, n, u):
     """First frame after a gap: no derivative across the gap; keep the torque estimate, re-anchor n."""
-    pu = st[S_Z]
-    st[S_PU] = pu
-    st[S_PPREV] = pu
-    st[S_NPREV] = n
-    st[S_Z] = cal[C_PHI] * pu + cal[C_GN] * n + cal[C_GU] * u + cal[C_GY] * p
-    return st[S_TRAW]
+    pu = st[o + S_Z]
+    st[o + S_PU] = pu
+    st[o + S_PPREV] = pu
+    st[o + S_NPREV] = n
+    st[o + S_Z] = cal[c + C_PHI] * pu + cal[c + C_GN] * n + cal[c + C_GU] * u + cal[c + C_GY] * p
+    return st[o + S_TRAW]
+
+
+@nb.njit(cache=True, inline="always")
+def step(st, cal, p, n, u):
+    return step_at(st, 0, cal, 0, p, n, u)
+
+
+@nb.njit(cache=True, inline="always")
+def resync(st, cal, p, n, u):
+    return resync_at(st, 0, cal, 0, p, n, u)

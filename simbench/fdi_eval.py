@@ -69,15 +69,18 @@ def concat(stats: list[ChunkStats]) -> ChunkStats:
 # ---------------------------------------------------------------- ROC
 def roc(pre: np.ndarray, win: np.ndarray, onset: np.ndarray, n_grid: int = 400) -> dict:
     """Sweep the threshold over the envelopes of one fault. Returns thresholds, pfa, pd (fractions) and the
-    chosen threshold (minimum average error (pfa + 1 - pd) / 2, the paper's northwest-most corner; the
-    geometric middle of the first run of candidates that reach the minimum)."""
+    chosen threshold (minimum average error (pfa + 1 - pd) / 2, the paper's northwest-most corner; within the
+    first run of candidates that reach the minimum, twice its lower end, capped at its geometric middle)."""
     has = onset >= 0
     vals = np.concatenate([pre, win[has]])
     vals = vals[np.isfinite(vals) & (vals > 0)]
     if vals.size == 0:
         vals = np.array([1.0])
-    lo, hi = max(vals.min(), 1e-6), vals.max()
-    grid = np.unique(np.concatenate([np.geomspace(lo, hi * 1.5 + 1e-9, n_grid), vals[vals <= hi]]))
+    # from well below the smallest detection-window maximum (or the largest healthy maximum, if that is lower)
+    hi = vals.max()
+    lo = max(1e-3 * float(np.median(win[has])) if has.any() else vals.min(), 1e-9)
+    lo = min(lo, vals.min())
+    grid = np.unique(np.concatenate([np.geomspace(lo, hi * 1.5 + 1e-9, n_grid), vals]))
     if grid.size > 4 * n_grid:
         grid = np.unique(np.quantile(vals, np.linspace(0, 1, 4 * n_grid)))
         grid = np.unique(np.concatenate([grid, np.geomspace(lo, hi * 1.5 + 1e-9, n_grid)]))
@@ -92,7 +95,10 @@ def roc(pre: np.ndarray, win: np.ndarray, onset: np.ndarray, n_grid: int = 400) 
     stop = best[0]
     while stop + 1 < grid.size and err[stop + 1] <= emin + 1e-12:
         stop += 1
-    h = math.sqrt(grid[best[0]] * grid[stop]) if grid[best[0]] > 0 else grid[stop]
+    # every threshold of the block gives the same ROC point; take a 2x margin above its lower end (the largest
+    # healthy statistic), at most the block's geometric middle, so that the delay stays short
+    g_lo, g_hi = grid[best[0]], grid[stop]
+    h = min(2.0 * g_lo, math.sqrt(g_lo * g_hi)) if g_lo > 0 else g_hi
     return {"thresholds": grid, "pfa": pfa, "pd": pd, "threshold": float(h), "min_error": float(emin)}
 
 
