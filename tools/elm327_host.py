@@ -64,7 +64,19 @@ POLL_S = 0.05  # how often serving threads look at their stop flag
 WAS_FULL = b"\rBUFFER FULL\r\r>"
 
 
-class BusExchange(can.Listener):
+class _Listener(can.Listener):
+    def __init__(self, owner: BusExchange):
+        self.owner = owner
+
+    def on_message_received(self, msg: can.Message) -> None:
+        self.owner._received(msg)
+
+    def on_error(self, exc: Exception) -> None:
+        self.owner.bus_error = exc
+        log.warning("bus receive failed: %s", exc)
+
+
+class BusExchange:
     """The engine's ``exchange`` on a python-can bus (see the module doc). ``close()`` stops the notifier."""
 
     def __init__(self, bus: can.BusABC, notifier: can.Notifier | None = None):
@@ -73,14 +85,14 @@ class BusExchange(can.Listener):
         self._active: Exchange | None = None
         self._own_notifier = notifier is None
         self.notifier = notifier if notifier is not None else can.Notifier(bus, [], timeout=POLL_S)
-        self.notifier.add_listener(self)
+        self._listener = _Listener(self)
+        self.notifier.add_listener(self._listener)
         self.latency_s = 0.0  # slowest recent request -> first answer (decays by 1/2 per answered request)
         self.bus_error: Exception | None = None
         self.exchanges = 0
         self.send_errors = 0
 
-    # can.Listener
-    def on_message_received(self, msg: can.Message) -> None:
+    def _received(self, msg: can.Message) -> None:
         ex = self._active
         if ex is None or msg.is_error_frame or msg.is_remote_frame:
             return
@@ -88,12 +100,8 @@ class BusExchange(can.Listener):
         if ex.accepts(frame):
             self._queue.put((time.monotonic(), frame))
 
-    def on_error(self, exc: Exception) -> None:
-        self.bus_error = exc
-        log.warning("bus receive failed: %s", exc)
-
     def close(self) -> None:
-        self.notifier.remove_listener(self)
+        self.notifier.remove_listener(self._listener)
         if self._own_notifier:
             self.notifier.stop()
 
