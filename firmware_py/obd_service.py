@@ -36,7 +36,10 @@ Services
 - 22 (ISO 14229 ReadDataByIdentifier, manufacturer records, one DID per request):
   DID FD00 monitor counters ``62 FD 00`` + u32 frames received, u32 frames rejected, u32 frame gaps,
   u32 alarms (big-endian); DID FD01 DTC records ``62 FD 01 <n>`` + per DTC: u16 code, UDS status byte,
-  failing cycles, passing cycles, aging warm-ups, permanent flag (7 bytes).
+  failing cycles, passing cycles, aging warm-ups, permanent flag (7 bytes); DID FD02 freeze frames at full
+  resolution ``62 FD 02 <n>`` + per frame, oldest first, 14 bytes: u16 code, u16 MAP 0.01 kPa, u16 engine
+  speed 0.25 rpm, u8 speed km/h, u8 coolant C+40, u16 IAC command 0.01 %, u32 snapshot tick (the PIDs of
+  service 02 are too coarse for these faults: MAP 1 kPa, IAC 0.39 %).
 """
 
 from __future__ import annotations
@@ -56,6 +59,7 @@ NRC_REQUEST_OUT_OF_RANGE = 0x31
 
 DID_COUNTERS = 0xFD00
 DID_DTC_RECORDS = 0xFD01
+DID_FREEZE_FRAMES = 0xFD02
 
 PIDS_01 = (0x00, 0x01, 0x05, 0x0B, 0x0C, 0x0D, 0x1C, 0x20, 0x30, 0x40, 0x41, 0x4C)
 PIDS_02 = (0x00, 0x02, 0x05, 0x0B, 0x0C, 0x0D, 0x20, 0x40, 0x4C)
@@ -315,6 +319,23 @@ def _service_22(req, functional, st, live, cal):
                 int(d[dtcm.D_PASS_CYC]),
                 int(d[dtcm.D_WARMUPS]),
                 int(d[dtcm.D_PERM]),
+            )
+        return bytes(out)
+    if did == DID_FREEZE_FRAMES:
+        rows = [i for i in range(dtcm.N_DTC) if st.d[i, dtcm.D_FF_SEQ] != 0]
+        rows.sort(key=lambda i: int(st.d[i, dtcm.D_FF_SEQ]))
+        out = bytearray(b"\x62" + req[1:3] + bytes((len(rows),)))
+        for i in rows:
+            d = [int(x) for x in st.d[i]]
+            out += struct.pack(
+                ">HHHBBHI",
+                st.code(i),
+                d[dtcm.D_FF_MAP],
+                d[dtcm.D_FF_RPM],
+                d[dtcm.D_FF_SPEED],
+                d[dtcm.D_FF_COOLANT] + 40,
+                d[dtcm.D_FF_IAC],
+                d[dtcm.D_FF_TICK] & 0xFFFFFFFF,
             )
         return bytes(out)
     return _neg(0x22, NRC_REQUEST_OUT_OF_RANGE, functional)

@@ -212,7 +212,7 @@ def test_22_records(three_confirmed):
     assert ask("22 FD 00", st) == "62 FD 00 " + struct.pack(">IIII", 23600, 3, 1, 2).hex(" ").upper()
     # per DTC: code, status AF (confirmed, MIL), 1 failing cycle ended, 0 passing, 0 warm-ups, permanent 1
     assert ask("22 FD 01", st) == "62 FD 01 03 05 07 AF 01 00 00 01 01 06 AF 01 00 00 01 C1 00 AF 01 00 00 01"
-    assert ask("22 FD 02", st) == "7F 22 31"
+    assert ask("22 FD 03", st) == "7F 22 31"
     assert ask("22 FD", st) == "7F 22 12"
 
 
@@ -223,3 +223,16 @@ def test_unsupported_services(fresh):
     assert ask("43 00", fresh) is None  # an answer is never answered
     assert ask("7F 01 12", fresh) is None
     assert obd.handle(b"", False, fresh, LIVE) is None
+
+
+def test_22_freeze_frames_full_resolution(three_confirmed, fresh):
+    assert ask("22 FD 02", fresh) == "62 FD 02 00"
+    # P0106: 2426 = 09 7A, 801 rpm * 4 = 3204 = 0C 84, speed 0, 60 C -> 64, 490 = 01 EA, tick 10100 = 27 74
+    # P0507: 2250 = 08 CA, 3385 = 0D 39, 3 km/h, 61 C -> 65, 472 = 01 D8, tick 10200 = 27 D8
+    # U0100: 2300 = 08 FC, 3200 = 0C 80, 0, 62 C -> 66, 500 = 01 F4, tick 11300 = 2C 24
+    assert ask("22 FD 02", three_confirmed) == (
+        "62 FD 02 03 "
+        "01 06 09 7A 0C 84 00 64 01 EA 00 00 27 74 "
+        "05 07 08 CA 0D 39 03 65 01 D8 00 00 27 D8 "
+        "C1 00 08 FC 0C 80 00 66 01 F4 00 00 2C 24"
+    )

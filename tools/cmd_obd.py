@@ -179,7 +179,20 @@ def _freeze(client, functional, _):
         lines += [f"  {v['name']}: {v['value']} {v['unit']}" for v in values]
     if not frames:
         lines.append("no freeze frame stored")
-    return {"freeze_frames": frames}, "\n".join(lines)
+    result = {"freeze_frames": frames}
+    try:  # the manufacturer record at full resolution (service 02's PIDs are 1 kPa / 0.39 % coarse)
+        records = oc.decode_freeze_records(_ask(client, b"\x22\xfd\x02", functional))
+    except (NoData, oc.ObdError, ValueError):
+        records = None
+    if records:
+        result["full_resolution"] = records
+        lines.append("full resolution (22 FD02):")
+        lines += [
+            f"  frame {r['frame']} {r['dtc']}: MAP {r['map_kpa']:.2f} kPa, {r['rpm']:.2f} rpm, "
+            f"{r['speed_kph']} km/h, coolant {r['coolant_c']} C, IAC {r['iac_pct']:.2f} %, tick {r['tick']}"
+            for r in records
+        ]
+    return result, "\n".join(lines)
 
 
 def _mode6(client, functional, _):

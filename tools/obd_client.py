@@ -289,6 +289,29 @@ def decode_dtc_records(ans: bytes) -> list[dict]:
     return out
 
 
+def decode_freeze_records(ans: bytes) -> list[dict]:
+    """``62 FD 02 n`` + 14 bytes per frame -> [{frame, dtc, map_kpa, rpm, ...}] in scaled units."""
+    n = ans[3]
+    if len(ans) != 4 + 14 * n:
+        raise ValueError(f"malformed freeze frame record answer {ans.hex(' ')}")
+    out = []
+    for k in range(n):
+        code, m, rpm, speed, cool, iac, tick = struct.unpack_from(">HHHBBHI", ans, 4 + 14 * k)
+        out.append(
+            dict(
+                frame=k,
+                dtc=dtcm.dtc_to_str(code),
+                map_kpa=m / 100,
+                rpm=rpm / 4,
+                speed_kph=speed,
+                coolant_c=cool - 40,
+                iac_pct=iac / 100,
+                tick=tick,
+            )
+        )
+    return out
+
+
 def decode_counters(ans: bytes) -> dict:
     rx, rej, gaps, alarms = struct.unpack_from(">IIII", ans, 3)
     return dict(frames_received=rx, frames_rejected=rej, frame_gaps=gaps, alarms=alarms)
