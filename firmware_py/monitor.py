@@ -93,6 +93,7 @@ class MonitorEcu:
         self._sim_ms = -frames.STATUS_PERIOD_MS  # the first EngineStatus frame is t = 0
         self._sens_since_status = 0
         self._last_rx_wall = time.monotonic()
+        self._silence_started_ms: int | None = None
         self._stop = threading.Event()
         self._watchdog: threading.Thread | None = None
         self._prev_status = [0] * 3
@@ -151,17 +152,26 @@ class MonitorEcu:
         return (self._sim_ms + frames.SENSOR_PERIOD_MS * self._sens_since_status) / 1000.0
 
     def _watch(self) -> None:
+        lost_s = self.core.sup_cal[SV.C_LOST_MS] / 1000.0
         while not self._stop.wait(self.tick_s):
             with self.lock:
+                if self.core.sup[SV.S_LAST_RX_MS] < 0:
+                    continue  # no silence before the first frame
                 idle = time.monotonic() - self._last_rx_wall
                 if self.clock == "sim":
-                    if idle > self.tick_s:  # nothing arrives: simulated time runs at wall speed
-                        self._sim_ms += int(self.tick_s * 1000)
-                    now = self._sim_ms
+                    # Nothing arrives at all: a fast-forwarded simulator that stopped. Only a silence as long as
+                    # the timeout moves simulated time (at wall speed), so a slow sender never shifts the clock.
+                    if idle <= lost_s:
+                        continue
+                    self._sim_ms += int(self.tick_s * 1000)
+                    now = self._sim_ms + frames.SENSOR_PERIOD_MS * self._sens_since_status
+                    if self._silence_started_ms is None:
+                        self._silence_started_ms = now
+                        self._sim_ms += int(lost_s * 1000)
+                        now += int(lost_s * 1000)
                 else:
-                    now = self.core.last_now_ms + int(idle * 1000) if self._t0_bus is not None else 0
-                if self.core.sup[SV.S_LAST_RX_MS] >= 0:  # no silence before the first frame
-                    self._after(self.core.on_time(now), now)
+                    now = self.core.last_now_ms + int(idle * 1000)
+                self._after(self.core.on_time(now), now)
 
     # ---- receive ----
     def on_message_received(self, msg: can.Message) -> None:
@@ -181,6 +191,7 @@ class MonitorEcu:
 
     def _receive(self, msg: can.Message) -> None:
         self._last_rx_wall = time.monotonic()
+        self._silence_started_ms = None
         if msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id:
             self.frames_other += 1
             return

@@ -16,6 +16,7 @@ from idlemon.errors import ConfigError
 SUBCOMMANDS = [
     "idlemon.tools.cmd_demo",
     "idlemon.tools.cmd_monitor",
+    "idlemon.tools.cmd_replay",
     "idlemon.tools.cmd_sim",
     "idlemon.tools.cmd_ecu",
     "idlemon.tools.cmd_linearize",
