@@ -84,22 +84,24 @@ TABLE: dict[str, dict[str, Cal]] = {
     "cusum_model": _section(
         # Owned by firmware_py/model_fdi.py and cusum.py. v_* = valve test on r_v [rpm], p_* = pressure
         # test on r_pb [kPa]: fitted normals (mu0 healthy, mu1 faulty, pooled sigma) and the threshold h.
+        # Fits and thresholds: `idlemon bench fdi --method model --seed 0` (fits on validation runs 0..249,
+        # thresholds by the ROC on validation runs 0..999; the test half never enters).
         Cal("jump_gate", 0.9, "kPa", "scaled",
             "one-sample pressure step the engine cannot produce: accommodated as a sensor bias"),
         Cal("tau_base", 20.0, "s", "scaled", "time constant of the slow mean of r_N (per-engine offset)"),
         Cal("n_warm", 100, "frames", "raw", "observer warm-up after start/restart: tests held"),
         Cal("n_hold", 4, "frames", "raw", "tests held after a short gap (skipped ticks)"),
         Cal("gap_reset", 40, "ticks", "raw", "gap above which the observers restart"),
-        Cal("v_mu0", 0.0, "rpm", "scaled", "valve residual mean, healthy"),
-        Cal("v_mu1", 40.0, "rpm", "scaled", "valve residual mean, faulty"),
-        Cal("v_sigma", 10.0, "rpm", "scaled", "valve residual pooled standard deviation"),
-        Cal("v_h", 200.0, "-", "scaled", "valve CUSUM threshold"),
-        Cal("v_smax", 400.0, "-", "scaled", "valve CUSUM clamp"),
-        Cal("p_mu0", 0.0, "kPa", "scaled", "pressure residual mean, healthy"),
-        Cal("p_mu1", 1.797, "kPa", "scaled", "pressure residual mean, faulty"),
-        Cal("p_sigma", 0.1, "kPa", "scaled", "pressure residual pooled standard deviation"),
-        Cal("p_h", 500.0, "-", "scaled", "pressure CUSUM threshold"),
-        Cal("p_smax", 1000.0, "-", "scaled", "pressure CUSUM clamp"),
+        Cal("v_mu0", 1.0754, "rpm", "scaled", "valve residual mean, healthy (fit, validation seed 0)"),
+        Cal("v_mu1", 39.995, "rpm", "scaled", "valve residual mean, first 5 s after onset (fit, seed 0)"),
+        Cal("v_sigma", 6.1156, "rpm", "scaled", "valve residual pooled standard deviation (fit, seed 0)"),
+        Cal("v_h", 743.35, "-", "scaled", "valve CUSUM threshold (validation ROC, seed 0, 1000 runs)"),
+        Cal("v_smax", 1486.7, "-", "scaled", "valve CUSUM clamp (2 h)"),
+        Cal("p_mu0", 0.0, "kPa", "scaled", "pressure residual mean, healthy (fit, seed 0: 1.3e-6)"),
+        Cal("p_mu1", 1.79896, "kPa", "scaled", "pressure residual mean, first 5 s after onset (fit, seed 0)"),
+        Cal("p_sigma", 0.056386, "kPa", "scaled", "pressure residual pooled standard deviation (fit, seed 0)"),
+        Cal("p_h", 1018.87, "-", "scaled", "pressure CUSUM threshold (validation ROC, seed 0, 1000 runs)"),
+        Cal("p_smax", 2037.7, "-", "scaled", "pressure CUSUM clamp (2 h)"),
     ),
     "lda": _section(
         # Owned by firmware_py/lda_detector.py (core) and lda_cal.py (file); see docs/data-driven.md.
