@@ -156,6 +156,8 @@ def measure(requests: int = 300, rate: float = 200.0, transport: str = "virtual"
                 answer_max_ms=max(total),
                 p2_median_ms=statistics.median(p2) if p2 else None,
                 p2_p99_ms=_pct(p2, 0.99) if p2 else None,
+                p2_max_ms=max(p2) if p2 else None,
+                p2_over_limit=sum(1 for x in p2 if x > P2_LIMIT_MS),
             )
     finally:
         stop.set()
@@ -196,18 +198,18 @@ def run(args: argparse.Namespace) -> int:
     print(
         f"OBD latency on {res['transport']}, sensor frames at {res['rate_hz']:g} Hz "
         f"({res['sensor_frames_sent']} sent, {res['sensor_frames_seen_by_monitor']} seen by the monitor "
-        f"listener), "
-        f"{res['requests_per_kind']} requests per kind"
+        f"listener), {res['requests_per_kind']} requests per kind"
     )
     print(
         f"{'request':<24} {'answer median':>14} {'p99':>8} {'max':>8}   "
-        f"{'P2 median':>10} {'p99':>8}  timeouts"
+        f"{'P2 median':>10} {'p99':>8} {'max':>9}  >50ms  timeouts"
     )
     for name, r in res["kinds"].items():
         print(
             f"{name:<24} {r['answer_median_ms']:>11.3f} ms {r['answer_p99_ms']:>5.3f} ms "
             f"{r['answer_max_ms']:>5.2f} ms"
-            f"   {r['p2_median_ms']:>7.3f} ms {r['p2_p99_ms']:>5.3f} ms  {r['timeouts']}"
+            f"   {r['p2_median_ms']:>7.3f} ms {r['p2_p99_ms']:>5.3f} ms {r['p2_max_ms']:>6.2f} ms"
+            f"  {r['p2_over_limit']:>5}  {r['timeouts']:>8}"
         )
     print(f"J1979 P2 limit: {P2_LIMIT_MS:g} ms; server ISO-TP errors: {res['server_errors']}")
     return 0
