@@ -82,7 +82,7 @@ def hub():
     from can_remote.server import RemoteServer
 
     channel = unique_channel("hub")
-    server = RemoteServer("127.0.0.1", 0, bustype="virtual", channel=channel)
+    server = RemoteServer("127.0.0.1", 0, interface="virtual", channel=channel)
     assert server.server_address[0] == "127.0.0.1"
     th = threading.Thread(
         target=server.serve_forever, kwargs={"poll_interval": 0.05}, name="hub", daemon=True

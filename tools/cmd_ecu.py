@@ -40,6 +40,9 @@ def add_subparser(subparsers) -> None:
     g.add_argument("--first-cycle", type=int, default=1, metavar="N",
                    help="operation cycle number of the first cycle (default 1)")  # fmt: skip
     g.add_argument("--no-truth", dest="truth", action="store_false", help="do not send SimTruth frames")
+    g.add_argument("--send-timeout", type=float, default=None, metavar="S",
+                   help="how long one send may wait for room in a full buffer before the frame is counted as "
+                        "not sent (default: 0 in realtime, 1 s in fast mode)")  # fmt: skip
     g.add_argument("--spin-us", type=float, default=0.0, metavar="US",
                    help="realtime: busy-wait the last US microseconds before each deadline (default 0)")
     g.add_argument("--max-seconds", type=float, default=None, metavar="S",
@@ -116,6 +119,9 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("off-time", f"must be at least 0.1 s, got {args.off_time}")
     if not (math.isfinite(args.spin_us) and 0 <= args.spin_us <= 5000):
         raise ConfigError("spin-us", f"must be in [0, 5000] us, got {args.spin_us}")
+    st = args.send_timeout
+    if st is not None and not (math.isfinite(st) and 0 <= st <= 60):
+        raise ConfigError("send-timeout", f"must be in [0, 60] s, got {args.send_timeout}")
     max_slots = None
     if args.max_seconds is not None:
         if not (math.isfinite(args.max_seconds) and args.max_seconds > 0):
@@ -130,7 +136,8 @@ def run(args: argparse.Namespace) -> int:
     config = busargs.bus_config(args)
     with busargs.open_bus(args) as bus:
         ecu = E.SimulatorEcu(bus, rows, realtime=args.realtime, truth=args.truth, off_time_s=args.off_time,
-                             spin_s=args.spin_us * 1e-6, max_slots=max_slots, first_cycle=args.first_cycle,
+                             spin_s=args.spin_us * 1e-6, send_timeout_s=args.send_timeout,
+                             max_slots=max_slots, first_cycle=args.first_cycle,
                              on_event=on_event)  # fmt: skip
         dur = sum(r[S.COL_DURATION] for r in rows)
         mode = "realtime" if args.realtime else "fast"
