@@ -23,6 +23,7 @@ SUBCOMMANDS = [
     "idlemon.tools.cmd_bench",
     "idlemon.tools.cmd_structural",
     "idlemon.tools.cmd_obd",
+    "idlemon.tools.cmd_elm327",
 ]
 
 
