@@ -22,7 +22,6 @@ from pathlib import Path
 
 import can
 import numpy as np
-
 from idlemon.firmware import cusum, dtc, frames, lda_detector, model_fdi, monitor_core
 from idlemon.firmware import supervision as SV
 from idlemon.firmware.monitor_core import MonitorCore

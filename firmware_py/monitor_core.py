@@ -22,11 +22,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
-from idlemon.errors import ConfigError
 from idlemon.firmware import calibration as CAL
 from idlemon.firmware import cusum, dtc, frames, input_check, lda_cal, lda_detector, model_fdi, obd_service
 from idlemon.firmware import supervision as SV
+
+from idlemon.errors import ConfigError
 
 SOURCES = ("model", "lda", "either", "both")
 

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import numba as nb
 import numpy as np
-
 from idlemon.firmware import calibration as CAL
 
 # verdicts
@@ -31,7 +30,8 @@ VERDICT_NAMES = ("use", "use_after_loss", "resync", "wrong_dlc", "wrong_crc", "r
 
 # state layout
 (S_LAST_COUNTER, S_LAST_RX_MS, S_TICK, S_TIMED_OUT, S_IGNITION, S_N_RX, S_N_USED, S_N_DLC, S_N_CRC,
- S_N_REPEATED, S_N_RANGE, S_N_LOST, S_N_WRONG_SEQ, S_N_LATE, S_N_TIMEOUTS, S_N_RESYNC, S_MAX_GAP_MS) = range(17)  # fmt: skip
+ S_N_REPEATED, S_N_RANGE, S_N_LOST, S_N_WRONG_SEQ, S_N_LATE, S_N_TIMEOUTS, S_N_RESYNC,
+ S_MAX_GAP_MS) = range(17)  # fmt: skip
 NS = 17
 COUNTER_NAMES = ("rx", "used", "wrong_dlc", "wrong_crc", "repeated", "out_of_range", "lost_frames",
                  "wrong_sequence", "late", "timeouts", "resyncs", "max_gap_ms")  # fmt: skip

@@ -10,7 +10,6 @@ import uuid
 from pathlib import Path
 
 import can
-
 from idlemon.firmware import frames as F
 from idlemon.firmware import supervision as SV
 from idlemon.simbench import plant

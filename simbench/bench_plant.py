@@ -9,7 +9,6 @@ import time
 
 import numba as nb
 import numpy as np
-
 from idlemon.simbench import params as P
 from idlemon.simbench import plant
 from idlemon.simbench import scenarios as S
@@ -61,9 +60,10 @@ def _ivp_run(row: np.ndarray, seconds: float) -> int:
         th = u + (row[S.COL_F_VALVE] if t >= row[S.COL_T_VALVE] else 0.0)
         th = min(max(th, P.TH_MIN), P.TH_MAX)
         mdot_thr = P.K_THR * math.sqrt(P.A1 * th * th + P.A2 * th + P.A3)
-        load = row[S.COL_LOAD] if (row[S.COL_ON1] <= t < row[S.COL_OFF1] or row[S.COL_ON2] <= t < row[S.COL_OFF2]) else 0.0
+        pulse = row[S.COL_ON1] <= t < row[S.COL_OFF1] or row[S.COL_ON2] <= t < row[S.COL_OFF2]
+        load = row[S.COL_LOAD] if pulse else 0.0
 
-        def f(ts, s):
+        def f(ts, s, mdot_thr=mdot_thr, load=load):
             m_, tm_, n_ = s
             pm = m_ * P.R * tm_ / P.VM
             cold = z * (1 - min(ts / P.WARMUP_S, 1.0))
@@ -126,6 +126,7 @@ def run(args) -> int:
     print(f"plant batch, {res['runs']} runs x {int(P.DURATION_S / P.TS)} steps of 5 ms")
     print(f"  one core:   {res['steps_per_s_per_core'] / 1e6:8.2f} M steps/s   (target >= 10)")
     print(f"  {res['threads']} threads:  {res['steps_per_s_all_cores'] / 1e6:8.2f} M steps/s")
-    print(f"  solve_ivp:  {res['solve_ivp_steps_per_s'] / 1e3:8.2f} k steps/s   ({res['ivp_runs']} runs x {res['ivp_seconds_per_run']} s)")
+    ivp = f"({res['ivp_runs']} runs x {res['ivp_seconds_per_run']} s)"
+    print(f"  solve_ivp:  {res['solve_ivp_steps_per_s'] / 1e3:8.2f} k steps/s   {ivp}")
     print(f"  ratio (one core / solve_ivp): {res['ratio']:.0f}x   (target >= 300)")
     return 0

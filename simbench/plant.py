@@ -19,7 +19,6 @@ from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
-
 from idlemon.simbench import params as P
 from idlemon.simbench import scenarios as S
 

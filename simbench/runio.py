@@ -5,10 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-
-from idlemon.errors import ConfigError
 from idlemon.simbench import scenarios as S
 from idlemon.simbench.plant import Batch
+
+from idlemon.errors import ConfigError
 
 _ARRAYS = ("t", "y1", "y2", "theta", "stall_t", "n_min", "onset_valve", "onset_press", "table",
            "tfd", "pm", "n", "tm", "load")  # fmt: skip

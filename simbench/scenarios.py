@@ -24,9 +24,9 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from idlemon.simbench import params as P
 
 from idlemon.errors import ConfigError
-from idlemon.simbench import params as P
 
 # Columns of a scenario row
 COL_SEED = 0  # noise seed (an integer < 2**53)

@@ -4,7 +4,6 @@ import json
 
 import numpy as np
 import pytest
-
 from idlemon.simbench import plant, runio
 from idlemon.tools.cli import main
 

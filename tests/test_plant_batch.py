@@ -3,10 +3,10 @@
 import numba
 import numpy as np
 import pytest
-
-from idlemon.errors import ConfigError
 from idlemon.simbench import plant
 from idlemon.simbench import scenarios as S
+
+from idlemon.errors import ConfigError
 
 
 def test_same_seed_bit_identical_whatever_the_threads_or_batch():

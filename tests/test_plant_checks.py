@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 from idlemon.simbench import params as P
 from idlemon.simbench import plant
 from idlemon.simbench import scenarios as S

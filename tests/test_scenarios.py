@@ -4,9 +4,9 @@ import math
 
 import numpy as np
 import pytest
+from idlemon.simbench import scenarios as S
 
 from idlemon.errors import ConfigError
-from idlemon.simbench import scenarios as S
 
 
 def test_validation_test_set_follows_the_paper():

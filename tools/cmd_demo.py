@@ -11,7 +11,6 @@ import uuid
 from pathlib import Path
 
 import can
-
 from idlemon.firmware import frames as F
 from idlemon.firmware import supervision as SV
 
@@ -28,13 +27,14 @@ def add_subparser(subparsers) -> None:
 
 
 def run(args) -> int:
-    from idlemon.errors import ConfigError
     from idlemon.firmware.monitor import CHANNELS, MonitorEcu
     from idlemon.firmware.rerun_log import RerunLog
     from idlemon.simbench import scenarios as S
     from idlemon.simbench.ecu import SimulatorEcu
     from idlemon.tools import cmd_obd
     from idlemon.tools.obd_client import ObdClient
+
+    from idlemon.errors import ConfigError
 
     if not 1 <= args.cycles <= 20:
         raise ConfigError("cycles", f"must be 1..20, got {args.cycles}")

@@ -9,8 +9,9 @@ import sys
 import threading
 import time
 
-from idlemon.errors import ConfigError
 from idlemon.tools import busargs
+
+from idlemon.errors import ConfigError
 
 
 def add_subparser(subparsers) -> None:
@@ -20,7 +21,8 @@ def add_subparser(subparsers) -> None:
     rec = p.add_mutually_exclusive_group()
     rec.add_argument("--rerun", metavar="FILE.rrd", help="write a rerun recording")
     rec.add_argument("--rerun-spawn", action="store_true", help="stream to a rerun viewer it starts")
-    rec.add_argument("--rerun-connect", metavar="ADDR", help="stream to a running viewer (rerun+http://127.0.0.1:9876/proxy)")
+    rec.add_argument("--rerun-connect", metavar="ADDR",
+                     help="stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy")  # fmt: skip
     p.add_argument("--clock", choices=("bus", "sim"), default="bus",
                    help="bus: frame timestamps (real time, default); sim: simulated time for `idlemon ecu --fast`")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S wall-clock seconds")

@@ -22,7 +22,6 @@ def add_subparser(subparsers) -> None:
 def replay(path: str | Path, *, rerun: str | None = None, clock: str = "sim", nvm: str | None = None):
     """Feed every frame of a log to a monitor (no bus, no OBD server); returns the MonitorEcu, stopped."""
     import can
-
     from idlemon.firmware.monitor import CHANNELS, MonitorEcu
     from idlemon.firmware.rerun_log import RerunLog
 

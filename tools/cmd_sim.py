@@ -5,8 +5,9 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from idlemon.errors import ConfigError
 from idlemon.tools.scenario_args import add_scenario_arguments, scenario_from_args
+
+from idlemon.errors import ConfigError
 
 CAN_LOG_SUFFIXES = (".blf", ".asc", ".log", ".trc")
 

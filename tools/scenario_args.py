@@ -5,9 +5,10 @@ from __future__ import annotations
 import argparse
 import math
 
-from idlemon.errors import ConfigError
 from idlemon.simbench import params as P
 from idlemon.simbench import scenarios as S
+
+from idlemon.errors import ConfigError
 
 
 def _pulse(text: str) -> tuple[float, float]:
