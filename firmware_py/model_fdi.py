@@ -8,16 +8,18 @@ counter (int64). ``st`` (float32 or float64, ``NF``) holds every observer state 
 built once by ``make_cal()`` from the calibration table. Nothing is allocated, raised or printed per frame.
 
 Per accepted frame (deviations p = y1 - Pm0, n = y2 - N0, u = theta_cmd - theta0):
-  1. pressure residual r_p = p - pm_hat (SMO manifold model, which never uses the pressure sensor), and its
-     accommodated form r_pc = r_p - b_hat;
-  2. jump test: r_j = r_pc - r_N[k-1] / g (r_N is r_p seen through the slow crankshaft channel, so r_j is the
-     part of r_p that the engine dynamics cannot have produced in one sample). |r_j| > gate means a step in the
-     sensor: the bias estimate b_hat takes it (accommodation), so the UIO's torque estimate and the speed residual
-     stay clean of the sensor fault (fdi-notes item 4);
-  3. UIO (torque estimate from the accommodated pressure) and SMO (pm_hat, n_hat, r_N);
-  4. pressure-fault residual r_pb = r_p - r_N / g  (= b_hat + r_j): the sensor bias the speed channel does not
-     confirm; valve-fault residual r_v = r_N - base, base = slow mean of r_N (time constant tau_base, frozen while
-     the valve CUSUM is above zero) that removes each engine's own volumetric-efficiency offset;
+  1. pressure residual r_p = p - pm_hat (the SMO's manifold model, driven by theta_cmd and N only, so r_p sees
+     the sensor bias (+1.8 kPa, in one frame) and the actuator bias (+1.3 kPa, over ~2 s) alike);
+  2. jump test on its one-frame innovation r_j = r_p[k] - r_p[k-1]: the manifold cannot move the pressure by
+     more than ~0.2 kPa in 5 ms against the model, noise is 0.045 kPa rms, so |r_j| > jump_gate (0.9 kPa) is a
+     sensor step: the bias estimate b_hat takes it (accommodation). The UIO then works on y1 - b_hat, so its
+     torque estimate and the speed residual stay clean of the sensor fault (fdi-notes item 4);
+  3. UIO (torque estimate T_hat from theta_cmd, y1 - b_hat, N) and SMO (pm_hat, n_hat from theta_cmd, N, T_hat;
+     r_N = y2 - n_hat, which carries the manifold residual of the accommodated pressure through the crankshaft
+     channel: ~32 rpm per kPa, low-passed at 10 rad/s);
+  4. pressure-fault residual r_pb = b_hat + r_j [kPa]; valve-fault residual r_v = r_N - base [rpm], base = slow
+     mean of r_N (time constant tau_base, frozen while the valve CUSUM is above zero) that removes each engine's
+     own volumetric-efficiency offset (+/-3 % kv0 = +/-0.6 kPa of r_p, half the valve fault's signature);
   5. CUSUM on r_v (valve) and on r_pb (pressure); alarm bits while each statistic is at or above its threshold,
      first alarm ticks latched in ``ist``.
 Bad input (see input_check): a rejected frame changes nothing but its counter; the first frame after skipped
@@ -39,7 +41,7 @@ from idlemon.firmware import calibration as CAL
 from idlemon.firmware import cusum, input_check, smo, uio
 
 # ---- float state layout ----
-F_IN_Y1, F_IN_Y2, F_IN_TH = 0, 1, 2  # the frame's inputs in the state's float type
+F_IN_Y1, F_IN_Y2, F_IN_TH = 0, 1, 2  # the last frame's inputs as received (rejected ones too), in the float type
 F_UIO = 3
 F_SMO = F_UIO + uio.NS
 F_CV = F_SMO + smo.NS  # valve CUSUM
@@ -77,8 +79,8 @@ K_SMO = K_UIO + uio.NC
 K_CV = K_SMO + smo.NC
 K_CP = K_CV + cusum.NC
 _K = K_CP + cusum.NC
-K_P0, K_N0, K_TH0, K_INV_G, K_GATE, K_ALPHA_B, K_N_WARM, K_N_HOLD, K_GAP_RESET = range(_K, _K + 9)
-NC = _K + 9
+K_P0, K_N0, K_TH0, K_GATE, K_ALPHA_B, K_N_WARM, K_N_HOLD, K_GAP_RESET = range(_K, _K + 8)
+NC = _K + 8
 
 # ---- decision bits ----
 D_VALVE = 1
@@ -122,7 +124,6 @@ def make_cal(dtype=np.float64, thresholds: dict[str, float] | None = None,
     cal[K_P0] = m["p0"]
     cal[K_N0] = m["n0"]
     cal[K_TH0] = m["th0"]
-    cal[K_INV_G] = 1.0 / smo.static_gain()
     cal[K_GATE] = c["jump_gate"].value
     cal[K_ALPHA_B] = 1.0 - math.exp(-m["ts"] / float(c["tau_base"].value))
     cal[K_N_WARM] = c["n_warm"].value

@@ -59,10 +59,12 @@ def make_cal(dtype=np.float64) -> np.ndarray:
 
 
 def static_gain() -> float:
-    """r_N per kPa of manifold residual inside the boundary layer, rpm/kPa."""
+    """Steady r_N per kPa of measured-pressure offset against the manifold model, inside the boundary layer,
+    rpm/kPa: a21 / (rho/phi - a22) per kPa of p_u - pm_hat, times the UIO's share k1 / (k1 - a11) of y1 in p_u."""
     m = uio.model_coefficients()
     v = CAL.TABLE["smo"]
-    return m["a21"] / (float(v["rho"].value) / float(v["phi"].value) - m["a22"])
+    k1 = float(CAL.TABLE["uio"]["k1"].value)
+    return m["a21"] / (float(v["rho"].value) / float(v["phi"].value) - m["a22"]) * k1 / (k1 - m["a11"])
 
 
 @nb.njit(cache=True)
