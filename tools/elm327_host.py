@@ -24,10 +24,11 @@ Transports (one client at a time, like the adapter; the engine's settings persis
 - ``TcpBridge``: a TCP server on a loopback address only (``127.0.0.1:35000`` is what Wi-Fi adapters use);
   a client that disconnects, even mid-answer, is dropped and the next one accepted.
 
-Both write without blocking; new input discards output the client has not read yet (a real ELM327 also
-abandons an answer when a character arrives). Output the client does not read stays queued up to
-``TX_BUFFER`` (512) bytes like the ELM327's transmit buffer; what would exceed it is dropped and the adapter
-prints ``BUFFER FULL`` (then ``>``) once the client reads again.
+Both write without blocking. Output the client does not read stays queued (beyond the kernel's buffers:
+the pty's, or a 4 KB socket send buffer) up to ``TX_BUFFER`` (512) bytes like the ELM327's transmit
+buffer; what would exceed it is dropped and the adapter prints ``BUFFER FULL`` (then ``>``) once the client
+reads again. On the pty, new input also discards queued output: it can only be an answer that a client
+which has gone away never read (a real ELM327 abandons an answer when a character arrives, too).
 """
 
 from __future__ import annotations
@@ -62,6 +63,7 @@ log = logging.getLogger(__name__)
 TX_BUFFER = 512  # bytes: the ELM327's RS232 transmit buffer
 POLL_S = 0.05  # how often serving threads look at their stop flag
 WAS_FULL = b"\rBUFFER FULL\r\r>"
+SOCKET_SNDBUF = 4096  # TCP send buffer: small, so a client that stops reading meets BUFFER FULL soon
 
 
 class _Listener(can.Listener):
@@ -366,6 +368,7 @@ class TcpBridge(_Bridge):
     def _client(self, conn: socket.socket) -> None:
         conn.setblocking(False)
         conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        conn.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SOCKET_SNDBUF)
         out = _Output(conn.send)
         self.engine.discard_input()
         while not self._stop.is_set():
@@ -378,7 +381,6 @@ class TcpBridge(_Bridge):
                 data = conn.recv(4096)
                 if not data:
                     return  # client closed
-                out.clear()
                 out.put(self.engine.feed(data))
             except BlockingIOError:
                 continue
