@@ -24,6 +24,7 @@ SUBCOMMANDS = [
     "idlemon.tools.cmd_structural",
     "idlemon.tools.cmd_obd",
     "idlemon.tools.cmd_elm327",
+    "idlemon.tools.cmd_vectors",
 ]
 
 
