@@ -27,6 +27,9 @@ API the monitor host calls
   ``operation_cycle_end(st, warm_up)`` at ignition off, ``warm_up`` = the cycle was a warm-up cycle (coolant
   rose >= 22 C and reached >= 71 C; the host decides). A start while a cycle is still open first ends that
   cycle as a non-warm-up cycle, so a failure seen in a cycle cut short by a crash or power loss still counts.
+  ``operation_cycle_start(st, cycle_id)`` with the ECU's operation-cycle number instead resumes the open
+  cycle when it has that same number (the monitor restarted during a drive: no extra cycle is counted); the
+  events then carry ``EV_RESUMED``.
 - ``clear(st)``: service 04 (DTCs, freeze frames, mode 06 results, readiness; permanent DTCs stay).
 - ``set_monitor_result(st, mid, tid, value, vmin, vmax) -> status``: latest mode 06 result of one test, scaled
   values encoded with the test's unit/scaling ID (saturating). Mode 06 results do not bump ``generation``
@@ -65,8 +68,9 @@ Mode 06 values are 16-bit raw values of the test's UASID (signed IDs two's compl
 
 Persistent image (big-endian, fixed layout for a given calibration; ``image_size(cal)`` bytes)
 -----------------------------------------------------------------------------------------
-offset 0: magic b"IDTC", u8 layout version (1), u8 n_dtc, u8 n_mon, u8 0, u32 generation, u32 next
-freeze-frame sequence, u16 warm-ups since clear, u8 in-cycle flag, u8 0, u32 operation cycles seen;
+offset 0: magic b"IDTC", u8 layout version (2), u8 n_dtc, u8 n_mon, u8 0, u32 generation, u32 next
+freeze-frame sequence, u16 warm-ups since clear, u8 in-cycle flag, u8 0, u32 operation cycles seen, u32 id of
+the open operation cycle (0xFFFFFFFF = none given); 28 bytes;
 then per DTC 24 bytes: u16 code, u8 status, u8 failing cycles, u8 passing cycles, u8 warm-ups, u8 permanent,
 u8 0, u32 freeze-frame sequence (0 = none), u16 FF MAP, u16 FF rpm, u8 FF speed, u8 FF coolant+40, u16 FF IAC,
 u32 FF tick; then per mode 06 test 10 bytes: u8 MID, u8 TID, u8 UASID, u8 valid, u16 value, u16 min, u16 max;
@@ -114,6 +118,7 @@ EV_MIL_OFF = 0x20
 EV_ERASED = 0x40  # aged out or pending dropped
 EV_PERMANENT_ERASED = 0x80
 EV_BAD_INDEX = 0x100  # report() with an index outside the memory: ignored
+EV_RESUMED = 0x200  # operation_cycle_start() resumed the open cycle of the same id
 
 # --- set_monitor_result status ----------------------------------------------------------------------------
 MON_OK = 0
@@ -152,7 +157,9 @@ G_FF_SEQ = 1  # next freeze-frame sequence number (starts at 1)
 G_WARMUPS_CLR = 2  # warm-up cycles since the last clear (PID 30), saturates at 255
 G_IN_CYCLE = 3  # 1 between operation_cycle_start and operation_cycle_end
 G_CYCLES = 4  # operation cycles ended since init (u32 wrap)
-G_N = 5
+G_CYCLE_ID = 5  # id of the open operation cycle as given by the host (0xFFFFFFFF = none)
+G_N = 6
+NO_CYCLE_ID = 0xFFFFFFFF
 
 # --- per-DTC calibration (int64 array c[N_DTC, C_N]) ------------------------------------------------------
 C_CODE = 0  # 16-bit DTC (J2012 two-byte form: P0507 = 0x0507, U0100 = 0xC100)
@@ -435,6 +442,7 @@ def _cycle_end_k(d, g, c, warm_up, events):
     if warm_up:
         g[G_WARMUPS_CLR] = _sat(g[G_WARMUPS_CLR] + 1, 0, 255)
     g[G_IN_CYCLE] = 0
+    g[G_CYCLE_ID] = NO_CYCLE_ID
     g[G_CYCLES] = (g[G_CYCLES] + 1) & 0xFFFFFFFF
     g[G_GEN] += 1
     return was_open
@@ -499,6 +507,7 @@ def init(cal: DtcCal) -> DtcState:
     st = DtcState(cal)
     st.d[:, D_STATUS] = STATUS_AFTER_CLEAR
     st.g[G_FF_SEQ] = 1
+    st.g[G_CYCLE_ID] = NO_CYCLE_ID
     return st
 
 
@@ -531,12 +540,22 @@ def report(
     )
 
 
-def operation_cycle_start(st: DtcState) -> np.ndarray:
-    """Begin an operation cycle. Returns the EV_* bits per entry of the implicit end of an open cycle."""
+def operation_cycle_start(st: DtcState, cycle_id: int | None = None) -> np.ndarray:
+    """Begin an operation cycle; returns EV_* bits per entry (of the implicit end of an open cycle).
+
+    ``cycle_id`` (0 .. 2**32-2, e.g. the EngineStatus operation-cycle counter): if the memory is still inside
+    the cycle with that same id (loaded from an image after a restart), the cycle is resumed instead: nothing
+    changes and every entry's events are ``EV_RESUMED``.
+    """
     events = np.zeros(N_DTC, dtype=np.int64)
+    cid = NO_CYCLE_ID if cycle_id is None else int(cycle_id) & 0xFFFFFFFF
+    if st.g[G_IN_CYCLE] and cid != NO_CYCLE_ID and st.g[G_CYCLE_ID] == cid:
+        events[:] = EV_RESUMED
+        return events
     if st.g[G_IN_CYCLE]:
         _cycle_end_k(st.d, st.g, st.cal.c, False, events)
     _cycle_start_k(st.d, st.g)
+    st.g[G_CYCLE_ID] = cid
     return events
 
 
@@ -556,9 +575,7 @@ def clear(st: DtcState) -> None:
 def set_monitor_result(st: DtcState, mid: int, tid: int, value: float, vmin: float, vmax: float) -> int:
     """Store the latest result of test (mid, tid); MON_OK, MON_SATURATED or MON_UNKNOWN."""
     return int(
-        _set_mon_k(
-            st.m, st.cal.mon, st.cal.mon_scale, int(mid), int(tid), float(value), float(vmin), float(vmax)
-        )
+        _set_mon_k(st.m, st.cal.mon, st.cal.mon_scale, int(mid), int(tid), float(value), float(vmin), float(vmax))
     )
 
 
@@ -642,8 +659,8 @@ def crc32(data: bytes, crc: int = 0) -> int:
 
 # --- persistent image -------------------------------------------------------------------------------------
 MAGIC = b"IDTC"
-LAYOUT_VERSION = 1
-_HEAD = struct.Struct(">4sBBBBIIHBBI")  # 24 bytes
+LAYOUT_VERSION = 2
+_HEAD = struct.Struct(">4sBBBBIIHBBII")  # 28 bytes
 _ENTRY = struct.Struct(">HBBBBBBIHHBBHI")  # 24 bytes
 _MON = struct.Struct(">BBBBHHH")  # 10 bytes
 _CRC = struct.Struct(">I")
@@ -669,6 +686,7 @@ def to_image(st: DtcState) -> bytes:
             int(g[G_IN_CYCLE]),
             0,
             int(g[G_CYCLES]) & 0xFFFFFFFF,
+            int(g[G_CYCLE_ID]) & 0xFFFFFFFF,
         )
     ]
     for i in range(N_DTC):
@@ -747,6 +765,7 @@ def from_image(data: bytes, cal: DtcCal) -> tuple[DtcState, int]:
     st.g[G_WARMUPS_CLR] = head[7]
     st.g[G_IN_CYCLE] = 1 if head[8] else 0
     st.g[G_CYCLES] = head[10]
+    st.g[G_CYCLE_ID] = head[11]
     off = _HEAD.size
     for i in range(N_DTC):
         e = _ENTRY.unpack_from(data, off)

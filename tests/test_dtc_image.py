@@ -37,11 +37,14 @@ def test_crc32_matches_zlib():
 
 def test_layout_of_a_fresh_image(cal):
     img = dtc.to_image(dtc.init(cal))
-    assert len(img) == dtc.image_size(cal) == 24 + 3 * 24 + 5 * 10 + 4
-    assert img[:24].hex() == "494454430103050000000000000000010000000000000000"
+    assert len(img) == dtc.image_size(cal) == 28 + 3 * 24 + 5 * 10 + 4
+    # magic, version 2, 3 DTCs, 5 tests, 0 | generation 0 | next FF sequence 1 | warm-ups 0, not in a cycle, 0 |
+    # 0 cycles | no cycle id
+    head = "494454430203050000000000000000010000000000000000ffffffff"
+    assert img[:28].hex() == head
     # first entry: code 0507, status 50, all counters and the freeze frame zero (coolant stored as C+40)
-    assert img[24:48].hex() == "050750" + "00" * 14 + "28" + "00" * 6
-    assert img[96:106].hex() == "e1800300000000000000"
+    assert img[28:52].hex() == "050750" + "00" * 14 + "28" + "00" * 6
+    assert img[100:110].hex() == "e1800300000000000000"
     assert struct.unpack(">I", img[-4:])[0] == zlib.crc32(img[:-4])
 
 
@@ -82,7 +85,7 @@ def test_empty_truncated_and_foreign_images(cal):
     assert status == dtc.IMG_FOREIGN and dtc.codes_with(st, dtc.CONFIRMED) == []
     # another layout version with a correct CRC
     body = bytearray(img[:-4])
-    body[4] = 2
+    body[4] = 1
     assert dtc.from_image(bytes(body) + struct.pack(">I", zlib.crc32(body)), cal)[1] == dtc.IMG_FOREIGN
 
 

@@ -185,6 +185,27 @@ def test_cycle_start_while_open_counts_the_interrupted_cycle(cal):
     assert st.status(dtc.VALVE) == 0xAF
 
 
+def test_restart_inside_the_same_cycle_resumes_it(cal):
+    st = dtc.init(cal)
+    dtc.operation_cycle_start(st, cycle_id=7)
+    dtc.report(st, dtc.VALVE, True, 0)
+    back, status = dtc.from_image(dtc.to_image(st), cal)  # the monitor restarts during cycle 7
+    assert status == dtc.IMG_OK and back.g[dtc.G_CYCLE_ID] == 7
+    gen = back.generation
+    ev = dtc.operation_cycle_start(back, cycle_id=7)
+    assert list(ev) == [dtc.EV_RESUMED] * 3 and back.generation == gen
+    assert back.status(dtc.VALVE) == 0x27  # still the first failing cycle: not confirmed
+    dtc.report(back, dtc.VALVE, True, 10)
+    assert back.status(dtc.VALVE) == 0x27
+    dtc.operation_cycle_start(back, cycle_id=8)  # a new cycle (ignition-off frame missed): the old one counted
+    dtc.report(back, dtc.VALVE, True, 20)
+    assert back.status(dtc.VALVE) == 0xAF
+    dtc.operation_cycle_end(back, True)
+    assert back.g[dtc.G_CYCLE_ID] == dtc.NO_CYCLE_ID
+    dtc.operation_cycle_start(back, cycle_id=8)  # same number after a proper end: a new cycle, not a resume
+    assert back.status(dtc.VALVE) == 0xED
+
+
 def test_generation_moves_only_with_persistent_changes(cal):
     st = dtc.init(cal)
     dtc.operation_cycle_start(st)
@@ -198,9 +219,7 @@ def test_generation_moves_only_with_persistent_changes(cal):
 
 @settings(max_examples=60, deadline=None)
 @given(
-    hst.lists(
-        hst.tuples(hst.integers(0, 3), hst.integers(0, 2), hst.booleans(), hst.integers(0, 2000)), max_size=60
-    )
+    hst.lists(hst.tuples(hst.integers(0, 3), hst.integers(0, 2), hst.booleans(), hst.integers(0, 2000)), max_size=60)
 )
 def test_jitted_kernels_match_the_python_reference(ops):
     """The numba kernels and their plain-Python bodies agree on random operation sequences."""
