@@ -28,7 +28,6 @@ import math
 
 import numba as nb
 import numpy as np
-
 from idlemon.firmware import calibration as CAL
 
 # cal layout

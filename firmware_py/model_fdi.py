@@ -36,7 +36,6 @@ import math
 
 import numba as nb
 import numpy as np
-
 from idlemon.firmware import calibration as CAL
 from idlemon.firmware import cusum, input_check, smo, uio
 

@@ -28,7 +28,6 @@ import math
 
 import numba as nb
 import numpy as np
-
 from idlemon.firmware import calibration as CAL
 from idlemon.firmware import uio
 
@@ -95,7 +94,8 @@ def step_at(st, o, cal, c, n, u, t_raw):
     """One frame: n speed deviation, u command deviation, t_raw the UIO's torque over the last interval.
 
     Returns r_N [rpm]; pm_hat (the pressure estimate of this tick, before the update) stays in S_PMPREV."""
-    nh = st[o + S_NH] + cal[c + C_TS] * (cal[c + C_A21] * st[o + S_PMPREV] + cal[c + C_A22] * st[o + S_NH] + cal[c + C_E_T] * t_raw + st[o + S_V])
+    rate = cal[c + C_A21] * st[o + S_PMPREV] + cal[c + C_A22] * st[o + S_NH] + cal[c + C_E_T] * t_raw + st[o + S_V]
+    nh = st[o + S_NH] + cal[c + C_TS] * rate
     st[o + S_NH] = nh
     rn = n - nh
     st[o + S_RN] = rn

@@ -34,7 +34,6 @@ import math
 
 import numba as nb
 import numpy as np
-
 from idlemon.firmware import calibration as CAL
 
 # cal layout (all derived at make_cal, never per frame)
@@ -96,7 +95,8 @@ def step_at(st, o, cal, c, p, n, u):
     """One frame: p = accommodated measured pressure deviation, n speed deviation, u command deviation.
 
     Returns T_raw [Nm]; T_f and the pressure estimate p_u are in the state."""
-    t_raw = ((n - st[o + S_NPREV]) * cal[c + C_INV_TS] - cal[c + C_A21] * st[o + S_PPREV] - cal[c + C_A22] * st[o + S_NPREV]) * cal[c + C_INV_E]
+    dn = (n - st[o + S_NPREV]) * cal[c + C_INV_TS]
+    t_raw = (dn - cal[c + C_A21] * st[o + S_PPREV] - cal[c + C_A22] * st[o + S_NPREV]) * cal[c + C_INV_E]
     st[o + S_TRAW] = t_raw
     st[o + S_TF] += cal[c + C_ALPHA_T] * (t_raw - st[o + S_TF])
     pu = st[o + S_Z]

@@ -10,12 +10,12 @@ import time
 from pathlib import Path
 
 import numpy as np
-
-from idlemon.errors import ConfigError
 from idlemon.simbench import fdi_eval as E
 from idlemon.simbench import params as P
 from idlemon.simbench import plant
 from idlemon.simbench import scenarios as S
+
+from idlemon.errors import ConfigError
 
 METHODS = ("model", "lda", "all")
 
@@ -111,8 +111,9 @@ def evaluate(method, val: np.ndarray, test: np.ndarray, n_fit: int, chunk: int, 
             bar.close()
         d = np.abs(t32.first - tst.first)
         same = ((t32.first < 0) == (tst.first < 0)) & ((tst.first < 0) | (d <= 1))
+        both = (t32.first >= 0) & (tst.first >= 0)
         out["float32"] = {"runs_agreeing": float(100.0 * same.all(axis=1).mean()),
-                          "max_frame_difference": int(d[(t32.first >= 0) & (tst.first >= 0)].max(initial=0))}  # fmt: skip
+                          "max_frame_difference": int(d[both].max(initial=0))}  # fmt: skip
     method._rocs = rocs
     method._vst = vst
     return out

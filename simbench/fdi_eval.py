@@ -24,7 +24,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
 from idlemon.simbench import scenarios as S
 
 FAULTS = ("valve", "pressure")
@@ -178,7 +177,8 @@ PAPER = {
     },
     "lda": {
         "source": "section 4.3 text and Table 2",
-        "valve": {"validation": {"detection": 100.0, "false_alarm": 1.2}, "test": {"detection": 99.8, "false_alarm": 0.8}},
+        "valve": {"validation": {"detection": 100.0, "false_alarm": 1.2},
+                  "test": {"detection": 99.8, "false_alarm": 0.8}},
         "pressure": {"validation": {"detection": 99.4, "false_alarm": 0.2},
                      "test": {"detection": 99.04, "false_alarm": 0.0}},
     },

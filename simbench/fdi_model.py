@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
 from idlemon.firmware import model_fdi as M
 from idlemon.simbench import fdi_eval as E
 
@@ -57,7 +56,7 @@ class ModelMethod:
             n, k = tv.shape
             kk = np.arange(k)[None, :]
             warm = kk >= 2 * int(M.make_cal()[M.K_N_WARM])
-            for j, (f, tr) in enumerate(zip(E.FAULTS, (tv, tp))):
+            for j, (f, tr) in enumerate(zip(E.FAULTS, (tv, tp), strict=False)):
                 on = chunk.onset_k[:, j][:, None]
                 oth = chunk.onset_k[:, 1 - j][:, None]
                 near_other = (oth >= 0) & (kk >= oth) & (kk < oth + 100)

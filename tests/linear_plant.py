@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import expm
-
 from idlemon.firmware import uio
+from scipy.linalg import expm
 
 
 def simulate(u: np.ndarray, t_fd: np.ndarray, ts: float = 0.005, x0=(0.0, 0.0)):

@@ -58,7 +58,7 @@ class RefModelFdi:
         if not all(math.isfinite(x) for x in (y1, y2, th)):
             self.counts["nonfinite"] += 1
             return self._alarms(), "rejected"
-        if not all(lo <= x <= hi for x, (lo, hi) in zip((y1, y2, th), self.lim)):
+        if not all(lo <= x <= hi for x, (lo, hi) in zip((y1, y2, th), self.lim, strict=False)):
             self.counts["range"] += 1
             return self._alarms(), "rejected"
         if self.last_tick is not None and tick <= self.last_tick:

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from numba.core.runtime import _nrt_python, rtsys
-
 from idlemon.firmware import model_fdi as M
 from idlemon.simbench import plant
 from idlemon.simbench import scenarios as S
+from numba.core.runtime import _nrt_python, rtsys
 
 
 def _allocs():

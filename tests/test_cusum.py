@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st_
-
 from idlemon.firmware import cusum
 
 
@@ -26,7 +25,7 @@ def test_matches_page_recursion(r, mu0, delta, sigma, h):
     cal = cusum.make_cal(mu0, mu0 + delta, sigma, h, 3 * h)
     st = np.zeros(cusum.NS)
     cusum.init(st, cal)
-    for x, (s_ref, a_ref) in zip(r, _ref(r, mu0, mu0 + delta, sigma, h, 3 * h)):
+    for x, (s_ref, a_ref) in zip(r, _ref(r, mu0, mu0 + delta, sigma, h, 3 * h), strict=False):
         a = cusum.step(st, cal, x)
         assert st[cusum.S_S] == pytest.approx(s_ref, rel=1e-12, abs=1e-12)
         assert a == a_ref

@@ -6,7 +6,6 @@ import math
 
 from hypothesis import given, settings
 from hypothesis import strategies as st_
-
 from idlemon.firmware import input_check as IC
 
 CAL = IC.make_cal()

@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from idlemon.firmware import input_check as IC
 from idlemon.firmware import model_fdi as M
 from idlemon.simbench import plant

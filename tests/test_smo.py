@@ -6,7 +6,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-
 from idlemon.firmware import calibration as CAL
 from idlemon.firmware import smo, uio
 

@@ -6,7 +6,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-
 from idlemon.firmware import uio
 
 sys.path.insert(0, str(Path(__file__).parent))

@@ -7,7 +7,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from idlemon.firmware import cusum, smo, uio
 from idlemon.firmware import input_check as IC
 from idlemon.firmware import model_fdi as M
@@ -51,7 +50,7 @@ def test_uio_and_smo_replay():
     cu, cs = _cal("uio_cal.csv"), _cal("smo_cal.csv")
     su, ss = np.zeros(uio.NS), np.zeros(smo.NS)
     stu, sts = _cols(hu, "st_"), _cols(hs, "st_")
-    for a, b in zip(ru, rs):
+    for a, b in zip(ru, rs, strict=False):
         p, n, u = float(a[2]), float(a[3]), float(a[4])
         if a[1] == "init":
             uio.init(su, cu, p, n)
@@ -111,9 +110,9 @@ def test_generator_reproduces_shipped_vectors(tmp_path):
     for f in sorted(VEC.glob("*.csv")):
         a, b = f.read_text().splitlines(), (tmp_path / f.name).read_text().splitlines()
         assert len(a) == len(b), f.name
-        for la, lb in zip(a, b):
+        for la, lb in zip(a, b, strict=False):
             if la != lb:
                 xa, xb = la.split(","), lb.split(",")
-                assert len(xa) == len(xb) and all(
-                    u == v or _close(float(u), float(v)) for u, v in zip(xa, xb)), (f.name, la[:40])  # fmt: skip
+                assert len(xa) == len(xb), (f.name, la[:40])
+                assert all(u == v or _close(float(u), float(v)) for u, v in zip(xa, xb, strict=True)), la[:40]
     assert (tmp_path / "README.md").read_text() == (VEC / "README.md").read_text()

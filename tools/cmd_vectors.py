@@ -91,8 +91,9 @@ def _composed_names(M, IC, uio, smo, cusum) -> tuple[list[str], list[str], list[
 
 
 def generate(out: Path) -> list[Path]:
-    from idlemon.firmware import cusum, model_fdi as M, smo, uio
+    from idlemon.firmware import cusum, smo, uio
     from idlemon.firmware import input_check as IC
+    from idlemon.firmware import model_fdi as M
     from idlemon.simbench import plant
 
     out.mkdir(parents=True, exist_ok=True)
@@ -196,15 +197,19 @@ except within one frame of a threshold crossing). Columns named `out_*` are the 
 `ist_*` the float / int64 state array entries after the frame, in layout order (names = the module's index
 constants).
 
-| file | block | per frame |
-|---|---|---|
-| `input_check.csv` | firmware_py/input_check.py `step(ist, cal, y1, y2, theta, tick)` | frame, tick, y1 kPa, y2 rpm, theta %, out_status (0 OK, 1 GAP, 2 NaN/inf, 3 range, 4 tick), ist_* |
-| `uio.csv` | firmware_py/uio.py `step(st, cal, p, n, u)` | frame, op (`init` = `init(st, cal, p, n)`, `step`), p kPa, n rpm, u % (deviations from p0/n0/th0), out_t_raw Nm, st_* |
-| `smo.csv` | firmware_py/smo.py `step(st, cal, n, u, t_raw)` | frame, op, n, u, t_raw (from uio.csv), out_r_n rpm, st_* (`init(st, cal, p, n)` uses uio.csv's p, n of frame 0) |
-| `cusum_valve.csv`, `cusum_pressure.csv` | firmware_py/cusum.py `step(st, cal, r)` from `init` | frame, r (rpm / kPa), out_alarm (0/1), st_S_S |
-| `model_fdi.csv` | firmware_py/model_fdi.py `step(st, ist, cal, y1, y2, theta, tick)` from `reset` | frame, tick, y1, y2, theta, out_decision (bits 1 valve, 2 pressure, 4 rejected, 8 held), st_*, ist_* |
-| `bad_frames.csv` | the bad input injected into input_check.csv and model_fdi.csv | frame, what |
-| `*_cal.csv` | the block's constant array | index, name, value |
+Files (block -> columns per frame):
+- `input_check.csv`: firmware_py/input_check.py `step(ist, cal, y1, y2, theta, tick)`;
+  frame, tick, y1 kPa, y2 rpm, theta %, out_status (0 OK, 1 GAP, 2 NaN/inf, 3 range, 4 tick), ist_*.
+- `uio.csv`: firmware_py/uio.py `step(st, cal, p, n, u)`; frame, op (`init` = `init(st, cal, p, n)`, or
+  `step`), p kPa, n rpm, u % (deviations from p0 / n0 / th0), out_t_raw Nm, st_*.
+- `smo.csv`: firmware_py/smo.py `step(st, cal, n, u, t_raw)`; frame, op, n, u, t_raw (uio.csv's output),
+  out_r_n rpm, st_*. Its `init(st, cal, p, n)` takes uio.csv's p and n of frame 0.
+- `cusum_valve.csv`, `cusum_pressure.csv`: firmware_py/cusum.py `step(st, cal, r)` from `init`;
+  frame, r (rpm / kPa), out_alarm (0/1), st_S_S.
+- `model_fdi.csv`: firmware_py/model_fdi.py `step(st, ist, cal, y1, y2, theta, tick)` from `reset`;
+  frame, tick, y1, y2, theta, out_decision (bits 1 valve, 2 pressure, 4 rejected, 8 held), st_*, ist_*.
+- `bad_frames.csv`: the bad input injected into input_check.csv and model_fdi.csv (frame, what).
+- `*_cal.csv`: the block's constant array (index, name, value).
 
 The block files use the clean signals (no bad frames); the UIO's pressure input is the composition's
 accommodated pressure y1 - p0 - b_hat, so it carries the sensor bias only until the jump test takes it.
