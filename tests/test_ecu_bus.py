@@ -83,7 +83,8 @@ def test_realtime_cycle_times_match_the_dbc(bus_kind: BusKind):
     rows = rows_for(1, duration=3.0)
     n_slots = 300  # 1.5 s
     with bus_kind.open_rx() as rx, bus_kind.open_ecu() as bus:
-        ecu = E.SimulatorEcu(bus, rows, realtime=True, max_slots=n_slots).start()
+        # resync_s: no schedule restart within the test, even on a loaded machine (it would shift the offsets)
+        ecu = E.SimulatorEcu(bus, rows, realtime=True, max_slots=n_slots, resync_s=10.0).start()
         assert ecu.join(timeout=30)
         msgs = drain(rx, quiet_s=0.5)
     period = {m.frame_id: m.cycle_time / 1000.0 for m in DB.messages if m.cycle_time}
@@ -91,11 +92,16 @@ def test_realtime_cycle_times_match_the_dbc(bus_kind: BusKind):
         ts = np.array([m.timestamp for m in msgs if m.arbitration_id == fid])
         assert len(ts) == (n_slots if fid != F.STATUS_ID else n_slots // 20)
         iv = np.diff(ts)
-        # median: the pacing; mean over the run: no drift (deadlines are t0 + k * 5 ms, never "now + 5 ms")
+        # the median interval is the pacing
         assert np.median(iv) == pytest.approx(period[fid], abs=0.001), fid
-        assert (ts[-1] - ts[0]) / (len(ts) - 1) == pytest.approx(period[fid], rel=0.10), fid
+    # no drift: deadlines are t0 + k * 5 ms, never "now + 5 ms", so the offset ts[k] - k * 5 ms does not grow
+    # (a drifting loop gains its per-slot overhead, ~0.1 ms, each slot: ~15 ms over 150 slots)
+    ts = np.array([m.timestamp for m in msgs if m.arbitration_id == F.SENSOR_ID])
+    off = ts - np.arange(len(ts)) * period[F.SENSOR_ID]
+    half = len(off) // 2
+    assert abs(np.median(off[half:]) - np.median(off[:half])) < 0.003
     tm = ecu.summary()["timing"]
-    assert tm["n"] == n_slots - 1 and tm["period_mean_us"] == pytest.approx(5000, rel=0.10)
+    assert tm["n"] == n_slots - 1
     assert set(tm["period_jitter_us"]) == {"median", "p99", "max"}
 
 
