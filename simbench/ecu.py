@@ -533,13 +533,12 @@ class SimulatorEcu:
                 while (now := time.monotonic()) < deadline:  # spin the rest (recv may also wake early)
                     pass
                 late = now - deadline
-                if late > self.resync_s:
+                if late > SLOT_S:
+                    self.counters.late_slots += 1
+                if late > self.resync_s:  # this slot counts as late; the following ones against the new t0
                     self.counters.resyncs += 1
                     self.counters.event(core.slot, f"{late * 1e3:.1f} ms behind schedule: schedule restarted")
                     t0 += late
-                    late = 0.0
-                elif late > SLOT_S:
-                    self.counters.late_slots += 1
                 if len(tm.lateness) < Timing.MAX_TIMING:
                     tm.lateness.append(late)
                     if prev_send is not None:
