@@ -65,8 +65,8 @@ class EcuOnBus:
             self.holder["st"] = confirmed_p0106_p0507()
 
 
-def _start_ecu():
-    channel = unique_channel("elm-ecu")
+def _start_ecu(channel: str | None = None):
+    channel = channel or unique_channel("elm-ecu")
     bus = can.Bus(interface="virtual", channel=channel)
     notifier = can.Notifier(bus, [], timeout=0.05)
     holder = {"st": confirmed_p0106_p0507()}
