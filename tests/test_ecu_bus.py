@@ -323,3 +323,24 @@ def test_cli_fast_run_and_summary(capsys):
     assert got == reference_frames(rows_for(3, duration=2.5, cold=0.0), 0.1, truth=False)
     summary = json.loads(out[out.index("{") :])
     assert summary["cycles_done"] == 3 and summary["sent"] == {"0x100": 1500, "0x200": 78}
+
+
+class StallingBus(FlakyBus):
+    """Takes 0.3 s to send its 10th frame (a preempted process, a blocking driver)."""
+
+    def send(self, msg, timeout=None):
+        super().send(msg, timeout)
+        if self.n == 10:
+            time.sleep(0.3)
+
+
+def test_realtime_falling_behind_is_counted_and_the_schedule_restarts():
+    rows = rows_for(1, duration=2.5)
+    with StallingBus(fail_every=0) as bus:
+        ecu = E.SimulatorEcu(bus, rows, realtime=True, max_slots=60)
+        ecu.run()
+    c, tm = ecu.counters, ecu.timing.summary()
+    assert c.resyncs == 1 and c.late_slots >= 1
+    assert tm["lateness_us"]["max"] > 250_000 and tm["period_jitter_us"]["max"] > 250_000
+    assert any("behind schedule" in t for _, t in c.events)
+    assert c.slots == 60 and c.frames_failed == 0
