@@ -24,7 +24,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seconds", type=float, default=10.0, help="realtime measurement length, s (default 10)")
     parser.add_argument("--fast-seconds", type=float, default=120.0,
                         help="simulated seconds in the fast run (default 120: one scenario)")  # fmt: skip
-    parser.add_argument("--bus", choices=("virtual", "hub", "both"), default="both", help="default both")
+    parser.add_argument("--bus", choices=("alone", "virtual", "hub", "both", "all"), default="all",
+                        help="alone: a virtual bus nobody listens to (the ECU's own cost); virtual: with a "
+                             "receiver thread; hub: through python-can-remote; both: virtual+hub; default all")
     parser.add_argument("--mode", choices=("fast", "realtime", "both"), default="both", help="default both")
     parser.add_argument("--spin-us", type=float, default=0.0, help="realtime: busy-wait before deadlines, us")
     parser.add_argument("--no-baseline", action="store_true", help="skip the bare time.sleep pacing loop")
@@ -57,7 +59,9 @@ class _Receiver:
 
 
 def _open(kind: str):
-    """(ECU bus, receiver bus, cleanup) for 'virtual' or 'hub'."""
+    """(ECU bus, receiver bus or None, cleanup) for 'alone', 'virtual' or 'hub'."""
+    if kind == "alone":
+        return can.Bus(interface="virtual", channel=f"bench-{time.monotonic_ns()}"), None, lambda: None
     if kind == "virtual":
         ch = f"bench-{time.monotonic_ns()}"
         a = can.Bus(interface="virtual", channel=ch)
@@ -88,15 +92,16 @@ def bench_fast(kind: str, sim_seconds: float) -> dict:
     row = _row(sim_seconds)
     ecu_bus, rx_bus, cleanup = _open(kind)
     try:
-        rx = _Receiver(rx_bus)
+        rx = _Receiver(rx_bus) if rx_bus is not None else None
         ecu = E.SimulatorEcu(ecu_bus, [row], realtime=False, off_time_s=0.1)
         t0 = time.monotonic()
         ecu.run()
-        got = rx.stop()
-        e2e_s = rx.t_last - t0
+        got = rx.stop() if rx else 0
+        e2e_s = rx.t_last - t0 if rx else float("nan")
     finally:
         ecu_bus.shutdown()
-        rx_bus.shutdown()
+        if rx_bus is not None:
+            rx_bus.shutdown()
         cleanup()
     c = ecu.counters
     return {"bus": kind, "mode": "fast", "sim_s": sim_seconds, "wall_s": ecu.wall_s, "frames_sent": c.frames_sent,
@@ -110,13 +115,14 @@ def bench_realtime(kind: str, seconds: float, spin_s: float) -> dict:
     row = _row(max(seconds + 1.0, 3.0))
     ecu_bus, rx_bus, cleanup = _open(kind)
     try:
-        rx = _Receiver(rx_bus)
+        rx = _Receiver(rx_bus) if rx_bus is not None else None
         ecu = E.SimulatorEcu(ecu_bus, [row], realtime=True, max_slots=n_slots, spin_s=spin_s)
         ecu.run()
-        got = rx.stop()
+        got = rx.stop() if rx else 0
     finally:
         ecu_bus.shutdown()
-        rx_bus.shutdown()
+        if rx_bus is not None:
+            rx_bus.shutdown()
         cleanup()
     c = ecu.counters
     return {"bus": kind, "mode": "realtime", "seconds": seconds, "spin_us": spin_s * 1e6, "slots": c.slots,
@@ -145,6 +151,10 @@ def bench_sleep_baseline(seconds: float) -> dict:
 
 
 def _print(r: dict) -> None:
+    if r["mode"] == "fast" and r["bus"] == "alone":
+        print(f"fast     {'alone':8s} {r['frames_per_s']:9.0f} frames/s sent, nobody listening ({r['frames_sent']} "
+              f"frames; {r['samples_per_s']:.0f} samples/s, {r['realtime_factor']:.1f}x real time)")
+        return
     if r["mode"] == "fast":
         print(f"fast     {r['bus']:8s} {r['frames_per_s']:9.0f} frames/s sent, {r['received_per_s']:9.0f} frames/s "
               f"end to end ({r['frames_sent']} frames, {r['frames_received']} received, {r['send_errors']} not "
@@ -167,7 +177,7 @@ def run(args: argparse.Namespace) -> int:
         v = getattr(args, name)
         if not (np.isfinite(v) and 0.1 <= v <= 3600):
             raise ConfigError(name.replace("_", "-"), f"must be in [0.1, 3600] s, got {v}")
-    kinds = ("virtual", "hub") if args.bus == "both" else (args.bus,)
+    kinds = {"both": ("virtual", "hub"), "all": ("alone", "virtual", "hub")}.get(args.bus, (args.bus,))
     results = []
     if args.mode in ("fast", "both"):
         for kind in kinds:
