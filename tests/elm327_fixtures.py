@@ -20,12 +20,13 @@ from dataclasses import dataclass
 
 import can
 import pytest
-from canbus_fixtures import unique_channel
 from idlemon.firmware import dtc, obd_service
 from idlemon.firmware.calibration import TABLE
 from idlemon.firmware.obd_server import ObdServer
 from idlemon.tools.elm327 import Elm327
 from idlemon.tools.elm327_host import BusExchange, PtyBridge, TcpBridge
+
+from .canbus_fixtures import unique_channel
 
 LIVE = obd_service.Live(map_kpa=24.0, rpm=846.25, speed_kph=0.0, coolant_c=85.0, iac_pct=5.1,
                         engine_running=True)

@@ -4,21 +4,18 @@ pty / TCP transports with clients that misbehave (disconnect mid-answer, never r
 import os
 import socket
 import struct
-import sys
 import termios
 import time
-from pathlib import Path
 
 import can
 import pytest
+from idlemon.tools.elm327 import Elm327
+from idlemon.tools.elm327_host import TX_BUFFER, BusExchange, TcpBridge, _Output, parse_tcp_address
 
-sys.path.insert(0, str(Path(__file__).parent))  # the fixture modules, with or without a tests/__init__.py
-import canbus_fixtures  # noqa: E402
-import elm327_fixtures as fx  # noqa: E402
-from idlemon.tools.elm327 import Elm327  # noqa: E402
-from idlemon.tools.elm327_host import TX_BUFFER, BusExchange, TcpBridge, _Output, parse_tcp_address  # noqa: E402
+from idlemon.errors import ConfigError
 
-from idlemon.errors import ConfigError  # noqa: E402
+from . import canbus_fixtures
+from . import elm327_fixtures as fx
 
 pytestmark = pytest.mark.bus
 no_bus_leaks = canbus_fixtures.no_bus_leaks

@@ -11,11 +11,10 @@ import time
 from pathlib import Path
 
 import pytest
+from idlemon.tools import cli
 
-sys.path.insert(0, str(Path(__file__).parent))  # the fixture modules, with or without a tests/__init__.py
-import canbus_fixtures  # noqa: E402
-import elm327_fixtures as fx  # noqa: E402
-from idlemon.tools import cli  # noqa: E402
+from . import canbus_fixtures
+from . import elm327_fixtures as fx
 
 pytestmark = pytest.mark.bus
 no_bus_leaks = canbus_fixtures.no_bus_leaks

@@ -6,17 +6,14 @@ python-OBD connections are session fixtures (python-OBD sleeps about 1 s while c
 """
 
 import logging
-import sys
-from pathlib import Path
 
 import obd
 import pytest
+from obd import OBDCommand, OBDStatus
+from obd.protocols import ECU
 
-sys.path.insert(0, str(Path(__file__).parent))  # the fixture modules, with or without a tests/__init__.py
-import canbus_fixtures  # noqa: E402
-import elm327_fixtures as fx  # noqa: E402
-from obd import OBDCommand, OBDStatus  # noqa: E402
-from obd.protocols import ECU  # noqa: E402
+from . import canbus_fixtures
+from . import elm327_fixtures as fx
 
 pytestmark = pytest.mark.bus
 no_bus_leaks = canbus_fixtures.no_bus_leaks  # autouse guards
