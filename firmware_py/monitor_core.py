@@ -221,7 +221,7 @@ class MonitorCore:
             if self.cycle_open and 0 <= self.op_cycle != st.operation_cycle:
                 ev |= self._cycle_end(now_ms)  # a new cycle without the ignition-off frame in between
             if not self.cycle_open:
-                ev |= self._cycle_start(now_ms)
+                ev |= self._cycle_start(now_ms, st.operation_cycle)
         elif self.cycle_open:
             ev |= self._cycle_end(now_ms)
         self.op_cycle = st.operation_cycle
@@ -239,9 +239,10 @@ class MonitorCore:
         self.cycle_open = False
         return EV_CYCLE_END | (EV_DTC if self.dtc.generation != gen else 0)
 
-    def _cycle_start(self, now_ms: int) -> int:
+    def _cycle_start(self, now_ms: int, cycle_id: int) -> int:
+        """A cycle starts; the id lets a monitor restarted mid-drive resume the cycle its image was in."""
         gen = self.dtc.generation
-        dtc.operation_cycle_start(self.dtc)
+        dtc.operation_cycle_start(self.dtc, cycle_id)
         self.cycle_open = True
         self.coolant_min, self.coolant_max = float("inf"), float("-inf")
         self._reset_detectors()
