@@ -75,10 +75,12 @@ def evaluate(method, val: np.ndarray, test: np.ndarray, n_fit: int, chunk: int, 
     if bar is not None:
         bar.close()
     out["fits"] = fits
+    timing = {"fit_s": time.perf_counter() - t0}
     bar = _bar(len(val), f"{method.name}: validation", not progress)
     vst = E.concat([method.statistics(c, None) for c in _chunks(val, chunk, bar)])
     if bar is not None:
         bar.close()
+    timing["validation_s"] = time.perf_counter() - t0 - timing["fit_s"]
     von = E.onset_frames(val, P.T_KEEP_S)
     thresholds, rocs = {}, {}
     for j, f in enumerate(E.FAULTS):
@@ -88,6 +90,7 @@ def evaluate(method, val: np.ndarray, test: np.ndarray, n_fit: int, chunk: int, 
     tst = E.concat([method.statistics(c, thresholds) for c in _chunks(test, chunk, bar)])
     if bar is not None:
         bar.close()
+    timing["test_s"] = time.perf_counter() - t0 - timing["fit_s"] - timing["validation_s"]
     ton = E.onset_frames(test, P.T_KEEP_S)
     faults = {}
     for j, f in enumerate(E.FAULTS):
@@ -102,6 +105,7 @@ def evaluate(method, val: np.ndarray, test: np.ndarray, n_fit: int, chunk: int, 
         faults[f]["test"]["detection_ci95"] = E.binomial_ci(te["n_detected"], te["n_with_fault"])
     out["faults"] = faults
     out["seconds"] = time.perf_counter() - t0
+    out["timing"] = timing
     if float32 and hasattr(method, "dtype"):
         m32 = type(method)(np.float32)
         m32.fits = method.fits
@@ -183,7 +187,7 @@ def run(args) -> int:
     if len(names) == 1:
         r = results[names[0]]
         doc = {"method": names[0], **doc, "faults": r["faults"], "paper": E.PAPER.get(names[0], {}),
-               "fits": r["fits"], "step_ns_per_frame": r["step_ns_per_frame"]}  # fmt: skip
+               "fits": r["fits"], "step_ns_per_frame": r["step_ns_per_frame"], "timing": r["timing"]}  # fmt: skip
         if "float32" in r:
             doc["float32"] = r["float32"]
     else:
