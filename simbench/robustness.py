@@ -1,0 +1,440 @@
+"""Robustness harness: healthy frame streams, bad-frame mutators, and the checks the tests and the soak share.
+
+Used by tests/test_robust_*.py (small, bounded runs) and by ``idlemon bench robustness`` (the soak,
+simbench/bench_robustness.py). Nothing here is part of the monitor; it drives the monitor's own code paths:
+
+- ``stream(row)``: the frames the simulator ECU sends for one operation cycle, from ``EcuCore`` (no bus):
+  a list of ``(t_ms, frame_id, data)``, one 5 ms slot after the other (status every 100 ms, sensors and truth
+  every 5 ms, then the ignition-off phase).
+- ``Fuzzer``: mixes bad frames into such a stream. Each bad frame has a kind (``KINDS``) and the verdict the
+  frame supervision must give it, so a run can check every frame, not only totals:
+    dlc          EngineSensors cut or padded to DLC 0..7 (classic CAN)           -> wrong_dlc
+    crc          one to three bytes changed, CRC not recomputed                  -> wrong_crc
+    repeat       the previous sensor frame again (valid CRC, same counter)       -> repeated
+    replay       an older sensor frame again (valid CRC, wrong counter)          -> used after loss / resync,
+                                                                                    counted as lost / wrong sequence
+    range        a sensor frame replaced by one with a range flag (saturated)   -> out_of_range
+    implausible  a sensor frame replaced by valid-CRC, next-counter values outside the input check's range (MAP
+                 up to 655 kPa, speed up to 8000 rpm, IAC up to 65 %)           -> used by supervision, rejected
+                                                                                    by both detectors' input checks
+    status_bad   EngineStatus with a wrong CRC or DLC                            -> counted, ignored
+    status_rep   the previous EngineStatus again                                 -> harmless (same content)
+    foreign      random standard IDs (not ours), random DLC 0..8 and bytes      -> other frames
+    extended     extended IDs, including 0x100 / 0x200 as 29-bit IDs            -> other frames
+    remote       remote frames, also on 0x100 / 0x200                           -> other frames
+    error        error frames                                                   -> other frames
+  ``range`` and ``implausible`` replace a genuine frame (the sender's counter still advances); every other
+  kind is inserted between genuine frames.
+- ``HostRunner``: a ``MonitorEcu`` (not started: no threads, no bus) fed ``can.Message`` objects through its
+  real receive path (``on_message_received``) with bus-clock timestamps; ``verdict_of`` tells each frame's
+  verdict. ``CoreRunner``: the same on ``MonitorCore`` directly (bytes and explicit ``now_ms``).
+- ``false_dtcs(dtc_state)``, ``dtc_flags``: what counts as a false DTC (testFailed, pending, confirmed or
+  failed-this-cycle set on a healthy run).
+"""
+
+from __future__ import annotations
+
+import functools
+import random
+from dataclasses import dataclass, field
+
+import can
+import numpy as np
+from idlemon.firmware import dtc, model_fdi
+from idlemon.firmware import frames as F
+from idlemon.firmware import supervision as SV
+from idlemon.simbench import scenarios as S
+from idlemon.simbench.ecu import EcuCore
+
+KINDS = ("dlc", "crc", "repeat", "replay", "range", "implausible", "status_bad", "status_rep", "foreign",
+         "extended", "remote", "error")  # fmt: skip
+SENSOR_KINDS = ("dlc", "crc", "repeat", "replay", "range", "implausible")
+HOST_ONLY_KINDS = ("foreign", "extended", "remote", "error")  # filtered by the host before the core
+REPLACING = ("range", "implausible")
+OUR_IDS = (F.SENSOR_ID, F.STATUS_ID, F.HARNESS_ID, F.TRUTH_ID, F.OBD_FUNCTIONAL_ID, F.OBD_REQUEST_ID,
+           F.OBD_RESPONSE_ID)  # fmt: skip
+EXPECTED_VERDICT = {
+    "dlc": (SV.V_REJ_DLC,),
+    "crc": (SV.V_REJ_CRC,),
+    "repeat": (SV.V_REJ_REPEATED,),
+    "replay": (SV.V_USE_LOST, SV.V_RESYNC),
+    "range": (SV.V_REJ_RANGE,),
+    "implausible": (SV.V_USE, SV.V_USE_LOST, SV.V_RESYNC),
+}
+FAULT_BITS = dtc.TF | dtc.TFTOC | dtc.PENDING | dtc.CONFIRMED
+
+
+def row(seed: int = 0, duration: float = 20.0, cold: float = 0.3, valve_at: float | None = None,
+        pressure_at: float | None = None, load_pulses=()) -> np.ndarray:  # fmt: skip
+    return S.from_args(seed=seed, cold=cold, duration=duration, valve_fault_at=valve_at,
+                       pressure_fault_at=pressure_at, load_pulses=list(load_pulses)).table[0]  # fmt: skip
+
+
+@functools.lru_cache(maxsize=8)
+def _stream_cached(key: tuple, first_cycle: int, off_time_s: float, truth: bool) -> tuple:
+    core = EcuCore([np.array(key)], off_time_s=off_time_s, truth=truth, block=200, first_cycle=first_cycle)
+    out = []
+    t = 0
+    while (slot := core.step()) is not None:
+        for fid, data in slot:
+            out.append((t, fid, data))
+        t += F.SENSOR_PERIOD_MS
+    return tuple(out)
+
+
+def stream(r: np.ndarray, first_cycle: int = 1, off_time_s: float = 0.5, truth: bool = False) -> list:
+    """The simulator ECU's frames of one operation cycle: [(t_ms, frame_id, data)], offline (EcuCore)."""
+    return list(_stream_cached(tuple(float(x) for x in r), first_cycle, off_time_s, truth))
+
+
+def ign_on_end_ms(frames_: list) -> int:
+    """Time of the last sensor frame of a stream (the ignition-off phase follows)."""
+    return max(t for t, fid, _ in frames_ if fid == F.SENSOR_ID)
+
+
+# --- bad frames -------------------------------------------------------------------------------------------
+@dataclass
+class Frame:
+    """One frame of a fuzzed stream. kind = "" for a genuine frame."""
+
+    t_ms: int
+    fid: int
+    data: bytes
+    kind: str = ""
+    extended: bool = False
+    remote: bool = False
+    error: bool = False
+
+    def message(self) -> can.Message:
+        return can.Message(timestamp=self.t_ms / 1000.0, arbitration_id=self.fid, data=self.data,
+                           is_extended_id=self.extended, is_remote_frame=self.remote,
+                           is_error_frame=self.error, check=False)  # fmt: skip
+
+
+def _bad_crc(rng: random.Random, fid: int, data: bytes) -> bytes:
+    b = bytearray(data)
+    while True:
+        for _ in range(rng.randint(1, 3)):
+            b[rng.randrange(8)] ^= rng.randint(1, 255)
+        if b[0] != F.e2e_crc(fid, b):
+            return bytes(b)
+
+
+def _resign(fid: int, b: bytearray) -> bytes:
+    b[0] = F.e2e_crc(fid, b)
+    return bytes(b)
+
+
+def _implausible(rng: random.Random, data: bytes) -> bytes:
+    """Valid CRC, same counter, no range flag, values the input check refuses (DBC range or beyond)."""
+    _, counter, _, m, s, i = F.unpack_sensors_raw(data)
+    which = rng.randrange(3)
+    if which == 0:
+        m = rng.choice((rng.randint(10_001, 65535), rng.randint(0, 999)))  # > 100 kPa or < 10 kPa
+    elif which == 1:
+        s = rng.choice((rng.randint(8001, 32767), rng.randint(-32768, 1199)))  # > 2000 rpm or < 300 rpm
+    else:
+        i = rng.randint(15_001, 65535)  # > 15 %
+    return F.pack_sensors_raw(counter, 0, m, s, i)
+
+
+def _ranged(rng: random.Random, data: bytes) -> bytes:
+    """The same frame as a sender that saturated a value: range flag(s) set, CRC valid, counter unchanged."""
+    _, counter, _, m, s, i = F.unpack_sensors_raw(data)
+    flags = rng.randint(1, 7)
+    if flags & F.SENS_MAP_RANGE:
+        m = rng.choice((F.MAP.raw_min, F.MAP.raw_max))
+    if flags & F.SENS_SPEED_RANGE:
+        s = rng.choice((F.SPEED.raw_min, F.SPEED.raw_max))
+    if flags & F.SENS_IAC_RANGE:
+        i = rng.choice((F.IAC.raw_min, F.IAC.raw_max))
+    return F.pack_sensors_raw(counter, flags, m, s, i)
+
+
+def _foreign_id(rng: random.Random) -> int:
+    while True:
+        fid = rng.randrange(0x800)
+        if fid not in OUR_IDS:
+            return fid
+
+
+class Fuzzer:
+    """Mixes bad frames into a genuine stream (see the module doc). rate = bad frames per genuine frame
+    (inserted kinds; a replacing kind replaces instead). kinds: the kinds to draw from (uniformly)."""
+
+    def __init__(self, seed: int, rate: float = 0.5, kinds=KINDS):
+        self.rng = random.Random(seed)
+        self.rate = rate
+        self.kinds = tuple(kinds)
+        self.tried: dict[str, int] = {k: 0 for k in KINDS}
+
+    def mix(self, frames_: list, t_from_ms: int = 0, t_to_ms: int | None = None) -> list[Frame]:
+        """Frames of the stream with bad ones mixed in where t_from_ms <= t < t_to_ms."""
+        rng = self.rng
+        out: list[Frame] = []
+        # sensor frames with a valid CRC sent so far (genuine, replayed, ranged, implausible): what the
+        # monitor's counter check has seen; a repeat repeats the last of them, a replay avoids the counters
+        # that would make it (or the next genuine frame) a repeat
+        self._sent: list[bytes] = []
+        self._genuine: list[bytes] = []  # genuine sensor frames (what a replay replays)
+        self._next_counter = -1  # counter of the next genuine sensor frame (unknown before the first)
+        last_status: bytes | None = None
+        for t, fid, data in frames_:
+            active = t >= t_from_ms and (t_to_ms is None or t < t_to_ms)
+            n_bad = 0
+            if active:
+                n_bad = int(self.rate) + (1 if rng.random() < self.rate - int(self.rate) else 0)
+            if fid == F.SENSOR_ID:
+                self._next_counter = data[1] & 0xF
+            replaced = None
+            for _ in range(n_bad):
+                kind = rng.choice(self.kinds)
+                if kind in REPLACING and replaced is not None:
+                    continue
+                f = self._bad(kind, t, fid, data, last_status)
+                if f is None:
+                    continue
+                self.tried[kind] += 1
+                if kind in REPLACING:
+                    replaced = f  # sent in place of the genuine frame, after the inserted ones
+                else:
+                    out.append(f)
+                    if kind in ("repeat", "replay"):
+                        self._sent.append(f.data)
+            final = replaced if replaced is not None else Frame(t, fid, data)
+            out.append(final)
+            if fid == F.SENSOR_ID:
+                self._sent.append(final.data)
+                self._genuine.append(data)
+                if len(self._sent) > 64:
+                    del self._sent[:32]
+                if len(self._genuine) > 64:
+                    del self._genuine[:32]
+            elif fid == F.STATUS_ID:
+                last_status = data
+        return out
+
+    def _bad(self, kind, t, fid, data, last_status) -> Frame | None:
+        rng = self.rng
+        sent = self._sent
+        if kind in REPLACING:
+            if fid != F.SENSOR_ID:
+                return None
+            return Frame(t, fid, _ranged(rng, data) if kind == "range" else _implausible(rng, data), kind)
+        base = sent[-1] if sent else F.pack_sensors_raw(0, 0, 2246, 3200, 4935)
+        if kind == "dlc":
+            n = rng.randint(0, 7)
+            return Frame(t, F.SENSOR_ID, base[:n] if rng.random() < 0.5 else bytes(rng.randbytes(n)), kind)
+        if kind == "crc":
+            return Frame(t, F.SENSOR_ID, _bad_crc(rng, F.SENSOR_ID, base), kind)
+        if kind == "repeat":
+            return Frame(t, F.SENSOR_ID, sent[-1], kind) if sent else None
+        if kind == "replay":
+            if len(sent) < 3:
+                return None
+            last = sent[-1][1] & 0xF
+            avoid = {last, (last + 1) & 0xF}
+            if fid == F.SENSOR_ID:  # the genuine frame of this slot follows: it must not look repeated
+                avoid.add(self._next_counter)
+            elif self._next_counter >= 0:
+                avoid.add((self._next_counter + 1) & 0xF)
+            cands = [h for h in self._genuine[:-1] if (h[1] & 0xF) not in avoid]
+            return Frame(t, F.SENSOR_ID, rng.choice(cands), kind) if cands else None
+        if kind == "status_bad":
+            if last_status is None:
+                return None
+            if rng.random() < 0.5:
+                return Frame(t, F.STATUS_ID, last_status[: rng.randint(0, 7)], kind)
+            return Frame(t, F.STATUS_ID, _bad_crc(rng, F.STATUS_ID, last_status), kind)
+        if kind == "status_rep":
+            if last_status is None:
+                return None
+            return Frame(t, F.STATUS_ID, last_status, kind)
+        if kind == "foreign":
+            return Frame(t, _foreign_id(rng), rng.randbytes(rng.randint(0, 8)), kind)
+        if kind == "extended":
+            fid = rng.choice((F.SENSOR_ID, F.STATUS_ID, rng.randrange(1 << 29)))
+            return Frame(t, fid, base if rng.random() < 0.5 else rng.randbytes(8), kind, extended=True)
+        if kind == "remote":
+            fid = rng.choice((F.SENSOR_ID, F.STATUS_ID, _foreign_id(rng)))
+            return Frame(t, fid, b"", kind, remote=True)
+        if kind == "error":
+            return Frame(t, 0, b"", kind, error=True)
+        raise ValueError(kind)
+
+
+# --- runners ----------------------------------------------------------------------------------------------
+@dataclass
+class RunResult:
+    """What one fuzzed run did: verdict mismatches, first alarm/DTC times, counters."""
+
+    frames: int = 0
+    genuine_sensor: int = 0
+    mismatches: list = field(default_factory=list)  # (index, kind, verdict) of frames with an unexpected verdict
+    first_valve_ms: int | None = None  # first sensor frame with the valve decision on
+    first_pressure_ms: int | None = None
+    crashes: int = 0
+    supervision: dict = field(default_factory=dict)
+    other_frames: int = 0
+    status_bad: int = 0
+    input_rejects: int = 0  # frames the model-based detector's input check refused
+    dtcs: dict = field(default_factory=dict)
+
+
+class HostRunner:
+    """A MonitorEcu that is never started (no threads, no bus): frames go through its real receive path
+    (``on_message_received``: host filter, dispatch, core, events, persistence) with bus-clock timestamps."""
+
+    def __init__(self, nvm_path=None):
+        from idlemon.firmware.monitor import MonitorEcu
+
+        self.ecu = MonitorEcu(_NullBus(), clock="bus", serve_obd=False, nvm_path=nvm_path)
+        self.ecu.timeline_limit = 0  # the timeline is for people; a soak does not keep it
+        self.last_out = None
+        core = self.ecu.core
+        on_sensor = core.on_sensor
+
+        def spy(now_ms, data):  # instrumentation only: remember what the core said about the frame
+            self.last_out = on_sensor(now_ms, data)
+            return self.last_out
+
+        core.on_sensor = spy
+
+    @property
+    def core(self):
+        return self.ecu.core
+
+    def feed(self, fr: Frame):
+        """Deliver one frame; the core's FrameOut when it was a sensor frame that reached the core, else None."""
+        self.last_out = None
+        self.ecu.on_message_received(fr.message())
+        return self.last_out
+
+    def tick(self, now_ms: int) -> None:
+        """What the host's watchdog does during silence (bus clock)."""
+        with self.ecu.lock:
+            self.ecu._after(self.ecu.core.on_time(now_ms), now_ms)
+
+
+class CoreRunner:
+    """MonitorCore directly, with the host's frame filter (only standard data frames reach the core)."""
+
+    def __init__(self, core=None):
+        from idlemon.firmware.monitor_core import MonitorCore
+
+        self.core = core if core is not None else MonitorCore()
+        self.other = 0
+
+    def feed(self, fr: Frame):
+        if fr.error or fr.remote or fr.extended:
+            self.other += 1
+            return None
+        if fr.fid == F.SENSOR_ID:
+            return self.core.on_sensor(fr.t_ms, fr.data)
+        if fr.fid == F.STATUS_ID:
+            self.core.on_status(fr.t_ms, fr.data)
+        else:
+            self.other += 1
+        return None
+
+    def tick(self, now_ms: int) -> None:
+        self.core.on_time(now_ms)
+
+
+def run(runner, frames_: list[Frame], watchdog_ms: int = 50) -> RunResult:
+    """Feed a fuzzed stream; check every sensor frame's verdict against its kind; note the first decisions.
+
+    Between two frames further apart than ``watchdog_ms`` the runner's watchdog tick is called every
+    ``watchdog_ms`` (the host's timer), so silence is noticed as it would be on a bus."""
+    res = RunResult()
+    prev_t = None
+    for idx, fr in enumerate(frames_):
+        if prev_t is not None and fr.t_ms - prev_t > watchdog_ms:
+            for t in range(prev_t + watchdog_ms, fr.t_ms, watchdog_ms):
+                runner.tick(t)
+        prev_t = fr.t_ms if prev_t is None else max(prev_t, fr.t_ms)
+        res.frames += 1
+        try:
+            out = runner.feed(fr)
+        except Exception as exc:  # a crash is a result, not the end of the soak
+            res.crashes += 1
+            res.mismatches.append((idx, fr.kind, f"exception {exc!r}"))
+            continue
+        if fr.fid != F.SENSOR_ID or fr.kind in HOST_ONLY_KINDS:
+            if out is not None:
+                res.mismatches.append((idx, fr.kind, "reached the core"))
+            continue
+        if out is None:
+            res.mismatches.append((idx, fr.kind, "did not reach the core"))
+            continue
+        v = out.verdict
+        if fr.kind == "":
+            res.genuine_sensor += 1
+            ok = v < SV.V_REJ_DLC
+        else:
+            ok = v in EXPECTED_VERDICT[fr.kind]
+        if not ok:
+            res.mismatches.append((idx, fr.kind or "genuine", SV.VERDICT_NAMES[v]))
+        if out.model_bits & model_fdi.D_REJECTED:
+            res.input_rejects += 1
+        if out.valve and res.first_valve_ms is None:
+            res.first_valve_ms = fr.t_ms
+        if out.pressure and res.first_pressure_ms is None:
+            res.first_pressure_ms = fr.t_ms
+    core = runner.core
+    res.supervision = SV.counters(core.sup)
+    res.status_bad = core.n_status_bad
+    res.other_frames = runner.ecu.frames_other if hasattr(runner, "ecu") else runner.other
+    res.dtcs = dtc_flags(core.dtc)
+    return res
+
+
+def counter_problems(res: RunResult, tried: dict[str, int]) -> list[str]:
+    """Where the supervision counters do not add up, or do not match what was injected."""
+    c = res.supervision
+    bad = []
+    rejected = c["wrong_dlc"] + c["wrong_crc"] + c["repeated"] + c["out_of_range"]
+    if c["rx"] != c["used"] + rejected:
+        bad.append(f"rx {c['rx']} != used {c['used']} + rejected {rejected}")
+    for kind, name in (("dlc", "wrong_dlc"), ("crc", "wrong_crc"), ("repeat", "repeated"), ("range", "out_of_range")):
+        if c[name] != tried.get(kind, 0):
+            bad.append(f"{name} {c[name]} != injected {tried.get(kind, 0)}")
+    n_sensor_bad = sum(tried.get(k, 0) for k in SENSOR_KINDS)
+    if c["rx"] != res.genuine_sensor + n_sensor_bad:
+        bad.append(f"rx {c['rx']} != genuine {res.genuine_sensor} + bad {n_sensor_bad}")
+    if c["used"] != res.genuine_sensor + tried.get("replay", 0) + tried.get("implausible", 0):
+        bad.append(f"used {c['used']} != genuine + replayed + implausible")
+    if tried.get("replay", 0) and c["lost_frames"] + c["wrong_sequence"] == 0:
+        bad.append("replayed frames left no trace in lost_frames / wrong_sequence")
+    if res.input_rejects != tried.get("implausible", 0):
+        bad.append(f"input check rejected {res.input_rejects} != implausible {tried.get('implausible', 0)}")
+    if res.status_bad != tried.get("status_bad", 0):
+        bad.append(f"bad status frames {res.status_bad} != injected {tried.get('status_bad', 0)}")
+    n_other = sum(tried.get(k, 0) for k in HOST_ONLY_KINDS)
+    if res.other_frames != n_other:
+        bad.append(f"other frames {res.other_frames} != injected {n_other}")
+    return bad
+
+
+class _NullBus:
+    """Enough of a bus for a MonitorEcu that is never started."""
+
+    def send(self, msg, timeout=None):
+        pass
+
+    def shutdown(self):
+        pass
+
+
+def false_dtcs(st: dtc.DtcState, codes=("P0106", "P0507", "U0100")) -> list[str]:
+    """The DTCs among ``codes`` with any of testFailed, failed this cycle, pending or confirmed set."""
+    out = []
+    for i in range(dtc.N_DTC):
+        code = dtc.dtc_to_str(st.code(i))
+        if code in codes and st.status(i) & FAULT_BITS:
+            out.append(code)
+    return out
+
+
+def dtc_flags(st: dtc.DtcState) -> dict[str, int]:
+    return {dtc.dtc_to_str(st.code(i)): st.status(i) for i in range(dtc.N_DTC)}
