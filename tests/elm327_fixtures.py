@@ -1,19 +1,23 @@
 """Fixtures of the ELM327 bridge tests (imported by tests/test_elm327_*.py).
 
-- ``ecu_on_bus`` (session): a running "ECU on a bus" that a scan tool can query. Today it is the OBD
-  ISO-TP server (``firmware_py/obd_server.py``) over a DTC memory in which P0106 and P0507 failed in two
-  operation cycles (confirmed, MIL on, freeze frame of P0106) and the mode 06 tests have results. To test
-  against the full monitor ECU instead, change only ``_start_ecu``: it must return an ``EcuOnBus`` whose
-  ``channel`` is the virtual channel the ECU answers on and whose ``restore_faults()`` brings the DTCs
-  back after a test cleared them.
+- ``ecu_on_bus`` (session): a running "ECU on a bus" that a scan tool can query, as an ``EcuOnBus``
+  (``channel`` = the virtual channel it answers on, ``live()`` / ``memory`` = what it should report,
+  ``restore_faults()`` = bring P0106/P0507 back after a test cleared them). By default it is the full
+  monitor ECU (``firmware_py/monitor.py``, sim clock) fed by the simulator ECU for two operation cycles with
+  the valve fault from 6 s and the MAP fault from 10 s, so P0106 and P0507 are confirmed with MIL on. With
+  ``IDLEMON_ELM327_ECU=server`` it is the OBD ISO-TP server over a DTC memory in which the two faults were
+  reported in two cycles (``server_on_bus``).
+- ``server_on_bus`` (session): always the OBD server over that fixed memory, with fixed live values
+  (``LIVE``): for byte-exact checks of the bridge's output.
 - ``bridge_on`` (function): ``bridge_on(channel, transport="pty"|"tcp")`` starts the bridge (engine +
   BusExchange on its own virtual Bus) and stops it, with its bus, at the end of the test.
-- ``no_fd_leaks`` (autouse where imported): fails a test that leaves a pty, socket or other descriptor open.
+- ``no_fd_leaks`` (autouse where imported): fails a test that leaves a pty or socket open.
   ``canbus_fixtures.no_bus_leaks`` (import it too) covers virtual buses, threads and child processes.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 from dataclasses import dataclass
@@ -53,17 +57,98 @@ def confirmed_p0106_p0507():
 
 @dataclass
 class EcuOnBus:
+    """The OBD server over a fixed memory (``kind`` "server")."""
+
     channel: str  # virtual channel: open can.Bus(interface="virtual", channel=...) to reach the ECU
     holder: dict
     server: ObdServer
+    kind: str = "server"
 
     @property
     def memory(self):
         return self.holder["st"]
 
+    def live(self) -> obd_service.Live:
+        return LIVE
+
     def restore_faults(self) -> None:
         with self.server.lock:
             self.holder["st"] = confirmed_p0106_p0507()
+
+
+# one operation cycle of the simulator ECU: the valve fault from 6 s, the MAP fault from 10 s
+FAULT_ROW = dict(seed=5, cold=0.3, valve_fault_at=6.0, pressure_fault_at=10.0, duration=14.0)
+
+
+class MonitorOnBus:
+    """The monitor ECU (sim clock) and the simulator ECU that feeds it (``kind`` "monitor")."""
+
+    kind = "monitor"
+
+    def __init__(self, channel: str):
+        from idlemon.firmware.monitor import MonitorEcu
+        from idlemon.simbench import scenarios as S
+
+        self.channel = channel
+        self.row = S.from_args(**FAULT_ROW).table[0]
+        self.mon_bus = can.Bus(interface="virtual", channel=channel)
+        self.sim_bus = can.Bus(interface="virtual", channel=channel)
+        self.mon = MonitorEcu(self.mon_bus, clock="sim").start()
+        self.cycle = 0
+        self.sent = 0
+
+    @property
+    def memory(self):
+        return self.mon.core.dtc
+
+    def live(self) -> obd_service.Live:
+        with self.mon.lock:
+            return dataclasses.replace(self.mon.core.live_values())
+
+    def run_cycles(self, n: int) -> None:
+        from idlemon.firmware import supervision as SV
+        from idlemon.simbench.ecu import SimulatorEcu
+
+        for _ in range(n):
+            self.cycle += 1
+            ecu = SimulatorEcu(self.sim_bus, [self.row], realtime=False, first_cycle=self.cycle, off_time_s=0.5)
+            counters = ecu.run()
+            assert counters.frames_failed == 0
+            self.sent += _sensor_frames(counters)
+            deadline = time.monotonic() + 30.0
+            while self.mon.core.sup[SV.S_N_RX] < self.sent and time.monotonic() < deadline:
+                time.sleep(0.01)
+            assert self.mon.core.sup[SV.S_N_RX] == self.sent, "the monitor did not receive every sensor frame"
+
+    def confirmed(self) -> set[str]:
+        with self.mon.lock:
+            return {dtc.dtc_to_str(c) for c in dtc.codes_with(self.mon.core.dtc, dtc.CONFIRMED)}
+
+    def restore_faults(self) -> None:
+        if not {"P0106", "P0507"} <= self.confirmed() or not dtc.mil_on(self.memory):
+            self.run_cycles(2)
+        assert {"P0106", "P0507"} <= self.confirmed()
+
+    def stop(self) -> None:
+        self.mon.stop()
+        self.mon_bus.shutdown()
+        self.sim_bus.shutdown()
+
+
+def _sensor_frames(counters) -> int:
+    from idlemon.firmware import frames as F
+
+    return counters.sent.get(F.SENSOR_ID, 0)
+
+
+def _start_monitor(channel: str | None = None):
+    m = MonitorOnBus(channel or unique_channel("elm-mon"))
+    try:
+        m.run_cycles(2)
+    except BaseException:
+        m.stop()
+        raise
+    return m, m.stop
 
 
 def _start_ecu(channel: str | None = None):
@@ -87,8 +172,20 @@ def _start_ecu(channel: str | None = None):
 
 
 @pytest.fixture(scope="session")
-def ecu_on_bus():
+def server_on_bus():
     ecu, stop = _start_ecu()
+    try:
+        yield ecu
+    finally:
+        stop()
+
+
+@pytest.fixture(scope="session")
+def ecu_on_bus():
+    kind = os.environ.get("IDLEMON_ELM327_ECU", "monitor")
+    if kind not in ("monitor", "server"):
+        raise ValueError(f"IDLEMON_ELM327_ECU must be 'monitor' or 'server', not {kind!r}")
+    ecu, stop = _start_monitor() if kind == "monitor" else _start_ecu()
     try:
         yield ecu
     finally:

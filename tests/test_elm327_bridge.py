@@ -20,7 +20,7 @@ from . import elm327_fixtures as fx
 pytestmark = pytest.mark.bus
 no_bus_leaks = canbus_fixtures.no_bus_leaks
 no_fd_leaks = fx.no_fd_leaks
-ecu_on_bus = fx.ecu_on_bus
+server_on_bus = fx.server_on_bus
 bridge_on = fx.bridge_on
 
 
@@ -42,12 +42,12 @@ class SecondEcu(can.Listener):
 
 
 @pytest.fixture
-def engine_on(ecu_on_bus):
+def engine_on(server_on_bus):
     """An engine over a BusExchange on the ECU's channel (no transport), echo off, protocol 6."""
     made = []
 
     def make(channel=None, **kw):
-        bus = can.Bus(interface="virtual", channel=channel or ecu_on_bus.channel)
+        bus = can.Bus(interface="virtual", channel=channel or server_on_bus.channel)
         ex = BusExchange(bus)
         elm = Elm327(ex, **kw)
         elm.feed(b"ATE0\rATSP6\r")
@@ -65,9 +65,9 @@ def lines(out: bytes) -> list[str]:
     return out[:-3].decode().split("\r")
 
 
-def test_request_and_flow_control_frames_on_the_wire(engine_on, ecu_on_bus):
+def test_request_and_flow_control_frames_on_the_wire(engine_on, server_on_bus):
     elm, _ = engine_on()
-    spy = can.Bus(interface="virtual", channel=ecu_on_bus.channel)
+    spy = can.Bus(interface="virtual", channel=server_on_bus.channel)
     try:
         assert lines(elm.feed(b"0902\r"))[0] == "014"
         seen = canbus_fixtures.drain(spy, quiet_s=0.1)
@@ -89,9 +89,9 @@ def test_physical_header_and_raw_multi_frame(engine_on):
     assert lines(elm.feed(b"03\r")) == ["7E8 06 43 02 05 07 01 06 "]
 
 
-def test_every_ecu_that_answers(engine_on, ecu_on_bus):
+def test_every_ecu_that_answers(engine_on, server_on_bus):
     elm, _ = engine_on()
-    other = SecondEcu(ecu_on_bus.channel)
+    other = SecondEcu(server_on_bus.channel)
     try:
         elm.feed(b"ATH1\r")
         out = sorted(lines(elm.feed(b"0100\r")))
@@ -168,8 +168,8 @@ def ask_tcp(s, text: bytes) -> bytes:
     return read_until_prompt(lambda: s.recv(4096))
 
 
-def test_tcp_dialogue_and_client_that_drops_mid_answer(bridge_on, ecu_on_bus):
-    rb = bridge_on(ecu_on_bus.channel, "tcp")
+def test_tcp_dialogue_and_client_that_drops_mid_answer(bridge_on, server_on_bus):
+    rb = bridge_on(server_on_bus.channel, "tcp")
     assert rb.bridge.address[0] == "127.0.0.1"
     s = tcp_client(rb)
     assert ask_tcp(s, b"ATZ\r") == b"ATZ\r\r\rELM327 v1.5\r\r>"
@@ -187,8 +187,8 @@ def test_tcp_dialogue_and_client_that_drops_mid_answer(bridge_on, ecu_on_bus):
     assert rb.bridge.clients == 2
 
 
-def test_tcp_garbage_and_overlong_lines(bridge_on, ecu_on_bus):
-    rb = bridge_on(ecu_on_bus.channel, "tcp")
+def test_tcp_garbage_and_overlong_lines(bridge_on, server_on_bus):
+    rb = bridge_on(server_on_bus.channel, "tcp")
     s = tcp_client(rb)
     try:
         ask_tcp(s, b"ATE0\r")
@@ -201,8 +201,8 @@ def test_tcp_garbage_and_overlong_lines(bridge_on, ecu_on_bus):
         s.close()
 
 
-def test_tcp_client_that_never_reads_gets_buffer_full(bridge_on, ecu_on_bus):
-    rb = bridge_on(ecu_on_bus.channel, "tcp")
+def test_tcp_client_that_never_reads_gets_buffer_full(bridge_on, server_on_bus):
+    rb = bridge_on(server_on_bus.channel, "tcp")
     s = tcp_client(rb, SO_RCVBUF=2048)
     try:
         ask_tcp(s, b"ATE0\r")
@@ -248,8 +248,8 @@ def test_output_buffer_keeps_512_bytes_then_buffer_full():
     assert not out.full and b"".join(accepted) == b"x" * (TX_BUFFER - 15) + b"\rBUFFER FULL\r\r>"
 
 
-def test_pty_client_that_closes_mid_answer(bridge_on, ecu_on_bus):
-    rb = bridge_on(ecu_on_bus.channel, "pty")
+def test_pty_client_that_closes_mid_answer(bridge_on, server_on_bus):
+    rb = bridge_on(server_on_bus.channel, "pty")
     fd = os.open(rb.path, os.O_RDWR | os.O_NOCTTY)
     os.write(fd, b"ATE0\r0902\r")
     os.close(fd)  # gone before the answer

@@ -1,14 +1,17 @@
 """Unmodified python-OBD (package ``obd`` 0.7.3) through the bridge's pty against the ECU on a virtual bus.
 
-The ECU (``ecu_on_bus``, see elm327_fixtures.py) holds P0106 and P0507 confirmed with MIL on. The two
-python-OBD connections are session fixtures (python-OBD sleeps about 1 s while connecting with protocol
-"6", about 3 s in automatic mode).
+The ECU (``ecu_on_bus``, see elm327_fixtures.py: the monitor ECU after two operation cycles of the
+simulator ECU with the valve and MAP faults) holds P0106 and P0507 confirmed with MIL on; the expected
+values come from the ECU itself (its live values, freeze frames and mode 06 results). The two python-OBD
+connections are session fixtures (python-OBD sleeps about 1 s while connecting with protocol "6", about 3 s
+in automatic mode).
 """
 
 import logging
 
 import obd
 import pytest
+from idlemon.firmware import dtc
 from obd import OBDCommand, OBDStatus
 from obd.protocols import ECU
 
@@ -19,7 +22,7 @@ pytestmark = pytest.mark.bus
 no_bus_leaks = canbus_fixtures.no_bus_leaks  # autouse guards
 no_fd_leaks = fx.no_fd_leaks
 ecu_on_bus = fx.ecu_on_bus
-LIVE, VIN = fx.LIVE, fx.VIN
+VIN = fx.VIN
 logging.getLogger("obd").setLevel(logging.CRITICAL)
 
 IAC_MONITOR = OBDCommand("MONITOR_IAC", "IAC valve monitor (MID E1)", b"06E1", 0, obd.decoders.monitor,
@@ -76,7 +79,7 @@ def test_connect_automatic_protocol(scan_tool_auto, ecu_on_bus):
     assert conn.status() == OBDStatus.CAR_CONNECTED
     assert conn.protocol_id() == "6"
     assert rb.engine.execute("ATDPN") == ["A6"]
-    assert conn.query(obd.commands.RPM).value.magnitude == pytest.approx(LIVE.rpm)
+    assert sorted(c for c, _ in conn.query(obd.commands.GET_DTC).value) == ["P0106", "P0507"]
 
 
 def test_supported_commands_from_the_bitmaps(tool):
@@ -97,37 +100,50 @@ def test_status_mil_on_two_dtcs(tool):
     assert status.ignition_type == "spark"
 
 
-def test_freeze_frame_dtc(tool):
+def test_freeze_frame_dtc(tool, ecu_on_bus):
     # python-OBD's FREEZE_DTC is 01 02, which J1979 defines for service 02 only: the ECU does not answer it
     # (no data). The service 02 form DTC_FREEZE_DTC (02 02) gives the DTC that stored freeze frame 0.
+    frame0 = dtc.freeze_frames(ecu_on_bus.memory)[0]
     r = tool.query(obd.commands.DTC_FREEZE_DTC, force=True)
-    assert r.value[0] == "P0106"
+    assert r.value[0] == dtc.dtc_to_str(frame0["code"])
+    assert r.value[0] in ("P0106", "P0507")
     rpm = tool.query(obd.commands.DTC_RPM, force=True)
-    assert rpm.value.magnitude == pytest.approx(801.0)  # freeze frame of P0106 at confirmation
+    assert rpm.value.magnitude == pytest.approx(frame0["rpm"], abs=0.25)
 
 
-def test_live_values(tool):
-    assert tool.query(obd.commands.RPM).value.magnitude == pytest.approx(LIVE.rpm)
-    assert tool.query(obd.commands.INTAKE_PRESSURE).value.magnitude == pytest.approx(LIVE.map_kpa)
-    assert tool.query(obd.commands.COOLANT_TEMP).value.magnitude == pytest.approx(LIVE.coolant_c)
+def test_live_values(tool, ecu_on_bus):
+    live = ecu_on_bus.live()  # the simulator has stopped: the last values stay
+    assert tool.query(obd.commands.RPM).value.magnitude == pytest.approx(live.rpm, abs=0.25)
+    assert tool.query(obd.commands.INTAKE_PRESSURE).value.magnitude == pytest.approx(live.map_kpa, abs=0.5)
+    assert tool.query(obd.commands.COOLANT_TEMP).value.magnitude == pytest.approx(live.coolant_c, abs=0.5)
     assert tool.query(obd.commands.ELM_VOLTAGE).value.magnitude == pytest.approx(12.6)
 
 
-def test_fast_mode_count_and_repeat(tool, scan_tool):
+def test_fast_mode_count_and_repeat(tool, scan_tool, ecu_on_bus):
     rb = scan_tool[1]
+    rpm = ecu_on_bus.live().rpm
     for _ in range(3):  # python-OBD sends 010C1 the second time, then an empty line (repeat)
-        assert tool.query(obd.commands.RPM).value.magnitude == pytest.approx(LIVE.rpm)
+        assert tool.query(obd.commands.RPM).value.magnitude == pytest.approx(rpm, abs=0.25)
     assert rb.engine.last_command == "010C1"
 
 
-def test_mode_06_monitor_results(tool):
+def _scaled(uasid: int, raw: int) -> float:
+    signed, scale, _unit = dtc.UASID[uasid]
+    return (raw - 0x10000 if signed and raw >= 0x8000 else raw) * scale
+
+
+def test_mode_06_monitor_results(tool, ecu_on_bus):
     assert tool.query(obd.commands.MIDS_A).value is not None
-    iac = {t.tid: t for t in tool.query(IAC_MONITOR, force=True).value.tests}
-    assert sorted(iac) == [0x80, 0x81]
-    assert iac[0x80].value.magnitude == pytest.approx(2.5) and iac[0x80].max.magnitude == pytest.approx(2.0)
-    assert iac[0x81].value.magnitude == pytest.approx(0.45) and not iac[0x81].passed
-    pmap = {t.tid: t for t in tool.query(MAP_MONITOR, force=True).value.tests}
-    assert pmap[0x81].value.magnitude == pytest.approx(1.8)
+    results = dtc.monitor_results(ecu_on_bus.memory)
+    for cmd, mid in ((IAC_MONITOR, 0xE1), (MAP_MONITOR, 0xE2)):
+        got = {t.tid: t for t in tool.query(cmd, force=True).value.tests}
+        want = {r[1]: r for r in results if r[0] == mid}
+        assert sorted(got) == sorted(want) == [0x80, 0x81]
+        for tid, (_mid, _tid, uasid, value, vmin, vmax) in want.items():
+            assert got[tid].value.magnitude == pytest.approx(_scaled(uasid, value))
+            assert got[tid].min.magnitude == pytest.approx(_scaled(uasid, vmin))
+            assert got[tid].max.magnitude == pytest.approx(_scaled(uasid, vmax))
+    assert any(r[3] or r[5] for r in results if r[0] in (0xE1, 0xE2))  # the tests have completed: not all 0
 
 
 def test_vin_multi_frame(tool):
