@@ -116,3 +116,12 @@ def test_generator_reproduces_shipped_vectors(tmp_path):
                 assert len(xa) == len(xb), (f.name, la[:40])
                 assert all(u == v or _close(float(u), float(v)) for u, v in zip(xa, xb, strict=True)), la[:40]
     assert (tmp_path / "README.md").read_text() == (VEC / "README.md").read_text()
+
+
+def test_cli_vectors(tmp_path, capsys):
+    from idlemon.tools import cli
+
+    assert cli.main(["vectors", "--out", str(tmp_path / "v")]) == 0
+    assert (tmp_path / "v" / "model_fdi.csv").is_file() and (tmp_path / "v" / "README.md").is_file()
+    (tmp_path / "f").write_text("x")
+    assert cli.main(["vectors", "--out", str(tmp_path / "f")]) == 2
