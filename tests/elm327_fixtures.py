@@ -1,12 +1,13 @@
 """Fixtures of the ELM327 bridge tests (imported by tests/test_elm327_*.py).
 
-- ``ecu_on_bus`` (session): a running "ECU on a bus" that a scan tool can query, as an ``EcuOnBus``
+- ``ecu_on_bus`` (session, parametrized): a running "ECU on a bus" that a scan tool can query
   (``channel`` = the virtual channel it answers on, ``live()`` / ``memory`` = what it should report,
-  ``restore_faults()`` = bring P0106/P0507 back after a test cleared them). By default it is the full
-  monitor ECU (``firmware_py/monitor.py``, sim clock) fed by the simulator ECU for two operation cycles with
-  the valve fault from 6 s and the MAP fault from 10 s, so P0106 and P0507 are confirmed with MIL on. With
-  ``IDLEMON_ELM327_ECU=server`` it is the OBD ISO-TP server over a DTC memory in which the two faults were
-  reported in two cycles (``server_on_bus``).
+  ``restore_faults()`` = bring P0106/P0507 back after a test cleared them), once as each of:
+  "server": the OBD ISO-TP server over a DTC memory in which the two faults were reported in two cycles;
+  "monitor": the full monitor ECU (``firmware_py/monitor.py``, sim clock) fed by the simulator ECU for two
+  operation cycles with the valve fault from 6 s and the MAP fault from 10 s.
+  Either way P0106 and P0507 are confirmed with MIL on. ``IDLEMON_ELM327_ECU=monitor`` (or ``server``)
+  runs one kind only.
 - ``server_on_bus`` (session): always the OBD server over that fixed memory, with fixed live values
   (``LIVE``): for byte-exact checks of the bridge's output.
 - ``bridge_on`` (function): ``bridge_on(channel, transport="pty"|"tcp")`` starts the bridge (engine +
@@ -180,11 +181,14 @@ def server_on_bus():
         stop()
 
 
-@pytest.fixture(scope="session")
-def ecu_on_bus():
-    kind = os.environ.get("IDLEMON_ELM327_ECU", "monitor")
+ECU_KINDS = [k.strip() for k in os.environ.get("IDLEMON_ELM327_ECU", "server,monitor").split(",") if k.strip()]
+
+
+@pytest.fixture(scope="session", params=ECU_KINDS)
+def ecu_on_bus(request):
+    kind = request.param
     if kind not in ("monitor", "server"):
-        raise ValueError(f"IDLEMON_ELM327_ECU must be 'monitor' or 'server', not {kind!r}")
+        raise ValueError(f"IDLEMON_ELM327_ECU lists 'monitor' and/or 'server', not {kind!r}")
     ecu, stop = _start_monitor() if kind == "monitor" else _start_ecu()
     try:
         yield ecu

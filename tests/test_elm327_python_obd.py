@@ -22,6 +22,7 @@ pytestmark = pytest.mark.bus
 no_bus_leaks = canbus_fixtures.no_bus_leaks  # autouse guards
 no_fd_leaks = fx.no_fd_leaks
 ecu_on_bus = fx.ecu_on_bus
+bridge_on = fx.bridge_on
 VIN = fx.VIN
 logging.getLogger("obd").setLevel(logging.CRITICAL)
 
@@ -159,3 +160,15 @@ def test_clear_dtc(tool):
     assert tool.query(obd.commands.GET_DTC).value == []
     status = tool.query(obd.commands.STATUS).value
     assert status.MIL is False and status.DTC_count == 0
+
+
+def test_python_obd_over_tcp_like_a_wifi_adapter(ecu_on_bus, bridge_on):
+    ecu_on_bus.restore_faults()
+    rb = bridge_on(ecu_on_bus.channel, "tcp")
+    conn = obd.OBD(rb.path, protocol="6")  # socket://127.0.0.1:PORT: python-OBD probes the "baud rate" first
+    try:
+        assert conn.status() == OBDStatus.CAR_CONNECTED
+        assert sorted(c for c, _ in conn.query(obd.commands.GET_DTC).value) == ["P0106", "P0507"]
+        assert conn.query(obd.commands.STATUS).value.MIL is True
+    finally:
+        conn.close()
