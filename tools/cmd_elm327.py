@@ -29,7 +29,7 @@ def add_subparser(subparsers) -> None:
     p = subparsers.add_parser(
         "elm327",
         help="ELM327 adapter emulation on a pty or loopback TCP port, bridged to the CAN bus",
-        description=__doc__.split("\n\n")[0],
+        description=__doc__.split("\n\n")[0].split(": ", 1)[1],
     )
     busargs.add_bus_arguments(p)
     where = p.add_mutually_exclusive_group(required=True)
