@@ -157,11 +157,11 @@ def test_functional_unsupported_is_silent(virtual_bus):
 def test_vin_three_frames(virtual_bus):
     ecu, tester, sniff, _ = virtual_bus
     ans = tester.client.request(b"\x09\x02")
-    assert ans == b"\x49\x02\x01" + b"1IDLEMON0SIM00001"
+    assert ans == b"\x49\x02\x01" + b"5DLMNTRS7S7000063"
     frames = settle(sniff, 5)
-    assert frames[1] == "7E8 10 14 49 02 01 31 49 44"  # 20 bytes
-    assert frames[3] == "7E8 21 4C 45 4D 4F 4E 30 53"
-    assert frames[4] == "7E8 22 49 4D 30 30 30 30 31"
+    assert frames[1] == "7E8 10 14 49 02 01 35 44 4C"  # 20 bytes
+    assert frames[3] == "7E8 21 4D 4E 54 52 53 37 53"
+    assert frames[4] == "7E8 22 37 30 30 30 30 36 33"
 
 
 def test_clear_over_the_bus_keeps_permanent(virtual_bus):
@@ -207,7 +207,7 @@ def test_cli_every_action(virtual_bus, capsys):
     assert [r["status"] for r in status["dtc_records"]] == ["AF", "AF", "AF"]
     assert cli.main(base + ["vin", "--json"]) == 0
     vin = json.loads(capsys.readouterr().out)
-    assert vin["vin"] == "1IDLEMON0SIM00001" and vin["ecu_name"] == "ECM-IdleMonitor" and len(vin["cvn"]) == 8
+    assert vin["vin"] == "5DLMNTRS7S7000063" and vin["ecu_name"] == "ECM-IdleMonitor" and len(vin["cvn"]) == 8
     assert cli.main(base + ["pending"]) == 0
     assert capsys.readouterr().out.startswith("3 pending DTC(s)")
     assert cli.main(base + ["clear"]) == 0

@@ -188,7 +188,7 @@ def test_06_results(fresh):
 # --- service 09 ---------------------------------------------------------------------------------------------
 def test_09(fresh):
     assert ask("09 00", fresh) == "49 00 54 40 00 00"  # 02 04 06 0A
-    assert ask("09 02", fresh) == "49 02 01 " + b"1IDLEMON0SIM00001".hex(" ").upper()
+    assert ask("09 02", fresh) == "49 02 01 " + b"5DLMNTRS7S7000063".hex(" ").upper()
     assert ask("09 04", fresh) == "49 04 01 " + b"IDLEMON-CAL-0001".hex(" ").upper()
     assert ask("09 0A", fresh) == "49 0A 01 " + (b"ECM-IdleMonitor" + b"\0" * 5).hex(" ").upper()
     cvn = obd.handle(b"\x09\x06", False, fresh, LIVE)
