@@ -310,3 +310,15 @@ def test_reassembly_tracks_incomplete_and_pending():
     assert asm.pending and not asm.incomplete
     asm.add(CanFrame(0x7E9, bytes.fromhex("024400")))
     assert not asm.pending
+
+
+def test_29_bit_headers_and_flow_control_switch():
+    elm, bus = adapter([], extended_answer=[])
+    elm.feed(b"ATE0\rATSP7\rATSH DA10F1\r0100\r")
+    assert bus.requests[-1].frame.can_id == 0x18DA10F1  # 6 digits: priority 18 + the low 24 bits
+    elm.feed(b"ATSH 1CDB33F1\r0100\r")
+    assert bus.requests[-1].frame.can_id == 0x1CDB33F1  # 8 digits: the whole identifier
+    elm.feed(b"ATCFC0\r0100\r")
+    assert bus.requests[-1].flow_control is False
+    elm.feed(b"ATCFC1\r0100\r")
+    assert bus.requests[-1].flow_control is True
