@@ -154,7 +154,7 @@ class MonitorEcu:
         lost_s = self.core.sup_cal[SV.C_LOST_MS] / 1000.0
         while not self._stop.wait(self.tick_s):
             with self.lock:
-                if self.core.sup[SV.S_LAST_RX_MS] < 0:
+                if self.core.sup[SV.S_LAST_COUNTER] < 0:
                     continue  # no silence before the first frame
                 idle = time.monotonic() - self._last_rx_wall
                 if self.clock == "sim":

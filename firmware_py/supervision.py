@@ -89,7 +89,8 @@ def step_frame(st, cal, now_ms, e2e_status, counter, range_flags):
         _inc(st, S_N_CRC, 1)
         return V_REJ_CRC
     last = st[S_LAST_COUNTER]
-    gap_ms = now_ms - st[S_LAST_RX_MS] if st[S_LAST_RX_MS] >= 0 else 0
+    # "no previous frame" is S_LAST_COUNTER < 0: any now_ms is a valid time (a host clock may be negative)
+    gap_ms = now_ms - st[S_LAST_RX_MS] if last >= 0 else 0
     if last >= 0:
         delta = (counter - last) % cal[C_MODULO]
         if delta == 0:
@@ -136,7 +137,7 @@ def step_frame(st, cal, now_ms, e2e_status, counter, range_flags):
 @nb.njit(cache=True)
 def step_time(st, cal, now_ms):
     """Notice silence; returns 1 while the stream is timed out (U0100 failing), else 0."""
-    if st[S_IGNITION] == 0 or st[S_LAST_RX_MS] < 0:
+    if st[S_IGNITION] == 0 or st[S_LAST_COUNTER] < 0:
         return 0
     if st[S_TIMED_OUT] == 0 and now_ms - st[S_LAST_RX_MS] > cal[C_LOST_MS]:
         st[S_TIMED_OUT] = 1
