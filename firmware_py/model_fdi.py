@@ -249,25 +249,27 @@ def _start(st, ist, cal, y1, y2, p, n):
 #   pre[i, j]     max of the CUSUM statistic over frames [0, onset_k[i, j]) (whole run if no onset)
 #   win[i, j]     max over [onset_k, onset_k + win_k) (0 if no onset)
 #   env[i, j, m]  running max of the statistic from onset_k, sampled every env_step frames (m < env.shape[2])
+#   pre_oth[i, j] max over [0, onset_k[i, 1 - j]) (the other fault's onset; whole run if none): isolation
 @nb.njit(cache=True, parallel=True)
-def run_batch(y1, y2, th, cal, onset_k, win_k, env_step, first, pre, win, env, trace_rv, trace_rpb):
+def run_batch(y1, y2, th, cal, onset_k, win_k, env_step, first, pre, win, env, pre_oth, trace_rv, trace_rpb):
     n_runs, n_k = y1.shape
     n_env = env.shape[2]
     for i in nb.prange(n_runs):
         st = np.zeros(NF, dtype=cal.dtype)
         ist = np.zeros(NI, dtype=np.int64)
         _run_one(st, ist, cal, y1[i], y2[i], th[i], onset_k[i], win_k, env_step, first[i], pre[i], win[i],
-                 env[i], n_env, n_k, trace_rv, trace_rpb, i)  # fmt: skip
+                 env[i], pre_oth[i], n_env, n_k, trace_rv, trace_rpb, i)  # fmt: skip
 
 
 @nb.njit(cache=True)
-def _run_one(st, ist, cal, y1, y2, th, onset_k, win_k, env_step, first, pre, win, env, n_env, n_k,
+def _run_one(st, ist, cal, y1, y2, th, onset_k, win_k, env_step, first, pre, win, env, pre_oth, n_env, n_k,
              trace_rv, trace_rpb, i):  # fmt: skip
     reset(st, ist)
     for j in range(2):
         first[j] = -1
         pre[j] = 0.0
         win[j] = 0.0
+        pre_oth[j] = 0.0
         for m in range(n_env):
             env[j, m] = 0.0
     run_max0 = 0.0
@@ -279,6 +281,9 @@ def _run_one(st, ist, cal, y1, y2, th, onset_k, win_k, env_step, first, pre, win
             s = st[F_CV] if j == 0 else st[F_CP]
             if first[j] < 0 and ((d & (1 << j)) != 0):
                 first[j] = k
+            oo = onset_k[1 - j]
+            if (oo < 0 or k < oo) and s > pre_oth[j]:
+                pre_oth[j] = s
             ok = onset_k[j]
             if ok < 0 or k < ok:
                 if s > pre[j]:

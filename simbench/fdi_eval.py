@@ -29,7 +29,7 @@ from idlemon.simbench import scenarios as S
 FAULTS = ("valve", "pressure")
 TS = 0.005
 WINDOW_S = 5.0
-ENV_STEP = 10  # frames between envelope samples (50 ms)
+ENV_STEP = 2  # frames between envelope samples (10 ms)
 
 
 @dataclass
@@ -53,6 +53,7 @@ class ChunkStats:
     win: np.ndarray  # max statistic in [onset, onset + 5 s)
     env: np.ndarray  # running max from onset, every ENV_STEP frames [n, 2, E]
     first: np.ndarray  # first alarm frame with the given thresholds (-1 = none; ignore if no thresholds)
+    pre_other: np.ndarray | None = None  # max statistic before the OTHER fault's onset (optional: isolation)
 
 
 def onset_frames(table: np.ndarray, t0: float) -> np.ndarray:
@@ -62,7 +63,10 @@ def onset_frames(table: np.ndarray, t0: float) -> np.ndarray:
 
 
 def concat(stats: list[ChunkStats]) -> ChunkStats:
-    return ChunkStats(*(np.concatenate([getattr(s, f) for s in stats]) for f in ("pre", "win", "env", "first")))
+    out = ChunkStats(*(np.concatenate([getattr(s, f) for s in stats]) for f in ("pre", "win", "env", "first")))
+    if all(s.pre_other is not None for s in stats):
+        out.pre_other = np.concatenate([s.pre_other for s in stats])
+    return out
 
 
 # ---------------------------------------------------------------- ROC
@@ -123,7 +127,8 @@ def rates(first: np.ndarray, onset: np.ndarray, other_onset: np.ndarray) -> dict
 
 
 def rates_from_envelopes(st: ChunkStats, j: int, h: float, onset: np.ndarray, other_onset: np.ndarray) -> dict:
-    """The same rates at threshold h from the envelopes (validation: delays to ENV_STEP frames, isolation n/a)."""
+    """The same rates at threshold h from the envelopes (validation: delays to ENV_STEP frames; isolation when the
+    method gives pre_other)."""
     pre, win, env = st.pre[:, j], st.win[:, j], st.env[:, j, :]
     n = pre.size
     has = onset >= 0
@@ -135,7 +140,12 @@ def rates_from_envelopes(st: ChunkStats, j: int, h: float, onset: np.ndarray, ot
     missed = has & ~fa & ~ever
     idx = np.argmax(crossed, axis=1)
     delays = idx[det] * ENV_STEP * TS
-    return _rates_dict(n, has.sum(), fa.sum(), det.sum(), late.sum(), missed.sum(), delays, 0, 0, iso=False)
+    if st.pre_other is None:
+        return _rates_dict(n, has.sum(), fa.sum(), det.sum(), late.sum(), missed.sum(), delays, 0, 0, iso=False)
+    iso_runs = ~has & (other_onset >= 0)
+    iso_err = iso_runs & (st.pre_other[:, j] < h) & (pre >= h)  # first alarm at or after the other's onset
+    return _rates_dict(n, has.sum(), fa.sum(), det.sum(), late.sum(), missed.sum(), delays, iso_runs.sum(),
+                       iso_err.sum())  # fmt: skip
 
 
 def _rates_dict(n, n_has, n_fa, n_det, n_late, n_missed, delays, n_iso, n_iso_err, iso=True) -> dict:

@@ -37,12 +37,13 @@ class ModelMethod:
         win = np.empty((n, 2))
         n_env = int(round(E.WINDOW_S / E.TS)) // E.ENV_STEP * 3  # 15 s of envelope after onset
         env = np.empty((n, 2, n_env))
+        pre_oth = np.empty((n, 2))
         tv = np.empty((n if trace else 0, k))
         tp = np.empty((n if trace else 0, k))
         y1, y2, th = (np.ascontiguousarray(a, dtype=self.dtype) for a in (chunk.y1, chunk.y2, chunk.theta))
         M.run_batch(y1, y2, th, cal, chunk.onset_k, int(round(E.WINDOW_S / E.TS)), E.ENV_STEP, first, pre, win,
-                    env, tv, tp)  # fmt: skip
-        return E.ChunkStats(pre, win, env, first), tv, tp
+                    env, pre_oth, tv, tp)  # fmt: skip
+        return E.ChunkStats(pre, win, env, first, pre_oth), tv, tp
 
     def fit(self, chunks) -> dict:
         """Normal fits per fault: healthy = frames before the fault's onset (after the warm-up), faulty = the

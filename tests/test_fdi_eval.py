@@ -54,6 +54,11 @@ def test_rates_from_envelopes_agree_with_first_alarms():
     assert r["n_false_alarm"] == 1 and r["n_detected"] == 1
     assert r["late"] == pytest.approx(50.0)
     assert r["delay_median_s"] == pytest.approx(4 * E.ENV_STEP * E.TS)
+    assert "isolation" not in r
+    # with pre_other: run 1 has only the other fault (onset 50) and its alarm came after that onset
+    st.pre_other = np.array([[1.0, 0], [2.0, 0], [1.0, 0]])
+    r = E.rates_from_envelopes(st, 0, 5.0, onset, np.array([-1, 50, -1]))
+    assert r["n_other_fault_only"] == 1 and r["isolation_error"] == 100.0
 
 
 def test_bench_fdi_small_json(capsys):
