@@ -359,3 +359,17 @@ def test_latency_benchmark_runs_and_reports_every_kind():
     for r in res["kinds"].values():
         assert r["n"] + r["timeouts"] == 5 and r["answer_median_ms"] > 0
     assert res["sensor_frames_seen_by_monitor"] == res["sensor_frames_sent"] > 0
+
+
+def test_physical_multi_frame_request_gets_flow_control(virtual_bus):
+    ecu, tester, sniff, _ = virtual_bus
+    req = bytes.fromhex("02 02 00 0C 00 0B 00 05 00 0D 00 4C 00")  # 13 bytes: FF + CF, the ECU sends the FC
+    ans = tester.client.request(req, functional=False)
+    assert ans.hex(" ").upper() == "42 02 00 01 06 0C 00 0C 84 0B 00 18 05 00 64 0D 00 00 4C 00 0C"
+    frames = settle(sniff, 7)
+    assert frames[:3] == [
+        "7E0 10 0D 02 02 00 0C 00 0B",
+        "7E8 30 00 00 55 55 55 55 55",  # our flow control: CTS, block size 0, STmin 0 (obd calibrations)
+        "7E0 21 00 05 00 0D 00 4C 00",
+    ]
+    assert frames[3].startswith("7E8 10 15 42 02 00 01 06 0C")
