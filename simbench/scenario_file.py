@@ -80,7 +80,8 @@ def row_from_settings(settings: dict, where: str = "") -> np.ndarray:
 def load(path: str | Path) -> list[np.ndarray]:
     """The scenario rows of a TOML file: one per [[cycle]] table, or a single one.
 
-    A single scenario is read by scenarios.from_toml (as ``idlemon sim`` does), unless it uses ``warm``."""
+    The keys are those of scenarios.from_toml (``idlemon sim --scenario-file``) plus ``warm`` and ``[[cycle]]``;
+    every value is type-checked here, so a bad file gives a ConfigError naming the key."""
     try:
         with open(path, "rb") as fh:
             doc = tomllib.load(fh)
@@ -90,15 +91,16 @@ def load(path: str | Path) -> list[np.ndarray]:
         raise ConfigError("scenario-file", f"{str(path)!r} is not valid TOML: {exc}") from None
     cycles = doc.pop("cycle", None)
     if cycles is None:
-        if "warm" in doc:
-            return [row_from_settings(doc)]
-        return [S.from_toml(path).table[0].copy()]
+        return [row_from_settings(doc)]
     if not (isinstance(cycles, list) and cycles and all(isinstance(c, dict) for c in cycles)):
         raise ConfigError("cycle", "must be a non-empty array of tables ([[cycle]])")
     rows = []
     for i, c in enumerate(cycles, start=1):
         # top-level keys are defaults; a cycle naming its own scenario keeps only the top-level seed
         merged = {k: v for k, v in doc.items() if k == "seed"} if "scenario" in c else dict(doc)
+        if "warm" in c or "cold" in c:  # a cycle's own start temperature replaces the default one
+            merged.pop("warm", None)
+            merged.pop("cold", None)
         merged.update(c)
         rows.append(row_from_settings(merged, where=f"cycle[{i}]"))
     return rows
