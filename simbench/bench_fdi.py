@@ -202,8 +202,12 @@ def run(args) -> int:
             if "float32" in results[name]:
                 print(f"float32 core: {results[name]['float32']['runs_agreeing']:.2f} % of test runs with the same "
                       f"alarms within one frame")  # fmt: skip
-        print(f"paper ({E.PAPER['model']['source']}): model-based test set pressure 100/0, valve 100/4.6 "
-              "(detection/false alarm %)")  # fmt: skip
+        if "model" in names:
+            print(f"paper ({E.PAPER['model']['source']}): model-based test set pressure 100/0, valve 100/4.6 "
+                  "(detection/false alarm %)")  # fmt: skip
+        if "lda" in names:
+            print(f"paper ({E.PAPER['lda']['source']}): data-driven test set pressure 99.04/0, valve 99.8/0.8 "
+                  "(detection/false alarm %)")  # fmt: skip
         print(f"total {total:.1f} s")
     return 0
 
