@@ -89,8 +89,14 @@ class Counters:
         return d
 
 
-def _bump(d: dict, key, n: int = 1) -> None:
+def _bump(d: dict, key, n: int = 1) -> int:
     d[key] = d.get(key, 0) + n
+    return d[key]
+
+
+def _worth_telling(n: int) -> bool:
+    """Repeated events are told the 1st, 10th, 100th, ... time and then every 1000th (all are counted)."""
+    return n in (1, 10, 100) or n % 1000 == 0
 
 
 def coolant_c(z: float, t: float) -> float:
@@ -264,9 +270,10 @@ class EcuCore:
                                    self.operation_cycle, self.coolant, t_on)  # fmt: skip
         self.stat_counter = (self.stat_counter + 1) & 0xF
         if flag:
-            _bump(self.counters.range_events, "status")
-            text = f"status value saturated (coolant {self.coolant:.1f} C, t {t_on:.1f} s)"
-            self.counters.event(self.slot, text)
+            n = _bump(self.counters.range_events, "status")
+            if _worth_telling(n):
+                text = f"status value saturated (coolant {self.coolant:.1f} C, t {t_on:.1f} s) ({n})"
+                self.counters.event(self.slot, text)
         return F.STATUS_ID, data
 
     def _refill(self) -> None:
@@ -309,17 +316,19 @@ class EcuCore:
                 for bit, name, key in ((F.SENS_MAP_RANGE, "map", "y1"), (F.SENS_SPEED_RANGE, "speed", "y2"),
                                        (F.SENS_IAC_RANGE, "iac", "theta")):  # fmt: skip
                     if flags & bit:
-                        _bump(c.range_events, name)
-                        text = f"{name} {b[key][i]!r} outside the DBC range: sent saturated, flagged"
-                        c.event(self.slot, text)
+                        n = _bump(c.range_events, name)
+                        if _worth_telling(n):
+                            text = f"{name} {b[key][i]!r} outside the DBC range: sent saturated, flagged ({n})"
+                            c.event(self.slot, text)
             out.append((F.SENSOR_ID, data))
             if self.truth:
                 load = b["load"][i]
                 data, flag = F.pack_truth(self.k, b["valve"][i], b["press"][i], load != 0.0, b["tfd"][i],
                                           load)  # fmt: skip
                 if flag:
-                    _bump(c.range_events, "truth")
-                    c.event(self.slot, "truth value saturated")
+                    n = _bump(c.range_events, "truth")
+                    if _worth_telling(n):
+                        c.event(self.slot, f"truth value saturated ({n})")
                 out.append((F.TRUTH_ID, data))
             self._bi += 1
             self.k += 1
@@ -373,7 +382,10 @@ class Timing:
 
 
 class SimulatorEcu:
-    """The simulator ECU on a python-can bus (see module doc). The caller owns (and shuts down) the bus."""
+    """The simulator ECU on a python-can bus (see module doc).
+
+    The caller owns (and shuts down) the bus; while the ECU runs it is the only reader of that Bus object
+    (it receives the harness frames itself; give it its own Bus, not one that a can.Notifier reads)."""
 
     def __init__(
         self,
@@ -468,9 +480,8 @@ class SimulatorEcu:
         try:
             self.bus.send(msg, timeout=self.send_timeout_s)
         except can.CanOperationError as exc:  # buffer full, bus error: counted, frame dropped
-            _bump(self.counters.send_errors, fid)
-            n = self.counters.send_errors[fid]
-            if n == 1 or n % 1000 == 0:
+            n = _bump(self.counters.send_errors, fid)
+            if _worth_telling(n):
                 self.counters.event(self.core.slot, f"send of 0x{fid:03X} failed ({n} so far): {exc}")
             return
         _bump(self.counters.sent, fid)
