@@ -22,6 +22,7 @@ pytestmark = pytest.mark.bus
 no_bus_leaks = canbus_fixtures.no_bus_leaks  # autouse guards
 no_fd_leaks = fx.no_fd_leaks
 ecu_on_bus = fx.ecu_on_bus
+server_on_bus = fx.server_on_bus
 bridge_on = fx.bridge_on
 VIN = fx.VIN
 logging.getLogger("obd").setLevel(logging.CRITICAL)
@@ -50,9 +51,10 @@ def scan_tool(ecu_on_bus):
 
 
 @pytest.fixture(scope="session")
-def scan_tool_auto(ecu_on_bus):
-    """python-OBD in automatic mode (ATSP0, 0100 searching, ATDPN)."""
-    rb, conn = _connect(ecu_on_bus)
+def scan_tool_auto(server_on_bus):
+    """python-OBD in automatic mode (ATSP0, 0100 searching, ATDPN), against the server only: the search is
+    the bridge's business, and python-OBD sleeps 3 s in this mode."""
+    rb, conn = _connect(server_on_bus)
     try:
         yield conn, rb
     finally:
@@ -74,8 +76,8 @@ def test_connect_with_protocol_6(scan_tool):
     assert rb.engine.settings.headers  # python-OBD turned headers on (ATH1)
 
 
-def test_connect_automatic_protocol(scan_tool_auto, ecu_on_bus):
-    ecu_on_bus.restore_faults()
+def test_connect_automatic_protocol(scan_tool_auto, server_on_bus):
+    server_on_bus.restore_faults()
     conn, rb = scan_tool_auto
     assert conn.status() == OBDStatus.CAR_CONNECTED
     assert conn.protocol_id() == "6"
