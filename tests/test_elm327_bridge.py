@@ -41,6 +41,26 @@ class SecondEcu(can.Listener):
         self.bus.shutdown()
 
 
+class SlowEcu(can.Listener):
+    """Answers 01 0C on 0x7EA with 7F 01 78 (response pending) at once and the data 0.35 s later."""
+
+    def __init__(self, channel):
+        self.bus = can.Bus(interface="virtual", channel=channel)
+        self.notifier = can.Notifier(self.bus, [self], timeout=0.05)
+
+    def on_message_received(self, msg):
+        if msg.arbitration_id == 0x7DF and bytes(msg.data[:3]) == b"\x02\x01\x0c":
+            self.bus.send(can.Message(arbitration_id=0x7EA, data=bytes.fromhex("037F017855555555"),
+                                      is_extended_id=False))
+            time.sleep(0.35)  # in the notifier thread: nothing else to do here
+            self.bus.send(can.Message(arbitration_id=0x7EA, data=bytes.fromhex("04410C0C80555555"),
+                                      is_extended_id=False))
+
+    def close(self):
+        self.notifier.stop()
+        self.bus.shutdown()
+
+
 @pytest.fixture
 def engine_on(server_on_bus):
     """An engine over a BusExchange on the ECU's channel (no transport), echo off, protocol 6."""
@@ -99,6 +119,17 @@ def test_every_ecu_that_answers(engine_on, server_on_bus):
         assert sorted(lines(elm.feed(b"01002\r"))) == out  # count 2: both, without waiting the timeout
     finally:
         other.close()
+
+
+def test_response_pending_extends_the_wait(engine_on):
+    channel = canbus_fixtures.unique_channel("slow")
+    elm, _ = engine_on(channel)
+    slow = SlowEcu(channel)
+    try:
+        elm.feed(b"ATH1\r")
+        assert lines(elm.feed(b"010C\r")) == ["7EA 03 7F 01 78 ", "7EA 04 41 0C 0C 80 "]  # 0.35 s > ATST
+    finally:
+        slow.close()
 
 
 def test_silent_bus_no_data_within_the_timeout(engine_on):
