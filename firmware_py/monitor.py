@@ -180,7 +180,8 @@ class MonitorEcu:
         except Exception as exc:  # a host bug must not kill the receive thread: count, log, go on
             self.errors += 1
             self.last_error = exc
-            log.exception("monitor: error handling frame %s", msg)
+            if self.errors in (1, 10, 100) or self.errors % 1000 == 0:  # every error counted, some logged
+                log.exception("monitor: error %d handling frame %s", self.errors, msg)
 
     def on_error(self, exc: Exception) -> bool:
         self.errors += 1

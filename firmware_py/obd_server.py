@@ -57,6 +57,23 @@ def isotp_params(table=None) -> dict:
     )
 
 
+class FilteredStack(isotp.NotifierBasedCanStack):
+    """A NotifierBasedCanStack that queues only the frames of its own receive ID.
+
+    can-isotp's stack puts every bus frame into its reader and wakes its thread for it; on a bus carrying 200
+    sensor frames per second (20,000 in fast-forwarded runs) that is most of the monitor's cost. Frames of other
+    IDs can never concern this stack, so they are dropped here, before the queue.
+    """
+
+    def __init__(self, bus, notifier, *args, address: isotp.Address, **kwargs):
+        self._rx_id = address.get_rx_arbitration_id()
+        super().__init__(bus, notifier, *args, address=address, **kwargs)
+
+    def _on_message_received(self, msg: can.Message) -> None:
+        if msg.arbitration_id == self._rx_id and not msg.is_extended_id:
+            super()._on_message_received(msg)
+
+
 class ObdServer:
     """OBD-II server: answers 0x7DF / 0x7E0 requests on 0x7E8 from the DTC memory and live values."""
 
@@ -98,11 +115,11 @@ class ObdServer:
         if self._threads:
             raise RuntimeError("ObdServer already started")
         addr = isotp.Address(isotp.AddressingMode.Normal_11bits, txid=self.tx_id, rxid=self.rx_id)
-        self.physical = isotp.NotifierBasedCanStack(
+        self.physical = FilteredStack(
             self.bus, self.notifier, address=addr, error_handler=self._on_error, params=self.params
         )
         faddr = isotp.Address(isotp.AddressingMode.Normal_11bits, txid=self.tx_id, rxid=self.functional_id)
-        self.functional = isotp.NotifierBasedCanStack(
+        self.functional = FilteredStack(
             self.bus,
             self.notifier,
             address=faddr,

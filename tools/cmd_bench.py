@@ -11,6 +11,7 @@ import importlib
 BENCHES = {
     "plant": "idlemon.simbench.bench_plant",
     "monitor": "idlemon.simbench.bench_monitor",
+    "obd": "idlemon.simbench.bench_obd",
     "fdi": "idlemon.simbench.bench_fdi",
 }
 
