@@ -22,6 +22,7 @@ SUBCOMMANDS = [
     "idlemon.tools.cmd_linearize",
     "idlemon.tools.cmd_bench",
     "idlemon.tools.cmd_structural",
+    "idlemon.tools.cmd_train",
     "idlemon.tools.cmd_obd",
     "idlemon.tools.cmd_elm327",
     "idlemon.tools.cmd_vectors",
