@@ -23,6 +23,7 @@ operation cycles until released; each new cycle's plant is built with them from 
 
 from __future__ import annotations
 
+import logging
 import math
 import threading
 import time
@@ -38,6 +39,8 @@ from idlemon.simbench import plant
 from idlemon.simbench import scenarios as S
 
 from idlemon.errors import ConfigError
+
+_log = logging.getLogger(__name__)
 
 SLOT_S = F.SENSOR_PERIOD_MS / 1000.0  # 5 ms, one plant sample
 STATUS_EVERY = F.STATUS_PERIOD_MS // F.SENSOR_PERIOD_MS  # 20 slots
@@ -433,8 +436,9 @@ class SimulatorEcu:
     def _thread_main(self) -> None:
         try:
             self.run()
-        except BaseException as exc:  # kept and re-raised by join()/stop(): never silent
+        except BaseException as exc:  # kept and re-raised by join()/stop(), and logged: never silent
             self.error = exc
+            _log.exception("simulator ECU stopped at slot %d by %s", self.core.slot, type(exc).__name__)
 
     @property
     def running(self) -> bool:

@@ -272,12 +272,13 @@ def test_send_buffer_full_is_counted_per_frame_and_the_run_goes_on():
     assert ecu.done
 
 
-def test_an_exception_ends_the_thread_loudly():
+def test_an_exception_ends_the_thread_loudly(caplog):
     rows = rows_for(1, duration=2.5)
     with FlakyBus(fail_every=0, break_after=10) as bus:
         ecu = E.SimulatorEcu(bus, rows, realtime=False).start()
         with pytest.raises(RuntimeError, match="went away"):
             ecu.join(timeout=30)
+        assert "simulator ECU stopped at slot" in caplog.text  # logged even if nobody joins
         assert isinstance(ecu.error, RuntimeError) and not ecu.running
         with pytest.raises(RuntimeError, match="went away"):
             ecu.stop()
