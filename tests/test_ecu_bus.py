@@ -127,12 +127,8 @@ def test_harness_frames_act_on_the_running_ecu(bus_kind: BusKind):
             bad[0] ^= 0xFF
             rx.send(can.Message(arbitration_id=F.HARNESS_ID, data=bad, is_extended_id=False))
             E.send_harness(rx, 2, cycle=F.CYCLE_END)
-            wait_for(
-                rx, lambda m: m.arbitration_id == F.STATUS_ID and not F.unpack_status(m.data).ignition_on
-            )
-            st = wait_for(
-                rx, lambda m: m.arbitration_id == F.STATUS_ID and F.unpack_status(m.data).ignition_on
-            )
+            wait_for(rx, lambda m: m.arbitration_id == F.STATUS_ID and not F.unpack_status(m.data).ignition_on)
+            st = wait_for(rx, lambda m: m.arbitration_id == F.STATUS_ID and F.unpack_status(m.data).ignition_on)
             assert F.unpack_status(st.data).operation_cycle == 2
             # the forced valve fault and the extra load carry over into the new operation cycle
             t = wait_for(rx, lambda m: m.arbitration_id == F.TRUTH_ID)
@@ -345,3 +341,20 @@ def test_realtime_falling_behind_is_counted_and_the_schedule_restarts():
     assert tm["lateness_us"]["max"] > 250_000 and tm["period_jitter_us"]["max"] > 250_000
     assert any("behind schedule" in t for _, t in c.events)
     assert c.slots == 60 and c.frames_failed == 0
+
+
+def test_harness_command_line_reaches_a_running_ecu(hub, capsys):  # noqa: F811
+    from idlemon.tools import cli
+
+    rows = rows_for(1, duration=3.0, cold=0.0)
+    with can.Bus(interface="virtual", channel=hub.channel) as rx, can.Bus(interface="remote", channel=hub.url) as bus:
+        ecu = E.SimulatorEcu(bus, rows, realtime=True).start()
+        try:
+            wait_for(rx, lambda m: m.arbitration_id == F.SENSOR_ID)
+            assert cli.main(["harness", "-i", "remote", "-c", hub.url, "--valve", "on", "--load", "4.5"]) == 0
+            t = wait_for(rx, lambda m: m.arbitration_id == F.TRUTH_ID and F.unpack_truth(m.data).valve_fault)
+            assert F.unpack_truth(t.data).load_nm == pytest.approx(4.5)
+        finally:
+            ecu.stop()
+    assert ecu.counters.harness_ok == 1
+    assert "sent HarnessCommand 0x6F0" in capsys.readouterr().out

@@ -19,6 +19,7 @@ SUBCOMMANDS = [
     "idlemon.tools.cmd_replay",
     "idlemon.tools.cmd_sim",
     "idlemon.tools.cmd_ecu",
+    "idlemon.tools.cmd_harness",
     "idlemon.tools.cmd_linearize",
     "idlemon.tools.cmd_bench",
     "idlemon.tools.cmd_structural",
