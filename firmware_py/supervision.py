@@ -98,11 +98,20 @@ def step_frame(st, cal, now_ms, e2e_status, counter, range_flags):
             return V_REJ_REPEATED
     else:
         delta = 1
+    if delta > 1 and gap_ms > 0:
+        # The 4-bit counter wraps every 16 frames. When frames are evidently lost (delta > 1) and the gap is at
+        # least one whole wrap longer than the counter step, the wraps are lost frames too (periods rounded,
+        # wraps floored: jitter never adds one; the sim clock's 5 ms per frame never triggers this).
+        periods = (gap_ms + cal[C_PERIOD_MS] // 2) // cal[C_PERIOD_MS]
+        if periods - delta >= cal[C_MODULO]:
+            delta += (periods - delta) // cal[C_MODULO] * cal[C_MODULO]
     if range_flags != 0:
         # the sender saturated a value: the counter still advances, the values are not usable
         st[S_LAST_COUNTER] = counter
         st[S_LAST_RX_MS] = now_ms
         st[S_TICK] += delta
+        if delta > 1:
+            _inc(st, S_N_LOST, delta - 1)  # frames lost before this one are lost all the same
         _inc(st, S_N_RANGE, 1)
         return V_REJ_RANGE
     if gap_ms > st[S_MAX_GAP_MS]:
