@@ -43,7 +43,8 @@ nor the reference.
 
 Scaling: inputs in kPa / rpm / %; z is in units of the training set's within-class standard deviation
 (|z| < 100 in any valid input range); the CUSUMs are in normalised LLR units (about one frame of evidence per
-unit), unbounded while a fault lasts but only compared with H (a fixed-point port saturates them at H + LCLIP). Works in float32 or float64: the state arrays' dtype is the arithmetic's dtype
+unit), unbounded while a fault lasts but only compared with H (a fixed-point port saturates them at H + LCLIP).
+Works in float32 or float64: the state arrays' dtype is the arithmetic's dtype
 (cal must have the same dtype; see lda_cal.cal_array).
 """
 
@@ -121,6 +122,11 @@ I_HALFN = 16  # samples per half-frame (int copy of K_HALF, set by init)
 I_HOLD = 17  # frames still to skip after a transient
 NI = 18
 
+# The core is compiled without numba's reference counting (NRT): it never allocates, and a call between jitted
+# functions that take arrays otherwise costs ~35 ns per call in atomic reference-count updates. A core function
+# that tried to allocate would not compile.
+_CORE = {"cache": True, "_nrt": False}
+
 MODE_INIT = 0  # learning the run's reference
 MODE_HEALTHY = 1  # watching for a first fault
 MODE_ISOLATE = 2  # non-healthy detected, deciding valve vs pressure
@@ -139,7 +145,7 @@ ST_ALARM_P = 16  # pressure alarm raised at this sample
 ST_SHORT = 32  # a frame was dropped (too few valid samples)
 
 
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def init(sf, si, cal):
     """Set every state field; call once before the first step (and by reset). Returns 0."""
     z = sf.dtype.type(0.0)
@@ -161,13 +167,13 @@ def init(sf, si, cal):
     return 0
 
 
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def reset(sf, si, cal):
     """Forget the run (a new driving cycle): the same as init."""
     return init(sf, si, cal)
 
 
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def nllr(e, a, b, clip):
     """Normalised equal-variance Gaussian LLR of level b against level a, clipped to [-clip, clip]."""
     v = (e + e - a - b) / (b - a)
@@ -178,7 +184,7 @@ def nllr(e, a, b, clip):
     return v
 
 
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def _close_half(sf, si, cal, tick):
     """Close the current half-frame: emit a frame from prev + cur if both are full enough, then rotate."""
     st = 0
@@ -210,7 +216,7 @@ def _close_half(sf, si, cal, tick):
     return st
 
 
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def step_checked(sf, si, cal, y1, y2, theta, tick, in_status):
     """One sensor frame already checked by input_check (in_status its status): y1 [kPa], y2 [rpm],
     theta_cmd [%], tick (5 ms count). A rejected sample changes nothing but a counter. Returns ST_* bits."""
@@ -241,14 +247,14 @@ def step_checked(sf, si, cal, y1, y2, theta, tick, in_status):
     return st
 
 
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def step(sf, si, cal, ist, ical, y1, y2, theta, tick):
     """input_check.step (its state ist, constants ical) then step_checked: for a host running this detector
     alone. A host running both detectors checks each sample once and calls step_checked."""
     return step_checked(sf, si, cal, y1, y2, theta, tick, IC.step(ist, ical, y1, y2, theta, tick))
 
 
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def frame(sf, si, cal, pm, tm, nm, tick):
     """One frame mean (centred y1, centred theta, speed - N_SET): the classifier. Returns alarm status bits."""
     st = 0
@@ -340,7 +346,7 @@ def frame(sf, si, cal, pm, tm, nm, tick):
     return st
 
 
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def _init_reference(sf, si, cal, pm, tm):
     """Average one half-frame's projected mean into the initial reference; enough of them end MODE_INIT."""
     n = si[I_N_INIT] + 1
@@ -352,7 +358,7 @@ def _init_reference(sf, si, cal, pm, tm):
         si[I_MODE] = MODE_HEALTHY
 
 
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def _track(sf, cal, z1, z2):
     """Move the reference toward the current frame (run-referenced mode), by at most ALPHA * RCLIP."""
     a = cal[K_ALPHA]
@@ -388,7 +394,7 @@ def run_batch(cal, ical, y1, y2, theta, tick0, alarms, counters, sf_proto, si_pr
         counters[r, 3] = si[I_N_GATED]
 
 
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def run_one(cal, ical, y1, y2, theta, tick0, sf, si, ist):
     """Step one run's samples through the input check and the detector (states re-initialised here)."""
     init(sf, si, cal)
@@ -399,7 +405,7 @@ def run_one(cal, ical, y1, y2, theta, tick0, sf, si, ist):
     return 0
 
 
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def halves_one(cal, hp, ht, hn, n_per_half, tick0, sf, si):
     """The classifier over precomputed half-frame means of one run (threshold sweeps: no per-sample work):
     hp, ht, hn [H] = the halves' means of (y1 - x0p), (theta - x0t), (y2 - N_SET), each over n_per_half samples;

@@ -177,7 +177,7 @@ def run(args) -> int:
         m = _method(name)
         results[name] = evaluate(m, val, test, min(args.n_fit, args.n_val), args.chunk, not args.no_progress,
                                  args.float32)  # fmt: skip
-        results[name]["step_ns_per_frame"] = step_ns_per_frame() if name == "model" else None
+        results[name]["step_ns_per_frame"] = step_ns_per_frame() if name == "model" else m.step_ns_per_frame()
         if args.plots:
             from idlemon.simbench import fdi_plots
 

@@ -137,4 +137,6 @@ def write_all(outdir: Path, method, result: dict) -> list[Path]:
         files.append(p)
     if method.name == "model":
         files += estimates_figures(outdir)
+    if hasattr(method, "figures"):  # method-specific figures (lda: Figures 12, 13)
+        files += method.figures(outdir, result)
     return files
