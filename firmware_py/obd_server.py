@@ -22,6 +22,9 @@ Use from the monitor host::
     ...
     server.stop()
 
+A request that arrives while the previous answer is still pending (a multi-frame answer waiting for the
+tester's flow control) abandons that answer (counted in ``abandoned``): at most one answer is pending.
+
 ``state_fn`` returns the current ``DtcState`` (the host may replace the object, e.g. after loading the NVM
 image); ``live_fn`` returns an ``obd_service.Live``. Counters: ``requests``, ``answers``, ``silent``,
 ``errors`` (ISO-TP faults reported by can-isotp, kept in ``last_error``; never raised).
@@ -103,6 +106,7 @@ class ObdServer:
         self.requests = 0
         self.answers = 0
         self.silent = 0
+        self.abandoned = 0  # answers dropped because a newer request came before they were taken
         self.errors = 0
         self.last_error: Exception | None = None
         self._stop = threading.Event()
@@ -189,6 +193,13 @@ class ObdServer:
                 self.silent += 1
                 continue
             try:
+                if self.physical.transmitting():
+                    # A new request before the tester took the previous answer (e.g. it never sent the flow
+                    # control of a multi-frame answer): that answer is abandoned, the newest request wins. So at
+                    # most one answer is ever pending and a request flood cannot queue answers without bound.
+                    self.physical.stop_sending()
+                    self.physical.clear_tx_queue()
+                    self.abandoned += 1
                 self.physical.send(ans)
                 self.answers += 1
             except Exception as exc:
