@@ -438,3 +438,89 @@ def false_dtcs(st: dtc.DtcState, codes=("P0106", "P0507", "U0100")) -> list[str]
 
 def dtc_flags(st: dtc.DtcState) -> dict[str, int]:
     return {dtc.dtc_to_str(st.code(i)): st.status(i) for i in range(dtc.N_DTC)}
+
+
+# --- OBD answers ------------------------------------------------------------------------------------------
+_NRCS = (0x11, 0x12, 0x22, 0x31)
+_PID01_LEN = {0x00: 4, 0x20: 4, 0x40: 4, 0x01: 4, 0x41: 4, 0x05: 1, 0x0B: 1, 0x0C: 2, 0x0D: 1, 0x1C: 1, 0x30: 1,
+              0x4C: 1}  # fmt: skip
+_PID02_LEN = {0x00: 4, 0x20: 4, 0x40: 4, 0x02: 2, 0x05: 1, 0x0B: 1, 0x0C: 2, 0x0D: 1, 0x4C: 1}
+_INFO_LEN = {0x02: 17, 0x04: 16, 0x06: 4, 0x0A: 20}
+_DID_LEN = {0xFD00: lambda n: n == 16, 0xFD01: lambda n: n >= 1, 0xFD02: lambda n: n >= 1}
+
+
+def j1979_problem(req: bytes, functional: bool, ans: bytes | None) -> str | None:
+    """Why ``ans`` is not a valid answer to ``req`` (None = valid): a positive J1979 answer of the right
+    layout, a negative answer 7F SID NRC (physical requests only, or 7F 04 22), or silence where allowed."""
+    from idlemon.firmware import obd_service as obd
+
+    if ans is None:
+        if not req or functional:
+            return None
+        if req[0] == 0x7F or (req[0] >= 0x40 and req[0] - 0x40 in obd.SERVICES):
+            return None  # an answer is never answered
+        return "physical request left unanswered"
+    if not isinstance(ans, bytes) or not 1 <= len(ans) <= 4095:
+        return f"answer of {type(ans).__name__} length {len(ans) if isinstance(ans, bytes) else '?'}"
+    sid = req[0]
+    if ans[0] == 0x7F:
+        if len(ans) != 3 or ans[1] != sid or ans[2] not in _NRCS:
+            return f"malformed negative answer {ans.hex()}"
+        if functional and ans[2] != 0x22:
+            return "negative answer to a functional request"
+        if (ans[2] == 0x11) != (sid not in obd.SERVICES):
+            return "NRC 11 iff the service is not supported"
+        return None
+    if ans[0] != sid + 0x40 or sid not in obd.SERVICES:
+        return f"positive answer {ans[0]:02X} to service {sid:02X}"
+    body = ans[1:]
+    if sid == 0x01:
+        pids, pos = [], 0
+        while pos < len(body):
+            n = _PID01_LEN.get(body[pos])
+            if n is None:
+                return f"41: unknown PID {body[pos]:02X}"
+            pids.append(body[pos])
+            pos += 1 + n
+        if pos != len(body) or not pids or [p for p in req[1:] if p in pids] != pids:
+            return f"41: bad layout {ans.hex()} for {req.hex()}"
+    elif sid == 0x02:
+        with_frame = len(req) != 2
+        pos = 0
+        while pos < len(body):
+            n = _PID02_LEN.get(body[pos])
+            if n is None:
+                return f"42: unknown PID {body[pos]:02X}"
+            pos += 1 + with_frame + n
+        if pos != len(body) or not body:
+            return f"42: bad layout {ans.hex()}"
+    elif sid in (0x03, 0x07, 0x0A):
+        if len(body) < 1 or len(body) != 1 + 2 * body[0]:
+            return f"{ans[0]:02X}: count byte and length disagree"
+    elif sid == 0x04:
+        if body:
+            return "44 carries data"
+    elif sid == 0x06:
+        if len(body) % 9 == 0 and body and all(body[i] == req[1] for i in range(0, len(body), 9)):
+            return None  # test results of one MID
+        pos = 0
+        while pos < len(body):
+            if body[pos] % 0x20 or body[pos] not in req[1:]:
+                return f"46: unexpected MID {body[pos]:02X}"
+            pos += 5
+        if pos != len(body) or not body:
+            return f"46: bad layout {ans.hex()}"
+    elif sid == 0x09:
+        if len(req) != 2 or body[:1] != req[1:2]:
+            return "49: wrong InfoType"
+        n = _INFO_LEN.get(req[1])
+        if req[1] == 0x00:
+            if len(body) != 5:
+                return "49 00: bitmap length"
+        elif n is None or len(body) != 2 + n or body[1] != 1:
+            return f"49 {req[1]:02X}: bad layout"
+    elif sid == 0x22:
+        did = int.from_bytes(body[:2], "big") if len(body) >= 2 else -1
+        if body[:2] != req[1:3] or did not in _DID_LEN or not _DID_LEN[did](len(body) - 2):
+            return f"62: bad layout {ans.hex()}"
+    return None
