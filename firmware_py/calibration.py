@@ -92,6 +92,8 @@ TABLE: dict[str, dict[str, Cal]] = {
         Cal("n_warm", 100, "frames", "raw", "observer warm-up after start/restart: tests held"),
         Cal("n_hold", 4, "frames", "raw", "tests held after a short gap (skipped ticks)"),
         Cal("gap_reset", 40, "ticks", "raw", "gap above which the observers restart"),
+        Cal("learn_min_s", 10.0, "s", "scaled",
+            "healthy adaptation of the r_N baseline before it is kept as a learned value for the next cycle"),
         Cal("v_mu0", 1.0702, "rpm", "scaled", "valve residual mean, healthy (fit, validation seed 0)"),
         Cal("v_mu1", 39.981, "rpm", "scaled", "valve residual mean, first 5 s after onset (fit, seed 0)"),
         Cal("v_sigma", 6.1147, "rpm", "scaled", "valve residual pooled standard deviation (fit, seed 0)"),
@@ -168,6 +170,9 @@ TABLE: dict[str, dict[str, Cal]] = {
         Cal("report_every_ms", 50, "ms", "scaled",
             "test results go to the DTC memory when they change and at least this often (its debouncing is in ms)"),
         Cal("mode06_every_frames", 50, "frames", "raw", "mode 06 test values refreshed every 50 frames (0.25 s)"),
+        Cal("keep_learned", 1, "bool", "raw",
+            "1 = the model-based detector's learned values (baseline, sensor bias) carry over to the next "
+            "operation cycle (kept in keep-alive memory, forgotten at a DTC clear); 0 = cold start every cycle"),
     ),
     "obd": _section(
         # OBD service handler (firmware_py/obd_service.py) and its ISO-TP server (firmware_py/obd_server.py).

@@ -28,6 +28,26 @@ a gap longer than gap_reset ticks restarts the observers (warm-up, tests held) b
 CUSUM statistics. Neither can raise an alarm by itself.
 
 Decision bits: D_VALVE, D_PRESS (alarm now), D_REJECTED (this frame was rejected), D_HOLD (tests held).
+
+Learned values across drive cycles (keep-alive memory). Both tests detect changes: after ``reset`` the base
+takes r_N at the end of the warm-up as the engine's own offset, so a fault already present at key-on is
+learned as normal and never seen. ``learned(st, ist, cal, out)`` copies what is worth keeping into out[NL]
+(``L_BASE`` r_N baseline [rpm], ``L_RPOFF`` offset of r_p - b_hat [kPa, learned with the base],
+``L_BHAT`` accommodated sensor bias [kPa], ``L_VALID`` 1.0 when the baseline adapted for >= n_learn frames
+(calibration learn_min_s) while healthy); ``reset_learned(st, ist, cal, vals)`` is ``reset`` followed by
+restoring them. Only a healthy baseline is carried: the live one while no valve alarm was raised since the
+reset, else the copy taken at the first valve alarm (``F_LBASE`` / ``F_LRPOFF``: the base is frozen from
+the onset, while the CUSUM is above zero, but once the alarm has stood for a while the statistic can touch
+zero and the base creeps into the fault; the copy never does). With a restored baseline the warm-up keeps it
+(``I_RESTORED``), so a valve fault present from key-on shows as r_v ~ +40 rpm and alarms after the warm-up;
+a restored b_hat keeps r_pb at the bias and the pressure test failing from the first tested frame. At the
+end of that warm-up a key-on check compares r_p - b_hat with the learned offset: the SMO's manifold model
+does not use the sensor, so if the sensor now reads lower than the restored bias says by more than jump_gate
+(the bias went away while the engine was off), b_hat takes the difference and the observers restart on it
+(``I_N_KEYON``, ``I_N_ACCOM``). Higher readings are left to the tests: a valve fault from key-on raises r_p
+by ~1.3 kPa, a new sensor bias by 1.8 kPa, which the check does not try to tell apart (a bias that appears
+while the engine is off shows in the valve test). ``reset`` itself is unchanged (the batch evaluation).
+Both functions are njit, allocate nothing and never raise; out-of-range or NaN values are not restored.
 """
 
 from __future__ import annotations
@@ -56,7 +76,10 @@ F_RV = _O + 6  # valve-fault residual [rpm]
 F_PMHAT = _O + 7  # Pm_hat [kPa absolute]
 F_NHAT = _O + 8  # N_hat [rpm absolute]
 F_THAT = _O + 9  # T_fri+dist estimate, low-passed [Nm]
-NF = _O + 10
+F_RPOFF = _O + 10  # slow mean of r_p - b_hat [kPa] (the engine's own offset on the manifold residual)
+F_LBASE = _O + 11  # F_BASE at the first valve alarm of this cycle (the last healthy baseline) [rpm]
+F_LRPOFF = _O + 12  # F_RPOFF at the first valve alarm of this cycle [kPa]
+NF = _O + 13
 
 # ---- int64 state layout ----
 I_IC = 0  # input check counters (input_check.NI entries)
@@ -69,7 +92,11 @@ I_FIRST_P = _J + 4  # tick of the first pressure alarm (-1 = none)
 I_N_ACCOM = _J + 5  # pressure jumps accommodated
 I_N_RESYNC = _J + 6  # frames that re-anchored after a short gap
 I_N_RESTART = _J + 7  # observer restarts after a long gap
-NI = _J + 8
+I_LEARN = _J + 8  # frames the baseline adapted since reset (a restored valid baseline counts as n_learn)
+I_RESTORED = _J + 9  # 1: a learned baseline was restored at reset (warm-up keeps it, key-on check)
+I_LVALID = _J + 10  # I_LEARN >= n_learn at the first valve alarm of this cycle (F_LBASE valid)
+I_N_KEYON = _J + 11  # key-on checks that corrected a restored b_hat
+NI = _J + 12
 
 # ---- cal layout ----
 K_IC = 0
@@ -78,8 +105,15 @@ K_SMO = K_UIO + uio.NC
 K_CV = K_SMO + smo.NC
 K_CP = K_CV + cusum.NC
 _K = K_CP + cusum.NC
-K_P0, K_N0, K_TH0, K_GATE, K_ALPHA_B, K_N_WARM, K_N_HOLD, K_GAP_RESET = range(_K, _K + 8)
-NC = _K + 8
+K_P0, K_N0, K_TH0, K_GATE, K_ALPHA_B, K_N_WARM, K_N_HOLD, K_GAP_RESET, K_N_LEARN = range(_K, _K + 9)
+NC = _K + 9
+
+# ---- learned values (float type, NL entries): what survives a drive cycle (learned / reset_learned) ----
+L_BASE = 0  # baseline of r_N [rpm], learned while healthy
+L_RPOFF = 1  # offset of r_p - b_hat [kPa], learned with the baseline
+L_BHAT = 2  # accommodated pressure-sensor bias [kPa]
+L_VALID = 3  # 1.0: L_BASE / L_RPOFF were learned long enough (>= n_learn frames) while healthy; else 0.0
+NL = 4
 
 # ---- decision bits ----
 D_VALVE = 1
@@ -128,6 +162,7 @@ def make_cal(dtype=np.float64, thresholds: dict[str, float] | None = None,
     cal[K_N_WARM] = c["n_warm"].value
     cal[K_N_HOLD] = c["n_hold"].value
     cal[K_GAP_RESET] = c["gap_reset"].value
+    cal[K_N_LEARN] = round(float(c["learn_min_s"].value) / m["ts"])
     return cal
 
 
@@ -147,6 +182,51 @@ def reset(st, ist):
     input_check.reset(ist[I_IC:I_IC + input_check.NI])
     ist[I_FIRST_V] = -1
     ist[I_FIRST_P] = -1
+
+
+@nb.njit(cache=True)
+def learned(st, ist, cal, out):
+    """Copy the values worth keeping for the next drive cycle into out[NL] (see "Learned values" above).
+
+    The baseline (L_BASE, L_RPOFF) is the one learned while healthy: the live one if no valve alarm was raised
+    since the reset, else the one at the first valve alarm (the base is frozen from the fault's onset, so it
+    is the pre-fault value; after the alarm the CUSUM can touch zero and let the base creep into the fault).
+    L_VALID says whether that baseline adapted for at least n_learn frames (or was itself restored valid).
+    L_BHAT is the live accommodated sensor bias (a fault estimate, carried so that the pressure test keeps
+    failing while the sensor stays biased)."""
+    if ist[I_FIRST_V] >= 0:
+        out[L_BASE] = st[F_LBASE]
+        out[L_RPOFF] = st[F_LRPOFF]
+        out[L_VALID] = 1.0 if ist[I_LVALID] != 0 else 0.0
+    else:
+        out[L_BASE] = st[F_BASE]
+        out[L_RPOFF] = st[F_RPOFF]
+        out[L_VALID] = 1.0 if ist[I_LEARN] >= np.int64(cal[K_N_LEARN]) else 0.0
+    out[L_BHAT] = st[F_BHAT]
+
+
+@nb.njit(cache=True)
+def reset_learned(st, ist, cal, vals):
+    """reset(), then restore the learned values vals[NL] (from learned(), possibly of an earlier cycle).
+
+    b_hat is always restored. A valid baseline is restored with I_RESTORED = 1: the warm-up then keeps it
+    (instead of taking r_N as the engine's offset, which would absorb a fault present from key-on), and at
+    the end of the warm-up the key-on check compares r_p - b_hat with the learned offset: if the sensor now
+    reads lower than the restored bias says by more than jump_gate (the bias went away while the engine was
+    off), b_hat takes the difference, like a jump (I_N_ACCOM, I_N_KEYON). An invalid baseline starts cold.
+    vals may be the (st, ist) pair's own learned() copy: it is read before the reset."""
+    base = vals[L_BASE]
+    rpoff = vals[L_RPOFF]
+    bhat = vals[L_BHAT]
+    valid = vals[L_VALID] > 0.5
+    reset(st, ist)
+    if -20.0 <= bhat <= 20.0:  # False for NaN
+        st[F_BHAT] = bhat
+    if valid and base == base and rpoff == rpoff and -145.0 <= base <= 145.0 and -20.0 <= rpoff <= 20.0:
+        st[F_BASE] = base
+        st[F_RPOFF] = rpoff
+        ist[I_LEARN] = np.int64(cal[K_N_LEARN])
+        ist[I_RESTORED] = 1
 
 
 @nb.njit(cache=True, inline="always")
@@ -207,7 +287,11 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
     st[F_THAT] = st[F_UIO + uio.S_TF]
     if ist[I_WARM] > 0:
         ist[I_WARM] -= 1
-        st[F_BASE] = rn
+        if ist[I_RESTORED] == 0:
+            st[F_BASE] = rn
+            st[F_RPOFF] = rp - bhat
+        elif ist[I_WARM] == 0 and _keyon_check(st, ist, cal, rp - bhat - st[F_RPOFF]):
+            _init_observers(st, ist, cal, y1, y2, p, n)  # again, on the corrected b_hat
         return _alarm_bits(st, cal) | D_HOLD
     if ist[I_HOLD] > 0:
         ist[I_HOLD] -= 1
@@ -217,8 +301,13 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
         d |= D_VALVE
         if ist[I_FIRST_V] < 0:
             ist[I_FIRST_V] = tick
+            st[F_LBASE] = st[F_BASE]
+            st[F_LRPOFF] = st[F_RPOFF]
+            ist[I_LVALID] = 1 if ist[I_LEARN] >= np.int64(cal[K_N_LEARN]) else 0
     if st[F_CV + cusum.S_S] <= np.float32(0.0):
         st[F_BASE] += cal[K_ALPHA_B] * (rn - st[F_BASE])
+        st[F_RPOFF] += cal[K_ALPHA_B] * (rp - bhat - st[F_RPOFF])
+        ist[I_LEARN] += 1
     if cusum.step_at(st, F_CP, cal, K_CP, bhat + rj):
         d |= D_PRESS
         if ist[I_FIRST_P] < 0:
@@ -227,11 +316,29 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
 
 
 @nb.njit(cache=True)
+def _keyon_check(st, ist, cal, dev):
+    """End of a warm-up with a restored baseline: a sensor reading below the restored bias (dev < -gate) means
+    the bias is gone (or smaller): b_hat takes the difference (True: the caller restarts the observers on it).
+    A reading above it is left to the tests (a valve fault from key-on raises r_p by ~1.3 kPa too)."""
+    if dev < -cal[K_GATE]:
+        st[F_BHAT] += dev
+        ist[I_N_ACCOM] += 1
+        ist[I_N_KEYON] += 1
+        return True
+    return False
+
+
+@nb.njit(cache=True)
 def _start(st, ist, cal, y1, y2, p, n):
     """First accepted frame, or the first after a long gap: (re)start the observers, hold the tests."""
     if ist[I_STARTED] != 0:
         ist[I_N_RESTART] += 1
     ist[I_STARTED] = 1
+    return _init_observers(st, ist, cal, y1, y2, p, n)
+
+
+@nb.njit(cache=True)
+def _init_observers(st, ist, cal, y1, y2, p, n):
     pc = p - st[F_BHAT]
     uio.init(st[F_UIO:F_UIO + uio.NS], cal[K_UIO:K_SMO], pc, n)
     smo.init(st[F_SMO:F_SMO + smo.NS], cal[K_SMO:K_CV], pc, n)
