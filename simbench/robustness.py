@@ -524,3 +524,130 @@ def j1979_problem(req: bytes, functional: bool, ans: bytes | None) -> str | None
         if body[:2] != req[1:3] or did not in _DID_LEN or not _DID_LEN[did](len(body) - 2):
             return f"62: bad layout {ans.hex()}"
     return None
+
+
+# --- power loss: SIGKILL at random points ------------------------------------------------------------------
+def _cycle_frames(seed: int, cycle_id: int) -> list[Frame]:
+    """One faulty operation cycle (both faults) as the simulator sends it, with the given cycle number."""
+    r = row(seed=seed, duration=7.0, cold=0.0, valve_at=3.0, pressure_at=5.0)
+    return [Frame(t, fid, d) for t, fid, d in stream(r, first_cycle=cycle_id, off_time_s=0.2)]
+
+
+def _kill_child(path: str, wfd: int, first_cycle: int, seed: int) -> None:
+    """In the forked child: the monitor host (never started) on the NVM image, fed faulty cycles forever;
+    after every completed write it reports 'generation confirmed-mask' on wfd."""
+    import os
+
+    runner = HostRunner(nvm_path=path)
+    nvm = runner.ecu.nvm
+    os.write(wfd, f"load {nvm.load_status} {runner.core.dtc.generation}\n".encode())
+    writes = nvm.writes
+    cyc = first_cycle
+    t_base = 0
+    while True:
+        for fr in _cycle_frames(seed, cyc & 0xFFFF):
+            fr.t_ms += t_base
+            runner.feed(fr)
+            if nvm.writes != writes:
+                writes = nvm.writes
+                st = runner.core.dtc
+                mask = sum(1 << i for i in range(dtc.N_DTC) if st.status(i) & dtc.CONFIRMED)
+                os.write(wfd, f"ack {nvm.written_generation} {mask}\n".encode())
+        t_base += 8000
+        cyc += 1
+
+
+def kill_soak(path, kills: int, seed: int = 0, max_delay_s: float = 0.25) -> dict:
+    """SIGKILL a monitor that keeps storing DTCs at random points, ``kills`` times, restarting it on the image
+    each time. POSIX only (fork). Call it in a process without threads (see ``python -m ...robustness``).
+
+    After each kill: the image must load (IMG_OK once anything was written), its generation must be at least
+    the last acknowledged write's, and every DTC acknowledged as confirmed must still be confirmed."""
+    import os
+    import signal
+    import time
+
+    rng = random.Random(seed)
+    cal = dtc.make_cal()
+    path = str(path)
+    _cycle_frames(seed, 1)  # compile / cache before the first fork
+    HostRunner()
+    last_gen, last_mask = -1, 0
+    out = {"kills": 0, "acked_writes": 0, "lost_dtcs": 0, "bad_images": 0, "crashes": 0, "hangs": 0,
+           "load_statuses": {}, "problems": []}  # fmt: skip
+    for k in range(kills):
+        r, w = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # child
+            os.close(r)
+            try:
+                _kill_child(path, w, 1 + 1000 * k, seed)
+            finally:
+                os._exit(3)
+        os.close(w)
+        time.sleep(rng.uniform(0.0, max_delay_s))
+        os.kill(pid, signal.SIGKILL)
+        _, status = os.waitpid(pid, 0)
+        chunks = []
+        while True:
+            b = os.read(r, 65536)
+            if not b:
+                break
+            chunks.append(b)
+        os.close(r)
+        lines = b"".join(chunks).decode(errors="replace").split("\n")[:-1]  # a cut last line is not acked
+        out["kills"] += 1
+        if not (os.WIFSIGNALED(status) and os.WTERMSIG(status) == signal.SIGKILL):
+            out["crashes"] += 1
+            out["problems"].append(f"kill {k}: child ended by itself ({status})")
+        for line in lines:
+            parts = line.split()
+            if parts[:1] == ["load"] and len(parts) == 3:
+                name = dtc.IMG_STATUS_NAMES[int(parts[1])]
+                out["load_statuses"][name] = out["load_statuses"].get(name, 0) + 1
+                if last_gen >= 0 and int(parts[1]) != dtc.IMG_OK:
+                    out["bad_images"] += 1
+                    out["problems"].append(f"kill {k}: start found the image {name}")
+            elif parts[:1] == ["ack"] and len(parts) == 3:
+                out["acked_writes"] += 1
+                last_gen, last_mask = int(parts[1]), int(parts[2])
+        if last_gen < 0:
+            continue
+        try:
+            data = open(path, "rb").read()
+        except OSError as exc:
+            out["bad_images"] += 1
+            out["problems"].append(f"kill {k}: {exc}")
+            continue
+        st, img = dtc.from_image(data, cal)
+        if img != dtc.IMG_OK:
+            out["bad_images"] += 1
+            out["lost_dtcs"] += bin(last_mask).count("1")
+            out["problems"].append(f"kill {k}: image {dtc.IMG_STATUS_NAMES[img]}")
+            continue
+        mask = sum(1 << i for i in range(dtc.N_DTC) if st.status(i) & dtc.CONFIRMED)
+        if st.generation < last_gen or mask & last_mask != last_mask:
+            out["lost_dtcs"] += bin(last_mask & ~mask).count("1")
+            out["problems"].append(f"kill {k}: generation {st.generation} < {last_gen} or mask {mask} < {last_mask}")
+    out["last_confirmed_mask"] = last_mask
+    return out
+
+
+def _main(argv=None) -> int:
+    import argparse
+    import json
+
+    p = argparse.ArgumentParser(prog="python -m idlemon.simbench.robustness")
+    sub = p.add_subparsers(dest="cmd", required=True)
+    k = sub.add_parser("kills", help="SIGKILL soak of the monitor's DTC persistence (prints JSON)")
+    k.add_argument("path")
+    k.add_argument("--kills", type=int, default=20)
+    k.add_argument("--seed", type=int, default=0)
+    k.add_argument("--max-delay", type=float, default=0.25)
+    a = p.parse_args(argv)
+    print(json.dumps(kill_soak(a.path, a.kills, a.seed, a.max_delay)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(_main())
