@@ -34,7 +34,7 @@ CHANNELS = (
     "truth/tfd_nm", "truth/load_nm", "truth/valve_fault", "truth/pressure_fault",
     "model/tfd_hat_nm", "model/pm_hat_kpa", "model/n_hat_rpm", "model/r_p_kpa", "model/r_n_rpm",
     "model/r_v_rpm", "model/r_pb_kpa", "model/cusum_valve", "model/h_valve", "model/cusum_pressure", "model/h_pressure",
-    "lda/projection", "lda/projection_2", "lda/cusum_fault", "lda/h_fault", "lda/cusum_isolate_valve",
+    "lda/projection", "lda/projection_2", "lda/cusum_fault", "lda/h_valve", "lda/cusum_isolate_valve",
     "lda/cusum_isolate_pressure", "lda/h_isolate",
     "decisions/model_valve", "decisions/model_pressure", "decisions/lda_valve", "decisions/lda_pressure",
     "decisions/dtc_valve", "decisions/dtc_pressure", "dtc/mil",
@@ -302,7 +302,7 @@ class MonitorEcu:
             row[18] = sf[lda_detector.F_Z1]
             row[19] = sf[lda_detector.F_Z2]
             row[20] = sf[lda_detector.F_S1]
-            row[21] = lc[lda_detector.K_H1]
+            row[21] = lc[lda_detector.K_HV]  # stage-1 threshold that names the valve fault
             row[22] = sf[lda_detector.F_SV]
             row[23] = sf[lda_detector.F_SPR]
             row[24] = lc[lda_detector.K_H2]

@@ -30,7 +30,7 @@ VIEWS = (
      ("model/pm_hat_kpa", "signals/y1_kpa", "model/n_hat_rpm", "signals/y2_rpm")),
     ("Fig. 10 - residuals", ("model/r_p_kpa", "model/r_n_rpm")),
     ("model-based CUSUM", ("model/cusum_valve", "model/h_valve", "model/cusum_pressure", "model/h_pressure")),
-    ("data-driven: LDA projection and CUSUM", ("lda/projection", "lda/cusum_fault", "lda/h_fault",
+    ("data-driven: LDA projection and CUSUM", ("lda/projection", "lda/cusum_fault", "lda/h_valve",
                                                 "lda/cusum_isolate", "lda/h_isolate")),
     ("decisions and ground truth", ("decisions/model_valve", "decisions/model_pressure", "decisions/lda_valve",
                                     "decisions/lda_pressure", "truth/valve_fault", "truth/pressure_fault",
