@@ -67,3 +67,13 @@ def test_recording_equals_what_the_monitor_computed(tmp_path):
     for path in ("signals/y1_kpa", "truth/tfd_nm", "model/tfd_hat_nm", "model/cusum_valve", "lda/projection",
                  "supervision/rx", "dtc/mil"):  # fmt: skip
         assert path in got and np.isfinite(got[path][1]).all(), path
+
+
+def test_blueprint_shows_every_channel_and_only_logged_ones():
+    from idlemon.firmware.rerun_log import VIEWS, blueprint
+
+    paths = [p for _, ps in VIEWS for p in ps]
+    assert [p for p in paths if not p.endswith("/") and p not in CHANNELS] == []
+    unviewed = [c for c in CHANNELS if not any(c == p or (p.endswith("/") and c.startswith(p)) for p in paths)]
+    assert unviewed == []
+    assert blueprint() is not None
