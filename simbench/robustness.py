@@ -540,7 +540,9 @@ def _kill_child(path: str, wfd: int, first_cycle: int, seed: int) -> None:
 
     runner = HostRunner(nvm_path=path)
     nvm = runner.ecu.nvm
-    os.write(wfd, f"load {nvm.load_status} {runner.core.dtc.generation}\n".encode())
+    learn = getattr(runner.ecu, "learn_nvm", None)  # the detector's learned values, where the host keeps them
+    learn_status = learn.load_status if learn is not None and learn.load_status is not None else -1
+    os.write(wfd, f"load {nvm.load_status} {runner.core.dtc.generation} {learn_status}\n".encode())
     writes = nvm.writes
     cyc = first_cycle
     t_base = 0
@@ -574,7 +576,7 @@ def kill_soak(path, kills: int, seed: int = 0, max_delay_s: float = 0.25) -> dic
     HostRunner()
     last_gen, last_mask = -1, 0
     out = {"kills": 0, "acked_writes": 0, "lost_dtcs": 0, "bad_images": 0, "crashes": 0, "hangs": 0,
-           "load_statuses": {}, "problems": []}  # fmt: skip
+           "load_statuses": {}, "learned_load_statuses": {}, "problems": []}  # fmt: skip
     for k in range(kills):
         r, w = os.pipe()
         pid = os.fork()
@@ -602,9 +604,14 @@ def kill_soak(path, kills: int, seed: int = 0, max_delay_s: float = 0.25) -> dic
             out["problems"].append(f"kill {k}: child ended by itself ({status})")
         for line in lines:
             parts = line.split()
-            if parts[:1] == ["load"] and len(parts) == 3:
+            if parts[:1] == ["load"] and len(parts) == 4:
                 name = dtc.IMG_STATUS_NAMES[int(parts[1])]
                 out["load_statuses"][name] = out["load_statuses"].get(name, 0) + 1
+                if int(parts[3]) >= 0:
+                    from idlemon.firmware import learned_image
+
+                    lname = learned_image.IMG_STATUS_NAMES[int(parts[3])]
+                    out["learned_load_statuses"][lname] = out["learned_load_statuses"].get(lname, 0) + 1
                 if last_gen >= 0 and int(parts[1]) != dtc.IMG_OK:
                     out["bad_images"] += 1
                     out["problems"].append(f"kill {k}: start found the image {name}")
