@@ -366,13 +366,14 @@ class Timing:
     lateness: array = field(default_factory=lambda: array("d"))  # s, first MAX_TIMING slots
     intervals: array = field(default_factory=lambda: array("d"))  # s, between consecutive slot sends
     max_lateness: float = 0.0
+    period_s: float = SLOT_S  # the paced period (5 ms / speed)
     MAX_TIMING = 2_000_000  # 2.8 h of slots at 16 bytes each
 
     def summary(self) -> dict:
-        """Period jitter (|interval - 5 ms|) and lateness: median, p99, max, in microseconds."""
-        out = {"n": len(self.intervals)}
+        """Period jitter (|interval - period|) and lateness: median, p99, max, in microseconds."""
+        out = {"n": len(self.intervals), "period_us": self.period_s * 1e6}
         if len(self.intervals):
-            dev = np.abs(np.frombuffer(self.intervals, dtype=np.float64) - SLOT_S) * 1e6
+            dev = np.abs(np.frombuffer(self.intervals, dtype=np.float64) - self.period_s) * 1e6
             out["period_jitter_us"] = {"median": float(np.median(dev)), "p99": float(np.percentile(dev, 99)),
                                        "max": float(dev.max())}  # fmt: skip
             iv = np.frombuffer(self.intervals, dtype=np.float64)
@@ -402,6 +403,7 @@ class SimulatorEcu:
         send_timeout_s: float | None = None,
         resync_s: float = 0.25,
         spin_s: float = 0.0,
+        speed: float = 1.0,
         max_slots: int | None = None,
         first_cycle: int = 1,
         on_event: Callable[[int, str], None] | None = None,
@@ -416,8 +418,11 @@ class SimulatorEcu:
         self.send_timeout_s = send_timeout_s if send_timeout_s is not None else (0.0 if realtime else 1.0)
         self.resync_s = resync_s
         self.spin_s = spin_s  # realtime: busy-wait this long before each deadline (less wake-up latency)
+        if not (math.isfinite(speed) and 0.0 < speed <= 1000.0):
+            raise ConfigError("speed", f"must be in (0, 1000], got {speed}")
+        self.period_s = SLOT_S / speed  # realtime: wall-clock time per 5 ms slot (speed 1 = real time)
         self.max_slots = max_slots
-        self.timing = Timing()
+        self.timing = Timing(period_s=self.period_s)
         self.on_event = on_event
         self.error: BaseException | None = None
         self.wall_s = 0.0
@@ -534,12 +539,13 @@ class SimulatorEcu:
         return self.counters
 
     def _loop(self, core, send, stop, tm, realtime, max_slots, wall0, t0, sim_t0, prev_send, slot0) -> None:
+        period = self.period_s
         while not stop.is_set() and not core.done:
             if max_slots is not None and core.slot - slot0 >= max_slots:
                 break
             rel = core.slot - slot0
             if realtime:
-                deadline = t0 + rel * SLOT_S
+                deadline = t0 + rel * period
                 now = time.monotonic()
                 if now < deadline - self.spin_s:
                     self._drain(deadline - self.spin_s - now)
@@ -548,7 +554,7 @@ class SimulatorEcu:
                 while (now := time.monotonic()) < deadline:  # spin the rest (recv may also wake early)
                     pass
                 late = now - deadline
-                if late > SLOT_S:
+                if late > period:
                     self.counters.late_slots += 1
                 if late > self.resync_s:  # this slot counts as late; the following ones against the new t0
                     self.counters.resyncs += 1

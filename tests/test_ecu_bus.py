@@ -358,3 +358,18 @@ def test_harness_command_line_reaches_a_running_ecu(hub, capsys):  # noqa: F811
             ecu.stop()
     assert ecu.counters.harness_ok == 1
     assert "sent HarnessCommand 0x6F0" in capsys.readouterr().out
+
+
+def test_speed_paces_faster_than_real_time():
+    ch = unique_channel("speed")
+    rows = rows_for(1, duration=3.0)
+    with can.Bus(interface="virtual", channel=ch) as rx, can.Bus(interface="virtual", channel=ch) as bus:
+        ecu = E.SimulatorEcu(bus, rows, realtime=True, speed=10.0, max_slots=400, resync_s=10.0)
+        ecu.run()
+        msgs = drain(rx, quiet_s=0.2)
+    ts = np.array([m.timestamp for m in msgs if m.arbitration_id == F.SENSOR_ID])
+    assert len(ts) == 400
+    assert np.median(np.diff(ts)) == pytest.approx(0.0005, abs=0.0003)
+    assert ecu.timing.summary()["period_us"] == pytest.approx(500.0)
+    with pytest.raises(E.ConfigError, match="speed"):
+        E.SimulatorEcu(bus, rows, speed=0.0)

@@ -33,6 +33,9 @@ def add_subparser(subparsers) -> None:
                       help="pace the frames at 5 ms against a monotonic clock (default)")  # fmt: skip
     mode.add_argument("--fast", dest="realtime", action="store_false",
                       help="send as fast as the bus takes the frames")  # fmt: skip
+    g.add_argument("--speed", type=float, default=None, metavar="X",
+                   help="realtime at X times real time (slots every 5 ms / X; default 1): faster than real "
+                        "time but paced, e.g. for receivers that cannot take --fast")  # fmt: skip
     g.add_argument("--cycles", type=int, default=None, metavar="N",
                    help="operation cycles (ignition on/off) to run (default 1, or the file's [[cycle]]s)")
     g.add_argument("--off-time", type=float, default=1.0, metavar="S",
@@ -102,7 +105,8 @@ def _fmt_summary(d: dict) -> list[str]:
     tm = d.get("timing")
     if tm and tm.get("n"):
         pj, lt = tm["period_jitter_us"], tm["lateness_us"]
-        lines.append(f"period jitter |T - 5 ms| (us): median {pj['median']:.0f}, p99 {pj['p99']:.0f}, "
+        lines.append(f"period jitter |T - {tm['period_us'] / 1000:g} ms| (us): median {pj['median']:.0f}, "
+                     f"p99 {pj['p99']:.0f}, "
                      f"max {pj['max']:.0f}; mean period {tm['period_mean_us']:.2f} us")  # fmt: skip
         lines.append(f"lateness vs schedule (us): median {lt['median']:.0f}, p99 {lt['p99']:.0f}, "
                      f"max {lt['max']:.0f}; late slots {d['late_slots']}, resyncs {d['resyncs']}")
@@ -119,6 +123,11 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("off-time", f"must be at least 0.1 s, got {args.off_time}")
     if not (math.isfinite(args.spin_us) and 0 <= args.spin_us <= 5000):
         raise ConfigError("spin-us", f"must be in [0, 5000] us, got {args.spin_us}")
+    if args.speed is not None and not args.realtime:
+        raise ConfigError("speed", "paces --realtime; --fast is not paced")
+    speed = 1.0 if args.speed is None else args.speed
+    if not (math.isfinite(speed) and 0.0 < speed <= 1000.0):
+        raise ConfigError("speed", f"must be in (0, 1000], got {speed}")
     st = args.send_timeout
     if st is not None and not (math.isfinite(st) and 0 <= st <= 60):
         raise ConfigError("send-timeout", f"must be in [0, 60] s, got {args.send_timeout}")
@@ -136,11 +145,11 @@ def run(args: argparse.Namespace) -> int:
     config = busargs.bus_config(args)
     with busargs.open_bus(args) as bus:
         ecu = E.SimulatorEcu(bus, rows, realtime=args.realtime, truth=args.truth, off_time_s=args.off_time,
-                             spin_s=args.spin_us * 1e-6, send_timeout_s=args.send_timeout,
+                             spin_s=args.spin_us * 1e-6, send_timeout_s=args.send_timeout, speed=speed,
                              max_slots=max_slots, first_cycle=args.first_cycle,
                              on_event=on_event)  # fmt: skip
         dur = sum(r[S.COL_DURATION] for r in rows)
-        mode = "realtime" if args.realtime else "fast"
+        mode = ("realtime" if speed == 1.0 else f"realtime x{speed:g}") if args.realtime else "fast"
         print(f"idlemon ecu on {busargs.describe(config)}: {len(rows)} cycle(s), {dur:g} s with the ignition "
               f"on, {mode}; Ctrl-C stops", file=out, flush=True)  # fmt: skip
         old = None
