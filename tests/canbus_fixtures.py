@@ -9,8 +9,10 @@
 
 from __future__ import annotations
 
+import gc
 import itertools
 import os
+import signal
 import socket
 import threading
 import time
@@ -49,11 +51,14 @@ def _open_virtual() -> dict:
 
 
 @pytest.fixture(autouse=True)
-def no_bus_leaks():
+def no_bus_leaks(caplog):
     threads0 = set(threading.enumerate())
     virt0 = _open_virtual()
     kids0 = _child_pids()
     yield
+    gc.collect()  # a bus dropped without shutdown() is closed by its __del__, which python-can logs
+    records = caplog.get_records("setup") + caplog.get_records("call") + caplog.records
+    unclosed = [r.getMessage() for r in records if "not properly shut down" in r.getMessage()]
     deadline = time.monotonic() + 3.0  # the hub's per-client buses close within 0.5 s of a disconnect
     while True:
         threads = [t for t in threading.enumerate() if t not in threads0 and t.is_alive()]
@@ -62,6 +67,13 @@ def no_bus_leaks():
         if not (threads or virt or kids) or time.monotonic() > deadline:
             break
         time.sleep(0.02)
+    for pid in kids:  # processes this test started and left behind: end them, then fail the test
+        try:
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+        except (ProcessLookupError, ChildProcessError):
+            pass
+    assert not unclosed, f"test dropped buses without shutting them down: {unclosed}"
     assert not virt, f"test left virtual buses open: {virt}"
     assert not threads, f"test left threads running: {[t.name for t in threads]}"
     assert not kids, f"test left child processes: {sorted(kids)}"
