@@ -208,6 +208,10 @@ def run(args) -> int:
         if "lda" in names:
             print(f"paper ({E.PAPER['lda']['source']}): data-driven test set pressure 99.04/0, valve 99.8/0.8 "
                   "(detection/false alarm %)")  # fmt: skip
+        if len(names) > 1:  # both methods and the paper side by side (data-driven issue)
+            from idlemon.simbench.eval_lda import side_by_side
+
+            print(side_by_side(results, E.PAPER))
         print(f"total {total:.1f} s")
     return 0
 

@@ -143,3 +143,19 @@ def main(argv=None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+def side_by_side(results: dict, paper: dict) -> str:
+    """`bench fdi --method all`: each method's test figures beside the paper's, one line per fault and source."""
+    rows = ["side by side, test set (%; delay in s):",
+            f"{'fault':<9} {'source':<24} {'false alarm':>11} {'detection':>9} {'delay med':>9}"]  # fmt: skip
+    for f in E.FAULTS:
+        for name, res in results.items():
+            pp = paper.get(name, {}).get(f, {}).get("test")
+            if pp:
+                rows.append(f"{f:<9} {'paper, ' + name:<24} {pp['false_alarm']:>11.2f} {pp['detection']:>9.2f} "
+                            f"{'-':>9}")  # fmt: skip
+            t = res["faults"][f]["test"]
+            rows.append(f"{f:<9} {'idlemon, ' + name:<24} {t['false_alarm']:>11.2f} {t['detection']:>9.2f} "
+                        f"{t['delay_median_s']:>9.2f}")  # fmt: skip
+    return "\n".join(rows)
