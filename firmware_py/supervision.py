@@ -96,15 +96,18 @@ def step_frame(st, cal, now_ms, e2e_status, counter, range_flags):
         if delta == 0:
             _inc(st, S_N_REPEATED, 1)
             return V_REJ_REPEATED
+        if gap_ms > 0:
+            # The 4-bit counter wraps every 16 frames. When the gap is at least one whole wrap longer than the
+            # counter step, the wraps are lost frames too (periods rounded, wraps floored: jitter never adds
+            # one; the sim clock's 5 ms per frame never triggers this): 17 lost frames are not "1 lost" and 16
+            # are not "in sequence". A sender that stalls >= 80 ms and then goes on in sequence is counted as
+            # 16 lost frames per wrap (the monitor cannot tell the two apart; the detectors resynchronise).
+            # A same-counter frame stays "repeated" whatever the gap: a replay is never taken for new data.
+            periods = (gap_ms + cal[C_PERIOD_MS] // 2) // cal[C_PERIOD_MS]
+            if periods - delta >= cal[C_MODULO]:
+                delta += (periods - delta) // cal[C_MODULO] * cal[C_MODULO]
     else:
         delta = 1
-    if delta > 1 and gap_ms > 0:
-        # The 4-bit counter wraps every 16 frames. When frames are evidently lost (delta > 1) and the gap is at
-        # least one whole wrap longer than the counter step, the wraps are lost frames too (periods rounded,
-        # wraps floored: jitter never adds one; the sim clock's 5 ms per frame never triggers this).
-        periods = (gap_ms + cal[C_PERIOD_MS] // 2) // cal[C_PERIOD_MS]
-        if periods - delta >= cal[C_MODULO]:
-            delta += (periods - delta) // cal[C_MODULO] * cal[C_MODULO]
     if range_flags != 0:
         # the sender saturated a value: the counter still advances, the values are not usable
         st[S_LAST_COUNTER] = counter
