@@ -658,3 +658,139 @@ def _main(argv=None) -> int:
 
 if __name__ == "__main__":
     raise SystemExit(_main())
+
+
+# --- flood: foreign traffic at the highest rate the virtual bus takes -------------------------------------
+def _flood_frame(rng: random.Random) -> can.Message:
+    k = rng.randrange(4)
+    if k == 0:
+        return can.Message(arbitration_id=rng.randrange(1 << 29), data=rng.randbytes(rng.randint(0, 8)),
+                           is_extended_id=True)  # fmt: skip
+    if k == 1:
+        return can.Message(arbitration_id=_foreign_id(rng), is_remote_frame=True, is_extended_id=False, dlc=8)
+    if k == 2:
+        return can.Message(is_error_frame=True, is_extended_id=False)
+    return can.Message(arbitration_id=_foreign_id(rng), data=rng.randbytes(rng.randint(0, 8)), is_extended_id=False)
+
+
+def flood_run(r: np.ndarray, *, flooders: int = 2, monitor_queue: int = 0, seed: int = 0,
+              timeout_s: float = 120.0) -> dict:  # fmt: skip
+    """The simulator ECU (fast) and the monitor ECU on one virtual channel while ``flooders`` threads send foreign
+    frames (unknown/extended IDs, remote and error frames) as fast as the bus takes them, until the ECU is done.
+
+    The ECU's frames keep their simulated timestamps (``preserve_timestamps``) and the monitor runs on the bus
+    clock, so lost frames show as gaps. ``monitor_queue`` > 0 bounds the monitor's receive queue (a controller's
+    FIFO): a full queue makes the sender's frame fail (counted by the sender). Returns the counts; the key figure
+    is ``uncounted_lost_frames`` = sensor frames the ECU tried to send that the monitor neither received nor
+    counted as missing (from its counter and gap checks)."""
+    import threading
+    import time
+    import uuid
+
+    from idlemon.firmware.monitor import MonitorEcu
+    from idlemon.simbench.ecu import SimulatorEcu
+
+    ch = f"flood-{uuid.uuid4().hex[:8]}"
+    ecu_bus = can.Bus(interface="virtual", channel=ch, preserve_timestamps=True)
+    mon_bus = can.Bus(interface="virtual", channel=ch, rx_queue_size=monitor_queue)
+    fl_buses = [can.Bus(interface="virtual", channel=ch) for _ in range(flooders)]
+    tap = can.Bus(interface="virtual", channel=ch)  # sees every frame anyone tried to send
+    stop = threading.Event()
+    fl_sent = [0] * flooders
+    fl_failed = [0] * flooders
+
+    def flood(i: int) -> None:
+        rng = random.Random(seed * 100 + i)
+        msgs = [_flood_frame(rng) for _ in range(512)]
+        bus = fl_buses[i]
+        n = 0
+        while not stop.is_set():
+            try:
+                bus.send(msgs[n & 511], timeout=0)
+                fl_sent[i] += 1
+            except can.CanOperationError:
+                fl_failed[i] += 1
+            n += 1
+            if n & 63 == 0:
+                while bus.recv(timeout=0) is not None:  # nobody reads this bus: keep its own queue empty
+                    pass
+
+    mon = MonitorEcu(mon_bus, clock="bus", serve_obd=True)
+    mon.timeline_limit = 10_000
+    rx_first, rx_last = [float("inf")], [-1.0]
+    receive = mon.on_message_received
+
+    def spy(msg):  # instrumentation: the first and newest sensor frames that reached the monitor
+        if msg.arbitration_id == F.SENSOR_ID and not msg.is_extended_id and not msg.is_remote_frame:
+            rx_first[0] = min(rx_first[0], msg.timestamp)
+            rx_last[0] = max(rx_last[0], msg.timestamp)
+        receive(msg)
+
+    mon.on_message_received = spy
+    threads = [threading.Thread(target=flood, args=(i,), name=f"flood-{i}", daemon=True) for i in range(flooders)]
+    ecu = SimulatorEcu(ecu_bus, [r], realtime=False, truth=False, off_time_s=0.5,
+                       send_timeout_s=0.0 if monitor_queue else 1.0)  # fmt: skip
+    t0 = time.monotonic()
+    try:
+        mon.start()
+        for th in threads:
+            th.start()
+        counters = ecu.run()
+        stop.set()
+        for th in threads:
+            th.join(5)
+        attempts = counters.sent.get(F.SENSOR_ID, 0) + counters.send_errors.get(F.SENSOR_ID, 0)
+        deadline = time.monotonic() + timeout_s
+        n_rx = -1
+        while time.monotonic() < deadline:  # until the monitor has drained its queue
+            time.sleep(0.05)
+            now_rx = int(mon.core.sup[SV.S_N_RX])
+            if now_rx == n_rx and mon_bus.queue.empty():
+                break
+            n_rx = now_rx
+        wall = time.monotonic() - t0
+        sent_ts = []  # every sensor frame the ECU tried to send (the tap's queue is unbounded)
+        while (m := tap.recv(timeout=0)) is not None:
+            if m.arbitration_id == F.SENSOR_ID and not (m.is_extended_id or m.is_remote_frame or m.is_error_frame):
+                sent_ts.append(m.timestamp)
+        st = mon.status()
+        tick = int(mon.core.sup[SV.S_TICK])
+        events = list(mon.events)
+    finally:
+        stop.set()
+        mon.stop()
+        for b in (ecu_bus, mon_bus, tap, *fl_buses):
+            b.shutdown()
+    sup = st["supervision"]
+    # frames lost before the first / after the last one the monitor received: no receiver can see these from the
+    # sensor stream (nothing before or after them to compare with); the sender counts them. Reported apart.
+    trailing = sum(1 for t in sent_ts if t > rx_last[0])
+    leading = sum(1 for t in sent_ts if t < rx_first[0])
+    counted_missing = tick + 1 - sup["used"] - sup["out_of_range"] if sup["rx"] else 0
+    first = {}
+    for t, text in events:
+        for key in ("model-based valve alarm raised", "model-based pressure alarm raised"):
+            if text == key and key not in first:
+                first[key] = round(t * 1000)
+    return {
+        "wall_s": wall,
+        "flood_frames": sum(fl_sent),
+        "flood_failed": sum(fl_failed),
+        "flood_frames_per_s": sum(fl_sent) / max(wall, 1e-9),
+        "sensor_attempts": attempts,
+        "sensor_send_errors": counters.send_errors.get(F.SENSOR_ID, 0),
+        "sensor_received": sup["rx"],
+        "sensor_missing": attempts - sup["rx"],
+        "counted_missing": counted_missing,
+        "lost_frames_counter": sup["lost_frames"],
+        "lost_before_first_received": leading,
+        "lost_after_last_received": trailing,
+        "tap_sensor_frames": len(sent_ts),
+        "uncounted_lost_frames": max(0, attempts - sup["rx"] - counted_missing - trailing - leading),
+        "supervision": sup,
+        "other_frames": st["other_frames"],
+        "host_errors": st["host_errors"],
+        "dtcs": st["dtcs"],
+        "first_valve_ms": first.get("model-based valve alarm raised"),
+        "first_pressure_ms": first.get("model-based pressure alarm raised"),
+    }
