@@ -30,7 +30,8 @@ API the monitor host calls
   ``operation_cycle_start(st, cycle_id)`` with the ECU's operation-cycle number instead resumes the open
   cycle when it has that same number (the monitor restarted during a drive: no extra cycle is counted); the
   events then carry ``EV_RESUMED``.
-- ``clear(st)``: service 04 (DTCs, freeze frames, mode 06 results, readiness; permanent DTCs stay).
+- ``clear(st)``: service 04 (DTCs, freeze frames, mode 06 results, readiness; permanent DTCs stay); counted
+  in ``g[G_CLEARS]`` (not part of the image) so that the monitor core notices a clear made by the OBD handler.
 - ``set_monitor_result(st, mid, tid, value, vmin, vmax) -> status``: latest mode 06 result of one test, scaled
   values encoded with the test's unit/scaling ID (saturating). Mode 06 results do not bump ``generation``
   (they change every decision); they are persisted with the next DTC change and at shutdown.
@@ -158,7 +159,8 @@ G_WARMUPS_CLR = 2  # warm-up cycles since the last clear (PID 30), saturates at 
 G_IN_CYCLE = 3  # 1 between operation_cycle_start and operation_cycle_end
 G_CYCLES = 4  # operation cycles ended since init (u32 wrap)
 G_CYCLE_ID = 5  # id of the open operation cycle as given by the host (0xFFFFFFFF = none)
-G_N = 6
+G_CLEARS = 6  # clears (service 04) since init, not persisted: lets the host notice one (monitor_core)
+G_N = 7
 NO_CYCLE_ID = 0xFFFFFFFF
 
 # --- per-DTC calibration (int64 array c[N_DTC, C_N]) ------------------------------------------------------
@@ -469,6 +471,7 @@ def _clear_k(d, g, m):
         for f in range(M_N):
             m[j, f] = 0
     g[G_WARMUPS_CLR] = 0
+    g[G_CLEARS] += 1
     g[G_GEN] += 1
 
 

@@ -15,6 +15,16 @@ firmware_py/lda_detector.py). Which detector's decision drives each DTC is a cal
 model, lda, either, both). A frame the supervision rejects reaches no detector; while the stream is timed out
 the detectors are frozen (their tests are "not completed", never failed), and they are re-initialised when
 frames return, so a gap cannot become a P0106 / P0507.
+
+Learned values (calibration "monitor" keep_learned, default 1): at each operation-cycle end the model-based
+detector's learned values (model_fdi.learned: its healthy r_N baseline and offset, the accommodated MAP-sensor
+bias) are captured into ``learned`` (the keep-alive memory; ``learned_gen`` counts changes, EV_LEARNED tells
+the host to persist them); the next cycle starts with ``model_fdi.reset_learned`` instead of a cold reset, so
+a fault present from key-on is a deviation from what this engine learned and fails its test again (the J1979
+second trip). A re-initialisation after a sensor-frame gap keeps the values learned so far. A DTC clear
+(service 04, noticed through the DTC memory's clear count ``g[G_CLEARS]``, whoever made it) forgets them and
+restarts the model-based detector cold: a repaired engine re-learns. With keep_learned = 0 every cycle starts
+cold (the behaviour before).
 """
 
 from __future__ import annotations
@@ -37,6 +47,7 @@ EV_TIMEOUT = 4  # the sensor stream timed out (U0100 failing, detectors frozen)
 EV_CYCLE_END = 8
 EV_CYCLE_START = 16
 EV_ALARM = 32  # a detector raised a new alarm
+EV_LEARNED = 64  # the learned values changed (captured at a cycle end, or forgotten after a clear): persist them
 
 
 @dataclass
@@ -62,8 +73,17 @@ def _source(name: str) -> str:
     return v
 
 
+def _flag(name: str) -> bool:
+    v = CAL.value("monitor", name)
+    if v not in (0, 1):
+        raise ConfigError(name, f"must be 0 or 1, got {v!r}")
+    return bool(v)
+
+
 class MonitorCore:
-    def __init__(self, dtype=np.float64, lda_calibration: dict | None = None, dtc_state: dtc.DtcState | None = None):
+    def __init__(self, dtype=np.float64, lda_calibration: dict | None = None, dtc_state: dtc.DtcState | None = None,
+                 learned: np.ndarray | None = None):  # fmt: skip
+        """``learned``: model_fdi.NL learned values kept from an earlier run (the host's image), else none."""
         self.dtype = dtype
         self.sup_cal = SV.make_cal()
         self.sup = SV.init()
@@ -79,6 +99,13 @@ class MonitorCore:
         self.mode06_every = int(CAL.value("monitor", "mode06_every_frames"))
         self.dtc_cal = dtc.make_cal()
         self.dtc = dtc_state if dtc_state is not None else dtc.init(self.dtc_cal)
+        self.keep_learned = _flag("keep_learned")
+        self.learned = np.zeros(model_fdi.NL, dtype=dtype)  # keep-alive memory (L_VALID 0, b_hat 0: none)
+        if learned is not None:
+            self.learned[:] = learned
+        self.learned_gen = 0
+        self._learned_now = np.zeros(model_fdi.NL, dtype=dtype)
+        self._clears_seen = int(self.dtc.g[dtc.G_CLEARS])
         self._reset_detectors()
         self.live = obd_service.Live()
         self.ignition = True
@@ -98,10 +125,32 @@ class MonitorCore:
         self._lost_failing = False
 
     # ---- detectors ----
-    def _reset_detectors(self) -> None:
+    def _reset_detectors(self, learned: np.ndarray | None = None) -> None:
         input_check.reset(self.ic)
-        model_fdi.reset(self.m_st, self.m_ist)
+        if learned is not None and self.keep_learned:
+            model_fdi.reset_learned(self.m_st, self.m_ist, self.m_cal, learned)
+        else:
+            model_fdi.reset(self.m_st, self.m_ist)
         lda_detector.init(self.l_sf, self.l_si, self.l_cal)
+
+    def _resync_detectors(self) -> None:
+        """Re-initialise after a gap, keeping what the model-based detector has learned so far."""
+        model_fdi.learned(self.m_st, self.m_ist, self.m_cal, self._learned_now)
+        self._reset_detectors(self._learned_now)
+
+    def poll_clear(self) -> int:
+        """Notice a DTC clear made since the last call (by the OBD handler): forget the learned values and
+        restart the model-based detector cold. Called per frame; the host may call it after an OBD request."""
+        n = int(self.dtc.g[dtc.G_CLEARS])
+        if n == self._clears_seen:
+            return 0
+        self._clears_seen = n
+        if not self.keep_learned:
+            return 0
+        self.learned[:] = 0
+        self.learned_gen += 1
+        model_fdi.reset(self.m_st, self.m_ist)
+        return EV_LEARNED
 
     def _combine(self, src: str, model_on: bool, lda_on: bool) -> bool:
         if src == "model":
@@ -127,14 +176,14 @@ class MonitorCore:
 
     def on_sensor(self, now_ms: int, data: bytes) -> FrameOut:
         out = FrameOut()
-        out.events = self.on_time(now_ms)
+        out.events = self.on_time(now_ms) | self.poll_clear()
         s = frames.unpack_sensors(data)
         v = SV.step_frame(self.sup, self.sup_cal, now_ms, s.status, s.counter, s.range_flags)
         out.verdict = v
         if v >= SV.V_REJ_DLC:
             return out
         if v == SV.V_RESYNC or self.frozen:
-            self._reset_detectors()
+            self._resync_detectors()
             self.frozen = False
             out.events |= EV_RESYNC
         tick = int(self.sup[SV.S_TICK])
@@ -214,7 +263,7 @@ class MonitorCore:
         if st.status != frames.E2E_OK:
             self.n_status_bad += 1
             return 0
-        ev = 0
+        ev = self.poll_clear()
         self.live.coolant_c = st.coolant_c
         self.live.engine_running = st.engine_running
         if st.ignition_on:
@@ -237,7 +286,12 @@ class MonitorCore:
         warm_up = self.coolant_max - self.coolant_min >= 22.0 and self.coolant_max >= 71.0
         dtc.operation_cycle_end(self.dtc, warm_up)
         self.cycle_open = False
-        return EV_CYCLE_END | (EV_DTC if self.dtc.generation != gen else 0)
+        ev = EV_CYCLE_END | (EV_DTC if self.dtc.generation != gen else 0)
+        if self.keep_learned:
+            model_fdi.learned(self.m_st, self.m_ist, self.m_cal, self.learned)
+            self.learned_gen += 1
+            ev |= EV_LEARNED
+        return ev
 
     def _cycle_start(self, now_ms: int, cycle_id: int) -> int:
         """A cycle starts; the id lets a monitor restarted mid-drive resume the cycle its image was in."""
@@ -245,6 +299,6 @@ class MonitorCore:
         dtc.operation_cycle_start(self.dtc, cycle_id)
         self.cycle_open = True
         self.coolant_min, self.coolant_max = float("inf"), float("-inf")
-        self._reset_detectors()
+        self._reset_detectors(self.learned)
         self.frozen = False
         return EV_CYCLE_START | (EV_DTC if self.dtc.generation != gen else 0)
