@@ -3,7 +3,9 @@
 One `can.Notifier` on the bus feeds three listeners: this monitor (sensor, status and truth frames) and the
 OBD server's two ISO-TP stacks. Every frame goes through the portable core (`MonitorCore`) under one lock that
 the OBD server also takes, so a scan tool always sees a consistent DTC memory. The DTC image is persisted
-atomically whenever it changes and at shutdown; the recording is written in column batches.
+atomically whenever it changes and at shutdown; the recording is written in column batches. With a DTC image
+the model-based detector's learned values (kept across operation cycles, monitor_core) are persisted in
+``<nvm>.learn`` (nvm.LearnedNvm) at every cycle end and after a DTC clear, and restored at start.
 
 Clocks (`clock=`):
   "bus"  real time: the frames' bus timestamps (HIL, hardware, a real-time simulator)
@@ -69,14 +71,17 @@ class MonitorEcu:
         self.clock = clock
         self.lock = threading.RLock()
         self.nvm = None
-        state = None
+        self.learn_nvm = None
+        state = learned = None
         self.nvm_status = None
         if nvm_path is not None:
-            from idlemon.firmware.nvm import Nvm
+            from idlemon.firmware.nvm import LearnedNvm, Nvm
 
             self.nvm = Nvm(nvm_path, dtc.make_cal())
             state, self.nvm_status = self.nvm.load()
-        self.core = MonitorCore(dtype=dtype, lda_calibration=lda_calibration, dtc_state=state)
+            self.learn_nvm = LearnedNvm(Path(nvm_path).with_name(Path(nvm_path).name + ".learn"))
+            learned, _ = self.learn_nvm.load()
+        self.core = MonitorCore(dtype=dtype, lda_calibration=lda_calibration, dtc_state=state, learned=learned)
         self.recording = recording
         self.serve_obd = serve_obd
         self.tick_s = tick_s
@@ -126,6 +131,8 @@ class MonitorEcu:
             self.notifier.stop(timeout=2.0)
             self.notifier = None
         with self.lock:
+            self.core.poll_clear()  # a clear answered after the last frame: forget the learned values too
+            self._persist_learned()
             if self.nvm is not None:
                 self.nvm.close(self.core.dtc)
             if self.recording is not None:
@@ -239,6 +246,15 @@ class MonitorEcu:
             self._event(now_ms, f"operation cycle {self.core.op_cycle} ended (ignition off)")
         if ev & monitor_core.EV_CYCLE_START:
             self._event(now_ms, f"operation cycle {self.core.op_cycle} started (ignition on)")
+        if ev & monitor_core.EV_LEARNED:
+            lv = self.core.learned
+            if not lv.any():
+                self._event(now_ms, "learned values forgotten (DTC clear): the detector re-learns")
+            else:
+                self._event(now_ms, f"learned values kept: r_N baseline {lv[model_fdi.L_BASE]:.1f} rpm "
+                            f"({'valid' if lv[model_fdi.L_VALID] else 'not learned yet'}), MAP bias "
+                            f"{lv[model_fdi.L_BHAT]:.2f} kPa")  # fmt: skip
+            self._persist_learned()
         if out is not None:
             self._decisions(now_ms, out)
         if ev & monitor_core.EV_DTC:
@@ -280,6 +296,12 @@ class MonitorEcu:
     def _persist(self, state) -> None:
         if self.nvm is not None:
             self.nvm.save_if_changed(state)
+        if self.core.poll_clear():  # the OBD handler cleared the memory: the learned values go too
+            self._persist_learned()
+
+    def _persist_learned(self) -> None:
+        if self.learn_nvm is not None:
+            self.learn_nvm.save(self.core.learned)
 
     def _record(self, now_ms: int, out) -> None:
         core = self.core

@@ -17,6 +17,12 @@
 
 Write errors (disk full, read-only) are counted in ``write_errors`` / ``last_error`` and returned as False;
 the monitor keeps running with its memory in RAM.
+
+``write_atomic(path, data)`` is that write (tmp, fsync, replace, directory fsync) on its own; ``LearnedNvm``
+uses it for the model-based detector's learned values (firmware_py/learned_image.py) in ``<path>.learn``
+next to the DTC image: ``load() -> (values or None, status)`` (a corrupt, foreign or out-of-range image is
+reported, moved aside to ``.learn.bad`` and ignored: the detector re-learns), ``save(values)``
+when the values differ from the last written ones.
 """
 
 from __future__ import annotations
@@ -25,9 +31,33 @@ import logging
 import os
 from pathlib import Path
 
-from idlemon.firmware import dtc
+from idlemon.firmware import dtc, learned_image
 
 log = logging.getLogger(__name__)
+
+
+def write_atomic(path: Path, data: bytes) -> OSError | None:
+    """Write data to ``<path>.tmp``, fsync, replace ``path``, fsync the directory; the error, or None."""
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        try:
+            view = memoryview(data)
+            while view:
+                view = view[os.write(fd, view) :]
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(tmp, path)
+        dfd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(dfd)
+        finally:
+            os.close(dfd)
+    except OSError as exc:
+        return exc
+    return None
 
 
 class Nvm:
@@ -79,23 +109,8 @@ class Nvm:
 
     def save(self, st: dtc.DtcState) -> bool:
         img = dtc.to_image(st)
-        try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            fd = os.open(self.tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
-            try:
-                view = memoryview(img)
-                while view:
-                    view = view[os.write(fd, view) :]
-                os.fsync(fd)
-            finally:
-                os.close(fd)
-            os.replace(self.tmp, self.path)
-            dfd = os.open(self.path.parent, os.O_RDONLY)
-            try:
-                os.fsync(dfd)
-            finally:
-                os.close(dfd)
-        except OSError as exc:
+        exc = write_atomic(self.path, img)
+        if exc is not None:
             self.write_errors += 1
             self.last_error = exc
             log.warning("cannot write DTC memory image %s: %s", self.path, exc)
@@ -113,3 +128,71 @@ class Nvm:
         if self.written_image == dtc.to_image(st):
             return False
         return self.save(st)
+
+
+class LearnedNvm:
+    """The learned values' image file (see the module doc); never raises for bad content or I/O errors."""
+
+    def __init__(self, path):
+        self.path = Path(path)
+        self.tmp = self.path.with_name(self.path.name + ".tmp")
+        self.bad = self.path.with_name(self.path.name + ".bad")
+        self.written_image: bytes | None = None
+        self.captures = 0
+        self.writes = 0
+        self.write_errors = 0
+        self.last_error: OSError | None = None
+        self.load_status: int | None = None
+        self.load_message = ""
+
+    def load(self):
+        """(values, IMG_OK) or (None, status): nothing usable, the detector re-learns."""
+        try:
+            self.tmp.unlink(missing_ok=True)
+        except OSError:
+            pass
+        try:
+            data = self.path.read_bytes()
+        except FileNotFoundError:
+            data = b""
+        except OSError as exc:
+            data, self.load_status = None, learned_image.IMG_EMPTY
+            self.load_message = f"cannot read {self.path}: {exc.strerror}; learned values start empty (re-learn)"
+            log.warning(self.load_message)
+            return None, self.load_status
+        vals, status = learned_image.from_image(data)
+        self.load_status = status
+        if status == learned_image.IMG_OK:
+            self.captures = learned_image.captures(data)
+            self.written_image = data
+            self.load_message = f"learned values loaded from {self.path} (written {self.captures} times)"
+            return vals, status
+        if status == learned_image.IMG_EMPTY:
+            self.load_message = f"no learned values at {self.path}: the detector learns from scratch"
+        else:
+            self.load_message = (
+                f"learned values {self.path} rejected ({learned_image.IMG_STATUS_NAMES[status]}, {len(data)} "
+                f"bytes): ignored, the detector re-learns; the file is kept as {self.bad}"
+            )
+            log.warning(self.load_message)
+            try:
+                os.replace(self.path, self.bad)
+            except OSError:
+                pass
+        return None, status
+
+    def save(self, values) -> bool:
+        """Write the image if the values differ from the last ones written; True if written."""
+        if learned_image.to_image(values, self.captures) == self.written_image:
+            return False
+        img = learned_image.to_image(values, self.captures + 1)
+        exc = write_atomic(self.path, img)
+        if exc is not None:
+            self.write_errors += 1
+            self.last_error = exc
+            log.warning("cannot write learned values %s: %s", self.path, exc)
+            return False
+        self.writes += 1
+        self.captures += 1
+        self.written_image = img
+        return True

@@ -17,7 +17,8 @@ from idlemon.errors import ConfigError
 def add_subparser(subparsers) -> None:
     p = subparsers.add_parser("monitor", help="run the monitor ECU: detectors, DTC memory, OBD server, recording")
     busargs.add_bus_arguments(p)
-    p.add_argument("--nvm", metavar="FILE", help="DTC memory image, read at start and written on every change")
+    p.add_argument("--nvm", metavar="FILE",
+                   help="DTC memory image, read at start and written on every change; learned values in FILE.learn")
     rec = p.add_mutually_exclusive_group()
     rec.add_argument("--rerun", metavar="FILE.rrd", help="write a rerun recording")
     rec.add_argument("--rerun-spawn", action="store_true", help="stream to a rerun viewer it starts")
@@ -62,6 +63,8 @@ def run(args) -> int:
         mon = MonitorEcu(bus, nvm_path=args.nvm, recording=open_recording(args), clock=args.clock)
         if mon.nvm is not None and mon.nvm.load_message:
             print(f"nvm: {mon.nvm.load_message}", file=sys.stderr)
+        if mon.learn_nvm is not None and mon.learn_nvm.load_message:
+            print(f"nvm: {mon.learn_nvm.load_message}", file=sys.stderr)
         mon.start()
         print(f"monitor on {busargs.describe(busargs.bus_config(args))}, clock {args.clock}; Ctrl-C stops",
               file=sys.stderr)  # fmt: skip
