@@ -13,6 +13,7 @@ BENCHES = {
     "monitor": "idlemon.simbench.bench_monitor",
     "obd": "idlemon.simbench.bench_obd",
     "fdi": "idlemon.simbench.bench_fdi",
+    "robustness": "idlemon.simbench.bench_robustness",
 }
 
 

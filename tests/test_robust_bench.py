@@ -1,0 +1,21 @@
+"""`idlemon bench robustness` end to end on a tiny budget: the JSON has the issue's keys and they are all 0."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+
+def test_bench_robustness_small_run_prints_json_with_zero_failures():
+    out = subprocess.run([sys.executable, "-m", "idlemon.tools.cli", "bench", "robustness", "--json", "--frames",
+                          "6000", "--requests", "500", "--kills", "4", "--isotp", "30", "--floods", "1"],
+                         capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+    res = json.loads(out.stdout)
+    for key in ("crashes", "hangs", "false_dtcs", "lost_dtcs", "uncounted_lost_frames"):
+        assert res[key] == 0, (key, res["examples"])
+    tried = res["tried"]
+    assert sum(v for k, v in tried.items() if k.startswith("frame_")) >= 6000
+    assert tried["obd_requests"] == 500 and tried["kills"] == 4 and tried["flood_runs"] == 1
+    assert res["all_zero"] is True
