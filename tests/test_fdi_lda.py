@@ -4,6 +4,7 @@ threshold family, its test alarms come from the sample loop, and `idlemon bench 
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -52,7 +53,7 @@ def test_fit_reports_the_calibration():
 
 def test_step_speed_figure_is_reported():
     ns = F.LdaMethod().step_ns_per_frame(repeat=2)
-    assert 0.0 < ns < 1e5  # a figure, not a target (the target is checked in the bench, never here)
+    assert ns > 0.0 and math.isfinite(ns)  # a figure only: the speed target belongs to the bench
 
 
 @pytest.mark.slow
