@@ -96,6 +96,7 @@ class MonitorEcu:
         self._t0_bus: float | None = None
         self._sim_ms = -frames.STATUS_PERIOD_MS  # the first EngineStatus frame is t = 0
         self._sens_since_status = 0
+        self._last_status_counter = -1  # sim clock: the last status frame that moved it
         self._last_rx_wall = time.monotonic()
         self._silence_started_ms: int | None = None
         self._stop = threading.Event()
@@ -205,16 +206,23 @@ class MonitorEcu:
         fid = msg.arbitration_id
         if fid == frames.SENSOR_ID:
             now = self._now_ms(msg)
-            if self.clock == "sim":
-                self._sens_since_status += 1
             out = self.core.on_sensor(now, bytes(msg.data))
+            # sim clock: only the sender's own frames are 5 ms each; a frame rejected for its length, CRC or a
+            # repeated counter is not one of them (garbage on the sensor ID would otherwise run the clock ahead:
+            # false late frames and gaps, and the clock stepping back at the next status frame)
+            if self.clock == "sim" and out.verdict not in (SV.V_REJ_DLC, SV.V_REJ_CRC, SV.V_REJ_REPEATED):
+                self._sens_since_status += 1
             self._after(out.events, now, out)
             if self.recording is not None and out.verdict < SV.V_REJ_DLC:
                 self._record(now, out)
         elif fid == frames.STATUS_ID:
             if self.clock == "sim":
-                self._sim_ms += frames.STATUS_PERIOD_MS
-                self._sens_since_status = 0
+                # only the sender's next status frame is 100 ms on: not a bad or a repeated one
+                stf = frames.unpack_status(bytes(msg.data))
+                if stf.status == frames.E2E_OK and stf.counter != self._last_status_counter:
+                    self._last_status_counter = stf.counter
+                    self._sim_ms += frames.STATUS_PERIOD_MS
+                    self._sens_since_status = 0
             now = self._now_ms(msg)
             self._after(self.core.on_status(now, bytes(msg.data)), now)
         elif fid == frames.TRUTH_ID:
