@@ -108,3 +108,18 @@ def test_fuzzed_stream_through_monitor_ecu_on_a_virtual_bus():
     assert st["status_frames_bad"] == fz.tried["status_bad"]
     assert st["host_errors"] == 0
     assert all(v & R.FAULT_BITS == 0 for v in st["dtcs"].values()), st["dtcs"]
+
+
+def test_sim_clock_host_is_not_moved_by_bad_frames():
+    """clock="sim" counts 5 ms per sensor frame and 100 ms per status frame: bad and repeated frames must not
+    count, or garbage runs the clock ahead (false late frames, gaps, and a step back at each status frame)."""
+    raw = R.stream(HEALTHY)
+    expected_s = max(t for t, _, _ in raw) / 1000.0
+    for rate in (0.0, 3.0):
+        ecu = MonitorEcu(R._NullBus(), clock="sim", serve_obd=False)
+        for fr in R.Fuzzer(2, rate=rate, kinds=NO_REPLAY).mix(raw):
+            ecu.on_message_received(fr.message())
+        st = ecu.status()
+        assert abs(ecu.sim_time_s - expected_s) <= 0.2, (rate, ecu.sim_time_s, expected_s)
+        assert st["supervision"]["max_gap_ms"] <= 100 and st["supervision"]["timeouts"] == 0
+        assert all(v & R.FAULT_BITS == 0 for v in st["dtcs"].values())
