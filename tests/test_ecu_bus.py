@@ -371,7 +371,7 @@ def test_speed_paces_faster_than_real_time():
     assert len(ts) == 400
     # paced (the deadline of slot 399 is t0 + 399 * 0.5 ms), and far faster than real time (which takes 2 s);
     # a median-interval check would be at the mercy of catch-up bursts on a loaded machine at 0.5 ms periods
-    assert 0.199 <= ts[-1] - ts[0] < 1.5
+    assert 0.19 <= ts[-1] - ts[0] < 1.5  # (the first frame may itself be a little late)
     assert ecu.timing.summary()["period_us"] == pytest.approx(500.0)
     with pytest.raises(E.ConfigError, match="speed"):
         E.SimulatorEcu(bus, rows, speed=0.0)
