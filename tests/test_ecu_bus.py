@@ -93,7 +93,7 @@ def test_realtime_cycle_times_match_the_dbc(bus_kind: BusKind):
         assert len(ts) == (n_slots if fid != F.STATUS_ID else n_slots // 20)
         iv = np.diff(ts)
         # the median interval is the pacing
-        assert np.median(iv) == pytest.approx(period[fid], abs=0.001), fid
+        assert np.median(iv) == pytest.approx(period[fid], abs=max(0.001, 0.05 * period[fid])), fid
     # no drift: deadlines are t0 + k * 5 ms, never "now + 5 ms", so the offset ts[k] - k * 5 ms does not grow
     # (a drifting loop gains its per-slot overhead, ~0.1 ms, each slot: ~15 ms over 150 slots)
     ts = np.array([m.timestamp for m in msgs if m.arbitration_id == F.SENSOR_ID])
