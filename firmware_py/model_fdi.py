@@ -44,7 +44,8 @@ a restored b_hat keeps r_pb at the bias and the pressure test failing from the f
 end of that warm-up a key-on check compares r_p - b_hat with the learned offset: the SMO's manifold model
 does not use the sensor, so if the sensor now reads lower than the restored bias says by more than jump_gate
 (the bias went away while the engine was off), b_hat takes the difference and the observers restart on it
-(``I_N_KEYON``, ``I_N_ACCOM``). Higher readings are left to the tests: a valve fault from key-on raises r_p
+(``I_N_KEYON``, ``I_N_ACCOM``; with a bias but no valid baseline the base starts cold and the check uses the
+offset learned so far). Higher readings are left to the tests: a valve fault from key-on raises r_p
 by ~1.3 kPa, a new sensor bias by 1.8 kPa, which the check does not try to tell apart (a bias that appears
 while the engine is off shows in the valve test). ``reset`` itself is unchanged (the batch evaluation).
 Both functions are njit, allocate nothing and never raise; out-of-range or NaN values are not restored.
@@ -78,7 +79,7 @@ F_NHAT = _O + 8  # N_hat [rpm absolute]
 F_THAT = _O + 9  # T_fri+dist estimate, low-passed [Nm]
 F_RPOFF = _O + 10  # slow mean of r_p - b_hat [kPa] (the engine's own offset on the manifold residual)
 F_LBASE = _O + 11  # F_BASE at the first valve alarm of this cycle (the last healthy baseline) [rpm]
-F_LRPOFF = _O + 12  # F_RPOFF at the first valve alarm of this cycle [kPa]
+F_LRPOFF = _O + 12  # F_RPOFF at the first valve alarm of this cycle [kPa] (before it: I_RESTORED = 2's reference)
 NF = _O + 13
 
 # ---- int64 state layout ----
@@ -93,7 +94,8 @@ I_N_ACCOM = _J + 5  # pressure jumps accommodated
 I_N_RESYNC = _J + 6  # frames that re-anchored after a short gap
 I_N_RESTART = _J + 7  # observer restarts after a long gap
 I_LEARN = _J + 8  # frames the baseline adapted since reset (a restored valid baseline counts as n_learn)
-I_RESTORED = _J + 9  # 1: a learned baseline was restored at reset (warm-up keeps it, key-on check)
+I_RESTORED = _J + 9  # 1: a learned baseline was restored at reset (warm-up keeps it, key-on check against it);
+#                       2: only a b_hat (cold base; key-on check against the restored, not yet valid offset)
 I_LVALID = _J + 10  # I_LEARN >= n_learn at the first valve alarm of this cycle (F_LBASE valid)
 I_N_KEYON = _J + 11  # key-on checks that corrected a restored b_hat
 NI = _J + 12
@@ -213,7 +215,9 @@ def reset_learned(st, ist, cal, vals):
     (instead of taking r_N as the engine's offset, which would absorb a fault present from key-on), and at
     the end of the warm-up the key-on check compares r_p - b_hat with the learned offset: if the sensor now
     reads lower than the restored bias says by more than jump_gate (the bias went away while the engine was
-    off), b_hat takes the difference, like a jump (I_N_ACCOM, I_N_KEYON). An invalid baseline starts cold.
+    off), b_hat takes the difference, like a jump (I_N_ACCOM, I_N_KEYON). An invalid baseline starts cold; a
+    nonzero b_hat then still gets the key-on check, against the offset learned so far (I_RESTORED = 2: good
+    enough for the check, which needs a few 0.1 kPa, even when too short-lived to be the valve reference).
     vals may be the (st, ist) pair's own learned() copy: it is read before the reset."""
     base = vals[L_BASE]
     rpoff = vals[L_RPOFF]
@@ -227,6 +231,9 @@ def reset_learned(st, ist, cal, vals):
         st[F_RPOFF] = rpoff
         ist[I_LEARN] = np.int64(cal[K_N_LEARN])
         ist[I_RESTORED] = 1
+    elif st[F_BHAT] != 0.0:
+        ist[I_RESTORED] = 2
+        st[F_LRPOFF] = rpoff if -20.0 <= rpoff <= 20.0 else 0.0
 
 
 @nb.njit(cache=True, inline="always")
@@ -287,9 +294,13 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
     st[F_THAT] = st[F_UIO + uio.S_TF]
     if ist[I_WARM] > 0:
         ist[I_WARM] -= 1
-        if ist[I_RESTORED] == 0:
+        if ist[I_RESTORED] != 1:
             st[F_BASE] = rn
             st[F_RPOFF] = rp - bhat
+            if ist[I_RESTORED] == 2 and ist[I_WARM] == 0:
+                ist[I_RESTORED] = 0
+                if _keyon_check(st, ist, cal, rp - bhat - st[F_LRPOFF]):
+                    _init_observers(st, ist, cal, y1, y2, p, n)  # again, on the corrected b_hat
         elif ist[I_WARM] == 0 and _keyon_check(st, ist, cal, rp - bhat - st[F_RPOFF]):
             _init_observers(st, ist, cal, y1, y2, p, n)  # again, on the corrected b_hat
         return _alarm_bits(st, cal) | D_HOLD

@@ -182,3 +182,18 @@ def test_learned_and_reset_learned_allocate_nothing(healthy_cycle):
         _nrt_python.memsys_disable_stats()
     assert counts[0] == counts[1] == counts[2], counts  # only the call's own argument unboxing
     assert ist[M.I_RESTORED] == 1 and st[M.F_BASE] == healthy_cycle[M.L_BASE]
+
+
+@pytest.mark.parametrize("kv0", [0.97, 1.03])
+def test_bias_learned_before_a_valid_baseline_is_still_checked_at_key_on(kv0):
+    st, ist = M.make_state()
+    _cycle(st, ist, seed=61, cold=1.0, kv0=kv0, duration=8.0, pressure_fault_at=4.0)  # a short first cycle
+    lv = _learned(st, ist)
+    assert lv[M.L_VALID] == 0.0 and lv[M.L_BHAT] > 1.5  # 7.5 s of learning: the baseline is not kept, the bias is
+    M.reset_learned(st, ist, CAL, lv)
+    assert ist[M.I_RESTORED] == 2
+    _cycle(st, ist, seed=62, cold=1.0, kv0=kv0, pressure_fault_at=0.0)  # still biased: P0106 from key-on
+    assert N_WARM <= ist[M.I_FIRST_P] <= N_WARM + 5 and ist[M.I_N_KEYON] == 0 and ist[M.I_FIRST_V] < 0
+    M.reset_learned(st, ist, CAL, lv)
+    _cycle(st, ist, seed=63, cold=0.0, kv0=kv0)  # the bias gone: taken back at key-on, no alarm
+    assert ist[M.I_N_KEYON] == 1 and ist[M.I_FIRST_P] < 0 and ist[M.I_FIRST_V] < 0
