@@ -52,6 +52,8 @@ def _open_virtual() -> dict:
 
 @pytest.fixture(autouse=True)
 def no_bus_leaks(caplog):
+    gc.collect()  # buses dropped by earlier tests are closed (and logged) now, not blamed on this test
+    caplog.clear()
     threads0 = set(threading.enumerate())
     virt0 = _open_virtual()
     kids0 = _child_pids()
