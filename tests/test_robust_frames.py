@@ -123,3 +123,19 @@ def test_sim_clock_host_is_not_moved_by_bad_frames():
         assert abs(ecu.sim_time_s - expected_s) <= 0.2, (rate, ecu.sim_time_s, expected_s)
         assert st["supervision"]["max_gap_ms"] <= 100 and st["supervision"]["timeouts"] == 0
         assert all(v & R.FAULT_BITS == 0 for v in st["dtcs"].values())
+
+
+@pytest.mark.xfail(strict=True, reason="known limit, reported: calibration dtc.fail_ms_pressure = 0 ms qualifies a "
+                   "1-2 frame pressure decision; a 20 ms fail debounce would filter a one-frame spike")  # fmt: skip
+def test_one_valid_frame_with_a_map_spike_sets_no_p0106():
+    """A valid-CRC, next-counter frame whose MAP is 3 kPa too high, once (a 5 ms sensor glitch that E2E cannot
+    see): the jump test takes the step in and the step out, the pressure decision is on for 1-2 frames."""
+    out = []
+    for t, fid, d in R.stream(HEALTHY):
+        if fid == F.SENSOR_ID and t == 4000:
+            _, c, _, m, s, i = F.unpack_sensors_raw(d)
+            d = F.pack_sensors_raw(c, 0, m + 300, s, i)
+        out.append(R.Frame(t, fid, d))
+    runner = R.CoreRunner()
+    R.run(runner, out)
+    assert R.false_dtcs(runner.core.dtc) == []
