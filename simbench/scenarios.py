@@ -286,6 +286,14 @@ def from_toml(path) -> Scenarios:
     if unknown:
         raise ConfigError(sorted(unknown)[0], f"unknown key in {p}; known: {', '.join(sorted(_TOML_KEYS))}")
     kw = dict(doc)
+    for key, value in kw.items():
+        if key == "load_pulses":
+            continue
+        if key == "seed":
+            if not isinstance(value, int) or isinstance(value, bool):
+                raise ConfigError("seed", f"must be an integer in {p}, got {value!r}")
+        elif not isinstance(value, int | float) or isinstance(value, bool):
+            raise ConfigError(key, f"must be a number in {p}, got {value!r}")
     if "load_pulses" in kw:
         try:
             kw["load_pulses"] = [(float(a), float(b)) for a, b in kw["load_pulses"]]

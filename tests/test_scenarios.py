@@ -95,6 +95,9 @@ def test_toml_scenario(tmp_path):
     p.write_text("colder = 1\n")
     with pytest.raises(ConfigError, match="colder"):
         S.from_toml(p)
+    p.write_text('cold = "x"\n')
+    with pytest.raises(ConfigError, match="cold"):
+        S.from_toml(p)
     p.write_text("seed = [\n")
     with pytest.raises(ConfigError, match="not valid TOML"):
         S.from_toml(p)

@@ -10,6 +10,7 @@ import importlib
 # name -> module path
 BENCHES = {
     "plant": "idlemon.simbench.bench_plant",
+    "ecu": "idlemon.simbench.bench_ecu",
     "monitor": "idlemon.simbench.bench_monitor",
     "obd": "idlemon.simbench.bench_obd",
     "fdi": "idlemon.simbench.bench_fdi",
