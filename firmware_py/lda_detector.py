@@ -136,6 +136,13 @@ MODE_DONE = 4  # both faults named
 FAULT_VALVE = 1
 FAULT_PRESS = 2
 
+# ---- learned values (kept by the host across operation cycles; see learned / reset_learned) ----
+L_R1 = 0  # the run's healthy reference on z1, z2 (fault shifts taken out)
+L_R2 = 1
+L_VALID = 2  # 1.0: the reference was learned (run-referenced mode, >= N_LEARN frames after the start); else 0.0
+NL = 3
+N_LEARN = 40  # frames (10 s) a reference must have been in use to be worth keeping
+
 # status bits returned by step
 ST_FRAME = 1  # a frame mean was computed
 ST_REJECT = 2  # this sample was rejected
@@ -438,6 +445,43 @@ def halves_batch(cal, hp, ht, hn, n_per_half, tick0, alarms, sf_proto, si_proto)
         alarms[r, 0] = si[I_ALARM_V]
         alarms[r, 1] = si[I_ALARM_P]
         alarms[r, 2] = si[I_DETECT]
+
+
+@nb.njit(**_CORE)
+def learned(sf, si, cal, out):
+    """Copy the run's healthy reference into out[NL]: the live reference minus the shift of the fault named first
+    (after a first alarm the reference follows the faulty level, so this is the drift-corrected healthy level).
+    L_VALID = 1 in run-referenced mode once the reference has been used for N_LEARN frames."""
+    z = sf.dtype.type(0.0)
+    r1 = sf[F_R1]
+    r2 = sf[F_R2]
+    if si[I_FIRST] == FAULT_VALVE:
+        r1 -= cal[K_DV1]
+        r2 -= cal[K_DV2]
+    elif si[I_FIRST] == FAULT_PRESS:
+        r1 -= cal[K_DP1]
+        r2 -= cal[K_DP2]
+    out[L_R1] = r1
+    out[L_R2] = r2
+    ok = cal[K_ALPHA] > z and si[I_MODE] != MODE_INIT and si[I_N_FRAMES] >= N_LEARN
+    out[L_VALID] = sf.dtype.type(1.0) if ok else z
+    return 0
+
+
+@nb.njit(**_CORE)
+def reset_learned(sf, si, cal, vals):
+    """init(), then, if vals[L_VALID] is set, start from the learned healthy reference instead of learning one
+    from the first half-frame. A fault present from key-on is then a deviation from what this engine learned
+    (without it the run's first 0.25 s would take the fault as the reference). vals is read before the reset."""
+    r1 = vals[L_R1]
+    r2 = vals[L_R2]
+    valid = vals[L_VALID]
+    init(sf, si, cal)
+    if valid > sf.dtype.type(0.5) and cal[K_ALPHA] > sf.dtype.type(0.0):
+        sf[F_R1] = r1
+        sf[F_R2] = r2
+        si[I_MODE] = MODE_HEALTHY
+    return 0
 
 
 def new_state(dtype=np.float64):

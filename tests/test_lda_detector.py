@@ -199,3 +199,43 @@ def test_no_allocation_per_frame(cal, runs, dtype):
     assert si[D.I_N_FRAMES] > 4000  # the long run really went through ~4700 frames
     assert np.subtract(a1, a0).tolist() == [0, 0, 0, 0]
     assert np.subtract(a2, a1).tolist() == [0, 0, 0, 0]
+
+
+def _run_learned(c, row, vals=None):
+    b = plant.simulate_batch(row.table)
+    ical = IC.make_cal(np.float64)
+    sf, si = D.new_state()
+    ist = IC.make_state()
+    if vals is None:
+        D.init(sf, si, c)
+    else:
+        D.reset_learned(sf, si, c, vals)
+    for k in range(b.y1.shape[1]):
+        D.step(sf, si, c, ist, ical, b.y1[0, k], b.y2[0, k], b.theta[0, k], TICK0 + k)
+    out = np.zeros(D.NL)
+    D.learned(sf, si, c, out)
+    return si[D.I_ALARM_V], si[D.I_ALARM_P], out
+
+
+def test_learned_reference_catches_a_fault_present_from_key_on(cal):
+    c = lda_cal.cal_array(cal, np.float64)
+    kv = 1.02  # one engine: the same volumetric efficiency in every cycle
+    _, _, learned_healthy = _run_learned(c, scenarios.from_args(seed=1, cold=0.6, kv0=kv, load_pulses=[(30, 40)]))
+    assert learned_healthy[D.L_VALID] == 1.0
+    # a cycle with a valve fault: what it learned is still the healthy level (the fault's shift taken out)
+    v, _, learned_valve = _run_learned(c, scenarios.from_args(seed=6, cold=0.0, kv0=kv, valve_fault_at=50.0))
+    assert v >= 0
+    assert abs(learned_valve[D.L_R1] - learned_healthy[D.L_R1]) < 0.3
+    cases = (({"valve_fault_at": 2.0}, True, False), ({"pressure_fault_at": 2.0}, False, True),
+             ({"valve_fault_at": 2.0, "pressure_fault_at": 2.0}, True, True), ({}, False, False))
+    for kw, want_v, want_p in cases:
+        row = scenarios.from_args(seed=3, cold=0.3, kv0=kv, **kw)
+        av, ap, _ = _run_learned(c, row)  # a cold reset takes a key-on fault as the reference
+        assert av < 0 and ap < 0, kw
+        av, ap, _ = _run_learned(c, row, learned_healthy)  # the learned reference sees it
+        assert (av >= 0, ap >= 0) == (want_v, want_p), kw
+        for a in (av, ap):
+            assert a < 0 or a * 0.005 <= 2.0 + 5.0
+    not_valid = learned_healthy.copy()
+    not_valid[D.L_VALID] = 0.0
+    assert _run_learned(c, scenarios.from_args(seed=3, cold=0.3, kv0=kv, valve_fault_at=2.0), not_valid)[0] < 0
