@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 import can
+import numba as nb
 import numpy as np
 from idlemon.firmware import cusum, dtc, frames, lda_detector, model_fdi, monitor_core
 from idlemon.firmware import supervision as SV
@@ -44,6 +45,48 @@ CHANNELS = (
     "supervision/late", "supervision/timeouts", "supervision/resyncs",
 )  # fmt: skip
 _CH = {c: i for i, c in enumerate(CHANNELS)}
+
+
+@nb.njit(cache=True)
+def _fill_row(row, st, cal, sf, si, lc, sup, y1, y2, th, tfd, load, valve_true, press_true, model_bits, lda_bits,
+              valve, press, mil, tick):  # fmt: skip
+    """One recording row in CHANNELS order (jitted: some 40 values per frame cost ~0.5 us instead of ~8 us)."""
+    row[0], row[1], row[2] = y1, y2, th
+    row[3], row[4], row[5], row[6] = tfd, load, valve_true, press_true
+    row[7] = st[model_fdi.F_THAT]
+    row[8] = st[model_fdi.F_PMHAT]
+    row[9] = st[model_fdi.F_NHAT]
+    row[10] = st[model_fdi.F_RP]
+    row[11] = st[model_fdi.F_RN]
+    row[12] = st[model_fdi.F_RV]
+    row[13] = st[model_fdi.F_RPB]
+    row[14] = st[model_fdi.F_CV]
+    row[15] = cal[model_fdi.K_CV + cusum.C_H]
+    row[16] = st[model_fdi.F_CP]
+    row[17] = cal[model_fdi.K_CP + cusum.C_H]
+    if lda_bits & lda_detector.ST_FRAME:  # the LDA channels once per frame mean (0.25 s)
+        row[18] = sf[lda_detector.F_Z1]
+        row[19] = sf[lda_detector.F_Z2]
+        row[20] = sf[lda_detector.F_S1]
+        row[21] = lc[lda_detector.K_HV]  # stage-1 threshold that names the valve fault
+        row[22] = sf[lda_detector.F_SV]
+        row[23] = sf[lda_detector.F_SPR]
+        row[24] = lc[lda_detector.K_H2]
+    row[25] = 1.0 if model_bits & model_fdi.D_VALVE else 0.0
+    row[26] = 1.0 if model_bits & model_fdi.D_PRESS else 0.0
+    row[27] = 1.0 if si[lda_detector.I_ALARM_V] >= 0 else 0.0
+    row[28] = 1.0 if si[lda_detector.I_ALARM_P] >= 0 else 0.0
+    row[29] = 1.0 if valve else 0.0
+    row[30] = 1.0 if press else 0.0
+    row[31] = 1.0 if mil else 0.0
+    if tick % 20 == 0:  # counters change slowly: every 100 ms is enough
+        row[32] = sup[SV.S_N_RX]
+        row[33] = sup[SV.S_N_USED]
+        row[34] = sup[SV.S_N_DLC] + sup[SV.S_N_CRC] + sup[SV.S_N_REPEATED] + sup[SV.S_N_RANGE]
+        row[35] = sup[SV.S_N_LOST]
+        row[36] = sup[SV.S_N_LATE]
+        row[37] = sup[SV.S_N_TIMEOUTS]
+        row[38] = sup[SV.S_N_RESYNC]
 
 
 class _Rx(can.Listener):
@@ -101,7 +144,8 @@ class MonitorEcu:
         self._silence_started_ms: int | None = None
         self._stop = threading.Event()
         self._watchdog: threading.Thread | None = None
-        self._prev_status = [0] * 3
+        self._prev_status = [self.core.dtc.status(i) for i in range(3)]  # a loaded image is the baseline
+        self._mil = dtc.mil_on(self.core.dtc)
         self._prev_dec = (False, False, False, False)
         self._first_alarm: dict[str, float] = {}
 
@@ -285,6 +329,7 @@ class MonitorEcu:
 
     def _dtc_changes(self, now_ms: int) -> None:
         st = self.core.dtc
+        self._mil = dtc.mil_on(st)
         for i in range(3):
             new = st.status(i)
             old = self._prev_status[i]
@@ -302,6 +347,7 @@ class MonitorEcu:
             self._prev_status[i] = new
 
     def _persist(self, state) -> None:
+        self._dtc_changes(self.core.last_now_ms)  # also after a clear by a tester (MIL, events)
         if self.nvm is not None:
             self.nvm.save_if_changed(state)
         if self.core.poll_clear():  # the OBD handler cleared the memory: the learned values go too
@@ -313,45 +359,10 @@ class MonitorEcu:
 
     def _record(self, now_ms: int, out) -> None:
         core = self.core
-        row = self.recording.row()
-        st, cal, sf, si, lc = core.m_st, core.m_cal, core.l_sf, core.l_si, core.l_cal
-        row[0], row[1], row[2] = out.y1, out.y2, out.theta
-        row[3:7] = self.truth
-        row[7] = st[model_fdi.F_THAT]
-        row[8] = st[model_fdi.F_PMHAT]
-        row[9] = st[model_fdi.F_NHAT]
-        row[10] = st[model_fdi.F_RP]
-        row[11] = st[model_fdi.F_RN]
-        row[12] = st[model_fdi.F_RV]
-        row[13] = st[model_fdi.F_RPB]
-        row[14] = st[model_fdi.F_CV]
-        row[15] = cal[model_fdi.K_CV + cusum.C_H]
-        row[16] = st[model_fdi.F_CP]
-        row[17] = cal[model_fdi.K_CP + cusum.C_H]
-        if out.lda_bits & lda_detector.ST_FRAME:
-            row[18] = sf[lda_detector.F_Z1]
-            row[19] = sf[lda_detector.F_Z2]
-            row[20] = sf[lda_detector.F_S1]
-            row[21] = lc[lda_detector.K_HV]  # stage-1 threshold that names the valve fault
-            row[22] = sf[lda_detector.F_SV]
-            row[23] = sf[lda_detector.F_SPR]
-            row[24] = lc[lda_detector.K_H2]
-        row[25] = float(bool(out.model_bits & model_fdi.D_VALVE))
-        row[26] = float(bool(out.model_bits & model_fdi.D_PRESS))
-        row[27] = float(si[lda_detector.I_ALARM_V] >= 0)
-        row[28] = float(si[lda_detector.I_ALARM_P] >= 0)
-        row[29] = float(out.valve)
-        row[30] = float(out.pressure)
-        row[31] = float(dtc.mil_on(core.dtc))
-        if out.tick % 20 == 0:  # counters change slowly: every 100 ms is enough
-            sup = core.sup
-            row[32] = sup[SV.S_N_RX]
-            row[33] = sup[SV.S_N_USED]
-            row[34] = sup[SV.S_N_DLC] + sup[SV.S_N_CRC] + sup[SV.S_N_REPEATED] + sup[SV.S_N_RANGE]
-            row[35] = sup[SV.S_N_LOST]
-            row[36] = sup[SV.S_N_LATE]
-            row[37] = sup[SV.S_N_TIMEOUTS]
-            row[38] = sup[SV.S_N_RESYNC]
+        tr = self.truth
+        _fill_row(self.recording.row(), core.m_st, core.m_cal, core.l_sf, core.l_si, core.l_cal, core.sup,
+                  out.y1, out.y2, out.theta, tr[0], tr[1], tr[2], tr[3], out.model_bits, out.lda_bits,
+                  out.valve, out.pressure, self._mil, out.tick)  # fmt: skip
         self.recording.commit(now_ms / 1000.0)
 
     # ---- reporting ----
