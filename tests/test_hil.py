@@ -124,20 +124,20 @@ def test_harness_injected_valve_fault_gives_pending_p0507_only(bus_kind, tmp_pat
     healthy = S.from_args(seed=2, cold=0.3, duration=60.0).table[0]
     ecu_bus, mon_bus, harness_bus = bus_kind.open_ecu(), bus_kind.open_rx(), bus_kind.open_rx()
     mon = MonitorEcu(mon_bus, clock="sim", serve_obd=False).start()
-    ecu = SimulatorEcu(ecu_bus, [healthy], realtime=False, off_time_s=0.5)
+    # the fast ECU is paused after 10 s of the cycle (max_slots), the harness frame sent, then it runs on:
+    # no race between the harness frame and a fast-forwarded simulator
+    ecu = SimulatorEcu(ecu_bus, [healthy], realtime=False, off_time_s=0.5, max_slots=2000)
     try:
-        ecu.start()
-        deadline = time.monotonic() + 30
-        while mon.core.sup[SV.S_N_RX] < 2000 and time.monotonic() < deadline:  # 10 s into the cycle
-            time.sleep(0.001)
+        ecu.run()
         send_harness(harness_bus, 0, valve=F.CMD_ON)
-        assert ecu.join(timeout=60)
+        ecu.max_slots = None
+        ecu.run()
         n = ecu.counters.sent[F.SENSOR_ID]
-        while mon.core.sup[SV.S_N_RX] < n and time.monotonic() < deadline + 30:
+        deadline = time.monotonic() + 30
+        while mon.core.sup[SV.S_N_RX] < n and time.monotonic() < deadline:
             time.sleep(0.01)
         st = mon.status()
     finally:
-        ecu.stop()
         mon.stop()
         for b in (ecu_bus, mon_bus, harness_bus):
             b.shutdown()
