@@ -47,7 +47,8 @@ def confirmed_p0106_p0507():
     for cycle in range(2):
         dtc.operation_cycle_start(st)
         base = 10_000 * cycle
-        dtc.report(st, dtc.PRESSURE, True, base + 100, 24.26, 801.0, 0.0, 4.9, 60.0)
+        for t in (base + 80, base + 100):  # held for the pressure test's 20 ms fail debounce
+            dtc.report(st, dtc.PRESSURE, True, t, 24.26, 801.0, 0.0, 4.9, 60.0)
         dtc.report(st, dtc.VALVE, True, base + 200, 22.5, 846.25, 3.0, 4.72, 61.0)
         if cycle == 0:
             dtc.operation_cycle_end(st, True)

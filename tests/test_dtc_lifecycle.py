@@ -138,17 +138,20 @@ def test_time_debounce_of_lost_communication(cal):
 
 
 def test_freeze_frame_stored_at_pending_and_refreshed_at_confirmation(cal):
+    q = int(cal.c[dtc.PRESSURE, dtc.C_FAIL_TICKS])  # the pressure test's fail debounce, in ticks
     st = dtc.init(cal)
     dtc.operation_cycle_start(st)
+    dtc.report(st, dtc.PRESSURE, True, 100 - q, map_kpa=30.0, rpm=700.0, speed_kph=0, iac_pct=4.0, coolant_c=50)
     dtc.report(st, dtc.PRESSURE, True, 100, map_kpa=24.26, rpm=801.0, speed_kph=0, iac_pct=4.9, coolant_c=60)
     dtc.report(st, dtc.PRESSURE, True, 105, map_kpa=99.0, rpm=9999.0, speed_kph=0, iac_pct=50, coolant_c=0)
     dtc.operation_cycle_end(st, False)
     ff = dtc.freeze_frames(st)
-    assert ff == [
+    assert ff == [  # the values when the failure qualified, not before or after
         dict(index=1, code=0x0106, map_kpa=24.26, rpm=801.0, speed_kph=0, iac_pct=4.9, coolant_c=60, tick=100)
     ]
     dtc.operation_cycle_start(st)
     dtc.report(st, dtc.VALVE, True, 200, map_kpa=22.5, rpm=846.25, speed_kph=3, iac_pct=4.72, coolant_c=-50)
+    dtc.report(st, dtc.PRESSURE, True, 300 - q, map_kpa=25.0, rpm=790.0, speed_kph=0, iac_pct=4.0, coolant_c=80)
     dtc.report(st, dtc.PRESSURE, True, 300, map_kpa=24.3, rpm=799.75, speed_kph=0, iac_pct=4.95, coolant_c=88)
     ff = dtc.freeze_frames(st)
     assert [f["code"] for f in ff] == [0x0106, 0x0507]  # storage order

@@ -17,7 +17,8 @@ def confirmed_state(cal):
     st = dtc.init(cal)
     for _ in range(2):
         dtc.operation_cycle_start(st)
-        dtc.report(st, dtc.PRESSURE, True, 100, 24.3, 800.0, 0.0, 4.9, 85.0)
+        for t in (80, 100):  # held for the pressure test's 20 ms fail debounce
+            dtc.report(st, dtc.PRESSURE, True, t, 24.3, 800.0, 0.0, 4.9, 85.0)
     return st
 
 

@@ -32,7 +32,8 @@ def three_confirmed():
     for cycle in range(2):
         dtc.operation_cycle_start(st)
         base = 10_000 * cycle
-        dtc.report(st, dtc.PRESSURE, True, base + 100, 24.26, 801.0, 0.0, 4.9, 60.0)
+        for t in (base + 80, base + 100):  # held for the pressure test's 20 ms fail debounce
+            dtc.report(st, dtc.PRESSURE, True, t, 24.26, 801.0, 0.0, 4.9, 60.0)
         dtc.report(st, dtc.VALVE, True, base + 200, 22.5, 846.25, 3.0, 4.72, 61.0)
         dtc.report(st, dtc.LOST_COMM, True, base + 300)
         dtc.report(st, dtc.LOST_COMM, True, base + 1300, 23.0, 800.0, 0.0, 5.0, 62.0)
@@ -288,7 +289,8 @@ for c in range(2):
     dtc.operation_cycle_start(st)
     dtc.report(st, dtc.VALVE, True, 10_000 * c, 22.5, 846.25, 3.0, 4.72, 61.0)
     if c == 0:
-        dtc.report(st, dtc.PRESSURE, True, 5, 24.3, 800.0, 0.0, 4.9, 60.0)
+        for t in (5, 25):  # held for the pressure test's 20 ms fail debounce
+            dtc.report(st, dtc.PRESSURE, True, t, 24.3, 800.0, 0.0, 4.9, 60.0)
         dtc.operation_cycle_end(st, True)
 bus = can.Bus(interface="remote", channel=sys.argv[1])
 notifier = can.Notifier(bus, [], timeout=0.02)

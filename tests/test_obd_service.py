@@ -43,7 +43,8 @@ def three_confirmed(cal):
     for cycle in range(2):
         dtc.operation_cycle_start(st)
         base = 10_000 * cycle
-        dtc.report(st, dtc.PRESSURE, True, base + 100, 24.26, 801.0, 0.0, 4.9, 60.0)
+        for t in (base + 80, base + 100):  # held for the pressure test's 20 ms fail debounce
+            dtc.report(st, dtc.PRESSURE, True, t, 24.26, 801.0, 0.0, 4.9, 60.0)
         dtc.report(st, dtc.VALVE, True, base + 200, 22.5, 846.25, 3.0, 4.72, 61.0)
         dtc.report(st, dtc.LOST_COMM, True, base + 300)
         dtc.report(st, dtc.LOST_COMM, True, base + 1300, 23.0, 800.0, 0.0, 5.0, 62.0)

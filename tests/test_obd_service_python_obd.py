@@ -27,7 +27,8 @@ def state():
     st = dtc.init(dtc.make_cal(TABLE))
     for cycle in range(2):
         dtc.operation_cycle_start(st)
-        dtc.report(st, dtc.PRESSURE, True, 10_000 * cycle, 24.3, 801.0, 0.0, 4.9, 60.0)
+        for t in (10_000 * cycle, 10_000 * cycle + 20):  # held for the pressure test's 20 ms fail debounce
+            dtc.report(st, dtc.PRESSURE, True, t, 24.3, 801.0, 0.0, 4.9, 60.0)
         dtc.report(st, dtc.VALVE, True, 10_000 * cycle + 5, 22.5, 846.0, 0.0, 4.7, 61.0)
         dtc.report(st, dtc.LOST_COMM, True, 10_000 * cycle + 10)
         dtc.report(st, dtc.LOST_COMM, True, 10_000 * cycle + 1010)

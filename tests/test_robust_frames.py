@@ -125,11 +125,10 @@ def test_sim_clock_host_is_not_moved_by_bad_frames():
         assert all(v & R.FAULT_BITS == 0 for v in st["dtcs"].values())
 
 
-@pytest.mark.xfail(strict=True, reason="known limit, reported: calibration dtc.fail_ms_pressure = 0 ms qualifies a "
-                   "1-2 frame pressure decision; a 20 ms fail debounce would filter a one-frame spike")  # fmt: skip
 def test_one_valid_frame_with_a_map_spike_sets_no_p0106():
     """A valid-CRC, next-counter frame whose MAP is 3 kPa too high, once (a 5 ms sensor glitch that E2E cannot
-    see): the jump test takes the step in and the step out, the pressure decision is on for 1-2 frames."""
+    see): the jump test takes the step in and the step out, the pressure decision is on for 1-2 frames, less than
+    the 20 ms fail debounce (calibration dtc.fail_ms_pressure)."""
     out = []
     for t, fid, d in R.stream(HEALTHY):
         if fid == F.SENSOR_ID and t == 4000:
