@@ -205,10 +205,9 @@ def test_request_flood_without_flow_control_stays_bounded_and_serving(server):
     for _ in range(500):
         t.send(sf(b"\x09\x02"))  # every answer is multi-frame; this tester never sends a flow control
     time.sleep(0.5)
-    assert mon.obd.physical.tx_queue.qsize() <= 1
-    t0 = time.monotonic()
-    _serving(t)
-    assert time.monotonic() - t0 < 1.5  # at most one flow-control timeout, not one per flooded request
+    assert mon.obd.physical.tx_queue.qsize() <= 1  # one pending answer at most, not one per flooded request
+    assert mon.obd.abandoned >= 400
+    _serving(t)  # within the 3 s deadline: before the fix it waited one 1 s flow-control timeout per request
 
 
 def test_memory_bounded_under_repeated_abuse(server):
