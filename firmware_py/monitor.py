@@ -89,6 +89,22 @@ def _fill_row(row, st, cal, sf, si, lc, sup, y1, y2, th, tfd, load, valve_true, 
         row[38] = sup[SV.S_N_RESYNC]
 
 
+def warm_up(core: MonitorCore) -> None:
+    """Compile (or load from numba's cache) every jitted function of the frame path before the first frame.
+
+    Without it the first frames wait for the compiler (seconds on a fresh install): late frames in real time, and
+    a gap the watchdog could take for silence. A throwaway core of the same configuration runs a few frames."""
+    tmp = MonitorCore(dtype=core.dtype, lda_calibration=core.lda_calibration)
+    tmp.on_status(0, frames.pack_status(0, True, True, False, 1, 80.0, 0.0)[0])
+    for k in range(3):
+        out = tmp.on_sensor(5 * k, frames.pack_sensors(k, 22.46, 800.0, 4.935)[0])
+    tmp.on_time(20)
+    tmp.live_values()
+    row = np.full(len(CHANNELS), np.nan)
+    _fill_row(row, tmp.m_st, tmp.m_cal, tmp.l_sf, tmp.l_si, tmp.l_cal, tmp.sup, out.y1, out.y2, out.theta,
+              0.0, 0.0, 0.0, 0.0, out.model_bits, out.lda_bits, out.valve, out.pressure, False, 0)  # fmt: skip
+
+
 class _Rx(can.Listener):
     """The monitor's listener on the notifier (kept apart: can.Listener.stop means something else)."""
 
@@ -125,6 +141,7 @@ class MonitorEcu:
             self.learn_nvm = LearnedNvm(Path(nvm_path).with_name(Path(nvm_path).name + ".learn"))
             learned, _ = self.learn_nvm.load()
         self.core = MonitorCore(dtype=dtype, lda_calibration=lda_calibration, dtc_state=state, learned=learned)
+        warm_up(self.core)
         self.recording = recording
         self.serve_obd = serve_obd
         self.tick_s = tick_s
@@ -229,6 +246,7 @@ class MonitorEcu:
         try:
             with self.lock:
                 self._receive(msg)
+                self._last_rx_wall = time.monotonic()  # handling time is not silence
         except Exception as exc:  # a host bug must not kill the receive thread: count, log, go on
             self.errors += 1
             self.last_error = exc
