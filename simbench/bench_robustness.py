@@ -140,7 +140,7 @@ def _flood_phase(n: int, seed: int, out: dict) -> None:
     for k in range(n):
         bounded = k % 2 == 1
         r = R.row(seed=k, duration=16.0) if bounded else R.row(**FAULTY_ROW)
-        res = R.flood_run(r, flooders=2, monitor_queue=150 if bounded else 0, seed=seed + k)
+        res = R.flood_run(r, flooders=2, monitor_queue=150 if bounded else 0, seed=seed + k, stalls=bounded)
         tried["flood_frames"] = tried.get("flood_frames", 0) + res["flood_frames"]
         tried["flood_runs"] = tried.get("flood_runs", 0) + 1
         out["uncounted_lost_frames"] += res["uncounted_lost_frames"]

@@ -673,14 +673,16 @@ def _flood_frame(rng: random.Random) -> can.Message:
     return can.Message(arbitration_id=_foreign_id(rng), data=rng.randbytes(rng.randint(0, 8)), is_extended_id=False)
 
 
-def flood_run(r: np.ndarray, *, flooders: int = 2, monitor_queue: int = 0, seed: int = 0,
+def flood_run(r: np.ndarray, *, flooders: int = 2, monitor_queue: int = 0, seed: int = 0, stalls: bool = False,
               timeout_s: float = 120.0) -> dict:  # fmt: skip
     """The simulator ECU (fast) and the monitor ECU on one virtual channel while ``flooders`` threads send foreign
     frames (unknown/extended IDs, remote and error frames) as fast as the bus takes them, until the ECU is done.
 
     The ECU's frames keep their simulated timestamps (``preserve_timestamps``) and the monitor runs on the bus
     clock, so lost frames show as gaps. ``monitor_queue`` > 0 bounds the monitor's receive queue (a controller's
-    FIFO): a full queue makes the sender's frame fail (counted by the sender). Returns the counts; the key figure
+    FIFO): a full queue makes the sender's frame fail (counted by the sender). ``stalls``: the monitor is held
+    busy (its lock taken) 50 ms of every 100 ms while the ECU sends, so a bounded queue surely overflows whatever
+    the machine's speed (a slow NVM write would do the same). Returns the counts; the key figure
     is ``uncounted_lost_frames`` = sensor frames the ECU tried to send that the monitor neither received nor
     counted as missing (from its counter and gap checks)."""
     import threading
@@ -717,6 +719,13 @@ def flood_run(r: np.ndarray, *, flooders: int = 2, monitor_queue: int = 0, seed:
 
     mon = MonitorEcu(mon_bus, clock="bus", serve_obd=True)
     mon.timeline_limit = 10_000
+
+    def stall() -> None:
+        while not stop.is_set():
+            with mon.lock:
+                time.sleep(0.05)
+            time.sleep(0.05)
+
     rx_first, rx_last = [float("inf")], [-1.0]
     receive = mon.on_message_received
 
@@ -728,6 +737,8 @@ def flood_run(r: np.ndarray, *, flooders: int = 2, monitor_queue: int = 0, seed:
 
     mon.on_message_received = spy
     threads = [threading.Thread(target=flood, args=(i,), name=f"flood-{i}", daemon=True) for i in range(flooders)]
+    if stalls:
+        threads.append(threading.Thread(target=stall, name="flood-stall", daemon=True))
     ecu = SimulatorEcu(ecu_bus, [r], realtime=False, truth=False, off_time_s=0.5,
                        send_timeout_s=0.0 if monitor_queue else 1.0)  # fmt: skip
     t0 = time.monotonic()

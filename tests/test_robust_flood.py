@@ -36,7 +36,7 @@ def test_flood_loses_nothing_and_detection_is_unchanged(reference):
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_flood_with_a_bounded_receive_queue_counts_every_lost_frame(seed):
-    res = R.flood_run(R.row(seed=seed, duration=10.0), flooders=2, monitor_queue=50, seed=seed)
+    res = R.flood_run(R.row(seed=seed, duration=10.0), flooders=2, monitor_queue=50, seed=seed, stalls=True)
     assert res["sensor_missing"] > 0, "the flood did not overflow the queue: nothing was tested"
     assert res["sensor_missing"] == res["sensor_send_errors"]  # the sender counted each one
     assert res["uncounted_lost_frames"] == 0
