@@ -143,14 +143,16 @@ def _flood_phase(n: int, seed: int, out: dict) -> None:
         res = R.flood_run(r, flooders=2, monitor_queue=150 if bounded else 0, seed=seed + k, stalls=bounded)
         tried["flood_frames"] = tried.get("flood_frames", 0) + res["flood_frames"]
         tried["flood_runs"] = tried.get("flood_runs", 0) + 1
+        # lost frames the monitor could see but did not count, plus any the sender did not count either
         out["uncounted_lost_frames"] += res["uncounted_lost_frames"]
+        out["uncounted_lost_frames"] += max(0, res["sensor_missing"] - res["sensor_send_errors"])
         out["crashes"] += res["host_errors"]
         if not bounded:
             alarms = [res["first_valve_ms"], res["first_pressure_ms"]]
             out["detection_changed"] += alarms != [ref["first_valve_ms"], ref["first_pressure_ms"]]
         else:
             out["false_dtcs"] += sum(1 for c, v in res["dtcs"].items() if c != "U0100" and v & R.FAULT_BITS)
-        keep = ("flood_frames_per_s", "sensor_attempts", "sensor_missing", "counted_missing",
+        keep = ("flood_frames_per_s", "sensor_attempts", "sensor_missing", "sensor_send_errors", "counted_missing",
                 "lost_before_first_received", "lost_after_last_received", "uncounted_lost_frames", "first_valve_ms",
                 "first_pressure_ms")  # fmt: skip
         runs.append({k2: res[k2] for k2 in keep} | {"bounded_queue": bounded})

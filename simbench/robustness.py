@@ -681,7 +681,7 @@ def flood_run(r: np.ndarray, *, flooders: int = 2, monitor_queue: int = 0, seed:
     The ECU's frames keep their simulated timestamps (``preserve_timestamps``) and the monitor runs on the bus
     clock, so lost frames show as gaps. ``monitor_queue`` > 0 bounds the monitor's receive queue (a controller's
     FIFO): a full queue makes the sender's frame fail (counted by the sender). ``stalls``: the monitor is held
-    busy (its lock taken) 50 ms of every 100 ms while the ECU sends, so a bounded queue surely overflows whatever
+    busy (its lock taken) 20 ms of every 100 ms while the ECU sends, so a bounded queue surely overflows whatever
     the machine's speed (a slow NVM write would do the same). Returns the counts; the key figure
     is ``uncounted_lost_frames`` = sensor frames the ECU tried to send that the monitor neither received nor
     counted as missing (from its counter and gap checks)."""
@@ -723,8 +723,8 @@ def flood_run(r: np.ndarray, *, flooders: int = 2, monitor_queue: int = 0, seed:
     def stall() -> None:
         while not stop.is_set():
             with mon.lock:
-                time.sleep(0.05)
-            time.sleep(0.05)
+                time.sleep(0.02)
+            time.sleep(0.08)
 
     rx_first, rx_last = [float("inf")], [-1.0]
     receive = mon.on_message_received
