@@ -31,6 +31,7 @@ from idlemon.firmware.obd_server import ObdServer
 from idlemon.tools.elm327 import Elm327
 from idlemon.tools.elm327_host import BusExchange, PtyBridge, TcpBridge
 
+from . import dtc_states
 from .canbus_fixtures import unique_channel
 
 LIVE = obd_service.Live(map_kpa=24.0, rpm=846.25, speed_kph=0.0, coolant_c=85.0, iac_pct=5.1,
@@ -43,15 +44,7 @@ MONITOR_RESULTS = ((0xE1, 0x80, 2.5, 0.0, 2.0), (0xE1, 0x81, 0.45, -0.3, 0.3), (
 
 def confirmed_p0106_p0507():
     """DTC memory after two failing operation cycles of the MAP (first) and valve monitors."""
-    st = dtc.init(dtc.make_cal(TABLE))
-    for cycle in range(2):
-        dtc.operation_cycle_start(st)
-        base = 10_000 * cycle
-        for t in (base + 80, base + 100):  # held for the pressure test's 20 ms fail debounce
-            dtc.report(st, dtc.PRESSURE, True, t, 24.26, 801.0, 0.0, 4.9, 60.0)
-        dtc.report(st, dtc.VALVE, True, base + 200, 22.5, 846.25, 3.0, 4.72, 61.0)
-        if cycle == 0:
-            dtc.operation_cycle_end(st, True)
+    st = dtc_states.confirmed(lost_comm=False)
     for mid, tid, value, vmin, vmax in MONITOR_RESULTS:
         assert dtc.set_monitor_result(st, mid, tid, value, vmin, vmax) == dtc.MON_OK
     return st

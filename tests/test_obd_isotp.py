@@ -17,10 +17,11 @@ from pathlib import Path
 import can
 import pytest
 from idlemon.firmware import dtc, obd_service
-from idlemon.firmware.calibration import TABLE
 from idlemon.firmware.obd_server import ObdServer
 from idlemon.tools import cli
 from idlemon.tools import obd_client as oc
+
+from . import dtc_states
 
 pytestmark = pytest.mark.bus
 ROOT = Path(__file__).resolve().parent.parent
@@ -28,16 +29,7 @@ LIVE = obd_service.Live(map_kpa=22.46, rpm=800.0, speed_kph=0.0, coolant_c=85.0,
 
 
 def three_confirmed():
-    st = dtc.init(dtc.make_cal(TABLE))
-    for cycle in range(2):
-        dtc.operation_cycle_start(st)
-        base = 10_000 * cycle
-        for t in (base + 80, base + 100):  # held for the pressure test's 20 ms fail debounce
-            dtc.report(st, dtc.PRESSURE, True, t, 24.26, 801.0, 0.0, 4.9, 60.0)
-        dtc.report(st, dtc.VALVE, True, base + 200, 22.5, 846.25, 3.0, 4.72, 61.0)
-        dtc.report(st, dtc.LOST_COMM, True, base + 300)
-        dtc.report(st, dtc.LOST_COMM, True, base + 1300, 23.0, 800.0, 0.0, 5.0, 62.0)
-    return st
+    return dtc_states.confirmed()
 
 
 @pytest.fixture(autouse=True)

@@ -10,6 +10,8 @@ from idlemon.firmware import dtc
 from idlemon.firmware import obd_service as obd
 from idlemon.firmware.calibration import TABLE
 
+from . import dtc_states
+
 LIVE = obd.Live(
     map_kpa=22.46,
     rpm=800.5,
@@ -39,18 +41,7 @@ def fresh(cal):
 @pytest.fixture
 def three_confirmed(cal):
     """P0507, P0106 and U0100 confirmed over two failing cycles, P0106 failing first."""
-    st = dtc.init(cal)
-    for cycle in range(2):
-        dtc.operation_cycle_start(st)
-        base = 10_000 * cycle
-        for t in (base + 80, base + 100):  # held for the pressure test's 20 ms fail debounce
-            dtc.report(st, dtc.PRESSURE, True, t, 24.26, 801.0, 0.0, 4.9, 60.0)
-        dtc.report(st, dtc.VALVE, True, base + 200, 22.5, 846.25, 3.0, 4.72, 61.0)
-        dtc.report(st, dtc.LOST_COMM, True, base + 300)
-        dtc.report(st, dtc.LOST_COMM, True, base + 1300, 23.0, 800.0, 0.0, 5.0, 62.0)
-        if cycle == 0:
-            dtc.operation_cycle_end(st, True)
-    return st
+    return dtc_states.confirmed(cal)
 
 
 def ask(hexreq, st, functional=False, live=LIVE):
