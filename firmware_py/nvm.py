@@ -60,6 +60,15 @@ def write_atomic(path: Path, data: bytes) -> OSError | None:
     return None
 
 
+def _set_aside(path: Path, bad: Path, message: str) -> None:
+    """A rejected image: say why and move it aside for inspection (best effort; never raises)."""
+    log.warning(message)
+    try:
+        os.replace(path, bad)
+    except OSError:
+        pass
+
+
 class Nvm:
     def __init__(self, path, cal: dtc.DtcCal):
         self.path = Path(path)
@@ -100,11 +109,7 @@ class Nvm:
                 f"DTC memory image {self.path} rejected ({dtc.IMG_STATUS_NAMES[status]}, "
                 f"{len(data)} bytes): starting empty, the file is kept as {self.bad}"
             )
-            log.warning(self.load_message)
-            try:
-                os.replace(self.path, self.bad)
-            except OSError:
-                pass
+            _set_aside(self.path, self.bad, self.load_message)
         return st, status
 
     def save(self, st: dtc.DtcState) -> bool:
@@ -174,11 +179,7 @@ class LearnedNvm:
                 f"learned values {self.path} rejected ({learned_image.IMG_STATUS_NAMES[status]}, {len(data)} "
                 f"bytes): ignored, the detector re-learns; the file is kept as {self.bad}"
             )
-            log.warning(self.load_message)
-            try:
-                os.replace(self.path, self.bad)
-            except OSError:
-                pass
+            _set_aside(self.path, self.bad, self.load_message)
         return None, status
 
     def save(self, values) -> bool:
