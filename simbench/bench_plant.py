@@ -94,9 +94,11 @@ def measure(runs: int, ivp_runs: int, ivp_seconds: float, seed: int) -> dict:
         best = min(best, time.perf_counter() - t0)
     nb.set_num_threads(1)
     try:
-        t0 = time.perf_counter()
-        plant.simulate_batch(table[: max(1, runs // threads)])
-        one = time.perf_counter() - t0
+        one = math.inf
+        for _ in range(3):  # best of 3: this machine is shared and noisy
+            t0 = time.perf_counter()
+            plant.simulate_batch(table[: max(1, runs // threads)])
+            one = min(one, time.perf_counter() - t0)
     finally:
         nb.set_num_threads(threads)
     one_steps = max(1, runs // threads) * int(round(P.DURATION_S / P.TS))
