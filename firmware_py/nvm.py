@@ -60,6 +60,21 @@ def write_atomic(path: Path, data: bytes) -> OSError | None:
     return None
 
 
+def _read_image(path: Path, tmp: Path) -> tuple[bytes, OSError | None]:
+    """An image's bytes (b"" when there is none yet), after removing a write cut short (the previous complete
+    image is still in path); (b"", the error) when it cannot be read."""
+    try:
+        tmp.unlink(missing_ok=True)
+    except OSError:
+        pass
+    try:
+        return path.read_bytes(), None
+    except FileNotFoundError:
+        return b"", None
+    except OSError as exc:
+        return b"", exc
+
+
 def _set_aside(path: Path, bad: Path, message: str) -> None:
     """A rejected image: say why and move it aside for inspection (best effort; never raises)."""
     log.warning(message)
@@ -84,15 +99,8 @@ class Nvm:
         self.load_message = ""
 
     def load(self) -> tuple[dtc.DtcState, int]:
-        try:
-            self.tmp.unlink(missing_ok=True)
-        except OSError:
-            pass
-        try:
-            data = self.path.read_bytes()
-        except FileNotFoundError:
-            data = b""
-        except OSError as exc:
+        data, exc = _read_image(self.path, self.tmp)
+        if exc is not None:
             self.load_status = dtc.IMG_EMPTY
             self.load_message = f"cannot read {self.path}: {exc.strerror}; starting with an empty DTC memory"
             log.warning(self.load_message)
@@ -152,16 +160,9 @@ class LearnedNvm:
 
     def load(self):
         """(values, IMG_OK) or (None, status): nothing usable, the detector re-learns."""
-        try:
-            self.tmp.unlink(missing_ok=True)
-        except OSError:
-            pass
-        try:
-            data = self.path.read_bytes()
-        except FileNotFoundError:
-            data = b""
-        except OSError as exc:
-            data, self.load_status = None, learned_image.IMG_EMPTY
+        data, exc = _read_image(self.path, self.tmp)
+        if exc is not None:
+            self.load_status = learned_image.IMG_EMPTY
             self.load_message = f"cannot read {self.path}: {exc.strerror}; learned values start empty (re-learn)"
             log.warning(self.load_message)
             return None, self.load_status
