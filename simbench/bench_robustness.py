@@ -165,19 +165,7 @@ def _requests_phase(n: int, seed: int, out: dict) -> None:
     ocal = obd.make_cal()
     sids = [0x01, 0x02, 0x03, 0x04, 0x06, 0x07, 0x09, 0x0A, 0x22]
     pids = [0, 1, 2, 5, 0x0B, 0x0C, 0x0D, 0x1C, 0x20, 0x30, 0x40, 0x41, 0x4C, 0xE0, 0xE1, 0xE3, 0xFD]
-    states = []
-    for s in range(32):
-        st = dtc.init(cal)
-        r2 = random.Random(s)
-        for t in range(r2.randint(0, 40)):
-            x = r2.randrange(3)
-            if x == 0:
-                dtc.report(st, r2.randrange(3), r2.random() < 0.7, 1000 * t, 22.0, 800.0, 0.0, 4.9, 80.0)
-            elif x == 1:
-                dtc.operation_cycle_end(st, r2.random() < 0.5)
-            else:
-                dtc.operation_cycle_start(st)
-        states.append(st)
+    states = [R.random_dtc_state(s, cal) for s in range(32)]
     bad = 0
     for i in range(n):
         k = rng.randrange(4)

@@ -449,6 +449,24 @@ _INFO_LEN = {0x02: 17, 0x04: 16, 0x06: 4, 0x0A: 20}
 _DID_LEN = {0xFD00: lambda n: n == 16, 0xFD01: lambda n: n >= 1, 0xFD02: lambda n: n >= 1}
 
 
+
+def random_dtc_state(seed: int, cal=None) -> dtc.DtcState:
+    """A DTC memory after a random history (reports, cycle ends and starts, mode 06 results): the memories the
+    OBD fuzzing runs its requests against."""
+    rng = random.Random(seed)
+    st = dtc.init(cal if cal is not None else dtc.make_cal())
+    for t in range(rng.randint(0, 40)):
+        k = rng.randrange(4)
+        if k == 0:
+            dtc.report(st, rng.randrange(3), rng.random() < 0.7, 1000 * t, 22.0, 800.0, 0.0, 4.9, 80.0)
+        elif k == 1:
+            dtc.operation_cycle_end(st, rng.random() < 0.5)
+        elif k == 2:
+            dtc.operation_cycle_start(st)
+        else:
+            dtc.set_monitor_result(st, 0xE1, 0x80, rng.uniform(-1e4, 1e4), 0.0, 10.0)
+    return st
+
 def j1979_problem(req: bytes, functional: bool, ans: bytes | None) -> str | None:
     """Why ``ans`` is not a valid answer to ``req`` (None = valid): a positive J1979 answer of the right
     layout, a negative answer 7F SID NRC (physical requests only, or 7F 04 22), or silence where allowed."""

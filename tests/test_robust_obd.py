@@ -28,19 +28,7 @@ PAD = 0x55
 
 
 def _state(seed):
-    rng = random.Random(seed)
-    st = dtc.init(CAL)
-    for t in range(rng.randint(0, 40)):
-        k = rng.randrange(4)
-        if k == 0:
-            dtc.report(st, rng.randrange(3), rng.random() < 0.7, 1000 * t, 22.0, 800.0, 0.0, 4.9, 80.0)
-        elif k == 1:
-            dtc.operation_cycle_end(st, rng.random() < 0.5)
-        elif k == 2:
-            dtc.operation_cycle_start(st)
-        else:
-            dtc.set_monitor_result(st, 0xE1, 0x80, rng.uniform(-1e4, 1e4), 0.0, 10.0)
-    return st
+    return R.random_dtc_state(seed, CAL)
 
 
 sids = hst.sampled_from([0x01, 0x02, 0x03, 0x04, 0x06, 0x07, 0x09, 0x0A, 0x22, 0x10, 0x3E, 0x41, 0x7F, 0xFF])
