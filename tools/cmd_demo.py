@@ -40,8 +40,8 @@ def run(args) -> int:
         raise ConfigError("cycles", f"must be 1..20, got {args.cycles}")
     rows = [S.named(args.scenario, args.seed + i).table[0] for i in range(args.cycles)]
     channel = f"idlemon-demo-{uuid.uuid4().hex[:8]}"
-    buses = [can.Bus(interface="virtual", channel=channel, receive_own_messages=False) for _ in range(3)]
-    ecu_bus, mon_bus, tester_bus = buses
+    buses = [can.Bus(interface="virtual", channel=channel, receive_own_messages=False) for _ in range(2)]
+    ecu_bus, mon_bus = buses
     rec = RerunLog(list(CHANNELS), path=args.rerun)
     mon = MonitorEcu(mon_bus, nvm_path=args.nvm, recording=rec, clock="sim")
     print(f"simulator ECU + monitor on the virtual bus, {args.cycles} x {args.scenario} (fast-forwarded)")
@@ -61,6 +61,10 @@ def run(args) -> int:
               f"used {status['supervision']['used']}")  # fmt: skip
         _timeline(mon, rows)
         print("\n$ idlemon obd dtc")
+        # the tester plugs in now, as a scan tool would: a bus opened at the start would hold every frame of the
+        # run in its queue, ahead of the answers
+        tester_bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+        buses.append(tester_bus)
         notifier = can.Notifier(tester_bus, [], timeout=0.05)
         client = ObdClient(tester_bus, notifier, timeout=1.0)
         try:

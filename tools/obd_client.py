@@ -18,6 +18,7 @@ import isotp
 from idlemon.firmware import dtc as dtcm
 from idlemon.firmware import obd_server
 from idlemon.firmware.calibration import TABLE
+from idlemon.firmware.obd_server import FilteredStack
 
 NRC_NAMES = {
     0x10: "general reject",
@@ -80,9 +81,8 @@ class ObdClient:
         addr = isotp.Address(isotp.AddressingMode.Normal_11bits, txid=self.tx_id, rxid=self.rx_id)
         params = obd_server.isotp_params(table)
         self.errors: list[Exception] = []
-        self.stack = isotp.NotifierBasedCanStack(
-            bus, notifier, address=addr, params=params, error_handler=self.errors.append
-        )
+        # only the answer ID is queued: a tester on a busy bus (fast-forwarded runs) must not wade through frames
+        self.stack = FilteredStack(bus, notifier, address=addr, params=params, error_handler=self.errors.append)
         self.stack.start()
 
     def close(self) -> None:
