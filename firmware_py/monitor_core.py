@@ -24,7 +24,8 @@ a fault present from key-on is a deviation from what this engine learned and fai
 second trip). A re-initialisation after a sensor-frame gap keeps the values learned so far. A DTC clear
 (service 04, noticed through the DTC memory's clear count ``g[G_CLEARS]``, whoever made it) forgets them and
 restarts the model-based detector cold: a repaired engine re-learns. With keep_learned = 0 every cycle starts
-cold (the behaviour before).
+cold (the behaviour before). The data-driven detector's learned healthy reference (lda_detector.learned) is kept
+the same way, in memory only (``lda_learned``; the host does not persist it).
 """
 
 from __future__ import annotations
@@ -105,6 +106,10 @@ class MonitorCore:
             self.learned[:] = learned
         self.learned_gen = 0
         self._learned_now = np.zeros(model_fdi.NL, dtype=dtype)
+        # the data-driven detector's learned healthy reference: kept across cycles in memory only (not in the
+        # host's image: a restarted monitor re-learns it)
+        self.lda_learned = np.zeros(lda_detector.NL, dtype=dtype)
+        self._lda_learned_now = np.zeros(lda_detector.NL, dtype=dtype)
         self._clears_seen = int(self.dtc.g[dtc.G_CLEARS])
         self._reset_detectors()
         self.live = obd_service.Live()
@@ -125,18 +130,22 @@ class MonitorCore:
         self._lost_failing = False
 
     # ---- detectors ----
-    def _reset_detectors(self, learned: np.ndarray | None = None) -> None:
+    def _reset_detectors(self, learned: np.ndarray | None = None, lda_learned: np.ndarray | None = None) -> None:
         input_check.reset(self.ic)
         if learned is not None and self.keep_learned:
             model_fdi.reset_learned(self.m_st, self.m_ist, self.m_cal, learned)
         else:
             model_fdi.reset(self.m_st, self.m_ist)
-        lda_detector.init(self.l_sf, self.l_si, self.l_cal)
+        if lda_learned is not None and self.keep_learned:
+            lda_detector.reset_learned(self.l_sf, self.l_si, self.l_cal, lda_learned)
+        else:
+            lda_detector.init(self.l_sf, self.l_si, self.l_cal)
 
     def _resync_detectors(self) -> None:
         """Re-initialise after a gap, keeping what the model-based detector has learned so far."""
         model_fdi.learned(self.m_st, self.m_ist, self.m_cal, self._learned_now)
-        self._reset_detectors(self._learned_now)
+        lda_detector.learned(self.l_sf, self.l_si, self.l_cal, self._lda_learned_now)
+        self._reset_detectors(self._learned_now, self._lda_learned_now)
 
     def poll_clear(self) -> int:
         """Notice a DTC clear made since the last call (by the OBD handler): forget the learned values and
@@ -148,6 +157,7 @@ class MonitorCore:
         if not self.keep_learned:
             return 0
         self.learned[:] = 0
+        self.lda_learned[:] = 0
         self.learned_gen += 1
         model_fdi.reset(self.m_st, self.m_ist)
         return EV_LEARNED
@@ -289,6 +299,7 @@ class MonitorCore:
         ev = EV_CYCLE_END | (EV_DTC if self.dtc.generation != gen else 0)
         if self.keep_learned:
             model_fdi.learned(self.m_st, self.m_ist, self.m_cal, self.learned)
+            lda_detector.learned(self.l_sf, self.l_si, self.l_cal, self.lda_learned)
             self.learned_gen += 1
             ev |= EV_LEARNED
         return ev
@@ -299,6 +310,6 @@ class MonitorCore:
         dtc.operation_cycle_start(self.dtc, cycle_id)
         self.cycle_open = True
         self.coolant_min, self.coolant_max = float("inf"), float("-inf")
-        self._reset_detectors(self.learned)
+        self._reset_detectors(self.learned, self.lda_learned)
         self.frozen = False
         return EV_CYCLE_START | (EV_DTC if self.dtc.generation != gen else 0)
