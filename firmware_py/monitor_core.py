@@ -264,6 +264,7 @@ class MonitorCore:
         lv.frames_rejected = c["wrong_dlc"] + c["wrong_crc"] + c["repeated"] + c["out_of_range"]
         lv.frame_gaps = c["timeouts"] + c["resyncs"] + c["late"]
         lv.alarms = self.alarms
+        lv.supervision = tuple(c[name] for name in obd_service.SUPERVISION_FIELDS)
         return lv
 
     def on_status(self, now_ms: int, data: bytes) -> int:

@@ -60,6 +60,9 @@ NRC_REQUEST_OUT_OF_RANGE = 0x31
 DID_COUNTERS = 0xFD00
 DID_DTC_RECORDS = 0xFD01
 DID_FREEZE_FRAMES = 0xFD02
+DID_SUPERVISION = 0xFD03  # frame supervision counters by reason, SUPERVISION_FIELDS order, u32 each
+SUPERVISION_FIELDS = ("rx", "used", "wrong_dlc", "wrong_crc", "repeated", "out_of_range", "lost_frames",
+                      "late", "timeouts", "resyncs")  # fmt: skip
 
 PIDS_01 = (0x00, 0x01, 0x05, 0x0B, 0x0C, 0x0D, 0x1C, 0x20, 0x30, 0x40, 0x41, 0x4C)
 PIDS_02 = (0x00, 0x02, 0x05, 0x0B, 0x0C, 0x0D, 0x20, 0x40, 0x4C)
@@ -80,6 +83,7 @@ class Live:
     frames_rejected: int = 0
     frame_gaps: int = 0
     alarms: int = 0
+    supervision: tuple = ()  # SUPERVISION_FIELDS values (empty: this ECU has no frame supervision)
 
 
 @dataclass(frozen=True)
@@ -307,6 +311,9 @@ def _service_22(req, functional, st, live, cal):
             int(v) & 0xFFFFFFFF for v in (live.frames_rx, live.frames_rejected, live.frame_gaps, live.alarms)
         ]
         return b"\x62" + req[1:3] + struct.pack(">IIII", *vals)
+    if did == DID_SUPERVISION and len(live.supervision) == len(SUPERVISION_FIELDS):
+        return b"\x62" + req[1:3] + struct.pack(">" + "I" * len(SUPERVISION_FIELDS),
+                                                 *(int(v) & 0xFFFFFFFF for v in live.supervision))  # fmt: skip
     if did == DID_DTC_RECORDS:
         out = bytearray(b"\x62" + req[1:3] + bytes((dtcm.N_DTC,)))
         for i in range(dtcm.N_DTC):

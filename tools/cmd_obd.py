@@ -148,6 +148,13 @@ def _status(client, functional, _):
                 f"{', '.join(r['bits'])}"
             )
         lines.append("counters: " + ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in counters.items()))
+    try:
+        sup = oc.decode_supervision(_ask(client, b"\x22\xfd\x03", functional))
+    except (NoData, oc.ObdError):
+        sup = None  # an ECU without frame supervision
+    if sup is not None:
+        result["frame_supervision"] = sup
+        lines.append("frame supervision: " + ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in sup.items()))
     return result, "\n".join(lines)
 
 

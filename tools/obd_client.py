@@ -16,7 +16,7 @@ import time
 import can
 import isotp
 from idlemon.firmware import dtc as dtcm
-from idlemon.firmware import obd_server
+from idlemon.firmware import obd_server, obd_service
 from idlemon.firmware.calibration import TABLE
 from idlemon.firmware.obd_server import FilteredStack
 
@@ -315,6 +315,12 @@ def decode_freeze_records(ans: bytes) -> list[dict]:
 def decode_counters(ans: bytes) -> dict:
     rx, rej, gaps, alarms = struct.unpack_from(">IIII", ans, 3)
     return dict(frames_received=rx, frames_rejected=rej, frame_gaps=gaps, alarms=alarms)
+
+
+def decode_supervision(ans: bytes) -> dict:
+    """DID FD03: the monitor's frame supervision counters by reason."""
+    names = obd_service.SUPERVISION_FIELDS
+    return dict(zip(names, struct.unpack_from(">" + "I" * len(names), ans, 3), strict=True))
 
 
 def decode_vehicle_info(ans: bytes) -> str | bytes:
