@@ -164,7 +164,6 @@ class MonitorEcu:
         self._prev_status = [self.core.dtc.status(i) for i in range(3)]  # a loaded image is the baseline
         self._mil = dtc.mil_on(self.core.dtc)
         self._prev_dec = (False, False, False, False)
-        self._first_alarm: dict[str, float] = {}
 
     # ---- life cycle ----
     def start(self) -> MonitorEcu:

@@ -113,7 +113,6 @@ class MonitorCore:
         self._clears_seen = int(self.dtc.g[dtc.G_CLEARS])
         self._reset_detectors()
         self.live = obd_service.Live()
-        self.ignition = True
         self.cycle_open = False  # the first EngineStatus with the ignition on starts a cycle
         self.op_cycle = -1
         self.coolant_min = float("inf")
@@ -289,7 +288,6 @@ class MonitorCore:
             self.coolant_min = min(self.coolant_min, st.coolant_c)
             self.coolant_max = max(self.coolant_max, st.coolant_c)
         SV.set_ignition(self.sup, st.ignition_on, now_ms)
-        self.ignition = st.ignition_on
         return ev
 
     def _cycle_end(self, now_ms: int) -> int:
