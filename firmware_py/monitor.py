@@ -383,6 +383,16 @@ class MonitorEcu:
         self.recording.commit(now_ms / 1000.0)
 
     # ---- reporting ----
+    def wait_received(self, n_sensor: int, timeout: float = 30.0, poll_s: float = 0.001) -> bool:
+        """Wait until n_sensor sensor frames have been received (a fast sender is ahead of the monitor's queue);
+        True when they have, False after timeout seconds."""
+        deadline = time.monotonic() + timeout
+        while self.core.sup[SV.S_N_RX] < n_sensor:
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(poll_s)
+        return True
+
     def status(self) -> dict:
         """Counters and DTCs, for the command line and tests."""
         with self.lock:

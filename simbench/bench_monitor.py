@@ -55,9 +55,7 @@ def _one(msgs: list[can.Message], n_sensor: int, recording: bool, obd: bool, tmp
             tx.send(m)
         t0 = time.perf_counter()
         mon.start()
-        deadline = time.monotonic() + 120.0
-        while mon.core.sup[SV.S_N_RX] < n_sensor and time.monotonic() < deadline:
-            time.sleep(0.001)
+        mon.wait_received(n_sensor, timeout=120.0)
         dt = time.perf_counter() - t0
         got = int(mon.core.sup[SV.S_N_RX])
         used = int(mon.core.sup[SV.S_N_USED])

@@ -110,9 +110,7 @@ class MonitorOnBus:
             counters = ecu.run()
             assert counters.frames_failed == 0
             self.sent += _sensor_frames(counters)
-            deadline = time.monotonic() + 30.0
-            while self.mon.core.sup[SV.S_N_RX] < self.sent and time.monotonic() < deadline:
-                time.sleep(0.01)
+            self.mon.wait_received(self.sent)
             assert self.mon.core.sup[SV.S_N_RX] == self.sent, "the monitor did not receive every sensor frame"
 
     def confirmed(self) -> set[str]:

@@ -47,9 +47,7 @@ class InProcessMonitor:
         self.mon = MonitorEcu(self.bus, nvm_path=nvm, clock="sim").start()
 
     def wait_for(self, n_sensor, timeout=30.0):
-        deadline = time.monotonic() + timeout
-        while self.mon.core.sup[SV.S_N_RX] < n_sensor and time.monotonic() < deadline:
-            time.sleep(0.01)
+        assert self.mon.wait_received(n_sensor, timeout)
         assert self.mon.core.sup[SV.S_N_RX] == n_sensor
 
     def close(self):
@@ -133,9 +131,7 @@ def test_harness_injected_valve_fault_gives_pending_p0507_only(bus_kind, tmp_pat
         ecu.max_slots = None
         ecu.run()
         n = ecu.counters.sent[F.SENSOR_ID]
-        deadline = time.monotonic() + 30
-        while mon.core.sup[SV.S_N_RX] < n and time.monotonic() < deadline:
-            time.sleep(0.01)
+        mon.wait_received(n)
         st = mon.status()
     finally:
         mon.stop()

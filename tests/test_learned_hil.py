@@ -33,9 +33,7 @@ ONSET_SLOTS = 3000  # 15 s into cycle 1
 
 
 def _wait(mon, n, timeout=60.0):
-    deadline = time.monotonic() + timeout
-    while mon.core.sup[SV.S_N_RX] < n and time.monotonic() < deadline:
-        time.sleep(0.01)
+    assert mon.wait_received(n, timeout)
     assert mon.core.sup[SV.S_N_RX] == n
 
 

@@ -2,12 +2,9 @@
 
 from __future__ import annotations
 
-import time
-
 import can
 import numpy as np
 from idlemon.firmware import model_fdi
-from idlemon.firmware import supervision as SV
 from idlemon.firmware.monitor import CHANNELS, MonitorEcu
 from idlemon.firmware.rerun_log import RerunLog, read_scalars
 from idlemon.simbench import scenarios as S
@@ -46,9 +43,7 @@ def test_recording_equals_what_the_monitor_computed(tmp_path):
         mon.start()
         counters = SimulatorEcu(ecu_bus, [row], realtime=False, off_time_s=0.5).run()
         n = counters.sent[0x100]
-        deadline = time.monotonic() + 30
-        while mon.core.sup[SV.S_N_RX] < n and time.monotonic() < deadline:
-            time.sleep(0.01)
+        mon.wait_received(n)
     finally:
         mon.stop()  # flushes and closes the recording
         ecu_bus.shutdown()

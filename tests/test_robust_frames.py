@@ -12,7 +12,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as hst
 from idlemon.firmware import dtc
 from idlemon.firmware import frames as F
-from idlemon.firmware import supervision as SV
 from idlemon.firmware.monitor import MonitorEcu
 from idlemon.simbench import robustness as R
 
@@ -90,9 +89,7 @@ def test_fuzzed_stream_through_monitor_ecu_on_a_virtual_bus():
         for fr in frames_:
             tx.send(fr.message())
         n_sensor = sum(1 for f in frames_ if f.fid == F.SENSOR_ID and f.kind not in R.HOST_ONLY_KINDS)
-        deadline = time.monotonic() + 30
-        while mon.core.sup[SV.S_N_RX] < n_sensor and time.monotonic() < deadline:
-            time.sleep(0.01)
+        mon.wait_received(n_sensor)
         time.sleep(0.1)
         st = mon.status()
     finally:

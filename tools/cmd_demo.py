@@ -12,7 +12,6 @@ from pathlib import Path
 
 import can
 from idlemon.firmware import frames as F
-from idlemon.firmware import supervision as SV
 
 
 def add_subparser(subparsers) -> None:
@@ -51,9 +50,7 @@ def run(args) -> int:
         ecu = SimulatorEcu(ecu_bus, rows, realtime=False)
         counters = ecu.run()
         sent = counters.sent.get(F.SENSOR_ID, 0)
-        deadline = time.monotonic() + 60.0
-        while mon.core.sup[SV.S_N_RX] < sent and time.monotonic() < deadline:  # S_N_RX: wait for the monitor
-            time.sleep(0.01)
+        mon.wait_received(sent, timeout=60.0)
         wall = time.monotonic() - t0
         status = mon.status()
         print(f"{sent} sensor frames in {wall:.1f} s ({sent / wall:,.0f} frames/s, "
