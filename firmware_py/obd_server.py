@@ -27,7 +27,8 @@ tester's flow control) abandons that answer (counted in ``abandoned``): at most 
 
 ``state_fn`` returns the current ``DtcState`` (the host may replace the object, e.g. after loading the NVM
 image); ``live_fn`` returns an ``obd_service.Live``. Counters: ``requests``, ``answers``, ``silent``,
-``errors`` (ISO-TP faults reported by can-isotp, kept in ``last_error``; never raised).
+``errors`` (ISO-TP faults reported by can-isotp, kept in ``last_error``; never raised), ``ignored`` (frames that
+ISO 15765-2's receive rules say to ignore, by reason, never passed to can-isotp).
 """
 
 from __future__ import annotations
@@ -60,21 +61,73 @@ def isotp_params(table=None) -> dict:
     )
 
 
+# Reasons a frame addressed to the server is ignored before can-isotp sees it (ISO 15765-2 / -4 receive rules
+# that can-isotp 2.0 does not apply on classic CAN).
+IGNORE_SF_DL_ZERO = "sf_dl_zero"  # SF_DL = 0 is the CAN FD escape; on a classic frame it is ignored
+IGNORE_SF_DL_LONG = "sf_dl_long"  # SF_DL larger than the frame carries
+IGNORE_FF_DL_SHORT = "ff_dl_short"  # FF_DL < 8: a message that fits a single frame cannot start with a FF
+IGNORE_FUNCTIONAL_MULTI = "functional_multi"  # FF/CF/FC on the functional ID: functional requests are single frames
+IGNORE_BAD_TYPE = "bad_type"  # empty frame, PCI type 4..15, a CAN FD or remote frame
+IGNORE_REASONS = (IGNORE_SF_DL_ZERO, IGNORE_SF_DL_LONG, IGNORE_FF_DL_SHORT, IGNORE_FUNCTIONAL_MULTI, IGNORE_BAD_TYPE)
+
+
+def classic_rx_violation(data: bytes, functional: bool, is_fd: bool = False, is_remote: bool = False) -> str | None:
+    """Why ISO 15765-2/-4 say a received classic-CAN diagnostic frame is to be ignored, or None to accept it.
+
+    Args:
+        data: the CAN frame's data bytes (normal 11-bit addressing: byte 0 is the PCI).
+        functional: the frame came on the functional request ID (0x7DF).
+        is_fd, is_remote: python-can's flags; the OBD IDs carry classic data frames only.
+    Returns:
+        one of ``IGNORE_REASONS``, or None.
+    """
+    if is_fd or is_remote or len(data) == 0 or len(data) > 8:
+        return IGNORE_BAD_TYPE
+    pci = data[0] >> 4
+    if pci > 3:
+        return IGNORE_BAD_TYPE
+    if pci == 0:
+        sf_dl = data[0] & 0x0F
+        if sf_dl == 0:
+            return IGNORE_SF_DL_ZERO
+        if sf_dl > len(data) - 1:
+            return IGNORE_SF_DL_LONG
+        return None
+    if functional:
+        return IGNORE_FUNCTIONAL_MULTI
+    if pci == 1:
+        if len(data) < 2:
+            return IGNORE_BAD_TYPE
+        ff_dl = ((data[0] & 0x0F) << 8) | data[1]
+        if 0 < ff_dl < 8:  # 0 is the escape to a 32-bit FF_DL; can-isotp refuses it by its max_frame_size
+            return IGNORE_FF_DL_SHORT
+    return None
+
+
 class FilteredStack(isotp.NotifierBasedCanStack):
-    """A NotifierBasedCanStack that queues only the frames of its own receive ID.
+    """A NotifierBasedCanStack that queues only the frames of its own receive ID that ISO 15765-2 accepts.
 
     can-isotp's stack puts every bus frame into its reader and wakes its thread for it; on a bus carrying 200
     sensor frames per second (20,000 in fast-forwarded runs) that is most of the monitor's cost. Frames of other
-    IDs can never concern this stack, so they are dropped here, before the queue.
+    IDs can never concern this stack, so they are dropped here, before the queue. Frames of its own ID that the
+    standard says to ignore (``classic_rx_violation``) are dropped too and counted in ``ignored`` by reason:
+    can-isotp would take a classic frame ``00 01 04 ..`` for a CAN FD escape and execute service 04.
     """
 
-    def __init__(self, bus, notifier, *args, address: isotp.Address, **kwargs):
+    def __init__(self, bus, notifier, *args, address: isotp.Address, functional: bool = False, **kwargs):
         self._rx_id = address.get_rx_arbitration_id()
+        self._functional = functional
+        self.ignored = dict.fromkeys(IGNORE_REASONS, 0)
         super().__init__(bus, notifier, *args, address=address, **kwargs)
 
     def _on_message_received(self, msg: can.Message) -> None:
-        if msg.arbitration_id == self._rx_id and not msg.is_extended_id:
-            super()._on_message_received(msg)
+        if msg.arbitration_id != self._rx_id or msg.is_extended_id:
+            return
+        why = classic_rx_violation(bytes(msg.data), self._functional, msg.is_fd, msg.is_remote_frame)
+        if why is not None:
+            self.ignored[why] += 1
+            return
+        super()._on_message_received(msg)
 
 
 class ObdServer:
@@ -108,6 +161,7 @@ class ObdServer:
         self.silent = 0
         self.abandoned = 0  # answers dropped because a newer request came before they were taken
         self.errors = 0
+        self._ignored_stopped = dict.fromkeys(IGNORE_REASONS, 0)  # counts of stacks already stopped
         self.last_error: Exception | None = None
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
@@ -127,6 +181,7 @@ class ObdServer:
             self.bus,
             self.notifier,
             address=faddr,
+            functional=True,
             error_handler=self._on_error,
             params=dict(self.params, listen_mode=True),
         )
@@ -151,6 +206,8 @@ class ObdServer:
         for stack in (self.functional, self.physical):
             if stack is not None:
                 stack.stop()
+                for k, v in stack.ignored.items():
+                    self._ignored_stopped[k] += v
         self.functional = self.physical = None
 
     def __enter__(self) -> ObdServer:
@@ -161,6 +218,16 @@ class ObdServer:
         self.stop()
 
     # -- work -----------------------------------------------------------------------------------------------
+    @property
+    def ignored(self) -> dict[str, int]:
+        """Frames on the request IDs ignored by ISO 15765-2's receive rules, by reason (both stacks, since creation)."""
+        out = dict(self._ignored_stopped)
+        for stack in (self.physical, self.functional):
+            if stack is not None:
+                for k, v in stack.ignored.items():
+                    out[k] += v
+        return out
+
     def _on_error(self, error: Exception) -> None:
         self.errors += 1
         self.last_error = error
