@@ -5,7 +5,8 @@ it is a raw (bus / integer) or scaled (engineering-unit) value. Blocks turn thei
 arrays their step functions take, once, at init; nothing here changes while the monitor runs.
 
 Sections: "frames" (bus IDs, periods, supervision), "uio", "smo", "cusum_model" (model-based detector),
-"lda" (data-driven detector), "dtc" (DTC memory and life cycle), "obd" (service handler, identification).
+"lda" (data-driven detector), "dtc" (DTC memory and life cycle), "obd" (service handler, identification),
+"uds" (OBD on UDS: protocol selection, 3-byte DTCs).
 """
 
 from __future__ import annotations
@@ -187,6 +188,20 @@ TABLE: dict[str, dict[str, Cal]] = {
         Cal("vin", "5DLMNTRS7S7000063", "ASCII", "raw", "VIN, 17 characters, ISO 3779 (InfoType 02)"),
         Cal("calid", "IDLEMON-CAL-0001", "ASCII", "raw", "calibration ID, up to 16 characters (InfoType 04)"),
         Cal("ecu_name", "ECM-IdleMonitor", "ASCII", "raw", "ECU name, up to 20 characters (InfoType 0A)"),
+    ),
+    "uds": _section(
+        # OBD on UDS (SAE J1979-2 / ISO 14229-1), firmware_py/uds_service.py; same IDs, DTC memory and live values.
+        Cal("protocol", "both", "-", "raw",
+            "diagnostic protocols served: j1979 (services 01-0A), j1979-2 (UDS 10 14 19 22 3E), both"),
+        Cal("ftb_valve", 0x00, "FTB", "raw", "failure type byte of P0507 in 3-byte DTCs (00: no sub-type)"),
+        Cal("ftb_pressure", 0x00, "FTB", "raw", "failure type byte of P0106 in 3-byte DTCs"),
+        Cal("ftb_lost_comm", 0x00, "FTB", "raw", "failure type byte of U0100 in 3-byte DTCs"),
+        Cal("severity", 0x40, "-", "raw",
+            "DTCSeverity of every DTC in 19 42 records (ISO 14229-1: 20 maintenanceOnly, 40 checkAtNextHalt, "
+            "80 checkImmediately; low 5 bits = DTC class, 0 = none)"),
+        Cal("p2_server_ms", 50, "ms", "raw", "P2server_max announced by 10 01 (J1979: 50 ms)"),
+        Cal("p2_star_server_ms", 5000, "ms", "raw", "P2*server_max announced by 10 01 (after NRC 78), 10 ms steps"),
+        Cal("max_dids", 6, "DIDs", "raw", "most DIDs in one 22 request (more: 7F 22 13)"),
     ),
 }
 

@@ -9,8 +9,8 @@ notifier and never call ``bus.recv``, so the monitor's own listener keeps receiv
   for physical multi-frame requests; frames padded to 8 bytes with 0x55; STmin/block size from the "obd"
   calibrations.
 
-Each stack has one worker thread blocking on its receive queue; both call the portable service handler
-(``obd_service.handle``) under ``lock``, the lock the monitor host also holds while it calls ``dtc.report``
+Each stack has one worker thread blocking on its receive queue; both call the portable diagnostic dispatcher
+(``uds_service.handle``: J1979 services via ``obd_service``, OBD on UDS itself) under ``lock``, the lock the monitor host also holds while it calls ``dtc.report``
 and the cycle functions, so a request always sees a consistent memory.
 
 Use from the monitor host::
@@ -39,7 +39,7 @@ from collections.abc import Callable
 
 import can
 import isotp
-from idlemon.firmware import obd_service
+from idlemon.firmware import obd_service, uds_service
 from idlemon.firmware.calibration import TABLE
 
 log = logging.getLogger(__name__)
@@ -152,6 +152,7 @@ class ObdServer:
         self.lock = lock if lock is not None else threading.RLock()
         self.on_change = on_change
         self.cal = obd_service.make_cal(table)
+        self.ucal = uds_service.make_cal(table)  # which protocols (J1979, J1979-2) the dispatcher serves
         self.functional_id = int(ids["obd_functional_id"].value)
         self.rx_id = int(ids["obd_request_id"].value)
         self.tx_id = int(ids["obd_response_id"].value)
@@ -238,7 +239,7 @@ class ObdServer:
         with self.lock:
             st = self.state_fn()
             before = st.generation
-            ans = obd_service.handle(request, functional, st, self.live_fn(), self.cal)
+            ans = uds_service.handle(request, functional, st, self.live_fn(), self.cal, self.ucal)
             changed = st.generation != before
             if changed and self.on_change is not None:
                 self.on_change(st)
