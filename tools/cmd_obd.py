@@ -12,6 +12,7 @@ import sys
 import can
 from idlemon.tools import busargs
 from idlemon.tools import obd_client as oc
+from idlemon.tools.uds_client import UdsTester
 
 from idlemon.errors import ConfigError
 
@@ -39,6 +40,8 @@ def add_subparser(subparsers) -> None:
     p.add_argument(
         "--physical", action="store_true", help="send requests to 0x7E0 instead of the functional 0x7DF"
     )
+    p.add_argument("--protocol", choices=("j1979", "uds"), default="j1979",
+                   help="j1979: services 01-0A (default); uds: OBD on UDS (SAE J1979-2: 22 F4xx/F6xx/F8xx, 19, 14)")
     p.set_defaults(func=run)
 
 
@@ -70,6 +73,8 @@ def run(args: argparse.Namespace) -> int:
     client = None
     try:
         client = oc.ObdClient(bus, notifier, timeout=args.timeout)
+        if args.protocol == "uds":
+            client = UdsTester(client)  # the same actions, asked in J1979-2's requests
         result, text = ACTION_FUNCS[args.action](client, not args.physical, pids)
     except NoData as exc:
         print(

@@ -1,0 +1,89 @@
+"""`idlemon obd --protocol uds`: every action reads over OBD on UDS what the J1979 tester reads over services
+01-0A, from an ECU that serves J1979-2 only; the sniffed requests carry no J1979 service."""
+
+import dataclasses
+import json
+
+import can
+import pytest
+from idlemon.firmware import dtc, obd_service
+from idlemon.firmware.calibration import TABLE
+from idlemon.firmware.obd_server import ObdServer
+from idlemon.tools import cli
+
+from . import dtc_states
+from .canbus_fixtures import no_bus_leaks, unique_channel  # noqa: F401  (fixture)
+
+pytestmark = pytest.mark.bus
+LIVE = obd_service.Live(map_kpa=22.46, rpm=800.5, speed_kph=0.0, coolant_c=85.0, iac_pct=4.93, frames_rx=9)
+
+
+def _table(protocol):
+    table = {s: dict(v) for s, v in TABLE.items()}
+    table["uds"]["protocol"] = dataclasses.replace(TABLE["uds"]["protocol"], value=protocol)
+    return table
+
+
+def _state():
+    st = dtc_states.confirmed()
+    dtc.set_monitor_result(st, 0xE1, 0x80, 3.5, 0.0, 14.7)
+    dtc.set_monitor_result(st, 0xE2, 0x81, 1.79, -0.5, 0.5)
+    return st
+
+
+class Rig(can.Listener):
+    def __init__(self, protocol):
+        self.channel = unique_channel("udscli")
+        self.bus = can.Bus(interface="virtual", channel=self.channel)
+        self.notifier = can.Notifier(self.bus, [self], timeout=0.02)
+        self.st = _state()
+        self.server = ObdServer(self.bus, self.notifier, lambda: self.st, lambda: LIVE, table=_table(protocol))
+        self.server.start()
+        self.sids = []
+
+    def on_message_received(self, msg):
+        d = bytes(msg.data)
+        if msg.arbitration_id in (0x7DF, 0x7E0) and d and d[0] >> 4 in (0, 1):
+            self.sids.append(d[1] if d[0] >> 4 == 0 else d[2])
+
+    def run(self, *args):
+        return cli.main(["obd", "-i", "virtual", "-c", self.channel, *args, "--json"])
+
+    def close(self):
+        self.server.stop()
+        self.notifier.stop()
+        self.bus.shutdown()
+
+
+ACTIONS = (["dtc"], ["pending"], ["permanent"], ["status"], ["freeze"], ["mode6"], ["pid", "0C", "0B", "05", "4C",
+           "01", "0D"], ["vin"], ["clear"], ["dtc"], ["permanent"])  # fmt: skip
+
+
+@pytest.mark.parametrize("physical", [False, True])
+def test_every_action_reads_the_same_over_uds(capsys, physical):
+    j1979, uds = Rig("both"), Rig("j1979-2")
+    try:
+        extra = ["--physical"] if physical else []
+        for action in ACTIONS:
+            assert j1979.run(*action, *extra) == 0, action
+            want = json.loads(capsys.readouterr().out)
+            assert uds.run(*action, *extra, "--protocol", "uds") == 0, action
+            got = json.loads(capsys.readouterr().out)
+            if action == ["vin"]:  # the CVN covers the calibration table, and the two ECUs' protocols differ
+                assert got.pop("cvn") == obd_service.table_cvn(_table("j1979-2")).hex().upper()
+                assert want.pop("cvn") == obd_service.table_cvn(_table("both")).hex().upper()
+            assert got == want, action
+        assert len(want["dtcs"]) == 3  # the permanent DTCs stay after the clear
+        assert set(uds.sids) <= {0x14, 0x19, 0x22} and not set(j1979.sids) & {0x14, 0x19}
+    finally:
+        uds.close()
+        j1979.close()
+
+
+def test_uds_on_a_j1979_only_ecu_is_a_negative_answer(capsys):
+    rig = Rig("j1979")
+    try:
+        assert rig.run("dtc", "--physical", "--protocol", "uds") == 1
+        assert "NRC 11" in capsys.readouterr().err
+    finally:
+        rig.close()
