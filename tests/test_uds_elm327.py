@@ -1,0 +1,56 @@
+"""The ELM327 bridge passes OBD-on-UDS requests through as a real adapter does: raw hex request bytes out
+(functional 7DF, or the ATSH header), the ECU's answer printed in the adapter's formats, byte-exact.
+Server memory and live values: tests/elm327_fixtures.py (P0106, P0507 confirmed; 846.25 rpm, 24 kPa, 85 C)."""
+
+import can
+import pytest
+from idlemon.tools.elm327 import Elm327
+from idlemon.tools.elm327_host import BusExchange
+
+from . import canbus_fixtures
+from . import elm327_fixtures as fx
+
+pytestmark = pytest.mark.bus
+no_bus_leaks = canbus_fixtures.no_bus_leaks
+server_on_bus = fx.server_on_bus
+
+
+@pytest.fixture
+def elm(server_on_bus):
+    bus = can.Bus(interface="virtual", channel=server_on_bus.channel)
+    ex = BusExchange(bus)
+    engine = Elm327(ex)
+    engine.feed(b"ATE0\rATSP6\r")
+    yield engine
+    ex.close()
+    bus.shutdown()
+    server_on_bus.holder["st"] = fx.confirmed_p0106_p0507()  # after the clear
+
+
+def lines(out: bytes) -> list[str]:
+    assert out.endswith(b"\r\r>"), out
+    return out[:-3].decode().split("\r")
+
+
+def test_read_data_by_identifier_single_and_multi_frame(elm):
+    assert lines(elm.feed(b"22F40C\r")) == ["62 F4 0C 0D 39 "]
+    assert lines(elm.feed(b"22F40CF40BF405\r")) == ["00B", "0: 62 F4 0C 0D 39 F4 ", "1: 0B 18 F4 05 7D 55 55 "]
+    elm.feed(b"ATH1\r")
+    assert lines(elm.feed(b"22F40D\r")) == ["7E8 04 62 F4 0D 00 "]
+
+
+def test_read_dtc_information_multi_frame(elm):
+    assert lines(elm.feed(b"19423308FF\r")) == ["010", "0: 59 42 33 FF E0 04 ", "1: 40 05 07 00 AF 40 01 ",
+                                                 "2: 06 00 AF 55 55 55 55 "]  # fmt: skip
+    assert lines(elm.feed(b"195533\r")) == ["00D", "0: 59 55 33 FF 04 05 ", "1: 07 00 AF 01 06 00 AF "]
+
+
+def test_session_tester_present_clear_and_negative_answers(elm):
+    assert lines(elm.feed(b"1001\r")) == ["50 01 00 32 01 F4 "]
+    assert lines(elm.feed(b"3E00\r")) == ["7E 00 "]
+    assert lines(elm.feed(b"3E80\r")) == ["NO DATA"]  # suppressPosRsp: nothing comes back
+    assert lines(elm.feed(b"1914\r")) == ["NO DATA"]  # functional: no NRC 12
+    elm.feed(b"ATSH7E0\r")
+    assert lines(elm.feed(b"1914\r")) == ["7F 19 12 "]
+    assert lines(elm.feed(b"14FFFF33\r")) == ["54 "]
+    assert lines(elm.feed(b"19423308FF\r")) == ["59 42 33 FF E0 04 "]
