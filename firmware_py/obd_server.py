@@ -10,8 +10,9 @@ notifier and never call ``bus.recv``, so the monitor's own listener keeps receiv
   calibrations.
 
 Each stack has one worker thread blocking on its receive queue; both call the portable diagnostic dispatcher
-(``uds_service.handle``: J1979 services via ``obd_service``, OBD on UDS itself) under ``lock``, the lock the monitor host also holds while it calls ``dtc.report``
-and the cycle functions, so a request always sees a consistent memory.
+(``uds_service.handle``: J1979 services via ``obd_service``, OBD on UDS itself) under ``lock``, the lock the
+monitor host also holds while it calls ``dtc.report`` and the cycle functions, so a request always sees a
+consistent memory.
 
 Use from the monitor host::
 

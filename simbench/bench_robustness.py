@@ -197,6 +197,59 @@ def _requests_phase(n: int, seed: int, out: dict) -> None:
     out["invalid_answers"] = bad
 
 
+def _uds_requests_phase(n: int, seed: int, out: dict) -> None:
+    """The diagnostic dispatcher (J1979 and OBD on UDS, as the monitor serves them) on fuzzed requests: UDS
+    services 10 14 19 22 3E with their sub-functions, DTC numbers and DID lists, and random bytes."""
+    from idlemon.firmware import uds_service as uds
+
+    rng = random.Random(seed + 1)
+    cal = dtc.make_cal()
+    ocal, ucal = obd.make_cal(), uds.make_cal()
+    tests_per_mid: dict[int, int] = {}
+    for mid in cal.mon[:, 0]:
+        tests_per_mid[int(mid)] = tests_per_mid.get(int(mid), 0) + 1
+    subs = [0x00, 0x01, 0x02, 0x03, 0x04, 0x06, 0x0A, 0x42, 0x55, 0x14, 0x80, 0x81, 0x82, 0xC2, 0xD5]
+    dids = [0xF400, 0xF401, 0xF405, 0xF40B, 0xF40C, 0xF40D, 0xF41C, 0xF420, 0xF430, 0xF441, 0xF44C, 0xF600, 0xF6E0,
+            0xF6E1, 0xF6E2, 0xF6E3, 0xF800, 0xF802, 0xF804, 0xF806, 0xF80A, 0xFD00, 0xFD01, 0xFD02, 0xFD03, 0xF190]
+    codes = [b"\x05\x07\x00", b"\x01\x06\x00", b"\xc1\x00\x00", b"\x05\x07\x29", b"\xff\xff\x33", b"\xff\xff\xff"]
+    states = [R.random_dtc_state(s, cal) for s in range(32)]
+    bad = 0
+    for i in range(n):
+        k = rng.randrange(5)
+        if k == 0:
+            req = rng.randbytes(rng.choice((rng.randint(0, 8), rng.randint(0, 64), rng.randint(0, 4095))))
+        elif k == 1:
+            req = bytes([rng.choice((0x10, 0x19, 0x3E)), rng.choice(subs)]) + rng.randbytes(rng.randint(0, 4))
+        elif k == 2:
+            req = bytes([0x19, rng.choice(subs)]) + rng.choice(codes) + bytes([rng.choice((0, 1, 4, 0xFE, 0xFF))])
+        elif k == 3:
+            req = b"\x22" + b"".join(rng.choice(dids).to_bytes(2, "big") for _ in range(rng.randint(0, 8)))
+            req = req + rng.randbytes(1) if rng.random() < 0.1 else req
+        else:
+            req = bytes([rng.choice((0x14, 0x19))]) + rng.choice(codes) + rng.randbytes(rng.randint(0, 1))
+        functional = rng.random() < 0.5
+        st = states[i % len(states)]
+        before = dtc.to_image(st)
+        live = obd.Live(map_kpa=rng.choice((float("nan"), rng.uniform(-1e3, 1e3))), rpm=rng.uniform(-1e5, 1e5),
+                        coolant_c=rng.uniform(-300, 300), iac_pct=rng.uniform(-1e3, 1e3),
+                        engine_running=rng.random() < 0.5)  # fmt: skip
+        try:
+            ans = uds.handle(req, functional, st, live, ocal, ucal)
+        except Exception as exc:
+            out["crashes"] += 1
+            out["examples"].append(f"UDS request {req[:16].hex()}: {exc!r}")
+            continue
+        p = R.uds_problem(req, functional, ans, tests_per_mid)
+        if p is None and ans not in (b"\x54", b"\x44") and dtc.to_image(st) != before:
+            p = "the DTC memory changed without an accepted clear"
+        if p is not None:
+            bad += 1
+            if len(out["examples"]) < 10:
+                out["examples"].append(f"UDS request {req[:16].hex()}: {p}")
+    out["tried"]["uds_requests"] = n
+    out["invalid_answers"] += bad
+
+
 def _isotp_phase(n: int, seed: int, out: dict) -> None:
     import logging
 
@@ -307,6 +360,7 @@ def measure(frames: int, requests: int, kills: int, isotp: int, floods: int, see
     for name, fn in (("frames", lambda: _frames_phase(frames, seed, out)), ("gaps", lambda: _gaps_phase(out)),
                      ("flood", lambda: _flood_phase(floods, seed, out)),
                      ("requests", lambda: _requests_phase(requests, seed, out)),
+                     ("uds", lambda: _uds_requests_phase(requests, seed, out)),
                      ("isotp", lambda: _isotp_phase(isotp, seed, out)),
                      ("kills", lambda: _kills_phase(kills, seed, out))):  # fmt: skip
         t0 = time.perf_counter()
@@ -341,6 +395,7 @@ def run(args) -> int:
         f"  requests {t.get('obd_requests', 0):,} fuzzed OBD requests; isotp {t.get('isotp_checks', 0)} checks after "
         f"{sum(v for k, v in t.items() if k.startswith('isotp_') and k != 'isotp_checks'):,} abuse rounds"
     )
+    print(f"  uds      {t.get('uds_requests', 0):,} fuzzed requests to the J1979 + OBD-on-UDS dispatcher")
     print(f"  kills    {t.get('kills', 0)} SIGKILLs, {res.get('kills', {}).get('acked_writes', 0)} acknowledged writes")
     verdict = "  (all 0)" if res["all_zero"] else "  NOT ALL 0"
     print("  result   " + ", ".join(f"{k} {res[k]}" for k in ZERO_KEYS) + verdict)

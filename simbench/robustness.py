@@ -544,6 +544,108 @@ def j1979_problem(req: bytes, functional: bool, ans: bytes | None) -> str | None
     return None
 
 
+def _uds_did_len(did: int, data: bytes, tests_per_mid: dict) -> int | None:
+    """Length of one DID's data at the start of ``data`` (None: not a DID this ECU serves)."""
+    hi, lo = did >> 8, did & 0xFF
+    if hi == 0xF4:
+        return _PID01_LEN.get(lo)
+    if hi == 0xF6:
+        return 4 if lo % 0x20 == 0 else (8 * tests_per_mid[lo] if lo in tests_per_mid else None)
+    if hi == 0xF8:
+        return {0x00: 4, **_INFO_LEN}.get(lo)
+    if did == 0xFD00:
+        return 16
+    if did == 0xFD03:
+        return 40
+    if did in (0xFD01, 0xFD02) and data:
+        return 1 + (7 if did == 0xFD01 else 14) * data[0]
+    return None
+
+
+_UDS_NRCS = {0x10: (0x12, 0x13), 0x14: (0x13, 0x22, 0x31), 0x19: (0x12, 0x13, 0x31), 0x22: (0x13, 0x14, 0x31),
+             0x3E: (0x12, 0x13)}  # fmt: skip
+_REPORT_LEN = {0x01: 3, 0x02: 3, 0x03: 2, 0x04: 6, 0x06: 6, 0x0A: 2, 0x42: 5, 0x55: 3}
+
+
+def uds_problem(req: bytes, functional: bool, ans: bytes | None, tests_per_mid: dict | None = None) -> str | None:
+    """Why ``ans`` is not a valid answer of the diagnostic dispatcher (J1979 and OBD on UDS, protocol "both")
+    to ``req`` (None = valid): J1979 services as ``j1979_problem`` says; UDS services 10 14 19 22 3E a positive
+    answer of the ISO 14229-1 layout, an allowed NRC (never 11/12/31 to a functional request), or silence
+    for functional requests and suppressPosRsp sub-functions."""
+    from idlemon.firmware import uds_service as uds
+
+    if tests_per_mid is None:
+        cal = dtc.make_cal()
+        tests_per_mid = {}
+        for mid in cal.mon[:, 0]:
+            tests_per_mid[int(mid)] = tests_per_mid.get(int(mid), 0) + 1
+    if not req or req[0] not in uds.SERVICES:
+        if req and req[0] >= 0x40 and req[0] - 0x40 in uds.SERVICES:
+            return None if ans is None else "an answer was answered"
+        return j1979_problem(req, functional, ans)
+    sid = req[0]
+    if ans is None:
+        if functional or (sid in (0x10, 0x19, 0x3E) and len(req) >= 2 and req[1] & 0x80):
+            return None
+        return "physical request left unanswered"
+    if ans[0] == 0x7F:
+        if len(ans) != 3 or ans[1] != sid or ans[2] not in _UDS_NRCS[sid]:
+            return f"malformed or unexpected negative answer {ans.hex()}"
+        if functional and ans[2] in uds.FUNCTIONAL_SILENT_NRCS:
+            return f"NRC {ans[2]:02X} to a functional request"
+        return None
+    if ans[0] != sid + 0x40:
+        return f"positive answer {ans[0]:02X} to service {sid:02X}"
+    if len(req) >= 2 and sid in (0x10, 0x19, 0x3E) and req[1] & 0x80:
+        return "positive answer despite suppressPosRsp"
+    if sid == 0x10:
+        return None if len(req) == 2 and req[1] == 1 and len(ans) == 6 and ans[1] == 1 else f"50: {ans.hex()}"
+    if sid == 0x3E:
+        return None if req == b"\x3e\x00" and ans == b"\x7e\x00" else f"7E: {ans.hex()}"
+    if sid == 0x14:
+        ok = len(req) == 4 and int.from_bytes(req[1:], "big") in (0xFFFF33, 0xFFFFFF) and ans == b"\x54"
+        return None if ok else f"54 to {req.hex()}"
+    if sid == 0x19:
+        rt = req[1] & 0x7F if len(req) > 1 else -1
+        if len(req) != _REPORT_LEN.get(rt, -1) or ans[1:2] != bytes((rt,)):
+            return f"59: report {ans[1:2].hex()} for {req.hex()}"
+        n = len(ans)
+        if rt == 0x01:
+            ok = n == 6 and ans[2:4] == b"\xff\x04"
+        elif rt in (0x02, 0x0A):
+            recs = [ans[k : k + 4] for k in range(3, n, 4)]
+            ok = (n - 3) % 4 == 0 and ans[2] == 0xFF and (rt == 0x0A or all(r[3] & req[2] for r in recs))
+        elif rt == 0x03:
+            ok = (n - 2) % 4 == 0 and all(ans[k + 3] == 0 for k in range(2, n, 4))
+        elif rt == 0x04:
+            ok = ans[2:5] == req[2:5] and (n == 6 or (n == 24 and ans[6:8] == b"\x00\x05"))
+        elif rt == 0x06:
+            recs = ans[6:]
+            ok = ans[2:5] == req[2:5] and len(recs) % 2 == 0 and recs and all(
+                recs[k] in (1, 2, 3, 4) and (req[5] in (0xFF, recs[k])) for k in range(0, len(recs), 2))
+        elif rt == 0x42:
+            ok = n >= 6 and (n - 6) % 5 == 0 and ans[2:6] == b"\x33\xff\xe0\x04" and req[2] == 0x33
+        else:
+            ok = n >= 5 and (n - 5) % 4 == 0 and ans[2:5] == b"\x33\xff\x04" and req[2] == 0x33
+        return None if ok else f"59 {rt:02X}: bad layout {ans.hex()}"
+    # 22: the DIDs of the answer, in request order, each with its data length
+    asked = [int.from_bytes(req[k : k + 2], "big") for k in range(1, len(req) - 1, 2)]
+    pos, got = 1, []
+    while pos < len(ans):
+        if pos + 2 > len(ans):
+            return f"62: truncated {ans.hex()}"
+        did = int.from_bytes(ans[pos : pos + 2], "big")
+        n = _uds_did_len(did, ans[pos + 2 :], tests_per_mid)
+        if n is None or pos + 2 + n > len(ans):
+            return f"62: DID {did:04X} of unknown length in {ans.hex()}"
+        got.append(did)
+        pos += 2 + n
+    it = iter(asked)
+    if not got or len(req) % 2 == 0 or not all(d in it for d in got):
+        return f"62: DIDs {[f'{d:04X}' for d in got]} for {req.hex()}"
+    return None
+
+
 # --- power loss: SIGKILL at random points ------------------------------------------------------------------
 def _cycle_frames(seed: int, cycle_id: int) -> list[Frame]:
     """One faulty operation cycle (both faults) as the simulator sends it, with the given cycle number."""

@@ -130,20 +130,20 @@ def test_physical_single_frame_and_negative_answer(virtual_bus):
     ecu, tester, sniff, _ = virtual_bus
     assert tester.client.request(b"\x01\x0c", functional=False).hex() == "410c0c80"
     with pytest.raises(oc.ObdError) as err:
-        tester.client.request(b"\x3e\x00", functional=False)
+        tester.client.request(b"\x27\x01", functional=False)  # SecurityAccess: not served
     assert err.value.nrc == 0x11
     assert settle(sniff, 4) == [
         "7E0 02 01 0C 55 55 55 55 55",
         "7E8 04 41 0C 0C 80 55 55 55",
-        "7E0 02 3E 00 55 55 55 55 55",
-        "7E8 03 7F 3E 11 55 55 55 55",
+        "7E0 02 27 01 55 55 55 55 55",
+        "7E8 03 7F 27 11 55 55 55 55",
     ]
 
 
 def test_functional_unsupported_is_silent(virtual_bus):
     ecu, tester, sniff, _ = virtual_bus
-    assert tester.client.request(b"\x3e\x00", functional=True, timeout=0.3) is None
-    assert settle(sniff, 1) == ["7DF 02 3E 00 55 55 55 55 55"]
+    assert tester.client.request(b"\x27\x01", functional=True, timeout=0.3) is None
+    assert settle(sniff, 1) == ["7DF 02 27 01 55 55 55 55 55"]
     assert ecu.server.silent == 1 and ecu.server.answers == 0
 
 

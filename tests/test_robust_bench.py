@@ -18,4 +18,5 @@ def test_bench_robustness_small_run_prints_json_with_zero_failures():
     tried = res["tried"]
     assert sum(v for k, v in tried.items() if k.startswith("frame_")) >= 6000
     assert tried["obd_requests"] == 500 and tried["kills"] == 4 and tried["flood_runs"] == 1
+    assert tried["uds_requests"] == 500  # the J1979 + OBD-on-UDS dispatcher fuzzed too
     assert res["all_zero"] is True
