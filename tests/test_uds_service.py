@@ -223,3 +223,12 @@ def test_bad_calibration_is_named():
     table["uds"]["protocol"] = dataclasses.replace(TABLE["uds"]["protocol"], value="uds")
     with pytest.raises(ConfigError, match="uds.protocol"):
         uds.make_cal(table)
+
+
+def test_server_persists_a_uds_clear(confirmed):
+    from idlemon.firmware.obd_server import ObdServer
+
+    written = []
+    server = ObdServer(None, None, lambda: confirmed, lambda: LIVE, on_change=lambda st: written.append(st.generation))
+    assert server.answer(bytes.fromhex("19 42 33 08 FF"), True)[:2] == b"\x59\x42" and written == []
+    assert server.answer(bytes.fromhex("14 FF FF 33"), True) == b"\x54" and written == [confirmed.generation]

@@ -17,8 +17,8 @@ J1979 request               sent instead (UDS)                             answe
 22 DID (manufacturer)       22 DID                                         unchanged
 ==========================  =============================================  ==================================
 
-A negative UDS answer raises ``ObdError`` with the UDS service and its NRC; no answer returns None.
-``dtcs3(bit)`` gives the 3-byte DTCs (with the failure-type byte) that the J1979 layout cannot carry.
+A negative UDS answer raises ``ObdError`` with the UDS service and its NRC; no answer returns None. The
+failure-type byte of the 3-byte DTCs has no place in J1979's layouts: ``decode_uds_dtcs`` keeps it.
 """
 
 from __future__ import annotations
@@ -87,10 +87,6 @@ class UdsTester:
 
     def _ask(self, req: bytes, functional: bool) -> bytes | None:
         return self.client.request(req, functional)
-
-    def dtcs3(self, status_mask: int, functional: bool = True) -> list[dict] | None:
-        ans = self._ask(bytes((0x19, 0x42, FGID_EMISSIONS, status_mask, 0xFF)), functional)
-        return None if ans is None else decode_uds_dtcs(ans)
 
     def request(self, data: bytes, functional: bool = True, timeout: float | None = None) -> bytes | None:
         data = bytes(data)
