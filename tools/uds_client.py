@@ -66,7 +66,11 @@ def decode_snapshot(ans: bytes) -> dict:
         raise ValueError(f"not a snapshot answer: {ans.hex(' ')}")
     dids, pos = {}, 8
     if len(ans) > 6:
+        if len(ans) < 8:
+            raise ValueError(f"truncated snapshot {ans.hex(' ')}")
         for _ in range(ans[7]):
+            if pos + 2 > len(ans):
+                raise ValueError(f"truncated snapshot {ans.hex(' ')}")
             did = struct.unpack_from(">H", ans, pos)[0]
             n = oc.PID_LENGTH.get(did & 0xFF) if did >> 8 == 0xF4 else None
             if n is None or pos + 2 + n > len(ans):
@@ -89,7 +93,12 @@ class UdsTester:
         return self.client.request(req, functional)
 
     def request(self, data: bytes, functional: bool = True, timeout: float | None = None) -> bytes | None:
-        data = bytes(data)
+        try:
+            return self._request(bytes(data), functional)
+        except (IndexError, struct.error) as exc:  # an answer shorter than its own layout says
+            raise ValueError(f"malformed answer to the UDS form of {bytes(data).hex(' ')}: {exc}") from None
+
+    def _request(self, data: bytes, functional: bool) -> bytes | None:
         sid = data[0]
         if sid in (0x03, 0x07, 0x0A):
             req = b"\x19\x55\x33" if sid == 0x0A else bytes((0x19, 0x42, FGID_EMISSIONS, 0x08 if sid == 3 else 4, 0xFF))
