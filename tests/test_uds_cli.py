@@ -87,3 +87,30 @@ def test_uds_on_a_j1979_only_ecu_is_a_negative_answer(capsys):
         assert "NRC 11" in capsys.readouterr().err
     finally:
         rig.close()
+
+
+class Broken(can.Listener):
+    """An ECU whose 19 42 answer is shorter than its header."""
+
+    def __init__(self):
+        self.channel = unique_channel("udsbad")
+        self.bus = can.Bus(interface="virtual", channel=self.channel)
+        self.notifier = can.Notifier(self.bus, [self], timeout=0.02)
+
+    def on_message_received(self, msg):
+        if msg.arbitration_id == 0x7E0 and bytes(msg.data[:3]) == b"\x05\x19\x42":
+            data = b"\x03\x59\x42\x33\x55\x55\x55\x55"
+            self.bus.send(can.Message(arbitration_id=0x7E8, data=data, is_extended_id=False))
+
+    def close(self):
+        self.notifier.stop()
+        self.bus.shutdown()
+
+
+def test_malformed_answer_is_reported_not_raised(capsys):
+    ecu = Broken()
+    try:
+        code = cli.main(["obd", "-i", "virtual", "-c", ecu.channel, "pending", "--physical", "--protocol", "uds"])
+        assert code == 1 and "malformed answer" in capsys.readouterr().err
+    finally:
+        ecu.close()

@@ -86,6 +86,11 @@ def run(args: argparse.Namespace) -> int:
     except oc.ObdError as exc:
         print(f"idlemon obd {args.action}: {exc}", file=sys.stderr)
         return 1
+    except ConfigError:
+        raise
+    except ValueError as exc:  # an answer that does not fit its own layout (the decoders say why)
+        print(f"idlemon obd {args.action}: malformed answer: {exc}", file=sys.stderr)
+        return 1
     finally:
         if client is not None:
             client.close()
