@@ -4,6 +4,8 @@ Server memory and live values: tests/elm327_fixtures.py (P0106, P0507 confirmed;
 
 import can
 import pytest
+from idlemon.firmware import dtc
+from idlemon.tools import uds_client as uc
 from idlemon.tools.elm327 import Elm327
 from idlemon.tools.elm327_host import BusExchange
 
@@ -54,3 +56,38 @@ def test_session_tester_present_clear_and_negative_answers(elm):
     assert lines(elm.feed(b"1914\r")) == ["7F 19 12 "]
     assert lines(elm.feed(b"14FFFF33\r")) == ["54 "]
     assert lines(elm.feed(b"19423308FF\r")) == ["59 42 33 FF E0 04 "]
+
+
+ecu_on_bus = fx.ecu_on_bus
+
+
+def message(out_lines: list[str]) -> bytes:
+    """One answer message from the adapter's lines (headers off): a single frame, or the length line + parts."""
+    if len(out_lines) == 1:
+        return bytes.fromhex(out_lines[0])
+    data = b"".join(bytes.fromhex(line.split(":", 1)[1]) for line in out_lines[1:])
+    return data[: int(out_lines[0], 16)]
+
+
+def test_the_monitor_answers_uds_through_the_bridge(ecu_on_bus):
+    """The same reads against the full monitor ECU (and the server): its DTCs, permanent DTCs and live speed."""
+    bus = can.Bus(interface="virtual", channel=ecu_on_bus.channel)
+    ex = BusExchange(bus)
+    try:
+        engine = Elm327(ex)
+        engine.feed(b"ATE0\rATSP6\r")
+        want = {d for d in ("P0106", "P0507", "U0100")
+                if dtc.dtc_from_str(d) in dtc.codes_with(ecu_on_bus.memory, dtc.CONFIRMED)}  # fmt: skip
+        got = uc.decode_uds_dtcs(message(lines(engine.feed(b"19423308FF\r"))))
+        assert {r["code"] for r in got} == want and {"P0106", "P0507"} <= want
+        perm = uc.decode_uds_dtcs(message(lines(engine.feed(b"195533\r"))))
+        assert {r["code"] for r in perm} == {dtc.dtc_to_str(c) for c in dtc.permanent_codes(ecu_on_bus.memory)}
+        j1979 = lines(engine.feed(b"010C\r"))  # the live speed as service 01 gives it now (or NO DATA when stale)
+        uds = lines(engine.feed(b"22F40C\r"))
+        if j1979 == ["NO DATA"]:
+            assert uds == ["NO DATA"]
+        else:
+            assert message(uds)[:3] == b"\x62\xf4\x0c" and message(uds)[3:] == message(j1979)[2:]
+    finally:
+        ex.close()
+        bus.shutdown()
