@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from idlemon.firmware import frames as F
+from idlemon.firmware.core import frames as F
 
 from idlemon.errors import ConfigError
 

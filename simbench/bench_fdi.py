@@ -125,7 +125,7 @@ def evaluate(method, val: np.ndarray, test: np.ndarray, n_fit: int, chunk: int, 
 
 def step_ns_per_frame(dtype=np.float64, n_frames: int = 23600, repeat: int = 20) -> float:
     """Time of model_fdi.step in the jitted single-run loop (median of repeats), ns per frame."""
-    from idlemon.firmware import model_fdi as M
+    from idlemon.firmware.core import model_fdi as M
 
     b = plant.simulate_batch(S.named("fig3-faulty").table)
     y1, y2, th = (np.ascontiguousarray(a[0, :n_frames], dtype=dtype) for a in (b.y1, b.y2, b.theta))

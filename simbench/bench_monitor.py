@@ -14,8 +14,8 @@ import uuid
 from pathlib import Path
 
 import can
-from idlemon.firmware import frames as F
-from idlemon.firmware import supervision as SV
+from idlemon.firmware.core import frames as F
+from idlemon.firmware.core import supervision as SV
 from idlemon.simbench import plant
 from idlemon.simbench import scenarios as S
 
@@ -42,8 +42,8 @@ def _messages(seconds: float) -> list[can.Message]:
 
 
 def _one(msgs: list[can.Message], n_sensor: int, recording: bool, obd: bool, tmp: Path) -> dict:
-    from idlemon.firmware.monitor import CHANNELS, MonitorEcu
-    from idlemon.firmware.rerun_log import RerunLog
+    from idlemon.firmware.host.monitor_ecu import CHANNELS, MonitorEcu
+    from idlemon.firmware.host.recording import RerunLog
 
     channel = f"bench-{uuid.uuid4().hex[:8]}"
     tx = can.Bus(interface="virtual", channel=channel)

@@ -20,10 +20,10 @@ import threading
 import time
 
 import can
-from idlemon.firmware import dtc, frames, obd_service
-from idlemon.firmware.calibration import TABLE
-from idlemon.firmware.obd_server import ObdServer
-from idlemon.tools.obd_client import ObdClient
+from idlemon.firmware.core import dtc, frames, obd_service
+from idlemon.firmware.core.calibration import TABLE
+from idlemon.firmware.host.obd_isotp import ObdServer
+from idlemon.tools.tester.obd_client import ObdClient
 
 REQUESTS = {
     "03 (3 DTCs, 2 frames)": (b"\x03", True),

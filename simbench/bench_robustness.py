@@ -24,9 +24,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from idlemon.firmware import dtc
-from idlemon.firmware import frames as F
-from idlemon.firmware import obd_service as obd
+from idlemon.firmware.core import dtc
+from idlemon.firmware.core import frames as F
+from idlemon.firmware.core import obd_service as obd
 from idlemon.simbench import robustness as R
 
 from idlemon.errors import ConfigError
@@ -201,7 +201,7 @@ def _isotp_phase(n: int, seed: int, out: dict) -> None:
     import logging
 
     import can
-    from idlemon.firmware.monitor import MonitorEcu
+    from idlemon.firmware.host.monitor_ecu import MonitorEcu
 
     logging.getLogger("isotp").setLevel(logging.ERROR)  # every abuse round is a protocol warning: counted below
 

@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 
 import can
 import numpy as np
-from idlemon.firmware import frames as F
+from idlemon.firmware.core import frames as F
 from idlemon.simbench import params as P
 from idlemon.simbench import plant
 from idlemon.simbench import scenarios as S

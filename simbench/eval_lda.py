@@ -17,9 +17,9 @@ import sys
 import time
 
 import numpy as np
-from idlemon.firmware import input_check as IC
-from idlemon.firmware import lda_cal
-from idlemon.firmware import lda_detector as D
+from idlemon.firmware.core import input_check as IC
+from idlemon.firmware.core import lda_detector as D
+from idlemon.firmware.host import lda_cal
 from idlemon.simbench import fdi_eval as E
 from idlemon.simbench import lda_train as T
 from idlemon.simbench import params as P

@@ -15,7 +15,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from idlemon.firmware import lda_cal
+from idlemon.firmware.host import lda_cal
 from idlemon.simbench import eval_lda as EL
 from idlemon.simbench import fdi_eval as E
 from idlemon.simbench import lda_train as T

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from idlemon.firmware import model_fdi as M
+from idlemon.firmware.core import model_fdi as M
 from idlemon.simbench import fdi_eval as E
 
 _NO_ALARM = math.inf

@@ -74,7 +74,7 @@ def residual_pdf_figure(path: Path, samples: dict, fits: dict, units: dict) -> N
 
 def estimates_figures(outdir: Path) -> list[Path]:
     """Figures 8 and 9 on the paper's faulty run (fig3-faulty): torque estimate vs truth; estimates vs measurements."""
-    from idlemon.firmware import model_fdi as M
+    from idlemon.firmware.core import model_fdi as M
     from idlemon.simbench import plant
     from idlemon.simbench import scenarios as S
 

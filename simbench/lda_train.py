@@ -30,8 +30,8 @@ import time
 
 import numpy as np
 import scipy.linalg
-from idlemon.firmware import calibration as C
-from idlemon.firmware import lda_cal
+from idlemon.firmware.core import calibration as C
+from idlemon.firmware.host import lda_cal
 from idlemon.simbench import params as P
 from idlemon.simbench import plant, scenarios
 

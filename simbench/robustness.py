@@ -40,9 +40,9 @@ from dataclasses import dataclass, field
 
 import can
 import numpy as np
-from idlemon.firmware import dtc, model_fdi
-from idlemon.firmware import frames as F
-from idlemon.firmware import supervision as SV
+from idlemon.firmware.core import dtc, model_fdi
+from idlemon.firmware.core import frames as F
+from idlemon.firmware.core import supervision as SV
 from idlemon.simbench import scenarios as S
 from idlemon.simbench.ecu import EcuCore
 
@@ -286,7 +286,7 @@ class HostRunner:
     (``on_message_received``: host filter, dispatch, core, events, persistence) with bus-clock timestamps."""
 
     def __init__(self, nvm_path=None):
-        from idlemon.firmware.monitor import MonitorEcu
+        from idlemon.firmware.host.monitor_ecu import MonitorEcu
 
         self.ecu = MonitorEcu(_NullBus(), clock="bus", serve_obd=False, nvm_path=nvm_path)
         self.ecu.timeline_limit = 0  # the timeline is for people; a soak does not keep it
@@ -320,7 +320,7 @@ class CoreRunner:
     """MonitorCore directly, with the host's frame filter (only standard data frames reach the core)."""
 
     def __init__(self, core=None):
-        from idlemon.firmware.monitor_core import MonitorCore
+        from idlemon.firmware.core.monitor import MonitorCore
 
         self.core = core if core is not None else MonitorCore()
         self.other = 0
@@ -470,7 +470,7 @@ def random_dtc_state(seed: int, cal=None) -> dtc.DtcState:
 def j1979_problem(req: bytes, functional: bool, ans: bytes | None) -> str | None:
     """Why ``ans`` is not a valid answer to ``req`` (None = valid): a positive J1979 answer of the right
     layout, a negative answer 7F SID NRC (physical requests only, or 7F 04 22), or silence where allowed."""
-    from idlemon.firmware import obd_service as obd
+    from idlemon.firmware.core import obd_service as obd
 
     if ans is None:
         if not req or functional:
@@ -626,7 +626,7 @@ def kill_soak(path, kills: int, seed: int = 0, max_delay_s: float = 0.25) -> dic
                 name = dtc.IMG_STATUS_NAMES[int(parts[1])]
                 out["load_statuses"][name] = out["load_statuses"].get(name, 0) + 1
                 if int(parts[3]) >= 0:
-                    from idlemon.firmware import learned_image
+                    from idlemon.firmware.core import learned_image
 
                     lname = learned_image.IMG_STATUS_NAMES[int(parts[3])]
                     out["learned_load_statuses"][lname] = out["learned_load_statuses"].get(lname, 0) + 1
@@ -707,7 +707,7 @@ def flood_run(r: np.ndarray, *, flooders: int = 2, monitor_queue: int = 0, seed:
     import time
     import uuid
 
-    from idlemon.firmware.monitor import MonitorEcu
+    from idlemon.firmware.host.monitor_ecu import MonitorEcu
     from idlemon.simbench.ecu import SimulatorEcu
 
     ch = f"flood-{uuid.uuid4().hex[:8]}"

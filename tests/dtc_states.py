@@ -1,7 +1,7 @@
 """DTC memories the protocol tests start from (one builder, so every suite means the same by "confirmed")."""
 
-from idlemon.firmware import dtc
-from idlemon.firmware.calibration import TABLE
+from idlemon.firmware.core import dtc
+from idlemon.firmware.core.calibration import TABLE
 
 
 def confirmed(cal=None, lost_comm: bool = True) -> dtc.DtcState:

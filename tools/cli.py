@@ -14,19 +14,19 @@ from idlemon.errors import ConfigError
 
 # Module paths of the subcommands, in --help order. Each defines add_subparser(subparsers).
 SUBCOMMANDS = [
-    "idlemon.tools.cmd_demo",
-    "idlemon.tools.cmd_monitor",
-    "idlemon.tools.cmd_replay",
-    "idlemon.tools.cmd_sim",
-    "idlemon.tools.cmd_ecu",
-    "idlemon.tools.cmd_harness",
-    "idlemon.tools.cmd_linearize",
-    "idlemon.tools.cmd_bench",
-    "idlemon.tools.cmd_structural",
-    "idlemon.tools.cmd_train",
-    "idlemon.tools.cmd_obd",
-    "idlemon.tools.cmd_elm327",
-    "idlemon.tools.cmd_vectors",
+    "idlemon.tools.commands.demo",
+    "idlemon.tools.commands.monitor",
+    "idlemon.tools.commands.replay",
+    "idlemon.tools.commands.sim",
+    "idlemon.tools.commands.ecu",
+    "idlemon.tools.commands.harness",
+    "idlemon.tools.commands.linearize",
+    "idlemon.tools.commands.bench",
+    "idlemon.tools.commands.structural",
+    "idlemon.tools.commands.train",
+    "idlemon.tools.commands.obd",
+    "idlemon.tools.commands.elm327",
+    "idlemon.tools.commands.vectors",
 ]
 
 

@@ -1,0 +1,441 @@
+"""Model-based FDI core: input check -> UIO -> SMO -> residuals -> two CUSUM tests, one frame at a time.
+
+``step(st, ist, cal, y1, y2, theta_cmd, tick) -> decision bits`` is the one entry: the bus monitor host calls it
+per received frame, the batch evaluation calls the same function in a jitted loop (``run_batch``).
+y1 = measured MAP [kPa], y2 = measured speed [rpm], theta_cmd = commanded IAC opening [%], tick = 5 ms frame
+counter (int64). ``st`` (float32 or float64, ``NF``) holds every observer state and the residual outputs,
+``ist`` (int64, ``NI``) the counters and ticks, ``cal`` (same float type as ``st``, ``NC``) the constants
+built once by ``make_cal()`` from the calibration table. Nothing is allocated, raised or printed per frame.
+
+Per accepted frame (deviations p = y1 - Pm0, n = y2 - N0, u = theta_cmd - theta0):
+  1. pressure residual r_p = p - pm_hat (the SMO's manifold model, driven by theta_cmd and N only, so r_p sees
+     the sensor bias (+1.8 kPa, in one frame) and the actuator bias (+1.3 kPa, over ~2 s) alike);
+  2. jump test on its one-frame innovation r_j = r_p[k] - r_p[k-1]: the manifold cannot move the pressure by
+     more than ~0.2 kPa in 5 ms against the model, noise is 0.045 kPa rms, so |r_j| > jump_gate (0.9 kPa) is a
+     sensor step: the bias estimate b_hat takes it (accommodation). The UIO then works on y1 - b_hat, so its
+     torque estimate and the speed residual stay clean of the sensor fault (fdi-notes item 4);
+  3. UIO (torque estimate T_hat from theta_cmd, y1 - b_hat, N) and SMO (pm_hat, n_hat from theta_cmd, N, T_hat;
+     r_N = y2 - n_hat, which carries the manifold residual of the accommodated pressure through the crankshaft
+     channel: ~32 rpm per kPa, low-passed at 10 rad/s);
+  4. pressure-fault residual r_pb = b_hat + r_j [kPa]; valve-fault residual r_v = r_N - base [rpm], base = slow
+     mean of r_N (time constant tau_base, frozen while the valve CUSUM is above zero) that removes each engine's
+     own volumetric-efficiency offset (+/-3 % kv0 = +/-0.6 kPa of r_p, half the valve fault's signature);
+  5. CUSUM on r_v (valve) and on r_pb (pressure); alarm bits while each statistic is at or above its threshold,
+     first alarm ticks latched in ``ist``.
+Bad input (see input_check): a rejected frame changes nothing but its counter; the first frame after skipped
+ticks re-anchors the observers without differentiating across the gap and holds the tests for n_hold frames;
+a gap longer than gap_reset ticks restarts the observers (warm-up, tests held) but keeps b_hat, base and the
+CUSUM statistics. Neither can raise an alarm by itself.
+
+Decision bits: D_VALVE, D_PRESS (alarm now), D_REJECTED (this frame was rejected), D_HOLD (tests held).
+
+Learned values across drive cycles (keep-alive memory). Both tests detect changes: after ``reset`` the base
+takes r_N at the end of the warm-up as the engine's own offset, so a fault already present at key-on is
+learned as normal and never seen. ``learned(st, ist, cal, out)`` copies what is worth keeping into out[NL]
+(``L_BASE`` r_N baseline [rpm], ``L_RPOFF`` offset of r_p - b_hat [kPa, learned with the base],
+``L_BHAT`` accommodated sensor bias [kPa], ``L_VALID`` 1.0 when the baseline adapted for >= n_learn frames
+(calibration learn_min_s) while healthy); ``reset_learned(st, ist, cal, vals)`` is ``reset`` followed by
+restoring them. Only a healthy baseline is carried: the live one while no valve alarm was raised since the
+reset, else the copy taken at the first valve alarm (``F_LBASE`` / ``F_LRPOFF``: the base is frozen from
+the onset, while the CUSUM is above zero, but once the alarm has stood for a while the statistic can touch
+zero and the base creeps into the fault; the copy never does). With a restored baseline the warm-up keeps it
+(``I_RESTORED``), so a valve fault present from key-on shows as r_v ~ +40 rpm and alarms after the warm-up;
+a restored b_hat keeps r_pb at the bias and the pressure test failing from the first tested frame. At the
+end of that warm-up a key-on check compares r_p - b_hat with the learned offset: the SMO's manifold model
+does not use the sensor, so if the sensor now reads lower than the restored bias says by more than jump_gate
+(the bias went away while the engine was off), b_hat takes the difference and the observers restart on it
+(``I_N_KEYON``, ``I_N_ACCOM``; with a bias but no valid baseline the base starts cold and the check uses the
+offset learned so far). Higher readings are left to the tests: a valve fault from key-on raises r_p
+by ~1.3 kPa, a new sensor bias by 1.8 kPa, which the check does not try to tell apart (a bias that appears
+while the engine is off shows in the valve test). ``reset`` itself is unchanged (the batch evaluation).
+Both functions are njit, allocate nothing and never raise; out-of-range or NaN values are not restored.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+from idlemon.firmware.core import calibration as CAL
+from idlemon.firmware.core import cusum, input_check, smo, uio
+
+# ---- float state layout ----
+F_IN_Y1, F_IN_Y2, F_IN_TH = 0, 1, 2  # the last frame's inputs as received (rejected ones too), in the float type
+F_UIO = 3
+F_SMO = F_UIO + uio.NS
+F_CV = F_SMO + smo.NS  # valve CUSUM
+F_CP = F_CV + cusum.NS  # pressure CUSUM
+_O = F_CP + cusum.NS
+F_BHAT = _O  # pressure-sensor bias estimate [kPa]
+F_BASE = _O + 1  # slow mean of r_N [rpm]
+F_RP = _O + 2  # r_p = y1 - Pm_hat (the paper's pressure residual, not accommodated) [kPa]
+F_RN = _O + 3  # r_N = y2 - N_hat [rpm]
+F_RJ = _O + 4  # jump residual [kPa]
+F_RPB = _O + 5  # pressure-fault residual [kPa]
+F_RV = _O + 6  # valve-fault residual [rpm]
+F_PMHAT = _O + 7  # Pm_hat [kPa absolute]
+F_NHAT = _O + 8  # N_hat [rpm absolute]
+F_THAT = _O + 9  # T_fri+dist estimate, low-passed [Nm]
+F_RPOFF = _O + 10  # slow mean of r_p - b_hat [kPa] (the engine's own offset on the manifold residual)
+F_LBASE = _O + 11  # F_BASE at the first valve alarm of this cycle (the last healthy baseline) [rpm]
+F_LRPOFF = _O + 12  # F_RPOFF at the first valve alarm of this cycle [kPa] (before it: I_RESTORED = 2's reference)
+NF = _O + 13
+
+# ---- int64 state layout ----
+I_IC = 0  # input check counters (input_check.NI entries)
+_J = input_check.NI
+I_STARTED = _J  # 0 until the first accepted frame initialised the observers
+I_WARM = _J + 1  # warm-up frames left (tests held, base follows r_N)
+I_HOLD = _J + 2  # hold frames left after a gap
+I_FIRST_V = _J + 3  # tick of the first valve alarm (-1 = none)
+I_FIRST_P = _J + 4  # tick of the first pressure alarm (-1 = none)
+I_N_ACCOM = _J + 5  # pressure jumps accommodated
+I_N_RESYNC = _J + 6  # frames that re-anchored after a short gap
+I_N_RESTART = _J + 7  # observer restarts after a long gap
+I_LEARN = _J + 8  # frames the baseline adapted since reset (a restored valid baseline counts as n_learn)
+I_RESTORED = _J + 9  # 1: a learned baseline was restored at reset (warm-up keeps it, key-on check against it);
+#                       2: only a b_hat (cold base; key-on check against the restored, not yet valid offset)
+I_LVALID = _J + 10  # I_LEARN >= n_learn at the first valve alarm of this cycle (F_LBASE valid)
+I_N_KEYON = _J + 11  # key-on checks that corrected a restored b_hat
+NI = _J + 12
+
+# ---- cal layout ----
+K_IC = 0
+K_UIO = K_IC + input_check.NC
+K_SMO = K_UIO + uio.NC
+K_CV = K_SMO + smo.NC
+K_CP = K_CV + cusum.NC
+_K = K_CP + cusum.NC
+K_P0, K_N0, K_TH0, K_GATE, K_ALPHA_B, K_N_WARM, K_N_HOLD, K_GAP_RESET, K_N_LEARN = range(_K, _K + 9)
+NC = _K + 9
+
+# ---- learned values (float type, NL entries): what survives a drive cycle (learned / reset_learned) ----
+L_BASE = 0  # baseline of r_N [rpm], learned while healthy
+L_RPOFF = 1  # offset of r_p - b_hat [kPa], learned with the baseline
+L_BHAT = 2  # accommodated pressure-sensor bias [kPa]
+L_VALID = 3  # 1.0: L_BASE / L_RPOFF were learned long enough (>= n_learn frames) while healthy; else 0.0
+NL = 4
+
+# ---- decision bits ----
+D_VALVE = 1
+D_PRESS = 2
+D_REJECTED = 4
+D_HOLD = 8
+
+FAULTS = ("valve", "pressure")
+
+
+def cusum_params(section: dict | None = None) -> dict[str, dict[str, float]]:
+    """The fitted CUSUM parameters per fault from the "cusum_model" section (or an override dict)."""
+    v = CAL.TABLE["cusum_model"] if section is None else section
+    out = {}
+    for f, tag in (("valve", "v"), ("pressure", "p")):
+        out[f] = {k: float(v[f"{tag}_{k}"].value) for k in ("mu0", "mu1", "sigma", "h", "smax")}
+    return out
+
+
+def make_cal(dtype=np.float64, thresholds: dict[str, float] | None = None,
+             fits: dict[str, dict[str, float]] | None = None) -> np.ndarray:  # fmt: skip
+    """Build the constant array. thresholds / fits override the table's CUSUM h / fitted normals (for tuning)."""
+    cal = np.empty(NC, dtype=dtype)
+    cal[K_IC:K_UIO] = input_check.make_cal(dtype)
+    cal[K_UIO:K_SMO] = uio.make_cal(dtype)
+    cal[K_SMO:K_CV] = smo.make_cal(dtype)
+    cp = cusum_params()
+    if fits:
+        for f, d in fits.items():
+            cp[f].update(d)
+    if thresholds:
+        for f, h in thresholds.items():
+            cp[f]["h"] = float(h)
+            cp[f]["smax"] = max(cp[f]["smax"], 2.0 * float(h) if math.isfinite(h) else cp[f]["smax"])
+    for f, k0 in (("valve", K_CV), ("pressure", K_CP)):
+        d = cp[f]
+        h = d["h"] if math.isfinite(d["h"]) else 1e30
+        cal[k0:k0 + cusum.NC] = cusum.make_cal(d["mu0"], d["mu1"], d["sigma"], h, max(d["smax"], h), dtype)
+    m = uio.model_coefficients()
+    c = CAL.TABLE["cusum_model"]
+    cal[K_P0] = m["p0"]
+    cal[K_N0] = m["n0"]
+    cal[K_TH0] = m["th0"]
+    cal[K_GATE] = c["jump_gate"].value
+    cal[K_ALPHA_B] = 1.0 - math.exp(-m["ts"] / float(c["tau_base"].value))
+    cal[K_N_WARM] = c["n_warm"].value
+    cal[K_N_HOLD] = c["n_hold"].value
+    cal[K_GAP_RESET] = c["gap_reset"].value
+    cal[K_N_LEARN] = round(float(c["learn_min_s"].value) / m["ts"])
+    return cal
+
+
+def make_state(dtype=np.float64) -> tuple[np.ndarray, np.ndarray]:
+    """Fresh (st, ist) arrays; the observers start on the first accepted frame."""
+    st = np.zeros(NF, dtype=dtype)
+    ist = np.zeros(NI, dtype=np.int64)
+    reset(st, ist)
+    return st, ist
+
+
+@nb.njit(cache=True)
+def reset(st, ist):
+    """Back to power-on: counters cleared, no bias, no baseline, observers restart on the next frame."""
+    st[:] = 0
+    ist[:] = 0
+    input_check.reset(ist[I_IC:I_IC + input_check.NI])
+    ist[I_FIRST_V] = -1
+    ist[I_FIRST_P] = -1
+
+
+@nb.njit(cache=True)
+def learned(st, ist, cal, out):
+    """Copy the values worth keeping for the next drive cycle into out[NL] (see "Learned values" above).
+
+    The baseline (L_BASE, L_RPOFF) is the one learned while healthy: the live one if no valve alarm was raised
+    since the reset, else the one at the first valve alarm (the base is frozen from the fault's onset, so it
+    is the pre-fault value; after the alarm the CUSUM can touch zero and let the base creep into the fault).
+    L_VALID says whether that baseline adapted for at least n_learn frames (or was itself restored valid).
+    L_BHAT is the live accommodated sensor bias (a fault estimate, carried so that the pressure test keeps
+    failing while the sensor stays biased)."""
+    if ist[I_FIRST_V] >= 0:
+        out[L_BASE] = st[F_LBASE]
+        out[L_RPOFF] = st[F_LRPOFF]
+        out[L_VALID] = 1.0 if ist[I_LVALID] != 0 else 0.0
+    else:
+        out[L_BASE] = st[F_BASE]
+        out[L_RPOFF] = st[F_RPOFF]
+        out[L_VALID] = 1.0 if ist[I_LEARN] >= np.int64(cal[K_N_LEARN]) else 0.0
+    out[L_BHAT] = st[F_BHAT]
+
+
+@nb.njit(cache=True)
+def reset_learned(st, ist, cal, vals):
+    """reset(), then restore the learned values vals[NL] (from learned(), possibly of an earlier cycle).
+
+    b_hat is always restored. A valid baseline is restored with I_RESTORED = 1: the warm-up then keeps it
+    (instead of taking r_N as the engine's offset, which would absorb a fault present from key-on), and at
+    the end of the warm-up the key-on check compares r_p - b_hat with the learned offset: if the sensor now
+    reads lower than the restored bias says by more than jump_gate (the bias went away while the engine was
+    off), b_hat takes the difference, like a jump (I_N_ACCOM, I_N_KEYON). An invalid baseline starts cold; a
+    nonzero b_hat then still gets the key-on check, against the offset learned so far (I_RESTORED = 2: good
+    enough for the check, which needs a few 0.1 kPa, even when too short-lived to be the valve reference).
+    vals may be the (st, ist) pair's own learned() copy: it is read before the reset."""
+    base = vals[L_BASE]
+    rpoff = vals[L_RPOFF]
+    bhat = vals[L_BHAT]
+    valid = vals[L_VALID] > 0.5
+    reset(st, ist)
+    if -20.0 <= bhat <= 20.0:  # False for NaN
+        st[F_BHAT] = bhat
+    if valid and base == base and rpoff == rpoff and -145.0 <= base <= 145.0 and -20.0 <= rpoff <= 20.0:
+        st[F_BASE] = base
+        st[F_RPOFF] = rpoff
+        ist[I_LEARN] = np.int64(cal[K_N_LEARN])
+        ist[I_RESTORED] = 1
+    elif st[F_BHAT] != 0.0:
+        ist[I_RESTORED] = 2
+        st[F_LRPOFF] = rpoff if -20.0 <= rpoff <= 20.0 else 0.0
+
+
+@nb.njit(cache=True, inline="always")
+def _alarm_bits(st, cal):
+    d = 0
+    if cusum.alarm_at(st, F_CV, cal, K_CV):
+        d |= D_VALVE
+    if cusum.alarm_at(st, F_CP, cal, K_CP):
+        d |= D_PRESS
+    return d
+
+
+@nb.njit(cache=True)
+def step(st, ist, cal, y1, y2, theta_cmd, tick):
+    """Process one frame; return the decision bits (see the module doc)."""
+    st[F_IN_Y1] = y1
+    st[F_IN_Y2] = y2
+    st[F_IN_TH] = theta_cmd
+    y1 = st[F_IN_Y1]
+    y2 = st[F_IN_Y2]
+    th = st[F_IN_TH]
+    status = input_check.step_at(ist, I_IC, cal, K_IC, y1, y2, th, tick)
+    if status > input_check.GAP:
+        return _alarm_bits(st, cal) | D_REJECTED
+    p = y1 - cal[K_P0]
+    n = y2 - cal[K_N0]
+    u = th - cal[K_TH0]
+    if ist[I_STARTED] == 0 or ist[I_IC + input_check.I_GAP] > cal[K_GAP_RESET]:
+        return _start(st, ist, cal, y1, y2, p, n)
+    if status == input_check.GAP:
+        ist[I_N_RESYNC] += 1
+        st[F_RP] = p - st[F_SMO + smo.S_PM]
+        uio.resync_at(st, F_UIO, cal, K_UIO, p - st[F_BHAT], n, u)
+        smo.resync_at(st, F_SMO, cal, K_SMO, n, u)
+        ist[I_HOLD] = np.int64(cal[K_N_HOLD])
+        return _alarm_bits(st, cal) | D_HOLD
+
+    bhat = st[F_BHAT]
+    pm = st[F_SMO + smo.S_PM]  # pressure estimate for this tick
+    rp = p - pm
+    rj = rp - st[F_RP]  # one-frame innovation of the pressure residual
+    jump = rj > cal[K_GATE] or rj < -cal[K_GATE]
+    if jump:
+        bhat = bhat + rj
+        st[F_BHAT] = bhat
+        ist[I_N_ACCOM] += 1
+        rj = rj - rj  # the jump went into b_hat: keep it out of r_pb
+    t_raw = uio.step_at(st, F_UIO, cal, K_UIO, p - bhat, n, u)
+    rn = smo.step_at(st, F_SMO, cal, K_SMO, n, u, t_raw)
+    rv = rn - st[F_BASE]
+    st[F_RP] = rp
+    st[F_RN] = rn
+    st[F_RJ] = rj
+    st[F_RPB] = bhat + rj
+    st[F_RV] = rv
+    st[F_PMHAT] = pm + cal[K_P0]
+    st[F_NHAT] = st[F_SMO + smo.S_NH] + cal[K_N0]
+    st[F_THAT] = st[F_UIO + uio.S_TF]
+    if ist[I_WARM] > 0:
+        ist[I_WARM] -= 1
+        if ist[I_RESTORED] != 1:
+            st[F_BASE] = rn
+            st[F_RPOFF] = rp - bhat
+            if ist[I_RESTORED] == 2 and ist[I_WARM] == 0:
+                ist[I_RESTORED] = 0
+                if _keyon_check(st, ist, cal, rp - bhat - st[F_LRPOFF]):
+                    _init_observers(st, ist, cal, y1, y2, p, n)  # again, on the corrected b_hat
+        elif ist[I_WARM] == 0 and _keyon_check(st, ist, cal, rp - bhat - st[F_RPOFF]):
+            _init_observers(st, ist, cal, y1, y2, p, n)  # again, on the corrected b_hat
+        return _alarm_bits(st, cal) | D_HOLD
+    if ist[I_HOLD] > 0:
+        ist[I_HOLD] -= 1
+        return _alarm_bits(st, cal) | D_HOLD
+    d = 0
+    if cusum.step_at(st, F_CV, cal, K_CV, rv):
+        d |= D_VALVE
+        if ist[I_FIRST_V] < 0:
+            ist[I_FIRST_V] = tick
+            st[F_LBASE] = st[F_BASE]
+            st[F_LRPOFF] = st[F_RPOFF]
+            ist[I_LVALID] = 1 if ist[I_LEARN] >= np.int64(cal[K_N_LEARN]) else 0
+    if st[F_CV + cusum.S_S] <= np.float32(0.0):
+        st[F_BASE] += cal[K_ALPHA_B] * (rn - st[F_BASE])
+        st[F_RPOFF] += cal[K_ALPHA_B] * (rp - bhat - st[F_RPOFF])
+        ist[I_LEARN] += 1
+    if cusum.step_at(st, F_CP, cal, K_CP, bhat + rj):
+        d |= D_PRESS
+        if ist[I_FIRST_P] < 0:
+            ist[I_FIRST_P] = tick
+    return d
+
+
+@nb.njit(cache=True)
+def _keyon_check(st, ist, cal, dev):
+    """End of a warm-up with a restored baseline: a sensor reading below the restored bias (dev < -gate) means
+    the bias is gone (or smaller): b_hat takes the difference (True: the caller restarts the observers on it).
+    A reading above it is left to the tests (a valve fault from key-on raises r_p by ~1.3 kPa too)."""
+    if dev < -cal[K_GATE]:
+        st[F_BHAT] += dev
+        ist[I_N_ACCOM] += 1
+        ist[I_N_KEYON] += 1
+        return True
+    return False
+
+
+@nb.njit(cache=True)
+def _start(st, ist, cal, y1, y2, p, n):
+    """First accepted frame, or the first after a long gap: (re)start the observers, hold the tests."""
+    if ist[I_STARTED] != 0:
+        ist[I_N_RESTART] += 1
+    ist[I_STARTED] = 1
+    return _init_observers(st, ist, cal, y1, y2, p, n)
+
+
+@nb.njit(cache=True)
+def _init_observers(st, ist, cal, y1, y2, p, n):
+    pc = p - st[F_BHAT]
+    uio.init(st[F_UIO:F_UIO + uio.NS], cal[K_UIO:K_SMO], pc, n)
+    smo.init(st[F_SMO:F_SMO + smo.NS], cal[K_SMO:K_CV], pc, n)
+    ist[I_WARM] = np.int64(cal[K_N_WARM])
+    ist[I_HOLD] = 0
+    st[F_RP] = st[F_BHAT]  # r_p = p - pm_hat with pm_hat = p - b_hat
+    st[F_PMHAT] = y1 - st[F_BHAT]
+    st[F_NHAT] = y2
+    return _alarm_bits(st, cal) | D_HOLD
+
+
+# ---- batch evaluation: the same step over many runs ----
+# per-run outputs of run_batch: for each fault j (0 valve, 1 pressure)
+#   first[i, j]   first alarm frame index (-1 = none)
+#   pre[i, j]     max of the CUSUM statistic over frames [0, onset_k[i, j]) (whole run if no onset)
+#   win[i, j]     max over [onset_k, onset_k + win_k) (0 if no onset)
+#   env[i, j, m]  running max of the statistic from onset_k, sampled every env_step frames (m < env.shape[2])
+#   pre_oth[i, j] max over [0, onset_k[i, 1 - j]) (the other fault's onset; whole run if none): isolation
+@nb.njit(cache=True, parallel=True)
+def run_batch(y1, y2, th, cal, onset_k, win_k, env_step, first, pre, win, env, pre_oth, trace_rv, trace_rpb):
+    n_runs, n_k = y1.shape
+    n_env = env.shape[2]
+    for i in nb.prange(n_runs):
+        st = np.zeros(NF, dtype=cal.dtype)
+        ist = np.zeros(NI, dtype=np.int64)
+        _run_one(st, ist, cal, y1[i], y2[i], th[i], onset_k[i], win_k, env_step, first[i], pre[i], win[i],
+                 env[i], pre_oth[i], n_env, n_k, trace_rv, trace_rpb, i)  # fmt: skip
+
+
+@nb.njit(cache=True)
+def _run_one(st, ist, cal, y1, y2, th, onset_k, win_k, env_step, first, pre, win, env, pre_oth, n_env, n_k,
+             trace_rv, trace_rpb, i):  # fmt: skip
+    reset(st, ist)
+    for j in range(2):
+        first[j] = -1
+        pre[j] = 0.0
+        win[j] = 0.0
+        pre_oth[j] = 0.0
+        for m in range(n_env):
+            env[j, m] = 0.0
+    run_max0 = 0.0
+    run_max1 = 0.0
+    keep = trace_rv.shape[0] > i
+    for k in range(n_k):
+        d = step(st, ist, cal, y1[k], y2[k], th[k], k)
+        for j in range(2):
+            s = st[F_CV] if j == 0 else st[F_CP]
+            if first[j] < 0 and ((d & (1 << j)) != 0):
+                first[j] = k
+            oo = onset_k[1 - j]
+            if (oo < 0 or k < oo) and s > pre_oth[j]:
+                pre_oth[j] = s
+            ok = onset_k[j]
+            if ok < 0 or k < ok:
+                if s > pre[j]:
+                    pre[j] = s
+            else:
+                if k < ok + win_k and s > win[j]:
+                    win[j] = s
+                if j == 0:
+                    if s > run_max0:
+                        run_max0 = s
+                    rm = run_max0
+                else:
+                    if s > run_max1:
+                        run_max1 = s
+                    rm = run_max1
+                q = k - ok
+                if q % env_step == 0 and q // env_step < n_env:
+                    env[j, q // env_step] = rm
+        if keep:
+            trace_rv[i, k] = st[F_RV]
+            trace_rpb[i, k] = st[F_RPB]
+
+
+@nb.njit(cache=True)
+def run_frames(st, ist, cal, y1, y2, th, ticks, dec):
+    """Plain jitted loop: one step per frame (the allocation test and the speed benchmark drive this)."""
+    for k in range(y1.shape[0]):
+        dec[k] = step(st, ist, cal, y1[k], y2[k], th[k], ticks[k])
+
+
+@nb.njit(cache=True)
+def run_trace(st, ist, cal, y1, y2, th, ticks, dec, out):
+    """Like run_frames, also copying the float state after each frame into out[k, :NF] (plots, vectors)."""
+    for k in range(y1.shape[0]):
+        dec[k] = step(st, ist, cal, y1[k], y2[k], th[k], ticks[k])
+        for j in range(NF):
+            out[k, j] = st[j]

@@ -1,0 +1,315 @@
+"""The monitor core: one sensor frame through supervision, both detectors and the DTC memory.
+
+This is the composition a C port writes as its `monitor_step`: plain numbers and bytes in, decisions and DTC
+events out, no bus, clock, file or logging inside. The host (firmware_py/monitor.py) owns the bus and calls
+
+    core = MonitorCore()
+    core.on_sensor(now_ms, data)   # every EngineSensors frame (8 bytes as received)
+    core.on_status(now_ms, data)   # every EngineStatus frame: ignition, operation cycle, coolant
+    core.on_time(now_ms)           # periodically (and before each frame): notices silence -> U0100
+
+`now_ms` is the monitor's clock in ms (bus timestamps in real time, or simulated time in fast-forwarded runs;
+the host decides). Per accepted frame both detectors step on the same checked sample: the model-based one
+(UIO + SMO + CUSUM, firmware_py/model_fdi.py) and the data-driven one (frame means + LDA + two-stage CUSUM,
+firmware_py/lda_detector.py). Which detector's decision drives each DTC is a calibration ("monitor" section:
+model, lda, either, both). A frame the supervision rejects reaches no detector; while the stream is timed out
+the detectors are frozen (their tests are "not completed", never failed), and they are re-initialised when
+frames return, so a gap cannot become a P0106 / P0507.
+
+Learned values (calibration "monitor" keep_learned, default 1): at each operation-cycle end the model-based
+detector's learned values (model_fdi.learned: its healthy r_N baseline and offset, the accommodated MAP-sensor
+bias) are captured into ``learned`` (the keep-alive memory; ``learned_gen`` counts changes, EV_LEARNED tells
+the host to persist them); the next cycle starts with ``model_fdi.reset_learned`` instead of a cold reset, so
+a fault present from key-on is a deviation from what this engine learned and fails its test again (the J1979
+second trip). A re-initialisation after a sensor-frame gap keeps the values learned so far. A DTC clear
+(service 04, noticed through the DTC memory's clear count ``g[G_CLEARS]``, whoever made it) forgets them and
+restarts the model-based detector cold: a repaired engine re-learns. With keep_learned = 0 every cycle starts
+cold (the behaviour before). The data-driven detector's learned healthy reference (lda_detector.learned) is kept
+the same way, in memory only (``lda_learned``; the host does not persist it).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from idlemon.firmware.core import calibration as CAL
+from idlemon.firmware.core import cusum, dtc, frames, input_check, lda_detector, model_fdi, obd_service
+from idlemon.firmware.core import supervision as SV
+from idlemon.firmware.host import lda_cal
+
+from idlemon.errors import ConfigError
+
+SOURCES = ("model", "lda", "either", "both")
+
+# event bits of one call (host: log them, persist on DTC changes)
+EV_DTC = 1  # the DTC memory changed (dtc.generation moved)
+EV_RESYNC = 2  # detectors re-initialised after a gap
+EV_TIMEOUT = 4  # the sensor stream timed out (U0100 failing, detectors frozen)
+EV_CYCLE_END = 8
+EV_CYCLE_START = 16
+EV_ALARM = 32  # a detector raised a new alarm
+EV_LEARNED = 64  # the learned values changed (captured at a cycle end, or forgotten after a clear): persist them
+
+
+@dataclass
+class FrameOut:
+    """What one sensor frame did (the host logs it; all plain numbers)."""
+
+    verdict: int = SV.V_REJ_DLC
+    tick: int = -1
+    y1: float = float("nan")
+    y2: float = float("nan")
+    theta: float = float("nan")
+    model_bits: int = 0
+    lda_bits: int = 0
+    valve: bool = False  # the decisions that drive the DTCs
+    pressure: bool = False
+    events: int = 0
+
+
+def _source(name: str) -> str:
+    v = str(CAL.value("monitor", name))
+    if v not in SOURCES:
+        raise ConfigError(name, f"must be one of {SOURCES}, got {v!r}")
+    return v
+
+
+def _flag(name: str) -> bool:
+    v = CAL.value("monitor", name)
+    if v not in (0, 1):
+        raise ConfigError(name, f"must be 0 or 1, got {v!r}")
+    return bool(v)
+
+
+class MonitorCore:
+    def __init__(self, dtype=np.float64, lda_calibration: dict | None = None, dtc_state: dtc.DtcState | None = None,
+                 learned: np.ndarray | None = None):  # fmt: skip
+        """``learned``: model_fdi.NL learned values kept from an earlier run (the host's image), else none."""
+        self.dtype = dtype
+        self.sup_cal = SV.make_cal()
+        self.sup = SV.init()
+        self.ic_cal = input_check.make_cal(dtype)
+        self.ic = input_check.make_state()  # the LDA detector's input check (model_fdi checks inside its step)
+        self.m_cal = model_fdi.make_cal(dtype)
+        self.m_st, self.m_ist = model_fdi.make_state(dtype)
+        self.lda_calibration = lda_calibration if lda_calibration is not None else lda_cal.load()
+        self.l_cal = lda_cal.cal_array(self.lda_calibration, dtype)
+        self.l_sf, self.l_si = lda_detector.new_state(dtype)
+        self.src_valve = _source("dtc_source_valve")
+        self.src_pressure = _source("dtc_source_pressure")
+        self.mode06_every = int(CAL.value("monitor", "mode06_every_frames"))
+        self.dtc_cal = dtc.make_cal()
+        self.dtc = dtc_state if dtc_state is not None else dtc.init(self.dtc_cal)
+        self.keep_learned = _flag("keep_learned")
+        self.learned = np.zeros(model_fdi.NL, dtype=dtype)  # keep-alive memory (L_VALID 0, b_hat 0: none)
+        if learned is not None:
+            self.learned[:] = learned
+        self.learned_gen = 0
+        self._learned_now = np.zeros(model_fdi.NL, dtype=dtype)
+        # the data-driven detector's learned healthy reference: kept across cycles in memory only (not in the
+        # host's image: a restarted monitor re-learns it)
+        self.lda_learned = np.zeros(lda_detector.NL, dtype=dtype)
+        self._lda_learned_now = np.zeros(lda_detector.NL, dtype=dtype)
+        self._clears_seen = int(self.dtc.g[dtc.G_CLEARS])
+        self._reset_detectors()
+        self.live = obd_service.Live()
+        self.cycle_open = False  # the first EngineStatus with the ignition on starts a cycle
+        self.op_cycle = -1
+        self.coolant_min = float("inf")
+        self.coolant_max = float("-inf")
+        self.frozen = False
+        self.alarms = 0
+        self.n_status = 0
+        self.n_status_bad = 0
+        self._frames_since_mode06 = 0
+        self.last_now_ms = 0
+        self.report_ms = int(CAL.value("monitor", "report_every_ms"))
+        self._last_report_ms = -(10**9)
+        self._last_valve = self._last_press = False
+        self._lost_failing = False
+
+    # ---- detectors ----
+    def _reset_detectors(self, learned: np.ndarray | None = None, lda_learned: np.ndarray | None = None) -> None:
+        input_check.reset(self.ic)
+        if learned is not None and self.keep_learned:
+            model_fdi.reset_learned(self.m_st, self.m_ist, self.m_cal, learned)
+        else:
+            model_fdi.reset(self.m_st, self.m_ist)
+        if lda_learned is not None and self.keep_learned:
+            lda_detector.reset_learned(self.l_sf, self.l_si, self.l_cal, lda_learned)
+        else:
+            lda_detector.init(self.l_sf, self.l_si, self.l_cal)
+
+    def _resync_detectors(self) -> None:
+        """Re-initialise after a gap, keeping what the model-based detector has learned so far."""
+        model_fdi.learned(self.m_st, self.m_ist, self.m_cal, self._learned_now)
+        lda_detector.learned(self.l_sf, self.l_si, self.l_cal, self._lda_learned_now)
+        self._reset_detectors(self._learned_now, self._lda_learned_now)
+
+    def poll_clear(self) -> int:
+        """Notice a DTC clear made since the last call (by the OBD handler): forget the learned values and
+        restart the model-based detector cold. Called per frame; the host may call it after an OBD request."""
+        n = int(self.dtc.g[dtc.G_CLEARS])
+        if n == self._clears_seen:
+            return 0
+        self._clears_seen = n
+        if not self.keep_learned:
+            return 0
+        self.learned[:] = 0
+        self.lda_learned[:] = 0
+        self.learned_gen += 1
+        model_fdi.reset(self.m_st, self.m_ist)
+        return EV_LEARNED
+
+    def _combine(self, src: str, model_on: bool, lda_on: bool) -> bool:
+        if src == "model":
+            return model_on
+        if src == "lda":
+            return lda_on
+        if src == "either":
+            return model_on or lda_on
+        return model_on and lda_on
+
+    # ---- frames ----
+    def on_time(self, now_ms: int) -> int:
+        """Notice silence; while timed out, U0100 fails and the detectors are frozen."""
+        self.last_now_ms = now_ms
+        ev = 0
+        if SV.step_time(self.sup, self.sup_cal, now_ms):
+            if not self.frozen:
+                self.frozen = True
+                ev |= EV_TIMEOUT
+            ev |= self._report(dtc.LOST_COMM, True, now_ms)
+            self._lost_failing = True
+        return ev
+
+    def on_sensor(self, now_ms: int, data: bytes) -> FrameOut:
+        out = FrameOut()
+        out.events = self.on_time(now_ms) | self.poll_clear()
+        s = frames.unpack_sensors(data)
+        v = SV.step_frame(self.sup, self.sup_cal, now_ms, s.status, s.counter, s.range_flags)
+        out.verdict = v
+        if v >= SV.V_REJ_DLC:
+            return out
+        if v == SV.V_RESYNC or self.frozen:
+            self._resync_detectors()
+            self.frozen = False
+            out.events |= EV_RESYNC
+        tick = int(self.sup[SV.S_TICK])
+        out.tick, out.y1, out.y2, out.theta = tick, s.map_kpa, s.speed_rpm, s.iac_pct
+        self.live.map_kpa, self.live.rpm, self.live.iac_pct = s.map_kpa, s.speed_rpm, s.iac_pct
+        mb = int(model_fdi.step(self.m_st, self.m_ist, self.m_cal, s.map_kpa, s.speed_rpm, s.iac_pct, tick))
+        lb = int(lda_detector.step(self.l_sf, self.l_si, self.l_cal, self.ic, self.ic_cal,
+                                   s.map_kpa, s.speed_rpm, s.iac_pct, tick))  # fmt: skip
+        out.model_bits, out.lda_bits = mb, lb
+        if lb & (lda_detector.ST_ALARM_V | lda_detector.ST_ALARM_P):
+            self.alarms += 1
+            out.events |= EV_ALARM
+        lda_v = self.l_si[lda_detector.I_ALARM_V] >= 0
+        lda_p = self.l_si[lda_detector.I_ALARM_P] >= 0
+        valve = self._combine(self.src_valve, bool(mb & model_fdi.D_VALVE), bool(lda_v))
+        press = self._combine(self.src_pressure, bool(mb & model_fdi.D_PRESS), bool(lda_p))
+        out.valve, out.pressure = valve, press
+        held = bool(mb & (model_fdi.D_HOLD | model_fdi.D_REJECTED))
+        # Report a test result when it changes, and otherwise every report_ms: the DTC memory's debouncing
+        # works on time, not on the number of reports, and this keeps its cost off most frames.
+        due = now_ms - self._last_report_ms >= self.report_ms
+        if not held and (due or valve != self._last_valve or press != self._last_press):
+            out.events |= self._report(dtc.VALVE, valve, now_ms)
+            out.events |= self._report(dtc.PRESSURE, press, now_ms)
+            self._last_valve, self._last_press = valve, press
+        if due or self._lost_failing:
+            out.events |= self._report(dtc.LOST_COMM, False, now_ms)
+            self._lost_failing = False
+        if due:
+            self._last_report_ms = now_ms
+        self._frames_since_mode06 += 1
+        if self._frames_since_mode06 >= self.mode06_every:
+            self._frames_since_mode06 = 0
+            self._mode06()
+        return out
+
+    def _report(self, idx: int, failed: bool, now_ms: int) -> int:
+        gen = self.dtc.generation
+        lv = self.live
+        dtc.report(self.dtc, idx, failed, int(now_ms), lv.map_kpa, lv.rpm, lv.speed_kph, lv.iac_pct, lv.coolant_c)
+        return EV_DTC if self.dtc.generation != gen else 0
+
+    def _mode06(self) -> None:
+        """Mode 06 test values: each test value against its limits (calibration section "dtc")."""
+        for mid, tid, value, lo, hi in self.monitor_values():
+            dtc.set_monitor_result(self.dtc, mid, tid, value, lo, hi)
+
+    def monitor_values(self) -> list[tuple[int, int, float, float, float]]:
+        """(OBDMID, TID, value, min, max) of each on-board test, in the test's scaled unit."""
+        c = lambda name: int(CAL.value("dtc", name))  # noqa: E731
+        st, cal = self.m_st, self.m_cal
+        gap_limit = float(CAL.value("frames", "sensor_lost_ms"))
+        return [
+            (c("mid_valve_cusum"), c("tid_valve_cusum"), float(st[model_fdi.F_CV + cusum.S_S]), 0.0,
+             float(cal[model_fdi.K_CV + cusum.C_H])),
+            (c("mid_valve_theta"), c("tid_valve_theta"), float(st[model_fdi.F_RV]), -327.0, 327.0),
+            (c("mid_pressure_cusum"), c("tid_pressure_cusum"), float(st[model_fdi.F_CP + cusum.S_S]), 0.0,
+             float(cal[model_fdi.K_CP + cusum.C_H])),
+            (c("mid_pressure_resid"), c("tid_pressure_resid"), float(st[model_fdi.F_RPB]), -327.0, 327.0),
+            (c("mid_frames_gap"), c("tid_frames_gap"), float(self.sup[SV.S_MAX_GAP_MS]), 0.0, gap_limit),
+        ]  # fmt: skip
+
+    def live_values(self) -> obd_service.Live:
+        """The live values with the supervision counters refreshed (for the OBD handler)."""
+        c = SV.counters(self.sup)
+        lv = self.live
+        lv.frames_rx = c["rx"]
+        lv.frames_rejected = c["wrong_dlc"] + c["wrong_crc"] + c["repeated"] + c["out_of_range"]
+        lv.frame_gaps = c["timeouts"] + c["resyncs"] + c["late"]
+        lv.alarms = self.alarms
+        lv.supervision = tuple(c[name] for name in obd_service.SUPERVISION_FIELDS)
+        return lv
+
+    def on_status(self, now_ms: int, data: bytes) -> int:
+        """Ignition and operation cycles from EngineStatus; a bad frame is counted and ignored."""
+        st = frames.unpack_status(data)
+        self.n_status += 1
+        if st.status != frames.E2E_OK:
+            self.n_status_bad += 1
+            return 0
+        ev = self.poll_clear()
+        self.live.coolant_c = st.coolant_c
+        self.live.engine_running = st.engine_running
+        if st.ignition_on:
+            if self.cycle_open and 0 <= self.op_cycle != st.operation_cycle:
+                ev |= self._cycle_end(now_ms)  # a new cycle without the ignition-off frame in between
+            if not self.cycle_open:
+                ev |= self._cycle_start(now_ms, st.operation_cycle)
+        elif self.cycle_open:
+            ev |= self._cycle_end(now_ms)
+        self.op_cycle = st.operation_cycle
+        if self.cycle_open:
+            self.coolant_min = min(self.coolant_min, st.coolant_c)
+            self.coolant_max = max(self.coolant_max, st.coolant_c)
+        SV.set_ignition(self.sup, st.ignition_on, now_ms)
+        return ev
+
+    def _cycle_end(self, now_ms: int) -> int:
+        gen = self.dtc.generation
+        warm_up = self.coolant_max - self.coolant_min >= 22.0 and self.coolant_max >= 71.0
+        dtc.operation_cycle_end(self.dtc, warm_up)
+        self.cycle_open = False
+        ev = EV_CYCLE_END | (EV_DTC if self.dtc.generation != gen else 0)
+        if self.keep_learned:
+            model_fdi.learned(self.m_st, self.m_ist, self.m_cal, self.learned)
+            lda_detector.learned(self.l_sf, self.l_si, self.l_cal, self.lda_learned)
+            self.learned_gen += 1
+            ev |= EV_LEARNED
+        return ev
+
+    def _cycle_start(self, now_ms: int, cycle_id: int) -> int:
+        """A cycle starts; the id lets a monitor restarted mid-drive resume the cycle its image was in."""
+        gen = self.dtc.generation
+        dtc.operation_cycle_start(self.dtc, cycle_id)
+        self.cycle_open = True
+        self.coolant_min, self.coolant_max = float("inf"), float("-inf")
+        self._reset_detectors(self.learned, self.lda_learned)
+        self.frozen = False
+        return EV_CYCLE_START | (EV_DTC if self.dtc.generation != gen else 0)

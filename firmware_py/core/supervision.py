@@ -1,0 +1,174 @@
+"""Frame supervision of the sensor stream: length, checksum, counter, range and timing, portable.
+
+The host decodes a frame (firmware_py/frames.py gives its E2E status, counter and range flags) and asks
+`step_frame` what to do with it; it calls `step_time` periodically (every received frame of any kind and on a
+timer) so that silence is noticed even when nothing arrives. Time is an argument (`now_ms`), so the same logic
+runs on bus timestamps (real time) and on a simulated clock (fast-forwarded runs).
+
+A verdict per sensor frame:
+  V_USE       use the values; `st[S_TICK]` is the frame's sample tick for the detectors
+  V_USE_LOST  use them; 1..2 frames were lost before it (counted; the tick jumps, the detectors see the gap)
+  V_RESYNC    use them, but re-initialise the detectors first: the stream came back after a timeout or a
+              counter jump too long to bridge, so no detector memory may reach across the gap
+  V_REJ_DLC, V_REJ_CRC, V_REJ_REPEATED, V_REJ_RANGE   reject (counted by reason); nothing downstream sees it
+Silence longer than `lost_ms` while the ignition is on sets `S_TIMED_OUT` (the host reports U0100 failing and
+freezes the detectors) until a good frame arrives. With the ignition off, silence is expected and not a fault.
+
+State (int64, NS): see the S_* names. Calibration (int64, NC): C_PERIOD_MS, C_LATE_MS, C_LOST_MS, C_MAX_DELTA,
+C_MODULO. All counters saturate at 2**62. Never raises.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+from idlemon.firmware.core import calibration as CAL
+
+# verdicts
+V_USE, V_USE_LOST, V_RESYNC, V_REJ_DLC, V_REJ_CRC, V_REJ_REPEATED, V_REJ_RANGE = range(7)
+VERDICT_NAMES = ("use", "use_after_loss", "resync", "wrong_dlc", "wrong_crc", "repeated", "out_of_range")
+
+# state layout
+(S_LAST_COUNTER, S_LAST_RX_MS, S_TICK, S_TIMED_OUT, S_IGNITION, S_N_RX, S_N_USED, S_N_DLC, S_N_CRC,
+ S_N_REPEATED, S_N_RANGE, S_N_LOST, S_N_WRONG_SEQ, S_N_LATE, S_N_TIMEOUTS, S_N_RESYNC,
+ S_MAX_GAP_MS) = range(17)  # fmt: skip
+NS = 17
+COUNTER_NAMES = ("rx", "used", "wrong_dlc", "wrong_crc", "repeated", "out_of_range", "lost_frames",
+                 "wrong_sequence", "late", "timeouts", "resyncs", "max_gap_ms")  # fmt: skip
+_COUNTER_SLOTS = (S_N_RX, S_N_USED, S_N_DLC, S_N_CRC, S_N_REPEATED, S_N_RANGE, S_N_LOST, S_N_WRONG_SEQ,
+                  S_N_LATE, S_N_TIMEOUTS, S_N_RESYNC, S_MAX_GAP_MS)  # fmt: skip
+
+# calibration layout
+C_PERIOD_MS, C_LATE_MS, C_LOST_MS, C_MAX_DELTA, C_MODULO = range(5)
+NC = 5
+
+# E2E statuses of frames.py (kept numeric here so the core does not import the host codec)
+E2E_OK, E2E_WRONG_DLC, E2E_WRONG_CRC = 0, 1, 2
+_SAT = 2**62
+
+
+def make_cal() -> np.ndarray:
+    v = lambda name: int(CAL.value("frames", name))  # noqa: E731
+    cal = np.empty(NC, dtype=np.int64)
+    cal[C_PERIOD_MS] = v("sensor_period_ms")
+    cal[C_LATE_MS] = v("sensor_timeout_ms")
+    cal[C_LOST_MS] = v("sensor_lost_ms")
+    cal[C_MAX_DELTA] = v("e2e_max_delta_counter")
+    cal[C_MODULO] = v("e2e_counter_modulo")
+    return cal
+
+
+def init() -> np.ndarray:
+    st = np.zeros(NS, dtype=np.int64)
+    reset(st)
+    return st
+
+
+@nb.njit(cache=True)
+def reset(st):
+    """Forget the stream (power-up): counters to zero, no previous frame, ignition assumed on."""
+    st[:] = 0
+    st[S_LAST_COUNTER] = -1
+    st[S_LAST_RX_MS] = -1
+    st[S_IGNITION] = 1
+
+
+@nb.njit(cache=True, inline="always")
+def _inc(st, i, n):
+    st[i] = min(st[i] + n, _SAT)
+
+
+@nb.njit(cache=True)
+def step_frame(st, cal, now_ms, e2e_status, counter, range_flags):
+    """The verdict on one received sensor frame (see the module docstring)."""
+    _inc(st, S_N_RX, 1)
+    if e2e_status == E2E_WRONG_DLC:
+        _inc(st, S_N_DLC, 1)
+        return V_REJ_DLC
+    if e2e_status != E2E_OK:
+        _inc(st, S_N_CRC, 1)
+        return V_REJ_CRC
+    last = st[S_LAST_COUNTER]
+    # "no previous frame" is S_LAST_COUNTER < 0: any now_ms is a valid time (a host clock may be negative)
+    gap_ms = now_ms - st[S_LAST_RX_MS] if last >= 0 else 0
+    if last >= 0:
+        delta = (counter - last) % cal[C_MODULO]
+        if delta == 0:
+            _inc(st, S_N_REPEATED, 1)
+            return V_REJ_REPEATED
+        if gap_ms > 0:
+            # The 4-bit counter wraps every 16 frames. When the gap is at least one whole wrap longer than the
+            # counter step, the wraps are lost frames too (periods rounded, wraps floored: jitter never adds
+            # one; the sim clock's 5 ms per frame never triggers this): 17 lost frames are not "1 lost" and 16
+            # are not "in sequence". A sender that stalls >= 80 ms and then goes on in sequence is counted as
+            # 16 lost frames per wrap (the monitor cannot tell the two apart; the detectors resynchronise).
+            # A same-counter frame stays "repeated" whatever the gap: a replay is never taken for new data.
+            periods = (gap_ms + cal[C_PERIOD_MS] // 2) // cal[C_PERIOD_MS]
+            if periods - delta >= cal[C_MODULO]:
+                delta += (periods - delta) // cal[C_MODULO] * cal[C_MODULO]
+    else:
+        delta = 1
+    if range_flags != 0:
+        # the sender saturated a value: the counter still advances, the values are not usable
+        st[S_LAST_COUNTER] = counter
+        st[S_LAST_RX_MS] = now_ms
+        st[S_TICK] += delta
+        if delta > 1:
+            _inc(st, S_N_LOST, delta - 1)  # frames lost before this one are lost all the same
+        _inc(st, S_N_RANGE, 1)
+        return V_REJ_RANGE
+    if gap_ms > st[S_MAX_GAP_MS]:
+        st[S_MAX_GAP_MS] = gap_ms
+    if gap_ms > cal[C_LATE_MS]:
+        _inc(st, S_N_LATE, 1)
+    verdict = V_USE
+    if st[S_TIMED_OUT] != 0 or last < 0:
+        verdict = V_RESYNC if st[S_TIMED_OUT] != 0 else V_USE
+        st[S_TIMED_OUT] = 0
+        # the tick follows the clock across the gap: no detector may pretend frames were consecutive
+        st[S_TICK] += max(1, gap_ms // cal[C_PERIOD_MS]) if last >= 0 else 0
+    elif delta == 1:
+        st[S_TICK] += 1
+    elif delta <= cal[C_MAX_DELTA]:
+        _inc(st, S_N_LOST, delta - 1)
+        st[S_TICK] += delta
+        verdict = V_USE_LOST
+    else:
+        _inc(st, S_N_WRONG_SEQ, 1)
+        _inc(st, S_N_LOST, delta - 1)
+        st[S_TICK] += max(delta, gap_ms // cal[C_PERIOD_MS])
+        verdict = V_RESYNC
+    if verdict == V_RESYNC:
+        _inc(st, S_N_RESYNC, 1)
+    st[S_LAST_COUNTER] = counter
+    st[S_LAST_RX_MS] = now_ms
+    _inc(st, S_N_USED, 1)
+    return verdict
+
+
+@nb.njit(cache=True)
+def step_time(st, cal, now_ms):
+    """Notice silence; returns 1 while the stream is timed out (U0100 failing), else 0."""
+    if st[S_IGNITION] == 0 or st[S_LAST_COUNTER] < 0:
+        return 0
+    if st[S_TIMED_OUT] == 0 and now_ms - st[S_LAST_RX_MS] > cal[C_LOST_MS]:
+        st[S_TIMED_OUT] = 1
+        _inc(st, S_N_TIMEOUTS, 1)
+    return st[S_TIMED_OUT]
+
+
+@nb.njit(cache=True)
+def set_ignition(st, on, now_ms):
+    """Ignition from the status frame. Switching on restarts the stream's timing without counting a gap."""
+    if on and st[S_IGNITION] == 0:
+        st[S_LAST_COUNTER] = -1
+        st[S_LAST_RX_MS] = -1
+        st[S_TIMED_OUT] = 0
+    st[S_IGNITION] = 1 if on else 0
+
+
+def counters(st: np.ndarray) -> dict[str, int]:
+    """The supervision counters by name (host side: for the tester, the recording, the logs)."""
+    out = {name: int(st[i]) for name, i in zip(COUNTER_NAMES, _COUNTER_SLOTS, strict=True)}
+    out["timed_out"] = int(st[S_TIMED_OUT])
+    return out

@@ -1,0 +1,408 @@
+"""Host layer: the monitor ECU on a python-can bus.
+
+One `can.Notifier` on the bus feeds three listeners: this monitor (sensor, status and truth frames) and the
+OBD server's two ISO-TP stacks. Every frame goes through the portable core (`MonitorCore`) under one lock that
+the OBD server also takes, so a scan tool always sees a consistent DTC memory. The DTC image is persisted
+atomically whenever it changes and at shutdown; the recording is written in column batches. With a DTC image
+the model-based detector's learned values (kept across operation cycles, monitor_core) are persisted in
+``<nvm>.learn`` (nvm.LearnedNvm) at every cycle end and after a DTC clear, and restored at start.
+
+Clocks (`clock=`):
+  "bus"  real time: the frames' bus timestamps (HIL, hardware, a real-time simulator)
+  "sim"  simulated time for fast-forwarded runs: every EngineStatus frame is 100 ms, every sensor frame after it
+         5 ms more; when nothing arrives at all, time runs at wall-clock speed, so silence still times out.
+A watchdog thread calls the core's `on_time` every `tick_s` so that silence is noticed without any frame.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from pathlib import Path
+
+import can
+import numba as nb
+import numpy as np
+from idlemon.firmware.core import cusum, dtc, frames, lda_detector, model_fdi, monitor
+from idlemon.firmware.core import supervision as SV
+from idlemon.firmware.core.monitor import MonitorCore
+
+log = logging.getLogger(__name__)
+
+# recording channels, in the order of the per-frame row
+CHANNELS = (
+    "signals/y1_kpa", "signals/y2_rpm", "signals/theta_cmd_pct",
+    "truth/tfd_nm", "truth/load_nm", "truth/valve_fault", "truth/pressure_fault",
+    "model/tfd_hat_nm", "model/pm_hat_kpa", "model/n_hat_rpm", "model/r_p_kpa", "model/r_n_rpm",
+    "model/r_v_rpm", "model/r_pb_kpa", "model/cusum_valve", "model/h_valve", "model/cusum_pressure", "model/h_pressure",
+    "lda/projection", "lda/projection_2", "lda/cusum_fault", "lda/h_valve", "lda/cusum_isolate_valve",
+    "lda/cusum_isolate_pressure", "lda/h_isolate",
+    "decisions/model_valve", "decisions/model_pressure", "decisions/lda_valve", "decisions/lda_pressure",
+    "decisions/dtc_valve", "decisions/dtc_pressure", "dtc/mil",
+    "supervision/rx", "supervision/used", "supervision/rejected", "supervision/lost_frames",
+    "supervision/late", "supervision/timeouts", "supervision/resyncs",
+)  # fmt: skip
+_CH = {c: i for i, c in enumerate(CHANNELS)}
+
+
+@nb.njit(cache=True)
+def _fill_row(row, st, cal, sf, si, lc, sup, y1, y2, th, tfd, load, valve_true, press_true, model_bits, lda_bits,
+              valve, press, mil, tick):  # fmt: skip
+    """One recording row in CHANNELS order (jitted: some 40 values per frame cost ~0.5 us instead of ~8 us)."""
+    row[0], row[1], row[2] = y1, y2, th
+    row[3], row[4], row[5], row[6] = tfd, load, valve_true, press_true
+    row[7] = st[model_fdi.F_THAT]
+    row[8] = st[model_fdi.F_PMHAT]
+    row[9] = st[model_fdi.F_NHAT]
+    row[10] = st[model_fdi.F_RP]
+    row[11] = st[model_fdi.F_RN]
+    row[12] = st[model_fdi.F_RV]
+    row[13] = st[model_fdi.F_RPB]
+    row[14] = st[model_fdi.F_CV]
+    row[15] = cal[model_fdi.K_CV + cusum.C_H]
+    row[16] = st[model_fdi.F_CP]
+    row[17] = cal[model_fdi.K_CP + cusum.C_H]
+    if lda_bits & lda_detector.ST_FRAME:  # the LDA channels once per frame mean (0.25 s)
+        row[18] = sf[lda_detector.F_Z1]
+        row[19] = sf[lda_detector.F_Z2]
+        row[20] = sf[lda_detector.F_S1]
+        row[21] = lc[lda_detector.K_HV]  # stage-1 threshold that names the valve fault
+        row[22] = sf[lda_detector.F_SV]
+        row[23] = sf[lda_detector.F_SPR]
+        row[24] = lc[lda_detector.K_H2]
+    row[25] = 1.0 if model_bits & model_fdi.D_VALVE else 0.0
+    row[26] = 1.0 if model_bits & model_fdi.D_PRESS else 0.0
+    row[27] = 1.0 if si[lda_detector.I_ALARM_V] >= 0 else 0.0
+    row[28] = 1.0 if si[lda_detector.I_ALARM_P] >= 0 else 0.0
+    row[29] = 1.0 if valve else 0.0
+    row[30] = 1.0 if press else 0.0
+    row[31] = 1.0 if mil else 0.0
+    if tick % 20 == 0:  # counters change slowly: every 100 ms is enough
+        row[32] = sup[SV.S_N_RX]
+        row[33] = sup[SV.S_N_USED]
+        row[34] = sup[SV.S_N_DLC] + sup[SV.S_N_CRC] + sup[SV.S_N_REPEATED] + sup[SV.S_N_RANGE]
+        row[35] = sup[SV.S_N_LOST]
+        row[36] = sup[SV.S_N_LATE]
+        row[37] = sup[SV.S_N_TIMEOUTS]
+        row[38] = sup[SV.S_N_RESYNC]
+
+
+def warm_up(core: MonitorCore) -> None:
+    """Compile (or load from numba's cache) every jitted function of the frame path before the first frame.
+
+    Without it the first frames wait for the compiler (seconds on a fresh install): late frames in real time, and
+    a gap the watchdog could take for silence. A throwaway core of the same configuration runs a few frames."""
+    tmp = MonitorCore(dtype=core.dtype, lda_calibration=core.lda_calibration)
+    tmp.on_status(0, frames.pack_status(0, True, True, False, 1, 80.0, 0.0)[0])
+    for k in range(3):
+        out = tmp.on_sensor(5 * k, frames.pack_sensors(k, 22.46, 800.0, 4.935)[0])
+    tmp.on_time(20)
+    tmp.live_values()
+    row = np.full(len(CHANNELS), np.nan)
+    _fill_row(row, tmp.m_st, tmp.m_cal, tmp.l_sf, tmp.l_si, tmp.l_cal, tmp.sup, out.y1, out.y2, out.theta,
+              0.0, 0.0, 0.0, 0.0, out.model_bits, out.lda_bits, out.valve, out.pressure, False, 0)  # fmt: skip
+
+
+class _Rx(can.Listener):
+    """The monitor's listener on the notifier (kept apart: can.Listener.stop means something else)."""
+
+    def __init__(self, ecu: MonitorEcu):
+        self.ecu = ecu
+
+    def on_message_received(self, msg: can.Message) -> None:
+        self.ecu.on_message_received(msg)
+
+    def on_error(self, exc: Exception) -> None:
+        self.ecu.on_error(exc)
+
+
+class MonitorEcu:
+    """The monitor ECU: receive, supervise, detect, keep DTCs, serve OBD, persist, record."""
+
+    def __init__(self, bus: can.BusABC, *, nvm_path: str | Path | None = None, recording=None,
+                 clock: str = "bus", serve_obd: bool = True, lda_calibration: dict | None = None,
+                 tick_s: float = 0.05, dtype=np.float64):  # fmt: skip
+        if clock not in ("bus", "sim"):
+            raise ValueError(f"clock must be 'bus' or 'sim', got {clock!r}")
+        self.bus = bus
+        self.clock = clock
+        self.lock = threading.RLock()
+        self.nvm = None
+        self.learn_nvm = None
+        state = learned = None
+        self.nvm_status = None
+        if nvm_path is not None:
+            from idlemon.firmware.host.nvm import LearnedNvm, Nvm
+
+            self.nvm = Nvm(nvm_path, dtc.make_cal())
+            state, self.nvm_status = self.nvm.load()
+            self.learn_nvm = LearnedNvm(Path(nvm_path).with_name(Path(nvm_path).name + ".learn"))
+            learned, _ = self.learn_nvm.load()
+        self.core = MonitorCore(dtype=dtype, lda_calibration=lda_calibration, dtc_state=state, learned=learned)
+        warm_up(self.core)
+        self.recording = recording
+        self.serve_obd = serve_obd
+        self.tick_s = tick_s
+        self.notifier: can.Notifier | None = None
+        self.obd = None
+        self.events: list[tuple[float, str]] = []  # (sim time s, text): the timeline of what happened
+        self.timeline_limit = 10_000
+        self.errors = 0  # exceptions caught in the receive path (counted, logged, never fatal)
+        self.last_error: BaseException | None = None
+        self.frames_other = 0
+        self.truth = [math.nan] * 4  # tfd, load, valve, pressure
+        self._t0_bus: float | None = None
+        self._sim_ms = -frames.STATUS_PERIOD_MS  # the first EngineStatus frame is t = 0
+        self._sens_since_status = 0
+        self._last_status_counter = -1  # sim clock: the last status frame that moved it
+        self._last_rx_wall = time.monotonic()
+        self._silence_started_ms: int | None = None
+        self._stop = threading.Event()
+        self._watchdog: threading.Thread | None = None
+        self._prev_status = [self.core.dtc.status(i) for i in range(3)]  # a loaded image is the baseline
+        self._mil = dtc.mil_on(self.core.dtc)
+        self._prev_dec = (False, False, False, False)
+
+    # ---- life cycle ----
+    def start(self) -> MonitorEcu:
+        self.notifier = can.Notifier(self.bus, [_Rx(self)], timeout=0.05)
+        if self.serve_obd:
+            from idlemon.firmware.host.obd_isotp import ObdServer
+
+            self.obd = ObdServer(self.bus, self.notifier, state_fn=lambda: self.core.dtc,
+                                 live_fn=self.core.live_values, lock=self.lock, on_change=self._persist)  # fmt: skip
+            self.obd.start()
+        self._stop.clear()
+        self._watchdog = threading.Thread(target=self._watch, name="monitor-watchdog", daemon=True)
+        self._watchdog.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop receiving, persist the memory, close the recording. Safe to call twice."""
+        self._stop.set()
+        if self._watchdog is not None:
+            self._watchdog.join(timeout=2.0)
+            self._watchdog = None
+        if self.obd is not None:
+            self.obd.stop()
+            self.obd = None
+        if self.notifier is not None:
+            self.notifier.stop(timeout=2.0)
+            self.notifier = None
+        with self.lock:
+            self.core.poll_clear()  # a clear answered after the last frame: forget the learned values too
+            self._persist_learned()
+            if self.nvm is not None:
+                self.nvm.close(self.core.dtc)
+            if self.recording is not None:
+                self.recording.close()
+                self.recording = None
+
+    def __enter__(self) -> MonitorEcu:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    # ---- clock ----
+    def _now_ms(self, msg: can.Message) -> int:
+        if self.clock == "bus":
+            if self._t0_bus is None:
+                self._t0_bus = msg.timestamp
+            return int(round((msg.timestamp - self._t0_bus) * 1000.0))
+        return self._sim_ms + frames.SENSOR_PERIOD_MS * self._sens_since_status
+
+    @property
+    def sim_time_s(self) -> float:
+        return (self._sim_ms + frames.SENSOR_PERIOD_MS * self._sens_since_status) / 1000.0
+
+    def _watch(self) -> None:
+        lost_s = self.core.sup_cal[SV.C_LOST_MS] / 1000.0
+        while not self._stop.wait(self.tick_s):
+            with self.lock:
+                if self.core.sup[SV.S_LAST_COUNTER] < 0:
+                    continue  # no silence before the first frame
+                idle = time.monotonic() - self._last_rx_wall
+                if self.clock == "sim":
+                    # Nothing arrives at all: a fast-forwarded simulator that stopped. Only a silence as long as
+                    # the timeout moves simulated time (at wall speed), so a slow sender never shifts the clock.
+                    if idle <= lost_s:
+                        continue
+                    self._sim_ms += int(self.tick_s * 1000)
+                    now = self._sim_ms + frames.SENSOR_PERIOD_MS * self._sens_since_status
+                    if self._silence_started_ms is None:
+                        self._silence_started_ms = now
+                        self._sim_ms += int(lost_s * 1000)
+                        now += int(lost_s * 1000)
+                else:
+                    now = self.core.last_now_ms + int(idle * 1000)
+                self._after(self.core.on_time(now), now)
+
+    # ---- receive ----
+    def on_message_received(self, msg: can.Message) -> None:
+        try:
+            with self.lock:
+                self._receive(msg)
+                self._last_rx_wall = time.monotonic()  # handling time is not silence
+        except Exception as exc:  # a host bug must not kill the receive thread: count, log, go on
+            self.errors += 1
+            self.last_error = exc
+            if self.errors in (1, 10, 100) or self.errors % 1000 == 0:  # every error counted, some logged
+                log.exception("monitor: error %d handling frame %s", self.errors, msg)
+
+    def on_error(self, exc: Exception) -> bool:
+        self.errors += 1
+        self.last_error = exc
+        log.error("monitor: bus error: %s", exc)
+        return True
+
+    def _receive(self, msg: can.Message) -> None:
+        self._last_rx_wall = time.monotonic()
+        self._silence_started_ms = None
+        if msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id:
+            self.frames_other += 1
+            return
+        fid = msg.arbitration_id
+        if fid == frames.SENSOR_ID:
+            now = self._now_ms(msg)
+            out = self.core.on_sensor(now, bytes(msg.data))
+            # sim clock: only the sender's own frames are 5 ms each; a frame rejected for its length, CRC or a
+            # repeated counter is not one of them (garbage on the sensor ID would otherwise run the clock ahead:
+            # false late frames and gaps, and the clock stepping back at the next status frame)
+            if self.clock == "sim" and out.verdict not in (SV.V_REJ_DLC, SV.V_REJ_CRC, SV.V_REJ_REPEATED):
+                self._sens_since_status += 1
+            self._after(out.events, now, out)
+            if self.recording is not None and out.verdict < SV.V_REJ_DLC:
+                self._record(now, out)
+        elif fid == frames.STATUS_ID:
+            if self.clock == "sim":
+                # only the sender's next status frame is 100 ms on: not a bad or a repeated one
+                stf = frames.unpack_status(bytes(msg.data))
+                if stf.status == frames.E2E_OK and stf.counter != self._last_status_counter:
+                    self._last_status_counter = stf.counter
+                    self._sim_ms += frames.STATUS_PERIOD_MS
+                    self._sens_since_status = 0
+            now = self._now_ms(msg)
+            self._after(self.core.on_status(now, bytes(msg.data)), now)
+        elif fid == frames.TRUTH_ID:
+            tr = frames.unpack_truth(bytes(msg.data))
+            if tr.status == frames.E2E_OK:
+                self.truth = [tr.tfd_nm, tr.load_nm, float(tr.valve_fault), float(tr.pressure_fault)]
+        else:
+            self.frames_other += 1
+
+    # ---- events, persistence, recording ----
+    def _event(self, now_ms: int, text: str, level: str = "INFO") -> None:
+        t = now_ms / 1000.0
+        if len(self.events) < self.timeline_limit:
+            self.events.append((t, text))
+        log.info("t=%.3f s %s", t, text)
+        if self.recording is not None:
+            self.recording.event(t, "monitor", text, level)
+
+    def _after(self, ev: int, now_ms: int, out=None) -> None:
+        if ev == 0:
+            if out is not None:
+                self._decisions(now_ms, out)
+            return
+        if ev & monitor.EV_TIMEOUT:
+            self._event(now_ms, "sensor frames timed out: detectors frozen, U0100 test failing", "WARN")
+        if ev & monitor.EV_RESYNC:
+            self._event(now_ms, "sensor frames back: detectors re-initialised")
+        if ev & monitor.EV_CYCLE_END:
+            self._event(now_ms, f"operation cycle {self.core.op_cycle} ended (ignition off)")
+        if ev & monitor.EV_CYCLE_START:
+            self._event(now_ms, f"operation cycle {self.core.op_cycle} started (ignition on)")
+        if ev & monitor.EV_LEARNED:
+            lv = self.core.learned
+            if not lv.any():
+                self._event(now_ms, "learned values forgotten (DTC clear): the detector re-learns")
+            else:
+                self._event(now_ms, f"learned values kept: r_N baseline {lv[model_fdi.L_BASE]:.1f} rpm "
+                            f"({'valid' if lv[model_fdi.L_VALID] else 'not learned yet'}), MAP bias "
+                            f"{lv[model_fdi.L_BHAT]:.2f} kPa")  # fmt: skip
+            self._persist_learned()
+        if out is not None:
+            self._decisions(now_ms, out)
+        if ev & monitor.EV_DTC:
+            self._dtc_changes(now_ms)
+            self._persist(self.core.dtc)
+
+    def _decisions(self, now_ms: int, out) -> None:
+        dec = (bool(out.model_bits & model_fdi.D_VALVE), bool(out.model_bits & model_fdi.D_PRESS),
+               self.core.l_si[lda_detector.I_ALARM_V] >= 0, self.core.l_si[lda_detector.I_ALARM_P] >= 0)  # fmt: skip
+        if dec == self._prev_dec:
+            return
+        names = ("model-based valve alarm", "model-based pressure alarm", "data-driven valve alarm",
+                 "data-driven pressure alarm")  # fmt: skip
+        for name, was, now in zip(names, self._prev_dec, dec, strict=True):
+            if now and not was:
+                self._event(now_ms, f"{name} raised")
+            elif was and not now:
+                self._event(now_ms, f"{name} cleared")
+        self._prev_dec = dec
+
+    def _dtc_changes(self, now_ms: int) -> None:
+        st = self.core.dtc
+        self._mil = dtc.mil_on(st)
+        for i in range(3):
+            new = st.status(i)
+            old = self._prev_status[i]
+            if new == old:
+                continue
+            code = dtc.dtc_to_str(st.code(i))
+            parts = []
+            for bit, name in ((0x04, "pending"), (0x08, "confirmed"), (0x80, "MIL on")):
+                if new & bit and not old & bit:
+                    parts.append(name)
+                elif old & bit and not new & bit:
+                    parts.append(f"no longer {name}" if name != "MIL on" else "MIL off")
+            if parts:
+                self._event(now_ms, f"{code}: {', '.join(parts)} (status 0x{new:02X})")
+            self._prev_status[i] = new
+
+    def _persist(self, state) -> None:
+        self._dtc_changes(self.core.last_now_ms)  # also after a clear by a tester (MIL, events)
+        if self.nvm is not None:
+            self.nvm.save_if_changed(state)
+        if self.core.poll_clear():  # the OBD handler cleared the memory: the learned values go too
+            self._persist_learned()
+
+    def _persist_learned(self) -> None:
+        if self.learn_nvm is not None:
+            self.learn_nvm.save(self.core.learned)
+
+    def _record(self, now_ms: int, out) -> None:
+        core = self.core
+        tr = self.truth
+        _fill_row(self.recording.row(), core.m_st, core.m_cal, core.l_sf, core.l_si, core.l_cal, core.sup,
+                  out.y1, out.y2, out.theta, tr[0], tr[1], tr[2], tr[3], out.model_bits, out.lda_bits,
+                  out.valve, out.pressure, self._mil, out.tick)  # fmt: skip
+        self.recording.commit(now_ms / 1000.0)
+
+    # ---- reporting ----
+    def wait_received(self, n_sensor: int, timeout: float = 30.0, poll_s: float = 0.001) -> bool:
+        """Wait until n_sensor sensor frames have been received (a fast sender is ahead of the monitor's queue);
+        True when they have, False after timeout seconds."""
+        deadline = time.monotonic() + timeout
+        while self.core.sup[SV.S_N_RX] < n_sensor:
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(poll_s)
+        return True
+
+    def status(self) -> dict:
+        """Counters and DTCs, for the command line and tests."""
+        with self.lock:
+            st = self.core.dtc
+            return {
+                "supervision": SV.counters(self.core.sup),
+                "status_frames": self.core.n_status, "status_frames_bad": self.core.n_status_bad,
+                "other_frames": self.frames_other, "host_errors": self.errors,
+                "alarms": self.core.alarms,
+                "dtcs": {dtc.dtc_to_str(st.code(i)): st.status(i) for i in range(3)},
+                "mil": dtc.mil_on(st),
+                "obd_requests": self.obd.requests if self.obd else 0,
+            }  # fmt: skip

@@ -1,0 +1,273 @@
+"""Host layer: the OBD-II ISO-TP server of the monitor ECU (can-isotp on a python-can bus).
+
+Two ISO-TP stacks on the host's bus and ``can.Notifier`` (``NotifierBasedCanStack``: they read through the
+notifier and never call ``bus.recv``, so the monitor's own listener keeps receiving sensor frames):
+
+- functional: receive-only (listen mode) on 0x7DF (IDs from the "frames" calibrations); a functional request
+  is always a single frame;
+- physical: rx 0x7E0, tx 0x7E8; it sends every answer (also to functional requests) and the flow control
+  for physical multi-frame requests; frames padded to 8 bytes with 0x55; STmin/block size from the "obd"
+  calibrations.
+
+Each stack has one worker thread blocking on its receive queue; both call the portable service handler
+(``obd_service.handle``) under ``lock``, the lock the monitor host also holds while it calls ``dtc.report``
+and the cycle functions, so a request always sees a consistent memory.
+
+Use from the monitor host::
+
+    lock = threading.RLock()
+    server = ObdServer(bus, notifier, state_fn=lambda: memory, live_fn=current_live, lock=lock,
+                       on_change=persist)  # on_change(state) after a request changed the memory (04)
+    server.start()
+    ...
+    server.stop()
+
+A request that arrives while the previous answer is still pending (a multi-frame answer waiting for the
+tester's flow control) abandons that answer (counted in ``abandoned``): at most one answer is pending.
+
+``state_fn`` returns the current ``DtcState`` (the host may replace the object, e.g. after loading the NVM
+image); ``live_fn`` returns an ``obd_service.Live``. Counters: ``requests``, ``answers``, ``silent``,
+``errors`` (ISO-TP faults reported by can-isotp, kept in ``last_error``; never raised), ``ignored`` (frames that
+ISO 15765-2's receive rules say to ignore, by reason, never passed to can-isotp).
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections.abc import Callable
+
+import can
+import isotp
+from idlemon.firmware.core import obd_service
+from idlemon.firmware.core.calibration import TABLE
+
+log = logging.getLogger(__name__)
+
+
+def isotp_params(table=None) -> dict:
+    """can-isotp parameters from the "obd" calibration section."""
+    sec = (table or TABLE)["obd"]
+    return dict(
+        tx_padding=int(sec["tx_padding"].value),
+        tx_data_min_length=8,
+        tx_data_length=8,
+        stmin=int(sec["stmin_ms"].value),
+        blocksize=int(sec["blocksize"].value),
+        wftmax=0,
+        max_frame_size=4095,
+        rx_flowcontrol_timeout=1000,
+        rx_consecutive_frame_timeout=1000,
+    )
+
+
+# Reasons a frame addressed to the server is ignored before can-isotp sees it (ISO 15765-2 / -4 receive rules
+# that can-isotp 2.0 does not apply on classic CAN).
+IGNORE_SF_DL_ZERO = "sf_dl_zero"  # SF_DL = 0 is the CAN FD escape; on a classic frame it is ignored
+IGNORE_SF_DL_LONG = "sf_dl_long"  # SF_DL larger than the frame carries
+IGNORE_FF_DL_SHORT = "ff_dl_short"  # FF_DL < 8: a message that fits a single frame cannot start with a FF
+IGNORE_FUNCTIONAL_MULTI = "functional_multi"  # FF/CF/FC on the functional ID: functional requests are single frames
+IGNORE_BAD_TYPE = "bad_type"  # empty frame, PCI type 4..15, a CAN FD or remote frame
+IGNORE_REASONS = (IGNORE_SF_DL_ZERO, IGNORE_SF_DL_LONG, IGNORE_FF_DL_SHORT, IGNORE_FUNCTIONAL_MULTI, IGNORE_BAD_TYPE)
+
+
+def classic_rx_violation(data: bytes, functional: bool, is_fd: bool = False, is_remote: bool = False) -> str | None:
+    """Why ISO 15765-2/-4 say a received classic-CAN diagnostic frame is to be ignored, or None to accept it.
+
+    Args:
+        data: the CAN frame's data bytes (normal 11-bit addressing: byte 0 is the PCI).
+        functional: the frame came on the functional request ID (0x7DF).
+        is_fd, is_remote: python-can's flags; the OBD IDs carry classic data frames only.
+    Returns:
+        one of ``IGNORE_REASONS``, or None.
+    """
+    if is_fd or is_remote or len(data) == 0 or len(data) > 8:
+        return IGNORE_BAD_TYPE
+    pci = data[0] >> 4
+    if pci > 3:
+        return IGNORE_BAD_TYPE
+    if pci == 0:
+        sf_dl = data[0] & 0x0F
+        if sf_dl == 0:
+            return IGNORE_SF_DL_ZERO
+        if sf_dl > len(data) - 1:
+            return IGNORE_SF_DL_LONG
+        return None
+    if functional:
+        return IGNORE_FUNCTIONAL_MULTI
+    if pci == 1:
+        if len(data) < 2:
+            return IGNORE_BAD_TYPE
+        ff_dl = ((data[0] & 0x0F) << 8) | data[1]
+        if 0 < ff_dl < 8:  # 0 is the escape to a 32-bit FF_DL; can-isotp refuses it by its max_frame_size
+            return IGNORE_FF_DL_SHORT
+    return None
+
+
+class FilteredStack(isotp.NotifierBasedCanStack):
+    """A NotifierBasedCanStack that queues only the frames of its own receive ID that ISO 15765-2 accepts.
+
+    can-isotp's stack puts every bus frame into its reader and wakes its thread for it; on a bus carrying 200
+    sensor frames per second (20,000 in fast-forwarded runs) that is most of the monitor's cost. Frames of other
+    IDs can never concern this stack, so they are dropped here, before the queue. Frames of its own ID that the
+    standard says to ignore (``classic_rx_violation``) are dropped too and counted in ``ignored`` by reason:
+    can-isotp would take a classic frame ``00 01 04 ..`` for a CAN FD escape and execute service 04.
+    """
+
+    def __init__(self, bus, notifier, *args, address: isotp.Address, functional: bool = False, **kwargs):
+        self._rx_id = address.get_rx_arbitration_id()
+        self._functional = functional
+        self.ignored = dict.fromkeys(IGNORE_REASONS, 0)
+        super().__init__(bus, notifier, *args, address=address, **kwargs)
+
+    def _on_message_received(self, msg: can.Message) -> None:
+        if msg.arbitration_id != self._rx_id or msg.is_extended_id:
+            return
+        why = classic_rx_violation(bytes(msg.data), self._functional, msg.is_fd, msg.is_remote_frame)
+        if why is not None:
+            self.ignored[why] += 1
+            return
+        super()._on_message_received(msg)
+
+
+class ObdServer:
+    """OBD-II server: answers 0x7DF / 0x7E0 requests on 0x7E8 from the DTC memory and live values."""
+
+    def __init__(
+        self,
+        bus: can.BusABC,
+        notifier: can.Notifier,
+        state_fn: Callable,
+        live_fn: Callable,
+        lock=None,
+        on_change: Callable | None = None,
+        table=None,
+    ):
+        table = table or TABLE
+        ids = table["frames"]
+        self.bus = bus
+        self.notifier = notifier
+        self.state_fn = state_fn
+        self.live_fn = live_fn
+        self.lock = lock if lock is not None else threading.RLock()
+        self.on_change = on_change
+        self.cal = obd_service.make_cal(table)
+        self.functional_id = int(ids["obd_functional_id"].value)
+        self.rx_id = int(ids["obd_request_id"].value)
+        self.tx_id = int(ids["obd_response_id"].value)
+        self.params = isotp_params(table)
+        self.requests = 0
+        self.answers = 0
+        self.silent = 0
+        self.abandoned = 0  # answers dropped because a newer request came before they were taken
+        self.errors = 0
+        self._ignored_stopped = dict.fromkeys(IGNORE_REASONS, 0)  # counts of stacks already stopped
+        self.last_error: Exception | None = None
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self.physical: isotp.NotifierBasedCanStack | None = None
+        self.functional: isotp.NotifierBasedCanStack | None = None
+
+    # -- life cycle -----------------------------------------------------------------------------------------
+    def start(self) -> None:
+        if self._threads:
+            raise RuntimeError("ObdServer already started")
+        addr = isotp.Address(isotp.AddressingMode.Normal_11bits, txid=self.tx_id, rxid=self.rx_id)
+        self.physical = FilteredStack(
+            self.bus, self.notifier, address=addr, error_handler=self._on_error, params=self.params
+        )
+        faddr = isotp.Address(isotp.AddressingMode.Normal_11bits, txid=self.tx_id, rxid=self.functional_id)
+        self.functional = FilteredStack(
+            self.bus,
+            self.notifier,
+            address=faddr,
+            functional=True,
+            error_handler=self._on_error,
+            params=dict(self.params, listen_mode=True),
+        )
+        self.physical.start()
+        self.functional.start()
+        self._stop.clear()
+        for stack, functional in ((self.physical, False), (self.functional, True)):
+            t = threading.Thread(
+                target=self._serve,
+                args=(stack, functional),
+                daemon=True,
+                name=f"obd-server-{'functional' if functional else 'physical'}",
+            )
+            t.start()
+            self._threads.append(t)
+
+    def stop(self) -> None:
+        self._stop.set()
+        for t in self._threads:
+            t.join(timeout=2.0)
+        self._threads = []
+        for stack in (self.functional, self.physical):
+            if stack is not None:
+                stack.stop()
+                for k, v in stack.ignored.items():
+                    self._ignored_stopped[k] += v
+        self.functional = self.physical = None
+
+    def __enter__(self) -> ObdServer:
+        self.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    # -- work -----------------------------------------------------------------------------------------------
+    @property
+    def ignored(self) -> dict[str, int]:
+        """Frames on the request IDs ignored by ISO 15765-2's receive rules, by reason (both stacks, since creation)."""
+        out = dict(self._ignored_stopped)
+        for stack in (self.physical, self.functional):
+            if stack is not None:
+                for k, v in stack.ignored.items():
+                    out[k] += v
+        return out
+
+    def _on_error(self, error: Exception) -> None:
+        self.errors += 1
+        self.last_error = error
+        log.debug("ISO-TP: %s", error)
+
+    def answer(self, request: bytes, functional: bool) -> bytes | None:
+        """Run the service handler on one request under the memory lock (also usable without a bus)."""
+        with self.lock:
+            st = self.state_fn()
+            before = st.generation
+            ans = obd_service.handle(request, functional, st, self.live_fn(), self.cal)
+            changed = st.generation != before
+            if changed and self.on_change is not None:
+                self.on_change(st)
+        return ans
+
+    def _serve(self, stack: isotp.NotifierBasedCanStack, functional: bool) -> None:
+        while not self._stop.is_set():
+            req = stack.recv(block=True, timeout=0.1)
+            if req is None:
+                continue
+            self.requests += 1
+            try:
+                ans = self.answer(bytes(req), functional)
+            except Exception as exc:  # a bug must not kill the server thread: count it
+                self._on_error(exc)
+                log.exception("OBD service handler failed on %s", bytes(req).hex())
+                continue
+            if ans is None:
+                self.silent += 1
+                continue
+            try:
+                if self.physical.transmitting():
+                    # A new request before the tester took the previous answer (e.g. it never sent the flow
+                    # control of a multi-frame answer): that answer is abandoned, the newest request wins. So at
+                    # most one answer is ever pending and a request flood cannot queue answers without bound.
+                    self.physical.stop_sending()
+                    self.physical.clear_tx_queue()
+                    self.abandoned += 1
+                self.physical.send(ans)
+                self.answers += 1
+            except Exception as exc:
+                self._on_error(exc)

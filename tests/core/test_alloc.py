@@ -1,0 +1,42 @@
+"""Zero allocations per frame: numba NRT allocation statistics over n and 10 n frames of the jitted loop."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from idlemon.firmware.core import model_fdi as M
+from idlemon.simbench import plant
+from idlemon.simbench import scenarios as S
+from numba.core.runtime import _nrt_python, rtsys
+
+
+def _allocs():
+    s = rtsys.get_allocation_stats()
+    return s.alloc + s.mi_alloc
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_no_allocation_per_frame(dtype):
+    _nrt_python.memsys_enable_stats()
+    try:
+        b = plant.simulate_batch(S.named("fig3-faulty").table)
+        n = 2000
+        sig = [np.ascontiguousarray(np.tile(a[0], 1)[: 10 * n], dtype=dtype) for a in (b.y1, b.y2, b.theta)]
+        sig[0][500] = np.nan  # a rejected frame and a gap on the way
+        ticks = np.arange(10 * n, dtype=np.int64)
+        ticks[700:] += 2
+        dec = np.empty(10 * n, np.int64)
+        cal = M.make_cal(dtype)
+        st, ist = M.make_state(dtype)
+        M.run_frames(st, ist, cal, *(a[:n] for a in sig), ticks[:n], dec[:n])  # compile
+        counts = []
+        for m in (0, n, 10 * n):
+            M.reset(st, ist)
+            a0 = _allocs()
+            M.run_frames(st, ist, cal, *(a[:m] for a in sig), ticks[:m], dec[:m])
+            counts.append(_allocs() - a0)
+        # the same count for 0, n and 10 n frames: what there is comes from unboxing the call's arguments
+        assert counts[0] == counts[1] == counts[2], counts
+        assert (dec[: 10 * n] & M.D_VALVE).any()  # the loop really ran the detectors
+    finally:
+        _nrt_python.memsys_disable_stats()

@@ -1,0 +1,40 @@
+"""The DTC kernels allocate nothing per step: a jitted driver loop of n reports / cycles costs numba's NRT the
+same number of allocations whatever n is (tracemalloc does not see numba allocations)."""
+
+import numba
+import numpy as np
+from idlemon.firmware.core import dtc
+from idlemon.firmware.core.calibration import TABLE
+from numba.core.runtime import _nrt_python, rtsys
+
+
+@numba.njit
+def _drive(d, g, c, m, mc, scale, events, n):
+    for k in range(n):
+        if k % 500 == 0:
+            dtc._cycle_start_k(d, g)
+        dtc._report_k(d, g, c, k % 3, (k // 7) % 3 == 0, k, 22.0, 800.0, 0.0, 4.9, 80.0)
+        dtc._set_mon_k(m, mc, scale, 0xE1, 0x80, float(k % 300), 0.0, 200.0)
+        if k % 500 == 499:
+            dtc._cycle_end_k(d, g, c, True, events)
+
+
+def test_kernels_do_not_allocate():
+    cal = dtc.make_cal(TABLE)
+    st = dtc.init(cal)
+    events = np.zeros(dtc.N_DTC, np.int64)
+    args = (st.d, st.g, cal.c, st.m, cal.mon, cal.mon_scale, events)
+    _drive(*args, 10)  # compile
+    _nrt_python.memsys_enable_stats()
+    try:
+        counts = []
+        for n in (100, 10_000):
+            before = rtsys.get_allocation_stats()
+            _drive(*args, n)
+            after = rtsys.get_allocation_stats()
+            counts.append(after.alloc - before.alloc)
+    finally:
+        _nrt_python.memsys_disable_stats()
+    # the call itself costs a few (argument wrapping, the same for any n); the loop body none
+    assert counts[1] == counts[0] and counts[0] <= 10, counts
+    assert st.g[dtc.G_CYCLES] > 0 and dtc.codes_with(st, dtc.CONFIRMED)  # the loop did real work

@@ -1,0 +1,38 @@
+"""The data-driven detector keeps its learned healthy reference across operation cycles inside the monitor."""
+
+import pytest
+from idlemon.firmware.core import frames as F
+from idlemon.firmware.core import lda_detector as L
+from idlemon.firmware.core.monitor import MonitorCore
+from idlemon.simbench import plant
+from idlemon.simbench import scenarios as S
+
+
+def _cycle(core, now, cycle, **fault):
+    """One 60 s warm cycle through MonitorCore; the first tick of each data-driven alarm (or None)."""
+    b = plant.simulate_batch(S.from_args(seed=10 + cycle, cold=0.0, duration=60.0, **fault).table, t_keep=0.0)
+    status = F.pack_status(0, True, True, False, cycle, 80.0, 0.0)[0]
+    core.on_status(now, status)
+    for k in range(b.t.size):
+        if k % 20 == 0:
+            core.on_status(now, status)
+        core.on_sensor(now, F.pack_sensors(k % 16, b.y1[0, k], b.y2[0, k], b.theta[0, k])[0])
+        now += 5
+    first = {n: int(core.l_si[i]) for n, i in (("valve", L.I_ALARM_V), ("pressure", L.I_ALARM_P))}
+    core.on_status(now, F.pack_status(0, False, False, False, cycle, 80.0, 0.0)[0])
+    return now + 1000, first
+
+
+@pytest.mark.parametrize("kind", ["valve", "pressure"])
+def test_fault_from_key_on_named_again_in_the_next_cycle(kind):
+    core = MonitorCore()
+    now, first = _cycle(core, 0, 1, **{f"{kind}_fault_at": 40.0})
+    assert first[kind] >= 0  # named in cycle 1, after a healthy start
+    _, first = _cycle(core, now, 2, **{f"{kind}_fault_at": 0.0})
+    other = "pressure" if kind == "valve" else "valve"
+    assert first[kind] >= 0 and first[other] < 0  # present from key-on: named again, and not as the other fault
+
+    cold = MonitorCore()  # without a learned reference the same key-on fault goes unseen
+    cold.keep_learned = 0
+    _, first = _cycle(cold, 0, 1, **{f"{kind}_fault_at": 0.0})
+    assert first[kind] < 0

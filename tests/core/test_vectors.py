@@ -1,0 +1,127 @@
+"""Replay the shipped golden vectors (tests/vectors, written by `idlemon vectors`) against the Python core."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+from idlemon.firmware.core import cusum, smo, uio
+from idlemon.firmware.core import input_check as IC
+from idlemon.firmware.core import model_fdi as M
+from idlemon.tools.commands import vectors as cmd_vectors
+
+VEC = Path(__file__).parent.parent / "vectors"
+RTOL = 1e-9
+
+
+def _read(name: str):
+    with open(VEC / name, newline="") as f:
+        rows = list(csv.reader(f))
+    return rows[0], rows[1:]
+
+
+def _cal(name: str) -> np.ndarray:
+    _, rows = _read(name)
+    return np.array([float(r[2]) for r in rows])
+
+
+def _cols(header, prefix):
+    return [i for i, h in enumerate(header) if h.startswith(prefix)]
+
+
+def _close(a, b):
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    both_nan = np.isnan(a) & np.isnan(b)
+    return bool(np.all(both_nan | np.isclose(a, b, rtol=RTOL, atol=1e-12)))
+
+
+def test_cal_files_match_current_calibration():
+    cal = M.make_cal()
+    assert _close(_cal("model_fdi_cal.csv"), cal)
+    assert _close(_cal("uio_cal.csv"), cal[M.K_UIO:M.K_SMO])
+    assert _close(_cal("smo_cal.csv"), cal[M.K_SMO:M.K_CV])
+
+
+def test_uio_and_smo_replay():
+    hu, ru = _read("uio.csv")
+    hs, rs = _read("smo.csv")
+    cu, cs = _cal("uio_cal.csv"), _cal("smo_cal.csv")
+    su, ss = np.zeros(uio.NS), np.zeros(smo.NS)
+    stu, sts = _cols(hu, "st_"), _cols(hs, "st_")
+    for a, b in zip(ru, rs, strict=False):
+        p, n, u = float(a[2]), float(a[3]), float(a[4])
+        if a[1] == "init":
+            uio.init(su, cu, p, n)
+            smo.init(ss, cs, p, n)
+        else:
+            assert _close(uio.step(su, cu, p, n, u), float(a[5])), a[0]
+            assert _close(smo.step(ss, cs, float(b[2]), float(b[3]), float(b[4])), float(b[5])), b[0]
+        assert _close(su, [float(a[i]) for i in stu]), a[0]
+        assert _close(ss, [float(b[i]) for i in sts]), b[0]
+
+
+@pytest.mark.parametrize("name", ["valve", "pressure"])
+def test_cusum_replay(name):
+    h, rows = _read(f"cusum_{name}.csv")
+    c = _cal(f"cusum_{name}_cal.csv")
+    st = np.zeros(cusum.NS)
+    cusum.init(st, c)
+    alarms = 0
+    for r in rows:
+        a = cusum.step(st, c, float(r[1]))
+        assert int(a) == int(r[2]) and _close(st[0], float(r[3])), r[0]
+        alarms += int(a)
+    assert alarms > 0  # the file exercises the threshold
+
+
+def test_input_check_replay():
+    h, rows = _read("input_check.csv")
+    c = _cal("input_check_cal.csv")
+    ist = IC.make_state()
+    cols = _cols(h, "ist_")
+    statuses = set()
+    for r in rows:
+        s = IC.step(ist, c, float(r[2]), float(r[3]), float(r[4]), int(r[1]))
+        assert s == int(r[5]), r[0]
+        assert list(ist) == [int(r[i]) for i in cols], r[0]
+        statuses.add(s)
+    assert statuses == {IC.OK, IC.GAP, IC.REJ_NONFINITE, IC.REJ_RANGE, IC.REJ_TICK}
+
+
+def test_model_fdi_replay():
+    h, rows = _read("model_fdi.csv")
+    cal = _cal("model_fdi_cal.csv")
+    st, ist = M.make_state()
+    fcols, icols = _cols(h, "st_"), _cols(h, "ist_")
+    seen = 0
+    for r in rows:
+        d = M.step(st, ist, cal, float(r[2]), float(r[3]), float(r[4]), int(r[1]))
+        assert d == int(r[5]), r[0]
+        assert _close(st, [float(r[i]) for i in fcols]), r[0]
+        assert list(ist) == [int(r[i]) for i in icols], r[0]
+        seen |= d
+    assert seen & M.D_VALVE and seen & M.D_PRESS and seen & M.D_REJECTED and seen & M.D_HOLD
+
+
+def test_generator_reproduces_shipped_vectors(tmp_path):
+    cmd_vectors.generate(tmp_path)
+    for f in sorted(VEC.glob("*.csv")):
+        a, b = f.read_text().splitlines(), (tmp_path / f.name).read_text().splitlines()
+        assert len(a) == len(b), f.name
+        for la, lb in zip(a, b, strict=False):
+            if la != lb:
+                xa, xb = la.split(","), lb.split(",")
+                assert len(xa) == len(xb), (f.name, la[:40])
+                assert all(u == v or _close(float(u), float(v)) for u, v in zip(xa, xb, strict=True)), la[:40]
+    assert (tmp_path / "README.md").read_text() == (VEC / "README.md").read_text()
+
+
+def test_cli_vectors(tmp_path, capsys):
+    from idlemon.tools import cli
+
+    assert cli.main(["vectors", "--out", str(tmp_path / "v")]) == 0
+    assert (tmp_path / "v" / "model_fdi.csv").is_file() and (tmp_path / "v" / "README.md").is_file()
+    (tmp_path / "f").write_text("x")
+    assert cli.main(["vectors", "--out", str(tmp_path / "f")]) == 2

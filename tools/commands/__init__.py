@@ -1,0 +1,1 @@
+"""The `idlemon` subcommands, one module each with add_subparser(subparsers)."""

@@ -1,0 +1,91 @@
+"""`idlemon monitor`: the monitor ECU on a bus, until SIGINT/SIGTERM (or --duration)."""
+
+from __future__ import annotations
+
+import json
+import logging
+import signal
+import sys
+import threading
+import time
+
+from idlemon.tools import busargs
+
+from idlemon.errors import ConfigError
+
+
+def add_subparser(subparsers) -> None:
+    p = subparsers.add_parser("monitor", help="run the monitor ECU: detectors, DTC memory, OBD server, recording")
+    busargs.add_bus_arguments(p)
+    p.add_argument("--nvm", metavar="FILE",
+                   help="DTC memory image, read at start and written on every change; learned values in FILE.learn")
+    rec = p.add_mutually_exclusive_group()
+    rec.add_argument("--rerun", metavar="FILE.rrd", help="write a rerun recording")
+    rec.add_argument("--rerun-spawn", action="store_true", help="stream to a rerun viewer it starts")
+    rec.add_argument("--rerun-connect", metavar="ADDR",
+                     help="stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy")  # fmt: skip
+    p.add_argument("--clock", choices=("bus", "sim"), default="bus",
+                   help="bus: frame timestamps (real time, default); sim: simulated time for `idlemon ecu --fast`")
+    p.add_argument("--duration", type=float, metavar="S", help="stop after S wall-clock seconds")
+    p.add_argument("--report-every", type=float, default=10.0, metavar="S",
+                   help="print the counters every S seconds (0 = never)")  # fmt: skip
+    p.add_argument("--json", action="store_true", help="print the final status as JSON")
+    p.set_defaults(func=run)
+
+
+def open_recording(args):
+    from idlemon.firmware.host.monitor_ecu import CHANNELS
+    from idlemon.firmware.host.recording import RerunLog
+
+    if args.rerun:
+        return RerunLog(list(CHANNELS), path=args.rerun)
+    if args.rerun_spawn:
+        return RerunLog(list(CHANNELS), spawn=True)
+    if args.rerun_connect:
+        if "127.0.0.1" not in args.rerun_connect and "localhost" not in args.rerun_connect:
+            raise ConfigError("rerun_connect", "only viewers on 127.0.0.1 (loopback) are allowed")
+        return RerunLog(list(CHANNELS), connect=args.rerun_connect)
+    return None
+
+
+def run(args) -> int:
+    from idlemon.firmware.host.monitor_ecu import MonitorEcu
+
+    if args.duration is not None and not args.duration > 0:
+        raise ConfigError("duration", f"must be > 0 seconds, got {args.duration}")
+    logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stderr)
+    bus = busargs.open_bus(args)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    mon = None
+    try:
+        mon = MonitorEcu(bus, nvm_path=args.nvm, recording=open_recording(args), clock=args.clock)
+        if mon.nvm is not None and mon.nvm.load_message:
+            print(f"nvm: {mon.nvm.load_message}", file=sys.stderr)
+        if mon.learn_nvm is not None and mon.learn_nvm.load_message:
+            print(f"nvm: {mon.learn_nvm.load_message}", file=sys.stderr)
+        mon.start()
+        print(f"monitor on {busargs.describe(busargs.bus_config(args))}, clock {args.clock}; Ctrl-C stops",
+              file=sys.stderr)  # fmt: skip
+        t0 = last = time.monotonic()
+        while not stop.wait(0.2):
+            now = time.monotonic()
+            if args.duration is not None and now - t0 >= args.duration:
+                break
+            if args.report_every and now - last >= args.report_every:
+                last = now
+                s = mon.status()
+                print(f"frames {s['supervision']['rx']} used {s['supervision']['used']}, DTCs "
+                      + ", ".join(f"{k}=0x{v:02X}" for k, v in s["dtcs"].items()) + f", MIL {'ON' if s['mil'] else 'off'}",
+                      file=sys.stderr)  # fmt: skip
+    finally:
+        if mon is not None:
+            mon.stop()
+        bus.shutdown()
+    s = mon.status()
+    if args.json:
+        print(json.dumps(s, indent=2))
+    else:
+        print(json.dumps(s))
+    return 0

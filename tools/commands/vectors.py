@@ -1,0 +1,231 @@
+"""`idlemon vectors --out DIR`: golden test vectors of the model-based core, per block, for an ECU port.
+
+From one fixed scenario (seed 7, cold start z = 0.5, kv0 = 0.99, a 10 Nm load 4.0-6.5 s, valve fault at 3.2 s,
+pressure fault at 5.5 s, 2-8 s kept = 1200 frames) this writes, per block, a CSV of every frame's inputs and
+the expected outputs and state after the frame, and a CSV of the block's constant array. The composition file
+(model_fdi.csv) has bad frames injected (NaN, inf, out of range, skipped and repeated ticks). The layout is
+described in README.md, written next to the files. Floats are written with 17 significant digits (exact float64).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+from idlemon.errors import ConfigError
+
+N_FRAMES = 1200
+
+
+def _scenario_row() -> np.ndarray:
+    from idlemon.simbench import scenarios as S
+
+    row = S.blank_row(seed=7)
+    row[S.COL_Z] = 0.5
+    row[S.COL_KV0] = 0.99
+    row[S.COL_T_VALVE] = 3.2
+    row[S.COL_T_PRESS] = 5.5
+    row[S.COL_ON1], row[S.COL_OFF1] = 4.0, 6.5
+    row[S.COL_DURATION] = 8.0
+    return row
+
+
+def _bad_frames(y1, y2, th, ticks):
+    """Inject the bad input the core must reject or re-anchor on (in place); returns a list of (frame, what)."""
+    y1[150] = math.nan
+    y2[151] = math.inf
+    th[300] = 16.0  # above the 15 % range
+    y1[301] = 5.0  # below the 10 kPa range
+    ticks[450:] += 2  # two ticks skipped before frame 450
+    ticks[600] = ticks[599]  # a repeated tick
+    return [(150, "y1 NaN"), (151, "y2 inf"), (300, "theta out of range"), (301, "y1 out of range"),
+            (450, "2 ticks skipped"), (600, "repeated tick")]  # fmt: skip
+
+
+def _g(x) -> str:
+    if isinstance(x, str):
+        return x
+    return repr(float(x)) if isinstance(x, (float, np.floating)) else str(int(x))
+
+
+def _write(path: Path, header: list[str], rows) -> None:
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(header)
+        for r in rows:
+            w.writerow([_g(x) for x in r])
+
+
+def _write_cal(path: Path, cal: np.ndarray, names: list[str]) -> None:
+    _write(path, ["index", "name", "value"], ([i, names[i], cal[i]] for i in range(cal.size)))
+    # csv writer quoted nothing: names are identifiers
+
+
+def _layout_names(mod, prefix: str, n: int) -> list[str]:
+    names = [f"{prefix}{i}" for i in range(n)]
+    for k, v in vars(mod).items():
+        if k.startswith(prefix) and isinstance(v, int) and 0 <= v < n and not k.startswith(prefix + "_"):
+            names[v] = k
+    return names
+
+
+def _composed_names(M, IC, uio, smo, cusum) -> tuple[list[str], list[str], list[str]]:
+    """Names of the composition's float state, int state and cal entries, blocks' entries prefixed."""
+    f = _layout_names(M, "F_", M.NF)
+    for mod, off, pre in ((uio, M.F_UIO, "UIO_"), (smo, M.F_SMO, "SMO_"), (cusum, M.F_CV, "CV_"),
+                          (cusum, M.F_CP, "CP_")):  # fmt: skip
+        for i, nm in enumerate(_layout_names(mod, "S_", mod.NS)):
+            f[off + i] = pre + nm
+    ii = _layout_names(M, "I_", M.NI)
+    for i, nm in enumerate(_layout_names(IC, "I_", IC.NI)):
+        ii[M.I_IC + i] = "IC_" + nm
+    k = _layout_names(M, "K_", M.NC)
+    for mod, off, pre, n in ((IC, M.K_IC, "IC_", IC.NC), (uio, M.K_UIO, "UIO_", uio.NC), (smo, M.K_SMO, "SMO_", smo.NC),
+                             (cusum, M.K_CV, "CV_", cusum.NC), (cusum, M.K_CP, "CP_", cusum.NC)):  # fmt: skip
+        for i, nm in enumerate(_layout_names(mod, "C_", n)):
+            k[off + i] = pre + nm
+    return f, ii, k
+
+
+def generate(out: Path) -> list[Path]:
+    from idlemon.firmware.core import cusum, smo, uio
+    from idlemon.firmware.core import input_check as IC
+    from idlemon.firmware.core import model_fdi as M
+    from idlemon.simbench import plant
+
+    out.mkdir(parents=True, exist_ok=True)
+    b = plant.simulate_batch(_scenario_row()[None, :])
+    y1, y2, th = (np.array(a[0, :N_FRAMES]) for a in (b.y1, b.y2, b.theta))
+    ticks = np.arange(N_FRAMES, dtype=np.int64)
+    written = []
+
+    # ---- clean composition run: gives every block its inputs
+    cal = M.make_cal()
+    st, ist = M.make_state()
+    trace = np.empty((N_FRAMES, M.NF))
+    for k in range(N_FRAMES):
+        M.step(st, ist, cal, y1[k], y2[k], th[k], int(ticks[k]))
+        trace[k] = st
+    p0, n0, th0 = cal[M.K_P0], cal[M.K_N0], cal[M.K_TH0]
+
+    # ---- UIO and SMO, driven directly (frame 0 initialises, like the composition)
+    cu, cs = cal[M.K_UIO:M.K_SMO].copy(), cal[M.K_SMO:M.K_CV].copy()
+    su, ss = np.zeros(uio.NS), np.zeros(smo.NS)
+    urows, srows = [], []
+    for k in range(N_FRAMES):
+        pc = y1[k] - p0 - trace[k, M.F_BHAT]
+        n, u = y2[k] - n0, th[k] - th0
+        if k == 0:
+            uio.init(su, cu, pc, n)
+            smo.init(ss, cs, pc, n)
+            t_raw = 0.0
+            urows.append([k, "init", pc, n, u, t_raw, *su])
+            srows.append([k, "init", n, u, t_raw, 0.0, *ss])
+            continue
+        t_raw = uio.step(su, cu, pc, n, u)
+        urows.append([k, "step", pc, n, u, t_raw, *su])
+        rn = smo.step(ss, cs, n, u, t_raw)
+        srows.append([k, "step", n, u, t_raw, rn, *ss])
+    un = _layout_names(uio, "S_", uio.NS)
+    sn = _layout_names(smo, "S_", smo.NS)
+    _write(out / "uio.csv", ["frame", "op", "p", "n", "u", "out_t_raw", *("st_" + x for x in un)], urows)
+    _write(out / "smo.csv", ["frame", "op", "n", "u", "t_raw", "out_r_n", *("st_" + x for x in sn)], srows)
+    _write_cal(out / "uio_cal.csv", cu, _layout_names(uio, "C_", uio.NC))
+    _write_cal(out / "smo_cal.csv", cs, _layout_names(smo, "C_", smo.NC))
+    written += [out / x for x in ("uio.csv", "smo.csv", "uio_cal.csv", "smo_cal.csv")]
+
+    # ---- the two CUSUMs on the composition's residuals (from the end of the warm-up)
+    k0 = int(cal[M.K_N_WARM]) + 1
+    for name, kc, col in (("valve", M.K_CV, M.F_RV), ("pressure", M.K_CP, M.F_RPB)):
+        cc = cal[kc:kc + cusum.NC].copy()
+        sc = np.zeros(cusum.NS)
+        cusum.init(sc, cc)
+        rows = []
+        for k in range(k0, N_FRAMES):
+            a = cusum.step(sc, cc, trace[k, col])
+            rows.append([k, trace[k, col], int(a), sc[0]])
+        _write(out / f"cusum_{name}.csv", ["frame", "r", "out_alarm", "st_S_S"], rows)
+        _write_cal(out / f"cusum_{name}_cal.csv", cc, _layout_names(cusum, "C_", cusum.NC))
+        written += [out / f"cusum_{name}.csv", out / f"cusum_{name}_cal.csv"]
+
+    # ---- input check and composition with bad frames
+    y1b, y2b, thb, tb = y1.copy(), y2.copy(), th.copy(), ticks.copy()
+    bad = _bad_frames(y1b, y2b, thb, tb)
+    ci = cal[M.K_IC:M.K_UIO].copy()
+    iist = IC.make_state()
+    irows = []
+    for k in range(N_FRAMES):
+        s = IC.step(iist, ci, y1b[k], y2b[k], thb[k], int(tb[k]))
+        irows.append([k, int(tb[k]), y1b[k], y2b[k], thb[k], s, *iist])
+    inames = _layout_names(IC, "I_", IC.NI)
+    _write(out / "input_check.csv", ["frame", "tick", "y1", "y2", "theta", "out_status", *("ist_" + x for x in inames)],
+           irows)  # fmt: skip
+    _write_cal(out / "input_check_cal.csv", ci, _layout_names(IC, "C_", IC.NC))
+    st, ist = M.make_state()
+    mrows = []
+    for k in range(N_FRAMES):
+        d = M.step(st, ist, cal, y1b[k], y2b[k], thb[k], int(tb[k]))
+        mrows.append([k, int(tb[k]), y1b[k], y2b[k], thb[k], d, *st, *ist])
+    fn, inn, kn = _composed_names(M, IC, uio, smo, cusum)
+    _write(out / "model_fdi.csv", ["frame", "tick", "y1", "y2", "theta", "out_decision", *("st_" + x for x in fn),
+                                   *("ist_" + x for x in inn)], mrows)  # fmt: skip
+    _write_cal(out / "model_fdi_cal.csv", cal, kn)
+    with open(out / "bad_frames.csv", "w") as f:
+        f.write("frame,what\n" + "".join(f"{k},{w}\n" for k, w in bad))
+    written += [out / x for x in ("input_check.csv", "input_check_cal.csv", "model_fdi.csv", "model_fdi_cal.csv",
+                                  "bad_frames.csv")]  # fmt: skip
+    (out / "README.md").write_text(README)
+    written.append(out / "README.md")
+    return written
+
+
+README = """# Golden test vectors of the model-based monitor core
+
+Written by `idlemon vectors --out DIR` (tools/cmd_vectors.py) from one fixed plant run: seed 7, cold start
+z = 0.5, kv0 = 0.99, a 10 Nm load from 4.0 to 6.5 s, valve actuator fault (+0.219 %) from 3.2 s, pressure
+sensor fault (+1.797 kPa) from 5.5 s; samples 2.000 .. 7.995 s, 1200 frames of 5 ms. A C port replays each
+block file from the block's init and compares every frame. tests/test_vectors.py replays them against the
+Python core.
+
+Format: plain CSV, one header line, comma separated, `\\n` line ends. Floats are float64 written with 17
+significant digits (`repr`), so they parse back bit-exactly; integers are decimal. Compare floats with a
+relative tolerance of 1e-9 (a port in float32 should use about 1e-4 relative on states and the same decisions
+except within one frame of a threshold crossing). Columns named `out_*` are the step's return value, `st_*` /
+`ist_*` the float / int64 state array entries after the frame, in layout order (names = the module's index
+constants).
+
+Files (block -> columns per frame):
+- `input_check.csv`: firmware_py/input_check.py `step(ist, cal, y1, y2, theta, tick)`;
+  frame, tick, y1 kPa, y2 rpm, theta %, out_status (0 OK, 1 GAP, 2 NaN/inf, 3 range, 4 tick), ist_*.
+- `uio.csv`: firmware_py/uio.py `step(st, cal, p, n, u)`; frame, op (`init` = `init(st, cal, p, n)`, or
+  `step`), p kPa, n rpm, u % (deviations from p0 / n0 / th0), out_t_raw Nm, st_*.
+- `smo.csv`: firmware_py/smo.py `step(st, cal, n, u, t_raw)`; frame, op, n, u, t_raw (uio.csv's output),
+  out_r_n rpm, st_*. Its `init(st, cal, p, n)` takes uio.csv's p and n of frame 0.
+- `cusum_valve.csv`, `cusum_pressure.csv`: firmware_py/cusum.py `step(st, cal, r)` from `init`;
+  frame, r (rpm / kPa), out_alarm (0/1), st_S_S.
+- `model_fdi.csv`: firmware_py/model_fdi.py `step(st, ist, cal, y1, y2, theta, tick)` from `reset`;
+  frame, tick, y1, y2, theta, out_decision (bits 1 valve, 2 pressure, 4 rejected, 8 held), st_*, ist_*.
+- `bad_frames.csv`: the bad input injected into input_check.csv and model_fdi.csv (frame, what).
+- `*_cal.csv`: the block's constant array (index, name, value).
+
+The block files use the clean signals (no bad frames); the UIO's pressure input is the composition's
+accommodated pressure y1 - p0 - b_hat, so it carries the sensor bias only until the jump test takes it.
+"""
+
+
+def add_subparser(subparsers) -> None:
+    p = subparsers.add_parser("vectors", help="write golden CSV test vectors of the model-based core")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError("out", f"{out} exists and is not a folder")
+    files = generate(out)
+    print(f"wrote {len(files)} files to {out}")
+    return 0
