@@ -1,9 +1,5 @@
-"""The few exceptions host code raises. Step functions of the core never raise: they report."""
+"""The exception of bad configuration or user input (defined in the core, which validates its calibration)."""
 
+from idlemon.firmware.core.errors import ConfigError
 
-class ConfigError(ValueError):
-    """Bad configuration or user input, found while validating it. The message names the field."""
-
-    def __init__(self, field: str, message: str):
-        self.field = field
-        super().__init__(f"{field}: {message}")
+__all__ = ["ConfigError"]

@@ -16,6 +16,7 @@ import json
 import sys
 import time
 
+import numba as nb
 import numpy as np
 from idlemon.firmware.core import input_check as IC
 from idlemon.firmware.core import lda_detector as D
@@ -28,15 +29,50 @@ from idlemon.simbench import plant, scenarios
 TICK0 = int(round(P.T_KEEP_S / P.TS))  # tick of the first kept sample (t = 2 s)
 
 
+# ---- the batch loops: the core's single-run drivers (lda_detector.run_one, halves_one) over runs ----
+
+
+@nb.njit(cache=True, parallel=True)
+def run_batch(cal, ical, y1, y2, theta, tick0, alarms, counters, sf_proto, si_proto):
+    """Step every run of [n, K] sample arrays from tick0; alarms[n, 3] = valve tick, pressure tick, detect tick;
+    counters[n, 4] = rejected samples, missed ticks, short frames, gated frames. sf/si_proto give the dtypes."""
+    n = y1.shape[0]
+    for r in nb.prange(n):
+        sf = np.empty_like(sf_proto)
+        si = np.empty_like(si_proto)
+        ist = np.empty(IC.NI, dtype=np.int64)
+        D.run_one(cal, ical, y1[r], y2[r], theta[r], tick0, sf, si, ist)
+        alarms[r, 0] = si[D.I_ALARM_V]
+        alarms[r, 1] = si[D.I_ALARM_P]
+        alarms[r, 2] = si[D.I_DETECT]
+        counters[r, 0] = si[D.I_N_REJECT]
+        counters[r, 1] = si[D.I_N_MISSED]
+        counters[r, 2] = si[D.I_N_SHORT]
+        counters[r, 3] = si[D.I_N_GATED]
+
+
+@nb.njit(cache=True, parallel=True)
+def halves_batch(cal, hp, ht, hn, n_per_half, tick0, alarms, sf_proto, si_proto):
+    """halves_one over runs: hp, ht, hn [n, H]; alarms[n, 3] as run_batch."""
+    n = hp.shape[0]
+    for r in nb.prange(n):
+        sf = np.empty_like(sf_proto)
+        si = np.empty_like(si_proto)
+        D.halves_one(cal, hp[r], ht[r], hn[r], n_per_half, tick0, sf, si)
+        alarms[r, 0] = si[D.I_ALARM_V]
+        alarms[r, 1] = si[D.I_ALARM_P]
+        alarms[r, 2] = si[D.I_DETECT]
+
+
 def half_alarms(cal_arr: np.ndarray, hp: np.ndarray, ht: np.ndarray, hn: np.ndarray, tick0: int = TICK0) -> np.ndarray:
     """The classifier over (uncentred) half-frame means [n, H] of runs starting at tick0: alarm ticks [n, 3]
-    (valve, pressure, last stage-1 detection; -1 = none), by lda_detector.halves_batch."""
+    (valve, pressure, last stage-1 detection; -1 = none), by halves_batch."""
     hpc = np.ascontiguousarray(hp - float(cal_arr[D.K_X0_P]))
     htc = np.ascontiguousarray(ht - float(cal_arr[D.K_X0_T]))
     hnc = np.ascontiguousarray(hn - float(cal_arr[D.K_N_SET]))
     al = np.empty((hp.shape[0], 3), dtype=np.int64)
     sf, si = D.new_state(cal_arr.dtype)
-    D.halves_batch(cal_arr, hpc, htc, hnc, int(cal_arr[D.K_HALF]), tick0, al, sf, si)
+    halves_batch(cal_arr, hpc, htc, hnc, int(cal_arr[D.K_HALF]), tick0, al, sf, si)
     return al
 
 
@@ -47,12 +83,12 @@ def simulate_halves(table: np.ndarray, chunk: int = 400):
 
 def sample_alarms(cal_arr: np.ndarray, y1, y2, theta, tick0: int = TICK0, ical=None):
     """The monitor's per-sample step over [n, K] runs: alarm ticks [n, 3] and counters [n, 4]
-    (rejected samples, missed ticks, short frames, gated frames), by lda_detector.run_batch."""
+    (rejected samples, missed ticks, short frames, gated frames), by run_batch."""
     ical = IC.make_cal(cal_arr.dtype) if ical is None else ical
     al = np.empty((y1.shape[0], 3), dtype=np.int64)
     cn = np.empty((y1.shape[0], 4), dtype=np.int64)
     sf, si = D.new_state(cal_arr.dtype)
-    D.run_batch(cal_arr, ical, y1, y2, theta, tick0, al, cn, sf, si)
+    run_batch(cal_arr, ical, y1, y2, theta, tick0, al, cn, sf, si)
     return al, cn
 
 

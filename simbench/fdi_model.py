@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numba as nb
 import numpy as np
 from idlemon.firmware.core import model_fdi as M
 from idlemon.simbench import fdi_eval as E
@@ -41,7 +42,7 @@ class ModelMethod:
         tv = np.empty((n if trace else 0, k))
         tp = np.empty((n if trace else 0, k))
         y1, y2, th = (np.ascontiguousarray(a, dtype=self.dtype) for a in (chunk.y1, chunk.y2, chunk.theta))
-        M.run_batch(y1, y2, th, cal, chunk.onset_k, int(round(E.WINDOW_S / E.TS)), E.ENV_STEP, first, pre, win,
+        run_batch(y1, y2, th, cal, chunk.onset_k, int(round(E.WINDOW_S / E.TS)), E.ENV_STEP, first, pre, win,
                     env, pre_oth, tv, tp)  # fmt: skip
         return E.ChunkStats(pre, win, env, first, pre_oth), tv, tp
 
@@ -83,3 +84,67 @@ class ModelMethod:
     def statistics(self, chunk: E.Chunk, thresholds: dict | None) -> E.ChunkStats:
         st, _, _ = self._run(chunk, self.cal(thresholds), trace=False)
         return st
+
+
+# ---- the batch evaluation: the core's step (model_fdi.step) over many runs, in parallel ----
+# per-run outputs of run_batch: for each fault j (0 valve, 1 pressure)
+#   first[i, j]   first alarm frame index (-1 = none)
+#   pre[i, j]     max of the CUSUM statistic over frames [0, onset_k[i, j]) (whole run if no onset)
+#   win[i, j]     max over [onset_k, onset_k + win_k) (0 if no onset)
+#   env[i, j, m]  running max of the statistic from onset_k, sampled every env_step frames (m < env.shape[2])
+#   pre_oth[i, j] max over [0, onset_k[i, 1 - j]) (the other fault's onset; whole run if none): isolation
+@nb.njit(cache=True, parallel=True)
+def run_batch(y1, y2, th, cal, onset_k, win_k, env_step, first, pre, win, env, pre_oth, trace_rv, trace_rpb):
+    n_runs, n_k = y1.shape
+    n_env = env.shape[2]
+    for i in nb.prange(n_runs):
+        st = np.zeros(M.NF, dtype=cal.dtype)
+        ist = np.zeros(M.NI, dtype=np.int64)
+        _run_one(st, ist, cal, y1[i], y2[i], th[i], onset_k[i], win_k, env_step, first[i], pre[i], win[i],
+                 env[i], pre_oth[i], n_env, n_k, trace_rv, trace_rpb, i)  # fmt: skip
+
+
+@nb.njit(cache=True)
+def _run_one(st, ist, cal, y1, y2, th, onset_k, win_k, env_step, first, pre, win, env, pre_oth, n_env, n_k,
+             trace_rv, trace_rpb, i):  # fmt: skip
+    M.reset(st, ist)
+    for j in range(2):
+        first[j] = -1
+        pre[j] = 0.0
+        win[j] = 0.0
+        pre_oth[j] = 0.0
+        for m in range(n_env):
+            env[j, m] = 0.0
+    run_max0 = 0.0
+    run_max1 = 0.0
+    keep = trace_rv.shape[0] > i
+    for k in range(n_k):
+        d = M.step(st, ist, cal, y1[k], y2[k], th[k], k)
+        for j in range(2):
+            s = st[M.F_CV] if j == 0 else st[M.F_CP]
+            if first[j] < 0 and ((d & (1 << j)) != 0):
+                first[j] = k
+            oo = onset_k[1 - j]
+            if (oo < 0 or k < oo) and s > pre_oth[j]:
+                pre_oth[j] = s
+            ok = onset_k[j]
+            if ok < 0 or k < ok:
+                if s > pre[j]:
+                    pre[j] = s
+            else:
+                if k < ok + win_k and s > win[j]:
+                    win[j] = s
+                if j == 0:
+                    if s > run_max0:
+                        run_max0 = s
+                    rm = run_max0
+                else:
+                    if s > run_max1:
+                        run_max1 = s
+                    rm = run_max1
+                q = k - ok
+                if q % env_step == 0 and q // env_step < n_env:
+                    env[j, q // env_step] = rm
+        if keep:
+            trace_rv[i, k] = st[M.F_RV]
+            trace_rpb[i, k] = st[M.F_RPB]

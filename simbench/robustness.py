@@ -321,8 +321,9 @@ class CoreRunner:
 
     def __init__(self, core=None):
         from idlemon.firmware.core.monitor import MonitorCore
+        from idlemon.firmware.host import lda_cal
 
-        self.core = core if core is not None else MonitorCore()
+        self.core = core if core is not None else MonitorCore(lda_cal.load_array())
         self.other = 0
 
     def feed(self, fr: Frame):

@@ -87,8 +87,7 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-
-from idlemon.errors import ConfigError
+from idlemon.firmware.core.errors import ConfigError
 
 # --- status byte bits -------------------------------------------------------------------------------------
 TF = 0x01

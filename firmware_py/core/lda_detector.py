@@ -379,26 +379,7 @@ def _track(sf, cal, z1, z2):
         sf[F_R2] += a * d2
 
 
-# ---- batch drivers (the benchmark's jitted loops; the same step / frame functions) ----
-
-
-@nb.njit(cache=True, parallel=True)
-def run_batch(cal, ical, y1, y2, theta, tick0, alarms, counters, sf_proto, si_proto):
-    """Step every run of [n, K] sample arrays from tick0; alarms[n, 3] = valve tick, pressure tick, detect tick;
-    counters[n, 4] = rejected samples, missed ticks, short frames, gated frames. sf/si_proto give the dtypes."""
-    n = y1.shape[0]
-    for r in nb.prange(n):
-        sf = np.empty_like(sf_proto)
-        si = np.empty_like(si_proto)
-        ist = np.empty(IC.NI, dtype=np.int64)
-        run_one(cal, ical, y1[r], y2[r], theta[r], tick0, sf, si, ist)
-        alarms[r, 0] = si[I_ALARM_V]
-        alarms[r, 1] = si[I_ALARM_P]
-        alarms[r, 2] = si[I_DETECT]
-        counters[r, 0] = si[I_N_REJECT]
-        counters[r, 1] = si[I_N_MISSED]
-        counters[r, 2] = si[I_N_SHORT]
-        counters[r, 3] = si[I_N_GATED]
+# ---- single-run drivers (the batch loops over runs are simbench's: eval_lda) ----
 
 
 @nb.njit(**_CORE)
@@ -432,19 +413,6 @@ def halves_one(cal, hp, ht, hn, n_per_half, tick0, sf, si):
         si[I_LAST_TICK] = tick
         _close_half(sf, si, cal, tick)
     return 0
-
-
-@nb.njit(cache=True, parallel=True)
-def halves_batch(cal, hp, ht, hn, n_per_half, tick0, alarms, sf_proto, si_proto):
-    """halves_one over runs: hp, ht, hn [n, H]; alarms[n, 3] as run_batch."""
-    n = hp.shape[0]
-    for r in nb.prange(n):
-        sf = np.empty_like(sf_proto)
-        si = np.empty_like(si_proto)
-        halves_one(cal, hp[r], ht[r], hn[r], n_per_half, tick0, sf, si)
-        alarms[r, 0] = si[I_ALARM_V]
-        alarms[r, 1] = si[I_ALARM_P]
-        alarms[r, 2] = si[I_DETECT]
 
 
 @nb.njit(**_CORE)

@@ -36,9 +36,7 @@ import numpy as np
 from idlemon.firmware.core import calibration as CAL
 from idlemon.firmware.core import cusum, dtc, frames, input_check, lda_detector, model_fdi, obd_service
 from idlemon.firmware.core import supervision as SV
-from idlemon.firmware.host import lda_cal
-
-from idlemon.errors import ConfigError
+from idlemon.firmware.core.errors import ConfigError
 
 SOURCES = ("model", "lda", "either", "both")
 
@@ -83,9 +81,17 @@ def _flag(name: str) -> bool:
 
 
 class MonitorCore:
-    def __init__(self, dtype=np.float64, lda_calibration: dict | None = None, dtc_state: dtc.DtcState | None = None,
+    def __init__(self, lda_cal: np.ndarray, dtype=np.float64, dtc_state: dtc.DtcState | None = None,
                  learned: np.ndarray | None = None):  # fmt: skip
-        """``learned``: model_fdi.NL learned values kept from an earlier run (the host's image), else none."""
+        """``lda_cal``: the data-driven detector's constant array (lda_detector.NCAL values, K_* layout), built by
+        the host from the calibration file (firmware_py/host/lda_cal.py ``cal_array``); cast to ``dtype``.
+        ``dtype``: the arithmetic of both detectors (np.float64 or np.float32).
+        ``dtc_state``: the DTC memory restored from the host's NVM image, else a fresh one.
+        ``learned``: model_fdi.NL learned values kept from an earlier run (the host's image), else none.
+        Raises ConfigError on a bad calibration (never later: the on_* methods report, they do not raise)."""
+        lda_cal = np.asarray(lda_cal)
+        if lda_cal.shape != (lda_detector.NCAL,):
+            raise ConfigError("lda_cal", f"shape {lda_cal.shape}, expected ({lda_detector.NCAL},)")
         self.dtype = dtype
         self.sup_cal = SV.make_cal()
         self.sup = SV.init()
@@ -93,8 +99,7 @@ class MonitorCore:
         self.ic = input_check.make_state()  # the LDA detector's input check (model_fdi checks inside its step)
         self.m_cal = model_fdi.make_cal(dtype)
         self.m_st, self.m_ist = model_fdi.make_state(dtype)
-        self.lda_calibration = lda_calibration if lda_calibration is not None else lda_cal.load()
-        self.l_cal = lda_cal.cal_array(self.lda_calibration, dtype)
+        self.l_cal = lda_cal.astype(dtype)
         self.l_sf, self.l_si = lda_detector.new_state(dtype)
         self.src_valve = _source("dtc_source_valve")
         self.src_pressure = _source("dtc_source_pressure")

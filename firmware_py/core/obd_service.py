@@ -49,8 +49,7 @@ import struct
 from dataclasses import dataclass
 
 from idlemon.firmware.core import dtc as dtcm
-
-from idlemon.errors import ConfigError
+from idlemon.firmware.core.errors import ConfigError
 
 NRC_SERVICE_NOT_SUPPORTED = 0x11
 NRC_SUBFUNCTION_NOT_SUPPORTED = 0x12  # also "invalid format" in J1979 practice

@@ -181,3 +181,9 @@ def cal_array(cal: dict, dtype=np.float64, **overrides) -> np.ndarray:
     c[D.K_HOLD] = det["hold"]
     c[D.K_N_GATE_HI] = det["n_gate_hi"]
     return c.astype(dtype)
+
+
+def load_array(path: str | Path | None = None, dtype=np.float64) -> np.ndarray:
+    """The core's constant array (what MonitorCore and lda_detector.step take) from a calibration file, by
+    default the shipped one: ``cal_array(load(path), dtype)``."""
+    return cal_array(load(path), dtype)

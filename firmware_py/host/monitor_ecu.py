@@ -28,6 +28,7 @@ import numpy as np
 from idlemon.firmware.core import cusum, dtc, frames, lda_detector, model_fdi, monitor
 from idlemon.firmware.core import supervision as SV
 from idlemon.firmware.core.monitor import MonitorCore
+from idlemon.firmware.host import lda_cal
 
 log = logging.getLogger(__name__)
 
@@ -94,7 +95,7 @@ def warm_up(core: MonitorCore) -> None:
 
     Without it the first frames wait for the compiler (seconds on a fresh install): late frames in real time, and
     a gap the watchdog could take for silence. A throwaway core of the same configuration runs a few frames."""
-    tmp = MonitorCore(dtype=core.dtype, lda_calibration=core.lda_calibration)
+    tmp = MonitorCore(core.l_cal, dtype=core.dtype)
     tmp.on_status(0, frames.pack_status(0, True, True, False, 1, 80.0, 0.0)[0])
     for k in range(3):
         out = tmp.on_sensor(5 * k, frames.pack_sensors(k, 22.46, 800.0, 4.935)[0])
@@ -140,7 +141,8 @@ class MonitorEcu:
             state, self.nvm_status = self.nvm.load()
             self.learn_nvm = LearnedNvm(Path(nvm_path).with_name(Path(nvm_path).name + ".learn"))
             learned, _ = self.learn_nvm.load()
-        self.core = MonitorCore(dtype=dtype, lda_calibration=lda_calibration, dtc_state=state, learned=learned)
+        self.lda_calibration = lda_calibration if lda_calibration is not None else lda_cal.load()
+        self.core = MonitorCore(lda_cal.cal_array(self.lda_calibration), dtype=dtype, dtc_state=state, learned=learned)
         warm_up(self.core)
         self.recording = recording
         self.serve_obd = serve_obd

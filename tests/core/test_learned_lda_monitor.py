@@ -1,11 +1,15 @@
 """The data-driven detector keeps its learned healthy reference across operation cycles inside the monitor."""
 
+import numpy as np
 import pytest
 from idlemon.firmware.core import frames as F
 from idlemon.firmware.core import lda_detector as L
 from idlemon.firmware.core.monitor import MonitorCore
+from idlemon.firmware.host import lda_cal
 from idlemon.simbench import plant
 from idlemon.simbench import scenarios as S
+
+from idlemon.errors import ConfigError
 
 
 def _cycle(core, now, cycle, **fault):
@@ -25,14 +29,21 @@ def _cycle(core, now, cycle, **fault):
 
 @pytest.mark.parametrize("kind", ["valve", "pressure"])
 def test_fault_from_key_on_named_again_in_the_next_cycle(kind):
-    core = MonitorCore()
+    core = MonitorCore(lda_cal.load_array())
     now, first = _cycle(core, 0, 1, **{f"{kind}_fault_at": 40.0})
     assert first[kind] >= 0  # named in cycle 1, after a healthy start
     _, first = _cycle(core, now, 2, **{f"{kind}_fault_at": 0.0})
     other = "pressure" if kind == "valve" else "valve"
     assert first[kind] >= 0 and first[other] < 0  # present from key-on: named again, and not as the other fault
 
-    cold = MonitorCore()  # without a learned reference the same key-on fault goes unseen
+    cold = MonitorCore(lda_cal.load_array())  # without a learned reference the same key-on fault goes unseen
     cold.keep_learned = 0
     _, first = _cycle(cold, 0, 1, **{f"{kind}_fault_at": 0.0})
     assert first[kind] < 0
+
+
+def test_the_core_takes_the_calibration_as_an_array_and_names_a_bad_one():
+    good = lda_cal.load_array()
+    assert np.array_equal(MonitorCore(good, dtype=np.float32).l_cal, lda_cal.load_array(dtype=np.float32))
+    with pytest.raises(ConfigError, match="lda_cal"):
+        MonitorCore(good[:-1])

@@ -10,6 +10,7 @@ import pytest
 from idlemon.firmware.core import calibration as CAL
 from idlemon.firmware.core import dtc, model_fdi, monitor, obd_service
 from idlemon.firmware.core import frames as F
+from idlemon.firmware.host import lda_cal
 from idlemon.simbench import plant
 from idlemon.simbench import scenarios as S
 
@@ -50,7 +51,7 @@ class Drive:
 
 @pytest.fixture
 def drive():
-    return Drive(monitor.MonitorCore())
+    return Drive(monitor.MonitorCore(lda_cal.load_array()))
 
 
 @pytest.mark.parametrize(("fault", "idx"), [("valve_fault_at", dtc.VALVE), ("pressure_fault_at", dtc.PRESSURE)])
@@ -79,7 +80,7 @@ def test_healthy_engine_stays_clean_over_cycles(drive):
 def test_switched_off_every_cycle_starts_cold(monkeypatch):
     sec = CAL.TABLE["monitor"]
     monkeypatch.setitem(sec, "keep_learned", dataclasses.replace(sec["keep_learned"], value=0))
-    drive = Drive(monitor.MonitorCore())
+    drive = Drive(monitor.MonitorCore(lda_cal.load_array()))
     drive.cycle_of(*_signals(1, 30.0, valve_fault_at=15.0))
     assert drive.status(dtc.VALVE) & dtc.PENDING
     drive.cycle_of(*_signals(2, 20.0, valve_fault_at=0.0))

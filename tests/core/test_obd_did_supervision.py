@@ -5,6 +5,7 @@ import struct
 from idlemon.firmware.core import frames as F
 from idlemon.firmware.core import obd_service as obd
 from idlemon.firmware.core.monitor import MonitorCore
+from idlemon.firmware.host import lda_cal
 from idlemon.tools.tester import obd_client as oc
 
 from .. import dtc_states
@@ -27,7 +28,7 @@ def test_fd03_without_supervision_is_out_of_range_or_silent():
 
 
 def test_monitor_counts_reach_the_tester():
-    core = MonitorCore()
+    core = MonitorCore(lda_cal.load_array())
     core.on_status(0, F.pack_status(0, True, True, False, 1, 80.0, 0.0)[0])
     good = [F.pack_sensors(k % 16, 22.46, 800.0, 4.935)[0] for k in range(6)]
     bad_crc = bytes([good[2][0] ^ 0xFF]) + good[2][1:]
