@@ -9,6 +9,8 @@ import argparse
 import importlib
 import sys
 
+from idlemon.tools.subcommands import ErrorSubparser
+
 from idlemon import __version__
 from idlemon.errors import ConfigError
 
@@ -35,8 +37,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"idlemon {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for name in SUBCOMMANDS:
-        importlib.import_module(name).add_subparser(sub)
+    for path in SUBCOMMANDS:
+        try:
+            mod = importlib.import_module(path)
+        except ImportError as exc:  # a missing optional dependency disables this command only
+            mod = ErrorSubparser(path.rsplit(".", 1)[1], exc)
+        mod.add_subparser(sub)
     return parser
 
 
