@@ -415,6 +415,39 @@ def halves_one(cal, hp, ht, hn, n_per_half, tick0, sf, si):
     return 0
 
 
+# ---- telemetry: what the host records of this block ----
+TELEMETRY = ("projection", "projection_2", "cusum_fault", "h_valve", "cusum_isolate_valve", "cusum_isolate_pressure",
+             "h_isolate")  # fmt: skip (per frame mean; DECISIONS per sample)
+DECISIONS = ("lda_valve", "lda_pressure")
+
+
+@nb.njit(**_CORE)
+def telemetry(out, i0, sf, cal):
+    """Write len(TELEMETRY) values into out[i0:]: the last frame mean's projection (z1, z2), the stage-1 CUSUM and
+    the threshold that names the valve fault, the two isolation CUSUMs and their threshold."""
+    out[i0] = sf[F_Z1]
+    out[i0 + 1] = sf[F_Z2]
+    out[i0 + 2] = sf[F_S1]
+    out[i0 + 3] = cal[K_HV]
+    out[i0 + 4] = sf[F_SV]
+    out[i0 + 5] = sf[F_SPR]
+    out[i0 + 6] = cal[K_H2]
+    return 0
+
+
+@nb.njit(**_CORE)
+def decisions(out, i0, si):
+    """Write len(DECISIONS) values into out[i0:]: 1.0 once the valve / pressure fault has been alarmed, else 0.0."""
+    out[i0] = 1.0 if si[I_ALARM_V] >= 0 else 0.0
+    out[i0 + 1] = 1.0 if si[I_ALARM_P] >= 0 else 0.0
+    return 0
+
+
+def alarmed(si) -> tuple[bool, bool]:
+    """(valve alarmed, pressure alarmed) of this run (host side)."""
+    return bool(si[I_ALARM_V] >= 0), bool(si[I_ALARM_P] >= 0)
+
+
 @nb.njit(**_CORE)
 def learned(sf, si, cal, out):
     """Copy the run's healthy reference into out[NL]: the live reference minus the shift of the fault named first

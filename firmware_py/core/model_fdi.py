@@ -361,6 +361,29 @@ def _init_observers(st, ist, cal, y1, y2, p, n):
     return _alarm_bits(st, cal) | D_HOLD
 
 
+# ---- telemetry: what the host records of this block, in TELEMETRY order ----
+TELEMETRY = ("tfd_hat_nm", "pm_hat_kpa", "n_hat_rpm", "r_p_kpa", "r_n_rpm", "r_v_rpm", "r_pb_kpa",
+             "cusum_valve", "h_valve", "cusum_pressure", "h_pressure")  # fmt: skip
+
+
+@nb.njit(cache=True)
+def telemetry(out, i0, st, cal):
+    """Write the block's len(TELEMETRY) recorded values into out[i0:]: estimates, residuals, CUSUM statistics and
+    their thresholds (the units in the names)."""
+    out[i0] = st[F_THAT]
+    out[i0 + 1] = st[F_PMHAT]
+    out[i0 + 2] = st[F_NHAT]
+    out[i0 + 3] = st[F_RP]
+    out[i0 + 4] = st[F_RN]
+    out[i0 + 5] = st[F_RV]
+    out[i0 + 6] = st[F_RPB]
+    out[i0 + 7] = st[F_CV]
+    out[i0 + 8] = cal[K_CV + cusum.C_H]
+    out[i0 + 9] = st[F_CP]
+    out[i0 + 10] = cal[K_CP + cusum.C_H]
+    return 0
+
+
 @nb.njit(cache=True)
 def run_frames(st, ist, cal, y1, y2, th, ticks, dec):
     """Plain jitted loop: one step per frame (the allocation test and the speed benchmark drive this)."""

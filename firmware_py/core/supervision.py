@@ -167,6 +167,38 @@ def set_ignition(st, on, now_ms):
     st[S_IGNITION] = 1 if on else 0
 
 
+TELEMETRY = ("rx", "used", "rejected", "lost_frames", "late", "timeouts", "resyncs")
+
+
+@nb.njit(cache=True)
+def telemetry(out, i0, st):
+    """Write len(TELEMETRY) counters into out[i0:]: frames received, used, rejected (DLC, CRC, repeated, range),
+    lost, late, timeouts, re-synchronisations."""
+    out[i0] = st[S_N_RX]
+    out[i0 + 1] = st[S_N_USED]
+    out[i0 + 2] = st[S_N_DLC] + st[S_N_CRC] + st[S_N_REPEATED] + st[S_N_RANGE]
+    out[i0 + 3] = st[S_N_LOST]
+    out[i0 + 4] = st[S_N_LATE]
+    out[i0 + 5] = st[S_N_TIMEOUTS]
+    out[i0 + 6] = st[S_N_RESYNC]
+    return 0
+
+
+def received(st: np.ndarray) -> int:
+    """Sensor frames received so far (host side)."""
+    return int(st[S_N_RX])
+
+
+def started(st: np.ndarray) -> bool:
+    """Whether a sensor frame has been accepted yet (before it, silence is not a timeout)."""
+    return bool(st[S_LAST_COUNTER] >= 0)
+
+
+def timeout_ms(cal: np.ndarray) -> int:
+    """The silence after which the stream counts as lost, in ms (calibration)."""
+    return int(cal[C_LOST_MS])
+
+
 def counters(st: np.ndarray) -> dict[str, int]:
     """The supervision counters by name (host side: for the tester, the recording, the logs)."""
     out = {name: int(st[i]) for name, i in zip(COUNTER_NAMES, _COUNTER_SLOTS, strict=True)}

@@ -25,27 +25,28 @@ from pathlib import Path
 import can
 import numba as nb
 import numpy as np
-from idlemon.firmware.core import cusum, dtc, frames, lda_detector, model_fdi, monitor
+from idlemon.firmware.core import dtc, frames, lda_detector, model_fdi, monitor
 from idlemon.firmware.core import supervision as SV
 from idlemon.firmware.core.monitor import MonitorCore
 from idlemon.firmware.host import lda_cal
 
 log = logging.getLogger(__name__)
 
-# recording channels, in the order of the per-frame row
+# recording channels, in the order of the per-frame row: the blocks name their own values (TELEMETRY)
+_SIGNALS = ("signals/y1_kpa", "signals/y2_rpm", "signals/theta_cmd_pct")
+_TRUTH = ("truth/tfd_nm", "truth/load_nm", "truth/valve_fault", "truth/pressure_fault")
+_DECISIONS = ("decisions/model_valve", "decisions/model_pressure",
+              *(f"decisions/{n}" for n in lda_detector.DECISIONS), "decisions/dtc_valve", "decisions/dtc_pressure",
+              "dtc/mil")  # fmt: skip
 CHANNELS = (
-    "signals/y1_kpa", "signals/y2_rpm", "signals/theta_cmd_pct",
-    "truth/tfd_nm", "truth/load_nm", "truth/valve_fault", "truth/pressure_fault",
-    "model/tfd_hat_nm", "model/pm_hat_kpa", "model/n_hat_rpm", "model/r_p_kpa", "model/r_n_rpm",
-    "model/r_v_rpm", "model/r_pb_kpa", "model/cusum_valve", "model/h_valve", "model/cusum_pressure", "model/h_pressure",
-    "lda/projection", "lda/projection_2", "lda/cusum_fault", "lda/h_valve", "lda/cusum_isolate_valve",
-    "lda/cusum_isolate_pressure", "lda/h_isolate",
-    "decisions/model_valve", "decisions/model_pressure", "decisions/lda_valve", "decisions/lda_pressure",
-    "decisions/dtc_valve", "decisions/dtc_pressure", "dtc/mil",
-    "supervision/rx", "supervision/used", "supervision/rejected", "supervision/lost_frames",
-    "supervision/late", "supervision/timeouts", "supervision/resyncs",
-)  # fmt: skip
+    *_SIGNALS, *_TRUTH, *(f"model/{n}" for n in model_fdi.TELEMETRY), *(f"lda/{n}" for n in lda_detector.TELEMETRY),
+    *_DECISIONS, *(f"supervision/{n}" for n in SV.TELEMETRY),
+)
 _CH = {c: i for i, c in enumerate(CHANNELS)}
+_I_MODEL = len(_SIGNALS) + len(_TRUTH)
+_I_LDA = _I_MODEL + len(model_fdi.TELEMETRY)
+_I_DEC = _I_LDA + len(lda_detector.TELEMETRY)
+_I_SUP = _I_DEC + len(_DECISIONS)
 
 
 @nb.njit(cache=True)
@@ -54,40 +55,17 @@ def _fill_row(row, st, cal, sf, si, lc, sup, y1, y2, th, tfd, load, valve_true, 
     """One recording row in CHANNELS order (jitted: some 40 values per frame cost ~0.5 us instead of ~8 us)."""
     row[0], row[1], row[2] = y1, y2, th
     row[3], row[4], row[5], row[6] = tfd, load, valve_true, press_true
-    row[7] = st[model_fdi.F_THAT]
-    row[8] = st[model_fdi.F_PMHAT]
-    row[9] = st[model_fdi.F_NHAT]
-    row[10] = st[model_fdi.F_RP]
-    row[11] = st[model_fdi.F_RN]
-    row[12] = st[model_fdi.F_RV]
-    row[13] = st[model_fdi.F_RPB]
-    row[14] = st[model_fdi.F_CV]
-    row[15] = cal[model_fdi.K_CV + cusum.C_H]
-    row[16] = st[model_fdi.F_CP]
-    row[17] = cal[model_fdi.K_CP + cusum.C_H]
+    model_fdi.telemetry(row, _I_MODEL, st, cal)
     if lda_bits & lda_detector.ST_FRAME:  # the LDA channels once per frame mean (0.25 s)
-        row[18] = sf[lda_detector.F_Z1]
-        row[19] = sf[lda_detector.F_Z2]
-        row[20] = sf[lda_detector.F_S1]
-        row[21] = lc[lda_detector.K_HV]  # stage-1 threshold that names the valve fault
-        row[22] = sf[lda_detector.F_SV]
-        row[23] = sf[lda_detector.F_SPR]
-        row[24] = lc[lda_detector.K_H2]
-    row[25] = 1.0 if model_bits & model_fdi.D_VALVE else 0.0
-    row[26] = 1.0 if model_bits & model_fdi.D_PRESS else 0.0
-    row[27] = 1.0 if si[lda_detector.I_ALARM_V] >= 0 else 0.0
-    row[28] = 1.0 if si[lda_detector.I_ALARM_P] >= 0 else 0.0
-    row[29] = 1.0 if valve else 0.0
-    row[30] = 1.0 if press else 0.0
-    row[31] = 1.0 if mil else 0.0
+        lda_detector.telemetry(row, _I_LDA, sf, lc)
+    row[_I_DEC] = 1.0 if model_bits & model_fdi.D_VALVE else 0.0
+    row[_I_DEC + 1] = 1.0 if model_bits & model_fdi.D_PRESS else 0.0
+    lda_detector.decisions(row, _I_DEC + 2, si)
+    row[_I_DEC + 4] = 1.0 if valve else 0.0
+    row[_I_DEC + 5] = 1.0 if press else 0.0
+    row[_I_DEC + 6] = 1.0 if mil else 0.0
     if tick % 20 == 0:  # counters change slowly: every 100 ms is enough
-        row[32] = sup[SV.S_N_RX]
-        row[33] = sup[SV.S_N_USED]
-        row[34] = sup[SV.S_N_DLC] + sup[SV.S_N_CRC] + sup[SV.S_N_REPEATED] + sup[SV.S_N_RANGE]
-        row[35] = sup[SV.S_N_LOST]
-        row[36] = sup[SV.S_N_LATE]
-        row[37] = sup[SV.S_N_TIMEOUTS]
-        row[38] = sup[SV.S_N_RESYNC]
+        SV.telemetry(row, _I_SUP, sup)
 
 
 def warm_up(core: MonitorCore) -> None:
@@ -221,10 +199,10 @@ class MonitorEcu:
         return (self._sim_ms + frames.SENSOR_PERIOD_MS * self._sens_since_status) / 1000.0
 
     def _watch(self) -> None:
-        lost_s = self.core.sup_cal[SV.C_LOST_MS] / 1000.0
+        lost_s = SV.timeout_ms(self.core.sup_cal) / 1000.0
         while not self._stop.wait(self.tick_s):
             with self.lock:
-                if self.core.sup[SV.S_LAST_COUNTER] < 0:
+                if not SV.started(self.core.sup):
                     continue  # no silence before the first frame
                 idle = time.monotonic() - self._last_rx_wall
                 if self.clock == "sim":
@@ -334,7 +312,7 @@ class MonitorEcu:
 
     def _decisions(self, now_ms: int, out) -> None:
         dec = (bool(out.model_bits & model_fdi.D_VALVE), bool(out.model_bits & model_fdi.D_PRESS),
-               self.core.l_si[lda_detector.I_ALARM_V] >= 0, self.core.l_si[lda_detector.I_ALARM_P] >= 0)  # fmt: skip
+               *lda_detector.alarmed(self.core.l_si))  # fmt: skip
         if dec == self._prev_dec:
             return
         names = ("model-based valve alarm", "model-based pressure alarm", "data-driven valve alarm",
@@ -389,7 +367,7 @@ class MonitorEcu:
         """Wait until n_sensor sensor frames have been received (a fast sender is ahead of the monitor's queue);
         True when they have, False after timeout seconds."""
         deadline = time.monotonic() + timeout
-        while self.core.sup[SV.S_N_RX] < n_sensor:
+        while SV.received(self.core.sup) < n_sensor:
             if time.monotonic() >= deadline:
                 return False
             time.sleep(poll_s)
