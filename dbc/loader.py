@@ -1,7 +1,7 @@
 """Load dbc/idlemon.dbc (or another DBC) with cantools, strictly, and check it against the frame codec.
 
 The hosts and tests load the DBC rather than repeating IDs and scalings; the portable codec
-(firmware_py/frames.py) carries its own constants, and ``check_against_codec`` says where a DBC disagrees with
+(firmware_py/core/frames.py) carries its own constants, and ``check_against_codec`` says where a DBC disagrees with
 them (frame IDs, lengths, cycle times, the layout and scaling of every signal the codec packs).
 """
 
@@ -77,7 +77,7 @@ def _close(a: float, b: float) -> bool:
 
 
 def check_against_codec(db) -> list[str]:
-    """Where the database disagrees with firmware_py/frames.py; empty if it matches."""
+    """Where the database disagrees with firmware_py/core/frames.py; empty if it matches."""
     problems = []
     for name, (fid, cycle, signals) in EXPECTED.items():
         try:

@@ -16,7 +16,7 @@ import time
 
 import can
 import numpy as np
-from idlemon.simbench import ecu as E
+from idlemon.simbench import ecu as sim_ecu
 from idlemon.simbench import scenarios as S
 
 
@@ -93,7 +93,7 @@ def bench_fast(kind: str, sim_seconds: float) -> dict:
     ecu_bus, rx_bus, cleanup = _open(kind)
     try:
         rx = _Receiver(rx_bus) if rx_bus is not None else None
-        ecu = E.SimulatorEcu(ecu_bus, [row], realtime=False, off_time_s=0.1)
+        ecu = sim_ecu.SimulatorEcu(ecu_bus, [row], realtime=False, off_time_s=0.1)
         t0 = time.monotonic()
         ecu.run()
         got = rx.stop() if rx else 0
@@ -111,12 +111,12 @@ def bench_fast(kind: str, sim_seconds: float) -> dict:
 
 
 def bench_realtime(kind: str, seconds: float, spin_s: float) -> dict:
-    n_slots = int(round(seconds / E.SLOT_S))
+    n_slots = int(round(seconds / sim_ecu.SLOT_S))
     row = _row(max(seconds + 1.0, 3.0))
     ecu_bus, rx_bus, cleanup = _open(kind)
     try:
         rx = _Receiver(rx_bus) if rx_bus is not None else None
-        ecu = E.SimulatorEcu(ecu_bus, [row], realtime=True, max_slots=n_slots, spin_s=spin_s)
+        ecu = sim_ecu.SimulatorEcu(ecu_bus, [row], realtime=True, max_slots=n_slots, spin_s=spin_s)
         ecu.run()
         got = rx.stop() if rx else 0
     finally:
@@ -132,17 +132,17 @@ def bench_realtime(kind: str, seconds: float, spin_s: float) -> dict:
 
 def bench_sleep_baseline(seconds: float) -> dict:
     """A bare loop sleeping to deadlines t0 + k * 5 ms: the pacing floor of this machine."""
-    n = int(round(seconds / E.SLOT_S))
+    n = int(round(seconds / sim_ecu.SLOT_S))
     t = np.empty(n)
     t0 = time.monotonic()
     for k in range(n):
-        d = t0 + k * E.SLOT_S
+        d = t0 + k * sim_ecu.SLOT_S
         r = d - time.monotonic()
         if r > 0:
             time.sleep(r)
         t[k] = time.monotonic()
-    lat = (t - (t0 + np.arange(n) * E.SLOT_S)) * 1e6
-    dev = np.abs(np.diff(t) - E.SLOT_S) * 1e6
+    lat = (t - (t0 + np.arange(n) * sim_ecu.SLOT_S)) * 1e6
+    dev = np.abs(np.diff(t) - sim_ecu.SLOT_S) * 1e6
     return {"mode": "sleep-baseline", "seconds": seconds,
             "period_jitter_us": {"median": float(np.median(dev)), "p99": float(np.percentile(dev, 99)),
                                  "max": float(dev.max())},

@@ -125,20 +125,20 @@ def evaluate(method, val: np.ndarray, test: np.ndarray, n_fit: int, chunk: int, 
 
 def step_ns_per_frame(dtype=np.float64, n_frames: int = 23600, repeat: int = 20) -> float:
     """Time of model_fdi.step in the jitted single-run loop (median of repeats), ns per frame."""
-    from idlemon.firmware.core import model_fdi as M
+    from idlemon.firmware.core import model_fdi
 
     b = plant.simulate_batch(S.named("fig3-faulty").table)
     y1, y2, th = (np.ascontiguousarray(a[0, :n_frames], dtype=dtype) for a in (b.y1, b.y2, b.theta))
     ticks = np.arange(y1.size, dtype=np.int64)
     dec = np.empty(y1.size, np.int64)
-    cal = M.make_cal(dtype)
-    st, ist = M.make_state(dtype)
-    M.run_frames(st, ist, cal, y1, y2, th, ticks, dec)
+    cal = model_fdi.make_cal(dtype)
+    st, ist = model_fdi.make_state(dtype)
+    model_fdi.run_frames(st, ist, cal, y1, y2, th, ticks, dec)
     times = []
     for _ in range(repeat):
-        M.reset(st, ist)
+        model_fdi.reset(st, ist)
         t = time.perf_counter()
-        M.run_frames(st, ist, cal, y1, y2, th, ticks, dec)
+        model_fdi.run_frames(st, ist, cal, y1, y2, th, ticks, dec)
         times.append(time.perf_counter() - t)
     return 1e9 * float(np.median(times)) / y1.size
 
@@ -208,7 +208,7 @@ def run(args) -> int:
         if "lda" in names:
             print(f"paper ({E.PAPER['lda']['source']}): data-driven test set pressure 99.04/0, valve 99.8/0.8 "
                   "(detection/false alarm %)")  # fmt: skip
-        if len(names) > 1:  # both methods and the paper side by side (data-driven issue)
+        if len(names) > 1:  # both methods and the paper side by side
             from idlemon.simbench.eval_lda import side_by_side
 
             print(side_by_side(results, E.PAPER))

@@ -20,7 +20,8 @@ import threading
 import time
 
 import can
-from idlemon.firmware.core import dtc, frames, obd_service
+from idlemon.firmware.core import dtc, obd_service
+from idlemon.firmware.core import frames as F
 from idlemon.firmware.core.calibration import TABLE
 from idlemon.firmware.host.obd_isotp import ObdServer
 from idlemon.tools.tester.obd_client import ObdClient
@@ -79,10 +80,10 @@ class _Monitor(can.Listener):
         self.bad = 0
 
     def on_message_received(self, msg: can.Message) -> None:
-        if msg.arbitration_id == frames.SENSOR_ID:
+        if msg.arbitration_id == F.SENSOR_ID:
             self.frames += 1
             try:
-                frames.unpack_sensors(bytes(msg.data))
+                F.unpack_sensors(bytes(msg.data))
             except Exception:
                 self.bad += 1
 
@@ -92,8 +93,8 @@ def _stream(bus: can.BusABC, rate: float, stop: threading.Event, sent: list) -> 
     t0 = time.perf_counter()
     k = 0
     while not stop.is_set():
-        data, _ = frames.pack_sensors(k & 0xF, 22.46, 800.0, 4.93)
-        bus.send(can.Message(arbitration_id=frames.SENSOR_ID, data=data, is_extended_id=False))
+        data, _ = F.pack_sensors(k & 0xF, 22.46, 800.0, 4.93)
+        bus.send(can.Message(arbitration_id=F.SENSOR_ID, data=data, is_extended_id=False))
         k += 1
         sent[0] = k
         delay = t0 + k * period - time.perf_counter()

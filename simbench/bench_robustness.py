@@ -24,14 +24,13 @@ import tempfile
 import time
 from pathlib import Path
 
-from idlemon.firmware.core import dtc
+from idlemon.firmware.core import dtc, obd_service
 from idlemon.firmware.core import frames as F
-from idlemon.firmware.core import obd_service as obd
 from idlemon.simbench import robustness as R
 
 from idlemon.errors import ConfigError
 
-# what must be 0 (the five first, then the finer checks)
+# what must be 0 (crashes, hangs, false and lost DTCs, uncounted lost frames first, then the finer checks)
 ZERO_KEYS = ("crashes", "hangs", "false_dtcs", "lost_dtcs", "uncounted_lost_frames", "verdict_mismatches",
              "counter_mismatches", "invalid_answers", "detection_changed", "detection_lost", "u0100_wrong")  # fmt: skip
 FAULTY_ROW = dict(seed=4, duration=16.0, valve_at=9.0, pressure_at=13.0)  # the flood phase's faulty cycle
@@ -162,7 +161,7 @@ def _flood_phase(n: int, seed: int, out: dict) -> None:
 def _requests_phase(n: int, seed: int, out: dict) -> None:
     rng = random.Random(seed)
     cal = dtc.make_cal()
-    ocal = obd.make_cal()
+    ocal = obd_service.make_cal()
     sids = [0x01, 0x02, 0x03, 0x04, 0x06, 0x07, 0x09, 0x0A, 0x22]
     pids = [0, 1, 2, 5, 0x0B, 0x0C, 0x0D, 0x1C, 0x20, 0x30, 0x40, 0x41, 0x4C, 0xE0, 0xE1, 0xE3, 0xFD]
     states = [R.random_dtc_state(s, cal) for s in range(32)]
@@ -179,11 +178,11 @@ def _requests_phase(n: int, seed: int, out: dict) -> None:
             req = bytes([rng.randrange(256)])
         functional = rng.random() < 0.5
         st = states[i % len(states)]
-        live = obd.Live(map_kpa=rng.choice((float("nan"), rng.uniform(-1e3, 1e3))), rpm=rng.uniform(-1e5, 1e5),
+        live = obd_service.Live(map_kpa=rng.choice((float("nan"), rng.uniform(-1e3, 1e3))), rpm=rng.uniform(-1e5, 1e5),
                         coolant_c=rng.uniform(-300, 300), iac_pct=rng.uniform(-1e3, 1e3),
                         engine_running=rng.random() < 0.5)  # fmt: skip
         try:
-            ans = obd.handle(req, functional, st, live, ocal)
+            ans = obd_service.handle(req, functional, st, live, ocal)
         except Exception as exc:
             out["crashes"] += 1
             out["examples"].append(f"request {req[:16].hex()}: {exc!r}")

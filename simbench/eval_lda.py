@@ -19,12 +19,13 @@ import time
 import numba as nb
 import numpy as np
 from idlemon.firmware.core import input_check as IC
-from idlemon.firmware.core import lda_detector as D
+from idlemon.firmware.core import lda_detector
 from idlemon.firmware.host import lda_cal
 from idlemon.simbench import fdi_eval as E
 from idlemon.simbench import lda_train as T
 from idlemon.simbench import params as P
-from idlemon.simbench import plant, scenarios
+from idlemon.simbench import plant
+from idlemon.simbench import scenarios as S
 
 TICK0 = int(round(P.T_KEEP_S / P.TS))  # tick of the first kept sample (t = 2 s)
 
@@ -41,14 +42,14 @@ def run_batch(cal, ical, y1, y2, theta, tick0, alarms, counters, sf_proto, si_pr
         sf = np.empty_like(sf_proto)
         si = np.empty_like(si_proto)
         ist = np.empty(IC.NI, dtype=np.int64)
-        D.run_one(cal, ical, y1[r], y2[r], theta[r], tick0, sf, si, ist)
-        alarms[r, 0] = si[D.I_ALARM_V]
-        alarms[r, 1] = si[D.I_ALARM_P]
-        alarms[r, 2] = si[D.I_DETECT]
-        counters[r, 0] = si[D.I_N_REJECT]
-        counters[r, 1] = si[D.I_N_MISSED]
-        counters[r, 2] = si[D.I_N_SHORT]
-        counters[r, 3] = si[D.I_N_GATED]
+        lda_detector.run_one(cal, ical, y1[r], y2[r], theta[r], tick0, sf, si, ist)
+        alarms[r, 0] = si[lda_detector.I_ALARM_V]
+        alarms[r, 1] = si[lda_detector.I_ALARM_P]
+        alarms[r, 2] = si[lda_detector.I_DETECT]
+        counters[r, 0] = si[lda_detector.I_N_REJECT]
+        counters[r, 1] = si[lda_detector.I_N_MISSED]
+        counters[r, 2] = si[lda_detector.I_N_SHORT]
+        counters[r, 3] = si[lda_detector.I_N_GATED]
 
 
 @nb.njit(cache=True, parallel=True)
@@ -58,21 +59,21 @@ def halves_batch(cal, hp, ht, hn, n_per_half, tick0, alarms, sf_proto, si_proto)
     for r in nb.prange(n):
         sf = np.empty_like(sf_proto)
         si = np.empty_like(si_proto)
-        D.halves_one(cal, hp[r], ht[r], hn[r], n_per_half, tick0, sf, si)
-        alarms[r, 0] = si[D.I_ALARM_V]
-        alarms[r, 1] = si[D.I_ALARM_P]
-        alarms[r, 2] = si[D.I_DETECT]
+        lda_detector.halves_one(cal, hp[r], ht[r], hn[r], n_per_half, tick0, sf, si)
+        alarms[r, 0] = si[lda_detector.I_ALARM_V]
+        alarms[r, 1] = si[lda_detector.I_ALARM_P]
+        alarms[r, 2] = si[lda_detector.I_DETECT]
 
 
 def half_alarms(cal_arr: np.ndarray, hp: np.ndarray, ht: np.ndarray, hn: np.ndarray, tick0: int = TICK0) -> np.ndarray:
     """The classifier over (uncentred) half-frame means [n, H] of runs starting at tick0: alarm ticks [n, 3]
     (valve, pressure, last stage-1 detection; -1 = none), by halves_batch."""
-    hpc = np.ascontiguousarray(hp - float(cal_arr[D.K_X0_P]))
-    htc = np.ascontiguousarray(ht - float(cal_arr[D.K_X0_T]))
-    hnc = np.ascontiguousarray(hn - float(cal_arr[D.K_N_SET]))
+    hpc = np.ascontiguousarray(hp - float(cal_arr[lda_detector.K_X0_P]))
+    htc = np.ascontiguousarray(ht - float(cal_arr[lda_detector.K_X0_T]))
+    hnc = np.ascontiguousarray(hn - float(cal_arr[lda_detector.K_N_SET]))
     al = np.empty((hp.shape[0], 3), dtype=np.int64)
-    sf, si = D.new_state(cal_arr.dtype)
-    halves_batch(cal_arr, hpc, htc, hnc, int(cal_arr[D.K_HALF]), tick0, al, sf, si)
+    sf, si = lda_detector.new_state(cal_arr.dtype)
+    halves_batch(cal_arr, hpc, htc, hnc, int(cal_arr[lda_detector.K_HALF]), tick0, al, sf, si)
     return al
 
 
@@ -87,7 +88,7 @@ def sample_alarms(cal_arr: np.ndarray, y1, y2, theta, tick0: int = TICK0, ical=N
     ical = IC.make_cal(cal_arr.dtype) if ical is None else ical
     al = np.empty((y1.shape[0], 3), dtype=np.int64)
     cn = np.empty((y1.shape[0], 4), dtype=np.int64)
-    sf, si = D.new_state(cal_arr.dtype)
+    sf, si = lda_detector.new_state(cal_arr.dtype)
     run_batch(cal_arr, ical, y1, y2, theta, tick0, al, cn, sf, si)
     return al, cn
 
@@ -95,17 +96,17 @@ def sample_alarms(cal_arr: np.ndarray, y1, y2, theta, tick0: int = TICK0, ical=N
 def step_ns_per_frame(cal: dict, dtype=np.float64, repeat: int = 20) -> float:
     """Median time of lda_detector.step (with the input check) per sensor frame in the jitted single-run loop,
     on the paper's Figure-3 faulty run (23,600 samples)."""
-    b = plant.simulate_batch(scenarios.named("fig3-faulty").table)
+    b = plant.simulate_batch(S.named("fig3-faulty").table)
     y1, y2, th = (np.ascontiguousarray(a[0]) for a in (b.y1, b.y2, b.theta))
     c = lda_cal.cal_array(cal, dtype)
     ical = IC.make_cal(dtype)
-    sf, si = D.new_state(dtype)
+    sf, si = lda_detector.new_state(dtype)
     ist = np.empty(IC.NI, dtype=np.int64)
-    D.run_one(c, ical, y1, y2, th, TICK0, sf, si, ist)
+    lda_detector.run_one(c, ical, y1, y2, th, TICK0, sf, si, ist)
     times = []
     for _ in range(repeat):
         t = time.perf_counter()
-        D.run_one(c, ical, y1, y2, th, TICK0, sf, si, ist)
+        lda_detector.run_one(c, ical, y1, y2, th, TICK0, sf, si, ist)
         times.append(time.perf_counter() - t)
     return 1e9 * float(np.median(times)) / y1.size
 
@@ -136,7 +137,7 @@ def ablation(seed: int = 0, n_val: int = 1000, n_test: int = 1000, cal: dict | N
     """Each variant tuned on validation (common h for both faults, h2 from the calibration), rated on test."""
     cal = lda_cal.load() if cal is None else cal
     n = 2 * max(n_val, n_test)
-    sc = scenarios.validation_test_set(seed=seed, n_runs=n)
+    sc = S.validation_test_set(seed=seed, n_runs=n)
     val, test = sc.table[:n_val], sc.table[n // 2 : n // 2 + n_test]
     fv = simulate_halves(val)
     ft = simulate_halves(test)

@@ -1,4 +1,4 @@
-"""The data-driven method (firmware_py.lda_detector) as a method of the shared FDI evaluation (fdi_eval).
+"""The data-driven method (firmware_py.core.lda_detector) as a method of the shared FDI evaluation (fdi_eval).
 
 The detector is a state machine (two CUSUM stages), not one statistic per fault, so the statistic the shared
 ROC sweeps is defined through the detector itself: for each fault, A(t) = the largest threshold of ``H_GRID``

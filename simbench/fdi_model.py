@@ -1,4 +1,4 @@
-"""The model-based method (firmware_py.model_fdi) as a method of the shared FDI evaluation (fdi_eval)."""
+"""The model-based method (firmware_py.core.model_fdi) as a method of the shared FDI evaluation (fdi_eval)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import math
 
 import numba as nb
 import numpy as np
-from idlemon.firmware.core import model_fdi as M
+from idlemon.firmware.core import model_fdi
 from idlemon.simbench import fdi_eval as E
 
 _NO_ALARM = math.inf
@@ -29,7 +29,7 @@ class ModelMethod:
         for f in E.FAULTS:
             fits.setdefault(f, {})
             fits[f]["smax"] = _SMAX_TUNING if thresholds is None else 2.0 * h[f]
-        return M.make_cal(self.dtype, thresholds=h, fits=fits)
+        return model_fdi.make_cal(self.dtype, thresholds=h, fits=fits)
 
     def _run(self, chunk: E.Chunk, cal: np.ndarray, trace: bool):
         n, k = chunk.y1.shape
@@ -57,7 +57,7 @@ class ModelMethod:
             _, tv, tp = self._run(chunk, cal, trace=True)
             n, k = tv.shape
             kk = np.arange(k)[None, :]
-            warm = kk >= 2 * int(M.make_cal()[M.K_N_WARM])
+            warm = kk >= 2 * int(model_fdi.make_cal()[model_fdi.K_N_WARM])
             for j, (f, tr) in enumerate(zip(E.FAULTS, (tv, tp), strict=False)):
                 on = chunk.onset_k[:, j][:, None]
                 oth = chunk.onset_k[:, 1 - j][:, None]
@@ -98,8 +98,8 @@ def run_batch(y1, y2, th, cal, onset_k, win_k, env_step, first, pre, win, env, p
     n_runs, n_k = y1.shape
     n_env = env.shape[2]
     for i in nb.prange(n_runs):
-        st = np.zeros(M.NF, dtype=cal.dtype)
-        ist = np.zeros(M.NI, dtype=np.int64)
+        st = np.zeros(model_fdi.NF, dtype=cal.dtype)
+        ist = np.zeros(model_fdi.NI, dtype=np.int64)
         _run_one(st, ist, cal, y1[i], y2[i], th[i], onset_k[i], win_k, env_step, first[i], pre[i], win[i],
                  env[i], pre_oth[i], n_env, n_k, trace_rv, trace_rpb, i)  # fmt: skip
 
@@ -107,7 +107,7 @@ def run_batch(y1, y2, th, cal, onset_k, win_k, env_step, first, pre, win, env, p
 @nb.njit(cache=True)
 def _run_one(st, ist, cal, y1, y2, th, onset_k, win_k, env_step, first, pre, win, env, pre_oth, n_env, n_k,
              trace_rv, trace_rpb, i):  # fmt: skip
-    M.reset(st, ist)
+    model_fdi.reset(st, ist)
     for j in range(2):
         first[j] = -1
         pre[j] = 0.0
@@ -119,9 +119,9 @@ def _run_one(st, ist, cal, y1, y2, th, onset_k, win_k, env_step, first, pre, win
     run_max1 = 0.0
     keep = trace_rv.shape[0] > i
     for k in range(n_k):
-        d = M.step(st, ist, cal, y1[k], y2[k], th[k], k)
+        d = model_fdi.step(st, ist, cal, y1[k], y2[k], th[k], k)
         for j in range(2):
-            s = st[M.F_CV] if j == 0 else st[M.F_CP]
+            s = st[model_fdi.F_CV] if j == 0 else st[model_fdi.F_CP]
             if first[j] < 0 and ((d & (1 << j)) != 0):
                 first[j] = k
             oo = onset_k[1 - j]
@@ -146,5 +146,5 @@ def _run_one(st, ist, cal, y1, y2, th, onset_k, win_k, env_step, first, pre, win
                 if q % env_step == 0 and q // env_step < n_env:
                     env[j, q // env_step] = rm
         if keep:
-            trace_rv[i, k] = st[M.F_RV]
-            trace_rpb[i, k] = st[M.F_RPB]
+            trace_rv[i, k] = st[model_fdi.F_RV]
+            trace_rpb[i, k] = st[model_fdi.F_RPB]

@@ -74,22 +74,22 @@ def residual_pdf_figure(path: Path, samples: dict, fits: dict, units: dict) -> N
 
 def estimates_figures(outdir: Path) -> list[Path]:
     """Figures 8 and 9 on the paper's faulty run (fig3-faulty): torque estimate vs truth; estimates vs measurements."""
-    from idlemon.firmware.core import model_fdi as M
+    from idlemon.firmware.core import model_fdi
     from idlemon.simbench import plant
     from idlemon.simbench import scenarios as S
 
     plt = _plt()
     b = plant.simulate_batch(S.named("fig3-faulty").table, keep_truth=True)
     k = b.y1.shape[1]
-    cal = M.make_cal()
-    st, ist = M.make_state()
-    out = np.empty((k, M.NF))
+    cal = model_fdi.make_cal()
+    st, ist = model_fdi.make_state()
+    out = np.empty((k, model_fdi.NF))
     dec = np.empty(k, np.int64)
-    M.run_trace(st, ist, cal, b.y1[0], b.y2[0], b.theta[0], np.arange(k, dtype=np.int64), dec, out)
+    model_fdi.run_trace(st, ist, cal, b.y1[0], b.y2[0], b.theta[0], np.arange(k, dtype=np.int64), dec, out)
     t = b.t
     p8 = outdir / "fig08_torque_estimate.png"
     fig, ax = plt.subplots(figsize=(10, 3.8))
-    ax.plot(t, out[:, M.F_THAT], lw=0.6, label="UIO estimate (low-passed 0.1 s)")
+    ax.plot(t, out[:, model_fdi.F_THAT], lw=0.6, label="UIO estimate (low-passed 0.1 s)")
     ax.plot(t, b.tfd[0], "r", lw=1.2, label="actual T_fri+dist")
     ax.set_xlabel("time (s)")
     ax.set_ylabel("Nm")
@@ -101,15 +101,15 @@ def estimates_figures(outdir: Path) -> list[Path]:
     p9 = outdir / "fig09_estimates.png"
     fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
     axes[0].plot(t, b.y1[0], lw=0.5, label="measured y1")
-    axes[0].plot(t, out[:, M.F_PMHAT], lw=0.8, label="SMO Pm_hat")
+    axes[0].plot(t, out[:, model_fdi.F_PMHAT], lw=0.8, label="SMO Pm_hat")
     axes[0].set_ylabel("kPa")
     axes[1].plot(t, b.y2[0], lw=0.5, label="measured y2")
-    axes[1].plot(t, out[:, M.F_NHAT], lw=0.8, label="SMO N_hat")
+    axes[1].plot(t, out[:, model_fdi.F_NHAT], lw=0.8, label="SMO N_hat")
     axes[1].set_ylabel("rpm")
-    axes[2].plot(t, out[:, M.F_RV], lw=0.6, label="r_v = r_N - base (rpm)")
-    axes[2].plot(t, 20 * out[:, M.F_RPB], lw=0.6, label="20 x r_pb (kPa)")
-    axes[2].plot(t, 10 * (dec & M.D_VALVE), lw=1, label="valve alarm")
-    axes[2].plot(t, 20 * ((dec & M.D_PRESS) > 0), lw=1, label="pressure alarm")
+    axes[2].plot(t, out[:, model_fdi.F_RV], lw=0.6, label="r_v = r_N - base (rpm)")
+    axes[2].plot(t, 20 * out[:, model_fdi.F_RPB], lw=0.6, label="20 x r_pb (kPa)")
+    axes[2].plot(t, 10 * (dec & model_fdi.D_VALVE), lw=1, label="valve alarm")
+    axes[2].plot(t, 20 * ((dec & model_fdi.D_PRESS) > 0), lw=1, label="pressure alarm")
     for ax in axes:
         for x in (b.onset_valve[0], b.onset_press[0]):
             if np.isfinite(x):

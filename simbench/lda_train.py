@@ -1,6 +1,6 @@
 """Offline training of the data-driven detector (paper 4.1): frame means of the training set, LDA, class fits.
 
-Pipeline (``train``): the plant issue's training set (4 classes x n_per_class runs, half of each with a constant
+Pipeline (``train``): the training set of docs/plant.md (4 classes x n_per_class runs, half of each with a constant
 10 Nm load) is simulated in chunks; each chunk is reduced at once to frame means of y1 and theta_cmd (0.5 s frames,
 0.25 s increments; the same half-frame arithmetic as the detector) and the samples are dropped. LDA follows
 Hastie et al. (2009, 4.3.3): within-class covariance W = sum_k sum_{i in k} (x_i - mu_k)(x_i - mu_k)^T / N,
@@ -30,10 +30,11 @@ import time
 
 import numpy as np
 import scipy.linalg
-from idlemon.firmware.core import calibration as C
+from idlemon.firmware.core import calibration as CAL
 from idlemon.firmware.host import lda_cal
 from idlemon.simbench import params as P
-from idlemon.simbench import plant, scenarios
+from idlemon.simbench import plant
+from idlemon.simbench import scenarios as S
 
 from idlemon import __version__
 from idlemon.errors import ConfigError
@@ -154,7 +155,7 @@ def class_stats(z: np.ndarray, labels_run: np.ndarray, n_classes: int = 4) -> di
 
 def detector_defaults() -> dict:
     """The detector's scalar parameters from the calibration table's "lda" section."""
-    v = lambda name: C.value("lda", name)  # noqa: E731
+    v = lambda name: CAL.value("lda", name)  # noqa: E731
     return {
         "projection": str(v("projection")),
         "half": HALF,
@@ -178,14 +179,14 @@ def train(seed: int = 0, n_per_class: int = 800, chunk: int = 400, progress=None
     if seed < 0:
         raise ConfigError("seed", f"must be >= 0, got {seed}")
     t0 = time.perf_counter()
-    sc = scenarios.training_set(seed=seed, n_per_class=n_per_class)
+    sc = S.training_set(seed=seed, n_per_class=n_per_class)
     pm, tm, nm = simulate_frames(sc.table, chunk=chunk, progress=progress)
     t_sim = time.perf_counter() - t0
     n_runs, n_frames = pm.shape
     x = np.stack([pm, tm], axis=-1)  # [n, F, 2]
     y = np.repeat(sc.label, n_frames)
     lda = fit_lda(x.reshape(-1, 2), y)
-    ref = fit_referenced(x, sc.label, sc.meta["loaded"], lda, load_weight=float(C.value("lda", "load_weight")))
+    ref = fit_referenced(x, sc.label, sc.meta["loaded"], lda, load_weight=float(CAL.value("lda", "load_weight")))
     z = (x - lda["center"]) @ lda["scalings"].T
     zr = (x - lda["center"]) @ ref["scalings"].T
     cs = class_stats(z, sc.label)

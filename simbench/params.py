@@ -1,7 +1,7 @@
 """Plant constants: the paper's Table 1 and a parameterisation of a1..a14 consistent with its linearisation.
 
-See ../shared/design/plant-spec.md (copied into docs/plant.md) for how each figure was derived. SI units inside
-the plant (Pa, kg, K, rpm for speed, % for the valve opening); the outputs are scaled to kPa.
+docs/plant.md ("How the parameters were derived") shows how each figure follows from the paper's matrices.
+SI units inside the plant (Pa, kg, K, rpm for speed, % for the valve opening); the outputs are scaled to kPa.
 Numba freezes these module globals into the compiled kernels.
 """
 
@@ -49,7 +49,7 @@ KV_COLD_GAIN = 0.02  # volumetric efficiency rises by up to 2 % while cold
 
 # Nominal operating point (paper section 3.1)
 N0 = 800.0
-THETA0 = 4.935  # %, equilibrium opening of this parameterisation (see plant-spec.md on the paper's 4.38 %)
+THETA0 = 4.935  # %, equilibrium opening of this parameterisation (docs/plant.md: why not the paper's 4.38 %)
 PM0 = 22_462.0  # Pa
 
 # Idle speed controller: PID on e = N_SET - y2, derivative on the measurement with a first-order filter

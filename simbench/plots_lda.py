@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 from idlemon.simbench import lda_train as T
-from idlemon.simbench import scenarios
+from idlemon.simbench import scenarios as S
 
 COLORS = ("tab:green", "tab:blue", "tab:red", "tab:purple")
 NAMES = ("healthy", "valve fault", "pressure fault", "both faults")
@@ -66,7 +66,7 @@ def _scatter_with_marginals(path: Path, pts: list, labels: tuple, title: str, me
 def cluster_figures(outdir: Path, cal: dict, n_per_class: int = 100, stride: int = 8) -> list[Path]:
     outdir.mkdir(parents=True, exist_ok=True)
     seed = int(cal["training"]["seed"])
-    sc = scenarios.training_set(seed=seed, n_per_class=n_per_class)
+    sc = S.training_set(seed=seed, n_per_class=n_per_class)
     pm, tm, _ = T.simulate_frames(sc.table, with_speed=False)
     x = np.stack([pm, tm], axis=-1)[:, ::stride]
     lab = sc.label

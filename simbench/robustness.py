@@ -471,12 +471,12 @@ def random_dtc_state(seed: int, cal=None) -> dtc.DtcState:
 def j1979_problem(req: bytes, functional: bool, ans: bytes | None) -> str | None:
     """Why ``ans`` is not a valid answer to ``req`` (None = valid): a positive J1979 answer of the right
     layout, a negative answer 7F SID NRC (physical requests only, or 7F 04 22), or silence where allowed."""
-    from idlemon.firmware.core import obd_service as obd
+    from idlemon.firmware.core import obd_service
 
     if ans is None:
         if not req or functional:
             return None
-        if req[0] == 0x7F or (req[0] >= 0x40 and req[0] - 0x40 in obd.SERVICES):
+        if req[0] == 0x7F or (req[0] >= 0x40 and req[0] - 0x40 in obd_service.SERVICES):
             return None  # an answer is never answered
         return "physical request left unanswered"
     if not isinstance(ans, bytes) or not 1 <= len(ans) <= 4095:
@@ -487,10 +487,10 @@ def j1979_problem(req: bytes, functional: bool, ans: bytes | None) -> str | None
             return f"malformed negative answer {ans.hex()}"
         if functional and ans[2] != 0x22:
             return "negative answer to a functional request"
-        if (ans[2] == 0x11) != (sid not in obd.SERVICES):
+        if (ans[2] == 0x11) != (sid not in obd_service.SERVICES):
             return "NRC 11 iff the service is not supported"
         return None
-    if ans[0] != sid + 0x40 or sid not in obd.SERVICES:
+    if ans[0] != sid + 0x40 or sid not in obd_service.SERVICES:
         return f"positive answer {ans[0]:02X} to service {sid:02X}"
     body = ans[1:]
     if sid == 0x01:

@@ -30,7 +30,8 @@ import faultdiagnosistoolbox as fdt
 import numpy as np
 import sympy as sym
 from faultdiagnosistoolbox import dmperm
-from idlemon.simbench import params, plant
+from idlemon.simbench import params as P
+from idlemon.simbench import plant
 
 READINGS = ("fault", "unknown")
 KNOWN = ["theta_cmd", "y1", "y2"]
@@ -351,10 +352,10 @@ def steady_state_shifts() -> dict:
     """
     lin = plant.PAPER_LINEAR  # x = (m [kg], N [rpm]), theta in % opening, Pm in Pa
     a11, b11, c11 = lin["A"][0, 0], lin["B"][0, 0], lin["C"][0, 0]
-    thr = c11 * b11 * params.F_VALVE / (-a11)
-    f_p = params.F_PRESS * 1e3
+    thr = c11 * b11 * P.F_VALVE / (-a11)
+    f_p = P.F_PRESS * 1e3
     return {
-        "f_thr_pct": params.F_VALVE,
+        "f_thr_pct": P.F_VALVE,
         "f_thr_Pa": thr,
         "f_p_Pa": f_p,
         "both_Pa": thr + f_p,

@@ -29,7 +29,7 @@ def _section(*cals: Cal) -> dict[str, Cal]:
 TABLE: dict[str, dict[str, Cal]] = {
     # Each section is filled by the block that owns it; see that block's module for how it is used.
     "frames": _section(
-        # Owned by firmware_py/frames.py and the bus hosts; must match dbc/idlemon.dbc (tests check it).
+        # Owned by firmware_py/core/frames.py and the bus hosts; must match dbc/idlemon.dbc (tests check it).
         Cal("sensor_id", 0x100, "-", "raw", "EngineSensors frame ID (11-bit): MAP, speed, IAC command, E2E"),
         Cal("sensor_period_ms", 5, "ms", "scaled", "EngineSensors cycle time, one plant sample"),
         Cal("sensor_timeout_ms", 20, "ms", "scaled",
@@ -53,7 +53,7 @@ TABLE: dict[str, dict[str, Cal]] = {
             "largest counter step accepted (2..3 = frames lost, counted); larger = wrong sequence"),
     ),
     "uio": _section(
-        # Owned by firmware_py/uio.py (and input_check.py for the in_* ranges, shared with the LDA detector).
+        # Owned by firmware_py/core/uio.py (and input_check.py for the in_* ranges, shared with the LDA detector).
         # The paper's linearised model in scaled deviation units: p = Pm - p0 [kPa], n = N - n0 [rpm],
         # u = theta_cmd - th0 [%]; a12 = C11*A12, b11 = C11*B11, a21 = A21/C11 (kPa instead of kg).
         Cal("a11", -5.5482, "1/s", "scaled", "manifold pole, paper A11"),
@@ -77,12 +77,12 @@ TABLE: dict[str, dict[str, Cal]] = {
         Cal("in_th_max", 15.0, "%", "scaled", "input check: highest accepted IAC command (choked-flow model)"),
     ),
     "smo": _section(
-        # Owned by firmware_py/smo.py. Boundary-layer injection v = rho*sat(r_N/phi); rho/phi = 10 /s.
+        # Owned by firmware_py/core/smo.py. Boundary-layer injection v = rho*sat(r_N/phi); rho/phi = 10 /s.
         Cal("rho", 1500.0, "rpm/s", "scaled", "switching gain (bounds the speed-channel injection)"),
         Cal("phi", 150.0, "rpm", "scaled", "boundary-layer width (linear injection inside, no chattering)"),
     ),
     "cusum_model": _section(
-        # Owned by firmware_py/model_fdi.py and cusum.py. v_* = valve test on r_v [rpm], p_* = pressure
+        # Owned by firmware_py/core/model_fdi.py and cusum.py. v_* = valve test on r_v [rpm], p_* = pressure
         # test on r_pb [kPa]: fitted normals (mu0 healthy, mu1 faulty, pooled sigma) and the threshold h.
         # Fits and thresholds: `idlemon bench fdi --method model --seed 0` (fits on validation runs 0..249,
         # thresholds by the ROC on validation runs 0..999; the test half never enters).
@@ -106,7 +106,7 @@ TABLE: dict[str, dict[str, Cal]] = {
         Cal("p_smax", 2037.7, "-", "scaled", "pressure CUSUM clamp (2 h)"),
     ),
     "lda": _section(
-        # Owned by firmware_py/lda_detector.py (core) and lda_cal.py (file); see docs/data-driven.md.
+        # Owned by firmware_py/core/lda_detector.py (core) and lda_cal.py (file); see docs/data-driven.md.
         # idlemon train copies these into the calibration file's "detector" block; the monitor uses the file.
         # Input ranges: the shared input check (section "uio", in_*).
         Cal("file", "lda_cal.json", "-", "raw", "versioned LDA calibration shipped in firmware_py/ (lda_cal.py)"),
@@ -129,7 +129,7 @@ TABLE: dict[str, dict[str, Cal]] = {
         Cal("hold", 4, "frames", "raw", "frames also skipped after a transient (its tail)"),
     ),
     "dtc": _section(
-        # DTC memory (firmware_py/dtc.py). Codes in J2012 text form; the doc string is the description.
+        # DTC memory (firmware_py/core/dtc.py). Codes in J2012 text form; the doc string is the description.
         Cal("code_valve", "P0507", "DTC", "raw", "Idle Control System RPM Higher Than Expected"),
         Cal("code_pressure", "P0106", "DTC", "raw", "MAP/Barometric Pressure Circuit Range/Performance"),
         Cal("code_lost_comm", "U0100", "DTC", "raw", "Lost Communication With ECM/PCM A"),
@@ -163,7 +163,7 @@ TABLE: dict[str, dict[str, Cal]] = {
         Cal("uasid_frames_gap", 0x10, "UASID", "raw", "unsigned, 1 ms per bit"),
     ),
     "monitor": _section(
-        # The composition of the monitor core (firmware_py/monitor_core.py).
+        # The composition of the monitor core (firmware_py/core/monitor.py).
         Cal("dtc_source_valve", "model", "-", "raw",
             "detector whose decision drives P0507: model, lda, either (OR), both (AND)"),
         Cal("dtc_source_pressure", "model", "-", "raw",
@@ -176,7 +176,7 @@ TABLE: dict[str, dict[str, Cal]] = {
             "operation cycle (kept in keep-alive memory, forgotten at a DTC clear); 0 = cold start every cycle"),
     ),
     "obd": _section(
-        # OBD service handler (firmware_py/obd_service.py) and its ISO-TP server (firmware_py/obd_server.py).
+        # OBD service handler (firmware_py/core/obd_service.py) and its ISO-TP server (firmware_py/host/obd_isotp.py).
         # CAN IDs: in the "frames" section (obd_functional_id, obd_request_id, obd_response_id).
         Cal("tx_padding", 0x55, "byte", "raw", "ISO-TP padding byte (frames padded to 8 bytes)"),
         Cal("stmin_ms", 0, "ms", "raw", "STmin this ECU asks for in its flow control frames"),

@@ -2,7 +2,7 @@
 
 Both ECUs (the simulator in simbench, the monitor in firmware_py) use this module; it is what a C port
 copies. Plain numbers and bytes in, plain numbers and bytes out; no python-can, no cantools, no clocks.
-cantools is the reference the tests check this codec against (tests/test_frames.py), never used per frame.
+cantools is the reference the tests check this codec against (tests/core/test_frames.py), never used per frame.
 
 Names: ``*_raw`` are the integers on the wire, the others are scaled engineering units (kPa, rpm, %, degC, s,
 Nm). All frames are 8 bytes, Intel byte order, laid out as ``struct`` formats below.
@@ -24,26 +24,26 @@ import math
 import struct
 from typing import NamedTuple
 
-from idlemon.firmware.core import calibration as _cal
+from idlemon.firmware.core import calibration as CAL
 
 # --- frame IDs and periods (from the calibration table, section "frames") -------------------------
-SENSOR_ID: int = _cal.value("frames", "sensor_id")
-STATUS_ID: int = _cal.value("frames", "status_id")
-HARNESS_ID: int = _cal.value("frames", "harness_id")
-TRUTH_ID: int = _cal.value("frames", "truth_id")
-OBD_FUNCTIONAL_ID: int = _cal.value("frames", "obd_functional_id")
-OBD_REQUEST_ID: int = _cal.value("frames", "obd_request_id")
-OBD_RESPONSE_ID: int = _cal.value("frames", "obd_response_id")
-SENSOR_PERIOD_MS: int = _cal.value("frames", "sensor_period_ms")
-STATUS_PERIOD_MS: int = _cal.value("frames", "status_period_ms")
-DLC: int = _cal.value("frames", "frame_dlc")
-COUNTER_MODULO: int = _cal.value("frames", "e2e_counter_modulo")
-MAX_DELTA_COUNTER: int = _cal.value("frames", "e2e_max_delta_counter")
+SENSOR_ID: int = CAL.value("frames", "sensor_id")
+STATUS_ID: int = CAL.value("frames", "status_id")
+HARNESS_ID: int = CAL.value("frames", "harness_id")
+TRUTH_ID: int = CAL.value("frames", "truth_id")
+OBD_FUNCTIONAL_ID: int = CAL.value("frames", "obd_functional_id")
+OBD_REQUEST_ID: int = CAL.value("frames", "obd_request_id")
+OBD_RESPONSE_ID: int = CAL.value("frames", "obd_response_id")
+SENSOR_PERIOD_MS: int = CAL.value("frames", "sensor_period_ms")
+STATUS_PERIOD_MS: int = CAL.value("frames", "status_period_ms")
+DLC: int = CAL.value("frames", "frame_dlc")
+COUNTER_MODULO: int = CAL.value("frames", "e2e_counter_modulo")
+MAX_DELTA_COUNTER: int = CAL.value("frames", "e2e_max_delta_counter")
 
 # --- CRC-8 SAE J1850 ------------------------------------------------------------------------------
-CRC8_POLY: int = _cal.value("frames", "e2e_crc_poly")
-CRC8_INIT: int = _cal.value("frames", "e2e_crc_init")
-CRC8_XOROUT: int = _cal.value("frames", "e2e_crc_xorout")
+CRC8_POLY: int = CAL.value("frames", "e2e_crc_poly")
+CRC8_INIT: int = CAL.value("frames", "e2e_crc_init")
+CRC8_XOROUT: int = CAL.value("frames", "e2e_crc_xorout")
 
 
 def _crc8_table(poly: int) -> bytes:

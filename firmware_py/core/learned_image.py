@@ -1,7 +1,7 @@
 """The learned values' persistent image: the model-based detector's keep-alive memory as fixed-layout bytes.
 
 Portable core (no I/O): ``to_image(values, captures) -> bytes`` and ``from_image(data) -> (values, IMG_*)``;
-the host (firmware_py/nvm.py ``LearnedNvm``) keeps the bytes in ``<DTC image>.learn``, next to the DTC image,
+the host (firmware_py/host/nvm.py ``LearnedNvm``) keeps the bytes in ``<DTC image>.learn``, next to the DTC image,
 written atomically. ``values`` is model_fdi's learned-value array (``model_fdi.NL`` entries, ``L_*``).
 
 Image (big-endian, 36 bytes):

@@ -1,6 +1,6 @@
 """Frame supervision of the sensor stream: length, checksum, counter, range and timing, portable.
 
-The host decodes a frame (firmware_py/frames.py gives its E2E status, counter and range flags) and asks
+The host decodes a frame (firmware_py/core/frames.py gives its E2E status, counter and range flags) and asks
 `step_frame` what to do with it; it calls `step_time` periodically (every received frame of any kind and on a
 timer) so that silence is noticed even when nothing arrives. Time is an argument (`now_ms`), so the same logic
 runs on bus timestamps (real time) and on a simulated clock (fast-forwarded runs).

@@ -19,7 +19,7 @@ first-order low-pass (tau_T) for display. The pressure channel is discretised ex
 
     z[k+1] = phi z[k] + g_n n[k] + g_u u[k] + g_y y1c[k],  phi = exp((a11 - k1) Ts)
 
-Note (fdi-notes item 4): a pressure-sensor bias enters T_hat through p_u (by a21/|e| = 3.47 Nm per kPa, 6.2 Nm
+Note (docs/model-based.md): a pressure-sensor bias enters T_hat through p_u (by a21/|e| = 3.47 Nm per kPa, 6.2 Nm
 for the 1.797 kPa fault). The composition (model_fdi) removes it by feeding the accommodated pressure y1c.
 
 State (``NS``, float): S_Z p_u prediction for the next tick [kPa]; S_PPREV p_u at the last tick [kPa];

@@ -19,7 +19,7 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
-from idlemon.firmware.core import lda_detector as D
+from idlemon.firmware.core import lda_detector
 
 from idlemon.errors import ConfigError
 
@@ -35,7 +35,7 @@ DETECTOR_KEYS = ("projection", "half", "min_half", "alpha", "rclip", "n_init", "
 
 
 def default_path() -> Path:
-    """The calibration file shipped with the package (firmware_py/lda_cal.json)."""
+    """The calibration file shipped with the package (firmware_py/host/lda_cal.json)."""
     return Path(str(resources.files("idlemon.firmware.host").joinpath(DEFAULT_NAME)))
 
 
@@ -156,30 +156,30 @@ def cal_array(cal: dict, dtype=np.float64, **overrides) -> np.ndarray:
         det[k] = v
     if det["projection"] not in PROJECTIONS:
         raise ConfigError("projection", f"must be one of {list(PROJECTIONS)}, got {det['projection']!r}")
-    c = np.zeros(D.NCAL, dtype=np.float64)
+    c = np.zeros(lda_detector.NCAL, dtype=np.float64)
     w = np.asarray(cal[det["projection"]]["scalings"], dtype=np.float64)
     x0 = np.asarray(cal["lda"]["center"], dtype=np.float64)
     mz = np.asarray(cal["classes"][det["projection"]]["mean_z"], dtype=np.float64)
-    c[D.K_HALF] = det["half"]
-    c[D.K_MIN_HALF] = det["min_half"]
-    c[D.K_X0_P], c[D.K_X0_T] = x0
-    c[D.K_W11], c[D.K_W12] = w[0]
-    c[D.K_W21], c[D.K_W22] = w[1]
-    c[D.K_ALPHA] = det["alpha"]
-    c[D.K_RCLIP] = det["rclip"]
-    c[D.K_N_INIT] = det["n_init"]
-    c[D.K_RH1], c[D.K_RH2] = mz[0]
-    c[D.K_DV1], c[D.K_DV2] = mz[1] - mz[0]
-    c[D.K_DP1], c[D.K_DP2] = mz[2] - mz[0]
-    c[D.K_DB1], c[D.K_DB2] = mz[3] - mz[0]
-    c[D.K_HV] = det["h_valve"]
-    c[D.K_H2] = det["h2"]
-    c[D.K_HP] = det["h_pressure"]
-    c[D.K_LCLIP] = det["lclip"]
-    c[D.K_N_SET] = det["n_set"]
-    c[D.K_N_GATE] = det["n_gate"]
-    c[D.K_HOLD] = det["hold"]
-    c[D.K_N_GATE_HI] = det["n_gate_hi"]
+    c[lda_detector.K_HALF] = det["half"]
+    c[lda_detector.K_MIN_HALF] = det["min_half"]
+    c[lda_detector.K_X0_P], c[lda_detector.K_X0_T] = x0
+    c[lda_detector.K_W11], c[lda_detector.K_W12] = w[0]
+    c[lda_detector.K_W21], c[lda_detector.K_W22] = w[1]
+    c[lda_detector.K_ALPHA] = det["alpha"]
+    c[lda_detector.K_RCLIP] = det["rclip"]
+    c[lda_detector.K_N_INIT] = det["n_init"]
+    c[lda_detector.K_RH1], c[lda_detector.K_RH2] = mz[0]
+    c[lda_detector.K_DV1], c[lda_detector.K_DV2] = mz[1] - mz[0]
+    c[lda_detector.K_DP1], c[lda_detector.K_DP2] = mz[2] - mz[0]
+    c[lda_detector.K_DB1], c[lda_detector.K_DB2] = mz[3] - mz[0]
+    c[lda_detector.K_HV] = det["h_valve"]
+    c[lda_detector.K_H2] = det["h2"]
+    c[lda_detector.K_HP] = det["h_pressure"]
+    c[lda_detector.K_LCLIP] = det["lclip"]
+    c[lda_detector.K_N_SET] = det["n_set"]
+    c[lda_detector.K_N_GATE] = det["n_gate"]
+    c[lda_detector.K_HOLD] = det["hold"]
+    c[lda_detector.K_N_GATE_HI] = det["n_gate_hi"]
     return c.astype(dtype)
 
 

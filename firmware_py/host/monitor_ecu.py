@@ -25,7 +25,8 @@ from pathlib import Path
 import can
 import numba as nb
 import numpy as np
-from idlemon.firmware.core import dtc, frames, lda_detector, model_fdi, monitor
+from idlemon.firmware.core import dtc, lda_detector, model_fdi, monitor
+from idlemon.firmware.core import frames as F
 from idlemon.firmware.core import supervision as SV
 from idlemon.firmware.core.monitor import MonitorCore
 from idlemon.firmware.host import lda_cal
@@ -74,9 +75,9 @@ def warm_up(core: MonitorCore) -> None:
     Without it the first frames wait for the compiler (seconds on a fresh install): late frames in real time, and
     a gap the watchdog could take for silence. A throwaway core of the same configuration runs a few frames."""
     tmp = MonitorCore(core.l_cal, dtype=core.dtype)
-    tmp.on_status(0, frames.pack_status(0, True, True, False, 1, 80.0, 0.0)[0])
+    tmp.on_status(0, F.pack_status(0, True, True, False, 1, 80.0, 0.0)[0])
     for k in range(3):
-        out = tmp.on_sensor(5 * k, frames.pack_sensors(k, 22.46, 800.0, 4.935)[0])
+        out = tmp.on_sensor(5 * k, F.pack_sensors(k, 22.46, 800.0, 4.935)[0])
     tmp.on_time(20)
     tmp.live_values()
     row = np.full(len(CHANNELS), np.nan)
@@ -134,7 +135,7 @@ class MonitorEcu:
         self.frames_other = 0
         self.truth = [math.nan] * 4  # tfd, load, valve, pressure
         self._t0_bus: float | None = None
-        self._sim_ms = -frames.STATUS_PERIOD_MS  # the first EngineStatus frame is t = 0
+        self._sim_ms = -F.STATUS_PERIOD_MS  # the first EngineStatus frame is t = 0
         self._sens_since_status = 0
         self._last_status_counter = -1  # sim clock: the last status frame that moved it
         self._last_rx_wall = time.monotonic()
@@ -192,11 +193,11 @@ class MonitorEcu:
             if self._t0_bus is None:
                 self._t0_bus = msg.timestamp
             return int(round((msg.timestamp - self._t0_bus) * 1000.0))
-        return self._sim_ms + frames.SENSOR_PERIOD_MS * self._sens_since_status
+        return self._sim_ms + F.SENSOR_PERIOD_MS * self._sens_since_status
 
     @property
     def sim_time_s(self) -> float:
-        return (self._sim_ms + frames.SENSOR_PERIOD_MS * self._sens_since_status) / 1000.0
+        return (self._sim_ms + F.SENSOR_PERIOD_MS * self._sens_since_status) / 1000.0
 
     def _watch(self) -> None:
         lost_s = SV.timeout_ms(self.core.sup_cal) / 1000.0
@@ -211,7 +212,7 @@ class MonitorEcu:
                     if idle <= lost_s:
                         continue
                     self._sim_ms += int(self.tick_s * 1000)
-                    now = self._sim_ms + frames.SENSOR_PERIOD_MS * self._sens_since_status
+                    now = self._sim_ms + F.SENSOR_PERIOD_MS * self._sens_since_status
                     if self._silence_started_ms is None:
                         self._silence_started_ms = now
                         self._sim_ms += int(lost_s * 1000)
@@ -245,7 +246,7 @@ class MonitorEcu:
             self.frames_other += 1
             return
         fid = msg.arbitration_id
-        if fid == frames.SENSOR_ID:
+        if fid == F.SENSOR_ID:
             now = self._now_ms(msg)
             out = self.core.on_sensor(now, bytes(msg.data))
             # sim clock: only the sender's own frames are 5 ms each; a frame rejected for its length, CRC or a
@@ -256,19 +257,19 @@ class MonitorEcu:
             self._after(out.events, now, out)
             if self.recording is not None and out.verdict < SV.V_REJ_DLC:
                 self._record(now, out)
-        elif fid == frames.STATUS_ID:
+        elif fid == F.STATUS_ID:
             if self.clock == "sim":
                 # only the sender's next status frame is 100 ms on: not a bad or a repeated one
-                stf = frames.unpack_status(bytes(msg.data))
-                if stf.status == frames.E2E_OK and stf.counter != self._last_status_counter:
+                stf = F.unpack_status(bytes(msg.data))
+                if stf.status == F.E2E_OK and stf.counter != self._last_status_counter:
                     self._last_status_counter = stf.counter
-                    self._sim_ms += frames.STATUS_PERIOD_MS
+                    self._sim_ms += F.STATUS_PERIOD_MS
                     self._sens_since_status = 0
             now = self._now_ms(msg)
             self._after(self.core.on_status(now, bytes(msg.data)), now)
-        elif fid == frames.TRUTH_ID:
-            tr = frames.unpack_truth(bytes(msg.data))
-            if tr.status == frames.E2E_OK:
+        elif fid == F.TRUTH_ID:
+            tr = F.unpack_truth(bytes(msg.data))
+            if tr.status == F.E2E_OK:
                 self.truth = [tr.tfd_nm, tr.load_nm, float(tr.valve_fault), float(tr.pressure_fault)]
         else:
             self.frames_other += 1

@@ -19,7 +19,7 @@ Write errors (disk full, read-only) are counted in ``write_errors`` / ``last_err
 the monitor keeps running with its memory in RAM.
 
 ``write_atomic(path, data)`` is that write (tmp, fsync, replace, directory fsync) on its own; ``LearnedNvm``
-uses it for the model-based detector's learned values (firmware_py/learned_image.py) in ``<path>.learn``
+uses it for the model-based detector's learned values (firmware_py/core/learned_image.py) in ``<path>.learn``
 next to the DTC image: ``load() -> (values or None, status)`` (a corrupt, foreign or out-of-range image is
 reported, moved aside to ``.learn.bad`` and ignored: the detector re-learns), ``save(values)``
 when the values differ from the last written ones.

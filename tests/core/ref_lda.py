@@ -1,5 +1,5 @@
 """A slow, obvious reference of the data-driven detector (pure Python, written from docs/data-driven.md, not from
-the jitted code) for the tests to check firmware_py/lda_detector against.
+the jitted code) for the tests to check firmware_py/core/lda_detector against.
 
 Samples are grouped by half-frame index tick // HALF; a half is closed by its last tick or by the first accepted
 sample of a later half; the frame of halves (h-1, h) is classified when h closes, if both hold >= MIN_HALF
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 
-from idlemon.firmware.core import lda_detector as D
+from idlemon.firmware.core import lda_detector
 
 V, P = 1, 2
 
@@ -25,15 +25,15 @@ class RefLda:
         self.c = [float(x) for x in cal]
         self.ic = [float(x) for x in ical]
         c = self.c
-        self.half = int(c[D.K_HALF])
+        self.half = int(c[lda_detector.K_HALF])
         self.last_tick = None
         self.halves = {}  # half index -> list of (y1 - x0p, theta - x0t, y2 - n_set)
         self.closed = set()
         self.prev_closed = None  # (index, samples) of the last closed half
         self.alarm = {V: -1, P: -1}
-        self.referenced = c[D.K_ALPHA] > 0 and c[D.K_N_INIT] > 0
+        self.referenced = c[lda_detector.K_ALPHA] > 0 and c[lda_detector.K_N_INIT] > 0
         self.mode = "init" if self.referenced else "healthy"
-        self.r = [0.0, 0.0] if self.referenced else [c[D.K_RH1], c[D.K_RH2]]
+        self.r = [0.0, 0.0] if self.referenced else [c[lda_detector.K_RH1], c[lda_detector.K_RH2]]
         self.n_init = 0
         self.s1 = self.sv = self.sp = 0.0
         self.first = 0
@@ -64,7 +64,7 @@ class RefLda:
             self.cur_half = h
             self.halves.setdefault(h, [])
         c = self.c
-        self.halves[h].append((y1 - c[D.K_X0_P], th - c[D.K_X0_T], y2 - c[D.K_N_SET]))
+        self.halves[h].append((y1 - c[lda_detector.K_X0_P], th - c[lda_detector.K_X0_T], y2 - c[lda_detector.K_N_SET]))
         if tick % self.half == self.half - 1:
             self._close(h, tick)
             self.cur_half = h + 1
@@ -76,7 +76,7 @@ class RefLda:
         self.closed.add(h)
         cur = self.halves.get(h, [])
         prev = self.halves.get(h - 1, []) if (h - 1) in self.closed else []
-        mh = self.c[D.K_MIN_HALF]
+        mh = self.c[lda_detector.K_MIN_HALF]
         if len(prev) >= mh and len(cur) >= mh:
             n = len(prev) + len(cur)
             sp = [sum_in_order([s[i] for s in prev]) for i in range(3)]
@@ -87,39 +87,39 @@ class RefLda:
             s = [sum_in_order([q[i] for q in cur]) / len(cur) for i in range(2)]
             c = self.c
             self.n_init += 1
-            z1 = c[D.K_W11] * s[0] + c[D.K_W12] * s[1]
-            z2 = c[D.K_W21] * s[0] + c[D.K_W22] * s[1]
+            z1 = c[lda_detector.K_W11] * s[0] + c[lda_detector.K_W12] * s[1]
+            z2 = c[lda_detector.K_W21] * s[0] + c[lda_detector.K_W22] * s[1]
             self.r[0] += (z1 - self.r[0]) / self.n_init
             self.r[1] += (z2 - self.r[1]) / self.n_init
-            if self.n_init >= c[D.K_N_INIT]:
+            if self.n_init >= c[lda_detector.K_N_INIT]:
                 self.mode = "healthy"
 
     def _track(self, z1, z2):
-        a, rc = self.c[D.K_ALPHA], self.c[D.K_RCLIP]
+        a, rc = self.c[lda_detector.K_ALPHA], self.c[lda_detector.K_RCLIP]
         if a > 0:
             self.r[0] += a * max(-rc, min(rc, z1 - self.r[0]))
             self.r[1] += a * max(-rc, min(rc, z2 - self.r[1]))
 
     def _frame(self, pm, tm, nm, tick):
         c = self.c
-        z1 = c[D.K_W11] * pm + c[D.K_W12] * tm
-        z2 = c[D.K_W21] * pm + c[D.K_W22] * tm
+        z1 = c[lda_detector.K_W11] * pm + c[lda_detector.K_W12] * tm
+        z2 = c[lda_detector.K_W21] * pm + c[lda_detector.K_W22] * tm
         if self.mode in ("init", "done"):
             return
-        if c[D.K_N_GATE] > 0:
-            if nm < -c[D.K_N_GATE] or nm > c[D.K_N_GATE_HI]:
-                self.hold = int(c[D.K_HOLD])
+        if c[lda_detector.K_N_GATE] > 0:
+            if nm < -c[lda_detector.K_N_GATE] or nm > c[lda_detector.K_N_GATE_HI]:
+                self.hold = int(c[lda_detector.K_HOLD])
                 return
             if self.hold > 0:
                 self.hold -= 1
                 return
-        clip = c[D.K_LCLIP]
+        clip = c[lda_detector.K_LCLIP]
         e1 = z1 - self.r[0]
-        dv, dp, db = c[D.K_DV1], c[D.K_DP1], c[D.K_DB1]
+        dv, dp, db = c[lda_detector.K_DV1], c[lda_detector.K_DP1], c[lda_detector.K_DB1]
         if self.mode == "other":
             other = P if self.first == V else V
             b = db - (dv if self.first == V else dp)
-            h = c[D.K_HP] if other == P else c[D.K_HV]
+            h = c[lda_detector.K_HP] if other == P else c[lda_detector.K_HV]
             self.s1 = max(0.0, self.s1 + nllr(e1, 0.0, b, clip))
             if self.s1 >= h:
                 self.alarm[other] = tick
@@ -136,20 +136,20 @@ class RefLda:
         l2 = nllr(e1, dv, dp, clip)
         self.sv = max(0.0, self.sv - l2)
         self.sp = max(0.0, self.sp + l2)
-        if self.mode == "healthy" and (self.s1 >= c[D.K_HV] or self.s1 >= c[D.K_HP]):
+        if self.mode == "healthy" and (self.s1 >= c[lda_detector.K_HV] or self.s1 >= c[lda_detector.K_HP]):
             self.mode = "isolate"
         if self.mode == "isolate":
             x = 0
-            if self.s1 >= c[D.K_HV] and self.sv >= c[D.K_H2] and self.sv >= self.sp:
+            if self.s1 >= c[lda_detector.K_HV] and self.sv >= c[lda_detector.K_H2] and self.sv >= self.sp:
                 x = V
-            elif self.s1 >= c[D.K_HP] and self.sp >= c[D.K_H2] and self.sp > self.sv:
+            elif self.s1 >= c[lda_detector.K_HP] and self.sp >= c[lda_detector.K_H2] and self.sp > self.sv:
                 x = P
             if x:
                 self.alarm[x] = tick
                 self.first = x
                 self.mode = "other"
                 self.r[0] += dv if x == V else dp
-                self.r[1] += c[D.K_DV2] if x == V else c[D.K_DP2]
+                self.r[1] += c[lda_detector.K_DV2] if x == V else c[lda_detector.K_DP2]
                 self.s1 = self.sv = self.sp = 0.0
 
 

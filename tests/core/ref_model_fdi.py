@@ -1,7 +1,7 @@
 """A slow, obvious reference of the model-based FDI step, written from the equations in the module docs.
 
 Plain Python floats, one attribute per state variable, constants derived here again from the calibration table
-(not from the jitted code's cal arrays). tests/test_model_fdi.py checks the jitted core against it.
+(not from the jitted code's cal arrays). tests/core/test_model_fdi.py checks the jitted core against it.
 """
 
 from __future__ import annotations

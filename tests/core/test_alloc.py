@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from idlemon.firmware.core import model_fdi as M
+from idlemon.firmware.core import model_fdi
 from idlemon.simbench import plant
 from idlemon.simbench import scenarios as S
 from numba.core.runtime import _nrt_python, rtsys
@@ -26,17 +26,17 @@ def test_no_allocation_per_frame(dtype):
         ticks = np.arange(10 * n, dtype=np.int64)
         ticks[700:] += 2
         dec = np.empty(10 * n, np.int64)
-        cal = M.make_cal(dtype)
-        st, ist = M.make_state(dtype)
-        M.run_frames(st, ist, cal, *(a[:n] for a in sig), ticks[:n], dec[:n])  # compile
+        cal = model_fdi.make_cal(dtype)
+        st, ist = model_fdi.make_state(dtype)
+        model_fdi.run_frames(st, ist, cal, *(a[:n] for a in sig), ticks[:n], dec[:n])  # compile
         counts = []
         for m in (0, n, 10 * n):
-            M.reset(st, ist)
+            model_fdi.reset(st, ist)
             a0 = _allocs()
-            M.run_frames(st, ist, cal, *(a[:m] for a in sig), ticks[:m], dec[:m])
+            model_fdi.run_frames(st, ist, cal, *(a[:m] for a in sig), ticks[:m], dec[:m])
             counts.append(_allocs() - a0)
         # the same count for 0, n and 10 n frames: what there is comes from unboxing the call's arguments
         assert counts[0] == counts[1] == counts[2], counts
-        assert (dec[: 10 * n] & M.D_VALVE).any()  # the loop really ran the detectors
+        assert (dec[: 10 * n] & model_fdi.D_VALVE).any()  # the loop really ran the detectors
     finally:
         _nrt_python.memsys_disable_stats()

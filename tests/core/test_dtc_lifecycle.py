@@ -1,4 +1,4 @@
-"""DTC memory life cycle over simulated operation cycles (firmware_py/dtc.py), status bytes hand-checked.
+"""DTC memory life cycle over simulated operation cycles (firmware_py/core/dtc.py), status bytes hand-checked.
 
 Status bits: 01 TF, 02 TFTOC, 04 pending, 08 confirmed, 10 TNCSLC, 20 TFSLC, 40 TNCTOC, 80 WIR (MIL).
 """

@@ -1,4 +1,4 @@
-"""The portable frame codec (firmware_py/frames.py) against cantools, byte-exact, and its E2E checks."""
+"""The portable frame codec (firmware_py/core/frames.py) against cantools, byte-exact, and its E2E checks."""
 
 from __future__ import annotations
 

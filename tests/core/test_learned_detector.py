@@ -11,14 +11,13 @@ from __future__ import annotations
 import numba
 import numpy as np
 import pytest
-from idlemon.firmware.core import cusum
-from idlemon.firmware.core import model_fdi as M
+from idlemon.firmware.core import cusum, model_fdi
 from idlemon.simbench import plant
 from idlemon.simbench import scenarios as S
 from numba.core.runtime import _nrt_python, rtsys
 
-CAL = M.make_cal()
-N_WARM = int(CAL[M.K_N_WARM])
+CAL = model_fdi.make_cal()
+N_WARM = int(CAL[model_fdi.K_N_WARM])
 
 
 def _cycle(st, ist, seed, cold=0.3, kv0=1.0, duration=30.0, **faults):
@@ -27,105 +26,106 @@ def _cycle(st, ist, seed, cold=0.3, kv0=1.0, duration=30.0, **faults):
                              t_keep=0.0)  # fmt: skip
     y1, y2, th = (np.ascontiguousarray(a[0], dtype=np.float64) for a in (b.y1, b.y2, b.theta))
     dec = np.empty(y1.size, np.int64)
-    out = np.empty((y1.size, M.NF))
-    M.run_trace(st, ist, CAL, y1, y2, th, np.arange(y1.size, dtype=np.int64), dec, out)
+    out = np.empty((y1.size, model_fdi.NF))
+    model_fdi.run_trace(st, ist, CAL, y1, y2, th, np.arange(y1.size, dtype=np.int64), dec, out)
     return dec, out
 
 
 def _learned(st, ist):
-    lv = np.zeros(M.NL)
-    M.learned(st, ist, CAL, lv)
+    lv = np.zeros(model_fdi.NL)
+    model_fdi.learned(st, ist, CAL, lv)
     return lv
 
 
 @pytest.fixture(scope="module")
 def healthy_cycle():
     """Cycle 1 of a kv0 = 0.97 engine (its offset in the valve fault's direction), healthy, 40 s."""
-    st, ist = M.make_state()
+    st, ist = model_fdi.make_state()
     dec, _ = _cycle(st, ist, seed=11, cold=1.0, kv0=0.97, duration=40.0)
-    assert not (dec & (M.D_VALVE | M.D_PRESS)).any()
+    assert not (dec & (model_fdi.D_VALVE | model_fdi.D_PRESS)).any()
     return _learned(st, ist)
 
 
 def test_healthy_cycle_learns_a_valid_baseline(healthy_cycle):
     lv = healthy_cycle
-    assert lv[M.L_VALID] == 1.0 and lv[M.L_BHAT] == 0.0
-    assert 8.0 < lv[M.L_BASE] < 25.0  # kv0 = 0.97: about +15 rpm of r_N, +0.5 kPa of r_p
-    assert 0.25 < lv[M.L_RPOFF] < 0.8
+    assert lv[model_fdi.L_VALID] == 1.0 and lv[model_fdi.L_BHAT] == 0.0
+    assert 8.0 < lv[model_fdi.L_BASE] < 25.0  # kv0 = 0.97: about +15 rpm of r_N, +0.5 kPa of r_p
+    assert 0.25 < lv[model_fdi.L_RPOFF] < 0.8
 
 
 def test_valve_fault_from_key_on_detected_only_with_learned_values(healthy_cycle):
-    st, ist = M.make_state()
-    M.reset_learned(st, ist, CAL, healthy_cycle)
+    st, ist = model_fdi.make_state()
+    model_fdi.reset_learned(st, ist, CAL, healthy_cycle)
     dec, out = _cycle(st, ist, seed=12, cold=0.0, kv0=0.97, valve_fault_at=0.0)
-    assert 0 < ist[M.I_FIRST_V] < 3 * N_WARM  # within 1.5 s of key-on
-    assert ist[M.I_FIRST_P] < 0
-    assert out[-1, M.F_BASE] == pytest.approx(healthy_cycle[M.L_BASE], abs=1.0)  # the base never took the fault
-    M.reset(st, ist)  # the plain reset: the fault is learned as the engine's offset and missed
+    assert 0 < ist[model_fdi.I_FIRST_V] < 3 * N_WARM  # within 1.5 s of key-on
+    assert ist[model_fdi.I_FIRST_P] < 0
+    # the base never took the fault
+    assert out[-1, model_fdi.F_BASE] == pytest.approx(healthy_cycle[model_fdi.L_BASE], abs=1.0)
+    model_fdi.reset(st, ist)  # the plain reset: the fault is learned as the engine's offset and missed
     dec, _ = _cycle(st, ist, seed=12, cold=0.0, kv0=0.97, valve_fault_at=0.0)
-    assert ist[M.I_FIRST_V] < 0 and not (dec & M.D_VALVE).any()
+    assert ist[model_fdi.I_FIRST_V] < 0 and not (dec & model_fdi.D_VALVE).any()
 
 
 def test_a_whole_faulty_cycle_does_not_become_the_baseline(healthy_cycle):
-    st, ist = M.make_state()
+    st, ist = model_fdi.make_state()
     lv = healthy_cycle.copy()
     for seed in (21, 22, 23):  # three cycles with the valve fault from key-on, each detected
-        M.reset_learned(st, ist, CAL, lv)
+        model_fdi.reset_learned(st, ist, CAL, lv)
         _cycle(st, ist, seed=seed, cold=0.5, kv0=0.97, duration=40.0, valve_fault_at=0.0)
-        assert 0 < ist[M.I_FIRST_V] < 3 * N_WARM, seed
+        assert 0 < ist[model_fdi.I_FIRST_V] < 3 * N_WARM, seed
         lv = _learned(st, ist)
-        assert lv[M.L_BASE] == pytest.approx(healthy_cycle[M.L_BASE], abs=1.0)
-        assert lv[M.L_VALID] == 1.0
+        assert lv[model_fdi.L_BASE] == pytest.approx(healthy_cycle[model_fdi.L_BASE], abs=1.0)
+        assert lv[model_fdi.L_VALID] == 1.0
 
 
 def test_valve_fault_mid_cycle_keeps_the_pre_fault_baseline_valid():
-    st, ist = M.make_state()
+    st, ist = model_fdi.make_state()
     _, out = _cycle(st, ist, seed=31, cold=0.3, duration=40.0, valve_fault_at=20.0)
-    assert 4000 < ist[M.I_FIRST_V] < 4000 + 400
+    assert 4000 < ist[model_fdi.I_FIRST_V] < 4000 + 400
     lv = _learned(st, ist)
-    assert lv[M.L_VALID] == 1.0  # 19.5 s of healthy adaptation >= learn_min_s
-    assert lv[M.L_BASE] == pytest.approx(out[3990, M.F_BASE], abs=0.5)  # the value before the onset
-    M.reset_learned(st, ist, CAL, lv)
+    assert lv[model_fdi.L_VALID] == 1.0  # 19.5 s of healthy adaptation >= learn_min_s
+    assert lv[model_fdi.L_BASE] == pytest.approx(out[3990, model_fdi.F_BASE], abs=0.5)  # the value before the onset
+    model_fdi.reset_learned(st, ist, CAL, lv)
     _cycle(st, ist, seed=32, cold=0.3, valve_fault_at=0.0)
-    assert 0 < ist[M.I_FIRST_V] < 3 * N_WARM
+    assert 0 < ist[model_fdi.I_FIRST_V] < 3 * N_WARM
 
 
 def test_pressure_bias_learned_keeps_the_pressure_test_failing():
-    st, ist = M.make_state()
+    st, ist = model_fdi.make_state()
     _cycle(st, ist, seed=41, cold=1.0, duration=40.0, pressure_fault_at=20.0)
-    assert ist[M.I_FIRST_P] > 4000 and ist[M.I_FIRST_V] < 0
+    assert ist[model_fdi.I_FIRST_P] > 4000 and ist[model_fdi.I_FIRST_V] < 0
     lv = _learned(st, ist)
-    assert lv[M.L_BHAT] == pytest.approx(1.797, abs=0.15)
+    assert lv[model_fdi.L_BHAT] == pytest.approx(1.797, abs=0.15)
     for seed, cold in ((42, 0.5), (43, 0.0)):  # the bias stays: failing from the first tested frames
-        M.reset_learned(st, ist, CAL, lv)
+        model_fdi.reset_learned(st, ist, CAL, lv)
         dec, _ = _cycle(st, ist, seed=seed, cold=cold, pressure_fault_at=0.0)
-        assert N_WARM <= ist[M.I_FIRST_P] <= N_WARM + 5, seed
-        assert ist[M.I_FIRST_V] < 0 and ist[M.I_N_KEYON] == 0
-        assert (dec[N_WARM + 5 :] & M.D_PRESS).all()
+        assert N_WARM <= ist[model_fdi.I_FIRST_P] <= N_WARM + 5, seed
+        assert ist[model_fdi.I_FIRST_V] < 0 and ist[model_fdi.I_N_KEYON] == 0
+        assert (dec[N_WARM + 5 :] & model_fdi.D_PRESS).all()
         lv = _learned(st, ist)
     # the bias gone while the engine was off (sensor replaced, no clear): the key-on check takes it back
-    M.reset_learned(st, ist, CAL, lv)
+    model_fdi.reset_learned(st, ist, CAL, lv)
     dec, out = _cycle(st, ist, seed=44, cold=0.3)
-    assert ist[M.I_N_KEYON] == 1 and ist[M.I_FIRST_P] < 0 and ist[M.I_FIRST_V] < 0
-    assert abs(out[-1, M.F_BHAT]) < 0.3
+    assert ist[model_fdi.I_N_KEYON] == 1 and ist[model_fdi.I_FIRST_P] < 0 and ist[model_fdi.I_FIRST_V] < 0
+    assert abs(out[-1, model_fdi.F_BHAT]) < 0.3
 
 
 @pytest.mark.parametrize("kv0", [0.97, 1.03])
 def test_healthy_engine_stays_clean_over_cycles(kv0):
-    st, ist = M.make_state()
-    lv = np.zeros(M.NL)
-    h_v = CAL[M.K_CV + cusum.C_H]
+    st, ist = model_fdi.make_state()
+    lv = np.zeros(model_fdi.NL)
+    h_v = CAL[model_fdi.K_CV + cusum.C_H]
     peaks = []
     cycles = [(51, 1.0, 14.0), (52, 0.0, 30.0), (53, 1.0, 30.0), (54, 0.3, 20.0), (55, 0.0, 30.0)]
     for i, (seed, cold, dur) in enumerate(cycles):
         if i:
-            M.reset_learned(st, ist, CAL, lv)
+            model_fdi.reset_learned(st, ist, CAL, lv)
         dec, out = _cycle(st, ist, seed=seed, cold=cold, kv0=kv0, duration=dur)
-        assert not (dec & (M.D_VALVE | M.D_PRESS)).any(), (kv0, seed)
-        assert ist[M.I_N_KEYON] == 0
-        peaks.append(out[:, M.F_CV].max())
+        assert not (dec & (model_fdi.D_VALVE | model_fdi.D_PRESS)).any(), (kv0, seed)
+        assert ist[model_fdi.I_N_KEYON] == 0
+        peaks.append(out[:, model_fdi.F_CV].max())
         lv = _learned(st, ist)
-    assert lv[M.L_VALID] == 1.0
+    assert lv[model_fdi.L_VALID] == 1.0
     assert max(peaks) < 0.5 * h_v, peaks
 
 
@@ -135,23 +135,23 @@ def test_plain_reset_unchanged_and_invalid_values_start_cold(healthy_cycle):
     ticks = np.arange(y1.size, dtype=np.int64)
 
     def run(prepare):
-        st, ist = M.make_state()
-        M.run_frames(st, ist, CAL, y1, y2, th, ticks, np.empty(y1.size, np.int64))  # some history
+        st, ist = model_fdi.make_state()
+        model_fdi.run_frames(st, ist, CAL, y1, y2, th, ticks, np.empty(y1.size, np.int64))  # some history
         prepare(st, ist)
         dec = np.empty(y1.size, np.int64)
-        M.run_frames(st, ist, CAL, y1, y2, th, ticks, dec)
+        model_fdi.run_frames(st, ist, CAL, y1, y2, th, ticks, dec)
         return dec, st.copy(), ist.copy()
 
-    fresh_st, fresh_ist = M.make_state()
+    fresh_st, fresh_ist = model_fdi.make_state()
     dec0 = np.empty(y1.size, np.int64)
-    M.run_frames(fresh_st, fresh_ist, CAL, y1, y2, th, ticks, dec0)
-    assert (dec0 & M.D_VALVE).any() and (dec0 & M.D_PRESS).any()
+    model_fdi.run_frames(fresh_st, fresh_ist, CAL, y1, y2, th, ticks, dec0)
+    assert (dec0 & model_fdi.D_VALVE).any() and (dec0 & model_fdi.D_PRESS).any()
     cases = {
-        "reset": lambda st, ist: M.reset(st, ist),
-        "nothing learned": lambda st, ist: M.reset_learned(st, ist, CAL, np.zeros(M.NL)),
-        "not valid": lambda st, ist: M.reset_learned(st, ist, CAL, np.array([30.0, 1.0, 0.0, 0.0])),
-        "nan": lambda st, ist: M.reset_learned(st, ist, CAL, np.array([np.nan, np.nan, np.nan, 1.0])),
-        "out of range": lambda st, ist: M.reset_learned(st, ist, CAL, np.array([500.0, 0.1, 99.0, 1.0])),
+        "reset": lambda st, ist: model_fdi.reset(st, ist),
+        "nothing learned": lambda st, ist: model_fdi.reset_learned(st, ist, CAL, np.zeros(model_fdi.NL)),
+        "not valid": lambda st, ist: model_fdi.reset_learned(st, ist, CAL, np.array([30.0, 1.0, 0.0, 0.0])),
+        "nan": lambda st, ist: model_fdi.reset_learned(st, ist, CAL, np.array([np.nan, np.nan, np.nan, 1.0])),
+        "out of range": lambda st, ist: model_fdi.reset_learned(st, ist, CAL, np.array([500.0, 0.1, 99.0, 1.0])),
     }
     for name, prepare in cases.items():
         dec, st, ist = run(prepare)
@@ -162,12 +162,12 @@ def test_plain_reset_unchanged_and_invalid_values_start_cold(healthy_cycle):
 @numba.njit
 def _cycles(st, ist, cal, lv, n):
     for _ in range(n):
-        M.reset_learned(st, ist, cal, lv)
-        M.learned(st, ist, cal, lv)
+        model_fdi.reset_learned(st, ist, cal, lv)
+        model_fdi.learned(st, ist, cal, lv)
 
 
 def test_learned_and_reset_learned_allocate_nothing(healthy_cycle):
-    st, ist = M.make_state()
+    st, ist = model_fdi.make_state()
     lv = healthy_cycle.copy()
     _cycles(st, ist, CAL, lv, 1)  # compile
     _nrt_python.memsys_enable_stats()
@@ -181,19 +181,21 @@ def test_learned_and_reset_learned_allocate_nothing(healthy_cycle):
     finally:
         _nrt_python.memsys_disable_stats()
     assert counts[0] == counts[1] == counts[2], counts  # only the call's own argument unboxing
-    assert ist[M.I_RESTORED] == 1 and st[M.F_BASE] == healthy_cycle[M.L_BASE]
+    assert ist[model_fdi.I_RESTORED] == 1 and st[model_fdi.F_BASE] == healthy_cycle[model_fdi.L_BASE]
 
 
 @pytest.mark.parametrize("kv0", [0.97, 1.03])
 def test_bias_learned_before_a_valid_baseline_is_still_checked_at_key_on(kv0):
-    st, ist = M.make_state()
+    st, ist = model_fdi.make_state()
     _cycle(st, ist, seed=61, cold=1.0, kv0=kv0, duration=8.0, pressure_fault_at=4.0)  # a short first cycle
     lv = _learned(st, ist)
-    assert lv[M.L_VALID] == 0.0 and lv[M.L_BHAT] > 1.5  # 7.5 s of learning: the baseline is not kept, the bias is
-    M.reset_learned(st, ist, CAL, lv)
-    assert ist[M.I_RESTORED] == 2
+    # 7.5 s of learning: the baseline is not kept, the bias is
+    assert lv[model_fdi.L_VALID] == 0.0 and lv[model_fdi.L_BHAT] > 1.5
+    model_fdi.reset_learned(st, ist, CAL, lv)
+    assert ist[model_fdi.I_RESTORED] == 2
     _cycle(st, ist, seed=62, cold=1.0, kv0=kv0, pressure_fault_at=0.0)  # still biased: P0106 from key-on
-    assert N_WARM <= ist[M.I_FIRST_P] <= N_WARM + 5 and ist[M.I_N_KEYON] == 0 and ist[M.I_FIRST_V] < 0
-    M.reset_learned(st, ist, CAL, lv)
+    assert N_WARM <= ist[model_fdi.I_FIRST_P] <= N_WARM + 5
+    assert ist[model_fdi.I_N_KEYON] == 0 and ist[model_fdi.I_FIRST_V] < 0
+    model_fdi.reset_learned(st, ist, CAL, lv)
     _cycle(st, ist, seed=63, cold=0.0, kv0=kv0)  # the bias gone: taken back at key-on, no alarm
-    assert ist[M.I_N_KEYON] == 1 and ist[M.I_FIRST_P] < 0 and ist[M.I_FIRST_V] < 0
+    assert ist[model_fdi.I_N_KEYON] == 1 and ist[model_fdi.I_FIRST_P] < 0 and ist[model_fdi.I_FIRST_V] < 0

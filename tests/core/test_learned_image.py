@@ -1,4 +1,4 @@
-"""The learned values' image (firmware_py/learned_image.py) and its file next to the DTC image (nvm.LearnedNvm)."""
+"""The learned values' image (firmware_py/core/learned_image.py) and its file next to the DTC image (nvm.LearnedNvm)."""
 
 from __future__ import annotations
 
@@ -6,21 +6,20 @@ import struct
 
 import numpy as np
 import pytest
-from idlemon.firmware.core import dtc, model_fdi
-from idlemon.firmware.core import learned_image as LI
+from idlemon.firmware.core import dtc, learned_image, model_fdi
 from idlemon.firmware.host.nvm import LearnedNvm
 
 VALUES = np.array([14.25, 0.5, 1.796875, 1.0])  # exact in float32
 
 
 def test_round_trip_and_layout():
-    img = LI.to_image(VALUES, captures=7)
-    assert len(img) == LI.SIZE == 36
-    assert img[:4] == b"ILRN" and img[4] == LI.LAYOUT_VERSION and img[5] == model_fdi.NL
+    img = learned_image.to_image(VALUES, captures=7)
+    assert len(img) == learned_image.SIZE == 36
+    assert img[:4] == b"ILRN" and img[4] == learned_image.LAYOUT_VERSION and img[5] == model_fdi.NL
     assert struct.unpack(">I", img[-4:])[0] == dtc.crc32(img[:-4])
-    vals, status = LI.from_image(img)
-    assert status == LI.IMG_OK and np.array_equal(vals, VALUES)
-    assert LI.captures(img) == 7
+    vals, status = learned_image.from_image(img)
+    assert status == learned_image.IMG_OK and np.array_equal(vals, VALUES)
+    assert learned_image.captures(img) == 7
 
 
 def _recrc(body: bytes) -> bytes:
@@ -30,19 +29,20 @@ def _recrc(body: bytes) -> bytes:
 @pytest.mark.parametrize(
     ("mutate", "status"),
     [
-        (lambda b: b"", LI.IMG_EMPTY),
-        (lambda b: b[:-1], LI.IMG_BAD_SIZE),
-        (lambda b: b"IDTC" + b[4:], LI.IMG_BAD_MAGIC),
-        (lambda b: b[:20] + bytes([b[20] ^ 0x01]) + b[21:], LI.IMG_BAD_CRC),
-        (lambda b: _recrc(b[:4] + b"\x02" + b[5:]), LI.IMG_FOREIGN),  # another layout version
-        (lambda b: _recrc(b[:8] + struct.pack(">I", LI.cal_fingerprint() ^ 1) + b[12:]), LI.IMG_FOREIGN),
-        (lambda b: LI.to_image([np.nan, 0.0, 0.0, 1.0]), LI.IMG_BAD_VALUE),
-        (lambda b: LI.to_image([0.0, 0.0, 25.0, 1.0]), LI.IMG_BAD_VALUE),
-        (lambda b: LI.to_image([0.0, 0.0, 0.0, 0.5]), LI.IMG_BAD_VALUE),
+        (lambda b: b"", learned_image.IMG_EMPTY),
+        (lambda b: b[:-1], learned_image.IMG_BAD_SIZE),
+        (lambda b: b"IDTC" + b[4:], learned_image.IMG_BAD_MAGIC),
+        (lambda b: b[:20] + bytes([b[20] ^ 0x01]) + b[21:], learned_image.IMG_BAD_CRC),
+        (lambda b: _recrc(b[:4] + b"\x02" + b[5:]), learned_image.IMG_FOREIGN),  # another layout version
+        (lambda b: _recrc(b[:8] + struct.pack(">I", learned_image.cal_fingerprint() ^ 1) + b[12:]),
+         learned_image.IMG_FOREIGN),
+        (lambda b: learned_image.to_image([np.nan, 0.0, 0.0, 1.0]), learned_image.IMG_BAD_VALUE),
+        (lambda b: learned_image.to_image([0.0, 0.0, 25.0, 1.0]), learned_image.IMG_BAD_VALUE),
+        (lambda b: learned_image.to_image([0.0, 0.0, 0.0, 0.5]), learned_image.IMG_BAD_VALUE),
     ],
 )
 def test_bad_images_are_reported_and_give_nothing(mutate, status):
-    vals, got = LI.from_image(mutate(LI.to_image(VALUES)))
+    vals, got = learned_image.from_image(mutate(learned_image.to_image(VALUES)))
     assert got == status
     assert not vals.any()  # nothing learned: the detector starts cold
 
@@ -50,23 +50,23 @@ def test_bad_images_are_reported_and_give_nothing(mutate, status):
 def test_file_round_trip_and_writes_only_changes(tmp_path):
     path = tmp_path / "dtc.bin.learn"
     nv = LearnedNvm(path)
-    assert nv.load() == (None, LI.IMG_EMPTY) and "learns from scratch" in nv.load_message
+    assert nv.load() == (None, learned_image.IMG_EMPTY) and "learns from scratch" in nv.load_message
     assert nv.save(VALUES) and not nv.save(VALUES)  # unchanged: not written again
     other = np.array([-10.5, -0.25, 0.0, 0.0])
     assert nv.save(other) and nv.writes == 2
     assert not (tmp_path / "dtc.bin.learn.tmp").exists()
     again = LearnedNvm(path)
     vals, status = again.load()
-    assert status == LI.IMG_OK and np.array_equal(vals, other) and again.captures == 2
+    assert status == learned_image.IMG_OK and np.array_equal(vals, other) and again.captures == 2
 
 
 def test_corrupt_file_is_moved_aside_and_ignored(tmp_path):
     path = tmp_path / "dtc.bin.learn"
-    path.write_bytes(LI.to_image(VALUES)[:-2] + b"xx")
+    path.write_bytes(learned_image.to_image(VALUES)[:-2] + b"xx")
     (tmp_path / "dtc.bin.learn.tmp").write_bytes(b"half")  # a write cut short
     nv = LearnedNvm(path)
     vals, status = nv.load()
-    assert vals is None and status == LI.IMG_BAD_CRC
+    assert vals is None and status == learned_image.IMG_BAD_CRC
     assert "rejected (bad CRC" in nv.load_message
     assert (tmp_path / "dtc.bin.learn.bad").exists() and not path.exists()
     assert not (tmp_path / "dtc.bin.learn.tmp").exists()
@@ -76,5 +76,5 @@ def test_write_error_is_counted_not_raised(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("x")
     nv = LearnedNvm(blocker / "dtc.bin.learn")  # its directory is a file
-    assert nv.load()[1] in (LI.IMG_EMPTY,)
+    assert nv.load()[1] in (learned_image.IMG_EMPTY,)
     assert nv.save(VALUES) is False and nv.write_errors == 1 and nv.last_error is not None

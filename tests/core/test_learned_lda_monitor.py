@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 from idlemon.firmware.core import frames as F
-from idlemon.firmware.core import lda_detector as L
+from idlemon.firmware.core import lda_detector
 from idlemon.firmware.core.monitor import MonitorCore
 from idlemon.firmware.host import lda_cal
 from idlemon.simbench import plant
@@ -22,7 +22,7 @@ def _cycle(core, now, cycle, **fault):
             core.on_status(now, status)
         core.on_sensor(now, F.pack_sensors(k % 16, b.y1[0, k], b.y2[0, k], b.theta[0, k])[0])
         now += 5
-    first = {n: int(core.l_si[i]) for n, i in (("valve", L.I_ALARM_V), ("pressure", L.I_ALARM_P))}
+    first = {n: int(core.l_si[i]) for n, i in (("valve", lda_detector.I_ALARM_V), ("pressure", lda_detector.I_ALARM_P))}
     core.on_status(now, F.pack_status(0, False, False, False, cycle, 80.0, 0.0)[0])
     return now + 1000, first
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from idlemon.firmware.core import input_check as IC
-from idlemon.firmware.core import model_fdi as M
+from idlemon.firmware.core import model_fdi
 from idlemon.simbench import plant
 from idlemon.simbench import scenarios as S
 
@@ -25,12 +25,12 @@ def _run(name: str, seed: int = 0):
 
 
 def _trace(y1, y2, th, ticks=None, dtype=np.float64, cal=None):
-    cal = M.make_cal(dtype) if cal is None else cal
-    st, ist = M.make_state(dtype)
+    cal = model_fdi.make_cal(dtype) if cal is None else cal
+    st, ist = model_fdi.make_state(dtype)
     ticks = np.arange(y1.size, dtype=np.int64) if ticks is None else ticks
     dec = np.empty(y1.size, np.int64)
-    out = np.empty((y1.size, M.NF))
-    M.run_trace(st, ist, cal, *(np.ascontiguousarray(a, dtype=dtype) for a in (y1, y2, th)), ticks, dec, out)
+    out = np.empty((y1.size, model_fdi.NF))
+    model_fdi.run_trace(st, ist, cal, *(np.ascontiguousarray(a, dtype=dtype) for a in (y1, y2, th)), ticks, dec, out)
     return dec, out, st, ist
 
 
@@ -47,12 +47,13 @@ def test_matches_reference(fig3_faulty):
     worst = {"rp": 0.0, "rn": 0.0, "rv": 0.0, "rpb": 0.0}
     for i in range(k):
         alarms, _ = ref.step(float(y1[i]), float(y2[i]), float(th[i]), i)
-        assert bool(dec[i] & M.D_VALVE) == alarms["valve"], i
-        assert bool(dec[i] & M.D_PRESS) == alarms["pressure"], i
-        for key, col in (("rp", M.F_RP), ("rn", M.F_RN), ("rv", M.F_RV), ("rpb", M.F_RPB)):
+        assert bool(dec[i] & model_fdi.D_VALVE) == alarms["valve"], i
+        assert bool(dec[i] & model_fdi.D_PRESS) == alarms["pressure"], i
+        cols = (("rp", model_fdi.F_RP), ("rn", model_fdi.F_RN), ("rv", model_fdi.F_RV), ("rpb", model_fdi.F_RPB))
+        for key, col in cols:
             worst[key] = max(worst[key], abs(getattr(ref, key) - out[i, col]))
     assert max(worst.values()) < 1e-8, worst
-    assert ist[M.I_FIRST_V] == ref.first["valve"] and ist[M.I_FIRST_P] == ref.first["pressure"]
+    assert ist[model_fdi.I_FIRST_V] == ref.first["valve"] and ist[model_fdi.I_FIRST_P] == ref.first["pressure"]
     assert ref.first["valve"] > 0 and ref.first["pressure"] > 0
 
 
@@ -61,25 +62,25 @@ def test_fig3_faulty_detects_both_and_accommodates(fig3_faulty):
     dec, out, st, ist = _trace(y1, y2, th)
     t = b.t
     tv, tp = b.onset_valve[0], b.onset_press[0]
-    first_v, first_p = t[ist[M.I_FIRST_V]], t[ist[M.I_FIRST_P]]
+    first_v, first_p = t[ist[model_fdi.I_FIRST_V]], t[ist[model_fdi.I_FIRST_P]]
     assert tv <= first_v <= tv + 5.0
     assert tp <= first_p <= tp + 5.0
-    assert ist[M.I_N_ACCOM] == 1
-    assert st[M.F_BHAT] == pytest.approx(1.797, abs=0.2)
-    # the torque estimate after accommodation is not moved by the sensor bias (fdi-notes item 4)
+    assert ist[model_fdi.I_N_ACCOM] == 1
+    assert st[model_fdi.F_BHAT] == pytest.approx(1.797, abs=0.2)
+    # the torque estimate after accommodation is not moved by the sensor bias (docs/model-based.md)
     after = (t > tp + 1) & (t < tp + 5)
     before = (t > tp - 5) & (t < tp - 1)
-    assert abs(out[after, M.F_THAT].mean() - out[before, M.F_THAT].mean()) < 1.5
+    assert abs(out[after, model_fdi.F_THAT].mean() - out[before, model_fdi.F_THAT].mean()) < 1.5
 
 
 def test_fig3_healthy_no_alarm():
     b, y1, y2, th = _run("fig3-healthy")
     dec, out, st, ist = _trace(y1, y2, th)
-    assert not (dec & (M.D_VALVE | M.D_PRESS)).any()
-    assert ist[M.I_FIRST_V] == -1 and ist[M.I_FIRST_P] == -1
+    assert not (dec & (model_fdi.D_VALVE | model_fdi.D_PRESS)).any()
+    assert ist[model_fdi.I_FIRST_V] == -1 and ist[model_fdi.I_FIRST_P] == -1
     # the torque estimate follows the true T_fri+dist (Figure 8): low-passed error small once warm
     bt = plant.simulate_batch(S.named("fig3-healthy").table, keep_truth=True)
-    err = out[2000:, M.F_THAT] - bt.tfd[0, 2000:]
+    err = out[2000:, model_fdi.F_THAT] - bt.tfd[0, 2000:]
     assert np.sqrt(np.mean(err**2)) < 3.0
 
 
@@ -88,11 +89,11 @@ def test_float32_same_alarms():
     b = plant.simulate_batch(sc.table[40:])
     firsts = {}
     for dt in (np.float64, np.float32):
-        cal = M.make_cal(dt)
+        cal = model_fdi.make_cal(dt)
         f = np.empty((40, 2), np.int64)
         for i in range(40):
             _, _, _, ist = _trace(b.y1[i], b.y2[i], b.theta[i], dtype=dt, cal=cal)
-            f[i] = ist[M.I_FIRST_V], ist[M.I_FIRST_P]
+            f[i] = ist[model_fdi.I_FIRST_V], ist[model_fdi.I_FIRST_P]
         firsts[dt] = f
     a, c = firsts[np.float64], firsts[np.float32]
     assert ((a < 0) == (c < 0)).all()
@@ -115,17 +116,17 @@ def test_bad_values_rejected_never_alarm(bad, which):
     idx = np.arange(1000, 6000, 97)
     sig[which][idx] = bad
     dec, out, st, ist = _trace(*sig)
-    assert not (dec & (M.D_VALVE | M.D_PRESS)).any()
-    assert (dec[idx] & M.D_REJECTED).all()
-    rej = ist[M.I_IC + IC.I_N_NONFINITE] + ist[M.I_IC + IC.I_N_RANGE]
+    assert not (dec & (model_fdi.D_VALVE | model_fdi.D_PRESS)).any()
+    assert (dec[idx] & model_fdi.D_REJECTED).all()
+    rej = ist[model_fdi.I_IC + IC.I_N_NONFINITE] + ist[model_fdi.I_IC + IC.I_N_RANGE]
     assert rej == idx.size
-    assert ist[M.I_N_ACCOM] == 0
-    assert np.isfinite(out[:, M.F_UIO:]).all()  # F_IN_* echo the frame as received, rejected ones too
+    assert ist[model_fdi.I_N_ACCOM] == 0
+    assert np.isfinite(out[:, model_fdi.F_UIO:]).all()  # F_IN_* echo the frame as received, rejected ones too
     # never propagated: the residuals stay close to the clean run's
     ok = np.ones(6000, bool)
     ok[:200] = False
-    assert np.abs(out[ok, M.F_RPB] - clean[1][ok, M.F_RPB]).max() < 0.3
-    assert np.abs(out[ok, M.F_RN] - clean[1][ok, M.F_RN]).max() < 15.0
+    assert np.abs(out[ok, model_fdi.F_RPB] - clean[1][ok, model_fdi.F_RPB]).max() < 0.3
+    assert np.abs(out[ok, model_fdi.F_RN] - clean[1][ok, model_fdi.F_RN]).max() < 15.0
 
 
 def test_skipped_and_repeated_ticks():
@@ -136,25 +137,25 @@ def test_skipped_and_repeated_ticks():
     keep = np.ones(6000, bool)
     keep[[1500, 1501, 1502]] = False  # frames lost: the tick jumps
     dec, out, st, ist = _trace(y1[keep], y2[keep], th[keep], ticks=ticks[keep])
-    assert not (dec & (M.D_VALVE | M.D_PRESS)).any()
-    assert ist[M.I_IC + IC.I_N_SKIPPED] == 3 + 3 + 1
-    assert ist[M.I_IC + IC.I_N_GAPS] == 3
-    assert ist[M.I_IC + IC.I_N_TICK] == 1
-    assert ist[M.I_N_RESYNC] == 3
-    assert ist[M.I_N_ACCOM] == 0
+    assert not (dec & (model_fdi.D_VALVE | model_fdi.D_PRESS)).any()
+    assert ist[model_fdi.I_IC + IC.I_N_SKIPPED] == 3 + 3 + 1
+    assert ist[model_fdi.I_IC + IC.I_N_GAPS] == 3
+    assert ist[model_fdi.I_IC + IC.I_N_TICK] == 1
+    assert ist[model_fdi.I_N_RESYNC] == 3
+    assert ist[model_fdi.I_N_ACCOM] == 0
     # a long gap restarts the observers and still raises nothing
     ticks2 = np.arange(6000, dtype=np.int64)
     ticks2[3000:] += 1000
     dec, out, st, ist = _trace(y1, y2, th, ticks=ticks2)
-    assert ist[M.I_N_RESTART] == 1
-    assert not (dec & (M.D_VALVE | M.D_PRESS)).any()
+    assert ist[model_fdi.I_N_RESTART] == 1
+    assert not (dec & (model_fdi.D_VALVE | model_fdi.D_PRESS)).any()
 
 
 def test_per_frame_entry_from_python():
     y1, y2, th = _healthy_warm()
-    cal = M.make_cal()
-    st, ist = M.make_state()
-    decs = [M.step(st, ist, cal, float(y1[k]), float(y2[k]), float(th[k]), k) for k in range(300)]
+    cal = model_fdi.make_cal()
+    st, ist = model_fdi.make_state()
+    decs = [model_fdi.step(st, ist, cal, float(y1[k]), float(y2[k]), float(th[k]), k) for k in range(300)]
     dec, out, st2, _ = _trace(y1[:300], y2[:300], th[:300])
     assert decs == list(dec)
     assert np.array_equal(st, st2)
@@ -163,6 +164,6 @@ def test_per_frame_entry_from_python():
 def test_reset_returns_to_power_on():
     y1, y2, th = _healthy_warm()
     dec, out, st, ist = _trace(y1[:500], y2[:500], th[:500])
-    M.reset(st, ist)
-    st0, ist0 = M.make_state()
+    model_fdi.reset(st, ist)
+    st0, ist0 = model_fdi.make_state()
     assert np.array_equal(st, st0) and np.array_equal(ist, ist0)

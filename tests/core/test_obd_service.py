@@ -6,13 +6,12 @@ Bitmaps worked by hand: PIDs 01 05 0B 0C 0D 1C 20 -> 88 38 00 11; 30 40 -> 00 01
 import struct
 
 import pytest
-from idlemon.firmware.core import dtc
-from idlemon.firmware.core import obd_service as obd
+from idlemon.firmware.core import dtc, obd_service
 from idlemon.firmware.core.calibration import TABLE
 
 from .. import dtc_states
 
-LIVE = obd.Live(
+LIVE = obd_service.Live(
     map_kpa=22.46,
     rpm=800.5,
     speed_kph=0,
@@ -45,7 +44,7 @@ def three_confirmed(cal):
 
 
 def ask(hexreq, st, functional=False, live=LIVE):
-    ans = obd.handle(bytes.fromhex(hexreq), functional, st, live)
+    ans = obd_service.handle(bytes.fromhex(hexreq), functional, st, live)
     return None if ans is None else ans.hex(" ").upper()
 
 
@@ -81,12 +80,12 @@ def test_01_pid_count_and_unsupported(fresh):
     assert ask("01 02", fresh) == "7F 01 31"
     assert ask("01 02", fresh, functional=True) is None
     assert ask("01 02 0C", fresh) == "41 0C 0C 82"  # unsupported PID left out
-    assert ask("01 0B", fresh, live=obd.Live()) == "7F 01 31"  # MAP not available (NaN)
+    assert ask("01 0B", fresh, live=obd_service.Live()) == "7F 01 31"  # MAP not available (NaN)
 
 
 def test_01_saturation():
     st = dtc.init(dtc.make_cal(TABLE))
-    live = obd.Live(map_kpa=300.0, rpm=20000.0, speed_kph=-3, coolant_c=-60.0, iac_pct=120.0)
+    live = obd_service.Live(map_kpa=300.0, rpm=20000.0, speed_kph=-3, coolant_c=-60.0, iac_pct=120.0)
     assert ask("01 0B 0C 0D 05 4C", st, live=live) == "41 0B FF 0C FF FF 0D 00 05 00 4C FF"
 
 
@@ -130,7 +129,7 @@ def test_dtc_lists_three_codes(three_confirmed):
     assert ask("03", st) == "43 03 05 07 01 06 C1 00"
     assert ask("07", st) == "47 03 05 07 01 06 C1 00"
     assert ask("0A", st) == "4A 03 05 07 01 06 C1 00"
-    assert len(obd.handle(b"\x03", True, st, LIVE)) == 8  # > 7 bytes: a multi-frame ISO-TP answer
+    assert len(obd_service.handle(b"\x03", True, st, LIVE)) == 8  # > 7 bytes: a multi-frame ISO-TP answer
 
 
 def test_clear(three_confirmed):
@@ -147,12 +146,12 @@ def test_clear(three_confirmed):
 
 
 def test_clear_refused_while_running_when_calibrated(three_confirmed):
-    cal = obd.make_cal(TABLE)
-    refusing = obd.ObdCal(**{**cal.__dict__, "refuse_clear_running": True})
-    assert obd.handle(b"\x04", False, three_confirmed, LIVE, refusing).hex() == "7f0422"
-    assert obd.handle(b"\x03", False, three_confirmed, LIVE, refusing).hex() == "430305070106c100"
-    stopped = obd.Live(engine_running=False)
-    assert obd.handle(b"\x04", False, three_confirmed, stopped, refusing).hex() == "44"
+    cal = obd_service.make_cal(TABLE)
+    refusing = obd_service.ObdCal(**{**cal.__dict__, "refuse_clear_running": True})
+    assert obd_service.handle(b"\x04", False, three_confirmed, LIVE, refusing).hex() == "7f0422"
+    assert obd_service.handle(b"\x03", False, three_confirmed, LIVE, refusing).hex() == "430305070106c100"
+    stopped = obd_service.Live(engine_running=False)
+    assert obd_service.handle(b"\x04", False, three_confirmed, stopped, refusing).hex() == "44"
 
 
 # --- service 06 ---------------------------------------------------------------------------------------------
@@ -183,8 +182,8 @@ def test_09(fresh):
     assert ask("09 02", fresh) == "49 02 01 " + b"5DLMNTRS7S7000063".hex(" ").upper()
     assert ask("09 04", fresh) == "49 04 01 " + b"IDLEMON-CAL-0001".hex(" ").upper()
     assert ask("09 0A", fresh) == "49 0A 01 " + (b"ECM-IdleMonitor" + b"\0" * 5).hex(" ").upper()
-    cvn = obd.handle(b"\x09\x06", False, fresh, LIVE)
-    assert cvn[:3] == b"\x49\x06\x01" and cvn[3:] == obd.table_cvn(TABLE) and len(cvn) == 7
+    cvn = obd_service.handle(b"\x09\x06", False, fresh, LIVE)
+    assert cvn[:3] == b"\x49\x06\x01" and cvn[3:] == obd_service.table_cvn(TABLE) and len(cvn) == 7
     assert ask("09 08", fresh) == "7F 09 31"
     assert ask("09 08", fresh, functional=True) is None
     assert ask("09 02 04", fresh) == "7F 09 12"
@@ -195,7 +194,7 @@ def test_cvn_follows_the_calibration():
 
     table = {s: dict(v) for s, v in TABLE.items()}
     table["dtc"]["confirm_cycles"] = dataclasses.replace(table["dtc"]["confirm_cycles"], value=3)
-    assert obd.table_cvn(table) != obd.table_cvn(TABLE)
+    assert obd_service.table_cvn(table) != obd_service.table_cvn(TABLE)
 
 
 # --- service 22 and others ----------------------------------------------------------------------------------
@@ -214,7 +213,7 @@ def test_unsupported_services(fresh):
     assert ask("3E 00", fresh, functional=True) is None
     assert ask("43 00", fresh) is None  # an answer is never answered
     assert ask("7F 01 12", fresh) is None
-    assert obd.handle(b"", False, fresh, LIVE) is None
+    assert obd_service.handle(b"", False, fresh, LIVE) is None
 
 
 def test_22_freeze_frames_full_resolution(three_confirmed, fresh):

@@ -2,12 +2,11 @@
 
 from hypothesis import given, settings
 from hypothesis import strategies as hst
-from idlemon.firmware.core import dtc
-from idlemon.firmware.core import obd_service as obd
+from idlemon.firmware.core import dtc, obd_service
 from idlemon.firmware.core.calibration import TABLE
 
 CAL = dtc.make_cal(TABLE)
-OBD_CAL = obd.make_cal(TABLE)
+OBD_CAL = obd_service.make_cal(TABLE)
 floats = hst.floats(allow_nan=True, allow_infinity=False, width=32)
 
 
@@ -37,14 +36,14 @@ requests = hst.one_of(
 def test_answers_are_well_formed(req, functional, history, map_kpa, rpm, coolant):
     st = state_from(history)
     before = dtc.to_image(st)
-    live = obd.Live(map_kpa=map_kpa, rpm=rpm, coolant_c=coolant, iac_pct=map_kpa)
-    ans = obd.handle(req, functional, st, live, OBD_CAL)
+    live = obd_service.Live(map_kpa=map_kpa, rpm=rpm, coolant_c=coolant, iac_pct=map_kpa)
+    ans = obd_service.handle(req, functional, st, live, OBD_CAL)
     if ans is None:
         return
     assert isinstance(ans, bytes) and 1 <= len(ans) <= 4095
     if ans[0] == 0x7F:
         assert len(ans) == 3 and ans[1] == req[0]
-        assert not functional or ans[2] == obd.NRC_CONDITIONS_NOT_CORRECT
+        assert not functional or ans[2] == obd_service.NRC_CONDITIONS_NOT_CORRECT
         assert dtc.to_image(st) == before  # a refused request changes nothing
     else:
         assert ans[0] == req[0] + 0x40
@@ -55,11 +54,11 @@ def test_answers_are_well_formed(req, functional, history, map_kpa, rpm, coolant
 
 
 @settings(max_examples=100, deadline=None)
-@given(hst.lists(hst.sampled_from(obd.PIDS_01), min_size=1, max_size=6))
+@given(hst.lists(hst.sampled_from(obd_service.PIDS_01), min_size=1, max_size=6))
 def test_service_01_answers_every_supported_pid_in_order(pids):
     st = dtc.init(CAL)
-    live = obd.Live(map_kpa=22.0, rpm=800.0, coolant_c=80.0, iac_pct=4.9)
-    ans = obd.handle(bytes([1] + pids), True, st, live, OBD_CAL)
+    live = obd_service.Live(map_kpa=22.0, rpm=800.0, coolant_c=80.0, iac_pct=4.9)
+    ans = obd_service.handle(bytes([1] + pids), True, st, live, OBD_CAL)
     lengths = {0x00: 4, 0x20: 4, 0x40: 4, 0x01: 4, 0x41: 4, 0x0C: 2}
     pos, seen = 1, []
     while pos < len(ans):

@@ -5,14 +5,13 @@ byte would decode wrongly, so this also guards the count byte.
 """
 
 import pytest
-from idlemon.firmware.core import dtc
-from idlemon.firmware.core import obd_service as obd_svc
+from idlemon.firmware.core import dtc, obd_service
 from idlemon.firmware.core.calibration import TABLE
 
 obd = pytest.importorskip("obd")
 from obd.protocols.protocol import Message  # noqa: E402
 
-LIVE = obd_svc.Live(map_kpa=22.4, rpm=800.5, coolant_c=85.0, iac_pct=4.9)
+LIVE = obd_service.Live(map_kpa=22.4, rpm=800.5, coolant_c=85.0, iac_pct=4.9)
 
 
 def msg(data: bytes) -> Message:
@@ -36,7 +35,7 @@ def state():
 
 
 def decode(cmd, req, st):
-    return cmd.decode([msg(obd_svc.handle(req, True, st, LIVE))])
+    return cmd.decode([msg(obd_service.handle(req, True, st, LIVE))])
 
 
 def test_dtc_lists(state):
@@ -57,7 +56,7 @@ def test_status_and_values(state):
 
 
 def test_mode06_and_vin(state):
-    mon = obd.decoders.monitor([msg(obd_svc.handle(b"\x06\xe1", True, state, LIVE))])
+    mon = obd.decoders.monitor([msg(obd_service.handle(b"\x06\xe1", True, state, LIVE))])
     tests = mon.tests
     assert len(tests) == 2
     assert tests[0].value.magnitude == pytest.approx(3.5) and tests[0].max.magnitude == pytest.approx(14.7)

@@ -54,8 +54,8 @@ def test_pressure_estimate_converges_and_is_decoupled_from_torque():
 
 
 def test_pressure_bias_leaks_into_torque_without_accommodation():
-    """fdi-notes item 4: a sensor bias moves T_hat by a21/|e| (3.47 Nm/kPa) times the share k1/(k1 - a11) of
-    the measurement in the UIO's pressure estimate."""
+    """A sensor bias moves T_hat by a21/|e| (3.47 Nm/kPa) times the share k1/(k1 - a11) of the measurement in the
+    UIO's pressure estimate (docs/model-based.md, "A pressure-sensor bias in the torque estimate")."""
     t, u, load, p, n = _scenario()
     m = uio.model_coefficients()
     _, t_f, _ = _run(p + 1.797, n, u)

@@ -7,9 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from idlemon.firmware.core import cusum, smo, uio
+from idlemon.firmware.core import cusum, model_fdi, smo, uio
 from idlemon.firmware.core import input_check as IC
-from idlemon.firmware.core import model_fdi as M
 from idlemon.tools.commands import vectors as cmd_vectors
 
 VEC = Path(__file__).parent.parent / "vectors"
@@ -38,10 +37,10 @@ def _close(a, b):
 
 
 def test_cal_files_match_current_calibration():
-    cal = M.make_cal()
+    cal = model_fdi.make_cal()
     assert _close(_cal("model_fdi_cal.csv"), cal)
-    assert _close(_cal("uio_cal.csv"), cal[M.K_UIO:M.K_SMO])
-    assert _close(_cal("smo_cal.csv"), cal[M.K_SMO:M.K_CV])
+    assert _close(_cal("uio_cal.csv"), cal[model_fdi.K_UIO:model_fdi.K_SMO])
+    assert _close(_cal("smo_cal.csv"), cal[model_fdi.K_SMO:model_fdi.K_CV])
 
 
 def test_uio_and_smo_replay():
@@ -93,16 +92,17 @@ def test_input_check_replay():
 def test_model_fdi_replay():
     h, rows = _read("model_fdi.csv")
     cal = _cal("model_fdi_cal.csv")
-    st, ist = M.make_state()
+    st, ist = model_fdi.make_state()
     fcols, icols = _cols(h, "st_"), _cols(h, "ist_")
     seen = 0
     for r in rows:
-        d = M.step(st, ist, cal, float(r[2]), float(r[3]), float(r[4]), int(r[1]))
+        d = model_fdi.step(st, ist, cal, float(r[2]), float(r[3]), float(r[4]), int(r[1]))
         assert d == int(r[5]), r[0]
         assert _close(st, [float(r[i]) for i in fcols]), r[0]
         assert list(ist) == [int(r[i]) for i in icols], r[0]
         seen |= d
-    assert seen & M.D_VALVE and seen & M.D_PRESS and seen & M.D_REJECTED and seen & M.D_HOLD
+    assert seen & model_fdi.D_VALVE and seen & model_fdi.D_PRESS
+    assert seen & model_fdi.D_REJECTED and seen & model_fdi.D_HOLD
 
 
 def test_generator_reproduces_shipped_vectors(tmp_path):

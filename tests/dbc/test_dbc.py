@@ -7,7 +7,7 @@ from pathlib import Path
 import cantools
 import pytest
 from idlemon.dbc import loader
-from idlemon.firmware.core import calibration as cal
+from idlemon.firmware.core import calibration as CAL
 from idlemon.firmware.core import frames as F
 from idlemon.simbench import params as P
 
@@ -57,7 +57,7 @@ def test_units(db):
 
 
 def test_ids_and_cycle_times_match_the_calibration_table(db):
-    fr = cal.TABLE["frames"]
+    fr = CAL.TABLE["frames"]
     expect = {
         "EngineSensors": (fr["sensor_id"].value, fr["sensor_period_ms"].value),
         "EngineStatus": (fr["status_id"].value, fr["status_period_ms"].value),

@@ -16,9 +16,8 @@ import time
 
 import can
 import pytest
-from idlemon.firmware.core import dtc, model_fdi
+from idlemon.firmware.core import dtc, learned_image, model_fdi
 from idlemon.firmware.core import frames as F
-from idlemon.firmware.core import learned_image as LI
 from idlemon.firmware.core import supervision as SV
 from idlemon.firmware.host.monitor_ecu import MonitorEcu
 from idlemon.simbench import scenarios as S
@@ -93,8 +92,8 @@ def test_restart_between_cycles_with_nvm_still_confirms(tmp_path):
             assert mon.status()["dtcs"]["P0507"] & dtc.PENDING
         finally:
             mon.stop()
-        vals, status = LI.from_image(learn.read_bytes())
-        assert status == LI.IMG_OK and vals[model_fdi.L_VALID] == 1.0
+        vals, status = learned_image.from_image(learn.read_bytes())
+        assert status == learned_image.IMG_OK and vals[model_fdi.L_VALID] == 1.0
         good = learn.read_bytes()
 
         # restart: the same files, cycle 2 starts with the valve fault from t = 0 (the harness still forces it)
@@ -117,13 +116,14 @@ def test_restart_between_cycles_with_nvm_still_confirms(tmp_path):
     finally:
         mon_bus.shutdown()
     st, lstatus, dstatus = results["kept"]
-    assert lstatus == LI.IMG_OK and dstatus == dtc.IMG_OK
+    assert lstatus == learned_image.IMG_OK and dstatus == dtc.IMG_OK
     assert st["dtcs"]["P0507"] & dtc.CONFIRMED and st["mil"]
     st, lstatus, dstatus = results["corrupt"]
-    assert lstatus == LI.IMG_BAD_CRC and dstatus == dtc.IMG_OK  # reported and ignored, no crash
+    assert lstatus == learned_image.IMG_BAD_CRC and dstatus == dtc.IMG_OK  # reported and ignored, no crash
     assert not st["dtcs"]["P0507"] & dtc.CONFIRMED  # re-learned from scratch: the key-on fault is missed
     assert (tmp_path / "corrupt" / "dtc.bin.learn.bad").exists()
-    assert LI.from_image((tmp_path / "corrupt" / "dtc.bin.learn").read_bytes())[1] == LI.IMG_OK  # rewritten
+    rewritten = (tmp_path / "corrupt" / "dtc.bin.learn").read_bytes()
+    assert learned_image.from_image(rewritten)[1] == learned_image.IMG_OK
 
 
 class _MonitorProcess:
@@ -172,7 +172,7 @@ def test_monitor_process_restarted_with_nvm_confirms_in_cycle_two(hub, tmp_path)
             mon.wait_for(client, ecu.counters.sent[F.SENSOR_ID])
         finally:
             statuses.append(mon.close())
-        assert LI.from_image((tmp_path / "dtc.bin.learn").read_bytes())[1] == LI.IMG_OK
+        assert learned_image.from_image((tmp_path / "dtc.bin.learn").read_bytes())[1] == learned_image.IMG_OK
         mon = _MonitorProcess(hub, nvm)  # restarted: the DTC image and the learned values are read back
         try:
             assert any("learned values loaded" in line for line in mon.stderr), mon.stderr

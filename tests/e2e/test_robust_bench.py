@@ -1,4 +1,4 @@
-"""`idlemon bench robustness` end to end on a tiny budget: the JSON has the issue's keys and they are all 0."""
+"""`idlemon bench robustness` end to end on a tiny budget: the JSON has every must-be-zero key and they are all 0."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """Persistence under power loss and bad images: SIGKILL at random points of a monitor that keeps storing DTCs
 (the monitor host's own write path, restarted on its image each time), every truncation and bit flip of an image,
-and `idlemon monitor --nvm BAD_FILE` starting and saying so. tests/test_nvm_crash.py kills a bare DTC-memory
+and `idlemon monitor --nvm BAD_FILE` starting and saying so. tests/host/test_nvm_crash.py kills a bare DTC-memory
 writer; this kills the monitor host (frames -> core -> DTC events -> Nvm.save)."""
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """OBD and ISO-TP under hostile testers: the service handler on arbitrary bytes (hypothesis) and the running
 monitor's ISO-TP server on a virtual bus (oversized first frames, wrong sequence numbers, missing consecutive
 frames, flow-control abuse, wrong IDs, request floods): every answer valid or silence, the server keeps serving,
-its queues stay bounded. tests/test_obd_service_props.py has the short-request properties; these go further
+its queues stay bounded. tests/core/test_obd_service_props.py has the short-request properties; these go further
 (requests up to 4095 bytes, a full J1979 layout check of every answer)."""
 
 from __future__ import annotations
@@ -14,8 +14,7 @@ import can
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as hst
-from idlemon.firmware.core import dtc
-from idlemon.firmware.core import obd_service as obd
+from idlemon.firmware.core import dtc, obd_service
 from idlemon.firmware.core.calibration import TABLE
 from idlemon.firmware.host.monitor_ecu import MonitorEcu
 from idlemon.simbench import robustness as R
@@ -25,7 +24,7 @@ from ..buses import unique_channel
 pytestmark = pytest.mark.usefixtures("no_bus_leaks")
 
 CAL = dtc.make_cal(TABLE)
-OBD_CAL = obd.make_cal(TABLE)
+OBD_CAL = obd_service.make_cal(TABLE)
 PAD = 0x55
 
 
@@ -48,8 +47,8 @@ live_floats = hst.one_of(hst.just(float("nan")), hst.floats(min_value=-1e6, max_
 def test_any_request_gets_a_valid_j1979_answer_or_silence(req, functional, seed, v1, v2, running):
     st = _state(seed)
     before = dtc.to_image(st)
-    live = obd.Live(map_kpa=v1, rpm=v2, coolant_c=v1, iac_pct=v2, engine_running=running, frames_rx=2**40)
-    ans = obd.handle(req, functional, st, live, OBD_CAL)
+    live = obd_service.Live(map_kpa=v1, rpm=v2, coolant_c=v1, iac_pct=v2, engine_running=running, frames_rx=2**40)
+    ans = obd_service.handle(req, functional, st, live, OBD_CAL)
     assert R.j1979_problem(req, functional, ans) is None, (req.hex(), ans.hex() if ans else ans)
     if not (req[:1] == b"\x04" and ans == b"\x44"):
         assert dtc.to_image(st) == before  # only an accepted clear writes

@@ -1,4 +1,4 @@
-"""The LDA calibration file (firmware_py/lda_cal): format, checksum, the errors of a missing, corrupt or
+"""The LDA calibration file (firmware_py/host/lda_cal): format, checksum, the errors of a missing, corrupt or
 mismatched file, the constant array, and `idlemon train` on the command line."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from idlemon.firmware.core import lda_detector as D
+from idlemon.firmware.core import lda_detector
 from idlemon.firmware.host import lda_cal
 from idlemon.tools import cli
 
@@ -88,13 +88,13 @@ def test_mismatched_content(tmp_path, shipped, edit, match):
 
 def test_cal_array_layout(shipped):
     c = lda_cal.cal_array(shipped, np.float32, h2=3.0)
-    assert c.dtype == np.float32 and c.shape == (D.NCAL,)
+    assert c.dtype == np.float32 and c.shape == (lda_detector.NCAL,)
     det = shipped["detector"]
     mz = np.asarray(shipped["classes"][det["projection"]]["mean_z"])
     w = np.asarray(shipped[det["projection"]]["scalings"])
-    assert c[D.K_H2] == 3.0 and c[D.K_HV] == np.float32(det["h_valve"])
-    assert c[D.K_DV1] == np.float32(mz[1, 0] - mz[0, 0]) and c[D.K_W12] == np.float32(w[0, 1])
-    assert c[D.K_HALF] == 50 and c[D.K_N_GATE_HI] == np.float32(det["n_gate_hi"])
+    assert c[lda_detector.K_H2] == 3.0 and c[lda_detector.K_HV] == np.float32(det["h_valve"])
+    assert c[lda_detector.K_DV1] == np.float32(mz[1, 0] - mz[0, 0]) and c[lda_detector.K_W12] == np.float32(w[0, 1])
+    assert c[lda_detector.K_HALF] == 50 and c[lda_detector.K_N_GATE_HI] == np.float32(det["n_gate_hi"])
     with pytest.raises(ConfigError, match="not a detector parameter"):
         lda_cal.cal_array(shipped, bogus=1)
 

@@ -10,7 +10,7 @@ import can
 import pytest
 from idlemon.firmware.core import frames as F
 from idlemon.simbench import canlog
-from idlemon.simbench import ecu as E
+from idlemon.simbench import ecu as sim_ecu
 from idlemon.simbench import scenarios as S
 
 from idlemon.errors import ConfigError
@@ -29,10 +29,10 @@ def row():
 
 
 def reference(rows, off=1.0):
-    core = E.EcuCore(rows, off_time_s=off)
+    core = sim_ecu.EcuCore(rows, off_time_s=off)
     out = []
     while (slot := core.step()) is not None:
-        out += [(round((core.slot - 1) * E.SLOT_S, 6), fid, data) for fid, data in slot]
+        out += [(round((core.slot - 1) * sim_ecu.SLOT_S, 6), fid, data) for fid, data in slot]
     return out
 
 

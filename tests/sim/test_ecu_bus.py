@@ -19,7 +19,7 @@ import cantools
 import numpy as np
 import pytest
 from idlemon.firmware.core import frames as F
-from idlemon.simbench import ecu as E
+from idlemon.simbench import ecu as sim_ecu
 from idlemon.simbench import scenarios as S
 
 from ..buses import BusKind, drain, unique_channel
@@ -42,7 +42,7 @@ def rows_for(n_cycles=2, duration=2.5, **kw):
 
 
 def reference_frames(rows, off_time_s, truth=True):
-    core = E.EcuCore(rows, off_time_s=off_time_s, truth=truth)
+    core = sim_ecu.EcuCore(rows, off_time_s=off_time_s, truth=truth)
     return [(fid, data) for slot in iter(core.step, None) for fid, data in slot]
 
 
@@ -67,7 +67,7 @@ def test_fast_run_arrives_complete_and_byte_identical(bus_kind: BusKind):
     rows = rows_for(2, valve_fault_at=1.0, load_pulses=[(0.5, 1.5)])
     ref = reference_frames(rows, 0.2)
     with bus_kind.open_rx() as rx, bus_kind.open_ecu() as bus:
-        ecu = E.SimulatorEcu(bus, rows, realtime=False, off_time_s=0.2).start()
+        ecu = sim_ecu.SimulatorEcu(bus, rows, realtime=False, off_time_s=0.2).start()
         assert ecu.join(timeout=60)
         got = frames_of(drain(rx, quiet_s=0.5))
     assert ecu.counters.frames_sent == len(ref) and ecu.counters.frames_failed == 0
@@ -83,7 +83,7 @@ def test_realtime_cycle_times_match_the_dbc(bus_kind: BusKind):
     n_slots = 300  # 1.5 s
     with bus_kind.open_rx() as rx, bus_kind.open_ecu() as bus:
         # resync_s: no schedule restart within the test, even on a loaded machine (it would shift the offsets)
-        ecu = E.SimulatorEcu(bus, rows, realtime=True, max_slots=n_slots, resync_s=10.0).start()
+        ecu = sim_ecu.SimulatorEcu(bus, rows, realtime=True, max_slots=n_slots, resync_s=10.0).start()
         assert ecu.join(timeout=30)
         msgs = drain(rx, quiet_s=0.5)
     period = {m.frame_id: m.cycle_time / 1000.0 for m in DB.messages if m.cycle_time}
@@ -116,16 +116,16 @@ def wait_for(rx, pred, timeout=10.0):
 def test_harness_frames_act_on_the_running_ecu(bus_kind: BusKind):
     rows = rows_for(2, duration=3.0, cold=0.0)
     with bus_kind.open_rx() as rx, bus_kind.open_ecu() as bus:
-        ecu = E.SimulatorEcu(bus, rows, realtime=True, off_time_s=0.2).start()
+        ecu = sim_ecu.SimulatorEcu(bus, rows, realtime=True, off_time_s=0.2).start()
         try:
             wait_for(rx, lambda m: m.arbitration_id == F.SENSOR_ID)
-            E.send_harness(rx, 0, valve=F.CMD_ON, load=F.CMD_ON, load_nm=5.0)
+            sim_ecu.send_harness(rx, 0, valve=F.CMD_ON, load=F.CMD_ON, load_nm=5.0)
             t = wait_for(rx, lambda m: m.arbitration_id == F.TRUTH_ID and F.unpack_truth(m.data).valve_fault)
             assert F.unpack_truth(t.data).load_nm == pytest.approx(5.0)
             bad = bytearray(F.pack_harness(1, pressure_cmd=F.CMD_ON)[0])
             bad[0] ^= 0xFF
             rx.send(can.Message(arbitration_id=F.HARNESS_ID, data=bad, is_extended_id=False))
-            E.send_harness(rx, 2, cycle=F.CYCLE_END)
+            sim_ecu.send_harness(rx, 2, cycle=F.CYCLE_END)
             wait_for(rx, lambda m: m.arbitration_id == F.STATUS_ID and not F.unpack_status(m.data).ignition_on)
             st = wait_for(rx, lambda m: m.arbitration_id == F.STATUS_ID and F.unpack_status(m.data).ignition_on)
             assert F.unpack_status(st.data).operation_cycle == 2
@@ -193,7 +193,7 @@ def test_realtime_ecu_process_stops_on_sigterm_with_a_summary(bus_kind: BusKind,
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
         try:
             wait_for(rx, lambda m: m.arbitration_id == F.SENSOR_ID, timeout=60)
-            E.send_harness(rx, 0, valve=F.CMD_ON)
+            sim_ecu.send_harness(rx, 0, valve=F.CMD_ON)
             wait_for(rx, lambda m: m.arbitration_id == F.TRUTH_ID and F.unpack_truth(m.data).valve_fault)
             proc.send_signal(signal.SIGTERM)
             out, err = proc.communicate(timeout=30)
@@ -220,7 +220,7 @@ def test_full_receive_queue_is_counted_not_fatal():
         can.Bus(interface="virtual", channel=ch, rx_queue_size=16) as rx,
         can.Bus(interface="virtual", channel=ch) as bus,
     ):
-        ecu = E.SimulatorEcu(bus, rows, realtime=False, off_time_s=0.2, send_timeout_s=0.0)
+        ecu = sim_ecu.SimulatorEcu(bus, rows, realtime=False, off_time_s=0.2, send_timeout_s=0.0)
         ecu.run()
         got = frames_of(drain(rx, quiet_s=0.05))
     c = ecu.counters
@@ -259,7 +259,7 @@ def test_send_buffer_full_is_counted_per_frame_and_the_run_goes_on():
     rows = rows_for(1, duration=2.5)
     ref = reference_frames(rows, 0.2)
     with FlakyBus() as bus:
-        ecu = E.SimulatorEcu(bus, rows, realtime=False, off_time_s=0.2)
+        ecu = sim_ecu.SimulatorEcu(bus, rows, realtime=False, off_time_s=0.2)
         ecu.run()
     c = ecu.counters
     assert c.frames_failed == len(ref) // 3 and c.frames_sent == len(ref) - len(ref) // 3
@@ -270,7 +270,7 @@ def test_send_buffer_full_is_counted_per_frame_and_the_run_goes_on():
 def test_an_exception_ends_the_thread_loudly(caplog):
     rows = rows_for(1, duration=2.5)
     with FlakyBus(fail_every=0, break_after=10) as bus:
-        ecu = E.SimulatorEcu(bus, rows, realtime=False).start()
+        ecu = sim_ecu.SimulatorEcu(bus, rows, realtime=False).start()
         with pytest.raises(RuntimeError, match="went away"):
             ecu.join(timeout=30)
         assert "simulator ECU stopped at slot" in caplog.text  # logged even if nobody joins
@@ -333,7 +333,7 @@ class StallingBus(FlakyBus):
 def test_realtime_falling_behind_is_counted_and_the_schedule_restarts():
     rows = rows_for(1, duration=2.5)
     with StallingBus(fail_every=0) as bus:
-        ecu = E.SimulatorEcu(bus, rows, realtime=True, max_slots=60)
+        ecu = sim_ecu.SimulatorEcu(bus, rows, realtime=True, max_slots=60)
         ecu.run()
     c, tm = ecu.counters, ecu.timing.summary()
     assert c.resyncs == 1 and c.late_slots >= 1
@@ -347,7 +347,7 @@ def test_harness_command_line_reaches_a_running_ecu(hub, capsys):
 
     rows = rows_for(1, duration=3.0, cold=0.0)
     with can.Bus(interface="virtual", channel=hub.channel) as rx, can.Bus(interface="remote", channel=hub.url) as bus:
-        ecu = E.SimulatorEcu(bus, rows, realtime=True).start()
+        ecu = sim_ecu.SimulatorEcu(bus, rows, realtime=True).start()
         try:
             wait_for(rx, lambda m: m.arbitration_id == F.SENSOR_ID)
             assert cli.main(["harness", "-i", "remote", "-c", hub.url, "--valve", "on", "--load", "4.5"]) == 0
@@ -363,7 +363,7 @@ def test_speed_paces_faster_than_real_time():
     ch = unique_channel("speed")
     rows = rows_for(1, duration=3.0)
     with can.Bus(interface="virtual", channel=ch) as rx, can.Bus(interface="virtual", channel=ch) as bus:
-        ecu = E.SimulatorEcu(bus, rows, realtime=True, speed=10.0, max_slots=400, resync_s=10.0)
+        ecu = sim_ecu.SimulatorEcu(bus, rows, realtime=True, speed=10.0, max_slots=400, resync_s=10.0)
         ecu.run()
         msgs = drain(rx, quiet_s=0.2)
     ts = np.array([m.timestamp for m in msgs if m.arbitration_id == F.SENSOR_ID])
@@ -372,5 +372,5 @@ def test_speed_paces_faster_than_real_time():
     # a median-interval check would be at the mercy of catch-up bursts on a loaded machine at 0.5 ms periods
     assert 0.19 <= ts[-1] - ts[0] < 1.5  # (the first frame may itself be a little late)
     assert ecu.timing.summary()["period_us"] == pytest.approx(500.0)
-    with pytest.raises(E.ConfigError, match="speed"):
-        E.SimulatorEcu(bus, rows, speed=0.0)
+    with pytest.raises(sim_ecu.ConfigError, match="speed"):
+        sim_ecu.SimulatorEcu(bus, rows, speed=0.0)

@@ -9,7 +9,7 @@ import cantools
 import numpy as np
 import pytest
 from idlemon.firmware.core import frames as F
-from idlemon.simbench import ecu as E
+from idlemon.simbench import ecu as sim_ecu
 from idlemon.simbench import plant
 from idlemon.simbench import scenarios as S
 
@@ -36,7 +36,7 @@ def decode_all(slots, fid):
 
 def test_every_frame_decodes_to_the_plant_sample_within_one_quantisation_step():
     row = short_row(4.0, valve_fault_at=1.0, pressure_fault_at=2.0, load_pulses=[(0.5, 3.0)])
-    slots = run_core(E.EcuCore([row], off_time_s=0.2))
+    slots = run_core(sim_ecu.EcuCore([row], off_time_s=0.2))
     ref = plant.Simulator(row).advance(800)
     sens = decode_all(slots, F.SENSOR_ID)
     truth = decode_all(slots, F.TRUTH_ID)
@@ -60,14 +60,14 @@ def test_every_frame_decodes_to_the_plant_sample_within_one_quantisation_step():
 
 def test_block_size_does_not_change_a_single_byte():
     row = short_row(2.5, valve_fault_at=0.7)
-    a = run_core(E.EcuCore([row, row], off_time_s=0.3, block=1))
-    b = run_core(E.EcuCore([row, row], off_time_s=0.3, block=37))
+    a = run_core(sim_ecu.EcuCore([row, row], off_time_s=0.3, block=1))
+    b = run_core(sim_ecu.EcuCore([row, row], off_time_s=0.3, block=37))
     assert a == b
 
 
 def test_schedule_counters_and_checksums_over_cycles():
     rows = [short_row(3.0, seed=1), short_row(2.5, seed=2, cold=0.0)]
-    core = E.EcuCore(rows, off_time_s=0.5, first_cycle=41)
+    core = sim_ecu.EcuCore(rows, off_time_s=0.5, first_cycle=41)
     slots = run_core(core)
     on1, off, on2 = 600, 100, 500
     assert len(slots) == core.total_slots == on1 + off + on2 + off
@@ -105,7 +105,7 @@ def test_schedule_counters_and_checksums_over_cycles():
 
 def test_each_cycle_gets_its_own_plant_and_status_order():
     rows = [short_row(2.5, seed=5), short_row(2.5, seed=6)]
-    slots = run_core(E.EcuCore(rows, off_time_s=0.1))
+    slots = run_core(sim_ecu.EcuCore(rows, off_time_s=0.1))
     # at the first slot of a cycle the status frame (ignition on) comes before the first sensor frame
     assert [f for f, _ in slots[0]] == [F.STATUS_ID, F.SENSOR_ID, F.TRUTH_ID]
     assert [f for f, _ in slots[520]] == [F.STATUS_ID, F.SENSOR_ID, F.TRUTH_ID]
@@ -117,7 +117,7 @@ def test_each_cycle_gets_its_own_plant_and_status_order():
 
 
 def test_no_truth():
-    slots = run_core(E.EcuCore([short_row(2.5)], truth=False))
+    slots = run_core(sim_ecu.EcuCore([short_row(2.5)], truth=False))
     assert all(f != F.TRUTH_ID for s in slots for f, _ in s)
 
 
@@ -142,7 +142,7 @@ def sens_of(slot):
 
 def test_harness_faults_load_release_and_persistence_across_cycles():
     row = short_row(3.0, valve_fault_at=2.0, cold=0.0)
-    core = E.EcuCore([row, row], off_time_s=0.2)
+    core = sim_ecu.EcuCore([row, row], off_time_s=0.2)
     step_n(core, 100)
     assert harness(core, valve_cmd=F.CMD_ON, pressure_cmd=F.CMD_ON, load_cmd=F.CMD_ON, load_nm=7.5)
     s = step_n(core, 200)
@@ -166,7 +166,7 @@ def test_harness_faults_load_release_and_persistence_across_cycles():
 
 def test_release_returns_to_the_scenario_and_a_forced_fault_starts_the_next_cycle():
     row = short_row(2.5, valve_fault_at=1.0, cold=0.0)
-    core = E.EcuCore([row, row], off_time_s=0.1)
+    core = sim_ecu.EcuCore([row, row], off_time_s=0.1)
     step_n(core, 10)
     harness(core, valve_cmd=F.CMD_RELEASE)  # nothing forced: still the scenario
     s = step_n(core, 490)
@@ -178,7 +178,7 @@ def test_release_returns_to_the_scenario_and_a_forced_fault_starts_the_next_cycl
 
 
 def test_end_cycle_command():
-    core = E.EcuCore([short_row(3.0), short_row(3.0)], off_time_s=0.2)
+    core = sim_ecu.EcuCore([short_row(3.0), short_row(3.0)], off_time_s=0.2)
     step_n(core, 50)
     harness(core, cycle_cmd=F.CYCLE_END)
     s = core.step()
@@ -191,7 +191,7 @@ def test_end_cycle_command():
 
 def test_bad_harness_frames_are_counted_and_ignored():
     row = short_row(2.5, cold=0.0)
-    core = E.EcuCore([row])
+    core = sim_ecu.EcuCore([row])
     step_n(core, 5)
     good, _ = F.pack_harness(0, valve_cmd=F.CMD_ON)
     bad = bytearray(good)
@@ -267,8 +267,8 @@ def test_out_of_range_samples_are_sent_saturated_flagged_and_counted(
     monkeypatch, values, key, flag, signal, sent
 ):
     monkeypatch.setattr(FakeSim, "values", values)
-    monkeypatch.setattr(E.plant, "Simulator", FakeSim)
-    core = E.EcuCore([short_row(2.1)], off_time_s=0.1)
+    monkeypatch.setattr(sim_ecu.plant, "Simulator", FakeSim)
+    core = sim_ecu.EcuCore([short_row(2.1)], off_time_s=0.1)
     slots = run_core(core)
     frames = [d for s in slots for f, d in s if f == F.SENSOR_ID]
     assert len(frames) == 420
@@ -277,21 +277,21 @@ def test_out_of_range_samples_are_sent_saturated_flagged_and_counted(
         assert DB.decode_message(F.SENSOR_ID, d, decode_choices=False)[signal] == pytest.approx(sent)
     assert core.counters.range_events == {key: 420}
     assert any("outside the DBC range" in t for _, t in core.counters.events)
-    assert len(core.counters.events) <= E.MAX_EVENTS
+    assert len(core.counters.events) <= sim_ecu.MAX_EVENTS
 
 
 def test_truth_and_status_saturation_are_counted(monkeypatch):
     monkeypatch.setattr(FakeSim, "values", {"tfd": 500.0})
-    monkeypatch.setattr(E.plant, "Simulator", FakeSim)
-    core = E.EcuCore([short_row(2.1)], off_time_s=0.1)
+    monkeypatch.setattr(sim_ecu.plant, "Simulator", FakeSim)
+    core = sim_ecu.EcuCore([short_row(2.1)], off_time_s=0.1)
     run_core(core)
     assert core.counters.range_events == {"truth": 420}
 
 
 def test_stall_is_reported(monkeypatch):
     monkeypatch.setattr(FakeSim, "values", {"n": 150.0, "y2": 150.0})
-    monkeypatch.setattr(E.plant, "Simulator", FakeSim)
-    core = E.EcuCore([short_row(2.1)], off_time_s=0.1)
+    monkeypatch.setattr(sim_ecu.plant, "Simulator", FakeSim)
+    core = sim_ecu.EcuCore([short_row(2.1)], off_time_s=0.1)
     slots = run_core(core)
     st = [F.unpack_status(d) for s in slots for f, d in s if f == F.STATUS_ID]
     assert st[0].ignition_on and not st[0].engine_running and st[0].engine_stalled
@@ -299,11 +299,11 @@ def test_stall_is_reported(monkeypatch):
 
 
 def test_coolant_model():
-    assert E.coolant_c(1.0, 0.0) == pytest.approx(20.0)
-    assert E.coolant_c(1.0, 30.0) == pytest.approx(55.0)
-    assert E.coolant_c(1.0, 60.0) == pytest.approx(90.0) == E.coolant_c(1.0, 600.0)
-    assert E.coolant_c(0.0, 0.0) == pytest.approx(90.0)
-    assert E.coolant_c(0.5, 0.0) == pytest.approx(55.0)
+    assert sim_ecu.coolant_c(1.0, 0.0) == pytest.approx(20.0)
+    assert sim_ecu.coolant_c(1.0, 30.0) == pytest.approx(55.0)
+    assert sim_ecu.coolant_c(1.0, 60.0) == pytest.approx(90.0) == sim_ecu.coolant_c(1.0, 600.0)
+    assert sim_ecu.coolant_c(0.0, 0.0) == pytest.approx(90.0)
+    assert sim_ecu.coolant_c(0.5, 0.0) == pytest.approx(55.0)
 
 
 @pytest.mark.parametrize(
@@ -312,7 +312,7 @@ def test_coolant_model():
 )
 def test_bad_configuration(kw, field):
     with pytest.raises(ConfigError) as exc:
-        E.EcuCore([short_row(2.1)], **kw)
+        sim_ecu.EcuCore([short_row(2.1)], **kw)
     assert exc.value.field == field
     with pytest.raises(ConfigError, match="cycles"):
-        E.EcuCore([])
+        sim_ecu.EcuCore([])

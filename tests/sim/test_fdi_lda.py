@@ -9,20 +9,20 @@ import math
 import numpy as np
 import pytest
 from idlemon.simbench import fdi_eval as E
-from idlemon.simbench import fdi_lda as F
-from idlemon.simbench import plant, scenarios
+from idlemon.simbench import fdi_lda, plant
+from idlemon.simbench import scenarios as S
 from idlemon.tools import cli
 
 
 @pytest.fixture(scope="module")
 def chunk():
-    sc = scenarios.validation_test_set(seed=21, n_runs=30)
+    sc = S.validation_test_set(seed=21, n_runs=30)
     b = plant.simulate_batch(sc.table)
     return E.Chunk(b.t, b.y1, b.y2, b.theta, E.onset_frames(sc.table, b.t[0]), sc.table)
 
 
 def test_envelopes_are_the_detector_thresholds(chunk):
-    m = F.LdaMethod()
+    m = fdi_lda.LdaMethod()
     st = m.statistics(chunk, None)
     assert np.all(st.first == -1)
     for h in (0.25, 1.0, 4.0):
@@ -40,19 +40,19 @@ def test_envelopes_are_the_detector_thresholds(chunk):
 
 
 def test_thresholds_snap_up_to_the_grid():
-    assert F.snap(0.02) == F.H_GRID[0]
-    assert F.snap(1.0) == 1.0 and F.snap(1.01) == 1.25
-    assert F.snap(1e6) == F.H_GRID[-1]
+    assert fdi_lda.snap(0.02) == fdi_lda.H_GRID[0]
+    assert fdi_lda.snap(1.0) == 1.0 and fdi_lda.snap(1.01) == 1.25
+    assert fdi_lda.snap(1e6) == fdi_lda.H_GRID[-1]
 
 
 def test_fit_reports_the_calibration():
-    m = F.LdaMethod()
+    m = fdi_lda.LdaMethod()
     fits = m.fit(iter(()))
     assert fits["calibration"] == m.calibration["checksum"] and fits["projection"] == "lda_ref"
 
 
 def test_step_speed_figure_is_reported():
-    ns = F.LdaMethod().step_ns_per_frame(repeat=2)
+    ns = fdi_lda.LdaMethod().step_ns_per_frame(repeat=2)
     assert ns > 0.0 and math.isfinite(ns)  # a figure only: the speed target belongs to the bench
 
 

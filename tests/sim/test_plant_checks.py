@@ -1,4 +1,4 @@
-"""The acceptance checks of plant-spec.md: equilibrium, accuracy, step response, noise, fault signatures."""
+"""The plant's acceptance checks (docs/plant.md): equilibrium, accuracy, step response, noise, fault signatures."""
 
 import numpy as np
 import pytest

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from idlemon.simbench import scenario_file as SF
+from idlemon.simbench import scenario_file
 from idlemon.simbench import scenarios as S
 from idlemon.tools import cli
 from idlemon.tools.commands import ecu as cmd_ecu
@@ -24,7 +24,7 @@ def write(tmp_path, text, name="s.toml"):
 
 def test_single_scenario_is_read_like_idlemon_sim(tmp_path):
     p = write(tmp_path, "seed = 4\ncold = 0.5\nvalve_fault_at = 20.0\nload_pulses = [[40, 60]]\n")
-    (row,) = SF.load(p)
+    (row,) = scenario_file.load(p)
     ref = S.from_toml(p).table[0]
     assert np.array_equal(row, ref)
     assert row[S.COL_SEED] == 4 and row[S.COL_Z] == 0.5 and row[S.COL_T_VALVE] == 20.0 and row[S.COL_ON1] == 40.0
@@ -36,7 +36,7 @@ def test_cycles_with_top_level_defaults(tmp_path):
         "cold = 1.0\nduration = 30.0\n[[cycle]]\nvalve_fault_at = 20.0\n[[cycle]]\nwarm = true\n"
         '[[cycle]]\nscenario = "load-step"\n',
     )
-    rows = SF.load(p)
+    rows = scenario_file.load(p)
     assert len(rows) == 3
     assert rows[0][S.COL_T_VALVE] == 20.0 and rows[0][S.COL_DURATION] == 30.0 and rows[0][S.COL_Z] == 1.0
     assert rows[1][S.COL_Z] == 0.0 and math.isinf(rows[1][S.COL_T_VALVE])
@@ -60,13 +60,13 @@ def test_cycles_with_top_level_defaults(tmp_path):
 )
 def test_bad_files_name_the_field(tmp_path, text, field):
     with pytest.raises(ConfigError) as exc:
-        SF.load(write(tmp_path, text))
+        scenario_file.load(write(tmp_path, text))
     assert exc.value.field.endswith(field) or field in exc.value.field
 
 
 def test_missing_file(tmp_path):
     with pytest.raises(ConfigError, match="cannot read"):
-        SF.load(tmp_path / "none.toml")
+        scenario_file.load(tmp_path / "none.toml")
 
 
 values = st.one_of(
@@ -79,10 +79,10 @@ values = st.one_of(
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.dictionaries(st.sampled_from(sorted(SF.KEYS) + ["junk"]), values, max_size=6))
+@given(st.dictionaries(st.sampled_from(sorted(scenario_file.KEYS) + ["junk"]), values, max_size=6))
 def test_any_settings_give_a_valid_row_or_a_config_error(settings_):
     try:
-        row = SF.row_from_settings(settings_)
+        row = scenario_file.row_from_settings(settings_)
     except ConfigError:
         return
     S.validate_row(row)

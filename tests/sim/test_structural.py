@@ -1,4 +1,4 @@
-"""Structural analysis (issue 8): the paper's claims under its reading, the other reading, CLI and plots."""
+"""Structural analysis (docs/structural.md): the paper's claims under its reading, the other reading, CLI and plots."""
 
 from __future__ import annotations
 

@@ -4,7 +4,7 @@
   (``channel`` = the virtual channel it answers on, ``live()`` / ``memory`` = what it should report,
   ``restore_faults()`` = bring P0106/P0507 back after a test cleared them), once as each of:
   "server": the OBD ISO-TP server over a DTC memory in which the two faults were reported in two cycles;
-  "monitor": the full monitor ECU (``firmware_py/monitor.py``, sim clock) fed by the simulator ECU for two
+  "monitor": the full monitor ECU (``firmware_py/host/monitor_ecu.py``, sim clock) fed by the simulator ECU for two
   operation cycles with the valve fault from 6 s and the MAP fault from 10 s.
   Either way P0106 and P0507 are confirmed with MIL on. ``IDLEMON_ELM327_ECU=monitor`` (or ``server``)
   runs one kind only.

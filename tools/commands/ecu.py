@@ -115,7 +115,7 @@ def _fmt_summary(d: dict) -> list[str]:
 
 def run(args: argparse.Namespace) -> int:
     from idlemon.dbc import loader
-    from idlemon.simbench import ecu as E
+    from idlemon.simbench import ecu as sim_ecu
 
     loader.load_checked(args.dbc)  # refuse to start on a DBC that does not load or does not match the codec
     rows = cycle_rows(args)
@@ -135,16 +135,16 @@ def run(args: argparse.Namespace) -> int:
     if args.max_seconds is not None:
         if not (math.isfinite(args.max_seconds) and args.max_seconds > 0):
             raise ConfigError("max-seconds", f"must be a positive number, got {args.max_seconds}")
-        max_slots = int(round(args.max_seconds / E.SLOT_S))
+        max_slots = int(round(args.max_seconds / sim_ecu.SLOT_S))
     out = sys.stdout
 
     def on_event(slot: int, text: str) -> None:
         if not args.quiet:
-            print(f"[{slot * E.SLOT_S:9.3f} s] {text}", file=sys.stderr, flush=True)
+            print(f"[{slot * sim_ecu.SLOT_S:9.3f} s] {text}", file=sys.stderr, flush=True)
 
     config = busargs.bus_config(args)
     with busargs.open_bus(args) as bus:
-        ecu = E.SimulatorEcu(bus, rows, realtime=args.realtime, truth=args.truth, off_time_s=args.off_time,
+        ecu = sim_ecu.SimulatorEcu(bus, rows, realtime=args.realtime, truth=args.truth, off_time_s=args.off_time,
                              spin_s=args.spin_us * 1e-6, send_timeout_s=args.send_timeout, speed=speed,
                              max_slots=max_slots, first_cycle=args.first_cycle,
                              on_event=on_event)  # fmt: skip

@@ -1,8 +1,8 @@
 """``idlemon elm327``: an ELM327 adapter on a pty or loopback TCP port, bridged to a CAN bus.
 
 Scan-tool software that speaks the ELM327 AT/hex protocol (python-OBD, phone apps, PC scan tools) talks to
-the bridge; its OBD requests become ISO-TP exchanges on the bus (see tools/elm327.py, tools/elm327_host.py,
-docs/elm327.md)::
+the bridge; its OBD requests become ISO-TP exchanges on the bus (see tools/tester/elm327.py,
+tools/tester/elm327_bridge.py, docs/elm327.md)::
 
     idlemon elm327 -i remote -c ws://127.0.0.1:54701/ --pty          # prints e.g. /dev/pts/3
     idlemon elm327 -i socketcan -c vcan0 --tcp 127.0.0.1:35000       # the Wi-Fi adapters' port

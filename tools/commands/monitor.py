@@ -76,9 +76,9 @@ def run(args) -> int:
             if args.report_every and now - last >= args.report_every:
                 last = now
                 s = mon.status()
-                print(f"frames {s['supervision']['rx']} used {s['supervision']['used']}, DTCs "
-                      + ", ".join(f"{k}=0x{v:02X}" for k, v in s["dtcs"].items()) + f", MIL {'ON' if s['mil'] else 'off'}",
-                      file=sys.stderr)  # fmt: skip
+                dtcs = ", ".join(f"{k}=0x{v:02X}" for k, v in s["dtcs"].items())
+                print(f"frames {s['supervision']['rx']} used {s['supervision']['used']}, DTCs {dtcs}, "
+                      f"MIL {'ON' if s['mil'] else 'off'}", file=sys.stderr)  # fmt: skip
     finally:
         if mon is not None:
             mon.stop()

@@ -21,7 +21,7 @@ def add_subparser(subparsers) -> None:
 
 def run(args) -> int:
     from idlemon.firmware.host import lda_cal
-    from idlemon.simbench import lda_train
+    from idlemon.simbench import lda_train as T
 
     if args.seed < 0:
         raise ConfigError("seed", f"must be >= 0, got {args.seed}")
@@ -37,7 +37,7 @@ def run(args) -> int:
 
         bar = tqdm(total=4 * args.n_per_class, unit="run", desc="train", file=sys.stderr, leave=False)
     progress = None if bar is None else (lambda k: bar.update(k - bar.n))
-    cal, info = lda_train.train(seed=args.seed, n_per_class=args.n_per_class, chunk=args.chunk, progress=progress)
+    cal, info = T.train(seed=args.seed, n_per_class=args.n_per_class, chunk=args.chunk, progress=progress)
     if bar is not None:
         bar.close()
     lda_cal.save(cal, args.out)

@@ -72,28 +72,30 @@ def _layout_names(mod, prefix: str, n: int) -> list[str]:
     return names
 
 
-def _composed_names(M, IC, uio, smo, cusum) -> tuple[list[str], list[str], list[str]]:
+def _composed_names(model_fdi, IC, uio, smo, cusum) -> tuple[list[str], list[str], list[str]]:
     """Names of the composition's float state, int state and cal entries, blocks' entries prefixed."""
-    f = _layout_names(M, "F_", M.NF)
-    for mod, off, pre in ((uio, M.F_UIO, "UIO_"), (smo, M.F_SMO, "SMO_"), (cusum, M.F_CV, "CV_"),
-                          (cusum, M.F_CP, "CP_")):  # fmt: skip
+    f = _layout_names(model_fdi, "F_", model_fdi.NF)
+    blocks = ((uio, model_fdi.F_UIO, "UIO_"), (smo, model_fdi.F_SMO, "SMO_"), (cusum, model_fdi.F_CV, "CV_"),
+              (cusum, model_fdi.F_CP, "CP_"))  # fmt: skip
+    for mod, off, pre in blocks:
         for i, nm in enumerate(_layout_names(mod, "S_", mod.NS)):
             f[off + i] = pre + nm
-    ii = _layout_names(M, "I_", M.NI)
+    ii = _layout_names(model_fdi, "I_", model_fdi.NI)
     for i, nm in enumerate(_layout_names(IC, "I_", IC.NI)):
-        ii[M.I_IC + i] = "IC_" + nm
-    k = _layout_names(M, "K_", M.NC)
-    for mod, off, pre, n in ((IC, M.K_IC, "IC_", IC.NC), (uio, M.K_UIO, "UIO_", uio.NC), (smo, M.K_SMO, "SMO_", smo.NC),
-                             (cusum, M.K_CV, "CV_", cusum.NC), (cusum, M.K_CP, "CP_", cusum.NC)):  # fmt: skip
+        ii[model_fdi.I_IC + i] = "IC_" + nm
+    k = _layout_names(model_fdi, "K_", model_fdi.NC)
+    blocks = ((IC, model_fdi.K_IC, "IC_", IC.NC), (uio, model_fdi.K_UIO, "UIO_", uio.NC),
+              (smo, model_fdi.K_SMO, "SMO_", smo.NC), (cusum, model_fdi.K_CV, "CV_", cusum.NC),
+              (cusum, model_fdi.K_CP, "CP_", cusum.NC))  # fmt: skip
+    for mod, off, pre, n in blocks:
         for i, nm in enumerate(_layout_names(mod, "C_", n)):
             k[off + i] = pre + nm
     return f, ii, k
 
 
 def generate(out: Path) -> list[Path]:
-    from idlemon.firmware.core import cusum, smo, uio
+    from idlemon.firmware.core import cusum, model_fdi, smo, uio
     from idlemon.firmware.core import input_check as IC
-    from idlemon.firmware.core import model_fdi as M
     from idlemon.simbench import plant
 
     out.mkdir(parents=True, exist_ok=True)
@@ -103,20 +105,20 @@ def generate(out: Path) -> list[Path]:
     written = []
 
     # ---- clean composition run: gives every block its inputs
-    cal = M.make_cal()
-    st, ist = M.make_state()
-    trace = np.empty((N_FRAMES, M.NF))
+    cal = model_fdi.make_cal()
+    st, ist = model_fdi.make_state()
+    trace = np.empty((N_FRAMES, model_fdi.NF))
     for k in range(N_FRAMES):
-        M.step(st, ist, cal, y1[k], y2[k], th[k], int(ticks[k]))
+        model_fdi.step(st, ist, cal, y1[k], y2[k], th[k], int(ticks[k]))
         trace[k] = st
-    p0, n0, th0 = cal[M.K_P0], cal[M.K_N0], cal[M.K_TH0]
+    p0, n0, th0 = cal[model_fdi.K_P0], cal[model_fdi.K_N0], cal[model_fdi.K_TH0]
 
     # ---- UIO and SMO, driven directly (frame 0 initialises, like the composition)
-    cu, cs = cal[M.K_UIO:M.K_SMO].copy(), cal[M.K_SMO:M.K_CV].copy()
+    cu, cs = cal[model_fdi.K_UIO:model_fdi.K_SMO].copy(), cal[model_fdi.K_SMO:model_fdi.K_CV].copy()
     su, ss = np.zeros(uio.NS), np.zeros(smo.NS)
     urows, srows = [], []
     for k in range(N_FRAMES):
-        pc = y1[k] - p0 - trace[k, M.F_BHAT]
+        pc = y1[k] - p0 - trace[k, model_fdi.F_BHAT]
         n, u = y2[k] - n0, th[k] - th0
         if k == 0:
             uio.init(su, cu, pc, n)
@@ -138,8 +140,8 @@ def generate(out: Path) -> list[Path]:
     written += [out / x for x in ("uio.csv", "smo.csv", "uio_cal.csv", "smo_cal.csv")]
 
     # ---- the two CUSUMs on the composition's residuals (from the end of the warm-up)
-    k0 = int(cal[M.K_N_WARM]) + 1
-    for name, kc, col in (("valve", M.K_CV, M.F_RV), ("pressure", M.K_CP, M.F_RPB)):
+    k0 = int(cal[model_fdi.K_N_WARM]) + 1
+    for name, kc, col in (("valve", model_fdi.K_CV, model_fdi.F_RV), ("pressure", model_fdi.K_CP, model_fdi.F_RPB)):
         cc = cal[kc:kc + cusum.NC].copy()
         sc = np.zeros(cusum.NS)
         cusum.init(sc, cc)
@@ -154,7 +156,7 @@ def generate(out: Path) -> list[Path]:
     # ---- input check and composition with bad frames
     y1b, y2b, thb, tb = y1.copy(), y2.copy(), th.copy(), ticks.copy()
     bad = _bad_frames(y1b, y2b, thb, tb)
-    ci = cal[M.K_IC:M.K_UIO].copy()
+    ci = cal[model_fdi.K_IC:model_fdi.K_UIO].copy()
     iist = IC.make_state()
     irows = []
     for k in range(N_FRAMES):
@@ -164,12 +166,12 @@ def generate(out: Path) -> list[Path]:
     _write(out / "input_check.csv", ["frame", "tick", "y1", "y2", "theta", "out_status", *("ist_" + x for x in inames)],
            irows)  # fmt: skip
     _write_cal(out / "input_check_cal.csv", ci, _layout_names(IC, "C_", IC.NC))
-    st, ist = M.make_state()
+    st, ist = model_fdi.make_state()
     mrows = []
     for k in range(N_FRAMES):
-        d = M.step(st, ist, cal, y1b[k], y2b[k], thb[k], int(tb[k]))
+        d = model_fdi.step(st, ist, cal, y1b[k], y2b[k], thb[k], int(tb[k]))
         mrows.append([k, int(tb[k]), y1b[k], y2b[k], thb[k], d, *st, *ist])
-    fn, inn, kn = _composed_names(M, IC, uio, smo, cusum)
+    fn, inn, kn = _composed_names(model_fdi, IC, uio, smo, cusum)
     _write(out / "model_fdi.csv", ["frame", "tick", "y1", "y2", "theta", "out_decision", *("st_" + x for x in fn),
                                    *("ist_" + x for x in inn)], mrows)  # fmt: skip
     _write_cal(out / "model_fdi_cal.csv", cal, kn)
@@ -184,10 +186,10 @@ def generate(out: Path) -> list[Path]:
 
 README = """# Golden test vectors of the model-based monitor core
 
-Written by `idlemon vectors --out DIR` (tools/cmd_vectors.py) from one fixed plant run: seed 7, cold start
+Written by `idlemon vectors --out DIR` (tools/commands/vectors.py) from one fixed plant run: seed 7, cold start
 z = 0.5, kv0 = 0.99, a 10 Nm load from 4.0 to 6.5 s, valve actuator fault (+0.219 %) from 3.2 s, pressure
 sensor fault (+1.797 kPa) from 5.5 s; samples 2.000 .. 7.995 s, 1200 frames of 5 ms. A C port replays each
-block file from the block's init and compares every frame. tests/test_vectors.py replays them against the
+block file from the block's init and compares every frame. tests/core/test_vectors.py replays them against the
 Python core.
 
 Format: plain CSV, one header line, comma separated, `\\n` line ends. Floats are float64 written with 17
@@ -198,15 +200,15 @@ except within one frame of a threshold crossing). Columns named `out_*` are the 
 constants).
 
 Files (block -> columns per frame):
-- `input_check.csv`: firmware_py/input_check.py `step(ist, cal, y1, y2, theta, tick)`;
+- `input_check.csv`: firmware_py/core/input_check.py `step(ist, cal, y1, y2, theta, tick)`;
   frame, tick, y1 kPa, y2 rpm, theta %, out_status (0 OK, 1 GAP, 2 NaN/inf, 3 range, 4 tick), ist_*.
-- `uio.csv`: firmware_py/uio.py `step(st, cal, p, n, u)`; frame, op (`init` = `init(st, cal, p, n)`, or
+- `uio.csv`: firmware_py/core/uio.py `step(st, cal, p, n, u)`; frame, op (`init` = `init(st, cal, p, n)`, or
   `step`), p kPa, n rpm, u % (deviations from p0 / n0 / th0), out_t_raw Nm, st_*.
-- `smo.csv`: firmware_py/smo.py `step(st, cal, n, u, t_raw)`; frame, op, n, u, t_raw (uio.csv's output),
+- `smo.csv`: firmware_py/core/smo.py `step(st, cal, n, u, t_raw)`; frame, op, n, u, t_raw (uio.csv's output),
   out_r_n rpm, st_*. Its `init(st, cal, p, n)` takes uio.csv's p and n of frame 0.
-- `cusum_valve.csv`, `cusum_pressure.csv`: firmware_py/cusum.py `step(st, cal, r)` from `init`;
+- `cusum_valve.csv`, `cusum_pressure.csv`: firmware_py/core/cusum.py `step(st, cal, r)` from `init`;
   frame, r (rpm / kPa), out_alarm (0/1), st_S_S.
-- `model_fdi.csv`: firmware_py/model_fdi.py `step(st, ist, cal, y1, y2, theta, tick)` from `reset`;
+- `model_fdi.csv`: firmware_py/core/model_fdi.py `step(st, ist, cal, y1, y2, theta, tick)` from `reset`;
   frame, tick, y1, y2, theta, out_decision (bits 1 valve, 2 pressure, 4 rejected, 8 held), st_*, ist_*.
 - `bad_frames.csv`: the bad input injected into input_check.csv and model_fdi.csv (frame, what).
 - `*_cal.csv`: the block's constant array (index, name, value).

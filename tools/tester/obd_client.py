@@ -15,8 +15,7 @@ import time
 
 import can
 import isotp
-from idlemon.firmware.core import dtc as dtcm
-from idlemon.firmware.core import obd_service
+from idlemon.firmware.core import dtc, obd_service
 from idlemon.firmware.core.calibration import TABLE
 from idlemon.firmware.host import obd_isotp
 from idlemon.firmware.host.obd_isotp import FilteredStack
@@ -136,7 +135,7 @@ def decode_dtc_list(ans: bytes) -> list[dict]:
     if len(ans) < 2 or len(ans) != 2 + 2 * ans[1]:
         raise ValueError(f"malformed DTC answer {ans.hex(' ')} (CAN answers carry a count byte)")
     codes = [struct.unpack_from(">H", ans, 2 + 2 * k)[0] for k in range(ans[1])]
-    return [dict(code=dtcm.dtc_to_str(c), description=DTC_TEXT.get(c, "")) for c in codes]
+    return [dict(code=dtc.dtc_to_str(c), description=DTC_TEXT.get(c, "")) for c in codes]
 
 
 def decode_pid_01(ans: bytes) -> list[dict]:
@@ -188,7 +187,7 @@ def decode_pid_value(pid: int, d: bytes) -> dict:
     if pid == 0x02:
         code = struct.unpack(">H", d)[0]
         return dict(
-            name="DTC that stored the freeze frame", value=dtcm.dtc_to_str(code) if code else None, unit=""
+            name="DTC that stored the freeze frame", value=dtc.dtc_to_str(code) if code else None, unit=""
         )
     if pid == 0x05:
         return dict(name="coolant temperature", value=d[0] - 40, unit="C")
@@ -232,7 +231,7 @@ def decode_mode6(ans: bytes) -> list[dict]:
     out = []
     for k in range(0, len(body), 9):
         mid, tid, uasid, raw, rmin, rmax = struct.unpack_from(">BBBHHH", body, k)
-        signed, scale, unit = dtcm.UASID.get(uasid, (False, 1.0, "raw"))
+        signed, scale, unit = dtc.UASID.get(uasid, (False, 1.0, "raw"))
 
         def conv(r, signed=signed, scale=scale):
             if signed and r >= 0x8000:
@@ -277,7 +276,7 @@ def decode_dtc_records(ans: bytes) -> list[dict]:
         code, status, fail, passed, warm, perm = struct.unpack_from(">HBBBBB", ans, 4 + 7 * k)
         out.append(
             dict(
-                code=dtcm.dtc_to_str(code),
+                code=dtc.dtc_to_str(code),
                 description=DTC_TEXT.get(code, ""),
                 status=f"{status:02X}",
                 bits=[UDS_BITS[b] for b in range(8) if status & (1 << b)],
@@ -301,7 +300,7 @@ def decode_freeze_records(ans: bytes) -> list[dict]:
         out.append(
             dict(
                 frame=k,
-                dtc=dtcm.dtc_to_str(code),
+                dtc=dtc.dtc_to_str(code),
                 map_kpa=m / 100,
                 rpm=rpm / 4,
                 speed_kph=speed,
