@@ -1,83 +1,14 @@
-"""DTC memory of the monitor: UDS status bytes, the J1979 life cycle, freeze frames, mode 06 results.
+"""DTC memory of the monitor: UDS status bytes, the J1979 life cycle, freeze frames, mode 06 results, its image.
 
-Portable core block (what a C port copies): fixed-size memory, one entry per monitored fault, no allocation
-after ``init``, no I/O, no clock (time is the ``tick`` argument), faults reported as return codes. The step
-kernels (``_report_k``, ``_cycle_end_k``, ...) take only integer arrays and scalars and are compiled with
-numba; the public functions below are thin wrappers the host calls.
+Portable core block: fixed-size memory, one entry per monitored fault (``VALVE`` P0507, ``PRESSURE`` P0106,
+``LOST_COMM`` U0100; calibration section "dtc"), no allocation after ``init``, no I/O, no clock (time is the
+``tick`` argument, in ms), faults reported as return codes. The step kernels (``_report_k``, ``_cycle_end_k``,
+...) take only integer arrays and scalars and are compiled with numba; the public functions are thin wrappers.
 
-Entries (calibration section "dtc", indices ``VALVE``, ``PRESSURE``, ``LOST_COMM``):
-
-====  =======  ======================================================================================
-idx   code     meaning
-====  =======  ======================================================================================
-0     P0507    Idle Control System RPM Higher Than Expected: the IAC valve passes more air than commanded
-1     P0106    MAP/Barometric Pressure Circuit Range/Performance: MAP sensor reads biased (rationality)
-2     U0100    Lost Communication With ECM/PCM "A": the engine ECU's sensor frames stopped arriving
-====  =======  ======================================================================================
-
-API the monitor host calls
---------------------------
-- ``cal = make_cal(TABLE)`` once (validates the "dtc" section, ``ConfigError`` on a bad value), then
-  ``st = init(cal)`` -> a fresh ``DtcState`` (every test "not completed", no DTC).
-- per frame or per detector decision: ``report(st, idx, failed, tick, map_kpa, rpm, speed_kph, iac_pct,
-  coolant_c) -> events``. ``failed`` is the raw test result of that decision; it is debounced in time here
-  (``fail_ms_*`` / ``pass_ms_*``; tick = ``tick_ms`` ms). The freeze values are the current scaled values;
-  they are copied only when a DTC is stored. ``events`` is a bit set (``EV_*``) of what changed.
-- ``operation_cycle_start(st)`` at ignition on (the simulator ECU's operation-cycle frame);
-  ``operation_cycle_end(st, warm_up)`` at ignition off, ``warm_up`` = the cycle was a warm-up cycle (coolant
-  rose >= 22 C and reached >= 71 C; the host decides). A start while a cycle is still open first ends that
-  cycle as a non-warm-up cycle, so a failure seen in a cycle cut short by a crash or power loss still counts.
-  ``operation_cycle_start(st, cycle_id)`` with the ECU's operation-cycle number instead resumes the open
-  cycle when it has that same number (the monitor restarted during a drive: no extra cycle is counted); the
-  events then carry ``EV_RESUMED``.
-- ``clear(st)``: service 04 (DTCs, freeze frames, mode 06 results, readiness; permanent DTCs stay); counted
-  in ``g[G_CLEARS]`` (not part of the image) so that the monitor core notices a clear made by the OBD handler.
-- ``set_monitor_result(st, mid, tid, value, vmin, vmax) -> status``: latest mode 06 result of one test, scaled
-  values encoded with the test's unit/scaling ID (saturating). Mode 06 results do not bump ``generation``
-  (they change every decision); they are persisted with the next DTC change and at shutdown.
-- ``to_image(st) -> bytes`` / ``from_image(data, cal) -> (st, IMG_*)``: the persistent byte image.
-- ``st.generation`` increments on every change of persistent DTC content: the host writes the image when it
-  differs from the generation it last wrote.
-
-Per-DTC status byte (ISO 14229-1 / AUTOSAR Dem names)
------------------------------------------------------
-bit0 testFailed (TF), bit1 testFailedThisOperationCycle (TFTOC), bit2 pendingDTC, bit3 confirmedDTC,
-bit4 testNotCompletedSinceLastClear (TNCSLC), bit5 testFailedSinceLastClear (TFSLC),
-bit6 testNotCompletedThisOperationCycle (TNCTOC), bit7 warningIndicatorRequested (WIR = MIL).
-After init and after a clear the byte is 0x50.
-
-Life cycle (J1979 / CARB two-trip practice; cycle counts are calibrations)
---------------------------------------------------------------------------
-- A qualified failure sets TF, TFTOC, TFSLC, clears TNCSLC/TNCTOC and sets pendingDTC. The first failure of a
-  DTC that has no freeze frame stores one (frame numbers in storage order).
-- Confirmation: a qualified failure in a cycle that follows ``confirm_cycles - 1`` consecutive failing cycles
-  sets confirmedDTC, WIR (MIL on) and the permanent flag, and refreshes the freeze frame with the values at
-  confirmation (CARB allows retaining or updating a pending frame; we update it).
-- At the end of a cycle in which the test completed without failing: pendingDTC is cleared (a pending-only
-  DTC also loses its freeze frame); with WIR on the passing-cycle count rises and after ``mil_off_cycles``
-  consecutive passing cycles WIR goes off and the permanent DTC is erased. A permanent DTC without WIR
-  (after a clear) is erased by one such passing cycle ("the monitor passes again").
-- A cycle in which the test did not complete changes no count (it neither fails nor heals).
-- Aging: once WIR is off, each later warm-up cycle without a failure counts; after ``erase_warmups`` of
-  them the DTC is erased (confirmed, pending, freeze frame; TFSLC is kept as history).
-
-Fixed-point formats (freeze frame and mode 06 storage)
-------------------------------------------------------
-MAP 0.01 kPa u16, engine speed 0.25 rpm u16, vehicle speed 1 km/h u8, IAC command 0.01 % u16, coolant 1 C
-stored as C+40 in a u8 (range -40..215 C). Every conversion saturates to the field's range (no wrap).
-Mode 06 values are 16-bit raw values of the test's UASID (signed IDs two's complement), saturating.
-
-Persistent image (big-endian, fixed layout for a given calibration; ``image_size(cal)`` bytes)
------------------------------------------------------------------------------------------
-offset 0: magic b"IDTC", u8 layout version (2), u8 n_dtc, u8 n_mon, u8 0, u32 generation, u32 next
-freeze-frame sequence, u16 warm-ups since clear, u8 in-cycle flag, u8 0, u32 operation cycles seen, u32 id of
-the open operation cycle (0xFFFFFFFF = none given); 28 bytes;
-then per DTC 24 bytes: u16 code, u8 status, u8 failing cycles, u8 passing cycles, u8 warm-ups, u8 permanent,
-u8 0, u32 freeze-frame sequence (0 = none), u16 FF MAP, u16 FF rpm, u8 FF speed, u8 FF coolant+40, u16 FF IAC,
-u32 FF tick; then per mode 06 test 10 bytes: u8 MID, u8 TID, u8 UASID, u8 valid, u16 value, u16 min, u16 max;
-last: u32 CRC-32 (IEEE 802.3, reflected, init/xorout 0xFFFFFFFF) of every byte before it.
-``from_image`` reports IMG_EMPTY, IMG_BAD_SIZE, IMG_BAD_MAGIC, IMG_BAD_CRC or IMG_FOREIGN (another layout
-version, entry count, DTC codes or mode 06 table) and then returns a fresh state: never raises.
+The host calls ``make_cal`` once, ``init`` (or ``from_image``), then ``report`` per decision,
+``operation_cycle_start`` / ``operation_cycle_end`` at ignition on / off, ``clear`` for service 04, and writes
+``to_image`` when ``st.generation`` moved. The status byte, the life cycle, the fixed-point formats and the image
+layout byte by byte: docs/obd.md.
 """
 
 from __future__ import annotations
@@ -524,7 +455,13 @@ def report(
     iac_pct: float = float("nan"),
     coolant_c: float = float("nan"),
 ) -> int:
-    """One test result of entry ``idx`` at ``tick``; returns EV_* bits (EV_BAD_INDEX for a bad idx)."""
+    """Report one raw test result, debounced here in time (calibration ``fail_ms_*`` / ``pass_ms_*``).
+
+    ``idx``: the entry (VALVE, PRESSURE, LOST_COMM); ``failed``: this decision's result; ``tick``: now, in ms
+    (``tick_ms`` per tick); the freeze-frame values, scaled: ``map_kpa`` [kPa], ``rpm``, ``speed_kph`` [km/h],
+    ``iac_pct`` [%], ``coolant_c`` [C] (NaN = not available, stored as 0 / -40 C), copied only when a frame is
+    stored. Returns the EV_* bits of what changed (EV_PENDING, EV_CONFIRMED, EV_MIL_ON, ...; EV_BAD_INDEX for a
+    bad ``idx``). Never raises."""
     return int(
         _report_k(
             st.d,

@@ -13,7 +13,7 @@ Per accepted frame (deviations p = y1 - Pm0, n = y2 - N0, u = theta_cmd - theta0
   2. jump test on its one-frame innovation r_j = r_p[k] - r_p[k-1]: the manifold cannot move the pressure by
      more than ~0.2 kPa in 5 ms against the model, noise is 0.045 kPa rms, so |r_j| > jump_gate (0.9 kPa) is a
      sensor step: the bias estimate b_hat takes it (accommodation). The UIO then works on y1 - b_hat, so its
-     torque estimate and the speed residual stay clean of the sensor fault (fdi-notes item 4);
+     torque estimate and the speed residual stay clean of the sensor fault (docs/model-based.md);
   3. UIO (torque estimate T_hat from theta_cmd, y1 - b_hat, N) and SMO (pm_hat, n_hat from theta_cmd, N, T_hat;
      r_N = y2 - n_hat, which carries the manifold residual of the accommodated pressure through the crankshaft
      channel: ~32 rpm per kPa, low-passed at 10 rad/s);
@@ -29,26 +29,8 @@ CUSUM statistics. Neither can raise an alarm by itself.
 
 Decision bits: D_VALVE, D_PRESS (alarm now), D_REJECTED (this frame was rejected), D_HOLD (tests held).
 
-Learned values across drive cycles (keep-alive memory). Both tests detect changes: after ``reset`` the base
-takes r_N at the end of the warm-up as the engine's own offset, so a fault already present at key-on is
-learned as normal and never seen. ``learned(st, ist, cal, out)`` copies what is worth keeping into out[NL]
-(``L_BASE`` r_N baseline [rpm], ``L_RPOFF`` offset of r_p - b_hat [kPa, learned with the base],
-``L_BHAT`` accommodated sensor bias [kPa], ``L_VALID`` 1.0 when the baseline adapted for >= n_learn frames
-(calibration learn_min_s) while healthy); ``reset_learned(st, ist, cal, vals)`` is ``reset`` followed by
-restoring them. Only a healthy baseline is carried: the live one while no valve alarm was raised since the
-reset, else the copy taken at the first valve alarm (``F_LBASE`` / ``F_LRPOFF``: the base is frozen from
-the onset, while the CUSUM is above zero, but once the alarm has stood for a while the statistic can touch
-zero and the base creeps into the fault; the copy never does). With a restored baseline the warm-up keeps it
-(``I_RESTORED``), so a valve fault present from key-on shows as r_v ~ +40 rpm and alarms after the warm-up;
-a restored b_hat keeps r_pb at the bias and the pressure test failing from the first tested frame. At the
-end of that warm-up a key-on check compares r_p - b_hat with the learned offset: the SMO's manifold model
-does not use the sensor, so if the sensor now reads lower than the restored bias says by more than jump_gate
-(the bias went away while the engine was off), b_hat takes the difference and the observers restart on it
-(``I_N_KEYON``, ``I_N_ACCOM``; with a bias but no valid baseline the base starts cold and the check uses the
-offset learned so far). Higher readings are left to the tests: a valve fault from key-on raises r_p
-by ~1.3 kPa, a new sensor bias by 1.8 kPa, which the check does not try to tell apart (a bias that appears
-while the engine is off shows in the valve test). ``reset`` itself is unchanged (the batch evaluation).
-Both functions are njit, allocate nothing and never raise; out-of-range or NaN values are not restored.
+Learned values across drive cycles (``learned`` / ``reset_learned``: what is kept, the key-on check):
+docs/model-based.md ("Learned values").
 """
 
 from __future__ import annotations
@@ -58,7 +40,8 @@ import math
 import numba as nb
 import numpy as np
 from idlemon.firmware.core import calibration as CAL
-from idlemon.firmware.core import cusum, input_check, smo, uio
+from idlemon.firmware.core import cusum, smo, uio
+from idlemon.firmware.core import input_check as IC
 
 # ---- float state layout ----
 F_IN_Y1, F_IN_Y2, F_IN_TH = 0, 1, 2  # the last frame's inputs as received (rejected ones too), in the float type
@@ -84,7 +67,7 @@ NF = _O + 13
 
 # ---- int64 state layout ----
 I_IC = 0  # input check counters (input_check.NI entries)
-_J = input_check.NI
+_J = IC.NI
 I_STARTED = _J  # 0 until the first accepted frame initialised the observers
 I_WARM = _J + 1  # warm-up frames left (tests held, base follows r_N)
 I_HOLD = _J + 2  # hold frames left after a gap
@@ -102,7 +85,7 @@ NI = _J + 12
 
 # ---- cal layout ----
 K_IC = 0
-K_UIO = K_IC + input_check.NC
+K_UIO = K_IC + IC.NC
 K_SMO = K_UIO + uio.NC
 K_CV = K_SMO + smo.NC
 K_CP = K_CV + cusum.NC
@@ -139,7 +122,7 @@ def make_cal(dtype=np.float64, thresholds: dict[str, float] | None = None,
              fits: dict[str, dict[str, float]] | None = None) -> np.ndarray:  # fmt: skip
     """Build the constant array. thresholds / fits override the table's CUSUM h / fitted normals (for tuning)."""
     cal = np.empty(NC, dtype=dtype)
-    cal[K_IC:K_UIO] = input_check.make_cal(dtype)
+    cal[K_IC:K_UIO] = IC.make_cal(dtype)
     cal[K_UIO:K_SMO] = uio.make_cal(dtype)
     cal[K_SMO:K_CV] = smo.make_cal(dtype)
     cp = cusum_params()
@@ -181,7 +164,7 @@ def reset(st, ist):
     """Back to power-on: counters cleared, no bias, no baseline, observers restart on the next frame."""
     st[:] = 0
     ist[:] = 0
-    input_check.reset(ist[I_IC:I_IC + input_check.NI])
+    IC.reset(ist[I_IC:I_IC + IC.NI])
     ist[I_FIRST_V] = -1
     ist[I_FIRST_P] = -1
 
@@ -255,15 +238,15 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
     y1 = st[F_IN_Y1]
     y2 = st[F_IN_Y2]
     th = st[F_IN_TH]
-    status = input_check.step_at(ist, I_IC, cal, K_IC, y1, y2, th, tick)
-    if status > input_check.GAP:
+    status = IC.step_at(ist, I_IC, cal, K_IC, y1, y2, th, tick)
+    if status > IC.GAP:
         return _alarm_bits(st, cal) | D_REJECTED
     p = y1 - cal[K_P0]
     n = y2 - cal[K_N0]
     u = th - cal[K_TH0]
-    if ist[I_STARTED] == 0 or ist[I_IC + input_check.I_GAP] > cal[K_GAP_RESET]:
+    if ist[I_STARTED] == 0 or ist[I_IC + IC.I_GAP] > cal[K_GAP_RESET]:
         return _start(st, ist, cal, y1, y2, p, n)
-    if status == input_check.GAP:
+    if status == IC.GAP:
         ist[I_N_RESYNC] += 1
         st[F_RP] = p - st[F_SMO + smo.S_PM]
         uio.resync_at(st, F_UIO, cal, K_UIO, p - st[F_BHAT], n, u)

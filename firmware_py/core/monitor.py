@@ -1,31 +1,16 @@
 """The monitor core: one sensor frame through supervision, both detectors and the DTC memory.
 
 This is the composition a C port writes as its `monitor_step`: plain numbers and bytes in, decisions and DTC
-events out, no bus, clock, file or logging inside. The host (firmware_py/monitor.py) owns the bus and calls
+events out, no bus, clock, file or logging inside. The host (firmware_py/host/monitor_ecu.py) owns the bus, reads
+the LDA calibration file, and calls
 
-    core = MonitorCore()
+    core = MonitorCore(lda_cal.load_array())
     core.on_sensor(now_ms, data)   # every EngineSensors frame (8 bytes as received)
     core.on_status(now_ms, data)   # every EngineStatus frame: ignition, operation cycle, coolant
     core.on_time(now_ms)           # periodically (and before each frame): notices silence -> U0100
 
-`now_ms` is the monitor's clock in ms (bus timestamps in real time, or simulated time in fast-forwarded runs;
-the host decides). Per accepted frame both detectors step on the same checked sample: the model-based one
-(UIO + SMO + CUSUM, firmware_py/model_fdi.py) and the data-driven one (frame means + LDA + two-stage CUSUM,
-firmware_py/lda_detector.py). Which detector's decision drives each DTC is a calibration ("monitor" section:
-model, lda, either, both). A frame the supervision rejects reaches no detector; while the stream is timed out
-the detectors are frozen (their tests are "not completed", never failed), and they are re-initialised when
-frames return, so a gap cannot become a P0106 / P0507.
-
-Learned values (calibration "monitor" keep_learned, default 1): at each operation-cycle end the model-based
-detector's learned values (model_fdi.learned: its healthy r_N baseline and offset, the accommodated MAP-sensor
-bias) are captured into ``learned`` (the keep-alive memory; ``learned_gen`` counts changes, EV_LEARNED tells
-the host to persist them); the next cycle starts with ``model_fdi.reset_learned`` instead of a cold reset, so
-a fault present from key-on is a deviation from what this engine learned and fails its test again (the J1979
-second trip). A re-initialisation after a sensor-frame gap keeps the values learned so far. A DTC clear
-(service 04, noticed through the DTC memory's clear count ``g[G_CLEARS]``, whoever made it) forgets them and
-restarts the model-based detector cold: a repaired engine re-learns. With keep_learned = 0 every cycle starts
-cold (the behaviour before). The data-driven detector's learned healthy reference (lda_detector.learned) is kept
-the same way, in memory only (``lda_learned``; the host does not persist it).
+The path of one frame, the freezing of the detectors while the stream is timed out and the learned values kept
+across operation cycles: docs/monitor.md and docs/architecture.md.
 """
 
 from __future__ import annotations
@@ -34,7 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from idlemon.firmware.core import calibration as CAL
-from idlemon.firmware.core import cusum, dtc, frames, input_check, lda_detector, model_fdi, obd_service
+from idlemon.firmware.core import cusum, dtc, lda_detector, model_fdi, obd_service
+from idlemon.firmware.core import frames as F
+from idlemon.firmware.core import input_check as IC
 from idlemon.firmware.core import supervision as SV
 from idlemon.firmware.core.errors import ConfigError
 
@@ -81,6 +68,10 @@ def _flag(name: str) -> bool:
 
 
 class MonitorCore:
+    """Frame supervision, the model-based and the data-driven detector, the DTC memory and the live values of
+    one monitor. Time is always an argument (``now_ms``: the monitor's clock in ms, bus timestamps in real time
+    or simulated time; the host decides). The ``on_*`` methods return event bits (``EV_*``) and never raise."""
+
     def __init__(self, lda_cal: np.ndarray, dtype=np.float64, dtc_state: dtc.DtcState | None = None,
                  learned: np.ndarray | None = None):  # fmt: skip
         """``lda_cal``: the data-driven detector's constant array (lda_detector.NCAL values, K_* layout), built by
@@ -95,8 +86,8 @@ class MonitorCore:
         self.dtype = dtype
         self.sup_cal = SV.make_cal()
         self.sup = SV.init()
-        self.ic_cal = input_check.make_cal(dtype)
-        self.ic = input_check.make_state()  # the LDA detector's input check (model_fdi checks inside its step)
+        self.ic_cal = IC.make_cal(dtype)
+        self.ic = IC.make_state()  # the LDA detector's input check (model_fdi checks inside its step)
         self.m_cal = model_fdi.make_cal(dtype)
         self.m_st, self.m_ist = model_fdi.make_state(dtype)
         self.l_cal = lda_cal.astype(dtype)
@@ -136,7 +127,7 @@ class MonitorCore:
 
     # ---- detectors ----
     def _reset_detectors(self, learned: np.ndarray | None = None, lda_learned: np.ndarray | None = None) -> None:
-        input_check.reset(self.ic)
+        IC.reset(self.ic)
         if learned is not None and self.keep_learned:
             model_fdi.reset_learned(self.m_st, self.m_ist, self.m_cal, learned)
         else:
@@ -178,7 +169,8 @@ class MonitorCore:
 
     # ---- frames ----
     def on_time(self, now_ms: int) -> int:
-        """Notice silence; while timed out, U0100 fails and the detectors are frozen."""
+        """Notice silence at ``now_ms`` [ms]: once the sensor stream has been silent for the timeout, U0100 fails
+        and the detectors are frozen (their tests "not completed") until frames return. Returns EV_* bits."""
         self.last_now_ms = now_ms
         ev = 0
         if SV.step_time(self.sup, self.sup_cal, now_ms):
@@ -190,9 +182,13 @@ class MonitorCore:
         return ev
 
     def on_sensor(self, now_ms: int, data: bytes) -> FrameOut:
+        """One EngineSensors frame: ``data`` its bytes as received (any length: a wrong one is a verdict),
+        ``now_ms`` its time [ms]. Supervision, then both detectors on the accepted sample, the DTC source
+        combination and the DTC reports. Returns a ``FrameOut``: the verdict, the sample (y1 kPa, y2 rpm,
+        theta %), both detectors' status bits, the decisions that drive the DTCs and the EV_* events."""
         out = FrameOut()
         out.events = self.on_time(now_ms) | self.poll_clear()
-        s = frames.unpack_sensors(data)
+        s = F.unpack_sensors(data)
         v = SV.step_frame(self.sup, self.sup_cal, now_ms, s.status, s.counter, s.range_flags)
         out.verdict = v
         if v >= SV.V_REJ_DLC:
@@ -273,10 +269,12 @@ class MonitorCore:
         return lv
 
     def on_status(self, now_ms: int, data: bytes) -> int:
-        """Ignition and operation cycles from EngineStatus; a bad frame is counted and ignored."""
-        st = frames.unpack_status(data)
+        """One EngineStatus frame (``data`` as received, ``now_ms`` [ms]): ignition on starts an operation cycle
+        (restoring the learned values), ignition off or a new cycle number ends it (DTC life cycle, learned
+        values captured); coolant for the warm-up decision. A bad frame is counted and ignored. Returns EV_*."""
+        st = F.unpack_status(data)
         self.n_status += 1
-        if st.status != frames.E2E_OK:
+        if st.status != F.E2E_OK:
             self.n_status_bad += 1
             return 0
         ev = self.poll_clear()

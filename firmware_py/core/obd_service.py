@@ -1,45 +1,13 @@
 """OBD-II service handler (SAE J1979 / ISO 15031-5 on CAN): request bytes in, answer bytes out.
 
-Portable core: a function of the request, the DTC memory (``firmware_py/dtc.py``) and the live values the host
-supplies; no I/O, no clock. ``handle`` never raises on any request bytes.
+Portable core: a function of the request, the DTC memory (``firmware_py/core/dtc.py``) and the live values the
+host supplies; no I/O, no clock. ``handle`` never raises on any request bytes.
 
     cal = make_cal(TABLE)                    # once: "obd" section -> ObdCal (VIN, CALID, CVN, limits)
     answer = handle(request, functional, dtc_state, live, cal)   # bytes, or None = stay silent
 
-``functional`` is True for a request that came on the functional ID (0x7DF). Physical requests with a wrong
-format or an unsupported service/PID get a negative answer ``7F <SID> <NRC>`` (0x11 service not supported,
-0x12 sub-function not supported / invalid format, 0x31 request out of range, 0x22 conditions not correct);
-functional requests get silence instead (the scan tool shows NO DATA), except 0x22 for a refused clear.
-
-Services
---------
-- 01 current data, at most ``max_pids`` (6) PIDs per request; unsupported PIDs are left out of the answer,
-  no supported PID at all -> 7F 01 31 / silence. PIDs: 00 20 40 (support bitmaps), 01 (monitor status since
-  clear: MIL bit and confirmed-DTC count; comprehensive-component monitoring supported, its "incomplete" bit
-  = some test has not completed since the last clear), 05 coolant (A-40 C), 0B MAP (A kPa), 0C engine speed
-  ((256A+B)/4 rpm), 0D vehicle speed (A km/h), 1C OBD standard, 30 warm-ups since codes cleared,
-  41 monitor status this drive cycle (CCM incomplete = some test not completed this cycle),
-  4C commanded throttle actuator = IAC command (A*100/255 %). A live value that is NaN is "not available":
-  that PID is left out.
-- 02 freeze frame: ``02 PID`` (python-OBD style, frame 0) answers ``42 PID data``; ``02 PID FRAME [PID FRAME
-  ...]`` answers ``42 PID FRAME data ...``. Frame n = the n-th oldest stored frame. PID 02 gives the DTC that
-  stored the frame (``00 00`` for frame 0 when none is stored); PIDs 00 20 40 05 0B 0C 0D 4C.
-- 03 confirmed, 07 pending, 0A permanent DTCs: ``43 <count> <hi lo>...`` (``43 00`` when none).
-- 04 clear: ``44`` (DTC memory ``clear``; permanent DTCs survive). With ``refuse_clear_running`` = 1 and
-  ``live.engine_running`` the answer is ``7F 04 22``.
-- 06 on-board monitor results: bitmap MIDs (00 20 ... E0; up to 6 in one request) answer
-  ``46 MID b1 b2 b3 b4`` each; one test MID answers ``46`` + one 9-byte block ``MID TID UASID value min max``
-  per test (zeros until the test has completed since a clear).
-- 09 vehicle information, one InfoType per request: 00 bitmap, 02 VIN (``49 02 01`` + 17 ASCII),
-  04 CALID (``49 04 01`` + 16 bytes, 00-padded), 06 CVN (``49 06 01`` + 4 bytes: CRC-32 of the calibration
-  table), 0A ECU name (``49 0A 01`` + 20 bytes, 00-padded).
-- 22 (ISO 14229 ReadDataByIdentifier, manufacturer records, one DID per request):
-  DID FD00 monitor counters ``62 FD 00`` + u32 frames received, u32 frames rejected, u32 frame gaps,
-  u32 alarms (big-endian); DID FD01 DTC records ``62 FD 01 <n>`` + per DTC: u16 code, UDS status byte,
-  failing cycles, passing cycles, aging warm-ups, permanent flag (7 bytes); DID FD02 freeze frames at full
-  resolution ``62 FD 02 <n>`` + per frame, oldest first, 14 bytes: u16 code, u16 MAP 0.01 kPa, u16 engine
-  speed 0.25 rpm, u8 speed km/h, u8 coolant C+40, u16 IAC command 0.01 %, u32 snapshot tick (the PIDs of
-  service 02 are too coarse for these faults: MAP 1 kPa, IAC 0.39 %).
+Services 01, 02, 03, 04, 06, 07, 09, 0A and 22 (manufacturer records FD00-FD03), their answers byte by byte and
+the negative responses: docs/obd.md ("Services").
 """
 
 from __future__ import annotations
@@ -48,7 +16,7 @@ import math
 import struct
 from dataclasses import dataclass
 
-from idlemon.firmware.core import dtc as dtcm
+from idlemon.firmware.core import dtc
 from idlemon.firmware.core.errors import ConfigError
 
 NRC_SERVICE_NOT_SUPPORTED = 0x11
@@ -99,7 +67,7 @@ class ObdCal:
 def table_cvn(table) -> bytes:
     """Calibration verification number: CRC-32 of the canonical text of the whole calibration table."""
     text = "".join(f"{s}.{n}={table[s][n].value!r};" for s in sorted(table) for n in sorted(table[s]))
-    return struct.pack(">I", dtcm.crc32(text.encode()))
+    return struct.pack(">I", dtc.crc32(text.encode()))
 
 
 def make_cal(table=None) -> ObdCal:
@@ -178,7 +146,7 @@ def _dtc_list(sid: int, codes: list[int]) -> bytes:
 
 
 def _ccm_incomplete(st, bit) -> bool:
-    return any(st.d[i, dtcm.D_STATUS] & bit for i in range(dtcm.N_DTC))
+    return any(st.d[i, dtc.D_STATUS] & bit for i in range(dtc.N_DTC))
 
 
 def _pid_01(pid: int, st, live: Live, cal: ObdCal) -> bytes | None:
@@ -186,15 +154,15 @@ def _pid_01(pid: int, st, live: Live, cal: ObdCal) -> bytes | None:
     if pid in (0x00, 0x20, 0x40):
         return support_bitmap(PIDS_01, pid)
     if pid == 0x01:
-        n = min(127, len(dtcm.codes_with(st, dtcm.CONFIRMED)))
-        b = 0x04 | (0x40 if _ccm_incomplete(st, dtcm.TNCSLC) else 0)
-        return bytes(((0x80 if dtcm.mil_on(st) else 0) | n, b, 0, 0))
+        n = min(127, len(dtc.codes_with(st, dtc.CONFIRMED)))
+        b = 0x04 | (0x40 if _ccm_incomplete(st, dtc.TNCSLC) else 0)
+        return bytes(((0x80 if dtc.mil_on(st) else 0) | n, b, 0, 0))
     if pid == 0x41:
-        return bytes((0, 0x04 | (0x40 if _ccm_incomplete(st, dtcm.TNCTOC) else 0), 0, 0))
+        return bytes((0, 0x04 | (0x40 if _ccm_incomplete(st, dtc.TNCTOC) else 0), 0, 0))
     if pid == 0x1C:
         return bytes((cal.obd_standard,))
     if pid == 0x30:
-        return bytes((int(st.g[dtcm.G_WARMUPS_CLR]) & 0xFF,))
+        return bytes((int(st.g[dtc.G_WARMUPS_CLR]) & 0xFF,))
     return _pid_value(pid, live.map_kpa, live.rpm, live.speed_kph, live.coolant_c, live.iac_pct)
 
 
@@ -236,7 +204,7 @@ def _service_02(req, functional, st, live, cal):
         pairs, with_frame = [(body[k], body[k + 1]) for k in range(0, len(body), 2)], True
     else:
         return _neg(0x02, NRC_SUBFUNCTION_NOT_SUPPORTED, functional)
-    frames = dtcm.freeze_frames(st)
+    frames = dtc.freeze_frames(st)
     out = bytearray((0x42,))
     for pid, frame in pairs:
         ff = frames[frame] if frame < len(frames) else None
@@ -263,13 +231,13 @@ def _service_04(req, functional, st, live, cal):
         return _neg(0x04, NRC_SUBFUNCTION_NOT_SUPPORTED, functional)
     if cal.refuse_clear_running and live.engine_running:
         return bytes((0x7F, 0x04, NRC_CONDITIONS_NOT_CORRECT))
-    dtcm.clear(st)
+    dtc.clear(st)
     return b"\x44"
 
 
 def _service_06(req, functional, st, live, cal):
     mids = req[1:]
-    results = dtcm.monitor_results(st)
+    results = dtc.monitor_results(st)
     test_mids = sorted({r[0] for r in results})
     supported = _with_chain(test_mids)
     if not mids or len(mids) > 6:
@@ -314,34 +282,34 @@ def _service_22(req, functional, st, live, cal):
         return b"\x62" + req[1:3] + struct.pack(">" + "I" * len(SUPERVISION_FIELDS),
                                                  *(int(v) & 0xFFFFFFFF for v in live.supervision))  # fmt: skip
     if did == DID_DTC_RECORDS:
-        out = bytearray(b"\x62" + req[1:3] + bytes((dtcm.N_DTC,)))
-        for i in range(dtcm.N_DTC):
+        out = bytearray(b"\x62" + req[1:3] + bytes((dtc.N_DTC,)))
+        for i in range(dtc.N_DTC):
             d = st.d[i]
             out += struct.pack(
                 ">HBBBBB",
                 st.code(i),
-                int(d[dtcm.D_STATUS]) & 0xFF,
-                int(d[dtcm.D_FAIL_CYC]),
-                int(d[dtcm.D_PASS_CYC]),
-                int(d[dtcm.D_WARMUPS]),
-                int(d[dtcm.D_PERM]),
+                int(d[dtc.D_STATUS]) & 0xFF,
+                int(d[dtc.D_FAIL_CYC]),
+                int(d[dtc.D_PASS_CYC]),
+                int(d[dtc.D_WARMUPS]),
+                int(d[dtc.D_PERM]),
             )
         return bytes(out)
     if did == DID_FREEZE_FRAMES:
-        rows = [i for i in range(dtcm.N_DTC) if st.d[i, dtcm.D_FF_SEQ] != 0]
-        rows.sort(key=lambda i: int(st.d[i, dtcm.D_FF_SEQ]))
+        rows = [i for i in range(dtc.N_DTC) if st.d[i, dtc.D_FF_SEQ] != 0]
+        rows.sort(key=lambda i: int(st.d[i, dtc.D_FF_SEQ]))
         out = bytearray(b"\x62" + req[1:3] + bytes((len(rows),)))
         for i in rows:
             d = [int(x) for x in st.d[i]]
             out += struct.pack(
                 ">HHHBBHI",
                 st.code(i),
-                d[dtcm.D_FF_MAP],
-                d[dtcm.D_FF_RPM],
-                d[dtcm.D_FF_SPEED],
-                d[dtcm.D_FF_COOLANT] + 40,
-                d[dtcm.D_FF_IAC],
-                d[dtcm.D_FF_TICK] & 0xFFFFFFFF,
+                d[dtc.D_FF_MAP],
+                d[dtc.D_FF_RPM],
+                d[dtc.D_FF_SPEED],
+                d[dtc.D_FF_COOLANT] + 40,
+                d[dtc.D_FF_IAC],
+                d[dtc.D_FF_TICK] & 0xFFFFFFFF,
             )
         return bytes(out)
     return _neg(0x22, NRC_REQUEST_OUT_OF_RANGE, functional)
@@ -352,7 +320,7 @@ def _service_dtcs(bit):
         sid = req[0]
         if len(req) != 1:
             return _neg(sid, NRC_SUBFUNCTION_NOT_SUPPORTED, functional)
-        codes = dtcm.permanent_codes(st) if bit is None else dtcm.codes_with(st, bit)
+        codes = dtc.permanent_codes(st) if bit is None else dtc.codes_with(st, bit)
         return _dtc_list(sid, codes)
 
     return service
@@ -361,10 +329,10 @@ def _service_dtcs(bit):
 SERVICES = {
     0x01: _service_01,
     0x02: _service_02,
-    0x03: _service_dtcs(dtcm.CONFIRMED),
+    0x03: _service_dtcs(dtc.CONFIRMED),
     0x04: _service_04,
     0x06: _service_06,
-    0x07: _service_dtcs(dtcm.PENDING),
+    0x07: _service_dtcs(dtc.PENDING),
     0x09: _service_09,
     0x0A: _service_dtcs(None),
     0x22: _service_22,
@@ -374,7 +342,14 @@ SERVICES = {
 def handle(
     request: bytes, functional: bool, dtc_state, live: Live | None = None, cal: ObdCal | None = None
 ) -> bytes | None:
-    """The answer to one request (bytes), or None to stay silent. Never raises on request content."""
+    """The answer to one OBD request.
+
+    ``request``: the reassembled ISO-TP payload (service ID first); ``functional``: True when it came on the
+    functional ID 0x7DF (then unsupported or malformed requests get silence instead of a negative response);
+    ``dtc_state``: the DTC memory (``dtc.DtcState``; service 04 clears it); ``live``: the host's current values
+    (``Live``; default: none available); ``cal``: ``make_cal()``'s result (default: the calibration table's).
+    Returns the answer bytes (positive ``SID + 0x40 ...`` or negative ``7F SID NRC``), or None to stay silent.
+    Never raises on request content."""
     if not request:
         return None
     req = bytes(request)

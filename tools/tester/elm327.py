@@ -1,51 +1,14 @@
 """ELM327 protocol engine: the AT/hex dialogue of an ELM327 v1.5 adapter, bytes in, bytes out, no I/O.
 
 ``Elm327(exchange)`` is a pure state machine (can-isotp style: the logic here, threads and python-can in
-``tools/elm327_host.py``). ``feed(data) -> bytes`` takes what the client wrote and returns what a real
+``tools/tester/elm327_bridge.py``). ``feed(data) -> bytes`` takes what the client wrote and returns what a real
 ELM327 prints back (echo, answer lines, the ``>`` prompt); ``execute(command) -> list[str]`` runs one
 command line and returns its answer lines (no echo, no prompt). The bus is reached only through the
 injected ``exchange(Exchange) -> ExchangeResult`` callable: one request frame out, every frame that the
 receive filter accepts back, in arrival order (the host sends the ISO-TP flow control and decides when the
 answer is complete, using ``Reassembly`` and the timing fields of ``Exchange``). Tests inject a fake.
 
-Output format (what an ELM327 prints; ``eol`` is CR, or CR LF after ATL1)
---------------------------------------------------------------------------
-- every answer line ends with ``eol``; after the last line one more ``eol``, then ``>``: ``OK\\r\\r>``.
-- with echo on (the default, ATE1) every received character is echoed as it arrives, the CR included.
-- ATZ / ATWS: ``\\r\\rELM327 v1.5\\r\\r>`` (after the echo of the command).
-- bytes are printed as two upper-case hex digits; with spaces on (ATS1, default) each byte is followed by a
-  space, so a line ends in a space: ``41 0C 0C 82 \\r``. Spaces off: ``410C0C82\\r``.
-- headers off (ATH0, default), CAN formatting on (ATCAF1): a single frame prints its data without the PCI
-  byte and without padding; a multi-frame answer prints a length line of three hex digits (``014``), then the
-  first frame's data as ``0: 49 02 01 31 44 34 `` and every consecutive frame as ``<sequence digit>: <7
-  bytes>`` (``1:``, ``2:`` ... ``F:``, ``0:`` ...), padding of the last frame included.
-- headers on (ATH1): the identifier (``7E8``, or ``18 DA F1 10`` for 29 bits; ``18DAF110`` without spaces)
-  then the frame: single frames as PCI + data (padding cut), first/consecutive frames with all bytes
-  (``7E8 10 14 49 02 01 31 44 34 ``). ATD1 adds the DLC digit after the identifier.
-- ATCAF0: every frame printed with all its data bytes (PCI and padding included); requests are sent as
-  typed (no PCI added, no padding).
-- ``NO DATA`` when nothing answered within the timeout, ``CAN ERROR`` when the frame could not be sent,
-  ``?`` for anything not understood, ``SEARCHING...`` before the first request of an automatic protocol
-  search, ``UNABLE TO CONNECT`` when that search finds nothing.
-
-Input
------
-Case does not matter; spaces and control characters other than CR are ignored (ELM327 data sheet); CR ends
-a command; an empty command repeats the last one. A command line holds at most ``MAX_LINE`` characters
-(not counting ignored ones); a longer line answers ``?`` (nothing is sent to the bus). Characters outside
-printable ASCII are kept, so a line with binary garbage answers ``?``.
-OBD requests: hex digit pairs, 1-7 bytes with CAF1 (1-8 with CAF0); an odd digit at the end is the
-response count of fast mode (``01001``: wait for one answer frame only); 0 as count is ``?``.
-
-Settings (defaults restored by ATZ, ATWS and ATD): echo on, linefeeds as ``linefeeds`` (False), headers
-off, spaces on, DLC off, CAN auto formatting on, flow control on, adaptive timing 1, timeout 0x32 (x 4 ms =
-200 ms), header = the protocol's functional address (7DF / 18DB33F1), protocol = the one stored by ATSP
-(automatic unless the constructor says otherwise).
-
-Protocols: 0 automatic, 6 CAN 11/500, 7 CAN 29/500, 8 CAN 11/250, 9 CAN 29/250 reach the bus. The bus has
-one bit rate, so 6/7 and 8/9 differ only in their names; the automatic search tries 11-bit then 29-bit
-identifiers and reports the rate the host gives (``bitrate``). 1-5 and A-C are accepted (``OK``) but this
-adapter has no J1850, K-line or J1939 transceiver: a request on them answers ``UNABLE TO CONNECT``.
+What it understands and prints (the output rules, the settings, the protocols, bad input): docs/elm327.md.
 """
 
 from __future__ import annotations
