@@ -10,6 +10,7 @@ import json
 import sys
 
 import can
+from idlemon.firmware.core import dtc
 from idlemon.tools import busargs
 from idlemon.tools.tester import obd_client as oc
 
@@ -181,7 +182,7 @@ def _freeze(client, functional, _):
         frames.append({"frame": n, "dtc": first["value"], "values": values})
         lines.append(
             f"frame {n}: stored by {first['value']} "
-            f"{oc.DTC_TEXT.get(oc.dtcm.dtc_from_str(first['value']), '')}"
+            f"{oc.DTC_TEXT.get(dtc.dtc_from_str(first['value']), '')}"
         )
         lines += [f"  {v['name']}: {v['value']} {v['unit']}" for v in values]
     if not frames:
