@@ -1,6 +1,6 @@
 """Robustness harness: healthy frame streams, bad-frame mutators, and the checks the tests and the soak share.
 
-Used by tests/test_robust_*.py (small, bounded runs) and by ``idlemon bench robustness`` (the soak,
+Used by tests/e2e/test_robust_*.py (small, bounded runs) and by ``idlemon bench robustness`` (the soak,
 simbench/bench_robustness.py). Nothing here is part of the monitor; it drives the monitor's own code paths:
 
 - ``stream(row)``: the frames the simulator ECU sends for one operation cycle, from ``EcuCore`` (no bus):

@@ -1,4 +1,4 @@
-"""Fixtures of the ELM327 bridge tests (imported by tests/test_elm327_*.py).
+"""Fixtures of the ELM327 bridge tests (imported by tests/tools/test_elm327_*.py).
 
 - ``ecu_on_bus`` (session, parametrized): a running "ECU on a bus" that a scan tool can query
   (``channel`` = the virtual channel it answers on, ``live()`` / ``memory`` = what it should report,
@@ -13,7 +13,8 @@
 - ``bridge_on`` (function): ``bridge_on(channel, transport="pty"|"tcp")`` starts the bridge (engine +
   BusExchange on its own virtual Bus) and stops it, with its bus, at the end of the test.
 - ``no_fd_leaks`` (autouse where imported): fails a test that leaves a pty or socket open.
-  ``canbus_fixtures.no_bus_leaks`` (import it too) covers virtual buses, threads and child processes.
+  ``no_bus_leaks`` (tests/conftest.py; the test modules turn it on with pytestmark) covers virtual buses,
+  threads and child processes.
 """
 
 from __future__ import annotations
