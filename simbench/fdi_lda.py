@@ -1,4 +1,4 @@
-"""The data-driven method (firmware_py.lda_detector) as a method of the shared FDI evaluation (fdi_eval).
+"""The data-driven method (firmware_py.core.lda_detector) as a method of the shared FDI evaluation (fdi_eval).
 
 The detector is a state machine (two CUSUM stages), not one statistic per fault, so the statistic the shared
 ROC sweeps is defined through the detector itself: for each fault, A(t) = the largest threshold of ``H_GRID``
@@ -15,7 +15,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from idlemon.firmware import lda_cal
+from idlemon.firmware.host import lda_cal
 from idlemon.simbench import eval_lda as EL
 from idlemon.simbench import fdi_eval as E
 from idlemon.simbench import lda_train as T

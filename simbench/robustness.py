@@ -1,6 +1,6 @@
 """Robustness harness: healthy frame streams, bad-frame mutators, and the checks the tests and the soak share.
 
-Used by tests/test_robust_*.py (small, bounded runs) and by ``idlemon bench robustness`` (the soak,
+Used by tests/e2e/test_robust_*.py (small, bounded runs) and by ``idlemon bench robustness`` (the soak,
 simbench/bench_robustness.py). Nothing here is part of the monitor; it drives the monitor's own code paths:
 
 - ``stream(row)``: the frames the simulator ECU sends for one operation cycle, from ``EcuCore`` (no bus):
@@ -40,9 +40,9 @@ from dataclasses import dataclass, field
 
 import can
 import numpy as np
-from idlemon.firmware import dtc, model_fdi
-from idlemon.firmware import frames as F
-from idlemon.firmware import supervision as SV
+from idlemon.firmware.core import dtc, model_fdi
+from idlemon.firmware.core import frames as F
+from idlemon.firmware.core import supervision as SV
 from idlemon.simbench import scenarios as S
 from idlemon.simbench.ecu import EcuCore
 
@@ -286,7 +286,7 @@ class HostRunner:
     (``on_message_received``: host filter, dispatch, core, events, persistence) with bus-clock timestamps."""
 
     def __init__(self, nvm_path=None):
-        from idlemon.firmware.monitor import MonitorEcu
+        from idlemon.firmware.host.monitor_ecu import MonitorEcu
 
         self.ecu = MonitorEcu(_NullBus(), clock="bus", serve_obd=False, nvm_path=nvm_path)
         self.ecu.timeline_limit = 0  # the timeline is for people; a soak does not keep it
@@ -320,9 +320,10 @@ class CoreRunner:
     """MonitorCore directly, with the host's frame filter (only standard data frames reach the core)."""
 
     def __init__(self, core=None):
-        from idlemon.firmware.monitor_core import MonitorCore
+        from idlemon.firmware.core.monitor import MonitorCore
+        from idlemon.firmware.host import lda_cal
 
-        self.core = core if core is not None else MonitorCore()
+        self.core = core if core is not None else MonitorCore(lda_cal.load_array())
         self.other = 0
 
     def feed(self, fr: Frame):
@@ -470,12 +471,12 @@ def random_dtc_state(seed: int, cal=None) -> dtc.DtcState:
 def j1979_problem(req: bytes, functional: bool, ans: bytes | None) -> str | None:
     """Why ``ans`` is not a valid answer to ``req`` (None = valid): a positive J1979 answer of the right
     layout, a negative answer 7F SID NRC (physical requests only, or 7F 04 22), or silence where allowed."""
-    from idlemon.firmware import obd_service as obd
+    from idlemon.firmware.core import obd_service
 
     if ans is None:
         if not req or functional:
             return None
-        if req[0] == 0x7F or (req[0] >= 0x40 and req[0] - 0x40 in obd.SERVICES):
+        if req[0] == 0x7F or (req[0] >= 0x40 and req[0] - 0x40 in obd_service.SERVICES):
             return None  # an answer is never answered
         return "physical request left unanswered"
     if not isinstance(ans, bytes) or not 1 <= len(ans) <= 4095:
@@ -486,10 +487,10 @@ def j1979_problem(req: bytes, functional: bool, ans: bytes | None) -> str | None
             return f"malformed negative answer {ans.hex()}"
         if functional and ans[2] != 0x22:
             return "negative answer to a functional request"
-        if (ans[2] == 0x11) != (sid not in obd.SERVICES):
+        if (ans[2] == 0x11) != (sid not in obd_service.SERVICES):
             return "NRC 11 iff the service is not supported"
         return None
-    if ans[0] != sid + 0x40 or sid not in obd.SERVICES:
+    if ans[0] != sid + 0x40 or sid not in obd_service.SERVICES:
         return f"positive answer {ans[0]:02X} to service {sid:02X}"
     body = ans[1:]
     if sid == 0x01:
@@ -572,15 +573,15 @@ def uds_problem(req: bytes, functional: bool, ans: bytes | None, tests_per_mid: 
     to ``req`` (None = valid): J1979 services as ``j1979_problem`` says; UDS services 10 14 19 22 3E a positive
     answer of the ISO 14229-1 layout, an allowed NRC (never 11/12/31 to a functional request), or silence
     for functional requests and suppressPosRsp sub-functions."""
-    from idlemon.firmware import uds_service as uds
+    from idlemon.firmware.core import uds_service
 
     if tests_per_mid is None:
         cal = dtc.make_cal()
         tests_per_mid = {}
         for mid in cal.mon[:, 0]:
             tests_per_mid[int(mid)] = tests_per_mid.get(int(mid), 0) + 1
-    if not req or req[0] not in uds.SERVICES:
-        if req and req[0] >= 0x40 and req[0] - 0x40 in uds.SERVICES:
+    if not req or req[0] not in uds_service.SERVICES:
+        if req and req[0] >= 0x40 and req[0] - 0x40 in uds_service.SERVICES:
             return None if ans is None else "an answer was answered"
         return j1979_problem(req, functional, ans)
     sid = req[0]
@@ -591,7 +592,7 @@ def uds_problem(req: bytes, functional: bool, ans: bytes | None, tests_per_mid: 
     if ans[0] == 0x7F:
         if len(ans) != 3 or ans[1] != sid or ans[2] not in _UDS_NRCS[sid]:
             return f"malformed or unexpected negative answer {ans.hex()}"
-        if functional and ans[2] in uds.FUNCTIONAL_SILENT_NRCS:
+        if functional and ans[2] in uds_service.FUNCTIONAL_SILENT_NRCS:
             return f"NRC {ans[2]:02X} to a functional request"
         return None
     if ans[0] != sid + 0x40:
@@ -728,7 +729,7 @@ def kill_soak(path, kills: int, seed: int = 0, max_delay_s: float = 0.25) -> dic
                 name = dtc.IMG_STATUS_NAMES[int(parts[1])]
                 out["load_statuses"][name] = out["load_statuses"].get(name, 0) + 1
                 if int(parts[3]) >= 0:
-                    from idlemon.firmware import learned_image
+                    from idlemon.firmware.core import learned_image
 
                     lname = learned_image.IMG_STATUS_NAMES[int(parts[3])]
                     out["learned_load_statuses"][lname] = out["learned_load_statuses"].get(lname, 0) + 1
@@ -809,7 +810,7 @@ def flood_run(r: np.ndarray, *, flooders: int = 2, monitor_queue: int = 0, seed:
     import time
     import uuid
 
-    from idlemon.firmware.monitor import MonitorEcu
+    from idlemon.firmware.host.monitor_ecu import MonitorEcu
     from idlemon.simbench.ecu import SimulatorEcu
 
     ch = f"flood-{uuid.uuid4().hex[:8]}"

@@ -9,24 +9,26 @@ import argparse
 import importlib
 import sys
 
+from idlemon.tools.subcommands import ErrorSubparser
+
 from idlemon import __version__
 from idlemon.errors import ConfigError
 
 # Module paths of the subcommands, in --help order. Each defines add_subparser(subparsers).
 SUBCOMMANDS = [
-    "idlemon.tools.cmd_demo",
-    "idlemon.tools.cmd_monitor",
-    "idlemon.tools.cmd_replay",
-    "idlemon.tools.cmd_sim",
-    "idlemon.tools.cmd_ecu",
-    "idlemon.tools.cmd_harness",
-    "idlemon.tools.cmd_linearize",
-    "idlemon.tools.cmd_bench",
-    "idlemon.tools.cmd_structural",
-    "idlemon.tools.cmd_train",
-    "idlemon.tools.cmd_obd",
-    "idlemon.tools.cmd_elm327",
-    "idlemon.tools.cmd_vectors",
+    "idlemon.tools.commands.demo",
+    "idlemon.tools.commands.monitor",
+    "idlemon.tools.commands.replay",
+    "idlemon.tools.commands.sim",
+    "idlemon.tools.commands.ecu",
+    "idlemon.tools.commands.harness",
+    "idlemon.tools.commands.linearize",
+    "idlemon.tools.commands.bench",
+    "idlemon.tools.commands.structural",
+    "idlemon.tools.commands.train",
+    "idlemon.tools.commands.obd",
+    "idlemon.tools.commands.elm327",
+    "idlemon.tools.commands.vectors",
 ]
 
 
@@ -35,8 +37,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"idlemon {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for name in SUBCOMMANDS:
-        importlib.import_module(name).add_subparser(sub)
+    for path in SUBCOMMANDS:
+        try:
+            mod = importlib.import_module(path)
+        except ImportError as exc:  # a missing optional dependency disables this command only
+            mod = ErrorSubparser(path.rsplit(".", 1)[1], exc)
+        mod.add_subparser(sub)
     return parser
 
 

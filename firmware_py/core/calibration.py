@@ -1,0 +1,211 @@
+"""The one table of calibrations of the monitor.
+
+Every gain, threshold, frame ID, DTC code and cycle count of the monitor lives here, with its unit and whether
+it is a raw (bus / integer) or scaled (engineering-unit) value. Blocks turn their section into the constant
+arrays their step functions take, once, at init; nothing here changes while the monitor runs.
+
+Sections: "frames" (bus IDs, periods, supervision), "uio", "smo", "cusum_model" (model-based detector),
+"lda" (data-driven detector), "dtc" (DTC memory and life cycle), "obd" (service handler, identification),
+"uds" (OBD on UDS: protocol selection, 3-byte DTCs).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Cal:
+    name: str
+    value: float | int | str
+    unit: str
+    kind: str  # "raw" (bus/integer encoding) or "scaled" (engineering units)
+    doc: str
+
+
+def _section(*cals: Cal) -> dict[str, Cal]:
+    return {c.name: c for c in cals}
+
+
+TABLE: dict[str, dict[str, Cal]] = {
+    # Each section is filled by the block that owns it; see that block's module for how it is used.
+    "frames": _section(
+        # Owned by firmware_py/core/frames.py and the bus hosts; must match dbc/idlemon.dbc (tests check it).
+        Cal("sensor_id", 0x100, "-", "raw", "EngineSensors frame ID (11-bit): MAP, speed, IAC command, E2E"),
+        Cal("sensor_period_ms", 5, "ms", "scaled", "EngineSensors cycle time, one plant sample"),
+        Cal("sensor_timeout_ms", 20, "ms", "scaled",
+            "gap between EngineSensors frames above which the receiver counts a deadline miss (4 periods)"),
+        Cal("sensor_lost_ms", 1250, "ms", "scaled",
+            "EngineSensors silence (ignition on) counted as lost communication (U0100 input)"),
+        Cal("status_id", 0x200, "-", "raw", "EngineStatus frame ID: ignition, operation cycle, coolant"),
+        Cal("status_period_ms", 100, "ms", "scaled", "EngineStatus cycle time (GenMsgCycleTime)"),
+        Cal("status_timeout_ms", 500, "ms", "scaled", "EngineStatus silence counted as lost (5 periods)"),
+        Cal("harness_id", 0x6F0, "-", "raw", "HarnessCommand frame ID (test harness -> simulator, event)"),
+        Cal("truth_id", 0x6F8, "-", "raw", "SimTruth frame ID (ground truth, 5 ms; not for the monitor)"),
+        Cal("obd_functional_id", 0x7DF, "-", "raw", "OBD-II functional request ID (ISO 15765-4)"),
+        Cal("obd_request_id", 0x7E0, "-", "raw", "OBD-II physical request ID of the monitor ECU"),
+        Cal("obd_response_id", 0x7E8, "-", "raw", "OBD-II answer ID of the monitor ECU (request + 8)"),
+        Cal("frame_dlc", 8, "byte", "raw", "data length of every idlemon frame"),
+        Cal("e2e_crc_poly", 0x1D, "-", "raw", "CRC-8 SAE J1850 polynomial x^8+x^4+x^3+x^2+1"),
+        Cal("e2e_crc_init", 0xFF, "-", "raw", "CRC-8 SAE J1850 initial value"),
+        Cal("e2e_crc_xorout", 0xFF, "-", "raw", "CRC-8 SAE J1850 final XOR"),
+        Cal("e2e_counter_modulo", 16, "-", "raw", "rolling counter counts 0..15 and wraps"),
+        Cal("e2e_max_delta_counter", 3, "-", "raw",
+            "largest counter step accepted (2..3 = frames lost, counted); larger = wrong sequence"),
+    ),
+    "uio": _section(
+        # Owned by firmware_py/core/uio.py (and input_check.py for the in_* ranges, shared with the LDA detector).
+        # The paper's linearised model in scaled deviation units: p = Pm - p0 [kPa], n = N - n0 [rpm],
+        # u = theta_cmd - th0 [%]; a12 = C11*A12, b11 = C11*B11, a21 = A21/C11 (kPa instead of kg).
+        Cal("a11", -5.5482, "1/s", "scaled", "manifold pole, paper A11"),
+        Cal("a12", -0.133472, "kPa/(rpm*s)", "scaled", "speed -> manifold pressure rate, C11*A12"),
+        Cal("b11", 33.1991, "kPa/(%*s)", "scaled", "IAC opening -> manifold pressure rate, C11*B11"),
+        Cal("a21", 420.487, "rpm/(s*kPa)", "scaled", "manifold pressure -> speed rate, A21/C11"),
+        Cal("a22", -0.3349, "1/s", "scaled", "speed pole, paper A22"),
+        Cal("e_t", -121.0304, "rpm/(s*Nm)", "scaled", "T_fri+dist -> speed rate, paper E = -30/(J*pi)"),
+        Cal("p0", 22.462, "kPa", "scaled", "nominal manifold pressure"),
+        Cal("n0", 800.0, "rpm", "scaled", "nominal (set point) speed"),
+        Cal("th0", 4.9345, "%", "scaled", "nominal IAC opening of the linear model's equilibrium"),
+        Cal("ts", 0.005, "s", "scaled", "frame period the observers are discretised for"),
+        Cal("k1", 20.0, "1/s", "scaled",
+            "UIO output injection on the (accommodated) pressure: pole a11 - k1 = -25.5 /s"),
+        Cal("tau_t", 0.1, "s", "scaled", "low-pass of the torque estimate for display (Fig. 8)"),
+        Cal("in_y1_min", 10.0, "kPa", "scaled", "input check: lowest accepted MAP"),
+        Cal("in_y1_max", 100.0, "kPa", "scaled", "input check: highest accepted MAP (about ambient)"),
+        Cal("in_y2_min", 300.0, "rpm", "scaled", "input check: lowest accepted speed (below = stalling)"),
+        Cal("in_y2_max", 2000.0, "rpm", "scaled", "input check: highest accepted speed (idle model range)"),
+        Cal("in_th_min", 0.0, "%", "scaled", "input check: lowest accepted IAC command"),
+        Cal("in_th_max", 15.0, "%", "scaled", "input check: highest accepted IAC command (choked-flow model)"),
+    ),
+    "smo": _section(
+        # Owned by firmware_py/core/smo.py. Boundary-layer injection v = rho*sat(r_N/phi); rho/phi = 10 /s.
+        Cal("rho", 1500.0, "rpm/s", "scaled", "switching gain (bounds the speed-channel injection)"),
+        Cal("phi", 150.0, "rpm", "scaled", "boundary-layer width (linear injection inside, no chattering)"),
+    ),
+    "cusum_model": _section(
+        # Owned by firmware_py/core/model_fdi.py and cusum.py. v_* = valve test on r_v [rpm], p_* = pressure
+        # test on r_pb [kPa]: fitted normals (mu0 healthy, mu1 faulty, pooled sigma) and the threshold h.
+        # Fits and thresholds: `idlemon bench fdi --method model --seed 0` (fits on validation runs 0..249,
+        # thresholds by the ROC on validation runs 0..999; the test half never enters).
+        Cal("jump_gate", 0.9, "kPa", "scaled",
+            "one-sample pressure step the engine cannot produce: accommodated as a sensor bias"),
+        Cal("tau_base", 20.0, "s", "scaled", "time constant of the slow mean of r_N (per-engine offset)"),
+        Cal("n_warm", 100, "frames", "raw", "observer warm-up after start/restart: tests held"),
+        Cal("n_hold", 4, "frames", "raw", "tests held after a short gap (skipped ticks)"),
+        Cal("gap_reset", 40, "ticks", "raw", "gap above which the observers restart"),
+        Cal("learn_min_s", 10.0, "s", "scaled",
+            "healthy adaptation of the r_N baseline before it is kept as a learned value for the next cycle"),
+        Cal("v_mu0", 1.0702, "rpm", "scaled", "valve residual mean, healthy (fit, validation seed 0)"),
+        Cal("v_mu1", 39.981, "rpm", "scaled", "valve residual mean, first 5 s after onset (fit, seed 0)"),
+        Cal("v_sigma", 6.1147, "rpm", "scaled", "valve residual pooled standard deviation (fit, seed 0)"),
+        Cal("v_h", 743.20, "-", "scaled", "valve CUSUM threshold (validation ROC, seed 0, 1000 runs)"),
+        Cal("v_smax", 1486.4, "-", "scaled", "valve CUSUM clamp (2 h)"),
+        Cal("p_mu0", 0.0, "kPa", "scaled", "pressure residual mean, healthy (fit, seed 0: 1.3e-6)"),
+        Cal("p_mu1", 1.79896, "kPa", "scaled", "pressure residual mean, first 5 s after onset (fit, seed 0)"),
+        Cal("p_sigma", 0.056386, "kPa", "scaled", "pressure residual pooled standard deviation (fit, seed 0)"),
+        Cal("p_h", 1018.87, "-", "scaled", "pressure CUSUM threshold (validation ROC, seed 0, 1000 runs)"),
+        Cal("p_smax", 2037.7, "-", "scaled", "pressure CUSUM clamp (2 h)"),
+    ),
+    "lda": _section(
+        # Owned by firmware_py/core/lda_detector.py (core) and lda_cal.py (file); see docs/data-driven.md.
+        # idlemon train copies these into the calibration file's "detector" block; the monitor uses the file.
+        # Input ranges: the shared input check (section "uio", in_*).
+        Cal("file", "lda_cal.json", "-", "raw", "versioned LDA calibration shipped in firmware_py/ (lda_cal.py)"),
+        Cal("format_version", 1, "-", "raw", "calibration file format version the monitor reads"),
+        Cal("train_seed", 0, "-", "raw", "seed of the shipped calibration's training set"),
+        Cal("train_n_per_class", 800, "runs", "raw", "runs per class of the shipped calibration's training set"),
+        Cal("projection", "lda_ref", "-", "raw",
+            "detector projection: lda_ref (run-referenced discriminants) or lda (the paper's LDA)"),
+        Cal("load_weight", 1.0, "-", "scaled", "weight of one load change in the run-referenced within scatter"),
+        Cal("min_half", 45, "samples", "raw", "valid samples needed in each 0.25 s half of a 0.5 s frame"),
+        Cal("alpha", 0.1, "1/frame", "scaled", "reference adaptation gain (0 = the paper's fixed healthy mean)"),
+        Cal("rclip", 0.5, "z", "scaled", "largest reference innovation per frame, in discriminant units"),
+        Cal("n_init", 1, "half-frames", "raw", "0.25 s half-frames averaged into a run's initial reference"),
+        Cal("lclip", 1.0, "-", "scaled", "clip of the normalised per-frame log-likelihood ratio"),
+        Cal("h_valve", 0.25, "-", "scaled", "stage-1 CUSUM threshold for the valve alarm (ROC-tuned per fault)"),
+        Cal("h_pressure", 0.25, "-", "scaled", "stage-1 CUSUM threshold for the pressure alarm (ROC-tuned per fault)"),
+        Cal("h2", 2.0, "-", "scaled", "stage-2 CUSUM threshold, valve vs pressure (chosen on validation seed 0)"),
+        Cal("n_gate", 20.0, "rpm", "scaled", "frames with mean speed this far below 800 rpm are transients, skipped"),
+        Cal("n_gate_hi", 60.0, "rpm", "scaled", "... or this far above (a valve fault's own bump, 30-42 rpm, passes)"),
+        Cal("hold", 4, "frames", "raw", "frames also skipped after a transient (its tail)"),
+    ),
+    "dtc": _section(
+        # DTC memory (firmware_py/core/dtc.py). Codes in J2012 text form; the doc string is the description.
+        Cal("code_valve", "P0507", "DTC", "raw", "Idle Control System RPM Higher Than Expected"),
+        Cal("code_pressure", "P0106", "DTC", "raw", "MAP/Barometric Pressure Circuit Range/Performance"),
+        Cal("code_lost_comm", "U0100", "DTC", "raw", "Lost Communication With ECM/PCM A"),
+        Cal("tick_ms", 1.0, "ms", "scaled", "length of one tick of the time argument of dtc.report"),
+        Cal("fail_ms_valve", 0.0, "ms", "scaled", "valve alarm held this long before a qualified failure"),
+        Cal("pass_ms_valve", 500.0, "ms", "scaled", "no valve alarm for this long = test completed, passed"),
+        Cal("fail_ms_pressure", 20.0, "ms", "scaled",
+            "pressure alarm held this long before a qualified fail (4 frames: a one-frame MAP glitch is not a bias)"),
+        Cal("pass_ms_pressure", 500.0, "ms", "scaled", "no pressure alarm for this long = test passed"),
+        Cal("fail_ms_lost_comm", 1000.0, "ms", "scaled",
+            "frame-timeout reports held this long before U0100 (after the host's own frame timeout)"),
+        Cal("pass_ms_lost_comm", 1000.0, "ms", "scaled", "frames arriving this long = test passed"),
+        Cal("confirm_cycles", 2, "cycles", "raw", "consecutive failing operation cycles to confirm (MIL on)"),
+        Cal("mil_off_cycles", 3, "cycles", "raw", "consecutive passing cycles to switch the MIL off"),
+        Cal("erase_warmups", 40, "cycles", "raw", "warm-up cycles without failure (MIL off) to erase a DTC"),
+        # Mode 06 tests: manufacturer OBDMIDs E1-E3, TIDs >= 0x80, unit/scaling IDs of J1979 Appendix E.
+        Cal("mid_valve_cusum", 0xE1, "OBDMID", "raw", "IAC valve monitor"),
+        Cal("tid_valve_cusum", 0x80, "TID", "raw", "CUSUM statistic vs threshold"),
+        Cal("uasid_valve_cusum", 0x03, "UASID", "raw", "unsigned, 0.01 per bit"),
+        Cal("mid_valve_theta", 0xE1, "OBDMID", "raw", "IAC valve monitor"),
+        Cal("tid_valve_theta", 0x81, "TID", "raw", "IAC command offset vs model"),
+        Cal("uasid_valve_theta", 0xAF, "UASID", "raw", "signed, 0.01 % per bit"),
+        Cal("mid_pressure_cusum", 0xE2, "OBDMID", "raw", "MAP rationality monitor"),
+        Cal("tid_pressure_cusum", 0x80, "TID", "raw", "CUSUM statistic vs threshold"),
+        Cal("uasid_pressure_cusum", 0x03, "UASID", "raw", "unsigned, 0.01 per bit"),
+        Cal("mid_pressure_resid", 0xE2, "OBDMID", "raw", "MAP rationality monitor"),
+        Cal("tid_pressure_resid", 0x81, "TID", "raw", "MAP residual vs limits"),
+        Cal("uasid_pressure_resid", 0xFC, "UASID", "raw", "signed, 0.01 kPa per bit"),
+        Cal("mid_frames_gap", 0xE3, "OBDMID", "raw", "sensor frame supervision"),
+        Cal("tid_frames_gap", 0x80, "TID", "raw", "longest sensor frame gap vs timeout"),
+        Cal("uasid_frames_gap", 0x10, "UASID", "raw", "unsigned, 1 ms per bit"),
+    ),
+    "monitor": _section(
+        # The composition of the monitor core (firmware_py/core/monitor.py).
+        Cal("dtc_source_valve", "model", "-", "raw",
+            "detector whose decision drives P0507: model, lda, either (OR), both (AND)"),
+        Cal("dtc_source_pressure", "model", "-", "raw",
+            "detector whose decision drives P0106: model, lda, either (OR), both (AND)"),
+        Cal("report_every_ms", 50, "ms", "scaled",
+            "test results go to the DTC memory when they change and at least this often (its debouncing is in ms)"),
+        Cal("mode06_every_frames", 50, "frames", "raw", "mode 06 test values refreshed every 50 frames (0.25 s)"),
+        Cal("keep_learned", 1, "bool", "raw",
+            "1 = the model-based detector's learned values (baseline, sensor bias) carry over to the next "
+            "operation cycle (kept in keep-alive memory, forgotten at a DTC clear); 0 = cold start every cycle"),
+    ),
+    "obd": _section(
+        # OBD service handler (firmware_py/core/obd_service.py) and its ISO-TP server (firmware_py/host/obd_isotp.py).
+        # CAN IDs: in the "frames" section (obd_functional_id, obd_request_id, obd_response_id).
+        Cal("tx_padding", 0x55, "byte", "raw", "ISO-TP padding byte (frames padded to 8 bytes)"),
+        Cal("stmin_ms", 0, "ms", "raw", "STmin this ECU asks for in its flow control frames"),
+        Cal("blocksize", 0, "frames", "raw", "block size in this ECU's flow control frames (0 = no limit)"),
+        Cal("max_pids", 6, "PIDs", "raw", "most PIDs in one service 01/02 request (J1979 on CAN: 6)"),
+        Cal("obd_standard", 1, "enum", "raw", "PID 1C value (1 = OBD-II as defined by CARB)"),
+        Cal("refuse_clear_running", 0, "bool", "raw", "1 = answer 7F 04 22 to a clear while the engine runs"),
+        Cal("vin", "5DLMNTRS7S7000063", "ASCII", "raw", "VIN, 17 characters, ISO 3779 (InfoType 02)"),
+        Cal("calid", "IDLEMON-CAL-0001", "ASCII", "raw", "calibration ID, up to 16 characters (InfoType 04)"),
+        Cal("ecu_name", "ECM-IdleMonitor", "ASCII", "raw", "ECU name, up to 20 characters (InfoType 0A)"),
+    ),
+    "uds": _section(
+        # OBD on UDS (SAE J1979-2 / ISO 14229-1), firmware_py/uds_service.py; same IDs, DTC memory and live values.
+        Cal("protocol", "both", "-", "raw",
+            "diagnostic protocols served: j1979 (services 01-0A), j1979-2 (UDS 10 14 19 22 3E), both"),
+        Cal("ftb_valve", 0x00, "FTB", "raw", "failure type byte of P0507 in 3-byte DTCs (00: no sub-type)"),
+        Cal("ftb_pressure", 0x00, "FTB", "raw", "failure type byte of P0106 in 3-byte DTCs"),
+        Cal("ftb_lost_comm", 0x00, "FTB", "raw", "failure type byte of U0100 in 3-byte DTCs"),
+        Cal("severity", 0x40, "-", "raw",
+            "DTCSeverity of every DTC in 19 42 records (ISO 14229-1: 20 maintenanceOnly, 40 checkAtNextHalt, "
+            "80 checkImmediately; low 5 bits = DTC class, 0 = none)"),
+        Cal("p2_server_ms", 50, "ms", "raw", "P2server_max announced by 10 01 (J1979: 50 ms)"),
+        Cal("p2_star_server_ms", 5000, "ms", "raw", "P2*server_max announced by 10 01 (after NRC 78), 10 ms steps"),
+        Cal("max_dids", 6, "DIDs", "raw", "most DIDs in one 22 request (more: 7F 22 13)"),
+    ),
+}
+
+
+def value(section: str, name: str):
+    """The value of one calibration; KeyError names what is missing."""
+    return TABLE[section][name].value
