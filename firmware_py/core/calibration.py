@@ -190,7 +190,7 @@ TABLE: dict[str, dict[str, Cal]] = {
         Cal("ecu_name", "ECM-IdleMonitor", "ASCII", "raw", "ECU name, up to 20 characters (InfoType 0A)"),
     ),
     "uds": _section(
-        # OBD on UDS (SAE J1979-2 / ISO 14229-1), firmware_py/uds_service.py; same IDs, DTC memory and live values.
+        # OBD on UDS (SAE J1979-2 / ISO 14229-1), firmware_py/core/uds_service.py; same IDs, DTC memory and live values.
         Cal("protocol", "both", "-", "raw",
             "diagnostic protocols served: j1979 (services 01-0A), j1979-2 (UDS 10 14 19 22 3E), both"),
         Cal("ftb_valve", 0x00, "FTB", "raw", "failure type byte of P0507 in 3-byte DTCs (00: no sub-type)"),
