@@ -39,6 +39,9 @@ EXPECTED = {
         "ValveFaultCmd": (16, 2, False, 1, 0, 3), "PressureFaultCmd": (18, 2, False, 1, 0, 3),
         "LoadCmd": (20, 2, False, 1, 0, 3), "CycleCmd": (22, 2, False, 1, 0, 3),
         "LoadTorqueCmd": (24, 16, True, F.LOAD_CMD.factor, F.LOAD_CMD.minimum, F.LOAD_CMD.maximum),
+        "ValveFaultSize": (40, 12, True, F.VALVE_SIZE.factor, F.VALVE_SIZE.minimum, F.VALVE_SIZE.maximum),
+        "PressureFaultSize": (52, 12, True, F.PRESSURE_SIZE.factor, F.PRESSURE_SIZE.minimum,
+                              F.PRESSURE_SIZE.maximum),
     }),
     "SimTruth": (F.TRUTH_ID, F.SENSOR_PERIOD_MS, {
         "SampleIndex": (0, 24, False, 1, 0, F.SAMPLE_INDEX_MAX),

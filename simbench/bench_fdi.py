@@ -32,6 +32,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--float32", action="store_true",
                    help="also run the test set with the float32 core and compare the alarm frames")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from idlemon.simbench import populations
+
+    p.add_argument("--population", default="paper", choices=list(populations.REGISTRY), metavar="NAME",
+                   help="also rate the detectors (thresholds from the paper's validation set) on this population "
+                        "and report it by group beside the paper protocol: "
+                        + "; ".join(f"{k}: {v.description}" for k, v in populations.REGISTRY.items())
+                        + " (default paper: the paper protocol only)")  # fmt: skip
+    p.add_argument("--n-population", type=int, default=1000, metavar="N",
+                   help="runs of the population (default 1000)")  # fmt: skip
+    p.add_argument("--population-seed", type=int, default=None, metavar="S",
+                   help="seed of the population's runs (default --seed)")  # fmt: skip
 
 
 def _method(name: str, dtype=np.float64):
@@ -123,6 +134,96 @@ def evaluate(method, val: np.ndarray, test: np.ndarray, n_fit: int, chunk: int, 
     return out
 
 
+DETECT_S = 10.0  # detection window of the population report, s
+TARGET_MIN_SIZE = 0.5  # the detection target holds for |size| >= this x the paper's
+TARGET_DETECTION = 99.0  # %
+
+
+def _group_stats(first: np.ndarray, onset: np.ndarray, j: int, mask: np.ndarray) -> dict:
+    """Detection of fault j by its own detector within DETECT_S, alarms before its onset, misisolation (runs with
+    fault j only in which the OTHER detector alarms at or after j's onset) and delays, over the runs of mask."""
+    w = int(round(DETECT_S / E.TS))
+    on, fj, fo = onset[:, j], first[:, j], first[:, 1 - j]
+    has = mask & (on >= 0)
+    single = has & (onset[:, 1 - j] < 0)
+    before = has & (fj >= 0) & (fj < on)
+    det = has & (fj >= on) & (fj <= on + w)
+    late = has & (fj > on + w)
+    missed = has & (fj < 0)
+    mis = single & (fo >= 0) & (fo >= on)
+    delays = (fj[det] - on[det]) * E.TS
+    n = int(has.sum())
+    return {
+        "n_runs": n, "n_single": int(single.sum()), "n_detected": int(det.sum()),
+        "detection": 100.0 * det.sum() / n if n else float("nan"),
+        "n_before_onset": int(before.sum()), "n_late": int(late.sum()), "n_missed": int(missed.sum()),
+        "n_misisolated": int(mis.sum()),
+        "delay_median_s": float(np.median(delays)) if delays.size else float("nan"),
+        "delay_p95_s": float(np.percentile(delays, 95)) if delays.size else float("nan"),
+    }  # fmt: skip
+
+
+def population_report(first: np.ndarray, pop, sc: S.Scenarios) -> dict:
+    """The per-group report of a population from the first alarm frames [n, 2] of the tuned detectors."""
+    from idlemon.simbench import populations
+
+    onset = E.onset_frames(sc.table, P.T_KEEP_S)
+    out: dict = {"population": pop.name, "description": pop.description, "n_runs": len(sc),
+                 "detect_within_s": DETECT_S, "faults": {}}  # fmt: skip
+    everything = np.ones(len(sc), bool)
+    targets: dict = {"misisolated": 0, "detection": {}}
+    for j, f in enumerate(E.FAULTS):
+        groups = [{"group": label, **_group_stats(first, onset, j, m)} for label, m in pop.breakdown(sc, j)]
+        out["faults"][f] = {"groups": groups, "all": _group_stats(first, onset, j, everything)}
+        targets["misisolated"] += out["faults"][f]["all"]["n_misisolated"]
+        mult = populations.size_multiple(sc, j)
+        for sign, sgn in (("+", 1.0), ("-", -1.0)):
+            st = _group_stats(first, onset, j, sgn * mult >= TARGET_MIN_SIZE)
+            if st["n_runs"]:
+                targets["detection"][f"{f} {sign}"] = {"n_runs": st["n_runs"], "detection": st["detection"]}
+    healthy = (onset < 0).all(axis=1)
+    out["healthy"] = {"n_runs": int(healthy.sum()),
+                      "n_false_alarm": {f: int((healthy & (first[:, j] >= 0)).sum()) for j, f in enumerate(E.FAULTS)}}
+    det_ok = all(d["detection"] >= TARGET_DETECTION for d in targets["detection"].values())
+    targets["met"] = bool(targets["misisolated"] == 0 and det_ok and targets["detection"])
+    out["targets"] = targets
+    return out
+
+
+def rate_population(method, thresholds: dict, sc: S.Scenarios, chunk: int, progress: bool = True) -> np.ndarray:
+    """First alarm frames [n, 2] (-1 none) of the method with the given thresholds on the population's runs."""
+    bar = _bar(len(sc), f"{method.name}: {sc.name}", not progress)
+    st = E.concat([method.statistics(c, thresholds) for c in _chunks(sc.table, chunk, bar)])
+    if bar is not None:
+        bar.close()
+    return st.first
+
+
+def _population_table(rep: dict, method: str) -> str:
+    lines = [f"method {method}, population {rep['population']} ({rep['n_runs']} runs: {rep['description']}); "
+             f"thresholds from the paper's validation set; detection = the fault's own detector within "
+             f"{rep['detect_within_s']:g} s of the onset"]  # fmt: skip
+    lines.append(f"{'fault':<9} {'size/paper':<12} {'runs':>5} {'detected':>9} {'%':>7} {'before':>6} "
+                 f"{'late':>5} {'missed':>6} {'misisol.':>9} {'delay med/p95 s':>16}")  # fmt: skip
+    for f in E.FAULTS:
+        for g in [*rep["faults"][f]["groups"], {"group": "all", **rep["faults"][f]["all"]}]:
+            if not g["n_runs"]:
+                continue
+            lines.append(f"{f:<9} {g['group']:<12} {g['n_runs']:>5} {g['n_detected']:>9} {g['detection']:>7.2f} "
+                         f"{g['n_before_onset']:>6} {g['n_late']:>5} {g['n_missed']:>6} "
+                         f"{g['n_misisolated']:>4}/{g['n_single']:<4} "
+                         f"{g['delay_median_s']:>7.3f}/{g['delay_p95_s']:<8.3f}")  # fmt: skip
+    h = rep["healthy"]
+    lines.append(f"healthy runs {h['n_runs']}: false alarms "
+                 + ", ".join(f"{f} {n}" for f, n in h["n_false_alarm"].items()))  # fmt: skip
+    t = rep["targets"]
+    det = ", ".join(f"{k} {d['detection']:.2f} % of {d['n_runs']}" for k, d in t["detection"].items())
+    lines.append(f"targets: misisolated runs {t['misisolated']} (target 0); detection within "
+                 f"{rep['detect_within_s']:g} s for |size| >= {TARGET_MIN_SIZE:g} x the paper's: {det} "
+                 f"(target >= {TARGET_DETECTION:g} %): {'met' if t['met'] else 'NOT met'}")  # fmt: skip
+    return "\n".join(lines)
+
+
 def step_ns_per_frame(dtype=np.float64, n_frames: int = 23600, repeat: int = 20) -> float:
     """Time of model_fdi.step in the jitted single-run loop (median of repeats), ns per frame."""
     from idlemon.firmware.core import model_fdi
@@ -172,11 +273,24 @@ def run(args) -> int:
     val = sc.table[:args.n_val]
     test = sc.table[n_half:n_half + args.n_test]
     names = ("model", "lda") if args.method == "all" else (args.method,)
+    from idlemon.simbench import populations
+
+    pop = populations.get(args.population)
+    pop_sc = None
+    if pop.name != "paper":  # the paper population is the paper protocol's test set, already rated
+        if args.n_population < 10:
+            raise ConfigError("n-population", "needs at least 10 runs")
+        pseed = args.seed if args.population_seed is None else args.population_seed
+        pop_sc = pop.make(pseed, args.n_population)
     results = {}
     for name in names:
         m = _method(name)
         results[name] = evaluate(m, val, test, min(args.n_fit, args.n_val), args.chunk, not args.no_progress,
                                  args.float32)  # fmt: skip
+        if pop_sc is not None:
+            th = {f: results[name]["faults"][f]["threshold"] for f in E.FAULTS}
+            first = rate_population(m, th, pop_sc, args.chunk, not args.no_progress)
+            results[name]["population"] = population_report(first, pop, pop_sc)
         results[name]["step_ns_per_frame"] = step_ns_per_frame() if name == "model" else m.step_ns_per_frame()
         if args.plots:
             from idlemon.simbench import fdi_plots
@@ -190,6 +304,8 @@ def run(args) -> int:
                "fits": r["fits"], "step_ns_per_frame": r["step_ns_per_frame"], "timing": r["timing"]}  # fmt: skip
         if "float32" in r:
             doc["float32"] = r["float32"]
+        if "population" in r:
+            doc["population"] = r["population"]
     else:
         doc = {"method": "all", **doc, "methods": results, "paper": E.PAPER}
     if args.json:
@@ -197,6 +313,8 @@ def run(args) -> int:
     else:
         for name in names:
             print(_table(results[name], E.PAPER.get(name, {})))
+            if "population" in results[name]:
+                print(_population_table(results[name]["population"], name))
             if results[name].get("step_ns_per_frame"):
                 print(f"step: {results[name]['step_ns_per_frame']:.1f} ns/frame (jitted loop, float64)")
             if "float32" in results[name]:

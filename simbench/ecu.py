@@ -144,6 +144,8 @@ class EcuCore:
         # harness overrides: None = follow the scenario, True/False = forced
         self.force_valve: bool | None = None
         self.force_press: bool | None = None
+        self.force_valve_size: float | None = None  # size of a forced-on fault (None = the scenario's)
+        self.force_press_size: float | None = None
         self.extra_load_nm = 0.0
         self.harness_prev_counter = -1
         # cycle state
@@ -196,6 +198,8 @@ class EcuCore:
             row[S.COL_T_VALVE] = 0.0 if self.force_valve else math.inf
         if self.force_press is not None:
             row[S.COL_T_PRESS] = 0.0 if self.force_press else math.inf
+        row[S.COL_F_VALVE] = base[S.COL_F_VALVE] if self.force_valve_size is None else self.force_valve_size
+        row[S.COL_F_PRESS] = base[S.COL_F_PRESS] if self.force_press_size is None else self.force_press_size
         row[S.COL_EXTRA_LOAD] = base[S.COL_EXTRA_LOAD] + self.extra_load_nm
 
     def _end_cycle(self) -> None:
@@ -230,12 +234,21 @@ class EcuCore:
             c.harness_bad_cmd += 1
             c.event(self.slot, "harness frame with a reserved command value (that command ignored)")
         changes = []
-        for cmd, name in ((h.valve_cmd, "valve"), (h.pressure_cmd, "pressure")):
+        for cmd, name, size, unit in ((h.valve_cmd, "valve", h.valve_size, "%"),
+                                      (h.pressure_cmd, "pressure", h.pressure_size, "kPa")):  # fmt: skip
+            attr = "force_valve" if name == "valve" else "force_press"
+            if size != 0.0 and cmd != F.CMD_ON:
+                c.harness_bad_cmd += 1
+                c.event(self.slot, f"harness {name} fault size {size:g} {unit} without ForceOn ignored")
             if cmd == F.CMD_NO_CHANGE:
                 continue
             forced = {F.CMD_OFF: False, F.CMD_ON: True, F.CMD_RELEASE: None}[cmd]
-            setattr(self, "force_valve" if name == "valve" else "force_press", forced)
-            changes.append(f"{name} fault {'release' if forced is None else ('on' if forced else 'off')}")
+            setattr(self, attr, forced)
+            setattr(self, attr + "_size", (size if size != 0.0 else None) if forced else None)
+            what = "release" if forced is None else ("on" if forced else "off")
+            if forced and size != 0.0:
+                what += f" ({size:g} {unit})"
+            changes.append(f"{name} fault {what}")
         if h.load_cmd == F.CMD_OFF:
             self.extra_load_nm = 0.0
             changes.append("extra load off")
@@ -264,6 +277,9 @@ class EcuCore:
             sim.row[S.COL_T_PRESS] = base[S.COL_T_PRESS]
         elif self.force_press != (sim.t >= sim.row[S.COL_T_PRESS]):
             sim.set_pressure_fault(self.force_press)
+        fv, fp = self.force_valve_size, self.force_press_size
+        sim.row[S.COL_F_VALVE] = base[S.COL_F_VALVE] if fv is None else fv
+        sim.row[S.COL_F_PRESS] = base[S.COL_F_PRESS] if fp is None else fp
         sim.set_load(base[S.COL_EXTRA_LOAD] + self.extra_load_nm)
 
     # --- frames ---
@@ -600,10 +616,30 @@ def send_harness(
     load: int = F.CMD_NO_CHANGE,
     load_nm: float = 0.0,
     cycle: int = F.CMD_NO_CHANGE,
+    valve_size: float | None = None,
+    pressure_size: float | None = None,
     timeout: float = 1.0,
 ) -> None:
-    """Send one HarnessCommand (for HIL tests and tools). ConfigError if a value does not fit the frame."""
-    data, flags = F.pack_harness(counter, valve, pressure, load, cycle, load_nm)
+    """Send one HarnessCommand (for HIL tests and tools). ConfigError if a value does not fit the frame.
+
+    ``valve_size`` (% opening) / ``pressure_size`` (kPa): the signed size of a fault forced on with the command
+    (None = the scenario's size)."""
+    sizes = {}
+    for name, size, cmd, sc, unit in (("valve-fault-size", valve_size, valve, F.VALVE_SIZE, "%"),
+                                      ("pressure-fault-size", pressure_size, pressure, F.PRESSURE_SIZE, "kPa")):
+        if size is None:
+            sizes[name] = 0.0
+            continue
+        if cmd != F.CMD_ON:
+            raise ConfigError(name, "goes with forcing the fault on (on)")
+        if not (math.isfinite(size) and sc.minimum <= size <= sc.maximum):
+            raise ConfigError(name, f"{size} {unit} does not fit the harness frame [{sc.minimum:g}, {sc.maximum:g}]")
+        if F.to_raw(size, sc)[0] == 0:
+            raise ConfigError(name, f"{size} {unit} rounds to 0 in the frame (resolution {sc.factor:g} {unit}), "
+                              "which means the scenario's size")  # fmt: skip
+        sizes[name] = size
+    data, flags = F.pack_harness(counter, valve, pressure, load, cycle, load_nm, sizes["valve-fault-size"],
+                                 sizes["pressure-fault-size"])  # fmt: skip
     if flags & F.HARN_BAD_CMD:
         raise ConfigError("harness", "commands are 0 (no change), 1 (off), 2 (on), 3 (release)")
     if flags & F.HARN_RANGE:

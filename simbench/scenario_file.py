@@ -2,12 +2,16 @@
 
 Keys (all optional; the same as the ``idlemon ecu`` flags)::
 
-    scenario = "fig3-faulty"        # a named scenario as the base (then only `seed` may be given with it)
+    scenario = "fig3-faulty"        # a named scenario as the base; with it only the settings that apply on top
+                                    # of a scenario may be given: seed, duration, noise, kv0, load_nm and the
+                                    # two fault sizes (scenarios.OVERRIDES)
     seed = 3                        # noise seed (integer)
     cold = 0.7                      # cold-start level z in [0, 1]; or `warm = true` for z = 0
     kv0 = 1.0                       # volumetric efficiency factor
     valve_fault_at = 20.0           # s after ignition on; omit for no fault
     pressure_fault_at = 80.0
+    valve_fault_size = -0.11        # % opening, signed (default 0.219, the paper's; negative = less air)
+    pressure_fault_size = 0.9       # kPa, signed (default 1.797, the paper's; negative = the sensor reads low)
     load_pulses = [[40, 60], [75, 90]]   # at most two [on, off] pairs, s
     load_nm = 10.0                  # torque of the load pulses
     duration = 120.0                # s of the operation cycle
@@ -34,6 +38,7 @@ from idlemon.errors import ConfigError
 KEYS = {
     "scenario": str, "seed": int, "cold": float, "warm": bool, "kv0": float, "valve_fault_at": float,
     "pressure_fault_at": float, "load_pulses": list, "load_nm": float, "duration": float, "noise": float,
+    "valve_fault_size": float, "pressure_fault_size": float,
 }  # fmt: skip
 
 
@@ -51,16 +56,24 @@ def row_from_settings(settings: dict, where: str = "") -> np.ndarray:
             raise ConfigError(pre + key, f"must be {want.__name__}, got {val!r}")
     seed = settings.get("seed", 0)
     if "scenario" in settings:
-        extra = sorted(set(settings) - {"scenario", "seed"})
+        extra = sorted(set(settings) - {"scenario", *S.OVERRIDES})
         if extra:
-            raise ConfigError(pre + extra[0], "cannot be combined with a named scenario (only seed can)")
-        return S.named(settings["scenario"], seed=seed).table[0].copy()
+            raise ConfigError(pre + extra[0], "cannot be combined with a named scenario (only "
+                              f"{', '.join(S.OVERRIDES)} can)")  # fmt: skip
+        try:
+            base = S.named(settings["scenario"], seed=seed).table[0]
+            kw = {k: float(v) for k, v in settings.items() if k in S.OVERRIDES and k != "seed"}
+            row, _ = S.with_settings(base, **kw)
+        except ConfigError as exc:
+            raise ConfigError(pre + exc.field, str(exc).split(": ", 1)[-1]) from None
+        return row
     if "warm" in settings and "cold" in settings:
         raise ConfigError(pre + "warm", "give either warm or cold, not both")
     kw: dict = {"seed": seed}
     if settings.get("warm"):
         kw["cold"] = 0.0
-    for key in ("cold", "kv0", "valve_fault_at", "pressure_fault_at", "load_nm", "duration", "noise"):
+    for key in ("cold", "kv0", "valve_fault_at", "pressure_fault_at", "load_nm", "duration", "noise",
+                "valve_fault_size", "pressure_fault_size"):  # fmt: skip
         if key in settings:
             kw[key] = float(settings[key])
     if "load_pulses" in settings:
@@ -80,7 +93,7 @@ def row_from_settings(settings: dict, where: str = "") -> np.ndarray:
 def load(path: str | Path) -> list[np.ndarray]:
     """The scenario rows of a TOML file: one per [[cycle]] table, or a single one.
 
-    The keys are those of scenarios.from_toml (``idlemon sim --scenario-file``) plus ``warm`` and ``[[cycle]]``;
+    The keys are those above (``idlemon sim --scenario-file`` reads the same, one run only);
     every value is type-checked here, so a bad file gives a ConfigError naming the key."""
     try:
         with open(path, "rb") as fh:

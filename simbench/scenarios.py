@@ -150,14 +150,22 @@ def from_args(
     duration: float = P.DURATION_S,
     noise: float = 1.0,
     load_nm: float = P.LOAD_NM,
+    valve_fault_size: float = P.F_VALVE,
+    pressure_fault_size: float = P.F_PRESS,
 ) -> Scenarios:
-    """One run from explicit settings (command line, scenario files), validated."""
+    """One run from explicit settings (command line, scenario files), validated.
+
+    The fault sizes are signed: a positive valve fault opens the valve by that many % more than commanded (more
+    air), a negative one less; a positive pressure fault makes the MAP sensor read high (kPa), a negative one low.
+    """
     row = blank_row(seed)
     row[COL_Z] = cold
     row[COL_KV0] = kv0
     row[COL_DURATION] = duration
     row[COL_NOISE] = noise
     row[COL_LOAD] = load_nm
+    row[COL_F_VALVE] = valve_fault_size
+    row[COL_F_PRESS] = pressure_fault_size
     if valve_fault_at is not None:
         row[COL_T_VALVE] = valve_fault_at
     if pressure_fault_at is not None:
@@ -177,7 +185,44 @@ def from_args(
 _ARG_NAMES = {
     "z": "cold", "t_valve": "valve_fault_at", "t_press": "pressure_fault_at", "on1": "load_pulses",
     "off1": "load_pulses", "on2": "load_pulses", "off2": "load_pulses", "load": "load_nm",
+    "f_valve": "valve_fault_size", "f_press": "pressure_fault_size",
 }  # fmt: skip
+
+# Settings that may be applied on top of any scenario row (a named scenario, a file, a cycle): argument name ->
+# column. Everything else (start temperature, fault onsets, load pulses) defines the scenario and is not
+# overridden.
+OVERRIDES = {
+    "seed": COL_SEED, "duration": COL_DURATION, "noise": COL_NOISE, "kv0": COL_KV0, "load_nm": COL_LOAD,
+    "valve_fault_size": COL_F_VALVE, "pressure_fault_size": COL_F_PRESS,
+}  # fmt: skip
+
+
+def with_settings(row: np.ndarray, **settings) -> tuple[np.ndarray, list[str]]:
+    """A copy of ``row`` with the given OVERRIDES settings applied (None = keep the row's), validated, and notes
+    for the user. A shorter duration ends the run early: a fault onset or load pulse at or after the new end does
+    not happen in the run (its column becomes inf) and a note says so; a pulse running past the end is cut."""
+    out = np.array(row, dtype=np.float64).reshape(NCOL).copy()
+    notes: list[str] = []
+    for name, value in settings.items():
+        if name not in OVERRIDES:
+            raise ConfigError(name, f"cannot be applied on top of a scenario (can: {', '.join(OVERRIDES)})")
+        if value is not None:
+            out[OVERRIDES[name]] = value
+    dur = out[COL_DURATION]
+    if settings.get("duration") is not None and math.isfinite(dur):
+        for col, what in ((COL_T_VALVE, "the valve fault"), (COL_T_PRESS, "the pressure fault"),
+                          (COL_ON1, "load pulse 1"), (COL_ON2, "load pulse 2")):  # fmt: skip
+            if out[col] != INF and out[col] >= dur:
+                notes.append(f"the run ends at {dur:g} s, before {what} at {out[col]:g} s: it does not happen")
+                out[col] = INF
+                if col in (COL_ON1, COL_ON2):
+                    out[col + 1] = INF
+    try:
+        validate_row(out)
+    except ConfigError as exc:
+        alias = _ARG_NAMES.get(exc.field, exc.field)
+        raise ConfigError(alias, str(exc).split(": ", 1)[1]) from None
+    return out, notes
 
 
 def _fig3(faulty: bool, seed: int) -> Scenarios:
@@ -218,6 +263,13 @@ def validation_test_set(seed: int = 0, n_runs: int = 2000) -> Scenarios:
     if n_runs < 2 or n_runs % 2:
         raise ConfigError("n_runs", f"must be an even number >= 2, got {n_runs}")
     rng = np.random.default_rng(np.random.SeedSequence([seed, 0x1D1E]))
+    tab = paper_runs(rng, n_runs)
+    return Scenarios(tab, name="validation-test", seed=seed, meta={"n_validation": n_runs // 2})
+
+
+def paper_runs(rng: np.random.Generator, n_runs: int, last_onset_s: float = P.DURATION_S - 5.0) -> np.ndarray:
+    """n_runs rows of the paper's validation/test distribution (module docstring) drawn from rng, the fault onsets
+    in U(T_KEEP_S, last_onset_s); the fault sizes are the paper's."""
     tab = np.tile(blank_row(), (n_runs, 1))
     tab[:, COL_SEED] = _run_seeds(rng, n_runs)
     tab[:, COL_Z] = rng.uniform(0.0, 1.0, n_runs)
@@ -235,13 +287,13 @@ def validation_test_set(seed: int = 0, n_runs: int = 2000) -> Scenarios:
         if n_pulses == 2:
             tab[i, COL_ON2], tab[i, COL_OFF2] = on[order[1]], off[order[1]]
         n_faults = rng.integers(0, 3)
-        onsets = rng.uniform(P.T_KEEP_S, P.DURATION_S - 5.0, 2)
+        onsets = rng.uniform(P.T_KEEP_S, last_onset_s, 2)
         if n_faults == 1:
             col = COL_T_VALVE if rng.integers(0, 2) == 0 else COL_T_PRESS
             tab[i, col] = onsets[0]
         elif n_faults == 2:
             tab[i, COL_T_VALVE], tab[i, COL_T_PRESS] = onsets
-    return Scenarios(tab, name="validation-test", seed=seed, meta={"n_validation": n_runs // 2})
+    return tab
 
 
 def training_set(seed: int = 0, n_per_class: int = 800) -> Scenarios:
@@ -263,42 +315,14 @@ def training_set(seed: int = 0, n_per_class: int = 800) -> Scenarios:
     return Scenarios(tab, name="training", seed=seed, label=label, meta={"loaded": loaded})
 
 
-_TOML_KEYS = {
-    "seed", "cold", "kv0", "valve_fault_at", "pressure_fault_at", "load_pulses", "duration", "noise", "load_nm",
-}  # fmt: skip
-
-
 def from_toml(path) -> Scenarios:
-    """One run from a TOML file with the keys of from_args (load_pulses = [[on, off], ...]), or `scenario = NAME`."""
-    import tomllib
+    """One run from a TOML file (the keys of simbench/scenario_file.py); a file with several [[cycle]] tables is
+    refused (one run is asked for)."""
     from pathlib import Path
 
-    p = Path(path)
-    try:
-        doc = tomllib.loads(p.read_text())
-    except FileNotFoundError:
-        raise ConfigError("scenario_file", f"{p} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError("scenario_file", f"{p} is not valid TOML: {exc}") from None
-    if "scenario" in doc:
-        return named(str(doc["scenario"]), int(doc.get("seed", 0)))
-    unknown = set(doc) - _TOML_KEYS
-    if unknown:
-        raise ConfigError(sorted(unknown)[0], f"unknown key in {p}; known: {', '.join(sorted(_TOML_KEYS))}")
-    kw = dict(doc)
-    for key, value in kw.items():
-        if key == "load_pulses":
-            continue
-        if key == "seed":
-            if not isinstance(value, int) or isinstance(value, bool):
-                raise ConfigError("seed", f"must be an integer in {p}, got {value!r}")
-        elif not isinstance(value, int | float) or isinstance(value, bool):
-            raise ConfigError(key, f"must be a number in {p}, got {value!r}")
-    if "load_pulses" in kw:
-        try:
-            kw["load_pulses"] = [(float(a), float(b)) for a, b in kw["load_pulses"]]
-        except (TypeError, ValueError):
-            raise ConfigError("load_pulses", "must be a list of [on, off] pairs in seconds") from None
-    sc = from_args(**kw)
-    sc.name = p.stem
-    return sc
+    from idlemon.simbench import scenario_file
+
+    rows = scenario_file.load(path)
+    if len(rows) != 1:
+        raise ConfigError("scenario-file", f"{path} has {len(rows)} [[cycle]] tables; this command runs one")
+    return Scenarios(rows[0][None, :].copy(), name=Path(path).stem, seed=int(rows[0][COL_SEED]))

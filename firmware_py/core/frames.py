@@ -132,6 +132,8 @@ IAC = _scaling(0.001, 0.0, 65.0)  # %, u16
 COOLANT = _scaling(0.1, -40.0, 215.0)  # degC, s16
 TIME_SINCE_START = _scaling(0.1, 0.0, 6553.5)  # s, u16
 LOAD_CMD = _scaling(0.01, -100.0, 100.0)  # Nm, s16
+VALVE_SIZE = _scaling(0.001, -2.047, 2.047)  # % opening, s12 (HarnessCommand ValveFaultSize)
+PRESSURE_SIZE = _scaling(0.005, -10.235, 10.235)  # kPa, s12 (HarnessCommand PressureFaultSize)
 TORQUE = _scaling(0.01, -300.0, 300.0)  # Nm, s16 (TfdTrue, LoadTorque)
 SAMPLE_INDEX_MAX = 0xFFFFFF  # u24
 
@@ -247,7 +249,8 @@ def unpack_status(data: bytes | bytearray) -> Status:
 
 # --- HarnessCommand (0x6F0, event) ----------------------------------------------------------------
 # byte 0 CRC, byte 1 counter, byte 2 ValveFaultCmd | PressureFaultCmd<<2 | LoadCmd<<4 | CycleCmd<<6,
-# s16 load torque 0.01 Nm (bytes 3-4), bytes 5..7 zero
+# s16 load torque 0.01 Nm (bytes 3-4), s12 valve fault size 0.001 % (bits 40..51), s12 pressure fault size
+# 0.005 kPa (bits 52..63); a size of 0 = the scenario's size
 _HARNESS = struct.Struct("<BBBhBBB")
 CMD_NO_CHANGE = 0
 CMD_OFF = 1  # ValveFaultCmd / PressureFaultCmd: force off; LoadCmd: extra load off
@@ -266,13 +269,16 @@ class Harness(NamedTuple):
     load_cmd: int
     cycle_cmd: int
     load_nm: float
+    valve_size: float = 0.0  # % opening of a forced valve fault (0 = the scenario's size)
+    pressure_size: float = 0.0  # kPa of a forced pressure fault (0 = the scenario's size)
 
 
 def pack_harness(
     counter: int, valve_cmd: int = 0, pressure_cmd: int = 0, load_cmd: int = 0, cycle_cmd: int = 0,
-    load_nm: float = 0.0,
+    load_nm: float = 0.0, valve_size: float = 0.0, pressure_size: float = 0.0,
 ) -> tuple[bytes, int]:  # fmt: skip
-    """(frame bytes, flags HARN_*) of a HarnessCommand."""
+    """(frame bytes, flags HARN_*) of a HarnessCommand. The sizes go with ForceOn (0 = the scenario's size);
+    HARN_RANGE when the load or a size was saturated."""
     flags = 0
     cmds = []
     for cmd in (valve_cmd, pressure_cmd, load_cmd, cycle_cmd):
@@ -281,9 +287,12 @@ def pack_harness(
             cmd = 0
         cmds.append(cmd)
     raw, sat = to_raw(load_nm, LOAD_CMD)
-    flags |= HARN_RANGE if sat else 0
+    rv, sat_v = to_raw(valve_size, VALVE_SIZE)
+    rp, sat_p = to_raw(pressure_size, PRESSURE_SIZE)
+    flags |= HARN_RANGE if (sat or sat_v or sat_p) else 0
     b2 = cmds[0] | (cmds[1] << 2) | (cmds[2] << 4) | (cmds[3] << 6)
-    body = bytearray(_HARNESS.pack(0, counter & 0xF, b2, raw, 0, 0, 0))
+    rv, rp = rv & 0xFFF, rp & 0xFFF
+    body = bytearray(_HARNESS.pack(0, counter & 0xF, b2, raw, rv & 0xFF, (rv >> 8) | ((rp & 0xF) << 4), rp >> 4))
     body[0] = e2e_crc(HARNESS_ID, body)
     return bytes(body), flags
 
@@ -291,10 +300,14 @@ def pack_harness(
 def unpack_harness(data: bytes | bytearray) -> Harness:
     if len(data) != DLC:
         return Harness(E2E_WRONG_DLC, 0, 0, 0, 0, 0, 0.0)
-    crc, b1, b2, raw, _, _, _ = _HARNESS.unpack(data)
+    crc, b1, b2, raw, b5, b6, b7 = _HARNESS.unpack(data)
     status = E2E_OK if crc == e2e_crc(HARNESS_ID, data) else E2E_WRONG_CRC
     load = raw * LOAD_CMD.factor
-    return Harness(status, b1 & 0xF, b2 & 3, (b2 >> 2) & 3, (b2 >> 4) & 3, (b2 >> 6) & 3, load)
+    rv = b5 | ((b6 & 0xF) << 8)
+    rp = (b6 >> 4) | (b7 << 4)
+    rv, rp = (r - 0x1000 if r & 0x800 else r for r in (rv, rp))
+    return Harness(status, b1 & 0xF, b2 & 3, (b2 >> 2) & 3, (b2 >> 4) & 3, (b2 >> 6) & 3, load,
+                   rv * VALVE_SIZE.factor, rp * PRESSURE_SIZE.factor)  # fmt: skip
 
 
 # --- SimTruth (0x6F8, 5 ms) -----------------------------------------------------------------------

@@ -84,6 +84,17 @@ def test_harness_frame_vector():
     assert data == bytes([crc8_bitwise(b"\xf0\x06" + body)]) + body
 
 
+def test_harness_frame_vector_with_fault_sizes():
+    # valve -0.219 % = raw -219 = 0xF25 (s12), pressure +0.9 kPa = raw 180 = 0x0B4 (s12)
+    data, flags = F.pack_harness(5, F.CMD_ON, F.CMD_ON, 0, 0, 0.0, -0.219, 0.9)
+    assert flags == 0
+    body = bytes.fromhex("05 0A 00 00 25 4F 0B")  # bits 40..51 = 0xF25, bits 52..63 = 0x0B4
+    assert data == bytes([crc8_bitwise(b"\xf0\x06" + body)]) + body
+    h = F.unpack_harness(data)
+    assert (h.valve_size, h.pressure_size) == (pytest.approx(-0.219), pytest.approx(0.9))
+    assert F.pack_harness(0, F.CMD_ON, valve_size=3.0)[1] == F.HARN_RANGE  # saturated, said so
+
+
 def test_truth_frame_vector():
     data, flag = F.pack_truth(12345, True, False, True, -3.21, 10.0)
     assert not flag
@@ -197,9 +208,12 @@ def test_status_pack_equals_cantools(cnt, ign, run, stall, cyc, c_raw, t_raw):
     st.integers(0, 3),
     st.integers(0, 3),
     st.integers(F.LOAD_CMD.raw_min, F.LOAD_CMD.raw_max),
+    st.integers(F.VALVE_SIZE.raw_min, F.VALVE_SIZE.raw_max),
+    st.integers(F.PRESSURE_SIZE.raw_min, F.PRESSURE_SIZE.raw_max),
 )
-def test_harness_pack_equals_cantools(cnt, v, p, ld, cy, raw):
-    data, flags = F.pack_harness(cnt, v, p, ld, cy, raw * F.LOAD_CMD.factor)
+def test_harness_pack_equals_cantools(cnt, v, p, ld, cy, raw, rv, rp):
+    vs, ps = rv * F.VALVE_SIZE.factor, rp * F.PRESSURE_SIZE.factor
+    data, flags = F.pack_harness(cnt, v, p, ld, cy, raw * F.LOAD_CMD.factor, vs, ps)
     assert flags == 0
     ref = HARN.encode(
         {
@@ -210,12 +224,14 @@ def test_harness_pack_equals_cantools(cnt, v, p, ld, cy, raw):
             "LoadCmd": ld,
             "CycleCmd": cy,
             "LoadTorqueCmd": raw * F.LOAD_CMD.factor,
+            "ValveFaultSize": vs,
+            "PressureFaultSize": ps,
         },
         strict=True,
     )
     assert data == ref
     assert F.unpack_harness(data) == F.Harness(
-        F.E2E_OK, cnt, v, p, ld, cy, pytest.approx(raw * F.LOAD_CMD.factor)
+        F.E2E_OK, cnt, v, p, ld, cy, pytest.approx(raw * F.LOAD_CMD.factor), pytest.approx(vs), pytest.approx(ps)
     )
 
 

@@ -51,6 +51,8 @@ def test_units(db):
         "CoolantTemp": "degC",
         "TimeSinceStart": "s",
         "LoadTorqueCmd": "Nm",
+        "ValveFaultSize": "%",
+        "PressureFaultSize": "kPa",
         "TfdTrue": "Nm",
         "LoadTorque": "Nm",
     }

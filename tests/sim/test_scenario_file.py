@@ -99,7 +99,7 @@ def test_cli_cycles_from_a_file_and_repeated(tmp_path):
 def test_cli_scenario_choice_conflicts(tmp_path, capsys):
     p = write(tmp_path, "seed = 1\n")
     assert cli.main(["ecu", "--fast", "--scenario-file", str(p), "--valve-fault-at", "3"]) == 2
-    assert "error: scenario:" in capsys.readouterr().err
+    assert "error: valve_fault_at: (--valve-fault-at) cannot be combined" in capsys.readouterr().err
     assert cli.main(["ecu", "--fast", "--cycles", "0"]) == 2
     assert "error: cycles:" in capsys.readouterr().err
     assert cli.main(["ecu", "--fast", "--off-time", "0.01"]) == 2

@@ -55,7 +55,7 @@ def test_sim_plots(tmp_path):
         (["--valve-fault-at", "200"], "valve_fault_at"),
         (["--pressure-fault-at", "nan"], "pressure_fault_at"),
         (["--scenario", "nope"], "scenario"),
-        (["--scenario", "fig3-faulty", "--warm"], "scenario"),
+        (["--scenario", "fig3-faulty", "--warm"], "warm"),
     ],
 )
 def test_sim_bad_input_exit_2(tmp_path, capsys, argv, field):

@@ -17,7 +17,7 @@ import threading
 import numpy as np
 from idlemon.simbench import scenarios as S
 from idlemon.tools import busargs
-from idlemon.tools.scenario_args import add_scenario_arguments, scenario_from_args
+from idlemon.tools.scenario_args import add_scenario_arguments, scenario_rows
 
 from idlemon.errors import ConfigError
 
@@ -59,16 +59,7 @@ def add_subparser(subparsers) -> None:
 
 def cycle_rows(args: argparse.Namespace) -> list[np.ndarray]:
     """One scenario row per operation cycle, from the scenario arguments and --cycles."""
-    if getattr(args, "scenario_file", None):
-        explicit = (args.valve_fault_at is not None or args.pressure_fault_at is not None or args.load_pulse
-                    or args.cold is not None or args.warm or args.scenario)  # fmt: skip
-        if explicit:
-            raise ConfigError("scenario", "give a --scenario name, a --scenario-file, or explicit settings")
-        from idlemon.simbench import scenario_file
-
-        rows = scenario_file.load(args.scenario_file)
-    else:
-        rows = [scenario_from_args(args).table[0].copy()]
+    rows, _ = scenario_rows(args)
     n = args.cycles if args.cycles is not None else len(rows)
     if not 1 <= n <= 65535:
         raise ConfigError("cycles", f"must be in 1..65535, got {n}")
