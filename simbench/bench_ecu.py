@@ -21,14 +21,15 @@ from idlemon.simbench import scenarios as S
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--seconds", type=float, default=10.0, help="realtime measurement length, s (default 10)")
-    parser.add_argument("--fast-seconds", type=float, default=120.0,
-                        help="simulated seconds in the fast run (default 120: one scenario)")  # fmt: skip
+    parser.add_argument("--seconds", type=float, default=None,
+                        help="realtime measurement length, s (default 10)")  # fmt: skip
+    parser.add_argument("--fast-seconds", type=float, default=None,
+                        help="simulated seconds in the fast run, at least 2.5 (default 120: one scenario)")  # fmt: skip
     parser.add_argument("--bus", choices=("alone", "virtual", "hub", "both", "all"), default="all",
                         help="alone: a virtual bus nobody listens to (the ECU's own cost); virtual: with a "
                              "receiver thread; hub: through python-can-remote; both: virtual+hub; default all")
     parser.add_argument("--mode", choices=("fast", "realtime", "both"), default="both", help="default both")
-    parser.add_argument("--spin-us", type=float, default=0.0, help="realtime: busy-wait before deadlines, us")
+    parser.add_argument("--spin-us", type=float, default=None, help="realtime: busy-wait before deadlines, us")
     parser.add_argument("--no-baseline", action="store_true", help="skip the bare time.sleep pacing loop")
     parser.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
 
@@ -173,22 +174,33 @@ def _print(r: dict) -> None:
 def run(args: argparse.Namespace) -> int:
     from idlemon.errors import ConfigError
 
-    for name in ("seconds", "fast_seconds"):
-        v = getattr(args, name)
-        if not (np.isfinite(v) and 0.1 <= v <= 3600):
-            raise ConfigError(name.replace("_", "-"), f"must be in [0.1, 3600] s, got {v}")
+    # every argument given is used: the realtime ones are refused with --mode fast and the fast one with realtime
+    if args.mode == "fast":
+        for name, v in (("seconds", args.seconds), ("spin-us", args.spin_us), ("no-baseline", args.no_baseline)):
+            if v not in (None, False):
+                raise ConfigError(name, "is a realtime setting; --mode fast does not use it")
+    if args.mode == "realtime" and args.fast_seconds is not None:
+        raise ConfigError("fast-seconds", "is the fast run's length; --mode realtime does not use it")
+    seconds = 10.0 if args.seconds is None else args.seconds
+    fast_seconds = 120.0 if args.fast_seconds is None else args.fast_seconds
+    spin_us = 0.0 if args.spin_us is None else args.spin_us
+    for name, v, lo in (("seconds", seconds, 0.1), ("fast-seconds", fast_seconds, 2.5)):
+        if not (np.isfinite(v) and lo <= v <= 3600):
+            raise ConfigError(name, f"must be in [{lo:g}, 3600] s, got {v}")
+    if not (np.isfinite(spin_us) and 0 <= spin_us <= 5000):
+        raise ConfigError("spin-us", f"must be in [0, 5000] us, got {spin_us}")
     kinds = {"both": ("virtual", "hub"), "all": ("alone", "virtual", "hub")}.get(args.bus, (args.bus,))
     results = []
     if args.mode in ("fast", "both"):
         for kind in kinds:
-            results.append(bench_fast(kind, max(args.fast_seconds, 2.5)))
+            results.append(bench_fast(kind, fast_seconds))
             _print(results[-1])
     if args.mode in ("realtime", "both"):
         for kind in kinds:
-            results.append(bench_realtime(kind, args.seconds, args.spin_us * 1e-6))
+            results.append(bench_realtime(kind, seconds, spin_us * 1e-6))
             _print(results[-1])
         if not args.no_baseline:
-            results.append(bench_sleep_baseline(args.seconds))
+            results.append(bench_sleep_baseline(seconds))
             _print(results[-1])
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:

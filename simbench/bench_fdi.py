@@ -25,7 +25,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="scenario seed of the validation/test set (default 0)")
     p.add_argument("--n-val", type=int, default=1000, help="validation runs (default 1000)")
     p.add_argument("--n-test", type=int, default=1000, help="test runs (default 1000)")
-    p.add_argument("--n-fit", type=int, default=250, help="validation runs used to fit the residual normals")
+    p.add_argument("--n-fit", type=int, default=None,
+                   help="validation runs used to fit the model-based residual normals (default 250)")  # fmt: skip
     p.add_argument("--chunk", type=int, default=200, help="runs simulated at a time (memory ~ 0.6 MB per run)")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.add_argument("--plots", metavar="DIR", help="write Figures 8-11 as PNG files into DIR")
@@ -39,7 +40,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "and report it by group beside the paper protocol: "
                         + "; ".join(f"{k}: {v.description}" for k, v in populations.REGISTRY.items())
                         + " (default paper: the paper protocol only)")  # fmt: skip
-    p.add_argument("--n-population", type=int, default=1000, metavar="N",
+    p.add_argument("--n-population", type=int, default=None, metavar="N",
                    help="runs of the population (default 1000)")  # fmt: skip
     p.add_argument("--population-seed", type=int, default=None, metavar="S",
                    help="seed of the population's runs (default --seed)")  # fmt: skip
@@ -267,6 +268,11 @@ def run(args) -> int:
             raise ConfigError(name.replace("_", "-"), "needs at least 10 runs")
     if args.chunk < 1:
         raise ConfigError("chunk", "must be positive")
+    if args.method == "lda" and args.n_fit is not None:
+        raise ConfigError("n-fit", "fits the model-based method's residuals; the lda method fits nothing")
+    n_fit = 250 if args.n_fit is None else args.n_fit
+    if n_fit < 1:
+        raise ConfigError("n-fit", f"must be >= 1, got {n_fit}")
     t_all = time.perf_counter()
     n_half = max(args.n_val, args.n_test)
     sc = S.validation_test_set(seed=args.seed, n_runs=2 * n_half)
@@ -277,15 +283,21 @@ def run(args) -> int:
 
     pop = populations.get(args.population)
     pop_sc = None
-    if pop.name != "paper":  # the paper population is the paper protocol's test set, already rated
-        if args.n_population < 10:
+    if pop.name == "paper":  # the paper population is the paper protocol's test set, already rated
+        for name in ("n_population", "population_seed"):
+            if getattr(args, name) is not None:
+                raise ConfigError(name.replace("_", "-"), "goes with --population NAME other than paper (the paper "
+                                  "population is the test set: --n-test, --seed)")  # fmt: skip
+    else:
+        n_pop = 1000 if args.n_population is None else args.n_population
+        if n_pop < 10:
             raise ConfigError("n-population", "needs at least 10 runs")
         pseed = args.seed if args.population_seed is None else args.population_seed
-        pop_sc = pop.make(pseed, args.n_population)
+        pop_sc = pop.make(pseed, n_pop)
     results = {}
     for name in names:
         m = _method(name)
-        results[name] = evaluate(m, val, test, min(args.n_fit, args.n_val), args.chunk, not args.no_progress,
+        results[name] = evaluate(m, val, test, min(n_fit, args.n_val), args.chunk, not args.no_progress,
                                  args.float32)  # fmt: skip
         if pop_sc is not None:
             th = {f: results[name]["faults"][f]["threshold"] for f in E.FAULTS}

@@ -121,6 +121,14 @@ def measure(runs: int, ivp_runs: int, ivp_seconds: float, seed: int) -> dict:
 
 
 def run(args) -> int:
+    from idlemon.errors import ConfigError
+
+    for name in ("runs", "ivp_runs"):
+        v = getattr(args, name)
+        if v < 1:
+            raise ConfigError(name.replace("_", "-"), f"must be >= 1 (the figures are ratios), got {v}")
+    if not (math.isfinite(args.ivp_seconds) and 0.1 <= args.ivp_seconds <= P.DURATION_S):
+        raise ConfigError("ivp-seconds", f"must be in [0.1, {P.DURATION_S:g}] s, got {args.ivp_seconds}")
     res = measure(args.runs, args.ivp_runs, args.ivp_seconds, args.seed)
     if args.json:
         print(json.dumps(res, indent=2))

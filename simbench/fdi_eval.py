@@ -73,7 +73,14 @@ def concat(stats: list[ChunkStats]) -> ChunkStats:
 def roc(pre: np.ndarray, win: np.ndarray, onset: np.ndarray, n_grid: int = 400) -> dict:
     """Sweep the threshold over the envelopes of one fault. Returns thresholds, pfa, pd (fractions) and the
     chosen threshold (minimum average error (pfa + 1 - pd) / 2, the paper's northwest-most corner; within the
-    first run of candidates that reach the minimum, twice its lower end, capped at its geometric middle)."""
+    first run of candidates that reach the minimum, twice its lower end, capped at its geometric middle).
+
+    pfa: share of all runs whose statistic reaches the threshold before the fault's onset (the whole run if it
+    never has the fault). pd is run-level: share of the faulty runs that reach it in [onset, onset + 5 s) AND did
+    not reach it before the onset (a run alarming early counts as a false alarm, never as a detection), so pd
+    falls as the threshold falls far enough. pd_separate is the usual ROC's detection (the paper's Figure 11):
+    share of the faulty runs that reach it in [onset, onset + 5 s), counted on its own; it never falls as the
+    threshold falls."""
     has = onset >= 0
     vals = np.concatenate([pre, win[has]])
     vals = vals[np.isfinite(vals) & (vals > 0)]
@@ -91,6 +98,7 @@ def roc(pre: np.ndarray, win: np.ndarray, onset: np.ndarray, n_grid: int = 400) 
     det = (~fa) & has[None, :] & (win[None, :] >= grid[:, None])
     pfa = fa.mean(axis=1)
     pd = det.sum(axis=1) / max(1, has.sum())
+    pd_separate = (has[None, :] & (win[None, :] >= grid[:, None])).sum(axis=1) / max(1, has.sum())
     err = 0.5 * (pfa + 1.0 - pd)
     emin = err.min()
     best = np.flatnonzero(err <= emin + 1e-12)
@@ -102,7 +110,8 @@ def roc(pre: np.ndarray, win: np.ndarray, onset: np.ndarray, n_grid: int = 400) 
     # healthy statistic), at most the block's geometric middle, so that the delay stays short
     g_lo, g_hi = grid[best[0]], grid[stop]
     h = min(2.0 * g_lo, math.sqrt(g_lo * g_hi)) if g_lo > 0 else g_hi
-    return {"thresholds": grid, "pfa": pfa, "pd": pd, "threshold": float(h), "min_error": float(emin)}
+    return {"thresholds": grid, "pfa": pfa, "pd": pd, "pd_separate": pd_separate, "threshold": float(h),
+            "min_error": float(emin)}  # fmt: skip
 
 
 # ---------------------------------------------------------------- rates

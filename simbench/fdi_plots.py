@@ -16,19 +16,33 @@ def _plt():
     return plt
 
 
+def roc_point(r: dict, h: float) -> tuple[float, float, float]:
+    """(pfa, pd_separate, pd) in % of a threshold sweep at the threshold h (the first grid value >= h)."""
+    i = min(int(np.searchsorted(r["thresholds"], h)), len(r["thresholds"]) - 1)
+    return 100 * r["pfa"][i], 100 * r["pd_separate"][i], 100 * r["pd"][i]
+
+
 def roc_figure(path: Path, rocs: dict, result: dict, title: str) -> None:
-    """Figure 11: ROC per detector (validation), the chosen point marked, and a zoom of the northwest corner."""
+    """Figure 11: the ROC per detector on the validation set (detection and false alarm per run, each counted on
+    its own, as the paper draws it), the tuned threshold marked, a zoom of the northwest corner; dashed, the
+    run-level scoring the threshold is tuned with (a run that alarms before the fault's onset counts as a false
+    alarm and not as a detection, so its detection falls once early alarms are common)."""
     plt = _plt()
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.6))
+    # the two detectors' curves often share the left edge: the first one wide and pale under the second
+    style = {"valve": ("tab:blue", 4.0, 0.45, 13), "pressure": ("tab:green", 1.4, 1.0, 8)}
     for ax, zoom in zip(axes, (True, False), strict=False):
         for f, r in rocs.items():
-            pfa, pd = 100 * r["pfa"], 100 * r["pd"]
-            ax.plot(pfa, pd, ".-", ms=2, label=f"{f} detector")
-            v = result["faults"][f]["validation"]
-            ax.plot([v["false_alarm"]], [v["detection"]], "o", mfc="none", ms=9,
-                    label=f"{f}: h = {result['faults'][f]['threshold']:.3g}")  # fmt: skip
-        ax.set_xlabel("false alarm rate (%)")
-        ax.set_ylabel("detection rate (%)")
+            c, lw, alpha, ms = style.get(f, (None, 1.4, 1.0, 8))
+            pfa = 100 * r["pfa"]
+            ax.plot(pfa, 100 * r["pd_separate"], "-", color=c, lw=lw, alpha=alpha, label=f"{f} detector: ROC")
+            ax.plot(pfa, 100 * r["pd"], "--", color=c, lw=1.0, label=f"{f}: run-level scoring (early alarm = no "
+                    "detection)")  # fmt: skip
+            h = result["faults"][f]["threshold"]
+            x, y, _ = roc_point(r, h)
+            ax.plot([x], [y], "o", mfc="none", mec=c, ms=ms, mew=1.5, label=f"{f}: tuned h = {h:.3g}")
+        ax.set_xlabel("false alarm probability per run (%)")
+        ax.set_ylabel("detection probability per faulty run (%)")
         ax.grid(alpha=0.3)
         if zoom:
             ax.set_xlim(-0.5, 10)
@@ -38,8 +52,11 @@ def roc_figure(path: Path, rocs: dict, result: dict, title: str) -> None:
             ax.set_xlim(-2, 102)
             ax.set_ylim(-2, 102)
             ax.set_title(title)
-            ax.legend(fontsize=8, loc="lower right")
-    fig.tight_layout()
+            ax.legend(fontsize=7, loc="lower right")
+    fig.text(0.5, 0.005, "ROC: a run is a false alarm if it alarms before the onset (or at all without the fault), "
+             "and a detection if it alarms within 5 s after the onset, each counted on its own",
+             ha="center", va="bottom", fontsize=7.5)  # fmt: skip
+    fig.tight_layout(rect=(0, 0.04, 1, 1))
     fig.savefig(path, dpi=110)
     plt.close(fig)
 

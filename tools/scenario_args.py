@@ -71,8 +71,8 @@ def _check_finite(args: argparse.Namespace) -> None:
 def _refuse_defining(args: argparse.Namespace, base: str) -> None:
     for dest, opt in _DEFINING.items():
         if getattr(args, dest, None) not in (None, False, []):
-            raise ConfigError(dest, f"({opt}) cannot be combined with {base}: it defines the scenario (only "
-                              "--seed, --duration, --noise, --kv0, --load-nm and the fault sizes apply on top)")
+            why = "it defines the scenario (only --seed, --duration, --noise, --kv0, --load-nm and the fault sizes "
+            raise ConfigError(dest, f"({opt}) cannot be combined with {base}: {why}apply on top)")
 
 
 def overrides(args: argparse.Namespace) -> dict:

@@ -92,8 +92,9 @@ def _timeline(mon, rows) -> None:
     lines = []
     for i, (row, t_start) in enumerate(zip(rows, starts, strict=False)):
         lines.append((t_start, f"cycle {i + 1}: ignition on"))
-        for col, name, key in ((S.COL_T_VALVE, "IAC valve fault (+0.219 %)", "valve alarm"),
-                               (S.COL_T_PRESS, "MAP sensor fault (+1.797 kPa)", "pressure alarm")):  # fmt: skip
+        for col, name, key in ((S.COL_T_VALVE, f"IAC valve fault ({row[S.COL_F_VALVE]:+g} %)", "valve alarm"),
+                               (S.COL_T_PRESS, f"MAP sensor fault ({row[S.COL_F_PRESS]:+g} kPa)",
+                                "pressure alarm")):  # fmt: skip
             onset = row[col]
             if not math.isfinite(onset):
                 continue

@@ -46,7 +46,7 @@ def add_subparser(subparsers) -> None:
     g.add_argument("--send-timeout", type=float, default=None, metavar="S",
                    help="how long one send may wait for room in a full buffer before the frame is counted as "
                         "not sent (default: 0 in realtime, 1 s in fast mode)")  # fmt: skip
-    g.add_argument("--spin-us", type=float, default=0.0, metavar="US",
+    g.add_argument("--spin-us", type=float, default=None, metavar="US",
                    help="realtime: busy-wait the last US microseconds before each deadline (default 0)")
     g.add_argument("--max-seconds", type=float, default=None, metavar="S",
                    help="stop after S seconds of simulated time (slots), whatever the scenario says")
@@ -112,7 +112,10 @@ def run(args: argparse.Namespace) -> int:
     rows = cycle_rows(args)
     if not (math.isfinite(args.off_time) and args.off_time >= 0.1):
         raise ConfigError("off-time", f"must be at least 0.1 s, got {args.off_time}")
-    if not (math.isfinite(args.spin_us) and 0 <= args.spin_us <= 5000):
+    if args.spin_us is not None and not args.realtime:
+        raise ConfigError("spin-us", "busy-waits before --realtime deadlines; --fast has none")
+    spin_us = 0.0 if args.spin_us is None else args.spin_us
+    if not (math.isfinite(spin_us) and 0 <= spin_us <= 5000):
         raise ConfigError("spin-us", f"must be in [0, 5000] us, got {args.spin_us}")
     if args.speed is not None and not args.realtime:
         raise ConfigError("speed", "paces --realtime; --fast is not paced")
@@ -136,7 +139,7 @@ def run(args: argparse.Namespace) -> int:
     config = busargs.bus_config(args)
     with busargs.open_bus(args) as bus:
         ecu = sim_ecu.SimulatorEcu(bus, rows, realtime=args.realtime, truth=args.truth, off_time_s=args.off_time,
-                             spin_s=args.spin_us * 1e-6, send_timeout_s=args.send_timeout, speed=speed,
+                             spin_s=spin_us * 1e-6, send_timeout_s=args.send_timeout, speed=speed,
                              max_slots=max_slots, first_cycle=args.first_cycle,
                              on_event=on_event)  # fmt: skip
         dur = sum(r[S.COL_DURATION] for r in rows)

@@ -29,20 +29,23 @@ def run(args) -> int:
             "out", f"unknown output type {out.suffix!r}: use .npz, .csv, .blf, .asc, .log or .trc"
         )
     sc = scenario_from_args(args)
+    from idlemon.simbench import plant, runio
+
     if suffix in CAN_LOG_SUFFIXES:
         from idlemon.simbench import canlog
 
         canlog.write_can_log(sc.table[0], out)
         print(f"wrote {out}")
-        return 0
-    from idlemon.simbench import plant, runio
-
+        if not (args.plot or args.states_plot):
+            return 0
+    # the plots (and the npz/csv files) come from the batch kernel, which gives the same samples as the ECU
     b = plant.simulate_batch(sc.table, keep_truth=True)
     if suffix == ".npz":
         runio.save_npz(b, out)
-    else:
+    elif suffix == ".csv":
         runio.save_csv(b, out)
-    print(f"wrote {out}: {b.t.size} samples from {b.t[0]:.3f} s to {b.t[-1]:.3f} s ({sc.name or 'custom'})")
+    if suffix not in CAN_LOG_SUFFIXES:
+        print(f"wrote {out}: {b.t.size} samples from {b.t[0]:.3f} s to {b.t[-1]:.3f} s ({sc.name or 'custom'})")
     if b.stalled[0]:
         print(f"warning: the engine stalled (speed below 300 rpm) at {b.stall_t[0]:.3f} s", file=sys.stderr)
     if args.plot or args.states_plot:
