@@ -42,8 +42,9 @@ KEYS = {
 }  # fmt: skip
 
 
-def row_from_settings(settings: dict, where: str = "") -> np.ndarray:
-    """One validated scenario row from a dict of the keys above."""
+def row_from_settings(settings: dict, where: str = "", notes: list | None = None) -> np.ndarray:
+    """One validated scenario row from a dict of the keys above; notes for the user (a named scenario shortened
+    by `duration` before one of its events) are appended to ``notes``."""
     pre = f"{where}." if where else ""
     for key, val in settings.items():
         if key not in KEYS:
@@ -63,9 +64,11 @@ def row_from_settings(settings: dict, where: str = "") -> np.ndarray:
         try:
             base = S.named(settings["scenario"], seed=seed).table[0]
             kw = {k: float(v) for k, v in settings.items() if k in S.OVERRIDES and k != "seed"}
-            row, _ = S.with_settings(base, **kw)
+            row, said = S.with_settings(base, **kw)
         except ConfigError as exc:
             raise ConfigError(pre + exc.field, str(exc).split(": ", 1)[-1]) from None
+        if notes is not None:
+            notes += [f"{pre}{n}" if pre else n for n in said]
         return row
     if "warm" in settings and "cold" in settings:
         raise ConfigError(pre + "warm", "give either warm or cold, not both")
@@ -90,7 +93,7 @@ def row_from_settings(settings: dict, where: str = "") -> np.ndarray:
     return sc.table[0].copy()
 
 
-def load(path: str | Path) -> list[np.ndarray]:
+def load(path: str | Path, notes: list | None = None) -> list[np.ndarray]:
     """The scenario rows of a TOML file: one per [[cycle]] table, or a single one.
 
     The keys are those above (``idlemon sim --scenario-file`` reads the same, one run only);
@@ -104,7 +107,7 @@ def load(path: str | Path) -> list[np.ndarray]:
         raise ConfigError("scenario-file", f"{str(path)!r} is not valid TOML: {exc}") from None
     cycles = doc.pop("cycle", None)
     if cycles is None:
-        return [row_from_settings(doc)]
+        return [row_from_settings(doc, notes=notes)]
     if not (isinstance(cycles, list) and cycles and all(isinstance(c, dict) for c in cycles)):
         raise ConfigError("cycle", "must be a non-empty array of tables ([[cycle]])")
     rows = []
@@ -115,5 +118,5 @@ def load(path: str | Path) -> list[np.ndarray]:
             merged.pop("warm", None)
             merged.pop("cold", None)
         merged.update(c)
-        rows.append(row_from_settings(merged, where=f"cycle[{i}]"))
+        rows.append(row_from_settings(merged, where=f"cycle[{i}]", notes=notes))
     return rows

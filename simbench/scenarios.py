@@ -45,6 +45,9 @@ COL_DURATION = 12  # run length, s
 COL_NOISE = 13  # sensor noise scale (1 = the paper's SNRs, 0 = noise-free)
 COL_EXTRA_LOAD = 14  # constant extra load torque, Nm (runtime injection by the simulator ECU)
 NCOL = 15
+# A new column goes after the last one, with its name in COLUMN_NAMES, a default in blank_row that reproduces the
+# paper's runs (so that every existing row, named scenario and data set stays bit-identical), a range check in
+# validate_row, and, if the command line may set it on top of a scenario, an entry in OVERRIDES.
 
 COLUMN_NAMES = (
     "seed", "z", "kv0", "t_valve", "t_press", "f_valve", "f_press",

@@ -126,3 +126,15 @@ def test_harness_cli_refuses_a_size_without_on_and_a_size_that_does_not_fit(caps
     assert "error: pressure-fault-size" in capsys.readouterr().err
     assert main([*base, "--valve", "on", "--valve-fault-size", "0.0001"]) == 2
     assert "rounds to 0" in capsys.readouterr().err
+
+
+def test_a_named_scenario_in_a_file_shortened_by_its_duration_says_what_it_drops(tmp_path, capsys):
+    p = tmp_path / "s.toml"
+    p.write_text('scenario = "fig3-faulty"\nduration = 50.0\n')
+    notes = []
+    (row,) = SF.load(p, notes)
+    assert row[S.COL_T_PRESS] == np.inf and row[S.COL_T_VALVE] == 20.0 and row[S.COL_ON1] == 40.0
+    assert notes == ["the run ends at 50 s, before the pressure fault at 80 s: it does not happen",
+                     "the run ends at 50 s, before load pulse 2 at 75 s: it does not happen"]  # fmt: skip
+    assert main(["sim", "--scenario-file", str(p), "--out", str(tmp_path / "x.npz")]) == 0
+    assert "before the pressure fault at 80 s" in capsys.readouterr().err

@@ -106,7 +106,11 @@ def base_rows(args: argparse.Namespace) -> tuple[list[np.ndarray], str]:
 
         from idlemon.simbench import scenario_file
 
-        return scenario_file.load(args.scenario_file), Path(args.scenario_file).stem
+        notes: list[str] = []
+        rows = scenario_file.load(args.scenario_file, notes)
+        for note in notes:
+            print(f"note: {args.scenario_file}: {note}", file=sys.stderr)
+        return rows, Path(args.scenario_file).stem
     given = {k: v for k, v in overrides(args).items() if v is not None}
     sc = S.from_args(
         cold=0.0 if args.warm else (1.0 if args.cold is None else args.cold),
