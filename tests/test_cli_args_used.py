@@ -117,6 +117,11 @@ def test_ecu_applies_the_settings_on_top_of_every_cycle_of_a_file_and_runs_the_d
     assert '"samples": 1000' in capsys.readouterr().out
 
 
+def test_monitor_refuses_a_negative_report_period(capsys):
+    assert main(["monitor", "--duration", "1", "--report-every", "-1"]) == 2  # it printed every 0.2 s
+    assert "error: report-every" in capsys.readouterr().err
+
+
 def test_ecu_refuses_spin_without_realtime(capsys):
     assert main(["ecu", "--fast", "--duration", "3", "--spin-us", "50"]) == 2
     assert "error: spin-us" in capsys.readouterr().err

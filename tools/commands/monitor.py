@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import signal
 import sys
 import threading
@@ -53,6 +54,8 @@ def run(args) -> int:
 
     if args.duration is not None and not args.duration > 0:
         raise ConfigError("duration", f"must be > 0 seconds, got {args.duration}")
+    if not (args.report_every >= 0 and math.isfinite(args.report_every)):
+        raise ConfigError("report-every", f"must be >= 0 seconds (0 = never), got {args.report_every}")
     logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stderr)
     bus = busargs.open_bus(args)
     stop = threading.Event()
