@@ -154,13 +154,13 @@ def _group_stats(first: np.ndarray, onset: np.ndarray, j: int, mask: np.ndarray)
     mis = single & (fo >= 0) & (fo >= on)
     delays = (fj[det] - on[det]) * E.TS
     n = int(has.sum())
-    return {
+    return {  # None (JSON null) where a group has no run / no detection
         "n_runs": n, "n_single": int(single.sum()), "n_detected": int(det.sum()),
-        "detection": 100.0 * det.sum() / n if n else float("nan"),
+        "detection": 100.0 * det.sum() / n if n else None,
         "n_before_onset": int(before.sum()), "n_late": int(late.sum()), "n_missed": int(missed.sum()),
         "n_misisolated": int(mis.sum()),
-        "delay_median_s": float(np.median(delays)) if delays.size else float("nan"),
-        "delay_p95_s": float(np.percentile(delays, 95)) if delays.size else float("nan"),
+        "delay_median_s": float(np.median(delays)) if delays.size else None,
+        "delay_p95_s": float(np.percentile(delays, 95)) if delays.size else None,
     }  # fmt: skip
 
 
@@ -210,10 +210,10 @@ def _population_table(rep: dict, method: str) -> str:
         for g in [*rep["faults"][f]["groups"], {"group": "all", **rep["faults"][f]["all"]}]:
             if not g["n_runs"]:
                 continue
+            delay = "-" if g["delay_median_s"] is None else f"{g['delay_median_s']:.3f}/{g['delay_p95_s']:.3f}"
             lines.append(f"{f:<9} {g['group']:<12} {g['n_runs']:>5} {g['n_detected']:>9} {g['detection']:>7.2f} "
                          f"{g['n_before_onset']:>6} {g['n_late']:>5} {g['n_missed']:>6} "
-                         f"{g['n_misisolated']:>4}/{g['n_single']:<4} "
-                         f"{g['delay_median_s']:>7.3f}/{g['delay_p95_s']:<8.3f}")  # fmt: skip
+                         f"{g['n_misisolated']:>4}/{g['n_single']:<4} {delay:>16}")  # fmt: skip
     h = rep["healthy"]
     lines.append(f"healthy runs {h['n_runs']}: false alarms "
                  + ", ".join(f"{f} {n}" for f, n in h["n_false_alarm"].items()))  # fmt: skip
