@@ -183,8 +183,8 @@ def population_report(first: np.ndarray, pop, sc: S.Scenarios) -> dict:
             if st["n_runs"]:
                 targets["detection"][f"{f} {sign}"] = {"n_runs": st["n_runs"], "detection": st["detection"]}
     healthy = (onset < 0).all(axis=1)
-    out["healthy"] = {"n_runs": int(healthy.sum()),
-                      "n_false_alarm": {f: int((healthy & (first[:, j] >= 0)).sum()) for j, f in enumerate(E.FAULTS)}}
+    fa = {f: int((healthy & (first[:, j] >= 0)).sum()) for j, f in enumerate(E.FAULTS)}
+    out["healthy"] = {"n_runs": int(healthy.sum()), "n_false_alarm": fa}
     det_ok = all(d["detection"] >= TARGET_DETECTION for d in targets["detection"].values())
     targets["met"] = bool(targets["misisolated"] == 0 and det_ok and targets["detection"])
     out["targets"] = targets
