@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from idlemon.firmware import frames as F
-from idlemon.simbench import ecu as E
+from idlemon.simbench import ecu as sim_ecu
 from idlemon.simbench import params as P
 from idlemon.simbench import plant, runio
 from idlemon.simbench import scenario_file as SF
@@ -91,7 +91,7 @@ def _harness(core, counter=[0], **kw):  # noqa: B006 - a rolling counter shared 
 
 def test_harness_frame_carries_the_size_of_a_forced_fault():
     row = S.from_args(duration=3.0, cold=0.0, noise=0.0).table[0]
-    core = E.EcuCore([row, row], off_time_s=0.2)
+    core = sim_ecu.EcuCore([row, row], off_time_s=0.2)
     for _ in range(100):
         core.step()
     assert _harness(core, pressure_cmd=F.CMD_ON, pressure_size=-1.2)

@@ -4,64 +4,64 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from idlemon.simbench import bench_fdi as B
+from idlemon.simbench import bench_fdi
 from idlemon.simbench import fdi_eval as E
 from idlemon.simbench import params as P
-from idlemon.simbench import populations as POP
+from idlemon.simbench import populations
 from idlemon.simbench import scenarios as S
 
 from idlemon.errors import ConfigError
 
 
 def test_paper_population_is_the_paper_test_half():
-    sc = POP.get("paper").make(0, 50)
+    sc = populations.get("paper").make(0, 50)
     ref = S.validation_test_set(seed=0, n_runs=100).table[50:]
     assert np.array_equal(sc.table, ref)
 
 
 def test_sizes_population_draws_both_signs_over_the_range_from_held_out_seeds():
-    sc = POP.get("sizes").make(0, 600)
+    sc = populations.get("sizes").make(0, 600)
     paper = S.validation_test_set(seed=0, n_runs=2000).table
     training = S.training_set(seed=0, n_per_class=100).table
     assert not set(sc.table[:, S.COL_SEED]) & (set(paper[:, S.COL_SEED]) | set(training[:, S.COL_SEED]))
     for j in (0, 1):
-        m = POP.size_multiple(sc, j)
+        m = populations.size_multiple(sc, j)
         assert np.all((np.abs(m) >= 0.25 - 1e-12) & (np.abs(m) <= 3.0 + 1e-12))
         assert 0.4 < (m > 0).mean() < 0.6
         # log-uniform: about as many runs below as above the paper's size ln(1/0.25) / ln(12) = 0.56
         assert 0.48 < (np.abs(m) < 1.0).mean() < 0.64
     on = sc.table[:, [S.COL_T_VALVE, S.COL_T_PRESS]]
-    assert np.nanmax(np.where(np.isfinite(on), on, np.nan)) <= POP.SIZES_LAST_ONSET_S
+    assert np.nanmax(np.where(np.isfinite(on), on, np.nan)) <= populations.SIZES_LAST_ONSET_S
     # the disturbance columns follow the paper's distribution
     assert sc.table[:, S.COL_KV0].min() >= 0.97 and sc.table[:, S.COL_KV0].max() <= 1.03
     assert np.isfinite(sc.table[:, S.COL_ON1]).all()
-    assert np.array_equal(POP.get("sizes").make(0, 600).table, sc.table)  # reproducible from the seed
+    assert np.array_equal(populations.get("sizes").make(0, 600).table, sc.table)  # reproducible from the seed
 
 
 def test_registry_adds_a_population_with_one_call_and_names_unknown_ones():
     def make(seed, n):
-        sc = POP.get("paper").make(seed, n)
+        sc = populations.get("paper").make(seed, n)
         sc.table[:, S.COL_NOISE] = 2.0
         return sc
 
     try:
-        pop = POP.register("test-noisy", make, "paper runs with twice the noise")
-        assert POP.get("test-noisy") is pop and pop.breakdown(make(0, 10), 0)[0][0] == "all"
+        pop = populations.register("test-noisy", make, "paper runs with twice the noise")
+        assert populations.get("test-noisy") is pop and pop.breakdown(make(0, 10), 0)[0][0] == "all"
         with pytest.raises(ValueError):
-            POP.register("test-noisy", make, "again")
+            populations.register("test-noisy", make, "again")
     finally:
-        POP.REGISTRY.pop("test-noisy", None)
+        populations.REGISTRY.pop("test-noisy", None)
     with pytest.raises(ConfigError) as exc:
-        POP.get("nope")
+        populations.get("nope")
     assert exc.value.field == "population"
 
 
 def test_size_bins_cover_every_faulty_run_once():
-    sc = POP.get("sizes").make(3, 300)
+    sc = populations.get("sizes").make(3, 300)
     for j in (0, 1):
-        groups = POP.by_size_and_sign(sc, j)
+        groups = populations.by_size_and_sign(sc, j)
         total = sum(m.astype(int) for _, m in groups)
-        has = np.isfinite(sc.table[:, POP.FAULT_COLS[j][0]])
+        has = np.isfinite(sc.table[:, populations.FAULT_COLS[j][0]])
         assert np.array_equal(total, has.astype(int))
 
 
@@ -80,7 +80,7 @@ def test_report_counts_detection_misisolation_and_alarms_before_onset():
     first[2, 1] = k(42.0)
     first[3, 1] = k(20.0)
     first[4, 0] = k(80.0)  # healthy run: a valve false alarm
-    rep = B.population_report(first, POP.REGISTRY["sizes"], sc)
+    rep = bench_fdi.population_report(first, populations.REGISTRY["sizes"], sc)
     v, p = rep["faults"]["valve"]["all"], rep["faults"]["pressure"]["all"]
     assert (v["n_runs"], v["n_detected"], v["n_missed"], v["n_misisolated"]) == (2, 1, 1, 1)
     assert v["delay_median_s"] == pytest.approx(2.0)
