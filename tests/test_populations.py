@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from idlemon.simbench import bench_fdi
+from idlemon.simbench import bench_fdi, populations
 from idlemon.simbench import fdi_eval as E
 from idlemon.simbench import params as P
-from idlemon.simbench import populations
 from idlemon.simbench import scenarios as S
 
 from idlemon.errors import ConfigError
