@@ -25,16 +25,27 @@ HELPERS = ("idlemon.tools.scenario_args", "idlemon.tools.busargs", "idlemon.simb
 
 
 def _subparsers(parser):
-    return next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices
+    found = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    return found[0].choices if found else None
+
+
+def _loaded(parser):
+    """The parser with its arguments (a parser that adds them only when it parses gets them now)."""
+    load = getattr(parser, "_loader", None)
+    if load is not None:
+        parser._loader = None
+        load(parser)
+    return parser
 
 
 def _commands():
     out = []
     for name, sp in _subparsers(build_parser()).items():
-        if sp.get_default("func") is None:  # a group of subcommands (bench)
-            out += [(f"{name} {n}", p) for n, p in _subparsers(sp).items()]
+        group = _subparsers(sp)
+        if group is not None:  # a group of subcommands (bench)
+            out += [(f"{name} {n}", _loaded(p)) for n, p in group.items()]
         else:
-            out.append((name, sp))
+            out.append((name, _loaded(sp)))
     return out
 
 
