@@ -15,8 +15,9 @@ import numpy as np
 import pytest
 from idlemon.simbench import runio
 from idlemon.simbench import scenarios as S
-from idlemon.tools import cmd_ecu, scenario_args
+from idlemon.tools import scenario_args
 from idlemon.tools.cli import build_parser, main
+from idlemon.tools.commands import ecu as cmd_ecu
 
 # options whose use is implicit, with the reason
 IMPLICIT = {("elm327", "pty"): "the other choice of the required pair --pty / --tcp: no --tcp means --pty"}
@@ -148,7 +149,7 @@ def test_explicit_settings_still_validate_against_their_own_duration():
 
 
 def test_demo_timeline_names_the_scenarios_fault_sizes(capsys):
-    from idlemon.tools import cmd_demo
+    from idlemon.tools.commands import demo as cmd_demo
 
     row, _ = S.with_settings(S.named("fig3-faulty").table[0], valve_fault_size=-0.1)
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from idlemon.firmware import frames as F
+from idlemon.firmware.core import frames as F
 from idlemon.simbench import ecu as sim_ecu
 from idlemon.simbench import params as P
 from idlemon.simbench import plant, runio
