@@ -56,19 +56,19 @@ def _cold(t, z):
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def _mdot_thr(theta_act):
+def _mdot_thr(theta_act, k_thr):
+    """Choked flow through the valve at opening theta_act (%), k_thr = AMB_KTHR."""
     th = theta_act
     if th < P.TH_MIN:
         th = P.TH_MIN
     elif th > P.TH_MAX:
         th = P.TH_MAX
-    return P.K_THR * math.sqrt(P.A1 * th * th + P.A2 * th + P.A3)
+    return k_thr * math.sqrt(P.A1 * th * th + P.A2 * th + P.A3)
 
 
 _MASK = NH - 1
 _R_VM = P.R / P.VM
 _PORT = P.VD / (120.0 * P.R)
-_KT0 = P.KAPPA * P.T0
 _INV_WARM = 1.0 / P.WARMUP_S
 
 
@@ -86,12 +86,23 @@ def _pm_delayed(hist, j, inv_h, pm_init, td):
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def _deriv(t, m, tm, n, mdot_thr, t_load, z, kv0, hist, j, inv_h, pm_init):
-    """(dm/dt, dTm/dt, dN/dt) of e2..e9 with the delayed pressure from the history."""
+def _subsonic(pm, pa):
+    """Throttle flow below choking, as a fraction of the choked flow: Psi(pm/pa) / Psi*, 0 for pm >= pa."""
+    pr = pm / pa
+    if pr >= 1.0:
+        return 0.0
+    return math.sqrt(_PSI_C * (pr ** (2.0 / P.KAPPA) - pr ** ((P.KAPPA + 1.0) / P.KAPPA)))
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _deriv(t, m, tm, n, mdot_thr, t_load, z, kv0, hist, j, inv_h, pm_init, amb):
+    """(dm/dt, dTm/dt, dN/dt) of e2..e9 with the delayed pressure from the history; amb = _ambient(row)."""
     pm = m * tm * _R_VM
+    if pm > amb[AMB_PCRIT]:  # the valve no longer chokes (never at the paper's ambient and loads)
+        mdot_thr = mdot_thr * _subsonic(pm, amb[AMB_PA])
     w = t * _INV_WARM
     cold = z * (1.0 - w) if w < 1.0 else 0.0
-    mdot_port = _PORT * n / tm * (P.A4 * pm - P.A5) * (kv0 * (1.0 + P.KV_COLD_GAIN * cold))
+    mdot_port = _PORT * n / tm * (P.A4 * pm - amb[AMB_A5]) * (kv0 * (1.0 + P.KV_COLD_GAIN * cold))
     if n > 30.0 / P.TAU_MAX:
         tau = 30.0 / n
         if tau < P.TAU_MIN:
@@ -99,13 +110,63 @@ def _deriv(t, m, tm, n, mdot_thr, t_load, z, kv0, hist, j, inv_h, pm_init):
     else:
         tau = P.TAU_MAX
     pm_d = _pm_delayed(hist, j, inv_h, pm_init, t - tau)
-    t_ind = P.G * (P.A6 * pm_d + P.A7)
+    t_ind = P.G * (amb[AMB_A6] * pm_d + P.A7) + amb[AMB_PUMP]
     t_fri = _t_fw(n) * (1.0 + P.COLD_GAIN * cold)
     return (
         mdot_thr - mdot_port,
-        (mdot_thr * (_KT0 - tm) - mdot_port * (P.KAPPA - 1.0) * tm) / m,
+        (mdot_thr * (amb[AMB_KTA] - tm) - mdot_port * (P.KAPPA - 1.0) * tm) / m,
         (t_ind - t_fri - t_load) * P.K_N,
     )
+
+
+# --- ambient constants of one run (amb array, from the row's ambient pressure and temperature) ---
+AMB_PA = 0  # ambient pressure, Pa
+AMB_KTHR = 1  # choked-flow constant K_THR pa/P0 sqrt(T0/Ta), kg/(s m^2)
+AMB_A5 = 2  # port-flow offset A5 pa/P0, Pa (residual gas at exhaust pressure ~ ambient)
+AMB_A6 = 3  # torque slope A6 T0/Ta, Nm/Pa (charge density at the manifold temperature Ta)
+AMB_PUMP = 4  # pumping-torque change VD/(4 pi) (P0 - pa), Nm (exhaust back pressure ~ ambient)
+AMB_KTA = 5  # kappa Ta, K (enthalpy of the inflow, e5)
+AMB_TA = 6  # ambient temperature, K
+AMB_PCRIT = 7  # manifold pressure above which the valve stops choking, Pa
+NAMB = 8
+_PSI_C = 2.0 / (P.KAPPA - 1.0) / ((2.0 / (P.KAPPA + 1.0)) ** ((P.KAPPA + 1.0) / (P.KAPPA - 1.0)))
+PR_CRIT = (2.0 / (P.KAPPA + 1.0)) ** (P.KAPPA / (P.KAPPA - 1.0))  # 0.528
+
+
+@nb.njit(cache=True, error_model="numpy")
+def ambient(p_amb_kpa, t_amb_k, amb):
+    """Fill amb (NAMB) for an ambient pressure (kPa) and temperature (K). At the paper's 99.79 kPa and 298 K
+    every factor is exactly 1 (and the pumping change exactly 0), so the paper's runs are bit-identical."""
+    ratio = p_amb_kpa / S.P_AMB_KPA
+    amb[AMB_PA] = P.P0 * ratio
+    amb[AMB_KTHR] = P.K_THR * (ratio * math.sqrt(P.T0 / t_amb_k))
+    amb[AMB_A5] = P.A5 * ratio
+    amb[AMB_A6] = P.A6 * (P.T0 / t_amb_k)
+    amb[AMB_PUMP] = P.VD / (4.0 * math.pi) * (P.P0 - amb[AMB_PA])
+    amb[AMB_KTA] = P.KAPPA * t_amb_k
+    amb[AMB_TA] = t_amb_k
+    amb[AMB_PCRIT] = PR_CRIT * amb[AMB_PA]
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _acc_level(t, on, rise, off, fall):
+    lv = 1.0 if rise <= 0.0 or t >= on + rise else (t - on) / rise
+    if t >= off:
+        lf = 0.0 if fall <= 0.0 or t >= off + fall else 1.0 - (t - off) / fall
+        if lf < lv:
+            lv = lf
+    return lv
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _accessories(row, t, t_load):
+    """t_load plus the accessory slots' torque at t (slots not yet on add nothing, not even 0.0)."""
+    for i in range(S.N_ACC):
+        c = S.COL_ACC + S.ACC_W * i
+        if t >= row[c + S.ACC_ON]:
+            t_load += row[c + S.ACC_NM] * _acc_level(t, row[c + S.ACC_ON], row[c + S.ACC_RISE],
+                                                     row[c + S.ACC_OFF], row[c + S.ACC_FALL])  # fmt: skip
+    return t_load
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
@@ -127,27 +188,43 @@ def _gauss_pair(rng, out):
 
 
 @nb.njit(cache=True, error_model="numpy")
-def equilibrium(t_extra, kv, f_valve):
-    """(Pm Pa, m kg, theta_cmd %) at 800 rpm, Tm = T0, carrying t_extra Nm above warm friction."""
+def equilibrium_at(t_extra, kv, f_valve, amb):
+    """(Pm Pa, m kg, theta_cmd %) at 800 rpm, Tm = Ta, carrying t_extra Nm above warm friction, in the ambient
+    of amb (``ambient``). theta_cmd is above TH_MAX when the valve cannot pass the air (the engine will stall)."""
     t_tot = _t_fw(P.N_SET) + t_extra
-    pm = (t_tot / P.G - P.A7) / P.A6
-    mdot = P.VD * P.N_SET / (120.0 * P.R * P.T0) * (P.A4 * pm - P.A5) * kv
-    p_area = (mdot / P.K_THR) ** 2
+    pm = ((t_tot - amb[AMB_PUMP]) / P.G - P.A7) / amb[AMB_A6]
+    ta = amb[AMB_TA]
+    mdot = P.VD * P.N_SET / (120.0 * P.R * ta) * (P.A4 * pm - amb[AMB_A5]) * kv
+    k_thr = amb[AMB_KTHR]
+    if pm > amb[AMB_PCRIT]:
+        k_thr = k_thr * max(_subsonic(pm, amb[AMB_PA]), 1e-3)
+    p_area = (mdot / k_thr) ** 2
     # invert a1 th^2 + a2 th + a3 = p on the branch th >= TH_MIN
     th = (-P.A2 + math.sqrt(P.A2 * P.A2 - 4.0 * P.A1 * (P.A3 - p_area))) / (2.0 * P.A1)
-    return pm, pm * P.VM / (P.R * P.T0), th - f_valve
+    return pm, pm * P.VM / (P.R * ta), th - f_valve
+
+
+@nb.njit(cache=True, error_model="numpy")
+def equilibrium(t_extra, kv, f_valve):
+    """(Pm Pa, m kg, theta_cmd %) at 800 rpm, Tm = T0, carrying t_extra Nm above warm friction (paper ambient)."""
+    amb = np.empty(NAMB)
+    ambient(S.P_AMB_KPA, P.T0, amb)
+    return equilibrium_at(t_extra, kv, f_valve, amb)
 
 
 @nb.njit(cache=True, error_model="numpy")
 def init_state(row, x, hist, rng):
-    """Start a run at t = 0 in equilibrium with its initial cold friction (no load, no fault before 2 s)."""
+    """Start a run at t = 0 in equilibrium with its initial cold friction and the loads present at t = 0
+    (accessories switched on at 0; no fault before 2 s)."""
+    amb = np.empty(NAMB)
+    ambient(row[S.COL_P_AMB], row[S.COL_T_AMB], amb)
     z = row[S.COL_Z]
     kv = row[S.COL_KV0] * (1.0 + P.KV_COLD_GAIN * z)
-    t_extra = _t_fw(P.N_SET) * P.COLD_GAIN * z + row[S.COL_EXTRA_LOAD]
+    t_extra = _accessories(row, 0.0, _t_fw(P.N_SET) * P.COLD_GAIN * z + row[S.COL_EXTRA_LOAD])
     f_v = row[S.COL_F_VALVE] if row[S.COL_T_VALVE] <= 0.0 else 0.0
-    pm, m, th = equilibrium(t_extra, kv, f_v)
+    pm, m, th = equilibrium_at(t_extra, kv, f_v, amb)
     x[X_M] = m
-    x[X_TM] = P.T0
+    x[X_TM] = amb[AMB_TA]
     x[X_N] = P.N_SET
     x[X_I] = th - P.THETA0  # integrator preset: the controller starts at its equilibrium
     x[X_D] = 0.0
@@ -174,6 +251,11 @@ def _advance(row, x, hist, rng, n_samples, nsub, y1, y2, th_out, truth, want_tru
     h6 = h / 6.0
     a_d = P.TF_D / (P.TF_D + P.TS)
     g = np.empty(2)
+    amb_a = np.empty(NAMB)
+    ambient(row[S.COL_P_AMB], row[S.COL_T_AMB], amb_a)
+    # a tuple of scalars: kept in registers (array loads could not be hoisted past the history stores)
+    amb = (amb_a[0], amb_a[1], amb_a[2], amb_a[3], amb_a[4], amb_a[5], amb_a[6], amb_a[7])
+    k_thr = amb[AMB_KTHR]
     m = x[X_M]
     tm = x[X_TM]
     n = x[X_N]
@@ -209,10 +291,11 @@ def _advance(row, x, hist, rng, n_samples, nsub, y1, y2, th_out, truth, want_tru
             integ += P.KI * e * P.TS
         # inputs held over the sample
         theta_act = u + (row[S.COL_F_VALVE] if t >= row[S.COL_T_VALVE] else 0.0)
-        mdot_thr = _mdot_thr(theta_act)
+        mdot_thr = _mdot_thr(theta_act, k_thr)
         t_load = row[S.COL_EXTRA_LOAD]
         if row[S.COL_ON1] <= t < row[S.COL_OFF1] or row[S.COL_ON2] <= t < row[S.COL_OFF2]:
             t_load += row[S.COL_LOAD]
+        t_load = _accessories(row, t, t_load)
         o = o0 + s
         if o >= 0:
             y1[o] = y1_k
@@ -227,13 +310,13 @@ def _advance(row, x, hist, rng, n_samples, nsub, y1, y2, th_out, truth, want_tru
         # RK4 over nsub sub-steps
         for _ in range(nsub):
             ts = j * h
-            a0, a1, a2 = _deriv(ts, m, tm, n, mdot_thr, t_load, z, kv0, hist, j, inv_h, pm_init)
+            a0, a1, a2 = _deriv(ts, m, tm, n, mdot_thr, t_load, z, kv0, hist, j, inv_h, pm_init, amb)
             b0, b1, b2 = _deriv(ts + hh, m + hh * a0, tm + hh * a1, n + hh * a2,
-                                mdot_thr, t_load, z, kv0, hist, j, inv_h, pm_init)  # fmt: skip
+                                mdot_thr, t_load, z, kv0, hist, j, inv_h, pm_init, amb)  # fmt: skip
             c0, c1, c2 = _deriv(ts + hh, m + hh * b0, tm + hh * b1, n + hh * b2,
-                                mdot_thr, t_load, z, kv0, hist, j, inv_h, pm_init)  # fmt: skip
+                                mdot_thr, t_load, z, kv0, hist, j, inv_h, pm_init, amb)  # fmt: skip
             d0, d1, d2 = _deriv(ts + h, m + h * c0, tm + h * c1, n + h * c2,
-                                mdot_thr, t_load, z, kv0, hist, j, inv_h, pm_init)  # fmt: skip
+                                mdot_thr, t_load, z, kv0, hist, j, inv_h, pm_init, amb)  # fmt: skip
             m += h6 * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
             tm += h6 * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
             n += h6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
