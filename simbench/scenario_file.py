@@ -3,8 +3,8 @@
 Keys (all optional; the same as the ``idlemon ecu`` flags)::
 
     scenario = "fig3-faulty"        # a named scenario as the base; with it only the settings that apply on top
-                                    # of a scenario may be given: seed, duration, noise, kv0, load_nm and the
-                                    # two fault sizes (scenarios.OVERRIDES)
+                                    # of a scenario may be given: seed, duration, noise, kv0, load_nm, the
+                                    # two fault sizes and the ambient (scenarios.OVERRIDES)
     seed = 3                        # noise seed (integer)
     cold = 0.7                      # cold-start level z in [0, 1]; or `warm = true` for z = 0
     kv0 = 1.0                       # volumetric efficiency factor
@@ -16,6 +16,9 @@ Keys (all optional; the same as the ``idlemon ecu`` flags)::
     load_nm = 10.0                  # torque of the load pulses
     duration = 120.0                # s of the operation cycle
     noise = 1.0                     # sensor noise scale (1 = the paper's SNRs)
+    altitude = 2000.0               # ambient pressure from the standard atmosphere; or ambient_kpa = 79.5
+    ambient_c = -10.0               # ambient temperature, degC (default 24.85 = the paper's 298 K)
+    accessories = [{nm = 15, on = 30}, {nm = 8, on = 50, rise = 2, off = 80, fall = 0.5}]   # at most 3
 
     [[cycle]]                       # optional: one table per operation cycle; top-level keys are defaults
     valve_fault_at = 20.0
@@ -39,6 +42,7 @@ KEYS = {
     "scenario": str, "seed": int, "cold": float, "warm": bool, "kv0": float, "valve_fault_at": float,
     "pressure_fault_at": float, "load_pulses": list, "load_nm": float, "duration": float, "noise": float,
     "valve_fault_size": float, "pressure_fault_size": float,
+    "ambient_kpa": float, "altitude": float, "ambient_c": float, "accessories": list,
 }  # fmt: skip
 
 
@@ -76,9 +80,14 @@ def row_from_settings(settings: dict, where: str = "", notes: list | None = None
     if settings.get("warm"):
         kw["cold"] = 0.0
     for key in ("cold", "kv0", "valve_fault_at", "pressure_fault_at", "load_nm", "duration", "noise",
-                "valve_fault_size", "pressure_fault_size"):  # fmt: skip
+                "valve_fault_size", "pressure_fault_size", "ambient_kpa", "altitude", "ambient_c"):  # fmt: skip
         if key in settings:
             kw[key] = float(settings[key])
+    if "accessories" in settings:
+        try:
+            kw["accessories"] = S.accessories_from_toml(settings["accessories"])
+        except ConfigError as exc:
+            raise ConfigError(pre + exc.field, str(exc).split(": ", 1)[-1]) from None
     if "load_pulses" in settings:
         pulses = []
         for p in settings["load_pulses"]:

@@ -1,9 +1,9 @@
 """Command-line arguments that choose one run: a named scenario, a TOML file, or explicit settings.
 
 Every argument given is used or refused: with ``--scenario`` or ``--scenario-file``, the settings of
-``scenarios.OVERRIDES`` (``--seed``, ``--duration``, ``--noise``, ``--kv0``, ``--load-nm`` and the two fault sizes)
-are applied on top of the scenario, and the settings that define a scenario (start temperature, fault onsets,
-load pulses) are refused with a ConfigError naming the argument (exit code 2).
+``scenarios.OVERRIDES`` (``--seed``, ``--duration``, ``--noise``, ``--kv0``, ``--load-nm``, the two fault sizes and
+the ambient) are applied on top of the scenario, and the settings that define a scenario (start temperature, fault
+onsets, load pulses, accessories) are refused with a ConfigError naming the argument (exit code 2).
 """
 
 from __future__ import annotations
@@ -25,6 +25,13 @@ def _pulse(text: str) -> tuple[float, float]:
     except ValueError:
         raise argparse.ArgumentTypeError(f"load pulse must be ON:OFF in seconds, got {text!r}") from None
     return on, off
+
+
+def _accessory(text: str) -> S.Accessory:
+    try:
+        return S.Accessory.parse(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
@@ -54,11 +61,25 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--load-nm", type=float, default=None, help=f"load pulse torque, Nm (default {P.LOAD_NM:g})")
     g.add_argument("--noise", type=float, default=None,
                    help="sensor noise scale (1 = the paper's SNRs, 0 = none; default 1)")  # fmt: skip
+    e = parser.add_argument_group("envelope (defaults: the paper's ambient, no accessory; the ambient settings also "
+                                  "apply on top of a name or a file)")  # fmt: skip
+    amb = e.add_mutually_exclusive_group()
+    amb.add_argument("--altitude", type=float, default=None, metavar="M",
+                     help="ambient pressure of the standard atmosphere at M metres (0: 101.325 kPa, 2500: "
+                          "74.68 kPa)")  # fmt: skip
+    amb.add_argument("--ambient-kpa", type=float, default=None, metavar="KPA",
+                     help="ambient pressure, kPa (default 99.79, the paper's)")  # fmt: skip
+    e.add_argument("--ambient-c", type=float, default=None, metavar="C",
+                   help="ambient temperature, degC (default 24.85 = 298 K, the paper's)")  # fmt: skip
+    e.add_argument("--accessory", type=_accessory, action="append", default=[], metavar="NM@ON[+RISE][:OFF[+FALL]]",
+                   help="an accessory load torque (up to 3, they add up): 15@30 a 15 Nm step at 30 s; "
+                        "15@30+2:60+0.5 a 2 s ramp on and a 0.5 s ramp off from 60 s; 20@0:45 on from key-on, "
+                        "dropped at 45 s")  # fmt: skip
 
 
 # argument (dest) -> the option as the user typed it
 _DEFINING = {"valve_fault_at": "--valve-fault-at", "pressure_fault_at": "--pressure-fault-at",
-             "load_pulse": "--load-pulse", "cold": "--cold", "warm": "--warm"}  # fmt: skip
+             "load_pulse": "--load-pulse", "cold": "--cold", "warm": "--warm", "accessory": "--accessory"}  # fmt: skip
 
 
 def _check_finite(args: argparse.Namespace) -> None:
@@ -71,7 +92,8 @@ def _check_finite(args: argparse.Namespace) -> None:
 def _refuse_defining(args: argparse.Namespace, base: str) -> None:
     for dest, opt in _DEFINING.items():
         if getattr(args, dest, None) not in (None, False, []):
-            why = "it defines the scenario (only --seed, --duration, --noise, --kv0, --load-nm and the fault sizes "
+            why = ("it defines the scenario (only --seed, --duration, --noise, --kv0, --load-nm, the fault sizes and "
+                   "the ambient ")
             raise ConfigError(dest, f"({opt}) cannot be combined with {base}: {why}apply on top)")
 
 
@@ -115,7 +137,7 @@ def base_rows(args: argparse.Namespace) -> tuple[list[np.ndarray], str]:
     sc = S.from_args(
         cold=0.0 if args.warm else (1.0 if args.cold is None else args.cold),
         valve_fault_at=args.valve_fault_at, pressure_fault_at=args.pressure_fault_at, load_pulses=args.load_pulse,
-        **given,
+        accessories=getattr(args, "accessory", []), **given,
     )  # fmt: skip
     return [sc.table[0].copy()], "custom"
 
