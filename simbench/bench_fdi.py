@@ -185,6 +185,11 @@ def population_report(first: np.ndarray, pop, sc: S.Scenarios) -> dict:
     healthy = (onset < 0).all(axis=1)
     fa = {f: int((healthy & (first[:, j] >= 0)).sum()) for j, f in enumerate(E.FAULTS)}
     out["healthy"] = {"n_runs": int(healthy.sum()), "n_false_alarm": fa}
+    if pop.healthy_breakdown is not None:  # where the false alarms of the healthy runs happen
+        out["healthy"]["groups"] = [
+            {"group": label, "n_runs": int((healthy & m).sum()),
+             "n_false_alarm": {f: int((healthy & m & (first[:, j] >= 0)).sum()) for j, f in enumerate(E.FAULTS)}}
+            for label, m in pop.healthy_breakdown(sc)]  # fmt: skip
     det_ok = all(d["detection"] >= TARGET_DETECTION for d in targets["detection"].values())
     targets["met"] = bool(targets["misisolated"] == 0 and det_ok and targets["detection"])
     out["targets"] = targets
@@ -204,7 +209,7 @@ def _population_table(rep: dict, method: str) -> str:
     lines = [f"method {method}, population {rep['population']} ({rep['n_runs']} runs: {rep['description']}); "
              f"thresholds from the paper's validation set; detection = the fault's own detector within "
              f"{rep['detect_within_s']:g} s of the onset"]  # fmt: skip
-    lines.append(f"{'fault':<9} {'size/paper':<12} {'runs':>5} {'detected':>9} {'%':>7} {'before':>6} "
+    lines.append(f"{'fault':<9} {'group':<12} {'runs':>5} {'detected':>9} {'%':>7} {'before':>6} "
                  f"{'late':>5} {'missed':>6} {'misisol.':>9} {'delay med/p95 s':>16}")  # fmt: skip
     for f in E.FAULTS:
         for g in [*rep["faults"][f]["groups"], {"group": "all", **rep["faults"][f]["all"]}]:
@@ -216,7 +221,13 @@ def _population_table(rep: dict, method: str) -> str:
                          f"{g['n_misisolated']:>4}/{g['n_single']:<4} {delay:>16}")  # fmt: skip
     h = rep["healthy"]
     lines.append(f"healthy runs {h['n_runs']}: false alarms "
-                 + ", ".join(f"{f} {n}" for f, n in h["n_false_alarm"].items()))  # fmt: skip
+                 + ", ".join(f"{f} {n}" for f, n in h["n_false_alarm"].items())
+                 + (" (" + ", ".join(f"{f} {100.0 * n / h['n_runs']:.2f} %" for f, n in h["n_false_alarm"].items())
+                    + " of the runs)" if h["n_runs"] else ""))  # fmt: skip
+    for g in h.get("groups", []):
+        if g["n_runs"]:
+            lines.append(f"  {g['group']:<16} {g['n_runs']:>5} runs: false alarms "
+                         + ", ".join(f"{f} {n}" for f, n in g["n_false_alarm"].items()))  # fmt: skip
     t = rep["targets"]
     det = ", ".join(f"{k} {d['detection']:.2f} % of {d['n_runs']}" for k, d in t["detection"].items())
     lines.append(f"targets: misisolated runs {t['misisolated']} (target 0); detection within "

@@ -8,12 +8,17 @@ runs the tuned detectors are then rated on, and how its report is broken down. A
                                       (held out: no run is one of the validation, test or training runs)
   breakdown(sc, j) -> [(label, mask)]  groups of the runs that have fault j (0 valve, 1 pressure) for the report,
                                       e.g. by size bin and sign; default: one group of all of them
+  healthy_breakdown(sc) -> [(label, mask)]  optional: groups of runs in which the false alarms of the healthy
+                                      runs are also counted (e.g. by load step)
 
 Populations (docs/model-based.md, "Fault sizes and signs"):
   paper   the paper's test runs (the second half of the validation/test set): the paper protocol itself
   sizes   the paper's distribution of cold start, volumetric efficiency and load pulses, with each fault's size
           drawn over +/-[0.25, 3] x the paper's size: |multiplier| log-uniform in [0.25, 3], sign + or - with
           probability 1/2, independently per fault and run; fault onsets in U(2, 110) s so that 10 s remain
+  envelope the engine's idle envelope (simbench/envelope.py): altitude 0-2,500 m, ambient -20..40 degC,
+          overlapping accessory steps, ramps and drops of 5-25 Nm, cold starts, kv0 spread, noise; N healthy
+          runs and N faulty ones (the paper's sizes, onsets U(2, 110) s)
 """
 
 from __future__ import annotations
@@ -39,6 +44,7 @@ class Population:
     description: str
     make: Callable[[int, int], S.Scenarios]
     breakdown: Callable[[S.Scenarios, int], list[tuple[str, np.ndarray]]]
+    healthy_breakdown: Callable[[S.Scenarios], list[tuple[str, np.ndarray]]] | None = None
 
 
 REGISTRY: dict[str, Population] = {}
@@ -48,11 +54,11 @@ def _all_runs(sc: S.Scenarios, j: int) -> list[tuple[str, np.ndarray]]:
     return [("all", np.isfinite(sc.table[:, FAULT_COLS[j][0]]))]
 
 
-def register(name: str, make, description: str, breakdown=None) -> Population:
+def register(name: str, make, description: str, breakdown=None, healthy_breakdown=None) -> Population:
     """Add a population (see the module docstring); returns it. A name can be registered once."""
     if name in REGISTRY:
         raise ValueError(f"population {name!r} is already registered")
-    pop = Population(name, description, make, breakdown or _all_runs)
+    pop = Population(name, description, make, breakdown or _all_runs, healthy_breakdown)
     REGISTRY[name] = pop
     return pop
 
@@ -102,3 +108,26 @@ def _sizes(seed: int, n_runs: int) -> S.Scenarios:
 register("paper", _paper, "the paper's test runs (the paper protocol)")
 register("sizes", _sizes, "the paper's disturbances, fault sizes +/-[0.25, 3] x the paper's (log-uniform, both "
          "signs), held-out seeds", by_size_and_sign)  # fmt: skip
+
+
+def _envelope(seed: int, n_runs: int) -> S.Scenarios:
+    from idlemon.simbench import envelope
+
+    return envelope.envelope_set(seed, n_runs)
+
+
+def _envelope_groups(sc: S.Scenarios, j: int) -> list[tuple[str, np.ndarray]]:
+    from idlemon.simbench import envelope
+
+    return envelope.by_ambient(sc, j)
+
+
+def _envelope_healthy(sc: S.Scenarios) -> list[tuple[str, np.ndarray]]:
+    from idlemon.simbench import envelope
+
+    return envelope.healthy_groups(sc)
+
+
+register("envelope", _envelope, "the engine's idle envelope: 0-2,500 m, -20..40 degC, accessory steps, ramps and "
+         "drops of 5-25 Nm, cold starts, kv0 spread, noise; N healthy + N faulty runs (paper sizes), held-out "
+         "seeds", _envelope_groups, _envelope_healthy)  # fmt: skip
