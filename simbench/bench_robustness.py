@@ -11,6 +11,10 @@ Every phase drives the monitor's own code (simbench/robustness.py has the mutato
   requests the OBD service handler on random requests (up to 4095 bytes), every answer checked (J1979 layout)
   isotp    raw ISO-TP abuse rounds against the running monitor on a virtual bus, a normal request after each.
   kills    SIGKILL of a monitor host that keeps storing DTCs, at random points (a fresh process, fork per kill).
+  envelope the first healthy runs of the `envelope` population (simbench/envelope.py: altitude, ambient
+           temperature, accessory steps, ramps and drops; 120 s each) through the monitor host's receive path with
+           a few bad frames mixed in: every verdict checked, and the false DTCs counted (``envelope_false_dtcs``,
+           target 0; reported beside the all-zero keys, not among them, until the detectors hold there).
 """
 
 from __future__ import annotations
@@ -42,6 +46,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--kills", type=int, default=1000, help="SIGKILLs of the persisting monitor (default 1000)")
     parser.add_argument("--isotp", type=int, default=2000, help="ISO-TP abuse rounds on the bus (default 2000)")
     parser.add_argument("--floods", type=int, default=4, help="flooded simulator runs (default 4)")
+    parser.add_argument("--envelope", type=int, default=20,
+                        help="healthy runs of the envelope population (120 s each, default 20)")  # fmt: skip
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", action="store_true", help="print JSON only")
 
@@ -350,18 +356,51 @@ def _kills_phase(n: int, seed: int, out: dict) -> None:
     out["examples"] += res["problems"][:5]
 
 
-def measure(frames: int, requests: int, kills: int, isotp: int, floods: int, seed: int) -> dict:
+ENVELOPE_BAD_RATE = 0.05  # bad frames per genuine frame in the envelope runs (the frames phase fuzzes hard)
+
+
+def _envelope_phase(n: int, seed: int, out: dict) -> None:
+    from idlemon.simbench import envelope
+
+    tried = out["tried"]
+    tried["envelope_runs"] = 0
+    if n == 0:
+        return
+    sc = envelope.envelope_set(seed, n)  # the first n rows are healthy
+    by_code: dict[str, int] = {}
+    no_replay = tuple(x for x in R.KINDS if x != "replay")  # a replay resynchronises: covered by the frames phase
+    for k in range(n):
+        fz = R.Fuzzer(seed * 1_000_003 + 7_000_000 + k, rate=ENVELOPE_BAD_RATE, kinds=no_replay)
+        runner = R.HostRunner()
+        res = R.run(runner, fz.mix(R.stream(sc.table[k])))
+        false = R.false_dtcs(runner.core.dtc)
+        for c in false:
+            by_code[c] = by_code.get(c, 0) + 1
+        out["envelope_false_dtcs"] += len(false)
+        out["envelope_runs_with_false_dtc"] += bool(false)
+        out["crashes"] += res.crashes + runner.ecu.errors
+        out["verdict_mismatches"] += len(res.mismatches)
+        probs = R.counter_problems(res, fz.tried)
+        out["counter_mismatches"] += len(probs)
+        tried["envelope_bad_frames"] = tried.get("envelope_bad_frames", 0) + sum(fz.tried.values())
+        tried["envelope_runs"] += 1
+    out["envelope_false_dtcs_by_code"] = by_code
+
+
+def measure(frames: int, requests: int, kills: int, isotp: int, floods: int, seed: int, envelope: int = 0) -> dict:
     out = {"tried": {}, "crashes": 0, "hangs": 0, "false_dtcs": 0, "lost_dtcs": 0, "uncounted_lost_frames": 0,
            "verdict_mismatches": 0, "counter_mismatches": 0, "invalid_answers": 0, "detection_changed": 0,
            "detection_lost": 0, "u0100_wrong": 0, "runs": 0, "healthy_runs": 0, "healthy_tests_completed": 0,
-           "faulty_runs": 0, "seconds": {}, "examples": []}  # fmt: skip
+           "faulty_runs": 0, "envelope_false_dtcs": 0, "envelope_runs_with_false_dtc": 0, "seconds": {},
+           "examples": []}  # fmt: skip
     t_all = time.perf_counter()
     for name, fn in (("frames", lambda: _frames_phase(frames, seed, out)), ("gaps", lambda: _gaps_phase(out)),
                      ("flood", lambda: _flood_phase(floods, seed, out)),
                      ("requests", lambda: _requests_phase(requests, seed, out)),
                      ("uds", lambda: _uds_requests_phase(requests, seed, out)),
                      ("isotp", lambda: _isotp_phase(isotp, seed, out)),
-                     ("kills", lambda: _kills_phase(kills, seed, out))):  # fmt: skip
+                     ("kills", lambda: _kills_phase(kills, seed, out)),
+                     ("envelope", lambda: _envelope_phase(envelope, seed, out))):  # fmt: skip
         t0 = time.perf_counter()
         fn()
         out["seconds"][name] = round(time.perf_counter() - t0, 1)
@@ -371,10 +410,10 @@ def measure(frames: int, requests: int, kills: int, isotp: int, floods: int, see
 
 
 def run(args) -> int:
-    for name in ("frames", "requests", "kills", "isotp", "floods"):
+    for name in ("frames", "requests", "kills", "isotp", "floods", "envelope"):
         if getattr(args, name) < 0:
             raise ConfigError(name, f"must be >= 0, got {getattr(args, name)}")
-    res = measure(args.frames, args.requests, args.kills, args.isotp, args.floods, args.seed)
+    res = measure(args.frames, args.requests, args.kills, args.isotp, args.floods, args.seed, args.envelope)
     if args.json:
         print(json.dumps(res, indent=2))
         return 0 if res["all_zero"] else 1
@@ -396,6 +435,9 @@ def run(args) -> int:
     )
     print(f"  uds      {t.get('uds_requests', 0):,} fuzzed requests to the J1979 + OBD-on-UDS dispatcher")
     print(f"  kills    {t.get('kills', 0)} SIGKILLs, {res.get('kills', {}).get('acked_writes', 0)} acknowledged writes")
+    print(f"  envelope {t.get('envelope_runs', 0)} healthy envelope runs ({t.get('envelope_bad_frames', 0):,} bad "
+          f"frames mixed in): false DTCs {res['envelope_false_dtcs']} in "
+          f"{res['envelope_runs_with_false_dtc']} runs {res.get('envelope_false_dtcs_by_code', {})} (target 0)")
     verdict = "  (all 0)" if res["all_zero"] else "  NOT ALL 0"
     print("  result   " + ", ".join(f"{k} {res[k]}" for k in ZERO_KEYS) + verdict)
     for e in res["examples"][:10]:

@@ -9,7 +9,8 @@ import sys
 
 def test_bench_robustness_small_run_prints_json_with_zero_failures():
     out = subprocess.run([sys.executable, "-m", "idlemon.tools.cli", "bench", "robustness", "--json", "--frames",
-                          "6000", "--requests", "500", "--kills", "4", "--isotp", "30", "--floods", "1"],
+                          "6000", "--requests", "500", "--kills", "4", "--isotp", "30", "--floods", "1",
+                          "--envelope", "1"],
                          capture_output=True, text=True, timeout=300)  # fmt: skip
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
     res = json.loads(out.stdout)
@@ -20,3 +21,7 @@ def test_bench_robustness_small_run_prints_json_with_zero_failures():
     assert tried["obd_requests"] == 500 and tried["kills"] == 4 and tried["flood_runs"] == 1
     assert tried["uds_requests"] == 500  # the J1979 + OBD-on-UDS dispatcher fuzzed too
     assert res["all_zero"] is True
+    # one healthy envelope run went through the monitor host with bad frames (its verdicts are in the zero keys);
+    # its false DTCs are counted apart, by code
+    assert tried["envelope_runs"] == 1 and tried["envelope_bad_frames"] > 0
+    assert res["envelope_false_dtcs"] == sum(res["envelope_false_dtcs_by_code"].values())
