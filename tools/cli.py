@@ -24,6 +24,7 @@ SUBCOMMANDS = [
     "idlemon.tools.commands.harness",
     "idlemon.tools.commands.linearize",
     "idlemon.tools.commands.bench",
+    "idlemon.tools.commands.campaign",
     "idlemon.tools.commands.structural",
     "idlemon.tools.commands.train",
     "idlemon.tools.commands.obd",
