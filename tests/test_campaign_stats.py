@@ -75,3 +75,16 @@ def test_chunk_rows_from_identity_only():
     assert np.array_equal(s1[:, same], s2[:, same])  # common random numbers across sizes
     assert np.all(s1[:, S.COL_F_VALVE] == 0.1) and np.all(np.isinf(s1[:, S.COL_T_PRESS]))
     assert np.all((s1[:, S.COL_T_VALVE] >= 2.0) & (s1[:, S.COL_T_VALVE] <= 115.0))
+
+
+def test_minimum_detectable_fault_needs_every_larger_size():
+    from idlemon.simbench.campaign import report
+
+    def pt(pct, lo):
+        return {"detection": {"pct": pct, "lo_pct": lo}}
+
+    sizes = [0.1, 0.2, 0.3, 0.4, 0.5]
+    pts = [pt(99.5, 97.0), pt(60.0, 50.0), pt(99.6, 98.0), pt(100.0, 99.3), pt(100.0, 99.5)]
+    assert report._mdf(sizes, pts, "pct") == 0.3  # 0.1 reaches 99 % by chance, but 0.2 does not
+    assert report._mdf(sizes, pts, "lo_pct") == 0.4  # certified: the lower bound reaches 99 %
+    assert report._mdf(sizes, [pt(100.0, 99.5)] * 4 + [pt(98.0, 95.0)], "pct") is None

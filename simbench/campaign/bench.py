@@ -52,7 +52,7 @@ def run(args) -> int:
     print(f"false-alarm campaign of {args.runs} runs ({args.chunk_runs} per chunk), workers warmed first; "
           f"{doc['cores']} cores, load average {doc['load_avg'][0]:.1f} (best of {args.repeat})")
     print(f"{'scheduler':<22} {'runs/s':>8} {'compute s':>10} {'warm-up s':>10} {'peak RSS MB per process':>26}")
-    for k, m in fig.items():
+    for m in fig.values():
         name = f"in-process, {m['workers']} thread(s)" if m["scheduler"] == "none" else \
             f"LocalCluster, {m['workers']} worker(s)"  # fmt: skip
         rss = ", ".join(f"{v:.0f}" for v in m["peak_rss_mb"].values())

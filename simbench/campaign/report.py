@@ -96,13 +96,19 @@ def sweep(cols: dict, params: dict) -> dict:
                 pts.append(r)
             fd["methods"][meth] = {"points": pts, "min_detectable": _mdf(sizes, pts, "pct"),
                                    "min_detectable_certified": _mdf(sizes, pts, "lo_pct")}  # fmt: skip
+            neg = [(s, p) for s, p in zip(sizes, pts, strict=True) if s < 0]
+            if neg and any(s > 0 for s in sizes):  # both signs: the negative side too
+                fd["methods"][meth]["min_detectable_negative"] = _mdf(*map(list, zip(*neg, strict=True)), "pct")
         out["faults"][f] = fd
     return out
 
 
 def _mdf(sizes, pts, key: str) -> float | None:
+    """The smallest |size| of the grid's positive sizes (or, with only negative ones, of those) from which every
+    larger one reaches DETECT_PROB on `key` (the estimate, or its lower bound); None if the largest does not."""
+    sign = 1.0 if any(s > 0 for s in sizes) else -1.0
     best = None
-    for s, p in sorted(zip(sizes, pts, strict=True), key=lambda t: -t[0]):
+    for s, p in sorted(((s, p) for s, p in zip(sizes, pts, strict=True) if s * sign > 0), key=lambda t: -abs(t[0])):
         if p["detection"][key] >= DETECT_PROB:
             best = s
         else:

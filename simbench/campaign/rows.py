@@ -6,7 +6,8 @@ any worker, in any order, on a retry. The faults are then set per kind:
 
 - false alarm: no fault. Rows come in engines of ``n_cycles`` operation cycles; the cycles of one engine share
   its kv0 (each cycle has its own cold start, load pulses and noise).
-- sweep: one fault (valve or pressure) of a given size, its onset ~ U(2, 115) s as in the paper's set, no other
+- sweep: one fault (valve or pressure) of a given signed size (scenarios: a positive valve fault passes more
+  air than commanded, a positive pressure fault reads high), its onset ~ U(2, 115) s as in the paper's set, no other
   fault. Every grid point uses the same disturbance rows for a given sub-chunk (common random numbers: the
   detection curve against size is not blurred by population noise between points).
 """

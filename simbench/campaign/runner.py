@@ -44,8 +44,8 @@ def _sizes(name: str, v, fault: str) -> list[float]:
         raise ConfigError(name.replace("_", "-"), "must be a non-empty list of sizes")
     out = []
     for s in v:
-        if isinstance(s, bool) or not isinstance(s, int | float) or not math.isfinite(s) or not 0 < s <= lim:
-            raise ConfigError(name.replace("_", "-"), f"sizes must be numbers in (0, {lim}], got {s!r}")
+        if isinstance(s, bool) or not isinstance(s, int | float) or not math.isfinite(s) or not 0 < abs(s) <= lim:
+            raise ConfigError(name.replace("_", "-"), f"sizes must be nonzero numbers in [-{lim}, {lim}], got {s!r}")
         out.append(float(s))
     if len(set(out)) != len(out):
         raise ConfigError(name.replace("_", "-"), "sizes must be distinct")
