@@ -20,6 +20,8 @@ import time
 
 from idlemon.simbench.campaign import tasks as T
 
+from idlemon.errors import ConfigError
+
 
 def _task(params: dict, chunk: int, n_runs: int):
     """What a Dask worker runs: the serial kernel (one thread per chunk)."""
@@ -94,7 +96,10 @@ def _run_dask(params, store, pending, scheduler, workers, bar, warm, on_chunk) -
                                    env={"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"})  # fmt: skip
             client = Client(cluster)
         else:
-            client = Client(scheduler, timeout="20s")
+            try:
+                client = Client(scheduler, timeout="20s")
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise ConfigError("scheduler", f"no Dask scheduler at {scheduler!r} ({exc})") from None
         try:
             t_warm = 0.0
             if warm:
@@ -108,7 +113,7 @@ def _run_dask(params, store, pending, scheduler, workers, bar, warm, on_chunk) -
             sizes = {f.key: n for f, (_, n) in zip(futs, pending, strict=True)}
             chunk_of = {f.key: c for f, (c, _) in zip(futs, pending, strict=True)}
             for fut in as_completed(futs):
-                cols = fut.result()
+                cols = _result(fut)
                 store.write(chunk_of[fut.key], cols)
                 fut.release()
                 if bar is not None:
@@ -117,11 +122,22 @@ def _run_dask(params, store, pending, scheduler, workers, bar, warm, on_chunk) -
                     on_chunk(chunk_of[fut.key])
             seconds = time.perf_counter() - t0
             rss = client.run(_peak_rss_mb)
-            return {"seconds": seconds, "warm_s": t_warm, "peak_rss_mb": rss}
+            return {"seconds": seconds, "warm_s": t_warm, "peak_rss_mb": rss,
+                    "workers": sum(client.nthreads().values())}
         finally:
             client.close()
             if cluster is not None:
                 cluster.close()
+
+
+def _result(fut):
+    try:
+        return fut.result()
+    except (ImportError, RuntimeError) as exc:  # a cluster without (this) idlemon
+        if isinstance(exc, RuntimeError) and "deserializ" not in str(exc):
+            raise
+        raise ConfigError("scheduler", f"the Dask cluster cannot run idlemon's tasks ({exc}); install the same "
+                          "idlemon on its scheduler and workers") from None  # fmt: skip
 
 
 def _key(params: dict) -> str:
