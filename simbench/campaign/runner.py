@@ -13,7 +13,7 @@ from idlemon.errors import ConfigError
 
 KINDS = ("false-alarm", "sweep", "seeds")
 DEFAULT_RUNS = {"false-alarm": 10_000, "sweep": 400, "seeds": 10}
-DEFAULT_CHUNK = {"false-alarm": 500, "sweep": 200, "seeds": 200}
+DEFAULT_CHUNK = {"false-alarm": 500, "sweep": 200, "seeds": 100}
 TOML_KEYS = {"runs", "seed", "chunk_runs", "cycles", "valve_sizes", "pressure_sizes", "population_runs",
              "h_model_valve", "h_model_pressure", "h_lda_valve", "h_lda_pressure"}  # fmt: skip
 
