@@ -95,7 +95,9 @@ def sweep(cols: dict, params: dict) -> dict:
                 r["size"] = s
                 pts.append(r)
             fd["methods"][meth] = {"points": pts, "min_detectable": _mdf(sizes, pts, "pct"),
-                                   "min_detectable_certified": _mdf(sizes, pts, "lo_pct")}  # fmt: skip
+                                   "min_detectable_certified": _mdf(sizes, pts, "lo_pct"),
+                                   "sizes_detected": [s for s, p in zip(sizes, pts, strict=True)
+                                                      if p["detection"]["pct"] >= DETECT_PROB]}  # fmt: skip
             neg = [(s, p) for s, p in zip(sizes, pts, strict=True) if s < 0]
             if neg and any(s > 0 for s in sizes):  # both signs: the negative side too
                 fd["methods"][meth]["min_detectable_negative"] = _mdf(*map(list, zip(*neg, strict=True)), "pct")
@@ -183,8 +185,10 @@ def table(kind: str, res: dict) -> str:
                                  f"{p['isolation']['pct']:>6.1f}")  # fmt: skip
                 rows.append(f"{s:>8.4g} " + " ".join(cells))
             for m, md in fd["methods"].items():
-                rows.append(f"  minimum detectable ({DETECT_PROB:g} % detection), {METHOD_NAMES[m]}: "
-                            f"{md['min_detectable']} (on the lower 95 % bound: {md['min_detectable_certified']})")
+                rows.append(f"  minimum detectable ({DETECT_PROB:g} % detection at it and every larger size), "
+                            f"{METHOD_NAMES[m]}: {md['min_detectable']} (on the lower 95 % bound: "
+                            f"{md['min_detectable_certified']}); sizes detected >= {DETECT_PROB:g} %: "
+                            f"{', '.join(f'{s:.4g}' for s in md['sizes_detected']) or 'none'}")
         return "\n".join(rows)
     rows = [f"paper protocol over {res['populations']} populations of {res['runs_per_population']} runs "
             "(test halves; mean +- sd [min, max])"]
