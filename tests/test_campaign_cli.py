@@ -50,3 +50,12 @@ def test_tiny_sweep_in_process(tmp_path, capsys):
     rc = cli.main(["campaign", "sweep", "--config", str(cfg), "--out", str(out), "--scheduler", "none"])
     text = capsys.readouterr().out
     assert rc == 0 and "nothing recomputed" in text and "minimum detectable" in text
+    # computed by other code: read back when finished, never completed
+    man = json.loads((out / "manifest.json").read_text())
+    man["code"]["sources_sha256"] = "0" * 64
+    (out / "manifest.json").write_text(json.dumps(man))
+    assert cli.main(["campaign", "sweep", "--config", str(cfg), "--out", str(out), "--scheduler", "none"]) == 0
+    capsys.readouterr()
+    next((out / "chunks").glob("*.parquet")).unlink()
+    rc = cli.main(["campaign", "sweep", "--config", str(cfg), "--out", str(out), "--scheduler", "none", "--resume"])
+    assert rc == 2 and "error: out:" in capsys.readouterr().err

@@ -22,25 +22,34 @@ import numpy as np
 from idlemon.errors import ConfigError
 
 FORMAT = 1
-# the code whose change changes results: the campaign package and the modules its kernel runs
-_SOURCES = ("simbench/campaign/kernel.py", "simbench/campaign/rows.py", "simbench/campaign/tasks.py",
-            "simbench/plant.py", "simbench/params.py", "simbench/scenarios.py", "firmware_py/model_fdi.py",
-            "firmware_py/lda_detector.py", "firmware_py/input_check.py", "firmware_py/cusum.py",
-            "firmware_py/uio.py", "firmware_py/smo.py", "firmware_py/calibration.py", "firmware_py/lda_cal.json",
-            "firmware_py/dtc.py")  # fmt: skip
+# the code whose change changes results: the whole monitor (its core and calibration), the plant and scenario
+# modules, and the campaign's kernel, rows and tasks (not its report, plots or engine: a report is recomputed)
+_SIM_SOURCES = ("plant.py", "params.py", "scenarios.py", "bench_fdi.py", "fdi_eval.py", "fdi_model.py",
+                "fdi_lda.py", "eval_lda.py", "lda_train.py", "campaign/kernel.py", "campaign/rows.py",
+                "campaign/tasks.py")  # fmt: skip
+
+
+def _source_files() -> list[tuple[str, Path]]:
+    import idlemon.firmware
+    import idlemon.simbench
+
+    fw = Path(idlemon.firmware.__file__).parent
+    sim = Path(idlemon.simbench.__file__).parent
+    files = [(f"firmware/{p.relative_to(fw)}", p) for p in sorted(fw.rglob("*")) if p.suffix in (".py", ".json")
+             and "__pycache__" not in p.parts]  # fmt: skip
+    files += [(f"simbench/{rel}", sim / rel) for rel in _SIM_SOURCES if (sim / rel).exists()]
+    return files
 
 
 def code_version() -> dict:
     """idlemon's version, the git commit when known, and a digest of the result-defining sources."""
     from idlemon import __version__
 
-    root = Path(__file__).resolve().parents[2]
     h = hashlib.sha256()
-    for rel in _SOURCES:
-        p = root / rel
-        if p.exists():
-            h.update(rel.encode() + b"\0" + p.read_bytes())
+    for rel, p in _source_files():
+        h.update(rel.encode() + b"\0" + p.read_bytes())
     out = {"idlemon": __version__, "sources_sha256": h.hexdigest()}
+    root = Path(__file__).resolve().parents[2]
     try:
         out["git"] = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
                                     timeout=5, check=True).stdout.strip()  # fmt: skip
@@ -88,8 +97,10 @@ class Store:
             if stored.get(key) != params.get(key):
                 raise ConfigError(key.replace("_", "-"), f"differs from the campaign stored in {self.dir} "
                                   f"({stored.get(key)!r} there, {params.get(key)!r} now)")  # fmt: skip
-        if man["code"]["sources_sha256"] != code["sources_sha256"]:
-            raise ConfigError("out", f"the campaign in {self.dir} was computed by other code "
+        if self.missing(chunks) and man["code"]["sources_sha256"] != code["sources_sha256"]:
+            # a finished campaign is read back whatever the code now; an unfinished one is not completed by
+            # other code (its chunks would not be one campaign's)
+            raise ConfigError("out", f"the campaign in {self.dir} was started by other code "
                               f"(idlemon {man['code']['idlemon']}, git {man['code'].get('git')}); "
                               "use a new --out")  # fmt: skip
         if self.missing(chunks) and self.done(chunks) and not resume:
