@@ -29,7 +29,8 @@ def measure(runs: int, chunk_runs: int, scheduler: str, workers: int) -> dict:
         wall = time.perf_counter() - t
     r = doc["run"]
     return {"scheduler": scheduler, "workers": workers, "runs": runs, "compute_s": r["seconds"],
-            "runs_per_s": runs / r["seconds"], "wall_s": wall, "warm_s": r["warm_s"],
+            "runs_per_s": runs / r["seconds"], "wall_s": wall, "warm_s": r["warm_s"], "cpu_s": r["cpu_s"],
+            "runs_per_cpu_s": runs / r["cpu_s"],
             "peak_rss_mb": r["peak_rss_mb"]}  # fmt: skip
 
 
@@ -43,6 +44,7 @@ def run(args) -> int:
     doc = {"runs": args.runs, "chunk_runs": args.chunk_runs, "repeat": args.repeat, "load_avg": os.getloadavg(),
            "cores": len(os.sched_getaffinity(0)), "configs": fig,
            "dask_overhead_pct_of_inprocess": 100.0 * rate["localx2"] / rate["nonex2"],
+           "dask_cpu_efficiency_pct": 100.0 * fig["localx2"]["runs_per_cpu_s"] / fig["nonex2"]["runs_per_cpu_s"],
            "scaling_2_vs_1_workers": rate["localx2"] / rate["localx1"],
            "scaling_2_vs_1_threads_inprocess": rate["nonex2"] / rate["nonex1"],
            "peak_worker_rss_mb": max(max(v["peak_rss_mb"].values()) for k, v in fig.items() if k.startswith("local"))}
@@ -51,14 +53,17 @@ def run(args) -> int:
         return 0
     print(f"false-alarm campaign of {args.runs} runs ({args.chunk_runs} per chunk), workers warmed first; "
           f"{doc['cores']} cores, load average {doc['load_avg'][0]:.1f} (best of {args.repeat})")
-    print(f"{'scheduler':<22} {'runs/s':>8} {'compute s':>10} {'warm-up s':>10} {'peak RSS MB per process':>26}")
+    print(f"{'scheduler':<25} {'runs/s':>8} {'compute s':>10} {'runs/CPU-s':>11} {'warm-up s':>10} "
+          f"{'peak RSS MB per process':>24}")
     for m in fig.values():
         name = f"in-process, {m['workers']} thread(s)" if m["scheduler"] == "none" else \
             f"LocalCluster, {m['workers']} worker(s)"  # fmt: skip
         rss = ", ".join(f"{v:.0f}" for v in m["peak_rss_mb"].values())
-        print(f"{name:<22} {m['runs_per_s']:>8.1f} {m['compute_s']:>10.1f} {m['warm_s']:>10.1f} {rss:>26}")
+        print(f"{name:<25} {m['runs_per_s']:>8.1f} {m['compute_s']:>10.1f} {m['runs_per_cpu_s']:>11.1f} "
+              f"{m['warm_s']:>10.1f} {rss:>24}")
     print(f"Dask overhead: LocalCluster x2 runs at {doc['dask_overhead_pct_of_inprocess']:.1f} % of in-process x2 "
-          "(target >= 90 %)")
+          "(target >= 90 %); per CPU-second (client, scheduler and workers counted) "
+          f"{doc['dask_cpu_efficiency_pct']:.1f} %")
     print(f"scaling: 2 workers = {doc['scaling_2_vs_1_workers']:.2f} x 1 worker (target >= 1.8); in-process "
           f"2 threads = {doc['scaling_2_vs_1_threads_inprocess']:.2f} x 1 thread")
     print(f"peak memory per worker: {doc['peak_worker_rss_mb']:.0f} MB (target <= 500 MB)")

@@ -28,6 +28,12 @@ def _task(params: dict, chunk: int, n_runs: int):
     return T.run_chunk(params, chunk, n_runs, parallel=False)
 
 
+def _cpu_s() -> float:
+    """CPU seconds (user + system) of this process so far, all its threads."""
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
 def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
@@ -74,13 +80,15 @@ def _run_inprocess(params, store, pending, workers, bar, warm, on_chunk) -> dict
     numba.set_num_threads(max(1, min(workers, numba.config.NUMBA_NUM_THREADS)))
     t_warm = _warm(params) if warm else 0.0
     t0 = time.perf_counter()
+    c0 = _cpu_s()
     for c, n in pending:
         store.write(c, T.run_chunk(params, c, n, parallel=True))
         if bar is not None:
             bar.update(n)
         if on_chunk is not None:
             on_chunk(c)
-    return {"seconds": time.perf_counter() - t0, "warm_s": t_warm, "peak_rss_mb": {"in-process": _peak_rss_mb()}}
+    return {"seconds": time.perf_counter() - t0, "warm_s": t_warm, "cpu_s": _cpu_s() - c0,
+            "peak_rss_mb": {"in-process": _peak_rss_mb()}}
 
 
 def _run_dask(params, store, pending, scheduler, workers, bar, warm, on_chunk) -> dict:
@@ -107,6 +115,7 @@ def _run_dask(params, store, pending, scheduler, workers, bar, warm, on_chunk) -
                 client.run(_warm, params)
                 t_warm = time.perf_counter() - t
             t0 = time.perf_counter()
+            w0, c0 = client.run(_cpu_s), _cpu_s()
             key = _key(params)
             futs = [client.submit(_task, params, c, n, key=f"idlemon-{key}-{c}", pure=False, retries=2)
                     for c, n in pending]  # fmt: skip
@@ -121,8 +130,12 @@ def _run_dask(params, store, pending, scheduler, workers, bar, warm, on_chunk) -
                 if on_chunk is not None:
                     on_chunk(chunk_of[fut.key])
             seconds = time.perf_counter() - t0
+            w1, c1 = client.run(_cpu_s), _cpu_s()
+            # this process (client, and the scheduler of a LocalCluster) and the workers that were there
+            # throughout (a restarted worker's CPU time before its death is not counted)
+            cpu = c1 - c0 + sum(w1[a] - w0[a] for a in w1 if a in w0)
             rss = client.run(_peak_rss_mb)
-            return {"seconds": seconds, "warm_s": t_warm, "peak_rss_mb": rss,
+            return {"seconds": seconds, "warm_s": t_warm, "cpu_s": cpu, "peak_rss_mb": rss,
                     "workers": sum(client.nthreads().values())}
         finally:
             client.close()
