@@ -22,9 +22,9 @@ from __future__ import annotations
 
 import numba as nb
 import numpy as np
-from idlemon.firmware import input_check as IC
-from idlemon.firmware import lda_detector as D
-from idlemon.firmware import model_fdi as M
+from idlemon.firmware.core import input_check as IC
+from idlemon.firmware.core import lda_detector as D
+from idlemon.firmware.core import model_fdi as M
 from idlemon.simbench import params as P
 from idlemon.simbench import plant
 from idlemon.simbench import scenarios as S
@@ -137,8 +137,8 @@ def simulate_detect(table: np.ndarray, n_cycles: int, cals: dict, parallel: bool
 def monitor_cals(dtype=np.float64) -> dict:
     """The monitor's shipped calibration: model-based fits and thresholds of the table, the data-driven
     calibration file, the input check, and the DTC debounce (fail_ms) per fault in ticks."""
-    from idlemon.firmware import calibration as CAL
-    from idlemon.firmware import lda_cal
+    from idlemon.firmware.core import calibration as CAL
+    from idlemon.firmware.host import lda_cal
 
     fail_ms = [float(CAL.TABLE["dtc"][f"fail_ms_{f}"].value) for f in ("valve", "pressure")]
     fail_k = np.array([int(round(ms / (P.TS * 1e3))) for ms in fail_ms], dtype=np.int64)

@@ -53,8 +53,8 @@ def sweep_point(params: dict, chunk: int) -> tuple[str, float, int, int]:
 
 def cals(params: dict) -> dict:
     """The monitor's calibration with the campaign's threshold overrides (None = the shipped ones)."""
-    from idlemon.firmware import lda_cal
-    from idlemon.firmware import model_fdi as M
+    from idlemon.firmware.core import model_fdi as M
+    from idlemon.firmware.host import lda_cal
 
     c = K.monitor_cals()
     h = params.get("thresholds") or {}
@@ -102,8 +102,8 @@ def dtc_view(qual: np.ndarray, n_cycles: int, table: np.ndarray) -> dict[str, np
     a cycle that failed still shows its pending bit). A cycle: start, a passing report 2 s in and another
     pass_ms later (the test completes), then, if the method's alarm qualified, a failing report at that tick
     and another fail_ms later; then the cycle end."""
-    from idlemon.firmware import calibration as CAL
-    from idlemon.firmware import dtc
+    from idlemon.firmware.core import calibration as CAL
+    from idlemon.firmware.core import dtc
 
     dcal = dtc.make_cal()
     tick_ms = P.TS * 1e3

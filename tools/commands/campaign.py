@@ -29,7 +29,8 @@ def add_subparser(subparsers) -> None:
     p.add_argument("--resume", action="store_true", help="continue an unfinished campaign in DIR")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.add_argument("--config", metavar="FILE.toml", help="options from a TOML file (flags override it)")
-    p.add_argument("--chunk-runs", type=int, help="runs per work unit (default 500 / 200; seeds: runs simulated at a time, 100)")
+    p.add_argument("--chunk-runs", type=int,
+                   help="runs per work unit (default 500 / 200; seeds: runs simulated at a time, 100)")
     p.add_argument("--cycles", type=int, help="false-alarm: operation cycles per engine (default 2)")
     p.add_argument("--valve-sizes", type=_floats, metavar="A,B,...", help="sweep: valve bias sizes, %% opening")
     p.add_argument("--pressure-sizes", type=_floats, metavar="A,B,...", help="sweep: MAP bias sizes, kPa")

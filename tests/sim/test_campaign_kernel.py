@@ -4,10 +4,9 @@ step functions on the same runs), serial and threaded alike."""
 from __future__ import annotations
 
 import numpy as np
-from idlemon.firmware import model_fdi as M
 from idlemon.simbench import eval_lda as EL
 from idlemon.simbench import fdi_eval as E
-from idlemon.simbench import plant
+from idlemon.simbench import fdi_model, plant
 from idlemon.simbench import scenarios as S
 from idlemon.simbench.campaign import kernel as K
 
@@ -25,8 +24,8 @@ def test_fused_kernel_matches_the_batch_loops():
     first = np.empty((n, 2), np.int64)
     pre, win, po = np.empty((n, 2)), np.empty((n, 2)), np.empty((n, 2))
     env = np.empty((n, 2, 4))
-    M.run_batch(b.y1, b.y2, b.theta, cals["model"], E.onset_frames(tab, b.t[0]), 1000, 2, first, pre, win, env, po,
-                np.empty((0, k)), np.empty((0, k)))  # fmt: skip
+    fdi_model.run_batch(b.y1, b.y2, b.theta, cals["model"], E.onset_frames(tab, b.t[0]), 1000, 2, first, pre, win,
+                        env, po, np.empty((0, k)), np.empty((0, k)))  # fmt: skip
     model_ref = np.where(first >= 0, first + K.TICK0, -1)
     lda_ref, _ = EL.sample_alarms(cals["lda"], b.y1, b.y2, b.theta, K.TICK0)
     assert np.array_equal(serial["first"][:, K.MODEL, :], model_ref)
