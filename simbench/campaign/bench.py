@@ -30,7 +30,8 @@ def measure(runs: int, chunk_runs: int, scheduler: str, workers: int) -> dict:
     r = doc["run"]
     return {"scheduler": scheduler, "workers": workers, "runs": runs, "compute_s": r["seconds"],
             "runs_per_s": runs / r["seconds"], "wall_s": wall, "warm_s": r["warm_s"], "cpu_s": r["cpu_s"],
-            "runs_per_cpu_s": runs / r["cpu_s"],
+            "runs_per_cpu_s": runs / r["cpu_s"], "task_cpu_s": r["task_cpu_s"],
+            "engine_cpu_pct": 100.0 * (r["cpu_s"] - r["task_cpu_s"]) / r["cpu_s"],
             "peak_rss_mb": r["peak_rss_mb"]}  # fmt: skip
 
 
@@ -53,14 +54,14 @@ def run(args) -> int:
         return 0
     print(f"false-alarm campaign of {args.runs} runs ({args.chunk_runs} per chunk), workers warmed first; "
           f"{doc['cores']} cores, load average {doc['load_avg'][0]:.1f} (best of {args.repeat})")
-    print(f"{'scheduler':<25} {'runs/s':>8} {'compute s':>10} {'runs/CPU-s':>11} {'warm-up s':>10} "
-          f"{'peak RSS MB per process':>24}")
+    print(f"{'scheduler':<25} {'runs/s':>8} {'compute s':>10} {'runs/CPU-s':>11} {'runs/task CPU-s':>16} "
+          f"{'engine CPU %':>13} {'warm-up s':>10} {'peak RSS MB per process':>24}")
     for m in fig.values():
         name = f"in-process, {m['workers']} thread(s)" if m["scheduler"] == "none" else \
             f"LocalCluster, {m['workers']} worker(s)"  # fmt: skip
         rss = ", ".join(f"{v:.0f}" for v in m["peak_rss_mb"].values())
         print(f"{name:<25} {m['runs_per_s']:>8.1f} {m['compute_s']:>10.1f} {m['runs_per_cpu_s']:>11.1f} "
-              f"{m['warm_s']:>10.1f} {rss:>24}")
+              f"{m['runs'] / m['task_cpu_s']:>16.1f} {m['engine_cpu_pct']:>13.1f} {m['warm_s']:>10.1f} {rss:>24}")
     print(f"Dask overhead: LocalCluster x2 runs at {doc['dask_overhead_pct_of_inprocess']:.1f} % of in-process x2 "
           "(target >= 90 %); per CPU-second (client, scheduler and workers counted) "
           f"{doc['dask_cpu_efficiency_pct']:.1f} %")

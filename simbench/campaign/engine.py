@@ -24,8 +24,11 @@ from idlemon.errors import ConfigError
 
 
 def _task(params: dict, chunk: int, n_runs: int):
-    """What a Dask worker runs: the serial kernel (one thread per chunk)."""
-    return T.run_chunk(params, chunk, n_runs, parallel=False)
+    """What a Dask worker runs: the serial kernel (one thread per chunk). Returns the chunk's columns and the CPU
+    seconds of the task's own thread (what the chunk cost without the engine around it)."""
+    t = time.thread_time()
+    cols = T.run_chunk(params, chunk, n_runs, parallel=False)
+    return cols, time.thread_time() - t
 
 
 def _cpu_s() -> float:
@@ -81,13 +84,17 @@ def _run_inprocess(params, store, pending, workers, bar, warm, on_chunk) -> dict
     t_warm = _warm(params) if warm else 0.0
     t0 = time.perf_counter()
     c0 = _cpu_s()
+    task_cpu = 0.0
     for c, n in pending:
-        store.write(c, T.run_chunk(params, c, n, parallel=True))
+        t = _cpu_s()
+        cols = T.run_chunk(params, c, n, parallel=True)
+        task_cpu += _cpu_s() - t
+        store.write(c, cols)
         if bar is not None:
             bar.update(n)
         if on_chunk is not None:
             on_chunk(c)
-    return {"seconds": time.perf_counter() - t0, "warm_s": t_warm, "cpu_s": _cpu_s() - c0,
+    return {"seconds": time.perf_counter() - t0, "warm_s": t_warm, "cpu_s": _cpu_s() - c0, "task_cpu_s": task_cpu,
             "peak_rss_mb": {"in-process": _peak_rss_mb()}}
 
 
@@ -96,8 +103,11 @@ def _run_dask(params, store, pending, scheduler, workers, bar, warm, on_chunk) -
     from dask.distributed import Client, LocalCluster, as_completed
 
     cluster = None
+    # the workers' statistical profiler (a sample every 10 ms) and a 0.5 s system monitor are for the dashboard,
+    # which a campaign does not start: off, they cost the chunks nothing
     with dask.config.set({"distributed.worker.daemon": False, "distributed.scheduler.allowed-failures": 5,
-                          "distributed.logging.distributed": "error"}):  # fmt: skip
+                          "distributed.logging.distributed": "error", "distributed.worker.profile.enabled": False,
+                          "distributed.admin.system-monitor.interval": "5s"}):  # fmt: skip
         if scheduler is None:
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                                    dashboard_address=None, memory_limit=0,
@@ -121,8 +131,10 @@ def _run_dask(params, store, pending, scheduler, workers, bar, warm, on_chunk) -
                     for c, n in pending]  # fmt: skip
             sizes = {f.key: n for f, (_, n) in zip(futs, pending, strict=True)}
             chunk_of = {f.key: c for f, (c, _) in zip(futs, pending, strict=True)}
+            task_cpu = 0.0
             for fut in as_completed(futs):
-                cols = _result(fut)
+                cols, cpu_task = _result(fut)
+                task_cpu += cpu_task
                 store.write(chunk_of[fut.key], cols)
                 fut.release()
                 if bar is not None:
@@ -135,7 +147,7 @@ def _run_dask(params, store, pending, scheduler, workers, bar, warm, on_chunk) -
             # throughout (a restarted worker's CPU time before its death is not counted)
             cpu = c1 - c0 + sum(w1[a] - w0[a] for a in w1 if a in w0)
             rss = client.run(_peak_rss_mb)
-            return {"seconds": seconds, "warm_s": t_warm, "cpu_s": cpu, "peak_rss_mb": rss,
+            return {"seconds": seconds, "warm_s": t_warm, "cpu_s": cpu, "task_cpu_s": task_cpu, "peak_rss_mb": rss,
                     "workers": sum(client.nthreads().values())}
         finally:
             client.close()
