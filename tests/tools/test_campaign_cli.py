@@ -59,3 +59,10 @@ def test_tiny_sweep_in_process(tmp_path, capsys):
     next((out / "chunks").glob("*.parquet")).unlink()
     rc = cli.main(["campaign", "sweep", "--config", str(cfg), "--out", str(out), "--scheduler", "none", "--resume"])
     assert rc == 2 and "error: out:" in capsys.readouterr().err
+
+
+def test_every_toml_key_is_an_option():
+    from idlemon.simbench.campaign import runner
+    from idlemon.tools.commands import campaign
+
+    assert set(campaign.OPTION_KEYS) == runner.TOML_KEYS

@@ -6,6 +6,10 @@ import argparse
 import json
 import sys
 
+# the options that may also come from the TOML file (the same names there)
+OPTION_KEYS = ("runs", "seed", "chunk_runs", "cycles", "valve_sizes", "pressure_sizes", "population_runs",
+               "h_model_valve", "h_model_pressure", "h_lda_valve", "h_lda_pressure")  # fmt: skip
+
 
 def _floats(text: str) -> list[float]:
     try:
@@ -47,8 +51,8 @@ def run(args) -> int:
     from idlemon.simbench.campaign import report, runner
 
     opts = runner.load_toml(args.config) if args.config else {}
-    for k in runner.TOML_KEYS:
-        v = getattr(args, k, None)
+    for k in OPTION_KEYS:
+        v = getattr(args, k)
         if v is not None:
             opts[k] = v
     params = runner.make_params(args.kind, opts)
