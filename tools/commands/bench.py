@@ -15,7 +15,7 @@ BENCHES = {
     "obd": ("idlemon.simbench.bench_obd", "OBD request -> complete answer latency while sensor frames stream"),
     "fdi": ("idlemon.simbench.bench_fdi", "FDI evaluation as in the paper: ROC-tuned thresholds, rates on test runs"),
     "robustness": ("idlemon.simbench.bench_robustness", "robustness soak: fuzzed frames, gaps, floods, SIGKILLs"),
-    "campaign": ("idlemon.simbench.campaign.bench", "campaign engine: Dask overhead, 1 vs 2 workers, memory per worker"),
+    "campaign": ("idlemon.simbench.campaign.bench", "campaign engine: Dask overhead, 1 vs 2 workers, memory"),
 }
 
 
