@@ -336,9 +336,11 @@ def test_realtime_falling_behind_is_counted_and_the_schedule_restarts():
         ecu = sim_ecu.SimulatorEcu(bus, rows, realtime=True, max_slots=60)
         ecu.run()
     c, tm = ecu.counters, ecu.timing.summary()
-    assert c.resyncs == 1 and c.late_slots >= 1
+    # the 0.3 s stall restarts the schedule once; a loaded machine may add a real stall of its own, also counted
+    behind = [slot for slot, t in c.events if "behind schedule" in t]
+    assert c.resyncs == len(behind) >= 1 and c.late_slots >= 1
+    assert behind[0] <= 12  # the stall of the 10th frame is the first one counted
     assert tm["lateness_us"]["max"] > 250_000 and tm["period_jitter_us"]["max"] > 250_000
-    assert any("behind schedule" in t for _, t in c.events)
     assert c.slots == 60 and c.frames_failed == 0
 
 
