@@ -448,8 +448,8 @@ class SimulatorEcu:
 
     # --- thread control ---
     def start(self) -> SimulatorEcu:
-        if self._thread is not None:
-            raise RuntimeError("the ECU was started already")
+        if self._thread is not None and self._thread.is_alive():
+            raise RuntimeError("the ECU is running already")
         self._thread = threading.Thread(target=self._thread_main, name="idlemon-sim-ecu", daemon=True)
         self._thread.start()
         return self
@@ -478,6 +478,25 @@ class SimulatorEcu:
     def request_stop(self) -> None:
         """Ask the run to end after the current slot (safe from signal handlers and other threads)."""
         self._stop.set()
+
+    def resume(self) -> None:
+        """Forget an earlier stop request, so that ``run`` (or ``start``, a new thread) sends on from this slot."""
+        self._stop.clear()
+
+    def receive_harness(self, applied: int, timeout: float) -> bool:
+        """Receive (sending nothing) until ``counters.harness_ok`` reaches ``applied`` or ``timeout`` s pass.
+
+        For a caller that drives a fast ECU in its own thread with ``run`` and ``max_slots``: between two runs it
+        sends a harness frame and waits here until the ECU has applied it, so the command takes effect at a known
+        slot whatever the bus's delivery delay (a hub). Not while the ECU runs in its own thread. True if applied.
+        """
+        deadline = time.monotonic() + timeout
+        while self.counters.harness_ok < applied:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return False
+            self._drain(min(left, 0.05))
+        return True
 
     def stop(self, timeout: float = 5.0) -> None:
         """Ask the run to end after the current slot and wait for it."""

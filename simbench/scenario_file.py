@@ -129,3 +129,18 @@ def load(path: str | Path, notes: list | None = None) -> list[np.ndarray]:
         merged.update(c)
         rows.append(row_from_settings(merged, where=f"cycle[{i}]", notes=notes))
     return rows
+
+
+def cycle_rows(rows: list[np.ndarray], n: int | None = None) -> list[np.ndarray]:
+    """One validated row per operation cycle: ``n`` cycles (default: one per row) taking the rows in turn; cycle i
+    (from 0) has the noise seed of its row + i, so no two cycles share their noise."""
+    n = len(rows) if n is None else n
+    if not 1 <= n <= 65535:
+        raise ConfigError("cycles", f"must be in 1..65535, got {n}")
+    out = []
+    for i in range(n):
+        row = np.array(rows[i % len(rows)], dtype=np.float64).copy()
+        row[S.COL_SEED] = row[S.COL_SEED] + i
+        S.validate_row(row)
+        out.append(row)
+    return out

@@ -59,17 +59,10 @@ def add_subparser(subparsers) -> None:
 
 def cycle_rows(args: argparse.Namespace) -> list[np.ndarray]:
     """One scenario row per operation cycle, from the scenario arguments and --cycles."""
+    from idlemon.simbench import scenario_file
+
     rows, _ = scenario_rows(args)
-    n = args.cycles if args.cycles is not None else len(rows)
-    if not 1 <= n <= 65535:
-        raise ConfigError("cycles", f"must be in 1..65535, got {n}")
-    out = []
-    for i in range(n):
-        row = rows[i % len(rows)].copy()
-        row[S.COL_SEED] = row[S.COL_SEED] + i  # each cycle its own noise
-        S.validate_row(row)
-        out.append(row)
-    return out
+    return scenario_file.cycle_rows(rows, args.cycles)
 
 
 def _fmt_summary(d: dict) -> list[str]:
