@@ -225,8 +225,8 @@ class MonitorEcu:
     def on_message_received(self, msg: can.Message) -> None:
         try:
             with self.lock:
-                self._receive(msg)
-                self._last_rx_wall = time.monotonic()  # handling time is not silence
+                if self._receive(msg):
+                    self._last_rx_wall = time.monotonic()  # handling time is not silence
         except Exception as exc:  # a host bug must not kill the receive thread: count, log, go on
             self.errors += 1
             self.last_error = exc
@@ -239,13 +239,16 @@ class MonitorEcu:
         log.error("monitor: bus error: %s", exc)
         return True
 
-    def _receive(self, msg: can.Message) -> None:
-        self._last_rx_wall = time.monotonic()
-        self._silence_started_ms = None
+    def _receive(self, msg: can.Message) -> bool:
+        """Handle one frame; True if it came from the engine ECU (sensor or status): only those end a silence.
+        A scan tool polling every 200 ms on a silent engine bus must not hide the lost engine ECU."""
         if msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id:
             self.frames_other += 1
-            return
+            return False
         fid = msg.arbitration_id
+        if fid in (F.SENSOR_ID, F.STATUS_ID):
+            self._last_rx_wall = time.monotonic()
+            self._silence_started_ms = None
         if fid == F.SENSOR_ID:
             now = self._now_ms(msg)
             out = self.core.on_sensor(now, bytes(msg.data))
@@ -271,8 +274,11 @@ class MonitorEcu:
             tr = F.unpack_truth(bytes(msg.data))
             if tr.status == F.E2E_OK:
                 self.truth = [tr.tfd_nm, tr.load_nm, float(tr.valve_fault), float(tr.pressure_fault)]
+            return False
         else:
             self.frames_other += 1
+            return False
+        return True
 
     # ---- events, persistence, recording ----
     def _event(self, now_ms: int, text: str, level: str = "INFO") -> None:
