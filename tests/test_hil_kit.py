@@ -48,6 +48,10 @@ def test_drive_to_refuses_the_past_and_a_finished_run_says_so(tmp_path):
         hil.drive_to(1.0)
         with pytest.raises(AssertionError, match="cannot drive back to cycle 1, t = 0.5 s"):
             hil.drive_to(0.5)
+        with pytest.raises(AssertionError, match="the ignition of cycle 1 goes off at 3 s"):
+            hil.drive_to(3.0)
+        with pytest.raises(AssertionError, match=r"the scenario has cycles 1..1"):
+            hil.drive_to(1.0, cycle=2)
         hil.finish_cycle()
         assert hil.sim.done
         with pytest.raises(AssertionError, match="operation cycles are over"):

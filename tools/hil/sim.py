@@ -167,8 +167,9 @@ class Simulator:
         self.ecu.run()
         self.ecu.max_slots = 0
 
-    def advance_until(self, stop: Callable[[], bool], max_s: float, what: str) -> None:
-        """Drive until ``stop()`` is true, at most ``max_s`` simulated seconds (SimulatorDone after the run)."""
+    def advance_until(self, stop: Callable[[], bool], max_s: float, what: str) -> bool:
+        """Drive until ``stop()`` is true (True) or ``max_s`` simulated seconds have passed (False); SimulatorDone
+        when the run is over first."""
         end_slot = self.core.slot + int(round(max_s / SLOT_S))
         if not self.connected:
             raise AssertionError(f"cannot {what}: the simulator's connector is pulled (plug it back first)")
@@ -179,9 +180,9 @@ class Simulator:
                                         "are over (ask for more with hil_scenario(cycles=N))")  # fmt: skip
                 left = end_slot - self.core.slot
                 if left <= 0:
-                    return
+                    return False
                 self._run_slots(min(CHUNK_SLOTS - self.core.slot % CHUNK_SLOTS, left))
-            return
+            return True
         # paced: the ECU's thread sends; wait for it, bounded by the wall time those slots take plus a margin
         period = SLOT_S / self.speed
         deadline = time.monotonic() + (end_slot - self.core.slot) * period * 1.5 + 5.0
@@ -190,11 +191,12 @@ class Simulator:
             if self.done:
                 raise SimulatorDone(f"cannot {what}: the scenario's operation cycles are over")
             if self.core.slot >= end_slot:
-                return
+                return False
             if time.monotonic() > deadline:
                 raise AssertionError(f"cannot {what}: the paced simulator is behind its schedule "
                                      f"({self.where()}, slot {self.core.slot} of {end_slot})")  # fmt: skip
             self._poll.wait(min(period * 4, 0.01))  # a bounded poll of the slot counter
+        return True
 
     def drive(self, seconds: float) -> None:
         """Let ``seconds`` of simulated time pass (the frames of that time are sent)."""
@@ -210,17 +212,26 @@ class Simulator:
         if behind or self.done:
             raise AssertionError(f"cannot drive back to cycle {want}, t = {t:g} s: the simulator is at "
                                  f"{self.where()}")  # fmt: skip
+        idx = want - self.core.first_cycle
+        if not 0 <= idx < len(self.core.rows):
+            raise AssertionError(f"cannot drive to cycle {want}: the scenario has cycles {self.core.first_cycle}.."
+                                 f"{self.core.first_cycle + len(self.core.rows) - 1}")  # fmt: skip
+        if t >= float(self.core.rows[idx][S.COL_DURATION]):
+            raise AssertionError(f"cannot drive to t = {t:g} s: the ignition of cycle {want} goes off at "
+                                 f"{float(self.core.rows[idx][S.COL_DURATION]):g} s")  # fmt: skip
         total = sum(float(r[S.COL_DURATION]) for r in self.core.rows) + 60.0 * len(self.core.rows)
-        self.advance_until(lambda: self.cycle == want and self.ignition_on and self.t >= t - 1e-9, total,
-                           f"drive to cycle {want}, t = {t:g} s")  # fmt: skip
+        what = f"drive to cycle {want}, t = {t:g} s"
+        if not self.advance_until(lambda: self.cycle == want and self.ignition_on and self.t >= t - 1e-9, total, what):
+            raise AssertionError(f"cannot {what}: not reached after {total:g} s of simulated time ({self.where()})")
 
     def finish_cycle(self) -> None:
         """Drive through the rest of this cycle and its ignition-off phase, up to the next ignition on (or the
         end of the run after the last cycle)."""
         idx = self.core.cycle
         total = float(self.core.rows[idx][S.COL_DURATION]) + 60.0
-        self.advance_until(lambda: self.done or (self.core.cycle != idx and self.core.ignition_on), total,
-                           "finish the operation cycle")  # fmt: skip
+        if not self.advance_until(lambda: self.done or (self.core.cycle != idx and self.core.ignition_on), total,
+                                  "finish the operation cycle"):  # fmt: skip
+            raise AssertionError(f"the operation cycle did not end within {total:g} s of simulated time")
 
     # --- the harness: wait until the ECU applied a command ---
     def wait_applied(self, applied: int, timeout: float = 5.0) -> bool:
