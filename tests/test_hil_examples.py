@@ -1,5 +1,6 @@
-"""The example HIL suite (examples/hil) passes as a user runs it: `pytest examples/hil` with the kit's plugin
-loaded from its entry point, on the in-process virtual bus and through a python-can-remote hub on 127.0.0.1."""
+"""The example HIL suite (examples/hil) passes as a user runs it through a hub: `pytest examples/hil --can-hub`,
+in a process of its own, the kit's plugin loaded from its entry point. (`make test` collects the suite itself too,
+testpaths in pyproject.toml: that is its run on the in-process virtual bus.)"""
 
 from __future__ import annotations
 
@@ -16,9 +17,8 @@ N_TESTS = len(re.findall(r"^def test_", "".join(p.read_text() for p in EXAMPLES.
 
 
 @pytest.mark.bus
-@pytest.mark.parametrize("bus_args", [[], ["--can-hub"]], ids=["virtual", "hub"])
-def test_example_suite_passes(bus_args):
-    proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(EXAMPLES), *bus_args],
+def test_example_suite_passes_through_a_hub():
+    proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(EXAMPLES), "--can-hub"],
                           cwd=ROOT, capture_output=True, text=True, timeout=300)  # fmt: skip
     assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-2000:]
     assert N_TESTS >= 5 and f"{N_TESTS} passed" in proc.stdout, proc.stdout[-2000:]

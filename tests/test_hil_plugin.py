@@ -1,0 +1,47 @@
+"""The HIL kit's pytest plugin: loaded from its entry point, its options checked before any test runs, the
+scenario marker and the fixtures reaching a test (pytester, in this process)."""
+
+from __future__ import annotations
+
+import pytest
+
+pytest_plugins = ["pytester"]
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--hil-speed", "x"], "--hil-speed: fast, real, or a factor of real time"),
+        (["--hil-timeout", "0"], "--hil-timeout: must be > 0 seconds"),
+        (["--can-interface", "udp_multicast"], "--can-interface: 'udp_multicast' is not allowed"),
+        (["--can-interface", "nonsuch"], "--can-interface: unknown CAN interface 'nonsuch'"),
+        (["--can-hub", "--can-interface", "socketcan"], "--can-hub joins every node through a hub"),
+    ],
+)
+def test_bad_options_stop_the_run_naming_the_option(pytester, args, message):
+    pytester.makepyfile("def test_never():\n    raise AssertionError('must not run')\n")
+    result = pytester.runpytest(*args)
+    assert result.ret == pytest.ExitCode.USAGE_ERROR
+    assert message in "\n".join(result.errlines)
+
+
+def test_marker_and_fixtures_reach_a_test(pytester):
+    pytester.makepyfile(
+        """
+        import pytest
+
+        @pytest.mark.hil_scenario("load-step", cycles=2, seed=7)
+        def test_parts(hil, sim_ecu, harness, obd_tester, ecu_under_test, hil_bus):
+            assert sim_ecu is hil.sim and harness is hil.harness and obd_tester is hil.tester
+            assert ecu_under_test is hil.dut and hil_bus.interface == "virtual"
+            assert len(sim_ecu.core.rows) == 2 and sim_ecu.core.rows[0][0] == 7.0
+            hil.drive(1.0)
+            assert obd_tester.confirmed() == [] and obd_tester.mil() is False
+
+        def test_uds(uds_tester):
+            pass
+        """
+    )
+    result = pytester.runpytest("-rs")
+    result.assert_outcomes(passed=1, skipped=1)
+    result.stdout.fnmatch_lines(["*idlemon has no UDS (J1979-2) tester yet*"])
