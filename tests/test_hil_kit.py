@@ -119,3 +119,24 @@ def test_scenario_rows_by_name_file_settings_and_cycles(tmp_path):
         scenario_rows(valve_fault_at=-1.0)
     with pytest.raises(ValueError, match="not several"):
         scenario_rows("fig3-faulty", file=f)
+
+
+def test_with_your_own_ecu_the_bench_ends_each_test_with_a_key_off():
+    from idlemon.firmware.monitor import MonitorEcu
+    from idlemon.hil.bench import resolve
+
+    cfg = resolve("virtual", unique_channel("own"), None)
+    own_bus = cfg.open()
+    own = MonitorEcu(own_bus, clock="sim", serve_obd=True).start()  # "your ECU", started by you, not the kit
+    try:
+        with open_hil(cfg, rows=ROWS, dut="none") as hil:
+            hil.drive(3.0)
+            assert hil.tester.pending() == []
+            sent = hil.sim.ecu.counters.sent
+        assert own.wait_received(sent[0x100], 30.0)
+        events = [text for _, text in own.events]
+    finally:
+        own.stop()
+        own_bus.shutdown()
+    assert "operation cycle 1 ended (ignition off)" in events
+    assert not any("cycle 2 started" in t for t in events)  # stopped before the next key-on

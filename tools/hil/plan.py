@@ -94,6 +94,20 @@ class Hil:
         self.sim.finish_cycle()
         self.note("operation cycle finished")
 
+    def key_off(self) -> None:
+        """End the drive as a driver does: ignition off and the whole ignition-off phase, then the simulator stops
+        before the next key-on. The ECU under test sees a key-off, not a lost engine ECU (no U0100 for the next
+        test); the kit does this after every test when the ECU under test is yours (``dut="none"``)."""
+        sim = self.sim
+        if sim.done or not sim.connected:
+            return
+        if sim.ignition_on:
+            self.harness.end_cycle()
+            if not sim.advance_until(lambda: not sim.core.ignition_on or sim.done, 1.0, "switch the ignition off"):
+                raise AssertionError(f"the simulator's ignition did not go off within 1 s ({sim.where()})")
+        sim.finish_off_phase()
+        self.note("key off: the simulator stopped after the ignition-off phase")
+
     def end_cycle(self) -> None:
         """End the operation cycle now (harness: ignition off) and drive through the ignition-off phase."""
         self.harness.end_cycle()
@@ -269,4 +283,15 @@ def open_hil(bus=None, *, rows=None, speed: float | None = None, dut: str = "mon
         hil.harness = Harness(bench_bus, sim, on_command=hil.note)
         hil.note(f"start: {hil.describe()}; {len(sim.core.rows)} operation cycles")
         sim.start()  # paced: sends from now on, the ECU under test already listening
-        yield hil
+        try:
+            yield hil
+        except BaseException:
+            if dut == "none" and sim.ecu.error is None:
+                try:  # still leave your ECU keyed off, but never hide the test's own failure
+                    hil.key_off()
+                except Exception as exc:  # noqa: BLE001
+                    hil.note(f"key off after the failure did not complete: {exc}")
+            raise
+        else:
+            if dut == "none":
+                hil.key_off()

@@ -233,6 +233,19 @@ class Simulator:
                                   "finish the operation cycle"):  # fmt: skip
             raise AssertionError(f"the operation cycle did not end within {total:g} s of simulated time")
 
+    def finish_off_phase(self) -> None:
+        """With the ignition off: drive to the end of the ignition-off phase and stop there, before the next
+        key-on (fast: exactly; paced: within a few slots of it). Then the simulator is unplugged."""
+        c = self.core
+        if c.done or c.ignition_on or not self.connected:
+            return
+        if self.fast:
+            self._run_slots(c.k_end - c.k)
+        else:
+            self.advance_until(lambda: c.done or c.ignition_on or c.k >= c.k_end - 3, (c.k_end - c.k) * SLOT_S,
+                               "finish the ignition-off phase")  # fmt: skip
+        self.pull()
+
     # --- the harness: wait until the ECU applied a command ---
     def wait_applied(self, applied: int, timeout: float = 5.0) -> bool:
         """True once ``counters.harness_ok`` reached ``applied`` (fast: received here, between two drives)."""
