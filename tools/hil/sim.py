@@ -249,7 +249,7 @@ class Simulator:
     # --- the harness: wait until the ECU applied a command ---
     def wait_applied(self, applied: int, timeout: float = 5.0) -> bool:
         """True once ``counters.harness_ok`` reached ``applied`` (fast: received here, between two drives)."""
-        if self.fast:
+        if self.fast or not self.ecu.running:  # paced with the connector pulled: its thread is stopped too
             return self.ecu.receive_harness(applied, timeout)
         deadline = time.monotonic() + timeout
         while self.ecu.counters.harness_ok < applied:

@@ -102,15 +102,32 @@ class ObdTester:
         return {r["code"]: int(r["status"], 16) for r in records}
 
     # --- values ---
-    def freeze_frames(self) -> list[dict]:
-        """Service 02: every stored freeze frame, ``{frame, dtc, map_kpa, rpm, speed_kph, coolant_c, iac_pct}``
-        at the standard PIDs' resolution (1 kPa, 0.25 rpm, 1 km/h, 1 C, 0.39 %)."""
+    def freeze_frames(self, max_frames: int = 8) -> list[dict]:
+        """Service 02 only (what every J1979 ECU answers): the stored freeze frames, ``{frame, dtc, map_kpa, rpm,
+        speed_kph, coolant_c, iac_pct}`` at the standard PIDs' resolution (1 kPa, 0.25 rpm, 1 km/h, 1 C, 0.39 %).
+        Frame n is read while PID 02 of frame n names a DTC (an ECU may also answer 7F 12 / NO DATA past the last)."""
         out = []
-        for f in self._action("freeze")["freeze_frames"]:
-            d = {"frame": f["frame"], "dtc": f["dtc"]}
-            for v in f["values"]:
-                d[FREEZE_KEYS.get(v["pid"], v["pid"])] = v["value"]
-            out.append(d)
+        for n in range(max_frames):
+            try:
+                ans = self.client.request(bytes((0x02, 0x02, n)), self.functional)
+            except ObdError:
+                break
+            if ans is None:
+                if n == 0:
+                    self.request(bytes((0x02, 0x02, 0)))  # the AssertionError naming the request and the bus
+                break
+            code = oc.decode_freeze(ans)[0]["value"]
+            if code is None:
+                break
+            frame = {"frame": n, "dtc": code}
+            pids = cmd_obd.FREEZE_PIDS  # MAP, engine speed, vehicle speed, coolant, IAC command
+            for k in range(0, len(pids), 3):  # three PID/frame pairs fill one single frame (7 bytes)
+                req = bytearray((0x02,))
+                for pid in pids[k : k + 3]:
+                    req += bytes((pid, n))
+                for v in oc.decode_freeze(self.request(bytes(req))):
+                    frame[FREEZE_KEYS.get(v["pid"], v["pid"])] = v["value"]
+            out.append(frame)
         return out
 
     def freeze_frame(self, code: str) -> dict:
