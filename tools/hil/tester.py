@@ -62,8 +62,9 @@ class ObdTester:
         """One raw request; the raw positive answer (AssertionError when none comes, ObdError on 7F)."""
         ans = self.client.request(bytes(data), self.functional)
         if ans is None:
+            at = self.where()
             raise AssertionError(f"the ECU under test did not answer {bytes(data).hex(' ').upper()} within "
-                                 f"{self.timeout:g} s on {self.describe}")  # fmt: skip
+                                 f"{self.timeout:g} s on {self.describe}" + (f" ({at})" if at else ""))  # fmt: skip
         return ans
 
     # --- DTCs ---
