@@ -272,14 +272,18 @@ def open_hil(bus=None, *, rows=None, speed: float | None = None, dut: str = "mon
         stack.callback(sim_bus.shutdown)
         bench_bus = nodes.open(TESTER_FILTERS)  # the test PC's node: the tester and the harness
         stack.callback(bench_bus.shutdown)
-        events: list[str] = []
-        sim = Simulator(sim_bus, rows, speed=speed, off_time_s=off_time_s, truth=truth,
-                        on_event=lambda t, text: events.append(f"simulator at {t:.3f} s: {text}"))  # fmt: skip
-        sim.events = events
+        log: list[str] = []  # the bench log, shared with the Hil below: the simulator's own events go in too
+
+        def sim_event(t: float, text: str) -> None:  # stalls, saturated values, send failures (not the harness)
+            if not text.startswith("harness"):
+                log.append(f"[simulator at {t:.3f} s] {text}")
+
+        sim = Simulator(sim_bus, rows, speed=speed, off_time_s=off_time_s, truth=truth, on_event=sim_event)
         stack.callback(sim.close)
         tester = ObdTester(bench_bus, timeout=timeout, where=sim.where, describe=cfg.describe())
         stack.callback(tester.close)
         hil = Hil(sim, None, tester, the_dut, cfg)
+        hil.log = log
         hil.harness = Harness(bench_bus, sim, on_command=hil.note)
         hil.note(f"start: {hil.describe()}; {len(sim.core.rows)} operation cycles")
         sim.start()  # paced: sends from now on, the ECU under test already listening

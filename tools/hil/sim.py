@@ -70,8 +70,9 @@ def scenario_rows(scenario=None, *, file=None, cycles: int | None = None, seed: 
         if seed is not None:
             kw["seed"] = seed
         rows = [scenario_file.row_from_settings(kw)]
-    if cycles is None:
-        cycles = len(rows) if file is not None else max(len(rows), DEFAULT_CYCLES)
+    if cycles is None:  # a file or explicit rows say their cycles; a name or settings get the default count
+        own_rows = file is not None or not (scenario is None or isinstance(scenario, str))
+        cycles = len(rows) if own_rows else DEFAULT_CYCLES
     return scenario_file.cycle_rows(rows, cycles)
 
 
