@@ -16,6 +16,7 @@ pytest_plugins = ["pytester"]
         (["--can-interface", "udp_multicast"], "--can-interface: 'udp_multicast' is not allowed"),
         (["--can-interface", "nonsuch"], "--can-interface: unknown CAN interface 'nonsuch'"),
         (["--can-hub", "--can-interface", "socketcan"], "--can-hub joins every node through a hub"),
+        (["--hil-dut-cmd", "my_ecu {bus}"], "--hil-dut-cmd: the virtual bus does not cross processes"),
     ],
 )
 def test_bad_options_stop_the_run_naming_the_option(pytester, args, message):

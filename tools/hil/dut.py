@@ -4,11 +4,15 @@
 handle, with its DTC memory image in the test's temporary directory; ``power_cycle`` stops it (the memory is
 persisted), drops its bus handle (frames sent while it is off are never seen) and starts it again from the image.
 ``ExternalDut`` stands for the user's own ECU: the kit starts nothing, and ``power_cycle`` calls the function the
-user gave (the ``hil_power_cycle`` fixture: a relay, a lab supply, a debugger reset ...).
+user gave (the ``hil_power_cycle`` fixture: a relay, a lab supply, a debugger reset ...). ``ProcessDut`` starts an
+ECU program per test (a PC build of the user's ECU software, ``idlemon monitor``) and power-cycles it by restarting.
 """
 
 from __future__ import annotations
 
+import shlex
+import subprocess
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -73,6 +77,74 @@ class ExternalDut:
                                  "that does (a relay, a lab supply, a reset line)")  # fmt: skip
         self._power_cycle()
         self.power_cycles += 1
+
+    def status(self) -> dict:
+        return {}
+
+
+class ProcessDut:
+    """An ECU program the kit starts per test in its own process (a PC build of your ECU's software, or
+    ``idlemon monitor``), on the bench bus; ``power_cycle`` stops it (SIGTERM) and starts it again.
+
+    Args:
+        command: the command line; ``{bus}`` becomes the bus in idlemon's arguments (``-i remote -c ws://...``),
+            ``{nvm}`` a file path in the test's directory for its non-volatile memory.
+        bench: the ``BusConfig`` (not ``virtual``: that bus does not cross processes).
+        nvm_path: what ``{nvm}`` becomes.
+        start_timeout: seconds to wait, at every start, for its first OBD answer.
+    """
+
+    def __init__(self, command: str, bench, nvm_path: str | Path, *, start_timeout: float = 60.0):
+        if bench.in_process:
+            raise AssertionError("--hil-dut-cmd needs a bus that crosses processes: --can-hub, socketcan, hardware")
+        try:
+            line = command.format(bus=shlex.join(bench.cli_args()), nvm=shlex.quote(str(nvm_path)))
+        except (KeyError, IndexError, ValueError) as exc:
+            raise AssertionError(f"--hil-dut-cmd {command!r}: only {{bus}} and {{nvm}} are replaced ({exc})") from None
+        self.argv = shlex.split(line)
+        self.name = f"the ECU program {' '.join(self.argv)!r} (started by the kit)"
+        self.start_timeout = start_timeout
+        self.power_cycles = 0
+        self.proc: subprocess.Popen | None = None
+        self._log = Path(nvm_path).with_name(Path(nvm_path).name + ".stderr")
+        self._tester = None
+
+    def start(self, tester) -> None:
+        """Start the program and wait until it answers the tester (service 01 PID 00), bounded."""
+        self._tester = tester
+        self._err = open(self._log, "ab")  # noqa: SIM115 - closed in close()
+        self.proc = subprocess.Popen(self.argv, stdout=subprocess.DEVNULL, stderr=self._err)
+        deadline = time.monotonic() + self.start_timeout
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                raise AssertionError(f"{self.name} exited with {self.proc.returncode} at start: {self._stderr()}")
+            if tester.client.request(b"\x01\x00", tester.functional, timeout=0.5) is not None:
+                return
+        raise AssertionError(f"{self.name} did not answer the tester within {self.start_timeout:g} s: "
+                             f"{self._stderr()}")  # fmt: skip
+
+    def _stderr(self) -> str:
+        try:
+            return self._log.read_text(errors="replace")[-1500:] or "(no output)"
+        except OSError:
+            return "(no output)"
+
+    def close(self) -> None:
+        if self.proc is not None:
+            if self.proc.poll() is None:
+                self.proc.terminate()
+                try:
+                    self.proc.wait(15)
+                except subprocess.TimeoutExpired:
+                    self.proc.kill()
+                    self.proc.wait(5)
+            self.proc = None
+            self._err.close()
+
+    def power_cycle(self) -> None:
+        self.close()
+        self.power_cycles += 1
+        self.start(self._tester)
 
     def status(self) -> dict:
         return {}

@@ -236,7 +236,8 @@ def _word(on) -> str:
 
 @contextmanager
 def open_hil(bus=None, *, rows=None, speed: float | None = None, dut: str = "monitor", nvm_path=None,
-             power_cycle=None, timeout: float = 2.0, off_time_s: float = 0.5, truth: bool = True) -> Iterator[Hil]:
+             power_cycle=None, timeout: float = 2.0, off_time_s: float = 0.5, truth: bool = True,
+             dut_cmd: str | None = None) -> Iterator[Hil]:  # fmt: skip
     """The whole bench for one test, closed (every handle, thread and the ECU under test) on exit.
 
     Args:
@@ -244,12 +245,13 @@ def open_hil(bus=None, *, rows=None, speed: float | None = None, dut: str = "mon
         rows: the simulator's scenario rows (``sim.scenario_rows``); default: its default scenario.
         speed: None = fast, else paced at that factor of real time.
         dut: "monitor" (the project's monitor ECU in this process) or "none" (an ECU already on the bus).
-        nvm_path: the monitor's DTC memory image (default: a temporary directory's).
+        dut_cmd: instead, an ECU program to start per test (``ProcessDut``: ``{bus}`` and ``{nvm}`` replaced).
+        nvm_path: the ECU under test's memory image (default: a temporary directory's).
         power_cycle: for dut="none", the function that power-cycles that ECU.
         timeout: seconds the tester waits for each answer.
     """
     from idlemon.hil.bench import SIM_FILTERS, TESTER_FILTERS, Nodes, resolve
-    from idlemon.hil.dut import ExternalDut, MonitorDut
+    from idlemon.hil.dut import ExternalDut, MonitorDut, ProcessDut
     from idlemon.hil.harness import Harness
     from idlemon.hil.sim import Simulator, scenario_rows
     from idlemon.hil.tester import ObdTester
@@ -259,11 +261,13 @@ def open_hil(bus=None, *, rows=None, speed: float | None = None, dut: str = "mon
     cfg = (bus or resolve(None, None, None)).for_test()
     rows = scenario_rows() if rows is None else rows
     with ExitStack() as stack:
-        if dut == "none":
+        if nvm_path is None and (dut_cmd is not None or dut == "monitor"):
+            nvm_path = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="idlemon-hil-"))) / "dtc.bin"
+        if dut_cmd is not None:
+            the_dut = ProcessDut(dut_cmd, cfg, nvm_path)
+        elif dut == "none":
             the_dut = ExternalDut(power_cycle)
         else:
-            if nvm_path is None:
-                nvm_path = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="idlemon-hil-"))) / "dtc.bin"
             the_dut = MonitorDut(cfg, nvm_path, clock="bus" if speed == 1.0 else "sim")
         stack.callback(the_dut.close)
         nodes = Nodes(cfg)
@@ -285,6 +289,8 @@ def open_hil(bus=None, *, rows=None, speed: float | None = None, dut: str = "mon
         hil = Hil(sim, None, tester, the_dut, cfg)
         hil.log = log
         hil.harness = Harness(bench_bus, sim, on_command=hil.note)
+        if dut_cmd is not None:
+            the_dut.start(tester)
         hil.note(f"start: {hil.describe()}; {len(sim.core.rows)} operation cycles")
         sim.start()  # paced: sends from now on, the ECU under test already listening
         try:

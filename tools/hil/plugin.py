@@ -8,6 +8,7 @@ Options (python-can's bus arguments, pytest style)::
     --can-hub              start a python-can-remote hub on 127.0.0.1 for the session; every node joins it
     --hil-speed S          fast (default: simulated time as fast as the bus goes), real, or a factor (paced x S)
     --hil-dut WHICH        monitor (default: the project's monitor ECU, started per test) or none (your ECU)
+    --hil-dut-cmd CMD      the ECU under test is this program, started per test (e.g. a PC build of your ECU)
     --hil-timeout S        seconds the tester waits for each answer (default 2)
 
 Fixtures: ``hil`` (the test plan: drive, inject, wait for DTCs, expect, clear, power-cycle), and its parts
@@ -35,6 +36,9 @@ def pytest_addoption(parser):
     g.addoption("--hil-speed", default="fast", metavar="S", help=f"simulator pacing: {SPEEDS} (default fast)")
     g.addoption("--hil-dut", default="monitor", choices=("monitor", "none"),
                 help="the ECU under test: monitor (the project's monitor ECU, per test) or none (yours, on the bus)")
+    g.addoption("--hil-dut-cmd", default=None, metavar="CMD",
+                help="the ECU under test is this program, started per test ({bus}: the bus as idlemon arguments, "
+                     "{nvm}: a file in the test's directory), e.g. 'idlemon monitor {bus} --clock sim --nvm {nvm}'")
     g.addoption("--hil-timeout", type=float, default=2.0, metavar="S",
                 help="seconds the tester waits for each answer (default 2)")  # fmt: skip
 
@@ -58,6 +62,8 @@ def _check_options(o) -> None:
         raise pytest.UsageError(f"--can-hub joins every node through a hub: no --can-interface {o.can_interface}")
     if o.can_hub and o.can_channel is not None:
         raise pytest.UsageError("--can-hub starts its own hub: no --can-channel")
+    if o.hil_dut_cmd is not None and not o.can_hub and o.can_interface in (None, "virtual"):
+        raise pytest.UsageError("--hil-dut-cmd: the virtual bus does not cross processes (--can-hub, socketcan ...)")
     if o.can_interface is not None and not o.can_hub:
         from idlemon.hil.bench import resolve
 
@@ -88,7 +94,7 @@ def hil_options(pytestconfig) -> dict:
     """The kit's command-line options, checked."""
     o = pytestconfig.option
     return {"interface": o.can_interface, "channel": o.can_channel, "bitrate": o.can_bitrate, "hub": o.can_hub,
-            "speed": _speed(o.hil_speed), "dut": o.hil_dut,
+            "speed": _speed(o.hil_speed), "dut": o.hil_dut, "dut_cmd": o.hil_dut_cmd,
             "timeout": o.hil_timeout}  # fmt: skip
 
 
@@ -169,7 +175,7 @@ def hil(request, hil_bus, hil_options, hil_power_cycle, tmp_path):
     rows = scenario_rows(**kw)
     with open_hil(hil_bus, rows=rows, speed=hil_options["speed"], dut=hil_options["dut"],
                   nvm_path=tmp_path / "dtc.bin", power_cycle=hil_power_cycle, timeout=hil_options["timeout"],
-                  off_time_s=off_time_s, truth=truth) as h:  # fmt: skip
+                  off_time_s=off_time_s, truth=truth, dut_cmd=hil_options["dut_cmd"]) as h:  # fmt: skip
         yield h
 
 
