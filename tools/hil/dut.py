@@ -102,7 +102,7 @@ class ProcessDut:
         except (KeyError, IndexError, ValueError) as exc:
             raise AssertionError(f"--hil-dut-cmd {command!r}: only {{bus}} and {{nvm}} are replaced ({exc})") from None
         self.argv = shlex.split(line)
-        self.name = f"the ECU program {' '.join(self.argv)!r} (started by the kit)"
+        self.name = f"the ECU program {shlex.join(self.argv)} (started by the kit)"
         self.start_timeout = start_timeout
         self.power_cycles = 0
         self.proc: subprocess.Popen | None = None
