@@ -140,3 +140,23 @@ def test_with_your_own_ecu_the_bench_ends_each_test_with_a_key_off():
         own_bus.shutdown()
     assert "operation cycle 1 ended (ignition off)" in events
     assert not any("cycle 2 started" in t for t in events)  # stopped before the next key-on
+
+
+def _pending_p0507(bus, nvm):
+    with open_hil(bus, rows=ROWS, nvm_path=nvm) as hil:
+        hil.inject(valve=True, at=4.0)
+        return hil.wait_for("P0507", "pending", within_s=3.0)
+
+
+def test_through_a_hub_the_tester_reads_the_same_as_on_the_virtual_bus(tmp_path):
+    from idlemon.hil.bench import Hub, resolve
+
+    on_virtual = _pending_p0507(None, tmp_path / "v.bin")
+    hub = Hub()
+    try:
+        on_hub = _pending_p0507(resolve(None, None, None, hub=hub), tmp_path / "h.bin")
+    finally:
+        hub.close()
+    # the same simulated instant: the tester's requests leave on the simulator's own connection, behind its frames,
+    # so each answer covers them (on connections of their own the hub let requests overtake: seconds late)
+    assert on_hub == on_virtual and on_virtual.cycle == 1 and 0.0 < on_virtual.delay_s <= 1.5
