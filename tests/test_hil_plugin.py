@@ -1,8 +1,9 @@
-"""The HIL kit's pytest plugin: loaded from its entry point, its options checked before any test runs, the
-scenario marker and the fixtures reaching a test (pytester, in this process)."""
+"""The HIL kit's pytest plugin: its options checked before any test runs (pytester sessions in this process), the
+scenario marker and the fixtures reaching a test (this session: the plugin is loaded from its entry point here)."""
 
 from __future__ import annotations
 
+import idlemon.hil.bench  # noqa: F401  (imported before the nested sessions, which must import nothing new)
 import pytest
 
 pytest_plugins = ["pytester"]
@@ -26,23 +27,17 @@ def test_bad_options_stop_the_run_naming_the_option(pytester, args, message):
     assert message in "\n".join(result.errlines)
 
 
-def test_marker_and_fixtures_reach_a_test(pytester):
-    pytester.makepyfile(
-        """
-        import pytest
-
-        @pytest.mark.hil_scenario("load-step", cycles=2, seed=7)
-        def test_parts(hil, sim_ecu, harness, obd_tester, ecu_under_test, hil_bus):
-            assert sim_ecu is hil.sim and harness is hil.harness and obd_tester is hil.tester
-            assert ecu_under_test is hil.dut and hil_bus.interface == "virtual"
-            assert len(sim_ecu.core.rows) == 2 and sim_ecu.core.rows[0][0] == 7.0
-            hil.drive(1.0)
-            assert obd_tester.confirmed() == [] and obd_tester.mil() is False
-
-        def test_uds(uds_tester):
-            pass
-        """
-    )
+def test_the_uds_tester_place_skips_naming_what_is_missing(pytester):
+    pytester.makepyfile("def test_uds(uds_tester):\n    raise AssertionError('must not run')\n")
     result = pytester.runpytest("-rs")
-    result.assert_outcomes(passed=1, skipped=1)
+    result.assert_outcomes(skipped=1)
     result.stdout.fnmatch_lines(["*idlemon has no UDS (J1979-2) tester yet*"])
+
+
+@pytest.mark.hil_scenario("load-step", cycles=2, seed=7)
+def test_marker_and_fixtures_reach_a_test(hil, sim_ecu, harness, obd_tester, ecu_under_test, hil_bus):
+    assert sim_ecu is hil.sim and harness is hil.harness and obd_tester is hil.tester and ecu_under_test is hil.dut
+    assert hil_bus.interface == "virtual" and hil_bus.config["channel"].startswith("hil-")
+    assert len(sim_ecu.core.rows) == 2 and [r[0] for r in sim_ecu.core.rows] == [7.0, 8.0]  # seed, seed + 1
+    hil.drive(1.0)
+    assert obd_tester.confirmed() == [] and obd_tester.mil() is False
