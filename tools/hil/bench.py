@@ -156,6 +156,10 @@ class SharedBus:
         self._handles.append(h)
         return h
 
+    def remove(self, handle: NodeBus) -> None:
+        if handle in self._handles:
+            self._handles.remove(handle)
+
     def close(self) -> None:
         self.notifier.stop()
         self.bus.shutdown()
@@ -181,8 +185,7 @@ class NodeBus(can.BusABC):
         self.shared.send(msg, timeout, self)
 
     def shutdown(self) -> None:
-        if self in self.shared._handles:
-            self.shared._handles.remove(self)
+        self.shared.remove(self)
         super().shutdown()
 
 
