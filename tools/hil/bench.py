@@ -24,7 +24,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import can
-from idlemon.firmware import frames as F
+from idlemon.firmware.core import frames as F
 from idlemon.tools import busargs
 
 _counter = itertools.count()

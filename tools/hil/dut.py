@@ -31,7 +31,7 @@ class MonitorDut:
         self._open()
 
     def _open(self) -> None:
-        from idlemon.firmware.monitor import MonitorEcu
+        from idlemon.firmware.host.monitor_ecu import MonitorEcu
 
         self.bus = self.bench.open()
         try:

@@ -9,7 +9,7 @@ A forced fault and an extra load last across operation cycles until released.
 from __future__ import annotations
 
 import can
-from idlemon.firmware import frames as F
+from idlemon.firmware.core import frames as F
 from idlemon.simbench.ecu import send_harness
 
 _FAULT = {True: F.CMD_ON, False: F.CMD_OFF, None: F.CMD_RELEASE}

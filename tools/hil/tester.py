@@ -16,9 +16,8 @@ plugin is its fixture, and a test that asks for it is skipped (naming the missin
 from __future__ import annotations
 
 import can
-from idlemon.firmware import dtc as dtcm
-from idlemon.tools import cmd_obd
-from idlemon.tools import obd_client as oc
+from idlemon.tools.commands import obd as cmd_obd
+from idlemon.tools.tester import obd_client as oc
 
 ObdError = oc.ObdError
 STATUS_BITS = oc.UDS_BITS  # bit 0 .. bit 7 names (ISO 14229-1)
@@ -150,8 +149,3 @@ class ObdTester:
 def status_bits(status: int) -> list[str]:
     """The names of the bits set in a UDS DTC status byte, bit 0 first."""
     return [STATUS_BITS[b] for b in range(8) if status & (1 << b)]
-
-
-def code_of(text: str) -> int:
-    """'P0507' -> 0x0507 (ValueError on a malformed code)."""
-    return dtcm.dtc_from_str(text)

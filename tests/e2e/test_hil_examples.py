@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "examples" / "hil"
 N_TESTS = len(re.findall(r"^def test_", "".join(p.read_text() for p in EXAMPLES.glob("test_*.py")), re.M))
 

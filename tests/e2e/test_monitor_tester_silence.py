@@ -6,12 +6,15 @@ from __future__ import annotations
 import time
 
 import can
-from idlemon.firmware import dtc
-from idlemon.firmware.monitor import MonitorEcu
+import pytest
+from idlemon.firmware.core import dtc
+from idlemon.firmware.host.monitor_ecu import MonitorEcu
 from idlemon.simbench import scenarios as S
 from idlemon.simbench.ecu import SimulatorEcu
 
-from .canbus_fixtures import no_bus_leaks, unique_channel  # noqa: F401  (fixture)
+from ..buses import unique_channel
+
+pytestmark = pytest.mark.usefixtures("no_bus_leaks")
 
 
 def test_obd_requests_during_silence_do_not_prevent_u0100():

@@ -11,7 +11,7 @@ from idlemon.hil.checks import bit_mask
 from idlemon.hil.plan import open_hil
 from idlemon.hil.sim import scenario_rows
 
-from .canbus_fixtures import no_bus_leaks  # noqa: F401  (fixture)
+pytestmark = pytest.mark.usefixtures("no_bus_leaks")
 
 ROWS = scenario_rows(cold=0.3, duration=8.0, cycles=2)
 
@@ -122,7 +122,7 @@ def test_scenario_rows_by_name_file_settings_and_cycles(tmp_path):
 
 
 def test_with_your_own_ecu_the_bench_ends_each_test_with_a_key_off():
-    from idlemon.firmware.monitor import MonitorEcu
+    from idlemon.firmware.host.monitor_ecu import MonitorEcu
     from idlemon.hil.bench import resolve
 
     cfg = resolve("virtual", unique_channel("own"), None)
