@@ -142,10 +142,30 @@ def test_with_your_own_ecu_the_bench_ends_each_test_with_a_key_off():
     assert not any("cycle 2 started" in t for t in events)  # stopped before the next key-on
 
 
-def _pending_p0507(bus, nvm):
-    with open_hil(bus, rows=ROWS, nvm_path=nvm) as hil:
+def _pending_p0507(bus, nvm, protocol="j1979"):
+    with open_hil(bus, rows=ROWS, nvm_path=nvm, protocol=protocol) as hil:
         hil.inject(valve=True, at=4.0)
-        return hil.wait_for("P0507", "pending", within_s=3.0)
+        det = hil.wait_for("P0507", "pending", within_s=3.0)
+        status = hil.tester.dtc_status()
+    # pendingDTC by either protocol's status read (19 02 FF leaves out a DTC whose status byte is 0)
+    assert status["P0507"] & 0x04 and not status.get("P0106", 0) & 0x04
+    return det
+
+
+def test_the_tester_over_uds_sends_only_uds_requests_and_reads_the_same(tmp_path):
+    ch = unique_channel("uds")
+    wire = can.Bus(interface="virtual", channel=ch, can_filters=[{"can_id": 0x7DF, "can_mask": 0x7FF}])
+    try:
+        from idlemon.hil.bench import resolve
+
+        over_uds = _pending_p0507(resolve("virtual", ch, None), tmp_path / "u.bin", protocol="uds")
+        sids = set()
+        while (msg := wire.recv(0.05)) is not None:
+            sids.add(msg.data[1])  # single frames: PCI, then the service
+    finally:
+        wire.shutdown()
+    assert sids <= {0x19, 0x22} and 0x19 in sids  # 19 42 (DTC lists), 19 02 (status), 22 F4xx (PIDs)
+    assert over_uds == _pending_p0507(None, tmp_path / "j.bin")  # the same instant as over J1979
 
 
 def test_through_a_hub_the_tester_reads_the_same_as_on_the_virtual_bus(tmp_path):

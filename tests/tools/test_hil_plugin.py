@@ -18,6 +18,7 @@ pytest_plugins = ["pytester"]
         (["--can-interface", "nonsuch"], "--can-interface: unknown CAN interface 'nonsuch'"),
         (["--can-hub", "--can-interface", "socketcan"], "--can-hub joins every node through a hub"),
         (["--hil-dut-cmd", "my_ecu {bus}"], "--hil-dut-cmd: the virtual bus does not cross processes"),
+        (["--hil-protocol", "kwp"], "--hil-protocol: invalid choice: 'kwp'"),
     ],
 )
 def test_bad_options_stop_the_run_naming_the_option(pytester, args, message):
@@ -27,11 +28,11 @@ def test_bad_options_stop_the_run_naming_the_option(pytester, args, message):
     assert message in "\n".join(result.errlines)
 
 
-def test_the_uds_tester_place_skips_naming_what_is_missing(pytester):
+def test_the_uds_tester_without_its_option_skips_saying_which(pytester):
     pytester.makepyfile("def test_uds(uds_tester):\n    raise AssertionError('must not run')\n")
     result = pytester.runpytest("-rs")
     result.assert_outcomes(skipped=1)
-    result.stdout.fnmatch_lines(["*idlemon has no UDS (J1979-2) tester yet*"])
+    result.stdout.fnmatch_lines(["*the UDS tester needs --hil-protocol uds*"])
 
 
 @pytest.mark.hil_scenario("load-step", cycles=2, seed=7)

@@ -65,7 +65,8 @@ class Hil:
     def describe(self) -> str:
         bus = self.bench.describe() if self.bench is not None else "?"
         pace = "fast" if self.sim.fast else f"paced x{self.sim.speed:g}"
-        return f"bus {bus}, simulator {pace}, ECU under test: {self.dut.name}"
+        proto = getattr(self.tester, "protocol", "j1979")
+        return f"bus {bus}, simulator {pace}, tester {proto}, ECU under test: {self.dut.name}"
 
     # --- driving ---
     def drive(self, seconds: float, *, no_dtc: bool = False, step_s: float = 1.0) -> None:
@@ -213,6 +214,8 @@ class Hil:
     def expect_status(self, code: str, set=(), clear=()) -> int:  # noqa: A002
         """The UDS status byte of ``code`` (tester ``dtc_status``) has the named bits set / cleared."""
         statuses = self.tester.dtc_status()
+        if code not in statuses and getattr(self.tester, "protocol", "j1979") == "uds":
+            statuses[code] = 0  # 19 02 FF lists only DTCs with some status bit set
         if code not in statuses:
             raise AssertionError(f"{code} has no status record; records: "
                                  f"{ {c: status_bits(s) for c, s in statuses.items()} }")  # fmt: skip
@@ -237,7 +240,7 @@ def _word(on) -> str:
 @contextmanager
 def open_hil(bus=None, *, rows=None, speed: float | None = None, dut: str = "monitor", nvm_path=None,
              power_cycle=None, timeout: float = 2.0, off_time_s: float = 0.5, truth: bool = True,
-             dut_cmd: str | None = None) -> Iterator[Hil]:  # fmt: skip
+             dut_cmd: str | None = None, protocol: str = "j1979") -> Iterator[Hil]:  # fmt: skip
     """The whole bench for one test, closed (every handle, thread and the ECU under test) on exit.
 
     Args:
@@ -249,6 +252,7 @@ def open_hil(bus=None, *, rows=None, speed: float | None = None, dut: str = "mon
         nvm_path: the ECU under test's memory image (default: a temporary directory's).
         power_cycle: for dut="none", the function that power-cycles that ECU.
         timeout: seconds the tester waits for each answer.
+        protocol: the tester's protocol, "j1979" (OBD-II) or "uds" (OBD on UDS, SAE J1979-2).
     """
     from idlemon.hil.bench import SIM_FILTERS, TESTER_FILTERS, Nodes, resolve
     from idlemon.hil.dut import ExternalDut, MonitorDut, ProcessDut
@@ -284,7 +288,7 @@ def open_hil(bus=None, *, rows=None, speed: float | None = None, dut: str = "mon
 
         sim = Simulator(sim_bus, rows, speed=speed, off_time_s=off_time_s, truth=truth, on_event=sim_event)
         stack.callback(sim.close)
-        tester = ObdTester(bench_bus, timeout=timeout, where=sim.where, describe=cfg.describe())
+        tester = ObdTester(bench_bus, timeout=timeout, where=sim.where, describe=cfg.describe(), protocol=protocol)
         stack.callback(tester.close)
         hil = Hil(sim, None, tester, the_dut, cfg)
         hil.log = log

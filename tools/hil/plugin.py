@@ -9,12 +9,13 @@ Options (python-can's bus arguments, pytest style)::
     --hil-speed S          fast (default: simulated time as fast as the bus goes), real, or a factor (paced x S)
     --hil-dut WHICH        monitor (default: the project's monitor ECU, started per test) or none (your ECU)
     --hil-dut-cmd CMD      the ECU under test is this program, started per test (e.g. a PC build of your ECU)
+    --hil-protocol P       the tester's protocol: j1979 (OBD-II, default) or uds (OBD on UDS, SAE J1979-2)
     --hil-timeout S        seconds the tester waits for each answer (default 2)
 
 Fixtures: ``hil`` (the test plan: drive, inject, wait for DTCs, expect, clear, power-cycle), and its parts
 ``sim_ecu``, ``harness``, ``obd_tester``, ``ecu_under_test``, ``hil_bus`` (the bus configuration), ``can_bus`` (a
 raw handle on the bench bus), ``can_hub``; ``hil_power_cycle`` (override it to switch your ECU's supply);
-``uds_tester`` (skipped until the kit has a UDS tester). Marker ``hil_scenario(...)``: the simulator's scenario.
+``uds_tester`` (the tester with ``--hil-protocol uds``). Marker ``hil_scenario(...)``: the simulator's scenario.
 """
 
 from __future__ import annotations
@@ -39,6 +40,8 @@ def pytest_addoption(parser):
     g.addoption("--hil-dut-cmd", default=None, metavar="CMD",
                 help="the ECU under test is this program, started per test ({bus}: the bus as idlemon arguments, "
                      "{nvm}: a file in the test's directory), e.g. 'idlemon monitor {bus} --clock sim --nvm {nvm}'")
+    g.addoption("--hil-protocol", default="j1979", choices=("j1979", "uds"),
+                help="the tester's protocol: j1979 (OBD-II, default) or uds (OBD on UDS, SAE J1979-2)")
     g.addoption("--hil-timeout", type=float, default=2.0, metavar="S",
                 help="seconds the tester waits for each answer (default 2)")  # fmt: skip
 
@@ -95,6 +98,7 @@ def hil_options(pytestconfig) -> dict:
     o = pytestconfig.option
     return {"interface": o.can_interface, "channel": o.can_channel, "bitrate": o.can_bitrate, "hub": o.can_hub,
             "speed": _speed(o.hil_speed), "dut": o.hil_dut, "dut_cmd": o.hil_dut_cmd,
+            "protocol": o.hil_protocol,
             "timeout": o.hil_timeout}  # fmt: skip
 
 
@@ -173,9 +177,10 @@ def hil(request, hil_bus, hil_options, hil_power_cycle, tmp_path):
     off_time_s = kw.pop("off_time_s", 0.5)
     truth = kw.pop("truth", True)
     rows = scenario_rows(**kw)
-    with open_hil(hil_bus, rows=rows, speed=hil_options["speed"], dut=hil_options["dut"],
-                  nvm_path=tmp_path / "dtc.bin", power_cycle=hil_power_cycle, timeout=hil_options["timeout"],
-                  off_time_s=off_time_s, truth=truth, dut_cmd=hil_options["dut_cmd"]) as h:  # fmt: skip
+    o = hil_options
+    with open_hil(hil_bus, rows=rows, speed=o["speed"], dut=o["dut"], nvm_path=tmp_path / "dtc.bin",
+                  power_cycle=hil_power_cycle, timeout=o["timeout"], off_time_s=off_time_s, truth=truth,
+                  dut_cmd=o["dut_cmd"], protocol=o["protocol"]) as h:  # fmt: skip
         yield h
 
 
@@ -204,6 +209,10 @@ def ecu_under_test(hil):
 
 
 @pytest.fixture
-def uds_tester():
-    """The UDS (J1979-2) tester: not part of this version of the kit; a test asking for it is skipped."""
-    pytest.skip("idlemon has no UDS (J1979-2) tester yet: use obd_tester")
+def uds_tester(request, hil_options):
+    """The tester speaking OBD on UDS (SAE J1979-2): ``hil.tester`` with ``--hil-protocol uds``. One tester per
+    bench (two ISO-TP stacks on 0x7E8 would both send flow control): without that option, a test asking for it is
+    skipped, saying so."""
+    if hil_options["protocol"] != "uds":
+        pytest.skip("the UDS tester needs --hil-protocol uds (one tester per bench)")
+    return request.getfixturevalue("hil").tester

@@ -9,8 +9,11 @@ Standard services work with any J1979 ECU: 01 (MIL, monitor status), 02 (freeze 
 pending, permanent DTCs), 04 (clear), 06, 09. ``dtc_status`` reads the per-DTC UDS status bytes through this
 project's manufacturer record (service 22, DID FD01), which only this monitor answers.
 
-A UDS (J1979-2) tester, service 19 with the status byte per DTC, belongs beside this one: ``uds_tester`` in the
-plugin is its fixture, and a test that asks for it is skipped (naming the missing tester) until it exists.
+With ``protocol="uds"`` the same tester speaks OBD on UDS (SAE J1979-2) on the bus, through the project's
+``UdsTester`` (``idlemon obd --protocol uds``): every read above is sent as its UDS form (19 42 / 19 55 for the DTC
+lists, 22 F4xx for PIDs, 19 03 / 19 04 for freeze frames, 14 FF FF 33 for the clear) and the answers come back in
+the same decoded form, so one test runs against a J1979 ECU and a J1979-2 ECU; ``dtc_status`` then reads the
+standard 19 02 (every DTC with its status byte) instead of the manufacturer record.
 """
 
 from __future__ import annotations
@@ -18,9 +21,11 @@ from __future__ import annotations
 import can
 from idlemon.tools.commands import obd as cmd_obd
 from idlemon.tools.tester import obd_client as oc
+from idlemon.tools.tester import uds_client as uc
 
 ObdError = oc.ObdError
 STATUS_BITS = oc.UDS_BITS  # bit 0 .. bit 7 names (ISO 14229-1)
+PROTOCOLS = ("j1979", "uds")
 FREEZE_KEYS = {"0B": "map_kpa", "0C": "rpm", "0D": "speed_kph", "05": "coolant_c", "4C": "iac_pct"}
 
 
@@ -33,17 +38,23 @@ class ObdTester:
             frames queued before the request: allow for that).
         functional: send to 0x7DF (True, what scan tools do) or to 0x7E0 (False).
         where: a callable giving the bench's position in simulated time, for the messages.
+        protocol: "j1979" (OBD-II services) or "uds" (the same reads as OBD on UDS, SAE J1979-2).
     """
 
     def __init__(self, bus: can.BusABC, *, timeout: float = 2.0, functional: bool = True, where=None,
-                 describe: str = ""):  # fmt: skip
+                 describe: str = "", protocol: str = "j1979"):  # fmt: skip
+        if protocol not in PROTOCOLS:
+            raise ValueError(f"protocol must be one of {PROTOCOLS}, got {protocol!r}")
         self.bus = bus
         self.functional = functional
         self.timeout = timeout
+        self.protocol = protocol
         self.where = where or (lambda: "")
-        self.describe = describe or getattr(bus, "channel_info", "the bus")
+        self.describe = (describe or getattr(bus, "channel_info", "the bus")) + (
+            " (as OBD on UDS)" if protocol == "uds" else "")  # fmt: skip
         self.notifier = can.Notifier(bus, [], timeout=0.05)
-        self.client = oc.ObdClient(bus, self.notifier, timeout=timeout)
+        self.iso_tp = oc.ObdClient(bus, self.notifier, timeout=timeout)  # sends requests as they are
+        self.client = uc.UdsTester(self.iso_tp) if protocol == "uds" else self.iso_tp
 
     def close(self) -> None:
         self.client.close()
@@ -61,10 +72,13 @@ class ObdTester:
         """One raw request; the raw positive answer (AssertionError when none comes, ObdError on 7F)."""
         ans = self.client.request(bytes(data), self.functional)
         if ans is None:
-            at = self.where()
-            raise AssertionError(f"the ECU under test did not answer {bytes(data).hex(' ').upper()} within "
-                                 f"{self.timeout:g} s on {self.describe}" + (f" ({at})" if at else ""))  # fmt: skip
+            self._no_answer(data)
         return ans
+
+    def _no_answer(self, data: bytes):
+        at = self.where()
+        raise AssertionError(f"the ECU under test did not answer {bytes(data).hex(' ').upper()} within "
+                             f"{self.timeout:g} s on {self.describe}" + (f" ({at})" if at else ""))  # fmt: skip
 
     # --- DTCs ---
     def confirmed(self) -> list[str]:
@@ -97,7 +111,13 @@ class ObdTester:
                 "mil": self.mil()}  # fmt: skip
 
     def dtc_status(self) -> dict[str, int]:
-        """Per-DTC UDS status byte, ``{"P0507": 0x2F, ...}`` (this monitor's DID FD01; see ``status_bits``)."""
+        """Per-DTC UDS status byte, ``{"P0507": 0x2F, ...}`` (see ``status_bits``): J1979, this monitor's record
+        22 FD01 (every DTC); UDS, the standard 19 02 FF (a DTC whose status byte is 0 is left out)."""
+        if self.protocol == "uds":
+            ans = self.iso_tp.request(b"\x19\x02\xff", self.functional)
+            if ans is None:
+                self._no_answer(b"\x19\x02\xff")
+            return {r["code"]: int(r["status"], 16) for r in uc.decode_uds_dtcs(ans)}
         records = oc.decode_dtc_records(self.request(b"\x22\xfd\x01"))
         return {r["code"]: int(r["status"], 16) for r in records}
 
