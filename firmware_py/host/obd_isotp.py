@@ -40,7 +40,7 @@ from collections.abc import Callable
 
 import can
 import isotp
-from idlemon.firmware.core import obd_service, uds_service
+from idlemon.firmware.core import dtc, obd_service, uds_service
 from idlemon.firmware.core.calibration import TABLE
 
 log = logging.getLogger(__name__)
@@ -131,6 +131,31 @@ class FilteredStack(isotp.NotifierBasedCanStack):
         super()._on_message_received(msg)
 
 
+# One request of every kind the handler answers (J1979 and OBD on UDS), for warm_up
+WARM_UP_REQUESTS = (
+    b"\x01\x00", b"\x01\x01\x41", b"\x01\x0c\x0b\x05", b"\x02\x02\x00", b"\x02\x0b\x00\x0c\x00", b"\x03",
+    b"\x07", b"\x0a", b"\x06\x00", b"\x06\xe1", b"\x09\x02", b"\x22\xfd\x00", b"\x22\xfd\x01", b"\x22\xfd\x02",
+    b"\x22\xf4\x01", b"\x19\x02\xff", b"\x19\x42\x33\x08\xff", b"\x19\x55\x33", b"\x19\x03",
+    b"\x19\x04\x05\x07\x00\x00", b"\x22\xf6\x00", b"\x22\xf8\x02", b"\x04", b"\x14\xff\xff\x33",
+)  # fmt: skip
+
+
+def warm_up(cal, ucal) -> None:
+    """Compile (or load from numba's cache) the service handler's jitted paths before the first request.
+
+    On a fresh install the first answers of each kind otherwise wait for the compiler, seconds: longer than a scan
+    tool waits (NO DATA). A scratch DTC memory with a confirmed DTC answers one request of every kind."""
+    st = dtc.init(dtc.make_cal())
+    for cycle in (1, 2):
+        dtc.operation_cycle_start(st, cycle)
+        dtc.report(st, 0, True, cycle * 1000, 22.5, 800.0, 0.0, 80.0, 5.0)
+        dtc.operation_cycle_end(st, True)
+    live = obd_service.Live(22.5, 800.0, 0.0, 80.0, 5.0, True)
+    for req in WARM_UP_REQUESTS:
+        for functional in (True, False):
+            uds_service.handle(req, functional, st, live, cal, ucal)
+
+
 class ObdServer:
     """OBD-II server: answers 0x7DF / 0x7E0 requests on 0x7E8 from the DTC memory and live values."""
 
@@ -174,6 +199,7 @@ class ObdServer:
     def start(self) -> None:
         if self._threads:
             raise RuntimeError("ObdServer already started")
+        warm_up(self.cal, self.ucal)
         addr = isotp.Address(isotp.AddressingMode.Normal_11bits, txid=self.tx_id, rxid=self.rx_id)
         self.physical = FilteredStack(
             self.bus, self.notifier, address=addr, error_handler=self._on_error, params=self.params
