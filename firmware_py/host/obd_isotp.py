@@ -148,7 +148,7 @@ def warm_up(cal, ucal) -> None:
     st = dtc.init(dtc.make_cal())
     for cycle in (1, 2):
         dtc.operation_cycle_start(st, cycle)
-        dtc.report(st, 0, True, cycle * 1000, 22.5, 800.0, 0.0, 80.0, 5.0)
+        dtc.report(st, 0, True, cycle * 1000, 22.5, 800.0, 0.0, 5.0, 80.0)
         dtc.operation_cycle_end(st, True)
     live = obd_service.Live(22.5, 800.0, 0.0, 80.0, 5.0, True)
     for req in WARM_UP_REQUESTS:

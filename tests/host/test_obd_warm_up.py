@@ -12,7 +12,7 @@ def test_every_warm_up_request_gets_a_positive_answer():
     st = dtc.init(dtc.make_cal())
     for cycle in (1, 2):
         dtc.operation_cycle_start(st, cycle)
-        dtc.report(st, 0, True, cycle * 1000, 22.5, 800.0, 0.0, 80.0, 5.0)
+        dtc.report(st, 0, True, cycle * 1000, 22.5, 800.0, 0.0, 5.0, 80.0)
         dtc.operation_cycle_end(st, True)
     assert dtc.mil_on(st)  # the scratch memory has a confirmed DTC, so the freeze-frame and DTC paths run
     live = obd_service.Live(22.5, 800.0, 0.0, 80.0, 5.0, True)
