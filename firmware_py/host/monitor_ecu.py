@@ -39,15 +39,17 @@ _TRUTH = ("truth/tfd_nm", "truth/load_nm", "truth/valve_fault", "truth/pressure_
 _DECISIONS = ("decisions/model_valve", "decisions/model_pressure",
               *(f"decisions/{n}" for n in lda_detector.DECISIONS), "decisions/dtc_valve", "decisions/dtc_pressure",
               "dtc/mil")  # fmt: skip
+_DTC_STATES = tuple(f"dtc/{n}_{s}" for n in dtc.ENTRY_NAMES for s in ("pending", "confirmed"))  # host-written
 CHANNELS = (
     *_SIGNALS, *_TRUTH, *(f"model/{n}" for n in model_fdi.TELEMETRY), *(f"lda/{n}" for n in lda_detector.TELEMETRY),
-    *_DECISIONS, *(f"supervision/{n}" for n in SV.TELEMETRY),
+    *_DECISIONS, *(f"supervision/{n}" for n in SV.TELEMETRY), *_DTC_STATES,
 )
 _CH = {c: i for i, c in enumerate(CHANNELS)}
 _I_MODEL = len(_SIGNALS) + len(_TRUTH)
 _I_LDA = _I_MODEL + len(model_fdi.TELEMETRY)
 _I_DEC = _I_LDA + len(lda_detector.TELEMETRY)
 _I_SUP = _I_DEC + len(_DECISIONS)
+_I_DTC = _I_SUP + len(SV.TELEMETRY)
 
 
 @nb.njit(cache=True)
@@ -144,6 +146,8 @@ class MonitorEcu:
         self._watchdog: threading.Thread | None = None
         self._prev_status = [self.core.dtc.status(i) for i in range(3)]  # a loaded image is the baseline
         self._mil = dtc.mil_on(self.core.dtc)
+        self._dtc_row = np.zeros(len(_DTC_STATES))  # pending, confirmed (0/1) per DTC entry, for the recording
+        self._dtc_states()
         self._prev_dec = (False, False, False, False)
 
     # ---- life cycle ----
@@ -281,13 +285,15 @@ class MonitorEcu:
         return True
 
     # ---- events, persistence, recording ----
-    def _event(self, now_ms: int, text: str, level: str = "INFO") -> None:
+    def _event(self, now_ms: int, text: str, level: str = "INFO", kind: str = "monitor") -> None:
+        """One event of the timeline; in the recording at ``events/<kind>`` with its level (WARN: a DTC confirmed
+        or the MIL on; INFO: pending DTCs, alarms, cycles; DEBUG: gaps and learned values)."""
         t = now_ms / 1000.0
         if len(self.events) < self.timeline_limit:
             self.events.append((t, text))
         log.info("t=%.3f s %s", t, text)
         if self.recording is not None:
-            self.recording.event(t, "monitor", text, level)
+            self.recording.event(t, kind, text, level)
 
     def _after(self, ev: int, now_ms: int, out=None) -> None:
         if ev == 0:
@@ -295,21 +301,21 @@ class MonitorEcu:
                 self._decisions(now_ms, out)
             return
         if ev & monitor.EV_TIMEOUT:
-            self._event(now_ms, "sensor frames timed out: detectors frozen, U0100 test failing", "WARN")
+            self._event(now_ms, "sensor frames timed out: detectors frozen, U0100 test failing", "DEBUG", "bus")
         if ev & monitor.EV_RESYNC:
-            self._event(now_ms, "sensor frames back: detectors re-initialised")
+            self._event(now_ms, "sensor frames back: detectors re-initialised", "DEBUG", "bus")
         if ev & monitor.EV_CYCLE_END:
-            self._event(now_ms, f"operation cycle {self.core.op_cycle} ended (ignition off)")
+            self._event(now_ms, f"operation cycle {self.core.op_cycle} ended (ignition off)", kind="cycle")
         if ev & monitor.EV_CYCLE_START:
-            self._event(now_ms, f"operation cycle {self.core.op_cycle} started (ignition on)")
+            self._event(now_ms, f"operation cycle {self.core.op_cycle} started (ignition on)", kind="cycle")
         if ev & monitor.EV_LEARNED:
             lv = self.core.learned
             if not lv.any():
-                self._event(now_ms, "learned values forgotten (DTC clear): the detector re-learns")
+                self._event(now_ms, "learned values forgotten (DTC clear): the detector re-learns", "DEBUG", "cycle")
             else:
                 self._event(now_ms, f"learned values kept: r_N baseline {lv[model_fdi.L_BASE]:.1f} rpm "
                             f"({'valid' if lv[model_fdi.L_VALID] else 'not learned yet'}), MAP bias "
-                            f"{lv[model_fdi.L_BHAT]:.2f} kPa")  # fmt: skip
+                            f"{lv[model_fdi.L_BHAT]:.2f} kPa", "DEBUG", "cycle")  # fmt: skip
             self._persist_learned()
         if out is not None:
             self._decisions(now_ms, out)
@@ -326,9 +332,9 @@ class MonitorEcu:
                  "data-driven pressure alarm")  # fmt: skip
         for name, was, now in zip(names, self._prev_dec, dec, strict=True):
             if now and not was:
-                self._event(now_ms, f"{name} raised")
+                self._event(now_ms, f"{name} raised", kind="detectors")
             elif was and not now:
-                self._event(now_ms, f"{name} cleared")
+                self._event(now_ms, f"{name} cleared", kind="detectors")
         self._prev_dec = dec
 
     def _dtc_changes(self, now_ms: int) -> None:
@@ -347,8 +353,18 @@ class MonitorEcu:
                 elif old & bit and not new & bit:
                     parts.append(f"no longer {name}" if name != "MIL on" else "MIL off")
             if parts:
-                self._event(now_ms, f"{code}: {', '.join(parts)} (status 0x{new:02X})")
+                warn = (new & ~old) & (dtc.CONFIRMED | dtc.WIR)  # newly confirmed, or the MIL newly on
+                self._event(now_ms, f"{code}: {', '.join(parts)} (status 0x{new:02X})", "WARN" if warn else "INFO",
+                            "dtc")  # fmt: skip
             self._prev_status[i] = new
+        self._dtc_states()
+
+    def _dtc_states(self) -> None:
+        st = self.core.dtc
+        for i in range(dtc.N_DTC):
+            s = st.status(i)
+            self._dtc_row[2 * i] = 1.0 if s & dtc.PENDING else 0.0
+            self._dtc_row[2 * i + 1] = 1.0 if s & dtc.CONFIRMED else 0.0
 
     def _persist(self, state) -> None:
         self._dtc_changes(self.core.last_now_ms)  # also after a clear by a tester (MIL, events)
@@ -367,6 +383,7 @@ class MonitorEcu:
         _fill_row(self.recording.row(), core.m_st, core.m_cal, core.l_sf, core.l_si, core.l_cal, core.sup,
                   out.y1, out.y2, out.theta, tr[0], tr[1], tr[2], tr[3], out.model_bits, out.lda_bits,
                   out.valve, out.pressure, self._mil, out.tick)  # fmt: skip
+        self.recording.row()[_I_DTC:] = self._dtc_row
         self.recording.commit(now_ms / 1000.0)
 
     # ---- reporting ----

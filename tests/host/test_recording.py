@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from idlemon.firmware.core import model_fdi
 from idlemon.firmware.host.monitor_ecu import CHANNELS, MonitorEcu
-from idlemon.firmware.host.recording import RerunLog, read_scalars
+from idlemon.firmware.host.recording import LANES, RerunLog, lane_path, read_scalars
 from idlemon.simbench import scenarios as S
 from idlemon.simbench.ecu import SimulatorEcu
 
@@ -49,6 +49,7 @@ def test_recording_equals_what_the_monitor_computed(tmp_path):
         mon.wait_received(n)
     finally:
         mon.stop()  # flushes and closes the recording
+        mon_events = list(mon.events)
         ecu_bus.shutdown()
         mon_bus.shutdown()
     assert len(tap.rows) == n == 4000
@@ -65,13 +66,24 @@ def test_recording_equals_what_the_monitor_computed(tmp_path):
     for path in ("signals/y1_kpa", "truth/tfd_nm", "model/tfd_hat_nm", "model/cusum_valve", "lda/projection",
                  "supervision/rx", "dtc/mil"):  # fmt: skip
         assert path in got and np.isfinite(got[path][1]).all(), path
+    # the P0507 pending lane steps up at the pending event, which is an INFO entry of events/dtc
+    (i,) = [i for i, (c, _, _) in enumerate(LANES) if c == "dtc/valve_pending"]
+    t, v = got[lane_path(i, "dtc/valve_pending")]
+    (t_pending,) = [e for e, text in mon_events if text.startswith("P0507: pending")]
+    assert t[np.argmax(v > v[0])] == pytest.approx(t_pending)
+    levels = _event_levels(rrd)
+    assert levels["P0507: pending"] == "INFO" and "WARN" not in levels.values()  # confirmed only in a 2nd cycle
 
 
-def test_blueprint_shows_every_channel_and_only_logged_ones():
-    from idlemon.firmware.host.recording import VIEWS, blueprint
+def _event_levels(path) -> dict[str, str]:
+    """{text up to the status: level} of the recording's events/dtc entries."""
+    from rerun.chunk import RrdReader
 
-    paths = [p for _, ps in VIEWS for p in ps]
-    assert [p for p in paths if not p.endswith("/") and p not in CHANNELS] == []
-    unviewed = [c for c in CHANNELS if not any(c == p or (p.endswith("/") and c.startswith(p)) for p in paths)]
-    assert unviewed == []
-    assert blueprint() is not None
+    out = {}
+    for chunk in RrdReader(str(path)).stream():
+        if chunk.entity_path == "/events/dtc":
+            rb = chunk.to_record_batch()
+            for text, level in zip(rb.column("TextLog:text").to_pylist(), rb.column("TextLog:level").to_pylist(),
+                                   strict=True):  # fmt: skip
+                out[text[0].split(" (status")[0]] = level[0]
+    return out

@@ -5,6 +5,7 @@ rerun recording."""
 from __future__ import annotations
 
 import math
+import re
 import sys
 import time
 import uuid
@@ -22,6 +23,9 @@ def add_subparser(subparsers) -> None:
     p.add_argument("--cycles", type=int, default=2, help="operation cycles (default 2)")
     p.add_argument("--seed", type=int, default=0, help="noise seed of the first cycle (cycle i uses seed + i)")
     p.add_argument("--nvm", metavar="FILE", help="DTC memory image (default: none, the demo starts empty)")
+    p.add_argument("--screenshot", metavar="PATH", help="also write the rerun viewer's picture of the recording "
+                   "(PNG; headless under Xvfb, needs the Debian packages xvfb and mesa-vulkan-drivers)")
+    p.add_argument("--window-size", default="1600x1000", metavar="WxH", help="viewer size for --screenshot")
     p.set_defaults(func=run)
 
 
@@ -35,6 +39,8 @@ def run(args) -> int:
 
     from idlemon.errors import ConfigError
 
+    if args.screenshot is not None and not re.fullmatch(r"[1-9][0-9]{2,4}x[1-9][0-9]{2,4}", args.window_size):
+        raise ConfigError("window-size", f"must be WIDTHxHEIGHT in pixels, e.g. 1600x1000, got {args.window_size!r}")
     if not 1 <= args.cycles <= 20:
         raise ConfigError("cycles", f"must be 1..20, got {args.cycles}")
     rows = [S.named(args.scenario, args.seed + i).table[0] for i in range(args.cycles)]
@@ -80,6 +86,15 @@ def run(args) -> int:
             b.shutdown()
     path = Path(args.rerun).resolve()
     print(f"\nrecording: {path}\nopen it with:  .venv/bin/rerun {args.rerun}   (or `rerun {args.rerun}`)")
+    if args.screenshot:
+        from idlemon.firmware.host.recording import ScreenshotUnavailable, screenshot
+
+        try:
+            png = screenshot(path, args.screenshot, size=args.window_size)
+        except ScreenshotUnavailable as exc:
+            print(f"screenshot: {exc}", file=sys.stderr)
+            return 1
+        print(f"screenshot: {png.resolve()}")
     return 0
 
 
