@@ -30,6 +30,7 @@ SUBCOMMANDS = [
     "idlemon.tools.commands.obd",
     "idlemon.tools.commands.elm327",
     "idlemon.tools.commands.vectors",
+    "idlemon.tools.commands.figures",
 ]
 
 
