@@ -117,34 +117,53 @@ _LANE_COLORS = (RED, BLUE, CYAN, PURPLE, ORANGE, BROWN, ROSE, SKY, TEAL, VIOLET,
                 LIME, YELLOW, WHITE)  # fmt: skip
 
 
-# The decisions, top to bottom: (channel, lane name; {entry} is that DTC entry's code). One line per lane; the
-# states of a DTC entry not named here follow the named lanes, and the MIL comes last.
+# The decisions as lanes: (group, channel, lane name; {entry} is that DTC entry's code), each group one plot, its
+# lanes top to bottom. One line per lane; the states of a DTC entry not named here go to the group "other", after
+# its named lanes, and the MIL comes last.
 LANE_SPEC = (
-    ("truth/valve_fault", "valve fault (true onset)"),
-    ("decisions/model_valve", "model-based valve alarm"),
-    ("decisions/lda_valve", "data-driven valve alarm"),
-    ("decisions/dtc_valve", "{valve} test failing"),
-    ("dtc/valve_pending", "{valve} pending"),
-    ("dtc/valve_confirmed", "{valve} confirmed"),
-    ("truth/pressure_fault", "pressure fault (true onset)"),
-    ("decisions/model_pressure", "model-based pressure alarm"),
-    ("decisions/lda_pressure", "data-driven pressure alarm"),
-    ("decisions/dtc_pressure", "{pressure} test failing"),
-    ("dtc/pressure_pending", "{pressure} pending"),
-    ("dtc/pressure_confirmed", "{pressure} confirmed"),
+    ("valve", "truth/valve_fault", "valve fault (true onset)"),
+    ("valve", "decisions/model_valve", "model-based valve alarm"),
+    ("valve", "decisions/lda_valve", "data-driven valve alarm"),
+    ("valve", "decisions/dtc_valve", "{valve} test failing"),
+    ("valve", "dtc/valve_pending", "{valve} pending"),
+    ("valve", "dtc/valve_confirmed", "{valve} confirmed"),
+    ("pressure", "truth/pressure_fault", "pressure fault (true onset)"),
+    ("pressure", "decisions/model_pressure", "model-based pressure alarm"),
+    ("pressure", "decisions/lda_pressure", "data-driven pressure alarm"),
+    ("pressure", "decisions/dtc_pressure", "{pressure} test failing"),
+    ("pressure", "dtc/pressure_pending", "{pressure} pending"),
+    ("pressure", "dtc/pressure_confirmed", "{pressure} confirmed"),
 )
+LANE_GROUPS = {"valve": "decisions · IAC valve: true fault, alarms, {valve}",
+               "pressure": "decisions · MAP sensor: true fault, alarms, {pressure}",
+               "other": "decisions · other DTCs and the MIL"}  # fmt: skip
 
 
-def _lanes() -> tuple[tuple[str, str, int], ...]:
+@dataclass(frozen=True)
+class Lane:
+    channel: str
+    name: str
+    color: int
+    group: str
+    level: int  # the lane's zero within its plot (the lanes are 1 apart, the first one on top)
+
+
+def _lanes() -> tuple[Lane, ...]:
     codes = dict(_dtc_names())
-    rows = [(c, name.format(**codes)) for c, name in LANE_SPEC]
-    named = {r[0] for r in rows}
+    rows = [(g, c, name.format(**codes)) for g, c, name in LANE_SPEC]
+    named = {r[1] for r in rows}
     for n, code in codes.items():  # any other DTC entry: its states after the named ones
-        for s in ("pending", "confirmed"):
-            if f"dtc/{n}_{s}" not in named:
-                rows.append((f"dtc/{n}_{s}", f"{code} {s}"))
-    rows.append(("dtc/mil", "MIL on"))
-    return tuple((p, name, _LANE_COLORS[i % len(_LANE_COLORS)]) for i, (p, name) in enumerate(rows))
+        for st in ("pending", "confirmed"):
+            if f"dtc/{n}_{st}" not in named:
+                rows.append(("other", f"dtc/{n}_{st}", f"{code} {st}"))
+    rows.append(("other", "dtc/mil", "MIL on"))
+    size = {g: sum(r[0] == g for r in rows) for g in LANE_GROUPS}
+    seen = dict.fromkeys(LANE_GROUPS, 0)
+    out = []
+    for i, (g, c, name) in enumerate(rows):
+        out.append(Lane(c, name, _LANE_COLORS[i % len(_LANE_COLORS)], g, size[g] - 1 - seen[g]))
+        seen[g] += 1
+    return tuple(out)
 
 
 LANES = _lanes()
@@ -183,17 +202,24 @@ def _plot_view(p: Plot) -> rrb.TimeSeriesView:
                               axis_x=WHOLE_AXIS, plot_legend=rrb.PlotLegend(corner=p.legend))  # fmt: skip
 
 
-def _lanes_view(channels=None) -> rrb.TimeSeriesView:
-    lanes = [(i, c, name, col) for i, (c, name, col) in enumerate(LANES) if channels is None or c in channels]
-    n = len(LANES)
-    over = {f"/{lane_path(i, c)}": rr.SeriesLines(colors=[rgba(col)], names=[name], widths=[2.0],
-                                                   interpolation_mode="StepAfter")
-            for i, c, name, col in lanes}  # fmt: skip
-    return rrb.TimeSeriesView(name="decisions, one lane each (top to bottom: valve chain, pressure chain, MIL)",
-                              origin="/", contents=[f"/{lane_path(i, c)}" for i, c, _, _ in lanes], overrides=over,
-                              time_ranges=WHOLE_RUN, axis_x=WHOLE_AXIS,
-                              axis_y=rrb.ScalarAxis(range=(-0.3, n + 0.1), zoom_lock=True),
-                              plot_legend=rrb.PlotLegend(corner="LeftTop"))  # fmt: skip
+def _lanes_views(channels=None) -> list[rrb.TimeSeriesView]:
+    codes = dict(_dtc_names())
+    views = []
+    for g, title in LANE_GROUPS.items():
+        lanes = [(i, ln) for i, ln in enumerate(LANES)
+                 if ln.group == g and (channels is None or ln.channel in channels)]  # fmt: skip
+        if not lanes:
+            continue
+        over = {f"/{lane_path(i, ln.channel)}": rr.SeriesLines(colors=[rgba(ln.color)], names=[ln.name], widths=[2.0],
+                                                                interpolation_mode="StepAfter")
+                for i, ln in lanes}  # fmt: skip
+        top = max(ln.level for _, ln in lanes) + 1
+        views.append(rrb.TimeSeriesView(
+            name=title.format(**codes), origin="/", contents=[f"/{lane_path(i, ln.channel)}" for i, ln in lanes],
+            overrides=over, time_ranges=WHOLE_RUN, axis_x=WHOLE_AXIS,
+            axis_y=rrb.ScalarAxis(range=(-0.3, top + 0.1), zoom_lock=True),
+            plot_legend=rrb.PlotLegend(corner="LeftTop")))  # fmt: skip
+    return views
 
 
 def _events_view() -> rrb.TextLogView:
@@ -211,8 +237,10 @@ def blueprint(channels=None, selection: tuple[float, float] | None = None) -> rr
     """The default layout: Figure 3's three plots and the decision lanes on the left; tabs of the other figures
     above the events on the right. `channels`: the recorded ones (lanes of others are left out); `selection`:
     the time panel's selected stretch (s)."""
-    left = rrb.Vertical(*(_plot_view(PLOTS[k]) for k in LAYOUT_LEFT), _lanes_view(channels),
-                        row_shares=[1, 1, 1, 3.2])  # fmt: skip
+    lanes = _lanes_views(channels)
+    # a lane plot tall enough for its legend: about a quarter of a Figure 3 plot per lane
+    shares = [0.85] * len(LAYOUT_LEFT) + [0.3 + 0.23 * len(v.contents) for v in lanes]
+    left = rrb.Vertical(*(_plot_view(PLOTS[k]) for k in LAYOUT_LEFT), *lanes, row_shares=shares)
     tabs = rrb.Tabs(*(rrb.Vertical(*(_plot_view(PLOTS[k]) for k in keys), name=name) for name, keys in LAYOUT_TABS),
                     active_tab=0)  # fmt: skip
     right = rrb.Vertical(tabs, _events_view(), row_shares=[2, 1.3])
@@ -251,7 +279,7 @@ class RerunLog:
         self.rows = 0
         self.events = 0
         # lanes: (lane index, channel column, level of its zero); last value and time written per lane
-        self._lanes = [(i, self.index[c], len(LANES) - 1 - i) for i, (c, _, _) in enumerate(LANES) if c in self.index]
+        self._lanes = [(i, self.index[ln.channel], ln.level) for i, ln in enumerate(LANES) if ln.channel in self.index]
         self._lane_last = np.full(len(self._lanes), np.nan)
         self._lane_t = np.full(len(self._lanes), np.nan)
         self._dtc_t: list[float] = []  # times of DTC events (WARN or INFO), for the time selection
@@ -391,8 +419,10 @@ def screenshot(rrd: str | Path, png: str | Path, *, size: str = "1600x1000", tim
     cmd = [str(viewer) if viewer.exists() else (shutil.which("rerun") or "rerun"), str(rrd), "--screenshot-to",
            str(png), "--window-size", size]  # fmt: skip
     if not os.environ.get("DISPLAY"):
-        w, h = size.split("x")
-        cmd = ["xvfb-run", "-a", "-s", f"-screen 0 {w}x{h}x24", *cmd]
+        w, h = (int(x) for x in size.split("x"))
+        # a screen twice the window: X puts the pointer in the screen's middle, outside the window, so no plot
+        # shows a hover tooltip
+        cmd = ["xvfb-run", "-a", "-s", f"-screen 0 {2 * w + 40}x{2 * h + 40}x24", *cmd]
     png = Path(png)
     png.unlink(missing_ok=True)
     try:

@@ -67,7 +67,7 @@ def test_recording_equals_what_the_monitor_computed(tmp_path):
                  "supervision/rx", "dtc/mil"):  # fmt: skip
         assert path in got and np.isfinite(got[path][1]).all(), path
     # the P0507 pending lane steps up at the pending event, which is an INFO entry of events/dtc
-    (i,) = [i for i, (c, _, _) in enumerate(LANES) if c == "dtc/valve_pending"]
+    (i,) = [i for i, ln in enumerate(LANES) if ln.channel == "dtc/valve_pending"]
     t, v = got[lane_path(i, "dtc/valve_pending")]
     (t_pending,) = [e for e, text in mon_events if text.startswith("P0507: pending")]
     assert t[np.argmax(v > v[0])] == pytest.approx(t_pending)

@@ -78,7 +78,7 @@ def _views(bp, kind):
 def test_every_plot_shows_the_whole_run_with_one_quantity_and_distinct_colours(blueprints, which):
     bp = blueprints[which]
     views = _views(bp, "TimeSeries")
-    assert len(views) == len(R.PLOTS) + 1  # the plots and the decision lanes
+    assert len(views) == len(R.PLOTS) + len(R.LANE_GROUPS)  # the plots and the decision lanes
     for vp, v in views.items():
         title = v["ViewBlueprint:display_name"][0]
         # the whole run on both bounds, whatever the cursor: queried and shown
@@ -107,26 +107,34 @@ def test_every_plot_shows_the_whole_run_with_one_quantity_and_distinct_colours(b
 def test_every_channel_is_shown(blueprints):
     bp = _final(blueprints)
     shown = {c.lstrip("/") for vp in _views(bp, "TimeSeries") for c in bp[f"{vp}/ViewContents"]["ViewContents:query"]}
-    lanes = {R.lane_path(i, c): c for i, (c, _, _) in enumerate(R.LANES)}
+    lanes = {R.lane_path(i, ln.channel): ln.channel for i, ln in enumerate(R.LANES)}
     unshown = [c for c in CHANNELS if c not in shown and c not in {lanes[p] for p in shown if p in lanes}]
     assert unshown == []
 
 
 def test_decisions_are_lanes_that_step_where_the_decision_changes(rrd, blueprints):
     bp = _final(blueprints)
-    (vp,) = [p for p, v in _views(bp, "TimeSeries").items() if v["ViewBlueprint:display_name"][0].startswith("decis")]
-    contents = bp[f"{vp}/ViewContents"]["ViewContents:query"]
-    assert contents == [f"/{R.lane_path(i, c)}" for i, (c, _, _) in enumerate(R.LANES)]
-    ((lo, hi),) = bp[f"{vp}/ScalarAxis"]["ScalarAxis:range"]
+    views = {v["ViewBlueprint:display_name"][0]: p for p, v in _views(bp, "TimeSeries").items()}
+    lane_views = [p for t, p in views.items() if t.startswith("decisions")]
+    assert len(lane_views) == len(R.LANE_GROUPS)
     data = R.read_scalars(rrd)
-    n = len(R.LANES)
-    for i, (c, _, _) in enumerate(R.LANES):
-        t, v = data[R.lane_path(i, c)]
-        level = n - 1 - i
-        # each lane in its own band, logged at the start, where it changes and at the end
-        assert np.allclose(v, [level, level + R.LANE_HEIGHT, level + R.LANE_HEIGHT]), (c, v)
-        assert np.allclose(t, [0.0, 1.5, 0.005 * 599]), (c, t)
-        assert lo <= level and level + R.LANE_HEIGHT <= hi
+    placed = []
+    for vp in lane_views:
+        contents = [c.lstrip("/") for c in bp[f"{vp}/ViewContents"]["ViewContents:query"]]
+        ((lo, hi),) = bp[f"{vp}/ScalarAxis"]["ScalarAxis:range"]
+        levels = []
+        for i, ln in enumerate(R.LANES):
+            if R.lane_path(i, ln.channel) not in contents:
+                continue
+            placed.append(i)
+            t, v = data[R.lane_path(i, ln.channel)]
+            # each lane in its own band, logged at the start, where it changes and at the end
+            assert np.allclose(v, [ln.level, ln.level + R.LANE_HEIGHT, ln.level + R.LANE_HEIGHT]), (ln, v)
+            assert np.allclose(t, [0.0, 1.5, 0.005 * 599]), (ln, t)
+            assert lo <= ln.level and ln.level + R.LANE_HEIGHT <= hi
+            levels.append(ln.level)
+        assert sorted(levels) == list(range(len(contents)))  # one band per lane, no two on one level
+    assert sorted(placed) == list(range(len(R.LANES)))  # every lane in one plot
     assert all(c not in data for c in R.LANE_ONLY)  # the DTC states are written as lanes only
 
 
