@@ -4,16 +4,17 @@ Per frame the host appends one row of numbers (measured signals, ground truth, o
 CUSUM statistics and thresholds, LDA projection, decisions, DTC states, supervision counters) into a preallocated
 buffer; every `batch` rows one `send_columns` per channel writes them (about 0.2 us per value, against 50-80 us for
 one `rr.log` per scalar). The 0/1 decision channels are also written as *lanes* (``lanes/NN_<channel>``): one level
-per decision, logged only where it changes and drawn as steps, so one plot shows which detector, DTC state or the
-MIL changed when. Rare events (DTC status changes, MIL, alarms, cycles, gaps) are `TextLog` entries at their time,
-with levels that mean something: a confirmed DTC or the MIL on is WARN, a pending DTC or an alarm INFO, a gap
-DEBUG.
+per decision, logged only where it changes and drawn as steps, so one plot per chain shows which detector, DTC state
+or the MIL changed when (the DTC states, `LANE_ONLY`, are written as lanes only). Rare events (DTC status changes,
+alarms, cycles, gaps) are `TextLog` entries at their time, with levels that mean something: a confirmed DTC or the
+MIL on is WARN, a pending DTC or an alarm INFO, a gap DEBUG.
 
 All on the timeline ``sim_time`` (seconds of simulated engine time). The blueprint is data: `PLOTS` (one plot
 per physical quantity, each series with its name and colour, thresholds drawn wide and pale beside their
-statistic), `LANES` (the decisions, top to bottom) and `LAYOUT` (which plots go where). A new channel is one line
-in `PLOTS` or `LANES`. Every plot shows the whole recorded run whatever the time cursor; at close the blueprint is
-sent again with the time panel's selection on the stretch from the first DTC event to the last warning.
+statistic), `LANE_SPEC` (the decisions, in plots by chain, top to bottom) and `LAYOUT_LEFT` / `LAYOUT_TABS` (which
+plots go where). A new channel is one line in `PLOTS` or `LANE_SPEC`. Every plot shows the whole recorded run
+whatever the time cursor; at close the blueprint is sent again with the time panel's selection on the stretch from
+the first DTC event to the last warning. `screenshot` has the rerun viewer draw a recording into a PNG.
 """
 
 from __future__ import annotations
