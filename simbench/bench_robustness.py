@@ -9,7 +9,9 @@ Every phase drives the monitor's own code (simbench/robustness.py has the mutato
   gaps     sensor silences 10 ms .. 10 s and clock steps of -100 s .. +60 s in a faulty cycle (MonitorCore).
   flood    simulator + monitor ECUs on a virtual bus flooded with foreign frames, unbounded and bounded queues.
   requests the OBD service handler on random requests (up to 4095 bytes), every answer checked (J1979 layout)
-  isotp    raw ISO-TP abuse rounds against the running monitor on a virtual bus, a normal request after each.
+  isotp    every first byte 00-FF on every DLC 0-8 on both request IDs against the running monitor holding
+           confirmed DTCs (its memory image compared before and after each block), then raw ISO-TP abuse rounds
+           on a virtual bus, a normal request after every 50.
   kills    SIGKILL of a monitor host that keeps storing DTCs, at random points (a fresh process, fork per kill).
   envelope the first healthy runs of the `envelope` population (simbench/envelope.py: altitude, ambient
            temperature, accessory steps, ramps and drops; 120 s each) through the monitor host's receive path with
@@ -36,7 +38,8 @@ from idlemon.errors import ConfigError
 
 # what must be 0 (crashes, hangs, false and lost DTCs, uncounted lost frames first, then the finer checks)
 ZERO_KEYS = ("crashes", "hangs", "false_dtcs", "lost_dtcs", "uncounted_lost_frames", "verdict_mismatches",
-             "counter_mismatches", "invalid_answers", "detection_changed", "detection_lost", "u0100_wrong")  # fmt: skip
+             "counter_mismatches", "invalid_answers", "detection_changed", "detection_lost", "u0100_wrong",
+             "memory_changed")  # fmt: skip
 FAULTY_ROW = dict(seed=4, duration=16.0, valve_at=9.0, pressure_at=13.0)  # the flood phase's faulty cycle
 
 
@@ -289,6 +292,8 @@ def _isotp_phase(n: int, seed: int, out: dict) -> None:
     kinds = ("ff_no_cf", "wrong_sn", "missing_cf", "fc_abuse", "wrong_id", "garbage_pci", "request_flood")
     counts = dict.fromkeys(kinds, 0)
     try:
+        if n > 0:
+            _first_byte_sweep(mon, send, serving, rng, out)
         for i in range(n):
             kind = kinds[i % len(kinds)]
             counts[kind] += 1
@@ -331,6 +336,40 @@ def _isotp_phase(n: int, seed: int, out: dict) -> None:
         t_bus.shutdown()
     for k, v in counts.items():
         out["tried"][f"isotp_{k}"] = v
+
+
+def _first_byte_sweep(mon, send, serving, rng, out: dict) -> None:
+    """Every first byte (the PCI) 00-FF on every DLC 0-8 on 0x7E0 and 0x7DF, against a memory with confirmed
+    DTCs: the memory image must be the same after each (ID, DLC) block, and the server still answer. Two passes:
+    the other bytes ``01 04 01 04 ..`` (a clear request behind any PCI that a misparse could unwrap, e.g. the CAN
+    FD escape ``00 01 04``), then random bytes (never the one well-formed clear, the single frame ``01 04``)."""
+    with mon.lock:
+        mon.core.dtc = R.confirmed_state(mon.core.dtc_cal)
+        before = dtc.to_image(mon.core.dtc)
+    sent = 0
+    for fid, filler in ((0x7E0, "clear"), (0x7DF, "clear"), (0x7E0, "random"), (0x7DF, "random")):
+        for dlc in range(9):
+            for b0 in range(256 if dlc else 1):
+                if filler == "clear":
+                    rest = bytearray(b"\x01\x04\x01\x04\x01\x04\x01"[: max(0, dlc - 1)])
+                else:
+                    rest = bytearray(rng.randbytes(max(0, dlc - 1)))
+                if b0 == 0x01 and rest and rest[0] == 0x04:
+                    rest[0] = 0x05
+                send(bytes((b0,)) + bytes(rest) if dlc else b"", fid=fid)
+                sent += 1
+            ok = serving()
+            with mon.lock:
+                now = dtc.to_image(mon.core.dtc)
+            if now != before:
+                out["memory_changed"] += 1
+                out["examples"].append(f"first-byte sweep {fid:03X} DLC {dlc}: the DTC memory changed")
+                with mon.lock:
+                    mon.core.dtc = R.confirmed_state(mon.core.dtc_cal)
+            if not ok:
+                out["hangs"] += 1
+                out["examples"].append(f"first-byte sweep {fid:03X} DLC {dlc}: no answer to 01 00 within 3 s")
+    out["tried"]["isotp_first_byte_frames"] = sent
 
 
 def _kills_phase(n: int, seed: int, out: dict) -> None:
@@ -390,7 +429,8 @@ def _envelope_phase(n: int, seed: int, out: dict) -> None:
 def measure(frames: int, requests: int, kills: int, isotp: int, floods: int, seed: int, envelope: int = 0) -> dict:
     out = {"tried": {}, "crashes": 0, "hangs": 0, "false_dtcs": 0, "lost_dtcs": 0, "uncounted_lost_frames": 0,
            "verdict_mismatches": 0, "counter_mismatches": 0, "invalid_answers": 0, "detection_changed": 0,
-           "detection_lost": 0, "u0100_wrong": 0, "runs": 0, "healthy_runs": 0, "healthy_tests_completed": 0,
+           "detection_lost": 0, "u0100_wrong": 0, "memory_changed": 0, "runs": 0, "healthy_runs": 0,
+           "healthy_tests_completed": 0,
            "faulty_runs": 0, "envelope_false_dtcs": 0, "envelope_runs_with_false_dtc": 0, "seconds": {},
            "examples": []}  # fmt: skip
     t_all = time.perf_counter()
@@ -431,9 +471,12 @@ def run(args) -> int:
     print(f"  flood    {t.get('flood_runs', 0)} runs, {t.get('flood_frames', 0):,} foreign frames")
     print(
         f"  requests {t.get('obd_requests', 0):,} fuzzed OBD requests; isotp {t.get('isotp_checks', 0)} checks after "
-        f"{sum(v for k, v in t.items() if k.startswith('isotp_') and k != 'isotp_checks'):,} abuse rounds"
+        f"{sum(v for k, v in t.items() if k.startswith('isotp_') and k[6:] not in ('checks', 'first_byte_frames')):,}"
+        " abuse rounds"
     )
     print(f"  uds      {t.get('uds_requests', 0):,} fuzzed requests to the J1979 + OBD-on-UDS dispatcher")
+    print(f"           first-byte sweep: {t.get('isotp_first_byte_frames', 0):,} frames (00-FF x DLC 0-8 x 2 IDs x 2), "
+          f"DTC memory changed {res['memory_changed']} times")
     print(f"  kills    {t.get('kills', 0)} SIGKILLs, {res.get('kills', {}).get('acked_writes', 0)} acknowledged writes")
     print(f"  envelope {t.get('envelope_runs', 0)} healthy envelope runs ({t.get('envelope_bad_frames', 0):,} bad "
           f"frames mixed in): false DTCs {res['envelope_false_dtcs']} in "

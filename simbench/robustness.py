@@ -442,13 +442,27 @@ def dtc_flags(st: dtc.DtcState) -> dict[str, int]:
 
 
 # --- OBD answers ------------------------------------------------------------------------------------------
-_NRCS = (0x11, 0x12, 0x22, 0x31)
+_NRCS_UDS = (0x11, 0x13, 0x14, 0x22, 0x31)  # service 22 (ISO 14229-1) and unsupported services
 _PID01_LEN = {0x00: 4, 0x20: 4, 0x40: 4, 0x01: 4, 0x41: 4, 0x05: 1, 0x0B: 1, 0x0C: 2, 0x0D: 1, 0x1C: 1, 0x30: 1,
               0x4C: 1}  # fmt: skip
 _PID02_LEN = {0x00: 4, 0x20: 4, 0x40: 4, 0x02: 2, 0x05: 1, 0x0B: 1, 0x0C: 2, 0x0D: 1, 0x4C: 1}
 _INFO_LEN = {0x02: 17, 0x04: 16, 0x06: 4, 0x0A: 20}
-_DID_LEN = {0xFD00: lambda n: n == 16, 0xFD01: lambda n: n >= 1, 0xFD02: lambda n: n >= 1}
+_DID_LEN = {0xFD00: lambda b: 16, 0xFD01: lambda b: 1 + 7 * b[0] if b else -1,
+            0xFD02: lambda b: 1 + 14 * b[0] if b else -1, 0xFD03: lambda b: 40}  # record length from its start
 
+
+
+def confirmed_state(cal=None) -> dtc.DtcState:
+    """P0106, P0507 and U0100 confirmed (MIL on) over two failing operation cycles, the second still open."""
+    st = dtc.init(cal if cal is not None else dtc.make_cal())
+    for cycle in range(2):
+        dtc.operation_cycle_start(st)
+        for i, t in ((dtc.PRESSURE, 100), (dtc.PRESSURE, 120), (dtc.VALVE, 200), (dtc.LOST_COMM, 300),
+                     (dtc.LOST_COMM, 1300)):  # fmt: skip
+            dtc.report(st, i, True, 10_000 * cycle + t, 22.5, 800.0, 0.0, 4.9, 85.0)
+        if cycle == 0:
+            dtc.operation_cycle_end(st, True)
+    return st
 
 
 def random_dtc_state(seed: int, cal=None) -> dtc.DtcState:
@@ -478,14 +492,17 @@ def j1979_problem(req: bytes, functional: bool, ans: bytes | None) -> str | None
             return None
         if req[0] == 0x7F or (req[0] >= 0x40 and req[0] - 0x40 in obd_service.SERVICES):
             return None  # an answer is never answered
+        if req[0] in (0x01, 0x02, 0x06, 0x09) and len(req) >= 2:
+            return None  # J1979: a request for only unsupported PIDs / MIDs / InfoTypes is not answered
         return "physical request left unanswered"
     if not isinstance(ans, bytes) or not 1 <= len(ans) <= 4095:
         return f"answer of {type(ans).__name__} length {len(ans) if isinstance(ans, bytes) else '?'}"
     sid = req[0]
     if ans[0] == 0x7F:
-        if len(ans) != 3 or ans[1] != sid or ans[2] not in _NRCS:
+        allowed = obd_service.NRCS_15031 if sid in obd_service.SERVICES and sid <= 0x0A else _NRCS_UDS
+        if len(ans) != 3 or ans[1] != sid or ans[2] not in allowed:
             return f"malformed negative answer {ans.hex()}"
-        if functional and ans[2] != 0x22:
+        if functional and ans[2] not in (0x13, 0x14, 0x22):
             return "negative answer to a functional request"
         if (ans[2] == 0x11) != (sid not in obd_service.SERVICES):
             return "NRC 11 iff the service is not supported"
@@ -539,9 +556,19 @@ def j1979_problem(req: bytes, functional: bool, ans: bytes | None) -> str | None
         elif n is None or len(body) != 2 + n or body[1] != 1:
             return f"49 {req[1]:02X}: bad layout"
     elif sid == 0x22:
-        did = int.from_bytes(body[:2], "big") if len(body) >= 2 else -1
-        if body[:2] != req[1:3] or did not in _DID_LEN or not _DID_LEN[did](len(body) - 2):
-            return f"62: bad layout {ans.hex()}"
+        asked = [req[k : k + 2] for k in range(1, len(req) - 1, 2)]
+        pos, seen = 0, []
+        while pos < len(body):
+            did = int.from_bytes(body[pos : pos + 2], "big") if len(body) >= pos + 2 else -1
+            if did not in _DID_LEN:
+                return f"62: unexpected DID in {ans.hex()}"
+            seen.append(body[pos : pos + 2])
+            n = _DID_LEN[did](body[pos + 2 :])
+            if n < 0 or pos + 2 + n > len(body):
+                return f"62: bad record length in {ans.hex()}"
+            pos += 2 + n
+        if not seen or [a for a in asked if a in seen] != seen:
+            return f"62: bad layout {ans.hex()} for {req.hex()}"
     return None
 
 

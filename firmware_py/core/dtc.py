@@ -8,7 +8,10 @@ Portable core block: fixed-size memory, one entry per monitored fault (``VALVE``
 The host calls ``make_cal`` once, ``init`` (or ``from_image``), then ``report`` per decision,
 ``operation_cycle_start`` / ``operation_cycle_end`` at ignition on / off, ``clear`` for service 04, and writes
 ``to_image`` when ``st.generation`` moved. The status byte, the life cycle, the fixed-point formats and the image
-layout byte by byte: docs/obd.md.
+layout byte by byte: docs/obd.md. Mode 06: each test belongs to the DTC entry it decides (``MONITOR_TESTS``);
+``set_monitor_result`` stores a candidate result that is published (what ``monitor_results`` shows) only while
+its J1979 verdict (failed = raw value outside [min, max]) equals the entry's testFailed bit, so mode 06 and the
+DTC status never contradict each other (docs/obd.md, "Mode 06").
 """
 
 from __future__ import annotations
@@ -52,9 +55,11 @@ EV_BAD_INDEX = 0x100  # report() with an index outside the memory: ignored
 EV_RESUMED = 0x200  # operation_cycle_start() resumed the open cycle of the same id
 
 # --- set_monitor_result status ----------------------------------------------------------------------------
-MON_OK = 0
+MON_OK = 0  # stored and published
 MON_UNKNOWN = 1  # no such (MID, TID) in the table
-MON_SATURATED = 2  # stored, but a value was clipped to the 16-bit range
+MON_SATURATED = 2  # the value was clipped to the 16-bit range (its verdict kept)
+MON_REFUSED = 4  # a limit does not fit the UASID, or clipping would change the verdict: nothing stored
+MON_HELD = 8  # stored as candidate; published when the DTC memory qualifies the same verdict
 
 # --- image status -----------------------------------------------------------------------------------------
 IMG_OK = 0
@@ -103,16 +108,22 @@ C_ERASE = 5  # warm-up cycles without failure to erase (40)
 C_N = 6
 
 # --- mode 06 fields ---------------------------------------------------------------------------------------
-M_VALUE = 0
+M_VALUE = 0  # published result (the image holds these four)
 M_MIN = 1
 M_MAX = 2
 M_VALID = 3
-M_N = 4
+M_C_VALUE = 4  # candidate result, waiting for the DTC memory to qualify its verdict (not persisted)
+M_C_MIN = 5
+M_C_MAX = 6
+M_C_VALID = 7
+M_C_FAIL = 8  # candidate verdict: 1 = outside its limits
+M_N = 9
 MC_MID = 0
 MC_TID = 1
 MC_UASID = 2
 MC_SIGNED = 3
-MC_N = 4
+MC_ENTRY = 4  # the DTC entry the test decides
+MC_N = 5
 
 # Unit and scaling IDs (SAE J1979 Appendix E) this memory can encode: id -> (signed, scale, unit).
 UASID = {
@@ -130,13 +141,11 @@ UASID = {
     0xFC: (True, 0.01, "kPa"),
 }
 
-# Mode 06 tests: (name in the "dtc" section, meaning). MID/TID/UASID come from the calibration table.
+# Mode 06 tests: (name in the "dtc" section, the entry it decides, meaning). MID/TID/UASID: calibration table.
 MONITOR_TESTS = (
-    ("valve_cusum", "IAC valve monitor: CUSUM statistic vs its threshold"),
-    ("valve_theta", "IAC valve monitor: IAC command offset vs model (signed %)"),
-    ("pressure_cusum", "MAP rationality monitor: CUSUM statistic vs its threshold"),
-    ("pressure_resid", "MAP rationality monitor: MAP residual vs limits (signed kPa)"),
-    ("frames_gap", "sensor frame supervision: longest frame gap this cycle vs timeout (ms)"),
+    ("valve_cusum", VALVE, "IAC valve monitor: decision statistic / its threshold (fails above 1.00)"),
+    ("pressure_cusum", PRESSURE, "MAP rationality monitor: decision statistic / its threshold (fails above 1.00)"),
+    ("frames_gap", LOST_COMM, "sensor frame supervision: frame gap or silence vs the frame timeout (ms)"),
 )
 N_MON = len(MONITOR_TESTS)
 
@@ -238,7 +247,7 @@ def make_cal(table=None) -> DtcCal:
         raise ConfigError("dtc.code_*", "DTC codes must differ")
     mon = np.zeros((N_MON, MC_N), dtype=np.int64)
     scale = np.zeros(N_MON, dtype=np.float64)
-    for j, (name, _) in enumerate(MONITOR_TESTS):
+    for j, (name, entry, _) in enumerate(MONITOR_TESTS):
         mon[j, MC_MID] = get_int(f"mid_{name}", 0x01, 0xFF)
         mon[j, MC_TID] = get_int(f"tid_{name}", 0x01, 0xFF)
         u = get_int(f"uasid_{name}", 0x01, 0xFF)
@@ -248,6 +257,7 @@ def make_cal(table=None) -> DtcCal:
             raise ConfigError(f"dtc.mid_{name}", "MIDs 00, 20, 40 ... are support bitmaps")
         mon[j, MC_UASID] = u
         mon[j, MC_SIGNED] = int(UASID[u][0])
+        mon[j, MC_ENTRY] = entry
         scale[j] = UASID[u][1]
     pairs = {(int(a), int(b)) for a, b in mon[:, :2]}
     if len(pairs) != N_MON:
@@ -419,19 +429,63 @@ def _encode(x, scale, signed):
 
 
 @numba.njit(cache=True)
-def _set_mon_k(m, mc, scale, mid, tid, value, vmin, vmax):
+def _signed(r, sg):
+    """16-bit raw -> its integer value (two's complement for signed IDs)."""
+    return r - 65536 if sg and r >= 32768 else r
+
+
+@numba.njit(cache=True)
+def _set_mon_k(m, mc, scale, d, mid, tid, value, vmin, vmax):
     for j in range(m.shape[0]):
         if mc[j, MC_MID] == mid and mc[j, MC_TID] == tid:
             sg = mc[j, MC_SIGNED] != 0
             a, ca = _encode(value, scale[j], sg)
             b, cb = _encode(vmin, scale[j], sg)
             e, ce = _encode(vmax, scale[j], sg)
-            m[j, M_VALUE] = a
-            m[j, M_MIN] = b
-            m[j, M_MAX] = e
-            m[j, M_VALID] = 1
-            return MON_SATURATED if (ca | cb | ce) != 0 else MON_OK
+            lo, hi = _signed(b, sg), _signed(e, sg)
+            if cb | ce or lo > hi or value != value:
+                return MON_REFUSED
+            v = _signed(a, sg)
+            # keep the verdict of the scaled values in the raw ones (J1979 decodes the raw ones)
+            if value > vmax and v <= hi:
+                if ca or hi >= (32767 if sg else 65535):
+                    return MON_REFUSED
+                v = hi + 1
+            elif value < vmin and v >= lo:
+                if ca or lo <= (-32768 if sg else 0):
+                    return MON_REFUSED
+                v = lo - 1
+            elif vmin <= value <= vmax:
+                v = min(max(v, lo), hi)
+            fail = 1 if (v < lo or v > hi) else 0
+            m[j, M_C_VALUE] = v & 0xFFFF
+            m[j, M_C_MIN] = b
+            m[j, M_C_MAX] = e
+            m[j, M_C_VALID] = 1
+            m[j, M_C_FAIL] = fail
+            status = MON_SATURATED if ca else MON_OK
+            if fail == (d[mc[j, MC_ENTRY], D_STATUS] & TF):
+                _publish_one(m, j)
+            else:
+                status |= MON_HELD
+            return status
     return MON_UNKNOWN
+
+
+@numba.njit(cache=True)
+def _publish_one(m, j):
+    m[j, M_VALUE] = m[j, M_C_VALUE]
+    m[j, M_MIN] = m[j, M_C_MIN]
+    m[j, M_MAX] = m[j, M_C_MAX]
+    m[j, M_VALID] = 1
+
+
+@numba.njit(cache=True)
+def _publish_k(m, mc, d, idx):
+    """After a report of entry idx: publish its tests' candidates whose verdict is now the entry's testFailed."""
+    for j in range(m.shape[0]):
+        if mc[j, MC_ENTRY] == idx and m[j, M_C_VALID] != 0 and m[j, M_C_FAIL] == (d[idx, D_STATUS] & TF):
+            _publish_one(m, j)
 
 
 # --- public API -------------------------------------------------------------------------------------------
@@ -461,8 +515,9 @@ def report(
     (``tick_ms`` per tick); the freeze-frame values, scaled: ``map_kpa`` [kPa], ``rpm``, ``speed_kph`` [km/h],
     ``iac_pct`` [%], ``coolant_c`` [C] (NaN = not available, stored as 0 / -40 C), copied only when a frame is
     stored. Returns the EV_* bits of what changed (EV_PENDING, EV_CONFIRMED, EV_MIL_ON, ...; EV_BAD_INDEX for a
-    bad ``idx``). Never raises."""
-    return int(
+    bad ``idx``). Never raises. A mode 06 candidate of the entry's tests whose verdict the memory now holds is
+    published."""
+    ev = int(
         _report_k(
             st.d,
             st.g,
@@ -477,6 +532,9 @@ def report(
             float(coolant_c),
         )
     )
+    if not ev & EV_BAD_INDEX:
+        _publish_k(st.m, st.cal.mon, st.d, int(idx))
+    return ev
 
 
 def operation_cycle_start(st: DtcState, cycle_id: int | None = None) -> np.ndarray:
@@ -512,10 +570,23 @@ def clear(st: DtcState) -> None:
 
 
 def set_monitor_result(st: DtcState, mid: int, tid: int, value: float, vmin: float, vmax: float) -> int:
-    """Store the latest result of test (mid, tid); MON_OK, MON_SATURATED or MON_UNKNOWN."""
+    """The latest result of test (mid, tid); MON_* bits (see "Mode 06 results")."""
     return int(
-        _set_mon_k(st.m, st.cal.mon, st.cal.mon_scale, int(mid), int(tid), float(value), float(vmin), float(vmax))
+        _set_mon_k(st.m, st.cal.mon, st.cal.mon_scale, st.d, int(mid), int(tid), float(value), float(vmin), float(vmax))
     )
+
+
+def limits_fit(cal: DtcCal, mid: int, tid: int, vmin: float, vmax: float) -> bool:
+    """True when (mid, tid) is a test of this memory and its limits encode without clipping, with room for a
+    failing value on the side(s) a value can fail (checked once by the host at start)."""
+    for j in range(N_MON):
+        if cal.mon[j, MC_MID] == mid and cal.mon[j, MC_TID] == tid:
+            sg = bool(cal.mon[j, MC_SIGNED])
+            b, cb = _encode(float(vmin), cal.mon_scale[j], sg)
+            e, ce = _encode(float(vmax), cal.mon_scale[j], sg)
+            top = 32767 if sg else 65535
+            return not (cb or ce) and _signed(b, sg) <= _signed(e, sg) < top
+    return False
 
 
 # --- queries the service handler uses ---------------------------------------------------------------------
@@ -555,11 +626,15 @@ def freeze_frames(st: DtcState) -> list[dict]:
 
 
 def monitor_results(st: DtcState) -> list[tuple[int, int, int, int, int, int]]:
-    """(MID, TID, UASID, value, min, max) raw 16-bit, zeros where the test has not completed since a clear."""
+    """(MID, TID, UASID, value, min, max) raw 16-bit; zeros where the test has not completed since a clear (or
+    its published result no longer agrees with its entry's testFailed bit: not qualified yet)."""
     out = []
     for j in range(N_MON):
         mc, m = st.cal.mon[j], st.m[j]
-        if m[M_VALID]:
+        sg = bool(mc[MC_SIGNED])
+        v, lo, hi = _signed(int(m[M_VALUE]), sg), _signed(int(m[M_MIN]), sg), _signed(int(m[M_MAX]), sg)
+        agrees = (not lo <= v <= hi) == bool(st.d[int(mc[MC_ENTRY]), D_STATUS] & TF)
+        if m[M_VALID] and agrees:
             out.append(
                 (
                     int(mc[MC_MID]),
@@ -598,7 +673,7 @@ def crc32(data: bytes, crc: int = 0) -> int:
 
 # --- persistent image -------------------------------------------------------------------------------------
 MAGIC = b"IDTC"
-LAYOUT_VERSION = 2
+LAYOUT_VERSION = 3  # 3: mode 06 tests are the deciding tests of their DTCs (3 of them)
 _HEAD = struct.Struct(">4sBBBBIIHBBII")  # 28 bytes
 _ENTRY = struct.Struct(">HBBBBBBIHHBBHI")  # 24 bytes
 _MON = struct.Struct(">BBBBHHH")  # 10 bytes

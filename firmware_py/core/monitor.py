@@ -15,6 +15,7 @@ across operation cycles: docs/monitor.md and docs/architecture.md.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -94,7 +95,8 @@ class MonitorCore:
         self.l_sf, self.l_si = lda_detector.new_state(dtype)
         self.src_valve = _source("dtc_source_valve")
         self.src_pressure = _source("dtc_source_pressure")
-        self.mode06_every = int(CAL.value("monitor", "mode06_every_frames"))
+        self.mode06_saturated = 0  # set_monitor_result statuses acted on: a clipped value (verdict kept)
+        self.mode06_refused = 0  # ... a result the memory refused (it would have read as the wrong verdict)
         self.dtc_cal = dtc.make_cal()
         self.dtc = dtc_state if dtc_state is not None else dtc.init(self.dtc_cal)
         self.keep_learned = _flag("keep_learned")
@@ -108,6 +110,7 @@ class MonitorCore:
         self.lda_learned = np.zeros(lda_detector.NL, dtype=dtype)
         self._lda_learned_now = np.zeros(lda_detector.NL, dtype=dtype)
         self._clears_seen = int(self.dtc.g[dtc.G_CLEARS])
+        self._mode06_tests = self._mode06_table()
         self._reset_detectors()
         self.live = obd_service.Live()
         self.cycle_open = False  # the first EngineStatus with the ignition on starts a cycle
@@ -118,7 +121,10 @@ class MonitorCore:
         self.alarms = 0
         self.n_status = 0
         self.n_status_bad = 0
-        self._frames_since_mode06 = 0
+        self._gap_ms = 0  # gap before the last accepted sensor frame (the U0100 test's value when it passes)
+        self._last_sensor_ms: int | None = None  # last accepted sensor frame / good status frame: live data age
+        self._last_status_ms: int | None = None
+        self.stale_ms = int(CAL.value("frames", "sensor_lost_ms"))
         self.last_now_ms = 0
         self.report_ms = int(CAL.value("monitor", "report_every_ms"))
         self._last_report_ms = -(10**9)
@@ -189,10 +195,13 @@ class MonitorCore:
         out = FrameOut()
         out.events = self.on_time(now_ms) | self.poll_clear()
         s = F.unpack_sensors(data)
+        prev_rx = int(self.sup[SV.S_LAST_RX_MS]) if self.sup[SV.S_LAST_COUNTER] >= 0 else None
         v = SV.step_frame(self.sup, self.sup_cal, now_ms, s.status, s.counter, s.range_flags)
         out.verdict = v
         if v >= SV.V_REJ_DLC:
             return out
+        self._gap_ms = now_ms - prev_rx if prev_rx is not None else 0
+        self._last_sensor_ms = now_ms
         if v == SV.V_RESYNC or self.frozen:
             self._resync_detectors()
             self.frozen = False
@@ -225,48 +234,84 @@ class MonitorCore:
             self._lost_failing = False
         if due:
             self._last_report_ms = now_ms
-        self._frames_since_mode06 += 1
-        if self._frames_since_mode06 >= self.mode06_every:
-            self._frames_since_mode06 = 0
-            self._mode06()
         return out
 
     def _report(self, idx: int, failed: bool, now_ms: int) -> int:
         gen = self.dtc.generation
         lv = self.live
+        self._mode06(idx, now_ms)  # the deciding test's value goes with its result
         dtc.report(self.dtc, idx, failed, int(now_ms), lv.map_kpa, lv.rpm, lv.speed_kph, lv.iac_pct, lv.coolant_c)
         return EV_DTC if self.dtc.generation != gen else 0
 
-    def _mode06(self) -> None:
-        """Mode 06 test values: each test value against its limits (calibration section "dtc")."""
-        for mid, tid, value, lo, hi in self.monitor_values():
-            dtc.set_monitor_result(self.dtc, mid, tid, value, lo, hi)
-
-    def monitor_values(self) -> list[tuple[int, int, float, float, float]]:
-        """(OBDMID, TID, value, min, max) of each on-board test, in the test's scaled unit."""
+    # ---- mode 06 ----
+    def _mode06_table(self) -> dict[int, tuple[int, int, float, float]]:
+        """entry -> (MID, TID, min, max) of the test that decides it; ConfigError when a limit does not fit."""
         c = lambda name: int(CAL.value("dtc", name))  # noqa: E731
-        st, cal = self.m_st, self.m_cal
         gap_limit = float(CAL.value("frames", "sensor_lost_ms"))
-        return [
-            (c("mid_valve_cusum"), c("tid_valve_cusum"), float(st[model_fdi.F_CV + cusum.S_S]), 0.0,
-             float(cal[model_fdi.K_CV + cusum.C_H])),
-            (c("mid_valve_theta"), c("tid_valve_theta"), float(st[model_fdi.F_RV]), -327.0, 327.0),
-            (c("mid_pressure_cusum"), c("tid_pressure_cusum"), float(st[model_fdi.F_CP + cusum.S_S]), 0.0,
-             float(cal[model_fdi.K_CP + cusum.C_H])),
-            (c("mid_pressure_resid"), c("tid_pressure_resid"), float(st[model_fdi.F_RPB]), -327.0, 327.0),
-            (c("mid_frames_gap"), c("tid_frames_gap"), float(self.sup[SV.S_MAX_GAP_MS]), 0.0, gap_limit),
-        ]  # fmt: skip
+        table = {
+            dtc.VALVE: (c("mid_valve_cusum"), c("tid_valve_cusum"), 0.0, 1.0),
+            dtc.PRESSURE: (c("mid_pressure_cusum"), c("tid_pressure_cusum"), 0.0, 1.0),
+            dtc.LOST_COMM: (c("mid_frames_gap"), c("tid_frames_gap"), 0.0, gap_limit),
+        }
+        for mid, tid, lo, hi in table.values():
+            if not dtc.limits_fit(self.dtc_cal, mid, tid, lo, hi):
+                raise ConfigError(f"dtc mode 06 test {mid:02X}/{tid:02X}",
+                                  f"limits {lo:g} .. {hi:g} do not fit its unit/scaling ID")  # fmt: skip
+        return table
+
+    def _ratio(self, src: str, f_cusum: int, k_cusum: int, lda_alarm: int) -> float:
+        """Decision statistic / threshold of one DTC, combined over the detectors as its DTC source says: the
+        model-based CUSUM over its threshold (its alarm: >= 1); the data-driven decision is a latched two-stage
+        alarm, so its part is 2.00 while latched, else 0.00; either = the larger, both = the smaller."""
+        model = float(self.m_st[f_cusum + cusum.S_S]) / float(self.m_cal[k_cusum + cusum.C_H])
+        lda = 2.0 if self.l_si[lda_alarm] >= 0 else 0.0
+        if src == "model":
+            return model
+        if src == "lda":
+            return lda
+        return max(model, lda) if src == "either" else min(model, lda)
+
+    def _mode06(self, idx: int, now_ms: int) -> None:
+        """The mode 06 candidate of entry idx's deciding test, in its scaled unit, just before its report."""
+        if idx == dtc.VALVE:
+            value = self._ratio(self.src_valve, model_fdi.F_CV, model_fdi.K_CV, lda_detector.I_ALARM_V)
+        elif idx == dtc.PRESSURE:
+            value = self._ratio(self.src_pressure, model_fdi.F_CP, model_fdi.K_CP, lda_detector.I_ALARM_P)
+        elif self.sup[SV.S_TIMED_OUT]:
+            value = float(now_ms - self.sup[SV.S_LAST_RX_MS])  # the silence so far
+        else:
+            value = float(self._gap_ms)  # the gap before the frame that passed the test
+        mid, tid, lo, hi = self._mode06_tests[idx]
+        status = dtc.set_monitor_result(self.dtc, mid, tid, value, lo, hi)
+        if status & dtc.MON_SATURATED:
+            self.mode06_saturated += 1
+        if status & dtc.MON_REFUSED:
+            self.mode06_refused += 1
 
     def live_values(self) -> obd_service.Live:
-        """The live values with the supervision counters refreshed (for the OBD handler)."""
+        """The live values with the supervision counters refreshed (for the OBD handler). A value whose source
+        has been silent for longer than the frame timeout (``frames.sensor_lost_ms``: key-off with the engine
+        ECU gone, or U0100 failing) is NaN, "not available": its PID is left out, never shown as current."""
         c = SV.counters(self.sup)
         lv = self.live
+        now = self.last_now_ms
+        sensors_stale = self._last_sensor_ms is None or now - self._last_sensor_ms > self.stale_ms or self.frozen
+        status_stale = self._last_status_ms is None or now - self._last_status_ms > self.stale_ms
         lv.frames_rx = c["rx"]
         lv.frames_rejected = c["wrong_dlc"] + c["wrong_crc"] + c["repeated"] + c["out_of_range"]
         lv.frame_gaps = c["timeouts"] + c["resyncs"] + c["late"]
         lv.alarms = self.alarms
         lv.supervision = tuple(c[name] for name in obd_service.SUPERVISION_FIELDS)
-        return lv
+        if not (sensors_stale or status_stale):
+            return lv
+        nan = float("nan")  # a copy: the live values the DTC memory's freeze frames take stay as they are
+        out = dataclasses.replace(lv)
+        if sensors_stale:
+            out.map_kpa = out.rpm = out.iac_pct = nan
+        if status_stale:
+            out.coolant_c = out.speed_kph = nan
+            out.engine_running = False
+        return out
 
     def on_status(self, now_ms: int, data: bytes) -> int:
         """One EngineStatus frame (``data`` as received, ``now_ms`` [ms]): ignition on starts an operation cycle
@@ -278,7 +323,10 @@ class MonitorCore:
             self.n_status_bad += 1
             return 0
         ev = self.poll_clear()
+        self.last_now_ms = now_ms
+        self._last_status_ms = now_ms
         self.live.coolant_c = st.coolant_c
+        self.live.speed_kph = 0.0  # the idle monitor's vehicle stands still (no speed signal on this bus)
         self.live.engine_running = st.engine_running
         if st.ignition_on:
             if self.cycle_open and 0 <= self.op_cycle != st.operation_cycle:

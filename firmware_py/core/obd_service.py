@@ -6,8 +6,11 @@ host supplies; no I/O, no clock. ``handle`` never raises on any request bytes.
     cal = make_cal(TABLE)                    # once: "obd" section -> ObdCal (VIN, CALID, CVN, limits)
     answer = handle(request, functional, dtc_state, live, cal)   # bytes, or None = stay silent
 
-Services 01, 02, 03, 04, 06, 07, 09, 0A and 22 (manufacturer records FD00-FD03), their answers byte by byte and
-the negative responses: docs/obd.md ("Services").
+Services 01, 02, 03, 04, 06, 07, 09, 0A and 22 (manufacturer records FD00-FD03, a list of DIDs per request),
+their answers byte by byte and the negative responses: docs/obd.md ("Services"). Services 01-0A answer only
+with ISO 15031-5's codes (11 and 12 on physical requests only, 22 for a refused clear) and not at all to a
+request that names only PIDs, MIDs, frames or InfoTypes this ECU does not support; service 22 with ISO
+14229-1's (13 wrong length, 31 no DID supported, 14 answer too long; 11, 12, 31 suppressed on functional ones).
 """
 
 from __future__ import annotations
@@ -21,8 +24,12 @@ from idlemon.firmware.core.errors import ConfigError
 
 NRC_SERVICE_NOT_SUPPORTED = 0x11
 NRC_SUBFUNCTION_NOT_SUPPORTED = 0x12  # also "invalid format" in J1979 practice
+NRC_INCORRECT_LENGTH = 0x13  # ISO 14229-1 (service 22 only)
+NRC_RESPONSE_TOO_LONG = 0x14  # ISO 14229-1 (service 22 only)
 NRC_CONDITIONS_NOT_CORRECT = 0x22
-NRC_REQUEST_OUT_OF_RANGE = 0x31
+NRC_REQUEST_OUT_OF_RANGE = 0x31  # ISO 14229-1 (service 22 only): never an answer of services 01-0A
+NRCS_15031 = (0x10, 0x11, 0x12, 0x21, 0x22, 0x78)  # the only codes ISO 15031-5 allows services 01-0A
+MAX_ANSWER = 4095  # the largest ISO-TP message on classic CAN
 
 DID_COUNTERS = 0xFD00
 DID_DTC_RECORDS = 0xFD01
@@ -60,6 +67,7 @@ class ObdCal:
     cvn: bytes
     ecu_name: bytes
     max_pids: int
+    max_dids: int
     obd_standard: int
     refuse_clear_running: bool
 
@@ -96,6 +104,7 @@ def make_cal(table=None) -> ObdCal:
         cvn=table_cvn(table),
         ecu_name=text("ecu_name", 20, False),
         max_pids=integer("max_pids", 1, 6),
+        max_dids=integer("max_dids", 1, 64),
         obd_standard=integer("obd_standard", 1, 255),
         refuse_clear_running=bool(integer("refuse_clear_running", 0, 1)),
     )
@@ -191,9 +200,7 @@ def _service_01(req, functional, st, live, cal):
         data = _pid_01(pid, st, live, cal)
         if data is not None:
             out += bytes((pid,)) + data
-    if len(out) == 1:
-        return _neg(0x01, NRC_REQUEST_OUT_OF_RANGE, functional)
-    return bytes(out)
+    return bytes(out) if len(out) > 1 else None  # nothing supported: no answer
 
 
 def _service_02(req, functional, st, live, cal):
@@ -221,9 +228,7 @@ def _service_02(req, functional, st, live, cal):
             data = None
         if data is not None:
             out += bytes((pid, frame)) + data if with_frame else bytes((pid,)) + data
-    if len(out) == 1:
-        return _neg(0x02, NRC_REQUEST_OUT_OF_RANGE, functional)
-    return bytes(out)
+    return bytes(out) if len(out) > 1 else None  # nothing supported: no answer
 
 
 def _service_04(req, functional, st, live, cal):
@@ -247,14 +252,14 @@ def _service_06(req, functional, st, live, cal):
         for m in mids:
             if m in supported:
                 out += bytes((m,)) + support_bitmap(supported, m)
-        return bytes(out) if len(out) > 1 else _neg(0x06, NRC_REQUEST_OUT_OF_RANGE, functional)
+        return bytes(out) if len(out) > 1 else None  # nothing supported: no answer
     if len(mids) != 1:
         return _neg(0x06, NRC_SUBFUNCTION_NOT_SUPPORTED, functional)
     out = bytearray((0x46,))
     for mid, tid, uasid, value, vmin, vmax in results:
         if mid == mids[0]:
             out += struct.pack(">BBBHHH", mid, tid, uasid, value, vmin, vmax)
-    return bytes(out) if len(out) > 1 else _neg(0x06, NRC_REQUEST_OUT_OF_RANGE, functional)
+    return bytes(out) if len(out) > 1 else None  # not a supported MID: no answer
 
 
 def _service_09(req, functional, st, live, cal):
@@ -265,24 +270,44 @@ def _service_09(req, functional, st, live, cal):
         return b"\x49\x00" + support_bitmap(INFOTYPES_09, 0)
     data = {0x02: cal.vin, 0x04: cal.calid, 0x06: cal.cvn, 0x0A: cal.ecu_name}.get(it)
     if data is None:
-        return _neg(0x09, NRC_REQUEST_OUT_OF_RANGE, functional)
+        return None  # not a supported InfoType: no answer
     return bytes((0x49, it, 0x01)) + data
 
 
+def _neg_uds(sid: int, nrc: int, functional: bool):
+    """ISO 14229-1 negative answer: on a functional request 0x11, 0x12, 0x31 (and 0x7E, 0x7F) are suppressed."""
+    if functional and nrc in (0x11, 0x12, 0x31, 0x7E, 0x7F):
+        return None
+    return bytes((0x7F, sid, nrc))
+
+
 def _service_22(req, functional, st, live, cal):
-    if len(req) != 3:
-        return _neg(0x22, NRC_SUBFUNCTION_NOT_SUPPORTED, functional)
-    did = (req[1] << 8) | req[2]
+    body = req[1:]
+    if not body or len(body) % 2 or len(body) // 2 > cal.max_dids:
+        return _neg_uds(0x22, NRC_INCORRECT_LENGTH, functional)
+    out = bytearray(b"\x62")
+    for k in range(0, len(body), 2):
+        record = _did_record((body[k] << 8) | body[k + 1], st, live)
+        if record is not None:
+            out += body[k : k + 2] + record
+    if len(out) == 1:
+        return _neg_uds(0x22, NRC_REQUEST_OUT_OF_RANGE, functional)
+    if len(out) > MAX_ANSWER:
+        return _neg_uds(0x22, NRC_RESPONSE_TOO_LONG, functional)
+    return bytes(out)
+
+
+def _did_record(did: int, st, live) -> bytes | None:
+    """The data record of one manufacturer DID (without the DID), None when not supported."""
     if did == DID_COUNTERS:
         vals = [
             int(v) & 0xFFFFFFFF for v in (live.frames_rx, live.frames_rejected, live.frame_gaps, live.alarms)
         ]
-        return b"\x62" + req[1:3] + struct.pack(">IIII", *vals)
+        return struct.pack(">IIII", *vals)
     if did == DID_SUPERVISION and len(live.supervision) == len(SUPERVISION_FIELDS):
-        return b"\x62" + req[1:3] + struct.pack(">" + "I" * len(SUPERVISION_FIELDS),
-                                                 *(int(v) & 0xFFFFFFFF for v in live.supervision))  # fmt: skip
+        return struct.pack(">" + "I" * len(SUPERVISION_FIELDS), *(int(v) & 0xFFFFFFFF for v in live.supervision))
     if did == DID_DTC_RECORDS:
-        out = bytearray(b"\x62" + req[1:3] + bytes((dtc.N_DTC,)))
+        out = bytearray((dtc.N_DTC,))
         for i in range(dtc.N_DTC):
             d = st.d[i]
             out += struct.pack(
@@ -298,7 +323,7 @@ def _service_22(req, functional, st, live, cal):
     if did == DID_FREEZE_FRAMES:
         rows = [i for i in range(dtc.N_DTC) if st.d[i, dtc.D_FF_SEQ] != 0]
         rows.sort(key=lambda i: int(st.d[i, dtc.D_FF_SEQ]))
-        out = bytearray(b"\x62" + req[1:3] + bytes((len(rows),)))
+        out = bytearray((len(rows),))
         for i in rows:
             d = [int(x) for x in st.d[i]]
             out += struct.pack(
@@ -312,7 +337,7 @@ def _service_22(req, functional, st, live, cal):
                 d[dtc.D_FF_TICK] & 0xFFFFFFFF,
             )
         return bytes(out)
-    return _neg(0x22, NRC_REQUEST_OUT_OF_RANGE, functional)
+    return None
 
 
 def _service_dtcs(bit):

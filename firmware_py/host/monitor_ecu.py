@@ -1,8 +1,14 @@
 """Host layer: the monitor ECU on a python-can bus.
 
-One `can.Notifier` on the bus feeds three listeners: this monitor (sensor, status and truth frames) and the
-OBD server's two ISO-TP stacks. Every frame goes through the portable core (`MonitorCore`) under one lock that
-the OBD server also takes, so a scan tool always sees a consistent DTC memory. The DTC image is persisted
+One `can.Notifier` on the bus feeds this monitor (sensor, status and truth frames): every frame goes through
+the portable core (`MonitorCore`) under one lock that the OBD server also takes, so a scan tool always sees a
+consistent DTC memory. Diagnostics have their own receive path, as in an ECU whose diagnostic mailbox is apart
+from the sensor messages: with ``obd_bus`` (a second connection to the same bus, filtered to the two request
+IDs; ``obd_bus_for`` opens one) the OBD server's ISO-TP stacks read it through their own notifier, so a request
+never waits in the queue behind a backlog of sensor frames (a fast-forwarded simulator sends several times
+what the monitor processes per second). Without it they share the monitor's bus and notifier. While a
+diagnostic exchange is going on (``ObdServer.busy``) the receive thread yields the processor after each frame,
+so the diagnostic threads run ahead of the sensor backlog. The DTC image is persisted
 atomically whenever it changes and at shutdown; the recording is written in column batches. With a DTC image
 the model-based detector's learned values (kept across operation cycles, monitor_core) are persisted in
 ``<nvm>.learn`` (nvm.LearnedNvm) at every cycle end and after a DTC clear, and restored at start.
@@ -87,6 +93,18 @@ def warm_up(core: MonitorCore) -> None:
               0.0, 0.0, 0.0, 0.0, out.model_bits, out.lda_bits, out.valve, out.pressure, False, 0)  # fmt: skip
 
 
+def obd_bus_for(config: dict, table=None) -> can.BusABC:
+    """A second connection to the bus of ``config`` (``can.Bus`` keyword arguments), filtered to the OBD request
+    IDs: the monitor's diagnostic receive path. Raises what ``can.Bus`` raises (an interface that allows one
+    handle only: use the shared bus then)."""
+    from idlemon.firmware.core.calibration import TABLE
+
+    ids = (table or TABLE)["frames"]
+    filters = [{"can_id": int(ids[k].value), "can_mask": 0x7FF, "extended": False}
+               for k in ("obd_functional_id", "obd_request_id")]  # fmt: skip
+    return can.Bus(**{**config, "can_filters": filters})
+
+
 class _Rx(can.Listener):
     """The monitor's listener on the notifier (kept apart: can.Listener.stop means something else)."""
 
@@ -94,7 +112,11 @@ class _Rx(can.Listener):
         self.ecu = ecu
 
     def on_message_received(self, msg: can.Message) -> None:
-        self.ecu.on_message_received(msg)
+        ecu = self.ecu
+        ecu.on_message_received(msg)
+        obd = ecu.obd
+        if obd is not None and obd.busy():
+            time.sleep(0)  # a diagnostic exchange is on: let its threads run before the next sensor frame
 
     def on_error(self, exc: Exception) -> None:
         self.ecu.on_error(exc)
@@ -105,10 +127,12 @@ class MonitorEcu:
 
     def __init__(self, bus: can.BusABC, *, nvm_path: str | Path | None = None, recording=None,
                  clock: str = "bus", serve_obd: bool = True, lda_calibration: dict | None = None,
-                 tick_s: float = 0.05, dtype=np.float64):  # fmt: skip
+                 tick_s: float = 0.05, dtype=np.float64, obd_bus: can.BusABC | None = None):  # fmt: skip
         if clock not in ("bus", "sim"):
             raise ValueError(f"clock must be 'bus' or 'sim', got {clock!r}")
         self.bus = bus
+        self.obd_bus = obd_bus  # the diagnostic receive path (the caller owns and shuts it down), or None
+        self.obd_notifier: can.Notifier | None = None
         self.clock = clock
         self.lock = threading.RLock()
         self.nvm = None
@@ -156,7 +180,11 @@ class MonitorEcu:
         if self.serve_obd:
             from idlemon.firmware.host.obd_isotp import ObdServer
 
-            self.obd = ObdServer(self.bus, self.notifier, state_fn=lambda: self.core.dtc,
+            bus, notifier = self.bus, self.notifier
+            if self.obd_bus is not None:
+                bus = self.obd_bus
+                notifier = self.obd_notifier = can.Notifier(self.obd_bus, [], timeout=0.05)
+            self.obd = ObdServer(bus, notifier, state_fn=lambda: self.core.dtc,
                                  live_fn=self.core.live_values, lock=self.lock, on_change=self._persist)  # fmt: skip
             self.obd.start()
         self._stop.clear()
@@ -173,6 +201,9 @@ class MonitorEcu:
         if self.obd is not None:
             self.obd.stop()
             self.obd = None
+        if self.obd_notifier is not None:
+            self.obd_notifier.stop(timeout=2.0)
+            self.obd_notifier = None
         if self.notifier is not None:
             self.notifier.stop(timeout=2.0)
             self.notifier = None
@@ -409,4 +440,5 @@ class MonitorEcu:
                 "dtcs": {dtc.dtc_to_str(st.code(i)): st.status(i) for i in range(3)},
                 "mil": dtc.mil_on(st),
                 "obd_requests": self.obd.requests if self.obd else 0,
+                "mode06_refused": self.core.mode06_refused, "mode06_saturated": self.core.mode06_saturated,
             }  # fmt: skip

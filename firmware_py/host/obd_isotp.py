@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from collections.abc import Callable
 
 import can
@@ -47,7 +48,14 @@ log = logging.getLogger(__name__)
 
 
 def isotp_params(table=None) -> dict:
-    """can-isotp parameters from the "obd" calibration section."""
+    """can-isotp parameters from the "obd" calibration section.
+
+    Timeouts: ISO 15765-2 leaves N_Bs and N_Cr at 1000 ms (can-isotp's defaults); ISO 15765-4, for emissions-
+    related diagnostics, sets N_Bs (the sender's wait for a flow control) to 75 ms and N_Cr (the receiver's wait
+    for the next consecutive frame) to 150 ms: a multi-frame answer whose flow control does not come is given up
+    after 75 ms, a request cut short after 150 ms. N_As / N_Ar (25 ms, a frame's transmission) are the CAN
+    driver's, not can-isotp's.
+    """
     sec = (table or TABLE)["obd"]
     return dict(
         tx_padding=int(sec["tx_padding"].value),
@@ -57,8 +65,8 @@ def isotp_params(table=None) -> dict:
         blocksize=int(sec["blocksize"].value),
         wftmax=0,
         max_frame_size=4095,
-        rx_flowcontrol_timeout=1000,
-        rx_consecutive_frame_timeout=1000,
+        rx_flowcontrol_timeout=int(sec["n_bs_ms"].value),
+        rx_consecutive_frame_timeout=int(sec["n_cr_ms"].value),
     )
 
 
@@ -115,9 +123,13 @@ class FilteredStack(isotp.NotifierBasedCanStack):
     can-isotp would take a classic frame ``00 01 04 ..`` for a CAN FD escape and execute service 04.
     """
 
-    def __init__(self, bus, notifier, *args, address: isotp.Address, functional: bool = False, **kwargs):
+    def __init__(self, bus, notifier, *args, address: isotp.Address, functional: bool = False, on_frame=None,
+                 on_single_frame=None, **kwargs):  # fmt: skip
         self._rx_id = address.get_rx_arbitration_id()
         self._functional = functional
+        self._on_frame = on_frame  # called for every frame this stack takes (the server notes diagnostic activity)
+        # on_single_frame(payload) -> True when it served a single-frame request itself (the server's fast path)
+        self._on_single_frame = on_single_frame
         self.ignored = dict.fromkeys(IGNORE_REASONS, 0)
         super().__init__(bus, notifier, *args, address=address, **kwargs)
 
@@ -128,6 +140,12 @@ class FilteredStack(isotp.NotifierBasedCanStack):
         if why is not None:
             self.ignored[why] += 1
             return
+        if self._on_frame is not None:
+            self._on_frame()
+        data = msg.data
+        if (self._on_single_frame is not None and data[0] >> 4 == 0 and self.rx_state == self.RxState.IDLE
+                and self._on_single_frame(bytes(data[1 : 1 + (data[0] & 0x0F)]))):  # fmt: skip
+            return  # served at once (a single frame during a reception still goes to can-isotp: it aborts it)
         super()._on_message_received(msg)
 
 
@@ -190,6 +208,7 @@ class ObdServer:
         self.errors = 0
         self._ignored_stopped = dict.fromkeys(IGNORE_REASONS, 0)  # counts of stacks already stopped
         self.last_error: Exception | None = None
+        self.last_activity = -1.0  # time.monotonic() of the last diagnostic frame taken or answer sent
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
         self.physical: isotp.NotifierBasedCanStack | None = None
@@ -201,15 +220,17 @@ class ObdServer:
             raise RuntimeError("ObdServer already started")
         warm_up(self.cal, self.ucal)
         addr = isotp.Address(isotp.AddressingMode.Normal_11bits, txid=self.tx_id, rxid=self.rx_id)
-        self.physical = FilteredStack(
-            self.bus, self.notifier, address=addr, error_handler=self._on_error, params=self.params
-        )
+        self.physical = FilteredStack(self.bus, self.notifier, address=addr, error_handler=self._on_error,
+                                      params=self.params, on_frame=self._note_activity,
+                                      on_single_frame=lambda req: self._serve_now(req, False))  # fmt: skip
         faddr = isotp.Address(isotp.AddressingMode.Normal_11bits, txid=self.tx_id, rxid=self.functional_id)
         self.functional = FilteredStack(
             self.bus,
             self.notifier,
             address=faddr,
             functional=True,
+            on_frame=self._note_activity,
+            on_single_frame=lambda req: self._serve_now(req, True),
             error_handler=self._on_error,
             params=dict(self.params, listen_mode=True),
         )
@@ -256,6 +277,17 @@ class ObdServer:
                     out[k] += v
         return out
 
+    def _note_activity(self) -> None:
+        self.last_activity = time.monotonic()
+
+    def busy(self, window_s: float = 0.02) -> bool:
+        """True while a diagnostic exchange is going on: a request frame came within ``window_s``, or an answer
+        is being sent. The monitor host yields the processor between sensor frames then (its priority path)."""
+        if time.monotonic() - self.last_activity < window_s:
+            return True
+        phys = self.physical
+        return phys is not None and phys.transmitting()
+
     def _on_error(self, error: Exception) -> None:
         self.errors += 1
         self.last_error = error
@@ -272,30 +304,48 @@ class ObdServer:
                 self.on_change(st)
         return ans
 
+    def _serve_now(self, req: bytes, functional: bool) -> bool:
+        """The fast path: a single-frame request is answered in the receiving thread (no hand-over to the stack's
+        and the server's threads: each costs a thread switch on a loaded host). Returns True when served."""
+        if self.physical is None or self._stop.is_set():
+            return False
+        self._respond(req, functional)
+        return True
+
+    def _respond(self, req: bytes, functional: bool) -> None:
+        self.requests += 1
+        try:
+            ans = self.answer(req, functional)
+        except Exception as exc:  # a bug must not kill the server thread: count it
+            self._on_error(exc)
+            log.exception("OBD service handler failed on %s", req.hex())
+            return
+        if ans is None:
+            self.silent += 1
+            return
+        try:
+            phys = self.physical
+            if phys.transmitting():
+                # A new request before the tester took the previous answer (e.g. it never sent the flow control
+                # of a multi-frame answer): that answer is abandoned, the newest request wins. So at most one
+                # answer is ever pending and a request flood cannot queue answers without bound.
+                phys.stop_sending()
+                phys.clear_tx_queue()
+                self.abandoned += 1
+            if len(ans) <= 7:  # a single frame: straight onto the bus, padded as can-isotp pads
+                pad = bytes((self.params["tx_padding"],)) * (7 - len(ans))
+                self.bus.send(can.Message(arbitration_id=self.tx_id, is_extended_id=False,
+                                          data=bytes((len(ans),)) + ans + pad))  # fmt: skip
+            else:
+                phys.send(ans)
+            self.answers += 1
+            self.last_activity = time.monotonic()
+        except Exception as exc:
+            self._on_error(exc)
+
     def _serve(self, stack: isotp.NotifierBasedCanStack, functional: bool) -> None:
+        """Requests can-isotp reassembled (multi-frame ones, and single frames that ended a reception)."""
         while not self._stop.is_set():
             req = stack.recv(block=True, timeout=0.1)
-            if req is None:
-                continue
-            self.requests += 1
-            try:
-                ans = self.answer(bytes(req), functional)
-            except Exception as exc:  # a bug must not kill the server thread: count it
-                self._on_error(exc)
-                log.exception("OBD service handler failed on %s", bytes(req).hex())
-                continue
-            if ans is None:
-                self.silent += 1
-                continue
-            try:
-                if self.physical.transmitting():
-                    # A new request before the tester took the previous answer (e.g. it never sent the flow
-                    # control of a multi-frame answer): that answer is abandoned, the newest request wins. So at
-                    # most one answer is ever pending and a request flood cannot queue answers without bound.
-                    self.physical.stop_sending()
-                    self.physical.clear_tx_queue()
-                    self.abandoned += 1
-                self.physical.send(ans)
-                self.answers += 1
-            except Exception as exc:
-                self._on_error(exc)
+            if req is not None:
+                self._respond(bytes(req), functional)

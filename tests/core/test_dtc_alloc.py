@@ -13,8 +13,9 @@ def _drive(d, g, c, m, mc, scale, events, n):
     for k in range(n):
         if k % 500 == 0:
             dtc._cycle_start_k(d, g)
+        dtc._set_mon_k(m, mc, scale, d, 0xE1, 0x80, float(k % 300) / 100.0, 0.0, 2.0)
         dtc._report_k(d, g, c, k % 3, (k // 7) % 3 == 0, k, 22.0, 800.0, 0.0, 4.9, 80.0)
-        dtc._set_mon_k(m, mc, scale, 0xE1, 0x80, float(k % 300), 0.0, 200.0)
+        dtc._publish_k(m, mc, d, k % 3)
         if k % 500 == 499:
             dtc._cycle_end_k(d, g, c, True, events)
 
@@ -38,3 +39,4 @@ def test_kernels_do_not_allocate():
     # the call itself costs a few (argument wrapping, the same for any n); the loop body none
     assert counts[1] == counts[0] and counts[0] <= 10, counts
     assert st.g[dtc.G_CYCLES] > 0 and dtc.codes_with(st, dtc.CONFIRMED)  # the loop did real work
+    assert st.m[0, dtc.M_VALID] == 1  # ... mode 06 results published too

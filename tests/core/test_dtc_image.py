@@ -25,7 +25,7 @@ def busy_state(cal):
         dtc.report(st, dtc.LOST_COMM, True, 99999)
         dtc.operation_cycle_end(st, True)
     dtc.operation_cycle_start(st)
-    dtc.set_monitor_result(st, 0xE1, 0x81, -0.22, -0.1, 0.1)
+    dtc.set_monitor_result(st, 0xE1, 0x80, 1.22, 0.0, 1.0)
     return st
 
 
@@ -37,10 +37,10 @@ def test_crc32_matches_zlib():
 
 def test_layout_of_a_fresh_image(cal):
     img = dtc.to_image(dtc.init(cal))
-    assert len(img) == dtc.image_size(cal) == 28 + 3 * 24 + 5 * 10 + 4
-    # magic, version 2, 3 DTCs, 5 tests, 0 | generation 0 | next FF sequence 1 | warm-ups 0, not in a cycle, 0 |
+    assert len(img) == dtc.image_size(cal) == 28 + 3 * 24 + 3 * 10 + 4
+    # magic, version 3, 3 DTCs, 3 tests, 0 | generation 0 | next FF sequence 1 | warm-ups 0, not in a cycle, 0 |
     # 0 cycles | no cycle id
-    head = "494454430203050000000000000000010000000000000000ffffffff"
+    head = "494454430303030000000000000000010000000000000000ffffffff"
     assert img[:28].hex() == head
     # first entry: code 0507, status 50, all counters and the freeze frame zero (coolant stored as C+40)
     assert img[28:52].hex() == "050750" + "00" * 14 + "28" + "00" * 6
@@ -53,7 +53,9 @@ def test_roundtrip_restores_everything_but_debounce(cal):
     img = dtc.to_image(st)
     back, status = dtc.from_image(img, cal)
     assert status == dtc.IMG_OK
-    assert (back.g == st.g).all() and (back.m == st.m).all()
+    published = [dtc.M_VALUE, dtc.M_MIN, dtc.M_MAX, dtc.M_VALID]  # the candidates are not persisted
+    assert (back.g == st.g).all() and (back.m[:, published] == st.m[:, published]).all()
+    assert st.m[0, dtc.M_VALID] == 1  # the failing result of the failed P0507 test was published
     persistent = [f for f in range(dtc.D_N) if f not in (dtc.D_DEB, dtc.D_DEB_T0)]
     assert (back.d[:, persistent] == st.d[:, persistent]).all()
     assert dtc.to_image(back) == img

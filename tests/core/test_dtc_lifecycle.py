@@ -161,15 +161,27 @@ def test_freeze_frame_stored_at_pending_and_refreshed_at_confirmation(cal):
 
 def test_mode06_encoding_and_saturation(cal):
     st = dtc.init(cal)
-    assert dtc.set_monitor_result(st, 0xE1, 0x80, 3.5, 0.0, 14.7) == dtc.MON_OK
-    assert dtc.set_monitor_result(st, 0xE1, 0x81, -0.22, -0.1, 0.1) == dtc.MON_OK
-    assert dtc.set_monitor_result(st, 0xE3, 0x80, 70000.0, 0.0, 250.0) == dtc.MON_SATURATED
+    dtc.operation_cycle_start(st)
+    assert dtc.set_monitor_result(st, 0xE1, 0x80, 0.35, 0.0, 1.0) == dtc.MON_OK  # passing, P0507 not failed
+    # failing while U0100 has not failed: kept as candidate (held), clipped to 65535 ms (still above 250)
+    assert dtc.set_monitor_result(st, 0xE3, 0x80, 70000.0, 0.0, 250.0) == dtc.MON_SATURATED | dtc.MON_HELD
     assert dtc.set_monitor_result(st, 0xE9, 0x80, 1.0, 0.0, 2.0) == dtc.MON_UNKNOWN
     res = dtc.monitor_results(st)
-    assert res[0] == (0xE1, 0x80, 0x03, 350, 0, 1470)
-    assert res[1] == (0xE1, 0x81, 0xAF, 0xFFEA, 0xFFF6, 0x000A)
-    assert res[2] == (0xE2, 0x80, 0x03, 0, 0, 0)
-    assert res[4] == (0xE3, 0x80, 0x10, 65535, 0, 250)
+    assert res[0] == (0xE1, 0x80, 0x03, 35, 0, 100)
+    assert res[1] == (0xE2, 0x80, 0x03, 0, 0, 0)
+    assert res[2] == (0xE3, 0x80, 0x10, 0, 0, 0)  # not qualified yet: "not completed"
+    dtc.report(st, dtc.LOST_COMM, True, 0)
+    dtc.report(st, dtc.LOST_COMM, True, 1000)  # U0100 qualifies: the held failing result is published
+    assert dtc.monitor_results(st)[2] == (0xE3, 0x80, 0x10, 65535, 0, 250)
+    # limits that do not fit the UASID, a value that clipping would turn into a pass: refused, nothing stored
+    assert dtc.set_monitor_result(st, 0xE3, 0x80, 12.0, 0.0, 70000.0) == dtc.MON_REFUSED
+    assert dtc.set_monitor_result(st, 0xE3, 0x80, 70000.0, 0.0, 65535.0) == dtc.MON_REFUSED
+    assert dtc.set_monitor_result(st, 0xE1, 0x80, float("nan"), 0.0, 1.0) == dtc.MON_REFUSED
+    assert dtc.monitor_results(st)[2] == (0xE3, 0x80, 0x10, 65535, 0, 250)
+    # a value above its limit by less than one bit is encoded one bit above it: the raw verdict is the same
+    assert dtc.set_monitor_result(st, 0xE1, 0x80, 1.003, 0.0, 1.0) == dtc.MON_HELD
+    assert st.m[0, dtc.M_C_VALUE] == 101
+    assert not dtc.limits_fit(cal, 0xE3, 0x80, 0.0, 65535.0) and dtc.limits_fit(cal, 0xE3, 0x80, 0.0, 1250.0)
 
 
 def test_bad_index_is_reported_not_raised(cal):

@@ -77,10 +77,10 @@ def test_01_pid_count_and_unsupported(fresh):
     assert ask("01 05 05 05 05 05 05 05", fresh) == "7F 01 12"  # 7 PIDs
     assert ask("01 05 05 05 05 05 05 05", fresh, functional=True) is None
     assert ask("01", fresh) == "7F 01 12"
-    assert ask("01 02", fresh) == "7F 01 31"
+    assert ask("01 02", fresh) is None  # nothing supported: no answer on either ID (J1979)
     assert ask("01 02", fresh, functional=True) is None
     assert ask("01 02 0C", fresh) == "41 0C 0C 82"  # unsupported PID left out
-    assert ask("01 0B", fresh, live=obd_service.Live()) == "7F 01 31"  # MAP not available (NaN)
+    assert ask("01 0B", fresh, live=obd_service.Live()) is None  # MAP not available (NaN)
 
 
 def test_01_saturation():
@@ -93,7 +93,7 @@ def test_01_saturation():
 def test_02_without_frame(fresh):
     assert ask("02 02 00", fresh) == "42 02 00 00 00"
     assert ask("02 02", fresh) == "42 02 00 00"
-    assert ask("02 0C 00", fresh) == "7F 02 31"
+    assert ask("02 0C 00", fresh) is None  # no frame stored: nothing to answer
     assert ask("02 0C", fresh, functional=True) is None
     assert ask("02 00 00", fresh) == "42 00 00 48 38 00 01"
 
@@ -112,7 +112,7 @@ def test_02_freeze_frames(three_confirmed):
     )
     # frame 2 = U0100, snapshot taken when the 1000 ms debounce ran out (coolant 62 -> 66)
     assert ask("02 02 02 05 02", st) == "42 02 02 C1 00 05 02 66"
-    assert ask("02 02 03", st) == "7F 02 31"  # no frame 3
+    assert ask("02 02 03", st) is None  # no frame 3
     assert ask("02 0C 00 0C", st) == "7F 02 12"  # odd length > 1
 
 
@@ -134,14 +134,15 @@ def test_dtc_lists_three_codes(three_confirmed):
 
 def test_clear(three_confirmed):
     st = three_confirmed
-    dtc.set_monitor_result(st, 0xE1, 0x80, 3.5, 0.0, 14.7)
+    assert dtc.set_monitor_result(st, 0xE1, 0x80, 3.5, 0.0, 1.0) == dtc.MON_OK  # P0507 failed: published
+    assert ask("06 E1", st) == "46 E1 80 03 01 5E 00 00 00 64"
     assert ask("04", st, functional=True) == "44"
     assert ask("03", st) == "43 00"
     assert ask("07", st) == "47 00"
     assert ask("0A", st) == "4A 03 05 07 01 06 C1 00"  # permanent DTCs survive
     assert ask("01 01", st) == "41 01 00 44 00 00"
     assert ask("02 02 00", st) == "42 02 00 00 00"
-    assert ask("06 E1", st) == "46 E1 80 03 00 00 00 00 00 00 E1 81 AF 00 00 00 00 00 00"
+    assert ask("06 E1", st) == "46 E1 80 03 00 00 00 00 00 00"
     assert ask("04 00", st) == "7F 04 12"
 
 
@@ -164,13 +165,12 @@ def test_06_bitmaps(fresh):
 
 def test_06_results(fresh):
     st = fresh
-    dtc.set_monitor_result(st, 0xE1, 0x80, 3.5, 0.0, 14.7)  # 350 = 01 5E, 1470 = 05 BE
-    dtc.set_monitor_result(st, 0xE1, 0x81, -0.22, -0.1, 0.1)  # -22 = FF EA, -10 = FF F6, 10 = 00 0A
-    assert ask("06 E1", st) == "46 E1 80 03 01 5E 00 00 05 BE E1 81 AF FF EA FF F6 00 0A"
-    dtc.set_monitor_result(st, 0xE3, 0x80, 12.0, 0.0, 250.0)
-    assert ask("06 E3", st) == "46 E3 80 10 00 0C 00 00 00 FA"
-    assert ask("06 E2", st) == "46 E2 80 03 00 00 00 00 00 00 E2 81 FC 00 00 00 00 00 00"
-    assert ask("06 E4", st) == "7F 06 31"
+    dtc.set_monitor_result(st, 0xE1, 0x80, 0.35, 0.0, 1.0)  # 35 = 00 23, 100 = 00 64
+    assert ask("06 E1", st) == "46 E1 80 03 00 23 00 00 00 64"
+    dtc.set_monitor_result(st, 0xE3, 0x80, 12.0, 0.0, 1250.0)  # 1250 = 04 E2
+    assert ask("06 E3", st) == "46 E3 80 10 00 0C 00 00 04 E2"
+    assert ask("06 E2", st) == "46 E2 80 03 00 00 00 00 00 00"
+    assert ask("06 E4", st) is None  # not a supported MID
     assert ask("06 E4", st, functional=True) is None
     assert ask("06 E1 E2", st) == "7F 06 12"
     assert ask("06", st) == "7F 06 12"
@@ -184,7 +184,7 @@ def test_09(fresh):
     assert ask("09 0A", fresh) == "49 0A 01 " + (b"ECM-IdleMonitor" + b"\0" * 5).hex(" ").upper()
     cvn = obd_service.handle(b"\x09\x06", False, fresh, LIVE)
     assert cvn[:3] == b"\x49\x06\x01" and cvn[3:] == obd_service.table_cvn(TABLE) and len(cvn) == 7
-    assert ask("09 08", fresh) == "7F 09 31"
+    assert ask("09 08", fresh) is None  # not a supported InfoType
     assert ask("09 08", fresh, functional=True) is None
     assert ask("09 02 04", fresh) == "7F 09 12"
 
@@ -204,7 +204,7 @@ def test_22_records(three_confirmed):
     # per DTC: code, status AF (confirmed, MIL), 1 failing cycle ended, 0 passing, 0 warm-ups, permanent 1
     assert ask("22 FD 01", st) == "62 FD 01 03 05 07 AF 01 00 00 01 01 06 AF 01 00 00 01 C1 00 AF 01 00 00 01"
     assert ask("22 FD 03", st) == "7F 22 31"
-    assert ask("22 FD", st) == "7F 22 12"
+    assert ask("22 FD", st) == "7F 22 13"
 
 
 def test_unsupported_services(fresh):

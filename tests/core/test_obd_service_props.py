@@ -43,7 +43,9 @@ def test_answers_are_well_formed(req, functional, history, map_kpa, rpm, coolant
     assert isinstance(ans, bytes) and 1 <= len(ans) <= 4095
     if ans[0] == 0x7F:
         assert len(ans) == 3 and ans[1] == req[0]
-        assert not functional or ans[2] == obd_service.NRC_CONDITIONS_NOT_CORRECT
+        assert not functional or ans[2] in ((0x13, 0x14, 0x22) if req[0] == 0x22 else (0x22,))
+        assert ans[2] in ((0x11, 0x13, 0x14, 0x22, 0x31) if req[0] not in obd_service.SERVICES or req[0] == 0x22
+                          else obd_service.NRCS_15031)  # services 01-0A: ISO 15031-5's codes only
         assert dtc.to_image(st) == before  # a refused request changes nothing
     else:
         assert ans[0] == req[0] + 0x40

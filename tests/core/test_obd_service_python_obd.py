@@ -30,7 +30,7 @@ def state():
         dtc.report(st, dtc.VALVE, True, 10_000 * cycle + 5, 22.5, 846.0, 0.0, 4.7, 61.0)
         dtc.report(st, dtc.LOST_COMM, True, 10_000 * cycle + 10)
         dtc.report(st, dtc.LOST_COMM, True, 10_000 * cycle + 1010)
-    dtc.set_monitor_result(st, 0xE1, 0x80, 3.5, 0.0, 14.7)
+    assert dtc.set_monitor_result(st, 0xE1, 0x80, 1.23, 0.0, 1.0) == dtc.MON_OK  # P0507 failed: published
     return st
 
 
@@ -58,7 +58,7 @@ def test_status_and_values(state):
 def test_mode06_and_vin(state):
     mon = obd.decoders.monitor([msg(obd_service.handle(b"\x06\xe1", True, state, LIVE))])
     tests = mon.tests
-    assert len(tests) == 2
-    assert tests[0].value.magnitude == pytest.approx(3.5) and tests[0].max.magnitude == pytest.approx(14.7)
-    assert tests[0].passed
+    assert len(tests) == 1
+    assert tests[0].value.magnitude == pytest.approx(1.23) and tests[0].max.magnitude == pytest.approx(1.0)
+    assert not tests[0].passed  # P0507 testFailed: its deciding test fails
     assert decode(obd.commands.VIN, b"\x09\x02", state) == b"5DLMNTRS7S7000063"

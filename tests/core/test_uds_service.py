@@ -146,9 +146,8 @@ def test_22_pid_dids_are_service_01(fresh, confirmed):
 def test_22_monitor_dids(fresh):
     assert ask("22 F6 00", fresh) == "62 F6 00 00 00 00 01"
     assert ask("22 F6 E0", fresh) == "62 F6 E0 E0 00 00 00"
-    dtc.set_monitor_result(fresh, 0xE1, 0x80, 3.5, 0.0, 14.7)  # 350 = 01 5E, 1470 = 05 BE
-    dtc.set_monitor_result(fresh, 0xE1, 0x81, -0.22, -0.1, 0.1)  # -22 = FF EA, -10 = FF F6, 10 = 00 0A
-    assert ask("22 F6 E1", fresh) == "62 F6 E1 80 03 01 5E 00 00 05 BE 81 AF FF EA FF F6 00 0A"
+    assert dtc.set_monitor_result(fresh, 0xE1, 0x80, 0.35, 0.0, 1.0) == dtc.MON_OK  # passing, P0507 not failed
+    assert ask("22 F6 E1", fresh) == "62 F6 E1 80 03 00 23 00 00 00 64"  # 35 = 00 23, 100 = 00 64
     assert ask("22 F6 E4", fresh) == "7F 22 31"
 
 

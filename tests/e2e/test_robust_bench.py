@@ -20,6 +20,8 @@ def test_bench_robustness_small_run_prints_json_with_zero_failures():
     assert sum(v for k, v in tried.items() if k.startswith("frame_")) >= 6000
     assert tried["obd_requests"] == 500 and tried["kills"] == 4 and tried["flood_runs"] == 1
     assert tried["uds_requests"] == 500  # the J1979 + OBD-on-UDS dispatcher fuzzed too
+    # every first byte on every DLC on both request IDs, twice (clear-request filler, random filler)
+    assert tried["isotp_first_byte_frames"] == 2 * 2 * (1 + 8 * 256) and res["memory_changed"] == 0
     assert res["all_zero"] is True
     # one healthy envelope run went through the monitor host with bad frames (its verdicts are in the zero keys);
     # its false DTCs are counted apart, by code

@@ -141,13 +141,16 @@ def test_first_frames_up_to_4095_bytes_then_nothing_or_wrong_sequence(server):
 def test_a_whole_4095_byte_request_is_received_and_answered(server):
     mon, t = server
     payload = bytes([0x01]) + bytes(random.Random(1).randbytes(4094))
-    t.send(ff(4095, payload[:6]))
-    assert t.frames()[0][0] >> 4 == 3
-    pos, sn = 6, 1
-    while pos < len(payload):
-        t.send(cf(sn, payload[pos : pos + 7]))
-        pos, sn = pos + 7, sn + 1
-    got = t.frames(quiet=0.5)
+    for _attempt in range(3):  # a server stalled for more than N_Cr (150 ms) mid-transfer drops it: ask again
+        t.send(ff(4095, payload[:6]))
+        assert t.frames(quiet=0.03)[0][0] >> 4 == 3  # the CFs follow within N_Cr
+        pos, sn = 6, 1
+        while pos < len(payload):
+            t.send(cf(sn, payload[pos : pos + 7]))
+            pos, sn = pos + 7, sn + 1
+        got = t.frames(quiet=0.5)
+        if got:
+            break
     assert got and got[0][:4] == bytes([3, 0x7F, 0x01, 0x12])  # too many PIDs: a negative answer
     _serving(t)
 

@@ -38,11 +38,11 @@ def test_close_writes_mode06_results(tmp_path, cal):
     nvm = Nvm(tmp_path / "dtc.img", cal)
     st, _ = nvm.load()
     nvm.save(st)
-    dtc.set_monitor_result(st, 0xE2, 0x80, 3.0, 0.0, 14.7)
+    dtc.set_monitor_result(st, 0xE2, 0x80, 0.3, 0.0, 1.0)
     assert not nvm.save_if_changed(st)  # mode 06 does not bump the generation
     assert nvm.close(st) and not nvm.close(st)
     back, _ = Nvm(tmp_path / "dtc.img", cal).load()
-    assert dtc.monitor_results(back)[2] == (0xE2, 0x80, 0x03, 300, 0, 1470)
+    assert dtc.monitor_results(back)[1] == (0xE2, 0x80, 0x03, 30, 0, 100)
 
 
 def test_replace_is_atomic_old_image_survives_a_leftover_tmp(tmp_path, cal):

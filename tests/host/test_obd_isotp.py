@@ -184,7 +184,7 @@ def test_cli_dtc_json_and_text(virtual_bus, capsys):
 
 def test_cli_every_action(virtual_bus, capsys):
     ecu, tester, sniff, channel = virtual_bus
-    dtc.set_monitor_result(ecu.state, 0xE1, 0x80, 3.5, 0.0, 14.7)
+    assert dtc.set_monitor_result(ecu.state, 0xE1, 0x80, 3.5, 0.0, 1.0) == dtc.MON_OK  # P0507 is failed
     base = ["obd", "-i", "virtual", "-c", channel]
     assert cli.main(base + ["freeze", "--json"]) == 0
     ff = json.loads(capsys.readouterr().out)["freeze_frames"]
@@ -192,7 +192,7 @@ def test_cli_every_action(virtual_bus, capsys):
     assert ff[1]["values"][1] == dict(pid="0C", frame=1, name="engine speed", value=846.25, unit="rpm")
     assert cli.main(base + ["mode6", "--json"]) == 0
     tests = json.loads(capsys.readouterr().out)["tests"]
-    assert len(tests) == 5 and tests[0]["value"] == 3.5 and tests[0]["max"] == 14.7 and tests[0]["passed"]
+    assert len(tests) == 3 and tests[0]["value"] == 3.5 and tests[0]["max"] == 1.0 and not tests[0]["passed"]
     assert tests[2]["completed"] is False
     assert cli.main(base + ["status", "--json"]) == 0
     status = json.loads(capsys.readouterr().out)
@@ -348,11 +348,13 @@ def test_socketcan_vcan0():
 def test_latency_benchmark_runs_and_reports_every_kind():
     from idlemon.simbench import bench_obd
 
-    res = bench_obd.measure(requests=5, rate=200.0, transport="virtual")
-    assert set(res["kinds"]) == set(bench_obd.REQUESTS)
-    for r in res["kinds"].values():
-        assert r["n"] + r["timeouts"] == 5 and r["answer_median_ms"] > 0
-    assert res["sensor_frames_seen_by_monitor"] == res["sensor_frames_sent"] > 0
+    for load in ("sensors", "fast"):
+        res = bench_obd.measure(requests=5, rate=200.0, transport="virtual", load=load)
+        assert set(res["kinds"]) == set(bench_obd.REQUESTS)
+        for name, r in res["kinds"].items():
+            assert r["n"] + r["timeouts"] == 5 and r["answer"]["median_ms"] > 0
+            assert (r["responder"]["n"] > 0) == bench_obd.REQUESTS[name][1]  # the baseline answers functional ones
+        assert res["sensor_frames_per_s"] > 0 and res["server_errors"] == 0
 
 
 def test_physical_multi_frame_request_gets_flow_control(virtual_bus):

@@ -38,9 +38,9 @@ from ..buses import unique_channel
 LIVE = obd_service.Live(map_kpa=24.0, rpm=846.25, speed_kph=0.0, coolant_c=85.0, iac_pct=5.1,
                         engine_running=True)
 VIN = str(TABLE["obd"]["vin"].value)
-# mode 06 results stored in the memory: (MID, TID, value, min, max) in scaled units
-MONITOR_RESULTS = ((0xE1, 0x80, 2.5, 0.0, 2.0), (0xE1, 0x81, 0.45, -0.3, 0.3), (0xE2, 0x80, 5.0, 0.0, 5.0),
-                   (0xE2, 0x81, 1.8, -0.9, 0.9), (0xE3, 0x80, 12.0, 0.0, 1250.0))
+# mode 06 results stored in the memory: (MID, TID, value, min, max) in scaled units; P0507 and P0106 fail their
+# tests (statistic / threshold above 1.00), U0100's passes
+MONITOR_RESULTS = ((0xE1, 0x80, 2.5, 0.0, 1.0), (0xE2, 0x80, 1.37, 0.0, 1.0), (0xE3, 0x80, 12.0, 0.0, 1250.0))
 
 
 def confirmed_p0106_p0507():

@@ -8,6 +8,7 @@ in automatic mode).
 """
 
 import logging
+import time
 
 import obd
 import pytest
@@ -113,19 +114,28 @@ def test_freeze_frame_dtc(tool, ecu_on_bus):
 
 
 def test_live_values(tool, ecu_on_bus):
-    live = ecu_on_bus.live()  # the simulator has stopped: the last values stay
-    assert tool.query(obd.commands.RPM).value.magnitude == pytest.approx(live.rpm, abs=0.25)
-    assert tool.query(obd.commands.INTAKE_PRESSURE).value.magnitude == pytest.approx(live.map_kpa, abs=0.5)
-    assert tool.query(obd.commands.COOLANT_TEMP).value.magnitude == pytest.approx(live.coolant_c, abs=0.5)
+    if ecu_on_bus.kind == "monitor":
+        # The simulator has stopped: once its frames are older than the frame timeout the monitor's live values
+        # are stale and their PIDs get no answer (never the last values as current ones).
+        deadline = time.monotonic() + 10.0
+        while ecu_on_bus.live().rpm == ecu_on_bus.live().rpm and time.monotonic() < deadline:
+            time.sleep(0.1)
+        for cmd in (obd.commands.RPM, obd.commands.INTAKE_PRESSURE, obd.commands.COOLANT_TEMP):
+            assert tool.query(cmd).is_null(), cmd
+    else:
+        live = ecu_on_bus.live()
+        assert tool.query(obd.commands.RPM).value.magnitude == pytest.approx(live.rpm, abs=0.25)
+        assert tool.query(obd.commands.INTAKE_PRESSURE).value.magnitude == pytest.approx(live.map_kpa, abs=0.5)
+        assert tool.query(obd.commands.COOLANT_TEMP).value.magnitude == pytest.approx(live.coolant_c, abs=0.5)
     assert tool.query(obd.commands.ELM_VOLTAGE).value.magnitude == pytest.approx(12.6)
 
 
 def test_fast_mode_count_and_repeat(tool, scan_tool, ecu_on_bus):
     rb = scan_tool[1]
-    rpm = ecu_on_bus.live().rpm
-    for _ in range(3):  # python-OBD sends 010C1 the second time, then an empty line (repeat)
-        assert tool.query(obd.commands.RPM).value.magnitude == pytest.approx(rpm, abs=0.25)
-    assert rb.engine.last_command == "010C1"
+    count = len(dtc.codes_with(ecu_on_bus.memory, dtc.CONFIRMED))
+    for _ in range(3):  # python-OBD sends 01011 the second time, then an empty line (repeat)
+        assert tool.query(obd.commands.STATUS).value.DTC_count == count
+    assert rb.engine.last_command == "01011"
 
 
 def _scaled(uasid: int, raw: int) -> float:
@@ -139,7 +149,7 @@ def test_mode_06_monitor_results(tool, ecu_on_bus):
     for cmd, mid in ((IAC_MONITOR, 0xE1), (MAP_MONITOR, 0xE2)):
         got = {t.tid: t for t in tool.query(cmd, force=True).value.tests}
         want = {r[1]: r for r in results if r[0] == mid}
-        assert sorted(got) == sorted(want) == [0x80, 0x81]
+        assert sorted(got) == sorted(want) == [0x80]
         for tid, (_mid, _tid, uasid, value, vmin, vmax) in want.items():
             assert got[tid].value.magnitude == pytest.approx(_scaled(uasid, value))
             assert got[tid].min.magnitude == pytest.approx(_scaled(uasid, vmin))

@@ -26,8 +26,8 @@ def _table(protocol):
 
 def _state():
     st = dtc_states.confirmed()
-    dtc.set_monitor_result(st, 0xE1, 0x80, 3.5, 0.0, 14.7)
-    dtc.set_monitor_result(st, 0xE2, 0x81, 1.79, -0.5, 0.5)
+    assert dtc.set_monitor_result(st, 0xE1, 0x80, 3.5, 0.0, 1.0) == dtc.MON_OK  # P0507 failed: shown
+    assert dtc.set_monitor_result(st, 0xE2, 0x80, 1.79, 0.0, 1.0) == dtc.MON_OK  # P0106 failed: shown
     return st
 
 

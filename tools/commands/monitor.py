@@ -50,7 +50,7 @@ def open_recording(args):
 
 
 def run(args) -> int:
-    from idlemon.firmware.host.monitor_ecu import MonitorEcu
+    from idlemon.firmware.host.monitor_ecu import MonitorEcu, obd_bus_for
 
     if args.duration is not None and not args.duration > 0:
         raise ConfigError("duration", f"must be > 0 seconds, got {args.duration}")
@@ -58,12 +58,17 @@ def run(args) -> int:
         raise ConfigError("report-every", f"must be >= 0 seconds (0 = never), got {args.report_every}")
     logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stderr)
     bus = busargs.open_bus(args)
+    try:  # the diagnostic receive path: a second connection filtered to the OBD request IDs
+        obd_bus = obd_bus_for(dict(busargs.bus_config(args), ignore_config=True))
+    except Exception as exc:  # an interface that allows one handle: diagnostics share the monitor's connection
+        obd_bus = None
+        print(f"OBD requests share the monitor's bus connection ({type(exc).__name__}: {exc})", file=sys.stderr)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     mon = None
     try:
-        mon = MonitorEcu(bus, nvm_path=args.nvm, recording=open_recording(args), clock=args.clock)
+        mon = MonitorEcu(bus, nvm_path=args.nvm, recording=open_recording(args), clock=args.clock, obd_bus=obd_bus)
         if mon.nvm is not None and mon.nvm.load_message:
             print(f"nvm: {mon.nvm.load_message}", file=sys.stderr)
         if mon.learn_nvm is not None and mon.learn_nvm.load_message:
@@ -86,6 +91,8 @@ def run(args) -> int:
         if mon is not None:
             mon.stop()
         bus.shutdown()
+        if obd_bus is not None:
+            obd_bus.shutdown()
     s = mon.status()
     if args.json:
         print(json.dumps(s, indent=2))

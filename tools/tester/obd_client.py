@@ -25,6 +25,7 @@ NRC_NAMES = {
     0x11: "service not supported",
     0x12: "sub-function not supported / invalid format",
     0x13: "incorrect message length or invalid format",
+    0x14: "response too long",
     0x22: "conditions not correct",
     0x31: "request out of range",
     0x78: "response pending",
@@ -97,12 +98,13 @@ class ObdClient:
     def send(self, data: bytes, functional: bool = True) -> None:
         while self.stack.recv(block=False) is not None:  # drop stale answers
             pass
-        if functional:
-            if len(data) > 7:
-                raise ValueError("a functional request must fit one frame (7 bytes)")
+        if functional and len(data) > 7:
+            raise ValueError("a functional request must fit one frame (7 bytes)")
+        if len(data) <= 7:  # a single frame goes straight onto the bus (no hand-over to the stack's thread)
             payload = bytes((len(data),)) + data
             payload += bytes((self.padding,)) * (8 - len(payload))
-            self.bus.send(can.Message(arbitration_id=self.functional_id, data=payload, is_extended_id=False))
+            fid = self.functional_id if functional else self.tx_id
+            self.bus.send(can.Message(arbitration_id=fid, data=payload, is_extended_id=False))
         else:
             self.stack.send(data)
 
