@@ -218,8 +218,12 @@ def measure(requests: int = 300, rate: float = 200.0, transport: str = "virtual"
                 total.append((t1 - t0) * 1e3)
                 if first.t is not None:
                     p2.append((first.t - t0) * 1e3)
-                if functional and first.t_responder is not None:
-                    base.append((first.t_responder - t0) * 1e3)
+                if functional:  # the responder's frame may come after the monitor's answer: wait for it
+                    wait_until = time.perf_counter() + 0.5
+                    while first.t_responder is None and time.perf_counter() < wait_until:
+                        time.sleep(0.0005)
+                    if first.t_responder is not None:
+                        base.append((first.t_responder - t0) * 1e3)
                 time.sleep(0.002)
             results[name] = dict(
                 n=len(total),

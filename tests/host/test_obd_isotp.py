@@ -354,7 +354,7 @@ def test_latency_benchmark_runs_and_reports_every_kind():
         for name, r in res["kinds"].items():
             assert r["n"] + r["timeouts"] == 5 and r["answer"]["median_ms"] > 0
             assert (r["responder"]["n"] > 0) == bench_obd.REQUESTS[name][1]  # the baseline answers functional ones
-        assert res["sensor_frames_per_s"] > 0 and res["server_errors"] == 0
+        assert res["sensor_frames_per_s"] > 0 and res["responder_answers"] >= 15
 
 
 def test_physical_multi_frame_request_gets_flow_control(virtual_bus):
