@@ -14,24 +14,15 @@ import threading
 import time
 from pathlib import Path
 
-import can
 import pytest
-from idlemon.firmware.core import dtc, obd_service
-from idlemon.firmware.host.obd_isotp import ObdServer
+from idlemon.firmware.core import dtc
 from idlemon.tools import cli
 from idlemon.tools.tester import obd_client as oc
 
-from .. import dtc_states
+from .obd_rig import Ecu, ScanTool, settle, three_confirmed
 
 pytestmark = pytest.mark.bus
 ROOT = Path(__file__).resolve().parent.parent.parent
-LIVE = obd_service.Live(map_kpa=22.46, rpm=800.0, speed_kph=0.0, coolant_c=85.0, iac_pct=4.93)
-
-
-def three_confirmed():
-    return dtc_states.confirmed()
-
-
 @pytest.fixture(autouse=True)
 def no_leaks():
     """Fail a test that leaves a thread, a virtual bus channel or a child process behind."""
@@ -49,70 +40,6 @@ def no_leaks():
     assert not extra, f"threads leaked: {[t.name for t in extra]}"
     leaked = {ch for ch in virtual.channels if ch not in channels and virtual.channels[ch]}
     assert not leaked, f"virtual buses left open on {leaked}"
-
-
-class Ecu:
-    """The monitor ECU's OBD side on its own bus + notifier."""
-
-    def __init__(self, bus_kwargs, state):
-        self.state = state
-        self.bus = can.Bus(**bus_kwargs)
-        self.notifier = can.Notifier(self.bus, [], timeout=0.02)
-        self.server = ObdServer(self.bus, self.notifier, lambda: self.state, lambda: LIVE)
-        self.server.start()
-
-    def close(self):
-        self.server.stop()
-        self.notifier.stop()
-        self.bus.shutdown()
-
-
-class ScanTool:
-    def __init__(self, bus_kwargs, timeout=1.0):
-        self.bus = can.Bus(**bus_kwargs)
-        self.notifier = can.Notifier(self.bus, [], timeout=0.02)
-        self.client = oc.ObdClient(self.bus, self.notifier, timeout=timeout)
-
-    def close(self):
-        self.client.close()
-        self.notifier.stop()
-        self.bus.shutdown()
-
-
-class Sniffer(can.Listener):
-    def __init__(self, bus_kwargs):
-        self.frames = []
-        self.bus = can.Bus(**bus_kwargs)
-        self.notifier = can.Notifier(self.bus, [self], timeout=0.02)
-
-    def on_message_received(self, msg):
-        if msg.arbitration_id in (0x7DF, 0x7E0, 0x7E8):
-            self.frames.append(f"{msg.arbitration_id:03X} {msg.data.hex(' ').upper()}")
-
-    def close(self):
-        self.notifier.stop()
-        self.bus.shutdown()
-
-
-@pytest.fixture
-def virtual_bus(request):
-    channel = f"obd-{request.node.name}"
-    kwargs = dict(interface="virtual", channel=channel)
-    ecu = Ecu(kwargs, three_confirmed())
-    tester = ScanTool(kwargs, timeout=0.5)
-    sniff = Sniffer(kwargs)
-    yield ecu, tester, sniff, channel
-    sniff.close()
-    tester.close()
-    ecu.close()
-
-
-def settle(sniff, n, timeout=1.0):
-    deadline = time.monotonic() + timeout
-    while len(sniff.frames) < n and time.monotonic() < deadline:
-        time.sleep(0.005)
-    time.sleep(0.02)
-    return sniff.frames
 
 
 def test_functional_mode03_three_dtcs_is_multi_frame_with_flow_control(virtual_bus):

@@ -20,8 +20,6 @@ from idlemon.firmware.host.obd_isotp import (
     classic_rx_violation,
 )
 
-from .test_obd_isotp import settle, virtual_bus  # noqa: F401  (fixture)
-
 pytestmark = pytest.mark.bus
 
 

@@ -8,7 +8,7 @@ import pytest
 from idlemon.firmware.core.calibration import TABLE
 from idlemon.firmware.host.obd_isotp import isotp_params
 
-from .test_obd_isotp import Ecu, Sniffer, three_confirmed
+from .obd_rig import Ecu, Sniffer, three_confirmed
 
 pytestmark = pytest.mark.bus
 
