@@ -121,8 +121,13 @@ def _run_one(st, ist, cal, y1, y2, th, onset_k, win_k, env_step, first, pre, win
     for k in range(n_k):
         d = model_fdi.step(st, ist, cal, y1[k], y2[k], th[k], k)
         for j in range(2):
-            s = st[model_fdi.F_CV] if j == 0 else st[model_fdi.F_CP]
-            if first[j] < 0 and ((d & (1 << j)) != 0):
+            if j == 0:  # either side of each test
+                s = max(st[model_fdi.F_CV], st[model_fdi.F_CVL])
+                bits = model_fdi.D_VALVE | model_fdi.D_VALVE_LOW
+            else:
+                s = max(st[model_fdi.F_CP], st[model_fdi.F_CPL])
+                bits = model_fdi.D_PRESS
+            if first[j] < 0 and ((d & bits) != 0):
                 first[j] = k
             oo = onset_k[1 - j]
             if (oo < 0 or k < oo) and s > pre_oth[j]:

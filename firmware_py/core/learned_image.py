@@ -4,12 +4,12 @@ Portable core (no I/O): ``to_image(values, captures) -> bytes`` and ``from_image
 the host (firmware_py/host/nvm.py ``LearnedNvm``) keeps the bytes in ``<DTC image>.learn``, next to the DTC image,
 written atomically. ``values`` is model_fdi's learned-value array (``model_fdi.NL`` entries, ``L_*``).
 
-Image (big-endian, 36 bytes):
-offset 0: magic b"ILRN", u8 layout version (1), u8 number of values (model_fdi.NL = 4), u16 0,
+Image (big-endian, 40 bytes):
+offset 0: magic b"ILRN", u8 layout version (2), u8 number of values (model_fdi.NL = 5), u16 0,
 u32 calibration fingerprint (CRC-32 of the model-based detector's constant array ``model_fdi.make_cal()`` as
 float64 big-endian: values learned under another calibration are not restored), u32 captures (times the
 file was written with new values since it was created, information only); then NL x f32: L_BASE rpm, L_RPOFF kPa,
-L_BHAT kPa, L_VALID (0 or 1); last: u32 CRC-32 (IEEE 802.3, dtc.crc32) of every byte before it.
+L_BHAT kPa, L_VALID (0 or 1), L_GDEV (valve-flow factor - 1); last: u32 CRC-32 (IEEE 802.3, dtc.crc32) of every byte before it.
 
 ``from_image`` reports IMG_EMPTY (no bytes), IMG_BAD_SIZE, IMG_BAD_MAGIC, IMG_BAD_CRC, IMG_FOREIGN (another
 layout version, value count or calibration) or IMG_BAD_VALUE (NaN/inf, or outside the detector's ranges:
@@ -26,7 +26,7 @@ import numpy as np
 from idlemon.firmware.core import dtc, model_fdi
 
 MAGIC = b"ILRN"
-LAYOUT_VERSION = 1
+LAYOUT_VERSION = 2
 _HEAD = struct.Struct(">4sBBHII")  # 16 bytes
 _VALS = struct.Struct(">" + "f" * model_fdi.NL)
 _CRC = struct.Struct(">I")
@@ -38,7 +38,7 @@ IMG_BAD_VALUE = 6
 IMG_STATUS_NAMES = (*dtc.IMG_STATUS_NAMES, "value out of range")
 
 # |value| limits per entry (the detector's documented ranges, docs/model-based.md)
-_LIMITS = {model_fdi.L_BASE: 145.0, model_fdi.L_RPOFF: 20.0, model_fdi.L_BHAT: 20.0}
+_LIMITS = {model_fdi.L_BASE: 145.0, model_fdi.L_RPOFF: 20.0, model_fdi.L_BHAT: 20.0, model_fdi.L_GDEV: 0.5}
 
 
 def cal_fingerprint() -> int:

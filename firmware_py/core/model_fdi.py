@@ -40,7 +40,7 @@ import math
 import numba as nb
 import numpy as np
 from idlemon.firmware.core import calibration as CAL
-from idlemon.firmware.core import cusum, smo, uio
+from idlemon.firmware.core import cusum, manifold, smo, uio
 from idlemon.firmware.core import input_check as IC
 
 # ---- float state layout ----
@@ -63,7 +63,17 @@ F_THAT = _O + 9  # T_fri+dist estimate, low-passed [Nm]
 F_RPOFF = _O + 10  # slow mean of r_p - b_hat [kPa] (the engine's own offset on the manifold residual)
 F_LBASE = _O + 11  # F_BASE at the first valve alarm of this cycle (the last healthy baseline) [rpm]
 F_LRPOFF = _O + 12  # F_RPOFF at the first valve alarm of this cycle [kPa] (before it: I_RESTORED = 2's reference)
-NF = _O + 13
+F_CVL = _O + 13  # valve CUSUM, lower side (the valve passes less air than commanded)
+F_CPL = F_CVL + cusum.NS  # pressure CUSUM, lower side (the sensor reads low)
+_Q = F_CPL + cusum.NS
+F_RJPREV = _Q  # the last frame's raw jump innovation (before accommodation) [kPa]
+F_TE = _Q + 1  # enable condition: torque estimate low-passed with tau_te [Nm]
+F_TSLOW = _Q + 2  # enable condition: its slow mean (tau_ts) [Nm]
+F_GDEV = _Q + 3  # valve-flow factor - 1 of the nonlinear manifold model, learned (ambient, volumetric efficiency)
+F_LGDEV = _Q + 4  # F_GDEV at the first valve alarm of this cycle
+F_SPORT = _Q + 5  # cold-start estimate of the flow factor: sum of the port-flow term over the first warm-up half
+F_STHR = _Q + 6  # ... and of the valve-flow term [kPa/s]
+NF = _Q + 7
 
 # ---- int64 state layout ----
 I_IC = 0  # input check counters (input_check.NI entries)
@@ -81,7 +91,12 @@ I_RESTORED = _J + 9  # 1: a learned baseline was restored at reset (warm-up keep
 #                       2: only a b_hat (cold base; key-on check against the restored, not yet valid offset)
 I_LVALID = _J + 10  # I_LEARN >= n_learn at the first valve alarm of this cycle (F_LBASE valid)
 I_N_KEYON = _J + 11  # key-on checks that corrected a restored b_hat
-NI = _J + 12
+I_FIRST_VL = _J + 12  # tick of the first lower-side valve alarm (less air; -1 = none)
+I_SUSP = _J + 13  # frames the valve test stays suspended (enable conditions, see "Enable conditions")
+I_N_SUSP = _J + 14  # frames the valve test was suspended since the reset (after the warm-up)
+I_N_TESTED = _J + 15  # frames the valve test ran (enabled) since the reset
+I_GCAL = _J + 16  # cold start: warm-up frames left that add to F_SPORT / F_STHR
+NI = _J + 17
 
 # ---- cal layout ----
 K_IC = 0
@@ -91,20 +106,27 @@ K_CV = K_SMO + smo.NC
 K_CP = K_CV + cusum.NC
 _K = K_CP + cusum.NC
 K_P0, K_N0, K_TH0, K_GATE, K_ALPHA_B, K_N_WARM, K_N_HOLD, K_GAP_RESET, K_N_LEARN = range(_K, _K + 9)
-NC = _K + 9
+K_CVL = _K + 9  # lower-side valve CUSUM
+K_CPL = K_CVL + cusum.NC  # lower-side pressure CUSUM
+_L = K_CPL + cusum.NC
+K_GATE2, K_ALPHA_TE, K_ALPHA_TS, K_T_GATE, K_N_GATE, K_N_SUSP, K_ALPHA_G = range(_L, _L + 7)
+NC = _L + 7
 
 # ---- learned values (float type, NL entries): what survives a drive cycle (learned / reset_learned) ----
 L_BASE = 0  # baseline of r_N [rpm], learned while healthy
 L_RPOFF = 1  # offset of r_p - b_hat [kPa], learned with the baseline
 L_BHAT = 2  # accommodated pressure-sensor bias [kPa]
 L_VALID = 3  # 1.0: L_BASE / L_RPOFF were learned long enough (>= n_learn frames) while healthy; else 0.0
-NL = 4
+L_GDEV = 4  # valve-flow factor - 1 of the manifold model, learned with the baseline (0 = nominal)
+NL = 5
 
 # ---- decision bits ----
-D_VALVE = 1
-D_PRESS = 2
+D_VALVE = 1  # the valve passes more air than commanded (upper valve test)
+D_PRESS = 2  # the MAP sensor is biased (either sign)
 D_REJECTED = 4
 D_HOLD = 8
+D_VALVE_LOW = 16  # the valve passes less air than commanded (lower valve test)
+D_SUSP = 32  # the valve test is suspended by its enable conditions (not completed: neither passed nor failed)
 
 FAULTS = ("valve", "pressure")
 
@@ -114,17 +136,18 @@ def cusum_params(section: dict | None = None) -> dict[str, dict[str, float]]:
     v = CAL.TABLE["cusum_model"] if section is None else section
     out = {}
     for f, tag in (("valve", "v"), ("pressure", "p")):
-        out[f] = {k: float(v[f"{tag}_{k}"].value) for k in ("mu0", "mu1", "sigma", "h", "smax")}
+        out[f] = {k: float(v[f"{tag}_{k}"].value) for k in ("mu0", "mu1", "sigma", "h", "smax", "frac")}
     return out
 
 
 def make_cal(dtype=np.float64, thresholds: dict[str, float] | None = None,
-             fits: dict[str, dict[str, float]] | None = None) -> np.ndarray:  # fmt: skip
-    """Build the constant array. thresholds / fits override the table's CUSUM h / fitted normals (for tuning)."""
+             fits: dict[str, dict[str, float]] | None = None, manifold_model: str | None = None) -> np.ndarray:  # fmt: skip
+    """Build the constant array. thresholds / fits override the table's CUSUM h / fitted normals (for tuning);
+    manifold_model ("linear" / "nonlinear") the table's uio.manifold_model."""
     cal = np.empty(NC, dtype=dtype)
     cal[K_IC:K_UIO] = IC.make_cal(dtype)
-    cal[K_UIO:K_SMO] = uio.make_cal(dtype)
-    cal[K_SMO:K_CV] = smo.make_cal(dtype)
+    cal[K_UIO:K_SMO] = uio.make_cal(dtype, manifold_model)
+    cal[K_SMO:K_CV] = smo.make_cal(dtype, manifold_model)
     cp = cusum_params()
     if fits:
         for f, d in fits.items():
@@ -133,10 +156,13 @@ def make_cal(dtype=np.float64, thresholds: dict[str, float] | None = None,
         for f, h in thresholds.items():
             cp[f]["h"] = float(h)
             cp[f]["smax"] = max(cp[f]["smax"], 2.0 * float(h) if math.isfinite(h) else cp[f]["smax"])
-    for f, k0 in (("valve", K_CV), ("pressure", K_CP)):
+    for f, k0, kl in (("valve", K_CV, K_CVL), ("pressure", K_CP, K_CPL)):
         d = cp[f]
         h = d["h"] if math.isfinite(d["h"]) else 1e30
-        cal[k0:k0 + cusum.NC] = cusum.make_cal(d["mu0"], d["mu1"], d["sigma"], h, max(d["smax"], h), dtype)
+        shift = d["frac"] * (d["mu1"] - d["mu0"])  # the alternative: this share of the fitted fault's shift
+        smax = max(d["smax"], h)
+        cal[k0:k0 + cusum.NC] = cusum.make_cal(d["mu0"], d["mu0"] + shift, d["sigma"], h, smax, dtype)
+        cal[kl:kl + cusum.NC] = cusum.make_cal(d["mu0"], d["mu0"] - shift, d["sigma"], h, smax, dtype)
     m = uio.model_coefficients()
     c = CAL.TABLE["cusum_model"]
     cal[K_P0] = m["p0"]
@@ -148,6 +174,15 @@ def make_cal(dtype=np.float64, thresholds: dict[str, float] | None = None,
     cal[K_N_HOLD] = c["n_hold"].value
     cal[K_GAP_RESET] = c["gap_reset"].value
     cal[K_N_LEARN] = round(float(c["learn_min_s"].value) / m["ts"])
+    cal[K_GATE2] = c["jump_gate2"].value
+    cal[K_ALPHA_TE] = 1.0 - math.exp(-m["ts"] / float(c["tau_te"].value))
+    cal[K_ALPHA_TS] = 1.0 - math.exp(-m["ts"] / float(c["tau_ts"].value))
+    cal[K_T_GATE] = c["en_torque"].value
+    cal[K_N_GATE] = c["en_speed"].value
+    cal[K_N_SUSP] = round(float(c["en_hold_s"].value) / m["ts"])
+    u = CAL.TABLE["uio"]
+    # gradient gain of the flow factor: d(pm_hat)/d(factor) = p0 - p_port kPa in steady state
+    cal[K_ALPHA_G] = (1.0 - math.exp(-m["ts"] / float(c["tau_gamma"].value))) / (m["p0"] - float(u["p_port"].value))
     return cal
 
 
@@ -167,6 +202,7 @@ def reset(st, ist):
     IC.reset(ist[I_IC:I_IC + IC.NI])
     ist[I_FIRST_V] = -1
     ist[I_FIRST_P] = -1
+    ist[I_FIRST_VL] = -1
 
 
 @nb.njit(cache=True)
@@ -179,13 +215,15 @@ def learned(st, ist, cal, out):
     L_VALID says whether that baseline adapted for at least n_learn frames (or was itself restored valid).
     L_BHAT is the live accommodated sensor bias (a fault estimate, carried so that the pressure test keeps
     failing while the sensor stays biased)."""
-    if ist[I_FIRST_V] >= 0:
+    if ist[I_FIRST_V] >= 0 or ist[I_FIRST_VL] >= 0:
         out[L_BASE] = st[F_LBASE]
         out[L_RPOFF] = st[F_LRPOFF]
+        out[L_GDEV] = st[F_LGDEV]
         out[L_VALID] = 1.0 if ist[I_LVALID] != 0 else 0.0
     else:
         out[L_BASE] = st[F_BASE]
         out[L_RPOFF] = st[F_RPOFF]
+        out[L_GDEV] = st[F_GDEV]
         out[L_VALID] = 1.0 if ist[I_LEARN] >= np.int64(cal[K_N_LEARN]) else 0.0
     out[L_BHAT] = st[F_BHAT]
 
@@ -205,6 +243,7 @@ def reset_learned(st, ist, cal, vals):
     base = vals[L_BASE]
     rpoff = vals[L_RPOFF]
     bhat = vals[L_BHAT]
+    gdev = vals[L_GDEV]
     valid = vals[L_VALID] > 0.5
     reset(st, ist)
     if -20.0 <= bhat <= 20.0:  # False for NaN
@@ -212,6 +251,8 @@ def reset_learned(st, ist, cal, vals):
     if valid and base == base and rpoff == rpoff and -145.0 <= base <= 145.0 and -20.0 <= rpoff <= 20.0:
         st[F_BASE] = base
         st[F_RPOFF] = rpoff
+        if -0.5 <= gdev <= 0.5:
+            st[F_GDEV] = gdev
         ist[I_LEARN] = np.int64(cal[K_N_LEARN])
         ist[I_RESTORED] = 1
     elif st[F_BHAT] != 0.0:
@@ -224,7 +265,9 @@ def _alarm_bits(st, cal):
     d = 0
     if cusum.alarm_at(st, F_CV, cal, K_CV):
         d |= D_VALVE
-    if cusum.alarm_at(st, F_CP, cal, K_CP):
+    if cusum.alarm_at(st, F_CVL, cal, K_CVL):
+        d |= D_VALVE_LOW
+    if cusum.alarm_at(st, F_CP, cal, K_CP) or cusum.alarm_at(st, F_CPL, cal, K_CPL):
         d |= D_PRESS
     return d
 
@@ -245,7 +288,7 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
     n = y2 - cal[K_N0]
     u = th - cal[K_TH0]
     if ist[I_STARTED] == 0 or ist[I_IC + IC.I_GAP] > cal[K_GAP_RESET]:
-        return _start(st, ist, cal, y1, y2, p, n)
+        return _start(st, ist, cal, y1, y2, th, p, n)
     if status == IC.GAP:
         ist[I_N_RESYNC] += 1
         st[F_RP] = p - st[F_SMO + smo.S_PM]
@@ -258,7 +301,9 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
     pm = st[F_SMO + smo.S_PM]  # pressure estimate for this tick
     rp = p - pm
     rj = rp - st[F_RP]  # one-frame innovation of the pressure residual
-    jump = rj > cal[K_GATE] or rj < -cal[K_GATE]
+    dj = rj - st[F_RJPREV]  # its change: ~0 on the manifold's own ramps (a valve fault), the whole step on a jump
+    st[F_RJPREV] = rj
+    jump = (rj > cal[K_GATE] and dj > cal[K_GATE2]) or (rj < -cal[K_GATE] and dj < -cal[K_GATE2])
     if jump:
         bhat = bhat + rj
         st[F_BHAT] = bhat
@@ -275,8 +320,31 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
     st[F_PMHAT] = pm + cal[K_P0]
     st[F_NHAT] = st[F_SMO + smo.S_NH] + cal[K_N0]
     st[F_THAT] = st[F_UIO + uio.S_TF]
+    st[F_TE] += cal[K_ALPHA_TE] * (t_raw - st[F_TE])
+    st[F_TSLOW] += cal[K_ALPHA_TS] * (st[F_TE] - st[F_TSLOW])
+    # enable conditions of the valve test: no large load transient (the torque estimate off its slow mean) and
+    # the speed near the set point
+    dt = st[F_TE] - st[F_TSLOW]
+    transient = dt > cal[K_T_GATE] or dt < -cal[K_T_GATE] or n > cal[K_N_GATE] or n < -cal[K_N_GATE]
     if ist[I_WARM] > 0:
+        if transient:  # the warm-up needs a quiet engine: it starts again (and the cold flow-factor estimate)
+            ist[I_WARM] = np.int64(cal[K_N_WARM])
+            if ist[I_RESTORED] != 1 and ist[I_N_TESTED] == 0 and cal[K_SMO + smo.C_MF + manifold.C_NL] != 0:
+                ist[I_GCAL] = np.int64(cal[K_N_WARM]) // 2
+                st[F_SPORT] = 0.0
+                st[F_STHR] = 0.0
         ist[I_WARM] -= 1
+        if ist[I_GCAL] > 0:  # cold start: the flow factor from the sums over the first half of the warm-up
+            c = K_SMO + smo.C_MF
+            st[F_SPORT] += manifold.port_flow_at(cal, c, p - bhat, n)
+            st[F_STHR] += manifold.valve_flow_at(cal, c, p - bhat, n, u)
+            ist[I_GCAL] -= 1
+            if ist[I_GCAL] == 0 and st[F_STHR] > 0:
+                st[F_GDEV] = st[F_SPORT] / st[F_STHR] - 1.0  # one division per cold start
+                warm, te, ts_ = ist[I_WARM], st[F_TE], st[F_TSLOW]
+                _init_observers(st, ist, cal, y1, y2, p, n)  # the rest of the warm-up on the new factor
+                ist[I_WARM], st[F_TE], st[F_TSLOW] = warm, te, ts_
+                return _alarm_bits(st, cal) | D_HOLD
         if ist[I_RESTORED] != 1:
             st[F_BASE] = rn
             st[F_RPOFF] = rp - bhat
@@ -291,18 +359,41 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
         ist[I_HOLD] -= 1
         return _alarm_bits(st, cal) | D_HOLD
     d = 0
-    if cusum.step_at(st, F_CV, cal, K_CV, rv):
-        d |= D_VALVE
-        if ist[I_FIRST_V] < 0:
-            ist[I_FIRST_V] = tick
+    # suspended while transient and en_hold_s after; while suspended the valve CUSUMs and the baselines stand
+    if transient:
+        ist[I_SUSP] = np.int64(cal[K_N_SUSP])
+    if ist[I_SUSP] > 0:
+        ist[I_SUSP] -= 1
+        ist[I_N_SUSP] += 1
+        d |= D_SUSP | (_alarm_bits(st, cal) & (D_VALVE | D_VALVE_LOW))
+    else:
+        ist[I_N_TESTED] += 1
+        had = ist[I_FIRST_V] >= 0 or ist[I_FIRST_VL] >= 0
+        up = cusum.step_at(st, F_CV, cal, K_CV, rv)
+        lo = cusum.step_at(st, F_CVL, cal, K_CVL, rv)
+        if up:
+            d |= D_VALVE
+            if ist[I_FIRST_V] < 0:
+                ist[I_FIRST_V] = tick
+        if lo:
+            d |= D_VALVE_LOW
+            if ist[I_FIRST_VL] < 0:
+                ist[I_FIRST_VL] = tick
+        if (up or lo) and not had:  # the first valve alarm of this cycle, either side
             st[F_LBASE] = st[F_BASE]
             st[F_LRPOFF] = st[F_RPOFF]
+            st[F_LGDEV] = st[F_GDEV]
             ist[I_LVALID] = 1 if ist[I_LEARN] >= np.int64(cal[K_N_LEARN]) else 0
-    if st[F_CV + cusum.S_S] <= np.float32(0.0):
-        st[F_BASE] += cal[K_ALPHA_B] * (rn - st[F_BASE])
-        st[F_RPOFF] += cal[K_ALPHA_B] * (rp - bhat - st[F_RPOFF])
-        ist[I_LEARN] += 1
-    if cusum.step_at(st, F_CP, cal, K_CP, bhat + rj):
+        if st[F_CV + cusum.S_S] <= np.float32(0.0) and st[F_CVL + cusum.S_S] <= np.float32(0.0):
+            st[F_BASE] += cal[K_ALPHA_B] * (rn - st[F_BASE])
+            st[F_RPOFF] += cal[K_ALPHA_B] * (rp - bhat - st[F_RPOFF])
+            ist[I_LEARN] += 1
+            g = st[F_GDEV] + cal[K_ALPHA_G] * (rp - bhat)  # the model's flow follows the engine's, slowly
+            st[F_GDEV] = g
+            st[F_UIO + uio.S_G] = g
+            st[F_SMO + smo.S_G] = g
+    r = bhat + rj
+    if cusum.step_at(st, F_CP, cal, K_CP, r) | cusum.step_at(st, F_CPL, cal, K_CPL, r):
         d |= D_PRESS
         if ist[I_FIRST_P] < 0:
             ist[I_FIRST_P] = tick
@@ -323,10 +414,17 @@ def _keyon_check(st, ist, cal, dev):
 
 
 @nb.njit(cache=True)
-def _start(st, ist, cal, y1, y2, p, n):
+def _start(st, ist, cal, y1, y2, th, p, n):
     """First accepted frame, or the first after a long gap: (re)start the observers, hold the tests."""
     if ist[I_STARTED] != 0:
         ist[I_N_RESTART] += 1
+    elif ist[I_RESTORED] != 1:  # a cold start: the flow factor that makes the model steady at this frame,
+        # then its mean over the first half of the warm-up (theta_cmd carries the speed noise through the PID)
+        st[F_GDEV] = manifold.flow_factor_at(cal, K_SMO + smo.C_MF, p - st[F_BHAT], n, th - cal[K_TH0])
+        if cal[K_SMO + smo.C_MF + manifold.C_NL] != 0:
+            ist[I_GCAL] = np.int64(cal[K_N_WARM]) // 2
+            st[F_SPORT] = 0.0
+            st[F_STHR] = 0.0
     ist[I_STARTED] = 1
     return _init_observers(st, ist, cal, y1, y2, p, n)
 
@@ -336,8 +434,15 @@ def _init_observers(st, ist, cal, y1, y2, p, n):
     pc = p - st[F_BHAT]
     uio.init(st[F_UIO:F_UIO + uio.NS], cal[K_UIO:K_SMO], pc, n)
     smo.init(st[F_SMO:F_SMO + smo.NS], cal[K_SMO:K_CV], pc, n)
+    st[F_UIO + uio.S_G] = st[F_GDEV]
+    st[F_SMO + smo.S_G] = st[F_GDEV]
     ist[I_WARM] = np.int64(cal[K_N_WARM])
     ist[I_HOLD] = 0
+    ist[I_SUSP] = 0
+    st[F_RJPREV] = 0.0
+    cu = K_UIO  # the torque of the starting point (dn = 0), as T_raw of a steady frame
+    st[F_TE] = (-cal[cu + uio.C_A21] * pc - cal[cu + uio.C_A22] * n) * cal[cu + uio.C_INV_E]
+    st[F_TSLOW] = st[F_TE]
     st[F_RP] = st[F_BHAT]  # r_p = p - pm_hat with pm_hat = p - b_hat
     st[F_PMHAT] = y1 - st[F_BHAT]
     st[F_NHAT] = y2

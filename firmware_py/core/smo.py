@@ -5,7 +5,8 @@ measured speed (it never uses the pressure sensor, so the pressure residual sees
 actuator bias); the speed channel uses the SMO's own pressure estimate, the torque estimate and a switching
 injection on the speed error:
 
-    pm_hat[k+1] = phi_p pm_hat[k] + g_n n[k] + g_u u[k]                                (exact ZOH)
+    pm_hat[k+1] = phi_p pm_hat[k] + g_n n[k] + g_u u[k]     (exact ZOH; or the nonlinear manifold equation,
+                                                              calibration uio.manifold_model: manifold.py)
     n_hat[k]    = n_hat[k-1] + Ts (a21 pm_hat[k-1] + a22 n_hat[k-1] + e T_raw[k] + v[k-1])
     r_N[k]      = n[k] - n_hat[k],   v[k] = rho * sat(r_N[k] / phi)                     (boundary layer)
 
@@ -29,16 +30,18 @@ import math
 import numba as nb
 import numpy as np
 from idlemon.firmware.core import calibration as CAL
-from idlemon.firmware.core import uio
+from idlemon.firmware.core import manifold, uio
 
 (C_PHI_P, C_GN, C_GU, C_TS, C_A21, C_A22, C_E_T, C_RHO, C_INV_PHI) = range(9)
-NC = 9
+C_MF = 9  # the manifold model's constants (manifold.NC)
+NC = C_MF + manifold.NC
 
-S_PM, S_PMPREV, S_NH, S_V, S_RN = range(5)
-NS = 5
+S_PM, S_PMPREV, S_NH, S_V, S_RN, S_G = range(6)  # S_G: valve-flow factor - 1 (manifold.py)
+NS = 6
 
 
-def make_cal(dtype=np.float64) -> np.ndarray:
+def make_cal(dtype=np.float64, manifold_model: str | None = None) -> np.ndarray:
+    """Constants; manifold_model "linear" / "nonlinear" overrides the table's uio.manifold_model."""
     m = uio.model_coefficients()
     v = CAL.TABLE["smo"]
     ts = m["ts"]
@@ -54,6 +57,7 @@ def make_cal(dtype=np.float64) -> np.ndarray:
     cal[C_E_T] = m["e_t"]
     cal[C_RHO] = float(v["rho"].value)
     cal[C_INV_PHI] = 1.0 / float(v["phi"].value)
+    manifold.fill(cal, C_MF, manifold_model)
     return cal
 
 
@@ -73,6 +77,7 @@ def init(st, cal, p, n):
     st[S_NH] = n
     st[S_V] = p - p
     st[S_RN] = p - p
+    st[S_G] = p - p
 
 
 @nb.njit(cache=True)
@@ -102,8 +107,15 @@ def step_at(st, o, cal, c, n, u, t_raw):
     st[o + S_V] = cal[c + C_RHO] * _sat(rn * cal[c + C_INV_PHI])
     pm = st[o + S_PM]
     st[o + S_PMPREV] = pm
-    st[o + S_PM] = cal[c + C_PHI_P] * pm + cal[c + C_GN] * n + cal[c + C_GU] * u
+    st[o + S_PM] = _advance(st, o, cal, c, pm, n, u)
     return rn
+
+
+@nb.njit(cache=True, inline="always")
+def _advance(st, o, cal, c, pm, n, u):
+    if cal[c + C_MF + manifold.C_NL] == 0:
+        return cal[c + C_PHI_P] * pm + cal[c + C_GN] * n + cal[c + C_GU] * u
+    return manifold.advance_at(cal, c + C_MF, pm, n, u, st[o + S_G], pm - pm, pm, cal[c + C_TS])
 
 
 @nb.njit(cache=True, inline="always")
@@ -112,7 +124,7 @@ def resync_at(st, o, cal, c, n, u):
     st[o + S_NH] = n - st[o + S_RN]
     pm = st[o + S_PM]
     st[o + S_PMPREV] = pm
-    st[o + S_PM] = cal[c + C_PHI_P] * pm + cal[c + C_GN] * n + cal[c + C_GU] * u
+    st[o + S_PM] = _advance(st, o, cal, c, pm, n, u)
     return st[o + S_RN]
 
 

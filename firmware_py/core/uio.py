@@ -9,7 +9,8 @@ u = theta_cmd - theta0 [%], T = T_fri+dist [Nm]):
 
 With H = E (CE)^+ = diag(0, 1) and T_ = I - H C = diag(1, 0), the UIO z' = F z + T_ B u + K y, x_hat = z + H y
 decouples T exactly: the speed estimate is the measurement, and the pressure estimate is the manifold model
-with output injection k1 on the measured pressure, F11 = a11 - k1. The unknown input is then reconstructed as
+with output injection k1 on the measured pressure, F11 = a11 - k1 (the manifold model is the paper's
+linearisation or the nonlinear equation, calibration uio.manifold_model: firmware_py/core/manifold.py). The unknown input is then reconstructed as
 T_hat = (CE)^+ (y' - C A x_hat - C B u), i.e. from the speed derivative:
 
     T_raw[k] = ((n[k] - n[k-1]) / Ts - a21 p_u[k-1] - a22 n[k-1]) / e       (backward difference, Euler)
@@ -35,14 +36,16 @@ import math
 import numba as nb
 import numpy as np
 from idlemon.firmware.core import calibration as CAL
+from idlemon.firmware.core import manifold
 
-# cal layout (all derived at make_cal, never per frame)
-(C_PHI, C_GN, C_GU, C_GY, C_A21, C_A22, C_INV_E, C_INV_TS, C_ALPHA_T) = range(9)
-NC = 9
+# cal layout (all derived at make_cal, never per frame); C_MF: the manifold model's constants (manifold.NC)
+(C_PHI, C_GN, C_GU, C_GY, C_A21, C_A22, C_INV_E, C_INV_TS, C_ALPHA_T, C_K1, C_TS) = range(11)
+C_MF = 11
+NC = C_MF + manifold.NC
 
 # state layout
-S_Z, S_PPREV, S_NPREV, S_TRAW, S_TF, S_PU = range(6)
-NS = 6
+S_Z, S_PPREV, S_NPREV, S_TRAW, S_TF, S_PU, S_G = range(7)  # S_G: valve-flow factor - 1 (manifold.py)
+NS = 7
 
 
 def model_coefficients() -> dict[str, float]:
@@ -52,7 +55,8 @@ def model_coefficients() -> dict[str, float]:
     return {k: float(v[k].value) for k in names}
 
 
-def make_cal(dtype=np.float64) -> np.ndarray:
+def make_cal(dtype=np.float64, manifold_model: str | None = None) -> np.ndarray:
+    """Constants; manifold_model "linear" / "nonlinear" overrides the table's uio.manifold_model."""
     m = model_coefficients()
     v = CAL.TABLE["uio"]
     k1 = float(v["k1"].value)
@@ -71,6 +75,9 @@ def make_cal(dtype=np.float64) -> np.ndarray:
     cal[C_INV_E] = 1.0 / m["e_t"]
     cal[C_INV_TS] = 1.0 / ts
     cal[C_ALPHA_T] = 1.0 - math.exp(-ts / tau_t)
+    cal[C_K1] = k1
+    cal[C_TS] = ts
+    manifold.fill(cal, C_MF, manifold_model)
     return cal
 
 
@@ -83,6 +90,7 @@ def init(st, cal, p, n):
     st[S_TRAW] = p - p  # zero of the state's type
     st[S_TF] = p - p
     st[S_PU] = p
+    st[S_G] = p - p
 
 
 @nb.njit(cache=True)
@@ -103,8 +111,15 @@ def step_at(st, o, cal, c, p, n, u):
     st[o + S_PU] = pu
     st[o + S_PPREV] = pu
     st[o + S_NPREV] = n
-    st[o + S_Z] = cal[c + C_PHI] * pu + cal[c + C_GN] * n + cal[c + C_GU] * u + cal[c + C_GY] * p
+    st[o + S_Z] = _advance(st, o, cal, c, pu, n, u, p)
     return t_raw
+
+
+@nb.njit(cache=True, inline="always")
+def _advance(st, o, cal, c, pu, n, u, p):
+    if cal[c + C_MF + manifold.C_NL] == 0:
+        return cal[c + C_PHI] * pu + cal[c + C_GN] * n + cal[c + C_GU] * u + cal[c + C_GY] * p
+    return manifold.advance_at(cal, c + C_MF, pu, n, u, st[o + S_G], cal[c + C_K1], p, cal[c + C_TS])
 
 
 @nb.njit(cache=True, inline="always")
@@ -114,7 +129,7 @@ def resync_at(st, o, cal, c, p, n, u):
     st[o + S_PU] = pu
     st[o + S_PPREV] = pu
     st[o + S_NPREV] = n
-    st[o + S_Z] = cal[c + C_PHI] * pu + cal[c + C_GN] * n + cal[c + C_GU] * u + cal[c + C_GY] * p
+    st[o + S_Z] = _advance(st, o, cal, c, pu, n, u, p)
     return st[o + S_TRAW]
 
 

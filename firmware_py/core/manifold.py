@@ -1,0 +1,126 @@
+"""Manifold-pressure model shared by the UIO and the SMO: the paper's linearisation or the nonlinear equation.
+
+Scaled deviation units as in uio.py (p = Pm - p0 [kPa], n = N - n0 [rpm], u = theta_cmd - th0 [%]). The rate
+dp/dt [kPa/s] of the manifold pressure driven by the valve opening and the engine speed, in one of two forms
+(calibration "uio" manifold_model):
+
+0, the paper's linearisation (isothermal, at the nominal point):
+    dp/dt = a11 p + a12 n + b11 u
+1, the filling-and-emptying equations e2..e6 combined (adiabatic manifold, choked valve flow, speed-density
+   port flow). With Pm = m R Tm / Vm and the temperature equation e5, d(Pm)/dt = kappa R / Vm (T0 mdot_thr -
+   Tm mdot_port), and Tm mdot_port = Vd N (a4 Pm - a5) / (120 R): the manifold temperature cancels, so
+    dPm/dt = c_thr sqrt(th^2 + thr_b th + thr_c) - c_port N (Pm - p_port)      (th clamped to [th_min, th_max])
+   with the valve's flow polynomial (a1 th^2 + a2 th + a3 = a1 (th^2 + thr_b th + thr_c)). Linearised at the
+   nominal point this is the paper's model times kappa = 1.4 (a11 = -7.77 /s instead of -5.55 /s): the paper's
+   model is the isothermal one, right in steady state and too slow in transients; and it leaves out the
+   product N Pm, which at a 15 Nm load step (speed -210 rpm while Pm rises 7 kPa) is a third of the port flow
+   change. Both errors show in the residuals at large load steps (docs/model-based.md, "Enable conditions").
+   Volumetric efficiency is taken as nominal (1.0); an engine's own offset is what the residual baselines learn.
+
+The step functions use ``rate_at(cal, c, p, n, u)`` and ``advance_at(cal, c, p, n, u, k, y, ts)`` with the
+constants at ``cal[c:c + NC]`` (filled by ``fill``). The nonlinear model is linear in p for a held (n, u), with
+pole -(c_port N + k) (k: an output injection k (y - p), 0 for none); one 5 ms step is its zero-order hold to
+third order, p += ts (1 - x/2 + x^2/6) dp/dt with x = ts (c_port N + k) <= 0.2 up to 2000 rpm and k = 20 /s
+(error x^3/24 < 4e-4 of the step), multiplies and adds only. The linear model keeps its exact ZOH (uio, smo).
+Ranges: p within +/-40 kPa, n within +/-1000 rpm, th clamped to the valve's range: rate within +/-2000 kPa/s.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+from idlemon.firmware.core import calibration as CAL
+
+(C_NL, C_A11, C_A12, C_B11, C_CTHR, C_THB, C_THC, C_THMIN, C_THMAX, C_CPORT, C_POFF, C_N0, C_TH0) = range(13)
+NC = 13
+
+MODELS = {"linear": 0, "nonlinear": 1}
+
+
+def model_kind(kind: str | None = None) -> int:
+    """0 linear / 1 nonlinear: the table's manifold_model, or the name given."""
+    if kind is None:
+        v = int(CAL.TABLE["uio"]["manifold_model"].value)
+        if v not in (0, 1):
+            raise ValueError(f"uio.manifold_model must be 0 or 1, got {v}")
+        return v
+    if kind not in MODELS:
+        raise ValueError(f"manifold model must be one of {sorted(MODELS)}, got {kind!r}")
+    return MODELS[kind]
+
+
+def fill(cal: np.ndarray, c: int, kind: str | None = None) -> None:
+    """Write the NC manifold constants at cal[c:c + NC]."""
+    v = CAL.TABLE["uio"]
+    g = lambda k: float(v[k].value)  # noqa: E731
+    cal[c + C_NL] = model_kind(kind)
+    cal[c + C_A11] = g("a11")
+    cal[c + C_A12] = g("a12")
+    cal[c + C_B11] = g("b11")
+    cal[c + C_CTHR] = g("c_thr")
+    cal[c + C_THB] = g("thr_b")
+    cal[c + C_THC] = g("thr_c")
+    cal[c + C_THMIN] = g("th_min")
+    cal[c + C_THMAX] = g("th_max")
+    cal[c + C_CPORT] = g("c_port")
+    cal[c + C_POFF] = g("p0") - g("p_port")  # p + p0 - p_port = p + C_POFF
+    cal[c + C_N0] = g("n0")
+    cal[c + C_TH0] = g("th0")
+
+
+@nb.njit(cache=True, inline="always")
+def flow_factor_at(cal, c, p, n, u):
+    """The valve-flow factor minus 1 that makes the nonlinear model steady at (p, n, u): port flow / valve flow
+    - 1 (one division; called at a cold start, not per frame). 0 for the linear model or a closed valve."""
+    if cal[c + C_NL] == 0:
+        return p - p
+    thr = rate_at(cal, c, p, n, u, p - p) + cal[c + C_CPORT] * (n + cal[c + C_N0]) * (p + cal[c + C_POFF])
+    if thr <= 0:
+        return p - p
+    return cal[c + C_CPORT] * (n + cal[c + C_N0]) * (p + cal[c + C_POFF]) / thr - 1.0
+
+
+@nb.njit(cache=True, inline="always")
+def port_flow_at(cal, c, p, n):
+    """The port-flow term c_port N (Pm - p_port) [kPa/s] (nonlinear model)."""
+    return cal[c + C_CPORT] * (n + cal[c + C_N0]) * (p + cal[c + C_POFF])
+
+
+@nb.njit(cache=True, inline="always")
+def valve_flow_at(cal, c, p, n, u):
+    """The valve-flow term at the nominal factor [kPa/s] (nonlinear model)."""
+    return rate_at(cal, c, p, n, u, p - p) + port_flow_at(cal, c, p, n)
+
+
+def nominal_rate() -> float:
+    """The nonlinear model's dp/dt at the nominal point (p, n, u) = 0, kPa/s (close to 0 by construction)."""
+    v = CAL.TABLE["uio"]
+    g = lambda k: float(v[k].value)  # noqa: E731
+    th = g("th0")
+    return g("c_thr") * math.sqrt(th * th + g("thr_b") * th + g("thr_c")) - g("c_port") * g("n0") * (g("p0") - g("p_port"))
+
+
+@nb.njit(cache=True, inline="always")
+def rate_at(cal, c, p, n, u, g):
+    """dp/dt [kPa/s] at the deviations (p, n, u); g = the learned valve-flow factor minus 1 (nonlinear model)."""
+    if cal[c + C_NL] == 0:
+        return cal[c + C_A11] * p + cal[c + C_A12] * n + cal[c + C_B11] * u
+    th = u + cal[c + C_TH0]
+    if th < cal[c + C_THMIN]:
+        th = cal[c + C_THMIN]
+    elif th > cal[c + C_THMAX]:
+        th = cal[c + C_THMAX]
+    q = th * th + cal[c + C_THB] * th + cal[c + C_THC]
+    if q < 0:  # not in the valve's range (th_min keeps it positive); a guard for a bad calibration
+        q = q - q
+    return (1.0 + g) * cal[c + C_CTHR] * math.sqrt(q) - cal[c + C_CPORT] * (n + cal[c + C_N0]) * (p + cal[c + C_POFF])
+
+
+@nb.njit(cache=True, inline="always")
+def advance_at(cal, c, p, n, u, g, k, y, ts):
+    """Nonlinear model only: p one frame ahead with the output injection k (y - p) [k in 1/s, y in kPa]."""
+    d = rate_at(cal, c, p, n, u, g) + k * (y - p)
+    x = ts * (cal[c + C_CPORT] * (n + cal[c + C_N0]) + k)
+    return p + ts * (1.0 - x * (0.5 - x * (1.0 / 6.0))) * d
