@@ -427,7 +427,7 @@ class _NullBus:
         pass
 
 
-def false_dtcs(st: dtc.DtcState, codes=("P0106", "P0507", "U0100")) -> list[str]:
+def false_dtcs(st: dtc.DtcState, codes=("P0106", "P0507", "P0506", "U0100")) -> list[str]:
     """The DTCs among ``codes`` with any of testFailed, failed this cycle, pending or confirmed set."""
     out = []
     for i in range(dtc.N_DTC):

@@ -33,8 +33,8 @@ import numba as nb
 import numpy as np
 from idlemon.firmware.core import calibration as CAL
 
-(C_NL, C_A11, C_A12, C_B11, C_CTHR, C_THB, C_THC, C_THMIN, C_THMAX, C_CPORT, C_POFF, C_N0, C_TH0) = range(13)
-NC = 13
+(C_NL, C_A11, C_A12, C_B11, C_CTHR, C_THB, C_THC, C_THMIN, C_THMAX, C_CPORT, C_POFF, C_N0, C_TH0, C_PPORT) = range(14)
+NC = 14
 
 MODELS = {"linear": 0, "nonlinear": 1}
 
@@ -68,6 +68,7 @@ def fill(cal: np.ndarray, c: int, kind: str | None = None) -> None:
     cal[c + C_POFF] = g("p0") - g("p_port")  # p + p0 - p_port = p + C_POFF
     cal[c + C_N0] = g("n0")
     cal[c + C_TH0] = g("th0")
+    cal[c + C_PPORT] = g("p_port")
 
 
 @nb.njit(cache=True, inline="always")
@@ -76,22 +77,23 @@ def flow_factor_at(cal, c, p, n, u):
     - 1 (one division; called at a cold start, not per frame). 0 for the linear model or a closed valve."""
     if cal[c + C_NL] == 0:
         return p - p
-    thr = rate_at(cal, c, p, n, u, p - p) + cal[c + C_CPORT] * (n + cal[c + C_N0]) * (p + cal[c + C_POFF])
-    if thr <= 0:
+    den = factor_den_at(cal, c, p, n, u)
+    if den <= 0:
         return p - p
-    return cal[c + C_CPORT] * (n + cal[c + C_N0]) * (p + cal[c + C_POFF]) / thr - 1.0
+    return factor_num_at(cal, c, p, n) / den - 1.0
 
 
 @nb.njit(cache=True, inline="always")
-def port_flow_at(cal, c, p, n):
-    """The port-flow term c_port N (Pm - p_port) [kPa/s] (nonlinear model)."""
-    return cal[c + C_CPORT] * (n + cal[c + C_N0]) * (p + cal[c + C_POFF])
+def factor_num_at(cal, c, p, n):
+    """Steady state (1 + g) (thr + c_port N p_port) = c_port N Pm: the right side [kPa/s] (nonlinear model)."""
+    return cal[c + C_CPORT] * (n + cal[c + C_N0]) * (p + cal[c + C_POFF] + cal[c + C_PPORT])
 
 
 @nb.njit(cache=True, inline="always")
-def valve_flow_at(cal, c, p, n, u):
-    """The valve-flow term at the nominal factor [kPa/s] (nonlinear model)."""
-    return rate_at(cal, c, p, n, u, p - p) + port_flow_at(cal, c, p, n)
+def factor_den_at(cal, c, p, n, u):
+    """... and the factor's coefficient thr + c_port N p_port [kPa/s] (thr: the valve flow term at g = 0)."""
+    thr = rate_at(cal, c, p, n, u, p - p) + cal[c + C_CPORT] * (n + cal[c + C_N0]) * (p + cal[c + C_POFF])
+    return thr + cal[c + C_CPORT] * (n + cal[c + C_N0]) * cal[c + C_PPORT]
 
 
 def nominal_rate() -> float:
@@ -104,7 +106,8 @@ def nominal_rate() -> float:
 
 @nb.njit(cache=True, inline="always")
 def rate_at(cal, c, p, n, u, g):
-    """dp/dt [kPa/s] at the deviations (p, n, u); g = the learned valve-flow factor minus 1 (nonlinear model)."""
+    """dp/dt [kPa/s] at the deviations (p, n, u); g = the learned flow factor minus 1 (nonlinear model): it scales
+    the valve flow and the port flow's residual-gas offset p_port alike (both go with the ambient pressure)."""
     if cal[c + C_NL] == 0:
         return cal[c + C_A11] * p + cal[c + C_A12] * n + cal[c + C_B11] * u
     th = u + cal[c + C_TH0]
@@ -115,7 +118,8 @@ def rate_at(cal, c, p, n, u, g):
     q = th * th + cal[c + C_THB] * th + cal[c + C_THC]
     if q < 0:  # not in the valve's range (th_min keeps it positive); a guard for a bad calibration
         q = q - q
-    return (1.0 + g) * cal[c + C_CTHR] * math.sqrt(q) - cal[c + C_CPORT] * (n + cal[c + C_N0]) * (p + cal[c + C_POFF])
+    return (1.0 + g) * cal[c + C_CTHR] * math.sqrt(q) - cal[c + C_CPORT] * (n + cal[c + C_N0]) * (
+        p + cal[c + C_POFF] - g * cal[c + C_PPORT])
 
 
 @nb.njit(cache=True, inline="always")

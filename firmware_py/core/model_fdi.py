@@ -1,33 +1,37 @@
 """Model-based FDI core: input check -> UIO -> SMO -> residuals -> two CUSUM tests, one frame at a time.
 
 ``step(st, ist, cal, y1, y2, theta_cmd, tick) -> decision bits`` is the one entry: the bus monitor host calls it
-per received frame, the batch evaluation calls the same function in a jitted loop (``run_batch``).
+per received frame, the batch evaluation calls the same function in a jitted loop (simbench/fdi_model.py).
 y1 = measured MAP [kPa], y2 = measured speed [rpm], theta_cmd = commanded IAC opening [%], tick = 5 ms frame
 counter (int64). ``st`` (float32 or float64, ``NF``) holds every observer state and the residual outputs,
 ``ist`` (int64, ``NI``) the counters and ticks, ``cal`` (same float type as ``st``, ``NC``) the constants
 built once by ``make_cal()`` from the calibration table. Nothing is allocated, raised or printed per frame.
 
 Per accepted frame (deviations p = y1 - Pm0, n = y2 - N0, u = theta_cmd - theta0):
-  1. pressure residual r_p = p - pm_hat (the SMO's manifold model, driven by theta_cmd and N only, so r_p sees
-     the sensor bias (+1.8 kPa, in one frame) and the actuator bias (+1.3 kPa, over ~2 s) alike);
-  2. jump test on its one-frame innovation r_j = r_p[k] - r_p[k-1]: the manifold cannot move the pressure by
-     more than ~0.2 kPa in 5 ms against the model, noise is 0.045 kPa rms, so |r_j| > jump_gate (0.9 kPa) is a
-     sensor step: the bias estimate b_hat takes it (accommodation). The UIO then works on y1 - b_hat, so its
-     torque estimate and the speed residual stay clean of the sensor fault (docs/model-based.md);
+  1. pressure residual r_p = p - pm_hat (the SMO's manifold model, driven by theta_cmd and N only: the nonlinear
+     filling-and-emptying equation with a learned flow factor, manifold.py; r_p sees the sensor bias in one
+     frame and the actuator bias over ~2 s alike);
+  2. jump test on its one-frame innovation r_j = r_p[k] - r_p[k-1]: a step of more than jump_gate (0.27 kPa,
+     6 sigma of its noise; a 25 Nm load step makes 0.03 kPa) that the last frame's innovation did not have
+     (> jump_gate2) is a sensor step of either sign: the bias estimate b_hat takes it (accommodation), and the
+     UIO works on y1 - b_hat;
   3. UIO (torque estimate T_hat from theta_cmd, y1 - b_hat, N) and SMO (pm_hat, n_hat from theta_cmd, N, T_hat;
-     r_N = y2 - n_hat, which carries the manifold residual of the accommodated pressure through the crankshaft
-     channel: ~32 rpm per kPa, low-passed at 10 rad/s);
-  4. pressure-fault residual r_pb = b_hat + r_j [kPa]; valve-fault residual r_v = r_N - base [rpm], base = slow
-     mean of r_N (time constant tau_base, frozen while the valve CUSUM is above zero) that removes each engine's
-     own volumetric-efficiency offset (+/-3 % kv0 = +/-0.6 kPa of r_p, half the valve fault's signature);
-  5. CUSUM on r_v (valve) and on r_pb (pressure); alarm bits while each statistic is at or above its threshold,
-     first alarm ticks latched in ``ist``.
+     r_N = y2 - n_hat, the manifold residual through the crankshaft channel: ~32 rpm per kPa);
+  4. enable conditions of the valve test: the torque estimate off its slow mean by > en_torque or the speed off
+     the set point by > en_speed suspends it (and en_hold_s after): its CUSUMs, the baseline and the flow factor
+     stand still, D_SUSP is set (a suspended test is not completed);
+  5. residuals r_pb = b_hat + r_j [kPa] and r_v = r_N - base [rpm] (base, the flow factor: slow means learned
+     while both valve CUSUMs are at zero); two CUSUMs each, alternatives at +/- v_frac / p_frac of the fitted
+     shift: D_VALVE (more air), D_VALVE_LOW (less air), D_PRESS (either sign); first alarm ticks in ``ist``.
+At a cold start the first half of the warm-up estimates the flow factor from the flow balance; a transient in
+the warm-up starts it again. docs/model-based.md has the reasoning and the measurements.
 Bad input (see input_check): a rejected frame changes nothing but its counter; the first frame after skipped
 ticks re-anchors the observers without differentiating across the gap and holds the tests for n_hold frames;
 a gap longer than gap_reset ticks restarts the observers (warm-up, tests held) but keeps b_hat, base and the
 CUSUM statistics. Neither can raise an alarm by itself.
 
-Decision bits: D_VALVE, D_PRESS (alarm now), D_REJECTED (this frame was rejected), D_HOLD (tests held).
+Decision bits: D_VALVE, D_VALVE_LOW, D_PRESS (alarm now), D_REJECTED (this frame was rejected), D_HOLD (tests
+held), D_SUSP (the valve test suspended).
 
 Learned values across drive cycles (``learned`` / ``reset_learned``: what is kept, the key-on check):
 docs/model-based.md ("Learned values").
@@ -73,7 +77,8 @@ F_GDEV = _Q + 3  # valve-flow factor - 1 of the nonlinear manifold model, learne
 F_LGDEV = _Q + 4  # F_GDEV at the first valve alarm of this cycle
 F_SPORT = _Q + 5  # cold-start estimate of the flow factor: sum of the port-flow term over the first warm-up half
 F_STHR = _Q + 6  # ... and of the valve-flow term [kPa/s]
-NF = _Q + 7
+F_GREST = _Q + 7  # the flow factor - 1 restored from an earlier cycle (the key-on estimate stays within tol of it)
+NF = _Q + 8
 
 # ---- int64 state layout ----
 I_IC = 0  # input check counters (input_check.NI entries)
@@ -109,8 +114,8 @@ K_P0, K_N0, K_TH0, K_GATE, K_ALPHA_B, K_N_WARM, K_N_HOLD, K_GAP_RESET, K_N_LEARN
 K_CVL = _K + 9  # lower-side valve CUSUM
 K_CPL = K_CVL + cusum.NC  # lower-side pressure CUSUM
 _L = K_CPL + cusum.NC
-K_GATE2, K_ALPHA_TE, K_ALPHA_TS, K_T_GATE, K_N_GATE, K_N_SUSP, K_ALPHA_G = range(_L, _L + 7)
-NC = _L + 7
+K_GATE2, K_ALPHA_TE, K_ALPHA_TS, K_T_GATE, K_N_GATE, K_N_SUSP, K_ALPHA_G, K_KEYON_GATE, K_G_TOL = range(_L, _L + 9)
+NC = _L + 9
 
 # ---- learned values (float type, NL entries): what survives a drive cycle (learned / reset_learned) ----
 L_BASE = 0  # baseline of r_N [rpm], learned while healthy
@@ -175,14 +180,16 @@ def make_cal(dtype=np.float64, thresholds: dict[str, float] | None = None,
     cal[K_GAP_RESET] = c["gap_reset"].value
     cal[K_N_LEARN] = round(float(c["learn_min_s"].value) / m["ts"])
     cal[K_GATE2] = c["jump_gate2"].value
+    cal[K_KEYON_GATE] = c["keyon_gate"].value
+    cal[K_G_TOL] = c["keyon_gamma_tol"].value
     cal[K_ALPHA_TE] = 1.0 - math.exp(-m["ts"] / float(c["tau_te"].value))
     cal[K_ALPHA_TS] = 1.0 - math.exp(-m["ts"] / float(c["tau_ts"].value))
     cal[K_T_GATE] = c["en_torque"].value
     cal[K_N_GATE] = c["en_speed"].value
     cal[K_N_SUSP] = round(float(c["en_hold_s"].value) / m["ts"])
     u = CAL.TABLE["uio"]
-    # gradient gain of the flow factor: d(pm_hat)/d(factor) = p0 - p_port kPa in steady state
-    cal[K_ALPHA_G] = (1.0 - math.exp(-m["ts"] / float(c["tau_gamma"].value))) / (m["p0"] - float(u["p_port"].value))
+    # gradient gain of the flow factor: d(pm_hat)/d(factor) = p0 kPa in steady state
+    cal[K_ALPHA_G] = (1.0 - math.exp(-m["ts"] / float(c["tau_gamma"].value))) / m["p0"]
     return cal
 
 
@@ -235,7 +242,7 @@ def reset_learned(st, ist, cal, vals):
     b_hat is always restored. A valid baseline is restored with I_RESTORED = 1: the warm-up then keeps it
     (instead of taking r_N as the engine's offset, which would absorb a fault present from key-on), and at
     the end of the warm-up the key-on check compares r_p - b_hat with the learned offset: if the sensor now
-    reads lower than the restored bias says by more than jump_gate (the bias went away while the engine was
+    reads lower than the restored bias says by more than keyon_gate (the bias went away while the engine was
     off), b_hat takes the difference, like a jump (I_N_ACCOM, I_N_KEYON). An invalid baseline starts cold; a
     nonzero b_hat then still gets the key-on check, against the offset learned so far (I_RESTORED = 2: good
     enough for the check, which needs a few 0.1 kPa, even when too short-lived to be the valve reference).
@@ -253,11 +260,14 @@ def reset_learned(st, ist, cal, vals):
         st[F_RPOFF] = rpoff
         if -0.5 <= gdev <= 0.5:
             st[F_GDEV] = gdev
+            st[F_GREST] = gdev
         ist[I_LEARN] = np.int64(cal[K_N_LEARN])
         ist[I_RESTORED] = 1
     elif st[F_BHAT] != 0.0:
         ist[I_RESTORED] = 2
         st[F_LRPOFF] = rpoff if -20.0 <= rpoff <= 20.0 else 0.0
+        if -0.5 <= gdev <= 0.5:  # the flow factor the offset was learned with
+            st[F_GDEV] = gdev
 
 
 @nb.njit(cache=True, inline="always")
@@ -329,18 +339,23 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
     if ist[I_WARM] > 0:
         if transient:  # the warm-up needs a quiet engine: it starts again (and the cold flow-factor estimate)
             ist[I_WARM] = np.int64(cal[K_N_WARM])
-            if ist[I_RESTORED] != 1 and ist[I_N_TESTED] == 0 and cal[K_SMO + smo.C_MF + manifold.C_NL] != 0:
+            if ist[I_RESTORED] != 2 and ist[I_N_TESTED] == 0 and cal[K_SMO + smo.C_MF + manifold.C_NL] != 0:
                 ist[I_GCAL] = np.int64(cal[K_N_WARM]) // 2
                 st[F_SPORT] = 0.0
                 st[F_STHR] = 0.0
         ist[I_WARM] -= 1
         if ist[I_GCAL] > 0:  # cold start: the flow factor from the sums over the first half of the warm-up
             c = K_SMO + smo.C_MF
-            st[F_SPORT] += manifold.port_flow_at(cal, c, p - bhat, n)
-            st[F_STHR] += manifold.valve_flow_at(cal, c, p - bhat, n, u)
+            st[F_SPORT] += manifold.factor_num_at(cal, c, p - bhat, n)
+            st[F_STHR] += manifold.factor_den_at(cal, c, p - bhat, n, u)
             ist[I_GCAL] -= 1
             if ist[I_GCAL] == 0 and st[F_STHR] > 0:
-                st[F_GDEV] = st[F_SPORT] / st[F_STHR] - 1.0  # one division per cold start
+                g = st[F_SPORT] / st[F_STHR] - 1.0  # one division per start
+                d = g - st[F_GREST]
+                if ist[I_RESTORED] == 1 and (d > cal[K_G_TOL] or d < -cal[K_G_TOL]):
+                    g = st[F_GREST]  # more than the engine's own drift (cold/warm): keep the learned factor, so
+                    #                  that a valve fault present from key-on stays a deviation
+                st[F_GDEV] = g
                 warm, te, ts_ = ist[I_WARM], st[F_TE], st[F_TSLOW]
                 _init_observers(st, ist, cal, y1, y2, p, n)  # the rest of the warm-up on the new factor
                 ist[I_WARM], st[F_TE], st[F_TSLOW] = warm, te, ts_
@@ -405,8 +420,10 @@ def _keyon_check(st, ist, cal, dev):
     """End of a warm-up with a restored baseline: a sensor reading below the restored bias (dev < -gate) means
     the bias is gone (or smaller): b_hat takes the difference (True: the caller restarts the observers on it).
     A reading above it is left to the tests (a valve fault from key-on raises r_p by ~1.3 kPa too)."""
-    if dev < -cal[K_GATE]:
+    if dev < -cal[K_KEYON_GATE]:
         st[F_BHAT] += dev
+        if ist[I_RESTORED] == 1:
+            st[F_GDEV] = st[F_GREST]  # estimated on the old bias: the learned factor instead
         ist[I_N_ACCOM] += 1
         ist[I_N_KEYON] += 1
         return True
@@ -418,9 +435,11 @@ def _start(st, ist, cal, y1, y2, th, p, n):
     """First accepted frame, or the first after a long gap: (re)start the observers, hold the tests."""
     if ist[I_STARTED] != 0:
         ist[I_N_RESTART] += 1
-    elif ist[I_RESTORED] != 1:  # a cold start: the flow factor that makes the model steady at this frame,
-        # then its mean over the first half of the warm-up (theta_cmd carries the speed noise through the PID)
-        st[F_GDEV] = manifold.flow_factor_at(cal, K_SMO + smo.C_MF, p - st[F_BHAT], n, th - cal[K_TH0])
+    elif ist[I_RESTORED] != 2:  # the flow factor that makes the model steady at this frame (a cold start),
+        # then its mean over the first half of the warm-up (theta_cmd carries the speed noise through the PID);
+        # with a restored factor, that mean within keyon_gamma_tol of it
+        if ist[I_RESTORED] == 0:
+            st[F_GDEV] = manifold.flow_factor_at(cal, K_SMO + smo.C_MF, p - st[F_BHAT], n, th - cal[K_TH0])
         if cal[K_SMO + smo.C_MF + manifold.C_NL] != 0:
             ist[I_GCAL] = np.int64(cal[K_N_WARM]) // 2
             st[F_SPORT] = 0.0

@@ -49,8 +49,10 @@ class FrameOut:
     theta: float = float("nan")
     model_bits: int = 0
     lda_bits: int = 0
-    valve: bool = False  # the decisions that drive the DTCs
+    valve: bool = False  # the decisions that drive the DTCs (valve: P0507, valve_low: P0506, pressure: P0106)
     pressure: bool = False
+    valve_low: bool = False
+    valve_suspended: bool = False  # the model-based valve test is suspended by its enable conditions
     events: int = 0
 
 
@@ -128,7 +130,7 @@ class MonitorCore:
         self.last_now_ms = 0
         self.report_ms = int(CAL.value("monitor", "report_every_ms"))
         self._last_report_ms = -(10**9)
-        self._last_valve = self._last_press = False
+        self._last_valve = self._last_press = self._last_valve_low = False
         self._lost_failing = False
 
     # ---- detectors ----
@@ -163,6 +165,15 @@ class MonitorCore:
         self.learned_gen += 1
         model_fdi.reset(self.m_st, self.m_ist)
         return EV_LEARNED
+
+    def _valve_low(self, model_on: bool, lda_on: bool) -> bool:
+        """P0506 (less air): the data-driven detector was trained on the paper's valve fault only (more air) and
+        does not tell the sign, so it cannot name P0506 alone ("lda" gives none); "both" asks it to agree."""
+        if self.src_valve in ("model", "either"):
+            return model_on
+        if self.src_valve == "both":
+            return model_on and lda_on
+        return False
 
     def _combine(self, src: str, model_on: bool, lda_on: bool) -> bool:
         if src == "model":
@@ -219,16 +230,24 @@ class MonitorCore:
         lda_v = self.l_si[lda_detector.I_ALARM_V] >= 0
         lda_p = self.l_si[lda_detector.I_ALARM_P] >= 0
         valve = self._combine(self.src_valve, bool(mb & model_fdi.D_VALVE), bool(lda_v))
+        valve_low = self._valve_low(bool(mb & model_fdi.D_VALVE_LOW), bool(lda_v))
         press = self._combine(self.src_pressure, bool(mb & model_fdi.D_PRESS), bool(lda_p))
-        out.valve, out.pressure = valve, press
+        out.valve, out.pressure, out.valve_low = valve, press, valve_low
         held = bool(mb & (model_fdi.D_HOLD | model_fdi.D_REJECTED))
+        # a suspended model-based valve test is not completed: P0507 / P0506 get no result (neither pass nor fail)
+        suspended = bool(mb & model_fdi.D_SUSP) and self.src_valve != "lda"
+        out.valve_suspended = suspended
         # Report a test result when it changes, and otherwise every report_ms: the DTC memory's debouncing
         # works on time, not on the number of reports, and this keeps its cost off most frames.
         due = now_ms - self._last_report_ms >= self.report_ms
-        if not held and (due or valve != self._last_valve or press != self._last_press):
-            out.events |= self._report(dtc.VALVE, valve, now_ms)
+        changed = valve != self._last_valve or press != self._last_press or valve_low != self._last_valve_low
+        if not held and (due or changed):
+            if not suspended:
+                out.events |= self._report(dtc.VALVE, valve, now_ms)
+                out.events |= self._report(dtc.VALVE_LOW, valve_low, now_ms)
+                self._last_valve, self._last_valve_low = valve, valve_low
             out.events |= self._report(dtc.PRESSURE, press, now_ms)
-            self._last_valve, self._last_press = valve, press
+            self._last_press = press
         if due or self._lost_failing:
             out.events |= self._report(dtc.LOST_COMM, False, now_ms)
             self._lost_failing = False
@@ -252,6 +271,7 @@ class MonitorCore:
             dtc.VALVE: (c("mid_valve_cusum"), c("tid_valve_cusum"), 0.0, 1.0),
             dtc.PRESSURE: (c("mid_pressure_cusum"), c("tid_pressure_cusum"), 0.0, 1.0),
             dtc.LOST_COMM: (c("mid_frames_gap"), c("tid_frames_gap"), 0.0, gap_limit),
+            dtc.VALVE_LOW: (c("mid_valve_low_cusum"), c("tid_valve_low_cusum"), 0.0, 1.0),
         }
         for mid, tid, lo, hi in table.values():
             if not dtc.limits_fit(self.dtc_cal, mid, tid, lo, hi):
@@ -275,8 +295,12 @@ class MonitorCore:
         """The mode 06 candidate of entry idx's deciding test, in its scaled unit, just before its report."""
         if idx == dtc.VALVE:
             value = self._ratio(self.src_valve, model_fdi.F_CV, model_fdi.K_CV, lda_detector.I_ALARM_V)
-        elif idx == dtc.PRESSURE:
-            value = self._ratio(self.src_pressure, model_fdi.F_CP, model_fdi.K_CP, lda_detector.I_ALARM_P)
+        elif idx == dtc.PRESSURE:  # either side of the pressure test: the larger statistic
+            value = max(self._ratio(self.src_pressure, model_fdi.F_CP, model_fdi.K_CP, lda_detector.I_ALARM_P),
+                        self._ratio(self.src_pressure, model_fdi.F_CPL, model_fdi.K_CPL, lda_detector.I_ALARM_P))
+        elif idx == dtc.VALVE_LOW:  # as _valve_low decides: the data-driven detector cannot name P0506 alone
+            src = {"lda": "none", "either": "model"}.get(self.src_valve, self.src_valve)
+            value = 0.0 if src == "none" else self._ratio(src, model_fdi.F_CVL, model_fdi.K_CVL, lda_detector.I_ALARM_V)
         elif self.sup[SV.S_TIMED_OUT]:
             value = float(now_ms - self.sup[SV.S_LAST_RX_MS])  # the silence so far
         else:
@@ -287,6 +311,12 @@ class MonitorCore:
             self.mode06_saturated += 1
         if status & dtc.MON_REFUSED:
             self.mode06_refused += 1
+
+    def valve_suspended_pct(self) -> float:
+        """Share of this cycle's tested idle time in which the valve test was suspended, % (0 before any)."""
+        ns = int(self.m_ist[model_fdi.I_N_SUSP])
+        nt = int(self.m_ist[model_fdi.I_N_TESTED])
+        return 100.0 * ns / (ns + nt) if ns + nt > 0 else 0.0
 
     def live_values(self) -> obd_service.Live:
         """The live values with the supervision counters refreshed (for the OBD handler). A value whose source

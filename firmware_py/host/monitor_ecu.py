@@ -46,9 +46,10 @@ _DECISIONS = ("decisions/model_valve", "decisions/model_pressure",
               *(f"decisions/{n}" for n in lda_detector.DECISIONS), "decisions/dtc_valve", "decisions/dtc_pressure",
               "dtc/mil")  # fmt: skip
 _DTC_STATES = tuple(f"dtc/{n}_{s}" for n in dtc.ENTRY_NAMES for s in ("pending", "confirmed"))  # host-written
+_LOWER = ("model/cusum_valve_low", "model/valve_suspended", "decisions/model_valve_low", "decisions/dtc_valve_low")
 CHANNELS = (
     *_SIGNALS, *_TRUTH, *(f"model/{n}" for n in model_fdi.TELEMETRY), *(f"lda/{n}" for n in lda_detector.TELEMETRY),
-    *_DECISIONS, *(f"supervision/{n}" for n in SV.TELEMETRY), *_DTC_STATES,
+    *_DECISIONS, *(f"supervision/{n}" for n in SV.TELEMETRY), *_DTC_STATES, *_LOWER,
 )
 _CH = {c: i for i, c in enumerate(CHANNELS)}
 _I_MODEL = len(_SIGNALS) + len(_TRUTH)
@@ -56,11 +57,12 @@ _I_LDA = _I_MODEL + len(model_fdi.TELEMETRY)
 _I_DEC = _I_LDA + len(lda_detector.TELEMETRY)
 _I_SUP = _I_DEC + len(_DECISIONS)
 _I_DTC = _I_SUP + len(SV.TELEMETRY)
+_I_LOW = _I_DTC + len(_DTC_STATES)
 
 
 @nb.njit(cache=True)
 def _fill_row(row, st, cal, sf, si, lc, sup, y1, y2, th, tfd, load, valve_true, press_true, model_bits, lda_bits,
-              valve, press, mil, tick):  # fmt: skip
+              valve, press, mil, tick, valve_low=False):  # fmt: skip
     """One recording row in CHANNELS order (jitted: some 40 values per frame cost ~0.5 us instead of ~8 us)."""
     row[0], row[1], row[2] = y1, y2, th
     row[3], row[4], row[5], row[6] = tfd, load, valve_true, press_true
@@ -73,6 +75,10 @@ def _fill_row(row, st, cal, sf, si, lc, sup, y1, y2, th, tfd, load, valve_true, 
     row[_I_DEC + 4] = 1.0 if valve else 0.0
     row[_I_DEC + 5] = 1.0 if press else 0.0
     row[_I_DEC + 6] = 1.0 if mil else 0.0
+    row[_I_LOW] = st[model_fdi.F_CVL]
+    row[_I_LOW + 1] = 1.0 if model_bits & model_fdi.D_SUSP else 0.0
+    row[_I_LOW + 2] = 1.0 if model_bits & model_fdi.D_VALVE_LOW else 0.0
+    row[_I_LOW + 3] = 1.0 if valve_low else 0.0
     if tick % 20 == 0:  # counters change slowly: every 100 ms is enough
         SV.telemetry(row, _I_SUP, sup)
 
@@ -90,7 +96,7 @@ def warm_up(core: MonitorCore) -> None:
     tmp.live_values()
     row = np.full(len(CHANNELS), np.nan)
     _fill_row(row, tmp.m_st, tmp.m_cal, tmp.l_sf, tmp.l_si, tmp.l_cal, tmp.sup, out.y1, out.y2, out.theta,
-              0.0, 0.0, 0.0, 0.0, out.model_bits, out.lda_bits, out.valve, out.pressure, False, 0)  # fmt: skip
+              0.0, 0.0, 0.0, 0.0, out.model_bits, out.lda_bits, out.valve, out.pressure, False, 0, False)  # fmt: skip
 
 
 def obd_bus_for(config: dict, table=None) -> can.BusABC:
@@ -168,11 +174,11 @@ class MonitorEcu:
         self._silence_started_ms: int | None = None
         self._stop = threading.Event()
         self._watchdog: threading.Thread | None = None
-        self._prev_status = [self.core.dtc.status(i) for i in range(3)]  # a loaded image is the baseline
+        self._prev_status = [self.core.dtc.status(i) for i in range(dtc.N_DTC)]  # a loaded image is the baseline
         self._mil = dtc.mil_on(self.core.dtc)
         self._dtc_row = np.zeros(len(_DTC_STATES))  # pending, confirmed (0/1) per DTC entry, for the recording
         self._dtc_states()
-        self._prev_dec = (False, False, False, False)
+        self._prev_dec = (False, False, False, False, False)
 
     # ---- life cycle ----
     def start(self) -> MonitorEcu:
@@ -356,11 +362,11 @@ class MonitorEcu:
 
     def _decisions(self, now_ms: int, out) -> None:
         dec = (bool(out.model_bits & model_fdi.D_VALVE), bool(out.model_bits & model_fdi.D_PRESS),
-               *lda_detector.alarmed(self.core.l_si))  # fmt: skip
+               *lda_detector.alarmed(self.core.l_si), bool(out.model_bits & model_fdi.D_VALVE_LOW))  # fmt: skip
         if dec == self._prev_dec:
             return
         names = ("model-based valve alarm", "model-based pressure alarm", "data-driven valve alarm",
-                 "data-driven pressure alarm")  # fmt: skip
+                 "data-driven pressure alarm", "model-based valve (less air) alarm")  # fmt: skip
         for name, was, now in zip(names, self._prev_dec, dec, strict=True):
             if now and not was:
                 self._event(now_ms, f"{name} raised", kind="detectors")
@@ -371,7 +377,7 @@ class MonitorEcu:
     def _dtc_changes(self, now_ms: int) -> None:
         st = self.core.dtc
         self._mil = dtc.mil_on(st)
-        for i in range(3):
+        for i in range(dtc.N_DTC):
             new = st.status(i)
             old = self._prev_status[i]
             if new == old:
@@ -413,8 +419,8 @@ class MonitorEcu:
         tr = self.truth
         _fill_row(self.recording.row(), core.m_st, core.m_cal, core.l_sf, core.l_si, core.l_cal, core.sup,
                   out.y1, out.y2, out.theta, tr[0], tr[1], tr[2], tr[3], out.model_bits, out.lda_bits,
-                  out.valve, out.pressure, self._mil, out.tick)  # fmt: skip
-        self.recording.row()[_I_DTC:] = self._dtc_row
+                  out.valve, out.pressure, self._mil, out.tick, out.valve_low)  # fmt: skip
+        self.recording.row()[_I_DTC:_I_LOW] = self._dtc_row
         self.recording.commit(now_ms / 1000.0)
 
     # ---- reporting ----
@@ -437,7 +443,7 @@ class MonitorEcu:
                 "status_frames": self.core.n_status, "status_frames_bad": self.core.n_status_bad,
                 "other_frames": self.frames_other, "host_errors": self.errors,
                 "alarms": self.core.alarms,
-                "dtcs": {dtc.dtc_to_str(st.code(i)): st.status(i) for i in range(3)},
+                "dtcs": {dtc.dtc_to_str(st.code(i)): st.status(i) for i in range(dtc.N_DTC)},
                 "mil": dtc.mil_on(st),
                 "obd_requests": self.obd.requests if self.obd else 0,
                 "mode06_refused": self.core.mode06_refused, "mode06_saturated": self.core.mode06_saturated,

@@ -83,7 +83,8 @@ PLOTS = {
     "r_rpm": Plot("Fig. 10 · speed residuals [rpm]", "rpm", (
         _s("model/r_n_rpm", "r_N", GREEN), _s("model/r_v_rpm", "r_v (baseline-removed, feeds the CUSUM)", PINK))),
     "cusum_v": Plot("model-based CUSUM, valve test [log-likelihood ratio]", "1", (
-        _s("model/cusum_valve", "valve CUSUM", PURPLE), _h("model/h_valve", "threshold h_valve"))),
+        _s("model/cusum_valve", "valve CUSUM, more air (P0507)", PURPLE),
+        _s("model/cusum_valve_low", "valve CUSUM, less air (P0506)", GOLD), _h("model/h_valve", "threshold h_valve"))),
     "cusum_p": Plot("model-based CUSUM, pressure test [log-likelihood ratio]", "1", (
         _s("model/cusum_pressure", "pressure CUSUM", CYAN), _h("model/h_pressure", "threshold h_pressure"))),
     "lda_z": Plot("data-driven · LDA projection of the frame means [1]", "1", (
@@ -128,6 +129,11 @@ LANE_SPEC = (
     ("valve", "decisions/dtc_valve", "{valve} test failing"),
     ("valve", "dtc/valve_pending", "{valve} pending"),
     ("valve", "dtc/valve_confirmed", "{valve} confirmed"),
+    ("valve", "model/valve_suspended", "valve test suspended (enable conditions)"),
+    ("valve", "decisions/model_valve_low", "model-based valve alarm, less air"),
+    ("valve", "decisions/dtc_valve_low", "{valve_low} test failing"),
+    ("valve", "dtc/valve_low_pending", "{valve_low} pending"),
+    ("valve", "dtc/valve_low_confirmed", "{valve_low} confirmed"),
     ("pressure", "truth/pressure_fault", "pressure fault (true onset)"),
     ("pressure", "decisions/model_pressure", "model-based pressure alarm"),
     ("pressure", "decisions/lda_pressure", "data-driven pressure alarm"),

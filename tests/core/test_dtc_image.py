@@ -44,7 +44,7 @@ def test_layout_of_a_fresh_image(cal):
     assert img[:28].hex() == head
     # first entry: code 0507, status 50, all counters and the freeze frame zero (coolant stored as C+40)
     assert img[28:52].hex() == "050750" + "00" * 14 + "28" + "00" * 6
-    assert img[100:110].hex() == "e1800300000000000000"
+    assert img[124:134].hex() == "e1800300000000000000"
     assert struct.unpack(">I", img[-4:])[0] == zlib.crc32(img[:-4])
 
 

@@ -34,9 +34,9 @@ def statuses(st):
 
 def test_fresh_memory_is_not_completed(cal):
     st = dtc.init(cal)
-    assert statuses(st) == [0x50, 0x50, 0x50]
+    assert statuses(st) == [0x50, 0x50, 0x50, 0x50]
     assert dtc.codes_with(st, dtc.CONFIRMED) == [] and dtc.permanent_codes(st) == []
-    assert [dtc.dtc_to_str(st.code(i)) for i in range(3)] == ["P0507", "P0106", "U0100"]
+    assert [dtc.dtc_to_str(st.code(i)) for i in range(dtc.N_DTC)] == ["P0507", "P0106", "U0100", "P0506"]
 
 
 def test_two_trip_confirmation_mil_off_and_aging(cal):
@@ -108,7 +108,7 @@ def test_clear_keeps_permanent_until_the_monitor_passes_again(cal):
     assert dtc.codes_with(st, dtc.CONFIRMED) == [0x0507, 0x0106]
     dtc.set_monitor_result(st, 0xE1, 0x80, 20.0, 0.0, 14.7)
     dtc.clear(st)
-    assert statuses(st) == [0x50, 0x50, 0x50]
+    assert statuses(st) == [0x50, 0x50, 0x50, 0x50]
     assert dtc.codes_with(st, dtc.CONFIRMED) == [] and dtc.freeze_frames(st) == []
     assert dtc.permanent_codes(st) == [0x0507, 0x0106]
     assert dtc.monitor_results(st)[0][3:] == (0, 0, 0)
@@ -188,7 +188,7 @@ def test_bad_index_is_reported_not_raised(cal):
     st = dtc.init(cal)
     assert dtc.report(st, 7, True, 0) == dtc.EV_BAD_INDEX
     assert dtc.report(st, -1, True, 0) == dtc.EV_BAD_INDEX
-    assert statuses(st) == [0x50, 0x50, 0x50]
+    assert statuses(st) == [0x50, 0x50, 0x50, 0x50]
 
 
 def test_cycle_start_while_open_counts_the_interrupted_cycle(cal):
@@ -208,7 +208,7 @@ def test_restart_inside_the_same_cycle_resumes_it(cal):
     assert status == dtc.IMG_OK and back.g[dtc.G_CYCLE_ID] == 7
     gen = back.generation
     ev = dtc.operation_cycle_start(back, cycle_id=7)
-    assert list(ev) == [dtc.EV_RESUMED] * 3 and back.generation == gen
+    assert list(ev) == [dtc.EV_RESUMED] * dtc.N_DTC and back.generation == gen
     assert back.status(dtc.VALVE) == 0x27  # still the first failing cycle: not confirmed
     dtc.report(back, dtc.VALVE, True, 10)
     assert back.status(dtc.VALVE) == 0x27
@@ -234,7 +234,7 @@ def test_generation_moves_only_with_persistent_changes(cal):
 
 @settings(max_examples=60, deadline=None)
 @given(
-    hst.lists(hst.tuples(hst.integers(0, 3), hst.integers(0, 2), hst.booleans(), hst.integers(0, 2000)), max_size=60)
+    hst.lists(hst.tuples(hst.integers(0, 3), hst.integers(0, dtc.N_DTC - 1), hst.booleans(), hst.integers(0, 2000)), max_size=60)
 )
 def test_jitted_kernels_match_the_python_reference(ops):
     """The numba kernels and their plain-Python bodies agree on random operation sequences."""
@@ -248,7 +248,7 @@ def test_jitted_kernels_match_the_python_reference(ops):
             rb = dtc._report_k.py_func(b.d, b.g, cal.c, idx, flag, tick, 22.0, 800.0, 0.0, 4.9, 80.0)
             assert ra == rb
         elif kind == 2:
-            ea, eb = np.zeros(3, np.int64), np.zeros(3, np.int64)
+            ea, eb = np.zeros(dtc.N_DTC, np.int64), np.zeros(dtc.N_DTC, np.int64)
             dtc._cycle_end_k(a.d, a.g, cal.c, flag, ea)
             dtc._cycle_end_k.py_func(b.d, b.g, cal.c, flag, eb)
             assert (ea == eb).all()

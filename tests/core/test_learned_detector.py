@@ -49,8 +49,11 @@ def healthy_cycle():
 def test_healthy_cycle_learns_a_valid_baseline(healthy_cycle):
     lv = healthy_cycle
     assert lv[model_fdi.L_VALID] == 1.0 and lv[model_fdi.L_BHAT] == 0.0
-    assert 8.0 < lv[model_fdi.L_BASE] < 25.0  # kv0 = 0.97: about +15 rpm of r_N, +0.5 kPa of r_p
-    assert 0.25 < lv[model_fdi.L_RPOFF] < 0.8
+    # kv0 = 0.97: the manifold model's valve-flow factor takes it (1 / kv - 1: +0.011 at the cold key-on, where
+    # the cold engine's volumetric efficiency is 2 % higher, +0.024 at 40 s; the factor follows in 60 s), so
+    # little is left for the r_N baseline and the r_p offset
+    assert 0.008 < lv[model_fdi.L_GDEV] < 0.03
+    assert abs(lv[model_fdi.L_BASE]) < 8.0 and abs(lv[model_fdi.L_RPOFF]) < 0.25
 
 
 def test_valve_fault_from_key_on_detected_only_with_learned_values(healthy_cycle):
@@ -149,9 +152,10 @@ def test_plain_reset_unchanged_and_invalid_values_start_cold(healthy_cycle):
     cases = {
         "reset": lambda st, ist: model_fdi.reset(st, ist),
         "nothing learned": lambda st, ist: model_fdi.reset_learned(st, ist, CAL, np.zeros(model_fdi.NL)),
-        "not valid": lambda st, ist: model_fdi.reset_learned(st, ist, CAL, np.array([30.0, 1.0, 0.0, 0.0])),
-        "nan": lambda st, ist: model_fdi.reset_learned(st, ist, CAL, np.array([np.nan, np.nan, np.nan, 1.0])),
-        "out of range": lambda st, ist: model_fdi.reset_learned(st, ist, CAL, np.array([500.0, 0.1, 99.0, 1.0])),
+        "not valid": lambda st, ist: model_fdi.reset_learned(st, ist, CAL, np.array([30.0, 1.0, 0.0, 0.0, 0.0])),
+        "nan": lambda st, ist: model_fdi.reset_learned(st, ist, CAL, np.full(model_fdi.NL, np.nan)),
+        "out of range": lambda st, ist: model_fdi.reset_learned(st, ist, CAL,
+                                                                np.array([500.0, 0.1, 99.0, 1.0, 9.0])),  # fmt: skip
     }
     for name, prepare in cases.items():
         dec, st, ist = run(prepare)

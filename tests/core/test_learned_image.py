@@ -9,12 +9,12 @@ import pytest
 from idlemon.firmware.core import dtc, learned_image, model_fdi
 from idlemon.firmware.host.nvm import LearnedNvm
 
-VALUES = np.array([14.25, 0.5, 1.796875, 1.0])  # exact in float32
+VALUES = np.array([14.25, 0.5, 1.796875, 1.0, -0.03125])  # exact in float32
 
 
 def test_round_trip_and_layout():
     img = learned_image.to_image(VALUES, captures=7)
-    assert len(img) == learned_image.SIZE == 36
+    assert len(img) == learned_image.SIZE == 40
     assert img[:4] == b"ILRN" and img[4] == learned_image.LAYOUT_VERSION and img[5] == model_fdi.NL
     assert struct.unpack(">I", img[-4:])[0] == dtc.crc32(img[:-4])
     vals, status = learned_image.from_image(img)
@@ -33,12 +33,13 @@ def _recrc(body: bytes) -> bytes:
         (lambda b: b[:-1], learned_image.IMG_BAD_SIZE),
         (lambda b: b"IDTC" + b[4:], learned_image.IMG_BAD_MAGIC),
         (lambda b: b[:20] + bytes([b[20] ^ 0x01]) + b[21:], learned_image.IMG_BAD_CRC),
-        (lambda b: _recrc(b[:4] + b"\x02" + b[5:]), learned_image.IMG_FOREIGN),  # another layout version
+        (lambda b: _recrc(b[:4] + b"\x01" + b[5:]), learned_image.IMG_FOREIGN),  # another layout version
         (lambda b: _recrc(b[:8] + struct.pack(">I", learned_image.cal_fingerprint() ^ 1) + b[12:]),
          learned_image.IMG_FOREIGN),
-        (lambda b: learned_image.to_image([np.nan, 0.0, 0.0, 1.0]), learned_image.IMG_BAD_VALUE),
-        (lambda b: learned_image.to_image([0.0, 0.0, 25.0, 1.0]), learned_image.IMG_BAD_VALUE),
-        (lambda b: learned_image.to_image([0.0, 0.0, 0.0, 0.5]), learned_image.IMG_BAD_VALUE),
+        (lambda b: learned_image.to_image([np.nan, 0.0, 0.0, 1.0, 0.0]), learned_image.IMG_BAD_VALUE),
+        (lambda b: learned_image.to_image([0.0, 0.0, 25.0, 1.0, 0.0]), learned_image.IMG_BAD_VALUE),
+        (lambda b: learned_image.to_image([0.0, 0.0, 0.0, 0.5, 0.0]), learned_image.IMG_BAD_VALUE),
+        (lambda b: learned_image.to_image([0.0, 0.0, 0.0, 1.0, 0.75]), learned_image.IMG_BAD_VALUE),  # factor +75 %
     ],
 )
 def test_bad_images_are_reported_and_give_nothing(mutate, status):
@@ -52,7 +53,7 @@ def test_file_round_trip_and_writes_only_changes(tmp_path):
     nv = LearnedNvm(path)
     assert nv.load() == (None, learned_image.IMG_EMPTY) and "learns from scratch" in nv.load_message
     assert nv.save(VALUES) and not nv.save(VALUES)  # unchanged: not written again
-    other = np.array([-10.5, -0.25, 0.0, 0.0])
+    other = np.array([-10.5, -0.25, 0.0, 0.0, 0.0])
     assert nv.save(other) and nv.writes == 2
     assert not (tmp_path / "dtc.bin.learn.tmp").exists()
     again = LearnedNvm(path)

@@ -46,9 +46,11 @@ def test_matches_reference(fig3_faulty):
     ref = RefModelFdi()
     worst = {"rp": 0.0, "rn": 0.0, "rv": 0.0, "rpb": 0.0}
     for i in range(k):
-        alarms, _ = ref.step(float(y1[i]), float(y2[i]), float(th[i]), i)
-        assert bool(dec[i] & model_fdi.D_VALVE) == alarms["valve"], i
+        alarms, status = ref.step(float(y1[i]), float(y2[i]), float(th[i]), i)
+        assert bool(dec[i] & model_fdi.D_VALVE) == alarms["valve_up"], i
+        assert bool(dec[i] & model_fdi.D_VALVE_LOW) == alarms["valve_lo"], i
         assert bool(dec[i] & model_fdi.D_PRESS) == alarms["pressure"], i
+        assert bool(dec[i] & model_fdi.D_SUSP) == (status == "suspended"), i
         cols = (("rp", model_fdi.F_RP), ("rn", model_fdi.F_RN), ("rv", model_fdi.F_RV), ("rpb", model_fdi.F_RPB))
         for key, col in cols:
             worst[key] = max(worst[key], abs(getattr(ref, key) - out[i, col]))

@@ -60,9 +60,9 @@ def test_01_monitor_status_fresh_and_with_dtcs(fresh, three_confirmed):
     # fresh: MIL off, 0 DTCs; CCM supported (04) and not complete since clear (40)
     assert ask("01 01", fresh) == "41 01 00 44 00 00"
     assert ask("01 41", fresh) == "41 41 00 44 00 00"
-    # three confirmed with MIL: A = 80 | 3; every test completed since clear and this cycle
-    assert ask("01 01", three_confirmed) == "41 01 83 04 00 00"
-    assert ask("01 41", three_confirmed) == "41 41 00 04 00 00"
+    # three confirmed with MIL: A = 80 | 3; the P0506 test has not completed (40): the CCM is not ready
+    assert ask("01 01", three_confirmed) == "41 01 83 44 00 00"
+    assert ask("01 41", three_confirmed) == "41 41 00 44 00 00"
 
 
 def test_01_values(fresh):
@@ -202,7 +202,8 @@ def test_22_records(three_confirmed):
     st = three_confirmed
     assert ask("22 FD 00", st) == "62 FD 00 " + struct.pack(">IIII", 23600, 3, 1, 2).hex(" ").upper()
     # per DTC: code, status AF (confirmed, MIL), 1 failing cycle ended, 0 passing, 0 warm-ups, permanent 1
-    assert ask("22 FD 01", st) == "62 FD 01 03 05 07 AF 01 00 00 01 01 06 AF 01 00 00 01 C1 00 AF 01 00 00 01"
+    assert ask("22 FD 01", st) == ("62 FD 01 04 05 07 AF 01 00 00 01 01 06 AF 01 00 00 01 C1 00 AF 01 00 00 01"
+                                   " 05 06 50 00 00 00 00")  # P0506: not completed, nothing stored
     assert ask("22 FD 03", st) == "7F 22 31"
     assert ask("22 FD", st) == "7F 22 13"
 

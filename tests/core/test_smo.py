@@ -14,7 +14,7 @@ import linear_plant  # noqa: E402
 
 
 def _run(p_meas, p_true, n, u):
-    cu, cs = uio.make_cal(), smo.make_cal()
+    cu, cs = uio.make_cal(manifold_model="linear"), smo.make_cal(manifold_model="linear")
     su, ss = np.zeros(uio.NS), np.zeros(smo.NS)
     uio.init(su, cu, p_meas[0], n[0])
     smo.init(ss, cs, p_true[0], n[0])

@@ -47,7 +47,8 @@ def test_19_42_wwh_obd_confirmed_and_pending(confirmed, fresh):
     assert ask("19 42 33 04 FF", confirmed) == "59 42 33 FF E0 04 " + recs
     assert ask("19 42 33 08 FF", fresh) == "59 42 33 FF E0 04"  # none confirmed: header only
     assert ask("19 42 33 08 20", confirmed) == "59 42 33 FF E0 04"  # severity mask misses 40
-    assert ask("19 42 33 10 FF", fresh) == "59 42 33 FF E0 04 40 05 07 00 50 40 01 06 00 50 40 C1 00 00 50"
+    assert ask("19 42 33 10 FF", fresh) == ("59 42 33 FF E0 04 40 05 07 00 50 40 01 06 00 50 40 C1 00 00 50"
+                                             " 40 05 06 00 50")  # P0506 too: not completed
 
 
 def test_19_42_other_group_and_length(confirmed):
@@ -69,11 +70,11 @@ def test_19_55_permanent_survives_a_clear(confirmed):
 def test_19_01_02_0a(confirmed, fresh):
     assert ask("19 01 08", confirmed) == "59 01 FF 04 00 03"
     assert ask("19 01 01", fresh) == "59 01 FF 04 00 00"
-    assert ask("19 01 50", fresh) == "59 01 FF 04 00 03"
+    assert ask("19 01 50", fresh) == "59 01 FF 04 00 04"  # four DTCs not completed
     assert ask("19 02 08", confirmed) == "59 02 FF 05 07 00 AF 01 06 00 AF C1 00 00 AF"
     assert ask("19 02 08", fresh) == "59 02 FF"
     assert ask("19 02 00", confirmed) == "59 02 FF"  # mask 0 matches nothing
-    assert ask("19 0A", fresh) == "59 0A FF 05 07 00 50 01 06 00 50 C1 00 00 50"
+    assert ask("19 0A", fresh) == "59 0A FF 05 07 00 50 01 06 00 50 C1 00 00 50 05 06 00 50"
 
 
 def test_19_03_04_snapshot_is_the_freeze_frame(confirmed, fresh):
@@ -136,7 +137,7 @@ def test_22_pid_dids_are_service_01(fresh, confirmed):
     assert ask("22 F4 0C F4 0B F4 05", fresh) == "62 F4 0C 0C 82 F4 0B 16 F4 05 7D"
     assert ask("01 0C 0B 05", fresh) == "41 0C 0C 82 0B 16 05 7D"
     assert ask("22 F4 00", fresh) == "62 F4 00 88 38 00 11"
-    assert ask("22 F4 01", confirmed) == "62 F4 01 83 04 00 00"
+    assert ask("22 F4 01", confirmed) == "62 F4 01 83 44 00 00"  # the P0506 test has not run: CCM not ready
     assert ask("22 F4 0C F4 02 F4 0D", fresh) == "62 F4 0C 0C 82 F4 0D 00"  # unsupported DID left out
     no_map = dataclasses.replace(LIVE, map_kpa=float("nan"))
     assert ask("22 F4 0B", fresh, live=no_map) == "7F 22 31"
@@ -200,8 +201,8 @@ def test_protocol_selection(confirmed):
     assert ask("03", confirmed, ucal=only_j1979) == "43 03 05 07 01 06 C1 00"
     assert ask("03", confirmed, ucal=only_uds) == "7F 03 11"
     assert ask("01 00", confirmed, functional=True, ucal=only_uds) is None
-    assert ask("22 F4 01", confirmed, ucal=only_uds) == "62 F4 01 83 04 00 00"
-    assert ask("22 FD 01", confirmed, ucal=only_uds)[:11] == "62 FD 01 03"
+    assert ask("22 F4 01", confirmed, ucal=only_uds) == "62 F4 01 83 44 00 00"
+    assert ask("22 FD 01", confirmed, ucal=only_uds)[:11] == "62 FD 01 04"
     assert ask("03", confirmed) == "43 03 05 07 01 06 C1 00"  # both (default)
 
 

@@ -13,7 +13,7 @@ import linear_plant  # noqa: E402
 
 
 def _run(p, n, u, dtype=np.float64):
-    cal = uio.make_cal(dtype)
+    cal = uio.make_cal(dtype, manifold_model="linear")
     st = np.zeros(uio.NS, dtype)
     uio.init(st, cal, dtype(p[0]), dtype(n[0]))
     t_raw, t_f, pu = (np.empty(p.size) for _ in range(3))

@@ -123,8 +123,8 @@ def test_cli_every_action(virtual_bus, capsys):
     assert tests[2]["completed"] is False
     assert cli.main(base + ["status", "--json"]) == 0
     status = json.loads(capsys.readouterr().out)
-    assert status["since_clear"] == dict(mil=True, ccm_supported=True, ccm_incomplete=False, dtc_count=3)
-    assert [r["status"] for r in status["dtc_records"]] == ["AF", "AF", "AF"]
+    assert status["since_clear"] == dict(mil=True, ccm_supported=True, ccm_incomplete=True, dtc_count=3)
+    assert [r["status"] for r in status["dtc_records"]] == ["AF", "AF", "AF", "50"]  # P0506 not completed
     assert cli.main(base + ["vin", "--json"]) == 0
     vin = json.loads(capsys.readouterr().out)
     assert vin["vin"] == "5DLMNTRS7S7000063" and vin["ecu_name"] == "ECM-IdleMonitor" and len(vin["cvn"]) == 8

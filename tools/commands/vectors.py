@@ -76,7 +76,7 @@ def _composed_names(model_fdi, IC, uio, smo, cusum) -> tuple[list[str], list[str
     """Names of the composition's float state, int state and cal entries, blocks' entries prefixed."""
     f = _layout_names(model_fdi, "F_", model_fdi.NF)
     blocks = ((uio, model_fdi.F_UIO, "UIO_"), (smo, model_fdi.F_SMO, "SMO_"), (cusum, model_fdi.F_CV, "CV_"),
-              (cusum, model_fdi.F_CP, "CP_"))  # fmt: skip
+              (cusum, model_fdi.F_CP, "CP_"), (cusum, model_fdi.F_CVL, "CVL_"), (cusum, model_fdi.F_CPL, "CPL_"))  # fmt: skip
     for mod, off, pre in blocks:
         for i, nm in enumerate(_layout_names(mod, "S_", mod.NS)):
             f[off + i] = pre + nm
@@ -86,7 +86,8 @@ def _composed_names(model_fdi, IC, uio, smo, cusum) -> tuple[list[str], list[str
     k = _layout_names(model_fdi, "K_", model_fdi.NC)
     blocks = ((IC, model_fdi.K_IC, "IC_", IC.NC), (uio, model_fdi.K_UIO, "UIO_", uio.NC),
               (smo, model_fdi.K_SMO, "SMO_", smo.NC), (cusum, model_fdi.K_CV, "CV_", cusum.NC),
-              (cusum, model_fdi.K_CP, "CP_", cusum.NC))  # fmt: skip
+              (cusum, model_fdi.K_CP, "CP_", cusum.NC), (cusum, model_fdi.K_CVL, "CVL_", cusum.NC),
+              (cusum, model_fdi.K_CPL, "CPL_", cusum.NC))  # fmt: skip
     for mod, off, pre, n in blocks:
         for i, nm in enumerate(_layout_names(mod, "C_", n)):
             k[off + i] = pre + nm
@@ -209,7 +210,8 @@ Files (block -> columns per frame):
 - `cusum_valve.csv`, `cusum_pressure.csv`: firmware_py/core/cusum.py `step(st, cal, r)` from `init`;
   frame, r (rpm / kPa), out_alarm (0/1), st_S_S.
 - `model_fdi.csv`: firmware_py/core/model_fdi.py `step(st, ist, cal, y1, y2, theta, tick)` from `reset`;
-  frame, tick, y1, y2, theta, out_decision (bits 1 valve, 2 pressure, 4 rejected, 8 held), st_*, ist_*.
+  frame, tick, y1, y2, theta, out_decision (bits 1 valve more air, 2 pressure, 4 rejected, 8 held, 16 valve
+  less air, 32 valve test suspended), st_*, ist_*.
 - `bad_frames.csv`: the bad input injected into input_check.csv and model_fdi.csv (frame, what).
 - `*_cal.csv`: the block's constant array (index, name, value).
 
