@@ -93,7 +93,7 @@ def test_read_dtc_information(rig):
         (0x050700, 0xAF, True), (0x010600, 0xAF, True), (0xC10000, 0xAF, True)]  # fmt: skip
     assert [x.id for x in client.get_dtc_by_status_mask(0x04).service_data.dtcs] == [0x050700, 0x010600, 0xC10000]
     assert client.get_number_of_dtc_by_status_mask(0x08).service_data.dtc_count == 3
-    assert [x.id for x in client.get_supported_dtc().service_data.dtcs] == [0x050700, 0x010600, 0xC10000]
+    assert [x.id for x in client.get_supported_dtc().service_data.dtcs] == [0x050700, 0x010600, 0xC10000, 0x050600]
 
     ids = client.get_dtc_snapshot_identification().service_data.dtcs
     assert [(x.id, x.snapshots) for x in ids] == [(0x010600, [0]), (0x050700, [0]), (0xC10000, [0])]
