@@ -66,7 +66,7 @@ def _engine(table, r0, n_cycles, mcal, lcal, ical, fail_k, first, qual, stall, b
                 for m in range(2):
                     for j in range(2):
                         if m == MODEL:
-                            on = (d & (M.D_VALVE if j == 0 else M.D_PRESS)) != 0
+                            on = (d & ((M.D_VALVE | M.D_VALVE_LOW) if j == 0 else M.D_PRESS)) != 0
                         else:
                             on = lsi[D.I_ALARM_V if j == 0 else D.I_ALARM_P] >= 0
                         if on:
