@@ -46,7 +46,7 @@ _DECISIONS = ("decisions/model_valve", "decisions/model_pressure",
               *(f"decisions/{n}" for n in lda_detector.DECISIONS), "decisions/dtc_valve", "decisions/dtc_pressure",
               "dtc/mil")  # fmt: skip
 _DTC_STATES = tuple(f"dtc/{n}_{s}" for n in dtc.ENTRY_NAMES for s in ("pending", "confirmed"))  # host-written
-_LOWER = ("model/cusum_valve_low", "model/valve_suspended", "decisions/model_valve_low", "decisions/dtc_valve_low")
+_LOWER = ("model/cusum_valve_low", "decisions/valve_suspended", "decisions/model_valve_low", "decisions/dtc_valve_low")
 CHANNELS = (
     *_SIGNALS, *_TRUTH, *(f"model/{n}" for n in model_fdi.TELEMETRY), *(f"lda/{n}" for n in lda_detector.TELEMETRY),
     *_DECISIONS, *(f"supervision/{n}" for n in SV.TELEMETRY), *_DTC_STATES, *_LOWER,

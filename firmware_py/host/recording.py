@@ -129,7 +129,7 @@ LANE_SPEC = (
     ("valve", "decisions/dtc_valve", "{valve} test failing"),
     ("valve", "dtc/valve_pending", "{valve} pending"),
     ("valve", "dtc/valve_confirmed", "{valve} confirmed"),
-    ("valve", "model/valve_suspended", "valve test suspended (enable conditions)"),
+    ("valve", "decisions/valve_suspended", "valve test suspended (enable conditions)"),
     ("valve", "decisions/model_valve_low", "model-based valve alarm, less air"),
     ("valve", "decisions/dtc_valve_low", "{valve_low} test failing"),
     ("valve", "dtc/valve_low_pending", "{valve_low} pending"),
