@@ -37,10 +37,10 @@ def test_crc32_matches_zlib():
 
 def test_layout_of_a_fresh_image(cal):
     img = dtc.to_image(dtc.init(cal))
-    assert len(img) == dtc.image_size(cal) == 28 + 3 * 24 + 3 * 10 + 4
-    # magic, version 3, 3 DTCs, 3 tests, 0 | generation 0 | next FF sequence 1 | warm-ups 0, not in a cycle, 0 |
+    assert len(img) == dtc.image_size(cal) == 28 + 4 * 24 + 4 * 10 + 4
+    # magic, version 3, 4 DTCs, 4 tests, 0 | generation 0 | next FF sequence 1 | warm-ups 0, not in a cycle, 0 |
     # 0 cycles | no cycle id
-    head = "494454430303030000000000000000010000000000000000ffffffff"
+    head = "494454430304040000000000000000010000000000000000ffffffff"
     assert img[:28].hex() == head
     # first entry: code 0507, status 50, all counters and the freeze frame zero (coolant stored as C+40)
     assert img[28:52].hex() == "050750" + "00" * 14 + "28" + "00" * 6

@@ -135,14 +135,14 @@ def test_dtc_lists_three_codes(three_confirmed):
 def test_clear(three_confirmed):
     st = three_confirmed
     assert dtc.set_monitor_result(st, 0xE1, 0x80, 3.5, 0.0, 1.0) == dtc.MON_OK  # P0507 failed: published
-    assert ask("06 E1", st) == "46 E1 80 03 01 5E 00 00 00 64"
+    assert ask("06 E1", st) == "46 E1 80 03 01 5E 00 00 00 64" + " E1 81 03 00 00 00 00 00 00"  # 81: P0506's, not completed
     assert ask("04", st, functional=True) == "44"
     assert ask("03", st) == "43 00"
     assert ask("07", st) == "47 00"
     assert ask("0A", st) == "4A 03 05 07 01 06 C1 00"  # permanent DTCs survive
     assert ask("01 01", st) == "41 01 00 44 00 00"
     assert ask("02 02 00", st) == "42 02 00 00 00"
-    assert ask("06 E1", st) == "46 E1 80 03 00 00 00 00 00 00"
+    assert ask("06 E1", st) == "46 E1 80 03 00 00 00 00 00 00 E1 81 03 00 00 00 00 00 00"
     assert ask("04 00", st) == "7F 04 12"
 
 
@@ -166,7 +166,7 @@ def test_06_bitmaps(fresh):
 def test_06_results(fresh):
     st = fresh
     dtc.set_monitor_result(st, 0xE1, 0x80, 0.35, 0.0, 1.0)  # 35 = 00 23, 100 = 00 64
-    assert ask("06 E1", st) == "46 E1 80 03 00 23 00 00 00 64"
+    assert ask("06 E1", st) == "46 E1 80 03 00 23 00 00 00 64" + " E1 81 03 00 00 00 00 00 00"
     dtc.set_monitor_result(st, 0xE3, 0x80, 12.0, 0.0, 1250.0)  # 1250 = 04 E2
     assert ask("06 E3", st) == "46 E3 80 10 00 0C 00 00 04 E2"
     assert ask("06 E2", st) == "46 E2 80 03 00 00 00 00 00 00"
