@@ -84,7 +84,7 @@ def test_monitor_mode06_agrees_with_every_dtc_through_two_faulty_cycles():
     st = core.dtc
     assert confirmed[1] == [0x0507, 0x0106] and st.status(dtc.LOST_COMM) & dtc.PENDING
     assert seen_failed == {dtc.VALVE, dtc.PRESSURE, dtc.LOST_COMM}  # every test was seen failing ...
-    assert seen_passed == {dtc.VALVE, dtc.PRESSURE, dtc.LOST_COMM}  # ... and passing, always with its DTC
+    assert seen_passed == {dtc.VALVE, dtc.PRESSURE, dtc.LOST_COMM, dtc.VALVE_LOW}  # ... and passing (P0506 too)
     assert core.mode06_refused == 0 and checks > 500
     assert obd_service.handle(b"\x04", False, st) == b"\x44"
     assert set(verdicts(st).values()) == {None}  # cleared: every test "not completed"
@@ -98,7 +98,8 @@ def test_scalings_fit_the_values():
     dtc.operation_cycle_start(st)
     dtc.report(st, dtc.VALVE, True, 0)
     assert dtc.set_monitor_result(st, 0xE1, 0x80, 1486.4 / 743.2, 0.0, 1.0) == dtc.MON_OK
-    assert obd_service.handle(b"\x06\xe1", False, st).hex(" ").upper() == "46 E1 80 03 00 C8 00 00 00 64"
+    assert obd_service.handle(b"\x06\xe1", False, st).hex(" ").upper() == ("46 E1 80 03 00 C8 00 00 00 64"
+                                                                          " E1 81 03 00 00 00 00 00 00")  # P0506
 
 
 def test_random_memories_never_contradict_mode06():

@@ -40,7 +40,8 @@ def test_request_answered_before_the_sensor_backlog(request, own_path):
             time.sleep(0.05)
         while (m := tester.recv(timeout=10.0)) is not None and m.arbitration_id != 0x7E8:
             pass
-        assert m is not None and m.data.hex(" ").upper() == "06 41 01 83 04 00 00 55"  # MIL on, 3 DTCs
+        # MIL on, 3 DTCs; the CCM bit 40 is set until the P0506 test (not in the stored memory) first reports
+        assert m is not None and m.data.hex(" ").upper() in ("06 41 01 83 04 00 00 55", "06 41 01 83 44 00 00 55")
         assert mon.wait_received(3000)
         behind = sum(1 for t in done if t > m.timestamp)  # sensor frames taken after the answer was sent
         if own_path:
