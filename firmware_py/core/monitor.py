@@ -332,6 +332,7 @@ class MonitorCore:
         lv.frame_gaps = c["timeouts"] + c["resyncs"] + c["late"]
         lv.alarms = self.alarms
         lv.supervision = tuple(c[name] for name in obd_service.SUPERVISION_FIELDS)
+        lv.enable = (int(self.m_ist[model_fdi.I_N_TESTED]), int(self.m_ist[model_fdi.I_N_SUSP]))
         if not (sensors_stale or status_stale):
             return lv
         nan = float("nan")  # a copy: the live values the DTC memory's freeze frames take stay as they are

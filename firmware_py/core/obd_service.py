@@ -35,6 +35,8 @@ DID_COUNTERS = 0xFD00
 DID_DTC_RECORDS = 0xFD01
 DID_FREEZE_FRAMES = 0xFD02
 DID_SUPERVISION = 0xFD03  # frame supervision counters by reason, SUPERVISION_FIELDS order, u32 each
+DID_ENABLE = 0xFD04  # IAC valve monitor enable statistics of this operation cycle: frames tested, suspended (u32)
+ENABLE_FIELDS = ("valve_frames_tested", "valve_frames_suspended")
 SUPERVISION_FIELDS = ("rx", "used", "wrong_dlc", "wrong_crc", "repeated", "out_of_range", "lost_frames",
                       "late", "timeouts", "resyncs")  # fmt: skip
 
@@ -58,6 +60,7 @@ class Live:
     frame_gaps: int = 0
     alarms: int = 0
     supervision: tuple = ()  # SUPERVISION_FIELDS values (empty: this ECU has no frame supervision)
+    enable: tuple = ()  # ENABLE_FIELDS values (empty: this ECU reports no enable statistics)
 
 
 @dataclass(frozen=True)
@@ -306,6 +309,8 @@ def _did_record(did: int, st, live) -> bytes | None:
         return struct.pack(">IIII", *vals)
     if did == DID_SUPERVISION and len(live.supervision) == len(SUPERVISION_FIELDS):
         return struct.pack(">" + "I" * len(SUPERVISION_FIELDS), *(int(v) & 0xFFFFFFFF for v in live.supervision))
+    if did == DID_ENABLE and len(live.enable) == len(ENABLE_FIELDS):
+        return struct.pack(">II", *(min(max(int(v), 0), 0xFFFFFFFF) for v in live.enable))
     if did == DID_DTC_RECORDS:
         out = bytearray((dtc.N_DTC,))
         for i in range(dtc.N_DTC):

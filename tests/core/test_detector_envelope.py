@@ -6,8 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from idlemon.firmware.core import model_fdi
-from idlemon.firmware.core import smo, uio
+from idlemon.firmware.core import model_fdi, smo, uio
 from idlemon.simbench import plant
 from idlemon.simbench import scenarios as S
 

@@ -6,7 +6,6 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 from idlemon.firmware.core import dtc, monitor
 from idlemon.firmware.host import lda_cal

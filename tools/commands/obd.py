@@ -166,6 +166,16 @@ def _status(client, functional, _):
     if sup is not None:
         result["frame_supervision"] = sup
         lines.append("frame supervision: " + ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in sup.items()))
+    try:
+        ena = oc.decode_enable(_ask(client, b"\x22\xfd\x04", functional))
+    except (NoData, oc.ObdError):
+        ena = None  # an ECU without enable statistics
+    if ena is not None:
+        result["valve_test_enable"] = ena
+        lines.append(
+            f"IAC valve test this cycle: {ena['valve_frames_tested']} frames tested, "
+            f"{ena['valve_frames_suspended']} suspended ({ena['valve_suspended_pct']} %)"
+        )
     return result, "\n".join(lines)
 
 

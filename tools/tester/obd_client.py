@@ -325,6 +325,14 @@ def decode_supervision(ans: bytes) -> dict:
     return dict(zip(names, struct.unpack_from(">" + "I" * len(names), ans, 3), strict=True))
 
 
+def decode_enable(ans: bytes) -> dict:
+    """DID FD04: the IAC valve monitor's frames tested and suspended this operation cycle, and the suspended %."""
+    tested, suspended = struct.unpack_from(">II", ans, 3)
+    total = tested + suspended
+    return dict(valve_frames_tested=tested, valve_frames_suspended=suspended,
+                valve_suspended_pct=round(100.0 * suspended / total, 2) if total else 0.0)  # fmt: skip
+
+
 def decode_vehicle_info(ans: bytes) -> str | bytes:
     data = ans[3:]
     if ans[1] in (0x02, 0x04, 0x0A):
