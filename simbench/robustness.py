@@ -714,6 +714,7 @@ def kill_soak(path, kills: int, seed: int = 0, max_delay_s: float = 0.25) -> dic
     After each kill: the image must load (IMG_OK once anything was written), its generation must be at least
     the last acknowledged write's, and every DTC acknowledged as confirmed must still be confirmed."""
     import os
+    import select
     import signal
     import time
 
@@ -735,10 +736,18 @@ def kill_soak(path, kills: int, seed: int = 0, max_delay_s: float = 0.25) -> dic
             finally:
                 os._exit(3)
         os.close(w)
+        chunks = []  # the random window opens once the child has loaded its image, whatever the machine's speed
+        while b"\n" not in b"".join(chunks) and select.select([r], [], [], 60.0)[0]:
+            b = os.read(r, 65536)
+            if not b:
+                break
+            chunks.append(b)
+        if b"\n" not in b"".join(chunks):
+            out["hangs"] += 1
+            out["problems"].append(f"kill {k}: the monitor did not load its image within 60 s")
         time.sleep(rng.uniform(0.0, max_delay_s))
         os.kill(pid, signal.SIGKILL)
         _, status = os.waitpid(pid, 0)
-        chunks = []
         while True:
             b = os.read(r, 65536)
             if not b:

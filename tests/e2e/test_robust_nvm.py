@@ -44,9 +44,12 @@ def test_sigkill_at_random_points_loses_no_confirmed_dtc(tmp_path):
                           "--seed", "4"], capture_output=True, text=True, timeout=120)  # fmt: skip
     assert out.returncode == 0, out.stderr
     res = json.loads(out.stdout)
-    assert res["kills"] == 25 and res["crashes"] == 0
+    assert res["kills"] == 25 and res["crashes"] == 0 and res["hangs"] == 0
     assert res["problems"] == [] and res["lost_dtcs"] == 0 and res["bad_images"] == 0
-    assert res["acked_writes"] > 2 * 25  # the kills land while the monitor is writing
+    assert sum(res["load_statuses"].values()) == 25  # every monitor had loaded its image when it was killed
+    # the kills land while the monitor is writing: the random window opens once the monitor has loaded its image,
+    # so a slow machine does not spend it on the start (measured: about 170 writes for these 25 kills)
+    assert res["acked_writes"] > 2 * 25
     assert res["last_confirmed_mask"] == 0b011  # P0507 and P0106 confirmed along the way (U0100 never)
 
 
