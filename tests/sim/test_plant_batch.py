@@ -72,11 +72,19 @@ def test_stall_is_reported():
 
 def test_whole_validation_test_set_no_stall_and_model_validity():
     sc = S.validation_test_set(seed=0, n_runs=2000)
-    b = plant.simulate_batch(sc.table, keep_truth=True)
-    assert not b.stalled.any()
-    assert b.theta.max() < 15.0
-    assert b.pm.max() < 52.7  # choked throttle flow holds below 0.528 P0
-    assert b.n.max() < 1400.0  # the simulator's stated validity range
+    # every run, a slice of 250 at a time (the runs are independent, bit-identical whatever the batch: the first
+    # test): the truth of all 2000 at once is 1.9 GB, whose allocation took more time than the simulation
+    stalled, theta, pm, n = [], [], [], []
+    for i in range(0, len(sc.table), 250):
+        b = plant.simulate_batch(sc.table[i : i + 250], keep_truth=True)
+        stalled.append(b.stalled.any())
+        theta.append(b.theta.max())
+        pm.append(b.pm.max())
+        n.append(b.n.max())
+    assert len(stalled) == 8 and not any(stalled)
+    assert max(theta) < 15.0
+    assert max(pm) < 52.7  # choked throttle flow holds below 0.528 P0
+    assert max(n) < 1400.0  # the simulator's stated validity range
 
 
 def test_mixed_durations_rejected():
