@@ -390,6 +390,7 @@ def _kills_phase(n: int, seed: int, out: dict) -> None:
     out["tried"]["kills"] = res["kills"]
     out["lost_dtcs"] += res["lost_dtcs"]
     out["crashes"] += res["crashes"]
+    out["hangs"] += res["hangs"]
     out["kills"] = {k: res[k] for k in ("acked_writes", "bad_images", "load_statuses", "learned_load_statuses",
                                         "last_confirmed_mask")}  # fmt: skip
     out["examples"] += res["problems"][:5]
