@@ -159,6 +159,8 @@ TABLE: dict[str, dict[str, Cal]] = {
         Cal("n_gate", 20.0, "rpm", "scaled", "frames with mean speed this far below 800 rpm are transients, skipped"),
         Cal("n_gate_hi", 60.0, "rpm", "scaled", "... or this far above (a valve fault's own bump, 30-42 rpm, passes)"),
         Cal("hold", 4, "frames", "raw", "frames also skipped after a transient (its tail)"),
+        Cal("learn_min_frames", 40, "frames", "raw",
+            "frames (10 s) a run's reference must have been in use to be kept as a learned value"),
     ),
     "dtc": _section(
         # DTC memory (firmware_py/core/dtc.py). Codes in J2012 text form; the doc string is the description.
@@ -203,6 +205,9 @@ TABLE: dict[str, dict[str, Cal]] = {
             "detector whose decision drives P0106: model, lda, either (OR), both (AND)"),
         Cal("report_every_ms", 50, "ms", "scaled",
             "test results go to the DTC memory when they change and at least this often (its debouncing is in ms)"),
+        Cal("warmup_rise_c", 22.0, "degC", "scaled",
+            "a warm-up cycle: coolant rose at least this much in the cycle (J1979 / CARB definition) ..."),
+        Cal("warmup_min_c", 71.0, "degC", "scaled", "... and reached at least this temperature"),
         Cal("keep_learned", 1, "bool", "raw",
             "1 = the model-based detector's learned values (baseline, sensor bias) carry over to the next "
             "operation cycle (kept in keep-alive memory, forgotten at a DTC clear); 0 = cold start every cycle"),

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+from idlemon.firmware.core import csem
 from idlemon.firmware.core.errors import ConfigError
 
 # --- status byte bits -------------------------------------------------------------------------------------
@@ -240,7 +241,7 @@ def make_cal(table=None) -> DtcCal:
             ms = float(get(key + name))
             if not 0 <= ms <= 3.6e6:
                 raise ConfigError(f"dtc.{key}{name}", f"{ms!r} must be in [0, 3600000] ms")
-            c[i, field] = int(round(ms / tick_ms))
+            c[i, field] = csem.round_half_up(ms / tick_ms)
         c[i, C_CONFIRM] = get_int("confirm_cycles", 1, 255)
         c[i, C_MIL_OFF] = get_int("mil_off_cycles", 1, 255)
         c[i, C_ERASE] = get_int("erase_warmups", 1, 255)
@@ -278,13 +279,25 @@ def _sat(x, lo, hi):
 
 
 @numba.njit(cache=True)
+def _quant(x, lo, hi, nan_value):
+    """floor(x + 0.5) saturated to [lo, hi] (the comparisons first, so +/-inf saturates too); NaN -> nan_value."""
+    if x != x:
+        return nan_value
+    if x >= hi:
+        return hi
+    if x <= lo:
+        return lo
+    return _sat(csem.round_half_up(x), lo, hi)
+
+
+@numba.njit(cache=True)
 def _snapshot(d, i, tick, map_kpa, rpm, speed_kph, iac_pct, coolant_c):
     # NaN inputs (a value the host does not have) become 0 / the range's low end.
-    d[i, D_FF_MAP] = _sat(int(round(map_kpa * 100.0)), 0, 65535) if map_kpa == map_kpa else 0
-    d[i, D_FF_RPM] = _sat(int(round(rpm * 4.0)), 0, 65535) if rpm == rpm else 0
-    d[i, D_FF_SPEED] = _sat(int(round(speed_kph)), 0, 255) if speed_kph == speed_kph else 0
-    d[i, D_FF_IAC] = _sat(int(round(iac_pct * 100.0)), 0, 65535) if iac_pct == iac_pct else 0
-    d[i, D_FF_COOLANT] = _sat(int(round(coolant_c)), -40, 215) if coolant_c == coolant_c else -40
+    d[i, D_FF_MAP] = _quant(map_kpa * 100.0, 0, 65535, 0)
+    d[i, D_FF_RPM] = _quant(rpm * 4.0, 0, 65535, 0)
+    d[i, D_FF_SPEED] = _quant(speed_kph, 0, 255, 0)
+    d[i, D_FF_IAC] = _quant(iac_pct * 100.0, 0, 65535, 0)
+    d[i, D_FF_COOLANT] = _quant(coolant_c, -40, 215, -40)
     d[i, D_FF_TICK] = tick & 0xFFFFFFFF
 
 
@@ -296,9 +309,9 @@ def _report_k(d, g, c, i, failed, tick, map_kpa, rpm, speed_kph, iac_pct, coolan
     direction = 1 if failed else -1
     if d[i, D_DEB] != direction:
         d[i, D_DEB] = direction
-        d[i, D_DEB_T0] = tick
+        d[i, D_DEB_T0] = csem.u32(tick)
     need = c[i, C_FAIL_TICKS] if failed else c[i, C_PASS_TICKS]
-    if tick - d[i, D_DEB_T0] < need:
+    if csem.elapsed_ms(csem.u32(tick), d[i, D_DEB_T0]) < need:  # 32-bit clock, wrap-safe
         return ev
     s = d[i, D_STATUS]
     old = s
@@ -422,7 +435,7 @@ def _encode(x, scale, signed):
     """Scaled value -> saturated 16-bit raw (two's complement for signed IDs); second result 1 if clipped."""
     if x != x:
         return 0, 1
-    r = int(round(x / scale)) if abs(x / scale) < 1e12 else (1 << 40 if x > 0 else -(1 << 40))
+    r = csem.round_half_up(x / scale) if abs(x / scale) < 1e12 else (1 << 40 if x > 0 else -(1 << 40))
     lo = -32768 if signed else 0
     hi = 32767 if signed else 65535
     clipped = 1 if (r < lo or r > hi) else 0

@@ -94,7 +94,7 @@ def counter_check(prev: int, counter: int) -> tuple[int, int]:
     """(status CNT_*, frames lost) of a rolling counter after ``prev`` (prev < 0: no previous frame)."""
     if prev < 0:
         return CNT_INITIAL, 0
-    delta = (counter - prev) % COUNTER_MODULO
+    delta = (counter - prev + COUNTER_MODULO) % COUNTER_MODULO  # operands >= 0: C and Python agree
     if delta == 1:
         return CNT_OK, 0
     if delta == 0:

@@ -52,6 +52,7 @@ from __future__ import annotations
 
 import numba as nb
 import numpy as np
+from idlemon.firmware.core import calibration as CAL
 from idlemon.firmware.core import input_check as IC
 
 # ---- calibration array layout (all scaled values; built by lda_cal.cal_array) ----
@@ -141,7 +142,7 @@ L_R1 = 0  # the run's healthy reference on z1, z2 (fault shifts taken out)
 L_R2 = 1
 L_VALID = 2  # 1.0: the reference was learned (run-referenced mode, >= N_LEARN frames after the start); else 0.0
 NL = 3
-N_LEARN = 40  # frames (10 s) a reference must have been in use to be worth keeping
+N_LEARN = int(CAL.value("lda", "learn_min_frames"))  # frames a reference must have been in use to be kept
 
 # status bits returned by step
 ST_FRAME = 1  # a frame mean was computed

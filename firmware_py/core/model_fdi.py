@@ -44,7 +44,7 @@ import math
 import numba as nb
 import numpy as np
 from idlemon.firmware.core import calibration as CAL
-from idlemon.firmware.core import cusum, manifold, smo, uio
+from idlemon.firmware.core import csem, cusum, manifold, smo, uio
 from idlemon.firmware.core import input_check as IC
 
 # ---- float state layout ----
@@ -178,7 +178,7 @@ def make_cal(dtype=np.float64, thresholds: dict[str, float] | None = None,
     cal[K_N_WARM] = c["n_warm"].value
     cal[K_N_HOLD] = c["n_hold"].value
     cal[K_GAP_RESET] = c["gap_reset"].value
-    cal[K_N_LEARN] = round(float(c["learn_min_s"].value) / m["ts"])
+    cal[K_N_LEARN] = csem.round_half_up(float(c["learn_min_s"].value) / m["ts"])
     cal[K_GATE2] = c["jump_gate2"].value
     cal[K_KEYON_GATE] = c["keyon_gate"].value
     cal[K_G_TOL] = c["keyon_gamma_tol"].value
@@ -186,7 +186,7 @@ def make_cal(dtype=np.float64, thresholds: dict[str, float] | None = None,
     cal[K_ALPHA_TS] = 1.0 - math.exp(-m["ts"] / float(c["tau_ts"].value))
     cal[K_T_GATE] = c["en_torque"].value
     cal[K_N_GATE] = c["en_speed"].value
-    cal[K_N_SUSP] = round(float(c["en_hold_s"].value) / m["ts"])
+    cal[K_N_SUSP] = csem.round_half_up(float(c["en_hold_s"].value) / m["ts"])
     u = CAL.TABLE["uio"]
     # gradient gain of the flow factor: d(pm_hat)/d(factor) = p0 kPa in steady state
     cal[K_ALPHA_G] = (1.0 - math.exp(-m["ts"] / float(c["tau_gamma"].value))) / m["p0"]

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from idlemon.firmware.core import calibration as CAL
-from idlemon.firmware.core import cusum, dtc, lda_detector, model_fdi, obd_service
+from idlemon.firmware.core import csem, cusum, dtc, lda_detector, model_fdi, obd_service
 from idlemon.firmware.core import frames as F
 from idlemon.firmware.core import input_check as IC
 from idlemon.firmware.core import supervision as SV
@@ -129,8 +129,10 @@ class MonitorCore:
         self.stale_ms = int(CAL.value("frames", "sensor_lost_ms"))
         self.last_now_ms = 0
         self.report_ms = int(CAL.value("monitor", "report_every_ms"))
-        self._last_report_ms = -(10**9)
+        self._last_report_ms = -1  # < 0: nothing reported yet (times are 32-bit, compared wrap-safe)
         self._last_valve = self._last_press = self._last_valve_low = False
+        self.warmup_rise_c = float(CAL.value("monitor", "warmup_rise_c"))
+        self.warmup_min_c = float(CAL.value("monitor", "warmup_min_c"))
         self._lost_failing = False
 
     # ---- detectors ----
@@ -211,8 +213,8 @@ class MonitorCore:
         out.verdict = v
         if v >= SV.V_REJ_DLC:
             return out
-        self._gap_ms = now_ms - prev_rx if prev_rx is not None else 0
-        self._last_sensor_ms = now_ms
+        self._gap_ms = csem.elapsed_ms(csem.u32(now_ms), prev_rx) if prev_rx is not None else 0
+        self._last_sensor_ms = csem.u32(now_ms)
         if v == SV.V_RESYNC or self.frozen:
             self._resync_detectors()
             self.frozen = False
@@ -239,7 +241,7 @@ class MonitorCore:
         out.valve_suspended = suspended
         # Report a test result when it changes, and otherwise every report_ms: the DTC memory's debouncing
         # works on time, not on the number of reports, and this keeps its cost off most frames.
-        due = now_ms - self._last_report_ms >= self.report_ms
+        due = self._last_report_ms < 0 or csem.elapsed_ms(csem.u32(now_ms), self._last_report_ms) >= self.report_ms
         changed = valve != self._last_valve or press != self._last_press or valve_low != self._last_valve_low
         if not held and (due or changed):
             if not suspended:
@@ -252,7 +254,7 @@ class MonitorCore:
             out.events |= self._report(dtc.LOST_COMM, False, now_ms)
             self._lost_failing = False
         if due:
-            self._last_report_ms = now_ms
+            self._last_report_ms = csem.u32(now_ms)
         return out
 
     def _report(self, idx: int, failed: bool, now_ms: int) -> int:
@@ -302,7 +304,7 @@ class MonitorCore:
             src = {"lda": "none", "either": "model"}.get(self.src_valve, self.src_valve)
             value = 0.0 if src == "none" else self._ratio(src, model_fdi.F_CVL, model_fdi.K_CVL, lda_detector.I_ALARM_V)
         elif self.sup[SV.S_TIMED_OUT]:
-            value = float(now_ms - self.sup[SV.S_LAST_RX_MS])  # the silence so far
+            value = float(csem.elapsed_ms(csem.u32(now_ms), int(self.sup[SV.S_LAST_RX_MS])))  # the silence so far
         else:
             value = float(self._gap_ms)  # the gap before the frame that passed the test
         mid, tid, lo, hi = self._mode06_tests[idx]
@@ -324,9 +326,10 @@ class MonitorCore:
         ECU gone, or U0100 failing) is NaN, "not available": its PID is left out, never shown as current."""
         c = SV.counters(self.sup)
         lv = self.live
-        now = self.last_now_ms
-        sensors_stale = self._last_sensor_ms is None or now - self._last_sensor_ms > self.stale_ms or self.frozen
-        status_stale = self._last_status_ms is None or now - self._last_status_ms > self.stale_ms
+        now = csem.u32(self.last_now_ms)  # ages on the 32-bit clock, wrap-safe
+        sensors_stale = (self._last_sensor_ms is None or csem.elapsed_ms(now, self._last_sensor_ms) > self.stale_ms
+                         or self.frozen)  # fmt: skip
+        status_stale = self._last_status_ms is None or csem.elapsed_ms(now, self._last_status_ms) > self.stale_ms
         lv.frames_rx = c["rx"]
         lv.frames_rejected = c["wrong_dlc"] + c["wrong_crc"] + c["repeated"] + c["out_of_range"]
         lv.frame_gaps = c["timeouts"] + c["resyncs"] + c["late"]
@@ -355,7 +358,7 @@ class MonitorCore:
             return 0
         ev = self.poll_clear()
         self.last_now_ms = now_ms
-        self._last_status_ms = now_ms
+        self._last_status_ms = csem.u32(now_ms)
         self.live.coolant_c = st.coolant_c
         self.live.speed_kph = 0.0  # the idle monitor's vehicle stands still (no speed signal on this bus)
         self.live.engine_running = st.engine_running
@@ -375,7 +378,8 @@ class MonitorCore:
 
     def _cycle_end(self, now_ms: int) -> int:
         gen = self.dtc.generation
-        warm_up = self.coolant_max - self.coolant_min >= 22.0 and self.coolant_max >= 71.0
+        warm_up = (self.coolant_max - self.coolant_min >= self.warmup_rise_c
+                   and self.coolant_max >= self.warmup_min_c)  # fmt: skip
         dtc.operation_cycle_end(self.dtc, warm_up)
         self.cycle_open = False
         ev = EV_CYCLE_END | (EV_DTC if self.dtc.generation != gen else 0)

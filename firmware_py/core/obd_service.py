@@ -19,7 +19,7 @@ import math
 import struct
 from dataclasses import dataclass
 
-from idlemon.firmware.core import dtc
+from idlemon.firmware.core import csem, dtc
 from idlemon.firmware.core.errors import ConfigError
 
 NRC_SERVICE_NOT_SUPPORTED = 0x11
@@ -143,7 +143,7 @@ def _with_chain(ids) -> set[int]:
 
 
 def _u8(x: float) -> int:
-    return max(0, min(255, int(round(x))))
+    return max(0, min(255, csem.round_half_up(x)))
 
 
 def _neg(sid: int, nrc: int, functional: bool):
@@ -185,7 +185,7 @@ def _pid_value(pid, map_kpa, rpm, speed_kph, coolant_c, iac_pct) -> bytes | None
     if pid == 0x0B:
         return None if math.isnan(map_kpa) else bytes((_u8(map_kpa),))
     if pid == 0x0C:
-        return None if math.isnan(rpm) else struct.pack(">H", max(0, min(65535, int(round(rpm * 4)))))
+        return None if math.isnan(rpm) else struct.pack(">H", max(0, min(65535, csem.round_half_up(rpm * 4))))
     if pid == 0x0D:
         return None if math.isnan(speed_kph) else bytes((_u8(speed_kph),))
     if pid == 0x4C:

@@ -19,7 +19,7 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
-from idlemon.firmware.core import lda_detector
+from idlemon.firmware.core import csem, lda_detector
 
 from idlemon.errors import ConfigError
 
@@ -115,7 +115,7 @@ def validate(cal: dict, where: str = "calibration") -> None:
     if not math.isclose(tr["sample_s"], SAMPLE_S, rel_tol=1e-9):
         raise ConfigError("lda_cal", f"{where}: trained for {tr['sample_s']} s samples, "
                                      f"the monitor runs at {SAMPLE_S} s")  # fmt: skip
-    half = round(tr["hop_s"] / tr["sample_s"])
+    half = csem.round_half_up(tr["hop_s"] / tr["sample_s"])
     if det["half"] != half or not math.isclose(tr["frame_s"], 2 * tr["hop_s"], rel_tol=1e-9):
         raise ConfigError("lda_cal", f"{where}: frames of {tr['frame_s']} s every {tr['hop_s']} s do not match "
                                      f"detector.half = {det['half']} samples")  # fmt: skip

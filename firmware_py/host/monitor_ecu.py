@@ -31,7 +31,7 @@ from pathlib import Path
 import can
 import numba as nb
 import numpy as np
-from idlemon.firmware.core import dtc, lda_detector, model_fdi, monitor
+from idlemon.firmware.core import csem, dtc, lda_detector, model_fdi, monitor
 from idlemon.firmware.core import frames as F
 from idlemon.firmware.core import supervision as SV
 from idlemon.firmware.core.monitor import MonitorCore
@@ -233,7 +233,7 @@ class MonitorEcu:
         if self.clock == "bus":
             if self._t0_bus is None:
                 self._t0_bus = msg.timestamp
-            return int(round((msg.timestamp - self._t0_bus) * 1000.0))
+            return csem.round_half_up((msg.timestamp - self._t0_bus) * 1000.0)
         return self._sim_ms + F.SENSOR_PERIOD_MS * self._sens_since_status
 
     @property

@@ -106,9 +106,10 @@ def test_02_freeze_frames(three_confirmed):
     assert ask("02 02", st) == "42 02 01 06"
     assert ask("02 0B 00 0C 00 05 00", st) == "42 0B 00 18 0C 00 0C 84 05 00 64"
     assert ask("02 0C", st) == "42 0C 0C 84"
-    # frame 1 = P0507: 846.25 rpm -> 3385 = 0D 39, speed 3, IAC 4.72 % -> 12.04 -> 0C, MAP 22.5 -> 22 = 16
+    # frame 1 = P0507: 846.25 rpm -> 3385 = 0D 39, speed 3, IAC 4.72 % -> 12.04 -> 0C, MAP 22.5 -> 23 = 17
+    # (the core's one rounding rule, floor(x + 0.5): a tie goes up, not to the even neighbour)
     assert (
-        ask("02 02 01 0C 01 0D 01 4C 01 0B 01", st) == "42 02 01 05 07 0C 01 0D 39 0D 01 03 4C 01 0C 0B 01 16"
+        ask("02 02 01 0C 01 0D 01 4C 01 0B 01", st) == "42 02 01 05 07 0C 01 0D 39 0D 01 03 4C 01 0C 0B 01 17"
     )
     # frame 2 = U0100, snapshot taken when the 1000 ms debounce ran out (coolant 62 -> 66)
     assert ask("02 02 02 05 02", st) == "42 02 02 C1 00 05 02 66"

@@ -1,8 +1,8 @@
 """OBD on UDS (SAE J1979-2 / ISO 14229-1) byte-exact, per service and sub-function, against hand-checked answers.
 
 The memory (tests/dtc_states.py): P0106, P0507, U0100 confirmed, status AF, freeze frames stored in that order.
-P0507's frame (refreshed at confirmation): 22.5 kPa -> 16, 846.25 rpm -> 0D 39, 3 km/h -> 03, 61 C -> 65,
-IAC 4.72 % -> 4.72 * 255 / 100 = 12.04 -> 0C.
+P0507's frame (refreshed at confirmation): 22.5 kPa -> 17 (floor(x + 0.5)), 846.25 rpm -> 0D 39, 3 km/h -> 03,
+61 C -> 65, IAC 4.72 % -> 4.72 * 255 / 100 = 12.04 -> 0C.
 """
 
 import dataclasses
@@ -80,11 +80,11 @@ def test_19_01_02_0a(confirmed, fresh):
 def test_19_03_04_snapshot_is_the_freeze_frame(confirmed, fresh):
     assert ask("19 03", confirmed) == "59 03 01 06 00 00 05 07 00 00 C1 00 00 00"  # storage order
     assert ask("19 03", fresh) == "59 03"
-    dids = "00 05 F4 05 65 F4 0B 16 F4 0C 0D 39 F4 0D 03 F4 4C 0C"
+    dids = "00 05 F4 05 65 F4 0B 17 F4 0C 0D 39 F4 0D 03 F4 4C 0C"
     assert ask("19 04 05 07 00 00", confirmed) == "59 04 05 07 00 AF " + dids
     assert ask("19 04 05 07 00 FF", confirmed) == "59 04 05 07 00 AF " + dids
     # the same values as service 02 of frame 1 (P0507's)
-    assert ask("02 0B 01 0C 01 05 01", confirmed) == "42 0B 01 16 0C 01 0D 39 05 01 65"
+    assert ask("02 0B 01 0C 01 05 01", confirmed) == "42 0B 01 17 0C 01 0D 39 05 01 65"
     assert ask("19 04 05 07 00 00", fresh) == "59 04 05 07 00 50"  # no frame stored: DTC and status only
     assert ask("19 04 05 07 00 01", confirmed) == "7F 19 31"  # no such record
     assert ask("19 04 05 07 29 00", confirmed) == "7F 19 31"  # no such DTC (other FTB)

@@ -99,8 +99,8 @@ def test_read_dtc_information(rig):
     assert [(x.id, x.snapshots) for x in ids] == [(0x010600, [0]), (0x050700, [0]), (0xC10000, [0])]
     snap = client.get_dtc_snapshot_by_dtc_number(0x050700, record_number=0).service_data.dtcs[0]
     assert {s.did: s.data for s in snap.snapshots} == pytest.approx(
-        {0xF405: 61.0, 0xF40B: 22.0, 0xF40C: 846.25, 0xF40D: 3.0, 0xF44C: 12 * 100 / 255}
-    )
+        {0xF405: 61.0, 0xF40B: 23.0, 0xF40C: 846.25, 0xF40D: 3.0, 0xF44C: 12 * 100 / 255}
+    )  # MAP 22.5 kPa rounded half up
     assert {s.record_number for s in snap.snapshots} == {0}
 
     ext = client.get_dtc_extended_data_by_dtc_number(0x050700, record_number=0xFF, data_size=1).service_data.dtcs[0]
