@@ -10,6 +10,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 from idlemon.firmware.core import csem, layout
+from idlemon.firmware.core import input_check as IC
 from idlemon.firmware.core import supervision as SV
 
 
@@ -81,3 +82,11 @@ def test_layout_offsets_come_from_the_declaration():
         lay.add("c", "f", "-", 1, 0, "")
     assert lay.out_of_range(np.array([2.0])) == ["a=2.0 not in [0, 1]"]
     assert lay.out_of_range(np.array([np.nan])) != []
+
+
+def test_porting_doc_prints_the_declared_layouts():
+    from pathlib import Path
+
+    doc = (Path(__file__).parents[2] / "docs" / "porting.md").read_text()
+    assert SV.STATE.markdown() in doc and SV.CALIB.markdown() in doc
+    assert IC.STATE.markdown() in doc and IC.CALIB.markdown() in doc

@@ -6,6 +6,7 @@ import math
 
 from hypothesis import given, settings
 from hypothesis import strategies as st_
+from idlemon.firmware.core import csem
 from idlemon.firmware.core import input_check as IC
 
 CAL = IC.make_cal()
@@ -55,3 +56,33 @@ def test_counters_add_up(frames):
     assert accepted_ticks == sorted(set(accepted_ticks))  # strictly increasing
     if accepted_ticks:
         assert ist[IC.I_N_SKIPPED] == accepted_ticks[-1] - accepted_ticks[0] - (len(accepted_ticks) - 1)
+
+
+# --- declared ranges under adversarial frames ------------------------------------------------------------------
+
+_vals = st_.floats(allow_nan=True, allow_infinity=True) | st_.sampled_from([10.0, 100.0, 300.0, 2000.0, 0.0, 15.0])
+
+
+@settings(max_examples=150, deadline=None)
+@given(st_.lists(st_.tuples(_vals, _vals, _vals, st_.integers(-3, 2**20)), min_size=1, max_size=80))
+def test_any_frames_keep_the_state_in_its_declared_range(frames):
+    cal = IC.make_cal()
+    ist = IC.make_state()
+    tick = 0
+    for y1, y2, th, dt in frames:
+        tick = max(0, min(csem.I32_MAX, tick + dt))
+        IC.step(ist, cal, y1, y2, th, tick)
+        assert IC.STATE.out_of_range(ist) == []
+    assert IC.CALIB.out_of_range(cal) == []
+
+
+def test_counters_saturate():
+    cal = IC.make_cal()
+    ist = IC.make_state()
+    ist[IC.I_N_RANGE] = csem.I32_MAX
+    ist[IC.I_N_SKIPPED] = csem.I32_MAX - 3
+    IC.step(ist, cal, 0.0, 800.0, 5.0, 0)
+    IC.step(ist, cal, 22.0, 800.0, 5.0, 0)
+    IC.step(ist, cal, 22.0, 800.0, 5.0, 100)
+    assert ist[IC.I_N_RANGE] == csem.I32_MAX and ist[IC.I_N_SKIPPED] == csem.I32_MAX
+    assert IC.STATE.out_of_range(ist) == []
