@@ -27,6 +27,8 @@ from idlemon.firmware.core import supervision as SV
 from idlemon.firmware.core.errors import ConfigError
 
 SOURCES = ("model", "lda", "either", "both")
+# the decision-to-DTC mapping as an integer enum (index into SOURCES), chosen once at construction
+SRC_MODEL, SRC_LDA, SRC_EITHER, SRC_BOTH = range(4)
 
 # event bits of one call (host: log them, persist on DTC changes)
 EV_DTC = 1  # the DTC memory changed (dtc.generation moved)
@@ -56,11 +58,11 @@ class FrameOut:
     events: int = 0
 
 
-def _source(name: str) -> str:
+def _source(name: str) -> int:
     v = str(CAL.value("monitor", name))
     if v not in SOURCES:
         raise ConfigError(name, f"must be one of {SOURCES}, got {v!r}")
-    return v
+    return SOURCES.index(v)
 
 
 def _flag(name: str) -> bool:
@@ -171,18 +173,19 @@ class MonitorCore:
     def _valve_low(self, model_on: bool, lda_on: bool) -> bool:
         """P0506 (less air): the data-driven detector was trained on the paper's valve fault only (more air) and
         does not tell the sign, so it cannot name P0506 alone ("lda" gives none); "both" asks it to agree."""
-        if self.src_valve in ("model", "either"):
+        if self.src_valve == SRC_MODEL or self.src_valve == SRC_EITHER:
             return model_on
-        if self.src_valve == "both":
+        if self.src_valve == SRC_BOTH:
             return model_on and lda_on
         return False
 
-    def _combine(self, src: str, model_on: bool, lda_on: bool) -> bool:
-        if src == "model":
+    @staticmethod
+    def _combine(src: int, model_on: bool, lda_on: bool) -> bool:
+        if src == SRC_MODEL:
             return model_on
-        if src == "lda":
+        if src == SRC_LDA:
             return lda_on
-        if src == "either":
+        if src == SRC_EITHER:
             return model_on or lda_on
         return model_on and lda_on
 
@@ -237,7 +240,7 @@ class MonitorCore:
         out.valve, out.pressure, out.valve_low = valve, press, valve_low
         held = bool(mb & (model_fdi.D_HOLD | model_fdi.D_REJECTED))
         # a suspended model-based valve test is not completed: P0507 / P0506 get no result (neither pass nor fail)
-        suspended = bool(mb & model_fdi.D_SUSP) and self.src_valve != "lda"
+        suspended = bool(mb & model_fdi.D_SUSP) and self.src_valve != SRC_LDA
         out.valve_suspended = suspended
         # Report a test result when it changes, and otherwise every report_ms: the DTC memory's debouncing
         # works on time, not on the number of reports, and this keeps its cost off most frames.
@@ -281,17 +284,17 @@ class MonitorCore:
                                   f"limits {lo:g} .. {hi:g} do not fit its unit/scaling ID")  # fmt: skip
         return table
 
-    def _ratio(self, src: str, f_cusum: int, k_cusum: int, lda_alarm: int) -> float:
+    def _ratio(self, src: int, f_cusum: int, k_cusum: int, lda_alarm: int) -> float:
         """Decision statistic / threshold of one DTC, combined over the detectors as its DTC source says: the
         model-based CUSUM over its threshold (its alarm: >= 1); the data-driven decision is a latched two-stage
         alarm, so its part is 2.00 while latched, else 0.00; either = the larger, both = the smaller."""
         model = float(self.m_st[f_cusum + cusum.S_S]) / float(self.m_cal[k_cusum + cusum.C_H])
         lda = 2.0 if self.l_si[lda_alarm] >= 0 else 0.0
-        if src == "model":
+        if src == SRC_MODEL:
             return model
-        if src == "lda":
+        if src == SRC_LDA:
             return lda
-        return max(model, lda) if src == "either" else min(model, lda)
+        return max(model, lda) if src == SRC_EITHER else min(model, lda)
 
     def _mode06(self, idx: int, now_ms: int) -> None:
         """The mode 06 candidate of entry idx's deciding test, in its scaled unit, just before its report."""
@@ -301,8 +304,9 @@ class MonitorCore:
             value = max(self._ratio(self.src_pressure, model_fdi.F_CP, model_fdi.K_CP, lda_detector.I_ALARM_P),
                         self._ratio(self.src_pressure, model_fdi.F_CPL, model_fdi.K_CPL, lda_detector.I_ALARM_P))
         elif idx == dtc.VALVE_LOW:  # as _valve_low decides: the data-driven detector cannot name P0506 alone
-            src = {"lda": "none", "either": "model"}.get(self.src_valve, self.src_valve)
-            value = 0.0 if src == "none" else self._ratio(src, model_fdi.F_CVL, model_fdi.K_CVL, lda_detector.I_ALARM_V)
+            src = SRC_MODEL if self.src_valve == SRC_EITHER else self.src_valve
+            low = (model_fdi.F_CVL, model_fdi.K_CVL, lda_detector.I_ALARM_V)
+            value = 0.0 if src == SRC_LDA else self._ratio(src, *low)
         elif self.sup[SV.S_TIMED_OUT]:
             value = float(csem.elapsed_ms(csem.u32(now_ms), int(self.sup[SV.S_LAST_RX_MS])))  # the silence so far
         else:
