@@ -277,27 +277,35 @@ def _service_09(req, functional, st, live, cal):
     return bytes((0x49, it, 0x01)) + data
 
 
-def _neg_uds(sid: int, nrc: int, functional: bool):
-    """ISO 14229-1 negative answer: on a functional request 0x11, 0x12, 0x31 (and 0x7E, 0x7F) are suppressed."""
-    if functional and nrc in (0x11, 0x12, 0x31, 0x7E, 0x7F):
-        return None
-    return bytes((0x7F, sid, nrc))
+FUNCTIONAL_SILENT_NRCS = frozenset((0x11, 0x12, 0x31, 0x7E, 0x7F))  # ISO 14229-1: never sent to a functional request
 
 
-def _service_22(req, functional, st, live, cal):
+def _neg_uds(sid: int, nrc: int, functional: bool) -> bytes | None:
+    """ISO 14229-1 negative answer, None for the codes a functional request never gets."""
+    return None if functional and nrc in FUNCTIONAL_SILENT_NRCS else bytes((0x7F, sid, nrc))
+
+
+def read_did_list(req, functional, max_dids: int, record) -> bytes | None:
+    """ISO 14229-1 service 22 on a list of DIDs: ``record(did)`` gives each one's data (None = not supported);
+    answered in request order, unsupported DIDs left out; 13 for a bad length or more than ``max_dids``, 31 when
+    none is supported, 14 when the answer does not fit one ISO-TP message."""
     body = req[1:]
-    if not body or len(body) % 2 or len(body) // 2 > cal.max_dids:
+    if not body or len(body) % 2 or len(body) // 2 > max_dids:
         return _neg_uds(0x22, NRC_INCORRECT_LENGTH, functional)
     out = bytearray(b"\x62")
     for k in range(0, len(body), 2):
-        record = _did_record((body[k] << 8) | body[k + 1], st, live)
-        if record is not None:
-            out += body[k : k + 2] + record
+        data = record((body[k] << 8) | body[k + 1])
+        if data is not None:
+            out += body[k : k + 2] + data
     if len(out) == 1:
         return _neg_uds(0x22, NRC_REQUEST_OUT_OF_RANGE, functional)
     if len(out) > MAX_ANSWER:
         return _neg_uds(0x22, NRC_RESPONSE_TOO_LONG, functional)
     return bytes(out)
+
+
+def _service_22(req, functional, st, live, cal):
+    return read_did_list(req, functional, cal.max_dids, lambda did: _did_record(did, st, live))
 
 
 def _did_record(did: int, st, live) -> bytes | None:

@@ -48,10 +48,9 @@ J1979_SIDS = frozenset(range(0x01, 0x0B))
 NRC_SERVICE_NOT_SUPPORTED = 0x11
 NRC_SUBFUNCTION_NOT_SUPPORTED = 0x12
 NRC_INCORRECT_LENGTH = 0x13
-NRC_RESPONSE_TOO_LONG = 0x14
 NRC_CONDITIONS_NOT_CORRECT = 0x22
 NRC_REQUEST_OUT_OF_RANGE = 0x31
-FUNCTIONAL_SILENT_NRCS = frozenset((0x11, 0x12, 0x31, 0x7E, 0x7F))  # ISO 14229-1: never sent to a functional request
+FUNCTIONAL_SILENT_NRCS = obd_service.FUNCTIONAL_SILENT_NRCS
 
 FGID_EMISSIONS = 0x33
 GROUP_EMISSIONS = 0xFFFF33
@@ -63,7 +62,6 @@ FREEZE_RECORD = 0x00  # the OBD freeze frame's snapshot record number
 ALL_RECORDS = 0xFF
 SNAPSHOT_DIDS = (0xF405, 0xF40B, 0xF40C, 0xF40D, 0xF44C)
 EXT_RECORDS = {0x01: dtc.D_FAIL_CYC, 0x02: dtc.D_PASS_CYC, 0x03: dtc.D_WARMUPS, 0x04: dtc.D_PERM}
-MAX_ANSWER = 4095  # largest ISO-TP message on classic CAN
 FTB_NAMES = tuple(f"ftb_{name}" for name in dtc.ENTRY_NAMES)
 
 
@@ -116,8 +114,7 @@ def default_cal() -> UdsCal:
 
 
 # --- helpers ----------------------------------------------------------------------------------------------
-def _neg(sid: int, nrc: int, functional: bool) -> bytes | None:
-    return None if functional and nrc in FUNCTIONAL_SILENT_NRCS else bytes((0x7F, sid, nrc))
+_neg = obd_service._neg_uds  # one rule for the ISO 14229-1 answers of both handlers
 
 
 def dtc3(st, i: int, ucal: UdsCal) -> int:
@@ -269,27 +266,11 @@ def read_did(did: int, st, live, cal) -> bytes | None:
         return _monitor_did(lo, st)
     if hi == 0xF8:
         return _info_did(lo, cal)
-    ans = obd_service.handle(b"\x22" + struct.pack(">H", did), False, st, live, cal)  # manufacturer records (FDxx)
-    if ans is not None and len(ans) >= 3 and ans[0] == 0x62 and ans[1:3] == struct.pack(">H", did):
-        return ans[3:]
-    return None
+    return obd_service._did_record(did, st, live)  # the manufacturer records (FDxx)
 
 
 def _service_22(req, functional, st, live, cal, ucal):
-    body = req[1:]
-    if not body or len(body) % 2 or len(body) // 2 > ucal.max_dids:
-        return _neg(0x22, NRC_INCORRECT_LENGTH, functional)
-    out = bytearray(b"\x62")
-    for k in range(0, len(body), 2):
-        did = (body[k] << 8) | body[k + 1]
-        data = read_did(did, st, live, cal)
-        if data is not None:
-            out += body[k : k + 2] + data
-    if len(out) == 1:
-        return _neg(0x22, NRC_REQUEST_OUT_OF_RANGE, functional)
-    if len(out) > MAX_ANSWER:
-        return _neg(0x22, NRC_RESPONSE_TOO_LONG, functional)
-    return bytes(out)
+    return obd_service.read_did_list(req, functional, ucal.max_dids, lambda did: read_did(did, st, live, cal))
 
 
 # --- 10, 14, 3E -------------------------------------------------------------------------------------------------
