@@ -221,7 +221,8 @@ TABLE: dict[str, dict[str, Cal]] = {
         Cal("n_bs_ms", 75, "ms", "raw", "N_Bs: longest wait for the tester's flow control (ISO 15765-4: 75 ms)"),
         Cal("n_cr_ms", 150, "ms", "raw", "N_Cr: longest wait for the next consecutive frame (ISO 15765-4: 150 ms)"),
         Cal("max_pids", 6, "PIDs", "raw", "most PIDs in one service 01/02 request (J1979 on CAN: 6)"),
-        Cal("max_dids", 8, "DIDs", "raw", "most DIDs in one service 22 request (more: 7F 22 13)"),
+        Cal("max_dids", 6, "DIDs", "raw",
+            "most DIDs in one service 22 request, J1979 (FDxx) and OBD on UDS alike (more: 7F 22 13; J1979's 6 PIDs)"),
         Cal("obd_standard", 1, "enum", "raw", "PID 1C value (1 = OBD-II as defined by CARB)"),
         Cal("refuse_clear_running", 0, "bool", "raw", "1 = answer 7F 04 22 to a clear while the engine runs"),
         Cal("vin", "5DLMNTRS7S7000063", "ASCII", "raw", "VIN, 17 characters, ISO 3779 (InfoType 02)"),
@@ -241,7 +242,6 @@ TABLE: dict[str, dict[str, Cal]] = {
             "80 checkImmediately; low 5 bits = DTC class, 0 = none)"),
         Cal("p2_server_ms", 50, "ms", "raw", "P2server_max announced by 10 01 (J1979: 50 ms)"),
         Cal("p2_star_server_ms", 5000, "ms", "raw", "P2*server_max announced by 10 01 (after NRC 78), 10 ms steps"),
-        Cal("max_dids", 6, "DIDs", "raw", "most DIDs in one 22 request (more: 7F 22 13)"),
     ),
 }
 

@@ -24,7 +24,7 @@ Services (ISO 14229-1 layouts; every byte choice is listed in docs/obd_service.m
   04 permanent flag; 0A supported DTCs ``59 0A FF (DTC status)*``; 42 WWH-OBD by mask record
   ``19 42 33 statusMask severityMask`` -> ``59 42 33 FF E0 04 (severity DTC status)*``; 55 permanent
   ``19 55 33`` -> ``59 55 33 FF 04 (DTC status)*``. Functional groups other than 33: 31.
-- 22 ReadDataByIdentifier, up to ``uds.max_dids`` DIDs: F4xx = the service 01 PID xx data, F6xx = monitor
+- 22 ReadDataByIdentifier, up to ``obd.max_dids`` DIDs (the same limit as J1979's 22): F4xx = the service 01 PID xx data, F6xx = monitor
   results of OBDMID xx (bitmaps at F600, F620 ...; 8 bytes per test: TID UASID value min max), F8xx =
   InfoType xx without J1979's item-count byte (F802 VIN 17, F804 CALID 16, F806 CVN 4, F80A ECU name 20);
   any other DID is asked of ``obd_service`` (FD00-FD03). Unsupported DIDs are left out; none supported: 31.
@@ -72,7 +72,6 @@ class UdsCal:
     severity: int
     p2_ms: int
     p2_star_ms: int
-    max_dids: int
 
 
 def make_cal(table=None) -> UdsCal:
@@ -99,7 +98,6 @@ def make_cal(table=None) -> UdsCal:
         severity=integer("severity", 0, 0xFF),
         p2_ms=integer("p2_server_ms", 0, 0xFFFF),
         p2_star_ms=p2_star,
-        max_dids=integer("max_dids", 1, 64),
     )
 
 
@@ -270,7 +268,7 @@ def read_did(did: int, st, live, cal) -> bytes | None:
 
 
 def _service_22(req, functional, st, live, cal, ucal):
-    return obd_service.read_did_list(req, functional, ucal.max_dids, lambda did: read_did(did, st, live, cal))
+    return obd_service.read_did_list(req, functional, cal.max_dids, lambda did: read_did(did, st, live, cal))
 
 
 # --- 10, 14, 3E -------------------------------------------------------------------------------------------------

@@ -46,8 +46,8 @@ def test_service_22_lengths_and_did_lists(st):
     assert ask("22 FD 00 FD 01", st) == f"62 {counters} {records}"
     assert ask("22 FD 01 FD 00", st) == f"62 {records} {counters}"  # request order
     assert ask("22 FD 00 12 34", st) == f"62 {counters}"  # an unsupported DID is left out
-    assert ask("22 " + "FD 00 " * 8, st) == "62" + f" {counters}" * 8  # max_dids = 8
-    assert ask("22 " + "FD 00 " * 9, st) == "7F 22 13"
+    assert ask("22 " + "FD 00 " * 6, st) == "62" + f" {counters}" * 6  # obd.max_dids = 6
+    assert ask("22 " + "FD 00 " * 7, st) == "7F 22 13"
     assert ask("22 12 34", st) == "7F 22 31" and ask("22 12 34", st, functional=True) is None
 
 
