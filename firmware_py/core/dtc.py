@@ -503,6 +503,18 @@ def _publish_k(m, mc, d, idx):
             _publish_one(m, j)
 
 
+@numba.njit(cache=True)
+def shown_result_k(m, mc, d, j):
+    """Mode 06 result of test j as a scan tool reads it: (value, min, max), raw 16-bit; zeros while the test has
+    not completed since a clear, or while its published result does not agree with its entry's testFailed bit."""
+    sg = mc[j, MC_SIGNED] != 0
+    v, lo, hi = _signed(m[j, M_VALUE], sg), _signed(m[j, M_MIN], sg), _signed(m[j, M_MAX], sg)
+    failed = v < lo or v > hi
+    if m[j, M_VALID] != 0 and failed == ((d[mc[j, MC_ENTRY], D_STATUS] & TF) != 0):
+        return m[j, M_VALUE], m[j, M_MIN], m[j, M_MAX]
+    return 0, 0, 0
+
+
 # --- public API -------------------------------------------------------------------------------------------
 def init(cal: DtcCal) -> DtcState:
     """A fresh memory: no DTC, every test 'not completed' (status 0x50), outside an operation cycle."""
@@ -645,23 +657,9 @@ def monitor_results(st: DtcState) -> list[tuple[int, int, int, int, int, int]]:
     its published result no longer agrees with its entry's testFailed bit: not qualified yet)."""
     out = []
     for j in range(N_MON):
-        mc, m = st.cal.mon[j], st.m[j]
-        sg = bool(mc[MC_SIGNED])
-        v, lo, hi = _signed(int(m[M_VALUE]), sg), _signed(int(m[M_MIN]), sg), _signed(int(m[M_MAX]), sg)
-        agrees = (not lo <= v <= hi) == bool(st.d[int(mc[MC_ENTRY]), D_STATUS] & TF)
-        if m[M_VALID] and agrees:
-            out.append(
-                (
-                    int(mc[MC_MID]),
-                    int(mc[MC_TID]),
-                    int(mc[MC_UASID]),
-                    int(m[M_VALUE]),
-                    int(m[M_MIN]),
-                    int(m[M_MAX]),
-                )
-            )
-        else:
-            out.append((int(mc[MC_MID]), int(mc[MC_TID]), int(mc[MC_UASID]), 0, 0, 0))
+        mc = st.cal.mon[j]
+        v, lo, hi = shown_result_k(st.m, st.cal.mon, st.d, j)
+        out.append((int(mc[MC_MID]), int(mc[MC_TID]), int(mc[MC_UASID]), int(v), int(lo), int(hi)))
     return out
 
 
