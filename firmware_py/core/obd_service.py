@@ -1,26 +1,43 @@
-"""OBD-II service handler (SAE J1979 / ISO 15031-5 on CAN): request bytes in, answer bytes out.
+"""OBD-II service handler (SAE J1979 / ISO 15031-5 on CAN): request bytes in, answer bytes out, over flat arrays.
 
-Portable core: a function of the request, the DTC memory (``firmware_py/core/dtc.py``) and the live values the
-host supplies; no I/O, no clock. ``handle`` never raises on any request bytes.
+Portable core: jitted functions of the request, the DTC memory's arrays (``firmware_py/core/dtc.py``), the live
+values' arrays (``firmware_py/core/live.py``) and the handler's calibration arrays; no I/O, no clock, no allocation
+per request; the answer is written into a buffer the caller owns. Never raises on any request bytes.
 
-    cal = make_cal(TABLE)                    # once: "obd" section -> ObdCal (VIN, CALID, CVN, limits)
-    answer = handle(request, functional, dtc_state, live, cal)   # bytes, or None = stay silent
+    cal = make_cal(TABLE)                          # once: the "obd" section, validated (ObdCal)
+    ci, cb = cal_arrays(cal, ucal)                 # once: integer limits and flags, identification bytes
+    n = j1979_k(req, n_req, functional, st.d, st.g, st.m, st.cal.c, st.cal.mon, lf, li, ci, cb, out, 0)
+    answer = handle(request, functional, dtc_state, live, cal)   # the same as bytes, or None = stay silent
 
-Services 01, 02, 03, 04, 06, 07, 09, 0A and 22 (manufacturer records FD00-FD03, a list of DIDs per request),
-their answers byte by byte and the negative responses: docs/obd.md ("Services"). Services 01-0A answer only
-with ISO 15031-5's codes (11 and 12 on physical requests only, 22 for a refused clear) and not at all to a
-request that names only PIDs, MIDs, frames or InfoTypes this ECU does not support; service 22 with ISO
-14229-1's (13 wrong length, 31 no DID supported, 14 answer too long; 11, 12, 31 suppressed on functional ones).
+The monitor's dispatcher (J1979 and OBD on UDS, as ``uds.protocol`` selects) is ``uds_service.handle_k``; this
+module holds J1979's services 01, 02, 03, 04, 06, 07, 09, 0A and service 22 (manufacturer records FD00-FD04 and,
+for OBD on UDS, the J1979 data under the DIDs F4xx / F6xx / F8xx), a list of DIDs per request. Answers byte by
+byte and the negative responses: docs/obd.md ("Services"). Services 01-0A answer only with ISO 15031-5's codes
+(11 and 12 on physical requests only, 22 for a refused clear) and not at all to a request that names only PIDs,
+MIDs, frames or InfoTypes this ECU does not support; service 22 with ISO 14229-1's (13 wrong length, 31 no DID
+supported, 14 answer too long; 11, 12, 31 suppressed on functional ones).
+
+Kernel arguments (every one an array the caller owns, or a scalar): ``req`` uint8 request (service ID first),
+``n_req`` its length, ``functional`` 1 for the functional ID 0x7DF; the DTC memory ``d``, ``g``, ``m`` and its
+calibration ``c``, ``mon`` (``DtcState.d/.g/.m``, ``DtcCal.c/.mon``; service 04 clears the memory in place);
+the live values ``lf`` (float32 or float64) and ``li`` (int32); the calibration ``ci`` (int32, ``CAL_I``) and
+``cb`` (uint8, ``CAL_B``); ``out`` uint8 of at least ``MAX_ANSWER`` bytes. Returns the answer's length in ``out``,
+0 = no answer (also when ``out`` is shorter than ``MAX_ANSWER``: the wrappers refuse that with ValueError).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import struct
 from dataclasses import dataclass
 
+import numba as nb
+import numpy as np
 from idlemon.firmware.core import csem, dtc
+from idlemon.firmware.core import live as lv
 from idlemon.firmware.core.errors import ConfigError
+from idlemon.firmware.core.layout import Layout
 
 NRC_SERVICE_NOT_SUPPORTED = 0x11
 NRC_SUBFUNCTION_NOT_SUPPORTED = 0x12  # also "invalid format" in J1979 practice
@@ -29,7 +46,8 @@ NRC_RESPONSE_TOO_LONG = 0x14  # ISO 14229-1 (service 22 only)
 NRC_CONDITIONS_NOT_CORRECT = 0x22
 NRC_REQUEST_OUT_OF_RANGE = 0x31  # ISO 14229-1 (service 22 only): never an answer of services 01-0A
 NRCS_15031 = (0x10, 0x11, 0x12, 0x21, 0x22, 0x78)  # the only codes ISO 15031-5 allows services 01-0A
-MAX_ANSWER = 4095  # the largest ISO-TP message on classic CAN
+FUNCTIONAL_SILENT_NRCS = frozenset((0x11, 0x12, 0x31, 0x7E, 0x7F))  # ISO 14229-1: never sent to a functional request
+MAX_ANSWER = 4095  # the largest ISO-TP message on classic CAN: the least size of the answer buffer
 
 DID_COUNTERS = 0xFD00
 DID_DTC_RECORDS = 0xFD01
@@ -37,17 +55,43 @@ DID_FREEZE_FRAMES = 0xFD02
 DID_SUPERVISION = 0xFD03  # frame supervision counters by reason, SUPERVISION_FIELDS order, u32 each
 DID_ENABLE = 0xFD04  # IAC valve monitor enable statistics of this operation cycle: frames tested, suspended (u32)
 ENABLE_FIELDS = ("valve_frames_tested", "valve_frames_suspended")
-SUPERVISION_FIELDS = ("rx", "used", "wrong_dlc", "wrong_crc", "repeated", "out_of_range", "lost_frames",
-                      "late", "timeouts", "resyncs")  # fmt: skip
+SUPERVISION_FIELDS = lv.SUPERVISION_NAMES
 
 PIDS_01 = (0x00, 0x01, 0x05, 0x0B, 0x0C, 0x0D, 0x1C, 0x20, 0x30, 0x40, 0x41, 0x4C)
 PIDS_02 = (0x00, 0x02, 0x05, 0x0B, 0x0C, 0x0D, 0x20, 0x40, 0x4C)
 INFOTYPES_09 = (0x00, 0x02, 0x04, 0x06, 0x0A)
+SERVICES = frozenset((0x01, 0x02, 0x03, 0x04, 0x06, 0x07, 0x09, 0x0A, 0x22))  # the service IDs served here
+_PIDS_01 = np.array(PIDS_01, dtype=np.int64)  # constants of the kernels
+_PIDS_02 = np.array(PIDS_02, dtype=np.int64)
+_INFOTYPES_09 = np.array(INFOTYPES_09, dtype=np.int64)
+
+# --- the handler's calibration as arrays (built once by cal_arrays) -----------------------------------------
+PROTO_J1979, PROTO_J1979_2, PROTO_BOTH = 0, 1, 2  # uds.protocol: j1979, j1979-2, both
+CAL_I = Layout("OBD handler calibration (integer)")
+C_MAX_PIDS = CAL_I.add("max_pids", "i32", "PIDs", 1, 6, "most PIDs (pairs) per 01 / 02 request (obd.max_pids)")
+C_MAX_DIDS = CAL_I.add("max_dids", "i32", "DIDs", 1, 64, "most DIDs in one service 22 request (obd.max_dids)")
+C_OBD_STANDARD = CAL_I.add("obd_standard", "i32", "enum", 1, 255, "PID 1C value (obd.obd_standard)")
+C_REFUSE_CLEAR = CAL_I.add("refuse_clear_running", "i32", "-", 0, 1, "1: refuse 04 / 14 while the engine runs")
+C_PROTOCOL = CAL_I.add("protocol", "i32", "enum", 0, 2, "protocols served: 0 j1979, 1 j1979-2, 2 both (uds.protocol)")
+C_SEVERITY = CAL_I.add("severity", "i32", "-", 0, 255, "DTCSeverity in 19 42 records (uds.severity)")
+C_P2_MS = CAL_I.add("p2_ms", "i32", "ms", 0, 65535, "P2server_max announced by 10 01 (uds.p2_server_ms)")
+C_P2_STAR_10MS = CAL_I.add("p2_star_10ms", "i32", "10 ms", 0, 65535, "P2*server_max / 10 ms (uds.p2_star_server_ms)")
+C_FTB0 = CAL_I.size  # first of the failure-type bytes, one per DTC entry in dtc.ENTRY_NAMES order
+for _name in dtc.ENTRY_NAMES:
+    CAL_I.add("ftb_" + _name, "i32", "FTB", 0, 255, f"failure-type byte of {_name} in 3-byte DTCs (uds.ftb_{_name})")
+NCI = CAL_I.size
+
+# identification bytes: (name, bytes), offsets from this declaration
+IDENT_FIELDS = (("vin", 17), ("calid", 16), ("cvn", 4), ("ecu_name", 20))
+_offsets = np.cumsum([0] + [n for _, n in IDENT_FIELDS]).tolist()
+B_VIN, B_CALID, B_CVN, B_ECU_NAME, NCB = _offsets
+CAL_B = {name: (off, n) for (name, n), off in zip(IDENT_FIELDS, _offsets, strict=False)}  # name -> (offset, length)
 
 
 @dataclass
 class Live:
-    """Current values the host supplies (scaled units; NaN = not available)."""
+    """Current values the host supplies (scaled units; NaN = not available); ``fill_live`` turns them into the
+    live arrays the kernels read (``live.LIVE_F`` / ``live.LIVE_I``)."""
 
     map_kpa: float = math.nan
     rpm: float = math.nan
@@ -61,6 +105,40 @@ class Live:
     alarms: int = 0
     supervision: tuple = ()  # SUPERVISION_FIELDS values (empty: this ECU has no frame supervision)
     enable: tuple = ()  # ENABLE_FIELDS values (empty: this ECU reports no enable statistics)
+
+
+def _count(v) -> int:
+    return min(max(int(v), 0), csem.I32_MAX)
+
+
+def fill_live(live: Live, lf: np.ndarray, li: np.ndarray) -> None:
+    """Write a ``Live`` into the live arrays (``live.make()``): the bridge from a host that keeps a ``Live``
+    (the monitor core's ``live_values()``) to the kernels; counters saturate to [0, 2**31 - 1] as the step's do."""
+    lf[lv.L_MAP_KPA] = live.map_kpa
+    lf[lv.L_RPM] = live.rpm
+    lf[lv.L_SPEED_KPH] = live.speed_kph
+    lf[lv.L_COOLANT_C] = live.coolant_c
+    lf[lv.L_IAC_PCT] = live.iac_pct
+    li[lv.I_ENGINE_RUNNING] = 1 if live.engine_running else 0
+    li[lv.I_FRAMES_RX] = _count(live.frames_rx)
+    li[lv.I_FRAMES_REJECTED] = _count(live.frames_rejected)
+    li[lv.I_FRAME_GAPS] = _count(live.frame_gaps)
+    li[lv.I_ALARMS] = _count(live.alarms)
+    have_sup = len(live.supervision) == len(SUPERVISION_FIELDS)
+    li[lv.I_HAVE_SUPERVISION] = 1 if have_sup else 0
+    for k in range(len(SUPERVISION_FIELDS)):
+        li[lv.I_SUP0 + k] = _count(live.supervision[k]) if have_sup else 0
+    have_enable = len(live.enable) == len(ENABLE_FIELDS)
+    li[lv.I_HAVE_ENABLE] = 1 if have_enable else 0
+    li[lv.I_VALVE_TESTED] = _count(live.enable[0]) if have_enable else 0
+    li[lv.I_VALVE_SUSPENDED] = _count(live.enable[1]) if have_enable else 0
+
+
+def live_arrays(live: Live | None, dtype=np.float64) -> tuple[np.ndarray, np.ndarray]:
+    """Fresh live arrays holding ``live`` (None: nothing available)."""
+    lf, li = lv.make(dtype)
+    fill_live(live if live is not None else Live(), lf, li)
+    return lf, li
 
 
 @dataclass(frozen=True)
@@ -113,6 +191,35 @@ def make_cal(table=None) -> ObdCal:
     )
 
 
+@functools.lru_cache(maxsize=32)
+def cal_arrays(cal: ObdCal, ucal=None) -> tuple[np.ndarray, np.ndarray]:
+    """The handler's calibration as the kernels read it: (``ci`` int32[NCI], ``cb`` uint8[NCB]), from ``make_cal``'s
+    result and ``uds_service.make_cal``'s (None: J1979 only, no UDS entries). Built once per calibration (cached:
+    the caller must not write into them)."""
+    ci = np.zeros(NCI, dtype=np.int32)
+    ci[C_MAX_PIDS] = cal.max_pids
+    ci[C_MAX_DIDS] = cal.max_dids
+    ci[C_OBD_STANDARD] = cal.obd_standard
+    ci[C_REFUSE_CLEAR] = 1 if cal.refuse_clear_running else 0
+    if ucal is not None:
+        ci[C_PROTOCOL] = ("j1979", "j1979-2", "both").index(ucal.protocol)
+        ci[C_SEVERITY] = ucal.severity
+        ci[C_P2_MS] = ucal.p2_ms
+        ci[C_P2_STAR_10MS] = ucal.p2_star_ms // 10
+        for i in range(dtc.N_DTC):
+            ci[C_FTB0 + i] = ucal.ftb[i]
+    for e in CAL_I.entries:
+        if not e.lo <= ci[e.offset] <= e.hi:
+            raise ConfigError(f"obd.{e.name}", f"{int(ci[e.offset])} is not in [{e.lo}, {e.hi}]")
+    cb = np.zeros(NCB, dtype=np.uint8)
+    for name, (off, n) in CAL_B.items():
+        data = getattr(cal, name)
+        if len(data) != n:
+            raise ConfigError(f"obd.{name}", f"{len(data)} bytes, not {n}")
+        cb[off : off + n] = np.frombuffer(data, dtype=np.uint8)
+    return ci, cb
+
+
 _DEFAULT_CAL: ObdCal | None = None
 
 
@@ -123,281 +230,535 @@ def default_cal() -> ObdCal:
     return _DEFAULT_CAL
 
 
-# --- helpers ----------------------------------------------------------------------------------------------
-def support_bitmap(supported, base: int) -> bytes:
-    """4-byte bitmap of base+1 .. base+0x20 (bit 7 of the first byte = base+1)."""
+# --- kernels: helpers (numba; arrays and scalars only; never raise, never allocate) -------------------------
+# A writer puts its bytes at out[pos:] and returns the new end; -1 = not supported / not available (nothing
+# written), -2 = it does not fit below ``cap`` (nothing written).
+NOT_SUPPORTED = -1
+NO_ROOM = -2
+
+
+@nb.njit(cache=True)
+def put16(out, pos, v):
+    out[pos] = (v >> 8) & 0xFF
+    out[pos + 1] = v & 0xFF
+    return pos + 2
+
+
+@nb.njit(cache=True)
+def put32(out, pos, v):
+    out[pos] = (v >> 24) & 0xFF
+    out[pos + 1] = (v >> 16) & 0xFF
+    out[pos + 2] = (v >> 8) & 0xFF
+    out[pos + 3] = v & 0xFF
+    return pos + 4
+
+
+@nb.njit(cache=True)
+def neg_15031(out, sid, nrc, functional):
+    """ISO 15031-5 negative answer of services 01-0A: none to a functional request."""
+    if functional:
+        return 0
+    out[0] = 0x7F
+    out[1] = sid
+    out[2] = nrc
+    return 3
+
+
+@nb.njit(cache=True)
+def neg_uds(out, sid, nrc, functional):
+    """ISO 14229-1 negative answer; none for the codes a functional request never gets (FUNCTIONAL_SILENT_NRCS)."""
+    if functional and (nrc == 0x11 or nrc == 0x12 or nrc == 0x31 or nrc == 0x7E or nrc == 0x7F):
+        return 0
+    out[0] = 0x7F
+    out[1] = sid
+    out[2] = nrc
+    return 3
+
+
+@nb.njit(cache=True)
+def _sat_round(x, hi):
+    """floor(x + 0.5) saturated to [0, hi], the comparisons first (so huge values and +/-inf saturate); x not NaN."""
+    if x >= hi:
+        return hi
+    if x <= 0.0:
+        return 0
+    r = csem.round_half_up(x)
+    return hi if r > hi else r
+
+
+@nb.njit(cache=True)
+def bitmap_put(out, pos, ids, base):
+    """4-byte bitmap of base+1 .. base+0x20 of the constant id list ``ids`` (bit 7 of the first byte = base+1)."""
     v = 0
-    for p in supported:
+    for p in ids:
         if base < p <= base + 0x20:
             v |= 1 << (base + 0x20 - p)
-    return struct.pack(">I", v)
+    return put32(out, pos, v)
 
 
-def _with_chain(ids) -> set[int]:
-    """ids plus the bitmap IDs 00, 20, 40 ... needed to reach every id."""
-    out = set(ids) | {0}
-    for b in range(0x20, 0x100, 0x20):
-        if any(i > b for i in ids):
-            out.add(b)
-    return out
+@nb.njit(cache=True)
+def mid_supported(mon, mid):
+    """Mode 06 MIDs answered: 00, every test's MID, and the bitmap MIDs 20, 40 ... that chain to a higher one."""
+    if mid == 0:
+        return True
+    for j in range(mon.shape[0]):
+        if mon[j, dtc.MC_MID] == mid:
+            return True
+    if mid % 0x20 == 0 and mid < 0x100:
+        for j in range(mon.shape[0]):
+            if mon[j, dtc.MC_MID] > mid:
+                return True
+    return False
 
 
-def _u8(x: float) -> int:
-    return max(0, min(255, csem.round_half_up(x)))
+@nb.njit(cache=True)
+def mid_bitmap_put(out, pos, mon, base):
+    v = 0
+    for p in range(base + 1, base + 0x21):
+        if mid_supported(mon, p):
+            v |= 1 << (base + 0x20 - p)
+    return put32(out, pos, v)
 
 
-def _neg(sid: int, nrc: int, functional: bool):
-    return None if functional else bytes((0x7F, sid, nrc))
+@nb.njit(cache=True)
+def ff_next(d, prev_seq, prev_i):
+    """Entry of the next stored freeze frame after (prev_seq, prev_i) in (sequence, entry) order (storage order,
+    oldest first), -1 when none; start with prev_i = -1 (any prev_seq)."""
+    best = -1
+    for i in range(d.shape[0]):
+        s = d[i, dtc.D_FF_SEQ]
+        if s == 0:
+            continue
+        if prev_i >= 0 and (s < prev_seq or (s == prev_seq and i <= prev_i)):
+            continue
+        if best < 0 or s < d[best, dtc.D_FF_SEQ]:
+            best = i
+    return best
 
 
-def _dtc_list(sid: int, codes: list[int]) -> bytes:
-    out = bytearray((sid + 0x40, len(codes)))
-    for c in codes:
-        out += struct.pack(">H", c)
-    return bytes(out)
+@nb.njit(cache=True)
+def ff_nth(d, k):
+    """Entry of freeze frame number k (0 = the oldest), -1 when there are not that many."""
+    i = -1
+    seq = 0
+    for _ in range(k + 1):
+        i = ff_next(d, seq, i)
+        if i < 0:
+            return -1
+        seq = d[i, dtc.D_FF_SEQ]
+    return i
 
 
-def _ccm_incomplete(st, bit) -> bool:
-    return any(st.d[i, dtc.D_STATUS] & bit for i in range(dtc.N_DTC))
-
-
-def _pid_01(pid: int, st, live: Live, cal: ObdCal) -> bytes | None:
-    """Data bytes of one service 01 PID, None when not supported / not available."""
-    if pid in (0x00, 0x20, 0x40):
-        return support_bitmap(PIDS_01, pid)
-    if pid == 0x01:
-        n = min(127, len(dtc.codes_with(st, dtc.CONFIRMED)))
-        b = 0x04 | (0x40 if _ccm_incomplete(st, dtc.TNCSLC) else 0)
-        return bytes(((0x80 if dtc.mil_on(st) else 0) | n, b, 0, 0))
-    if pid == 0x41:
-        return bytes((0, 0x04 | (0x40 if _ccm_incomplete(st, dtc.TNCTOC) else 0), 0, 0))
-    if pid == 0x1C:
-        return bytes((cal.obd_standard,))
-    if pid == 0x30:
-        return bytes((int(st.g[dtc.G_WARMUPS_CLR]) & 0xFF,))
-    return _pid_value(pid, live.map_kpa, live.rpm, live.speed_kph, live.coolant_c, live.iac_pct)
-
-
-def _pid_value(pid, map_kpa, rpm, speed_kph, coolant_c, iac_pct) -> bytes | None:
-    """Encodings shared by service 01 and 02 (J1979 PID formulas); None for NaN / unknown PIDs."""
+@nb.njit(cache=True)
+def pid_value_put(pid, map_kpa, rpm, speed_kph, coolant_c, iac_pct, out, pos, cap):
+    """J1979 encodings of the value PIDs shared by services 01 and 02 (float64 arguments, NaN = not available)."""
     if pid == 0x05:
-        return None if math.isnan(coolant_c) else bytes((_u8(coolant_c + 40),))
-    if pid == 0x0B:
-        return None if math.isnan(map_kpa) else bytes((_u8(map_kpa),))
-    if pid == 0x0C:
-        return None if math.isnan(rpm) else struct.pack(">H", max(0, min(65535, csem.round_half_up(rpm * 4))))
-    if pid == 0x0D:
-        return None if math.isnan(speed_kph) else bytes((_u8(speed_kph),))
-    if pid == 0x4C:
-        return None if math.isnan(iac_pct) else bytes((_u8(iac_pct * 255.0 / 100.0),))
-    return None
-
-
-# --- services ---------------------------------------------------------------------------------------------
-def _service_01(req, functional, st, live, cal):
-    pids = req[1:]
-    if not pids or len(pids) > cal.max_pids:
-        return _neg(0x01, NRC_SUBFUNCTION_NOT_SUPPORTED, functional)
-    out = bytearray((0x41,))
-    for pid in pids:
-        data = _pid_01(pid, st, live, cal)
-        if data is not None:
-            out += bytes((pid,)) + data
-    return bytes(out) if len(out) > 1 else None  # nothing supported: no answer
-
-
-def _service_02(req, functional, st, live, cal):
-    body = req[1:]
-    if len(body) == 1:
-        pairs, with_frame = [(body[0], 0)], False
-    elif body and len(body) % 2 == 0 and len(body) // 2 <= cal.max_pids:
-        pairs, with_frame = [(body[k], body[k + 1]) for k in range(0, len(body), 2)], True
+        x = coolant_c + 40.0
+    elif pid == 0x0B:
+        x = map_kpa
+    elif pid == 0x0D:
+        x = speed_kph
+    elif pid == 0x4C:
+        x = iac_pct * 255.0 / 100.0
+    elif pid == 0x0C:
+        if rpm != rpm:
+            return NOT_SUPPORTED
+        if pos + 2 > cap:
+            return NO_ROOM
+        return put16(out, pos, _sat_round(rpm * 4.0, 65535))
     else:
-        return _neg(0x02, NRC_SUBFUNCTION_NOT_SUPPORTED, functional)
-    frames = dtc.freeze_frames(st)
-    out = bytearray((0x42,))
-    for pid, frame in pairs:
-        ff = frames[frame] if frame < len(frames) else None
-        if pid in (0x00, 0x20, 0x40):
-            data = support_bitmap(PIDS_02, pid) if (ff is not None or frame == 0) else None
-        elif pid == 0x02:
-            if ff is not None:
-                data = struct.pack(">H", ff["code"])
-            else:
-                data = b"\0\0" if frame == 0 else None
-        elif ff is not None and pid in PIDS_02:
-            data = _pid_value(pid, ff["map_kpa"], ff["rpm"], ff["speed_kph"], ff["coolant_c"], ff["iac_pct"])
-        else:
-            data = None
-        if data is not None:
-            out += bytes((pid, frame)) + data if with_frame else bytes((pid,)) + data
-    return bytes(out) if len(out) > 1 else None  # nothing supported: no answer
+        return NOT_SUPPORTED
+    if x != x:
+        return NOT_SUPPORTED
+    if pos + 1 > cap:
+        return NO_ROOM
+    out[pos] = _sat_round(x, 255)
+    return pos + 1
 
 
-def _service_04(req, functional, st, live, cal):
-    if len(req) != 1:
-        return _neg(0x04, NRC_SUBFUNCTION_NOT_SUPPORTED, functional)
-    if cal.refuse_clear_running and live.engine_running:
-        return bytes((0x7F, 0x04, NRC_CONDITIONS_NOT_CORRECT))
-    dtc.clear(st)
-    return b"\x44"
+@nb.njit(cache=True)
+def _any_status(d, bit):
+    for i in range(d.shape[0]):
+        if d[i, dtc.D_STATUS] & bit:
+            return True
+    return False
 
 
-def _service_06(req, functional, st, live, cal):
-    mids = req[1:]
-    results = dtc.monitor_results(st)
-    test_mids = sorted({r[0] for r in results})
-    supported = _with_chain(test_mids)
-    if not mids or len(mids) > 6:
-        return _neg(0x06, NRC_SUBFUNCTION_NOT_SUPPORTED, functional)
-    if all(m % 0x20 == 0 for m in mids):
-        out = bytearray((0x46,))
-        for m in mids:
-            if m in supported:
-                out += bytes((m,)) + support_bitmap(supported, m)
-        return bytes(out) if len(out) > 1 else None  # nothing supported: no answer
-    if len(mids) != 1:
-        return _neg(0x06, NRC_SUBFUNCTION_NOT_SUPPORTED, functional)
-    out = bytearray((0x46,))
-    for mid, tid, uasid, value, vmin, vmax in results:
-        if mid == mids[0]:
-            out += struct.pack(">BBBHHH", mid, tid, uasid, value, vmin, vmax)
-    return bytes(out) if len(out) > 1 else None  # not a supported MID: no answer
+@nb.njit(cache=True)
+def pid_01_put(pid, d, g, lf, ci, out, pos, cap):
+    """Data bytes of one service 01 PID (also DID F4xx)."""
+    if pid == 0x00 or pid == 0x20 or pid == 0x40 or pid == 0x01 or pid == 0x41:
+        if pos + 4 > cap:
+            return NO_ROOM
+        if pid == 0x01:
+            n = 0
+            for i in range(d.shape[0]):
+                if d[i, dtc.D_STATUS] & dtc.CONFIRMED:
+                    n += 1
+            out[pos] = (0x80 if _any_status(d, dtc.WIR) else 0) | min(n, 127)
+            out[pos + 1] = 0x04 | (0x40 if _any_status(d, dtc.TNCSLC) else 0)
+            out[pos + 2] = 0
+            out[pos + 3] = 0
+            return pos + 4
+        if pid == 0x41:
+            out[pos] = 0
+            out[pos + 1] = 0x04 | (0x40 if _any_status(d, dtc.TNCTOC) else 0)
+            out[pos + 2] = 0
+            out[pos + 3] = 0
+            return pos + 4
+        return bitmap_put(out, pos, _PIDS_01, pid)
+    if pid == 0x1C or pid == 0x30:
+        if pos + 1 > cap:
+            return NO_ROOM
+        out[pos] = (ci[C_OBD_STANDARD] if pid == 0x1C else g[dtc.G_WARMUPS_CLR]) & 0xFF
+        return pos + 1
+    return pid_value_put(pid, np.float64(lf[lv.L_MAP_KPA]), np.float64(lf[lv.L_RPM]),
+                         np.float64(lf[lv.L_SPEED_KPH]), np.float64(lf[lv.L_COOLANT_C]),
+                         np.float64(lf[lv.L_IAC_PCT]), out, pos, cap)  # fmt: skip
 
 
-def _service_09(req, functional, st, live, cal):
-    if len(req) != 2:
-        return _neg(0x09, NRC_SUBFUNCTION_NOT_SUPPORTED, functional)
-    it = req[1]
+@nb.njit(cache=True)
+def ident_put(it, cb, out, pos, cap):
+    """InfoType data (VIN, CALID, CVN, ECU name) without J1979's item-count byte; 00 = the InfoType bitmap."""
     if it == 0x00:
-        return b"\x49\x00" + support_bitmap(INFOTYPES_09, 0)
-    data = {0x02: cal.vin, 0x04: cal.calid, 0x06: cal.cvn, 0x0A: cal.ecu_name}.get(it)
-    if data is None:
-        return None  # not a supported InfoType: no answer
-    return bytes((0x49, it, 0x01)) + data
+        if pos + 4 > cap:
+            return NO_ROOM
+        return bitmap_put(out, pos, _INFOTYPES_09, 0)
+    if it == 0x02:
+        off, n = B_VIN, B_CALID - B_VIN
+    elif it == 0x04:
+        off, n = B_CALID, B_CVN - B_CALID
+    elif it == 0x06:
+        off, n = B_CVN, B_ECU_NAME - B_CVN
+    elif it == 0x0A:
+        off, n = B_ECU_NAME, NCB - B_ECU_NAME
+    else:
+        return NOT_SUPPORTED
+    if pos + n > cap:
+        return NO_ROOM
+    for k in range(n):
+        out[pos + k] = cb[off + k]
+    return pos + n
 
 
-FUNCTIONAL_SILENT_NRCS = frozenset((0x11, 0x12, 0x31, 0x7E, 0x7F))  # ISO 14229-1: never sent to a functional request
+@nb.njit(cache=True)
+def mode06_put(mid, d, m, mon, out, pos, cap):
+    """Monitor data of one MID as DID F6xx carries it: the bitmap (MIDs 00, 20 ...) or per test 8 bytes TID UASID
+    value min max."""
+    if mid % 0x20 == 0:
+        if not mid_supported(mon, mid):
+            return NOT_SUPPORTED
+        if pos + 4 > cap:
+            return NO_ROOM
+        return mid_bitmap_put(out, pos, mon, mid)
+    k = 0
+    for j in range(mon.shape[0]):
+        if mon[j, dtc.MC_MID] == mid:
+            k += 1
+    if k == 0:
+        return NOT_SUPPORTED
+    if pos + 8 * k > cap:
+        return NO_ROOM
+    for j in range(mon.shape[0]):
+        if mon[j, dtc.MC_MID] == mid:
+            v, lo, hi = dtc.shown_result_k(m, mon, d, j)
+            out[pos] = mon[j, dtc.MC_TID]
+            out[pos + 1] = mon[j, dtc.MC_UASID]
+            pos = put16(out, pos + 2, v)
+            pos = put16(out, pos, lo)
+            pos = put16(out, pos, hi)
+    return pos
 
 
-def _neg_uds(sid: int, nrc: int, functional: bool) -> bytes | None:
-    """ISO 14229-1 negative answer, None for the codes a functional request never gets."""
-    return None if functional and nrc in FUNCTIONAL_SILENT_NRCS else bytes((0x7F, sid, nrc))
+@nb.njit(cache=True)
+def _u32_nonneg(v):
+    return v if v > 0 else 0
 
 
-def read_did_list(req, functional, max_dids: int, record) -> bytes | None:
-    """ISO 14229-1 service 22 on a list of DIDs: ``record(did)`` gives each one's data (None = not supported);
-    answered in request order, unsupported DIDs left out; 13 for a bad length or more than ``max_dids``, 31 when
-    none is supported, 14 when the answer does not fit one ISO-TP message."""
-    body = req[1:]
-    if not body or len(body) % 2 or len(body) // 2 > max_dids:
-        return _neg_uds(0x22, NRC_INCORRECT_LENGTH, functional)
-    out = bytearray(b"\x62")
-    for k in range(0, len(body), 2):
-        data = record((body[k] << 8) | body[k + 1])
-        if data is not None:
-            out += body[k : k + 2] + data
-    if len(out) == 1:
-        return _neg_uds(0x22, NRC_REQUEST_OUT_OF_RANGE, functional)
-    if len(out) > MAX_ANSWER:
-        return _neg_uds(0x22, NRC_RESPONSE_TOO_LONG, functional)
-    return bytes(out)
-
-
-def _service_22(req, functional, st, live, cal):
-    return read_did_list(req, functional, cal.max_dids, lambda did: _did_record(did, st, live))
-
-
-def _did_record(did: int, st, live) -> bytes | None:
-    """The data record of one manufacturer DID (without the DID), None when not supported."""
+@nb.njit(cache=True)
+def did_record_put(did, uds, d, g, m, c, mon, lf, li, cb, ci, out, pos, cap):
+    """The data record of one DID (without the DID): FD00-FD04, and with ``uds`` F4xx / F6xx / F8xx."""
+    hi, lo = did >> 8, did & 0xFF
+    if uds:
+        if hi == 0xF4:
+            return pid_01_put(lo, d, g, lf, ci, out, pos, cap)
+        if hi == 0xF6:
+            return mode06_put(lo, d, m, mon, out, pos, cap)
+        if hi == 0xF8:
+            return ident_put(lo, cb, out, pos, cap)
     if did == DID_COUNTERS:
-        vals = [
-            int(v) & 0xFFFFFFFF for v in (live.frames_rx, live.frames_rejected, live.frame_gaps, live.alarms)
-        ]
-        return struct.pack(">IIII", *vals)
-    if did == DID_SUPERVISION and len(live.supervision) == len(SUPERVISION_FIELDS):
-        return struct.pack(">" + "I" * len(SUPERVISION_FIELDS), *(int(v) & 0xFFFFFFFF for v in live.supervision))
-    if did == DID_ENABLE and len(live.enable) == len(ENABLE_FIELDS):
-        return struct.pack(">II", *(min(max(int(v), 0), 0xFFFFFFFF) for v in live.enable))
+        if pos + 16 > cap:
+            return NO_ROOM
+        pos = put32(out, pos, _u32_nonneg(li[lv.I_FRAMES_RX]))
+        pos = put32(out, pos, _u32_nonneg(li[lv.I_FRAMES_REJECTED]))
+        pos = put32(out, pos, _u32_nonneg(li[lv.I_FRAME_GAPS]))
+        return put32(out, pos, _u32_nonneg(li[lv.I_ALARMS]))
+    if did == DID_SUPERVISION and li[lv.I_HAVE_SUPERVISION] != 0:
+        if pos + 4 * len(SUPERVISION_FIELDS) > cap:
+            return NO_ROOM
+        for k in range(len(SUPERVISION_FIELDS)):
+            pos = put32(out, pos, _u32_nonneg(li[lv.I_SUP0 + k]))
+        return pos
+    if did == DID_ENABLE and li[lv.I_HAVE_ENABLE] != 0:
+        if pos + 8 > cap:
+            return NO_ROOM
+        pos = put32(out, pos, _u32_nonneg(li[lv.I_VALVE_TESTED]))
+        return put32(out, pos, _u32_nonneg(li[lv.I_VALVE_SUSPENDED]))
     if did == DID_DTC_RECORDS:
-        out = bytearray((dtc.N_DTC,))
-        for i in range(dtc.N_DTC):
-            d = st.d[i]
-            out += struct.pack(
-                ">HBBBBB",
-                st.code(i),
-                int(d[dtc.D_STATUS]) & 0xFF,
-                int(d[dtc.D_FAIL_CYC]),
-                int(d[dtc.D_PASS_CYC]),
-                int(d[dtc.D_WARMUPS]),
-                int(d[dtc.D_PERM]),
-            )
-        return bytes(out)
+        if pos + 1 + 7 * d.shape[0] > cap:
+            return NO_ROOM
+        out[pos] = d.shape[0]
+        pos += 1
+        for i in range(d.shape[0]):
+            pos = put16(out, pos, c[i, dtc.C_CODE])
+            out[pos] = d[i, dtc.D_STATUS] & 0xFF
+            out[pos + 1] = d[i, dtc.D_FAIL_CYC] & 0xFF
+            out[pos + 2] = d[i, dtc.D_PASS_CYC] & 0xFF
+            out[pos + 3] = d[i, dtc.D_WARMUPS] & 0xFF
+            out[pos + 4] = d[i, dtc.D_PERM] & 0xFF
+            pos += 5
+        return pos
     if did == DID_FREEZE_FRAMES:
-        rows = [i for i in range(dtc.N_DTC) if st.d[i, dtc.D_FF_SEQ] != 0]
-        rows.sort(key=lambda i: int(st.d[i, dtc.D_FF_SEQ]))
-        out = bytearray((len(rows),))
-        for i in rows:
-            d = [int(x) for x in st.d[i]]
-            out += struct.pack(
-                ">HHHBBHI",
-                st.code(i),
-                d[dtc.D_FF_MAP],
-                d[dtc.D_FF_RPM],
-                d[dtc.D_FF_SPEED],
-                d[dtc.D_FF_COOLANT] + 40,
-                d[dtc.D_FF_IAC],
-                d[dtc.D_FF_TICK] & 0xFFFFFFFF,
-            )
-        return bytes(out)
-    return None
+        rows = 0
+        for i in range(d.shape[0]):
+            if d[i, dtc.D_FF_SEQ] != 0:
+                rows += 1
+        if pos + 1 + 14 * rows > cap:
+            return NO_ROOM
+        out[pos] = rows
+        pos += 1
+        i = ff_next(d, 0, -1)
+        while i >= 0:
+            pos = put16(out, pos, c[i, dtc.C_CODE])
+            pos = put16(out, pos, d[i, dtc.D_FF_MAP])
+            pos = put16(out, pos, d[i, dtc.D_FF_RPM])
+            out[pos] = d[i, dtc.D_FF_SPEED] & 0xFF
+            out[pos + 1] = (d[i, dtc.D_FF_COOLANT] + 40) & 0xFF
+            pos = put16(out, pos + 2, d[i, dtc.D_FF_IAC])
+            pos = put32(out, pos, d[i, dtc.D_FF_TICK])
+            i = ff_next(d, d[i, dtc.D_FF_SEQ], i)
+        return pos
+    return NOT_SUPPORTED
 
 
-def _service_dtcs(bit):
-    def service(req, functional, st, live, cal):
-        sid = req[0]
-        if len(req) != 1:
-            return _neg(sid, NRC_SUBFUNCTION_NOT_SUPPORTED, functional)
-        codes = dtc.permanent_codes(st) if bit is None else dtc.codes_with(st, bit)
-        return _dtc_list(sid, codes)
+# --- kernels: services --------------------------------------------------------------------------------------
+@nb.njit(cache=True)
+def _service_01(req, n, functional, d, g, lf, ci, out):
+    if n == 1 or n - 1 > ci[C_MAX_PIDS]:
+        return neg_15031(out, 0x01, NRC_SUBFUNCTION_NOT_SUPPORTED, functional)
+    out[0] = 0x41
+    pos = 1
+    for k in range(1, n):
+        r = pid_01_put(req[k], d, g, lf, ci, out, pos + 1, out.shape[0])
+        if r >= 0:
+            out[pos] = req[k]
+            pos = r
+    return pos if pos > 1 else 0  # nothing supported: no answer
 
-    return service
+
+@nb.njit(cache=True)
+def _service_02(req, n, functional, d, c, ci, out):
+    nb_ = n - 1
+    if nb_ == 1:
+        pairs, with_frame = 1, False
+    elif nb_ > 0 and nb_ % 2 == 0 and nb_ // 2 <= ci[C_MAX_PIDS]:
+        pairs, with_frame = nb_ // 2, True
+    else:
+        return neg_15031(out, 0x02, NRC_SUBFUNCTION_NOT_SUPPORTED, functional)
+    out[0] = 0x42
+    pos = 1
+    cap = out.shape[0]
+    for k in range(pairs):
+        pid = req[1 + 2 * k]
+        frame = req[2 + 2 * k] if with_frame else 0
+        row = ff_nth(d, frame)
+        at = pos + (2 if with_frame else 1)
+        if pid == 0x00 or pid == 0x20 or pid == 0x40:
+            r = bitmap_put(out, at, _PIDS_02, pid) if (row >= 0 or frame == 0) else NOT_SUPPORTED
+        elif pid == 0x02:
+            if row >= 0:
+                r = put16(out, at, c[row, dtc.C_CODE])
+            else:
+                r = put16(out, at, 0) if frame == 0 else NOT_SUPPORTED
+        elif row >= 0:
+            r = pid_value_put(pid, d[row, dtc.D_FF_MAP] / 100.0, d[row, dtc.D_FF_RPM] / 4.0,
+                              np.float64(d[row, dtc.D_FF_SPEED]), np.float64(d[row, dtc.D_FF_COOLANT]),
+                              d[row, dtc.D_FF_IAC] / 100.0, out, at, cap)  # fmt: skip
+        else:
+            r = NOT_SUPPORTED
+        if r >= 0:
+            out[pos] = pid
+            if with_frame:
+                out[pos + 1] = frame
+            pos = r
+    return pos if pos > 1 else 0  # nothing supported: no answer
 
 
-SERVICES = {
-    0x01: _service_01,
-    0x02: _service_02,
-    0x03: _service_dtcs(dtc.CONFIRMED),
-    0x04: _service_04,
-    0x06: _service_06,
-    0x07: _service_dtcs(dtc.PENDING),
-    0x09: _service_09,
-    0x0A: _service_dtcs(None),
-    0x22: _service_22,
-}
+@nb.njit(cache=True)
+def _service_dtcs(sid, n, functional, d, c, out):
+    """03 confirmed, 07 pending, 0A permanent: count byte, then two bytes per DTC."""
+    if n != 1:
+        return neg_15031(out, sid, NRC_SUBFUNCTION_NOT_SUPPORTED, functional)
+    out[0] = sid + 0x40
+    pos = 2
+    for i in range(d.shape[0]):
+        if sid == 0x0A:
+            hit = d[i, dtc.D_PERM] != 0
+        else:
+            hit = (d[i, dtc.D_STATUS] & (dtc.CONFIRMED if sid == 0x03 else dtc.PENDING)) != 0
+        if hit:
+            pos = put16(out, pos, c[i, dtc.C_CODE])
+    out[1] = (pos - 2) // 2
+    return pos
+
+
+@nb.njit(cache=True)
+def clear_k(d, g, m, li, ci):
+    """The clear of services 04 and 14; False (nothing changed) when refused while the engine runs."""
+    if ci[C_REFUSE_CLEAR] != 0 and li[lv.I_ENGINE_RUNNING] != 0:
+        return False
+    dtc._clear_k(d, g, m)
+    return True
+
+
+@nb.njit(cache=True)
+def _service_04(n, functional, d, g, m, li, ci, out):
+    if n != 1:
+        return neg_15031(out, 0x04, NRC_SUBFUNCTION_NOT_SUPPORTED, functional)
+    if not clear_k(d, g, m, li, ci):
+        out[0], out[1], out[2] = 0x7F, 0x04, NRC_CONDITIONS_NOT_CORRECT
+        return 3
+    out[0] = 0x44
+    return 1
+
+
+@nb.njit(cache=True)
+def _service_06(req, n, functional, d, m, mon, out):
+    nm = n - 1
+    if nm == 0 or nm > 6:
+        return neg_15031(out, 0x06, NRC_SUBFUNCTION_NOT_SUPPORTED, functional)
+    bitmaps = True
+    for k in range(1, n):
+        if req[k] % 0x20 != 0:
+            bitmaps = False
+    out[0] = 0x46
+    pos = 1
+    if bitmaps:
+        for k in range(1, n):
+            if mid_supported(mon, req[k]):
+                out[pos] = req[k]
+                pos = mid_bitmap_put(out, pos + 1, mon, req[k])
+        return pos if pos > 1 else 0  # nothing supported: no answer
+    if nm != 1:
+        return neg_15031(out, 0x06, NRC_SUBFUNCTION_NOT_SUPPORTED, functional)
+    for j in range(mon.shape[0]):
+        if mon[j, dtc.MC_MID] == req[1]:
+            v, lo, hi = dtc.shown_result_k(m, mon, d, j)
+            out[pos] = req[1]
+            out[pos + 1] = mon[j, dtc.MC_TID]
+            out[pos + 2] = mon[j, dtc.MC_UASID]
+            pos = put16(out, pos + 3, v)
+            pos = put16(out, pos, lo)
+            pos = put16(out, pos, hi)
+    return pos if pos > 1 else 0  # not a supported MID: no answer
+
+
+@nb.njit(cache=True)
+def _service_09(req, n, functional, cb, out):
+    if n != 2:
+        return neg_15031(out, 0x09, NRC_SUBFUNCTION_NOT_SUPPORTED, functional)
+    out[0] = 0x49
+    out[1] = req[1]
+    if req[1] == 0x00:
+        return ident_put(0, cb, out, 2, out.shape[0])
+    out[2] = 0x01
+    r = ident_put(req[1], cb, out, 3, out.shape[0])
+    return r if r >= 0 else 0  # not a supported InfoType: no answer
+
+
+@nb.njit(cache=True)
+def service_22_k(req, n, functional, uds, d, g, m, c, mon, lf, li, ci, cb, out):
+    """ISO 14229-1 service 22 on a list of DIDs, answered in request order, unsupported DIDs left out; 13 for a
+    bad length or more than ``max_dids``, 31 when none is supported, 14 when the answer does not fit one ISO-TP
+    message (MAX_ANSWER bytes)."""
+    nb_ = n - 1
+    if nb_ == 0 or nb_ % 2 != 0 or nb_ // 2 > ci[C_MAX_DIDS]:
+        return neg_uds(out, 0x22, NRC_INCORRECT_LENGTH, functional)
+    cap = min(out.shape[0], MAX_ANSWER)
+    out[0] = 0x62
+    pos = 1
+    for k in range(1, n, 2):
+        did = (np.int64(req[k]) << 8) | req[k + 1]
+        r = did_record_put(did, uds, d, g, m, c, mon, lf, li, cb, ci, out, pos + 2, cap)
+        if r == NO_ROOM:
+            return neg_uds(out, 0x22, NRC_RESPONSE_TOO_LONG, functional)
+        if r >= 0:
+            out[pos] = req[k]
+            out[pos + 1] = req[k + 1]
+            pos = r
+    if pos == 1:
+        return neg_uds(out, 0x22, NRC_REQUEST_OUT_OF_RANGE, functional)
+    return pos
+
+
+@nb.njit(cache=True)
+def is_service(sid):
+    return sid == 0x01 or sid == 0x02 or sid == 0x03 or sid == 0x04 or sid == 0x06 or sid == 0x07 or sid == 0x09 \
+        or sid == 0x0A or sid == 0x22  # fmt: skip
+
+
+@nb.njit(cache=True)
+def j1979_k(req, n_req, functional, d, g, m, c, mon, lf, li, ci, cb, out, uds_dids):
+    """The answer to one J1979 request (services 01-0A, 22; the module docstring lists the arguments), written
+    into ``out``; returns its length, 0 = stay silent. ``uds_dids`` 1: service 22 serves F4xx / F6xx / F8xx too."""
+    n = min(n_req, req.shape[0])
+    if n <= 0 or out.shape[0] < MAX_ANSWER:
+        return 0
+    sid = req[0]
+    if sid == 0x01:
+        return _service_01(req, n, functional, d, g, lf, ci, out)
+    if sid == 0x02:
+        return _service_02(req, n, functional, d, c, ci, out)
+    if sid == 0x03 or sid == 0x07 or sid == 0x0A:
+        return _service_dtcs(sid, n, functional, d, c, out)
+    if sid == 0x04:
+        return _service_04(n, functional, d, g, m, li, ci, out)
+    if sid == 0x06:
+        return _service_06(req, n, functional, d, m, mon, out)
+    if sid == 0x09:
+        return _service_09(req, n, functional, cb, out)
+    if sid == 0x22:
+        return service_22_k(req, n, functional, uds_dids, d, g, m, c, mon, lf, li, ci, cb, out)
+    if sid == 0x7F or (sid >= 0x40 and is_service(sid - 0x40)):
+        return 0  # an answer (another ECU's, or our own echo) is never answered
+    return neg_15031(out, sid, NRC_SERVICE_NOT_SUPPORTED, functional)
+
+
+# --- Python entry (tests, tools, the soak): the same kernels, bytes in / bytes out ---------------------------
+def request_array(request) -> np.ndarray:
+    """A request as the kernels take it (a writable uint8 copy)."""
+    return np.array(bytearray(request), dtype=np.uint8)
 
 
 def handle(
     request: bytes, functional: bool, dtc_state, live: Live | None = None, cal: ObdCal | None = None
 ) -> bytes | None:
-    """The answer to one OBD request.
+    """The answer to one J1979 request (this module's services only; the monitor's dispatcher is
+    ``uds_service.handle``).
 
     ``request``: the reassembled ISO-TP payload (service ID first); ``functional``: True when it came on the
     functional ID 0x7DF (then unsupported or malformed requests get silence instead of a negative response);
     ``dtc_state``: the DTC memory (``dtc.DtcState``; service 04 clears it); ``live``: the host's current values
     (``Live``; default: none available); ``cal``: ``make_cal()``'s result (default: the calibration table's).
     Returns the answer bytes (positive ``SID + 0x40 ...`` or negative ``7F SID NRC``), or None to stay silent.
-    Never raises on request content."""
+    Never raises on request content. Allocates its arrays per call: a host calls ``j1979_k`` (or
+    ``uds_service.handle_k``) with buffers of its own instead."""
     if not request:
         return None
-    req = bytes(request)
-    if cal is None:
-        cal = default_cal()
-    if live is None:
-        live = Live()
-    service = SERVICES.get(req[0])
-    if service is None:
-        if req[0] == 0x7F or req[0] >= 0x40 and req[0] - 0x40 in SERVICES:
-            return None  # an answer (another ECU's, or our own echo) is never answered
-        return _neg(req[0], NRC_SERVICE_NOT_SUPPORTED, functional)
-    return service(req, functional, dtc_state, live, cal)
+    ci, cb = cal_arrays(cal if cal is not None else default_cal())
+    lf, li = live_arrays(live)
+    st = dtc_state
+    out = np.empty(MAX_ANSWER, dtype=np.uint8)
+    req = request_array(request)
+    k = j1979_k(req, req.size, bool(functional), st.d, st.g, st.m, st.cal.c, st.cal.mon, lf, li, ci, cb, out, 0)
+    return bytes(out[:k]) if k else None

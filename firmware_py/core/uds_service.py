@@ -1,14 +1,21 @@
 """OBD on UDS (SAE J1979-2 over ISO 14229-1): request bytes in, answer bytes out, beside J1979's services.
 
-Portable core, like ``obd_service``: a function of the request, the DTC memory (``firmware_py/dtc.py``) and the
-live values; no I/O, no clock; ``handle`` never raises on any request bytes. It is the diagnostic dispatcher of
-the monitor: the calibration ``uds.protocol`` selects which protocols it serves (``j1979``, ``j1979-2`` or
-``both``, the default), and J1979's services 01-0A (and the manufacturer DIDs FDxx) go to ``obd_service``.
+Portable core, like ``obd_service``: jitted functions of the request, the DTC memory's arrays
+(``firmware_py/core/dtc.py``), the live values' arrays and the calibration arrays; no I/O, no clock, no
+allocation per request; ``handle_k`` never raises on any request bytes. It is the diagnostic dispatcher of the
+monitor: the calibration ``uds.protocol`` selects which protocols it serves (``j1979``, ``j1979-2`` or ``both``,
+the default), and J1979's services 01-0A (and service 22 in ``j1979`` mode) go to ``obd_service.j1979_k``.
 
     ucal = make_cal(TABLE)                                   # once: the "uds" section
-    answer = handle(request, functional, dtc_state, live, obd_cal, ucal)   # bytes, or None = stay silent
+    ci, cb = obd_service.cal_arrays(obd_cal, ucal)           # once
+    n = handle_k(req, n_req, functional, st.d, st.g, st.m, st.cal.c, st.cal.mon, lf, li, ci, cb, out)
+    answer = handle(request, functional, dtc_state, live, obd_cal, ucal)   # the same as bytes, or None
 
-Services (ISO 14229-1 layouts; every byte choice is listed in docs/obd_service.md, "OBD on UDS")
+``handle_k``'s arguments are ``obd_service.j1979_k``'s (without its last): the request buffer and its length, the
+functional flag, the DTC arrays, the live arrays, the calibration arrays and the caller's answer buffer of at least
+``obd_service.MAX_ANSWER`` bytes; it returns the answer's length (0 = stay silent).
+
+Services (ISO 14229-1 layouts; every byte choice is listed in docs/obd.md, "OBD on UDS")
 -------------------------------------------------------------------------------------
 - 10 01 DiagnosticSessionControl, default session: ``50 01 P2(u16 ms) P2*(u16 10 ms)``; other sessions 12.
 - 3E 00 TesterPresent: ``7E 00``; ``3E 80`` (suppressPosRspMsgIndicationBit) gets no answer.
@@ -24,10 +31,10 @@ Services (ISO 14229-1 layouts; every byte choice is listed in docs/obd_service.m
   04 permanent flag; 0A supported DTCs ``59 0A FF (DTC status)*``; 42 WWH-OBD by mask record
   ``19 42 33 statusMask severityMask`` -> ``59 42 33 FF E0 04 (severity DTC status)*``; 55 permanent
   ``19 55 33`` -> ``59 55 33 FF 04 (DTC status)*``. Functional groups other than 33: 31.
-- 22 ReadDataByIdentifier, up to ``obd.max_dids`` DIDs (the same limit as J1979's 22): F4xx = the service 01 PID xx data, F6xx = monitor
-  results of OBDMID xx (bitmaps at F600, F620 ...; 8 bytes per test: TID UASID value min max), F8xx =
-  InfoType xx without J1979's item-count byte (F802 VIN 17, F804 CALID 16, F806 CVN 4, F80A ECU name 20);
-  any other DID is asked of ``obd_service`` (FD00-FD03). Unsupported DIDs are left out; none supported: 31.
+- 22 ReadDataByIdentifier, up to ``obd.max_dids`` DIDs (the limit of J1979's 22 too): F4xx = the service 01
+  PID xx data, F6xx = monitor results of OBDMID xx (bitmaps at F600, F620 ...; 8 bytes per test: TID UASID value
+  min max), F8xx = InfoType xx without J1979's item-count byte (F802 VIN 17, F804 CALID 16, F806 CVN 4, F80A ECU
+  name 20); the manufacturer DIDs FD00-FD04 as in J1979's service 22. Unsupported DIDs are left out; none supported: 31.
 
 Negative answers ``7F SID NRC``: 11 service not supported, 12 sub-function not supported, 13 wrong length,
 14 answer too long, 22 conditions not correct, 31 request out of range. To a functional request the NRCs
@@ -36,14 +43,28 @@ Negative answers ``7F SID NRC``: 11 service not supported, 12 sub-function not s
 
 from __future__ import annotations
 
-import struct
 from dataclasses import dataclass
 
+import numba as nb
+import numpy as np
 from idlemon.firmware.core import dtc, obd_service
 from idlemon.firmware.core.errors import ConfigError
+from idlemon.firmware.core.obd_service import (
+    C_FTB0,
+    C_P2_MS,
+    C_P2_STAR_10MS,
+    C_PROTOCOL,
+    C_SEVERITY,
+    PROTO_J1979,  # fmt: skip
+    PROTO_J1979_2,
+    neg_uds,
+    pid_value_put,
+    put16,
+)
 
 PROTOCOLS = ("j1979", "j1979-2", "both")
 J1979_SIDS = frozenset(range(0x01, 0x0B))
+SERVICES = frozenset((0x10, 0x14, 0x19, 0x22, 0x3E))  # the UDS service IDs served here
 
 NRC_SERVICE_NOT_SUPPORTED = 0x11
 NRC_SUBFUNCTION_NOT_SUPPORTED = 0x12
@@ -62,6 +83,8 @@ FREEZE_RECORD = 0x00  # the OBD freeze frame's snapshot record number
 ALL_RECORDS = 0xFF
 SNAPSHOT_DIDS = (0xF405, 0xF40B, 0xF40C, 0xF40D, 0xF44C)
 EXT_RECORDS = {0x01: dtc.D_FAIL_CYC, 0x02: dtc.D_PASS_CYC, 0x03: dtc.D_WARMUPS, 0x04: dtc.D_PERM}
+_EXT_FIELDS = np.array([dtc.D_FAIL_CYC, dtc.D_PASS_CYC, dtc.D_WARMUPS, dtc.D_PERM], dtype=np.int64)  # records 01-04
+_SNAPSHOT_DIDS = np.array(SNAPSHOT_DIDS, dtype=np.int64)
 FTB_NAMES = tuple(f"ftb_{name}" for name in dtc.ENTRY_NAMES)
 
 
@@ -111,203 +134,216 @@ def default_cal() -> UdsCal:
     return _DEFAULT_CAL
 
 
-# --- helpers ----------------------------------------------------------------------------------------------
-_neg = obd_service._neg_uds  # one rule for the ISO 14229-1 answers of both handlers
-
-
-def dtc3(st, i: int, ucal: UdsCal) -> int:
+# --- kernels (numba; arrays and scalars only; never raise, never allocate) ----------------------------------
+@nb.njit(cache=True)
+def dtc3(c, ci, i):
     """The 3-byte DTC of entry i: J2012 two-byte code << 8 | failure-type byte."""
-    return (st.code(i) << 8) | ucal.ftb[i]
+    return ((c[i, dtc.C_CODE] & 0xFFFF) << 8) | (ci[C_FTB0 + i] & 0xFF)
 
 
-def _dtc_and_status(st, i, ucal) -> bytes:
-    return struct.pack(">I", dtc3(st, i, ucal))[1:] + bytes((st.status(i) & STATUS_AVAILABILITY,))
+@nb.njit(cache=True)
+def _dtc_and_status(d, c, ci, i, out, pos):
+    v = dtc3(c, ci, i)
+    out[pos] = (v >> 16) & 0xFF
+    out[pos + 1] = (v >> 8) & 0xFF
+    out[pos + 2] = v & 0xFF
+    out[pos + 3] = d[i, dtc.D_STATUS] & STATUS_AVAILABILITY
+    return pos + 4
 
 
-def _entry_of(st, req, ucal) -> int | None:
-    """Entry whose 3-byte DTC is req[2:5], None if this memory has no such DTC."""
-    want = int.from_bytes(req[2:5], "big")
-    for i in range(dtc.N_DTC):
-        if dtc3(st, i, ucal) == want:
+@nb.njit(cache=True)
+def _entry_of(req, c, ci):
+    """Entry whose 3-byte DTC is req[2:5], -1 if this memory has no such DTC."""
+    want = (np.int64(req[2]) << 16) | (np.int64(req[3]) << 8) | req[4]
+    for i in range(c.shape[0]):
+        if dtc3(c, ci, i) == want:
             return i
-    return None
+    return -1
 
 
-def _freeze_dids(st, i) -> bytes:
-    d = st.d[i]
-    values = dict(
-        map_kpa=d[dtc.D_FF_MAP] / 100.0,
-        rpm=d[dtc.D_FF_RPM] / 4.0,
-        speed_kph=float(d[dtc.D_FF_SPEED]),
-        coolant_c=float(d[dtc.D_FF_COOLANT]),
-        iac_pct=d[dtc.D_FF_IAC] / 100.0,
-    )
-    out = bytearray((FREEZE_RECORD, len(SNAPSHOT_DIDS)))
-    for did in SNAPSHOT_DIDS:
-        out += struct.pack(">H", did) + obd_service._pid_value(did & 0xFF, **values)
-    return bytes(out)
+# 19 ReadDTCInformation: the request length of each reportType (0 = not supported)
+@nb.njit(cache=True)
+def _report_length(rt):
+    if rt == 0x01 or rt == 0x02 or rt == 0x55:
+        return 3
+    if rt == 0x03 or rt == 0x0A:
+        return 2
+    if rt == 0x04 or rt == 0x06:
+        return 6
+    if rt == 0x42:
+        return 5
+    return 0
 
 
-# --- 19 ReadDTCInformation ----------------------------------------------------------------------------------
-def _report_number(req, st, ucal):
-    n = sum(1 for i in range(dtc.N_DTC) if st.status(i) & req[2] & STATUS_AVAILABILITY)
-    return bytes((0x59, 0x01, STATUS_AVAILABILITY, DTC_FORMAT_J2012_04)) + struct.pack(">H", n)
-
-
-def _report_by_mask(req, st, ucal):
-    out = bytearray((0x59, req[1] & 0x7F, STATUS_AVAILABILITY))
-    mask = req[2] if len(req) > 2 else 0xFF  # 0A: every supported DTC
-    for i in range(dtc.N_DTC):
-        if req[1] & 0x7F == 0x0A or st.status(i) & mask:
-            out += _dtc_and_status(st, i, ucal)
-    return bytes(out)
-
-
-def _report_snapshot_ids(req, st, ucal):
-    out = bytearray((0x59, 0x03))
-    rows = sorted((int(st.d[i, dtc.D_FF_SEQ]), i) for i in range(dtc.N_DTC) if st.d[i, dtc.D_FF_SEQ])
-    for _, i in rows:
-        out += struct.pack(">I", dtc3(st, i, ucal))[1:] + bytes((FREEZE_RECORD,))
-    return bytes(out)
-
-
-def _report_snapshot(req, st, ucal):
-    i = _entry_of(st, req, ucal)
-    if i is None or req[5] not in (FREEZE_RECORD, ALL_RECORDS):
-        return NRC_REQUEST_OUT_OF_RANGE
-    out = b"\x59\x04" + _dtc_and_status(st, i, ucal)
-    return out + _freeze_dids(st, i) if st.d[i, dtc.D_FF_SEQ] else out
-
-
-def _report_ext_data(req, st, ucal):
-    i = _entry_of(st, req, ucal)
-    rec = req[5]
-    if i is None or (rec != ALL_RECORDS and rec not in EXT_RECORDS):
-        return NRC_REQUEST_OUT_OF_RANGE
-    out = bytearray(b"\x59\x06" + _dtc_and_status(st, i, ucal))
-    for r, field in EXT_RECORDS.items():
-        if rec in (r, ALL_RECORDS):
-            out += bytes((r, min(255, max(0, int(st.d[i, field])))))
-    return bytes(out)
-
-
-def _report_wwh_obd(req, st, ucal):
+@nb.njit(cache=True)
+def _report(req, d, c, ci, out):
+    """The positive answer of one 19 report (length), or -NRC."""
+    rt = req[1] & 0x7F
+    out[0] = 0x59
+    out[1] = rt
+    if rt == 0x01:
+        k = 0
+        for i in range(d.shape[0]):
+            if d[i, dtc.D_STATUS] & req[2] & STATUS_AVAILABILITY:
+                k += 1
+        out[2], out[3] = STATUS_AVAILABILITY, DTC_FORMAT_J2012_04
+        return put16(out, 4, k)
+    if rt == 0x02 or rt == 0x0A:
+        out[2] = STATUS_AVAILABILITY
+        pos = 3
+        for i in range(d.shape[0]):
+            if rt == 0x0A or d[i, dtc.D_STATUS] & req[2]:
+                pos = _dtc_and_status(d, c, ci, i, out, pos)
+        return pos
+    if rt == 0x03:
+        pos = 2
+        i = obd_service.ff_next(d, 0, -1)
+        while i >= 0:
+            pos = _dtc_and_status(d, c, ci, i, out, pos)
+            out[pos - 1] = FREEZE_RECORD  # the record number in place of the status byte
+            i = obd_service.ff_next(d, d[i, dtc.D_FF_SEQ], i)
+        return pos
+    if rt == 0x04:
+        i = _entry_of(req, c, ci)
+        if i < 0 or (req[5] != FREEZE_RECORD and req[5] != ALL_RECORDS):
+            return -NRC_REQUEST_OUT_OF_RANGE
+        pos = _dtc_and_status(d, c, ci, i, out, 2)
+        if d[i, dtc.D_FF_SEQ] == 0:
+            return pos
+        out[pos], out[pos + 1] = FREEZE_RECORD, len(SNAPSHOT_DIDS)
+        pos += 2
+        cap = out.shape[0]
+        for did in _SNAPSHOT_DIDS:
+            pos = put16(out, pos, did)
+            r = pid_value_put(did & 0xFF, d[i, dtc.D_FF_MAP] / 100.0, d[i, dtc.D_FF_RPM] / 4.0,
+                              np.float64(d[i, dtc.D_FF_SPEED]), np.float64(d[i, dtc.D_FF_COOLANT]),
+                              d[i, dtc.D_FF_IAC] / 100.0, out, pos, cap)  # fmt: skip
+            pos = r if r >= 0 else pos  # the five PIDs always have a value from a stored frame
+        return pos
+    if rt == 0x06:
+        i = _entry_of(req, c, ci)
+        rec = req[5]
+        if i < 0 or (rec != ALL_RECORDS and not 1 <= rec <= 4):
+            return -NRC_REQUEST_OUT_OF_RANGE
+        pos = _dtc_and_status(d, c, ci, i, out, 2)
+        for r in range(1, 5):
+            if rec == r or rec == ALL_RECORDS:
+                v = d[i, _EXT_FIELDS[r - 1]]
+                out[pos] = r
+                out[pos + 1] = 255 if v > 255 else (0 if v < 0 else v)
+                pos += 2
+        return pos
+    if rt == 0x42:
+        if req[2] != FGID_EMISSIONS:
+            return -NRC_REQUEST_OUT_OF_RANGE
+        out[2], out[3], out[4], out[5] = FGID_EMISSIONS, STATUS_AVAILABILITY, SEVERITY_AVAILABILITY, DTC_FORMAT_J2012_04
+        pos = 6
+        sev = ci[C_SEVERITY]
+        for i in range(d.shape[0]):
+            if d[i, dtc.D_STATUS] & req[3] and sev & req[4]:
+                out[pos] = sev
+                pos = _dtc_and_status(d, c, ci, i, out, pos + 1)
+        return pos
+    # 0x55, the only other reportType _report_length lets through
     if req[2] != FGID_EMISSIONS:
-        return NRC_REQUEST_OUT_OF_RANGE
-    status_mask, severity_mask = req[3], req[4]
-    out = bytearray((0x59, 0x42, FGID_EMISSIONS, STATUS_AVAILABILITY, SEVERITY_AVAILABILITY, DTC_FORMAT_J2012_04))
-    for i in range(dtc.N_DTC):
-        if st.status(i) & status_mask and ucal.severity & severity_mask:
-            out += bytes((ucal.severity,)) + _dtc_and_status(st, i, ucal)
-    return bytes(out)
+        return -NRC_REQUEST_OUT_OF_RANGE
+    out[2], out[3], out[4] = FGID_EMISSIONS, STATUS_AVAILABILITY, DTC_FORMAT_J2012_04
+    pos = 5
+    for i in range(d.shape[0]):
+        if d[i, dtc.D_PERM]:
+            pos = _dtc_and_status(d, c, ci, i, out, pos)
+    return pos
 
 
-def _report_wwh_permanent(req, st, ucal):
-    if req[2] != FGID_EMISSIONS:
-        return NRC_REQUEST_OUT_OF_RANGE
-    out = bytearray((0x59, 0x55, FGID_EMISSIONS, STATUS_AVAILABILITY, DTC_FORMAT_J2012_04))
-    for i in range(dtc.N_DTC):
-        if st.d[i, dtc.D_PERM]:
-            out += _dtc_and_status(st, i, ucal)
-    return bytes(out)
+@nb.njit(cache=True)
+def _service_19(req, n, functional, d, c, ci, out):
+    if n < 2:
+        return neg_uds(out, 0x19, NRC_INCORRECT_LENGTH, functional)
+    want = _report_length(req[1] & 0x7F)
+    if want == 0:
+        return neg_uds(out, 0x19, NRC_SUBFUNCTION_NOT_SUPPORTED, functional)
+    if n != want:
+        return neg_uds(out, 0x19, NRC_INCORRECT_LENGTH, functional)
+    r = _report(req, d, c, ci, out)
+    if r < 0:
+        return neg_uds(out, 0x19, -r, functional)
+    return 0 if req[1] & 0x80 else r
 
 
-# reportType -> (request length, report function)
-REPORTS = {
-    0x01: (3, _report_number),
-    0x02: (3, _report_by_mask),
-    0x03: (2, _report_snapshot_ids),
-    0x04: (6, _report_snapshot),
-    0x06: (6, _report_ext_data),
-    0x0A: (2, _report_by_mask),
-    0x42: (5, _report_wwh_obd),
-    0x55: (3, _report_wwh_permanent),
-}
-
-
-def _service_19(req, functional, st, live, cal, ucal):
-    if len(req) < 2:
-        return _neg(0x19, NRC_INCORRECT_LENGTH, functional)
-    report = REPORTS.get(req[1] & 0x7F)
-    if report is None:
-        return _neg(0x19, NRC_SUBFUNCTION_NOT_SUPPORTED, functional)
-    if len(req) != report[0]:
-        return _neg(0x19, NRC_INCORRECT_LENGTH, functional)
-    ans = report[1](req, st, ucal)
-    if isinstance(ans, int):
-        return _neg(0x19, ans, functional)
-    return None if req[1] & 0x80 else ans
-
-
-# --- 22 ReadDataByIdentifier ----------------------------------------------------------------------------------
-def _monitor_did(mid, st) -> bytes | None:
-    results = dtc.monitor_results(st)
-    if mid % 0x20 == 0:
-        supported = obd_service._with_chain(sorted({r[0] for r in results}))
-        return obd_service.support_bitmap(supported, mid) if mid in supported else None
-    data = b"".join(struct.pack(">BBHHH", tid, uasid, v, lo, hi) for m, tid, uasid, v, lo, hi in results if m == mid)
-    return data or None
-
-
-def _info_did(it, cal) -> bytes | None:
-    if it == 0x00:
-        return obd_service.support_bitmap(obd_service.INFOTYPES_09, 0)
-    return {0x02: cal.vin, 0x04: cal.calid, 0x06: cal.cvn, 0x0A: cal.ecu_name}.get(it)
-
-
-def read_did(did: int, st, live, cal) -> bytes | None:
-    """The data of one DID (None = not supported / not available now)."""
-    hi, lo = did >> 8, did & 0xFF
-    if hi == 0xF4:
-        return obd_service._pid_01(lo, st, live, cal)
-    if hi == 0xF6:
-        return _monitor_did(lo, st)
-    if hi == 0xF8:
-        return _info_did(lo, cal)
-    return obd_service._did_record(did, st, live)  # the manufacturer records (FDxx)
-
-
-def _service_22(req, functional, st, live, cal, ucal):
-    return obd_service.read_did_list(req, functional, cal.max_dids, lambda did: read_did(did, st, live, cal))
-
-
-# --- 10, 14, 3E -------------------------------------------------------------------------------------------------
-def _service_10(req, functional, st, live, cal, ucal):
-    if len(req) < 2:
-        return _neg(0x10, NRC_INCORRECT_LENGTH, functional)
+@nb.njit(cache=True)
+def _service_10(req, n, functional, ci, out):
+    if n < 2:
+        return neg_uds(out, 0x10, NRC_INCORRECT_LENGTH, functional)
     if req[1] & 0x7F != 0x01:
-        return _neg(0x10, NRC_SUBFUNCTION_NOT_SUPPORTED, functional)
-    if len(req) != 2:
-        return _neg(0x10, NRC_INCORRECT_LENGTH, functional)
+        return neg_uds(out, 0x10, NRC_SUBFUNCTION_NOT_SUPPORTED, functional)
+    if n != 2:
+        return neg_uds(out, 0x10, NRC_INCORRECT_LENGTH, functional)
     if req[1] & 0x80:
-        return None
-    return b"\x50\x01" + struct.pack(">HH", ucal.p2_ms, ucal.p2_star_ms // 10)
+        return 0
+    out[0], out[1] = 0x50, 0x01
+    pos = put16(out, 2, ci[C_P2_MS])
+    return put16(out, pos, ci[C_P2_STAR_10MS])
 
 
-def _service_3e(req, functional, st, live, cal, ucal):
-    if len(req) < 2:
-        return _neg(0x3E, NRC_INCORRECT_LENGTH, functional)
+@nb.njit(cache=True)
+def _service_3e(req, n, functional, out):
+    if n < 2:
+        return neg_uds(out, 0x3E, NRC_INCORRECT_LENGTH, functional)
     if req[1] & 0x7F != 0x00:
-        return _neg(0x3E, NRC_SUBFUNCTION_NOT_SUPPORTED, functional)
-    if len(req) != 2:
-        return _neg(0x3E, NRC_INCORRECT_LENGTH, functional)
-    return None if req[1] & 0x80 else b"\x7e\x00"
+        return neg_uds(out, 0x3E, NRC_SUBFUNCTION_NOT_SUPPORTED, functional)
+    if n != 2:
+        return neg_uds(out, 0x3E, NRC_INCORRECT_LENGTH, functional)
+    if req[1] & 0x80:
+        return 0
+    out[0], out[1] = 0x7E, 0x00
+    return 2
 
 
-def _service_14(req, functional, st, live, cal, ucal):
-    if len(req) != 4:
-        return _neg(0x14, NRC_INCORRECT_LENGTH, functional)
-    if int.from_bytes(req[1:4], "big") not in (GROUP_EMISSIONS, GROUP_ALL):
-        return _neg(0x14, NRC_REQUEST_OUT_OF_RANGE, functional)
-    if cal.refuse_clear_running and live.engine_running:
-        return _neg(0x14, NRC_CONDITIONS_NOT_CORRECT, functional)
-    dtc.clear(st)
-    return b"\x54"
+@nb.njit(cache=True)
+def _service_14(req, n, functional, d, g, m, li, ci, out):
+    if n != 4:
+        return neg_uds(out, 0x14, NRC_INCORRECT_LENGTH, functional)
+    group = (np.int64(req[1]) << 16) | (np.int64(req[2]) << 8) | req[3]
+    if group != GROUP_EMISSIONS and group != GROUP_ALL:
+        return neg_uds(out, 0x14, NRC_REQUEST_OUT_OF_RANGE, functional)
+    if not obd_service.clear_k(d, g, m, li, ci):
+        return neg_uds(out, 0x14, NRC_CONDITIONS_NOT_CORRECT, functional)
+    out[0] = 0x54
+    return 1
 
 
-SERVICES = {0x10: _service_10, 0x14: _service_14, 0x19: _service_19, 0x22: _service_22, 0x3E: _service_3e}
+@nb.njit(cache=True)
+def is_service(sid):
+    return sid == 0x10 or sid == 0x14 or sid == 0x19 or sid == 0x22 or sid == 0x3E
 
 
+@nb.njit(cache=True)
+def handle_k(req, n_req, functional, d, g, m, c, mon, lf, li, ci, cb, out):
+    """The answer to one diagnostic request (J1979 or UDS, as ``ci[C_PROTOCOL]`` selects) written into ``out``;
+    returns its length, 0 = stay silent."""
+    n = min(n_req, req.shape[0])
+    if n <= 0 or out.shape[0] < obd_service.MAX_ANSWER:
+        return 0
+    sid = req[0]
+    if sid == 0x7F or (sid >= 0x40 and (is_service(sid - 0x40) or obd_service.is_service(sid - 0x40))):
+        return 0  # an answer (another ECU's, or our own echo) is never answered
+    proto = ci[C_PROTOCOL]
+    if proto != PROTO_J1979 and is_service(sid):
+        if sid == 0x19:
+            return _service_19(req, n, functional, d, c, ci, out)
+        if sid == 0x22:
+            return obd_service.service_22_k(req, n, functional, 1, d, g, m, c, mon, lf, li, ci, cb, out)
+        if sid == 0x10:
+            return _service_10(req, n, functional, ci, out)
+        if sid == 0x14:
+            return _service_14(req, n, functional, d, g, m, li, ci, out)
+        return _service_3e(req, n, functional, out)
+    if proto == PROTO_J1979_2 and 0x01 <= sid <= 0x0A:
+        return neg_uds(out, sid, NRC_SERVICE_NOT_SUPPORTED, functional)
+    return obd_service.j1979_k(req, n, functional, d, g, m, c, mon, lf, li, ci, cb, out, 0)
+
+
+# --- Python entry (tests, tools, the soak): the same kernels, bytes in / bytes out ---------------------------
 def handle(
     request: bytes,
     functional: bool,
@@ -316,18 +352,16 @@ def handle(
     cal: obd_service.ObdCal | None = None,
     ucal: UdsCal | None = None,
 ) -> bytes | None:
-    """The answer to one diagnostic request (J1979 or UDS, as ``ucal.protocol`` selects), None = silence."""
+    """The answer to one diagnostic request (J1979 or UDS, as ``ucal.protocol`` selects), None = silence.
+    Allocates its arrays per call; a host calls ``handle_k`` with buffers of its own."""
     if not request:
         return None
-    req = bytes(request)
     cal = cal if cal is not None else obd_service.default_cal()
     ucal = ucal if ucal is not None else default_cal()
-    live = live if live is not None else obd_service.Live()
-    sid = req[0]
-    if sid == 0x7F or (sid >= 0x40 and (sid - 0x40 in SERVICES or sid - 0x40 in obd_service.SERVICES)):
-        return None  # an answer (another ECU's, or our own echo) is never answered
-    if ucal.protocol != "j1979" and sid in SERVICES:
-        return SERVICES[sid](req, functional, dtc_state, live, cal, ucal)
-    if ucal.protocol == "j1979-2" and sid in J1979_SIDS:
-        return _neg(sid, NRC_SERVICE_NOT_SUPPORTED, functional)
-    return obd_service.handle(req, functional, dtc_state, live, cal)
+    ci, cb = obd_service.cal_arrays(cal, ucal)
+    lf, li = obd_service.live_arrays(live)
+    st = dtc_state
+    out = np.empty(obd_service.MAX_ANSWER, dtype=np.uint8)
+    req = obd_service.request_array(request)
+    k = handle_k(req, req.size, bool(functional), st.d, st.g, st.m, st.cal.c, st.cal.mon, lf, li, ci, cb, out)
+    return bytes(out[:k]) if k else None

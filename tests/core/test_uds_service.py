@@ -107,7 +107,7 @@ def test_19_unsupported_subfunction_and_suppress_bit(confirmed):
 
 
 def test_ftb_is_a_calibration(confirmed):
-    ucal = dataclasses.replace(UCAL, ftb=(0x00, 0x29, 0x00))
+    ucal = dataclasses.replace(UCAL, ftb=(0x00, 0x29, 0x00, 0x00))  # one per DTC entry
     assert ask("19 02 08", confirmed, ucal=ucal) == "59 02 FF 05 07 00 AF 01 06 29 AF C1 00 00 AF"
     assert ask("19 06 01 06 29 04", confirmed, ucal=ucal) == "59 06 01 06 29 AF 04 01"
 
