@@ -10,9 +10,10 @@ notifier and never call ``bus.recv``, so the monitor's own listener keeps receiv
   calibrations.
 
 Each stack has one worker thread blocking on its receive queue; both call the portable diagnostic dispatcher
-(``uds_service.handle``: J1979 services via ``obd_service``, OBD on UDS itself) under ``lock``, the lock the
+(``uds_service.handle_k``: J1979 services via ``obd_service``, OBD on UDS itself) under ``lock``, the lock the
 monitor host also holds while it calls ``dtc.report`` and the cycle functions, so a request always sees a
-consistent memory.
+consistent memory. The server owns the kernel's buffers (request, answer, live values: preallocated once, used
+under ``lock``) and its calibration arrays (built once); a request costs the kernel no allocation.
 
 Use from the monitor host::
 
@@ -27,7 +28,9 @@ A request that arrives while the previous answer is still pending (a multi-frame
 tester's flow control) abandons that answer (counted in ``abandoned``): at most one answer is pending.
 
 ``state_fn`` returns the current ``DtcState`` (the host may replace the object, e.g. after loading the NVM
-image); ``live_fn`` returns an ``obd_service.Live``. Counters: ``requests``, ``answers``, ``silent``,
+image); ``live_fn`` returns the live arrays ``(lf, li)`` the monitor step writes (``core/live.py``), or an
+``obd_service.Live``, which the server copies into its own live arrays (``obd_service.fill_live``).
+Counters: ``requests``, ``answers``, ``silent``,
 ``errors`` (ISO-TP faults reported by can-isotp, kept in ``last_error``; never raised), ``ignored`` (frames that
 ISO 15765-2's receive rules say to ignore, by reason, never passed to can-isotp).
 """
@@ -41,7 +44,8 @@ from collections.abc import Callable
 
 import can
 import isotp
-from idlemon.firmware.core import dtc, obd_service, uds_service
+import numpy as np
+from idlemon.firmware.core import dtc, live, obd_service, uds_service
 from idlemon.firmware.core.calibration import TABLE
 
 log = logging.getLogger(__name__)
@@ -168,10 +172,16 @@ def warm_up(cal, ucal) -> None:
         dtc.operation_cycle_start(st, cycle)
         dtc.report(st, 0, True, cycle * 1000, 22.5, 800.0, 0.0, 5.0, 80.0)
         dtc.operation_cycle_end(st, True)
-    live = obd_service.Live(22.5, 800.0, 0.0, 80.0, 5.0, True)
+    lv = obd_service.Live(22.5, 800.0, 0.0, 80.0, 5.0, True)
     for req in WARM_UP_REQUESTS:
         for functional in (True, False):
-            uds_service.handle(req, functional, st, live, cal, ucal)
+            uds_service.handle(req, functional, st, lv, cal, ucal)
+    # the same kernel on float32 live arrays (a monitor running its detectors in float32 hands those)
+    lf, li = live.make(np.float32)
+    ci, cb = obd_service.cal_arrays(cal, ucal)
+    req = obd_service.request_array(b"\x01\x0c")
+    out = np.zeros(obd_service.MAX_ANSWER, dtype=np.uint8)
+    uds_service.handle_k(req, req.size, False, st.d, st.g, st.m, st.cal.c, st.cal.mon, lf, li, ci, cb, out)
 
 
 class ObdServer:
@@ -197,6 +207,11 @@ class ObdServer:
         self.on_change = on_change
         self.cal = obd_service.make_cal(table)
         self.ucal = uds_service.make_cal(table)  # which protocols (J1979, J1979-2) the dispatcher serves
+        # the handler kernel's arrays: calibration (built once), request / answer / live buffers (used under lock)
+        self._ci, self._cb = obd_service.cal_arrays(self.cal, self.ucal)
+        self._req = np.zeros(obd_service.MAX_ANSWER, dtype=np.uint8)  # ISO-TP's largest message on classic CAN
+        self._out = np.zeros(obd_service.MAX_ANSWER, dtype=np.uint8)
+        self._lf, self._li = live.make(np.float64)
         self.functional_id = int(ids["obd_functional_id"].value)
         self.rx_id = int(ids["obd_request_id"].value)
         self.tx_id = int(ids["obd_response_id"].value)
@@ -295,10 +310,22 @@ class ObdServer:
 
     def answer(self, request: bytes, functional: bool) -> bytes | None:
         """Run the service handler on one request under the memory lock (also usable without a bus)."""
+        n = len(request)
         with self.lock:
             st = self.state_fn()
+            lv = self.live_fn()
+            if isinstance(lv, tuple):
+                lf, li = lv  # the monitor step's live arrays
+            else:
+                obd_service.fill_live(lv, self._lf, self._li)
+                lf, li = self._lf, self._li
+            if n > self._req.size:  # longer than ISO-TP carries: never from the stacks, kept safe for direct callers
+                self._req = np.zeros(n, dtype=np.uint8)
+            self._req[:n] = np.frombuffer(request, dtype=np.uint8)
             before = st.generation
-            ans = uds_service.handle(request, functional, st, self.live_fn(), self.cal, self.ucal)
+            k = uds_service.handle_k(self._req, n, bool(functional), st.d, st.g, st.m, st.cal.c, st.cal.mon, lf, li,
+                                     self._ci, self._cb, self._out)  # fmt: skip
+            ans = bytes(self._out[:k]) if k else None
             changed = st.generation != before
             if changed and self.on_change is not None:
                 self.on_change(st)
