@@ -107,31 +107,24 @@ class Live:
     enable: tuple = ()  # ENABLE_FIELDS values (empty: this ECU reports no enable statistics)
 
 
-def _count(v) -> int:
-    return min(max(int(v), 0), csem.I32_MAX)
+_ZERO_SUP = (0,) * len(SUPERVISION_FIELDS)
+_LIVE_I_AT = np.array([lv.I_ENGINE_RUNNING, lv.I_HAVE_SUPERVISION, lv.I_HAVE_ENABLE, lv.I_FRAMES_RX,
+                       lv.I_FRAMES_REJECTED, lv.I_FRAME_GAPS, lv.I_ALARMS,
+                       *range(lv.I_SUP0, lv.I_SUP0 + len(SUPERVISION_FIELDS)), lv.I_VALVE_TESTED,
+                       lv.I_VALVE_SUSPENDED])  # where fill_live's values go  # fmt: skip
 
 
 def fill_live(live: Live, lf: np.ndarray, li: np.ndarray) -> None:
     """Write a ``Live`` into the live arrays (``live.make()``): the bridge from a host that keeps a ``Live``
     (the monitor core's ``live_values()``) to the kernels; counters saturate to [0, 2**31 - 1] as the step's do."""
-    lf[lv.L_MAP_KPA] = live.map_kpa
-    lf[lv.L_RPM] = live.rpm
-    lf[lv.L_SPEED_KPH] = live.speed_kph
-    lf[lv.L_COOLANT_C] = live.coolant_c
-    lf[lv.L_IAC_PCT] = live.iac_pct
-    li[lv.I_ENGINE_RUNNING] = 1 if live.engine_running else 0
-    li[lv.I_FRAMES_RX] = _count(live.frames_rx)
-    li[lv.I_FRAMES_REJECTED] = _count(live.frames_rejected)
-    li[lv.I_FRAME_GAPS] = _count(live.frame_gaps)
-    li[lv.I_ALARMS] = _count(live.alarms)
+    lf[lv.L_MAP_KPA], lf[lv.L_RPM], lf[lv.L_SPEED_KPH] = live.map_kpa, live.rpm, live.speed_kph
+    lf[lv.L_COOLANT_C], lf[lv.L_IAC_PCT] = live.coolant_c, live.iac_pct
     have_sup = len(live.supervision) == len(SUPERVISION_FIELDS)
-    li[lv.I_HAVE_SUPERVISION] = 1 if have_sup else 0
-    for k in range(len(SUPERVISION_FIELDS)):
-        li[lv.I_SUP0 + k] = _count(live.supervision[k]) if have_sup else 0
     have_enable = len(live.enable) == len(ENABLE_FIELDS)
-    li[lv.I_HAVE_ENABLE] = 1 if have_enable else 0
-    li[lv.I_VALVE_TESTED] = _count(live.enable[0]) if have_enable else 0
-    li[lv.I_VALVE_SUSPENDED] = _count(live.enable[1]) if have_enable else 0
+    vals = (1 if live.engine_running else 0, int(have_sup), int(have_enable), live.frames_rx, live.frames_rejected,
+            live.frame_gaps, live.alarms, *(live.supervision if have_sup else _ZERO_SUP),
+            *(live.enable if have_enable else (0, 0)))  # fmt: skip
+    li[_LIVE_I_AT] = [min(max(int(v), 0), csem.I32_MAX) for v in vals]
 
 
 def live_arrays(live: Live | None, dtype=np.float64) -> tuple[np.ndarray, np.ndarray]:

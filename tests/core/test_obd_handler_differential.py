@@ -171,3 +171,12 @@ def test_float32_live_arrays_answer_as_their_float64_values(req, functional, st,
     k = uds_service.handle_k(r, r.size, functional, mine.d, mine.g, mine.m, CAL.c, CAL.mon, lf, li, ci, cb, out)
     want = ref_obd.handle(req, functional, theirs, lv, OBD_CAL, UCAL)
     assert (bytes(out[:k]) if k else None) == want, req.hex()
+
+
+def test_fill_live_writes_every_live_entry():
+    assert sorted(obd_service._LIVE_I_AT.tolist()) == list(range(live.NLI))
+    lf, li = live.make()
+    lv = obd_service.Live(1.0, 2.0, 3.0, 4.0, 5.0, True, 2**40, -3, 7, 8, tuple(range(10, 20)), (21, 22))
+    obd_service.fill_live(lv, lf, li)
+    assert lf.tolist() == [1.0, 2.0, 3.0, 4.0, 5.0]
+    assert li.tolist() == [1, 1, 1, 2**31 - 1, 0, 7, 8, *range(10, 20), 21, 22]  # counters saturate to [0, 2**31 - 1]
