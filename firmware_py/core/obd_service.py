@@ -27,7 +27,6 @@ the live values ``lf`` (float32 or float64) and ``li`` (int32); the calibration 
 
 from __future__ import annotations
 
-import functools
 import math
 import struct
 from dataclasses import dataclass
@@ -184,11 +183,22 @@ def make_cal(table=None) -> ObdCal:
     )
 
 
-@functools.lru_cache(maxsize=32)
+_CAL_ARRAYS: dict = {}  # (cal, ucal) -> (ci, cb): the wrappers' calls build each calibration's arrays once
+
+
 def cal_arrays(cal: ObdCal, ucal=None) -> tuple[np.ndarray, np.ndarray]:
     """The handler's calibration as the kernels read it: (``ci`` int32[NCI], ``cb`` uint8[NCB]), from ``make_cal``'s
-    result and ``uds_service.make_cal``'s (None: J1979 only, no UDS entries). Built once per calibration (cached:
+    result and ``uds_service.make_cal``'s (None: J1979 only, no UDS entries). Built once per calibration (kept:
     the caller must not write into them)."""
+    key = (cal, ucal)
+    if key not in _CAL_ARRAYS:
+        if len(_CAL_ARRAYS) >= 64:
+            _CAL_ARRAYS.clear()
+        _CAL_ARRAYS[key] = _build_cal_arrays(cal, ucal)
+    return _CAL_ARRAYS[key]
+
+
+def _build_cal_arrays(cal: ObdCal, ucal) -> tuple[np.ndarray, np.ndarray]:
     ci = np.zeros(NCI, dtype=np.int32)
     ci[C_MAX_PIDS] = cal.max_pids
     ci[C_MAX_DIDS] = cal.max_dids
