@@ -85,14 +85,15 @@ obd_cals = hst.builds(
         base, vin=vin.encode().ljust(17, b"0")[:17], calid=calid.encode().ljust(16, b"\0")[:16],
         ecu_name=name.encode().ljust(20, b"\0")[:20], max_pids=pids, max_dids=dids, obd_standard=std,
         refuse_clear_running=refuse),
-    hst.just(OBD_CAL), text, text, text, hst.integers(1, 6), hst.integers(1, 64), hst.integers(1, 255),
+    hst.just(OBD_CAL), text, text, text, hst.sampled_from([6, 6, 6, 1, 3]), hst.sampled_from([6, 6, 1, 2, 64]),
+    hst.integers(1, 255),
     hst.booleans(),
 )  # fmt: skip
 ucals = hst.builds(
     lambda proto, ftb, sev, p2, p2s: dataclasses.replace(UCAL, protocol=proto, ftb=ftb, severity=sev, p2_ms=p2,
                                                          p2_star_ms=10 * p2s),
-    hst.sampled_from(uds_service.PROTOCOLS), hst.tuples(*[hst.sampled_from([0, 0x29, 0xFF])] * dtc.N_DTC), BYTE,
-    U16, U16,
+    hst.sampled_from(("both", "both", "j1979", "j1979-2")),
+    hst.tuples(*[hst.sampled_from([0, 0x29, 0xFF])] * dtc.N_DTC), BYTE, U16, U16,
 )  # fmt: skip
 
 SIDS = [0x01, 0x02, 0x03, 0x04, 0x06, 0x07, 0x09, 0x0A, 0x10, 0x14, 0x19, 0x22, 0x3E, 0x05, 0x27, 0x41, 0x62,
@@ -110,21 +111,31 @@ def _req(sid, *parts):
     return bytes([sid]) + b"".join(bytes(p) if isinstance(p, (list, tuple)) else p for p in parts)
 
 
+def _did_list(lo, hi):
+    return hst.builds(lambda ds: _req(0x22, b"".join(d.to_bytes(2, "big") for d in ds)),
+                      hst.lists(hst.sampled_from(DIDS), min_size=lo, max_size=hi))  # fmt: skip
+
+
 requests = hst.one_of(
     hst.binary(min_size=1, max_size=40),
     hst.builds(lambda s, b: _req(s, b), hst.sampled_from(SIDS), hst.lists(BYTE, max_size=8)),
-    hst.builds(lambda p: _req(0x01, p), hst.lists(hst.sampled_from(PIDS), max_size=8)),
+    hst.builds(lambda p: _req(0x01, p), hst.lists(hst.sampled_from(PIDS), min_size=1, max_size=7)),
+    hst.builds(lambda p: _req(0x01, p), hst.lists(hst.sampled_from(obd_service.PIDS_01), min_size=1, max_size=6)),
     hst.builds(lambda p: _req(0x02, [x for pair in p for x in pair]),
                hst.lists(hst.tuples(hst.sampled_from(PIDS), hst.integers(0, 4)), max_size=7)),
     hst.builds(lambda p: _req(0x02, p), hst.sampled_from(PIDS).map(lambda x: [x])),
     hst.builds(lambda m: _req(0x06, m), hst.lists(hst.sampled_from(MIDS), max_size=7)),
     hst.builds(lambda i: _req(0x09, i), hst.lists(hst.sampled_from([0, 2, 4, 6, 0x0A, 0x20]), max_size=2)),
-    hst.builds(lambda ds: _req(0x22, b"".join(d.to_bytes(2, "big") for d in ds)),
-               hst.lists(hst.sampled_from(DIDS), max_size=66)),
-    hst.builds(lambda r, rest: _req(0x19, [r], rest), hst.sampled_from(REPORTS),
-               hst.one_of(hst.lists(hst.sampled_from([0x00, 0x04, 0x08, 0x10, 0x33, 0x50, 0xFF, 0xE0]), max_size=4),
-                          hst.tuples(hst.sampled_from(DTC3), hst.sampled_from([0, 1, 2, 3, 4, 5, 0xFE, 0xFF])).map(
-                              lambda t: t[0] + bytes([t[1]])))),
+    _did_list(1, 6), _did_list(1, 6), _did_list(0, 66),
+    hst.builds(lambda r, rest: _req(0x19, [r], rest), hst.sampled_from(REPORTS), hst.lists(BYTE, max_size=5)),
+    hst.builds(_req, hst.just(0x19), hst.sampled_from([0x01, 0x02, 0x81, 0x82]).map(lambda r: [r]),
+               hst.sampled_from([0x00, 0x04, 0x08, 0x10, 0x50, 0xFF]).map(lambda m: [m])),
+    hst.builds(_req, hst.just(0x19), hst.sampled_from([[0x03], [0x0A], [0x83], [0x8A]])),
+    hst.builds(_req, hst.just(0x19), hst.sampled_from([[0x55], [0xD5]]), hst.sampled_from([[0x33], [0x33], [0x34]])),
+    hst.builds(_req, hst.just(0x19), hst.sampled_from([[0x42], [0xC2]]), hst.sampled_from([[0x33], [0x33], [0x34]]),
+               hst.lists(hst.sampled_from([0x00, 0x04, 0x08, 0x20, 0x40, 0x50, 0xE0, 0xFF]), min_size=2, max_size=2)),
+    hst.builds(_req, hst.just(0x19), hst.sampled_from([[0x04], [0x06], [0x84], [0x86]]), hst.sampled_from(DTC3),
+               hst.sampled_from([0, 1, 2, 3, 4, 5, 0xFE, 0xFF]).map(lambda r: [r])),
     hst.sampled_from([b"\x14\xff\xff\x33", b"\x14\xff\xff\xff", b"\x14\x05\x07\x00", b"\x10\x01", b"\x10\x81",
                       b"\x10\x03", b"\x3e\x00", b"\x3e\x80", b"\x3e\x01", b"\x04", b"\x03", b"\x07", b"\x0a"]),
 )  # fmt: skip
@@ -134,7 +145,7 @@ def _same_memory(a, b):
     return np.array_equal(a.d, b.d) and np.array_equal(a.g, b.g) and np.array_equal(a.m, b.m)
 
 
-@settings(max_examples=400, deadline=None)
+@settings(max_examples=600, deadline=None)
 @given(requests, hst.booleans(), memories, lives, obd_cals, ucals)
 def test_dispatcher_answers_as_the_reference(req, functional, st, lv, cal, ucal):
     mine, theirs = st.copy(), st.copy()
