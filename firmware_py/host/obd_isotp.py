@@ -162,11 +162,13 @@ WARM_UP_REQUESTS = (
 )  # fmt: skip
 
 
-def warm_up(cal, ucal) -> None:
+def warm_up(cal, ucal, live_dtype=np.float64) -> None:
     """Compile (or load from numba's cache) the service handler's jitted paths before the first request.
 
     On a fresh install the first answers of each kind otherwise wait for the compiler, seconds: longer than a scan
-    tool waits (NO DATA). A scratch DTC memory with a confirmed DTC answers one request of every kind."""
+    tool waits (NO DATA). A scratch DTC memory with a confirmed DTC answers one request of every kind, on float64
+    live arrays and, when the monitor hands the server live arrays of another type (``live_dtype``: float32 for
+    detectors in float32), on those too."""
     st = dtc.init(dtc.make_cal())
     for cycle in (1, 2):
         dtc.operation_cycle_start(st, cycle)
@@ -176,12 +178,12 @@ def warm_up(cal, ucal) -> None:
     for req in WARM_UP_REQUESTS:
         for functional in (True, False):
             uds_service.handle(req, functional, st, lv, cal, ucal)
-    # the same kernel on float32 live arrays (a monitor running its detectors in float32 hands those)
-    lf, li = live.make(np.float32)
-    ci, cb = obd_service.cal_arrays(cal, ucal)
-    req = obd_service.request_array(b"\x01\x0c")
-    out = np.zeros(obd_service.MAX_ANSWER, dtype=np.uint8)
-    uds_service.handle_k(req, req.size, False, st.d, st.g, st.m, st.cal.c, st.cal.mon, lf, li, ci, cb, out)
+    if np.dtype(live_dtype) != np.float64:
+        lf, li = live.make(live_dtype)
+        ci, cb = obd_service.cal_arrays(cal, ucal)
+        req = obd_service.request_array(b"\x01\x0c")
+        out = np.zeros(obd_service.MAX_ANSWER, dtype=np.uint8)
+        uds_service.handle_k(req, req.size, False, st.d, st.g, st.m, st.cal.c, st.cal.mon, lf, li, ci, cb, out)
 
 
 class ObdServer:
@@ -233,7 +235,9 @@ class ObdServer:
     def start(self) -> None:
         if self._threads:
             raise RuntimeError("ObdServer already started")
-        warm_up(self.cal, self.ucal)
+        with self.lock:
+            lv = self.live_fn()  # the monitor's live arrays (their float type is what the kernel is compiled for)
+        warm_up(self.cal, self.ucal, lv[0].dtype if isinstance(lv, tuple) else np.float64)
         addr = isotp.Address(isotp.AddressingMode.Normal_11bits, txid=self.tx_id, rxid=self.rx_id)
         self.physical = FilteredStack(self.bus, self.notifier, address=addr, error_handler=self._on_error,
                                       params=self.params, on_frame=self._note_activity,

@@ -18,7 +18,7 @@ REQUESTS = (
 )  # fmt: skip
 
 
-@numba.njit
+@numba.njit(cache=True)
 def _drive(reqs, lens, d, g, m, c, mon, lf, li, ci, cb, out, events, n):
     total = 0
     for k in range(n):

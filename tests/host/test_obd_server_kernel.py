@@ -3,6 +3,7 @@ live arrays or a ``Live``; the same answers as the bytes-in/bytes-out handler, a
 kernel's argument wrapping per request."""
 
 import numpy as np
+import pytest
 from idlemon.firmware.core import dtc, live, obd_service, uds_service
 from idlemon.firmware.host.obd_isotp import WARM_UP_REQUESTS, ObdServer
 from numba.core.runtime import _nrt_python, rtsys
@@ -54,3 +55,21 @@ def test_a_request_costs_no_nrt_allocation_beyond_the_argument_wrapping():
     assert len(set(counts)) == 1, counts  # the same for every request, short or long answer
     allocs, frees = counts[0]
     assert allocs == frees <= 13  # one wrapper per array argument of the kernel, freed on return
+
+
+class _Warmed(Exception):
+    pass
+
+
+def test_warm_up_compiles_the_live_arrays_float_type(monkeypatch):
+    from idlemon.firmware.host import obd_isotp
+
+    def warm_up(cal, ucal, dtype):
+        raise _Warmed(np.dtype(dtype))  # stops start() there: no bus in this test
+
+    monkeypatch.setattr(obd_isotp, "warm_up", warm_up)
+    lf, li = live.make(np.float32)
+    for live_fn, want in ((lambda: (lf, li), np.float32), (lambda: LIVE, np.float64)):
+        with pytest.raises(_Warmed) as got:
+            ObdServer(None, None, state_fn=dtc_states.confirmed, live_fn=live_fn).start()
+        assert got.value.args[0] == want
