@@ -93,6 +93,9 @@ TABLE: dict[str, dict[str, Cal]] = {
         # Owned by firmware_py/core/smo.py. Boundary-layer injection v = rho*sat(r_N/phi); rho/phi = 10 /s.
         Cal("rho", 1500.0, "rpm/s", "scaled", "switching gain (bounds the speed-channel injection)"),
         Cal("phi", 150.0, "rpm", "scaled", "boundary-layer width (linear injection inside, no chattering)"),
+        Cal("rn_max", 1000.0, "rpm", "scaled",
+            "saturation of the speed error r_N (n_hat = n - r_N): a held speed or command far off the model drives "
+            "it to tens of thousands of rpm; the valve test's CUSUM reaches its clamp from 120 rpm"),
     ),
     "cusum_model": _section(
         # Owned by firmware_py/core/model_fdi.py and cusum.py. v_* = valve test on r_v [rpm], p_* = pressure
@@ -117,6 +120,13 @@ TABLE: dict[str, dict[str, Cal]] = {
             "... and the innovation's change from the last frame above this: a step, not the manifold's ramp"),
         Cal("tau_gamma", 60.0, "s", "scaled",
             "time constant of the learned valve-flow factor of the manifold model (ambient, volumetric efficiency)"),
+        Cal("bhat_max", 20.0, "kPa", "scaled",
+            "saturation of the accommodated MAP sensor bias b_hat (counted), and the largest learned bias and "
+            "offset restored at key-on"),
+        Cal("base_max", 145.0, "rpm", "scaled", "largest learned r_N baseline restored at key-on"),
+        Cal("gdev_max", 0.5, "-", "scaled",
+            "saturation of the learned valve-flow factor - 1 (cold-start estimate and gradient; counted), and the "
+            "largest one restored at key-on (2,500 m of altitude is about -0.26)"),
         Cal("tau_te", 0.3, "s", "scaled", "enable condition: low-pass of the torque estimate"),
         Cal("tau_ts", 3.0, "s", "scaled", "enable condition: slow mean of that torque estimate"),
         Cal("en_torque", 5.0, "Nm", "scaled",
@@ -161,6 +171,12 @@ TABLE: dict[str, dict[str, Cal]] = {
         Cal("hold", 4, "frames", "raw", "frames also skipped after a transient (its tail)"),
         Cal("learn_min_frames", 40, "frames", "raw",
             "frames (10 s) a run's reference must have been in use to be kept as a learned value"),
+        Cal("s_max", 100.0, "-", "scaled",
+            "saturation of the CUSUM statistics S1, SV, SP (at least the largest threshold + lclip; 100 = 50 s of "
+            "evidence: a fault held longer is not cleared faster than 50 s after it goes)"),
+        Cal("z_max", 500.0, "z", "scaled",
+            "largest |z| of a frame mean inside the accepted input range; the calibration file check rejects a "
+            "projection that exceeds it (so the states have a declared range)"),
     ),
     "dtc": _section(
         # DTC memory (firmware_py/core/dtc.py). Codes in J2012 text form; the doc string is the description.

@@ -11,18 +11,26 @@ The fitted parameters are calibrations (section "cusum_model"); h is set by the 
 cal (``NC``): C_GAIN = (mu1 - mu0)/sigma^2 [1/unit^2 of r], C_MID = (mu0 + mu1)/2 [unit of r], C_H [-],
 C_SMAX [-] (the clamp, >= h, so that the statistic fits a fixed-point format; the alarm clears at most
 (s_max - h) / l_min samples after the residual returns to healthy).
-state (``NS``): S_S the statistic [-].
+state (``NS``): S_S the statistic [-], in [0, s_max] by the clamp (its declared range in a composition is the
+calibration's s_max). Layouts ``CALIB`` and ``STATE`` declared below.
 """
 
 from __future__ import annotations
 
 import numba as nb
 import numpy as np
+from idlemon.firmware.core.layout import Layout
 
-C_GAIN, C_MID, C_H, C_SMAX = range(4)
-NC = 4
-S_S = 0
-NS = 1
+CALIB = Layout("CUSUM calibration")
+C_GAIN = CALIB.add("gain", "f", "1/unit^2", -1e9, 1e9, "(mu1 - mu0) / sigma^2, per unit of r squared")
+C_MID = CALIB.add("mid", "f", "unit", -1e6, 1e6, "(mu0 + mu1) / 2, in the residual's unit")
+C_H = CALIB.add("h", "f", "-", 0.0, 1e30, "alarm threshold")
+C_SMAX = CALIB.add("smax", "f", "-", 0.0, 1e30, "clamp of the statistic (>= h)")
+NC = CALIB.size
+
+STATE = Layout("CUSUM state")
+S_S = STATE.add("s", "f", "-", 0.0, 1e30, "the statistic, in [0, smax] (the calibration's clamp)")
+NS = STATE.size
 
 
 def make_cal(mu0: float, mu1: float, sigma: float, h: float, s_max: float, dtype=np.float64) -> np.ndarray:

@@ -22,7 +22,10 @@ constants at ``cal[c:c + NC]`` (filled by ``fill``). The nonlinear model is line
 pole -(c_port N + k) (k: an output injection k (y - p), 0 for none); one 5 ms step is its zero-order hold to
 third order, p += ts (1 - x/2 + x^2/6) dp/dt with x = ts (c_port N + k) <= 0.2 up to 2000 rpm and k = 20 /s
 (error x^3/24 < 4e-4 of the step), multiplies and adds only. The linear model keeps its exact ZOH (uio, smo).
-Ranges: p within +/-40 kPa, n within +/-1000 rpm, th clamped to the valve's range: rate within +/-2000 kPa/s.
+Ranges (worst case over the accepted input box, P_LO..P_HI, N_LO..N_HI, U_LO..U_HI below): the observers' model
+pressures are saturated to the accepted MAP range (``clamp_at``: without it the pressure model driven by a held 15 %
+command at 300 rpm settles above 300 kPa), th is clamped to the valve's range, the flow factor g to +/-gdev_max
+(model_fdi), so the rate stays within +/-RATE_MAX kPa/s.
 """
 
 from __future__ import annotations
@@ -32,9 +35,40 @@ import math
 import numba as nb
 import numpy as np
 from idlemon.firmware.core import calibration as CAL
+from idlemon.firmware.core.errors import ConfigError
+from idlemon.firmware.core.layout import Layout
 
-(C_NL, C_A11, C_A12, C_B11, C_CTHR, C_THB, C_THC, C_THMIN, C_THMAX, C_CPORT, C_POFF, C_N0, C_TH0, C_PPORT) = range(14)
-NC = 14
+def _u(name: str) -> float:
+    return float(CAL.TABLE["uio"][name].value)
+
+
+# ---- the accepted input box (input check, "uio" in_*) in deviation units: what every worst-case range below and
+# in uio / smo / model_fdi is derived from
+P_LO, P_HI = _u("in_y1_min") - _u("p0"), _u("in_y1_max") - _u("p0")  # p = y1 - p0 [kPa]
+N_LO, N_HI = _u("in_y2_min") - _u("n0"), _u("in_y2_max") - _u("n0")  # n = y2 - n0 [rpm]
+U_LO, U_HI = _u("in_th_min") - _u("th0"), _u("in_th_max") - _u("th0")  # u = theta_cmd - th0 [%]
+
+# ---- cal layout (declared once; offsets from the declaration). Written by fill() into a block's array at c.
+CALIB = Layout("manifold model calibration")
+C_NL = CALIB.add("nl", "i32", "enum", 0, 1, "manifold model: 1 nonlinear, 0 the paper's linear one (uio.manifold_model)")
+C_A11 = CALIB.add("a11", "f", "1/s", -100.0, 0.0, "linear model: manifold pole (uio.a11)")
+C_A12 = CALIB.add("a12", "f", "kPa/(rpm*s)", -10.0, 0.0, "linear model: speed -> pressure rate (uio.a12)")
+C_B11 = CALIB.add("b11", "f", "kPa/(%*s)", 0.0, 1000.0, "linear model: IAC opening -> pressure rate (uio.b11)")
+C_CTHR = CALIB.add("c_thr", "f", "kPa/s", 0.0, 1000.0, "valve flow per sqrt(th^2 + thr_b th + thr_c) (uio.c_thr)")
+C_THB = CALIB.add("thr_b", "f", "%", -100.0, 100.0, "valve flow polynomial a2 / a1 (uio.thr_b)")
+C_THC = CALIB.add("thr_c", "f", "%^2", -1000.0, 1000.0, "valve flow polynomial a3 / a1 (uio.thr_c)")
+C_THMIN = CALIB.add("th_min", "f", "%", 0.0, 100.0, "valve opening clamp, low (uio.th_min)")
+C_THMAX = CALIB.add("th_max", "f", "%", 0.0, 100.0, "valve opening clamp, high (uio.th_max)")
+C_CPORT = CALIB.add("c_port", "f", "1/(rpm*s)", 0.0, 0.1, "port flow coefficient (uio.c_port)")
+C_POFF = CALIB.add("p_off", "f", "kPa", -100.0, 200.0, "p0 - p_port: p + p_off = Pm - p_port")
+C_N0 = CALIB.add("n0", "f", "rpm", 0.0, 5000.0, "nominal speed (uio.n0)")
+C_TH0 = CALIB.add("th0", "f", "%", 0.0, 100.0, "nominal IAC opening (uio.th0)")
+C_PPORT = CALIB.add("p_port", "f", "kPa", 0.0, 50.0, "port flow pressure offset (uio.p_port)")
+C_P_MIN = CALIB.add("p_min", "f", "kPa", -200.0, 0.0,
+                    "saturation of the model pressures, low: in_y1_min - p0 (the accepted MAP range, deviation)")
+C_P_MAX = CALIB.add("p_max", "f", "kPa", 0.0, 200.0,
+                    "saturation of the model pressures, high: in_y1_max - p0")
+NC = CALIB.size
 
 MODELS = {"linear": 0, "nonlinear": 1}
 
@@ -69,6 +103,11 @@ def fill(cal: np.ndarray, c: int, kind: str | None = None) -> None:
     cal[c + C_N0] = g("n0")
     cal[c + C_TH0] = g("th0")
     cal[c + C_PPORT] = g("p_port")
+    cal[c + C_P_MIN] = P_LO
+    cal[c + C_P_MAX] = P_HI
+    bad = CALIB.out_of_range(cal[c:c + NC])
+    if bad:
+        raise ConfigError("uio", "manifold model constants out of range: " + ", ".join(bad))
 
 
 @nb.njit(cache=True, inline="always")
@@ -91,9 +130,24 @@ def factor_num_at(cal, c, p, n):
 
 @nb.njit(cache=True, inline="always")
 def factor_den_at(cal, c, p, n, u):
-    """... and the factor's coefficient thr + c_port N p_port [kPa/s] (thr: the valve flow term at g = 0)."""
-    thr = rate_at(cal, c, p, n, u, p - p) + cal[c + C_CPORT] * (n + cal[c + C_N0]) * (p + cal[c + C_POFF])
-    return thr + cal[c + C_CPORT] * (n + cal[c + C_N0]) * cal[c + C_PPORT]
+    """... and the factor's coefficient thr + c_port N p_port [kPa/s] (thr: the valve flow term at g = 0, computed
+    directly, not as the rate plus the port flow). Over the accepted box it is at least the closed valve's leak,
+    c_thr sqrt(q(th_min)) + c_port in_y2_min p_port (29 kPa/s), so the cold start's division is well conditioned."""
+    return valve_flow_at(cal, c, u) + cal[c + C_CPORT] * (n + cal[c + C_N0]) * cal[c + C_PPORT]
+
+
+@nb.njit(cache=True, inline="always")
+def valve_flow_at(cal, c, u):
+    """The valve flow term c_thr sqrt(th^2 + thr_b th + thr_c) [kPa/s] at g = 0, th = u + th0 clamped to the valve."""
+    th = u + cal[c + C_TH0]
+    if th < cal[c + C_THMIN]:
+        th = cal[c + C_THMIN]
+    elif th > cal[c + C_THMAX]:
+        th = cal[c + C_THMAX]
+    q = th * th + cal[c + C_THB] * th + cal[c + C_THC]
+    if q < 0:  # not in the valve's range (th_min keeps it positive); a guard for a bad calibration
+        q = q - q
+    return cal[c + C_CTHR] * math.sqrt(q)
 
 
 def nominal_rate() -> float:
@@ -110,15 +164,7 @@ def rate_at(cal, c, p, n, u, g):
     the valve flow and the port flow's residual-gas offset p_port alike (both go with the ambient pressure)."""
     if cal[c + C_NL] == 0:
         return cal[c + C_A11] * p + cal[c + C_A12] * n + cal[c + C_B11] * u
-    th = u + cal[c + C_TH0]
-    if th < cal[c + C_THMIN]:
-        th = cal[c + C_THMIN]
-    elif th > cal[c + C_THMAX]:
-        th = cal[c + C_THMAX]
-    q = th * th + cal[c + C_THB] * th + cal[c + C_THC]
-    if q < 0:  # not in the valve's range (th_min keeps it positive); a guard for a bad calibration
-        q = q - q
-    return (1.0 + g) * cal[c + C_CTHR] * math.sqrt(q) - cal[c + C_CPORT] * (n + cal[c + C_N0]) * (
+    return (1.0 + g) * valve_flow_at(cal, c, u) - cal[c + C_CPORT] * (n + cal[c + C_N0]) * (
         p + cal[c + C_POFF] - g * cal[c + C_PPORT])
 
 
@@ -128,3 +174,28 @@ def advance_at(cal, c, p, n, u, g, k, y, ts):
     d = rate_at(cal, c, p, n, u, g) + k * (y - p)
     x = ts * (cal[c + C_CPORT] * (n + cal[c + C_N0]) + k)
     return p + ts * (1.0 - x * (0.5 - x * (1.0 / 6.0))) * d
+
+
+@nb.njit(cache=True, inline="always")
+def clamp_at(cal, c, p):
+    """p saturated to the accepted MAP range [p_min, p_max] (deviation kPa): a model pressure beyond what the sensor
+    can report is no better an estimate than the range's end, and the saturation bounds every residual."""
+    if p > cal[c + C_P_MAX]:
+        return cal[c + C_P_MAX]
+    if p < cal[c + C_P_MIN]:
+        return cal[c + C_P_MIN]
+    return p
+
+
+def rate_max(gdev_max: float) -> float:
+    """Largest |dp/dt| [kPa/s] of either model over the accepted box, p within [P_LO, P_HI], |g| <= gdev_max."""
+    v = CAL.TABLE["uio"]
+    g = lambda k: float(v[k].value)  # noqa: E731
+    lin = abs(g("a11")) * max(-P_LO, P_HI) + abs(g("a12")) * max(-N_LO, N_HI) + abs(g("b11")) * max(-U_LO, U_HI)
+    ths = [g("th_min"), g("th_max"), min(g("th_max"), max(g("th_min"), -g("thr_b") / 2))]
+    qmax = max(t * t + g("thr_b") * t + g("thr_c") for t in ths)
+    nmax = g("n0") + N_HI
+    pm_hi = P_HI + g("p0") - g("p_port") + gdev_max * g("p_port")
+    pm_lo = P_LO + g("p0") - g("p_port") - gdev_max * g("p_port")
+    nl = (1 + gdev_max) * g("c_thr") * math.sqrt(max(qmax, 0.0)) + g("c_port") * nmax * max(abs(pm_hi), abs(pm_lo))
+    return max(lin, nl)

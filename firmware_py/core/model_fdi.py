@@ -46,76 +46,146 @@ import numpy as np
 from idlemon.firmware.core import calibration as CAL
 from idlemon.firmware.core import csem, cusum, manifold, smo, uio
 from idlemon.firmware.core import input_check as IC
+from idlemon.firmware.core.errors import ConfigError
+from idlemon.firmware.core.layout import Layout
 
-# ---- float state layout ----
-F_IN_Y1, F_IN_Y2, F_IN_TH = 0, 1, 2  # the last frame's inputs as received (rejected ones too), in the float type
-F_UIO = 3
-F_SMO = F_UIO + uio.NS
-F_CV = F_SMO + smo.NS  # valve CUSUM
-F_CP = F_CV + cusum.NS  # pressure CUSUM
-_O = F_CP + cusum.NS
-F_BHAT = _O  # pressure-sensor bias estimate [kPa]
-F_BASE = _O + 1  # slow mean of r_N [rpm]
-F_RP = _O + 2  # r_p = y1 - Pm_hat (the paper's pressure residual, not accommodated) [kPa]
-F_RN = _O + 3  # r_N = y2 - N_hat [rpm]
-F_RJ = _O + 4  # jump residual [kPa]
-F_RPB = _O + 5  # pressure-fault residual [kPa]
-F_RV = _O + 6  # valve-fault residual [rpm]
-F_PMHAT = _O + 7  # Pm_hat [kPa absolute]
-F_NHAT = _O + 8  # N_hat [rpm absolute]
-F_THAT = _O + 9  # T_fri+dist estimate, low-passed [Nm]
-F_RPOFF = _O + 10  # slow mean of r_p - b_hat [kPa] (the engine's own offset on the manifold residual)
-F_LBASE = _O + 11  # F_BASE at the first valve alarm of this cycle (the last healthy baseline) [rpm]
-F_LRPOFF = _O + 12  # F_RPOFF at the first valve alarm of this cycle [kPa] (before it: I_RESTORED = 2's reference)
-F_CVL = _O + 13  # valve CUSUM, lower side (the valve passes less air than commanded)
-F_CPL = F_CVL + cusum.NS  # pressure CUSUM, lower side (the sensor reads low)
-_Q = F_CPL + cusum.NS
-F_RJPREV = _Q  # the last frame's raw jump innovation (before accommodation) [kPa]
-F_TE = _Q + 1  # enable condition: torque estimate low-passed with tau_te [Nm]
-F_TSLOW = _Q + 2  # enable condition: its slow mean (tau_ts) [Nm]
-F_GDEV = _Q + 3  # valve-flow factor - 1 of the nonlinear manifold model, learned (ambient, volumetric efficiency)
-F_LGDEV = _Q + 4  # F_GDEV at the first valve alarm of this cycle
-F_SPORT = _Q + 5  # cold-start estimate of the flow factor: sum of the port-flow term over the first warm-up half
-F_STHR = _Q + 6  # ... and of the valve-flow term [kPa/s]
-F_GREST = _Q + 7  # the flow factor - 1 restored from an earlier cycle (the key-on estimate stays within tol of it)
-NF = _Q + 8
+def _cm(name: str) -> float:
+    return float(CAL.TABLE["cusum_model"][name].value)
 
-# ---- int64 state layout ----
-I_IC = 0  # input check counters (input_check.NI entries)
-_J = IC.NI
-I_STARTED = _J  # 0 until the first accepted frame initialised the observers
-I_WARM = _J + 1  # warm-up frames left (tests held, base follows r_N)
-I_HOLD = _J + 2  # hold frames left after a gap
-I_FIRST_V = _J + 3  # tick of the first valve alarm (-1 = none)
-I_FIRST_P = _J + 4  # tick of the first pressure alarm (-1 = none)
-I_N_ACCOM = _J + 5  # pressure jumps accommodated
-I_N_RESYNC = _J + 6  # frames that re-anchored after a short gap
-I_N_RESTART = _J + 7  # observer restarts after a long gap
-I_LEARN = _J + 8  # frames the baseline adapted since reset (a restored valid baseline counts as n_learn)
-I_RESTORED = _J + 9  # 1: a learned baseline was restored at reset (warm-up keeps it, key-on check against it);
-#                       2: only a b_hat (cold base; key-on check against the restored, not yet valid offset)
-I_LVALID = _J + 10  # I_LEARN >= n_learn at the first valve alarm of this cycle (F_LBASE valid)
-I_N_KEYON = _J + 11  # key-on checks that corrected a restored b_hat
-I_FIRST_VL = _J + 12  # tick of the first lower-side valve alarm (less air; -1 = none)
-I_SUSP = _J + 13  # frames the valve test stays suspended (enable conditions, see "Enable conditions")
-I_N_SUSP = _J + 14  # frames the valve test was suspended since the reset (after the warm-up)
-I_N_TESTED = _J + 15  # frames the valve test ran (enabled) since the reset
-I_GCAL = _J + 16  # cold start: warm-up frames left that add to F_SPORT / F_STHR
-NI = _J + 17
 
-# ---- cal layout ----
-K_IC = 0
-K_UIO = K_IC + IC.NC
-K_SMO = K_UIO + uio.NC
-K_CV = K_SMO + smo.NC
-K_CP = K_CV + cusum.NC
-_K = K_CP + cusum.NC
-K_P0, K_N0, K_TH0, K_GATE, K_ALPHA_B, K_N_WARM, K_N_HOLD, K_GAP_RESET, K_N_LEARN = range(_K, _K + 9)
-K_CVL = _K + 9  # lower-side valve CUSUM
-K_CPL = K_CVL + cusum.NC  # lower-side pressure CUSUM
-_L = K_CPL + cusum.NC
-K_GATE2, K_ALPHA_TE, K_ALPHA_TS, K_T_GATE, K_N_GATE, K_N_SUSP, K_ALPHA_G, K_KEYON_GATE, K_G_TOL = range(_L, _L + 9)
-NC = _L + 9
+def _embed(lay: Layout, sub: Layout, prefix: str, hi: float | None = None) -> int:
+    """Declare sub's entries in lay (names prefixed); hi overrides every upper bound (a CUSUM's clamp)."""
+    off = lay.size
+    for e in sub.entries:
+        lay.add(prefix + e.name, e.ctype, e.unit, e.lo, e.hi if hi is None else hi, e.doc)
+    return off
+
+
+# ---- worst-case ranges over any input the input check accepts (docs/porting.md, "Ranges") ----
+BHAT_MAX = _cm("bhat_max")  # saturation of b_hat [kPa]
+GDEV_MAX = _cm("gdev_max")  # saturation of the flow factor - 1
+RN_MAX = smo.RN_MAX  # saturation of r_N [rpm]
+_Y1_LO, _Y1_HI = manifold.P_LO + uio._v("p0"), manifold.P_HI + uio._v("p0")
+_Y2_LO, _Y2_HI = manifold.N_LO + uio._v("n0"), manifold.N_HI + uio._v("n0")
+RP_MAX = manifold.P_HI - manifold.P_LO  # |r_p| = |p - pm_hat|, both in the accepted MAP range
+N_HALF_WARM = int(_cm("n_warm")) // 2  # frames summed into the cold-start flow-factor estimate
+
+
+def _factor_sum_bounds() -> tuple[float, float, float]:
+    """Bounds of the cold-start sums: (num_lo, num_hi, den_hi) over N_HALF_WARM frames (manifold.factor_*)."""
+    v = CAL.TABLE["uio"]
+    g = lambda k: float(v[k].value)  # noqa: E731
+    pm_lo, pm_hi = _Y1_LO - BHAT_MAX, _Y1_HI + BHAT_MAX  # y1 - b_hat
+    num_lo = g("c_port") * _Y2_HI * min(pm_lo, 0.0)
+    num_hi = g("c_port") * _Y2_HI * pm_hi
+    ths = [g("th_min"), g("th_max")]
+    qmax = max(t * t + g("thr_b") * t + g("thr_c") for t in ths)
+    den_hi = g("c_thr") * math.sqrt(max(qmax, 0.0)) + g("c_port") * _Y2_HI * g("p_port")
+    return N_HALF_WARM * num_lo, N_HALF_WARM * num_hi, N_HALF_WARM * den_hi
+
+
+_NUM_LO, _NUM_HI, _DEN_HI = _factor_sum_bounds()
+_TM = uio.T_RAW_MAX
+_INF = math.inf
+
+# ---- float state layout (declared once; offsets from the declaration) ----
+STATE = Layout("model-based detector float state")
+F_IN_Y1 = STATE.add("in_y1", "f", "kPa", -_INF, _INF, "the last frame's MAP as received (rejected ones too)")
+F_IN_Y2 = STATE.add("in_y2", "f", "rpm", -_INF, _INF, "the last frame's speed as received")
+F_IN_TH = STATE.add("in_th", "f", "%", -_INF, _INF, "the last frame's IAC command as received")
+F_UIO = _embed(STATE, uio.STATE, "uio_")
+F_SMO = _embed(STATE, smo.STATE, "smo_")
+F_CV = _embed(STATE, cusum.STATE, "cv_", _cm("v_smax"))  # valve CUSUM
+F_CP = _embed(STATE, cusum.STATE, "cp_", _cm("p_smax"))  # pressure CUSUM
+F_BHAT = STATE.add("b_hat", "f", "kPa", -BHAT_MAX, BHAT_MAX,
+                   "pressure-sensor bias estimate, saturated at +/-bhat_max (counted in n_sat)")
+F_BASE = STATE.add("base", "f", "rpm", -RN_MAX, RN_MAX, "slow mean of r_N (restored within +/-base_max)")
+F_RP = STATE.add("r_p", "f", "kPa", -RP_MAX, RP_MAX, "r_p = y1 - Pm_hat (the paper's pressure residual, not accommodated)")
+F_RN = STATE.add("r_n", "f", "rpm", -RN_MAX, RN_MAX, "r_N = y2 - N_hat, saturated at +/-rn_max")
+F_RJ = STATE.add("r_j", "f", "kPa", -2 * RP_MAX, 2 * RP_MAX, "jump residual (0 on an accommodated jump)")
+F_RPB = STATE.add("r_pb", "f", "kPa", -BHAT_MAX - 2 * RP_MAX, BHAT_MAX + 2 * RP_MAX, "pressure-fault residual b_hat + r_j")
+F_RV = STATE.add("r_v", "f", "rpm", -2 * RN_MAX, 2 * RN_MAX, "valve-fault residual r_N - base")
+F_PMHAT = STATE.add("pm_hat", "f", "kPa", _Y1_LO, _Y1_HI, "Pm_hat, absolute")
+F_NHAT = STATE.add("n_hat", "f", "rpm", _Y2_LO - RN_MAX, _Y2_HI + RN_MAX, "N_hat, absolute")
+F_THAT = STATE.add("t_hat", "f", "Nm", -_TM, _TM, "T_fri+dist estimate, low-passed (tau_t)")
+F_RPOFF = STATE.add("rp_off", "f", "kPa", -RP_MAX - BHAT_MAX, RP_MAX + BHAT_MAX,
+                    "slow mean of r_p - b_hat (the engine's own offset on the manifold residual)")
+F_LBASE = STATE.add("l_base", "f", "rpm", -RN_MAX, RN_MAX, "base at the first valve alarm of this cycle")
+F_LRPOFF = STATE.add("l_rp_off", "f", "kPa", -RP_MAX - BHAT_MAX, RP_MAX + BHAT_MAX,
+                     "rp_off at the first valve alarm of this cycle (before it: restored = 2's reference)")
+F_CVL = _embed(STATE, cusum.STATE, "cvl_", _cm("v_smax"))  # valve CUSUM, lower side (less air than commanded)
+F_CPL = _embed(STATE, cusum.STATE, "cpl_", _cm("p_smax"))  # pressure CUSUM, lower side (the sensor reads low)
+F_RJPREV = STATE.add("rj_prev", "f", "kPa", -2 * RP_MAX, 2 * RP_MAX, "the last frame's raw jump innovation")
+F_TE = STATE.add("t_e", "f", "Nm", -_TM, _TM, "enable condition: torque estimate low-passed with tau_te")
+F_TSLOW = STATE.add("t_slow", "f", "Nm", -_TM, _TM, "enable condition: its slow mean (tau_ts)")
+F_GDEV = STATE.add("g_dev", "f", "-", -GDEV_MAX, GDEV_MAX,
+                   "valve-flow factor - 1 of the manifold model, learned; saturated at +/-gdev_max (counted)")
+F_LGDEV = STATE.add("l_g_dev", "f", "-", -GDEV_MAX, GDEV_MAX, "g_dev at the first valve alarm of this cycle")
+F_SPORT = STATE.add("s_port", "f", "kPa/s", _NUM_LO, _NUM_HI,
+                    "cold start: sum of the port-flow term over the first warm-up half")
+F_STHR = STATE.add("s_thr", "f", "kPa/s", 0.0, _DEN_HI, "... and of the valve-flow term")
+F_GREST = STATE.add("g_rest", "f", "-", -GDEV_MAX, GDEV_MAX, "the flow factor - 1 restored from an earlier cycle")
+NF = STATE.size
+
+# ---- integer state layout ----
+ISTATE = Layout("model-based detector integer state")
+_cnt = "; saturating at 2**31 - 1"
+_NW, _NH, _NS = int(_cm("n_warm")), int(_cm("n_hold")), csem.round_half_up(_cm("en_hold_s") / uio.TS)
+I_IC = _embed(ISTATE, IC.STATE, "ic_")
+I_STARTED = ISTATE.add("started", "i32", "-", 0, 1, "0 until the first accepted frame initialised the observers")
+I_WARM = ISTATE.add("warm", "i32", "frame", 0, _NW, "warm-up frames left (tests held, base follows r_N)")
+I_HOLD = ISTATE.add("hold", "i32", "frame", 0, _NH, "hold frames left after a gap")
+I_FIRST_V = ISTATE.add("first_v", "i32", "frame", -1, csem.I32_MAX, "tick of the first valve alarm (-1 = none)")
+I_FIRST_P = ISTATE.add("first_p", "i32", "frame", -1, csem.I32_MAX, "tick of the first pressure alarm (-1 = none)")
+I_N_ACCOM = ISTATE.add("n_accom", "i32", "event", 0, csem.I32_MAX, "pressure jumps accommodated" + _cnt)
+I_N_RESYNC = ISTATE.add("n_resync", "i32", "frame", 0, csem.I32_MAX, "frames that re-anchored after a short gap" + _cnt)
+I_N_RESTART = ISTATE.add("n_restart", "i32", "event", 0, csem.I32_MAX, "observer restarts after a long gap" + _cnt)
+I_LEARN = ISTATE.add("learn", "i32", "frame", 0, csem.I32_MAX,
+                     "frames the baseline adapted since reset (a restored valid baseline counts as n_learn)" + _cnt)
+I_RESTORED = ISTATE.add("restored", "i32", "enum", 0, 2,
+                        "1: a learned baseline was restored; 2: only a b_hat (key-on check against the offset)")
+I_LVALID = ISTATE.add("l_valid", "i32", "-", 0, 1, "learn >= n_learn at the first valve alarm of this cycle")
+I_N_KEYON = ISTATE.add("n_keyon", "i32", "event", 0, csem.I32_MAX, "key-on checks that corrected a restored b_hat" + _cnt)
+I_FIRST_VL = ISTATE.add("first_vl", "i32", "frame", -1, csem.I32_MAX, "tick of the first lower-side valve alarm")
+I_SUSP = ISTATE.add("susp", "i32", "frame", 0, _NS, "frames the valve test stays suspended (enable conditions)")
+I_N_SUSP = ISTATE.add("n_susp", "i32", "frame", 0, csem.I32_MAX, "frames the valve test was suspended" + _cnt)
+I_N_TESTED = ISTATE.add("n_tested", "i32", "frame", 0, csem.I32_MAX, "frames the valve test ran" + _cnt)
+I_GCAL = ISTATE.add("gcal", "i32", "frame", 0, N_HALF_WARM, "cold start: warm-up frames left that add to s_port / s_thr")
+I_N_SAT = ISTATE.add("n_sat", "i32", "frame", 0, csem.I32_MAX,
+                     "frames in which an estimate saturated (b_hat, the flow factor, r_N, a model pressure)" + _cnt)
+NI = ISTATE.size
+
+# ---- cal layout (float type; the i32 entries are integer calibrations, exact in the float array) ----
+CALIB = Layout("model-based detector calibration")
+K_IC = _embed(CALIB, IC.CALIB, "ic_")
+K_UIO = _embed(CALIB, uio.CALIB, "uio_")
+K_SMO = _embed(CALIB, smo.CALIB, "smo_")
+K_CV = _embed(CALIB, cusum.CALIB, "cv_")
+K_CP = _embed(CALIB, cusum.CALIB, "cp_")
+K_P0 = CALIB.add("p0", "f", "kPa", 0.0, 200.0, "nominal manifold pressure")
+K_N0 = CALIB.add("n0", "f", "rpm", 0.0, 5000.0, "nominal speed")
+K_TH0 = CALIB.add("th0", "f", "%", 0.0, 100.0, "nominal IAC opening")
+K_GATE = CALIB.add("gate", "f", "kPa", 0.0, 100.0, "jump gate on the one-frame innovation (jump_gate)")
+K_ALPHA_B = CALIB.add("alpha_b", "f", "-", 0.0, 1.0, "1 - exp(-Ts / tau_base), the baselines' slow mean")
+K_N_WARM = CALIB.add("n_warm", "i32", "frame", 2, 100000, "observer warm-up frames (n_warm)")
+K_N_HOLD = CALIB.add("n_hold", "i32", "frame", 0, 100000, "frames held after a short gap (n_hold)")
+K_GAP_RESET = CALIB.add("gap_reset", "i32", "frame", 1, 100000, "gap above which the observers restart")
+K_N_LEARN = CALIB.add("n_learn", "i32", "frame", 0, 10000000, "healthy frames before a baseline is kept (learn_min_s)")
+K_CVL = _embed(CALIB, cusum.CALIB, "cvl_")  # lower-side valve CUSUM
+K_CPL = _embed(CALIB, cusum.CALIB, "cpl_")  # lower-side pressure CUSUM
+K_GATE2 = CALIB.add("gate2", "f", "kPa", 0.0, 100.0, "jump: the innovation's change from the last frame (jump_gate2)")
+K_ALPHA_TE = CALIB.add("alpha_te", "f", "-", 0.0, 1.0, "1 - exp(-Ts / tau_te)")
+K_ALPHA_TS = CALIB.add("alpha_ts", "f", "-", 0.0, 1.0, "1 - exp(-Ts / tau_ts)")
+K_T_GATE = CALIB.add("t_gate", "f", "Nm", 0.0, 1000.0, "enable condition: torque off its slow mean (en_torque)")
+K_N_GATE = CALIB.add("n_gate", "f", "rpm", 0.0, 5000.0, "enable condition: speed off the set point (en_speed)")
+K_N_SUSP = CALIB.add("n_susp", "i32", "frame", 0, 100000, "frames suspended after a transient (en_hold_s)")
+K_ALPHA_G = CALIB.add("alpha_g", "f", "1/kPa", 0.0, 1.0, "flow factor gradient gain (tau_gamma / p0)")
+K_KEYON_GATE = CALIB.add("keyon_gate", "f", "kPa", 0.0, 100.0, "key-on check gate")
+K_G_TOL = CALIB.add("g_tol", "f", "-", 0.0, 1.0, "key-on: tolerance of the flow factor against the learned one")
+K_BHAT_MAX = CALIB.add("bhat_max", "f", "kPa", 0.0, 100.0, "saturation of b_hat; restore limit of b_hat, rp_off")
+K_BASE_MAX = CALIB.add("base_max", "f", "rpm", 0.0, 10000.0, "restore limit of the r_N baseline")
+K_GDEV_MAX = CALIB.add("gdev_max", "f", "-", 0.0, 1.0, "saturation and restore limit of the flow factor - 1")
+NC = CALIB.size
 
 # ---- learned values (float type, NL entries): what survives a drive cycle (learned / reset_learned) ----
 L_BASE = 0  # baseline of r_N [rpm], learned while healthy
@@ -190,6 +260,15 @@ def make_cal(dtype=np.float64, thresholds: dict[str, float] | None = None,
     u = CAL.TABLE["uio"]
     # gradient gain of the flow factor: d(pm_hat)/d(factor) = p0 kPa in steady state
     cal[K_ALPHA_G] = (1.0 - math.exp(-m["ts"] / float(c["tau_gamma"].value))) / m["p0"]
+    cal[K_BHAT_MAX] = c["bhat_max"].value
+    cal[K_BASE_MAX] = c["base_max"].value
+    cal[K_GDEV_MAX] = c["gdev_max"].value
+    bad = CALIB.out_of_range(cal)
+    for e in CALIB.entries:  # integer calibrations: exact integers in the float array
+        if e.ctype == "i32" and float(cal[e.offset]) != math.floor(float(cal[e.offset])):
+            bad.append(f"{e.name}={float(cal[e.offset])!r} is not an integer")
+    if bad:
+        raise ConfigError("cusum_model", "constants out of range: " + ", ".join(bad))
     return cal
 
 
@@ -253,20 +332,21 @@ def reset_learned(st, ist, cal, vals):
     gdev = vals[L_GDEV]
     valid = vals[L_VALID] > 0.5
     reset(st, ist)
-    if -20.0 <= bhat <= 20.0:  # False for NaN
+    bm, nm, gm = cal[K_BHAT_MAX], cal[K_BASE_MAX], cal[K_GDEV_MAX]  # the restore limits (calibrations)
+    if -bm <= bhat <= bm:  # False for NaN
         st[F_BHAT] = bhat
-    if valid and base == base and rpoff == rpoff and -145.0 <= base <= 145.0 and -20.0 <= rpoff <= 20.0:
+    if valid and -nm <= base <= nm and -bm <= rpoff <= bm:
         st[F_BASE] = base
         st[F_RPOFF] = rpoff
-        if -0.5 <= gdev <= 0.5:
+        if -gm <= gdev <= gm:
             st[F_GDEV] = gdev
             st[F_GREST] = gdev
         ist[I_LEARN] = np.int64(cal[K_N_LEARN])
         ist[I_RESTORED] = 1
     elif st[F_BHAT] != 0.0:
         ist[I_RESTORED] = 2
-        st[F_LRPOFF] = rpoff if -20.0 <= rpoff <= 20.0 else 0.0
-        if -0.5 <= gdev <= 0.5:  # the flow factor the offset was learned with
+        st[F_LRPOFF] = rpoff if -bm <= rpoff <= bm else rpoff - rpoff
+        if -gm <= gdev <= gm:  # the flow factor the offset was learned with
             st[F_GDEV] = gdev
 
 
@@ -300,7 +380,7 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
     if ist[I_STARTED] == 0 or ist[I_IC + IC.I_GAP] > cal[K_GAP_RESET]:
         return _start(st, ist, cal, y1, y2, th, p, n)
     if status == IC.GAP:
-        ist[I_N_RESYNC] += 1
+        ist[I_N_RESYNC] = csem.sat_add(ist[I_N_RESYNC], 1)
         st[F_RP] = p - st[F_SMO + smo.S_PM]
         uio.resync_at(st, F_UIO, cal, K_UIO, p - st[F_BHAT], n, u)
         smo.resync_at(st, F_SMO, cal, K_SMO, n, u)
@@ -315,12 +395,15 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
     st[F_RJPREV] = rj
     jump = (rj > cal[K_GATE] and dj > cal[K_GATE2]) or (rj < -cal[K_GATE] and dj < -cal[K_GATE2])
     if jump:
-        bhat = bhat + rj
+        bhat = _sat_count(ist, bhat + rj, cal[K_BHAT_MAX])
         st[F_BHAT] = bhat
-        ist[I_N_ACCOM] += 1
+        ist[I_N_ACCOM] = csem.sat_add(ist[I_N_ACCOM], 1)
         rj = rj - rj  # the jump went into b_hat: keep it out of r_pb
-    t_raw = uio.step_at(st, F_UIO, cal, K_UIO, p - bhat, n, u)
-    rn = smo.step_at(st, F_SMO, cal, K_SMO, n, u, t_raw)
+    w = uio.step_at(st, F_UIO, cal, K_UIO, p - bhat, n, u)
+    t_raw = st[F_UIO + uio.S_TRAW]
+    rn = smo.step_at(st, F_SMO, cal, K_SMO, n, u, w)
+    if _observers_saturated(st, cal):
+        ist[I_N_SAT] = csem.sat_add(ist[I_N_SAT], 1)
     rv = rn - st[F_BASE]
     st[F_RP] = rp
     st[F_RN] = rn
@@ -350,7 +433,7 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
             st[F_STHR] += manifold.factor_den_at(cal, c, p - bhat, n, u)
             ist[I_GCAL] -= 1
             if ist[I_GCAL] == 0 and st[F_STHR] > 0:
-                g = st[F_SPORT] / st[F_STHR] - 1.0  # one division per start
+                g = _factor_ratio(ist, st[F_SPORT], st[F_STHR], cal[K_GDEV_MAX])  # one division per start
                 d = g - st[F_GREST]
                 if ist[I_RESTORED] == 1 and (d > cal[K_G_TOL] or d < -cal[K_G_TOL]):
                     g = st[F_GREST]  # more than the engine's own drift (cold/warm): keep the learned factor, so
@@ -379,10 +462,10 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
         ist[I_SUSP] = np.int64(cal[K_N_SUSP])
     if ist[I_SUSP] > 0:
         ist[I_SUSP] -= 1
-        ist[I_N_SUSP] += 1
+        ist[I_N_SUSP] = csem.sat_add(ist[I_N_SUSP], 1)
         d |= D_SUSP | (_alarm_bits(st, cal) & (D_VALVE | D_VALVE_LOW))
     else:
-        ist[I_N_TESTED] += 1
+        ist[I_N_TESTED] = csem.sat_add(ist[I_N_TESTED], 1)
         had = ist[I_FIRST_V] >= 0 or ist[I_FIRST_VL] >= 0
         up = cusum.step_at(st, F_CV, cal, K_CV, rv)
         lo = cusum.step_at(st, F_CVL, cal, K_CVL, rv)
@@ -402,8 +485,8 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
         if st[F_CV + cusum.S_S] <= np.float32(0.0) and st[F_CVL + cusum.S_S] <= np.float32(0.0):
             st[F_BASE] += cal[K_ALPHA_B] * (rn - st[F_BASE])
             st[F_RPOFF] += cal[K_ALPHA_B] * (rp - bhat - st[F_RPOFF])
-            ist[I_LEARN] += 1
-            g = st[F_GDEV] + cal[K_ALPHA_G] * (rp - bhat)  # the model's flow follows the engine's, slowly
+            ist[I_LEARN] = csem.sat_add(ist[I_LEARN], 1)
+            g = _sat_count(ist, st[F_GDEV] + cal[K_ALPHA_G] * (rp - bhat), cal[K_GDEV_MAX])  # follows the engine's
             st[F_GDEV] = g
             st[F_UIO + uio.S_G] = g
             st[F_SMO + smo.S_G] = g
@@ -415,17 +498,55 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
     return d
 
 
+@nb.njit(cache=True, inline="always")
+def _sat_count(ist, x, xmax):
+    """x saturated to [-xmax, xmax]; a saturation is counted in I_N_SAT."""
+    if x > xmax:
+        ist[I_N_SAT] = csem.sat_add(ist[I_N_SAT], 1)
+        return xmax
+    if x < -xmax:
+        ist[I_N_SAT] = csem.sat_add(ist[I_N_SAT], 1)
+        return -xmax
+    return x
+
+
+@nb.njit(cache=True, inline="always")
+def _factor_ratio(ist, num, den, gmax):
+    """num / den - 1 saturated to [-gmax, gmax] (den > 0), compared before the division so that a port divides only
+    operands whose quotient is in range (once per cold start, never per frame); a saturation is counted."""
+    if num >= (1.0 + gmax) * den:
+        ist[I_N_SAT] = csem.sat_add(ist[I_N_SAT], 1)
+        return gmax + num - num
+    if num <= (1.0 - gmax) * den:
+        ist[I_N_SAT] = csem.sat_add(ist[I_N_SAT], 1)
+        return -gmax + num - num
+    return num / den - 1.0
+
+
+@nb.njit(cache=True, inline="always")
+def _observers_saturated(st, cal):
+    """True when this frame's observer step ended on a saturation: r_N at +/-rn_max or a model pressure at the end
+    of the accepted MAP range."""
+    rmax = cal[K_SMO + smo.C_RN_MAX]
+    lo = cal[K_SMO + smo.C_MF + manifold.C_P_MIN]
+    hi = cal[K_SMO + smo.C_MF + manifold.C_P_MAX]
+    rn = st[F_SMO + smo.S_RN]
+    pm = st[F_SMO + smo.S_PM]
+    pu = st[F_UIO + uio.S_Z]
+    return rn >= rmax or rn <= -rmax or pm >= hi or pm <= lo or pu >= hi or pu <= lo
+
+
 @nb.njit(cache=True)
 def _keyon_check(st, ist, cal, dev):
     """End of a warm-up with a restored baseline: a sensor reading below the restored bias (dev < -gate) means
     the bias is gone (or smaller): b_hat takes the difference (True: the caller restarts the observers on it).
     A reading above it is left to the tests (a valve fault from key-on raises r_p by ~1.3 kPa too)."""
     if dev < -cal[K_KEYON_GATE]:
-        st[F_BHAT] += dev
+        st[F_BHAT] = _sat_count(ist, st[F_BHAT] + dev, cal[K_BHAT_MAX])
         if ist[I_RESTORED] == 1:
             st[F_GDEV] = st[F_GREST]  # estimated on the old bias: the learned factor instead
-        ist[I_N_ACCOM] += 1
-        ist[I_N_KEYON] += 1
+        ist[I_N_ACCOM] = csem.sat_add(ist[I_N_ACCOM], 1)
+        ist[I_N_KEYON] = csem.sat_add(ist[I_N_KEYON], 1)
         return True
     return False
 
@@ -434,12 +555,13 @@ def _keyon_check(st, ist, cal, dev):
 def _start(st, ist, cal, y1, y2, th, p, n):
     """First accepted frame, or the first after a long gap: (re)start the observers, hold the tests."""
     if ist[I_STARTED] != 0:
-        ist[I_N_RESTART] += 1
+        ist[I_N_RESTART] = csem.sat_add(ist[I_N_RESTART], 1)
     elif ist[I_RESTORED] != 2:  # the flow factor that makes the model steady at this frame (a cold start),
         # then its mean over the first half of the warm-up (theta_cmd carries the speed noise through the PID);
         # with a restored factor, that mean within keyon_gamma_tol of it
         if ist[I_RESTORED] == 0:
-            st[F_GDEV] = manifold.flow_factor_at(cal, K_SMO + smo.C_MF, p - st[F_BHAT], n, th - cal[K_TH0])
+            g = manifold.flow_factor_at(cal, K_SMO + smo.C_MF, p - st[F_BHAT], n, th - cal[K_TH0])
+            st[F_GDEV] = _sat_count(ist, g, cal[K_GDEV_MAX])
         if cal[K_SMO + smo.C_MF + manifold.C_NL] != 0:
             ist[I_GCAL] = np.int64(cal[K_N_WARM]) // 2
             st[F_SPORT] = 0.0
@@ -462,8 +584,9 @@ def _init_observers(st, ist, cal, y1, y2, p, n):
     cu = K_UIO  # the torque of the starting point (dn = 0), as T_raw of a steady frame
     st[F_TE] = (-cal[cu + uio.C_A21] * pc - cal[cu + uio.C_A22] * n) * cal[cu + uio.C_INV_E]
     st[F_TSLOW] = st[F_TE]
-    st[F_RP] = st[F_BHAT]  # r_p = p - pm_hat with pm_hat = p - b_hat
-    st[F_PMHAT] = y1 - st[F_BHAT]
+    pm = st[F_SMO + smo.S_PM]  # p - b_hat, saturated to the accepted MAP range
+    st[F_RP] = p - pm  # r_p = p - pm_hat (b_hat unless pm_hat saturated)
+    st[F_PMHAT] = pm + cal[K_P0]
     st[F_NHAT] = y2
     return _alarm_bits(st, cal) | D_HOLD
 

@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 from idlemon.firmware.core import calibration as CAL
 from idlemon.firmware.core import smo, uio
 
@@ -21,8 +22,8 @@ def _run(p_meas, p_true, n, u):
     rn, v, pm = (np.zeros(n.size) for _ in range(3))
     for k in range(1, n.size):
         pm[k] = ss[smo.S_PM]
-        t_raw = uio.step(su, cu, p_meas[k], n[k], u[k])
-        rn[k] = smo.step(ss, cs, n[k], u[k], t_raw)
+        w = uio.step(su, cu, p_meas[k], n[k], u[k])  # the unexplained speed change over the frame
+        rn[k] = smo.step(ss, cs, n[k], u[k], w)
         v[k] = ss[smo.S_V]
     return rn, v, pm
 
@@ -53,10 +54,20 @@ def test_pressure_offset_gives_static_gain():
 
 def test_injection_bounded_and_smooth():
     t, u, load, p, n = _scenario()
-    rho = float(CAL.TABLE["smo"]["rho"].value)
+    rho_ts = float(CAL.TABLE["smo"]["rho"].value) * float(CAL.TABLE["uio"]["ts"].value)  # rpm per frame
     rn, v, pm = _run(p + 12.0, p, n, u)  # a21 * 12 kPa > rho: the estimate leaves the layer
-    assert np.abs(v).max() <= rho * (1 + 1e-12)
-    assert np.abs(v[t > 1]).min() == rho  # saturated
+    assert np.abs(v).max() <= rho_ts * (1 + 1e-12)
+    assert np.abs(v[t > 1]).min() == pytest.approx(rho_ts, rel=1e-12)  # saturated
     rn, v, pm = _run(p + 0.3, p, n, u)
     sign_changes = np.count_nonzero(np.diff(np.sign(v[t > 1])))
     assert sign_changes == 0  # no chattering inside the boundary layer
+
+
+def test_speed_error_saturates_at_rn_max():
+    """A measured pressure 40 kPa off the model drives r_N far outside the layer; it stops at rn_max, and n_hat
+    stays n - r_N (the state is consistent, the speed channel recovers from there)."""
+    t, u, load, p, n = _scenario(2000)
+    rmax = float(CAL.TABLE["smo"]["rn_max"].value)
+    rn, v, pm = _run(p + 40.0, p, n, u)
+    assert rn.max() == rmax
+    assert np.abs(rn).max() <= rmax

@@ -20,8 +20,9 @@ def _run(p, n, u, dtype=np.float64):
     t_raw[0] = t_f[0] = 0.0
     pu[0] = p[0]
     for k in range(1, p.size):
-        t_raw[k] = uio.step(st, cal, dtype(p[k]), dtype(n[k]), dtype(u[k]))
-        t_f[k], pu[k] = st[uio.S_TF], st[uio.S_PU]
+        w = uio.step(st, cal, dtype(p[k]), dtype(n[k]), dtype(u[k]))  # e Ts T_raw, rpm
+        t_raw[k], t_f[k], pu[k] = st[uio.S_TRAW], st[uio.S_TF], st[uio.S_PU]
+        assert abs(w - t_raw[k] * uio.TS * uio.E_T) <= 1e-5 * max(1.0, abs(w))  # T_raw = w / (Ts e)
     return t_raw, t_f, pu
 
 

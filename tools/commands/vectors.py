@@ -124,18 +124,18 @@ def generate(out: Path) -> list[Path]:
         if k == 0:
             uio.init(su, cu, pc, n)
             smo.init(ss, cs, pc, n)
-            t_raw = 0.0
-            urows.append([k, "init", pc, n, u, t_raw, *su])
-            srows.append([k, "init", n, u, t_raw, 0.0, *ss])
+            w = 0.0
+            urows.append([k, "init", pc, n, u, w, *su])
+            srows.append([k, "init", n, u, w, 0.0, *ss])
             continue
-        t_raw = uio.step(su, cu, pc, n, u)
-        urows.append([k, "step", pc, n, u, t_raw, *su])
-        rn = smo.step(ss, cs, n, u, t_raw)
-        srows.append([k, "step", n, u, t_raw, rn, *ss])
+        w = uio.step(su, cu, pc, n, u)
+        urows.append([k, "step", pc, n, u, w, *su])
+        rn = smo.step(ss, cs, n, u, w)
+        srows.append([k, "step", n, u, w, rn, *ss])
     un = _layout_names(uio, "S_", uio.NS)
     sn = _layout_names(smo, "S_", smo.NS)
-    _write(out / "uio.csv", ["frame", "op", "p", "n", "u", "out_t_raw", *("st_" + x for x in un)], urows)
-    _write(out / "smo.csv", ["frame", "op", "n", "u", "t_raw", "out_r_n", *("st_" + x for x in sn)], srows)
+    _write(out / "uio.csv", ["frame", "op", "p", "n", "u", "out_w", *("st_" + x for x in un)], urows)
+    _write(out / "smo.csv", ["frame", "op", "n", "u", "w", "out_r_n", *("st_" + x for x in sn)], srows)
     _write_cal(out / "uio_cal.csv", cu, _layout_names(uio, "C_", uio.NC))
     _write_cal(out / "smo_cal.csv", cs, _layout_names(smo, "C_", smo.NC))
     written += [out / x for x in ("uio.csv", "smo.csv", "uio_cal.csv", "smo_cal.csv")]
@@ -204,9 +204,10 @@ Files (block -> columns per frame):
 - `input_check.csv`: firmware_py/core/input_check.py `step(ist, cal, y1, y2, theta, tick)`;
   frame, tick, y1 kPa, y2 rpm, theta %, out_status (0 OK, 1 GAP, 2 NaN/inf, 3 range, 4 tick), ist_*.
 - `uio.csv`: firmware_py/core/uio.py `step(st, cal, p, n, u)`; frame, op (`init` = `init(st, cal, p, n)`, or
-  `step`), p kPa, n rpm, u % (deviations from p0 / n0 / th0), out_t_raw Nm, st_*.
-- `smo.csv`: firmware_py/core/smo.py `step(st, cal, n, u, t_raw)`; frame, op, n, u, t_raw (uio.csv's output),
-  out_r_n rpm, st_*. Its `init(st, cal, p, n)` takes uio.csv's p and n of frame 0.
+  `step`), p kPa, n rpm, u % (deviations from p0 / n0 / th0), out_w rpm (the speed change over the frame the model
+  does not explain, e Ts T_raw; T_raw itself is st_S_TRAW), st_*.
+- `smo.csv`: firmware_py/core/smo.py `step(st, cal, n, u, w)`; frame, op, n, u, w (uio.csv's output), out_r_n rpm,
+  st_*. Its `init(st, cal, p, n)` takes uio.csv's p and n of frame 0.
 - `cusum_valve.csv`, `cusum_pressure.csv`: firmware_py/core/cusum.py `step(st, cal, r)` from `init`;
   frame, r (rpm / kPa), out_alarm (0/1), st_S_S.
 - `model_fdi.csv`: firmware_py/core/model_fdi.py `step(st, ist, cal, y1, y2, theta, tick)` from `reset`;
