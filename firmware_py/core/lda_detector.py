@@ -53,75 +53,118 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 from idlemon.firmware.core import calibration as CAL
+from idlemon.firmware.core import csem
 from idlemon.firmware.core import input_check as IC
+from idlemon.firmware.core.layout import Layout
 
-# ---- calibration array layout (all scaled values; built by lda_cal.cal_array) ----
-K_HALF = 0  # samples per half-frame (0.25 s / 5 ms = 50)
-K_MIN_HALF = 1  # minimum valid samples in each half of a frame
-K_X0_P = 2  # centre of the features: y1 [kPa]
-K_X0_T = 3  # theta_cmd [%]
-K_W11 = 4  # z1 = W11 (y1 - x0p) + W12 (theta - x0t)   [1/kPa, 1/%]
-K_W12 = 5
-K_W21 = 6  # z2 = W21 (y1 - x0p) + W22 (theta - x0t)
-K_W22 = 7
-K_ALPHA = 8  # reference adaptation gain per frame (0 = fixed reference, the paper's classifier)
-K_RCLIP = 9  # largest reference innovation per frame [z units]
-K_N_INIT = 10  # half-frames averaged into the initial reference (run-referenced mode)
-K_RH1 = 11  # healthy class mean on z1, z2 (the fixed reference)
-K_RH2 = 12
-K_DV1 = 13  # class means relative to healthy on z1: valve, pressure, both
-K_DP1 = 14
-K_DB1 = 15
-K_DV2 = 16  # ... and on z2
-K_DP2 = 17
-K_DB2 = 18
-K_HV = 19  # stage-1 threshold for naming the valve fault (healthy vs non-healthy CUSUM)
-K_H2 = 20  # stage-2 threshold (valve vs pressure)
-K_HP = 21  # stage-1 threshold for naming the pressure fault
-K_LCLIP = 22  # clip of the normalised per-frame LLR
-K_N_SET = 23  # idle speed set point [rpm] (speed gate)
-K_N_GATE = 24  # speed gate below the set point [rpm] (0 = no speed gate)
-K_HOLD = 25  # frames also skipped after the last gated frame (the transient's tail)
-K_N_GATE_HI = 26  # speed gate above the set point [rpm]
-NCAL = 27
+def _t(section: str, name: str) -> float:
+    return float(CAL.TABLE[section][name].value)
+
+
+# ---- worst-case ranges (docs/porting.md, "Ranges"): the accepted input box, the largest half-frame, and two
+# bounds the calibration file check enforces (lda_cal.validate): |z| <= z_max for any frame mean inside the box,
+# |class means| <= z_max
+HALF_MAX = 64  # largest half-frame the layout holds (the shipped one: 0.25 s / 5 ms = 50 samples)
+HOLD_MAX = 1000  # largest speed-gate hold (frames)
+Z_MAX = _t("lda", "z_max")
+S_MAX = _t("lda", "s_max")
+_Y1 = (_t("uio", "in_y1_min"), _t("uio", "in_y1_max"))
+_Y2 = (_t("uio", "in_y2_min"), _t("uio", "in_y2_max"))
+_TH = (_t("uio", "in_th_min"), _t("uio", "in_th_max"))
+_DY1, _DY2, _DTH = _Y1[1] - _Y1[0], _Y2[1] - _Y2[0], _TH[1] - _TH[0]  # |x - centre| with the centre in the box
+_I32 = csem.I32_MAX
+
+# ---- calibration array layout (all scaled values; built by lda_cal.cal_array; declared once) ----
+CALIB = Layout("data-driven detector calibration")
+K_HALF = CALIB.add("half", "i32", "sample", 1, HALF_MAX, "samples per half-frame (0.25 s / 5 ms = 50)")
+K_MIN_HALF = CALIB.add("min_half", "i32", "sample", 1, HALF_MAX, "minimum valid samples in each half of a frame")
+K_X0_P = CALIB.add("x0_p", "f", "kPa", _Y1[0], _Y1[1], "centre of the features: y1")
+K_X0_T = CALIB.add("x0_t", "f", "%", _TH[0], _TH[1], "centre of the features: theta_cmd")
+K_W11 = CALIB.add("w11", "f", "1/kPa", -Z_MAX, Z_MAX, "z1 = w11 (y1 - x0p) + w12 (theta - x0t)")
+K_W12 = CALIB.add("w12", "f", "1/%", -Z_MAX, Z_MAX, "")
+K_W21 = CALIB.add("w21", "f", "1/kPa", -Z_MAX, Z_MAX, "z2 = w21 (y1 - x0p) + w22 (theta - x0t)")
+K_W22 = CALIB.add("w22", "f", "1/%", -Z_MAX, Z_MAX, "")
+K_ALPHA = CALIB.add("alpha", "f", "1/frame", 0.0, 1.0, "reference adaptation gain (0 = the paper's fixed reference)")
+K_RCLIP = CALIB.add("rclip", "f", "z", 0.0, Z_MAX, "largest reference innovation per frame")
+K_N_INIT = CALIB.add("n_init", "i32", "half-frame", 0, 2 * HALF_MAX, "half-frames averaged into the initial reference")
+K_RH1 = CALIB.add("rh1", "f", "z", -Z_MAX, Z_MAX, "healthy class mean on z1 (the fixed reference)")
+K_RH2 = CALIB.add("rh2", "f", "z", -Z_MAX, Z_MAX, "healthy class mean on z2")
+K_DV1 = CALIB.add("dv1", "f", "z", -2 * Z_MAX, 2 * Z_MAX, "valve class mean relative to healthy, z1")
+K_DP1 = CALIB.add("dp1", "f", "z", -2 * Z_MAX, 2 * Z_MAX, "pressure class, z1")
+K_DB1 = CALIB.add("db1", "f", "z", -2 * Z_MAX, 2 * Z_MAX, "both faults' class, z1")
+K_DV2 = CALIB.add("dv2", "f", "z", -2 * Z_MAX, 2 * Z_MAX, "valve class, z2")
+K_DP2 = CALIB.add("dp2", "f", "z", -2 * Z_MAX, 2 * Z_MAX, "pressure class, z2")
+K_DB2 = CALIB.add("db2", "f", "z", -2 * Z_MAX, 2 * Z_MAX, "both faults' class, z2")
+K_HV = CALIB.add("hv", "f", "-", 0.0, S_MAX, "stage-1 threshold naming the valve fault")
+K_H2 = CALIB.add("h2", "f", "-", 0.0, S_MAX, "stage-2 threshold (valve vs pressure)")
+K_HP = CALIB.add("hp", "f", "-", 0.0, S_MAX, "stage-1 threshold naming the pressure fault")
+K_LCLIP = CALIB.add("lclip", "f", "-", 0.0, S_MAX, "clip of the normalised per-frame LLR")
+K_N_SET = CALIB.add("n_set", "f", "rpm", _Y2[0], _Y2[1], "idle speed set point (speed gate)")
+K_N_GATE = CALIB.add("n_gate", "f", "rpm", 0.0, _DY2, "speed gate below the set point (0 = no speed gate)")
+K_HOLD = CALIB.add("hold", "i32", "frame", 0, HOLD_MAX, "frames also skipped after the last gated frame")
+K_N_GATE_HI = CALIB.add("n_gate_hi", "f", "rpm", 0.0, _DY2, "speed gate above the set point")
+K_N_LEARN = CALIB.add("n_learn", "i32", "frame", 0, _I32, "frames a reference must be in use to be kept (lda.learn_min_frames)")
+K_SMAX = CALIB.add("s_max", "f", "-", 0.0, 2 * S_MAX, "saturation of S1, SV, SP (lda.s_max, at least max h + lclip)")
+# the normalised LLRs' constants l(e; a, b) = (2 e - (a + b)) / (b - a), as a + b and 1 / (b - a) (no division per
+# frame); the file check keeps |b - a| >= DB_MIN
+DB_MIN = 0.01
+K_INV_DV1 = CALIB.add("inv_dv1", "f", "1/z", -1 / DB_MIN, 1 / DB_MIN, "stage 1, healthy vs valve: 1 / dv1 (a + b = dv1)")
+K_APB_VP = CALIB.add("apb_vp", "f", "z", -4 * Z_MAX, 4 * Z_MAX, "stage 2, valve vs pressure: dv1 + dp1")
+K_INV_VP = CALIB.add("inv_vp", "f", "1/z", -1 / DB_MIN, 1 / DB_MIN, "... 1 / (dp1 - dv1)")
+K_DBV = CALIB.add("dbv", "f", "z", -4 * Z_MAX, 4 * Z_MAX, "after a valve fault, the other: db1 - dv1 (a = 0)")
+K_INV_DBV = CALIB.add("inv_dbv", "f", "1/z", -1 / DB_MIN, 1 / DB_MIN, "... 1 / (db1 - dv1)")
+K_DBP = CALIB.add("dbp", "f", "z", -4 * Z_MAX, 4 * Z_MAX, "after a pressure fault, the other: db1 - dp1")
+K_INV_DBP = CALIB.add("inv_dbp", "f", "1/z", -1 / DB_MIN, 1 / DB_MIN, "... 1 / (db1 - dp1)")
+K_INV_N = CALIB.size  # reciprocals of the sample and half-frame counts: inv_n_k = 1 / k (inv_n_0 = 0)
+for _k in range(2 * HALF_MAX + 1):
+    CALIB.add(f"inv_n_{_k}", "f", "-", 0.0, 1.0, "1 / k, the frame means' and the initial reference's divisor" if _k == 1
+              else "")  # fmt: skip
+NCAL = CALIB.size
 
 # ---- float state layout ----
-F_SP_CUR = 0  # sum of (y1 - x0p) over the current half-frame
-F_ST_CUR = 1  # sum of (theta - x0t)
-F_SN_CUR = 2  # sum of (y2 - N_SET)
-F_SP_PREV = 3  # the same over the previous half-frame
-F_ST_PREV = 4
-F_SN_PREV = 5
-F_Z1 = 6  # projection of the last frame
-F_Z2 = 7
-F_R1 = 8  # reference on z1, z2
-F_R2 = 9
-F_S1 = 10  # stage-1 CUSUM (stage 3 after a first fault)
-F_SV = 11  # stage-2 CUSUMs
-F_SPR = 12
-F_NM = 13  # last frame's mean speed - N_SET [rpm]
-NF = 16
+_SP, _ST, _SN = HALF_MAX * _DY1, HALF_MAX * _DTH, HALF_MAX * _DY2
+STATE = Layout("data-driven detector float state")
+F_SP_CUR = STATE.add("sp_cur", "f", "kPa", -_SP, _SP, "sum of (y1 - x0p) over the current half-frame")
+F_ST_CUR = STATE.add("st_cur", "f", "%", -_ST, _ST, "sum of (theta - x0t)")
+F_SN_CUR = STATE.add("sn_cur", "f", "rpm", -_SN, _SN, "sum of (y2 - n_set)")
+F_SP_PREV = STATE.add("sp_prev", "f", "kPa", -_SP, _SP, "the same over the previous half-frame")
+F_ST_PREV = STATE.add("st_prev", "f", "%", -_ST, _ST, "")
+F_SN_PREV = STATE.add("sn_prev", "f", "rpm", -_SN, _SN, "")
+F_Z1 = STATE.add("z1", "f", "z", -Z_MAX, Z_MAX, "projection of the last frame, discriminant 1")
+F_Z2 = STATE.add("z2", "f", "z", -Z_MAX, Z_MAX, "discriminant 2")
+F_R1 = STATE.add("r1", "f", "z", -3 * Z_MAX, 3 * Z_MAX, "reference on z1 (within the z range, plus one class shift)")
+F_R2 = STATE.add("r2", "f", "z", -3 * Z_MAX, 3 * Z_MAX, "reference on z2")
+F_S1 = STATE.add("s1", "f", "-", 0.0, 2 * S_MAX, "stage-1 CUSUM (stage 3 after a first fault), saturated at s_max")
+F_SV = STATE.add("sv", "f", "-", 0.0, 2 * S_MAX, "stage-2 CUSUM, valve, saturated at s_max")
+F_SPR = STATE.add("sp", "f", "-", 0.0, 2 * S_MAX, "stage-2 CUSUM, pressure, saturated at s_max")
+F_NM = STATE.add("nm", "f", "rpm", -_DY2, _DY2, "last frame's mean speed - n_set")
+STATE.add("spare_14", "f", "-", 0.0, 0.0, "reserved (0)")
+STATE.add("spare_15", "f", "-", 0.0, 0.0, "reserved (0)")
+NF = STATE.size
 
 # ---- int state layout ----
-I_STARTED = 0  # 1 once a first sample was accepted
-I_LAST_TICK = 1  # tick of the last accepted sample
-I_HALF_END = 2  # first tick after the current half-frame
-I_N_CUR = 3  # valid samples in the current half
-I_N_PREV = 4  # valid samples in the previous half
-I_MODE = 5  # MODE_*
-I_N_INIT = 6  # half-frames averaged into the initial reference so far
-I_FIRST = 7  # first fault named: 0 none, FAULT_VALVE, FAULT_PRESS
-I_ALARM_V = 8  # tick of the valve alarm (-1 = none)
-I_ALARM_P = 9  # tick of the pressure alarm (-1 = none)
-I_DETECT = 10  # tick of the last stage-1 detection (-1 = none)
-I_N_FRAMES = 11  # frames emitted
-I_N_REJECT = 12  # samples the input check rejected (NaN, inf, out of range, tick not advancing)
-I_N_MISSED = 13  # ticks missing between accepted samples (the input check counts them by class too)
-I_N_SHORT = 14  # frames dropped for too few valid samples
-I_N_GATED = 15  # frames skipped by the speed gate
-I_HALFN = 16  # samples per half-frame (int copy of K_HALF, set by init)
-I_HOLD = 17  # frames still to skip after a transient
-NI = 18
+_cnt = "; saturating at 2**31 - 1"
+ISTATE = Layout("data-driven detector integer state")
+I_STARTED = ISTATE.add("started", "i32", "-", 0, 1, "1 once a first sample was accepted")
+I_LAST_TICK = ISTATE.add("last_tick", "i32", "frame", -1, _I32, "tick of the last accepted sample")
+I_HALF_END = ISTATE.add("half_end", "u32", "frame", 0, _I32 + 1 + 2 * HALF_MAX,
+                        "first tick after the current half-frame (uint32_t: up to 2**31 + half past the last tick)")
+I_N_CUR = ISTATE.add("n_cur", "i32", "sample", 0, HALF_MAX, "valid samples in the current half")
+I_N_PREV = ISTATE.add("n_prev", "i32", "sample", 0, HALF_MAX, "valid samples in the previous half")
+I_MODE = ISTATE.add("mode", "i32", "enum", 0, 4, "MODE_*")
+I_N_INIT = ISTATE.add("n_init", "i32", "half-frame", 0, 2 * HALF_MAX, "half-frames averaged into the initial reference")
+I_FIRST = ISTATE.add("first", "i32", "enum", 0, 2, "first fault named: 0 none, FAULT_VALVE, FAULT_PRESS")
+I_ALARM_V = ISTATE.add("alarm_v", "i32", "frame", -1, _I32, "tick of the valve alarm (-1 = none)")
+I_ALARM_P = ISTATE.add("alarm_p", "i32", "frame", -1, _I32, "tick of the pressure alarm (-1 = none)")
+I_DETECT = ISTATE.add("detect", "i32", "frame", -1, _I32, "tick of the last stage-1 detection (-1 = none)")
+I_N_FRAMES = ISTATE.add("n_frames", "i32", "frame", 0, _I32, "frames emitted" + _cnt)
+I_N_REJECT = ISTATE.add("n_reject", "i32", "sample", 0, _I32, "samples the input check rejected" + _cnt)
+I_N_MISSED = ISTATE.add("n_missed", "i32", "sample", 0, _I32, "ticks missing between accepted samples" + _cnt)
+I_N_SHORT = ISTATE.add("n_short", "i32", "frame", 0, _I32, "frames dropped for too few valid samples" + _cnt)
+I_N_GATED = ISTATE.add("n_gated", "i32", "frame", 0, _I32, "frames skipped by the speed gate" + _cnt)
+I_HALFN = ISTATE.add("halfn", "i32", "sample", 0, HALF_MAX, "samples per half-frame (integer copy of half, set by init)")
+I_HOLD = ISTATE.add("hold", "i32", "frame", 0, HOLD_MAX, "frames still to skip after a transient")
+NI = ISTATE.size
 
 # The core is compiled without numba's reference counting (NRT): it never allocates, and a call between jitted
 # functions that take arrays otherwise costs ~35 ns per call in atomic reference-count updates. A core function
@@ -140,9 +183,8 @@ FAULT_PRESS = 2
 # ---- learned values (kept by the host across operation cycles; see learned / reset_learned) ----
 L_R1 = 0  # the run's healthy reference on z1, z2 (fault shifts taken out)
 L_R2 = 1
-L_VALID = 2  # 1.0: the reference was learned (run-referenced mode, >= N_LEARN frames after the start); else 0.0
+L_VALID = 2  # 1.0: the reference was learned (run-referenced mode, >= n_learn frames after the start); else 0.0
 NL = 3
-N_LEARN = int(CAL.value("lda", "learn_min_frames"))  # frames a reference must have been in use to be kept
 
 # status bits returned by step
 ST_FRAME = 1  # a frame mean was computed
@@ -182,14 +224,25 @@ def reset(sf, si, cal):
 
 
 @nb.njit(**_CORE)
-def nllr(e, a, b, clip):
-    """Normalised equal-variance Gaussian LLR of level b against level a, clipped to [-clip, clip]."""
-    v = (e + e - a - b) / (b - a)
+def nllr(e, apb, inv, clip):
+    """Normalised equal-variance Gaussian LLR of level b against level a, clipped to [-clip, clip], from the
+    precomputed apb = a + b and inv = 1 / (b - a) (calibration: no division per frame)."""
+    v = (e + e - apb) * inv
     if v > clip:
         return clip
     if v < -clip:
         return -clip
     return v
+
+
+@nb.njit(**_CORE)
+def _sat01(x, smax):
+    """x saturated to [0, smax] (the CUSUM statistics)."""
+    if x < smax - smax:
+        return smax - smax
+    if x > smax:
+        return smax
+    return x
 
 
 @nb.njit(**_CORE)
@@ -201,16 +254,17 @@ def _close_half(sf, si, cal, tick):
     if n_prev > 0 or n_cur > 0:
         mh = cal[K_MIN_HALF]
         if n_prev >= mh and n_cur >= mh:
-            n = sf.dtype.type(n_prev + n_cur)
-            pm = (sf[F_SP_PREV] + sf[F_SP_CUR]) / n
-            tm = (sf[F_ST_PREV] + sf[F_ST_CUR]) / n
-            nm = (sf[F_SN_PREV] + sf[F_SN_CUR]) / n
+            inv = cal[K_INV_N + n_prev + n_cur]  # 1 / (n_prev + n_cur), a table entry
+            pm = (sf[F_SP_PREV] + sf[F_SP_CUR]) * inv
+            tm = (sf[F_ST_PREV] + sf[F_ST_CUR]) * inv
+            nm = (sf[F_SN_PREV] + sf[F_SN_CUR]) * inv
             st |= ST_FRAME | frame(sf, si, cal, pm, tm, nm, tick)
         elif n_prev > 0:
-            si[I_N_SHORT] += 1
+            si[I_N_SHORT] = csem.sat_add(si[I_N_SHORT], 1)
             st |= ST_SHORT
     if si[I_MODE] == MODE_INIT and n_cur >= cal[K_MIN_HALF]:
-        _init_reference(sf, si, cal, sf[F_SP_CUR] / sf.dtype.type(n_cur), sf[F_ST_CUR] / sf.dtype.type(n_cur))
+        inv = cal[K_INV_N + n_cur]
+        _init_reference(sf, si, cal, sf[F_SP_CUR] * inv, sf[F_ST_CUR] * inv)
     sf[F_SP_PREV] = sf[F_SP_CUR]
     sf[F_ST_PREV] = sf[F_ST_CUR]
     sf[F_SN_PREV] = sf[F_SN_CUR]
@@ -229,12 +283,12 @@ def step_checked(sf, si, cal, y1, y2, theta, tick, in_status):
     """One sensor frame already checked by input_check (in_status its status): y1 [kPa], y2 [rpm],
     theta_cmd [%], tick (5 ms count). A rejected sample changes nothing but a counter. Returns ST_* bits."""
     if not IC.accepted(in_status):
-        si[I_N_REJECT] += 1
+        si[I_N_REJECT] = csem.sat_add(si[I_N_REJECT], 1)
         return ST_REJECT
     st = 0
     if si[I_STARTED] == 1:
-        if tick > si[I_LAST_TICK] + 1:
-            si[I_N_MISSED] += tick - si[I_LAST_TICK] - 1
+        if tick - si[I_LAST_TICK] > 1:  # tick > last (input check): the difference is in [1, 2**31 - 1]
+            si[I_N_MISSED] = csem.sat_add(si[I_N_MISSED], tick - si[I_LAST_TICK] - 1)
             st |= ST_GAP
     else:
         si[I_STARTED] = 1
@@ -266,7 +320,7 @@ def step(sf, si, cal, ist, ical, y1, y2, theta, tick):
 def frame(sf, si, cal, pm, tm, nm, tick):
     """One frame mean (centred y1, centred theta, speed - N_SET): the classifier. Returns alarm status bits."""
     st = 0
-    si[I_N_FRAMES] += 1
+    si[I_N_FRAMES] = csem.sat_add(si[I_N_FRAMES], 1)
     z1 = cal[K_W11] * pm + cal[K_W12] * tm
     z2 = cal[K_W21] * pm + cal[K_W22] * tm
     sf[F_Z1] = z1
@@ -278,25 +332,24 @@ def frame(sf, si, cal, pm, tm, nm, tick):
         return st
     if cal[K_N_GATE] > zero:
         if nm < -cal[K_N_GATE] or nm > cal[K_N_GATE_HI]:
-            si[I_N_GATED] += 1
+            si[I_N_GATED] = csem.sat_add(si[I_N_GATED], 1)
             si[I_HOLD] = np.int64(cal[K_HOLD])
             return st
         if si[I_HOLD] > 0:
             si[I_HOLD] -= 1
-            si[I_N_GATED] += 1
+            si[I_N_GATED] = csem.sat_add(si[I_N_GATED], 1)
             return st
     clip = cal[K_LCLIP]
+    smax = cal[K_SMAX]
     e1 = z1 - sf[F_R1]
     if mode == MODE_OTHER:
-        if si[I_FIRST] == FAULT_VALVE:
-            b = cal[K_DB1] - cal[K_DV1]
+        if si[I_FIRST] == FAULT_VALVE:  # l(e1; 0, db1 - dv1)
+            l1 = nllr(e1, cal[K_DBV], cal[K_INV_DBV], clip)
             h = cal[K_HP]
-        else:
-            b = cal[K_DB1] - cal[K_DP1]
+        else:  # l(e1; 0, db1 - dp1)
+            l1 = nllr(e1, cal[K_DBP], cal[K_INV_DBP], clip)
             h = cal[K_HV]
-        s1 = sf[F_S1] + nllr(e1, zero, b, clip)
-        if s1 < zero:
-            s1 = zero
+        s1 = _sat01(sf[F_S1] + l1, smax)
         sf[F_S1] = s1
         if s1 >= h:
             if si[I_FIRST] == FAULT_VALVE:
@@ -310,16 +363,12 @@ def frame(sf, si, cal, pm, tm, nm, tick):
             _track(sf, cal, z1, z2)
         return st
     # MODE_HEALTHY or MODE_ISOLATE
-    s1 = sf[F_S1] + nllr(e1, zero, cal[K_DV1], clip)
-    if s1 < zero:
-        s1 = zero
+    s1 = _sat01(sf[F_S1] + nllr(e1, cal[K_DV1], cal[K_INV_DV1], clip), smax)  # l(e1; 0, dv1)
     sf[F_S1] = s1
     if s1 > zero:
-        l2 = nllr(e1, cal[K_DV1], cal[K_DP1], clip)
-        sv = sf[F_SV] - l2
-        sp = sf[F_SPR] + l2
-        sf[F_SV] = sv if sv > zero else zero
-        sf[F_SPR] = sp if sp > zero else zero
+        l2 = nllr(e1, cal[K_APB_VP], cal[K_INV_VP], clip)  # l(e1; dv1, dp1)
+        sf[F_SV] = _sat01(sf[F_SV] - l2, smax)
+        sf[F_SPR] = _sat01(sf[F_SPR] + l2, smax)
     else:
         sf[F_SV] = zero
         sf[F_SPR] = zero
@@ -359,10 +408,10 @@ def _init_reference(sf, si, cal, pm, tm):
     """Average one half-frame's projected mean into the initial reference; enough of them end MODE_INIT."""
     n = si[I_N_INIT] + 1
     si[I_N_INIT] = n
-    fn = sf.dtype.type(n)
-    sf[F_R1] += (cal[K_W11] * pm + cal[K_W12] * tm - sf[F_R1]) / fn
-    sf[F_R2] += (cal[K_W21] * pm + cal[K_W22] * tm - sf[F_R2]) / fn
-    if fn >= cal[K_N_INIT]:
+    inv = cal[K_INV_N + n]  # the running mean's 1 / n (n <= n_init <= 2 HALF_MAX)
+    sf[F_R1] += (cal[K_W11] * pm + cal[K_W12] * tm - sf[F_R1]) * inv
+    sf[F_R2] += (cal[K_W21] * pm + cal[K_W22] * tm - sf[F_R2]) * inv
+    if n >= cal[K_N_INIT]:
         si[I_MODE] = MODE_HEALTHY
 
 
@@ -465,7 +514,7 @@ def learned(sf, si, cal, out):
         r2 -= cal[K_DP2]
     out[L_R1] = r1
     out[L_R2] = r2
-    ok = cal[K_ALPHA] > z and si[I_MODE] != MODE_INIT and si[I_N_FRAMES] >= N_LEARN
+    ok = cal[K_ALPHA] > z and si[I_MODE] != MODE_INIT and si[I_N_FRAMES] >= cal[K_N_LEARN]
     out[L_VALID] = sf.dtype.type(1.0) if ok else z
     return 0
 
@@ -479,7 +528,8 @@ def reset_learned(sf, si, cal, vals):
     r2 = vals[L_R2]
     valid = vals[L_VALID]
     init(sf, si, cal)
-    if valid > sf.dtype.type(0.5) and cal[K_ALPHA] > sf.dtype.type(0.0):
+    zm = Z_MAX  # a healthy reference is the z of accepted input (|z| <= z_max); anything else (NaN too) starts cold
+    if valid > sf.dtype.type(0.5) and cal[K_ALPHA] > sf.dtype.type(0.0) and -zm <= r1 <= zm and -zm <= r2 <= zm:
         sf[F_R1] = r1
         sf[F_R2] = r2
         si[I_MODE] = MODE_HEALTHY

@@ -19,6 +19,7 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+from idlemon.firmware.core import calibration as CAL
 from idlemon.firmware.core import csem, lda_detector
 
 from idlemon.errors import ConfigError
@@ -180,7 +181,42 @@ def cal_array(cal: dict, dtype=np.float64, **overrides) -> np.ndarray:
     c[lda_detector.K_N_GATE] = det["n_gate"]
     c[lda_detector.K_HOLD] = det["hold"]
     c[lda_detector.K_N_GATE_HI] = det["n_gate_hi"]
+    # constants of the calibration table and derived ones (computed once here, never per frame)
+    c[lda_detector.K_N_LEARN] = int(CAL.value("lda", "learn_min_frames"))
+    c[lda_detector.K_SMAX] = max(float(CAL.value("lda", "s_max")), max(det["h_valve"], det["h_pressure"], det["h2"])
+                                 + det["lclip"])  # fmt: skip
+    dv, dp, db = c[lda_detector.K_DV1], c[lda_detector.K_DP1], c[lda_detector.K_DB1]
+    for name, a, b in (("valve", 0.0, dv), ("valve/pressure", dv, dp), ("both-valve", 0.0, db - dv),
+                       ("both-pressure", 0.0, db - dp)):  # fmt: skip
+        if not abs(b - a) >= lda_detector.DB_MIN:
+            raise ConfigError("lda_cal", f"class levels {name} are {abs(b - a):.3g} apart on z1 (at least "
+                                         f"{lda_detector.DB_MIN}: the LLR divides by their difference)")  # fmt: skip
+    c[lda_detector.K_INV_DV1] = 1.0 / dv
+    c[lda_detector.K_APB_VP] = dv + dp
+    c[lda_detector.K_INV_VP] = 1.0 / (dp - dv)
+    c[lda_detector.K_DBV] = db - dv
+    c[lda_detector.K_INV_DBV] = 1.0 / (db - dv)
+    c[lda_detector.K_DBP] = db - dp
+    c[lda_detector.K_INV_DBP] = 1.0 / (db - dp)
+    c[lda_detector.K_INV_N] = 0.0
+    for k in range(1, 2 * lda_detector.HALF_MAX + 1):
+        c[lda_detector.K_INV_N + k] = 1.0 / k
+    zb = z_bound(w, x0)
+    if not zb <= lda_detector.Z_MAX:
+        raise ConfigError("lda_cal", f"the projection reaches |z| = {zb:.4g} inside the accepted input range "
+                                     f"(at most lda.z_max = {lda_detector.Z_MAX:g})")  # fmt: skip
+    bad = lda_detector.CALIB.out_of_range(c)
+    if bad:
+        raise ConfigError("lda_cal", "detector constants out of range: " + ", ".join(bad))
     return c.astype(dtype)
+
+
+def z_bound(w: np.ndarray, x0: np.ndarray) -> float:
+    """Largest |z| = |W (x - x0)| over the input check's accepted (y1, theta_cmd) box (at a corner: z is affine)."""
+    u = CAL.TABLE["uio"]
+    ys = (float(u["in_y1_min"].value), float(u["in_y1_max"].value))
+    ts = (float(u["in_th_min"].value), float(u["in_th_max"].value))
+    return max(float(np.abs(w @ (np.array([y, t]) - x0)).max()) for y in ys for t in ts)
 
 
 def load_array(path: str | Path | None = None, dtype=np.float64) -> np.ndarray:
