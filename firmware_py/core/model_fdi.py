@@ -105,7 +105,7 @@ F_RN = STATE.add("r_n", "f", "rpm", -RN_MAX, RN_MAX, "r_N = y2 - N_hat, saturate
 F_RJ = STATE.add("r_j", "f", "kPa", -2 * RP_MAX, 2 * RP_MAX, "jump residual (0 on an accommodated jump)")
 F_RPB = STATE.add("r_pb", "f", "kPa", -BHAT_MAX - 2 * RP_MAX, BHAT_MAX + 2 * RP_MAX, "pressure-fault residual b_hat + r_j")
 F_RV = STATE.add("r_v", "f", "rpm", -2 * RN_MAX, 2 * RN_MAX, "valve-fault residual r_N - base")
-F_PMHAT = STATE.add("pm_hat", "f", "kPa", _Y1_LO, _Y1_HI, "Pm_hat, absolute")
+F_PMHAT = STATE.add("pm_hat", "f", "kPa", min(0.0, _Y1_LO), _Y1_HI, "Pm_hat, absolute (0 before the first frame)")
 F_NHAT = STATE.add("n_hat", "f", "rpm", _Y2_LO - RN_MAX, _Y2_HI + RN_MAX, "N_hat, absolute")
 F_THAT = STATE.add("t_hat", "f", "Nm", -_TM, _TM, "T_fri+dist estimate, low-passed (tau_t)")
 F_RPOFF = STATE.add("rp_off", "f", "kPa", -RP_MAX - BHAT_MAX, RP_MAX + BHAT_MAX,
