@@ -92,6 +92,18 @@ class Layout:
 
 
 def _num(x: float) -> str:
-    if float(x).is_integer():
+    if float(x).is_integer() and abs(x) < 1e15:
         return str(int(x))
+    if abs(x) >= 1e15:
+        return f"{float(x):g}"
     return repr(float(x))
+
+
+def round_out(x: float, digits: int = 4) -> float:
+    """x rounded away from zero to `digits` significant digits: a derived worst-case bound stays a bound and reads
+    well in the tables (3081.92 -> 3082)."""
+    if x == 0 or not math.isfinite(x):
+        return x
+    e = math.floor(math.log10(abs(x))) - digits + 1
+    q = 10.0**e
+    return math.copysign(math.ceil(abs(x) / q - 1e-9) * q, x)

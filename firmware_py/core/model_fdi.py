@@ -47,7 +47,7 @@ from idlemon.firmware.core import calibration as CAL
 from idlemon.firmware.core import csem, cusum, manifold, smo, uio
 from idlemon.firmware.core import input_check as IC
 from idlemon.firmware.core.errors import ConfigError
-from idlemon.firmware.core.layout import Layout
+from idlemon.firmware.core.layout import Layout, round_out
 
 def _cm(name: str) -> float:
     return float(CAL.TABLE["cusum_model"][name].value)
@@ -81,7 +81,7 @@ def _factor_sum_bounds() -> tuple[float, float, float]:
     ths = [g("th_min"), g("th_max")]
     qmax = max(t * t + g("thr_b") * t + g("thr_c") for t in ths)
     den_hi = g("c_thr") * math.sqrt(max(qmax, 0.0)) + g("c_port") * _Y2_HI * g("p_port")
-    return N_HALF_WARM * num_lo, N_HALF_WARM * num_hi, N_HALF_WARM * den_hi
+    return round_out(N_HALF_WARM * num_lo), round_out(N_HALF_WARM * num_hi), round_out(N_HALF_WARM * den_hi)
 
 
 _NUM_LO, _NUM_HI, _DEN_HI = _factor_sum_bounds()
@@ -345,7 +345,7 @@ def reset_learned(st, ist, cal, vals):
         ist[I_RESTORED] = 1
     elif st[F_BHAT] != 0.0:
         ist[I_RESTORED] = 2
-        st[F_LRPOFF] = rpoff if -bm <= rpoff <= bm else rpoff - rpoff
+        st[F_LRPOFF] = rpoff if -bm <= rpoff <= bm else 0.0
         if -gm <= gdev <= gm:  # the flow factor the offset was learned with
             st[F_GDEV] = gdev
 

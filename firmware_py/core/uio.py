@@ -45,7 +45,7 @@ from idlemon.firmware.core import calibration as CAL
 from idlemon.firmware.core import manifold
 
 from idlemon.firmware.core.errors import ConfigError
-from idlemon.firmware.core.layout import Layout
+from idlemon.firmware.core.layout import Layout, round_out
 
 
 def _v(name: str) -> float:
@@ -58,7 +58,8 @@ _PM = max(-manifold.P_LO, manifold.P_HI)  # largest |p_u| (saturated to the acce
 _NM = max(-manifold.N_LO, manifold.N_HI)
 # largest |w|: the accepted speed span in one frame plus the model's share; T_raw = w / (Ts e)
 W_MAX = (manifold.N_HI - manifold.N_LO) + TS * abs(_v("a21")) * _PM + TS * abs(_v("a22")) * _NM
-T_RAW_MAX = W_MAX / (TS * abs(E_T))
+W_MAX = round_out(W_MAX)
+T_RAW_MAX = round_out(W_MAX / (TS * abs(E_T)))
 GDEV_MAX = float(CAL.TABLE["cusum_model"]["gdev_max"].value)
 
 # cal layout (all derived at make_cal, never per frame; declared once, offsets from the declaration)

@@ -162,3 +162,26 @@ def test_the_measured_worst_cases_hit_their_saturations():
     assert seen["sawtooth"][1] == MF.BHAT_MAX and seen["sawtooth"][2] > 0  # was ~1,900 kPa
     assert seen["MAP 99"][0] == MF.RN_MAX
     assert 2000.0 < seen["alternating"][3] <= MF.uio.T_RAW_MAX  # the torque's derived bound is nearly reached
+
+
+def test_porting_doc_prints_the_declared_layouts_and_ranges():
+    """docs/porting.md holds the detectors' layouts as declared, and its range table's ranges are the declared ones."""
+    from pathlib import Path
+
+    from idlemon.firmware.core.layout import _num
+
+    doc = (Path(__file__).parents[2] / "docs" / "porting.md").read_text()
+    for lay in (MF.STATE, MF.ISTATE, MF.CALIB, LD.STATE, LD.ISTATE):
+        assert lay.markdown() in doc, lay.title
+    lines = set(doc.splitlines())
+    for line in LD.CALIB.markdown().splitlines():  # the reciprocal table is printed as one row
+        assert line in lines or "`inv_n_" in line, line
+    rows = 0
+    for pre, lay in (("model_fdi.", MF.STATE), ("lda_detector.", LD.STATE)):
+        for e in lay.entries:
+            hit = [x for x in lines if x.startswith(f"| `{pre}{e.name}` |")]
+            if hit:
+                rows += 1
+                cells = [c.strip() for c in hit[0].split("|")]
+                assert cells[2] == e.unit and cells[3] == f"{_num(e.lo)} .. {_num(e.hi)}", hit[0]
+    assert rows >= 40
