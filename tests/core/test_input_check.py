@@ -86,3 +86,14 @@ def test_counters_saturate():
     IC.step(ist, cal, 22.0, 800.0, 5.0, 100)
     assert ist[IC.I_N_RANGE] == csem.I32_MAX and ist[IC.I_N_SKIPPED] == csem.I32_MAX
     assert IC.STATE.out_of_range(ist) == []
+
+
+def test_tick_outside_the_int32_frame_count_is_rejected():
+    """Negative ticks and ticks beyond 2**31 - 1 are rejected (the detectors divide and compare only non-negative
+    int32 ticks: C and Python then agree on // and %); the next good tick is accepted as usual."""
+    ist = IC.make_state()
+    assert IC.step(ist, CAL, *GOOD, -1) == IC.REJ_TICK
+    assert IC.step(ist, CAL, *GOOD, csem.I32_MAX + 1) == IC.REJ_TICK
+    assert ist[IC.I_LAST_TICK] == -1 and ist[IC.I_N_TICK] == 2
+    assert IC.step(ist, CAL, *GOOD, csem.I32_MAX) == IC.OK
+    assert IC.step(ist, CAL, *GOOD, csem.I32_MAX + 1) == IC.REJ_TICK
