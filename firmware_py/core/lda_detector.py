@@ -9,8 +9,8 @@ counted and end the half-frames they fall in.
 
 Frames (paper 4.1): 0.5 s frames with 0.25 s increments = two half-frames of ``HALF`` samples. The block keeps
 the running sums of the current and the previous half-frame only; when a half-frame closes (its last tick,
-``tick % HALF == HALF - 1``, or a later tick arrives) the frame mean is (sum_prev + sum_cur) / (n_prev + n_cur),
-then the current half becomes the previous one. Half-frames are aligned on ``tick // HALF``. A frame is used only
+``tick % HALF == HALF - 1``, or a later tick arrives) the frame mean is (sum_prev + sum_cur) * inv_n[n_prev + n_cur]
+(a table of reciprocals in the calibration: no division per frame), then the current half becomes the previous one. Half-frames are aligned on ``tick // HALF``. A frame is used only
 if both halves hold at least ``MIN_HALF`` valid samples. Sums are kept of the values minus the calibration's
 centre (x0), so that float32 keeps its resolution (and a fixed-point port its range).
 
@@ -24,7 +24,7 @@ Per frame (paper 4.2, Figure 14):
   S1 back to 0 before that retracts the detection. After a first fault X: r += dX, and S1 tests the other fault
   Y (l(e1; 0, dB - dX)) against HY; reaching it raises Y's alarm (paper: "check if the other fault occurs").
 with the normalised log-likelihood ratio of two equal-variance Gaussian classes at levels a (null) and b (alt),
-  l(e; a, b) = clip((2 e - a - b) / (b - a), -LCLIP, LCLIP)
+  l(e; a, b) = clip((2 e - a - b) / (b - a), -LCLIP, LCLIP)     (as (2 e - (a + b)) * inv, both precomputed)
 (= the Gaussian LLR divided by its expectation under b: -1 at a, +1 at b; the clip bounds what a single
 transient frame can contribute). The class levels dV, dP, dB are the LDA class means relative to the healthy
 class mean, fitted on the training set (see simbench/lda_train.py).
@@ -42,8 +42,10 @@ it (the transient's tail: speed back, manifold and controller still settling): t
 nor the reference.
 
 Scaling: inputs in kPa / rpm / %; z is in units of the training set's within-class standard deviation
-(|z| < 100 in any valid input range); the CUSUMs are in normalised LLR units (about one frame of evidence per
-unit), unbounded while a fault lasts but only compared with H (a fixed-point port saturates them at H + LCLIP).
+(|z| <= Z_MAX = lda.z_max for any accepted input: the calibration file check enforces it); the CUSUMs are in
+normalised LLR units (about one frame of evidence per unit) and saturate at s_max (calibration, at least the
+largest threshold + LCLIP). Layouts ``CALIB``, ``STATE``, ``ISTATE`` are declared below with units and worst-case
+ranges (docs/porting.md); the counters saturate at 2**31 - 1.
 Works in float32 or float64: the state arrays' dtype is the arithmetic's dtype
 (cal must have the same dtype; see lda_cal.cal_array).
 """

@@ -35,6 +35,13 @@ held), D_SUSP (the valve test suspended).
 
 Learned values across drive cycles (``learned`` / ``reset_learned``: what is kept, the key-on check):
 docs/model-based.md ("Learned values").
+
+Layouts: ``STATE`` (float), ``ISTATE`` (integers) and ``CALIB`` (float type; the ``i32`` entries are integer
+calibrations held exactly) are declared below, each entry with unit and worst-case range over any input the input
+check accepts; the blocks' own declarations are embedded. Scaling and overflow: b_hat saturates at +/-bhat_max,
+the flow factor - 1 at +/-gdev_max, r_N at +/-rn_max (smo), the model pressures at the accepted MAP range
+(manifold); every frame that ends on a saturation is counted in I_N_SAT; the counters saturate at 2**31 - 1
+(docs/porting.md, "Worst-case ranges").
 """
 
 from __future__ import annotations
