@@ -185,3 +185,21 @@ def test_porting_doc_prints_the_declared_layouts_and_ranges():
                 cells = [c.strip() for c in hit[0].split("|")]
                 assert cells[2] == e.unit and cells[3] == f"{_num(e.lo)} .. {_num(e.hi)}", hit[0]
     assert rows >= 40
+
+
+def test_lda_statistic_saturates_while_a_fault_is_not_isolated():
+    """Frame means held midway between the valve and the pressure class: stage 1 adds 1 per frame, stage 2 nothing,
+    so the fault is never named; S1 stops at s_max instead of growing for as long as it lasts."""
+    lcal = CALS[np.float64][1]
+    sf, si = LD.new_state()
+    LD.reset_learned(sf, si, lcal, np.array([0.0, 0.0, 1.0]))  # a learned reference at z = 0, healthy mode
+    mid = 0.5 * (lcal[LD.K_DV1] + lcal[LD.K_DP1])
+    pm = mid / lcal[LD.K_W11]
+    tm = 0.0
+    s1 = []
+    for k in range(400):
+        LD.frame(sf, si, lcal, pm, tm, 0.0, k)
+        s1.append(sf[LD.F_S1])
+    assert si[LD.I_FIRST] == 0 and si[LD.I_MODE] == LD.MODE_ISOLATE  # detected, never isolated
+    assert max(s1) == lcal[LD.K_SMAX] == float(CAL.TABLE["lda"]["s_max"].value)
+    assert s1[150] == lcal[LD.K_SMAX]  # reached after s_max frames of one unit each, then held
