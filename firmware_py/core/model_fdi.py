@@ -40,7 +40,7 @@ Layouts: ``STATE`` (float), ``ISTATE`` (integers) and ``CALIB`` (float type; the
 calibrations held exactly) are declared below, each entry with unit and worst-case range over any input the input
 check accepts; the blocks' own declarations are embedded. Scaling and overflow: b_hat saturates at +/-bhat_max,
 the flow factor - 1 at +/-gdev_max, r_N at +/-rn_max (smo), the model pressures at the accepted MAP range
-(manifold); every frame that ends on a saturation is counted in I_N_SAT; the counters saturate at 2**31 - 1
+(manifold); each saturation (per estimate and frame) is counted in I_N_SAT; the counters saturate at 2**31 - 1
 (docs/porting.md, "Worst-case ranges").
 """
 
@@ -158,8 +158,8 @@ I_SUSP = ISTATE.add("susp", "i32", "frame", 0, _NS, "frames the valve test stays
 I_N_SUSP = ISTATE.add("n_susp", "i32", "frame", 0, csem.I32_MAX, "frames the valve test was suspended" + _cnt)
 I_N_TESTED = ISTATE.add("n_tested", "i32", "frame", 0, csem.I32_MAX, "frames the valve test ran" + _cnt)
 I_GCAL = ISTATE.add("gcal", "i32", "frame", 0, N_HALF_WARM, "cold start: warm-up frames left that add to s_port / s_thr")
-I_N_SAT = ISTATE.add("n_sat", "i32", "frame", 0, csem.I32_MAX,
-                     "frames in which an estimate saturated (b_hat, the flow factor, r_N, a model pressure)" + _cnt)
+I_N_SAT = ISTATE.add("n_sat", "i32", "event", 0, csem.I32_MAX,
+                     "saturations: b_hat, the flow factor, or (once per frame) r_N / a model pressure at its limit" + _cnt)
 NI = ISTATE.size
 
 # ---- cal layout (float type; the i32 entries are integer calibrations, exact in the float array) ----
