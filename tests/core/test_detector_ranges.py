@@ -203,3 +203,25 @@ def test_lda_statistic_saturates_while_a_fault_is_not_isolated():
     assert si[LD.I_FIRST] == 0 and si[LD.I_MODE] == LD.MODE_ISOLATE  # detected, never isolated
     assert max(s1) == lcal[LD.K_SMAX] == float(CAL.TABLE["lda"]["s_max"].value)
     assert s1[150] == lcal[LD.K_SMAX]  # reached after s_max frames of one unit each, then held
+
+
+def test_constants_outside_their_declared_range_are_refused(monkeypatch):
+    """A calibration outside its declared range is a ConfigError naming the entry, at make_cal (never a step that
+    leaves its declared ranges): a negative r_N saturation, a projection that reaches |z| > z_max."""
+    import copy
+
+    import pytest
+    from idlemon.firmware.core import smo
+    from idlemon.firmware.core.errors import ConfigError as CoreConfigError
+
+    from idlemon.errors import ConfigError
+
+    old = CAL.TABLE["smo"]["rn_max"]
+    monkeypatch.setitem(CAL.TABLE["smo"], "rn_max", CAL.Cal("rn_max", -5.0, old.unit, old.kind, old.doc))
+    with pytest.raises(CoreConfigError, match="rn_max"):
+        smo.make_cal()
+    cal = copy.deepcopy(lda_cal.load())
+    proj = cal["detector"]["projection"]
+    cal[proj]["scalings"] = (10 * np.asarray(cal[proj]["scalings"])).tolist()
+    with pytest.raises(ConfigError, match="z_max"):
+        lda_cal.cal_array(cal)
