@@ -2,17 +2,19 @@
 
 One frame = (y1 MAP kPa, y2 speed rpm, theta_cmd %, tick). A frame is REJECTED (nothing downstream may use it)
 when any value is NaN/inf, or outside its documented range, or when its tick does not advance (duplicate or
-backwards) or is not a frame count in 0 .. 2**31 - 1. A frame whose tick jumps ahead (ticks skipped) is ACCEPTED but flagged with its gap, so a detector
-can re-anchor its difference memories instead of differentiating across the gap. Every class is counted.
+backwards) or is not a frame count in 0 .. 2**31 - 1. A frame whose tick jumps ahead (ticks skipped) is ACCEPTED
+but flagged with its gap, so a detector can re-anchor its difference memories instead of differentiating across the
+gap. Every class is counted.
 
 Layout (CMSIS style: the caller owns the arrays; derived nothing, so init only clears the state): ``CALIB``
 (float, ``NC``: the accepted ranges of y1 [kPa], y2 [rpm], theta_cmd [%]) and ``STATE`` (integers, ``NI``: the
 last accepted tick, the counters by reason, the last gap), each entry declared below with its unit and range.
 
 ``step(ist, cal, y1, y2, th, tick)`` returns a status: ``OK`` (0), or one of ``REJ_NONFINITE``, ``REJ_RANGE``,
-``REJ_TICK`` (rejected; also a tick outside 0 .. 2**31 - 1), or ``GAP`` (accepted after skipped ticks; ``ist[I_GAP]`` holds the gap in ticks,
-1 for consecutive frames). The arrays are declared once (``CALIB``, ``STATE``: name, type, unit, range); the
-ticks are non-negative frame counts (int32 range), the counters saturate at 2**31 - 1.
+``REJ_TICK`` (rejected; also a tick outside 0 .. 2**31 - 1), or ``GAP`` (accepted after skipped ticks;
+``ist[I_GAP]`` holds the gap in ticks, 1 for consecutive frames). The arrays are declared once (``CALIB``,
+``STATE``: name, type, unit, range); the ticks are non-negative frame counts (int32 range), the counters saturate
+at 2**31 - 1.
 Use ``accepted(status)`` to test a status.
 """
 

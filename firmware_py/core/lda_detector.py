@@ -9,10 +9,11 @@ counted and end the half-frames they fall in.
 
 Frames (paper 4.1): 0.5 s frames with 0.25 s increments = two half-frames of ``HALF`` samples. The block keeps
 the running sums of the current and the previous half-frame only; when a half-frame closes (its last tick,
-``tick % HALF == HALF - 1``, or a later tick arrives) the frame mean is (sum_prev + sum_cur) * inv_n[n_prev + n_cur]
-(a table of reciprocals in the calibration: no division per frame), then the current half becomes the previous one. Half-frames are aligned on ``tick // HALF``. A frame is used only
-if both halves hold at least ``MIN_HALF`` valid samples. Sums are kept of the values minus the calibration's
-centre (x0), so that float32 keeps its resolution (and a fixed-point port its range).
+``tick % HALF == HALF - 1``, or a later tick arrives) the frame mean is (sum_prev + sum_cur) * inv_n[n_prev +
+n_cur] (a table of reciprocals in the calibration: no division per frame), then the current half becomes the
+previous one. Half-frames are aligned on ``tick // HALF`` (ticks are non-negative). A frame is used only if both
+halves hold at least ``MIN_HALF`` valid samples. Sums are kept of the values minus the calibration's centre (x0),
+so that float32 keeps its resolution (and a fixed-point port its range).
 
 Per frame (paper 4.2, Figure 14):
   z = W (x_mean - x0)                       the LDA projection, z1 = discriminant 1, z2 = discriminant 2
@@ -58,6 +59,7 @@ from idlemon.firmware.core import calibration as CAL
 from idlemon.firmware.core import csem
 from idlemon.firmware.core import input_check as IC
 from idlemon.firmware.core.layout import Layout
+
 
 def _t(section: str, name: str) -> float:
     return float(CAL.TABLE[section][name].value)
@@ -105,12 +107,14 @@ K_N_SET = CALIB.add("n_set", "f", "rpm", _Y2[0], _Y2[1], "idle speed set point (
 K_N_GATE = CALIB.add("n_gate", "f", "rpm", 0.0, _DY2, "speed gate below the set point (0 = no speed gate)")
 K_HOLD = CALIB.add("hold", "i32", "frame", 0, HOLD_MAX, "frames also skipped after the last gated frame")
 K_N_GATE_HI = CALIB.add("n_gate_hi", "f", "rpm", 0.0, _DY2, "speed gate above the set point")
-K_N_LEARN = CALIB.add("n_learn", "i32", "frame", 0, _I32, "frames a reference must be in use to be kept (lda.learn_min_frames)")
+K_N_LEARN = CALIB.add("n_learn", "i32", "frame", 0, _I32,
+                      "frames a reference must be in use to be kept (lda.learn_min_frames)")
 K_SMAX = CALIB.add("s_max", "f", "-", 0.0, 2 * S_MAX, "saturation of S1, SV, SP (lda.s_max, at least max h + lclip)")
 # the normalised LLRs' constants l(e; a, b) = (2 e - (a + b)) / (b - a), as a + b and 1 / (b - a) (no division per
 # frame); the file check keeps |b - a| >= DB_MIN
 DB_MIN = 0.01
-K_INV_DV1 = CALIB.add("inv_dv1", "f", "1/z", -1 / DB_MIN, 1 / DB_MIN, "stage 1, healthy vs valve: 1 / dv1 (a + b = dv1)")
+K_INV_DV1 = CALIB.add("inv_dv1", "f", "1/z", -1 / DB_MIN, 1 / DB_MIN,
+                      "stage 1, healthy vs valve: 1 / dv1 (a + b = dv1)")
 K_APB_VP = CALIB.add("apb_vp", "f", "z", -4 * Z_MAX, 4 * Z_MAX, "stage 2, valve vs pressure: dv1 + dp1")
 K_INV_VP = CALIB.add("inv_vp", "f", "1/z", -1 / DB_MIN, 1 / DB_MIN, "... 1 / (dp1 - dv1)")
 K_DBV = CALIB.add("dbv", "f", "z", -4 * Z_MAX, 4 * Z_MAX, "after a valve fault, the other: db1 - dv1 (a = 0)")
@@ -119,8 +123,8 @@ K_DBP = CALIB.add("dbp", "f", "z", -4 * Z_MAX, 4 * Z_MAX, "after a pressure faul
 K_INV_DBP = CALIB.add("inv_dbp", "f", "1/z", -1 / DB_MIN, 1 / DB_MIN, "... 1 / (db1 - dp1)")
 K_INV_N = CALIB.size  # reciprocals of the sample and half-frame counts: inv_n_k = 1 / k (inv_n_0 = 0)
 for _k in range(2 * HALF_MAX + 1):
-    CALIB.add(f"inv_n_{_k}", "f", "-", 0.0, 1.0, "1 / k, the frame means' and the initial reference's divisor" if _k == 1
-              else "")  # fmt: skip
+    _doc = "1 / k, the frame means' and the initial reference's divisor" if _k == 1 else ""
+    CALIB.add(f"inv_n_{_k}", "f", "-", 0.0, 1.0, _doc)
 NCAL = CALIB.size
 
 # ---- float state layout ----
@@ -164,7 +168,8 @@ I_N_REJECT = ISTATE.add("n_reject", "i32", "sample", 0, _I32, "samples the input
 I_N_MISSED = ISTATE.add("n_missed", "i32", "sample", 0, _I32, "ticks missing between accepted samples" + _cnt)
 I_N_SHORT = ISTATE.add("n_short", "i32", "frame", 0, _I32, "frames dropped for too few valid samples" + _cnt)
 I_N_GATED = ISTATE.add("n_gated", "i32", "frame", 0, _I32, "frames skipped by the speed gate" + _cnt)
-I_HALFN = ISTATE.add("halfn", "i32", "sample", 0, HALF_MAX, "samples per half-frame (integer copy of half, set by init)")
+I_HALFN = ISTATE.add("halfn", "i32", "sample", 0, HALF_MAX,
+                     "samples per half-frame (integer copy of half, set by init)")
 I_HOLD = ISTATE.add("hold", "i32", "frame", 0, HOLD_MAX, "frames still to skip after a transient")
 NI = ISTATE.size
 

@@ -38,6 +38,7 @@ from idlemon.firmware.core import calibration as CAL
 from idlemon.firmware.core.errors import ConfigError
 from idlemon.firmware.core.layout import Layout
 
+
 def _u(name: str) -> float:
     return float(CAL.TABLE["uio"][name].value)
 
@@ -50,7 +51,8 @@ U_LO, U_HI = _u("in_th_min") - _u("th0"), _u("in_th_max") - _u("th0")  # u = the
 
 # ---- cal layout (declared once; offsets from the declaration). Written by fill() into a block's array at c.
 CALIB = Layout("manifold model calibration")
-C_NL = CALIB.add("nl", "i32", "enum", 0, 1, "manifold model: 1 nonlinear, 0 the paper's linear one (uio.manifold_model)")
+C_NL = CALIB.add("nl", "i32", "enum", 0, 1,
+                 "manifold model: 1 nonlinear, 0 the paper's linear one (uio.manifold_model)")
 C_A11 = CALIB.add("a11", "f", "1/s", -100.0, 0.0, "linear model: manifold pole (uio.a11)")
 C_A12 = CALIB.add("a12", "f", "kPa/(rpm*s)", -10.0, 0.0, "linear model: speed -> pressure rate (uio.a12)")
 C_B11 = CALIB.add("b11", "f", "kPa/(%*s)", 0.0, 1000.0, "linear model: IAC opening -> pressure rate (uio.b11)")

@@ -56,6 +56,7 @@ from idlemon.firmware.core import input_check as IC
 from idlemon.firmware.core.errors import ConfigError
 from idlemon.firmware.core.layout import Layout, round_out
 
+
 def _cm(name: str) -> float:
     return float(CAL.TABLE["cusum_model"][name].value)
 
@@ -107,10 +108,12 @@ F_CP = _embed(STATE, cusum.STATE, "cp_", _cm("p_smax"))  # pressure CUSUM
 F_BHAT = STATE.add("b_hat", "f", "kPa", -BHAT_MAX, BHAT_MAX,
                    "pressure-sensor bias estimate, saturated at +/-bhat_max (counted in n_sat)")
 F_BASE = STATE.add("base", "f", "rpm", -RN_MAX, RN_MAX, "slow mean of r_N (restored within +/-base_max)")
-F_RP = STATE.add("r_p", "f", "kPa", -RP_MAX, RP_MAX, "r_p = y1 - Pm_hat (the paper's pressure residual, not accommodated)")
+F_RP = STATE.add("r_p", "f", "kPa", -RP_MAX, RP_MAX,
+                 "r_p = y1 - Pm_hat (the paper's pressure residual, not accommodated)")
 F_RN = STATE.add("r_n", "f", "rpm", -RN_MAX, RN_MAX, "r_N = y2 - N_hat, saturated at +/-rn_max")
 F_RJ = STATE.add("r_j", "f", "kPa", -2 * RP_MAX, 2 * RP_MAX, "jump residual (0 on an accommodated jump)")
-F_RPB = STATE.add("r_pb", "f", "kPa", -BHAT_MAX - 2 * RP_MAX, BHAT_MAX + 2 * RP_MAX, "pressure-fault residual b_hat + r_j")
+F_RPB = STATE.add("r_pb", "f", "kPa", -BHAT_MAX - 2 * RP_MAX, BHAT_MAX + 2 * RP_MAX,
+                  "pressure-fault residual b_hat + r_j")
 F_RV = STATE.add("r_v", "f", "rpm", -2 * RN_MAX, 2 * RN_MAX, "valve-fault residual r_N - base")
 F_PMHAT = STATE.add("pm_hat", "f", "kPa", min(0.0, _Y1_LO), _Y1_HI, "Pm_hat, absolute (0 before the first frame)")
 F_NHAT = STATE.add("n_hat", "f", "rpm", _Y2_LO - RN_MAX, _Y2_HI + RN_MAX, "N_hat, absolute")
@@ -152,14 +155,17 @@ I_LEARN = ISTATE.add("learn", "i32", "frame", 0, csem.I32_MAX,
 I_RESTORED = ISTATE.add("restored", "i32", "enum", 0, 2,
                         "1: a learned baseline was restored; 2: only a b_hat (key-on check against the offset)")
 I_LVALID = ISTATE.add("l_valid", "i32", "-", 0, 1, "learn >= n_learn at the first valve alarm of this cycle")
-I_N_KEYON = ISTATE.add("n_keyon", "i32", "event", 0, csem.I32_MAX, "key-on checks that corrected a restored b_hat" + _cnt)
+I_N_KEYON = ISTATE.add("n_keyon", "i32", "event", 0, csem.I32_MAX,
+                       "key-on checks that corrected a restored b_hat" + _cnt)
 I_FIRST_VL = ISTATE.add("first_vl", "i32", "frame", -1, csem.I32_MAX, "tick of the first lower-side valve alarm")
 I_SUSP = ISTATE.add("susp", "i32", "frame", 0, _NS, "frames the valve test stays suspended (enable conditions)")
 I_N_SUSP = ISTATE.add("n_susp", "i32", "frame", 0, csem.I32_MAX, "frames the valve test was suspended" + _cnt)
 I_N_TESTED = ISTATE.add("n_tested", "i32", "frame", 0, csem.I32_MAX, "frames the valve test ran" + _cnt)
-I_GCAL = ISTATE.add("gcal", "i32", "frame", 0, N_HALF_WARM, "cold start: warm-up frames left that add to s_port / s_thr")
+I_GCAL = ISTATE.add("gcal", "i32", "frame", 0, N_HALF_WARM,
+                    "cold start: warm-up frames left that add to s_port / s_thr")
 I_N_SAT = ISTATE.add("n_sat", "i32", "event", 0, csem.I32_MAX,
-                     "saturations: b_hat, the flow factor, or (once per frame) r_N / a model pressure at its limit" + _cnt)
+                     "saturations: b_hat, the flow factor, or (once per frame) r_N / a model pressure at its limit"
+                     + _cnt)
 NI = ISTATE.size
 
 # ---- cal layout (float type; the i32 entries are integer calibrations, exact in the float array) ----

@@ -43,7 +43,6 @@ import numba as nb
 import numpy as np
 from idlemon.firmware.core import calibration as CAL
 from idlemon.firmware.core import manifold
-
 from idlemon.firmware.core.errors import ConfigError
 from idlemon.firmware.core.layout import Layout, round_out
 
