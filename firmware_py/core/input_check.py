@@ -2,7 +2,7 @@
 
 One frame = (y1 MAP kPa, y2 speed rpm, theta_cmd %, tick). A frame is REJECTED (nothing downstream may use it)
 when any value is NaN/inf, or outside its documented range, or when its tick does not advance (duplicate or
-backwards) or is not a frame count in 0 .. 2**31 - 1. A frame whose tick jumps ahead (ticks skipped) is ACCEPTED
+backwards) or negative. A frame whose tick jumps ahead (ticks skipped) is ACCEPTED
 but flagged with its gap, so a detector can re-anchor its difference memories instead of differentiating across the
 gap. Every class is counted.
 
@@ -11,7 +11,7 @@ Layout (CMSIS style: the caller owns the arrays; derived nothing, so init only c
 last accepted tick, the counters by reason, the last gap), each entry declared below with its unit and range.
 
 ``step(ist, cal, y1, y2, th, tick)`` returns a status: ``OK`` (0), or one of ``REJ_NONFINITE``, ``REJ_RANGE``,
-``REJ_TICK`` (rejected; also a tick outside 0 .. 2**31 - 1), or ``GAP`` (accepted after skipped ticks;
+``REJ_TICK`` (rejected; also a negative tick), or ``GAP`` (accepted after skipped ticks;
 ``ist[I_GAP]`` holds the gap in ticks, 1 for consecutive frames). The arrays are declared once (``CALIB``,
 ``STATE``: name, type, unit, range); the ticks are non-negative frame counts (int32 range), the counters saturate
 at 2**31 - 1.
@@ -101,8 +101,10 @@ def step_at(ist, o, cal, c, y1, y2, th, tick):
         ist[o + I_N_RANGE] = csem.sat_add(ist[o + I_N_RANGE], 1)
         return REJ_RANGE
     last = ist[o + I_LAST_TICK]
-    if tick < 0 or tick > csem.I32_MAX or (last >= 0 and tick <= last):  # outside the int32 frame count, or not
-        # advancing (the detectors then divide and compare only non-negative int32 ticks)
+    # not advancing, or negative: last is -1 (none yet) or an accepted tick >= 0, so tick <= last covers both (the
+    # detectors then divide and compare only non-negative ticks). The tick is an int32 frame count (int32_t in C;
+    # supervision saturates it at 2**31 - 1): a caller passes nothing larger
+    if tick <= last:
         ist[o + I_N_TICK] = csem.sat_add(ist[o + I_N_TICK], 1)
         return REJ_TICK
     gap = 1 if last < 0 else tick - last

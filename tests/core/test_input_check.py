@@ -88,12 +88,13 @@ def test_counters_saturate():
     assert IC.STATE.out_of_range(ist) == []
 
 
-def test_tick_outside_the_int32_frame_count_is_rejected():
-    """Negative ticks and ticks beyond 2**31 - 1 are rejected (the detectors divide and compare only non-negative
-    int32 ticks: C and Python then agree on // and %); the next good tick is accepted as usual."""
+def test_negative_tick_is_rejected():
+    """A negative tick is rejected, first frame or not (the detectors divide and compare only non-negative ticks:
+    C and Python then agree on // and %); the int32 range's last tick is accepted as usual."""
     ist = IC.make_state()
     assert IC.step(ist, CAL, *GOOD, -1) == IC.REJ_TICK
-    assert IC.step(ist, CAL, *GOOD, csem.I32_MAX + 1) == IC.REJ_TICK
+    assert IC.step(ist, CAL, *GOOD, -(2**31)) == IC.REJ_TICK
     assert ist[IC.I_LAST_TICK] == -1 and ist[IC.I_N_TICK] == 2
-    assert IC.step(ist, CAL, *GOOD, csem.I32_MAX) == IC.OK
-    assert IC.step(ist, CAL, *GOOD, csem.I32_MAX + 1) == IC.REJ_TICK
+    assert IC.step(ist, CAL, *GOOD, 7) == IC.OK
+    assert IC.step(ist, CAL, *GOOD, -3) == IC.REJ_TICK
+    assert IC.step(ist, CAL, *GOOD, csem.I32_MAX) == IC.GAP and ist[IC.I_LAST_TICK] == csem.I32_MAX
