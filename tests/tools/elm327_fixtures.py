@@ -1,4 +1,4 @@
-"""Fixtures of the ELM327 bridge tests (imported by tests/tools/test_elm327_*.py).
+"""What the ELM327 bridge tests run against (the fixtures built on it are in tests/tools/conftest.py).
 
 - ``ecu_on_bus`` (session, parametrized): a running "ECU on a bus" that a scan tool can query
   (``channel`` = the virtual channel it answers on, ``live()`` / ``memory`` = what it should report,
@@ -12,7 +12,7 @@
   (``LIVE``): for byte-exact checks of the bridge's output.
 - ``bridge_on`` (function): ``bridge_on(channel, transport="pty"|"tcp")`` starts the bridge (engine +
   BusExchange on its own virtual Bus) and stops it, with its bus, at the end of the test.
-- ``no_fd_leaks`` (autouse where imported): fails a test that leaves a pty or socket open.
+- ``no_fd_leaks``: fails a test that leaves a pty or socket open (the modules turn it on with pytestmark).
   ``no_bus_leaks`` (tests/conftest.py; the test modules turn it on with pytestmark) covers virtual buses,
   threads and child processes.
 """
@@ -21,11 +21,9 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import time
 from dataclasses import dataclass
 
 import can
-import pytest
 from idlemon.firmware.core import dtc, obd_service
 from idlemon.firmware.core.calibration import TABLE
 from idlemon.firmware.host.obd_isotp import ObdServer
@@ -35,8 +33,7 @@ from idlemon.tools.tester.elm327_bridge import BusExchange, PtyBridge, TcpBridge
 from .. import dtc_states
 from ..buses import unique_channel
 
-LIVE = obd_service.Live(map_kpa=24.0, rpm=846.25, speed_kph=0.0, coolant_c=85.0, iac_pct=5.1,
-                        engine_running=True)
+LIVE = obd_service.Live(map_kpa=24.0, rpm=846.25, speed_kph=0.0, coolant_c=85.0, iac_pct=5.1, engine_running=True)
 VIN = str(TABLE["obd"]["vin"].value)
 # mode 06 results stored in the memory: (MID, TID, value, min, max) in scaled units; P0507 and P0106 fail their
 # tests (statistic / threshold above 1.00), U0100's passes
@@ -165,28 +162,7 @@ def _start_ecu(channel: str | None = None):
     return EcuOnBus(channel, holder, server), stop
 
 
-@pytest.fixture(scope="session")
-def server_on_bus():
-    ecu, stop = _start_ecu()
-    try:
-        yield ecu
-    finally:
-        stop()
-
-
 ECU_KINDS = [k.strip() for k in os.environ.get("IDLEMON_ELM327_ECU", "server,monitor").split(",") if k.strip()]
-
-
-@pytest.fixture(scope="session", params=ECU_KINDS)
-def ecu_on_bus(request):
-    kind = request.param
-    if kind not in ("monitor", "server"):
-        raise ValueError(f"IDLEMON_ELM327_ECU lists 'monitor' and/or 'server', not {kind!r}")
-    ecu, stop = _start_monitor() if kind == "monitor" else _start_ecu()
-    try:
-        yield ecu
-    finally:
-        stop()
 
 
 class RunningBridge:
@@ -211,20 +187,6 @@ class RunningBridge:
         assert self.bridge.error is None, f"bridge thread died: {self.bridge.error!r}"
 
 
-@pytest.fixture
-def bridge_on():
-    started = []
-
-    def start(channel: str, transport: str = "pty", **engine_kw) -> RunningBridge:
-        b = RunningBridge(channel, transport, **engine_kw)
-        started.append(b)
-        return b
-
-    yield start
-    for b in started:
-        b.stop()
-
-
 def _fds() -> dict[int, str]:
     out = {}
     for name in os.listdir("/proc/self/fd"):
@@ -233,17 +195,3 @@ def _fds() -> dict[int, str]:
         except OSError:
             pass
     return out
-
-
-@pytest.fixture(autouse=True)
-def no_fd_leaks():
-    before = _fds()
-    yield
-    deadline = time.monotonic() + 2.0
-    while True:
-        leaked = {fd: t for fd, t in _fds().items() if before.get(fd) != t and "pytest" not in t}
-        leaked = {fd: t for fd, t in leaked.items() if t.startswith(("/dev/pts", "/dev/ptmx", "socket:"))}
-        if not leaked or time.monotonic() > deadline:
-            break
-        time.sleep(0.02)
-    assert not leaked, f"test left descriptors open: {leaked}"

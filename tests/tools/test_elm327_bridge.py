@@ -15,12 +15,8 @@ from idlemon.tools.tester.elm327_bridge import TX_BUFFER, BusExchange, TcpBridge
 from idlemon.errors import ConfigError
 
 from .. import buses
-from . import elm327_fixtures as fx
 
-pytestmark = [pytest.mark.bus, pytest.mark.usefixtures("no_bus_leaks")]
-no_fd_leaks = fx.no_fd_leaks
-server_on_bus = fx.server_on_bus
-bridge_on = fx.bridge_on
+pytestmark = [pytest.mark.bus, pytest.mark.usefixtures("no_bus_leaks", "no_fd_leaks")]
 
 
 class SecondEcu(can.Listener):

@@ -15,8 +15,7 @@ from idlemon.tools import cli
 
 from . import elm327_fixtures as fx
 
-pytestmark = [pytest.mark.bus, pytest.mark.usefixtures("no_bus_leaks")]
-no_fd_leaks = fx.no_fd_leaks
+pytestmark = [pytest.mark.bus, pytest.mark.usefixtures("no_bus_leaks", "no_fd_leaks")]
 ROOT = Path(__file__).parent.parent.parent
 
 

@@ -18,11 +18,7 @@ from obd.protocols import ECU
 
 from . import elm327_fixtures as fx
 
-pytestmark = [pytest.mark.bus, pytest.mark.usefixtures("no_bus_leaks")]
-no_fd_leaks = fx.no_fd_leaks
-ecu_on_bus = fx.ecu_on_bus
-server_on_bus = fx.server_on_bus
-bridge_on = fx.bridge_on
+pytestmark = [pytest.mark.bus, pytest.mark.usefixtures("no_bus_leaks", "no_fd_leaks")]
 VIN = fx.VIN
 logging.getLogger("obd").setLevel(logging.CRITICAL)
 

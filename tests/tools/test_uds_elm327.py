@@ -12,7 +12,6 @@ from idlemon.tools.tester.elm327_bridge import BusExchange
 from . import elm327_fixtures as fx
 
 pytestmark = [pytest.mark.bus, pytest.mark.usefixtures("no_bus_leaks")]
-server_on_bus = fx.server_on_bus
 
 
 @pytest.fixture
@@ -56,7 +55,6 @@ def test_session_tester_present_clear_and_negative_answers(elm):
     assert lines(elm.feed(b"19423308FF\r")) == ["59 42 33 FF E0 04 "]
 
 
-ecu_on_bus = fx.ecu_on_bus
 
 
 def message(out_lines: list[str]) -> bytes:
