@@ -16,6 +16,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as hst
 from idlemon.firmware.core import dtc
 from idlemon.firmware.host.nvm import Nvm
+from idlemon.tools import cli
+
+from ..buses import unique_channel
 
 pytestmark = pytest.mark.skipif(not hasattr(signal, "SIGKILL") or not hasattr(os, "fork"), reason="POSIX only")
 
@@ -93,39 +96,54 @@ def test_nvm_load_reports_bad_images_and_keeps_them_aside(tmp_path, content):
     assert nvm.save(st) and dtc.from_image(path.read_bytes(), CAL)[1] == dtc.IMG_OK
 
 
-def _monitor(nvm_arg, tmp_path):
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    return subprocess.run([sys.executable, "-m", "idlemon.tools.cli", "monitor", "--nvm", str(nvm_arg), "--duration",
-                           "0.5", "--report-every", "0"], capture_output=True, text=True, timeout=120, env=env,
-                          cwd=tmp_path)  # fmt: skip
+@pytest.fixture
+def monitor_cli(tmp_path, monkeypatch, capsys):
+    """``idlemon monitor --nvm PATH --duration 0.5`` in this process (as ``main`` runs it from the shell), on a
+    virtual channel of its own; the SIGINT/SIGTERM handlers the command installs are put back afterwards.
+    Returns (exit code, stdout, stderr)."""
+    monkeypatch.chdir(tmp_path)
+    saved = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+    def run(nvm_arg):
+        capsys.readouterr()
+        try:
+            rc = cli.main(["monitor", "-i", "virtual", "-c", unique_channel("nvm-cli"), "--nvm", str(nvm_arg),
+                           "--duration", "0.5", "--report-every", "0"])  # fmt: skip
+        finally:
+            for sig, handler in saved.items():
+                signal.signal(sig, handler)
+        out = capsys.readouterr()
+        return rc, out.out, out.err
+
+    return run
 
 
-def test_monitor_starts_on_a_bad_image_and_says_so(tmp_path):
+def test_monitor_starts_on_a_bad_image_and_says_so(tmp_path, monitor_cli):
     bad = tmp_path / "dtc.bin"
     bad.write_bytes(IMAGE[:-7])
-    out = _monitor(bad, tmp_path)
-    assert out.returncode == 0, out.stderr
-    assert "rejected (bad size" in out.stderr and "starting empty" in out.stderr
+    rc, stdout, stderr = monitor_cli(bad)
+    assert rc == 0, stderr
+    assert "rejected (bad size" in stderr and "starting empty" in stderr
     assert (tmp_path / "dtc.bin.bad").exists()
-    status = json.loads(out.stdout.strip().splitlines()[-1])
+    status = json.loads(stdout.strip().splitlines()[-1])
     assert all(v & dtc.CONFIRMED == 0 for v in status["dtcs"].values())
     assert dtc.from_image(bad.read_bytes(), CAL)[1] == dtc.IMG_OK  # a fresh image was written at the end
 
 
-def test_monitor_starts_when_the_nvm_path_is_a_directory(tmp_path):
+def test_monitor_starts_when_the_nvm_path_is_a_directory(tmp_path, monitor_cli):
     d = tmp_path / "adir"
     d.mkdir()
-    out = _monitor(d, tmp_path)
-    assert out.returncode == 0, out.stderr
-    assert "cannot read" in out.stderr
+    rc, _, stderr = monitor_cli(d)
+    assert rc == 0, stderr
+    assert "cannot read" in stderr
     assert d.is_dir()
 
 
-def test_monitor_keeps_confirmed_dtcs_of_a_good_image(tmp_path):
+def test_monitor_keeps_confirmed_dtcs_of_a_good_image(tmp_path, monitor_cli):
     good = tmp_path / "dtc.bin"
     good.write_bytes(IMAGE)
-    out = _monitor(good, tmp_path)
-    assert out.returncode == 0, out.stderr
-    status = json.loads(out.stdout.strip().splitlines()[-1])
+    rc, stdout, stderr = monitor_cli(good)
+    assert rc == 0, stderr
+    status = json.loads(stdout.strip().splitlines()[-1])
     assert all(status["dtcs"][c] & dtc.CONFIRMED for c in ("P0507", "P0106", "U0100"))
     assert status["mil"] is True
