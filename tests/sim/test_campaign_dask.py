@@ -34,6 +34,9 @@ def _same(a: dict, b: dict) -> None:
 
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
+    # the serial kernel the Dask workers run, compiled (and written to numba's cache) once here first: on a fresh
+    # checkout both worker processes of the first cluster would otherwise compile it at the same time
+    tasks.run_chunk({**PARAMS, "runs": 2, "chunk_runs": 2}, 0, 2, parallel=False)
     out = tmp_path_factory.mktemp("ref")
     doc = runner.run(PARAMS, out, scheduler="none", workers=2, progress=False)
     cols = _cols(out)
