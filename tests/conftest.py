@@ -26,6 +26,11 @@ from .buses import BUS_KINDS, BusKind, Hub, _child_pids, _open_virtual, unique_c
 @pytest.fixture
 def no_bus_leaks(caplog):
     gc.collect()  # buses dropped by earlier tests are closed (and logged) now, not blamed on this test
+    # what is alive now (imports, compiled kernels, session fixtures) is left out of the collections from here
+    # on, so the one after the test goes through what the test made (a full collection takes 50-100 ms once the
+    # suite's modules are loaded, and this guard runs around some 200 tests); a bus that this test drops is new
+    # (or its refcount frees it at once), so it is still found and logged
+    gc.freeze()
     caplog.clear()
     threads0 = set(threading.enumerate())
     virt0 = _open_virtual()
