@@ -4,7 +4,7 @@ alive before the test set aside from the collector."""
 
 pytest_plugins = ["pytester"]
 
-INNER = '''
+INNER = """
 import can
 
 
@@ -18,7 +18,7 @@ def test_shut_down(no_bus_leaks):
     holder = {"bus": can.Bus(interface="virtual", channel="guard-ok")}
     holder["self"] = holder
     holder["bus"].shutdown()
-'''
+"""
 
 
 def test_the_guard_catches_a_bus_dropped_in_a_cycle(pytester):
