@@ -1,0 +1,51 @@
+# The C port of the monitor core. `make` builds the host shared library the tests load (build/host/libidm.so)
+# and the host vector runner; `make target` cross-compiles the Cortex-M4F vector runner (build/m4/vecrun.elf).
+# Build output goes to build/ (git-ignored); nothing prebuilt is committed.
+
+CORE_SRC := frames.c supervision.c input_check.c cusum.c dtc.c cal_default.c
+HDRS := $(wildcard *.h)
+WARN := -std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wshadow -Werror -ffp-contract=off
+
+HOST_CC := gcc
+HOST_CFLAGS := $(WARN) -O2 -fPIC
+B := build
+
+ARM_CC := arm-none-eabi-gcc
+ARM_SIZE := arm-none-eabi-size
+ARM_FLAGS := -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard
+ARM_CFLAGS := $(WARN) -Os $(ARM_FLAGS) -ffunction-sections -fdata-sections
+
+.PHONY: all host target size clean
+
+all: host
+host: $(B)/host/libidm.so
+
+$(B)/host/libidm.so: $(CORE_SRC) target/abi.c $(HDRS) Makefile
+	@mkdir -p $(dir $@)
+	$(HOST_CC) $(HOST_CFLAGS) -I. -shared -o $@ $(CORE_SRC) target/abi.c
+
+$(B)/host/vecrun: $(CORE_SRC) target/vecrun.c $(HDRS) Makefile
+	@mkdir -p $(dir $@)
+	$(HOST_CC) $(WARN) -O2 -I. -o $@ $(CORE_SRC) target/vecrun.c
+
+ARM_CORE_OBJ := $(patsubst %.c,$(B)/m4/%.o,$(CORE_SRC))
+
+$(B)/m4/%.o: %.c $(HDRS) Makefile
+	@mkdir -p $(dir $@)
+	$(ARM_CC) $(ARM_CFLAGS) -c -o $@ $<
+
+$(B)/m4/target/%.o: target/%.c $(HDRS) Makefile
+	@mkdir -p $(dir $@)
+	$(ARM_CC) $(ARM_CFLAGS) -I. -c -o $@ $<
+
+target: $(B)/m4/vecrun.elf
+
+$(B)/m4/vecrun.elf: $(ARM_CORE_OBJ) $(B)/m4/target/vecrun.o $(B)/m4/target/startup.o target/mps2_an386.ld
+	$(ARM_CC) $(ARM_FLAGS) --specs=rdimon.specs -nostartfiles -T target/mps2_an386.ld -Wl,--gc-sections \
+	    -o $@ $(B)/m4/target/startup.o $(B)/m4/target/vecrun.o $(ARM_CORE_OBJ)
+
+size: $(ARM_CORE_OBJ)
+	$(ARM_SIZE) -A $(ARM_CORE_OBJ)
+
+clean:
+	rm -rf $(B)

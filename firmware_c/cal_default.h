@@ -1,0 +1,14 @@
+/* The default calibrations of the C blocks (cal_default.c, generated from the calibration table). */
+#ifndef IDM_CAL_DEFAULT_H
+#define IDM_CAL_DEFAULT_H
+
+#include "dtc.h"
+#include "frames.h"
+#include "layouts.h"
+
+extern const idm_frames_cal_t idm_frames_cal_default;
+extern const idm_sup_cal_t idm_sup_cal_default;
+extern const idm_ic_cal_t idm_ic_cal_default;
+extern const idm_dtc_cal_t idm_dtc_cal_default;
+
+#endif

@@ -1,0 +1,72 @@
+/* C semantics of the core's integer arithmetic (mirror of firmware_py/core/csem.py).
+ *
+ * The Python reference writes the places where Python and C disagree once; these are the same helpers in C:
+ * - the millisecond clock is a 32-bit unsigned counter that wraps; times are compared only through
+ *   idm_elapsed_ms(now, then), the difference read as a signed 32-bit value (negative: the clock went back);
+ * - event counters are int32_t and saturate at INT32_MAX (idm_sat_add), never wrap;
+ * - integer division and modulo only on non-negative operands (idm_mod_nonneg);
+ * - rounding is floor(x + 0.5) (idm_round_half_up_d), written without <math.h> for the ranges it is used on.
+ */
+#ifndef IDM_CSEM_H
+#define IDM_CSEM_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#define IDM_I32_MAX ((int32_t)0x7FFFFFFF)
+
+/* now - then of two 32-bit wrapping clocks, as a signed 32-bit value (well defined for every input: no
+ * implementation-defined unsigned-to-signed conversion). */
+static inline int32_t idm_elapsed_ms(uint32_t now, uint32_t then)
+{
+    uint32_t d = now - then;
+    int32_t r;
+    if (d <= (uint32_t)IDM_I32_MAX) {
+        r = (int32_t)d;
+    } else {
+        r = -(int32_t)(0xFFFFFFFFu - d) - 1;
+    }
+    return r;
+}
+
+/* a mod m in [0, m) for m > 0 and -m < a: (a + m) % m on non-negative operands (C and Python agree). */
+static inline int32_t idm_mod_nonneg(int32_t a, int32_t m)
+{
+    return (a + m) % m;
+}
+
+/* x + n saturated at INT32_MAX, for a counter x in [0, INT32_MAX] and n >= 0. */
+static inline int32_t idm_sat_add(int32_t x, int32_t n)
+{
+    int32_t r;
+    if (n >= (IDM_I32_MAX - x)) {
+        r = IDM_I32_MAX;
+    } else {
+        r = x + n;
+    }
+    return r;
+}
+
+/* floor(y) of a finite double with |y| < 2**62 (callers check the range first). */
+static inline int64_t idm_floor_d(double y)
+{
+    int64_t t = (int64_t)y; /* truncates towards zero */
+    if ((double)t > y) {
+        t -= 1;
+    }
+    return t;
+}
+
+/* floor(x + 0.5): the core's one rounding rule (x finite, |x| < 2**62). */
+static inline int64_t idm_round_half_up_d(double x)
+{
+    return idm_floor_d(x + 0.5);
+}
+
+/* x is neither NaN nor +/-inf (no <math.h>: x - x is 0 only for finite x). */
+static inline bool idm_isfinite_f(float x)
+{
+    return (x == x) && ((x - x) == 0.0f);
+}
+
+#endif

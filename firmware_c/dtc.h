@@ -1,0 +1,148 @@
+/* DTC memory (mirror of firmware_py/core/dtc.py): UDS status bytes, the J1979 life cycle (pending, confirmed,
+ * MIL, aging, permanent DTCs), freeze frames, mode 06 results and the persistent NVM image (same bytes).
+ *
+ * Fixed-size memory owned by the caller: N_DTC entries (valve P0507, pressure P0106, lost communication U0100,
+ * valve low P0506) and N_MON mode 06 tests. The fields follow the reference's D_*, G_*, M_* order, one 32-bit
+ * word each (times and sequence numbers uint32_t, the rest int32_t). Time is the tick argument in ms (a
+ * wrapping 32-bit clock, compared wrap-safe). Freeze-frame and mode 06 values are scaled doubles, as in the
+ * reference's wrappers. Never fails: bad input is an event bit or a status.
+ */
+#ifndef IDM_DTC_H
+#define IDM_DTC_H
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#define IDM_N_DTC 4
+#define IDM_N_MON 4
+#define IDM_DTC_IMAGE_SIZE 168u
+
+#define IDM_DTC_VALVE 0
+#define IDM_DTC_PRESSURE 1
+#define IDM_DTC_LOST_COMM 2
+#define IDM_DTC_VALVE_LOW 3
+
+/* status byte bits */
+#define IDM_TF 0x01
+#define IDM_TFTOC 0x02
+#define IDM_PENDING 0x04
+#define IDM_CONFIRMED 0x08
+#define IDM_TNCSLC 0x10
+#define IDM_TFSLC 0x20
+#define IDM_TNCTOC 0x40
+#define IDM_WIR 0x80
+
+/* event bits */
+#define IDM_EV_NONE 0x000u
+#define IDM_EV_FAILED 0x001u
+#define IDM_EV_PASSED 0x002u
+#define IDM_EV_PENDING 0x004u
+#define IDM_EV_CONFIRMED 0x008u
+#define IDM_EV_MIL_ON 0x010u
+#define IDM_EV_MIL_OFF 0x020u
+#define IDM_EV_ERASED 0x040u
+#define IDM_EV_PERMANENT_ERASED 0x080u
+#define IDM_EV_BAD_INDEX 0x100u
+#define IDM_EV_RESUMED 0x200u
+
+/* set_monitor_result status bits */
+#define IDM_MON_OK 0
+#define IDM_MON_UNKNOWN 1
+#define IDM_MON_SATURATED 2
+#define IDM_MON_REFUSED 4
+#define IDM_MON_HELD 8
+
+/* image status */
+#define IDM_IMG_OK 0
+#define IDM_IMG_EMPTY 1
+#define IDM_IMG_BAD_SIZE 2
+#define IDM_IMG_BAD_MAGIC 3
+#define IDM_IMG_BAD_CRC 4
+#define IDM_IMG_FOREIGN 5
+
+#define IDM_NO_CYCLE_ID 0xFFFFFFFFu
+
+typedef struct {        /* per-DTC state (D_* order) */
+    int32_t status;     /* UDS status byte */
+    int32_t deb;        /* debounce direction: 0 none, 1 failing, -1 passing */
+    uint32_t deb_t0;    /* [ms] start of the current run of equal reports */
+    int32_t fail_cyc;   /* consecutive failing cycles, saturating at 255 */
+    int32_t pass_cyc;   /* consecutive passing cycles while WIR is on */
+    int32_t warmups;    /* warm-up cycles without failure since WIR went off */
+    int32_t perm;       /* permanent DTC flag */
+    uint32_t ff_seq;    /* freeze-frame sequence number (0 = none) */
+    int32_t ff_map;     /* 0.01 kPa */
+    int32_t ff_rpm;     /* 0.25 rpm */
+    int32_t ff_speed;   /* km/h */
+    int32_t ff_coolant; /* degC */
+    int32_t ff_iac;     /* 0.01 % */
+    uint32_t ff_tick;   /* [ms] time of the snapshot */
+} idm_dtc_entry_t;
+
+typedef struct {          /* global state (G_* order) */
+    uint32_t gen;         /* generation: +1 per persistent change (wraps) */
+    uint32_t ff_seq;      /* next freeze-frame sequence number */
+    int32_t warmups_clr;  /* warm-up cycles since the last clear, saturating at 255 */
+    int32_t in_cycle;     /* 1 inside an operation cycle */
+    uint32_t cycles;      /* operation cycles ended (wraps) */
+    uint32_t cycle_id;    /* id of the open cycle (IDM_NO_CYCLE_ID = none) */
+    uint32_t clears;      /* clears since init (not persisted) */
+} idm_dtc_global_t;
+
+typedef struct {      /* one mode 06 test (M_* order): published result, then the candidate */
+    int32_t value;    /* raw 16-bit */
+    int32_t min;
+    int32_t max;
+    int32_t valid;
+    int32_t c_value;
+    int32_t c_min;
+    int32_t c_max;
+    int32_t c_valid;
+    int32_t c_fail;   /* candidate verdict: 1 = outside its limits */
+} idm_dtc_mon_t;
+
+typedef struct {
+    idm_dtc_entry_t d[IDM_N_DTC];
+    idm_dtc_global_t g;
+    idm_dtc_mon_t m[IDM_N_MON];
+} idm_dtc_state_t;
+
+typedef struct {        /* per-DTC calibration (C_* order) */
+    int32_t code;       /* J2012 two-byte DTC */
+    int32_t fail_ticks; /* [ms] failing reports held this long before a qualified failure */
+    int32_t pass_ticks; /* [ms] passing reports held this long before a qualified pass */
+    int32_t confirm;    /* failing cycles to confirm */
+    int32_t mil_off;    /* passing cycles to switch WIR off */
+    int32_t erase;      /* warm-up cycles to erase */
+} idm_dtc_entry_cal_t;
+
+typedef struct {        /* mode 06 test calibration (MC_* order) */
+    int32_t mid;
+    int32_t tid;
+    int32_t uasid;
+    int32_t is_signed;
+    int32_t entry;      /* the DTC entry the test decides */
+} idm_dtc_mon_cal_t;
+
+typedef struct {
+    idm_dtc_entry_cal_t c[IDM_N_DTC];
+    idm_dtc_mon_cal_t mon[IDM_N_MON];
+    double mon_scale[IDM_N_MON]; /* scaled units per raw bit */
+} idm_dtc_cal_t;
+
+void idm_dtc_init(idm_dtc_state_t *st);
+uint32_t idm_dtc_report(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t idx, bool failed, uint32_t tick,
+                        double map_kpa, double rpm, double speed_kph, double iac_pct, double coolant_c);
+void idm_dtc_cycle_start(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, uint32_t cycle_id,
+                         uint32_t events[IDM_N_DTC]);
+void idm_dtc_cycle_end(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, bool warm_up, uint32_t events[IDM_N_DTC]);
+void idm_dtc_clear(idm_dtc_state_t *st);
+int32_t idm_dtc_set_monitor_result(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t mid, int32_t tid,
+                                   double value, double vmin, double vmax);
+uint32_t idm_crc32(const uint8_t *data, size_t n, uint32_t crc);
+void idm_dtc_to_image(const idm_dtc_state_t *st, const idm_dtc_cal_t *cal, uint8_t out[IDM_DTC_IMAGE_SIZE]);
+int32_t idm_dtc_check_image(const uint8_t *data, size_t len, const idm_dtc_cal_t *cal);
+int32_t idm_dtc_from_image(idm_dtc_state_t *st, const uint8_t *data, size_t len, const idm_dtc_cal_t *cal);
+
+#endif
