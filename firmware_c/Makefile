@@ -18,7 +18,7 @@ ARM_CFLAGS := $(WARN) -Os $(ARM_FLAGS) -ffunction-sections -fdata-sections
 .PHONY: all host target size clean
 
 all: host
-host: $(B)/host/libidm.so
+host: $(B)/host/libidm.so $(B)/host/vecrun
 
 $(B)/host/libidm.so: $(CORE_SRC) target/abi.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
@@ -36,7 +36,7 @@ $(B)/m4/%.o: %.c $(HDRS) Makefile
 
 $(B)/m4/target/%.o: target/%.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
-	$(ARM_CC) $(ARM_CFLAGS) -I. -c -o $@ $<
+	$(ARM_CC) $(ARM_CFLAGS) -DIDM_TARGET -I. -c -o $@ $<
 
 target: $(B)/m4/vecrun.elf
 

@@ -112,3 +112,17 @@ def u32view(arr: np.ndarray) -> np.ndarray:
     if arr.dtype == np.float32:
         return arr.view(np.uint32).copy()
     return (np.asarray(arr, dtype=np.int64) & 0xFFFFFFFF).astype(np.uint32)
+
+
+def gen_module(name: str):
+    """A module of firmware_c/gen/ (the C port's Python tooling, not part of the installed package)."""
+    import importlib.util
+    import sys
+
+    key = f"firmware_c_gen_{name}"
+    if key not in sys.modules:
+        spec = importlib.util.spec_from_file_location(key, CDIR / "gen" / f"{name}.py")
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[key] = mod
+        spec.loader.exec_module(mod)
+    return sys.modules[key]

@@ -1,0 +1,177 @@
+"""Block-level vector files for the C port's runner (firmware_c/target/vecrun.c) and what the Python core gives
+for them (used by tests/cport/test_target.py and target_figures.py): a seeded drive of sensor frames (good, corrupted, short, repeated, lost, late, a silence) through the
+frame codec, supervision and the input check, a residual series through a CUSUM, and DTC memory calls (reports,
+operation cycles, mode 06 results, a clear) with the NVM image after each."""
+
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+from idlemon.firmware.core import cusum, dtc
+from idlemon.firmware.core import frames as F
+from idlemon.firmware.core import input_check as IC
+from idlemon.firmware.core import supervision as SV
+
+
+
+def u32view(arr: np.ndarray) -> np.ndarray:
+    """An int64 state array as the 32-bit words the C struct holds."""
+    return (np.asarray(arr, dtype=np.int64) & 0xFFFFFFFF).astype(np.uint32)
+
+OP_UNPACK, OP_SUP_FRAME, OP_SUP_TIME, OP_SUP_IGN, OP_IC, OP_CUSUM_CAL, OP_CUSUM = 1, 2, 3, 4, 5, 6, 7
+OP_DTC_REPORT, OP_DTC_START, OP_DTC_END, OP_DTC_CLEAR, OP_DTC_MON = 8, 9, 10, 11, 12
+OP_NAMES = {1: "frame unpack", 2: "supervision frame", 3: "supervision time", 5: "input check", 7: "cusum",
+            8: "dtc report", 9: "dtc cycle start", 10: "dtc cycle end", 12: "dtc mode 06 result"}  # fmt: skip
+
+
+class Writer:
+    """Runs each record through the Python core while writing it: ``inp`` the vector file, ``out`` the expected
+    results (the runner's format)."""
+
+    def __init__(self):
+        self.inp = bytearray()
+        self.out = bytearray()
+        self.sup_cal = SV.make_cal()
+        self.sup = SV.init()
+        self.ic_cal = IC.make_cal(np.float32)
+        self.ic = IC.make_state()
+        self.ccal = np.array([0.0, 0.0, 1.0, 2.0], dtype=np.float32)
+        self.cs = np.zeros(1, dtype=np.float32)
+        cusum.init(self.cs, self.ccal)
+        self.dcal = dtc.make_cal()
+        self.dm = dtc.init(self.dcal)
+
+    def _w(self, fmt, *v):
+        self.out += struct.pack("<" + fmt, *v)
+
+    def _words(self, arr):
+        self.out += u32view(arr).astype("<u4").tobytes()
+
+    def _dtc(self):
+        self._words(np.concatenate([self.dm.d.ravel(), self.dm.g, self.dm.m.ravel()]))
+        self.out += dtc.to_image(self.dm)
+
+    def unpack(self, data: bytes) -> F.Sensors:
+        self.inp += struct.pack("<BB", OP_UNPACK, len(data)) + (data + bytes(8))[:8]
+        s = F.unpack_sensors(data)
+        self._w("iiiddd", s.status, s.counter, s.range_flags, s.map_kpa, s.speed_rpm, s.iac_pct)
+        return s
+
+    def sup_frame(self, now, e2e, counter, flags) -> int:
+        self.inp += struct.pack("<BIiii", OP_SUP_FRAME, now & 0xFFFFFFFF, e2e, counter, flags)
+        v = SV.step_frame(self.sup, self.sup_cal, now & 0xFFFFFFFF, e2e, counter, flags)
+        self._w("i", v)
+        self._words(self.sup)
+        return v
+
+    def sup_time(self, now) -> int:
+        self.inp += struct.pack("<BI", OP_SUP_TIME, now & 0xFFFFFFFF)
+        v = SV.step_time(self.sup, self.sup_cal, now & 0xFFFFFFFF)
+        self._w("i", v)
+        self._words(self.sup)
+        return v
+
+    def sup_ignition(self, on: bool):
+        self.inp += struct.pack("<BB", OP_SUP_IGN, int(on))
+        SV.set_ignition(self.sup, on, 0)
+        self._words(self.sup)
+
+    def ic_step(self, y1, y2, th, tick) -> int:
+        y1, y2, th = np.float32(y1), np.float32(y2), np.float32(th)
+        self.inp += struct.pack("<Bfffi", OP_IC, y1, y2, th, tick)
+        v = IC.step(self.ic, self.ic_cal, y1, y2, th, tick)
+        self._w("i", v)
+        self._words(self.ic)
+        return v
+
+    def cusum_cal(self, gain, mid, h, smax):
+        self.ccal[:] = (gain, mid, h, smax)
+        self.inp += struct.pack("<B4f", OP_CUSUM_CAL, *self.ccal)
+        cusum.init(self.cs, self.ccal)
+        self.out += self.cs.astype("<f4").tobytes()
+
+    def cusum(self, r):
+        r = np.float32(r)
+        self.inp += struct.pack("<Bf", OP_CUSUM, r)
+        a = bool(cusum.step(self.cs, self.ccal, r))
+        self._w("i", int(a))
+        self.out += self.cs.astype("<f4").tobytes()
+
+    def report(self, idx, failed, tick, *ff):
+        self.inp += struct.pack("<BiBI5d", OP_DTC_REPORT, idx, int(failed), tick & 0xFFFFFFFF, *ff)
+        self._w("I", dtc.report(self.dm, idx, failed, tick & 0xFFFFFFFF, *ff))
+        self._dtc()
+
+    def cycle_start(self, cid):
+        self.inp += struct.pack("<BI", OP_DTC_START, dtc.NO_CYCLE_ID if cid is None else cid)
+        self._w("4I", *dtc.operation_cycle_start(self.dm, cid).tolist())
+        self._dtc()
+
+    def cycle_end(self, warm):
+        self.inp += struct.pack("<BB", OP_DTC_END, int(warm))
+        self._w("4I", *dtc.operation_cycle_end(self.dm, warm).tolist())
+        self._dtc()
+
+    def clear(self):
+        self.inp += struct.pack("<B", OP_DTC_CLEAR)
+        dtc.clear(self.dm)
+        self._dtc()
+
+    def mon(self, mid, tid, v, lo, hi):
+        self.inp += struct.pack("<Bii3d", OP_DTC_MON, mid, tid, v, lo, hi)
+        self._w("i", dtc.set_monitor_result(self.dm, mid, tid, v, lo, hi))
+        self._dtc()
+
+
+def drive(seed: int = 0, n_frames: int = 1500, t0: int = 2**32 - 3000) -> Writer:
+    """The vector scenario (deterministic for a seed); the clock starts 3 s before the 32-bit wrap."""
+    rng = np.random.default_rng(seed)
+    w = Writer()
+    w.cusum_cal(np.float32((36.1 - 0.54) / 5.02**2), np.float32(18.3), np.float32(37.17), np.float32(74.34))
+    now = t0
+    counter = 0
+    cycle = 0
+    w.cycle_start(cycle)
+    for k in range(n_frames):
+        dt = 5
+        ev = rng.random()
+        if ev < 0.01:
+            dt = int(rng.choice([0, -7, 40, 85, 400]))  # backwards, late, lost, wraps
+        if k == n_frames // 2:
+            dt = 1600  # a silence: step_time notices it first
+            w.sup_time(now + 1300)
+        now += dt
+        counter = (counter + (1 if rng.random() > 0.02 else int(rng.integers(2, 6)))) % 16
+        fault = k > n_frames // 3
+        y1 = 22.4 + rng.normal(0, 0.05) + (1.8 if fault else 0.0)
+        y2 = 800 + rng.normal(0, 4) + (2000 if rng.random() < 0.005 else 0)
+        th = 4.93 + rng.normal(0, 0.2)
+        data, _ = F.pack_sensors(counter, y1, y2, th)
+        if rng.random() < 0.02:
+            data = bytes([data[0] ^ 0x5A]) + data[1:]
+        if rng.random() < 0.01:
+            data = data[:6]
+        w.sup_time(now)
+        s = w.unpack(data)
+        v = w.sup_frame(now, s.status, s.counter, s.range_flags)
+        if v <= SV.V_RESYNC:
+            tick = int(w.sup[SV.S_TICK])
+            w.ic_step(s.map_kpa, s.speed_rpm, s.iac_pct, tick)
+            r = (s.speed_rpm - 800.0) * 5.0 + rng.normal(0, 5) + (30.0 if fault else 0.0)
+            w.cusum(r if rng.random() > 0.003 else float("nan"))
+        if k % 10 == 0:
+            ratio = float(w.cs[0]) / 37.17
+            w.mon(0xE1, 0x80, ratio, 0.0, 1.0)
+            w.report(dtc.VALVE, ratio >= 1.0, now, s.map_kpa, s.speed_rpm, 0.0, s.iac_pct, 85.0)
+            w.report(dtc.LOST_COMM, bool(w.sup[SV.S_TIMED_OUT]), now, float("nan"), 800.125, 0.0, 4.5, 22.5)
+        if k % 300 == 299:
+            w.cycle_end(bool(cycle % 2))
+            w.sup_ignition(False)
+            w.sup_ignition(True)
+            cycle += 1
+            w.cycle_start(cycle)
+        if k == n_frames - 50:
+            w.clear()
+    w.cycle_end(True)
+    return w

@@ -1,0 +1,78 @@
+"""Build and run the C port's vector runner on the host and on an emulated Cortex-M4F (QEMU mps2-an386).
+
+Tools (Debian packages): gcc and make (host), gcc-arm-none-eabi and libnewlib-arm-none-eabi (target build),
+qemu-system-arm (the board). ``missing()`` names the packages of the tools that are absent.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from pathlib import Path
+
+CDIR = Path(__file__).resolve().parent.parent
+ELF = CDIR / "build" / "m4" / "vecrun.elf"
+HOST_RUNNER = CDIR / "build" / "host" / "vecrun"
+PACKAGES = {"arm-none-eabi-gcc": "gcc-arm-none-eabi", "qemu-system-arm": "qemu-system-arm",
+            "arm-none-eabi-size": "binutils-arm-none-eabi"}  # fmt: skip
+# one SysTick count (the board's 25 MHz clock) per 40 guest instructions under -icount shift=0 (1 ns each)
+INSTR_PER_SYSTICK = 40
+
+
+def missing() -> list[str]:
+    """Debian packages whose tools the target check needs and does not find."""
+    out = [pkg for tool, pkg in PACKAGES.items() if shutil.which(tool) is None]
+    if shutil.which("arm-none-eabi-gcc") and not _has_newlib():
+        out.append("libnewlib-arm-none-eabi")
+    return out
+
+
+def _has_newlib() -> bool:
+    r = subprocess.run(["arm-none-eabi-gcc", "--specs=rdimon.specs", "-print-file-name=librdimon.a"],
+                       capture_output=True, text=True)  # fmt: skip
+    return r.returncode == 0 and Path(r.stdout.strip()).is_file()
+
+
+def make(*targets: str) -> None:
+    r = subprocess.run(["make", "-s", "-C", str(CDIR), *targets], capture_output=True, text=True)
+    if r.returncode != 0:
+        raise RuntimeError(f"make {' '.join(targets)} failed:\n{r.stdout}\n{r.stderr}")
+
+
+def run_host(workdir: Path) -> int:
+    """The host runner on workdir/vectors.bin -> workdir/results.bin; its exit status."""
+    return subprocess.run([str(HOST_RUNNER)], cwd=workdir, timeout=60).returncode
+
+
+def run_target(workdir: Path, timeout_s: float = 60.0) -> tuple[int, str]:
+    """The target runner under QEMU (semihosting, instruction counting); (exit status, what it printed)."""
+    cmd = ["qemu-system-arm", "-M", "mps2-an386", "-nographic", "-monitor", "none", "-serial", "none",
+           "-semihosting-config", "enable=on,target=native", "-icount", "shift=0", "-kernel", str(ELF)]  # fmt: skip
+    r = subprocess.run(cmd, cwd=workdir, capture_output=True, text=True, timeout=timeout_s)
+    return r.returncode, r.stdout + r.stderr
+
+
+def op_counts(text: str) -> dict[int, tuple[int, int, int]]:
+    """{op: (calls, systick sum, systick max)} from the runner's lines."""
+    out = {}
+    for line in text.splitlines():
+        p = line.split()
+        if len(p) == 8 and p[0] == "op":
+            out[int(p[1])] = (int(p[3]), int(p[5]), int(p[7]))
+    return out
+
+
+def core_size() -> dict[str, int]:
+    """ROM (text + rodata) and RAM (data + bss) of the core's objects alone, from arm-none-eabi-size -A."""
+    objs = sorted((CDIR / "build" / "m4").glob("*.o"))
+    r = subprocess.run(["arm-none-eabi-size", "-A", *map(str, objs)], capture_output=True, text=True, check=True)
+    rom = ram = 0
+    for line in r.stdout.splitlines():
+        p = line.split()
+        if len(p) >= 2 and p[1].isdigit():
+            name, n = p[0], int(p[1])
+            if name.startswith((".text", ".rodata")):
+                rom += n
+            elif name.startswith((".data", ".bss")):
+                ram += n
+    return {"rom": rom, "ram": ram, "objects": len(objs)}

@@ -1,0 +1,43 @@
+"""The block-level vector file (firmware_c/gen/blockvectors.py: a seeded drive through the frame codec,
+supervision, input check, CUSUM and DTC memory with its NVM image, the clock crossing the 32-bit wrap) through
+the Python core, the host C runner and the Cortex-M4F build on QEMU mps2-an386: the three result streams
+identical byte for byte. Skips, naming the Debian packages, where the cross tools or QEMU are absent."""
+
+from __future__ import annotations
+
+import pytest
+
+from .cbind import gen_module
+
+qemu = gen_module("qemu")
+blockvectors = gen_module("blockvectors")
+
+
+@pytest.fixture(scope="module")
+def vectors(tmp_path_factory, clib):
+    w = blockvectors.drive()
+    d = tmp_path_factory.mktemp("vectors")
+    (d / "vectors.bin").write_bytes(bytes(w.inp))
+    return d, bytes(w.out)
+
+
+def test_host_runner_matches_python(vectors):
+    d, want = vectors
+    assert qemu.run_host(d) == 0
+    got = (d / "results.bin").read_bytes()
+    assert len(got) == len(want) > 100_000
+    assert got == want
+
+
+def test_cortex_m4f_matches_python_and_host(vectors):
+    miss = qemu.missing()
+    if miss:
+        pytest.skip(f"the target check needs the Debian packages {', '.join(miss)}")
+    d, want = vectors
+    qemu.make("target")
+    (d / "results.bin").unlink(missing_ok=True)
+    rc, text = qemu.run_target(d)
+    assert rc == 0, text
+    assert (d / "results.bin").read_bytes() == want
+    counts = qemu.op_counts(text)
+    assert counts[blockvectors.OP_SUP_FRAME][0] == 1500  # every call ran on the target
