@@ -3,7 +3,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint figures clean
+.PHONY: demo test lint figures clean cport cport-figures
 
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
@@ -14,8 +14,17 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(VENV)/bin/idlemon demo
 
-test: $(STAMP)
+# the C port's host library (firmware_c/build/host, git-ignored) is built from source before the tests
+cport:
+	@if command -v gcc >/dev/null; then $(MAKE) -s -C firmware_c host; \
+	else echo "no gcc (Debian package gcc): the C port's tests will skip"; fi
+
+test: $(STAMP) cport
 	$(VENV)/bin/python -m pytest
+
+# the C port on a Cortex-M4F (QEMU): ROM/RAM of the core and instructions per block call
+cport-figures: $(STAMP)
+	$(PY) firmware_c/gen/target_figures.py
 
 figures: $(STAMP)
 	$(VENV)/bin/idlemon figures --out docs/img
@@ -24,4 +33,4 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 
 clean:
-	rm -rf $(VENV) build *.egg-info .pytest_cache
+	rm -rf $(VENV) build *.egg-info .pytest_cache firmware_c/build

@@ -24,7 +24,9 @@ static inline int32_t idm_elapsed_ms(uint32_t now, uint32_t then)
     if (d <= (uint32_t)IDM_I32_MAX) {
         r = (int32_t)d;
     } else {
-        r = -(int32_t)(0xFFFFFFFFu - d) - 1;
+        uint32_t back = 0xFFFFFFFFu - d; /* d > INT32_MAX: back < 2**31 */
+        r = -(int32_t)back;
+        r = r - 1;
     }
     return r;
 }

@@ -5,13 +5,29 @@
 
 #include "csem.h"
 
-#define STATUS_AFTER_CLEAR ((uint32_t)IDM_TNCSLC | (uint32_t)IDM_TNCTOC)
+#define STATUS_AFTER_CLEAR ((int32_t)0x50) /* IDM_TNCSLC | IDM_TNCTOC */
 #define LAYOUT_VERSION 3u
 #define HEAD_SIZE 28u
 #define ENTRY_SIZE 24u
 #define MON_SIZE 10u
 
 static const uint8_t magic[4] = {0x49u, 0x44u, 0x54u, 0x43u}; /* "IDTC" */
+
+/* the low 16 bits of x (two's complement for a negative x), 0 .. 65535 */
+static int32_t low16(int32_t x)
+{
+    uint32_t u = (uint32_t)x & 0xFFFFu;
+    return (int32_t)u;
+}
+
+static int32_t b2i(bool b)
+{
+    int32_t r = 0;
+    if (b) {
+        r = 1;
+    }
+    return r;
+}
 
 static int32_t sat_i32(int32_t x, int32_t lo, int32_t hi)
 {
@@ -69,7 +85,7 @@ void idm_dtc_init(idm_dtc_state_t *st)
     int32_t i;
     (void)memset(st, 0, sizeof(*st));
     for (i = 0; i < IDM_N_DTC; i++) {
-        st->d[i].status = (int32_t)STATUS_AFTER_CLEAR;
+        st->d[i].status = STATUS_AFTER_CLEAR;
     }
     st->g.ff_seq = 1u;
     st->g.cycle_id = IDM_NO_CYCLE_ID;
@@ -81,8 +97,11 @@ static uint32_t report_k(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t 
     idm_dtc_entry_t *e = &st->d[i];
     const idm_dtc_entry_cal_t *c = &cal->c[i];
     uint32_t ev = IDM_EV_NONE;
-    int32_t direction = failed ? 1 : -1;
+    int32_t direction = -1;
     int32_t need = failed ? c->fail_ticks : c->pass_ticks;
+    if (failed) {
+        direction = 1;
+    }
     if (e->deb != direction) {
         e->deb = direction;
         e->deb_t0 = tick;
@@ -241,8 +260,8 @@ void idm_dtc_cycle_start(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, uint32_t
             cycle_end_k(st, cal, false, events);
         }
         for (i = 0; i < IDM_N_DTC; i++) {
-            uint32_t s = (uint32_t)st->d[i].status;
-            st->d[i].status = (int32_t)((s & ~(uint32_t)IDM_TFTOC) | (uint32_t)IDM_TNCTOC);
+            uint32_t s = ((uint32_t)st->d[i].status & ~(uint32_t)IDM_TFTOC) | (uint32_t)IDM_TNCTOC;
+            st->d[i].status = (int32_t)s;
             st->d[i].deb = 0;
         }
         st->g.in_cycle = 1;
@@ -268,7 +287,7 @@ void idm_dtc_clear(idm_dtc_state_t *st)
     for (i = 0; i < IDM_N_DTC; i++) {
         int32_t perm = st->d[i].perm;
         (void)memset(&st->d[i], 0, sizeof(st->d[i]));
-        st->d[i].status = (int32_t)STATUS_AFTER_CLEAR;
+        st->d[i].status = STATUS_AFTER_CLEAR;
         st->d[i].perm = perm;
     }
     (void)memset(st->m, 0, sizeof(st->m));
@@ -286,12 +305,16 @@ static int32_t encode(double x, double scale, bool sg, int32_t *clipped)
         double q = x / scale;
         double aq = (q < 0.0) ? -q : q;
         int64_t r;
-        int32_t lo = sg ? -32768 : 0;
-        int32_t hi = sg ? 32767 : 65535;
+        int32_t lo = 0;
+        int32_t hi = 65535;
+        if (sg) {
+            lo = -32768;
+            hi = 32767;
+        }
         if (aq < 1e12) {
             r = idm_round_half_up_d(q);
         } else {
-            r = (x > 0.0) ? ((int64_t)1 << 40) : -((int64_t)1 << 40);
+            r = (x > 0.0) ? INT64_C(1099511627776) : INT64_C(-1099511627776); /* +/-2**40 */
         }
         if ((r < (int64_t)lo) || (r > (int64_t)hi)) {
             *clipped = 1;
@@ -300,14 +323,18 @@ static int32_t encode(double x, double scale, bool sg, int32_t *clipped)
             *clipped = 0;
             raw = (int32_t)r;
         }
-        raw = (int32_t)((uint32_t)raw & 0xFFFFu);
+        raw = low16(raw);
     }
     return raw;
 }
 
 static int32_t signed16(int32_t r, bool sg)
 {
-    return (sg && (r >= 32768)) ? (r - 65536) : r;
+    int32_t v = r;
+    if (sg && (r >= 32768)) {
+        v = r - 65536;
+    }
+    return v;
 }
 
 int32_t idm_dtc_set_monitor_result(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t mid, int32_t tid,
@@ -328,8 +355,12 @@ int32_t idm_dtc_set_monitor_result(idm_dtc_state_t *st, const idm_dtc_cal_t *cal
             int32_t e = encode(vmax, cal->mon_scale[j], sg, &ce);
             int32_t lo = signed16(b, sg);
             int32_t hi = signed16(e, sg);
-            int32_t top = sg ? 32767 : 65535;
-            int32_t bottom = sg ? -32768 : 0;
+            int32_t top = 65535;
+            int32_t bottom = 0;
+            if (sg) {
+                top = 32767;
+                bottom = -32768;
+            }
             found = true;
             status = IDM_MON_REFUSED;
             if (((cb | ce) == 0) && (lo <= hi) && (value == value)) {
@@ -354,13 +385,19 @@ int32_t idm_dtc_set_monitor_result(idm_dtc_state_t *st, const idm_dtc_cal_t *cal
                 }
                 if (!refused) {
                     idm_dtc_mon_t *m = &st->m[j];
-                    int32_t fail = ((v < lo) || (v > hi)) ? 1 : 0;
-                    m->c_value = (int32_t)((uint32_t)v & 0xFFFFu);
+                    int32_t fail = 0;
+                    if ((v < lo) || (v > hi)) {
+                        fail = 1;
+                    }
+                    m->c_value = low16(v);
                     m->c_min = b;
                     m->c_max = e;
                     m->c_valid = 1;
                     m->c_fail = fail;
-                    status = (ca != 0) ? IDM_MON_SATURATED : IDM_MON_OK;
+                    status = IDM_MON_OK;
+                    if (ca != 0) {
+                        status = IDM_MON_SATURATED;
+                    }
                     if (fail == (st->d[mc->entry].status & IDM_TF)) {
                         publish_one(m);
                     } else {
@@ -374,10 +411,10 @@ int32_t idm_dtc_set_monitor_result(idm_dtc_state_t *st, const idm_dtc_cal_t *cal
 }
 
 /* CRC-32 IEEE 802.3 (zlib's crc32), bitwise: the image is written on a change, not per frame */
-uint32_t idm_crc32(const uint8_t *data, size_t n, uint32_t crc)
+uint32_t idm_crc32(const uint8_t *data, uint32_t n, uint32_t crc)
 {
     uint32_t c = crc ^ 0xFFFFFFFFu;
-    size_t i;
+    uint32_t i;
     for (i = 0u; i < n; i++) {
         uint32_t k;
         c ^= (uint32_t)data[i];
@@ -392,42 +429,42 @@ uint32_t idm_crc32(const uint8_t *data, size_t n, uint32_t crc)
     return c ^ 0xFFFFFFFFu;
 }
 
-static void put8(uint8_t *out, size_t *off, uint32_t v)
+static void put8(uint8_t *out, uint32_t *off, uint32_t v)
 {
     out[*off] = (uint8_t)(v & 0xFFu);
     *off += 1u;
 }
 
-static void put16(uint8_t *out, size_t *off, uint32_t v)
+static void put16(uint8_t *out, uint32_t *off, uint32_t v)
 {
     put8(out, off, (v >> 8u) & 0xFFu);
     put8(out, off, v & 0xFFu);
 }
 
-static void put32(uint8_t *out, size_t *off, uint32_t v)
+static void put32(uint8_t *out, uint32_t *off, uint32_t v)
 {
     put16(out, off, (v >> 16u) & 0xFFFFu);
     put16(out, off, v & 0xFFFFu);
 }
 
-static uint32_t get8(const uint8_t *p, size_t off)
+static uint32_t get8(const uint8_t *p, uint32_t off)
 {
     return (uint32_t)p[off];
 }
 
-static uint32_t get16(const uint8_t *p, size_t off)
+static uint32_t get16(const uint8_t *p, uint32_t off)
 {
     return (get8(p, off) << 8u) | get8(p, off + 1u);
 }
 
-static uint32_t get32(const uint8_t *p, size_t off)
+static uint32_t get32(const uint8_t *p, uint32_t off)
 {
     return (get16(p, off) << 16u) | get16(p, off + 2u);
 }
 
 void idm_dtc_to_image(const idm_dtc_state_t *st, const idm_dtc_cal_t *cal, uint8_t out[IDM_DTC_IMAGE_SIZE])
 {
-    size_t off = 0u;
+    uint32_t off = 0u;
     int32_t i;
     uint32_t k;
     for (k = 0u; k < 4u; k++) {
@@ -457,7 +494,8 @@ void idm_dtc_to_image(const idm_dtc_state_t *st, const idm_dtc_cal_t *cal, uint8
         put16(out, &off, (uint32_t)e->ff_map);
         put16(out, &off, (uint32_t)e->ff_rpm);
         put8(out, &off, (uint32_t)e->ff_speed);
-        put8(out, &off, (uint32_t)(e->ff_coolant + 40));
+        int32_t coolant = e->ff_coolant + 40; /* -40 .. 215 degC -> 0 .. 255 */
+        put8(out, &off, (uint32_t)coolant);
         put16(out, &off, (uint32_t)e->ff_iac);
         put32(out, &off, e->ff_tick);
     }
@@ -475,14 +513,17 @@ void idm_dtc_to_image(const idm_dtc_state_t *st, const idm_dtc_cal_t *cal, uint8
     put32(out, &off, idm_crc32(out, off, 0u));
 }
 
-int32_t idm_dtc_check_image(const uint8_t *data, size_t len, const idm_dtc_cal_t *cal)
+int32_t idm_dtc_check_image(const uint8_t *data, uint32_t len, const idm_dtc_cal_t *cal)
 {
     int32_t status = IDM_IMG_OK;
     bool magic_ok = (len >= 4u) && (memcmp(data, magic, 4u) == 0);
     if (len == 0u) {
         status = IDM_IMG_EMPTY;
     } else if (len != IDM_DTC_IMAGE_SIZE) {
-        status = magic_ok ? IDM_IMG_BAD_SIZE : IDM_IMG_BAD_MAGIC;
+        status = IDM_IMG_BAD_MAGIC;
+        if (magic_ok) {
+            status = IDM_IMG_BAD_SIZE;
+        }
     } else if (!magic_ok) {
         status = IDM_IMG_BAD_MAGIC;
     } else if (idm_crc32(data, len - 4u, 0u) != get32(data, len - 4u)) {
@@ -491,7 +532,7 @@ int32_t idm_dtc_check_image(const uint8_t *data, size_t len, const idm_dtc_cal_t
                (get8(data, 6u) != (uint32_t)IDM_N_MON)) {
         status = IDM_IMG_FOREIGN;
     } else {
-        size_t off = HEAD_SIZE;
+        uint32_t off = HEAD_SIZE;
         int32_t i;
         for (i = 0; i < IDM_N_DTC; i++) {
             if (get16(data, off) != (uint32_t)cal->c[i].code) {
@@ -511,18 +552,18 @@ int32_t idm_dtc_check_image(const uint8_t *data, size_t len, const idm_dtc_cal_t
     return status;
 }
 
-int32_t idm_dtc_from_image(idm_dtc_state_t *st, const uint8_t *data, size_t len, const idm_dtc_cal_t *cal)
+int32_t idm_dtc_from_image(idm_dtc_state_t *st, const uint8_t *data, uint32_t len, const idm_dtc_cal_t *cal)
 {
     int32_t status = idm_dtc_check_image(data, len, cal);
     idm_dtc_init(st);
     if (status == IDM_IMG_OK) {
-        size_t off = HEAD_SIZE;
+        uint32_t off = HEAD_SIZE;
         int32_t i;
         uint32_t seq = get32(data, 12u);
         st->g.gen = get32(data, 8u);
         st->g.ff_seq = (seq > 1u) ? seq : 1u;
         st->g.warmups_clr = (int32_t)get16(data, 16u);
-        st->g.in_cycle = (get8(data, 18u) != 0u) ? 1 : 0;
+        st->g.in_cycle = b2i(get8(data, 18u) != 0u);
         st->g.cycles = get32(data, 20u);
         st->g.cycle_id = get32(data, 24u);
         for (i = 0; i < IDM_N_DTC; i++) {
@@ -545,7 +586,7 @@ int32_t idm_dtc_from_image(idm_dtc_state_t *st, const uint8_t *data, size_t len,
         }
         for (i = 0; i < IDM_N_MON; i++) {
             idm_dtc_mon_t *m = &st->m[i];
-            m->valid = (get8(data, off + 3u) != 0u) ? 1 : 0;
+            m->valid = b2i(get8(data, off + 3u) != 0u);
             m->value = (int32_t)get16(data, off + 4u);
             m->min = (int32_t)get16(data, off + 6u);
             m->max = (int32_t)get16(data, off + 8u);

@@ -11,27 +11,26 @@
 #define IDM_DTC_H
 
 #include <stdbool.h>
-#include <stddef.h>
 #include <stdint.h>
 
 #define IDM_N_DTC 4
 #define IDM_N_MON 4
 #define IDM_DTC_IMAGE_SIZE 168u
 
-#define IDM_DTC_VALVE 0
-#define IDM_DTC_PRESSURE 1
-#define IDM_DTC_LOST_COMM 2
-#define IDM_DTC_VALVE_LOW 3
+#define IDM_DTC_VALVE ((int32_t)0)
+#define IDM_DTC_PRESSURE ((int32_t)1)
+#define IDM_DTC_LOST_COMM ((int32_t)2)
+#define IDM_DTC_VALVE_LOW ((int32_t)3)
 
 /* status byte bits */
-#define IDM_TF 0x01
-#define IDM_TFTOC 0x02
-#define IDM_PENDING 0x04
-#define IDM_CONFIRMED 0x08
-#define IDM_TNCSLC 0x10
-#define IDM_TFSLC 0x20
-#define IDM_TNCTOC 0x40
-#define IDM_WIR 0x80
+#define IDM_TF ((int32_t)0x01)
+#define IDM_TFTOC ((int32_t)0x02)
+#define IDM_PENDING ((int32_t)0x04)
+#define IDM_CONFIRMED ((int32_t)0x08)
+#define IDM_TNCSLC ((int32_t)0x10)
+#define IDM_TFSLC ((int32_t)0x20)
+#define IDM_TNCTOC ((int32_t)0x40)
+#define IDM_WIR ((int32_t)0x80)
 
 /* event bits */
 #define IDM_EV_NONE 0x000u
@@ -47,19 +46,19 @@
 #define IDM_EV_RESUMED 0x200u
 
 /* set_monitor_result status bits */
-#define IDM_MON_OK 0
-#define IDM_MON_UNKNOWN 1
-#define IDM_MON_SATURATED 2
-#define IDM_MON_REFUSED 4
-#define IDM_MON_HELD 8
+#define IDM_MON_OK ((int32_t)0)
+#define IDM_MON_UNKNOWN ((int32_t)1)
+#define IDM_MON_SATURATED ((int32_t)2)
+#define IDM_MON_REFUSED ((int32_t)4)
+#define IDM_MON_HELD ((int32_t)8)
 
 /* image status */
-#define IDM_IMG_OK 0
-#define IDM_IMG_EMPTY 1
-#define IDM_IMG_BAD_SIZE 2
-#define IDM_IMG_BAD_MAGIC 3
-#define IDM_IMG_BAD_CRC 4
-#define IDM_IMG_FOREIGN 5
+#define IDM_IMG_OK ((int32_t)0)
+#define IDM_IMG_EMPTY ((int32_t)1)
+#define IDM_IMG_BAD_SIZE ((int32_t)2)
+#define IDM_IMG_BAD_MAGIC ((int32_t)3)
+#define IDM_IMG_BAD_CRC ((int32_t)4)
+#define IDM_IMG_FOREIGN ((int32_t)5)
 
 #define IDM_NO_CYCLE_ID 0xFFFFFFFFu
 
@@ -140,9 +139,9 @@ void idm_dtc_cycle_end(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, bool warm_
 void idm_dtc_clear(idm_dtc_state_t *st);
 int32_t idm_dtc_set_monitor_result(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t mid, int32_t tid,
                                    double value, double vmin, double vmax);
-uint32_t idm_crc32(const uint8_t *data, size_t n, uint32_t crc);
+uint32_t idm_crc32(const uint8_t *data, uint32_t n, uint32_t crc);
 void idm_dtc_to_image(const idm_dtc_state_t *st, const idm_dtc_cal_t *cal, uint8_t out[IDM_DTC_IMAGE_SIZE]);
-int32_t idm_dtc_check_image(const uint8_t *data, size_t len, const idm_dtc_cal_t *cal);
-int32_t idm_dtc_from_image(idm_dtc_state_t *st, const uint8_t *data, size_t len, const idm_dtc_cal_t *cal);
+int32_t idm_dtc_check_image(const uint8_t *data, uint32_t len, const idm_dtc_cal_t *cal);
+int32_t idm_dtc_from_image(idm_dtc_state_t *st, const uint8_t *data, uint32_t len, const idm_dtc_cal_t *cal);
 
 #endif

@@ -3,10 +3,10 @@
 
 #include "csem.h"
 
-uint8_t idm_crc8_j1850(const idm_frames_cal_t *cal, const uint8_t *data, size_t n, uint8_t start)
+uint8_t idm_crc8_j1850(const idm_frames_cal_t *cal, const uint8_t *data, uint32_t n, uint8_t start)
 {
     uint8_t crc = start;
-    size_t i;
+    uint32_t i;
     for (i = 0u; i < n; i++) {
         crc = cal->crc_table[(uint8_t)(crc ^ data[i])];
     }
@@ -121,9 +121,9 @@ int32_t idm_pack_sensors(const idm_frames_cal_t *cal, int32_t counter, double ma
     return flags;
 }
 
-void idm_unpack_sensors(const idm_frames_cal_t *cal, const uint8_t *data, size_t len, idm_sensors_t *out)
+void idm_unpack_sensors(const idm_frames_cal_t *cal, const uint8_t *data, uint32_t len, idm_sensors_t *out)
 {
-    if (len != (size_t)cal->dlc) {
+    if (len != (uint32_t)cal->dlc) {
         out->status = IDM_E2E_WRONG_DLC;
         out->counter = 0;
         out->range_flags = 0;
@@ -131,9 +131,14 @@ void idm_unpack_sensors(const idm_frames_cal_t *cal, const uint8_t *data, size_t
         out->speed_rpm = 0.0;
         out->iac_pct = 0.0;
     } else {
-        out->status = (data[0] == idm_e2e_crc(cal, cal->sensor_id, data)) ? IDM_E2E_OK : IDM_E2E_WRONG_CRC;
-        out->counter = (int32_t)((uint32_t)data[1] & 0xFu);
-        out->range_flags = (int32_t)(((uint32_t)data[1] >> 4u) & 0x7u);
+        uint32_t counter = (uint32_t)data[1] & 0xFu;
+        uint32_t flags = ((uint32_t)data[1] >> 4u) & 0x7u;
+        out->status = IDM_E2E_WRONG_CRC;
+        if (data[0] == idm_e2e_crc(cal, cal->sensor_id, data)) {
+            out->status = IDM_E2E_OK;
+        }
+        out->counter = (int32_t)counter;
+        out->range_flags = (int32_t)flags;
         out->map_kpa = (double)get_u16le(&data[2]) * cal->map.factor;
         out->speed_rpm = (double)get_s16le(&data[4]) * cal->speed.factor;
         out->iac_pct = (double)get_u16le(&data[6]) * cal->iac.factor;
@@ -171,9 +176,9 @@ bool idm_pack_status(const idm_frames_cal_t *cal, int32_t counter, bool ignition
     return flag;
 }
 
-void idm_unpack_status(const idm_frames_cal_t *cal, const uint8_t *data, size_t len, idm_status_t *out)
+void idm_unpack_status(const idm_frames_cal_t *cal, const uint8_t *data, uint32_t len, idm_status_t *out)
 {
-    if (len != (size_t)cal->dlc) {
+    if (len != (uint32_t)cal->dlc) {
         out->status = IDM_E2E_WRONG_DLC;
         out->counter = 0;
         out->ignition_on = false;
@@ -185,8 +190,12 @@ void idm_unpack_status(const idm_frames_cal_t *cal, const uint8_t *data, size_t 
         out->time_since_start_s = 0.0;
     } else {
         uint32_t b1 = data[1];
-        out->status = (data[0] == idm_e2e_crc(cal, cal->status_id, data)) ? IDM_E2E_OK : IDM_E2E_WRONG_CRC;
-        out->counter = (int32_t)(b1 & 0xFu);
+        uint32_t counter = b1 & 0xFu;
+        out->status = IDM_E2E_WRONG_CRC;
+        if (data[0] == idm_e2e_crc(cal, cal->status_id, data)) {
+            out->status = IDM_E2E_OK;
+        }
+        out->counter = (int32_t)counter;
         out->ignition_on = (b1 & 0x10u) != 0u;
         out->engine_running = (b1 & 0x20u) != 0u;
         out->engine_stalled = (b1 & 0x40u) != 0u;

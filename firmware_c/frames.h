@@ -11,18 +11,17 @@
 #define IDM_FRAMES_H
 
 #include <stdbool.h>
-#include <stddef.h>
 #include <stdint.h>
 
-#define IDM_E2E_OK 0
-#define IDM_E2E_WRONG_DLC 1
-#define IDM_E2E_WRONG_CRC 2
+#define IDM_E2E_OK ((int32_t)0)
+#define IDM_E2E_WRONG_DLC ((int32_t)1)
+#define IDM_E2E_WRONG_CRC ((int32_t)2)
 
-#define IDM_CNT_OK 0
-#define IDM_CNT_INITIAL 1
-#define IDM_CNT_REPEATED 2
-#define IDM_CNT_LOST 3
-#define IDM_CNT_WRONG_SEQUENCE 4
+#define IDM_CNT_OK ((int32_t)0)
+#define IDM_CNT_INITIAL ((int32_t)1)
+#define IDM_CNT_REPEATED ((int32_t)2)
+#define IDM_CNT_LOST ((int32_t)3)
+#define IDM_CNT_WRONG_SEQUENCE ((int32_t)4)
 
 #define IDM_SENS_MAP_RANGE 1u
 #define IDM_SENS_SPEED_RANGE 2u
@@ -72,7 +71,7 @@ typedef struct {
     double time_since_start_s;
 } idm_status_t;
 
-uint8_t idm_crc8_j1850(const idm_frames_cal_t *cal, const uint8_t *data, size_t n, uint8_t start);
+uint8_t idm_crc8_j1850(const idm_frames_cal_t *cal, const uint8_t *data, uint32_t n, uint8_t start);
 uint8_t idm_e2e_crc(const idm_frames_cal_t *cal, uint32_t frame_id, const uint8_t data[8]);
 int32_t idm_counter_check(const idm_frames_cal_t *cal, int32_t prev, int32_t counter, int32_t *lost);
 bool idm_to_raw(double value, const idm_scaling_t *sc, int32_t *raw);
@@ -81,10 +80,10 @@ void idm_pack_sensors_raw(const idm_frames_cal_t *cal, int32_t counter, int32_t 
                           int32_t speed_raw, int32_t iac_raw, uint8_t out[8]);
 int32_t idm_pack_sensors(const idm_frames_cal_t *cal, int32_t counter, double map_kpa, double speed_rpm,
                          double iac_pct, uint8_t out[8]);
-void idm_unpack_sensors(const idm_frames_cal_t *cal, const uint8_t *data, size_t len, idm_sensors_t *out);
+void idm_unpack_sensors(const idm_frames_cal_t *cal, const uint8_t *data, uint32_t len, idm_sensors_t *out);
 bool idm_pack_status(const idm_frames_cal_t *cal, int32_t counter, bool ignition_on, bool engine_running,
                      bool engine_stalled, int32_t operation_cycle, double coolant_c, double time_since_start_s,
                      uint8_t out[8]);
-void idm_unpack_status(const idm_frames_cal_t *cal, const uint8_t *data, size_t len, idm_status_t *out);
+void idm_unpack_status(const idm_frames_cal_t *cal, const uint8_t *data, uint32_t len, idm_status_t *out);
 
 #endif

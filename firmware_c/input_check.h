@@ -10,11 +10,11 @@
 
 #include "layouts.h"
 
-#define IDM_IC_OK 0
-#define IDM_IC_GAP 1
-#define IDM_IC_REJ_NONFINITE 2
-#define IDM_IC_REJ_RANGE 3
-#define IDM_IC_REJ_TICK 4
+#define IDM_IC_OK ((int32_t)0)
+#define IDM_IC_GAP ((int32_t)1)
+#define IDM_IC_REJ_NONFINITE ((int32_t)2)
+#define IDM_IC_REJ_RANGE ((int32_t)3)
+#define IDM_IC_REJ_TICK ((int32_t)4)
 
 void idm_ic_reset(idm_ic_state_t *ist);
 int32_t idm_ic_step(idm_ic_state_t *ist, const idm_ic_cal_t *cal, float y1, float y2, float th, int32_t tick);

@@ -53,7 +53,8 @@ int32_t idm_sup_step_frame(idm_sup_state_t *st, const idm_sup_cal_t *cal, uint32
             /* whole counter wraps inside a long gap are lost frames too (periods rounded, wraps floored);
              * unsigned: gap_pos + period / 2 may exceed INT32_MAX, the quotient does not */
             uint32_t per = (uint32_t)cal->period_ms;
-            int32_t periods = (int32_t)(((uint32_t)gap_pos + (per / 2u)) / per);
+            uint32_t periods_u = ((uint32_t)gap_pos + (per / 2u)) / per; /* <= gap_pos */
+            int32_t periods = (int32_t)periods_u;
             if ((periods - delta) >= cal->modulo) {
                 delta += ((periods - delta) / cal->modulo) * cal->modulo;
             }
@@ -80,7 +81,10 @@ int32_t idm_sup_step_frame(idm_sup_state_t *st, const idm_sup_cal_t *cal, uint32
             st->n_late = idm_sat_add(st->n_late, 1);
         }
         if ((st->timed_out != 0) || (last < 0)) {
-            verdict = (st->timed_out != 0) ? IDM_V_RESYNC : IDM_V_USE;
+            verdict = IDM_V_USE;
+            if (st->timed_out != 0) {
+                verdict = IDM_V_RESYNC;
+            }
             st->timed_out = 0;
             st->tick = idm_sat_add(st->tick, (last >= 0) ? max_i32(1, gap_pos / cal->period_ms) : 0);
         } else if (delta == 1) {
@@ -125,7 +129,10 @@ void idm_sup_set_ignition(idm_sup_state_t *st, bool on)
         st->last_rx_ms = 0u;
         st->timed_out = 0;
     }
-    st->ignition = on ? 1 : 0;
+    st->ignition = 0;
+    if (on) {
+        st->ignition = 1;
+    }
 }
 
 void idm_sup_telemetry(const idm_sup_state_t *st, int32_t out[IDM_SUP_N_TELEMETRY])

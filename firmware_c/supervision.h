@@ -11,13 +11,13 @@
 
 #include "layouts.h"
 
-#define IDM_V_USE 0
-#define IDM_V_USE_LOST 1
-#define IDM_V_RESYNC 2
-#define IDM_V_REJ_DLC 3
-#define IDM_V_REJ_CRC 4
-#define IDM_V_REJ_REPEATED 5
-#define IDM_V_REJ_RANGE 6
+#define IDM_V_USE ((int32_t)0)
+#define IDM_V_USE_LOST ((int32_t)1)
+#define IDM_V_RESYNC ((int32_t)2)
+#define IDM_V_REJ_DLC ((int32_t)3)
+#define IDM_V_REJ_CRC ((int32_t)4)
+#define IDM_V_REJ_REPEATED ((int32_t)5)
+#define IDM_V_REJ_RANGE ((int32_t)6)
 
 #define IDM_SUP_N_TELEMETRY 7
 

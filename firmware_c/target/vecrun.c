@@ -128,7 +128,7 @@ static int run(void)
         switch (op) {
         case OP_UNPACK: {
             uint8_t data[8] = {0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u};
-            size_t len = (size_t)fgetc(fin);
+            uint32_t len = (uint32_t)fgetc(fin);
             idm_sensors_t s;
             (void)fread(data, 1u, 8u, fin);
             t0();

@@ -29,15 +29,15 @@ i32, u32, f32, f64, b = C.c_int32, C.c_uint32, C.c_float, C.c_double, C.c_bool
 
 PROTOS = {
     "idm_abi_size": (C.c_size_t, [i32]),
-    "idm_crc8_j1850": (C.c_uint8, [P, u8p, C.c_size_t, C.c_uint8]),
+    "idm_crc8_j1850": (C.c_uint8, [P, u8p, u32, C.c_uint8]),
     "idm_e2e_crc": (C.c_uint8, [P, u32, u8p]),
     "idm_counter_check": (i32, [P, i32, i32, C.POINTER(i32)]),
     "idm_to_raw": (b, [f64, P, C.POINTER(i32)]),
     "idm_pack_sensors_raw": (None, [P, i32, i32, i32, i32, i32, u8p]),
     "idm_pack_sensors": (i32, [P, i32, f64, f64, f64, u8p]),
-    "idm_unpack_sensors": (None, [P, u8p, C.c_size_t, P]),
+    "idm_unpack_sensors": (None, [P, u8p, u32, P]),
     "idm_pack_status": (b, [P, i32, b, b, b, i32, f64, f64, u8p]),
-    "idm_unpack_status": (None, [P, u8p, C.c_size_t, P]),
+    "idm_unpack_status": (None, [P, u8p, u32, P]),
     "idm_sup_reset": (None, [P]),
     "idm_sup_step_frame": (i32, [P, P, u32, i32, i32, i32]),
     "idm_sup_step_time": (i32, [P, P, u32]),
@@ -54,10 +54,10 @@ PROTOS = {
     "idm_dtc_cycle_end": (None, [P, P, b, P]),
     "idm_dtc_clear": (None, [P]),
     "idm_dtc_set_monitor_result": (i32, [P, P, i32, i32, f64, f64, f64]),
-    "idm_crc32": (u32, [u8p, C.c_size_t, u32]),
+    "idm_crc32": (u32, [u8p, u32, u32]),
     "idm_dtc_to_image": (None, [P, P, u8p]),
-    "idm_dtc_check_image": (i32, [u8p, C.c_size_t, P]),
-    "idm_dtc_from_image": (i32, [P, u8p, C.c_size_t, P]),
+    "idm_dtc_check_image": (i32, [u8p, u32, P]),
+    "idm_dtc_from_image": (i32, [P, u8p, u32, P]),
 }
 DEFAULT_CALS = ("idm_frames_cal_default", "idm_sup_cal_default", "idm_ic_cal_default", "idm_dtc_cal_default")
 
