@@ -1,7 +1,8 @@
 """Block-level vector files for the C port's runner (firmware_c/target/vecrun.c) and what the Python core gives
-for them (used by tests/cport/test_target.py and target_figures.py): a seeded drive of sensor frames (good, corrupted, short, repeated, lost, late, a silence) through the
-frame codec, supervision and the input check, a residual series through a CUSUM, and DTC memory calls (reports,
-operation cycles, mode 06 results, a clear) with the NVM image after each."""
+for them (used by tests/cport/test_target.py and target_figures.py): a seeded drive of sensor frames (good,
+corrupted, short, repeated, lost, late, a silence) through the frame codec, supervision and the input check, a
+residual series through a CUSUM, and DTC memory calls (reports, operation cycles, mode 06 results, a clear) with
+the NVM image after each."""
 
 from __future__ import annotations
 
@@ -12,7 +13,6 @@ from idlemon.firmware.core import cusum, dtc
 from idlemon.firmware.core import frames as F
 from idlemon.firmware.core import input_check as IC
 from idlemon.firmware.core import supervision as SV
-
 
 
 def u32view(arr: np.ndarray) -> np.ndarray:
