@@ -20,7 +20,7 @@ def u32view(arr: np.ndarray) -> np.ndarray:
     return (np.asarray(arr, dtype=np.int64) & 0xFFFFFFFF).astype(np.uint32)
 
 OP_UNPACK, OP_SUP_FRAME, OP_SUP_TIME, OP_SUP_IGN, OP_IC, OP_CUSUM_CAL, OP_CUSUM = 1, 2, 3, 4, 5, 6, 7
-OP_DTC_REPORT, OP_DTC_START, OP_DTC_END, OP_DTC_CLEAR, OP_DTC_MON = 8, 9, 10, 11, 12
+OP_DTC_REPORT, OP_DTC_START, OP_DTC_END, OP_DTC_CLEAR, OP_DTC_MON, OP_CALIBRATE = 8, 9, 10, 11, 12, 13
 OP_NAMES = {1: "frame unpack", 2: "supervision frame", 3: "supervision time", 5: "input check", 7: "cusum",
             8: "dtc report", 9: "dtc cycle start", 10: "dtc cycle end", 12: "dtc mode 06 result"}  # fmt: skip
 

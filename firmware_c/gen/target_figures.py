@@ -25,13 +25,20 @@ def main() -> int:
     print(f"core on Cortex-M4F (-Os, {size['objects']} objects): ROM (text + rodata) {size['rom']} bytes, "
           f"RAM (data + bss) {size['ram']} bytes")  # fmt: skip
     w = blockvectors.drive()
+    turns = 1_000_000
     with tempfile.TemporaryDirectory() as d:
-        (Path(d) / "vectors.bin").write_bytes(bytes(w.inp))
+        # the vector file, then a loop of 2 * turns instructions (the runner writes nothing for it)
+        cal_rec = bytes([blockvectors.OP_CALIBRATE]) + turns.to_bytes(4, "little")
+        (Path(d) / "vectors.bin").write_bytes(bytes(w.inp) + cal_rec)
         rc, text = qemu.run_target(Path(d))
         same = (Path(d) / "results.bin").read_bytes() == bytes(w.out)
     print(f"target run: exit {rc}, results {'identical to' if same else 'DIFFERENT from'} the Python core's")
+    counts = qemu.op_counts(text)
+    _, ticks, _ = counts.pop(blockvectors.OP_CALIBRATE)
+    print(f"SysTick check: a loop of {2 * turns} instructions took {ticks} counts: "
+          f"{2 * turns / ticks:.2f} instructions per count (taken as {qemu.INSTR_PER_SYSTICK})")
     print(f"{'block call':<22} {'calls':>6} {'instr mean':>11} {'instr max':>10}")
-    for op, (n, total, top) in sorted(qemu.op_counts(text).items()):
+    for op, (n, total, top) in sorted(counts.items()):
         k = qemu.INSTR_PER_SYSTICK
         print(f"{blockvectors.OP_NAMES.get(op, str(op)):<22} {n:>6} {total * k / n:>11.0f} {top * k:>10}")
     return 0 if rc == 0 and same else 1

@@ -20,7 +20,7 @@
 enum {
     OP_END = 0, OP_UNPACK = 1, OP_SUP_FRAME = 2, OP_SUP_TIME = 3, OP_SUP_IGN = 4, OP_IC = 5, OP_CUSUM_CAL = 6,
     OP_CUSUM = 7, OP_DTC_REPORT = 8, OP_DTC_START = 9, OP_DTC_END = 10, OP_DTC_CLEAR = 11, OP_DTC_MON = 12,
-    OP_N = 13
+    OP_CALIBRATE = 13, OP_N = 14
 };
 
 static idm_sup_state_t sup;
@@ -250,6 +250,18 @@ static int run(void)
             t1(op);
             wr_i32(s);
             wr_dtc();
+            break;
+        }
+        case OP_CALIBRATE: {
+            /* a loop of a known length: 2 instructions (subs, bne) per turn, to check the SysTick-to-instruction
+             * ratio of the emulator; nothing written (results stay identical to the host's) */
+            uint32_t turns = rd_u32();
+            t0();
+#ifdef IDM_TARGET
+            __asm volatile("1: subs %0, %0, #1\n\tbne 1b" : "+r"(turns) : : "cc");
+#endif
+            t1(op);
+            (void)turns;
             break;
         }
         default:
