@@ -52,4 +52,76 @@ typedef struct { /* input check calibration: 6 entries, 24 bytes */
     float th_max; /* [%] 0 .. 100: highest accepted IAC command (uio.in_th_max) */
 } idm_ic_cal_t;
 
+typedef struct { /* manifold model calibration: 16 entries, 64 bytes */
+    float nl; /* [enum] 0 .. 1: manifold model: 1 nonlinear, 0 the paper's linear one (uio.manifold_model) (an integer, held in the float array) */
+    float a11; /* [1/s] -100 .. 0: linear model: manifold pole (uio.a11) */
+    float a12; /* [kPa/(rpm*s)] -10 .. 0: linear model: speed -> pressure rate (uio.a12) */
+    float b11; /* [kPa/(%*s)] 0 .. 1000: linear model: IAC opening -> pressure rate (uio.b11) */
+    float c_thr; /* [kPa/s] 0 .. 1000: valve flow per sqrt(th^2 + thr_b th + thr_c) (uio.c_thr) */
+    float thr_b; /* [%] -100 .. 100: valve flow polynomial a2 / a1 (uio.thr_b) */
+    float thr_c; /* [%^2] -1000 .. 1000: valve flow polynomial a3 / a1 (uio.thr_c) */
+    float th_min; /* [%] 0 .. 100: valve opening clamp, low (uio.th_min) */
+    float th_max; /* [%] 0 .. 100: valve opening clamp, high (uio.th_max) */
+    float c_port; /* [1/(rpm*s)] 0 .. 0.1: port flow coefficient (uio.c_port) */
+    float p_off; /* [kPa] -100 .. 200: p0 - p_port: p + p_off = Pm - p_port */
+    float n0; /* [rpm] 0 .. 5000: nominal speed (uio.n0) */
+    float th0; /* [%] 0 .. 100: nominal IAC opening (uio.th0) */
+    float p_port; /* [kPa] 0 .. 50: port flow pressure offset (uio.p_port) */
+    float p_min; /* [kPa] -200 .. 0: saturation of the model pressures, low: in_y1_min - p0 (the accepted MAP range, deviation) */
+    float p_max; /* [kPa] 0 .. 200: saturation of the model pressures, high: in_y1_max - p0 */
+} idm_manifold_cal_t;
+
+typedef struct { /* UIO state: 7 entries, 28 bytes */
+    float z; /* [kPa] -12.462 .. 77.538: p_u prediction for the next frame (saturated to the accepted MAP range) */
+    float p_prev; /* [kPa] -12.462 .. 77.538: p_u of the last frame */
+    float n_prev; /* [rpm] -500 .. 1200: n of the last frame */
+    float t_raw; /* [Nm] -3081.9166176927447 .. 3081.9166176927447: T_fri+dist over the last frame, w / (Ts e); the bound is a speed alternating between its limits */
+    float t_f; /* [Nm] -3081.9166176927447 .. 3081.9166176927447: T_raw low-passed (tau_t) */
+    float p_u; /* [kPa] -12.462 .. 77.538: p_u output of the last frame */
+    float g; /* [-] -0.5 .. 0.5: valve-flow factor - 1 (manifold.py; model_fdi saturates it) */
+} idm_uio_state_t;
+
+typedef struct { /* UIO calibration: 29 entries, 116 bytes */
+    float phi; /* [-] 0 .. 1: exp((a11 - k1) Ts), the pressure channel's ZOH pole */
+    float g_n; /* [kPa/rpm] -1 .. 1: ZOH gain of n into p_u */
+    float g_u; /* [kPa/%] -10 .. 10: ZOH gain of u into p_u */
+    float g_y; /* [-] 0 .. 1: ZOH gain of the measured pressure (output injection k1) */
+    float a21; /* [rpm/(s*kPa)] 0 .. 10000: pressure -> speed rate (the key-on torque) */
+    float a22; /* [1/s] -100 .. 0: speed pole */
+    float inv_e; /* [Nm*s/rpm] -1 .. 0: 1 / e (the key-on torque) */
+    float ts_a21; /* [rpm/kPa] 0 .. 100: Ts a21: the pressure's speed change over one frame */
+    float ts_a22; /* [-] -1 .. 0: Ts a22: the speed pole's change over one frame */
+    float inv_ts_e; /* [Nm/rpm] -100 .. 0: 1 / (Ts e): T_raw from w */
+    float alpha_t; /* [-] 0 .. 1: 1 - exp(-Ts / tau_t), the display low-pass of T_raw */
+    float k1; /* [1/s] 0 .. 1000: output injection on the measured pressure */
+    float ts; /* [s] 0.0001 .. 0.1: frame period */
+    idm_manifold_cal_t mf; /* the entries mf_* */
+} idm_uio_cal_t;
+
+typedef struct { /* SMO state: 6 entries, 24 bytes */
+    float pm; /* [kPa] -12.462 .. 77.538: pm_hat for the current frame (saturated to the accepted MAP range) */
+    float pm_prev; /* [kPa] -12.462 .. 77.538: pm_hat of the last frame */
+    float n_hat; /* [rpm] -1500 .. 2200: n_hat = n - r_N */
+    float v; /* [rpm] -7.5 .. 7.5: injection over one frame, rho Ts sat(r_N / phi) */
+    float r_n; /* [rpm] -1000 .. 1000: speed error n - n_hat, saturated at +/-rn_max */
+    float g; /* [-] -0.5 .. 0.5: valve-flow factor - 1 (manifold.py) */
+} idm_smo_state_t;
+
+typedef struct { /* SMO calibration: 29 entries, 116 bytes */
+    float phi_p; /* [-] 0 .. 1: exp(a11 Ts), the linear pressure model's ZOH pole */
+    float g_n; /* [kPa/rpm] -1 .. 1: ZOH gain of n into pm_hat */
+    float g_u; /* [kPa/%] -10 .. 10: ZOH gain of u into pm_hat */
+    float ts; /* [s] 0.0001 .. 0.1: frame period */
+    float a21; /* [rpm/(s*kPa)] 0 .. 10000: pressure -> speed rate */
+    float a22; /* [1/s] -100 .. 0: speed pole */
+    float e_t; /* [rpm/(s*Nm)] -10000 .. 0: torque -> speed rate (static_gain; not per frame) */
+    float rho; /* [rpm/s] 0 .. 100000: switching gain */
+    float inv_phi; /* [1/rpm] 0 .. 1: 1 / boundary-layer width */
+    float ts_a21; /* [rpm/kPa] 0 .. 100: Ts a21 */
+    float ts_a22; /* [-] -1 .. 0: Ts a22 */
+    float rho_ts; /* [rpm] 0 .. 1000: rho Ts: the injection's largest change of n_hat per frame */
+    float rn_max; /* [rpm] 1 .. 10000: saturation of r_N (smo.rn_max) */
+    idm_manifold_cal_t mf; /* the entries mf_* */
+} idm_smo_cal_t;
+
 #endif

@@ -31,20 +31,43 @@ def _num(x: float) -> str:
     return str(int(x)) if float(x).is_integer() else repr(float(x))
 
 
-def c_struct(lay: Layout, name: str) -> str:
+def c_struct(lay: Layout, name: str, float_array: bool = False, embeds=()) -> str:
+    """The C struct of a declaration. float_array: the Python array is float (every entry a float field, integer
+    entries too, as the array holds them); embeds: (prefix, struct type, field) for runs of entries that are a
+    sub-block's declaration embedded with a prefix (a nested struct of the same words)."""
     lines = [f"typedef struct {{ /* {lay.title}: {lay.size} entries, {lay.size_bytes(4)} bytes */"]
     for e in lay.entries:
-        lines.append(f"    {CTYPES[e.ctype]} {e.name}; /* [{e.unit}] {_num(e.lo)} .. {_num(e.hi)}: {e.doc} */")
+        emb = next((x for x in embeds if e.name.startswith(x[0])), None)
+        if emb is not None:
+            if e.name.startswith(emb[0]) and f" {emb[2]};" not in "\n".join(lines):
+                lines.append(f"    {emb[1]} {emb[2]}; /* the entries {emb[0]}* */")
+            continue
+        ctype = "float" if float_array else CTYPES[e.ctype]
+        note = " (an integer, held in the float array)" if float_array and e.ctype != "f" else ""
+        lines.append(f"    {ctype} {e.name}; /* [{e.unit}] {_num(e.lo)} .. {_num(e.hi)}: {e.doc}{note} */")
     lines.append(f"}} {name};")
     return "\n".join(lines)
 
 
-LAYOUTS = ((SV.STATE, "idm_sup_state_t"), (SV.CALIB, "idm_sup_cal_t"), (IC.STATE, "idm_ic_state_t"),
-           (IC.CALIB, "idm_ic_cal_t"))  # fmt: skip
+def _layouts():
+    from idlemon.firmware.core import manifold, smo, uio
+
+    mf = (("mf_", "idm_manifold_cal_t", "mf"),)
+    return (
+        (SV.STATE, "idm_sup_state_t", False, ()),
+        (SV.CALIB, "idm_sup_cal_t", False, ()),
+        (IC.STATE, "idm_ic_state_t", False, ()),
+        (IC.CALIB, "idm_ic_cal_t", True, ()),
+        (manifold.CALIB, "idm_manifold_cal_t", True, ()),
+        (uio.STATE, "idm_uio_state_t", True, ()),
+        (uio.CALIB, "idm_uio_cal_t", True, mf),
+        (smo.STATE, "idm_smo_state_t", True, ()),
+        (smo.CALIB, "idm_smo_cal_t", True, mf),
+    )
 
 
 def render_layouts() -> str:
-    body = "\n\n".join(c_struct(lay, name) for lay, name in LAYOUTS)
+    body = "\n\n".join(c_struct(lay, name, fa, emb) for lay, name, fa, emb in _layouts())
     return (f"{HEADER}#ifndef IDM_LAYOUTS_H\n#define IDM_LAYOUTS_H\n\n#include <stdint.h>\n\n{body}\n\n#endif\n")
 
 

@@ -1,0 +1,76 @@
+/* Manifold model (see manifold.h). */
+#include "manifold.h"
+
+/* IEEE square root of a float (correctly rounded, as the reference's float32 math.sqrt). With GCC and
+ * -fno-math-errno this is one instruction (vsqrt.f32 on the Cortex-M4F): no library call per frame. */
+#if defined(__GNUC__)
+#define IDM_SQRTF(x) __builtin_sqrtf(x)
+#else
+#include <math.h>
+#define IDM_SQRTF(x) sqrtf(x)
+#endif
+
+float idm_mf_valve_flow(const idm_manifold_cal_t *cal, float u)
+{
+    float th = u + cal->th0;
+    float q;
+    if (th < cal->th_min) {
+        th = cal->th_min;
+    } else if (th > cal->th_max) {
+        th = cal->th_max;
+    } else {
+        /* inside the valve's range */
+    }
+    q = ((th * th) + (cal->thr_b * th)) + cal->thr_c;
+    if (q < 0.0f) {
+        q = q - q; /* a guard for a bad calibration, as in the reference */
+    }
+    return cal->c_thr * IDM_SQRTF(q);
+}
+
+double idm_mf_rate(const idm_manifold_cal_t *cal, float p, float n, float u, float g)
+{
+    double r;
+    if (cal->nl == 0.0f) {
+        r = (double)(((cal->a11 * p) + (cal->a12 * n)) + (cal->b11 * u));
+    } else {
+        float port = (cal->c_port * (n + cal->n0)) * ((p + cal->p_off) - (g * cal->p_port));
+        r = ((1.0 + (double)g) * (double)idm_mf_valve_flow(cal, u)) - (double)port;
+    }
+    return r;
+}
+
+double idm_mf_advance(const idm_manifold_cal_t *cal, float p, float n, float u, float g, float k, float y, float ts)
+{
+    double d = idm_mf_rate(cal, p, n, u, g) + (double)(k * (y - p));
+    float x = ts * ((cal->c_port * (n + cal->n0)) + k);
+    double xd = (double)x;
+    double poly = 1.0 - (xd * (0.5 - (xd * (1.0 / 6.0))));
+    return (double)p + (((double)ts * poly) * d);
+}
+
+double idm_mf_clamp_d(const idm_manifold_cal_t *cal, double p)
+{
+    double r = p;
+    if (p > (double)cal->p_max) {
+        r = (double)cal->p_max;
+    } else if (p < (double)cal->p_min) {
+        r = (double)cal->p_min;
+    } else {
+        /* inside the accepted MAP range */
+    }
+    return r;
+}
+
+float idm_mf_clamp_f(const idm_manifold_cal_t *cal, float p)
+{
+    float r = p;
+    if (p > cal->p_max) {
+        r = cal->p_max;
+    } else if (p < cal->p_min) {
+        r = cal->p_min;
+    } else {
+        /* inside the accepted MAP range */
+    }
+    return r;
+}
