@@ -12,8 +12,8 @@ bool idm_cusum_step(idm_cusum_state_t *st, const idm_cusum_cal_t *cal, float r)
     if (s < 0.0f) {
         s = s - s; /* the reference's s - s: +0 (NaN for -inf) */
     }
-    if (s > cal->s_max) {
-        s = cal->s_max;
+    if (s > cal->smax) {
+        s = cal->smax;
     }
     st->s = s;
     return s >= cal->h;

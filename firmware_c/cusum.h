@@ -8,16 +8,9 @@
 
 #include <stdbool.h>
 
-typedef struct {
-    float gain;  /* (mu1 - mu0) / sigma^2 [1/unit^2 of r] */
-    float mid;   /* (mu0 + mu1) / 2 [unit of r] */
-    float h;     /* threshold [-] */
-    float s_max; /* clamp, >= h [-] */
-} idm_cusum_cal_t;
+#include "layouts.h"
 
-typedef struct {
-    float s; /* the statistic [-] */
-} idm_cusum_state_t;
+/* layouts (generated from the declaration): idm_cusum_cal_t {gain, mid, h, smax}, idm_cusum_state_t {s} */
 
 void idm_cusum_reset(idm_cusum_state_t *st, const idm_cusum_cal_t *cal);
 bool idm_cusum_step(idm_cusum_state_t *st, const idm_cusum_cal_t *cal, float r);

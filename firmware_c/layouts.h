@@ -124,4 +124,101 @@ typedef struct { /* SMO calibration: 29 entries, 116 bytes */
     idm_manifold_cal_t mf; /* the entries mf_* */
 } idm_smo_cal_t;
 
+typedef struct { /* CUSUM state: 1 entries, 4 bytes */
+    float s; /* [-] 0 .. 1000000000000000019884624838656: the statistic, in [0, smax] (the calibration's clamp) */
+} idm_cusum_state_t;
+
+typedef struct { /* CUSUM calibration: 4 entries, 16 bytes */
+    float gain; /* [1/unit^2] -1000000000 .. 1000000000: (mu1 - mu0) / sigma^2, per unit of r squared */
+    float mid; /* [unit] -1000000 .. 1000000: (mu0 + mu1) / 2, in the residual's unit */
+    float h; /* [-] 0 .. 1000000000000000019884624838656: alarm threshold */
+    float smax; /* [-] 0 .. 1000000000000000019884624838656: clamp of the statistic (>= h) */
+} idm_cusum_cal_t;
+
+typedef struct { /* model-based detector float state: 41 entries, 164 bytes */
+    float in_y1; /* [kPa] -inf .. inf: the last frame's MAP as received (rejected ones too) */
+    float in_y2; /* [rpm] -inf .. inf: the last frame's speed as received */
+    float in_th; /* [%] -inf .. inf: the last frame's IAC command as received */
+    idm_uio_state_t uio; /* the entries uio_* */
+    idm_smo_state_t smo; /* the entries smo_* */
+    idm_cusum_state_t cv; /* the entries cv_* */
+    idm_cusum_state_t cp; /* the entries cp_* */
+    float b_hat; /* [kPa] -20 .. 20: pressure-sensor bias estimate, saturated at +/-bhat_max (counted in n_sat) */
+    float base; /* [rpm] -1000 .. 1000: slow mean of r_N (restored within +/-base_max) */
+    float r_p; /* [kPa] -90 .. 90: r_p = y1 - Pm_hat (the paper's pressure residual, not accommodated) */
+    float r_n; /* [rpm] -1000 .. 1000: r_N = y2 - N_hat, saturated at +/-rn_max */
+    float r_j; /* [kPa] -180 .. 180: jump residual (0 on an accommodated jump) */
+    float r_pb; /* [kPa] -200 .. 200: pressure-fault residual b_hat + r_j */
+    float r_v; /* [rpm] -2000 .. 2000: valve-fault residual r_N - base */
+    float pm_hat; /* [kPa] 0 .. 100: Pm_hat, absolute (0 before the first frame) */
+    float n_hat; /* [rpm] -700 .. 3000: N_hat, absolute */
+    float t_hat; /* [Nm] -3081.9166176927447 .. 3081.9166176927447: T_fri+dist estimate, low-passed (tau_t) */
+    float rp_off; /* [kPa] -110 .. 110: slow mean of r_p - b_hat (the engine's own offset on the manifold residual) */
+    float l_base; /* [rpm] -1000 .. 1000: base at the first valve alarm of this cycle */
+    float l_rp_off; /* [kPa] -110 .. 110: rp_off at the first valve alarm of this cycle (before it: restored = 2's reference) */
+    idm_cusum_state_t cvl; /* the entries cvl_* */
+    idm_cusum_state_t cpl; /* the entries cpl_* */
+    float rj_prev; /* [kPa] -180 .. 180: the last frame's raw jump innovation */
+    float t_e; /* [Nm] -3081.9166176927447 .. 3081.9166176927447: enable condition: torque estimate low-passed with tau_te */
+    float t_slow; /* [Nm] -3081.9166176927447 .. 3081.9166176927447: enable condition: its slow mean (tau_ts) */
+    float g_dev; /* [-] -0.5 .. 0.5: valve-flow factor - 1 of the manifold model, learned; saturated at +/-gdev_max (counted) */
+    float l_g_dev; /* [-] -0.5 .. 0.5: g_dev at the first valve alarm of this cycle */
+    float s_port; /* [kPa/s] -9709.3549 .. 116512.2588: cold start: sum of the port-flow term over the first warm-up half */
+    float s_thr; /* [kPa/s] 0 .. 34138.70217113502: ... and of the valve-flow term */
+    float g_rest; /* [-] -0.5 .. 0.5: the flow factor - 1 restored from an earlier cycle */
+} idm_mfdi_state_t;
+
+typedef struct { /* model-based detector integer state: 26 entries, 104 bytes */
+    idm_ic_state_t ic; /* the entries ic_* */
+    int32_t started; /* [-] 0 .. 1: 0 until the first accepted frame initialised the observers */
+    int32_t warm; /* [frame] 0 .. 100: warm-up frames left (tests held, base follows r_N) */
+    int32_t hold; /* [frame] 0 .. 4: hold frames left after a gap */
+    int32_t first_v; /* [frame] -1 .. 2147483647: tick of the first valve alarm (-1 = none) */
+    int32_t first_p; /* [frame] -1 .. 2147483647: tick of the first pressure alarm (-1 = none) */
+    int32_t n_accom; /* [event] 0 .. 2147483647: pressure jumps accommodated; saturating at 2**31 - 1 */
+    int32_t n_resync; /* [frame] 0 .. 2147483647: frames that re-anchored after a short gap; saturating at 2**31 - 1 */
+    int32_t n_restart; /* [event] 0 .. 2147483647: observer restarts after a long gap; saturating at 2**31 - 1 */
+    int32_t learn; /* [frame] 0 .. 2147483647: frames the baseline adapted since reset (a restored valid baseline counts as n_learn); saturating at 2**31 - 1 */
+    int32_t restored; /* [enum] 0 .. 2: 1: a learned baseline was restored; 2: only a b_hat (key-on check against the offset) */
+    int32_t l_valid; /* [-] 0 .. 1: learn >= n_learn at the first valve alarm of this cycle */
+    int32_t n_keyon; /* [event] 0 .. 2147483647: key-on checks that corrected a restored b_hat; saturating at 2**31 - 1 */
+    int32_t first_vl; /* [frame] -1 .. 2147483647: tick of the first lower-side valve alarm */
+    int32_t susp; /* [frame] 0 .. 200: frames the valve test stays suspended (enable conditions) */
+    int32_t n_susp; /* [frame] 0 .. 2147483647: frames the valve test was suspended; saturating at 2**31 - 1 */
+    int32_t n_tested; /* [frame] 0 .. 2147483647: frames the valve test ran; saturating at 2**31 - 1 */
+    int32_t gcal; /* [frame] 0 .. 50: cold start: warm-up frames left that add to s_port / s_thr */
+    int32_t n_sat; /* [frame] 0 .. 2147483647: frames in which an estimate saturated (b_hat, the flow factor, r_N, a model pressure); saturating at 2**31 - 1 */
+} idm_mfdi_istate_t;
+
+typedef struct { /* model-based detector calibration: 101 entries, 404 bytes */
+    idm_ic_cal_t ic; /* the entries ic_* */
+    idm_uio_cal_t uio; /* the entries uio_* */
+    idm_smo_cal_t smo; /* the entries smo_* */
+    idm_cusum_cal_t cv; /* the entries cv_* */
+    idm_cusum_cal_t cp; /* the entries cp_* */
+    float p0; /* [kPa] 0 .. 200: nominal manifold pressure */
+    float n0; /* [rpm] 0 .. 5000: nominal speed */
+    float th0; /* [%] 0 .. 100: nominal IAC opening */
+    float gate; /* [kPa] 0 .. 100: jump gate on the one-frame innovation (jump_gate) */
+    float alpha_b; /* [-] 0 .. 1: 1 - exp(-Ts / tau_base), the baselines' slow mean */
+    float n_warm; /* [frame] 2 .. 100000: observer warm-up frames (n_warm) (an integer, held in the float array) */
+    float n_hold; /* [frame] 0 .. 100000: frames held after a short gap (n_hold) (an integer, held in the float array) */
+    float gap_reset; /* [frame] 1 .. 100000: gap above which the observers restart (an integer, held in the float array) */
+    float n_learn; /* [frame] 0 .. 10000000: healthy frames before a baseline is kept (learn_min_s) (an integer, held in the float array) */
+    idm_cusum_cal_t cvl; /* the entries cvl_* */
+    idm_cusum_cal_t cpl; /* the entries cpl_* */
+    float gate2; /* [kPa] 0 .. 100: jump: the innovation's change from the last frame (jump_gate2) */
+    float alpha_te; /* [-] 0 .. 1: 1 - exp(-Ts / tau_te) */
+    float alpha_ts; /* [-] 0 .. 1: 1 - exp(-Ts / tau_ts) */
+    float t_gate; /* [Nm] 0 .. 1000: enable condition: torque off its slow mean (en_torque) */
+    float n_gate; /* [rpm] 0 .. 5000: enable condition: speed off the set point (en_speed) */
+    float n_susp; /* [frame] 0 .. 100000: frames suspended after a transient (en_hold_s) (an integer, held in the float array) */
+    float alpha_g; /* [1/kPa] 0 .. 1: flow factor gradient gain (tau_gamma / p0) */
+    float keyon_gate; /* [kPa] 0 .. 100: key-on check gate */
+    float g_tol; /* [-] 0 .. 1: key-on: tolerance of the flow factor against the learned one */
+    float bhat_max; /* [kPa] 0 .. 100: saturation of b_hat; restore limit of b_hat, rp_off */
+    float base_max; /* [rpm] 0 .. 10000: restore limit of the r_N baseline */
+    float gdev_max; /* [-] 0 .. 1: saturation and restore limit of the flow factor - 1 */
+} idm_mfdi_cal_t;
+
 #endif

@@ -32,7 +32,8 @@ double idm_mf_rate(const idm_manifold_cal_t *cal, float p, float n, float u, flo
 {
     double r;
     if (cal->nl == 0.0f) {
-        r = (double)(((cal->a11 * p) + (cal->a12 * n)) + (cal->b11 * u));
+        float lin = ((cal->a11 * p) + (cal->a12 * n)) + (cal->b11 * u);
+        r = (double)lin;
     } else {
         float port = (cal->c_port * (n + cal->n0)) * ((p + cal->p_off) - (g * cal->p_port));
         r = ((1.0 + (double)g) * (double)idm_mf_valve_flow(cal, u)) - (double)port;
@@ -42,7 +43,8 @@ double idm_mf_rate(const idm_manifold_cal_t *cal, float p, float n, float u, flo
 
 double idm_mf_advance(const idm_manifold_cal_t *cal, float p, float n, float u, float g, float k, float y, float ts)
 {
-    double d = idm_mf_rate(cal, p, n, u, g) + (double)(k * (y - p));
+    float inj = k * (y - p); /* output injection, float */
+    double d = idm_mf_rate(cal, p, n, u, g) + (double)inj;
     float x = ts * ((cal->c_port * (n + cal->n0)) + k);
     double xd = (double)x;
     double poly = 1.0 - (xd * (0.5 - (xd * (1.0 / 6.0))));
@@ -71,6 +73,34 @@ float idm_mf_clamp_f(const idm_manifold_cal_t *cal, float p)
         r = cal->p_min;
     } else {
         /* inside the accepted MAP range */
+    }
+    return r;
+}
+
+float idm_mf_factor_num(const idm_manifold_cal_t *cal, float p, float n)
+{
+    return (cal->c_port * (n + cal->n0)) * ((p + cal->p_off) + cal->p_port);
+}
+
+float idm_mf_factor_den(const idm_manifold_cal_t *cal, float p, float n, float u)
+{
+    (void)p; /* the reference takes p for symmetry with the numerator */
+    return idm_mf_valve_flow(cal, u) + ((cal->c_port * (n + cal->n0)) * cal->p_port);
+}
+
+/* the flow factor - 1 that makes the nonlinear model steady (one division: at a cold start, not per frame) */
+double idm_mf_flow_factor(const idm_manifold_cal_t *cal, float p, float n, float u)
+{
+    float zero = p - p;
+    double r = (double)zero;
+    if (cal->nl != 0.0f) {
+        float den = idm_mf_factor_den(cal, p, n, u);
+        if (den <= 0.0f) {
+            /* a closed valve: no factor (NaN goes on to the division, as in the reference) */
+        } else {
+            float q = idm_mf_factor_num(cal, p, n) / den;
+            r = (double)q - 1.0;
+        }
     }
     return r;
 }

@@ -16,5 +16,8 @@ double idm_mf_rate(const idm_manifold_cal_t *cal, float p, float n, float u, flo
 double idm_mf_advance(const idm_manifold_cal_t *cal, float p, float n, float u, float g, float k, float y, float ts);
 double idm_mf_clamp_d(const idm_manifold_cal_t *cal, double p);
 float idm_mf_clamp_f(const idm_manifold_cal_t *cal, float p);
+float idm_mf_factor_num(const idm_manifold_cal_t *cal, float p, float n);
+float idm_mf_factor_den(const idm_manifold_cal_t *cal, float p, float n, float u);
+double idm_mf_flow_factor(const idm_manifold_cal_t *cal, float p, float n, float u);
 
 #endif

@@ -28,7 +28,7 @@ static float sat1(float x)
     return r;
 }
 
-static float advance(const idm_smo_state_t *st, const idm_smo_cal_t *cal, float pm, float n, float u)
+static float smo_advance(const idm_smo_state_t *st, const idm_smo_cal_t *cal, float pm, float n, float u)
 {
     float p;
     if (cal->mf.nl == 0.0f) {
@@ -60,7 +60,7 @@ float idm_smo_step(idm_smo_state_t *st, const idm_smo_cal_t *cal, float n, float
     st->r_n = rn;
     st->v = cal->rho_ts * sat1(rn * cal->inv_phi);
     st->pm_prev = pm;
-    st->pm = advance(st, cal, pm, n, u);
+    st->pm = smo_advance(st, cal, pm, n, u);
     return rn;
 }
 
@@ -69,6 +69,6 @@ float idm_smo_resync(idm_smo_state_t *st, const idm_smo_cal_t *cal, float n, flo
     float pm = st->pm;
     st->n_hat = n - st->r_n;
     st->pm_prev = pm;
-    st->pm = advance(st, cal, pm, n, u);
+    st->pm = smo_advance(st, cal, pm, n, u);
     return st->r_n;
 }

@@ -17,7 +17,7 @@ void idm_uio_init(idm_uio_state_t *st, const idm_uio_cal_t *cal, float p, float 
 
 /* p_u one frame ahead, saturated (the reference's _advance: float for the linear model, double rounded into the
  * float state for the nonlinear one) */
-static float advance(const idm_uio_state_t *st, const idm_uio_cal_t *cal, float pu, float n, float u, float p)
+static float uio_advance(const idm_uio_state_t *st, const idm_uio_cal_t *cal, float pu, float n, float u, float p)
 {
     float z;
     if (cal->mf.nl == 0.0f) {
@@ -40,7 +40,7 @@ float idm_uio_step(idm_uio_state_t *st, const idm_uio_cal_t *cal, float p, float
     st->p_u = pu;
     st->p_prev = pu;
     st->n_prev = n;
-    st->z = advance(st, cal, pu, n, u, p);
+    st->z = uio_advance(st, cal, pu, n, u, p);
     return w;
 }
 
@@ -50,6 +50,6 @@ float idm_uio_resync(idm_uio_state_t *st, const idm_uio_cal_t *cal, float p, flo
     st->p_u = pu;
     st->p_prev = pu;
     st->n_prev = n;
-    st->z = advance(st, cal, pu, n, u, p);
+    st->z = uio_advance(st, cal, pu, n, u, p);
     return p - p;
 }

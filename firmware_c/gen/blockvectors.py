@@ -9,7 +9,7 @@ from __future__ import annotations
 import struct
 
 import numpy as np
-from idlemon.firmware.core import cusum, dtc
+from idlemon.firmware.core import cusum, dtc, model_fdi
 from idlemon.firmware.core import frames as F
 from idlemon.firmware.core import input_check as IC
 from idlemon.firmware.core import supervision as SV
@@ -21,8 +21,10 @@ def u32view(arr: np.ndarray) -> np.ndarray:
 
 OP_UNPACK, OP_SUP_FRAME, OP_SUP_TIME, OP_SUP_IGN, OP_IC, OP_CUSUM_CAL, OP_CUSUM = 1, 2, 3, 4, 5, 6, 7
 OP_DTC_REPORT, OP_DTC_START, OP_DTC_END, OP_DTC_CLEAR, OP_DTC_MON, OP_CALIBRATE = 8, 9, 10, 11, 12, 13
+OP_MFDI, OP_MFDI_RESET = 14, 15
 OP_NAMES = {1: "frame unpack", 2: "supervision frame", 3: "supervision time", 5: "input check", 7: "cusum",
-            8: "dtc report", 9: "dtc cycle start", 10: "dtc cycle end", 12: "dtc mode 06 result"}  # fmt: skip
+            8: "dtc report", 9: "dtc cycle start", 10: "dtc cycle end", 12: "dtc mode 06 result",
+            14: "model-based detector"}  # fmt: skip
 
 
 class Writer:
@@ -41,6 +43,8 @@ class Writer:
         cusum.init(self.cs, self.ccal)
         self.dcal = dtc.make_cal()
         self.dm = dtc.init(self.dcal)
+        self.mcal = model_fdi.make_cal(np.float32)
+        self.mst, self.mist = model_fdi.make_state(np.float32)
 
     def _w(self, fmt, *v):
         self.out += struct.pack("<" + fmt, *v)
@@ -84,6 +88,21 @@ class Writer:
         self._w("i", v)
         self._words(self.ic)
         return v
+
+    def mfdi(self, y1, y2, th, tick) -> int:
+        y1, y2, th = np.float32(y1), np.float32(y2), np.float32(th)
+        self.inp += struct.pack("<Bfffi", OP_MFDI, y1, y2, th, tick)
+        v = model_fdi.step(self.mst, self.mist, self.mcal, y1, y2, th, tick)
+        self._w("i", v)
+        self.out += self.mst.astype("<f4").tobytes()
+        self._words(self.mist)
+        return v
+
+    def mfdi_reset(self):
+        self.inp += struct.pack("<B", OP_MFDI_RESET)
+        model_fdi.reset(self.mst, self.mist)
+        self.out += self.mst.astype("<f4").tobytes()
+        self._words(self.mist)
 
     def cusum_cal(self, gain, mid, h, smax):
         self.ccal[:] = (gain, mid, h, smax)
@@ -158,6 +177,7 @@ def drive(seed: int = 0, n_frames: int = 1500, t0: int = 2**32 - 3000) -> Writer
         if v <= SV.V_RESYNC:
             tick = int(w.sup[SV.S_TICK])
             w.ic_step(s.map_kpa, s.speed_rpm, s.iac_pct, tick)
+            w.mfdi(s.map_kpa, s.speed_rpm, s.iac_pct, tick)
             r = (s.speed_rpm - 800.0) * 5.0 + rng.normal(0, 5) + (30.0 if fault else 0.0)
             w.cusum(r if rng.random() > 0.003 else float("nan"))
         if k % 10 == 0:
@@ -166,6 +186,7 @@ def drive(seed: int = 0, n_frames: int = 1500, t0: int = 2**32 - 3000) -> Writer
             w.report(dtc.VALVE, ratio >= 1.0, now, s.map_kpa, s.speed_rpm, 0.0, s.iac_pct, 85.0)
             w.report(dtc.LOST_COMM, bool(w.sup[SV.S_TIMED_OUT]), now, float("nan"), 800.125, 0.0, 4.5, 22.5)
         if k % 300 == 299:
+            w.mfdi_reset()
             w.cycle_end(bool(cycle % 2))
             w.sup_ignition(False)
             w.sup_ignition(True)

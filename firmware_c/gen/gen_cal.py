@@ -50,9 +50,14 @@ def c_struct(lay: Layout, name: str, float_array: bool = False, embeds=()) -> st
 
 
 def _layouts():
-    from idlemon.firmware.core import manifold, smo, uio
+    from idlemon.firmware.core import cusum, manifold, model_fdi, smo, uio
 
     mf = (("mf_", "idm_manifold_cal_t", "mf"),)
+    cus = tuple((f"{k}_", t, k) for k in ("cv", "cp", "cvl", "cpl") for t in ("",))
+    st_emb = (("uio_", "idm_uio_state_t", "uio"), ("smo_", "idm_smo_state_t", "smo"),
+              *((p, "idm_cusum_state_t", f) for p, _, f in cus))  # fmt: skip
+    cal_emb = (("ic_", "idm_ic_cal_t", "ic"), ("uio_", "idm_uio_cal_t", "uio"), ("smo_", "idm_smo_cal_t", "smo"),
+               *((p, "idm_cusum_cal_t", f) for p, _, f in cus))  # fmt: skip
     return (
         (SV.STATE, "idm_sup_state_t", False, ()),
         (SV.CALIB, "idm_sup_cal_t", False, ()),
@@ -63,7 +68,37 @@ def _layouts():
         (uio.CALIB, "idm_uio_cal_t", True, mf),
         (smo.STATE, "idm_smo_state_t", True, ()),
         (smo.CALIB, "idm_smo_cal_t", True, mf),
+        (cusum.STATE, "idm_cusum_state_t", True, ()),
+        (cusum.CALIB, "idm_cusum_cal_t", True, ()),
+        (model_fdi.STATE, "idm_mfdi_state_t", True, st_emb),
+        (model_fdi.ISTATE, "idm_mfdi_istate_t", False, (("ic_", "idm_ic_state_t", "ic"),)),
+        (model_fdi.CALIB, "idm_mfdi_cal_t", True, cal_emb),
     )
+
+
+def c_init(struct: str, values, indent: str = "    ") -> str:
+    """A brace-nested C initializer of a generated struct from the Python array's values (exact literals)."""
+    specs = {name: (lay, fa, emb) for lay, name, fa, emb in _layouts()}
+    lay, fa, emb = specs[struct]
+    assert len(values) == lay.size, (struct, len(values), lay.size)
+    parts = []
+    i = 0
+    while i < lay.size:
+        e = lay.entries[i]
+        sub = next((x for x in emb if e.name.startswith(x[0])), None)
+        if sub is not None:
+            n = specs[sub[1]][0].size
+            parts.append(c_init(sub[1], values[i:i + n], indent + "    "))
+            i += n
+            continue
+        v = values[i]
+        if fa:
+            parts.append(f32(v))
+        else:
+            parts.append(str(int(v)))
+        i += 1
+    inner = (",\n" + indent + "    ").join(parts)
+    return "{\n" + indent + "    " + inner + "\n" + indent + "}"
 
 
 def render_layouts() -> str:
@@ -125,7 +160,12 @@ def render_cal() -> str:
         out.append(f"        {{0x{m[0]:02X}, 0x{m[1]:02X}, 0x{m[2]:02X}, {m[3]}, {m[4]}}}, /* {name} */")
     out.append("    },")
     out.append("    {" + ", ".join(f64(x) for x in dc.mon_scale) + "},")
-    out.append("};")
+    out.append("};\n")
+    from idlemon.firmware.core import model_fdi
+
+    out.append("/* model_fdi.make_cal(np.float32): the table's manifold model */")
+    out.append("const idm_mfdi_cal_t idm_mfdi_cal_default = " + c_init("idm_mfdi_cal_t", model_fdi.make_cal(np.float32))
+               + ";")  # fmt: skip
     return "\n".join(out) + "\n"
 
 

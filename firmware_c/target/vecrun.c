@@ -15,12 +15,13 @@
 #include "dtc.h"
 #include "frames.h"
 #include "input_check.h"
+#include "model_fdi.h"
 #include "supervision.h"
 
 enum {
     OP_END = 0, OP_UNPACK = 1, OP_SUP_FRAME = 2, OP_SUP_TIME = 3, OP_SUP_IGN = 4, OP_IC = 5, OP_CUSUM_CAL = 6,
     OP_CUSUM = 7, OP_DTC_REPORT = 8, OP_DTC_START = 9, OP_DTC_END = 10, OP_DTC_CLEAR = 11, OP_DTC_MON = 12,
-    OP_CALIBRATE = 13, OP_N = 14
+    OP_CALIBRATE = 13, OP_MFDI = 14, OP_MFDI_RESET = 15, OP_N = 16
 };
 
 static idm_sup_state_t sup;
@@ -28,6 +29,8 @@ static idm_ic_state_t ic;
 static idm_cusum_state_t cs;
 static idm_cusum_cal_t ccal;
 static idm_dtc_state_t dm;
+static idm_mfdi_state_t mst;
+static idm_mfdi_istate_t mist;
 static FILE *fin;
 static FILE *fout;
 
@@ -114,10 +117,11 @@ static int run(void)
     idm_sup_reset(&sup);
     idm_ic_reset(&ic);
     idm_dtc_init(&dm);
+    idm_mfdi_reset(&mst, &mist);
     ccal.gain = 0.0f;
     ccal.mid = 0.0f;
     ccal.h = 1.0f;
-    ccal.s_max = 2.0f;
+    ccal.smax = 2.0f;
     idm_cusum_reset(&cs, &ccal);
     for (;;) {
         int c = fgetc(fin);
@@ -186,7 +190,7 @@ static int run(void)
             ccal.gain = rd_f32();
             ccal.mid = rd_f32();
             ccal.h = rd_f32();
-            ccal.s_max = rd_f32();
+            ccal.smax = rd_f32();
             idm_cusum_reset(&cs, &ccal);
             wr(&cs, sizeof(cs));
             break;
@@ -252,6 +256,25 @@ static int run(void)
             wr_dtc();
             break;
         }
+        case OP_MFDI: {
+            float y1 = rd_f32();
+            float y2 = rd_f32();
+            float th = rd_f32();
+            int32_t tick = rd_i32();
+            int32_t v;
+            t0();
+            v = idm_mfdi_step(&mst, &mist, &idm_mfdi_cal_default, y1, y2, th, tick);
+            t1(op);
+            wr_i32(v);
+            wr(&mst, sizeof(mst));
+            wr(&mist, sizeof(mist));
+            break;
+        }
+        case OP_MFDI_RESET:
+            idm_mfdi_reset(&mst, &mist);
+            wr(&mst, sizeof(mst));
+            wr(&mist, sizeof(mist));
+            break;
         case OP_CALIBRATE: {
             /* a loop of a known length: 2 instructions (subs, bne) per turn, to check the SysTick-to-instruction
              * ratio of the emulator; nothing written (results stay identical to the host's) */

@@ -57,6 +57,10 @@ PROTOS = {
     "idm_smo_init": (None, [P, P, f32, f32]),
     "idm_smo_step": (f32, [P, P, f32, f32, f32]),
     "idm_smo_resync": (f32, [P, P, f32, f32]),
+    "idm_mfdi_reset": (None, [P, P]),
+    "idm_mfdi_step": (i32, [P, P, P, f32, f32, f32, i32]),
+    "idm_mfdi_learned": (None, [P, P, P, P]),
+    "idm_mfdi_reset_learned": (None, [P, P, P, P]),
     "idm_dtc_init": (None, [P]),
     "idm_dtc_report": (u32, [P, P, i32, b, u32, f64, f64, f64, f64, f64]),
     "idm_dtc_cycle_start": (None, [P, P, u32, P]),
@@ -68,7 +72,8 @@ PROTOS = {
     "idm_dtc_check_image": (i32, [u8p, u32, P]),
     "idm_dtc_from_image": (i32, [P, u8p, u32, P]),
 }
-DEFAULT_CALS = ("idm_frames_cal_default", "idm_sup_cal_default", "idm_ic_cal_default", "idm_dtc_cal_default")
+DEFAULT_CALS = ("idm_frames_cal_default", "idm_sup_cal_default", "idm_ic_cal_default", "idm_dtc_cal_default",
+                "idm_mfdi_cal_default")
 
 
 def build() -> None:

@@ -12,7 +12,14 @@ import pytest
 
 from .cbind import CDIR, ROOT
 
-CORE = ["frames.c", "supervision.c", "input_check.c", "cusum.c", "dtc.c", "cal_default.c"]
+
+
+def core_sources() -> list[str]:
+    """The core's sources as the Makefile lists them (CORE_SRC)."""
+    for line in (CDIR / "Makefile").read_text().splitlines():
+        if line.startswith("CORE_SRC :="):
+            return line.split(":=", 1)[1].split()
+    raise AssertionError("firmware_c/Makefile has no CORE_SRC")
 
 
 def deviations() -> dict[str, str]:
@@ -23,7 +30,7 @@ def deviations() -> dict[str, str]:
 
 def findings() -> dict[str, list[str]]:
     cmd = ["cppcheck", "--addon=misra", "--std=c99", "--enable=style", "-q", "--error-exitcode=0",
-           "--template={file}:{line}: {id}", *CORE]  # fmt: skip
+           "--template={file}:{line}: {id}", *core_sources()]  # fmt: skip
     r = subprocess.run(cmd, cwd=CDIR, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     out: dict[str, list[str]] = {}
