@@ -11,5 +11,6 @@ extern const idm_sup_cal_t idm_sup_cal_default;
 extern const idm_ic_cal_t idm_ic_cal_default;
 extern const idm_dtc_cal_t idm_dtc_cal_default;
 extern const idm_mfdi_cal_t idm_mfdi_cal_default;
+extern const idm_lda_cal_t idm_lda_cal_default;
 
 #endif

@@ -4,6 +4,9 @@
 
 #include <stdint.h>
 
+/* the data-driven detector's bound on a restored reference (lda.z_max; not in its calibration array) */
+#define IDM_LDA_Z_MAX 0x1.f400000000000p+8f
+
 typedef struct { /* supervision state: 17 entries, 68 bytes */
     int32_t last_counter; /* [-] -1 .. 15: rolling counter of the last frame (-1 = none yet) */
     uint32_t last_rx_ms; /* [ms] 0 .. 4294967295: time of the last frame (32-bit clock) */
@@ -220,5 +223,85 @@ typedef struct { /* model-based detector calibration: 101 entries, 404 bytes */
     float base_max; /* [rpm] 0 .. 10000: restore limit of the r_N baseline */
     float gdev_max; /* [-] 0 .. 1: saturation and restore limit of the flow factor - 1 */
 } idm_mfdi_cal_t;
+
+typedef struct { /* data-driven detector calibration: 165 entries, 660 bytes */
+    float half; /* [sample] 1 .. 64: samples per half-frame (0.25 s / 5 ms = 50) (an integer, held in the float array) */
+    float min_half; /* [sample] 1 .. 64: minimum valid samples in each half of a frame (an integer, held in the float array) */
+    float x0_p; /* [kPa] 10 .. 100: centre of the features: y1 */
+    float x0_t; /* [%] 0 .. 15: centre of the features: theta_cmd */
+    float w11; /* [1/kPa] -500 .. 500: z1 = w11 (y1 - x0p) + w12 (theta - x0t) */
+    float w12; /* [1/%] -500 .. 500:  */
+    float w21; /* [1/kPa] -500 .. 500: z2 = w21 (y1 - x0p) + w22 (theta - x0t) */
+    float w22; /* [1/%] -500 .. 500:  */
+    float alpha; /* [1/frame] 0 .. 1: reference adaptation gain (0 = the paper's fixed reference) */
+    float rclip; /* [z] 0 .. 500: largest reference innovation per frame */
+    float n_init; /* [half-frame] 0 .. 128: half-frames averaged into the initial reference (an integer, held in the float array) */
+    float rh1; /* [z] -500 .. 500: healthy class mean on z1 (the fixed reference) */
+    float rh2; /* [z] -500 .. 500: healthy class mean on z2 */
+    float dv1; /* [z] -1000 .. 1000: valve class mean relative to healthy, z1 */
+    float dp1; /* [z] -1000 .. 1000: pressure class, z1 */
+    float db1; /* [z] -1000 .. 1000: both faults' class, z1 */
+    float dv2; /* [z] -1000 .. 1000: valve class, z2 */
+    float dp2; /* [z] -1000 .. 1000: pressure class, z2 */
+    float db2; /* [z] -1000 .. 1000: both faults' class, z2 */
+    float hv; /* [-] 0 .. 100: stage-1 threshold naming the valve fault */
+    float h2; /* [-] 0 .. 100: stage-2 threshold (valve vs pressure) */
+    float hp; /* [-] 0 .. 100: stage-1 threshold naming the pressure fault */
+    float lclip; /* [-] 0 .. 100: clip of the normalised per-frame LLR */
+    float n_set; /* [rpm] 300 .. 2000: idle speed set point (speed gate) */
+    float n_gate; /* [rpm] 0 .. 1700: speed gate below the set point (0 = no speed gate) */
+    float hold; /* [frame] 0 .. 1000: frames also skipped after the last gated frame (an integer, held in the float array) */
+    float n_gate_hi; /* [rpm] 0 .. 1700: speed gate above the set point */
+    float n_learn; /* [frame] 0 .. 2147483647: frames a reference must be in use to be kept (lda.learn_min_frames) (an integer, held in the float array) */
+    float s_max; /* [-] 0 .. 200: saturation of S1, SV, SP (lda.s_max, at least max h + lclip) */
+    float inv_dv1; /* [1/z] -100 .. 100: stage 1, healthy vs valve: 1 / dv1 (a + b = dv1) */
+    float apb_vp; /* [z] -2000 .. 2000: stage 2, valve vs pressure: dv1 + dp1 */
+    float inv_vp; /* [1/z] -100 .. 100: ... 1 / (dp1 - dv1) */
+    float dbv; /* [z] -2000 .. 2000: after a valve fault, the other: db1 - dv1 (a = 0) */
+    float inv_dbv; /* [1/z] -100 .. 100: ... 1 / (db1 - dv1) */
+    float dbp; /* [z] -2000 .. 2000: after a pressure fault, the other: db1 - dp1 */
+    float inv_dbp; /* [1/z] -100 .. 100: ... 1 / (db1 - dp1) */
+    float inv_n[129]; /* the entries inv_n_0 .. inv_n_128: 1 / k, the frame means' and the initial reference's divisor */
+} idm_lda_cal_t;
+
+typedef struct { /* data-driven detector float state: 16 entries, 64 bytes */
+    float sp_cur; /* [kPa] -5760 .. 5760: sum of (y1 - x0p) over the current half-frame */
+    float st_cur; /* [%] -960 .. 960: sum of (theta - x0t) */
+    float sn_cur; /* [rpm] -108800 .. 108800: sum of (y2 - n_set) */
+    float sp_prev; /* [kPa] -5760 .. 5760: the same over the previous half-frame */
+    float st_prev; /* [%] -960 .. 960:  */
+    float sn_prev; /* [rpm] -108800 .. 108800:  */
+    float z1; /* [z] -500 .. 500: projection of the last frame, discriminant 1 */
+    float z2; /* [z] -500 .. 500: discriminant 2 */
+    float r1; /* [z] -1500 .. 1500: reference on z1 (within the z range, plus one class shift) */
+    float r2; /* [z] -1500 .. 1500: reference on z2 */
+    float s1; /* [-] 0 .. 200: stage-1 CUSUM (stage 3 after a first fault), saturated at s_max */
+    float sv; /* [-] 0 .. 200: stage-2 CUSUM, valve, saturated at s_max */
+    float sp; /* [-] 0 .. 200: stage-2 CUSUM, pressure, saturated at s_max */
+    float nm; /* [rpm] -1700 .. 1700: last frame's mean speed - n_set */
+    float spare_14; /* [-] 0 .. 0: reserved (0) */
+    float spare_15; /* [-] 0 .. 0: reserved (0) */
+} idm_lda_state_t;
+
+typedef struct { /* data-driven detector integer state: 18 entries, 72 bytes */
+    int32_t started; /* [-] 0 .. 1: 1 once a first sample was accepted */
+    int32_t last_tick; /* [frame] -1 .. 2147483647: tick of the last accepted sample */
+    uint32_t half_end; /* [frame] 0 .. 2147483776: first tick after the current half-frame (uint32_t: up to 2**31 + half past the last tick) */
+    int32_t n_cur; /* [sample] 0 .. 64: valid samples in the current half */
+    int32_t n_prev; /* [sample] 0 .. 64: valid samples in the previous half */
+    int32_t mode; /* [enum] 0 .. 4: MODE_* */
+    int32_t n_init; /* [half-frame] 0 .. 128: half-frames averaged into the initial reference */
+    int32_t first; /* [enum] 0 .. 2: first fault named: 0 none, FAULT_VALVE, FAULT_PRESS */
+    int32_t alarm_v; /* [frame] -1 .. 2147483647: tick of the valve alarm (-1 = none) */
+    int32_t alarm_p; /* [frame] -1 .. 2147483647: tick of the pressure alarm (-1 = none) */
+    int32_t detect; /* [frame] -1 .. 2147483647: tick of the last stage-1 detection (-1 = none) */
+    int32_t n_frames; /* [frame] 0 .. 2147483647: frames emitted; saturating at 2**31 - 1 */
+    int32_t n_reject; /* [sample] 0 .. 2147483647: samples the input check rejected; saturating at 2**31 - 1 */
+    int32_t n_missed; /* [sample] 0 .. 2147483647: ticks missing between accepted samples; saturating at 2**31 - 1 */
+    int32_t n_short; /* [frame] 0 .. 2147483647: frames dropped for too few valid samples; saturating at 2**31 - 1 */
+    int32_t n_gated; /* [frame] 0 .. 2147483647: frames skipped by the speed gate; saturating at 2**31 - 1 */
+    int32_t halfn; /* [sample] 0 .. 64: samples per half-frame (integer copy of half, set by init) */
+    int32_t hold; /* [frame] 0 .. 1000: frames still to skip after a transient */
+} idm_lda_istate_t;
 
 #endif

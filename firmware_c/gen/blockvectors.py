@@ -9,10 +9,11 @@ from __future__ import annotations
 import struct
 
 import numpy as np
-from idlemon.firmware.core import cusum, dtc, model_fdi
+from idlemon.firmware.core import cusum, dtc, lda_detector, model_fdi
 from idlemon.firmware.core import frames as F
 from idlemon.firmware.core import input_check as IC
 from idlemon.firmware.core import supervision as SV
+from idlemon.firmware.host import lda_cal
 
 
 def u32view(arr: np.ndarray) -> np.ndarray:
@@ -21,10 +22,10 @@ def u32view(arr: np.ndarray) -> np.ndarray:
 
 OP_UNPACK, OP_SUP_FRAME, OP_SUP_TIME, OP_SUP_IGN, OP_IC, OP_CUSUM_CAL, OP_CUSUM = 1, 2, 3, 4, 5, 6, 7
 OP_DTC_REPORT, OP_DTC_START, OP_DTC_END, OP_DTC_CLEAR, OP_DTC_MON, OP_CALIBRATE = 8, 9, 10, 11, 12, 13
-OP_MFDI, OP_MFDI_RESET = 14, 15
+OP_MFDI, OP_MFDI_RESET, OP_LDA = 14, 15, 16
 OP_NAMES = {1: "frame unpack", 2: "supervision frame", 3: "supervision time", 5: "input check", 7: "cusum",
             8: "dtc report", 9: "dtc cycle start", 10: "dtc cycle end", 12: "dtc mode 06 result",
-            14: "model-based detector"}  # fmt: skip
+            14: "model-based detector", 16: "data-driven detector"}  # fmt: skip
 
 
 class Writer:
@@ -45,6 +46,10 @@ class Writer:
         self.dm = dtc.init(self.dcal)
         self.mcal = model_fdi.make_cal(np.float32)
         self.mst, self.mist = model_fdi.make_state(np.float32)
+        self.lcal = lda_cal.load_array(dtype=np.float32)
+        self.lsf, self.lsi = lda_detector.new_state(np.float32)
+        lda_detector.init(self.lsf, self.lsi, self.lcal)
+        self.lic = IC.make_state()
 
     def _w(self, fmt, *v):
         self.out += struct.pack("<" + fmt, *v)
@@ -96,6 +101,16 @@ class Writer:
         self._w("i", v)
         self.out += self.mst.astype("<f4").tobytes()
         self._words(self.mist)
+        return v
+
+    def lda(self, y1, y2, th, tick) -> int:
+        y1, y2, th = np.float32(y1), np.float32(y2), np.float32(th)
+        self.inp += struct.pack("<Bfffi", OP_LDA, y1, y2, th, tick)
+        v = lda_detector.step(self.lsf, self.lsi, self.lcal, self.lic, self.ic_cal, y1, y2, th, tick)
+        self._w("i", v)
+        self.out += self.lsf.astype("<f4").tobytes()
+        self._words(self.lsi)
+        self._words(self.lic)
         return v
 
     def mfdi_reset(self):
@@ -178,6 +193,7 @@ def drive(seed: int = 0, n_frames: int = 1500, t0: int = 2**32 - 3000) -> Writer
             tick = int(w.sup[SV.S_TICK])
             w.ic_step(s.map_kpa, s.speed_rpm, s.iac_pct, tick)
             w.mfdi(s.map_kpa, s.speed_rpm, s.iac_pct, tick)
+            w.lda(s.map_kpa, s.speed_rpm, s.iac_pct, tick)
             r = (s.speed_rpm - 800.0) * 5.0 + rng.normal(0, 5) + (30.0 if fault else 0.0)
             w.cusum(r if rng.random() > 0.003 else float("nan"))
         if k % 10 == 0:

@@ -36,11 +36,18 @@ def c_struct(lay: Layout, name: str, float_array: bool = False, embeds=()) -> st
     entries too, as the array holds them); embeds: (prefix, struct type, field) for runs of entries that are a
     sub-block's declaration embedded with a prefix (a nested struct of the same words)."""
     lines = [f"typedef struct {{ /* {lay.title}: {lay.size} entries, {lay.size_bytes(4)} bytes */"]
+    done = set()
     for e in lay.entries:
         emb = next((x for x in embeds if e.name.startswith(x[0])), None)
         if emb is not None:
-            if e.name.startswith(emb[0]) and f" {emb[2]};" not in "\n".join(lines):
-                lines.append(f"    {emb[1]} {emb[2]}; /* the entries {emb[0]}* */")
+            if emb[2] not in done:
+                done.add(emb[2])
+                if emb[1] == "float[]":
+                    n = sum(1 for x in lay.entries if x.name.startswith(emb[0]))
+                    docs = next((x.doc for x in lay.entries if x.name.startswith(emb[0]) and x.doc), "")
+                    lines.append(f"    float {emb[2]}[{n}]; /* the entries {emb[0]}0 .. {emb[0]}{n - 1}: {docs} */")
+                else:
+                    lines.append(f"    {emb[1]} {emb[2]}; /* the entries {emb[0]}* */")
             continue
         ctype = "float" if float_array else CTYPES[e.ctype]
         note = " (an integer, held in the float array)" if float_array and e.ctype != "f" else ""
@@ -50,7 +57,7 @@ def c_struct(lay: Layout, name: str, float_array: bool = False, embeds=()) -> st
 
 
 def _layouts():
-    from idlemon.firmware.core import cusum, manifold, model_fdi, smo, uio
+    from idlemon.firmware.core import cusum, lda_detector, manifold, model_fdi, smo, uio
 
     mf = (("mf_", "idm_manifold_cal_t", "mf"),)
     cus = tuple((f"{k}_", t, k) for k in ("cv", "cp", "cvl", "cpl") for t in ("",))
@@ -73,6 +80,9 @@ def _layouts():
         (model_fdi.STATE, "idm_mfdi_state_t", True, st_emb),
         (model_fdi.ISTATE, "idm_mfdi_istate_t", False, (("ic_", "idm_ic_state_t", "ic"),)),
         (model_fdi.CALIB, "idm_mfdi_cal_t", True, cal_emb),
+        (lda_detector.CALIB, "idm_lda_cal_t", True, (("inv_n_", "float[]", "inv_n"),)),
+        (lda_detector.STATE, "idm_lda_state_t", True, ()),
+        (lda_detector.ISTATE, "idm_lda_istate_t", False, ()),
     )
 
 
@@ -86,6 +96,12 @@ def c_init(struct: str, values, indent: str = "    ") -> str:
     while i < lay.size:
         e = lay.entries[i]
         sub = next((x for x in emb if e.name.startswith(x[0])), None)
+        if sub is not None and sub[1] == "float[]":
+            n = sum(1 for x in lay.entries if x.name.startswith(sub[0]))
+            row = (",\n" + indent + "        ").join(f32(v) for v in values[i:i + n])
+            parts.append("{\n" + indent + "        " + row + "\n" + indent + "    }")
+            i += n
+            continue
         if sub is not None:
             n = specs[sub[1]][0].size
             parts.append(c_init(sub[1], values[i:i + n], indent + "    "))
@@ -103,7 +119,12 @@ def c_init(struct: str, values, indent: str = "    ") -> str:
 
 def render_layouts() -> str:
     body = "\n\n".join(c_struct(lay, name, fa, emb) for lay, name, fa, emb in _layouts())
-    return (f"{HEADER}#ifndef IDM_LAYOUTS_H\n#define IDM_LAYOUTS_H\n\n#include <stdint.h>\n\n{body}\n\n#endif\n")
+    from idlemon.firmware.core import lda_detector
+
+    consts = (f"/* the data-driven detector's bound on a restored reference (lda.z_max; not in its calibration "
+              f"array) */\n#define IDM_LDA_Z_MAX {f64(lda_detector.Z_MAX)}f\n")  # fmt: skip
+    return (f"{HEADER}#ifndef IDM_LAYOUTS_H\n#define IDM_LAYOUTS_H\n\n#include <stdint.h>\n\n{consts}\n{body}\n\n"
+            "#endif\n")  # fmt: skip
 
 
 def f64(x) -> str:
@@ -165,7 +186,12 @@ def render_cal() -> str:
 
     out.append("/* model_fdi.make_cal(np.float32): the table's manifold model */")
     out.append("const idm_mfdi_cal_t idm_mfdi_cal_default = " + c_init("idm_mfdi_cal_t", model_fdi.make_cal(np.float32))
-               + ";")  # fmt: skip
+               + ";\n")  # fmt: skip
+    from idlemon.firmware.host import lda_cal
+
+    out.append("/* lda_cal.load_array(dtype=np.float32): the shipped calibration file */")
+    lcal = lda_cal.load_array(dtype=np.float32)
+    out.append("const idm_lda_cal_t idm_lda_cal_default = " + c_init("idm_lda_cal_t", lcal) + ";")
     return "\n".join(out) + "\n"
 
 

@@ -15,13 +15,14 @@
 #include "dtc.h"
 #include "frames.h"
 #include "input_check.h"
+#include "lda_detector.h"
 #include "model_fdi.h"
 #include "supervision.h"
 
 enum {
     OP_END = 0, OP_UNPACK = 1, OP_SUP_FRAME = 2, OP_SUP_TIME = 3, OP_SUP_IGN = 4, OP_IC = 5, OP_CUSUM_CAL = 6,
     OP_CUSUM = 7, OP_DTC_REPORT = 8, OP_DTC_START = 9, OP_DTC_END = 10, OP_DTC_CLEAR = 11, OP_DTC_MON = 12,
-    OP_CALIBRATE = 13, OP_MFDI = 14, OP_MFDI_RESET = 15, OP_N = 16
+    OP_CALIBRATE = 13, OP_MFDI = 14, OP_MFDI_RESET = 15, OP_LDA = 16, OP_N = 17
 };
 
 static idm_sup_state_t sup;
@@ -31,6 +32,9 @@ static idm_cusum_cal_t ccal;
 static idm_dtc_state_t dm;
 static idm_mfdi_state_t mst;
 static idm_mfdi_istate_t mist;
+static idm_lda_state_t lsf;
+static idm_lda_istate_t lsi;
+static idm_ic_state_t lic;
 static FILE *fin;
 static FILE *fout;
 
@@ -118,6 +122,8 @@ static int run(void)
     idm_ic_reset(&ic);
     idm_dtc_init(&dm);
     idm_mfdi_reset(&mst, &mist);
+    idm_lda_init(&lsf, &lsi, &idm_lda_cal_default);
+    idm_ic_reset(&lic);
     ccal.gain = 0.0f;
     ccal.mid = 0.0f;
     ccal.h = 1.0f;
@@ -268,6 +274,21 @@ static int run(void)
             wr_i32(v);
             wr(&mst, sizeof(mst));
             wr(&mist, sizeof(mist));
+            break;
+        }
+        case OP_LDA: {
+            float y1 = rd_f32();
+            float y2 = rd_f32();
+            float th = rd_f32();
+            int32_t tick = rd_i32();
+            int32_t v;
+            t0();
+            v = idm_lda_step(&lsf, &lsi, &idm_lda_cal_default, &lic, &idm_ic_cal_default, y1, y2, th, tick);
+            t1(op);
+            wr_i32(v);
+            wr(&lsf, sizeof(lsf));
+            wr(&lsi, sizeof(lsi));
+            wr(&lic, sizeof(lic));
             break;
         }
         case OP_MFDI_RESET:

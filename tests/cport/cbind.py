@@ -61,6 +61,10 @@ PROTOS = {
     "idm_mfdi_step": (i32, [P, P, P, f32, f32, f32, i32]),
     "idm_mfdi_learned": (None, [P, P, P, P]),
     "idm_mfdi_reset_learned": (None, [P, P, P, P]),
+    "idm_lda_init": (None, [P, P, P]),
+    "idm_lda_step": (i32, [P, P, P, P, P, f32, f32, f32, i32]),
+    "idm_lda_learned": (None, [P, P, P, P]),
+    "idm_lda_reset_learned": (None, [P, P, P, P]),
     "idm_dtc_init": (None, [P]),
     "idm_dtc_report": (u32, [P, P, i32, b, u32, f64, f64, f64, f64, f64]),
     "idm_dtc_cycle_start": (None, [P, P, u32, P]),
@@ -73,7 +77,7 @@ PROTOS = {
     "idm_dtc_from_image": (i32, [P, u8p, u32, P]),
 }
 DEFAULT_CALS = ("idm_frames_cal_default", "idm_sup_cal_default", "idm_ic_cal_default", "idm_dtc_cal_default",
-                "idm_mfdi_cal_default")
+                "idm_mfdi_cal_default", "idm_lda_cal_default")
 
 
 def build() -> None:

@@ -13,7 +13,6 @@ import pytest
 from .cbind import CDIR, ROOT
 
 
-
 def core_sources() -> list[str]:
     """The core's sources as the Makefile lists them (CORE_SRC)."""
     for line in (CDIR / "Makefile").read_text().splitlines():
