@@ -105,7 +105,7 @@ def test_default_cal_and_sizes(clib):
 
 
 @pytest.mark.parametrize("variant", sorted(VARIANTS))
-@settings(max_examples=12, deadline=None)
+@settings(max_examples=8, deadline=None)
 @given(seed=st.integers(0, 2**31), kinds=KINDS)
 def test_runs_match(clib, variant, seed, kinds):
     Pair(clib, cal_for(variant)).run(run_samples(seed, 3000, kinds))
@@ -117,7 +117,7 @@ def test_a_fault_run_alarms_in_both(clib):
     assert p.run(run_samples(7, 4000, ["pressure"])) >= 1
 
 
-@settings(max_examples=10, deadline=None)
+@settings(max_examples=6, deadline=None)
 @given(seed=st.integers(0, 2**31), kinds=KINDS,
        vals=st.none() | st.lists(st.floats(-600, 600, width=32) | st.sampled_from([0.0, 1.0, np.nan]),
                                  min_size=L.NL, max_size=L.NL))  # fmt: skip

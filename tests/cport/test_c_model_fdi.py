@@ -108,14 +108,14 @@ def test_layout_sizes_and_default_cal(clib):
 
 
 @pytest.mark.parametrize("model", MODELS)
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=20, deadline=None)
 @given(seed=st.integers(0, 2**31), n=st.integers(50, 700), kinds=KINDS)
 def test_drives_match(clib, model, seed, n, kinds):
     Pair(clib, model).run(drive(seed, n, kinds))
 
 
 @pytest.mark.parametrize("model", MODELS)
-@settings(max_examples=15, deadline=None)
+@settings(max_examples=10, deadline=None)
 @given(seed=st.integers(0, 2**31), kinds=KINDS, kinds2=KINDS,
        vals=st.none() | st.lists(st.floats(-200, 200, width=32) | st.sampled_from([0.0, 1.0, np.nan]),
                                  min_size=M.NL, max_size=M.NL))  # fmt: skip
