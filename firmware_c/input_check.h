@@ -1,5 +1,5 @@
 /* Input check shared by both detectors (mirror of firmware_py/core/input_check.py): rejects NaN / inf, values
- * outside the calibrated ranges and ticks that do not advance; flags accepted frames after skipped ticks.
+ * outside the calibrated ranges and ticks that do not advance or are negative; flags accepted frames after skipped ticks.
  * Layouts: layouts.h. Arithmetic: the detectors' float32; counters saturate at INT32_MAX. Never fails.
  */
 #ifndef IDM_INPUT_CHECK_H

@@ -78,8 +78,8 @@ typedef struct { /* UIO state: 7 entries, 28 bytes */
     float z; /* [kPa] -12.462 .. 77.538: p_u prediction for the next frame (saturated to the accepted MAP range) */
     float p_prev; /* [kPa] -12.462 .. 77.538: p_u of the last frame */
     float n_prev; /* [rpm] -500 .. 1200: n of the last frame */
-    float t_raw; /* [Nm] -3081.9166176927447 .. 3081.9166176927447: T_fri+dist over the last frame, w / (Ts e); the bound is a speed alternating between its limits */
-    float t_f; /* [Nm] -3081.9166176927447 .. 3081.9166176927447: T_raw low-passed (tau_t) */
+    float t_raw; /* [Nm] -3084 .. 3084: T_fri+dist over the last frame, w / (Ts e); the bound is a speed alternating between its limits */
+    float t_f; /* [Nm] -3084 .. 3084: T_raw low-passed (tau_t) */
     float p_u; /* [kPa] -12.462 .. 77.538: p_u output of the last frame */
     float g; /* [-] -0.5 .. 0.5: valve-flow factor - 1 (manifold.py; model_fdi saturates it) */
 } idm_uio_state_t;
@@ -155,19 +155,19 @@ typedef struct { /* model-based detector float state: 41 entries, 164 bytes */
     float r_v; /* [rpm] -2000 .. 2000: valve-fault residual r_N - base */
     float pm_hat; /* [kPa] 0 .. 100: Pm_hat, absolute (0 before the first frame) */
     float n_hat; /* [rpm] -700 .. 3000: N_hat, absolute */
-    float t_hat; /* [Nm] -3081.9166176927447 .. 3081.9166176927447: T_fri+dist estimate, low-passed (tau_t) */
+    float t_hat; /* [Nm] -3084 .. 3084: T_fri+dist estimate, low-passed (tau_t) */
     float rp_off; /* [kPa] -110 .. 110: slow mean of r_p - b_hat (the engine's own offset on the manifold residual) */
     float l_base; /* [rpm] -1000 .. 1000: base at the first valve alarm of this cycle */
     float l_rp_off; /* [kPa] -110 .. 110: rp_off at the first valve alarm of this cycle (before it: restored = 2's reference) */
     idm_cusum_state_t cvl; /* the entries cvl_* */
     idm_cusum_state_t cpl; /* the entries cpl_* */
     float rj_prev; /* [kPa] -180 .. 180: the last frame's raw jump innovation */
-    float t_e; /* [Nm] -3081.9166176927447 .. 3081.9166176927447: enable condition: torque estimate low-passed with tau_te */
-    float t_slow; /* [Nm] -3081.9166176927447 .. 3081.9166176927447: enable condition: its slow mean (tau_ts) */
+    float t_e; /* [Nm] -3084 .. 3084: enable condition: torque estimate low-passed with tau_te */
+    float t_slow; /* [Nm] -3084 .. 3084: enable condition: its slow mean (tau_ts) */
     float g_dev; /* [-] -0.5 .. 0.5: valve-flow factor - 1 of the manifold model, learned; saturated at +/-gdev_max (counted) */
     float l_g_dev; /* [-] -0.5 .. 0.5: g_dev at the first valve alarm of this cycle */
-    float s_port; /* [kPa/s] -9709.3549 .. 116512.2588: cold start: sum of the port-flow term over the first warm-up half */
-    float s_thr; /* [kPa/s] 0 .. 34138.70217113502: ... and of the valve-flow term */
+    float s_port; /* [kPa/s] -9710 .. 116600: cold start: sum of the port-flow term over the first warm-up half */
+    float s_thr; /* [kPa/s] 0 .. 34140: ... and of the valve-flow term */
     float g_rest; /* [-] -0.5 .. 0.5: the flow factor - 1 restored from an earlier cycle */
 } idm_mfdi_state_t;
 
@@ -190,7 +190,7 @@ typedef struct { /* model-based detector integer state: 26 entries, 104 bytes */
     int32_t n_susp; /* [frame] 0 .. 2147483647: frames the valve test was suspended; saturating at 2**31 - 1 */
     int32_t n_tested; /* [frame] 0 .. 2147483647: frames the valve test ran; saturating at 2**31 - 1 */
     int32_t gcal; /* [frame] 0 .. 50: cold start: warm-up frames left that add to s_port / s_thr */
-    int32_t n_sat; /* [frame] 0 .. 2147483647: frames in which an estimate saturated (b_hat, the flow factor, r_N, a model pressure); saturating at 2**31 - 1 */
+    int32_t n_sat; /* [event] 0 .. 2147483647: saturations: b_hat, the flow factor, or (once per frame) r_N / a model pressure at its limit; saturating at 2**31 - 1 */
 } idm_mfdi_istate_t;
 
 typedef struct { /* model-based detector calibration: 101 entries, 404 bytes */

@@ -217,7 +217,7 @@ void idm_mfdi_reset_learned(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const 
         ist->restored = 1;
     } else if (st->b_hat != 0.0f) {
         ist->restored = 2;
-        st->l_rp_off = within(rpoff, bm) ? rpoff : (rpoff - rpoff);
+        st->l_rp_off = within(rpoff, bm) ? rpoff : 0.0f; /* NaN too */
         if (within(gdev, gm)) {
             st->g_dev = gdev;
         }
