@@ -2,7 +2,9 @@
 # and the host vector runner; `make target` cross-compiles the Cortex-M4F vector runner (build/m4/vecrun.elf).
 # Build output goes to build/ (git-ignored); nothing prebuilt is committed.
 
-CORE_SRC := frames.c supervision.c input_check.c cusum.c dtc.c manifold.c uio.c smo.c model_fdi.c lda_detector.c batch.c cal_default.c
+CORE_SRC := frames.c supervision.c input_check.c cusum.c dtc.c manifold.c uio.c smo.c model_fdi.c lda_detector.c cal_default.c
+# batch entry points: for the host library (evaluation, benchmarks), not part of the target's core
+BATCH_SRC := batch.c
 HDRS := $(wildcard *.h)
 WARN := -std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wshadow -Werror -ffp-contract=off -fno-math-errno
 
@@ -20,9 +22,9 @@ ARM_CFLAGS := $(WARN) -Os $(ARM_FLAGS) -ffunction-sections -fdata-sections
 all: host
 host: $(B)/host/libidm.so $(B)/host/vecrun
 
-$(B)/host/libidm.so: $(CORE_SRC) target/abi.c $(HDRS) Makefile
+$(B)/host/libidm.so: $(CORE_SRC) $(BATCH_SRC) target/abi.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
-	$(HOST_CC) $(HOST_CFLAGS) -I. -shared -o $@ $(CORE_SRC) target/abi.c
+	$(HOST_CC) $(HOST_CFLAGS) -I. -shared -o $@ $(CORE_SRC) $(BATCH_SRC) target/abi.c
 
 $(B)/host/vecrun: $(CORE_SRC) target/vecrun.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
