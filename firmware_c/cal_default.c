@@ -194,6 +194,9 @@ const idm_mfdi_cal_t idm_mfdi_cal_default = {
     };
 
 /* lda_cal.load_array(dtype=np.float32): the shipped calibration file */
+/* learned_image.cal_fingerprint(): CRC-32 of the model-based detector's float64 constants */
+const uint32_t idm_learned_fingerprint_default = 0x67309B3Au;
+
 const idm_lda_cal_t idm_lda_cal_default = {
         0x1.9000000000000p+5f,
         0x1.6800000000000p+5f,

@@ -2,6 +2,8 @@
 #ifndef IDM_CAL_DEFAULT_H
 #define IDM_CAL_DEFAULT_H
 
+#include <stdint.h>
+
 #include "dtc.h"
 #include "frames.h"
 #include "layouts.h"
@@ -12,5 +14,6 @@ extern const idm_ic_cal_t idm_ic_cal_default;
 extern const idm_dtc_cal_t idm_dtc_cal_default;
 extern const idm_mfdi_cal_t idm_mfdi_cal_default;
 extern const idm_lda_cal_t idm_lda_cal_default;
+extern const uint32_t idm_learned_fingerprint_default;
 
 #endif
