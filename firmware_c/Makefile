@@ -17,7 +17,7 @@ ARM_SIZE := arm-none-eabi-size
 ARM_FLAGS := -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard
 ARM_CFLAGS := $(WARN) -Os $(ARM_FLAGS) -ffunction-sections -fdata-sections
 
-.PHONY: all host target size clean
+.PHONY: all host target size ubsan clean
 
 all: host
 host: $(B)/host/libidm.so $(B)/host/vecrun
@@ -29,6 +29,14 @@ $(B)/host/libidm.so: $(CORE_SRC) $(BATCH_SRC) target/abi.c $(HDRS) Makefile
 $(B)/host/vecrun: $(CORE_SRC) target/vecrun.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
 	$(HOST_CC) $(WARN) -O2 -I. -o $@ $(CORE_SRC) target/vecrun.c
+
+# the host library with GCC's undefined-behaviour sanitizer (any UB aborts): IDM_C_LIB=build/ubsan/libidm.so with
+# LD_PRELOAD of libubsan runs the tests against it (docs/porting.md)
+ubsan: $(B)/ubsan/libidm.so
+$(B)/ubsan/libidm.so: $(CORE_SRC) $(BATCH_SRC) target/abi.c $(HDRS) Makefile
+	@mkdir -p $(dir $@)
+	$(HOST_CC) $(WARN) -O1 -g -fsanitize=undefined,float-cast-overflow -fno-sanitize-recover=all -fPIC -I. -shared \
+	    -o $@ $(CORE_SRC) $(BATCH_SRC) target/abi.c
 
 ARM_CORE_OBJ := $(patsubst %.c,$(B)/m4/%.o,$(CORE_SRC))
 

@@ -31,7 +31,8 @@ static inline int32_t idm_elapsed_ms(uint32_t now, uint32_t then)
     return r;
 }
 
-/* a mod m in [0, m) for m > 0 and -m < a: (a + m) % m on non-negative operands (C and Python agree). */
+/* a mod m in [0, m) for m > 0 and -m < a <= INT32_MAX - m (a difference of two counters in [0, m)):
+ * (a + m) % m on non-negative operands (C and Python agree). */
 static inline int32_t idm_mod_nonneg(int32_t a, int32_t m)
 {
     return (a + m) % m;

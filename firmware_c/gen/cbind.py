@@ -11,6 +11,7 @@ is one int32_t / uint32_t / float), so a test compares them with the Python arra
 from __future__ import annotations
 
 import ctypes as C
+import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -19,7 +20,8 @@ import numpy as np
 
 CDIR = Path(__file__).resolve().parents[1]
 ROOT = CDIR.parent
-LIB = CDIR / "build" / "host" / "libidm.so"
+# IDM_C_LIB: another build of the same sources (e.g. with -fsanitize=undefined: docs/porting.md)
+LIB = Path(os.environ.get("IDM_C_LIB", CDIR / "build" / "host" / "libidm.so"))
 
 ABI = {"sup_state": 0, "sup_cal": 1, "ic_state": 2, "ic_cal": 3, "cusum_state": 4, "cusum_cal": 5,
        "dtc_state": 6, "dtc_cal": 7, "frames_cal": 8, "sensors": 9, "status": 10}  # fmt: skip
