@@ -22,8 +22,8 @@ int32_t idm_ic_step(idm_ic_state_t *ist, const idm_ic_cal_t *cal, float y1, floa
                  (cal->th_min <= th) && (th <= cal->th_max))) {
         ist->n_range = idm_sat_add(ist->n_range, 1);
         status = IDM_IC_REJ_RANGE;
-    } else if ((tick < 0) || ((ist->last_tick >= 0) && (tick <= ist->last_tick))) {
-        /* not a frame count (negative), or not advancing */
+    } else if (tick <= ist->last_tick) {
+        /* not advancing, or negative: last_tick is -1 (none yet) or an accepted tick >= 0 */
         ist->n_tick = idm_sat_add(ist->n_tick, 1);
         status = IDM_IC_REJ_TICK;
     } else {
