@@ -147,6 +147,49 @@ TABLE: dict[str, dict[str, Cal]] = {
         Cal("p_h", 753.54, "-", "scaled", "pressure CUSUM threshold (validation ROC, seed 0, 1000 runs)"),
         Cal("p_smax", 1507.1, "-", "scaled", "pressure CUSUM clamp (2 h)"),
     ),
+    "estimator": _section(
+        # Owned by firmware_py/core/fault_estimator.py (docs/estimator.md): the fault estimator, a third detector
+        # that estimates the valve bias [%] and the MAP bias [kPa] themselves. The manifold model is the "uio"
+        # section's (nonlinear equation, learned flow factor); the input check is the shared one.
+        Cal("omega", 4.0, "rad/s", "scaled",
+            "valve observer bandwidth: double pole of the (pressure, valve bias) loop at -omega"),
+        Cal("sigma_e", 0.0335, "kPa", "scaled",
+            "innovation noise of the MAP reading against the observer, healthy (validation seed 0)"),
+        Cal("jump_gate", 0.27, "kPa", "scaled",
+            "one-frame step of the innovation the engine cannot make (6 sigma): a MAP bias step ..."),
+        Cal("jump_gate2", 0.2, "kPa", "scaled", "... that steps in (its change from the frame before above this) ..."),
+        Cal("jump_after", 0.5, "-", "scaled",
+            "... and stops: the next frame's step below this share of it (a valve fault's ramp continues)"),
+        Cal("glr_pre", 20, "frames", "raw", "step GLR: frames before the hypothesised onset in its window"),
+        Cal("glr_post", 20, "frames", "raw", "step GLR: frames from the hypothesised onset (the decision lag)"),
+        Cal("glr_z", 6.0, "sigma", "scaled",
+            "step GLR: a MAP step is taken when its estimate is this many standard deviations from zero"),
+        Cal("glr_fit", 1.0, "-", "scaled",
+            "step GLR: ... and only when a step explains the window: the residual variance after the step and the "
+            "window's mean at most (1 + this) sigma_e^2 (a valve onset misaligned with the window leaks into the "
+            "step estimate, but leaves a ramp the step does not explain)"),
+        Cal("n_gcal", 20, "frames", "raw", "key-on: frames of the flow balance that set the flow factor"),
+        Cal("n_warm", 40, "frames", "raw", "warm-up after a (re)start: tests held"),
+        Cal("n_hold", 4, "frames", "raw", "tests held after a short gap (skipped ticks)"),
+        Cal("gap_reset", 40, "ticks", "raw", "gap above which the observer restarts"),
+        Cal("tau_g", 20.0, "s", "scaled",
+            "time constant of the transfer of the valve estimate into the learned flow factor, while healthy "
+            "(an engine's own slow drift: volumetric efficiency while warming up)"),
+        Cal("tau_te", 0.3, "s", "scaled", "enable condition: low-pass of the torque estimate"),
+        Cal("tau_ts", 3.0, "s", "scaled", "enable condition: slow mean of that torque estimate"),
+        Cal("en_torque", 5.0, "Nm", "scaled",
+            "valve test suspended while the torque estimate is this far off its slow mean (a load transient)"),
+        Cal("en_speed", 60.0, "rpm", "scaled", "... or while the measured speed is this far from the set point"),
+        Cal("en_hold_s", 1.0, "s", "scaled", "... and this long after (the transient's tail)"),
+        Cal("fv_max", 6.0, "%", "scaled", "valve bias estimate saturation (faults up to 5 % are modelled)"),
+        Cal("fp_max", 25.0, "kPa", "scaled", "MAP bias estimate saturation (faults up to 20 kPa are modelled)"),
+        Cal("v_alt", 0.05, "%", "scaled", "valve tests: alternative |bias| of the CUSUM on the valve estimate"),
+        Cal("v_sigma", 0.01, "%", "scaled", "valve tests: standard deviation of the healthy valve estimate"),
+        Cal("v_h", 50.0, "-", "scaled", "valve CUSUM threshold (validation ROC, seed 0)"),
+        Cal("p_alt", 0.2, "kPa", "scaled", "pressure tests: alternative |bias| of the CUSUM on the MAP estimate"),
+        Cal("p_sigma", 0.05, "kPa", "scaled", "pressure tests: scale of the CUSUM on the MAP estimate"),
+        Cal("p_h", 50.0, "-", "scaled", "pressure CUSUM threshold (validation ROC, seed 0)"),
+    ),
     "lda": _section(
         # Owned by firmware_py/core/lda_detector.py (core) and lda_cal.py (file); see docs/data-driven.md.
         # idlemon train copies these into the calibration file's "detector" block; the monitor uses the file.

@@ -1,0 +1,603 @@
+"""Fault estimator: the valve bias [% opening] and the MAP sensor bias [kPa] estimated frame by frame, with decisions.
+
+``step(st, ist, cal, y1, y2, theta_cmd, tick) -> decision bits`` is the one entry (the same bits as model_fdi:
+D_VALVE, D_VALVE_LOW, D_PRESS, D_REJECTED, D_HOLD, D_SUSP). y1 = measured MAP [kPa], y2 = measured speed [rpm],
+theta_cmd = commanded IAC opening [%], tick = 5 ms frame counter. ``st`` (float32 or float64, ``STATE``), ``ist``
+(int64, ``ISTATE``), ``cal`` (the float type, ``CALIB``): flat arrays declared entry by entry below (name, type,
+unit, worst-case range with the saturation that enforces it). Derived constants (observer gains, the GLR's weight
+vector and templates) are computed once by ``make_cal``; a frame does multiplies, adds, one square root (the valve
+flow) and no division, allocation or exception.
+
+With the load torque unknown, (theta_cmd, MAP, speed) carry one analytical redundancy, the manifold equation
+(manifold.py): it does not contain the torque, so a load never enters the estimates except through model error.
+Both faults enter that one equation, so they cannot be told apart by structure; they are by their dynamics:
+
+  x = (pm, fv): manifold pressure and valve bias, y = pm + fp. The observer runs the nonlinear manifold equation
+  with the opening theta_cmd + fv_hat, the learned flow factor and an output injection l1 on the innovation
+  e = y1 - fp_hat - pm_hat; the valve bias is a slowly varying state, fv_hat += l2 Ts e. (l1, l2) put the
+  linearised loop's double pole at -omega.
+  A MAP bias appears in e in one frame in full; a valve bias cannot (it acts through the manifold, tau ~ 0.13 s).
+  1. jump test: a one-frame step of e above jump_gate that steps in and stops (the next frame's step below
+     jump_after of it: a valve ramp goes on) -> fp_hat takes it (decided one frame after it);
+  2. step GLR for the smaller steps: over a window of glr_pre + glr_post frames, the least-squares estimate of a
+     MAP step at the window's onset with a constant, a slope and the valve-onset template as nuisances:
+     A_p = sum w[j] e[j] with a weight vector fixed at make_cal; |A_p| > glr_z standard deviations and a fit
+     that leaves no more than noise (a misaligned valve onset leaves its ramp) -> fp_hat += A_p (the window and
+     the observer states corrected by the step's response);
+  3. what is left of a lasting innovation is taken by fv_hat: the valve bias.
+  While healthy and enabled, fv_hat is transferred slowly (tau_g) into the flow factor (an engine's own slow
+  drift); the transfer stops while a valve CUSUM statistic is above zero, so a fault stays in fv_hat.
+Decisions: two CUSUMs on fv_hat (more air D_VALVE / less air D_VALVE_LOW, alternatives +/- v_alt) and two on
+fp_hat (D_PRESS, alternatives +/- p_alt). The valve tests are suspended during load transients (the torque
+estimate off its slow mean, or the speed off the set point). The estimates themselves are the reported
+magnitudes (``estimates``). docs/estimator.md has the design, the arithmetic and the measurements.
+
+Bad input: rejected frames change nothing but their counter (input_check); after skipped ticks the observer
+re-anchors the speed and holds the tests for n_hold frames and the GLR for a full window; a gap above gap_reset
+restarts the observer (warm-up) and keeps the estimates and the CUSUM statistics.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+from idlemon.firmware.core import calibration as CAL
+from idlemon.firmware.core import cusum, manifold, uio
+from idlemon.firmware.core import input_check as IC
+from idlemon.firmware.core.layout import Layout
+
+_E = CAL.TABLE["estimator"]
+N_PRE = int(_E["glr_pre"].value)
+N_POST = int(_E["glr_post"].value)
+N_WIN = N_PRE + N_POST
+_KPA = 1000.0  # a bound no kPa quantity of this block reaches
+
+# ---- calibration (float) ----
+CALIB = Layout("fault estimator calibration")
+# the input check's constants first (input_check.CALIB, offsets 0 .. input_check.NC - 1)
+for _e in IC.CALIB.entries:
+    CALIB.add("ic_" + _e.name, _e.ctype, _e.unit, _e.lo, _e.hi, "input check: " + _e.doc)
+K_MF = CALIB.size  # the manifold model's constants (manifold.NC, manifold.fill)
+for _i in range(manifold.NC):
+    CALIB.add(f"mf_{_i}", "f", "-", -1e4, 1e4, "manifold model constant (manifold.py, C_* order)")
+K_P0 = CALIB.add("p0", "f", "kPa", 0.0, 100.0, "nominal manifold pressure")
+K_N0 = CALIB.add("n0", "f", "rpm", 0.0, 2000.0, "set-point speed")
+K_TH0 = CALIB.add("th0", "f", "%", 0.0, 15.0, "nominal IAC opening")
+K_TS = CALIB.add("ts", "f", "s", 0.001, 0.1, "frame period")
+K_L1 = CALIB.add("l1", "f", "1/s", 0.0, 100.0, "observer output injection on the innovation")
+K_L2TS = CALIB.add("l2ts", "f", "%/kPa", 0.0, 1.0, "valve-bias gain per frame, l2 Ts")
+K_A21 = CALIB.add("a21", "f", "rpm/(s*kPa)", 0.0, 1e4, "torque estimate: pressure -> speed rate")
+K_A22 = CALIB.add("a22", "f", "1/s", -10.0, 0.0, "torque estimate: speed pole")
+K_INV_E = CALIB.add("inv_e", "f", "Nm*s/rpm", -1.0, 0.0, "torque estimate: 1 / e")
+K_INV_TS = CALIB.add("inv_ts", "f", "1/s", 10.0, 1000.0, "1 / Ts")
+K_GATE = CALIB.add("jump_gate", "f", "kPa", 0.0, 10.0, "jump test: one-frame step")
+K_GATE2 = CALIB.add("jump_gate2", "f", "kPa", 0.0, 10.0, "jump test: the step's change from the frame before")
+K_AFTER = CALIB.add("jump_after", "f", "-", 0.0, 1.0, "jump test: next frame's step below this share")
+K_GLR_THR2 = CALIB.add("glr_thr2", "f", "kPa^2", 0.0, 100.0, "step GLR: (glr_z * sd of the step estimate)^2")
+K_FIT = CALIB.add("glr_fit", "f", "kPa^2", 0.0, 100.0, "step GLR: largest residual sum of squares of the fit")
+K_INV_L = CALIB.add("inv_l", "f", "-", 0.0, 1.0, "1 / window length")
+K_INV_L1 = CALIB.add("inv_l1", "f", "-", 0.0, 1.0, "1 / (window length - 1)")
+K_INV_TP01 = CALIB.add("inv_tp01", "f", "-", 0.0, 1.0, "1 / (tp_0 + tp_1): jump size from two innovations")
+K_QTP = CALIB.add("q_tp", "f", "-", 0.0, 1000.0, "energy of the step template about the window mean")
+K_RFV1 = CALIB.add("rfv1", "f", "%/kPa", -1.0, 1.0, "valve estimate after 1 frame of a unit MAP step")
+K_RPM1 = CALIB.add("rpm1", "f", "-", -1.0, 2.0, "pressure estimate after 1 frame of a unit MAP step")
+K_RFVW = CALIB.add("rfvw", "f", "%/kPa", -1.0, 1.0, "valve estimate after glr_post - 1 frames of a unit MAP step")
+K_RPMW = CALIB.add("rpmw", "f", "-", -1.0, 2.0, "pressure estimate after glr_post - 1 frames of a unit MAP step")
+K_ALPHA_G = CALIB.add("alpha_g", "f", "-", 0.0, 1.0, "per-frame share of fv_hat moved into the flow factor")
+K_KGV = CALIB.add("kgv", "f", "1/%", 0.0, 10.0, "flow factor per % of valve opening at the nominal point")
+K_ALPHA_TE = CALIB.add("alpha_te", "f", "-", 0.0, 1.0, "enable: torque low-pass factor")
+K_ALPHA_TS = CALIB.add("alpha_ts", "f", "-", 0.0, 1.0, "enable: torque slow-mean factor")
+K_T_GATE = CALIB.add("en_torque", "f", "Nm", 0.0, 100.0, "enable: torque off its slow mean")
+K_N_GATE = CALIB.add("en_speed", "f", "rpm", 0.0, 1000.0, "enable: speed off the set point")
+K_FV_MAX = CALIB.add("fv_max", "f", "%", 0.0, 15.0, "valve bias estimate saturation")
+K_FP_MAX = CALIB.add("fp_max", "f", "kPa", 0.0, 100.0, "MAP bias estimate saturation")
+K_N_GCAL = CALIB.add("n_gcal", "f", "frames", 1, 10000, "key-on flow-balance frames")
+K_N_WARM = CALIB.add("n_warm", "f", "frames", 1, 10000, "warm-up frames")
+K_N_HOLD = CALIB.add("n_hold", "f", "frames", 0, 10000, "hold after a short gap")
+K_GAP_RESET = CALIB.add("gap_reset", "f", "ticks", 1, 1e6, "gap that restarts the observer")
+K_N_SUSP = CALIB.add("n_susp", "f", "frames", 0, 1e5, "enable: hold after a transient")
+K_CV = CALIB.size  # four CUSUMs (cusum.NC each): valve up, valve low, pressure up, pressure low
+for _t in ("cv", "cvl", "cp", "cpl"):
+    for _n, _u in (("gain", "1/unit^2"), ("mid", "unit"), ("h", "-"), ("smax", "-")):
+        CALIB.add(f"{_t}_{_n}", "f", _u, -1e9, 1e9, f"CUSUM {_t}: {_n} (cusum.py)")
+K_CVL = K_CV + cusum.NC
+K_CP = K_CVL + cusum.NC
+K_CPL = K_CP + cusum.NC
+K_W = CALIB.size  # the step GLR's weight vector, oldest frame first
+for _j in range(N_WIN):
+    CALIB.add(f"w_{_j}", "f", "-", -10.0, 10.0, f"step GLR weight of window frame {_j}")
+K_TP = CALIB.size  # the innovation's response to a unit MAP step, frames 0 .. glr_post - 1 from the onset
+for _j in range(N_POST):
+    CALIB.add(f"tp_{_j}", "f", "-", -2.0, 2.0, f"innovation {_j} frames after a unit MAP step")
+NC = CALIB.size
+
+# ---- float state ----
+STATE = Layout("fault estimator state")
+for _e in ("y1", "y2", "th"):
+    STATE.add("in_" + _e, "f", "-", -math.inf, math.inf, "the last frame's input as received (rejected ones too)")
+F_PM = STATE.add("pm_hat", "f", "kPa", -45.0, 45.0, "manifold pressure estimate (deviation) for this tick; clamped")
+F_FV = STATE.add("fv_hat", "f", "%", -15.0, 15.0, "valve bias estimate; clamped to +/-fv_max")
+F_FP = STATE.add("fp_hat", "f", "kPa", -100.0, 100.0, "MAP bias estimate; clamped to +/-fp_max")
+F_G = STATE.add("gdev", "f", "-", -0.5, 0.5, "flow factor - 1 of the manifold model; clamped")
+F_E = STATE.add("e", "f", "kPa", -_KPA, _KPA, "innovation y1 - fp_hat - pm_hat of this frame; clamped to +/-50")
+F_ER = STATE.add("e_raw", "f", "kPa", -_KPA, _KPA, "y1 - pm_hat (before the MAP bias) of the last frame")
+F_RJ1 = STATE.add("rj1", "f", "kPa", -_KPA, _KPA, "one-frame step of e_raw, last frame")
+F_RJ2 = STATE.add("rj2", "f", "kPa", -_KPA, _KPA, "... the frame before")
+F_AP = STATE.add("a_p", "f", "kPa", -_KPA, _KPA, "step GLR: this frame's MAP step estimate")
+F_PCP = STATE.add("pc_prev", "f", "kPa", -150.0, 150.0, "last frame's corrected pressure (y1 - fp_hat, deviation)")
+F_NP = STATE.add("n_prev", "f", "rpm", -2000.0, 2000.0, "last frame's speed deviation")
+F_TRAW = STATE.add("t_raw", "f", "Nm", -300.0, 300.0, "torque estimate over the last frame; clamped")
+F_TE = STATE.add("t_e", "f", "Nm", -300.0, 300.0, "enable: torque estimate low-passed (tau_te)")
+F_TSLOW = STATE.add("t_slow", "f", "Nm", -300.0, 300.0, "enable: its slow mean (tau_ts)")
+F_SNUM = STATE.add("s_num", "f", "kPa/s", 0.0, 1e6, "key-on flow balance: sum of the port-flow term")
+F_SDEN = STATE.add("s_den", "f", "kPa/s", -1e6, 1e6, "key-on flow balance: sum of the valve-flow term")
+F_CV = STATE.size
+for _t in ("cv", "cvl", "cp", "cpl"):
+    STATE.add(_t, "f", "-", 0.0, 1e9, f"CUSUM statistic {_t}; clamped to [0, smax]")
+F_CVL = F_CV + 1
+F_CP = F_CV + 2
+F_CPL = F_CV + 3
+F_BUF = STATE.size
+for _j in range(N_WIN):
+    STATE.add(f"buf_{_j}", "f", "kPa", -50.0, 50.0, "step GLR: innovation ring buffer (clamped to +/-50)")
+NF = STATE.size
+
+# ---- integer state ----
+ISTATE = Layout("fault estimator integer state")
+I_IC = 0
+for _e in IC.STATE.entries:
+    ISTATE.add("ic_" + _e.name, _e.ctype, _e.unit, _e.lo, _e.hi, "input check: " + _e.doc)
+I_STARTED = ISTATE.add("started", "i32", "-", 0, 1, "1 once the first accepted frame started the observer")
+I_WARM = ISTATE.add("warm", "i32", "frame", 0, 10000, "warm-up frames left (tests held)")
+I_GCAL = ISTATE.add("gcal", "i32", "frame", 0, 10000, "key-on flow-balance frames left")
+I_HOLD = ISTATE.add("hold", "i32", "frame", 0, 10000, "frames the tests stay held after a gap")
+I_GHOLD = ISTATE.add("ghold", "i32", "frame", 0, 10000, "frames the step GLR stays held (window refilling)")
+I_IDX = ISTATE.add("idx", "i32", "-", 0, N_WIN - 1, "ring buffer: position of the oldest frame")
+I_SUSP = ISTATE.add("susp", "i32", "frame", 0, 1e5, "frames the valve test stays suspended")
+I_FIRST_V = ISTATE.add("first_v", "i32", "tick", -1, 2**31 - 1, "tick of the first D_VALVE (-1 = none)")
+I_FIRST_VL = ISTATE.add("first_vl", "i32", "tick", -1, 2**31 - 1, "tick of the first D_VALVE_LOW (-1 = none)")
+I_FIRST_P = ISTATE.add("first_p", "i32", "tick", -1, 2**31 - 1, "tick of the first D_PRESS (-1 = none)")
+I_N_JUMP = ISTATE.add("n_jump", "i32", "-", 0, 2**31 - 1, "MAP steps taken by the jump test; saturating")
+I_N_GLR = ISTATE.add("n_glr", "i32", "-", 0, 2**31 - 1, "MAP steps taken by the step GLR; saturating")
+I_N_RESTART = ISTATE.add("n_restart", "i32", "-", 0, 2**31 - 1, "observer restarts after a long gap; saturating")
+I_N_SUSP = ISTATE.add("n_susp", "i32", "frame", 0, 2**31 - 1, "frames the valve test was suspended; saturating")
+I_N_TESTED = ISTATE.add("n_tested", "i32", "frame", 0, 2**31 - 1, "frames the valve test ran; saturating")
+NI = ISTATE.size
+
+# ---- decision bits (as model_fdi) ----
+D_VALVE = 1
+D_PRESS = 2
+D_REJECTED = 4
+D_HOLD = 8
+D_VALVE_LOW = 16
+D_SUSP = 32
+
+FAULTS = ("valve", "pressure")
+
+
+def linear_point() -> dict[str, float]:
+    """The nonlinear manifold model's local linear part at the nominal point: pole a [1/s] and valve gain b
+    [kPa/(% s)], and the flow factor per % of opening (kgv)."""
+    v = CAL.TABLE["uio"]
+    g = lambda k: float(v[k].value)  # noqa: E731
+    th = g("th0")
+    q = th * th + g("thr_b") * th + g("thr_c")
+    return {"a": -g("c_port") * g("n0"), "b": g("c_thr") * (2.0 * th + g("thr_b")) / (2.0 * math.sqrt(q)),
+            "kgv": (2.0 * th + g("thr_b")) / (2.0 * q), "ts": g("ts")}  # fmt: skip
+
+
+def gains(omega: float | None = None) -> tuple[float, float]:
+    """(l1 [1/s], l2 [%/(kPa s)]) placing the linearised loop's double pole at -omega (l1 >= 0)."""
+    lp = linear_point()
+    w = float(_E["omega"].value) if omega is None else float(omega)
+    return max(0.0, 2.0 * w + lp["a"]), w * w / lp["b"]
+
+
+def _loop(l1: float, l2: float, n: int, valve: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The linearised discrete loop in step()'s order: innovation e[i] and states (pm_hat, fv_hat) after frame i
+    for a unit MAP step (valve=False) or a unit valve step (valve=True) at frame 0."""
+    lp = linear_point()
+    a, b, ts = lp["a"], lp["b"], lp["ts"]
+    cp = _zoh(ts * (-a + l1))
+    c0 = _zoh(ts * -a)
+    pm = fv = x = 0.0  # observer states, true pressure
+    e = np.zeros(n)
+    rpm = np.zeros(n + 1)
+    rfv = np.zeros(n + 1)
+    for i in range(n):
+        y = x + (0.0 if valve else 1.0)
+        e[i] = y - pm
+        fv += l2 * ts * e[i]
+        pm += ts * cp * (a * pm + b * fv + l1 * e[i])
+        if valve:
+            x += ts * c0 * (a * x + b)
+        rpm[i + 1], rfv[i + 1] = pm, fv
+    return e, rpm, rfv
+
+
+def _zoh(x: float) -> float:
+    return 1.0 - x * (0.5 - x / 6.0)
+
+
+def glr_design(l1: float, l2: float) -> dict:
+    """The step GLR's weight vector w (A_p = w . window, oldest frame first), its MAP-step template tp, the
+    variance factor ||w||^2 (var A_p = sigma_e^2 ||w||^2 for a white innovation) and the loop's state responses.
+
+    Regressors over the window: the MAP step's innovation response from frame N_PRE, the valve step's response
+    from the same frame, a constant and a slope. (Shifted valve templates would make the step unidentifiable:
+    two valve onsets of opposite sign one frame apart look like a step. A single valve onset misaligned with
+    the window is kept out by the guard on the valve estimate's movement instead.)"""
+    tp, rpm, rfv = _loop(l1, l2, N_POST, valve=False)
+    tv, _, _ = _loop(l1, l2, N_POST, valve=True)
+    j = np.arange(N_WIN)
+    step = np.zeros(N_WIN)
+    step[N_PRE:] = tp
+    valve = np.zeros(N_WIN)
+    valve[N_PRE:] = tv
+    x = np.column_stack([step, valve, np.ones(N_WIN), (j - 0.5 * (N_WIN - 1)) / N_WIN])
+    w = np.linalg.pinv(x)[0]
+    return {"w": w, "tp": tp, "var_factor": float(w @ w), "rpm": rpm, "rfv": rfv}
+
+
+def make_cal(dtype=np.float64, thresholds: dict[str, float] | None = None, fits: dict | None = None,
+             omega: float | None = None) -> np.ndarray:  # fmt: skip
+    """The constant array. thresholds (fault -> h) and fits (fault -> {alt, sigma}) override the table's."""
+    cal = np.zeros(NC, dtype=dtype)
+    cal[0:IC.NC] = IC.make_cal(dtype)
+    manifold.fill(cal, K_MF, "nonlinear")
+    m = uio.model_coefficients()
+    ts = m["ts"]
+    l1, l2 = gains(omega)
+    cal[K_P0], cal[K_N0], cal[K_TH0], cal[K_TS] = m["p0"], m["n0"], m["th0"], ts
+    cal[K_L1] = l1
+    cal[K_L2TS] = l2 * ts
+    cal[K_A21], cal[K_A22], cal[K_INV_E], cal[K_INV_TS] = m["a21"], m["a22"], 1.0 / m["e_t"], 1.0 / ts
+    g = lambda k: float(_E[k].value)  # noqa: E731
+    cal[K_GATE], cal[K_GATE2], cal[K_AFTER] = g("jump_gate"), g("jump_gate2"), g("jump_after")
+    d = glr_design(l1, l2)
+    cal[K_GLR_THR2] = (g("glr_z") * g("sigma_e")) ** 2 * d["var_factor"]
+    cal[K_FIT] = (1.0 + g("glr_fit")) * (N_WIN - 2) * g("sigma_e") ** 2
+    cal[K_INV_L] = 1.0 / N_WIN
+    cal[K_INV_L1] = 1.0 / (N_WIN - 1)
+    cal[K_INV_TP01] = 1.0 / (d["tp"][0] + d["tp"][1])
+    stp = np.zeros(N_WIN)
+    stp[N_PRE:] = d["tp"]
+    cal[K_QTP] = float(((stp - stp.mean()) ** 2).sum())
+    cal[K_RFV1], cal[K_RPM1] = d["rfv"][1], d["rpm"][1]
+    cal[K_RFVW], cal[K_RPMW] = d["rfv"][N_POST - 1], d["rpm"][N_POST - 1]
+    cal[K_W:K_W + N_WIN] = d["w"]
+    cal[K_TP:K_TP + N_POST] = d["tp"]
+    cal[K_ALPHA_G] = 1.0 - math.exp(-ts / g("tau_g"))
+    cal[K_KGV] = linear_point()["kgv"]
+    cal[K_ALPHA_TE] = 1.0 - math.exp(-ts / g("tau_te"))
+    cal[K_ALPHA_TS] = 1.0 - math.exp(-ts / g("tau_ts"))
+    cal[K_T_GATE], cal[K_N_GATE] = g("en_torque"), g("en_speed")
+    cal[K_FV_MAX], cal[K_FP_MAX] = g("fv_max"), g("fp_max")
+    cal[K_N_GCAL], cal[K_N_WARM], cal[K_N_HOLD], cal[K_GAP_RESET] = (
+        g("n_gcal"), g("n_warm"), g("n_hold"), g("gap_reset"))  # fmt: skip
+    cal[K_N_SUSP] = math.floor(g("en_hold_s") / ts + 0.5)
+    p = test_params()
+    for f, d_ in (fits or {}).items():
+        p[f].update(d_)
+    for f, h in (thresholds or {}).items():
+        p[f]["h"] = float(h)
+        if "smax" not in (fits or {}).get(f, {}):
+            p[f]["smax"] = 2.0 * float(h) if math.isfinite(h) else 1e9
+    for f, k_up, k_lo in (("valve", K_CV, K_CVL), ("pressure", K_CP, K_CPL)):
+        q = p[f]
+        h = q["h"] if math.isfinite(q["h"]) else 1e30
+        smax = max(q["smax"], h)
+        cal[k_up:k_up + cusum.NC] = cusum.make_cal(0.0, q["alt"], q["sigma"], h, smax, dtype)
+        cal[k_lo:k_lo + cusum.NC] = cusum.make_cal(0.0, -q["alt"], q["sigma"], h, smax, dtype)
+    return cal
+
+
+def test_params() -> dict[str, dict[str, float]]:
+    """The CUSUM parameters per fault from the table: alt, sigma, h, smax (= 2 h)."""
+    out = {}
+    for f, t in (("valve", "v"), ("pressure", "p")):
+        h = float(_E[f"{t}_h"].value)
+        out[f] = {"alt": float(_E[f"{t}_alt"].value), "sigma": float(_E[f"{t}_sigma"].value), "h": h,
+                  "smax": 2.0 * h}  # fmt: skip
+    return out
+
+
+def make_state(dtype=np.float64) -> tuple[np.ndarray, np.ndarray]:
+    st = np.zeros(NF, dtype=dtype)
+    ist = np.zeros(NI, dtype=np.int64)
+    reset(st, ist)
+    return st, ist
+
+
+@nb.njit(cache=True)
+def reset(st, ist):
+    """Power-on: no estimate, counters cleared; the observer starts on the next accepted frame."""
+    st[:] = 0
+    ist[:] = 0
+    IC.reset(ist[I_IC:I_IC + IC.NI])
+    ist[I_FIRST_V] = -1
+    ist[I_FIRST_VL] = -1
+    ist[I_FIRST_P] = -1
+
+
+@nb.njit(cache=True, inline="always")
+def _clamp(x, lim):
+    if x > lim:
+        return lim
+    if x < -lim:
+        return -lim
+    return x
+
+
+@nb.njit(cache=True, inline="always")
+def _bits(st, cal):
+    d = 0
+    if cusum.alarm_at(st, F_CV, cal, K_CV):
+        d |= D_VALVE
+    if cusum.alarm_at(st, F_CVL, cal, K_CVL):
+        d |= D_VALVE_LOW
+    if cusum.alarm_at(st, F_CP, cal, K_CP) or cusum.alarm_at(st, F_CPL, cal, K_CPL):
+        d |= D_PRESS
+    return d
+
+
+@nb.njit(cache=True, inline="always")
+def _sat_inc(ist, i):
+    if ist[i] < 2147483647:
+        ist[i] += 1
+
+
+@nb.njit(cache=True)
+def step(st, ist, cal, y1, y2, theta_cmd, tick):
+    """Process one frame; return the decision bits (module doc)."""
+    st[0] = y1
+    st[1] = y2
+    st[2] = theta_cmd
+    y1 = st[0]
+    y2 = st[1]
+    th = st[2]
+    status = IC.step_at(ist, I_IC, cal, 0, y1, y2, th, tick)
+    if status > IC.GAP:
+        return _bits(st, cal) | D_REJECTED
+    p = y1 - cal[K_P0]
+    n = y2 - cal[K_N0]
+    u = th - cal[K_TH0]
+    if ist[I_STARTED] == 0 or ist[I_IC + IC.I_GAP] > cal[K_GAP_RESET]:
+        return _start(st, ist, cal, p, n, u)
+    if status == IC.GAP:  # re-anchor: no difference across the gap; the GLR window refills
+        st[F_NP] = n
+        st[F_PCP] = p - st[F_FP]
+        st[F_ER] = p - st[F_PM]
+        st[F_RJ1] = p - p
+        st[F_RJ2] = p - p
+        st[F_PM] = _advance(st, cal, n, u, p - st[F_FP])
+        ist[I_HOLD] = np.int64(cal[K_N_HOLD])
+        ist[I_GHOLD] = N_WIN
+        return _bits(st, cal) | D_HOLD
+
+    # ---- innovation and the jump test (decided one frame after the step: it must stop) ----
+    pm = st[F_PM]
+    er = p - pm
+    rj = er - st[F_ER]
+    st[F_ER] = er
+    r1 = st[F_RJ1]
+    r2 = st[F_RJ2]
+    st[F_RJ2] = r1
+    st[F_RJ1] = rj
+    jump = False
+    if r1 > cal[K_GATE] and r1 - r2 > cal[K_GATE2] and rj < cal[K_AFTER] * r1 and -rj < cal[K_AFTER] * r1:
+        jump = True
+    elif r1 < -cal[K_GATE] and r1 - r2 < -cal[K_GATE2] and rj > cal[K_AFTER] * r1 and -rj > cal[K_AFTER] * r1:
+        jump = True
+    idx = ist[I_IDX]
+    if jump and ist[I_WARM] == 0:
+        # its size: the last two innovations against the mean of the window's older ones (not the one-frame
+        # difference, which carries the noise of two frames)
+        last = idx - 1 if idx > 0 else N_WIN - 1  # the previous frame's innovation had the step
+        base = er - er
+        for j in range(N_WIN):
+            if j != last:
+                base += st[F_BUF + j]
+        e_sum = st[F_BUF + last] + er - st[F_FP]
+        a = (e_sum - 2.0 * base * cal[K_INV_L1]) * cal[K_INV_TP01]
+        st[F_FP] = _clamp(st[F_FP] + a, cal[K_FP_MAX])
+        st[F_FV] -= a * cal[K_RFV1]  # the one frame the observer saw of it
+        pm = pm - a * cal[K_RPM1]
+        st[F_PM] = pm
+        st[F_BUF + last] -= a
+        st[F_RJ1] = p - p
+        _sat_inc(ist, I_N_JUMP)
+    e = _clamp(p - st[F_FP] - pm, 50.0)
+    st[F_E] = e
+
+    # ---- step GLR over the window (oldest frame at idx) ----
+    st[F_BUF + idx] = e
+    idx = idx + 1 if idx + 1 < N_WIN else 0
+    ist[I_IDX] = idx
+    ap = e - e
+    s1 = e - e
+    s2 = e - e
+    for j in range(N_WIN - idx):
+        b = st[F_BUF + idx + j]
+        ap += cal[K_W + j] * b
+        s1 += b
+        s2 += b * b
+    for j in range(idx):
+        b = st[F_BUF + j]
+        ap += cal[K_W + N_WIN - idx + j] * b
+        s1 += b
+        s2 += b * b
+    st[F_AP] = ap
+    rss = s2 - s1 * s1 * cal[K_INV_L] - ap * ap * cal[K_QTP]  # what the mean and the step leave
+    if ist[I_GHOLD] > 0:
+        ist[I_GHOLD] -= 1
+    elif ap * ap > cal[K_GLR_THR2] and ist[I_WARM] == 0 and rss < cal[K_FIT]:
+        st[F_FP] = _clamp(st[F_FP] + ap, cal[K_FP_MAX])
+        st[F_FV] -= ap * cal[K_RFVW]
+        st[F_PM] -= ap * cal[K_RPMW]
+        for i in range(N_POST):  # the window as if the step had been taken at its onset
+            k = idx + N_PRE + i
+            if k >= N_WIN:
+                k -= N_WIN
+            st[F_BUF + k] -= ap * cal[K_TP + i]
+        e = _clamp(p - st[F_FP] - st[F_PM], 50.0)
+        st[F_E] = e
+        _sat_inc(ist, I_N_GLR)
+
+    # ---- the valve bias, the pressure model one frame ahead ----
+    st[F_FV] = _clamp(st[F_FV] + cal[K_L2TS] * e, cal[K_FV_MAX])
+    pc = p - st[F_FP]
+    st[F_PM] = _clamp(_advance(st, cal, n, u, pc), 45.0)
+
+    # ---- torque estimate (crankshaft equation on the corrected pressure) and the enable conditions ----
+    dn = (n - st[F_NP]) * cal[K_INV_TS]
+    t_raw = _clamp((dn - cal[K_A21] * st[F_PCP] - cal[K_A22] * st[F_NP]) * cal[K_INV_E], 300.0)
+    st[F_TRAW] = t_raw
+    st[F_NP] = n
+    st[F_PCP] = _clamp(pc, 150.0)
+    st[F_TE] += cal[K_ALPHA_TE] * (t_raw - st[F_TE])
+    st[F_TSLOW] += cal[K_ALPHA_TS] * (st[F_TE] - st[F_TSLOW])
+    dt = st[F_TE] - st[F_TSLOW]
+    transient = dt > cal[K_T_GATE] or dt < -cal[K_T_GATE] or n > cal[K_N_GATE] or n < -cal[K_N_GATE]
+
+    # ---- warm-up: the key-on flow balance, then the observer settles ----
+    if ist[I_WARM] > 0:
+        if transient and ist[I_GCAL] > 0:  # the flow balance needs a quiet engine: start it again
+            ist[I_GCAL] = np.int64(cal[K_N_GCAL])
+            ist[I_WARM] = np.int64(cal[K_N_WARM])
+            st[F_SNUM] = p - p
+            st[F_SDEN] = p - p
+        ist[I_WARM] -= 1
+        if ist[I_GCAL] > 0:
+            st[F_SNUM] += manifold.factor_num_at(cal, K_MF, pc, n)
+            st[F_SDEN] += manifold.factor_den_at(cal, K_MF, pc, n, u)
+            ist[I_GCAL] -= 1
+            if ist[I_GCAL] == 0 and st[F_SDEN] > 0:
+                st[F_G] = _clamp(st[F_SNUM] / st[F_SDEN] - 1.0, 0.5)  # one division per key-on
+                st[F_FV] = p - p
+                st[F_PM] = pc
+                ist[I_GHOLD] = N_WIN
+        return _bits(st, cal) | D_HOLD
+    if ist[I_HOLD] > 0:
+        ist[I_HOLD] -= 1
+        return _bits(st, cal) | D_HOLD
+
+    # ---- decisions on the estimates ----
+    d = 0
+    fv = st[F_FV]
+    if transient:
+        ist[I_SUSP] = np.int64(cal[K_N_SUSP])
+    if ist[I_SUSP] > 0:
+        ist[I_SUSP] -= 1
+        _sat_inc(ist, I_N_SUSP)
+        d |= D_SUSP | (_bits(st, cal) & (D_VALVE | D_VALVE_LOW))
+    else:
+        _sat_inc(ist, I_N_TESTED)
+        if cusum.step_at(st, F_CV, cal, K_CV, fv):
+            d |= D_VALVE
+            if ist[I_FIRST_V] < 0:
+                ist[I_FIRST_V] = tick
+        if cusum.step_at(st, F_CVL, cal, K_CVL, fv):
+            d |= D_VALVE_LOW
+            if ist[I_FIRST_VL] < 0:
+                ist[I_FIRST_VL] = tick
+        if st[F_CV] <= np.float32(0.0) and st[F_CVL] <= np.float32(0.0):
+            dg = cal[K_ALPHA_G] * fv  # healthy: the engine's own slow drift goes into the flow factor
+            st[F_FV] = fv - dg
+            st[F_G] = _clamp(st[F_G] + cal[K_KGV] * dg, 0.5)
+    fp = st[F_FP]
+    if cusum.step_at(st, F_CP, cal, K_CP, fp) | cusum.step_at(st, F_CPL, cal, K_CPL, fp):
+        d |= D_PRESS
+        if ist[I_FIRST_P] < 0:
+            ist[I_FIRST_P] = tick
+    return d
+
+
+@nb.njit(cache=True, inline="always")
+def _advance(st, cal, n, u, pc):
+    """pm_hat one frame ahead: the manifold equation at the opening theta_cmd + fv_hat, injection l1 on pc."""
+    return manifold.advance_at(cal, K_MF, st[F_PM], n, u + st[F_FV], st[F_G], cal[K_L1], pc, cal[K_TS])
+
+
+@nb.njit(cache=True)
+def _start(st, ist, cal, p, n, u):
+    """The first accepted frame (a key-on: the flow factor from this frame, then from the flow balance), or the
+    first after a long gap (a restart: the estimates and the learned factor are kept)."""
+    if ist[I_STARTED] != 0:
+        _sat_inc(ist, I_N_RESTART)
+    else:
+        st[F_G] = _clamp(manifold.flow_factor_at(cal, K_MF, p, n, u), 0.5)
+        ist[I_GCAL] = np.int64(cal[K_N_GCAL])
+        st[F_SNUM] = p - p
+        st[F_SDEN] = p - p
+    ist[I_STARTED] = 1
+    pc = p - st[F_FP]
+    st[F_PM] = pc
+    st[F_ER] = p - pc
+    st[F_RJ1] = p - p
+    st[F_RJ2] = p - p
+    st[F_NP] = n
+    st[F_PCP] = pc
+    cu = cal[K_A21] * pc + cal[K_A22] * n  # the torque of a steady frame here
+    st[F_TE] = -cu * cal[K_INV_E]
+    st[F_TSLOW] = st[F_TE]
+    for j in range(N_WIN):
+        st[F_BUF + j] = p - p
+    ist[I_WARM] = np.int64(cal[K_N_WARM])
+    ist[I_HOLD] = 0
+    ist[I_SUSP] = 0
+    ist[I_GHOLD] = N_WIN
+    return _bits(st, cal) | D_HOLD
+
+
+@nb.njit(cache=True)
+def estimates(st, out):
+    """The reported magnitudes: out[0] valve bias [% opening, + = more air], out[1] MAP bias [kPa, + = reads
+    high], out[2] load/friction torque estimate [Nm, low-passed]."""
+    out[0] = st[F_FV]
+    out[1] = st[F_FP]
+    out[2] = st[F_TE]
+
+
+TELEMETRY = ("fv_hat_pct", "fp_hat_kpa", "t_hat_nm", "innovation_kpa", "glr_step_kpa", "cusum_valve", "h_valve",
+             "cusum_pressure", "h_pressure")  # fmt: skip
+
+
+@nb.njit(cache=True)
+def telemetry(out, i0, st, cal):
+    """Write the block's len(TELEMETRY) recorded values into out[i0:] (units in the names)."""
+    out[i0] = st[F_FV]
+    out[i0 + 1] = st[F_FP]
+    out[i0 + 2] = st[F_TE]
+    out[i0 + 3] = st[F_E]
+    out[i0 + 4] = st[F_AP]
+    out[i0 + 5] = max(st[F_CV], st[F_CVL])
+    out[i0 + 6] = cal[K_CV + cusum.C_H]
+    out[i0 + 7] = max(st[F_CP], st[F_CPL])
+    out[i0 + 8] = cal[K_CP + cusum.C_H]
+    return 0
+
+
+@nb.njit(cache=True)
+def run_frames(st, ist, cal, y1, y2, th, ticks, dec):
+    """Plain jitted loop, one step per frame (allocation test, speed benchmark)."""
+    for k in range(y1.shape[0]):
+        dec[k] = step(st, ist, cal, y1[k], y2[k], th[k], ticks[k])
+
+
+@nb.njit(cache=True)
+def run_trace(st, ist, cal, y1, y2, th, ticks, dec, out):
+    """Like run_frames, also copying (fv_hat, fp_hat, t_e, e, a_p, cv, cvl, cp, cpl) after each frame."""
+    for k in range(y1.shape[0]):
+        dec[k] = step(st, ist, cal, y1[k], y2[k], th[k], ticks[k])
+        out[k, 0] = st[F_FV]
+        out[k, 1] = st[F_FP]
+        out[k, 2] = st[F_TE]
+        out[k, 3] = st[F_E]
+        out[k, 4] = st[F_AP]
+        out[k, 5] = st[F_CV]
+        out[k, 6] = st[F_CVL]
+        out[k, 7] = st[F_CP]
+        out[k, 8] = st[F_CPL]
