@@ -17,7 +17,7 @@ from idlemon.simbench import scenarios as S
 
 from idlemon.errors import ConfigError
 
-METHODS = ("model", "lda", "all")
+METHODS = ("model", "lda", "estimator", "all")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -57,6 +57,10 @@ def _method(name: str, dtype=np.float64):
         except ImportError as exc:
             raise ConfigError("method", f"the lda method is not available ({exc})") from exc
         return LdaMethod()
+    if name == "estimator":
+        from idlemon.simbench.fdi_estimator import EstimatorMethod
+
+        return EstimatorMethod(dtype)
     raise ConfigError("method", f"unknown method {name!r}")
 
 
@@ -289,7 +293,7 @@ def run(args) -> int:
     sc = S.validation_test_set(seed=args.seed, n_runs=2 * n_half)
     val = sc.table[:args.n_val]
     test = sc.table[n_half:n_half + args.n_test]
-    names = ("model", "lda") if args.method == "all" else (args.method,)
+    names = ("model", "lda", "estimator") if args.method == "all" else (args.method,)
     from idlemon.simbench import populations
 
     pop = populations.get(args.population)
@@ -310,6 +314,9 @@ def run(args) -> int:
         m = _method(name)
         results[name] = evaluate(m, val, test, min(n_fit, args.n_val), args.chunk, not args.no_progress,
                                  args.float32)  # fmt: skip
+        if hasattr(m, "magnitudes"):  # the estimates 10 s after onset against the true sizes, test set
+            th = {f: results[name]["faults"][f]["threshold"] for f in E.FAULTS}
+            results[name]["magnitudes"] = _magnitudes(m, th, test, args.chunk)
         if pop_sc is not None:
             th = {f: results[name]["faults"][f]["threshold"] for f in E.FAULTS}
             first = rate_population(m, th, pop_sc, args.chunk, not args.no_progress)
@@ -329,6 +336,8 @@ def run(args) -> int:
             doc["float32"] = r["float32"]
         if "population" in r:
             doc["population"] = r["population"]
+        if "magnitudes" in r:
+            doc["magnitudes"] = r["magnitudes"]
     else:
         doc = {"method": "all", **doc, "methods": results, "paper": E.PAPER}
     if args.json:
@@ -340,6 +349,8 @@ def run(args) -> int:
                 print(_population_table(results[name]["population"], name))
             if results[name].get("step_ns_per_frame"):
                 print(f"step: {results[name]['step_ns_per_frame']:.1f} ns/frame (jitted loop, float64)")
+            if "magnitudes" in results[name]:
+                print(_magnitude_lines(results[name]["magnitudes"]))
             if "float32" in results[name]:
                 print(f"float32 core: {results[name]['float32']['runs_agreeing']:.2f} % of test runs with the same "
                       f"alarms within one frame")  # fmt: skip
@@ -355,6 +366,24 @@ def run(args) -> int:
             print(side_by_side(results, E.PAPER))
         print(f"total {total:.1f} s")
     return 0
+
+
+def _magnitudes(method, thresholds: dict, table: np.ndarray, chunk: int) -> dict:
+    from idlemon.simbench.fdi_estimator import magnitude_report
+
+    mags = [method.magnitudes(c, thresholds) for c in _chunks(table, chunk)]
+    return magnitude_report(np.concatenate(mags), table)
+
+
+def _magnitude_lines(rep: dict) -> str:
+    out = []
+    for f, r in rep.items():
+        if not r["n_runs"]:
+            continue
+        out.append(f"magnitude {f}: 10 s after onset, median |error| {r['median_abs_error']:.4f} {r['unit']} = "
+                   f"{r['median_rel_error_pct']:.2f} % of the size (p95 {r['p95_rel_error_pct']:.1f} %), "
+                   f"{r['n_runs']} test runs")  # fmt: skip
+    return "\n".join(out)
 
 
 def _jsonable(o):

@@ -168,6 +168,9 @@ TABLE: dict[str, dict[str, Cal]] = {
             "step GLR: ... and only when a step explains the window: the residual variance after the step and the "
             "window's mean at most (1 + this) sigma_e^2 (a valve onset misaligned with the window leaks into the "
             "step estimate, but leaves a ramp the step does not explain)"),
+        Cal("glr_dmean", 0.5, "-", "scaled",
+            "step GLR: ... and when the step also moved the window's mean (post minus pre, over the template's "
+            "mean) within this share of it (a valve onset late in the window leaks with the opposite sign)"),
         Cal("n_gcal", 20, "frames", "raw", "key-on: frames of the flow balance that set the flow factor"),
         Cal("n_warm", 40, "frames", "raw", "warm-up after a (re)start: tests held"),
         Cal("n_hold", 4, "frames", "raw", "tests held after a short gap (skipped ticks)"),
@@ -183,10 +186,10 @@ TABLE: dict[str, dict[str, Cal]] = {
         Cal("en_hold_s", 1.0, "s", "scaled", "... and this long after (the transient's tail)"),
         Cal("fv_max", 6.0, "%", "scaled", "valve bias estimate saturation (faults up to 5 % are modelled)"),
         Cal("fp_max", 25.0, "kPa", "scaled", "MAP bias estimate saturation (faults up to 20 kPa are modelled)"),
-        Cal("v_alt", 0.05, "%", "scaled", "valve tests: alternative |bias| of the CUSUM on the valve estimate"),
+        Cal("v_alt", 0.1, "%", "scaled", "valve tests: alternative |bias| of the CUSUM on the valve estimate"),
         Cal("v_sigma", 0.01, "%", "scaled", "valve tests: standard deviation of the healthy valve estimate"),
         Cal("v_h", 50.0, "-", "scaled", "valve CUSUM threshold (validation ROC, seed 0)"),
-        Cal("p_alt", 0.2, "kPa", "scaled", "pressure tests: alternative |bias| of the CUSUM on the MAP estimate"),
+        Cal("p_alt", 0.3, "kPa", "scaled", "pressure tests: alternative |bias| of the CUSUM on the MAP estimate"),
         Cal("p_sigma", 0.05, "kPa", "scaled", "pressure tests: scale of the CUSUM on the MAP estimate"),
         Cal("p_h", 50.0, "-", "scaled", "pressure CUSUM threshold (validation ROC, seed 0)"),
     ),

@@ -52,6 +52,8 @@ _E = CAL.TABLE["estimator"]
 N_PRE = int(_E["glr_pre"].value)
 N_POST = int(_E["glr_post"].value)
 N_WIN = N_PRE + N_POST
+if N_WIN % 4 or N_PRE < 2 or N_POST < 2:
+    raise ValueError(f"estimator.glr_pre + glr_post must be a multiple of 4 (the GLR sums four ways), got {N_WIN}")
 _KPA = 1000.0  # a bound no kPa quantity of this block reaches
 
 # ---- calibration (float) ----
@@ -81,6 +83,10 @@ K_INV_L = CALIB.add("inv_l", "f", "-", 0.0, 1.0, "1 / window length")
 K_INV_L1 = CALIB.add("inv_l1", "f", "-", 0.0, 1.0, "1 / (window length - 1)")
 K_INV_TP01 = CALIB.add("inv_tp01", "f", "-", 0.0, 1.0, "1 / (tp_0 + tp_1): jump size from two innovations")
 K_QTP = CALIB.add("q_tp", "f", "-", 0.0, 1000.0, "energy of the step template about the window mean")
+K_INV_PRE = CALIB.add("inv_pre", "f", "-", 0.0, 1.0, "1 / glr_pre")
+K_INV_POST = CALIB.add("inv_post", "f", "-", 0.0, 1.0, "1 / glr_post")
+K_INV_TPM = CALIB.add("inv_tpm", "f", "-", 0.0, 2.0, "1 / mean of the step template over glr_post frames")
+K_DMEAN = CALIB.add("glr_dmean", "f", "-", 0.0, 10.0, "step GLR: largest share of disagreement of the means")
 K_RFV1 = CALIB.add("rfv1", "f", "%/kPa", -1.0, 1.0, "valve estimate after 1 frame of a unit MAP step")
 K_RPM1 = CALIB.add("rpm1", "f", "-", -1.0, 2.0, "pressure estimate after 1 frame of a unit MAP step")
 K_RFVW = CALIB.add("rfvw", "f", "%/kPa", -1.0, 1.0, "valve estimate after glr_post - 1 frames of a unit MAP step")
@@ -139,9 +145,9 @@ for _t in ("cv", "cvl", "cp", "cpl"):
 F_CVL = F_CV + 1
 F_CP = F_CV + 2
 F_CPL = F_CV + 3
-F_BUF = STATE.size
-for _j in range(N_WIN):
-    STATE.add(f"buf_{_j}", "f", "kPa", -50.0, 50.0, "step GLR: innovation ring buffer (clamped to +/-50)")
+F_BUF = STATE.size  # each frame written twice, at i and i + N_WIN: the window is contiguous from the oldest
+for _j in range(2 * N_WIN):
+    STATE.add(f"buf_{_j}", "f", "kPa", -50.0, 50.0, "step GLR: innovation ring buffer, mirrored (clamped to +/-50)")
 NF = STATE.size
 
 # ---- integer state ----
@@ -260,6 +266,10 @@ def make_cal(dtype=np.float64, thresholds: dict[str, float] | None = None, fits:
     cal[K_GLR_THR2] = (g("glr_z") * g("sigma_e")) ** 2 * d["var_factor"]
     cal[K_FIT] = (1.0 + g("glr_fit")) * (N_WIN - 2) * g("sigma_e") ** 2
     cal[K_INV_L] = 1.0 / N_WIN
+    cal[K_INV_PRE] = 1.0 / N_PRE
+    cal[K_INV_POST] = 1.0 / N_POST
+    cal[K_INV_TPM] = 1.0 / float(d["tp"].mean())
+    cal[K_DMEAN] = g("glr_dmean")
     cal[K_INV_L1] = 1.0 / (N_WIN - 1)
     cal[K_INV_TP01] = 1.0 / (d["tp"][0] + d["tp"][1])
     stp = np.zeros(N_WIN)
@@ -392,7 +402,7 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
     elif r1 < -cal[K_GATE] and r1 - r2 < -cal[K_GATE2] and rj > cal[K_AFTER] * r1 and -rj > cal[K_AFTER] * r1:
         jump = True
     idx = ist[I_IDX]
-    if jump and ist[I_WARM] == 0:
+    if jump:
         # its size: the last two innovations against the mean of the window's older ones (not the one-frame
         # difference, which carries the noise of two frames)
         last = idx - 1 if idx > 0 else N_WIN - 1  # the previous frame's innovation had the step
@@ -407,33 +417,56 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
         pm = pm - a * cal[K_RPM1]
         st[F_PM] = pm
         st[F_BUF + last] -= a
+        st[F_BUF + N_WIN + last] -= a
         st[F_RJ1] = p - p
         _sat_inc(ist, I_N_JUMP)
+        if ist[I_GCAL] > 0:  # the flow balance so far had the bias in it: start it again
+            ist[I_GCAL] = np.int64(cal[K_N_GCAL])
+            ist[I_WARM] = np.int64(cal[K_N_WARM])
+            st[F_SNUM] = p - p
+            st[F_SDEN] = p - p
     e = _clamp(p - st[F_FP] - pm, 50.0)
     st[F_E] = e
 
     # ---- step GLR over the window (oldest frame at idx) ----
     st[F_BUF + idx] = e
+    st[F_BUF + N_WIN + idx] = e
     idx = idx + 1 if idx + 1 < N_WIN else 0
     ist[I_IDX] = idx
-    ap = e - e
-    s1 = e - e
-    s2 = e - e
-    for j in range(N_WIN - idx):
-        b = st[F_BUF + idx + j]
-        ap += cal[K_W + j] * b
-        s1 += b
-        s2 += b * b
-    for j in range(idx):
-        b = st[F_BUF + j]
-        ap += cal[K_W + N_WIN - idx + j] * b
-        s1 += b
-        s2 += b * b
+    o = F_BUF + idx  # the window, oldest frame first: st[o .. o + N_WIN)
+    a0 = e - e  # four partial sums: a short dependency chain
+    a1 = e - e
+    a2 = e - e
+    a3 = e - e
+    for j in range(0, N_WIN, 4):
+        a0 += cal[K_W + j] * st[o + j]
+        a1 += cal[K_W + j + 1] * st[o + j + 1]
+        a2 += cal[K_W + j + 2] * st[o + j + 2]
+        a3 += cal[K_W + j + 3] * st[o + j + 3]
+    ap = (a0 + a1) + (a2 + a3)
     st[F_AP] = ap
-    rss = s2 - s1 * s1 * cal[K_INV_L] - ap * ap * cal[K_QTP]  # what the mean and the step leave
+    consistent = False
+    if ap * ap > cal[K_GLR_THR2]:  # a candidate: does a step explain the window? (rare: computed only then)
+        s_pre = e - e
+        s_post = e - e
+        s2 = e - e
+        for j in range(N_WIN):
+            b = st[o + j]
+            s2 += b * b
+            if j < N_PRE:
+                s_pre += b
+            else:
+                s_post += b
+        s1 = s_pre + s_post
+        rss = s2 - s1 * s1 * cal[K_INV_L] - ap * ap * cal[K_QTP]  # what the mean and the step leave
+        # the step must also be what moved the window's mean: a valve onset late in the window leaks into ap
+        # with the sign opposite to the ramp it leaves
+        dmean = (s_post * cal[K_INV_POST] - s_pre * cal[K_INV_PRE]) * cal[K_INV_TPM] - ap
+        tol = cal[K_DMEAN] * ap if ap > 0 else -cal[K_DMEAN] * ap
+        consistent = rss < cal[K_FIT] and -tol < dmean < tol
     if ist[I_GHOLD] > 0:
         ist[I_GHOLD] -= 1
-    elif ap * ap > cal[K_GLR_THR2] and ist[I_WARM] == 0 and rss < cal[K_FIT]:
+    elif ap * ap > cal[K_GLR_THR2] and consistent:
         st[F_FP] = _clamp(st[F_FP] + ap, cal[K_FP_MAX])
         st[F_FV] -= ap * cal[K_RFVW]
         st[F_PM] -= ap * cal[K_RPMW]
@@ -441,7 +474,9 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
             k = idx + N_PRE + i
             if k >= N_WIN:
                 k -= N_WIN
-            st[F_BUF + k] -= ap * cal[K_TP + i]
+            c = ap * cal[K_TP + i]
+            st[F_BUF + k] -= c
+            st[F_BUF + N_WIN + k] -= c
         e = _clamp(p - st[F_FP] - st[F_PM], 50.0)
         st[F_E] = e
         _sat_inc(ist, I_N_GLR)
@@ -477,7 +512,10 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
             if ist[I_GCAL] == 0 and st[F_SDEN] > 0:
                 st[F_G] = _clamp(st[F_SNUM] / st[F_SDEN] - 1.0, 0.5)  # one division per key-on
                 st[F_FV] = p - p
-                st[F_PM] = pc
+                st[F_PM] = pc  # the observer again from here, on the new factor
+                st[F_ER] = st[F_FP]
+                st[F_RJ1] = p - p
+                st[F_RJ2] = p - p
                 ist[I_GHOLD] = N_WIN
         return _bits(st, cal) | D_HOLD
     if ist[I_HOLD] > 0:
@@ -543,7 +581,7 @@ def _start(st, ist, cal, p, n, u):
     cu = cal[K_A21] * pc + cal[K_A22] * n  # the torque of a steady frame here
     st[F_TE] = -cu * cal[K_INV_E]
     st[F_TSLOW] = st[F_TE]
-    for j in range(N_WIN):
+    for j in range(2 * N_WIN):
         st[F_BUF + j] = p - p
     ist[I_WARM] = np.int64(cal[K_N_WARM])
     ist[I_HOLD] = 0

@@ -1,0 +1,187 @@
+"""The fault estimator (firmware_py.core.fault_estimator) as a method of the shared FDI evaluation (fdi_eval).
+
+Its statistic per fault is the larger of the two CUSUMs on that fault's estimate (valve: fv_hat, pressure:
+fp_hat). fit() measures the healthy spread of the valve estimate on validation runs (the CUSUM's scale); the
+alternatives are the calibration table's (docs/estimator.md); the thresholds come from the shared ROC. Beside the
+rates, ``magnitudes`` reads both estimates 10 s after each fault's onset against the true sizes of the run.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+from idlemon.firmware.core import fault_estimator as FE
+from idlemon.simbench import fdi_eval as E
+from idlemon.simbench import scenarios as S
+
+_NO_ALARM = math.inf
+_SMAX_TUNING = 1e9  # no clamp while tuning: the envelopes must not saturate
+MAG_DELAY_S = 10.0  # the magnitudes are read this long after the onset
+
+
+class EstimatorMethod:
+    """Fault estimates (observer + jump test + step GLR) -> CUSUMs on the estimates."""
+
+    name = "estimator"
+
+    def __init__(self, dtype=np.float64):
+        self.dtype = dtype
+        self.fits = None  # fault -> {"sigma": ...} (None: the calibration table's)
+        self.samples = None
+
+    def cal(self, thresholds: dict | None) -> np.ndarray:
+        fits = {f: dict(d) for f, d in (self.fits or {}).items()}
+        h = {f: (_NO_ALARM if thresholds is None else thresholds[f]) for f in E.FAULTS}
+        for f in E.FAULTS:
+            fits.setdefault(f, {})
+            fits[f]["smax"] = _SMAX_TUNING if thresholds is None else 2.0 * h[f]
+        return FE.make_cal(self.dtype, thresholds=h, fits=fits)
+
+    def _run(self, chunk: E.Chunk, cal: np.ndarray, trace: bool):
+        n, k = chunk.y1.shape
+        first = np.empty((n, 2), np.int64)
+        pre = np.empty((n, 2))
+        win = np.empty((n, 2))
+        n_env = int(round(E.WINDOW_S / E.TS)) // E.ENV_STEP * 3
+        env = np.empty((n, 2, n_env))
+        pre_oth = np.empty((n, 2))
+        mag = np.empty((n, 2))
+        tv = np.empty((n if trace else 0, k))
+        y1, y2, th = (np.ascontiguousarray(a, dtype=self.dtype) for a in (chunk.y1, chunk.y2, chunk.theta))
+        mag_k = int(round(MAG_DELAY_S / E.TS))
+        run_batch(y1, y2, th, cal, chunk.onset_k, int(round(E.WINDOW_S / E.TS)), E.ENV_STEP, mag_k, first, pre,
+                  win, env, pre_oth, mag, tv)  # fmt: skip
+        return E.ChunkStats(pre, win, env, first, pre_oth), tv, mag
+
+    def fit(self, chunks) -> dict:
+        """The healthy spread of the valve estimate: frames after the warm-up and before any onset (and the
+        first 10 s of the run left out: the key-on flow balance settles), pooled over the chunks."""
+        cal = self.cal(None)
+        acc = []
+        rng = np.random.default_rng(0)
+        for chunk in chunks:
+            _, tv, _ = self._run(chunk, cal, trace=True)
+            n, k = tv.shape
+            kk = np.arange(k)[None, :]
+            first_on = np.where(chunk.onset_k >= 0, chunk.onset_k, k).min(axis=1)[:, None]
+            healthy = (kk >= int(round(1.0 / E.TS))) & (kk < first_on)
+            s = tv[healthy]
+            acc.append(rng.choice(s, size=min(s.size, 200_000), replace=False))
+        s = np.concatenate(acc)
+        sigma = float(np.sqrt(np.mean(s * s)))  # about zero: the transfer into the flow factor centres it
+        self.fits = {"valve": {"sigma": sigma}}
+        self.samples = {"valve": (s[:50_000], np.array([np.nan]))}
+        p = FE.test_params()
+        return {"valve": {"sigma": sigma, "mean": float(s.mean()), "alt": p["valve"]["alt"]},
+                "pressure": {"sigma": p["pressure"]["sigma"], "alt": p["pressure"]["alt"]}}  # fmt: skip
+
+    def statistics(self, chunk: E.Chunk, thresholds: dict | None) -> E.ChunkStats:
+        st, _, _ = self._run(chunk, self.cal(thresholds), trace=False)
+        return st
+
+    def magnitudes(self, chunk: E.Chunk, thresholds: dict) -> np.ndarray:
+        """[n, 2]: the valve estimate [%] and the MAP estimate [kPa] 10 s after each fault's onset (nan: no
+        onset, or the run ends sooner)."""
+        _, _, mag = self._run(chunk, self.cal(thresholds), trace=False)
+        return mag
+
+    def step_ns_per_frame(self, repeat: int = 20) -> float:
+        return step_ns_per_frame(self.dtype, repeat=repeat)
+
+
+def magnitude_report(mag: np.ndarray, table: np.ndarray) -> dict:
+    """Median absolute error of the estimates 10 s after onset, in units and in % of the true size, per fault."""
+    out = {}
+    for j, (f, col) in enumerate((("valve", S.COL_F_VALVE), ("pressure", S.COL_F_PRESS))):
+        ok = np.isfinite(mag[:, j])
+        true = table[ok, col]
+        err = np.abs(mag[ok, j] - true)
+        rel = 100.0 * err / np.abs(true)
+        out[f] = {"n_runs": int(ok.sum()),
+                  "median_abs_error": float(np.median(err)) if err.size else None,
+                  "median_rel_error_pct": float(np.median(rel)) if rel.size else None,
+                  "p95_rel_error_pct": float(np.percentile(rel, 95)) if rel.size else None,
+                  "unit": "%" if f == "valve" else "kPa"}  # fmt: skip
+    return out
+
+
+def step_ns_per_frame(dtype=np.float64, n_frames: int = 23600, repeat: int = 20) -> float:
+    """fault_estimator.step (input check included) in the jitted single-run loop, ns per frame (median)."""
+    import time
+
+    from idlemon.simbench import plant
+
+    b = plant.simulate_batch(S.named("fig3-faulty").table)
+    y1, y2, th = (np.ascontiguousarray(a[0, :n_frames], dtype=dtype) for a in (b.y1, b.y2, b.theta))
+    ticks = np.arange(y1.size, dtype=np.int64)
+    dec = np.empty(y1.size, np.int64)
+    cal = FE.make_cal(dtype)
+    st, ist = FE.make_state(dtype)
+    FE.run_frames(st, ist, cal, y1, y2, th, ticks, dec)
+    times = []
+    for _ in range(repeat):
+        FE.reset(st, ist)
+        t = time.perf_counter()
+        FE.run_frames(st, ist, cal, y1, y2, th, ticks, dec)
+        times.append(time.perf_counter() - t)
+    return 1e9 * float(np.median(times)) / y1.size
+
+
+# ---- the batch evaluation: the core's step over many runs, in parallel (the layout of fdi_model.run_batch) ----
+@nb.njit(cache=True, parallel=True)
+def run_batch(y1, y2, th, cal, onset_k, win_k, env_step, mag_k, first, pre, win, env, pre_oth, mag, trace_fv):
+    n_runs, n_k = y1.shape
+    n_env = env.shape[2]
+    for i in nb.prange(n_runs):
+        st = np.zeros(FE.NF, dtype=cal.dtype)
+        ist = np.zeros(FE.NI, dtype=np.int64)
+        _run_one(st, ist, cal, y1[i], y2[i], th[i], onset_k[i], win_k, env_step, mag_k, first[i], pre[i], win[i],
+                 env[i], pre_oth[i], mag[i], n_env, n_k, trace_fv, i)  # fmt: skip
+
+
+@nb.njit(cache=True)
+def _run_one(st, ist, cal, y1, y2, th, onset_k, win_k, env_step, mag_k, first, pre, win, env, pre_oth, mag, n_env,
+             n_k, trace_fv, i):  # fmt: skip
+    FE.reset(st, ist)
+    for j in range(2):
+        first[j] = -1
+        pre[j] = 0.0
+        win[j] = 0.0
+        pre_oth[j] = 0.0
+        mag[j] = np.nan
+        for m in range(n_env):
+            env[j, m] = 0.0
+    run_max = np.zeros(2)
+    keep = trace_fv.shape[0] > i
+    for k in range(n_k):
+        d = FE.step(st, ist, cal, y1[k], y2[k], th[k], k)
+        for j in range(2):
+            if j == 0:
+                s = max(st[FE.F_CV], st[FE.F_CVL])
+                bits = FE.D_VALVE | FE.D_VALVE_LOW
+            else:
+                s = max(st[FE.F_CP], st[FE.F_CPL])
+                bits = FE.D_PRESS
+            if first[j] < 0 and ((d & bits) != 0):
+                first[j] = k
+            oo = onset_k[1 - j]
+            if (oo < 0 or k < oo) and s > pre_oth[j]:
+                pre_oth[j] = s
+            ok = onset_k[j]
+            if ok < 0 or k < ok:
+                if s > pre[j]:
+                    pre[j] = s
+            else:
+                if k < ok + win_k and s > win[j]:
+                    win[j] = s
+                if s > run_max[j]:
+                    run_max[j] = s
+                q = k - ok
+                if q % env_step == 0 and q // env_step < n_env:
+                    env[j, q // env_step] = run_max[j]
+                if q == mag_k:
+                    mag[j] = st[FE.F_FV] if j == 0 else st[FE.F_FP]
+        if keep:
+            trace_fv[i, k] = st[FE.F_FV]
