@@ -187,11 +187,12 @@ TABLE: dict[str, dict[str, Cal]] = {
         Cal("fv_max", 6.0, "%", "scaled", "valve bias estimate saturation (faults up to 5 % are modelled)"),
         Cal("fp_max", 25.0, "kPa", "scaled", "MAP bias estimate saturation (faults up to 20 kPa are modelled)"),
         Cal("v_alt", 0.1, "%", "scaled", "valve tests: alternative |bias| of the CUSUM on the valve estimate"),
-        Cal("v_sigma", 0.01, "%", "scaled", "valve tests: standard deviation of the healthy valve estimate"),
-        Cal("v_h", 50.0, "-", "scaled", "valve CUSUM threshold (validation ROC, seed 0)"),
+        Cal("v_sigma", 0.0083635, "%", "scaled",
+            "valve tests: rms of the healthy valve estimate (fit: validation runs 0..249 of seed 0)"),
+        Cal("v_h", 427.07, "-", "scaled", "valve CUSUM threshold (validation ROC, seed 0, 1000 runs)"),
         Cal("p_alt", 0.3, "kPa", "scaled", "pressure tests: alternative |bias| of the CUSUM on the MAP estimate"),
         Cal("p_sigma", 0.05, "kPa", "scaled", "pressure tests: scale of the CUSUM on the MAP estimate"),
-        Cal("p_h", 50.0, "-", "scaled", "pressure CUSUM threshold (validation ROC, seed 0)"),
+        Cal("p_h", 395.29, "-", "scaled", "pressure CUSUM threshold (validation ROC, seed 0, 1000 runs)"),
     ),
     "lda": _section(
         # Owned by firmware_py/core/lda_detector.py (core) and lda_cal.py (file); see docs/data-driven.md.

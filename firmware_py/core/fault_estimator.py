@@ -498,12 +498,22 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
     transient = dt > cal[K_T_GATE] or dt < -cal[K_T_GATE] or n > cal[K_N_GATE] or n < -cal[K_N_GATE]
 
     # ---- warm-up: the key-on flow balance, then the observer settles ----
+    if transient and ist[I_GCAL] == 0 and ist[I_N_TESTED] == 0 and ist[I_N_RESTART] == 0:
+        # a transient that began inside the key-on flow balance and showed after it: take the balance again
+        ist[I_GCAL] = np.int64(cal[K_N_GCAL])
+        ist[I_WARM] = np.int64(cal[K_N_WARM])
+        st[F_SNUM] = p - p
+        st[F_SDEN] = p - p
     if ist[I_WARM] > 0:
-        if transient and ist[I_GCAL] > 0:  # the flow balance needs a quiet engine: start it again
-            ist[I_GCAL] = np.int64(cal[K_N_GCAL])
-            ist[I_WARM] = np.int64(cal[K_N_WARM])
-            st[F_SNUM] = p - p
-            st[F_SDEN] = p - p
+        if transient:
+            ist[I_SUSP] = np.int64(cal[K_N_SUSP])
+        if ist[I_SUSP] > 0:
+            ist[I_SUSP] -= 1
+            if ist[I_GCAL] > 0:  # the flow balance needs a quiet engine (en_hold_s after a transient): again
+                ist[I_GCAL] = np.int64(cal[K_N_GCAL])
+                ist[I_WARM] = np.int64(cal[K_N_WARM])
+                st[F_SNUM] = p - p
+                st[F_SDEN] = p - p
         ist[I_WARM] -= 1
         if ist[I_GCAL] > 0:
             st[F_SNUM] += manifold.factor_num_at(cal, K_MF, pc, n)
