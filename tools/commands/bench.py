@@ -16,6 +16,8 @@ BENCHES = {
     "fdi": ("idlemon.simbench.bench_fdi", "FDI evaluation as in the paper: ROC-tuned thresholds, rates on test runs"),
     "robustness": ("idlemon.simbench.bench_robustness", "robustness soak: fuzzed frames, gaps, floods, SIGKILLs"),
     "campaign": ("idlemon.simbench.campaign.bench", "campaign engine: Dask overhead, 1 vs 2 workers, memory"),
+    "estimator": ("idlemon.simbench.estimator_campaign",
+                  "the fault estimator beside the paper's methods: detection against fault size, false alarms"),
 }
 
 
