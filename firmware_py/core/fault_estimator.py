@@ -122,8 +122,10 @@ NC = CALIB.size
 # ---- float state ----
 STATE = Layout("fault estimator state")
 for _e in ("y1", "y2", "th"):
-    STATE.add("in_" + _e, "f", "-", -math.inf, math.inf, "the last frame's input as received (rejected ones too)")
-F_PM = STATE.add("pm_hat", "f", "kPa", -45.0, 45.0, "manifold pressure estimate (deviation) for this tick; clamped")
+    STATE.add("in_" + _e, "f", "-", -math.inf, math.inf,
+              "the last frame's input as received, in the float type (rejected ones too: NaN possible)")
+F_PM = STATE.add("pm_hat", "f", "kPa", -40.0, 105.0,
+                 "manifold pressure estimate (deviation) for this tick; clamped (accepted MAP - bias range)")
 F_FV = STATE.add("fv_hat", "f", "%", -15.0, 15.0, "valve bias estimate; clamped to +/-fv_max")
 F_FP = STATE.add("fp_hat", "f", "kPa", -100.0, 100.0, "MAP bias estimate; clamped to +/-fp_max")
 F_G = STATE.add("gdev", "f", "-", -0.5, 0.5, "flow factor - 1 of the manifold model; clamped")
@@ -137,7 +139,7 @@ F_NP = STATE.add("n_prev", "f", "rpm", -2000.0, 2000.0, "last frame's speed devi
 F_TRAW = STATE.add("t_raw", "f", "Nm", -300.0, 300.0, "torque estimate over the last frame; clamped")
 F_TE = STATE.add("t_e", "f", "Nm", -300.0, 300.0, "enable: torque estimate low-passed (tau_te)")
 F_TSLOW = STATE.add("t_slow", "f", "Nm", -300.0, 300.0, "enable: its slow mean (tau_ts)")
-F_SNUM = STATE.add("s_num", "f", "kPa/s", 0.0, 1e6, "key-on flow balance: sum of the port-flow term")
+F_SNUM = STATE.add("s_num", "f", "kPa/s", -1e6, 1e6, "key-on flow balance: sum of the port-flow term")
 F_SDEN = STATE.add("s_den", "f", "kPa/s", -1e6, 1e6, "key-on flow balance: sum of the valve-flow term")
 F_CV = STATE.size
 for _t in ("cv", "cvl", "cp", "cpl"):
@@ -342,6 +344,15 @@ def _clamp(x, lim):
 
 
 @nb.njit(cache=True, inline="always")
+def _clamp2(x, lo, hi):
+    if x > hi:
+        return x - x + hi
+    if x < lo:
+        return x - x + lo
+    return x
+
+
+@nb.njit(cache=True, inline="always")
 def _bits(st, cal):
     d = 0
     if cusum.alarm_at(st, F_CV, cal, K_CV):
@@ -416,8 +427,9 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
         st[F_FV] -= a * cal[K_RFV1]  # the one frame the observer saw of it
         pm = pm - a * cal[K_RPM1]
         st[F_PM] = pm
-        st[F_BUF + last] -= a
-        st[F_BUF + N_WIN + last] -= a
+        b = _clamp(st[F_BUF + last] - a, 50.0)
+        st[F_BUF + last] = b
+        st[F_BUF + N_WIN + last] = b
         st[F_RJ1] = p - p
         _sat_inc(ist, I_N_JUMP)
         if ist[I_GCAL] > 0:  # the flow balance so far had the bias in it: start it again
@@ -474,9 +486,9 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
             k = idx + N_PRE + i
             if k >= N_WIN:
                 k -= N_WIN
-            c = ap * cal[K_TP + i]
-            st[F_BUF + k] -= c
-            st[F_BUF + N_WIN + k] -= c
+            b = _clamp(st[F_BUF + k] - ap * cal[K_TP + i], 50.0)
+            st[F_BUF + k] = b
+            st[F_BUF + N_WIN + k] = b
         e = _clamp(p - st[F_FP] - st[F_PM], 50.0)
         st[F_E] = e
         _sat_inc(ist, I_N_GLR)
@@ -484,7 +496,7 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
     # ---- the valve bias, the pressure model one frame ahead ----
     st[F_FV] = _clamp(st[F_FV] + cal[K_L2TS] * e, cal[K_FV_MAX])
     pc = p - st[F_FP]
-    st[F_PM] = _clamp(_advance(st, cal, n, u, pc), 45.0)
+    st[F_PM] = _clamp2(_advance(st, cal, n, u, pc), -40.0, 105.0)
 
     # ---- torque estimate (crankshaft equation on the corrected pressure) and the enable conditions ----
     dn = (n - st[F_NP]) * cal[K_INV_TS]
@@ -522,7 +534,7 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
             if ist[I_GCAL] == 0 and st[F_SDEN] > 0:
                 st[F_G] = _clamp(st[F_SNUM] / st[F_SDEN] - 1.0, 0.5)  # one division per key-on
                 st[F_FV] = p - p
-                st[F_PM] = pc  # the observer again from here, on the new factor
+                st[F_PM] = _clamp2(pc, -40.0, 105.0)  # the observer again from here, on the new factor
                 st[F_ER] = st[F_FP]
                 st[F_RJ1] = p - p
                 st[F_RJ2] = p - p
@@ -582,8 +594,8 @@ def _start(st, ist, cal, p, n, u):
         st[F_SDEN] = p - p
     ist[I_STARTED] = 1
     pc = p - st[F_FP]
-    st[F_PM] = pc
-    st[F_ER] = p - pc
+    st[F_PM] = _clamp2(pc, -40.0, 105.0)
+    st[F_ER] = p - st[F_PM]
     st[F_RJ1] = p - p
     st[F_RJ2] = p - p
     st[F_NP] = n
