@@ -369,15 +369,22 @@ def run(args) -> int:
 
 
 def _magnitudes(method, thresholds: dict, table: np.ndarray, chunk: int) -> dict:
-    from idlemon.simbench.fdi_estimator import magnitude_report
+    from idlemon.simbench.fdi_estimator import both_faults_report, magnitude_report
 
-    mags = [method.magnitudes(c, thresholds) for c in _chunks(table, chunk)]
-    return magnitude_report(np.concatenate(mags), table)
+    res = [method.magnitudes(c, thresholds) for c in _chunks(table, chunk)]
+    rep = magnitude_report(np.concatenate([r[0] for r in res]), table)
+    rep["both_faults"] = both_faults_report(np.concatenate([r[1] for r in res]), E.onset_frames(table, P.T_KEEP_S))
+    return rep
 
 
 def _magnitude_lines(rep: dict) -> str:
     out = []
     for f, r in rep.items():
+        if f == "both_faults":
+            if r["n_runs"]:
+                out.append(f"both faults in a run: {r['n_correct']} of {r['n_runs']} = {r['correct_pct']:.2f} % with "
+                           "each named by its own test within 5 s of its onset and neither before")  # fmt: skip
+            continue
         if not r["n_runs"]:
             continue
         out.append(f"magnitude {f}: 10 s after onset, median |error| {r['median_abs_error']:.4f} {r['unit']} = "

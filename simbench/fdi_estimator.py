@@ -81,11 +81,11 @@ class EstimatorMethod:
         st, _, _ = self._run(chunk, self.cal(thresholds), trace=False)
         return st
 
-    def magnitudes(self, chunk: E.Chunk, thresholds: dict) -> np.ndarray:
-        """[n, 2]: the valve estimate [%] and the MAP estimate [kPa] 10 s after each fault's onset (nan: no
-        onset, or the run ends sooner)."""
-        _, _, mag = self._run(chunk, self.cal(thresholds), trace=False)
-        return mag
+    def magnitudes(self, chunk: E.Chunk, thresholds: dict) -> tuple[np.ndarray, np.ndarray]:
+        """([n, 2] the valve estimate [%] and the MAP estimate [kPa] 10 s after each fault's onset (nan: no
+        onset, or the run ends sooner), [n, 2] the first alarm frames)."""
+        st, _, mag = self._run(chunk, self.cal(thresholds), trace=False)
+        return mag, st.first
 
     def step_ns_per_frame(self, repeat: int = 20) -> float:
         return step_ns_per_frame(self.dtype, repeat=repeat)
@@ -105,6 +105,18 @@ def magnitude_report(mag: np.ndarray, table: np.ndarray) -> dict:
                   "p95_rel_error_pct": float(np.percentile(rel, 95)) if rel.size else None,
                   "unit": "%" if f == "valve" else "kPa"}  # fmt: skip
     return out
+
+
+def both_faults_report(first: np.ndarray, onset: np.ndarray) -> dict:
+    """Runs with both faults: both named, each by its own detector at or after its own onset and within 5 s of
+    it, and neither named before its onset (a MAP bias taken as the valve, or the reverse, fails this)."""
+    both = (onset >= 0).all(axis=1)
+    w = int(round(E.WINDOW_S / E.TS))
+    ok = both.copy()
+    for j in range(2):
+        ok &= (first[:, j] >= onset[:, j]) & (first[:, j] <= onset[:, j] + w)
+    return {"n_runs": int(both.sum()), "n_correct": int(ok.sum()),
+            "correct_pct": 100.0 * ok.sum() / both.sum() if both.any() else None}  # fmt: skip
 
 
 def step_ns_per_frame(dtype=np.float64, n_frames: int = 23600, repeat: int = 20) -> float:
