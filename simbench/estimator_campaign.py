@@ -231,13 +231,14 @@ def _text(doc: dict) -> str:
                 md = fd["methods"][m]
                 mdf = md["min_detectable"]
                 cert = md["min_detectable_certified"]
-                lines.append(f"  minimum detectable, {NAMES[m]}: "
-                             + ("none" if mdf is None else f"{mdf:g} {fd['unit']} ({mdf / fd['paper_size']:.3g} x paper)")
-                             + ", certified " + ("none" if cert is None else f"{cert:g}"))  # fmt: skip
+                size = "none" if mdf is None else f"{mdf:g} {fd['unit']} ({mdf / fd['paper_size']:.3g} x paper)"
+                lines.append(f"  minimum detectable, {NAMES[m]}: {size}, certified "
+                             + ("none" if cert is None else f"{cert:g}"))  # fmt: skip
     if "false_alarm" in doc:
         fa = doc["false_alarm"]
         lines.append(f"false alarms: {fa['runs']} healthy runs ({fa['monitored_hours']:.0f} engine-hours, "
-                     f"{fa['stalled_runs']} stalled) [{fa['seconds']:.0f} s]; runs with an alarm, % [exact 95 %]")  # fmt: skip
+                     f"{fa['stalled_runs']} stalled) [{fa['seconds']:.0f} s]; runs with an alarm, "
+                     "% [exact 95 %]")  # fmt: skip
         for m in METHODS:
             cells = []
             for k in ("valve", "pressure", "either"):
