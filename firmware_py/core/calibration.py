@@ -157,9 +157,9 @@ TABLE: dict[str, dict[str, Cal]] = {
             "innovation noise of the MAP reading against the observer, healthy (validation seed 0)"),
         Cal("jump_gate", 0.27, "kPa", "scaled",
             "one-frame step of the innovation the engine cannot make (6 sigma): a MAP bias step ..."),
-        Cal("jump_gate2", 0.2, "kPa", "scaled", "... that steps in (its change from the frame before above this) ..."),
-        Cal("jump_after", 0.5, "-", "scaled",
-            "... and stops: the next frame's step below this share of it (a valve fault's ramp continues)"),
+        Cal("jump_quiet", 0.6, "-", "scaled",
+            "... with quiet frames around it: the one-frame steps before it and the two after it add up to less "
+            "than this share of it (a valve fault's ramp, even with noise that makes a staircase of it, moves them)"),
         Cal("glr_pre", 20, "frames", "raw", "step GLR: frames before the hypothesised onset in its window"),
         Cal("glr_post", 20, "frames", "raw", "step GLR: frames from the hypothesised onset (the decision lag)"),
         Cal("glr_z", 6.0, "sigma", "scaled",
@@ -171,6 +171,9 @@ TABLE: dict[str, dict[str, Cal]] = {
         Cal("glr_dmean", 0.5, "-", "scaled",
             "step GLR: ... and when the step also moved the window's mean (post minus pre, over the template's "
             "mean) within this share of it (a valve onset late in the window leaks with the opposite sign)"),
+        Cal("glr_slope", 0.5, "-", "scaled",
+            "step GLR: ... and when the window after the onset is flat: its least-squares change, less the step "
+            "template's own, within this share of the step (a valve onset is a ramp there)"),
         Cal("n_gcal", 20, "frames", "raw", "key-on: frames of the flow balance that set the flow factor"),
         Cal("n_warm", 40, "frames", "raw", "warm-up after a (re)start: tests held"),
         Cal("n_hold", 4, "frames", "raw", "tests held after a short gap (skipped ticks)"),
@@ -194,7 +197,7 @@ TABLE: dict[str, dict[str, Cal]] = {
         Cal("v_h", 430.64, "-", "scaled", "valve CUSUM threshold (validation ROC, seed 0, 1000 runs)"),
         Cal("p_alt", 0.3, "kPa", "scaled", "pressure tests: alternative |bias| of the CUSUM on the MAP estimate"),
         Cal("p_sigma", 0.05, "kPa", "scaled", "pressure tests: scale of the CUSUM on the MAP estimate"),
-        Cal("p_h", 395.29, "-", "scaled", "pressure CUSUM threshold (validation ROC, seed 0, 1000 runs)"),
+        Cal("p_h", 394.68, "-", "scaled", "pressure CUSUM threshold (validation ROC, seed 0, 1000 runs)"),
     ),
     "lda": _section(
         # Owned by firmware_py/core/lda_detector.py (core) and lda_cal.py (file); see docs/data-driven.md.

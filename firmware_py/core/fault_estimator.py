@@ -17,8 +17,9 @@ Both faults enter that one equation, so they cannot be told apart by structure; 
   e = y1 - fp_hat - pm_hat; the valve bias is a slowly varying state, fv_hat += l2 Ts e. (l1, l2) put the
   linearised loop's double pole at -omega.
   A MAP bias appears in e in one frame in full; a valve bias cannot (it acts through the manifold, tau ~ 0.13 s).
-  1. jump test: a one-frame step of e above jump_gate that steps in and stops (the next frame's step below
-     jump_after of it: a valve ramp goes on) -> fp_hat takes it (decided one frame after it);
+  1. jump test: a one-frame step of e above jump_gate with quiet frames around it (the one-frame steps before
+     it and the two after add up to less than jump_quiet of it: a valve ramp moves them too) -> fp_hat takes it
+     (decided two frames after it);
   2. step GLR for the smaller steps: over a window of glr_pre + glr_post frames, the least-squares estimate of a
      MAP step at the window's onset with a constant, a slope and the valve-onset template as nuisances:
      A_p = sum w[j] e[j] with a weight vector fixed at make_cal; |A_p| > glr_z standard deviations and a fit
@@ -75,20 +76,25 @@ K_A22 = CALIB.add("a22", "f", "1/s", -10.0, 0.0, "torque estimate: speed pole")
 K_INV_E = CALIB.add("inv_e", "f", "Nm*s/rpm", -1.0, 0.0, "torque estimate: 1 / e")
 K_INV_TS = CALIB.add("inv_ts", "f", "1/s", 10.0, 1000.0, "1 / Ts")
 K_GATE = CALIB.add("jump_gate", "f", "kPa", 0.0, 10.0, "jump test: one-frame step")
-K_GATE2 = CALIB.add("jump_gate2", "f", "kPa", 0.0, 10.0, "jump test: the step's change from the frame before")
-K_AFTER = CALIB.add("jump_after", "f", "-", 0.0, 1.0, "jump test: next frame's step below this share")
+K_AFTER = CALIB.add("jump_quiet", "f", "-", 0.0, 1.0, "jump test: the steps before and after, share of it")
 K_GLR_THR2 = CALIB.add("glr_thr2", "f", "kPa^2", 0.0, 100.0, "step GLR: (glr_z * sd of the step estimate)^2")
 K_FIT = CALIB.add("glr_fit", "f", "kPa^2", 0.0, 100.0, "step GLR: largest residual sum of squares of the fit")
 K_INV_L = CALIB.add("inv_l", "f", "-", 0.0, 1.0, "1 / window length")
-K_INV_L1 = CALIB.add("inv_l1", "f", "-", 0.0, 1.0, "1 / (window length - 1)")
-K_INV_TP01 = CALIB.add("inv_tp01", "f", "-", 0.0, 1.0, "1 / (tp_0 + tp_1): jump size from two innovations")
-K_QTP = CALIB.add("q_tp", "f", "-", 0.0, 1000.0, "energy of the step template about the window mean")
+K_INV_L2 = CALIB.add("inv_l2", "f", "-", 0.0, 1.0, "1 / (window length - 2)")
+K_INV_TP012 = CALIB.add("inv_tp012", "f", "-", 0.0, 1.0, "1 / (tp_0 + tp_1 + tp_2): jump size from three innovations")
+K_INV_QTP = CALIB.add("inv_q_tp", "f", "-", 0.0, 1000.0, "1 / energy of the step template about the window mean")
+K_MSTP = CALIB.add("m_stp", "f", "-", 0.0, 1.0, "mean of the step template over the whole window")
 K_INV_PRE = CALIB.add("inv_pre", "f", "-", 0.0, 1.0, "1 / glr_pre")
 K_INV_POST = CALIB.add("inv_post", "f", "-", 0.0, 1.0, "1 / glr_post")
 K_INV_TPM = CALIB.add("inv_tpm", "f", "-", 0.0, 2.0, "1 / mean of the step template over glr_post frames")
 K_DMEAN = CALIB.add("glr_dmean", "f", "-", 0.0, 10.0, "step GLR: largest share of disagreement of the means")
-K_RFV1 = CALIB.add("rfv1", "f", "%/kPa", -1.0, 1.0, "valve estimate after 1 frame of a unit MAP step")
-K_RPM1 = CALIB.add("rpm1", "f", "-", -1.0, 2.0, "pressure estimate after 1 frame of a unit MAP step")
+K_CPOST = CALIB.add("c_post", "f", "frames", 0.0, 1000.0, "(glr_post - 1) / 2: the centre of the window after the onset")
+K_SLOPE_W = CALIB.add("slope_w", "f", "1/frame", 0.0, 1.0,
+                      "(glr_post - 1) / sum (i - c_post)^2: least-squares change over the window after the onset")
+K_TPD = CALIB.add("tp_drop", "f", "-", -1.0, 1.0, "tp_last - tp_0: the step template's own change over it")
+K_GLR_SLOPE = CALIB.add("glr_slope", "f", "-", 0.0, 10.0, "step GLR: largest change after the onset, share of the step")
+K_RFV2 = CALIB.add("rfv2", "f", "%/kPa", -1.0, 1.0, "valve estimate after 2 frames of a unit MAP step")
+K_RPM2 = CALIB.add("rpm2", "f", "-", -1.0, 2.0, "pressure estimate after 2 frames of a unit MAP step")
 K_RFVW = CALIB.add("rfvw", "f", "%/kPa", -1.0, 1.0, "valve estimate after glr_post - 1 frames of a unit MAP step")
 K_RPMW = CALIB.add("rpmw", "f", "-", -1.0, 2.0, "pressure estimate after glr_post - 1 frames of a unit MAP step")
 K_ALPHA_G = CALIB.add("alpha_g", "f", "-", 0.0, 1.0, "per-frame share of fv_hat moved into the flow factor")
@@ -133,6 +139,7 @@ F_E = STATE.add("e", "f", "kPa", -_KPA, _KPA, "innovation y1 - fp_hat - pm_hat o
 F_ER = STATE.add("e_raw", "f", "kPa", -_KPA, _KPA, "y1 - pm_hat (before the MAP bias) of the last frame")
 F_RJ1 = STATE.add("rj1", "f", "kPa", -_KPA, _KPA, "one-frame step of e_raw, last frame")
 F_RJ2 = STATE.add("rj2", "f", "kPa", -_KPA, _KPA, "... the frame before")
+F_RJ3 = STATE.add("rj3", "f", "kPa", -_KPA, _KPA, "... and the one before that")
 F_AP = STATE.add("a_p", "f", "kPa", -_KPA, _KPA, "step GLR: this frame's MAP step estimate")
 F_PCP = STATE.add("pc_prev", "f", "kPa", -150.0, 150.0, "last frame's corrected pressure (y1 - fp_hat, deviation)")
 F_NP = STATE.add("n_prev", "f", "rpm", -2000.0, 2000.0, "last frame's speed deviation")
@@ -263,7 +270,7 @@ def make_cal(dtype=np.float64, thresholds: dict[str, float] | None = None, fits:
     cal[K_L2TS] = l2 * ts
     cal[K_A21], cal[K_A22], cal[K_INV_E], cal[K_INV_TS] = m["a21"], m["a22"], 1.0 / m["e_t"], 1.0 / ts
     g = lambda k: float(_E[k].value)  # noqa: E731
-    cal[K_GATE], cal[K_GATE2], cal[K_AFTER] = g("jump_gate"), g("jump_gate2"), g("jump_after")
+    cal[K_GATE], cal[K_AFTER] = g("jump_gate"), g("jump_quiet")
     d = glr_design(l1, l2)
     cal[K_GLR_THR2] = (g("glr_z") * g("sigma_e")) ** 2 * d["var_factor"]
     cal[K_FIT] = (1.0 + g("glr_fit")) * (N_WIN - 2) * g("sigma_e") ** 2
@@ -272,12 +279,18 @@ def make_cal(dtype=np.float64, thresholds: dict[str, float] | None = None, fits:
     cal[K_INV_POST] = 1.0 / N_POST
     cal[K_INV_TPM] = 1.0 / float(d["tp"].mean())
     cal[K_DMEAN] = g("glr_dmean")
-    cal[K_INV_L1] = 1.0 / (N_WIN - 1)
-    cal[K_INV_TP01] = 1.0 / (d["tp"][0] + d["tp"][1])
+    ii = np.arange(N_POST) - 0.5 * (N_POST - 1)
+    cal[K_CPOST] = 0.5 * (N_POST - 1)
+    cal[K_SLOPE_W] = (N_POST - 1) / float((ii * ii).sum())
+    cal[K_TPD] = d["tp"][-1] - d["tp"][0]
+    cal[K_GLR_SLOPE] = g("glr_slope")
+    cal[K_INV_L2] = 1.0 / (N_WIN - 2)
+    cal[K_INV_TP012] = 1.0 / (d["tp"][0] + d["tp"][1] + d["tp"][2])
     stp = np.zeros(N_WIN)
     stp[N_PRE:] = d["tp"]
-    cal[K_QTP] = float(((stp - stp.mean()) ** 2).sum())
-    cal[K_RFV1], cal[K_RPM1] = d["rfv"][1], d["rpm"][1]
+    cal[K_INV_QTP] = 1.0 / float(((stp - stp.mean()) ** 2).sum())
+    cal[K_MSTP] = float(stp.mean())
+    cal[K_RFV2], cal[K_RPM2] = d["rfv"][2], d["rpm"][2]
     cal[K_RFVW], cal[K_RPMW] = d["rfv"][N_POST - 1], d["rpm"][N_POST - 1]
     cal[K_W:K_W + N_WIN] = d["w"]
     cal[K_TP:K_TP + N_POST] = d["tp"]
@@ -393,44 +406,51 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
         st[F_ER] = p - st[F_PM]
         st[F_RJ1] = p - p
         st[F_RJ2] = p - p
+        st[F_RJ3] = p - p
         st[F_PM] = _advance(st, cal, n, u, p - st[F_FP])
         ist[I_HOLD] = np.int64(cal[K_N_HOLD])
         ist[I_GHOLD] = N_WIN
         return _bits(st, cal) | D_HOLD
 
-    # ---- innovation and the jump test (decided one frame after the step: it must stop) ----
+    # ---- innovation and the jump test (decided two frames after the step: it must stand alone) ----
     pm = st[F_PM]
     er = p - pm
     rj = er - st[F_ER]
     st[F_ER] = er
     r1 = st[F_RJ1]
     r2 = st[F_RJ2]
+    r3 = st[F_RJ3]
+    st[F_RJ3] = r2
     st[F_RJ2] = r1
     st[F_RJ1] = rj
-    jump = False
-    if r1 > cal[K_GATE] and r1 - r2 > cal[K_GATE2] and rj < cal[K_AFTER] * r1 and -rj < cal[K_AFTER] * r1:
-        jump = True
-    elif r1 < -cal[K_GATE] and r1 - r2 < -cal[K_GATE2] and rj > cal[K_AFTER] * r1 and -rj > cal[K_AFTER] * r1:
-        jump = True
+    # the candidate is two frames old (r2): large, with quiet frames before it and after it (a valve ramp, even
+    # with noise that makes a staircase of it, moves the frames around its steps too)
+    a2 = r2 if r2 > 0 else -r2
+    q = (r3 if r3 > 0 else -r3) + (r1 if r1 > 0 else -r1) + (rj if rj > 0 else -rj)
+    jump = a2 > cal[K_GATE] and q < cal[K_AFTER] * a2
     idx = ist[I_IDX]
     if jump:
-        # its size: the last two innovations against the mean of the window's older ones (not the one-frame
-        # difference, which carries the noise of two frames)
-        last = idx - 1 if idx > 0 else N_WIN - 1  # the previous frame's innovation had the step
+        # its size: its own and the two later innovations against the mean of the window's older ones (not the
+        # one-frame difference, which carries the noise of two frames)
+        l1 = idx - 1 if idx > 0 else N_WIN - 1  # the last frame
+        l2 = l1 - 1 if l1 > 0 else N_WIN - 1  # the step's frame
         base = er - er
         for j in range(N_WIN):
-            if j != last:
+            if j != l1 and j != l2:
                 base += st[F_BUF + j]
-        e_sum = st[F_BUF + last] + er - st[F_FP]
-        a = (e_sum - 2.0 * base * cal[K_INV_L1]) * cal[K_INV_TP01]
+        e_sum = st[F_BUF + l2] + st[F_BUF + l1] + er - st[F_FP]
+        a = (e_sum - 3.0 * base * cal[K_INV_L2]) * cal[K_INV_TP012]
         st[F_FP] = _clamp(st[F_FP] + a, cal[K_FP_MAX])
-        st[F_FV] -= a * cal[K_RFV1]  # the one frame the observer saw of it
-        pm = pm - a * cal[K_RPM1]
+        st[F_FV] -= a * cal[K_RFV2]  # the two frames the observer saw of it
+        pm = pm - a * cal[K_RPM2]
         st[F_PM] = pm
-        b = _clamp(st[F_BUF + last] - a, 50.0)
-        st[F_BUF + last] = b
-        st[F_BUF + N_WIN + last] = b
+        for ll, tpi in ((l2, 0), (l1, 1)):
+            b = _clamp(st[F_BUF + ll] - a * cal[K_TP + tpi], 50.0)
+            st[F_BUF + ll] = b
+            st[F_BUF + N_WIN + ll] = b
         st[F_RJ1] = p - p
+        st[F_RJ2] = p - p
+        st[F_RJ3] = p - p
         _sat_inc(ist, I_N_JUMP)
         if ist[I_GCAL] > 0:  # the flow balance so far had the bias in it: start it again
             ist[I_GCAL] = np.int64(cal[K_N_GCAL])
@@ -461,6 +481,8 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
     if ap * ap > cal[K_GLR_THR2]:  # a candidate: does a step explain the window? (rare: computed only then)
         s_pre = e - e
         s_post = e - e
+        s_slope = e - e
+        s_tp = e - e
         s2 = e - e
         for j in range(N_WIN):
             b = st[o + j]
@@ -469,13 +491,19 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
                 s_pre += b
             else:
                 s_post += b
+                s_slope += (j - N_PRE - cal[K_CPOST]) * b
+                s_tp += cal[K_TP + j - N_PRE] * b
         s1 = s_pre + s_post
-        rss = s2 - s1 * s1 * cal[K_INV_L] - ap * ap * cal[K_QTP]  # what the mean and the step leave
+        c = s_tp - s1 * cal[K_MSTP]  # the least-squares fit of a mean and the step alone: what it leaves
+        rss = s2 - s1 * s1 * cal[K_INV_L] - c * c * cal[K_INV_QTP]
         # the step must also be what moved the window's mean: a valve onset late in the window leaks into ap
         # with the sign opposite to the ramp it leaves
         dmean = (s_post * cal[K_INV_POST] - s_pre * cal[K_INV_PRE]) * cal[K_INV_TPM] - ap
         tol = cal[K_DMEAN] * ap if ap > 0 else -cal[K_DMEAN] * ap
-        consistent = rss < cal[K_FIT] and -tol < dmean < tol
+        # and the window after the onset must be flat as a step's (a valve onset's ramp is not)
+        drift = s_slope * cal[K_SLOPE_W] - ap * cal[K_TPD]
+        tol_s = cal[K_GLR_SLOPE] * ap if ap > 0 else -cal[K_GLR_SLOPE] * ap
+        consistent = rss < cal[K_FIT] and -tol < dmean < tol and -tol_s < drift < tol_s
     if ist[I_GHOLD] > 0:
         ist[I_GHOLD] -= 1
     elif ap * ap > cal[K_GLR_THR2] and consistent:
@@ -538,6 +566,7 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
                 st[F_ER] = st[F_FP]
                 st[F_RJ1] = p - p
                 st[F_RJ2] = p - p
+                st[F_RJ3] = p - p
                 ist[I_GHOLD] = N_WIN
         return _bits(st, cal) | D_HOLD
     if ist[I_HOLD] > 0:
@@ -598,6 +627,7 @@ def _start(st, ist, cal, p, n, u):
     st[F_ER] = p - st[F_PM]
     st[F_RJ1] = p - p
     st[F_RJ2] = p - p
+    st[F_RJ3] = p - p
     st[F_NP] = n
     st[F_PCP] = pc
     cu = cal[K_A21] * pc + cal[K_A22] * n  # the torque of a steady frame here
