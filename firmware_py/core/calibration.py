@@ -176,9 +176,6 @@ TABLE: dict[str, dict[str, Cal]] = {
             "template's own, within this share of the step (a valve onset is a ramp there)"),
         Cal("n_gcal", 20, "frames", "raw", "key-on: frames of the flow balance that set the flow factor"),
         Cal("n_warm", 40, "frames", "raw", "warm-up after a (re)start: tests held"),
-        Cal("redo_s", 1.0, "s", "scaled",
-            "key-on: a load transient within this much valve testing after the flow balance takes the balance "
-            "again once quiet (the valve estimate has not settled on the balance's factor yet)"),
         Cal("n_hold", 4, "frames", "raw", "tests held after a short gap (skipped ticks)"),
         Cal("gap_reset", 40, "ticks", "raw", "gap above which the observer restarts"),
         Cal("tau_g", 20.0, "s", "scaled",
@@ -197,7 +194,7 @@ TABLE: dict[str, dict[str, Cal]] = {
         Cal("v_alt", 0.1, "%", "scaled", "valve tests: alternative |bias| of the CUSUM on the valve estimate"),
         Cal("v_sigma", 0.0083292, "%", "scaled",
             "valve tests: rms of the healthy valve estimate (fit: validation runs 0..249 of seed 0)"),
-        Cal("v_h", 430.1, "-", "scaled", "valve CUSUM threshold (validation ROC, seed 0, 1000 runs)"),
+        Cal("v_h", 430.64, "-", "scaled", "valve CUSUM threshold (validation ROC, seed 0, 1000 runs)"),
         Cal("p_alt", 0.3, "kPa", "scaled", "pressure tests: alternative |bias| of the CUSUM on the MAP estimate"),
         Cal("p_sigma", 0.05, "kPa", "scaled", "pressure tests: scale of the CUSUM on the MAP estimate"),
         Cal("p_h", 394.68, "-", "scaled", "pressure CUSUM threshold (validation ROC, seed 0, 1000 runs)"),

@@ -110,7 +110,6 @@ K_N_WARM = CALIB.add("n_warm", "f", "frames", 1, 10000, "warm-up frames")
 K_N_HOLD = CALIB.add("n_hold", "f", "frames", 0, 10000, "hold after a short gap")
 K_GAP_RESET = CALIB.add("gap_reset", "f", "ticks", 1, 1e6, "gap that restarts the observer")
 K_N_SUSP = CALIB.add("n_susp", "f", "frames", 0, 1e5, "enable: hold after a transient")
-K_N_REDO = CALIB.add("n_redo", "f", "frames", 0, 1e5, "key-on: tested frames within which a transient redoes the balance")
 K_CV = CALIB.size  # four CUSUMs (cusum.NC each): valve up, valve low, pressure up, pressure low
 for _t in ("cv", "cvl", "cp", "cpl"):
     for _n, _u in (("gain", "1/unit^2"), ("mid", "unit"), ("h", "-"), ("smax", "-")):
@@ -304,7 +303,6 @@ def make_cal(dtype=np.float64, thresholds: dict[str, float] | None = None, fits:
     cal[K_N_GCAL], cal[K_N_WARM], cal[K_N_HOLD], cal[K_GAP_RESET] = (
         g("n_gcal"), g("n_warm"), g("n_hold"), g("gap_reset"))  # fmt: skip
     cal[K_N_SUSP] = math.floor(g("en_hold_s") / ts + 0.5)
-    cal[K_N_REDO] = math.floor(g("redo_s") / ts + 0.5)
     p = test_params()
     for f, d_ in (fits or {}).items():
         p[f].update(d_)
@@ -540,9 +538,8 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
     transient = dt > cal[K_T_GATE] or dt < -cal[K_T_GATE] or n > cal[K_N_GATE] or n < -cal[K_N_GATE]
 
     # ---- warm-up: the key-on flow balance, then the observer settles ----
-    if transient and ist[I_GCAL] == 0 and ist[I_N_TESTED] < cal[K_N_REDO] and ist[I_N_RESTART] == 0:
-        # a transient that began inside the key-on flow balance or just after it (before the valve estimate
-        # settled on the balance's factor): take the balance again once quiet
+    if transient and ist[I_GCAL] == 0 and ist[I_N_TESTED] == 0 and ist[I_N_RESTART] == 0:
+        # a transient that began inside the key-on flow balance and showed after it: take the balance again
         ist[I_GCAL] = np.int64(cal[K_N_GCAL])
         ist[I_WARM] = np.int64(cal[K_N_WARM])
         st[F_SNUM] = p - p

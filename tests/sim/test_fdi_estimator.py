@@ -33,7 +33,7 @@ def test_batch_statistics_equal_the_core_step_run_by_run():
     b = plant.simulate_batch(table)
     chunk = E.Chunk(b.t, b.y1, b.y2, b.theta, E.onset_frames(table, b.t[0]), table)
     m = EstimatorMethod()
-    th = {"valve": 430.1, "pressure": 394.68}
+    th = {"valve": 430.64, "pressure": 394.68}
     st = m.statistics(chunk, th)
     cal = m.cal(th)
     for i in range(table.shape[0]):
