@@ -88,7 +88,7 @@ K_INV_PRE = CALIB.add("inv_pre", "f", "-", 0.0, 1.0, "1 / glr_pre")
 K_INV_POST = CALIB.add("inv_post", "f", "-", 0.0, 1.0, "1 / glr_post")
 K_INV_TPM = CALIB.add("inv_tpm", "f", "-", 0.0, 2.0, "1 / mean of the step template over glr_post frames")
 K_DMEAN = CALIB.add("glr_dmean", "f", "-", 0.0, 10.0, "step GLR: largest share of disagreement of the means")
-K_CPOST = CALIB.add("c_post", "f", "frames", 0.0, 1000.0, "(glr_post - 1) / 2: the centre of the window after the onset")
+K_CPOST = CALIB.add("c_post", "f", "frames", 0.0, 1000.0, "(glr_post - 1) / 2: centre of the window after the onset")
 K_SLOPE_W = CALIB.add("slope_w", "f", "1/frame", 0.0, 1.0,
                       "(glr_post - 1) / sum (i - c_post)^2: least-squares change over the window after the onset")
 K_TPD = CALIB.add("tp_drop", "f", "-", -1.0, 1.0, "tp_last - tp_0: the step template's own change over it")
