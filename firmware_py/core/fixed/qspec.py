@@ -1,0 +1,252 @@
+"""Q-format specification of the fixed-point model-based detector, declared once (docs/porting.md prints it).
+
+Every quantity is an int32 holding value / LSB. The LSBs are the CAN signals' resolutions times a power of two
+(so a raw signal becomes a state value by a left shift, exactly) or plain powers of two:
+
+    P  pressure      0.01 kPa * 2**-16   (1.53e-7 kPa, int32 range +/-327.68 kPa)
+    N  speed         0.25 rpm * 2**-14   (1.53e-5 rpm, +/-32768 rpm)
+    U  IAC opening   0.001 % * 2**-16    (1.53e-8 %, +/-32.77 %)
+    ...
+
+Arithmetic rules (the one rounding rule, the saturation rule, the accumulators) are in docs/porting.md
+("Fixed point"); ``mulr`` in model_fdi_q is the only rounding operation.
+
+A coefficient c used as y = c x is stored as a mantissa m = round_half_up(c * LSB_x / LSB_y * 2**sh) with its own
+shift sh, fixed at build time from the coefficient's declared fixed-point bound cmax (not from its value):
+sh = floor(log2((2**30 - 1) / (cmax * LSB_x / LSB_y))), so |m| <= 2**30 for every |c| <= cmax; the term is
+(x m + 2**(sh - 1)) >> sh in int64 (|x m| < 2**61). ``make_cal`` refuses a coefficient above its cmax.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from idlemon.firmware.core import csem
+from idlemon.firmware.core import model_fdi as M
+from idlemon.firmware.core.layout import Layout
+
+
+@dataclass(frozen=True)
+class Fmt:
+    name: str
+    lsb: float  # value of one LSB in the unit
+    unit: str
+    text: str  # the LSB as written in the tables
+    doc: str
+
+    @property
+    def full_scale(self) -> float:
+        return (2**31 - 1) * self.lsb
+
+
+FORMATS: dict[str, Fmt] = {}
+
+
+def _fmt(name, lsb, unit, text, doc):
+    FORMATS[name] = Fmt(name, lsb, unit, text, doc)
+    return FORMATS[name]
+
+
+RAW_P = _fmt("RAW_P", 0.01, "kPa", "0.01", "MAP as on the bus (u16, 0.01 kPa)")
+RAW_N = _fmt("RAW_N", 0.25, "rpm", "0.25", "engine speed as on the bus (s16, 0.25 rpm)")
+RAW_U = _fmt("RAW_U", 0.001, "%", "0.001", "IAC command as on the bus (u16, 0.001 %)")
+P = _fmt("P", 0.01 * 2.0**-16, "kPa", "0.01 * 2^-16", "pressures: raw << 16")
+N = _fmt("N", 0.25 * 2.0**-14, "rpm", "0.25 * 2^-14", "speeds: raw << 14")
+U = _fmt("U", 0.001 * 2.0**-16, "%", "0.001 * 2^-16", "IAC openings: raw << 16")
+U8 = _fmt("U8", 0.001 * 2.0**-8, "%", "0.001 * 2^-8", "valve opening inside the square root (U >> 8, rounded)")
+T = _fmt("T", 2.0**-16, "Nm", "2^-16", "torques (Q15.16)")
+G = _fmt("G", 2.0**-30, "-", "2^-30", "flow factor - 1 (Q1.30)")
+X = _fmt("X", 2.0**-30, "-", "2^-30", "the ZOH series' x and its polynomial (Q1.30)")
+S = _fmt("S", 2.0**-16, "-", "2^-16", "CUSUM statistics (Q15.16)")
+R = _fmt("R", 0.01 * 2.0**-12, "kPa/s", "0.01 * 2^-12", "manifold pressure rates")
+SUM = _fmt("SUM", 0.01 * 2.0**-6, "kPa/s", "0.01 * 2^-6", "cold-start flow sums over 50 frames")
+NP = _fmt("NP", 0.25 * 0.01 * 2.0**-3, "rpm*kPa", "0.0025 * 2^-3", "speed times pressure (port flow): (N P) >> 27")
+NP_SHIFT = 27  # (N value * P value) >> 27 is in NP: 2**-14 * 2**-16 * 2**27 = 2**-3
+assert abs(N.lsb * P.lsb * 2.0**NP_SHIFT - NP.lsb) < 1e-18
+
+# ---- the state: the float core's layout (same names, same offsets), each entry in one format ----
+_STATE_FMT = {
+    "in_y1": RAW_P, "in_y2": RAW_N, "in_th": RAW_U,
+    "uio_z": P, "uio_p_prev": P, "uio_n_prev": N, "uio_t_raw": T, "uio_t_f": T, "uio_p_u": P, "uio_g": G,
+    "smo_pm": P, "smo_pm_prev": P, "smo_n_hat": N, "smo_v": N, "smo_r_n": N, "smo_g": G,
+    "cv_s": S, "cp_s": S, "b_hat": P, "base": N, "r_p": P, "r_n": N, "r_j": P, "r_pb": P, "r_v": N,
+    "pm_hat": P, "n_hat": N, "t_hat": T, "rp_off": P, "l_base": N, "l_rp_off": P, "cvl_s": S, "cpl_s": S,
+    "rj_prev": P, "t_e": T, "t_slow": T, "g_dev": G, "l_g_dev": G, "s_port": SUM, "s_thr": SUM, "g_rest": G,
+}  # fmt: skip
+_RAW_RANGE = {"in_y1": (0, 65535), "in_y2": (-32768, 32767), "in_th": (0, 65535)}  # the signals' integer types
+
+
+@dataclass(frozen=True)
+class QEntry:
+    name: str
+    fmt: Fmt
+    lo: float  # physical range (the float core's declaration)
+    hi: float
+    doc: str
+
+
+def _q_lo(x: float, f: Fmt) -> int:
+    return math.floor(x / f.lsb)
+
+
+def _q_hi(x: float, f: Fmt) -> int:
+    return math.ceil(x / f.lsb)
+
+
+QSTATE = Layout("fixed-point model-based detector state (int32 values of the float state, same offsets)")
+QENTRIES: list[QEntry] = []
+for _e in M.STATE.entries:
+    _f = _STATE_FMT[_e.name]
+    if _e.name in _RAW_RANGE:
+        _lo, _hi = _RAW_RANGE[_e.name]
+        QSTATE.add(_e.name, "i32", _f.unit, _lo, _hi, _e.doc + " (the raw signal)")
+        QENTRIES.append(QEntry(_e.name, _f, _lo * _f.lsb, _hi * _f.lsb, _e.doc))
+        continue
+    QSTATE.add(_e.name, "i32", _f.unit, _q_lo(_e.lo, _f), _q_hi(_e.hi, _f), _e.doc)
+    QENTRIES.append(QEntry(_e.name, _f, _e.lo, _e.hi, _e.doc))
+NQ = QSTATE.size
+assert QSTATE.names() == M.STATE.names()
+
+
+# ---- coefficients: value, input and output formats, the fixed-point bound that sets the shift ----
+@dataclass(frozen=True)
+class Coef:
+    name: str
+    fin: Fmt
+    fout: Fmt
+    cmax: float  # |value| bound of the fixed-point build (make_cal refuses more)
+    unit: str
+    doc: str
+
+    @property
+    def ratio(self) -> float:
+        return self.fin.lsb / self.fout.lsb
+
+    @property
+    def shift(self) -> int:
+        return math.floor(math.log2((2**30 - 1) / (self.cmax * self.ratio)))
+
+    def mantissa(self, value: float) -> int:
+        return csem.round_half_up(value * self.ratio * 2.0**self.shift)
+
+    def lsb(self) -> float:
+        """The coefficient's resolution in its own unit."""
+        return 1.0 / (self.ratio * 2.0**self.shift)
+
+
+COEFS: dict[str, Coef] = {}
+
+
+def _c(name, fin, fout, cmax, unit, doc):
+    COEFS[name] = Coef(name, fin, fout, cmax, unit, doc)
+    if COEFS[name].shift < 1:
+        raise ValueError(f"coefficient {name}: shift {COEFS[name].shift} < 1")
+
+
+_c("u_ts_a21", P, N, 16.0, "rpm/kPa", "UIO: Ts a21 (2.10)")
+_c("u_ts_a22", N, N, 0.0625, "-", "UIO: Ts a22 (-1.67e-3)")
+_c("u_inv_ts_e", N, T, 16.0, "Nm/rpm", "UIO: 1 / (Ts e) (-1.65)")
+_c("u_alpha_t", T, T, 1.0, "-", "UIO: display low-pass (0.0488)")
+_c("u_phi", P, P, 1.0, "-", "UIO, linear model: ZOH pole (0.880)")
+_c("u_gn", N, P, 0.0625, "kPa/rpm", "UIO, linear model: ZOH gain of n (-6.26e-4)")
+_c("u_gu", U, P, 4.0, "kPa/%", "UIO, linear model: ZOH gain of u (0.156)")
+_c("u_gy", P, P, 1.0, "-", "UIO, linear model: ZOH gain of y1 (0.0939)")
+_c("u_k1", P, R, 256.0, "1/s", "UIO: output injection k1 (20)")
+_c("s_ts_a21", P, N, 16.0, "rpm/kPa", "SMO: Ts a21 (2.10)")
+_c("s_ts_a22", N, N, 0.0625, "-", "SMO: Ts a22 (-1.67e-3)")
+_c("s_vgain", N, N, 1.0, "-", "SMO: rho Ts / phi, the injection's slope inside the boundary layer (0.05)")
+_c("s_phi", P, P, 1.0, "-", "SMO, linear model: ZOH pole (0.973)")
+_c("s_gn", N, P, 0.0625, "kPa/rpm", "SMO, linear model: ZOH gain of n (-6.58e-4)")
+_c("s_gu", U, P, 4.0, "kPa/%", "SMO, linear model: ZOH gain of u (0.164)")
+_c("m_cport_ts", N, X, 2.0**-9, "1/rpm", "manifold: Ts c_port, x per rpm (4.85e-5)")
+_c("m_cport", NP, R, 0.0625, "1/(rpm*s)", "manifold: c_port, port flow per rpm kPa (9.71e-3)")
+_c("m_cthr", U8, R, 256.0, "kPa/(s*%)", "manifold: c_thr, valve flow per % of sqrt(q) (46.9)")
+_c("m_ts", R, P, 2.0**-6, "s", "manifold: Ts, rate to pressure change (0.005)")
+_c("m_fnum", NP, SUM, 0.0625, "1/(rpm*s)", "cold start: c_port into the sum's format (9.71e-3)")
+_c("m_fden", N, SUM, 0.125, "kPa/(rpm*s)", "cold start: c_port p_port (0.0312)")
+_c("alpha_b", N, N, 2.0**-8, "-", "slow means base, rp_off: 1 - exp(-Ts / tau_base) (2.50e-4)")
+_c("alpha_te", T, T, 0.125, "-", "enable condition low-pass (0.0165)")
+_c("alpha_ts", T, T, 2.0**-6, "-", "enable condition slow mean (1.67e-3)")
+_c("alpha_g", P, G, 2.0**-12, "1/kPa", "flow factor gradient gain (3.71e-6)")
+_c("te_p", P, T, 16.0, "Nm/kPa", "start: -a21 / e, the torque of a steady pressure (3.47)")
+_c("te_n", N, T, 2.0**-6, "Nm/rpm", "start: -a22 / e (-2.77e-3)")
+_c("cv_gain", N, S, 16.0, "1/rpm", "valve CUSUM gain (mu1 - mu0) / sigma^2 (0.705)")
+_c("cvl_gain", N, S, 16.0, "1/rpm", "lower valve CUSUM gain (-0.705)")
+_c("cp_gain", P, S, 4096.0, "1/kPa", "pressure CUSUM gain (279)")
+_c("cpl_gain", P, S, 4096.0, "1/kPa", "lower pressure CUSUM gain (-279)")
+
+# ---- constants in a quantity's own format (int32) ----
+CONSTS: dict[str, tuple[Fmt, str]] = {
+    "y1_min": (RAW_P, "ic_y1_min"), "y1_max": (RAW_P, "ic_y1_max"), "y2_min": (RAW_N, "ic_y2_min"),
+    "y2_max": (RAW_N, "ic_y2_max"), "th_min": (RAW_U, "ic_th_min"), "th_max": (RAW_U, "ic_th_max"),
+    "p0": (P, "p0"), "n0": (N, "n0"), "th0": (U, "th0"),
+    "mf_th_min": (U, "smo_mf_th_min"), "mf_th_max": (U, "smo_mf_th_max"), "mf_thr_b": (U8, "smo_mf_thr_b"),
+    "mf_p_off": (P, "smo_mf_p_off"), "mf_p_port": (P, "smo_mf_p_port"),
+    "mf_p_min": (P, "smo_mf_p_min"), "mf_p_max": (P, "smo_mf_p_max"),
+    "rho_ts": (N, "smo_rho_ts"), "rn_max": (N, "smo_rn_max"),
+    "gate": (P, "gate"), "gate2": (P, "gate2"), "t_gate": (T, "t_gate"), "n_gate": (N, "n_gate"),
+    "keyon_gate": (P, "keyon_gate"), "g_tol": (G, "g_tol"), "bhat_max": (P, "bhat_max"),
+    "base_max": (N, "base_max"), "gdev_max": (G, "gdev_max"),
+    "cv_mid": (N, "cv_mid"), "cvl_mid": (N, "cvl_mid"), "cp_mid": (P, "cp_mid"), "cpl_mid": (P, "cpl_mid"),
+    "cv_h": (S, "cv_h"), "cvl_h": (S, "cvl_h"), "cp_h": (S, "cp_h"), "cpl_h": (S, "cpl_h"),
+    "cv_smax": (S, "cv_smax"), "cvl_smax": (S, "cvl_smax"), "cp_smax": (S, "cp_smax"), "cpl_smax": (S, "cpl_smax"),
+}  # fmt: skip
+THR_C_SHIFT = 8  # thr_c [%^2] in U8^2 LSBs is ~2.2e11: stored as its mantissa at U8^2 * 2**8 (int32), used << 8
+INTS = ("mf_nl", "n_warm", "n_hold", "gap_reset", "n_learn", "n_susp")  # integer calibrations (copied)
+
+QCALIB = Layout("fixed-point model-based detector calibration (int32)")
+for _k, _cf in COEFS.items():
+    QCALIB.add(_k, "i32", "-", -(2**30), 2**30, f"{_cf.doc}; mantissa, value = m * 2^-{_cf.shift} [{_cf.unit}]")
+for _k, (_f, _src) in CONSTS.items():
+    QCALIB.add(_k, "i32", _f.unit, csem.I32_MIN, csem.I32_MAX, f"{_src} in {_f.name} ({_f.text} {_f.unit})")
+QCALIB.add("mf_thr_c", "i32", "%^2", csem.I32_MIN, csem.I32_MAX,
+           f"thr_c in U8^2 * 2^{THR_C_SHIFT} LSBs (used << {THR_C_SHIFT})")  # fmt: skip
+QCALIB.add("mf_x_k1", "i32", "-", 0, 2**30, "UIO: Ts k1 in X (the output injection's share of x)")
+for _k in INTS:
+    QCALIB.add(_k, "i32", "-", 0, csem.I32_MAX, f"integer calibration {_k} (copied)")
+NQC = QCALIB.size
+Q = {e.name: e.offset for e in QCALIB.entries}  # name -> offset
+
+
+def _num(x: float) -> str:
+    if x == 0:
+        return "0"
+    if float(x).is_integer() and abs(x) < 1e7:
+        return str(int(x))
+    return f"{x:.4g}"
+
+
+def markdown_formats() -> str:
+    rows = ["| format | LSB | unit | int32 full scale | used for |", "|---|---|---|---|---|"]
+    for f in FORMATS.values():
+        word = "16 bits on the bus" if f.name.startswith("RAW") else f"+/-{_num(f.full_scale)}"
+        rows.append(f"| {f.name} | {f.text} ({f.lsb:.3g}) | {f.unit} | {word} | {f.doc} |")
+    return "\n".join(rows)
+
+
+def markdown_state() -> str:
+    rows = ["| offset | name | format | range (unit) | range (LSBs) | bits used | meaning |",
+            "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for e, q in zip(QENTRIES, QSTATE.entries, strict=True):
+        bits = 1 + math.ceil(math.log2(max(abs(q.lo), abs(q.hi), 1) + 1))
+        rows.append(f"| {q.offset} | `{e.name}` | {e.fmt.name} | {_num(e.lo)} .. {_num(e.hi)} {e.fmt.unit} | "
+                    f"{_num(q.lo)} .. {_num(q.hi)} | {bits} | {e.doc} |")  # fmt: skip
+    return "\n".join(rows)
+
+
+def markdown_coefficients(cal=None) -> str:
+    """The coefficient table; with a float calibration array, each value and its quantisation error."""
+    from idlemon.firmware.core.fixed import model_fdi_q as MQ
+
+    cal = M.make_cal() if cal is None else cal
+    rows = ["| coefficient | x -> y | bound | shift | LSB of the coefficient | value | mantissa | relative error |",
+            "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    vals = MQ.coef_values(cal)
+    for k, c in COEFS.items():
+        v = vals[k]
+        m = c.mantissa(v)
+        err = abs(m * c.lsb() - v) / abs(v) if v else 0.0
+        rows.append(f"| `{k}` ({c.doc}) | {c.fin.name} -> {c.fout.name} | {_num(c.cmax)} {c.unit} | {c.shift} | "
+                    f"{c.lsb():.3g} | {v:.6g} | {m} | {err:.1e} |")  # fmt: skip
+    return "\n".join(rows)
