@@ -32,6 +32,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plots", metavar="DIR", help="write Figures 8-11 as PNG files into DIR")
     p.add_argument("--float32", action="store_true",
                    help="also run the test set with the float32 core and compare the alarm frames")
+    p.add_argument("--core", choices=("python", "fixed"), default="python",
+                   help="python: the float cores (default); fixed: also rate the fixed-point core (integer only, "
+                        "from the raw CAN signals) beside the float32 core on the same quantised test runs, at the "
+                        "float reference's thresholds (model method only)")  # fmt: skip
+    p.add_argument("--n-healthy", type=int, default=0, metavar="N",
+                   help="with --core fixed: also run N healthy runs (the test distribution without faults) through "
+                        "both cores and count the false alarms of either (default 0)")  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     from idlemon.simbench import populations
 
@@ -133,6 +140,97 @@ def evaluate(method, val: np.ndarray, test: np.ndarray, n_fit: int, chunk: int, 
     method._rocs = rocs
     method._vst = vst
     return out
+
+
+def fixed_report(method, res: dict, test: np.ndarray, n_healthy: int, seed: int, chunk: int,
+                 progress: bool = True) -> dict:  # fmt: skip
+    """The fixed-point core beside the float32 core on the quantised test runs (and n_healthy healthy runs), at
+    the float reference's thresholds."""
+    from idlemon.firmware.core import model_fdi
+    from idlemon.firmware.core.fixed import model_fdi_q as MQ
+    from idlemon.simbench import fdi_fixed
+
+    thresholds = {f: res["faults"][f]["threshold"] for f in E.FAULTS}
+    m32 = type(method)(np.float32)
+    m32.fits = method.fits
+    qc = MQ.make_cal(method.cal(thresholds))
+    t0 = time.perf_counter()
+    out: dict = {"note": "both cores on the same frames quantised to the bus's raw integers"}
+    for label, table in (("test", test), ("healthy", fdi_fixed.healthy_set(seed, n_healthy) if n_healthy else None)):
+        if table is None:
+            continue
+        bar = _bar(len(table), f"fixed vs float32: {label}", not progress)
+        pairs = [fdi_fixed.compare_chunk(c, m32, thresholds, qc) for c in _chunks(table, chunk, bar)]
+        if bar is not None:
+            bar.close()
+        f32 = np.concatenate([a for a, _ in pairs])
+        fq = np.concatenate([b for _, b in pairs])
+        on = E.onset_frames(table, P.T_KEEP_S)
+        r = {"n_runs": len(table), "agreement": fdi_fixed.agreement(f32, fq, on)}
+        if label == "test":
+            r["float32"] = {f: E.rates(f32[:, j], on[:, j], on[:, 1 - j]) for j, f in enumerate(E.FAULTS)}
+            r["fixed"] = {f: E.rates(fq[:, j], on[:, j], on[:, 1 - j]) for j, f in enumerate(E.FAULTS)}
+        else:
+            r["false_alarms"] = {f: {"float32": int((f32[:, j] >= 0).sum()), "fixed": int((fq[:, j] >= 0).sum()),
+                                     "fixed_not_float32": int(((fq[:, j] >= 0) & (f32[:, j] < 0)).sum())}
+                                 for j, f in enumerate(E.FAULTS)}  # fmt: skip
+        out[label] = r
+    out["seconds"] = time.perf_counter() - t0
+    out["step_ns_per_frame"] = fixed_step_ns_per_frame()
+    out["state_bytes"] = 4 * (MQ.NQ + model_fdi.NI)
+    out["calibration_bytes"] = 4 * MQ.NQC
+    return out
+
+
+def fixed_step_ns_per_frame(n_frames: int = 23600, repeat: int = 20) -> float:
+    """Time of the fixed-point step in its jitted single-run loop (median of repeats), ns per frame."""
+    from idlemon.firmware.core.fixed import model_fdi_q as MQ
+
+    b = plant.simulate_batch(S.named("fig3-faulty").table)
+    r1, r2, r3 = (np.ascontiguousarray(a[0, :n_frames]) for a in MQ.raw_inputs(b.y1, b.y2, b.theta))
+    ticks = np.arange(r1.size, dtype=np.int64)
+    dec = np.empty(r1.size, np.int64)
+    qc = MQ.make_cal()
+    qs, ist = MQ.make_state()
+    MQ.run_frames(qs, ist, qc, r1, r2, r3, ticks, dec)
+    times = []
+    for _ in range(repeat):
+        MQ.reset(qs, ist)
+        t = time.perf_counter()
+        MQ.run_frames(qs, ist, qc, r1, r2, r3, ticks, dec)
+        times.append(time.perf_counter() - t)
+    return 1e9 * float(np.median(times)) / r1.size
+
+
+def _fixed_table(fx: dict) -> str:
+    lines = ["fixed-point core beside the float32 core (" + fx["note"] + "; the float reference's thresholds)"]
+    t = fx["test"]
+    lines.append(f"{'fault':<9} {'core':<8} {'false alarm':>11} {'detection':>9} {'missed':>7} {'late':>6} "
+                 f"{'delay med/p95 s':>16}  {'runs FA/det':>11}")  # fmt: skip
+    for f in E.FAULTS:
+        for core in ("float32", "fixed"):
+            r = t[core][f]
+            lines.append(f"{f:<9} {core:<8} {r['false_alarm']:>11.2f} {r['detection']:>9.2f} {r['missed']:>7.2f} "
+                         f"{r['late']:>6.2f} {r['delay_median_s']:>7.3f}/{r['delay_p95_s']:<8.3f}  "
+                         f"{r['n_false_alarm']:>5}/{r['n_detected']:<5}")  # fmt: skip
+    for label in ("test", "healthy"):
+        if label not in fx:
+            continue
+        for f, a in fx[label]["agreement"].items():
+            dl = "-" if a["delay_within_1_frame_pct"] is None else f"{a['delay_within_1_frame_pct']:.2f} %"
+            di = "-" if a["delay_identical_pct"] is None else f"{a['delay_identical_pct']:.2f} %"
+            lines.append(f"{label} ({fx[label]['n_runs']} runs), {f}: alarm only float32 {a['only_float32']}, only "
+                         f"fixed {a['only_fixed']}, both {a['both']} (max first-alarm difference "
+                         f"{a['max_frame_difference']} frames); detected by both {a['n_detected_both']}: delay "
+                         f"within one frame {dl}, identical {di}")  # fmt: skip
+    if "healthy" in fx:
+        fa = fx["healthy"]["false_alarms"]
+        lines.append(f"healthy ({fx['healthy']['n_runs']} runs) false alarms: "
+                     + "; ".join(f"{f} float32 {d['float32']}, fixed {d['fixed']}, fixed not float32 "
+                                 f"{d['fixed_not_float32']}" for f, d in fa.items()))  # fmt: skip
+    lines.append(f"fixed step: {fx['step_ns_per_frame']:.1f} ns/frame (jitted loop, host CPU); state "
+                 f"{fx['state_bytes']} bytes, calibration {fx['calibration_bytes']} bytes (int32)")  # fmt: skip
+    return "\n".join(lines)
 
 
 DETECT_S = 10.0  # detection window of the population report, s
@@ -284,6 +382,10 @@ def run(args) -> int:
     n_fit = 250 if args.n_fit is None else args.n_fit
     if n_fit < 1:
         raise ConfigError("n-fit", f"must be >= 1, got {n_fit}")
+    if args.core == "fixed" and args.method != "model":
+        raise ConfigError("core", "the fixed-point core exists for the model-based detector only (--method model)")
+    if args.n_healthy < 0 or (args.n_healthy and args.core != "fixed"):
+        raise ConfigError("n-healthy", "must be >= 0 and goes with --core fixed")
     t_all = time.perf_counter()
     n_half = max(args.n_val, args.n_test)
     sc = S.validation_test_set(seed=args.seed, n_runs=2 * n_half)
@@ -310,6 +412,9 @@ def run(args) -> int:
         m = _method(name)
         results[name] = evaluate(m, val, test, min(n_fit, args.n_val), args.chunk, not args.no_progress,
                                  args.float32)  # fmt: skip
+        if args.core == "fixed":
+            results[name]["fixed"] = fixed_report(m, results[name], test, args.n_healthy, args.seed, args.chunk,
+                                                  not args.no_progress)  # fmt: skip
         if pop_sc is not None:
             th = {f: results[name]["faults"][f]["threshold"] for f in E.FAULTS}
             first = rate_population(m, th, pop_sc, args.chunk, not args.no_progress)
@@ -327,6 +432,8 @@ def run(args) -> int:
                "fits": r["fits"], "step_ns_per_frame": r["step_ns_per_frame"], "timing": r["timing"]}  # fmt: skip
         if "float32" in r:
             doc["float32"] = r["float32"]
+        if "fixed" in r:
+            doc["fixed"] = r["fixed"]
         if "population" in r:
             doc["population"] = r["population"]
     else:
@@ -336,6 +443,8 @@ def run(args) -> int:
     else:
         for name in names:
             print(_table(results[name], E.PAPER.get(name, {})))
+            if "fixed" in results[name]:
+                print(_fixed_table(results[name]["fixed"]))
             if "population" in results[name]:
                 print(_population_table(results[name]["population"], name))
             if results[name].get("step_ns_per_frame"):
