@@ -43,7 +43,8 @@ def _float_types(t) -> bool:
 _A = types.Array(types.int64, 1, "C")
 _I = types.int64
 _SIGS = {"step": (_A, _A, _A, _I, _I, _I, _I), "_start": (_A, _A, _A, _I, _I, _I, _I),
-         "_init_observers": (_A, _A, _A, _I, _I, _I), "_keyon_check": (_A, _A, _A, _I)}  # fmt: skip
+         "_init_observers": (_A, _A, _A, _I, _I, _I), "_keyon_check": (_A, _A, _A, _I),
+         "learned": (_A,) * 4, "reset_learned": (_A,) * 4}  # fmt: skip
 
 
 @pytest.fixture(scope="module")

@@ -108,3 +108,33 @@ def test_no_allocation_per_frame(runs):
         assert counts[0] == counts[1] == counts[2], counts
     finally:
         _nrt_python.memsys_disable_stats()
+
+
+def test_learned_values_carry_over_like_the_float_core(runs):
+    """Two drive cycles: the values learned in the first restore the second (a valid baseline, restored = 1); the
+    fixed-point core's learned values and second-cycle alarms follow the float32 core's."""
+    r1, r2, r3 = (np.ascontiguousarray(a[1]) for a in runs)
+    k = r1.size
+    ticks = np.arange(k, dtype=np.int64)
+    qc, cal = MQ.make_cal(), M.make_cal(np.float32)
+    f = [(r1 * 0.01).astype(np.float32), (r2 * 0.25).astype(np.float32), (r3 * 0.001).astype(np.float32)]
+    qs, iq = MQ.make_state()
+    st32, i32 = M.make_state(np.float32)
+    dq, d32 = np.empty(k, np.int64), np.empty(k, np.int64)
+    MQ.run_frames(qs, iq, qc, r1, r2, r3, ticks, dq)
+    M.run_frames(st32, i32, cal, *f, ticks, d32)
+    lq, l32 = np.zeros(M.NL, np.int64), np.zeros(M.NL, np.float32)
+    MQ.learned(qs, iq, qc, lq)
+    M.learned(st32, i32, cal, l32)
+    lsb = {M.L_BASE: QS.N.lsb, M.L_RPOFF: QS.P.lsb, M.L_BHAT: QS.P.lsb, M.L_GDEV: QS.G.lsb, M.L_VALID: 1.0}
+    tol = {M.L_BASE: 0.01, M.L_RPOFF: 1e-4, M.L_BHAT: 1e-4, M.L_GDEV: 1e-5, M.L_VALID: 0.0}
+    for j in range(M.NL):
+        assert abs(lq[j] * lsb[j] - l32[j]) <= tol[j], (j, lq[j] * lsb[j], l32[j])
+    assert lq[M.L_VALID] == 1
+    MQ.reset_learned(qs, iq, qc, lq)
+    M.reset_learned(st32, i32, cal, l32)
+    assert iq[M.I_RESTORED] == i32[M.I_RESTORED] == 1
+    MQ.run_frames(qs, iq, qc, r1, r2, r3, ticks, dq)
+    M.run_frames(st32, i32, cal, *f, ticks, d32)
+    for slot in (M.I_FIRST_V, M.I_FIRST_VL, M.I_FIRST_P):
+        assert (iq[slot] < 0) == (i32[slot] < 0) and abs(iq[slot] - i32[slot]) <= 1, slot

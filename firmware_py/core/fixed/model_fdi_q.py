@@ -17,7 +17,8 @@ saturated to its declared range (``sat``), which changes nothing where the float
 float core's own saturation where it has one (b_hat, the flow factor, r_N, the model pressures, the CUSUMs).
 The input check cannot see NaN (integers): n_nonfinite stays 0.
 
-Not in this model (yet): ``learned`` / ``reset_learned`` (values kept across drive cycles), the telemetry.
+``learned`` / ``reset_learned``: the float core's values kept across drive cycles (model_fdi.L_*), as integers in
+their state formats (L_VALID 0 / 1). Not in this model (yet): the telemetry.
 """
 
 from __future__ import annotations
@@ -649,6 +650,50 @@ def _init_observers(qs, ist, qc, p, n, y2):
     qs[M.F_PMHAT] = pm + qc[C_P0]
     qs[M.F_NHAT] = np.int64(y2) << 14
     return _alarm_bits(qs, qc) | M.D_HOLD
+
+
+@nb.njit(cache=True)
+def learned(qs, ist, qc, out):
+    """The values worth keeping for the next drive cycle into out[model_fdi.NL] (int64): base [N], rp_off [P],
+    b_hat [P], valid (0 / 1), g_dev [G]; the same choice as model_fdi.learned."""
+    if ist[M.I_FIRST_V] >= 0 or ist[M.I_FIRST_VL] >= 0:
+        out[M.L_BASE] = qs[M.F_LBASE]
+        out[M.L_RPOFF] = qs[M.F_LRPOFF]
+        out[M.L_GDEV] = qs[M.F_LGDEV]
+        out[M.L_VALID] = 1 if ist[M.I_LVALID] != 0 else 0
+    else:
+        out[M.L_BASE] = qs[M.F_BASE]
+        out[M.L_RPOFF] = qs[M.F_RPOFF]
+        out[M.L_GDEV] = qs[M.F_GDEV]
+        out[M.L_VALID] = 1 if ist[M.I_LEARN] >= qc[C_N_LEARN] else 0
+    out[M.L_BHAT] = qs[M.F_BHAT]
+
+
+@nb.njit(cache=True)
+def reset_learned(qs, ist, qc, vals):
+    """reset(), then restore vals[model_fdi.NL] (from learned()) within the restore limits, as model_fdi does."""
+    base = vals[M.L_BASE]
+    rpoff = vals[M.L_RPOFF]
+    bhat = vals[M.L_BHAT]
+    gdev = vals[M.L_GDEV]
+    valid = vals[M.L_VALID] != 0
+    reset(qs, ist)
+    bm, nm, gm = qc[C_BHAT_MAX], qc[C_BASE_MAX], qc[C_GDEV_MAX]
+    if -bm <= bhat <= bm:
+        qs[M.F_BHAT] = bhat
+    if valid and -nm <= base <= nm and -bm <= rpoff <= bm:
+        qs[M.F_BASE] = base
+        qs[M.F_RPOFF] = rpoff
+        if -gm <= gdev <= gm:
+            qs[M.F_GDEV] = gdev
+            qs[M.F_GREST] = gdev
+        ist[M.I_LEARN] = qc[C_N_LEARN]
+        ist[M.I_RESTORED] = 1
+    elif qs[M.F_BHAT] != 0:
+        ist[M.I_RESTORED] = 2
+        qs[M.F_LRPOFF] = rpoff if -bm <= rpoff <= bm else 0
+        if -gm <= gdev <= gm:
+            qs[M.F_GDEV] = gdev
 
 
 @nb.njit(cache=True)
