@@ -138,3 +138,31 @@ def test_learned_values_carry_over_like_the_float_core(runs):
     M.run_frames(st32, i32, cal, *f, ticks, d32)
     for slot in (M.I_FIRST_V, M.I_FIRST_VL, M.I_FIRST_P):
         assert (iq[slot] < 0) == (i32[slot] < 0) and abs(iq[slot] - i32[slot]) <= 1, slot
+
+
+def test_fixed_vectors_replay_exactly():
+    """The shipped fixed-point golden vectors (tests/vectors/model_fdi_fixed*.csv): every decision and every state
+    entry, bit for bit, from the shipped calibration, which is the current one."""
+    import csv
+    from pathlib import Path
+
+    vec = Path(__file__).parent.parent / "vectors"
+    with open(vec / "model_fdi_fixed_cal.csv", newline="") as f:
+        cal_rows = list(csv.reader(f))[1:]
+    qc = np.array([int(r[2]) for r in cal_rows], dtype=np.int64)
+    assert [r[1] for r in cal_rows] == list(QS.QCALIB.names())
+    assert np.array_equal(qc, MQ.make_cal())
+    with open(vec / "model_fdi_fixed.csv", newline="") as f:
+        rows = list(csv.reader(f))
+    h, rows = rows[0], rows[1:]
+    qcols = [i for i, x in enumerate(h) if x.startswith("qs_")]
+    icols = [i for i, x in enumerate(h) if x.startswith("ist_")]
+    qs, ist = MQ.make_state()
+    seen = 0
+    for r in rows:
+        d = MQ.step(qs, ist, qc, int(r[2]), int(r[3]), int(r[4]), int(r[1]))
+        assert d == int(r[5]), r[0]
+        assert list(qs) == [int(r[i]) for i in qcols], r[0]
+        assert list(ist) == [int(r[i]) for i in icols], r[0]
+        seen |= d
+    assert seen & M.D_VALVE and seen & M.D_PRESS and seen & M.D_REJECTED and seen & M.D_HOLD

@@ -180,9 +180,37 @@ def generate(out: Path) -> list[Path]:
         f.write("frame,what\n" + "".join(f"{k},{w}\n" for k, w in bad))
     written += [out / x for x in ("input_check.csv", "input_check_cal.csv", "model_fdi.csv", "model_fdi_cal.csv",
                                   "bad_frames.csv")]  # fmt: skip
+    written += _fixed_vectors(out, y1, y2, th, inn)
     (out / "README.md").write_text(README)
     written.append(out / "README.md")
     return written
+
+
+def _fixed_vectors(out: Path, y1, y2, th, inn: list[str]) -> list[Path]:
+    """The fixed-point core (firmware_py/core/fixed) on the same run's raw integers, with raw bad frames."""
+    from idlemon.firmware.core.fixed import model_fdi_q as MQ
+    from idlemon.firmware.core.fixed import qspec as QS
+
+    r1, r2, r3 = MQ.raw_inputs(y1, y2, th)
+    ticks = np.arange(N_FRAMES, dtype=np.int64)
+    r1[300] = 500  # 5 kPa: below the accepted range
+    r3[301] = 16000  # 16 %: above it
+    r2[302] = 1000  # 250 rpm: below it
+    ticks[450:] += 2  # two ticks skipped before frame 450
+    ticks[600] = ticks[599]  # a repeated tick
+    qc = MQ.make_cal()
+    qs, ist = MQ.make_state()
+    rows = []
+    for k in range(N_FRAMES):
+        d = MQ.step(qs, ist, qc, int(r1[k]), int(r2[k]), int(r3[k]), int(ticks[k]))
+        rows.append([k, int(ticks[k]), int(r1[k]), int(r2[k]), int(r3[k]), d, *(int(x) for x in qs),
+                     *(int(x) for x in ist)])  # fmt: skip
+    _write(out / "model_fdi_fixed.csv", ["frame", "tick", "y1_raw", "y2_raw", "theta_raw", "out_decision",
+                                         *("qs_" + x for x in QS.QSTATE.names()), *("ist_" + x for x in inn)],
+           rows)  # fmt: skip
+    _write(out / "model_fdi_fixed_cal.csv", ["index", "name", "value"],
+           ([i, n, int(qc[i])] for i, n in enumerate(QS.QCALIB.names())))  # fmt: skip
+    return [out / "model_fdi_fixed.csv", out / "model_fdi_fixed_cal.csv"]
 
 
 README = """# Golden test vectors of the model-based monitor core
@@ -213,6 +241,11 @@ Files (block -> columns per frame):
 - `model_fdi.csv`: firmware_py/core/model_fdi.py `step(st, ist, cal, y1, y2, theta, tick)` from `reset`;
   frame, tick, y1, y2, theta, out_decision (bits 1 valve more air, 2 pressure, 4 rejected, 8 held, 16 valve
   less air, 32 valve test suspended), st_*, ist_*.
+- `model_fdi_fixed.csv`: firmware_py/core/fixed/model_fdi_q.py `step(qs, ist, qc, y1_raw, y2_raw, theta_raw,
+  tick)` from `reset`, integers only (compare exactly): the same run's signals as the bus's raw integers (0.01 kPa,
+  0.25 rpm, 0.001 %), frames 300 / 301 / 302 out of range (MAP 5 kPa, IAC 16 %, speed 250 rpm), two ticks skipped
+  before frame 450 and a repeated tick at 600; out_decision, qs_* (the int32 state in the formats of
+  docs/porting.md, "Fixed point"), ist_*. `model_fdi_fixed_cal.csv`: its int32 calibration (index, name, value).
 - `bad_frames.csv`: the bad input injected into input_check.csv and model_fdi.csv (frame, what).
 - `*_cal.csv`: the block's constant array (index, name, value).
 
