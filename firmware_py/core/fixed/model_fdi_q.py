@@ -263,10 +263,10 @@ def _valve_flow(qc, u):
 
 
 @nb.njit(cache=True, inline="always")
-def _advance_nl(qc, p, n, u, g, ink, y):
-    """Nonlinear manifold model one frame ahead [P], with the UIO's output injection when ink (k1 (y - p))."""
+def _advance_nl(qc, p, n, vf, g, ink, y):
+    """Nonlinear manifold model one frame ahead [P], with the UIO's output injection when ink (k1 (y - p)); vf is
+    the frame's valve flow (_valve_flow of its u: computed once per frame for both observers)."""
     nabs = n + qc[C_N0]
-    vf = _valve_flow(qc, u)
     pp = p + qc[C_MF_POFF] - mulr(g, qc[C_MF_PPORT], 30)
     port = mulr(mulr(nabs, pp, NP_SHIFT), qc[C_M_CPORT], SH_M_CPORT)
     d = vf + mulr(g, vf, 30) - port
@@ -285,21 +285,21 @@ def _clamp_p(qc, p):
 
 
 @nb.njit(cache=True, inline="always")
-def _uio_advance(qs, qc, pu, n, u, p):
+def _uio_advance(qs, qc, pu, n, u, p, vf):
     if qc[C_MF_NL] == 0:
         z = (mulr(pu, qc[C_U_PHI], SH_U_PHI) + mulr(n, qc[C_U_GN], SH_U_GN) + mulr(u, qc[C_U_GU], SH_U_GU)
              + mulr(p, qc[C_U_GY], SH_U_GY))  # fmt: skip
     else:
-        z = _advance_nl(qc, pu, n, u, qs[S_UG], True, p)
+        z = _advance_nl(qc, pu, n, vf, qs[S_UG], True, p)
     return _clamp_p(qc, z)
 
 
 @nb.njit(cache=True, inline="always")
-def _smo_advance(qs, qc, pm, n, u):
+def _smo_advance(qs, qc, pm, n, u, vf):
     if qc[C_MF_NL] == 0:
         z = mulr(pm, qc[C_S_PHI], SH_S_PHI) + mulr(n, qc[C_S_GN], SH_S_GN) + mulr(u, qc[C_S_GU], SH_S_GU)
     else:
-        z = _advance_nl(qc, pm, n, u, qs[S_SG], False, pm)
+        z = _advance_nl(qc, pm, n, vf, qs[S_SG], False, pm)
     return _clamp_p(qc, z)
 
 
@@ -317,7 +317,7 @@ def _uio_init(qs, qc, p, n):
 
 
 @nb.njit(cache=True, inline="always")
-def _uio_step(qs, qc, p, n, u):
+def _uio_step(qs, qc, p, n, u, vf):
     w = (n - qs[S_UNPREV]) - mulr(qs[S_UPPREV], qc[C_U_TS_A21], SH_U_TS_A21) \
         - mulr(qs[S_UNPREV], qc[C_U_TS_A22], SH_U_TS_A22)
     t_raw = sat(mulr(w, qc[C_U_INV_TS_E], SH_U_INV_TS_E), T_LO, T_HI)
@@ -327,17 +327,17 @@ def _uio_step(qs, qc, p, n, u):
     qs[S_UPU] = pu
     qs[S_UPPREV] = pu
     qs[S_UNPREV] = n
-    qs[S_UZ] = _uio_advance(qs, qc, pu, n, u, p)
+    qs[S_UZ] = _uio_advance(qs, qc, pu, n, u, p, vf)
     return w
 
 
 @nb.njit(cache=True, inline="always")
-def _uio_resync(qs, qc, p, n, u):
+def _uio_resync(qs, qc, p, n, u, vf):
     pu = qs[S_UZ]
     qs[S_UPU] = pu
     qs[S_UPPREV] = pu
     qs[S_UNPREV] = n
-    qs[S_UZ] = _uio_advance(qs, qc, pu, n, u, p)
+    qs[S_UZ] = _uio_advance(qs, qc, pu, n, u, p, vf)
 
 
 @nb.njit(cache=True, inline="always")
@@ -352,7 +352,7 @@ def _smo_init(qs, qc, p, n):
 
 
 @nb.njit(cache=True, inline="always")
-def _smo_step(qs, qc, n, u, w):
+def _smo_step(qs, qc, n, u, w, vf):
     nh = qs[S_SNH] + mulr(qs[S_SPMPREV], qc[C_S_TS_A21], SH_S_TS_A21) \
         + mulr(qs[S_SNH], qc[C_S_TS_A22], SH_S_TS_A22) + w + qs[S_SV]
     rn = n - nh
@@ -368,16 +368,16 @@ def _smo_step(qs, qc, n, u, w):
     qs[S_SV] = sat(mulr(rn, qc[C_S_VGAIN], SH_S_VGAIN), -qc[C_RHO_TS], qc[C_RHO_TS])
     pm = qs[S_SPM]
     qs[S_SPMPREV] = pm
-    qs[S_SPM] = _smo_advance(qs, qc, pm, n, u)
+    qs[S_SPM] = _smo_advance(qs, qc, pm, n, u, vf)
     return rn
 
 
 @nb.njit(cache=True, inline="always")
-def _smo_resync(qs, qc, n, u):
+def _smo_resync(qs, qc, n, u, vf):
     qs[S_SNH] = n - qs[S_SRN]
     pm = qs[S_SPM]
     qs[S_SPMPREV] = pm
-    qs[S_SPM] = _smo_advance(qs, qc, pm, n, u)
+    qs[S_SPM] = _smo_advance(qs, qc, pm, n, u, vf)
 
 
 # ---------------------------------------------------------------- CUSUM
@@ -424,9 +424,9 @@ def _factor_num(qc, p, n):
 
 
 @nb.njit(cache=True, inline="always")
-def _factor_den(qc, n, u):
-    """valve flow + c_port N p_port [SUM]."""
-    return rshr(_valve_flow(qc, u), SUM_SHIFT) + mulr(n + qc[C_N0], qc[C_M_FDEN], SH_M_FDEN)
+def _factor_den(qc, n, vf):
+    """valve flow (vf, R) + c_port N p_port [SUM]."""
+    return rshr(vf, SUM_SHIFT) + mulr(n + qc[C_N0], qc[C_M_FDEN], SH_M_FDEN)
 
 
 @nb.njit(cache=True, inline="always")
@@ -460,8 +460,9 @@ def step(qs, ist, qc, y1, y2, th, tick):
     if status == IC.GAP:
         ist[M.I_N_RESYNC] = csem.sat_add(ist[M.I_N_RESYNC], 1)
         qs[M.F_RP] = sat(p - qs[S_SPM], RP_LO, RP_HI)
-        _uio_resync(qs, qc, p - qs[M.F_BHAT], n, u)
-        _smo_resync(qs, qc, n, u)
+        vf = _valve_flow(qc, u) if qc[C_MF_NL] != 0 else np.int64(0)
+        _uio_resync(qs, qc, p - qs[M.F_BHAT], n, u, vf)
+        _smo_resync(qs, qc, n, u, vf)
         ist[M.I_HOLD] = qc[C_N_HOLD]
         return _alarm_bits(qs, qc) | M.D_HOLD
 
@@ -477,9 +478,10 @@ def step(qs, ist, qc, y1, y2, th, tick):
         qs[M.F_BHAT] = bhat
         ist[M.I_N_ACCOM] = csem.sat_add(ist[M.I_N_ACCOM], 1)
         rj = np.int64(0)
-    w = _uio_step(qs, qc, p - bhat, n, u)
+    vf = _valve_flow(qc, u) if qc[C_MF_NL] != 0 else np.int64(0)  # once per frame, for both observers
+    w = _uio_step(qs, qc, p - bhat, n, u, vf)
     t_raw = qs[S_UTRAW]
-    rn = _smo_step(qs, qc, n, u, w)
+    rn = _smo_step(qs, qc, n, u, w, vf)
     pmin, pmax, rmax = qc[C_MF_PMIN], qc[C_MF_PMAX], qc[C_RN_MAX]
     if (rn >= rmax or rn <= -rmax or qs[S_SPM] >= pmax or qs[S_SPM] <= pmin or qs[S_UZ] >= pmax
             or qs[S_UZ] <= pmin):  # fmt: skip
@@ -508,7 +510,7 @@ def step(qs, ist, qc, y1, y2, th, tick):
         ist[M.I_WARM] -= 1
         if ist[M.I_GCAL] > 0:
             qs[M.F_SPORT] = sat(qs[M.F_SPORT] + _factor_num(qc, p - bhat, n), SP_LO, SP_HI)
-            qs[M.F_STHR] = sat(qs[M.F_STHR] + _factor_den(qc, n, u), ST_LO, ST_HI)
+            qs[M.F_STHR] = sat(qs[M.F_STHR] + _factor_den(qc, n, vf), ST_LO, ST_HI)
             ist[M.I_GCAL] -= 1
             if ist[M.I_GCAL] == 0 and qs[M.F_STHR] > 0:
                 g = _factor_ratio(ist, qs[M.F_SPORT], qs[M.F_STHR], qc[C_GDEV_MAX])
@@ -619,7 +621,7 @@ def _start(qs, ist, qc, p, n, u, y2):
         if ist[M.I_RESTORED] == 0:
             g = np.int64(0)
             if qc[C_MF_NL] != 0:
-                den = _factor_den(qc, n, u)
+                den = _factor_den(qc, n, _valve_flow(qc, u))
                 if den > 0:
                     g = _factor_ratio(ist, _factor_num(qc, p - qs[M.F_BHAT], n), den, qc[C_GDEV_MAX])
             qs[M.F_GDEV] = g
