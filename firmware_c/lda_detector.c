@@ -95,7 +95,7 @@ static void init_reference(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_
     si->n_init = n;
     sf->r1 = sf->r1 + ((((cal->w11 * pm) + (cal->w12 * tm)) - sf->r1) * inv);
     sf->r2 = sf->r2 + ((((cal->w21 * pm) + (cal->w22 * tm)) - sf->r2) * inv);
-    if ((double)n >= (double)cal->n_init) {
+    if (n >= (int32_t)cal->n_init) {
         si->mode = MODE_HEALTHY;
     }
 }
@@ -230,8 +230,8 @@ static int32_t close_half(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_l
     int32_t n_prev = si->n_prev;
     int32_t n_cur = si->n_cur;
     if ((n_prev > 0) || (n_cur > 0)) {
-        double mh = (double)cal->min_half;
-        if (((double)n_prev >= mh) && ((double)n_cur >= mh)) {
+        int32_t mh = (int32_t)cal->min_half; /* an integer calibration: integer compares */
+        if ((n_prev >= mh) && (n_cur >= mh)) {
             float inv = cal->inv_n[n_prev + n_cur]; /* 1 / (n_prev + n_cur), a table entry */
             float pm = (sf->sp_prev + sf->sp_cur) * inv;
             float tm = (sf->st_prev + sf->st_cur) * inv;
@@ -244,7 +244,7 @@ static int32_t close_half(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_l
             /* the first half of a frame */
         }
     }
-    if ((si->mode == MODE_INIT) && ((double)n_cur >= (double)cal->min_half)) {
+    if ((si->mode == MODE_INIT) && (n_cur >= (int32_t)cal->min_half)) {
         float inv = cal->inv_n[n_cur];
         init_reference(sf, si, cal, sf->sp_cur * inv, sf->st_cur * inv);
     }
@@ -327,7 +327,7 @@ void idm_lda_learned(const idm_lda_state_t *sf, const idm_lda_istate_t *si, cons
     }
     out[L_R1] = r1;
     out[L_R2] = r2;
-    ok = (cal->alpha > 0.0f) && (si->mode != MODE_INIT) && ((double)si->n_frames >= (double)cal->n_learn);
+    ok = (cal->alpha > 0.0f) && (si->mode != MODE_INIT) && (si->n_frames >= (int32_t)cal->n_learn);
     out[L_VALID] = ok ? 1.0f : 0.0f;
 }
 

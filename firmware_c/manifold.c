@@ -28,40 +28,24 @@ float idm_mf_valve_flow(const idm_manifold_cal_t *cal, float u)
     return cal->c_thr * IDM_SQRTF(q);
 }
 
-double idm_mf_rate(const idm_manifold_cal_t *cal, float p, float n, float u, float g)
+float idm_mf_rate(const idm_manifold_cal_t *cal, float p, float n, float u, float g)
 {
-    double r;
+    float r;
     if (cal->nl == 0.0f) {
-        float lin = ((cal->a11 * p) + (cal->a12 * n)) + (cal->b11 * u);
-        r = (double)lin;
+        r = ((cal->a11 * p) + (cal->a12 * n)) + (cal->b11 * u);
     } else {
         float port = (cal->c_port * (n + cal->n0)) * ((p + cal->p_off) - (g * cal->p_port));
-        r = ((1.0 + (double)g) * (double)idm_mf_valve_flow(cal, u)) - (double)port;
+        r = ((1.0f + g) * idm_mf_valve_flow(cal, u)) - port;
     }
     return r;
 }
 
-double idm_mf_advance(const idm_manifold_cal_t *cal, float p, float n, float u, float g, float k, float y, float ts)
+float idm_mf_advance(const idm_manifold_cal_t *cal, float p, float n, float u, float g, float k, float y, float ts)
 {
-    float inj = k * (y - p); /* output injection, float */
-    double d = idm_mf_rate(cal, p, n, u, g) + (double)inj;
+    float d = idm_mf_rate(cal, p, n, u, g) + (k * (y - p)); /* with the output injection */
     float x = ts * ((cal->c_port * (n + cal->n0)) + k);
-    double xd = (double)x;
-    double poly = 1.0 - (xd * (0.5 - (xd * (1.0 / 6.0))));
-    return (double)p + (((double)ts * poly) * d);
-}
-
-double idm_mf_clamp_d(const idm_manifold_cal_t *cal, double p)
-{
-    double r = p;
-    if (p > (double)cal->p_max) {
-        r = (double)cal->p_max;
-    } else if (p < (double)cal->p_min) {
-        r = (double)cal->p_min;
-    } else {
-        /* inside the accepted MAP range */
-    }
-    return r;
+    float poly = 1.0f - (x * (0.5f - (x * (1.0f / 6.0f)))); /* 1.0f / 6.0f: a constant expression */
+    return p + ((ts * poly) * d);
 }
 
 float idm_mf_clamp_f(const idm_manifold_cal_t *cal, float p)
@@ -89,17 +73,15 @@ float idm_mf_factor_den(const idm_manifold_cal_t *cal, float p, float n, float u
 }
 
 /* the flow factor - 1 that makes the nonlinear model steady (one division: at a cold start, not per frame) */
-double idm_mf_flow_factor(const idm_manifold_cal_t *cal, float p, float n, float u)
+float idm_mf_flow_factor(const idm_manifold_cal_t *cal, float p, float n, float u)
 {
-    float zero = p - p;
-    double r = (double)zero;
+    float r = p - p;
     if (cal->nl != 0.0f) {
         float den = idm_mf_factor_den(cal, p, n, u);
         if (den <= 0.0f) {
             /* a closed valve: no factor (NaN goes on to the division, as in the reference) */
         } else {
-            float q = idm_mf_factor_num(cal, p, n) / den;
-            r = (double)q - 1.0;
+            r = (idm_mf_factor_num(cal, p, n) / den) - 1.0f;
         }
     }
     return r;

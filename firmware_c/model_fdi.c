@@ -53,38 +53,18 @@ static float sat_count_f(idm_mfdi_istate_t *ist, float x, float xmax)
     return r;
 }
 
-/* the same for a double x (the reference's float64 flow factor) */
-static double sat_count_d(idm_mfdi_istate_t *ist, double x, float xmax)
-{
-    double r = x;
-    if (x > (double)xmax) {
-        count_sat(ist);
-        r = (double)xmax;
-    } else if (x < (double)(-xmax)) {
-        count_sat(ist);
-        r = (double)(-xmax);
-    } else {
-        /* inside */
-    }
-    return r;
-}
-
 /* num / den - 1 saturated to [-gmax, gmax] (den > 0), compared before the division (once per cold start) */
-static double factor_ratio(idm_mfdi_istate_t *ist, float num, float den, float gmax)
+static float factor_ratio(idm_mfdi_istate_t *ist, float num, float den, float gmax)
 {
-    double r;
-    float f;
-    if ((double)num >= ((1.0 + (double)gmax) * (double)den)) {
+    float r;
+    if (num >= ((1.0f + gmax) * den)) {
         count_sat(ist);
-        f = (gmax + num) - num; /* the reference's gmax + num - num, in float */
-        r = (double)f;
-    } else if ((double)num <= ((1.0 - (double)gmax) * (double)den)) {
+        r = (gmax + num) - num; /* the reference's gmax + num - num */
+    } else if (num <= ((1.0f - gmax) * den)) {
         count_sat(ist);
-        f = ((-gmax) + num) - num;
-        r = (double)f;
+        r = ((-gmax) + num) - num;
     } else {
-        f = num / den;
-        r = (double)f - 1.0;
+        r = (num / den) - 1.0f;
     }
     return r;
 }
@@ -144,8 +124,8 @@ static int32_t start(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfd
         ist->n_restart = idm_sat_add(ist->n_restart, 1);
     } else if (ist->restored != 2) {
         if (ist->restored == 0) {
-            double g = idm_mf_flow_factor(&cal->smo.mf, p - st->b_hat, n, th - cal->th0);
-            st->g_dev = (float)sat_count_d(ist, g, cal->gdev_max);
+            float g = idm_mf_flow_factor(&cal->smo.mf, p - st->b_hat, n, th - cal->th0);
+            st->g_dev = sat_count_f(ist, g, cal->gdev_max);
         }
         if (cal->smo.mf.nl != 0.0f) {
             ist->gcal = (int32_t)cal->n_warm / 2;
@@ -245,15 +225,15 @@ static int32_t warm_up(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_m
         st->s_thr = st->s_thr + idm_mf_factor_den(&cal->smo.mf, p - bhat, n, u);
         ist->gcal -= 1;
         if ((ist->gcal == 0) && (st->s_thr > 0.0f)) {
-            double g = factor_ratio(ist, st->s_port, st->s_thr, cal->gdev_max);
-            double d = g - (double)st->g_rest;
+            float g = factor_ratio(ist, st->s_port, st->s_thr, cal->gdev_max);
+            float d = g - st->g_rest;
             int32_t warm;
             float te;
             float ts;
-            if ((ist->restored == 1) && ((d > (double)cal->g_tol) || (d < (double)(-cal->g_tol)))) {
-                g = (double)st->g_rest;
+            if ((ist->restored == 1) && ((d > cal->g_tol) || (d < -cal->g_tol))) {
+                g = st->g_rest;
             }
-            st->g_dev = (float)g;
+            st->g_dev = g;
             warm = ist->warm;
             te = st->t_e;
             ts = st->t_slow;
@@ -367,7 +347,7 @@ int32_t idm_mfdi_step(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mf
     u = theta_cmd - cal->th0;
     if (status > IDM_IC_GAP) {
         d = alarm_bits(st, cal) | IDM_MFDI_D_REJECTED;
-    } else if ((ist->started == 0) || ((double)ist->ic.gap > (double)cal->gap_reset)) {
+    } else if ((ist->started == 0) || (ist->ic.gap > (int32_t)cal->gap_reset)) {
         d = start(st, ist, cal, y2, theta_cmd, p, n);
     } else if (status == IDM_IC_GAP) {
         ist->n_resync = idm_sat_add(ist->n_resync, 1);

@@ -35,8 +35,7 @@ static float smo_advance(const idm_smo_state_t *st, const idm_smo_cal_t *cal, fl
         float lin = ((cal->phi_p * pm) + (cal->g_n * n)) + (cal->g_u * u);
         p = idm_mf_clamp_f(&cal->mf, lin);
     } else {
-        double pd = idm_mf_advance(&cal->mf, pm, n, u, st->g, pm - pm, pm, cal->ts);
-        p = (float)idm_mf_clamp_d(&cal->mf, pd);
+        p = idm_mf_clamp_f(&cal->mf, idm_mf_advance(&cal->mf, pm, n, u, st->g, pm - pm, pm, cal->ts));
     }
     return p;
 }

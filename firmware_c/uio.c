@@ -15,8 +15,7 @@ void idm_uio_init(idm_uio_state_t *st, const idm_uio_cal_t *cal, float p, float 
     st->g = pc - pc;
 }
 
-/* p_u one frame ahead, saturated (the reference's _advance: float for the linear model, double rounded into the
- * float state for the nonlinear one) */
+/* p_u one frame ahead, saturated (the reference's _advance; float throughout) */
 static float uio_advance(const idm_uio_state_t *st, const idm_uio_cal_t *cal, float pu, float n, float u, float p)
 {
     float z;
@@ -24,8 +23,7 @@ static float uio_advance(const idm_uio_state_t *st, const idm_uio_cal_t *cal, fl
         float lin = (((cal->phi * pu) + (cal->g_n * n)) + (cal->g_u * u)) + (cal->g_y * p);
         z = idm_mf_clamp_f(&cal->mf, lin);
     } else {
-        double zd = idm_mf_advance(&cal->mf, pu, n, u, st->g, cal->k1, p, cal->ts);
-        z = (float)idm_mf_clamp_d(&cal->mf, zd);
+        z = idm_mf_clamp_f(&cal->mf, idm_mf_advance(&cal->mf, pu, n, u, st->g, cal->k1, p, cal->ts));
     }
     return z;
 }

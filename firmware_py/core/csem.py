@@ -23,6 +23,8 @@ from __future__ import annotations
 import math
 
 import numba as nb
+from numba.extending import overload
+from numba.np import numpy_support
 
 U32_MASK = 0xFFFFFFFF
 U32_MOD = 1 << 32
@@ -73,3 +75,26 @@ def sat_i32(x):
     if x < I32_MIN:
         return I32_MIN
     return x
+
+
+def fconst(v, like):
+    """The constant v in the float type of ``like`` (a float32 or float64 scalar of the core's arrays).
+
+    Numba types a bare Python float literal as float64, and float32 x float64 is float64: a literal such as
+    ``1.0 + g`` with a float32 ``g`` would compute the float32 core in double (software arithmetic on a
+    single-precision FPU). ``fconst(1.0, g) + g`` stays in g's type: float32 in the float32 core (C: ``1.0f``),
+    float64 in the float64 core, where it is the same literal as before. The conversion is folded at compile
+    time (no per-frame cost)."""
+    return type(like)(v)
+
+
+@overload(fconst, inline="always")
+def _fconst_jit(v, like):
+    if isinstance(like, nb.types.Float):
+        cast = numpy_support.as_dtype(like).type
+
+        def impl(v, like):
+            return cast(v)
+
+        return impl
+    return None

@@ -259,7 +259,7 @@ def _close_half(sf, si, cal, tick):
     n_prev = si[I_N_PREV]
     n_cur = si[I_N_CUR]
     if n_prev > 0 or n_cur > 0:
-        mh = cal[K_MIN_HALF]
+        mh = np.int64(cal[K_MIN_HALF])  # an integer calibration: integer compares (no float64 promotion)
         if n_prev >= mh and n_cur >= mh:
             inv = cal[K_INV_N + n_prev + n_cur]  # 1 / (n_prev + n_cur), a table entry
             pm = (sf[F_SP_PREV] + sf[F_SP_CUR]) * inv
@@ -269,7 +269,7 @@ def _close_half(sf, si, cal, tick):
         elif n_prev > 0:
             si[I_N_SHORT] = csem.sat_add(si[I_N_SHORT], 1)
             st |= ST_SHORT
-    if si[I_MODE] == MODE_INIT and n_cur >= cal[K_MIN_HALF]:
+    if si[I_MODE] == MODE_INIT and n_cur >= np.int64(cal[K_MIN_HALF]):
         inv = cal[K_INV_N + n_cur]
         _init_reference(sf, si, cal, sf[F_SP_CUR] * inv, sf[F_ST_CUR] * inv)
     sf[F_SP_PREV] = sf[F_SP_CUR]
@@ -418,7 +418,7 @@ def _init_reference(sf, si, cal, pm, tm):
     inv = cal[K_INV_N + n]  # the running mean's 1 / n (n <= n_init <= 2 HALF_MAX)
     sf[F_R1] += (cal[K_W11] * pm + cal[K_W12] * tm - sf[F_R1]) * inv
     sf[F_R2] += (cal[K_W21] * pm + cal[K_W22] * tm - sf[F_R2]) * inv
-    if n >= cal[K_N_INIT]:
+    if n >= np.int64(cal[K_N_INIT]):
         si[I_MODE] = MODE_HEALTHY
 
 
@@ -521,7 +521,7 @@ def learned(sf, si, cal, out):
         r2 -= cal[K_DP2]
     out[L_R1] = r1
     out[L_R2] = r2
-    ok = cal[K_ALPHA] > z and si[I_MODE] != MODE_INIT and si[I_N_FRAMES] >= cal[K_N_LEARN]
+    ok = cal[K_ALPHA] > z and si[I_MODE] != MODE_INIT and si[I_N_FRAMES] >= np.int64(cal[K_N_LEARN])
     out[L_VALID] = sf.dtype.type(1.0) if ok else z
     return 0
 

@@ -35,6 +35,7 @@ import math
 import numba as nb
 import numpy as np
 from idlemon.firmware.core import calibration as CAL
+from idlemon.firmware.core.csem import fconst
 from idlemon.firmware.core.errors import ConfigError
 from idlemon.firmware.core.layout import Layout
 
@@ -121,7 +122,7 @@ def flow_factor_at(cal, c, p, n, u):
     den = factor_den_at(cal, c, p, n, u)
     if den <= 0:
         return p - p
-    return factor_num_at(cal, c, p, n) / den - 1.0
+    return factor_num_at(cal, c, p, n) / den - fconst(1.0, den)
 
 
 @nb.njit(cache=True, inline="always")
@@ -166,7 +167,7 @@ def rate_at(cal, c, p, n, u, g):
     the valve flow and the port flow's residual-gas offset p_port alike (both go with the ambient pressure)."""
     if cal[c + C_NL] == 0:
         return cal[c + C_A11] * p + cal[c + C_A12] * n + cal[c + C_B11] * u
-    return (1.0 + g) * valve_flow_at(cal, c, u) - cal[c + C_CPORT] * (n + cal[c + C_N0]) * (
+    return (fconst(1.0, g) + g) * valve_flow_at(cal, c, u) - cal[c + C_CPORT] * (n + cal[c + C_N0]) * (
         p + cal[c + C_POFF] - g * cal[c + C_PPORT])
 
 
@@ -175,7 +176,8 @@ def advance_at(cal, c, p, n, u, g, k, y, ts):
     """Nonlinear model only: p one frame ahead with the output injection k (y - p) [k in 1/s, y in kPa]."""
     d = rate_at(cal, c, p, n, u, g) + k * (y - p)
     x = ts * (cal[c + C_CPORT] * (n + cal[c + C_N0]) + k)
-    return p + ts * (1.0 - x * (0.5 - x * (1.0 / 6.0))) * d
+    one, half, sixth = fconst(1.0, x), fconst(0.5, x), fconst(1.0 / 6.0, x)  # in the core's float type
+    return p + ts * (one - x * (half - x * sixth)) * d
 
 
 @nb.njit(cache=True, inline="always")

@@ -390,7 +390,7 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
     p = y1 - cal[K_P0]
     n = y2 - cal[K_N0]
     u = th - cal[K_TH0]
-    if ist[I_STARTED] == 0 or ist[I_IC + IC.I_GAP] > cal[K_GAP_RESET]:
+    if ist[I_STARTED] == 0 or ist[I_IC + IC.I_GAP] > np.int64(cal[K_GAP_RESET]):  # integer compare
         return _start(st, ist, cal, y1, y2, th, p, n)
     if status == IC.GAP:
         ist[I_N_RESYNC] = csem.sat_add(ist[I_N_RESYNC], 1)
@@ -527,13 +527,14 @@ def _sat_count(ist, x, xmax):
 def _factor_ratio(ist, num, den, gmax):
     """num / den - 1 saturated to [-gmax, gmax] (den > 0), compared before the division so that a port divides only
     operands whose quotient is in range (once per cold start, never per frame); a saturation is counted."""
-    if num >= (1.0 + gmax) * den:
+    one = csem.fconst(1.0, den)  # in the core's float type
+    if num >= (one + gmax) * den:
         ist[I_N_SAT] = csem.sat_add(ist[I_N_SAT], 1)
         return gmax + num - num
-    if num <= (1.0 - gmax) * den:
+    if num <= (one - gmax) * den:
         ist[I_N_SAT] = csem.sat_add(ist[I_N_SAT], 1)
         return -gmax + num - num
-    return num / den - 1.0
+    return num / den - one
 
 
 @nb.njit(cache=True, inline="always")

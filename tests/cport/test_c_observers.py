@@ -1,7 +1,8 @@
 """The C manifold model, UIO and SMO against firmware_py/core/{manifold,uio,smo}.py in float32, for both manifold
 models: hypothesis-generated sequences of (pressure, speed, command) deviations over and beyond the accepted input
 box, with resyncs and a learned flow factor, through both; every returned value and state word identical bit for
-bit (the nonlinear model's float64 intermediates included)."""
+bit. The manifold model's rate and one-frame advance are float32 in both (no float64 intermediate: the
+reference returns a numpy float32, the C functions a float)."""
 
 from __future__ import annotations
 
@@ -39,9 +40,13 @@ def test_manifold_matches(clib, model, p, n, u, g):
     mf = cal[uio.C_MF:]
     p, n, u, g = np.float32(p), np.float32(n), np.float32(u), np.float32(g)
     assert f32bits(clib.mf_valve_flow(ptr(mf), u)) == f32bits(manifold.valve_flow_at(mf, 0, u))
-    assert clib.mf_rate(ptr(mf), p, n, u, g) == manifold.rate_at(mf, 0, p, n, u, g)
+    rate = manifold.rate_at(mf, 0, p, n, u, g)
+    assert isinstance(rate, np.float32)  # no float64 promotion in the float32 core
+    assert f32bits(clib.mf_rate(ptr(mf), p, n, u, g)) == f32bits(rate)
     k, y, ts = cal[uio.C_K1], np.float32(p + 0.5), cal[uio.C_TS]
-    assert clib.mf_advance(ptr(mf), p, n, u, g, k, y, ts) == manifold.advance_at(mf, 0, p, n, u, g, k, y, ts)
+    adv = manifold.advance_at(mf, 0, p, n, u, g, k, y, ts)
+    assert isinstance(adv, np.float32)
+    assert f32bits(clib.mf_advance(ptr(mf), p, n, u, g, k, y, ts)) == f32bits(adv)
 
 
 @pytest.mark.parametrize("model", MODELS)
