@@ -2,10 +2,11 @@
 models: hypothesis-generated sequences of (pressure, speed, command) deviations over and beyond the accepted input
 box, with resyncs and a learned flow factor, through both; every returned value and state word identical bit for
 bit. The manifold model's rate and one-frame advance are float32 in both (no float64 intermediate: the
-reference returns a numpy float32, the C functions a float)."""
+reference's compiled return type is float32, the C functions return a float)."""
 
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -20,6 +21,11 @@ U = st.floats(-6, 12, width=32)
 G = st.floats(-0.5, 0.5, width=32)
 OPS = st.lists(st.tuples(st.sampled_from(["step"] * 9 + ["resync"]), P, N, U), min_size=1, max_size=50)
 MODELS = ["linear", "nonlinear"]
+
+
+def ret_type(fn, *args):
+    """The return type numba compiled fn to for these arguments (a float32 result is boxed as a Python float)."""
+    return fn.overloads[tuple(nb.typeof(a) for a in args)].signature.return_type
 
 
 def f32bits(x) -> int:
@@ -41,11 +47,11 @@ def test_manifold_matches(clib, model, p, n, u, g):
     p, n, u, g = np.float32(p), np.float32(n), np.float32(u), np.float32(g)
     assert f32bits(clib.mf_valve_flow(ptr(mf), u)) == f32bits(manifold.valve_flow_at(mf, 0, u))
     rate = manifold.rate_at(mf, 0, p, n, u, g)
-    assert isinstance(rate, np.float32)  # no float64 promotion in the float32 core
+    assert ret_type(manifold.rate_at, mf, 0, p, n, u, g) == nb.float32  # no float64 promotion in the float32 core
     assert f32bits(clib.mf_rate(ptr(mf), p, n, u, g)) == f32bits(rate)
     k, y, ts = cal[uio.C_K1], np.float32(p + 0.5), cal[uio.C_TS]
     adv = manifold.advance_at(mf, 0, p, n, u, g, k, y, ts)
-    assert isinstance(adv, np.float32)
+    assert ret_type(manifold.advance_at, mf, 0, p, n, u, g, k, y, ts) == nb.float32
     assert f32bits(clib.mf_advance(ptr(mf), p, n, u, g, k, y, ts)) == f32bits(adv)
 
 
