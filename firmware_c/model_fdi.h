@@ -1,7 +1,8 @@
 /* Model-based FDI core (mirror of firmware_py/core/model_fdi.py): input check -> UIO -> SMO -> residuals ->
  * the valve and pressure CUSUM tests, with the jump accommodation, the enable conditions, the warm-up, the
- * cold-start flow factor, the learned values and the key-on check. float32 in the reference's operation order
- * (float64 where its literals promote); state, integer state and calibration layouts: layouts.h. Never fails:
+ * cold-start flow factor, the learned values and the key-on check. float32 throughout, in the reference's
+ * operation order (no double: constants are float, integer calibrations compare as integers); state, integer state
+ * and calibration layouts: layouts.h. Never fails:
  * a rejected frame is a decision bit.
  */
 #ifndef IDM_MODEL_FDI_H

@@ -5,6 +5,10 @@ identical byte for byte. Skips, naming the Debian packages, where the cross tool
 
 from __future__ import annotations
 
+import re
+import subprocess
+from pathlib import Path
+
 import pytest
 
 from .cbind import gen_module
@@ -41,3 +45,25 @@ def test_cortex_m4f_matches_python_and_host(vectors):
     assert (d / "results.bin").read_bytes() == want
     counts = qemu.op_counts(text)
     assert counts[blockvectors.OP_SUP_FRAME][0] == 1500  # every call ran on the target
+
+
+# the float32 blocks of the per-frame path: on the Cortex-M4F (single-precision FPU) a double in them would be a
+# call into the software floating-point library (__aeabi_dadd, __aeabi_f2d, ...)
+FLOAT_BLOCKS = ("input_check", "cusum", "manifold", "uio", "smo", "model_fdi", "lda_detector")
+SOFT_DOUBLE = re.compile(r"^__aeabi_(d[a-z0-9]+|[a-z0-9]+2d)$")
+
+
+def test_float_blocks_call_no_soft_double_on_the_target():
+    miss = qemu.missing()
+    if miss:
+        pytest.skip(f"the target check needs the Debian packages {', '.join(miss)}")
+    qemu.make("target")
+    build = Path(qemu.CDIR) / "build" / "m4"
+    found = {}
+    for block in FLOAT_BLOCKS:
+        r = subprocess.run(["arm-none-eabi-nm", "-u", str(build / f"{block}.o")], capture_output=True, text=True,
+                           check=True)  # fmt: skip
+        syms = [line.split()[-1] for line in r.stdout.splitlines() if line.strip()]
+        assert syms or block in ("manifold", "cusum"), block  # the listing works (most blocks call something)
+        found[block] = [s for s in syms if SOFT_DOUBLE.match(s)]
+    assert found == {b: [] for b in FLOAT_BLOCKS}
