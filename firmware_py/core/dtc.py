@@ -415,6 +415,24 @@ def _cycle_start_k(d, g):
 
 
 @numba.njit(cache=True)
+def cycle_start_k(d, g, c, cycle_id, events):
+    """``operation_cycle_start`` for the jitted monitor step: events[i] gets each entry's EV_* bits (of the
+    implicit end of an open cycle, or EV_RESUMED); cycle_id < 0 = none. Returns 1 if the cycle was resumed."""
+    cid = NO_CYCLE_ID if cycle_id < 0 else cycle_id & 0xFFFFFFFF
+    for i in range(events.shape[0]):
+        events[i] = EV_NONE
+    if g[G_IN_CYCLE] != 0 and cid != NO_CYCLE_ID and g[G_CYCLE_ID] == cid:
+        for i in range(events.shape[0]):
+            events[i] = EV_RESUMED
+        return 1
+    if g[G_IN_CYCLE] != 0:
+        _cycle_end_k(d, g, c, False, events)
+    _cycle_start_k(d, g)
+    g[G_CYCLE_ID] = cid
+    return 0
+
+
+@numba.njit(cache=True)
 def _clear_k(d, g, m):
     for i in range(d.shape[0]):
         perm = d[i, D_PERM]
@@ -572,14 +590,8 @@ def operation_cycle_start(st: DtcState, cycle_id: int | None = None) -> np.ndarr
     changes and every entry's events are ``EV_RESUMED``.
     """
     events = np.zeros(N_DTC, dtype=np.int64)
-    cid = NO_CYCLE_ID if cycle_id is None else int(cycle_id) & 0xFFFFFFFF
-    if st.g[G_IN_CYCLE] and cid != NO_CYCLE_ID and st.g[G_CYCLE_ID] == cid:
-        events[:] = EV_RESUMED
-        return events
-    if st.g[G_IN_CYCLE]:
-        _cycle_end_k(st.d, st.g, st.cal.c, False, events)
-    _cycle_start_k(st.d, st.g)
-    st.g[G_CYCLE_ID] = cid
+    cid = -1 if cycle_id is None else int(cycle_id) & 0xFFFFFFFF
+    cycle_start_k(st.d, st.g, st.cal.c, cid, events)
     return events
 
 

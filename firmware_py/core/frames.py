@@ -24,6 +24,8 @@ import math
 import struct
 from typing import NamedTuple
 
+import numba as nb
+import numpy as np
 from idlemon.firmware.core import calibration as CAL
 
 # --- frame IDs and periods (from the calibration table, section "frames") -------------------------
@@ -76,6 +78,19 @@ def e2e_crc(frame_id: int, data: bytes | bytearray) -> int:
     for i in range(1, 8):
         crc = table[crc ^ data[i]]
     return crc ^ CRC8_XOROUT
+
+
+CRC8_TABLE_U8 = np.frombuffer(CRC8_TABLE, dtype=np.uint8).copy()  # the same table for the jitted decoders
+
+
+@nb.njit(cache=True)
+def e2e_crc_k(frame_id, data):
+    """``e2e_crc`` for the jitted step: data = 8 received bytes (a uint8 array)."""
+    crc = CRC8_TABLE_U8[(CRC8_INIT ^ (frame_id & 0xFF)) & 0xFF]
+    crc = CRC8_TABLE_U8[crc ^ ((frame_id >> 8) & 0xFF)]
+    for i in range(1, 8):
+        crc = CRC8_TABLE_U8[crc ^ data[i]]
+    return np.int64(crc) ^ CRC8_XOROUT
 
 
 # --- E2E check results ----------------------------------------------------------------------------
@@ -198,6 +213,51 @@ def unpack_sensors(data: bytes | bytearray) -> Sensors:
     crc, counter, flags, m, s, i = unpack_sensors_raw(data)
     status = E2E_OK if crc == e2e_crc(SENSOR_ID, data) else E2E_WRONG_CRC
     return Sensors(status, counter, flags, m * MAP.factor, s * SPEED.factor, i * IAC.factor)
+
+
+@nb.njit(cache=True, inline="always")
+def _u16(data, i):
+    return np.int64(data[i]) | (np.int64(data[i + 1]) << 8)
+
+
+@nb.njit(cache=True, inline="always")
+def _s16(data, i):
+    v = _u16(data, i)
+    return v - 65536 if v >= 32768 else v
+
+
+@nb.njit(cache=True)
+def e2e_check_k(frame_id, dlc, data):
+    """E2E_* of a received frame for the jitted step: a length other than DLC (or a buffer shorter than 8 bytes)
+    is E2E_WRONG_DLC and no byte is read; else the CRC of byte 0 against ``frame_id`` and bytes 1..7."""
+    if dlc != DLC or data.shape[0] < DLC:
+        return E2E_WRONG_DLC
+    return E2E_OK if np.int64(data[0]) == e2e_crc_k(frame_id, data) else E2E_WRONG_CRC
+
+
+@nb.njit(cache=True)
+def sensors_raw_k(data):
+    """(counter, range_flags, map_raw, speed_raw, iac_raw) of EngineSensors bytes (``unpack_sensors_raw``)."""
+    b1 = np.int64(data[1])
+    return b1 & 0xF, (b1 >> 4) & 0x7, _u16(data, 2), _s16(data, 4), _u16(data, 6)
+
+
+@nb.njit(cache=True)
+def status_raw_k(data):
+    """(counter, flags byte 1 >> 4, operation_cycle, coolant_raw, time_raw) of EngineStatus bytes; flag bits:
+    1 ignition on, 2 engine running, 4 engine stalled, 8 range flag."""
+    b1 = np.int64(data[1])
+    return b1 & 0xF, (b1 >> 4) & 0xF, _u16(data, 2), _s16(data, 4), _u16(data, 6)
+
+
+@nb.njit(cache=True)
+def status_check_k(frame_id, dlc, data):
+    """E2E status | counter << 8 of an EngineStatus frame (the host's simulated clock needs both before the
+    frame goes to the core)."""
+    e = e2e_check_k(frame_id, dlc, data)
+    if e == E2E_WRONG_DLC:
+        return e
+    return e | ((np.int64(data[1]) & 0xF) << 8)
 
 
 # --- EngineStatus (0x200, 100 ms) -----------------------------------------------------------------

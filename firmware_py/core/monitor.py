@@ -1,30 +1,53 @@
-"""The monitor core: one sensor frame through supervision, both detectors and the DTC memory.
+"""The monitor core: one received frame through supervision, both detectors and the DTC memory, as jitted functions.
 
-This is the composition a C port writes as its `monitor_step`: plain numbers and bytes in, decisions and DTC
-events out, no bus, clock, file or logging inside. The host (firmware_py/host/monitor_ecu.py) owns the bus, reads
-the LDA calibration file, and calls
+This is the composition a C port writes as its ``monitor_step``: the 8 received bytes, their frame ID and length
+and the time in, event bits out, the state in flat arrays; no bus, clock, file or logging inside. Two entry points
+(numba-jitted, allocation-free, never raising):
 
-    core = MonitorCore(lda_cal.load_array())
-    core.on_sensor(now_ms, data)   # every EngineSensors frame (8 bytes as received)
-    core.on_status(now_ms, data)   # every EngineStatus frame: ignition, operation cycle, coolant
-    core.on_time(now_ms)           # periodically (and before each frame): notices silence -> U0100
+    ev = step(si, sf, sd, ci, cf, cd, lf, li, out, frame_id, dlc, data, now_ms)   # every received frame
+    ev = tick(si, sf, sd, ci, cf, cd, lf, li, out, now_ms)                        # periodically: silence -> U0100
+    ev = poll_clear(si, sf, sd, ci, cf, cd, lf, li, out)                          # after an OBD request
 
-The path of one frame, the freezing of the detectors while the stream is timed out and the learned values kept
-across operation cycles: docs/monitor.md and docs/architecture.md.
+``frame_id``: the 11-bit ID; ``dlc``: the received length; ``data``: a uint8 array of at least 8 bytes (read only
+when ``dlc`` is 8); ``now_ms``: the monitor's 32-bit millisecond clock (compared wrap-safe). The EngineSensors
+frame goes through the E2E check and supervision to both detectors and the DTC reports; the EngineStatus frame
+drives the operation cycles (ignition on / off, the cycle counter), the coolant warm-up decision and the learned
+values; any other ID is counted and ignored. The host (firmware_py/host/monitor_ecu.py) only moves bytes between
+the bus, the clock, the NVM files and these functions.
+
+The arrays (each declared once below: ``layout.Layout`` entries for the monitor's own values, ``Regions`` for the
+blocks packed into them; offsets come from the declaration):
+
+    si  int64   integer state: the monitor's (MON_I), supervision, both input checks, both detectors' counters,
+                the DTC memory (status bytes, freeze frames, mode 06 results)
+    sf  float   the detectors' float state and learned values (the detectors' type: float64 or float32)
+    sd  float64 the monitor's float state (MON_F: coolant extremes of the cycle, the last received values)
+    ci  int64   integer calibration: the monitor's (MON_CI: frame IDs, DTC sources, report interval, mode 06
+                test IDs), supervision's, the DTC memory's
+    cf  float   the detectors' calibration (their type)
+    cd  float64 the monitor's float calibration (MON_CD: warm-up rule, mode 06 limits, mode 06 scalings)
+    lf, li      the live values the OBD handler reads (firmware_py/core/live.py), written at the end of every call
+    out float64 what the last call did (OUT: frame kind, verdict, tick, sample, detector bits, decisions, events)
+
+``MonitorCore`` is the thin host-side wrapper that builds the arrays from the calibration table, keeps the
+attribute names the host and tests read (``core.sup``, ``core.dtc``, ``core.m_st``, ...: numpy views into the
+arrays) and adapts the live arrays to ``obd_service.Live``. The path of one frame, the freezing of the detectors
+while the stream is timed out and the learned values kept across operation cycles: docs/monitor.md.
 """
 
 from __future__ import annotations
 
-import dataclasses
-from dataclasses import dataclass
+import math
 
+import numba as nb
 import numpy as np
 from idlemon.firmware.core import calibration as CAL
-from idlemon.firmware.core import csem, cusum, dtc, lda_detector, model_fdi, obd_service
+from idlemon.firmware.core import csem, cusum, dtc, lda_detector, live, model_fdi, obd_service
 from idlemon.firmware.core import frames as F
 from idlemon.firmware.core import input_check as IC
 from idlemon.firmware.core import supervision as SV
 from idlemon.firmware.core.errors import ConfigError
+from idlemon.firmware.core.layout import Layout
 
 SOURCES = ("model", "lda", "either", "both")
 # the decision-to-DTC mapping as an integer enum (index into SOURCES), chosen once at construction
@@ -39,25 +62,641 @@ EV_CYCLE_START = 16
 EV_ALARM = 32  # a detector raised a new alarm
 EV_LEARNED = 64  # the learned values changed (captured at a cycle end, or forgotten after a clear): persist them
 
+# frame kinds (OUT kind)
+K_NONE, K_SENSOR, K_STATUS, K_UNKNOWN = range(4)
+V_NONE = -1  # OUT verdict of a call that was not a sensor frame
 
-@dataclass
-class FrameOut:
-    """What one sensor frame did (the host logs it; all plain numbers)."""
+# decision bits (OUT dec_bits): what the host's timeline shows as raised / cleared
+DEC_MODEL_VALVE = 1
+DEC_MODEL_PRESSURE = 2
+DEC_LDA_VALVE = 4
+DEC_LDA_PRESSURE = 8
+DEC_MODEL_VALVE_LOW = 16
 
-    verdict: int = SV.V_REJ_DLC
-    tick: int = -1
-    y1: float = float("nan")
-    y2: float = float("nan")
-    theta: float = float("nan")
-    model_bits: int = 0
-    lda_bits: int = 0
-    valve: bool = False  # the decisions that drive the DTCs (valve: P0507, valve_low: P0506, pressure: P0106)
-    pressure: bool = False
-    valve_low: bool = False
-    valve_suspended: bool = False  # the model-based valve test is suspended by its enable conditions
-    events: int = 0
+_cnt = "saturating at 2**31 - 1"
+_I32 = csem.I32_MAX
+_U32 = csem.U32_MASK
+
+# ---- the monitor's own integer state ----
+MON_I = Layout("monitor state (integer)")
+MI_CYCLE_OPEN = MON_I.add("cycle_open", "i32", "-", 0, 1, "1 between the first ignition-on status frame and the cycle's end")
+MI_OP_CYCLE = MON_I.add("op_cycle", "i32", "-", -1, 65535, "operation cycle counter of the last good status frame (-1 = none)")
+MI_FROZEN = MON_I.add("frozen", "i32", "-", 0, 1, "1 while the stream is timed out: detectors frozen until frames return")
+MI_ALARMS = MON_I.add("alarms", "i32", "-", 0, _I32, "detector alarms raised; " + _cnt)
+MI_N_STATUS = MON_I.add("n_status", "i32", "frame", 0, _I32, "status frames received; " + _cnt)
+MI_N_STATUS_BAD = MON_I.add("n_status_bad", "i32", "frame", 0, _I32, "status frames with a wrong length or CRC (ignored); " + _cnt)
+MI_N_UNKNOWN = MON_I.add("n_unknown", "i32", "frame", 0, _I32, "frames of any other ID handed to the step (ignored); " + _cnt)
+MI_GAP_MS = MON_I.add("gap_ms", "i32", "ms", csem.I32_MIN, _I32, "gap before the last accepted sensor frame (the U0100 test's value when it passes)")
+MI_HAVE_SENSOR = MON_I.add("have_sensor", "i32", "-", 0, 1, "1 once a sensor frame was accepted")
+MI_LAST_SENSOR_MS = MON_I.add("last_sensor_ms", "u32", "ms", 0, _U32, "time of the last accepted sensor frame (live values' age)")
+MI_HAVE_STATUS = MON_I.add("have_status", "i32", "-", 0, 1, "1 once a good status frame was received")
+MI_LAST_STATUS_MS = MON_I.add("last_status_ms", "u32", "ms", 0, _U32, "time of the last good status frame")
+MI_LAST_NOW_MS = MON_I.add("last_now_ms", "u32", "ms", 0, _U32, "the clock at the last sensor frame, tick or good status frame")
+MI_HAVE_REPORT = MON_I.add("have_report", "i32", "-", 0, 1, "1 once the periodic report ran")
+MI_LAST_REPORT_MS = MON_I.add("last_report_ms", "u32", "ms", 0, _U32, "time of the last periodic report")
+MI_LAST_VALVE = MON_I.add("last_valve", "i32", "-", 0, 1, "P0507 decision last reported")
+MI_LAST_PRESS = MON_I.add("last_press", "i32", "-", 0, 1, "P0106 decision last reported")
+MI_LAST_VALVE_LOW = MON_I.add("last_valve_low", "i32", "-", 0, 1, "P0506 decision last reported")
+MI_LOST_FAILING = MON_I.add("lost_failing", "i32", "-", 0, 1, "1 after U0100 failed until the next passing report")
+MI_CLEARS_SEEN = MON_I.add("clears_seen", "i32", "-", 0, _I32, "DTC clears already acted on (the DTC memory's count)")
+MI_LEARNED_GEN = MON_I.add("learned_gen", "i32", "-", 0, _I32, "learned values captured or forgotten; " + _cnt)
+MI_MODE06_SAT = MON_I.add("mode06_saturated", "i32", "-", 0, _I32, "mode 06 results clipped (verdict kept); " + _cnt)
+MI_MODE06_REF = MON_I.add("mode06_refused", "i32", "-", 0, _I32, "mode 06 results the memory refused; " + _cnt)
+MI_ENGINE_RUNNING = MON_I.add("engine_running", "i32", "-", 0, 1, "engine running (last good status frame)")
+NMI = MON_I.size
+
+# ---- the monitor's own float state (float64) ----
+_inf = math.inf
+MON_F = Layout("monitor state (float, double)")
+MF_COOLANT_MIN = MON_F.add("coolant_min", "f", "C", -_inf, _inf, "lowest coolant of the cycle (+inf before its first status frame)")
+MF_COOLANT_MAX = MON_F.add("coolant_max", "f", "C", -_inf, _inf, "highest coolant of the cycle (-inf before its first status frame)")
+MF_MAP_KPA = MON_F.add("map_kpa", "f", "kPa", 0.0, 655.35, "MAP of the last accepted sensor frame (NaN = none yet; freeze frames)")
+MF_RPM = MON_F.add("rpm", "f", "rpm", -8192.0, 8191.75, "speed of the last accepted sensor frame (NaN = none yet)")
+MF_IAC_PCT = MON_F.add("iac_pct", "f", "%", 0.0, 65.535, "IAC command of the last accepted sensor frame (NaN = none yet)")
+MF_COOLANT_C = MON_F.add("coolant_c", "f", "C", -3276.8, 3276.7, "coolant of the last good status frame (NaN = none yet)")
+MF_SPEED_KPH = MON_F.add("speed_kph", "f", "km/h", 0.0, 0.0, "vehicle speed: 0 (no speed signal on this bus; the idle monitor's vehicle stands)")
+NMF = MON_F.size
+
+# ---- the monitor's integer calibration ----
+MON_CI = Layout("monitor calibration (integer)")
+MC_SENSOR_ID = MON_CI.add("sensor_id", "i32", "-", 0, 0x7FF, "EngineSensors frame ID (frames.sensor_id)")
+MC_STATUS_ID = MON_CI.add("status_id", "i32", "-", 0, 0x7FF, "EngineStatus frame ID (frames.status_id)")
+MC_SRC_VALVE = MON_CI.add("src_valve", "i32", "-", 0, 3, "SRC_* detector(s) driving P0507 / P0506 (monitor.dtc_source_valve)")
+MC_SRC_PRESSURE = MON_CI.add("src_pressure", "i32", "-", 0, 3, "SRC_* detector(s) driving P0106 (monitor.dtc_source_pressure)")
+MC_KEEP_LEARNED = MON_CI.add("keep_learned", "i32", "-", 0, 1, "1: learned values carry over operation cycles (monitor.keep_learned)")
+MC_REPORT_MS = MON_CI.add("report_ms", "i32", "ms", 1, 60000, "test results reported at least this often (monitor.report_every_ms)")
+MC_STALE_MS = MON_CI.add("stale_ms", "i32", "ms", 1, 600000, "live values older than this are not available (frames.sensor_lost_ms)")
+MC_MID0 = MON_CI.size  # mode 06 (MID, TID) of the test deciding each DTC entry, in entry order
+for _e in dtc.ENTRY_NAMES:
+    MON_CI.add(f"mid_{_e}", "i32", "-", 1, 255, f"mode 06 MID of the test deciding {_e}")
+    MON_CI.add(f"tid_{_e}", "i32", "-", 1, 255, f"mode 06 TID of the test deciding {_e}")
+NMCI = MON_CI.size
+
+# ---- the monitor's float calibration (float64) ----
+MON_CD = Layout("monitor calibration (float, double)")
+MD_WARMUP_RISE = MON_CD.add("warmup_rise_c", "f", "C", 0.0, 255.0, "a warm-up cycle: coolant rose at least this much ...")
+MD_WARMUP_MIN = MON_CD.add("warmup_min_c", "f", "C", -40.0, 215.0, "... and reached at least this temperature")
+MD_LIM0 = MON_CD.size  # mode 06 limits (min, max) of the test deciding each DTC entry, in entry order
+for _e in dtc.ENTRY_NAMES:
+    MON_CD.add(f"min_{_e}", "f", "(test unit)", -1e6, 1e6, f"mode 06 lower limit of the test deciding {_e}")
+    MON_CD.add(f"max_{_e}", "f", "(test unit)", -1e6, 1e6, f"mode 06 upper limit of the test deciding {_e}")
+NMCD = MON_CD.size
+
+# ---- what the last call did (float64; integers exact) ----
+OUT = Layout("monitor step output")
+O_KIND = OUT.add("kind", "i32", "-", 0, 3, "K_*: sensor, status or unknown frame, or none (a tick)")
+O_VERDICT = OUT.add("verdict", "i32", "-", -1, 6, "supervision verdict SV.V_* of a sensor frame (-1: not one)")
+O_TICK = OUT.add("tick", "i32", "frame", -1, _I32, "the accepted frame's sample tick (-1: not accepted)")
+O_Y1 = OUT.add("y1", "f", "kPa", 0.0, 655.35, "MAP of the accepted frame (NaN: none)")
+O_Y2 = OUT.add("y2", "f", "rpm", -8192.0, 8191.75, "speed of the accepted frame (NaN: none)")
+O_THETA = OUT.add("theta", "f", "%", 0.0, 65.535, "IAC command of the accepted frame (NaN: none)")
+O_MODEL_BITS = OUT.add("model_bits", "i32", "-", 0, 63, "model-based detector's D_* bits")
+O_LDA_BITS = OUT.add("lda_bits", "i32", "-", 0, 63, "data-driven detector's ST_* bits")
+O_DEC_BITS = OUT.add("dec_bits", "i32", "-", 0, 31, "DEC_*: both detectors' standing decisions")
+O_VALVE = OUT.add("valve", "i32", "-", 0, 1, "P0507 decision (the DTC source's combination)")
+O_PRESSURE = OUT.add("pressure", "i32", "-", 0, 1, "P0106 decision")
+O_VALVE_LOW = OUT.add("valve_low", "i32", "-", 0, 1, "P0506 decision")
+O_VALVE_SUSP = OUT.add("valve_suspended", "i32", "-", 0, 1, "the model-based valve test is suspended by its enable conditions")
+O_EVENTS = OUT.add("events", "i32", "-", 0, 127, "EV_* bits of the call")
+NOUT = OUT.size
 
 
+class Regions:
+    """Blocks packed one after the other into one flat array: name, length; offsets from the declaration order."""
+
+    def __init__(self, title: str):
+        self.title = title
+        self.regions: list[tuple[str, int, int, str]] = []
+        self.size = 0
+
+    def add(self, name: str, n: int, doc: str) -> int:
+        off = self.size
+        self.regions.append((name, off, int(n), doc))
+        self.size += int(n)
+        return off
+
+    def view(self, arr: np.ndarray, name: str) -> np.ndarray:
+        for nm, off, n, _ in self.regions:
+            if nm == name:
+                return arr[off:off + n]
+        raise KeyError(name)
+
+    def markdown(self) -> str:
+        rows = ["| offset | length | block | meaning |", "|---|---|---|---|"]
+        rows += [f"| {off} | {n} | `{nm}` | {doc} |" for nm, off, n, doc in self.regions]
+        return "\n".join(rows)
+
+
+_ND, _NM = dtc.N_DTC, dtc.N_MON
+SI = Regions("integer state (int64 here; int32 / uint32 entries)")
+SI_MON = SI.add("mon", NMI, "the monitor's own (MON_I)")
+SI_SUP = SI.add("sup", SV.NS, "frame supervision (supervision.STATE)")
+SI_IC = SI.add("ic", IC.NI, "the data-driven detector's input check (input_check.STATE)")
+SI_MIST = SI.add("m_ist", model_fdi.NI, "model-based detector, integer part (model_fdi I_*)")
+SI_LSI = SI.add("l_si", lda_detector.NI, "data-driven detector, integer part (lda_detector I_*)")
+SI_DTC_D = SI.add("dtc_d", _ND * dtc.D_N, "DTC memory per entry (dtc D_*, N_DTC rows)")
+SI_DTC_G = SI.add("dtc_g", dtc.G_N, "DTC memory, global (dtc G_*)")
+SI_DTC_M = SI.add("dtc_m", _NM * dtc.M_N, "mode 06 results (dtc M_*, N_MON rows)")
+SI_DTC_EV = SI.add("dtc_ev", _ND, "scratch: per-entry events of a cycle end")
+NSI = SI.size
+
+SF = Regions("float state (the detectors' type)")
+SF_MST = SF.add("m_st", model_fdi.NF, "model-based detector (model_fdi F_*)")
+SF_LSF = SF.add("l_sf", lda_detector.NF, "data-driven detector (lda_detector F_*)")
+SF_LEARNED = SF.add("learned", model_fdi.NL, "model-based learned values kept across cycles (model_fdi L_*)")
+SF_LDA_LEARNED = SF.add("lda_learned", lda_detector.NL, "data-driven learned reference (lda_detector L_*)")
+SF_LEARNED_NOW = SF.add("learned_now", model_fdi.NL, "scratch: the learned values at a resync")
+SF_LDA_LEARNED_NOW = SF.add("lda_learned_now", lda_detector.NL, "scratch: the learned reference at a resync")
+NSF = SF.size
+
+CI = Regions("integer calibration (int64 here; int32 entries)")
+CI_MON = CI.add("mon", NMCI, "the monitor's own (MON_CI)")
+CI_SUP = CI.add("sup_cal", SV.NC, "frame supervision (supervision.CALIB)")
+CI_DTC_C = CI.add("dtc_c", _ND * dtc.C_N, "DTC memory per entry (dtc C_*: code, debounce ticks, cycle counts)")
+CI_DTC_MON = CI.add("dtc_mon", _NM * dtc.MC_N, "mode 06 tests (dtc MC_*: MID, TID, UASID, signed, entry)")
+NCI = CI.size
+
+CF = Regions("float calibration (the detectors' type)")
+CF_IC = CF.add("ic_cal", IC.NC, "the data-driven detector's input check (input_check.CALIB)")
+CF_MCAL = CF.add("m_cal", model_fdi.NC, "model-based detector (model_fdi K_*)")
+CF_LCAL = CF.add("l_cal", lda_detector.NCAL, "data-driven detector (lda_detector K_*, from the LDA calibration file)")
+NCF = CF.size
+
+CD = Regions("float calibration (double)")
+CD_MON = CD.add("mon", NMCD, "the monitor's own (MON_CD)")
+CD_SCALE = CD.add("dtc_scale", _NM, "mode 06 scaled units per raw bit, per test")
+NCD = CD.size
+
+# absolute offsets of the monitor's own entries
+_CYC, _OPC, _FRZ, _ALM = SI_MON + MI_CYCLE_OPEN, SI_MON + MI_OP_CYCLE, SI_MON + MI_FROZEN, SI_MON + MI_ALARMS
+_NST, _NSTB, _NUNK, _GAP = SI_MON + MI_N_STATUS, SI_MON + MI_N_STATUS_BAD, SI_MON + MI_N_UNKNOWN, SI_MON + MI_GAP_MS
+_HSEN, _LSEN = SI_MON + MI_HAVE_SENSOR, SI_MON + MI_LAST_SENSOR_MS
+_HSTA, _LSTA, _NOW = SI_MON + MI_HAVE_STATUS, SI_MON + MI_LAST_STATUS_MS, SI_MON + MI_LAST_NOW_MS
+_HREP, _LREP = SI_MON + MI_HAVE_REPORT, SI_MON + MI_LAST_REPORT_MS
+_LV, _LP, _LVL, _LOST = SI_MON + MI_LAST_VALVE, SI_MON + MI_LAST_PRESS, SI_MON + MI_LAST_VALVE_LOW, SI_MON + MI_LOST_FAILING
+_CLR, _LGEN = SI_MON + MI_CLEARS_SEEN, SI_MON + MI_LEARNED_GEN
+_M6S, _M6R, _RUN = SI_MON + MI_MODE06_SAT, SI_MON + MI_MODE06_REF, SI_MON + MI_ENGINE_RUNNING
+_C_SID, _C_TID, _C_SRCV, _C_SRCP = CI_MON + MC_SENSOR_ID, CI_MON + MC_STATUS_ID, CI_MON + MC_SRC_VALVE, CI_MON + MC_SRC_PRESSURE
+_C_KEEP, _C_REP, _C_STALE, _C_MID = CI_MON + MC_KEEP_LEARNED, CI_MON + MC_REPORT_MS, CI_MON + MC_STALE_MS, CI_MON + MC_MID0
+_D_RISE, _D_WMIN, _D_LIM = CD_MON + MD_WARMUP_RISE, CD_MON + MD_WARMUP_MIN, CD_MON + MD_LIM0
+_G_GEN, _G_CLEARS = SI_DTC_G + dtc.G_GEN, SI_DTC_G + dtc.G_CLEARS
+_LA_V, _LA_P = SI_LSI + lda_detector.I_ALARM_V, SI_LSI + lda_detector.I_ALARM_P
+
+# decode scalings of the frames (DBC factors; the products are IEEE doubles as in frames.py)
+_MAP_F, _SPEED_F, _IAC_F, _COOL_F = F.MAP.factor, F.SPEED.factor, F.IAC.factor, F.COOLANT.factor
+
+# indices into the tuple of block views (``views``)
+V_SUP, V_SUPC, V_IC, V_ICC, V_MST, V_MIST, V_MCAL, V_LSF, V_LSI, V_LCAL = range(10)
+V_D, V_G, V_M, V_EV, V_C, V_MON, V_SCALE, V_LRN, V_LLRN, V_LRN_NOW, V_LLRN_NOW = range(10, 21)
+
+
+@nb.njit(cache=True)
+def views(si, sf, ci, cf, cd):
+    """The blocks' own arrays as views into the packed ones (no copy, no allocation). A C port has these as the
+    members of its state and calibration structs."""
+    return (si[SI_SUP:SI_SUP + SV.NS], ci[CI_SUP:CI_SUP + SV.NC],
+            si[SI_IC:SI_IC + IC.NI], cf[CF_IC:CF_IC + IC.NC],
+            sf[SF_MST:SF_MST + model_fdi.NF], si[SI_MIST:SI_MIST + model_fdi.NI], cf[CF_MCAL:CF_MCAL + model_fdi.NC],
+            sf[SF_LSF:SF_LSF + lda_detector.NF], si[SI_LSI:SI_LSI + lda_detector.NI],
+            cf[CF_LCAL:CF_LCAL + lda_detector.NCAL],
+            si[SI_DTC_D:SI_DTC_D + _ND * dtc.D_N].reshape((_ND, dtc.D_N)), si[SI_DTC_G:SI_DTC_G + dtc.G_N],
+            si[SI_DTC_M:SI_DTC_M + _NM * dtc.M_N].reshape((_NM, dtc.M_N)), si[SI_DTC_EV:SI_DTC_EV + _ND],
+            ci[CI_DTC_C:CI_DTC_C + _ND * dtc.C_N].reshape((_ND, dtc.C_N)),
+            ci[CI_DTC_MON:CI_DTC_MON + _NM * dtc.MC_N].reshape((_NM, dtc.MC_N)), cd[CD_SCALE:CD_SCALE + _NM],
+            sf[SF_LEARNED:SF_LEARNED + model_fdi.NL], sf[SF_LDA_LEARNED:SF_LDA_LEARNED + lda_detector.NL],
+            sf[SF_LEARNED_NOW:SF_LEARNED_NOW + model_fdi.NL],
+            sf[SF_LDA_LEARNED_NOW:SF_LDA_LEARNED_NOW + lda_detector.NL])  # fmt: skip
+
+
+# ---- decisions ----
+@nb.njit(cache=True, inline="always")
+def combine(src, model_on, lda_on):
+    """One DTC's decision from the two detectors' as its source (SRC_*) says."""
+    if src == SRC_MODEL:
+        return model_on
+    if src == SRC_LDA:
+        return lda_on
+    if src == SRC_EITHER:
+        return model_on or lda_on
+    return model_on and lda_on
+
+
+@nb.njit(cache=True, inline="always")
+def valve_low(src_valve, model_on, lda_on):
+    """P0506 (less air): the data-driven detector was trained on the paper's valve fault only (more air) and does
+    not tell the sign, so it cannot name P0506 alone ("lda" gives none); "both" asks it to agree."""
+    if src_valve == SRC_MODEL or src_valve == SRC_EITHER:
+        return model_on
+    if src_valve == SRC_BOTH:
+        return model_on and lda_on
+    return False
+
+
+@nb.njit(cache=True)
+def ratio(src, m_st, m_cal, l_si, f_cusum, k_cusum, lda_alarm):
+    """Decision statistic / threshold of one DTC (double), combined over the detectors as its source says: the
+    model-based CUSUM over its threshold (its alarm: >= 1); the data-driven decision is a latched two-stage alarm,
+    so its part is 2.00 while latched, else 0.00; either = the larger, both = the smaller."""
+    model = np.float64(m_st[f_cusum + cusum.S_S]) / np.float64(m_cal[k_cusum + cusum.C_H])
+    lda = 2.0 if l_si[lda_alarm] >= 0 else 0.0
+    if src == SRC_MODEL:
+        return model
+    if src == SRC_LDA:
+        return lda
+    if src == SRC_EITHER:
+        return lda if lda > model else model
+    return lda if lda < model else model
+
+
+@nb.njit(cache=True)
+def _mode06(si, ci, cd, V, idx, now):
+    """The mode 06 candidate of entry idx's deciding test, in its scaled unit, just before its report."""
+    sup, m_st, m_cal, l_si = V[V_SUP], V[V_MST], V[V_MCAL], V[V_LSI]
+    src_v = ci[_C_SRCV]
+    if idx == dtc.VALVE:
+        value = ratio(src_v, m_st, m_cal, l_si, model_fdi.F_CV, model_fdi.K_CV, lda_detector.I_ALARM_V)
+    elif idx == dtc.PRESSURE:  # either side of the pressure test: the larger statistic
+        src_p = ci[_C_SRCP]
+        a = ratio(src_p, m_st, m_cal, l_si, model_fdi.F_CP, model_fdi.K_CP, lda_detector.I_ALARM_P)
+        b = ratio(src_p, m_st, m_cal, l_si, model_fdi.F_CPL, model_fdi.K_CPL, lda_detector.I_ALARM_P)
+        value = b if b > a else a
+    elif idx == dtc.VALVE_LOW:  # as valve_low decides: the data-driven detector cannot name P0506 alone
+        src = SRC_MODEL if src_v == SRC_EITHER else src_v
+        if src == SRC_LDA:
+            value = 0.0
+        else:
+            value = ratio(src, m_st, m_cal, l_si, model_fdi.F_CVL, model_fdi.K_CVL, lda_detector.I_ALARM_V)
+    elif sup[SV.S_TIMED_OUT] != 0:
+        value = np.float64(csem.elapsed_ms(now, sup[SV.S_LAST_RX_MS]))  # the silence so far
+    else:
+        value = np.float64(si[_GAP])  # the gap before the frame that passed the test
+    mid = ci[_C_MID + 2 * idx]
+    tid = ci[_C_MID + 2 * idx + 1]
+    status = dtc._set_mon_k(V[V_M], V[V_MON], V[V_SCALE], V[V_D], mid, tid, value, cd[_D_LIM + 2 * idx],
+                            cd[_D_LIM + 2 * idx + 1])  # fmt: skip
+    if status & dtc.MON_SATURATED:
+        si[_M6S] = csem.sat_add(si[_M6S], 1)
+    if status & dtc.MON_REFUSED:
+        si[_M6R] = csem.sat_add(si[_M6R], 1)
+
+
+@nb.njit(cache=True)
+def _report(si, sd, ci, cd, V, idx, failed, now):
+    """One test result to the DTC memory (its mode 06 value first); EV_DTC when the memory changed."""
+    g = V[V_G]
+    gen = g[dtc.G_GEN]
+    _mode06(si, ci, cd, V, idx, now)
+    ev = dtc._report_k(V[V_D], g, V[V_C], idx, failed, now, sd[MF_MAP_KPA], sd[MF_RPM], sd[MF_SPEED_KPH],
+                       sd[MF_IAC_PCT], sd[MF_COOLANT_C])  # fmt: skip
+    if not ev & dtc.EV_BAD_INDEX:
+        dtc._publish_k(V[V_M], V[V_MON], V[V_D], idx)
+    return EV_DTC if g[dtc.G_GEN] != gen else 0
+
+
+# ---- detectors ----
+@nb.njit(cache=True)
+def _reset_detectors(ci, V, restore, learned, lda_learned):
+    IC.reset(V[V_IC])
+    keep = restore and ci[_C_KEEP] != 0
+    if keep:
+        model_fdi.reset_learned(V[V_MST], V[V_MIST], V[V_MCAL], learned)
+        lda_detector.reset_learned(V[V_LSF], V[V_LSI], V[V_LCAL], lda_learned)
+    else:
+        model_fdi.reset(V[V_MST], V[V_MIST])
+        lda_detector.init(V[V_LSF], V[V_LSI], V[V_LCAL])
+
+
+@nb.njit(cache=True)
+def _resync_detectors(ci, V):
+    """Re-initialise after a gap, keeping what the detectors have learned so far."""
+    model_fdi.learned(V[V_MST], V[V_MIST], V[V_MCAL], V[V_LRN_NOW])
+    lda_detector.learned(V[V_LSF], V[V_LSI], V[V_LCAL], V[V_LLRN_NOW])
+    _reset_detectors(ci, V, True, V[V_LRN_NOW], V[V_LLRN_NOW])
+
+
+@nb.njit(cache=True)
+def _poll_clear(si, ci, V):
+    """Notice a DTC clear made since the last call (by the OBD handler): forget the learned values and restart the
+    model-based detector cold. EV_LEARNED when it did."""
+    n = V[V_G][dtc.G_CLEARS]
+    if n == si[_CLR]:
+        return 0
+    si[_CLR] = n
+    if ci[_C_KEEP] == 0:
+        return 0
+    V[V_LRN][:] = 0.0
+    V[V_LLRN][:] = 0.0
+    si[_LGEN] = csem.sat_add(si[_LGEN], 1)
+    model_fdi.reset(V[V_MST], V[V_MIST])
+    return EV_LEARNED
+
+
+@nb.njit(cache=True)
+def _on_time(si, sd, ci, cd, V, now):
+    """Notice silence: once the sensor stream has been silent for the timeout, U0100 fails and the detectors are
+    frozen (their tests "not completed") until frames return."""
+    si[_NOW] = now
+    ev = 0
+    if SV.step_time(V[V_SUP], V[V_SUPC], now):
+        if si[_FRZ] == 0:
+            si[_FRZ] = 1
+            ev |= EV_TIMEOUT
+        ev |= _report(si, sd, ci, cd, V, dtc.LOST_COMM, True, now)
+        si[_LOST] = 1
+    return ev
+
+
+@nb.njit(cache=True)
+def _sensor(si, sd, ci, cd, out, V, dlc, data, now):
+    """One EngineSensors frame: supervision, both detectors on the accepted sample, the DTC sources, the reports."""
+    ev = _on_time(si, sd, ci, cd, V, now) | _poll_clear(si, ci, V)
+    out[O_KIND] = K_SENSOR
+    sup = V[V_SUP]
+    e2e = F.e2e_check_k(ci[_C_SID], dlc, data)
+    counter, flags, m_raw, s_raw, i_raw = 0, 0, 0, 0, 0
+    if e2e != F.E2E_WRONG_DLC:
+        counter, flags, m_raw, s_raw, i_raw = F.sensors_raw_k(data)
+    had_prev = sup[SV.S_LAST_COUNTER] >= 0
+    prev_rx = sup[SV.S_LAST_RX_MS]
+    v = SV.step_frame(sup, V[V_SUPC], now, e2e, counter, flags)
+    out[O_VERDICT] = v
+    if v >= SV.V_REJ_DLC:
+        return ev
+    si[_GAP] = csem.elapsed_ms(now, prev_rx) if had_prev else 0
+    si[_LSEN] = now
+    si[_HSEN] = 1
+    if v == SV.V_RESYNC or si[_FRZ] != 0:
+        _resync_detectors(ci, V)
+        si[_FRZ] = 0
+        ev |= EV_RESYNC
+    tk = sup[SV.S_TICK]
+    y1 = m_raw * _MAP_F
+    y2 = s_raw * _SPEED_F
+    th = i_raw * _IAC_F
+    out[O_TICK] = tk
+    out[O_Y1] = y1
+    out[O_Y2] = y2
+    out[O_THETA] = th
+    sd[MF_MAP_KPA] = y1
+    sd[MF_RPM] = y2
+    sd[MF_IAC_PCT] = th
+    l_si = V[V_LSI]
+    mb = model_fdi.step(V[V_MST], V[V_MIST], V[V_MCAL], y1, y2, th, tk)
+    lb = lda_detector.step(V[V_LSF], l_si, V[V_LCAL], V[V_IC], V[V_ICC], y1, y2, th, tk)
+    out[O_MODEL_BITS] = mb
+    out[O_LDA_BITS] = lb
+    if lb & (lda_detector.ST_ALARM_V | lda_detector.ST_ALARM_P):
+        si[_ALM] = csem.sat_add(si[_ALM], 1)
+        ev |= EV_ALARM
+    lda_v = l_si[lda_detector.I_ALARM_V] >= 0
+    lda_p = l_si[lda_detector.I_ALARM_P] >= 0
+    src_v = ci[_C_SRCV]
+    valve = combine(src_v, (mb & model_fdi.D_VALVE) != 0, lda_v)
+    v_low = valve_low(src_v, (mb & model_fdi.D_VALVE_LOW) != 0, lda_v)
+    press = combine(ci[_C_SRCP], (mb & model_fdi.D_PRESS) != 0, lda_p)
+    dec = 0
+    if mb & model_fdi.D_VALVE:
+        dec |= DEC_MODEL_VALVE
+    if mb & model_fdi.D_PRESS:
+        dec |= DEC_MODEL_PRESSURE
+    if lda_v:
+        dec |= DEC_LDA_VALVE
+    if lda_p:
+        dec |= DEC_LDA_PRESSURE
+    if mb & model_fdi.D_VALVE_LOW:
+        dec |= DEC_MODEL_VALVE_LOW
+    out[O_DEC_BITS] = dec
+    out[O_VALVE] = 1 if valve else 0
+    out[O_PRESSURE] = 1 if press else 0
+    out[O_VALVE_LOW] = 1 if v_low else 0
+    held = (mb & (model_fdi.D_HOLD | model_fdi.D_REJECTED)) != 0
+    # a suspended model-based valve test is not completed: P0507 / P0506 get no result (neither pass nor fail)
+    suspended = (mb & model_fdi.D_SUSP) != 0 and src_v != SRC_LDA
+    out[O_VALVE_SUSP] = 1 if suspended else 0
+    # Report a test result when it changes, and otherwise every report_ms: the DTC memory's debouncing works on
+    # time, not on the number of reports, and this keeps its cost off most frames.
+    due = si[_HREP] == 0 or csem.elapsed_ms(now, si[_LREP]) >= ci[_C_REP]
+    changed = valve != (si[_LV] != 0) or press != (si[_LP] != 0) or v_low != (si[_LVL] != 0)
+    if not held and (due or changed):
+        if not suspended:
+            ev |= _report(si, sd, ci, cd, V, dtc.VALVE, valve, now)
+            ev |= _report(si, sd, ci, cd, V, dtc.VALVE_LOW, v_low, now)
+            si[_LV] = 1 if valve else 0
+            si[_LVL] = 1 if v_low else 0
+        ev |= _report(si, sd, ci, cd, V, dtc.PRESSURE, press, now)
+        si[_LP] = 1 if press else 0
+    if due or si[_LOST] != 0:
+        ev |= _report(si, sd, ci, cd, V, dtc.LOST_COMM, False, now)
+        si[_LOST] = 0
+    if due:
+        si[_LREP] = now
+        si[_HREP] = 1
+    return ev
+
+
+@nb.njit(cache=True)
+def _end_cycle(si, sd, ci, cd, V):
+    """The operation cycle ends (ignition off, or a new cycle number): DTC life cycle, learned values captured."""
+    g = V[V_G]
+    gen = g[dtc.G_GEN]
+    warm_up = (sd[MF_COOLANT_MAX] - sd[MF_COOLANT_MIN] >= cd[_D_RISE]
+               and sd[MF_COOLANT_MAX] >= cd[_D_WMIN])  # fmt: skip
+    if g[dtc.G_IN_CYCLE] != 0:
+        dtc._cycle_end_k(V[V_D], g, V[V_C], warm_up, V[V_EV])
+    si[_CYC] = 0
+    ev = EV_CYCLE_END | (EV_DTC if g[dtc.G_GEN] != gen else 0)
+    if ci[_C_KEEP] != 0:
+        model_fdi.learned(V[V_MST], V[V_MIST], V[V_MCAL], V[V_LRN])
+        lda_detector.learned(V[V_LSF], V[V_LSI], V[V_LCAL], V[V_LLRN])
+        si[_LGEN] = csem.sat_add(si[_LGEN], 1)
+        ev |= EV_LEARNED
+    return ev
+
+
+@nb.njit(cache=True)
+def _start_cycle(si, sd, ci, V, cycle_id):
+    """A cycle starts; the id lets a monitor restarted mid-drive resume the cycle its image was in."""
+    g = V[V_G]
+    gen = g[dtc.G_GEN]
+    dtc.cycle_start_k(V[V_D], g, V[V_C], cycle_id, V[V_EV])
+    si[_CYC] = 1
+    sd[MF_COOLANT_MIN] = np.inf
+    sd[MF_COOLANT_MAX] = -np.inf
+    _reset_detectors(ci, V, True, V[V_LRN], V[V_LLRN])
+    si[_FRZ] = 0
+    return EV_CYCLE_START | (EV_DTC if g[dtc.G_GEN] != gen else 0)
+
+
+@nb.njit(cache=True)
+def _status(si, sd, ci, cd, out, V, dlc, data, now):
+    """One EngineStatus frame: ignition on starts an operation cycle (restoring the learned values), ignition off or
+    a new cycle number ends it; coolant for the warm-up decision. A bad frame is counted and ignored."""
+    out[O_KIND] = K_STATUS
+    si[_NST] = csem.sat_add(si[_NST], 1)
+    if F.e2e_check_k(ci[_C_TID], dlc, data) != F.E2E_OK:
+        si[_NSTB] = csem.sat_add(si[_NSTB], 1)
+        return 0
+    _counter, flags, cyc, c_raw, _t_raw = F.status_raw_k(data)
+    ignition = (flags & 1) != 0
+    coolant = c_raw * _COOL_F
+    ev = _poll_clear(si, ci, V)
+    si[_NOW] = now
+    si[_LSTA] = now
+    si[_HSTA] = 1
+    sd[MF_COOLANT_C] = coolant
+    sd[MF_SPEED_KPH] = 0.0  # the idle monitor's vehicle stands still (no speed signal on this bus)
+    si[_RUN] = 1 if flags & 2 else 0
+    if ignition:
+        if si[_CYC] != 0 and 0 <= si[_OPC] and si[_OPC] != cyc:
+            ev |= _end_cycle(si, sd, ci, cd, V)  # a new cycle without the ignition-off frame in between
+        if si[_CYC] == 0:
+            ev |= _start_cycle(si, sd, ci, V, cyc)
+    elif si[_CYC] != 0:
+        ev |= _end_cycle(si, sd, ci, cd, V)
+    si[_OPC] = cyc
+    if si[_CYC] != 0:
+        if coolant < sd[MF_COOLANT_MIN]:
+            sd[MF_COOLANT_MIN] = coolant
+        if coolant > sd[MF_COOLANT_MAX]:
+            sd[MF_COOLANT_MAX] = coolant
+    SV.set_ignition(V[V_SUP], ignition, now)
+    return ev
+
+
+@nb.njit(cache=True)
+def _write_live(si, sd, ci, V, lf, li):
+    """The live values the OBD handler reads. A value whose source has been silent for longer than the frame
+    timeout (key-off with the engine ECU gone, or U0100 failing) is NaN, "not available"."""
+    now = si[_NOW]
+    stale = ci[_C_STALE]
+    sensors_stale = si[_HSEN] == 0 or csem.elapsed_ms(now, si[_LSEN]) > stale or si[_FRZ] != 0
+    status_stale = si[_HSTA] == 0 or csem.elapsed_ms(now, si[_LSTA]) > stale
+    if sensors_stale:
+        lf[live.L_MAP_KPA] = np.nan
+        lf[live.L_RPM] = np.nan
+        lf[live.L_IAC_PCT] = np.nan
+    else:
+        lf[live.L_MAP_KPA] = sd[MF_MAP_KPA]
+        lf[live.L_RPM] = sd[MF_RPM]
+        lf[live.L_IAC_PCT] = sd[MF_IAC_PCT]
+    if status_stale:
+        lf[live.L_COOLANT_C] = np.nan
+        lf[live.L_SPEED_KPH] = np.nan
+        li[live.I_ENGINE_RUNNING] = 0
+    else:
+        lf[live.L_COOLANT_C] = sd[MF_COOLANT_C]
+        lf[live.L_SPEED_KPH] = sd[MF_SPEED_KPH]
+        li[live.I_ENGINE_RUNNING] = si[_RUN]
+    sup = V[V_SUP]
+    m_ist = V[V_MIST]
+    li[live.I_HAVE_SUPERVISION] = 1
+    li[live.I_HAVE_ENABLE] = 1
+    li[live.I_FRAMES_RX] = csem.sat_i32(sup[SV.S_N_RX])
+    li[live.I_FRAMES_REJECTED] = csem.sat_i32(sup[SV.S_N_DLC] + sup[SV.S_N_CRC] + sup[SV.S_N_REPEATED] + sup[SV.S_N_RANGE])
+    li[live.I_FRAME_GAPS] = csem.sat_i32(sup[SV.S_N_TIMEOUTS] + sup[SV.S_N_RESYNC] + sup[SV.S_N_LATE])
+    li[live.I_ALARMS] = si[_ALM]
+    li[live.I_SUP0] = sup[SV.S_N_RX]
+    li[live.I_SUP0 + 1] = sup[SV.S_N_USED]
+    li[live.I_SUP0 + 2] = sup[SV.S_N_DLC]
+    li[live.I_SUP0 + 3] = sup[SV.S_N_CRC]
+    li[live.I_SUP0 + 4] = sup[SV.S_N_REPEATED]
+    li[live.I_SUP0 + 5] = sup[SV.S_N_RANGE]
+    li[live.I_SUP0 + 6] = sup[SV.S_N_LOST]
+    li[live.I_SUP0 + 7] = sup[SV.S_N_LATE]
+    li[live.I_SUP0 + 8] = sup[SV.S_N_TIMEOUTS]
+    li[live.I_SUP0 + 9] = sup[SV.S_N_RESYNC]
+    li[live.I_VALVE_TESTED] = csem.sat_i32(m_ist[model_fdi.I_N_TESTED])
+    li[live.I_VALVE_SUSPENDED] = csem.sat_i32(m_ist[model_fdi.I_N_SUSP])
+
+
+@nb.njit(cache=True, inline="always")
+def _clear_out(out, kind):
+    out[O_KIND] = kind
+    out[O_VERDICT] = V_NONE
+    out[O_TICK] = -1
+    out[O_Y1] = np.nan
+    out[O_Y2] = np.nan
+    out[O_THETA] = np.nan
+    out[O_MODEL_BITS] = 0
+    out[O_LDA_BITS] = 0
+    out[O_DEC_BITS] = 0
+    out[O_VALVE] = 0
+    out[O_PRESSURE] = 0
+    out[O_VALVE_LOW] = 0
+    out[O_VALVE_SUSP] = 0
+    out[O_EVENTS] = 0
+
+
+@nb.njit(cache=True)
+def step_v(si, sd, ci, cd, lf, li, out, V, frame_id, dlc, data, now_ms):
+    """``step`` with the block views already made (``views``): what a jitted driver loop calls."""
+    now = csem.u32(now_ms)
+    _clear_out(out, K_UNKNOWN)
+    if frame_id == ci[_C_SID]:
+        ev = _sensor(si, sd, ci, cd, out, V, dlc, data, now)
+    elif frame_id == ci[_C_TID]:
+        ev = _status(si, sd, ci, cd, out, V, dlc, data, now)
+    else:
+        si[_NUNK] = csem.sat_add(si[_NUNK], 1)
+        ev = 0
+    out[O_EVENTS] = ev
+    _write_live(si, sd, ci, V, lf, li)
+    return ev
+
+
+@nb.njit(cache=True)
+def tick_v(si, sd, ci, cd, lf, li, out, V, now_ms):
+    now = csem.u32(now_ms)
+    _clear_out(out, K_NONE)
+    ev = _on_time(si, sd, ci, cd, V, now)
+    out[O_EVENTS] = ev
+    _write_live(si, sd, ci, V, lf, li)
+    return ev
+
+
+@nb.njit(cache=True)
+def step(si, sf, sd, ci, cf, cd, lf, li, out, frame_id, dlc, data, now_ms):
+    """One received frame (see the module docstring); returns its EV_* bits (also in out[O_EVENTS])."""
+    return step_v(si, sd, ci, cd, lf, li, out, views(si, sf, ci, cf, cd), frame_id, dlc, data, now_ms)
+
+
+@nb.njit(cache=True)
+def tick(si, sf, sd, ci, cf, cd, lf, li, out, now_ms):
+    """Notice silence at ``now_ms``: U0100 fails and the detectors freeze once the sensor stream is silent for the
+    timeout (called periodically and before nothing else). Returns EV_* bits."""
+    return tick_v(si, sd, ci, cd, lf, li, out, views(si, sf, ci, cf, cd), now_ms)
+
+
+@nb.njit(cache=True)
+def poll_clear(si, sf, sd, ci, cf, cd, lf, li, out):
+    """Notice a DTC clear made by the OBD handler since the last call: EV_LEARNED when the learned values went."""
+    V = views(si, sf, ci, cf, cd)
+    ev = _poll_clear(si, ci, V)
+    _write_live(si, sd, ci, V, lf, li)
+    return ev
+
+
+@nb.njit(cache=True)
+def refresh_live(si, sf, sd, ci, cf, cd, lf, li):
+    """Write the live arrays from the state as the last call left it (the calls do this themselves)."""
+    _write_live(si, sd, ci, views(si, sf, ci, cf, cd), lf, li)
+
+
+@nb.njit(cache=True)
+def run_frames(si, sf, sd, ci, cf, cd, lf, li, out, ids, dlcs, data, now_ms, events):
+    """The whole monitor over a recorded frame stream (ids[n], dlcs[n], data[n, 8], now_ms[n]; events[n] gets each
+    step's EV_* bits); a negative id is a tick at that time. The batch evaluation and ``idlemon bench monitor``
+    drive the monitor this way: the same step, the views made once."""
+    V = views(si, sf, ci, cf, cd)
+    for k in range(ids.shape[0]):
+        if ids[k] < 0:
+            events[k] = tick_v(si, sd, ci, cd, lf, li, out, V, now_ms[k])
+        else:
+            events[k] = step_v(si, sd, ci, cd, lf, li, out, V, ids[k], dlcs[k], data[k], now_ms[k])
+    return 0
+
+
+# ---- host side: build the arrays, a thin wrapper with the attribute names the host and tests read ----
 def _source(name: str) -> int:
     v = str(CAL.value("monitor", name))
     if v not in SOURCES:
@@ -72,251 +711,204 @@ def _flag(name: str) -> bool:
     return bool(v)
 
 
+def _mode06_limits() -> tuple[tuple[str, float, float], ...]:
+    """(test name, min, max) of the test deciding each DTC entry, in entry order."""
+    gap_limit = float(CAL.value("frames", "sensor_lost_ms"))
+    names = {dtc.VALVE: "valve_cusum", dtc.PRESSURE: "pressure_cusum", dtc.LOST_COMM: "frames_gap",
+             dtc.VALVE_LOW: "valve_low_cusum"}  # fmt: skip
+    return tuple((names[i], 0.0, gap_limit if i == dtc.LOST_COMM else 1.0) for i in range(dtc.N_DTC))
+
+
+class FrameOut:
+    """A copy of what one sensor frame did (convenience for tests and tools; the host reads ``core.out``)."""
+
+    __slots__ = ("verdict", "tick", "y1", "y2", "theta", "model_bits", "lda_bits", "dec_bits", "valve", "pressure",
+                 "valve_low", "valve_suspended", "events")  # fmt: skip
+
+    def __init__(self, out: np.ndarray):
+        v = int(out[O_VERDICT])
+        self.verdict = v if v >= 0 else SV.V_REJ_DLC
+        self.tick = int(out[O_TICK])
+        self.y1, self.y2, self.theta = float(out[O_Y1]), float(out[O_Y2]), float(out[O_THETA])
+        self.model_bits, self.lda_bits = int(out[O_MODEL_BITS]), int(out[O_LDA_BITS])
+        self.dec_bits = int(out[O_DEC_BITS])
+        self.valve, self.pressure = bool(out[O_VALVE]), bool(out[O_PRESSURE])
+        self.valve_low, self.valve_suspended = bool(out[O_VALVE_LOW]), bool(out[O_VALVE_SUSP])
+        self.events = int(out[O_EVENTS])
+
+
+def _int_prop(off: int, doc: str, as_bool: bool = False):
+    def get(self):
+        v = int(self.si[off])
+        return bool(v) if as_bool else v
+
+    def put(self, value):
+        self.si[off] = int(value)
+
+    return property(get, put, doc=doc)
+
+
 class MonitorCore:
-    """Frame supervision, the model-based and the data-driven detector, the DTC memory and the live values of
-    one monitor. Time is always an argument (``now_ms``: the monitor's clock in ms, bus timestamps in real time
-    or simulated time; the host decides). The ``on_*`` methods return event bits (``EV_*``) and never raise."""
+    """The packed arrays of one monitor and thin calls into the jitted step. Time is always an argument (``now_ms``:
+    the monitor's clock in ms); the calls return EV_* bits and never raise."""
 
     def __init__(self, lda_cal: np.ndarray, dtype=np.float64, dtc_state: dtc.DtcState | None = None,
                  learned: np.ndarray | None = None):  # fmt: skip
-        """``lda_cal``: the data-driven detector's constant array (lda_detector.NCAL values, K_* layout), built by
-        the host from the calibration file (firmware_py/host/lda_cal.py ``cal_array``); cast to ``dtype``.
+        """``lda_cal``: the data-driven detector's constant array (lda_detector.NCAL values), built by the host from
+        the calibration file (firmware_py/host/lda_cal.py ``cal_array``); cast to ``dtype``.
         ``dtype``: the arithmetic of both detectors (np.float64 or np.float32).
-        ``dtc_state``: the DTC memory restored from the host's NVM image, else a fresh one.
+        ``dtc_state``: the DTC memory restored from the host's NVM image (copied in), else a fresh one.
         ``learned``: model_fdi.NL learned values kept from an earlier run (the host's image), else none.
-        Raises ConfigError on a bad calibration (never later: the on_* methods report, they do not raise)."""
+        Raises ConfigError on a bad calibration (never later: the calls report, they do not raise)."""
         lda_cal = np.asarray(lda_cal)
         if lda_cal.shape != (lda_detector.NCAL,):
             raise ConfigError("lda_cal", f"shape {lda_cal.shape}, expected ({lda_detector.NCAL},)")
         self.dtype = dtype
-        self.sup_cal = SV.make_cal()
-        self.sup = SV.init()
-        self.ic_cal = IC.make_cal(dtype)
-        self.ic = IC.make_state()  # the LDA detector's input check (model_fdi checks inside its step)
-        self.m_cal = model_fdi.make_cal(dtype)
-        self.m_st, self.m_ist = model_fdi.make_state(dtype)
-        self.l_cal = lda_cal.astype(dtype)
-        self.l_sf, self.l_si = lda_detector.new_state(dtype)
-        self.src_valve = _source("dtc_source_valve")
-        self.src_pressure = _source("dtc_source_pressure")
-        self.mode06_saturated = 0  # set_monitor_result statuses acted on: a clipped value (verdict kept)
-        self.mode06_refused = 0  # ... a result the memory refused (it would have read as the wrong verdict)
-        self.dtc_cal = dtc.make_cal()
-        self.dtc = dtc_state if dtc_state is not None else dtc.init(self.dtc_cal)
-        self.keep_learned = _flag("keep_learned")
-        self.learned = np.zeros(model_fdi.NL, dtype=dtype)  # keep-alive memory (L_VALID 0, b_hat 0: none)
-        if learned is not None:
-            self.learned[:] = learned
-        self.learned_gen = 0
-        self._learned_now = np.zeros(model_fdi.NL, dtype=dtype)
-        # the data-driven detector's learned healthy reference: kept across cycles in memory only (not in the
-        # host's image: a restarted monitor re-learns it)
-        self.lda_learned = np.zeros(lda_detector.NL, dtype=dtype)
-        self._lda_learned_now = np.zeros(lda_detector.NL, dtype=dtype)
-        self._clears_seen = int(self.dtc.g[dtc.G_CLEARS])
-        self._mode06_tests = self._mode06_table()
-        self._reset_detectors()
-        self.live = obd_service.Live()
-        self.cycle_open = False  # the first EngineStatus with the ignition on starts a cycle
-        self.op_cycle = -1
-        self.coolant_min = float("inf")
-        self.coolant_max = float("-inf")
-        self.frozen = False
-        self.alarms = 0
-        self.n_status = 0
-        self.n_status_bad = 0
-        self._gap_ms = 0  # gap before the last accepted sensor frame (the U0100 test's value when it passes)
-        self._last_sensor_ms: int | None = None  # last accepted sensor frame / good status frame: live data age
-        self._last_status_ms: int | None = None
-        self.stale_ms = int(CAL.value("frames", "sensor_lost_ms"))
-        self.last_now_ms = 0
-        self.report_ms = int(CAL.value("monitor", "report_every_ms"))
-        self._last_report_ms = -1  # < 0: nothing reported yet (times are 32-bit, compared wrap-safe)
-        self._last_valve = self._last_press = self._last_valve_low = False
-        self.warmup_rise_c = float(CAL.value("monitor", "warmup_rise_c"))
-        self.warmup_min_c = float(CAL.value("monitor", "warmup_min_c"))
-        self._lost_failing = False
-
-    # ---- detectors ----
-    def _reset_detectors(self, learned: np.ndarray | None = None, lda_learned: np.ndarray | None = None) -> None:
-        IC.reset(self.ic)
-        if learned is not None and self.keep_learned:
-            model_fdi.reset_learned(self.m_st, self.m_ist, self.m_cal, learned)
-        else:
-            model_fdi.reset(self.m_st, self.m_ist)
-        if lda_learned is not None and self.keep_learned:
-            lda_detector.reset_learned(self.l_sf, self.l_si, self.l_cal, lda_learned)
-        else:
-            lda_detector.init(self.l_sf, self.l_si, self.l_cal)
-
-    def _resync_detectors(self) -> None:
-        """Re-initialise after a gap, keeping what the model-based detector has learned so far."""
-        model_fdi.learned(self.m_st, self.m_ist, self.m_cal, self._learned_now)
-        lda_detector.learned(self.l_sf, self.l_si, self.l_cal, self._lda_learned_now)
-        self._reset_detectors(self._learned_now, self._lda_learned_now)
-
-    def poll_clear(self) -> int:
-        """Notice a DTC clear made since the last call (by the OBD handler): forget the learned values and
-        restart the model-based detector cold. Called per frame; the host may call it after an OBD request."""
-        n = int(self.dtc.g[dtc.G_CLEARS])
-        if n == self._clears_seen:
-            return 0
-        self._clears_seen = n
-        if not self.keep_learned:
-            return 0
-        self.learned[:] = 0
-        self.lda_learned[:] = 0
-        self.learned_gen += 1
-        model_fdi.reset(self.m_st, self.m_ist)
-        return EV_LEARNED
-
-    def _valve_low(self, model_on: bool, lda_on: bool) -> bool:
-        """P0506 (less air): the data-driven detector was trained on the paper's valve fault only (more air) and
-        does not tell the sign, so it cannot name P0506 alone ("lda" gives none); "both" asks it to agree."""
-        if self.src_valve == SRC_MODEL or self.src_valve == SRC_EITHER:
-            return model_on
-        if self.src_valve == SRC_BOTH:
-            return model_on and lda_on
-        return False
-
-    @staticmethod
-    def _combine(src: int, model_on: bool, lda_on: bool) -> bool:
-        if src == SRC_MODEL:
-            return model_on
-        if src == SRC_LDA:
-            return lda_on
-        if src == SRC_EITHER:
-            return model_on or lda_on
-        return model_on and lda_on
-
-    # ---- frames ----
-    def on_time(self, now_ms: int) -> int:
-        """Notice silence at ``now_ms`` [ms]: once the sensor stream has been silent for the timeout, U0100 fails
-        and the detectors are frozen (their tests "not completed") until frames return. Returns EV_* bits."""
-        self.last_now_ms = now_ms
-        ev = 0
-        if SV.step_time(self.sup, self.sup_cal, now_ms):
-            if not self.frozen:
-                self.frozen = True
-                ev |= EV_TIMEOUT
-            ev |= self._report(dtc.LOST_COMM, True, now_ms)
-            self._lost_failing = True
-        return ev
-
-    def on_sensor(self, now_ms: int, data: bytes) -> FrameOut:
-        """One EngineSensors frame: ``data`` its bytes as received (any length: a wrong one is a verdict),
-        ``now_ms`` its time [ms]. Supervision, then both detectors on the accepted sample, the DTC source
-        combination and the DTC reports. Returns a ``FrameOut``: the verdict, the sample (y1 kPa, y2 rpm,
-        theta %), both detectors' status bits, the decisions that drive the DTCs and the EV_* events."""
-        out = FrameOut()
-        out.events = self.on_time(now_ms) | self.poll_clear()
-        s = F.unpack_sensors(data)
-        prev_rx = int(self.sup[SV.S_LAST_RX_MS]) if self.sup[SV.S_LAST_COUNTER] >= 0 else None
-        v = SV.step_frame(self.sup, self.sup_cal, now_ms, s.status, s.counter, s.range_flags)
-        out.verdict = v
-        if v >= SV.V_REJ_DLC:
-            return out
-        self._gap_ms = csem.elapsed_ms(csem.u32(now_ms), prev_rx) if prev_rx is not None else 0
-        self._last_sensor_ms = csem.u32(now_ms)
-        if v == SV.V_RESYNC or self.frozen:
-            self._resync_detectors()
-            self.frozen = False
-            out.events |= EV_RESYNC
-        tick = int(self.sup[SV.S_TICK])
-        out.tick, out.y1, out.y2, out.theta = tick, s.map_kpa, s.speed_rpm, s.iac_pct
-        self.live.map_kpa, self.live.rpm, self.live.iac_pct = s.map_kpa, s.speed_rpm, s.iac_pct
-        mb = int(model_fdi.step(self.m_st, self.m_ist, self.m_cal, s.map_kpa, s.speed_rpm, s.iac_pct, tick))
-        lb = int(lda_detector.step(self.l_sf, self.l_si, self.l_cal, self.ic, self.ic_cal,
-                                   s.map_kpa, s.speed_rpm, s.iac_pct, tick))  # fmt: skip
-        out.model_bits, out.lda_bits = mb, lb
-        if lb & (lda_detector.ST_ALARM_V | lda_detector.ST_ALARM_P):
-            self.alarms += 1
-            out.events |= EV_ALARM
-        lda_v = self.l_si[lda_detector.I_ALARM_V] >= 0
-        lda_p = self.l_si[lda_detector.I_ALARM_P] >= 0
-        valve = self._combine(self.src_valve, bool(mb & model_fdi.D_VALVE), bool(lda_v))
-        valve_low = self._valve_low(bool(mb & model_fdi.D_VALVE_LOW), bool(lda_v))
-        press = self._combine(self.src_pressure, bool(mb & model_fdi.D_PRESS), bool(lda_p))
-        out.valve, out.pressure, out.valve_low = valve, press, valve_low
-        held = bool(mb & (model_fdi.D_HOLD | model_fdi.D_REJECTED))
-        # a suspended model-based valve test is not completed: P0507 / P0506 get no result (neither pass nor fail)
-        suspended = bool(mb & model_fdi.D_SUSP) and self.src_valve != SRC_LDA
-        out.valve_suspended = suspended
-        # Report a test result when it changes, and otherwise every report_ms: the DTC memory's debouncing
-        # works on time, not on the number of reports, and this keeps its cost off most frames.
-        due = self._last_report_ms < 0 or csem.elapsed_ms(csem.u32(now_ms), self._last_report_ms) >= self.report_ms
-        changed = valve != self._last_valve or press != self._last_press or valve_low != self._last_valve_low
-        if not held and (due or changed):
-            if not suspended:
-                out.events |= self._report(dtc.VALVE, valve, now_ms)
-                out.events |= self._report(dtc.VALVE_LOW, valve_low, now_ms)
-                self._last_valve, self._last_valve_low = valve, valve_low
-            out.events |= self._report(dtc.PRESSURE, press, now_ms)
-            self._last_press = press
-        if due or self._lost_failing:
-            out.events |= self._report(dtc.LOST_COMM, False, now_ms)
-            self._lost_failing = False
-        if due:
-            self._last_report_ms = csem.u32(now_ms)
-        return out
-
-    def _report(self, idx: int, failed: bool, now_ms: int) -> int:
-        gen = self.dtc.generation
-        lv = self.live
-        self._mode06(idx, now_ms)  # the deciding test's value goes with its result
-        dtc.report(self.dtc, idx, failed, int(now_ms), lv.map_kpa, lv.rpm, lv.speed_kph, lv.iac_pct, lv.coolant_c)
-        return EV_DTC if self.dtc.generation != gen else 0
-
-    # ---- mode 06 ----
-    def _mode06_table(self) -> dict[int, tuple[int, int, float, float]]:
-        """entry -> (MID, TID, min, max) of the test that decides it; ConfigError when a limit does not fit."""
-        c = lambda name: int(CAL.value("dtc", name))  # noqa: E731
-        gap_limit = float(CAL.value("frames", "sensor_lost_ms"))
-        table = {
-            dtc.VALVE: (c("mid_valve_cusum"), c("tid_valve_cusum"), 0.0, 1.0),
-            dtc.PRESSURE: (c("mid_pressure_cusum"), c("tid_pressure_cusum"), 0.0, 1.0),
-            dtc.LOST_COMM: (c("mid_frames_gap"), c("tid_frames_gap"), 0.0, gap_limit),
-            dtc.VALVE_LOW: (c("mid_valve_low_cusum"), c("tid_valve_low_cusum"), 0.0, 1.0),
-        }
-        for mid, tid, lo, hi in table.values():
+        self.si = np.zeros(NSI, dtype=np.int64)
+        self.sf = np.zeros(NSF, dtype=dtype)
+        self.sd = np.zeros(NMF, dtype=np.float64)
+        self.ci = np.zeros(NCI, dtype=np.int64)
+        self.cf = np.zeros(NCF, dtype=dtype)
+        self.cd = np.zeros(NCD, dtype=np.float64)
+        self.lf, self.li = live.make(np.float64)
+        self.out = np.zeros(NOUT, dtype=np.float64)
+        self.args = (self.si, self.sf, self.sd, self.ci, self.cf, self.cd, self.lf, self.li, self.out)
+        self._buf = np.zeros(8, dtype=np.uint8)  # the received bytes handed to the step (8, whatever arrived)
+        self._mv = memoryview(self._buf)
+        # views with the block names the host and tests read
+        self.sup = SI.view(self.si, "sup")
+        self.ic = SI.view(self.si, "ic")
+        self.m_ist = SI.view(self.si, "m_ist")
+        self.l_si = SI.view(self.si, "l_si")
+        self.m_st = SF.view(self.sf, "m_st")
+        self.l_sf = SF.view(self.sf, "l_sf")
+        self.learned = SF.view(self.sf, "learned")
+        self.lda_learned = SF.view(self.sf, "lda_learned")
+        self.sup_cal = CI.view(self.ci, "sup_cal")
+        self.ic_cal = CF.view(self.cf, "ic_cal")
+        self.m_cal = CF.view(self.cf, "m_cal")
+        self.l_cal = CF.view(self.cf, "l_cal")
+        # calibration
+        self.sup_cal[:] = SV.make_cal()
+        self.ic_cal[:] = IC.make_cal(dtype)
+        self.m_cal[:] = model_fdi.make_cal(dtype)
+        self.l_cal[:] = lda_cal.astype(dtype)
+        self.dtc_cal = dtc_state.cal if dtc_state is not None else dtc.make_cal()
+        CI.view(self.ci, "dtc_c")[:] = self.dtc_cal.c.reshape(-1)
+        CI.view(self.ci, "dtc_mon")[:] = self.dtc_cal.mon.reshape(-1)
+        CD.view(self.cd, "dtc_scale")[:] = self.dtc_cal.mon_scale
+        ci, cd = self.ci, self.cd
+        ci[_C_SID], ci[_C_TID] = F.SENSOR_ID, F.STATUS_ID
+        ci[_C_SRCV] = _source("dtc_source_valve")
+        ci[_C_SRCP] = _source("dtc_source_pressure")
+        ci[_C_KEEP] = int(_flag("keep_learned"))
+        ci[_C_REP] = int(CAL.value("monitor", "report_every_ms"))
+        ci[_C_STALE] = int(CAL.value("frames", "sensor_lost_ms"))
+        cd[_D_RISE] = float(CAL.value("monitor", "warmup_rise_c"))
+        cd[_D_WMIN] = float(CAL.value("monitor", "warmup_min_c"))
+        for i, (name, lo, hi) in enumerate(_mode06_limits()):
+            mid, tid = int(CAL.value("dtc", f"mid_{name}")), int(CAL.value("dtc", f"tid_{name}"))
             if not dtc.limits_fit(self.dtc_cal, mid, tid, lo, hi):
                 raise ConfigError(f"dtc mode 06 test {mid:02X}/{tid:02X}",
                                   f"limits {lo:g} .. {hi:g} do not fit its unit/scaling ID")  # fmt: skip
-        return table
+            ci[_C_MID + 2 * i], ci[_C_MID + 2 * i + 1] = mid, tid
+            cd[_D_LIM + 2 * i], cd[_D_LIM + 2 * i + 1] = lo, hi
+        # state
+        self._dtc = dtc.DtcState(self.dtc_cal)
+        self._dtc.d = SI.view(self.si, "dtc_d").reshape(dtc.N_DTC, dtc.D_N)
+        self._dtc.g = SI.view(self.si, "dtc_g")
+        self._dtc.m = SI.view(self.si, "dtc_m").reshape(dtc.N_MON, dtc.M_N)
+        self.dtc = dtc_state if dtc_state is not None else dtc.init(self.dtc_cal)
+        self.si[_CLR] = int(self._dtc.g[dtc.G_CLEARS])
+        SV.reset(self.sup)
+        self.sd[MF_COOLANT_MIN], self.sd[MF_COOLANT_MAX] = math.inf, -math.inf
+        self.sd[MF_MAP_KPA:MF_SPEED_KPH] = math.nan
+        self.sd[MF_SPEED_KPH] = 0.0
+        self.si[_OPC] = -1
+        if learned is not None:
+            self.learned[:] = learned
+        IC.reset(self.ic)
+        model_fdi.reset(self.m_st, self.m_ist)
+        lda_detector.init(self.l_sf, self.l_si, self.l_cal)
+        self.out[:] = 0
+        self.out[O_VERDICT] = V_NONE
+        refresh_live(self.si, self.sf, self.sd, self.ci, self.cf, self.cd, self.lf, self.li)
+
+    # ---- the DTC memory: a DtcState whose arrays are views into si ----
+    @property
+    def dtc(self) -> dtc.DtcState:
+        return self._dtc
+
+    @dtc.setter
+    def dtc(self, state: dtc.DtcState) -> None:
+        """Load a memory (an NVM image's, a test's): copied into the core's arrays."""
+        if state is self._dtc:
+            return
+        self._dtc.d[:] = state.d
+        self._dtc.g[:] = state.g
+        self._dtc.m[:] = state.m
+
+    # ---- calls ----
+    def step(self, frame_id: int, data, now_ms: int) -> int:
+        """One received frame (``data`` as received, any length); EV_* bits; what it did is in ``self.out``."""
+        n = len(data)
+        if n == 8:
+            self._mv[:] = data
+        elif n < 8:
+            self._mv[:n] = data
+        else:
+            self._mv[:] = data[:8]
+        return step(*self.args, frame_id, n, self._buf, now_ms)
+
+    def on_sensor(self, now_ms: int, data: bytes) -> FrameOut:
+        """One EngineSensors frame; a FrameOut copy of what it did (tests, tools; the host reads ``out``)."""
+        self.step(F.SENSOR_ID, data, now_ms)
+        return FrameOut(self.out)
+
+    def on_status(self, now_ms: int, data: bytes) -> int:
+        """One EngineStatus frame; EV_* bits."""
+        return self.step(F.STATUS_ID, data, now_ms)
+
+    def on_time(self, now_ms: int) -> int:
+        """Notice silence at ``now_ms``; EV_* bits."""
+        return tick(*self.args, now_ms)
+
+    def poll_clear(self) -> int:
+        """Notice a DTC clear made since the last call (by the OBD handler): forget the learned values and restart
+        the model-based detector cold. The host calls it after an OBD request (every frame does it too)."""
+        return poll_clear(*self.args)
+
+    # ---- decisions (the jitted functions, for tests) ----
+    src_valve = property(lambda self: int(self.ci[_C_SRCV]))
+    src_pressure = property(lambda self: int(self.ci[_C_SRCP]))
+    keep_learned = property(lambda self: bool(self.ci[_C_KEEP]))
+    report_ms = property(lambda self: int(self.ci[_C_REP]))
+    stale_ms = property(lambda self: int(self.ci[_C_STALE]))
+
+    @staticmethod
+    def _combine(src: int, model_on: bool, lda_on: bool) -> bool:
+        return bool(combine(src, bool(model_on), bool(lda_on)))
+
+    def _valve_low(self, model_on: bool, lda_on: bool) -> bool:
+        return bool(valve_low(self.src_valve, bool(model_on), bool(lda_on)))
 
     def _ratio(self, src: int, f_cusum: int, k_cusum: int, lda_alarm: int) -> float:
-        """Decision statistic / threshold of one DTC, combined over the detectors as its DTC source says: the
-        model-based CUSUM over its threshold (its alarm: >= 1); the data-driven decision is a latched two-stage
-        alarm, so its part is 2.00 while latched, else 0.00; either = the larger, both = the smaller."""
-        model = float(self.m_st[f_cusum + cusum.S_S]) / float(self.m_cal[k_cusum + cusum.C_H])
-        lda = 2.0 if self.l_si[lda_alarm] >= 0 else 0.0
-        if src == SRC_MODEL:
-            return model
-        if src == SRC_LDA:
-            return lda
-        return max(model, lda) if src == SRC_EITHER else min(model, lda)
+        return float(ratio(src, self.m_st, self.m_cal, self.l_si, f_cusum, k_cusum, lda_alarm))
 
-    def _mode06(self, idx: int, now_ms: int) -> None:
-        """The mode 06 candidate of entry idx's deciding test, in its scaled unit, just before its report."""
-        if idx == dtc.VALVE:
-            value = self._ratio(self.src_valve, model_fdi.F_CV, model_fdi.K_CV, lda_detector.I_ALARM_V)
-        elif idx == dtc.PRESSURE:  # either side of the pressure test: the larger statistic
-            value = max(self._ratio(self.src_pressure, model_fdi.F_CP, model_fdi.K_CP, lda_detector.I_ALARM_P),
-                        self._ratio(self.src_pressure, model_fdi.F_CPL, model_fdi.K_CPL, lda_detector.I_ALARM_P))
-        elif idx == dtc.VALVE_LOW:  # as _valve_low decides: the data-driven detector cannot name P0506 alone
-            src = SRC_MODEL if self.src_valve == SRC_EITHER else self.src_valve
-            low = (model_fdi.F_CVL, model_fdi.K_CVL, lda_detector.I_ALARM_V)
-            value = 0.0 if src == SRC_LDA else self._ratio(src, *low)
-        elif self.sup[SV.S_TIMED_OUT]:
-            value = float(csem.elapsed_ms(csem.u32(now_ms), int(self.sup[SV.S_LAST_RX_MS])))  # the silence so far
-        else:
-            value = float(self._gap_ms)  # the gap before the frame that passed the test
-        mid, tid, lo, hi = self._mode06_tests[idx]
-        status = dtc.set_monitor_result(self.dtc, mid, tid, value, lo, hi)
-        if status & dtc.MON_SATURATED:
-            self.mode06_saturated += 1
-        if status & dtc.MON_REFUSED:
-            self.mode06_refused += 1
+    # ---- state by name ----
+    cycle_open = _int_prop(_CYC, "an operation cycle is open", True)
+    op_cycle = _int_prop(_OPC, "operation cycle counter of the last good status frame (-1 = none)")
+    frozen = _int_prop(_FRZ, "detectors frozen (the stream timed out)", True)
+    alarms = _int_prop(_ALM, "detector alarms raised")
+    n_status = _int_prop(_NST, "status frames received")
+    n_status_bad = _int_prop(_NSTB, "status frames ignored (length, CRC)")
+    n_unknown = _int_prop(_NUNK, "frames of other IDs handed to the step")
+    last_now_ms = _int_prop(_NOW, "the clock at the last call that moved it (32-bit)")
+    learned_gen = _int_prop(_LGEN, "learned values captured or forgotten")
+    mode06_saturated = _int_prop(_M6S, "mode 06 results clipped")
+    mode06_refused = _int_prop(_M6R, "mode 06 results refused")
+    coolant_min = property(lambda self: float(self.sd[MF_COOLANT_MIN]))
+    coolant_max = property(lambda self: float(self.sd[MF_COOLANT_MAX]))
 
     def valve_suspended_pct(self) -> float:
         """Share of this cycle's tested idle time in which the valve test was suspended, % (0 before any)."""
@@ -324,82 +916,33 @@ class MonitorCore:
         nt = int(self.m_ist[model_fdi.I_N_TESTED])
         return 100.0 * ns / (ns + nt) if ns + nt > 0 else 0.0
 
+    # ---- live values ----
+    @property
+    def live(self) -> obd_service.Live:
+        """The last received values as they are (not aged: what the freeze frames take)."""
+        sd = self.sd
+        lv = live_from_arrays(self.lf, self.li)
+        lv.map_kpa, lv.rpm, lv.iac_pct = float(sd[MF_MAP_KPA]), float(sd[MF_RPM]), float(sd[MF_IAC_PCT])
+        lv.coolant_c, lv.speed_kph = float(sd[MF_COOLANT_C]), float(sd[MF_SPEED_KPH])
+        lv.engine_running = bool(self.si[_RUN])
+        return lv
+
     def live_values(self) -> obd_service.Live:
-        """The live values with the supervision counters refreshed (for the OBD handler). A value whose source
-        has been silent for longer than the frame timeout (``frames.sensor_lost_ms``: key-off with the engine
-        ECU gone, or U0100 failing) is NaN, "not available": its PID is left out, never shown as current."""
-        c = SV.counters(self.sup)
-        lv = self.live
-        now = csem.u32(self.last_now_ms)  # ages on the 32-bit clock, wrap-safe
-        sensors_stale = (self._last_sensor_ms is None or csem.elapsed_ms(now, self._last_sensor_ms) > self.stale_ms
-                         or self.frozen)  # fmt: skip
-        status_stale = self._last_status_ms is None or csem.elapsed_ms(now, self._last_status_ms) > self.stale_ms
-        lv.frames_rx = c["rx"]
-        lv.frames_rejected = c["wrong_dlc"] + c["wrong_crc"] + c["repeated"] + c["out_of_range"]
-        lv.frame_gaps = c["timeouts"] + c["resyncs"] + c["late"]
-        lv.alarms = self.alarms
-        lv.supervision = tuple(c[name] for name in obd_service.SUPERVISION_FIELDS)
-        lv.enable = (int(self.m_ist[model_fdi.I_N_TESTED]), int(self.m_ist[model_fdi.I_N_SUSP]))
-        if not (sensors_stale or status_stale):
-            return lv
-        nan = float("nan")  # a copy: the live values the DTC memory's freeze frames take stay as they are
-        out = dataclasses.replace(lv)
-        if sensors_stale:
-            out.map_kpa = out.rpm = out.iac_pct = nan
-        if status_stale:
-            out.coolant_c = out.speed_kph = nan
-            out.engine_running = False
-        return out
+        """The live values for the OBD handler (the live arrays as a ``Live``): a value whose source has been
+        silent for longer than the frame timeout (``frames.sensor_lost_ms``) is NaN, "not available"."""
+        refresh_live(self.si, self.sf, self.sd, self.ci, self.cf, self.cd, self.lf, self.li)
+        return live_from_arrays(self.lf, self.li)
 
-    def on_status(self, now_ms: int, data: bytes) -> int:
-        """One EngineStatus frame (``data`` as received, ``now_ms`` [ms]): ignition on starts an operation cycle
-        (restoring the learned values), ignition off or a new cycle number ends it (DTC life cycle, learned
-        values captured); coolant for the warm-up decision. A bad frame is counted and ignored. Returns EV_*."""
-        st = F.unpack_status(data)
-        self.n_status += 1
-        if st.status != F.E2E_OK:
-            self.n_status_bad += 1
-            return 0
-        ev = self.poll_clear()
-        self.last_now_ms = now_ms
-        self._last_status_ms = csem.u32(now_ms)
-        self.live.coolant_c = st.coolant_c
-        self.live.speed_kph = 0.0  # the idle monitor's vehicle stands still (no speed signal on this bus)
-        self.live.engine_running = st.engine_running
-        if st.ignition_on:
-            if self.cycle_open and 0 <= self.op_cycle != st.operation_cycle:
-                ev |= self._cycle_end(now_ms)  # a new cycle without the ignition-off frame in between
-            if not self.cycle_open:
-                ev |= self._cycle_start(now_ms, st.operation_cycle)
-        elif self.cycle_open:
-            ev |= self._cycle_end(now_ms)
-        self.op_cycle = st.operation_cycle
-        if self.cycle_open:
-            self.coolant_min = min(self.coolant_min, st.coolant_c)
-            self.coolant_max = max(self.coolant_max, st.coolant_c)
-        SV.set_ignition(self.sup, st.ignition_on, now_ms)
-        return ev
 
-    def _cycle_end(self, now_ms: int) -> int:
-        gen = self.dtc.generation
-        warm_up = (self.coolant_max - self.coolant_min >= self.warmup_rise_c
-                   and self.coolant_max >= self.warmup_min_c)  # fmt: skip
-        dtc.operation_cycle_end(self.dtc, warm_up)
-        self.cycle_open = False
-        ev = EV_CYCLE_END | (EV_DTC if self.dtc.generation != gen else 0)
-        if self.keep_learned:
-            model_fdi.learned(self.m_st, self.m_ist, self.m_cal, self.learned)
-            lda_detector.learned(self.l_sf, self.l_si, self.l_cal, self.lda_learned)
-            self.learned_gen += 1
-            ev |= EV_LEARNED
-        return ev
-
-    def _cycle_start(self, now_ms: int, cycle_id: int) -> int:
-        """A cycle starts; the id lets a monitor restarted mid-drive resume the cycle its image was in."""
-        gen = self.dtc.generation
-        dtc.operation_cycle_start(self.dtc, cycle_id)
-        self.cycle_open = True
-        self.coolant_min, self.coolant_max = float("inf"), float("-inf")
-        self._reset_detectors(self.learned, self.lda_learned)
-        self.frozen = False
-        return EV_CYCLE_START | (EV_DTC if self.dtc.generation != gen else 0)
+def live_from_arrays(lf: np.ndarray, li: np.ndarray) -> obd_service.Live:
+    """The host-side adapter from the live arrays (firmware_py/core/live.py) to the OBD handler's ``Live``."""
+    n_sup = len(live.SUPERVISION_NAMES)
+    return obd_service.Live(
+        map_kpa=float(lf[live.L_MAP_KPA]), rpm=float(lf[live.L_RPM]), speed_kph=float(lf[live.L_SPEED_KPH]),
+        coolant_c=float(lf[live.L_COOLANT_C]), iac_pct=float(lf[live.L_IAC_PCT]),
+        engine_running=bool(li[live.I_ENGINE_RUNNING]), frames_rx=int(li[live.I_FRAMES_RX]),
+        frames_rejected=int(li[live.I_FRAMES_REJECTED]), frame_gaps=int(li[live.I_FRAME_GAPS]),
+        alarms=int(li[live.I_ALARMS]),
+        supervision=tuple(int(x) for x in li[live.I_SUP0:live.I_SUP0 + n_sup]) if li[live.I_HAVE_SUPERVISION] else (),
+        enable=(int(li[live.I_VALVE_TESTED]), int(li[live.I_VALVE_SUSPENDED])) if li[live.I_HAVE_ENABLE] else (),
+    )  # fmt: skip
