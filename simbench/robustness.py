@@ -45,6 +45,7 @@ from idlemon.firmware.core import frames as F
 from idlemon.firmware.core import supervision as SV
 from idlemon.simbench import scenarios as S
 from idlemon.simbench.ecu import EcuCore
+from idlemon.firmware.core.monitor import FrameOut
 
 KINDS = ("dlc", "crc", "repeat", "replay", "range", "implausible", "status_bad", "status_rep", "foreign",
          "extended", "remote", "error")  # fmt: skip
@@ -292,13 +293,15 @@ class HostRunner:
         self.ecu.timeline_limit = 0  # the timeline is for people; a soak does not keep it
         self.last_out = None
         core = self.ecu.core
-        on_sensor = core.on_sensor
+        step = core.step
 
-        def spy(now_ms, data):  # instrumentation only: remember what the core said about the frame
-            self.last_out = on_sensor(now_ms, data)
-            return self.last_out
+        def spy(frame_id, data, now_ms):  # instrumentation only: remember what the core said about a sensor frame
+            ev = step(frame_id, data, now_ms)
+            if frame_id == F.SENSOR_ID:
+                self.last_out = FrameOut(core.out)
+            return ev
 
-        core.on_sensor = spy
+        core.step = spy
 
     @property
     def core(self):

@@ -240,7 +240,6 @@ _C_SID, _C_TID, _C_SRCV, _C_SRCP = CI_MON + MC_SENSOR_ID, CI_MON + MC_STATUS_ID,
 _C_KEEP, _C_REP, _C_STALE, _C_MID = CI_MON + MC_KEEP_LEARNED, CI_MON + MC_REPORT_MS, CI_MON + MC_STALE_MS, CI_MON + MC_MID0
 _D_RISE, _D_WMIN, _D_LIM = CD_MON + MD_WARMUP_RISE, CD_MON + MD_WARMUP_MIN, CD_MON + MD_LIM0
 _G_GEN, _G_CLEARS = SI_DTC_G + dtc.G_GEN, SI_DTC_G + dtc.G_CLEARS
-_LA_V, _LA_P = SI_LSI + lda_detector.I_ALARM_V, SI_LSI + lda_detector.I_ALARM_P
 
 # decode scalings of the frames (DBC factors; the products are IEEE doubles as in frames.py)
 _MAP_F, _SPEED_F, _IAC_F, _COOL_F = F.MAP.factor, F.SPEED.factor, F.IAC.factor, F.COOLANT.factor
@@ -406,6 +405,16 @@ def _on_time(si, sd, ci, cd, V, now):
     return ev
 
 
+@nb.njit(cache=True, inline="always")
+def _lda_dec(l_si):
+    dec = 0
+    if l_si[lda_detector.I_ALARM_V] >= 0:
+        dec |= DEC_LDA_VALVE
+    if l_si[lda_detector.I_ALARM_P] >= 0:
+        dec |= DEC_LDA_PRESSURE
+    return dec
+
+
 @nb.njit(cache=True)
 def _sensor(si, sd, ci, cd, out, V, dlc, data, now):
     """One EngineSensors frame: supervision, both detectors on the accepted sample, the DTC sources, the reports."""
@@ -421,6 +430,7 @@ def _sensor(si, sd, ci, cd, out, V, dlc, data, now):
     v = SV.step_frame(sup, V[V_SUPC], now, e2e, counter, flags)
     out[O_VERDICT] = v
     if v >= SV.V_REJ_DLC:
+        out[O_DEC_BITS] = _lda_dec(V[V_LSI])  # the data-driven decisions stand; the model-based bits are 0
         return ev
     si[_GAP] = csem.elapsed_ms(now, prev_rx) if had_prev else 0
     si[_LSEN] = now
@@ -454,15 +464,11 @@ def _sensor(si, sd, ci, cd, out, V, dlc, data, now):
     valve = combine(src_v, (mb & model_fdi.D_VALVE) != 0, lda_v)
     v_low = valve_low(src_v, (mb & model_fdi.D_VALVE_LOW) != 0, lda_v)
     press = combine(ci[_C_SRCP], (mb & model_fdi.D_PRESS) != 0, lda_p)
-    dec = 0
+    dec = _lda_dec(l_si)
     if mb & model_fdi.D_VALVE:
         dec |= DEC_MODEL_VALVE
     if mb & model_fdi.D_PRESS:
         dec |= DEC_MODEL_PRESSURE
-    if lda_v:
-        dec |= DEC_LDA_VALVE
-    if lda_p:
-        dec |= DEC_LDA_PRESSURE
     if mb & model_fdi.D_VALVE_LOW:
         dec |= DEC_MODEL_VALVE_LOW
     out[O_DEC_BITS] = dec
@@ -737,13 +743,40 @@ class FrameOut:
         self.events = int(out[O_EVENTS])
 
 
-def _int_prop(off: int, doc: str, as_bool: bool = False):
+def _out_prop(off: int, kind):
+    return property(lambda self: kind(self.out[off]))
+
+
+class OutView:
+    """The step's output array by name, read when asked (one per core, made once: nothing allocated per frame)."""
+
+    __slots__ = ("out",)
+
+    def __init__(self, out: np.ndarray):
+        self.out = out
+
+    verdict = _out_prop(O_VERDICT, int)
+    tick = _out_prop(O_TICK, int)
+    y1 = _out_prop(O_Y1, float)
+    y2 = _out_prop(O_Y2, float)
+    theta = _out_prop(O_THETA, float)
+    model_bits = _out_prop(O_MODEL_BITS, int)
+    lda_bits = _out_prop(O_LDA_BITS, int)
+    dec_bits = _out_prop(O_DEC_BITS, int)
+    valve = _out_prop(O_VALVE, bool)
+    pressure = _out_prop(O_PRESSURE, bool)
+    valve_low = _out_prop(O_VALVE_LOW, bool)
+    valve_suspended = _out_prop(O_VALVE_SUSP, bool)
+    events = _out_prop(O_EVENTS, int)
+
+
+def _int_prop(off: int, doc: str, as_bool: bool = False, arr: str = "si"):
     def get(self):
-        v = int(self.si[off])
+        v = int(getattr(self, arr)[off])
         return bool(v) if as_bool else v
 
     def put(self, value):
-        self.si[off] = int(value)
+        getattr(self, arr)[off] = int(value)
 
     return property(get, put, doc=doc)
 
@@ -772,6 +805,7 @@ class MonitorCore:
         self.cd = np.zeros(NCD, dtype=np.float64)
         self.lf, self.li = live.make(np.float64)
         self.out = np.zeros(NOUT, dtype=np.float64)
+        self.view = OutView(self.out)
         self.args = (self.si, self.sf, self.sd, self.ci, self.cf, self.cd, self.lf, self.li, self.out)
         self._buf = np.zeros(8, dtype=np.uint8)  # the received bytes handed to the step (8, whatever arrived)
         self._mv = memoryview(self._buf)
@@ -860,6 +894,14 @@ class MonitorCore:
             self._mv[:] = data[:8]
         return step(*self.args, frame_id, n, self._buf, now_ms)
 
+    def status_check(self, data) -> int:
+        """E2E status | counter << 8 of EngineStatus bytes (the host's simulated clock reads it first)."""
+        n = len(data)
+        if n == 8:
+            self._mv[:] = data
+            return F.status_check_k(F.STATUS_ID, 8, self._buf)
+        return F.E2E_WRONG_DLC
+
     def on_sensor(self, now_ms: int, data: bytes) -> FrameOut:
         """One EngineSensors frame; a FrameOut copy of what it did (tests, tools; the host reads ``out``)."""
         self.step(F.SENSOR_ID, data, now_ms)
@@ -879,11 +921,11 @@ class MonitorCore:
         return poll_clear(*self.args)
 
     # ---- decisions (the jitted functions, for tests) ----
-    src_valve = property(lambda self: int(self.ci[_C_SRCV]))
-    src_pressure = property(lambda self: int(self.ci[_C_SRCP]))
-    keep_learned = property(lambda self: bool(self.ci[_C_KEEP]))
-    report_ms = property(lambda self: int(self.ci[_C_REP]))
-    stale_ms = property(lambda self: int(self.ci[_C_STALE]))
+    src_valve = _int_prop(_C_SRCV, "SRC_* of P0507 / P0506", arr="ci")
+    src_pressure = _int_prop(_C_SRCP, "SRC_* of P0106", arr="ci")
+    keep_learned = _int_prop(_C_KEEP, "learned values carry over cycles", True, arr="ci")
+    report_ms = _int_prop(_C_REP, "report interval, ms", arr="ci")
+    stale_ms = _int_prop(_C_STALE, "live values' age limit, ms", arr="ci")
 
     @staticmethod
     def _combine(src: int, model_on: bool, lda_on: bool) -> bool:

@@ -1,7 +1,7 @@
 """Host layer: the monitor ECU on a python-can bus.
 
-One `can.Notifier` on the bus feeds this monitor (sensor, status and truth frames): every frame goes through
-the portable core (`MonitorCore`) under one lock that the OBD server also takes, so a scan tool always sees a
+One `can.Notifier` on the bus feeds this monitor (sensor, status and truth frames): every frame's bytes go to
+the portable core's jitted step (`MonitorCore.step`: firmware_py/core/monitor.py) under one lock that the OBD server also takes, so a scan tool always sees a
 consistent DTC memory. Diagnostics have their own receive path, as in an ECU whose diagnostic mailbox is apart
 from the sensor messages: with ``obd_bus`` (a second connection to the same bus, filtered to the two request
 IDs; ``obd_bus_for`` opens one) the OBD server's ISO-TP stacks read it through their own notifier, so a request
@@ -17,7 +17,9 @@ Clocks (`clock=`):
   "bus"  real time: the frames' bus timestamps (HIL, hardware, a real-time simulator)
   "sim"  simulated time for fast-forwarded runs: every EngineStatus frame is 100 ms, every sensor frame after it
          5 ms more; when nothing arrives at all, time runs at wall-clock speed, so silence still times out.
-A watchdog thread calls the core's `on_time` every `tick_s` so that silence is noticed without any frame.
+A watchdog thread calls the core's `tick` (`on_time`) every `tick_s` so that silence is noticed without any frame.
+Per frame the host moves bytes only: the frame's ID, bytes and time into the step, the event bits and the step's
+output array (verdict, sample, decisions) out; it builds text only when something happened.
 """
 
 from __future__ import annotations
@@ -35,6 +37,8 @@ from idlemon.firmware.core import csem, dtc, lda_detector, model_fdi, monitor
 from idlemon.firmware.core import frames as F
 from idlemon.firmware.core import supervision as SV
 from idlemon.firmware.core.monitor import MonitorCore
+
+_O = monitor  # output array offsets: monitor.O_*
 from idlemon.firmware.host import lda_cal
 
 log = logging.getLogger(__name__)
@@ -89,14 +93,20 @@ def warm_up(core: MonitorCore) -> None:
     Without it the first frames wait for the compiler (seconds on a fresh install): late frames in real time, and
     a gap the watchdog could take for silence. A throwaway core of the same configuration runs a few frames."""
     tmp = MonitorCore(core.l_cal, dtype=core.dtype)
-    tmp.on_status(0, F.pack_status(0, True, True, False, 1, 80.0, 0.0)[0])
+    status = F.pack_status(0, True, True, False, 1, 80.0, 0.0)[0]
+    tmp.status_check(status)
+    tmp.step(F.STATUS_ID, status, 0)
     for k in range(3):
-        out = tmp.on_sensor(5 * k, F.pack_sensors(k, 22.46, 800.0, 4.935)[0])
+        tmp.step(F.SENSOR_ID, F.pack_sensors(k, 22.46, 800.0, 4.935)[0], 5 * k)
+    tmp.step(0x7E8, bytearray(8), 15)
     tmp.on_time(20)
+    tmp.poll_clear()
     tmp.live_values()
     row = np.full(len(CHANNELS), np.nan)
-    _fill_row(row, tmp.m_st, tmp.m_cal, tmp.l_sf, tmp.l_si, tmp.l_cal, tmp.sup, out.y1, out.y2, out.theta,
-              0.0, 0.0, 0.0, 0.0, out.model_bits, out.lda_bits, out.valve, out.pressure, False, 0, False)  # fmt: skip
+    o = tmp.out
+    _fill_row(row, tmp.m_st, tmp.m_cal, tmp.l_sf, tmp.l_si, tmp.l_cal, tmp.sup, o[_O.O_Y1], o[_O.O_Y2],
+              o[_O.O_THETA], 0.0, 0.0, 0.0, 0.0, int(o[_O.O_MODEL_BITS]), int(o[_O.O_LDA_BITS]), bool(o[_O.O_VALVE]),
+              bool(o[_O.O_PRESSURE]), False, 0, False)  # fmt: skip
 
 
 def obd_bus_for(config: dict, table=None) -> can.BusABC:
@@ -178,7 +188,7 @@ class MonitorEcu:
         self._mil = dtc.mil_on(self.core.dtc)
         self._dtc_row = np.zeros(len(_DTC_STATES))  # pending, confirmed (0/1) per DTC entry, for the recording
         self._dtc_states()
-        self._prev_dec = (False, False, False, False, False)
+        self._prev_dec = 0  # monitor.DEC_* bits of the last sensor frame
 
     # ---- life cycle ----
     def start(self) -> MonitorEcu:
@@ -287,36 +297,44 @@ class MonitorEcu:
             self.frames_other += 1
             return False
         fid = msg.arbitration_id
-        if fid in (F.SENSOR_ID, F.STATUS_ID):
+        core = self.core
+        if fid == F.SENSOR_ID:
             self._last_rx_wall = time.monotonic()
             self._silence_started_ms = None
-        if fid == F.SENSOR_ID:
             now = self._now_ms(msg)
-            out = self.core.on_sensor(now, bytes(msg.data))
+            ev = core.step(fid, msg.data, now)
+            v = int(core.out[_O.O_VERDICT])
             # sim clock: only the sender's own frames are 5 ms each; a frame rejected for its length, CRC or a
             # repeated counter is not one of them (garbage on the sensor ID would otherwise run the clock ahead:
             # false late frames and gaps, and the clock stepping back at the next status frame)
-            if self.clock == "sim" and out.verdict not in (SV.V_REJ_DLC, SV.V_REJ_CRC, SV.V_REJ_REPEATED):
+            if self.clock == "sim" and v != SV.V_REJ_DLC and v != SV.V_REJ_CRC and v != SV.V_REJ_REPEATED:
                 self._sens_since_status += 1
-            self._after(out.events, now, out)
-            if self.recording is not None and out.verdict < SV.V_REJ_DLC:
-                self._record(now, out)
+            dec = int(core.out[_O.O_DEC_BITS])
+            if ev or dec != self._prev_dec:
+                self._after(ev, now, dec)
+            if self.recording is not None and v < SV.V_REJ_DLC:
+                self._record(now, core.view)
         elif fid == F.STATUS_ID:
+            self._last_rx_wall = time.monotonic()
+            self._silence_started_ms = None
             if self.clock == "sim":
                 # only the sender's next status frame is 100 ms on: not a bad or a repeated one
-                stf = F.unpack_status(bytes(msg.data))
-                if stf.status == F.E2E_OK and stf.counter != self._last_status_counter:
-                    self._last_status_counter = stf.counter
+                chk = core.status_check(msg.data)
+                if chk & 0xFF == F.E2E_OK and chk >> 8 != self._last_status_counter:
+                    self._last_status_counter = chk >> 8
                     self._sim_ms += F.STATUS_PERIOD_MS
                     self._sens_since_status = 0
             now = self._now_ms(msg)
-            self._after(self.core.on_status(now, bytes(msg.data)), now)
+            ev = core.step(fid, msg.data, now)
+            if ev:
+                self._after(ev, now)
         elif fid == F.TRUTH_ID:
             tr = F.unpack_truth(bytes(msg.data))
             if tr.status == F.E2E_OK:
                 self.truth = [tr.tfd_nm, tr.load_nm, float(tr.valve_fault), float(tr.pressure_fault)]
             return False
         else:
+            core.step(fid, msg.data, core.last_now_ms)  # counted by the core (n_unknown), ignored
             self.frames_other += 1
             return False
         return True
@@ -332,10 +350,11 @@ class MonitorEcu:
         if self.recording is not None:
             self.recording.event(t, kind, text, level)
 
-    def _after(self, ev: int, now_ms: int, out=None) -> None:
+    def _after(self, ev: int, now_ms: int, dec: int | None = None) -> None:
+        """Events of one call (EV_* bits) and, for a sensor frame, its decision bits (monitor.DEC_*)."""
         if ev == 0:
-            if out is not None:
-                self._decisions(now_ms, out)
+            if dec is not None:
+                self._decisions(now_ms, dec)
             return
         if ev & monitor.EV_TIMEOUT:
             self._event(now_ms, "sensor frames timed out: detectors frozen, U0100 test failing", "DEBUG", "bus")
@@ -354,20 +373,23 @@ class MonitorEcu:
                             f"({'valid' if lv[model_fdi.L_VALID] else 'not learned yet'}), MAP bias "
                             f"{lv[model_fdi.L_BHAT]:.2f} kPa", "DEBUG", "cycle")  # fmt: skip
             self._persist_learned()
-        if out is not None:
-            self._decisions(now_ms, out)
+        if dec is not None:
+            self._decisions(now_ms, dec)
         if ev & monitor.EV_DTC:
             self._dtc_changes(now_ms)
             self._persist(self.core.dtc)
 
-    def _decisions(self, now_ms: int, out) -> None:
-        dec = (bool(out.model_bits & model_fdi.D_VALVE), bool(out.model_bits & model_fdi.D_PRESS),
-               *lda_detector.alarmed(self.core.l_si), bool(out.model_bits & model_fdi.D_VALVE_LOW))  # fmt: skip
+    _DEC_NAMES = ((monitor.DEC_MODEL_VALVE, "model-based valve alarm"),
+                  (monitor.DEC_MODEL_PRESSURE, "model-based pressure alarm"),
+                  (monitor.DEC_LDA_VALVE, "data-driven valve alarm"),
+                  (monitor.DEC_LDA_PRESSURE, "data-driven pressure alarm"),
+                  (monitor.DEC_MODEL_VALVE_LOW, "model-based valve (less air) alarm"))  # fmt: skip
+
+    def _decisions(self, now_ms: int, dec: int) -> None:
         if dec == self._prev_dec:
             return
-        names = ("model-based valve alarm", "model-based pressure alarm", "data-driven valve alarm",
-                 "data-driven pressure alarm", "model-based valve (less air) alarm")  # fmt: skip
-        for name, was, now in zip(names, self._prev_dec, dec, strict=True):
+        for bit, name in self._DEC_NAMES:
+            now, was = dec & bit, self._prev_dec & bit
             if now and not was:
                 self._event(now_ms, f"{name} raised", kind="detectors")
             elif was and not now:
@@ -415,6 +437,7 @@ class MonitorEcu:
             self.learn_nvm.save(self.core.learned)
 
     def _record(self, now_ms: int, out) -> None:
+        """One recording row; ``out``: the core's output by name (``core.view``)."""
         core = self.core
         tr = self.truth
         _fill_row(self.recording.row(), core.m_st, core.m_cal, core.l_sf, core.l_si, core.l_cal, core.sup,
