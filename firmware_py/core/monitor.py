@@ -49,6 +49,11 @@ from idlemon.firmware.core import supervision as SV
 from idlemon.firmware.core.errors import ConfigError
 from idlemon.firmware.core.layout import Layout
 
+# compiled without numba's reference counting (as the detector blocks): nothing here allocates, and the count
+# updates of the block views passed between these functions would cost more than the step itself
+_CORE = {"cache": True, "_nrt": False}
+_INL = {"cache": True, "_nrt": False, "inline": "always"}
+
 SOURCES = ("model", "lda", "either", "both")
 # the decision-to-DTC mapping as an integer enum (index into SOURCES), chosen once at construction
 SRC_MODEL, SRC_LDA, SRC_EITHER, SRC_BOTH = range(4)
@@ -244,13 +249,13 @@ _G_GEN, _G_CLEARS = SI_DTC_G + dtc.G_GEN, SI_DTC_G + dtc.G_CLEARS
 # decode scalings of the frames (DBC factors; the products are IEEE doubles as in frames.py)
 _MAP_F, _SPEED_F, _IAC_F, _COOL_F = F.MAP.factor, F.SPEED.factor, F.IAC.factor, F.COOLANT.factor
 
-# indices into the tuple of block views (``views``)
+# indices into the tuple of block views (``_views``)
 V_SUP, V_SUPC, V_IC, V_ICC, V_MST, V_MIST, V_MCAL, V_LSF, V_LSI, V_LCAL = range(10)
 V_D, V_G, V_M, V_EV, V_C, V_MON, V_SCALE, V_LRN, V_LLRN, V_LRN_NOW, V_LLRN_NOW = range(10, 21)
 
 
-@nb.njit(cache=True)
-def views(si, sf, ci, cf, cd):
+@nb.njit(**_CORE)
+def _views(si, sf, ci, cf, cd):
     """The blocks' own arrays as views into the packed ones (no copy, no allocation). A C port has these as the
     members of its state and calibration structs."""
     return (si[SI_SUP:SI_SUP + SV.NS], ci[CI_SUP:CI_SUP + SV.NC],
@@ -268,7 +273,7 @@ def views(si, sf, ci, cf, cd):
 
 
 # ---- decisions ----
-@nb.njit(cache=True, inline="always")
+@nb.njit(**_INL)
 def combine(src, model_on, lda_on):
     """One DTC's decision from the two detectors' as its source (SRC_*) says."""
     if src == SRC_MODEL:
@@ -280,7 +285,7 @@ def combine(src, model_on, lda_on):
     return model_on and lda_on
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(**_INL)
 def valve_low(src_valve, model_on, lda_on):
     """P0506 (less air): the data-driven detector was trained on the paper's valve fault only (more air) and does
     not tell the sign, so it cannot name P0506 alone ("lda" gives none); "both" asks it to agree."""
@@ -291,7 +296,7 @@ def valve_low(src_valve, model_on, lda_on):
     return False
 
 
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def ratio(src, m_st, m_cal, l_si, f_cusum, k_cusum, lda_alarm):
     """Decision statistic / threshold of one DTC (double), combined over the detectors as its source says: the
     model-based CUSUM over its threshold (its alarm: >= 1); the data-driven decision is a latched two-stage alarm,
@@ -307,7 +312,7 @@ def ratio(src, m_st, m_cal, l_si, f_cusum, k_cusum, lda_alarm):
     return lda if lda < model else model
 
 
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def _mode06(si, ci, cd, V, idx, now):
     """The mode 06 candidate of entry idx's deciding test, in its scaled unit, just before its report."""
     sup, m_st, m_cal, l_si = V[V_SUP], V[V_MST], V[V_MCAL], V[V_LSI]
@@ -339,7 +344,7 @@ def _mode06(si, ci, cd, V, idx, now):
         si[_M6R] = csem.sat_add(si[_M6R], 1)
 
 
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def _report(si, sd, ci, cd, V, idx, failed, now):
     """One test result to the DTC memory (its mode 06 value first); EV_DTC when the memory changed."""
     g = V[V_G]
@@ -353,7 +358,7 @@ def _report(si, sd, ci, cd, V, idx, failed, now):
 
 
 # ---- detectors ----
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def _reset_detectors(ci, V, restore, learned, lda_learned):
     IC.reset(V[V_IC])
     keep = restore and ci[_C_KEEP] != 0
@@ -365,7 +370,7 @@ def _reset_detectors(ci, V, restore, learned, lda_learned):
         lda_detector.init(V[V_LSF], V[V_LSI], V[V_LCAL])
 
 
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def _resync_detectors(ci, V):
     """Re-initialise after a gap, keeping what the detectors have learned so far."""
     model_fdi.learned(V[V_MST], V[V_MIST], V[V_MCAL], V[V_LRN_NOW])
@@ -373,7 +378,7 @@ def _resync_detectors(ci, V):
     _reset_detectors(ci, V, True, V[V_LRN_NOW], V[V_LLRN_NOW])
 
 
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def _poll_clear(si, ci, V):
     """Notice a DTC clear made since the last call (by the OBD handler): forget the learned values and restart the
     model-based detector cold. EV_LEARNED when it did."""
@@ -390,7 +395,7 @@ def _poll_clear(si, ci, V):
     return EV_LEARNED
 
 
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def _on_time(si, sd, ci, cd, V, now):
     """Notice silence: once the sensor stream has been silent for the timeout, U0100 fails and the detectors are
     frozen (their tests "not completed") until frames return."""
@@ -405,7 +410,7 @@ def _on_time(si, sd, ci, cd, V, now):
     return ev
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(**_INL)
 def _lda_dec(l_si):
     dec = 0
     if l_si[lda_detector.I_ALARM_V] >= 0:
@@ -415,7 +420,7 @@ def _lda_dec(l_si):
     return dec
 
 
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def _sensor(si, sd, ci, cd, out, V, dlc, data, now):
     """One EngineSensors frame: supervision, both detectors on the accepted sample, the DTC sources, the reports."""
     ev = _on_time(si, sd, ci, cd, V, now) | _poll_clear(si, ci, V)
@@ -500,7 +505,7 @@ def _sensor(si, sd, ci, cd, out, V, dlc, data, now):
     return ev
 
 
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def _end_cycle(si, sd, ci, cd, V):
     """The operation cycle ends (ignition off, or a new cycle number): DTC life cycle, learned values captured."""
     g = V[V_G]
@@ -519,7 +524,7 @@ def _end_cycle(si, sd, ci, cd, V):
     return ev
 
 
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def _start_cycle(si, sd, ci, V, cycle_id):
     """A cycle starts; the id lets a monitor restarted mid-drive resume the cycle its image was in."""
     g = V[V_G]
@@ -533,7 +538,7 @@ def _start_cycle(si, sd, ci, V, cycle_id):
     return EV_CYCLE_START | (EV_DTC if g[dtc.G_GEN] != gen else 0)
 
 
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def _status(si, sd, ci, cd, out, V, dlc, data, now):
     """One EngineStatus frame: ignition on starts an operation cycle (restoring the learned values), ignition off or
     a new cycle number ends it; coolant for the warm-up decision. A bad frame is counted and ignored."""
@@ -569,7 +574,7 @@ def _status(si, sd, ci, cd, out, V, dlc, data, now):
     return ev
 
 
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def _write_live(si, sd, ci, V, lf, li):
     """The live values the OBD handler reads. A value whose source has been silent for longer than the frame
     timeout (key-off with the engine ECU gone, or U0100 failing) is NaN, "not available"."""
@@ -615,7 +620,7 @@ def _write_live(si, sd, ci, V, lf, li):
     li[live.I_VALVE_SUSPENDED] = csem.sat_i32(m_ist[model_fdi.I_N_SUSP])
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(**_INL)
 def _clear_out(out, kind):
     out[O_KIND] = kind
     out[O_VERDICT] = V_NONE
@@ -633,9 +638,9 @@ def _clear_out(out, kind):
     out[O_EVENTS] = 0
 
 
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def step_v(si, sd, ci, cd, lf, li, out, V, frame_id, dlc, data, now_ms):
-    """``step`` with the block views already made (``views``): what a jitted driver loop calls."""
+    """``step`` with the block views already made (``_views``): what a jitted driver loop calls."""
     now = csem.u32(now_ms)
     _clear_out(out, K_UNKNOWN)
     if frame_id == ci[_C_SID]:
@@ -650,7 +655,7 @@ def step_v(si, sd, ci, cd, lf, li, out, V, frame_id, dlc, data, now_ms):
     return ev
 
 
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def tick_v(si, sd, ci, cd, lf, li, out, V, now_ms):
     now = csem.u32(now_ms)
     _clear_out(out, K_NONE)
@@ -660,40 +665,40 @@ def tick_v(si, sd, ci, cd, lf, li, out, V, now_ms):
     return ev
 
 
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def step(si, sf, sd, ci, cf, cd, lf, li, out, frame_id, dlc, data, now_ms):
     """One received frame (see the module docstring); returns its EV_* bits (also in out[O_EVENTS])."""
-    return step_v(si, sd, ci, cd, lf, li, out, views(si, sf, ci, cf, cd), frame_id, dlc, data, now_ms)
+    return step_v(si, sd, ci, cd, lf, li, out, _views(si, sf, ci, cf, cd), frame_id, dlc, data, now_ms)
 
 
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def tick(si, sf, sd, ci, cf, cd, lf, li, out, now_ms):
     """Notice silence at ``now_ms``: U0100 fails and the detectors freeze once the sensor stream is silent for the
     timeout (called periodically and before nothing else). Returns EV_* bits."""
-    return tick_v(si, sd, ci, cd, lf, li, out, views(si, sf, ci, cf, cd), now_ms)
+    return tick_v(si, sd, ci, cd, lf, li, out, _views(si, sf, ci, cf, cd), now_ms)
 
 
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def poll_clear(si, sf, sd, ci, cf, cd, lf, li, out):
     """Notice a DTC clear made by the OBD handler since the last call: EV_LEARNED when the learned values went."""
-    V = views(si, sf, ci, cf, cd)
+    V = _views(si, sf, ci, cf, cd)
     ev = _poll_clear(si, ci, V)
     _write_live(si, sd, ci, V, lf, li)
     return ev
 
 
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def refresh_live(si, sf, sd, ci, cf, cd, lf, li):
     """Write the live arrays from the state as the last call left it (the calls do this themselves)."""
-    _write_live(si, sd, ci, views(si, sf, ci, cf, cd), lf, li)
+    _write_live(si, sd, ci, _views(si, sf, ci, cf, cd), lf, li)
 
 
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def run_frames(si, sf, sd, ci, cf, cd, lf, li, out, ids, dlcs, data, now_ms, events):
     """The whole monitor over a recorded frame stream (ids[n], dlcs[n], data[n, 8], now_ms[n]; events[n] gets each
     step's EV_* bits); a negative id is a tick at that time. The batch evaluation and ``idlemon bench monitor``
     drive the monitor this way: the same step, the views made once."""
-    V = views(si, sf, ci, cf, cd)
+    V = _views(si, sf, ci, cf, cd)
     for k in range(ids.shape[0]):
         if ids[k] < 0:
             events[k] = tick_v(si, sd, ci, cd, lf, li, out, V, now_ms[k])
