@@ -312,7 +312,7 @@ def ratio(src, m_st, m_cal, l_si, f_cusum, k_cusum, lda_alarm):
     return lda if lda < model else model
 
 
-@nb.njit(**_CORE)
+@nb.njit(**_INL)
 def _mode06(si, ci, cd, V, idx, now):
     """The mode 06 candidate of entry idx's deciding test, in its scaled unit, just before its report."""
     sup, m_st, m_cal, l_si = V[V_SUP], V[V_MST], V[V_MCAL], V[V_LSI]
@@ -344,7 +344,7 @@ def _mode06(si, ci, cd, V, idx, now):
         si[_M6R] = csem.sat_add(si[_M6R], 1)
 
 
-@nb.njit(**_CORE)
+@nb.njit(**_INL)
 def _report(si, sd, ci, cd, V, idx, failed, now):
     """One test result to the DTC memory (its mode 06 value first); EV_DTC when the memory changed."""
     g = V[V_G]
@@ -358,7 +358,7 @@ def _report(si, sd, ci, cd, V, idx, failed, now):
 
 
 # ---- detectors ----
-@nb.njit(**_CORE)
+@nb.njit(**_INL)
 def _reset_detectors(ci, V, restore, learned, lda_learned):
     IC.reset(V[V_IC])
     keep = restore and ci[_C_KEEP] != 0
@@ -370,7 +370,7 @@ def _reset_detectors(ci, V, restore, learned, lda_learned):
         lda_detector.init(V[V_LSF], V[V_LSI], V[V_LCAL])
 
 
-@nb.njit(**_CORE)
+@nb.njit(**_INL)
 def _resync_detectors(ci, V):
     """Re-initialise after a gap, keeping what the detectors have learned so far."""
     model_fdi.learned(V[V_MST], V[V_MIST], V[V_MCAL], V[V_LRN_NOW])
@@ -378,7 +378,7 @@ def _resync_detectors(ci, V):
     _reset_detectors(ci, V, True, V[V_LRN_NOW], V[V_LLRN_NOW])
 
 
-@nb.njit(**_CORE)
+@nb.njit(**_INL)
 def _poll_clear(si, ci, V):
     """Notice a DTC clear made since the last call (by the OBD handler): forget the learned values and restart the
     model-based detector cold. EV_LEARNED when it did."""
@@ -395,7 +395,7 @@ def _poll_clear(si, ci, V):
     return EV_LEARNED
 
 
-@nb.njit(**_CORE)
+@nb.njit(**_INL)
 def _on_time(si, sd, ci, cd, V, now):
     """Notice silence: once the sensor stream has been silent for the timeout, U0100 fails and the detectors are
     frozen (their tests "not completed") until frames return."""
@@ -420,7 +420,7 @@ def _lda_dec(l_si):
     return dec
 
 
-@nb.njit(**_CORE)
+@nb.njit(**_INL)
 def _sensor(si, sd, ci, cd, out, V, dlc, data, now):
     """One EngineSensors frame: supervision, both detectors on the accepted sample, the DTC sources, the reports."""
     ev = _on_time(si, sd, ci, cd, V, now) | _poll_clear(si, ci, V)
@@ -505,7 +505,7 @@ def _sensor(si, sd, ci, cd, out, V, dlc, data, now):
     return ev
 
 
-@nb.njit(**_CORE)
+@nb.njit(**_INL)
 def _end_cycle(si, sd, ci, cd, V):
     """The operation cycle ends (ignition off, or a new cycle number): DTC life cycle, learned values captured."""
     g = V[V_G]
@@ -524,7 +524,7 @@ def _end_cycle(si, sd, ci, cd, V):
     return ev
 
 
-@nb.njit(**_CORE)
+@nb.njit(**_INL)
 def _start_cycle(si, sd, ci, V, cycle_id):
     """A cycle starts; the id lets a monitor restarted mid-drive resume the cycle its image was in."""
     g = V[V_G]
@@ -538,7 +538,7 @@ def _start_cycle(si, sd, ci, V, cycle_id):
     return EV_CYCLE_START | (EV_DTC if g[dtc.G_GEN] != gen else 0)
 
 
-@nb.njit(**_CORE)
+@nb.njit(**_INL)
 def _status(si, sd, ci, cd, out, V, dlc, data, now):
     """One EngineStatus frame: ignition on starts an operation cycle (restoring the learned values), ignition off or
     a new cycle number ends it; coolant for the warm-up decision. A bad frame is counted and ignored."""
@@ -574,7 +574,7 @@ def _status(si, sd, ci, cd, out, V, dlc, data, now):
     return ev
 
 
-@nb.njit(**_CORE)
+@nb.njit(**_INL)
 def _write_live(si, sd, ci, V, lf, li):
     """The live values the OBD handler reads. A value whose source has been silent for longer than the frame
     timeout (key-off with the engine ECU gone, or U0100 failing) is NaN, "not available"."""
@@ -638,7 +638,7 @@ def _clear_out(out, kind):
     out[O_EVENTS] = 0
 
 
-@nb.njit(**_CORE)
+@nb.njit(**_INL)
 def step_v(si, sd, ci, cd, lf, li, out, V, frame_id, dlc, data, now_ms):
     """``step`` with the block views already made (``_views``): what a jitted driver loop calls."""
     now = csem.u32(now_ms)
@@ -655,7 +655,7 @@ def step_v(si, sd, ci, cd, lf, li, out, V, frame_id, dlc, data, now_ms):
     return ev
 
 
-@nb.njit(**_CORE)
+@nb.njit(**_INL)
 def tick_v(si, sd, ci, cd, lf, li, out, V, now_ms):
     now = csem.u32(now_ms)
     _clear_out(out, K_NONE)
