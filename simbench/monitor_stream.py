@@ -32,7 +32,7 @@ class Stream:
         return int(np.count_nonzero(self.ids == fid))
 
 
-def faulty_two_cycles(seconds: float = 260.0, seed: int = 3, bad: bool = True, gap_s: float = 2.0,
+def faulty_two_cycles(seconds: float = 260.0, seed: int = 3, bad: bool = True, gap_s: float = 3.0,
                       t0_ms: int = 0, watchdog_ms: int = 50) -> Stream:  # fmt: skip
     """Two operation cycles of ``seconds`` each (ignition on, the drive, ignition off): the IAC valve fault from
     40 % and the MAP sensor bias from 70 % of cycle 1, both from 10 % of cycle 2 (so both DTCs confirm in cycle

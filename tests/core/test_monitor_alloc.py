@@ -1,0 +1,83 @@
+"""The whole monitor step allocates nothing per frame: over a faulty two-cycle drive of more than 10^5 frames with bad
+frames, foreign IDs, a sensor silence and watchdog ticks mixed in, numba's NRT counts no allocation in the jitted
+loop nor through the host's wrapper, and tracemalloc sees no Python memory kept by the wrapper's calls."""
+
+from __future__ import annotations
+
+import tracemalloc
+
+import numpy as np
+import pytest
+from idlemon.firmware.core import dtc, monitor
+from idlemon.firmware.core import frames as F
+from idlemon.firmware.core import supervision as SV
+from idlemon.firmware.host import lda_cal
+from idlemon.simbench import monitor_stream as MS
+from numba.core.runtime import _nrt_python, rtsys
+
+
+def _allocs() -> int:
+    s = rtsys.get_allocation_stats()
+    return s.alloc + s.mi_alloc
+
+
+@pytest.fixture(scope="module")
+def stream():
+    return MS.faulty_two_cycles(seconds=260.0)
+
+
+def _check_outcome(core, s):
+    assert np.count_nonzero(s.ids >= 0) >= 100_000
+    assert dtc.codes_with(core.dtc, dtc.CONFIRMED) == [0x0507, 0x0106]  # both faults confirmed in cycle 2
+    assert core.dtc.status(dtc.LOST_COMM) & dtc.PENDING  # the silence failed U0100's test
+    c = SV.counters(core.sup)
+    assert c["wrong_crc"] > 0 and c["wrong_dlc"] > 0 and c["repeated"] > 0 and c["timeouts"] == 1
+    assert core.n_unknown == s.count(MS.FOREIGN_ID) and core.n_status_bad > 0
+
+
+def test_the_jitted_loop_allocates_nothing(stream):
+    s = stream
+    events = np.zeros(s.n, np.int64)
+    warm = monitor.MonitorCore(lda_cal.load_array())
+    monitor.run_frames(*warm.args, s.ids[:50], s.dlcs[:50], s.data[:50], s.now_ms[:50], events[:50])  # compile
+    core = monitor.MonitorCore(lda_cal.load_array())
+    _nrt_python.memsys_enable_stats()
+    try:
+        a0 = _allocs()
+        monitor.run_frames(*core.args, s.ids, s.dlcs, s.data, s.now_ms, events)
+        assert _allocs() - a0 == 0
+    finally:
+        _nrt_python.memsys_disable_stats()
+    _check_outcome(core, s)
+    assert events.any()
+
+
+def test_the_host_wrapper_keeps_nothing_and_drives_the_same_step(stream):
+    s = stream
+    frames = [(int(i), bytes(d[:n]), int(t)) for i, n, d, t in zip(s.ids, s.dlcs, s.data, s.now_ms, strict=True)]
+    ref = monitor.MonitorCore(lda_cal.load_array())
+    monitor.run_frames(*ref.args, s.ids, s.dlcs, s.data, s.now_ms, np.zeros(s.n, np.int64))
+    core = monitor.MonitorCore(lda_cal.load_array())
+    core.step(F.STATUS_ID, bytearray(8), 0)  # compiled, and the wrapper's first-call state set up
+    core.on_time(0)
+    core = monitor.MonitorCore(lda_cal.load_array())
+    step, tick = core.step, core.on_time
+    _nrt_python.memsys_enable_stats()
+    tracemalloc.start()
+    try:
+        a0 = _allocs()
+        m0, _ = tracemalloc.get_traced_memory()
+        for fid, data, t in frames:
+            if fid < 0:
+                tick(t)
+            else:
+                step(fid, data, t)
+        m1, _ = tracemalloc.get_traced_memory()
+        assert _allocs() - a0 == 0
+    finally:
+        tracemalloc.stop()
+        _nrt_python.memsys_disable_stats()
+    assert m1 - m0 < 2048, f"{m1 - m0} bytes kept over {len(frames)} calls"
+    _check_outcome(core, s)
+    for name in ("si", "sf", "sd", "lf", "li", "out"):  # bit for bit what the jitted loop computed
+        assert np.array_equal(getattr(core, name), getattr(ref, name), equal_nan=True), name
