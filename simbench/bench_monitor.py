@@ -1,5 +1,10 @@
-"""Monitor throughput: sensor frames per second through the monitor ECU on the virtual bus, lost frames, and the
-cost of the rerun recording (ratio side by side in one run).
+"""Monitor speed: the whole monitor step in a jitted loop (ns per call), and the throughput of the monitor ECU on the
+virtual bus (sensor frames per second, lost frames, the cost of the rerun recording side by side in one run).
+
+The step figure: ``monitor.run_frames`` over a recorded faulty two-cycle drive (simbench/monitor_stream.py: frames as
+the simulator ECU encodes them, bad frames, foreign IDs, a sensor silence and the watchdog's ticks mixed in), on a
+fresh core each repeat; the time per call is the loop's CPU time (the machine is shared: wall time is printed too)
+divided by the calls (frames and ticks).
 
 The frames of a Figure 3 run are queued in the monitor's bus first, then the monitor starts and drains them: the
 time is the monitor's own (notifier thread, supervision, both detectors, DTC memory, OBD listeners, recording),
@@ -14,6 +19,7 @@ import uuid
 from pathlib import Path
 
 import can
+import numpy as np
 from idlemon.firmware.core import frames as F
 from idlemon.firmware.core import supervision as SV
 from idlemon.simbench import plant
@@ -24,6 +30,36 @@ def add_arguments(parser) -> None:
     parser.add_argument("--seconds", type=float, default=120.0, help="simulated seconds of frames (default 120)")
     parser.add_argument("--repeat", type=int, default=5, help="runs per case, interleaved; the best is kept")
     parser.add_argument("--json", action="store_true", help="print JSON only")
+    parser.add_argument("--step-seconds", type=float, default=60.0,
+                        help="simulated seconds per cycle of the step figure's two-cycle drive (default 60)")
+    parser.add_argument("--float32", action="store_true", help="also the step figure with the float32 detectors")
+
+
+def step_figure(seconds: float = 60.0, repeat: int = 5, dtype=np.float64) -> dict:
+    """ns per call of the whole monitor step (both detectors, supervision, DTC memory, mode 06, live values) in
+    the jitted loop over the faulty two-cycle stream; best of ``repeat``."""
+    from idlemon.firmware.core import dtc
+    from idlemon.firmware.core import monitor as M
+    from idlemon.firmware.host import lda_cal
+    from idlemon.simbench import monitor_stream as MS
+
+    s = MS.faulty_two_cycles(seconds=seconds)
+    cal = lda_cal.load_array()
+    events = np.zeros(s.n, np.int64)
+    core = M.MonitorCore(cal, dtype=dtype)
+    M.run_frames(*core.args, s.ids, s.dlcs, s.data, s.now_ms, events)  # compiled (or loaded from the cache)
+    best_cpu = best_wall = float("inf")
+    for _ in range(max(1, repeat)):
+        core = M.MonitorCore(cal, dtype=dtype)
+        w0, c0 = time.perf_counter(), time.thread_time()
+        M.run_frames(*core.args, s.ids, s.dlcs, s.data, s.now_ms, events)
+        c1, w1 = time.thread_time(), time.perf_counter()
+        best_cpu, best_wall = min(best_cpu, c1 - c0), min(best_wall, w1 - w0)
+    n_ticks = s.count(MS.TICK)
+    return {"dtype": np.dtype(dtype).name, "calls": s.n, "frames": s.n - n_ticks, "ticks": n_ticks,
+            "sensor_frames": s.count(F.SENSOR_ID), "ns_per_call": best_cpu / s.n * 1e9,
+            "ns_per_call_wall": best_wall / s.n * 1e9, "target_ns": 150,
+            "confirmed": [dtc.dtc_to_str(c) for c in dtc.codes_with(core.dtc, dtc.CONFIRMED)]}  # fmt: skip
 
 
 def _messages(seconds: float) -> list[can.Message]:
@@ -83,18 +119,28 @@ def measure(seconds: float, repeat: int = 3) -> dict:
                     runs[name] = r
     base = runs["obd_server"]["frames_per_s"]
     return {"runs": runs, "rerun_slowdown": base / runs["obd_server_and_rerun"]["frames_per_s"],
-            "target_frames_per_s": 20_000}  # fmt: skip
+            "target_frames_per_s": 90_000}  # fmt: skip
 
 
 def run(args) -> int:
+    steps = [step_figure(args.step_seconds, args.repeat)]
+    if args.float32:
+        steps.append(step_figure(args.step_seconds, args.repeat, np.float32))
     res = measure(args.seconds, args.repeat)
+    res["step"] = steps
     if args.json:
         print(json.dumps(res, indent=2))
         return 0
+    for st in steps:
+        print(f"whole monitor step, jitted loop ({st['dtype']} detectors): {st['ns_per_call']:.0f} ns per call "
+              f"(CPU time; wall {st['ns_per_call_wall']:.0f} ns), target <= {st['target_ns']} ns; best of "
+              f"{args.repeat} over {st['calls']:,} calls: {st['frames']:,} frames ({st['sensor_frames']:,} sensor, "
+              f"bad ones included) and {st['ticks']:,} ticks of a faulty two-cycle drive, confirmed "
+              f"{', '.join(st['confirmed']) or 'none'}")  # fmt: skip
     print(f"monitor ECU on the virtual bus draining {args.seconds:g} s of queued frames, best of {args.repeat}")
     for name, r in res["runs"].items():
         print(f"  {name:22} {r['frames_per_s']:9,.0f} sensor frames/s  ({r['frames_per_s'] * 0.005:5.0f}x real time)"
               f"  sent {r['sent']}, received {r['received']}, lost {r['lost']}")  # fmt: skip
     print(f"  rerun recording slows the monitor by {res['rerun_slowdown']:.2f}x (target <= 2x); "
-          f"throughput target >= {res['target_frames_per_s']:,} frames/s")  # fmt: skip
+          f"throughput target >= {res['target_frames_per_s']:,} frames/s bare")  # fmt: skip
     return 0
