@@ -191,6 +191,9 @@ class Regions:
         rows += [f"| {off} | {n} | `{nm}` | {doc} |" for nm, off, n, doc in self.regions]
         return "\n".join(rows)
 
+    def size_bytes(self, entry_bytes: int = 4) -> int:
+        return self.size * entry_bytes
+
 
 _ND, _NM = dtc.N_DTC, dtc.N_MON
 SI = Regions("integer state (int64 here; int32 / uint32 entries)")
@@ -993,3 +996,22 @@ def live_from_arrays(lf: np.ndarray, li: np.ndarray) -> obd_service.Live:
         supervision=tuple(int(x) for x in li[live.I_SUP0:live.I_SUP0 + n_sup]) if li[live.I_HAVE_SUPERVISION] else (),
         enable=(int(li[live.I_VALVE_TESTED]), int(li[live.I_VALVE_SUSPENDED])) if li[live.I_HAVE_ENABLE] else (),
     )  # fmt: skip
+
+
+def layouts_markdown() -> str:
+    """The monitor step's layouts as docs/porting.md prints them (a test keeps the two in step)."""
+    parts = []
+    for lay, what in ((MON_I, "integer, in `si`"), (MON_F, "double, `sd`"), (MON_CI, "integer, in `ci`"),
+                      (MON_CD, "double, in `cd`"), (OUT, "double, `out`; integers exact")):  # fmt: skip
+        nbytes = lay.size_bytes(8) if "double" in what else lay.size_bytes(4)
+        parts.append(f"#### {lay.title} (`monitor.{_LAYOUT_NAMES[id(lay)]}`, {lay.size} entries, {nbytes} bytes; "
+                     f"{what})\n\n{lay.markdown()}")  # fmt: skip
+    for reg, name, eb32 in ((SI, "SI", 4), (SF, "SF", 4), (CI, "CI", 4), (CF, "CF", 4), (CD, "CD", 8)):
+        eb64 = 8 if name in ("SF", "CF", "CD") else 4
+        size = f"{reg.size_bytes(eb32)} bytes" if eb32 == eb64 else (
+            f"{reg.size_bytes(4)} bytes in float32, {reg.size_bytes(8)} in float64")
+        parts.append(f"#### {reg.title} (`monitor.{name}`, {reg.size} entries, {size})\n\n{reg.markdown()}")
+    return "\n\n".join(parts)
+
+
+_LAYOUT_NAMES = {id(MON_I): "MON_I", id(MON_F): "MON_F", id(MON_CI): "MON_CI", id(MON_CD): "MON_CD", id(OUT): "OUT"}
