@@ -65,26 +65,31 @@ _I_LOW = _I_DTC + len(_DTC_STATES)
 
 
 @nb.njit(cache=True)
-def _fill_row(row, st, cal, sf, si, lc, sup, y1, y2, th, tfd, load, valve_true, press_true, model_bits, lda_bits,
-              valve, press, mil, tick, valve_low=False):  # fmt: skip
-    """One recording row in CHANNELS order (jitted: some 40 values per frame cost ~0.5 us instead of ~8 us)."""
-    row[0], row[1], row[2] = y1, y2, th
-    row[3], row[4], row[5], row[6] = tfd, load, valve_true, press_true
+def _fill_row(buf, n, st, cal, sf, si, lc, sup, out, truth, mil, dtc_row):
+    """Recording row n of buf in CHANNELS order from the step's output array ``out`` (monitor.O_*), the truth
+    values (tfd, load, valve, pressure) and the host's DTC states (jitted: some 50 values per frame in one call)."""
+    row = buf[n]
+    row[0], row[1], row[2] = out[_O.O_Y1], out[_O.O_Y2], out[_O.O_THETA]
+    for i in range(4):
+        row[3 + i] = truth[i]
+    model_bits = np.int64(out[_O.O_MODEL_BITS])
     model_fdi.telemetry(row, _I_MODEL, st, cal)
-    if lda_bits & lda_detector.ST_FRAME:  # the LDA channels once per frame mean (0.25 s)
+    if np.int64(out[_O.O_LDA_BITS]) & lda_detector.ST_FRAME:  # the LDA channels once per frame mean (0.25 s)
         lda_detector.telemetry(row, _I_LDA, sf, lc)
     row[_I_DEC] = 1.0 if model_bits & model_fdi.D_VALVE else 0.0
     row[_I_DEC + 1] = 1.0 if model_bits & model_fdi.D_PRESS else 0.0
     lda_detector.decisions(row, _I_DEC + 2, si)
-    row[_I_DEC + 4] = 1.0 if valve else 0.0
-    row[_I_DEC + 5] = 1.0 if press else 0.0
+    row[_I_DEC + 4] = out[_O.O_VALVE]
+    row[_I_DEC + 5] = out[_O.O_PRESSURE]
     row[_I_DEC + 6] = 1.0 if mil else 0.0
     row[_I_LOW] = st[model_fdi.F_CVL]
     row[_I_LOW + 1] = 1.0 if model_bits & model_fdi.D_SUSP else 0.0
     row[_I_LOW + 2] = 1.0 if model_bits & model_fdi.D_VALVE_LOW else 0.0
-    row[_I_LOW + 3] = 1.0 if valve_low else 0.0
-    if tick % 20 == 0:  # counters change slowly: every 100 ms is enough
+    row[_I_LOW + 3] = out[_O.O_VALVE_LOW]
+    if np.int64(out[_O.O_TICK]) % 20 == 0:  # counters change slowly: every 100 ms is enough
         SV.telemetry(row, _I_SUP, sup)
+    for i in range(dtc_row.shape[0]):
+        row[_I_DTC + i] = dtc_row[i]
 
 
 def warm_up(core: MonitorCore) -> None:
@@ -102,11 +107,9 @@ def warm_up(core: MonitorCore) -> None:
     tmp.on_time(20)
     tmp.poll_clear()
     tmp.live_values()
-    row = np.full(len(CHANNELS), np.nan)
-    o = tmp.out
-    _fill_row(row, tmp.m_st, tmp.m_cal, tmp.l_sf, tmp.l_si, tmp.l_cal, tmp.sup, o[_O.O_Y1], o[_O.O_Y2],
-              o[_O.O_THETA], 0.0, 0.0, 0.0, 0.0, int(o[_O.O_MODEL_BITS]), int(o[_O.O_LDA_BITS]), bool(o[_O.O_VALVE]),
-              bool(o[_O.O_PRESSURE]), False, 0, False)  # fmt: skip
+    buf = np.full((1, len(CHANNELS)), np.nan)
+    _fill_row(buf, 0, tmp.m_st, tmp.m_cal, tmp.l_sf, tmp.l_si, tmp.l_cal, tmp.sup, tmp.out, np.zeros(4), False,
+              np.zeros(len(_DTC_STATES)))  # fmt: skip
 
 
 def obd_bus_for(config: dict, table=None) -> can.BusABC:
@@ -175,7 +178,7 @@ class MonitorEcu:
         self.errors = 0  # exceptions caught in the receive path (counted, logged, never fatal)
         self.last_error: BaseException | None = None
         self.frames_other = 0
-        self.truth = [math.nan] * 4  # tfd, load, valve, pressure
+        self.truth = np.full(4, math.nan)  # tfd, load, valve, pressure (recording only)
         self._t0_bus: float | None = None
         self._sim_ms = -F.STATUS_PERIOD_MS  # the first EngineStatus frame is t = 0
         self._sens_since_status = 0
@@ -331,7 +334,7 @@ class MonitorEcu:
         elif fid == F.TRUTH_ID:
             tr = F.unpack_truth(bytes(msg.data))
             if tr.status == F.E2E_OK:
-                self.truth = [tr.tfd_nm, tr.load_nm, float(tr.valve_fault), float(tr.pressure_fault)]
+                self.truth[:] = (tr.tfd_nm, tr.load_nm, float(tr.valve_fault), float(tr.pressure_fault))
             return False
         else:
             core.step(fid, msg.data, core.last_now_ms)  # counted by the core (n_unknown), ignored
@@ -437,14 +440,12 @@ class MonitorEcu:
             self.learn_nvm.save(self.core.learned)
 
     def _record(self, now_ms: int, out) -> None:
-        """One recording row; ``out``: the core's output by name (``core.view``)."""
+        """One recording row; ``out``: the core's output by name (``core.view``; the row reads ``core.out``)."""
         core = self.core
-        tr = self.truth
-        _fill_row(self.recording.row(), core.m_st, core.m_cal, core.l_sf, core.l_si, core.l_cal, core.sup,
-                  out.y1, out.y2, out.theta, tr[0], tr[1], tr[2], tr[3], out.model_bits, out.lda_bits,
-                  out.valve, out.pressure, self._mil, out.tick, out.valve_low)  # fmt: skip
-        self.recording.row()[_I_DTC:_I_LOW] = self._dtc_row
-        self.recording.commit(now_ms / 1000.0)
+        rec = self.recording
+        _fill_row(rec.buffer, rec.pending, core.m_st, core.m_cal, core.l_sf, core.l_si, core.l_cal, core.sup, core.out,
+                  self.truth, self._mil, self._dtc_row)  # fmt: skip
+        rec.commit(now_ms / 1000.0)
 
     # ---- reporting ----
     def wait_received(self, n_sensor: int, timeout: float = 30.0, poll_s: float = 0.001) -> bool:

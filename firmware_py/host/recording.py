@@ -296,6 +296,16 @@ class RerunLog:
         """The buffer row for the next frame, pre-filled with NaN (a channel left NaN is not logged)."""
         return self._buf[self._n]
 
+    @property
+    def buffer(self) -> np.ndarray:
+        """The batch buffer (rows x channels, NaN = not logged); row ``pending`` is the next frame's (a jitted
+        writer fills it in place: no row view per frame)."""
+        return self._buf
+
+    @property
+    def pending(self) -> int:
+        return self._n
+
     def commit(self, t_s: float) -> None:
         """Close the current row at simulated time t_s; flush when the batch is full."""
         self._t[self._n] = t_s
