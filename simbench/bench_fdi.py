@@ -40,6 +40,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="with --core fixed: also run N healthy runs (the test distribution without faults) through "
                         "both cores and count the false alarms of either (default 0)")  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--monitor-step", action="store_true",
+                   help="rate the test runs through the whole monitor step (each sample encoded as an EngineSensors "
+                        "frame as the simulator ECU sends it, both detectors, supervision, DTC memory) instead of "
+                        "the detector's own batch loop")  # fmt: skip
     from idlemon.simbench import populations
 
     p.add_argument("--population", default="paper", choices=list(populations.REGISTRY), metavar="NAME",
@@ -88,8 +92,31 @@ def _bar(total: int, desc: str, off: bool):
     return tqdm(total=total, desc=desc, unit="run", file=sys.stderr, leave=False)
 
 
+def _step_stats(method, chunk: E.Chunk, thresholds: dict) -> E.ChunkStats:
+    """The test runs' first alarms of ``method`` through the whole monitor step (simbench/fdi_monitor.py), with the
+    method's tuned calibration and the other detector's shipped one."""
+    from idlemon.firmware.core import model_fdi
+    from idlemon.firmware.host import lda_cal
+    from idlemon.simbench import fdi_monitor
+
+    if method.name not in ("model", "lda"):  # not a detector of the monitor step: its own batch loop
+        return method.statistics(chunk, thresholds)
+    dtype = getattr(method, "dtype", np.float64)
+    if method.name == "model":
+        m_cal, l_cal = method.cal(thresholds), lda_cal.load_array(dtype=dtype)
+    else:
+        from idlemon.simbench.fdi_lda import snap
+
+        m_cal = model_fdi.make_cal(dtype)
+        l_cal = method.cal_array(snap(thresholds["valve"]), snap(thresholds["pressure"]), dtype=dtype)
+    fm, fl, _ = fdi_monitor.first_alarms(chunk.y1, chunk.y2, chunk.theta, m_cal, l_cal, dtype)
+    n = chunk.y1.shape[0]
+    z = np.zeros((n, 2))
+    return E.ChunkStats(z, z, np.zeros((n, 2, 0)), fm if method.name == "model" else fl)
+
+
 def evaluate(method, val: np.ndarray, test: np.ndarray, n_fit: int, chunk: int, progress: bool = True,
-             float32: bool = False) -> dict:  # fmt: skip
+             float32: bool = False, monitor_step: bool = False) -> dict:  # fmt: skip
     """Fit, tune on validation, rate on test. Returns the result dict of one method (JSON-ready)."""
     t0 = time.perf_counter()
     out: dict = {"method": method.name}
@@ -110,7 +137,8 @@ def evaluate(method, val: np.ndarray, test: np.ndarray, n_fit: int, chunk: int, 
         rocs[f] = E.roc(vst.pre[:, j], vst.win[:, j], von[:, j])
         thresholds[f] = rocs[f]["threshold"]
     bar = _bar(len(test), f"{method.name}: test", not progress)
-    tst = E.concat([method.statistics(c, thresholds) for c in _chunks(test, chunk, bar)])
+    rate = (lambda m, c: _step_stats(m, c, thresholds)) if monitor_step else (lambda m, c: m.statistics(c, thresholds))
+    tst = E.concat([rate(method, c) for c in _chunks(test, chunk, bar)])
     if bar is not None:
         bar.close()
     timing["test_s"] = time.perf_counter() - t0 - timing["fit_s"] - timing["validation_s"]
@@ -129,11 +157,12 @@ def evaluate(method, val: np.ndarray, test: np.ndarray, n_fit: int, chunk: int, 
     out["faults"] = faults
     out["seconds"] = time.perf_counter() - t0
     out["timing"] = timing
+    out["test_through"] = "monitor step" if monitor_step and method.name in ("model", "lda") else "detector batch loop"
     if float32 and hasattr(method, "dtype"):
         m32 = type(method)(np.float32)
         m32.fits = method.fits
         bar = _bar(len(test), f"{method.name}: float32", not progress)
-        t32 = E.concat([m32.statistics(c, thresholds) for c in _chunks(test, chunk, bar)])
+        t32 = E.concat([rate(m32, c) for c in _chunks(test, chunk, bar)])
         if bar is not None:
             bar.close()
         d = np.abs(t32.first - tst.first)
@@ -415,7 +444,7 @@ def run(args) -> int:
     for name in names:
         m = _method(name)
         results[name] = evaluate(m, val, test, min(n_fit, args.n_val), args.chunk, not args.no_progress,
-                                 args.float32)  # fmt: skip
+                                 args.float32, args.monitor_step)  # fmt: skip
         if hasattr(m, "magnitudes"):  # the estimates 10 s after onset against the true sizes, test set
             th = {f: results[name]["faults"][f]["threshold"] for f in E.FAULTS}
             results[name]["magnitudes"] = _magnitudes(m, th, test, args.chunk)

@@ -153,6 +153,11 @@ TORQUE = _scaling(0.01, -300.0, 300.0)  # Nm, s16 (TfdTrue, LoadTorque)
 SAMPLE_INDEX_MAX = 0xFFFFFF  # u24
 
 
+_MAP_F, _MAP_LO, _MAP_HI = MAP.factor, MAP.raw_min, MAP.raw_max
+_SPEED_F, _SPEED_LO, _SPEED_HI = SPEED.factor, SPEED.raw_min, SPEED.raw_max
+_IAC_F, _IAC_LO, _IAC_HI = IAC.factor, IAC.raw_min, IAC.raw_max
+
+
 def to_raw(value: float, sc: Scaling) -> tuple[int, bool]:
     """(raw, saturated): round half up, saturate to the declared range; NaN -> (raw_min, True)."""
     if value != value:  # NaN
@@ -198,6 +203,37 @@ def pack_sensors(counter: int, map_kpa: float, speed_rpm: float, iac_pct: float)
     i, fi = to_raw(iac_pct, IAC)
     flags = fm | (fs << 1) | (fi << 2)
     return pack_sensors_raw(counter, flags, m, s, i), flags
+
+
+@nb.njit(cache=True, inline="always")
+def _to_raw_k(value, factor, raw_min, raw_max):
+    """``to_raw`` for jitted encoders: (raw, 1 if saturated)."""
+    if value != value:
+        return raw_min, 1
+    x = value / factor + 0.5
+    if x >= raw_max + 1:
+        return raw_max, 1
+    if x < raw_min:
+        return raw_min, 1
+    return np.int64(math.floor(x)), 0
+
+
+@nb.njit(cache=True)
+def pack_sensors_k(buf, counter, map_kpa, speed_rpm, iac_pct):
+    """``pack_sensors`` into buf[8] (a uint8 array) for jitted drivers; returns the range flags."""
+    m, fm = _to_raw_k(map_kpa, _MAP_F, _MAP_LO, _MAP_HI)
+    s, fs = _to_raw_k(speed_rpm, _SPEED_F, _SPEED_LO, _SPEED_HI)
+    i, fi = _to_raw_k(iac_pct, _IAC_F, _IAC_LO, _IAC_HI)
+    flags = fm | (fs << 1) | (fi << 2)
+    buf[1] = (counter & 0xF) | ((flags & 0x7) << 4)
+    buf[2] = m & 0xFF
+    buf[3] = (m >> 8) & 0xFF
+    buf[4] = s & 0xFF
+    buf[5] = (s >> 8) & 0xFF
+    buf[6] = i & 0xFF
+    buf[7] = (i >> 8) & 0xFF
+    buf[0] = e2e_crc_k(SENSOR_ID, buf)
+    return flags
 
 
 def unpack_sensors_raw(data: bytes | bytearray) -> tuple[int, int, int, int, int, int]:

@@ -275,6 +275,24 @@ def _views(si, sf, ci, cf, cd):
             sf[SF_LDA_LEARNED_NOW:SF_LDA_LEARNED_NOW + lda_detector.NL])  # fmt: skip
 
 
+@nb.njit(cache=True)
+def views(si, sf, ci, cf, cd):
+    """``_views`` for a driver compiled with numba's reference counting (a batch loop that allocates its runs'
+    arrays): the same views, counted. (A counted caller must not call ``_views``: its views are not counted.)"""
+    return (si[SI_SUP:SI_SUP + SV.NS], ci[CI_SUP:CI_SUP + SV.NC],
+            si[SI_IC:SI_IC + IC.NI], cf[CF_IC:CF_IC + IC.NC],
+            sf[SF_MST:SF_MST + model_fdi.NF], si[SI_MIST:SI_MIST + model_fdi.NI], cf[CF_MCAL:CF_MCAL + model_fdi.NC],
+            sf[SF_LSF:SF_LSF + lda_detector.NF], si[SI_LSI:SI_LSI + lda_detector.NI],
+            cf[CF_LCAL:CF_LCAL + lda_detector.NCAL],
+            si[SI_DTC_D:SI_DTC_D + _ND * dtc.D_N].reshape((_ND, dtc.D_N)), si[SI_DTC_G:SI_DTC_G + dtc.G_N],
+            si[SI_DTC_M:SI_DTC_M + _NM * dtc.M_N].reshape((_NM, dtc.M_N)), si[SI_DTC_EV:SI_DTC_EV + _ND],
+            ci[CI_DTC_C:CI_DTC_C + _ND * dtc.C_N].reshape((_ND, dtc.C_N)),
+            ci[CI_DTC_MON:CI_DTC_MON + _NM * dtc.MC_N].reshape((_NM, dtc.MC_N)), cd[CD_SCALE:CD_SCALE + _NM],
+            sf[SF_LEARNED:SF_LEARNED + model_fdi.NL], sf[SF_LDA_LEARNED:SF_LDA_LEARNED + lda_detector.NL],
+            sf[SF_LEARNED_NOW:SF_LEARNED_NOW + model_fdi.NL],
+            sf[SF_LDA_LEARNED_NOW:SF_LDA_LEARNED_NOW + lda_detector.NL])  # fmt: skip
+
+
 # ---- decisions ----
 @nb.njit(**_INL)
 def combine(src, model_on, lda_on):
