@@ -49,8 +49,10 @@ from idlemon.firmware.core import supervision as SV
 from idlemon.firmware.core.errors import ConfigError
 from idlemon.firmware.core.layout import Layout
 
-# compiled without numba's reference counting (as the detector blocks): nothing here allocates, and the count
-# updates of the block views passed between these functions would cost more than the step itself
+# Compiled without numba's reference counting (as the detector blocks): nothing here allocates, and the count
+# updates of the block views would cost more than the step. The per-frame functions are inlined into the entry
+# points (a call that passes the views costs some 30 ns); the rarer ones (a DTC report, a status frame) are calls,
+# compiled once (compile time).
 _CORE = {"cache": True, "_nrt": False}
 _INL = {"cache": True, "_nrt": False, "inline": "always"}
 
@@ -365,7 +367,7 @@ def _mode06(si, ci, cd, V, idx, now):
         si[_M6R] = csem.sat_add(si[_M6R], 1)
 
 
-@nb.njit(**_INL)
+@nb.njit(**_CORE)
 def _report(si, sd, ci, cd, V, idx, failed, now):
     """One test result to the DTC memory (its mode 06 value first); EV_DTC when the memory changed."""
     g = V[V_G]
@@ -379,7 +381,7 @@ def _report(si, sd, ci, cd, V, idx, failed, now):
 
 
 # ---- detectors ----
-@nb.njit(**_INL)
+@nb.njit(**_CORE)
 def _reset_detectors(ci, V, restore, learned, lda_learned):
     IC.reset(V[V_IC])
     keep = restore and ci[_C_KEEP] != 0
@@ -391,7 +393,7 @@ def _reset_detectors(ci, V, restore, learned, lda_learned):
         lda_detector.init(V[V_LSF], V[V_LSI], V[V_LCAL])
 
 
-@nb.njit(**_INL)
+@nb.njit(**_CORE)
 def _resync_detectors(ci, V):
     """Re-initialise after a gap, keeping what the detectors have learned so far."""
     model_fdi.learned(V[V_MST], V[V_MIST], V[V_MCAL], V[V_LRN_NOW])
@@ -526,7 +528,7 @@ def _sensor(si, sd, ci, cd, out, V, dlc, data, now):
     return ev
 
 
-@nb.njit(**_INL)
+@nb.njit(**_CORE)
 def _end_cycle(si, sd, ci, cd, V):
     """The operation cycle ends (ignition off, or a new cycle number): DTC life cycle, learned values captured."""
     g = V[V_G]
@@ -545,7 +547,7 @@ def _end_cycle(si, sd, ci, cd, V):
     return ev
 
 
-@nb.njit(**_INL)
+@nb.njit(**_CORE)
 def _start_cycle(si, sd, ci, V, cycle_id):
     """A cycle starts; the id lets a monitor restarted mid-drive resume the cycle its image was in."""
     g = V[V_G]
@@ -559,7 +561,7 @@ def _start_cycle(si, sd, ci, V, cycle_id):
     return EV_CYCLE_START | (EV_DTC if g[dtc.G_GEN] != gen else 0)
 
 
-@nb.njit(**_INL)
+@nb.njit(**_CORE)
 def _status(si, sd, ci, cd, out, V, dlc, data, now):
     """One EngineStatus frame: ignition on starts an operation cycle (restoring the learned values), ignition off or
     a new cycle number ends it; coolant for the warm-up decision. A bad frame is counted and ignored."""
