@@ -43,9 +43,9 @@ import numpy as np
 from idlemon.firmware.core import dtc, model_fdi
 from idlemon.firmware.core import frames as F
 from idlemon.firmware.core import supervision as SV
+from idlemon.firmware.core.monitor import FrameOut
 from idlemon.simbench import scenarios as S
 from idlemon.simbench.ecu import EcuCore
-from idlemon.firmware.core.monitor import FrameOut
 
 KINDS = ("dlc", "crc", "repeat", "replay", "range", "implausible", "status_bad", "status_rep", "foreign",
          "extended", "remote", "error")  # fmt: skip

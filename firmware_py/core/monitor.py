@@ -86,19 +86,27 @@ _U32 = csem.U32_MASK
 
 # ---- the monitor's own integer state ----
 MON_I = Layout("monitor state (integer)")
-MI_CYCLE_OPEN = MON_I.add("cycle_open", "i32", "-", 0, 1, "1 between the first ignition-on status frame and the cycle's end")
-MI_OP_CYCLE = MON_I.add("op_cycle", "i32", "-", -1, 65535, "operation cycle counter of the last good status frame (-1 = none)")
-MI_FROZEN = MON_I.add("frozen", "i32", "-", 0, 1, "1 while the stream is timed out: detectors frozen until frames return")
+MI_CYCLE_OPEN = MON_I.add("cycle_open", "i32", "-", 0, 1,
+                          "1 between the first ignition-on status frame and the cycle's end")
+MI_OP_CYCLE = MON_I.add("op_cycle", "i32", "-", -1, 65535,
+                        "operation cycle counter of the last good status frame (-1 = none)")
+MI_FROZEN = MON_I.add("frozen", "i32", "-", 0, 1,
+                      "1 while the stream is timed out: detectors frozen until frames return")
 MI_ALARMS = MON_I.add("alarms", "i32", "-", 0, _I32, "detector alarms raised; " + _cnt)
 MI_N_STATUS = MON_I.add("n_status", "i32", "frame", 0, _I32, "status frames received; " + _cnt)
-MI_N_STATUS_BAD = MON_I.add("n_status_bad", "i32", "frame", 0, _I32, "status frames with a wrong length or CRC (ignored); " + _cnt)
-MI_N_UNKNOWN = MON_I.add("n_unknown", "i32", "frame", 0, _I32, "frames of any other ID handed to the step (ignored); " + _cnt)
-MI_GAP_MS = MON_I.add("gap_ms", "i32", "ms", csem.I32_MIN, _I32, "gap before the last accepted sensor frame (the U0100 test's value when it passes)")
+MI_N_STATUS_BAD = MON_I.add("n_status_bad", "i32", "frame", 0, _I32,
+                            "status frames with a wrong length or CRC (ignored); " + _cnt)
+MI_N_UNKNOWN = MON_I.add("n_unknown", "i32", "frame", 0, _I32,
+                         "frames of any other ID handed to the step (ignored); " + _cnt)
+MI_GAP_MS = MON_I.add("gap_ms", "i32", "ms", csem.I32_MIN, _I32,
+                      "gap before the last accepted sensor frame (the U0100 test's value when it passes)")
 MI_HAVE_SENSOR = MON_I.add("have_sensor", "i32", "-", 0, 1, "1 once a sensor frame was accepted")
-MI_LAST_SENSOR_MS = MON_I.add("last_sensor_ms", "u32", "ms", 0, _U32, "time of the last accepted sensor frame (live values' age)")
+MI_LAST_SENSOR_MS = MON_I.add("last_sensor_ms", "u32", "ms", 0, _U32,
+                              "time of the last accepted sensor frame (live values' age)")
 MI_HAVE_STATUS = MON_I.add("have_status", "i32", "-", 0, 1, "1 once a good status frame was received")
 MI_LAST_STATUS_MS = MON_I.add("last_status_ms", "u32", "ms", 0, _U32, "time of the last good status frame")
-MI_LAST_NOW_MS = MON_I.add("last_now_ms", "u32", "ms", 0, _U32, "the clock at the last sensor frame, tick or good status frame")
+MI_LAST_NOW_MS = MON_I.add("last_now_ms", "u32", "ms", 0, _U32,
+                           "the clock at the last sensor frame, tick or good status frame")
 MI_HAVE_REPORT = MON_I.add("have_report", "i32", "-", 0, 1, "1 once the periodic report ran")
 MI_LAST_REPORT_MS = MON_I.add("last_report_ms", "u32", "ms", 0, _U32, "time of the last periodic report")
 MI_LAST_VALVE = MON_I.add("last_valve", "i32", "-", 0, 1, "P0507 decision last reported")
@@ -115,24 +123,35 @@ NMI = MON_I.size
 # ---- the monitor's own float state (float64) ----
 _inf = math.inf
 MON_F = Layout("monitor state (float, double)")
-MF_COOLANT_MIN = MON_F.add("coolant_min", "f", "C", -_inf, _inf, "lowest coolant of the cycle (+inf before its first status frame)")
-MF_COOLANT_MAX = MON_F.add("coolant_max", "f", "C", -_inf, _inf, "highest coolant of the cycle (-inf before its first status frame)")
-MF_MAP_KPA = MON_F.add("map_kpa", "f", "kPa", 0.0, 655.35, "MAP of the last accepted sensor frame (NaN = none yet; freeze frames)")
+MF_COOLANT_MIN = MON_F.add("coolant_min", "f", "C", -_inf, _inf,
+                           "lowest coolant of the cycle (+inf before its first status frame)")
+MF_COOLANT_MAX = MON_F.add("coolant_max", "f", "C", -_inf, _inf,
+                           "highest coolant of the cycle (-inf before its first status frame)")
+MF_MAP_KPA = MON_F.add("map_kpa", "f", "kPa", 0.0, 655.35,
+                       "MAP of the last accepted sensor frame (NaN = none yet; freeze frames)")
 MF_RPM = MON_F.add("rpm", "f", "rpm", -8192.0, 8191.75, "speed of the last accepted sensor frame (NaN = none yet)")
-MF_IAC_PCT = MON_F.add("iac_pct", "f", "%", 0.0, 65.535, "IAC command of the last accepted sensor frame (NaN = none yet)")
-MF_COOLANT_C = MON_F.add("coolant_c", "f", "C", -3276.8, 3276.7, "coolant of the last good status frame (NaN = none yet)")
-MF_SPEED_KPH = MON_F.add("speed_kph", "f", "km/h", 0.0, 0.0, "vehicle speed: 0 (no speed signal on this bus; the idle monitor's vehicle stands)")
+MF_IAC_PCT = MON_F.add("iac_pct", "f", "%", 0.0, 65.535,
+                       "IAC command of the last accepted sensor frame (NaN = none yet)")
+MF_COOLANT_C = MON_F.add("coolant_c", "f", "C", -3276.8, 3276.7,
+                         "coolant of the last good status frame (NaN = none yet)")
+MF_SPEED_KPH = MON_F.add("speed_kph", "f", "km/h", 0.0, 0.0,
+                         "vehicle speed: 0 (no speed signal on this bus; the idle monitor's vehicle stands)")
 NMF = MON_F.size
 
 # ---- the monitor's integer calibration ----
 MON_CI = Layout("monitor calibration (integer)")
 MC_SENSOR_ID = MON_CI.add("sensor_id", "i32", "-", 0, 0x7FF, "EngineSensors frame ID (frames.sensor_id)")
 MC_STATUS_ID = MON_CI.add("status_id", "i32", "-", 0, 0x7FF, "EngineStatus frame ID (frames.status_id)")
-MC_SRC_VALVE = MON_CI.add("src_valve", "i32", "-", 0, 3, "SRC_* detector(s) driving P0507 / P0506 (monitor.dtc_source_valve)")
-MC_SRC_PRESSURE = MON_CI.add("src_pressure", "i32", "-", 0, 3, "SRC_* detector(s) driving P0106 (monitor.dtc_source_pressure)")
-MC_KEEP_LEARNED = MON_CI.add("keep_learned", "i32", "-", 0, 1, "1: learned values carry over operation cycles (monitor.keep_learned)")
-MC_REPORT_MS = MON_CI.add("report_ms", "i32", "ms", 1, 60000, "test results reported at least this often (monitor.report_every_ms)")
-MC_STALE_MS = MON_CI.add("stale_ms", "i32", "ms", 1, 600000, "live values older than this are not available (frames.sensor_lost_ms)")
+MC_SRC_VALVE = MON_CI.add("src_valve", "i32", "-", 0, 3,
+                          "SRC_* detector(s) driving P0507 / P0506 (monitor.dtc_source_valve)")
+MC_SRC_PRESSURE = MON_CI.add("src_pressure", "i32", "-", 0, 3,
+                             "SRC_* detector(s) driving P0106 (monitor.dtc_source_pressure)")
+MC_KEEP_LEARNED = MON_CI.add("keep_learned", "i32", "-", 0, 1,
+                             "1: learned values carry over operation cycles (monitor.keep_learned)")
+MC_REPORT_MS = MON_CI.add("report_ms", "i32", "ms", 1, 60000,
+                          "test results reported at least this often (monitor.report_every_ms)")
+MC_STALE_MS = MON_CI.add("stale_ms", "i32", "ms", 1, 600000,
+                         "live values older than this are not available (frames.sensor_lost_ms)")
 MC_MID0 = MON_CI.size  # mode 06 (MID, TID) of the test deciding each DTC entry, in entry order
 for _e in dtc.ENTRY_NAMES:
     MON_CI.add(f"mid_{_e}", "i32", "-", 1, 255, f"mode 06 MID of the test deciding {_e}")
@@ -141,7 +160,8 @@ NMCI = MON_CI.size
 
 # ---- the monitor's float calibration (float64) ----
 MON_CD = Layout("monitor calibration (float, double)")
-MD_WARMUP_RISE = MON_CD.add("warmup_rise_c", "f", "C", 0.0, 255.0, "a warm-up cycle: coolant rose at least this much ...")
+MD_WARMUP_RISE = MON_CD.add("warmup_rise_c", "f", "C", 0.0, 255.0,
+                            "a warm-up cycle: coolant rose at least this much ...")
 MD_WARMUP_MIN = MON_CD.add("warmup_min_c", "f", "C", -40.0, 215.0, "... and reached at least this temperature")
 MD_LIM0 = MON_CD.size  # mode 06 limits (min, max) of the test deciding each DTC entry, in entry order
 for _e in dtc.ENTRY_NAMES:
@@ -163,7 +183,8 @@ O_DEC_BITS = OUT.add("dec_bits", "i32", "-", 0, 31, "DEC_*: both detectors' stan
 O_VALVE = OUT.add("valve", "i32", "-", 0, 1, "P0507 decision (the DTC source's combination)")
 O_PRESSURE = OUT.add("pressure", "i32", "-", 0, 1, "P0106 decision")
 O_VALVE_LOW = OUT.add("valve_low", "i32", "-", 0, 1, "P0506 decision")
-O_VALVE_SUSP = OUT.add("valve_suspended", "i32", "-", 0, 1, "the model-based valve test is suspended by its enable conditions")
+O_VALVE_SUSP = OUT.add("valve_suspended", "i32", "-", 0, 1,
+                       "the model-based valve test is suspended by its enable conditions")
 O_EVENTS = OUT.add("events", "i32", "-", 0, 127, "EV_* bits of the call")
 NOUT = OUT.size
 
@@ -243,13 +264,14 @@ _NST, _NSTB, _NUNK, _GAP = SI_MON + MI_N_STATUS, SI_MON + MI_N_STATUS_BAD, SI_MO
 _HSEN, _LSEN = SI_MON + MI_HAVE_SENSOR, SI_MON + MI_LAST_SENSOR_MS
 _HSTA, _LSTA, _NOW = SI_MON + MI_HAVE_STATUS, SI_MON + MI_LAST_STATUS_MS, SI_MON + MI_LAST_NOW_MS
 _HREP, _LREP = SI_MON + MI_HAVE_REPORT, SI_MON + MI_LAST_REPORT_MS
-_LV, _LP, _LVL, _LOST = SI_MON + MI_LAST_VALVE, SI_MON + MI_LAST_PRESS, SI_MON + MI_LAST_VALVE_LOW, SI_MON + MI_LOST_FAILING
+_LV, _LP, _LVL = SI_MON + MI_LAST_VALVE, SI_MON + MI_LAST_PRESS, SI_MON + MI_LAST_VALVE_LOW
+_LOST = SI_MON + MI_LOST_FAILING
 _CLR, _LGEN = SI_MON + MI_CLEARS_SEEN, SI_MON + MI_LEARNED_GEN
 _M6S, _M6R, _RUN = SI_MON + MI_MODE06_SAT, SI_MON + MI_MODE06_REF, SI_MON + MI_ENGINE_RUNNING
-_C_SID, _C_TID, _C_SRCV, _C_SRCP = CI_MON + MC_SENSOR_ID, CI_MON + MC_STATUS_ID, CI_MON + MC_SRC_VALVE, CI_MON + MC_SRC_PRESSURE
-_C_KEEP, _C_REP, _C_STALE, _C_MID = CI_MON + MC_KEEP_LEARNED, CI_MON + MC_REPORT_MS, CI_MON + MC_STALE_MS, CI_MON + MC_MID0
+_C_SID, _C_TID = CI_MON + MC_SENSOR_ID, CI_MON + MC_STATUS_ID
+_C_SRCV, _C_SRCP, _C_KEEP = CI_MON + MC_SRC_VALVE, CI_MON + MC_SRC_PRESSURE, CI_MON + MC_KEEP_LEARNED
+_C_REP, _C_STALE, _C_MID = CI_MON + MC_REPORT_MS, CI_MON + MC_STALE_MS, CI_MON + MC_MID0
 _D_RISE, _D_WMIN, _D_LIM = CD_MON + MD_WARMUP_RISE, CD_MON + MD_WARMUP_MIN, CD_MON + MD_LIM0
-_G_GEN, _G_CLEARS = SI_DTC_G + dtc.G_GEN, SI_DTC_G + dtc.G_CLEARS
 
 # decode scalings of the frames (DBC factors; the products are IEEE doubles as in frames.py)
 _MAP_F, _SPEED_F, _IAC_F, _COOL_F = F.MAP.factor, F.SPEED.factor, F.IAC.factor, F.COOLANT.factor
@@ -626,7 +648,8 @@ def _write_live(si, sd, ci, V, lf, li):
     li[live.I_HAVE_SUPERVISION] = 1
     li[live.I_HAVE_ENABLE] = 1
     li[live.I_FRAMES_RX] = csem.sat_i32(sup[SV.S_N_RX])
-    li[live.I_FRAMES_REJECTED] = csem.sat_i32(sup[SV.S_N_DLC] + sup[SV.S_N_CRC] + sup[SV.S_N_REPEATED] + sup[SV.S_N_RANGE])
+    n_rej = sup[SV.S_N_DLC] + sup[SV.S_N_CRC] + sup[SV.S_N_REPEATED] + sup[SV.S_N_RANGE]
+    li[live.I_FRAMES_REJECTED] = csem.sat_i32(n_rej)
     li[live.I_FRAME_GAPS] = csem.sat_i32(sup[SV.S_N_TIMEOUTS] + sup[SV.S_N_RESYNC] + sup[SV.S_N_LATE])
     li[live.I_ALARMS] = si[_ALM]
     li[live.I_SUP0] = sup[SV.S_N_RX]

@@ -1,14 +1,14 @@
 """Host layer: the monitor ECU on a python-can bus.
 
-One `can.Notifier` on the bus feeds this monitor (sensor, status and truth frames): every frame's bytes go to
-the portable core's jitted step (`MonitorCore.step`: firmware_py/core/monitor.py) under one lock that the OBD server also takes, so a scan tool always sees a
-consistent DTC memory. Diagnostics have their own receive path, as in an ECU whose diagnostic mailbox is apart
-from the sensor messages: with ``obd_bus`` (a second connection to the same bus, filtered to the two request
-IDs; ``obd_bus_for`` opens one) the OBD server's ISO-TP stacks read it through their own notifier, so a request
-never waits in the queue behind a backlog of sensor frames (a fast-forwarded simulator sends several times
-what the monitor processes per second). Without it they share the monitor's bus and notifier. While a
-diagnostic exchange is going on (``ObdServer.busy``) the receive thread yields the processor after each frame,
-so the diagnostic threads run ahead of the sensor backlog. The DTC image is persisted
+One `can.Notifier` on the bus feeds this monitor (sensor, status and truth frames): every frame's bytes go to the
+portable core's jitted step (`MonitorCore.step`: firmware_py/core/monitor.py) under one lock that the OBD server
+also takes, so a scan tool always sees a consistent DTC memory. Diagnostics have their own receive path, as in an
+ECU whose diagnostic mailbox is apart from the sensor messages: with ``obd_bus`` (a second connection to the same
+bus, filtered to the two request IDs; ``obd_bus_for`` opens one) the OBD server's ISO-TP stacks read it through
+their own notifier, so a request never waits in the queue behind a backlog of sensor frames (a fast-forwarded
+simulator sends several times what the monitor processes per second). Without it they share the monitor's bus and
+notifier. While a diagnostic exchange is going on (``ObdServer.busy``) the receive thread yields the processor
+after each frame, so the diagnostic threads run ahead of the sensor backlog. The DTC image is persisted
 atomically whenever it changes and at shutdown; the recording is written in column batches. With a DTC image
 the model-based detector's learned values (kept across operation cycles, monitor_core) are persisted in
 ``<nvm>.learn`` (nvm.LearnedNvm) at every cycle end and after a DTC clear, and restored at start.
@@ -37,9 +37,9 @@ from idlemon.firmware.core import csem, dtc, lda_detector, model_fdi, monitor
 from idlemon.firmware.core import frames as F
 from idlemon.firmware.core import supervision as SV
 from idlemon.firmware.core.monitor import MonitorCore
+from idlemon.firmware.host import lda_cal
 
 _O = monitor  # output array offsets: monitor.O_*
-from idlemon.firmware.host import lda_cal
 
 log = logging.getLogger(__name__)
 
