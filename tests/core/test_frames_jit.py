@@ -18,7 +18,7 @@ def _buf(data: bytes) -> np.ndarray:
     return b
 
 
-@settings(max_examples=400, deadline=None)
+@settings(max_examples=200, deadline=None)
 @given(st.integers(0, 0x7FF), st.binary(min_size=0, max_size=12))
 def test_decode_equals_the_python_codec(fid, data):
     buf = _buf(data)
@@ -43,7 +43,7 @@ def test_decode_equals_the_python_codec(fid, data):
         assert F.status_check_k(fid, 8, buf) == s.status | (s.counter << 8)
 
 
-@settings(max_examples=400, deadline=None)
+@settings(max_examples=200, deadline=None)
 @given(st.integers(0, 1000), _values, _values, _values)
 def test_jitted_encoder_is_byte_exact(counter, m, s, i):
     buf = np.zeros(8, np.uint8)

@@ -28,3 +28,18 @@ def test_the_views_are_the_blocks_arrays():
 def test_porting_doc_prints_the_monitor_layouts():
     doc = (Path(__file__).parents[2] / "docs" / "porting.md").read_text()
     assert monitor.layouts_markdown() in doc
+
+
+def test_the_counted_views_are_the_same_views():
+    """monitor.views (for counted batch drivers) returns what monitor._views (the step's own) does."""
+    import inspect
+
+    def body(f):
+        src = inspect.getsource(f.py_func)
+        return src[src.index("return ("):]
+
+    assert body(monitor.views) == body(monitor._views)
+    core = monitor.MonitorCore(monitor.np.zeros(lda_detector.NCAL))
+    v = monitor.views(core.si, core.sf, core.ci, core.cf, core.cd)
+    assert v[monitor.V_SUP].ctypes.data == core.sup.ctypes.data and v[monitor.V_D].shape == (dtc.N_DTC, dtc.D_N)
+    assert v[monitor.V_LCAL].ctypes.data == core.l_cal.ctypes.data
