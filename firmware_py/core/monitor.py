@@ -389,7 +389,7 @@ def _mode06(si, ci, cd, V, idx, now):
         si[_M6R] = csem.sat_add(si[_M6R], 1)
 
 
-@nb.njit(**_CORE)
+@nb.njit(**_INL)
 def _report(si, sd, ci, cd, V, idx, failed, now):
     """One test result to the DTC memory (its mode 06 value first); EV_DTC when the memory changed."""
     g = V[V_G]
@@ -440,6 +440,12 @@ def _poll_clear(si, ci, V):
     return EV_LEARNED
 
 
+@nb.njit(**_CORE)
+def _report_lost(si, sd, ci, cd, V, now):
+    """U0100's test failing (the stream timed out): a call, compiled once."""
+    return _report(si, sd, ci, cd, V, dtc.LOST_COMM, True, now)
+
+
 @nb.njit(**_INL)
 def _on_time(si, sd, ci, cd, V, now):
     """Notice silence: once the sensor stream has been silent for the timeout, U0100 fails and the detectors are
@@ -450,7 +456,7 @@ def _on_time(si, sd, ci, cd, V, now):
         if si[_FRZ] == 0:
             si[_FRZ] = 1
             ev |= EV_TIMEOUT
-        ev |= _report(si, sd, ci, cd, V, dtc.LOST_COMM, True, now)
+        ev |= _report_lost(si, sd, ci, cd, V, now)
         si[_LOST] = 1
     return ev
 
@@ -533,16 +539,35 @@ def _sensor(si, sd, ci, cd, out, V, dlc, data, now):
     # time, not on the number of reports, and this keeps its cost off most frames.
     due = si[_HREP] == 0 or csem.elapsed_ms(now, si[_LREP]) >= ci[_C_REP]
     changed = valve != (si[_LV] != 0) or press != (si[_LP] != 0) or v_low != (si[_LVL] != 0)
-    if not held and (due or changed):
+    if due or si[_LOST] != 0 or (changed and not held):
+        ev |= _reports(si, sd, ci, cd, V, due, changed, held, suspended, valve, v_low, press, now)
+    return ev
+
+
+@nb.njit(**_CORE)
+def _reports(si, sd, ci, cd, V, due, changed, held, suspended, valve, v_low, press, now):
+    """The test results of one frame to the DTC memory, in this order: P0507, P0506 (unless the valve test is
+    suspended), P0106 (these three unless the tests are held, when due or changed), U0100 passing (when due or
+    after it failed). One call (compiled once) for the frames that report: most frames do not."""
+    ev = 0
+    tests = not held and (due or changed)
+    for j in range(4):
+        if j == 0:
+            idx, failed, go = dtc.VALVE, valve, tests and not suspended
+        elif j == 1:
+            idx, failed, go = dtc.VALVE_LOW, v_low, tests and not suspended
+        elif j == 2:
+            idx, failed, go = dtc.PRESSURE, press, tests
+        else:
+            idx, failed, go = dtc.LOST_COMM, False, due or si[_LOST] != 0
+        if go:
+            ev |= _report(si, sd, ci, cd, V, idx, failed, now)
+    if tests:
         if not suspended:
-            ev |= _report(si, sd, ci, cd, V, dtc.VALVE, valve, now)
-            ev |= _report(si, sd, ci, cd, V, dtc.VALVE_LOW, v_low, now)
             si[_LV] = 1 if valve else 0
             si[_LVL] = 1 if v_low else 0
-        ev |= _report(si, sd, ci, cd, V, dtc.PRESSURE, press, now)
         si[_LP] = 1 if press else 0
     if due or si[_LOST] != 0:
-        ev |= _report(si, sd, ci, cd, V, dtc.LOST_COMM, False, now)
         si[_LOST] = 0
     if due:
         si[_LREP] = now
