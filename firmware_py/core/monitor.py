@@ -1045,6 +1045,10 @@ class MonitorCore:
         lv.engine_running = bool(self.si[_RUN])
         return lv
 
+    def live_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """The live arrays (float64, int32) the OBD handler's kernels read; every call of the step writes them."""
+        return self.lf, self.li
+
     def live_values(self) -> obd_service.Live:
         """The live values for the OBD handler (the live arrays as a ``Live``): a value whose source has been
         silent for longer than the frame timeout (``frames.sensor_lost_ms``) is NaN, "not available"."""

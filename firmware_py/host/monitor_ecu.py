@@ -204,7 +204,7 @@ class MonitorEcu:
                 bus = self.obd_bus
                 notifier = self.obd_notifier = can.Notifier(self.obd_bus, [], timeout=0.05)
             self.obd = ObdServer(bus, notifier, state_fn=lambda: self.core.dtc,
-                                 live_fn=self.core.live_values, lock=self.lock, on_change=self._persist)  # fmt: skip
+                                 live_fn=self.core.live_arrays, lock=self.lock, on_change=self._persist)  # fmt: skip
             self.obd.start()
         self._stop.clear()
         self._watchdog = threading.Thread(target=self._watch, name="monitor-watchdog", daemon=True)

@@ -43,3 +43,21 @@ def test_the_counted_views_are_the_same_views():
     v = monitor.views(core.si, core.sf, core.ci, core.cf, core.cd)
     assert v[monitor.V_SUP].ctypes.data == core.sup.ctypes.data and v[monitor.V_D].shape == (dtc.N_DTC, dtc.D_N)
     assert v[monitor.V_LCAL].ctypes.data == core.l_cal.ctypes.data
+
+
+def test_the_live_arrays_and_the_live_adapter_agree():
+    """What the OBD handler's kernels read (the step's live arrays) is what a Live copied in gives them."""
+    from idlemon.firmware.core import frames as F
+    from idlemon.firmware.core import obd_service
+    from idlemon.firmware.host import lda_cal
+
+    core = monitor.MonitorCore(lda_cal.load_array())
+    core.step(F.STATUS_ID, F.pack_status(0, True, True, False, 1, 85.0, 0.0)[0], 0)
+    for k in range(40):
+        core.step(F.SENSOR_ID, F.pack_sensors(k, 22.46, 800.25 + k, 4.935)[0], 5 * k)
+    core.step(F.SENSOR_ID, b"\x00" * 5, 200)
+    lf, li = obd_service.live_arrays(core.live_values())
+    assert monitor.np.array_equal(lf, core.lf, equal_nan=True) and monitor.np.array_equal(li, core.li)
+    assert core.live_values().rpm == 800.25 + 39 and core.live_values().frames_rejected == 1
+    core.on_time(5000)  # silence: the sensor values are no longer available
+    assert monitor.np.isnan(core.lf[monitor.live.L_RPM]) and core.live.rpm == 800.25 + 39
