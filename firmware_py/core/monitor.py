@@ -507,8 +507,10 @@ def _sensor(si, sd, ci, cd, out, V, dlc, data, now):
     sd[MF_RPM] = y2
     sd[MF_IAC_PCT] = th
     l_si = V[V_LSI]
-    mb = model_fdi.step(V[V_MST], V[V_MIST], V[V_MCAL], y1, y2, th, tk)
-    lb = lda_detector.step(V[V_LSF], l_si, V[V_LCAL], V[V_IC], V[V_ICC], y1, y2, th, tk)
+    m_st = V[V_MST]
+    ft = m_st.dtype.type  # the detectors get the sample in their float type (no double arithmetic in float32)
+    mb = model_fdi.step(m_st, V[V_MIST], V[V_MCAL], ft(y1), ft(y2), ft(th), tk)
+    lb = lda_detector.step(V[V_LSF], l_si, V[V_LCAL], V[V_IC], V[V_ICC], ft(y1), ft(y2), ft(th), tk)
     out[O_MODEL_BITS] = mb
     out[O_LDA_BITS] = lb
     if lb & (lda_detector.ST_ALARM_V | lda_detector.ST_ALARM_P):
