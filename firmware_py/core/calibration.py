@@ -239,7 +239,8 @@ TABLE: dict[str, dict[str, Cal]] = {
         Cal("tick_ms", 1.0, "ms", "scaled", "length of one tick of the time argument of dtc.report"),
         Cal("fail_ms_valve", 0.0, "ms", "scaled", "valve alarm held this long before a qualified failure"),
         Cal("pass_ms_valve", 500.0, "ms", "scaled", "no valve alarm for this long = test completed, passed"),
-        Cal("fail_ms_valve_low", 0.0, "ms", "scaled", "lower-side valve alarm held this long before a qualified failure"),
+        Cal("fail_ms_valve_low", 0.0, "ms", "scaled", "lower-side valve alarm held this long"
+        " before a qualified failure"),
         Cal("pass_ms_valve_low", 500.0, "ms", "scaled", "no lower-side valve alarm for this long = test passed"),
         Cal("fail_ms_pressure", 20.0, "ms", "scaled",
             "pressure alarm held this long before a qualified fail (4 frames: a one-frame MAP glitch is not a bias)"),

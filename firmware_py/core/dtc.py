@@ -1,9 +1,10 @@
 """DTC memory of the monitor: UDS status bytes, the J1979 life cycle, freeze frames, mode 06 results, its image.
 
 Portable core block: fixed-size memory, one entry per monitored fault (``VALVE`` P0507, ``PRESSURE`` P0106,
-``LOST_COMM`` U0100, ``VALVE_LOW`` P0506; calibration section "dtc"), no allocation after ``init``, no I/O, no clock (time is the
-``tick`` argument, in ms), faults reported as return codes. The step kernels (``_report_k``, ``_cycle_end_k``,
-...) take only integer arrays and scalars and are compiled with numba; the public functions are thin wrappers.
+``LOST_COMM`` U0100, ``VALVE_LOW`` P0506; calibration section "dtc"), no allocation after ``init``, no I/O, no clock
+(time is the ``tick`` argument, in ms), faults reported as return codes. The step kernels (``_report_k``,
+``_cycle_end_k``, ...) take only integer arrays and scalars and are compiled with numba; the public functions are thin
+wrappers.
 
 The host calls ``make_cal`` once, ``init`` (or ``from_image``), then ``report`` per decision,
 ``operation_cycle_start`` / ``operation_cycle_end`` at ignition on / off, ``clear`` for service 04, and writes
@@ -148,7 +149,8 @@ MONITOR_TESTS = (
     ("valve_cusum", VALVE, "IAC valve monitor: decision statistic / its threshold (fails above 1.00)"),
     ("pressure_cusum", PRESSURE, "MAP rationality monitor: decision statistic / its threshold (fails above 1.00)"),
     ("frames_gap", LOST_COMM, "sensor frame supervision: frame gap or silence vs the frame timeout (ms)"),
-    ("valve_low_cusum", VALVE_LOW, "IAC valve monitor, less air: decision statistic / its threshold (fails above 1.00)"),
+    ("valve_low_cusum", VALVE_LOW, "IAC valve monitor, less air: decision statistic / its threshold"
+     " (fails above 1.00)"),
 )
 N_MON = len(MONITOR_TESTS)
 

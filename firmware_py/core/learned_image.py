@@ -9,7 +9,8 @@ offset 0: magic b"ILRN", u8 layout version (2), u8 number of values (model_fdi.N
 u32 calibration fingerprint (CRC-32 of the model-based detector's constant array ``model_fdi.make_cal()`` as
 float64 big-endian: values learned under another calibration are not restored), u32 captures (times the
 file was written with new values since it was created, information only); then NL x f32: L_BASE rpm, L_RPOFF kPa,
-L_BHAT kPa, L_VALID (0 or 1), L_GDEV (valve-flow factor - 1); last: u32 CRC-32 (IEEE 802.3, dtc.crc32) of every byte before it.
+L_BHAT kPa, L_VALID (0 or 1), L_GDEV (valve-flow factor - 1); last: u32 CRC-32 (IEEE 802.3, dtc.crc32) of every
+byte before it.
 
 ``from_image`` reports IMG_EMPTY (no bytes), IMG_BAD_SIZE, IMG_BAD_MAGIC, IMG_BAD_CRC, IMG_FOREIGN (another
 layout version, value count or calibration) or IMG_BAD_VALUE (NaN/inf, or outside the detector's ranges:

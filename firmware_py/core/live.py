@@ -28,7 +28,8 @@ I_ENGINE_RUNNING = LIVE_I.add("engine_running", "i32", "-", 0, 1, "engine runnin
 I_HAVE_SUPERVISION = LIVE_I.add("have_supervision", "i32", "-", 0, 1, "1: the supervision counters below are valid")
 I_HAVE_ENABLE = LIVE_I.add("have_enable", "i32", "-", 0, 1, "1: the enable statistics below are valid")
 I_FRAMES_RX = LIVE_I.add("frames_rx", "i32", "frame", 0, csem.I32_MAX, "sensor frames received; " + _cnt)
-I_FRAMES_REJECTED = LIVE_I.add("frames_rejected", "i32", "frame", 0, csem.I32_MAX, "frames rejected (DLC, CRC, repeat, range); " + _cnt)  # fmt: skip
+I_FRAMES_REJECTED = LIVE_I.add("frames_rejected", "i32", "frame", 0, csem.I32_MAX,
+                               "frames rejected (DLC, CRC, repeat, range); " + _cnt)
 I_FRAME_GAPS = LIVE_I.add("frame_gaps", "i32", "-", 0, csem.I32_MAX, "timeouts + resyncs + late frames; " + _cnt)
 I_ALARMS = LIVE_I.add("alarms", "i32", "-", 0, csem.I32_MAX, "detector alarms raised; " + _cnt)
 _SUP = ("rx", "used", "wrong_dlc", "wrong_crc", "repeated", "out_of_range", "lost_frames", "late", "timeouts",
@@ -36,8 +37,10 @@ _SUP = ("rx", "used", "wrong_dlc", "wrong_crc", "repeated", "out_of_range", "los
 I_SUP0 = LIVE_I.size  # first of the supervision counters (DID FD03), in this order
 for _name in _SUP:
     LIVE_I.add("sup_" + _name, "i32", "frame", 0, csem.I32_MAX, f"supervision counter {_name}; " + _cnt)
-I_VALVE_TESTED = LIVE_I.add("valve_frames_tested", "i32", "frame", 0, csem.I32_MAX, "valve test frames tested this cycle (DID FD04)")  # fmt: skip
-I_VALVE_SUSPENDED = LIVE_I.add("valve_frames_suspended", "i32", "frame", 0, csem.I32_MAX, "valve test frames suspended this cycle (DID FD04)")  # fmt: skip
+I_VALVE_TESTED = LIVE_I.add("valve_frames_tested", "i32", "frame", 0, csem.I32_MAX,
+                            "valve test frames tested this cycle (DID FD04)")
+I_VALVE_SUSPENDED = LIVE_I.add("valve_frames_suspended", "i32", "frame", 0, csem.I32_MAX,
+                               "valve test frames suspended this cycle (DID FD04)")
 NLI = LIVE_I.size
 SUPERVISION_NAMES = _SUP
 

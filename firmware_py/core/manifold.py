@@ -158,7 +158,8 @@ def nominal_rate() -> float:
     v = CAL.TABLE["uio"]
     g = lambda k: float(v[k].value)  # noqa: E731
     th = g("th0")
-    return g("c_thr") * math.sqrt(th * th + g("thr_b") * th + g("thr_c")) - g("c_port") * g("n0") * (g("p0") - g("p_port"))
+    flow = g("c_thr") * math.sqrt(th * th + g("thr_b") * th + g("thr_c"))
+    return flow - g("c_port") * g("n0") * (g("p0") - g("p_port"))
 
 
 @nb.njit(cache=True, inline="always")

@@ -229,7 +229,8 @@ def cusum_params(section: dict | None = None) -> dict[str, dict[str, float]]:
 
 
 def make_cal(dtype=np.float64, thresholds: dict[str, float] | None = None,
-             fits: dict[str, dict[str, float]] | None = None, manifold_model: str | None = None) -> np.ndarray:  # fmt: skip
+             fits: dict[str, dict[str, float]] | None = None,
+             manifold_model: str | None = None) -> np.ndarray:  # fmt: skip
     """Build the constant array. thresholds / fits override the table's CUSUM h / fitted normals (for tuning);
     manifold_model ("linear" / "nonlinear") the table's uio.manifold_model."""
     cal = np.empty(NC, dtype=dtype)
@@ -270,7 +271,6 @@ def make_cal(dtype=np.float64, thresholds: dict[str, float] | None = None,
     cal[K_T_GATE] = c["en_torque"].value
     cal[K_N_GATE] = c["en_speed"].value
     cal[K_N_SUSP] = csem.round_half_up(float(c["en_hold_s"].value) / m["ts"])
-    u = CAL.TABLE["uio"]
     # gradient gain of the flow factor: d(pm_hat)/d(factor) = p0 kPa in steady state
     cal[K_ALPHA_G] = (1.0 - math.exp(-m["ts"] / float(c["tau_gamma"].value))) / m["p0"]
     cal[K_BHAT_MAX] = c["bhat_max"].value

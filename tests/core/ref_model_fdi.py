@@ -25,7 +25,8 @@ class RefModelFdi:
         self.k1, self.tau_t = _v(u, "k1"), _v(u, "tau_t")
         self.nl = int(_v(u, "manifold_model")) == 1
         self.c_thr, self.thr_b, self.thr_c = _v(u, "c_thr"), _v(u, "thr_b"), _v(u, "thr_c")
-        self.th_min, self.th_max, self.c_port, self.p_port = _v(u, "th_min"), _v(u, "th_max"), _v(u, "c_port"), _v(u, "p_port")
+        self.th_min, self.th_max = _v(u, "th_min"), _v(u, "th_max")
+        self.c_port, self.p_port = _v(u, "c_port"), _v(u, "p_port")
         self.lim = [(_v(u, "in_y1_min"), _v(u, "in_y1_max")), (_v(u, "in_y2_min"), _v(u, "in_y2_max")),
                     (_v(u, "in_th_min"), _v(u, "in_th_max"))]  # fmt: skip
         self.rho, self.phi = _v(s, "rho"), _v(s, "phi")

@@ -234,7 +234,8 @@ def test_generation_moves_only_with_persistent_changes(cal):
 
 @settings(max_examples=60, deadline=None)
 @given(
-    hst.lists(hst.tuples(hst.integers(0, 3), hst.integers(0, dtc.N_DTC - 1), hst.booleans(), hst.integers(0, 2000)), max_size=60)
+    hst.lists(hst.tuples(hst.integers(0, 3), hst.integers(0, dtc.N_DTC - 1), hst.booleans(), hst.integers(0, 2000)),
+              max_size=60)
 )
 def test_jitted_kernels_match_the_python_reference(ops):
     """The numba kernels and their plain-Python bodies agree on random operation sequences."""

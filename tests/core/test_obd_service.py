@@ -136,7 +136,8 @@ def test_dtc_lists_three_codes(three_confirmed):
 def test_clear(three_confirmed):
     st = three_confirmed
     assert dtc.set_monitor_result(st, 0xE1, 0x80, 3.5, 0.0, 1.0) == dtc.MON_OK  # P0507 failed: published
-    assert ask("06 E1", st) == "46 E1 80 03 01 5E 00 00 00 64" + " E1 81 03 00 00 00 00 00 00"  # 81: P0506's, not completed
+    # 81: P0506's test, not completed
+    assert ask("06 E1", st) == "46 E1 80 03 01 5E 00 00 00 64" + " E1 81 03 00 00 00 00 00 00"
     assert ask("04", st, functional=True) == "44"
     assert ask("03", st) == "43 00"
     assert ask("07", st) == "47 00"

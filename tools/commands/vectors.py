@@ -76,7 +76,8 @@ def _composed_names(model_fdi, IC, uio, smo, cusum) -> tuple[list[str], list[str
     """Names of the composition's float state, int state and cal entries, blocks' entries prefixed."""
     f = _layout_names(model_fdi, "F_", model_fdi.NF)
     blocks = ((uio, model_fdi.F_UIO, "UIO_"), (smo, model_fdi.F_SMO, "SMO_"), (cusum, model_fdi.F_CV, "CV_"),
-              (cusum, model_fdi.F_CP, "CP_"), (cusum, model_fdi.F_CVL, "CVL_"), (cusum, model_fdi.F_CPL, "CPL_"))  # fmt: skip
+              (cusum, model_fdi.F_CP, "CP_"), (cusum, model_fdi.F_CVL, "CVL_"),
+              (cusum, model_fdi.F_CPL, "CPL_"))  # fmt: skip
     for mod, off, pre in blocks:
         for i, nm in enumerate(_layout_names(mod, "S_", mod.NS)):
             f[off + i] = pre + nm
