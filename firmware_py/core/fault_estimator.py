@@ -47,6 +47,7 @@ import numpy as np
 from idlemon.firmware.core import calibration as CAL
 from idlemon.firmware.core import cusum, manifold, uio
 from idlemon.firmware.core import input_check as IC
+from idlemon.firmware.core.csem import fconst
 from idlemon.firmware.core.layout import Layout
 
 _E = CAL.TABLE["estimator"]
@@ -349,19 +350,22 @@ def reset(st, ist):
 
 @nb.njit(cache=True, inline="always")
 def _clamp(x, lim):
-    if x > lim:
-        return lim
-    if x < -lim:
-        return -lim
+    """x limited to [-lim, lim]; a literal lim is taken in x's float type (float32 stays float32)."""
+    lm = fconst(lim, x)
+    if x > lm:
+        return lm
+    if x < -lm:
+        return -lm
     return x
 
 
 @nb.njit(cache=True, inline="always")
 def _clamp2(x, lo, hi):
-    if x > hi:
-        return x - x + hi
-    if x < lo:
-        return x - x + lo
+    """x limited to [lo, hi] (literals), in x's float type."""
+    if x > fconst(hi, x):
+        return fconst(hi, x)
+    if x < fconst(lo, x):
+        return fconst(lo, x)
     return x
 
 
@@ -398,7 +402,7 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
     p = y1 - cal[K_P0]
     n = y2 - cal[K_N0]
     u = th - cal[K_TH0]
-    if ist[I_STARTED] == 0 or ist[I_IC + IC.I_GAP] > cal[K_GAP_RESET]:
+    if ist[I_STARTED] == 0 or ist[I_IC + IC.I_GAP] > np.int64(cal[K_GAP_RESET]):  # integer compare
         return _start(st, ist, cal, p, n, u)
     if status == IC.GAP:  # re-anchor: no difference across the gap; the GLR window refills
         st[F_NP] = n
@@ -425,8 +429,9 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
     st[F_RJ1] = rj
     # the candidate is two frames old (r2): large, with quiet frames before it and after it (a valve ramp, even
     # with noise that makes a staircase of it, moves the frames around its steps too)
-    a2 = r2 if r2 > 0 else -r2
-    q = (r3 if r3 > 0 else -r3) + (r1 if r1 > 0 else -r1) + (rj if rj > 0 else -rj)
+    z = fconst(0.0, er)  # 0 in the core's float type
+    a2 = r2 if r2 > z else -r2
+    q = (r3 if r3 > z else -r3) + (r1 if r1 > z else -r1) + (rj if rj > z else -rj)
     jump = a2 > cal[K_GATE] and q < cal[K_AFTER] * a2
     idx = ist[I_IDX]
     if jump:
@@ -439,7 +444,7 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
             if j != l1 and j != l2:
                 base += st[F_BUF + j]
         e_sum = st[F_BUF + l2] + st[F_BUF + l1] + er - st[F_FP]
-        a = (e_sum - 3.0 * base * cal[K_INV_L2]) * cal[K_INV_TP012]
+        a = (e_sum - fconst(3.0, base) * base * cal[K_INV_L2]) * cal[K_INV_TP012]
         st[F_FP] = _clamp(st[F_FP] + a, cal[K_FP_MAX])
         st[F_FV] -= a * cal[K_RFV2]  # the two frames the observer saw of it
         pm = pm - a * cal[K_RPM2]
@@ -491,7 +496,7 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
                 s_pre += b
             else:
                 s_post += b
-                s_slope += (j - N_PRE - cal[K_CPOST]) * b
+                s_slope += (fconst(j - N_PRE, b) - cal[K_CPOST]) * b
                 s_tp += cal[K_TP + j - N_PRE] * b
         s1 = s_pre + s_post
         c = s_tp - s1 * cal[K_MSTP]  # the least-squares fit of a mean and the step alone: what it leaves
@@ -499,10 +504,10 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
         # the step must also be what moved the window's mean: a valve onset late in the window leaks into ap
         # with the sign opposite to the ramp it leaves
         dmean = (s_post * cal[K_INV_POST] - s_pre * cal[K_INV_PRE]) * cal[K_INV_TPM] - ap
-        tol = cal[K_DMEAN] * ap if ap > 0 else -cal[K_DMEAN] * ap
+        tol = cal[K_DMEAN] * ap if ap > z else -cal[K_DMEAN] * ap
         # and the window after the onset must be flat as a step's (a valve onset's ramp is not)
         drift = s_slope * cal[K_SLOPE_W] - ap * cal[K_TPD]
-        tol_s = cal[K_GLR_SLOPE] * ap if ap > 0 else -cal[K_GLR_SLOPE] * ap
+        tol_s = cal[K_GLR_SLOPE] * ap if ap > z else -cal[K_GLR_SLOPE] * ap
         consistent = rss < cal[K_FIT] and -tol < dmean < tol and -tol_s < drift < tol_s
     if ist[I_GHOLD] > 0:
         ist[I_GHOLD] -= 1
@@ -559,8 +564,8 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
             st[F_SNUM] += manifold.factor_num_at(cal, K_MF, pc, n)
             st[F_SDEN] += manifold.factor_den_at(cal, K_MF, pc, n, u)
             ist[I_GCAL] -= 1
-            if ist[I_GCAL] == 0 and st[F_SDEN] > 0:
-                st[F_G] = _clamp(st[F_SNUM] / st[F_SDEN] - 1.0, 0.5)  # one division per key-on
+            if ist[I_GCAL] == 0 and st[F_SDEN] > z:
+                st[F_G] = _clamp(st[F_SNUM] / st[F_SDEN] - fconst(1.0, z), 0.5)  # one division per key-on
                 st[F_FV] = p - p
                 st[F_PM] = _clamp2(pc, -40.0, 105.0)  # the observer again from here, on the new factor
                 st[F_ER] = st[F_FP]
@@ -592,7 +597,7 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
             d |= D_VALVE_LOW
             if ist[I_FIRST_VL] < 0:
                 ist[I_FIRST_VL] = tick
-        if st[F_CV] <= np.float32(0.0) and st[F_CVL] <= np.float32(0.0):
+        if st[F_CV] <= z and st[F_CVL] <= z:
             dg = cal[K_ALPHA_G] * fv  # healthy: the engine's own slow drift goes into the flow factor
             st[F_FV] = fv - dg
             st[F_G] = _clamp(st[F_G] + cal[K_KGV] * dg, 0.5)
