@@ -1,7 +1,8 @@
 """The float32 core computes in float32 only: the LLVM IR of the per-frame kernels compiled for float32 arrays (the
-model-based step with its input check, UIO, SMO, manifold model and CUSUMs inlined or called, the data-driven step)
-holds no double-precision value: no `double` operand, no fpext. A float64 literal or an int64 x float32 compare
-(numba promotes both to float64) would put software doubles on a single-precision FPU such as the Cortex-M4F's.
+model-based step with its input check, UIO, SMO, manifold model and CUSUMs inlined or called, the data-driven step,
+the fault estimator's step) holds no double-precision value: no `double` operand, no fpext. A float64 literal or an
+int64 x float32 compare (numba promotes both to float64) would put software doubles on a single-precision FPU such
+as the Cortex-M4F's.
 
 Numba shows no IR for kernels loaded from its cache, so the check compiles them in a subprocess with an empty
 cache directory."""
@@ -22,7 +23,7 @@ SCRIPT = textwrap.dedent("""
     import json, re, sys
     import numpy as np
     from idlemon.firmware.core import input_check as IC
-    from idlemon.firmware.core import lda_detector, model_fdi
+    from idlemon.firmware.core import fault_estimator, lda_detector, model_fdi
     from idlemon.firmware.host import lda_cal
 
     f = np.float32
@@ -52,7 +53,11 @@ SCRIPT = textwrap.dedent("""
     lda_detector.step(sf, si, lda_cal.load_array(dtype=f), IC.make_state(), IC.make_cal(f), f(40.0), f(800.0),
                       f(20.0), 0)
     found["lda_detector.step"] = doubles(lda_detector.step)
-    found["_signatures"] = [str(s) for s in model_fdi.step.signatures + lda_detector.step.signatures]
+    st, ist = fault_estimator.make_state(f)
+    fault_estimator.step(st, ist, fault_estimator.make_cal(f), f(40.0), f(800.0), f(20.0), 0)
+    found["fault_estimator.step"] = doubles(fault_estimator.step)
+    found["_signatures"] = [str(s) for s in
+                            model_fdi.step.signatures + lda_detector.step.signatures + fault_estimator.step.signatures]
     json.dump(found, sys.stdout)
 """)
 
@@ -68,10 +73,10 @@ def ir_report(tmp_path_factory):
 
 def test_kernels_compiled_for_float32(ir_report):
     sigs = ir_report["_signatures"]
-    assert any("float32" in s for s in sigs) and len(sigs) == 2, sigs
+    assert all("float32" in s for s in sigs) and len(sigs) == 3, sigs
 
 
-@pytest.mark.parametrize("kernel", ["model_fdi.step", "lda_detector.step"])
+@pytest.mark.parametrize("kernel", ["model_fdi.step", "lda_detector.step", "fault_estimator.step"])
 def test_no_double_arithmetic(ir_report, kernel):
     assert ir_report[kernel] == [], "\n".join(ir_report[kernel][:20])
 
