@@ -25,6 +25,9 @@ CALIB = Layout("CUSUM calibration")
 C_GAIN = CALIB.add("gain", "f", "1/unit^2", -1e9, 1e9, "(mu1 - mu0) / sigma^2, per unit of r squared")
 C_MID = CALIB.add("mid", "f", "unit", -1e6, 1e6, "(mu0 + mu1) / 2, in the residual's unit")
 C_H = CALIB.add("h", "f", "-", 0.0, 1e30, "alarm threshold")
+# "no threshold" (an infinite h, tuning runs): 2**99 = 6.3e29, the same number in float32 and float64 and inside
+# the declared 1e30 bound in both (1e30 itself rounds up to 1.0000000150e30 in float32); no statistic reaches it
+NO_THRESHOLD = 2.0**99
 C_SMAX = CALIB.add("smax", "f", "-", 0.0, 1e30, "clamp of the statistic (>= h)")
 NC = CALIB.size
 

@@ -111,10 +111,10 @@ K_N_WARM = CALIB.add("n_warm", "f", "frames", 1, 10000, "warm-up frames")
 K_N_HOLD = CALIB.add("n_hold", "f", "frames", 0, 10000, "hold after a short gap")
 K_GAP_RESET = CALIB.add("gap_reset", "f", "ticks", 1, 1e6, "gap that restarts the observer")
 K_N_SUSP = CALIB.add("n_susp", "f", "frames", 0, 1e5, "enable: hold after a transient")
-K_CV = CALIB.size  # four CUSUMs (cusum.NC each): valve up, valve low, pressure up, pressure low
+K_CV = CALIB.size  # four CUSUMs (cusum.CALIB each): valve up, valve low, pressure up, pressure low
 for _t in ("cv", "cvl", "cp", "cpl"):
-    for _n, _u in (("gain", "1/unit^2"), ("mid", "unit"), ("h", "-"), ("smax", "-")):
-        CALIB.add(f"{_t}_{_n}", "f", _u, -1e9, 1e9, f"CUSUM {_t}: {_n} (cusum.py)")
+    for _e in cusum.CALIB.entries:
+        CALIB.add(f"{_t}_{_e.name}", _e.ctype, _e.unit, _e.lo, _e.hi, f"CUSUM {_t}: {_e.doc} (cusum.py)")
 K_CVL = K_CV + cusum.NC
 K_CP = K_CVL + cusum.NC
 K_CPL = K_CP + cusum.NC
@@ -313,7 +313,7 @@ def make_cal(dtype=np.float64, thresholds: dict[str, float] | None = None, fits:
             p[f]["smax"] = 2.0 * float(h) if math.isfinite(h) else 1e9
     for f, k_up, k_lo in (("valve", K_CV, K_CVL), ("pressure", K_CP, K_CPL)):
         q = p[f]
-        h = q["h"] if math.isfinite(q["h"]) else 1e30
+        h = q["h"] if math.isfinite(q["h"]) else cusum.NO_THRESHOLD
         smax = max(q["smax"], h)
         cal[k_up:k_up + cusum.NC] = cusum.make_cal(0.0, q["alt"], q["sigma"], h, smax, dtype)
         cal[k_lo:k_lo + cusum.NC] = cusum.make_cal(0.0, -q["alt"], q["sigma"], h, smax, dtype)

@@ -246,7 +246,7 @@ def make_cal(dtype=np.float64, thresholds: dict[str, float] | None = None,
             cp[f]["smax"] = max(cp[f]["smax"], 2.0 * float(h) if math.isfinite(h) else cp[f]["smax"])
     for f, k0, kl in (("valve", K_CV, K_CVL), ("pressure", K_CP, K_CPL)):
         d = cp[f]
-        h = d["h"] if math.isfinite(d["h"]) else 1e30
+        h = d["h"] if math.isfinite(d["h"]) else cusum.NO_THRESHOLD
         shift = d["frac"] * (d["mu1"] - d["mu0"])  # the alternative: this share of the fitted fault's shift
         smax = max(d["smax"], h)
         cal[k0:k0 + cusum.NC] = cusum.make_cal(d["mu0"], d["mu0"] + shift, d["sigma"], h, smax, dtype)
