@@ -69,17 +69,20 @@ def test_local_cluster_equals_in_process(tmp_path, reference):
 def test_worker_killed_mid_campaign(tmp_path, reference, cluster):
     from dask.distributed import Client
 
+    # one client in this process at a time: the campaign's own client runs while this test's is closed (two
+    # clients side by side raced on distributed's event loops when a killed worker's result was rescheduled)
     with Client(cluster) as client:
         pids = client.run(os.getpid)
-        killed = []
+    killed = []
 
-        def kill_one(chunk):
-            if not killed:  # after the first chunk: the other worker is computing one, the victim too
-                victim = sorted(pids.values())[0]
-                os.kill(victim, signal.SIGKILL)
-                killed.append(victim)
+    def kill_one(chunk):
+        if not killed:  # after the first chunk: the other worker is computing one, the victim too
+            victim = sorted(pids.values())[0]
+            os.kill(victim, signal.SIGKILL)
+            killed.append(victim)
 
-        doc = runner.run(PARAMS, tmp_path, scheduler=cluster.scheduler_address, progress=False, on_chunk=kill_one)
+    doc = runner.run(PARAMS, tmp_path, scheduler=cluster.scheduler_address, progress=False, on_chunk=kill_one)
+    with Client(cluster) as client:
         client.wait_for_workers(2, timeout=30)
         assert killed and killed[0] not in client.run(os.getpid).values()  # it died (the nanny started another)
     assert doc["run"]["chunks_computed"] == 5
