@@ -1,0 +1,50 @@
+/* OBD-II service handler, SAE J1979 on CAN (mirror of firmware_py/core/obd_service.py, j1979_k): one request
+ * in, the answer written into the caller's buffer, its length returned (0 = stay silent).
+ *
+ * Services 01, 02, 03, 04, 06, 07, 09, 0A and 22 (FD00-FD04; with uds_dids also F4xx / F6xx / F8xx), answers and
+ * negative responses byte for byte as docs/obd.md lists them. Reads the DTC memory (service 04 clears it), the
+ * live values (the monitor's writes) and the handler's calibration; no allocation, no static data, never fails.
+ * The dispatcher of OBD on UDS (services 10 14 19 22 3E, protocol selection) is uds_service.h.
+ */
+#ifndef IDM_OBD_SERVICE_H
+#define IDM_OBD_SERVICE_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#include "dtc.h"
+#include "layouts.h"
+
+/* the largest ISO-TP message on classic CAN: the least size of the answer buffer (a shorter one: no answer) */
+#define IDM_OBD_MAX_ANSWER 4095u
+
+/* protocols served (idm_obd_cal_i_t.protocol) */
+#define IDM_PROTO_J1979 ((int32_t)0)
+#define IDM_PROTO_J1979_2 ((int32_t)1)
+#define IDM_PROTO_BOTH ((int32_t)2)
+
+typedef struct {
+    idm_obd_cal_i_t i;   /* integer limits and flags (obd_service.CAL_I) */
+    idm_obd_ident_t b;   /* identification bytes (obd_service.CAL_B) */
+} idm_obd_cal_t;
+
+/* The answer to one J1979 request (service ID first, n_req bytes; functional: it came on 0x7DF) written into out
+ * (out_size >= IDM_OBD_MAX_ANSWER bytes, else no answer); returns its length, 0 = no answer. uds_dids: service
+ * 22 also serves the J1979 data under F4xx / F6xx / F8xx (OBD on UDS). */
+uint32_t idm_obd_j1979(const uint8_t *req, uint32_t n_req, bool functional, idm_dtc_state_t *dtc,
+                       const idm_dtc_cal_t *dcal, const idm_live_f_t *lf, const idm_live_i_t *li,
+                       const idm_obd_cal_t *cal, uint8_t *out, uint32_t out_size, bool uds_dids);
+
+/* shared with uds_service.c (the same writers the Python dispatcher imports from obd_service) */
+int32_t idm_obd_neg_uds(uint8_t *out, uint32_t sid, uint32_t nrc, bool functional);
+int32_t idm_obd_put16(uint8_t *out, int32_t pos, uint32_t v);
+int32_t idm_obd_pid_value_put(uint32_t pid, double map_kpa, double rpm, double speed_kph, double coolant_c,
+                              double iac_pct, uint8_t *out, int32_t pos, int32_t cap);
+int32_t idm_obd_ff_next(const idm_dtc_state_t *dtc, uint32_t prev_seq, int32_t prev_i);
+bool idm_obd_clear(idm_dtc_state_t *dtc, const idm_live_i_t *li, const idm_obd_cal_t *cal);
+bool idm_obd_is_service(uint32_t sid);
+int32_t idm_obd_service_22(const uint8_t *req, int32_t n, bool functional, bool uds, idm_dtc_state_t *dtc,
+                           const idm_dtc_cal_t *dcal, const idm_live_f_t *lf, const idm_live_i_t *li,
+                           const idm_obd_cal_t *cal, uint8_t *out);
+
+#endif
