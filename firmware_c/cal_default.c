@@ -366,3 +366,27 @@ const idm_lda_cal_t idm_lda_cal_default = {
             0x1.0000000000000p-7f
         }
     };
+
+/* obd_service.cal_arrays(obd_service.make_cal(), uds_service.make_cal()) */
+const idm_obd_cal_t idm_obd_cal_default = {
+    {
+        6, /* max_pids */
+        6, /* max_dids */
+        1, /* obd_standard */
+        0, /* refuse_clear_running */
+        2, /* protocol */
+        64, /* severity */
+        50, /* p2_ms */
+        500, /* p2_star_10ms */
+        0, /* ftb_valve */
+        0, /* ftb_pressure */
+        0, /* ftb_lost_comm */
+        0, /* ftb_valve_low */
+    },
+    {
+        {0x35u, 0x44u, 0x4Cu, 0x4Du, 0x4Eu, 0x54u, 0x52u, 0x53u, 0x37u, 0x53u, 0x37u, 0x30u, 0x30u, 0x30u, 0x30u, 0x36u, 0x33u}, /* vin "5DLMNTRS7S7000063" */
+        {0x49u, 0x44u, 0x4Cu, 0x45u, 0x4Du, 0x4Fu, 0x4Eu, 0x2Du, 0x43u, 0x41u, 0x4Cu, 0x2Du, 0x30u, 0x30u, 0x30u, 0x31u}, /* calid "IDLEMON-CAL-0001" */
+        {0x6Fu, 0x97u, 0xCEu, 0xAEu}, /* cvn 6F97CEAE */
+        {0x45u, 0x43u, 0x4Du, 0x2Du, 0x49u, 0x64u, 0x6Cu, 0x65u, 0x4Du, 0x6Fu, 0x6Eu, 0x69u, 0x74u, 0x6Fu, 0x72u, 0x00u, 0x00u, 0x00u, 0x00u, 0x00u}, /* ecu_name "ECM-IdleMonitor" */
+    },
+};

@@ -7,6 +7,7 @@
 #include "dtc.h"
 #include "frames.h"
 #include "layouts.h"
+#include "obd_service.h"
 
 extern const idm_frames_cal_t idm_frames_cal_default;
 extern const idm_sup_cal_t idm_sup_cal_default;
@@ -15,5 +16,6 @@ extern const idm_dtc_cal_t idm_dtc_cal_default;
 extern const idm_mfdi_cal_t idm_mfdi_cal_default;
 extern const idm_lda_cal_t idm_lda_cal_default;
 extern const uint32_t idm_learned_fingerprint_default;
+extern const idm_obd_cal_t idm_obd_cal_default;
 
 #endif

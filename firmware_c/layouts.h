@@ -304,4 +304,56 @@ typedef struct { /* data-driven detector integer state: 18 entries, 72 bytes */
     int32_t hold; /* [frame] 0 .. 1000: frames still to skip after a transient */
 } idm_lda_istate_t;
 
+typedef struct { /* live values (float): 5 entries, 20 bytes */
+    float map_kpa; /* [kPa] 0 .. 200: manifold pressure of the last accepted frame (NaN: stale) */
+    float rpm; /* [rpm] 0 .. 16383.75: engine speed of the last accepted frame (NaN: stale) */
+    float speed_kph; /* [km/h] 0 .. 255: vehicle speed (0: the idle monitor's vehicle stands) */
+    float coolant_c; /* [C] -40 .. 215: coolant temperature of the last good status frame */
+    float iac_pct; /* [%] 0 .. 100: IAC command of the last accepted frame (NaN: stale) */
+} idm_live_f_t;
+
+typedef struct { /* live values (integer): 19 entries, 76 bytes */
+    int32_t engine_running; /* [-] 0 .. 1: engine running (status frame) */
+    int32_t have_supervision; /* [-] 0 .. 1: 1: the supervision counters below are valid */
+    int32_t have_enable; /* [-] 0 .. 1: 1: the enable statistics below are valid */
+    int32_t frames_rx; /* [frame] 0 .. 2147483647: sensor frames received; saturating at 2**31 - 1 */
+    int32_t frames_rejected; /* [frame] 0 .. 2147483647: frames rejected (DLC, CRC, repeat, range); saturating at 2**31 - 1 */
+    int32_t frame_gaps; /* [-] 0 .. 2147483647: timeouts + resyncs + late frames; saturating at 2**31 - 1 */
+    int32_t alarms; /* [-] 0 .. 2147483647: detector alarms raised; saturating at 2**31 - 1 */
+    int32_t sup_rx; /* [frame] 0 .. 2147483647: supervision counter rx; saturating at 2**31 - 1 */
+    int32_t sup_used; /* [frame] 0 .. 2147483647: supervision counter used; saturating at 2**31 - 1 */
+    int32_t sup_wrong_dlc; /* [frame] 0 .. 2147483647: supervision counter wrong_dlc; saturating at 2**31 - 1 */
+    int32_t sup_wrong_crc; /* [frame] 0 .. 2147483647: supervision counter wrong_crc; saturating at 2**31 - 1 */
+    int32_t sup_repeated; /* [frame] 0 .. 2147483647: supervision counter repeated; saturating at 2**31 - 1 */
+    int32_t sup_out_of_range; /* [frame] 0 .. 2147483647: supervision counter out_of_range; saturating at 2**31 - 1 */
+    int32_t sup_lost_frames; /* [frame] 0 .. 2147483647: supervision counter lost_frames; saturating at 2**31 - 1 */
+    int32_t sup_late; /* [frame] 0 .. 2147483647: supervision counter late; saturating at 2**31 - 1 */
+    int32_t sup_timeouts; /* [frame] 0 .. 2147483647: supervision counter timeouts; saturating at 2**31 - 1 */
+    int32_t sup_resyncs; /* [frame] 0 .. 2147483647: supervision counter resyncs; saturating at 2**31 - 1 */
+    int32_t valve_frames_tested; /* [frame] 0 .. 2147483647: valve test frames tested this cycle (DID FD04) */
+    int32_t valve_frames_suspended; /* [frame] 0 .. 2147483647: valve test frames suspended this cycle (DID FD04) */
+} idm_live_i_t;
+
+typedef struct { /* OBD handler calibration (integer): 12 entries, 48 bytes */
+    int32_t max_pids; /* [PIDs] 1 .. 6: most PIDs (pairs) per 01 / 02 request (obd.max_pids) */
+    int32_t max_dids; /* [DIDs] 1 .. 64: most DIDs in one service 22 request (obd.max_dids) */
+    int32_t obd_standard; /* [enum] 1 .. 255: PID 1C value (obd.obd_standard) */
+    int32_t refuse_clear_running; /* [-] 0 .. 1: 1: refuse 04 / 14 while the engine runs */
+    int32_t protocol; /* [enum] 0 .. 2: protocols served: 0 j1979, 1 j1979-2, 2 both (uds.protocol) */
+    int32_t severity; /* [-] 0 .. 255: DTCSeverity in 19 42 records (uds.severity) */
+    int32_t p2_ms; /* [ms] 0 .. 65535: P2server_max announced by 10 01 (uds.p2_server_ms) */
+    int32_t p2_star_10ms; /* [10 ms] 0 .. 65535: P2*server_max / 10 ms (uds.p2_star_server_ms) */
+    int32_t ftb_valve; /* [FTB] 0 .. 255: failure-type byte of valve in 3-byte DTCs (uds.ftb_valve) */
+    int32_t ftb_pressure; /* [FTB] 0 .. 255: failure-type byte of pressure in 3-byte DTCs (uds.ftb_pressure) */
+    int32_t ftb_lost_comm; /* [FTB] 0 .. 255: failure-type byte of lost_comm in 3-byte DTCs (uds.ftb_lost_comm) */
+    int32_t ftb_valve_low; /* [FTB] 0 .. 255: failure-type byte of valve_low in 3-byte DTCs (uds.ftb_valve_low) */
+} idm_obd_cal_i_t;
+
+typedef struct { /* OBD identification bytes: 57 bytes (obd_service.CAL_B) */
+    uint8_t vin[17];
+    uint8_t calid[16];
+    uint8_t cvn[4];
+    uint8_t ecu_name[20];
+} idm_obd_ident_t;
+
 #endif

@@ -1,7 +1,8 @@
 """Writes the C port's generated files from the Python core's declarations and calibration table.
 
 - ``firmware_c/layouts.h``: the C structs of the blocks whose flat arrays are declared with ``layout.Layout``
-  (supervision state and calibration, input check state and calibration), entry by entry in declaration order;
+  (supervision state and calibration, input check state and calibration; the OBD handler's live values and
+  integer calibration, and its identification bytes), entry by entry in declaration order;
 - ``firmware_c/cal_default.c``: the constant calibrations of the C blocks, derived by the Python blocks' own
   ``make_cal`` functions from the one calibration table (floats as exact hex literals, float32 where the
   detectors use float32, double where the reference computes in double).
@@ -119,6 +120,7 @@ def c_init(struct: str, values, indent: str = "    ") -> str:
 
 def render_layouts() -> str:
     body = "\n\n".join(c_struct(lay, name, fa, emb) for lay, name, fa, emb in _layouts())
+    body = "\n\n".join([body, *obd_layouts()])
     from idlemon.firmware.core import lda_detector
 
     consts = (f"/* the data-driven detector's bound on a restored reference (lda.z_max; not in its calibration "
@@ -196,7 +198,38 @@ def render_cal() -> str:
     out.append(f"const uint32_t idm_learned_fingerprint_default = 0x{learned_image.cal_fingerprint():08X}u;\n")
     lcal = lda_cal.load_array(dtype=np.float32)
     out.append("const idm_lda_cal_t idm_lda_cal_default = " + c_init("idm_lda_cal_t", lcal) + ";")
+    out += obd_cal()
     return "\n".join(out) + "\n"
+
+
+# --- the OBD handler: live values, calibration (integer entries, identification bytes) -----------------------
+def obd_layouts() -> list[str]:
+    from idlemon.firmware.core import live, obd_service
+
+    ident = [f"typedef struct {{ /* OBD identification bytes: {obd_service.NCB} bytes (obd_service.CAL_B) */"]
+    for name, n in obd_service.IDENT_FIELDS:
+        ident.append(f"    uint8_t {name}[{n}];")
+    ident.append("} idm_obd_ident_t;")
+    return [c_struct(live.LIVE_F, "idm_live_f_t"), c_struct(live.LIVE_I, "idm_live_i_t"),
+            c_struct(obd_service.CAL_I, "idm_obd_cal_i_t"), "\n".join(ident)]  # fmt: skip
+
+
+def obd_cal() -> list[str]:
+    """obd_service.cal_arrays(make_cal(), uds_service.make_cal()): the handler's calibration of the table."""
+    from idlemon.firmware.core import obd_service, uds_service
+
+    ci, cb = obd_service.cal_arrays(obd_service.make_cal(), uds_service.make_cal())
+    out = ["", "/* obd_service.cal_arrays(obd_service.make_cal(), uds_service.make_cal()) */",
+           "const idm_obd_cal_t idm_obd_cal_default = {", "    {"]  # fmt: skip
+    out += [f"        {int(ci[e.offset])}, /* {e.name} */" for e in obd_service.CAL_I.entries]
+    out += ["    },", "    {"]
+    for name, (off, n) in obd_service.CAL_B.items():
+        data = bytes(cb[off:off + n])
+        text = data.rstrip(bytes(1)).decode("latin-1")
+        shown = f'"{text}"' if text.isprintable() and text.isascii() and "*/" not in text else data.hex().upper()
+        out.append("        {" + ", ".join(f"0x{b:02X}u" for b in data) + f"}}, /* {name} {shown} */")
+    out += ["    },", "};"]
+    return out
 
 
 FILES = {"layouts.h": render_layouts, "cal_default.c": render_cal}
