@@ -8,6 +8,7 @@
 #include "frames.h"
 #include "input_check.h"
 #include "supervision.h"
+#include "uds_service.h"
 
 size_t idm_abi_size(int32_t which);
 
@@ -26,6 +27,9 @@ size_t idm_abi_size(int32_t which)
     case 8: n = sizeof(idm_frames_cal_t); break;
     case 9: n = sizeof(idm_sensors_t); break;
     case 10: n = sizeof(idm_status_t); break;
+    case 30: n = sizeof(idm_obd_cal_t); break;
+    case 31: n = sizeof(idm_live_f_t); break;
+    case 32: n = sizeof(idm_live_i_t); break;
     default: n = 0u; break;
     }
     return n;
