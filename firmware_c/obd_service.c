@@ -30,12 +30,8 @@
 #define N_PIDS_02 9
 #define N_INFOTYPES_09 5
 
-static const uint32_t pids_01[N_PIDS_01] = {0x00u, 0x01u, 0x05u, 0x0Bu, 0x0Cu, 0x0Du, 0x1Cu, 0x20u, 0x30u,
-                                            0x40u, 0x41u, 0x4Cu};
-static const uint32_t pids_02[N_PIDS_02] = {0x00u, 0x02u, 0x05u, 0x0Bu, 0x0Cu, 0x0Du, 0x20u, 0x40u, 0x4Cu};
-static const uint32_t infotypes_09[N_INFOTYPES_09] = {0x00u, 0x02u, 0x04u, 0x06u, 0x0Au};
 
-static uint8_t lo8(uint32_t v)
+static uint8_t obd_byte(uint32_t v)
 {
     return (uint8_t)(v & 0xFFu);
 }
@@ -48,17 +44,17 @@ static uint32_t bits(int32_t v)
 
 int32_t idm_obd_put16(uint8_t *out, int32_t pos, uint32_t v)
 {
-    out[pos] = lo8(v >> 8u);
-    out[pos + 1] = lo8(v);
+    out[pos] = obd_byte(v >> 8u);
+    out[pos + 1] = obd_byte(v);
     return pos + 2;
 }
 
-static int32_t put32(uint8_t *out, int32_t pos, uint32_t v)
+static int32_t put_u32(uint8_t *out, int32_t pos, uint32_t v)
 {
-    out[pos] = lo8(v >> 24u);
-    out[pos + 1] = lo8(v >> 16u);
-    out[pos + 2] = lo8(v >> 8u);
-    out[pos + 3] = lo8(v);
+    out[pos] = obd_byte(v >> 24u);
+    out[pos + 1] = obd_byte(v >> 16u);
+    out[pos + 2] = obd_byte(v >> 8u);
+    out[pos + 3] = obd_byte(v);
     return pos + 4;
 }
 
@@ -68,8 +64,8 @@ static int32_t neg_15031(uint8_t *out, uint32_t sid, uint32_t nrc, bool function
     int32_t n = 0;
     if (!functional) {
         out[0] = 0x7Fu;
-        out[1] = lo8(sid);
-        out[2] = lo8(nrc);
+        out[1] = obd_byte(sid);
+        out[2] = obd_byte(nrc);
         n = 3;
     }
     return n;
@@ -81,8 +77,8 @@ int32_t idm_obd_neg_uds(uint8_t *out, uint32_t sid, uint32_t nrc, bool functiona
     bool silent = (nrc == 0x11u) || (nrc == 0x12u) || (nrc == 0x31u) || (nrc == 0x7Eu) || (nrc == 0x7Fu);
     if (!(functional && silent)) {
         out[0] = 0x7Fu;
-        out[1] = lo8(sid);
-        out[2] = lo8(nrc);
+        out[1] = obd_byte(sid);
+        out[2] = obd_byte(nrc);
         n = 3;
     }
     return n;
@@ -114,7 +110,7 @@ static int32_t bitmap_put(uint8_t *out, int32_t pos, const uint32_t *ids, int32_
             v |= 1u << (base + 0x20u - p);
         }
     }
-    return put32(out, pos, v);
+    return put_u32(out, pos, v);
 }
 
 /* mode 06 MIDs answered: 00, every test's MID, and the bitmap MIDs 20, 40 ... that chain to a higher one */
@@ -146,7 +142,7 @@ static int32_t mid_bitmap_put(uint8_t *out, int32_t pos, const idm_dtc_cal_t *dc
             v |= 1u << (base + 0x20u - p);
         }
     }
-    return put32(out, pos, v);
+    return put_u32(out, pos, v);
 }
 
 /* entry of the next stored freeze frame after (prev_seq, prev_i) in (sequence, entry) order (storage order,
@@ -215,7 +211,7 @@ int32_t idm_obd_pid_value_put(uint32_t pid, double map_kpa, double rpm, double s
     if (one_byte && (x == x)) {
         r = NO_ROOM;
         if ((pos + 1) <= cap) {
-            out[pos] = lo8(sat_round(x, 255u));
+            out[pos] = obd_byte(sat_round(x, 255u));
             r = pos + 1;
         }
     }
@@ -238,6 +234,8 @@ static bool any_status(const idm_dtc_state_t *dtc, int32_t bit)
 static int32_t pid_01_put(uint32_t pid, const idm_dtc_state_t *dtc, const idm_live_f_t *lf,
                           const idm_obd_cal_t *cal, uint8_t *out, int32_t pos, int32_t cap)
 {
+    static const uint32_t pids_01[N_PIDS_01] = {0x00u, 0x01u, 0x05u, 0x0Bu, 0x0Cu, 0x0Du, 0x1Cu, 0x20u, 0x30u,
+                                                0x40u, 0x41u, 0x4Cu};
     int32_t r;
     if ((pid == 0x00u) || (pid == 0x20u) || (pid == 0x40u) || (pid == 0x01u) || (pid == 0x41u)) {
         r = NO_ROOM;
@@ -250,14 +248,14 @@ static int32_t pid_01_put(uint32_t pid, const idm_dtc_state_t *dtc, const idm_li
                         n++;
                     }
                 }
-                out[pos] = lo8((any_status(dtc, IDM_WIR) ? 0x80u : 0u) | ((n < 127u) ? n : 127u));
-                out[pos + 1] = lo8(0x04u | (any_status(dtc, IDM_TNCSLC) ? 0x40u : 0u));
+                out[pos] = obd_byte((any_status(dtc, IDM_WIR) ? 0x80u : 0u) | ((n < 127u) ? n : 127u));
+                out[pos + 1] = obd_byte(0x04u | (any_status(dtc, IDM_TNCSLC) ? 0x40u : 0u));
                 out[pos + 2] = 0u;
                 out[pos + 3] = 0u;
                 r = pos + 4;
             } else if (pid == 0x41u) {
                 out[pos] = 0u;
-                out[pos + 1] = lo8(0x04u | (any_status(dtc, IDM_TNCTOC) ? 0x40u : 0u));
+                out[pos + 1] = obd_byte(0x04u | (any_status(dtc, IDM_TNCTOC) ? 0x40u : 0u));
                 out[pos + 2] = 0u;
                 out[pos + 3] = 0u;
                 r = pos + 4;
@@ -268,7 +266,7 @@ static int32_t pid_01_put(uint32_t pid, const idm_dtc_state_t *dtc, const idm_li
     } else if ((pid == 0x1Cu) || (pid == 0x30u)) {
         r = NO_ROOM;
         if ((pos + 1) <= cap) {
-            out[pos] = lo8((pid == 0x1Cu) ? bits(cal->i.obd_standard) : bits(dtc->g.warmups_clr));
+            out[pos] = obd_byte((pid == 0x1Cu) ? bits(cal->i.obd_standard) : bits(dtc->g.warmups_clr));
             r = pos + 1;
         }
     } else {
@@ -281,6 +279,7 @@ static int32_t pid_01_put(uint32_t pid, const idm_dtc_state_t *dtc, const idm_li
 /* InfoType data (VIN, CALID, CVN, ECU name) without J1979's item-count byte; 00 = the InfoType bitmap */
 static int32_t ident_put(uint32_t it, const idm_obd_cal_t *cal, uint8_t *out, int32_t pos, int32_t cap)
 {
+    static const uint32_t infotypes_09[N_INFOTYPES_09] = {0x00u, 0x02u, 0x04u, 0x06u, 0x0Au};
     int32_t r = NOT_SUPPORTED;
     const uint8_t *src = cal->b.vin;
     int32_t n = 0; /* 0: not an identification InfoType */
@@ -318,7 +317,7 @@ static int32_t ident_put(uint32_t it, const idm_obd_cal_t *cal, uint8_t *out, in
 }
 
 /* 16-bit raw of a mode 06 field as its UASID reads it (two's complement for signed IDs) */
-static int32_t signed16(int32_t r, bool sg)
+static int32_t raw16_value(int32_t r, bool sg)
 {
     int32_t v = r;
     if (sg && (r >= 32768)) {
@@ -333,9 +332,9 @@ static void shown_result(const idm_dtc_state_t *dtc, const idm_dtc_cal_t *dcal, 
 {
     const idm_dtc_mon_t *m = &dtc->m[j];
     bool sg = dcal->mon[j].is_signed != 0;
-    int32_t v = signed16(m->value, sg);
-    int32_t lo = signed16(m->min, sg);
-    int32_t hi = signed16(m->max, sg);
+    int32_t v = raw16_value(m->value, sg);
+    int32_t lo = raw16_value(m->min, sg);
+    int32_t hi = raw16_value(m->max, sg);
     bool failed = (v < lo) || (v > hi);
     bool tf = (dtc->d[dcal->mon[j].entry].status & IDM_TF) != 0;
     res[0] = 0u;
@@ -377,8 +376,8 @@ static int32_t mode06_put(uint32_t mid, const idm_dtc_state_t *dtc, const idm_dt
                     if (bits(dcal->mon[j].mid) == mid) {
                         uint32_t res[3];
                         shown_result(dtc, dcal, j, res);
-                        out[p] = lo8(bits(dcal->mon[j].tid));
-                        out[p + 1] = lo8(bits(dcal->mon[j].uasid));
+                        out[p] = obd_byte(bits(dcal->mon[j].tid));
+                        out[p + 1] = obd_byte(bits(dcal->mon[j].uasid));
                         p = idm_obd_put16(out, p + 2, res[0]);
                         p = idm_obd_put16(out, p, res[1]);
                         p = idm_obd_put16(out, p, res[2]);
@@ -407,11 +406,11 @@ static int32_t dtc_records_put(const idm_dtc_state_t *dtc, const idm_dtc_cal_t *
         for (i = 0; i < IDM_N_DTC; i++) {
             const idm_dtc_entry_t *e = &dtc->d[i];
             p = idm_obd_put16(out, p, bits(dcal->c[i].code));
-            out[p] = lo8(bits(e->status));
-            out[p + 1] = lo8(bits(e->fail_cyc));
-            out[p + 2] = lo8(bits(e->pass_cyc));
-            out[p + 3] = lo8(bits(e->warmups));
-            out[p + 4] = lo8(bits(e->perm));
+            out[p] = obd_byte(bits(e->status));
+            out[p + 1] = obd_byte(bits(e->fail_cyc));
+            out[p + 2] = obd_byte(bits(e->pass_cyc));
+            out[p + 3] = obd_byte(bits(e->warmups));
+            out[p + 4] = obd_byte(bits(e->perm));
             p += 5;
         }
         r = p;
@@ -432,17 +431,17 @@ static int32_t freeze_frames_put(const idm_dtc_state_t *dtc, const idm_dtc_cal_t
     }
     if ((pos + 1 + (14 * rows)) <= cap) {
         int32_t p = pos + 1;
-        out[pos] = lo8((uint32_t)rows);
+        out[pos] = obd_byte((uint32_t)rows);
         i = idm_obd_ff_next(dtc, 0u, -1);
         while (i >= 0) {
             const idm_dtc_entry_t *e = &dtc->d[i];
             p = idm_obd_put16(out, p, bits(dcal->c[i].code));
             p = idm_obd_put16(out, p, bits(e->ff_map));
             p = idm_obd_put16(out, p, bits(e->ff_rpm));
-            out[p] = lo8(bits(e->ff_speed));
-            out[p + 1] = lo8(bits(e->ff_coolant) + 40u);
+            out[p] = obd_byte(bits(e->ff_speed));
+            out[p + 1] = obd_byte(bits(e->ff_coolant) + 40u);
             p = idm_obd_put16(out, p + 2, bits(e->ff_iac));
-            p = put32(out, p, e->ff_tick);
+            p = put_u32(out, p, e->ff_tick);
             i = idm_obd_ff_next(dtc, e->ff_seq, i);
         }
         r = p;
@@ -467,30 +466,30 @@ static int32_t did_record_put(uint32_t did, bool uds, const idm_dtc_state_t *dtc
     } else if (did == DID_COUNTERS) {
         r = NO_ROOM;
         if ((pos + 16) <= cap) {
-            r = put32(out, pos, u32_nonneg(li->frames_rx));
-            r = put32(out, r, u32_nonneg(li->frames_rejected));
-            r = put32(out, r, u32_nonneg(li->frame_gaps));
-            r = put32(out, r, u32_nonneg(li->alarms));
+            r = put_u32(out, pos, u32_nonneg(li->frames_rx));
+            r = put_u32(out, r, u32_nonneg(li->frames_rejected));
+            r = put_u32(out, r, u32_nonneg(li->frame_gaps));
+            r = put_u32(out, r, u32_nonneg(li->alarms));
         }
     } else if ((did == DID_SUPERVISION) && (li->have_supervision != 0)) {
         r = NO_ROOM;
         if ((pos + 40) <= cap) { /* the ten counters in obd_service.SUPERVISION_FIELDS order */
-            r = put32(out, pos, u32_nonneg(li->sup_rx));
-            r = put32(out, r, u32_nonneg(li->sup_used));
-            r = put32(out, r, u32_nonneg(li->sup_wrong_dlc));
-            r = put32(out, r, u32_nonneg(li->sup_wrong_crc));
-            r = put32(out, r, u32_nonneg(li->sup_repeated));
-            r = put32(out, r, u32_nonneg(li->sup_out_of_range));
-            r = put32(out, r, u32_nonneg(li->sup_lost_frames));
-            r = put32(out, r, u32_nonneg(li->sup_late));
-            r = put32(out, r, u32_nonneg(li->sup_timeouts));
-            r = put32(out, r, u32_nonneg(li->sup_resyncs));
+            r = put_u32(out, pos, u32_nonneg(li->sup_rx));
+            r = put_u32(out, r, u32_nonneg(li->sup_used));
+            r = put_u32(out, r, u32_nonneg(li->sup_wrong_dlc));
+            r = put_u32(out, r, u32_nonneg(li->sup_wrong_crc));
+            r = put_u32(out, r, u32_nonneg(li->sup_repeated));
+            r = put_u32(out, r, u32_nonneg(li->sup_out_of_range));
+            r = put_u32(out, r, u32_nonneg(li->sup_lost_frames));
+            r = put_u32(out, r, u32_nonneg(li->sup_late));
+            r = put_u32(out, r, u32_nonneg(li->sup_timeouts));
+            r = put_u32(out, r, u32_nonneg(li->sup_resyncs));
         }
     } else if ((did == DID_ENABLE) && (li->have_enable != 0)) {
         r = NO_ROOM;
         if ((pos + 8) <= cap) {
-            r = put32(out, pos, u32_nonneg(li->valve_frames_tested));
-            r = put32(out, r, u32_nonneg(li->valve_frames_suspended));
+            r = put_u32(out, pos, u32_nonneg(li->valve_frames_tested));
+            r = put_u32(out, r, u32_nonneg(li->valve_frames_suspended));
         }
     } else if (did == DID_DTC_RECORDS) {
         r = dtc_records_put(dtc, dcal, out, pos, cap);
@@ -528,6 +527,7 @@ static int32_t service_01(const uint8_t *req, int32_t n, bool functional, const 
 static int32_t service_02(const uint8_t *req, int32_t n, bool functional, const idm_dtc_state_t *dtc,
                           const idm_dtc_cal_t *dcal, const idm_obd_cal_t *cal, uint8_t *out)
 {
+    static const uint32_t pids_02[N_PIDS_02] = {0x00u, 0x02u, 0x05u, 0x0Bu, 0x0Cu, 0x0Du, 0x20u, 0x40u, 0x4Cu};
     int32_t r;
     int32_t nb = n - 1;
     int32_t pairs = 0;
@@ -573,9 +573,9 @@ static int32_t service_02(const uint8_t *req, int32_t n, bool functional, const 
                 /* no such frame */
             }
             if (w >= 0) {
-                out[pos] = lo8(pid);
+                out[pos] = obd_byte(pid);
                 if (with_frame) {
-                    out[pos + 1] = lo8(frame);
+                    out[pos + 1] = obd_byte(frame);
                 }
                 pos = w;
             }
@@ -596,7 +596,7 @@ static int32_t service_dtcs(uint32_t sid, int32_t n, bool functional, const idm_
         int32_t pos = 2;
         int32_t i;
         int32_t bit = (sid == 0x03u) ? IDM_CONFIRMED : IDM_PENDING;
-        out[0] = lo8(sid + 0x40u);
+        out[0] = obd_byte(sid + 0x40u);
         for (i = 0; i < IDM_N_DTC; i++) {
             bool hit;
             if (sid == 0x0Au) {
@@ -608,7 +608,8 @@ static int32_t service_dtcs(uint32_t sid, int32_t n, bool functional, const idm_
                 pos = idm_obd_put16(out, pos, bits(dcal->c[i].code));
             }
         }
-        out[1] = lo8((uint32_t)(pos - 2) / 2u);
+        uint32_t end = (uint32_t)pos;
+        out[1] = obd_byte((end - 2u) / 2u);
         r = pos;
     }
     return r;
@@ -677,8 +678,8 @@ static int32_t service_06(const uint8_t *req, int32_t n, bool functional, const 
                     uint32_t res[3];
                     shown_result(dtc, dcal, j, res);
                     out[pos] = req[1];
-                    out[pos + 1] = lo8(bits(dcal->mon[j].tid));
-                    out[pos + 2] = lo8(bits(dcal->mon[j].uasid));
+                    out[pos + 1] = obd_byte(bits(dcal->mon[j].tid));
+                    out[pos + 2] = obd_byte(bits(dcal->mon[j].uasid));
                     pos = idm_obd_put16(out, pos + 3, res[0]);
                     pos = idm_obd_put16(out, pos, res[1]);
                     pos = idm_obd_put16(out, pos, res[2]);

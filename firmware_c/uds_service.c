@@ -17,9 +17,7 @@
 #define ALL_RECORDS 0xFFu
 #define N_SNAPSHOT_DIDS 5
 
-static const uint32_t snapshot_dids[N_SNAPSHOT_DIDS] = {0xF405u, 0xF40Bu, 0xF40Cu, 0xF40Du, 0xF44Cu};
-
-static uint8_t lo8(uint32_t v)
+static uint8_t uds_byte(uint32_t v)
 {
     return (uint8_t)(v & 0xFFu);
 }
@@ -47,10 +45,10 @@ static int32_t dtc_and_status(const idm_dtc_state_t *dtc, const idm_dtc_cal_t *d
                               int32_t i, uint8_t *out, int32_t pos)
 {
     uint32_t v = dtc3(dcal, cal, i);
-    out[pos] = lo8(v >> 16u);
-    out[pos + 1] = lo8(v >> 8u);
-    out[pos + 2] = lo8(v);
-    out[pos + 3] = lo8((uint32_t)dtc->d[i].status & STATUS_AVAILABILITY);
+    out[pos] = uds_byte(v >> 16u);
+    out[pos + 1] = uds_byte(v >> 8u);
+    out[pos + 2] = uds_byte(v);
+    out[pos + 3] = uds_byte((uint32_t)dtc->d[i].status & STATUS_AVAILABILITY);
     return pos + 4;
 }
 
@@ -102,6 +100,7 @@ static int32_t ext_record(const idm_dtc_entry_t *e, uint32_t r)
 static int32_t report_04(const uint8_t *req, const idm_dtc_state_t *dtc, const idm_dtc_cal_t *dcal,
                          const idm_obd_cal_t *cal, uint8_t *out)
 {
+    static const uint32_t snapshot_dids[N_SNAPSHOT_DIDS] = {0xF405u, 0xF40Bu, 0xF40Cu, 0xF40Du, 0xF44Cu};
     int32_t r = -(int32_t)NRC_REQUEST_OUT_OF_RANGE;
     int32_t i = entry_of(req, dcal, cal);
     if ((i >= 0) && ((req[5] == FREEZE_RECORD) || (req[5] == ALL_RECORDS))) {
@@ -138,8 +137,8 @@ static int32_t report_06(const uint8_t *req, const idm_dtc_state_t *dtc, const i
         for (k = 1u; k <= 4u; k++) {
             if ((rec == k) || (rec == ALL_RECORDS)) {
                 int32_t v = ext_record(&dtc->d[i], k);
-                out[pos] = lo8(k);
-                out[pos + 1] = lo8((v > 255) ? 255u : ((v < 0) ? 0u : (uint32_t)v));
+                out[pos] = uds_byte(k);
+                out[pos + 1] = uds_byte((v > 255) ? 255u : ((v < 0) ? 0u : (uint32_t)v));
                 pos += 2;
             }
         }
@@ -157,7 +156,7 @@ static int32_t report(const uint8_t *req, const idm_dtc_state_t *dtc, const idm_
     int32_t pos;
     uint32_t rt = (uint32_t)req[1] & 0x7Fu;
     out[0] = 0x59u;
-    out[1] = lo8(rt);
+    out[1] = uds_byte(rt);
     if (rt == 0x01u) {
         uint32_t k = 0u;
         for (i = 0; i < IDM_N_DTC; i++) {
@@ -201,7 +200,7 @@ static int32_t report(const uint8_t *req, const idm_dtc_state_t *dtc, const idm_
             pos = 6;
             for (i = 0; i < IDM_N_DTC; i++) {
                 if ((((uint32_t)dtc->d[i].status & (uint32_t)req[3]) != 0u) && ((sev & (uint32_t)req[4]) != 0u)) {
-                    out[pos] = lo8(sev);
+                    out[pos] = uds_byte(sev);
                     pos = dtc_and_status(dtc, dcal, cal, i, out, pos + 1);
                 }
             }
@@ -256,7 +255,10 @@ static int32_t service_10_3e(uint32_t sid, const uint8_t *req, int32_t n, bool f
                              const idm_obd_cal_t *cal, uint8_t *out)
 {
     int32_t r;
-    uint32_t sub = (sid == 0x10u) ? 0x01u : 0x00u;
+    uint32_t sub = 0x00u; /* 3E 00 */
+    if (sid == 0x10u) {
+        sub = 0x01u; /* 10 01: the default session */
+    }
     if (n < 2) {
         r = idm_obd_neg_uds(out, sid, NRC_INCORRECT_LENGTH, functional);
     } else if (((uint32_t)req[1] & 0x7Fu) != sub) {
