@@ -1,15 +1,15 @@
 """Block-level vector files for the C port's runner (firmware_c/target/vecrun.c) and what the Python core gives
 for them (used by tests/cport/test_target.py and target_figures.py): a seeded drive of sensor frames (good,
 corrupted, short, repeated, lost, late, a silence) through the frame codec, supervision and the input check, a
-residual series through a CUSUM, and DTC memory calls (reports, operation cycles, mode 06 results, a clear) with
-the NVM image after each."""
+residual series through a CUSUM, DTC memory calls (reports, operation cycles, mode 06 results, a clear) with
+the NVM image after each, and OBD requests through the diagnostic dispatcher (every service, a clear by 04)."""
 
 from __future__ import annotations
 
 import struct
 
 import numpy as np
-from idlemon.firmware.core import cusum, dtc, lda_detector, model_fdi
+from idlemon.firmware.core import cusum, dtc, lda_detector, live, model_fdi, obd_service, uds_service
 from idlemon.firmware.core import frames as F
 from idlemon.firmware.core import input_check as IC
 from idlemon.firmware.core import supervision as SV
@@ -26,6 +26,13 @@ OP_MFDI, OP_MFDI_RESET, OP_LDA = 14, 15, 16
 OP_NAMES = {1: "frame unpack", 2: "supervision frame", 3: "supervision time", 5: "input check", 7: "cusum",
             8: "dtc report", 9: "dtc cycle start", 10: "dtc cycle end", 12: "dtc mode 06 result",
             14: "model-based detector", 16: "data-driven detector"}  # fmt: skip
+OP_OBD = 20
+OP_NAMES[OP_OBD] = "OBD request"
+# the OBD requests of the drive, one every 80 frames in turn: every service, positive and negative answers
+OBD_REQUESTS = (b"\x01\x00\x0c\x05\x0b\x4c\x0d", b"\x03", b"\x07", b"\x02\x02\x00\x0c\x00\x05\x00", b"\x0a",
+                b"\x06\x00", b"\x06\xe1", b"\x09\x02", b"\x09\x06", b"\x19\x02\xff", b"\x19\x04\x05\x07\x00\xff",
+                b"\x19\x06\x05\x07\x00\xff", b"\x22\xfd\x00\xfd\x01\xfd\x02", b"\x22\xf4\x0c\xf6\xe1\xf8\x0a",
+                b"\x10\x01", b"\x3e\x00", b"\x19\x42\x33\xff\xff", b"\x27\x01", b"\x01")  # fmt: skip
 
 
 class Writer:
@@ -152,6 +159,22 @@ class Writer:
         dtc.clear(self.dm)
         self._dtc()
 
+    def obd(self, req: bytes, functional: bool, lv: obd_service.Live) -> bytes:
+        """One request through the dispatcher on this memory (04 / 14 clear it) with the default calibration."""
+        lf, li = live.make(np.float32)
+        obd_service.fill_live(lv, lf, li)
+        self.inp += struct.pack("<BB", OP_OBD, int(functional)) + lf.astype("<f4").tobytes()
+        self.inp += li.astype("<i4").tobytes() + struct.pack("<H", len(req)) + req
+        ci, cb = obd_service.cal_arrays(obd_service.make_cal(), uds_service.make_cal())
+        out = np.zeros(obd_service.MAX_ANSWER, dtype=np.uint8)
+        r = np.frombuffer(req, dtype=np.uint8).copy()
+        st = self.dm
+        k = uds_service.handle_k(r, r.size, functional, st.d, st.g, st.m, st.cal.c, st.cal.mon, lf, li, ci, cb, out)
+        self._w("I", k)
+        self.out += bytes(out[:k])
+        self._dtc()
+        return bytes(out[:k])
+
     def mon(self, mid, tid, v, lo, hi):
         self.inp += struct.pack("<Bii3d", OP_DTC_MON, mid, tid, v, lo, hi)
         self._w("i", dtc.set_monitor_result(self.dm, mid, tid, v, lo, hi))
@@ -201,6 +224,13 @@ def drive(seed: int = 0, n_frames: int = 1500, t0: int = 2**32 - 3000) -> Writer
             w.mon(0xE1, 0x80, ratio, 0.0, 1.0)
             w.report(dtc.VALVE, ratio >= 1.0, now, s.map_kpa, s.speed_rpm, 0.0, s.iac_pct, 85.0)
             w.report(dtc.LOST_COMM, bool(w.sup[SV.S_TIMED_OUT]), now, float("nan"), 800.125, 0.0, 4.5, 22.5)
+        if k % 80 == 40:
+            req = OBD_REQUESTS[(k // 80) % len(OBD_REQUESTS)]
+            lv = obd_service.Live(s.map_kpa, s.speed_rpm, 0.0, 85.0, s.iac_pct, bool(k % 160 == 40), k, k // 50,
+                                  int(w.sup[SV.S_N_LATE]), 0, tuple(range(k, k + 10)), (k, 3))  # fmt: skip
+            w.obd(req, bool(k % 240 == 120), lv)
+        if k == n_frames - 60:
+            w.obd(b"\x04", False, obd_service.Live())
         if k % 300 == 299:
             w.mfdi_reset()
             w.cycle_end(bool(cycle % 2))

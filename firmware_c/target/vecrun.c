@@ -18,12 +18,14 @@
 #include "lda_detector.h"
 #include "model_fdi.h"
 #include "supervision.h"
+#include "uds_service.h"
 
 enum {
     OP_END = 0, OP_UNPACK = 1, OP_SUP_FRAME = 2, OP_SUP_TIME = 3, OP_SUP_IGN = 4, OP_IC = 5, OP_CUSUM_CAL = 6,
     OP_CUSUM = 7, OP_DTC_REPORT = 8, OP_DTC_START = 9, OP_DTC_END = 10, OP_DTC_CLEAR = 11, OP_DTC_MON = 12,
     OP_CALIBRATE = 13, OP_MFDI = 14, OP_MFDI_RESET = 15, OP_LDA = 16, OP_N = 17
 };
+enum { OP_OBD = 20, OP_NT = 21 }; /* the OBD handler: one request, the live values it reads */
 
 static idm_sup_state_t sup;
 static idm_ic_state_t ic;
@@ -37,6 +39,8 @@ static idm_lda_istate_t lsi;
 static idm_ic_state_t lic;
 static FILE *fin;
 static FILE *fout;
+static uint8_t obd_req[IDM_OBD_MAX_ANSWER];
+static uint8_t obd_out[IDM_OBD_MAX_ANSWER];
 
 static uint32_t rd_u32(void)
 {
@@ -96,9 +100,9 @@ static void wr_dtc(void)
 #define SYST_CSR (*(volatile uint32_t *)0xE000E010u)
 #define SYST_RVR (*(volatile uint32_t *)0xE000E014u)
 #define SYST_CVR (*(volatile uint32_t *)0xE000E018u)
-static uint32_t op_ticks[OP_N];
-static uint32_t op_max[OP_N];
-static uint32_t op_count[OP_N];
+static uint32_t op_ticks[OP_NT];
+static uint32_t op_max[OP_NT];
+static uint32_t op_count[OP_NT];
 static uint32_t t_start;
 static void t0(void) { t_start = SYST_CVR; }
 static void t1(int op)
@@ -296,6 +300,31 @@ static int run(void)
             wr(&mst, sizeof(mst));
             wr(&mist, sizeof(mist));
             break;
+        case OP_OBD: {
+            /* functional (1 byte), the live values (float then integer structs), the request length (2 bytes),
+             * the request; writes the answer's length, the answer, the DTC memory and its image */
+            idm_live_f_t lf;
+            idm_live_i_t li;
+            bool functional = fgetc(fin) != 0;
+            uint32_t n;
+            uint32_t k;
+            (void)fread(&lf, 1u, sizeof(lf), fin);
+            (void)fread(&li, 1u, sizeof(li), fin);
+            n = (uint32_t)fgetc(fin);
+            n |= (uint32_t)fgetc(fin) << 8u;
+            if (n > sizeof(obd_req)) {
+                return 3;
+            }
+            (void)fread(obd_req, 1u, n, fin);
+            t0();
+            k = idm_uds_handle(obd_req, n, functional, &dm, &idm_dtc_cal_default, &lf, &li, &idm_obd_cal_default,
+                               obd_out, sizeof(obd_out));
+            t1(op);
+            wr(&k, 4u);
+            wr(obd_out, k);
+            wr_dtc();
+            break;
+        }
         case OP_CALIBRATE: {
             /* a loop of a known length: 2 instructions (subs, bne) per turn, to check the SysTick-to-instruction
              * ratio of the emulator; nothing written (results stay identical to the host's) */
@@ -334,7 +363,7 @@ int main(void)
 #ifdef IDM_TARGET
     {
         int k;
-        for (k = 1; k < OP_N; k++) {
+        for (k = 1; k < OP_NT; k++) {
             if (op_count[k] != 0u) {
                 printf("op %d calls %lu systick_sum %lu systick_max %lu\n", k, (unsigned long)op_count[k],
                        (unsigned long)op_ticks[k], (unsigned long)op_max[k]);

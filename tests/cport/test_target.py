@@ -1,6 +1,6 @@
 """The block-level vector file (firmware_c/gen/blockvectors.py: a seeded drive through the frame codec,
-supervision, input check, CUSUM and DTC memory with its NVM image, the clock crossing the 32-bit wrap) through
-the Python core, the host C runner and the Cortex-M4F build on QEMU mps2-an386: the three result streams
+supervision, input check, CUSUM, DTC memory with its NVM image and the OBD handler, the clock crossing the 32-bit
+wrap) through the Python core, the host C runner and the Cortex-M4F build on QEMU mps2-an386: the three result streams
 identical byte for byte. Skips, naming the Debian packages, where the cross tools or QEMU are absent."""
 
 from __future__ import annotations
@@ -45,6 +45,7 @@ def test_cortex_m4f_matches_python_and_host(vectors):
     assert (d / "results.bin").read_bytes() == want
     counts = qemu.op_counts(text)
     assert counts[blockvectors.OP_SUP_FRAME][0] == 1500  # every call ran on the target
+    assert counts[blockvectors.OP_OBD][0] == len(blockvectors.OBD_REQUESTS) + 1  # each request once, and a clear
 
 
 # the float32 blocks of the per-frame path: on the Cortex-M4F (single-precision FPU) a double in them would be a
