@@ -62,9 +62,10 @@ def op_counts(text: str) -> dict[int, tuple[int, int, int]]:
     return out
 
 
-def core_size() -> dict[str, int]:
-    """ROM (text + rodata) and RAM (data + bss) of the core's objects alone, from arm-none-eabi-size -A."""
-    objs = sorted((CDIR / "build" / "m4").glob("*.o"))
+def core_size(only: tuple[str, ...] = ()) -> dict[str, int]:
+    """ROM (text + rodata) and RAM (data + bss) of the core's objects alone (or of the objects named in ``only``,
+    e.g. ``("obd_service.o",)``), from arm-none-eabi-size -A."""
+    objs = sorted(p for p in (CDIR / "build" / "m4").glob("*.o") if not only or p.name in only)
     r = subprocess.run(["arm-none-eabi-size", "-A", *map(str, objs)], capture_output=True, text=True, check=True)
     rom = ram = 0
     for line in r.stdout.splitlines():

@@ -24,6 +24,8 @@ def main() -> int:
     size = qemu.core_size()
     print(f"core on Cortex-M4F (-Os, {size['objects']} objects): ROM (text + rodata) {size['rom']} bytes, "
           f"RAM (data + bss) {size['ram']} bytes")  # fmt: skip
+    obd = qemu.core_size(("obd_service.o", "uds_service.o"))
+    print(f"  of it the OBD handler (obd_service.o, uds_service.o): ROM {obd['rom']} bytes, RAM {obd['ram']} bytes")
     w = blockvectors.drive()
     turns = 1_000_000
     with tempfile.TemporaryDirectory() as d:
