@@ -1,9 +1,10 @@
 """The C OBD handler (firmware_c/obd_service.c, uds_service.c) against the jitted one (obd_service.j1979_k,
 uds_service.handle_k): hypothesis-generated requests shaped per service (the strategies of the kernels' own
 differential test: PID, MID, DID lists, every 19 report, clears), random DTC memories (reached by the block's
-operations, any field anywhere in its range, or every field at an edge of it), live values, calibrations and answer buffer sizes, through the
-kernel with float32 and with float64 live arrays and through the C handler with the float32 values: the same
-answer bytes (or the same silence) and the same DTC memory afterwards, word for word (04 and 14 clear it)."""
+operations, any field anywhere in its range, or every field at an edge of it), live values, calibrations and
+answer buffer sizes, through the kernel with float32 and with float64 live arrays and through the C handler with
+the float32 values: the same answer bytes (or the same silence) and the same DTC memory afterwards, word for word
+(04 and 14 clear it)."""
 
 from __future__ import annotations
 
