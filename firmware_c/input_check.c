@@ -42,3 +42,40 @@ int32_t idm_ic_step(idm_ic_state_t *ist, const idm_ic_cal_t *cal, float y1, floa
     }
     return status;
 }
+
+/* x is neither NaN nor +/-inf. */
+static bool ic_isfinite_d(double x)
+{
+    return (x == x) && ((x - x) == 0.0);
+}
+
+int32_t idm_ic_step_d(idm_ic_state_t *ist, const idm_ic_cal_t *cal, double y1, double y2, double th, int32_t tick)
+{
+    int32_t status;
+    if (!(ic_isfinite_d(y1) && ic_isfinite_d(y2) && ic_isfinite_d(th))) {
+        ist->n_nonfinite = idm_sat_add(ist->n_nonfinite, 1);
+        status = IDM_IC_REJ_NONFINITE;
+    } else if (!(((double)cal->y1_min <= y1) && (y1 <= (double)cal->y1_max) && ((double)cal->y2_min <= y2) &&
+                 (y2 <= (double)cal->y2_max) && ((double)cal->th_min <= th) && (th <= (double)cal->th_max))) {
+        ist->n_range = idm_sat_add(ist->n_range, 1);
+        status = IDM_IC_REJ_RANGE;
+    } else if (tick <= ist->last_tick) {
+        /* not advancing, or negative: last_tick is -1 (none yet) or an accepted tick >= 0 */
+        ist->n_tick = idm_sat_add(ist->n_tick, 1);
+        status = IDM_IC_REJ_TICK;
+    } else {
+        /* tick > last_tick >= -1 or last_tick < 0: the difference fits int32 for ticks in [0, INT32_MAX] */
+        int32_t gap = (ist->last_tick < 0) ? 1 : (tick - ist->last_tick);
+        ist->last_tick = tick;
+        ist->gap = gap;
+        ist->n_ok = idm_sat_add(ist->n_ok, 1);
+        if (gap > 1) {
+            ist->n_skipped = idm_sat_add(ist->n_skipped, gap - 1);
+            ist->n_gaps = idm_sat_add(ist->n_gaps, 1);
+            status = IDM_IC_GAP;
+        } else {
+            status = IDM_IC_OK;
+        }
+    }
+    return status;
+}

@@ -8,6 +8,7 @@
 #include "frames.h"
 #include "input_check.h"
 #include "supervision.h"
+#include "monitor.h"
 #include "uds_service.h"
 
 size_t idm_abi_size(int32_t which);
@@ -30,6 +31,8 @@ size_t idm_abi_size(int32_t which)
     case 30: n = sizeof(idm_obd_cal_t); break;
     case 31: n = sizeof(idm_live_f_t); break;
     case 32: n = sizeof(idm_live_i_t); break;
+    case 40: n = sizeof(idm_mon_t); break;
+    case 41: n = sizeof(idm_mon_cal_t); break;
     default: n = 0u; break;
     }
     return n;

@@ -1,0 +1,152 @@
+/* The monitor step (firmware_py/core/monitor.py): one received frame through supervision, both detectors and the
+ * DTC memory; the watchdog tick; the poll of a clear made by the OBD handler. The caller owns the state (one
+ * idm_mon_t) and the calibration (idm_mon_cal_t, pointing at the blocks' constant calibrations); nothing here
+ * allocates, blocks or calls a library. Float32 detectors, double decoded values and monitor figures, in the
+ * float32 reference's operation order. */
+#ifndef IDM_MONITOR_H
+#define IDM_MONITOR_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#include "dtc.h"
+#include "frames.h"
+#include "layouts.h"
+#include "lda_detector.h"
+#include "model_fdi.h"
+
+/* event bits of one call (monitor.EV_*) */
+#define IDM_MON_EV_DTC 1u
+#define IDM_MON_EV_RESYNC 2u
+#define IDM_MON_EV_TIMEOUT 4u
+#define IDM_MON_EV_CYCLE_END 8u
+#define IDM_MON_EV_CYCLE_START 16u
+#define IDM_MON_EV_ALARM 32u
+#define IDM_MON_EV_LEARNED 64u
+
+/* frame kinds (monitor.K_*) */
+#define IDM_MON_K_NONE 0
+#define IDM_MON_K_SENSOR 1
+#define IDM_MON_K_STATUS 2
+#define IDM_MON_K_UNKNOWN 3
+
+/* DTC sources (monitor.SRC_*) */
+#define IDM_MON_SRC_MODEL 0
+#define IDM_MON_SRC_LDA 1
+#define IDM_MON_SRC_EITHER 2
+#define IDM_MON_SRC_BOTH 3
+
+/* decision bits (monitor.DEC_*) */
+#define IDM_MON_DEC_MODEL_VALVE 1
+#define IDM_MON_DEC_MODEL_PRESSURE 2
+#define IDM_MON_DEC_LDA_VALVE 4
+#define IDM_MON_DEC_LDA_PRESSURE 8
+#define IDM_MON_DEC_MODEL_VALVE_LOW 16
+
+typedef struct { /* the monitor's own integer state (monitor.MON_I, entry order) */
+    int32_t cycle_open;
+    int32_t op_cycle;
+    int32_t frozen;
+    int32_t alarms;
+    int32_t n_status;
+    int32_t n_status_bad;
+    int32_t n_unknown;
+    int32_t gap_ms;
+    int32_t have_sensor;
+    uint32_t last_sensor_ms;
+    int32_t have_status;
+    uint32_t last_status_ms;
+    uint32_t last_now_ms;
+    int32_t have_report;
+    uint32_t last_report_ms;
+    int32_t last_valve;
+    int32_t last_press;
+    int32_t last_valve_low;
+    int32_t lost_failing;
+    uint32_t clears_seen; /* the DTC memory's clear count acted on (its uint32 bits) */
+    int32_t learned_gen;
+    int32_t mode06_saturated;
+    int32_t mode06_refused;
+    int32_t engine_running;
+} idm_mon_i_t;
+
+typedef struct { /* the monitor's own float state (monitor.MON_F, double) */
+    double coolant_min;
+    double coolant_max;
+    double map_kpa;
+    double rpm;
+    double iac_pct;
+    double coolant_c;
+    double speed_kph;
+} idm_mon_f_t;
+
+typedef struct { /* what the last call did (monitor.OUT) */
+    int32_t kind;
+    int32_t verdict;
+    int32_t tick;
+    double y1;
+    double y2;
+    double theta;
+    int32_t model_bits;
+    int32_t lda_bits;
+    int32_t dec_bits;
+    int32_t valve;
+    int32_t pressure;
+    int32_t valve_low;
+    int32_t valve_suspended;
+    int32_t events;
+} idm_mon_out_t;
+
+typedef struct { /* the whole monitor state: the caller's, one per monitor */
+    idm_mon_i_t mi;
+    idm_mon_f_t mf;
+    idm_sup_state_t sup;
+    idm_ic_state_t ic; /* the data-driven detector's input check */
+    idm_mfdi_state_t m_st;
+    idm_mfdi_istate_t m_ist;
+    idm_lda_state_t l_sf;
+    idm_lda_istate_t l_si;
+    idm_dtc_state_t dtc;
+    float learned[IDM_MFDI_NL];   /* model-based learned values kept across cycles */
+    float lda_learned[IDM_LDA_NL]; /* data-driven learned reference */
+    float learned_now[IDM_MFDI_NL]; /* scratch: at a resync */
+    float lda_learned_now[IDM_LDA_NL];
+    uint32_t dtc_ev[IDM_N_DTC]; /* scratch: per-entry events of a cycle end */
+    idm_live_f_t lf; /* the live values the OBD handler reads, written at the end of every call */
+    idm_live_i_t li;
+    idm_mon_out_t out;
+} idm_mon_t;
+
+typedef struct { /* the monitor's calibration: its own values and the blocks' constant calibrations */
+    const idm_frames_cal_t *frames;
+    const idm_sup_cal_t *sup;
+    const idm_ic_cal_t *ic;
+    const idm_mfdi_cal_t *mfdi;
+    const idm_lda_cal_t *lda;
+    const idm_dtc_cal_t *dtc;
+    int32_t sensor_id;
+    int32_t status_id;
+    int32_t src_valve;
+    int32_t src_pressure;
+    int32_t keep_learned;
+    int32_t report_ms;
+    int32_t stale_ms;
+    int32_t mid_tid[IDM_N_DTC][2]; /* mode 06 (MID, TID) of the test deciding each DTC entry */
+    double warmup_rise_c;
+    double warmup_min_c;
+    double lim[IDM_N_DTC][2]; /* mode 06 limits (min, max) of that test */
+} idm_mon_cal_t;
+
+/* A fresh monitor: every block initialised, no cycle open (the DTC memory fresh; load an NVM image into m->dtc
+ * and learned values into m->learned / m->lda_learned after this, before the first step). */
+void idm_mon_init(idm_mon_t *m, const idm_mon_cal_t *cal);
+/* One received frame: its 11-bit ID, received length, bytes (read only when dlc is 8), the 32-bit ms clock.
+ * Returns the IDM_MON_EV_* bits (also in m->out.events). */
+uint32_t idm_mon_step(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t frame_id, uint32_t dlc, const uint8_t *data,
+                      uint32_t now_ms);
+/* Notice silence (periodically): U0100 fails and the detectors freeze once the stream is silent. */
+uint32_t idm_mon_tick(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t now_ms);
+/* After an OBD request: notice a clear it made (the learned values go). */
+uint32_t idm_mon_poll_clear(idm_mon_t *m, const idm_mon_cal_t *cal);
+
+#endif
