@@ -94,7 +94,7 @@ def drive(pair: Pair, segments, seed: int, t0: int) -> None:
     now, counter, scnt, cyc = t0, 0, 0, 1
     pair.frame(F.STATUS_ID, status(scnt, True, cyc, 20.0), now)
     for s in segments:
-        if s["gap"] >= 1300:  # the watchdog ticks through a silence (U0100's failing reports)
+        if 1300 <= s["gap"] <= 5000:  # the watchdog ticks through a silence (U0100's failing reports)
             for dt in range(250, s["gap"], 250):
                 pair.tick((now + dt) % 2**32)
         now = (now + s["gap"]) % 2**32
@@ -133,7 +133,7 @@ def drive(pair: Pair, segments, seed: int, t0: int) -> None:
     pair.image()
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(segment, min_size=1, max_size=8), st.integers(0, 2**16), st.sampled_from([0, 1000, 2**32 - 3000]))
 def test_c_monitor_same_as_jitted(clib, segments, seed, t0):
     drive(Pair(clib), segments, seed, t0)
