@@ -1,6 +1,7 @@
 /* The monitor step (see monitor.h): the composition of firmware_py/core/monitor.py, function by function. */
 #include "monitor.h"
 
+#include <math.h>
 #include <string.h>
 
 #include "csem.h"
@@ -9,23 +10,10 @@
 
 #define MON_INF (1.0e308 * 10.0)
 
-/* the quiet NaNs of the reference (positive, no payload), from their bits: the sign of a NaN that arithmetic makes
- * differs between targets */
-static double mon_nan_d(void)
-{
-    const uint64_t bits = 0x7FF8000000000000u;
-    double x;
-    (void)memcpy(&x, &bits, sizeof(x));
-    return x;
-}
-
-static float mon_nan_f(void)
-{
-    const uint32_t bits = 0x7FC00000u;
-    float x;
-    (void)memcpy(&x, &bits, sizeof(x));
-    return x;
-}
+/* the quiet NaN of the reference (positive, no payload): <math.h>'s constant, not one that arithmetic makes (its
+ * sign differs between targets) */
+#define MON_NAN_F ((float)NAN)
+#define MON_NAN_D ((double)NAN)
 
 static uint32_t mon_u16(const uint8_t *p)
 {
@@ -260,8 +248,11 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
     m->out.kind = IDM_MON_K_SENSOR;
     e2e = mon_e2e(cal, cal->sensor_id, dlc, data);
     if (e2e != IDM_E2E_WRONG_DLC) {
-        counter = (int32_t)(data[1] & 0xFu);
-        flags = (int32_t)((uint32_t)data[1] >> 4u) & 0x7;
+        uint32_t b1 = data[1];
+        uint32_t cnt_u = b1 & 0xFu;
+        uint32_t flags_u = (b1 >> 4u) & 0x7u;
+        counter = (int32_t)cnt_u;
+        flags = (int32_t)flags_u;
         m_raw = (int32_t)mon_u16(&data[2]);
         s_raw = mon_s16(&data[4]);
         i_raw = (int32_t)mon_u16(&data[6]);
@@ -396,7 +387,10 @@ static uint32_t mon_status(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
         m->mi.have_status = 1;
         m->mf.coolant_c = coolant;
         m->mf.speed_kph = 0.0; /* no speed signal on this bus: the idle monitor's vehicle stands */
-        m->mi.engine_running = ((flags & 2u) != 0u) ? 1 : 0;
+        m->mi.engine_running = 0;
+        if ((flags & 2u) != 0u) {
+            m->mi.engine_running = 1;
+        }
         if (ignition) {
             if ((m->mi.cycle_open != 0) && (0 <= m->mi.op_cycle) && (m->mi.op_cycle != cyc)) {
                 ev |= mon_end_cycle(m, cal); /* a new cycle without the ignition-off frame in between */
@@ -440,7 +434,7 @@ static void mon_write_live(idm_mon_t *m, const idm_mon_cal_t *cal)
                          (m->mi.frozen != 0);
     bool status_stale = (m->mi.have_status == 0) || (idm_elapsed_ms(now, m->mi.last_status_ms) > cal->stale_ms);
     const idm_sup_state_t *s = &m->sup;
-    float nan_f = mon_nan_f();
+    float nan_f = MON_NAN_F;
     if (sensors_stale) {
         m->lf.map_kpa = nan_f;
         m->lf.rpm = nan_f;
@@ -481,7 +475,7 @@ static void mon_write_live(idm_mon_t *m, const idm_mon_cal_t *cal)
 
 static void mon_clear_out(idm_mon_out_t *o, int32_t kind)
 {
-    double nan_d = mon_nan_d();
+    double nan_d = MON_NAN_D;
     o->kind = kind;
     o->verdict = -1;
     o->tick = -1;
@@ -500,7 +494,7 @@ static void mon_clear_out(idm_mon_out_t *o, int32_t kind)
 
 void idm_mon_init(idm_mon_t *m, const idm_mon_cal_t *cal)
 {
-    double nan_d = mon_nan_d();
+    double nan_d = MON_NAN_D;
     (void)memset(m, 0, sizeof(*m));
     idm_dtc_init(&m->dtc);
     m->mi.clears_seen = m->dtc.g.clears;

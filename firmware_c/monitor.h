@@ -16,13 +16,13 @@
 #include "model_fdi.h"
 
 /* event bits of one call (monitor.EV_*) */
-#define IDM_MON_EV_DTC 1u
-#define IDM_MON_EV_RESYNC 2u
-#define IDM_MON_EV_TIMEOUT 4u
-#define IDM_MON_EV_CYCLE_END 8u
-#define IDM_MON_EV_CYCLE_START 16u
-#define IDM_MON_EV_ALARM 32u
-#define IDM_MON_EV_LEARNED 64u
+#define IDM_MON_EV_DTC ((uint32_t)1u)
+#define IDM_MON_EV_RESYNC ((uint32_t)2u)
+#define IDM_MON_EV_TIMEOUT ((uint32_t)4u)
+#define IDM_MON_EV_CYCLE_END ((uint32_t)8u)
+#define IDM_MON_EV_CYCLE_START ((uint32_t)16u)
+#define IDM_MON_EV_ALARM ((uint32_t)32u)
+#define IDM_MON_EV_LEARNED ((uint32_t)64u)
 
 /* frame kinds (monitor.K_*) */
 #define IDM_MON_K_NONE 0

@@ -48,7 +48,8 @@ class Mon:
     def __init__(self, clib, core: M.MonitorCore):
         self.clib = clib
         d = clib.dll
-        self.init, self.step, self.tick, self.poll = d.idm_mon_init, d.idm_mon_step, d.idm_mon_tick, d.idm_mon_poll_clear
+        self.init, self.step = d.idm_mon_init, d.idm_mon_step
+        self.tick, self.poll = d.idm_mon_tick, d.idm_mon_poll_clear
         P = C.c_void_p
         self.init.restype, self.init.argtypes = None, [P, P]
         self.step.restype, self.step.argtypes = u32, [P, P, u32, u32, C.POINTER(C.c_uint8), u32]
@@ -91,7 +92,7 @@ def _f64bits(x) -> np.ndarray:
 
 def differences(c: Mon, core: M.MonitorCore) -> list[str]:
     """The blocks where the C state differs from the Python core's arrays, bit for bit (empty: identical)."""
-    st, si, sf = c.st, core.si, core.sf
+    st, si = c.st, core.si
     pairs = {
         "mon (int)": (_w(st.mi), u32view(si[M.SI_MON:M.SI_MON + M.NMI])),
         "mon (float)": (_f64bits(np.frombuffer(bytes(st.mf), np.float64)), _f64bits(core.sd)),
