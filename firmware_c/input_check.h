@@ -18,8 +18,6 @@
 
 void idm_ic_reset(idm_ic_state_t *ist);
 int32_t idm_ic_step(idm_ic_state_t *ist, const idm_ic_cal_t *cal, float y1, float y2, float th, int32_t tick);
-/* idm_ic_step with double samples: the range compared in double (the reference's promotion). */
-int32_t idm_ic_step_d(idm_ic_state_t *ist, const idm_ic_cal_t *cal, double y1, double y2, double th, int32_t tick);
 
 static inline bool idm_ic_accepted(int32_t status)
 {

@@ -267,72 +267,38 @@ static uint32_t next_half_end(const idm_lda_istate_t *si, int32_t tick)
     return (((uint32_t)tick / h) + 1u) * h;
 }
 
-/* An accepted sample's bookkeeping before its sums: a gap, the half-frames it closes. Returns ST_* bits. */
-static int32_t lda_sample_begin(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, int32_t tick)
-{
-    int32_t st = 0;
-    if (si->started == 1) {
-        if ((tick - si->last_tick) > 1) { /* tick > last (input check): in [1, 2**31 - 1] */
-            si->n_missed = idm_sat_add(si->n_missed, (tick - si->last_tick) - 1);
-            st |= IDM_LDA_ST_GAP;
-        }
-    } else {
-        si->started = 1;
-        si->half_end = next_half_end(si, tick);
-    }
-    si->last_tick = tick;
-    while ((uint32_t)tick >= si->half_end) { /* half-frames that ended without their last tick */
-        st |= close_half(sf, si, cal, tick);
-        if ((uint32_t)tick >= si->half_end) { /* a whole half-frame (or more) is missing */
-            si->n_prev = 0;
-            si->half_end = next_half_end(si, tick);
-        }
-    }
-    return st;
-}
-
-/* After the sums: the sample counted, the half-frame closed on its last tick. */
-static int32_t lda_sample_end(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, int32_t tick)
-{
-    int32_t st = 0;
-    si->n_cur += 1;
-    if ((uint32_t)tick == (si->half_end - 1u)) {
-        st = close_half(sf, si, cal, tick);
-    }
-    return st;
-}
-
 int32_t idm_lda_step_checked(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, float y1,
                              float y2, float theta, int32_t tick, int32_t in_status)
 {
-    int32_t st;
+    int32_t st = 0;
     if (!idm_ic_accepted(in_status)) {
         si->n_reject = idm_sat_add(si->n_reject, 1);
         st = IDM_LDA_ST_REJECT;
     } else {
-        st = lda_sample_begin(sf, si, cal, tick);
+        if (si->started == 1) {
+            if ((tick - si->last_tick) > 1) { /* tick > last (input check): in [1, 2**31 - 1] */
+                si->n_missed = idm_sat_add(si->n_missed, (tick - si->last_tick) - 1);
+                st |= IDM_LDA_ST_GAP;
+            }
+        } else {
+            si->started = 1;
+            si->half_end = next_half_end(si, tick);
+        }
+        si->last_tick = tick;
+        while ((uint32_t)tick >= si->half_end) { /* half-frames that ended without their last tick */
+            st |= close_half(sf, si, cal, tick);
+            if ((uint32_t)tick >= si->half_end) { /* a whole half-frame (or more) is missing */
+                si->n_prev = 0;
+                si->half_end = next_half_end(si, tick);
+            }
+        }
         sf->sp_cur = sf->sp_cur + (y1 - cal->x0_p);
         sf->st_cur = sf->st_cur + (theta - cal->x0_t);
         sf->sn_cur = sf->sn_cur + (y2 - cal->n_set);
-        st |= lda_sample_end(sf, si, cal, tick);
-    }
-    return st;
-}
-
-int32_t idm_lda_step_checked_d(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, double y1,
-                               double y2, double theta, int32_t tick, int32_t in_status)
-{
-    int32_t st;
-    if (!idm_ic_accepted(in_status)) {
-        si->n_reject = idm_sat_add(si->n_reject, 1);
-        st = IDM_LDA_ST_REJECT;
-    } else {
-        st = lda_sample_begin(sf, si, cal, tick);
-        /* double samples: each sum in double, rounded to float once (the reference's promotion) */
-        sf->sp_cur = (float)((double)sf->sp_cur + (y1 - (double)cal->x0_p));
-        sf->st_cur = (float)((double)sf->st_cur + (theta - (double)cal->x0_t));
-        sf->sn_cur = (float)((double)sf->sn_cur + (y2 - (double)cal->n_set));
-        st |= lda_sample_end(sf, si, cal, tick);
+        si->n_cur += 1;
+        if ((uint32_t)tick == (si->half_end - 1u)) {
+            st |= close_half(sf, si, cal, tick);
+        }
     }
     return st;
 }

@@ -21,10 +21,6 @@
 void idm_lda_init(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal);
 int32_t idm_lda_step_checked(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, float y1,
                              float y2, float theta, int32_t tick, int32_t in_status);
-/* step_checked with double samples (the monitor step's decoded values): the sums in double, as the reference
- * computes them when handed float64 samples. */
-int32_t idm_lda_step_checked_d(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, double y1,
-                               double y2, double theta, int32_t tick, int32_t in_status);
 int32_t idm_lda_step(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, idm_ic_state_t *ist,
                      const idm_ic_cal_t *ical, float y1, float y2, float theta, int32_t tick);
 void idm_lda_learned(const idm_lda_state_t *sf, const idm_lda_istate_t *si, const idm_lda_cal_t *cal,

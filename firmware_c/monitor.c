@@ -268,6 +268,9 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
         double y1;
         double y2;
         double th;
+        float y1f;
+        float y2f;
+        float thf;
         int32_t mb;
         int32_t lb;
         int32_t dec;
@@ -294,10 +297,12 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
         m->mf.map_kpa = y1;
         m->mf.rpm = y2;
         m->mf.iac_pct = th;
-        /* the model-based detector stores its samples as float first; the data-driven one sums them in double */
-        mb = idm_mfdi_step(&m->m_st, &m->m_ist, cal->mfdi, (float)y1, (float)y2, (float)th, tk);
-        lb = idm_lda_step_checked_d(&m->l_sf, &m->l_si, cal->lda, y1, y2, th, tk,
-                                    idm_ic_step_d(&m->ic, cal->ic, y1, y2, th, tk));
+        /* the detectors get the samples in their float type */
+        y1f = (float)y1;
+        y2f = (float)y2;
+        thf = (float)th;
+        mb = idm_mfdi_step(&m->m_st, &m->m_ist, cal->mfdi, y1f, y2f, thf, tk);
+        lb = idm_lda_step(&m->l_sf, &m->l_si, cal->lda, &m->ic, cal->ic, y1f, y2f, thf, tk);
         m->out.model_bits = mb;
         m->out.lda_bits = lb;
         if ((lb & (IDM_LDA_ST_ALARM_V | IDM_LDA_ST_ALARM_P)) != 0) {
