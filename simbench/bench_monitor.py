@@ -13,6 +13,7 @@ not shared with a sender in the same interpreter."""
 from __future__ import annotations
 
 import json
+import sys
 import tempfile
 import time
 import uuid
@@ -27,12 +28,18 @@ from idlemon.simbench import scenarios as S
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--seconds", type=float, default=120.0, help="simulated seconds of frames (default 120)")
+    parser.add_argument("--seconds", type=float, default=None,
+                        help="simulated seconds of frames on the bus (default 120; not with --core c)")
     parser.add_argument("--repeat", type=int, default=5, help="runs per case, interleaved; the best is kept")
     parser.add_argument("--json", action="store_true", help="print JSON only")
     parser.add_argument("--step-seconds", type=float, default=60.0,
                         help="simulated seconds per cycle of the step figure's two-cycle drive (default 60)")
-    parser.add_argument("--float32", action="store_true", help="also the step figure with the float32 detectors")
+    parser.add_argument("--float32", action="store_true",
+                        help="also the step figure with the float32 detectors (always with --core c)")
+    parser.add_argument("--core", choices=("python", "c"), default="python",
+                        help="c: the step figure of the C port's monitor step (its loop entry point in the host "
+                             "library, `make cport`) beside the numba step figures, with a check that the C and "
+                             "the float32 numba loops end in the same state, bit for bit; no bus figures")
 
 
 def step_figure(seconds: float = 60.0, repeat: int = 5, dtype=np.float64) -> dict:
@@ -60,6 +67,67 @@ def step_figure(seconds: float = 60.0, repeat: int = 5, dtype=np.float64) -> dic
             "sensor_frames": s.count(F.SENSOR_ID), "ns_per_call": best_cpu / s.n * 1e9,
             "ns_per_call_wall": best_wall / s.n * 1e9, "target_ns": 150,
             "confirmed": [dtc.dtc_to_str(c) for c in dtc.codes_with(core.dtc, dtc.CONFIRMED)]}  # fmt: skip
+
+
+def c_step_figure(seconds: float = 60.0, repeat: int = 5) -> dict:
+    """ns per call of the C monitor step (firmware_c/monitor.c) in its C loop over the same stream as
+    ``step_figure``, on a fresh C state each repeat (best of ``repeat``); then the C state, outputs and event bits
+    of every call against a float32 numba run over that stream, bit for bit. Raises c_core.CLibraryMissing when
+    the host library is not built."""
+    from idlemon.firmware.core import monitor as M
+    from idlemon.firmware.host import c_core, lda_cal
+    from idlemon.simbench import monitor_stream as MS
+
+    dll = c_core.load()
+    s = MS.faulty_two_cycles(seconds=seconds)
+    core = M.MonitorCore(lda_cal.load_array(dtype=np.float32), dtype=np.float32)
+    ev_py = np.zeros(s.n, np.int64)
+    M.run_frames(*core.args, s.ids, s.dlcs, s.data, s.now_ms, ev_py)
+    ev_c = np.zeros(s.n, np.uint32)
+    best_cpu = best_wall = float("inf")
+    for _ in range(max(1, repeat)):
+        cm = c_core.CMonitor(dll, core)
+        ev_c[:] = 0
+        w0, c0 = time.perf_counter(), time.thread_time()
+        cm.run_frames(s.ids, s.dlcs, s.data, s.now_ms, ev_c)
+        c1, w1 = time.thread_time(), time.perf_counter()
+        best_cpu, best_wall = min(best_cpu, c1 - c0), min(best_wall, w1 - w0)
+    differ = c_core.differences(cm.st, core)
+    n_ev = int(np.count_nonzero(ev_c.astype(np.int64) != (ev_py & 0xFFFFFFFF)))
+    if n_ev:
+        differ.append(f"events of {n_ev} calls")
+    words = len(bytes(cm.st)) // 4
+    return {"calls": s.n, "ns_per_call": best_cpu / s.n * 1e9, "ns_per_call_wall": best_wall / s.n * 1e9,
+            "target_ns": 40, "state_words": words, "differ": differ, "library": str(c_core.LIB)}  # fmt: skip
+
+
+def run_c(args) -> int:
+    from idlemon.firmware.host import c_core
+
+    try:
+        cres = c_step_figure(args.step_seconds, args.repeat)
+    except c_core.CLibraryMissing as e:
+        print(f"idlemon bench monitor --core c: {e}", file=sys.stderr)
+        return 2
+    steps = [step_figure(args.step_seconds, args.repeat), step_figure(args.step_seconds, args.repeat, np.float32)]
+    if args.json:
+        print(json.dumps({"c": cres, "step": steps}, indent=2))
+        return 0 if not cres["differ"] else 1
+    st = steps[0]
+    print(f"whole monitor step, ns per call, best of {args.repeat} (CPU time; wall in brackets) over {st['calls']:,} "
+          f"calls: {st['frames']:,} frames ({st['sensor_frames']:,} sensor, bad ones included) and {st['ticks']:,} "
+          f"ticks of a faulty two-cycle drive")  # fmt: skip
+    for s in steps:
+        print(f"  numba, {s['dtype']} detectors: {s['ns_per_call']:6.1f} ns  ({s['ns_per_call_wall']:.1f})  "
+              f"target <= {s['target_ns']} ns, confirmed {', '.join(s['confirmed']) or 'none'}")  # fmt: skip
+    print(f"  C (float32, C loop):      {cres['ns_per_call']:6.1f} ns  ({cres['ns_per_call_wall']:.1f})  target <= "
+          f"{cres['target_ns']} ns  [{cres['library']}]")
+    if cres["differ"]:
+        print(f"C and numba float32 loops DIFFER at the end: {', '.join(cres['differ'])}")
+        return 1
+    print(f"C and numba float32 loops agree: identical state words ({cres['state_words']} words of the C state, "
+          f"outputs and the event bits of all {cres['calls']:,} calls, bit for bit)")  # fmt: skip
+    return 0
 
 
 def _messages(seconds: float) -> list[can.Message]:
@@ -123,6 +191,14 @@ def measure(seconds: float, repeat: int = 3) -> dict:
 
 
 def run(args) -> int:
+    from idlemon.errors import ConfigError
+
+    if args.core == "c":  # every argument given is used: the bus figures are the Python core's alone
+        for name, v in (("seconds", args.seconds), ("float32", args.float32)):
+            if v not in (None, False):
+                raise ConfigError(name, "is a setting of the bus figures or the python core; --core c does not use it")
+        return run_c(args)
+    args.seconds = 120.0 if args.seconds is None else args.seconds
     steps = [step_figure(args.step_seconds, args.repeat)]
     if args.float32:
         steps.append(step_figure(args.step_seconds, args.repeat, np.float32))

@@ -1,0 +1,150 @@
+"""The C port of the monitor step (firmware_c/monitor.h) from Python, through ctypes: the state and calibration
+structs as ctypes structures (every block as its 32-bit words), the calibration filled from a float32
+``monitor.MonitorCore``'s arrays, the whole-stream loop entry point of the host library, and the C state laid
+beside the Python core's packed arrays for a bit-for-bit comparison.
+
+The host library is built from source (``make cport``, into firmware_c/build/host/); nothing prebuilt ships, so
+``load`` raises ``CLibraryMissing`` naming that command when it is absent. ``IDM_C_LIB`` names another build."""
+
+from __future__ import annotations
+
+import ctypes as C
+import os
+from pathlib import Path
+
+import numpy as np
+from idlemon.firmware.core import dtc, input_check, lda_detector, live, model_fdi
+from idlemon.firmware.core import monitor as M
+from idlemon.firmware.core import supervision as SV
+
+ROOT = Path(__file__).resolve().parents[2]
+LIB = Path(os.environ.get("IDM_C_LIB", ROOT / "firmware_c" / "build" / "host" / "libidm.so"))
+
+u32, f32, f64 = C.c_uint32, C.c_float, C.c_double
+DTC_WORDS = dtc.N_DTC * dtc.D_N + dtc.G_N + dtc.N_MON * dtc.M_N
+DEFAULT_CALS = ("frames", "sup", "ic", "mfdi", "lda", "dtc")
+
+
+class CLibraryMissing(RuntimeError):
+    """The C port's host library is not built (or not loadable)."""
+
+
+def load(path: Path | None = None) -> C.CDLL:
+    p = Path(path) if path is not None else LIB
+    if not p.is_file():
+        raise CLibraryMissing(f"the C port's host library {p} is not built: run `make cport` (needs gcc and make)")
+    try:
+        return C.CDLL(str(p))
+    except OSError as e:
+        raise CLibraryMissing(f"the C port's host library {p} does not load ({e}): rebuild it with `make cport`") from e
+
+
+class Out(C.Structure):
+    _fields_ = [("kind", C.c_int32), ("verdict", C.c_int32), ("tick", C.c_int32), ("y1", f64), ("y2", f64),
+                ("theta", f64), *((n, C.c_int32) for n in ("model_bits", "lda_bits", "dec_bits", "valve", "pressure",
+                                                          "valve_low", "valve_suspended", "events"))]  # fmt: skip
+
+
+class State(C.Structure):
+    _fields_ = [("mi", u32 * M.NMI), ("mf", f64 * M.NMF), ("sup", u32 * SV.NS), ("ic", u32 * input_check.NI),
+                ("m_st", f32 * model_fdi.NF), ("m_ist", u32 * model_fdi.NI), ("l_sf", f32 * lda_detector.NF),
+                ("l_si", u32 * lda_detector.NI), ("dtc", u32 * DTC_WORDS), ("learned", f32 * model_fdi.NL),
+                ("lda_learned", f32 * lda_detector.NL), ("learned_now", f32 * model_fdi.NL),
+                ("lda_learned_now", f32 * lda_detector.NL), ("dtc_ev", u32 * dtc.N_DTC), ("lf", f32 * live.NLF),
+                ("li", u32 * live.NLI), ("out", Out)]  # fmt: skip
+
+
+class Cal(C.Structure):
+    _fields_ = [*((n, C.c_void_p) for n in DEFAULT_CALS),
+                *((n, C.c_int32) for n in ("sensor_id", "status_id", "src_valve", "src_pressure", "keep_learned",
+                                           "report_ms", "stale_ms")),
+                ("mid_tid", C.c_int32 * (2 * dtc.N_DTC)), ("warmup_rise_c", f64), ("warmup_min_c", f64),
+                ("lim", f64 * (2 * dtc.N_DTC))]  # fmt: skip
+
+
+def make_cal(dll: C.CDLL, core: M.MonitorCore) -> Cal:
+    """The C monitor's calibration: the library's default block calibrations and ``core``'s own values."""
+    blocks = (C.cast(C.addressof(C.c_uint8.in_dll(dll, f"idm_{n}_cal_default")), C.c_void_p) for n in DEFAULT_CALS)
+    ci, cd = core.ci, core.cd
+    o, od = M.CI_MON, M.CD_MON
+    return Cal(*blocks,
+               *(int(ci[o + k]) for k in (M.MC_SENSOR_ID, M.MC_STATUS_ID, M.MC_SRC_VALVE, M.MC_SRC_PRESSURE,
+                                          M.MC_KEEP_LEARNED, M.MC_REPORT_MS, M.MC_STALE_MS)),
+               (C.c_int32 * (2 * dtc.N_DTC))(*(int(x) for x in ci[o + M.MC_MID0: o + M.NMCI])),
+               float(cd[od + M.MD_WARMUP_RISE]), float(cd[od + M.MD_WARMUP_MIN]),
+               (f64 * (2 * dtc.N_DTC))(*(float(x) for x in cd[od + M.MD_LIM0: od + M.NMCD])))  # fmt: skip
+
+
+def check_abi(dll: C.CDLL) -> None:
+    """The ctypes layouts must be the library's (its idm_abi_size of the monitor state and calibration)."""
+    fn = dll.idm_abi_size
+    fn.restype, fn.argtypes = u32, [C.c_int32]
+    if C.sizeof(State) != fn(40) or C.sizeof(Cal) != fn(41):
+        raise CLibraryMissing("the C port's host library does not match these layouts: rebuild it with `make cport`")
+
+
+class CMonitor:
+    """One C monitor (its state and calibration) on a loaded library, calibrated like ``core``."""
+
+    def __init__(self, dll: C.CDLL, core: M.MonitorCore):
+        check_abi(dll)
+        self.dll, P = dll, C.c_void_p
+        self._init, self._run = dll.idm_mon_init, dll.idm_mon_run_frames
+        self._init.restype, self._init.argtypes = None, [P, P]
+        self._run.restype, self._run.argtypes = None, [P, P, P, P, P, P, P, u32]
+        self.cal = make_cal(dll, core)
+        self.st = State()
+        self._init(C.byref(self.st), C.byref(self.cal))
+
+    def run_frames(self, ids: np.ndarray, dlcs: np.ndarray, data: np.ndarray, now_ms: np.ndarray,
+                   events: np.ndarray) -> None:
+        """monitor.run_frames in C: int64 ids/dlcs/now_ms, uint8 data[n, 8], uint32 events[n] (C-contiguous)."""
+        arrs = (np.ascontiguousarray(ids, np.int64), np.ascontiguousarray(dlcs, np.int64),
+                np.ascontiguousarray(data, np.uint8), np.ascontiguousarray(now_ms, np.int64))  # fmt: skip
+        if events.dtype != np.uint32 or not events.flags.c_contiguous or events.size != arrs[0].size:
+            raise ValueError("events must be a C-contiguous uint32 array of the stream's length")
+        if arrs[2].shape != (arrs[0].size, 8) or not all(a.size == arrs[0].size for a in (arrs[1], arrs[3])):
+            raise ValueError("the stream's arrays must have one entry per call (data: 8 bytes each)")
+        self._run(C.byref(self.st), C.byref(self.cal), *(a.ctypes.data for a in arrs), events.ctypes.data,
+                  arrs[0].size)  # fmt: skip
+
+
+def u32view(arr: np.ndarray) -> np.ndarray:
+    """The Python int64 (or float32) state as the 32-bit words a C struct holds."""
+    if arr.dtype == np.float32:
+        return arr.view(np.uint32).copy()
+    return (np.asarray(arr, dtype=np.int64) & 0xFFFFFFFF).astype(np.uint32)
+
+
+def _w(arr) -> np.ndarray:
+    return np.frombuffer(bytes(arr), dtype=np.uint32)
+
+
+def _f64bits(x) -> np.ndarray:
+    return np.asarray(x, dtype=np.float64).view(np.uint64)
+
+
+def differences(st: State, core: M.MonitorCore) -> list[str]:
+    """The blocks where the C state differs from the Python core's arrays, bit for bit (empty: identical)."""
+    si, mem = core.si, core.dtc
+    pairs = {
+        "mon (int)": (_w(st.mi), u32view(si[M.SI_MON:M.SI_MON + M.NMI])),
+        "mon (float)": (_f64bits(np.frombuffer(bytes(st.mf), np.float64)), _f64bits(core.sd)),
+        "sup": (_w(st.sup), u32view(core.sup)), "ic": (_w(st.ic), u32view(core.ic)),
+        "m_st": (_w(st.m_st), u32view(core.m_st)), "m_ist": (_w(st.m_ist), u32view(core.m_ist)),
+        "l_sf": (_w(st.l_sf), u32view(core.l_sf)), "l_si": (_w(st.l_si), u32view(core.l_si)),
+        "dtc": (_w(st.dtc), u32view(np.concatenate([mem.d.ravel(), mem.g, mem.m.ravel()]))),
+        "learned": (_w(st.learned), u32view(core.learned)),
+        "lda_learned": (_w(st.lda_learned), u32view(core.lda_learned)),
+        "live f": (_w(st.lf), u32view(np.asarray(core.lf, dtype=np.float32))),
+        "live i": (_w(st.li), u32view(core.li)),
+    }  # fmt: skip
+    bad = [k for k, (a, b) in pairs.items() if not np.array_equal(a, b)]
+    o, out = st.out, core.out
+    idx = {"kind": M.O_KIND, "verdict": M.O_VERDICT, "tick": M.O_TICK, "model_bits": M.O_MODEL_BITS,
+           "lda_bits": M.O_LDA_BITS, "dec_bits": M.O_DEC_BITS, "valve": M.O_VALVE, "pressure": M.O_PRESSURE,
+           "valve_low": M.O_VALVE_LOW, "valve_suspended": M.O_VALVE_SUSP, "events": M.O_EVENTS}  # fmt: skip
+    bad += [f"out.{k}" for k, i in idx.items() if getattr(o, k) != int(out[i])]
+    bad += [f"out.{k}" for k, i in (("y1", M.O_Y1), ("y2", M.O_Y2), ("theta", M.O_THETA))
+            if _f64bits(getattr(o, k)) != _f64bits(out[i])]  # fmt: skip
+    return bad
