@@ -1,10 +1,11 @@
-"""Zero allocations per frame: numba NRT allocation statistics over n and 10 n frames of the jitted loop."""
+"""Zero allocations per frame: numba NRT allocation statistics over 0, n and 10 n frames of the jitted loops of the
+model-based detector and the fault estimator."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from idlemon.firmware.core import model_fdi
+from idlemon.firmware.core import fault_estimator, model_fdi
 from idlemon.simbench import plant
 from idlemon.simbench import scenarios as S
 from numba.core.runtime import _nrt_python, rtsys
@@ -15,28 +16,33 @@ def _allocs():
     return s.alloc + s.mi_alloc
 
 
+# (detector, first frame of the drive used): the estimator's window starts later in the drive, as it always has
+DETECTORS = [(model_fdi, 0), (fault_estimator, 3000)]
+
+
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
-def test_no_allocation_per_frame(dtype):
+@pytest.mark.parametrize("det,start", DETECTORS, ids=["model_fdi", "fault_estimator"])
+def test_no_allocation_per_frame(det, start, dtype):
     _nrt_python.memsys_enable_stats()
     try:
         b = plant.simulate_batch(S.named("fig3-faulty").table)
         n = 2000
-        sig = [np.ascontiguousarray(np.tile(a[0], 1)[: 10 * n], dtype=dtype) for a in (b.y1, b.y2, b.theta)]
+        sig = [np.ascontiguousarray(a[0, start:start + 10 * n], dtype=dtype) for a in (b.y1, b.y2, b.theta)]
         sig[0][500] = np.nan  # a rejected frame and a gap on the way
         ticks = np.arange(10 * n, dtype=np.int64)
         ticks[700:] += 2
         dec = np.empty(10 * n, np.int64)
-        cal = model_fdi.make_cal(dtype)
-        st, ist = model_fdi.make_state(dtype)
-        model_fdi.run_frames(st, ist, cal, *(a[:n] for a in sig), ticks[:n], dec[:n])  # compile
+        cal = det.make_cal(dtype)
+        st, ist = det.make_state(dtype)
+        det.run_frames(st, ist, cal, *(a[:n] for a in sig), ticks[:n], dec[:n])  # compile
         counts = []
         for m in (0, n, 10 * n):
-            model_fdi.reset(st, ist)
+            det.reset(st, ist)
             a0 = _allocs()
-            model_fdi.run_frames(st, ist, cal, *(a[:m] for a in sig), ticks[:m], dec[:m])
+            det.run_frames(st, ist, cal, *(a[:m] for a in sig), ticks[:m], dec[:m])
             counts.append(_allocs() - a0)
         # the same count for 0, n and 10 n frames: what there is comes from unboxing the call's arguments
         assert counts[0] == counts[1] == counts[2], counts
-        assert (dec[: 10 * n] & model_fdi.D_VALVE).any()  # the loop really ran the detectors
+        assert (dec[: 10 * n] & det.D_VALVE).any()  # the loop really ran the detector (the valve fault is in)
     finally:
         _nrt_python.memsys_disable_stats()
