@@ -1,19 +1,25 @@
 """Benchmark: OBD request -> answer latency of the monitor ECU under load, against a do-nothing responder.
 
 Set-up, all in this process: the monitor ECU (``MonitorEcu``, its OBD server on its own diagnostic receive path,
-holding P0507, P0106 and U0100 confirmed), a do-nothing responder (a bare listener on its own bus connection that
-answers every functional request frame at once with one canned frame on 0x7E9: the bus, the transport and the
-machine, without ISO-TP or a DTC memory), the tester (``ObdClient``) on a third connection, and a load:
+holding P0507, P0106 and U0100 confirmed), a do-nothing responder (a bare listener on its own bus connection,
+filtered to the functional request ID as the monitor's diagnostic path is, that answers every functional request
+frame at once with one canned frame on 0x7E9: the bus, the transport and the machine, without ISO-TP or a DTC
+memory), the tester (``ObdClient``) on a third connection filtered to the answer IDs (a scan tool's acceptance
+filter), and a load:
 
   sensors  EngineSensors frames at ``--rate`` Hz on deadlines (the default, 200 Hz as on the car);
   fast     the simulator ECU fast-forwarded (``idlemon ecu --fast``): healthy idle cycles as fast as the
-           monitor's receive queue takes them (the queue is bounded at 2000 frames, as a controller's
-           FIFO, so the monitor always has a backlog of sensor frames to work through);
+           monitor takes them: the simulator sends whenever the monitor's receive queue holds fewer than 2000
+           frames (a controller's FIFO), so the monitor always has a backlog of sensor frames to work through.
+           Only the simulator waits for that queue: the other nodes' frames are never held by it, as on a CAN
+           bus, where a receiver's full FIFO delays nobody's frames (on the virtual bus a bounded queue would
+           make every sender wait for the monitor's sensor thread);
   flood    the 200 Hz sensor stream plus two threads sending foreign frames (unknown and extended IDs, remote and
            error frames) as fast as the bus takes them.
 
-Transport ``virtual`` (python-can virtual bus) or ``hub`` (python-can-remote hub on 127.0.0.1, every party a
-websocket client, as across processes).
+Transport ``virtual`` (python-can virtual bus; filtered connections take only their frames into their queues:
+``bus_filter``) or ``hub`` (python-can-remote hub on 127.0.0.1, every party a websocket client, as across
+processes; the hub applies each client's filters before sending).
 
 Per request kind (03 with 3 DTCs = 2 frames + flow control; 01 0C = single frame; 09 02 = 3 frames; 03 physical)
 it prints the median, p99 and max of (a) request sent -> complete answer returned by the client, (b) request
@@ -84,7 +90,8 @@ class _FirstAnswer(can.Listener):
 
 class Responder(can.Listener):
     """Does nothing but answer: every single frame on the functional ID gets one canned frame on 0x7E9 at once.
-    It reads the whole bus through its notifier, like the monitor, so it waits for the same transport."""
+    It reads a connection filtered to the functional ID through its notifier, like the monitor's diagnostic
+    receive path, so it waits for the same transport."""
 
     def __init__(self, bus: can.BusABC, functional_id: int):
         self.bus = bus
@@ -96,6 +103,25 @@ class Responder(can.Listener):
             self.bus.send(can.Message(arbitration_id=RESPONDER_ID, is_extended_id=False,
                                       data=bytes((0x01, msg.data[1] + 0x40)) + b"\x55" * 6))  # fmt: skip
             self.answered += 1
+
+
+class _Backpressure:
+    """The simulator's bus in the fast load: ``send`` waits while the monitor's receive queue holds ``limit``
+    frames, as a sender on a virtual bus with a bounded queue would, without making the other nodes wait too.
+    ``recv`` is the bus's own (the simulator reads harness frames)."""
+
+    def __init__(self, bus: can.BusABC, watched, limit: int):
+        self.bus, self._q, self._limit = bus, watched, limit
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        q = self._q
+        with q.not_full:  # queue.Queue notifies not_full at every get, bounded or not
+            while len(q.queue) >= self._limit:
+                q.not_full.wait(0.05)
+        self.bus.send(msg, timeout)
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        return self.bus.recv(timeout)
 
 
 def _stream(bus: can.BusABC, rate: float, stop: threading.Event, sent: list) -> None:
@@ -153,6 +179,7 @@ def _fast_rows():
 
 
 def measure(requests: int = 300, rate: float = 200.0, transport: str = "virtual", load: str = "sensors") -> dict:
+    from idlemon.firmware.host.bus_filter import filter_on_delivery
     from idlemon.firmware.host.monitor_ecu import MonitorEcu, obd_bus_for
     from idlemon.simbench.robustness import confirmed_state
 
@@ -170,9 +197,14 @@ def measure(requests: int = 300, rate: float = 200.0, transport: str = "virtual"
         kwargs = dict(interface="virtual", channel=f"bench-obd-{time.monotonic_ns()}")
     ids = TABLE["frames"]
     functional_id = int(ids["obd_functional_id"].value)
-    mon_kwargs = dict(kwargs, rx_queue_size=MONITOR_QUEUE) if load == "fast" and transport == "virtual" else kwargs
-    mon_bus, tester_bus, responder_bus, sender_bus = (can.Bus(**mon_kwargs), can.Bus(**kwargs), can.Bus(**kwargs),
-                                                      can.Bus(**kwargs))  # fmt: skip
+
+    def only(*fids):  # a connection filtered to these IDs
+        flt = [{"can_id": f, "can_mask": 0x7FF, "extended": False} for f in fids]
+        return filter_on_delivery(can.Bus(**kwargs, can_filters=flt))
+
+    mon_bus, sender_bus = can.Bus(**kwargs), can.Bus(**kwargs)
+    tester_bus = only(int(ids["obd_response_id"].value), RESPONDER_ID)
+    responder_bus = only(functional_id)
     obd_bus = obd_bus_for(kwargs)
     flood_buses = [can.Bus(**kwargs) for _ in range(2)] if load == "flood" else []
     mon = MonitorEcu(mon_bus, clock="sim" if load == "fast" else "bus", obd_bus=obd_bus)
@@ -192,7 +224,8 @@ def measure(requests: int = 300, rate: float = 200.0, transport: str = "virtual"
         if load == "fast":
             from idlemon.simbench.ecu import SimulatorEcu
 
-            ecu = SimulatorEcu(sender_bus, _fast_rows(), realtime=False, truth=False, off_time_s=0.5).start()
+            paced = _Backpressure(sender_bus, mon_bus.queue, MONITOR_QUEUE) if transport == "virtual" else sender_bus
+            ecu = SimulatorEcu(paced, _fast_rows(), realtime=False, truth=False, off_time_s=0.5).start()
         else:
             threads.append(threading.Thread(target=_stream, args=(sender_bus, rate, stop, sent), daemon=True))
         for i, b in enumerate(flood_buses):

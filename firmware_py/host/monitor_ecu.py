@@ -114,14 +114,16 @@ def warm_up(core: MonitorCore) -> None:
 
 def obd_bus_for(config: dict, table=None) -> can.BusABC:
     """A second connection to the bus of ``config`` (``can.Bus`` keyword arguments), filtered to the OBD request
-    IDs: the monitor's diagnostic receive path. Raises what ``can.Bus`` raises (an interface that allows one
-    handle only: use the shared bus then)."""
+    IDs: the monitor's diagnostic receive path (on the virtual interface the filters keep the other frames out of
+    its queue, as a kernel or controller filter does: ``bus_filter``). Raises what ``can.Bus`` raises (an
+    interface that allows one handle only: use the shared bus then)."""
     from idlemon.firmware.core.calibration import TABLE
+    from idlemon.firmware.host.bus_filter import filter_on_delivery
 
     ids = (table or TABLE)["frames"]
     filters = [{"can_id": int(ids[k].value), "can_mask": 0x7FF, "extended": False}
                for k in ("obd_functional_id", "obd_request_id")]  # fmt: skip
-    return can.Bus(**{**config, "can_filters": filters})
+    return filter_on_delivery(can.Bus(**{**config, "can_filters": filters}))
 
 
 class _Rx(can.Listener):
