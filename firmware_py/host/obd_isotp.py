@@ -37,6 +37,7 @@ ISO 15765-2's receive rules say to ignore, by reason, never passed to can-isotp)
 
 from __future__ import annotations
 
+import collections
 import logging
 import threading
 import time
@@ -128,12 +129,14 @@ class FilteredStack(isotp.NotifierBasedCanStack):
     """
 
     def __init__(self, bus, notifier, *args, address: isotp.Address, functional: bool = False, on_frame=None,
-                 on_single_frame=None, **kwargs):  # fmt: skip
+                 on_single_frame=None, on_flow_control=None, **kwargs):  # fmt: skip
         self._rx_id = address.get_rx_arbitration_id()
         self._functional = functional
         self._on_frame = on_frame  # called for every frame this stack takes (the server notes diagnostic activity)
         # on_single_frame(payload) -> True when it served a single-frame request itself (the server's fast path)
         self._on_single_frame = on_single_frame
+        # on_flow_control(msg): the flow controls go there (to the stack that sends the answers), not to can-isotp
+        self._on_flow_control = on_flow_control
         self.ignored = dict.fromkeys(IGNORE_REASONS, 0)
         super().__init__(bus, notifier, *args, address=address, **kwargs)
 
@@ -150,7 +153,149 @@ class FilteredStack(isotp.NotifierBasedCanStack):
         if (self._on_single_frame is not None and data[0] >> 4 == 0 and self.rx_state == self.RxState.IDLE
                 and self._on_single_frame(bytes(data[1 : 1 + (data[0] & 0x0F)]))):  # fmt: skip
             return  # served at once (a single frame during a reception still goes to can-isotp: it aborts it)
+        if self._on_flow_control is not None and data[0] >> 4 == 3:
+            self._on_flow_control(msg)
+            return
         super()._on_message_received(msg)
+
+
+class DirectStack(isotp.TransportLayerLogic):
+    """can-isotp's ISO-TP state machine driven from the notifier's thread, without can-isotp's own threads.
+
+    ``NotifierBasedCanStack`` hands every frame from the notifier's thread to a relay thread and then to its main
+    thread, and every answer from the caller to that main thread: three waits for the interpreter lock per frame
+    exchange, each up to the switch interval (5 ms) on a host whose other threads are busy. Here the listener
+    (``on_message_received``, the notifier's thread) applies ``classic_rx_violation`` (counted in ``ignored``),
+    then feeds the frame to can-isotp's ``process()`` at once, so a flow control (to the tester) or the
+    consecutive frames it allows (from the tester) leave in the same thread, and ``send`` puts the first frame on
+    the bus before it returns. can-isotp builds and parses every frame and keeps every ISO-TP timer (its
+    documented use without threads: ``process()`` called by the owner). ``tick()`` is the owner's periodic call
+    for the timeouts (N_Bs, N_Cr) and for consecutive frames paced by an STmin; ``tick_delay()`` says when the
+    next one is due. All calls into the state machine hold ``_lock``.
+
+    Args:
+        bus: the python-can bus the frames are sent on.
+        address: the ``isotp.Address`` (rx/tx IDs).
+        params: can-isotp parameters (``isotp_params``).
+        functional: the stack receives on the functional ID (multi-frame PCI types are ignored there).
+        on_frame: called for every frame the stack takes (diagnostic activity).
+        on_single_frame: ``on_single_frame(payload) -> bool``: a single-frame request while no reception is open,
+            served by the owner in this thread when it returns True.
+        on_request: ``on_request(payload)`` for a payload can-isotp reassembled (multi-frame, or a single frame
+            that interrupted a reception), called in the thread that completed it, outside ``_lock``; without
+            it the payloads stay in can-isotp's receive queue (``recv``).
+        on_active: called when a transfer opens (the owner's ticker then calls ``tick``).
+        error_handler: can-isotp's error handler (ISO-TP faults are reported, never raised).
+    """
+
+    TICK_S = 0.005  # period of tick() while a transfer is open: the timeouts are noticed within 5 ms
+
+    def __init__(self, bus: can.BusABC, address: isotp.Address, params: dict, *, functional: bool = False,
+                 on_frame=None, on_single_frame=None, on_request=None, on_active=None, error_handler=None):  # fmt: skip
+        self.bus = bus
+        self._rx_id = address.get_rx_arbitration_id()
+        self._functional = functional
+        self._on_frame = on_frame
+        self._on_single_frame = on_single_frame
+        self._on_request = on_request
+        self._on_active = on_active
+        self._inbox: collections.deque = collections.deque()  # frames fed to the next process() call
+        self._lock = threading.Lock()
+        self.ignored = dict.fromkeys(IGNORE_REASONS, 0)
+        super().__init__(rxfn=self._rx, txfn=self._tx, address=address, error_handler=error_handler, params=params)
+
+    # -- can-isotp's I/O ------------------------------------------------------------------------------------
+    def _rx(self, timeout: float) -> isotp.CanMessage | None:  # never blocks: the frames are already here
+        return self._inbox.popleft() if self._inbox else None
+
+    def _tx(self, msg: isotp.CanMessage) -> None:
+        self.bus.send(can.Message(arbitration_id=msg.arbitration_id, data=msg.data, is_extended_id=msg.is_extended_id,
+                                  is_fd=msg.is_fd, bitrate_switch=msg.bitrate_switch))  # fmt: skip
+
+    def _run(self, raise_errors: bool = False) -> list[bytes]:
+        """One pass of can-isotp's state machine (caller holds ``_lock``); returns the payloads it completed
+        (taken from can-isotp's receive queue when there is an ``on_request`` to hand them to). A bus that refuses
+        a frame (``bus.send`` raising) ends the transfer on the way; the error is raised to the caller with
+        ``raise_errors``, else reported to the error handler (never raised into the notifier's thread, which would
+        end it)."""
+        done: list[bytes] = []
+        try:
+            self.process()
+        except Exception as exc:
+            self.stop_sending()
+            self.stop_receiving()
+            if raise_errors:
+                raise
+            if self.error_handler is not None:
+                self.error_handler(exc)
+        while self._on_request is not None:
+            req = self.recv(block=False)
+            if req is None:
+                return done
+            done.append(bytes(req))
+
+    def _deliver(self, done: list[bytes], was_active: bool) -> None:
+        if not was_active and self._on_active is not None and self.active():
+            self._on_active()
+        if self._on_request is not None:
+            for req in done:
+                self._on_request(req)
+
+    # -- the owner's interface ------------------------------------------------------------------------------
+    def active(self) -> bool:
+        """A transfer is open: a reception, or an answer not completely sent."""
+        return self.rx_state != self.RxState.IDLE or self.transmitting()
+
+    def on_message_received(self, msg: can.Message) -> None:
+        """The notifier's listener."""
+        if msg.arbitration_id != self._rx_id or msg.is_extended_id or msg.is_error_frame:
+            return
+        why = classic_rx_violation(bytes(msg.data), self._functional, msg.is_fd, msg.is_remote_frame)
+        if why is not None:
+            self.ignored[why] += 1
+            return
+        if self._on_frame is not None:
+            self._on_frame()
+        data = msg.data
+        if (self._on_single_frame is not None and data[0] >> 4 == 0 and self.rx_state == self.RxState.IDLE
+                and self._on_single_frame(bytes(data[1 : 1 + (data[0] & 0x0F)]))):  # fmt: skip
+            return  # served at once (a single frame during a reception still goes to can-isotp: it aborts it)
+        with self._lock:
+            was_active = self.active()
+            self._inbox.append(isotp.CanMessage(arbitration_id=msg.arbitration_id, data=bytes(data),
+                                                extended_id=False, is_fd=False))  # fmt: skip
+            done = self._run()
+        self._deliver(done, was_active)
+
+    def send_now(self, payload: bytes) -> bool:
+        """Send ``payload``: a single frame, or a first frame whose consecutive frames follow the tester's flow
+        control. A previous answer still pending (its flow control not come) is abandoned first: returns True then
+        (at most one answer is pending, so a request flood cannot queue answers without bound). Raises what
+        ``bus.send`` raises for the first frame."""
+        with self._lock:
+            abandoned = self.transmitting()
+            if abandoned:
+                self.stop_sending()
+                self.clear_tx_queue()
+            was_active = self.active()
+            self.send(payload)
+            done = self._run(raise_errors=True)  # the caller counts an answer that did not go out
+        self._deliver(done, was_active)
+        return abandoned
+
+    def tick(self) -> None:
+        """The periodic call while a transfer is open: timeouts, STmin-paced consecutive frames."""
+        with self._lock:
+            was_active = self.active()
+            done = self._run()
+        self._deliver(done, was_active)
+
+    def tick_delay(self) -> float | None:
+        """Seconds until ``tick`` is due, or None while no transfer is open."""
+        with self._lock:
+            if self.is_tx_transmitting_cf() and not self.is_rx_active():
+                return min(self.next_cf_delay() or 0.0, self.TICK_S)
+            return self.TICK_S if self.active() else None
 
 
 # One request of every kind the handler answers (J1979 and OBD on UDS), for warm_up
@@ -227,9 +372,11 @@ class ObdServer:
         self.last_error: Exception | None = None
         self.last_activity = -1.0  # time.monotonic() of the last diagnostic frame taken or answer sent
         self._stop = threading.Event()
+        self._wake = threading.Event()  # an answer went out as a first frame: the ticker starts calling the sender
         self._threads: list[threading.Thread] = []
-        self.physical: isotp.NotifierBasedCanStack | None = None
+        self.physical: isotp.NotifierBasedCanStack | None = None  # receives physical requests (multi-frame too)
         self.functional: isotp.NotifierBasedCanStack | None = None
+        self.sender: DirectStack | None = None  # sends every answer; takes the tester's flow controls
 
     # -- life cycle -----------------------------------------------------------------------------------------
     def start(self) -> None:
@@ -239,9 +386,11 @@ class ObdServer:
             lv = self.live_fn()  # the monitor's live arrays (their float type is what the kernel is compiled for)
         warm_up(self.cal, self.ucal, lv[0].dtype if isinstance(lv, tuple) else np.float64)
         addr = isotp.Address(isotp.AddressingMode.Normal_11bits, txid=self.tx_id, rxid=self.rx_id)
+        self.sender = DirectStack(self.bus, addr, self.params, on_active=self._wake.set, error_handler=self._on_error)
         self.physical = FilteredStack(self.bus, self.notifier, address=addr, error_handler=self._on_error,
                                       params=self.params, on_frame=self._note_activity,
-                                      on_single_frame=lambda req: self._serve_now(req, False))  # fmt: skip
+                                      on_single_frame=lambda req: self._serve_now(req, False),
+                                      on_flow_control=self.sender.on_message_received)  # fmt: skip
         faddr = isotp.Address(isotp.AddressingMode.Normal_11bits, txid=self.tx_id, rxid=self.functional_id)
         self.functional = FilteredStack(
             self.bus,
@@ -256,6 +405,9 @@ class ObdServer:
         self.physical.start()
         self.functional.start()
         self._stop.clear()
+        ticker = threading.Thread(target=self._tick, daemon=True, name="obd-server-ticker")
+        ticker.start()
+        self._threads.append(ticker)
         for stack, functional in ((self.physical, False), (self.functional, True)):
             t = threading.Thread(
                 target=self._serve,
@@ -268,6 +420,7 @@ class ObdServer:
 
     def stop(self) -> None:
         self._stop.set()
+        self._wake.set()
         for t in self._threads:
             t.join(timeout=2.0)
         self._threads = []
@@ -276,7 +429,7 @@ class ObdServer:
                 stack.stop()
                 for k, v in stack.ignored.items():
                     self._ignored_stopped[k] += v
-        self.functional = self.physical = None
+        self.functional = self.physical = self.sender = None
 
     def __enter__(self) -> ObdServer:
         self.start()
@@ -304,8 +457,8 @@ class ObdServer:
         is being sent. The monitor host yields the processor between sensor frames then (its priority path)."""
         if time.monotonic() - self.last_activity < window_s:
             return True
-        phys = self.physical
-        return phys is not None and phys.transmitting()
+        sender = self.sender
+        return sender is not None and sender.transmitting()
 
     def _on_error(self, error: Exception) -> None:
         self.errors += 1
@@ -355,24 +508,30 @@ class ObdServer:
             self.silent += 1
             return
         try:
-            phys = self.physical
-            if phys.transmitting():
-                # A new request before the tester took the previous answer (e.g. it never sent the flow control
-                # of a multi-frame answer): that answer is abandoned, the newest request wins. So at most one
-                # answer is ever pending and a request flood cannot queue answers without bound.
-                phys.stop_sending()
-                phys.clear_tx_queue()
+            # A new request before the tester took the previous answer (e.g. it never sent the flow control of a
+            # multi-frame answer) abandons that answer: the newest request wins, at most one answer is pending,
+            # and a request flood cannot queue answers without bound.
+            sender = self.sender
+            if sender is None:  # stopped meanwhile
+                return
+            if sender.send_now(ans):
                 self.abandoned += 1
-            if len(ans) <= 7:  # a single frame: straight onto the bus, padded as can-isotp pads
-                pad = bytes((self.params["tx_padding"],)) * (7 - len(ans))
-                self.bus.send(can.Message(arbitration_id=self.tx_id, is_extended_id=False,
-                                          data=bytes((len(ans),)) + ans + pad))  # fmt: skip
-            else:
-                phys.send(ans)
             self.answers += 1
             self.last_activity = time.monotonic()
         except Exception as exc:
             self._on_error(exc)
+
+    def _tick(self) -> None:
+        """The ticker thread: while an answer is being sent, calls the sender for can-isotp's flow control timeout
+        (N_Bs) and consecutive frames paced by the tester's STmin; otherwise it sleeps until an answer starts."""
+        while not self._stop.is_set():
+            self._wake.clear()
+            sender = self.sender
+            due = None
+            if sender is not None:
+                sender.tick()
+                due = sender.tick_delay()
+            self._wake.wait(0.5 if due is None else due)
 
     def _serve(self, stack: isotp.NotifierBasedCanStack, functional: bool) -> None:
         """Requests can-isotp reassembled (multi-frame ones, and single frames that ended a reception)."""

@@ -1,7 +1,8 @@
 """OBD-II tester: ISO-TP requests on 0x7DF (functional) / 0x7E0 (physical), answers on 0x7E8; decoders.
 
-``ObdClient(bus, notifier)`` owns one can-isotp ``NotifierBasedCanStack`` (tx 0x7E0, rx 0x7E8): it receives
-every answer and sends the flow control of multi-frame answers to 0x7E0. A functional request is a single
+``ObdClient(bus, notifier)`` owns one ISO-TP stack (tx 0x7E0, rx 0x7E8; can-isotp's state machine driven from
+the notifier's thread, ``obd_isotp.DirectStack``): it receives every answer and sends the flow control of
+multi-frame answers to 0x7E0 from the thread that received the first frame. A functional request is a single
 frame, sent directly on 0x7DF (padded to 8 bytes). ``request`` waits for the answer, follows NRC 0x78
 (response pending, up to 5 s) and returns None on timeout (the caller prints NO DATA).
 
@@ -18,7 +19,7 @@ import isotp
 from idlemon.firmware.core import dtc, obd_service
 from idlemon.firmware.core.calibration import TABLE
 from idlemon.firmware.host import obd_isotp
-from idlemon.firmware.host.obd_isotp import FilteredStack
+from idlemon.firmware.host.obd_isotp import DirectStack
 
 NRC_NAMES = {
     0x10: "general reject",
@@ -83,11 +84,15 @@ class ObdClient:
         params = obd_isotp.isotp_params(table)
         self.errors: list[Exception] = []
         # only the answer ID is queued: a tester on a busy bus (fast-forwarded runs) must not wade through frames
-        self.stack = FilteredStack(bus, notifier, address=addr, params=params, error_handler=self.errors.append)
-        self.stack.start()
+        self.notifier = notifier
+        self.stack = DirectStack(bus, addr, params, error_handler=self.errors.append)
+        notifier.add_listener(self.stack.on_message_received)
 
     def close(self) -> None:
-        self.stack.stop()
+        try:
+            self.notifier.remove_listener(self.stack.on_message_received)
+        except ValueError:  # the notifier was stopped and its listeners dropped already
+            pass
 
     def __enter__(self) -> ObdClient:
         return self
@@ -106,7 +111,7 @@ class ObdClient:
             fid = self.functional_id if functional else self.tx_id
             self.bus.send(can.Message(arbitration_id=fid, data=payload, is_extended_id=False))
         else:
-            self.stack.send(data)
+            self.stack.send_now(data)  # the first frame now, the consecutive frames when the flow control comes
 
     def request(self, data: bytes, functional: bool = True, timeout: float | None = None) -> bytes | None:
         """Send one request, return the answer bytes (None on timeout). Raises ObdError on 7F."""
@@ -117,9 +122,11 @@ class ObdClient:
             left = deadline - time.monotonic()
             if left <= 0:
                 return None
-            ans = self.stack.recv(block=True, timeout=left)
+            self.stack.tick()  # ISO-TP timeouts of a transfer still open (this thread is the stack's ticker)
+            due = self.stack.tick_delay()
+            ans = self.stack.recv(block=True, timeout=left if due is None else min(left, due))
             if ans is None:
-                return None
+                continue
             ans = bytes(ans)
             if len(ans) >= 3 and ans[0] == 0x7F and ans[1] == data[0]:
                 if ans[2] == 0x78:
