@@ -197,7 +197,7 @@ def test_request_flood_without_flow_control_stays_bounded_and_serving(server):
     for _ in range(500):
         t.send(sf(b"\x09\x02"))  # every answer is multi-frame; this tester never sends a flow control
     time.sleep(0.5)
-    assert mon.obd.physical.tx_queue.qsize() <= 1  # one pending answer at most, not one per flooded request
+    assert mon.obd.sender.tx_queue.qsize() <= 1  # one pending answer at most, not one per flooded request
     assert mon.obd.abandoned >= 400
     _serving(t)  # within the 3 s deadline: before the fix it waited one 1 s flow-control timeout per request
 
@@ -229,4 +229,4 @@ def test_memory_bounded_under_repeated_abuse(server):
     finally:
         tracemalloc.stop()
     assert grown < 1_000_000, f"{grown} bytes kept after 300 abusive rounds"
-    assert mon.obd.physical.rx_queue.qsize() == 0 and mon.obd.physical.tx_queue.qsize() <= 1
+    assert mon.obd.physical.rx_queue.qsize() == 0 and mon.obd.sender.tx_queue.qsize() <= 1
