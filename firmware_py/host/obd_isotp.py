@@ -1,19 +1,26 @@
 """Host layer: the OBD-II ISO-TP server of the monitor ECU (can-isotp on a python-can bus).
 
-Two ISO-TP stacks on the host's bus and ``can.Notifier`` (``NotifierBasedCanStack``: they read through the
-notifier and never call ``bus.recv``, so the monitor's own listener keeps receiving sensor frames):
+Three ISO-TP stacks on the host's bus and ``can.Notifier`` (they read through the notifier and never call
+``bus.recv``, so the monitor's own listener keeps receiving sensor frames):
 
-- functional: receive-only (listen mode) on 0x7DF (IDs from the "frames" calibrations); a functional request
-  is always a single frame;
-- physical: rx 0x7E0, tx 0x7E8; it sends every answer (also to functional requests) and the flow control
-  for physical multi-frame requests; frames padded to 8 bytes with 0x55; STmin/block size from the "obd"
-  calibrations.
+- functional (``FilteredStack``, a ``NotifierBasedCanStack``): receive-only (listen mode) on 0x7DF (IDs from the
+  "frames" calibrations); a functional request is always a single frame;
+- physical (``FilteredStack``): rx 0x7E0; it reassembles physical multi-frame requests and sends their flow
+  control; the tester's flow controls it hands to the sender;
+- sender (``DirectStack``: can-isotp's state machine without threads): tx 0x7E8, every answer (also to functional
+  requests); its first or single frame leaves in the thread that has the answer, its consecutive frames in the
+  notifier's thread that received the flow control, so no frame of an answer waits for a hand-over to another
+  thread (each a wait for the interpreter lock on a loaded host). Frames padded to 8 bytes with 0x55; STmin/block
+  size from the "obd" calibrations.
 
-Each stack has one worker thread blocking on its receive queue; both call the portable diagnostic dispatcher
-(``uds_service.handle_k``: J1979 services via ``obd_service``, OBD on UDS itself) under ``lock``, the lock the
-monitor host also holds while it calls ``dtc.report`` and the cycle functions, so a request always sees a
-consistent memory. The server owns the kernel's buffers (request, answer, live values: preallocated once, used
-under ``lock``) and its calibration arrays (built once); a request costs the kernel no allocation.
+A single-frame request is served in the notifier's thread that received it; a reassembled one by a worker thread
+per receiving stack. Both call the portable diagnostic dispatcher (``uds_service.handle_k``: J1979 services via
+``obd_service``, OBD on UDS itself) under ``lock``, the lock the monitor host also holds while it calls
+``dtc.report`` and the cycle functions, so a request always sees a consistent memory. A ticker thread calls the
+sender while an answer is pending (STmin-paced consecutive frames; an answer whose flow control never comes).
+The sender judges N_Bs on the frames' bus times (``DirectStack._late``), not on when its thread gets to them.
+The server owns the kernel's buffers (request, answer, live values: preallocated once, used under ``lock``) and
+its calibration arrays (built once); a request costs the kernel no allocation.
 
 Use from the monitor host::
 
@@ -125,7 +132,8 @@ class FilteredStack(isotp.NotifierBasedCanStack):
     sensor frames per second (20,000 in fast-forwarded runs) that is most of the monitor's cost. Frames of other
     IDs can never concern this stack, so they are dropped here, before the queue. Frames of its own ID that the
     standard says to ignore (``classic_rx_violation``) are dropped too and counted in ``ignored`` by reason:
-    can-isotp would take a classic frame ``00 01 04 ..`` for a CAN FD escape and execute service 04.
+    can-isotp would take a classic frame ``00 01 04 ..`` for a CAN FD escape and execute service 04. With
+    ``on_flow_control`` the flow controls go there (to the stack that sends the answers) instead of to can-isotp.
     """
 
     def __init__(self, bus, notifier, *args, address: isotp.Address, functional: bool = False, on_frame=None,
@@ -202,6 +210,14 @@ class DirectStack(isotp.TransportLayerLogic):
         self._inbox: collections.deque = collections.deque()  # frames fed to the next process() call
         self._lock = threading.Lock()
         self.ignored = dict.fromkeys(IGNORE_REASONS, 0)
+        # N_Bs / N_Cr are judged on the frames' bus times (``_late``); can-isotp's own timers, which it reads when
+        # it processes a frame, are kept at ISO 15765-2's 1000 ms, for a transfer whose next frame never comes
+        self.n_bs_s = params.get("rx_flowcontrol_timeout", 1000) / 1000.0
+        self.n_cr_s = params.get("rx_consecutive_frame_timeout", 1000) / 1000.0
+        params = dict(params, rx_flowcontrol_timeout=max(1000, int(1000 * self.n_bs_s)),
+                      rx_consecutive_frame_timeout=max(1000, int(1000 * self.n_cr_s)))  # fmt: skip
+        self._t_tx: float | None = None  # bus time of the last frame this stack sent
+        self._t_rx: float | None = None  # bus time of the last first or consecutive frame it received
         super().__init__(rxfn=self._rx, txfn=self._tx, address=address, error_handler=error_handler, params=params)
 
     # -- can-isotp's I/O ------------------------------------------------------------------------------------
@@ -209,6 +225,7 @@ class DirectStack(isotp.TransportLayerLogic):
         return self._inbox.popleft() if self._inbox else None
 
     def _tx(self, msg: isotp.CanMessage) -> None:
+        self._t_tx = time.time()  # the clock python-can's virtual bus and SocketCAN stamp frames with
         self.bus.send(can.Message(arbitration_id=msg.arbitration_id, data=msg.data, is_extended_id=msg.is_extended_id,
                                   is_fd=msg.is_fd, bitrate_switch=msg.bitrate_switch))  # fmt: skip
 
@@ -241,6 +258,38 @@ class DirectStack(isotp.TransportLayerLogic):
             for req in done:
                 self._on_request(req)
 
+    @staticmethod
+    def _bus_time(msg: can.Message) -> float:
+        """The frame's bus time: its timestamp when it is on this host's wall clock (python-can's virtual bus,
+        SocketCAN, the python-can-remote hub), else (an interface with a clock of its own) its arrival here."""
+        now = time.time()
+        return msg.timestamp if now - 10.0 < msg.timestamp <= now + 1.0 else now
+
+    def _late(self, pci: int, t: float) -> isotp.errors.IsoTpError | None:
+        """ISO 15765-4's timeouts on bus times (caller holds ``_lock``): a flow control more than N_Bs after this
+        stack's last frame, a consecutive frame more than N_Cr after the frame before it (the last one received,
+        or the flow control sent). The transfer is ended and the error returned; None for a frame in time.
+
+        can-isotp reads its timers when it processes a frame: a frame that came in time but was processed late (the
+        process descheduled, the receiving thread waiting for the interpreter lock) would end the transfer, and a
+        complete answer would be lost although every frame was in time."""
+        if pci == 3 and self.tx_state == self.TxState.WAIT_FC and self._t_tx is not None:
+            if t - self._t_tx > self.n_bs_s:
+                self.stop_sending()
+                gap = 1e3 * (t - self._t_tx)
+                return isotp.errors.FlowControlTimeoutError(
+                    f"flow control {gap:.0f} ms after the last frame (N_Bs {1e3 * self.n_bs_s:.0f} ms)"
+                )
+        elif pci == 2 and self.rx_state == self.RxState.WAIT_CF:
+            ref = max(self._t_tx or 0.0, self._t_rx or 0.0)
+            if t - ref > self.n_cr_s:
+                self.stop_receiving()
+                gap = 1e3 * (t - ref)
+                return isotp.errors.ConsecutiveFrameTimeoutError(
+                    f"consecutive frame {gap:.0f} ms after the frame before (N_Cr {1e3 * self.n_cr_s:.0f} ms)"
+                )
+        return None
+
     # -- the owner's interface ------------------------------------------------------------------------------
     def active(self) -> bool:
         """A transfer is open: a reception, or an answer not completely sent."""
@@ -260,11 +309,21 @@ class DirectStack(isotp.TransportLayerLogic):
         if (self._on_single_frame is not None and data[0] >> 4 == 0 and self.rx_state == self.RxState.IDLE
                 and self._on_single_frame(bytes(data[1 : 1 + (data[0] & 0x0F)]))):  # fmt: skip
             return  # served at once (a single frame during a reception still goes to can-isotp: it aborts it)
+        pci = data[0] >> 4
         with self._lock:
-            was_active = self.active()
-            self._inbox.append(isotp.CanMessage(arbitration_id=msg.arbitration_id, data=bytes(data),
-                                                extended_id=False, is_fd=False))  # fmt: skip
-            done = self._run()
+            t = self._bus_time(msg)
+            late = self._late(pci, t)
+            if late is None:
+                if pci in (1, 2):
+                    self._t_rx = t
+                was_active = self.active()
+                self._inbox.append(isotp.CanMessage(arbitration_id=msg.arbitration_id, data=bytes(data),
+                                                    extended_id=False, is_fd=False))  # fmt: skip
+                done = self._run()
+        if late is not None:
+            if self.error_handler is not None:
+                self.error_handler(late)
+            return  # the late frame is not processed: the transfer it belonged to has ended
         self._deliver(done, was_active)
 
     def send_now(self, payload: bytes) -> bool:
