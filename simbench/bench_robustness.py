@@ -326,7 +326,7 @@ def _isotp_phase(n: int, seed: int, out: dict) -> None:
                 out["tried"]["isotp_checks"] = out["tried"].get("isotp_checks", 0) + 1
         out["isotp_server"] = {"requests": mon.obd.requests, "answers": mon.obd.answers, "silent": mon.obd.silent,
                                "abandoned": getattr(mon.obd, "abandoned", None), "isotp_errors": mon.obd.errors,
-                               "tx_queue_end": mon.obd.physical.tx_queue.qsize(),
+                               "tx_queue_end": mon.obd.sender.tx_queue.qsize(),
                                "threads_alive": all(t.is_alive() for t in mon.obd._threads)}  # fmt: skip
         if not out["isotp_server"]["threads_alive"]:
             out["crashes"] += 1
