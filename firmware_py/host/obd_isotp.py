@@ -581,8 +581,9 @@ class ObdServer:
             self._on_error(exc)
 
     def _tick(self) -> None:
-        """The ticker thread: while an answer is being sent, calls the sender for can-isotp's flow control timeout
-        (N_Bs) and consecutive frames paced by the tester's STmin; otherwise it sleeps until an answer starts."""
+        """The ticker thread: while an answer is being sent, calls the sender for consecutive frames paced by the
+        tester's STmin and can-isotp's own timeout of a flow control that never comes (a late one is refused on its
+        bus time when it arrives); otherwise it sleeps until an answer starts."""
         while not self._stop.is_set():
             self._wake.clear()
             sender = self.sender
