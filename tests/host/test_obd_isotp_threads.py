@@ -39,6 +39,9 @@ class Timed(can.Listener):
 def rig(request):
     kwargs = dict(interface="virtual", channel=f"obd-threads-{request.node.name}")
     ecu, sniff, bus = Ecu(kwargs, three_confirmed()), Timed(kwargs), can.Bus(**kwargs)
+    # these tests send the flow control after watching the sniffer: on a loaded machine that can take longer than
+    # N_Bs (75 ms, tested on its own in test_obd_isotp_timing / test_obd_isotp_bus_time)
+    ecu.server.sender.n_bs_s = 1.0
     sent_from = []  # (thread name, "ID DATA", perf_counter) of every frame the server sends, as it sends it
     real_send = ecu.bus.send
     refuse = []  # frames (their first bytes, "7E8 21 ...") the bus refuses, as a driver with a full queue does
