@@ -177,9 +177,10 @@ class DirectStack(isotp.TransportLayerLogic):
     then feeds the frame to can-isotp's ``process()`` at once, so a flow control (to the tester) or the
     consecutive frames it allows (from the tester) leave in the same thread, and ``send`` puts the first frame on
     the bus before it returns. can-isotp builds and parses every frame and keeps every ISO-TP timer (its
-    documented use without threads: ``process()`` called by the owner). ``tick()`` is the owner's periodic call
-    for the timeouts (N_Bs, N_Cr) and for consecutive frames paced by an STmin; ``tick_delay()`` says when the
-    next one is due. All calls into the state machine hold ``_lock``.
+    documented use without threads: ``process()`` called by the owner). A flow control or consecutive frame is
+    judged against N_Bs / N_Cr on its bus time when it arrives (``_late``). ``tick()`` is the owner's periodic
+    call for can-isotp's own timeouts (a frame that never comes) and for consecutive frames paced by an STmin;
+    ``tick_delay()`` says when the next one is due. All calls into the state machine hold ``_lock``.
 
     Args:
         bus: the python-can bus the frames are sent on.
