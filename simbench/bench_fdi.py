@@ -35,7 +35,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--core", choices=("python", "fixed"), default="python",
                    help="python: the float cores (default); fixed: also rate the fixed-point core (integer only, "
                         "from the raw CAN signals) beside the float32 core on the same quantised test runs, at the "
-                        "float reference's thresholds (model method only)")  # fmt: skip
+                        "float reference's thresholds (model and lda methods; with --method all, the estimator has no "
+                        "fixed-point core)")  # fmt: skip
     p.add_argument("--n-healthy", type=int, default=0, metavar="N",
                    help="with --core fixed: also run N healthy runs (the test distribution without faults) through "
                         "both cores and count the false alarms of either (default 0)")  # fmt: skip
@@ -177,29 +178,26 @@ def evaluate(method, val: np.ndarray, test: np.ndarray, n_fit: int, chunk: int, 
 
 def fixed_report(method, res: dict, test: np.ndarray, n_healthy: int, seed: int, chunk: int,
                  progress: bool = True) -> dict:  # fmt: skip
-    """The fixed-point core beside the float32 core on the quantised test runs (and n_healthy healthy runs), at
-    the float reference's thresholds."""
-    from idlemon.firmware.core import model_fdi
-    from idlemon.firmware.core.fixed import model_fdi_q as MQ
+    """The method's fixed-point core beside its float32 core on the quantised test runs (and n_healthy healthy
+    runs), at the float reference's thresholds (simbench/fdi_fixed.py)."""
     from idlemon.simbench import fdi_fixed
 
     thresholds = {f: res["faults"][f]["threshold"] for f in E.FAULTS}
-    m32 = type(method)(np.float32)
-    m32.fits = method.fits
-    qc = MQ.make_cal(method.cal(thresholds))
+    fx = fdi_fixed.FIXED[method.name](method, thresholds)
     t0 = time.perf_counter()
-    out: dict = {"note": "both cores on the same frames quantised to the bus's raw integers"}
+    out: dict = {"note": "both cores on the same frames quantised to the bus's raw integers",
+                 "frame_samples": fx.frame}  # fmt: skip
     for label, table in (("test", test), ("healthy", fdi_fixed.healthy_set(seed, n_healthy) if n_healthy else None)):
         if table is None:
             continue
-        bar = _bar(len(table), f"fixed vs float32: {label}", not progress)
-        pairs = [fdi_fixed.compare_chunk(c, m32, thresholds, qc) for c in _chunks(table, chunk, bar)]
+        bar = _bar(len(table), f"{method.name} fixed vs float32: {label}", not progress)
+        pairs = [fx.first_alarms(c) for c in _chunks(table, chunk, bar)]
         if bar is not None:
             bar.close()
         f32 = np.concatenate([a for a, _ in pairs])
         fq = np.concatenate([b for _, b in pairs])
         on = E.onset_frames(table, P.T_KEEP_S)
-        r = {"n_runs": len(table), "agreement": fdi_fixed.agreement(f32, fq, on)}
+        r = {"n_runs": len(table), "agreement": fdi_fixed.agreement(f32, fq, on, fx.frame)}
         if label == "test":
             r["float32"] = {f: E.rates(f32[:, j], on[:, j], on[:, 1 - j]) for j, f in enumerate(E.FAULTS)}
             r["fixed"] = {f: E.rates(fq[:, j], on[:, j], on[:, 1 - j]) for j, f in enumerate(E.FAULTS)}
@@ -209,10 +207,29 @@ def fixed_report(method, res: dict, test: np.ndarray, n_healthy: int, seed: int,
                                  for j, f in enumerate(E.FAULTS)}  # fmt: skip
         out[label] = r
     out["seconds"] = time.perf_counter() - t0
-    out["step_ns_per_frame"] = fixed_step_ns_per_frame()
-    out["state_bytes"] = 4 * (MQ.NQ + model_fdi.NI)
-    out["calibration_bytes"] = 4 * MQ.NQC
+    out["step_ns_per_frame"] = (fixed_step_ns_per_frame() if method.name == "model"
+                                else fixed_lda_step_ns_per_frame(fx.qc))  # fmt: skip
+    out["state_bytes"] = fx.state_bytes
+    out["calibration_bytes"] = fx.calibration_bytes
     return out
+
+
+def fixed_lda_step_ns_per_frame(qc: np.ndarray, repeat: int = 20) -> float:
+    """Time of the fixed-point LDA step (raw input check included) in its jitted single-run loop, ns per frame."""
+    from idlemon.firmware.core.fixed import lda_q as LQ
+    from idlemon.firmware.core.fixed import model_fdi_q as MQ
+    from idlemon.simbench.eval_lda import TICK0
+
+    b = plant.simulate_batch(S.named("fig3-faulty").table)
+    r1, r2, r3 = (np.ascontiguousarray(a[0]) for a in MQ.raw_inputs(b.y1, b.y2, b.theta))
+    qf, si, ist = LQ.new_state()
+    LQ.run_one(qc, r1, r2, r3, TICK0, qf, si, ist)
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        LQ.run_one(qc, r1, r2, r3, TICK0, qf, si, ist)
+        times.append(time.perf_counter() - t)
+    return 1e9 * float(np.median(times)) / r1.size
 
 
 def fixed_step_ns_per_frame(n_frames: int = 23600, repeat: int = 20) -> float:
@@ -235,8 +252,11 @@ def fixed_step_ns_per_frame(n_frames: int = 23600, repeat: int = 20) -> float:
     return 1e9 * float(np.median(times)) / r1.size
 
 
-def _fixed_table(fx: dict) -> str:
-    lines = ["fixed-point core beside the float32 core (" + fx["note"] + "; the float reference's thresholds)"]
+def _fixed_table(fx: dict, method: str = "model") -> str:
+    fr = fx.get("frame_samples", 1)
+    per = "" if fr == 1 else f"; one frame = {fr} samples, the detector's decision period"
+    lines = [f"method {method}: fixed-point core beside the float32 core (" + fx["note"]
+             + f"; the float reference's thresholds{per})"]  # fmt: skip
     t = fx["test"]
     lines.append(f"{'fault':<9} {'core':<8} {'false alarm':>11} {'detection':>9} {'missed':>7} {'late':>6} "
                  f"{'delay med/p95 s':>16}  {'runs FA/det':>11}")  # fmt: skip
@@ -415,8 +435,9 @@ def run(args) -> int:
     n_fit = 250 if args.n_fit is None else args.n_fit
     if n_fit < 1:
         raise ConfigError("n-fit", f"must be >= 1, got {n_fit}")
-    if args.core == "fixed" and args.method != "model":
-        raise ConfigError("core", "the fixed-point core exists for the model-based detector only (--method model)")
+    if args.core == "fixed" and args.method == "estimator":
+        raise ConfigError("core", "the fixed-point cores exist for the model-based and the data-driven detectors "
+                          "(--method model, lda or all), not the estimator")  # fmt: skip
     if args.n_healthy < 0 or (args.n_healthy and args.core != "fixed"):
         raise ConfigError("n-healthy", "must be >= 0 and goes with --core fixed")
     t_all = time.perf_counter()
@@ -448,7 +469,7 @@ def run(args) -> int:
         if hasattr(m, "magnitudes"):  # the estimates 10 s after onset against the true sizes, test set
             th = {f: results[name]["faults"][f]["threshold"] for f in E.FAULTS}
             results[name]["magnitudes"] = _magnitudes(m, th, test, args.chunk)
-        if args.core == "fixed":
+        if args.core == "fixed" and name in ("model", "lda"):
             results[name]["fixed"] = fixed_report(m, results[name], test, args.n_healthy, args.seed, args.chunk,
                                                   not args.no_progress)  # fmt: skip
         if pop_sc is not None:
@@ -482,7 +503,7 @@ def run(args) -> int:
         for name in names:
             print(_table(results[name], E.PAPER.get(name, {})))
             if "fixed" in results[name]:
-                print(_fixed_table(results[name]["fixed"]))
+                print(_fixed_table(results[name]["fixed"], name))
             if "population" in results[name]:
                 print(_population_table(results[name]["population"], name))
             if results[name].get("step_ns_per_frame"):

@@ -1,6 +1,8 @@
-"""The fixed-point model-based detector (firmware_py.core.fixed) beside the float32 core on the same runs.
+"""The fixed-point detectors (firmware_py.core.fixed) beside the float32 cores on the same runs.
 
-Both cores see the same frames: the plant's signals quantised to the bus's raw integers (0.01 kPa, 0.25 rpm,
+``FixedModel`` (the model-based detector) and ``FixedLda`` (the data-driven one) prepare both cores from the
+float reference's tuned thresholds and return, per chunk, the first alarms of the float32 core and of the fixed
+one. Both cores see the same frames: the plant's signals quantised to the bus's raw integers (0.01 kPa, 0.25 rpm,
 0.001 %, round half up, saturated to the DBC ranges); the fixed-point core takes the raw integers, the float32
 core their engineering values (raw x resolution, in float32). Thresholds and fitted normals are the float
 reference's (the paper protocol's validation ROC); only the test runs and a healthy set are rated here.
@@ -10,9 +12,11 @@ from __future__ import annotations
 
 import numba as nb
 import numpy as np
-from idlemon.firmware.core import model_fdi
+from idlemon.firmware.core import input_check as IC
+from idlemon.firmware.core import lda_detector, model_fdi
 from idlemon.firmware.core.fixed import model_fdi_q as MQ
 from idlemon.simbench import fdi_eval as E
+from idlemon.simbench import params as P
 from idlemon.simbench import scenarios as S
 
 
@@ -60,8 +64,10 @@ def healthy_set(seed: int, n_runs: int) -> np.ndarray:
     return tab
 
 
-def agreement(f32: np.ndarray, fq: np.ndarray, onset: np.ndarray) -> dict:
-    """Per fault: runs with the same alarm / no alarm, delay differences of runs both detected."""
+def agreement(f32: np.ndarray, fq: np.ndarray, onset: np.ndarray, frame: int = 1) -> dict:
+    """Per fault: runs with the same alarm / no alarm, delay differences of runs both detected; ``frame`` is the
+    detector's decision period in samples (1 for the model-based detector, the half-frame for the LDA detector:
+    "within one frame" is |difference| <= frame samples)."""
     out = {}
     for j, f in enumerate(E.FAULTS):
         a, b = f32[:, j], fq[:, j]
@@ -71,8 +77,60 @@ def agreement(f32: np.ndarray, fq: np.ndarray, onset: np.ndarray) -> dict:
         dd = np.abs(a - b)[det]
         out[f] = {"n_runs": int(a.size), "only_float32": int(((a >= 0) & (b < 0)).sum()),
                   "only_fixed": int(((a < 0) & (b >= 0)).sum()), "both": int(both.sum()),
-                  "max_frame_difference": int(d.max(initial=0)),
+                  "max_frame_difference": int(d.max(initial=0)) // frame,
                   "n_detected_both": int(det.sum()),
-                  "delay_within_1_frame_pct": float(100.0 * (dd <= 1).mean()) if dd.size else None,
+                  "frame_samples": frame,
+                  "delay_within_1_frame_pct": float(100.0 * (dd <= frame).mean()) if dd.size else None,
                   "delay_identical_pct": float(100.0 * (dd == 0).mean()) if dd.size else None}  # fmt: skip
     return out
+
+
+class FixedModel:
+    """The model-based detector: float32 core (ModelMethod(float32)) beside model_fdi_q."""
+
+    name = "model"
+    frame = 1
+
+    def __init__(self, method, thresholds: dict):
+        self.m32 = type(method)(np.float32)
+        self.m32.fits = method.fits
+        self.thresholds = thresholds
+        self.qc = MQ.make_cal(method.cal(thresholds))
+        self.state_bytes = 4 * (MQ.NQ + model_fdi.NI)
+        self.calibration_bytes = 4 * MQ.NQC
+
+    def first_alarms(self, chunk: E.Chunk):
+        return compare_chunk(chunk, self.m32, self.thresholds, self.qc)
+
+
+class FixedLda:
+    """The data-driven detector: lda_detector in float32 beside lda_q, both through the input check."""
+
+    name = "lda"
+
+    def __init__(self, method, thresholds: dict):
+        from idlemon.firmware.core.fixed import lda_q as LQ
+        from idlemon.simbench.fdi_lda import snap
+
+        hv, hp = snap(thresholds["valve"]), snap(thresholds["pressure"])
+        self.cal32 = method.cal_array(hv, hp, dtype=np.float32)
+        self.qc = LQ.make_cal(method.cal_array(hv, hp, dtype=np.float64))
+        self.frame = int(self.qc[LQ.K_HALF])
+        self.state_bytes = 4 * (LQ.NQL + lda_detector.NI + IC.NI)
+        self.calibration_bytes = 4 * LQ.NQLC
+
+    def first_alarms(self, chunk: E.Chunk):
+        from idlemon.firmware.core.fixed import lda_q as LQ
+        from idlemon.simbench import eval_lda as EL
+
+        (r1, r2, r3), q = quantised(chunk)
+        tick0 = int(round(chunk.t[0] / P.TS))
+        a32, _ = EL.sample_alarms(self.cal32, q.y1, q.y2, q.theta, tick0)
+        aq = np.empty_like(a32)
+        LQ.run_batch(self.qc, r1, r2, r3, tick0, aq)
+        f32 = np.where(a32[:, :2] >= 0, a32[:, :2] - tick0, -1)
+        fq = np.where(aq[:, :2] >= 0, aq[:, :2] - tick0, -1)
+        return f32, fq
+
+
+FIXED = {"model": FixedModel, "lda": FixedLda}

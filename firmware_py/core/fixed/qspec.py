@@ -250,3 +250,153 @@ def markdown_coefficients(cal=None) -> str:
         rows.append(f"| `{k}` ({c.doc}) | {c.fin.name} -> {c.fout.name} | {_num(c.cmax)} {c.unit} | {c.shift} | "
                     f"{c.lsb():.3g} | {v:.6g} | {m} | {err:.1e} |")  # fmt: skip
     return "\n".join(rows)
+
+
+# =============================================================================================== data-driven detector
+# The LDA detector (lda_detector) in fixed point (lda_q). Its sums are exact integers: sample minus an integer
+# centre, in the raw signal's LSBs; the frame means carry 12 more bits; the projection, the reference, the LLRs
+# and the three CUSUMs share one format Z (the float core's z units, Q11.20).
+HS_P = _fmt("HS_P", 0.01, "kPa", "0.01", "LDA half-frame sums of y1_raw - x0p_raw (exact)")
+HS_U = _fmt("HS_U", 0.001, "%", "0.001", "LDA half-frame sums of th_raw - x0t_raw (exact)")
+HS_N = _fmt("HS_N", 0.25, "rpm", "0.25", "LDA half-frame sums of y2_raw - n_set_raw (exact)")
+MP = _fmt("MP", 0.01 * 2.0**-12, "kPa", "0.01 * 2^-12", "LDA frame means of y1 - x0p")
+MU = _fmt("MU", 0.001 * 2.0**-12, "%", "0.001 * 2^-12", "LDA frame means of theta - x0t")
+MN = _fmt("MN", 0.25 * 2.0**-12, "rpm", "0.25 * 2^-12", "LDA frame means of y2 - n_set, the speed gates")
+Z = _fmt("Z", 2.0**-20, "z", "2^-20", "LDA projections, reference, class shifts, LLRs, CUSUMs and thresholds (Q11.20)")
+INV = _fmt("INV", 2.0**-30, "-", "2^-30", "LDA reciprocals 1 / k of the sample counts (Q1.30)")
+LDA_MEAN_SHIFT = 18  # HS x INV (2^-30) >> 18 = M (2^-12)
+LDA_MAN_MAX = 2**30  # every LDA coefficient's mantissa bound, as the model-based detector's
+
+from idlemon.firmware.core import lda_detector as L  # noqa: E402  (the float detector's declarations)
+
+_HS_FMT = {"sp_cur": HS_P, "st_cur": HS_U, "sn_cur": HS_N, "sp_prev": HS_P, "st_prev": HS_U, "sn_prev": HS_N}
+_LSTATE_FMT = {**_HS_FMT, "z1": Z, "z2": Z, "r1": Z, "r2": Z, "s1": Z, "sv": Z, "sp": Z, "nm": MN,
+               "spare_14": Z, "spare_15": Z}  # fmt: skip
+_HS_HI = {"sp_cur": L.HALF_MAX * 9000, "st_cur": L.HALF_MAX * 15000, "sn_cur": L.HALF_MAX * 6800}
+
+
+def _hs_bound(name: str) -> int:
+    """|sum| bound in raw LSBs: HALF_MAX samples of the largest distance between two accepted raw values (the
+    input range 10-100 kPa, 0-15 %, 300-2000 rpm: 9,000, 15,000 and 6,800 LSBs)."""
+    return _HS_HI[name.replace("_prev", "_cur")]
+
+
+QLSTATE = Layout("fixed-point data-driven detector state (int32 values of the float state, same offsets)")
+QLENTRIES: list[QEntry] = []
+for _e in L.STATE.entries:
+    _f = _LSTATE_FMT[_e.name]
+    if _e.name in _HS_FMT:
+        _b = _hs_bound(_e.name)
+        QLSTATE.add(_e.name, "i32", _f.unit, -_b, _b, _e.doc + " (raw LSBs, exact)")
+        QLENTRIES.append(QEntry(_e.name, _f, -_b * _f.lsb, _b * _f.lsb, _e.doc))
+        continue
+    QLSTATE.add(_e.name, "i32", _f.unit, _q_lo(_e.lo, _f), _q_hi(_e.hi, _f), _e.doc)
+    QLENTRIES.append(QEntry(_e.name, _f, _e.lo, _e.hi, _e.doc))
+NQL = QLSTATE.size
+assert QLSTATE.names() == L.STATE.names()
+
+
+@dataclass(frozen=True)
+class LCoef:
+    """A coefficient of the LDA detector: mantissa m, shift sh from its declared bound (as Coef)."""
+
+    name: str
+    fin: Fmt
+    fout: Fmt
+    cmax: float
+    unit: str
+    doc: str
+    src: str  # the float calibration's entry
+
+    @property
+    def ratio(self) -> float:
+        return self.fin.lsb / self.fout.lsb
+
+    @property
+    def shift(self) -> int:
+        return math.floor(math.log2((LDA_MAN_MAX - 1) / (self.cmax * self.ratio)))
+
+    def mantissa(self, value: float) -> int:
+        return csem.round_half_up(value * self.ratio * 2.0**self.shift)
+
+    def lsb(self) -> float:
+        return 1.0 / (self.ratio * 2.0**self.shift)
+
+
+LCOEFS: dict[str, LCoef] = {}
+
+
+def _lc(name, fin, fout, cmax, unit, doc):
+    LCOEFS[name] = LCoef(name, fin, fout, cmax, unit, doc, name)
+
+
+_IDENT = _fmt("ZZ", 2.0**-20, "z", "2^-20", "(Z, the input of a coefficient from z to z)")
+del FORMATS["ZZ"]
+_lc("w11", MP, Z, L.Z_MAX, "z/kPa", "projection z1: y1 weight")
+_lc("w12", MU, Z, L.Z_MAX, "z/%", "projection z1: theta weight")
+_lc("w21", MP, Z, L.Z_MAX, "z/kPa", "projection z2: y1 weight")
+_lc("w22", MU, Z, L.Z_MAX, "z/%", "projection z2: theta weight")
+_lc("alpha", Z, Z, 1.0, "1/frame", "reference adaptation gain")
+_lc("inv_dv1", Z, Z, 1.0 / L.DB_MIN, "1/z", "stage 1 LLR: 1 / dv1")
+_lc("inv_vp", Z, Z, 1.0 / L.DB_MIN, "1/z", "stage 2 LLR: 1 / (dp1 - dv1)")
+_lc("inv_dbv", Z, Z, 1.0 / L.DB_MIN, "1/z", "after a valve fault: 1 / (db1 - dv1)")
+_lc("inv_dbp", Z, Z, 1.0 / L.DB_MIN, "1/z", "after a pressure fault: 1 / (db1 - dp1)")
+
+# constants in Z (the float calibration's entry of the same name) and in MN
+LZ_CONSTS = ("rclip", "rh1", "rh2", "dv1", "dp1", "db1", "dv2", "dp2", "db2", "hv", "h2", "hp", "lclip", "s_max",
+             "apb_vp", "dbv", "dbp")  # fmt: skip
+LMN_CONSTS = ("n_gate", "n_gate_hi")
+LINTS = ("half", "min_half", "n_init", "hold", "n_learn")
+
+QLCALIB = Layout("fixed-point data-driven detector calibration (int32)")
+for _k in LINTS:
+    QLCALIB.add(_k, "i32", "-", 0, csem.I32_MAX, f"integer calibration {_k} (copied)")
+QLCALIB.add("x0p_raw", "i32", "0.01 kPa", 0, 65535, "centre of y1, rounded to a raw value")
+QLCALIB.add("x0t_raw", "i32", "0.001 %", 0, 65535, "centre of theta, rounded to a raw value")
+QLCALIB.add("nset_raw", "i32", "0.25 rpm", -32768, 32767, "speed set point, rounded to a raw value")
+QLCALIB.add("off_p", "i32", "MP", -2048, 2048, "x0p_raw * 0.01 - x0p in MP (the centre's rounding, added to the mean)")
+QLCALIB.add("off_t", "i32", "MU", -2048, 2048, "x0t_raw * 0.001 - x0t in MU")
+QLCALIB.add("off_n", "i32", "MN", -2048, 2048, "nset_raw * 0.25 - n_set in MN")
+for _k, _cf in LCOEFS.items():
+    QLCALIB.add(_k, "i32", "-", -LDA_MAN_MAX, LDA_MAN_MAX, f"{_cf.doc}; mantissa, value = m * 2^-{_cf.shift} "
+                f"[{_cf.unit}]")  # fmt: skip
+for _k in LZ_CONSTS:
+    QLCALIB.add(_k, "i32", "z", csem.I32_MIN, csem.I32_MAX, f"{_k} in Z")
+for _k in LMN_CONSTS:
+    QLCALIB.add(_k, "i32", "rpm", 0, csem.I32_MAX, f"{_k} in MN")
+for _k in ("y1_min", "y1_max", "y2_min", "y2_max", "th_min", "th_max"):
+    QLCALIB.add(_k, "i32", "raw", -32768, 65535, f"input check: {_k} as a raw value")
+QLCALIB.add("inv_n_0", "i32", "-", 0, 2**30, "1 / k in INV (k = 0 .. 2 HALF_MAX; inv_n_0 = 0): round(2^30 / k)")
+for _k in range(1, 2 * L.HALF_MAX + 1):
+    QLCALIB.add(f"inv_n_{_k}", "i32", "-", 0, 2**30, "")
+NQLC = QLCALIB.size
+QL = {e.name: e.offset for e in QLCALIB.entries}
+
+
+def markdown_lda_state() -> str:
+    rows = ["| offset | name | format | range (unit) | range (LSBs) | bits used | meaning |",
+            "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for e, q in zip(QLENTRIES, QLSTATE.entries, strict=True):
+        if e.name.startswith("spare"):
+            continue
+        bits = 1 + math.ceil(math.log2(max(abs(q.lo), abs(q.hi), 1) + 1))
+        rows.append(f"| {q.offset} | `{e.name}` | {e.fmt.name} | {_num(e.lo)} .. {_num(e.hi)} {e.fmt.unit} | "
+                    f"{int(q.lo)} .. {int(q.hi)} | {bits} | {e.doc} |")  # fmt: skip
+    return "\n".join(rows)
+
+
+def markdown_lda_coefficients(cal=None) -> str:
+    """The LDA coefficient table; with the float calibration array (lda_cal.cal_array), values and errors."""
+    if cal is None:
+        from idlemon.firmware.host import lda_cal
+
+        cal = lda_cal.cal_array(lda_cal.load())
+    rows = ["| coefficient | x -> y | bound | shift | LSB of the coefficient | value | mantissa | relative error |",
+            "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for k, c in LCOEFS.items():
+        v = float(cal[L.CALIB.offset(c.src)])
+        m = c.mantissa(v)
+        err = abs(m * c.lsb() - v) / abs(v) if v else 0.0
+        rows.append(f"| `{k}` ({c.doc}) | {c.fin.name} -> {c.fout.name} | {_num(c.cmax)} {c.unit} | {c.shift} | "
+                    f"{c.lsb():.3g} | {v:.6g} | {m} | {err:.1e} |")  # fmt: skip
+    return "\n".join(rows)
