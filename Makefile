@@ -16,7 +16,7 @@ demo: $(STAMP)
 
 # the C port's host library (firmware_c/build/host, git-ignored) is built from source before the tests
 cport:
-	@if command -v gcc >/dev/null; then $(MAKE) -s -C firmware_c host; \
+	@if command -v gcc >/dev/null; then $(MAKE) -s -C firmware_c host fixed-host; \
 	else echo "no gcc (Debian package gcc): the C port's tests will skip"; fi
 
 test: $(STAMP) cport

@@ -17,7 +17,16 @@ ARM_SIZE := arm-none-eabi-size
 ARM_FLAGS := -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard
 ARM_CFLAGS := $(WARN) -Os $(ARM_FLAGS) -ffunction-sections -fdata-sections
 
-.PHONY: all host target size ubsan clean
+# The fixed-point build (fixed/: integer only, no float type): the host library and runner, the Cortex-M3 runner
+# (QEMU mps2-an385, soft-float ABI, no FPU) and the check that no floating-point routine is referenced.
+FIXED_SRC := fixed/model_fdi_q.c fixed/lda_q.c
+FIXED_HDRS := $(wildcard fixed/*.h)
+FIXED_WARN := $(WARN) -Werror=double-promotion -Werror=float-conversion -Werror=float-equal
+M3_FLAGS := -mcpu=cortex-m3 -mthumb -mfloat-abi=soft
+M3_CFLAGS := $(FIXED_WARN) -Os $(M3_FLAGS) -ffunction-sections -fdata-sections
+FIXED_M3_OBJ := $(patsubst fixed/%.c,$(B)/m3/%.o,$(FIXED_SRC))
+
+.PHONY: all host target size ubsan clean fixed-host fixed-target fixed-check
 
 all: host
 host: $(B)/host/libidm.so $(B)/host/vecrun
@@ -53,6 +62,44 @@ target: $(B)/m4/vecrun.elf
 $(B)/m4/vecrun.elf: $(ARM_CORE_OBJ) $(B)/m4/target/vecrun.o $(B)/m4/target/startup.o target/mps2_an386.ld
 	$(ARM_CC) $(ARM_FLAGS) --specs=rdimon.specs -nostartfiles -T target/mps2_an386.ld -Wl,--gc-sections \
 	    -o $@ $(B)/m4/target/startup.o $(B)/m4/target/vecrun.o $(ARM_CORE_OBJ)
+
+fixed-host: $(B)/host/libidq.so $(B)/host/qvecrun
+
+$(B)/host/libidq.so: $(FIXED_SRC) fixed/qbatch.c $(FIXED_HDRS) Makefile
+	@mkdir -p $(dir $@)
+	$(HOST_CC) $(FIXED_WARN) -O2 -fPIC -Ifixed -shared -o $@ $(FIXED_SRC) fixed/qbatch.c
+
+$(B)/host/qvecrun: $(FIXED_SRC) fixed/target/qvecrun.c $(FIXED_HDRS) Makefile
+	@mkdir -p $(dir $@)
+	$(HOST_CC) $(FIXED_WARN) -O2 -Ifixed -o $@ $(FIXED_SRC) fixed/target/qvecrun.c
+
+$(B)/m3/%.o: fixed/%.c $(FIXED_HDRS) Makefile
+	@mkdir -p $(dir $@)
+	$(ARM_CC) $(M3_CFLAGS) -Ifixed -c -o $@ $<
+
+$(B)/m3/target/qvecrun.o: fixed/target/qvecrun.c $(FIXED_HDRS) Makefile
+	@mkdir -p $(dir $@)
+	$(ARM_CC) $(M3_CFLAGS) -DIDM_TARGET -Ifixed -c -o $@ $<
+
+$(B)/m3/target/startup.o: target/startup.c Makefile
+	@mkdir -p $(dir $@)
+	$(ARM_CC) $(M3_CFLAGS) -DIDM_TARGET -c -o $@ $<
+
+fixed-target: $(B)/m3/qvecrun.elf
+
+$(B)/m3/qvecrun.elf: $(FIXED_M3_OBJ) $(B)/m3/target/qvecrun.o $(B)/m3/target/startup.o target/mps2_an386.ld
+	$(ARM_CC) $(M3_FLAGS) --specs=rdimon.specs -nostartfiles -T target/mps2_an386.ld -Wl,--gc-sections \
+	    -o $@ $(B)/m3/target/startup.o $(B)/m3/target/qvecrun.o $(FIXED_M3_OBJ)
+
+# integer only: no float/double token in the preprocessed core sources (their headers included, comments gone),
+# and no soft-float routine (__aeabi_f*, __aeabi_d*, conversions) referenced by the Cortex-M3 objects or linked
+# into the runner
+fixed-check: $(FIXED_M3_OBJ) $(B)/m3/qvecrun.elf
+	@for f in $(FIXED_SRC) fixed/qbatch.c; do $(ARM_CC) $(M3_FLAGS) -Ifixed -E -P $$f | \
+	    grep -nwE 'float|double|_Float[0-9]+|float_t|double_t|long double' && exit 1; done; true
+	@! arm-none-eabi-nm -u $(FIXED_M3_OBJ) | grep -E '__aeabi_(f|d|[ui]*l?2[fd])'
+	@! arm-none-eabi-nm $(B)/m3/qvecrun.elf | grep -E '__aeabi_(f|d|[ui]*l?2[fd])|__(add|sub|mul|div)[sd]f3'
+	@echo "fixed-point build: integer only (no float type in the sources, no soft-float routine linked)"
 
 size: $(ARM_CORE_OBJ)
 	$(ARM_SIZE) -A $(ARM_CORE_OBJ)

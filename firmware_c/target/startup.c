@@ -1,4 +1,4 @@
-/* Minimal Cortex-M4F start for QEMU mps2-an386 with newlib semihosting (rdimon): vector table, .data/.bss
+/* Minimal Cortex-M start for QEMU mps2-an386 (M4F) and mps2-an385 (M3, the fixed-point build) with newlib semihosting (rdimon): vector table, .data/.bss
  * set-up, FPU enabled before any float instruction, then main(); its return value is the exit status. */
 #include <stdint.h>
 #include <stdlib.h>
@@ -30,15 +30,19 @@ void idm_reset_handler(void)
 {
     uint32_t *src = &__etext;
     uint32_t *dst;
+#if defined(__ARM_FP)
     volatile uint32_t *cpacr = (volatile uint32_t *)0xE000ED88u;
+#endif
     for (dst = &__data_start; dst < &__data_end; dst++) {
         *dst = *src++;
     }
     for (dst = &__bss_start; dst < &__bss_end; dst++) {
         *dst = 0u;
     }
-    *cpacr |= (0xFu << 20u); /* CP10, CP11 full access: the FPU */
+#if defined(__ARM_FP)
+    *cpacr |= (0xFu << 20u); /* CP10, CP11 full access: the FPU (the Cortex-M3 build has none) */
     __asm volatile("dsb\n\tisb" ::: "memory");
+#endif
     initialise_monitor_handles();
     exit(main());
 }
