@@ -32,11 +32,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plots", metavar="DIR", help="write Figures 8-11 as PNG files into DIR")
     p.add_argument("--float32", action="store_true",
                    help="also run the test set with the float32 core and compare the alarm frames")
-    p.add_argument("--core", choices=("python", "fixed"), default="python",
+    p.add_argument("--core", choices=("python", "fixed", "c-fixed"), default="python",
                    help="python: the float cores (default); fixed: also rate the fixed-point core (integer only, "
                         "from the raw CAN signals) beside the float32 core on the same quantised test runs, at the "
                         "float reference's thresholds (model and lda methods; with --method all, the estimator has no "
-                        "fixed-point core)")  # fmt: skip
+                        "fixed-point core); c-fixed: the same with the C fixed-point build (firmware_c/fixed, "
+                        "`make cport`) in place of the Python fixed-point model")  # fmt: skip
     p.add_argument("--n-healthy", type=int, default=0, metavar="N",
                    help="with --core fixed: also run N healthy runs (the test distribution without faults) through "
                         "both cores and count the false alarms of either (default 0)")  # fmt: skip
@@ -177,15 +178,16 @@ def evaluate(method, val: np.ndarray, test: np.ndarray, n_fit: int, chunk: int, 
 
 
 def fixed_report(method, res: dict, test: np.ndarray, n_healthy: int, seed: int, chunk: int,
-                 progress: bool = True) -> dict:  # fmt: skip
-    """The method's fixed-point core beside its float32 core on the quantised test runs (and n_healthy healthy
-    runs), at the float reference's thresholds (simbench/fdi_fixed.py)."""
+                 progress: bool = True, c_build: bool = False) -> dict:  # fmt: skip
+    """The method's fixed-point core (the C build with c_build) beside its float32 core on the quantised test runs
+    (and n_healthy healthy runs), at the float reference's thresholds (simbench/fdi_fixed.py)."""
     from idlemon.simbench import fdi_fixed
 
     thresholds = {f: res["faults"][f]["threshold"] for f in E.FAULTS}
-    fx = fdi_fixed.FIXED[method.name](method, thresholds)
+    fx = fdi_fixed.FIXED[method.name](method, thresholds, c_build)
     t0 = time.perf_counter()
     out: dict = {"note": "both cores on the same frames quantised to the bus's raw integers",
+                 "fixed_core": "C fixed-point build (firmware_c/fixed)" if c_build else "Python fixed-point model",
                  "frame_samples": fx.frame}  # fmt: skip
     for label, table in (("test", test), ("healthy", fdi_fixed.healthy_set(seed, n_healthy) if n_healthy else None)):
         if table is None:
@@ -207,8 +209,9 @@ def fixed_report(method, res: dict, test: np.ndarray, n_healthy: int, seed: int,
                                  for j, f in enumerate(E.FAULTS)}  # fmt: skip
         out[label] = r
     out["seconds"] = time.perf_counter() - t0
-    out["step_ns_per_frame"] = (fixed_step_ns_per_frame() if method.name == "model"
-                                else fixed_lda_step_ns_per_frame(fx.qc))  # fmt: skip
+    if not c_build:
+        out["step_ns_per_frame"] = (fixed_step_ns_per_frame() if method.name == "model"
+                                    else fixed_lda_step_ns_per_frame(fx.qc))  # fmt: skip
     out["state_bytes"] = fx.state_bytes
     out["calibration_bytes"] = fx.calibration_bytes
     return out
@@ -255,7 +258,8 @@ def fixed_step_ns_per_frame(n_frames: int = 23600, repeat: int = 20) -> float:
 def _fixed_table(fx: dict, method: str = "model") -> str:
     fr = fx.get("frame_samples", 1)
     per = "" if fr == 1 else f"; one frame = {fr} samples, the detector's decision period"
-    lines = [f"method {method}: fixed-point core beside the float32 core (" + fx["note"]
+    lines = [f"method {method}: fixed-point core ({fx.get('fixed_core', 'Python fixed-point model')}) beside the "
+             "float32 core (" + fx["note"]
              + f"; the float reference's thresholds{per})"]  # fmt: skip
     t = fx["test"]
     lines.append(f"{'fault':<9} {'core':<8} {'false alarm':>11} {'detection':>9} {'missed':>7} {'late':>6} "
@@ -281,8 +285,10 @@ def _fixed_table(fx: dict, method: str = "model") -> str:
         lines.append(f"healthy ({fx['healthy']['n_runs']} runs) false alarms: "
                      + "; ".join(f"{f} float32 {d['float32']}, fixed {d['fixed']}, fixed not float32 "
                                  f"{d['fixed_not_float32']}" for f, d in fa.items()))  # fmt: skip
-    lines.append(f"fixed step: {fx['step_ns_per_frame']:.1f} ns/frame (jitted loop, host CPU); state "
-                 f"{fx['state_bytes']} bytes, calibration {fx['calibration_bytes']} bytes (int32)")  # fmt: skip
+    step = ""
+    if "step_ns_per_frame" in fx:
+        step = f"fixed step: {fx['step_ns_per_frame']:.1f} ns/frame (jitted loop, host CPU); "
+    lines.append(f"{step}state {fx['state_bytes']} bytes, calibration {fx['calibration_bytes']} bytes (int32)")
     return "\n".join(lines)
 
 
@@ -435,11 +441,11 @@ def run(args) -> int:
     n_fit = 250 if args.n_fit is None else args.n_fit
     if n_fit < 1:
         raise ConfigError("n-fit", f"must be >= 1, got {n_fit}")
-    if args.core == "fixed" and args.method == "estimator":
+    if args.core in ("fixed", "c-fixed") and args.method == "estimator":
         raise ConfigError("core", "the fixed-point cores exist for the model-based and the data-driven detectors "
                           "(--method model, lda or all), not the estimator")  # fmt: skip
-    if args.n_healthy < 0 or (args.n_healthy and args.core != "fixed"):
-        raise ConfigError("n-healthy", "must be >= 0 and goes with --core fixed")
+    if args.n_healthy < 0 or (args.n_healthy and args.core not in ("fixed", "c-fixed")):
+        raise ConfigError("n-healthy", "must be >= 0 and goes with --core fixed or c-fixed")
     t_all = time.perf_counter()
     n_half = max(args.n_val, args.n_test)
     sc = S.validation_test_set(seed=args.seed, n_runs=2 * n_half)
@@ -469,9 +475,9 @@ def run(args) -> int:
         if hasattr(m, "magnitudes"):  # the estimates 10 s after onset against the true sizes, test set
             th = {f: results[name]["faults"][f]["threshold"] for f in E.FAULTS}
             results[name]["magnitudes"] = _magnitudes(m, th, test, args.chunk)
-        if args.core == "fixed" and name in ("model", "lda"):
+        if args.core in ("fixed", "c-fixed") and name in ("model", "lda"):
             results[name]["fixed"] = fixed_report(m, results[name], test, args.n_healthy, args.seed, args.chunk,
-                                                  not args.no_progress)  # fmt: skip
+                                                  not args.no_progress, args.core == "c-fixed")  # fmt: skip
         if pop_sc is not None:
             th = {f: results[name]["faults"][f]["threshold"] for f in E.FAULTS}
             first = rate_population(m, th, pop_sc, args.chunk, not args.no_progress)

@@ -2,9 +2,11 @@
 
 ``FixedModel`` (the model-based detector) and ``FixedLda`` (the data-driven one) prepare both cores from the
 float reference's tuned thresholds and return, per chunk, the first alarms of the float32 core and of the fixed
-one. Both cores see the same frames: the plant's signals quantised to the bus's raw integers (0.01 kPa, 0.25 rpm,
-0.001 %, round half up, saturated to the DBC ranges); the fixed-point core takes the raw integers, the float32
-core their engineering values (raw x resolution, in float32). Thresholds and fitted normals are the float
+one: the Python model (firmware_py/core/fixed) or, with ``c_build``, the C fixed-point build (firmware_c/fixed,
+its host library through ctypes, one C call per chunk). Both cores see the same frames: the plant's signals
+quantised to the bus's raw integers (0.01 kPa, 0.25 rpm, 0.001 %, round half up, saturated to the DBC ranges);
+the fixed-point core takes the raw integers, the float32 core their engineering values (raw x resolution, in
+float32). Thresholds and fitted normals are the float
 reference's (the paper protocol's validation ROC); only the test runs and a healthy set are rated here.
 """
 
@@ -85,13 +87,26 @@ def agreement(f32: np.ndarray, fq: np.ndarray, onset: np.ndarray, frame: int = 1
     return out
 
 
+def _c_lib():
+    """The C fixed-point build's host library (ConfigError naming `make cport` when it is not built)."""
+    from idlemon.firmware.host import c_core, c_fixed
+
+    from idlemon.errors import ConfigError
+
+    try:
+        return c_fixed.FixedLib()
+    except c_core.CLibraryMissing as e:
+        raise ConfigError("core", str(e)) from e
+
+
 class FixedModel:
     """The model-based detector: float32 core (ModelMethod(float32)) beside model_fdi_q."""
 
     name = "model"
     frame = 1
 
-    def __init__(self, method, thresholds: dict):
+    def __init__(self, method, thresholds: dict, c_build: bool = False):
+        self.lib = _c_lib() if c_build else None
         self.m32 = type(method)(np.float32)
         self.m32.fits = method.fits
         self.thresholds = thresholds
@@ -100,7 +115,12 @@ class FixedModel:
         self.calibration_bytes = 4 * MQ.NQC
 
     def first_alarms(self, chunk: E.Chunk):
-        return compare_chunk(chunk, self.m32, self.thresholds, self.qc)
+        if self.lib is None:
+            return compare_chunk(chunk, self.m32, self.thresholds, self.qc)
+        from idlemon.firmware.host import c_fixed
+
+        (r1, r2, r3), q = quantised(chunk)
+        return self.m32.statistics(q, self.thresholds).first, c_fixed.mfdi_first_alarms(self.lib, self.qc, r1, r2, r3)
 
 
 class FixedLda:
@@ -108,7 +128,7 @@ class FixedLda:
 
     name = "lda"
 
-    def __init__(self, method, thresholds: dict):
+    def __init__(self, method, thresholds: dict, c_build: bool = False):
         from idlemon.firmware.core.fixed import lda_q as LQ
         from idlemon.simbench.fdi_lda import snap
 
@@ -116,6 +136,7 @@ class FixedLda:
         self.cal32 = method.cal_array(hv, hp, dtype=np.float32)
         self.qc = LQ.make_cal(method.cal_array(hv, hp, dtype=np.float64))
         self.frame = int(self.qc[LQ.K_HALF])
+        self.lib = _c_lib() if c_build else None
         self.state_bytes = 4 * (LQ.NQL + lda_detector.NI + IC.NI)
         self.calibration_bytes = 4 * LQ.NQLC
 
@@ -126,8 +147,13 @@ class FixedLda:
         (r1, r2, r3), q = quantised(chunk)
         tick0 = int(round(chunk.t[0] / P.TS))
         a32, _ = EL.sample_alarms(self.cal32, q.y1, q.y2, q.theta, tick0)
-        aq = np.empty_like(a32)
-        LQ.run_batch(self.qc, r1, r2, r3, tick0, aq)
+        if self.lib is None:
+            aq = np.empty_like(a32)
+            LQ.run_batch(self.qc, r1, r2, r3, tick0, aq)
+        else:
+            from idlemon.firmware.host import c_fixed
+
+            aq = c_fixed.lda_alarms(self.lib, self.qc, r1, r2, r3, tick0)
         f32 = np.where(a32[:, :2] >= 0, a32[:, :2] - tick0, -1)
         fq = np.where(aq[:, :2] >= 0, aq[:, :2] - tick0, -1)
         return f32, fq

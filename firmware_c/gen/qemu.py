@@ -13,6 +13,8 @@ from pathlib import Path
 CDIR = Path(__file__).resolve().parent.parent
 ELF = CDIR / "build" / "m4" / "vecrun.elf"
 HOST_RUNNER = CDIR / "build" / "host" / "vecrun"
+FIXED_ELF = CDIR / "build" / "m3" / "qvecrun.elf"  # the fixed-point build on the Cortex-M3 (mps2-an385)
+FIXED_HOST_RUNNER = CDIR / "build" / "host" / "qvecrun"
 PACKAGES = {"arm-none-eabi-gcc": "gcc-arm-none-eabi", "qemu-system-arm": "qemu-system-arm",
             "arm-none-eabi-size": "binutils-arm-none-eabi"}  # fmt: skip
 # one SysTick count (the board's 25 MHz clock) per 40 guest instructions under -icount shift=0 (1 ns each)
@@ -39,15 +41,16 @@ def make(*targets: str) -> None:
         raise RuntimeError(f"make {' '.join(targets)} failed:\n{r.stdout}\n{r.stderr}")
 
 
-def run_host(workdir: Path) -> int:
+def run_host(workdir: Path, runner: Path = HOST_RUNNER) -> int:
     """The host runner on workdir/vectors.bin -> workdir/results.bin; its exit status."""
-    return subprocess.run([str(HOST_RUNNER)], cwd=workdir, timeout=60).returncode
+    return subprocess.run([str(runner)], cwd=workdir, timeout=60).returncode
 
 
-def run_target(workdir: Path, timeout_s: float = 60.0) -> tuple[int, str]:
-    """The target runner under QEMU (semihosting, instruction counting); (exit status, what it printed)."""
-    cmd = ["qemu-system-arm", "-M", "mps2-an386", "-nographic", "-monitor", "none", "-serial", "none",
-           "-semihosting-config", "enable=on,target=native", "-icount", "shift=0", "-kernel", str(ELF)]  # fmt: skip
+def run_target(workdir: Path, timeout_s: float = 60.0, elf: Path = ELF, board: str = "mps2-an386") -> tuple[int, str]:
+    """The target runner under QEMU (semihosting, instruction counting); (exit status, what it printed). The
+    fixed-point build: ``elf=FIXED_ELF, board="mps2-an385"`` (Cortex-M3)."""
+    cmd = ["qemu-system-arm", "-M", board, "-nographic", "-monitor", "none", "-serial", "none",
+           "-semihosting-config", "enable=on,target=native", "-icount", "shift=0", "-kernel", str(elf)]  # fmt: skip
     r = subprocess.run(cmd, cwd=workdir, capture_output=True, text=True, timeout=timeout_s)
     return r.returncode, r.stdout + r.stderr
 
@@ -62,10 +65,10 @@ def op_counts(text: str) -> dict[int, tuple[int, int, int]]:
     return out
 
 
-def core_size(only: tuple[str, ...] = ()) -> dict[str, int]:
+def core_size(only: tuple[str, ...] = (), build: str = "m4") -> dict[str, int]:
     """ROM (text + rodata) and RAM (data + bss) of the core's objects alone (or of the objects named in ``only``,
-    e.g. ``("obd_service.o",)``), from arm-none-eabi-size -A."""
-    objs = sorted(p for p in (CDIR / "build" / "m4").glob("*.o") if not only or p.name in only)
+    e.g. ``("obd_service.o",)``), from arm-none-eabi-size -A; ``build="m3"``: the fixed-point build's objects."""
+    objs = sorted(p for p in (CDIR / "build" / build).glob("*.o") if not only or p.name in only)
     r = subprocess.run(["arm-none-eabi-size", "-A", *map(str, objs)], capture_output=True, text=True, check=True)
     rom = ram = 0
     for line in r.stdout.splitlines():

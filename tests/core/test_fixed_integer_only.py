@@ -1,5 +1,6 @@
-"""The fixed-point model is integer-only: no float type in any jitted function's typed IR, no float operation in
-its source (AST), and the doc's Q-format tables are the declaration's."""
+"""The fixed-point models (model-based and data-driven detectors) are integer-only: no float type in any jitted
+function's typed IR, no float operation in its source (AST), and the doc's Q-format tables are the
+declaration's."""
 
 from __future__ import annotations
 
@@ -11,12 +12,14 @@ from pathlib import Path
 import numba as nb
 import numpy as np
 import pytest
+from idlemon.firmware.core.fixed import lda_q as LQ
 from idlemon.firmware.core.fixed import model_fdi_q as MQ
 from idlemon.firmware.core.fixed import qspec as QS
 from numba.core import types
 
 ROOT = Path(__file__).resolve().parents[2]
-_JITTED = [getattr(MQ, n) for n in dir(MQ) if isinstance(getattr(MQ, n), nb.core.registry.CPUDispatcher)]
+_JITTED = [getattr(m, n) for m in (MQ, LQ) for n in dir(m) if isinstance(getattr(m, n), nb.core.registry.CPUDispatcher)
+           and getattr(m, n).py_func.__module__ == m.__name__]  # fmt: skip
 
 
 def _run_once():
@@ -42,9 +45,12 @@ def _float_types(t) -> bool:
 
 _A = types.Array(types.int64, 1, "C")
 _I = types.int64
-_SIGS = {"step": (_A, _A, _A, _I, _I, _I, _I), "_start": (_A, _A, _A, _I, _I, _I, _I),
-         "_init_observers": (_A, _A, _A, _I, _I, _I), "_keyon_check": (_A, _A, _A, _I),
-         "learned": (_A,) * 4, "reset_learned": (_A,) * 4}  # fmt: skip
+_SIGS = {(MQ, "step"): (_A, _A, _A, _I, _I, _I, _I), (MQ, "_start"): (_A, _A, _A, _I, _I, _I, _I),
+         (MQ, "_init_observers"): (_A, _A, _A, _I, _I, _I), (MQ, "_keyon_check"): (_A, _A, _A, _I),
+         (MQ, "learned"): (_A,) * 4, (MQ, "reset_learned"): (_A,) * 4,
+         (LQ, "step"): (_A, _A, _A, _A, _I, _I, _I, _I), (LQ, "step_checked"): (_A, _A, _A, _I, _I, _I, _I, _I),
+         (LQ, "_close_half"): (_A, _A, _A, _I), (LQ, "frame"): (_A, _A, _A, _I, _I, _I, _I),
+         (LQ, "_init_reference"): (_A, _A, _A, _I, _I)}  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -52,10 +58,10 @@ def fresh():
     """A fresh (uncached) compilation of each non-inlined function with the arguments the step gets (int64 arrays
     and scalars); the inlined helpers are part of their callers' IR."""
     out = {}
-    for name, sig in _SIGS.items():
-        d = nb.njit(getattr(MQ, name).py_func)
+    for (mod, name), sig in _SIGS.items():
+        d = nb.njit(getattr(mod, name).py_func)
         d.compile(sig)
-        out[name] = (d, sig)
+        out[f"{mod.__name__.rsplit('.', 1)[1]}.{name}"] = (d, sig)
     return out
 
 
@@ -77,7 +83,7 @@ def test_no_float_instruction_in_the_llvm_ir(fresh):
     for name, (d, sig) in fresh.items():
         ir = d.inspect_llvm(sig)
         assert "define" in ir, name  # the function's own code, not an empty module
-        if name == "step":  # with the inlined helpers: the products and shifts of the observers
+        if name in ("model_fdi_q.step", "lda_q.frame"):  # with the inlined helpers: the products and shifts of the observers
             assert re.search(r"\bmul\b", ir) and re.search(r"\bashr\b", ir)
         hits = sorted({m.group(0) for m in _FLOAT_LLVM.finditer(ir)})
         assert not hits, (name, hits)

@@ -14,3 +14,19 @@ def clib() -> cbind.Lib:
         pytest.skip(f"the C port needs {', '.join(missing)} (Debian packages gcc, make)")
     cbind.build()
     return cbind.Lib()
+
+
+@pytest.fixture(scope="session")
+def qlib():
+    """The C fixed-point build's host library (firmware_c/fixed), built once per session."""
+    import subprocess
+
+    from idlemon.firmware.host import c_fixed
+
+    missing = cbind.missing_tools()
+    if missing:
+        pytest.skip(f"the C fixed-point build needs {', '.join(missing)} (Debian packages gcc, make)")
+    r = subprocess.run(["make", "-s", "-C", str(cbind.CDIR), "fixed-host"], capture_output=True, text=True)
+    if r.returncode != 0:
+        raise RuntimeError(f"building the C fixed-point library failed:\n{r.stdout}\n{r.stderr}")
+    return c_fixed.FixedLib()

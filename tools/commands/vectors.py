@@ -211,7 +211,31 @@ def _fixed_vectors(out: Path, y1, y2, th, inn: list[str]) -> list[Path]:
            rows)  # fmt: skip
     _write(out / "model_fdi_fixed_cal.csv", ["index", "name", "value"],
            ([i, n, int(qc[i])] for i, n in enumerate(QS.QCALIB.names())))  # fmt: skip
-    return [out / "model_fdi_fixed.csv", out / "model_fdi_fixed_cal.csv"]
+    return [out / "model_fdi_fixed.csv", out / "model_fdi_fixed_cal.csv", *_lda_fixed_vectors(out, r1, r2, r3, ticks)]
+
+
+def _lda_fixed_vectors(out: Path, r1, r2, r3, ticks) -> list[Path]:
+    """The fixed-point data-driven detector (lda_q, its raw input check included) on the same raw frames."""
+    from idlemon.firmware.core import input_check as IC
+    from idlemon.firmware.core import lda_detector as L
+    from idlemon.firmware.core.fixed import lda_q as LQ
+    from idlemon.firmware.core.fixed import qspec as QS
+
+    qc = LQ.make_cal()
+    qf, si, ist = LQ.new_state()
+    LQ.init(qf, si, qc)
+    IC.reset(ist)
+    rows = []
+    for k in range(N_FRAMES):
+        st = LQ.step(qf, si, qc, ist, int(r1[k]), int(r2[k]), int(r3[k]), int(ticks[k]))
+        rows.append([k, int(ticks[k]), int(r1[k]), int(r2[k]), int(r3[k]), st, *(int(x) for x in qf),
+                     *(int(x) for x in si), *(int(x) for x in ist)])  # fmt: skip
+    _write(out / "lda_fixed.csv", ["frame", "tick", "y1_raw", "y2_raw", "theta_raw", "out_status",
+                                   *("qf_" + x for x in QS.QLSTATE.names()), *("si_" + x for x in L.ISTATE.names()),
+                                   *("ic_" + x for x in IC.STATE.names())], rows)  # fmt: skip
+    _write(out / "lda_fixed_cal.csv", ["index", "name", "value"],
+           ([i, n, int(qc[i])] for i, n in enumerate(QS.QLCALIB.names())))  # fmt: skip
+    return [out / "lda_fixed.csv", out / "lda_fixed_cal.csv"]
 
 
 README = """# Golden test vectors of the model-based monitor core
@@ -247,6 +271,11 @@ Files (block -> columns per frame):
   0.25 rpm, 0.001 %), frames 300 / 301 / 302 out of range (MAP 5 kPa, IAC 16 %, speed 250 rpm), two ticks skipped
   before frame 450 and a repeated tick at 600; out_decision, qs_* (the int32 state in the formats of
   docs/porting.md, "Fixed point"), ist_*. `model_fdi_fixed_cal.csv`: its int32 calibration (index, name, value).
+- `lda_fixed.csv`: firmware_py/core/fixed/lda_q.py `step(qf, si, qc, ist, y1_raw, y2_raw, theta_raw, tick)` from
+  `init` (the data-driven detector, with its raw input check), integers only, on the same raw frames as
+  model_fdi_fixed.csv; out_status (bits 1 frame mean, 2 rejected, 4 ticks missing, 8 valve alarm, 16 pressure
+  alarm, 32 frame dropped), qf_* (its int32 state), si_* (its integer state), ic_* (the input check's).
+  `lda_fixed_cal.csv`: its int32 calibration.
 - `bad_frames.csv`: the bad input injected into input_check.csv and model_fdi.csv (frame, what).
 - `*_cal.csv`: the block's constant array (index, name, value).
 

@@ -1,0 +1,69 @@
+"""The fixed-point vector file (firmware_c/gen/qvectors.py: the shipped fixed golden vectors through both
+fixed-point detectors) through the Python models, the host C runner and the Cortex-M3 build (no FPU) on QEMU
+mps2-an385: the three result streams identical byte for byte; and the Cortex-M3 build is integer only (make
+fixed-check). Skips, naming the Debian packages, where the cross tools or QEMU are absent."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+
+import pytest
+
+from .cbind import CDIR, gen_module
+
+qemu = gen_module("qemu")
+qvectors = gen_module("qvectors")
+
+
+@pytest.fixture(scope="module")
+def vectors(tmp_path_factory, qlib):
+    w = qvectors.drive()
+    d = tmp_path_factory.mktemp("qvectors")
+    (d / "vectors.bin").write_bytes(bytes(w.inp))
+    return d, bytes(w.out)
+
+
+def test_host_runner_matches_python(vectors):
+    d, want = vectors
+    assert qemu.run_host(d, qemu.FIXED_HOST_RUNNER) == 0
+    got = (d / "results.bin").read_bytes()
+    assert len(got) == len(want) > 100_000
+    assert got == want
+
+
+def _need_target():
+    miss = qemu.missing()
+    if miss:
+        pytest.skip(f"the target check needs the Debian packages {', '.join(miss)}")
+
+
+def test_cortex_m3_matches_python_and_host(vectors):
+    _need_target()
+    d, want = vectors
+    qemu.make("fixed-target")
+    (d / "results.bin").unlink(missing_ok=True)
+    rc, text = qemu.run_target(d, elf=qemu.FIXED_ELF, board="mps2-an385")
+    assert rc == 0, text
+    assert (d / "results.bin").read_bytes() == want
+    counts = qemu.op_counts(text)
+    n = len(qvectors.golden_frames()[0])
+    assert counts[qvectors.OP_MSTEP][0] == counts[qvectors.OP_LSTEP][0] == n  # every step ran on the target
+
+
+SOFT_FLOAT = re.compile(r"__aeabi_(f|d|[ui]*l?2[fd])")  # the pattern of make fixed-check
+
+
+def test_cortex_m3_build_is_integer_only(tmp_path):
+    """make fixed-check: no float type in the preprocessed sources, no soft-float routine referenced or linked;
+    the pattern it looks for is found in an object that does use floating point (so the check can fail)."""
+    _need_target()
+    r = subprocess.run(["make", "-s", "-C", str(CDIR), "fixed-check"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "integer only" in r.stdout
+    src = tmp_path / "f.c"
+    src.write_text("float f(float a, int b) { return a / (float)b; }\n")
+    subprocess.run(["arm-none-eabi-gcc", "-mcpu=cortex-m3", "-mthumb", "-mfloat-abi=soft", "-c", "-o",
+                    str(tmp_path / "f.o"), str(src)], check=True)  # fmt: skip
+    nm = subprocess.run(["arm-none-eabi-nm", "-u", str(tmp_path / "f.o")], capture_output=True, text=True, check=True)
+    assert SOFT_FLOAT.search(nm.stdout)
