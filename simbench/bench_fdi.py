@@ -510,6 +510,8 @@ def run(args) -> int:
             print(_table(results[name], E.PAPER.get(name, {})))
             if "fixed" in results[name]:
                 print(_fixed_table(results[name]["fixed"], name))
+            elif args.core in ("fixed", "c-fixed"):
+                print(f"method {name}: no fixed-point core (the fixed-point models are the two detectors')")
             if "population" in results[name]:
                 print(_population_table(results[name]["population"], name))
             if results[name].get("step_ns_per_frame"):

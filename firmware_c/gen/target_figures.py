@@ -1,6 +1,9 @@
 """Prints the C port's Cortex-M4F figures: ROM and RAM of the core's objects (arm-none-eabi-size) and guest
 instructions per block call over the block-level vector file on QEMU mps2-an386 (-icount shift=0, SysTick read
-around every call: 40 instructions per count, so a single call's figure is +/-40; the mean is over all calls).
+around every call: 40 instructions per count, so a single call's figure is +/-40; the mean is over all calls);
+then beside them the fixed-point build's on the Cortex-M3 (no FPU, QEMU mps2-an385): ROM and RAM of its objects,
+its state RAM, and instructions per frame of each detector over the fixed golden vectors and two simulated
+paper-protocol runs (faults, loads; 23,600 frames each), checked bit for bit against the Python models.
 
 Run: ``.venv/bin/python firmware_c/gen/target_figures.py`` (or ``make cport-figures``)."""
 
@@ -13,6 +16,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import blockvectors  # noqa: E402
 import qemu  # noqa: E402
+import qvectors  # noqa: E402
 
 
 def main() -> int:
@@ -43,7 +47,44 @@ def main() -> int:
     for op, (n, total, top) in sorted(counts.items()):
         k = qemu.INSTR_PER_SYSTICK
         print(f"{blockvectors.OP_NAMES.get(op, str(op)):<22} {n:>6} {total * k / n:>11.0f} {top * k:>10}")
-    return 0 if rc == 0 and same else 1
+    ok_fixed = fixed_figures()
+    return 0 if rc == 0 and same and ok_fixed else 1
+
+
+def fixed_figures(long_runs: int = 2, turns: int = 1_000_000) -> bool:
+    """The fixed-point build on the Cortex-M3: sizes, state RAM, instructions per frame; True if bit-identical."""
+    from idlemon.firmware.core import input_check, lda_detector, model_fdi
+    from idlemon.firmware.core.fixed import qspec
+
+    qemu.make("fixed-target", "fixed-check")
+    size = qemu.core_size(build="m3")
+    m_state = 4 * (qspec.NQ + model_fdi.NI)
+    l_state = 4 * (qspec.NQL + lda_detector.NI + input_check.NI)
+    print(f"fixed-point build on Cortex-M3 (-Os, soft-float ABI, no FPU; {size['objects']} objects, integer only: "
+          f"make fixed-check): ROM (text + rodata) {size['rom']} bytes, RAM (data + bss) {size['ram']} bytes")
+    print(f"  state RAM (caller-owned int32 arrays): model-based {m_state} bytes, data-driven {l_state} bytes "
+          f"(with its input check), both {m_state + l_state} bytes (target <= 1024); calibration "
+          f"{4 * (qspec.NQC + qspec.NQLC)} bytes (int32, constant)")  # fmt: skip
+    w = qvectors.drive(long_runs)
+    w.calibrate(turns)
+    with tempfile.TemporaryDirectory() as d:
+        (Path(d) / "vectors.bin").write_bytes(bytes(w.inp))
+        rc, text = qemu.run_target(Path(d), 300.0, qemu.FIXED_ELF, "mps2-an385")
+        same = (Path(d) / "results.bin").read_bytes() == bytes(w.out)
+    print(f"Cortex-M3 run: exit {rc}, results {'identical to' if same else 'DIFFERENT from'} the Python fixed-point "
+          "models'")  # fmt: skip
+    counts = qemu.op_counts(text)
+    _, ticks, _ = counts.pop(qvectors.OP_CALIBRATE)
+    print(f"SysTick check: a loop of {2 * turns} instructions took {ticks} counts: "
+          f"{2 * turns / ticks:.2f} instructions per count (taken as {qemu.INSTR_PER_SYSTICK})")
+    k = qemu.INSTR_PER_SYSTICK
+    print(f"{'step (per frame)':<30} {'calls':>6} {'instr mean':>11} {'instr max':>10}")
+    worst = 0
+    for op, (n, total, top) in sorted(counts.items()):
+        print(f"{qvectors.OP_NAMES.get(op, str(op)):<30} {n:>6} {total * k / n:>11.0f} {top * k:>10}")
+        worst += top * k
+    print(f"both detectors, worst frame of each added: {worst} instructions (target <= 2500)")
+    return rc == 0 and same
 
 
 if __name__ == "__main__":

@@ -83,7 +83,7 @@ def test_no_float_instruction_in_the_llvm_ir(fresh):
     for name, (d, sig) in fresh.items():
         ir = d.inspect_llvm(sig)
         assert "define" in ir, name  # the function's own code, not an empty module
-        if name in ("model_fdi_q.step", "lda_q.frame"):  # with the inlined helpers: the products and shifts of the observers
+        if name in ("model_fdi_q.step", "lda_q.frame"):  # with the inlined helpers: their products and shifts
             assert re.search(r"\bmul\b", ir) and re.search(r"\bashr\b", ir)
         hits = sorted({m.group(0) for m in _FLOAT_LLVM.finditer(ir)})
         assert not hits, (name, hits)
