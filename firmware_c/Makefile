@@ -26,7 +26,7 @@ M3_FLAGS := -mcpu=cortex-m3 -mthumb -mfloat-abi=soft
 M3_CFLAGS := $(FIXED_WARN) -Os $(M3_FLAGS) -ffunction-sections -fdata-sections
 FIXED_M3_OBJ := $(patsubst fixed/%.c,$(B)/m3/%.o,$(FIXED_SRC))
 
-.PHONY: all host target size ubsan clean fixed-host fixed-target fixed-check
+.PHONY: all host target size ubsan clean fixed-host fixed-target fixed-check fixed-ubsan
 
 all: host
 host: $(B)/host/libidm.so $(B)/host/vecrun
@@ -68,6 +68,14 @@ fixed-host: $(B)/host/libidq.so $(B)/host/qvecrun
 $(B)/host/libidq.so: $(FIXED_SRC) fixed/qbatch.c $(FIXED_HDRS) Makefile
 	@mkdir -p $(dir $@)
 	$(HOST_CC) $(FIXED_WARN) -O2 -fPIC -Ifixed -shared -o $@ $(FIXED_SRC) fixed/qbatch.c
+
+# the fixed-point library with the undefined-behaviour sanitizer (signed overflow, shifts): IDQ_C_LIB=... with
+# LD_PRELOAD of libubsan runs tests/cport/test_c_fixed.py against it (docs/porting.md)
+fixed-ubsan: $(B)/ubsan/libidq.so
+$(B)/ubsan/libidq.so: $(FIXED_SRC) fixed/qbatch.c $(FIXED_HDRS) Makefile
+	@mkdir -p $(dir $@)
+	$(HOST_CC) $(FIXED_WARN) -O1 -g -fsanitize=undefined -fno-sanitize-recover=all -fPIC -Ifixed -shared -o $@ \
+	    $(FIXED_SRC) fixed/qbatch.c
 
 $(B)/host/qvecrun: $(FIXED_SRC) fixed/target/qvecrun.c $(FIXED_HDRS) Makefile
 	@mkdir -p $(dir $@)
