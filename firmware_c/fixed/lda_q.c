@@ -65,14 +65,11 @@ static int64_t sat01(int64_t x, int64_t smax)
 
 static void track(int32_t *qf, const int32_t *qc, int64_t z1, int64_t z2)
 {
-    int64_t a = C(ALPHA);
-    int64_t c;
-    int64_t d1;
-    int64_t d2;
+    const int64_t a = C(ALPHA);
     if (a > 0) {
-        c = C(RCLIP);
-        d1 = idq_sat(z1 - FR(R1), -c, c);
-        d2 = idq_sat(z2 - FR(R2), -c, c);
+        const int64_t c = C(RCLIP);
+        const int64_t d1 = idq_sat(z1 - FR(R1), -c, c);
+        const int64_t d2 = idq_sat(z2 - FR(R2), -c, c);
         F(R1) = idq_w(idq_sat(FR(R1) + idq_mulr(d1, a, IDQ_LSH_ALPHA), IDQ_LR_LO, IDQ_LR_HI));
         F(R2) = idq_w(idq_sat(FR(R2) + idq_mulr(d2, a, IDQ_LSH_ALPHA), IDQ_LR_LO, IDQ_LR_HI));
     }
@@ -102,11 +99,11 @@ static int32_t close_half(int32_t *qf, int32_t *si, const int32_t *qc, int32_t t
     int32_t n_cur = I(N_CUR);
     int32_t mh = qc[IDQ_LC_MIN_HALF];
     int64_t inv;
-    int64_t pm;
-    int64_t tm;
-    int64_t nm;
     if ((n_prev > 0) || (n_cur > 0)) {
         if ((n_prev >= mh) && (n_cur >= mh)) {
+            int64_t pm;
+            int64_t tm;
+            int64_t nm;
             inv = (int64_t)qc[IDQ_LC_INV_N_0 + n_prev + n_cur];
             pm = mean(FR(SP_PREV) + FR(SP_CUR), inv, C(OFF_P));
             tm = mean(FR(ST_PREV) + FR(ST_CUR), inv, C(OFF_T));
@@ -132,26 +129,27 @@ static int32_t close_half(int32_t *qf, int32_t *si, const int32_t *qc, int32_t t
     F(SN_CUR) = 0;
     I(N_CUR) = 0;
     /* half_end is declared uint32 (it can pass 2^31 - 1 by a half-frame): the sum in uint32 */
-    I(HALF_END) = (int32_t)((uint32_t)I(HALF_END) + (uint32_t)I(HALFN));
+    {
+        const uint32_t he = (uint32_t)I(HALF_END) + (uint32_t)I(HALFN);
+        I(HALF_END) = (int32_t)he;
+    }
     return st;
 }
 
 int32_t idq_lda_input_check(int32_t *ist, const int32_t *qc, int32_t y1, int32_t y2, int32_t th, int32_t tick)
 {
-    int32_t last;
-    int32_t gap;
     int32_t st = IDQ_ICS_OK;
     if (!((C(Y1_MIN) <= y1) && (y1 <= C(Y1_MAX)) && (C(Y2_MIN) <= y2) && (y2 <= C(Y2_MAX)) && (C(TH_MIN) <= th) &&
           (th <= C(TH_MAX)))) {
         ist[IDQ_IC_N_RANGE] = idq_sat_add(ist[IDQ_IC_N_RANGE], 1);
         st = IDQ_ICS_REJ_RANGE;
     } else {
-        last = ist[IDQ_IC_LAST_TICK];
+        const int32_t last = ist[IDQ_IC_LAST_TICK];
         if ((tick < 0) || (tick <= last)) {
             ist[IDQ_IC_N_TICK] = idq_sat_add(ist[IDQ_IC_N_TICK], 1);
             st = IDQ_ICS_REJ_TICK;
         } else {
-            gap = (last < 0) ? 1 : (tick - last);
+            const int32_t gap = (last < 0) ? IDQ_TRUE : (tick - last);
             ist[IDQ_IC_LAST_TICK] = tick;
             ist[IDQ_IC_GAP] = gap;
             ist[IDQ_IC_N_OK] = idq_sat_add(ist[IDQ_IC_N_OK], 1);
@@ -215,18 +213,12 @@ static int32_t frame(int32_t *qf, int32_t *si, const int32_t *qc, int64_t pm, in
 {
     int32_t st = 0;
     int32_t mode;
-    int32_t first;
     int64_t z1;
     int64_t z2;
     int64_t clip;
     int64_t smax;
     int64_t e1;
-    int64_t l1;
-    int64_t l2;
-    int64_t h;
     int64_t s1;
-    int64_t sv;
-    int64_t sp;
     I(N_FRAMES) = idq_sat_add(I(N_FRAMES), 1);
     z1 = zproj(C(W11), IDQ_LSH_W11, C(W12), IDQ_LSH_W12, pm, tm);
     z2 = zproj(C(W21), IDQ_LSH_W21, C(W22), IDQ_LSH_W22, pm, tm);
@@ -253,6 +245,8 @@ static int32_t frame(int32_t *qf, int32_t *si, const int32_t *qc, int64_t pm, in
     smax = C(S_MAX);
     e1 = z1 - FR(R1);
     if (mode == IDQ_L_MODE_OTHER) {
+        int64_t l1;
+        int64_t h;
         if (I(FIRST) == IDQ_L_FAULT_VALVE) {
             l1 = nllr(e1, C(DBV), C(INV_DBV), clip);
             h = C(HP);
@@ -281,7 +275,7 @@ static int32_t frame(int32_t *qf, int32_t *si, const int32_t *qc, int64_t pm, in
     s1 = sat01(FR(S1) + nllr(e1, C(DV1), C(INV_DV1), clip), smax);
     F(S1) = idq_w(s1);
     if (s1 > 0) {
-        l2 = nllr(e1, C(APB_VP), C(INV_VP), clip);
+        const int64_t l2 = nllr(e1, C(APB_VP), C(INV_VP), clip);
         F(SV) = idq_w(sat01(FR(SV) - l2, smax));
         F(SP) = idq_w(sat01(FR(SP) + l2, smax));
     } else {
@@ -296,9 +290,9 @@ static int32_t frame(int32_t *qf, int32_t *si, const int32_t *qc, int64_t pm, in
         I(DETECT) = tick;
     }
     if (I(MODE) == IDQ_L_MODE_ISOLATE) {
-        sv = FR(SV);
-        sp = FR(SP);
-        first = 0;
+        const int64_t sv = FR(SV);
+        const int64_t sp = FR(SP);
+        int32_t first = 0;
         if ((s1 >= C(HV)) && (sv >= C(H2)) && (sv >= sp)) {
             first = IDQ_L_FAULT_VALVE;
             I(ALARM_V) = tick;
@@ -340,8 +334,7 @@ void idq_lda_learned(const int32_t *qf, const int32_t *si, const int32_t *qc, in
     }
     out[IDQ_L_L_R1] = idq_w(r1);
     out[IDQ_L_L_R2] = idq_w(r2);
-    out[IDQ_L_L_VALID] = ((C(ALPHA) > 0) && (I(MODE) != IDQ_L_MODE_INIT) && (I(N_FRAMES) >= qc[IDQ_LC_N_LEARN])) ? 1
-                                                                                                               : 0;
+    out[IDQ_L_L_VALID] = ((C(ALPHA) > 0) && (I(MODE) != IDQ_L_MODE_INIT) && (I(N_FRAMES) >= qc[IDQ_LC_N_LEARN])) ? IDQ_TRUE : IDQ_FALSE;
 }
 
 void idq_lda_reset_learned(int32_t *qf, int32_t *si, const int32_t *qc, const int32_t *vals)

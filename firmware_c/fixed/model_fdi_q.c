@@ -12,25 +12,26 @@
 /* round(sqrt(q)) for 0 <= q < 2^62, bit by bit */
 static int64_t isqrt_r(int64_t q)
 {
-    int64_t r = 0;
-    int64_t bit = (int64_t)1 << 60;
-    int64_t x = q;
-    while (bit > q) {
-        bit >>= 2;
+    const uint64_t uq = (uint64_t)q;
+    uint64_t r = 0u;
+    uint64_t bit = (uint64_t)1u << 60u;
+    uint64_t x = uq;
+    while (bit > uq) {
+        bit >>= 2u;
     }
-    while (bit != 0) {
+    while (bit != 0u) {
         if (x >= (r + bit)) {
             x -= r + bit;
-            r = (r >> 1) + bit;
+            r = (r >> 1u) + bit;
         } else {
-            r >>= 1;
+            r >>= 1u;
         }
-        bit >>= 2;
+        bit >>= 2u;
     }
     if (x > r) {
-        r += 1;
+        r += 1u;
     }
-    return r;
+    return (int64_t)r;
 }
 
 void idq_mfdi_reset(int32_t *qs, int32_t *ist)
@@ -63,7 +64,7 @@ static int64_t valve_flow(const int32_t *qc, int64_t u)
         /* inside */
     }
     t8 = idq_rshr(th, 8);
-    q = (t8 * t8) + (C(MF_THR_B) * t8) + (C(MF_THR_C) * ((int64_t)1 << IDQ_THR_C_SHIFT));
+    q = (t8 * t8) + (C(MF_THR_B) * t8) + (C(MF_THR_C) * (int64_t)IDQ_THR_C_SCALE);
     if (q < 0) {
         q = 0;
     }
@@ -212,7 +213,7 @@ static int32_t cusum(int32_t *s_io, int64_t gain, int32_t sh, int64_t mid, int64
         s = smax;
     }
     *s_io = idq_w(s);
-    return (s >= h) ? 1 : 0;
+    return (s >= h) ? IDQ_TRUE : IDQ_FALSE;
 }
 
 static int32_t alarm_bits(const int32_t *qs, const int32_t *qc)
@@ -260,14 +261,14 @@ static int64_t factor_den(const int32_t *qc, int64_t n, int64_t vf)
 static int64_t factor_ratio(int32_t *ist, int64_t num, int64_t den, int64_t gmax)
 {
     int64_t r;
-    if ((num * ((int64_t)1 << 30)) >= ((IDQ_ONE_X + gmax) * den)) {
+    if ((num * IDQ_P2_30) >= ((IDQ_ONE_X + gmax) * den)) {
         I(N_SAT) = idq_sat_add(I(N_SAT), 1);
         r = gmax;
-    } else if ((num * ((int64_t)1 << 30)) <= ((IDQ_ONE_X - gmax) * den)) {
+    } else if ((num * IDQ_P2_30) <= ((IDQ_ONE_X - gmax) * den)) {
         I(N_SAT) = idq_sat_add(I(N_SAT), 1);
         r = -gmax;
     } else {
-        r = (((num * ((int64_t)1 << 31)) + den) / (2 * den)) - IDQ_ONE_X; /* both operands positive */
+        r = (((num * IDQ_P2_31) + den) / (2 * den)) - IDQ_ONE_X; /* both operands positive */
     }
     return r;
 }
@@ -275,20 +276,18 @@ static int64_t factor_ratio(int32_t *ist, int64_t num, int64_t den, int64_t gmax
 /* ---------------------------------------------------------------- input check, starts */
 static int32_t input_check(int32_t *ist, const int32_t *qc, int32_t y1, int32_t y2, int32_t th, int32_t tick)
 {
-    int32_t last;
-    int32_t gap;
     int32_t st = IDQ_ICS_OK;
     if (!((C(Y1_MIN) <= y1) && (y1 <= C(Y1_MAX)) && (C(Y2_MIN) <= y2) && (y2 <= C(Y2_MAX)) && (C(TH_MIN) <= th) &&
           (th <= C(TH_MAX)))) {
         I(IC_N_RANGE) = idq_sat_add(I(IC_N_RANGE), 1);
         st = IDQ_ICS_REJ_RANGE;
     } else {
-        last = I(IC_LAST_TICK);
+        const int32_t last = I(IC_LAST_TICK);
         if (tick <= last) {
             I(IC_N_TICK) = idq_sat_add(I(IC_N_TICK), 1);
             st = IDQ_ICS_REJ_TICK;
         } else {
-            gap = (last < 0) ? 1 : (tick - last);
+            const int32_t gap = (last < 0) ? IDQ_TRUE : (tick - last);
             I(IC_LAST_TICK) = tick;
             I(IC_GAP) = gap;
             I(IC_N_OK) = idq_sat_add(I(IC_N_OK), 1);
@@ -373,11 +372,6 @@ static int32_t start(int32_t *qs, int32_t *ist, const int32_t *qc, int64_t p, in
 static int32_t warmup(int32_t *qs, int32_t *ist, const int32_t *qc, int64_t p, int64_t n, int32_t y2, int64_t rn,
                       int64_t rp, int64_t bhat, int64_t vf, int32_t transient)
 {
-    int64_t g;
-    int64_t d;
-    int32_t warm;
-    int32_t te;
-    int32_t ts;
     if (transient != 0) {
         I(WARM) = qc[IDQ_MC_N_WARM];
         if ((I(RESTORED) != 2) && (I(N_TESTED) == 0) && (C(MF_NL) != 0)) {
@@ -392,8 +386,11 @@ static int32_t warmup(int32_t *qs, int32_t *ist, const int32_t *qc, int64_t p, i
         S(S_THR) = idq_w(idq_sat(SR(S_THR) + factor_den(qc, n, vf), IDQ_ST_LO, IDQ_ST_HI));
         I(GCAL) -= 1;
         if ((I(GCAL) == 0) && (S(S_THR) > 0)) {
-            g = factor_ratio(ist, SR(S_PORT), SR(S_THR), C(GDEV_MAX));
-            d = g - SR(G_REST);
+            int64_t g = factor_ratio(ist, SR(S_PORT), SR(S_THR), C(GDEV_MAX));
+            const int64_t d = g - SR(G_REST);
+            int32_t warm;
+            int32_t te;
+            int32_t ts;
             if ((I(RESTORED) == 1) && ((d > C(G_TOL)) || (d < -C(G_TOL)))) {
                 g = SR(G_REST);
             }
@@ -429,12 +426,8 @@ static int32_t tests(int32_t *qs, int32_t *ist, const int32_t *qc, int64_t rn, i
                      int64_t rv, int64_t rj, int32_t tick, int32_t transient)
 {
     int32_t d = 0;
-    int32_t had;
-    int32_t up;
-    int32_t lo;
     int32_t a;
     int32_t b;
-    int64_t g;
     int64_t r;
     if (transient != 0) {
         I(SUSP) = qc[IDQ_MC_N_SUSP];
@@ -444,8 +437,11 @@ static int32_t tests(int32_t *qs, int32_t *ist, const int32_t *qc, int64_t rn, i
         I(N_SUSP) = idq_sat_add(I(N_SUSP), 1);
         d |= IDQ_M_D_SUSP | (alarm_bits(qs, qc) & (IDQ_M_D_VALVE | IDQ_M_D_VALVE_LOW));
     } else {
+        int32_t up;
+        int32_t lo;
+        int32_t had;
         I(N_TESTED) = idq_sat_add(I(N_TESTED), 1);
-        had = ((I(FIRST_V) >= 0) || (I(FIRST_VL) >= 0)) ? 1 : 0;
+        had = ((I(FIRST_V) >= 0) || (I(FIRST_VL) >= 0)) ? IDQ_TRUE : IDQ_FALSE;
         up = cusum(&S(CV_S), C(CV_GAIN), IDQ_SH_CV_GAIN, C(CV_MID), C(CV_H), C(CV_SMAX), rv);
         lo = cusum(&S(CVL_S), C(CVL_GAIN), IDQ_SH_CVL_GAIN, C(CVL_MID), C(CVL_H), C(CVL_SMAX), rv);
         if (up != 0) {
@@ -464,7 +460,7 @@ static int32_t tests(int32_t *qs, int32_t *ist, const int32_t *qc, int64_t rn, i
             S(L_BASE) = S(BASE);
             S(L_RP_OFF) = S(RP_OFF);
             S(L_G_DEV) = S(G_DEV);
-            I(L_VALID) = (I(LEARN) >= qc[IDQ_MC_N_LEARN]) ? 1 : 0;
+            I(L_VALID) = (I(LEARN) >= qc[IDQ_MC_N_LEARN]) ? IDQ_TRUE : IDQ_FALSE;
         }
         if ((S(CV_S) <= 0) && (S(CVL_S) <= 0)) {
             S(BASE) = idq_w(idq_sat(SR(BASE) + idq_mulr(rn - SR(BASE), C(ALPHA_B), IDQ_SH_ALPHA_B), IDQ_BASE_LO,
@@ -472,7 +468,8 @@ static int32_t tests(int32_t *qs, int32_t *ist, const int32_t *qc, int64_t rn, i
             S(RP_OFF) = idq_w(idq_sat(SR(RP_OFF) + idq_mulr((rp - bhat) - SR(RP_OFF), C(ALPHA_B), IDQ_SH_ALPHA_B),
                                       IDQ_RPOFF_LO, IDQ_RPOFF_HI));
             I(LEARN) = idq_sat_add(I(LEARN), 1);
-            g = sat_count(ist, SR(G_DEV) + idq_mulr(rp - bhat, C(ALPHA_G), IDQ_SH_ALPHA_G), C(GDEV_MAX));
+            const int64_t g = sat_count(ist, SR(G_DEV) + idq_mulr(rp - bhat, C(ALPHA_G), IDQ_SH_ALPHA_G),
+                                        C(GDEV_MAX));
             S(G_DEV) = idq_w(g);
             S(UIO_G) = idq_w(g);
             S(SMO_G) = idq_w(g);
@@ -564,7 +561,7 @@ int32_t idq_mfdi_step(int32_t *qs, int32_t *ist, const int32_t *qc, int32_t y1, 
     S(T_SLOW) = idq_w(idq_sat(SR(T_SLOW) + idq_mulr(SR(T_E) - SR(T_SLOW), C(ALPHA_TS), IDQ_SH_ALPHA_TS), IDQ_T_LO,
                               IDQ_T_HI));
     dt = SR(T_E) - SR(T_SLOW);
-    transient = ((dt > C(T_GATE)) || (dt < -C(T_GATE)) || (n > C(N_GATE)) || (n < -C(N_GATE))) ? 1 : 0;
+    transient = ((dt > C(T_GATE)) || (dt < -C(T_GATE)) || (n > C(N_GATE)) || (n < -C(N_GATE))) ? IDQ_TRUE : IDQ_FALSE;
     if (I(WARM) > 0) {
         return warmup(qs, ist, qc, p, n, y2, rn, rp, bhat, vf, transient);
     }
@@ -581,12 +578,12 @@ void idq_mfdi_learned(const int32_t *qs, const int32_t *ist, const int32_t *qc, 
         out[IDQ_M_L_BASE] = S(L_BASE);
         out[IDQ_M_L_RPOFF] = S(L_RP_OFF);
         out[IDQ_M_L_GDEV] = S(L_G_DEV);
-        out[IDQ_M_L_VALID] = (ist[IDQ_MI_L_VALID] != 0) ? 1 : 0;
+        out[IDQ_M_L_VALID] = (ist[IDQ_MI_L_VALID] != 0) ? IDQ_TRUE : IDQ_FALSE;
     } else {
         out[IDQ_M_L_BASE] = S(BASE);
         out[IDQ_M_L_RPOFF] = S(RP_OFF);
         out[IDQ_M_L_GDEV] = S(G_DEV);
-        out[IDQ_M_L_VALID] = (ist[IDQ_MI_LEARN] >= qc[IDQ_MC_N_LEARN]) ? 1 : 0;
+        out[IDQ_M_L_VALID] = (ist[IDQ_MI_LEARN] >= qc[IDQ_MC_N_LEARN]) ? IDQ_TRUE : IDQ_FALSE;
     }
     out[IDQ_M_L_BHAT] = S(B_HAT);
 }

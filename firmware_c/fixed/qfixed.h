@@ -13,17 +13,27 @@
 #include "qlayout.h"
 
 #define IDQ_I32_MAX ((int32_t)0x7FFFFFFF)
+#define IDQ_TRUE ((int32_t)1)
+#define IDQ_FALSE ((int32_t)0)
+#define IDQ_P2_30 ((int64_t)1073741824) /* 2^30 */
+#define IDQ_P2_31 ((int64_t)2147483648) /* 2^31 */
 
 /* x m 2^-sh rounded half up; |x m| < 2^63 by the formats (docs/porting.md, "Fixed point"). */
 static inline int64_t idq_mulr(int64_t x, int64_t m, int32_t sh)
 {
-    return ((x * m) + ((int64_t)1 << (sh - 1))) >> sh;
+    const uint32_t s1 = (uint32_t)sh - 1u;
+    const uint64_t uhalf = (uint64_t)1u << s1;
+    const int64_t half = (int64_t)uhalf;
+    return ((x * m) + half) >> sh; /* arithmetic shift of a signed value: the MISRA 10.1 deviation */
 }
 
 /* x 2^-sh rounded half up. */
 static inline int64_t idq_rshr(int64_t x, int32_t sh)
 {
-    return (x + ((int64_t)1 << (sh - 1))) >> sh;
+    const uint32_t s1 = (uint32_t)sh - 1u;
+    const uint64_t uhalf = (uint64_t)1u << s1;
+    const int64_t half = (int64_t)uhalf;
+    return (x + half) >> sh; /* arithmetic shift of a signed value: the MISRA 10.1 deviation */
 }
 
 /* x saturated to [lo, hi]. */

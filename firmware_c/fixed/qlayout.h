@@ -429,6 +429,7 @@
 /* constants */
 #define IDQ_NP_SHIFT 27
 #define IDQ_THR_C_SHIFT 8
+#define IDQ_THR_C_SCALE 256
 #define IDQ_ONE_X 1073741824
 #define IDQ_SIXTH_X 178956971
 #define IDQ_HALF_X 536870912
