@@ -47,7 +47,8 @@ def text() -> str:
     lines += [f"#define IDQ_SH_{k.upper()} {c.shift}" for k, c in QS.COEFS.items()]
     lines.append("/* shifts of the data-driven detector's coefficients */")
     lines += [f"#define IDQ_LSH_{k.upper()} {c.shift}" for k, c in QS.LCOEFS.items()]
-    consts = {"NP_SHIFT": MQ.NP_SHIFT, "THR_C_SHIFT": MQ.THR_C_SHIFT, "THR_C_SCALE": 1 << MQ.THR_C_SHIFT, "ONE_X": MQ.ONE_X, "SIXTH_X": MQ.SIXTH_X,
+    consts = {"NP_SHIFT": MQ.NP_SHIFT, "THR_C_SHIFT": MQ.THR_C_SHIFT, "THR_C_SCALE": 1 << MQ.THR_C_SHIFT,
+              "ONE_X": MQ.ONE_X, "SIXTH_X": MQ.SIXTH_X,
               "HALF_X": MQ.HALF_X, "SUM_SHIFT": MQ.SUM_SHIFT, "R_BOUND": MQ.R_BOUND, "LDA_MEAN_SHIFT": LQ.MEAN_SHIFT,
               "LDA_HALF_MAX": L.HALF_MAX}  # fmt: skip
     for k in ("T", "N", "RP", "RJ", "RPB", "RV", "RPOFF", "BASE", "SP", "ST"):

@@ -330,8 +330,6 @@ def _lc(name, fin, fout, cmax, unit, doc):
     LCOEFS[name] = LCoef(name, fin, fout, cmax, unit, doc, name)
 
 
-_IDENT = _fmt("ZZ", 2.0**-20, "z", "2^-20", "(Z, the input of a coefficient from z to z)")
-del FORMATS["ZZ"]
 _lc("w11", MP, Z, L.Z_MAX, "z/kPa", "projection z1: y1 weight")
 _lc("w12", MU, Z, L.Z_MAX, "z/%", "projection z1: theta weight")
 _lc("w21", MP, Z, L.Z_MAX, "z/kPa", "projection z2: y1 weight")
