@@ -5,6 +5,7 @@ fixed-check). Skips, naming the Debian packages, where the cross tools or QEMU a
 
 from __future__ import annotations
 
+import fcntl
 import re
 import subprocess
 
@@ -14,6 +15,14 @@ from .cbind import CDIR, gen_module
 
 qemu = gen_module("qemu")
 qvectors = gen_module("qvectors")
+
+
+def _make(*targets: str) -> subprocess.CompletedProcess:
+    """make in firmware_c under a lock file (parallel test processes build the same objects)."""
+    (CDIR / "build").mkdir(exist_ok=True)
+    with open(CDIR / "build" / ".fixed-make.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        return subprocess.run(["make", "-s", "-C", str(CDIR), *targets], capture_output=True, text=True)
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +50,8 @@ def _need_target():
 def test_cortex_m3_matches_python_and_host(vectors):
     _need_target()
     d, want = vectors
-    qemu.make("fixed-target")
+    r = _make("fixed-target")
+    assert r.returncode == 0, r.stdout + r.stderr
     (d / "results.bin").unlink(missing_ok=True)
     rc, text = qemu.run_target(d, elf=qemu.FIXED_ELF, board="mps2-an385")
     assert rc == 0, text
@@ -58,7 +68,7 @@ def test_cortex_m3_build_is_integer_only(tmp_path):
     """make fixed-check: no float type in the preprocessed sources, no soft-float routine referenced or linked;
     the pattern it looks for is found in an object that does use floating point (so the check can fail)."""
     _need_target()
-    r = subprocess.run(["make", "-s", "-C", str(CDIR), "fixed-check"], capture_output=True, text=True)
+    r = _make("fixed-check")
     assert r.returncode == 0, r.stdout + r.stderr
     assert "integer only" in r.stdout
     src = tmp_path / "f.c"
