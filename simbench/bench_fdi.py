@@ -39,8 +39,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "fixed-point core); c-fixed: the same with the C fixed-point build (firmware_c/fixed, "
                         "`make cport`) in place of the Python fixed-point model")  # fmt: skip
     p.add_argument("--n-healthy", type=int, default=0, metavar="N",
-                   help="with --core fixed: also run N healthy runs (the test distribution without faults) through "
-                        "both cores and count the false alarms of either (default 0)")  # fmt: skip
+                   help="with --core fixed or c-fixed: also run N healthy runs (the test distribution without "
+                        "faults) through both cores and count the false alarms of either (default 0)")  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--monitor-step", action="store_true",
                    help="rate the test runs through the whole monitor step (each sample encoded as an EngineSensors "
@@ -446,6 +446,10 @@ def run(args) -> int:
                           "(--method model, lda or all), not the estimator")  # fmt: skip
     if args.n_healthy < 0 or (args.n_healthy and args.core not in ("fixed", "c-fixed")):
         raise ConfigError("n-healthy", "must be >= 0 and goes with --core fixed or c-fixed")
+    if args.core == "c-fixed":  # before any simulation: the C build's library must be there
+        from idlemon.simbench import fdi_fixed
+
+        fdi_fixed._c_lib()
     t_all = time.perf_counter()
     n_half = max(args.n_val, args.n_test)
     sc = S.validation_test_set(seed=args.seed, n_runs=2 * n_half)
