@@ -7,9 +7,11 @@ the NVM image after each, and OBD requests through the diagnostic dispatcher (ev
 from __future__ import annotations
 
 import struct
+import zlib
 
 import numpy as np
 from idlemon.firmware.core import cusum, dtc, lda_detector, live, model_fdi, obd_service, uds_service
+from idlemon.firmware.core import monitor as M
 from idlemon.firmware.core import frames as F
 from idlemon.firmware.core import input_check as IC
 from idlemon.firmware.core import supervision as SV
@@ -28,6 +30,13 @@ OP_NAMES = {1: "frame unpack", 2: "supervision frame", 3: "supervision time", 5:
             14: "model-based detector", 16: "data-driven detector"}  # fmt: skip
 OP_OBD = 20
 OP_NAMES[OP_OBD] = "OBD request"
+# the whole monitor: init with its own calibration, a frame, a watchdog tick, an OBD request on its memory, a dump
+OP_MON_INIT, OP_MON_STEP, OP_MON_TICK, OP_MON_OBD, OP_MON_STATE = 30, 31, 32, 33, 34
+OP_N = 35  # the runner counts the monitor's steps also per frame kind: OP_N + out.kind, OP_N + 4 (it reported)
+OP_NAMES.update({OP_MON_STEP: "monitor step (any frame)", OP_MON_TICK: "monitor tick",
+                 OP_MON_OBD: "monitor OBD request", OP_N + M.K_SENSOR: "  sensor frame",
+                 OP_N + M.K_STATUS: "  status frame", OP_N + M.K_UNKNOWN: "  other ID",
+                 OP_N + 4: "  sensor frame, reports due"})  # fmt: skip
 # the OBD requests of the drive, one every 80 frames in turn: every service, positive and negative answers
 OBD_REQUESTS = (b"\x01\x00\x0c\x05\x0b\x4c\x0d", b"\x03", b"\x07", b"\x02\x02\x00\x0c\x00\x05\x00", b"\x0a",
                 b"\x06\x00", b"\x06\xe1", b"\x09\x02", b"\x09\x06", b"\x19\x02\xff", b"\x19\x04\x05\x07\x00\xff",
@@ -175,6 +184,73 @@ class Writer:
         self._dtc()
         return bytes(out[:k])
 
+    # ---- the whole monitor (a float32 MonitorCore with the C port's default block calibrations) ----
+    def mon_init(self) -> None:
+        self.mc = M.MonitorCore(self.lcal, dtype=np.float32)
+        ci, cd = self.mc.ci, self.mc.cd
+        o, od = M.CI_MON, M.CD_MON
+        own = [int(ci[o + k]) for k in (M.MC_SENSOR_ID, M.MC_STATUS_ID, M.MC_SRC_VALVE, M.MC_SRC_PRESSURE,
+                                        M.MC_KEEP_LEARNED, M.MC_REPORT_MS, M.MC_STALE_MS)]  # fmt: skip
+        own += [int(x) for x in ci[o + M.MC_MID0:o + M.NMCI]]
+        dbl = [float(cd[od + M.MD_WARMUP_RISE]), float(cd[od + M.MD_WARMUP_MIN])]
+        dbl += [float(x) for x in cd[od + M.MD_LIM0:od + M.NMCD]]
+        self.inp += struct.pack(f"<B{len(own)}i{len(dbl)}d", OP_MON_INIT, *own, *dbl)
+        self._mon_result(0)
+
+    def _mon_state(self) -> bytes:
+        """The monitor's state blocks as the runner writes them (vecrun.c ``mon_blocks``)."""
+        c, si = self.mc, self.mc.si
+        mem = c.dtc
+        blocks = (u32view(si[M.SI_MON:M.SI_MON + M.NMI]), c.sd.astype("<f8"), u32view(c.sup), u32view(c.ic),
+                  c.m_st.astype("<f4"), u32view(c.m_ist), c.l_sf.astype("<f4"), u32view(c.l_si),
+                  u32view(np.concatenate([mem.d.ravel(), mem.g, mem.m.ravel()])), c.learned.astype("<f4"),
+                  c.lda_learned.astype("<f4"), np.asarray(c.lf, dtype="<f4"), u32view(c.li))  # fmt: skip
+        return b"".join(np.ascontiguousarray(b).tobytes() for b in blocks)
+
+    def _mon_result(self, ev: int) -> None:
+        o = self.mc.out
+        self._w("I", ev & 0xFFFFFFFF)
+        self._w("iii3d8i", *(int(o[k]) for k in (M.O_KIND, M.O_VERDICT, M.O_TICK)),
+                *(float(o[k]) for k in (M.O_Y1, M.O_Y2, M.O_THETA)),
+                *(int(o[k]) for k in (M.O_MODEL_BITS, M.O_LDA_BITS, M.O_DEC_BITS, M.O_VALVE, M.O_PRESSURE,
+                                      M.O_VALVE_LOW, M.O_VALVE_SUSP, M.O_EVENTS)))  # fmt: skip
+        self._w("I", zlib.crc32(self._mon_state()))
+
+    def mon_step(self, fid: int, data: bytes, now: int) -> int:
+        now &= 0xFFFFFFFF
+        self.inp += struct.pack("<BIB", OP_MON_STEP, fid, len(data)) + (bytes(data[:8]) + bytes(8))[:8]
+        self.inp += struct.pack("<I", now)
+        ev = self.mc.step(fid, data, now)
+        self._mon_result(ev)
+        return ev
+
+    def mon_tick(self, now: int) -> int:
+        now &= 0xFFFFFFFF
+        self.inp += struct.pack("<BI", OP_MON_TICK, now)
+        ev = self.mc.on_time(now)
+        self._mon_result(ev)
+        return ev
+
+    def mon_obd(self, req: bytes, functional: bool) -> bytes:
+        self.inp += struct.pack("<BBH", OP_MON_OBD, int(functional), len(req)) + req
+        ci, cb = obd_service.cal_arrays(obd_service.make_cal(), uds_service.make_cal())
+        out = np.zeros(obd_service.MAX_ANSWER, dtype=np.uint8)
+        r = np.frombuffer(req, dtype=np.uint8).copy()
+        c, mem = self.mc, self.mc.dtc
+        k = uds_service.handle_k(r, r.size, functional, mem.d, mem.g, mem.m, mem.cal.c, mem.cal.mon, c.lf, c.li, ci,
+                                 cb, out)  # fmt: skip
+        self._w("I", k)
+        self.out += bytes(out[:k])
+        self._mon_result(c.poll_clear())
+        return bytes(out[:k])
+
+    def mon_dump(self) -> None:
+        self.inp += struct.pack("<B", OP_MON_STATE)
+        self.out += self._mon_state()
+        mem = self.mc.dtc
+        self._words(np.concatenate([mem.d.ravel(), mem.g, mem.m.ravel()]))
+        self.out += dtc.to_image(mem)
+
     def mon(self, mid, tid, v, lo, hi):
         self.inp += struct.pack("<Bii3d", OP_DTC_MON, mid, tid, v, lo, hi)
         self._w("i", dtc.set_monitor_result(self.dm, mid, tid, v, lo, hi))
@@ -241,4 +317,31 @@ def drive(seed: int = 0, n_frames: int = 1500, t0: int = 2**32 - 3000) -> Writer
         if k == n_frames - 50:
             w.clear()
     w.cycle_end(True)
+    return w
+
+
+def monitor_drive(w: Writer | None = None, seconds: float = 60.0, t0: int = 2**32 - 30_000) -> Writer:
+    """The whole monitor over the recorded faulty two-cycle drive of the step benchmark (simbench/monitor_stream.py:
+    frames as the simulator ECU encodes them, bad frames, foreign IDs, a sensor silence, watchdog ticks), the clock
+    crossing the 32-bit wrap 30 s into it, an OBD request every 500 calls (every service in turn, a clear by 04
+    in the second cycle), the whole state dumped every 2,000 calls and at the end."""
+    from idlemon.simbench import monitor_stream as MS
+
+    w = w if w is not None else Writer()
+    s = MS.faulty_two_cycles(seconds=seconds, t0_ms=0)
+    w.mon_init()
+    n_req = 0
+    for k in range(s.n):
+        now = int(s.now_ms[k]) + t0
+        if s.ids[k] == MS.TICK:
+            w.mon_tick(now)
+        else:
+            w.mon_step(int(s.ids[k]), bytes(s.data[k, :s.dlcs[k]]), now)
+        if k % 500 == 250:
+            req = b"\x04" if k == (3 * s.n) // 4 // 500 * 500 + 250 else OBD_REQUESTS[n_req % len(OBD_REQUESTS)]
+            w.mon_obd(req, n_req % 3 == 1)
+            n_req += 1
+        if k % 2000 == 1999:
+            w.mon_dump()
+    w.mon_dump()
     return w

@@ -54,11 +54,16 @@ def run_target(workdir: Path, timeout_s: float = 60.0) -> tuple[int, str]:
 
 def op_counts(text: str) -> dict[int, tuple[int, int, int]]:
     """{op: (calls, systick sum, systick max)} from the runner's lines."""
+    return {op: v[:3] for op, v in op_records(text).items()}
+
+
+def op_records(text: str) -> dict[int, tuple[int, int, int, int]]:
+    """{op: (calls, systick sum, systick max, index of the record with the max)} from the runner's lines."""
     out = {}
     for line in text.splitlines():
         p = line.split()
-        if len(p) == 8 and p[0] == "op":
-            out[int(p[1])] = (int(p[3]), int(p[5]), int(p[7]))
+        if len(p) == 10 and p[0] == "op":
+            out[int(p[1])] = (int(p[3]), int(p[5]), int(p[7]), int(p[9]))
     return out
 
 

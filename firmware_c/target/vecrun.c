@@ -1,11 +1,17 @@
-/* Block-level vector runner: reads vectors.bin (records of one call each), calls the C blocks, writes after each
- * call its result and the block's whole state to results.bin. Built for the host (gcc) and for the Cortex-M4F
- * (QEMU mps2-an386, files through semihosting): the two results files must be identical byte for byte, and equal
- * to what the Python core gives for the same records (tests/cport/test_target.py).
+/* Vector runner: reads vectors.bin (records of one call each), calls the C core, writes after each call its result
+ * and the state it changed to results.bin. Built for the host (gcc) and for the Cortex-M4F (QEMU mps2-an386, files
+ * through semihosting): the two results files must be identical byte for byte, and equal to what the Python core
+ * gives for the same records (tests/cport/test_target.py, firmware_c/gen/blockvectors.py).
  *
- * Record format (little-endian): op (1 byte), then its arguments; see the OP_* cases below. On the target build
- * (IDM_TARGET) the SysTick counter is read around every call and the mean count per op printed: with QEMU's
- * -icount shift=0 one SysTick count is 40 guest instructions. */
+ * Record format (little-endian): op (1 byte), then its arguments. Each op has one handler in the table below: it
+ * reads its arguments, brackets the one core call it measures with t0() / t1(), and writes its result. Two groups:
+ * the blocks one by one (frame codec, supervision, input check, CUSUM, DTC memory, both detectors, the OBD handler
+ * on a DTC memory of its own), and the whole monitor (idm_mon_step / tick / an OBD request through the handler on
+ * the monitor's own DTC memory and live values, then poll_clear). On the target build (IDM_TARGET) the SysTick
+ * counter is read around every measured call; the runner prints per op (and per frame kind of the monitor's
+ * steps) the calls, the sum and the largest count: with QEMU's -icount shift=0 one count is 40 guest
+ * instructions. */
+#include <stddef.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <string.h>
@@ -17,15 +23,19 @@
 #include "input_check.h"
 #include "lda_detector.h"
 #include "model_fdi.h"
+#include "monitor.h"
 #include "supervision.h"
 #include "uds_service.h"
 
 enum {
     OP_END = 0, OP_UNPACK = 1, OP_SUP_FRAME = 2, OP_SUP_TIME = 3, OP_SUP_IGN = 4, OP_IC = 5, OP_CUSUM_CAL = 6,
     OP_CUSUM = 7, OP_DTC_REPORT = 8, OP_DTC_START = 9, OP_DTC_END = 10, OP_DTC_CLEAR = 11, OP_DTC_MON = 12,
-    OP_CALIBRATE = 13, OP_MFDI = 14, OP_MFDI_RESET = 15, OP_LDA = 16, OP_N = 17
+    OP_CALIBRATE = 13, OP_MFDI = 14, OP_MFDI_RESET = 15, OP_LDA = 16, OP_OBD = 20,
+    OP_MON_INIT = 30, OP_MON_STEP = 31, OP_MON_TICK = 32, OP_MON_OBD = 33, OP_MON_STATE = 34, OP_N = 35
 };
-enum { OP_OBD = 20, OP_NT = 21 }; /* the OBD handler: one request, the live values it reads */
+/* the monitor's steps are also counted per frame kind (out.kind) and, for sensor frames, by whether the frame
+ * reported test results to the DTC memory: slots OP_N + kind, OP_N + 4 (a sensor frame that reported) */
+#define N_SLOT (OP_N + 5)
 
 static idm_sup_state_t sup;
 static idm_ic_state_t ic;
@@ -37,10 +47,18 @@ static idm_mfdi_istate_t mist;
 static idm_lda_state_t lsf;
 static idm_lda_istate_t lsi;
 static idm_ic_state_t lic;
+static idm_mon_t mon;
+static idm_mon_cal_t mcal;
 static FILE *fin;
 static FILE *fout;
 static uint8_t obd_req[IDM_OBD_MAX_ANSWER];
 static uint8_t obd_out[IDM_OBD_MAX_ANSWER];
+
+static uint32_t rd_u8(void)
+{
+    int c = fgetc(fin);
+    return (c == EOF) ? 0u : (uint32_t)c;
+}
 
 static uint32_t rd_u32(void)
 {
@@ -77,6 +95,11 @@ static double rd_f64(void)
     return d;
 }
 
+static void rd(void *p, size_t n)
+{
+    (void)fread(p, 1u, n, fin);
+}
+
 static void wr(const void *p, size_t n)
 {
     /* the host and the target are both little-endian with 4-byte int32/float, 8-byte double */
@@ -88,40 +111,474 @@ static void wr_i32(int32_t v)
     wr(&v, 4u);
 }
 
-static void wr_dtc(void)
+static void wr_dtc_of(const idm_dtc_state_t *d)
 {
     uint8_t img[IDM_DTC_IMAGE_SIZE];
-    idm_dtc_to_image(&dm, &idm_dtc_cal_default, img);
-    wr(&dm, sizeof(dm));
+    idm_dtc_to_image(d, &idm_dtc_cal_default, img);
+    wr(d, sizeof(*d));
     wr(img, sizeof(img));
+}
+
+static void wr_dtc(void)
+{
+    wr_dtc_of(&dm);
 }
 
 #ifdef IDM_TARGET
 #define SYST_CSR (*(volatile uint32_t *)0xE000E010u)
 #define SYST_RVR (*(volatile uint32_t *)0xE000E014u)
 #define SYST_CVR (*(volatile uint32_t *)0xE000E018u)
-static uint32_t op_ticks[OP_NT];
-static uint32_t op_max[OP_NT];
-static uint32_t op_count[OP_NT];
+static uint32_t op_ticks[N_SLOT];
+static uint32_t op_max[N_SLOT];
+static uint32_t op_count[N_SLOT];
+static uint32_t op_argmax[N_SLOT];
+static uint32_t n_records;
 static uint32_t t_start;
+static uint32_t t_last;
 static void t0(void) { t_start = SYST_CVR; }
+static void count(int slot, uint32_t d)
+{
+    op_ticks[slot] += d;
+    op_count[slot] += 1u;
+    if (d > op_max[slot]) {
+        op_max[slot] = d;
+        op_argmax[slot] = n_records;
+    }
+}
 static void t1(int op)
 {
-    uint32_t d = (t_start - SYST_CVR) & 0xFFFFFFu; /* down counter, 24 bits */
-    op_ticks[op] += d;
-    op_count[op] += 1u;
-    if (d > op_max[op]) {
-        op_max[op] = d;
-    }
+    t_last = (t_start - SYST_CVR) & 0xFFFFFFu; /* down counter, 24 bits */
+    count(op, t_last);
 }
 #else
 static void t0(void) {}
 static void t1(int op) { (void)op; }
 #endif
 
+/* ---- the blocks one by one ---- */
+static int h_unpack(void)
+{
+    uint8_t data[8] = {0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u};
+    uint32_t len = rd_u8();
+    idm_sensors_t s;
+    rd(data, 8u);
+    t0();
+    idm_unpack_sensors(&idm_frames_cal_default, data, len, &s);
+    t1(OP_UNPACK);
+    wr_i32(s.status);
+    wr_i32(s.counter);
+    wr_i32(s.range_flags);
+    wr(&s.map_kpa, 8u);
+    wr(&s.speed_rpm, 8u);
+    wr(&s.iac_pct, 8u);
+    return 0;
+}
+
+static int h_sup_frame(void)
+{
+    uint32_t now = rd_u32();
+    int32_t e2e = rd_i32();
+    int32_t counter = rd_i32();
+    int32_t flags = rd_i32();
+    int32_t v;
+    t0();
+    v = idm_sup_step_frame(&sup, &idm_sup_cal_default, now, e2e, counter, flags);
+    t1(OP_SUP_FRAME);
+    wr_i32(v);
+    wr(&sup, sizeof(sup));
+    return 0;
+}
+
+static int h_sup_time(void)
+{
+    uint32_t now = rd_u32();
+    int32_t v;
+    t0();
+    v = idm_sup_step_time(&sup, &idm_sup_cal_default, now);
+    t1(OP_SUP_TIME);
+    wr_i32(v);
+    wr(&sup, sizeof(sup));
+    return 0;
+}
+
+static int h_sup_ign(void)
+{
+    idm_sup_set_ignition(&sup, rd_u8() != 0u);
+    wr(&sup, sizeof(sup));
+    return 0;
+}
+
+static int h_ic(void)
+{
+    float y1 = rd_f32();
+    float y2 = rd_f32();
+    float th = rd_f32();
+    int32_t tick = rd_i32();
+    int32_t v;
+    t0();
+    v = idm_ic_step(&ic, &idm_ic_cal_default, y1, y2, th, tick);
+    t1(OP_IC);
+    wr_i32(v);
+    wr(&ic, sizeof(ic));
+    return 0;
+}
+
+static int h_cusum_cal(void)
+{
+    ccal.gain = rd_f32();
+    ccal.mid = rd_f32();
+    ccal.h = rd_f32();
+    ccal.smax = rd_f32();
+    idm_cusum_reset(&cs, &ccal);
+    wr(&cs, sizeof(cs));
+    return 0;
+}
+
+static int h_cusum(void)
+{
+    float r = rd_f32();
+    bool a;
+    t0();
+    a = idm_cusum_step(&cs, &ccal, r);
+    t1(OP_CUSUM);
+    wr_i32(a ? 1 : 0);
+    wr(&cs, sizeof(cs));
+    return 0;
+}
+
+static int h_dtc_report(void)
+{
+    int32_t idx = rd_i32();
+    bool failed = rd_u8() != 0u;
+    uint32_t tick = rd_u32();
+    double ff[5];
+    uint32_t ev;
+    int k;
+    for (k = 0; k < 5; k++) {
+        ff[k] = rd_f64();
+    }
+    t0();
+    ev = idm_dtc_report(&dm, &idm_dtc_cal_default, idx, failed, tick, ff[0], ff[1], ff[2], ff[3], ff[4]);
+    t1(OP_DTC_REPORT);
+    wr(&ev, 4u);
+    wr_dtc();
+    return 0;
+}
+
+static int h_dtc_start(void)
+{
+    uint32_t ev[IDM_N_DTC];
+    uint32_t id = rd_u32();
+    t0();
+    idm_dtc_cycle_start(&dm, &idm_dtc_cal_default, id, ev);
+    t1(OP_DTC_START);
+    wr(ev, sizeof(ev));
+    wr_dtc();
+    return 0;
+}
+
+static int h_dtc_end(void)
+{
+    uint32_t ev[IDM_N_DTC];
+    bool warm = rd_u8() != 0u;
+    t0();
+    idm_dtc_cycle_end(&dm, &idm_dtc_cal_default, warm, ev);
+    t1(OP_DTC_END);
+    wr(ev, sizeof(ev));
+    wr_dtc();
+    return 0;
+}
+
+static int h_dtc_clear(void)
+{
+    idm_dtc_clear(&dm);
+    wr_dtc();
+    return 0;
+}
+
+static int h_dtc_mon(void)
+{
+    int32_t mid = rd_i32();
+    int32_t tid = rd_i32();
+    double v = rd_f64();
+    double lo = rd_f64();
+    double hi = rd_f64();
+    int32_t s;
+    t0();
+    s = idm_dtc_set_monitor_result(&dm, &idm_dtc_cal_default, mid, tid, v, lo, hi);
+    t1(OP_DTC_MON);
+    wr_i32(s);
+    wr_dtc();
+    return 0;
+}
+
+static int h_mfdi(void)
+{
+    float y1 = rd_f32();
+    float y2 = rd_f32();
+    float th = rd_f32();
+    int32_t tick = rd_i32();
+    int32_t v;
+    t0();
+    v = idm_mfdi_step(&mst, &mist, &idm_mfdi_cal_default, y1, y2, th, tick);
+    t1(OP_MFDI);
+    wr_i32(v);
+    wr(&mst, sizeof(mst));
+    wr(&mist, sizeof(mist));
+    return 0;
+}
+
+static int h_mfdi_reset(void)
+{
+    idm_mfdi_reset(&mst, &mist);
+    wr(&mst, sizeof(mst));
+    wr(&mist, sizeof(mist));
+    return 0;
+}
+
+static int h_lda(void)
+{
+    float y1 = rd_f32();
+    float y2 = rd_f32();
+    float th = rd_f32();
+    int32_t tick = rd_i32();
+    int32_t v;
+    t0();
+    v = idm_lda_step(&lsf, &lsi, &idm_lda_cal_default, &lic, &idm_ic_cal_default, y1, y2, th, tick);
+    t1(OP_LDA);
+    wr_i32(v);
+    wr(&lsf, sizeof(lsf));
+    wr(&lsi, sizeof(lsi));
+    wr(&lic, sizeof(lic));
+    return 0;
+}
+
+/* functional (1 byte), the request length (2 bytes), the request */
+static uint32_t rd_request(bool *functional)
+{
+    uint32_t n;
+    *functional = rd_u8() != 0u;
+    n = rd_u8();
+    n |= rd_u8() << 8u;
+    if (n <= sizeof(obd_req)) {
+        rd(obd_req, n);
+    }
+    return n;
+}
+
+static int h_obd(void)
+{
+    /* functional, the live values (float then integer structs), the request; writes the answer's length, the
+     * answer, the DTC memory and its image */
+    idm_live_f_t lf;
+    idm_live_i_t li;
+    bool functional = rd_u8() != 0u;
+    uint32_t n;
+    uint32_t k;
+    rd(&lf, sizeof(lf));
+    rd(&li, sizeof(li));
+    n = rd_u8();
+    n |= rd_u8() << 8u;
+    if (n > sizeof(obd_req)) {
+        return 3;
+    }
+    rd(obd_req, n);
+    t0();
+    k = idm_uds_handle(obd_req, n, functional, &dm, &idm_dtc_cal_default, &lf, &li, &idm_obd_cal_default, obd_out,
+                       sizeof(obd_out));
+    t1(OP_OBD);
+    wr(&k, 4u);
+    wr(obd_out, k);
+    wr_dtc();
+    return 0;
+}
+
+static int h_calibrate(void)
+{
+    /* a loop of a known length: 2 instructions (subs, bne) per turn, to check the SysTick-to-instruction ratio of
+     * the emulator; nothing written (results stay identical to the host's) */
+    uint32_t turns = rd_u32();
+    t0();
+#ifdef IDM_TARGET
+    __asm volatile("1: subs %0, %0, #1\n\tbne 1b" : "+r"(turns) : : "cc");
+#endif
+    t1(OP_CALIBRATE);
+    (void)turns;
+    return 0;
+}
+
+/* ---- the whole monitor ---- */
+static void wr_mon_out(const idm_mon_out_t *o)
+{
+    wr_i32(o->kind);
+    wr_i32(o->verdict);
+    wr_i32(o->tick);
+    wr(&o->y1, sizeof(o->y1));
+    wr(&o->y2, sizeof(o->y2));
+    wr(&o->theta, sizeof(o->theta));
+    wr_i32(o->model_bits);
+    wr_i32(o->lda_bits);
+    wr_i32(o->dec_bits);
+    wr_i32(o->valve);
+    wr_i32(o->pressure);
+    wr_i32(o->valve_low);
+    wr_i32(o->valve_suspended);
+    wr_i32(o->events);
+}
+
+/* the monitor's state blocks in a fixed order (scratch members left out); each block is written as its bytes
+ * (blocks without padding) */
+static const struct {
+    size_t off;
+    size_t len;
+} mon_blocks[] = {
+    {offsetof(idm_mon_t, mi), sizeof(mon.mi)},
+    {offsetof(idm_mon_t, mf), sizeof(mon.mf)},
+    {offsetof(idm_mon_t, sup), sizeof(mon.sup)},
+    {offsetof(idm_mon_t, ic), sizeof(mon.ic)},
+    {offsetof(idm_mon_t, m_st), sizeof(mon.m_st)},
+    {offsetof(idm_mon_t, m_ist), sizeof(mon.m_ist)},
+    {offsetof(idm_mon_t, l_sf), sizeof(mon.l_sf)},
+    {offsetof(idm_mon_t, l_si), sizeof(mon.l_si)},
+    {offsetof(idm_mon_t, dtc), sizeof(mon.dtc)},
+    {offsetof(idm_mon_t, learned), sizeof(mon.learned)},
+    {offsetof(idm_mon_t, lda_learned), sizeof(mon.lda_learned)},
+    {offsetof(idm_mon_t, lf), sizeof(mon.lf)},
+    {offsetof(idm_mon_t, li), sizeof(mon.li)},
+};
+#define N_MON_BLOCKS (sizeof(mon_blocks) / sizeof(mon_blocks[0]))
+
+static uint32_t mon_state_crc(void)
+{
+    const uint8_t *base = (const uint8_t *)&mon;
+    uint32_t crc = 0u;
+    size_t k;
+    for (k = 0u; k < N_MON_BLOCKS; k++) {
+        crc = idm_crc32(base + mon_blocks[k].off, (uint32_t)mon_blocks[k].len, crc);
+    }
+    return crc;
+}
+
+/* after every monitor call: its events, its output and the CRC-32 of the whole state */
+static void wr_mon_result(uint32_t ev)
+{
+    uint32_t crc = mon_state_crc();
+    wr(&ev, 4u);
+    wr_mon_out(&mon.out);
+    wr(&crc, 4u);
+}
+
+static int h_mon_init(void)
+{
+    /* the monitor's own calibration, member by member; the blocks' calibrations are the defaults */
+    int k;
+    mcal.frames = &idm_frames_cal_default;
+    mcal.sup = &idm_sup_cal_default;
+    mcal.ic = &idm_ic_cal_default;
+    mcal.mfdi = &idm_mfdi_cal_default;
+    mcal.lda = &idm_lda_cal_default;
+    mcal.dtc = &idm_dtc_cal_default;
+    mcal.sensor_id = rd_i32();
+    mcal.status_id = rd_i32();
+    mcal.src_valve = rd_i32();
+    mcal.src_pressure = rd_i32();
+    mcal.keep_learned = rd_i32();
+    mcal.report_ms = rd_i32();
+    mcal.stale_ms = rd_i32();
+    for (k = 0; k < IDM_N_DTC; k++) {
+        mcal.mid_tid[k][0] = rd_i32();
+        mcal.mid_tid[k][1] = rd_i32();
+    }
+    mcal.warmup_rise_c = rd_f64();
+    mcal.warmup_min_c = rd_f64();
+    for (k = 0; k < IDM_N_DTC; k++) {
+        mcal.lim[k][0] = rd_f64();
+        mcal.lim[k][1] = rd_f64();
+    }
+    idm_mon_init(&mon, &mcal);
+    wr_mon_result(0u);
+    return 0;
+}
+
+static int h_mon_step(void)
+{
+    uint8_t data[8] = {0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u};
+    uint32_t id = rd_u32();
+    uint32_t dlc = rd_u8();
+    uint32_t now;
+    uint32_t ev;
+    rd(data, 8u);
+    now = rd_u32();
+    t0();
+    ev = idm_mon_step(&mon, &mcal, id, dlc, data, now);
+    t1(OP_MON_STEP);
+#ifdef IDM_TARGET
+    count(OP_N + mon.out.kind, t_last);
+    if ((mon.out.kind == IDM_MON_K_SENSOR) && (mon.mi.last_report_ms == now) && (mon.mi.have_report != 0)) {
+        count(OP_N + 4, t_last);
+    }
+#endif
+    wr_mon_result(ev);
+    return 0;
+}
+
+static int h_mon_tick(void)
+{
+    uint32_t now = rd_u32();
+    uint32_t ev;
+    t0();
+    ev = idm_mon_tick(&mon, &mcal, now);
+    t1(OP_MON_TICK);
+    wr_mon_result(ev);
+    return 0;
+}
+
+static int h_mon_obd(void)
+{
+    /* a request through the handler on the monitor's DTC memory and live values, then the poll for a clear;
+     * writes the answer's length, the answer, then the monitor's result of the poll */
+    bool functional;
+    uint32_t n = rd_request(&functional);
+    uint32_t k;
+    uint32_t ev;
+    if (n > sizeof(obd_req)) {
+        return 3;
+    }
+    t0();
+    k = idm_uds_handle(obd_req, n, functional, &mon.dtc, &idm_dtc_cal_default, &mon.lf, &mon.li,
+                       &idm_obd_cal_default, obd_out, sizeof(obd_out));
+    t1(OP_MON_OBD);
+    ev = idm_mon_poll_clear(&mon, &mcal);
+    wr(&k, 4u);
+    wr(obd_out, k);
+    wr_mon_result(ev);
+    return 0;
+}
+
+static int h_mon_state(void)
+{
+    /* the whole state block by block and the NVM image (a check point: the CRC above says where, this what) */
+    const uint8_t *base = (const uint8_t *)&mon;
+    size_t k;
+    for (k = 0u; k < N_MON_BLOCKS; k++) {
+        wr(base + mon_blocks[k].off, mon_blocks[k].len);
+    }
+    wr_dtc_of(&mon.dtc);
+    return 0;
+}
+
+typedef int (*handler_t)(void);
+static const handler_t handlers[OP_N] = {
+    [OP_UNPACK] = h_unpack, [OP_SUP_FRAME] = h_sup_frame, [OP_SUP_TIME] = h_sup_time, [OP_SUP_IGN] = h_sup_ign,
+    [OP_IC] = h_ic, [OP_CUSUM_CAL] = h_cusum_cal, [OP_CUSUM] = h_cusum, [OP_DTC_REPORT] = h_dtc_report,
+    [OP_DTC_START] = h_dtc_start, [OP_DTC_END] = h_dtc_end, [OP_DTC_CLEAR] = h_dtc_clear, [OP_DTC_MON] = h_dtc_mon,
+    [OP_CALIBRATE] = h_calibrate, [OP_MFDI] = h_mfdi, [OP_MFDI_RESET] = h_mfdi_reset, [OP_LDA] = h_lda,
+    [OP_OBD] = h_obd, [OP_MON_INIT] = h_mon_init, [OP_MON_STEP] = h_mon_step, [OP_MON_TICK] = h_mon_tick,
+    [OP_MON_OBD] = h_mon_obd, [OP_MON_STATE] = h_mon_state,
+};
+
 static int run(void)
 {
-    int op;
     idm_sup_reset(&sup);
     idm_ic_reset(&ic);
     idm_dtc_init(&dm);
@@ -135,211 +592,20 @@ static int run(void)
     idm_cusum_reset(&cs, &ccal);
     for (;;) {
         int c = fgetc(fin);
-        if (c == EOF || c == OP_END) {
+        int rc;
+        if ((c == EOF) || (c == OP_END)) {
             break;
         }
-        op = c;
-        switch (op) {
-        case OP_UNPACK: {
-            uint8_t data[8] = {0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u};
-            uint32_t len = (uint32_t)fgetc(fin);
-            idm_sensors_t s;
-            (void)fread(data, 1u, 8u, fin);
-            t0();
-            idm_unpack_sensors(&idm_frames_cal_default, data, len, &s);
-            t1(op);
-            wr_i32(s.status);
-            wr_i32(s.counter);
-            wr_i32(s.range_flags);
-            wr(&s.map_kpa, 8u);
-            wr(&s.speed_rpm, 8u);
-            wr(&s.iac_pct, 8u);
-            break;
-        }
-        case OP_SUP_FRAME: {
-            uint32_t now = rd_u32();
-            int32_t e2e = rd_i32();
-            int32_t counter = rd_i32();
-            int32_t flags = rd_i32();
-            int32_t v;
-            t0();
-            v = idm_sup_step_frame(&sup, &idm_sup_cal_default, now, e2e, counter, flags);
-            t1(op);
-            wr_i32(v);
-            wr(&sup, sizeof(sup));
-            break;
-        }
-        case OP_SUP_TIME: {
-            uint32_t now = rd_u32();
-            int32_t v;
-            t0();
-            v = idm_sup_step_time(&sup, &idm_sup_cal_default, now);
-            t1(op);
-            wr_i32(v);
-            wr(&sup, sizeof(sup));
-            break;
-        }
-        case OP_SUP_IGN:
-            idm_sup_set_ignition(&sup, fgetc(fin) != 0);
-            wr(&sup, sizeof(sup));
-            break;
-        case OP_IC: {
-            float y1 = rd_f32();
-            float y2 = rd_f32();
-            float th = rd_f32();
-            int32_t tick = rd_i32();
-            int32_t v;
-            t0();
-            v = idm_ic_step(&ic, &idm_ic_cal_default, y1, y2, th, tick);
-            t1(op);
-            wr_i32(v);
-            wr(&ic, sizeof(ic));
-            break;
-        }
-        case OP_CUSUM_CAL:
-            ccal.gain = rd_f32();
-            ccal.mid = rd_f32();
-            ccal.h = rd_f32();
-            ccal.smax = rd_f32();
-            idm_cusum_reset(&cs, &ccal);
-            wr(&cs, sizeof(cs));
-            break;
-        case OP_CUSUM: {
-            float r = rd_f32();
-            bool a;
-            t0();
-            a = idm_cusum_step(&cs, &ccal, r);
-            t1(op);
-            wr_i32(a ? 1 : 0);
-            wr(&cs, sizeof(cs));
-            break;
-        }
-        case OP_DTC_REPORT: {
-            int32_t idx = rd_i32();
-            bool failed = fgetc(fin) != 0;
-            uint32_t tick = rd_u32();
-            double ff[5];
-            uint32_t ev;
-            int k;
-            for (k = 0; k < 5; k++) {
-                ff[k] = rd_f64();
-            }
-            t0();
-            ev = idm_dtc_report(&dm, &idm_dtc_cal_default, idx, failed, tick, ff[0], ff[1], ff[2], ff[3], ff[4]);
-            t1(op);
-            wr(&ev, 4u);
-            wr_dtc();
-            break;
-        }
-        case OP_DTC_START:
-        case OP_DTC_END: {
-            uint32_t ev[IDM_N_DTC];
-            if (op == OP_DTC_START) {
-                uint32_t id = rd_u32();
-                t0();
-                idm_dtc_cycle_start(&dm, &idm_dtc_cal_default, id, ev);
-            } else {
-                bool warm = fgetc(fin) != 0;
-                t0();
-                idm_dtc_cycle_end(&dm, &idm_dtc_cal_default, warm, ev);
-            }
-            t1(op);
-            wr(ev, sizeof(ev));
-            wr_dtc();
-            break;
-        }
-        case OP_DTC_CLEAR:
-            idm_dtc_clear(&dm);
-            wr_dtc();
-            break;
-        case OP_DTC_MON: {
-            int32_t mid = rd_i32();
-            int32_t tid = rd_i32();
-            double v = rd_f64();
-            double lo = rd_f64();
-            double hi = rd_f64();
-            int32_t s;
-            t0();
-            s = idm_dtc_set_monitor_result(&dm, &idm_dtc_cal_default, mid, tid, v, lo, hi);
-            t1(op);
-            wr_i32(s);
-            wr_dtc();
-            break;
-        }
-        case OP_MFDI: {
-            float y1 = rd_f32();
-            float y2 = rd_f32();
-            float th = rd_f32();
-            int32_t tick = rd_i32();
-            int32_t v;
-            t0();
-            v = idm_mfdi_step(&mst, &mist, &idm_mfdi_cal_default, y1, y2, th, tick);
-            t1(op);
-            wr_i32(v);
-            wr(&mst, sizeof(mst));
-            wr(&mist, sizeof(mist));
-            break;
-        }
-        case OP_LDA: {
-            float y1 = rd_f32();
-            float y2 = rd_f32();
-            float th = rd_f32();
-            int32_t tick = rd_i32();
-            int32_t v;
-            t0();
-            v = idm_lda_step(&lsf, &lsi, &idm_lda_cal_default, &lic, &idm_ic_cal_default, y1, y2, th, tick);
-            t1(op);
-            wr_i32(v);
-            wr(&lsf, sizeof(lsf));
-            wr(&lsi, sizeof(lsi));
-            wr(&lic, sizeof(lic));
-            break;
-        }
-        case OP_MFDI_RESET:
-            idm_mfdi_reset(&mst, &mist);
-            wr(&mst, sizeof(mst));
-            wr(&mist, sizeof(mist));
-            break;
-        case OP_OBD: {
-            /* functional (1 byte), the live values (float then integer structs), the request length (2 bytes),
-             * the request; writes the answer's length, the answer, the DTC memory and its image */
-            idm_live_f_t lf;
-            idm_live_i_t li;
-            bool functional = fgetc(fin) != 0;
-            uint32_t n;
-            uint32_t k;
-            (void)fread(&lf, 1u, sizeof(lf), fin);
-            (void)fread(&li, 1u, sizeof(li), fin);
-            n = (uint32_t)fgetc(fin);
-            n |= (uint32_t)fgetc(fin) << 8u;
-            if (n > sizeof(obd_req)) {
-                return 3;
-            }
-            (void)fread(obd_req, 1u, n, fin);
-            t0();
-            k = idm_uds_handle(obd_req, n, functional, &dm, &idm_dtc_cal_default, &lf, &li, &idm_obd_cal_default,
-                               obd_out, sizeof(obd_out));
-            t1(op);
-            wr(&k, 4u);
-            wr(obd_out, k);
-            wr_dtc();
-            break;
-        }
-        case OP_CALIBRATE: {
-            /* a loop of a known length: 2 instructions (subs, bne) per turn, to check the SysTick-to-instruction
-             * ratio of the emulator; nothing written (results stay identical to the host's) */
-            uint32_t turns = rd_u32();
-            t0();
-#ifdef IDM_TARGET
-            __asm volatile("1: subs %0, %0, #1\n\tbne 1b" : "+r"(turns) : : "cc");
-#endif
-            t1(op);
-            (void)turns;
-            break;
-        }
-        default:
+        if ((c >= OP_N) || (handlers[c] == NULL)) {
             return 3; /* unknown record */
         }
+        rc = handlers[c]();
+        if (rc != 0) {
+            return rc;
+        }
+#ifdef IDM_TARGET
+        n_records++;
+#endif
     }
     return 0;
 }
@@ -354,7 +620,7 @@ int main(void)
 #endif
     fin = fopen("vectors.bin", "rb");
     fout = fopen("results.bin", "wb");
-    if (fin == NULL || fout == NULL) {
+    if ((fin == NULL) || (fout == NULL)) {
         return 2;
     }
     rc = run();
@@ -363,10 +629,10 @@ int main(void)
 #ifdef IDM_TARGET
     {
         int k;
-        for (k = 1; k < OP_NT; k++) {
+        for (k = 1; k < N_SLOT; k++) {
             if (op_count[k] != 0u) {
-                printf("op %d calls %lu systick_sum %lu systick_max %lu\n", k, (unsigned long)op_count[k],
-                       (unsigned long)op_ticks[k], (unsigned long)op_max[k]);
+                printf("op %d calls %lu systick_sum %lu systick_max %lu at %lu\n", k, (unsigned long)op_count[k],
+                       (unsigned long)op_ticks[k], (unsigned long)op_max[k], (unsigned long)op_argmax[k]);
             }
         }
     }
