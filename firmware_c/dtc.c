@@ -58,14 +58,13 @@ static int32_t quant(double x, int32_t lo, int32_t hi, int32_t nan_value)
     return r;
 }
 
-static void snapshot(idm_dtc_entry_t *e, uint32_t tick, double map_kpa, double rpm, double speed_kph,
-                     double iac_pct, double coolant_c)
+static void snapshot(idm_dtc_entry_t *e, uint32_t tick, const idm_dtc_ff_t *ff)
 {
-    e->ff_map = quant(map_kpa * 100.0, 0, 65535, 0);
-    e->ff_rpm = quant(rpm * 4.0, 0, 65535, 0);
-    e->ff_speed = quant(speed_kph, 0, 255, 0);
-    e->ff_iac = quant(iac_pct * 100.0, 0, 65535, 0);
-    e->ff_coolant = quant(coolant_c, -40, 215, -40);
+    e->ff_map = ff->map;
+    e->ff_rpm = ff->rpm;
+    e->ff_speed = ff->speed;
+    e->ff_iac = ff->iac;
+    e->ff_coolant = ff->coolant;
     e->ff_tick = tick;
 }
 
@@ -92,7 +91,7 @@ void idm_dtc_init(idm_dtc_state_t *st)
 }
 
 static uint32_t report_k(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t i, bool failed, uint32_t tick,
-                         double map_kpa, double rpm, double speed_kph, double iac_pct, double coolant_c)
+                         const idm_dtc_ff_t *ff)
 {
     idm_dtc_entry_t *e = &st->d[i];
     const idm_dtc_entry_cal_t *c = &cal->c[i];
@@ -122,7 +121,7 @@ static uint32_t report_k(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t 
             if (e->ff_seq == 0u) {
                 e->ff_seq = st->g.ff_seq;
                 st->g.ff_seq += 1u;
-                snapshot(e, tick, map_kpa, rpm, speed_kph, iac_pct, coolant_c);
+                snapshot(e, tick, ff);
             }
             if (((s & (uint32_t)IDM_WIR) == 0u) && (e->fail_cyc >= (c->confirm - 1))) {
                 if ((s & (uint32_t)IDM_CONFIRMED) == 0u) {
@@ -133,7 +132,7 @@ static uint32_t report_k(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t 
                 e->perm = 1;
                 e->pass_cyc = 0;
                 e->warmups = 0;
-                snapshot(e, tick, map_kpa, rpm, speed_kph, iac_pct, coolant_c);
+                snapshot(e, tick, ff);
             }
         } else {
             if ((s & (uint32_t)IDM_TF) != 0u) {
@@ -160,11 +159,23 @@ static void publish_one(idm_dtc_mon_t *m)
 uint32_t idm_dtc_report(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t idx, bool failed, uint32_t tick,
                         double map_kpa, double rpm, double speed_kph, double iac_pct, double coolant_c)
 {
+    idm_dtc_ff_t ff;
+    ff.map = quant(map_kpa * 100.0, 0, 65535, 0);
+    ff.rpm = quant(rpm * 4.0, 0, 65535, 0);
+    ff.speed = quant(speed_kph, 0, 255, 0);
+    ff.iac = quant(iac_pct * 100.0, 0, 65535, 0);
+    ff.coolant = quant(coolant_c, -40, 215, -40);
+    return idm_dtc_report_raw(st, cal, idx, failed, tick, &ff);
+}
+
+uint32_t idm_dtc_report_raw(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t idx, bool failed, uint32_t tick,
+                            const idm_dtc_ff_t *ff)
+{
     uint32_t ev = IDM_EV_BAD_INDEX;
     if ((idx >= 0) && (idx < IDM_N_DTC)) {
         int32_t j;
         int32_t tf;
-        ev = report_k(st, cal, idx, failed, tick, map_kpa, rpm, speed_kph, iac_pct, coolant_c);
+        ev = report_k(st, cal, idx, failed, tick, ff);
         tf = st->d[idx].status & IDM_TF;
         for (j = 0; j < IDM_N_MON; j++) {
             idm_dtc_mon_t *m = &st->m[j];
@@ -337,74 +348,100 @@ static int32_t signed16(int32_t r, bool sg)
     return v;
 }
 
+static int32_t mon_index(const idm_dtc_cal_t *cal, int32_t mid, int32_t tid)
+{
+    int32_t r = -1;
+    int32_t j;
+    for (j = 0; (j < IDM_N_MON) && (r < 0); j++) {
+        if ((cal->mon[j].mid == mid) && (cal->mon[j].tid == tid)) {
+            r = j;
+        }
+    }
+    return r;
+}
+
 int32_t idm_dtc_set_monitor_result(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t mid, int32_t tid,
                                    double value, double vmin, double vmax)
 {
     int32_t status = IDM_MON_UNKNOWN;
-    int32_t j;
-    bool found = false;
-    for (j = 0; (j < IDM_N_MON) && (!found); j++) {
-        const idm_dtc_mon_cal_t *mc = &cal->mon[j];
-        if ((mc->mid == mid) && (mc->tid == tid)) {
-            bool sg = mc->is_signed != 0;
-            int32_t ca;
-            int32_t cb;
-            int32_t ce;
-            int32_t a = encode(value, cal->mon_scale[j], sg, &ca);
-            int32_t b = encode(vmin, cal->mon_scale[j], sg, &cb);
-            int32_t e = encode(vmax, cal->mon_scale[j], sg, &ce);
-            int32_t lo = signed16(b, sg);
-            int32_t hi = signed16(e, sg);
-            int32_t top = 65535;
-            int32_t bottom = 0;
-            if (sg) {
-                top = 32767;
-                bottom = -32768;
+    int32_t j = mon_index(cal, mid, tid);
+    if (j >= 0) {
+        bool sg = cal->mon[j].is_signed != 0;
+        int32_t ca;
+        int32_t cb;
+        int32_t ce;
+        int32_t a = encode(value, cal->mon_scale[j], sg, &ca);
+        int32_t b = encode(vmin, cal->mon_scale[j], sg, &cb);
+        int32_t e = encode(vmax, cal->mon_scale[j], sg, &ce);
+        int32_t lo = signed16(b, sg);
+        int32_t hi = signed16(e, sg);
+        status = IDM_MON_REFUSED;
+        if (((cb | ce) == 0) && (lo <= hi) && (value == value)) {
+            int32_t v = signed16(a, sg);
+            if ((ca != 0) && (v > 0)) { /* the clipped side, far enough out to stay clipped */
+                v += 0x100000;
+            } else if (ca != 0) {
+                v -= 0x100000;
+            } else {
+                /* not clipped */
             }
-            found = true;
-            status = IDM_MON_REFUSED;
-            if (((cb | ce) == 0) && (lo <= hi) && (value == value)) {
-                int32_t v = signed16(a, sg);
-                bool refused = false;
-                if ((value > vmax) && (v <= hi)) {
-                    if ((ca != 0) || (hi >= top)) {
-                        refused = true;
-                    } else {
-                        v = hi + 1;
-                    }
-                } else if ((value < vmin) && (v >= lo)) {
-                    if ((ca != 0) || (lo <= bottom)) {
-                        refused = true;
-                    } else {
-                        v = lo - 1;
-                    }
-                } else if ((vmin <= value) && (value <= vmax)) {
-                    v = sat_i32(v, lo, hi);
-                } else {
-                    /* outside and already failing in raw units */
-                }
-                if (!refused) {
-                    idm_dtc_mon_t *m = &st->m[j];
-                    int32_t fail = 0;
-                    if ((v < lo) || (v > hi)) {
-                        fail = 1;
-                    }
-                    m->c_value = low16(v);
-                    m->c_min = b;
-                    m->c_max = e;
-                    m->c_valid = 1;
-                    m->c_fail = fail;
-                    status = IDM_MON_OK;
-                    if (ca != 0) {
-                        status = IDM_MON_SATURATED;
-                    }
-                    if (fail == (st->d[mc->entry].status & IDM_TF)) {
-                        publish_one(m);
-                    } else {
-                        status |= IDM_MON_HELD;
-                    }
-                }
-            }
+            status = idm_dtc_set_monitor_raw(st, cal, j, v, (value > vmax), (value < vmin), lo, hi);
+        }
+    }
+    return status;
+}
+
+int32_t idm_dtc_set_monitor_raw(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t j, int32_t r, bool above,
+                                bool below, int32_t lo, int32_t hi)
+{
+    const idm_dtc_mon_cal_t *mc = &cal->mon[j];
+    bool sg = mc->is_signed != 0;
+    int32_t top = 65535;
+    int32_t bottom = 0;
+    int32_t status = IDM_MON_REFUSED;
+    bool clipped;
+    int32_t v;
+    bool refused = false;
+    if (sg) {
+        top = 32767;
+        bottom = -32768;
+    }
+    clipped = (r < bottom) || (r > top);
+    v = sat_i32(r, bottom, top);
+    /* keep the verdict of the unrounded value in the raw one (J1979 decodes the raw ones) */
+    if (above && (v <= hi)) {
+        if (clipped || (hi >= top)) {
+            refused = true;
+        } else {
+            v = hi + 1;
+        }
+    } else if (below && (v >= lo)) {
+        if (clipped || (lo <= bottom)) {
+            refused = true;
+        } else {
+            v = lo - 1;
+        }
+    } else if ((!above) && (!below)) {
+        v = sat_i32(v, lo, hi);
+    } else {
+        /* outside and already failing in raw units */
+    }
+    if (!refused) {
+        idm_dtc_mon_t *m = &st->m[j];
+        int32_t fail = 0;
+        if ((v < lo) || (v > hi)) {
+            fail = 1;
+        }
+        m->c_value = low16(v);
+        m->c_min = low16(lo);
+        m->c_max = low16(hi);
+        m->c_valid = 1;
+        m->c_fail = fail;
+        status = clipped ? IDM_MON_SATURATED : IDM_MON_OK;
+        if (fail == (st->d[mc->entry].status & IDM_TF)) {
+            publish_one(m);
+        } else {
+            status |= IDM_MON_HELD;
         }
     }
     return status;

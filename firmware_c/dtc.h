@@ -130,7 +130,19 @@ typedef struct {
     double mon_scale[IDM_N_MON]; /* scaled units per raw bit */
 } idm_dtc_cal_t;
 
+typedef struct { /* the freeze-frame values of a report, in their fields' units (integers) */
+    int32_t map;     /* 0.01 kPa, 0 .. 65535 */
+    int32_t rpm;     /* 0.25 rpm, 0 .. 65535 */
+    int32_t speed;   /* km/h, 0 .. 255 */
+    int32_t iac;     /* 0.01 %, 0 .. 65535 */
+    int32_t coolant; /* degC, -40 .. 215 */
+} idm_dtc_ff_t;
+
 void idm_dtc_init(idm_dtc_state_t *st);
+/* one raw test result with its freeze-frame values in their fields' units: integer arithmetic only (the monitor's
+ * path); idm_dtc_report takes them scaled (double, NaN = not available) and quantises them first */
+uint32_t idm_dtc_report_raw(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t idx, bool failed, uint32_t tick,
+                            const idm_dtc_ff_t *ff);
 uint32_t idm_dtc_report(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t idx, bool failed, uint32_t tick,
                         double map_kpa, double rpm, double speed_kph, double iac_pct, double coolant_c);
 void idm_dtc_cycle_start(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, uint32_t cycle_id,
@@ -139,6 +151,11 @@ void idm_dtc_cycle_end(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, bool warm_
 void idm_dtc_clear(idm_dtc_state_t *st);
 int32_t idm_dtc_set_monitor_result(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t mid, int32_t tid,
                                    double value, double vmin, double vmax);
+/* the candidate of test row j from its raw value r (rounded; outside the 16-bit range it is clipped: SATURATED),
+ * the verdict of the unrounded value (above the upper limit, below the lower) and the raw limits lo <= hi:
+ * integer arithmetic only (the monitor's path; idm_dtc_set_monitor_result encodes scaled values first) */
+int32_t idm_dtc_set_monitor_raw(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t j, int32_t r, bool above,
+                                bool below, int32_t lo, int32_t hi);
 uint32_t idm_crc32(const uint8_t *data, uint32_t n, uint32_t crc);
 void idm_dtc_to_image(const idm_dtc_state_t *st, const idm_dtc_cal_t *cal, uint8_t out[IDM_DTC_IMAGE_SIZE]);
 int32_t idm_dtc_check_image(const uint8_t *data, uint32_t len, const idm_dtc_cal_t *cal);

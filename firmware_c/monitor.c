@@ -8,12 +8,20 @@
 #include "input_check.h"
 #include "supervision.h"
 
-#define MON_INF (1.0e308 * 10.0)
-
 /* the quiet NaN of the reference (positive, no payload): <math.h>'s constant, not one that arithmetic makes (its
  * sign differs between targets) */
 #define MON_NAN_F ((float)NAN)
-#define MON_NAN_D ((double)NAN)
+
+/* raw units per physical unit of the decoded signals (the DBC's factors 0.01 kPa, 0.25 rpm, 0.001 %, 0.1 C): the
+ * reference decodes raw * factor in double and hands the detectors that value rounded to float; raw / units in
+ * float (one correctly rounded division) is the same float for every raw value of the 16-bit fields (the test
+ * suite checks all of them), without a double */
+#define MON_MAP_UNITS 100.0f
+#define MON_SPEED_UNITS 4.0f
+#define MON_IAC_UNITS 1000.0f
+#define MON_COOLANT_UNITS 10.0f
+#define MON_COOLANT_NONE_MIN 32767
+#define MON_COOLANT_NONE_MAX (-32768)
 
 static uint32_t mon_u16(const uint8_t *p)
 {
@@ -68,12 +76,13 @@ static bool mon_valve_low(int32_t src_valve, bool model_on, bool lda_on)
     return r;
 }
 
-/* decision statistic / threshold of one DTC (double), over the detectors as its source says */
-static double mon_ratio(int32_t src, const idm_cusum_state_t *cs, const idm_cusum_cal_t *cc, int32_t lda_alarm)
+/* one DTC's decision statistic over its threshold in its mode 06 test's raw unit, over the detectors as its source
+ * says: the CUSUM times its gain 1 / (h scale), the data-driven detector's latched alarm as q_lda or 0 */
+static float mon_qratio(int32_t src, float s, float g, bool lda_on, float q_lda)
 {
-    double model = (double)cs->s / (double)cc->h;
-    double lda = (lda_alarm >= 0) ? 2.0 : 0.0;
-    double r;
+    float model = s * g;
+    float lda = lda_on ? q_lda : 0.0f;
+    float r;
     if (src == IDM_MON_SRC_MODEL) {
         r = model;
     } else if (src == IDM_MON_SRC_LDA) {
@@ -86,42 +95,104 @@ static double mon_ratio(int32_t src, const idm_cusum_state_t *cs, const idm_cusu
     return r;
 }
 
+typedef struct { /* a mode 06 candidate in raw units */
+    int32_t r;   /* rounded */
+    bool above;  /* the unrounded value above the upper limit */
+    bool below;  /* ... below the lower one */
+    bool nan;
+} mon_cand_t;
+
+/* floor(q + 0.5) saturated first (the comparisons before the conversion), the verdict against the raw limits */
+static mon_cand_t mon_cand_f(float q, int32_t lo, int32_t hi)
+{
+    mon_cand_t c = {0, false, false, true};
+    if (q == q) {
+        c.nan = false;
+        c.above = q > (float)hi;
+        c.below = q < (float)lo;
+        if (q >= 1.0e9f) {
+            c.r = 1000000000;
+        } else if (q <= -1.0e9f) {
+            c.r = -1000000000;
+        } else {
+            float y = q + 0.5f;
+            int32_t t = (int32_t)y; /* truncates towards zero; exact: |y| < 2**24 or y is an integer */
+            if ((float)t > y) {
+                t -= 1;
+            }
+            c.r = t;
+        }
+    }
+    return c;
+}
+
 static void mon_mode06(idm_mon_t *m, const idm_mon_cal_t *cal, int32_t idx, uint32_t now)
 {
-    const idm_mfdi_cal_t *mc = cal->mfdi;
     int32_t src_v = cal->src_valve;
-    int32_t status;
-    double value;
+    bool lda_v = m->l_si.alarm_v >= 0;
+    int32_t lo = cal->lim[idx][0];
+    int32_t hi = cal->lim[idx][1];
+    int32_t j = cal->row[idx];
+    mon_cand_t c;
     if (idx == IDM_DTC_VALVE) {
-        value = mon_ratio(src_v, &m->m_st.cv, &mc->cv, m->l_si.alarm_v);
+        c = mon_cand_f(mon_qratio(src_v, m->m_st.cv.s, cal->g_valve, lda_v, cal->q_lda_valve), lo, hi);
     } else if (idx == IDM_DTC_PRESSURE) {
-        double a = mon_ratio(cal->src_pressure, &m->m_st.cp, &mc->cp, m->l_si.alarm_p);
-        double b = mon_ratio(cal->src_pressure, &m->m_st.cpl, &mc->cpl, m->l_si.alarm_p);
-        value = (b > a) ? b : a;
+        bool lda_p = m->l_si.alarm_p >= 0;
+        float a = mon_qratio(cal->src_pressure, m->m_st.cp.s, cal->g_pressure, lda_p, cal->q_lda_pressure);
+        float b = mon_qratio(cal->src_pressure, m->m_st.cpl.s, cal->g_pressure_low, lda_p, cal->q_lda_pressure);
+        c = mon_cand_f((b > a) ? b : a, lo, hi);
     } else if (idx == IDM_DTC_VALVE_LOW) {
         int32_t src = (src_v == IDM_MON_SRC_EITHER) ? IDM_MON_SRC_MODEL : src_v;
-        value = (src == IDM_MON_SRC_LDA) ? 0.0 : mon_ratio(src, &m->m_st.cvl, &mc->cvl, m->l_si.alarm_v);
-    } else if (m->sup.timed_out != 0) {
-        value = (double)idm_elapsed_ms(now, m->sup.last_rx_ms);
-    } else {
-        value = (double)m->mi.gap_ms;
+        float q = (src == IDM_MON_SRC_LDA) ? 0.0f
+                                            : mon_qratio(src, m->m_st.cvl.s, cal->g_valve_low, lda_v, cal->q_lda_valve);
+        c = mon_cand_f(q, lo, hi);
+    } else { /* the gap test counts whole ms (1 ms per bit) */
+        c.r = (m->sup.timed_out != 0) ? idm_elapsed_ms(now, m->sup.last_rx_ms) : m->mi.gap_ms;
+        c.above = c.r > hi;
+        c.below = c.r < lo;
+        c.nan = false;
     }
-    status = idm_dtc_set_monitor_result(&m->dtc, cal->dtc, cal->mid_tid[idx][0], cal->mid_tid[idx][1], value,
-                                        cal->lim[idx][0], cal->lim[idx][1]);
-    if ((status & IDM_MON_SATURATED) != 0) {
-        m->mi.mode06_saturated = idm_sat_add(m->mi.mode06_saturated, 1);
+    {
+        int32_t status = IDM_MON_REFUSED;
+        if (!c.nan) {
+            status = idm_dtc_set_monitor_raw(&m->dtc, cal->dtc, j, c.r, c.above, c.below, lo, hi);
+        }
+        if ((status & IDM_MON_SATURATED) != 0) {
+            m->mi.mode06_saturated = idm_sat_add(m->mi.mode06_saturated, 1);
+        }
+        if ((status & IDM_MON_REFUSED) != 0) {
+            m->mi.mode06_refused = idm_sat_add(m->mi.mode06_refused, 1);
+        }
     }
-    if ((status & IDM_MON_REFUSED) != 0) {
-        m->mi.mode06_refused = idm_sat_add(m->mi.mode06_refused, 1);
+}
+
+/* a freeze frame's coolant (whole C, -40 .. 215) of a raw coolant (0.1 C): round half up, saturated */
+static int32_t mon_ff_coolant(int32_t c_raw)
+{
+    int32_t r = -40;
+    if (c_raw > -400) {
+        r = ((c_raw + 405) / 10) - 40; /* a non-negative operand */
+        if (r > 215) {
+            r = 215;
+        }
     }
+    return r;
 }
 
 static uint32_t mon_report(idm_mon_t *m, const idm_mon_cal_t *cal, int32_t idx, bool failed, uint32_t now)
 {
     uint32_t gen = m->dtc.g.gen;
+    idm_dtc_ff_t ff = {0, 0, 0, 0, -40};
     mon_mode06(m, cal, idx, now);
-    (void)idm_dtc_report(&m->dtc, cal->dtc, idx, failed, now, m->mf.map_kpa, m->mf.rpm, m->mf.speed_kph,
-                         m->mf.iac_pct, m->mf.coolant_c);
+    if (m->mi.have_sensor != 0) {
+        ff.map = m->mi.map_raw;
+        ff.rpm = (m->mi.rpm_raw > 0) ? m->mi.rpm_raw : 0;
+        ff.iac = (m->mi.iac_raw + 5) / 10;
+    }
+    if (m->mi.have_status != 0) {
+        ff.coolant = mon_ff_coolant(m->mi.coolant_raw);
+    }
+    (void)idm_dtc_report_raw(&m->dtc, cal->dtc, idx, failed, now, &ff);
     return (m->dtc.g.gen != gen) ? IDM_MON_EV_DTC : 0u;
 }
 
@@ -140,9 +211,11 @@ static void mon_reset_detectors(idm_mon_t *m, const idm_mon_cal_t *cal, bool res
 
 static void mon_resync_detectors(idm_mon_t *m, const idm_mon_cal_t *cal)
 {
-    idm_mfdi_learned(&m->m_st, &m->m_ist, cal->mfdi, m->learned_now);
-    idm_lda_learned(&m->l_sf, &m->l_si, cal->lda, m->lda_learned_now);
-    mon_reset_detectors(m, cal, true, m->learned_now, m->lda_learned_now);
+    float learned_now[IDM_MFDI_NL]; /* what the detectors learned so far (on the stack: a resync is rare) */
+    float lda_learned_now[IDM_LDA_NL];
+    idm_mfdi_learned(&m->m_st, &m->m_ist, cal->mfdi, learned_now);
+    idm_lda_learned(&m->l_sf, &m->l_si, cal->lda, lda_learned_now);
+    mon_reset_detectors(m, cal, true, learned_now, lda_learned_now);
 }
 
 static uint32_t mon_poll(idm_mon_t *m, const idm_mon_cal_t *cal)
@@ -265,9 +338,6 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
         m->out.dec_bits = mon_lda_dec(&m->l_si);
     } else {
         int32_t tk;
-        double y1;
-        double y2;
-        double th;
         float y1f;
         float y2f;
         float thf;
@@ -287,20 +357,17 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
             ev |= IDM_MON_EV_RESYNC;
         }
         tk = m->sup.tick;
-        y1 = (double)m_raw * cal->frames->map.factor;
-        y2 = (double)s_raw * cal->frames->speed.factor;
-        th = (double)i_raw * cal->frames->iac.factor;
-        m->out.tick = tk;
-        m->out.y1 = y1;
-        m->out.y2 = y2;
-        m->out.theta = th;
-        m->mf.map_kpa = y1;
-        m->mf.rpm = y2;
-        m->mf.iac_pct = th;
         /* the detectors get the samples in their float type */
-        y1f = (float)y1;
-        y2f = (float)y2;
-        thf = (float)th;
+        y1f = (float)m_raw / MON_MAP_UNITS;
+        y2f = (float)s_raw / MON_SPEED_UNITS;
+        thf = (float)i_raw / MON_IAC_UNITS;
+        m->out.tick = tk;
+        m->out.y1 = y1f;
+        m->out.y2 = y2f;
+        m->out.theta = thf;
+        m->mi.map_raw = m_raw;
+        m->mi.rpm_raw = s_raw;
+        m->mi.iac_raw = i_raw;
         mb = idm_mfdi_step(&m->m_st, &m->m_ist, cal->mfdi, y1f, y2f, thf, tk);
         lb = idm_lda_step(&m->l_sf, &m->l_si, cal->lda, &m->ic, cal->ic, y1f, y2f, thf, tk);
         m->out.model_bits = mb;
@@ -344,11 +411,12 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
 static uint32_t mon_end_cycle(idm_mon_t *m, const idm_mon_cal_t *cal)
 {
     uint32_t gen = m->dtc.g.gen;
-    bool warm_up = ((m->mf.coolant_max - m->mf.coolant_min) >= cal->warmup_rise_c) &&
-                   (m->mf.coolant_max >= cal->warmup_min_c);
+    bool warm_up = ((m->mi.coolant_max_raw - m->mi.coolant_min_raw) >= cal->warmup_rise_raw) &&
+                   (m->mi.coolant_max_raw >= cal->warmup_min_raw);
     uint32_t ev;
     if (m->dtc.g.in_cycle != 0) {
-        idm_dtc_cycle_end(&m->dtc, cal->dtc, warm_up, m->dtc_ev);
+        uint32_t dtc_ev[IDM_N_DTC];
+        idm_dtc_cycle_end(&m->dtc, cal->dtc, warm_up, dtc_ev);
     }
     m->mi.cycle_open = 0;
     ev = IDM_MON_EV_CYCLE_END | ((m->dtc.g.gen != gen) ? IDM_MON_EV_DTC : 0u);
@@ -364,10 +432,11 @@ static uint32_t mon_end_cycle(idm_mon_t *m, const idm_mon_cal_t *cal)
 static uint32_t mon_start_cycle(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t cycle_id)
 {
     uint32_t gen = m->dtc.g.gen;
-    idm_dtc_cycle_start(&m->dtc, cal->dtc, cycle_id, m->dtc_ev);
+    uint32_t dtc_ev[IDM_N_DTC];
+    idm_dtc_cycle_start(&m->dtc, cal->dtc, cycle_id, dtc_ev);
     m->mi.cycle_open = 1;
-    m->mf.coolant_min = MON_INF;
-    m->mf.coolant_max = -MON_INF;
+    m->mi.coolant_min_raw = MON_COOLANT_NONE_MIN;
+    m->mi.coolant_max_raw = MON_COOLANT_NONE_MAX;
     mon_reset_detectors(m, cal, true, m->learned, m->lda_learned);
     m->mi.frozen = 0;
     return IDM_MON_EV_CYCLE_START | ((m->dtc.g.gen != gen) ? IDM_MON_EV_DTC : 0u);
@@ -384,14 +453,13 @@ static uint32_t mon_status(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
     } else {
         uint32_t flags = ((uint32_t)data[1] >> 4u) & 0xFu;
         int32_t cyc = (int32_t)mon_u16(&data[2]);
-        double coolant = (double)mon_s16(&data[4]) * cal->frames->coolant.factor;
+        int32_t c_raw = mon_s16(&data[4]);
         bool ignition = (flags & 1u) != 0u;
         ev = mon_poll(m, cal);
         m->mi.last_now_ms = now;
         m->mi.last_status_ms = now;
         m->mi.have_status = 1;
-        m->mf.coolant_c = coolant;
-        m->mf.speed_kph = 0.0; /* no speed signal on this bus: the idle monitor's vehicle stands */
+        m->mi.coolant_raw = c_raw;
         m->mi.engine_running = 0;
         if ((flags & 2u) != 0u) {
             m->mi.engine_running = 1;
@@ -410,11 +478,11 @@ static uint32_t mon_status(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
         }
         m->mi.op_cycle = cyc;
         if (m->mi.cycle_open != 0) {
-            if (coolant < m->mf.coolant_min) {
-                m->mf.coolant_min = coolant;
+            if (c_raw < m->mi.coolant_min_raw) {
+                m->mi.coolant_min_raw = c_raw;
             }
-            if (coolant > m->mf.coolant_max) {
-                m->mf.coolant_max = coolant;
+            if (c_raw > m->mi.coolant_max_raw) {
+                m->mi.coolant_max_raw = c_raw;
             }
         }
         idm_sup_set_ignition(&m->sup, ignition);
@@ -432,7 +500,7 @@ static int32_t mon_sum_sat(int32_t a, int32_t b)
     return idm_sat_add(a, b);
 }
 
-static void mon_write_live(idm_mon_t *m, const idm_mon_cal_t *cal)
+void idm_mon_live(const idm_mon_t *m, const idm_mon_cal_t *cal, idm_live_f_t *lf, idm_live_i_t *li)
 {
     uint32_t now = m->mi.last_now_ms;
     bool sensors_stale = (m->mi.have_sensor == 0) || (idm_elapsed_ms(now, m->mi.last_sensor_ms) > cal->stale_ms) ||
@@ -441,52 +509,52 @@ static void mon_write_live(idm_mon_t *m, const idm_mon_cal_t *cal)
     const idm_sup_state_t *s = &m->sup;
     float nan_f = MON_NAN_F;
     if (sensors_stale) {
-        m->lf.map_kpa = nan_f;
-        m->lf.rpm = nan_f;
-        m->lf.iac_pct = nan_f;
+        lf->map_kpa = nan_f;
+        lf->rpm = nan_f;
+        lf->iac_pct = nan_f;
     } else {
-        m->lf.map_kpa = (float)m->mf.map_kpa;
-        m->lf.rpm = (float)m->mf.rpm;
-        m->lf.iac_pct = (float)m->mf.iac_pct;
+        lf->map_kpa = (float)m->mi.map_raw / MON_MAP_UNITS;
+        lf->rpm = (float)m->mi.rpm_raw / MON_SPEED_UNITS;
+        lf->iac_pct = (float)m->mi.iac_raw / MON_IAC_UNITS;
     }
     if (status_stale) {
-        m->lf.coolant_c = nan_f;
-        m->lf.speed_kph = nan_f;
-        m->li.engine_running = 0;
+        lf->coolant_c = nan_f;
+        lf->speed_kph = nan_f;
+        li->engine_running = 0;
     } else {
-        m->lf.coolant_c = (float)m->mf.coolant_c;
-        m->lf.speed_kph = (float)m->mf.speed_kph;
-        m->li.engine_running = m->mi.engine_running;
+        lf->coolant_c = (float)m->mi.coolant_raw / MON_COOLANT_UNITS;
+        lf->speed_kph = 0.0f; /* no speed signal on this bus: the idle monitor's vehicle stands */
+        li->engine_running = m->mi.engine_running;
     }
-    m->li.have_supervision = 1;
-    m->li.have_enable = 1;
-    m->li.frames_rx = mon_sat_i32(s->n_rx);
-    m->li.frames_rejected = mon_sum_sat(mon_sum_sat(mon_sum_sat(s->n_dlc, s->n_crc), s->n_repeated), s->n_range);
-    m->li.frame_gaps = mon_sum_sat(mon_sum_sat(s->n_timeouts, s->n_resync), s->n_late);
-    m->li.alarms = m->mi.alarms;
-    m->li.sup_rx = s->n_rx;
-    m->li.sup_used = s->n_used;
-    m->li.sup_wrong_dlc = s->n_dlc;
-    m->li.sup_wrong_crc = s->n_crc;
-    m->li.sup_repeated = s->n_repeated;
-    m->li.sup_out_of_range = s->n_range;
-    m->li.sup_lost_frames = s->n_lost;
-    m->li.sup_late = s->n_late;
-    m->li.sup_timeouts = s->n_timeouts;
-    m->li.sup_resyncs = s->n_resync;
-    m->li.valve_frames_tested = m->m_ist.n_tested;
-    m->li.valve_frames_suspended = m->m_ist.n_susp;
+    li->have_supervision = 1;
+    li->have_enable = 1;
+    li->frames_rx = mon_sat_i32(s->n_rx);
+    li->frames_rejected = mon_sum_sat(mon_sum_sat(mon_sum_sat(s->n_dlc, s->n_crc), s->n_repeated), s->n_range);
+    li->frame_gaps = mon_sum_sat(mon_sum_sat(s->n_timeouts, s->n_resync), s->n_late);
+    li->alarms = m->mi.alarms;
+    li->sup_rx = s->n_rx;
+    li->sup_used = s->n_used;
+    li->sup_wrong_dlc = s->n_dlc;
+    li->sup_wrong_crc = s->n_crc;
+    li->sup_repeated = s->n_repeated;
+    li->sup_out_of_range = s->n_range;
+    li->sup_lost_frames = s->n_lost;
+    li->sup_late = s->n_late;
+    li->sup_timeouts = s->n_timeouts;
+    li->sup_resyncs = s->n_resync;
+    li->valve_frames_tested = m->m_ist.n_tested;
+    li->valve_frames_suspended = m->m_ist.n_susp;
 }
 
 static void mon_clear_out(idm_mon_out_t *o, int32_t kind)
 {
-    double nan_d = MON_NAN_D;
+    float nan_f = MON_NAN_F;
     o->kind = kind;
     o->verdict = -1;
     o->tick = -1;
-    o->y1 = nan_d;
-    o->y2 = nan_d;
-    o->theta = nan_d;
+    o->y1 = nan_f;
+    o->y2 = nan_f;
+    o->theta = nan_f;
     o->model_bits = 0;
     o->lda_bits = 0;
     o->dec_bits = 0;
@@ -499,24 +567,17 @@ static void mon_clear_out(idm_mon_out_t *o, int32_t kind)
 
 void idm_mon_init(idm_mon_t *m, const idm_mon_cal_t *cal)
 {
-    double nan_d = MON_NAN_D;
     (void)memset(m, 0, sizeof(*m));
     idm_dtc_init(&m->dtc);
     m->mi.clears_seen = m->dtc.g.clears;
     idm_sup_reset(&m->sup);
-    m->mf.coolant_min = MON_INF;
-    m->mf.coolant_max = -MON_INF;
-    m->mf.map_kpa = nan_d;
-    m->mf.rpm = nan_d;
-    m->mf.iac_pct = nan_d;
-    m->mf.coolant_c = nan_d;
-    m->mf.speed_kph = 0.0;
+    m->mi.coolant_min_raw = MON_COOLANT_NONE_MIN;
+    m->mi.coolant_max_raw = MON_COOLANT_NONE_MAX;
     m->mi.op_cycle = -1;
     idm_ic_reset(&m->ic);
     idm_mfdi_reset(&m->m_st, &m->m_ist);
     idm_lda_init(&m->l_sf, &m->l_si, cal->lda);
     m->out.verdict = -1;
-    mon_write_live(m, cal);
 }
 
 uint32_t idm_mon_step(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t frame_id, uint32_t dlc, const uint8_t *data,
@@ -533,7 +594,6 @@ uint32_t idm_mon_step(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t frame_id,
         ev = 0u;
     }
     m->out.events = (int32_t)ev;
-    mon_write_live(m, cal);
     return ev;
 }
 
@@ -543,13 +603,10 @@ uint32_t idm_mon_tick(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t now_ms)
     mon_clear_out(&m->out, IDM_MON_K_NONE);
     ev = mon_on_time(m, cal, now_ms);
     m->out.events = (int32_t)ev;
-    mon_write_live(m, cal);
     return ev;
 }
 
 uint32_t idm_mon_poll_clear(idm_mon_t *m, const idm_mon_cal_t *cal)
 {
-    uint32_t ev = mon_poll(m, cal);
-    mon_write_live(m, cal);
-    return ev;
+    return mon_poll(m, cal);
 }

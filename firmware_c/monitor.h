@@ -1,8 +1,8 @@
 /* The monitor step (firmware_py/core/monitor.py): one received frame through supervision, both detectors and the
  * DTC memory; the watchdog tick; the poll of a clear made by the OBD handler. The caller owns the state (one
  * idm_mon_t) and the calibration (idm_mon_cal_t, pointing at the blocks' constant calibrations); nothing here
- * allocates, blocks or calls a library. Float32 detectors, double decoded values and monitor figures, in the
- * float32 reference's operation order. */
+ * allocates, blocks or calls a library. Float32 detectors; the monitor's own quantities (the last received values,
+ * freeze frames, mode 06 limits, the warm-up rule) are integers in the frames' raw units: no double anywhere. */
 #ifndef IDM_MONITOR_H
 #define IDM_MONITOR_H
 
@@ -68,25 +68,21 @@ typedef struct { /* the monitor's own integer state (monitor.MON_I, entry order)
     int32_t mode06_saturated;
     int32_t mode06_refused;
     int32_t engine_running;
+    int32_t map_raw;         /* the last received values in the frames' raw units */
+    int32_t rpm_raw;
+    int32_t iac_raw;
+    int32_t coolant_raw;
+    int32_t coolant_min_raw; /* the cycle's extremes (32767 / -32768 before its first status frame) */
+    int32_t coolant_max_raw;
 } idm_mon_i_t;
 
-typedef struct { /* the monitor's own float state (monitor.MON_F, double) */
-    double coolant_min;
-    double coolant_max;
-    double map_kpa;
-    double rpm;
-    double iac_pct;
-    double coolant_c;
-    double speed_kph;
-} idm_mon_f_t;
-
-typedef struct { /* what the last call did (monitor.OUT) */
+typedef struct { /* what the last call did (monitor.OUT; the sample as the detectors get it, float) */
     int32_t kind;
     int32_t verdict;
     int32_t tick;
-    double y1;
-    double y2;
-    double theta;
+    float y1;
+    float y2;
+    float theta;
     int32_t model_bits;
     int32_t lda_bits;
     int32_t dec_bits;
@@ -99,7 +95,6 @@ typedef struct { /* what the last call did (monitor.OUT) */
 
 typedef struct { /* the whole monitor state: the caller's, one per monitor */
     idm_mon_i_t mi;
-    idm_mon_f_t mf;
     idm_sup_state_t sup;
     idm_ic_state_t ic; /* the data-driven detector's input check */
     idm_mfdi_state_t m_st;
@@ -109,11 +104,6 @@ typedef struct { /* the whole monitor state: the caller's, one per monitor */
     idm_dtc_state_t dtc;
     float learned[IDM_MFDI_NL];   /* model-based learned values kept across cycles */
     float lda_learned[IDM_LDA_NL]; /* data-driven learned reference */
-    float learned_now[IDM_MFDI_NL]; /* scratch: at a resync */
-    float lda_learned_now[IDM_LDA_NL];
-    uint32_t dtc_ev[IDM_N_DTC]; /* scratch: per-entry events of a cycle end */
-    idm_live_f_t lf; /* the live values the OBD handler reads, written at the end of every call */
-    idm_live_i_t li;
     idm_mon_out_t out;
 } idm_mon_t;
 
@@ -132,9 +122,16 @@ typedef struct { /* the monitor's calibration: its own values and the blocks' co
     int32_t report_ms;
     int32_t stale_ms;
     int32_t mid_tid[IDM_N_DTC][2]; /* mode 06 (MID, TID) of the test deciding each DTC entry */
-    double warmup_rise_c;
-    double warmup_min_c;
-    double lim[IDM_N_DTC][2]; /* mode 06 limits (min, max) of that test */
+    int32_t warmup_rise_raw;      /* warm-up cycle: coolant rose at least this much [0.1 C] ... */
+    int32_t warmup_min_raw;       /* ... and reached at least this [0.1 C] */
+    int32_t lim[IDM_N_DTC][2];    /* mode 06 limits (min, max) of that test, raw */
+    int32_t row[IDM_N_DTC];       /* that test's row in the DTC memory's mode 06 table */
+    float g_valve;                /* mode 06 gains: a CUSUM statistic to its test's raw unit, 1 / (h scale) */
+    float g_pressure;
+    float g_pressure_low;
+    float g_valve_low;
+    float q_lda_valve;            /* the data-driven detector's latched alarm (2.00) in the raw unit */
+    float q_lda_pressure;
 } idm_mon_cal_t;
 
 /* A fresh monitor: every block initialised, no cycle open (the DTC memory fresh; load an NVM image into m->dtc
@@ -148,5 +145,9 @@ uint32_t idm_mon_step(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t frame_id,
 uint32_t idm_mon_tick(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t now_ms);
 /* After an OBD request: notice a clear it made (the learned values go). */
 uint32_t idm_mon_poll_clear(idm_mon_t *m, const idm_mon_cal_t *cal);
+/* The live values the OBD handler reads, as of the last call (computed on request, before a request is handled:
+ * not kept in the state, not written per frame). A value whose source has been silent for longer than the frame
+ * timeout is NaN, "not available". */
+void idm_mon_live(const idm_mon_t *m, const idm_mon_cal_t *cal, idm_live_f_t *lf, idm_live_i_t *li);
 
 #endif

@@ -92,7 +92,7 @@ def c_step_figure(seconds: float = 60.0, repeat: int = 5) -> dict:
         cm.run_frames(s.ids, s.dlcs, s.data, s.now_ms, ev_c)
         c1, w1 = time.thread_time(), time.perf_counter()
         best_cpu, best_wall = min(best_cpu, c1 - c0), min(best_wall, w1 - w0)
-    differ = c_core.differences(cm.st, core)
+    differ = c_core.differences(cm.st, core, dll, cm.cal)
     n_ev = int(np.count_nonzero(ev_c.astype(np.int64) != (ev_py & 0xFFFFFFFF)))
     if n_ev:
         differ.append(f"events of {n_ev} calls")

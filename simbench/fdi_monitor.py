@@ -15,24 +15,23 @@ _PRESS_BITS = model_fdi.D_PRESS
 
 
 @nb.njit(cache=True, parallel=True)
-def _batch(y1, y2, th, si0, sf0, sd0, ci, cf, cd, first_model, first_lda, verdict_bad):
+def _batch(y1, y2, th, si0, sf0, ci, cf, first_model, first_lda, verdict_bad):
     n, k_n = y1.shape
     sensor_id = F.SENSOR_ID
     for i in nb.prange(n):
         si = si0.copy()
         sf = sf0.copy()
-        sd = sd0.copy()
         lf = np.empty(live.NLF, np.float64)
         li = np.empty(live.NLI, np.int32)
         out = np.empty(monitor.NOUT, np.float64)
         buf = np.zeros(8, np.uint8)
-        V = monitor.views(si, sf, ci, cf, cd)
+        V = monitor.views(si, sf, ci, cf)
         first_model[i, 0] = -1
         first_model[i, 1] = -1
         bad = 0
         for k in range(k_n):
             F.pack_sensors_k(buf, k, y1[i, k], y2[i, k], th[i, k])
-            monitor.step_v(si, sd, ci, cd, lf, li, out, V, sensor_id, 8, buf, 5 * k)
+            monitor.step_v(si, ci, lf, li, out, V, sensor_id, 8, buf, 5 * k)
             if out[monitor.O_VERDICT] >= 3:  # SV.V_REJ_DLC and above: the frame did not reach the detectors
                 bad += 1
             mb = np.int64(out[monitor.O_MODEL_BITS])
@@ -59,6 +58,6 @@ def first_alarms(y1: np.ndarray, y2: np.ndarray, theta: np.ndarray, m_cal: np.nd
     fl = np.empty((n, 2), np.int64)
     bad = np.empty(n, np.int64)
     _batch(np.ascontiguousarray(y1, dtype=np.float64), np.ascontiguousarray(y2, dtype=np.float64),
-           np.ascontiguousarray(theta, dtype=np.float64), core.si, core.sf, core.sd, core.ci, core.cf, core.cd,
+           np.ascontiguousarray(theta, dtype=np.float64), core.si, core.sf, core.ci, core.cf,
            fm, fl, bad)  # fmt: skip
     return fm, fl, bad

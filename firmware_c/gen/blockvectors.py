@@ -15,7 +15,7 @@ from idlemon.firmware.core import monitor as M
 from idlemon.firmware.core import frames as F
 from idlemon.firmware.core import input_check as IC
 from idlemon.firmware.core import supervision as SV
-from idlemon.firmware.host import lda_cal
+from idlemon.firmware.host import c_core, lda_cal
 
 
 def u32view(arr: np.ndarray) -> np.ndarray:
@@ -187,21 +187,14 @@ class Writer:
     # ---- the whole monitor (a float32 MonitorCore with the C port's default block calibrations) ----
     def mon_init(self) -> None:
         self.mc = M.MonitorCore(self.lcal, dtype=np.float32)
-        ci, cd = self.mc.ci, self.mc.cd
-        o, od = M.CI_MON, M.CD_MON
-        own = [int(ci[o + k]) for k in (M.MC_SENSOR_ID, M.MC_STATUS_ID, M.MC_SRC_VALVE, M.MC_SRC_PRESSURE,
-                                        M.MC_KEEP_LEARNED, M.MC_REPORT_MS, M.MC_STALE_MS)]  # fmt: skip
-        own += [int(x) for x in ci[o + M.MC_MID0:o + M.NMCI]]
-        dbl = [float(cd[od + M.MD_WARMUP_RISE]), float(cd[od + M.MD_WARMUP_MIN])]
-        dbl += [float(x) for x in cd[od + M.MD_LIM0:od + M.NMCD]]
-        self.inp += struct.pack(f"<B{len(own)}i{len(dbl)}d", OP_MON_INIT, *own, *dbl)
+        self.inp += struct.pack("<B", OP_MON_INIT) + c_core.own_cal_bytes(self.mc)
         self._mon_result(0)
 
     def _mon_state(self) -> bytes:
         """The monitor's state blocks as the runner writes them (vecrun.c ``mon_blocks``)."""
         c, si = self.mc, self.mc.si
         mem = c.dtc
-        blocks = (u32view(si[M.SI_MON:M.SI_MON + M.NMI]), c.sd.astype("<f8"), u32view(c.sup), u32view(c.ic),
+        blocks = (u32view(si[M.SI_MON:M.SI_MON + M.NMI]), u32view(c.sup), u32view(c.ic),
                   c.m_st.astype("<f4"), u32view(c.m_ist), c.l_sf.astype("<f4"), u32view(c.l_si),
                   u32view(np.concatenate([mem.d.ravel(), mem.g, mem.m.ravel()])), c.learned.astype("<f4"),
                   c.lda_learned.astype("<f4"), np.asarray(c.lf, dtype="<f4"), u32view(c.li))  # fmt: skip
@@ -210,7 +203,7 @@ class Writer:
     def _mon_result(self, ev: int) -> None:
         o = self.mc.out
         self._w("I", ev & 0xFFFFFFFF)
-        self._w("iii3d8i", *(int(o[k]) for k in (M.O_KIND, M.O_VERDICT, M.O_TICK)),
+        self._w("iii3f8i", *(int(o[k]) for k in (M.O_KIND, M.O_VERDICT, M.O_TICK)),
                 *(float(o[k]) for k in (M.O_Y1, M.O_Y2, M.O_THETA)),
                 *(int(o[k]) for k in (M.O_MODEL_BITS, M.O_LDA_BITS, M.O_DEC_BITS, M.O_VALVE, M.O_PRESSURE,
                                       M.O_VALVE_LOW, M.O_VALVE_SUSP, M.O_EVENTS)))  # fmt: skip

@@ -7,7 +7,7 @@
  * reads its arguments, brackets the one core call it measures with t0() / t1(), and writes its result. Two groups:
  * the blocks one by one (frame codec, supervision, input check, CUSUM, DTC memory, both detectors, the OBD handler
  * on a DTC memory of its own), and the whole monitor (idm_mon_step / tick / an OBD request through the handler on
- * the monitor's own DTC memory and live values, then poll_clear). On the target build (IDM_TARGET) the SysTick
+ * the monitor's own DTC memory and the live values it computes on request, then poll_clear). On the target build (IDM_TARGET) the SysTick
  * counter is read around every measured call; the runner prints per op (and per frame kind of the monitor's
  * steps) the calls, the sum and the largest count: with QEMU's -icount shift=0 one count is 40 guest
  * instructions. */
@@ -433,7 +433,6 @@ static const struct {
     size_t len;
 } mon_blocks[] = {
     {offsetof(idm_mon_t, mi), sizeof(mon.mi)},
-    {offsetof(idm_mon_t, mf), sizeof(mon.mf)},
     {offsetof(idm_mon_t, sup), sizeof(mon.sup)},
     {offsetof(idm_mon_t, ic), sizeof(mon.ic)},
     {offsetof(idm_mon_t, m_st), sizeof(mon.m_st)},
@@ -443,10 +442,11 @@ static const struct {
     {offsetof(idm_mon_t, dtc), sizeof(mon.dtc)},
     {offsetof(idm_mon_t, learned), sizeof(mon.learned)},
     {offsetof(idm_mon_t, lda_learned), sizeof(mon.lda_learned)},
-    {offsetof(idm_mon_t, lf), sizeof(mon.lf)},
-    {offsetof(idm_mon_t, li), sizeof(mon.li)},
 };
 #define N_MON_BLOCKS (sizeof(mon_blocks) / sizeof(mon_blocks[0]))
+
+static idm_live_f_t mon_lf; /* the live values as of the last call (the monitor computes them on request) */
+static idm_live_i_t mon_li;
 
 static uint32_t mon_state_crc(void)
 {
@@ -456,7 +456,9 @@ static uint32_t mon_state_crc(void)
     for (k = 0u; k < N_MON_BLOCKS; k++) {
         crc = idm_crc32(base + mon_blocks[k].off, (uint32_t)mon_blocks[k].len, crc);
     }
-    return crc;
+    idm_mon_live(&mon, &mcal, &mon_lf, &mon_li);
+    crc = idm_crc32((const uint8_t *)&mon_lf, (uint32_t)sizeof(mon_lf), crc);
+    return idm_crc32((const uint8_t *)&mon_li, (uint32_t)sizeof(mon_li), crc);
 }
 
 /* after every monitor call: its events, its output and the CRC-32 of the whole state */
@@ -489,12 +491,21 @@ static int h_mon_init(void)
         mcal.mid_tid[k][0] = rd_i32();
         mcal.mid_tid[k][1] = rd_i32();
     }
-    mcal.warmup_rise_c = rd_f64();
-    mcal.warmup_min_c = rd_f64();
+    mcal.warmup_rise_raw = rd_i32();
+    mcal.warmup_min_raw = rd_i32();
     for (k = 0; k < IDM_N_DTC; k++) {
-        mcal.lim[k][0] = rd_f64();
-        mcal.lim[k][1] = rd_f64();
+        mcal.lim[k][0] = rd_i32();
+        mcal.lim[k][1] = rd_i32();
     }
+    for (k = 0; k < IDM_N_DTC; k++) {
+        mcal.row[k] = rd_i32();
+    }
+    mcal.g_valve = rd_f32();
+    mcal.g_pressure = rd_f32();
+    mcal.g_pressure_low = rd_f32();
+    mcal.g_valve_low = rd_f32();
+    mcal.q_lda_valve = rd_f32();
+    mcal.q_lda_pressure = rd_f32();
     idm_mon_init(&mon, &mcal);
     wr_mon_result(0u);
     return 0;
@@ -545,7 +556,8 @@ static int h_mon_obd(void)
         return 3;
     }
     t0();
-    k = idm_uds_handle(obd_req, n, functional, &mon.dtc, &idm_dtc_cal_default, &mon.lf, &mon.li,
+    idm_mon_live(&mon, &mcal, &mon_lf, &mon_li);
+    k = idm_uds_handle(obd_req, n, functional, &mon.dtc, &idm_dtc_cal_default, &mon_lf, &mon_li,
                        &idm_obd_cal_default, obd_out, sizeof(obd_out));
     t1(OP_MON_OBD);
     ev = idm_mon_poll_clear(&mon, &mcal);
@@ -563,6 +575,9 @@ static int h_mon_state(void)
     for (k = 0u; k < N_MON_BLOCKS; k++) {
         wr(base + mon_blocks[k].off, mon_blocks[k].len);
     }
+    idm_mon_live(&mon, &mcal, &mon_lf, &mon_li);
+    wr(&mon_lf, sizeof(mon_lf));
+    wr(&mon_li, sizeof(mon_li));
     wr_dtc_of(&mon.dtc);
     return 0;
 }

@@ -293,18 +293,28 @@ def _quant(x, lo, hi, nan_value):
 
 
 @numba.njit(cache=True)
-def _snapshot(d, i, tick, map_kpa, rpm, speed_kph, iac_pct, coolant_c):
-    # NaN inputs (a value the host does not have) become 0 / the range's low end.
-    d[i, D_FF_MAP] = _quant(map_kpa * 100.0, 0, 65535, 0)
-    d[i, D_FF_RPM] = _quant(rpm * 4.0, 0, 65535, 0)
-    d[i, D_FF_SPEED] = _quant(speed_kph, 0, 255, 0)
-    d[i, D_FF_IAC] = _quant(iac_pct * 100.0, 0, 65535, 0)
-    d[i, D_FF_COOLANT] = _quant(coolant_c, -40, 215, -40)
+def _snapshot(d, i, tick, ff_map, ff_rpm, ff_speed, ff_iac, ff_coolant):
+    d[i, D_FF_MAP] = ff_map
+    d[i, D_FF_RPM] = ff_rpm
+    d[i, D_FF_SPEED] = ff_speed
+    d[i, D_FF_IAC] = ff_iac
+    d[i, D_FF_COOLANT] = ff_coolant
     d[i, D_FF_TICK] = tick & 0xFFFFFFFF
 
 
 @numba.njit(cache=True)
 def _report_k(d, g, c, i, failed, tick, map_kpa, rpm, speed_kph, iac_pct, coolant_c):
+    """``_report_raw_k`` with the freeze-frame values scaled (NaN, a value the host does not have: 0 / the
+    range's low end), each quantised to its field first."""
+    return _report_raw_k(d, g, c, i, failed, tick, _quant(map_kpa * 100.0, 0, 65535, 0),
+                         _quant(rpm * 4.0, 0, 65535, 0), _quant(speed_kph, 0, 255, 0),
+                         _quant(iac_pct * 100.0, 0, 65535, 0), _quant(coolant_c, -40, 215, -40))  # fmt: skip
+
+
+@numba.njit(cache=True)
+def _report_raw_k(d, g, c, i, failed, tick, ff_map, ff_rpm, ff_speed, ff_iac, ff_coolant):
+    """One raw test result; the freeze-frame values already in their fields' units (0.01 kPa 0..65535, 0.25 rpm
+    0..65535, km/h 0..255, 0.01 % 0..65535, C -40..215): integer arithmetic only."""
     if i < 0 or i >= d.shape[0]:
         return EV_BAD_INDEX
     ev = EV_NONE
@@ -327,7 +337,7 @@ def _report_k(d, g, c, i, failed, tick, map_kpa, rpm, speed_kph, iac_pct, coolan
         if d[i, D_FF_SEQ] == 0:
             d[i, D_FF_SEQ] = g[G_FF_SEQ]
             g[G_FF_SEQ] += 1
-            _snapshot(d, i, tick, map_kpa, rpm, speed_kph, iac_pct, coolant_c)
+            _snapshot(d, i, tick, ff_map, ff_rpm, ff_speed, ff_iac, ff_coolant)
         if (s & WIR) == 0 and d[i, D_FAIL_CYC] >= c[i, C_CONFIRM] - 1:
             if (s & CONFIRMED) == 0:
                 ev |= EV_CONFIRMED
@@ -336,7 +346,7 @@ def _report_k(d, g, c, i, failed, tick, map_kpa, rpm, speed_kph, iac_pct, coolan
             d[i, D_PERM] = 1
             d[i, D_PASS_CYC] = 0
             d[i, D_WARMUPS] = 0
-            _snapshot(d, i, tick, map_kpa, rpm, speed_kph, iac_pct, coolant_c)
+            _snapshot(d, i, tick, ff_map, ff_rpm, ff_speed, ff_iac, ff_coolant)
     else:
         if (s & TF) != 0:
             ev |= EV_PASSED
@@ -470,41 +480,66 @@ def _signed(r, sg):
 
 
 @numba.njit(cache=True)
-def _set_mon_k(m, mc, scale, d, mid, tid, value, vmin, vmax):
-    for j in range(m.shape[0]):
+def mon_index_k(mc, mid, tid):
+    """The row of test (mid, tid) in the mode 06 table, -1 if none."""
+    for j in range(mc.shape[0]):
         if mc[j, MC_MID] == mid and mc[j, MC_TID] == tid:
-            sg = mc[j, MC_SIGNED] != 0
-            a, ca = _encode(value, scale[j], sg)
-            b, cb = _encode(vmin, scale[j], sg)
-            e, ce = _encode(vmax, scale[j], sg)
-            lo, hi = _signed(b, sg), _signed(e, sg)
-            if cb | ce or lo > hi or value != value:
-                return MON_REFUSED
-            v = _signed(a, sg)
-            # keep the verdict of the scaled values in the raw ones (J1979 decodes the raw ones)
-            if value > vmax and v <= hi:
-                if ca or hi >= (32767 if sg else 65535):
-                    return MON_REFUSED
-                v = hi + 1
-            elif value < vmin and v >= lo:
-                if ca or lo <= (-32768 if sg else 0):
-                    return MON_REFUSED
-                v = lo - 1
-            elif vmin <= value <= vmax:
-                v = min(max(v, lo), hi)
-            fail = 1 if (v < lo or v > hi) else 0
-            m[j, M_C_VALUE] = v & 0xFFFF
-            m[j, M_C_MIN] = b
-            m[j, M_C_MAX] = e
-            m[j, M_C_VALID] = 1
-            m[j, M_C_FAIL] = fail
-            status = MON_SATURATED if ca else MON_OK
-            if fail == (d[mc[j, MC_ENTRY], D_STATUS] & TF):
-                _publish_one(m, j)
-            else:
-                status |= MON_HELD
-            return status
-    return MON_UNKNOWN
+            return j
+    return -1
+
+
+@numba.njit(cache=True)
+def _set_mon_k(m, mc, scale, d, mid, tid, value, vmin, vmax):
+    """``_set_mon_raw_k`` from a scaled value and scaled limits (the host's and the tests' form)."""
+    j = mon_index_k(mc, mid, tid)
+    if j < 0:
+        return MON_UNKNOWN
+    sg = mc[j, MC_SIGNED] != 0
+    a, ca = _encode(value, scale[j], sg)
+    b, cb = _encode(vmin, scale[j], sg)
+    e, ce = _encode(vmax, scale[j], sg)
+    lo, hi = _signed(b, sg), _signed(e, sg)
+    if cb | ce or lo > hi or value != value:
+        return MON_REFUSED
+    v = _signed(a, sg)
+    if ca:  # the clipped side, far enough out to stay clipped
+        v = v + (1 << 20) if v > 0 else v - (1 << 20)
+    return _set_mon_raw_k(m, mc, d, j, v, value > vmax, value < vmin, lo, hi)
+
+
+@numba.njit(cache=True)
+def _set_mon_raw_k(m, mc, d, j, r, above, below, lo, hi):
+    """The candidate result of test j from its raw value r (rounded, any integer; outside the 16-bit range it is
+    clipped and MON_SATURATED), the verdict of the unrounded value (above: over the upper limit, below: under the
+    lower one) and the raw limits lo <= hi (encodable). Integer arithmetic only."""
+    sg = mc[j, MC_SIGNED] != 0
+    top = 32767 if sg else 65535
+    bot = -32768 if sg else 0
+    ca = r < bot or r > top
+    v = _sat(r, bot, top)
+    # keep the verdict of the unrounded value in the raw one (J1979 decodes the raw ones)
+    if above and v <= hi:
+        if ca or hi >= top:
+            return MON_REFUSED
+        v = hi + 1
+    elif below and v >= lo:
+        if ca or lo <= bot:
+            return MON_REFUSED
+        v = lo - 1
+    elif not above and not below:
+        v = min(max(v, lo), hi)
+    fail = 1 if (v < lo or v > hi) else 0
+    m[j, M_C_VALUE] = v & 0xFFFF
+    m[j, M_C_MIN] = lo & 0xFFFF
+    m[j, M_C_MAX] = hi & 0xFFFF
+    m[j, M_C_VALID] = 1
+    m[j, M_C_FAIL] = fail
+    status = MON_SATURATED if ca else MON_OK
+    if fail == (d[mc[j, MC_ENTRY], D_STATUS] & TF):
+        _publish_one(m, j)
+    else:
+        status |= MON_HELD
+    return status
 
 
 @numba.njit(cache=True)

@@ -4,9 +4,9 @@ This is the composition a C port writes as its ``monitor_step``: the 8 received 
 and the time in, event bits out, the state in flat arrays; no bus, clock, file or logging inside. Two entry points
 (numba-jitted, allocation-free, never raising):
 
-    ev = step(si, sf, sd, ci, cf, cd, lf, li, out, frame_id, dlc, data, now_ms)   # every received frame
-    ev = tick(si, sf, sd, ci, cf, cd, lf, li, out, now_ms)                        # periodically: silence -> U0100
-    ev = poll_clear(si, sf, sd, ci, cf, cd, lf, li, out)                          # after an OBD request
+    ev = step(si, sf, ci, cf, lf, li, out, frame_id, dlc, data, now_ms)   # every received frame
+    ev = tick(si, sf, ci, cf, lf, li, out, now_ms)                        # periodically: silence -> U0100
+    ev = poll_clear(si, sf, ci, cf, lf, li, out)                          # after an OBD request
 
 ``frame_id``: the 11-bit ID; ``dlc``: the received length; ``data``: a uint8 array of at least 8 bytes (read only
 when ``dlc`` is 8); ``now_ms``: the monitor's 32-bit millisecond clock (compared wrap-safe). The EngineSensors
@@ -21,11 +21,14 @@ blocks packed into them; offsets come from the declaration):
     si  int64   integer state: the monitor's (MON_I), supervision, both input checks, both detectors' counters,
                 the DTC memory (status bytes, freeze frames, mode 06 results)
     sf  float   the detectors' float state and learned values (the detectors' type: float64 or float32)
-    sd  float64 the monitor's float state (MON_F: coolant extremes of the cycle, the last received values)
     ci  int64   integer calibration: the monitor's (MON_CI: frame IDs, DTC sources, report interval, mode 06
-                test IDs), supervision's, the DTC memory's
-    cf  float   the detectors' calibration (their type)
-    cd  float64 the monitor's float calibration (MON_CD: warm-up rule, mode 06 limits, mode 06 scalings)
+                test IDs and raw limits, the warm-up rule in raw coolant), supervision's, the DTC memory's
+    cf  float   the detectors' calibration (their type) and the monitor's mode 06 gains (MON_CF)
+
+The monitor's own quantities are integers in the frames' raw units (the last received values, the coolant
+extremes of the cycle, the freeze frames, the mode 06 limits): nothing at the monitor level is a double. The only
+float arithmetic outside the detectors is one product and rounding per CUSUM mode 06 value, in the detectors'
+type, and the live values (the decoded values, as the OBD handler reads them).
     lf, li      the live values the OBD handler reads (firmware_py/core/live.py), written at the end of every call
     out float64 what the last call did (OUT: frame kind, verdict, tick, sample, detector bits, decisions, events)
 
@@ -118,25 +121,20 @@ MI_LEARNED_GEN = MON_I.add("learned_gen", "i32", "-", 0, _I32, "learned values c
 MI_MODE06_SAT = MON_I.add("mode06_saturated", "i32", "-", 0, _I32, "mode 06 results clipped (verdict kept); " + _cnt)
 MI_MODE06_REF = MON_I.add("mode06_refused", "i32", "-", 0, _I32, "mode 06 results the memory refused; " + _cnt)
 MI_ENGINE_RUNNING = MON_I.add("engine_running", "i32", "-", 0, 1, "engine running (last good status frame)")
+# the last received values in the frames' raw units (freeze frames, live values): valid once have_sensor /
+# have_status is 1 (before: "not available")
+MI_MAP_RAW = MON_I.add("map_raw", "i32", "0.01 kPa", 0, 65535, "MAP of the last accepted sensor frame, raw")
+MI_RPM_RAW = MON_I.add("rpm_raw", "i32", "0.25 rpm", -32768, 32767, "speed of the last accepted sensor frame, raw")
+MI_IAC_RAW = MON_I.add("iac_raw", "i32", "0.001 %", 0, 65535, "IAC command of the last accepted sensor frame, raw")
+MI_COOLANT_RAW = MON_I.add("coolant_raw", "i32", "0.1 C", -32768, 32767, "coolant of the last good status frame, raw")
+MI_COOLANT_MIN = MON_I.add("coolant_min_raw", "i32", "0.1 C", -32768, 32767,
+                           "lowest coolant of the cycle, raw (32767 before its first status frame)")
+MI_COOLANT_MAX = MON_I.add("coolant_max_raw", "i32", "0.1 C", -32768, 32767,
+                           "highest coolant of the cycle, raw (-32768 before its first status frame)")
 NMI = MON_I.size
+COOLANT_NONE_MIN, COOLANT_NONE_MAX = 32767, -32768  # the cycle's extremes before its first status frame
 
-# ---- the monitor's own float state (float64) ----
 _inf = math.inf
-MON_F = Layout("monitor state (float, double)")
-MF_COOLANT_MIN = MON_F.add("coolant_min", "f", "C", -_inf, _inf,
-                           "lowest coolant of the cycle (+inf before its first status frame)")
-MF_COOLANT_MAX = MON_F.add("coolant_max", "f", "C", -_inf, _inf,
-                           "highest coolant of the cycle (-inf before its first status frame)")
-MF_MAP_KPA = MON_F.add("map_kpa", "f", "kPa", 0.0, 655.35,
-                       "MAP of the last accepted sensor frame (NaN = none yet; freeze frames)")
-MF_RPM = MON_F.add("rpm", "f", "rpm", -8192.0, 8191.75, "speed of the last accepted sensor frame (NaN = none yet)")
-MF_IAC_PCT = MON_F.add("iac_pct", "f", "%", 0.0, 65.535,
-                       "IAC command of the last accepted sensor frame (NaN = none yet)")
-MF_COOLANT_C = MON_F.add("coolant_c", "f", "C", -3276.8, 3276.7,
-                         "coolant of the last good status frame (NaN = none yet)")
-MF_SPEED_KPH = MON_F.add("speed_kph", "f", "km/h", 0.0, 0.0,
-                         "vehicle speed: 0 (no speed signal on this bus; the idle monitor's vehicle stands)")
-NMF = MON_F.size
 
 # ---- the monitor's integer calibration ----
 MON_CI = Layout("monitor calibration (integer)")
@@ -156,18 +154,30 @@ MC_MID0 = MON_CI.size  # mode 06 (MID, TID) of the test deciding each DTC entry,
 for _e in dtc.ENTRY_NAMES:
     MON_CI.add(f"mid_{_e}", "i32", "-", 1, 255, f"mode 06 MID of the test deciding {_e}")
     MON_CI.add(f"tid_{_e}", "i32", "-", 1, 255, f"mode 06 TID of the test deciding {_e}")
+MC_WARMUP_RISE = MON_CI.add("warmup_rise_raw", "i32", "0.1 C", 0, 2550,
+                            "a warm-up cycle: coolant rose at least this much (monitor.warmup_rise_c) ...")
+MC_WARMUP_MIN = MON_CI.add("warmup_min_raw", "i32", "0.1 C", -400, 2150,
+                           "... and reached at least this temperature (monitor.warmup_min_c)")
+MC_LIM0 = MON_CI.size  # mode 06 limits (min, max) of the test deciding each DTC entry, raw, in entry order
+for _e in dtc.ENTRY_NAMES:
+    MON_CI.add(f"min_{_e}", "i32", "raw", -32768, 65535, f"mode 06 lower limit of the test deciding {_e}, raw")
+    MON_CI.add(f"max_{_e}", "i32", "raw", -32768, 65535, f"mode 06 upper limit of the test deciding {_e}, raw")
+MC_ROW0 = MON_CI.size  # the row of that test in the DTC memory's mode 06 table (found once, not per report)
+for _e in dtc.ENTRY_NAMES:
+    MON_CI.add(f"row_{_e}", "i32", "-", 0, dtc.N_MON - 1, f"mode 06 table row of the test deciding {_e}")
 NMCI = MON_CI.size
 
-# ---- the monitor's float calibration (float64) ----
-MON_CD = Layout("monitor calibration (float, double)")
-MD_WARMUP_RISE = MON_CD.add("warmup_rise_c", "f", "C", 0.0, 255.0,
-                            "a warm-up cycle: coolant rose at least this much ...")
-MD_WARMUP_MIN = MON_CD.add("warmup_min_c", "f", "C", -40.0, 215.0, "... and reached at least this temperature")
-MD_LIM0 = MON_CD.size  # mode 06 limits (min, max) of the test deciding each DTC entry, in entry order
-for _e in dtc.ENTRY_NAMES:
-    MON_CD.add(f"min_{_e}", "f", "(test unit)", -1e6, 1e6, f"mode 06 lower limit of the test deciding {_e}")
-    MON_CD.add(f"max_{_e}", "f", "(test unit)", -1e6, 1e6, f"mode 06 upper limit of the test deciding {_e}")
-NMCD = MON_CD.size
+# ---- the monitor's float calibration (the detectors' type): the mode 06 values' gains ----
+MON_CF = Layout("monitor calibration (float, the detectors' type)")
+MF_G_VALVE = MON_CF.add("g_valve", "f", "raw", 0.0, 1e6,
+                        "mode 06: the valve CUSUM to the raw unit of its test, 1 / (h scale)")
+MF_G_PRESS = MON_CF.add("g_pressure", "f", "raw", 0.0, 1e6, "the pressure CUSUM's, 1 / (h scale)")
+MF_G_PRESS_LOW = MON_CF.add("g_pressure_low", "f", "raw", 0.0, 1e6, "the lower pressure CUSUM's, 1 / (h scale)")
+MF_G_VALVE_LOW = MON_CF.add("g_valve_low", "f", "raw", 0.0, 1e6, "the lower valve CUSUM's, 1 / (h scale)")
+MF_Q_LDA_VALVE = MON_CF.add("q_lda_valve", "f", "raw", 0.0, 65535.0,
+                            "the data-driven detector's latched alarm (2.00) in the valve test's raw unit")
+MF_Q_LDA_PRESS = MON_CF.add("q_lda_pressure", "f", "raw", 0.0, 65535.0, "... in the pressure test's raw unit")
+NMCF = MON_CF.size
 
 # ---- what the last call did (float64; integers exact) ----
 OUT = Layout("monitor step output")
@@ -248,15 +258,11 @@ CI_DTC_MON = CI.add("dtc_mon", _NM * dtc.MC_N, "mode 06 tests (dtc MC_*: MID, TI
 NCI = CI.size
 
 CF = Regions("float calibration (the detectors' type)")
+CF_MON = CF.add("mon", NMCF, "the monitor's own (MON_CF: the mode 06 values' gains)")
 CF_IC = CF.add("ic_cal", IC.NC, "the data-driven detector's input check (input_check.CALIB)")
 CF_MCAL = CF.add("m_cal", model_fdi.NC, "model-based detector (model_fdi K_*)")
 CF_LCAL = CF.add("l_cal", lda_detector.NCAL, "data-driven detector (lda_detector K_*, from the LDA calibration file)")
 NCF = CF.size
-
-CD = Regions("float calibration (double)")
-CD_MON = CD.add("mon", NMCD, "the monitor's own (MON_CD)")
-CD_SCALE = CD.add("dtc_scale", _NM, "mode 06 scaled units per raw bit, per test")
-NCD = CD.size
 
 # absolute offsets of the monitor's own entries
 _CYC, _OPC, _FRZ, _ALM = SI_MON + MI_CYCLE_OPEN, SI_MON + MI_OP_CYCLE, SI_MON + MI_FROZEN, SI_MON + MI_ALARMS
@@ -268,21 +274,25 @@ _LV, _LP, _LVL = SI_MON + MI_LAST_VALVE, SI_MON + MI_LAST_PRESS, SI_MON + MI_LAS
 _LOST = SI_MON + MI_LOST_FAILING
 _CLR, _LGEN = SI_MON + MI_CLEARS_SEEN, SI_MON + MI_LEARNED_GEN
 _M6S, _M6R, _RUN = SI_MON + MI_MODE06_SAT, SI_MON + MI_MODE06_REF, SI_MON + MI_ENGINE_RUNNING
+_MAPR, _RPMR, _IACR, _COOLR = SI_MON + MI_MAP_RAW, SI_MON + MI_RPM_RAW, SI_MON + MI_IAC_RAW, SI_MON + MI_COOLANT_RAW
+_CMIN, _CMAX = SI_MON + MI_COOLANT_MIN, SI_MON + MI_COOLANT_MAX
 _C_SID, _C_TID = CI_MON + MC_SENSOR_ID, CI_MON + MC_STATUS_ID
 _C_SRCV, _C_SRCP, _C_KEEP = CI_MON + MC_SRC_VALVE, CI_MON + MC_SRC_PRESSURE, CI_MON + MC_KEEP_LEARNED
 _C_REP, _C_STALE, _C_MID = CI_MON + MC_REPORT_MS, CI_MON + MC_STALE_MS, CI_MON + MC_MID0
-_D_RISE, _D_WMIN, _D_LIM = CD_MON + MD_WARMUP_RISE, CD_MON + MD_WARMUP_MIN, CD_MON + MD_LIM0
+_C_RISE, _C_WMIN, _C_LIM, _C_ROW = CI_MON + MC_WARMUP_RISE, CI_MON + MC_WARMUP_MIN, CI_MON + MC_LIM0, CI_MON + MC_ROW0
+_F_GV, _F_GP, _F_GPL = CF_MON + MF_G_VALVE, CF_MON + MF_G_PRESS, CF_MON + MF_G_PRESS_LOW
+_F_GVL, _F_QLV, _F_QLP = CF_MON + MF_G_VALVE_LOW, CF_MON + MF_Q_LDA_VALVE, CF_MON + MF_Q_LDA_PRESS
 
 # decode scalings of the frames (DBC factors; the products are IEEE doubles as in frames.py)
 _MAP_F, _SPEED_F, _IAC_F, _COOL_F = F.MAP.factor, F.SPEED.factor, F.IAC.factor, F.COOLANT.factor
 
 # indices into the tuple of block views (``_views``)
 V_SUP, V_SUPC, V_IC, V_ICC, V_MST, V_MIST, V_MCAL, V_LSF, V_LSI, V_LCAL = range(10)
-V_D, V_G, V_M, V_EV, V_C, V_MON, V_SCALE, V_LRN, V_LLRN, V_LRN_NOW, V_LLRN_NOW = range(10, 21)
+V_D, V_G, V_M, V_EV, V_C, V_MON, V_MCF, V_LRN, V_LLRN, V_LRN_NOW, V_LLRN_NOW = range(10, 21)
 
 
 @nb.njit(**_CORE)
-def _views(si, sf, ci, cf, cd):
+def _views(si, sf, ci, cf):
     """The blocks' own arrays as views into the packed ones (no copy, no allocation). A C port has these as the
     members of its state and calibration structs."""
     return (si[SI_SUP:SI_SUP + SV.NS], ci[CI_SUP:CI_SUP + SV.NC],
@@ -293,14 +303,14 @@ def _views(si, sf, ci, cf, cd):
             si[SI_DTC_D:SI_DTC_D + _ND * dtc.D_N].reshape((_ND, dtc.D_N)), si[SI_DTC_G:SI_DTC_G + dtc.G_N],
             si[SI_DTC_M:SI_DTC_M + _NM * dtc.M_N].reshape((_NM, dtc.M_N)), si[SI_DTC_EV:SI_DTC_EV + _ND],
             ci[CI_DTC_C:CI_DTC_C + _ND * dtc.C_N].reshape((_ND, dtc.C_N)),
-            ci[CI_DTC_MON:CI_DTC_MON + _NM * dtc.MC_N].reshape((_NM, dtc.MC_N)), cd[CD_SCALE:CD_SCALE + _NM],
+            ci[CI_DTC_MON:CI_DTC_MON + _NM * dtc.MC_N].reshape((_NM, dtc.MC_N)), cf[CF_MON:CF_MON + NMCF],
             sf[SF_LEARNED:SF_LEARNED + model_fdi.NL], sf[SF_LDA_LEARNED:SF_LDA_LEARNED + lda_detector.NL],
             sf[SF_LEARNED_NOW:SF_LEARNED_NOW + model_fdi.NL],
             sf[SF_LDA_LEARNED_NOW:SF_LDA_LEARNED_NOW + lda_detector.NL])  # fmt: skip
 
 
 @nb.njit(cache=True)
-def views(si, sf, ci, cf, cd):
+def views(si, sf, ci, cf):
     """``_views`` for a driver compiled with numba's reference counting (a batch loop that allocates its runs'
     arrays): the same views, counted. (A counted caller must not call ``_views``: its views are not counted.)"""
     return (si[SI_SUP:SI_SUP + SV.NS], ci[CI_SUP:CI_SUP + SV.NC],
@@ -311,7 +321,7 @@ def views(si, sf, ci, cf, cd):
             si[SI_DTC_D:SI_DTC_D + _ND * dtc.D_N].reshape((_ND, dtc.D_N)), si[SI_DTC_G:SI_DTC_G + dtc.G_N],
             si[SI_DTC_M:SI_DTC_M + _NM * dtc.M_N].reshape((_NM, dtc.M_N)), si[SI_DTC_EV:SI_DTC_EV + _ND],
             ci[CI_DTC_C:CI_DTC_C + _ND * dtc.C_N].reshape((_ND, dtc.C_N)),
-            ci[CI_DTC_MON:CI_DTC_MON + _NM * dtc.MC_N].reshape((_NM, dtc.MC_N)), cd[CD_SCALE:CD_SCALE + _NM],
+            ci[CI_DTC_MON:CI_DTC_MON + _NM * dtc.MC_N].reshape((_NM, dtc.MC_N)), cf[CF_MON:CF_MON + NMCF],
             sf[SF_LEARNED:SF_LEARNED + model_fdi.NL], sf[SF_LDA_LEARNED:SF_LDA_LEARNED + lda_detector.NL],
             sf[SF_LEARNED_NOW:SF_LEARNED_NOW + model_fdi.NL],
             sf[SF_LDA_LEARNED_NOW:SF_LDA_LEARNED_NOW + lda_detector.NL])  # fmt: skip
@@ -358,31 +368,73 @@ def ratio(src, m_st, m_cal, l_si, f_cusum, k_cusum, lda_alarm):
 
 
 @nb.njit(**_INL)
-def _mode06(si, ci, cd, V, idx, now):
-    """The mode 06 candidate of entry idx's deciding test, in its scaled unit, just before its report."""
-    sup, m_st, m_cal, l_si = V[V_SUP], V[V_MST], V[V_MCAL], V[V_LSI]
+def _qratio(src, s, g, lda_on, q_lda):
+    """One DTC's decision statistic over its threshold in its mode 06 test's raw unit (the detectors' float type),
+    combined over the detectors as its source says (as ``ratio``): the model-based CUSUM times its gain
+    1 / (h scale), the data-driven detector's latched alarm as 2.00 (``q_lda``) or 0."""
+    model = s * g
+    lda = q_lda if lda_on else q_lda - q_lda
+    if src == SRC_MODEL:
+        return model
+    if src == SRC_LDA:
+        return lda
+    if src == SRC_EITHER:
+        return lda if lda > model else model
+    return lda if lda < model else model
+
+
+@nb.njit(**_INL)
+def _mode06_float(q, lo, hi):
+    """(raw, above, below, nan) of a float candidate q in raw units: floor(q + 0.5) saturated first (the
+    comparisons before the conversion), and the verdict of the unrounded value against the raw limits."""
+    if q != q:
+        return 0, False, False, True
+    ft = type(q)
+    big = ft(1.0e9)
+    if q >= big:
+        r = 1000000000
+    elif q <= -big:
+        r = -1000000000
+    else:
+        r = int(math.floor(q + csem.fconst(0.5, q)))
+    return r, q > ft(hi), q < ft(lo), False
+
+
+@nb.njit(**_INL)
+def _mode06(si, ci, V, idx, now):
+    """The mode 06 candidate of entry idx's deciding test, in its raw unit, just before its report: integer
+    arithmetic but for the CUSUM tests' one product and rounding in the detectors' float type."""
+    sup, m_st, l_si, mcf = V[V_SUP], V[V_MST], V[V_LSI], V[V_MCF]
     src_v = ci[_C_SRCV]
+    lo = ci[_C_LIM + 2 * idx]
+    hi = ci[_C_LIM + 2 * idx + 1]
+    lda_v = l_si[lda_detector.I_ALARM_V] >= 0
     if idx == dtc.VALVE:
-        value = ratio(src_v, m_st, m_cal, l_si, model_fdi.F_CV, model_fdi.K_CV, lda_detector.I_ALARM_V)
+        q = _qratio(src_v, m_st[model_fdi.F_CV + cusum.S_S], mcf[MF_G_VALVE], lda_v, mcf[MF_Q_LDA_VALVE])
+        r, above, below, nan = _mode06_float(q, lo, hi)
     elif idx == dtc.PRESSURE:  # either side of the pressure test: the larger statistic
         src_p = ci[_C_SRCP]
-        a = ratio(src_p, m_st, m_cal, l_si, model_fdi.F_CP, model_fdi.K_CP, lda_detector.I_ALARM_P)
-        b = ratio(src_p, m_st, m_cal, l_si, model_fdi.F_CPL, model_fdi.K_CPL, lda_detector.I_ALARM_P)
-        value = b if b > a else a
+        lda_p = l_si[lda_detector.I_ALARM_P] >= 0
+        a = _qratio(src_p, m_st[model_fdi.F_CP + cusum.S_S], mcf[MF_G_PRESS], lda_p, mcf[MF_Q_LDA_PRESS])
+        b = _qratio(src_p, m_st[model_fdi.F_CPL + cusum.S_S], mcf[MF_G_PRESS_LOW], lda_p, mcf[MF_Q_LDA_PRESS])
+        r, above, below, nan = _mode06_float(b if b > a else a, lo, hi)
     elif idx == dtc.VALVE_LOW:  # as valve_low decides: the data-driven detector cannot name P0506 alone
         src = SRC_MODEL if src_v == SRC_EITHER else src_v
-        if src == SRC_LDA:
-            value = 0.0
+        g = mcf[MF_G_VALVE_LOW]
+        q = g - g if src == SRC_LDA else _qratio(src, m_st[model_fdi.F_CVL + cusum.S_S], g, lda_v,
+                                                 mcf[MF_Q_LDA_VALVE])  # fmt: skip
+        r, above, below, nan = _mode06_float(q, lo, hi)
+    else:  # the gap test counts whole ms (its unit is 1 ms per bit: MonitorCore checks it)
+        if sup[SV.S_TIMED_OUT] != 0:
+            r = csem.elapsed_ms(now, sup[SV.S_LAST_RX_MS])  # the silence so far
         else:
-            value = ratio(src, m_st, m_cal, l_si, model_fdi.F_CVL, model_fdi.K_CVL, lda_detector.I_ALARM_V)
-    elif sup[SV.S_TIMED_OUT] != 0:
-        value = np.float64(csem.elapsed_ms(now, sup[SV.S_LAST_RX_MS]))  # the silence so far
+            r = si[_GAP]  # the gap before the frame that passed the test
+        above, below, nan = r > hi, r < lo, False
+    j = ci[_C_ROW + idx]
+    if nan:
+        status = dtc.MON_REFUSED
     else:
-        value = np.float64(si[_GAP])  # the gap before the frame that passed the test
-    mid = ci[_C_MID + 2 * idx]
-    tid = ci[_C_MID + 2 * idx + 1]
-    status = dtc._set_mon_k(V[V_M], V[V_MON], V[V_SCALE], V[V_D], mid, tid, value, cd[_D_LIM + 2 * idx],
-                            cd[_D_LIM + 2 * idx + 1])  # fmt: skip
+        status = dtc._set_mon_raw_k(V[V_M], V[V_MON], V[V_D], j, r, above, below, lo, hi)
     if status & dtc.MON_SATURATED:
         si[_M6S] = csem.sat_add(si[_M6S], 1)
     if status & dtc.MON_REFUSED:
@@ -390,13 +442,29 @@ def _mode06(si, ci, cd, V, idx, now):
 
 
 @nb.njit(**_INL)
-def _report(si, sd, ci, cd, V, idx, failed, now):
-    """One test result to the DTC memory (its mode 06 value first); EV_DTC when the memory changed."""
+def _ff_coolant(c_raw):
+    """A freeze frame's coolant (whole C, -40 .. 215) of a raw coolant (0.1 C): round half up, saturated."""
+    if c_raw <= -400:
+        return -40
+    r = (c_raw + 405) // 10 - 40  # a non-negative operand: C's and Python's division agree
+    return 215 if r > 215 else r
+
+
+@nb.njit(**_INL)
+def _report(si, ci, V, idx, failed, now):
+    """One test result to the DTC memory (its mode 06 value first, the freeze-frame values from the last received
+    raw values: MAP 0.01 kPa as received, speed 0.25 rpm (negative: 0), IAC 0.001 % rounded half up to 0.01 %,
+    coolant 0.1 C to whole C; none received: 0 and -40 C); EV_DTC when the memory changed."""
     g = V[V_G]
     gen = g[dtc.G_GEN]
-    _mode06(si, ci, cd, V, idx, now)
-    ev = dtc._report_k(V[V_D], g, V[V_C], idx, failed, now, sd[MF_MAP_KPA], sd[MF_RPM], sd[MF_SPEED_KPH],
-                       sd[MF_IAC_PCT], sd[MF_COOLANT_C])  # fmt: skip
+    _mode06(si, ci, V, idx, now)
+    if si[_HSEN] != 0:
+        ff_map, ff_iac = si[_MAPR], (si[_IACR] + 5) // 10
+        ff_rpm = si[_RPMR] if si[_RPMR] > 0 else 0
+    else:
+        ff_map, ff_rpm, ff_iac = 0, 0, 0
+    ff_cool = _ff_coolant(si[_COOLR]) if si[_HSTA] != 0 else -40
+    ev = dtc._report_raw_k(V[V_D], g, V[V_C], idx, failed, now, ff_map, ff_rpm, 0, ff_iac, ff_cool)
     if not ev & dtc.EV_BAD_INDEX:
         dtc._publish_k(V[V_M], V[V_MON], V[V_D], idx)
     return EV_DTC if g[dtc.G_GEN] != gen else 0
@@ -441,13 +509,13 @@ def _poll_clear(si, ci, V):
 
 
 @nb.njit(**_CORE)
-def _report_lost(si, sd, ci, cd, V, now):
+def _report_lost(si, ci, V, now):
     """U0100's test failing (the stream timed out): a call, compiled once."""
-    return _report(si, sd, ci, cd, V, dtc.LOST_COMM, True, now)
+    return _report(si, ci, V, dtc.LOST_COMM, True, now)
 
 
 @nb.njit(**_INL)
-def _on_time(si, sd, ci, cd, V, now):
+def _on_time(si, ci, V, now):
     """Notice silence: once the sensor stream has been silent for the timeout, U0100 fails and the detectors are
     frozen (their tests "not completed") until frames return."""
     si[_NOW] = now
@@ -456,7 +524,7 @@ def _on_time(si, sd, ci, cd, V, now):
         if si[_FRZ] == 0:
             si[_FRZ] = 1
             ev |= EV_TIMEOUT
-        ev |= _report_lost(si, sd, ci, cd, V, now)
+        ev |= _report_lost(si, ci, V, now)
         si[_LOST] = 1
     return ev
 
@@ -472,9 +540,9 @@ def _lda_dec(l_si):
 
 
 @nb.njit(**_INL)
-def _sensor(si, sd, ci, cd, out, V, dlc, data, now):
+def _sensor(si, ci, out, V, dlc, data, now):
     """One EngineSensors frame: supervision, both detectors on the accepted sample, the DTC sources, the reports."""
-    ev = _on_time(si, sd, ci, cd, V, now) | _poll_clear(si, ci, V)
+    ev = _on_time(si, ci, V, now) | _poll_clear(si, ci, V)
     out[O_KIND] = K_SENSOR
     sup = V[V_SUP]
     e2e = F.e2e_check_k(ci[_C_SID], dlc, data)
@@ -503,9 +571,9 @@ def _sensor(si, sd, ci, cd, out, V, dlc, data, now):
     out[O_Y1] = y1
     out[O_Y2] = y2
     out[O_THETA] = th
-    sd[MF_MAP_KPA] = y1
-    sd[MF_RPM] = y2
-    sd[MF_IAC_PCT] = th
+    si[_MAPR] = m_raw
+    si[_RPMR] = s_raw
+    si[_IACR] = i_raw
     l_si = V[V_LSI]
     m_st = V[V_MST]
     ft = m_st.dtype.type  # the detectors get the sample in their float type (no double arithmetic in float32)
@@ -542,12 +610,12 @@ def _sensor(si, sd, ci, cd, out, V, dlc, data, now):
     due = si[_HREP] == 0 or csem.elapsed_ms(now, si[_LREP]) >= ci[_C_REP]
     changed = valve != (si[_LV] != 0) or press != (si[_LP] != 0) or v_low != (si[_LVL] != 0)
     if due or si[_LOST] != 0 or (changed and not held):
-        ev |= _reports(si, sd, ci, cd, V, due, changed, held, suspended, valve, v_low, press, now)
+        ev |= _reports(si, ci, V, due, changed, held, suspended, valve, v_low, press, now)
     return ev
 
 
 @nb.njit(**_CORE)
-def _reports(si, sd, ci, cd, V, due, changed, held, suspended, valve, v_low, press, now):
+def _reports(si, ci, V, due, changed, held, suspended, valve, v_low, press, now):
     """The test results of one frame to the DTC memory, in this order: P0507, P0506 (unless the valve test is
     suspended), P0106 (these three unless the tests are held, when due or changed), U0100 passing (when due or
     after it failed). One call (compiled once) for the frames that report: most frames do not."""
@@ -563,7 +631,7 @@ def _reports(si, sd, ci, cd, V, due, changed, held, suspended, valve, v_low, pre
         else:
             idx, failed, go = dtc.LOST_COMM, False, due or si[_LOST] != 0
         if go:
-            ev |= _report(si, sd, ci, cd, V, idx, failed, now)
+            ev |= _report(si, ci, V, idx, failed, now)
     if tests:
         if not suspended:
             si[_LV] = 1 if valve else 0
@@ -578,12 +646,11 @@ def _reports(si, sd, ci, cd, V, due, changed, held, suspended, valve, v_low, pre
 
 
 @nb.njit(**_CORE)
-def _end_cycle(si, sd, ci, cd, V):
+def _end_cycle(si, ci, V):
     """The operation cycle ends (ignition off, or a new cycle number): DTC life cycle, learned values captured."""
     g = V[V_G]
     gen = g[dtc.G_GEN]
-    warm_up = (sd[MF_COOLANT_MAX] - sd[MF_COOLANT_MIN] >= cd[_D_RISE]
-               and sd[MF_COOLANT_MAX] >= cd[_D_WMIN])  # fmt: skip
+    warm_up = si[_CMAX] - si[_CMIN] >= ci[_C_RISE] and si[_CMAX] >= ci[_C_WMIN]
     if g[dtc.G_IN_CYCLE] != 0:
         dtc._cycle_end_k(V[V_D], g, V[V_C], warm_up, V[V_EV])
     si[_CYC] = 0
@@ -597,21 +664,21 @@ def _end_cycle(si, sd, ci, cd, V):
 
 
 @nb.njit(**_CORE)
-def _start_cycle(si, sd, ci, V, cycle_id):
+def _start_cycle(si, ci, V, cycle_id):
     """A cycle starts; the id lets a monitor restarted mid-drive resume the cycle its image was in."""
     g = V[V_G]
     gen = g[dtc.G_GEN]
     dtc.cycle_start_k(V[V_D], g, V[V_C], cycle_id, V[V_EV])
     si[_CYC] = 1
-    sd[MF_COOLANT_MIN] = np.inf
-    sd[MF_COOLANT_MAX] = -np.inf
+    si[_CMIN] = COOLANT_NONE_MIN
+    si[_CMAX] = COOLANT_NONE_MAX
     _reset_detectors(ci, V, True, V[V_LRN], V[V_LLRN])
     si[_FRZ] = 0
     return EV_CYCLE_START | (EV_DTC if g[dtc.G_GEN] != gen else 0)
 
 
 @nb.njit(**_CORE)
-def _status(si, sd, ci, cd, out, V, dlc, data, now):
+def _status(si, ci, out, V, dlc, data, now):
     """One EngineStatus frame: ignition on starts an operation cycle (restoring the learned values), ignition off or
     a new cycle number ends it; coolant for the warm-up decision. A bad frame is counted and ignored."""
     out[O_KIND] = K_STATUS
@@ -621,33 +688,31 @@ def _status(si, sd, ci, cd, out, V, dlc, data, now):
         return 0
     _counter, flags, cyc, c_raw, _t_raw = F.status_raw_k(data)
     ignition = (flags & 1) != 0
-    coolant = c_raw * _COOL_F
     ev = _poll_clear(si, ci, V)
     si[_NOW] = now
     si[_LSTA] = now
     si[_HSTA] = 1
-    sd[MF_COOLANT_C] = coolant
-    sd[MF_SPEED_KPH] = 0.0  # the idle monitor's vehicle stands still (no speed signal on this bus)
+    si[_COOLR] = c_raw
     si[_RUN] = 1 if flags & 2 else 0
     if ignition:
         if si[_CYC] != 0 and 0 <= si[_OPC] and si[_OPC] != cyc:
-            ev |= _end_cycle(si, sd, ci, cd, V)  # a new cycle without the ignition-off frame in between
+            ev |= _end_cycle(si, ci, V)  # a new cycle without the ignition-off frame in between
         if si[_CYC] == 0:
-            ev |= _start_cycle(si, sd, ci, V, cyc)
+            ev |= _start_cycle(si, ci, V, cyc)
     elif si[_CYC] != 0:
-        ev |= _end_cycle(si, sd, ci, cd, V)
+        ev |= _end_cycle(si, ci, V)
     si[_OPC] = cyc
     if si[_CYC] != 0:
-        if coolant < sd[MF_COOLANT_MIN]:
-            sd[MF_COOLANT_MIN] = coolant
-        if coolant > sd[MF_COOLANT_MAX]:
-            sd[MF_COOLANT_MAX] = coolant
+        if c_raw < si[_CMIN]:
+            si[_CMIN] = c_raw
+        if c_raw > si[_CMAX]:
+            si[_CMAX] = c_raw
     SV.set_ignition(V[V_SUP], ignition, now)
     return ev
 
 
 @nb.njit(**_INL)
-def _write_live(si, sd, ci, V, lf, li):
+def _write_live(si, ci, V, lf, li):
     """The live values the OBD handler reads. A value whose source has been silent for longer than the frame
     timeout (key-off with the engine ECU gone, or U0100 failing) is NaN, "not available"."""
     now = si[_NOW]
@@ -659,16 +724,16 @@ def _write_live(si, sd, ci, V, lf, li):
         lf[live.L_RPM] = np.nan
         lf[live.L_IAC_PCT] = np.nan
     else:
-        lf[live.L_MAP_KPA] = sd[MF_MAP_KPA]
-        lf[live.L_RPM] = sd[MF_RPM]
-        lf[live.L_IAC_PCT] = sd[MF_IAC_PCT]
+        lf[live.L_MAP_KPA] = si[_MAPR] * _MAP_F  # the decoded values (double, as the detectors' input)
+        lf[live.L_RPM] = si[_RPMR] * _SPEED_F
+        lf[live.L_IAC_PCT] = si[_IACR] * _IAC_F
     if status_stale:
         lf[live.L_COOLANT_C] = np.nan
         lf[live.L_SPEED_KPH] = np.nan
         li[live.I_ENGINE_RUNNING] = 0
     else:
-        lf[live.L_COOLANT_C] = sd[MF_COOLANT_C]
-        lf[live.L_SPEED_KPH] = sd[MF_SPEED_KPH]
+        lf[live.L_COOLANT_C] = si[_COOLR] * _COOL_F
+        lf[live.L_SPEED_KPH] = 0.0  # the idle monitor's vehicle stands still (no speed signal on this bus)
         li[live.I_ENGINE_RUNNING] = si[_RUN]
     sup = V[V_SUP]
     m_ist = V[V_MIST]
@@ -712,71 +777,71 @@ def _clear_out(out, kind):
 
 
 @nb.njit(**_INL)
-def step_v(si, sd, ci, cd, lf, li, out, V, frame_id, dlc, data, now_ms):
+def step_v(si, ci, lf, li, out, V, frame_id, dlc, data, now_ms):
     """``step`` with the block views already made (``_views``): what a jitted driver loop calls."""
     now = csem.u32(now_ms)
     _clear_out(out, K_UNKNOWN)
     if frame_id == ci[_C_SID]:
-        ev = _sensor(si, sd, ci, cd, out, V, dlc, data, now)
+        ev = _sensor(si, ci, out, V, dlc, data, now)
     elif frame_id == ci[_C_TID]:
-        ev = _status(si, sd, ci, cd, out, V, dlc, data, now)
+        ev = _status(si, ci, out, V, dlc, data, now)
     else:
         si[_NUNK] = csem.sat_add(si[_NUNK], 1)
         ev = 0
     out[O_EVENTS] = ev
-    _write_live(si, sd, ci, V, lf, li)
+    _write_live(si, ci, V, lf, li)
     return ev
 
 
 @nb.njit(**_INL)
-def tick_v(si, sd, ci, cd, lf, li, out, V, now_ms):
+def tick_v(si, ci, lf, li, out, V, now_ms):
     now = csem.u32(now_ms)
     _clear_out(out, K_NONE)
-    ev = _on_time(si, sd, ci, cd, V, now)
+    ev = _on_time(si, ci, V, now)
     out[O_EVENTS] = ev
-    _write_live(si, sd, ci, V, lf, li)
+    _write_live(si, ci, V, lf, li)
     return ev
 
 
 @nb.njit(**_CORE)
-def step(si, sf, sd, ci, cf, cd, lf, li, out, frame_id, dlc, data, now_ms):
+def step(si, sf, ci, cf, lf, li, out, frame_id, dlc, data, now_ms):
     """One received frame (see the module docstring); returns its EV_* bits (also in out[O_EVENTS])."""
-    return step_v(si, sd, ci, cd, lf, li, out, _views(si, sf, ci, cf, cd), frame_id, dlc, data, now_ms)
+    return step_v(si, ci, lf, li, out, _views(si, sf, ci, cf), frame_id, dlc, data, now_ms)
 
 
 @nb.njit(**_CORE)
-def tick(si, sf, sd, ci, cf, cd, lf, li, out, now_ms):
+def tick(si, sf, ci, cf, lf, li, out, now_ms):
     """Notice silence at ``now_ms``: U0100 fails and the detectors freeze once the sensor stream is silent for the
     timeout (called periodically and before nothing else). Returns EV_* bits."""
-    return tick_v(si, sd, ci, cd, lf, li, out, _views(si, sf, ci, cf, cd), now_ms)
+    return tick_v(si, ci, lf, li, out, _views(si, sf, ci, cf), now_ms)
 
 
 @nb.njit(**_CORE)
-def poll_clear(si, sf, sd, ci, cf, cd, lf, li, out):
+def poll_clear(si, sf, ci, cf, lf, li, out):
     """Notice a DTC clear made by the OBD handler since the last call: EV_LEARNED when the learned values went."""
-    V = _views(si, sf, ci, cf, cd)
+    V = _views(si, sf, ci, cf)
     ev = _poll_clear(si, ci, V)
-    _write_live(si, sd, ci, V, lf, li)
+    _write_live(si, ci, V, lf, li)
     return ev
 
 
 @nb.njit(**_CORE)
-def refresh_live(si, sf, sd, ci, cf, cd, lf, li):
+def refresh_live(si, sf, ci, cf, lf, li):
     """Write the live arrays from the state as the last call left it (the calls do this themselves)."""
-    _write_live(si, sd, ci, _views(si, sf, ci, cf, cd), lf, li)
+    _write_live(si, ci, _views(si, sf, ci, cf), lf, li)
 
 
 @nb.njit(**_CORE)
-def run_frames(si, sf, sd, ci, cf, cd, lf, li, out, ids, dlcs, data, now_ms, events):
+def run_frames(si, sf, ci, cf, lf, li, out, ids, dlcs, data, now_ms, events):
     """The whole monitor over a recorded frame stream (ids[n], dlcs[n], data[n, 8], now_ms[n]; events[n] gets each
     step's EV_* bits); a negative id is a tick at that time. The batch evaluation and ``idlemon bench monitor``
     drive the monitor this way: the same step, the views made once."""
-    V = _views(si, sf, ci, cf, cd)
+    V = _views(si, sf, ci, cf)
     for k in range(ids.shape[0]):
         if ids[k] < 0:
-            events[k] = tick_v(si, sd, ci, cd, lf, li, out, V, now_ms[k])
+            events[k] = tick_v(si, ci, lf, li, out, V, now_ms[k])
         else:
-            events[k] = step_v(si, sd, ci, cd, lf, li, out, V, ids[k], dlcs[k], data[k], now_ms[k])
+            events[k] = step_v(si, ci, lf, li, out, V, ids[k], dlcs[k], data[k], now_ms[k])
     return 0
 
 
@@ -877,14 +942,12 @@ class MonitorCore:
         self.dtype = dtype
         self.si = np.zeros(NSI, dtype=np.int64)
         self.sf = np.zeros(NSF, dtype=dtype)
-        self.sd = np.zeros(NMF, dtype=np.float64)
         self.ci = np.zeros(NCI, dtype=np.int64)
         self.cf = np.zeros(NCF, dtype=dtype)
-        self.cd = np.zeros(NCD, dtype=np.float64)
         self.lf, self.li = live.make(np.float64)
         self.out = np.zeros(NOUT, dtype=np.float64)
         self.view = OutView(self.out)
-        self.args = (self.si, self.sf, self.sd, self.ci, self.cf, self.cd, self.lf, self.li, self.out)
+        self.args = (self.si, self.sf, self.ci, self.cf, self.lf, self.li, self.out)
         self._buf = np.zeros(8, dtype=np.uint8)  # the received bytes handed to the step (8, whatever arrived)
         self._mv = memoryview(self._buf)
         # views with the block names the host and tests read
@@ -908,23 +971,39 @@ class MonitorCore:
         self.dtc_cal = dtc_state.cal if dtc_state is not None else dtc.make_cal()
         CI.view(self.ci, "dtc_c")[:] = self.dtc_cal.c.reshape(-1)
         CI.view(self.ci, "dtc_mon")[:] = self.dtc_cal.mon.reshape(-1)
-        CD.view(self.cd, "dtc_scale")[:] = self.dtc_cal.mon_scale
-        ci, cd = self.ci, self.cd
+        ci, cf = self.ci, self.cf
         ci[_C_SID], ci[_C_TID] = F.SENSOR_ID, F.STATUS_ID
         ci[_C_SRCV] = _source("dtc_source_valve")
         ci[_C_SRCP] = _source("dtc_source_pressure")
         ci[_C_KEEP] = int(_flag("keep_learned"))
         ci[_C_REP] = int(CAL.value("monitor", "report_every_ms"))
         ci[_C_STALE] = int(CAL.value("frames", "sensor_lost_ms"))
-        cd[_D_RISE] = float(CAL.value("monitor", "warmup_rise_c"))
-        cd[_D_WMIN] = float(CAL.value("monitor", "warmup_min_c"))
+        # the warm-up rule in the coolant's raw unit (0.1 C), rounded to it
+        ci[_C_RISE] = csem.round_half_up(float(CAL.value("monitor", "warmup_rise_c")) / _COOL_F)
+        ci[_C_WMIN] = csem.round_half_up(float(CAL.value("monitor", "warmup_min_c")) / _COOL_F)
+        scales = []
         for i, (name, lo, hi) in enumerate(_mode06_limits()):
             mid, tid = int(CAL.value("dtc", f"mid_{name}")), int(CAL.value("dtc", f"tid_{name}"))
             if not dtc.limits_fit(self.dtc_cal, mid, tid, lo, hi):
                 raise ConfigError(f"dtc mode 06 test {mid:02X}/{tid:02X}",
                                   f"limits {lo:g} .. {hi:g} do not fit its unit/scaling ID")  # fmt: skip
             ci[_C_MID + 2 * i], ci[_C_MID + 2 * i + 1] = mid, tid
-            cd[_D_LIM + 2 * i], cd[_D_LIM + 2 * i + 1] = lo, hi
+            j = dtc.mon_index_k(self.dtc_cal.mon, mid, tid)  # >= 0: limits_fit found it
+            ci[_C_ROW + i] = j
+            sg, scale = bool(self.dtc_cal.mon[j, dtc.MC_SIGNED]), float(self.dtc_cal.mon_scale[j])
+            # the limits as the raw values J1979 shows (they encode without clipping: limits_fit)
+            ci[_C_LIM + 2 * i] = dtc._signed(dtc._encode(float(lo), scale, sg)[0], sg)
+            ci[_C_LIM + 2 * i + 1] = dtc._signed(dtc._encode(float(hi), scale, sg)[0], sg)
+            scales.append(scale)
+        if scales[dtc.LOST_COMM] != 1.0:
+            raise ConfigError("dtc.uasid_frames_gap", "the frame gap test counts whole ms: its unit must be 1 ms per bit")
+        # the mode 06 gains: a CUSUM statistic to its test's raw unit, 1 / (h scale), in the detectors' type
+        m_cal = self.m_cal
+        for f, k_cusum, entry in ((_F_GV, model_fdi.K_CV, dtc.VALVE), (_F_GP, model_fdi.K_CP, dtc.PRESSURE),
+                                  (_F_GPL, model_fdi.K_CPL, dtc.PRESSURE), (_F_GVL, model_fdi.K_CVL, dtc.VALVE_LOW)):
+            cf[f] = 1.0 / (float(m_cal[k_cusum + cusum.C_H]) * scales[entry])
+        cf[_F_QLV] = csem.round_half_up(2.0 / scales[dtc.VALVE])  # the latched data-driven alarm, 2.00
+        cf[_F_QLP] = csem.round_half_up(2.0 / scales[dtc.PRESSURE])
         # state
         self._dtc = dtc.DtcState(self.dtc_cal)
         self._dtc.d = SI.view(self.si, "dtc_d").reshape(dtc.N_DTC, dtc.D_N)
@@ -933,9 +1012,7 @@ class MonitorCore:
         self.dtc = dtc_state if dtc_state is not None else dtc.init(self.dtc_cal)
         self.si[_CLR] = int(self._dtc.g[dtc.G_CLEARS])
         SV.reset(self.sup)
-        self.sd[MF_COOLANT_MIN], self.sd[MF_COOLANT_MAX] = math.inf, -math.inf
-        self.sd[MF_MAP_KPA:MF_SPEED_KPH] = math.nan
-        self.sd[MF_SPEED_KPH] = 0.0
+        self.si[_CMIN], self.si[_CMAX] = COOLANT_NONE_MIN, COOLANT_NONE_MAX
         self.si[_OPC] = -1
         if learned is not None:
             self.learned[:] = learned
@@ -944,7 +1021,7 @@ class MonitorCore:
         lda_detector.init(self.l_sf, self.l_si, self.l_cal)
         self.out[:] = 0
         self.out[O_VERDICT] = V_NONE
-        refresh_live(self.si, self.sf, self.sd, self.ci, self.cf, self.cd, self.lf, self.li)
+        refresh_live(self.si, self.sf, self.ci, self.cf, self.lf, self.li)
 
     # ---- the DTC memory: a DtcState whose arrays are views into si ----
     @property
@@ -1027,8 +1104,10 @@ class MonitorCore:
     learned_gen = _int_prop(_LGEN, "learned values captured or forgotten")
     mode06_saturated = _int_prop(_M6S, "mode 06 results clipped")
     mode06_refused = _int_prop(_M6R, "mode 06 results refused")
-    coolant_min = property(lambda self: float(self.sd[MF_COOLANT_MIN]))
-    coolant_max = property(lambda self: float(self.sd[MF_COOLANT_MAX]))
+    coolant_min = property(lambda self: math.inf if self.si[_CMIN] == COOLANT_NONE_MIN and self.si[_CMAX] ==
+                           COOLANT_NONE_MAX else float(self.si[_CMIN] * _COOL_F))  # fmt: skip
+    coolant_max = property(lambda self: -math.inf if self.si[_CMIN] == COOLANT_NONE_MIN and self.si[_CMAX] ==
+                           COOLANT_NONE_MAX else float(self.si[_CMAX] * _COOL_F))  # fmt: skip
 
     def valve_suspended_pct(self) -> float:
         """Share of this cycle's tested idle time in which the valve test was suspended, % (0 before any)."""
@@ -1040,10 +1119,14 @@ class MonitorCore:
     @property
     def live(self) -> obd_service.Live:
         """The last received values as they are (not aged: what the freeze frames take)."""
-        sd = self.sd
         lv = live_from_arrays(self.lf, self.li)
-        lv.map_kpa, lv.rpm, lv.iac_pct = float(sd[MF_MAP_KPA]), float(sd[MF_RPM]), float(sd[MF_IAC_PCT])
-        lv.coolant_c, lv.speed_kph = float(sd[MF_COOLANT_C]), float(sd[MF_SPEED_KPH])
+        si, nan = self.si, math.nan
+        sensors = si[_HSEN] != 0
+        lv.map_kpa = float(si[_MAPR] * _MAP_F) if sensors else nan
+        lv.rpm = float(si[_RPMR] * _SPEED_F) if sensors else nan
+        lv.iac_pct = float(si[_IACR] * _IAC_F) if sensors else nan
+        lv.coolant_c = float(si[_COOLR] * _COOL_F) if si[_HSTA] != 0 else nan
+        lv.speed_kph = 0.0
         lv.engine_running = bool(self.si[_RUN])
         return lv
 
@@ -1054,7 +1137,7 @@ class MonitorCore:
     def live_values(self) -> obd_service.Live:
         """The live values for the OBD handler (the live arrays as a ``Live``): a value whose source has been
         silent for longer than the frame timeout (``frames.sensor_lost_ms``) is NaN, "not available"."""
-        refresh_live(self.si, self.sf, self.sd, self.ci, self.cf, self.cd, self.lf, self.li)
+        refresh_live(self.si, self.sf, self.ci, self.cf, self.lf, self.li)
         return live_from_arrays(self.lf, self.li)
 
 
@@ -1075,17 +1158,17 @@ def live_from_arrays(lf: np.ndarray, li: np.ndarray) -> obd_service.Live:
 def layouts_markdown() -> str:
     """The monitor step's layouts as docs/porting.md prints them (a test keeps the two in step)."""
     parts = []
-    for lay, what in ((MON_I, "integer, in `si`"), (MON_F, "double, `sd`"), (MON_CI, "integer, in `ci`"),
-                      (MON_CD, "double, in `cd`"), (OUT, "double, `out`; integers exact")):  # fmt: skip
+    for lay, what in ((MON_I, "integer, in `si`"), (MON_CI, "integer, in `ci`"),
+                      (MON_CF, "the detectors' float type, in `cf`"), (OUT, "double, `out`; integers exact")):  # fmt: skip
         nbytes = lay.size_bytes(8) if "double" in what else lay.size_bytes(4)
         parts.append(f"#### {lay.title} (`monitor.{_LAYOUT_NAMES[id(lay)]}`, {lay.size} entries, {nbytes} bytes; "
                      f"{what})\n\n{lay.markdown()}")  # fmt: skip
-    for reg, name, eb32 in ((SI, "SI", 4), (SF, "SF", 4), (CI, "CI", 4), (CF, "CF", 4), (CD, "CD", 8)):
-        eb64 = 8 if name in ("SF", "CF", "CD") else 4
+    for reg, name, eb32 in ((SI, "SI", 4), (SF, "SF", 4), (CI, "CI", 4), (CF, "CF", 4)):
+        eb64 = 8 if name in ("SF", "CF") else 4
         size = f"{reg.size_bytes(eb32)} bytes" if eb32 == eb64 else (
             f"{reg.size_bytes(4)} bytes in float32, {reg.size_bytes(8)} in float64")
         parts.append(f"#### {reg.title} (`monitor.{name}`, {reg.size} entries, {size})\n\n{reg.markdown()}")
     return "\n\n".join(parts)
 
 
-_LAYOUT_NAMES = {id(MON_I): "MON_I", id(MON_F): "MON_F", id(MON_CI): "MON_CI", id(MON_CD): "MON_CD", id(OUT): "OUT"}
+_LAYOUT_NAMES = {id(MON_I): "MON_I", id(MON_CI): "MON_CI", id(MON_CF): "MON_CF", id(OUT): "OUT"}

@@ -20,7 +20,7 @@ from idlemon.firmware.core import supervision as SV
 ROOT = Path(__file__).resolve().parents[2]
 LIB = Path(os.environ.get("IDM_C_LIB", ROOT / "firmware_c" / "build" / "host" / "libidm.so"))
 
-u32, f32, f64 = C.c_uint32, C.c_float, C.c_double
+u32, f32 = C.c_uint32, C.c_float
 DTC_WORDS = dtc.N_DTC * dtc.D_N + dtc.G_N + dtc.N_MON * dtc.M_N
 DEFAULT_CALS = ("frames", "sup", "ic", "mfdi", "lda", "dtc")
 
@@ -40,39 +40,72 @@ def load(path: Path | None = None) -> C.CDLL:
 
 
 class Out(C.Structure):
-    _fields_ = [("kind", C.c_int32), ("verdict", C.c_int32), ("tick", C.c_int32), ("y1", f64), ("y2", f64),
-                ("theta", f64), *((n, C.c_int32) for n in ("model_bits", "lda_bits", "dec_bits", "valve", "pressure",
+    _fields_ = [("kind", C.c_int32), ("verdict", C.c_int32), ("tick", C.c_int32), ("y1", f32), ("y2", f32),
+                ("theta", f32), *((n, C.c_int32) for n in ("model_bits", "lda_bits", "dec_bits", "valve", "pressure",
                                                           "valve_low", "valve_suspended", "events"))]  # fmt: skip
 
 
 class State(C.Structure):
-    _fields_ = [("mi", u32 * M.NMI), ("mf", f64 * M.NMF), ("sup", u32 * SV.NS), ("ic", u32 * input_check.NI),
+    _fields_ = [("mi", u32 * M.NMI), ("sup", u32 * SV.NS), ("ic", u32 * input_check.NI),
                 ("m_st", f32 * model_fdi.NF), ("m_ist", u32 * model_fdi.NI), ("l_sf", f32 * lda_detector.NF),
                 ("l_si", u32 * lda_detector.NI), ("dtc", u32 * DTC_WORDS), ("learned", f32 * model_fdi.NL),
-                ("lda_learned", f32 * lda_detector.NL), ("learned_now", f32 * model_fdi.NL),
-                ("lda_learned_now", f32 * lda_detector.NL), ("dtc_ev", u32 * dtc.N_DTC), ("lf", f32 * live.NLF),
-                ("li", u32 * live.NLI), ("out", Out)]  # fmt: skip
+                ("lda_learned", f32 * lda_detector.NL), ("out", Out)]  # fmt: skip
+
+
+class Live(C.Structure):
+    """The live values the OBD handler reads (idm_live_f_t, idm_live_i_t), as ``idm_mon_live`` computes them."""
+
+    _fields_ = [("lf", f32 * live.NLF), ("li", u32 * live.NLI)]
+
+
+def live_of(dll: C.CDLL, st: State, cal: Cal) -> Live:
+    """The C monitor's live values as of its last call (``idm_mon_live``)."""
+    fn = dll.idm_mon_live
+    fn.restype, fn.argtypes = None, [C.c_void_p] * 4
+    lv = Live()
+    fn(C.byref(st), C.byref(cal), C.addressof(lv) + Live.lf.offset, C.addressof(lv) + Live.li.offset)
+    return lv
+
+
+_OWN_I = (M.MC_SENSOR_ID, M.MC_STATUS_ID, M.MC_SRC_VALVE, M.MC_SRC_PRESSURE, M.MC_KEEP_LEARNED, M.MC_REPORT_MS,
+          M.MC_STALE_MS)  # fmt: skip
 
 
 class Cal(C.Structure):
     _fields_ = [*((n, C.c_void_p) for n in DEFAULT_CALS),
                 *((n, C.c_int32) for n in ("sensor_id", "status_id", "src_valve", "src_pressure", "keep_learned",
                                            "report_ms", "stale_ms")),
-                ("mid_tid", C.c_int32 * (2 * dtc.N_DTC)), ("warmup_rise_c", f64), ("warmup_min_c", f64),
-                ("lim", f64 * (2 * dtc.N_DTC))]  # fmt: skip
+                ("mid_tid", C.c_int32 * (2 * dtc.N_DTC)), ("warmup_rise_raw", C.c_int32),
+                ("warmup_min_raw", C.c_int32), ("lim", C.c_int32 * (2 * dtc.N_DTC)), ("row", C.c_int32 * dtc.N_DTC),
+                *((n, f32) for n in ("g_valve", "g_pressure", "g_pressure_low", "g_valve_low", "q_lda_valve",
+                                     "q_lda_pressure"))]  # fmt: skip
+
+
+def own_cal(core: M.MonitorCore) -> tuple[list[int], list[float]]:
+    """The monitor's own calibration in the C struct's member order: its integers (IDs, sources, intervals, mode
+    06 MID/TID, the warm-up rule, the mode 06 limits) and its floats (the mode 06 gains)."""
+    ci, cf, o = core.ci, core.cf, M.CI_MON
+    ints = [int(ci[o + k]) for k in _OWN_I] + [int(x) for x in ci[o + M.MC_MID0:o + M.MC_WARMUP_RISE]]
+    ints += [int(ci[o + M.MC_WARMUP_RISE]), int(ci[o + M.MC_WARMUP_MIN])]
+    ints += [int(x) for x in ci[o + M.MC_LIM0:o + M.NMCI]]  # the limits, then the rows
+    return ints, [float(x) for x in cf[M.CF_MON:M.CF_MON + M.NMCF]]
+
+
+def own_cal_bytes(core: M.MonitorCore) -> bytes:
+    """``own_cal`` as little-endian int32 and float32 words (the target vector runner's record)."""
+    ints, flts = own_cal(core)
+    return np.array(ints, "<i4").tobytes() + np.array(flts, "<f4").tobytes()
 
 
 def make_cal(dll: C.CDLL, core: M.MonitorCore) -> Cal:
     """The C monitor's calibration: the library's default block calibrations and ``core``'s own values."""
     blocks = (C.cast(C.addressof(C.c_uint8.in_dll(dll, f"idm_{n}_cal_default")), C.c_void_p) for n in DEFAULT_CALS)
-    ci, cd = core.ci, core.cd
-    o, od = M.CI_MON, M.CD_MON
-    return Cal(*blocks,
-               *(int(ci[o + k]) for k in (M.MC_SENSOR_ID, M.MC_STATUS_ID, M.MC_SRC_VALVE, M.MC_SRC_PRESSURE,
-                                          M.MC_KEEP_LEARNED, M.MC_REPORT_MS, M.MC_STALE_MS)),
-               (C.c_int32 * (2 * dtc.N_DTC))(*(int(x) for x in ci[o + M.MC_MID0: o + M.NMCI])),
-               float(cd[od + M.MD_WARMUP_RISE]), float(cd[od + M.MD_WARMUP_MIN]),
-               (f64 * (2 * dtc.N_DTC))(*(float(x) for x in cd[od + M.MD_LIM0: od + M.NMCD])))  # fmt: skip
+    ints, flts = own_cal(core)
+    n = len(_OWN_I)
+    nd = 2 * dtc.N_DTC
+    mid_tid, rest = ints[n:n + nd], ints[n + nd:]
+    return Cal(*blocks, *ints[:n], (C.c_int32 * nd)(*mid_tid), rest[0], rest[1],
+               (C.c_int32 * nd)(*rest[2:2 + nd]), (C.c_int32 * dtc.N_DTC)(*rest[2 + nd:]), *flts)  # fmt: skip
 
 
 def check_abi(dll: C.CDLL) -> None:
@@ -120,25 +153,23 @@ def _w(arr) -> np.ndarray:
     return np.frombuffer(bytes(arr), dtype=np.uint32)
 
 
-def _f64bits(x) -> np.ndarray:
-    return np.asarray(x, dtype=np.float64).view(np.uint64)
-
-
-def differences(st: State, core: M.MonitorCore) -> list[str]:
-    """The blocks where the C state differs from the Python core's arrays, bit for bit (empty: identical)."""
+def differences(st: State, core: M.MonitorCore, dll: C.CDLL | None = None, cal: Cal | None = None) -> list[str]:
+    """The blocks where the C state differs from the Python core's arrays, bit for bit (empty: identical); with
+    ``dll`` and ``cal`` the live values too (the C monitor computes them on request: ``live_of``)."""
     si, mem = core.si, core.dtc
     pairs = {
         "mon (int)": (_w(st.mi), u32view(si[M.SI_MON:M.SI_MON + M.NMI])),
-        "mon (float)": (_f64bits(np.frombuffer(bytes(st.mf), np.float64)), _f64bits(core.sd)),
         "sup": (_w(st.sup), u32view(core.sup)), "ic": (_w(st.ic), u32view(core.ic)),
         "m_st": (_w(st.m_st), u32view(core.m_st)), "m_ist": (_w(st.m_ist), u32view(core.m_ist)),
         "l_sf": (_w(st.l_sf), u32view(core.l_sf)), "l_si": (_w(st.l_si), u32view(core.l_si)),
         "dtc": (_w(st.dtc), u32view(np.concatenate([mem.d.ravel(), mem.g, mem.m.ravel()]))),
         "learned": (_w(st.learned), u32view(core.learned)),
         "lda_learned": (_w(st.lda_learned), u32view(core.lda_learned)),
-        "live f": (_w(st.lf), u32view(np.asarray(core.lf, dtype=np.float32))),
-        "live i": (_w(st.li), u32view(core.li)),
     }  # fmt: skip
+    if dll is not None and cal is not None:
+        lv = live_of(dll, st, cal)
+        pairs["live f"] = (_w(lv.lf), u32view(np.asarray(core.lf, dtype=np.float32)))
+        pairs["live i"] = (_w(lv.li), u32view(core.li))
     bad = [k for k, (a, b) in pairs.items() if not np.array_equal(a, b)]
     o, out = st.out, core.out
     idx = {"kind": M.O_KIND, "verdict": M.O_VERDICT, "tick": M.O_TICK, "model_bits": M.O_MODEL_BITS,
@@ -146,5 +177,5 @@ def differences(st: State, core: M.MonitorCore) -> list[str]:
            "valve_low": M.O_VALVE_LOW, "valve_suspended": M.O_VALVE_SUSP, "events": M.O_EVENTS}  # fmt: skip
     bad += [f"out.{k}" for k, i in idx.items() if getattr(o, k) != int(out[i])]
     bad += [f"out.{k}" for k, i in (("y1", M.O_Y1), ("y2", M.O_Y2), ("theta", M.O_THETA))
-            if _f64bits(getattr(o, k)) != _f64bits(out[i])]  # fmt: skip
+            if np.float32(getattr(o, k)).view(np.uint32) != np.float32(out[i]).view(np.uint32)]  # fmt: skip
     return bad

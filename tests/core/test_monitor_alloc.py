@@ -79,5 +79,5 @@ def test_the_host_wrapper_keeps_nothing_and_drives_the_same_step(stream):
         _nrt_python.memsys_disable_stats()
     assert m1 - m0 < 2048, f"{m1 - m0} bytes kept over {len(frames)} calls"
     _check_outcome(core, s)
-    for name in ("si", "sf", "sd", "lf", "li", "out"):  # bit for bit what the jitted loop computed
+    for name in ("si", "sf", "lf", "li", "out"):  # bit for bit what the jitted loop computed
         assert np.array_equal(getattr(core, name), getattr(ref, name), equal_nan=True), name

@@ -7,7 +7,7 @@ from idlemon.firmware.core import supervision as SV
 
 
 def test_regions_tile_the_arrays_in_declaration_order():
-    for reg in (monitor.SI, monitor.SF, monitor.CI, monitor.CF, monitor.CD):
+    for reg in (monitor.SI, monitor.SF, monitor.CI, monitor.CF):
         end = 0
         for _name, off, n, _doc in reg.regions:
             assert off == end and n > 0
@@ -40,7 +40,7 @@ def test_the_counted_views_are_the_same_views():
 
     assert body(monitor.views) == body(monitor._views)
     core = monitor.MonitorCore(monitor.np.zeros(lda_detector.NCAL))
-    v = monitor.views(core.si, core.sf, core.ci, core.cf, core.cd)
+    v = monitor.views(core.si, core.sf, core.ci, core.cf)
     assert v[monitor.V_SUP].ctypes.data == core.sup.ctypes.data and v[monitor.V_D].shape == (dtc.N_DTC, dtc.D_N)
     assert v[monitor.V_LCAL].ctypes.data == core.l_cal.ctypes.data
 

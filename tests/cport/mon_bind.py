@@ -46,4 +46,4 @@ class Mon:
 
 def differences(c: Mon, core: M.MonitorCore) -> list[str]:
     """The blocks where the C state differs from the Python core's arrays, bit for bit (empty: identical)."""
-    return c_core.differences(c.st, core)
+    return c_core.differences(c.st, core, c.clib.dll, c.cal)

@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from idlemon.firmware.core import dtc, obd_service, uds_service
 from idlemon.firmware.core import frames as F
 from idlemon.firmware.core import monitor as M
-from idlemon.firmware.host import lda_cal
+from idlemon.firmware.host import c_core, lda_cal
 
 from .mon_bind import Mon, differences
 from .obd_bind import Obd
@@ -58,8 +58,9 @@ class Pair:
                                  core.li, self.oci, self.ocb, out)  # fmt: skip
         rq = (C.c_uint8 * len(req)).from_buffer_copy(req)
         cout = (C.c_uint8 * obd_service.MAX_ANSWER)()
+        lv = c_core.live_of(self.c.clib.dll, cst, self.c.cal)  # computed on request, as a host does
         kc = self.obd.uds(rq, len(req), functional, C.addressof(cst.dtc), self.c.clib.dtc_cal_default,
-                          C.addressof(cst.lf), C.addressof(cst.li), self.obd.cal_default, cout,
+                          C.addressof(lv.lf), C.addressof(lv.li), self.obd.cal_default, cout,
                           obd_service.MAX_ANSWER)  # fmt: skip
         assert bytes(out[:k]) == bytes(cout[:kc]), f"request {req.hex()}"
         self.check(f"poll after {req.hex()}", core.poll_clear(), self.c.poll_clear())
