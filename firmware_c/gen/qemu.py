@@ -67,6 +67,26 @@ def op_records(text: str) -> dict[int, tuple[int, int, int, int]]:
     return out
 
 
+def step_histogram(text: str) -> dict[int, int]:
+    """{SysTick count: monitor steps that took it} from the runner's lines (the last bin, 255, holds the longer)."""
+    out = {}
+    for line in text.splitlines():
+        p = line.split()
+        if len(p) == 3 and p[0] == "hist":
+            out[int(p[1])] = int(p[2])
+    return out
+
+
+def mon_state_size() -> int:
+    """sizeof(idm_mon_t) on the target: the size of the .bss object the target runner keeps it in."""
+    r = subprocess.run(["arm-none-eabi-nm", "-S", str(ELF)], capture_output=True, text=True, check=True)
+    for line in r.stdout.splitlines():
+        p = line.split()
+        if len(p) == 4 and p[3] == "mon":
+            return int(p[1], 16)
+    raise RuntimeError("the target runner has no 'mon' object")
+
+
 def core_size(only: tuple[str, ...] = ()) -> dict[str, int]:
     """ROM (text + rodata) and RAM (data + bss) of the core's objects alone (or of the objects named in ``only``,
     e.g. ``("obd_service.o",)``), from arm-none-eabi-size -A."""

@@ -1,6 +1,8 @@
-"""Prints the C port's Cortex-M4F figures: ROM and RAM of the core's objects (arm-none-eabi-size) and guest
-instructions per block call over the block-level vector file on QEMU mps2-an386 (-icount shift=0, SysTick read
-around every call: 40 instructions per count, so a single call's figure is +/-40; the mean is over all calls).
+"""Prints the C port's Cortex-M4F figures: ROM and RAM of the core's objects (arm-none-eabi-size), the monitor
+state's size, and guest instructions per call on QEMU mps2-an386 (-icount shift=0, SysTick read around every call:
+40 instructions per count, so a single call's figure is +/-40; the means are over all calls): per block over the
+block-level vector file, and per whole monitor frame (idm_mon_step: typical and worst case) over the faulty
+two-cycle drive of the step benchmark, the tick and an OBD request on the monitor's memory.
 
 Run: ``.venv/bin/python firmware_c/gen/target_figures.py`` (or ``make cport-figures``)."""
 
@@ -14,6 +16,26 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import blockvectors  # noqa: E402
 import qemu  # noqa: E402
 
+BUDGET = {"rom": 16384, "ram": 1024, "instr": 1500}  # the targets: ROM with the OBD handler, state, worst frame
+
+
+def _percentile(hist: dict[int, int], p: float) -> int:
+    n = sum(hist.values())
+    acc = 0
+    for c in sorted(hist):
+        acc += hist[c]
+        if acc >= p * n:
+            return c * qemu.INSTR_PER_SYSTICK
+    return 0
+
+
+def _run(inp: bytes, want: bytes, extra: bytes = b"") -> tuple[int, bool, str]:
+    with tempfile.TemporaryDirectory() as d:
+        (Path(d) / "vectors.bin").write_bytes(inp + extra)
+        rc, text = qemu.run_target(Path(d), timeout_s=300.0)
+        same = (Path(d) / "results.bin").read_bytes() == want
+    return rc, same, text
+
 
 def main() -> int:
     miss = qemu.missing()
@@ -21,29 +43,43 @@ def main() -> int:
         print(f"needs the Debian packages: {', '.join(miss)}")
         return 2
     qemu.make("target")
+    k = qemu.INSTR_PER_SYSTICK
     size = qemu.core_size()
-    print(f"core on Cortex-M4F (-Os, {size['objects']} objects): ROM (text + rodata) {size['rom']} bytes, "
-          f"RAM (data + bss) {size['ram']} bytes")  # fmt: skip
     obd = qemu.core_size(("obd_service.o", "uds_service.o"))
-    print(f"  of it the OBD handler (obd_service.o, uds_service.o): ROM {obd['rom']} bytes, RAM {obd['ram']} bytes")
+    print(f"core on Cortex-M4F (-Os, {size['objects']} objects): ROM (text + rodata) {size['rom']} bytes "
+          f"(target {BUDGET['rom']} with the OBD handler), RAM (data + bss) {size['ram']} bytes")  # fmt: skip
+    print(f"  of it the OBD handler (obd_service.o, uds_service.o): ROM {obd['rom']} bytes; without it "
+          f"{size['rom'] - obd['rom']} bytes")  # fmt: skip
     w = blockvectors.drive()
     turns = 1_000_000
-    with tempfile.TemporaryDirectory() as d:
-        # the vector file, then a loop of 2 * turns instructions (the runner writes nothing for it)
-        cal_rec = bytes([blockvectors.OP_CALIBRATE]) + turns.to_bytes(4, "little")
-        (Path(d) / "vectors.bin").write_bytes(bytes(w.inp) + cal_rec)
-        rc, text = qemu.run_target(Path(d))
-        same = (Path(d) / "results.bin").read_bytes() == bytes(w.out)
-    print(f"target run: exit {rc}, results {'identical to' if same else 'DIFFERENT from'} the Python core's")
+    # the block vector file, then a loop of 2 * turns instructions (the runner writes nothing for it)
+    cal_rec = bytes([blockvectors.OP_CALIBRATE]) + turns.to_bytes(4, "little")
+    rc, same, text = _run(bytes(w.inp), bytes(w.out), cal_rec)
+    print(f"block vectors on the target: exit {rc}, results {'identical to' if same else 'DIFFERENT from'} the "
+          f"Python core's")  # fmt: skip
     counts = qemu.op_counts(text)
     _, ticks, _ = counts.pop(blockvectors.OP_CALIBRATE)
     print(f"SysTick check: a loop of {2 * turns} instructions took {ticks} counts: "
-          f"{2 * turns / ticks:.2f} instructions per count (taken as {qemu.INSTR_PER_SYSTICK})")
-    print(f"{'block call':<22} {'calls':>6} {'instr mean':>11} {'instr max':>10}")
+          f"{2 * turns / ticks:.2f} instructions per count (taken as {k})")
+    print(f"{'block call':<30} {'calls':>6} {'instr mean':>11} {'instr max':>10}")
     for op, (n, total, top) in sorted(counts.items()):
-        k = qemu.INSTR_PER_SYSTICK
-        print(f"{blockvectors.OP_NAMES.get(op, str(op)):<22} {n:>6} {total * k / n:>11.0f} {top * k:>10}")
-    return 0 if rc == 0 and same else 1
+        print(f"{blockvectors.OP_NAMES.get(op, str(op)):<30} {n:>6} {total * k / n:>11.0f} {top * k:>10}")
+    m = blockvectors.monitor_drive()
+    rc2, same2, text2 = _run(bytes(m.inp), bytes(m.out))
+    print(f"\nwhole monitor on the target (the step benchmark's faulty two-cycle drive, {len(m.inp):,} bytes of "
+          f"records): exit {rc2}, results {'identical to' if same2 else 'DIFFERENT from'} the Python float32 "
+          f"core's")  # fmt: skip
+    recs = qemu.op_records(text2)
+    print(f"{'monitor call':<30} {'calls':>6} {'instr mean':>11} {'instr max':>10}")
+    for op, (n, total, top, _at) in sorted(recs.items()):
+        print(f"{blockvectors.OP_NAMES.get(op, str(op)):<30} {n:>6} {total * k / n:>11.0f} {top * k:>10}")
+    hist = qemu.step_histogram(text2)
+    n_over = sum(v for c, v in hist.items() if c * k > BUDGET["instr"])
+    print(f"monitor step, any frame: median {_percentile(hist, 0.5)}, 99th percentile {_percentile(hist, 0.99)}, "
+          f"max {recs[blockvectors.OP_MON_STEP][2] * k} instructions; {n_over} of {sum(hist.values())} frames over "
+          f"{BUDGET['instr']}")  # fmt: skip
+    print(f"monitor state (idm_mon_t): {qemu.mon_state_size()} bytes (target {BUDGET['ram']})")
+    return 0 if rc == 0 and same and rc2 == 0 and same2 else 1
 
 
 if __name__ == "__main__":

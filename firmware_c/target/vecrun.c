@@ -133,6 +133,8 @@ static uint32_t op_max[N_SLOT];
 static uint32_t op_count[N_SLOT];
 static uint32_t op_argmax[N_SLOT];
 static uint32_t n_records;
+#define N_HIST 256u
+static uint32_t step_hist[N_HIST]; /* the monitor steps' counts, one bin per SysTick count (the last: beyond) */
 static uint32_t t_start;
 static uint32_t t_last;
 static void t0(void) { t_start = SYST_CVR; }
@@ -524,6 +526,7 @@ static int h_mon_step(void)
     ev = idm_mon_step(&mon, &mcal, id, dlc, data, now);
     t1(OP_MON_STEP);
 #ifdef IDM_TARGET
+    step_hist[(t_last < N_HIST) ? t_last : (N_HIST - 1u)] += 1u;
     count(OP_N + mon.out.kind, t_last);
     if ((mon.out.kind == IDM_MON_K_SENSOR) && (mon.mi.last_report_ms == now) && (mon.mi.have_report != 0)) {
         count(OP_N + 4, t_last);
@@ -648,6 +651,11 @@ int main(void)
             if (op_count[k] != 0u) {
                 printf("op %d calls %lu systick_sum %lu systick_max %lu at %lu\n", k, (unsigned long)op_count[k],
                        (unsigned long)op_ticks[k], (unsigned long)op_max[k], (unsigned long)op_argmax[k]);
+            }
+        }
+        for (k = 0; k < (int)N_HIST; k++) {
+            if (step_hist[k] != 0u) {
+                printf("hist %d %lu\n", k, (unsigned long)step_hist[k]);
             }
         }
     }

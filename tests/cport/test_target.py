@@ -1,7 +1,10 @@
-"""The block-level vector file (firmware_c/gen/blockvectors.py: a seeded drive through the frame codec,
-supervision, input check, CUSUM, DTC memory with its NVM image and the OBD handler, the clock crossing the 32-bit
-wrap) through the Python core, the host C runner and the Cortex-M4F build on QEMU mps2-an386: the three result streams
-identical byte for byte. Skips, naming the Debian packages, where the cross tools or QEMU are absent."""
+"""The vector files (firmware_c/gen/blockvectors.py) through the Python core, the host C runner and the Cortex-M4F
+build on QEMU mps2-an386: the three result streams identical byte for byte. The block-level file: a seeded drive
+through the frame codec, supervision, input check, CUSUM, DTC memory with its NVM image and the OBD handler, the
+clock crossing the 32-bit wrap. The whole-monitor file: a faulty two-cycle drive of the monitor step (frames as the
+simulator ECU encodes them, bad frames, foreign IDs, a silence, watchdog ticks, OBD requests with a clear, the
+clock crossing the wrap), each call's events, output and state CRC, and the whole state at check points. Skips,
+naming the Debian packages, where the cross tools or QEMU are absent."""
 
 from __future__ import annotations
 
@@ -48,9 +51,41 @@ def test_cortex_m4f_matches_python_and_host(vectors):
     assert counts[blockvectors.OP_OBD][0] == len(blockvectors.OBD_REQUESTS) + 1  # each request once, and a clear
 
 
+@pytest.fixture(scope="module")
+def monitor_vectors(tmp_path_factory, clib):
+    w = blockvectors.monitor_drive(seconds=12.0)
+    d = tmp_path_factory.mktemp("monvectors")
+    (d / "vectors.bin").write_bytes(bytes(w.inp))
+    return d, bytes(w.out)
+
+
+def test_monitor_host_runner_matches_python(monitor_vectors):
+    d, want = monitor_vectors
+    assert qemu.run_host(d) == 0
+    got = (d / "results.bin").read_bytes()
+    assert len(got) == len(want) > 100_000
+    assert got == want
+
+
+def test_monitor_cortex_m4f_matches_python_and_host(monitor_vectors):
+    miss = qemu.missing()
+    if miss:
+        pytest.skip(f"the target check needs the Debian packages {', '.join(miss)}")
+    d, want = monitor_vectors
+    qemu.make("target")
+    (d / "results.bin").unlink(missing_ok=True)
+    rc, text = qemu.run_target(d)
+    assert rc == 0, text
+    assert (d / "results.bin").read_bytes() == want
+    counts = qemu.op_counts(text)
+    n_sensor = counts[blockvectors.OP_N + 1][0]
+    assert counts[blockvectors.OP_MON_STEP][0] > n_sensor > 4000  # every frame ran on the target
+    assert counts[blockvectors.OP_MON_TICK][0] > 0 and counts[blockvectors.OP_MON_OBD][0] > 5
+
+
 # the float32 blocks of the per-frame path: on the Cortex-M4F (single-precision FPU) a double in them would be a
 # call into the software floating-point library (__aeabi_dadd, __aeabi_f2d, ...)
-FLOAT_BLOCKS = ("input_check", "cusum", "manifold", "uio", "smo", "model_fdi", "lda_detector")
+FLOAT_BLOCKS = ("input_check", "cusum", "manifold", "uio", "smo", "model_fdi", "lda_detector", "monitor")
 SOFT_DOUBLE = re.compile(r"^__aeabi_(d[a-z0-9]+|[a-z0-9]+2d)$")
 
 
@@ -68,3 +103,16 @@ def test_float_blocks_call_no_soft_double_on_the_target():
         assert syms or block in ("manifold", "cusum"), block  # the listing works (most blocks call something)
         found[block] = [s for s in syms if SOFT_DOUBLE.match(s)]
     assert found == {b: [] for b in FLOAT_BLOCKS}
+
+
+def test_decoded_samples_are_the_same_float_without_a_double():
+    """The C monitor hands the detectors raw / units in float (monitor.c MON_*_UNITS); the reference decodes
+    raw * factor in double and rounds that to float32: the same float for every raw value of the four signals."""
+    import numpy as np
+    from idlemon.firmware.core import frames as F
+
+    for sc, units, raw in ((F.MAP, 100, np.arange(0, 65536)), (F.SPEED, 4, np.arange(-32768, 32768)),
+                           (F.IAC, 1000, np.arange(0, 65536)), (F.COOLANT, 10, np.arange(-32768, 32768))):
+        ref = (raw.astype(np.float64) * sc.factor).astype(np.float32)
+        c = raw.astype(np.float32) / np.float32(units)
+        assert np.array_equal(ref.view(np.uint32), c.view(np.uint32)), sc
