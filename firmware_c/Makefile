@@ -3,13 +3,18 @@
 # Build output goes to build/ (git-ignored); nothing prebuilt is committed.
 
 CORE_SRC := frames.c supervision.c input_check.c cusum.c dtc.c manifold.c uio.c smo.c model_fdi.c lda_detector.c learned_image.c obd_service.c uds_service.c monitor.c cal_default.c
+# the scaled (double) conveniences of the frame codec and the DTC memory: host tools, tests and the block-level
+# target vectors; the monitor works on raw values, so they are not part of the target's core
+SCALED_SRC := frames_scaled.c dtc_scaled.c
 # batch entry points: for the host library (evaluation, benchmarks), not part of the target's core
 BATCH_SRC := batch.c
 HDRS := $(wildcard *.h)
 WARN := -std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wshadow -Werror -ffp-contract=off -fno-math-errno
 
 HOST_CC := gcc
-HOST_CFLAGS := $(WARN) -O2 -fPIC
+HOST_CFLAGS := $(WARN) -O2 -fPIC -fno-semantic-interposition
+# calls inside the library bind to its own definitions (no PLT indirection per block call)
+HOST_LDFLAGS := -Wl,-Bsymbolic
 B := build
 
 ARM_CC := arm-none-eabi-gcc
@@ -22,25 +27,30 @@ ARM_CFLAGS := $(WARN) -Os $(ARM_FLAGS) -ffunction-sections -fdata-sections
 all: host
 host: $(B)/host/libidm.so $(B)/host/vecrun
 
-$(B)/host/libidm.so: $(CORE_SRC) $(BATCH_SRC) target/abi.c $(HDRS) Makefile
+$(B)/host/libidm.so: $(CORE_SRC) $(SCALED_SRC) $(BATCH_SRC) target/abi.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
-	$(HOST_CC) $(HOST_CFLAGS) -I. -shared -o $@ $(CORE_SRC) $(BATCH_SRC) target/abi.c
+	$(HOST_CC) $(HOST_CFLAGS) $(HOST_LDFLAGS) -I. -shared -o $@ $(CORE_SRC) $(SCALED_SRC) $(BATCH_SRC) target/abi.c
 
-$(B)/host/vecrun: $(CORE_SRC) target/vecrun.c $(HDRS) Makefile
+$(B)/host/vecrun: $(CORE_SRC) $(SCALED_SRC) target/vecrun.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
-	$(HOST_CC) $(WARN) -O2 -I. -o $@ $(CORE_SRC) target/vecrun.c
+	$(HOST_CC) $(WARN) -O2 -I. -o $@ $(CORE_SRC) $(SCALED_SRC) target/vecrun.c
 
 # the host library with GCC's undefined-behaviour sanitizer (any UB aborts): IDM_C_LIB=build/ubsan/libidm.so with
 # LD_PRELOAD of libubsan runs the tests against it (docs/porting.md)
 ubsan: $(B)/ubsan/libidm.so
-$(B)/ubsan/libidm.so: $(CORE_SRC) $(BATCH_SRC) target/abi.c $(HDRS) Makefile
+$(B)/ubsan/libidm.so: $(CORE_SRC) $(SCALED_SRC) $(BATCH_SRC) target/abi.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
 	$(HOST_CC) $(WARN) -O1 -g -fsanitize=undefined,float-cast-overflow -fno-sanitize-recover=all -fPIC -I. -shared \
-	    -o $@ $(CORE_SRC) $(BATCH_SRC) target/abi.c
+	    -o $@ $(CORE_SRC) $(SCALED_SRC) $(BATCH_SRC) target/abi.c
 
 ARM_CORE_OBJ := $(patsubst %.c,$(B)/m4/%.o,$(CORE_SRC))
+ARM_SCALED_OBJ := $(patsubst %.c,$(B)/m4/scaled/%.o,$(SCALED_SRC))
 
 $(B)/m4/%.o: %.c $(HDRS) Makefile
+	@mkdir -p $(dir $@)
+	$(ARM_CC) $(ARM_CFLAGS) -c -o $@ $<
+
+$(B)/m4/scaled/%.o: %.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
 	$(ARM_CC) $(ARM_CFLAGS) -c -o $@ $<
 
@@ -50,9 +60,10 @@ $(B)/m4/target/%.o: target/%.c $(HDRS) Makefile
 
 target: $(B)/m4/vecrun.elf
 
-$(B)/m4/vecrun.elf: $(ARM_CORE_OBJ) $(B)/m4/target/vecrun.o $(B)/m4/target/startup.o target/mps2_an386.ld
+$(B)/m4/vecrun.elf: $(ARM_CORE_OBJ) $(ARM_SCALED_OBJ) $(B)/m4/target/vecrun.o $(B)/m4/target/startup.o \
+	    target/mps2_an386.ld
 	$(ARM_CC) $(ARM_FLAGS) --specs=rdimon.specs -nostartfiles -T target/mps2_an386.ld -Wl,--gc-sections \
-	    -o $@ $(B)/m4/target/startup.o $(B)/m4/target/vecrun.o $(ARM_CORE_OBJ)
+	    -o $@ $(B)/m4/target/startup.o $(B)/m4/target/vecrun.o $(ARM_CORE_OBJ) $(ARM_SCALED_OBJ)
 
 size: $(ARM_CORE_OBJ)
 	$(ARM_SIZE) -A $(ARM_CORE_OBJ)

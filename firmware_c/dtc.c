@@ -42,22 +42,6 @@ static int32_t sat_i32(int32_t x, int32_t lo, int32_t hi)
     return r;
 }
 
-/* floor(x + 0.5) saturated to [lo, hi], comparisons first (so +/-inf saturates); NaN -> nan_value */
-static int32_t quant(double x, int32_t lo, int32_t hi, int32_t nan_value)
-{
-    int32_t r;
-    if (x != x) {
-        r = nan_value;
-    } else if (x >= (double)hi) {
-        r = hi;
-    } else if (x <= (double)lo) {
-        r = lo;
-    } else {
-        r = sat_i32((int32_t)idm_round_half_up_d(x), lo, hi); /* lo < x < hi */
-    }
-    return r;
-}
-
 static void snapshot(idm_dtc_entry_t *e, uint32_t tick, const idm_dtc_ff_t *ff)
 {
     e->ff_map = ff->map;
@@ -153,19 +137,7 @@ static void publish_one(idm_dtc_mon_t *m)
     m->value = m->c_value;
     m->min = m->c_min;
     m->max = m->c_max;
-    m->valid = 1;
-}
-
-uint32_t idm_dtc_report(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t idx, bool failed, uint32_t tick,
-                        double map_kpa, double rpm, double speed_kph, double iac_pct, double coolant_c)
-{
-    idm_dtc_ff_t ff;
-    ff.map = quant(map_kpa * 100.0, 0, 65535, 0);
-    ff.rpm = quant(rpm * 4.0, 0, 65535, 0);
-    ff.speed = quant(speed_kph, 0, 255, 0);
-    ff.iac = quant(iac_pct * 100.0, 0, 65535, 0);
-    ff.coolant = quant(coolant_c, -40, 215, -40);
-    return idm_dtc_report_raw(st, cal, idx, failed, tick, &ff);
+    m->valid = 1u;
 }
 
 uint32_t idm_dtc_report_raw(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t idx, bool failed, uint32_t tick,
@@ -179,7 +151,7 @@ uint32_t idm_dtc_report_raw(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32
         tf = st->d[idx].status & IDM_TF;
         for (j = 0; j < IDM_N_MON; j++) {
             idm_dtc_mon_t *m = &st->m[j];
-            if ((cal->mon[j].entry == idx) && (m->c_valid != 0) && (m->c_fail == tf)) {
+            if ((cal->mon[j].entry == idx) && (m->c_valid != 0u) && ((int32_t)m->c_fail == tf)) {
                 publish_one(m);
             }
         }
@@ -307,90 +279,6 @@ void idm_dtc_clear(idm_dtc_state_t *st)
     st->g.gen += 1u;
 }
 
-/* scaled value -> saturated 16-bit raw (two's complement for signed IDs); *clipped = 1 if clipped */
-static int32_t encode(double x, double scale, bool sg, int32_t *clipped)
-{
-    int32_t raw = 0;
-    *clipped = 1;
-    if (x == x) {
-        double q = x / scale;
-        double aq = (q < 0.0) ? -q : q;
-        int64_t r;
-        int32_t lo = 0;
-        int32_t hi = 65535;
-        if (sg) {
-            lo = -32768;
-            hi = 32767;
-        }
-        if (aq < 1e12) {
-            r = idm_round_half_up_d(q);
-        } else {
-            r = (x > 0.0) ? INT64_C(1099511627776) : INT64_C(-1099511627776); /* +/-2**40 */
-        }
-        if ((r < (int64_t)lo) || (r > (int64_t)hi)) {
-            *clipped = 1;
-            raw = (r < (int64_t)lo) ? lo : hi;
-        } else {
-            *clipped = 0;
-            raw = (int32_t)r;
-        }
-        raw = low16(raw);
-    }
-    return raw;
-}
-
-static int32_t signed16(int32_t r, bool sg)
-{
-    int32_t v = r;
-    if (sg && (r >= 32768)) {
-        v = r - 65536;
-    }
-    return v;
-}
-
-static int32_t mon_index(const idm_dtc_cal_t *cal, int32_t mid, int32_t tid)
-{
-    int32_t r = -1;
-    int32_t j;
-    for (j = 0; (j < IDM_N_MON) && (r < 0); j++) {
-        if ((cal->mon[j].mid == mid) && (cal->mon[j].tid == tid)) {
-            r = j;
-        }
-    }
-    return r;
-}
-
-int32_t idm_dtc_set_monitor_result(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t mid, int32_t tid,
-                                   double value, double vmin, double vmax)
-{
-    int32_t status = IDM_MON_UNKNOWN;
-    int32_t j = mon_index(cal, mid, tid);
-    if (j >= 0) {
-        bool sg = cal->mon[j].is_signed != 0;
-        int32_t ca;
-        int32_t cb;
-        int32_t ce;
-        int32_t a = encode(value, cal->mon_scale[j], sg, &ca);
-        int32_t b = encode(vmin, cal->mon_scale[j], sg, &cb);
-        int32_t e = encode(vmax, cal->mon_scale[j], sg, &ce);
-        int32_t lo = signed16(b, sg);
-        int32_t hi = signed16(e, sg);
-        status = IDM_MON_REFUSED;
-        if (((cb | ce) == 0) && (lo <= hi) && (value == value)) {
-            int32_t v = signed16(a, sg);
-            if ((ca != 0) && (v > 0)) { /* the clipped side, far enough out to stay clipped */
-                v += 0x100000;
-            } else if (ca != 0) {
-                v -= 0x100000;
-            } else {
-                /* not clipped */
-            }
-            status = idm_dtc_set_monitor_raw(st, cal, j, v, (value > vmax), (value < vmin), lo, hi);
-        }
-    }
-    return status;
-}
-
 int32_t idm_dtc_set_monitor_raw(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t j, int32_t r, bool above,
                                 bool below, int32_t lo, int32_t hi)
 {
@@ -432,11 +320,11 @@ int32_t idm_dtc_set_monitor_raw(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, i
         if ((v < lo) || (v > hi)) {
             fail = 1;
         }
-        m->c_value = low16(v);
-        m->c_min = low16(lo);
-        m->c_max = low16(hi);
-        m->c_valid = 1;
-        m->c_fail = fail;
+        m->c_value = (uint16_t)low16(v);
+        m->c_min = (uint16_t)low16(lo);
+        m->c_max = (uint16_t)low16(hi);
+        m->c_valid = 1u;
+        m->c_fail = (uint8_t)fail;
         status = clipped ? IDM_MON_SATURATED : IDM_MON_OK;
         if (fail == (st->d[mc->entry].status & IDM_TF)) {
             publish_one(m);
@@ -623,10 +511,10 @@ int32_t idm_dtc_from_image(idm_dtc_state_t *st, const uint8_t *data, uint32_t le
         }
         for (i = 0; i < IDM_N_MON; i++) {
             idm_dtc_mon_t *m = &st->m[i];
-            m->valid = b2i(get8(data, off + 3u) != 0u);
-            m->value = (int32_t)get16(data, off + 4u);
-            m->min = (int32_t)get16(data, off + 6u);
-            m->max = (int32_t)get16(data, off + 8u);
+            m->valid = (get8(data, off + 3u) != 0u) ? 1u : 0u;
+            m->value = (uint16_t)get16(data, off + 4u);
+            m->min = (uint16_t)get16(data, off + 6u);
+            m->max = (uint16_t)get16(data, off + 8u);
             off += MON_SIZE;
         }
     }

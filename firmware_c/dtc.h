@@ -3,7 +3,8 @@
  *
  * Fixed-size memory owned by the caller: N_DTC entries (valve P0507, pressure P0106, lost communication U0100,
  * valve low P0506) and N_MON mode 06 tests. The fields follow the reference's D_*, G_*, M_* order, one 32-bit
- * word each (times and sequence numbers uint32_t, the rest int32_t). Time is the tick argument in ms (a
+ * word each (times and sequence numbers uint32_t, the rest int32_t) but for the mode 06 tests' 16-bit raw values
+ * and 8-bit flags. Time is the tick argument in ms (a
  * wrapping 32-bit clock, compared wrap-safe). Freeze-frame and mode 06 values are scaled doubles, as in the
  * reference's wrappers. Never fails: bad input is an event bit or a status.
  */
@@ -89,16 +90,17 @@ typedef struct {          /* global state (G_* order) */
     uint32_t clears;      /* clears since init (not persisted) */
 } idm_dtc_global_t;
 
-typedef struct {      /* one mode 06 test (M_* order): published result, then the candidate */
-    int32_t value;    /* raw 16-bit */
-    int32_t min;
-    int32_t max;
-    int32_t valid;
-    int32_t c_value;
-    int32_t c_min;
-    int32_t c_max;
-    int32_t c_valid;
-    int32_t c_fail;   /* candidate verdict: 1 = outside its limits */
+typedef struct {      /* one mode 06 test (M_* order): published result, then the candidate; raw values in 16 bits,
+                       * flags in 8 */
+    uint16_t value;   /* raw 16-bit */
+    uint16_t min;
+    uint16_t max;
+    uint8_t valid;
+    uint16_t c_value;
+    uint16_t c_min;
+    uint16_t c_max;
+    uint8_t c_valid;
+    uint8_t c_fail;   /* candidate verdict: 1 = outside its limits */
 } idm_dtc_mon_t;
 
 typedef struct {

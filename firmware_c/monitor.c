@@ -318,7 +318,7 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
     uint32_t prev_rx;
     int32_t v;
     ev |= mon_poll(m, cal);
-    m->out.kind = IDM_MON_K_SENSOR;
+    m->out.kind = (int8_t)IDM_MON_K_SENSOR;
     e2e = mon_e2e(cal, cal->sensor_id, dlc, data);
     if (e2e != IDM_E2E_WRONG_DLC) {
         uint32_t b1 = data[1];
@@ -333,9 +333,9 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
     had_prev = m->sup.last_counter >= 0;
     prev_rx = m->sup.last_rx_ms;
     v = idm_sup_step_frame(&m->sup, cal->sup, now, e2e, counter, flags);
-    m->out.verdict = v;
+    m->out.verdict = (int8_t)v;
     if (v >= IDM_V_REJ_DLC) {
-        m->out.dec_bits = mon_lda_dec(&m->l_si);
+        m->out.dec_bits = (uint8_t)mon_lda_dec(&m->l_si);
     } else {
         int32_t tk;
         float y1f;
@@ -370,8 +370,8 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
         m->mi.iac_raw = i_raw;
         mb = idm_mfdi_step(&m->m_st, &m->m_ist, cal->mfdi, y1f, y2f, thf, tk);
         lb = idm_lda_step(&m->l_sf, &m->l_si, cal->lda, &m->ic, cal->ic, y1f, y2f, thf, tk);
-        m->out.model_bits = mb;
-        m->out.lda_bits = lb;
+        m->out.model_bits = (uint8_t)mb;
+        m->out.lda_bits = (uint8_t)lb;
         if ((lb & (IDM_LDA_ST_ALARM_V | IDM_LDA_ST_ALARM_P)) != 0) {
             m->mi.alarms = idm_sat_add(m->mi.alarms, 1);
             ev |= IDM_MON_EV_ALARM;
@@ -391,13 +391,13 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
         if ((mb & IDM_MFDI_D_VALVE_LOW) != 0) {
             dec |= IDM_MON_DEC_MODEL_VALVE_LOW;
         }
-        m->out.dec_bits = dec;
-        m->out.valve = d.valve ? 1 : 0;
-        m->out.pressure = d.press ? 1 : 0;
-        m->out.valve_low = d.v_low ? 1 : 0;
+        m->out.dec_bits = (uint8_t)dec;
+        m->out.valve = d.valve ? 1u : 0u;
+        m->out.pressure = d.press ? 1u : 0u;
+        m->out.valve_low = d.v_low ? 1u : 0u;
         d.held = (mb & (IDM_MFDI_D_HOLD | IDM_MFDI_D_REJECTED)) != 0;
         d.suspended = ((mb & IDM_MFDI_D_SUSP) != 0) && (src_v != IDM_MON_SRC_LDA);
-        m->out.valve_suspended = d.suspended ? 1 : 0;
+        m->out.valve_suspended = d.suspended ? 1u : 0u;
         d.due = (m->mi.have_report == 0) || (idm_elapsed_ms(now, m->mi.last_report_ms) >= cal->report_ms);
         d.changed = (d.valve != (m->mi.last_valve != 0)) || (d.press != (m->mi.last_press != 0)) ||
                     (d.v_low != (m->mi.last_valve_low != 0));
@@ -446,7 +446,7 @@ static uint32_t mon_status(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
                            uint32_t now)
 {
     uint32_t ev = 0u;
-    m->out.kind = IDM_MON_K_STATUS;
+    m->out.kind = (int8_t)IDM_MON_K_STATUS;
     m->mi.n_status = idm_sat_add(m->mi.n_status, 1);
     if (mon_e2e(cal, cal->status_id, dlc, data) != IDM_E2E_OK) {
         m->mi.n_status_bad = idm_sat_add(m->mi.n_status_bad, 1);
@@ -549,20 +549,20 @@ void idm_mon_live(const idm_mon_t *m, const idm_mon_cal_t *cal, idm_live_f_t *lf
 static void mon_clear_out(idm_mon_out_t *o, int32_t kind)
 {
     float nan_f = MON_NAN_F;
-    o->kind = kind;
+    o->kind = (int8_t)kind;
     o->verdict = -1;
     o->tick = -1;
     o->y1 = nan_f;
     o->y2 = nan_f;
     o->theta = nan_f;
-    o->model_bits = 0;
-    o->lda_bits = 0;
-    o->dec_bits = 0;
-    o->valve = 0;
-    o->pressure = 0;
-    o->valve_low = 0;
-    o->valve_suspended = 0;
-    o->events = 0;
+    o->model_bits = 0u;
+    o->lda_bits = 0u;
+    o->dec_bits = 0u;
+    o->valve = 0u;
+    o->pressure = 0u;
+    o->valve_low = 0u;
+    o->valve_suspended = 0u;
+    o->events = 0u;
 }
 
 void idm_mon_init(idm_mon_t *m, const idm_mon_cal_t *cal)
@@ -593,7 +593,7 @@ uint32_t idm_mon_step(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t frame_id,
         m->mi.n_unknown = idm_sat_add(m->mi.n_unknown, 1);
         ev = 0u;
     }
-    m->out.events = (int32_t)ev;
+    m->out.events = (uint8_t)ev;
     return ev;
 }
 
@@ -602,7 +602,7 @@ uint32_t idm_mon_tick(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t now_ms)
     uint32_t ev;
     mon_clear_out(&m->out, IDM_MON_K_NONE);
     ev = mon_on_time(m, cal, now_ms);
-    m->out.events = (int32_t)ev;
+    m->out.events = (uint8_t)ev;
     return ev;
 }
 

@@ -76,21 +76,22 @@ typedef struct { /* the monitor's own integer state (monitor.MON_I, entry order)
     int32_t coolant_max_raw;
 } idm_mon_i_t;
 
-typedef struct { /* what the last call did (monitor.OUT; the sample as the detectors get it, float) */
-    int32_t kind;
-    int32_t verdict;
+typedef struct { /* what the last call did (monitor.OUT; the sample as the detectors get it, float; the small
+                 * integers in 8 bits) */
     int32_t tick;
     float y1;
     float y2;
     float theta;
-    int32_t model_bits;
-    int32_t lda_bits;
-    int32_t dec_bits;
-    int32_t valve;
-    int32_t pressure;
-    int32_t valve_low;
-    int32_t valve_suspended;
-    int32_t events;
+    int8_t kind;
+    int8_t verdict;
+    uint8_t model_bits;
+    uint8_t lda_bits;
+    uint8_t dec_bits;
+    uint8_t valve;
+    uint8_t pressure;
+    uint8_t valve_low;
+    uint8_t valve_suspended;
+    uint8_t events;
 } idm_mon_out_t;
 
 typedef struct { /* the whole monitor state: the caller's, one per monitor */

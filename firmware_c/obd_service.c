@@ -340,7 +340,7 @@ static void shown_result(const idm_dtc_state_t *dtc, const idm_dtc_cal_t *dcal, 
     res[0] = 0u;
     res[1] = 0u;
     res[2] = 0u;
-    if ((m->valid != 0) && (failed == tf)) {
+    if ((m->valid != 0u) && (failed == tf)) {
         res[0] = bits(m->value);
         res[1] = bits(m->min);
         res[2] = bits(m->max);

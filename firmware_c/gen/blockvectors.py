@@ -11,9 +11,9 @@ import zlib
 
 import numpy as np
 from idlemon.firmware.core import cusum, dtc, lda_detector, live, model_fdi, obd_service, uds_service
-from idlemon.firmware.core import monitor as M
 from idlemon.firmware.core import frames as F
 from idlemon.firmware.core import input_check as IC
+from idlemon.firmware.core import monitor as M
 from idlemon.firmware.core import supervision as SV
 from idlemon.firmware.host import c_core, lda_cal
 
@@ -25,8 +25,9 @@ def u32view(arr: np.ndarray) -> np.ndarray:
 OP_UNPACK, OP_SUP_FRAME, OP_SUP_TIME, OP_SUP_IGN, OP_IC, OP_CUSUM_CAL, OP_CUSUM = 1, 2, 3, 4, 5, 6, 7
 OP_DTC_REPORT, OP_DTC_START, OP_DTC_END, OP_DTC_CLEAR, OP_DTC_MON, OP_CALIBRATE = 8, 9, 10, 11, 12, 13
 OP_MFDI, OP_MFDI_RESET, OP_LDA = 14, 15, 16
-OP_NAMES = {1: "frame unpack", 2: "supervision frame", 3: "supervision time", 5: "input check", 7: "cusum",
-            8: "dtc report", 9: "dtc cycle start", 10: "dtc cycle end", 12: "dtc mode 06 result",
+OP_NAMES = {1: "frame unpack (scaled)", 2: "supervision frame", 3: "supervision time", 5: "input check",
+            7: "cusum", 8: "dtc report (scaled)", 9: "dtc cycle start", 10: "dtc cycle end",
+            12: "dtc mode 06 (scaled)",
             14: "model-based detector", 16: "data-driven detector"}  # fmt: skip
 OP_OBD = 20
 OP_NAMES[OP_OBD] = "OBD request"
@@ -74,7 +75,7 @@ class Writer:
         self.out += u32view(arr).astype("<u4").tobytes()
 
     def _dtc(self):
-        self._words(np.concatenate([self.dm.d.ravel(), self.dm.g, self.dm.m.ravel()]))
+        self.out += c_core.dtc_words(self.dm.d, self.dm.g, self.dm.m).tobytes()
         self.out += dtc.to_image(self.dm)
 
     def unpack(self, data: bytes) -> F.Sensors:
@@ -196,7 +197,7 @@ class Writer:
         mem = c.dtc
         blocks = (u32view(si[M.SI_MON:M.SI_MON + M.NMI]), u32view(c.sup), u32view(c.ic),
                   c.m_st.astype("<f4"), u32view(c.m_ist), c.l_sf.astype("<f4"), u32view(c.l_si),
-                  u32view(np.concatenate([mem.d.ravel(), mem.g, mem.m.ravel()])), c.learned.astype("<f4"),
+                  c_core.dtc_words(mem.d, mem.g, mem.m), c.learned.astype("<f4"),
                   c.lda_learned.astype("<f4"), np.asarray(c.lf, dtype="<f4"), u32view(c.li))  # fmt: skip
         return b"".join(np.ascontiguousarray(b).tobytes() for b in blocks)
 
@@ -241,7 +242,7 @@ class Writer:
         self.inp += struct.pack("<B", OP_MON_STATE)
         self.out += self._mon_state()
         mem = self.mc.dtc
-        self._words(np.concatenate([mem.d.ravel(), mem.g, mem.m.ravel()]))
+        self.out += c_core.dtc_words(mem.d, mem.g, mem.m).tobytes()
         self.out += dtc.to_image(mem)
 
     def mon(self, mid, tid, v, lo, hi):

@@ -996,7 +996,8 @@ class MonitorCore:
             ci[_C_LIM + 2 * i + 1] = dtc._signed(dtc._encode(float(hi), scale, sg)[0], sg)
             scales.append(scale)
         if scales[dtc.LOST_COMM] != 1.0:
-            raise ConfigError("dtc.uasid_frames_gap", "the frame gap test counts whole ms: its unit must be 1 ms per bit")
+            raise ConfigError("dtc.uasid_frames_gap",
+                              "the frame gap test counts whole ms: its unit must be 1 ms per bit")  # fmt: skip
         # the mode 06 gains: a CUSUM statistic to its test's raw unit, 1 / (h scale), in the detectors' type
         m_cal = self.m_cal
         for f, k_cusum, entry in ((_F_GV, model_fdi.K_CV, dtc.VALVE), (_F_GP, model_fdi.K_CP, dtc.PRESSURE),
@@ -1159,7 +1160,8 @@ def layouts_markdown() -> str:
     """The monitor step's layouts as docs/porting.md prints them (a test keeps the two in step)."""
     parts = []
     for lay, what in ((MON_I, "integer, in `si`"), (MON_CI, "integer, in `ci`"),
-                      (MON_CF, "the detectors' float type, in `cf`"), (OUT, "double, `out`; integers exact")):  # fmt: skip
+                      (MON_CF, "the detectors' float type, in `cf`"),
+                      (OUT, "double, `out`; integers exact")):  # fmt: skip
         nbytes = lay.size_bytes(8) if "double" in what else lay.size_bytes(4)
         parts.append(f"#### {lay.title} (`monitor.{_LAYOUT_NAMES[id(lay)]}`, {lay.size} entries, {nbytes} bytes; "
                      f"{what})\n\n{lay.markdown()}")  # fmt: skip

@@ -21,7 +21,11 @@ ROOT = Path(__file__).resolve().parents[2]
 LIB = Path(os.environ.get("IDM_C_LIB", ROOT / "firmware_c" / "build" / "host" / "libidm.so"))
 
 u32, f32 = C.c_uint32, C.c_float
-DTC_WORDS = dtc.N_DTC * dtc.D_N + dtc.G_N + dtc.N_MON * dtc.M_N
+# the C DTC memory (dtc.h): the entries' and the globals' 32-bit words, then per mode 06 test its raw values in
+# 16 bits and its flags in 8 (value, min, max, valid, c_value, c_min, c_max, c_valid, c_fail, one byte of padding)
+_MON_C = np.dtype([("value", "<u2"), ("min", "<u2"), ("max", "<u2"), ("valid", "u1"), ("pad0", "u1"),
+                   ("c_value", "<u2"), ("c_min", "<u2"), ("c_max", "<u2"), ("c_valid", "u1"), ("c_fail", "u1")])
+DTC_WORDS = dtc.N_DTC * dtc.D_N + dtc.G_N + dtc.N_MON * _MON_C.itemsize // 4
 DEFAULT_CALS = ("frames", "sup", "ic", "mfdi", "lda", "dtc")
 
 
@@ -40,9 +44,10 @@ def load(path: Path | None = None) -> C.CDLL:
 
 
 class Out(C.Structure):
-    _fields_ = [("kind", C.c_int32), ("verdict", C.c_int32), ("tick", C.c_int32), ("y1", f32), ("y2", f32),
-                ("theta", f32), *((n, C.c_int32) for n in ("model_bits", "lda_bits", "dec_bits", "valve", "pressure",
-                                                          "valve_low", "valve_suspended", "events"))]  # fmt: skip
+    _fields_ = [("tick", C.c_int32), ("y1", f32), ("y2", f32), ("theta", f32), ("kind", C.c_int8),
+                ("verdict", C.c_int8), *((n, C.c_uint8) for n in ("model_bits", "lda_bits", "dec_bits", "valve",
+                                                                  "pressure", "valve_low", "valve_suspended",
+                                                                  "events"))]  # fmt: skip
 
 
 class State(C.Structure):
@@ -142,6 +147,17 @@ class CMonitor:
                   arrs[0].size)  # fmt: skip
 
 
+def dtc_words(d: np.ndarray, g: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """The Python DTC memory (dtc.DtcState's d, g, m) as the C struct's bytes, viewed as 32-bit words."""
+    mon = np.zeros(dtc.N_MON, dtype=_MON_C)
+    for f, k in (("value", dtc.M_VALUE), ("min", dtc.M_MIN), ("max", dtc.M_MAX), ("valid", dtc.M_VALID),
+                 ("c_value", dtc.M_C_VALUE), ("c_min", dtc.M_C_MIN), ("c_max", dtc.M_C_MAX),
+                 ("c_valid", dtc.M_C_VALID), ("c_fail", dtc.M_C_FAIL)):  # fmt: skip
+        mon[f] = np.asarray(m)[:, k]
+    head = u32view(np.concatenate([np.asarray(d).ravel(), np.asarray(g)]))
+    return np.concatenate([head, mon.view(np.uint32)])
+
+
 def u32view(arr: np.ndarray) -> np.ndarray:
     """The Python int64 (or float32) state as the 32-bit words a C struct holds."""
     if arr.dtype == np.float32:
@@ -162,7 +178,7 @@ def differences(st: State, core: M.MonitorCore, dll: C.CDLL | None = None, cal: 
         "sup": (_w(st.sup), u32view(core.sup)), "ic": (_w(st.ic), u32view(core.ic)),
         "m_st": (_w(st.m_st), u32view(core.m_st)), "m_ist": (_w(st.m_ist), u32view(core.m_ist)),
         "l_sf": (_w(st.l_sf), u32view(core.l_sf)), "l_si": (_w(st.l_si), u32view(core.l_si)),
-        "dtc": (_w(st.dtc), u32view(np.concatenate([mem.d.ravel(), mem.g, mem.m.ravel()]))),
+        "dtc": (_w(st.dtc), dtc_words(mem.d, mem.g, mem.m)),
         "learned": (_w(st.learned), u32view(core.learned)),
         "lda_learned": (_w(st.lda_learned), u32view(core.lda_learned)),
     }  # fmt: skip

@@ -8,8 +8,9 @@ import ctypes as C
 
 import numpy as np
 from idlemon.firmware.core import dtc, live, obd_service
+from idlemon.firmware.host import c_core
 
-from .cbind import ptr, u32view
+from .cbind import ptr
 
 ABI = {"obd_cal": 30, "live_f": 31, "live_i": 32}  # idm_abi_size's cases (firmware_c/target/abi.c)
 P = C.c_void_p
@@ -57,7 +58,7 @@ class Obd:
 
 def dtc_words(st: dtc.DtcState) -> np.ndarray:
     """The Python memory as the C struct's 32-bit words (entries, globals, mode 06 tests)."""
-    return u32view(np.concatenate([st.d.ravel(), st.g, st.m.ravel()]))
+    return c_core.dtc_words(st.d, st.g, st.m)
 
 
 def live_sizes() -> tuple[int, int]:

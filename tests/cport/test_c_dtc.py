@@ -14,11 +14,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from idlemon.firmware.core import dtc
+from idlemon.firmware.host import c_core
 
-from .cbind import bytes_in, ptr, u8buf, u32view
+from .cbind import bytes_in, ptr, u8buf
 
 CAL = dtc.make_cal()
-N_WORDS = dtc.N_DTC * dtc.D_N + dtc.G_N + dtc.N_MON * dtc.M_N
+N_WORDS = c_core.DTC_WORDS  # the mode 06 tests in 16 and 8 bits
 FF = st.one_of(st.sampled_from([float("nan"), float("inf"), -float("inf"), 22.5, 22.505, 800.125, -40.5, 0.0,
                                 1e300, -1e300, 655.35, 655.355]),
                st.floats(-100, 20000), st.floats(allow_nan=True, allow_infinity=True))  # fmt: skip
@@ -40,7 +41,7 @@ OP = st.one_of(
 
 
 def words(st_: dtc.DtcState) -> np.ndarray:
-    return u32view(np.concatenate([st_.d.ravel(), st_.g, st_.m.ravel()]))
+    return c_core.dtc_words(st_.d, st_.g, st_.m)
 
 
 class Pair:

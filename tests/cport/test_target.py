@@ -85,7 +85,8 @@ def test_monitor_cortex_m4f_matches_python_and_host(monitor_vectors):
 
 # the float32 blocks of the per-frame path: on the Cortex-M4F (single-precision FPU) a double in them would be a
 # call into the software floating-point library (__aeabi_dadd, __aeabi_f2d, ...)
-FLOAT_BLOCKS = ("input_check", "cusum", "manifold", "uio", "smo", "model_fdi", "lda_detector", "monitor")
+FLOAT_BLOCKS = ("input_check", "cusum", "manifold", "uio", "smo", "model_fdi", "lda_detector", "monitor", "frames",
+                "dtc")  # fmt: skip
 SOFT_DOUBLE = re.compile(r"^__aeabi_(d[a-z0-9]+|[a-z0-9]+2d)$")
 
 
