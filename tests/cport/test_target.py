@@ -101,7 +101,7 @@ def test_float_blocks_call_no_soft_double_on_the_target():
         r = subprocess.run(["arm-none-eabi-nm", "-u", str(build / f"{block}.o")], capture_output=True, text=True,
                            check=True)  # fmt: skip
         syms = [line.split()[-1] for line in r.stdout.splitlines() if line.strip()]
-        assert syms or block in ("manifold", "cusum"), block  # the listing works (most blocks call something)
+        assert syms or block in ("manifold", "cusum", "frames"), block  # the listing works (most blocks call something)
         found[block] = [s for s in syms if SOFT_DOUBLE.match(s)]
     assert found == {b: [] for b in FLOAT_BLOCKS}
 
