@@ -57,12 +57,37 @@ def run_target(workdir: Path, timeout_s: float = 60.0, elf: Path = ELF, board: s
 
 def op_counts(text: str) -> dict[int, tuple[int, int, int]]:
     """{op: (calls, systick sum, systick max)} from the runner's lines."""
+    return {op: v[:3] for op, v in op_records(text).items()}
+
+
+def op_records(text: str) -> dict[int, tuple[int, int, int, int]]:
+    """{op: (calls, systick sum, systick max, index of the record with the max)} from the runner's lines."""
     out = {}
     for line in text.splitlines():
         p = line.split()
-        if len(p) == 8 and p[0] == "op":
-            out[int(p[1])] = (int(p[3]), int(p[5]), int(p[7]))
+        if len(p) in (8, 10) and p[0] == "op":  # the fixed-point runner prints no index ("at")
+            out[int(p[1])] = (int(p[3]), int(p[5]), int(p[7]), int(p[9]) if len(p) == 10 else -1)
     return out
+
+
+def step_histogram(text: str) -> dict[int, int]:
+    """{SysTick count: monitor steps that took it} from the runner's lines (the last bin, 255, holds the longer)."""
+    out = {}
+    for line in text.splitlines():
+        p = line.split()
+        if len(p) == 3 and p[0] == "hist":
+            out[int(p[1])] = int(p[2])
+    return out
+
+
+def mon_state_size() -> int:
+    """sizeof(idm_mon_t) on the target: the size of the .bss object the target runner keeps it in."""
+    r = subprocess.run(["arm-none-eabi-nm", "-S", str(ELF)], capture_output=True, text=True, check=True)
+    for line in r.stdout.splitlines():
+        p = line.split()
+        if len(p) == 4 and p[3] == "mon":
+            return int(p[1], 16)
+    raise RuntimeError("the target runner has no 'mon' object")
 
 
 def core_size(only: tuple[str, ...] = (), build: str = "m4") -> dict[str, int]:
