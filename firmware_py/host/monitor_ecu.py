@@ -36,6 +36,7 @@ import numpy as np
 from idlemon.firmware.core import csem, dtc, lda_detector, model_fdi, monitor
 from idlemon.firmware.core import frames as F
 from idlemon.firmware.core import supervision as SV
+from idlemon.firmware.core.errors import ConfigError
 from idlemon.firmware.core.monitor import MonitorCore
 from idlemon.firmware.host import lda_cal
 
@@ -97,7 +98,7 @@ def warm_up(core: MonitorCore) -> None:
 
     Without it the first frames wait for the compiler (seconds on a fresh install): late frames in real time, and
     a gap the watchdog could take for silence. A throwaway core of the same configuration runs a few frames."""
-    tmp = MonitorCore(core.l_cal, dtype=core.dtype)
+    tmp = type(core)(core.l_cal, dtype=core.dtype) if isinstance(core, MonitorCore) else type(core)(dll=core.dll)
     status = F.pack_status(0, True, True, False, 1, 80.0, 0.0)[0]
     tmp.status_check(status)
     tmp.step(F.STATUS_ID, status, 0)
@@ -106,7 +107,8 @@ def warm_up(core: MonitorCore) -> None:
     tmp.step(0x7E8, bytearray(8), 15)
     tmp.on_time(20)
     tmp.poll_clear()
-    tmp.live_values()
+    if isinstance(tmp, MonitorCore):
+        tmp.live_values()
     buf = np.full((1, len(CHANNELS)), np.nan)
     _fill_row(buf, 0, tmp.m_st, tmp.m_cal, tmp.l_sf, tmp.l_si, tmp.l_cal, tmp.sup, tmp.out, np.zeros(4), False,
               np.zeros(len(_DTC_STATES)))  # fmt: skip
@@ -143,14 +145,25 @@ class _Rx(can.Listener):
         self.ecu.on_error(exc)
 
 
+# The monitor cores the host runs: the jitted Python core (float64 unless ``dtype``) or the C port (float32,
+# firmware_c/ through c_monitor.CMonitorCore: frames, ticks, OBD requests and NVM images all go to the C code).
+CORES = ("python", "c")
+
+
 class MonitorEcu:
     """The monitor ECU: receive, supervise, detect, keep DTCs, serve OBD, persist, record."""
 
     def __init__(self, bus: can.BusABC, *, nvm_path: str | Path | None = None, recording=None,
                  clock: str = "bus", serve_obd: bool = True, lda_calibration: dict | None = None,
-                 tick_s: float = 0.05, dtype=np.float64, obd_bus: can.BusABC | None = None):  # fmt: skip
+                 tick_s: float = 0.05, dtype=np.float64, obd_bus: can.BusABC | None = None,
+                 core: str = "python"):  # fmt: skip
+        """``core``: one of CORES (``"c"`` raises ``c_core.CLibraryMissing`` naming `make cport` when the C
+        port's host library is not built; it runs in float32 whatever ``dtype``)."""
         if clock not in ("bus", "sim"):
             raise ValueError(f"clock must be 'bus' or 'sim', got {clock!r}")
+        if core not in CORES:
+            raise ConfigError("core", f"must be one of {', '.join(CORES)}, got {core!r}")
+        self.core_name = core
         self.bus = bus
         self.obd_bus = obd_bus  # the diagnostic receive path (the caller owns and shuts it down), or None
         self.obd_notifier: can.Notifier | None = None
@@ -160,15 +173,31 @@ class MonitorEcu:
         self.learn_nvm = None
         state = learned = None
         self.nvm_status = None
+        self.lda_calibration = lda_calibration if lda_calibration is not None else lda_cal.load()
+        ccore = None
+        if core == "c":
+            from idlemon.firmware.host.c_monitor import CMonitorCore
+
+            given = None if lda_calibration is None else lda_cal.cal_array(lda_calibration, np.float32)
+            ccore = CMonitorCore(given)
         if nvm_path is not None:
             from idlemon.firmware.host.nvm import LearnedNvm, Nvm
 
-            self.nvm = Nvm(nvm_path, dtc.make_cal())
+            if ccore is None:
+                self.nvm = Nvm(nvm_path, dtc.make_cal())
+            else:  # the C code writes and checks the image
+                self.nvm = Nvm(nvm_path, ccore.dtc_cal, to_image=lambda st: st.image,
+                               from_image=lambda data, cal: ccore.load_dtc_image(data))  # fmt: skip
             state, self.nvm_status = self.nvm.load()
             self.learn_nvm = LearnedNvm(Path(nvm_path).with_name(Path(nvm_path).name + ".learn"))
             learned, _ = self.learn_nvm.load()
-        self.lda_calibration = lda_calibration if lda_calibration is not None else lda_cal.load()
-        self.core = MonitorCore(lda_cal.cal_array(self.lda_calibration), dtype=dtype, dtc_state=state, learned=learned)
+        if ccore is None:
+            self.core = MonitorCore(lda_cal.cal_array(self.lda_calibration), dtype=dtype, dtc_state=state,
+                                    learned=learned)  # fmt: skip
+        else:
+            self.core = ccore
+            if learned is not None:
+                ccore.load_learned(learned)
         warm_up(self.core)
         self.recording = recording
         self.serve_obd = serve_obd
@@ -205,8 +234,9 @@ class MonitorEcu:
             if self.obd_bus is not None:
                 bus = self.obd_bus
                 notifier = self.obd_notifier = can.Notifier(self.obd_bus, [], timeout=0.05)
-            self.obd = ObdServer(bus, notifier, state_fn=lambda: self.core.dtc,
-                                 live_fn=self.core.live_arrays, lock=self.lock, on_change=self._persist)  # fmt: skip
+            handle = getattr(self.core, "obd_request", None)  # the C core: its own OBD handler on its memory
+            self.obd = ObdServer(bus, notifier, state_fn=lambda: self.core.dtc, live_fn=self.core.live_arrays,
+                                 lock=self.lock, on_change=self._persist, handle_fn=handle)  # fmt: skip
             self.obd.start()
         self._stop.clear()
         self._watchdog = threading.Thread(target=self._watch, name="monitor-watchdog", daemon=True)
@@ -465,6 +495,7 @@ class MonitorEcu:
         with self.lock:
             st = self.core.dtc
             return {
+                "core": self.core_name,
                 "supervision": SV.counters(self.core.sup),
                 "status_frames": self.core.n_status, "status_frames_bad": self.core.n_status_bad,
                 "other_frames": self.frames_other, "host_errors": self.errors,

@@ -85,7 +85,12 @@ def _set_aside(path: Path, bad: Path, message: str) -> None:
 
 
 class Nvm:
-    def __init__(self, path, cal: dtc.DtcCal):
+    """``to_image(state) -> bytes`` and ``from_image(data, cal) -> (state, status)``: the image codec (default the
+    Python core's ``dtc.to_image`` / ``dtc.from_image``; the C core's host passes the C code's)."""
+
+    def __init__(self, path, cal: dtc.DtcCal, to_image=None, from_image=None):
+        self.to_image = to_image if to_image is not None else dtc.to_image
+        self.from_image = from_image if from_image is not None else dtc.from_image
         self.path = Path(path)
         self.tmp = self.path.with_name(self.path.name + ".tmp")
         self.bad = self.path.with_name(self.path.name + ".bad")
@@ -105,7 +110,7 @@ class Nvm:
             self.load_message = f"cannot read {self.path}: {exc.strerror}; starting with an empty DTC memory"
             log.warning(self.load_message)
             return dtc.init(self.cal), dtc.IMG_EMPTY
-        st, status = dtc.from_image(data, self.cal)
+        st, status = self.from_image(data, self.cal)
         self.load_status = status
         if status == dtc.IMG_OK:
             self.load_message = f"DTC memory loaded from {self.path} (generation {st.generation})"
@@ -121,7 +126,7 @@ class Nvm:
         return st, status
 
     def save(self, st: dtc.DtcState) -> bool:
-        img = dtc.to_image(st)
+        img = self.to_image(st)
         exc = write_atomic(self.path, img)
         if exc is not None:
             self.write_errors += 1
@@ -138,7 +143,7 @@ class Nvm:
         return self.save(st)
 
     def close(self, st: dtc.DtcState) -> bool:
-        if self.written_image == dtc.to_image(st):
+        if self.written_image == self.to_image(st):
             return False
         return self.save(st)
 

@@ -403,6 +403,7 @@ class ObdServer:
         lock=None,
         on_change: Callable | None = None,
         table=None,
+        handle_fn: Callable | None = None,
     ):
         table = table or TABLE
         ids = table["frames"]
@@ -412,6 +413,9 @@ class ObdServer:
         self.live_fn = live_fn
         self.lock = lock if lock is not None else threading.RLock()
         self.on_change = on_change
+        # handle_fn(request, functional) -> (answer or None, memory changed): another core's handler (the C
+        # port's, on its own memory and live values) in place of the Python dispatcher; called under ``lock``
+        self.handle_fn = handle_fn
         self.cal = obd_service.make_cal(table)
         self.ucal = uds_service.make_cal(table)  # which protocols (J1979, J1979-2) the dispatcher serves
         # the handler kernel's arrays: calibration (built once), request / answer / live buffers (used under lock)
@@ -442,9 +446,10 @@ class ObdServer:
     def start(self) -> None:
         if self._threads:
             raise RuntimeError("ObdServer already started")
-        with self.lock:
-            lv = self.live_fn()  # the monitor's live arrays (their float type is what the kernel is compiled for)
-        warm_up(self.cal, self.ucal, lv[0].dtype if isinstance(lv, tuple) else np.float64)
+        if self.handle_fn is None:  # (another core's handler has nothing to compile)
+            with self.lock:
+                lv = self.live_fn()  # the monitor's live arrays (their float type is what the kernel is compiled for)
+            warm_up(self.cal, self.ucal, lv[0].dtype if isinstance(lv, tuple) else np.float64)
         addr = isotp.Address(isotp.AddressingMode.Normal_11bits, txid=self.tx_id, rxid=self.rx_id)
         self.sender = DirectStack(self.bus, addr, self.params, on_active=self._wake.set, error_handler=self._on_error)
         self.physical = FilteredStack(self.bus, self.notifier, address=addr, error_handler=self._on_error,
@@ -528,6 +533,12 @@ class ObdServer:
     def answer(self, request: bytes, functional: bool) -> bytes | None:
         """Run the service handler on one request under the memory lock (also usable without a bus)."""
         n = len(request)
+        if self.handle_fn is not None:
+            with self.lock:
+                ans, changed = self.handle_fn(request, bool(functional))
+                if changed and self.on_change is not None:
+                    self.on_change(self.state_fn())
+            return ans
         with self.lock:
             st = self.state_fn()
             lv = self.live_fn()

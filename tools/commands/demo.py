@@ -26,6 +26,9 @@ def add_subparser(subparsers) -> None:
     p.add_argument("--screenshot", metavar="PATH", help="also write the rerun viewer's picture of the recording "
                    "(PNG; headless under Xvfb, needs the Debian packages xvfb and mesa-vulkan-drivers)")
     p.add_argument("--window-size", default="1600x1000", metavar="WxH", help="viewer size for --screenshot")
+    from idlemon.tools.commands.monitor import add_core_argument
+
+    add_core_argument(p)
     p.set_defaults(func=run)
 
 
@@ -43,13 +46,17 @@ def run(args) -> int:
         raise ConfigError("window-size", f"must be WIDTHxHEIGHT in pixels, e.g. 1600x1000, got {args.window_size!r}")
     if not 1 <= args.cycles <= 20:
         raise ConfigError("cycles", f"must be 1..20, got {args.cycles}")
+    from idlemon.tools.commands.monitor import check_core
+
+    check_core(args.core)
     rows = [S.named(args.scenario, args.seed + i).table[0] for i in range(args.cycles)]
     channel = f"idlemon-demo-{uuid.uuid4().hex[:8]}"
     buses = [can.Bus(interface="virtual", channel=channel, receive_own_messages=False) for _ in range(2)]
     ecu_bus, mon_bus = buses
     rec = RerunLog(list(CHANNELS), path=args.rerun)
-    mon = MonitorEcu(mon_bus, nvm_path=args.nvm, recording=rec, clock="sim")
-    print(f"simulator ECU + monitor on the virtual bus, {args.cycles} x {args.scenario} (fast-forwarded)")
+    mon = MonitorEcu(mon_bus, nvm_path=args.nvm, recording=rec, clock="sim", core=args.core)
+    print(f"simulator ECU + monitor ({args.core} core) on the virtual bus, {args.cycles} x {args.scenario} "
+          "(fast-forwarded)")  # fmt: skip
     t0 = time.monotonic()
     try:
         mon.start()

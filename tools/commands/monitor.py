@@ -15,6 +15,29 @@ from idlemon.tools import busargs
 from idlemon.errors import ConfigError
 
 
+def add_core_argument(p) -> None:
+    """``--core``: which monitor core runs under the host layer (monitor_ecu.CORES)."""
+    from idlemon.firmware.host.monitor_ecu import CORES
+
+    p.add_argument("--core", choices=CORES, default="python",
+                   help="python: the jitted Python core (default); c: the C port (firmware_c/, float32; "
+                        "build it with `make cport`)")  # fmt: skip
+
+
+def check_core(name: str) -> None:
+    """Before anything opens: a C core whose library is not built (or does not match) is a ConfigError (exit 2)
+    naming the command that builds it."""
+    if name != "c":
+        return
+    from idlemon.firmware.host import c_monitor
+    from idlemon.firmware.host.c_core import CLibraryMissing
+
+    try:
+        c_monitor.library()
+    except CLibraryMissing as exc:
+        raise ConfigError("core", f"c: {exc}") from exc
+
+
 def add_subparser(subparsers) -> None:
     p = subparsers.add_parser("monitor", help="run the monitor ECU: detectors, DTC memory, OBD server, recording")
     busargs.add_bus_arguments(p)
@@ -31,6 +54,7 @@ def add_subparser(subparsers) -> None:
     p.add_argument("--report-every", type=float, default=10.0, metavar="S",
                    help="print the counters every S seconds (0 = never)")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the final status as JSON")
+    add_core_argument(p)
     p.set_defaults(func=run)
 
 
@@ -56,6 +80,7 @@ def run(args) -> int:
         raise ConfigError("duration", f"must be > 0 seconds, got {args.duration}")
     if not (args.report_every >= 0 and math.isfinite(args.report_every)):
         raise ConfigError("report-every", f"must be >= 0 seconds (0 = never), got {args.report_every}")
+    check_core(args.core)
     logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stderr)
     bus = busargs.open_bus(args)
     try:  # the diagnostic receive path: a second connection filtered to the OBD request IDs
@@ -68,14 +93,15 @@ def run(args) -> int:
         signal.signal(sig, lambda *_: stop.set())
     mon = None
     try:
-        mon = MonitorEcu(bus, nvm_path=args.nvm, recording=open_recording(args), clock=args.clock, obd_bus=obd_bus)
+        mon = MonitorEcu(bus, nvm_path=args.nvm, recording=open_recording(args), clock=args.clock,
+                         obd_bus=obd_bus, core=args.core)  # fmt: skip
         if mon.nvm is not None and mon.nvm.load_message:
             print(f"nvm: {mon.nvm.load_message}", file=sys.stderr)
         if mon.learn_nvm is not None and mon.learn_nvm.load_message:
             print(f"nvm: {mon.learn_nvm.load_message}", file=sys.stderr)
         mon.start()
-        print(f"monitor on {busargs.describe(busargs.bus_config(args))}, clock {args.clock}; Ctrl-C stops",
-              file=sys.stderr)  # fmt: skip
+        print(f"monitor ({args.core} core) on {busargs.describe(busargs.bus_config(args))}, clock {args.clock}; "
+              "Ctrl-C stops", file=sys.stderr)  # fmt: skip
         t0 = last = time.monotonic()
         while not stop.wait(0.2):
             now = time.monotonic()
