@@ -18,6 +18,7 @@ from idlemon.simbench import scenarios as S
 from idlemon.errors import ConfigError
 
 METHODS = ("model", "lda", "estimator", "all")
+CORES = ("python", "c", "fixed", "c-fixed")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -32,12 +33,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plots", metavar="DIR", help="write Figures 8-11 as PNG files into DIR")
     p.add_argument("--float32", action="store_true",
                    help="also run the test set with the float32 core and compare the alarm frames")
-    p.add_argument("--core", choices=("python", "fixed", "c-fixed"), default="python",
-                   help="python: the float cores (default); fixed: also rate the fixed-point core (integer only, "
-                        "from the raw CAN signals) beside the float32 core on the same quantised test runs, at the "
-                        "float reference's thresholds (model and lda methods; with --method all, the estimator has no "
-                        "fixed-point core); c-fixed: the same with the C fixed-point build (firmware_c/fixed, "
+    p.add_argument("--core", choices=CORES, default="python",
+                   help="python: the float cores (default); c: the whole evaluation through the C port's batch "
+                        "loops (float32, model and lda methods; build it with `make cport`), every figure the "
+                        "Python float32 methods' (--dtype float32); fixed: also rate the fixed-point core (integer "
+                        "only, from the raw CAN signals) beside the float32 core on the same quantised test runs, at "
+                        "the float reference's thresholds (model and lda methods; with --method all, the estimator "
+                        "has no fixed-point core); c-fixed: the same with the C fixed-point build (firmware_c/fixed, "
                         "`make cport`) in place of the Python fixed-point model")  # fmt: skip
+    p.add_argument("--dtype", choices=("float64", "float32"), default=None,
+                   help="the Python methods' arithmetic (default float64; --core c is float32)")  # fmt: skip
     p.add_argument("--n-healthy", type=int, default=0, metavar="N",
                    help="with --core fixed or c-fixed: also run N healthy runs (the test distribution without "
                         "faults) through both cores and count the false alarms of either (default 0)")  # fmt: skip
@@ -69,7 +74,7 @@ def _method(name: str, dtype=np.float64):
             from idlemon.simbench.fdi_lda import LdaMethod  # provided by the data-driven detector
         except ImportError as exc:
             raise ConfigError("method", f"the lda method is not available ({exc})") from exc
-        return LdaMethod()
+        return LdaMethod(dtype)
     if name == "estimator":
         from idlemon.simbench.fdi_estimator import EstimatorMethod
 
@@ -450,12 +455,20 @@ def run(args) -> int:
         from idlemon.simbench import fdi_fixed
 
         fdi_fixed._c_lib()
+    dtype = np.float32 if args.dtype == "float32" else np.float64
+    skipped = {}
+    if args.core == "c":
+        _check_c(args)
+        dtype = np.float32
     t_all = time.perf_counter()
     n_half = max(args.n_val, args.n_test)
     sc = S.validation_test_set(seed=args.seed, n_runs=2 * n_half)
     val = sc.table[:args.n_val]
     test = sc.table[n_half:n_half + args.n_test]
     names = ("model", "lda", "estimator") if args.method == "all" else (args.method,)
+    if args.core == "c" and "estimator" in names:
+        names = tuple(n for n in names if n != "estimator")
+        skipped["estimator"] = "no C version of the fault estimator yet (the C monitor step has both paper methods)"
     from idlemon.simbench import populations
 
     pop = populations.get(args.population)
@@ -473,7 +486,12 @@ def run(args) -> int:
         pop_sc = pop.make(pseed, n_pop)
     results = {}
     for name in names:
-        m = _method(name)
+        if args.core == "c":
+            from idlemon.simbench import fdi_c
+
+            m = fdi_c.method(name)
+        else:
+            m = _method(name, dtype)
         results[name] = evaluate(m, val, test, min(n_fit, args.n_val), args.chunk, not args.no_progress,
                                  args.float32, args.monitor_step)  # fmt: skip
         if hasattr(m, "magnitudes"):  # the estimates 10 s after onset against the true sizes, test set
@@ -486,13 +504,17 @@ def run(args) -> int:
             th = {f: results[name]["faults"][f]["threshold"] for f in E.FAULTS}
             first = rate_population(m, th, pop_sc, args.chunk, not args.no_progress)
             results[name]["population"] = population_report(first, pop, pop_sc)
-        results[name]["step_ns_per_frame"] = step_ns_per_frame() if name == "model" else m.step_ns_per_frame()
+        results[name]["step_ns_per_frame"] = (m.step_ns_per_frame() if hasattr(m, "step_ns_per_frame")
+                                              else step_ns_per_frame(dtype))  # fmt: skip
         if args.plots:
             from idlemon.simbench import fdi_plots
 
             fdi_plots.write_all(Path(args.plots), m, results[name])
     total = time.perf_counter() - t_all
-    doc = {"seed": args.seed, "n_val": args.n_val, "n_test": args.n_test, "seconds": total}
+    doc = {"seed": args.seed, "n_val": args.n_val, "n_test": args.n_test, "seconds": total,
+           "core": "c" if args.core == "c" else "python", "dtype": np.dtype(dtype).name}  # fmt: skip
+    if skipped:
+        doc["skipped"] = skipped
     if len(names) == 1:
         r = results[names[0]]
         doc = {"method": names[0], **doc, "faults": r["faults"], "paper": E.PAPER.get(names[0], {}),
@@ -519,7 +541,8 @@ def run(args) -> int:
             if "population" in results[name]:
                 print(_population_table(results[name]["population"], name))
             if results[name].get("step_ns_per_frame"):
-                print(f"step: {results[name]['step_ns_per_frame']:.1f} ns/frame (jitted loop, float64)")
+                loop = "C loop" if args.core == "c" else "jitted loop"
+                print(f"step: {results[name]['step_ns_per_frame']:.1f} ns/frame ({loop}, {np.dtype(dtype).name})")
             if "magnitudes" in results[name]:
                 print(_magnitude_lines(results[name]["magnitudes"]))
             if "float32" in results[name]:
@@ -535,8 +558,30 @@ def run(args) -> int:
             from idlemon.simbench.eval_lda import side_by_side
 
             print(side_by_side(results, E.PAPER))
+        for name, why in skipped.items():
+            print(f"{name}: not run ({why})")
         print(f"total {total:.1f} s")
     return 0
+
+
+def _check_c(args) -> None:
+    """--core c: the arguments it goes with, and its library."""
+    if args.method == "estimator":
+        raise ConfigError("core", "the fault estimator has no C version yet: --core c runs the model-based and "
+                          "data-driven methods (--method model, lda or all)")  # fmt: skip
+    if args.dtype == "float64":
+        raise ConfigError("dtype", "the C port is float32 (--core c goes with --dtype float32 or none)")
+    for flag, why in (("float32", "--core c is float32 already (compare it with --core python --dtype float32)"),
+                      ("monitor_step", "the monitor step route runs the Python step (simbench/fdi_monitor.py)")):
+        if getattr(args, flag):
+            raise ConfigError(flag.replace("_", "-"), f"does not go with --core c: {why}")
+    from idlemon.firmware.host.c_core import CLibraryMissing
+    from idlemon.simbench import fdi_c
+
+    try:
+        fdi_c.library()
+    except CLibraryMissing as exc:
+        raise ConfigError("core", f"c: {exc}") from exc
 
 
 def _magnitudes(method, thresholds: dict, table: np.ndarray, chunk: int) -> dict:

@@ -67,12 +67,21 @@ class LdaMethod:
         return lda_cal.cal_array(self.calibration, self.dtype if dtype is None else dtype, h_valve=h_valve,
                                  h_pressure=h_pressure)  # fmt: skip
 
+    # the batch loops (eval_lda's jitted ones; the C port's in fdi_c.CLdaMethod)
+    def half_alarms(self, cal_arr: np.ndarray, hp, ht, hn, tick0: int) -> np.ndarray:
+        """Alarm ticks [n, 3] of the classifier over half-frame means (the threshold sweep)."""
+        return EL.half_alarms(cal_arr, hp, ht, hn, tick0)
+
+    def sample_alarms(self, cal_arr: np.ndarray, y1, y2, theta, tick0: int) -> np.ndarray:
+        """Alarm ticks [n, 3] of the per-sample step (input check included)."""
+        return EL.sample_alarms(cal_arr, y1, y2, theta, tick0)[0]
+
     def statistics(self, chunk: E.Chunk, thresholds: dict | None) -> E.ChunkStats:
         n, k = chunk.y1.shape
         tick0 = int(round(chunk.t[0] / P.TS))
         hp, ht, hn = T.half_means(chunk.y1), T.half_means(chunk.theta), T.half_means(chunk.y2)
         n_env = int(round(E.WINDOW_S / E.TS)) // E.ENV_STEP * 3
-        grid_alarms = np.stack([EL.half_alarms(self.cal_array(h, h), hp, ht, hn, tick0)[:, :2] for h in H_GRID])
+        grid_alarms = np.stack([self.half_alarms(self.cal_array(h, h), hp, ht, hn, tick0)[:, :2] for h in H_GRID])
         grid_k = np.where(grid_alarms >= 0, grid_alarms - tick0, np.iinfo(np.int64).max)  # [G, n, 2] sample index
         h = np.asarray(H_GRID)
         pre = np.zeros((n, 2))
@@ -91,8 +100,8 @@ class LdaMethod:
             env[:, j, :] = np.where(has[:, None], np.max(np.where(crossed, h[:, None, None], 0.0), axis=0), 0.0)
         first = np.full((n, 2), -1, dtype=np.int64)
         if thresholds is not None:
-            al, _ = EL.sample_alarms(self.cal_array(snap(thresholds["valve"]), snap(thresholds["pressure"])),
-                                     chunk.y1, chunk.y2, chunk.theta, tick0)  # fmt: skip
+            al = self.sample_alarms(self.cal_array(snap(thresholds["valve"]), snap(thresholds["pressure"])),
+                                    chunk.y1, chunk.y2, chunk.theta, tick0)  # fmt: skip
             first = np.where(al[:, :2] >= 0, al[:, :2] - tick0, -1)
         return E.ChunkStats(pre, win, env, first)
 
