@@ -7,6 +7,10 @@
 - ``bus_kind``: the interfaces the same suite runs on: virtual (one process), remote (through the hub),
   socketcan on vcan0 (skipped with the reason where the kernel has no SocketCAN or vcan0 is down).
 
+- ``monitor_core``: the monitor cores a bus test runs for (``python``, ``c``); the C one needs the C port's host
+  library, built once per session from firmware_c/ (``c_library``; skipped with a reason naming gcc and make where
+  they are missing).
+
 Helpers that are not fixtures (unique_channel, drain, BusKind, ...) are in tests/buses.py.
 """
 
@@ -100,3 +104,25 @@ def bus_kind(request):
             pytest.skip(f"socketcan/vcan0 not available: {reason}")
         cfg = {"interface": "socketcan", "channel": "vcan0"}
         yield BusKind(kind, cfg, cfg, ["-i", "socketcan", "-c", "vcan0"])
+
+
+@pytest.fixture(scope="session")
+def c_library():
+    """The C port's host library (firmware_c/build/host/libidm.so), built from source once per session."""
+    from .cport import cbind
+
+    missing = cbind.missing_tools()
+    if missing:
+        pytest.skip(f"the C port needs {', '.join(missing)} (Debian packages gcc, make)")
+    cbind.build()
+    from idlemon.firmware.host import c_monitor
+
+    return c_monitor.library()
+
+
+@pytest.fixture(params=("python", "c"))
+def monitor_core(request):
+    """A monitor core's name for MonitorEcu(core=...) / `idlemon monitor --core`; the C library built first."""
+    if request.param == "c":
+        request.getfixturevalue("c_library")
+    return request.param

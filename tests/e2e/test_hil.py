@@ -2,7 +2,9 @@
 
 The same tests run on `virtual` (one process), through a python-can-remote hub on 127.0.0.1 (the monitor and the
 tester as separate `idlemon` processes), and on socketcan vcan0 where it exists (skipped here with the reason).
-Faults come from the scenario or are injected through the harness frame.
+Faults come from the scenario or are injected through the harness frame. The DTC life cycle test runs for both
+monitor cores (the Python core and the C port: `idlemon monitor --core c` on the hub); the C core's silence
+(U0100 through the watchdog's ticks) is in test_cores_on_bus.py.
 """
 
 from __future__ import annotations
@@ -44,9 +46,9 @@ def _obd(client, action):
 class InProcessMonitor:
     """The monitor ECU in this process (virtual, or any bus this process can open)."""
 
-    def __init__(self, kind, nvm):
+    def __init__(self, kind, nvm, core):
         self.bus = kind.open_rx()
-        self.mon = MonitorEcu(self.bus, nvm_path=nvm, clock="sim").start()
+        self.mon = MonitorEcu(self.bus, nvm_path=nvm, clock="sim", core=core).start()
 
     def wait_for(self, n_sensor, timeout=30.0):
         assert self.mon.wait_received(n_sensor, timeout)
@@ -60,11 +62,12 @@ class InProcessMonitor:
 class ProcessMonitor:
     """`idlemon monitor` in its own process on the hub (or vcan0)."""
 
-    def __init__(self, kind, nvm):
+    def __init__(self, kind, nvm, core):
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "idlemon.tools.cli", "monitor", *kind.cli_args, "--clock", "sim", "--nvm",
-             str(nvm), "--report-every", "0"],
+             str(nvm), "--report-every", "0", "--core", core],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+        self.core = core
         deadline = time.monotonic() + 60.0
         seen = []
         while not seen or "Ctrl-C stops" not in seen[-1]:
@@ -80,12 +83,14 @@ class ProcessMonitor:
         out, err = self.proc.communicate(timeout=30)
         assert self.proc.returncode == 0, err
         self.status = json.loads(out.strip().splitlines()[-1])
+        assert self.status["core"] == self.core
 
 
 @pytest.fixture
-def monitor(bus_kind, tmp_path):
+def monitor(bus_kind, tmp_path, monitor_core):
     nvm = tmp_path / "dtc.bin"
-    m = ProcessMonitor(bus_kind, nvm) if bus_kind.cli_args else InProcessMonitor(bus_kind, nvm)
+    kind = ProcessMonitor if bus_kind.cli_args else InProcessMonitor
+    m = kind(bus_kind, nvm, monitor_core)
     try:
         yield m
     finally:

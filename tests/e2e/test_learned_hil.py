@@ -1,7 +1,8 @@
 """End-to-end on the virtual bus: a harness-forced valve fault that persists into the next operation cycle
 (the simulator ECU builds each new cycle's plant with it from t = 0) is confirmed as P0507 with the MIL on in
 cycle 2, thanks to the learned values; also across a monitor restart with --nvm (the FILE.learn image), in
-this process and as `idlemon monitor` processes on a python-can-remote hub.
+this process (for both monitor cores) and as `idlemon monitor` processes on a python-can-remote hub, the Python
+core's process restarted as the C core's (`--core c`), which reads the images the Python core wrote.
 
 The harness frame is sent while the ECU is paused (``max_slots``, then ``run`` again): no race with the
 fast-forwarded ECU.
@@ -80,13 +81,13 @@ def test_persistent_valve_fault_confirms_in_cycle_two():
     assert any(t.startswith("learned values kept") for t in events)
 
 
-def test_restart_between_cycles_with_nvm_still_confirms(tmp_path):
+def test_restart_between_cycles_with_nvm_still_confirms(tmp_path, monitor_core):
     ch = unique_channel("learn")
     nvm = tmp_path / "dtc.bin"
     learn = tmp_path / "dtc.bin.learn"
     mon_bus = _bus(ch)
     try:
-        mon = MonitorEcu(mon_bus, clock="sim", serve_obd=False, nvm_path=nvm).start()
+        mon = MonitorEcu(mon_bus, clock="sim", serve_obd=False, nvm_path=nvm, core=monitor_core).start()
         try:
             _cycle_one_with_harness_fault(ch, [HEALTHY], mon)
             assert mon.status()["dtcs"]["P0507"] & dtc.PENDING
@@ -103,7 +104,8 @@ def test_restart_between_cycles_with_nvm_still_confirms(tmp_path):
             (tmp_path / name).mkdir()
             (tmp_path / name / "dtc.bin").write_bytes(nvm.read_bytes())
             (tmp_path / name / "dtc.bin.learn").write_bytes(image)
-            mon2 = MonitorEcu(mon_bus, clock="sim", serve_obd=False, nvm_path=tmp_path / name / "dtc.bin").start()
+            mon2 = MonitorEcu(mon_bus, clock="sim", serve_obd=False, nvm_path=tmp_path / name / "dtc.bin",
+                              core=monitor_core).start()  # fmt: skip
             ecu_bus = _bus(ch)
             try:
                 ecu = SimulatorEcu(ecu_bus, [faulty], realtime=False, off_time_s=0.5, first_cycle=2)
@@ -129,10 +131,10 @@ def test_restart_between_cycles_with_nvm_still_confirms(tmp_path):
 class _MonitorProcess:
     """`idlemon monitor --nvm FILE` in its own process, on the hub; polled through OBD (frames received)."""
 
-    def __init__(self, hub, nvm):
+    def __init__(self, hub, nvm, core="python"):
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "idlemon.tools.cli", "monitor", "-i", "remote", "-c", hub.url, "--clock", "sim",
-             "--nvm", str(nvm), "--report-every", "0"],
+             "--nvm", str(nvm), "--report-every", "0", "--core", core],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
         self.stderr = []
         deadline = time.monotonic() + 60.0
@@ -159,7 +161,7 @@ class _MonitorProcess:
         return json.loads(out.strip().splitlines()[-1])
 
 
-def test_monitor_process_restarted_with_nvm_confirms_in_cycle_two(hub, tmp_path):
+def test_monitor_process_restarted_with_nvm_confirms_in_cycle_two(hub, tmp_path, c_library):
     nvm = tmp_path / "dtc.bin"
     tester_bus = _bus(hub.channel)
     notifier = can.Notifier(tester_bus, [], timeout=0.05)
@@ -173,7 +175,8 @@ def test_monitor_process_restarted_with_nvm_confirms_in_cycle_two(hub, tmp_path)
         finally:
             statuses.append(mon.close())
         assert learned_image.from_image((tmp_path / "dtc.bin.learn").read_bytes())[1] == learned_image.IMG_OK
-        mon = _MonitorProcess(hub, nvm)  # restarted: the DTC image and the learned values are read back
+        # restarted as the C core: the DTC image and the learned values the Python core wrote are read back
+        mon = _MonitorProcess(hub, nvm, core="c")
         try:
             assert any("learned values loaded" in line for line in mon.stderr), mon.stderr
             faulty = S.from_args(seed=3, cold=0.0, duration=20.0, valve_fault_at=0.0).table[0]
@@ -193,5 +196,6 @@ def test_monitor_process_restarted_with_nvm_confirms_in_cycle_two(hub, tmp_path)
         tester_bus.shutdown()
     first, second = statuses
     assert first["dtcs"]["P0507"] & dtc.PENDING and not first["dtcs"]["P0507"] & dtc.CONFIRMED
+    assert (first["core"], second["core"]) == ("python", "c")
     assert second["dtcs"]["P0507"] & dtc.CONFIRMED and second["mil"]
     assert [c["code"] for c in confirmed["dtcs"]] == ["P0507"] and confirmed["mil"] is True
