@@ -88,14 +88,15 @@ void idm_mfdi_eval_runs(const idm_mfdi_cal_t *cal, const float *y1, const float 
                     }
                 } else {
                     const int64_t q = kk - ok;
+                    const int64_t m = q / env_step;
                     if ((kk < (ok + win_k)) && (sd > win[o])) {
                         win[o] = sd;
                     }
                     if (sd > run_max[j]) {
                         run_max[j] = sd;
                     }
-                    if (((q % env_step) == 0) && ((q / env_step) < (int64_t)n_env)) {
-                        env[(o * n_env) + (uint32_t)(q / env_step)] = run_max[j];
+                    if (((q % env_step) == 0) && (m < (int64_t)n_env)) {
+                        env[(o * n_env) + (uint32_t)m] = run_max[j];
                     }
                 }
             }
@@ -109,9 +110,9 @@ void idm_mfdi_eval_runs(const idm_mfdi_cal_t *cal, const float *y1, const float 
 
 static void lda_alarms(const idm_lda_istate_t *si, int32_t shift, int64_t *out)
 {
-    out[0] = (si->alarm_v >= 0) ? (int64_t)si->alarm_v - shift : -1;
-    out[1] = (si->alarm_p >= 0) ? (int64_t)si->alarm_p - shift : -1;
-    out[2] = (si->detect >= 0) ? (int64_t)si->detect - shift : -1;
+    out[0] = (si->alarm_v >= 0) ? ((int64_t)si->alarm_v - shift) : -1;
+    out[1] = (si->alarm_p >= 0) ? ((int64_t)si->alarm_p - shift) : -1;
+    out[2] = (si->detect >= 0) ? ((int64_t)si->detect - shift) : -1;
 }
 
 void idm_lda_eval_runs(const idm_lda_cal_t *cal, const idm_ic_cal_t *ical, const float *y1, const float *y2,
