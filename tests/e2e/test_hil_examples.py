@@ -1,6 +1,7 @@
-"""The example HIL suite (examples/hil) passes as a user runs it through a hub: `pytest examples/hil --can-hub`,
-in a process of its own, the kit's plugin loaded from its entry point. (`make test` collects the suite itself too,
-testpaths in pyproject.toml: that is its run on the in-process virtual bus.)"""
+"""The example HIL suite (examples/hil) passes as a user runs it through a hub, on the C port's monitor: `pytest
+examples/hil --can-hub --hil-core c`, in a process of its own, the kit's plugin loaded from its entry point.
+(`make test` collects the suite itself too, testpaths in pyproject.toml: that is its run on the in-process
+virtual bus, on the Python core.)"""
 
 from __future__ import annotations
 
@@ -17,8 +18,9 @@ N_TESTS = len(re.findall(r"^def test_", "".join(p.read_text() for p in EXAMPLES.
 
 
 @pytest.mark.bus
-def test_example_suite_passes_through_a_hub():
-    proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(EXAMPLES), "--can-hub"],
-                          cwd=ROOT, capture_output=True, text=True, timeout=300)  # fmt: skip
+def test_example_suite_passes_through_a_hub_on_the_c_core(c_library):
+    proc = subprocess.run([sys.executable, "-m", "pytest", "-p", "no:cacheprovider", str(EXAMPLES), "--can-hub",
+                           "--hil-core", "c"], cwd=ROOT, capture_output=True, text=True, timeout=300)  # fmt: skip
     assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-2000:]
     assert N_TESTS >= 5 and f"{N_TESTS} passed" in proc.stdout, proc.stdout[-2000:]
+    assert "ECU under test the monitor ECU (c core)" in proc.stdout, proc.stdout[:2000]

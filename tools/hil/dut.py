@@ -1,6 +1,6 @@
 """The device under test: the project's monitor ECU started by the kit, or an ECU already on the bus.
 
-``MonitorDut`` runs ``idlemon.firmware.monitor.MonitorEcu`` (the Python core) in this process on its own bus
+``MonitorDut`` runs ``idlemon.firmware.monitor.MonitorEcu`` (the Python core, or the C port's) in this process on its own bus
 handle, with its DTC memory image in the test's temporary directory; ``power_cycle`` stops it (the memory is
 persisted), drops its bus handle (frames sent while it is off are never seen) and starts it again from the image.
 ``ExternalDut`` stands for the user's own ECU: the kit starts nothing, and ``power_cycle`` calls the function the
@@ -20,11 +20,12 @@ from pathlib import Path
 class MonitorDut:
     """The project's monitor ECU as the device under test (see the module doc)."""
 
-    def __init__(self, bench, nvm_path: str | Path, *, clock: str = "sim"):
+    def __init__(self, bench, nvm_path: str | Path, *, clock: str = "sim", core: str = "python"):
         self.bench = bench
         self.nvm_path = Path(nvm_path)
         self.clock = clock
-        self.name = f"idlemon monitor ECU (Python core, in this process, clock {clock})"
+        self.core = core
+        self.name = f"idlemon monitor ECU ({'C' if core == 'c' else 'Python'} core, in this process, clock {clock})"
         self.bus = None
         self.ecu = None
         self.power_cycles = 0
@@ -35,7 +36,7 @@ class MonitorDut:
 
         self.bus = self.bench.open()
         try:
-            self.ecu = MonitorEcu(self.bus, nvm_path=self.nvm_path, clock=self.clock).start()
+            self.ecu = MonitorEcu(self.bus, nvm_path=self.nvm_path, clock=self.clock, core=self.core).start()
         except BaseException:
             self.bus.shutdown()
             raise

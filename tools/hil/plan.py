@@ -240,7 +240,7 @@ def _word(on) -> str:
 @contextmanager
 def open_hil(bus=None, *, rows=None, speed: float | None = None, dut: str = "monitor", nvm_path=None,
              power_cycle=None, timeout: float = 2.0, off_time_s: float = 0.5, truth: bool = True,
-             dut_cmd: str | None = None, protocol: str = "j1979") -> Iterator[Hil]:  # fmt: skip
+             dut_cmd: str | None = None, protocol: str = "j1979", core: str = "python") -> Iterator[Hil]:  # fmt: skip
     """The whole bench for one test, closed (every handle, thread and the ECU under test) on exit.
 
     Args:
@@ -249,6 +249,7 @@ def open_hil(bus=None, *, rows=None, speed: float | None = None, dut: str = "mon
         speed: None = fast, else paced at that factor of real time.
         dut: "monitor" (the project's monitor ECU in this process) or "none" (an ECU already on the bus).
         dut_cmd: instead, an ECU program to start per test (``ProcessDut``: ``{bus}`` and ``{nvm}`` replaced).
+        core: for dut="monitor", the monitor's core ("python" or "c": the C port).
         nvm_path: the ECU under test's memory image (default: a temporary directory's).
         power_cycle: for dut="none", the function that power-cycles that ECU.
         timeout: seconds the tester waits for each answer.
@@ -272,7 +273,7 @@ def open_hil(bus=None, *, rows=None, speed: float | None = None, dut: str = "mon
         elif dut == "none":
             the_dut = ExternalDut(power_cycle)
         else:
-            the_dut = MonitorDut(cfg, nvm_path, clock="bus" if speed == 1.0 else "sim")
+            the_dut = MonitorDut(cfg, nvm_path, clock="bus" if speed == 1.0 else "sim", core=core)
         stack.callback(the_dut.close)
         nodes = Nodes(cfg)
         stack.callback(nodes.close)

@@ -9,6 +9,7 @@ Options (python-can's bus arguments, pytest style)::
     --hil-speed S          fast (default: simulated time as fast as the bus goes), real, or a factor (paced x S)
     --hil-dut WHICH        monitor (default: the project's monitor ECU, started per test) or none (your ECU)
     --hil-dut-cmd CMD      the ECU under test is this program, started per test (e.g. a PC build of your ECU)
+    --hil-core CORE        with --hil-dut monitor: the monitor's core, python (default) or c (the C port)
     --hil-protocol P       the tester's protocol: j1979 (OBD-II, default) or uds (OBD on UDS, SAE J1979-2)
     --hil-timeout S        seconds the tester waits for each answer (default 2)
 
@@ -40,6 +41,9 @@ def pytest_addoption(parser):
     g.addoption("--hil-dut-cmd", default=None, metavar="CMD",
                 help="the ECU under test is this program, started per test ({bus}: the bus as idlemon arguments, "
                      "{nvm}: a file in the test's directory), e.g. 'idlemon monitor {bus} --clock sim --nvm {nvm}'")
+    g.addoption("--hil-core", default="python", choices=("python", "c"),
+                help="with --hil-dut monitor: the monitor's core, python (default) or c (the C port, built by "
+                     "`make cport`)")  # fmt: skip
     g.addoption("--hil-protocol", default="j1979", choices=("j1979", "uds"),
                 help="the tester's protocol: j1979 (OBD-II, default) or uds (OBD on UDS, SAE J1979-2)")
     g.addoption("--hil-timeout", type=float, default=2.0, metavar="S",
@@ -53,6 +57,20 @@ def pytest_configure(config):
         "the idlemon simulator ECU's scenario for this test",
     )
     _check_options(config.option)  # a bad option stops the run at once (exit 4), before any test
+
+
+def pytest_report_header(config):
+    """One header line: what the kit runs as the ECU under test."""
+    o = config.option
+    if getattr(o, "hil_speed", None) is None:
+        return None
+    if o.hil_dut_cmd is not None:
+        dut = f"the program {o.hil_dut_cmd!r}"
+    elif o.hil_dut == "none":
+        dut = "the ECU on the bus"
+    else:
+        dut = f"the monitor ECU ({o.hil_core} core)"
+    return f"idlemon HIL kit: ECU under test {dut}, tester {o.hil_protocol}"
 
 
 def _check_options(o) -> None:
@@ -98,7 +116,7 @@ def hil_options(pytestconfig) -> dict:
     o = pytestconfig.option
     return {"interface": o.can_interface, "channel": o.can_channel, "bitrate": o.can_bitrate, "hub": o.can_hub,
             "speed": _speed(o.hil_speed), "dut": o.hil_dut, "dut_cmd": o.hil_dut_cmd,
-            "protocol": o.hil_protocol,
+            "protocol": o.hil_protocol, "core": o.hil_core,
             "timeout": o.hil_timeout}  # fmt: skip
 
 
@@ -180,7 +198,7 @@ def hil(request, hil_bus, hil_options, hil_power_cycle, tmp_path):
     o = hil_options
     with open_hil(hil_bus, rows=rows, speed=o["speed"], dut=o["dut"], nvm_path=tmp_path / "dtc.bin",
                   power_cycle=hil_power_cycle, timeout=o["timeout"], off_time_s=off_time_s, truth=truth,
-                  dut_cmd=o["dut_cmd"], protocol=o["protocol"]) as h:  # fmt: skip
+                  dut_cmd=o["dut_cmd"], protocol=o["protocol"], core=o["core"]) as h:  # fmt: skip
         yield h
 
 
