@@ -339,3 +339,26 @@ def monitor_drive(w: Writer | None = None, seconds: float = 60.0, t0: int = 2**3
             w.mon_dump()
     w.mon_dump()
     return w
+
+
+def main(argv=None) -> int:
+    """Write the vector file and the results the Python core gives for it into a directory: for a run of
+    target/vecrun.c on your own target (its results.bin must equal expected.bin byte for byte)."""
+    import argparse
+    from pathlib import Path
+
+    p = argparse.ArgumentParser(description=main.__doc__)
+    p.add_argument("--out", required=True, metavar="DIR", help="directory for vectors.bin and expected.bin")
+    p.add_argument("--seed", type=int, default=0, help="the drive's seed (default 0, the tests' file)")
+    args = p.parse_args(argv)
+    d = Path(args.out)
+    d.mkdir(parents=True, exist_ok=True)
+    w = drive(seed=args.seed)
+    (d / "vectors.bin").write_bytes(bytes(w.inp))
+    (d / "expected.bin").write_bytes(bytes(w.out))
+    print(f"{d / 'vectors.bin'}: {len(w.inp)} bytes; {d / 'expected.bin'}: {len(w.out)} bytes")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,38 @@
+"""The integration guide's C example (docs/porting.md, "The API") compiles with the project's warning flags and
+fills the monitor's calibration with the values the host's binding takes from the calibration table."""
+
+from __future__ import annotations
+
+import ctypes as C
+import re
+import subprocess
+
+import numpy as np
+from idlemon.firmware.core import monitor as M
+from idlemon.firmware.host import c_core, lda_cal
+
+from .cbind import CDIR, ROOT
+
+FLAGS = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wshadow", "-Werror", "-ffp-contract=off"]
+
+
+def test_guide_example_compiles_and_its_calibration_is_the_tables(clib, tmp_path):
+    text = (ROOT / "docs" / "porting.md").read_text()
+    code = re.search(r"```c\n(#include \"cal_default.h\".*?)```", text, re.S).group(1)
+    src = tmp_path / "guide.c"
+    src.write_text(code + "\nconst idm_mon_cal_t *guide_cal(void);\nconst idm_mon_cal_t *guide_cal(void) "
+                   "{ return &cal; }\n")  # fmt: skip
+    lib = tmp_path / "libguide.so"
+    host = CDIR / "build" / "host"
+    r = subprocess.run(["gcc", *FLAGS, "-O2", "-fPIC", "-shared", f"-I{CDIR}", "-o", str(lib), str(src),
+                        f"-L{host}", "-lidm", f"-Wl,-rpath,{host}"], capture_output=True, text=True)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    fn = C.CDLL(str(lib)).guide_cal
+    fn.restype = C.POINTER(c_core.Cal)
+    got = fn().contents
+    want = c_core.make_cal(clib.dll, M.MonitorCore(lda_cal.load_array(dtype=np.float32), dtype=np.float32))
+    for name in c_core.DEFAULT_CALS:  # the same generated block calibrations (the library is loaded once)
+        assert getattr(got, name) == getattr(want, name), name
+    for name, _ in c_core.Cal._fields_[len(c_core.DEFAULT_CALS):]:
+        a, b = getattr(got, name), getattr(want, name)
+        assert (list(a) if hasattr(a, "__len__") else a) == (list(b) if hasattr(b, "__len__") else b), name
