@@ -25,10 +25,9 @@ import ctypes as C
 import numpy as np
 from idlemon.firmware.core import dtc
 from idlemon.firmware.core import monitor as M
+from idlemon.firmware.core.errors import ConfigError
 from idlemon.firmware.core.monitor import OutView
 from idlemon.firmware.host import c_core, lda_cal
-
-from idlemon.firmware.core.errors import ConfigError
 
 P = C.c_void_p
 u8p = C.POINTER(C.c_uint8)
@@ -200,4 +199,3 @@ class CMonitorCore:
     def live_arrays(self) -> tuple[np.ndarray, np.ndarray]:
         """The C live values (float32, int32) every call writes: what the C OBD handler reads."""
         return self.lf, self.li
-

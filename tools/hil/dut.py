@@ -1,8 +1,9 @@
 """The device under test: the project's monitor ECU started by the kit, or an ECU already on the bus.
 
-``MonitorDut`` runs ``idlemon.firmware.monitor.MonitorEcu`` (the Python core, or the C port's) in this process on its own bus
-handle, with its DTC memory image in the test's temporary directory; ``power_cycle`` stops it (the memory is
-persisted), drops its bus handle (frames sent while it is off are never seen) and starts it again from the image.
+``MonitorDut`` runs ``idlemon.firmware.monitor.MonitorEcu`` (the Python core, or the C port's) in this process on
+its own bus handle, with its DTC memory image in the test's temporary directory; ``power_cycle`` stops it (the
+memory is persisted), drops its bus handle (frames sent while it is off are never seen) and starts it again from
+the image.
 ``ExternalDut`` stands for the user's own ECU: the kit starts nothing, and ``power_cycle`` calls the function the
 user gave (the ``hil_power_cycle`` fixture: a relay, a lab supply, a debugger reset ...). ``ProcessDut`` starts an
 ECU program per test (a PC build of the user's ECU software, ``idlemon monitor``) and power-cycles it by restarting.
