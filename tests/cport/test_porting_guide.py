@@ -33,6 +33,6 @@ def test_guide_example_compiles_and_its_calibration_is_the_tables(clib, tmp_path
     want = c_core.make_cal(clib.dll, M.MonitorCore(lda_cal.load_array(dtype=np.float32), dtype=np.float32))
     for name in c_core.DEFAULT_CALS:  # the same generated block calibrations (the library is loaded once)
         assert getattr(got, name) == getattr(want, name), name
-    for name, _ in c_core.Cal._fields_[len(c_core.DEFAULT_CALS):]:
+    for name, _ in c_core.Cal._fields_[len(c_core.DEFAULT_CALS) :]:
         a, b = getattr(got, name), getattr(want, name)
         assert (list(a) if hasattr(a, "__len__") else a) == (list(b) if hasattr(b, "__len__") else b), name

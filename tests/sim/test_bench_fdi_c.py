@@ -22,7 +22,7 @@ def test_core_c_figures_are_the_python_float32_ones(c_library, capsys):
     assert (doc["core"], doc["dtype"]) == ("c", "float32") and "estimator" in doc["skipped"]
     assert sorted(doc["methods"]) == ["lda", "model"]
     sc = S.validation_test_set(seed=0, n_runs=2 * max(N_VAL, N_TEST))
-    val, test = sc.table[:N_VAL], sc.table[N_VAL:N_VAL + N_TEST]
+    val, test = sc.table[:N_VAL], sc.table[N_VAL : N_VAL + N_TEST]
     for name in ("model", "lda"):
         ref = B.evaluate(B._method(name, np.float32), val, test, N_FIT, 200, progress=False)
         got = doc["methods"][name]
