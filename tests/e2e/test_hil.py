@@ -2,9 +2,9 @@
 
 The same tests run on `virtual` (one process), through a python-can-remote hub on 127.0.0.1 (the monitor and the
 tester as separate `idlemon` processes), and on socketcan vcan0 where it exists (skipped here with the reason).
-Faults come from the scenario or are injected through the harness frame. The DTC life cycle test runs for both
-monitor cores (the Python core and the C port: `idlemon monitor --core c` on the hub); the C core's silence
-(U0100 through the watchdog's ticks) is in test_cores_on_bus.py.
+Faults come from the scenario or are injected through the harness frame. The DTC life cycle test runs on the C
+port's monitor too (virtual bus; its process on a hub and its silence through the watchdog are in
+test_learned_hil.py and test_cores_on_bus.py).
 """
 
 from __future__ import annotations
@@ -23,6 +23,8 @@ from idlemon.simbench import scenarios as S
 from idlemon.simbench.ecu import SimulatorEcu, send_harness
 from idlemon.tools.commands import obd as cmd_obd
 from idlemon.tools.tester.obd_client import ObdClient
+
+from ..buses import BusKind, unique_channel
 
 pytestmark = pytest.mark.usefixtures("no_bus_leaks")
 
@@ -87,10 +89,10 @@ class ProcessMonitor:
 
 
 @pytest.fixture
-def monitor(bus_kind, tmp_path, monitor_core):
+def monitor(bus_kind, tmp_path):
     nvm = tmp_path / "dtc.bin"
     kind = ProcessMonitor if bus_kind.cli_args else InProcessMonitor
-    m = kind(bus_kind, nvm, monitor_core)
+    m = kind(bus_kind, nvm, "python")
     try:
         yield m
     finally:
@@ -98,6 +100,23 @@ def monitor(bus_kind, tmp_path, monitor_core):
 
 
 def test_two_operation_cycles_confirm_p0106_p0507_with_mil(bus_kind, monitor):
+    _two_cycles_clear(bus_kind, monitor)
+
+
+def test_two_operation_cycles_on_the_c_core(c_library, tmp_path):
+    """The same on the C port's monitor, on the virtual bus (`idlemon monitor --core c` in its own process on a
+    hub: test_learned_hil.py)."""
+    ch = unique_channel("v")
+    kind = BusKind("virtual", {"interface": "virtual", "channel": ch}, {"interface": "virtual", "channel": ch}, [])
+    m = InProcessMonitor(kind, tmp_path / "dtc.bin", "c")
+    try:
+        _two_cycles_clear(kind, m)
+        assert m.mon.status()["core"] == "c"
+    finally:
+        m.close()
+
+
+def _two_cycles_clear(bus_kind, monitor):
     ecu_bus = bus_kind.open_ecu()
     tester_bus = bus_kind.open_rx()
     notifier = can.Notifier(tester_bus, [], timeout=0.05)
