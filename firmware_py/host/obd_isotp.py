@@ -37,7 +37,8 @@ tester's flow control) abandons that answer (counted in ``abandoned``): at most 
 ``state_fn`` returns the current ``DtcState`` (the host may replace the object, e.g. after loading the NVM
 image); ``live_fn`` returns the live arrays ``(lf, li)`` the monitor step writes (``core/live.py``), or an
 ``obd_service.Live``, which the server copies into its own live arrays (``obd_service.fill_live``).
-Counters: ``requests``, ``answers``, ``silent``,
+``handle_fn(request, functional) -> (answer, changed)``, when given, answers instead of the Python dispatcher (the
+C core's handler on its own memory: firmware_py/host/c_monitor.py). Counters: ``requests``, ``answers``, ``silent``,
 ``errors`` (ISO-TP faults reported by can-isotp, kept in ``last_error``; never raised), ``ignored`` (frames that
 ISO 15765-2's receive rules say to ignore, by reason, never passed to can-isotp).
 """
