@@ -80,18 +80,18 @@ class CMonitorCore:
         self._ref = ref = M.MonitorCore(shipped, dtype=np.float32)
         self.sup_cal, self.m_cal, self.l_cal = ref.sup_cal, ref.m_cal, ref.l_cal
         self.dtc_cal = ref.dtc_cal
-        self._init, self._step, self._tick = dll.idm_mon_init, dll.idm_mon_step, dll.idm_mon_tick
+        self._step, self._tick = dll.idm_mon_step, dll.idm_mon_tick
         self._poll, self._uds = dll.idm_mon_poll_clear, dll.idm_uds_handle
         self._to_img, self._from_img = dll.idm_dtc_to_image, dll.idm_dtc_from_image
-        self._init.restype, self._init.argtypes = None, [P, P]
         self._step.restype, self._step.argtypes = C.c_uint32, [P, P, C.c_uint32, C.c_uint32, u8p, C.c_uint32]
         self._tick.restype, self._tick.argtypes = C.c_uint32, [P, P, C.c_uint32]
         self._poll.restype, self._poll.argtypes = C.c_uint32, [P, P]
         self._uds.restype, self._uds.argtypes = C.c_uint32, _OBD_ARGS
         self._to_img.restype, self._to_img.argtypes = None, [P, P, u8p]
         self._from_img.restype, self._from_img.argtypes = C.c_int32, [P, u8p, C.c_uint32, P]
-        self.cal = c_core.make_cal(dll, ref)
-        self.st = c_core.State()
+        # the binding's monitor: its state and calibration, initialised (idm_mon_init)
+        self._mon = c_core.CMonitor(dll, ref)
+        self.cal, self.st = self._mon.cal, self._mon.st
         self._pst, self._pcal = C.byref(self.st), C.byref(self.cal)
         self._dtc_cal_c = C.cast(C.addressof(C.c_uint8.in_dll(dll, "idm_dtc_cal_default")), P)
         self._obd_cal_c = C.cast(C.addressof(C.c_uint8.in_dll(dll, "idm_obd_cal_default")), P)
@@ -101,7 +101,6 @@ class CMonitorCore:
         self._img = (C.c_uint8 * dtc.image_size(self.dtc_cal))()
         self._req = (C.c_uint8 * 4095)()
         self._ans = (C.c_uint8 * 4095)()
-        self._init(self._pst, self._pcal)
         st = self.st
         # the blocks' states by name: views of the C struct (int blocks as the signed 32-bit words)
         self.sup, self.ic = _view(st.sup, np.int32), _view(st.ic, np.int32)
