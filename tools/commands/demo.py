@@ -64,6 +64,11 @@ def run(args) -> int:
         counters = ecu.run()
         sent = counters.sent.get(F.SENSOR_ID, 0)
         mon.wait_received(sent, timeout=60.0)
+        # and the status frames after the last sensor frame (the last ignition off): the timeline ends the same
+        # way every run
+        deadline = time.monotonic() + 10.0
+        while mon.core.n_status < counters.sent.get(F.STATUS_ID, 0) and time.monotonic() < deadline:
+            time.sleep(0.005)
         wall = time.monotonic() - t0
         status = mon.status()
         print(f"{sent} sensor frames in {wall:.1f} s ({sent / wall:,.0f} frames/s, "
