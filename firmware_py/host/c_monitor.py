@@ -96,7 +96,12 @@ class CMonitorCore:
         self._dtc_cal_c = C.cast(C.addressof(C.c_uint8.in_dll(dll, "idm_dtc_cal_default")), P)
         self._obd_cal_c = C.cast(C.addressof(C.c_uint8.in_dll(dll, "idm_obd_cal_default")), P)
         self._pdtc = C.addressof(self.st.dtc)
-        self._plf, self._pli = C.addressof(self.st.lf), C.addressof(self.st.li)
+        # the live values the C handler reads: computed on request (idm_mon_live), before each OBD request
+        self._live = c_core.Live()
+        self._plf = C.addressof(self._live) + c_core.Live.lf.offset
+        self._pli = C.addressof(self._live) + c_core.Live.li.offset
+        self._live_fn = dll.idm_mon_live
+        self._live_fn.restype, self._live_fn.argtypes = None, [P] * 4
         self._buf = (C.c_uint8 * 8)()
         self._img = (C.c_uint8 * dtc.image_size(self.dtc_cal))()
         self._req = (C.c_uint8 * 4095)()
@@ -108,7 +113,7 @@ class CMonitorCore:
         self.l_sf, self.l_si = _view(st.l_sf, np.float32), _view(st.l_si, np.int32)
         self.learned = _view(st.learned, np.float32)
         self.lda_learned = _view(st.lda_learned, np.float32)
-        self.lf, self.li = _view(st.lf, np.float32), _view(st.li, np.int32)
+        self.lf, self.li = _view(self._live.lf, np.float32), _view(self._live.li, np.int32)
         self._mi = _view(st.mi, np.int32)
         self.out = np.zeros(M.NOUT, dtype=np.float64)
         self.view = OutView(self.out)
@@ -176,6 +181,7 @@ class CMonitorCore:
         if n > len(self._req):
             return None, False  # longer than ISO-TP carries on classic CAN: never from the stacks
         C.memmove(self._req, bytes(request), n)
+        self._refresh_live()
         gen = self.st.dtc[dtc.N_DTC * dtc.D_N + dtc.G_GEN]
         k = int(self._uds(self._req, n, bool(functional), self._pdtc, self._dtc_cal_c, self._plf, self._pli,
                           self._obd_cal_c, self._ans, len(self._ans)))  # fmt: skip
@@ -195,6 +201,10 @@ class CMonitorCore:
     mode06_saturated = property(lambda self: int(self._mi[M.MI_MODE06_SAT]))
     mode06_refused = property(lambda self: int(self._mi[M.MI_MODE06_REF]))
 
+    def _refresh_live(self) -> None:
+        self._live_fn(self._pst, self._pcal, self._plf, self._pli)
+
     def live_arrays(self) -> tuple[np.ndarray, np.ndarray]:
-        """The C live values (float32, int32) every call writes: what the C OBD handler reads."""
+        """The C live values (float32, int32) as of the last call (idm_mon_live): what the C OBD handler reads."""
+        self._refresh_live()
         return self.lf, self.li
