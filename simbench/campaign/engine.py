@@ -24,8 +24,9 @@ from idlemon.errors import ConfigError
 
 
 def _task(params: dict, chunk: int, n_runs: int):
-    """What a Dask worker runs: the serial kernel (one thread per chunk). Returns the chunk's columns and the CPU
-    seconds of the task's own thread (what the chunk cost without the engine around it)."""
+    """What a Dask worker runs: the kernel on its task thread alone (one numba thread, whatever the worker's
+    NUMBA_NUM_THREADS). Returns the chunk's columns and the CPU seconds of the task's own thread (what the chunk
+    cost without the engine around it)."""
     t = time.thread_time()
     cols = T.run_chunk(params, chunk, n_runs, parallel=False)
     return cols, time.thread_time() - t
@@ -41,12 +42,32 @@ def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def _warm(params: dict) -> float:
-    """Load the compiled kernels in a worker (a one-run chunk); returns the seconds it took."""
+def _warm(params: dict, parallel: bool = False) -> float:
+    """Load the compiled kernels in a worker (a two-run chunk of the kernel it will run: serial in a Dask
+    worker, threaded in-process); returns the seconds it took."""
     t = time.perf_counter()
     if params["kind"] != "seeds":
-        T.run_chunk({**params, "runs": 2, "chunk_runs": 2}, 0, 2 if params["kind"] == "false-alarm" else 1)
+        T.run_chunk({**params, "runs": 2, "chunk_runs": 2}, 0, 2 if params["kind"] == "false-alarm" else 1,
+                    parallel=parallel)  # fmt: skip
     return time.perf_counter() - t
+
+
+# Dask settings of a campaign's LocalCluster (and of this client). The defaults run periodic callbacks for the
+# dashboard and for memory management that a campaign does not use; on a machine whose every core runs a
+# worker, their CPU time comes out of a worker's. Measured idle, a LocalCluster of 2 workers for 10 s:
+# 0.63 CPU-s with the defaults, 0.10 with these (docs/campaigns.md).
+DASK_CONFIG = {
+    "distributed.worker.daemon": False,
+    "distributed.scheduler.allowed-failures": 5,
+    "distributed.logging.distributed": "error",
+    "distributed.worker.profile.enabled": False,  # the statistical profiler: a sample every 10 ms
+    "distributed.admin.system-monitor.interval": "5s",  # CPU/memory/network samples for the dashboard (0.5 s)
+    "distributed.admin.system-monitor.disk": False,
+    "distributed.admin.system-monitor.gil.enabled": False,  # GIL contention polled every 1 ms, with gilknocker
+    "distributed.admin.tick.interval": "1s",  # the event-loop watchdog of every server (20 ms)
+    "distributed.scheduler.work-stealing": False,  # equal chunks, queued on the scheduler: nothing to steal
+    "distributed.scheduler.active-memory-manager.start": False,  # each result is released once written
+}
 
 
 def _bar(total: int, initial: int, off: bool):
@@ -81,7 +102,7 @@ def _run_inprocess(params, store, pending, workers, bar, warm, on_chunk) -> dict
     import numba
 
     numba.set_num_threads(max(1, min(workers, numba.config.NUMBA_NUM_THREADS)))
-    t_warm = _warm(params) if warm else 0.0
+    t_warm = _warm(params, parallel=True) if warm else 0.0
     t0 = time.perf_counter()
     c0 = _cpu_s()
     task_cpu = 0.0
@@ -103,11 +124,7 @@ def _run_dask(params, store, pending, scheduler, workers, bar, warm, on_chunk) -
     from dask.distributed import Client, LocalCluster, as_completed
 
     cluster = None
-    # the workers' statistical profiler (a sample every 10 ms) and a 0.5 s system monitor are for the dashboard,
-    # which a campaign does not start: off, they cost the chunks nothing
-    with dask.config.set({"distributed.worker.daemon": False, "distributed.scheduler.allowed-failures": 5,
-                          "distributed.logging.distributed": "error", "distributed.worker.profile.enabled": False,
-                          "distributed.admin.system-monitor.interval": "5s"}):  # fmt: skip
+    with dask.config.set(DASK_CONFIG):
         if scheduler is None:
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                                    dashboard_address=None, memory_limit=0,

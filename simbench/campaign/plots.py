@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 from idlemon.simbench.campaign import report, stats, store, tasks
 
-COLORS = {"model": "tab:blue", "lda": "tab:orange"}
+COLORS = {"model": "tab:blue", "lda": "tab:orange", "estimator": "tab:green"}
 
 
 def _plt():
@@ -29,8 +29,8 @@ def write(outdir: str | Path, doc: dict) -> list[Path]:
     if kind == "false-alarm":
         st = store.Store(doc["out"])
         cols = st.read(tasks.plan(doc["params"]))
-        return _false_alarm(out, cols)
-    return _seeds(out, store.Store(doc["out"]).read(tasks.plan(doc["params"])))
+        return _false_alarm(out, cols, tasks.methods(doc["params"]))
+    return _seeds(out, store.Store(doc["out"]).read(tasks.plan(doc["params"])), tasks.methods(doc["params"]))
 
 
 def _sweep(out: Path, res: dict) -> list[Path]:
@@ -69,12 +69,12 @@ def _sweep(out: Path, res: dict) -> list[Path]:
     return paths
 
 
-def _false_alarm(out: Path, cols: dict) -> list[Path]:
+def _false_alarm(out: Path, cols: dict, methods) -> list[Path]:
     plt = _plt()
     n = cols["index"].size
     ns = np.unique(np.geomspace(10, n, 40).astype(int))
     fig, ax = plt.subplots(figsize=(7.5, 5))
-    for m in ("model", "lda"):
+    for m in methods:
         fa = np.zeros(n, dtype=bool)
         for f in tasks.FAULTS:
             fa |= cols[f"{m}_{f}_first"] >= 0
@@ -97,13 +97,13 @@ def _false_alarm(out: Path, cols: dict) -> list[Path]:
     return [p]
 
 
-def _seeds(out: Path, cols: dict) -> list[Path]:
+def _seeds(out: Path, cols: dict, methods) -> list[Path]:
     plt = _plt()
-    fig, axes = plt.subplots(1, 3, figsize=(12, 4))
+    fig, axes = plt.subplots(1, 3, figsize=(4 + 2.7 * len(methods), 4))
     test = cols["set"] == "test"
     for ax, key in zip(axes, ("detection", "false_alarm", "delay_median_s"), strict=True):
         labels, data = [], []
-        for m in ("model", "lda"):
+        for m in methods:
             for f in tasks.FAULTS:
                 sel = test & (cols["method"] == m) & (cols["fault"] == f)
                 data.append(cols[key][sel].astype(float))

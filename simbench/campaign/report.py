@@ -12,7 +12,7 @@ from idlemon.simbench.campaign import stats as ST
 from idlemon.simbench.campaign import tasks as T
 
 FAULTS = T.FAULTS
-METHOD_NAMES = {"model": "model-based", "lda": "data-driven"}
+METHOD_NAMES = {"model": "model-based", "lda": "data-driven", "estimator": "estimator"}
 DTC_CODES = {"valve": "P0507", "pressure": "P0106"}
 PENDING, CONFIRMED, WIR = 0x04, 0x08, 0x80
 DETECT_PROB = 99.0  # % detection that makes a fault size "detectable"
@@ -31,7 +31,7 @@ def false_alarm(cols: dict, params: dict) -> dict:
     per_hour = 3600.0 / monitored_s(params)
     out = {"runs": int(n), "engines": int(n // n_cycles), "cycles_per_engine": n_cycles,
            "monitored_hours": hours, "methods": {}}  # fmt: skip
-    for meth in K.METHODS:
+    for meth in T.methods(params):
         d = {}
         any_alarm = np.zeros(n, dtype=bool)
         for f in FAULTS:
@@ -52,9 +52,34 @@ def false_alarm(cols: dict, params: dict) -> dict:
                 "false_mil": ST.proportion(int(((st & WIR) != 0).any(axis=1).sum()), n_eng),
             }
         d["either_fault"] = {"per_run": ST.proportion(int(any_alarm.sum()), n)}
+        if meth == "estimator":  # what the estimates read in healthy runs at the end of each run
+            d["healthy_estimates"] = {f: _spread(cols[f"estimator_{f}_end"]) for f in FAULTS}
         out["methods"][meth] = d
     out["stalled_runs"] = int(np.isfinite(cols["stall_t"]).sum())
     return out
+
+
+def _spread(v: np.ndarray) -> dict:
+    """Median, 99th percentile and largest of |v| over the finite values."""
+    a = np.abs(v[np.isfinite(v)])
+    if not a.size:
+        return {"n": 0, "median_abs": math.nan, "p99_abs": math.nan, "max_abs": math.nan}
+    return {"n": int(a.size), "median_abs": float(np.median(a)), "p99_abs": float(np.percentile(a, 99)),
+            "max_abs": float(a.max())}  # fmt: skip
+
+
+def _magnitude(cols: dict, f: str, size: float) -> dict:
+    """The estimator's estimate of fault f 10 s after its onset against the true size: median absolute error
+    (the fault's unit and % of the size) and the 95th percentile of the relative error."""
+    v = cols[f"estimator_{f}_est10"]
+    v = v[np.isfinite(v)]
+    if not v.size:
+        return {"n": 0, "median": math.nan, "median_abs_error": math.nan, "median_rel_error_pct": math.nan,
+                "p95_rel_error_pct": math.nan}  # fmt: skip
+    err = np.abs(v - size)
+    return {"n": int(v.size), "median": float(np.median(v)), "median_abs_error": float(np.median(err)),
+            "median_rel_error_pct": float(100.0 * np.median(err) / abs(size)),
+            "p95_rel_error_pct": float(100.0 * np.percentile(err, 95) / abs(size))}  # fmt: skip
 
 
 def _rates(cols: dict, meth: str, f: str) -> tuple[dict, np.ndarray]:
@@ -86,13 +111,15 @@ def sweep(cols: dict, params: dict) -> dict:
               "methods": {}}  # fmt: skip
         f_col = cols["f_valve" if f == "valve" else "f_press"]
         t_col = cols["t_valve" if f == "valve" else "t_press"]
-        for meth in K.METHODS:
+        for meth in T.methods(params):
             pts = []
             for s in sizes:
                 sel = np.isfinite(t_col) & (f_col == s)
                 sub = {k: v[sel] for k, v in cols.items()}
                 r, _ = _rates(sub, meth, f)
                 r["size"] = s
+                if meth == "estimator":
+                    r["magnitude"] = _magnitude(sub, f, s)
                 pts.append(r)
             fd["methods"][meth] = {"points": pts, "min_detectable": _mdf(sizes, pts, "pct"),
                                    "min_detectable_certified": _mdf(sizes, pts, "lo_pct"),
@@ -126,7 +153,7 @@ def seeds(cols: dict, params: dict) -> dict:
     and fault; thresholds too."""
     out = {"populations": int(np.unique(cols["population"]).size),
            "runs_per_population": int(params["population_runs"]), "methods": {}}
-    for meth in K.METHODS:
+    for meth in T.methods(params):
         md = {}
         for f in FAULTS:
             fd = {}
@@ -169,20 +196,32 @@ def table(kind: str, res: dict) -> str:
                             f"{_b(dt['false_mil']):>22}")  # fmt: skip
         rows.append("pending/confirmed/MIL: per engine over its cycles (the DTC memory's two-trip logic); "
                     "MIL = confirmed for these DTCs")
+        he = res["methods"].get("estimator", {}).get("healthy_estimates")
+        if he:
+            rows.append("estimator's estimates at the end of the healthy runs, |estimate| median / p99 / max: valve "
+                        f"{he['valve']['median_abs']:.4f} / {he['valve']['p99_abs']:.4f} / {he['valve']['max_abs']:.4f}"
+                        f" %, MAP {he['pressure']['median_abs']:.4f} / {he['pressure']['p99_abs']:.4f} / "
+                        f"{he['pressure']['max_abs']:.4f} kPa")  # fmt: skip
         return "\n".join(rows)
     if kind == "sweep":
         rows = [f"fault-size sweep: {res['runs_per_point']} runs per point; detection within 5 s %"
-                " [exact 95 % bounds], median delay s, isolation %"]
+                " [exact 95 % bounds], median delay s, isolation %; estimator: median error of its estimate 10 s "
+                "after the onset, % of the size"]  # fmt: skip
         for f, fd in res["faults"].items():
             rows.append(f"{f} ({fd['unit']}; paper size {fd['paper_size']})")
-            rows.append(f"{'size':>8} " + " ".join(f"{METHOD_NAMES[m] + ' det':>26} {'delay':>6} {'iso':>6}"
-                                                   for m in fd["methods"]))  # fmt: skip
+            head = []
+            for m in fd["methods"]:
+                head.append(f"{METHOD_NAMES[m] + ' det':>26} {'delay':>6} {'iso':>6}" + (f" {'err%':>5}" if m ==
+                            "estimator" else ""))  # fmt: skip
+            rows.append(f"{'size':>8} " + " ".join(head))
             for i, s in enumerate(fd["sizes"]):
                 cells = []
-                for md in fd["methods"].values():
+                for m, md in fd["methods"].items():
                     p = md["points"][i]
-                    cells.append(f"{_b(p['detection'], 2):>26} {p['delay_s']['p50']:>6.2f} "
-                                 f"{p['isolation']['pct']:>6.1f}")  # fmt: skip
+                    c = f"{_b(p['detection'], 2):>26} {p['delay_s']['p50']:>6.2f} {p['isolation']['pct']:>6.1f}"
+                    if m == "estimator":
+                        c += f" {p['magnitude']['median_rel_error_pct']:>5.1f}"
+                    cells.append(c)
                 rows.append(f"{s:>8.4g} " + " ".join(cells))
             for m, md in fd["methods"].items():
                 rows.append(f"  minimum detectable ({DETECT_PROB:g} % detection at it and every larger size), "

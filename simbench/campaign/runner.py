@@ -14,8 +14,9 @@ from idlemon.errors import ConfigError
 KINDS = ("false-alarm", "sweep", "seeds")
 DEFAULT_RUNS = {"false-alarm": 10_000, "sweep": 400, "seeds": 10}
 DEFAULT_CHUNK = {"false-alarm": 500, "sweep": 200, "seeds": 100}
-TOML_KEYS = {"runs", "seed", "chunk_runs", "cycles", "valve_sizes", "pressure_sizes", "population_runs",
-             "h_model_valve", "h_model_pressure", "h_lda_valve", "h_lda_pressure"}  # fmt: skip
+METHODS = tasks.K.METHODS
+TOML_KEYS = {"runs", "seed", "chunk_runs", "cycles", "valve_sizes", "pressure_sizes", "population_runs", "methods",
+             *(f"h_{m}_{f}" for m in METHODS for f in ("valve", "pressure"))}  # fmt: skip
 
 
 def load_toml(path: str | Path) -> dict:
@@ -52,13 +53,25 @@ def _sizes(name: str, v, fault: str) -> list[float]:
     return sorted(out)
 
 
+def _methods(v) -> list[str]:
+    if isinstance(v, str):
+        v = [x.strip() for x in v.split(",") if x.strip()]
+    if not isinstance(v, list | tuple) or not v or not all(isinstance(m, str) for m in v):
+        raise ConfigError("methods", f"must be a non-empty list of {', '.join(METHODS)}, got {v!r}")
+    bad = [m for m in v if m not in METHODS]
+    if bad:
+        raise ConfigError("methods", f"unknown method {bad[0]!r}; known: {', '.join(METHODS)}")
+    return [m for m in METHODS if m in v]  # the kernel's order, each once
+
+
 def make_params(kind: str, opts: dict) -> dict:
     """The campaign's parameters (the manifest's "params"), validated; opts: flag/TOML values (None = default)."""
     if kind not in KINDS:
         raise ConfigError("kind", f"unknown campaign {kind!r}; known: {', '.join(KINDS)}")
     g = lambda k, d: d if opts.get(k) is None else opts[k]  # noqa: E731
     p = {"kind": kind, "runs": _int("runs", g("runs", DEFAULT_RUNS[kind]), 1), "seed": _int("seed", g("seed", 0), 0),
-         "chunk_runs": _int("chunk_runs", g("chunk_runs", DEFAULT_CHUNK[kind]), 1)}  # fmt: skip
+         "chunk_runs": _int("chunk_runs", g("chunk_runs", DEFAULT_CHUNK[kind]), 1),
+         "methods": _methods(g("methods", list(METHODS)))}  # fmt: skip
     if kind == "false-alarm":
         p["cycles"] = _int("cycles", g("cycles", 2), 1)
         if p["chunk_runs"] % p["cycles"]:
@@ -73,7 +86,7 @@ def make_params(kind: str, opts: dict) -> dict:
             raise ConfigError("population-runs", "must be even (validation and test halves)")
     if kind != "seeds":
         th = {}
-        for m in ("model", "lda"):
+        for m in METHODS:
             for f in tasks.FAULTS:
                 v = opts.get(f"h_{m}_{f}")
                 if v is not None and (isinstance(v, bool) or not isinstance(v, int | float) or not v > 0):

@@ -51,8 +51,16 @@ def sweep_point(params: dict, chunk: int) -> tuple[str, float, int, int]:
     raise IndexError(chunk)
 
 
+def methods(params: dict) -> tuple[str, ...]:
+    """The campaign's methods, in the kernel's order (a campaign stored before the choice existed ran the
+    paper's two)."""
+    chosen = params.get("methods", ["model", "lda"])
+    return tuple(m for m in K.METHODS if m in chosen)
+
+
 def cals(params: dict) -> dict:
     """The monitor's calibration with the campaign's threshold overrides (None = the shipped ones)."""
+    from idlemon.firmware.core import fault_estimator as FE
     from idlemon.firmware.core import model_fdi as M
     from idlemon.firmware.host import lda_cal
 
@@ -64,6 +72,9 @@ def cals(params: dict) -> dict:
     hl = {f"h_{f}": h[f"lda_{f}"] for f in FAULTS if h.get(f"lda_{f}") is not None}
     if hl:
         c["lda"] = lda_cal.cal_array(lda_cal.load(), np.float64, **hl)
+    he = {f: h[f"estimator_{f}"] for f in FAULTS if h.get(f"estimator_{f}") is not None}
+    if he:
+        c["estimator"] = FE.make_cal(np.float64, thresholds=he)
     return c
 
 
@@ -80,23 +91,34 @@ def run_chunk(params: dict, chunk: int, n_runs: int, parallel: bool = False) -> 
         return population_task(params, chunk)
     table = chunk_rows(params, chunk, n_runs)
     n_cycles = int(params["cycles"]) if params["kind"] == "false-alarm" else 1
-    res = K.simulate_detect(table, n_cycles, cals(params), parallel=parallel)
+    meths = methods(params)
+    res = K.simulate_detect(table, n_cycles, cals(params), parallel=parallel, methods=meths)
     cols: dict[str, np.ndarray] = {"chunk": np.full(n_runs, chunk, dtype=np.int64),
                                    "index": np.arange(n_runs, dtype=np.int64),
                                    "cycle": np.arange(n_runs, dtype=np.int64) % n_cycles}  # fmt: skip
     for i, name in enumerate(S.COLUMN_NAMES):
         cols[name] = table[:, i].copy()
     for m, meth in enumerate(K.METHODS):
+        if meth not in meths:
+            continue
         for j, f in enumerate(FAULTS):
             cols[f"{meth}_{f}_first"] = res["first"][:, m, j].copy()
             cols[f"{meth}_{f}_qual"] = res["qual"][:, m, j].copy()
+    if "estimator" in meths:  # the estimated fault sizes: 10 s after the onset, and at the end of the run
+        for q, name in enumerate(ESTIMATE_COLUMNS):
+            cols[name] = res["mag"][:, q].copy()
     cols["stall_t"] = res["stall"]
     if params["kind"] == "false-alarm":
-        cols.update(dtc_view(res["qual"], n_cycles, table))
+        cols.update(dtc_view(res["qual"], n_cycles, table, meths))
     return cols
 
 
-def dtc_view(qual: np.ndarray, n_cycles: int, table: np.ndarray) -> dict[str, np.ndarray]:
+ESTIMATE_COLUMNS = ("estimator_valve_est10", "estimator_pressure_est10", "estimator_valve_end",
+                    "estimator_pressure_end")  # fmt: skip
+
+
+def dtc_view(qual: np.ndarray, n_cycles: int, table: np.ndarray,
+             meths: tuple[str, ...] = K.METHODS) -> dict[str, np.ndarray]:  # fmt: skip
     """What the monitor's DTC memory (firmware_py.dtc) makes of each engine's cycles, per method: the status
     byte of P0507 (valve) and P0106 (pressure) at the end of each cycle, just before the cycle-end update (so
     a cycle that failed still shows its pending bit). A cycle: start, a passing report 2 s in and another
@@ -113,6 +135,8 @@ def dtc_view(qual: np.ndarray, n_cycles: int, table: np.ndarray) -> dict[str, np
     idx = {"valve": dtc.VALVE, "pressure": dtc.PRESSURE}
     n = qual.shape[0]
     for m, meth in enumerate(K.METHODS):
+        if meth not in meths:
+            continue
         status = {f: np.zeros(n, dtype=np.int64) for f in FAULTS}
         for e in range(n // n_cycles):
             st = dtc.init(dcal)
@@ -149,7 +173,7 @@ def population_task(params: dict, p: int) -> dict[str, np.ndarray]:
                                              "false_alarm", "detection", "missed", "late", "delay_median_s",
                                              "delay_p95_s", "isolation", "n_runs", "n_with_fault",
                                              "n_false_alarm", "n_detected")}  # fmt: skip
-    for meth in K.METHODS:
+    for meth in methods(params):
         res = B.evaluate(B._method(meth), val, test, min(250, half), int(params["chunk_runs"]), progress=False)
         for f in FAULTS:
             for s in ("validation", "test"):

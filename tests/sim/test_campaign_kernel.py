@@ -1,12 +1,13 @@
 """The campaign's fused simulate+detect kernel gives the alarms of the benchmark's batch loops (the same core
-step functions on the same runs), serial and threaded alike."""
+step functions on the same runs) for all three methods, and the fault estimator's estimates, on one thread and
+on several alike; a method left out changes nothing in the others."""
 
 from __future__ import annotations
 
 import numpy as np
 from idlemon.simbench import eval_lda as EL
 from idlemon.simbench import fdi_eval as E
-from idlemon.simbench import fdi_model, plant
+from idlemon.simbench import fdi_estimator, fdi_model, plant
 from idlemon.simbench import scenarios as S
 from idlemon.simbench.campaign import kernel as K
 
@@ -16,9 +17,11 @@ def test_fused_kernel_matches_the_batch_loops():
     cals = K.monitor_cals()
     serial = K.simulate_detect(tab, 1, cals)
     threaded = K.simulate_detect(tab, 1, cals, parallel=True)
-    for key in ("first", "qual"):
-        assert np.array_equal(serial[key], threaded[key])
-    assert np.array_equal(serial["stall"], threaded["stall"], equal_nan=True)
+    for key in ("first", "qual", "mag", "stall"):
+        assert np.array_equal(serial[key], threaded[key], equal_nan=True)
+    alone = K.simulate_detect(tab, 1, cals, methods=("model",))
+    assert np.array_equal(alone["first"][:, K.MODEL], serial["first"][:, K.MODEL])
+    assert (alone["first"][:, [K.LDA, K.EST]] == -1).all() and np.isnan(alone["mag"]).all()
     b = plant.simulate_batch(tab)
     n, k = b.y1.shape
     first = np.empty((n, 2), np.int64)
@@ -31,6 +34,11 @@ def test_fused_kernel_matches_the_batch_loops():
     assert np.array_equal(serial["first"][:, K.MODEL, :], model_ref)
     assert np.array_equal(serial["first"][:, K.LDA, :], lda_ref[:, :2])
     assert (model_ref >= 0).sum() >= 10  # the set has faults: alarms were compared, not just -1s
+    chunk = E.Chunk(b.t, b.y1, b.y2, b.theta, E.onset_frames(tab, b.t[0]), tab)
+    st, _, mag = fdi_estimator.EstimatorMethod()._run(chunk, cals["estimator"], trace=False)
+    assert np.array_equal(serial["first"][:, K.EST, :], np.where(st.first >= 0, st.first + K.TICK0, -1))
+    assert np.array_equal(serial["mag"][:, :2], mag, equal_nan=True)
+    assert np.isfinite(mag).sum() >= 10 and (serial["first"][:, K.EST] >= 0).sum() >= 10
     # a qualified failure comes fail_k ticks after an alarm that held, never before the first alarm
     q, f = serial["qual"], serial["first"]
     assert np.all((q < 0) | (q >= f + cals["fail_k"][None, None, :]))

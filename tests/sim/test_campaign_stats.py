@@ -49,17 +49,19 @@ def test_bad_counts_are_refused():
 
 def test_dtc_view_two_trip_logic():
     # engines of 2 cycles; qual [run, method, fault] = tick of the qualified failure (-1 none)
-    q = np.full((6, 2, 2), -1)
+    q = np.full((6, 3, 2), -1)
     q[0, 0, 0] = 5000  # engine 0: model valve fails in cycle 1 only -> pending, not confirmed
     q[2, 0, 0] = q[3, 0, 0] = 5000  # engine 1: fails in both cycles -> confirmed, MIL
     q[5, 1, 1] = 7000  # engine 2: data-driven pressure fails in cycle 2 -> pending
+    q[4, 2, 1] = q[5, 2, 1] = 6000  # engine 2: the estimator's pressure test fails in both cycles -> confirmed
     d = T.dtc_view(q, 2, np.zeros((6, S.NCOL)))
     pend, conf, mil = 0x04, 0x08, 0x80
     v = d["dtc_model_valve"]
     assert v[0] & pend and not v[0] & conf and not v[1] & conf
     assert v[3] & conf and v[3] & mil and not v[2] & conf
     assert d["dtc_lda_pressure"][5] & pend and not d["dtc_lda_pressure"][5] & conf
-    assert not any(d["dtc_model_pressure"]) and not any(d["dtc_lda_valve"])
+    assert d["dtc_estimator_pressure"][5] & conf and not any(d["dtc_estimator_pressure"][:4])
+    assert not any(d["dtc_model_pressure"]) and not any(d["dtc_lda_valve"]) and not any(d["dtc_estimator_valve"])
 
 
 def test_chunk_rows_from_identity_only():

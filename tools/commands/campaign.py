@@ -1,4 +1,4 @@
-"""`idlemon campaign KIND`: Monte Carlo campaigns of both monitors on Dask (docs/campaigns.md)."""
+"""`idlemon campaign KIND`: Monte Carlo campaigns of the monitor's detectors on Dask (docs/campaigns.md)."""
 
 from __future__ import annotations
 
@@ -7,8 +7,9 @@ import json
 import sys
 
 # the options that may also come from the TOML file (the same names there)
-OPTION_KEYS = ("runs", "seed", "chunk_runs", "cycles", "valve_sizes", "pressure_sizes", "population_runs",
-               "h_model_valve", "h_model_pressure", "h_lda_valve", "h_lda_pressure")  # fmt: skip
+METHODS = ("model", "lda", "estimator")
+OPTION_KEYS = ("runs", "seed", "chunk_runs", "cycles", "valve_sizes", "pressure_sizes", "population_runs", "methods",
+               *(f"h_{m}_{f}" for m in METHODS for f in ("valve", "pressure")))  # fmt: skip
 
 
 def _floats(text: str) -> list[float]:
@@ -39,7 +40,9 @@ def add_subparser(subparsers) -> None:
     p.add_argument("--valve-sizes", type=_floats, metavar="A,B,...", help="sweep: valve bias sizes, %% opening")
     p.add_argument("--pressure-sizes", type=_floats, metavar="A,B,...", help="sweep: MAP bias sizes, kPa")
     p.add_argument("--population-runs", type=int, help="seeds: runs per population (default 2000)")
-    for m in ("model", "lda"):
+    p.add_argument("--methods", metavar="M,M,..", help="detectors to run: model, lda, estimator (default all "
+                   "three; model,lda = the paper's two)")  # fmt: skip
+    for m in METHODS:
         for f in ("valve", "pressure"):
             p.add_argument(f"--h-{m}-{f}", type=float, help=f"{m} {f} threshold (default: the monitor's calibration)")
     p.add_argument("--plots", metavar="DIR", help="write the campaign's figures as PNG files into DIR")
