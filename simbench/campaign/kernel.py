@@ -195,4 +195,3 @@ def monitor_cals(dtype=np.float64) -> dict:
     fail_k = np.array([int(round(ms / (P.TS * 1e3))) for ms in fail_ms], dtype=np.int64)
     return {"model": M.make_cal(dtype), "lda": lda_cal.cal_array(lda_cal.load(), dtype), "input": IC.make_cal(dtype),
             "estimator": FE.make_cal(dtype), "fail_k": fail_k}  # fmt: skip
-

@@ -25,8 +25,8 @@ FORMAT = 1
 # the code whose change changes results: the whole monitor (its core and calibration), the plant and scenario
 # modules, and the campaign's kernel, rows and tasks (not its report, plots or engine: a report is recomputed)
 _SIM_SOURCES = ("plant.py", "params.py", "scenarios.py", "bench_fdi.py", "fdi_eval.py", "fdi_model.py",
-                "fdi_lda.py", "fdi_estimator.py", "eval_lda.py", "lda_train.py", "campaign/kernel.py", "campaign/rows.py",
-                "campaign/tasks.py")  # fmt: skip
+                "fdi_lda.py", "fdi_estimator.py", "eval_lda.py", "lda_train.py", "campaign/kernel.py",
+                "campaign/rows.py", "campaign/tasks.py")  # fmt: skip
 
 
 def _source_files() -> list[tuple[str, Path]]:

@@ -16,11 +16,13 @@ from idlemon.simbench.campaign import kernel as K
 from idlemon.simbench.campaign import rows as R
 
 FAULTS = ("valve", "pressure")
-DEFAULT_FRACTIONS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.25, 1.5, 2.0)
+# a twentieth to twice the paper's fault size, finer below half of it, where the fault estimator's smallest
+# detectable faults lie (0.15 to 0.3 x)
+DEFAULT_FRACTIONS = (0.05, 0.075, 0.1, 0.125, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 1.0, 1.25, 1.5, 2.0)
 
 
 def default_sizes(fault: str) -> list[float]:
-    """A tenth to twice the paper's fault size."""
+    """A twentieth to twice the paper's fault size (17 sizes)."""
     return [round(f * R.PAPER_SIZE[fault], 6) for f in DEFAULT_FRACTIONS]
 
 

@@ -44,6 +44,9 @@ def reference(tmp_path_factory):
     dv = doc["results"]["methods"]["model"]["valve"]["dtc"]
     assert dv["false_pending"]["k"] == dv["false_confirmed"]["k"] == 0
     assert np.isfinite(cols["kv0"]).all() and len(np.unique(cols["seed"])) == 40  # the runs themselves differ
+    # the fault estimator's valve estimate at the end of each run: 40 different numbers, compared bit for bit below
+    # (its MAP estimate stays 0 in healthy runs: no MAP step was taken)
+    assert len(np.unique(cols["estimator_valve_end"])) == 40
     return cols, doc["results"]
 
 

@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 from idlemon.simbench import eval_lda as EL
-from idlemon.simbench import fdi_eval as E
 from idlemon.simbench import fdi_estimator, fdi_model, plant
+from idlemon.simbench import fdi_eval as E
 from idlemon.simbench import scenarios as S
 from idlemon.simbench.campaign import kernel as K
 

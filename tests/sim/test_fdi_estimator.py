@@ -1,8 +1,10 @@
-"""The estimator's evaluation: the batch loops agree with the core step per run; magnitudes; the bench's options."""
+"""The estimator's evaluation: the batch loops agree with the core step per run; magnitudes; `bench estimator` is a
+view of the campaigns (their figures, read back), its options checked."""
 
 from __future__ import annotations
 
 import argparse
+import json
 
 import numpy as np
 import pytest
@@ -12,6 +14,7 @@ from idlemon.simbench import fdi_eval as E
 from idlemon.simbench import plant
 from idlemon.simbench import scenarios as S
 from idlemon.simbench.campaign import rows as R
+from idlemon.simbench.campaign import runner
 from idlemon.simbench.fdi_estimator import EstimatorMethod, magnitude_report
 
 from idlemon.errors import ConfigError
@@ -43,18 +46,24 @@ def test_batch_statistics_equal_the_core_step_run_by_run():
     assert ((st.first >= 0) == has).all()  # and no alarm of a fault the run does not have
 
 
-def test_campaign_kernel_equals_the_batch_and_the_shipped_calibration():
-    tab = np.concatenate([R.sweep_rows(0, 0, 2, "valve", 0.219), R.sweep_rows(0, 0, 2, "pressure", 0.9)])
-    first, stall = EC.simulate(tab, EC.cals())
-    assert not np.isfinite(stall).any()
-    b = plant.simulate_batch(tab)
-    cal = FE.make_cal()
-    for i in range(tab.shape[0]):
-        ref = _first_by_step(b.y1[i], b.y2[i], b.theta[i], cal)
-        got = [int(f - EC.TICK0) if f >= 0 else -1 for f in first[i, 2]]
-        assert got == ref
-    pts = [EC._point(first[:2], tab[:2], 0), EC._point(first[2:], tab[2:], 1)]
-    assert pts[0]["estimator"]["detection"]["pct"] == 100.0 and pts[1]["estimator"]["isolation"]["pct"] == 100.0
+def test_bench_estimator_is_a_view_of_the_campaigns(tmp_path, capsys):
+    p = argparse.ArgumentParser()
+    EC.add_arguments(p)
+    args = p.parse_args(["--sweep-runs", "3", "--fa-runs", "2", "--fractions", "1", "--scheduler", "none",
+                         "--out", str(tmp_path), "--json", "--no-progress"])  # fmt: skip
+    assert EC.run(args) == 0
+    doc = json.loads(capsys.readouterr().out)
+    for f in ("valve", "pressure"):
+        pt = doc["sweep"]["faults"][f]["methods"]["estimator"]["points"][0]
+        assert pt["size"] == R.PAPER_SIZE[f] and pt["detection"]["k"] == 3  # the paper's sizes: found in every run
+        assert pt["magnitude"]["n"] == 3 and pt["magnitude"]["median_abs_error"] < abs(pt["size"])
+    assert doc["false_alarm"]["runs"] == 2 and doc["false_alarm"]["cycles_per_engine"] == 1
+    # what `idlemon campaign` reads back from the same directories: the same figures, nothing recomputed
+    for kind, params in EC.campaigns(args).items():
+        again = runner.run(params, tmp_path / kind, scheduler="none", progress=False)
+        assert again["run"]["recomputed"] is False
+        key = kind.replace("-", "_")
+        assert json.dumps(again["results"], sort_keys=True) == json.dumps(doc[key], sort_keys=True)
 
 
 def test_magnitude_report_is_relative_to_the_true_sizes():

@@ -18,6 +18,8 @@ from idlemon.tools import cli
     (["seeds", "--population-runs", "31"], "population-runs"),
     (["false-alarm", "--h-model-valve", "-1"], "h-model-valve"),
     (["false-alarm", "--workers", "0"], "workers"),
+    (["false-alarm", "--methods", "model,kalman"], "methods"),
+    (["sweep", "--h-estimator-pressure", "0"], "h-estimator-pressure"),
 ])  # fmt: skip
 def test_bad_options_name_the_field(tmp_path, capsys, args, field):
     rc = cli.main(["campaign", *args, "--out", str(tmp_path / "c"), "--scheduler", "none", "--no-progress"])
