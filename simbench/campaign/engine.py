@@ -43,8 +43,8 @@ def _peak_rss_mb() -> float:
 
 
 def _warm(params: dict, parallel: bool = False) -> float:
-    """Load the compiled kernels in a worker (a two-run chunk of the kernel it will run: serial in a Dask
-    worker, threaded in-process); returns the seconds it took."""
+    """Load the compiled kernel in a worker (a two-run chunk, as the worker will run it: on one thread in a Dask
+    worker, on the in-process threads in-process); returns the seconds it took."""
     t = time.perf_counter()
     if params["kind"] != "seeds":
         T.run_chunk({**params, "runs": 2, "chunk_runs": 2}, 0, 2 if params["kind"] == "false-alarm" else 1,
