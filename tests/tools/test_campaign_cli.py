@@ -1,5 +1,5 @@
-"""`idlemon campaign`: bad options are errors naming the option (exit 2); a tiny sweep and seeds campaign
-in-process, their JSON, tables and plots."""
+"""`idlemon campaign` and `bench campaign`: bad options are errors naming the option (exit 2); a tiny sweep and
+seeds campaign in-process, their JSON, tables and plots."""
 
 from __future__ import annotations
 
@@ -68,3 +68,10 @@ def test_every_toml_key_is_an_option():
     from idlemon.tools.commands import campaign
 
     assert set(campaign.OPTION_KEYS) == runner.TOML_KEYS
+
+
+@pytest.mark.parametrize("args,field", [(["--rounds", "0"], "rounds"), (["--runs", "1"], "runs"),
+                                        (["--methods", "lda,x"], "methods")])  # fmt: skip
+def test_bench_campaign_bad_options(capsys, args, field):
+    assert cli.main(["bench", "campaign", *args]) == 2
+    assert f"error: {field}:" in capsys.readouterr().err
