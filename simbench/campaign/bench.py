@@ -70,10 +70,16 @@ def measure(params: dict, scheduler: str, workers: int) -> dict:
 
 def _ratios(rd: dict) -> dict:
     rate = {k: v["runs_per_s"] for k, v in rd.items()}
+    cpu = {k: v["runs_per_cpu_s"] for k, v in rd.items()}
     return {"dask_overhead_pct": 100.0 * rate["localx2"] / rate["nonex2"],
             "dask_overhead_1_pct": 100.0 * rate["localx1"] / rate["nonex1"],
             "scaling_workers": rate["localx2"] / rate["localx1"],
-            "scaling_threads": rate["nonex2"] / rate["nonex1"]}  # fmt: skip
+            "scaling_threads": rate["nonex2"] / rate["nonex1"],
+            # what the CPU time says the wall-clock ratios would be on free cores: with 2 workers on 2 cores every
+            # CPU-second counts (runs per CPU-second x 2 cores); with 1 worker the chunks' own CPU sets the pace
+            # (client and scheduler on the other core). It leaves out what two busy cores cost each other.
+            "cpu_dask_overhead_pct": 100.0 * cpu["localx2"] / cpu["nonex2"],
+            "cpu_scaling_workers": 2.0 * cpu["localx2"] / rd["localx1"]["runs_per_task_cpu_s"]}  # fmt: skip
 
 
 def run(args) -> int:
@@ -103,6 +109,8 @@ def run(args) -> int:
            "seconds": time.perf_counter() - t0}  # fmt: skip
     best_x2 = max(rd["localx2"]["runs_per_s"] for rd in rounds)
     doc["fa_100k_estimate_s"] = 100_000 / best_x2
+    cpu_x2 = statistics.median(rd["localx2"]["runs_per_cpu_s"] for rd in rounds)
+    doc["fa_100k_cpu_estimate_s"] = 100_000 / (2.0 * cpu_x2)
     if args.json:
         print(json.dumps(doc, indent=1))
         return 0
@@ -139,12 +147,15 @@ def _text(doc: dict) -> str:
     lines.append(f"scaling (median of the rounds): 2 workers = {med['scaling_workers']:.2f} x 1 worker (target "
                  f">= 1.8); in-process 2 threads = {med['scaling_threads']:.2f} x 1 thread")  # fmt: skip
     lines.append(f"peak memory per worker: {doc['peak_worker_rss_mb']:.0f} MB (target <= 500 MB)")
+    lines.append(f"from CPU time, on free cores (an estimate that leaves out what two busy cores cost each other): "
+                 f"overhead {med['cpu_dask_overhead_pct']:.1f} %, 2/1 workers {med['cpu_scaling_workers']:.2f}x")
     if doc["others_cores"]:
         o = doc["others_cores"]
         lines.append(f"other processes on this machine took {o['min']:.2f}-{o['max']:.2f} of the "
                      f"{doc['cores']} cores during the measurements (0 = a quiet machine)")  # fmt: skip
     lines.append(f"at the best LocalCluster x2 rate a 100,000-run campaign of these methods would compute in "
                  f"{doc['fa_100k_estimate_s']:.0f} s (an extrapolation; measure it with `idlemon campaign "
-                 "false-alarm --runs 100000`)")  # fmt: skip
+                 "false-alarm --runs 100000`); from CPU time on 2 free cores "
+                 f"{doc['fa_100k_cpu_estimate_s']:.0f} s")  # fmt: skip
     lines.append(f"bench total {doc['seconds']:.0f} s")
     return "\n".join(lines)
