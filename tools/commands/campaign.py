@@ -9,7 +9,8 @@ import sys
 # the options that may also come from the TOML file (the same names there)
 METHODS = ("model", "lda", "estimator")
 OPTION_KEYS = ("runs", "seed", "chunk_runs", "cycles", "valve_sizes", "pressure_sizes", "population_runs", "methods",
-               *(f"h_{m}_{f}" for m in METHODS for f in ("valve", "pressure")))  # fmt: skip
+               "h_model_valve", "h_model_pressure", "h_lda_valve", "h_lda_pressure", "h_estimator_valve",
+               "h_estimator_pressure")  # fmt: skip
 
 
 def _floats(text: str) -> list[float]:
