@@ -11,7 +11,9 @@
   library, built once per session from firmware_c/ (``c_library``; skipped with a reason naming gcc and make where
   they are missing).
 
-Helpers that are not fixtures (unique_channel, drain, BusKind, ...) are in tests/buses.py.
+Helpers that are not fixtures (unique_channel, drain, BusKind, ...) are in tests/buses.py. ``make test`` runs
+the suite in two worker processes (pytest-xdist): numba's cache files are locked per entry for that
+(tests/numba_cache_lock.py), before any test module compiles or loads a kernel.
 """
 
 from __future__ import annotations
@@ -24,7 +26,10 @@ import time
 
 import pytest
 
+from . import numba_cache_lock
 from .buses import BUS_KINDS, BusKind, Hub, _child_pids, _open_virtual, unique_channel, vcan0_skip_reason
+
+numba_cache_lock.install()
 
 
 @pytest.fixture
