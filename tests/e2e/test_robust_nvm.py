@@ -41,6 +41,7 @@ def _image_with_confirmed():
 IMAGE = _image_with_confirmed()
 
 
+@pytest.mark.timing
 def test_sigkill_at_random_points_loses_no_confirmed_dtc(tmp_path):
     path = tmp_path / "dtc.bin"
     out = subprocess.run([sys.executable, "-m", "idlemon.simbench.robustness", "kills", str(path), "--kills", "25",

@@ -93,6 +93,7 @@ for _ in range(kills):
 KILLS = 20
 
 
+@pytest.mark.timing
 def test_sigkill_at_random_points_never_loses_a_confirmed_dtc(tmp_path):
     cal = dtc.make_cal(TABLE)
     path = tmp_path / "dtc.img"

@@ -10,7 +10,7 @@ from idlemon.firmware.host.obd_isotp import isotp_params
 
 from .obd_rig import Ecu, Sniffer, three_confirmed
 
-pytestmark = pytest.mark.bus
+pytestmark = [pytest.mark.bus, pytest.mark.timing]  # N_Bs / N_Cr are wall-clock windows
 
 
 @pytest.fixture

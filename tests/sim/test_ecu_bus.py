@@ -78,6 +78,7 @@ def test_fast_run_arrives_complete_and_byte_identical(bus_kind: BusKind):
     assert s["done"] and s["frames_per_s"] > 0 and s["cycles_done"] == 2
 
 
+@pytest.mark.timing
 def test_realtime_cycle_times_match_the_dbc(bus_kind: BusKind):
     rows = rows_for(1, duration=3.0)
     n_slots = 300  # 1.5 s
@@ -330,6 +331,7 @@ class StallingBus(FlakyBus):
             time.sleep(0.3)
 
 
+@pytest.mark.timing
 def test_realtime_falling_behind_is_counted_and_the_schedule_restarts():
     rows = rows_for(1, duration=2.5)
     with StallingBus(fail_every=0) as bus:
@@ -361,6 +363,7 @@ def test_harness_command_line_reaches_a_running_ecu(hub, capsys):
     assert "sent HarnessCommand 0x6F0" in capsys.readouterr().out
 
 
+@pytest.mark.timing
 def test_speed_paces_faster_than_real_time():
     ch = unique_channel("speed")
     rows = rows_for(1, duration=3.0)

@@ -116,6 +116,7 @@ def test_every_ecu_that_answers(engine_on, server_on_bus):
         other.close()
 
 
+@pytest.mark.timing
 def test_response_pending_extends_the_wait(engine_on):
     channel = buses.unique_channel("slow")
     elm, _ = engine_on(channel)
@@ -127,6 +128,7 @@ def test_response_pending_extends_the_wait(engine_on):
         slow.close()
 
 
+@pytest.mark.timing
 def test_silent_bus_no_data_within_the_timeout(engine_on):
     elm, _ = engine_on(buses.unique_channel("silent"))
     t0 = time.monotonic()
@@ -140,6 +142,7 @@ def test_silent_bus_no_data_within_the_timeout(engine_on):
     assert lines(elm.feed(b"0100\r")) == ["SEARCHING...", "UNABLE TO CONNECT"]
 
 
+@pytest.mark.timing
 def test_fast_count_ends_the_wait_at_once(engine_on):
     elm, ex = engine_on()
     elm.feed(b"ATAT0\r")  # without adaptive timing every answer waits ATST after the last frame

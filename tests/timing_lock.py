@@ -1,0 +1,76 @@
+"""Tests marked ``timing`` (they measure wall-clock time: real-time pacing, protocol timeouts, kills landing in a
+window) run with no other test of the same run beside them, when ``make test`` runs the suite in two worker
+processes (pytest-xdist); without workers nothing changes.
+
+Two advisory locks (``fcntl.flock``) in a temp directory that the run's controller makes for its workers, held
+around each test's whole protocol (setup, call, teardown: module fixtures that start with a test are inside it):
+every test holds the run lock shared, a ``timing`` test holds it exclusively. To take it, a test first goes through
+a turnstile that a waiting ``timing`` test keeps closed, so the other worker cannot keep the run lock shared for
+ever. A background thread or process that a worker's session fixture keeps running is not held back. Loaded for the
+whole suite by the root conftest.py.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import os
+import shutil
+import tempfile
+
+import pytest
+
+MARK = "timing"
+
+
+_ENV = "IDLEMON_TEST_LOCK_DIR"
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", f"{MARK}: measures wall-clock time; runs alone beside make test's other worker")
+    if getattr(config, "workerinput", None) is None and (getattr(config.option, "numprocesses", None) or 0) > 1:
+        # the controller of a run with workers: the workers it starts inherit the lock directory
+        config._idlemon_lock_dir = tempfile.mkdtemp(prefix="idlemon-pytest-locks-")
+        os.environ[_ENV] = config._idlemon_lock_dir
+
+
+def pytest_unconfigure(config):
+    d = getattr(config, "_idlemon_lock_dir", None)
+    if d:
+        os.environ.pop(_ENV, None)
+        shutil.rmtree(d, ignore_errors=True)
+
+
+def _lock_paths(config) -> tuple[str, str] | None:
+    # only in an xdist worker: a pytest that a test starts inherits the variable but is no worker
+    d = os.environ.get(_ENV)
+    if getattr(config, "workerinput", None) is None or not d:
+        return None
+    return os.path.join(d, "turnstile"), os.path.join(d, "run")
+
+
+@contextlib.contextmanager
+def _flock(path: str, how: int):
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o600)
+    try:
+        fcntl.flock(fd, how)
+        yield
+    finally:
+        os.close(fd)  # closing releases the lock
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    paths = _lock_paths(item.config)
+    if paths is None:
+        yield
+        return
+    turnstile, run = paths
+    if item.get_closest_marker(MARK) is not None:
+        with _flock(turnstile, fcntl.LOCK_EX), _flock(run, fcntl.LOCK_EX):
+            yield
+    else:
+        with contextlib.ExitStack() as held:
+            with _flock(turnstile, fcntl.LOCK_EX):
+                held.enter_context(_flock(run, fcntl.LOCK_SH))
+            yield
