@@ -1,5 +1,6 @@
 """The OBD server's test rig: the monitor ECU's OBD side, a scan tool and a sniffer, each on its own bus."""
 
+import bisect
 import time
 
 import can
@@ -44,15 +45,34 @@ class ScanTool:
         self.bus.shutdown()
 
 
+class _InSendOrder(list):
+    """Frame texts in the order they were sent: python-can's virtual bus stamps a frame when it is sent and then
+    hands it to each receiver in turn, so on a loaded machine an answer to a frame (the tester's flow control) can
+    reach the sniffer before the frame itself has; ordering by the send stamps gives the bus's order."""
+
+    def __init__(self):
+        super().__init__()
+        self._stamps = []
+
+    def add(self, stamp: float, text: str) -> None:
+        i = bisect.bisect_right(self._stamps, stamp)
+        self._stamps.insert(i, stamp)
+        self.insert(i, text)
+
+    def clear(self) -> None:
+        super().clear()
+        self._stamps.clear()
+
+
 class Sniffer(can.Listener):
     def __init__(self, bus_kwargs):
-        self.frames = []
+        self.frames = _InSendOrder()
         self.bus = can.Bus(**bus_kwargs)
         self.notifier = can.Notifier(self.bus, [self], timeout=0.02)
 
     def on_message_received(self, msg):
         if msg.arbitration_id in (0x7DF, 0x7E0, 0x7E8):
-            self.frames.append(f"{msg.arbitration_id:03X} {msg.data.hex(' ').upper()}")
+            self.frames.add(msg.timestamp, f"{msg.arbitration_id:03X} {msg.data.hex(' ').upper()}")
 
     def close(self):
         self.notifier.stop()
