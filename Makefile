@@ -19,8 +19,9 @@ cport:
 	@if command -v gcc >/dev/null; then $(MAKE) -s -C firmware_c host fixed-host; \
 	else echo "no gcc (Debian package gcc): the C port's tests will skip"; fi
 
+# two pytest worker processes (pytest-xdist; the machine's two cores); tests marked xdist_group run in one worker
 test: $(STAMP) cport
-	$(VENV)/bin/python -m pytest
+	$(VENV)/bin/python -m pytest -n 2 --dist loadgroup
 
 # the C port on a Cortex-M4F (QEMU): ROM/RAM of the core and instructions per block call
 cport-figures: $(STAMP)
