@@ -8,13 +8,8 @@ import pytest
 from idlemon.firmware.core import fault_estimator, model_fdi
 from idlemon.simbench import plant
 from idlemon.simbench import scenarios as S
-from numba.core.runtime import _nrt_python, rtsys
 
-
-def _allocs():
-    s = rtsys.get_allocation_stats()
-    return s.alloc + s.mi_alloc
-
+from ..nrt import allocs, counting
 
 # (detector, first frame of the drive used): the estimator's window starts later in the drive, as it always has
 DETECTORS = [(model_fdi, 0), (fault_estimator, 3000)]
@@ -23,8 +18,7 @@ DETECTORS = [(model_fdi, 0), (fault_estimator, 3000)]
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 @pytest.mark.parametrize("det,start", DETECTORS, ids=["model_fdi", "fault_estimator"])
 def test_no_allocation_per_frame(det, start, dtype):
-    _nrt_python.memsys_enable_stats()
-    try:
+    with counting():
         b = plant.simulate_batch(S.named("fig3-faulty").table)
         n = 2000
         sig = [np.ascontiguousarray(a[0, start:start + 10 * n], dtype=dtype) for a in (b.y1, b.y2, b.theta)]
@@ -38,11 +32,9 @@ def test_no_allocation_per_frame(det, start, dtype):
         counts = []
         for m in (0, n, 10 * n):
             det.reset(st, ist)
-            a0 = _allocs()
+            a0 = allocs()
             det.run_frames(st, ist, cal, *(a[:m] for a in sig), ticks[:m], dec[:m])
-            counts.append(_allocs() - a0)
+            counts.append(allocs() - a0)
         # the same count for 0, n and 10 n frames: what there is comes from unboxing the call's arguments
         assert counts[0] == counts[1] == counts[2], counts
         assert (dec[: 10 * n] & det.D_VALVE).any()  # the loop really ran the detector (the valve fault is in)
-    finally:
-        _nrt_python.memsys_disable_stats()

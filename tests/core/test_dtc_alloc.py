@@ -5,7 +5,8 @@ import numba
 import numpy as np
 from idlemon.firmware.core import dtc
 from idlemon.firmware.core.calibration import TABLE
-from numba.core.runtime import _nrt_python, rtsys
+
+from ..nrt import counting, stats
 
 
 @numba.njit
@@ -26,16 +27,12 @@ def test_kernels_do_not_allocate():
     events = np.zeros(dtc.N_DTC, np.int64)
     args = (st.d, st.g, cal.c, st.m, cal.mon, cal.mon_scale, events)
     _drive(*args, 10)  # compile
-    _nrt_python.memsys_enable_stats()
-    try:
-        counts = []
+    counts = []
+    with counting():
         for n in (100, 10_000):
-            before = rtsys.get_allocation_stats()
+            before = stats()
             _drive(*args, n)
-            after = rtsys.get_allocation_stats()
-            counts.append(after.alloc - before.alloc)
-    finally:
-        _nrt_python.memsys_disable_stats()
+            counts.append(stats().alloc - before.alloc)
     # the call itself costs a few (argument wrapping, the same for any n); the loop body none
     assert counts[1] == counts[0] and counts[0] <= 10, counts
     assert st.g[dtc.G_CYCLES] > 0 and dtc.codes_with(st, dtc.CONFIRMED)  # the loop did real work

@@ -13,7 +13,8 @@ from idlemon.firmware.core.fixed import model_fdi_q as MQ
 from idlemon.firmware.core.fixed import qspec as QS
 from idlemon.simbench import plant
 from idlemon.simbench import scenarios as S
-from numba.core.runtime import _nrt_python, rtsys
+
+from ..nrt import allocs, counting
 
 
 @pytest.fixture(scope="module")
@@ -95,19 +96,14 @@ def test_no_allocation_per_frame(runs):
     qc = MQ.make_cal()
     qs, ist = MQ.make_state()
     MQ.run_frames(qs, ist, qc, r1[:10], r2[:10], r3[:10], ticks[:10], dec[:10])  # compile
-    _nrt_python.memsys_enable_stats()
-    try:
+    with counting():
         counts = []
         for m in (0, 2000, 20000):
             MQ.reset(qs, ist)
-            s = rtsys.get_allocation_stats()
-            a0 = s.alloc + s.mi_alloc
+            a0 = allocs()
             MQ.run_frames(qs, ist, qc, r1[:m], r2[:m], r3[:m], ticks[:m], dec[:m])
-            s = rtsys.get_allocation_stats()
-            counts.append(s.alloc + s.mi_alloc - a0)
+            counts.append(allocs() - a0)
         assert counts[0] == counts[1] == counts[2], counts
-    finally:
-        _nrt_python.memsys_disable_stats()
 
 
 def test_learned_values_carry_over_like_the_float_core(runs):

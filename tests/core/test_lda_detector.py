@@ -12,8 +12,8 @@ from idlemon.simbench import eval_lda as EL
 from idlemon.simbench import lda_train as T
 from idlemon.simbench import plant
 from idlemon.simbench import scenarios as S
-from numba.core.runtime import _nrt_python, rtsys
 
+from ..nrt import counting, stats
 from . import ref_lda
 
 TICK0 = EL.TICK0
@@ -177,11 +177,6 @@ def test_paper_mode_uses_the_fixed_healthy_mean(cal):
     assert sf[lda_detector.F_R1] == mz[0, 0] and sf[lda_detector.F_R2] == mz[0, 1]
 
 
-def _alloc():
-    s = rtsys.get_allocation_stats()
-    return s.alloc, s.free, s.mi_alloc, s.mi_free
-
-
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 def test_no_allocation_per_frame(cal, runs, dtype):
     _, b = runs
@@ -192,15 +187,12 @@ def test_no_allocation_per_frame(cal, runs, dtype):
     y1, y2, th = (np.ascontiguousarray(np.tile(a[-2], 10), dtype=dtype) for a in (b.y1, b.y2, b.theta))
     n = y1.size // 10
     lda_detector.run_one(c, ical, y1[:n], y2[:n], th[:n], TICK0, sf, si, ist)  # compile
-    _nrt_python.memsys_enable_stats()
-    try:
-        a0 = _alloc()
+    with counting():
+        a0 = stats()
         lda_detector.run_one(c, ical, y1[:n], y2[:n], th[:n], TICK0, sf, si, ist)
-        a1 = _alloc()
+        a1 = stats()
         lda_detector.run_one(c, ical, y1, y2, th, TICK0, sf, si, ist)
-        a2 = _alloc()
-    finally:
-        _nrt_python.memsys_disable_stats()
+        a2 = stats()
     assert si[lda_detector.I_N_FRAMES] > 4000  # the long run really went through ~4700 frames
     assert np.subtract(a1, a0).tolist() == [0, 0, 0, 0]
     assert np.subtract(a2, a1).tolist() == [0, 0, 0, 0]

@@ -14,7 +14,8 @@ import pytest
 from idlemon.firmware.core import cusum, model_fdi
 from idlemon.simbench import plant
 from idlemon.simbench import scenarios as S
-from numba.core.runtime import _nrt_python, rtsys
+
+from ..nrt import allocs, counting
 
 CAL = model_fdi.make_cal()
 N_WARM = int(CAL[model_fdi.K_N_WARM])
@@ -174,16 +175,12 @@ def test_learned_and_reset_learned_allocate_nothing(healthy_cycle):
     st, ist = model_fdi.make_state()
     lv = healthy_cycle.copy()
     _cycles(st, ist, CAL, lv, 1)  # compile
-    _nrt_python.memsys_enable_stats()
-    try:
-        counts = []
+    counts = []
+    with counting():
         for n in (0, 10, 1000):
-            s0 = rtsys.get_allocation_stats()
+            a0 = allocs()
             _cycles(st, ist, CAL, lv, n)
-            s1 = rtsys.get_allocation_stats()
-            counts.append((s1.alloc + s1.mi_alloc) - (s0.alloc + s0.mi_alloc))
-    finally:
-        _nrt_python.memsys_disable_stats()
+            counts.append(allocs() - a0)
     assert counts[0] == counts[1] == counts[2], counts  # only the call's own argument unboxing
     assert ist[model_fdi.I_RESTORED] == 1 and st[model_fdi.F_BASE] == healthy_cycle[model_fdi.L_BASE]
 

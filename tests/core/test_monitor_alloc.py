@@ -13,12 +13,8 @@ from idlemon.firmware.core import frames as F
 from idlemon.firmware.core import supervision as SV
 from idlemon.firmware.host import lda_cal
 from idlemon.simbench import monitor_stream as MS
-from numba.core.runtime import _nrt_python, rtsys
 
-
-def _allocs() -> int:
-    s = rtsys.get_allocation_stats()
-    return s.alloc + s.mi_alloc
+from ..nrt import allocs, counting
 
 
 @pytest.fixture(scope="module")
@@ -41,13 +37,10 @@ def test_the_jitted_loop_allocates_nothing(stream):
     warm = monitor.MonitorCore(lda_cal.load_array())
     monitor.run_frames(*warm.args, s.ids[:50], s.dlcs[:50], s.data[:50], s.now_ms[:50], events[:50])  # compile
     core = monitor.MonitorCore(lda_cal.load_array())
-    _nrt_python.memsys_enable_stats()
-    try:
-        a0 = _allocs()
+    with counting():
+        a0 = allocs()
         monitor.run_frames(*core.args, s.ids, s.dlcs, s.data, s.now_ms, events)
-        assert _allocs() - a0 == 0
-    finally:
-        _nrt_python.memsys_disable_stats()
+        assert allocs() - a0 == 0
     _check_outcome(core, s)
     assert events.any()
 
@@ -62,21 +55,20 @@ def test_the_host_wrapper_keeps_nothing_and_drives_the_same_step(stream):
     core.on_time(0)
     core = monitor.MonitorCore(lda_cal.load_array())
     step, tick = core.step, core.on_time
-    _nrt_python.memsys_enable_stats()
     tracemalloc.start()
     try:
-        a0 = _allocs()
-        m0, _ = tracemalloc.get_traced_memory()
-        for fid, data, t in frames:
-            if fid < 0:
-                tick(t)
-            else:
-                step(fid, data, t)
-        m1, _ = tracemalloc.get_traced_memory()
-        assert _allocs() - a0 == 0
+        with counting():
+            a0 = allocs()
+            m0, _ = tracemalloc.get_traced_memory()
+            for fid, data, t in frames:
+                if fid < 0:
+                    tick(t)
+                else:
+                    step(fid, data, t)
+            m1, _ = tracemalloc.get_traced_memory()
+            assert allocs() - a0 == 0
     finally:
         tracemalloc.stop()
-        _nrt_python.memsys_disable_stats()
     assert m1 - m0 < 2048, f"{m1 - m0} bytes kept over {len(frames)} calls"
     _check_outcome(core, s)
     for name in ("si", "sf", "lf", "li", "out"):  # bit for bit what the jitted loop computed

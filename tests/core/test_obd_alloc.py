@@ -7,7 +7,8 @@ import numba
 import numpy as np
 from idlemon.firmware.core import dtc, live, obd_service, uds_service
 from idlemon.firmware.core.calibration import TABLE
-from numba.core.runtime import _nrt_python, rtsys
+
+from ..nrt import counting, stats
 
 REQUESTS = (
     "01 00", "01 01 41", "01 0C 0B 05 0D 4C 1C", "01 02", "01 0C 0C 0C 0C 0C 0C 0C", "02 02 00", "02 0B 00 0C 00 05 01",
@@ -52,14 +53,10 @@ def _setup(dtype):
 
 def _nrt_allocs(fn):
     """NRT allocations during fn()."""
-    _nrt_python.memsys_enable_stats()
-    try:
-        before = rtsys.get_allocation_stats()
+    with counting():
+        before = stats()
         fn()
-        after = rtsys.get_allocation_stats()
-    finally:
-        _nrt_python.memsys_disable_stats()
-    return after.alloc - before.alloc
+        return stats().alloc - before.alloc
 
 
 def test_a_loop_of_requests_does_not_allocate():

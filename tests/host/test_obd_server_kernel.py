@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from idlemon.firmware.core import dtc, live, obd_service, uds_service
 from idlemon.firmware.host.obd_isotp import WARM_UP_REQUESTS, ObdServer
-from numba.core.runtime import _nrt_python, rtsys
 
 from .. import dtc_states
+from ..nrt import counting, stats
 
 LIVE = obd_service.Live(map_kpa=22.46, rpm=800.5, speed_kph=0.0, coolant_c=85.0, iac_pct=4.93, engine_running=True,
                         frames_rx=2**40, supervision=tuple(range(10)), enable=(7, 8))  # fmt: skip
@@ -43,15 +43,12 @@ def test_a_request_costs_no_nrt_allocation_beyond_the_argument_wrapping():
     for req in reqs:
         server.answer(req, False)
     counts = []
-    _nrt_python.memsys_enable_stats()
-    try:
+    with counting():
         for req in reqs:
-            before = rtsys.get_allocation_stats()
+            before = stats()
             server.answer(req, False)
-            after = rtsys.get_allocation_stats()
+            after = stats()
             counts.append((after.alloc - before.alloc, after.free - before.free))
-    finally:
-        _nrt_python.memsys_disable_stats()
     assert len(set(counts)) == 1, counts  # the same for every request, short or long answer
     allocs, frees = counts[0]
     assert allocs == frees <= 13  # one wrapper per array argument of the kernel, freed on return
