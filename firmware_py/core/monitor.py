@@ -291,10 +291,9 @@ V_SUP, V_SUPC, V_IC, V_ICC, V_MST, V_MIST, V_MCAL, V_LSF, V_LSI, V_LCAL = range(
 V_D, V_G, V_M, V_EV, V_C, V_MON, V_MCF, V_LRN, V_LLRN, V_LRN_NOW, V_LLRN_NOW = range(10, 21)
 
 
-@nb.njit(**_CORE)
-def _views(si, sf, ci, cf):
+def _block_views(si, sf, ci, cf):
     """The blocks' own arrays as views into the packed ones (no copy, no allocation). A C port has these as the
-    members of its state and calibration structs."""
+    members of its state and calibration structs. Compiled twice from this one body, as ``_views`` and ``views``."""
     return (si[SI_SUP:SI_SUP + SV.NS], ci[CI_SUP:CI_SUP + SV.NC],
             si[SI_IC:SI_IC + IC.NI], cf[CF_IC:CF_IC + IC.NC],
             sf[SF_MST:SF_MST + model_fdi.NF], si[SI_MIST:SI_MIST + model_fdi.NI], cf[CF_MCAL:CF_MCAL + model_fdi.NC],
@@ -309,22 +308,20 @@ def _views(si, sf, ci, cf):
             sf[SF_LDA_LEARNED_NOW:SF_LDA_LEARNED_NOW + lda_detector.NL])  # fmt: skip
 
 
-@nb.njit(cache=True)
-def views(si, sf, ci, cf):
-    """``_views`` for a driver compiled with numba's reference counting (a batch loop that allocates its runs'
-    arrays): the same views, counted. (A counted caller must not call ``_views``: its views are not counted.)"""
-    return (si[SI_SUP:SI_SUP + SV.NS], ci[CI_SUP:CI_SUP + SV.NC],
-            si[SI_IC:SI_IC + IC.NI], cf[CF_IC:CF_IC + IC.NC],
-            sf[SF_MST:SF_MST + model_fdi.NF], si[SI_MIST:SI_MIST + model_fdi.NI], cf[CF_MCAL:CF_MCAL + model_fdi.NC],
-            sf[SF_LSF:SF_LSF + lda_detector.NF], si[SI_LSI:SI_LSI + lda_detector.NI],
-            cf[CF_LCAL:CF_LCAL + lda_detector.NCAL],
-            si[SI_DTC_D:SI_DTC_D + _ND * dtc.D_N].reshape((_ND, dtc.D_N)), si[SI_DTC_G:SI_DTC_G + dtc.G_N],
-            si[SI_DTC_M:SI_DTC_M + _NM * dtc.M_N].reshape((_NM, dtc.M_N)), si[SI_DTC_EV:SI_DTC_EV + _ND],
-            ci[CI_DTC_C:CI_DTC_C + _ND * dtc.C_N].reshape((_ND, dtc.C_N)),
-            ci[CI_DTC_MON:CI_DTC_MON + _NM * dtc.MC_N].reshape((_NM, dtc.MC_N)), cf[CF_MON:CF_MON + NMCF],
-            sf[SF_LEARNED:SF_LEARNED + model_fdi.NL], sf[SF_LDA_LEARNED:SF_LDA_LEARNED + lda_detector.NL],
-            sf[SF_LEARNED_NOW:SF_LEARNED_NOW + model_fdi.NL],
-            sf[SF_LDA_LEARNED_NOW:SF_LDA_LEARNED_NOW + lda_detector.NL])  # fmt: skip
+def _jit_copy(fn, name: str, doc: str, **options):
+    """``fn``'s code compiled with ``options`` as a function of its own ``name``: numba's cache names an entry by
+    the function's qualified name and keys it by signature and bytecode, not by the compile options, so one
+    Python function compiled under two option sets would share (and overwrite) one cache entry."""
+    code = fn.__code__.replace(co_name=name, co_qualname=name)
+    f = type(fn)(code, fn.__globals__, name, fn.__defaults__, fn.__closure__)
+    f.__qualname__, f.__doc__, f.__module__ = name, doc, fn.__module__
+    return nb.njit(**options)(f)
+
+
+# the step's own views (no reference counting), and the same views counted, for a driver compiled with numba's
+# reference counting (a batch loop that allocates its runs' arrays); a counted caller must not call ``_views``
+_views = _jit_copy(_block_views, "_views", "The block views for the step (no reference counting).", **_CORE)
+views = _jit_copy(_block_views, "views", "The block views, reference counted (for counted batch drivers).", cache=True)
 
 
 # ---- decisions ----

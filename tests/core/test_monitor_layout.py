@@ -31,16 +31,20 @@ def test_porting_doc_prints_the_monitor_layouts():
 
 
 def test_the_counted_views_are_the_same_views():
-    """monitor.views (for counted batch drivers) returns what monitor._views (the step's own) does."""
-    import inspect
-
-    def body(f):
-        src = inspect.getsource(f.py_func)
-        return src[src.index("return ("):]
-
-    assert body(monitor.views) == body(monitor._views)
+    """monitor.views (for counted batch drivers) is monitor._views (the step's own) compiled from the one body with
+    the other options, as a function of its own: its own numba cache entry, the same views."""
+    counted, uncounted = monitor.views, monitor._views
+    body = monitor._block_views.__code__.co_code
+    assert counted.py_func.__code__.co_code == uncounted.py_func.__code__.co_code == body
+    assert counted.targetoptions.get("_nrt", True) and uncounted.targetoptions["_nrt"] is False
+    assert {counted.py_func.__qualname__, uncounted.py_func.__qualname__} == {"views", "_views"}
+    assert counted._cache._impl.filename_base != uncounted._cache._impl.filename_base  # two cache entries
     core = monitor.MonitorCore(monitor.np.zeros(lda_detector.NCAL))
-    v = monitor.views(core.si, core.sf, core.ci, core.cf)
+    args = (core.si, core.sf, core.ci, core.cf)
+    v, p = counted(*args), monitor._block_views(*args)  # (the uncounted views are for jitted callers only)
+    assert len(v) == len(p) == monitor.V_LLRN_NOW + 1
+    for a, b in zip(v, p, strict=True):
+        assert a.ctypes.data == b.ctypes.data and a.shape == b.shape
     assert v[monitor.V_SUP].ctypes.data == core.sup.ctypes.data and v[monitor.V_D].shape == (dtc.N_DTC, dtc.D_N)
     assert v[monitor.V_LCAL].ctypes.data == core.l_cal.ctypes.data
 
