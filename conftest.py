@@ -1,4 +1,5 @@
-"""Root conftest: the plugin that runs the tests marked ``timing`` alone when the suite runs in worker processes
-(tests/timing_lock.py), for every test path (tests/ and examples/hil/)."""
+"""Root conftest: the plugin for running the suite in worker processes (tests/workers_plugin.py: a module's tests
+that share a module fixture in one worker, the tests marked ``timing`` alone), for every test path (tests/ and
+examples/hil/)."""
 
-pytest_plugins = ["tests.timing_lock"]
+pytest_plugins = ["tests.workers_plugin"]

@@ -1,5 +1,5 @@
 """What the suite needs to run in two worker processes (make test): a ``timing`` test has no other test beside it
-(tests/timing_lock.py), and two processes saving numba cache entries of one function at once lose none and mix
+(tests/workers_plugin.py), and two processes saving numba cache entries of one function at once lose none and mix
 none up (tests/numba_cache_lock.py)."""
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ def test_a_timing_test_runs_with_no_other_test_beside_it(pytester, monkeypatch, 
     monkeypatch.setenv("SPANS", str(spans))
     monkeypatch.setenv("PYTHONPATH", str(ROOT))
     pytester.makepyfile(test_inner=INNER)
-    result = pytester.runpytest_subprocess("-n", "2", "-p", "tests.timing_lock", "-p", "no:cacheprovider")
+    result = pytester.runpytest_subprocess("-n", "2", "-p", "tests.workers_plugin", "-p", "no:cacheprovider")
     result.assert_outcomes(passed=14)
     rows = [json.loads(line) for line in spans.read_text().splitlines()]
     assert len({w for _, w, _, _ in rows}) == 2  # both workers ran tests

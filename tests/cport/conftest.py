@@ -1,6 +1,10 @@
-"""Fixtures of the C port's tests: the host library, built once per session from firmware_c/ with the system gcc."""
+"""Fixtures of the C port's tests: the host library, built once per session (per worker process) from firmware_c/
+with the system gcc; the build holds a file lock, so two workers never run make on firmware_c/ at once."""
 
 from __future__ import annotations
+
+import fcntl
+import os
 
 import pytest
 
@@ -12,7 +16,14 @@ def clib() -> cbind.Lib:
     missing = cbind.missing_tools()
     if missing:
         pytest.skip(f"the C port needs {', '.join(missing)} (Debian packages gcc, make)")
-    cbind.build()
+    lock = cbind.CDIR / "build" / ".make.lock"
+    lock.parent.mkdir(exist_ok=True)
+    fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        cbind.build()
+    finally:
+        os.close(fd)
     return cbind.Lib()
 
 

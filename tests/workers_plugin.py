@@ -1,4 +1,6 @@
-"""Tests marked ``timing`` (they measure wall-clock time: real-time pacing, protocol timeouts, kills landing in a
+"""The suite in two worker processes (``make test``: pytest-xdist, each test file in one worker).
+
+Tests marked ``timing`` (they measure wall-clock time: real-time pacing, protocol timeouts, kills landing in a
 window) run with no other test of the same run beside them, when ``make test`` runs the suite in two worker
 processes (pytest-xdist); without workers nothing changes.
 
