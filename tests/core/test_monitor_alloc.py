@@ -16,6 +16,18 @@ from idlemon.simbench import monitor_stream as MS
 
 from ..nrt import allocs, counting
 
+# tracemalloc sees every thread's allocations: those of the thread that carries a pytest-xdist worker's messages
+# (execnet) and the snapshots' own are left out (recorded with enough frames to find them on the stack)
+_FRAMES = 64
+_NOT_OURS = [tracemalloc.Filter(False, "*/execnet/*", all_frames=True),
+             tracemalloc.Filter(False, tracemalloc.__file__, all_frames=True)]  # fmt: skip
+
+
+def _kept(snap0, snap1) -> int:
+    """Bytes allocated between the two snapshots and still held, by this test's own code."""
+    s0, s1 = snap0.filter_traces(_NOT_OURS), snap1.filter_traces(_NOT_OURS)
+    return sum(d.size_diff for d in s1.compare_to(s0, "filename"))
+
 
 @pytest.fixture(scope="module")
 def stream():
@@ -55,21 +67,22 @@ def test_the_host_wrapper_keeps_nothing_and_drives_the_same_step(stream):
     core.on_time(0)
     core = monitor.MonitorCore(lda_cal.load_array())
     step, tick = core.step, core.on_time
-    tracemalloc.start()
+    tracemalloc.start(_FRAMES)
     try:
         with counting():
             a0 = allocs()
-            m0, _ = tracemalloc.get_traced_memory()
+            snap0 = tracemalloc.take_snapshot()
             for fid, data, t in frames:
                 if fid < 0:
                     tick(t)
                 else:
                     step(fid, data, t)
-            m1, _ = tracemalloc.get_traced_memory()
+            snap1 = tracemalloc.take_snapshot()
             assert allocs() - a0 == 0
     finally:
         tracemalloc.stop()
-    assert m1 - m0 < 2048, f"{m1 - m0} bytes kept over {len(frames)} calls"
+    kept = _kept(snap0, snap1)
+    assert kept < 2048, f"{kept} bytes kept over {len(frames)} calls"
     _check_outcome(core, s)
     for name in ("si", "sf", "lf", "li", "out"):  # bit for bit what the jitted loop computed
         assert np.array_equal(getattr(core, name), getattr(ref, name), equal_nan=True), name
