@@ -4,6 +4,7 @@ loop nor through the host's wrapper, and tracemalloc sees no Python memory kept 
 
 from __future__ import annotations
 
+import threading
 import tracemalloc
 
 import numpy as np
@@ -16,17 +17,20 @@ from idlemon.simbench import monitor_stream as MS
 
 from ..nrt import allocs, counting
 
-# tracemalloc sees every thread's allocations: those of the thread that carries a pytest-xdist worker's messages
-# (execnet) and the snapshots' own are left out (recorded with enough frames to find them on the stack)
-_FRAMES = 64
-_NOT_OURS = [tracemalloc.Filter(False, "*/execnet/*", all_frames=True),
+# tracemalloc sees every thread's allocations: those of other threads (a worker's session fixtures keep servers
+# running; pytest-xdist's messages travel in an execnet thread) and the snapshots' own are left out, found by a
+# frame of threading's thread start, of execnet or of tracemalloc on the allocation's stack (enough frames kept)
+_FRAMES = 128
+_NOT_OURS = [tracemalloc.Filter(False, threading.__file__, all_frames=True),
+             tracemalloc.Filter(False, "*/execnet/*", all_frames=True),
              tracemalloc.Filter(False, tracemalloc.__file__, all_frames=True)]  # fmt: skip
 
 
-def _kept(snap0, snap1) -> int:
-    """Bytes allocated between the two snapshots and still held, by this test's own code."""
+def _kept(snap0, snap1) -> tuple[int, list]:
+    """Bytes allocated between the two snapshots and still held by this test's thread, and the largest sources."""
     s0, s1 = snap0.filter_traces(_NOT_OURS), snap1.filter_traces(_NOT_OURS)
-    return sum(d.size_diff for d in s1.compare_to(s0, "filename"))
+    diff = s1.compare_to(s0, "lineno")
+    return sum(d.size_diff for d in diff), [str(d) for d in diff[:5]]
 
 
 @pytest.fixture(scope="module")
@@ -81,8 +85,8 @@ def test_the_host_wrapper_keeps_nothing_and_drives_the_same_step(stream):
             assert allocs() - a0 == 0
     finally:
         tracemalloc.stop()
-    kept = _kept(snap0, snap1)
-    assert kept < 2048, f"{kept} bytes kept over {len(frames)} calls"
+    kept, where = _kept(snap0, snap1)
+    assert kept < 2048, f"{kept} bytes kept over {len(frames)} calls: {where}"
     _check_outcome(core, s)
     for name in ("si", "sf", "lf", "li", "out"):  # bit for bit what the jitted loop computed
         assert np.array_equal(getattr(core, name), getattr(ref, name), equal_nan=True), name
