@@ -119,7 +119,7 @@ def c_library():
     missing = cbind.missing_tools()
     if missing:
         pytest.skip(f"the C port needs {', '.join(missing)} (Debian packages gcc, make)")
-    cbind.build()
+    cbind.build_locked()
     from idlemon.firmware.host import c_monitor
 
     return c_monitor.library()

@@ -3,7 +3,10 @@ installed package), loaded once and re-exported here."""
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import importlib.util
+import os
 import sys
 from pathlib import Path
 
@@ -17,3 +20,21 @@ _m = sys.modules["firmware_c_gen_cbind"]
 
 CDIR, ROOT, Lib, build, missing_tools = _m.CDIR, _m.ROOT, _m.Lib, _m.build, _m.missing_tools
 ptr, bytes_in, u8buf, u32view, gen_module = _m.ptr, _m.bytes_in, _m.u8buf, _m.u32view, _m.gen_module
+
+
+@contextlib.contextmanager
+def make_lock():
+    """A file lock around make on firmware_c/: test worker processes never run it there at the same time."""
+    (CDIR / "build").mkdir(exist_ok=True)
+    fd = os.open(CDIR / "build" / ".make.lock", os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)
+
+
+def build_locked() -> None:
+    """``build`` under ``make_lock``."""
+    with make_lock():
+        build()

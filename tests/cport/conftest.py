@@ -3,9 +3,6 @@ with the system gcc; the build holds a file lock, so two workers never run make 
 
 from __future__ import annotations
 
-import fcntl
-import os
-
 import pytest
 
 from . import cbind
@@ -16,14 +13,7 @@ def clib() -> cbind.Lib:
     missing = cbind.missing_tools()
     if missing:
         pytest.skip(f"the C port needs {', '.join(missing)} (Debian packages gcc, make)")
-    lock = cbind.CDIR / "build" / ".make.lock"
-    lock.parent.mkdir(exist_ok=True)
-    fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX)
-        cbind.build()
-    finally:
-        os.close(fd)
+    cbind.build_locked()
     return cbind.Lib()
 
 
@@ -37,7 +27,8 @@ def qlib():
     missing = cbind.missing_tools()
     if missing:
         pytest.skip(f"the C fixed-point build needs {', '.join(missing)} (Debian packages gcc, make)")
-    r = subprocess.run(["make", "-s", "-C", str(cbind.CDIR), "fixed-host"], capture_output=True, text=True)
+    with cbind.make_lock():
+        r = subprocess.run(["make", "-s", "-C", str(cbind.CDIR), "fixed-host"], capture_output=True, text=True)
     if r.returncode != 0:
         raise RuntimeError(f"building the C fixed-point library failed:\n{r.stdout}\n{r.stderr}")
     return c_fixed.FixedLib()
