@@ -433,8 +433,10 @@ def screenshot(rrd: str | Path, png: str | Path, *, size: str = "1600x1000", tim
     if why is not None:
         raise ScreenshotUnavailable(f"no screenshot: missing {why}")
     viewer = Path(sys.executable).with_name("rerun")
+    # a viewer of its own on loopback: the default (0.0.0.0:9876) listens on every interface and, when another
+    # viewer holds that port, hands the recording to it instead of drawing it
     cmd = [str(viewer) if viewer.exists() else (shutil.which("rerun") or "rerun"), str(rrd), "--screenshot-to",
-           str(png), "--window-size", size]  # fmt: skip
+           str(png), "--window-size", size, "--bind", "127.0.0.1", "--port", "auto"]  # fmt: skip
     if not os.environ.get("DISPLAY"):
         w, h = (int(x) for x in size.split("x"))
         # a screen twice the window: X puts the pointer in the screen's middle, outside the window, so no plot
