@@ -275,7 +275,7 @@ class RerunLog:
         if path is not None:
             self.rec.save(str(path), default_blueprint=bp)
         elif spawn:
-            self.rec.spawn(default_blueprint=bp)
+            self.rec.connect_grpc(spawn_viewer(), default_blueprint=bp)
         elif connect is not None:
             self.rec.connect_grpc(connect, default_blueprint=bp)
         else:
@@ -405,6 +405,35 @@ def read_scalars(path: str | Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
 
 class ScreenshotUnavailable(RuntimeError):
     """The viewer cannot draw here: no display and no Xvfb, or no Vulkan driver (the message says which)."""
+
+
+def spawn_viewer(timeout_s: float = 20.0) -> str:
+    """Start a rerun viewer listening on loopback on a free port (rerun's own spawn listens on 0.0.0.0:9876) and
+    return its gRPC address once it accepts connections. Raises OSError when it does not start."""
+    import shutil
+    import socket
+    import subprocess
+    import sys
+    import time
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    viewer = Path(sys.executable).with_name("rerun")
+    exe = str(viewer) if viewer.exists() else (shutil.which("rerun") or "rerun")
+    proc = subprocess.Popen([exe, "--bind", "127.0.0.1", "--port", str(port)], stdin=subprocess.DEVNULL,
+                            start_new_session=True)  # fmt: skip
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if proc.poll() is not None:
+            raise OSError(f"the rerun viewer exited with status {proc.returncode}")
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=0.5).close()
+            return f"rerun+http://127.0.0.1:{port}/proxy"
+        except OSError:
+            time.sleep(0.1)
+    proc.kill()
+    raise OSError(f"the rerun viewer did not listen on 127.0.0.1:{port} within {timeout_s:.0f} s")
 
 
 def screenshot_tools() -> str | None:
