@@ -4,22 +4,23 @@
 #include "lda_detector.h"
 #include "model_fdi.h"
 
-void idm_mfdi_run_frames(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal, const float *y1,
-                         const float *y2, const float *th, const int32_t *ticks, int32_t *dec, uint32_t n)
+void idm_mfdi_run_frames(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal,
+                         const idm_mfdi_cali_t *cali, const float *y1, const float *y2, const float *th, const int32_t *ticks, int32_t *dec, uint32_t n)
 {
     uint32_t k;
     for (k = 0u; k < n; k++) {
-        dec[k] = idm_mfdi_step(st, ist, cal, y1[k], y2[k], th[k], ticks[k]);
+        dec[k] = idm_mfdi_step(st, ist, cal, cali, y1[k], y2[k], th[k], ticks[k]);
     }
 }
 
-void idm_lda_run_frames(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, idm_ic_state_t *ist,
+void idm_lda_run_frames(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal,
+                        const idm_lda_cali_t *cali, idm_ic_state_t *ist,
                         const idm_ic_cal_t *ical, const float *y1, const float *y2, const float *th,
                         const int32_t *ticks, int32_t *status, uint32_t n)
 {
     uint32_t k;
     for (k = 0u; k < n; k++) {
-        status[k] = idm_lda_step(sf, si, cal, ist, ical, y1[k], y2[k], th[k], ticks[k]);
+        status[k] = idm_lda_step(sf, si, cal, cali, ist, ical, y1[k], y2[k], th[k], ticks[k]);
     }
 }
 
@@ -42,10 +43,10 @@ static float max_f(float a, float b)
     return (b > a) ? b : a;
 }
 
-void idm_mfdi_eval_runs(const idm_mfdi_cal_t *cal, const float *y1, const float *y2, const float *th, uint32_t n_k,
-                        uint32_t r0, uint32_t r1, const int64_t *onset_k, int64_t win_k, int64_t env_step,
-                        uint32_t n_env, int64_t *first, double *pre, double *win, double *env, double *pre_oth,
-                        bool keep_trace, double *trace_rv, double *trace_rpb)
+void idm_mfdi_eval_runs(const idm_mfdi_cal_t *cal, const idm_mfdi_cali_t *cali, const float *y1, const float *y2,
+                        const float *th, uint32_t n_k, uint32_t r0, uint32_t r1, const int64_t *onset_k,
+                        int64_t win_k, int64_t env_step, uint32_t n_env, int64_t *first, double *pre, double *win,
+                        double *env, double *pre_oth, bool keep_trace, double *trace_rv, double *trace_rpb)
 {
     uint32_t r;
     for (r = r0; r < r1; r++) {
@@ -67,7 +68,8 @@ void idm_mfdi_eval_runs(const idm_mfdi_cal_t *cal, const float *y1, const float 
             }
         }
         for (k = 0u; k < n_k; k++) {
-            const int32_t d = idm_mfdi_step(&st, &ist, cal, y1[base + k], y2[base + k], th[base + k], (int32_t)k);
+            const int32_t d = idm_mfdi_step(&st, &ist, cal, cali, y1[base + k], y2[base + k], th[base + k],
+                                            (int32_t)k);
             const int64_t kk = (int64_t)k;
             for (j = 0u; j < 2u; j++) {
                 const uint32_t o = (r * 2u) + j;
@@ -115,8 +117,9 @@ static void lda_alarms(const idm_lda_istate_t *si, int32_t shift, int64_t *out)
     out[2] = (si->detect >= 0) ? ((int64_t)si->detect - shift) : -1;
 }
 
-void idm_lda_eval_runs(const idm_lda_cal_t *cal, const idm_ic_cal_t *ical, const float *y1, const float *y2,
-                       const float *th, uint32_t n_k, uint32_t r0, uint32_t r1, int32_t tick0, int64_t *alarms)
+void idm_lda_eval_runs(const idm_lda_cal_t *cal, const idm_lda_cali_t *cali, const idm_ic_cal_t *ical,
+                       const float *y1, const float *y2, const float *th, uint32_t n_k, uint32_t r0, uint32_t r1,
+                       int32_t tick0, int64_t *alarms)
 {
     uint32_t r;
     for (r = r0; r < r1; r++) {
@@ -125,10 +128,10 @@ void idm_lda_eval_runs(const idm_lda_cal_t *cal, const idm_ic_cal_t *ical, const
         idm_ic_state_t ist;
         uint32_t k;
         const uint32_t base = r * n_k;
-        idm_lda_init(&sf, &si, cal);
+        idm_lda_init(&sf, &si, cal, cali);
         idm_ic_reset(&ist);
         for (k = 0u; k < n_k; k++) {
-            (void)idm_lda_step(&sf, &si, cal, &ist, ical, y1[base + k], y2[base + k], th[base + k],
+            (void)idm_lda_step(&sf, &si, cal, cali, &ist, ical, y1[base + k], y2[base + k], th[base + k],
                                tick0 + (int32_t)k);
         }
         lda_alarms(&si, 0, &alarms[r * 3u]);
@@ -141,8 +144,9 @@ void idm_lda_eval_runs(const idm_lda_cal_t *cal, const idm_ic_cal_t *ical, const
  * That frame is recorded at the closing tick, one after halves_one's (the half's last tick): the alarm ticks
  * are shifted back by one. The sample the step adds after the close (centred values zero) is overwritten by
  * the next half's sums; the step's gap counters are not reported. */
-void idm_lda_eval_halves(const idm_lda_cal_t *cal, const float *hp, const float *ht, const float *hn, uint32_t n_h,
-                         uint32_t r0, uint32_t r1, int32_t n_per_half, int32_t tick0, int64_t *alarms)
+void idm_lda_eval_halves(const idm_lda_cal_t *cal, const idm_lda_cali_t *cali, const float *hp, const float *ht,
+                         const float *hn, uint32_t n_h, uint32_t r0, uint32_t r1, int32_t n_per_half, int32_t tick0,
+                         int64_t *alarms)
 {
     uint32_t r;
     const float cnt = (float)n_per_half;
@@ -151,7 +155,7 @@ void idm_lda_eval_halves(const idm_lda_cal_t *cal, const float *hp, const float 
         idm_lda_istate_t si;
         uint32_t h;
         const uint32_t base = r * n_h;
-        idm_lda_init(&sf, &si, cal);
+        idm_lda_init(&sf, &si, cal, cali);
         si.started = 1;
         si.half_end = (uint32_t)tick0 + (uint32_t)si.halfn;
         si.last_tick = tick0 - 1;
@@ -161,7 +165,7 @@ void idm_lda_eval_halves(const idm_lda_cal_t *cal, const float *hp, const float 
             sf.st_cur = ht[base + h] * cnt;
             sf.sn_cur = hn[base + h] * cnt;
             si.n_cur = n_per_half;
-            (void)idm_lda_step_checked(&sf, &si, cal, cal->x0_p, cal->n_set, cal->x0_t, tick, IDM_IC_OK);
+            (void)idm_lda_step_checked(&sf, &si, cal, cali, cal->x0_p, cal->n_set, cal->x0_t, tick, IDM_IC_OK);
         }
         lda_alarms(&si, 1, &alarms[r * 3u]);
     }

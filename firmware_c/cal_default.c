@@ -163,10 +163,6 @@ const idm_mfdi_cal_t idm_mfdi_cal_default = {
         0x1.3bceda0000000p+2f,
         0x1.147ae20000000p-2f,
         0x1.061c7a0000000p-12f,
-        0x1.9000000000000p+6f,
-        0x1.0000000000000p+2f,
-        0x1.4000000000000p+5f,
-        0x1.f400000000000p+10f,
         {
             -0x1.690b1c0000000p-1f,
             -0x1.0b78a00000000p+3f,
@@ -184,7 +180,6 @@ const idm_mfdi_cal_t idm_mfdi_cal_default = {
         0x1.b48af40000000p-10f,
         0x1.4000000000000p+2f,
         0x1.e000000000000p+5f,
-        0x1.9000000000000p+7f,
         0x1.f1ec440000000p-19f,
         0x1.cccccc0000000p-1f,
         0x1.99999a0000000p-6f,
@@ -193,13 +188,20 @@ const idm_mfdi_cal_t idm_mfdi_cal_default = {
         0x1.0000000000000p-1f
     };
 
+/* model_fdi.make_cal_i(): its integer calibration */
+const idm_mfdi_cali_t idm_mfdi_cali_default = {
+        100,
+        4,
+        40,
+        2000,
+        200
+    };
+
 /* lda_cal.load_array(dtype=np.float32): the shipped calibration file */
 /* learned_image.cal_fingerprint(): CRC-32 of the model-based detector's float64 constants */
-const uint32_t idm_learned_fingerprint_default = 0x67309B3Au;
+const uint32_t idm_learned_fingerprint_default = 0x20BD4DD6u;
 
 const idm_lda_cal_t idm_lda_cal_default = {
-        0x1.9000000000000p+5f,
-        0x1.6800000000000p+5f,
         0x1.92692c0000000p+4f,
         0x1.487caa0000000p+2f,
         -0x1.4bafc80000000p+1f,
@@ -208,7 +210,6 @@ const idm_lda_cal_t idm_lda_cal_default = {
         0x1.3faff80000000p+1f,
         0x1.99999a0000000p-4f,
         0x1.0000000000000p-1f,
-        0x1.0000000000000p+0f,
         0x1.fc1fa60000000p+1f,
         0x1.3829680000000p-4f,
         -0x1.a643380000000p+1f,
@@ -223,9 +224,7 @@ const idm_lda_cal_t idm_lda_cal_default = {
         0x1.0000000000000p+0f,
         0x1.9000000000000p+9f,
         0x1.4000000000000p+4f,
-        0x1.0000000000000p+2f,
         0x1.e000000000000p+5f,
-        0x1.4000000000000p+5f,
         0x1.9000000000000p+6f,
         -0x1.36676e0000000p-2f,
         -0x1.fc3a6c0000000p+2f,
@@ -367,6 +366,15 @@ const idm_lda_cal_t idm_lda_cal_default = {
         }
     };
 
+/* lda_cal.cal_int(lda_cal.load()): the shipped calibration file's integer constants */
+const idm_lda_cali_t idm_lda_cali_default = {
+        50,
+        45,
+        1,
+        4,
+        40
+    };
+
 /* obd_service.cal_arrays(obd_service.make_cal(), uds_service.make_cal()) */
 const idm_obd_cal_t idm_obd_cal_default = {
     {
@@ -386,7 +394,7 @@ const idm_obd_cal_t idm_obd_cal_default = {
     {
         {0x35u, 0x44u, 0x4Cu, 0x4Du, 0x4Eu, 0x54u, 0x52u, 0x53u, 0x37u, 0x53u, 0x37u, 0x30u, 0x30u, 0x30u, 0x30u, 0x36u, 0x33u}, /* vin "5DLMNTRS7S7000063" */
         {0x49u, 0x44u, 0x4Cu, 0x45u, 0x4Du, 0x4Fu, 0x4Eu, 0x2Du, 0x43u, 0x41u, 0x4Cu, 0x2Du, 0x30u, 0x30u, 0x30u, 0x31u}, /* calid "IDLEMON-CAL-0001" */
-        {0x79u, 0x66u, 0x3Au, 0x07u}, /* cvn 79663A07 */
+        {0xF5u, 0x73u, 0xD5u, 0x18u}, /* cvn F573D518 */
         {0x45u, 0x43u, 0x4Du, 0x2Du, 0x49u, 0x64u, 0x6Cu, 0x65u, 0x4Du, 0x6Fu, 0x6Eu, 0x69u, 0x74u, 0x6Fu, 0x72u, 0x00u, 0x00u, 0x00u, 0x00u, 0x00u}, /* ecu_name "ECM-IdleMonitor" */
     },
 };

@@ -6,6 +6,8 @@
 
 /* the data-driven detector's bound on a restored reference (lda.z_max; not in its calibration array) */
 #define IDM_LDA_Z_MAX 0x1.f400000000000p+8f
+/* the largest half-frame its layouts hold (lda_detector.HALF_MAX; its integer calibration's half is refused above it) */
+#define IDM_LDA_HALF_MAX 64
 
 typedef struct { /* supervision state: 17 entries, 68 bytes */
     int32_t last_counter; /* [-] -1 .. 15: rolling counter of the last frame (-1 = none yet) */
@@ -193,7 +195,7 @@ typedef struct { /* model-based detector integer state: 26 entries, 104 bytes */
     int32_t n_sat; /* [event] 0 .. 2147483647: saturations: b_hat, the flow factor, or (once per frame) r_N / a model pressure at its limit; saturating at 2**31 - 1 */
 } idm_mfdi_istate_t;
 
-typedef struct { /* model-based detector calibration: 101 entries, 404 bytes */
+typedef struct { /* model-based detector calibration: 96 entries, 384 bytes */
     idm_ic_cal_t ic; /* the entries ic_* */
     idm_uio_cal_t uio; /* the entries uio_* */
     idm_smo_cal_t smo; /* the entries smo_* */
@@ -204,10 +206,6 @@ typedef struct { /* model-based detector calibration: 101 entries, 404 bytes */
     float th0; /* [%] 0 .. 100: nominal IAC opening */
     float gate; /* [kPa] 0 .. 100: jump gate on the one-frame innovation (jump_gate) */
     float alpha_b; /* [-] 0 .. 1: 1 - exp(-Ts / tau_base), the baselines' slow mean */
-    float n_warm; /* [frame] 2 .. 100000: observer warm-up frames (n_warm) (an integer, held in the float array) */
-    float n_hold; /* [frame] 0 .. 100000: frames held after a short gap (n_hold) (an integer, held in the float array) */
-    float gap_reset; /* [frame] 1 .. 100000: gap above which the observers restart (an integer, held in the float array) */
-    float n_learn; /* [frame] 0 .. 10000000: healthy frames before a baseline is kept (learn_min_s) (an integer, held in the float array) */
     idm_cusum_cal_t cvl; /* the entries cvl_* */
     idm_cusum_cal_t cpl; /* the entries cpl_* */
     float gate2; /* [kPa] 0 .. 100: jump: the innovation's change from the last frame (jump_gate2) */
@@ -215,7 +213,6 @@ typedef struct { /* model-based detector calibration: 101 entries, 404 bytes */
     float alpha_ts; /* [-] 0 .. 1: 1 - exp(-Ts / tau_ts) */
     float t_gate; /* [Nm] 0 .. 1000: enable condition: torque off its slow mean (en_torque) */
     float n_gate; /* [rpm] 0 .. 5000: enable condition: speed off the set point (en_speed) */
-    float n_susp; /* [frame] 0 .. 100000: frames suspended after a transient (en_hold_s) (an integer, held in the float array) */
     float alpha_g; /* [1/kPa] 0 .. 1: flow factor gradient gain (tau_gamma / p0) */
     float keyon_gate; /* [kPa] 0 .. 100: key-on check gate */
     float g_tol; /* [-] 0 .. 1: key-on: tolerance of the flow factor against the learned one */
@@ -224,9 +221,15 @@ typedef struct { /* model-based detector calibration: 101 entries, 404 bytes */
     float gdev_max; /* [-] 0 .. 1: saturation and restore limit of the flow factor - 1 */
 } idm_mfdi_cal_t;
 
-typedef struct { /* data-driven detector calibration: 165 entries, 660 bytes */
-    float half; /* [sample] 1 .. 64: samples per half-frame (0.25 s / 5 ms = 50) (an integer, held in the float array) */
-    float min_half; /* [sample] 1 .. 64: minimum valid samples in each half of a frame (an integer, held in the float array) */
+typedef struct { /* model-based detector integer calibration: 5 entries, 20 bytes */
+    int32_t n_warm; /* [frame] 2 .. 100000: observer warm-up frames (n_warm) */
+    int32_t n_hold; /* [frame] 0 .. 100000: frames held after a short gap (n_hold) */
+    int32_t gap_reset; /* [frame] 1 .. 100000: gap above which the observers restart */
+    int32_t n_learn; /* [frame] 0 .. 10000000: healthy frames before a baseline is kept (learn_min_s) */
+    int32_t n_susp; /* [frame] 0 .. 100000: frames suspended after a transient (en_hold_s) */
+} idm_mfdi_cali_t;
+
+typedef struct { /* data-driven detector calibration: 160 entries, 640 bytes */
     float x0_p; /* [kPa] 10 .. 100: centre of the features: y1 */
     float x0_t; /* [%] 0 .. 15: centre of the features: theta_cmd */
     float w11; /* [1/kPa] -500 .. 500: z1 = w11 (y1 - x0p) + w12 (theta - x0t) */
@@ -235,7 +238,6 @@ typedef struct { /* data-driven detector calibration: 165 entries, 660 bytes */
     float w22; /* [1/%] -500 .. 500:  */
     float alpha; /* [1/frame] 0 .. 1: reference adaptation gain (0 = the paper's fixed reference) */
     float rclip; /* [z] 0 .. 500: largest reference innovation per frame */
-    float n_init; /* [half-frame] 0 .. 128: half-frames averaged into the initial reference (an integer, held in the float array) */
     float rh1; /* [z] -500 .. 500: healthy class mean on z1 (the fixed reference) */
     float rh2; /* [z] -500 .. 500: healthy class mean on z2 */
     float dv1; /* [z] -1000 .. 1000: valve class mean relative to healthy, z1 */
@@ -250,9 +252,7 @@ typedef struct { /* data-driven detector calibration: 165 entries, 660 bytes */
     float lclip; /* [-] 0 .. 100: clip of the normalised per-frame LLR */
     float n_set; /* [rpm] 300 .. 2000: idle speed set point (speed gate) */
     float n_gate; /* [rpm] 0 .. 1700: speed gate below the set point (0 = no speed gate) */
-    float hold; /* [frame] 0 .. 1000: frames also skipped after the last gated frame (an integer, held in the float array) */
     float n_gate_hi; /* [rpm] 0 .. 1700: speed gate above the set point */
-    float n_learn; /* [frame] 0 .. 2147483647: frames a reference must be in use to be kept (lda.learn_min_frames) (an integer, held in the float array) */
     float s_max; /* [-] 0 .. 200: saturation of S1, SV, SP (lda.s_max, at least max h + lclip) */
     float inv_dv1; /* [1/z] -100 .. 100: stage 1, healthy vs valve: 1 / dv1 (a + b = dv1) */
     float apb_vp; /* [z] -2000 .. 2000: stage 2, valve vs pressure: dv1 + dp1 */
@@ -263,6 +263,14 @@ typedef struct { /* data-driven detector calibration: 165 entries, 660 bytes */
     float inv_dbp; /* [1/z] -100 .. 100: ... 1 / (db1 - dp1) */
     float inv_n[129]; /* the entries inv_n_0 .. inv_n_128: 1 / k, the frame means' and the initial reference's divisor */
 } idm_lda_cal_t;
+
+typedef struct { /* data-driven detector integer calibration: 5 entries, 20 bytes */
+    int32_t half; /* [sample] 1 .. 64: samples per half-frame (0.25 s / 5 ms = 50) */
+    int32_t min_half; /* [sample] 1 .. 64: minimum valid samples in each half of a frame */
+    int32_t n_init; /* [half-frame] 0 .. 128: half-frames averaged into the initial reference */
+    int32_t hold; /* [frame] 0 .. 1000: frames also skipped after the last gated frame */
+    int32_t n_learn; /* [frame] 0 .. 2147483647: frames a reference must be in use to be kept (lda.learn_min_frames) */
+} idm_lda_cali_t;
 
 typedef struct { /* data-driven detector float state: 16 entries, 64 bytes */
     float sp_cur; /* [kPa] -5760 .. 5760: sum of (y1 - x0p) over the current half-frame */

@@ -18,7 +18,7 @@
 #define L_R2 1
 #define L_VALID 2
 
-void idm_lda_init(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal)
+void idm_lda_init(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, const idm_lda_cali_t *cali)
 {
     (void)memset(sf, 0, sizeof(*sf));
     (void)memset(si, 0, sizeof(*si));
@@ -26,8 +26,9 @@ void idm_lda_init(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t
     si->alarm_v = -1;
     si->alarm_p = -1;
     si->detect = -1;
-    si->halfn = (int32_t)cal->half;
-    if ((cal->alpha > 0.0f) && (cal->n_init > 0.0f)) {
+    /* 0: a half outside 1 .. HALF_MAX, an unusable calibration: every sample rejected (counted) */
+    si->halfn = ((cali->half >= 1) && (cali->half <= IDM_LDA_HALF_MAX)) ? cali->half : 0;
+    if ((cal->alpha > 0.0f) && (cali->n_init > 0)) {
         si->mode = MODE_INIT;
     } else {
         si->mode = MODE_HEALTHY;
@@ -88,14 +89,14 @@ static void track(idm_lda_state_t *sf, const idm_lda_cal_t *cal, float z1, float
     }
 }
 
-static void init_reference(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, float pm, float tm)
+static void init_reference(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, const idm_lda_cali_t *cali, float pm, float tm)
 {
     int32_t n = si->n_init + 1;
     float inv = cal->inv_n[n]; /* n <= n_init <= 2 HALF_MAX */
     si->n_init = n;
     sf->r1 = sf->r1 + ((((cal->w11 * pm) + (cal->w12 * tm)) - sf->r1) * inv);
     sf->r2 = sf->r2 + ((((cal->w21 * pm) + (cal->w22 * tm)) - sf->r2) * inv);
-    if (n >= (int32_t)cal->n_init) {
+    if (n >= cali->n_init) {
         si->mode = MODE_HEALTHY;
     }
 }
@@ -184,7 +185,7 @@ static int32_t frame_first(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_
     return st;
 }
 
-static int32_t frame(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, float pm, float tm,
+static int32_t frame(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, const idm_lda_cali_t *cali, float pm, float tm,
                      float nm, int32_t tick)
 {
     int32_t st = 0;
@@ -201,7 +202,7 @@ static int32_t frame(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_ca
     } else if (cal->n_gate > 0.0f) {
         if ((nm < -cal->n_gate) || (nm > cal->n_gate_hi)) {
             si->n_gated = idm_sat_add(si->n_gated, 1);
-            si->hold = (int32_t)cal->hold;
+            si->hold = cali->hold;
             skip = true;
         } else if (si->hold > 0) {
             si->hold -= 1;
@@ -224,19 +225,19 @@ static int32_t frame(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_ca
     return st;
 }
 
-static int32_t close_half(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, int32_t tick)
+static int32_t close_half(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, const idm_lda_cali_t *cali, int32_t tick)
 {
     int32_t st = 0;
     int32_t n_prev = si->n_prev;
     int32_t n_cur = si->n_cur;
     if ((n_prev > 0) || (n_cur > 0)) {
-        int32_t mh = (int32_t)cal->min_half; /* an integer calibration: integer compares */
+        int32_t mh = cali->min_half;
         if ((n_prev >= mh) && (n_cur >= mh)) {
             float inv = cal->inv_n[n_prev + n_cur]; /* 1 / (n_prev + n_cur), a table entry */
             float pm = (sf->sp_prev + sf->sp_cur) * inv;
             float tm = (sf->st_prev + sf->st_cur) * inv;
             float nm = (sf->sn_prev + sf->sn_cur) * inv;
-            st |= IDM_LDA_ST_FRAME | frame(sf, si, cal, pm, tm, nm, tick);
+            st |= IDM_LDA_ST_FRAME | frame(sf, si, cal, cali, pm, tm, nm, tick);
         } else if (n_prev > 0) {
             si->n_short = idm_sat_add(si->n_short, 1);
             st |= IDM_LDA_ST_SHORT;
@@ -244,9 +245,9 @@ static int32_t close_half(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_l
             /* the first half of a frame */
         }
     }
-    if ((si->mode == MODE_INIT) && (n_cur >= (int32_t)cal->min_half)) {
+    if ((si->mode == MODE_INIT) && (n_cur >= cali->min_half)) {
         float inv = cal->inv_n[n_cur];
-        init_reference(sf, si, cal, sf->sp_cur * inv, sf->st_cur * inv);
+        init_reference(sf, si, cal, cali, sf->sp_cur * inv, sf->st_cur * inv);
     }
     sf->sp_prev = sf->sp_cur;
     sf->st_prev = sf->st_cur;
@@ -267,11 +268,11 @@ static uint32_t next_half_end(const idm_lda_istate_t *si, int32_t tick)
     return (((uint32_t)tick / h) + 1u) * h;
 }
 
-int32_t idm_lda_step_checked(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, float y1,
+int32_t idm_lda_step_checked(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, const idm_lda_cali_t *cali, float y1,
                              float y2, float theta, int32_t tick, int32_t in_status)
 {
     int32_t st = 0;
-    if (!idm_ic_accepted(in_status)) {
+    if ((!idm_ic_accepted(in_status)) || (si->halfn == 0)) { /* halfn 0: see idm_lda_init */
         si->n_reject = idm_sat_add(si->n_reject, 1);
         st = IDM_LDA_ST_REJECT;
     } else {
@@ -286,7 +287,7 @@ int32_t idm_lda_step_checked(idm_lda_state_t *sf, idm_lda_istate_t *si, const id
         }
         si->last_tick = tick;
         while ((uint32_t)tick >= si->half_end) { /* half-frames that ended without their last tick */
-            st |= close_half(sf, si, cal, tick);
+            st |= close_half(sf, si, cal, cali, tick);
             if ((uint32_t)tick >= si->half_end) { /* a whole half-frame (or more) is missing */
                 si->n_prev = 0;
                 si->half_end = next_half_end(si, tick);
@@ -297,20 +298,20 @@ int32_t idm_lda_step_checked(idm_lda_state_t *sf, idm_lda_istate_t *si, const id
         sf->sn_cur = sf->sn_cur + (y2 - cal->n_set);
         si->n_cur += 1;
         if ((uint32_t)tick == (si->half_end - 1u)) {
-            st |= close_half(sf, si, cal, tick);
+            st |= close_half(sf, si, cal, cali, tick);
         }
     }
     return st;
 }
 
-int32_t idm_lda_step(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, idm_ic_state_t *ist,
+int32_t idm_lda_step(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, const idm_lda_cali_t *cali, idm_ic_state_t *ist,
                      const idm_ic_cal_t *ical, float y1, float y2, float theta, int32_t tick)
 {
     int32_t status = idm_ic_step(ist, ical, y1, y2, theta, tick);
-    return idm_lda_step_checked(sf, si, cal, y1, y2, theta, tick, status);
+    return idm_lda_step_checked(sf, si, cal, cali, y1, y2, theta, tick, status);
 }
 
-void idm_lda_learned(const idm_lda_state_t *sf, const idm_lda_istate_t *si, const idm_lda_cal_t *cal,
+void idm_lda_learned(const idm_lda_state_t *sf, const idm_lda_istate_t *si, const idm_lda_cal_t *cal, const idm_lda_cali_t *cali,
                      float out[IDM_LDA_NL])
 {
     float r1 = sf->r1;
@@ -327,18 +328,18 @@ void idm_lda_learned(const idm_lda_state_t *sf, const idm_lda_istate_t *si, cons
     }
     out[L_R1] = r1;
     out[L_R2] = r2;
-    ok = (cal->alpha > 0.0f) && (si->mode != MODE_INIT) && (si->n_frames >= (int32_t)cal->n_learn);
+    ok = (cal->alpha > 0.0f) && (si->mode != MODE_INIT) && (si->n_frames >= cali->n_learn);
     out[L_VALID] = ok ? 1.0f : 0.0f;
 }
 
-void idm_lda_reset_learned(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal,
+void idm_lda_reset_learned(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, const idm_lda_cali_t *cali,
                            const float vals[IDM_LDA_NL])
 {
     float r1 = vals[L_R1];
     float r2 = vals[L_R2];
     float valid = vals[L_VALID];
     float zm = IDM_LDA_Z_MAX;
-    idm_lda_init(sf, si, cal);
+    idm_lda_init(sf, si, cal, cali);
     if ((valid > 0.5f) && (cal->alpha > 0.0f) && ((-zm) <= r1) && (r1 <= zm) && ((-zm) <= r2) && (r2 <= zm)) {
         sf->r1 = r1;
         sf->r2 = r2;

@@ -95,7 +95,7 @@ static bool keyon_check(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_
     return corrected;
 }
 
-static int32_t init_observers(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal, float y2,
+static int32_t init_observers(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal, const idm_mfdi_cali_t *cali, float y2,
                               float p, float n)
 {
     float pc = p - st->b_hat;
@@ -104,7 +104,7 @@ static int32_t init_observers(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, cons
     idm_smo_init(&st->smo, &cal->smo, pc, n);
     st->uio.g = st->g_dev;
     st->smo.g = st->g_dev;
-    ist->warm = (int32_t)cal->n_warm;
+    ist->warm = cali->n_warm;
     ist->hold = 0;
     ist->susp = 0;
     st->rj_prev = 0.0f;
@@ -117,7 +117,7 @@ static int32_t init_observers(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, cons
     return alarm_bits(st, cal) | IDM_MFDI_D_HOLD;
 }
 
-static int32_t start(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal, float y2, float th,
+static int32_t start(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal, const idm_mfdi_cali_t *cali, float y2, float th,
                      float p, float n)
 {
     if (ist->started != 0) {
@@ -128,7 +128,7 @@ static int32_t start(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfd
             st->g_dev = sat_count_f(ist, g, cal->gdev_max);
         }
         if (cal->smo.mf.nl != 0.0f) {
-            ist->gcal = (int32_t)cal->n_warm / 2;
+            ist->gcal = cali->n_warm / 2;
             st->s_port = 0.0f;
             st->s_thr = 0.0f;
         }
@@ -136,7 +136,7 @@ static int32_t start(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfd
         /* only a b_hat was restored: no cold-start factor */
     }
     ist->started = 1;
-    return init_observers(st, ist, cal, y2, p, n);
+    return init_observers(st, ist, cal, cali, y2, p, n);
 }
 
 void idm_mfdi_reset(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist)
@@ -149,9 +149,10 @@ void idm_mfdi_reset(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist)
     ist->first_vl = -1;
 }
 
-void idm_mfdi_learned(const idm_mfdi_state_t *st, const idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal,
+void idm_mfdi_learned(const idm_mfdi_state_t *st, const idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal, const idm_mfdi_cali_t *cali,
                       float out[IDM_MFDI_NL])
 {
+    (void)cal; /* the float calibration: not needed here (the API takes both, as every entry) */
     if ((ist->first_v >= 0) || (ist->first_vl >= 0)) {
         out[L_BASE] = st->l_base;
         out[L_RPOFF] = st->l_rp_off;
@@ -161,7 +162,7 @@ void idm_mfdi_learned(const idm_mfdi_state_t *st, const idm_mfdi_istate_t *ist, 
         out[L_BASE] = st->base;
         out[L_RPOFF] = st->rp_off;
         out[L_GDEV] = st->g_dev;
-        out[L_VALID] = (ist->learn >= (int32_t)cal->n_learn) ? 1.0f : 0.0f;
+        out[L_VALID] = (ist->learn >= cali->n_learn) ? 1.0f : 0.0f;
     }
     out[L_BHAT] = st->b_hat;
 }
@@ -171,7 +172,7 @@ static bool within(float x, float m)
     return ((-m) <= x) && (x <= m); /* false for NaN */
 }
 
-void idm_mfdi_reset_learned(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal,
+void idm_mfdi_reset_learned(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal, const idm_mfdi_cali_t *cali,
                             const float vals[IDM_MFDI_NL])
 {
     float base = vals[L_BASE];
@@ -193,7 +194,7 @@ void idm_mfdi_reset_learned(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const 
             st->g_dev = gdev;
             st->g_rest = gdev;
         }
-        ist->learn = (int32_t)cal->n_learn;
+        ist->learn = cali->n_learn;
         ist->restored = 1;
     } else if (st->b_hat != 0.0f) {
         ist->restored = 2;
@@ -207,14 +208,14 @@ void idm_mfdi_reset_learned(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const 
 }
 
 /* the warm-up frames (tests held): the cold-start flow factor, the baselines following r_N, the key-on check */
-static int32_t warm_up(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal, float y2, float p,
+static int32_t warm_up(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal, const idm_mfdi_cali_t *cali, float y2, float p,
                        float n, float u, float rp, float rn, float bhat, bool transient)
 {
     int32_t r = -1;
     if (transient) {
-        ist->warm = (int32_t)cal->n_warm;
+        ist->warm = cali->n_warm;
         if ((ist->restored != 2) && (ist->n_tested == 0) && (cal->smo.mf.nl != 0.0f)) {
-            ist->gcal = (int32_t)cal->n_warm / 2;
+            ist->gcal = cali->n_warm / 2;
             st->s_port = 0.0f;
             st->s_thr = 0.0f;
         }
@@ -237,7 +238,7 @@ static int32_t warm_up(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_m
             warm = ist->warm;
             te = st->t_e;
             ts = st->t_slow;
-            (void)init_observers(st, ist, cal, y2, p, n);
+            (void)init_observers(st, ist, cal, cali, y2, p, n);
             ist->warm = warm;
             st->t_e = te;
             st->t_slow = ts;
@@ -251,11 +252,11 @@ static int32_t warm_up(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_m
             if ((ist->restored == 2) && (ist->warm == 0)) {
                 ist->restored = 0;
                 if (keyon_check(st, ist, cal, (rp - bhat) - st->l_rp_off)) {
-                    (void)init_observers(st, ist, cal, y2, p, n);
+                    (void)init_observers(st, ist, cal, cali, y2, p, n);
                 }
             }
         } else if ((ist->warm == 0) && keyon_check(st, ist, cal, (rp - bhat) - st->rp_off)) {
-            (void)init_observers(st, ist, cal, y2, p, n);
+            (void)init_observers(st, ist, cal, cali, y2, p, n);
         } else {
             /* the restored baseline stays */
         }
@@ -265,7 +266,7 @@ static int32_t warm_up(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_m
 }
 
 /* the valve tests (unless suspended), the baselines' adaptation and the pressure tests */
-static int32_t tests(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal, float rp, float rn,
+static int32_t tests(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal, const idm_mfdi_cali_t *cali, float rp, float rn,
                      float rv, float rj, float bhat, bool transient, int32_t tick)
 {
     int32_t d = 0;
@@ -273,7 +274,7 @@ static int32_t tests(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfd
     bool press_up;
     bool press_lo;
     if (transient) {
-        ist->susp = (int32_t)cal->n_susp;
+        ist->susp = cali->n_susp;
     }
     if (ist->susp > 0) {
         ist->susp -= 1;
@@ -303,7 +304,7 @@ static int32_t tests(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfd
             st->l_rp_off = st->rp_off;
             st->l_g_dev = st->g_dev;
             ist->l_valid = 0;
-            if (ist->learn >= (int32_t)cal->n_learn) {
+            if (ist->learn >= cali->n_learn) {
                 ist->l_valid = 1;
             }
         }
@@ -330,7 +331,7 @@ static int32_t tests(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfd
     return d;
 }
 
-int32_t idm_mfdi_step(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal, float y1, float y2,
+int32_t idm_mfdi_step(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal, const idm_mfdi_cali_t *cali, float y1, float y2,
                       float theta_cmd, int32_t tick)
 {
     int32_t status;
@@ -347,14 +348,14 @@ int32_t idm_mfdi_step(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mf
     u = theta_cmd - cal->th0;
     if (status > IDM_IC_GAP) {
         d = alarm_bits(st, cal) | IDM_MFDI_D_REJECTED;
-    } else if ((ist->started == 0) || (ist->ic.gap > (int32_t)cal->gap_reset)) {
-        d = start(st, ist, cal, y2, theta_cmd, p, n);
+    } else if ((ist->started == 0) || (ist->ic.gap > cali->gap_reset)) {
+        d = start(st, ist, cal, cali, y2, theta_cmd, p, n);
     } else if (status == IDM_IC_GAP) {
         ist->n_resync = idm_sat_add(ist->n_resync, 1);
         st->r_p = p - st->smo.pm;
         (void)idm_uio_resync(&st->uio, &cal->uio, p - st->b_hat, n, u);
         (void)idm_smo_resync(&st->smo, &cal->smo, n, u);
-        ist->hold = (int32_t)cal->n_hold;
+        ist->hold = cali->n_hold;
         d = alarm_bits(st, cal) | IDM_MFDI_D_HOLD;
     } else {
         float bhat = st->b_hat;
@@ -397,12 +398,12 @@ int32_t idm_mfdi_step(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mf
         dt = st->t_e - st->t_slow;
         transient = (dt > cal->t_gate) || (dt < -cal->t_gate) || (n > cal->n_gate) || (n < -cal->n_gate);
         if (ist->warm > 0) {
-            d = warm_up(st, ist, cal, y2, p, n, u, rp, rn, bhat, transient);
+            d = warm_up(st, ist, cal, cali, y2, p, n, u, rp, rn, bhat, transient);
         } else if (ist->hold > 0) {
             ist->hold -= 1;
             d = alarm_bits(st, cal) | IDM_MFDI_D_HOLD;
         } else {
-            d = tests(st, ist, cal, rp, rn, rv, rj, bhat, transient, tick);
+            d = tests(st, ist, cal, cali, rp, rn, rv, rj, bhat, transient, tick);
         }
     }
     return d;

@@ -201,11 +201,11 @@ static void mon_reset_detectors(idm_mon_t *m, const idm_mon_cal_t *cal, bool res
 {
     idm_ic_reset(&m->ic);
     if (restore && (cal->keep_learned != 0)) {
-        idm_mfdi_reset_learned(&m->m_st, &m->m_ist, cal->mfdi, learned);
-        idm_lda_reset_learned(&m->l_sf, &m->l_si, cal->lda, lda_learned);
+        idm_mfdi_reset_learned(&m->m_st, &m->m_ist, cal->mfdi, cal->mfdi_i, learned);
+        idm_lda_reset_learned(&m->l_sf, &m->l_si, cal->lda, cal->lda_i, lda_learned);
     } else {
         idm_mfdi_reset(&m->m_st, &m->m_ist);
-        idm_lda_init(&m->l_sf, &m->l_si, cal->lda);
+        idm_lda_init(&m->l_sf, &m->l_si, cal->lda, cal->lda_i);
     }
 }
 
@@ -213,8 +213,8 @@ static void mon_resync_detectors(idm_mon_t *m, const idm_mon_cal_t *cal)
 {
     float learned_now[IDM_MFDI_NL]; /* what the detectors learned so far (on the stack: a resync is rare) */
     float lda_learned_now[IDM_LDA_NL];
-    idm_mfdi_learned(&m->m_st, &m->m_ist, cal->mfdi, learned_now);
-    idm_lda_learned(&m->l_sf, &m->l_si, cal->lda, lda_learned_now);
+    idm_mfdi_learned(&m->m_st, &m->m_ist, cal->mfdi, cal->mfdi_i, learned_now);
+    idm_lda_learned(&m->l_sf, &m->l_si, cal->lda, cal->lda_i, lda_learned_now);
     mon_reset_detectors(m, cal, true, learned_now, lda_learned_now);
 }
 
@@ -368,8 +368,8 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
         m->mi.map_raw = m_raw;
         m->mi.rpm_raw = s_raw;
         m->mi.iac_raw = i_raw;
-        mb = idm_mfdi_step(&m->m_st, &m->m_ist, cal->mfdi, y1f, y2f, thf, tk);
-        lb = idm_lda_step(&m->l_sf, &m->l_si, cal->lda, &m->ic, cal->ic, y1f, y2f, thf, tk);
+        mb = idm_mfdi_step(&m->m_st, &m->m_ist, cal->mfdi, cal->mfdi_i, y1f, y2f, thf, tk);
+        lb = idm_lda_step(&m->l_sf, &m->l_si, cal->lda, cal->lda_i, &m->ic, cal->ic, y1f, y2f, thf, tk);
         m->out.model_bits = (uint8_t)mb;
         m->out.lda_bits = (uint8_t)lb;
         if ((lb & (IDM_LDA_ST_ALARM_V | IDM_LDA_ST_ALARM_P)) != 0) {
@@ -421,8 +421,8 @@ static uint32_t mon_end_cycle(idm_mon_t *m, const idm_mon_cal_t *cal)
     m->mi.cycle_open = 0;
     ev = IDM_MON_EV_CYCLE_END | ((m->dtc.g.gen != gen) ? IDM_MON_EV_DTC : 0u);
     if (cal->keep_learned != 0) {
-        idm_mfdi_learned(&m->m_st, &m->m_ist, cal->mfdi, m->learned);
-        idm_lda_learned(&m->l_sf, &m->l_si, cal->lda, m->lda_learned);
+        idm_mfdi_learned(&m->m_st, &m->m_ist, cal->mfdi, cal->mfdi_i, m->learned);
+        idm_lda_learned(&m->l_sf, &m->l_si, cal->lda, cal->lda_i, m->lda_learned);
         m->mi.learned_gen = idm_sat_add(m->mi.learned_gen, 1);
         ev |= IDM_MON_EV_LEARNED;
     }
@@ -576,7 +576,7 @@ void idm_mon_init(idm_mon_t *m, const idm_mon_cal_t *cal)
     m->mi.op_cycle = -1;
     idm_ic_reset(&m->ic);
     idm_mfdi_reset(&m->m_st, &m->m_ist);
-    idm_lda_init(&m->l_sf, &m->l_si, cal->lda);
+    idm_lda_init(&m->l_sf, &m->l_si, cal->lda, cal->lda_i);
     m->out.verdict = -1;
 }
 

@@ -115,6 +115,8 @@ typedef struct { /* the monitor's calibration: its own values and the blocks' co
     const idm_mfdi_cal_t *mfdi;
     const idm_lda_cal_t *lda;
     const idm_dtc_cal_t *dtc;
+    const idm_mfdi_cali_t *mfdi_i; /* the detectors' integer calibrations */
+    const idm_lda_cali_t *lda_i;
     int32_t sensor_id;
     int32_t status_id;
     int32_t src_valve;

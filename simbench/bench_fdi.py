@@ -407,13 +407,14 @@ def step_ns_per_frame(dtype=np.float64, n_frames: int = 23600, repeat: int = 20)
     ticks = np.arange(y1.size, dtype=np.int64)
     dec = np.empty(y1.size, np.int64)
     cal = model_fdi.make_cal(dtype)
+    cali = model_fdi.make_cal_i()
     st, ist = model_fdi.make_state(dtype)
-    model_fdi.run_frames(st, ist, cal, y1, y2, th, ticks, dec)
+    model_fdi.run_frames(st, ist, cal, cali, y1, y2, th, ticks, dec)
     times = []
     for _ in range(repeat):
         model_fdi.reset(st, ist)
         t = time.perf_counter()
-        model_fdi.run_frames(st, ist, cal, y1, y2, th, ticks, dec)
+        model_fdi.run_frames(st, ist, cal, cali, y1, y2, th, ticks, dec)
         times.append(time.perf_counter() - t)
     return 1e9 * float(np.median(times)) / y1.size
 

@@ -34,7 +34,7 @@ TICK0 = int(round(P.T_KEEP_S / P.TS))  # tick of the first kept sample (t = 2 s)
 
 
 @nb.njit(cache=True, parallel=True)
-def run_batch(cal, ical, y1, y2, theta, tick0, alarms, counters, sf_proto, si_proto):
+def run_batch(cal, cali, ical, y1, y2, theta, tick0, alarms, counters, sf_proto, si_proto):
     """Step every run of [n, K] sample arrays from tick0; alarms[n, 3] = valve tick, pressure tick, detect tick;
     counters[n, 4] = rejected samples, missed ticks, short frames, gated frames. sf/si_proto give the dtypes."""
     n = y1.shape[0]
@@ -42,7 +42,7 @@ def run_batch(cal, ical, y1, y2, theta, tick0, alarms, counters, sf_proto, si_pr
         sf = np.empty_like(sf_proto)
         si = np.empty_like(si_proto)
         ist = np.empty(IC.NI, dtype=np.int64)
-        lda_detector.run_one(cal, ical, y1[r], y2[r], theta[r], tick0, sf, si, ist)
+        lda_detector.run_one(cal, cali, ical, y1[r], y2[r], theta[r], tick0, sf, si, ist)
         alarms[r, 0] = si[lda_detector.I_ALARM_V]
         alarms[r, 1] = si[lda_detector.I_ALARM_P]
         alarms[r, 2] = si[lda_detector.I_DETECT]
@@ -53,27 +53,30 @@ def run_batch(cal, ical, y1, y2, theta, tick0, alarms, counters, sf_proto, si_pr
 
 
 @nb.njit(cache=True, parallel=True)
-def halves_batch(cal, hp, ht, hn, n_per_half, tick0, alarms, sf_proto, si_proto):
+def halves_batch(cal, cali, hp, ht, hn, n_per_half, tick0, alarms, sf_proto, si_proto):
     """halves_one over runs: hp, ht, hn [n, H]; alarms[n, 3] as run_batch."""
     n = hp.shape[0]
     for r in nb.prange(n):
         sf = np.empty_like(sf_proto)
         si = np.empty_like(si_proto)
-        lda_detector.halves_one(cal, hp[r], ht[r], hn[r], n_per_half, tick0, sf, si)
+        lda_detector.halves_one(cal, cali, hp[r], ht[r], hn[r], n_per_half, tick0, sf, si)
         alarms[r, 0] = si[lda_detector.I_ALARM_V]
         alarms[r, 1] = si[lda_detector.I_ALARM_P]
         alarms[r, 2] = si[lda_detector.I_DETECT]
 
 
-def half_alarms(cal_arr: np.ndarray, hp: np.ndarray, ht: np.ndarray, hn: np.ndarray, tick0: int = TICK0) -> np.ndarray:
+def half_alarms(cal_arr: np.ndarray, hp: np.ndarray, ht: np.ndarray, hn: np.ndarray, tick0: int = TICK0,
+                cali: np.ndarray | None = None) -> np.ndarray:
     """The classifier over (uncentred) half-frame means [n, H] of runs starting at tick0: alarm ticks [n, 3]
-    (valve, pressure, last stage-1 detection; -1 = none), by halves_batch."""
+    (valve, pressure, last stage-1 detection; -1 = none), by halves_batch. cali: the integer constants
+    (lda_cal.cal_int; default the table's)."""
+    cali = lda_detector.make_cal_i() if cali is None else cali
     hpc = np.ascontiguousarray(hp - float(cal_arr[lda_detector.K_X0_P]))
     htc = np.ascontiguousarray(ht - float(cal_arr[lda_detector.K_X0_T]))
     hnc = np.ascontiguousarray(hn - float(cal_arr[lda_detector.K_N_SET]))
     al = np.empty((hp.shape[0], 3), dtype=np.int64)
     sf, si = lda_detector.new_state(cal_arr.dtype)
-    halves_batch(cal_arr, hpc, htc, hnc, int(cal_arr[lda_detector.K_HALF]), tick0, al, sf, si)
+    halves_batch(cal_arr, cali, hpc, htc, hnc, int(cali[lda_detector.KI_HALF]), tick0, al, sf, si)
     return al
 
 
@@ -82,14 +85,15 @@ def simulate_halves(table: np.ndarray, chunk: int = 400):
     return T.simulate_frames(table, chunk=chunk, reduce=T.half_means)
 
 
-def sample_alarms(cal_arr: np.ndarray, y1, y2, theta, tick0: int = TICK0, ical=None):
+def sample_alarms(cal_arr: np.ndarray, y1, y2, theta, tick0: int = TICK0, ical=None, cali=None):
     """The monitor's per-sample step over [n, K] runs: alarm ticks [n, 3] and counters [n, 4]
     (rejected samples, missed ticks, short frames, gated frames), by run_batch."""
     ical = IC.make_cal(cal_arr.dtype) if ical is None else ical
+    cali = lda_detector.make_cal_i() if cali is None else cali
     al = np.empty((y1.shape[0], 3), dtype=np.int64)
     cn = np.empty((y1.shape[0], 4), dtype=np.int64)
     sf, si = lda_detector.new_state(cal_arr.dtype)
-    run_batch(cal_arr, ical, y1, y2, theta, tick0, al, cn, sf, si)
+    run_batch(cal_arr, cali, ical, y1, y2, theta, tick0, al, cn, sf, si)
     return al, cn
 
 
@@ -99,14 +103,15 @@ def step_ns_per_frame(cal: dict, dtype=np.float64, repeat: int = 20) -> float:
     b = plant.simulate_batch(S.named("fig3-faulty").table)
     y1, y2, th = (np.ascontiguousarray(a[0]) for a in (b.y1, b.y2, b.theta))
     c = lda_cal.cal_array(cal, dtype)
+    ci = lda_cal.cal_int(cal)
     ical = IC.make_cal(dtype)
     sf, si = lda_detector.new_state(dtype)
     ist = np.empty(IC.NI, dtype=np.int64)
-    lda_detector.run_one(c, ical, y1, y2, th, TICK0, sf, si, ist)
+    lda_detector.run_one(c, ci, ical, y1, y2, th, TICK0, sf, si, ist)
     times = []
     for _ in range(repeat):
         t = time.perf_counter()
-        lda_detector.run_one(c, ical, y1, y2, th, TICK0, sf, si, ist)
+        lda_detector.run_one(c, ci, ical, y1, y2, th, TICK0, sf, si, ist)
         times.append(time.perf_counter() - t)
     return 1e9 * float(np.median(times)) / y1.size
 
@@ -146,11 +151,11 @@ def ablation(seed: int = 0, n_val: int = 1000, n_test: int = 1000, cal: dict | N
         best = None
         for h in GRID:
             c = lda_cal.cal_array(cal, np.float64, h_valve=h, h_pressure=h, **ov)
-            r = _rates(half_alarms(c, *fv), val)
+            r = _rates(half_alarms(c, *fv, cali=lda_cal.cal_int(cal, **ov)), val)
             if best is None or _err(r) < best[0] - 1e-12:
                 best = (_err(r), h, r)
         c = lda_cal.cal_array(cal, np.float64, h_valve=best[1], h_pressure=best[1], **ov)
-        rt = _rates(half_alarms(c, *ft), test)
+        rt = _rates(half_alarms(c, *ft, cali=lda_cal.cal_int(cal, **ov)), test)
         out[name] = {"description": desc, "h": best[1], "validation": best[2], "test": rt}
     return {"seed": seed, "n_val": n_val, "n_test": n_test, "variants": out}
 

@@ -16,7 +16,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from idlemon.firmware.core import input_check as IC
-from idlemon.firmware.core import lda_detector
+from idlemon.firmware.core import lda_detector, model_fdi
 from idlemon.firmware.host import c_core
 from idlemon.simbench import fdi_eval as E
 from idlemon.simbench.fdi_lda import LdaMethod
@@ -36,10 +36,10 @@ def library() -> C.CDLL:
     global _DLL
     if _DLL is None:
         dll = c_core.load()
-        for name, args in (("idm_mfdi_eval_runs", [P, P, P, P, u32, u32, u32, P, i64, i64, u32, P, P, P, P, P,
+        for name, args in (("idm_mfdi_eval_runs", [P, P, P, P, P, u32, u32, u32, P, i64, i64, u32, P, P, P, P, P,
                                                    C.c_bool, P, P]),
-                           ("idm_lda_eval_runs", [P, P, P, P, P, u32, u32, u32, i32, P]),
-                           ("idm_lda_eval_halves", [P, P, P, P, u32, u32, u32, i32, i32, P])):  # fmt: skip
+                           ("idm_lda_eval_runs", [P, P, P, P, P, P, u32, u32, u32, i32, P]),
+                           ("idm_lda_eval_halves", [P, P, P, P, P, u32, u32, u32, i32, i32, P])):  # fmt: skip
             fn = getattr(dll, name)
             fn.restype, fn.argtypes = None, args
         _DLL = dll
@@ -48,6 +48,11 @@ def library() -> C.CDLL:
 
 def _f32(a) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=np.float32)
+
+
+def _i32(a) -> np.ndarray:
+    """An integer calibration array (CALIB_I, int64 in the core) as the C struct's int32_t members."""
+    return np.ascontiguousarray(a, dtype=np.int32)
 
 
 def _split(n: int, call) -> None:
@@ -81,12 +86,12 @@ class CModelMethod(ModelMethod):
         tv = np.empty((n if trace else 0, k))
         tp = np.empty((n if trace else 0, k))
         y1, y2, th = (_f32(a) for a in (chunk.y1, chunk.y2, chunk.theta))
-        cal = _f32(cal)
+        cal, cali = _f32(cal), _i32(model_fdi.make_cal_i())
         onset = np.ascontiguousarray(chunk.onset_k, dtype=np.int64)
         win_k = int(round(E.WINDOW_S / E.TS))
         fn = self._dll.idm_mfdi_eval_runs
         ptrs = [a.ctypes.data for a in (first, pre, win, env, pre_oth)]
-        _split(n, lambda a, b: fn(cal.ctypes.data, y1.ctypes.data, y2.ctypes.data, th.ctypes.data, k, a, b,
+        _split(n, lambda a, b: fn(cal.ctypes.data, cali.ctypes.data, y1.ctypes.data, y2.ctypes.data, th.ctypes.data, k, a, b,
                                   onset.ctypes.data, win_k, E.ENV_STEP, n_env, *ptrs, trace,
                                   tv.ctypes.data if trace else None, tp.ctypes.data if trace else None))  # fmt: skip
         return E.ChunkStats(pre, win, env, first, pre_oth), tv, tp
@@ -106,7 +111,7 @@ class CLdaMethod(LdaMethod):
         self._ical = _f32(IC.make_cal(np.float32))
 
     def half_alarms(self, cal_arr: np.ndarray, hp, ht, hn, tick0: int) -> np.ndarray:
-        cal_arr = _f32(cal_arr)
+        cal_arr, cali = _f32(cal_arr), _i32(self.cal_int())
         # centred in float64 and rounded to float32 per half, as eval_lda.half_alarms and halves_one do
         hpc, htc, hnc = (_f32(a - float(cal_arr[i])) for a, i in ((hp, lda_detector.K_X0_P),
                                                                    (ht, lda_detector.K_X0_T),
@@ -114,22 +119,22 @@ class CLdaMethod(LdaMethod):
         n, n_h = hpc.shape
         al = np.empty((n, 3), dtype=np.int64)
         fn = self._dll.idm_lda_eval_halves
-        _split(n, lambda a, b: fn(cal_arr.ctypes.data, hpc.ctypes.data, htc.ctypes.data, hnc.ctypes.data, n_h, a,
-                                  b, int(cal_arr[lda_detector.K_HALF]), tick0, al.ctypes.data))  # fmt: skip
+        _split(n, lambda a, b: fn(cal_arr.ctypes.data, cali.ctypes.data, hpc.ctypes.data, htc.ctypes.data, hnc.ctypes.data,
+                                  n_h, a, b, int(cali[lda_detector.KI_HALF]), tick0, al.ctypes.data))  # fmt: skip
         return al
 
     def sample_alarms(self, cal_arr: np.ndarray, y1, y2, theta, tick0: int) -> np.ndarray:
-        cal_arr = _f32(cal_arr)
+        cal_arr, cali = _f32(cal_arr), _i32(self.cal_int())
         y1, y2, th = (_f32(a) for a in (y1, y2, theta))
         n, k = y1.shape
         al = np.empty((n, 3), dtype=np.int64)
         fn = self._dll.idm_lda_eval_runs
-        _split(n, lambda a, b: fn(cal_arr.ctypes.data, self._ical.ctypes.data, y1.ctypes.data, y2.ctypes.data,
+        _split(n, lambda a, b: fn(cal_arr.ctypes.data, cali.ctypes.data, self._ical.ctypes.data, y1.ctypes.data, y2.ctypes.data,
                                   th.ctypes.data, k, a, b, tick0, al.ctypes.data))  # fmt: skip
         return al
 
     def step_ns_per_frame(self, repeat: int = 20) -> float:
-        return lda_step_ns_per_frame(self.cal_array(1.0, 1.0), repeat)
+        return lda_step_ns_per_frame(self.cal_array(1.0, 1.0), repeat, self.cal_int())
 
 
 def _fig3_run(n_frames: int = 23600):
@@ -154,36 +159,36 @@ def _median_ns(call, n: int, repeat: int) -> float:
 
 def model_step_ns_per_frame(repeat: int = 20) -> float:
     """idm_mfdi_step in the C loop (idm_mfdi_run_frames) over the Figure-3 faulty run, ns per frame (median)."""
-    from idlemon.firmware.core import model_fdi
-
     dll = library()
     fn = dll.idm_mfdi_run_frames
-    fn.restype, fn.argtypes = None, [P] * 8 + [u32]
+    fn.restype, fn.argtypes = None, [P] * 9 + [u32]
     y1, y2, th = _fig3_run()
     ticks = np.arange(y1.size, dtype=np.int32)
     dec = np.empty(y1.size, dtype=np.int32)
-    cal = _f32(model_fdi.make_cal(np.float32))
+    cal, cali = _f32(model_fdi.make_cal(np.float32)), _i32(model_fdi.make_cal_i())
     st, ist = np.zeros(model_fdi.NF, np.float32), np.zeros(model_fdi.NI, np.int32)
     reset = dll.idm_mfdi_reset
     reset.restype, reset.argtypes = None, [P, P]
 
     def run():
         reset(st.ctypes.data, ist.ctypes.data)
-        fn(st.ctypes.data, ist.ctypes.data, cal.ctypes.data, y1.ctypes.data, y2.ctypes.data, th.ctypes.data,
+        fn(st.ctypes.data, ist.ctypes.data, cal.ctypes.data, cali.ctypes.data, y1.ctypes.data, y2.ctypes.data, th.ctypes.data,
            ticks.ctypes.data, dec.ctypes.data, y1.size)  # fmt: skip
 
     return _median_ns(run, y1.size, repeat)
 
 
-def lda_step_ns_per_frame(cal_arr: np.ndarray, repeat: int = 20) -> float:
-    """idm_lda_step (input check included) in the C loop over the Figure-3 faulty run, ns per frame (median)."""
+def lda_step_ns_per_frame(cal_arr: np.ndarray, repeat: int = 20, cali: np.ndarray | None = None) -> float:
+    """idm_lda_step (input check included) in the C loop over the Figure-3 faulty run, ns per frame (median);
+    cali: the integer constants (default the calibration table's)."""
     dll = library()
     y1, y2, th = _fig3_run()
     al = np.empty((1, 3), dtype=np.int64)
     cal_arr, ical = _f32(cal_arr), _f32(IC.make_cal(np.float32))
+    cali = _i32(lda_detector.make_cal_i() if cali is None else cali)
     fn = dll.idm_lda_eval_runs
-    return _median_ns(lambda: fn(cal_arr.ctypes.data, ical.ctypes.data, y1.ctypes.data, y2.ctypes.data,
-                                 th.ctypes.data, y1.size, 0, 1, 400, al.ctypes.data), y1.size, repeat)  # fmt: skip
+    return _median_ns(lambda: fn(cal_arr.ctypes.data, cali.ctypes.data, ical.ctypes.data, y1.ctypes.data,
+                                 y2.ctypes.data, th.ctypes.data, y1.size, 0, 1, 400, al.ctypes.data), y1.size, repeat)  # fmt: skip
 
 
 def method(name: str):

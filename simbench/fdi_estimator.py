@@ -51,8 +51,8 @@ class EstimatorMethod:
         tv = np.empty((n if trace else 0, k))
         y1, y2, th = (np.ascontiguousarray(a, dtype=self.dtype) for a in (chunk.y1, chunk.y2, chunk.theta))
         mag_k = int(round(MAG_DELAY_S / E.TS))
-        run_batch(y1, y2, th, cal, chunk.onset_k, int(round(E.WINDOW_S / E.TS)), E.ENV_STEP, mag_k, first, pre,
-                  win, env, pre_oth, mag, tv)  # fmt: skip
+        run_batch(y1, y2, th, cal, FE.make_cal_i(), chunk.onset_k, int(round(E.WINDOW_S / E.TS)), E.ENV_STEP, mag_k,
+                  first, pre, win, env, pre_oth, mag, tv)  # fmt: skip
         return E.ChunkStats(pre, win, env, first, pre_oth), tv, mag
 
     def fit(self, chunks) -> dict:
@@ -130,31 +130,32 @@ def step_ns_per_frame(dtype=np.float64, n_frames: int = 23600, repeat: int = 20)
     ticks = np.arange(y1.size, dtype=np.int64)
     dec = np.empty(y1.size, np.int64)
     cal = FE.make_cal(dtype)
+    cali = FE.make_cal_i()
     st, ist = FE.make_state(dtype)
-    FE.run_frames(st, ist, cal, y1, y2, th, ticks, dec)
+    FE.run_frames(st, ist, cal, cali, y1, y2, th, ticks, dec)
     times = []
     for _ in range(repeat):
         FE.reset(st, ist)
         t = time.perf_counter()
-        FE.run_frames(st, ist, cal, y1, y2, th, ticks, dec)
+        FE.run_frames(st, ist, cal, cali, y1, y2, th, ticks, dec)
         times.append(time.perf_counter() - t)
     return 1e9 * float(np.median(times)) / y1.size
 
 
 # ---- the batch evaluation: the core's step over many runs, in parallel (the layout of fdi_model.run_batch) ----
 @nb.njit(cache=True, parallel=True)
-def run_batch(y1, y2, th, cal, onset_k, win_k, env_step, mag_k, first, pre, win, env, pre_oth, mag, trace_fv):
+def run_batch(y1, y2, th, cal, cali, onset_k, win_k, env_step, mag_k, first, pre, win, env, pre_oth, mag, trace_fv):
     n_runs, n_k = y1.shape
     n_env = env.shape[2]
     for i in nb.prange(n_runs):
         st = np.zeros(FE.NF, dtype=cal.dtype)
         ist = np.zeros(FE.NI, dtype=np.int64)
-        _run_one(st, ist, cal, y1[i], y2[i], th[i], onset_k[i], win_k, env_step, mag_k, first[i], pre[i], win[i],
+        _run_one(st, ist, cal, cali, y1[i], y2[i], th[i], onset_k[i], win_k, env_step, mag_k, first[i], pre[i], win[i],
                  env[i], pre_oth[i], mag[i], n_env, n_k, trace_fv, i)  # fmt: skip
 
 
 @nb.njit(cache=True)
-def _run_one(st, ist, cal, y1, y2, th, onset_k, win_k, env_step, mag_k, first, pre, win, env, pre_oth, mag, n_env,
+def _run_one(st, ist, cal, cali, y1, y2, th, onset_k, win_k, env_step, mag_k, first, pre, win, env, pre_oth, mag, n_env,
              n_k, trace_fv, i):  # fmt: skip
     FE.reset(st, ist)
     for j in range(2):
@@ -168,7 +169,7 @@ def _run_one(st, ist, cal, y1, y2, th, onset_k, win_k, env_step, mag_k, first, p
     run_max = np.zeros(2)
     keep = trace_fv.shape[0] > i
     for k in range(n_k):
-        d = FE.step(st, ist, cal, y1[k], y2[k], th[k], k)
+        d = FE.step(st, ist, cal, cali, y1[k], y2[k], th[k], k)
         for j in range(2):
             if j == 0:
                 s = max(st[FE.F_CV], st[FE.F_CVL])

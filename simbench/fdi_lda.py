@@ -68,13 +68,17 @@ class LdaMethod:
                                  h_pressure=h_pressure)  # fmt: skip
 
     # the batch loops (eval_lda's jitted ones; the C port's in fdi_c.CLdaMethod)
+    def cal_int(self) -> np.ndarray:
+        """The detector's integer constants (half-frame lengths, frame counts) from the calibration."""
+        return lda_cal.cal_int(self.calibration)
+
     def half_alarms(self, cal_arr: np.ndarray, hp, ht, hn, tick0: int) -> np.ndarray:
         """Alarm ticks [n, 3] of the classifier over half-frame means (the threshold sweep)."""
-        return EL.half_alarms(cal_arr, hp, ht, hn, tick0)
+        return EL.half_alarms(cal_arr, hp, ht, hn, tick0, self.cal_int())
 
     def sample_alarms(self, cal_arr: np.ndarray, y1, y2, theta, tick0: int) -> np.ndarray:
         """Alarm ticks [n, 3] of the per-sample step (input check included)."""
-        return EL.sample_alarms(cal_arr, y1, y2, theta, tick0)[0]
+        return EL.sample_alarms(cal_arr, y1, y2, theta, tick0, cali=self.cal_int())[0]
 
     def statistics(self, chunk: E.Chunk, thresholds: dict | None) -> E.ChunkStats:
         n, k = chunk.y1.shape

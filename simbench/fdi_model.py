@@ -42,8 +42,8 @@ class ModelMethod:
         tv = np.empty((n if trace else 0, k))
         tp = np.empty((n if trace else 0, k))
         y1, y2, th = (np.ascontiguousarray(a, dtype=self.dtype) for a in (chunk.y1, chunk.y2, chunk.theta))
-        run_batch(y1, y2, th, cal, chunk.onset_k, int(round(E.WINDOW_S / E.TS)), E.ENV_STEP, first, pre, win,
-                    env, pre_oth, tv, tp)  # fmt: skip
+        run_batch(y1, y2, th, cal, model_fdi.make_cal_i(), chunk.onset_k, int(round(E.WINDOW_S / E.TS)), E.ENV_STEP,
+                  first, pre, win, env, pre_oth, tv, tp)  # fmt: skip
         return E.ChunkStats(pre, win, env, first, pre_oth), tv, tp
 
     def fit(self, chunks) -> dict:
@@ -57,7 +57,7 @@ class ModelMethod:
             _, tv, tp = self._run(chunk, cal, trace=True)
             n, k = tv.shape
             kk = np.arange(k)[None, :]
-            warm = kk >= 2 * int(model_fdi.make_cal()[model_fdi.K_N_WARM])
+            warm = kk >= 2 * int(model_fdi.make_cal_i()[model_fdi.KI_N_WARM])
             for j, (f, tr) in enumerate(zip(E.FAULTS, (tv, tp), strict=False)):
                 on = chunk.onset_k[:, j][:, None]
                 oth = chunk.onset_k[:, 1 - j][:, None]
@@ -94,18 +94,18 @@ class ModelMethod:
 #   env[i, j, m]  running max of the statistic from onset_k, sampled every env_step frames (m < env.shape[2])
 #   pre_oth[i, j] max over [0, onset_k[i, 1 - j]) (the other fault's onset; whole run if none): isolation
 @nb.njit(cache=True, parallel=True)
-def run_batch(y1, y2, th, cal, onset_k, win_k, env_step, first, pre, win, env, pre_oth, trace_rv, trace_rpb):
+def run_batch(y1, y2, th, cal, cali, onset_k, win_k, env_step, first, pre, win, env, pre_oth, trace_rv, trace_rpb):
     n_runs, n_k = y1.shape
     n_env = env.shape[2]
     for i in nb.prange(n_runs):
         st = np.zeros(model_fdi.NF, dtype=cal.dtype)
         ist = np.zeros(model_fdi.NI, dtype=np.int64)
-        _run_one(st, ist, cal, y1[i], y2[i], th[i], onset_k[i], win_k, env_step, first[i], pre[i], win[i],
+        _run_one(st, ist, cal, cali, y1[i], y2[i], th[i], onset_k[i], win_k, env_step, first[i], pre[i], win[i],
                  env[i], pre_oth[i], n_env, n_k, trace_rv, trace_rpb, i)  # fmt: skip
 
 
 @nb.njit(cache=True)
-def _run_one(st, ist, cal, y1, y2, th, onset_k, win_k, env_step, first, pre, win, env, pre_oth, n_env, n_k,
+def _run_one(st, ist, cal, cali, y1, y2, th, onset_k, win_k, env_step, first, pre, win, env, pre_oth, n_env, n_k,
              trace_rv, trace_rpb, i):  # fmt: skip
     model_fdi.reset(st, ist)
     for j in range(2):
@@ -119,7 +119,7 @@ def _run_one(st, ist, cal, y1, y2, th, onset_k, win_k, env_step, first, pre, win
     run_max1 = 0.0
     keep = trace_rv.shape[0] > i
     for k in range(n_k):
-        d = model_fdi.step(st, ist, cal, y1[k], y2[k], th[k], k)
+        d = model_fdi.step(st, ist, cal, cali, y1[k], y2[k], th[k], k)
         for j in range(2):
             if j == 0:  # either side of each test
                 s = max(st[model_fdi.F_CV], st[model_fdi.F_CVL])

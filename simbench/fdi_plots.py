@@ -99,10 +99,11 @@ def estimates_figures(outdir: Path) -> list[Path]:
     b = plant.simulate_batch(S.named("fig3-faulty").table, keep_truth=True)
     k = b.y1.shape[1]
     cal = model_fdi.make_cal()
+    cal_i = model_fdi.make_cal_i()
     st, ist = model_fdi.make_state()
     out = np.empty((k, model_fdi.NF))
     dec = np.empty(k, np.int64)
-    model_fdi.run_trace(st, ist, cal, b.y1[0], b.y2[0], b.theta[0], np.arange(k, dtype=np.int64), dec, out)
+    model_fdi.run_trace(st, ist, cal, cal_i, b.y1[0], b.y2[0], b.theta[0], np.arange(k, dtype=np.int64), dec, out)
     t = b.t
     p8 = outdir / "fig08_torque_estimate.png"
     fig, ax = plt.subplots(figsize=(10, 3.8))

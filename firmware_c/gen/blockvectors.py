@@ -62,10 +62,12 @@ class Writer:
         self.dcal = dtc.make_cal()
         self.dm = dtc.init(self.dcal)
         self.mcal = model_fdi.make_cal(np.float32)
+        self.mcali = model_fdi.make_cal_i()
         self.mst, self.mist = model_fdi.make_state(np.float32)
         self.lcal = lda_cal.load_array(dtype=np.float32)
         self.lsf, self.lsi = lda_detector.new_state(np.float32)
-        lda_detector.init(self.lsf, self.lsi, self.lcal)
+        self.lcali = lda_detector.make_cal_i()
+        lda_detector.init(self.lsf, self.lsi, self.lcal, self.lcali)
         self.lic = IC.make_state()
 
     def _w(self, fmt, *v):
@@ -114,7 +116,7 @@ class Writer:
     def mfdi(self, y1, y2, th, tick) -> int:
         y1, y2, th = np.float32(y1), np.float32(y2), np.float32(th)
         self.inp += struct.pack("<Bfffi", OP_MFDI, y1, y2, th, tick)
-        v = model_fdi.step(self.mst, self.mist, self.mcal, y1, y2, th, tick)
+        v = model_fdi.step(self.mst, self.mist, self.mcal, self.mcali, y1, y2, th, tick)
         self._w("i", v)
         self.out += self.mst.astype("<f4").tobytes()
         self._words(self.mist)
@@ -123,7 +125,7 @@ class Writer:
     def lda(self, y1, y2, th, tick) -> int:
         y1, y2, th = np.float32(y1), np.float32(y2), np.float32(th)
         self.inp += struct.pack("<Bfffi", OP_LDA, y1, y2, th, tick)
-        v = lda_detector.step(self.lsf, self.lsi, self.lcal, self.lic, self.ic_cal, y1, y2, th, tick)
+        v = lda_detector.step(self.lsf, self.lsi, self.lcal, self.lcali, self.lic, self.ic_cal, y1, y2, th, tick)
         self._w("i", v)
         self.out += self.lsf.astype("<f4").tobytes()
         self._words(self.lsi)

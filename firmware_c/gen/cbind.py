@@ -61,15 +61,15 @@ PROTOS = {
     "idm_smo_step": (f32, [P, P, f32, f32, f32]),
     "idm_smo_resync": (f32, [P, P, f32, f32]),
     "idm_mfdi_reset": (None, [P, P]),
-    "idm_mfdi_step": (i32, [P, P, P, f32, f32, f32, i32]),
-    "idm_mfdi_learned": (None, [P, P, P, P]),
-    "idm_mfdi_reset_learned": (None, [P, P, P, P]),
-    "idm_lda_init": (None, [P, P, P]),
-    "idm_lda_step": (i32, [P, P, P, P, P, f32, f32, f32, i32]),
-    "idm_lda_learned": (None, [P, P, P, P]),
-    "idm_lda_reset_learned": (None, [P, P, P, P]),
-    "idm_mfdi_run_frames": (None, [P, P, P, P, P, P, P, P, u32]),
-    "idm_lda_run_frames": (None, [P, P, P, P, P, P, P, P, P, P, u32]),
+    "idm_mfdi_step": (i32, [P, P, P, P, f32, f32, f32, i32]),
+    "idm_mfdi_learned": (None, [P, P, P, P, P]),
+    "idm_mfdi_reset_learned": (None, [P, P, P, P, P]),
+    "idm_lda_init": (None, [P, P, P, P]),
+    "idm_lda_step": (i32, [P, P, P, P, P, P, f32, f32, f32, i32]),
+    "idm_lda_learned": (None, [P, P, P, P, P]),
+    "idm_lda_reset_learned": (None, [P, P, P, P, P]),
+    "idm_mfdi_run_frames": (None, [P, P, P, P, P, P, P, P, P, u32]),
+    "idm_lda_run_frames": (None, [P, P, P, P, P, P, P, P, P, P, P, u32]),
     "idm_learned_to_image": (None, [P, u32, u32, u8p]),
     "idm_learned_from_image": (i32, [u8p, u32, u32, P]),
     "idm_learned_captures": (u32, [u8p, u32]),
@@ -85,7 +85,7 @@ PROTOS = {
     "idm_dtc_from_image": (i32, [P, u8p, u32, P]),
 }
 DEFAULT_CALS = ("idm_frames_cal_default", "idm_sup_cal_default", "idm_ic_cal_default", "idm_dtc_cal_default",
-                "idm_mfdi_cal_default", "idm_lda_cal_default")
+                "idm_mfdi_cal_default", "idm_lda_cal_default", "idm_mfdi_cali_default", "idm_lda_cali_default")
 
 
 def build() -> None:

@@ -81,7 +81,9 @@ def _layouts():
         (model_fdi.STATE, "idm_mfdi_state_t", True, st_emb),
         (model_fdi.ISTATE, "idm_mfdi_istate_t", False, (("ic_", "idm_ic_state_t", "ic"),)),
         (model_fdi.CALIB, "idm_mfdi_cal_t", True, cal_emb),
+        (model_fdi.CALIB_I, "idm_mfdi_cali_t", False, ()),
         (lda_detector.CALIB, "idm_lda_cal_t", True, (("inv_n_", "float[]", "inv_n"),)),
+        (lda_detector.CALIB_I, "idm_lda_cali_t", False, ()),
         (lda_detector.STATE, "idm_lda_state_t", True, ()),
         (lda_detector.ISTATE, "idm_lda_istate_t", False, ()),
     )
@@ -124,7 +126,9 @@ def render_layouts() -> str:
     from idlemon.firmware.core import lda_detector
 
     consts = (f"/* the data-driven detector's bound on a restored reference (lda.z_max; not in its calibration "
-              f"array) */\n#define IDM_LDA_Z_MAX {f64(lda_detector.Z_MAX)}f\n")  # fmt: skip
+              f"array) */\n#define IDM_LDA_Z_MAX {f64(lda_detector.Z_MAX)}f\n"
+              f"/* the largest half-frame its layouts hold (lda_detector.HALF_MAX; its integer calibration's half "
+              f"is refused above it) */\n#define IDM_LDA_HALF_MAX {lda_detector.HALF_MAX}\n")  # fmt: skip
     return (f"{HEADER}#ifndef IDM_LAYOUTS_H\n#define IDM_LAYOUTS_H\n\n#include <stdint.h>\n\n{consts}\n{body}\n\n"
             "#endif\n")  # fmt: skip
 
@@ -189,6 +193,9 @@ def render_cal() -> str:
     out.append("/* model_fdi.make_cal(np.float32): the table's manifold model */")
     out.append("const idm_mfdi_cal_t idm_mfdi_cal_default = " + c_init("idm_mfdi_cal_t", model_fdi.make_cal(np.float32))
                + ";\n")  # fmt: skip
+    out.append("/* model_fdi.make_cal_i(): its integer calibration */")
+    out.append("const idm_mfdi_cali_t idm_mfdi_cali_default = " + c_init("idm_mfdi_cali_t", model_fdi.make_cal_i())
+               + ";\n")  # fmt: skip
     from idlemon.firmware.host import lda_cal
 
     out.append("/* lda_cal.load_array(dtype=np.float32): the shipped calibration file */")
@@ -197,7 +204,10 @@ def render_cal() -> str:
     out.append("/* learned_image.cal_fingerprint(): CRC-32 of the model-based detector's float64 constants */")
     out.append(f"const uint32_t idm_learned_fingerprint_default = 0x{learned_image.cal_fingerprint():08X}u;\n")
     lcal = lda_cal.load_array(dtype=np.float32)
-    out.append("const idm_lda_cal_t idm_lda_cal_default = " + c_init("idm_lda_cal_t", lcal) + ";")
+    out.append("const idm_lda_cal_t idm_lda_cal_default = " + c_init("idm_lda_cal_t", lcal) + ";\n")
+    out.append("/* lda_cal.cal_int(lda_cal.load()): the shipped calibration file's integer constants */")
+    lci = lda_cal.cal_int(lda_cal.load())
+    out.append("const idm_lda_cali_t idm_lda_cali_default = " + c_init("idm_lda_cali_t", lci) + ";")
     out += obd_cal()
     return "\n".join(out) + "\n"
 

@@ -52,6 +52,8 @@ def main(argv=None) -> int:
     t32 = ticks.astype(np.int32)
     # model-based detector
     cal = M.make_cal(np.float32)
+    cal_i = M.make_cal_i()
+    cal_ic = cal_i.astype(np.int32)
     dec_py = np.zeros(n, dtype=np.int64)
     dec_c = np.zeros(n, dtype=np.int32)
     st, ist = M.make_state(np.float32)
@@ -59,11 +61,12 @@ def main(argv=None) -> int:
 
     def py_m():
         M.reset(st, ist)
-        M.run_frames(st, ist, cal, y1, y2, th, ticks, dec_py)
+        M.run_frames(st, ist, cal, cal_i, y1, y2, th, ticks, dec_py)
 
     def c_m():
         lib.mfdi_reset(ptr(cst), ptr(cist))
-        lib.mfdi_run_frames(ptr(cst), ptr(cist), ptr(cal), ptr(y1), ptr(y2), ptr(th), ptr(t32), ptr(dec_c), n)
+        lib.mfdi_run_frames(ptr(cst), ptr(cist), ptr(cal), ptr(cal_ic), ptr(y1), ptr(y2), ptr(th), ptr(t32),
+                            ptr(dec_c), n)  # fmt: skip
 
     py_m()  # compile
     tp, tc = best(py_m), best(c_m)
@@ -71,19 +74,21 @@ def main(argv=None) -> int:
     # data-driven detector with its input check
     lcal = lda_cal.load_array(dtype=np.float32)
     ical = IC.make_cal(np.float32)
+    lci = L.make_cal_i()
+    lci_c = lci.astype(np.int32)
     sf, si = L.new_state(np.float32)
     lic = IC.make_state()
     csf, csi, cic = np.zeros(L.NF, np.float32), np.zeros(L.NI, np.uint32), np.zeros(IC.NI, np.int32)
     sts = np.zeros(n, dtype=np.int32)
 
     def py_l():
-        L.run_one(lcal, ical, y1, y2, th, 0, sf, si, lic)
+        L.run_one(lcal, lci, ical, y1, y2, th, 0, sf, si, lic)
 
     def c_l():
-        lib.lda_init(ptr(csf), ptr(csi), ptr(lcal))
+        lib.lda_init(ptr(csf), ptr(csi), ptr(lcal), ptr(lci_c))
         lib.ic_reset(ptr(cic))
-        lib.lda_run_frames(ptr(csf), ptr(csi), ptr(lcal), ptr(cic), ptr(ical), ptr(y1), ptr(y2), ptr(th), ptr(t32),
-                           ptr(sts), n)  # fmt: skip
+        lib.lda_run_frames(ptr(csf), ptr(csi), ptr(lcal), ptr(lci_c), ptr(cic), ptr(ical), ptr(y1), ptr(y2), ptr(th),
+                           ptr(t32), ptr(sts), n)  # fmt: skip
 
     py_l()
     tpl, tcl = best(py_l), best(c_l)

@@ -322,7 +322,7 @@ static int h_mfdi(void)
     int32_t tick = rd_i32();
     int32_t v;
     t0();
-    v = idm_mfdi_step(&mst, &mist, &idm_mfdi_cal_default, y1, y2, th, tick);
+    v = idm_mfdi_step(&mst, &mist, &idm_mfdi_cal_default, &idm_mfdi_cali_default, y1, y2, th, tick);
     t1(OP_MFDI);
     wr_i32(v);
     wr(&mst, sizeof(mst));
@@ -346,7 +346,7 @@ static int h_lda(void)
     int32_t tick = rd_i32();
     int32_t v;
     t0();
-    v = idm_lda_step(&lsf, &lsi, &idm_lda_cal_default, &lic, &idm_ic_cal_default, y1, y2, th, tick);
+    v = idm_lda_step(&lsf, &lsi, &idm_lda_cal_default, &idm_lda_cali_default, &lic, &idm_ic_cal_default, y1, y2, th, tick);
     t1(OP_LDA);
     wr_i32(v);
     wr(&lsf, sizeof(lsf));
@@ -482,6 +482,8 @@ static int h_mon_init(void)
     mcal.mfdi = &idm_mfdi_cal_default;
     mcal.lda = &idm_lda_cal_default;
     mcal.dtc = &idm_dtc_cal_default;
+    mcal.mfdi_i = &idm_mfdi_cali_default;
+    mcal.lda_i = &idm_lda_cali_default;
     mcal.sensor_id = rd_i32();
     mcal.status_id = rd_i32();
     mcal.src_valve = rd_i32();
@@ -601,7 +603,7 @@ static int run(void)
     idm_ic_reset(&ic);
     idm_dtc_init(&dm);
     idm_mfdi_reset(&mst, &mist);
-    idm_lda_init(&lsf, &lsi, &idm_lda_cal_default);
+    idm_lda_init(&lsf, &lsi, &idm_lda_cal_default, &idm_lda_cali_default);
     idm_ic_reset(&lic);
     ccal.gain = 0.0f;
     ccal.mid = 0.0f;

@@ -210,6 +210,9 @@ TABLE: dict[str, dict[str, Cal]] = {
         Cal("projection", "lda_ref", "-", "raw",
             "detector projection: lda_ref (run-referenced discriminants) or lda (the paper's LDA)"),
         Cal("load_weight", 1.0, "-", "scaled", "weight of one load change in the run-referenced within scatter"),
+        Cal("hop_ms", 250, "ms", "scaled",
+            "half-frame (0.5 s frames in 0.25 s increments): hop_ms / sensor_period_ms samples, the default of the "
+            "integer calibration when no file's detector block gives it"),
         Cal("min_half", 45, "samples", "raw", "valid samples needed in each 0.25 s half of a 0.5 s frame"),
         Cal("alpha", 0.1, "1/frame", "scaled", "reference adaptation gain (0 = the paper's fixed healthy mean)"),
         Cal("rclip", 0.5, "z", "scaled", "largest reference innovation per frame, in discriminant units"),

@@ -1,6 +1,6 @@
 """Fault estimator: the valve bias [% opening] and the MAP sensor bias [kPa] estimated frame by frame, with decisions.
 
-``step(st, ist, cal, y1, y2, theta_cmd, tick) -> decision bits`` is the one entry (the same bits as model_fdi:
+``step(st, ist, cal, cali, y1, y2, theta_cmd, tick) -> decision bits`` is the one entry (the same bits as model_fdi:
 D_VALVE, D_VALVE_LOW, D_PRESS, D_REJECTED, D_HOLD, D_SUSP). y1 = measured MAP [kPa], y2 = measured speed [rpm],
 theta_cmd = commanded IAC opening [%], tick = 5 ms frame counter. ``st`` (float32 or float64, ``STATE``), ``ist``
 (int64, ``ISTATE``), ``cal`` (the float type, ``CALIB``): flat arrays declared entry by entry below (name, type,
@@ -48,6 +48,7 @@ from idlemon.firmware.core import calibration as CAL
 from idlemon.firmware.core import cusum, manifold, uio
 from idlemon.firmware.core import input_check as IC
 from idlemon.firmware.core.csem import fconst
+from idlemon.firmware.core.errors import ConfigError
 from idlemon.firmware.core.layout import Layout
 
 _E = CAL.TABLE["estimator"]
@@ -106,11 +107,6 @@ K_T_GATE = CALIB.add("en_torque", "f", "Nm", 0.0, 100.0, "enable: torque off its
 K_N_GATE = CALIB.add("en_speed", "f", "rpm", 0.0, 1000.0, "enable: speed off the set point")
 K_FV_MAX = CALIB.add("fv_max", "f", "%", 0.0, 15.0, "valve bias estimate saturation")
 K_FP_MAX = CALIB.add("fp_max", "f", "kPa", 0.0, 100.0, "MAP bias estimate saturation")
-K_N_GCAL = CALIB.add("n_gcal", "f", "frames", 1, 10000, "key-on flow-balance frames")
-K_N_WARM = CALIB.add("n_warm", "f", "frames", 1, 10000, "warm-up frames")
-K_N_HOLD = CALIB.add("n_hold", "f", "frames", 0, 10000, "hold after a short gap")
-K_GAP_RESET = CALIB.add("gap_reset", "f", "ticks", 1, 1e6, "gap that restarts the observer")
-K_N_SUSP = CALIB.add("n_susp", "f", "frames", 0, 1e5, "enable: hold after a transient")
 K_CV = CALIB.size  # four CUSUMs (cusum.CALIB each): valve up, valve low, pressure up, pressure low
 for _t in ("cv", "cvl", "cp", "cpl"):
     for _e in cusum.CALIB.entries:
@@ -125,6 +121,15 @@ K_TP = CALIB.size  # the innovation's response to a unit MAP step, frames 0 .. g
 for _j in range(N_POST):
     CALIB.add(f"tp_{_j}", "f", "-", -2.0, 2.0, f"innovation {_j} frames after a unit MAP step")
 NC = CALIB.size
+
+# ---- integer calibration layout (int64 here, int32_t in a port): frame counts ----
+CALIB_I = Layout("fault estimator integer calibration")
+KI_N_GCAL = CALIB_I.add("n_gcal", "i32", "frame", 1, 10000, "key-on flow-balance frames")
+KI_N_WARM = CALIB_I.add("n_warm", "i32", "frame", 1, 10000, "warm-up frames")
+KI_N_HOLD = CALIB_I.add("n_hold", "i32", "frame", 0, 10000, "hold after a short gap")
+KI_GAP_RESET = CALIB_I.add("gap_reset", "i32", "frame", 1, 1000000, "gap that restarts the observer")
+KI_N_SUSP = CALIB_I.add("n_susp", "i32", "frame", 0, 100000, "enable: hold after a transient")
+NCI = CALIB_I.size
 
 # ---- float state ----
 STATE = Layout("fault estimator state")
@@ -301,9 +306,6 @@ def make_cal(dtype=np.float64, thresholds: dict[str, float] | None = None, fits:
     cal[K_ALPHA_TS] = 1.0 - math.exp(-ts / g("tau_ts"))
     cal[K_T_GATE], cal[K_N_GATE] = g("en_torque"), g("en_speed")
     cal[K_FV_MAX], cal[K_FP_MAX] = g("fv_max"), g("fp_max")
-    cal[K_N_GCAL], cal[K_N_WARM], cal[K_N_HOLD], cal[K_GAP_RESET] = (
-        g("n_gcal"), g("n_warm"), g("n_hold"), g("gap_reset"))  # fmt: skip
-    cal[K_N_SUSP] = math.floor(g("en_hold_s") / ts + 0.5)
     p = test_params()
     for f, d_ in (fits or {}).items():
         p[f].update(d_)
@@ -318,6 +320,20 @@ def make_cal(dtype=np.float64, thresholds: dict[str, float] | None = None, fits:
         cal[k_up:k_up + cusum.NC] = cusum.make_cal(0.0, q["alt"], q["sigma"], h, smax, dtype)
         cal[k_lo:k_lo + cusum.NC] = cusum.make_cal(0.0, -q["alt"], q["sigma"], h, smax, dtype)
     return cal
+
+
+def make_cal_i() -> np.ndarray:
+    """Build the integer constant array (CALIB_I, int64) from the calibration table."""
+    g = lambda k: float(_E[k].value)  # noqa: E731
+    ts = uio.model_coefficients()["ts"]
+    cali = np.zeros(NCI, dtype=np.int64)
+    cali[KI_N_GCAL], cali[KI_N_WARM], cali[KI_N_HOLD], cali[KI_GAP_RESET] = (
+        int(g("n_gcal")), int(g("n_warm")), int(g("n_hold")), int(g("gap_reset")))  # fmt: skip
+    cali[KI_N_SUSP] = math.floor(g("en_hold_s") / ts + 0.5)
+    bad = CALIB_I.out_of_range(cali)
+    if bad:
+        raise ConfigError("estimator", "integer constants out of range: " + ", ".join(bad))
+    return cali
 
 
 def test_params() -> dict[str, dict[str, float]]:
@@ -388,7 +404,7 @@ def _sat_inc(ist, i):
 
 
 @nb.njit(cache=True)
-def step(st, ist, cal, y1, y2, theta_cmd, tick):
+def step(st, ist, cal, cali, y1, y2, theta_cmd, tick):
     """Process one frame; return the decision bits (module doc)."""
     st[0] = y1
     st[1] = y2
@@ -402,8 +418,8 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
     p = y1 - cal[K_P0]
     n = y2 - cal[K_N0]
     u = th - cal[K_TH0]
-    if ist[I_STARTED] == 0 or ist[I_IC + IC.I_GAP] > np.int64(cal[K_GAP_RESET]):  # integer compare
-        return _start(st, ist, cal, p, n, u)
+    if ist[I_STARTED] == 0 or ist[I_IC + IC.I_GAP] > cali[KI_GAP_RESET]:  # integer compare
+        return _start(st, ist, cal, cali, p, n, u)
     if status == IC.GAP:  # re-anchor: no difference across the gap; the GLR window refills
         st[F_NP] = n
         st[F_PCP] = p - st[F_FP]
@@ -412,7 +428,7 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
         st[F_RJ2] = p - p
         st[F_RJ3] = p - p
         st[F_PM] = _advance(st, cal, n, u, p - st[F_FP])
-        ist[I_HOLD] = np.int64(cal[K_N_HOLD])
+        ist[I_HOLD] = cali[KI_N_HOLD]
         ist[I_GHOLD] = N_WIN
         return _bits(st, cal) | D_HOLD
 
@@ -458,8 +474,8 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
         st[F_RJ3] = p - p
         _sat_inc(ist, I_N_JUMP)
         if ist[I_GCAL] > 0:  # the flow balance so far had the bias in it: start it again
-            ist[I_GCAL] = np.int64(cal[K_N_GCAL])
-            ist[I_WARM] = np.int64(cal[K_N_WARM])
+            ist[I_GCAL] = cali[KI_N_GCAL]
+            ist[I_WARM] = cali[KI_N_WARM]
             st[F_SNUM] = p - p
             st[F_SDEN] = p - p
     e = _clamp(p - st[F_FP] - pm, 50.0)
@@ -545,18 +561,18 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
     # ---- warm-up: the key-on flow balance, then the observer settles ----
     if transient and ist[I_GCAL] == 0 and ist[I_N_TESTED] == 0 and ist[I_N_RESTART] == 0:
         # a transient that began inside the key-on flow balance and showed after it: take the balance again
-        ist[I_GCAL] = np.int64(cal[K_N_GCAL])
-        ist[I_WARM] = np.int64(cal[K_N_WARM])
+        ist[I_GCAL] = cali[KI_N_GCAL]
+        ist[I_WARM] = cali[KI_N_WARM]
         st[F_SNUM] = p - p
         st[F_SDEN] = p - p
     if ist[I_WARM] > 0:
         if transient:
-            ist[I_SUSP] = np.int64(cal[K_N_SUSP])
+            ist[I_SUSP] = cali[KI_N_SUSP]
         if ist[I_SUSP] > 0:
             ist[I_SUSP] -= 1
             if ist[I_GCAL] > 0:  # the flow balance needs a quiet engine (en_hold_s after a transient): again
-                ist[I_GCAL] = np.int64(cal[K_N_GCAL])
-                ist[I_WARM] = np.int64(cal[K_N_WARM])
+                ist[I_GCAL] = cali[KI_N_GCAL]
+                ist[I_WARM] = cali[KI_N_WARM]
                 st[F_SNUM] = p - p
                 st[F_SDEN] = p - p
         ist[I_WARM] -= 1
@@ -582,7 +598,7 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
     d = 0
     fv = st[F_FV]
     if transient:
-        ist[I_SUSP] = np.int64(cal[K_N_SUSP])
+        ist[I_SUSP] = cali[KI_N_SUSP]
     if ist[I_SUSP] > 0:
         ist[I_SUSP] -= 1
         _sat_inc(ist, I_N_SUSP)
@@ -616,14 +632,14 @@ def _advance(st, cal, n, u, pc):
 
 
 @nb.njit(cache=True)
-def _start(st, ist, cal, p, n, u):
+def _start(st, ist, cal, cali, p, n, u):
     """The first accepted frame (a key-on: the flow factor from this frame, then from the flow balance), or the
     first after a long gap (a restart: the estimates and the learned factor are kept)."""
     if ist[I_STARTED] != 0:
         _sat_inc(ist, I_N_RESTART)
     else:
         st[F_G] = _clamp(manifold.flow_factor_at(cal, K_MF, p, n, u), 0.5)
-        ist[I_GCAL] = np.int64(cal[K_N_GCAL])
+        ist[I_GCAL] = cali[KI_N_GCAL]
         st[F_SNUM] = p - p
         st[F_SDEN] = p - p
     ist[I_STARTED] = 1
@@ -640,7 +656,7 @@ def _start(st, ist, cal, p, n, u):
     st[F_TSLOW] = st[F_TE]
     for j in range(2 * N_WIN):
         st[F_BUF + j] = p - p
-    ist[I_WARM] = np.int64(cal[K_N_WARM])
+    ist[I_WARM] = cali[KI_N_WARM]
     ist[I_HOLD] = 0
     ist[I_SUSP] = 0
     ist[I_GHOLD] = N_WIN
@@ -676,17 +692,17 @@ def telemetry(out, i0, st, cal):
 
 
 @nb.njit(cache=True)
-def run_frames(st, ist, cal, y1, y2, th, ticks, dec):
+def run_frames(st, ist, cal, cali, y1, y2, th, ticks, dec):
     """Plain jitted loop, one step per frame (allocation test, speed benchmark)."""
     for k in range(y1.shape[0]):
-        dec[k] = step(st, ist, cal, y1[k], y2[k], th[k], ticks[k])
+        dec[k] = step(st, ist, cal, cali, y1[k], y2[k], th[k], ticks[k])
 
 
 @nb.njit(cache=True)
-def run_trace(st, ist, cal, y1, y2, th, ticks, dec, out):
+def run_trace(st, ist, cal, cali, y1, y2, th, ticks, dec, out):
     """Like run_frames, also copying (fv_hat, fp_hat, t_e, e, a_p, cv, cvl, cp, cpl) after each frame."""
     for k in range(y1.shape[0]):
-        dec[k] = step(st, ist, cal, y1[k], y2[k], th[k], ticks[k])
+        dec[k] = step(st, ist, cal, cali, y1[k], y2[k], th[k], ticks[k])
         out[k, 0] = st[F_FV]
         out[k, 1] = st[F_FP]
         out[k, 2] = st[F_TE]

@@ -80,8 +80,6 @@ _I32 = csem.I32_MAX
 
 # ---- calibration array layout (all scaled values; built by lda_cal.cal_array; declared once) ----
 CALIB = Layout("data-driven detector calibration")
-K_HALF = CALIB.add("half", "i32", "sample", 1, HALF_MAX, "samples per half-frame (0.25 s / 5 ms = 50)")
-K_MIN_HALF = CALIB.add("min_half", "i32", "sample", 1, HALF_MAX, "minimum valid samples in each half of a frame")
 K_X0_P = CALIB.add("x0_p", "f", "kPa", _Y1[0], _Y1[1], "centre of the features: y1")
 K_X0_T = CALIB.add("x0_t", "f", "%", _TH[0], _TH[1], "centre of the features: theta_cmd")
 K_W11 = CALIB.add("w11", "f", "1/kPa", -Z_MAX, Z_MAX, "z1 = w11 (y1 - x0p) + w12 (theta - x0t)")
@@ -90,7 +88,6 @@ K_W21 = CALIB.add("w21", "f", "1/kPa", -Z_MAX, Z_MAX, "z2 = w21 (y1 - x0p) + w22
 K_W22 = CALIB.add("w22", "f", "1/%", -Z_MAX, Z_MAX, "")
 K_ALPHA = CALIB.add("alpha", "f", "1/frame", 0.0, 1.0, "reference adaptation gain (0 = the paper's fixed reference)")
 K_RCLIP = CALIB.add("rclip", "f", "z", 0.0, Z_MAX, "largest reference innovation per frame")
-K_N_INIT = CALIB.add("n_init", "i32", "half-frame", 0, 2 * HALF_MAX, "half-frames averaged into the initial reference")
 K_RH1 = CALIB.add("rh1", "f", "z", -Z_MAX, Z_MAX, "healthy class mean on z1 (the fixed reference)")
 K_RH2 = CALIB.add("rh2", "f", "z", -Z_MAX, Z_MAX, "healthy class mean on z2")
 K_DV1 = CALIB.add("dv1", "f", "z", -2 * Z_MAX, 2 * Z_MAX, "valve class mean relative to healthy, z1")
@@ -105,10 +102,7 @@ K_HP = CALIB.add("hp", "f", "-", 0.0, S_MAX, "stage-1 threshold naming the press
 K_LCLIP = CALIB.add("lclip", "f", "-", 0.0, S_MAX, "clip of the normalised per-frame LLR")
 K_N_SET = CALIB.add("n_set", "f", "rpm", _Y2[0], _Y2[1], "idle speed set point (speed gate)")
 K_N_GATE = CALIB.add("n_gate", "f", "rpm", 0.0, _DY2, "speed gate below the set point (0 = no speed gate)")
-K_HOLD = CALIB.add("hold", "i32", "frame", 0, HOLD_MAX, "frames also skipped after the last gated frame")
 K_N_GATE_HI = CALIB.add("n_gate_hi", "f", "rpm", 0.0, _DY2, "speed gate above the set point")
-K_N_LEARN = CALIB.add("n_learn", "i32", "frame", 0, _I32,
-                      "frames a reference must be in use to be kept (lda.learn_min_frames)")
 K_SMAX = CALIB.add("s_max", "f", "-", 0.0, 2 * S_MAX, "saturation of S1, SV, SP (lda.s_max, at least max h + lclip)")
 # the normalised LLRs' constants l(e; a, b) = (2 e - (a + b)) / (b - a), as a + b and 1 / (b - a) (no division per
 # frame); the file check keeps |b - a| >= DB_MIN
@@ -126,6 +120,17 @@ for _k in range(2 * HALF_MAX + 1):
     _doc = "1 / k, the frame means' and the initial reference's divisor" if _k == 1 else ""
     CALIB.add(f"inv_n_{_k}", "f", "-", 0.0, 1.0, _doc)
 NCAL = CALIB.size
+
+# ---- integer calibration layout (int64 here, int32_t in a port; built by lda_cal.cal_int) ----
+CALIB_I = Layout("data-driven detector integer calibration")
+KI_HALF = CALIB_I.add("half", "i32", "sample", 1, HALF_MAX, "samples per half-frame (0.25 s / 5 ms = 50)")
+KI_MIN_HALF = CALIB_I.add("min_half", "i32", "sample", 1, HALF_MAX, "minimum valid samples in each half of a frame")
+KI_N_INIT = CALIB_I.add("n_init", "i32", "half-frame", 0, 2 * HALF_MAX,
+                        "half-frames averaged into the initial reference")
+KI_HOLD = CALIB_I.add("hold", "i32", "frame", 0, HOLD_MAX, "frames also skipped after the last gated frame")
+KI_N_LEARN = CALIB_I.add("n_learn", "i32", "frame", 0, _I32,
+                         "frames a reference must be in use to be kept (lda.learn_min_frames)")
+NCI = CALIB_I.size
 
 # ---- float state layout ----
 _SP, _ST, _SN = HALF_MAX * _DY1, HALF_MAX * _DTH, HALF_MAX * _DY2
@@ -203,7 +208,7 @@ ST_SHORT = 32  # a frame was dropped (too few valid samples)
 
 
 @nb.njit(**_CORE)
-def init(sf, si, cal):
+def init(sf, si, cal, cali):
     """Set every state field; call once before the first step (and by reset). Returns 0."""
     z = sf.dtype.type(0.0)
     for i in range(sf.shape[0]):
@@ -214,8 +219,9 @@ def init(sf, si, cal):
     si[I_ALARM_V] = -1
     si[I_ALARM_P] = -1
     si[I_DETECT] = -1
-    si[I_HALFN] = np.int64(cal[K_HALF])
-    if cal[K_ALPHA] > z and cal[K_N_INIT] > z:
+    h = cali[KI_HALF]
+    si[I_HALFN] = h if 1 <= h <= HALF_MAX else 0  # 0: an unusable calibration, every sample rejected (counted)
+    if cal[K_ALPHA] > z and cali[KI_N_INIT] > 0:
         si[I_MODE] = MODE_INIT
     else:
         si[I_MODE] = MODE_HEALTHY
@@ -225,9 +231,9 @@ def init(sf, si, cal):
 
 
 @nb.njit(**_CORE)
-def reset(sf, si, cal):
+def reset(sf, si, cal, cali):
     """Forget the run (a new driving cycle): the same as init."""
-    return init(sf, si, cal)
+    return init(sf, si, cal, cali)
 
 
 @nb.njit(**_CORE)
@@ -253,25 +259,25 @@ def _sat01(x, smax):
 
 
 @nb.njit(**_CORE)
-def _close_half(sf, si, cal, tick):
+def _close_half(sf, si, cal, cali, tick):
     """Close the current half-frame: emit a frame from prev + cur if both are full enough, then rotate."""
     st = 0
     n_prev = si[I_N_PREV]
     n_cur = si[I_N_CUR]
     if n_prev > 0 or n_cur > 0:
-        mh = np.int64(cal[K_MIN_HALF])  # an integer calibration: integer compares (no float64 promotion)
+        mh = cali[KI_MIN_HALF]
         if n_prev >= mh and n_cur >= mh:
             inv = cal[K_INV_N + n_prev + n_cur]  # 1 / (n_prev + n_cur), a table entry
             pm = (sf[F_SP_PREV] + sf[F_SP_CUR]) * inv
             tm = (sf[F_ST_PREV] + sf[F_ST_CUR]) * inv
             nm = (sf[F_SN_PREV] + sf[F_SN_CUR]) * inv
-            st |= ST_FRAME | frame(sf, si, cal, pm, tm, nm, tick)
+            st |= ST_FRAME | frame(sf, si, cal, cali, pm, tm, nm, tick)
         elif n_prev > 0:
             si[I_N_SHORT] = csem.sat_add(si[I_N_SHORT], 1)
             st |= ST_SHORT
-    if si[I_MODE] == MODE_INIT and n_cur >= np.int64(cal[K_MIN_HALF]):
+    if si[I_MODE] == MODE_INIT and n_cur >= cali[KI_MIN_HALF]:
         inv = cal[K_INV_N + n_cur]
-        _init_reference(sf, si, cal, sf[F_SP_CUR] * inv, sf[F_ST_CUR] * inv)
+        _init_reference(sf, si, cal, cali, sf[F_SP_CUR] * inv, sf[F_ST_CUR] * inv)
     sf[F_SP_PREV] = sf[F_SP_CUR]
     sf[F_ST_PREV] = sf[F_ST_CUR]
     sf[F_SN_PREV] = sf[F_SN_CUR]
@@ -286,10 +292,10 @@ def _close_half(sf, si, cal, tick):
 
 
 @nb.njit(**_CORE)
-def step_checked(sf, si, cal, y1, y2, theta, tick, in_status):
+def step_checked(sf, si, cal, cali, y1, y2, theta, tick, in_status):
     """One sensor frame already checked by input_check (in_status its status): y1 [kPa], y2 [rpm],
     theta_cmd [%], tick (5 ms count). A rejected sample changes nothing but a counter. Returns ST_* bits."""
-    if not IC.accepted(in_status):
+    if not IC.accepted(in_status) or si[I_HALFN] == 0:  # halfn 0: half outside 1 .. HALF_MAX (init)
         si[I_N_REJECT] = csem.sat_add(si[I_N_REJECT], 1)
         return ST_REJECT
     st = 0
@@ -303,7 +309,7 @@ def step_checked(sf, si, cal, y1, y2, theta, tick, in_status):
     si[I_LAST_TICK] = tick
     # half-frames that ended without their last tick (missing or rejected samples)
     while tick >= si[I_HALF_END]:
-        st |= _close_half(sf, si, cal, tick)
+        st |= _close_half(sf, si, cal, cali, tick)
         if tick >= si[I_HALF_END]:  # a whole half-frame (or more) is missing: restart the frame
             si[I_N_PREV] = 0
             si[I_HALF_END] = (tick // si[I_HALFN] + 1) * si[I_HALFN]
@@ -312,19 +318,19 @@ def step_checked(sf, si, cal, y1, y2, theta, tick, in_status):
     sf[F_SN_CUR] += y2 - cal[K_N_SET]
     si[I_N_CUR] += 1
     if tick == si[I_HALF_END] - 1:
-        st |= _close_half(sf, si, cal, tick)
+        st |= _close_half(sf, si, cal, cali, tick)
     return st
 
 
 @nb.njit(**_CORE)
-def step(sf, si, cal, ist, ical, y1, y2, theta, tick):
+def step(sf, si, cal, cali, ist, ical, y1, y2, theta, tick):
     """input_check.step (its state ist, constants ical) then step_checked: for a host running this detector
     alone. A host running both detectors checks each sample once and calls step_checked."""
-    return step_checked(sf, si, cal, y1, y2, theta, tick, IC.step(ist, ical, y1, y2, theta, tick))
+    return step_checked(sf, si, cal, cali, y1, y2, theta, tick, IC.step(ist, ical, y1, y2, theta, tick))
 
 
 @nb.njit(**_CORE)
-def frame(sf, si, cal, pm, tm, nm, tick):
+def frame(sf, si, cal, cali, pm, tm, nm, tick):
     """One frame mean (centred y1, centred theta, speed - N_SET): the classifier. Returns alarm status bits."""
     st = 0
     si[I_N_FRAMES] = csem.sat_add(si[I_N_FRAMES], 1)
@@ -340,7 +346,7 @@ def frame(sf, si, cal, pm, tm, nm, tick):
     if cal[K_N_GATE] > zero:
         if nm < -cal[K_N_GATE] or nm > cal[K_N_GATE_HI]:
             si[I_N_GATED] = csem.sat_add(si[I_N_GATED], 1)
-            si[I_HOLD] = np.int64(cal[K_HOLD])
+            si[I_HOLD] = cali[KI_HOLD]
             return st
         if si[I_HOLD] > 0:
             si[I_HOLD] -= 1
@@ -411,14 +417,14 @@ def frame(sf, si, cal, pm, tm, nm, tick):
 
 
 @nb.njit(**_CORE)
-def _init_reference(sf, si, cal, pm, tm):
+def _init_reference(sf, si, cal, cali, pm, tm):
     """Average one half-frame's projected mean into the initial reference; enough of them end MODE_INIT."""
     n = si[I_N_INIT] + 1
     si[I_N_INIT] = n
     inv = cal[K_INV_N + n]  # the running mean's 1 / n (n <= n_init <= 2 HALF_MAX)
     sf[F_R1] += (cal[K_W11] * pm + cal[K_W12] * tm - sf[F_R1]) * inv
     sf[F_R2] += (cal[K_W21] * pm + cal[K_W22] * tm - sf[F_R2]) * inv
-    if n >= np.int64(cal[K_N_INIT]):
+    if n >= cali[KI_N_INIT]:
         si[I_MODE] = MODE_HEALTHY
 
 
@@ -440,22 +446,22 @@ def _track(sf, cal, z1, z2):
 
 
 @nb.njit(**_CORE)
-def run_one(cal, ical, y1, y2, theta, tick0, sf, si, ist):
+def run_one(cal, cali, ical, y1, y2, theta, tick0, sf, si, ist):
     """Step one run's samples through the input check and the detector (states re-initialised here)."""
-    init(sf, si, cal)
+    init(sf, si, cal, cali)
     IC.reset(ist)
     dt = sf.dtype.type
     for k in range(y1.shape[0]):
-        step(sf, si, cal, ist, ical, dt(y1[k]), dt(y2[k]), dt(theta[k]), tick0 + k)
+        step(sf, si, cal, cali, ist, ical, dt(y1[k]), dt(y2[k]), dt(theta[k]), tick0 + k)
     return 0
 
 
 @nb.njit(**_CORE)
-def halves_one(cal, hp, ht, hn, n_per_half, tick0, sf, si):
+def halves_one(cal, cali, hp, ht, hn, n_per_half, tick0, sf, si):
     """The classifier over precomputed half-frame means of one run (threshold sweeps: no per-sample work):
     hp, ht, hn [H] = the halves' means of (y1 - x0p), (theta - x0t), (y2 - N_SET), each over n_per_half samples;
     half h ends at tick tick0 + (h + 1) * HALF - 1. The same _close_half / frame code as step."""
-    init(sf, si, cal)
+    init(sf, si, cal, cali)
     dt = sf.dtype.type
     half = si[I_HALFN]
     si[I_STARTED] = 1
@@ -468,7 +474,7 @@ def halves_one(cal, hp, ht, hn, n_per_half, tick0, sf, si):
         si[I_N_CUR] = n_per_half
         tick = tick0 + (h + 1) * half - 1
         si[I_LAST_TICK] = tick
-        _close_half(sf, si, cal, tick)
+        _close_half(sf, si, cal, cali, tick)
     return 0
 
 
@@ -506,7 +512,7 @@ def alarmed(si) -> tuple[bool, bool]:
 
 
 @nb.njit(**_CORE)
-def learned(sf, si, cal, out):
+def learned(sf, si, cal, cali, out):
     """Copy the run's healthy reference into out[NL]: the live reference minus the shift of the fault named first
     (after a first alarm the reference follows the faulty level, so this is the drift-corrected healthy level).
     L_VALID = 1 in run-referenced mode once the reference has been used for N_LEARN frames."""
@@ -521,26 +527,48 @@ def learned(sf, si, cal, out):
         r2 -= cal[K_DP2]
     out[L_R1] = r1
     out[L_R2] = r2
-    ok = cal[K_ALPHA] > z and si[I_MODE] != MODE_INIT and si[I_N_FRAMES] >= np.int64(cal[K_N_LEARN])
+    ok = cal[K_ALPHA] > z and si[I_MODE] != MODE_INIT and si[I_N_FRAMES] >= cali[KI_N_LEARN]
     out[L_VALID] = sf.dtype.type(1.0) if ok else z
     return 0
 
 
 @nb.njit(**_CORE)
-def reset_learned(sf, si, cal, vals):
+def reset_learned(sf, si, cal, cali, vals):
     """init(), then, if vals[L_VALID] is set, start from the learned healthy reference instead of learning one
     from the first half-frame. A fault present from key-on is then a deviation from what this engine learned
     (without it the run's first 0.25 s would take the fault as the reference). vals is read before the reset."""
     r1 = vals[L_R1]
     r2 = vals[L_R2]
     valid = vals[L_VALID]
-    init(sf, si, cal)
+    init(sf, si, cal, cali)
     zm = Z_MAX  # a healthy reference is the z of accepted input (|z| <= z_max); anything else (NaN too) starts cold
     if valid > sf.dtype.type(0.5) and cal[K_ALPHA] > sf.dtype.type(0.0) and -zm <= r1 <= zm and -zm <= r2 <= zm:
         sf[F_R1] = r1
         sf[F_R2] = r2
         si[I_MODE] = MODE_HEALTHY
     return 0
+
+
+def make_cal_i(half: int | None = None, min_half: int | None = None, n_init: int | None = None,
+               hold: int | None = None) -> np.ndarray:
+    """The integer constant array (CALIB_I, int64): the given values (a calibration file's detector block, see
+    lda_cal.cal_int), else the calibration table's (section "lda"; half = hop_ms / frames.sensor_period_ms).
+    Raises ConfigError naming the entries out of their declared range."""
+    from idlemon.firmware.core.errors import ConfigError
+
+    t = CAL.TABLE["lda"]
+    if half is None:
+        half = int(t["hop_ms"].value) // int(CAL.value("frames", "sensor_period_ms"))
+    cali = np.zeros(NCI, dtype=np.int64)
+    cali[KI_HALF] = half
+    cali[KI_MIN_HALF] = int(t["min_half"].value) if min_half is None else min_half
+    cali[KI_N_INIT] = int(t["n_init"].value) if n_init is None else n_init
+    cali[KI_HOLD] = int(t["hold"].value) if hold is None else hold
+    cali[KI_N_LEARN] = int(t["learn_min_frames"].value)
+    bad = CALIB_I.out_of_range(cali)
+    if bad:
+        raise ConfigError("lda_cal", "detector integer constants out of range: " + ", ".join(bad))
+    return cali
 
 
 def new_state(dtype=np.float64):

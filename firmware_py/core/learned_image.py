@@ -43,8 +43,10 @@ _LIMITS = {model_fdi.L_BASE: 145.0, model_fdi.L_RPOFF: 20.0, model_fdi.L_BHAT: 2
 
 
 def cal_fingerprint() -> int:
-    """CRC-32 of the model-based detector's constants (float64, big-endian)."""
-    return dtc.crc32(model_fdi.make_cal(np.float64).astype(">f8").tobytes())
+    """CRC-32 of the model-based detector's constants: the float ones (float64, big-endian), then the integer ones
+    (int32, big-endian)."""
+    return dtc.crc32(model_fdi.make_cal(np.float64).astype(">f8").tobytes()
+                     + model_fdi.make_cal_i().astype(">i4").tobytes())
 
 
 def to_image(values, captures: int = 0, fingerprint: int | None = None) -> bytes:

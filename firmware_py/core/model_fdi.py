@@ -1,11 +1,12 @@
 """Model-based FDI core: input check -> UIO -> SMO -> residuals -> two CUSUM tests, one frame at a time.
 
-``step(st, ist, cal, y1, y2, theta_cmd, tick) -> decision bits`` is the one entry: the bus monitor host calls it
+``step(st, ist, cal, cali, y1, y2, theta_cmd, tick) -> decision bits`` is the one entry: the bus monitor host calls it
 per received frame, the batch evaluation calls the same function in a jitted loop (simbench/fdi_model.py).
 y1 = measured MAP [kPa], y2 = measured speed [rpm], theta_cmd = commanded IAC opening [%], tick = 5 ms frame
 counter (int64). ``st`` (float32 or float64, ``NF``) holds every observer state and the residual outputs,
-``ist`` (int64, ``NI``) the counters and ticks, ``cal`` (same float type as ``st``, ``NC``) the constants
-built once by ``make_cal()`` from the calibration table. Nothing is allocated, raised or printed per frame.
+``ist`` (int64, ``NI``) the counters and ticks, ``cal`` (same float type as ``st``, ``NC``) the float constants
+built once by ``make_cal()``, ``cali`` (int64, ``NCI``) the integer ones (frame counts) built by ``make_cal_i()``,
+both from the calibration table. Nothing is allocated, raised or printed per frame.
 
 Per accepted frame (deviations p = y1 - Pm0, n = y2 - N0, u = theta_cmd - theta0):
   1. pressure residual r_p = p - pm_hat (the SMO's manifold model, driven by theta_cmd and N only: the nonlinear
@@ -36,8 +37,8 @@ held), D_SUSP (the valve test suspended).
 Learned values across drive cycles (``learned`` / ``reset_learned``: what is kept, the key-on check):
 docs/model-based.md ("Learned values").
 
-Layouts: ``STATE`` (float), ``ISTATE`` (integers) and ``CALIB`` (float type; the ``i32`` entries are integer
-calibrations held exactly) are declared below, each entry with unit and worst-case range over any input the input
+Layouts: ``STATE`` (float), ``ISTATE`` (integers), ``CALIB`` (float type) and ``CALIB_I`` (integer calibration:
+the frame counts) are declared below, each entry with unit and worst-case range over any input the input
 check accepts; the blocks' own declarations are embedded. Scaling and overflow: b_hat saturates at +/-bhat_max,
 the flow factor - 1 at +/-gdev_max, r_N at +/-rn_max (smo), the model pressures at the accepted MAP range
 (manifold); each saturation (per estimate and frame) is counted in I_N_SAT; the counters saturate at 2**31 - 1
@@ -168,7 +169,7 @@ I_N_SAT = ISTATE.add("n_sat", "i32", "event", 0, csem.I32_MAX,
                      + _cnt)
 NI = ISTATE.size
 
-# ---- cal layout (float type; the i32 entries are integer calibrations, exact in the float array) ----
+# ---- float calibration layout (the detector's float type; the integer ones are CALIB_I) ----
 CALIB = Layout("model-based detector calibration")
 K_IC = _embed(CALIB, IC.CALIB, "ic_")
 K_UIO = _embed(CALIB, uio.CALIB, "uio_")
@@ -180,10 +181,6 @@ K_N0 = CALIB.add("n0", "f", "rpm", 0.0, 5000.0, "nominal speed")
 K_TH0 = CALIB.add("th0", "f", "%", 0.0, 100.0, "nominal IAC opening")
 K_GATE = CALIB.add("gate", "f", "kPa", 0.0, 100.0, "jump gate on the one-frame innovation (jump_gate)")
 K_ALPHA_B = CALIB.add("alpha_b", "f", "-", 0.0, 1.0, "1 - exp(-Ts / tau_base), the baselines' slow mean")
-K_N_WARM = CALIB.add("n_warm", "i32", "frame", 2, 100000, "observer warm-up frames (n_warm)")
-K_N_HOLD = CALIB.add("n_hold", "i32", "frame", 0, 100000, "frames held after a short gap (n_hold)")
-K_GAP_RESET = CALIB.add("gap_reset", "i32", "frame", 1, 100000, "gap above which the observers restart")
-K_N_LEARN = CALIB.add("n_learn", "i32", "frame", 0, 10000000, "healthy frames before a baseline is kept (learn_min_s)")
 K_CVL = _embed(CALIB, cusum.CALIB, "cvl_")  # lower-side valve CUSUM
 K_CPL = _embed(CALIB, cusum.CALIB, "cpl_")  # lower-side pressure CUSUM
 K_GATE2 = CALIB.add("gate2", "f", "kPa", 0.0, 100.0, "jump: the innovation's change from the last frame (jump_gate2)")
@@ -191,7 +188,6 @@ K_ALPHA_TE = CALIB.add("alpha_te", "f", "-", 0.0, 1.0, "1 - exp(-Ts / tau_te)")
 K_ALPHA_TS = CALIB.add("alpha_ts", "f", "-", 0.0, 1.0, "1 - exp(-Ts / tau_ts)")
 K_T_GATE = CALIB.add("t_gate", "f", "Nm", 0.0, 1000.0, "enable condition: torque off its slow mean (en_torque)")
 K_N_GATE = CALIB.add("n_gate", "f", "rpm", 0.0, 5000.0, "enable condition: speed off the set point (en_speed)")
-K_N_SUSP = CALIB.add("n_susp", "i32", "frame", 0, 100000, "frames suspended after a transient (en_hold_s)")
 K_ALPHA_G = CALIB.add("alpha_g", "f", "1/kPa", 0.0, 1.0, "flow factor gradient gain (tau_gamma / p0)")
 K_KEYON_GATE = CALIB.add("keyon_gate", "f", "kPa", 0.0, 100.0, "key-on check gate")
 K_G_TOL = CALIB.add("g_tol", "f", "-", 0.0, 1.0, "key-on: tolerance of the flow factor against the learned one")
@@ -199,6 +195,16 @@ K_BHAT_MAX = CALIB.add("bhat_max", "f", "kPa", 0.0, 100.0, "saturation of b_hat;
 K_BASE_MAX = CALIB.add("base_max", "f", "rpm", 0.0, 10000.0, "restore limit of the r_N baseline")
 K_GDEV_MAX = CALIB.add("gdev_max", "f", "-", 0.0, 1.0, "saturation and restore limit of the flow factor - 1")
 NC = CALIB.size
+
+# ---- integer calibration layout (int64 here, int32_t in a port): counts and lengths in frames ----
+CALIB_I = Layout("model-based detector integer calibration")
+KI_N_WARM = CALIB_I.add("n_warm", "i32", "frame", 2, 100000, "observer warm-up frames (n_warm)")
+KI_N_HOLD = CALIB_I.add("n_hold", "i32", "frame", 0, 100000, "frames held after a short gap (n_hold)")
+KI_GAP_RESET = CALIB_I.add("gap_reset", "i32", "frame", 1, 100000, "gap above which the observers restart")
+KI_N_LEARN = CALIB_I.add("n_learn", "i32", "frame", 0, 10000000,
+                         "healthy frames before a baseline is kept (learn_min_s)")
+KI_N_SUSP = CALIB_I.add("n_susp", "i32", "frame", 0, 100000, "frames suspended after a transient (en_hold_s)")
+NCI = CALIB_I.size
 
 # ---- learned values (float type, NL entries): what survives a drive cycle (learned / reset_learned) ----
 L_BASE = 0  # baseline of r_N [rpm], learned while healthy
@@ -259,10 +265,6 @@ def make_cal(dtype=np.float64, thresholds: dict[str, float] | None = None,
     cal[K_TH0] = m["th0"]
     cal[K_GATE] = c["jump_gate"].value
     cal[K_ALPHA_B] = 1.0 - math.exp(-m["ts"] / float(c["tau_base"].value))
-    cal[K_N_WARM] = c["n_warm"].value
-    cal[K_N_HOLD] = c["n_hold"].value
-    cal[K_GAP_RESET] = c["gap_reset"].value
-    cal[K_N_LEARN] = csem.round_half_up(float(c["learn_min_s"].value) / m["ts"])
     cal[K_GATE2] = c["jump_gate2"].value
     cal[K_KEYON_GATE] = c["keyon_gate"].value
     cal[K_G_TOL] = c["keyon_gamma_tol"].value
@@ -270,19 +272,31 @@ def make_cal(dtype=np.float64, thresholds: dict[str, float] | None = None,
     cal[K_ALPHA_TS] = 1.0 - math.exp(-m["ts"] / float(c["tau_ts"].value))
     cal[K_T_GATE] = c["en_torque"].value
     cal[K_N_GATE] = c["en_speed"].value
-    cal[K_N_SUSP] = csem.round_half_up(float(c["en_hold_s"].value) / m["ts"])
     # gradient gain of the flow factor: d(pm_hat)/d(factor) = p0 kPa in steady state
     cal[K_ALPHA_G] = (1.0 - math.exp(-m["ts"] / float(c["tau_gamma"].value))) / m["p0"]
     cal[K_BHAT_MAX] = c["bhat_max"].value
     cal[K_BASE_MAX] = c["base_max"].value
     cal[K_GDEV_MAX] = c["gdev_max"].value
     bad = CALIB.out_of_range(cal)
-    for e in CALIB.entries:  # integer calibrations: exact integers in the float array
-        if e.ctype == "i32" and float(cal[e.offset]) != math.floor(float(cal[e.offset])):
-            bad.append(f"{e.name}={float(cal[e.offset])!r} is not an integer")
     if bad:
         raise ConfigError("cusum_model", "constants out of range: " + ", ".join(bad))
     return cal
+
+
+def make_cal_i() -> np.ndarray:
+    """Build the integer constant array (CALIB_I, int64) from the calibration table."""
+    c = CAL.TABLE["cusum_model"]
+    ts = uio.model_coefficients()["ts"]
+    cali = np.zeros(NCI, dtype=np.int64)
+    cali[KI_N_WARM] = c["n_warm"].value
+    cali[KI_N_HOLD] = c["n_hold"].value
+    cali[KI_GAP_RESET] = c["gap_reset"].value
+    cali[KI_N_LEARN] = csem.round_half_up(float(c["learn_min_s"].value) / ts)
+    cali[KI_N_SUSP] = csem.round_half_up(float(c["en_hold_s"].value) / ts)
+    bad = CALIB_I.out_of_range(cali)
+    if bad:
+        raise ConfigError("cusum_model", "integer constants out of range: " + ", ".join(bad))
+    return cali
 
 
 def make_state(dtype=np.float64) -> tuple[np.ndarray, np.ndarray]:
@@ -305,7 +319,7 @@ def reset(st, ist):
 
 
 @nb.njit(cache=True)
-def learned(st, ist, cal, out):
+def learned(st, ist, cal, cali, out):
     """Copy the values worth keeping for the next drive cycle into out[NL] (see "Learned values" above).
 
     The baseline (L_BASE, L_RPOFF) is the one learned while healthy: the live one if no valve alarm was raised
@@ -323,12 +337,12 @@ def learned(st, ist, cal, out):
         out[L_BASE] = st[F_BASE]
         out[L_RPOFF] = st[F_RPOFF]
         out[L_GDEV] = st[F_GDEV]
-        out[L_VALID] = 1.0 if ist[I_LEARN] >= np.int64(cal[K_N_LEARN]) else 0.0
+        out[L_VALID] = 1.0 if ist[I_LEARN] >= cali[KI_N_LEARN] else 0.0
     out[L_BHAT] = st[F_BHAT]
 
 
 @nb.njit(cache=True)
-def reset_learned(st, ist, cal, vals):
+def reset_learned(st, ist, cal, cali, vals):
     """reset(), then restore the learned values vals[NL] (from learned(), possibly of an earlier cycle).
 
     b_hat is always restored. A valid baseline is restored with I_RESTORED = 1: the warm-up then keeps it
@@ -354,7 +368,7 @@ def reset_learned(st, ist, cal, vals):
         if -gm <= gdev <= gm:
             st[F_GDEV] = gdev
             st[F_GREST] = gdev
-        ist[I_LEARN] = np.int64(cal[K_N_LEARN])
+        ist[I_LEARN] = cali[KI_N_LEARN]
         ist[I_RESTORED] = 1
     elif st[F_BHAT] != 0.0:
         ist[I_RESTORED] = 2
@@ -376,7 +390,7 @@ def _alarm_bits(st, cal):
 
 
 @nb.njit(cache=True)
-def step(st, ist, cal, y1, y2, theta_cmd, tick):
+def step(st, ist, cal, cali, y1, y2, theta_cmd, tick):
     """Process one frame; return the decision bits (see the module doc)."""
     st[F_IN_Y1] = y1
     st[F_IN_Y2] = y2
@@ -390,14 +404,14 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
     p = y1 - cal[K_P0]
     n = y2 - cal[K_N0]
     u = th - cal[K_TH0]
-    if ist[I_STARTED] == 0 or ist[I_IC + IC.I_GAP] > np.int64(cal[K_GAP_RESET]):  # integer compare
-        return _start(st, ist, cal, y1, y2, th, p, n)
+    if ist[I_STARTED] == 0 or ist[I_IC + IC.I_GAP] > cali[KI_GAP_RESET]:  # integer compare
+        return _start(st, ist, cal, cali, y1, y2, th, p, n)
     if status == IC.GAP:
         ist[I_N_RESYNC] = csem.sat_add(ist[I_N_RESYNC], 1)
         st[F_RP] = p - st[F_SMO + smo.S_PM]
         uio.resync_at(st, F_UIO, cal, K_UIO, p - st[F_BHAT], n, u)
         smo.resync_at(st, F_SMO, cal, K_SMO, n, u)
-        ist[I_HOLD] = np.int64(cal[K_N_HOLD])
+        ist[I_HOLD] = cali[KI_N_HOLD]
         return _alarm_bits(st, cal) | D_HOLD
 
     bhat = st[F_BHAT]
@@ -434,9 +448,9 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
     transient = dt > cal[K_T_GATE] or dt < -cal[K_T_GATE] or n > cal[K_N_GATE] or n < -cal[K_N_GATE]
     if ist[I_WARM] > 0:
         if transient:  # the warm-up needs a quiet engine: it starts again (and the cold flow-factor estimate)
-            ist[I_WARM] = np.int64(cal[K_N_WARM])
+            ist[I_WARM] = cali[KI_N_WARM]
             if ist[I_RESTORED] != 2 and ist[I_N_TESTED] == 0 and cal[K_SMO + smo.C_MF + manifold.C_NL] != 0:
-                ist[I_GCAL] = np.int64(cal[K_N_WARM]) // 2
+                ist[I_GCAL] = cali[KI_N_WARM] // 2
                 st[F_SPORT] = 0.0
                 st[F_STHR] = 0.0
         ist[I_WARM] -= 1
@@ -453,7 +467,7 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
                     #                  that a valve fault present from key-on stays a deviation
                 st[F_GDEV] = g
                 warm, te, ts_ = ist[I_WARM], st[F_TE], st[F_TSLOW]
-                _init_observers(st, ist, cal, y1, y2, p, n)  # the rest of the warm-up on the new factor
+                _init_observers(st, ist, cal, cali, y1, y2, p, n)  # the rest of the warm-up on the new factor
                 ist[I_WARM], st[F_TE], st[F_TSLOW] = warm, te, ts_
                 return _alarm_bits(st, cal) | D_HOLD
         if ist[I_RESTORED] != 1:
@@ -462,9 +476,9 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
             if ist[I_RESTORED] == 2 and ist[I_WARM] == 0:
                 ist[I_RESTORED] = 0
                 if _keyon_check(st, ist, cal, rp - bhat - st[F_LRPOFF]):
-                    _init_observers(st, ist, cal, y1, y2, p, n)  # again, on the corrected b_hat
+                    _init_observers(st, ist, cal, cali, y1, y2, p, n)  # again, on the corrected b_hat
         elif ist[I_WARM] == 0 and _keyon_check(st, ist, cal, rp - bhat - st[F_RPOFF]):
-            _init_observers(st, ist, cal, y1, y2, p, n)  # again, on the corrected b_hat
+            _init_observers(st, ist, cal, cali, y1, y2, p, n)  # again, on the corrected b_hat
         return _alarm_bits(st, cal) | D_HOLD
     if ist[I_HOLD] > 0:
         ist[I_HOLD] -= 1
@@ -472,7 +486,7 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
     d = 0
     # suspended while transient and en_hold_s after; while suspended the valve CUSUMs and the baselines stand
     if transient:
-        ist[I_SUSP] = np.int64(cal[K_N_SUSP])
+        ist[I_SUSP] = cali[KI_N_SUSP]
     if ist[I_SUSP] > 0:
         ist[I_SUSP] -= 1
         ist[I_N_SUSP] = csem.sat_add(ist[I_N_SUSP], 1)
@@ -494,7 +508,7 @@ def step(st, ist, cal, y1, y2, theta_cmd, tick):
             st[F_LBASE] = st[F_BASE]
             st[F_LRPOFF] = st[F_RPOFF]
             st[F_LGDEV] = st[F_GDEV]
-            ist[I_LVALID] = 1 if ist[I_LEARN] >= np.int64(cal[K_N_LEARN]) else 0
+            ist[I_LVALID] = 1 if ist[I_LEARN] >= cali[KI_N_LEARN] else 0
         if st[F_CV + cusum.S_S] <= np.float32(0.0) and st[F_CVL + cusum.S_S] <= np.float32(0.0):
             st[F_BASE] += cal[K_ALPHA_B] * (rn - st[F_BASE])
             st[F_RPOFF] += cal[K_ALPHA_B] * (rp - bhat - st[F_RPOFF])
@@ -566,7 +580,7 @@ def _keyon_check(st, ist, cal, dev):
 
 
 @nb.njit(cache=True)
-def _start(st, ist, cal, y1, y2, th, p, n):
+def _start(st, ist, cal, cali, y1, y2, th, p, n):
     """First accepted frame, or the first after a long gap: (re)start the observers, hold the tests."""
     if ist[I_STARTED] != 0:
         ist[I_N_RESTART] = csem.sat_add(ist[I_N_RESTART], 1)
@@ -577,21 +591,21 @@ def _start(st, ist, cal, y1, y2, th, p, n):
             g = manifold.flow_factor_at(cal, K_SMO + smo.C_MF, p - st[F_BHAT], n, th - cal[K_TH0])
             st[F_GDEV] = _sat_count(ist, g, cal[K_GDEV_MAX])
         if cal[K_SMO + smo.C_MF + manifold.C_NL] != 0:
-            ist[I_GCAL] = np.int64(cal[K_N_WARM]) // 2
+            ist[I_GCAL] = cali[KI_N_WARM] // 2
             st[F_SPORT] = 0.0
             st[F_STHR] = 0.0
     ist[I_STARTED] = 1
-    return _init_observers(st, ist, cal, y1, y2, p, n)
+    return _init_observers(st, ist, cal, cali, y1, y2, p, n)
 
 
 @nb.njit(cache=True)
-def _init_observers(st, ist, cal, y1, y2, p, n):
+def _init_observers(st, ist, cal, cali, y1, y2, p, n):
     pc = p - st[F_BHAT]
     uio.init(st[F_UIO:F_UIO + uio.NS], cal[K_UIO:K_SMO], pc, n)
     smo.init(st[F_SMO:F_SMO + smo.NS], cal[K_SMO:K_CV], pc, n)
     st[F_UIO + uio.S_G] = st[F_GDEV]
     st[F_SMO + smo.S_G] = st[F_GDEV]
-    ist[I_WARM] = np.int64(cal[K_N_WARM])
+    ist[I_WARM] = cali[KI_N_WARM]
     ist[I_HOLD] = 0
     ist[I_SUSP] = 0
     st[F_RJPREV] = 0.0
@@ -629,16 +643,16 @@ def telemetry(out, i0, st, cal):
 
 
 @nb.njit(cache=True)
-def run_frames(st, ist, cal, y1, y2, th, ticks, dec):
+def run_frames(st, ist, cal, cali, y1, y2, th, ticks, dec):
     """Plain jitted loop: one step per frame (the allocation test and the speed benchmark drive this)."""
     for k in range(y1.shape[0]):
-        dec[k] = step(st, ist, cal, y1[k], y2[k], th[k], ticks[k])
+        dec[k] = step(st, ist, cal, cali, y1[k], y2[k], th[k], ticks[k])
 
 
 @nb.njit(cache=True)
-def run_trace(st, ist, cal, y1, y2, th, ticks, dec, out):
+def run_trace(st, ist, cal, cali, y1, y2, th, ticks, dec, out):
     """Like run_frames, also copying the float state after each frame into out[k, :NF] (plots, vectors)."""
     for k in range(y1.shape[0]):
-        dec[k] = step(st, ist, cal, y1[k], y2[k], th[k], ticks[k])
+        dec[k] = step(st, ist, cal, cali, y1[k], y2[k], th[k], ticks[k])
         for j in range(NF):
             out[k, j] = st[j]

@@ -255,6 +255,8 @@ CI_MON = CI.add("mon", NMCI, "the monitor's own (MON_CI)")
 CI_SUP = CI.add("sup_cal", SV.NC, "frame supervision (supervision.CALIB)")
 CI_DTC_C = CI.add("dtc_c", _ND * dtc.C_N, "DTC memory per entry (dtc C_*: code, debounce ticks, cycle counts)")
 CI_DTC_MON = CI.add("dtc_mon", _NM * dtc.MC_N, "mode 06 tests (dtc MC_*: MID, TID, UASID, signed, entry)")
+CI_MCALI = CI.add("m_cali", model_fdi.NCI, "model-based detector's integer calibration (model_fdi KI_*)")
+CI_LCALI = CI.add("l_cali", lda_detector.NCI, "data-driven detector's integer calibration (lda_detector KI_*)")
 NCI = CI.size
 
 CF = Regions("float calibration (the detectors' type)")
@@ -288,7 +290,7 @@ _MAP_F, _SPEED_F, _IAC_F, _COOL_F = F.MAP.factor, F.SPEED.factor, F.IAC.factor, 
 
 # indices into the tuple of block views (``_views``)
 V_SUP, V_SUPC, V_IC, V_ICC, V_MST, V_MIST, V_MCAL, V_LSF, V_LSI, V_LCAL = range(10)
-V_D, V_G, V_M, V_EV, V_C, V_MON, V_MCF, V_LRN, V_LLRN, V_LRN_NOW, V_LLRN_NOW = range(10, 21)
+V_D, V_G, V_M, V_EV, V_C, V_MON, V_MCF, V_LRN, V_LLRN, V_LRN_NOW, V_LLRN_NOW, V_MCALI, V_LCALI = range(10, 23)
 
 
 def _block_views(si, sf, ci, cf):
@@ -305,7 +307,8 @@ def _block_views(si, sf, ci, cf):
             ci[CI_DTC_MON:CI_DTC_MON + _NM * dtc.MC_N].reshape((_NM, dtc.MC_N)), cf[CF_MON:CF_MON + NMCF],
             sf[SF_LEARNED:SF_LEARNED + model_fdi.NL], sf[SF_LDA_LEARNED:SF_LDA_LEARNED + lda_detector.NL],
             sf[SF_LEARNED_NOW:SF_LEARNED_NOW + model_fdi.NL],
-            sf[SF_LDA_LEARNED_NOW:SF_LDA_LEARNED_NOW + lda_detector.NL])  # fmt: skip
+            sf[SF_LDA_LEARNED_NOW:SF_LDA_LEARNED_NOW + lda_detector.NL],
+            ci[CI_MCALI:CI_MCALI + model_fdi.NCI], ci[CI_LCALI:CI_LCALI + lda_detector.NCI])  # fmt: skip
 
 
 def _jit_copy(fn, name: str, doc: str, **options):
@@ -473,18 +476,18 @@ def _reset_detectors(ci, V, restore, learned, lda_learned):
     IC.reset(V[V_IC])
     keep = restore and ci[_C_KEEP] != 0
     if keep:
-        model_fdi.reset_learned(V[V_MST], V[V_MIST], V[V_MCAL], learned)
-        lda_detector.reset_learned(V[V_LSF], V[V_LSI], V[V_LCAL], lda_learned)
+        model_fdi.reset_learned(V[V_MST], V[V_MIST], V[V_MCAL], V[V_MCALI], learned)
+        lda_detector.reset_learned(V[V_LSF], V[V_LSI], V[V_LCAL], V[V_LCALI], lda_learned)
     else:
         model_fdi.reset(V[V_MST], V[V_MIST])
-        lda_detector.init(V[V_LSF], V[V_LSI], V[V_LCAL])
+        lda_detector.init(V[V_LSF], V[V_LSI], V[V_LCAL], V[V_LCALI])
 
 
 @nb.njit(**_CORE)
 def _resync_detectors(ci, V):
     """Re-initialise after a gap, keeping what the detectors have learned so far."""
-    model_fdi.learned(V[V_MST], V[V_MIST], V[V_MCAL], V[V_LRN_NOW])
-    lda_detector.learned(V[V_LSF], V[V_LSI], V[V_LCAL], V[V_LLRN_NOW])
+    model_fdi.learned(V[V_MST], V[V_MIST], V[V_MCAL], V[V_MCALI], V[V_LRN_NOW])
+    lda_detector.learned(V[V_LSF], V[V_LSI], V[V_LCAL], V[V_LCALI], V[V_LLRN_NOW])
     _reset_detectors(ci, V, True, V[V_LRN_NOW], V[V_LLRN_NOW])
 
 
@@ -574,8 +577,8 @@ def _sensor(si, ci, out, V, dlc, data, now):
     l_si = V[V_LSI]
     m_st = V[V_MST]
     ft = m_st.dtype.type  # the detectors get the sample in their float type (no double arithmetic in float32)
-    mb = model_fdi.step(m_st, V[V_MIST], V[V_MCAL], ft(y1), ft(y2), ft(th), tk)
-    lb = lda_detector.step(V[V_LSF], l_si, V[V_LCAL], V[V_IC], V[V_ICC], ft(y1), ft(y2), ft(th), tk)
+    mb = model_fdi.step(m_st, V[V_MIST], V[V_MCAL], V[V_MCALI], ft(y1), ft(y2), ft(th), tk)
+    lb = lda_detector.step(V[V_LSF], l_si, V[V_LCAL], V[V_LCALI], V[V_IC], V[V_ICC], ft(y1), ft(y2), ft(th), tk)
     out[O_MODEL_BITS] = mb
     out[O_LDA_BITS] = lb
     if lb & (lda_detector.ST_ALARM_V | lda_detector.ST_ALARM_P):
@@ -653,8 +656,8 @@ def _end_cycle(si, ci, V):
     si[_CYC] = 0
     ev = EV_CYCLE_END | (EV_DTC if g[dtc.G_GEN] != gen else 0)
     if ci[_C_KEEP] != 0:
-        model_fdi.learned(V[V_MST], V[V_MIST], V[V_MCAL], V[V_LRN])
-        lda_detector.learned(V[V_LSF], V[V_LSI], V[V_LCAL], V[V_LLRN])
+        model_fdi.learned(V[V_MST], V[V_MIST], V[V_MCAL], V[V_MCALI], V[V_LRN])
+        lda_detector.learned(V[V_LSF], V[V_LSI], V[V_LCAL], V[V_LCALI], V[V_LLRN])
         si[_LGEN] = csem.sat_add(si[_LGEN], 1)
         ev |= EV_LEARNED
     return ev
@@ -926,9 +929,11 @@ class MonitorCore:
     the monitor's clock in ms); the calls return EV_* bits and never raise."""
 
     def __init__(self, lda_cal: np.ndarray, dtype=np.float64, dtc_state: dtc.DtcState | None = None,
-                 learned: np.ndarray | None = None):  # fmt: skip
-        """``lda_cal``: the data-driven detector's constant array (lda_detector.NCAL values), built by the host from
-        the calibration file (firmware_py/host/lda_cal.py ``cal_array``); cast to ``dtype``.
+                 learned: np.ndarray | None = None, lda_cal_i: np.ndarray | None = None):  # fmt: skip
+        """``lda_cal``: the data-driven detector's float constant array (lda_detector.NCAL values), built by the host
+        from the calibration file (firmware_py/host/lda_cal.py ``cal_array``); cast to ``dtype``.
+        ``lda_cal_i``: its integer constant array (lda_detector.NCI values, ``lda_cal.cal_int`` of the same file),
+        else the calibration table's (``lda_detector.make_cal_i()``, what the shipped file holds).
         ``dtype``: the arithmetic of both detectors (np.float64 or np.float32).
         ``dtc_state``: the DTC memory restored from the host's NVM image (copied in), else a fresh one.
         ``learned``: model_fdi.NL learned values kept from an earlier run (the host's image), else none.
@@ -936,6 +941,13 @@ class MonitorCore:
         lda_cal = np.asarray(lda_cal)
         if lda_cal.shape != (lda_detector.NCAL,):
             raise ConfigError("lda_cal", f"shape {lda_cal.shape}, expected ({lda_detector.NCAL},)")
+        lda_cal_i = lda_detector.make_cal_i() if lda_cal_i is None else np.asarray(lda_cal_i)
+        if lda_cal_i.shape != (lda_detector.NCI,):
+            raise ConfigError("lda_cal_i", f"shape {lda_cal_i.shape}, expected ({lda_detector.NCI},)")
+        bad = lda_detector.CALIB.out_of_range(lda_cal.astype(dtype)) + lda_detector.CALIB_I.out_of_range(lda_cal_i)
+        if bad:  # refused here: the step never sees a calibration outside its declared ranges
+            raise ConfigError("lda_cal", "constants out of range: " + ", ".join(bad[:4])
+                              + (f" (and {len(bad) - 4} more)" if len(bad) > 4 else ""))
         self.dtype = dtype
         self.si = np.zeros(NSI, dtype=np.int64)
         self.sf = np.zeros(NSF, dtype=dtype)
@@ -960,11 +972,15 @@ class MonitorCore:
         self.ic_cal = CF.view(self.cf, "ic_cal")
         self.m_cal = CF.view(self.cf, "m_cal")
         self.l_cal = CF.view(self.cf, "l_cal")
+        self.m_cali = CI.view(self.ci, "m_cali")
+        self.l_cali = CI.view(self.ci, "l_cali")
         # calibration
         self.sup_cal[:] = SV.make_cal()
         self.ic_cal[:] = IC.make_cal(dtype)
         self.m_cal[:] = model_fdi.make_cal(dtype)
         self.l_cal[:] = lda_cal.astype(dtype)
+        self.m_cali[:] = model_fdi.make_cal_i()
+        self.l_cali[:] = lda_cal_i
         self.dtc_cal = dtc_state.cal if dtc_state is not None else dtc.make_cal()
         CI.view(self.ci, "dtc_c")[:] = self.dtc_cal.c.reshape(-1)
         CI.view(self.ci, "dtc_mon")[:] = self.dtc_cal.mon.reshape(-1)
@@ -1016,7 +1032,7 @@ class MonitorCore:
             self.learned[:] = learned
         IC.reset(self.ic)
         model_fdi.reset(self.m_st, self.m_ist)
-        lda_detector.init(self.l_sf, self.l_si, self.l_cal)
+        lda_detector.init(self.l_sf, self.l_si, self.l_cal, self.l_cali)
         self.out[:] = 0
         self.out[O_VERDICT] = V_NONE
         refresh_live(self.si, self.sf, self.ci, self.cf, self.lf, self.li)

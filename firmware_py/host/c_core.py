@@ -26,7 +26,7 @@ u32, f32 = C.c_uint32, C.c_float
 _MON_C = np.dtype([("value", "<u2"), ("min", "<u2"), ("max", "<u2"), ("valid", "u1"), ("pad0", "u1"),
                    ("c_value", "<u2"), ("c_min", "<u2"), ("c_max", "<u2"), ("c_valid", "u1"), ("c_fail", "u1")])
 DTC_WORDS = dtc.N_DTC * dtc.D_N + dtc.G_N + dtc.N_MON * _MON_C.itemsize // 4
-DEFAULT_CALS = ("frames", "sup", "ic", "mfdi", "lda", "dtc")
+DEFAULT_CALS = ("frames", "sup", "ic", "mfdi", "lda", "dtc", "mfdi_i", "lda_i")  # idm_{name}_cal_default (_i: cali)
 
 
 class CLibraryMissing(RuntimeError):
@@ -104,7 +104,8 @@ def own_cal_bytes(core: M.MonitorCore) -> bytes:
 
 def make_cal(dll: C.CDLL, core: M.MonitorCore) -> Cal:
     """The C monitor's calibration: the library's default block calibrations and ``core``'s own values."""
-    blocks = (C.cast(C.addressof(C.c_uint8.in_dll(dll, f"idm_{n}_cal_default")), C.c_void_p) for n in DEFAULT_CALS)
+    syms = (f"idm_{n[:-2]}_cali_default" if n.endswith("_i") else f"idm_{n}_cal_default" for n in DEFAULT_CALS)
+    blocks = (C.cast(C.addressof(C.c_uint8.in_dll(dll, s)), C.c_void_p) for s in syms)
     ints, flts = own_cal(core)
     n = len(_OWN_I)
     nd = 2 * dtc.N_DTC

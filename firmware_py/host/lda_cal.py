@@ -148,27 +148,37 @@ def _arr(v, shape, name) -> np.ndarray:
     return a
 
 
-def cal_array(cal: dict, dtype=np.float64, **overrides) -> np.ndarray:
-    """The detector's constant array (lda_detector.K_* layout) in dtype; overrides replace detector fields."""
+def _detector(cal: dict, overrides: dict) -> dict:
     det = dict(cal["detector"])
     for k, v in overrides.items():
         if k not in det:
             raise ConfigError(k, f"not a detector parameter (known: {', '.join(DETECTOR_KEYS)})")
         det[k] = v
+    return det
+
+
+def cal_int(cal: dict, **overrides) -> np.ndarray:
+    """The detector's integer constant array (lda_detector.KI_* layout, int64) from the file's detector block
+    (half, min_half, n_init, hold) and the calibration table (n_learn); overrides as in cal_array."""
+    det = _detector(cal, overrides)
+    return lda_detector.make_cal_i(int(det["half"]), int(det["min_half"]), int(det["n_init"]), int(det["hold"]))
+
+
+def cal_array(cal: dict, dtype=np.float64, **overrides) -> np.ndarray:
+    """The detector's float constant array (lda_detector.K_* layout) in dtype; overrides replace detector fields.
+    The integer constants are cal_int's."""
+    det = _detector(cal, overrides)
     if det["projection"] not in PROJECTIONS:
         raise ConfigError("projection", f"must be one of {list(PROJECTIONS)}, got {det['projection']!r}")
     c = np.zeros(lda_detector.NCAL, dtype=np.float64)
     w = np.asarray(cal[det["projection"]]["scalings"], dtype=np.float64)
     x0 = np.asarray(cal["lda"]["center"], dtype=np.float64)
     mz = np.asarray(cal["classes"][det["projection"]]["mean_z"], dtype=np.float64)
-    c[lda_detector.K_HALF] = det["half"]
-    c[lda_detector.K_MIN_HALF] = det["min_half"]
     c[lda_detector.K_X0_P], c[lda_detector.K_X0_T] = x0
     c[lda_detector.K_W11], c[lda_detector.K_W12] = w[0]
     c[lda_detector.K_W21], c[lda_detector.K_W22] = w[1]
     c[lda_detector.K_ALPHA] = det["alpha"]
     c[lda_detector.K_RCLIP] = det["rclip"]
-    c[lda_detector.K_N_INIT] = det["n_init"]
     c[lda_detector.K_RH1], c[lda_detector.K_RH2] = mz[0]
     c[lda_detector.K_DV1], c[lda_detector.K_DV2] = mz[1] - mz[0]
     c[lda_detector.K_DP1], c[lda_detector.K_DP2] = mz[2] - mz[0]
@@ -179,10 +189,8 @@ def cal_array(cal: dict, dtype=np.float64, **overrides) -> np.ndarray:
     c[lda_detector.K_LCLIP] = det["lclip"]
     c[lda_detector.K_N_SET] = det["n_set"]
     c[lda_detector.K_N_GATE] = det["n_gate"]
-    c[lda_detector.K_HOLD] = det["hold"]
     c[lda_detector.K_N_GATE_HI] = det["n_gate_hi"]
     # constants of the calibration table and derived ones (computed once here, never per frame)
-    c[lda_detector.K_N_LEARN] = int(CAL.value("lda", "learn_min_frames"))
     c[lda_detector.K_SMAX] = max(float(CAL.value("lda", "s_max")), max(det["h_valve"], det["h_pressure"], det["h2"])
                                  + det["lclip"])  # fmt: skip
     dv, dp, db = c[lda_detector.K_DV1], c[lda_detector.K_DP1], c[lda_detector.K_DB1]
@@ -223,3 +231,9 @@ def load_array(path: str | Path | None = None, dtype=np.float64) -> np.ndarray:
     """The core's constant array (what MonitorCore and lda_detector.step take) from a calibration file, by
     default the shipped one: ``cal_array(load(path), dtype)``."""
     return cal_array(load(path), dtype)
+
+
+def load_arrays(path: str | Path | None = None, dtype=np.float64) -> tuple[np.ndarray, np.ndarray]:
+    """Both constant arrays (float in dtype, integer int64) from a calibration file, by default the shipped one."""
+    cal = load(path)
+    return cal_array(cal, dtype), cal_int(cal)

@@ -98,7 +98,7 @@ def warm_up(core: MonitorCore) -> None:
 
     Without it the first frames wait for the compiler (seconds on a fresh install): late frames in real time, and
     a gap the watchdog could take for silence. A throwaway core of the same configuration runs a few frames."""
-    tmp = type(core)(core.l_cal, dtype=core.dtype) if isinstance(core, MonitorCore) else type(core)(dll=core.dll)
+    tmp = type(core)(core.l_cal, dtype=core.dtype, lda_cal_i=core.l_cali) if isinstance(core, MonitorCore) else type(core)(dll=core.dll)
     status = F.pack_status(0, True, True, False, 1, 80.0, 0.0)[0]
     tmp.status_check(status)
     tmp.step(F.STATUS_ID, status, 0)
@@ -193,7 +193,7 @@ class MonitorEcu:
             learned, _ = self.learn_nvm.load()
         if ccore is None:
             self.core = MonitorCore(lda_cal.cal_array(self.lda_calibration), dtype=dtype, dtc_state=state,
-                                    learned=learned)  # fmt: skip
+                                    learned=learned, lda_cal_i=lda_cal.cal_int(self.lda_calibration))  # fmt: skip
         else:
             self.core = ccore
             if learned is not None:

@@ -63,7 +63,7 @@ def _track(first, qual, on_since, r, m, j, on, tick, fail_k):
 @nb.njit(cache=True)
 def _engine(table, e, n_cycles, use, cals, fail_k, on_tick, mag_k, first, qual, mag, stall):
     """The cycles of engine e (rows [e * n_cycles, (e + 1) * n_cycles)), its work arrays allocated here."""
-    mcal, lcal, ical, ecal = cals
+    mcal, mcali, lcal, lcali, ical, ecal, ecali = cals
     by1 = np.empty(BLOCK)
     by2 = np.empty(BLOCK)
     bth = np.empty(BLOCK)
@@ -87,10 +87,10 @@ def _engine(table, e, n_cycles, use, cals, fail_k, on_tick, mag_k, first, qual, 
         plant.init_state(row, x, hist, rng)
         if c == 0:
             M.reset(mst, mist)
-            D.init(lsf, lsi, lcal)
+            D.init(lsf, lsi, lcal, lcali)
         else:
-            M.reset_learned(mst, mist, mcal, mlearn)
-            D.reset_learned(lsf, lsi, lcal, llearn)
+            M.reset_learned(mst, mist, mcal, mcali, mlearn)
+            D.reset_learned(lsf, lsi, lcal, lcali, llearn)
         IC.reset(lic)
         FE.reset(est, eist)
         n_total = int(round(row[S.COL_DURATION] / P.TS))
@@ -107,15 +107,15 @@ def _engine(table, e, n_cycles, use, cals, fail_k, on_tick, mag_k, first, qual, 
             plant._advance(row, x, hist, rng, nb_, 1, by1, by2, bth, truth, False, 0)
             for s in range(nb_):
                 if use[MODEL]:
-                    d = M.step(mst, mist, mcal, by1[s], by2[s], bth[s], tick)
+                    d = M.step(mst, mist, mcal, mcali, by1[s], by2[s], bth[s], tick)
                     _track(first, qual, on_since, r, MODEL, 0, (d & (M.D_VALVE | M.D_VALVE_LOW)) != 0, tick, fail_k)
                     _track(first, qual, on_since, r, MODEL, 1, (d & M.D_PRESS) != 0, tick, fail_k)
                 if use[LDA]:
-                    D.step(lsf, lsi, lcal, lic, ical, by1[s], by2[s], bth[s], tick)
+                    D.step(lsf, lsi, lcal, lcali, lic, ical, by1[s], by2[s], bth[s], tick)
                     _track(first, qual, on_since, r, LDA, 0, lsi[D.I_ALARM_V] >= 0, tick, fail_k)
                     _track(first, qual, on_since, r, LDA, 1, lsi[D.I_ALARM_P] >= 0, tick, fail_k)
                 if use[EST]:
-                    de = FE.step(est, eist, ecal, by1[s], by2[s], bth[s], tick)
+                    de = FE.step(est, eist, ecal, ecali, by1[s], by2[s], bth[s], tick)
                     _track(first, qual, on_since, r, EST, 0, (de & (FE.D_VALVE | FE.D_VALVE_LOW)) != 0, tick,
                            fail_k)  # fmt: skip
                     _track(first, qual, on_since, r, EST, 1, (de & FE.D_PRESS) != 0, tick, fail_k)
@@ -129,9 +129,9 @@ def _engine(table, e, n_cycles, use, cals, fail_k, on_tick, mag_k, first, qual, 
             mag[r, 3] = est[FE.F_FP]
         stall[r] = x[plant.X_STALL]
         if use[MODEL]:
-            M.learned(mst, mist, mcal, mlearn)
+            M.learned(mst, mist, mcal, mcali, mlearn)
         if use[LDA]:
-            D.learned(lsf, lsi, lcal, llearn)
+            D.learned(lsf, lsi, lcal, lcali, llearn)
 
 
 @nb.njit(cache=True, parallel=True, nogil=True)
@@ -177,7 +177,8 @@ def simulate_detect(table: np.ndarray, n_cycles: int, cals: dict, parallel: bool
     if not parallel:
         nb.set_num_threads(1)  # this thread's launches only (numba's setting is per thread)
     try:
-        run_chunk(table, n_cycles, use, (cals["model"], cals["lda"], cals["input"], cals["estimator"]),
+        run_chunk(table, n_cycles, use, (cals["model"], cals["model_i"], cals["lda"], cals["lda_i"], cals["input"],
+                                         cals["estimator"], cals["estimator_i"]),
                   cals["fail_k"], onset_ticks(table), mag_k, first, qual, mag, stall)  # fmt: skip
     finally:
         nb.set_num_threads(threads)
@@ -193,5 +194,7 @@ def monitor_cals(dtype=np.float64) -> dict:
 
     fail_ms = [float(CAL.TABLE["dtc"][f"fail_ms_{f}"].value) for f in ("valve", "pressure")]
     fail_k = np.array([int(round(ms / (P.TS * 1e3))) for ms in fail_ms], dtype=np.int64)
-    return {"model": M.make_cal(dtype), "lda": lda_cal.cal_array(lda_cal.load(), dtype), "input": IC.make_cal(dtype),
-            "estimator": FE.make_cal(dtype), "fail_k": fail_k}  # fmt: skip
+    lc = lda_cal.load()
+    return {"model": M.make_cal(dtype), "model_i": M.make_cal_i(), "lda": lda_cal.cal_array(lc, dtype),
+            "lda_i": lda_cal.cal_int(lc), "input": IC.make_cal(dtype), "estimator": FE.make_cal(dtype),
+            "estimator_i": FE.make_cal_i(), "fail_k": fail_k}  # fmt: skip

@@ -21,17 +21,18 @@ def nllr(e, a, b, clip):
 
 
 class RefLda:
-    def __init__(self, cal, ical):
+    def __init__(self, cal, ical, cali=None):
         self.c = [float(x) for x in cal]
+        self.ci = [int(x) for x in (lda_detector.make_cal_i() if cali is None else cali)]
         self.ic = [float(x) for x in ical]
         c = self.c
-        self.half = int(c[lda_detector.K_HALF])
+        self.half = self.ci[lda_detector.KI_HALF]
         self.last_tick = None
         self.halves = {}  # half index -> list of (y1 - x0p, theta - x0t, y2 - n_set)
         self.closed = set()
         self.prev_closed = None  # (index, samples) of the last closed half
         self.alarm = {V: -1, P: -1}
-        self.referenced = c[lda_detector.K_ALPHA] > 0 and c[lda_detector.K_N_INIT] > 0
+        self.referenced = c[lda_detector.K_ALPHA] > 0 and self.ci[lda_detector.KI_N_INIT] > 0
         self.mode = "init" if self.referenced else "healthy"
         self.r = [0.0, 0.0] if self.referenced else [c[lda_detector.K_RH1], c[lda_detector.K_RH2]]
         self.n_init = 0
@@ -76,7 +77,7 @@ class RefLda:
         self.closed.add(h)
         cur = self.halves.get(h, [])
         prev = self.halves.get(h - 1, []) if (h - 1) in self.closed else []
-        mh = self.c[lda_detector.K_MIN_HALF]
+        mh = self.ci[lda_detector.KI_MIN_HALF]
         if len(prev) >= mh and len(cur) >= mh:
             n = len(prev) + len(cur)
             sp = [sum_in_order([s[i] for s in prev]) for i in range(3)]
@@ -91,7 +92,7 @@ class RefLda:
             z2 = c[lda_detector.K_W21] * s[0] + c[lda_detector.K_W22] * s[1]
             self.r[0] += (z1 - self.r[0]) / self.n_init
             self.r[1] += (z2 - self.r[1]) / self.n_init
-            if self.n_init >= c[lda_detector.K_N_INIT]:
+            if self.n_init >= self.ci[lda_detector.KI_N_INIT]:
                 self.mode = "healthy"
 
     def _track(self, z1, z2):
@@ -108,7 +109,7 @@ class RefLda:
             return
         if c[lda_detector.K_N_GATE] > 0:
             if nm < -c[lda_detector.K_N_GATE] or nm > c[lda_detector.K_N_GATE_HI]:
-                self.hold = int(c[lda_detector.K_HOLD])
+                self.hold = self.ci[lda_detector.KI_HOLD]
                 return
             if self.hold > 0:
                 self.hold -= 1

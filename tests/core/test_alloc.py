@@ -26,14 +26,14 @@ def test_no_allocation_per_frame(det, start, dtype):
         ticks = np.arange(10 * n, dtype=np.int64)
         ticks[700:] += 2
         dec = np.empty(10 * n, np.int64)
-        cal = det.make_cal(dtype)
+        cal, cali = det.make_cal(dtype), det.make_cal_i()
         st, ist = det.make_state(dtype)
-        det.run_frames(st, ist, cal, *(a[:n] for a in sig), ticks[:n], dec[:n])  # compile
+        det.run_frames(st, ist, cal, cali, *(a[:n] for a in sig), ticks[:n], dec[:n])  # compile
         counts = []
         for m in (0, n, 10 * n):
             det.reset(st, ist)
             a0 = allocs()
-            det.run_frames(st, ist, cal, *(a[:m] for a in sig), ticks[:m], dec[:m])
+            det.run_frames(st, ist, cal, cali, *(a[:m] for a in sig), ticks[:m], dec[:m])
             counts.append(allocs() - a0)
         # the same count for 0, n and 10 n frames: what there is comes from unboxing the call's arguments
         assert counts[0] == counts[1] == counts[2], counts

@@ -26,11 +26,12 @@ def _sim(seed=1, cold=0.5, kv0=1.0, noise=1.0, load_nm=10.0, pulses=(), duration
 
 
 def _trace(b, cal=CAL):
+    cal_i = model_fdi.make_cal_i()
     st, ist = model_fdi.make_state()
     k = b.y1.shape[1]
     dec = np.empty(k, np.int64)
     out = np.empty((k, model_fdi.NF))
-    model_fdi.run_trace(st, ist, cal, b.y1[0], b.y2[0], b.theta[0], np.arange(k, dtype=np.int64), dec, out)
+    model_fdi.run_trace(st, ist, cal, cal_i, b.y1[0], b.y2[0], b.theta[0], np.arange(k, dtype=np.int64), dec, out)
     return dec, out, st, ist
 
 

@@ -17,6 +17,7 @@ from idlemon.firmware.host import lda_cal
 U = CAL.TABLE["uio"]
 BOX = [(float(U[f"in_{k}_min"].value), float(U[f"in_{k}_max"].value)) for k in ("y1", "y2", "th")]
 CALS = {dt: (MF.make_cal(dt), lda_cal.load_array(dtype=dt), IC.make_cal(dt)) for dt in (np.float64, np.float32)}
+MCI, LCI = MF.make_cal_i(), LD.make_cal_i()  # the integer calibrations
 
 
 @nb.njit(cache=True)
@@ -36,8 +37,8 @@ def _drive(y1, y2, th, ticks, st, ist, mcal, sf, si, li, lcal, ical, lo, hi, nan
     float, LDA int: in that order in lo / hi / nan)."""
     o1, o2, o3 = st.shape[0], st.shape[0] + ist.shape[0], st.shape[0] + ist.shape[0] + sf.shape[0]
     for k in range(y1.shape[0]):
-        MF.step(st, ist, mcal, y1[k], y2[k], th[k], ticks[k])
-        LD.step(sf, si, lcal, li, ical, y1[k], y2[k], th[k], ticks[k])
+        MF.step(st, ist, mcal, MCI, y1[k], y2[k], th[k], ticks[k])
+        LD.step(sf, si, lcal, LCI, li, ical, y1[k], y2[k], th[k], ticks[k])
         _track(lo, hi, nan, st, 0)
         _track(lo, hi, nan, ist, o1)
         _track(lo, hi, nan, sf, o2)
@@ -114,7 +115,7 @@ def test_states_stay_in_declared_ranges(segments, dtype, restored):
     mcal, lcal, ical = CALS[dtype]
     st, ist = MF.make_state(dtype)
     sf, si = LD.new_state(dtype)
-    LD.init(sf, si, lcal)
+    LD.init(sf, si, lcal, LCI)
     li = IC.make_state()
     n = MF.NF + MF.NI + LD.NF + LD.NI
     lo, hi, nan = np.full(n, np.inf), np.full(n, -np.inf), np.zeros(n, dtype=bool)
@@ -126,12 +127,12 @@ def test_states_stay_in_declared_ranges(segments, dtype, restored):
     for vals_m, vals_l in ((None, None), (restored[:MF.NL], restored[MF.NL:])):
         if vals_m is None:
             vals_m, vals_l = np.empty(MF.NL, dtype), np.empty(LD.NL, dtype)
-            MF.learned(st, ist, mcal, vals_m)
-            LD.learned(sf, si, lcal, vals_l)
+            MF.learned(st, ist, mcal, MCI, vals_m)
+            LD.learned(sf, si, lcal, LCI, vals_l)
         with np.errstate(over="ignore"):  # a huge float64 is inf in float32: restored as such
             vm, vl = np.asarray(vals_m, dtype), np.asarray(vals_l, dtype)
-        MF.reset_learned(st, ist, mcal, vm)
-        LD.reset_learned(sf, si, lcal, vl)
+        MF.reset_learned(st, ist, mcal, MCI, vm)
+        LD.reset_learned(sf, si, lcal, LCI, vl)
         IC.reset(li)
         _drive(*args, st, ist, mcal, sf, si, li, lcal, ical, lo, hi, nan)
         _check(lo, hi, nan, "restored cycle", dtype)
@@ -154,7 +155,7 @@ def test_the_measured_worst_cases_hit_their_saturations():
     for name, (y1, y2, th) in cases.items():
         st, ist = MF.make_state()
         dec, out = np.zeros(n, np.int64), np.zeros((n, MF.NF))
-        MF.run_trace(st, ist, cal, y1, y2, th, np.arange(n, dtype=np.int64), dec, out)
+        MF.run_trace(st, ist, cal, MCI, y1, y2, th, np.arange(n, dtype=np.int64), dec, out)
         assert not MF.STATE.out_of_range(out.min(axis=0)) and not MF.STATE.out_of_range(out.max(axis=0)), name
         seen[name] = (np.abs(out[:, MF.F_RN]).max(), np.abs(out[:, MF.F_BHAT]).max(), int(ist[MF.I_N_SAT]),
                       np.abs(out[:, MF.F_UIO + MF.uio.S_TRAW]).max())  # fmt: skip
@@ -192,13 +193,13 @@ def test_lda_statistic_saturates_while_a_fault_is_not_isolated():
     so the fault is never named; S1 stops at s_max instead of growing for as long as it lasts."""
     lcal = CALS[np.float64][1]
     sf, si = LD.new_state()
-    LD.reset_learned(sf, si, lcal, np.array([0.0, 0.0, 1.0]))  # a learned reference at z = 0, healthy mode
+    LD.reset_learned(sf, si, lcal, LCI, np.array([0.0, 0.0, 1.0]))  # a learned reference at z = 0, healthy mode
     mid = 0.5 * (lcal[LD.K_DV1] + lcal[LD.K_DP1])
     pm = mid / lcal[LD.K_W11]
     tm = 0.0
     s1 = []
     for k in range(400):
-        LD.frame(sf, si, lcal, pm, tm, 0.0, k)
+        LD.frame(sf, si, lcal, LCI, pm, tm, 0.0, k)
         s1.append(sf[LD.F_S1])
     assert si[LD.I_FIRST] == 0 and si[LD.I_MODE] == LD.MODE_ISOLATE  # detected, never isolated
     assert max(s1) == lcal[LD.K_SMAX] == float(CAL.TABLE["lda"]["s_max"].value)

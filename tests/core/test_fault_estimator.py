@@ -24,11 +24,12 @@ def _truth_torque(**kw):
 
 def _trace(y1, y2, th, dtype=np.float64, ticks=None):
     cal = FE.make_cal(dtype)
+    cali = FE.make_cal_i()
     st, ist = FE.make_state(dtype)
     ticks = np.arange(y1.size, dtype=np.int64) if ticks is None else ticks
     dec = np.empty(y1.size, np.int64)
     out = np.empty((y1.size, 9))
-    FE.run_trace(st, ist, cal, *(np.ascontiguousarray(a, dtype=dtype) for a in (y1, y2, th)), ticks, dec, out)
+    FE.run_trace(st, ist, cal, cali, *(np.ascontiguousarray(a, dtype=dtype) for a in (y1, y2, th)), ticks, dec, out)
     return dec, out, st, ist
 
 
@@ -114,10 +115,11 @@ def test_state_stays_in_its_declared_ranges_with_bad_input():
     ticks[3000:] += 3  # a short gap
     ticks[9000:] += 100  # a long gap: restart
     cal = FE.make_cal()
+    cali = FE.make_cal_i()
     assert not FE.CALIB.out_of_range(cal)
     st, ist = FE.make_state()
     for k in range(y1.size):
-        FE.step(st, ist, cal, y1[k], y2[k], th[k], ticks[k])
+        FE.step(st, ist, cal, cali, y1[k], y2[k], th[k], ticks[k])
         if k % 97 == 0 or 998 <= k <= 1003:
             assert not _out_of_range(st), (k, _out_of_range(st))
             assert not FE.ISTATE.out_of_range(ist), (k, FE.ISTATE.out_of_range(ist))
@@ -128,11 +130,12 @@ def test_state_stays_in_its_declared_ranges_with_bad_input():
 
 def test_extreme_inputs_saturate_instead_of_overflowing():
     cal = FE.make_cal()
+    cali = FE.make_cal_i()
     st, ist = FE.make_state()
     rng = np.random.default_rng(1)
     for k in range(4000):  # accepted but absurd frames: the estimates and the model stop at their clamps
         y1 = 10.0 if (k // 50) % 2 else 100.0
-        FE.step(st, ist, cal, y1, rng.uniform(300.0, 2000.0), rng.uniform(0.0, 15.0), k)
+        FE.step(st, ist, cal, cali, y1, rng.uniform(300.0, 2000.0), rng.uniform(0.0, 15.0), k)
         assert not _out_of_range(st), (k, _out_of_range(st))
 
 

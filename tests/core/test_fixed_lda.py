@@ -35,8 +35,8 @@ def _float_run(cal, r1, r2, r3, dtype):
     sf, si = L.new_state(dtype)
     ist = np.empty(IC.NI, dtype=np.int64)
     ical = IC.make_cal(dtype)
-    L.run_one(cal, ical, (r1 * 0.01).astype(dtype), (r2 * 0.25).astype(dtype), (r3 * 0.001).astype(dtype), TICK0,
-              sf, si, ist)  # fmt: skip
+    y1, y2, th = (r1 * 0.01).astype(dtype), (r2 * 0.25).astype(dtype), (r3 * 0.001).astype(dtype)
+    L.run_one(cal, L.make_cal_i(), ical, y1, y2, th, TICK0, sf, si, ist)
     return sf, si
 
 

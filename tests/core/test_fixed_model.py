@@ -28,6 +28,7 @@ def test_agrees_with_float32_on_quantised_runs(runs):
     r1, r2, r3 = runs
     qc = MQ.make_cal()
     cal = M.make_cal(np.float32)
+    cal_i = M.make_cal_i()
     n_alarm = 0
     for i in range(r1.shape[0]):
         k = r1.shape[1]
@@ -36,7 +37,7 @@ def test_agrees_with_float32_on_quantised_runs(runs):
         qs, iq = MQ.make_state()
         MQ.run_frames(qs, iq, qc, r1[i], r2[i], r3[i], ticks, dq)
         st32, i32 = M.make_state(np.float32)
-        M.run_frames(st32, i32, cal, (r1[i] * 0.01).astype(np.float32), (r2[i] * 0.25).astype(np.float32),
+        M.run_frames(st32, i32, cal, cal_i, (r1[i] * 0.01).astype(np.float32), (r2[i] * 0.25).astype(np.float32),
                      (r3[i] * 0.001).astype(np.float32), ticks, d32)  # fmt: skip
         for slot in (M.I_FIRST_V, M.I_FIRST_VL, M.I_FIRST_P):
             assert (iq[slot] < 0) == (i32[slot] < 0), (i, slot)
@@ -113,25 +114,26 @@ def test_learned_values_carry_over_like_the_float_core(runs):
     k = r1.size
     ticks = np.arange(k, dtype=np.int64)
     qc, cal = MQ.make_cal(), M.make_cal(np.float32)
+    cal_i = M.make_cal_i()
     f = [(r1 * 0.01).astype(np.float32), (r2 * 0.25).astype(np.float32), (r3 * 0.001).astype(np.float32)]
     qs, iq = MQ.make_state()
     st32, i32 = M.make_state(np.float32)
     dq, d32 = np.empty(k, np.int64), np.empty(k, np.int64)
     MQ.run_frames(qs, iq, qc, r1, r2, r3, ticks, dq)
-    M.run_frames(st32, i32, cal, *f, ticks, d32)
+    M.run_frames(st32, i32, cal, cal_i, *f, ticks, d32)
     lq, l32 = np.zeros(M.NL, np.int64), np.zeros(M.NL, np.float32)
     MQ.learned(qs, iq, qc, lq)
-    M.learned(st32, i32, cal, l32)
+    M.learned(st32, i32, cal, cal_i, l32)
     lsb = {M.L_BASE: QS.N.lsb, M.L_RPOFF: QS.P.lsb, M.L_BHAT: QS.P.lsb, M.L_GDEV: QS.G.lsb, M.L_VALID: 1.0}
     tol = {M.L_BASE: 0.01, M.L_RPOFF: 1e-4, M.L_BHAT: 1e-4, M.L_GDEV: 1e-5, M.L_VALID: 0.0}
     for j in range(M.NL):
         assert abs(lq[j] * lsb[j] - l32[j]) <= tol[j], (j, lq[j] * lsb[j], l32[j])
     assert lq[M.L_VALID] == 1
     MQ.reset_learned(qs, iq, qc, lq)
-    M.reset_learned(st32, i32, cal, l32)
+    M.reset_learned(st32, i32, cal, cal_i, l32)
     assert iq[M.I_RESTORED] == i32[M.I_RESTORED] == 1
     MQ.run_frames(qs, iq, qc, r1, r2, r3, ticks, dq)
-    M.run_frames(st32, i32, cal, *f, ticks, d32)
+    M.run_frames(st32, i32, cal, cal_i, *f, ticks, d32)
     for slot in (M.I_FIRST_V, M.I_FIRST_VL, M.I_FIRST_P):
         assert (iq[slot] < 0) == (i32[slot] < 0) and abs(iq[slot] - i32[slot]) <= 1, slot
 

@@ -47,14 +47,16 @@ SCRIPT = textwrap.dedent("""
     for model in ("nonlinear", "linear"):
         st, ist = model_fdi.make_state(f)
         cal = model_fdi.make_cal(f, manifold_model=model)
-        model_fdi.step(st, ist, cal, f(40.0), f(800.0), f(20.0), 0)
+        cal_i = model_fdi.make_cal_i()
+        model_fdi.step(st, ist, cal, cal_i, f(40.0), f(800.0), f(20.0), 0)
     found["model_fdi.step"] = doubles(model_fdi.step)
     sf, si = lda_detector.new_state(f)
-    lda_detector.step(sf, si, lda_cal.load_array(dtype=f), IC.make_state(), IC.make_cal(f), f(40.0), f(800.0),
-                      f(20.0), 0)
+    lda_detector.step(sf, si, lda_cal.load_array(dtype=f), lda_detector.make_cal_i(), IC.make_state(), IC.make_cal(f),
+                      f(40.0), f(800.0), f(20.0), 0)
     found["lda_detector.step"] = doubles(lda_detector.step)
     st, ist = fault_estimator.make_state(f)
-    fault_estimator.step(st, ist, fault_estimator.make_cal(f), f(40.0), f(800.0), f(20.0), 0)
+    fault_estimator.step(st, ist, fault_estimator.make_cal(f), fault_estimator.make_cal_i(), f(40.0), f(800.0), f(20.0),
+                         0)
     found["fault_estimator.step"] = doubles(fault_estimator.step)
     found["_signatures"] = [str(s) for s in
                             model_fdi.step.signatures + lda_detector.step.signatures + fault_estimator.step.signatures]

@@ -19,6 +19,9 @@ from . import ref_lda
 TICK0 = EL.TICK0
 
 
+CI = lda_detector.make_cal_i()  # the integer constants (the table's, which the shipped file's detector block holds)
+
+
 @pytest.fixture(scope="module")
 def cal():
     return lda_cal.load()
@@ -42,7 +45,7 @@ def _jit_one(c, y1, y2, th, dtype=np.float64, tick0=TICK0):
     sf, si = lda_detector.new_state(dtype)
     ist = np.empty(IC.NI, dtype=np.int64)
     c = lda_cal.cal_array(c, dtype) if isinstance(c, dict) else c
-    lda_detector.run_one(c, IC.make_cal(dtype), y1, y2, th, tick0,
+    lda_detector.run_one(c, CI, IC.make_cal(dtype), y1, y2, th, tick0,
               sf, si, ist)  # fmt: skip
     return sf, si, ist
 
@@ -77,11 +80,11 @@ def test_reference_also_with_bad_input_and_gaps(cal, runs):
     keep[3000:3130] = False  # 0.65 s of missing samples (a whole half-frame and parts of two)
     keep[9000:9003] = False
     sf, si = lda_detector.new_state(np.float64)
-    lda_detector.init(sf, si, c)
+    lda_detector.init(sf, si, c, CI)
     ist = IC.make_state()
     ref = ref_lda.RefLda(c, ical)
     for k in np.flatnonzero(keep):
-        lda_detector.step(sf, si, c, ist, ical, y1[k], y2[k], th[k], ticks[k])
+        lda_detector.step(sf, si, c, CI, ist, ical, y1[k], y2[k], th[k], ticks[k])
         ref.step(float(y1[k]), float(y2[k]), float(th[k]), int(ticks[k]))
     assert (si[lda_detector.I_ALARM_V], si[lda_detector.I_ALARM_P]) == (ref.alarm[1], ref.alarm[2])
     assert si[lda_detector.I_ALARM_P] > 0 and si[lda_detector.I_ALARM_V] > 0
@@ -146,14 +149,14 @@ def test_repeated_and_backward_ticks_rejected(cal):
     c = lda_cal.cal_array(cal, np.float64)
     ical = IC.make_cal(np.float64)
     sf, si = lda_detector.new_state()
-    lda_detector.init(sf, si, c)
+    lda_detector.init(sf, si, c, CI)
     ist = IC.make_state()
     x0p, x0t = c[lda_detector.K_X0_P], c[lda_detector.K_X0_T]
     for t in range(100, 250):
-        assert not lda_detector.step(sf, si, c, ist, ical, x0p, 800.0, x0t, t) & lda_detector.ST_REJECT
-    assert lda_detector.step(sf, si, c, ist, ical, x0p, 800.0, x0t, 249) & lda_detector.ST_REJECT
-    assert lda_detector.step(sf, si, c, ist, ical, x0p, 800.0, x0t, 10) & lda_detector.ST_REJECT
-    st = lda_detector.step(sf, si, c, ist, ical, x0p, 800.0, x0t, 400)  # a gap of 150 ticks
+        assert not lda_detector.step(sf, si, c, CI, ist, ical, x0p, 800.0, x0t, t) & lda_detector.ST_REJECT
+    assert lda_detector.step(sf, si, c, CI, ist, ical, x0p, 800.0, x0t, 249) & lda_detector.ST_REJECT
+    assert lda_detector.step(sf, si, c, CI, ist, ical, x0p, 800.0, x0t, 10) & lda_detector.ST_REJECT
+    st = lda_detector.step(sf, si, c, CI, ist, ical, x0p, 800.0, x0t, 400)  # a gap of 150 ticks
     assert st & lda_detector.ST_GAP and si[lda_detector.I_N_MISSED] == 150 and si[lda_detector.I_N_REJECT] == 2
 
 
@@ -163,7 +166,7 @@ def test_reset_forgets_the_run(cal, runs):
     r = -2
     sf, si, ist = _jit_one(c, b.y1[r], b.y2[r], b.theta[r])
     assert si[lda_detector.I_ALARM_P] >= 0
-    lda_detector.reset(sf, si, c)
+    lda_detector.reset(sf, si, c, CI)
     assert si[lda_detector.I_ALARM_P] == -1 and si[lda_detector.I_MODE] == lda_detector.MODE_INIT
     assert sf[lda_detector.F_S1] == 0.0
 
@@ -171,7 +174,7 @@ def test_reset_forgets_the_run(cal, runs):
 def test_paper_mode_uses_the_fixed_healthy_mean(cal):
     c = lda_cal.cal_array(cal, np.float64, alpha=0.0, n_init=0, projection="lda")
     sf, si = lda_detector.new_state()
-    lda_detector.init(sf, si, c)
+    lda_detector.init(sf, si, c, lda_cal.cal_int(cal, alpha=0.0, n_init=0, projection="lda"))
     mz = np.asarray(cal["classes"]["lda"]["mean_z"])
     assert si[lda_detector.I_MODE] == lda_detector.MODE_HEALTHY
     assert sf[lda_detector.F_R1] == mz[0, 0] and sf[lda_detector.F_R2] == mz[0, 1]
@@ -186,12 +189,12 @@ def test_no_allocation_per_frame(cal, runs, dtype):
     ist = np.empty(IC.NI, dtype=np.int64)
     y1, y2, th = (np.ascontiguousarray(np.tile(a[-2], 10), dtype=dtype) for a in (b.y1, b.y2, b.theta))
     n = y1.size // 10
-    lda_detector.run_one(c, ical, y1[:n], y2[:n], th[:n], TICK0, sf, si, ist)  # compile
+    lda_detector.run_one(c, CI, ical, y1[:n], y2[:n], th[:n], TICK0, sf, si, ist)  # compile
     with counting():
         a0 = stats()
-        lda_detector.run_one(c, ical, y1[:n], y2[:n], th[:n], TICK0, sf, si, ist)
+        lda_detector.run_one(c, CI, ical, y1[:n], y2[:n], th[:n], TICK0, sf, si, ist)
         a1 = stats()
-        lda_detector.run_one(c, ical, y1, y2, th, TICK0, sf, si, ist)
+        lda_detector.run_one(c, CI, ical, y1, y2, th, TICK0, sf, si, ist)
         a2 = stats()
     assert si[lda_detector.I_N_FRAMES] > 4000  # the long run really went through ~4700 frames
     assert np.subtract(a1, a0).tolist() == [0, 0, 0, 0]
@@ -204,13 +207,13 @@ def _run_learned(c, row, vals=None):
     sf, si = lda_detector.new_state()
     ist = IC.make_state()
     if vals is None:
-        lda_detector.init(sf, si, c)
+        lda_detector.init(sf, si, c, CI)
     else:
-        lda_detector.reset_learned(sf, si, c, vals)
+        lda_detector.reset_learned(sf, si, c, CI, vals)
     for k in range(b.y1.shape[1]):
-        lda_detector.step(sf, si, c, ist, ical, b.y1[0, k], b.y2[0, k], b.theta[0, k], TICK0 + k)
+        lda_detector.step(sf, si, c, CI, ist, ical, b.y1[0, k], b.y2[0, k], b.theta[0, k], TICK0 + k)
     out = np.zeros(lda_detector.NL)
-    lda_detector.learned(sf, si, c, out)
+    lda_detector.learned(sf, si, c, CI, out)
     return si[lda_detector.I_ALARM_V], si[lda_detector.I_ALARM_P], out
 
 

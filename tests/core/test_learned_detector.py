@@ -18,7 +18,8 @@ from idlemon.simbench import scenarios as S
 from ..nrt import allocs, counting
 
 CAL = model_fdi.make_cal()
-N_WARM = int(CAL[model_fdi.K_N_WARM])
+CALI = model_fdi.make_cal_i()
+N_WARM = int(CALI[model_fdi.KI_N_WARM])
 
 
 def _cycle(st, ist, seed, cold=0.3, kv0=1.0, duration=30.0, **faults):
@@ -28,13 +29,13 @@ def _cycle(st, ist, seed, cold=0.3, kv0=1.0, duration=30.0, **faults):
     y1, y2, th = (np.ascontiguousarray(a[0], dtype=np.float64) for a in (b.y1, b.y2, b.theta))
     dec = np.empty(y1.size, np.int64)
     out = np.empty((y1.size, model_fdi.NF))
-    model_fdi.run_trace(st, ist, CAL, y1, y2, th, np.arange(y1.size, dtype=np.int64), dec, out)
+    model_fdi.run_trace(st, ist, CAL, CALI, y1, y2, th, np.arange(y1.size, dtype=np.int64), dec, out)
     return dec, out
 
 
 def _learned(st, ist):
     lv = np.zeros(model_fdi.NL)
-    model_fdi.learned(st, ist, CAL, lv)
+    model_fdi.learned(st, ist, CAL, CALI, lv)
     return lv
 
 
@@ -59,7 +60,7 @@ def test_healthy_cycle_learns_a_valid_baseline(healthy_cycle):
 
 def test_valve_fault_from_key_on_detected_only_with_learned_values(healthy_cycle):
     st, ist = model_fdi.make_state()
-    model_fdi.reset_learned(st, ist, CAL, healthy_cycle)
+    model_fdi.reset_learned(st, ist, CAL, CALI, healthy_cycle)
     dec, out = _cycle(st, ist, seed=12, cold=0.0, kv0=0.97, valve_fault_at=0.0)
     assert 0 < ist[model_fdi.I_FIRST_V] < 3 * N_WARM  # within 1.5 s of key-on
     assert ist[model_fdi.I_FIRST_P] < 0
@@ -74,7 +75,7 @@ def test_a_whole_faulty_cycle_does_not_become_the_baseline(healthy_cycle):
     st, ist = model_fdi.make_state()
     lv = healthy_cycle.copy()
     for seed in (21, 22, 23):  # three cycles with the valve fault from key-on, each detected
-        model_fdi.reset_learned(st, ist, CAL, lv)
+        model_fdi.reset_learned(st, ist, CAL, CALI, lv)
         _cycle(st, ist, seed=seed, cold=0.5, kv0=0.97, duration=40.0, valve_fault_at=0.0)
         assert 0 < ist[model_fdi.I_FIRST_V] < 3 * N_WARM, seed
         lv = _learned(st, ist)
@@ -89,7 +90,7 @@ def test_valve_fault_mid_cycle_keeps_the_pre_fault_baseline_valid():
     lv = _learned(st, ist)
     assert lv[model_fdi.L_VALID] == 1.0  # 19.5 s of healthy adaptation >= learn_min_s
     assert lv[model_fdi.L_BASE] == pytest.approx(out[3990, model_fdi.F_BASE], abs=0.5)  # the value before the onset
-    model_fdi.reset_learned(st, ist, CAL, lv)
+    model_fdi.reset_learned(st, ist, CAL, CALI, lv)
     _cycle(st, ist, seed=32, cold=0.3, valve_fault_at=0.0)
     assert 0 < ist[model_fdi.I_FIRST_V] < 3 * N_WARM
 
@@ -101,14 +102,14 @@ def test_pressure_bias_learned_keeps_the_pressure_test_failing():
     lv = _learned(st, ist)
     assert lv[model_fdi.L_BHAT] == pytest.approx(1.797, abs=0.15)
     for seed, cold in ((42, 0.5), (43, 0.0)):  # the bias stays: failing from the first tested frames
-        model_fdi.reset_learned(st, ist, CAL, lv)
+        model_fdi.reset_learned(st, ist, CAL, CALI, lv)
         dec, _ = _cycle(st, ist, seed=seed, cold=cold, pressure_fault_at=0.0)
         assert N_WARM <= ist[model_fdi.I_FIRST_P] <= N_WARM + 5, seed
         assert ist[model_fdi.I_FIRST_V] < 0 and ist[model_fdi.I_N_KEYON] == 0
         assert (dec[N_WARM + 5 :] & model_fdi.D_PRESS).all()
         lv = _learned(st, ist)
     # the bias gone while the engine was off (sensor replaced, no clear): the key-on check takes it back
-    model_fdi.reset_learned(st, ist, CAL, lv)
+    model_fdi.reset_learned(st, ist, CAL, CALI, lv)
     dec, out = _cycle(st, ist, seed=44, cold=0.3)
     assert ist[model_fdi.I_N_KEYON] == 1 and ist[model_fdi.I_FIRST_P] < 0 and ist[model_fdi.I_FIRST_V] < 0
     assert abs(out[-1, model_fdi.F_BHAT]) < 0.3
@@ -123,7 +124,7 @@ def test_healthy_engine_stays_clean_over_cycles(kv0):
     cycles = [(51, 1.0, 14.0), (52, 0.0, 30.0), (53, 1.0, 30.0), (54, 0.3, 20.0), (55, 0.0, 30.0)]
     for i, (seed, cold, dur) in enumerate(cycles):
         if i:
-            model_fdi.reset_learned(st, ist, CAL, lv)
+            model_fdi.reset_learned(st, ist, CAL, CALI, lv)
         dec, out = _cycle(st, ist, seed=seed, cold=cold, kv0=kv0, duration=dur)
         assert not (dec & (model_fdi.D_VALVE | model_fdi.D_PRESS)).any(), (kv0, seed)
         assert ist[model_fdi.I_N_KEYON] == 0
@@ -140,22 +141,22 @@ def test_plain_reset_unchanged_and_invalid_values_start_cold(healthy_cycle):
 
     def run(prepare):
         st, ist = model_fdi.make_state()
-        model_fdi.run_frames(st, ist, CAL, y1, y2, th, ticks, np.empty(y1.size, np.int64))  # some history
+        model_fdi.run_frames(st, ist, CAL, CALI, y1, y2, th, ticks, np.empty(y1.size, np.int64))  # some history
         prepare(st, ist)
         dec = np.empty(y1.size, np.int64)
-        model_fdi.run_frames(st, ist, CAL, y1, y2, th, ticks, dec)
+        model_fdi.run_frames(st, ist, CAL, CALI, y1, y2, th, ticks, dec)
         return dec, st.copy(), ist.copy()
 
     fresh_st, fresh_ist = model_fdi.make_state()
     dec0 = np.empty(y1.size, np.int64)
-    model_fdi.run_frames(fresh_st, fresh_ist, CAL, y1, y2, th, ticks, dec0)
+    model_fdi.run_frames(fresh_st, fresh_ist, CAL, CALI, y1, y2, th, ticks, dec0)
     assert (dec0 & model_fdi.D_VALVE).any() and (dec0 & model_fdi.D_PRESS).any()
     cases = {
         "reset": lambda st, ist: model_fdi.reset(st, ist),
-        "nothing learned": lambda st, ist: model_fdi.reset_learned(st, ist, CAL, np.zeros(model_fdi.NL)),
-        "not valid": lambda st, ist: model_fdi.reset_learned(st, ist, CAL, np.array([30.0, 1.0, 0.0, 0.0, 0.0])),
-        "nan": lambda st, ist: model_fdi.reset_learned(st, ist, CAL, np.full(model_fdi.NL, np.nan)),
-        "out of range": lambda st, ist: model_fdi.reset_learned(st, ist, CAL,
+        "nothing learned": lambda st, ist: model_fdi.reset_learned(st, ist, CAL, CALI, np.zeros(model_fdi.NL)),
+        "not valid": lambda st, ist: model_fdi.reset_learned(st, ist, CAL, CALI, np.array([30.0, 1.0, 0.0, 0.0, 0.0])),
+        "nan": lambda st, ist: model_fdi.reset_learned(st, ist, CAL, CALI, np.full(model_fdi.NL, np.nan)),
+        "out of range": lambda st, ist: model_fdi.reset_learned(st, ist, CAL, CALI,
                                                                 np.array([500.0, 0.1, 99.0, 1.0, 9.0])),  # fmt: skip
     }
     for name, prepare in cases.items():
@@ -165,21 +166,21 @@ def test_plain_reset_unchanged_and_invalid_values_start_cold(healthy_cycle):
 
 
 @numba.njit
-def _cycles(st, ist, cal, lv, n):
+def _cycles(st, ist, cal, cal_i, lv, n):
     for _ in range(n):
-        model_fdi.reset_learned(st, ist, cal, lv)
-        model_fdi.learned(st, ist, cal, lv)
+        model_fdi.reset_learned(st, ist, cal, cal_i, lv)
+        model_fdi.learned(st, ist, cal, cal_i, lv)
 
 
 def test_learned_and_reset_learned_allocate_nothing(healthy_cycle):
     st, ist = model_fdi.make_state()
     lv = healthy_cycle.copy()
-    _cycles(st, ist, CAL, lv, 1)  # compile
+    _cycles(st, ist, CAL, CALI, lv, 1)  # compile
     counts = []
     with counting():
         for n in (0, 10, 1000):
             a0 = allocs()
-            _cycles(st, ist, CAL, lv, n)
+            _cycles(st, ist, CAL, CALI, lv, n)
             counts.append(allocs() - a0)
     assert counts[0] == counts[1] == counts[2], counts  # only the call's own argument unboxing
     assert ist[model_fdi.I_RESTORED] == 1 and st[model_fdi.F_BASE] == healthy_cycle[model_fdi.L_BASE]
@@ -192,11 +193,11 @@ def test_bias_learned_before_a_valid_baseline_is_still_checked_at_key_on(kv0):
     lv = _learned(st, ist)
     # 7.5 s of learning: the baseline is not kept, the bias is
     assert lv[model_fdi.L_VALID] == 0.0 and lv[model_fdi.L_BHAT] > 1.5
-    model_fdi.reset_learned(st, ist, CAL, lv)
+    model_fdi.reset_learned(st, ist, CAL, CALI, lv)
     assert ist[model_fdi.I_RESTORED] == 2
     _cycle(st, ist, seed=62, cold=1.0, kv0=kv0, pressure_fault_at=0.0)  # still biased: P0106 from key-on
     assert N_WARM <= ist[model_fdi.I_FIRST_P] <= N_WARM + 5
     assert ist[model_fdi.I_N_KEYON] == 0 and ist[model_fdi.I_FIRST_V] < 0
-    model_fdi.reset_learned(st, ist, CAL, lv)
+    model_fdi.reset_learned(st, ist, CAL, CALI, lv)
     _cycle(st, ist, seed=63, cold=0.0, kv0=kv0)  # the bias gone: taken back at key-on, no alarm
     assert ist[model_fdi.I_N_KEYON] == 1 and ist[model_fdi.I_FIRST_P] < 0 and ist[model_fdi.I_FIRST_V] < 0

@@ -26,11 +26,13 @@ def _run(name: str, seed: int = 0):
 
 def _trace(y1, y2, th, ticks=None, dtype=np.float64, cal=None):
     cal = model_fdi.make_cal(dtype) if cal is None else cal
+    cal_i = model_fdi.make_cal_i()
     st, ist = model_fdi.make_state(dtype)
     ticks = np.arange(y1.size, dtype=np.int64) if ticks is None else ticks
     dec = np.empty(y1.size, np.int64)
     out = np.empty((y1.size, model_fdi.NF))
-    model_fdi.run_trace(st, ist, cal, *(np.ascontiguousarray(a, dtype=dtype) for a in (y1, y2, th)), ticks, dec, out)
+    sig = (np.ascontiguousarray(a, dtype=dtype) for a in (y1, y2, th))
+    model_fdi.run_trace(st, ist, cal, cal_i, *sig, ticks, dec, out)
     return dec, out, st, ist
 
 
@@ -156,8 +158,9 @@ def test_skipped_and_repeated_ticks():
 def test_per_frame_entry_from_python():
     y1, y2, th = _healthy_warm()
     cal = model_fdi.make_cal()
+    cal_i = model_fdi.make_cal_i()
     st, ist = model_fdi.make_state()
-    decs = [model_fdi.step(st, ist, cal, float(y1[k]), float(y2[k]), float(th[k]), k) for k in range(300)]
+    decs = [model_fdi.step(st, ist, cal, cal_i, float(y1[k]), float(y2[k]), float(th[k]), k) for k in range(300)]
     dec, out, st2, _ = _trace(y1[:300], y2[:300], th[:300])
     assert decs == list(dec)
     assert np.array_equal(st, st2)

@@ -16,7 +16,9 @@ def test_regions_tile_the_arrays_in_declaration_order():
 
 
 def test_the_views_are_the_blocks_arrays():
-    core = monitor.MonitorCore(monitor.np.zeros(lda_detector.NCAL))
+    from idlemon.firmware.host import lda_cal
+
+    core = monitor.MonitorCore(lda_cal.load_array())
     assert core.sup.shape == (SV.NS,) and core.m_st.shape == (model_fdi.NF,) and core.l_si.shape == (lda_detector.NI,)
     assert core.dtc.d.shape == (dtc.N_DTC, dtc.D_N) and core.dtc.d.base is not None
     core.dtc.d[1, dtc.D_STATUS] = 0x2F  # a view: the packed array sees it
@@ -39,10 +41,12 @@ def test_the_counted_views_are_the_same_views():
     assert counted.targetoptions.get("_nrt", True) and uncounted.targetoptions["_nrt"] is False
     assert {counted.py_func.__qualname__, uncounted.py_func.__qualname__} == {"views", "_views"}
     assert counted._cache._impl.filename_base != uncounted._cache._impl.filename_base  # two cache entries
-    core = monitor.MonitorCore(monitor.np.zeros(lda_detector.NCAL))
+    from idlemon.firmware.host import lda_cal
+
+    core = monitor.MonitorCore(lda_cal.load_array())
     args = (core.si, core.sf, core.ci, core.cf)
     v, p = counted(*args), monitor._block_views(*args)  # (the uncounted views are for jitted callers only)
-    assert len(v) == len(p) == monitor.V_LLRN_NOW + 1
+    assert len(v) == len(p) == monitor.V_LCALI + 1
     for a, b in zip(v, p, strict=True):
         assert a.ctypes.data == b.ctypes.data and a.shape == b.shape
     assert v[monitor.V_SUP].ctypes.data == core.sup.ctypes.data and v[monitor.V_D].shape == (dtc.N_DTC, dtc.D_N)

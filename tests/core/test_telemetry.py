@@ -12,10 +12,11 @@ def _window(n, i0=3):
 
 def test_model_fdi_telemetry_is_its_state_and_thresholds():
     cal = model_fdi.make_cal()
+    cal_i = model_fdi.make_cal_i()
     st, ist = model_fdi.make_state()
     model_fdi.reset(st, ist)
     for k in range(50):
-        model_fdi.step(st, ist, cal, 22.46 + 0.01 * k, 800.0, 4.935, k)
+        model_fdi.step(st, ist, cal, cal_i, 22.46 + 0.01 * k, 800.0, 4.935, k)
     out, i0 = _window(len(model_fdi.TELEMETRY))
     model_fdi.telemetry(out, i0, st, cal)
     got = dict(zip(model_fdi.TELEMETRY, out[i0:i0 + len(model_fdi.TELEMETRY)], strict=True))
@@ -28,7 +29,7 @@ def test_model_fdi_telemetry_is_its_state_and_thresholds():
 def test_lda_and_supervision_telemetry_fill_their_window_only():
     c = lda_cal.load_array()
     sf, si = lda_detector.new_state()
-    lda_detector.init(sf, si, c)
+    lda_detector.init(sf, si, c, lda_detector.make_cal_i())
     out, i0 = _window(len(lda_detector.TELEMETRY))
     lda_detector.telemetry(out, i0, sf, c)
     assert out[i0 + 3] == c[lda_detector.K_HV] and out[i0 + 6] == c[lda_detector.K_H2]

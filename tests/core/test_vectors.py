@@ -92,11 +92,12 @@ def test_input_check_replay():
 def test_model_fdi_replay():
     h, rows = _read("model_fdi.csv")
     cal = _cal("model_fdi_cal.csv")
+    cal_i = model_fdi.make_cal_i()
     st, ist = model_fdi.make_state()
     fcols, icols = _cols(h, "st_"), _cols(h, "ist_")
     seen = 0
     for r in rows:
-        d = model_fdi.step(st, ist, cal, float(r[2]), float(r[3]), float(r[4]), int(r[1]))
+        d = model_fdi.step(st, ist, cal, cal_i, float(r[2]), float(r[3]), float(r[4]), int(r[1]))
         assert d == int(r[5]), r[0]
         assert _close(st, [float(r[i]) for i in fcols]), r[0]
         assert list(ist) == [int(r[i]) for i in icols], r[0]

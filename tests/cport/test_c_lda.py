@@ -22,6 +22,8 @@ from .cbind import ptr
 VARIANTS = {"shipped": {}, "fixed_reference": {"alpha": 0.0}, "no_gate": {"n_gate": 0.0},
             "paper_lda": {"projection": "lda"}}  # fmt: skip
 ICAL = IC.make_cal(np.float32)
+CALI = L.make_cal_i()  # the integer constants: the variants change only float ones
+CALI_C = CALI.astype(np.int32)  # the C struct's int32_t words
 
 
 def cal_for(variant: str) -> np.ndarray:
@@ -55,12 +57,12 @@ class Pair:
     def __init__(self, clib, cal):
         self.clib, self.cal = clib, cal
         self.sf, self.si = L.new_state(np.float32)
-        L.init(self.sf, self.si, cal)
+        L.init(self.sf, self.si, cal, CALI)
         self.ist = IC.make_state()
         self.csf = np.zeros(L.NF, dtype=np.float32)
         self.csi = np.zeros(L.NI, dtype=np.uint32)
         self.cist = np.zeros(IC.NI, dtype=np.int32)
-        clib.lda_init(ptr(self.csf), ptr(self.csi), ptr(cal))
+        clib.lda_init(ptr(self.csf), ptr(self.csi), ptr(cal), ptr(CALI_C))
         clib.ic_reset(ptr(self.cist))
         self.check("init")
 
@@ -72,9 +74,9 @@ class Pair:
     def run(self, samples):
         alarms = 0
         for k, (y1, y2, th, tick) in enumerate(samples):
-            want = L.step(self.sf, self.si, self.cal, self.ist, ICAL, y1, y2, th, tick)
-            got = self.clib.lda_step(ptr(self.csf), ptr(self.csi), ptr(self.cal), ptr(self.cist), ptr(ICAL), y1, y2,
-                                     th, tick)  # fmt: skip
+            want = L.step(self.sf, self.si, self.cal, CALI, self.ist, ICAL, y1, y2, th, tick)
+            got = self.clib.lda_step(ptr(self.csf), ptr(self.csi), ptr(self.cal), ptr(CALI_C), ptr(self.cist),
+                                     ptr(ICAL), y1, y2, th, tick)  # fmt: skip
             assert got == want, (k, y1, y2, th, tick)
             self.check(k)
             alarms += bool(want & (L.ST_ALARM_V | L.ST_ALARM_P))
@@ -83,15 +85,15 @@ class Pair:
     def learned(self):
         a = np.zeros(L.NL, dtype=np.float32)
         b = np.zeros(L.NL, dtype=np.float32)
-        L.learned(self.sf, self.si, self.cal, a)
-        self.clib.lda_learned(ptr(self.csf), ptr(self.csi), ptr(self.cal), ptr(b))
+        L.learned(self.sf, self.si, self.cal, CALI, a)
+        self.clib.lda_learned(ptr(self.csf), ptr(self.csi), ptr(self.cal), ptr(CALI_C), ptr(b))
         assert a.view(np.uint32).tolist() == b.view(np.uint32).tolist()
         return a
 
     def restore(self, vals):
         vals = np.asarray(vals, dtype=np.float32)
-        L.reset_learned(self.sf, self.si, self.cal, vals)
-        self.clib.lda_reset_learned(ptr(self.csf), ptr(self.csi), ptr(self.cal), ptr(vals.copy()))
+        L.reset_learned(self.sf, self.si, self.cal, CALI, vals)
+        self.clib.lda_reset_learned(ptr(self.csf), ptr(self.csi), ptr(self.cal), ptr(CALI_C), ptr(vals.copy()))
         self.check("reset_learned")
 
 

@@ -60,6 +60,8 @@ class Pair:
     def __init__(self, clib, model):
         self.clib = clib
         self.cal = M.make_cal(np.float32, manifold_model=model)
+        self.cali = M.make_cal_i()
+        self.cali_c = self.cali.astype(np.int32)  # the C struct's int32_t words
         self.st, self.ist = M.make_state(np.float32)
         self.cst = np.zeros(M.NF, dtype=np.float32)
         self.cist = np.zeros(M.NI, dtype=np.int32)
@@ -67,7 +69,7 @@ class Pair:
         self.check("reset")
 
     def args(self):
-        return ptr(self.cst), ptr(self.cist), ptr(self.cal)
+        return ptr(self.cst), ptr(self.cist), ptr(self.cal), ptr(self.cali_c)
 
     def check(self, what):
         assert (self.cst.view(np.uint32) == self.st.view(np.uint32)).all(), (what, _diff(self.cst, self.st))
@@ -75,7 +77,7 @@ class Pair:
 
     def run(self, frames):
         for k, (y1, y2, th, tick) in enumerate(frames):
-            want = M.step(self.st, self.ist, self.cal, y1, y2, th, tick)
+            want = M.step(self.st, self.ist, self.cal, self.cali, y1, y2, th, tick)
             got = self.clib.mfdi_step(*self.args(), y1, y2, th, tick)
             assert got == want, (k, y1, y2, th, tick)
             self.check(k)
@@ -83,14 +85,14 @@ class Pair:
     def learned(self):
         a = np.zeros(M.NL, dtype=np.float32)
         b = np.zeros(M.NL, dtype=np.float32)
-        M.learned(self.st, self.ist, self.cal, a)
+        M.learned(self.st, self.ist, self.cal, self.cali, a)
         self.clib.mfdi_learned(*self.args(), ptr(b))
         assert a.view(np.uint32).tolist() == b.view(np.uint32).tolist()
         return a
 
     def restore(self, vals):
         vals = np.asarray(vals, dtype=np.float32)
-        M.reset_learned(self.st, self.ist, self.cal, vals)
+        M.reset_learned(self.st, self.ist, self.cal, self.cali, vals)
         self.clib.mfdi_reset_learned(*self.args(), ptr(vals.copy()))
         self.check("reset_learned")
 

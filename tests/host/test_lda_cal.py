@@ -94,7 +94,13 @@ def test_cal_array_layout(shipped):
     w = np.asarray(shipped[det["projection"]]["scalings"])
     assert c[lda_detector.K_H2] == 3.0 and c[lda_detector.K_HV] == np.float32(det["h_valve"])
     assert c[lda_detector.K_DV1] == np.float32(mz[1, 0] - mz[0, 0]) and c[lda_detector.K_W12] == np.float32(w[0, 1])
-    assert c[lda_detector.K_HALF] == 50 and c[lda_detector.K_N_GATE_HI] == np.float32(det["n_gate_hi"])
+    assert c[lda_detector.K_N_GATE_HI] == np.float32(det["n_gate_hi"])
+    ci = lda_cal.cal_int(shipped, hold=7)
+    assert ci.dtype == np.int64 and ci.shape == (lda_detector.NCI,)
+    assert ci[lda_detector.KI_HALF] == 50 and ci[lda_detector.KI_HOLD] == 7
+    assert ci[lda_detector.KI_MIN_HALF] == det["min_half"] and ci[lda_detector.KI_N_INIT] == det["n_init"]
+    # the table's defaults (what MonitorCore takes without a file) are the shipped file's
+    assert lda_cal.cal_int(shipped).tolist() == lda_detector.make_cal_i().tolist()
     with pytest.raises(ConfigError, match="not a detector parameter"):
         lda_cal.cal_array(shipped, bogus=1)
 

@@ -27,10 +27,10 @@ def test_fused_kernel_matches_the_batch_loops():
     first = np.empty((n, 2), np.int64)
     pre, win, po = np.empty((n, 2)), np.empty((n, 2)), np.empty((n, 2))
     env = np.empty((n, 2, 4))
-    fdi_model.run_batch(b.y1, b.y2, b.theta, cals["model"], E.onset_frames(tab, b.t[0]), 1000, 2, first, pre, win,
-                        env, po, np.empty((0, k)), np.empty((0, k)))  # fmt: skip
+    fdi_model.run_batch(b.y1, b.y2, b.theta, cals["model"], cals["model_i"], E.onset_frames(tab, b.t[0]), 1000, 2,
+                        first, pre, win, env, po, np.empty((0, k)), np.empty((0, k)))  # fmt: skip
     model_ref = np.where(first >= 0, first + K.TICK0, -1)
-    lda_ref, _ = EL.sample_alarms(cals["lda"], b.y1, b.y2, b.theta, K.TICK0)
+    lda_ref, _ = EL.sample_alarms(cals["lda"], b.y1, b.y2, b.theta, K.TICK0, cali=cals["lda_i"])
     assert np.array_equal(serial["first"][:, K.MODEL, :], model_ref)
     assert np.array_equal(serial["first"][:, K.LDA, :], lda_ref[:, :2])
     assert (model_ref >= 0).sum() >= 10  # the set has faults: alarms were compared, not just -1s

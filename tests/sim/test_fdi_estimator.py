@@ -23,7 +23,7 @@ from idlemon.errors import ConfigError
 def _first_by_step(y1, y2, th, cal):
     st, ist = FE.make_state()
     dec = np.empty(y1.size, np.int64)
-    FE.run_frames(st, ist, cal, y1, y2, th, np.arange(y1.size, dtype=np.int64), dec)
+    FE.run_frames(st, ist, cal, FE.make_cal_i(), y1, y2, th, np.arange(y1.size, dtype=np.int64), dec)
     out = []
     for bits in (FE.D_VALVE | FE.D_VALVE_LOW, FE.D_PRESS):
         k = np.flatnonzero(dec & bits)

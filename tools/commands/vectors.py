@@ -108,10 +108,11 @@ def generate(out: Path) -> list[Path]:
 
     # ---- clean composition run: gives every block its inputs
     cal = model_fdi.make_cal()
+    cal_i = model_fdi.make_cal_i()
     st, ist = model_fdi.make_state()
     trace = np.empty((N_FRAMES, model_fdi.NF))
     for k in range(N_FRAMES):
-        model_fdi.step(st, ist, cal, y1[k], y2[k], th[k], int(ticks[k]))
+        model_fdi.step(st, ist, cal, cal_i, y1[k], y2[k], th[k], int(ticks[k]))
         trace[k] = st
     p0, n0, th0 = cal[model_fdi.K_P0], cal[model_fdi.K_N0], cal[model_fdi.K_TH0]
 
@@ -142,7 +143,7 @@ def generate(out: Path) -> list[Path]:
     written += [out / x for x in ("uio.csv", "smo.csv", "uio_cal.csv", "smo_cal.csv")]
 
     # ---- the two CUSUMs on the composition's residuals (from the end of the warm-up)
-    k0 = int(cal[model_fdi.K_N_WARM]) + 1
+    k0 = int(cal_i[model_fdi.KI_N_WARM]) + 1
     for name, kc, col in (("valve", model_fdi.K_CV, model_fdi.F_RV), ("pressure", model_fdi.K_CP, model_fdi.F_RPB)):
         cc = cal[kc:kc + cusum.NC].copy()
         sc = np.zeros(cusum.NS)
@@ -171,7 +172,7 @@ def generate(out: Path) -> list[Path]:
     st, ist = model_fdi.make_state()
     mrows = []
     for k in range(N_FRAMES):
-        d = model_fdi.step(st, ist, cal, y1b[k], y2b[k], thb[k], int(tb[k]))
+        d = model_fdi.step(st, ist, cal, cal_i, y1b[k], y2b[k], thb[k], int(tb[k]))
         mrows.append([k, int(tb[k]), y1b[k], y2b[k], thb[k], d, *st, *ist])
     fn, inn, kn = _composed_names(model_fdi, IC, uio, smo, cusum)
     _write(out / "model_fdi.csv", ["frame", "tick", "y1", "y2", "theta", "out_decision", *("st_" + x for x in fn),

@@ -78,10 +78,12 @@ def _round_raw(v: float, lsb: float) -> int:
     return csem.round_half_up(v / lsb)
 
 
-def make_cal(cal: np.ndarray | None = None, ical: np.ndarray | None = None) -> np.ndarray:
+def make_cal(cal: np.ndarray | None = None, ical: np.ndarray | None = None,
+             cali: np.ndarray | None = None) -> np.ndarray:
     """The int32 calibration (int64 array) from the float detector's calibration array (lda_cal.cal_array,
-    float64) and the input check's (input_check.make_cal). Raises ConfigError naming the entries that do not fit
-    their fixed-point formats."""
+    float64), its integer one (lda_cal.cal_int; default lda_detector.make_cal_i(), the shipped file's) and the
+    input check's (input_check.make_cal). Raises ConfigError naming the entries that do not fit their fixed-point
+    formats."""
     if cal is None:
         from idlemon.firmware.host import lda_cal
 
@@ -90,8 +92,9 @@ def make_cal(cal: np.ndarray | None = None, ical: np.ndarray | None = None) -> n
     ical = IC.make_cal(np.float64) if ical is None else np.asarray(ical, dtype=np.float64)
     qc = np.zeros(NQLC, dtype=np.int64)
     bad = []
-    for k in QS.LINTS:
-        qc[_Q[k]] = int(cal[L.CALIB.offset(k)])
+    cali = L.make_cal_i() if cali is None else np.asarray(cali, dtype=np.int64)
+    for k in QS.LINTS:  # the integer calibrations, as they are
+        qc[_Q[k]] = int(cali[L.CALIB_I.offset(k)])
     for k, src, fmt, off in (("x0p_raw", "x0_p", QS.RAW_P, "off_p"), ("x0t_raw", "x0_t", QS.RAW_U, "off_t"),
                              ("nset_raw", "n_set", QS.RAW_N, "off_n")):  # fmt: skip
         v = float(cal[L.CALIB.offset(src)])

@@ -169,9 +169,10 @@ def make_cal(cal: np.ndarray | None = None) -> np.ndarray:
     qc[C_MF_THC] = csem.round_half_up(thr_c)
     qc[C_MF_XK1] = csem.round_half_up(float(cal[M.K_UIO + uio.C_TS] * cal[M.K_UIO + uio.C_K1]) * 2.0**30)
     qc[C_MF_NL] = int(cal[mf + manifold.C_NL])
-    for k, src in (("n_warm", M.K_N_WARM), ("n_hold", M.K_N_HOLD), ("gap_reset", M.K_GAP_RESET),
-                   ("n_learn", M.K_N_LEARN), ("n_susp", M.K_N_SUSP)):  # fmt: skip
-        qc[_Q[k]] = int(cal[src])
+    cali = M.make_cal_i()  # the integer calibrations, as they are
+    for k, src in (("n_warm", M.KI_N_WARM), ("n_hold", M.KI_N_HOLD), ("gap_reset", M.KI_GAP_RESET),
+                   ("n_learn", M.KI_N_LEARN), ("n_susp", M.KI_N_SUSP)):  # fmt: skip
+        qc[_Q[k]] = int(cali[src])
     for k in ("th_min", "th_max", "thr_b", "thr_c", "c_thr", "c_port", "p_port", "p_off", "nl", "p_min", "p_max"):
         a, b = cal[M.K_UIO + uio.C_MF + manifold.CALIB.offset(k)], cal[mf + manifold.CALIB.offset(k)]
         if a != b:
