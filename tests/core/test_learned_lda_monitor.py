@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 from idlemon.firmware.core import frames as F
+from idlemon.firmware.core import input_check as IC
 from idlemon.firmware.core import lda_detector
 from idlemon.firmware.core.monitor import MonitorCore
 from idlemon.firmware.host import lda_cal
@@ -47,3 +48,22 @@ def test_the_core_takes_the_calibration_as_an_array_and_names_a_bad_one():
     assert np.array_equal(MonitorCore(good, dtype=np.float32).l_cal, lda_cal.load_array(dtype=np.float32))
     with pytest.raises(ConfigError, match="lda_cal"):
         MonitorCore(good[:-1])
+
+
+def test_an_all_zero_calibration_is_refused_at_init_and_the_detector_never_raises_on_one():
+    """All-zero constant arrays (the float and the integer one): the core refuses them at construction, naming
+    entries out of their declared range; the detector's own step, handed them anyway, rejects every sample
+    (counted) instead of dividing by a zero half-frame length."""
+    with pytest.raises(ConfigError, match="x0_p=0.0 not in"):
+        MonitorCore(np.zeros(lda_detector.NCAL))
+    with pytest.raises(ConfigError, match="half=0.0 not in"):
+        MonitorCore(lda_cal.load_array(), lda_cal_i=np.zeros(lda_detector.NCI, np.int64))
+    for dtype in (np.float64, np.float32):
+        sf, si = lda_detector.new_state(dtype)
+        cal, cali = np.zeros(lda_detector.NCAL, dtype), np.zeros(lda_detector.NCI, np.int64)
+        lda_detector.init(sf, si, cal, cali)
+        ist, ical = IC.make_state(), IC.make_cal(dtype)
+        for k in range(300):
+            st = lda_detector.step(sf, si, cal, cali, ist, ical, dtype(22.5), dtype(800.0), dtype(4.9), k)
+            assert st == lda_detector.ST_REJECT
+        assert si[lda_detector.I_N_REJECT] == 300 and si[lda_detector.I_N_FRAMES] == 0
