@@ -5,7 +5,8 @@
 #include "model_fdi.h"
 
 void idm_mfdi_run_frames(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal,
-                         const idm_mfdi_cali_t *cali, const float *y1, const float *y2, const float *th, const int32_t *ticks, int32_t *dec, uint32_t n)
+                         const idm_mfdi_cali_t *cali, const float *y1, const float *y2, const float *th,
+                         const int32_t *ticks, int32_t *dec, uint32_t n)
 {
     uint32_t k;
     for (k = 0u; k < n; k++) {

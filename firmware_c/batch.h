@@ -11,7 +11,8 @@
 #include "monitor.h"
 
 void idm_mfdi_run_frames(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal,
-                         const idm_mfdi_cali_t *cali, const float *y1, const float *y2, const float *th, const int32_t *ticks, int32_t *dec, uint32_t n);
+                         const idm_mfdi_cali_t *cali, const float *y1, const float *y2, const float *th,
+                         const int32_t *ticks, int32_t *dec, uint32_t n);
 void idm_lda_run_frames(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal,
                         const idm_lda_cali_t *cali, idm_ic_state_t *ist,
                         const idm_ic_cal_t *ical, const float *y1, const float *y2, const float *th,

@@ -89,7 +89,8 @@ static void track(idm_lda_state_t *sf, const idm_lda_cal_t *cal, float z1, float
     }
 }
 
-static void init_reference(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, const idm_lda_cali_t *cali, float pm, float tm)
+static void init_reference(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal,
+                           const idm_lda_cali_t *cali, float pm, float tm)
 {
     int32_t n = si->n_init + 1;
     float inv = cal->inv_n[n]; /* n <= n_init <= 2 HALF_MAX */
@@ -185,7 +186,8 @@ static int32_t frame_first(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_
     return st;
 }
 
-static int32_t frame(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, const idm_lda_cali_t *cali, float pm, float tm,
+static int32_t frame(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, const idm_lda_cali_t *cali,
+                     float pm, float tm,
                      float nm, int32_t tick)
 {
     int32_t st = 0;
@@ -225,7 +227,8 @@ static int32_t frame(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_ca
     return st;
 }
 
-static int32_t close_half(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, const idm_lda_cali_t *cali, int32_t tick)
+static int32_t close_half(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal,
+                          const idm_lda_cali_t *cali, int32_t tick)
 {
     int32_t st = 0;
     int32_t n_prev = si->n_prev;
@@ -268,7 +271,8 @@ static uint32_t next_half_end(const idm_lda_istate_t *si, int32_t tick)
     return (((uint32_t)tick / h) + 1u) * h;
 }
 
-int32_t idm_lda_step_checked(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, const idm_lda_cali_t *cali, float y1,
+int32_t idm_lda_step_checked(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal,
+                             const idm_lda_cali_t *cali, float y1,
                              float y2, float theta, int32_t tick, int32_t in_status)
 {
     int32_t st = 0;
@@ -304,15 +308,16 @@ int32_t idm_lda_step_checked(idm_lda_state_t *sf, idm_lda_istate_t *si, const id
     return st;
 }
 
-int32_t idm_lda_step(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, const idm_lda_cali_t *cali, idm_ic_state_t *ist,
+int32_t idm_lda_step(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, const idm_lda_cali_t *cali,
+                     idm_ic_state_t *ist,
                      const idm_ic_cal_t *ical, float y1, float y2, float theta, int32_t tick)
 {
     int32_t status = idm_ic_step(ist, ical, y1, y2, theta, tick);
     return idm_lda_step_checked(sf, si, cal, cali, y1, y2, theta, tick, status);
 }
 
-void idm_lda_learned(const idm_lda_state_t *sf, const idm_lda_istate_t *si, const idm_lda_cal_t *cal, const idm_lda_cali_t *cali,
-                     float out[IDM_LDA_NL])
+void idm_lda_learned(const idm_lda_state_t *sf, const idm_lda_istate_t *si, const idm_lda_cal_t *cal,
+                     const idm_lda_cali_t *cali, float out[IDM_LDA_NL])
 {
     float r1 = sf->r1;
     float r2 = sf->r2;
@@ -332,8 +337,8 @@ void idm_lda_learned(const idm_lda_state_t *sf, const idm_lda_istate_t *si, cons
     out[L_VALID] = ok ? 1.0f : 0.0f;
 }
 
-void idm_lda_reset_learned(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, const idm_lda_cali_t *cali,
-                           const float vals[IDM_LDA_NL])
+void idm_lda_reset_learned(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal,
+                           const idm_lda_cali_t *cali, const float vals[IDM_LDA_NL])
 {
     float r1 = vals[L_R1];
     float r2 = vals[L_R2];

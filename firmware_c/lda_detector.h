@@ -19,13 +19,15 @@
 #define IDM_LDA_NL 3 /* learned values: r1, r2, valid */
 
 void idm_lda_init(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, const idm_lda_cali_t *cali);
-int32_t idm_lda_step_checked(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, const idm_lda_cali_t *cali, float y1,
+int32_t idm_lda_step_checked(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal,
+                             const idm_lda_cali_t *cali, float y1,
                              float y2, float theta, int32_t tick, int32_t in_status);
-int32_t idm_lda_step(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, const idm_lda_cali_t *cali, idm_ic_state_t *ist,
+int32_t idm_lda_step(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, const idm_lda_cali_t *cali,
+                     idm_ic_state_t *ist,
                      const idm_ic_cal_t *ical, float y1, float y2, float theta, int32_t tick);
-void idm_lda_learned(const idm_lda_state_t *sf, const idm_lda_istate_t *si, const idm_lda_cal_t *cal, const idm_lda_cali_t *cali,
-                     float out[IDM_LDA_NL]);
-void idm_lda_reset_learned(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal, const idm_lda_cali_t *cali,
-                           const float vals[IDM_LDA_NL]);
+void idm_lda_learned(const idm_lda_state_t *sf, const idm_lda_istate_t *si, const idm_lda_cal_t *cal,
+                     const idm_lda_cali_t *cali, float out[IDM_LDA_NL]);
+void idm_lda_reset_learned(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal,
+                           const idm_lda_cali_t *cali, const float vals[IDM_LDA_NL]);
 
 #endif

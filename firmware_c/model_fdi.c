@@ -95,7 +95,8 @@ static bool keyon_check(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_
     return corrected;
 }
 
-static int32_t init_observers(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal, const idm_mfdi_cali_t *cali, float y2,
+static int32_t init_observers(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal,
+                              const idm_mfdi_cali_t *cali, float y2,
                               float p, float n)
 {
     float pc = p - st->b_hat;
@@ -117,7 +118,8 @@ static int32_t init_observers(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, cons
     return alarm_bits(st, cal) | IDM_MFDI_D_HOLD;
 }
 
-static int32_t start(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal, const idm_mfdi_cali_t *cali, float y2, float th,
+static int32_t start(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal,
+                     const idm_mfdi_cali_t *cali, float y2, float th,
                      float p, float n)
 {
     if (ist->started != 0) {
@@ -149,8 +151,8 @@ void idm_mfdi_reset(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist)
     ist->first_vl = -1;
 }
 
-void idm_mfdi_learned(const idm_mfdi_state_t *st, const idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal, const idm_mfdi_cali_t *cali,
-                      float out[IDM_MFDI_NL])
+void idm_mfdi_learned(const idm_mfdi_state_t *st, const idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal,
+                      const idm_mfdi_cali_t *cali, float out[IDM_MFDI_NL])
 {
     (void)cal; /* the float calibration: not needed here (the API takes both, as every entry) */
     if ((ist->first_v >= 0) || (ist->first_vl >= 0)) {
@@ -172,8 +174,8 @@ static bool within(float x, float m)
     return ((-m) <= x) && (x <= m); /* false for NaN */
 }
 
-void idm_mfdi_reset_learned(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal, const idm_mfdi_cali_t *cali,
-                            const float vals[IDM_MFDI_NL])
+void idm_mfdi_reset_learned(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal,
+                            const idm_mfdi_cali_t *cali, const float vals[IDM_MFDI_NL])
 {
     float base = vals[L_BASE];
     float rpoff = vals[L_RPOFF];
@@ -208,7 +210,8 @@ void idm_mfdi_reset_learned(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const 
 }
 
 /* the warm-up frames (tests held): the cold-start flow factor, the baselines following r_N, the key-on check */
-static int32_t warm_up(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal, const idm_mfdi_cali_t *cali, float y2, float p,
+static int32_t warm_up(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal,
+                       const idm_mfdi_cali_t *cali, float y2, float p,
                        float n, float u, float rp, float rn, float bhat, bool transient)
 {
     int32_t r = -1;
@@ -266,7 +269,8 @@ static int32_t warm_up(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_m
 }
 
 /* the valve tests (unless suspended), the baselines' adaptation and the pressure tests */
-static int32_t tests(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal, const idm_mfdi_cali_t *cali, float rp, float rn,
+static int32_t tests(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal,
+                     const idm_mfdi_cali_t *cali, float rp, float rn,
                      float rv, float rj, float bhat, bool transient, int32_t tick)
 {
     int32_t d = 0;
@@ -331,7 +335,8 @@ static int32_t tests(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfd
     return d;
 }
 
-int32_t idm_mfdi_step(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal, const idm_mfdi_cali_t *cali, float y1, float y2,
+int32_t idm_mfdi_step(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal,
+                      const idm_mfdi_cali_t *cali, float y1, float y2,
                       float theta_cmd, int32_t tick)
 {
     int32_t status;

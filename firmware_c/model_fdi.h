@@ -22,11 +22,12 @@
 #define IDM_MFDI_NL 5 /* learned values: base, rp_off, b_hat, valid, g_dev */
 
 void idm_mfdi_reset(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist);
-int32_t idm_mfdi_step(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal, const idm_mfdi_cali_t *cali, float y1, float y2,
+int32_t idm_mfdi_step(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal,
+                      const idm_mfdi_cali_t *cali, float y1, float y2,
                       float theta_cmd, int32_t tick);
-void idm_mfdi_learned(const idm_mfdi_state_t *st, const idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal, const idm_mfdi_cali_t *cali,
-                      float out[IDM_MFDI_NL]);
-void idm_mfdi_reset_learned(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal, const idm_mfdi_cali_t *cali,
-                            const float vals[IDM_MFDI_NL]);
+void idm_mfdi_learned(const idm_mfdi_state_t *st, const idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal,
+                      const idm_mfdi_cali_t *cali, float out[IDM_MFDI_NL]);
+void idm_mfdi_reset_learned(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal,
+                            const idm_mfdi_cali_t *cali, const float vals[IDM_MFDI_NL]);
 
 #endif

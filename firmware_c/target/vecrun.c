@@ -346,7 +346,8 @@ static int h_lda(void)
     int32_t tick = rd_i32();
     int32_t v;
     t0();
-    v = idm_lda_step(&lsf, &lsi, &idm_lda_cal_default, &idm_lda_cali_default, &lic, &idm_ic_cal_default, y1, y2, th, tick);
+    v = idm_lda_step(&lsf, &lsi, &idm_lda_cal_default, &idm_lda_cali_default, &lic, &idm_ic_cal_default, y1, y2, th,
+                     tick);
     t1(OP_LDA);
     wr_i32(v);
     wr(&lsf, sizeof(lsf));
