@@ -107,7 +107,7 @@ def test_model_fdi_replay():
 
 
 def test_generator_reproduces_shipped_vectors(tmp_path):
-    cmd_vectors.generate(tmp_path)
+    cmd_vectors.generate(tmp_path, monitor=False)  # the monitor step's files: test_monitor_vectors.py
     for f in sorted(VEC.glob("*.csv")):
         a, b = f.read_text().splitlines(), (tmp_path / f.name).read_text().splitlines()
         assert len(a) == len(b), f.name
@@ -122,7 +122,9 @@ def test_generator_reproduces_shipped_vectors(tmp_path):
 def test_cli_vectors(tmp_path, capsys):
     from idlemon.tools import cli
 
-    assert cli.main(["vectors", "--out", str(tmp_path / "v")]) == 0
-    assert (tmp_path / "v" / "model_fdi.csv").is_file() and (tmp_path / "v" / "README.md").is_file()
+    assert cli.main(["vectors", "--set", "blocks", "--out", str(tmp_path / "v")]) == 0  # the monitor step's:
+    assert (tmp_path / "v" / "model_fdi.csv").is_file() and (tmp_path / "v" / "README.md").is_file()  # their test
+    assert not (tmp_path / "v" / "monitor_f64.txt.gz").exists()
+    assert cli.main(["vectors"]) == 2  # neither --out nor --coverage
     (tmp_path / "f").write_text("x")
     assert cli.main(["vectors", "--out", str(tmp_path / "f")]) == 2

@@ -1,4 +1,5 @@
-"""`idlemon vectors --out DIR`: golden test vectors of the model-based core, per block, for an ECU port.
+"""`idlemon vectors --out DIR`: golden test vectors for an ECU port: the whole monitor step (tools/golden.py:
+scenarios call by call, float64 and float32, every state word) and the model-based core per block.
 
 From one fixed scenario (seed 7, cold start z = 0.5, kv0 = 0.99, a 10 Nm load 4.0-6.5 s, valve fault at 3.2 s,
 pressure fault at 5.5 s, 2-8 s kept = 1200 frames) this writes, per block, a CSV of every frame's inputs and
@@ -95,7 +96,8 @@ def _composed_names(model_fdi, IC, uio, smo, cusum) -> tuple[list[str], list[str
     return f, ii, k
 
 
-def generate(out: Path) -> list[Path]:
+def generate(out: Path, monitor: bool = True) -> list[Path]:
+    """Write every vector file into out (monitor=False: the per-block files only); returns their paths."""
     from idlemon.firmware.core import cusum, model_fdi, smo, uio
     from idlemon.firmware.core import input_check as IC
     from idlemon.simbench import plant
@@ -183,8 +185,24 @@ def generate(out: Path) -> list[Path]:
     written += [out / x for x in ("input_check.csv", "input_check_cal.csv", "model_fdi.csv", "model_fdi_cal.csv",
                                   "bad_frames.csv")]  # fmt: skip
     written += _fixed_vectors(out, y1, y2, th, inn)
+    if monitor:
+        written += monitor_vectors(out)
     (out / "README.md").write_text(README)
     written.append(out / "README.md")
+    return written
+
+
+MONITOR_FILES = {"monitor_f64.txt.gz": np.float64, "monitor_f32.txt.gz": np.float32}
+
+
+def monitor_vectors(out: Path) -> list[Path]:
+    """The whole monitor step's golden vectors (tools/golden.py), one file per float type."""
+    from idlemon.tools import golden
+
+    written = []
+    for name, dtype in MONITOR_FILES.items():
+        golden.write(out / name, golden.generate(dtype))
+        written.append(out / name)
     return written
 
 
@@ -239,7 +257,19 @@ def _lda_fixed_vectors(out: Path, r1, r2, r3, ticks) -> list[Path]:
     return [out / "lda_fixed.csv", out / "lda_fixed_cal.csv"]
 
 
-README = """# Golden test vectors of the model-based monitor core
+README = """# Golden test vectors of the monitor core
+
+## The whole monitor step: `monitor_f64.txt.gz`, `monitor_f32.txt.gz`
+
+Scenarios through the monitor step (`monitor.step` / `tick`, the OBD dispatcher and `poll_clear`), call by call:
+the raw inputs, the event bits, the OBD answers, every state, output and live-value word after each call (changed
+words; the first dump of a scenario is complete) and the DTC memory's NVM image when it changes; floats as IEEE
+bit patterns in hex, so a port compares bit for bit. One file per float type of the detectors (float64, float32).
+gzip-compressed text (`gunzip -k` gives the plain file); the record format and how to replay it:
+docs/porting.md, "Golden vectors of the monitor step". tests/core/test_monitor_vectors.py regenerates both and
+compares them byte for byte; tests/cport/test_c_monitor_vectors.py replays the float32 set through the C monitor.
+
+## Per block: the model-based core
 
 Written by `idlemon vectors --out DIR` (tools/commands/vectors.py) from one fixed plant run: seed 7, cold start
 z = 0.5, kv0 = 0.99, a 10 Nm load from 4.0 to 6.5 s, valve actuator fault (+0.219 %) from 3.2 s, pressure
@@ -286,15 +316,32 @@ accommodated pressure y1 - p0 - b_hat, so it carries the sensor bias only until 
 
 
 def add_subparser(subparsers) -> None:
-    p = subparsers.add_parser("vectors", help="write golden CSV test vectors of the model-based core")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
+    p = subparsers.add_parser("vectors", help="write golden test vectors of the monitor step and of the blocks")
+    p.add_argument("--out", metavar="DIR", help="output folder (created)")
+    p.add_argument("--set", choices=("all", "monitor", "blocks"), default="all",
+                   help="which vectors: the monitor step's and the blocks' (all, default), or one of them")
+    p.add_argument("--coverage", action="store_true",
+                   help="print the branch coverage of the core's jitted functions under the monitor vectors' "
+                        "scenarios (run with NUMBA_DISABLE_JIT=1 under coverage.py; about a minute)")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
+    if args.coverage:
+        from idlemon.tools import golden
+
+        golden.coverage_report()
+        if args.out is None:
+            return 0
+    if args.out is None:
+        raise ConfigError("out", "give --out DIR (or --coverage)")
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ConfigError("out", f"{out} exists and is not a folder")
-    files = generate(out)
+    if args.set == "monitor":
+        out.mkdir(parents=True, exist_ok=True)
+        files = monitor_vectors(out)
+    else:
+        files = generate(out, monitor=args.set == "all")
     print(f"wrote {len(files)} files to {out}")
     return 0

@@ -1,0 +1,68 @@
+"""The whole monitor step's golden vectors (tests/vectors/monitor_f64.txt.gz, monitor_f32.txt.gz): regenerated
+with the jitted core, the same text byte for byte; the reader gives back every call of every scenario."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from idlemon.firmware.core import monitor as M
+from idlemon.tools import golden
+from idlemon.tools.commands import vectors as cmd_vectors
+
+VEC = Path(__file__).parent.parent / "vectors"
+
+
+@pytest.mark.parametrize("name", sorted(cmd_vectors.MONITOR_FILES))
+def test_regenerated_vectors_are_the_shipped_ones_bit_for_bit(name):
+    shipped = golden.read(VEC / name)
+    fresh = golden.generate(cmd_vectors.MONITOR_FILES[name])
+    if fresh != shipped:  # name the first record that differs
+        a, b = shipped.splitlines(), fresh.splitlines()
+        k = next((i for i, (x, y) in enumerate(zip(a, b, strict=False)) if x != y), None)
+        raise AssertionError(f"{name}: line {k}: shipped {a[k][:100]!r}, now {b[k][:100]!r}" if k is not None
+                             else f"{name}: {len(a)} lines shipped, {len(b)} now")
+    v = golden.parse(shipped)
+    assert v.float_type == ("f64" if "f64" in name else "f32")
+    assert [s.name for s in v.scenarios] == list(golden.SCENARIOS)
+    kinds = {c.kind for s in v.scenarios for c in s.calls}
+    assert kinds == {"R", "T", "Q"}
+    ev = 0
+    for s in v.scenarios:
+        for c in s.calls:
+            ev |= c.events
+    assert ev == 127  # every event bit occurs (DTC, resync, timeout, cycle end / start, alarm, learned)
+
+
+def test_the_files_replay_state_by_state_through_the_python_step():
+    """The float64 file read back and replayed call by call through a fresh core: every word after every call is
+    the file's (the reader, the deltas and the inputs together are the whole story a port needs)."""
+    v = golden.parse(golden.read(VEC / "monitor_f64.txt.gz"))
+    rec = golden.Recorder(np.float64)
+    rec.header()
+    for sc in v.scenarios[:4]:
+        rec.scenario(sc.name, sc.doc)
+        arrs = rec.arrays()
+        state = {a: list(sc.dump[a]) for a in golden.STATE}
+        assert all(golden.words(arrs[a]) == state[a] for a in golden.STATE), sc.name
+        for k, c in enumerate(sc.calls):
+            for a, ch in c.cal_changes.items():
+                for i, w in ch.items():
+                    rec.set_cal(a, i, golden.to_array([w], v.arrays[a][1])[0])
+            if c.kind == "R":
+                rec.core._mv[:] = c.data
+                ev = M.step(*rec.core.args, c.frame_id, c.dlc, rec.core._buf, c.now)
+            elif c.kind == "T":
+                ev = rec.core.on_time(c.now)
+            else:
+                ans = rec.request(c.request, c.functional)
+                assert ans == c.answer, (sc.name, k)
+                ev = c.events
+            assert ev == c.events, (sc.name, k)
+            for a, ch in c.changes.items():
+                for i, w in ch.items():
+                    state[a][i] = w
+            got = {a: golden.words(arrs[a]) for a in golden.STATE}
+            bad = [a for a in golden.STATE if got[a] != state[a]]
+            assert not bad, (sc.name, k, bad)

@@ -1,0 +1,890 @@
+"""Golden vectors of the whole monitor step (``idlemon vectors``): scenarios through ``MonitorCore``, recorded call
+by call in a line-oriented text format (docs/porting.md, "Golden vectors of the monitor step").
+
+One file per float type (``monitor_f64.txt.gz``, ``monitor_f32.txt.gz``). Every scenario starts from a fresh core
+(``MonitorCore`` of the calibration table and the shipped LDA calibration file) and records, for every call (a
+received frame, a watchdog tick, an OBD request followed by ``poll_clear`` as the host does): the raw inputs, the
+returned event bits, the OBD answer, every state, output and live-value word that changed (the first dump of a
+scenario is complete), and the DTC memory's NVM image whenever it changed. Floats are their IEEE bit patterns in hex.
+The arrays and their word types come from the core's declared layouts (``monitor.SI``, ``SF``, ... and the blocks'
+``Layout``s): a layout that grows or changes type changes the files, not this code.
+
+``generate(dtype)`` returns the text; ``parse(text)`` reads it back (the tests' and the C replay's reader);
+``coverage_report()`` runs the generator under coverage.py with ``NUMBA_DISABLE_JIT=1`` and prints the branch
+coverage of the core's jitted functions.
+"""
+
+from __future__ import annotations
+
+import gzip
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+FORMAT = "IDMV 1"
+T0 = 1000  # the clock (ms) at the first call of most scenarios
+
+
+# ---- words ---------------------------------------------------------------------------------------------------------
+def word_type(arr: np.ndarray) -> str:
+    """The word type of an array in the files: w32 (an integer entry as a 32-bit two's complement word), f64, f32
+    (IEEE bits), u8."""
+    if arr.dtype == np.float64:
+        return "f64"
+    if arr.dtype == np.float32:
+        return "f32"
+    if arr.dtype == np.uint8:
+        return "u8"
+    return "w32"
+
+
+def words(arr: np.ndarray) -> list[str]:
+    """The array's entries as hex words of its word type."""
+    t = word_type(arr)
+    a = np.ascontiguousarray(arr)
+    if t == "f64":
+        h, n = a.view(np.uint64).astype(">u8").tobytes().hex(), 16
+    elif t == "f32":
+        h, n = a.view(np.uint32).astype(">u4").tobytes().hex(), 8
+    elif t == "u8":
+        h, n = a.tobytes().hex(), 2
+    else:
+        a = np.asarray(a, dtype=np.int64)
+        if a.size and (a.min() < -(2**31) or a.max() > 2**32 - 1):
+            raise ValueError("an integer entry does not fit 32 bits")
+        h, n = (a & 0xFFFFFFFF).astype(">u4").tobytes().hex(), 8
+    return [h[i:i + n] for i in range(0, len(h), n)]
+
+
+def _bits(arr: np.ndarray) -> np.ndarray:
+    """A copy of the array's bit patterns (NaN compares equal to itself, -0.0 differs from 0.0)."""
+    if arr.dtype == np.float64:
+        return arr.view(np.uint64).copy()
+    if arr.dtype == np.float32:
+        return arr.view(np.uint32).copy()
+    return np.array(arr, copy=True)
+
+
+def entry_names(core) -> dict[str, list[str]]:
+    """Names of every word of the recorded arrays: region.entry from the declared layouts (region[k] where a block's
+    region has no per-entry declaration)."""
+    from idlemon.firmware.core import dtc, live, model_fdi, obd_service
+    from idlemon.firmware.core import input_check as IC
+    from idlemon.firmware.core import lda_detector as LD
+    from idlemon.firmware.core import monitor as M
+    from idlemon.firmware.core import supervision as SV
+
+    lays = {"mon": None, "sup": SV.STATE, "ic": IC.STATE, "m_ist": model_fdi.ISTATE, "l_si": LD.ISTATE,
+            "m_st": model_fdi.STATE, "l_sf": LD.STATE, "sup_cal": SV.CALIB, "ic_cal": IC.CALIB,
+            "m_cal": model_fdi.CALIB, "l_cal": LD.CALIB, "m_cali": model_fdi.CALIB_I, "l_cali": LD.CALIB_I}  # fmt: skip
+    own = {"si": M.MON_I, "ci": M.MON_CI, "cd": M.MON_CD}
+
+    def regions(reg, arr_name):
+        names = []
+        for nm, _off, n, _doc in reg.regions:
+            lay = own[arr_name] if nm == "mon" else lays.get(nm)
+            if lay is not None and lay.size == n:
+                names += [f"{nm}.{e.name}" for e in lay.entries]
+            elif nm.startswith("dtc_d") or nm == "dtc_c":
+                per = dtc.D_N if nm == "dtc_d" else dtc.C_N
+                names += [f"{nm}[{dtc.ENTRY_NAMES[k // per]}][{k % per}]" for k in range(n)]
+            else:
+                names += [f"{nm}[{k}]" for k in range(n)]
+        return names
+
+    return {"si": regions(M.SI, "si"), "sf": regions(M.SF, "sf"), "sd": [f"mon.{e.name}" for e in M.MON_F.entries],
+            "lf": [f"live.{e.name}" for e in live.LIVE_F.entries],
+            "li": [f"live.{e.name}" for e in live.LIVE_I.entries],
+            "out": [f"out.{e.name}" for e in M.OUT.entries], "ci": regions(M.CI, "ci"), "cf": regions(M.CF, "cf"),
+            "cd": regions(M.CD, "cd"), "obd_ci": [f"obd.{e.name}" for e in obd_service.CAL_I.entries],
+            "obd_cb": [f"obd_cb[{k}]" for k in range(obd_service.NCB)]}  # fmt: skip
+
+
+STATE = ("si", "sf", "sd", "lf", "li", "out")  # recorded after every call
+CALIB = ("ci", "cf", "cd", "obd_ci", "obd_cb")  # recorded once, in the header
+
+
+def dtc_n_mon() -> int:
+    from idlemon.firmware.core import dtc
+
+    return dtc.N_MON * dtc.M_N
+
+
+# ---- the recorder: one core, every call written ----------------------------------------------------------------
+class Recorder:
+    def __init__(self, dtype):
+        from idlemon.firmware.core import monitor as M
+        from idlemon.firmware.core import obd_service, uds_service
+        from idlemon.firmware.host import lda_cal
+
+        self.dtype = dtype
+        self.lines: list[str] = []
+        self._lda = (lda_cal.load_array(dtype=np.float64), lda_cal.cal_int(lda_cal.load()))
+        self.oci, self.ocb = obd_service.cal_arrays(obd_service.make_cal(), uds_service.make_cal())
+        self.out = np.zeros(obd_service.MAX_ANSWER, dtype=np.uint8)
+        self._M = M
+        self._mem = (M.SI_DTC_D, M.SI_DTC_M + dtc_n_mon())
+        self.core = None
+        self.calls = 0
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        c = self.core
+        return {"si": c.si, "sf": c.sf, "sd": c.sd, "lf": c.lf, "li": c.li, "out": c.out, "ci": c.ci, "cf": c.cf,
+                "cd": c.cd, "obd_ci": self.oci, "obd_cb": self.ocb}  # fmt: skip
+
+    def _new_core(self, image: bytes | None = None, learned=None):
+        from idlemon.firmware.core import dtc
+
+        state = None if image is None else dtc.from_image(image, dtc.make_cal())[0]
+        return self._M.MonitorCore(self._lda[0], dtype=self.dtype, lda_cal_i=self._lda[1], dtc_state=state,
+                                   learned=learned)  # fmt: skip
+
+    def header(self) -> None:
+        from idlemon.firmware.core import dtc
+
+        self.core = self._new_core()
+        arrs = self.arrays()
+        names = entry_names(self.core)
+        self.lines += [FORMAT, f"FLOAT {word_type(self.core.sf)}"]
+        for a in STATE + CALIB:
+            self.lines.append(f"ARRAY {a} {arrs[a].size} {word_type(arrs[a])}")
+        for a in STATE + CALIB:
+            self.lines += [f"NAME {a} {k} {n}" for k, n in enumerate(names[a])]
+        for a in CALIB:
+            self.lines.append(f"C {a} " + " ".join(words(arrs[a])))
+        self.lines.append(f"IMAGE_BYTES {dtc.image_size(self.core.dtc.cal)}")
+
+    def scenario(self, name: str, doc: str, image: bytes | None = None, learned=None) -> None:
+        """A fresh core; with ``image`` / ``learned`` restored from an NVM image and learned values, as the host
+        restores them at power-on (recorded: I)."""
+        from idlemon.firmware.core import dtc
+
+        self.core = self._new_core(image, learned)
+        self.lines.append(f"S {name} {doc}")
+        if image is not None:
+            self.lines.append("I dtc " + image.hex())
+        if learned is not None:
+            self.lines.append("I learned " + " ".join(words(self.core.learned)))
+        arrs = self.arrays()
+        self._prev = {a: _bits(arrs[a]) for a in STATE}
+        for a in STATE:
+            self.lines.append(f"D {a} " + " ".join(words(arrs[a])))
+        self._image = dtc.to_image(self.core.dtc)
+        self.lines.append("N " + self._image.hex())
+
+    def _after(self, ev: int, answer: bytes | None = None) -> int:
+        from idlemon.firmware.core import dtc
+
+        self.calls += 1
+        self.lines.append(f"E {ev}")
+        if answer is not None:
+            self.lines.append("A " + (answer.hex() if answer else "-"))
+        mem_changed = False
+        for a, arr in self.arrays().items():
+            if a not in STATE:
+                continue
+            bits = _bits(arr)
+            idx = np.nonzero(bits != self._prev[a])[0]
+            if idx.size:
+                w = words(arr[idx])
+                self.lines.append(f"W {a} " + " ".join(f"{k}:{x}" for k, x in zip(idx.tolist(), w, strict=True)))
+                self._prev[a] = bits
+                if a == "si":  # the image is the DTC memory's (entries, globals, mode 06 results)
+                    mem_changed = bool(((idx >= self._mem[0]) & (idx < self._mem[1])).any())
+        if mem_changed:
+            img = dtc.to_image(self.core.dtc)
+            if img != self._image:
+                self.lines.append("N " + img.hex())
+                self._image = img
+        return ev
+
+    def set_cal(self, array: str, index: int, value) -> None:
+        """Change one calibration entry (ci, cf, cd of the core, obd_ci of the OBD handler) before the next call
+        (recorded: K)."""
+        arr = self.arrays()[array]
+        arr[index] = value
+        self.lines.append(f"K {array} {index}:{words(arr[index:index + 1])[0]}")
+
+    def set_obd(self, index: int, value: int) -> None:
+        self.set_cal("obd_ci", index, value)
+
+    def frame(self, frame_id: int, data: bytes, now: int) -> int:
+        """One received frame as the host hands it: ``data`` as received (its length is the dlc), the 8 bytes the
+        step reads are recorded (the tail past the dlc is what the host's buffer held)."""
+        now &= 0xFFFFFFFF
+        ev = self.core.step(frame_id, data, now)
+        self.lines.append(f"R {frame_id:x} {len(data)} {bytes(self.core._buf).hex()} {now}")
+        return self._after(ev)
+
+    def tick(self, now: int) -> int:
+        now &= 0xFFFFFFFF
+        self.lines.append(f"T {now}")
+        return self._after(self.core.on_time(now))
+
+    def request(self, req: bytes, functional: bool = False) -> bytes:
+        """An OBD request through the dispatcher (uds_service.handle_k) on the core's DTC memory and live arrays,
+        then poll_clear (the host's order after every request)."""
+        from idlemon.firmware.core import obd_service, uds_service
+
+        self.lines.append(f"Q {int(functional)} {req.hex() if req else '-'}")
+        c, mem = self.core, self.core.dtc
+        r = obd_service.request_array(req) if req else np.zeros(1, np.uint8)
+        n = uds_service.handle_k(r, len(req), functional, mem.d, mem.g, mem.m, mem.cal.c, mem.cal.mon, c.lf, c.li,
+                                 self.oci, self.ocb, self.out)  # fmt: skip
+        ans = bytes(self.out[:n])
+        self._after(c.poll_clear(), ans)
+        return ans
+
+
+# ---- scenario helpers -----------------------------------------------------------------------------------------------
+class Drive:
+    """Sensor frames at 5 ms from plant samples (or given values), status frames every 100 ms."""
+
+    def __init__(self, rec: Recorder, now: int = T0):
+        self.rec, self.now, self.cnt, self.scnt, self.cycle, self.coolant = rec, now, 0, 0, 1, 20.0
+        self.ign = False
+        self.k = 0
+
+    def status(self, ign: bool, cycle: int | None = None, coolant: float | None = None, bad: str = "") -> int:
+        from idlemon.firmware.core import frames as F
+
+        if cycle is not None:
+            self.cycle = cycle
+        if coolant is not None:
+            self.coolant = coolant
+        self.ign = ign
+        self.scnt = (self.scnt + 1) % 16
+        data = bytearray(F.pack_status(self.scnt, ign, ign, False, self.cycle, self.coolant, 1.0)[0])
+        if bad == "crc":
+            data[3] ^= 0x04
+        elif bad == "dlc":
+            data = data[:5]
+        return self.rec.frame(F.STATUS_ID, bytes(data), self.now)
+
+    def sensor(self, y1: float, y2: float, th: float, bad: str = "", dt: int = 5) -> int:
+        from idlemon.firmware.core import frames as F
+
+        self.now += dt
+        self.k += 1
+        self.cnt = (self.cnt + 1) % 16
+        data = bytearray(F.pack_sensors(self.cnt, y1, y2, th)[0])
+        if bad == "crc":
+            data[5] ^= 0x10
+        elif bad == "dlc":
+            data = data[:7]
+        elif bad == "long":
+            data = data + b"\x00"
+        elif bad == "repeat":
+            self.cnt = (self.cnt - 1) % 16
+            data = bytearray(F.pack_sensors(self.cnt, y1, y2, th)[0])
+        elif bad.startswith("skip"):
+            self.cnt = (self.cnt + int(bad[4:])) % 16
+            data = bytearray(F.pack_sensors(self.cnt, y1, y2, th)[0])
+        ev = self.rec.frame(F.SENSOR_ID, bytes(data), self.now)
+        if self.ign and self.k % 20 == 0:
+            self.status(True)
+        return ev
+
+    def run(self, y1, y2, th, bad: dict | None = None) -> None:
+        bad = bad or {}
+        for k in range(len(y1)):
+            self.sensor(float(y1[k]), float(y2[k]), float(th[k]), bad.get(k, ""))
+
+    def silence(self, ms: int, tick_every: int = 250) -> None:
+        end = self.now + ms
+        t = self.now
+        while t + tick_every < end:
+            t += tick_every
+            self.rec.tick(t)
+        self.now = end
+
+
+def plant_run(seed: int, duration: float, cold: float = 0.3, **faults) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Plant samples (5 ms) from key-on (the simulator ECU's signals)."""
+    from idlemon.simbench import plant
+    from idlemon.simbench import scenarios as S
+
+    b = plant.simulate_batch(S.from_args(seed=seed, cold=cold, duration=duration, **faults).table, t_keep=0.0)
+    return b.y1[0], b.y2[0], b.theta[0]
+
+
+def _cycle(d: Drive, cycle: int, samples, coolant=(20.0, 90.0), bad=None) -> None:
+    d.status(True, cycle, coolant[0])
+    d.run(*samples, bad=bad)
+    d.coolant = coolant[1]
+    d.status(True)
+    d.status(False)
+
+
+OBD_DRIVE = (b"\x01\x00", b"\x01\x01", b"\x03", b"\x07", b"\x0a", b"\x06\x00", b"\x06\xe1", b"\x02\x02\x00",
+             b"\x22\xfd\x00", b"\x19\x02\xff", b"\x01\x0c\x0b\x05\x0d\x41")  # fmt: skip
+
+
+# ---- the scenarios -------------------------------------------------------------------------------------------------
+def sc_faulty_two_cycles(r: Recorder) -> None:
+    """The paper's faulty case in short: valve fault at 1.0 s and MAP sensor fault at 2.2 s in cycle 1 (pending),
+    both present from key-on in cycle 2 (confirmed, MIL on), OBD requests between the cycles."""
+    d = Drive(r)
+    _cycle(d, 1, plant_run(3, 3.5, valve_fault_at=1.0, pressure_fault_at=2.2))
+    for q in OBD_DRIVE:
+        r.request(q)
+    d.now += 2000
+    _cycle(d, 2, plant_run(4, 3.0, valve_fault_at=0.0, pressure_fault_at=0.0))
+    for q in OBD_DRIVE:
+        r.request(q, functional=True)
+
+
+def sc_gaps(r: Recorder) -> None:
+    """Short gaps (lost frames bridged by the counter, skipped ticks: resync and hold), a long gap past gap_reset
+    (the observers restart), frames late, a counter jump (wrong sequence)."""
+    d = Drive(r)
+    y1, y2, th = plant_run(5, 3.0, cold=0.0)
+    d.status(True, 1, 60.0)
+    d.run(y1[:150], y2[:150], th[:150])
+    d.sensor(y1[150], y2[150], th[150], "skip2", dt=15)  # two frames lost: bridged
+    d.sensor(y1[151], y2[151], th[151], "skip3", dt=20)
+    d.sensor(y1[152], y2[152], th[152], dt=30)  # late (above the 20 ms timeout)
+    d.sensor(y1[153], y2[153], th[153], "skip6")  # a wrong sequence
+    d.run(y1[154:250], y2[154:250], th[154:250])
+    d.now += 400  # a long gap (80 ticks > gap_reset)
+    d.run(y1[330:480], y2[330:480], th[330:480])
+    d.sensor(y1[480], y2[480], th[480], dt=10)  # one frame missing
+    d.run(y1[481:560], y2[481:560], th[481:560])
+
+
+def sc_clock(r: Recorder) -> None:
+    """The 32-bit clock: frames across the wrap, then a step backwards, then far forward."""
+    d = Drive(r, now=2**32 - 600)
+    y1, y2, th = plant_run(6, 2.5, cold=0.0)
+    d.status(True, 1, 60.0)
+    d.run(y1[:240], y2[:240], th[:240])  # crosses 2**32
+    d.now -= 1000  # backwards
+    d.run(y1[240:300], y2[240:300], th[240:300])
+    r.tick(d.now - 5000)  # a tick from the past
+    d.now += 2**31 - 10  # nearly half the clock forward
+    d.run(y1[300:340], y2[300:340], th[300:340])
+
+
+def sc_bad_frames(r: Recorder) -> None:
+    """Wrong length (short, long), bad CRC, repeated counter, frames of other IDs, bad status frames."""
+    from idlemon.firmware.core import frames as F
+
+    d = Drive(r)
+    y1, y2, th = plant_run(7, 2.1, cold=0.0)
+    d.status(True, 1, 60.0)
+    bad = {120: "crc", 121: "dlc", 122: "long", 140: "repeat", 141: "repeat", 160: "crc", 161: "crc", 162: "crc"}
+    d.run(y1[:250], y2[:250], th[:250], bad=bad)
+    r.frame(0x123, bytes(8), d.now)
+    r.frame(0x7E8, b"\x02\x41\x00", d.now)
+    r.frame(F.SENSOR_ID, b"", d.now + 1)
+    d.status(True, bad="crc")
+    d.status(True, bad="dlc")
+    d.run(y1[250:300], y2[250:300], th[250:300])
+
+
+def sc_out_of_range(r: Recorder) -> None:
+    """Values outside the bus's range (flagged, saturated) and outside the input check's accepted range."""
+    d = Drive(r)
+    y1, y2, th = plant_run(8, 2.1, cold=0.0)
+    d.status(True, 1, 60.0)
+    d.run(y1[:150], y2[:150], th[:150])
+    for y, n, t in ((5.0, 800.0, 4.9), (120.0, 800.0, 4.9), (22.5, 250.0, 4.9), (22.5, 2500.0, 4.9),
+                    (22.5, 800.0, 16.0), (700.0, 800.0, 4.9), (22.5, 9000.0, 4.9), (22.5, 800.0, 70.0),
+                    (22.5, -20.0, 4.9), (-3.0, 800.0, -1.0), (math.nan, 800.0, 4.9)):  # fmt: skip
+        d.sensor(y, n, t)
+    d.cnt = (d.cnt + 2) % 16  # two frames lost before a flagged one
+    d.sensor(700.0, 800.0, 4.9)
+    d.run(y1[150:260], y2[150:260], th[150:260])
+
+
+def sc_saturation(r: Recorder) -> None:
+    """The observers driven to their saturations: speed held at 1990 rpm, an IAC step to 15 %, a MAP step to 99 kPa,
+    a MAP sawtooth (b_hat to its limit), speed alternating 1990 / 310 rpm."""
+    d = Drive(r)
+    d.status(True, 1, 60.0)
+    for _ in range(130):
+        d.sensor(22.46, 800.0, 4.93)
+    for _ in range(60):
+        d.sensor(22.46, 1990.0, 4.93)
+    for _ in range(60):
+        d.sensor(22.46, 800.0, 15.0)
+    for _ in range(40):
+        d.sensor(99.0, 800.0, 4.93)
+    for k in range(160):
+        d.sensor(22.46 - 0.4 * (k % 8), 800.0, 4.93)
+    for k in range(40):
+        d.sensor(22.46, 1990.0 if k % 2 else 310.0, 4.93)
+    for _ in range(60):  # the valve nearly closed: below the flow model's lower end
+        d.sensor(18.0, 700.0, 1.0)
+
+
+def sc_jumps(r: Recorder) -> None:
+    """MAP sensor steps of either sign (accommodated into b_hat): +2 kPa, then -4 kPa (a negative bias, the lower
+    pressure test), with a load transient (the valve test suspended)."""
+    d = Drive(r)
+    y1, y2, th = plant_run(9, 4.0, cold=0.0, load_pulses=[(2.6, 3.2)])
+    off = np.zeros_like(y1)
+    off[300:] += 2.0
+    off[520:] -= 4.0
+    d.status(True, 1, 60.0)
+    d.run(y1 + off, y2, th)
+
+
+def sc_keyon_bias_gone(r: Recorder) -> None:
+    """A MAP sensor bias learned in cycle 1 with a valid baseline, gone at the next key-on: the key-on check takes it
+    out; a valve fault from key-on against the learned baseline; after a clear, a bias learned without a valid
+    baseline (too short a cycle), gone at the next key-on (the check against the offset learned so far)."""
+    d = Drive(r)
+    _cycle(d, 1, plant_run(10, 12.0, cold=0.0, pressure_fault_at=0.0))
+    _cycle(d, 2, _cut(plant_run(11, 2.1, cold=0.0), 300))
+    _cycle(d, 3, _cut(plant_run(13, 2.5, cold=0.0, valve_fault_at=0.0), 400))
+    d.status(True, 5, 60.0)  # a new cycle number without the ignition-off frame
+    r.request(b"\x04")
+    _cycle(d, 6, _cut(plant_run(15, 2.5, cold=0.0, pressure_fault_at=0.0), 400))
+    _cycle(d, 7, _cut(plant_run(16, 2.1, cold=0.0), 300))
+
+
+def _cut(samples, n: int):
+    return tuple(a[:n] for a in samples)
+
+
+def sc_dtc_life(r: Recorder) -> None:
+    """Three operation cycles through confirm (pending, confirmed, MIL), three passing cycles (MIL off), then 40
+    warm-up cycles (the DTC erased), service 04 clears with DTCs and learned values present, a permanent DTC."""
+    d = Drive(r)
+    for c in (1, 2, 3):
+        _cycle(d, c, _cut(plant_run(20 + c, 2.1, cold=0.0, pressure_fault_at=0.5), 300))
+    r.request(b"\x0a")
+    for c in (4, 5, 6):
+        _cycle(d, c, _cut(plant_run(30 + c, 2.5, cold=0.0), 460), coolant=(30.0, 95.0))
+    r.request(b"\x03")
+    r.request(b"\x0a")
+    for c in range(7, 48):  # warm-up cycles (coolant 20 -> 90), no test run
+        d.status(True, c, 20.0)
+        d.coolant = 90.0
+        d.status(True)
+        d.status(False)
+    r.request(b"\x03")
+    _cycle(d, 48, _cut(plant_run(50, 2.5, cold=0.0, valve_fault_at=0.5), 360))
+    r.request(b"\x04", functional=True)  # service 04: DTCs and learned values cleared
+    r.request(b"\x03")
+    _cycle(d, 49, _cut(plant_run(51, 2.1, cold=0.0, valve_fault_at=0.0), 300))
+    r.request(b"\x14\xff\xff\xff")
+
+
+def sc_lost_comm(r: Recorder) -> None:
+    """U0100: the sensor stream silent with the ignition on (ticks: timed out, failing, pending), frames back
+    (resync, passing), silence again in a second cycle (confirmed), a silence after ignition off (not a failure)."""
+    d = Drive(r)
+    y1, y2, th = plant_run(14, 3.0, cold=0.0)
+    d.status(True, 1, 60.0)
+    d.run(y1[:150], y2[:150], th[:150])
+    d.silence(2600)
+    d.status(True)
+    d.run(y1[150:400], y2[150:400], th[150:400])
+    d.status(False)
+    d.status(True, 2, 60.0)
+    d.run(y1[400:500], y2[400:500], th[400:500])
+    d.silence(2600)
+    r.request(b"\x03")
+    r.request(b"\x06\xe3")
+    d.status(False)
+    d.silence(3000)
+    r.request(b"\x01\x0c")
+
+
+def obd_requests() -> list[tuple[bytes, bool]]:
+    """Requests over every service and answer path of the dispatcher (supported and unsupported parameters, lengths
+    wrong by one, functional and physical)."""
+    from idlemon.firmware.core import obd_service as O
+
+    reqs: list[bytes] = [b""]
+    for pid in list(range(0x00, 0x60, 1)) + [0x80, 0xA0, 0xC0, 0xE0]:
+        reqs.append(bytes([0x01, pid]))
+    reqs += [b"\x01", b"\x01\x00\x20\x40\x60\x80\xa0", b"\x01\x00\x20\x40\x60\x80\xa0\xc0",
+             b"\x01\x0c\x0b\x0d\x05\x41\x4c", b"\x01\x0c\x0b\x0d\x05\x41\x4c\x1c", b"\x01\x99\x98"]  # fmt: skip
+    for pid in list(O.PIDS_02) + [0x03, 0x99]:
+        for fr in (0, 1):
+            reqs.append(bytes([0x02, pid, fr]))
+    reqs += [b"\x02", b"\x02\x02", b"\x02\x0c\x00\x0d\x00", b"\x02\x0c\x00\x0d"]
+    reqs += [b"\x03", b"\x03\x00", b"\x07", b"\x07\x00", b"\x0a", b"\x0a\x00", b"\x04\x00"]
+    for mid in (0x00, 0x20, 0xC0, 0xE0, 0xE1, 0xE2, 0xE3, 0xE4, 0x01, 0xFF):
+        reqs.append(bytes([0x06, mid]))
+    reqs += [b"\x06", b"\x06\xe1\xe2", b"\x06\x00\x20"]
+    for it in (0x00, 0x01, 0x02, 0x03, 0x04, 0x05, 0x06, 0x07, 0x08, 0x0A, 0x0B, 0x0D, 0x20, 0xFF):
+        reqs.append(bytes([0x09, it]))
+    reqs += [b"\x09", b"\x09\x02\x04", b"\x05\x00", b"\x08\x00", b"\x0b", b"\x31\x01", b"\x2e\xf1\x90\x00"]
+    dids = [0xFD00, 0xFD01, 0xFD02, 0xFD03, 0xFD04, 0xFD05, 0xF400, 0xF40C, 0xF40B, 0xF40D, 0xF405, 0xF41C, 0xF441,
+            0xF44C, 0xF420, 0xF499, 0xF600, 0xF6E1, 0xF6E3, 0xF6FF, 0xF800, 0xF802, 0xF804, 0xF80A, 0xF8FF, 0xF190,
+            0x1234]  # fmt: skip
+    for did in dids:
+        reqs.append(bytes([0x22, did >> 8, did & 0xFF]))
+    reqs += [b"\x22", b"\x22\xfd", b"\x22\xfd\x00\xfd\x01\xfd\x02", b"\x22" + b"\xf4\x0c" * 7,
+             b"\x22\xfd\x02\xfd\x02\xfd\x02\xfd\x02\xfd\x02\xfd\x02", b"\x22\x12\x34\x56\x78"]  # fmt: skip
+    for sub in (0x01, 0x02, 0x04, 0x06, 0x0A, 0x42, 0x55, 0x56, 0x03, 0x14):
+        reqs.append(bytes([0x19, sub, 0xFF]))
+    reqs += [b"\x19", b"\x19\x42\x33\xff\xff", b"\x19\x42\x33\x08\xff", b"\x19\x42\x34\xff\xff", b"\x19\x42\x33",
+             b"\x19\x55\x33", b"\x19\x55\x33\x00", b"\x19\x04\x05\x07\x00\xff", b"\x19\x04\x01\x06\x00\x01",
+             b"\x19\x04\x05\x07\x00\x02", b"\x19\x06\x05\x07\x00\xff", b"\x19\x06\x01\x06\x00\x92",
+             b"\x19\x02\x08", b"\x19\x01\xff", b"\x19\x0a", b"\x19\x02", b"\x19\x04\x05\x07\x00",
+             b"\x10\x01", b"\x10\x03", b"\x10", b"\x10\x81", b"\x3e\x00", b"\x3e\x80", b"\x3e", b"\x3e\x01",
+             b"\x10\x01\x00", b"\x3e\x00\x00", b"\x06\xe3\xe1", b"\x06\xf0", b"\x19\x03", b"\x19\x01\x00",
+             b"\x19\x04\xc1\x00\x00\xff", b"\x19\x06\x01\x06\x00\x02", b"\x19\x04\x12\x34\x56\xff",
+             b"\x14\xff\xff\x33", b"\x14\xff\xff", b"\x14\x00\x01\x02", b"\x14\xff\xff\xff\x00", b"\x27\x01",
+             b"\x11\x01", b"\x41\x00", b"\x7f\x01\x12", b"\x62\xfd\x00", b"\x59\x02"]  # fmt: skip
+    out = [(q, False) for q in reqs] + [(q, True) for q in reqs]
+    return out
+
+
+def sc_obd(r: Recorder) -> None:
+    """Every OBD service on a memory with DTCs (confirmed, pending, freeze frames, mode 06 results), physical and
+    functional, then with the engine off and the live values stale, then the same under each protocol setting."""
+    from idlemon.firmware.core import obd_service as O
+
+    d = Drive(r)
+    _cycle(d, 1, plant_run(40, 2.5, cold=0.0, valve_fault_at=0.3, pressure_fault_at=1.2))
+    _cycle(d, 2, plant_run(41, 2.1, cold=0.0, valve_fault_at=0.0, pressure_fault_at=0.0))
+    d.status(True, 3, 80.0)
+    y1, y2, th = plant_run(42, 2.1, cold=0.0)
+    d.run(y1[:120], y2[:120], th[:120])
+    for q, f in obd_requests():
+        r.request(q, f)
+    d.status(False)
+    d.now += 3000
+    r.tick(d.now)
+    for q, f in obd_requests()[::3]:
+        r.request(q, f)
+    for proto in (0, 1):  # J1979 only, then OBD on UDS only
+        r.set_obd(O.C_PROTOCOL, proto)
+        for q, f in obd_requests()[::2]:
+            r.request(q, f)
+    r.set_obd(O.C_PROTOCOL, 2)
+    r.set_obd(O.C_REFUSE_CLEAR, 1)
+    d.status(True, 4, 80.0)
+    r.request(b"\x04")
+    r.request(b"\x04", functional=True)
+    r.request(b"\x14\xff\xff\xff")
+    r.set_obd(O.C_REFUSE_CLEAR, 0)
+    r.request(b"\x04")
+
+
+def sc_sources(r: Recorder) -> None:
+    """The decision-to-DTC mapping under every source setting (model, lda, either, both for P0507 / P0506 and
+    P0106, changed between cycles) on drives where both detectors name both faults, and learned values not kept."""
+    M = r._M
+    ci = M.CI_MON
+    d = Drive(r)
+    cyc = 0
+    for sv, sp in ((M.SRC_LDA, M.SRC_LDA), (M.SRC_EITHER, M.SRC_BOTH), (M.SRC_BOTH, M.SRC_EITHER)):
+        r.set_cal("ci", ci + M.MC_SRC_VALVE, sv)
+        r.set_cal("ci", ci + M.MC_SRC_PRESSURE, sp)
+        cyc += 1
+        _cycle(d, cyc, plant_run(60 + cyc, 4.5, cold=0.0, valve_fault_at=0.8, pressure_fault_at=2.6))
+        r.request(b"\x06\xe1")
+        r.request(b"\x06\xe2")
+    r.set_cal("ci", ci + M.MC_KEEP_LEARNED, 0)
+    cyc += 1
+    _cycle(d, cyc, _cut(plant_run(70, 2.5, cold=0.0, valve_fault_at=0.0), 300))
+    r.request(b"\x04")
+    cyc += 1
+    _cycle(d, cyc, _cut(plant_run(71, 2.5, cold=0.0, pressure_fault_at=0.0), 300))
+
+
+def sc_variants(r: Recorder) -> None:
+    """Calibration variants the table allows: the observers on the paper's linear manifold model (a load transient
+    in the warm-up, a valve fault less air than commanded), the data-driven detector with the paper's fixed
+    reference and no speed gate, a MAP sensor fault first (then the valve fault)."""
+    from idlemon.firmware.core import lda_detector as LD
+    from idlemon.firmware.core import model_fdi as MF
+
+    M = r._M
+    lin = MF.make_cal(r.dtype, manifold_model="linear")
+    for k in np.nonzero(_bits(lin) != _bits(r.core.m_cal))[0]:
+        r.set_cal("cf", M.CF_MCAL + int(k), lin[k])
+    d = Drive(r)
+    _cycle(d, 1, plant_run(80, 3.0, cold=0.3, load_pulses=[(0.2, 0.9)], valve_fault_at=1.6, valve_fault_size=-0.4))
+    r.set_cal("cf", M.CF_LCAL + LD.K_ALPHA, 0.0)
+    r.set_cal("cf", M.CF_LCAL + LD.K_N_GATE, 0.0)
+    r.set_cal("ci", M.CI_LCALI + LD.KI_N_INIT, 0)
+    _cycle(d, 2, plant_run(81, 5.5, cold=0.0, pressure_fault_at=0.8, valve_fault_at=3.0))
+    r.set_cal("cf", M.CF_LCAL + LD.K_ALPHA, r.core.l_cal.dtype.type(0.1))
+    r.set_cal("ci", M.CI_LCALI + LD.KI_N_INIT, 3)  # the initial reference from three half-frames
+    _cycle(d, 3, _cut(plant_run(82, 2.5, cold=0.0), 300))
+
+
+def restart_state(dtype) -> tuple[bytes, np.ndarray]:
+    """What a monitor restarted mid-drive restores: the NVM image of a memory in operation cycle 5 (P0507 and P0106
+    confirmed, the cycle open) and learned values outside their restore limits (a keep-alive memory gone bad)."""
+    from idlemon.firmware.core import dtc
+
+    r = Recorder(dtype)  # a run of its own, not recorded in the file
+    r.scenario("prior", "")
+    d = Drive(r)
+    for c in (4, 5):
+        d.status(True, c, 60.0)
+        d.run(*_cut(plant_run(90 + c, 2.1, cold=0.0, valve_fault_at=0.0, pressure_fault_at=0.5), 300))
+        if c == 4:
+            d.status(False)
+    return dtc.to_image(r.core.dtc), np.array([500.0, 0.1, 99.0, 1.0, 9.0])
+
+
+def sc_restart(r: Recorder) -> None:
+    """A monitor restarted mid-drive: the DTC memory restored from its NVM image with operation cycle 5 open and
+    learned values out of range restored; the engine ECU's status frames resume cycle 5 (no new cycle), then cycle
+    6 and a passing cycle 7."""
+    d = Drive(r)
+    d.cycle = 5
+    d.status(True, 5, 60.0)
+    d.run(*_cut(plant_run(96, 2.1, cold=0.0, valve_fault_at=0.0), 300))
+    d.status(False)
+    _cycle(d, 6, _cut(plant_run(97, 2.1, cold=0.0), 300))
+    r.request(b"\x03")
+
+
+SCENARIOS = {
+    "faulty_two_cycles": sc_faulty_two_cycles,
+    "gaps": sc_gaps,
+    "clock": sc_clock,
+    "bad_frames": sc_bad_frames,
+    "out_of_range": sc_out_of_range,
+    "saturation": sc_saturation,
+    "jumps": sc_jumps,
+    "keyon_bias_gone": sc_keyon_bias_gone,
+    "dtc_life": sc_dtc_life,
+    "lost_comm": sc_lost_comm,
+    "obd": sc_obd,
+    "sources": sc_sources,
+    "variants": sc_variants,
+    "restart": sc_restart,
+}
+RESTORED = {"restart": restart_state}  # scenarios that start from a restored NVM image and learned values
+
+
+def generate(dtype, only: tuple[str, ...] | None = None) -> str:
+    """The vector file's text for one float type (np.float64 or np.float32)."""
+    r = Recorder(dtype)
+    r.header()
+    for name, fn in SCENARIOS.items():
+        if only and name not in only:
+            continue
+        restored = RESTORED[name](dtype) if name in RESTORED else (None, None)
+        r.scenario(name, " ".join((fn.__doc__ or "").split()), *restored)
+        fn(r)
+    r.lines.append("END")
+    return "\n".join(r.lines) + "\n"
+
+
+def write(path, text: str) -> None:
+    """Gzip with a fixed header (no name, mtime 0): the same text gives the same bytes."""
+    with open(path, "wb") as f, gzip.GzipFile(fileobj=f, mode="wb", filename="", mtime=0, compresslevel=9) as g:
+        g.write(text.encode("ascii"))
+
+
+def read(path) -> str:
+    with gzip.open(path, "rb") as f:
+        return f.read().decode("ascii")
+
+
+# ---- the reader ----------------------------------------------------------------------------------------------------
+@dataclass
+class Call:
+    kind: str  # "R" frame, "T" tick, "Q" OBD request
+    frame_id: int = 0
+    dlc: int = 0
+    data: bytes = b""
+    now: int = 0
+    functional: bool = False
+    request: bytes = b""
+    events: int = 0
+    answer: bytes | None = None
+    changes: dict = field(default_factory=dict)  # array -> {index: hex word}
+    image: bytes | None = None
+    cal_changes: dict = field(default_factory=dict)  # calibration array -> {index: hex word}, before the call
+
+
+@dataclass
+class Scenario:
+    name: str
+    doc: str
+    dump: dict  # array -> [hex words] after init
+    image: bytes
+    calls: list
+    restore: dict  # "dtc": NVM image bytes, "learned": [hex words] restored before init (record I)
+
+
+@dataclass
+class Vectors:
+    float_type: str
+    arrays: dict  # name -> (size, word type)
+    names: dict  # name -> [entry names]
+    calib: dict  # name -> [hex words]
+    image_bytes: int
+    scenarios: list
+
+
+def parse(text: str) -> Vectors:
+    lines = text.splitlines()
+    if lines[0] != FORMAT:
+        raise ValueError(f"not a {FORMAT} file: {lines[0][:20]!r}")
+    v = Vectors("", {}, {}, {}, 0, [])
+    cur: Call | None = None
+    sc: Scenario | None = None
+    pending: dict = {}
+    for ln in lines[1:]:
+        tag, _, rest = ln.partition(" ")
+        if tag == "FLOAT":
+            v.float_type = rest
+        elif tag == "ARRAY":
+            a, n, t = rest.split()
+            v.arrays[a] = (int(n), t)
+            v.names[a] = [""] * int(n)
+        elif tag == "NAME":
+            a, k, nm = rest.split(" ", 2)
+            v.names[a][int(k)] = nm
+        elif tag == "C":
+            a, _, ws = rest.partition(" ")
+            v.calib[a] = ws.split()
+        elif tag == "IMAGE_BYTES":
+            v.image_bytes = int(rest)
+        elif tag == "S":
+            name, _, doc = rest.partition(" ")
+            sc = Scenario(name, doc, {}, b"", [], {})
+            v.scenarios.append(sc)
+            cur = None
+        elif tag == "I":
+            what, _, val = rest.partition(" ")
+            sc.restore[what] = bytes.fromhex(val) if what == "dtc" else val.split()
+        elif tag == "D":
+            a, _, ws = rest.partition(" ")
+            sc.dump[a] = ws.split()
+        elif tag == "N":
+            img = bytes.fromhex(rest)
+            if cur is None:
+                sc.image = img
+            else:
+                cur.image = img
+        elif tag == "K":
+            a, _, ch = rest.partition(" ")
+            pending.setdefault(a, {}).update({int(k): w for k, w in (x.split(":") for x in ch.split())})
+        elif tag in ("R", "T", "Q"):
+            if tag == "R":
+                fid, dlc, data, now = rest.split()
+                cur = Call("R", frame_id=int(fid, 16), dlc=int(dlc), data=bytes.fromhex(data), now=int(now))
+            elif tag == "T":
+                cur = Call("T", now=int(rest))
+            else:
+                f, q = rest.split()
+                cur = Call("Q", functional=f == "1", request=b"" if q == "-" else bytes.fromhex(q))
+            cur.cal_changes, pending = pending, {}
+            sc.calls.append(cur)
+        elif tag == "E":
+            cur.events = int(rest)
+        elif tag == "A":
+            cur.answer = b"" if rest == "-" else bytes.fromhex(rest)
+        elif tag == "W":
+            a, _, ch = rest.partition(" ")
+            cur.changes[a] = {int(k): w for k, w in (x.split(":") for x in ch.split())}
+        elif tag == "END":
+            break
+        else:
+            raise ValueError(f"unknown record {tag!r}")
+    return v
+
+
+def to_array(hexwords: list[str], wtype: str, like: np.ndarray | None = None) -> np.ndarray:
+    """Hex words back to an array (w32 as int64 of the signed or unsigned value as ``like`` holds it)."""
+    if wtype == "f64":
+        return np.array([int(w, 16) for w in hexwords], dtype=np.uint64).view(np.float64)
+    if wtype == "f32":
+        return np.array([int(w, 16) for w in hexwords], dtype=np.uint32).view(np.float32)
+    if wtype == "u8":
+        return np.array([int(w, 16) for w in hexwords], dtype=np.uint8)
+    return np.array([int(w, 16) for w in hexwords], dtype=np.uint32).view(np.int32).astype(np.int64)
+
+
+# ---- branch coverage of the core under the vector run ---------------------------------------------------------------
+# Jitted functions of the core modules that are not part of the per-call path: the batch drivers (they loop the step
+# over a recorded run), the telemetry writers of the host's recordings, the counted twin of the block views, the
+# frame encoder of jitted simulators, the host's pre-read of a status frame's counter (its simulated clock).
+NOT_STEP = frozenset(("run_frames", "run_trace", "run_one", "halves_one", "telemetry", "decisions", "views",
+                      "pack_sensors_k", "_to_raw_k", "status_check_k", "estimates"))  # fmt: skip
+
+
+def core_modules() -> list:
+    """The core modules the monitor step and the OBD dispatcher import (directly or not)."""
+    import sys
+
+    from idlemon.firmware.core import monitor, uds_service  # noqa: F401
+
+    return sorted((m for n, m in list(sys.modules.items()) if n.startswith("idlemon.firmware.core.")
+                   and not n.startswith("idlemon.firmware.core.fixed") and getattr(m, "__file__", None)),
+                  key=lambda m: m.__name__)  # fmt: skip
+
+
+def jitted_functions(path: str) -> list[tuple[str, int, int]]:
+    """(name, first line, last line) of every numba-jitted function of a module file."""
+    import ast
+
+    tree = ast.parse(open(path).read())
+    out = []
+    for node in tree.body:
+        if isinstance(node, ast.FunctionDef) and any("njit" in ast.unparse(d) for d in node.decorator_list):
+            out.append((node.name, node.lineno, node.end_lineno))
+    return out
+
+
+def coverage_report(float_types=("f64",), out=None) -> float:
+    """Run the vector generator under coverage.py with NUMBA_DISABLE_JIT=1 (a subprocess) and print the branch
+    coverage of the core's jitted per-call functions (NOT_STEP left out), per module, and every branch not taken.
+    Returns the share of branches taken, %."""
+    import os
+    import subprocess
+    import sys
+    import tempfile
+
+    import coverage
+
+    out = out or sys.stdout
+    with tempfile.TemporaryDirectory() as tmp:
+        data = os.path.join(tmp, "cov.data")
+        env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+        subprocess.run([sys.executable, "-m", "coverage", "run", "--branch", f"--data-file={data}", "-m",
+                        "idlemon.tools.golden", *float_types], check=True, env=env)  # fmt: skip
+        cov = coverage.Coverage(data_file=data, branch=True)
+        cov.load()
+        total = taken = 0
+        lines = []
+        for mod in core_modules():
+            path = mod.__file__
+            funcs = [f for f in jitted_functions(path) if f[0] not in NOT_STEP]
+            an = cov._analyze(path)
+            stats = an.branch_stats()  # line -> (exits, exits taken)
+            missing = an.missing_branch_arcs()
+            n = k = 0
+            miss = []
+            for name, a, b in funcs:
+                for ln, (ex, tk) in stats.items():
+                    if a <= ln <= b:
+                        n += ex
+                        k += tk
+                        for dest in missing.get(ln, ()):
+                            miss.append(f"    {name}: line {ln} -> {dest if dest > 0 else 'exit'}")
+            if n:
+                lines.append(f"{mod.__name__.rsplit('.', 1)[1]:<16} {k:>5} / {n:<5} {100.0 * k / n:6.1f} %")
+                lines += miss
+            total += n
+            taken += k
+        pct = 100.0 * taken / total if total else 0.0
+        print(f"branch coverage of the core's jitted per-call functions under the vector run "
+              f"({', '.join(float_types)}; NUMBA_DISABLE_JIT=1)", file=out)  # fmt: skip
+        print("\n".join(lines), file=out)
+        print(f"{'total':<16} {taken:>5} / {total:<5} {pct:6.1f} %", file=out)
+        return pct
+
+
+if __name__ == "__main__":  # the coverage run's subprocess: generate the named sets (f64, f32), write nothing
+    import sys
+
+    for t in sys.argv[1:]:
+        generate({"f64": np.float64, "f32": np.float32}[t])
