@@ -91,8 +91,8 @@ class CModelMethod(ModelMethod):
         win_k = int(round(E.WINDOW_S / E.TS))
         fn = self._dll.idm_mfdi_eval_runs
         ptrs = [a.ctypes.data for a in (first, pre, win, env, pre_oth)]
-        _split(n, lambda a, b: fn(cal.ctypes.data, cali.ctypes.data, y1.ctypes.data, y2.ctypes.data, th.ctypes.data, k, a, b,
-                                  onset.ctypes.data, win_k, E.ENV_STEP, n_env, *ptrs, trace,
+        _split(n, lambda a, b: fn(cal.ctypes.data, cali.ctypes.data, y1.ctypes.data, y2.ctypes.data,
+                                  th.ctypes.data, k, a, b, onset.ctypes.data, win_k, E.ENV_STEP, n_env, *ptrs, trace,
                                   tv.ctypes.data if trace else None, tp.ctypes.data if trace else None))  # fmt: skip
         return E.ChunkStats(pre, win, env, first, pre_oth), tv, tp
 
@@ -119,8 +119,9 @@ class CLdaMethod(LdaMethod):
         n, n_h = hpc.shape
         al = np.empty((n, 3), dtype=np.int64)
         fn = self._dll.idm_lda_eval_halves
-        _split(n, lambda a, b: fn(cal_arr.ctypes.data, cali.ctypes.data, hpc.ctypes.data, htc.ctypes.data, hnc.ctypes.data,
-                                  n_h, a, b, int(cali[lda_detector.KI_HALF]), tick0, al.ctypes.data))  # fmt: skip
+        _split(n, lambda a, b: fn(cal_arr.ctypes.data, cali.ctypes.data, hpc.ctypes.data, htc.ctypes.data,
+                                  hnc.ctypes.data, n_h, a, b, int(cali[lda_detector.KI_HALF]), tick0,
+                                  al.ctypes.data))  # fmt: skip
         return al
 
     def sample_alarms(self, cal_arr: np.ndarray, y1, y2, theta, tick0: int) -> np.ndarray:
@@ -129,8 +130,8 @@ class CLdaMethod(LdaMethod):
         n, k = y1.shape
         al = np.empty((n, 3), dtype=np.int64)
         fn = self._dll.idm_lda_eval_runs
-        _split(n, lambda a, b: fn(cal_arr.ctypes.data, cali.ctypes.data, self._ical.ctypes.data, y1.ctypes.data, y2.ctypes.data,
-                                  th.ctypes.data, k, a, b, tick0, al.ctypes.data))  # fmt: skip
+        _split(n, lambda a, b: fn(cal_arr.ctypes.data, cali.ctypes.data, self._ical.ctypes.data, y1.ctypes.data,
+                                  y2.ctypes.data, th.ctypes.data, k, a, b, tick0, al.ctypes.data))  # fmt: skip
         return al
 
     def step_ns_per_frame(self, repeat: int = 20) -> float:
@@ -172,8 +173,8 @@ def model_step_ns_per_frame(repeat: int = 20) -> float:
 
     def run():
         reset(st.ctypes.data, ist.ctypes.data)
-        fn(st.ctypes.data, ist.ctypes.data, cal.ctypes.data, cali.ctypes.data, y1.ctypes.data, y2.ctypes.data, th.ctypes.data,
-           ticks.ctypes.data, dec.ctypes.data, y1.size)  # fmt: skip
+        fn(st.ctypes.data, ist.ctypes.data, cal.ctypes.data, cali.ctypes.data, y1.ctypes.data, y2.ctypes.data,
+           th.ctypes.data, ticks.ctypes.data, dec.ctypes.data, y1.size)  # fmt: skip
 
     return _median_ns(run, y1.size, repeat)
 
@@ -188,7 +189,8 @@ def lda_step_ns_per_frame(cal_arr: np.ndarray, repeat: int = 20, cali: np.ndarra
     cali = _i32(lda_detector.make_cal_i() if cali is None else cali)
     fn = dll.idm_lda_eval_runs
     return _median_ns(lambda: fn(cal_arr.ctypes.data, cali.ctypes.data, ical.ctypes.data, y1.ctypes.data,
-                                 y2.ctypes.data, th.ctypes.data, y1.size, 0, 1, 400, al.ctypes.data), y1.size, repeat)  # fmt: skip
+                                 y2.ctypes.data, th.ctypes.data, y1.size, 0, 1, 400, al.ctypes.data),
+                      y1.size, repeat)  # fmt: skip
 
 
 def method(name: str):

@@ -66,18 +66,22 @@ class CMonitorCore:
 
     dtype = np.float32
 
-    def __init__(self, lda_cal_array: np.ndarray | None = None, dll: C.CDLL | None = None):
-        """``lda_cal_array``: the data-driven detector's constants the host wants (None: the shipped file's);
-        only the library's own are possible (ConfigError otherwise). Raises ``c_core.CLibraryMissing``."""
+    def __init__(self, lda_cal_array: np.ndarray | None = None, dll: C.CDLL | None = None,
+                 lda_cal_i: np.ndarray | None = None):
+        """``lda_cal_array``, ``lda_cal_i``: the data-driven detector's float and integer constants the host wants
+        (None: the shipped file's); only the library's own are possible (ConfigError otherwise). Raises
+        ``c_core.CLibraryMissing``."""
         self.dll = dll = dll if dll is not None else library()
         shipped = lda_cal.load_array(dtype=np.float32)
-        if lda_cal_array is not None and not np.array_equal(np.asarray(lda_cal_array, np.float32), shipped):
+        shipped_i = lda_cal.cal_int(lda_cal.load())
+        if (lda_cal_array is not None and not np.array_equal(np.asarray(lda_cal_array, np.float32), shipped)) or (
+                lda_cal_i is not None and not np.array_equal(np.asarray(lda_cal_i, np.int64), shipped_i)):
             raise ConfigError("lda_calibration", "the C core runs the calibration built into its library "
                               "(firmware_c/cal_default.c): regenerate it (firmware_c/gen/gen_cal.py) and rebuild "
                               "with `make cport` instead of passing another one")  # fmt: skip
         # the Python float32 core of the same calibration: the C monitor's own values (c_core.make_cal) and the
         # constant arrays the recording's telemetry reads beside the C state
-        self._ref = ref = M.MonitorCore(shipped, dtype=np.float32)
+        self._ref = ref = M.MonitorCore(shipped, dtype=np.float32, lda_cal_i=shipped_i)
         self.sup_cal, self.m_cal, self.l_cal = ref.sup_cal, ref.m_cal, ref.l_cal
         self.dtc_cal = ref.dtc_cal
         self._step, self._tick = dll.idm_mon_step, dll.idm_mon_tick

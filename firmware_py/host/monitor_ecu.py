@@ -98,7 +98,10 @@ def warm_up(core: MonitorCore) -> None:
 
     Without it the first frames wait for the compiler (seconds on a fresh install): late frames in real time, and
     a gap the watchdog could take for silence. A throwaway core of the same configuration runs a few frames."""
-    tmp = type(core)(core.l_cal, dtype=core.dtype, lda_cal_i=core.l_cali) if isinstance(core, MonitorCore) else type(core)(dll=core.dll)
+    if isinstance(core, MonitorCore):
+        tmp = type(core)(core.l_cal, dtype=core.dtype, lda_cal_i=core.l_cali)
+    else:
+        tmp = type(core)(dll=core.dll)
     status = F.pack_status(0, True, True, False, 1, 80.0, 0.0)[0]
     tmp.status_check(status)
     tmp.step(F.STATUS_ID, status, 0)
@@ -179,7 +182,8 @@ class MonitorEcu:
             from idlemon.firmware.host.c_monitor import CMonitorCore
 
             given = None if lda_calibration is None else lda_cal.cal_array(lda_calibration, np.float32)
-            ccore = CMonitorCore(given)
+            given_i = None if lda_calibration is None else lda_cal.cal_int(lda_calibration)
+            ccore = CMonitorCore(given, lda_cal_i=given_i)
         if nvm_path is not None:
             from idlemon.firmware.host.nvm import LearnedNvm, Nvm
 
