@@ -78,7 +78,7 @@ def entry_names(core) -> dict[str, list[str]]:
     lays = {"mon": None, "sup": SV.STATE, "ic": IC.STATE, "m_ist": model_fdi.ISTATE, "l_si": LD.ISTATE,
             "m_st": model_fdi.STATE, "l_sf": LD.STATE, "sup_cal": SV.CALIB, "ic_cal": IC.CALIB,
             "m_cal": model_fdi.CALIB, "l_cal": LD.CALIB, "m_cali": model_fdi.CALIB_I, "l_cali": LD.CALIB_I}  # fmt: skip
-    own = {"si": M.MON_I, "ci": M.MON_CI, "cd": M.MON_CD}
+    own = {"si": M.MON_I, "ci": M.MON_CI, "cf": M.MON_CF}
 
     def regions(reg, arr_name):
         names = []
@@ -93,16 +93,16 @@ def entry_names(core) -> dict[str, list[str]]:
                 names += [f"{nm}[{k}]" for k in range(n)]
         return names
 
-    return {"si": regions(M.SI, "si"), "sf": regions(M.SF, "sf"), "sd": [f"mon.{e.name}" for e in M.MON_F.entries],
+    return {"si": regions(M.SI, "si"), "sf": regions(M.SF, "sf"),
             "lf": [f"live.{e.name}" for e in live.LIVE_F.entries],
             "li": [f"live.{e.name}" for e in live.LIVE_I.entries],
             "out": [f"out.{e.name}" for e in M.OUT.entries], "ci": regions(M.CI, "ci"), "cf": regions(M.CF, "cf"),
-            "cd": regions(M.CD, "cd"), "obd_ci": [f"obd.{e.name}" for e in obd_service.CAL_I.entries],
+            "obd_ci": [f"obd.{e.name}" for e in obd_service.CAL_I.entries],
             "obd_cb": [f"obd_cb[{k}]" for k in range(obd_service.NCB)]}  # fmt: skip
 
 
-STATE = ("si", "sf", "sd", "lf", "li", "out")  # recorded after every call
-CALIB = ("ci", "cf", "cd", "obd_ci", "obd_cb")  # recorded once, in the header
+STATE = ("si", "sf", "lf", "li", "out")  # recorded after every call
+CALIB = ("ci", "cf", "obd_ci", "obd_cb")  # recorded once, in the header
 
 
 def dtc_n_mon() -> int:
@@ -130,8 +130,8 @@ class Recorder:
 
     def arrays(self) -> dict[str, np.ndarray]:
         c = self.core
-        return {"si": c.si, "sf": c.sf, "sd": c.sd, "lf": c.lf, "li": c.li, "out": c.out, "ci": c.ci, "cf": c.cf,
-                "cd": c.cd, "obd_ci": self.oci, "obd_cb": self.ocb}  # fmt: skip
+        return {"si": c.si, "sf": c.sf, "lf": c.lf, "li": c.li, "out": c.out, "ci": c.ci, "cf": c.cf,
+                "obd_ci": self.oci, "obd_cb": self.ocb}  # fmt: skip
 
     def _new_core(self, image: bytes | None = None, learned=None):
         from idlemon.firmware.core import dtc
@@ -200,7 +200,7 @@ class Recorder:
         return ev
 
     def set_cal(self, array: str, index: int, value) -> None:
-        """Change one calibration entry (ci, cf, cd of the core, obd_ci of the OBD handler) before the next call
+        """Change one calibration entry (ci, cf of the core, obd_ci of the OBD handler) before the next call
         (recorded: K)."""
         arr = self.arrays()[array]
         arr[index] = value

@@ -29,12 +29,11 @@ class Expected:
     def __init__(self, v: golden.Vectors, sc: golden.Scenario):
         self.v = v
         self.core = M.MonitorCore(lda_cal.load_array(dtype=np.float32), dtype=np.float32)
-        self.arrs = {"si": self.core.si, "sf": self.core.sf, "sd": self.core.sd, "lf": self.core.lf,
-                     "li": self.core.li, "out": self.core.out, "ci": self.core.ci, "cf": self.core.cf,
-                     "cd": self.core.cd}  # fmt: skip
+        self.arrs = {"si": self.core.si, "sf": self.core.sf, "lf": self.core.lf, "li": self.core.li,
+                     "out": self.core.out, "ci": self.core.ci, "cf": self.core.cf}  # fmt: skip
         self.oci = golden.to_array(v.calib["obd_ci"], "w32")
         self.ocb = golden.to_array(v.calib["obd_cb"], "u8")
-        for a in ("ci", "cf", "cd"):
+        for a in ("ci", "cf"):
             self.arrs[a][:] = golden.to_array(v.calib[a], v.arrays[a][1])
         for a in golden.STATE:
             self.arrs[a][:] = golden.to_array(sc.dump[a], v.arrays[a][1])
@@ -87,8 +86,9 @@ class CRun:
         st = m.st
         rq = (C.c_uint8 * max(1, len(c.request))).from_buffer_copy(c.request or b"\0")
         out = (C.c_uint8 * obd_service.MAX_ANSWER)()
+        lv = c_core.live_of(self.clib.dll, st, m.cal)  # computed on request, as a host does
         k = self.obd.uds(rq, len(c.request), c.functional, C.addressof(st.dtc), self.clib.dtc_cal_default,
-                         C.addressof(st.lf), C.addressof(st.li), ptr(self.ocal), out, obd_service.MAX_ANSWER)
+                         C.addressof(lv.lf), C.addressof(lv.li), ptr(self.ocal), out, obd_service.MAX_ANSWER)
         return m.poll_clear(), bytes(out[:k])
 
     def image(self) -> bytes:
