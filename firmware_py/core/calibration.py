@@ -265,13 +265,30 @@ TABLE: dict[str, dict[str, Cal]] = {
         Cal("mid_frames_gap", 0xE3, "OBDMID", "raw", "sensor frame supervision (U0100)"),
         Cal("tid_frames_gap", 0x80, "TID", "raw", "frame gap or silence vs the frame timeout"),
         Cal("uasid_frames_gap", 0x10, "UASID", "raw", "unsigned, 1 ms per bit (0 .. 65535 ms)"),
+        # The fault estimator's magnitudes (reported while monitor.estimator_enabled = 1; "not completed" else):
+        # the valve bias estimate against the P0507 side (fails above +v_alt/2) and the P0506 side (fails below
+        # -v_alt/2), the MAP bias estimate against +/-p_alt/2 (P0106).
+        Cal("mid_valve_est", 0xE1, "OBDMID", "raw", "IAC valve monitor: valve bias estimate (P0507 side)"),
+        Cal("tid_valve_est", 0x84, "TID", "raw", "valve bias estimate, % of opening, fails above +v_alt/2"),
+        Cal("uasid_valve_est", 0xAF, "UASID", "raw", "signed, 0.01 % per bit (-327.68 .. 327.67 %)"),
+        Cal("mid_valve_low_est", 0xE1, "OBDMID", "raw", "IAC valve monitor: valve bias estimate (P0506 side)"),
+        Cal("tid_valve_low_est", 0x85, "TID", "raw", "valve bias estimate, % of opening, fails below -v_alt/2"),
+        Cal("uasid_valve_low_est", 0xAF, "UASID", "raw", "signed, 0.01 % per bit"),
+        Cal("mid_pressure_est", 0xE2, "OBDMID", "raw", "MAP rationality monitor: MAP bias estimate (P0106)"),
+        Cal("tid_pressure_est", 0x81, "TID", "raw", "MAP bias estimate, kPa, fails outside +/-p_alt/2"),
+        Cal("uasid_pressure_est", 0xFC, "UASID", "raw", "signed, 0.01 kPa per bit (-327.68 .. 327.67 kPa)"),
     ),
     "monitor": _section(
         # The composition of the monitor core (firmware_py/core/monitor.py).
         Cal("dtc_source_valve", "model", "-", "raw",
-            "detector whose decision drives P0507 / P0506: model, lda, either (OR), both (AND)"),
+            "detector whose decision drives P0507 / P0506: model, lda, either (OR of model and lda), both (AND), "
+            "estimator (the fault estimator; needs estimator_enabled = 1)"),
         Cal("dtc_source_pressure", "model", "-", "raw",
-            "detector whose decision drives P0106: model, lda, either (OR), both (AND)"),
+            "detector whose decision drives P0106: model, lda, either (OR), both (AND), estimator"),
+        Cal("estimator_enabled", 0, "bool", "raw",
+            "1 = the fault estimator runs on every accepted sensor frame (a DTC source if named so above; its "
+            "magnitudes in mode 06 E1/84, E1/85, E2/81 and in the freeze frames, DID FD05); 0 = not run (its "
+            "state untouched, the step's cost as without it): the default (docs/estimator.md, \"In the monitor\")"),
         Cal("report_every_ms", 50, "ms", "scaled",
             "test results go to the DTC memory when they change and at least this often (its debouncing is in ms)"),
         Cal("warmup_rise_c", 22.0, "degC", "scaled",

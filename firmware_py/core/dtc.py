@@ -88,7 +88,10 @@ D_FF_SPEED = 10  # km/h
 D_FF_COOLANT = 11  # C (signed)
 D_FF_IAC = 12  # 0.01 %
 D_FF_TICK = 13  # tick of the snapshot
-D_N = 14
+D_FF_FV = 14  # fault estimator's valve bias estimate, 0.01 % (signed; FF_NA = not available: estimator off)
+D_FF_FP = 15  # fault estimator's MAP bias estimate, 0.01 kPa (signed; FF_NA = not available)
+D_N = 16
+FF_NA = -32768  # a freeze-frame estimate that was not available (the estimator not running)
 
 # --- global fields (int64 array g[G_N]) -------------------------------------------------------------------
 G_GEN = 0  # generation: +1 per persistent change
@@ -151,7 +154,11 @@ MONITOR_TESTS = (
     ("frames_gap", LOST_COMM, "sensor frame supervision: frame gap or silence vs the frame timeout (ms)"),
     ("valve_low_cusum", VALVE_LOW, "IAC valve monitor, less air: decision statistic / its threshold"
      " (fails above 1.00)"),
+    ("valve_est", VALVE, "fault estimator: valve bias estimate, % of opening (fails above +v_alt/2)"),
+    ("valve_low_est", VALVE_LOW, "fault estimator: valve bias estimate, % of opening (fails below -v_alt/2)"),
+    ("pressure_est", PRESSURE, "fault estimator: MAP bias estimate, kPa (fails outside +/-p_alt/2)"),
 )
+N_DECIDING = 4  # the first N_DECIDING tests are the deciding tests of the entries, in entry order
 N_MON = len(MONITOR_TESTS)
 
 
@@ -293,28 +300,33 @@ def _quant(x, lo, hi, nan_value):
 
 
 @numba.njit(cache=True)
-def _snapshot(d, i, tick, ff_map, ff_rpm, ff_speed, ff_iac, ff_coolant):
+def _snapshot(d, i, tick, ff_map, ff_rpm, ff_speed, ff_iac, ff_coolant, ff_fv, ff_fp):
     d[i, D_FF_MAP] = ff_map
     d[i, D_FF_RPM] = ff_rpm
     d[i, D_FF_SPEED] = ff_speed
     d[i, D_FF_IAC] = ff_iac
     d[i, D_FF_COOLANT] = ff_coolant
     d[i, D_FF_TICK] = tick & 0xFFFFFFFF
+    d[i, D_FF_FV] = ff_fv
+    d[i, D_FF_FP] = ff_fp
 
 
 @numba.njit(cache=True)
-def _report_k(d, g, c, i, failed, tick, map_kpa, rpm, speed_kph, iac_pct, coolant_c):
+def _report_k(d, g, c, i, failed, tick, map_kpa, rpm, speed_kph, iac_pct, coolant_c, fv_pct, fp_kpa):
     """``_report_raw_k`` with the freeze-frame values scaled (NaN, a value the host does not have: 0 / the
-    range's low end), each quantised to its field first."""
+    range's low end; the estimates FF_NA), each quantised to its field first."""
     return _report_raw_k(d, g, c, i, failed, tick, _quant(map_kpa * 100.0, 0, 65535, 0),
                          _quant(rpm * 4.0, 0, 65535, 0), _quant(speed_kph, 0, 255, 0),
-                         _quant(iac_pct * 100.0, 0, 65535, 0), _quant(coolant_c, -40, 215, -40))  # fmt: skip
+                         _quant(iac_pct * 100.0, 0, 65535, 0), _quant(coolant_c, -40, 215, -40),
+                         _quant(fv_pct * 100.0, -32767, 32767, FF_NA),
+                         _quant(fp_kpa * 100.0, -32767, 32767, FF_NA))  # fmt: skip
 
 
 @numba.njit(cache=True)
-def _report_raw_k(d, g, c, i, failed, tick, ff_map, ff_rpm, ff_speed, ff_iac, ff_coolant):
+def _report_raw_k(d, g, c, i, failed, tick, ff_map, ff_rpm, ff_speed, ff_iac, ff_coolant, ff_fv, ff_fp):
     """One raw test result; the freeze-frame values already in their fields' units (0.01 kPa 0..65535, 0.25 rpm
-    0..65535, km/h 0..255, 0.01 % 0..65535, C -40..215): integer arithmetic only."""
+    0..65535, km/h 0..255, 0.01 % 0..65535, C -40..215; the estimates 0.01 % and 0.01 kPa -32767..32767, FF_NA
+    not available): integer arithmetic only."""
     if i < 0 or i >= d.shape[0]:
         return EV_BAD_INDEX
     ev = EV_NONE
@@ -337,7 +349,7 @@ def _report_raw_k(d, g, c, i, failed, tick, ff_map, ff_rpm, ff_speed, ff_iac, ff
         if d[i, D_FF_SEQ] == 0:
             d[i, D_FF_SEQ] = g[G_FF_SEQ]
             g[G_FF_SEQ] += 1
-            _snapshot(d, i, tick, ff_map, ff_rpm, ff_speed, ff_iac, ff_coolant)
+            _snapshot(d, i, tick, ff_map, ff_rpm, ff_speed, ff_iac, ff_coolant, ff_fv, ff_fp)
         if (s & WIR) == 0 and d[i, D_FAIL_CYC] >= c[i, C_CONFIRM] - 1:
             if (s & CONFIRMED) == 0:
                 ev |= EV_CONFIRMED
@@ -346,7 +358,7 @@ def _report_raw_k(d, g, c, i, failed, tick, ff_map, ff_rpm, ff_speed, ff_iac, ff
             d[i, D_PERM] = 1
             d[i, D_PASS_CYC] = 0
             d[i, D_WARMUPS] = 0
-            _snapshot(d, i, tick, ff_map, ff_rpm, ff_speed, ff_iac, ff_coolant)
+            _snapshot(d, i, tick, ff_map, ff_rpm, ff_speed, ff_iac, ff_coolant, ff_fv, ff_fp)
     else:
         if (s & TF) != 0:
             ev |= EV_PASSED
@@ -590,12 +602,15 @@ def report(
     speed_kph: float = float("nan"),
     iac_pct: float = float("nan"),
     coolant_c: float = float("nan"),
+    fv_pct: float = float("nan"),
+    fp_kpa: float = float("nan"),
 ) -> int:
     """Report one raw test result, debounced here in time (calibration ``fail_ms_*`` / ``pass_ms_*``).
 
     ``idx``: the entry (VALVE, PRESSURE, LOST_COMM); ``failed``: this decision's result; ``tick``: now, in ms
     (``tick_ms`` per tick); the freeze-frame values, scaled: ``map_kpa`` [kPa], ``rpm``, ``speed_kph`` [km/h],
-    ``iac_pct`` [%], ``coolant_c`` [C] (NaN = not available, stored as 0 / -40 C), copied only when a frame is
+    ``iac_pct`` [%], ``coolant_c`` [C] (NaN = not available, stored as 0 / -40 C), the fault estimator's
+    ``fv_pct`` [%] and ``fp_kpa`` [kPa] (NaN = not available, stored as FF_NA), copied only when a frame is
     stored. Returns the EV_* bits of what changed (EV_PENDING, EV_CONFIRMED, EV_MIL_ON, ...; EV_BAD_INDEX for a
     bad ``idx``). Never raises. A mode 06 candidate of the entry's tests whose verdict the memory now holds is
     published."""
@@ -612,6 +627,8 @@ def report(
             float(speed_kph),
             float(iac_pct),
             float(coolant_c),
+            float(fv_pct),
+            float(fp_kpa),
         )
     )
     if not ev & EV_BAD_INDEX:
@@ -696,6 +713,8 @@ def freeze_frames(st: DtcState) -> list[dict]:
                 iac_pct=d[D_FF_IAC] / 100.0,
                 coolant_c=int(d[D_FF_COOLANT]),
                 tick=int(d[D_FF_TICK]),
+                valve_bias_pct=None if d[D_FF_FV] == FF_NA else d[D_FF_FV] / 100.0,
+                map_bias_kpa=None if d[D_FF_FP] == FF_NA else d[D_FF_FP] / 100.0,
             )
         )
     return out
@@ -735,9 +754,9 @@ def crc32(data: bytes, crc: int = 0) -> int:
 
 # --- persistent image -------------------------------------------------------------------------------------
 MAGIC = b"IDTC"
-LAYOUT_VERSION = 3  # 3: mode 06 tests are the deciding tests of their DTCs (3 of them)
+LAYOUT_VERSION = 4  # 4: the fault estimator's estimates in the freeze frames, its three mode 06 tests
 _HEAD = struct.Struct(">4sBBBBIIHBBII")  # 28 bytes
-_ENTRY = struct.Struct(">HBBBBBBIHHBBHI")  # 24 bytes
+_ENTRY = struct.Struct(">HBBBBBBIHHBBHIhh")  # 28 bytes
 _MON = struct.Struct(">BBBBHHH")  # 10 bytes
 _CRC = struct.Struct(">I")
 
@@ -783,6 +802,8 @@ def to_image(st: DtcState) -> bytes:
                 d[D_FF_COOLANT] + 40,
                 d[D_FF_IAC],
                 d[D_FF_TICK] & 0xFFFFFFFF,
+                d[D_FF_FV],
+                d[D_FF_FP],
             )
         )
     for j in range(N_MON):
@@ -850,6 +871,7 @@ def from_image(data: bytes, cal: DtcCal) -> tuple[DtcState, int]:
         d[D_STATUS], d[D_FAIL_CYC], d[D_PASS_CYC], d[D_WARMUPS], d[D_PERM] = e[1], e[2], e[3], e[4], e[5]
         d[D_FF_SEQ], d[D_FF_MAP], d[D_FF_RPM], d[D_FF_SPEED] = e[7], e[8], e[9], e[10]
         d[D_FF_COOLANT], d[D_FF_IAC], d[D_FF_TICK] = e[11] - 40, e[12], e[13]
+        d[D_FF_FV], d[D_FF_FP] = e[14], e[15]
         d[D_DEB] = 0
         d[D_DEB_T0] = 0
     for j in range(N_MON):

@@ -46,6 +46,7 @@ import numba as nb
 import numpy as np
 from idlemon.firmware.core import calibration as CAL
 from idlemon.firmware.core import csem, cusum, dtc, lda_detector, live, model_fdi, obd_service
+from idlemon.firmware.core import fault_estimator as FE
 from idlemon.firmware.core import frames as F
 from idlemon.firmware.core import input_check as IC
 from idlemon.firmware.core import supervision as SV
@@ -59,9 +60,10 @@ from idlemon.firmware.core.layout import Layout
 _CORE = {"cache": True, "_nrt": False}
 _INL = {"cache": True, "_nrt": False, "inline": "always"}
 
-SOURCES = ("model", "lda", "either", "both")
-# the decision-to-DTC mapping as an integer enum (index into SOURCES), chosen once at construction
-SRC_MODEL, SRC_LDA, SRC_EITHER, SRC_BOTH = range(4)
+SOURCES = ("model", "lda", "either", "both", "estimator")
+# the decision-to-DTC mapping as an integer enum (index into SOURCES), chosen once at construction; "either" and
+# "both" combine the paper's two detectors, "estimator" is the fault estimator alone (it must be enabled)
+SRC_MODEL, SRC_LDA, SRC_EITHER, SRC_BOTH, SRC_EST = range(5)
 
 # event bits of one call (host: log them, persist on DTC changes)
 EV_DTC = 1  # the DTC memory changed (dtc.generation moved)
@@ -82,6 +84,9 @@ DEC_MODEL_PRESSURE = 2
 DEC_LDA_VALVE = 4
 DEC_LDA_PRESSURE = 8
 DEC_MODEL_VALVE_LOW = 16
+DEC_EST_VALVE = 32  # the fault estimator's (0 while it is not enabled)
+DEC_EST_PRESSURE = 64
+DEC_EST_VALVE_LOW = 128
 
 _cnt = "saturating at 2**31 - 1"
 _I32 = csem.I32_MAX
@@ -140,9 +145,9 @@ _inf = math.inf
 MON_CI = Layout("monitor calibration (integer)")
 MC_SENSOR_ID = MON_CI.add("sensor_id", "i32", "-", 0, 0x7FF, "EngineSensors frame ID (frames.sensor_id)")
 MC_STATUS_ID = MON_CI.add("status_id", "i32", "-", 0, 0x7FF, "EngineStatus frame ID (frames.status_id)")
-MC_SRC_VALVE = MON_CI.add("src_valve", "i32", "-", 0, 3,
+MC_SRC_VALVE = MON_CI.add("src_valve", "i32", "-", 0, 4,
                           "SRC_* detector(s) driving P0507 / P0506 (monitor.dtc_source_valve)")
-MC_SRC_PRESSURE = MON_CI.add("src_pressure", "i32", "-", 0, 3,
+MC_SRC_PRESSURE = MON_CI.add("src_pressure", "i32", "-", 0, 4,
                              "SRC_* detector(s) driving P0106 (monitor.dtc_source_pressure)")
 MC_KEEP_LEARNED = MON_CI.add("keep_learned", "i32", "-", 0, 1,
                              "1: learned values carry over operation cycles (monitor.keep_learned)")
@@ -150,21 +155,27 @@ MC_REPORT_MS = MON_CI.add("report_ms", "i32", "ms", 1, 60000,
                           "test results reported at least this often (monitor.report_every_ms)")
 MC_STALE_MS = MON_CI.add("stale_ms", "i32", "ms", 1, 600000,
                          "live values older than this are not available (frames.sensor_lost_ms)")
-MC_MID0 = MON_CI.size  # mode 06 (MID, TID) of the test deciding each DTC entry, in entry order
-for _e in dtc.ENTRY_NAMES:
-    MON_CI.add(f"mid_{_e}", "i32", "-", 1, 255, f"mode 06 MID of the test deciding {_e}")
-    MON_CI.add(f"tid_{_e}", "i32", "-", 1, 255, f"mode 06 TID of the test deciding {_e}")
+MC_EST = MON_CI.add("estimator", "i32", "-", 0, 1,
+                    "1: the fault estimator runs, reports its mode 06 tests and freeze-frame estimates "
+                    "(monitor.estimator_enabled)")
+# the mode 06 tests in dtc.MONITOR_TESTS order: the test deciding each DTC entry (entry order), then the
+# estimator's magnitude tests
+_T06 = dtc.ENTRY_NAMES + tuple(t[0] for t in dtc.MONITOR_TESTS[dtc.N_DECIDING:])
+MC_MID0 = MON_CI.size  # mode 06 (MID, TID) of each test
+for _e in _T06:
+    MON_CI.add(f"mid_{_e}", "i32", "-", 1, 255, f"mode 06 MID of the test {_e}")
+    MON_CI.add(f"tid_{_e}", "i32", "-", 1, 255, f"mode 06 TID of the test {_e}")
 MC_WARMUP_RISE = MON_CI.add("warmup_rise_raw", "i32", "0.1 C", 0, 2550,
                             "a warm-up cycle: coolant rose at least this much (monitor.warmup_rise_c) ...")
 MC_WARMUP_MIN = MON_CI.add("warmup_min_raw", "i32", "0.1 C", -400, 2150,
                            "... and reached at least this temperature (monitor.warmup_min_c)")
-MC_LIM0 = MON_CI.size  # mode 06 limits (min, max) of the test deciding each DTC entry, raw, in entry order
-for _e in dtc.ENTRY_NAMES:
-    MON_CI.add(f"min_{_e}", "i32", "raw", -32768, 65535, f"mode 06 lower limit of the test deciding {_e}, raw")
-    MON_CI.add(f"max_{_e}", "i32", "raw", -32768, 65535, f"mode 06 upper limit of the test deciding {_e}, raw")
+MC_LIM0 = MON_CI.size  # mode 06 limits (min, max) of each test, raw
+for _e in _T06:
+    MON_CI.add(f"min_{_e}", "i32", "raw", -32768, 65535, f"mode 06 lower limit of the test {_e}, raw")
+    MON_CI.add(f"max_{_e}", "i32", "raw", -32768, 65535, f"mode 06 upper limit of the test {_e}, raw")
 MC_ROW0 = MON_CI.size  # the row of that test in the DTC memory's mode 06 table (found once, not per report)
-for _e in dtc.ENTRY_NAMES:
-    MON_CI.add(f"row_{_e}", "i32", "-", 0, dtc.N_MON - 1, f"mode 06 table row of the test deciding {_e}")
+for _e in _T06:
+    MON_CI.add(f"row_{_e}", "i32", "-", 0, dtc.N_MON - 1, f"mode 06 table row of the test {_e}")
 NMCI = MON_CI.size
 
 # ---- the monitor's float calibration (the detectors' type): the mode 06 values' gains ----
@@ -177,6 +188,16 @@ MF_G_VALVE_LOW = MON_CF.add("g_valve_low", "f", "raw", 0.0, 1e6, "the lower valv
 MF_Q_LDA_VALVE = MON_CF.add("q_lda_valve", "f", "raw", 0.0, 65535.0,
                             "the data-driven detector's latched alarm (2.00) in the valve test's raw unit")
 MF_Q_LDA_PRESS = MON_CF.add("q_lda_pressure", "f", "raw", 0.0, 65535.0, "... in the pressure test's raw unit")
+MF_GE_VALVE = MON_CF.add("ge_valve", "f", "raw", 0.0, 1e6,
+                         "source 'estimator': the estimator's valve CUSUM to the valve test's raw unit, 1 / (h scale)")
+MF_GE_PRESS = MON_CF.add("ge_pressure", "f", "raw", 0.0, 1e6, "... its pressure CUSUM's, 1 / (h scale)")
+MF_GE_PRESS_LOW = MON_CF.add("ge_pressure_low", "f", "raw", 0.0, 1e6, "... its lower pressure CUSUM's")
+MF_GE_VALVE_LOW = MON_CF.add("ge_valve_low", "f", "raw", 0.0, 1e6, "... its lower valve CUSUM's")
+MF_Q_VALVE_EST = MON_CF.add("q_valve_est", "f", "raw", 0.0, 1e6,
+                            "mode 06: the valve bias estimate (%) to the valve_est test's raw unit, 1 / scale")
+MF_Q_VALVE_LOW_EST = MON_CF.add("q_valve_low_est", "f", "raw", 0.0, 1e6, "... to the valve_low_est test's")
+MF_Q_PRESS_EST = MON_CF.add("q_pressure_est", "f", "raw", 0.0, 1e6,
+                            "the MAP bias estimate (kPa) to the pressure_est test's raw unit, 1 / scale")
 NMCF = MON_CF.size
 
 # ---- what the last call did (float64; integers exact) ----
@@ -189,13 +210,14 @@ O_Y2 = OUT.add("y2", "f", "rpm", -8192.0, 8191.75, "speed of the accepted frame 
 O_THETA = OUT.add("theta", "f", "%", 0.0, 65.535, "IAC command of the accepted frame (NaN: none)")
 O_MODEL_BITS = OUT.add("model_bits", "i32", "-", 0, 63, "model-based detector's D_* bits")
 O_LDA_BITS = OUT.add("lda_bits", "i32", "-", 0, 63, "data-driven detector's ST_* bits")
-O_DEC_BITS = OUT.add("dec_bits", "i32", "-", 0, 31, "DEC_*: both detectors' standing decisions")
+O_DEC_BITS = OUT.add("dec_bits", "i32", "-", 0, 255, "DEC_*: the detectors' standing decisions")
 O_VALVE = OUT.add("valve", "i32", "-", 0, 1, "P0507 decision (the DTC source's combination)")
 O_PRESSURE = OUT.add("pressure", "i32", "-", 0, 1, "P0106 decision")
 O_VALVE_LOW = OUT.add("valve_low", "i32", "-", 0, 1, "P0506 decision")
 O_VALVE_SUSP = OUT.add("valve_suspended", "i32", "-", 0, 1,
                        "the model-based valve test is suspended by its enable conditions")
 O_EVENTS = OUT.add("events", "i32", "-", 0, 127, "EV_* bits of the call")
+O_EST_BITS = OUT.add("est_bits", "i32", "-", 0, 63, "fault estimator's D_* bits (0 while it is not enabled)")
 NOUT = OUT.size
 
 
@@ -239,6 +261,7 @@ SI_DTC_D = SI.add("dtc_d", _ND * dtc.D_N, "DTC memory per entry (dtc D_*, N_DTC 
 SI_DTC_G = SI.add("dtc_g", dtc.G_N, "DTC memory, global (dtc G_*)")
 SI_DTC_M = SI.add("dtc_m", _NM * dtc.M_N, "mode 06 results (dtc M_*, N_MON rows)")
 SI_DTC_EV = SI.add("dtc_ev", _ND, "scratch: per-entry events of a cycle end")
+SI_EIST = SI.add("e_ist", FE.NI, "fault estimator, integer part (fault_estimator I_*; used while enabled)")
 NSI = SI.size
 
 SF = Regions("float state (the detectors' type)")
@@ -248,6 +271,7 @@ SF_LEARNED = SF.add("learned", model_fdi.NL, "model-based learned values kept ac
 SF_LDA_LEARNED = SF.add("lda_learned", lda_detector.NL, "data-driven learned reference (lda_detector L_*)")
 SF_LEARNED_NOW = SF.add("learned_now", model_fdi.NL, "scratch: the learned values at a resync")
 SF_LDA_LEARNED_NOW = SF.add("lda_learned_now", lda_detector.NL, "scratch: the learned reference at a resync")
+SF_EST = SF.add("e_st", FE.NF, "fault estimator (fault_estimator F_*; used while enabled)")
 NSF = SF.size
 
 CI = Regions("integer calibration (int64 here; int32 entries)")
@@ -262,6 +286,7 @@ CF_MON = CF.add("mon", NMCF, "the monitor's own (MON_CF: the mode 06 values' gai
 CF_IC = CF.add("ic_cal", IC.NC, "the data-driven detector's input check (input_check.CALIB)")
 CF_MCAL = CF.add("m_cal", model_fdi.NC, "model-based detector (model_fdi K_*)")
 CF_LCAL = CF.add("l_cal", lda_detector.NCAL, "data-driven detector (lda_detector K_*, from the LDA calibration file)")
+CF_ECAL = CF.add("e_cal", FE.NC, "fault estimator (fault_estimator K_*)")
 NCF = CF.size
 
 # absolute offsets of the monitor's own entries
@@ -282,6 +307,9 @@ _C_REP, _C_STALE, _C_MID = CI_MON + MC_REPORT_MS, CI_MON + MC_STALE_MS, CI_MON +
 _C_RISE, _C_WMIN, _C_LIM, _C_ROW = CI_MON + MC_WARMUP_RISE, CI_MON + MC_WARMUP_MIN, CI_MON + MC_LIM0, CI_MON + MC_ROW0
 _F_GV, _F_GP, _F_GPL = CF_MON + MF_G_VALVE, CF_MON + MF_G_PRESS, CF_MON + MF_G_PRESS_LOW
 _F_GVL, _F_QLV, _F_QLP = CF_MON + MF_G_VALVE_LOW, CF_MON + MF_Q_LDA_VALVE, CF_MON + MF_Q_LDA_PRESS
+_F_GEV, _F_GEP, _F_GEPL, _F_GEVL = CF_MON + MF_GE_VALVE, CF_MON + MF_GE_PRESS, CF_MON + MF_GE_PRESS_LOW, CF_MON + MF_GE_VALVE_LOW
+_F_QEV, _F_QEVL, _F_QEP = CF_MON + MF_Q_VALVE_EST, CF_MON + MF_Q_VALVE_LOW_EST, CF_MON + MF_Q_PRESS_EST
+_C_EST = CI_MON + MC_EST
 
 # decode scalings of the frames (DBC factors; the products are IEEE doubles as in frames.py)
 _MAP_F, _SPEED_F, _IAC_F, _COOL_F = F.MAP.factor, F.SPEED.factor, F.IAC.factor, F.COOLANT.factor
@@ -289,6 +317,13 @@ _MAP_F, _SPEED_F, _IAC_F, _COOL_F = F.MAP.factor, F.SPEED.factor, F.IAC.factor, 
 # indices into the tuple of block views (``_views``)
 V_SUP, V_SUPC, V_IC, V_ICC, V_MST, V_MIST, V_MCAL, V_LSF, V_LSI, V_LCAL = range(10)
 V_D, V_G, V_M, V_EV, V_C, V_MON, V_MCF, V_LRN, V_LLRN, V_LRN_NOW, V_LLRN_NOW = range(10, 21)
+V_EST, V_EIST, V_ECAL = range(21, 24)
+
+# the estimator's magnitude tests (indices into dtc.MONITOR_TESTS)
+_TEST_NAMES = tuple(t[0] for t in dtc.MONITOR_TESTS)
+_T_VALVE_EST = _TEST_NAMES.index("valve_est")
+_T_VALVE_LOW_EST = _TEST_NAMES.index("valve_low_est")
+_T_PRESSURE_EST = _TEST_NAMES.index("pressure_est")
 
 
 def _block_views(si, sf, ci, cf):
@@ -305,7 +340,8 @@ def _block_views(si, sf, ci, cf):
             ci[CI_DTC_MON:CI_DTC_MON + _NM * dtc.MC_N].reshape((_NM, dtc.MC_N)), cf[CF_MON:CF_MON + NMCF],
             sf[SF_LEARNED:SF_LEARNED + model_fdi.NL], sf[SF_LDA_LEARNED:SF_LDA_LEARNED + lda_detector.NL],
             sf[SF_LEARNED_NOW:SF_LEARNED_NOW + model_fdi.NL],
-            sf[SF_LDA_LEARNED_NOW:SF_LDA_LEARNED_NOW + lda_detector.NL])  # fmt: skip
+            sf[SF_LDA_LEARNED_NOW:SF_LDA_LEARNED_NOW + lda_detector.NL],
+            sf[SF_EST:SF_EST + FE.NF], si[SI_EIST:SI_EIST + FE.NI], cf[CF_ECAL:CF_ECAL + FE.NC])  # fmt: skip
 
 
 def _jit_copy(fn, name: str, doc: str, **options):
@@ -398,44 +434,75 @@ def _mode06_float(q, lo, hi):
 
 
 @nb.njit(**_INL)
+def _set06_raw(si, ci, V, t, r, above, below, nan):
+    """Test t's (dtc.MONITOR_TESTS order) raw mode 06 candidate to the DTC memory; the clip / refusal counters."""
+    if nan:
+        status = dtc.MON_REFUSED
+    else:
+        status = dtc._set_mon_raw_k(V[V_M], V[V_MON], V[V_D], ci[_C_ROW + t], r, above, below, ci[_C_LIM + 2 * t],
+                                    ci[_C_LIM + 2 * t + 1])  # fmt: skip
+    if status & dtc.MON_SATURATED:
+        si[_M6S] = csem.sat_add(si[_M6S], 1)
+    if status & dtc.MON_REFUSED:
+        si[_M6R] = csem.sat_add(si[_M6R], 1)
+
+
+@nb.njit(**_INL)
+def _set06_float(si, ci, V, t, q):
+    """Test t's float candidate q, already in its raw unit (one product in the detectors' type), rounded."""
+    r, above, below, nan = _mode06_float(q, ci[_C_LIM + 2 * t], ci[_C_LIM + 2 * t + 1])
+    _set06_raw(si, ci, V, t, r, above, below, nan)
+
+
+@nb.njit(**_INL)
 def _mode06(si, ci, V, idx, now):
-    """The mode 06 candidate of entry idx's deciding test, in its raw unit, just before its report: integer
-    arithmetic but for the CUSUM tests' one product and rounding in the detectors' float type."""
-    sup, m_st, l_si, mcf = V[V_SUP], V[V_MST], V[V_LSI], V[V_MCF]
+    """The mode 06 candidates of entry idx's tests, in their raw units, just before its report: the deciding
+    test's (of the entry's DTC source), and with the estimator enabled its magnitude test of the entry. Integer
+    arithmetic but for the float tests' one product and rounding in the detectors' float type."""
+    sup, m_st, l_si, mcf, e_st = V[V_SUP], V[V_MST], V[V_LSI], V[V_MCF], V[V_EST]
     src_v = ci[_C_SRCV]
-    lo = ci[_C_LIM + 2 * idx]
-    hi = ci[_C_LIM + 2 * idx + 1]
     lda_v = l_si[lda_detector.I_ALARM_V] >= 0
     if idx == dtc.VALVE:
-        q = _qratio(src_v, m_st[model_fdi.F_CV + cusum.S_S], mcf[MF_G_VALVE], lda_v, mcf[MF_Q_LDA_VALVE])
-        r, above, below, nan = _mode06_float(q, lo, hi)
+        if src_v == SRC_EST:
+            q = e_st[FE.F_CV + cusum.S_S] * mcf[MF_GE_VALVE]
+        else:
+            q = _qratio(src_v, m_st[model_fdi.F_CV + cusum.S_S], mcf[MF_G_VALVE], lda_v, mcf[MF_Q_LDA_VALVE])
+        _set06_float(si, ci, V, idx, q)
     elif idx == dtc.PRESSURE:  # either side of the pressure test: the larger statistic
         src_p = ci[_C_SRCP]
-        lda_p = l_si[lda_detector.I_ALARM_P] >= 0
-        a = _qratio(src_p, m_st[model_fdi.F_CP + cusum.S_S], mcf[MF_G_PRESS], lda_p, mcf[MF_Q_LDA_PRESS])
-        b = _qratio(src_p, m_st[model_fdi.F_CPL + cusum.S_S], mcf[MF_G_PRESS_LOW], lda_p, mcf[MF_Q_LDA_PRESS])
-        r, above, below, nan = _mode06_float(b if b > a else a, lo, hi)
+        if src_p == SRC_EST:
+            a = e_st[FE.F_CP + cusum.S_S] * mcf[MF_GE_PRESS]
+            b = e_st[FE.F_CPL + cusum.S_S] * mcf[MF_GE_PRESS_LOW]
+        else:
+            lda_p = l_si[lda_detector.I_ALARM_P] >= 0
+            a = _qratio(src_p, m_st[model_fdi.F_CP + cusum.S_S], mcf[MF_G_PRESS], lda_p, mcf[MF_Q_LDA_PRESS])
+            b = _qratio(src_p, m_st[model_fdi.F_CPL + cusum.S_S], mcf[MF_G_PRESS_LOW], lda_p, mcf[MF_Q_LDA_PRESS])
+        _set06_float(si, ci, V, idx, b if b > a else a)
     elif idx == dtc.VALVE_LOW:  # as valve_low decides: the data-driven detector cannot name P0506 alone
         src = SRC_MODEL if src_v == SRC_EITHER else src_v
         g = mcf[MF_G_VALVE_LOW]
-        q = g - g if src == SRC_LDA else _qratio(src, m_st[model_fdi.F_CVL + cusum.S_S], g, lda_v,
-                                                 mcf[MF_Q_LDA_VALVE])  # fmt: skip
-        r, above, below, nan = _mode06_float(q, lo, hi)
+        if src == SRC_LDA:
+            q = g - g
+        elif src == SRC_EST:
+            q = e_st[FE.F_CVL + cusum.S_S] * mcf[MF_GE_VALVE_LOW]
+        else:
+            q = _qratio(src, m_st[model_fdi.F_CVL + cusum.S_S], g, lda_v, mcf[MF_Q_LDA_VALVE])
+        _set06_float(si, ci, V, idx, q)
     else:  # the gap test counts whole ms (its unit is 1 ms per bit: MonitorCore checks it)
         if sup[SV.S_TIMED_OUT] != 0:
             r = csem.elapsed_ms(now, sup[SV.S_LAST_RX_MS])  # the silence so far
         else:
             r = si[_GAP]  # the gap before the frame that passed the test
-        above, below, nan = r > hi, r < lo, False
-    j = ci[_C_ROW + idx]
-    if nan:
-        status = dtc.MON_REFUSED
-    else:
-        status = dtc._set_mon_raw_k(V[V_M], V[V_MON], V[V_D], j, r, above, below, lo, hi)
-    if status & dtc.MON_SATURATED:
-        si[_M6S] = csem.sat_add(si[_M6S], 1)
-    if status & dtc.MON_REFUSED:
-        si[_M6R] = csem.sat_add(si[_M6R], 1)
+        lo = ci[_C_LIM + 2 * idx]
+        hi = ci[_C_LIM + 2 * idx + 1]
+        _set06_raw(si, ci, V, idx, r, r > hi, r < lo, False)
+    if ci[_C_EST] != 0 and idx != dtc.LOST_COMM:  # the estimated magnitude against the entry's side
+        if idx == dtc.VALVE:
+            _set06_float(si, ci, V, _T_VALVE_EST, e_st[FE.F_FV] * mcf[MF_Q_VALVE_EST])
+        elif idx == dtc.VALVE_LOW:
+            _set06_float(si, ci, V, _T_VALVE_LOW_EST, e_st[FE.F_FV] * mcf[MF_Q_VALVE_LOW_EST])
+        else:
+            _set06_float(si, ci, V, _T_PRESSURE_EST, e_st[FE.F_FP] * mcf[MF_Q_PRESS_EST])
 
 
 @nb.njit(**_INL)
@@ -448,10 +515,26 @@ def _ff_coolant(c_raw):
 
 
 @nb.njit(**_INL)
+def _ff_est(x):
+    """A freeze frame's estimate field (0.01 unit per bit, -32767 .. 32767) of an estimate in the detectors' float
+    type: one product and floor(. + 0.5), saturated (the comparisons before the conversion); NaN: FF_NA."""
+    if x != x:
+        return dtc.FF_NA
+    q = x * csem.fconst(100.0, x)
+    ft = type(q)
+    if q >= ft(32767.0):
+        return 32767
+    if q <= ft(-32767.0):
+        return -32767
+    return int(math.floor(q + csem.fconst(0.5, q)))
+
+
+@nb.njit(**_INL)
 def _report(si, ci, V, idx, failed, now):
-    """One test result to the DTC memory (its mode 06 value first, the freeze-frame values from the last received
+    """One test result to the DTC memory (its mode 06 values first, the freeze-frame values from the last received
     raw values: MAP 0.01 kPa as received, speed 0.25 rpm (negative: 0), IAC 0.001 % rounded half up to 0.01 %,
-    coolant 0.1 C to whole C; none received: 0 and -40 C); EV_DTC when the memory changed."""
+    coolant 0.1 C to whole C; none received: 0 and -40 C; the estimates 0.01 % / 0.01 kPa, FF_NA while the
+    estimator does not run); EV_DTC when the memory changed."""
     g = V[V_G]
     gen = g[dtc.G_GEN]
     _mode06(si, ci, V, idx, now)
@@ -461,13 +544,24 @@ def _report(si, ci, V, idx, failed, now):
     else:
         ff_map, ff_rpm, ff_iac = 0, 0, 0
     ff_cool = _ff_coolant(si[_COOLR]) if si[_HSTA] != 0 else -40
-    ev = dtc._report_raw_k(V[V_D], g, V[V_C], idx, failed, now, ff_map, ff_rpm, 0, ff_iac, ff_cool)
+    ff_fv, ff_fp = dtc.FF_NA, dtc.FF_NA
+    if ci[_C_EST] != 0:
+        ff_fv = _ff_est(V[V_EST][FE.F_FV])
+        ff_fp = _ff_est(V[V_EST][FE.F_FP])
+    ev = dtc._report_raw_k(V[V_D], g, V[V_C], idx, failed, now, ff_map, ff_rpm, 0, ff_iac, ff_cool, ff_fv, ff_fp)
     if not ev & dtc.EV_BAD_INDEX:
         dtc._publish_k(V[V_M], V[V_MON], V[V_D], idx)
     return EV_DTC if g[dtc.G_GEN] != gen else 0
 
 
 # ---- detectors ----
+@nb.njit(**_CORE)
+def _reset_estimator(ci, V):
+    """A new operation cycle: the fault estimator starts cold (it keeps no learned values: docs/estimator.md)."""
+    if ci[_C_EST] != 0:
+        FE.reset(V[V_EST], V[V_EIST])
+
+
 @nb.njit(**_CORE)
 def _reset_detectors(ci, V, restore, learned, lda_learned):
     IC.reset(V[V_IC])
@@ -576,18 +670,36 @@ def _sensor(si, ci, out, V, dlc, data, now):
     ft = m_st.dtype.type  # the detectors get the sample in their float type (no double arithmetic in float32)
     mb = model_fdi.step(m_st, V[V_MIST], V[V_MCAL], ft(y1), ft(y2), ft(th), tk)
     lb = lda_detector.step(V[V_LSF], l_si, V[V_LCAL], V[V_IC], V[V_ICC], ft(y1), ft(y2), ft(th), tk)
+    eb = 0
+    if ci[_C_EST] != 0:
+        eb = FE.step(V[V_EST], V[V_EIST], V[V_ECAL], ft(y1), ft(y2), ft(th), tk)
     out[O_MODEL_BITS] = mb
     out[O_LDA_BITS] = lb
+    out[O_EST_BITS] = eb
     if lb & (lda_detector.ST_ALARM_V | lda_detector.ST_ALARM_P):
         si[_ALM] = csem.sat_add(si[_ALM], 1)
         ev |= EV_ALARM
     lda_v = l_si[lda_detector.I_ALARM_V] >= 0
     lda_p = l_si[lda_detector.I_ALARM_P] >= 0
     src_v = ci[_C_SRCV]
-    valve = combine(src_v, (mb & model_fdi.D_VALVE) != 0, lda_v)
-    v_low = valve_low(src_v, (mb & model_fdi.D_VALVE_LOW) != 0, lda_v)
-    press = combine(ci[_C_SRCP], (mb & model_fdi.D_PRESS) != 0, lda_p)
+    src_p = ci[_C_SRCP]
+    if src_v == SRC_EST:
+        valve = (eb & FE.D_VALVE) != 0
+        v_low = (eb & FE.D_VALVE_LOW) != 0
+    else:
+        valve = combine(src_v, (mb & model_fdi.D_VALVE) != 0, lda_v)
+        v_low = valve_low(src_v, (mb & model_fdi.D_VALVE_LOW) != 0, lda_v)
+    if src_p == SRC_EST:
+        press = (eb & FE.D_PRESS) != 0
+    else:
+        press = combine(src_p, (mb & model_fdi.D_PRESS) != 0, lda_p)
     dec = _lda_dec(l_si)
+    if eb & FE.D_VALVE:
+        dec |= DEC_EST_VALVE
+    if eb & FE.D_PRESS:
+        dec |= DEC_EST_PRESSURE
+    if eb & FE.D_VALVE_LOW:
+        dec |= DEC_EST_VALVE_LOW
     if mb & model_fdi.D_VALVE:
         dec |= DEC_MODEL_VALVE
     if mb & model_fdi.D_PRESS:
@@ -598,9 +710,15 @@ def _sensor(si, ci, out, V, dlc, data, now):
     out[O_VALVE] = 1 if valve else 0
     out[O_PRESSURE] = 1 if press else 0
     out[O_VALVE_LOW] = 1 if v_low else 0
-    held = (mb & (model_fdi.D_HOLD | model_fdi.D_REJECTED)) != 0
-    # a suspended model-based valve test is not completed: P0507 / P0506 get no result (neither pass nor fail)
-    suspended = (mb & model_fdi.D_SUSP) != 0 and src_v != SRC_LDA
+    # the tests are held while a detector that is a DTC source holds (the model-based one: as long as either DTC
+    # has another source than the estimator, as before the estimator was wired in)
+    held = ((src_v != SRC_EST or src_p != SRC_EST) and (mb & (model_fdi.D_HOLD | model_fdi.D_REJECTED)) != 0) or (
+        (src_v == SRC_EST or src_p == SRC_EST) and (eb & (FE.D_HOLD | FE.D_REJECTED)) != 0)
+    # a suspended valve test is not completed: P0507 / P0506 get no result (neither pass nor fail)
+    if src_v == SRC_EST:
+        suspended = (eb & FE.D_SUSP) != 0
+    else:
+        suspended = (mb & model_fdi.D_SUSP) != 0 and src_v != SRC_LDA
     out[O_VALVE_SUSP] = 1 if suspended else 0
     # Report a test result when it changes, and otherwise every report_ms: the DTC memory's debouncing works on
     # time, not on the number of reports, and this keeps its cost off most frames.
@@ -670,6 +788,7 @@ def _start_cycle(si, ci, V, cycle_id):
     si[_CMIN] = COOLANT_NONE_MIN
     si[_CMAX] = COOLANT_NONE_MAX
     _reset_detectors(ci, V, True, V[V_LRN], V[V_LLRN])
+    _reset_estimator(ci, V)
     si[_FRZ] = 0
     return EV_CYCLE_START | (EV_DTC if g[dtc.G_GEN] != gen else 0)
 
@@ -771,6 +890,7 @@ def _clear_out(out, kind):
     out[O_VALVE_LOW] = 0
     out[O_VALVE_SUSP] = 0
     out[O_EVENTS] = 0
+    out[O_EST_BITS] = 0
 
 
 @nb.njit(**_INL)
@@ -858,18 +978,25 @@ def _flag(name: str) -> bool:
 
 
 def _mode06_limits() -> tuple[tuple[str, float, float], ...]:
-    """(test name, min, max) of the test deciding each DTC entry, in entry order."""
+    """(test name, min, max) of each mode 06 test, dtc.MONITOR_TESTS order: the deciding tests fail above 1.00
+    (the frame gap above the frame timeout); the estimator's magnitudes outside half their CUSUM's alternative
+    (the CUSUM's midpoint: the size the test tells from zero), the valve's on the side of its DTC."""
     gap_limit = float(CAL.value("frames", "sensor_lost_ms"))
-    names = {dtc.VALVE: "valve_cusum", dtc.PRESSURE: "pressure_cusum", dtc.LOST_COMM: "frames_gap",
-             dtc.VALVE_LOW: "valve_low_cusum"}  # fmt: skip
-    return tuple((names[i], 0.0, gap_limit if i == dtc.LOST_COMM else 1.0) for i in range(dtc.N_DTC))
+    fv_max = float(CAL.value("estimator", "fv_max"))
+    fp_max = float(CAL.value("estimator", "fp_max"))
+    v_mid = 0.5 * float(CAL.value("estimator", "v_alt"))
+    p_mid = 0.5 * float(CAL.value("estimator", "p_alt"))
+    lim = {"valve_cusum": (0.0, 1.0), "pressure_cusum": (0.0, 1.0), "frames_gap": (0.0, gap_limit),
+           "valve_low_cusum": (0.0, 1.0), "valve_est": (-fv_max, v_mid), "valve_low_est": (-v_mid, fv_max),
+           "pressure_est": (-p_mid, p_mid)}  # fmt: skip
+    return tuple((name, *lim[name]) for name, _, _ in dtc.MONITOR_TESTS)
 
 
 class FrameOut:
     """A copy of what one sensor frame did (convenience for tests and tools; the host reads ``core.out``)."""
 
     __slots__ = ("verdict", "tick", "y1", "y2", "theta", "model_bits", "lda_bits", "dec_bits", "valve", "pressure",
-                 "valve_low", "valve_suspended", "events")  # fmt: skip
+                 "valve_low", "valve_suspended", "events", "est_bits")  # fmt: skip
 
     def __init__(self, out: np.ndarray):
         v = int(out[O_VERDICT])
@@ -881,6 +1008,7 @@ class FrameOut:
         self.valve, self.pressure = bool(out[O_VALVE]), bool(out[O_PRESSURE])
         self.valve_low, self.valve_suspended = bool(out[O_VALVE_LOW]), bool(out[O_VALVE_SUSP])
         self.events = int(out[O_EVENTS])
+        self.est_bits = int(out[O_EST_BITS])
 
 
 def _out_prop(off: int, kind):
@@ -908,6 +1036,7 @@ class OutView:
     valve_low = _out_prop(O_VALVE_LOW, bool)
     valve_suspended = _out_prop(O_VALVE_SUSP, bool)
     events = _out_prop(O_EVENTS, int)
+    est_bits = _out_prop(O_EST_BITS, int)
 
 
 def _int_prop(off: int, doc: str, as_bool: bool = False, arr: str = "si"):
@@ -960,11 +1089,15 @@ class MonitorCore:
         self.ic_cal = CF.view(self.cf, "ic_cal")
         self.m_cal = CF.view(self.cf, "m_cal")
         self.l_cal = CF.view(self.cf, "l_cal")
+        self.e_st = SF.view(self.sf, "e_st")
+        self.e_ist = SI.view(self.si, "e_ist")
+        self.e_cal = CF.view(self.cf, "e_cal")
         # calibration
         self.sup_cal[:] = SV.make_cal()
         self.ic_cal[:] = IC.make_cal(dtype)
         self.m_cal[:] = model_fdi.make_cal(dtype)
         self.l_cal[:] = lda_cal.astype(dtype)
+        self.e_cal[:] = FE.make_cal(dtype)
         self.dtc_cal = dtc_state.cal if dtc_state is not None else dtc.make_cal()
         CI.view(self.ci, "dtc_c")[:] = self.dtc_cal.c.reshape(-1)
         CI.view(self.ci, "dtc_mon")[:] = self.dtc_cal.mon.reshape(-1)
@@ -972,6 +1105,10 @@ class MonitorCore:
         ci[_C_SID], ci[_C_TID] = F.SENSOR_ID, F.STATUS_ID
         ci[_C_SRCV] = _source("dtc_source_valve")
         ci[_C_SRCP] = _source("dtc_source_pressure")
+        ci[_C_EST] = int(_flag("estimator_enabled"))
+        for name in ("dtc_source_valve", "dtc_source_pressure"):
+            if _source(name) == SRC_EST and ci[_C_EST] == 0:
+                raise ConfigError(f"monitor.{name}", "'estimator' needs monitor.estimator_enabled = 1")
         ci[_C_KEEP] = int(_flag("keep_learned"))
         ci[_C_REP] = int(CAL.value("monitor", "report_every_ms"))
         ci[_C_STALE] = int(CAL.value("frames", "sensor_lost_ms"))
@@ -1002,6 +1139,13 @@ class MonitorCore:
             cf[f] = 1.0 / (float(m_cal[k_cusum + cusum.C_H]) * scales[entry])
         cf[_F_QLV] = csem.round_half_up(2.0 / scales[dtc.VALVE])  # the latched data-driven alarm, 2.00
         cf[_F_QLP] = csem.round_half_up(2.0 / scales[dtc.PRESSURE])
+        # the estimator's: its CUSUMs as above (source 'estimator'), its magnitudes 1 / scale of their tests
+        e_cal = self.e_cal
+        for f, k_cusum, entry in ((_F_GEV, FE.K_CV, dtc.VALVE), (_F_GEP, FE.K_CP, dtc.PRESSURE),
+                                  (_F_GEPL, FE.K_CPL, dtc.PRESSURE), (_F_GEVL, FE.K_CVL, dtc.VALVE_LOW)):
+            cf[f] = 1.0 / (float(e_cal[k_cusum + cusum.C_H]) * scales[entry])
+        for f, t in ((_F_QEV, _T_VALVE_EST), (_F_QEVL, _T_VALVE_LOW_EST), (_F_QEP, _T_PRESSURE_EST)):
+            cf[f] = 1.0 / scales[t]
         # state
         self._dtc = dtc.DtcState(self.dtc_cal)
         self._dtc.d = SI.view(self.si, "dtc_d").reshape(dtc.N_DTC, dtc.D_N)
@@ -1017,6 +1161,7 @@ class MonitorCore:
         IC.reset(self.ic)
         model_fdi.reset(self.m_st, self.m_ist)
         lda_detector.init(self.l_sf, self.l_si, self.l_cal)
+        FE.reset(self.e_st, self.e_ist)
         self.out[:] = 0
         self.out[O_VERDICT] = V_NONE
         refresh_live(self.si, self.sf, self.ci, self.cf, self.lf, self.li)
@@ -1076,6 +1221,7 @@ class MonitorCore:
     # ---- decisions (the jitted functions, for tests) ----
     src_valve = _int_prop(_C_SRCV, "SRC_* of P0507 / P0506", arr="ci")
     src_pressure = _int_prop(_C_SRCP, "SRC_* of P0106", arr="ci")
+    estimator_enabled = _int_prop(_C_EST, "the fault estimator runs", True, arr="ci")
     keep_learned = _int_prop(_C_KEEP, "learned values carry over cycles", True, arr="ci")
     report_ms = _int_prop(_C_REP, "report interval, ms", arr="ci")
     stale_ms = _int_prop(_C_STALE, "live values' age limit, ms", arr="ci")

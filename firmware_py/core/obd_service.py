@@ -53,6 +53,7 @@ DID_DTC_RECORDS = 0xFD01
 DID_FREEZE_FRAMES = 0xFD02
 DID_SUPERVISION = 0xFD03  # frame supervision counters by reason, SUPERVISION_FIELDS order, u32 each
 DID_ENABLE = 0xFD04  # IAC valve monitor enable statistics of this operation cycle: frames tested, suspended (u32)
+DID_FF_ESTIMATES = 0xFD05  # the fault estimator's estimates of each stored freeze frame (frame order, as FD02)
 ENABLE_FIELDS = ("valve_frames_tested", "valve_frames_suspended")
 SUPERVISION_FIELDS = lv.SUPERVISION_NAMES
 
@@ -539,6 +540,22 @@ def did_record_put(did, uds, d, g, m, c, mon, lf, li, cb, ci, out, pos, cap):
             out[pos + 1] = (d[i, dtc.D_FF_COOLANT] + 40) & 0xFF
             pos = put16(out, pos + 2, d[i, dtc.D_FF_IAC])
             pos = put32(out, pos, d[i, dtc.D_FF_TICK])
+            i = ff_next(d, d[i, dtc.D_FF_SEQ], i)
+        return pos
+    if did == DID_FF_ESTIMATES:  # n, then per frame: u16 DTC, s16 valve bias 0.01 %, s16 MAP bias 0.01 kPa
+        rows = 0
+        for i in range(d.shape[0]):
+            if d[i, dtc.D_FF_SEQ] != 0:
+                rows += 1
+        if pos + 1 + 6 * rows > cap:
+            return NO_ROOM
+        out[pos] = rows
+        pos += 1
+        i = ff_next(d, 0, -1)
+        while i >= 0:
+            pos = put16(out, pos, c[i, dtc.C_CODE])
+            pos = put16(out, pos, d[i, dtc.D_FF_FV] & 0xFFFF)
+            pos = put16(out, pos, d[i, dtc.D_FF_FP] & 0xFFFF)
             i = ff_next(d, d[i, dtc.D_FF_SEQ], i)
         return pos
     return NOT_SUPPORTED

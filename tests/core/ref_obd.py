@@ -26,6 +26,7 @@ DID_DTC_RECORDS = 0xFD01
 DID_FREEZE_FRAMES = 0xFD02
 DID_SUPERVISION = 0xFD03
 DID_ENABLE = 0xFD04
+DID_FF_ESTIMATES = 0xFD05
 SUPERVISION_FIELDS = obd_service.SUPERVISION_FIELDS
 ENABLE_FIELDS = ("valve_frames_tested", "valve_frames_suspended")
 PIDS_01 = (0x00, 0x01, 0x05, 0x0B, 0x0C, 0x0D, 0x1C, 0x20, 0x30, 0x40, 0x41, 0x4C)
@@ -270,6 +271,13 @@ def _did_record(did: int, st, live) -> bytes | None:
                 d[dtc.D_FF_IAC],
                 d[dtc.D_FF_TICK] & 0xFFFFFFFF,
             )
+        return bytes(out)
+    if did == DID_FF_ESTIMATES:
+        rows = [i for i in range(dtc.N_DTC) if st.d[i, dtc.D_FF_SEQ] != 0]
+        rows.sort(key=lambda i: int(st.d[i, dtc.D_FF_SEQ]))
+        out = bytearray((len(rows),))
+        for i in rows:
+            out += struct.pack(">Hhh", st.code(i), int(st.d[i, dtc.D_FF_FV]), int(st.d[i, dtc.D_FF_FP]))
         return bytes(out)
     return None
 

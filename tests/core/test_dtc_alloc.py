@@ -15,7 +15,7 @@ def _drive(d, g, c, m, mc, scale, events, n):
         if k % 500 == 0:
             dtc._cycle_start_k(d, g)
         dtc._set_mon_k(m, mc, scale, d, 0xE1, 0x80, float(k % 300) / 100.0, 0.0, 2.0)
-        dtc._report_k(d, g, c, k % 3, (k // 7) % 3 == 0, k, 22.0, 800.0, 0.0, 4.9, 80.0)
+        dtc._report_k(d, g, c, k % 3, (k // 7) % 3 == 0, k, 22.0, 800.0, 0.0, 4.9, 80.0, 0.1, 1.8)
         dtc._publish_k(m, mc, d, k % 3)
         if k % 500 == 499:
             dtc._cycle_end_k(d, g, c, True, events)

@@ -245,8 +245,8 @@ def test_jitted_kernels_match_the_python_reference(ops):
     for kind, idx, flag, dt in ops:
         tick += dt
         if kind <= 1:
-            ra = dtc._report_k(a.d, a.g, cal.c, idx, flag, tick, 22.0, 800.0, 0.0, 4.9, 80.0)
-            rb = dtc._report_k.py_func(b.d, b.g, cal.c, idx, flag, tick, 22.0, 800.0, 0.0, 4.9, 80.0)
+            ra = dtc._report_k(a.d, a.g, cal.c, idx, flag, tick, 22.0, 800.0, 0.0, 4.9, 80.0, 0.1, 1.8)
+            rb = dtc._report_k.py_func(b.d, b.g, cal.c, idx, flag, tick, 22.0, 800.0, 0.0, 4.9, 80.0, 0.1, 1.8)
             assert ra == rb
         elif kind == 2:
             ea, eb = np.zeros(dtc.N_DTC, np.int64), np.zeros(dtc.N_DTC, np.int64)

@@ -16,13 +16,17 @@ TRUTH = {"model": lambda m, l: m, "lda": lambda m, l: l, "either": lambda m, l: 
 LOW = {"model": lambda m, l: m, "lda": lambda m, l: False, "either": lambda m, l: m, "both": lambda m, l: m and l}
 
 
-def _core(monkeypatch, name, value):
+PAPER_SOURCES = [s for s in monitor.SOURCES if s != "estimator"]
+
+
+def _core(monkeypatch, name, value, **more):
     sec = CAL.TABLE["monitor"]
-    monkeypatch.setitem(sec, name, dataclasses.replace(sec[name], value=value))
+    for k, v in {name: value, **more}.items():
+        monkeypatch.setitem(sec, k, dataclasses.replace(sec[k], value=v))
     return monitor.MonitorCore(lda_cal.load_array())
 
 
-@pytest.mark.parametrize("src", monitor.SOURCES)
+@pytest.mark.parametrize("src", PAPER_SOURCES)
 def test_each_source_maps_the_two_detectors_decisions(monkeypatch, src):
     core = _core(monkeypatch, "dtc_source_valve", src)
     assert core.src_valve == monitor.SOURCES.index(src) and isinstance(core.src_valve, int)
@@ -36,10 +40,26 @@ def test_unknown_source_is_a_config_error(monkeypatch):
         _core(monkeypatch, "dtc_source_pressure", "lda_or_model")
 
 
+def test_estimator_source_needs_the_estimator_enabled(monkeypatch):
+    with pytest.raises(ConfigError, match="dtc_source_pressure.*estimator_enabled"):
+        _core(monkeypatch, "dtc_source_pressure", "estimator")
+    core = _core(monkeypatch, "dtc_source_pressure", "estimator", estimator_enabled=1)
+    assert core.src_pressure == monitor.SRC_EST and core.estimator_enabled and core.src_valve == monitor.SRC_MODEL
+
+
+def test_estimator_is_off_by_default_and_its_state_untouched():
+    core = monitor.MonitorCore(lda_cal.load_array())
+    assert not core.estimator_enabled
+    before = core.e_st.copy(), core.e_ist.copy()
+    for k in range(20):
+        core.on_sensor(5 * k, bytes(8))  # bad CRC frames and all: nothing reaches the estimator
+    assert (core.e_st == before[0]).all() and (core.e_ist == before[1]).all() and core.out[monitor.O_EST_BITS] == 0
+
+
 RATIO = {"model": lambda m, l: m, "lda": lambda m, l: l, "either": max, "both": min}
 
 
-@pytest.mark.parametrize("src", monitor.SOURCES)
+@pytest.mark.parametrize("src", PAPER_SOURCES)
 def test_mode06_ratio_follows_the_source(monkeypatch, src):
     """The mode 06 value of the valve test combines the two detectors' parts as the enum says."""
     core = _core(monkeypatch, "dtc_source_valve", src)

@@ -25,7 +25,7 @@ def _drive(reqs, lens, d, g, m, c, mon, lf, li, ci, cb, out, events, n):
     for k in range(n):
         if k % 97 == 0:
             dtc._cycle_start_k(d, g)
-        dtc._report_k(d, g, c, k % 4, (k // 5) % 3 == 0, 10 * k, 22.0, 800.0, 0.0, 4.9, 80.0)
+        dtc._report_k(d, g, c, k % 4, (k // 5) % 3 == 0, 10 * k, 22.0, 800.0, 0.0, 4.9, 80.0, 0.1, 1.8)
         if k % 97 == 96:
             dtc._cycle_end_k(d, g, c, True, events)
         j = k % reqs.shape[0]

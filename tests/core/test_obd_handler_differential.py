@@ -58,6 +58,7 @@ def any_memory(draw):
         d[dtc.D_FF_SPEED] = draw(BYTE)
         d[dtc.D_FF_COOLANT] = draw(hst.integers(-40, 215))
         d[dtc.D_FF_TICK] = draw(hst.integers(0, 0xFFFFFFFF))
+        d[dtc.D_FF_FV], d[dtc.D_FF_FP] = draw(hst.integers(-32768, 32767)), draw(hst.integers(-32768, 32767))
     st.g[dtc.G_WARMUPS_CLR] = draw(BYTE)
     for j in range(dtc.N_MON):
         st.m[j, dtc.M_VALUE], st.m[j, dtc.M_MIN], st.m[j, dtc.M_MAX] = draw(U16), draw(U16), draw(U16)

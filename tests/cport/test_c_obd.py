@@ -38,6 +38,7 @@ def edge_memory(draw):
         d[dtc.D_FF_SPEED] = edge(0, 255)
         d[dtc.D_FF_COOLANT] = edge(-40, 0, 215)
         d[dtc.D_FF_TICK] = edge(0, 0xFFFFFFFF)
+        d[dtc.D_FF_FV], d[dtc.D_FF_FP] = edge(dtc.FF_NA, -1, 0, 32767), edge(dtc.FF_NA, -1, 0, 32767)
     st.g[dtc.G_WARMUPS_CLR] = edge(0, 255)
     st.g[dtc.G_CLEARS] = edge(0, 0xFFFFFFFF)
     st.g[dtc.G_GEN] = edge(0, 0xFFFFFFFF)
