@@ -2,7 +2,7 @@
 # and the host vector runner; `make target` cross-compiles the Cortex-M4F vector runner (build/m4/vecrun.elf).
 # Build output goes to build/ (git-ignored); nothing prebuilt is committed.
 
-CORE_SRC := frames.c supervision.c input_check.c cusum.c dtc.c manifold.c uio.c smo.c model_fdi.c lda_detector.c learned_image.c obd_service.c uds_service.c monitor.c cal_default.c
+CORE_SRC := frames.c supervision.c input_check.c cusum.c dtc.c manifold.c uio.c smo.c model_fdi.c fault_estimator.c lda_detector.c learned_image.c obd_service.c uds_service.c monitor.c cal_default.c
 # the scaled (double) conveniences of the frame codec and the DTC memory: host tools, tests and the block-level
 # target vectors; the monitor works on raw values, so they are not part of the target's core
 SCALED_SRC := frames_scaled.c dtc_scaled.c

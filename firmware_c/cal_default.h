@@ -14,6 +14,7 @@ extern const idm_sup_cal_t idm_sup_cal_default;
 extern const idm_ic_cal_t idm_ic_cal_default;
 extern const idm_dtc_cal_t idm_dtc_cal_default;
 extern const idm_mfdi_cal_t idm_mfdi_cal_default;
+extern const idm_fe_cal_t idm_fe_cal_default;
 extern const idm_lda_cal_t idm_lda_cal_default;
 extern const uint32_t idm_learned_fingerprint_default;
 extern const idm_obd_cal_t idm_obd_cal_default;

@@ -6,9 +6,9 @@
 #include "csem.h"
 
 #define STATUS_AFTER_CLEAR ((int32_t)0x50) /* IDM_TNCSLC | IDM_TNCTOC */
-#define LAYOUT_VERSION 3u
+#define LAYOUT_VERSION 4u
 #define HEAD_SIZE 28u
-#define ENTRY_SIZE 24u
+#define ENTRY_SIZE 28u
 #define MON_SIZE 10u
 
 static const uint8_t magic[4] = {0x49u, 0x44u, 0x54u, 0x43u}; /* "IDTC" */
@@ -18,6 +18,16 @@ static int32_t low16(int32_t x)
 {
     uint32_t u = (uint32_t)x & 0xFFFFu;
     return (int32_t)u;
+}
+
+/* a 16-bit two's complement field -> its value (the image's signed freeze-frame estimates) */
+static int32_t s16(uint32_t r)
+{
+    int32_t v = (int32_t)r;
+    if (r >= 32768u) {
+        v = (int32_t)r - 65536;
+    }
+    return v;
 }
 
 static int32_t b2i(bool b)
@@ -50,6 +60,8 @@ static void snapshot(idm_dtc_entry_t *e, uint32_t tick, const idm_dtc_ff_t *ff)
     e->ff_iac = ff->iac;
     e->ff_coolant = ff->coolant;
     e->ff_tick = tick;
+    e->ff_fv = ff->fv;
+    e->ff_fp = ff->fp;
 }
 
 static void erase_ff(idm_dtc_entry_t *e)
@@ -61,6 +73,8 @@ static void erase_ff(idm_dtc_entry_t *e)
     e->ff_coolant = 0;
     e->ff_iac = 0;
     e->ff_tick = 0u;
+    e->ff_fv = 0;
+    e->ff_fp = 0;
 }
 
 void idm_dtc_init(idm_dtc_state_t *st)
@@ -423,6 +437,8 @@ void idm_dtc_to_image(const idm_dtc_state_t *st, const idm_dtc_cal_t *cal, uint8
         put8(out, &off, (uint32_t)coolant);
         put16(out, &off, (uint32_t)e->ff_iac);
         put32(out, &off, e->ff_tick);
+        put16(out, &off, (uint32_t)e->ff_fv & 0xFFFFu);
+        put16(out, &off, (uint32_t)e->ff_fp & 0xFFFFu);
     }
     for (i = 0; i < IDM_N_MON; i++) {
         const idm_dtc_mon_cal_t *mc = &cal->mon[i];
@@ -505,6 +521,8 @@ int32_t idm_dtc_from_image(idm_dtc_state_t *st, const uint8_t *data, uint32_t le
             e->ff_coolant = (int32_t)get8(data, off + 17u) - 40;
             e->ff_iac = (int32_t)get16(data, off + 18u);
             e->ff_tick = get32(data, off + 20u);
+            e->ff_fv = s16(get16(data, off + 24u));
+            e->ff_fp = s16(get16(data, off + 26u));
             e->deb = 0;
             e->deb_t0 = 0u;
             off += ENTRY_SIZE;

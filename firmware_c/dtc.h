@@ -15,8 +15,10 @@
 #include <stdint.h>
 
 #define IDM_N_DTC 4
-#define IDM_N_MON 4
-#define IDM_DTC_IMAGE_SIZE 168u
+#define IDM_N_MON 7
+#define IDM_N_DECIDING 4 /* the first IDM_N_DECIDING tests decide the entries, in entry order */
+#define IDM_DTC_IMAGE_SIZE 214u
+#define IDM_FF_NA ((int32_t)-32768) /* a freeze-frame estimate not available (the estimator not running) */
 
 #define IDM_DTC_VALVE ((int32_t)0)
 #define IDM_DTC_PRESSURE ((int32_t)1)
@@ -78,6 +80,8 @@ typedef struct {        /* per-DTC state (D_* order) */
     int32_t ff_coolant; /* degC */
     int32_t ff_iac;     /* 0.01 % */
     uint32_t ff_tick;   /* [ms] time of the snapshot */
+    int32_t ff_fv;      /* fault estimator's valve bias, 0.01 % (signed; IDM_FF_NA = not available) */
+    int32_t ff_fp;      /* fault estimator's MAP bias, 0.01 kPa (signed; IDM_FF_NA = not available) */
 } idm_dtc_entry_t;
 
 typedef struct {          /* global state (G_* order) */
@@ -138,6 +142,8 @@ typedef struct { /* the freeze-frame values of a report, in their fields' units 
     int32_t speed;   /* km/h, 0 .. 255 */
     int32_t iac;     /* 0.01 %, 0 .. 65535 */
     int32_t coolant; /* degC, -40 .. 215 */
+    int32_t fv;      /* the estimator's valve bias, 0.01 %, -32767 .. 32767 (IDM_FF_NA: not available) */
+    int32_t fp;      /* the estimator's MAP bias, 0.01 kPa, -32767 .. 32767 (IDM_FF_NA: not available) */
 } idm_dtc_ff_t;
 
 void idm_dtc_init(idm_dtc_state_t *st);
@@ -146,7 +152,8 @@ void idm_dtc_init(idm_dtc_state_t *st);
 uint32_t idm_dtc_report_raw(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t idx, bool failed, uint32_t tick,
                             const idm_dtc_ff_t *ff);
 uint32_t idm_dtc_report(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t idx, bool failed, uint32_t tick,
-                        double map_kpa, double rpm, double speed_kph, double iac_pct, double coolant_c);
+                        double map_kpa, double rpm, double speed_kph, double iac_pct, double coolant_c, double fv_pct,
+                        double fp_kpa);
 void idm_dtc_cycle_start(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, uint32_t cycle_id,
                          uint32_t events[IDM_N_DTC]);
 void idm_dtc_cycle_end(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, bool warm_up, uint32_t events[IDM_N_DTC]);

@@ -42,7 +42,8 @@ static int32_t ds_quant(double x, int32_t lo, int32_t hi, int32_t nan_value)
 }
 
 uint32_t idm_dtc_report(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t idx, bool failed, uint32_t tick,
-                        double map_kpa, double rpm, double speed_kph, double iac_pct, double coolant_c)
+                        double map_kpa, double rpm, double speed_kph, double iac_pct, double coolant_c, double fv_pct,
+                        double fp_kpa)
 {
     idm_dtc_ff_t ff;
     ff.map = ds_quant(map_kpa * 100.0, 0, 65535, 0);
@@ -50,6 +51,8 @@ uint32_t idm_dtc_report(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t i
     ff.speed = ds_quant(speed_kph, 0, 255, 0);
     ff.iac = ds_quant(iac_pct * 100.0, 0, 65535, 0);
     ff.coolant = ds_quant(coolant_c, -40, 215, -40);
+    ff.fv = ds_quant(fv_pct * 100.0, -32767, 32767, IDM_FF_NA);
+    ff.fp = ds_quant(fp_kpa * 100.0, -32767, 32767, IDM_FF_NA);
     return idm_dtc_report_raw(st, cal, idx, failed, tick, &ff);
 }
 

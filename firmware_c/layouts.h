@@ -6,6 +6,10 @@
 
 /* the data-driven detector's bound on a restored reference (lda.z_max; not in its calibration array) */
 #define IDM_LDA_Z_MAX 0x1.f400000000000p+8f
+/* the fault estimator's step GLR window (estimator.glr_pre, glr_post) */
+#define IDM_FE_N_PRE 20
+#define IDM_FE_N_POST 20
+#define IDM_FE_N_WIN 40
 
 typedef struct { /* supervision state: 17 entries, 68 bytes */
     int32_t last_counter; /* [-] -1 .. 15: rolling counter of the last frame (-1 = none yet) */
@@ -303,6 +307,108 @@ typedef struct { /* data-driven detector integer state: 18 entries, 72 bytes */
     int32_t halfn; /* [sample] 0 .. 64: samples per half-frame (integer copy of half, set by init) */
     int32_t hold; /* [frame] 0 .. 1000: frames still to skip after a transient */
 } idm_lda_istate_t;
+
+typedef struct { /* fault estimator state: 104 entries, 416 bytes */
+    float in_y1; /* [-] -inf .. inf: the last frame's input as received, in the float type (rejected ones too: NaN possible) */
+    float in_y2; /* [-] -inf .. inf: the last frame's input as received, in the float type (rejected ones too: NaN possible) */
+    float in_th; /* [-] -inf .. inf: the last frame's input as received, in the float type (rejected ones too: NaN possible) */
+    float pm_hat; /* [kPa] -40 .. 105: manifold pressure estimate (deviation) for this tick; clamped (accepted MAP - bias range) */
+    float fv_hat; /* [%] -15 .. 15: valve bias estimate; clamped to +/-fv_max */
+    float fp_hat; /* [kPa] -100 .. 100: MAP bias estimate; clamped to +/-fp_max */
+    float gdev; /* [-] -0.5 .. 0.5: flow factor - 1 of the manifold model; clamped */
+    float e; /* [kPa] -1000 .. 1000: innovation y1 - fp_hat - pm_hat of this frame; clamped to +/-50 */
+    float e_raw; /* [kPa] -1000 .. 1000: y1 - pm_hat (before the MAP bias) of the last frame */
+    float rj1; /* [kPa] -1000 .. 1000: one-frame step of e_raw, last frame */
+    float rj2; /* [kPa] -1000 .. 1000: ... the frame before */
+    float rj3; /* [kPa] -1000 .. 1000: ... and the one before that */
+    float a_p; /* [kPa] -1000 .. 1000: step GLR: this frame's MAP step estimate */
+    float pc_prev; /* [kPa] -150 .. 150: last frame's corrected pressure (y1 - fp_hat, deviation) */
+    float n_prev; /* [rpm] -2000 .. 2000: last frame's speed deviation */
+    float t_raw; /* [Nm] -300 .. 300: torque estimate over the last frame; clamped */
+    float t_e; /* [Nm] -300 .. 300: enable: torque estimate low-passed (tau_te) */
+    float t_slow; /* [Nm] -300 .. 300: enable: its slow mean (tau_ts) */
+    float s_num; /* [kPa/s] -1000000 .. 1000000: key-on flow balance: sum of the port-flow term */
+    float s_den; /* [kPa/s] -1000000 .. 1000000: key-on flow balance: sum of the valve-flow term */
+    float cv; /* [-] 0 .. 1000000000: CUSUM statistic cv; clamped to [0, smax] */
+    float cvl; /* [-] 0 .. 1000000000: CUSUM statistic cvl; clamped to [0, smax] */
+    float cp; /* [-] 0 .. 1000000000: CUSUM statistic cp; clamped to [0, smax] */
+    float cpl; /* [-] 0 .. 1000000000: CUSUM statistic cpl; clamped to [0, smax] */
+    float buf[80]; /* the entries buf_0 .. buf_79: step GLR: innovation ring buffer, mirrored (clamped to +/-50) */
+} idm_fe_state_t;
+
+typedef struct { /* fault estimator integer state: 23 entries, 92 bytes */
+    idm_ic_state_t ic; /* the entries ic_* */
+    int32_t started; /* [-] 0 .. 1: 1 once the first accepted frame started the observer */
+    int32_t warm; /* [frame] 0 .. 10000: warm-up frames left (tests held) */
+    int32_t gcal; /* [frame] 0 .. 10000: key-on flow-balance frames left */
+    int32_t hold; /* [frame] 0 .. 10000: frames the tests stay held after a gap */
+    int32_t ghold; /* [frame] 0 .. 10000: frames the step GLR stays held (window refilling) */
+    int32_t idx; /* [-] 0 .. 39: ring buffer: position of the oldest frame */
+    int32_t susp; /* [frame] 0 .. 100000: frames the valve test stays suspended */
+    int32_t first_v; /* [tick] -1 .. 2147483647: tick of the first D_VALVE (-1 = none) */
+    int32_t first_vl; /* [tick] -1 .. 2147483647: tick of the first D_VALVE_LOW (-1 = none) */
+    int32_t first_p; /* [tick] -1 .. 2147483647: tick of the first D_PRESS (-1 = none) */
+    int32_t n_jump; /* [-] 0 .. 2147483647: MAP steps taken by the jump test; saturating */
+    int32_t n_glr; /* [-] 0 .. 2147483647: MAP steps taken by the step GLR; saturating */
+    int32_t n_restart; /* [-] 0 .. 2147483647: observer restarts after a long gap; saturating */
+    int32_t n_susp; /* [frame] 0 .. 2147483647: frames the valve test was suspended; saturating */
+    int32_t n_tested; /* [frame] 0 .. 2147483647: frames the valve test ran; saturating */
+} idm_fe_istate_t;
+
+typedef struct { /* fault estimator calibration: 142 entries, 568 bytes */
+    idm_ic_cal_t ic; /* the entries ic_* */
+    idm_manifold_cal_t mf; /* the entries mf_* */
+    float p0; /* [kPa] 0 .. 100: nominal manifold pressure */
+    float n0; /* [rpm] 0 .. 2000: set-point speed */
+    float th0; /* [%] 0 .. 15: nominal IAC opening */
+    float ts; /* [s] 0.001 .. 0.1: frame period */
+    float l1; /* [1/s] 0 .. 100: observer output injection on the innovation */
+    float l2ts; /* [%/kPa] 0 .. 1: valve-bias gain per frame, l2 Ts */
+    float a21; /* [rpm/(s*kPa)] 0 .. 10000: torque estimate: pressure -> speed rate */
+    float a22; /* [1/s] -10 .. 0: torque estimate: speed pole */
+    float inv_e; /* [Nm*s/rpm] -1 .. 0: torque estimate: 1 / e */
+    float inv_ts; /* [1/s] 10 .. 1000: 1 / Ts */
+    float jump_gate; /* [kPa] 0 .. 10: jump test: one-frame step */
+    float jump_quiet; /* [-] 0 .. 1: jump test: the steps before and after, share of it */
+    float glr_thr2; /* [kPa^2] 0 .. 100: step GLR: (glr_z * sd of the step estimate)^2 */
+    float glr_fit; /* [kPa^2] 0 .. 100: step GLR: largest residual sum of squares of the fit */
+    float inv_l; /* [-] 0 .. 1: 1 / window length */
+    float inv_l2; /* [-] 0 .. 1: 1 / (window length - 2) */
+    float inv_tp012; /* [-] 0 .. 1: 1 / (tp_0 + tp_1 + tp_2): jump size from three innovations */
+    float inv_q_tp; /* [-] 0 .. 1000: 1 / energy of the step template about the window mean */
+    float m_stp; /* [-] 0 .. 1: mean of the step template over the whole window */
+    float inv_pre; /* [-] 0 .. 1: 1 / glr_pre */
+    float inv_post; /* [-] 0 .. 1: 1 / glr_post */
+    float inv_tpm; /* [-] 0 .. 2: 1 / mean of the step template over glr_post frames */
+    float glr_dmean; /* [-] 0 .. 10: step GLR: largest share of disagreement of the means */
+    float c_post; /* [frames] 0 .. 1000: (glr_post - 1) / 2: centre of the window after the onset */
+    float slope_w; /* [1/frame] 0 .. 1: (glr_post - 1) / sum (i - c_post)^2: least-squares change over the window after the onset */
+    float tpl_drop; /* [-] -1 .. 1: tp_last - tp_0: the step template's own change over it */
+    float glr_slope; /* [-] 0 .. 10: step GLR: largest change after the onset, share of the step */
+    float rfv2; /* [%/kPa] -1 .. 1: valve estimate after 2 frames of a unit MAP step */
+    float rpm2; /* [-] -1 .. 2: pressure estimate after 2 frames of a unit MAP step */
+    float rfvw; /* [%/kPa] -1 .. 1: valve estimate after glr_post - 1 frames of a unit MAP step */
+    float rpmw; /* [-] -1 .. 2: pressure estimate after glr_post - 1 frames of a unit MAP step */
+    float alpha_g; /* [-] 0 .. 1: per-frame share of fv_hat moved into the flow factor */
+    float kgv; /* [1/%] 0 .. 10: flow factor per % of valve opening at the nominal point */
+    float alpha_te; /* [-] 0 .. 1: enable: torque low-pass factor */
+    float alpha_ts; /* [-] 0 .. 1: enable: torque slow-mean factor */
+    float en_torque; /* [Nm] 0 .. 100: enable: torque off its slow mean */
+    float en_speed; /* [rpm] 0 .. 1000: enable: speed off the set point */
+    float fv_max; /* [%] 0 .. 15: valve bias estimate saturation */
+    float fp_max; /* [kPa] 0 .. 100: MAP bias estimate saturation */
+    float n_gcal; /* [frames] 1 .. 10000: key-on flow-balance frames */
+    float n_warm; /* [frames] 1 .. 10000: warm-up frames */
+    float n_hold; /* [frames] 0 .. 10000: hold after a short gap */
+    float gap_reset; /* [ticks] 1 .. 1000000: gap that restarts the observer */
+    float n_susp; /* [frames] 0 .. 100000: enable: hold after a transient */
+    idm_cusum_cal_t cv; /* the entries cv_* */
+    idm_cusum_cal_t cvl; /* the entries cvl_* */
+    idm_cusum_cal_t cp; /* the entries cp_* */
+    idm_cusum_cal_t cpl; /* the entries cpl_* */
+    float w[40]; /* the entries w_0 .. w_39: step GLR weight of window frame 0 */
+    float tp[20]; /* the entries tp_0 .. tp_19: innovation 0 frames after a unit MAP step */
+} idm_fe_cal_t;
 
 typedef struct { /* live values (float): 5 entries, 20 bytes */
     float map_kpa; /* [kPa] 0 .. 200: manifold pressure of the last accepted frame (NaN: stale) */

@@ -126,42 +126,90 @@ static mon_cand_t mon_cand_f(float q, int32_t lo, int32_t hi)
     return c;
 }
 
+/* the fault estimator runs: enabled by the calibration and attached */
+static bool mon_est_on(const idm_mon_t *m, const idm_mon_cal_t *cal)
+{
+    return (cal->estimator != 0) && (m->est != NULL);
+}
+
+/* the mode 06 indices of the estimator's magnitude tests (dtc.MONITOR_TESTS order) */
+#define MON_T_VALVE_EST 4
+#define MON_T_VALVE_LOW_EST 5
+#define MON_T_PRESSURE_EST 6
+
+/* test t's (dtc.MONITOR_TESTS order) raw candidate to the DTC memory; the clip / refusal counters */
+static void mon_set06(idm_mon_t *m, const idm_mon_cal_t *cal, int32_t t, mon_cand_t c)
+{
+    int32_t status = IDM_MON_REFUSED;
+    if (!c.nan) {
+        status = idm_dtc_set_monitor_raw(&m->dtc, cal->dtc, cal->row[t], c.r, c.above, c.below, cal->lim[t][0],
+                                         cal->lim[t][1]);
+    }
+    if ((status & IDM_MON_SATURATED) != 0) {
+        m->mi.mode06_saturated = idm_sat_add(m->mi.mode06_saturated, 1);
+    }
+    if ((status & IDM_MON_REFUSED) != 0) {
+        m->mi.mode06_refused = idm_sat_add(m->mi.mode06_refused, 1);
+    }
+}
+
+/* test t's float candidate q, already in its raw unit (one product in float), rounded */
+static void mon_set06_f(idm_mon_t *m, const idm_mon_cal_t *cal, int32_t t, float q)
+{
+    mon_set06(m, cal, t, mon_cand_f(q, cal->lim[t][0], cal->lim[t][1]));
+}
+
 static void mon_mode06(idm_mon_t *m, const idm_mon_cal_t *cal, int32_t idx, uint32_t now)
 {
     int32_t src_v = cal->src_valve;
     bool lda_v = m->l_si.alarm_v >= 0;
-    int32_t lo = cal->lim[idx][0];
-    int32_t hi = cal->lim[idx][1];
-    int32_t j = cal->row[idx];
-    mon_cand_t c;
+    bool est = mon_est_on(m, cal);
     if (idx == IDM_DTC_VALVE) {
-        c = mon_cand_f(mon_qratio(src_v, m->m_st.cv.s, cal->g_valve, lda_v, cal->q_lda_valve), lo, hi);
+        float q;
+        if ((src_v == IDM_MON_SRC_EST) && est) {
+            q = m->est->st.cv * cal->ge_valve;
+        } else {
+            q = mon_qratio(src_v, m->m_st.cv.s, cal->g_valve, lda_v, cal->q_lda_valve);
+        }
+        mon_set06_f(m, cal, idx, q);
     } else if (idx == IDM_DTC_PRESSURE) {
-        bool lda_p = m->l_si.alarm_p >= 0;
-        float a = mon_qratio(cal->src_pressure, m->m_st.cp.s, cal->g_pressure, lda_p, cal->q_lda_pressure);
-        float b = mon_qratio(cal->src_pressure, m->m_st.cpl.s, cal->g_pressure_low, lda_p, cal->q_lda_pressure);
-        c = mon_cand_f((b > a) ? b : a, lo, hi);
+        float a;
+        float b;
+        if ((cal->src_pressure == IDM_MON_SRC_EST) && est) {
+            a = m->est->st.cp * cal->ge_pressure;
+            b = m->est->st.cpl * cal->ge_pressure_low;
+        } else {
+            bool lda_p = m->l_si.alarm_p >= 0;
+            a = mon_qratio(cal->src_pressure, m->m_st.cp.s, cal->g_pressure, lda_p, cal->q_lda_pressure);
+            b = mon_qratio(cal->src_pressure, m->m_st.cpl.s, cal->g_pressure_low, lda_p, cal->q_lda_pressure);
+        }
+        mon_set06_f(m, cal, idx, (b > a) ? b : a);
     } else if (idx == IDM_DTC_VALVE_LOW) {
         int32_t src = (src_v == IDM_MON_SRC_EITHER) ? IDM_MON_SRC_MODEL : src_v;
-        float q = (src == IDM_MON_SRC_LDA) ? 0.0f
-                                            : mon_qratio(src, m->m_st.cvl.s, cal->g_valve_low, lda_v, cal->q_lda_valve);
-        c = mon_cand_f(q, lo, hi);
+        float q;
+        if (src == IDM_MON_SRC_LDA) {
+            q = 0.0f;
+        } else if ((src == IDM_MON_SRC_EST) && est) {
+            q = m->est->st.cvl * cal->ge_valve_low;
+        } else {
+            q = mon_qratio(src, m->m_st.cvl.s, cal->g_valve_low, lda_v, cal->q_lda_valve);
+        }
+        mon_set06_f(m, cal, idx, q);
     } else { /* the gap test counts whole ms (1 ms per bit) */
+        mon_cand_t c;
         c.r = (m->sup.timed_out != 0) ? idm_elapsed_ms(now, m->sup.last_rx_ms) : m->mi.gap_ms;
-        c.above = c.r > hi;
-        c.below = c.r < lo;
+        c.above = c.r > cal->lim[idx][1];
+        c.below = c.r < cal->lim[idx][0];
         c.nan = false;
+        mon_set06(m, cal, idx, c);
     }
-    {
-        int32_t status = IDM_MON_REFUSED;
-        if (!c.nan) {
-            status = idm_dtc_set_monitor_raw(&m->dtc, cal->dtc, j, c.r, c.above, c.below, lo, hi);
-        }
-        if ((status & IDM_MON_SATURATED) != 0) {
-            m->mi.mode06_saturated = idm_sat_add(m->mi.mode06_saturated, 1);
-        }
-        if ((status & IDM_MON_REFUSED) != 0) {
-            m->mi.mode06_refused = idm_sat_add(m->mi.mode06_refused, 1);
+    if (est && (idx != IDM_DTC_LOST_COMM)) { /* the estimated magnitude against the entry's side */
+        if (idx == IDM_DTC_VALVE) {
+            mon_set06_f(m, cal, MON_T_VALVE_EST, m->est->st.fv_hat * cal->q_valve_est);
+        } else if (idx == IDM_DTC_VALVE_LOW) {
+            mon_set06_f(m, cal, MON_T_VALVE_LOW_EST, m->est->st.fv_hat * cal->q_valve_low_est);
+        } else {
+            mon_set06_f(m, cal, MON_T_PRESSURE_EST, m->est->st.fp_hat * cal->q_pressure_est);
         }
     }
 }
@@ -179,10 +227,33 @@ static int32_t mon_ff_coolant(int32_t c_raw)
     return r;
 }
 
+/* a freeze frame's estimate field (0.01 unit per bit, -32767 .. 32767) of an estimate: one product and
+ * floor(. + 0.5) in float, saturated (the comparisons before the conversion); NaN: IDM_FF_NA */
+static int32_t mon_ff_est(float x)
+{
+    int32_t r = IDM_FF_NA;
+    if (x == x) {
+        float q = x * 100.0f;
+        if (q >= 32767.0f) {
+            r = 32767;
+        } else if (q <= -32767.0f) {
+            r = -32767;
+        } else {
+            float y = q + 0.5f;
+            int32_t t = (int32_t)y; /* truncates towards zero; exact: |y| < 2**24 */
+            if ((float)t > y) {
+                t -= 1;
+            }
+            r = t;
+        }
+    }
+    return r;
+}
+
 static uint32_t mon_report(idm_mon_t *m, const idm_mon_cal_t *cal, int32_t idx, bool failed, uint32_t now)
 {
     uint32_t gen = m->dtc.g.gen;
-    idm_dtc_ff_t ff = {0, 0, 0, 0, -40};
+    idm_dtc_ff_t ff = {0, 0, 0, 0, -40, IDM_FF_NA, IDM_FF_NA};
     mon_mode06(m, cal, idx, now);
     if (m->mi.have_sensor != 0) {
         ff.map = m->mi.map_raw;
@@ -191,6 +262,10 @@ static uint32_t mon_report(idm_mon_t *m, const idm_mon_cal_t *cal, int32_t idx, 
     }
     if (m->mi.have_status != 0) {
         ff.coolant = mon_ff_coolant(m->mi.coolant_raw);
+    }
+    if (mon_est_on(m, cal)) { /* the estimates: not available while the estimator does not run */
+        ff.fv = mon_ff_est(m->est->st.fv_hat);
+        ff.fp = mon_ff_est(m->est->st.fp_hat);
     }
     (void)idm_dtc_report_raw(&m->dtc, cal->dtc, idx, failed, now, &ff);
     return (m->dtc.g.gen != gen) ? IDM_MON_EV_DTC : 0u;
@@ -343,8 +418,12 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
         float thf;
         int32_t mb;
         int32_t lb;
+        int32_t eb = 0;
         int32_t dec;
         int32_t src_v = cal->src_valve;
+        int32_t src_p = cal->src_pressure;
+        bool uses_est = (src_v == IDM_MON_SRC_EST) || (src_p == IDM_MON_SRC_EST);
+        bool uses_model = (src_v != IDM_MON_SRC_EST) || (src_p != IDM_MON_SRC_EST);
         bool lda_v;
         bool lda_p;
         mon_dec_t d;
@@ -370,18 +449,40 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
         m->mi.iac_raw = i_raw;
         mb = idm_mfdi_step(&m->m_st, &m->m_ist, cal->mfdi, y1f, y2f, thf, tk);
         lb = idm_lda_step(&m->l_sf, &m->l_si, cal->lda, &m->ic, cal->ic, y1f, y2f, thf, tk);
+        if (mon_est_on(m, cal)) {
+            eb = idm_fe_step(&m->est->st, &m->est->ist, cal->fe, y1f, y2f, thf, tk);
+        }
         m->out.model_bits = (uint8_t)mb;
         m->out.lda_bits = (uint8_t)lb;
+        m->out.est_bits = (uint8_t)eb;
         if ((lb & (IDM_LDA_ST_ALARM_V | IDM_LDA_ST_ALARM_P)) != 0) {
             m->mi.alarms = idm_sat_add(m->mi.alarms, 1);
             ev |= IDM_MON_EV_ALARM;
         }
         lda_v = m->l_si.alarm_v >= 0;
         lda_p = m->l_si.alarm_p >= 0;
-        d.valve = mon_combine(src_v, (mb & IDM_MFDI_D_VALVE) != 0, lda_v);
-        d.v_low = mon_valve_low(src_v, (mb & IDM_MFDI_D_VALVE_LOW) != 0, lda_v);
-        d.press = mon_combine(cal->src_pressure, (mb & IDM_MFDI_D_PRESS) != 0, lda_p);
+        if (src_v == IDM_MON_SRC_EST) {
+            d.valve = (eb & IDM_FE_D_VALVE) != 0;
+            d.v_low = (eb & IDM_FE_D_VALVE_LOW) != 0;
+        } else {
+            d.valve = mon_combine(src_v, (mb & IDM_MFDI_D_VALVE) != 0, lda_v);
+            d.v_low = mon_valve_low(src_v, (mb & IDM_MFDI_D_VALVE_LOW) != 0, lda_v);
+        }
+        if (src_p == IDM_MON_SRC_EST) {
+            d.press = (eb & IDM_FE_D_PRESS) != 0;
+        } else {
+            d.press = mon_combine(src_p, (mb & IDM_MFDI_D_PRESS) != 0, lda_p);
+        }
         dec = mon_lda_dec(&m->l_si);
+        if ((eb & IDM_FE_D_VALVE) != 0) {
+            dec |= IDM_MON_DEC_EST_VALVE;
+        }
+        if ((eb & IDM_FE_D_PRESS) != 0) {
+            dec |= IDM_MON_DEC_EST_PRESSURE;
+        }
+        if ((eb & IDM_FE_D_VALVE_LOW) != 0) {
+            dec |= IDM_MON_DEC_EST_VALVE_LOW;
+        }
         if ((mb & IDM_MFDI_D_VALVE) != 0) {
             dec |= IDM_MON_DEC_MODEL_VALVE;
         }
@@ -395,8 +496,14 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
         m->out.valve = d.valve ? 1u : 0u;
         m->out.pressure = d.press ? 1u : 0u;
         m->out.valve_low = d.v_low ? 1u : 0u;
-        d.held = (mb & (IDM_MFDI_D_HOLD | IDM_MFDI_D_REJECTED)) != 0;
-        d.suspended = ((mb & IDM_MFDI_D_SUSP) != 0) && (src_v != IDM_MON_SRC_LDA);
+        /* held while a detector that is a DTC source holds */
+        d.held = (uses_model && ((mb & (IDM_MFDI_D_HOLD | IDM_MFDI_D_REJECTED)) != 0)) ||
+                 (uses_est && ((eb & (IDM_FE_D_HOLD | IDM_FE_D_REJECTED)) != 0));
+        if (src_v == IDM_MON_SRC_EST) {
+            d.suspended = (eb & IDM_FE_D_SUSP) != 0;
+        } else {
+            d.suspended = ((mb & IDM_MFDI_D_SUSP) != 0) && (src_v != IDM_MON_SRC_LDA);
+        }
         m->out.valve_suspended = d.suspended ? 1u : 0u;
         d.due = (m->mi.have_report == 0) || (idm_elapsed_ms(now, m->mi.last_report_ms) >= cal->report_ms);
         d.changed = (d.valve != (m->mi.last_valve != 0)) || (d.press != (m->mi.last_press != 0)) ||
@@ -438,6 +545,9 @@ static uint32_t mon_start_cycle(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t
     m->mi.coolant_min_raw = MON_COOLANT_NONE_MIN;
     m->mi.coolant_max_raw = MON_COOLANT_NONE_MAX;
     mon_reset_detectors(m, cal, true, m->learned, m->lda_learned);
+    if (mon_est_on(m, cal)) { /* the estimator starts cold every cycle (no learned values) */
+        idm_fe_reset(&m->est->st, &m->est->ist);
+    }
     m->mi.frozen = 0;
     return IDM_MON_EV_CYCLE_START | ((m->dtc.g.gen != gen) ? IDM_MON_EV_DTC : 0u);
 }
@@ -563,6 +673,7 @@ static void mon_clear_out(idm_mon_out_t *o, int32_t kind)
     o->valve_low = 0u;
     o->valve_suspended = 0u;
     o->events = 0u;
+    o->est_bits = 0u;
 }
 
 void idm_mon_init(idm_mon_t *m, const idm_mon_cal_t *cal)
@@ -578,6 +689,14 @@ void idm_mon_init(idm_mon_t *m, const idm_mon_cal_t *cal)
     idm_mfdi_reset(&m->m_st, &m->m_ist);
     idm_lda_init(&m->l_sf, &m->l_si, cal->lda);
     m->out.verdict = -1;
+}
+
+void idm_mon_attach_estimator(idm_mon_t *m, idm_fe_t *est)
+{
+    m->est = est;
+    if (est != NULL) {
+        idm_fe_reset(&est->st, &est->ist);
+    }
 }
 
 uint32_t idm_mon_step(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t frame_id, uint32_t dlc, const uint8_t *data,

@@ -10,6 +10,7 @@
 #include <stdint.h>
 
 #include "dtc.h"
+#include "fault_estimator.h"
 #include "frames.h"
 #include "layouts.h"
 #include "lda_detector.h"
@@ -35,6 +36,7 @@
 #define IDM_MON_SRC_LDA 1
 #define IDM_MON_SRC_EITHER 2
 #define IDM_MON_SRC_BOTH 3
+#define IDM_MON_SRC_EST 4 /* the fault estimator alone (it must be enabled and attached) */
 
 /* decision bits (monitor.DEC_*) */
 #define IDM_MON_DEC_MODEL_VALVE 1
@@ -42,6 +44,9 @@
 #define IDM_MON_DEC_LDA_VALVE 4
 #define IDM_MON_DEC_LDA_PRESSURE 8
 #define IDM_MON_DEC_MODEL_VALVE_LOW 16
+#define IDM_MON_DEC_EST_VALVE 32
+#define IDM_MON_DEC_EST_PRESSURE 64
+#define IDM_MON_DEC_EST_VALVE_LOW 128
 
 typedef struct { /* the monitor's own integer state (monitor.MON_I, entry order) */
     int32_t cycle_open;
@@ -92,6 +97,7 @@ typedef struct { /* what the last call did (monitor.OUT; the sample as the detec
     uint8_t valve_low;
     uint8_t valve_suspended;
     uint8_t events;
+    uint8_t est_bits; /* the fault estimator's D_* bits (0 while it does not run) */
 } idm_mon_out_t;
 
 typedef struct { /* the whole monitor state: the caller's, one per monitor */
@@ -106,6 +112,7 @@ typedef struct { /* the whole monitor state: the caller's, one per monitor */
     float learned[IDM_MFDI_NL];   /* model-based learned values kept across cycles */
     float lda_learned[IDM_LDA_NL]; /* data-driven learned reference */
     idm_mon_out_t out;
+    idm_fe_t *est; /* the fault estimator's state, the caller's (idm_mon_attach_estimator); NULL = none */
 } idm_mon_t;
 
 typedef struct { /* the monitor's calibration: its own values and the blocks' constant calibrations */
@@ -115,6 +122,7 @@ typedef struct { /* the monitor's calibration: its own values and the blocks' co
     const idm_mfdi_cal_t *mfdi;
     const idm_lda_cal_t *lda;
     const idm_dtc_cal_t *dtc;
+    const idm_fe_cal_t *fe;
     int32_t sensor_id;
     int32_t status_id;
     int32_t src_valve;
@@ -122,22 +130,34 @@ typedef struct { /* the monitor's calibration: its own values and the blocks' co
     int32_t keep_learned;
     int32_t report_ms;
     int32_t stale_ms;
-    int32_t mid_tid[IDM_N_DTC][2]; /* mode 06 (MID, TID) of the test deciding each DTC entry */
+    int32_t estimator;            /* 1: the fault estimator runs (when attached), a DTC source if named so */
+    int32_t mid_tid[IDM_N_MON][2]; /* mode 06 (MID, TID) of each test (the deciding ones in entry order first) */
     int32_t warmup_rise_raw;      /* warm-up cycle: coolant rose at least this much [0.1 C] ... */
     int32_t warmup_min_raw;       /* ... and reached at least this [0.1 C] */
-    int32_t lim[IDM_N_DTC][2];    /* mode 06 limits (min, max) of that test, raw */
-    int32_t row[IDM_N_DTC];       /* that test's row in the DTC memory's mode 06 table */
+    int32_t lim[IDM_N_MON][2];    /* mode 06 limits (min, max) of each test, raw */
+    int32_t row[IDM_N_MON];       /* that test's row in the DTC memory's mode 06 table */
     float g_valve;                /* mode 06 gains: a CUSUM statistic to its test's raw unit, 1 / (h scale) */
     float g_pressure;
     float g_pressure_low;
     float g_valve_low;
     float q_lda_valve;            /* the data-driven detector's latched alarm (2.00) in the raw unit */
     float q_lda_pressure;
+    float ge_valve;               /* source 'estimator': the estimator's CUSUMs to their tests' raw units */
+    float ge_pressure;
+    float ge_pressure_low;
+    float ge_valve_low;
+    float q_valve_est;            /* the estimator's magnitudes to their tests' raw units, 1 / scale */
+    float q_valve_low_est;
+    float q_pressure_est;
 } idm_mon_cal_t;
 
 /* A fresh monitor: every block initialised, no cycle open (the DTC memory fresh; load an NVM image into m->dtc
  * and learned values into m->learned / m->lda_learned after this, before the first step). */
 void idm_mon_init(idm_mon_t *m, const idm_mon_cal_t *cal);
+/* Attach the fault estimator's state (the caller's; after idm_mon_init, before the first step) and reset it. It
+ * runs while cal->estimator is 1; without one attached the monitor runs as with cal->estimator 0 (an "estimator"
+ * DTC source then decides nothing). The target's RAM with and without it: sizeof(idm_fe_t) apart. */
+void idm_mon_attach_estimator(idm_mon_t *m, idm_fe_t *est);
 /* One received frame: its 11-bit ID, received length, bytes (read only when dlc is 8), the 32-bit ms clock.
  * Returns the IDM_MON_EV_* bits (also in m->out.events). */
 uint32_t idm_mon_step(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t frame_id, uint32_t dlc, const uint8_t *data,

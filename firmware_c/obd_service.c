@@ -25,6 +25,7 @@
 #define DID_FREEZE_FRAMES 0xFD02u
 #define DID_SUPERVISION 0xFD03u
 #define DID_ENABLE 0xFD04u
+#define DID_FF_ESTIMATES 0xFD05u
 
 #define N_PIDS_01 12
 #define N_PIDS_02 9
@@ -449,7 +450,36 @@ static int32_t freeze_frames_put(const idm_dtc_state_t *dtc, const idm_dtc_cal_t
     return r;
 }
 
-/* the data record of one DID (without the DID): FD00-FD04, and with uds F4xx / F6xx / F8xx */
+/* DID FD05: the fault estimator's estimates of each stored freeze frame (FD02's order): u16 DTC, s16 valve bias
+ * 0.01 %, s16 MAP bias 0.01 kPa (0x8000: not available) */
+static int32_t ff_estimates_put(const idm_dtc_state_t *dtc, const idm_dtc_cal_t *dcal, uint8_t *out, int32_t pos,
+                                int32_t cap)
+{
+    int32_t r = NO_ROOM;
+    int32_t rows = 0;
+    int32_t i;
+    for (i = 0; i < IDM_N_DTC; i++) {
+        if (dtc->d[i].ff_seq != 0u) {
+            rows++;
+        }
+    }
+    if ((pos + 1 + (6 * rows)) <= cap) {
+        int32_t p = pos + 1;
+        out[pos] = obd_byte((uint32_t)rows);
+        i = idm_obd_ff_next(dtc, 0u, -1);
+        while (i >= 0) {
+            const idm_dtc_entry_t *e = &dtc->d[i];
+            p = idm_obd_put16(out, p, bits(dcal->c[i].code));
+            p = idm_obd_put16(out, p, bits(e->ff_fv) & 0xFFFFu);
+            p = idm_obd_put16(out, p, bits(e->ff_fp) & 0xFFFFu);
+            i = idm_obd_ff_next(dtc, e->ff_seq, i);
+        }
+        r = p;
+    }
+    return r;
+}
+
+/* the data record of one DID (without the DID): FD00-FD05, and with uds F4xx / F6xx / F8xx */
 static int32_t did_record_put(uint32_t did, bool uds, const idm_dtc_state_t *dtc, const idm_dtc_cal_t *dcal,
                               const idm_live_f_t *lf, const idm_live_i_t *li, const idm_obd_cal_t *cal,
                               uint8_t *out, int32_t pos, int32_t cap)
@@ -495,6 +525,8 @@ static int32_t did_record_put(uint32_t did, bool uds, const idm_dtc_state_t *dtc
         r = dtc_records_put(dtc, dcal, out, pos, cap);
     } else if (did == DID_FREEZE_FRAMES) {
         r = freeze_frames_put(dtc, dcal, out, pos, cap);
+    } else if (did == DID_FF_ESTIMATES) {
+        r = ff_estimates_put(dtc, dcal, out, pos, cap);
     } else {
         /* not supported */
     }

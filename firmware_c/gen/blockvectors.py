@@ -150,7 +150,7 @@ class Writer:
         self.out += self.cs.astype("<f4").tobytes()
 
     def report(self, idx, failed, tick, *ff):
-        self.inp += struct.pack("<BiBI5d", OP_DTC_REPORT, idx, int(failed), tick & 0xFFFFFFFF, *ff)
+        self.inp += struct.pack("<BiBI7d", OP_DTC_REPORT, idx, int(failed), tick & 0xFFFFFFFF, *ff)
         self._w("I", dtc.report(self.dm, idx, failed, tick & 0xFFFFFFFF, *ff))
         self._dtc()
 
@@ -292,8 +292,9 @@ def drive(seed: int = 0, n_frames: int = 1500, t0: int = 2**32 - 3000) -> Writer
         if k % 10 == 0:
             ratio = float(w.cs[0]) / 37.17
             w.mon(0xE1, 0x80, ratio, 0.0, 1.0)
-            w.report(dtc.VALVE, ratio >= 1.0, now, s.map_kpa, s.speed_rpm, 0.0, s.iac_pct, 85.0)
-            w.report(dtc.LOST_COMM, bool(w.sup[SV.S_TIMED_OUT]), now, float("nan"), 800.125, 0.0, 4.5, 22.5)
+            w.report(dtc.VALVE, ratio >= 1.0, now, s.map_kpa, s.speed_rpm, 0.0, s.iac_pct, 85.0, 0.2194, -0.005)
+            w.report(dtc.LOST_COMM, bool(w.sup[SV.S_TIMED_OUT]), now, float("nan"), 800.125, 0.0, 4.5, 22.5,
+                     float("nan"), 1.7968)
         if k % 80 == 40:
             req = OBD_REQUESTS[(k // 80) % len(OBD_REQUESTS)]
             lv = obd_service.Live(s.map_kpa, s.speed_rpm, 0.0, 85.0, s.iac_pct, bool(k % 160 == 40), k, k // 50,

@@ -74,7 +74,9 @@ PROTOS = {
     "idm_learned_from_image": (i32, [u8p, u32, u32, P]),
     "idm_learned_captures": (u32, [u8p, u32]),
     "idm_dtc_init": (None, [P]),
-    "idm_dtc_report": (u32, [P, P, i32, b, u32, f64, f64, f64, f64, f64]),
+    "idm_dtc_report": (u32, [P, P, i32, b, u32, f64, f64, f64, f64, f64, f64, f64]),
+    "idm_fe_reset": (None, [P, P]),
+    "idm_fe_step": (i32, [P, P, P, f32, f32, f32, i32]),
     "idm_dtc_cycle_start": (None, [P, P, u32, P]),
     "idm_dtc_cycle_end": (None, [P, P, b, P]),
     "idm_dtc_clear": (None, [P]),
@@ -85,7 +87,7 @@ PROTOS = {
     "idm_dtc_from_image": (i32, [P, u8p, u32, P]),
 }
 DEFAULT_CALS = ("idm_frames_cal_default", "idm_sup_cal_default", "idm_ic_cal_default", "idm_dtc_cal_default",
-                "idm_mfdi_cal_default", "idm_lda_cal_default")
+                "idm_mfdi_cal_default", "idm_lda_cal_default", "idm_fe_cal_default")
 
 
 def build() -> None:

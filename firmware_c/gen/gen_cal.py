@@ -59,6 +59,7 @@ def c_struct(lay: Layout, name: str, float_array: bool = False, embeds=()) -> st
 
 def _layouts():
     from idlemon.firmware.core import cusum, lda_detector, manifold, model_fdi, smo, uio
+    from idlemon.firmware.core import fault_estimator as FE
 
     mf = (("mf_", "idm_manifold_cal_t", "mf"),)
     cus = tuple((f"{k}_", t, k) for k in ("cv", "cp", "cvl", "cpl") for t in ("",))
@@ -66,6 +67,9 @@ def _layouts():
               *((p, "idm_cusum_state_t", f) for p, _, f in cus))  # fmt: skip
     cal_emb = (("ic_", "idm_ic_cal_t", "ic"), ("uio_", "idm_uio_cal_t", "uio"), ("smo_", "idm_smo_cal_t", "smo"),
                *((p, "idm_cusum_cal_t", f) for p, _, f in cus))  # fmt: skip
+    fe_emb = (("ic_", "idm_ic_cal_t", "ic"), ("mf_", "idm_manifold_cal_t", "mf"),
+              *((f"{k}_", "idm_cusum_cal_t", k) for k in ("cv", "cvl", "cp", "cpl")), ("w_", "float[]", "w"),
+              ("tp_", "float[]", "tp"))  # fmt: skip
     return (
         (SV.STATE, "idm_sup_state_t", False, ()),
         (SV.CALIB, "idm_sup_cal_t", False, ()),
@@ -84,6 +88,9 @@ def _layouts():
         (lda_detector.CALIB, "idm_lda_cal_t", True, (("inv_n_", "float[]", "inv_n"),)),
         (lda_detector.STATE, "idm_lda_state_t", True, ()),
         (lda_detector.ISTATE, "idm_lda_istate_t", False, ()),
+        (FE.STATE, "idm_fe_state_t", True, (("buf_", "float[]", "buf"),)),
+        (FE.ISTATE, "idm_fe_istate_t", False, (("ic_", "idm_ic_state_t", "ic"),)),
+        (FE.CALIB, "idm_fe_cal_t", True, fe_emb),
     )
 
 
@@ -123,8 +130,13 @@ def render_layouts() -> str:
     body = "\n\n".join([body, *obd_layouts()])
     from idlemon.firmware.core import lda_detector
 
+    from idlemon.firmware.core import fault_estimator as FE
+
     consts = (f"/* the data-driven detector's bound on a restored reference (lda.z_max; not in its calibration "
-              f"array) */\n#define IDM_LDA_Z_MAX {f64(lda_detector.Z_MAX)}f\n")  # fmt: skip
+              f"array) */\n#define IDM_LDA_Z_MAX {f64(lda_detector.Z_MAX)}f\n"
+              f"/* the fault estimator's step GLR window (estimator.glr_pre, glr_post) */\n"
+              f"#define IDM_FE_N_PRE {FE.N_PRE}\n#define IDM_FE_N_POST {FE.N_POST}\n"
+              f"#define IDM_FE_N_WIN {FE.N_WIN}\n")  # fmt: skip
     return (f"{HEADER}#ifndef IDM_LAYOUTS_H\n#define IDM_LAYOUTS_H\n\n#include <stdint.h>\n\n{consts}\n{body}\n\n"
             "#endif\n")  # fmt: skip
 
@@ -189,6 +201,10 @@ def render_cal() -> str:
     out.append("/* model_fdi.make_cal(np.float32): the table's manifold model */")
     out.append("const idm_mfdi_cal_t idm_mfdi_cal_default = " + c_init("idm_mfdi_cal_t", model_fdi.make_cal(np.float32))
                + ";\n")  # fmt: skip
+    from idlemon.firmware.core import fault_estimator as FE
+
+    out.append("/* fault_estimator.make_cal(np.float32): the table's \"estimator\" section */")
+    out.append("const idm_fe_cal_t idm_fe_cal_default = " + c_init("idm_fe_cal_t", FE.make_cal(np.float32)) + ";\n")
     from idlemon.firmware.host import lda_cal
 
     out.append("/* lda_cal.load_array(dtype=np.float32): the shipped calibration file */")

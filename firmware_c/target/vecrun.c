@@ -253,14 +253,15 @@ static int h_dtc_report(void)
     int32_t idx = rd_i32();
     bool failed = rd_u8() != 0u;
     uint32_t tick = rd_u32();
-    double ff[5];
+    double ff[7];
     uint32_t ev;
     int k;
-    for (k = 0; k < 5; k++) {
+    for (k = 0; k < 7; k++) {
         ff[k] = rd_f64();
     }
     t0();
-    ev = idm_dtc_report(&dm, &idm_dtc_cal_default, idx, failed, tick, ff[0], ff[1], ff[2], ff[3], ff[4]);
+    ev = idm_dtc_report(&dm, &idm_dtc_cal_default, idx, failed, tick, ff[0], ff[1], ff[2], ff[3], ff[4], ff[5],
+                        ff[6]);
     t1(OP_DTC_REPORT);
     wr(&ev, 4u);
     wr_dtc();
@@ -482,6 +483,7 @@ static int h_mon_init(void)
     mcal.mfdi = &idm_mfdi_cal_default;
     mcal.lda = &idm_lda_cal_default;
     mcal.dtc = &idm_dtc_cal_default;
+    mcal.fe = &idm_fe_cal_default;
     mcal.sensor_id = rd_i32();
     mcal.status_id = rd_i32();
     mcal.src_valve = rd_i32();
@@ -489,17 +491,18 @@ static int h_mon_init(void)
     mcal.keep_learned = rd_i32();
     mcal.report_ms = rd_i32();
     mcal.stale_ms = rd_i32();
-    for (k = 0; k < IDM_N_DTC; k++) {
+    mcal.estimator = rd_i32(); /* no estimator state attached here: the monitor runs without it */
+    for (k = 0; k < IDM_N_MON; k++) {
         mcal.mid_tid[k][0] = rd_i32();
         mcal.mid_tid[k][1] = rd_i32();
     }
     mcal.warmup_rise_raw = rd_i32();
     mcal.warmup_min_raw = rd_i32();
-    for (k = 0; k < IDM_N_DTC; k++) {
+    for (k = 0; k < IDM_N_MON; k++) {
         mcal.lim[k][0] = rd_i32();
         mcal.lim[k][1] = rd_i32();
     }
-    for (k = 0; k < IDM_N_DTC; k++) {
+    for (k = 0; k < IDM_N_MON; k++) {
         mcal.row[k] = rd_i32();
     }
     mcal.g_valve = rd_f32();
@@ -508,6 +511,13 @@ static int h_mon_init(void)
     mcal.g_valve_low = rd_f32();
     mcal.q_lda_valve = rd_f32();
     mcal.q_lda_pressure = rd_f32();
+    mcal.ge_valve = rd_f32();
+    mcal.ge_pressure = rd_f32();
+    mcal.ge_pressure_low = rd_f32();
+    mcal.ge_valve_low = rd_f32();
+    mcal.q_valve_est = rd_f32();
+    mcal.q_valve_low_est = rd_f32();
+    mcal.q_pressure_est = rd_f32();
     idm_mon_init(&mon, &mcal);
     wr_mon_result(0u);
     return 0;

@@ -92,7 +92,7 @@ K_DMEAN = CALIB.add("glr_dmean", "f", "-", 0.0, 10.0, "step GLR: largest share o
 K_CPOST = CALIB.add("c_post", "f", "frames", 0.0, 1000.0, "(glr_post - 1) / 2: centre of the window after the onset")
 K_SLOPE_W = CALIB.add("slope_w", "f", "1/frame", 0.0, 1.0,
                       "(glr_post - 1) / sum (i - c_post)^2: least-squares change over the window after the onset")
-K_TPD = CALIB.add("tp_drop", "f", "-", -1.0, 1.0, "tp_last - tp_0: the step template's own change over it")
+K_TPD = CALIB.add("tpl_drop", "f", "-", -1.0, 1.0, "tp_last - tp_0: the step template's own change over it")
 K_GLR_SLOPE = CALIB.add("glr_slope", "f", "-", 0.0, 10.0, "step GLR: largest change after the onset, share of the step")
 K_RFV2 = CALIB.add("rfv2", "f", "%/kPa", -1.0, 1.0, "valve estimate after 2 frames of a unit MAP step")
 K_RPM2 = CALIB.add("rpm2", "f", "-", -1.0, 2.0, "pressure estimate after 2 frames of a unit MAP step")

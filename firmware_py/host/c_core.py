@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 from idlemon.firmware.core import dtc, input_check, lda_detector, live, model_fdi
+from idlemon.firmware.core import fault_estimator as FE
 from idlemon.firmware.core import monitor as M
 from idlemon.firmware.core import supervision as SV
 
@@ -26,7 +27,7 @@ u32, f32 = C.c_uint32, C.c_float
 _MON_C = np.dtype([("value", "<u2"), ("min", "<u2"), ("max", "<u2"), ("valid", "u1"), ("pad0", "u1"),
                    ("c_value", "<u2"), ("c_min", "<u2"), ("c_max", "<u2"), ("c_valid", "u1"), ("c_fail", "u1")])
 DTC_WORDS = dtc.N_DTC * dtc.D_N + dtc.G_N + dtc.N_MON * _MON_C.itemsize // 4
-DEFAULT_CALS = ("frames", "sup", "ic", "mfdi", "lda", "dtc")
+DEFAULT_CALS = ("frames", "sup", "ic", "mfdi", "lda", "dtc", "fe")
 
 
 class CLibraryMissing(RuntimeError):
@@ -47,14 +48,20 @@ class Out(C.Structure):
     _fields_ = [("tick", C.c_int32), ("y1", f32), ("y2", f32), ("theta", f32), ("kind", C.c_int8),
                 ("verdict", C.c_int8), *((n, C.c_uint8) for n in ("model_bits", "lda_bits", "dec_bits", "valve",
                                                                   "pressure", "valve_low", "valve_suspended",
-                                                                  "events"))]  # fmt: skip
+                                                                  "events", "est_bits"))]  # fmt: skip
 
 
 class State(C.Structure):
     _fields_ = [("mi", u32 * M.NMI), ("sup", u32 * SV.NS), ("ic", u32 * input_check.NI),
                 ("m_st", f32 * model_fdi.NF), ("m_ist", u32 * model_fdi.NI), ("l_sf", f32 * lda_detector.NF),
                 ("l_si", u32 * lda_detector.NI), ("dtc", u32 * DTC_WORDS), ("learned", f32 * model_fdi.NL),
-                ("lda_learned", f32 * lda_detector.NL), ("out", Out)]  # fmt: skip
+                ("lda_learned", f32 * lda_detector.NL), ("out", Out), ("est", C.c_void_p)]  # fmt: skip
+
+
+class Est(C.Structure):
+    """The fault estimator's state (idm_fe_t), the caller's: attached to a monitor when it is enabled."""
+
+    _fields_ = [("st", f32 * FE.NF), ("ist", u32 * FE.NI)]
 
 
 class Live(C.Structure):
@@ -73,22 +80,22 @@ def live_of(dll: C.CDLL, st: State, cal: Cal) -> Live:
 
 
 _OWN_I = (M.MC_SENSOR_ID, M.MC_STATUS_ID, M.MC_SRC_VALVE, M.MC_SRC_PRESSURE, M.MC_KEEP_LEARNED, M.MC_REPORT_MS,
-          M.MC_STALE_MS)  # fmt: skip
+          M.MC_STALE_MS, M.MC_EST)  # fmt: skip
 
 
 class Cal(C.Structure):
     _fields_ = [*((n, C.c_void_p) for n in DEFAULT_CALS),
                 *((n, C.c_int32) for n in ("sensor_id", "status_id", "src_valve", "src_pressure", "keep_learned",
-                                           "report_ms", "stale_ms")),
-                ("mid_tid", C.c_int32 * (2 * dtc.N_DTC)), ("warmup_rise_raw", C.c_int32),
-                ("warmup_min_raw", C.c_int32), ("lim", C.c_int32 * (2 * dtc.N_DTC)), ("row", C.c_int32 * dtc.N_DTC),
-                *((n, f32) for n in ("g_valve", "g_pressure", "g_pressure_low", "g_valve_low", "q_lda_valve",
-                                     "q_lda_pressure"))]  # fmt: skip
+                                           "report_ms", "stale_ms", "estimator")),
+                ("mid_tid", C.c_int32 * (2 * dtc.N_MON)), ("warmup_rise_raw", C.c_int32),
+                ("warmup_min_raw", C.c_int32), ("lim", C.c_int32 * (2 * dtc.N_MON)), ("row", C.c_int32 * dtc.N_MON),
+                *((n, f32) for n in M.MON_CF.names())]  # fmt: skip
 
 
 def own_cal(core: M.MonitorCore) -> tuple[list[int], list[float]]:
-    """The monitor's own calibration in the C struct's member order: its integers (IDs, sources, intervals, mode
-    06 MID/TID, the warm-up rule, the mode 06 limits) and its floats (the mode 06 gains)."""
+    """The monitor's own calibration in the C struct's member order: its integers (IDs, sources, intervals, the
+    estimator's switch, mode 06 MID/TID, the warm-up rule, the mode 06 limits and rows) and its floats (the mode 06
+    gains)."""
     ci, cf, o = core.ci, core.cf, M.CI_MON
     ints = [int(ci[o + k]) for k in _OWN_I] + [int(x) for x in ci[o + M.MC_MID0:o + M.MC_WARMUP_RISE]]
     ints += [int(ci[o + M.MC_WARMUP_RISE]), int(ci[o + M.MC_WARMUP_MIN])]
@@ -107,10 +114,10 @@ def make_cal(dll: C.CDLL, core: M.MonitorCore) -> Cal:
     blocks = (C.cast(C.addressof(C.c_uint8.in_dll(dll, f"idm_{n}_cal_default")), C.c_void_p) for n in DEFAULT_CALS)
     ints, flts = own_cal(core)
     n = len(_OWN_I)
-    nd = 2 * dtc.N_DTC
+    nd = 2 * dtc.N_MON
     mid_tid, rest = ints[n:n + nd], ints[n + nd:]
     return Cal(*blocks, *ints[:n], (C.c_int32 * nd)(*mid_tid), rest[0], rest[1],
-               (C.c_int32 * nd)(*rest[2:2 + nd]), (C.c_int32 * dtc.N_DTC)(*rest[2 + nd:]), *flts)  # fmt: skip
+               (C.c_int32 * nd)(*rest[2:2 + nd]), (C.c_int32 * dtc.N_MON)(*rest[2 + nd:]), *flts)  # fmt: skip
 
 
 def check_abi(dll: C.CDLL) -> None:
@@ -133,6 +140,7 @@ class CMonitor:
         self.cal = make_cal(dll, core)
         self.st = State()
         self._init(C.byref(self.st), C.byref(self.cal))
+        self.est = attach_estimator(dll, self.st, core)
 
     def run_frames(self, ids: np.ndarray, dlcs: np.ndarray, data: np.ndarray, now_ms: np.ndarray,
                    events: np.ndarray) -> None:
@@ -158,6 +166,18 @@ def dtc_words(d: np.ndarray, g: np.ndarray, m: np.ndarray) -> np.ndarray:
     return np.concatenate([head, mon.view(np.uint32)])
 
 
+def attach_estimator(dll: C.CDLL, st: State, core: M.MonitorCore) -> Est | None:
+    """An estimator state for the C monitor, attached when ``core`` has the estimator enabled (else None: the C
+    monitor then has none, as a target without it)."""
+    if not core.estimator_enabled:
+        return None
+    fn = dll.idm_mon_attach_estimator
+    fn.restype, fn.argtypes = None, [C.c_void_p, C.c_void_p]
+    est = Est()
+    fn(C.byref(st), C.byref(est))
+    return est
+
+
 def u32view(arr: np.ndarray) -> np.ndarray:
     """The Python int64 (or float32) state as the 32-bit words a C struct holds."""
     if arr.dtype == np.float32:
@@ -169,9 +189,11 @@ def _w(arr) -> np.ndarray:
     return np.frombuffer(bytes(arr), dtype=np.uint32)
 
 
-def differences(st: State, core: M.MonitorCore, dll: C.CDLL | None = None, cal: Cal | None = None) -> list[str]:
+def differences(st: State, core: M.MonitorCore, dll: C.CDLL | None = None, cal: Cal | None = None,
+                est: Est | None = None) -> list[str]:
     """The blocks where the C state differs from the Python core's arrays, bit for bit (empty: identical); with
-    ``dll`` and ``cal`` the live values too (the C monitor computes them on request: ``live_of``)."""
+    ``dll`` and ``cal`` the live values too (the C monitor computes them on request: ``live_of``), the fault
+    estimator's state too when ``est`` (the C monitor's attached one) is given."""
     si, mem = core.si, core.dtc
     pairs = {
         "mon (int)": (_w(st.mi), u32view(si[M.SI_MON:M.SI_MON + M.NMI])),
@@ -186,11 +208,15 @@ def differences(st: State, core: M.MonitorCore, dll: C.CDLL | None = None, cal: 
         lv = live_of(dll, st, cal)
         pairs["live f"] = (_w(lv.lf), u32view(np.asarray(core.lf, dtype=np.float32)))
         pairs["live i"] = (_w(lv.li), u32view(core.li))
+    if est is not None:
+        pairs["e_st"] = (_w(est.st), u32view(core.e_st))
+        pairs["e_ist"] = (_w(est.ist), u32view(core.e_ist))
     bad = [k for k, (a, b) in pairs.items() if not np.array_equal(a, b)]
     o, out = st.out, core.out
     idx = {"kind": M.O_KIND, "verdict": M.O_VERDICT, "tick": M.O_TICK, "model_bits": M.O_MODEL_BITS,
            "lda_bits": M.O_LDA_BITS, "dec_bits": M.O_DEC_BITS, "valve": M.O_VALVE, "pressure": M.O_PRESSURE,
-           "valve_low": M.O_VALVE_LOW, "valve_suspended": M.O_VALVE_SUSP, "events": M.O_EVENTS}  # fmt: skip
+           "valve_low": M.O_VALVE_LOW, "valve_suspended": M.O_VALVE_SUSP, "events": M.O_EVENTS,
+           "est_bits": M.O_EST_BITS}  # fmt: skip
     bad += [f"out.{k}" for k, i in idx.items() if getattr(o, k) != int(out[i])]
     bad += [f"out.{k}" for k, i in (("y1", M.O_Y1), ("y2", M.O_Y2), ("theta", M.O_THETA))
             if np.float32(getattr(o, k)).view(np.uint32) != np.float32(out[i]).view(np.uint32)]  # fmt: skip

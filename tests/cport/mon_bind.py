@@ -30,6 +30,7 @@ class Mon:
         self.st = c_core.State()
         self.buf = (C.c_uint8 * 8)()
         self.init(C.byref(self.st), C.byref(self.cal))
+        self.est = c_core.attach_estimator(d, self.st, core)
 
     def on_frame(self, frame_id: int, data: bytes, now_ms: int) -> int:
         n = len(data)
@@ -46,4 +47,4 @@ class Mon:
 
 def differences(c: Mon, core: M.MonitorCore) -> list[str]:
     """The blocks where the C state differs from the Python core's arrays, bit for bit (empty: identical)."""
-    return c_core.differences(c.st, core, c.clib.dll, c.cal)
+    return c_core.differences(c.st, core, c.clib.dll, c.cal, c.est)

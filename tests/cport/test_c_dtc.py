@@ -30,8 +30,8 @@ VAL = st.one_of(st.sampled_from([0.0, 1.0, 1.005, 0.995, 1.0049999, 655.35, 655.
 DT = st.sampled_from([0, 1, 5, 19, 20, 21, 50, 499, 500, 501, 999, 1000, 1001]) | st.integers(-2**31, 2**31 - 1)
 OP = st.one_of(
     st.tuples(st.just("report"), st.sampled_from([0, 1, 2, 3, 0, 1, 2, 3, -1, 4]), st.booleans(), DT, FF, FF, FF,
-              FF, FF),
-    st.tuples(st.just("report"), st.integers(0, 3), st.booleans(), DT, FF, FF, FF, FF, FF),
+              FF, FF, FF, FF),
+    st.tuples(st.just("report"), st.integers(0, 3), st.booleans(), DT, FF, FF, FF, FF, FF, FF, FF),
     st.tuples(st.just("start"), st.sampled_from([None, 0, 1, 2, 7, 0xFFFFFFFE])),
     st.tuples(st.just("end"), st.booleans()),
     st.tuples(st.just("clear")),
@@ -120,8 +120,8 @@ def _life_cycle(clib) -> Pair:
         for k in range(30):
             fail = cycle < 2 and k > 10
             p.do(("mon", MON[0], 1.5 if fail else 0.3, 0.0, 1.0))
-            p.do(("report", 0, fail, 50, 22.5, 800.125, 0.0, 4.93, 85.0))
-            p.do(("report", 2, cycle == 1 and k > 20, 50, 30.0, 790.0, 0.0, 5.0, 90.0))
+            p.do(("report", 0, fail, 50, 22.5, 800.125, 0.0, 4.93, 85.0, 0.2194, float("nan")))
+            p.do(("report", 2, cycle == 1 and k > 20, 50, 30.0, 790.0, 0.0, 5.0, 90.0, -0.005, 1.7968))
         p.do(("end", True))
     return p
 
@@ -177,16 +177,16 @@ def test_crc32_matches(clib, data):
 
 
 @settings(max_examples=100, deadline=None)
-@given(body=st.binary(min_size=168, max_size=168))
+@given(body=st.binary(min_size=dtc.image_size(CAL), max_size=dtc.image_size(CAL)))
 def test_valid_images_with_any_fields_load_the_same(clib, body):
     # a well-formed image (magic, layout, codes, tests, CRC right) whose every other byte is arbitrary
     good = dtc.to_image(dtc.init(CAL))
     img = bytearray(body)
     img[0:8] = good[0:8]
     for i in range(dtc.N_DTC):
-        img[28 + 24 * i:30 + 24 * i] = good[28 + 24 * i:30 + 24 * i]
+        img[28 + 28 * i:30 + 28 * i] = good[28 + 28 * i:30 + 28 * i]
     for j in range(dtc.N_MON):
-        o = 28 + 24 * dtc.N_DTC + 10 * j
+        o = 28 + 28 * dtc.N_DTC + 10 * j
         img[o:o + 3] = good[o:o + 3]
     data = bytes(img[:-4]) + struct.pack(">I", dtc.crc32(bytes(img[:-4])))
     c = clib.words("dtc_state")

@@ -1,0 +1,36 @@
+/* Fault estimator (mirror of firmware_py/core/fault_estimator.py; the design: docs/estimator.md): the IAC valve
+ * bias [% opening] and the MAP sensor bias [kPa] estimated frame by frame by an observer on the nonlinear
+ * manifold equation with the valve bias as a slow state, a one-frame jump test and a step GLR for MAP steps, and
+ * CUSUM decisions on the estimates. float32 throughout, in the reference's operation order (constants are float,
+ * integer calibrations compare as integers); one square root (the valve flow) per frame, no division but one per
+ * key-on. State, integer state and calibration: layouts.h (idm_fe_state_t, idm_fe_istate_t, idm_fe_cal_t), owned
+ * by the caller (the monitor keeps them apart from its own struct: idm_mon_t.est). Never fails: a rejected frame
+ * is a decision bit.
+ */
+#ifndef IDM_FAULT_ESTIMATOR_H
+#define IDM_FAULT_ESTIMATOR_H
+
+#include <stdint.h>
+
+#include "layouts.h"
+
+/* decision bits (the model-based detector's values) */
+#define IDM_FE_D_VALVE ((int32_t)1)
+#define IDM_FE_D_PRESS ((int32_t)2)
+#define IDM_FE_D_REJECTED ((int32_t)4)
+#define IDM_FE_D_HOLD ((int32_t)8)
+#define IDM_FE_D_VALVE_LOW ((int32_t)16)
+#define IDM_FE_D_SUSP ((int32_t)32)
+
+typedef struct { /* the estimator's whole state: the caller's, one per monitor (apart from idm_mon_t) */
+    idm_fe_state_t st;
+    idm_fe_istate_t ist;
+} idm_fe_t;
+
+/* Power-on: no estimate, counters cleared; the observer starts on the next accepted frame. */
+void idm_fe_reset(idm_fe_state_t *st, idm_fe_istate_t *ist);
+/* One frame: y1 MAP [kPa], y2 speed [rpm], theta_cmd [%], tick (5 ms frames); returns the IDM_FE_D_* bits. */
+int32_t idm_fe_step(idm_fe_state_t *st, idm_fe_istate_t *ist, const idm_fe_cal_t *cal, float y1, float y2,
+                    float theta_cmd, int32_t tick);
+
+#endif
