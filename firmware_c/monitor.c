@@ -347,6 +347,47 @@ typedef struct { /* one frame's decisions for its reports */
     bool press;
 } mon_dec_t;
 
+static int32_t mon_est_dec(int32_t eb)
+{
+    int32_t dec = 0;
+    if ((eb & IDM_FE_D_VALVE) != 0) {
+        dec |= IDM_MON_DEC_EST_VALVE;
+    }
+    if ((eb & IDM_FE_D_PRESS) != 0) {
+        dec |= IDM_MON_DEC_EST_PRESSURE;
+    }
+    if ((eb & IDM_FE_D_VALVE_LOW) != 0) {
+        dec |= IDM_MON_DEC_EST_VALVE_LOW;
+    }
+    return dec;
+}
+
+/* a frame's decisions with the fault estimator enabled: each DTC from its source; held while a detector that is
+ * a source holds; the valve test suspended by its source's enable conditions (monitor._decide_est) */
+static void mon_decide_est(const idm_mon_cal_t *cal, int32_t mb, int32_t eb, bool lda_v, bool lda_p, mon_dec_t *d)
+{
+    int32_t src_v = cal->src_valve;
+    int32_t src_p = cal->src_pressure;
+    bool model_held = (mb & (IDM_MFDI_D_HOLD | IDM_MFDI_D_REJECTED)) != 0;
+    bool est_held = (eb & (IDM_FE_D_HOLD | IDM_FE_D_REJECTED)) != 0;
+    if (src_v == IDM_MON_SRC_EST) {
+        d->valve = (eb & IDM_FE_D_VALVE) != 0;
+        d->v_low = (eb & IDM_FE_D_VALVE_LOW) != 0;
+        d->suspended = (eb & IDM_FE_D_SUSP) != 0;
+    } else {
+        d->valve = mon_combine(src_v, (mb & IDM_MFDI_D_VALVE) != 0, lda_v);
+        d->v_low = mon_valve_low(src_v, (mb & IDM_MFDI_D_VALVE_LOW) != 0, lda_v);
+        d->suspended = ((mb & IDM_MFDI_D_SUSP) != 0) && (src_v != IDM_MON_SRC_LDA);
+    }
+    if (src_p == IDM_MON_SRC_EST) {
+        d->press = (eb & IDM_FE_D_PRESS) != 0;
+    } else {
+        d->press = mon_combine(src_p, (mb & IDM_MFDI_D_PRESS) != 0, lda_p);
+    }
+    d->held = (((src_v != IDM_MON_SRC_EST) || (src_p != IDM_MON_SRC_EST)) && model_held) ||
+              (((src_v == IDM_MON_SRC_EST) || (src_p == IDM_MON_SRC_EST)) && est_held);
+}
+
 static uint32_t mon_reports(idm_mon_t *m, const idm_mon_cal_t *cal, const mon_dec_t *d, uint32_t now)
 {
     uint32_t ev = 0u;
@@ -418,12 +459,9 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
         float thf;
         int32_t mb;
         int32_t lb;
-        int32_t eb = 0;
+        int32_t eb;
         int32_t dec;
         int32_t src_v = cal->src_valve;
-        int32_t src_p = cal->src_pressure;
-        bool uses_est = (src_v == IDM_MON_SRC_EST) || (src_p == IDM_MON_SRC_EST);
-        bool uses_model = (src_v != IDM_MON_SRC_EST) || (src_p != IDM_MON_SRC_EST);
         bool lda_v;
         bool lda_p;
         mon_dec_t d;
@@ -449,40 +487,15 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
         m->mi.iac_raw = i_raw;
         mb = idm_mfdi_step(&m->m_st, &m->m_ist, cal->mfdi, y1f, y2f, thf, tk);
         lb = idm_lda_step(&m->l_sf, &m->l_si, cal->lda, &m->ic, cal->ic, y1f, y2f, thf, tk);
-        if (mon_est_on(m, cal)) {
-            eb = idm_fe_step(&m->est->st, &m->est->ist, cal->fe, y1f, y2f, thf, tk);
-        }
         m->out.model_bits = (uint8_t)mb;
         m->out.lda_bits = (uint8_t)lb;
-        m->out.est_bits = (uint8_t)eb;
         if ((lb & (IDM_LDA_ST_ALARM_V | IDM_LDA_ST_ALARM_P)) != 0) {
             m->mi.alarms = idm_sat_add(m->mi.alarms, 1);
             ev |= IDM_MON_EV_ALARM;
         }
         lda_v = m->l_si.alarm_v >= 0;
         lda_p = m->l_si.alarm_p >= 0;
-        if (src_v == IDM_MON_SRC_EST) {
-            d.valve = (eb & IDM_FE_D_VALVE) != 0;
-            d.v_low = (eb & IDM_FE_D_VALVE_LOW) != 0;
-        } else {
-            d.valve = mon_combine(src_v, (mb & IDM_MFDI_D_VALVE) != 0, lda_v);
-            d.v_low = mon_valve_low(src_v, (mb & IDM_MFDI_D_VALVE_LOW) != 0, lda_v);
-        }
-        if (src_p == IDM_MON_SRC_EST) {
-            d.press = (eb & IDM_FE_D_PRESS) != 0;
-        } else {
-            d.press = mon_combine(src_p, (mb & IDM_MFDI_D_PRESS) != 0, lda_p);
-        }
         dec = mon_lda_dec(&m->l_si);
-        if ((eb & IDM_FE_D_VALVE) != 0) {
-            dec |= IDM_MON_DEC_EST_VALVE;
-        }
-        if ((eb & IDM_FE_D_PRESS) != 0) {
-            dec |= IDM_MON_DEC_EST_PRESSURE;
-        }
-        if ((eb & IDM_FE_D_VALVE_LOW) != 0) {
-            dec |= IDM_MON_DEC_EST_VALVE_LOW;
-        }
         if ((mb & IDM_MFDI_D_VALVE) != 0) {
             dec |= IDM_MON_DEC_MODEL_VALVE;
         }
@@ -492,18 +505,22 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
         if ((mb & IDM_MFDI_D_VALVE_LOW) != 0) {
             dec |= IDM_MON_DEC_MODEL_VALVE_LOW;
         }
+        if (mon_est_on(m, cal)) { /* the fault estimator, and the decisions where it is a source */
+            eb = idm_fe_step(&m->est->st, &m->est->ist, cal->fe, y1f, y2f, thf, tk);
+            m->out.est_bits = (uint8_t)eb;
+            dec |= mon_est_dec(eb);
+            mon_decide_est(cal, mb, eb, lda_v, lda_p, &d);
+        } else { /* the paper's two detectors only (the default) */
+            d.valve = mon_combine(src_v, (mb & IDM_MFDI_D_VALVE) != 0, lda_v);
+            d.v_low = mon_valve_low(src_v, (mb & IDM_MFDI_D_VALVE_LOW) != 0, lda_v);
+            d.press = mon_combine(cal->src_pressure, (mb & IDM_MFDI_D_PRESS) != 0, lda_p);
+            d.held = (mb & (IDM_MFDI_D_HOLD | IDM_MFDI_D_REJECTED)) != 0;
+            d.suspended = ((mb & IDM_MFDI_D_SUSP) != 0) && (src_v != IDM_MON_SRC_LDA);
+        }
         m->out.dec_bits = (uint8_t)dec;
         m->out.valve = d.valve ? 1u : 0u;
         m->out.pressure = d.press ? 1u : 0u;
         m->out.valve_low = d.v_low ? 1u : 0u;
-        /* held while a detector that is a DTC source holds */
-        d.held = (uses_model && ((mb & (IDM_MFDI_D_HOLD | IDM_MFDI_D_REJECTED)) != 0)) ||
-                 (uses_est && ((eb & (IDM_FE_D_HOLD | IDM_FE_D_REJECTED)) != 0));
-        if (src_v == IDM_MON_SRC_EST) {
-            d.suspended = (eb & IDM_FE_D_SUSP) != 0;
-        } else {
-            d.suspended = ((mb & IDM_MFDI_D_SUSP) != 0) && (src_v != IDM_MON_SRC_LDA);
-        }
         m->out.valve_suspended = d.suspended ? 1u : 0u;
         d.due = (m->mi.have_report == 0) || (idm_elapsed_ms(now, m->mi.last_report_ms) >= cal->report_ms);
         d.changed = (d.valve != (m->mi.last_valve != 0)) || (d.press != (m->mi.last_press != 0)) ||

@@ -36,15 +36,29 @@ def add_arguments(parser) -> None:
                         help="simulated seconds per cycle of the step figure's two-cycle drive (default 60)")
     parser.add_argument("--float32", action="store_true",
                         help="also the step figure with the float32 detectors (always with --core c)")
+    parser.add_argument("--estimator", action="store_true",
+                        help="also the step figures with the fault estimator enabled as the source of every DTC "
+                             "(monitor.estimator_enabled is 0 by default: the default figures are without it)")
     parser.add_argument("--core", choices=("python", "c"), default="python",
                         help="c: the step figure of the C port's monitor step (its loop entry point in the host "
                              "library, `make cport`) beside the numba step figures, with a check that the C and "
                              "the float32 numba loops end in the same state, bit for bit; no bus figures")
 
 
-def step_figure(seconds: float = 60.0, repeat: int = 5, dtype=np.float64) -> dict:
-    """ns per call of the whole monitor step (both detectors, supervision, DTC memory, mode 06, live values) in
-    the jitted loop over the faulty two-cycle stream; best of ``repeat``."""
+def _core(cal, dtype, estimator: bool):
+    from idlemon.firmware.core import monitor as M
+
+    core = M.MonitorCore(cal, dtype=dtype)
+    if estimator:  # enabled and the source of every DTC
+        core.estimator_enabled = True
+        core.src_valve = core.src_pressure = M.SRC_EST
+    return core
+
+
+def step_figure(seconds: float = 60.0, repeat: int = 5, dtype=np.float64, estimator: bool = False) -> dict:
+    """ns per call of the whole monitor step (both detectors, supervision, DTC memory, mode 06, live values; the
+    fault estimator too with ``estimator``, as the DTC source) in the jitted loop over the faulty two-cycle stream;
+    best of ``repeat``."""
     from idlemon.firmware.core import dtc
     from idlemon.firmware.core import monitor as M
     from idlemon.firmware.host import lda_cal
@@ -53,23 +67,23 @@ def step_figure(seconds: float = 60.0, repeat: int = 5, dtype=np.float64) -> dic
     s = MS.faulty_two_cycles(seconds=seconds)
     cal = lda_cal.load_array()
     events = np.zeros(s.n, np.int64)
-    core = M.MonitorCore(cal, dtype=dtype)
+    core = _core(cal, dtype, estimator)
     M.run_frames(*core.args, s.ids, s.dlcs, s.data, s.now_ms, events)  # compiled (or loaded from the cache)
     best_cpu = best_wall = float("inf")
     for _ in range(max(1, repeat)):
-        core = M.MonitorCore(cal, dtype=dtype)
+        core = _core(cal, dtype, estimator)
         w0, c0 = time.perf_counter(), time.thread_time()
         M.run_frames(*core.args, s.ids, s.dlcs, s.data, s.now_ms, events)
         c1, w1 = time.thread_time(), time.perf_counter()
         best_cpu, best_wall = min(best_cpu, c1 - c0), min(best_wall, w1 - w0)
     n_ticks = s.count(MS.TICK)
-    return {"dtype": np.dtype(dtype).name, "calls": s.n, "frames": s.n - n_ticks, "ticks": n_ticks,
-            "sensor_frames": s.count(F.SENSOR_ID), "ns_per_call": best_cpu / s.n * 1e9,
+    return {"dtype": np.dtype(dtype).name, "estimator": estimator, "calls": s.n, "frames": s.n - n_ticks,
+            "ticks": n_ticks, "sensor_frames": s.count(F.SENSOR_ID), "ns_per_call": best_cpu / s.n * 1e9,
             "ns_per_call_wall": best_wall / s.n * 1e9, "target_ns": 150,
             "confirmed": [dtc.dtc_to_str(c) for c in dtc.codes_with(core.dtc, dtc.CONFIRMED)]}  # fmt: skip
 
 
-def c_step_figure(seconds: float = 60.0, repeat: int = 5) -> dict:
+def c_step_figure(seconds: float = 60.0, repeat: int = 5, estimator: bool = False) -> dict:
     """ns per call of the C monitor step (firmware_c/monitor.c) in its C loop over the same stream as
     ``step_figure``, on a fresh C state each repeat (best of ``repeat``); then the C state, outputs and event bits
     of every call against a float32 numba run over that stream, bit for bit. Raises c_core.CLibraryMissing when
@@ -80,7 +94,7 @@ def c_step_figure(seconds: float = 60.0, repeat: int = 5) -> dict:
 
     dll = c_core.load()
     s = MS.faulty_two_cycles(seconds=seconds)
-    core = M.MonitorCore(lda_cal.load_array(dtype=np.float32), dtype=np.float32)
+    core = _core(lda_cal.load_array(dtype=np.float32), np.float32, estimator)
     ev_py = np.zeros(s.n, np.int64)
     M.run_frames(*core.args, s.ids, s.dlcs, s.data, s.now_ms, ev_py)
     ev_c = np.zeros(s.n, np.uint32)
@@ -92,42 +106,50 @@ def c_step_figure(seconds: float = 60.0, repeat: int = 5) -> dict:
         cm.run_frames(s.ids, s.dlcs, s.data, s.now_ms, ev_c)
         c1, w1 = time.thread_time(), time.perf_counter()
         best_cpu, best_wall = min(best_cpu, c1 - c0), min(best_wall, w1 - w0)
-    differ = c_core.differences(cm.st, core, dll, cm.cal)
+    differ = c_core.differences(cm.st, core, dll, cm.cal, cm.est)
     n_ev = int(np.count_nonzero(ev_c.astype(np.int64) != (ev_py & 0xFFFFFFFF)))
     if n_ev:
         differ.append(f"events of {n_ev} calls")
-    words = len(bytes(cm.st)) // 4
-    return {"calls": s.n, "ns_per_call": best_cpu / s.n * 1e9, "ns_per_call_wall": best_wall / s.n * 1e9,
-            "target_ns": 40, "state_words": words, "differ": differ, "library": str(c_core.LIB)}  # fmt: skip
+    words = len(bytes(cm.st)) // 4 + (len(bytes(cm.est)) // 4 if cm.est is not None else 0)
+    return {"estimator": estimator, "calls": s.n, "ns_per_call": best_cpu / s.n * 1e9,
+            "ns_per_call_wall": best_wall / s.n * 1e9, "target_ns": 40, "state_words": words, "differ": differ,
+            "library": str(c_core.LIB)}  # fmt: skip
 
 
 def run_c(args) -> int:
     from idlemon.firmware.host import c_core
 
+    variants = (False, True) if args.estimator else (False,)
     try:
-        cres = c_step_figure(args.step_seconds, args.repeat)
+        cress = [c_step_figure(args.step_seconds, args.repeat, e) for e in variants]
     except c_core.CLibraryMissing as e:
         print(f"idlemon bench monitor --core c: {e}", file=sys.stderr)
         return 2
-    steps = [step_figure(args.step_seconds, args.repeat), step_figure(args.step_seconds, args.repeat, np.float32)]
+    steps = [step_figure(args.step_seconds, args.repeat, dt, e) for e in variants for dt in (np.float64, np.float32)]
+    cres = cress[0]
     if args.json:
-        print(json.dumps({"c": cres, "step": steps}, indent=2))
-        return 0 if not cres["differ"] else 1
+        print(json.dumps({"c": cress, "step": steps}, indent=2))
+        return 0 if not any(c["differ"] for c in cress) else 1
     st = steps[0]
     print(f"whole monitor step, ns per call, best of {args.repeat} (CPU time; wall in brackets) over {st['calls']:,} "
           f"calls: {st['frames']:,} frames ({st['sensor_frames']:,} sensor, bad ones included) and {st['ticks']:,} "
           f"ticks of a faulty two-cycle drive")  # fmt: skip
     for s in steps:
-        print(f"  numba, {s['dtype']} detectors: {s['ns_per_call']:6.1f} ns  ({s['ns_per_call_wall']:.1f})  "
+        est = " + estimator (DTC source)" if s["estimator"] else ""
+        print(f"  numba, {s['dtype']} detectors{est}: {s['ns_per_call']:6.1f} ns  ({s['ns_per_call_wall']:.1f})  "
               f"target <= {s['target_ns']} ns, confirmed {', '.join(s['confirmed']) or 'none'}")  # fmt: skip
-    print(f"  C (float32, C loop):      {cres['ns_per_call']:6.1f} ns  ({cres['ns_per_call_wall']:.1f})  target <= "
-          f"{cres['target_ns']} ns  [{cres['library']}]")
-    if cres["differ"]:
-        print(f"C and numba float32 loops DIFFER at the end: {', '.join(cres['differ'])}")
-        return 1
-    print(f"C and numba float32 loops agree: identical state words ({cres['state_words']} words of the C state, "
-          f"outputs and the event bits of all {cres['calls']:,} calls, bit for bit)")  # fmt: skip
-    return 0
+    rc = 0
+    for cres in cress:
+        est = " + estimator" if cres["estimator"] else ""
+        print(f"  C (float32, C loop){est}: {cres['ns_per_call']:6.1f} ns  ({cres['ns_per_call_wall']:.1f})  "
+              f"target <= {cres['target_ns']} ns  [{cres['library']}]")  # fmt: skip
+        if cres["differ"]:
+            print(f"C and numba float32 loops{est} DIFFER at the end: {', '.join(cres['differ'])}")
+            rc = 1
+        else:
+            print(f"C and numba float32 loops{est} agree: identical state words ({cres['state_words']} words of the "
+                  f"C state, outputs and the event bits of all {cres['calls']:,} calls, bit for bit)")  # fmt: skip
+    return rc
 
 
 def _messages(seconds: float) -> list[can.Message]:
@@ -202,13 +224,16 @@ def run(args) -> int:
     steps = [step_figure(args.step_seconds, args.repeat)]
     if args.float32:
         steps.append(step_figure(args.step_seconds, args.repeat, np.float32))
+    if args.estimator:
+        steps += [step_figure(args.step_seconds, args.repeat, st_["dtype"], True) for st_ in list(steps)]
     res = measure(args.seconds, args.repeat)
     res["step"] = steps
     if args.json:
         print(json.dumps(res, indent=2))
         return 0
     for st in steps:
-        print(f"whole monitor step, jitted loop ({st['dtype']} detectors): {st['ns_per_call']:.0f} ns per call "
+        est = " with the fault estimator as DTC source" if st["estimator"] else ""
+        print(f"whole monitor step, jitted loop ({st['dtype']} detectors{est}): {st['ns_per_call']:.0f} ns per call "
               f"(CPU time; wall {st['ns_per_call_wall']:.0f} ns), target <= {st['target_ns']} ns; best of "
               f"{args.repeat} over {st['calls']:,} calls: {st['frames']:,} frames ({st['sensor_frames']:,} sensor, "
               f"bad ones included) and {st['ticks']:,} ticks of a faulty two-cycle drive, confirmed "

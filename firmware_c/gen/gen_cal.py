@@ -128,9 +128,8 @@ def c_init(struct: str, values, indent: str = "    ") -> str:
 def render_layouts() -> str:
     body = "\n\n".join(c_struct(lay, name, fa, emb) for lay, name, fa, emb in _layouts())
     body = "\n\n".join([body, *obd_layouts()])
-    from idlemon.firmware.core import lda_detector
-
     from idlemon.firmware.core import fault_estimator as FE
+    from idlemon.firmware.core import lda_detector
 
     consts = (f"/* the data-driven detector's bound on a restored reference (lda.z_max; not in its calibration "
               f"array) */\n#define IDM_LDA_Z_MAX {f64(lda_detector.Z_MAX)}f\n"

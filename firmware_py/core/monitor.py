@@ -670,55 +670,37 @@ def _sensor(si, ci, out, V, dlc, data, now):
     ft = m_st.dtype.type  # the detectors get the sample in their float type (no double arithmetic in float32)
     mb = model_fdi.step(m_st, V[V_MIST], V[V_MCAL], ft(y1), ft(y2), ft(th), tk)
     lb = lda_detector.step(V[V_LSF], l_si, V[V_LCAL], V[V_IC], V[V_ICC], ft(y1), ft(y2), ft(th), tk)
-    eb = 0
-    if ci[_C_EST] != 0:
-        eb = FE.step(V[V_EST], V[V_EIST], V[V_ECAL], ft(y1), ft(y2), ft(th), tk)
     out[O_MODEL_BITS] = mb
     out[O_LDA_BITS] = lb
-    out[O_EST_BITS] = eb
     if lb & (lda_detector.ST_ALARM_V | lda_detector.ST_ALARM_P):
         si[_ALM] = csem.sat_add(si[_ALM], 1)
         ev |= EV_ALARM
     lda_v = l_si[lda_detector.I_ALARM_V] >= 0
     lda_p = l_si[lda_detector.I_ALARM_P] >= 0
     src_v = ci[_C_SRCV]
-    src_p = ci[_C_SRCP]
-    if src_v == SRC_EST:
-        valve = (eb & FE.D_VALVE) != 0
-        v_low = (eb & FE.D_VALVE_LOW) != 0
-    else:
-        valve = combine(src_v, (mb & model_fdi.D_VALVE) != 0, lda_v)
-        v_low = valve_low(src_v, (mb & model_fdi.D_VALVE_LOW) != 0, lda_v)
-    if src_p == SRC_EST:
-        press = (eb & FE.D_PRESS) != 0
-    else:
-        press = combine(src_p, (mb & model_fdi.D_PRESS) != 0, lda_p)
     dec = _lda_dec(l_si)
-    if eb & FE.D_VALVE:
-        dec |= DEC_EST_VALVE
-    if eb & FE.D_PRESS:
-        dec |= DEC_EST_PRESSURE
-    if eb & FE.D_VALVE_LOW:
-        dec |= DEC_EST_VALVE_LOW
     if mb & model_fdi.D_VALVE:
         dec |= DEC_MODEL_VALVE
     if mb & model_fdi.D_PRESS:
         dec |= DEC_MODEL_PRESSURE
     if mb & model_fdi.D_VALVE_LOW:
         dec |= DEC_MODEL_VALVE_LOW
+    if ci[_C_EST] != 0:  # the fault estimator: one call, and its decisions where it is a source (a call, rare path)
+        eb = FE.step(V[V_EST], V[V_EIST], V[V_ECAL], ft(y1), ft(y2), ft(th), tk)
+        out[O_EST_BITS] = eb
+        dec |= _est_dec(eb)
+        valve, v_low, press, held, suspended = _decide_est(ci, mb, eb, lda_v, lda_p)
+    else:  # the paper's two detectors only (the default): as before the estimator was wired in
+        valve = combine(src_v, (mb & model_fdi.D_VALVE) != 0, lda_v)
+        v_low = valve_low(src_v, (mb & model_fdi.D_VALVE_LOW) != 0, lda_v)
+        press = combine(ci[_C_SRCP], (mb & model_fdi.D_PRESS) != 0, lda_p)
+        held = (mb & (model_fdi.D_HOLD | model_fdi.D_REJECTED)) != 0
+        # a suspended valve test is not completed: P0507 / P0506 get no result (neither pass nor fail)
+        suspended = (mb & model_fdi.D_SUSP) != 0 and src_v != SRC_LDA
     out[O_DEC_BITS] = dec
     out[O_VALVE] = 1 if valve else 0
     out[O_PRESSURE] = 1 if press else 0
     out[O_VALVE_LOW] = 1 if v_low else 0
-    # the tests are held while a detector that is a DTC source holds (the model-based one: as long as either DTC
-    # has another source than the estimator, as before the estimator was wired in)
-    held = ((src_v != SRC_EST or src_p != SRC_EST) and (mb & (model_fdi.D_HOLD | model_fdi.D_REJECTED)) != 0) or (
-        (src_v == SRC_EST or src_p == SRC_EST) and (eb & (FE.D_HOLD | FE.D_REJECTED)) != 0)
-    # a suspended valve test is not completed: P0507 / P0506 get no result (neither pass nor fail)
-    if src_v == SRC_EST:
-        suspended = (eb & FE.D_SUSP) != 0
-    else:
-        suspended = (mb & model_fdi.D_SUSP) != 0 and src_v != SRC_LDA
     out[O_VALVE_SUSP] = 1 if suspended else 0
     # Report a test result when it changes, and otherwise every report_ms: the DTC memory's debouncing works on
     # time, not on the number of reports, and this keeps its cost off most frames.
@@ -727,6 +709,45 @@ def _sensor(si, ci, out, V, dlc, data, now):
     if due or si[_LOST] != 0 or (changed and not held):
         ev |= _reports(si, ci, V, due, changed, held, suspended, valve, v_low, press, now)
     return ev
+
+
+@nb.njit(**_CORE)
+def _est_dec(eb):
+    """DEC_EST_* of the fault estimator's D_* bits."""
+    dec = 0
+    if eb & FE.D_VALVE:
+        dec |= DEC_EST_VALVE
+    if eb & FE.D_PRESS:
+        dec |= DEC_EST_PRESSURE
+    if eb & FE.D_VALVE_LOW:
+        dec |= DEC_EST_VALVE_LOW
+    return dec
+
+
+@nb.njit(**_CORE)
+def _decide_est(ci, mb, eb, lda_v, lda_p):
+    """(valve, v_low, press, held, suspended) of a frame with the fault estimator enabled: each DTC from its
+    source (the estimator's bits for "estimator"); the tests held while a detector that is a source holds; the
+    valve test suspended by the enable conditions of its source."""
+    src_v = ci[_C_SRCV]
+    src_p = ci[_C_SRCP]
+    if src_v == SRC_EST:
+        valve = (eb & FE.D_VALVE) != 0
+        v_low = (eb & FE.D_VALVE_LOW) != 0
+        suspended = (eb & FE.D_SUSP) != 0
+    else:
+        valve = combine(src_v, (mb & model_fdi.D_VALVE) != 0, lda_v)
+        v_low = valve_low(src_v, (mb & model_fdi.D_VALVE_LOW) != 0, lda_v)
+        suspended = (mb & model_fdi.D_SUSP) != 0 and src_v != SRC_LDA
+    if src_p == SRC_EST:
+        press = (eb & FE.D_PRESS) != 0
+    else:
+        press = combine(src_p, (mb & model_fdi.D_PRESS) != 0, lda_p)
+    model_held = (mb & (model_fdi.D_HOLD | model_fdi.D_REJECTED)) != 0
+    est_held = (eb & (FE.D_HOLD | FE.D_REJECTED)) != 0
+    held = ((src_v != SRC_EST or src_p != SRC_EST) and model_held) or (
+        (src_v == SRC_EST or src_p == SRC_EST) and est_held)
+    return valve, v_low, press, held, suspended
 
 
 @nb.njit(**_CORE)
@@ -983,7 +1004,6 @@ def _mode06_limits() -> tuple[tuple[str, float, float], ...]:
     (the CUSUM's midpoint: the size the test tells from zero), the valve's on the side of its DTC."""
     gap_limit = float(CAL.value("frames", "sensor_lost_ms"))
     fv_max = float(CAL.value("estimator", "fv_max"))
-    fp_max = float(CAL.value("estimator", "fp_max"))
     v_mid = 0.5 * float(CAL.value("estimator", "v_alt"))
     p_mid = 0.5 * float(CAL.value("estimator", "p_alt"))
     lim = {"valve_cusum": (0.0, 1.0), "pressure_cusum": (0.0, 1.0), "frames_gap": (0.0, gap_limit),

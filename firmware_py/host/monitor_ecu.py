@@ -34,6 +34,7 @@ import can
 import numba as nb
 import numpy as np
 from idlemon.firmware.core import csem, dtc, lda_detector, model_fdi, monitor
+from idlemon.firmware.core import fault_estimator as FE
 from idlemon.firmware.core import frames as F
 from idlemon.firmware.core import supervision as SV
 from idlemon.firmware.core.errors import ConfigError
@@ -52,9 +53,13 @@ _DECISIONS = ("decisions/model_valve", "decisions/model_pressure",
               "dtc/mil")  # fmt: skip
 _DTC_STATES = tuple(f"dtc/{n}_{s}" for n in dtc.ENTRY_NAMES for s in ("pending", "confirmed"))  # host-written
 _LOWER = ("model/cusum_valve_low", "decisions/valve_suspended", "decisions/model_valve_low", "decisions/dtc_valve_low")
+# the fault estimator (written while it is enabled): its telemetry, the true fault sizes beside its estimates (the
+# SimTruth frame's active bits times the sizes the host is told: the frame has no room for the sizes), its alarms
+_EST = (*(f"estimator/{n}" for n in FE.TELEMETRY), "truth/valve_bias_pct", "truth/map_bias_kpa",
+        "decisions/est_valve", "decisions/est_pressure", "decisions/est_valve_low")  # fmt: skip
 CHANNELS = (
     *_SIGNALS, *_TRUTH, *(f"model/{n}" for n in model_fdi.TELEMETRY), *(f"lda/{n}" for n in lda_detector.TELEMETRY),
-    *_DECISIONS, *(f"supervision/{n}" for n in SV.TELEMETRY), *_DTC_STATES, *_LOWER,
+    *_DECISIONS, *(f"supervision/{n}" for n in SV.TELEMETRY), *_DTC_STATES, *_LOWER, *_EST,
 )
 _CH = {c: i for i, c in enumerate(CHANNELS)}
 _I_MODEL = len(_SIGNALS) + len(_TRUTH)
@@ -63,12 +68,16 @@ _I_DEC = _I_LDA + len(lda_detector.TELEMETRY)
 _I_SUP = _I_DEC + len(_DECISIONS)
 _I_DTC = _I_SUP + len(SV.TELEMETRY)
 _I_LOW = _I_DTC + len(_DTC_STATES)
+_I_EST = _I_LOW + len(_LOWER)
+_I_EST_TRUTH = _I_EST + len(FE.TELEMETRY)
 
 
 @nb.njit(cache=True)
-def _fill_row(buf, n, st, cal, sf, si, lc, sup, out, truth, mil, dtc_row):
+def _fill_row(buf, n, st, cal, sf, si, lc, sup, out, truth, mil, dtc_row, est_on, e_st, e_cal, sizes):
     """Recording row n of buf in CHANNELS order from the step's output array ``out`` (monitor.O_*), the truth
-    values (tfd, load, valve, pressure) and the host's DTC states (jitted: some 50 values per frame in one call)."""
+    values (tfd, load, valve, pressure), the host's DTC states and, with ``est_on``, the fault estimator's
+    telemetry beside the true fault sizes (the active bits times ``sizes``: valve %, MAP kPa) (jitted: some 70
+    values per frame in one call)."""
     row = buf[n]
     row[0], row[1], row[2] = out[_O.O_Y1], out[_O.O_Y2], out[_O.O_THETA]
     for i in range(4):
@@ -91,6 +100,14 @@ def _fill_row(buf, n, st, cal, sf, si, lc, sup, out, truth, mil, dtc_row):
         SV.telemetry(row, _I_SUP, sup)
     for i in range(dtc_row.shape[0]):
         row[_I_DTC + i] = dtc_row[i]
+    if est_on:
+        FE.telemetry(row, _I_EST, e_st, e_cal)
+        row[_I_EST_TRUTH] = truth[2] * sizes[0]
+        row[_I_EST_TRUTH + 1] = truth[3] * sizes[1]
+        eb = np.int64(out[_O.O_EST_BITS])
+        row[_I_EST_TRUTH + 2] = 1.0 if eb & FE.D_VALVE else 0.0
+        row[_I_EST_TRUTH + 3] = 1.0 if eb & FE.D_PRESS else 0.0
+        row[_I_EST_TRUTH + 4] = 1.0 if eb & FE.D_VALVE_LOW else 0.0
 
 
 def warm_up(core: MonitorCore) -> None:
@@ -111,7 +128,7 @@ def warm_up(core: MonitorCore) -> None:
         tmp.live_values()
     buf = np.full((1, len(CHANNELS)), np.nan)
     _fill_row(buf, 0, tmp.m_st, tmp.m_cal, tmp.l_sf, tmp.l_si, tmp.l_cal, tmp.sup, tmp.out, np.zeros(4), False,
-              np.zeros(len(_DTC_STATES)))  # fmt: skip
+              np.zeros(len(_DTC_STATES)), True, tmp.e_st, tmp.e_cal, np.zeros(2))  # fmt: skip
 
 
 def obd_bus_for(config: dict, table=None) -> can.BusABC:
@@ -156,7 +173,7 @@ class MonitorEcu:
     def __init__(self, bus: can.BusABC, *, nvm_path: str | Path | None = None, recording=None,
                  clock: str = "bus", serve_obd: bool = True, lda_calibration: dict | None = None,
                  tick_s: float = 0.05, dtype=np.float64, obd_bus: can.BusABC | None = None,
-                 core: str = "python"):  # fmt: skip
+                 core: str = "python", truth_sizes: tuple[float, float] | None = None):  # fmt: skip
         """``core``: one of CORES (``"c"`` raises ``c_core.CLibraryMissing`` naming `make cport` when the C
         port's host library is not built; it runs in float32 whatever ``dtype``)."""
         if clock not in ("bus", "sim"):
@@ -210,6 +227,9 @@ class MonitorEcu:
         self.last_error: BaseException | None = None
         self.frames_other = 0
         self.truth = np.full(4, math.nan)  # tfd, load, valve, pressure (recording only)
+        # the fault sizes of the simulated engine (valve %, MAP kPa; recording only): the SimTruth frame says when a
+        # fault is active, not how large (NaN: not known, the recording's true sizes are then NaN)
+        self.truth_sizes = np.array(truth_sizes if truth_sizes is not None else (math.nan, math.nan), np.float64)
         self._t0_bus: float | None = None
         self._sim_ms = -F.STATUS_PERIOD_MS  # the first EngineStatus frame is t = 0
         self._sens_since_status = 0
@@ -476,7 +496,8 @@ class MonitorEcu:
         core = self.core
         rec = self.recording
         _fill_row(rec.buffer, rec.pending, core.m_st, core.m_cal, core.l_sf, core.l_si, core.l_cal, core.sup, core.out,
-                  self.truth, self._mil, self._dtc_row)  # fmt: skip
+                  self.truth, self._mil, self._dtc_row, core.estimator_enabled, core.e_st, core.e_cal,
+                  self.truth_sizes)  # fmt: skip
         rec.commit(now_ms / 1000.0)
 
     # ---- reporting ----

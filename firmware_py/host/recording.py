@@ -94,6 +94,18 @@ PLOTS = {
     "lda_c2": Plot("data-driven · stage-2 CUSUMs: which fault [log-likelihood ratio]", "1", (
         _s("lda/cusum_isolate_valve", "valve CUSUM", PURPLE), _s("lda/cusum_isolate_pressure", "pressure CUSUM", CYAN),
         _h("lda/h_isolate", "threshold h_isolate"))),
+    "est_v": Plot("fault estimator · valve bias: estimate vs true size [% opening]", "%", (
+        _s("estimator/fv_hat_pct", "valve bias estimate f_v_hat", PURPLE),
+        _s("truth/valve_bias_pct", "true valve bias", RED))),
+    "est_p": Plot("fault estimator · MAP sensor bias: estimate vs true size [kPa]", "kPa", (
+        _s("estimator/fp_hat_kpa", "MAP bias estimate f_p_hat", CYAN),
+        _s("truth/map_bias_kpa", "true MAP bias", RED), _s("estimator/glr_step_kpa", "step GLR estimate", SKY))),
+    "est_cv": Plot("fault estimator · CUSUMs on the estimates [log-likelihood ratio]", "1", (
+        _s("estimator/cusum_valve", "valve CUSUM (either side)", PURPLE), _h("estimator/h_valve", "threshold"),
+        _s("estimator/cusum_pressure", "MAP CUSUM (either side)", CYAN),
+        _h("estimator/h_pressure", "threshold (MAP)"))),
+    "est_t": Plot("fault estimator · load/friction torque estimate vs truth [Nm]", "Nm", (
+        _s("estimator/t_hat_nm", "torque estimate (low-passed)", ORANGE), _s("truth/tfd_nm", "true T_fri+dist", RED))),
     "frames": Plot("frames received and used [frames]", "frames", (
         _s("supervision/rx", "received", BLUE), _s("supervision/used", "used", GREEN))),
     "faults": Plot("frame faults and gaps [count]", "count", (
@@ -126,17 +138,20 @@ LANE_SPEC = (
     ("valve", "truth/valve_fault", "valve fault (true onset)"),
     ("valve", "decisions/model_valve", "model-based valve alarm"),
     ("valve", "decisions/lda_valve", "data-driven valve alarm"),
+    ("valve", "decisions/est_valve", "fault estimator valve alarm"),
     ("valve", "decisions/dtc_valve", "{valve} test failing"),
     ("valve", "dtc/valve_pending", "{valve} pending"),
     ("valve", "dtc/valve_confirmed", "{valve} confirmed"),
     ("valve", "decisions/valve_suspended", "valve test suspended (enable conditions)"),
     ("valve", "decisions/model_valve_low", "model-based valve alarm, less air"),
+    ("valve", "decisions/est_valve_low", "fault estimator valve alarm, less air"),
     ("valve", "decisions/dtc_valve_low", "{valve_low} test failing"),
     ("valve", "dtc/valve_low_pending", "{valve_low} pending"),
     ("valve", "dtc/valve_low_confirmed", "{valve_low} confirmed"),
     ("pressure", "truth/pressure_fault", "pressure fault (true onset)"),
     ("pressure", "decisions/model_pressure", "model-based pressure alarm"),
     ("pressure", "decisions/lda_pressure", "data-driven pressure alarm"),
+    ("pressure", "decisions/est_pressure", "fault estimator pressure alarm"),
     ("pressure", "decisions/dtc_pressure", "{pressure} test failing"),
     ("pressure", "dtc/pressure_pending", "{pressure} pending"),
     ("pressure", "dtc/pressure_confirmed", "{pressure} confirmed"),
@@ -183,6 +198,7 @@ LAYOUT_TABS = (
     ("model-based: residuals and CUSUMs", ("r_kpa", "r_rpm", "cusum_v", "cusum_p")),
     ("model-based: Fig. 8, 9 estimates", ("tfd", "smo_p", "smo_n")),
     ("data-driven: LDA", ("lda_z", "lda_c1", "lda_c2")),
+    ("fault estimator: estimates vs truth", ("est_v", "est_p", "est_cv", "est_t")),
     ("frame supervision", ("frames", "faults")),
 )
 

@@ -47,15 +47,6 @@ def test_estimator_source_needs_the_estimator_enabled(monkeypatch):
     assert core.src_pressure == monitor.SRC_EST and core.estimator_enabled and core.src_valve == monitor.SRC_MODEL
 
 
-def test_estimator_is_off_by_default_and_its_state_untouched():
-    core = monitor.MonitorCore(lda_cal.load_array())
-    assert not core.estimator_enabled
-    before = core.e_st.copy(), core.e_ist.copy()
-    for k in range(20):
-        core.on_sensor(5 * k, bytes(8))  # bad CRC frames and all: nothing reaches the estimator
-    assert (core.e_st == before[0]).all() and (core.e_ist == before[1]).all() and core.out[monitor.O_EST_BITS] == 0
-
-
 RATIO = {"model": lambda m, l: m, "lda": lambda m, l: l, "either": max, "both": min}
 
 

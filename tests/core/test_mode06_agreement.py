@@ -3,9 +3,9 @@
 
 import struct
 
+import pytest
 from idlemon.firmware.core import dtc, obd_service
 from idlemon.firmware.core import frames as F
-import pytest
 from idlemon.firmware.core.monitor import SRC_EST, MonitorCore
 from idlemon.firmware.host import lda_cal
 from idlemon.simbench import robustness as R

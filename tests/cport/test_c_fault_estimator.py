@@ -65,7 +65,8 @@ class Pair:
 
     def check(self, what):
         bad = np.nonzero(self.cst.view(np.uint32) != self.st.view(np.uint32))[0]
-        assert not bad.size, (what, [(FE.STATE.entries[i].name, float(self.cst[i]), float(self.st[i])) for i in bad[:5]])
+        names = [(FE.STATE.entries[i].name, float(self.cst[i]), float(self.st[i])) for i in bad[:5]]
+        assert not bad.size, (what, names)
         assert (self.cist.astype(np.int64) == self.ist).all(), (what, self.cist, self.ist)
 
     def run(self, frames) -> set[int]:

@@ -17,6 +17,7 @@ from idlemon.firmware.core import dtc, obd_service, uds_service
 from idlemon.firmware.core import frames as F
 from idlemon.firmware.core import monitor as M
 from idlemon.firmware.host import c_core, lda_cal
+from idlemon.simbench import robustness as R
 
 from .mon_bind import Mon, differences
 from .obd_bind import Obd
@@ -28,8 +29,11 @@ OBD_REQS = (b"\x01\x00", b"\x01\x0c\x0b\x05", b"\x03", b"\x07", b"\x0a", b"\x06\
 class Pair:
     """Both cores side by side; every call goes to both and is compared."""
 
-    def __init__(self, clib):
+    def __init__(self, clib, estimator: bool = False):
         self.core = M.MonitorCore(lda_cal.load_array(dtype=np.float32), dtype=np.float32)
+        if estimator:  # enabled and the source of every DTC: the C monitor gets an attached estimator state
+            self.core.estimator_enabled = True
+            self.core.src_valve = self.core.src_pressure = M.SRC_EST
         self.c = Mon(clib, self.core)
         self.obd = Obd(clib)
         self.oci, self.ocb = obd_service.cal_arrays(obd_service.make_cal(), uds_service.make_cal())
@@ -151,3 +155,27 @@ def test_c_monitor_fault_drive_raises_dtcs(clib):
     drive(pair, segs, 7, 0)
     codes = pair.core.dtc.d[:, dtc.D_STATUS]
     assert codes[dtc.LOST_COMM] & dtc.PENDING, codes
+
+
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(segment, min_size=1, max_size=6), st.integers(0, 2**16))
+def test_c_monitor_with_the_estimator_same_as_jitted(clib, segments, seed):
+    drive(Pair(clib, estimator=True), segments, seed, 0)
+
+
+def test_c_monitor_with_the_estimator_on_a_faulty_cycle(clib):
+    """The simulator's faulty cycles (valve fault from 3 s, MAP bias from 5 s) through both monitors with the
+    estimator as the DTC source: every call identical (its state words too), and the DTCs and their freeze-frame
+    estimates raised in both."""
+    pair = Pair(clib, estimator=True)
+    base = 0
+    for cycle_id in (1, 2):
+        r = R.row(seed=3, duration=7.0, cold=0.0, valve_at=3.0, pressure_at=5.0)
+        frames_ = R.stream(r, first_cycle=cycle_id)
+        for t, fid, data in frames_:
+            pair.frame(fid, data, base + t)
+        base += frames_[-1][0] + 1000
+    pair.image()
+    d = pair.core.dtc.d
+    assert d[dtc.VALVE, dtc.D_STATUS] & dtc.CONFIRMED and d[dtc.PRESSURE, dtc.D_STATUS] & dtc.CONFIRMED
+    assert d[dtc.VALVE, dtc.D_FF_FV] > 5 and abs(d[dtc.PRESSURE, dtc.D_FF_FP] - 180) < 30, d

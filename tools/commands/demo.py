@@ -22,6 +22,10 @@ def add_subparser(subparsers) -> None:
     p.add_argument("--scenario", default="fig3-faulty", help="named scenario of each cycle (default fig3-faulty)")
     p.add_argument("--cycles", type=int, default=2, help="operation cycles (default 2)")
     p.add_argument("--seed", type=int, default=0, help="noise seed of the first cycle (cycle i uses seed + i)")
+    p.add_argument("--estimator", action="store_true",
+                   help="also run the fault estimator beside the paper's detectors (calibration monitor."
+                        "estimator_enabled; the DTC sources stay): its estimates against the true fault sizes in the "
+                        "recording's tab 'fault estimator', its magnitudes in mode 06 and the freeze frames")
     p.add_argument("--nvm", metavar="FILE", help="DTC memory image (default: none, the demo starts empty)")
     p.add_argument("--screenshot", metavar="PATH", help="also write the rerun viewer's picture of the recording "
                    "(PNG; headless under Xvfb, needs the Debian packages xvfb and mesa-vulkan-drivers)")
@@ -49,12 +53,18 @@ def run(args) -> int:
     from idlemon.tools.commands.monitor import check_core
 
     check_core(args.core)
+    if args.estimator and args.core != "python":
+        raise ConfigError("estimator", "the demo switches the fault estimator on in the Python core only (the C "
+                          "core takes it from its calibration at init): use --core python")
     rows = [S.named(args.scenario, args.seed + i).table[0] for i in range(args.cycles)]
     channel = f"idlemon-demo-{uuid.uuid4().hex[:8]}"
     buses = [can.Bus(interface="virtual", channel=channel, receive_own_messages=False) for _ in range(2)]
     ecu_bus, mon_bus = buses
     rec = RerunLog(list(CHANNELS), path=args.rerun)
-    mon = MonitorEcu(mon_bus, nvm_path=args.nvm, recording=rec, clock="sim", core=args.core)
+    sizes = (float(rows[0][S.COL_F_VALVE]), float(rows[0][S.COL_F_PRESS]))  # the recording's true fault sizes
+    mon = MonitorEcu(mon_bus, nvm_path=args.nvm, recording=rec, clock="sim", core=args.core, truth_sizes=sizes)
+    if args.estimator:
+        mon.core.estimator_enabled = True
     print(f"simulator ECU + monitor ({args.core} core) on the virtual bus, {args.cycles} x {args.scenario} "
           "(fast-forwarded)")  # fmt: skip
     t0 = time.monotonic()
