@@ -459,7 +459,6 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
         float thf;
         int32_t mb;
         int32_t lb;
-        int32_t eb;
         int32_t dec;
         int32_t src_v = cal->src_valve;
         bool lda_v;
@@ -506,7 +505,7 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
             dec |= IDM_MON_DEC_MODEL_VALVE_LOW;
         }
         if (mon_est_on(m, cal)) { /* the fault estimator, and the decisions where it is a source */
-            eb = idm_fe_step(&m->est->st, &m->est->ist, cal->fe, y1f, y2f, thf, tk);
+            int32_t eb = idm_fe_step(&m->est->st, &m->est->ist, cal->fe, y1f, y2f, thf, tk);
             m->out.est_bits = (uint8_t)eb;
             dec |= mon_est_dec(eb);
             mon_decide_est(cal, mb, eb, lda_v, lda_p, &d);

@@ -37,14 +37,16 @@ def test_crc32_matches_zlib():
 
 def test_layout_of_a_fresh_image(cal):
     img = dtc.to_image(dtc.init(cal))
-    assert len(img) == dtc.image_size(cal) == 28 + 4 * 24 + 4 * 10 + 4
-    # magic, version 3, 4 DTCs, 4 tests, 0 | generation 0 | next FF sequence 1 | warm-ups 0, not in a cycle, 0 |
+    assert len(img) == dtc.image_size(cal) == 28 + 4 * 28 + 7 * 10 + 4
+    # magic, version 4, 4 DTCs, 7 tests, 0 | generation 0 | next FF sequence 1 | warm-ups 0, not in a cycle, 0 |
     # 0 cycles | no cycle id
-    head = "494454430304040000000000000000010000000000000000ffffffff"
+    head = "494454430404070000000000000000010000000000000000ffffffff"
     assert img[:28].hex() == head
-    # first entry: code 0507, status 50, all counters and the freeze frame zero (coolant stored as C+40)
-    assert img[28:52].hex() == "050750" + "00" * 14 + "28" + "00" * 6
-    assert img[124:134].hex() == "e1800300000000000000"
+    # first entry: code 0507, status 50, all counters and the freeze frame zero (coolant stored as C+40; the
+    # estimates 0: no frame)
+    assert img[28:56].hex() == "050750" + "00" * 14 + "28" + "00" * 6 + "00" * 4
+    assert img[140:150].hex() == "e1800300000000000000"
+    assert img[180:190].hex() == "e184af00000000000000"  # the fault estimator's valve test (signed 0.01 %)
     assert struct.unpack(">I", img[-4:])[0] == zlib.crc32(img[:-4])
 
 

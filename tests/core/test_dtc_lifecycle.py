@@ -147,7 +147,8 @@ def test_freeze_frame_stored_at_pending_and_refreshed_at_confirmation(cal):
     dtc.operation_cycle_end(st, False)
     ff = dtc.freeze_frames(st)
     assert ff == [  # the values when the failure qualified, not before or after
-        dict(index=1, code=0x0106, map_kpa=24.26, rpm=801.0, speed_kph=0, iac_pct=4.9, coolant_c=60, tick=100)
+        dict(index=1, code=0x0106, map_kpa=24.26, rpm=801.0, speed_kph=0, iac_pct=4.9, coolant_c=60, tick=100,
+             valve_bias_pct=None, map_bias_kpa=None)  # the fault estimator's estimates: not given, not available
     ]
     dtc.operation_cycle_start(st)
     dtc.report(st, dtc.VALVE, True, 200, map_kpa=22.5, rpm=846.25, speed_kph=3, iac_pct=4.72, coolant_c=-50)

@@ -49,7 +49,7 @@ DIDS = {
     0xF44C: Scaled(">B", 100 / 255),
     0xF802: udsoncan.AsciiCodec(17),
     0xF806: ">L",
-    0xF6E1: ">BBHHHBBHHH",  # two tests (P0507, P0506): TID UASID value min max
+    0xF6E1: ">BBHHHBBHHHBBhhhBBhhh",  # P0507's, P0506's tests and the fault estimator's two: TID UASID value min max
     0xF190: udsoncan.AsciiCodec(17),  # ISO 14229-1's VIN DID: not served here (J1979-2 reads F802)
 }
 
@@ -131,7 +131,7 @@ def test_read_data_by_identifier_with_codecs(rig):
     assert client.read_data_by_identifier(0xF401).service_data.values[0xF401] == (0x83, 0x44, 0, 0)
     assert dtc.set_monitor_result(holder["st"], 0xE1, 0x80, 3.5, 0.0, 1.0) == dtc.MON_OK  # P0507 failed: shown
     mon = client.read_data_by_identifier(0xF6E1).service_data.values[0xF6E1]
-    assert mon == (0x80, 0x03, 350, 0, 100, 0x81, 0x03, 0, 0, 0)
+    assert mon == (0x80, 0x03, 350, 0, 100, 0x81, 0x03, 0, 0, 0, 0x84, 0xAF, 0, 0, 0, 0x85, 0xAF, 0, 0, 0)
     with pytest.raises(NegativeResponseException) as nrc:
         client.read_data_by_identifier(0xF190)
     assert nrc.value.response.code == 0x31
