@@ -25,6 +25,10 @@ LIVE = obd_service.Live(
 )
 
 
+# the fault estimator's magnitude tests of MID E1 (signed 0.01 %): not completed while it does not run
+E1_EST = " E1 84 AF 00 00 00 00 00 00 E1 85 AF 00 00 00 00 00 00"
+
+
 @pytest.fixture(scope="module")
 def cal():
     return dtc.make_cal(TABLE)
@@ -137,14 +141,14 @@ def test_clear(three_confirmed):
     st = three_confirmed
     assert dtc.set_monitor_result(st, 0xE1, 0x80, 3.5, 0.0, 1.0) == dtc.MON_OK  # P0507 failed: published
     # 81: P0506's test, not completed
-    assert ask("06 E1", st) == "46 E1 80 03 01 5E 00 00 00 64" + " E1 81 03 00 00 00 00 00 00"
+    assert ask("06 E1", st) == "46 E1 80 03 01 5E 00 00 00 64" + " E1 81 03 00 00 00 00 00 00" + E1_EST
     assert ask("04", st, functional=True) == "44"
     assert ask("03", st) == "43 00"
     assert ask("07", st) == "47 00"
     assert ask("0A", st) == "4A 03 05 07 01 06 C1 00"  # permanent DTCs survive
     assert ask("01 01", st) == "41 01 00 44 00 00"
     assert ask("02 02 00", st) == "42 02 00 00 00"
-    assert ask("06 E1", st) == "46 E1 80 03 00 00 00 00 00 00 E1 81 03 00 00 00 00 00 00"
+    assert ask("06 E1", st) == "46 E1 80 03 00 00 00 00 00 00 E1 81 03 00 00 00 00 00 00" + E1_EST
     assert ask("04 00", st) == "7F 04 12"
 
 
@@ -168,10 +172,10 @@ def test_06_bitmaps(fresh):
 def test_06_results(fresh):
     st = fresh
     dtc.set_monitor_result(st, 0xE1, 0x80, 0.35, 0.0, 1.0)  # 35 = 00 23, 100 = 00 64
-    assert ask("06 E1", st) == "46 E1 80 03 00 23 00 00 00 64" + " E1 81 03 00 00 00 00 00 00"
+    assert ask("06 E1", st) == "46 E1 80 03 00 23 00 00 00 64" + " E1 81 03 00 00 00 00 00 00" + E1_EST
     dtc.set_monitor_result(st, 0xE3, 0x80, 12.0, 0.0, 1250.0)  # 1250 = 04 E2
     assert ask("06 E3", st) == "46 E3 80 10 00 0C 00 00 04 E2"
-    assert ask("06 E2", st) == "46 E2 80 03 00 00 00 00 00 00"
+    assert ask("06 E2", st) == "46 E2 80 03 00 00 00 00 00 00 E2 81 FC 00 00 00 00 00 00"
     assert ask("06 E4", st) is None  # not a supported MID
     assert ask("06 E4", st, functional=True) is None
     assert ask("06 E1 E2", st) == "7F 06 12"

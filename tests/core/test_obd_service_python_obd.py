@@ -58,7 +58,7 @@ def test_status_and_values(state):
 def test_mode06_and_vin(state):
     mon = obd.decoders.monitor([msg(obd_service.handle(b"\x06\xe1", True, state, LIVE))])
     tests = mon.tests
-    assert len(tests) == 2  # TID 80 (P0507) and 81 (P0506)
+    assert [t.tid for t in tests] == [0x80, 0x81, 0x84, 0x85]  # P0507, P0506, the fault estimator's two
     assert tests[0].value.magnitude == pytest.approx(1.23) and tests[0].max.magnitude == pytest.approx(1.0)
     assert not tests[0].passed  # P0507 testFailed: its deciding test fails
     assert decode(obd.commands.VIN, b"\x09\x02", state) == b"5DLMNTRS7S7000063"

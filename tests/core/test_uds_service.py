@@ -148,7 +148,8 @@ def test_22_monitor_dids(fresh):
     assert ask("22 F6 00", fresh) == "62 F6 00 00 00 00 01"
     assert ask("22 F6 E0", fresh) == "62 F6 E0 E0 00 00 00"
     assert dtc.set_monitor_result(fresh, 0xE1, 0x80, 0.35, 0.0, 1.0) == dtc.MON_OK  # passing, P0507 not failed
-    assert ask("22 F6 E1", fresh) == "62 F6 E1 80 03 00 23 00 00 00 64 81 03 00 00 00 00 00 00"  # 35 = 00 23
+    assert ask("22 F6 E1", fresh) == ("62 F6 E1 80 03 00 23 00 00 00 64 81 03 00 00 00 00 00 00"  # 35 = 00 23
+                                      " 84 AF 00 00 00 00 00 00 85 AF 00 00 00 00 00 00")  # the fault estimator's
     assert ask("22 F6 E4", fresh) == "7F 22 31"
 
 

@@ -145,7 +145,8 @@ def test_mode_06_monitor_results(tool, ecu_on_bus):
     for cmd, mid in ((IAC_MONITOR, 0xE1), (MAP_MONITOR, 0xE2)):
         got = {t.tid: t for t in tool.query(cmd, force=True).value.tests}
         want = {r[1]: r for r in results if r[0] == mid}
-        assert sorted(got) == sorted(want) == ([0x80, 0x81] if mid == 0xE1 else [0x80])  # E1 81: P0506
+        # E1 81: P0506; E1 84, E1 85, E2 81: the fault estimator's magnitudes (signed UASIDs AF, FC)
+        assert sorted(got) == sorted(want) == ([0x80, 0x81, 0x84, 0x85] if mid == 0xE1 else [0x80, 0x81])
         for tid, (_mid, _tid, uasid, value, vmin, vmax) in want.items():
             assert got[tid].value.magnitude == pytest.approx(_scaled(uasid, value))
             assert got[tid].min.magnitude == pytest.approx(_scaled(uasid, vmin))
