@@ -99,11 +99,14 @@ PLOTS = {
         _s("truth/valve_bias_pct", "true valve bias", RED))),
     "est_p": Plot("fault estimator · MAP sensor bias: estimate vs true size [kPa]", "kPa", (
         _s("estimator/fp_hat_kpa", "MAP bias estimate f_p_hat", CYAN),
-        _s("truth/map_bias_kpa", "true MAP bias", RED), _s("estimator/glr_step_kpa", "step GLR estimate", SKY))),
-    "est_cv": Plot("fault estimator · CUSUMs on the estimates [log-likelihood ratio]", "1", (
-        _s("estimator/cusum_valve", "valve CUSUM (either side)", PURPLE), _h("estimator/h_valve", "threshold"),
-        _s("estimator/cusum_pressure", "MAP CUSUM (either side)", CYAN),
-        _h("estimator/h_pressure", "threshold (MAP)"))),
+        _s("truth/map_bias_kpa", "true MAP bias", RED), _s("estimator/glr_step_kpa", "step GLR estimate", SKY),
+        _s("estimator/innovation_kpa", "innovation e (MAP - bias - model)", GREEN))),
+    "est_cv": Plot("fault estimator · valve CUSUM on the valve estimate [log-likelihood ratio]", "1", (
+        _s("estimator/cusum_valve", "valve CUSUM (the larger side)", PURPLE),
+        _h("estimator/h_valve", "threshold h_valve"))),
+    "est_cp": Plot("fault estimator · MAP CUSUM on the MAP estimate [log-likelihood ratio]", "1", (
+        _s("estimator/cusum_pressure", "MAP CUSUM (the larger side)", CYAN),
+        _h("estimator/h_pressure", "threshold h_pressure"))),
     "est_t": Plot("fault estimator · load/friction torque estimate vs truth [Nm]", "Nm", (
         _s("estimator/t_hat_nm", "torque estimate (low-passed)", ORANGE), _s("truth/tfd_nm", "true T_fri+dist", RED))),
     "frames": Plot("frames received and used [frames]", "frames", (
@@ -198,7 +201,7 @@ LAYOUT_TABS = (
     ("model-based: residuals and CUSUMs", ("r_kpa", "r_rpm", "cusum_v", "cusum_p")),
     ("model-based: Fig. 8, 9 estimates", ("tfd", "smo_p", "smo_n")),
     ("data-driven: LDA", ("lda_z", "lda_c1", "lda_c2")),
-    ("fault estimator: estimates vs truth", ("est_v", "est_p", "est_cv", "est_t")),
+    ("fault estimator: estimates vs truth", ("est_v", "est_p", "est_cv", "est_cp", "est_t")),
     ("frame supervision", ("frames", "faults")),
 )
 

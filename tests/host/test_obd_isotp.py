@@ -119,7 +119,7 @@ def test_cli_every_action(virtual_bus, capsys):
     assert ff[1]["values"][1] == dict(pid="0C", frame=1, name="engine speed", value=846.25, unit="rpm")
     assert cli.main(base + ["mode6", "--json"]) == 0
     tests = json.loads(capsys.readouterr().out)["tests"]
-    assert len(tests) == 4 and tests[0]["value"] == 3.5 and tests[0]["max"] == 1.0 and not tests[0]["passed"]
+    assert len(tests) == 7 and tests[0]["value"] == 3.5 and tests[0]["max"] == 1.0 and not tests[0]["passed"]
     assert tests[2]["completed"] is False
     assert cli.main(base + ["status", "--json"]) == 0
     status = json.loads(capsys.readouterr().out)

@@ -51,6 +51,6 @@ def test_estimates_recorded_against_the_true_sizes(tmp_path):
 
 
 def test_blueprint_has_the_estimator_tab():
-    paths = {s.path for k in ("est_v", "est_p", "est_cv", "est_t") for s in PLOTS[k].series}
+    paths = {s.path for k in ("est_v", "est_p", "est_cv", "est_cp", "est_t") for s in PLOTS[k].series}
     assert paths <= set(CHANNELS)
     assert blueprint(CHANNELS) is not None
