@@ -36,7 +36,8 @@ _OBD_ARGS = [u8p, C.c_uint32, C.c_bool, P, P, P, P, P, u8p, C.c_uint32]
 _OUT_INT = (("kind", M.O_KIND), ("verdict", M.O_VERDICT), ("tick", M.O_TICK), ("model_bits", M.O_MODEL_BITS),
             ("lda_bits", M.O_LDA_BITS), ("dec_bits", M.O_DEC_BITS), ("valve", M.O_VALVE),
             ("pressure", M.O_PRESSURE), ("valve_low", M.O_VALVE_LOW), ("valve_suspended", M.O_VALVE_SUSP),
-            ("events", M.O_EVENTS), ("est_bits", M.O_EST_BITS), ("y1", M.O_Y1), ("y2", M.O_Y2), ("theta", M.O_THETA))  # fmt: skip
+            ("events", M.O_EVENTS), ("est_bits", M.O_EST_BITS), ("y1", M.O_Y1), ("y2", M.O_Y2),
+            ("theta", M.O_THETA))  # fmt: skip
 
 _DLL: C.CDLL | None = None
 
