@@ -42,7 +42,7 @@ def test_the_counted_views_are_the_same_views():
     core = monitor.MonitorCore(monitor.np.zeros(lda_detector.NCAL))
     args = (core.si, core.sf, core.ci, core.cf)
     v, p = counted(*args), monitor._block_views(*args)  # (the uncounted views are for jitted callers only)
-    assert len(v) == len(p) == monitor.V_LLRN_NOW + 1
+    assert len(v) == len(p) == monitor.V_ECAL + 1  # the last views: the fault estimator's
     for a, b in zip(v, p, strict=True):
         assert a.ctypes.data == b.ctypes.data and a.shape == b.shape
     assert v[monitor.V_SUP].ctypes.data == core.sup.ctypes.data and v[monitor.V_D].shape == (dtc.N_DTC, dtc.D_N)
