@@ -81,6 +81,10 @@ class CMonitorCore:
         self._ref = ref = M.MonitorCore(shipped, dtype=np.float32)
         self.sup_cal, self.m_cal, self.l_cal = ref.sup_cal, ref.m_cal, ref.l_cal
         self.dtc_cal = ref.dtc_cal
+        # this host attaches no fault estimator to the C monitor (idm_mon_attach_estimator): the recording's
+        # estimator lanes stay empty; its arrays are the reference core's idle ones (the warm-up compiles that path)
+        self.estimator_enabled = False
+        self.e_st, self.e_cal = ref.e_st, ref.e_cal
         self._step, self._tick = dll.idm_mon_step, dll.idm_mon_tick
         self._poll, self._uds = dll.idm_mon_poll_clear, dll.idm_uds_handle
         self._to_img, self._from_img = dll.idm_dtc_to_image, dll.idm_dtc_from_image
