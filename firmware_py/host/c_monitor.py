@@ -36,7 +36,8 @@ _OBD_ARGS = [u8p, C.c_uint32, C.c_bool, P, P, P, P, P, u8p, C.c_uint32]
 _OUT_INT = (("kind", M.O_KIND), ("verdict", M.O_VERDICT), ("tick", M.O_TICK), ("model_bits", M.O_MODEL_BITS),
             ("lda_bits", M.O_LDA_BITS), ("dec_bits", M.O_DEC_BITS), ("valve", M.O_VALVE),
             ("pressure", M.O_PRESSURE), ("valve_low", M.O_VALVE_LOW), ("valve_suspended", M.O_VALVE_SUSP),
-            ("events", M.O_EVENTS), ("y1", M.O_Y1), ("y2", M.O_Y2), ("theta", M.O_THETA))  # fmt: skip
+            ("events", M.O_EVENTS), ("est_bits", M.O_EST_BITS), ("y1", M.O_Y1), ("y2", M.O_Y2),
+            ("theta", M.O_THETA))  # fmt: skip
 
 _DLL: C.CDLL | None = None
 
@@ -84,6 +85,10 @@ class CMonitorCore:
         self._ref = ref = M.MonitorCore(shipped, dtype=np.float32, lda_cal_i=shipped_i)
         self.sup_cal, self.m_cal, self.l_cal = ref.sup_cal, ref.m_cal, ref.l_cal
         self.dtc_cal = ref.dtc_cal
+        # this host attaches no fault estimator to the C monitor (idm_mon_attach_estimator): the recording's
+        # estimator lanes stay empty; its arrays are the reference core's idle ones (the warm-up compiles that path)
+        self.estimator_enabled = False
+        self.e_st, self.e_cal = ref.e_st, ref.e_cal
         self._step, self._tick = dll.idm_mon_step, dll.idm_mon_tick
         self._poll, self._uds = dll.idm_mon_poll_clear, dll.idm_uds_handle
         self._to_img, self._from_img = dll.idm_dtc_to_image, dll.idm_dtc_from_image
