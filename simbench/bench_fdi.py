@@ -401,22 +401,9 @@ def _population_table(rep: dict, method: str) -> str:
 def step_ns_per_frame(dtype=np.float64, n_frames: int = 23600, repeat: int = 20) -> float:
     """Time of model_fdi.step in the jitted single-run loop (median of repeats), ns per frame."""
     from idlemon.firmware.core import model_fdi
+    from idlemon.simbench import run_stats
 
-    b = plant.simulate_batch(S.named("fig3-faulty").table)
-    y1, y2, th = (np.ascontiguousarray(a[0, :n_frames], dtype=dtype) for a in (b.y1, b.y2, b.theta))
-    ticks = np.arange(y1.size, dtype=np.int64)
-    dec = np.empty(y1.size, np.int64)
-    cal = model_fdi.make_cal(dtype)
-    cali = model_fdi.make_cal_i()
-    st, ist = model_fdi.make_state(dtype)
-    model_fdi.run_frames(st, ist, cal, cali, y1, y2, th, ticks, dec)
-    times = []
-    for _ in range(repeat):
-        model_fdi.reset(st, ist)
-        t = time.perf_counter()
-        model_fdi.run_frames(st, ist, cal, cali, y1, y2, th, ticks, dec)
-        times.append(time.perf_counter() - t)
-    return 1e9 * float(np.median(times)) / y1.size
+    return run_stats.block_step_ns(model_fdi, dtype, n_frames, repeat)
 
 
 def _table(res: dict, paper: dict) -> str:

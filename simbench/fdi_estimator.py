@@ -14,6 +14,7 @@ import numba as nb
 import numpy as np
 from idlemon.firmware.core import fault_estimator as FE
 from idlemon.simbench import fdi_eval as E
+from idlemon.simbench import run_stats as RS
 from idlemon.simbench import scenarios as S
 
 _NO_ALARM = math.inf
@@ -121,25 +122,7 @@ def both_faults_report(first: np.ndarray, onset: np.ndarray) -> dict:
 
 def step_ns_per_frame(dtype=np.float64, n_frames: int = 23600, repeat: int = 20) -> float:
     """fault_estimator.step (input check included) in the jitted single-run loop, ns per frame (median)."""
-    import time
-
-    from idlemon.simbench import plant
-
-    b = plant.simulate_batch(S.named("fig3-faulty").table)
-    y1, y2, th = (np.ascontiguousarray(a[0, :n_frames], dtype=dtype) for a in (b.y1, b.y2, b.theta))
-    ticks = np.arange(y1.size, dtype=np.int64)
-    dec = np.empty(y1.size, np.int64)
-    cal = FE.make_cal(dtype)
-    cali = FE.make_cal_i()
-    st, ist = FE.make_state(dtype)
-    FE.run_frames(st, ist, cal, cali, y1, y2, th, ticks, dec)
-    times = []
-    for _ in range(repeat):
-        FE.reset(st, ist)
-        t = time.perf_counter()
-        FE.run_frames(st, ist, cal, cali, y1, y2, th, ticks, dec)
-        times.append(time.perf_counter() - t)
-    return 1e9 * float(np.median(times)) / y1.size
+    return RS.block_step_ns(FE, dtype, n_frames, repeat)
 
 
 # ---- the batch evaluation: the core's step over many runs, in parallel (the layout of fdi_model.run_batch) ----
@@ -158,43 +141,20 @@ def run_batch(y1, y2, th, cal, cali, onset_k, win_k, env_step, mag_k, first, pre
 def _run_one(st, ist, cal, cali, y1, y2, th, onset_k, win_k, env_step, mag_k, first, pre, win, env, pre_oth, mag, n_env,
              n_k, trace_fv, i):  # fmt: skip
     FE.reset(st, ist)
-    for j in range(2):
-        first[j] = -1
-        pre[j] = 0.0
-        win[j] = 0.0
-        pre_oth[j] = 0.0
-        mag[j] = np.nan
-        for m in range(n_env):
-            env[j, m] = 0.0
     run_max = np.zeros(2)
+    RS.start(first, pre, win, env, pre_oth, run_max)
+    mag[0] = np.nan
+    mag[1] = np.nan
     keep = trace_fv.shape[0] > i
     for k in range(n_k):
         d = FE.step(st, ist, cal, cali, y1[k], y2[k], th[k], k)
-        for j in range(2):
-            if j == 0:
-                s = max(st[FE.F_CV], st[FE.F_CVL])
-                bits = FE.D_VALVE | FE.D_VALVE_LOW
-            else:
-                s = max(st[FE.F_CP], st[FE.F_CPL])
-                bits = FE.D_PRESS
-            if first[j] < 0 and ((d & bits) != 0):
-                first[j] = k
-            oo = onset_k[1 - j]
-            if (oo < 0 or k < oo) and s > pre_oth[j]:
-                pre_oth[j] = s
-            ok = onset_k[j]
-            if ok < 0 or k < ok:
-                if s > pre[j]:
-                    pre[j] = s
-            else:
-                if k < ok + win_k and s > win[j]:
-                    win[j] = s
-                if s > run_max[j]:
-                    run_max[j] = s
-                q = k - ok
-                if q % env_step == 0 and q // env_step < n_env:
-                    env[j, q // env_step] = run_max[j]
-                if q == mag_k:
-                    mag[j] = st[FE.F_FV] if j == 0 else st[FE.F_FP]
+        RS.track(k, 0, max(st[FE.F_CV], st[FE.F_CVL]), (d & (FE.D_VALVE | FE.D_VALVE_LOW)) != 0, onset_k, win_k,
+                 env_step, first, pre, win, env, pre_oth, run_max)  # fmt: skip
+        RS.track(k, 1, max(st[FE.F_CP], st[FE.F_CPL]), (d & FE.D_PRESS) != 0, onset_k, win_k, env_step, first, pre,
+                 win, env, pre_oth, run_max)  # fmt: skip
+        if onset_k[0] >= 0 and k - onset_k[0] == mag_k:
+            mag[0] = st[FE.F_FV]
+        if onset_k[1] >= 0 and k - onset_k[1] == mag_k:
+            mag[1] = st[FE.F_FP]
         if keep:
             trace_fv[i, k] = st[FE.F_FV]

@@ -8,6 +8,7 @@ import numba as nb
 import numpy as np
 from idlemon.firmware.core import model_fdi
 from idlemon.simbench import fdi_eval as E
+from idlemon.simbench import run_stats as RS
 
 _NO_ALARM = math.inf
 _SMAX_TUNING = 1e9  # no clamp while tuning: the envelopes must not saturate
@@ -108,48 +109,17 @@ def run_batch(y1, y2, th, cal, cali, onset_k, win_k, env_step, first, pre, win, 
 def _run_one(st, ist, cal, cali, y1, y2, th, onset_k, win_k, env_step, first, pre, win, env, pre_oth, n_env, n_k,
              trace_rv, trace_rpb, i):  # fmt: skip
     model_fdi.reset(st, ist)
-    for j in range(2):
-        first[j] = -1
-        pre[j] = 0.0
-        win[j] = 0.0
-        pre_oth[j] = 0.0
-        for m in range(n_env):
-            env[j, m] = 0.0
-    run_max0 = 0.0
-    run_max1 = 0.0
+    run_max = np.zeros(2)
+    RS.start(first, pre, win, env, pre_oth, run_max)
     keep = trace_rv.shape[0] > i
     for k in range(n_k):
         d = model_fdi.step(st, ist, cal, cali, y1[k], y2[k], th[k], k)
-        for j in range(2):
-            if j == 0:  # either side of each test
-                s = max(st[model_fdi.F_CV], st[model_fdi.F_CVL])
-                bits = model_fdi.D_VALVE | model_fdi.D_VALVE_LOW
-            else:
-                s = max(st[model_fdi.F_CP], st[model_fdi.F_CPL])
-                bits = model_fdi.D_PRESS
-            if first[j] < 0 and ((d & bits) != 0):
-                first[j] = k
-            oo = onset_k[1 - j]
-            if (oo < 0 or k < oo) and s > pre_oth[j]:
-                pre_oth[j] = s
-            ok = onset_k[j]
-            if ok < 0 or k < ok:
-                if s > pre[j]:
-                    pre[j] = s
-            else:
-                if k < ok + win_k and s > win[j]:
-                    win[j] = s
-                if j == 0:
-                    if s > run_max0:
-                        run_max0 = s
-                    rm = run_max0
-                else:
-                    if s > run_max1:
-                        run_max1 = s
-                    rm = run_max1
-                q = k - ok
-                if q % env_step == 0 and q // env_step < n_env:
-                    env[j, q // env_step] = rm
+        # either side of each test
+        hit_v = (d & (model_fdi.D_VALVE | model_fdi.D_VALVE_LOW)) != 0
+        RS.track(k, 0, max(st[model_fdi.F_CV], st[model_fdi.F_CVL]), hit_v, onset_k, win_k, env_step, first, pre, win,
+                 env, pre_oth, run_max)  # fmt: skip
+        RS.track(k, 1, max(st[model_fdi.F_CP], st[model_fdi.F_CPL]), (d & model_fdi.D_PRESS) != 0, onset_k, win_k,
+                 env_step, first, pre, win, env, pre_oth, run_max)  # fmt: skip
         if keep:
             trace_rv[i, k] = st[model_fdi.F_RV]
             trace_rpb[i, k] = st[model_fdi.F_RPB]
