@@ -126,6 +126,21 @@ def classic_rx_violation(data: bytes, functional: bool, is_fd: bool = False, is_
     return None
 
 
+
+def _screened(stack, msg: can.Message) -> bool:
+    """What both stacks do first with a frame on their receive ID: True when it is done with here, counted as
+    ignored (an ISO 15765-2 violation, by reason) or a single-frame request served at once by the owner (a single
+    frame during a reception still goes to can-isotp: it aborts that reception)."""
+    why = classic_rx_violation(bytes(msg.data), stack._functional, msg.is_fd, msg.is_remote_frame)
+    if why is not None:
+        stack.ignored[why] += 1
+        return True
+    if stack._on_frame is not None:
+        stack._on_frame()
+    data = msg.data
+    return bool(stack._on_single_frame is not None and data[0] >> 4 == 0 and stack.rx_state == stack.RxState.IDLE
+            and stack._on_single_frame(bytes(data[1 : 1 + (data[0] & 0x0F)])))  # fmt: skip
+
 class FilteredStack(isotp.NotifierBasedCanStack):
     """A NotifierBasedCanStack that queues only the frames of its own receive ID that ISO 15765-2 accepts.
 
@@ -152,16 +167,9 @@ class FilteredStack(isotp.NotifierBasedCanStack):
     def _on_message_received(self, msg: can.Message) -> None:
         if msg.arbitration_id != self._rx_id or msg.is_extended_id:
             return
-        why = classic_rx_violation(bytes(msg.data), self._functional, msg.is_fd, msg.is_remote_frame)
-        if why is not None:
-            self.ignored[why] += 1
+        if _screened(self, msg):
             return
-        if self._on_frame is not None:
-            self._on_frame()
         data = msg.data
-        if (self._on_single_frame is not None and data[0] >> 4 == 0 and self.rx_state == self.RxState.IDLE
-                and self._on_single_frame(bytes(data[1 : 1 + (data[0] & 0x0F)]))):  # fmt: skip
-            return  # served at once (a single frame during a reception still goes to can-isotp: it aborts it)
         if self._on_flow_control is not None and data[0] >> 4 == 3:
             self._on_flow_control(msg)
             return
@@ -301,16 +309,9 @@ class DirectStack(isotp.TransportLayerLogic):
         """The notifier's listener."""
         if msg.arbitration_id != self._rx_id or msg.is_extended_id or msg.is_error_frame:
             return
-        why = classic_rx_violation(bytes(msg.data), self._functional, msg.is_fd, msg.is_remote_frame)
-        if why is not None:
-            self.ignored[why] += 1
+        if _screened(self, msg):
             return
-        if self._on_frame is not None:
-            self._on_frame()
         data = msg.data
-        if (self._on_single_frame is not None and data[0] >> 4 == 0 and self.rx_state == self.RxState.IDLE
-                and self._on_single_frame(bytes(data[1 : 1 + (data[0] & 0x0F)]))):  # fmt: skip
-            return  # served at once (a single frame during a reception still goes to can-isotp: it aborts it)
         pci = data[0] >> 4
         with self._lock:
             t = self._bus_time(msg)
