@@ -317,10 +317,11 @@ def mid_supported(mon, mid):
 
 @nb.njit(cache=True)
 def mid_bitmap_put(out, pos, mon, base):
+    b = np.int64(base)  # a request byte (uint8): base + 0x21 in its own type would wrap in plain Python
     v = 0
-    for p in range(base + 1, base + 0x21):
+    for p in range(b + 1, b + 0x21):
         if mid_supported(mon, p):
-            v |= 1 << (base + 0x20 - p)
+            v |= 1 << (b + 0x20 - p)
     return put32(out, pos, v)
 
 
