@@ -167,10 +167,11 @@ def dtc_words(d: np.ndarray, g: np.ndarray, m: np.ndarray) -> np.ndarray:
     return np.concatenate([head, mon.view(np.uint32)])
 
 
-def attach_estimator(dll: C.CDLL, st: State, core: M.MonitorCore) -> Est | None:
-    """An estimator state for the C monitor, attached when ``core`` has the estimator enabled (else None: the C
-    monitor then has none, as a target without it)."""
-    if not core.estimator_enabled:
+def attach_estimator(dll: C.CDLL, st: State, core: M.MonitorCore, always: bool = False) -> Est | None:
+    """An estimator state for the C monitor, attached when ``core`` has the estimator enabled or ``always`` (else
+    None: the C monitor then has none, as a target without it). Attached while the calibration has it off, the C
+    monitor leaves it as reset (so does the Python core): a replay whose calibration switches it on later."""
+    if not core.estimator_enabled and not always:
         return None
     fn = dll.idm_mon_attach_estimator
     fn.restype, fn.argtypes = None, [C.c_void_p, C.c_void_p]

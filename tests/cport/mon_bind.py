@@ -13,9 +13,10 @@ u32 = C.c_uint32
 
 class Mon:
     """The C monitor on a loaded ``cbind.Lib``: one state, the calibration of ``core`` (a float32 MonitorCore
-    built with the C port's default block calibrations)."""
+    built with the C port's default block calibrations); ``estimator``: a fault estimator state attached even while
+    ``core``'s calibration has it off (c_core.attach_estimator)."""
 
-    def __init__(self, clib, core: M.MonitorCore):
+    def __init__(self, clib, core: M.MonitorCore, estimator: bool = False):
         self.clib = clib
         d = clib.dll
         self.init, self.step = d.idm_mon_init, d.idm_mon_step
@@ -30,7 +31,7 @@ class Mon:
         self.st = c_core.State()
         self.buf = (C.c_uint8 * 8)()
         self.init(C.byref(self.st), C.byref(self.cal))
-        self.est = c_core.attach_estimator(d, self.st, core)
+        self.est = c_core.attach_estimator(d, self.st, core, always=estimator)
 
     def on_frame(self, frame_id: int, data: bytes, now_ms: int) -> int:
         n = len(data)

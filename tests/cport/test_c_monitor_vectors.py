@@ -50,7 +50,7 @@ class CRun:
 
     def __init__(self, clib, exp: Expected, restore: dict):
         self.clib, self.exp = clib, exp
-        self.mon = Mon(clib, exp.core)
+        self.mon = Mon(clib, exp.core, estimator=True)  # scenarios switch it on by a calibration record
         self.obd = Obd(clib)
         self.recal()
         st = self.mon.st
