@@ -571,7 +571,8 @@ def sc_obd(r: Recorder) -> None:
 
 def sc_sources(r: Recorder) -> None:
     """The decision-to-DTC mapping under every source setting (model, lda, either, both for P0507 / P0506 and
-    P0106, changed between cycles) on drives where both detectors name both faults, and learned values not kept."""
+    P0106, changed between cycles) on drives where both detectors name both faults (the last one's MAP fault 2/3
+    of the trained size), and learned values not kept."""
     M = r._M
     ci = M.CI_MON
     d = Drive(r)
@@ -580,7 +581,10 @@ def sc_sources(r: Recorder) -> None:
         r.set_cal("ci", ci + M.MC_SRC_VALVE, sv)
         r.set_cal("ci", ci + M.MC_SRC_PRESSURE, sp)
         cyc += 1
-        _cycle(d, cyc, plant_run(60 + cyc, 4.5, cold=0.0, valve_fault_at=0.8, pressure_fault_at=2.6))
+        # the last: a MAP fault 2/3 of the trained size (the data-driven detector's second-fault statistic
+        # between zero and its threshold)
+        weak = {"pressure_fault_size": 1.2} if cyc == 3 else {}
+        _cycle(d, cyc, plant_run(60 + cyc, 4.5, cold=0.0, valve_fault_at=0.8, pressure_fault_at=2.6, **weak))
         r.request(b"\x06\xe1")
         r.request(b"\x06\xe2")
     r.set_cal("ci", ci + M.MC_KEEP_LEARNED, 0)
@@ -642,6 +646,166 @@ def sc_restart(r: Recorder) -> None:
     r.request(b"\x03")
 
 
+EST_OBD = (b"\x06\xe1", b"\x06\xe2", b"\x06\xe3", b"\x06\xe4", b"\x22\xfd\x05", b"\x22\xfd\x02",
+           b"\x19\x04\x05\x07\x00\xff", b"\x19\x04\x01\x06\x00\xff", b"\x02\x02\x00", b"\x03", b"\x07")  # fmt: skip
+
+
+def sc_estimator(r: Recorder) -> None:
+    """The fault estimator enabled (monitor.estimator_enabled = 1) beside the paper's detectors: a valve fault more
+    air and a MAP sensor step (its jump test) with a load transient; then the estimator as the source of every DTC:
+    a valve fault less air, a small MAP step low (its step test), frames lost (re-anchored), out of range
+    (rejected), a long gap (the observer restarts, the estimates kept); its mode 06 tests, freeze-frame estimates."""
+    M = r._M
+    ci = M.CI_MON
+    r.set_cal("ci", ci + M.MC_EST, 1)
+    d = Drive(r)
+    _cycle(d, 1, plant_run(100, 5.0, cold=0.0, valve_fault_at=1.2, pressure_fault_at=3.0, load_pulses=[(3.8, 4.4)]))
+    for q in EST_OBD:
+        r.request(q)
+    r.set_cal("ci", ci + M.MC_SRC_VALVE, M.SRC_EST)
+    r.set_cal("ci", ci + M.MC_SRC_PRESSURE, M.SRC_EST)
+    y1, y2, th = plant_run(101, 5.0, cold=0.0, valve_fault_at=1.0, valve_fault_size=-0.4, pressure_fault_at=3.0,
+                           pressure_fault_size=-0.5)  # fmt: skip
+    d.status(True, 2, 60.0)
+    bad = {150: "skip2", 151: "skip3"}
+    d.run(y1[:400], y2[:400], th[:400], bad=bad)
+    d.sensor(5.0, 800.0, 4.9)  # rejected
+    d.now += 400  # a long gap (80 ticks > gap_reset): a speed off the set point in the restart's warm-up
+    d.run(y1[480:490], y2[480:490] + 200.0, th[480:490])
+    d.run(y1[490:], y2[490:], th[490:])
+    for _ in range(20):  # the valve commanded shut with the estimate less air: below the valve's range
+        d.sensor(float(y1[-1]), float(y2[-1]), 0.0)
+    d.status(True)
+    d.status(False)
+    for q in EST_OBD:
+        r.request(q)
+    # a load at key-on (a transient inside the flow balance and the warm-up), a MAP step below the jump gate (the
+    # step test takes it), the IAC valve commanded wide open at a low speed (above the valve's range)
+    y1, y2, th = plant_run(102, 3.0, cold=0.0, load_pulses=[(0.05, 0.5)])
+    k = np.arange(y1.size)
+    _cycle(d, 3, (y1 + np.where((k >= 470) & (k < 580), 0.2, 0.0), y2, th))  # on, then off: two window phases
+    y1, y2, th = plant_run(103, 3.0, cold=0.0)
+    off = np.zeros_like(y1)
+    off[8:] += 60.0  # a MAP step in the flow balance, beyond the innovation's and the estimate's limits
+    off[200:] -= 60.0
+    d.status(True, 4, 60.0)
+    d.run(y1 + off, y2, th)
+    for k in range(40):
+        d.sensor(22.46, 1990.0 if k % 2 else 310.0, 4.93)
+    for _ in range(60):
+        d.sensor(60.0, 310.0, 15.0)
+    d.status(False)
+
+
+def _status_raw(d: Drive, ign: bool, coolant_raw: int) -> int:
+    """A status frame with a raw coolant word the sender's scaling would have saturated (valid: CRC, counter)."""
+    from idlemon.firmware.core import frames as F
+
+    d.ign = ign
+    d.scnt = (d.scnt + 1) % 16
+    b1 = d.scnt | (int(ign) << 4) | (int(ign) << 5)
+    body = bytearray(F._STATUS.pack(0, b1, d.cycle & 0xFFFF, coolant_raw, 10))
+    body[0] = F.e2e_crc(F.STATUS_ID, body)
+    return d.rec.frame(F.STATUS_ID, bytes(body), d.now)
+
+
+def sc_corners(r: Recorder) -> None:
+    """Edge paths of the composition: ignition off as the first status frames (no cycle open), a cycle whose sensor
+    frames never come (no U0100), a coolant word above the PID's range (PID 05 saturated), a cycle at -40 C (the
+    freeze frame's coolant at its end) whose silence passes the 16-bit gap test with the test's upper limit at
+    the unit's end (its result refused), the speed off the set point in the model-based warm-up (the cold flow
+    factor again), cold starts at steady points far off the model (the flow factor at its limit, both signs)."""
+    from idlemon.firmware.core import dtc
+
+    M = r._M
+    d = Drive(r)
+    d.status(False, 1, 20.0)
+    d.status(False)
+    r.set_cal("ci", M.CI_MON + M.MC_LIM0 + 2 * dtc.LOST_COMM + 1, 65535)
+    d.status(True, 1, 20.0)
+    d.silence(3000)  # no sensor frame yet: not a silence
+    _status_raw(d, True, 3000)  # 300 C
+    r.request(b"\x01\x05")
+    d.status(False)
+    y1, y2, th = _cut(plant_run(110, 2.1, cold=0.0), 300)
+    off = np.zeros_like(y2)
+    off[4:16] = 200.0
+    d.status(True, 2, -40.0)
+    d.run(y1, y2 + off, th)
+    d.silence(67000, tick_every=500)  # U0100 failing past the gap test's 16-bit range
+    r.request(b"\x06\xe3")
+    d.status(False)
+    for c, (y, n, t) in ((3, (36.0, 800.0, 4.9)), (4, (16.0, 800.0, 7.0))):  # more, less air than modelled
+        d.status(True, c, 60.0)
+        for _ in range(120):
+            d.sensor(y, n, t)
+        d.status(False)
+
+
+def sc_restart_new_cycle(r: Recorder) -> None:
+    """The restart's NVM image (operation cycle 5 open) with the status frames of cycle 6 (the open cycle ended
+    at the start of the next), learned values with a valid baseline and a flow factor beyond its restore limit."""
+    d = Drive(r)
+    _cycle(d, 6, _cut(plant_run(98, 2.1, cold=0.0), 150))
+
+
+def sc_learned_offset(r: Recorder) -> None:
+    """Learned values without a valid baseline (a sensor offset only) and a flow factor beyond its restore limit."""
+    d = Drive(r)
+    _cycle(d, 1, _cut(plant_run(99, 2.1, cold=0.0), 150))
+
+
+def dtc_return_state(dtype) -> tuple[bytes, None]:
+    """The NVM image of a memory whose P0106 was confirmed (three failing cycles) and then passed three cycles (the
+    MIL off, the DTC still confirmed): a run of its own, not recorded."""
+    from idlemon.firmware.core import dtc
+
+    r = Recorder(dtype)
+    r.scenario("prior", "")
+    d = Drive(r)
+    for c in (1, 2, 3):
+        _cycle(d, c, _cut(plant_run(20 + c, 2.1, cold=0.0, pressure_fault_at=0.5), 300))
+    for c in (4, 5, 6):
+        _cycle(d, c, _cut(plant_run(30 + c, 2.5, cold=0.0), 460), coolant=(30.0, 95.0))
+    return dtc.to_image(r.core.dtc), None
+
+
+def sc_dtc_return(r: Recorder) -> None:
+    """A confirmed DTC with the MIL off (restored) failing again: pending, then confirmed again with the MIL on."""
+    d = Drive(r)
+    d.cycle = 6
+    _cycle(d, 7, _cut(plant_run(120, 2.1, cold=0.0, pressure_fault_at=0.5), 300))
+    _cycle(d, 8, _cut(plant_run(121, 2.1, cold=0.0, pressure_fault_at=0.5), 300))
+    r.request(b"\x03")
+    r.request(b"\x0a")
+
+
+def sc_lda_saturation(r: Recorder) -> None:
+    """The data-driven detector's stage-1 statistic held at s_max: half-frames of one sample (its integer
+    calibration at the low end of the declared ranges), a fixed reference, and MAP readings that put the frame
+    means midway between the valve and the pressure class (a fault detected, never isolated)."""
+    from idlemon.firmware.core import lda_detector as LD
+
+    M = r._M
+    for k, v in ((LD.KI_HALF, 1), (LD.KI_MIN_HALF, 1), (LD.KI_N_INIT, 1)):
+        r.set_cal("ci", M.CI_LCALI + k, v)
+    r.set_cal("cf", M.CF_LCAL + LD.K_ALPHA, 0.0)
+    d = Drive(r)
+    d.status(True, 1, 60.0)
+    for _ in range(20):
+        d.sensor(22.46, 800.0, 4.93)
+    # the MAP step that moves the frame mean's distance from the reference, e1 = z1 - r1, to the classes' midpoint
+    # (computed from the state the run has reached: the file records the readings it gives)
+    lcal, lsf = r.core.l_cal, r.core.l_sf
+    want = 0.5 * float(lcal[LD.K_DV1] + lcal[LD.K_DP1]) - (float(lsf[LD.F_Z1]) - float(lsf[LD.F_R1]))
+    w1, w2 = 0.01 * float(lcal[LD.K_W11]), 0.001 * float(lcal[LD.K_W12])  # z1 per bus bit of MAP and of IAC
+    i, j = min(((i, round((want - w1 * i) / w2)) for i in range(-400, 401)),
+               key=lambda ij: abs(w1 * ij[0] + w2 * ij[1] - want))  # fmt: skip
+    for _ in range(150):
+        d.sensor(22.46 + 0.01 * i, 800.0, 4.93 + 0.001 * j)
+    d.status(False)
+
+
 SCENARIOS = {
     "faulty_two_cycles": sc_faulty_two_cycles,
     "gaps": sc_gaps,
@@ -657,20 +821,49 @@ SCENARIOS = {
     "sources": sc_sources,
     "variants": sc_variants,
     "restart": sc_restart,
+    "estimator": sc_estimator,
+    "corners": sc_corners,
+    "restart_new_cycle": sc_restart_new_cycle,
+    "learned_offset": sc_learned_offset,
+    "dtc_return": sc_dtc_return,
+    "lda_saturation": sc_lda_saturation,
 }
-RESTORED = {"restart": restart_state}  # scenarios that start from a restored NVM image and learned values
+RESTORED = {"restart": restart_state,  # scenarios that start from a restored NVM image and learned values
+            "restart_new_cycle": lambda dtype: (restart_state(dtype)[0], np.array([5.0, 0.1, 1.0, 1.0, 0.9])),
+            "learned_offset": lambda dtype: (None, np.array([5.0, 0.1, 1.0, 0.0, -0.9])),
+            "dtc_return": dtc_return_state}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class ScenarioDef:
+    """One scenario as data: its name, its description (the S record's), the function that drives a recorder
+    (``frame``, ``tick``, ``request``, ``set_cal``, ``set_obd`` and the recorder's monitor module ``_M``), and the
+    function of the float type that gives the (NVM image, learned values) restored before it, or None (a fresh
+    memory, no learned values)."""
+
+    name: str
+    doc: str
+    drive: object
+    restore: object = None
+
+
+def scenarios() -> list[ScenarioDef]:
+    """Every scenario in file order: what another vector set (another type of the same monitor) replays on its own
+    recorder."""
+    return [ScenarioDef(name, " ".join((fn.__doc__ or "").split()), fn, RESTORED.get(name))
+            for name, fn in SCENARIOS.items()]  # fmt: skip
 
 
 def generate(dtype, only: tuple[str, ...] | None = None) -> str:
     """The vector file's text for one float type (np.float64 or np.float32)."""
     r = Recorder(dtype)
     r.header()
-    for name, fn in SCENARIOS.items():
-        if only and name not in only:
+    for sd in scenarios():
+        if only and sd.name not in only:
             continue
-        restored = RESTORED[name](dtype) if name in RESTORED else (None, None)
-        r.scenario(name, " ".join((fn.__doc__ or "").split()), *restored)
-        fn(r)
+        restored = sd.restore(dtype) if sd.restore is not None else (None, None)
+        r.scenario(sd.name, sd.doc, *restored)
+        sd.drive(r)
     r.lines.append("END")
     return "\n".join(r.lines) + "\n"
 
@@ -804,15 +997,20 @@ def to_array(hexwords: list[str], wtype: str, like: np.ndarray | None = None) ->
 
 
 # ---- branch coverage of the core under the vector run ---------------------------------------------------------------
-# Jitted functions of the core modules that are not part of the per-call path: the batch drivers (they loop the step
-# over a recorded run), the telemetry writers of the host's recordings, the counted twin of the block views, the
-# frame encoder of jitted simulators, the host's pre-read of a status frame's counter (its simulated clock).
-NOT_STEP = frozenset(("run_frames", "run_trace", "run_one", "halves_one", "telemetry", "decisions", "views",
-                      "pack_sensors_k", "_to_raw_k", "status_check_k", "estimates"))  # fmt: skip
+# The calls a port makes at run time (docs/porting.md, "The monitor step (API)"): the monitor's init (the blocks'
+# resets), step, tick, poll_clear and the live values, and the diagnostic dispatcher. Counted: every jitted function
+# of the core that these reach through calls (a static call graph of the module sources), so that the batch
+# drivers, the telemetry writers, the block views of counted drivers, the jitted frame encoder of simulators and the
+# host-side wrappers (dtc.set_mon, the float freeze-frame report, the test view ``monitor.ratio``) are left out
+# because nothing a port runs calls them, not by a list of names.
+ENTRIES = (("monitor", "step"), ("monitor", "tick"), ("monitor", "poll_clear"), ("monitor", "refresh_live"),
+           ("uds_service", "handle_k"), ("supervision", "reset"), ("input_check", "reset"), ("model_fdi", "reset"),
+           ("lda_detector", "init"), ("fault_estimator", "reset"))  # fmt: skip
 
 
 def core_modules() -> list:
-    """The core modules the monitor step and the OBD dispatcher import (directly or not)."""
+    """The core modules the monitor step and the OBD dispatcher import (directly or not; fixed/ is not imported:
+    the fixed-point models are a separate build with vectors of their own)."""
     import sys
 
     from idlemon.firmware.core import monitor, uds_service  # noqa: F401
@@ -834,10 +1032,56 @@ def jitted_functions(path: str) -> list[tuple[str, int, int]]:
     return out
 
 
-def coverage_report(float_types=("f64",), out=None) -> float:
-    """Run the vector generator under coverage.py with NUMBA_DISABLE_JIT=1 (a subprocess) and print the branch
-    coverage of the core's jitted per-call functions (NOT_STEP left out), per module, and every branch not taken.
-    Returns the share of branches taken, %."""
+def reached_functions(mods=None) -> set[tuple[str, str]]:
+    """(module, function) of every function of the core that the run-time entries (ENTRIES) call, directly or
+    through other core functions: calls by name within a module, by an imported name, or as module.function."""
+    import ast
+
+    mods = mods if mods is not None else core_modules()
+    funcs, alias = {}, {}
+    for m in mods:
+        mn = m.__name__.rsplit(".", 1)[1]
+        al = {}
+        for node in ast.parse(open(m.__file__).read()).body:
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("idlemon.firmware.core"):
+                sub = node.module[len("idlemon.firmware.core"):].lstrip(".")
+                for a in node.names:
+                    al[a.asname or a.name] = ("mod", a.name) if not sub else ("fn", sub.rsplit(".", 1)[-1], a.name)
+            elif isinstance(node, ast.FunctionDef):
+                funcs[(mn, node.name)] = node
+        alias[mn] = al
+
+    def callees(mn, node):
+        for n in ast.walk(node):
+            if not isinstance(n, ast.Call):
+                continue
+            f = n.func
+            if isinstance(f, ast.Name):
+                if (mn, f.id) in funcs:
+                    yield (mn, f.id)
+                elif alias[mn].get(f.id, ("",))[0] == "fn":
+                    yield alias[mn][f.id][1:]
+            elif isinstance(f, ast.Attribute) and isinstance(f.value, ast.Name):
+                a = alias[mn].get(f.value.id)
+                if a and a[0] == "mod":
+                    yield (a[1], f.attr)
+
+    seen: set = set()
+    todo = list(ENTRIES)
+    while todo:
+        k = todo.pop()
+        if k in seen or k not in funcs:
+            continue
+        seen.add(k)
+        todo += callees(k[0], funcs[k])
+    return seen
+
+
+def coverage_report(float_types=("f64",), out=None, only: tuple[str, ...] | None = None) -> float:
+    """Run the vector generator under coverage.py with NUMBA_DISABLE_JIT=1 (a subprocess that also checks that the
+    plain-Python run writes the shipped files' text) and print the branch coverage of the core's jitted functions
+    that the run-time entries reach (``reached_functions``), per module, and every branch not taken. Returns the
+    share of branches taken, %. ``only``: these scenarios alone (no comparison with the shipped files)."""
     import os
     import subprocess
     import sys
@@ -850,34 +1094,38 @@ def coverage_report(float_types=("f64",), out=None) -> float:
         data = os.path.join(tmp, "cov.data")
         env = dict(os.environ, NUMBA_DISABLE_JIT="1")
         subprocess.run([sys.executable, "-m", "coverage", "run", "--branch", f"--data-file={data}", "-m",
-                        "idlemon.tools.golden", *float_types], check=True, env=env)  # fmt: skip
+                        "idlemon.tools.golden", *float_types, *([f"--only={','.join(only)}"] if only else [])],
+                       check=True, env=env)  # fmt: skip
         cov = coverage.Coverage(data_file=data, branch=True)
         cov.load()
         total = taken = 0
         lines = []
-        for mod in core_modules():
+        mods = core_modules()
+        reached = reached_functions(mods)
+        for mod in mods:
             path = mod.__file__
-            funcs = [f for f in jitted_functions(path) if f[0] not in NOT_STEP]
+            mn = mod.__name__.rsplit(".", 1)[1]
+            funcs = [f for f in jitted_functions(path) if (mn, f[0]) in reached]
             an = cov._analyze(path)
             stats = an.branch_stats()  # line -> (exits, exits taken)
             missing = an.missing_branch_arcs()
             n = k = 0
             miss = []
             for name, a, b in funcs:
-                for ln, (ex, tk) in stats.items():
+                for ln, (ex, tk) in sorted(stats.items()):
                     if a <= ln <= b:
                         n += ex
                         k += tk
-                        for dest in missing.get(ln, ()):
+                        for dest in sorted(missing.get(ln, ())):
                             miss.append(f"    {name}: line {ln} -> {dest if dest > 0 else 'exit'}")
             if n:
-                lines.append(f"{mod.__name__.rsplit('.', 1)[1]:<16} {k:>5} / {n:<5} {100.0 * k / n:6.1f} %")
+                lines.append(f"{mn:<16} {k:>5} / {n:<5} {100.0 * k / n:6.1f} %")
                 lines += miss
             total += n
             taken += k
         pct = 100.0 * taken / total if total else 0.0
-        print(f"branch coverage of the core's jitted per-call functions under the vector run "
-              f"({', '.join(float_types)}; NUMBA_DISABLE_JIT=1)", file=out)  # fmt: skip
+        print(f"branch coverage of the core's jitted functions that the run-time entries reach, under the vector "
+              f"run ({', '.join(float_types)}; NUMBA_DISABLE_JIT=1)", file=out)  # fmt: skip
         print("\n".join(lines), file=out)
         print(f"{'total':<16} {taken:>5} / {total:<5} {pct:6.1f} %", file=out)
         return pct
@@ -885,6 +1133,13 @@ def coverage_report(float_types=("f64",), out=None) -> float:
 
 if __name__ == "__main__":  # the coverage run's subprocess: generate the named sets (f64, f32), write nothing
     import sys
+    from pathlib import Path
 
-    for t in sys.argv[1:]:
-        generate({"f64": np.float64, "f32": np.float32}[t])
+    only = tuple(a.split("=", 1)[1].split(",") for a in sys.argv[1:] if a.startswith("--only="))
+    for t in (a for a in sys.argv[1:] if not a.startswith("--")):
+        text = generate({"f64": np.float64, "f32": np.float32}[t], only[0] if only else None)
+        if only:
+            continue
+        shipped = Path(__file__).resolve().parent.parent / "tests" / "vectors" / f"monitor_{t}.txt.gz"
+        same = shipped.exists() and read(shipped) == text
+        print(f"the plain-Python run's {t} vectors are {'the shipped ones' if same else 'NOT the shipped ones'}")

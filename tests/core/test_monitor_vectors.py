@@ -66,3 +66,24 @@ def test_the_files_replay_state_by_state_through_the_python_step():
             got = {a: golden.words(arrs[a]) for a in golden.STATE}
             bad = [a for a in golden.STATE if got[a] != state[a]]
             assert not bad, (sc.name, k, bad)
+
+
+def test_no_service_22_answer_reaches_the_buffer_end():
+    """Why the vectors cannot reach the answer-buffer guards (NO_ROOM, docs/porting.md's not-taken table): with
+    every DTC holding a freeze frame and every live value available, the longest record of any DID (0000-FFFF,
+    with the UDS DIDs) times the most DIDs a request may name (max_dids at the top of its declared range) stays
+    inside the smallest buffer the dispatcher accepts (MAX_ANSWER)."""
+    from idlemon.firmware.core import dtc, live, obd_service, uds_service
+
+    st = dtc.init(dtc.make_cal())
+    st.d[:, dtc.D_FF_SEQ] = np.arange(1, dtc.N_DTC + 1)
+    ci, cb = obd_service.cal_arrays(obd_service.make_cal(), uds_service.make_cal())
+    lf, li = live.make(np.float64)
+    lf[:] = 1.0
+    li[:] = 1
+    out = np.zeros(obd_service.MAX_ANSWER, dtype=np.uint8)
+    longest = max(obd_service.did_record_put(did, 1, st.d, st.g, st.m, st.cal.c, st.cal.mon, lf, li, cb, ci, out,
+                                             0, out.size) for did in range(0x10000))  # fmt: skip
+    assert longest == 1 + 14 * dtc.N_DTC  # the freeze frames' record (FD02)
+    max_dids = obd_service.CAL_I.entries[obd_service.C_MAX_DIDS].hi
+    assert 1 + max_dids * (2 + longest) < obd_service.MAX_ANSWER

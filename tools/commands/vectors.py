@@ -269,6 +269,14 @@ gzip-compressed text (`gunzip -k` gives the plain file); the record format and h
 docs/porting.md, "Golden vectors of the monitor step". tests/core/test_monitor_vectors.py regenerates both and
 compares them byte for byte; tests/cport/test_c_monitor_vectors.py replays the float32 set through the C monitor.
 
+20 scenarios (tools/golden.py `scenarios()`; the list with what each drives: docs/porting.md), 25,949 calls per
+file: the faulty two-cycle drive, gaps and resyncs, the 32-bit clock, bad frames, out-of-range values, the
+observers' saturations, MAP jumps, learned values at key-on, the DTC life cycle, U0100, every OBD service, the
+DTC sources, calibration variants, restarts from an NVM image, the fault estimator switched on, corner paths.
+monitor_f64.txt.gz 7.9 MB (26 MB of text), monitor_f32.txt.gz 5.7 MB (20 MB). `idlemon vectors --coverage`
+measures the core's branch coverage under them (94.8 %; docs/porting.md lists every branch not taken and why
+no input reaches it).
+
 ## Per block: the model-based core
 
 Written by `idlemon vectors --out DIR` (tools/commands/vectors.py) from one fixed plant run: seed 7, cold start
@@ -321,8 +329,8 @@ def add_subparser(subparsers) -> None:
     p.add_argument("--set", choices=("all", "monitor", "blocks"), default="all",
                    help="which vectors: the monitor step's and the blocks' (all, default), or one of them")
     p.add_argument("--coverage", action="store_true",
-                   help="print the branch coverage of the core's jitted functions under the monitor vectors' "
-                        "scenarios (run with NUMBA_DISABLE_JIT=1 under coverage.py; about a minute)")
+                   help="print the branch coverage of the core's jitted functions that a port runs, under the "
+                        "monitor vectors' scenarios (NUMBA_DISABLE_JIT=1 under coverage.py; about half a minute)")
     p.set_defaults(func=run)
 
 
