@@ -780,10 +780,9 @@ def sc_dtc_return(r: Recorder) -> None:
     r.request(b"\x0a")
 
 
-def sc_lda_saturation(r: Recorder) -> None:
-    """The data-driven detector's stage-1 statistic held at s_max: half-frames of one sample (its integer
-    calibration at the low end of the declared ranges), a fixed reference, and MAP readings that put the frame
-    means midway between the valve and the pressure class (a fault detected, never isolated)."""
+def _lda_short_frames(r: Recorder) -> Drive:
+    """The data-driven detector on half-frames of one sample (its integer calibration at the low end of the
+    declared ranges) with a fixed reference, the ignition on and 20 frames at the nominal point."""
     from idlemon.firmware.core import lda_detector as LD
 
     M = r._M
@@ -794,13 +793,31 @@ def sc_lda_saturation(r: Recorder) -> None:
     d.status(True, 1, 60.0)
     for _ in range(20):
         d.sensor(22.46, 800.0, 4.93)
-    # the MAP step that moves the frame mean's distance from the reference, e1 = z1 - r1, to the classes' midpoint
-    # (computed from the state the run has reached: the file records the readings it gives)
+    return d
+
+
+def lda_midway_steps() -> tuple[int, int]:
+    """The MAP and IAC steps (bus bits: 0.01 kPa, 0.001 %) that move the data-driven detector's frame mean from
+    its reference to the midpoint of the valve and the pressure class after ``_lda_short_frames``: from a float64
+    run of its own, so that every vector set gets the same readings."""
+    from idlemon.firmware.core import lda_detector as LD
+
+    r = Recorder(np.float64)
+    r.scenario("prior", "")
+    _lda_short_frames(r)
     lcal, lsf = r.core.l_cal, r.core.l_sf
     want = 0.5 * float(lcal[LD.K_DV1] + lcal[LD.K_DP1]) - (float(lsf[LD.F_Z1]) - float(lsf[LD.F_R1]))
     w1, w2 = 0.01 * float(lcal[LD.K_W11]), 0.001 * float(lcal[LD.K_W12])  # z1 per bus bit of MAP and of IAC
-    i, j = min(((i, round((want - w1 * i) / w2)) for i in range(-400, 401)),
+    return min(((i, round((want - w1 * i) / w2)) for i in range(-400, 401)),
                key=lambda ij: abs(w1 * ij[0] + w2 * ij[1] - want))  # fmt: skip
+
+
+def sc_lda_saturation(r: Recorder) -> None:
+    """The data-driven detector's stage-1 statistic held at s_max: half-frames of one sample (its integer
+    calibration at the low end of the declared ranges), a fixed reference, and MAP readings that put the frame
+    means midway between the valve and the pressure class (a fault detected, never isolated)."""
+    d = _lda_short_frames(r)
+    i, j = lda_midway_steps()
     for _ in range(150):
         d.sensor(22.46 + 0.01 * i, 800.0, 4.93 + 0.001 * j)
     d.status(False)
@@ -849,7 +866,8 @@ class ScenarioDef:
 
 def scenarios() -> list[ScenarioDef]:
     """Every scenario in file order: what another vector set (another type of the same monitor) replays on its own
-    recorder."""
+    recorder. A drive reads its recorder's core only for calibration (``variants``: ``core.m_cal`` and the type of
+    ``core.l_cal``); the restore functions and ``lda_midway_steps`` run float64 recorders of their own."""
     return [ScenarioDef(name, " ".join((fn.__doc__ or "").split()), fn, RESTORED.get(name))
             for name, fn in SCENARIOS.items()]  # fmt: skip
 
