@@ -87,3 +87,15 @@ def test_no_service_22_answer_reaches_the_buffer_end():
     assert longest == 1 + 14 * dtc.N_DTC  # the freeze frames' record (FD02)
     max_dids = obd_service.CAL_I.entries[obd_service.C_MAX_DIDS].hi
     assert 1 + max_dids * (2 + longest) < obd_service.MAX_ANSWER
+
+
+def test_coverage_counts_what_the_run_time_entries_call():
+    """The branch coverage's denominator (`idlemon vectors --coverage`): the core functions reachable from the
+    port's run-time calls, the fault estimator's step included, the batch drivers and host-side helpers not."""
+    reached = golden.reached_functions()
+    for f in (("monitor", "step"), ("monitor", "_sensor"), ("fault_estimator", "step"), ("dtc", "_report_raw_k"),
+              ("obd_service", "did_record_put"), ("uds_service", "_service_19"), ("lda_detector", "frame")):
+        assert f in reached, f
+    for f in (("monitor", "run_frames"), ("monitor", "ratio"), ("dtc", "_set_mon_k"), ("frames", "pack_sensors_k"),
+              ("fault_estimator", "telemetry"), ("model_fdi", "run_frames")):
+        assert f not in reached, f
