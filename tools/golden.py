@@ -1023,7 +1023,8 @@ def to_array(hexwords: list[str], wtype: str, like: np.ndarray | None = None) ->
 # because nothing a port runs calls them, not by a list of names.
 ENTRIES = (("monitor", "step"), ("monitor", "tick"), ("monitor", "poll_clear"), ("monitor", "refresh_live"),
            ("uds_service", "handle_k"), ("supervision", "reset"), ("input_check", "reset"), ("model_fdi", "reset"),
-           ("lda_detector", "init"), ("fault_estimator", "reset"))  # fmt: skip
+           ("lda_detector", "init"), ("fault_estimator", "reset"),
+           ("obd_service", "j1979_k"))  # fmt: skip  # the J1979 handler: also the entry of a J1979-only host
 
 
 def core_modules() -> list:
@@ -1095,7 +1096,7 @@ def reached_functions(mods=None) -> set[tuple[str, str]]:
     return seen
 
 
-def coverage_report(float_types=("f64",), out=None, only: tuple[str, ...] | None = None) -> float:
+def coverage_report(float_types=("f64", "blocks"), out=None, only: tuple[str, ...] | None = None) -> float:
     """Run the vector generator under coverage.py with NUMBA_DISABLE_JIT=1 (a subprocess that also checks that the
     plain-Python run writes the shipped files' text) and print the branch coverage of the core's jitted functions
     that the run-time entries reach (``reached_functions``), per module, and every branch not taken. Returns the
@@ -1149,12 +1150,31 @@ def coverage_report(float_types=("f64",), out=None, only: tuple[str, ...] | None
         return pct
 
 
-if __name__ == "__main__":  # the coverage run's subprocess: generate the named sets (f64, f32), write nothing
+def block_vectors_same(shipped_dir) -> tuple[bool, list[str]]:
+    """Write the per-block vector files (tools/commands/vectors.py ``generate(monitor=False)``) into a temporary
+    folder and compare each with the shipped file of the same name byte for byte; returns (all the same, names)."""
+    import tempfile
+    from pathlib import Path
+
+    from idlemon.tools.commands import vectors as cmd_vectors
+
+    with tempfile.TemporaryDirectory() as tmp:
+        files = [f for f in cmd_vectors.generate(Path(tmp), monitor=False) if f.name != "README.md"]
+        differ = [f.name for f in files if not (Path(shipped_dir) / f.name).exists()
+                  or (Path(shipped_dir) / f.name).read_bytes() != f.read_bytes()]  # fmt: skip
+    return not differ, differ
+
+
+if __name__ == "__main__":  # the coverage run's subprocess: generate the named sets (f64, f32, blocks), write nothing
     import sys
     from pathlib import Path
 
     only = tuple(a.split("=", 1)[1].split(",") for a in sys.argv[1:] if a.startswith("--only="))
-    for t in (a for a in sys.argv[1:] if not a.startswith("--")):
+    if "blocks" in sys.argv[1:]:
+        same, differ = block_vectors_same(Path(__file__).resolve().parent.parent / "tests" / "vectors")
+        print(f"the plain-Python run's per-block vectors are "
+              f"{'the shipped ones' if same else 'NOT the shipped ones: ' + ', '.join(differ)}")  # fmt: skip
+    for t in (a for a in sys.argv[1:] if not a.startswith("--") and a != "blocks"):
         text = generate({"f64": np.float64, "f32": np.float32}[t], only[0] if only else None)
         if only:
             continue

@@ -104,6 +104,22 @@ def test_model_fdi_replay():
         seen |= d
     assert seen & model_fdi.D_VALVE and seen & model_fdi.D_PRESS
     assert seen & model_fdi.D_REJECTED and seen & model_fdi.D_HOLD
+    assert ist[model_fdi.I_N_RESTART] == 1  # the long gap restarted the observers inside the block
+
+
+def test_obd_j1979_replay():
+    """The J1979 handler alone on the low-MID mode 06 table: every request of obd_j1979.csv gives its answer."""
+    from idlemon.firmware.core import dtc
+
+    h, rows = _read("obd_j1979.csv")
+    reqs = [(bytes.fromhex(r[5]), int(r[3]), int(r[2]), int(r[4]), int(r[1])) for r in rows]
+    got, cal = cmd_vectors.obd_j1979_run(reqs)
+    assert [r[6] for r in got] == [r[6] for r in rows]
+    _, mon = _read("obd_j1979_mon.csv")
+    assert [[int(x, 16) for x in r[1:]] for r in mon] == cal.mon[:, [dtc.MC_MID, dtc.MC_TID, dtc.MC_UASID]].tolist()
+    silent = {r[5] for r in rows if r[6] == "-"}
+    assert {"0100", "4100", "0640"} <= silent  # the empty request / short buffer, an echo, a bitmap chaining nowhere
+    assert any(r[5] == "0100" and r[6] != "-" for r in rows)
 
 
 def test_generator_reproduces_shipped_vectors(tmp_path):
@@ -128,3 +144,15 @@ def test_cli_vectors(tmp_path, capsys):
     assert cli.main(["vectors"]) == 2  # neither --out nor --coverage
     (tmp_path / "f").write_text("x")
     assert cli.main(["vectors", "--out", str(tmp_path / "f")]) == 2
+
+
+def test_lda_replay():
+    """The data-driven detector alone (lda.csv) from its own recorded inputs: status and every state word."""
+    h, rows = _read("lda.csv")
+    got = cmd_vectors.lda_run(*(np.array([float(r[i]) for r in rows]) for i in (2, 3, 4)),
+                              np.array([int(r[1]) for r in rows]), _cal("input_check_cal.csv"))  # fmt: skip
+    for a, b in zip(got, rows, strict=True):
+        assert int(a[5]) == int(b[5]), b[0]
+        assert _close(a[6:], [float(x) for x in b[6:]]), b[0]
+    seen = {int(r[5]) for r in rows}
+    assert (4 | 32) in seen and 1 in seen  # ticks missing with a frame dropped, frame means

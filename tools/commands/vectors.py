@@ -4,7 +4,7 @@ scenarios call by call, float64 and float32, every state word) and the model-bas
 From one fixed scenario (seed 7, cold start z = 0.5, kv0 = 0.99, a 10 Nm load 4.0-6.5 s, valve fault at 3.2 s,
 pressure fault at 5.5 s, 2-8 s kept = 1200 frames) this writes, per block, a CSV of every frame's inputs and
 the expected outputs and state after the frame, and a CSV of the block's constant array. The composition file
-(model_fdi.csv) has bad frames injected (NaN, inf, out of range, skipped and repeated ticks). The layout is
+(model_fdi.csv) has bad frames injected (NaN, inf, out of range, skipped and repeated ticks, a long gap). The layout is
 described in README.md, written next to the files. Floats are written with 17 significant digits (exact float64).
 """
 
@@ -42,8 +42,9 @@ def _bad_frames(y1, y2, th, ticks):
     y1[301] = 5.0  # below the 10 kPa range
     ticks[450:] += 2  # two ticks skipped before frame 450
     ticks[600] = ticks[599]  # a repeated tick
+    ticks[900:] += 60  # a long gap (61 ticks, above gap_reset): the composition restarts its observers
     return [(150, "y1 NaN"), (151, "y2 inf"), (300, "theta out of range"), (301, "y1 out of range"),
-            (450, "2 ticks skipped"), (600, "repeated tick")]  # fmt: skip
+            (450, "2 ticks skipped"), (600, "repeated tick"), (900, "60 ticks skipped")]  # fmt: skip
 
 
 def _g(x) -> str:
@@ -185,6 +186,8 @@ def generate(out: Path, monitor: bool = True) -> list[Path]:
     written += [out / x for x in ("input_check.csv", "input_check_cal.csv", "model_fdi.csv", "model_fdi_cal.csv",
                                   "bad_frames.csv")]  # fmt: skip
     written += _fixed_vectors(out, y1, y2, th, inn)
+    written += _lda_vectors(out, y1, y2, th, ci)
+    written += _obd_vectors(out)
     if monitor:
         written += monitor_vectors(out)
     (out / "README.md").write_text(README)
@@ -257,6 +260,112 @@ def _lda_fixed_vectors(out: Path, r1, r2, r3, ticks) -> list[Path]:
     return [out / "lda_fixed.csv", out / "lda_fixed_cal.csv"]
 
 
+def lda_run(y1, y2, th, ticks, ical):
+    """The data-driven detector alone (lda_detector.step: its input check then step_checked, as a host running this
+    detector alone calls it) from init, on the shipped LDA calibration; rows of inputs, status, states."""
+    from idlemon.firmware.core import input_check as IC
+    from idlemon.firmware.core import lda_detector as L
+    from idlemon.firmware.host import lda_cal
+
+    cal = lda_cal.load_array(dtype=np.float64)
+    cali = lda_cal.cal_int(lda_cal.load())
+    sf = np.zeros(L.STATE.size)
+    si = np.zeros(L.ISTATE.size, dtype=np.int64)
+    L.init(sf, si, cal, cali)
+    ist = IC.make_state()
+    rows = []
+    for k in range(len(ticks)):
+        st = L.step(sf, si, cal, cali, ist, ical, y1[k], y2[k], th[k], int(ticks[k]))
+        rows.append([k, int(ticks[k]), y1[k], y2[k], th[k], int(st), *sf, *(int(x) for x in si),
+                     *(int(x) for x in ist)])  # fmt: skip
+    return rows
+
+
+def lda_ticks(n: int) -> np.ndarray:
+    """The LDA file's ticks: 3 skipped before frame 400 (inside a half-frame), 120 before frame 800 (more than a
+    whole half-frame of 50: the frame restarts)."""
+    t = np.arange(n, dtype=np.int64)
+    t[400:] += 3
+    t[800:] += 120
+    return t
+
+
+def _lda_vectors(out: Path, y1, y2, th, ical) -> list[Path]:
+    from idlemon.firmware.core import input_check as IC
+    from idlemon.firmware.core import lda_detector as L
+
+    rows = lda_run(y1, y2, th, lda_ticks(N_FRAMES), ical)
+    _write(out / "lda.csv", ["frame", "tick", "y1", "y2", "theta", "out_status", *("sf_" + x for x in L.STATE.names()),
+                             *("si_" + x for x in L.ISTATE.names()), *("ic_" + x for x in IC.STATE.names())],
+           rows)  # fmt: skip
+    return [out / "lda.csv"]
+
+
+# The J1979 handler alone (obd_service.j1979_k, the entry of a host that serves J1979 only): its own checks that the
+# dispatcher (uds_service.handle_k) makes first, and mode 06 under a test table whose MIDs sit low in the MID range
+# (31 .. 33: the bitmap MIDs 40 .. E0 chain to nothing, a table an integrator may ship). Each request: (request
+# bytes, n_req, functional, buffer length, uds_dids).
+OBD_MIDS = {0xE1: 0x31, 0xE2: 0x32, 0xE3: 0x33}
+
+
+def obd_requests(max_answer: int) -> list[tuple[bytes, int, int, int, int]]:
+    full = max_answer
+    reqs = [(b"\x01\x00", 0, 0, full, 0), (b"\x01\x00", 2, 0, full - 1, 0),  # empty request, short buffer
+            (b"\x41\x00", 2, 0, full, 0), (b"\x7f\x01\x11", 3, 0, full, 0), (b"\x46\x00", 2, 1, full, 0),
+            (b"\x01\x00", 2, 0, full, 0)]  # answers (echoes) stay silent; one plain request for reference
+    for mids in ((0x00,), (0x20,), (0x40,), (0xE0,), (0x00, 0x20, 0x40, 0xE0), (0x40, 0x60)):
+        reqs.append((bytes([0x06, *mids]), 1 + len(mids), 0, full, 0))
+    for mid in (0x31, 0x32, 0x33, 0xE1):
+        reqs.append((bytes([0x06, mid]), 2, 0, full, 0))
+    for did in (0xF600, 0xF620, 0xF640, 0xF631, 0xF6E1):
+        for fn in (0, 1):
+            reqs.append((bytes([0x22, did >> 8, did & 0xFF]), 3, fn, full, 1))
+    reqs.append((b"\x22\xf6\x00\xf6\x20\xf6\x40\xf6\x31", 9, 0, full, 1))
+    return reqs
+
+
+def obd_low_mid_table():
+    """The shipped calibration table with the mode 06 tests' MIDs moved to OBD_MIDS."""
+    import dataclasses
+
+    from idlemon.firmware.core.calibration import TABLE
+
+    sec = dict(TABLE["dtc"])
+    for k, c in sec.items():
+        if k.startswith("mid_"):
+            sec[k] = dataclasses.replace(c, value=OBD_MIDS[int(c.value)])
+    return {**TABLE, "dtc": sec}
+
+
+def obd_j1979_run(requests=None) -> tuple[list[list], object]:
+    """Each request through j1979_k on a fresh DTC memory of the low-MID table and fresh live arrays: rows of the
+    request and its answer ("-" = silent); and the DTC calibration used."""
+    from idlemon.firmware.core import dtc, live, obd_service, uds_service
+
+    cal = dtc.make_cal(obd_low_mid_table())
+    st = dtc.init(cal)
+    ci, cb = obd_service.cal_arrays(obd_service.make_cal(), uds_service.make_cal())
+    lf, li = live.make(np.float64)
+    rows = []
+    for k, (req, n_req, fn, buf, uds) in enumerate(requests or obd_requests(obd_service.MAX_ANSWER)):
+        r = obd_service.request_array(req)
+        out = np.zeros(buf, dtype=np.uint8)
+        n = obd_service.j1979_k(r, n_req, fn, st.d, st.g, st.m, cal.c, cal.mon, lf, li, ci, cb, out, uds)
+        rows.append([k, uds, fn, n_req, buf, req.hex(), bytes(out[:n]).hex() if n else "-"])
+    return rows, cal
+
+
+def _obd_vectors(out: Path) -> list[Path]:
+    from idlemon.firmware.core import dtc
+
+    rows, cal = obd_j1979_run()
+    _write(out / "obd_j1979.csv", ["case", "uds_dids", "functional", "n_req", "buffer", "request", "answer"], rows)
+    _write(out / "obd_j1979_mon.csv", ["test", "mid", "tid", "uasid"],
+           ([j, f"{int(m[dtc.MC_MID]):02x}", f"{int(m[dtc.MC_TID]):02x}", f"{int(m[dtc.MC_UASID]):02x}"]
+            for j, m in enumerate(cal.mon)))  # fmt: skip
+    return [out / "obd_j1979.csv", out / "obd_j1979_mon.csv"]
+
+
 README = """# Golden test vectors of the monitor core
 
 ## The whole monitor step: `monitor_f64.txt.gz`, `monitor_f32.txt.gz`
@@ -315,6 +424,18 @@ Files (block -> columns per frame):
   model_fdi_fixed.csv; out_status (bits 1 frame mean, 2 rejected, 4 ticks missing, 8 valve alarm, 16 pressure
   alarm, 32 frame dropped), qf_* (its int32 state), si_* (its integer state), ic_* (the input check's).
   `lda_fixed_cal.csv`: its int32 calibration.
+- `lda.csv`: firmware_py/core/lda_detector.py `step(sf, si, cal, cali, ist, ical, y1, y2, theta, tick)` from
+  `init` (the data-driven detector as a host running it alone calls it: its input check on input_check_cal.csv's
+  constants, then `step_checked`), float64, on the shipped LDA calibration (firmware_py/host's `lda_cal`: the
+  trained file), the clean signals with 3 ticks skipped before frame 400 and 120 (more than a half-frame) before
+  frame 800; out_status (the ST_* bits), sf_* / si_* (its float / integer state), ic_* (the input check's).
+- `obd_j1979.csv`: firmware_py/core/obd_service.py `j1979_k(req, n_req, functional, d, g, m, c, mon, lf, li, ci,
+  cb, out, uds_dids)`, the J1979 handler as a J1979-only host calls it (the dispatcher makes its first checks
+  itself), each request on a fresh DTC memory (`dtc.init`) and fresh live arrays (`live.make`: nothing
+  available), the shipped calibration except the mode 06 tests' MIDs, which `obd_j1979_mon.csv` gives (31 .. 33
+  instead of E1 .. E3: the bitmap MIDs 40 .. E0 then chain to nothing); case, uds_dids, functional, n_req (0: an
+  empty request), buffer (the size of `out`; one below MAX_ANSWER = 4095 is refused), request hex, answer hex
+  (`-`: silent). `obd_j1979_mon.csv`: that table (test, mid, tid, uasid, hex).
 - `bad_frames.csv`: the bad input injected into input_check.csv and model_fdi.csv (frame, what).
 - `*_cal.csv`: the block's constant array (index, name, value).
 
