@@ -1016,7 +1016,8 @@ def to_array(hexwords: list[str], wtype: str, like: np.ndarray | None = None) ->
 
 # ---- branch coverage of the core under the vector run ---------------------------------------------------------------
 # The calls a port makes at run time (docs/porting.md, "The monitor step (API)"): the monitor's init (the blocks'
-# resets), step, tick, poll_clear and the live values, and the diagnostic dispatcher. Counted: every jitted function
+# resets), step, tick, poll_clear and the live values, the diagnostic dispatcher, and the J1979 handler that it calls
+# and that a J1979-only host calls alone. Counted: every jitted function
 # of the core that these reach through calls (a static call graph of the module sources), so that the batch
 # drivers, the telemetry writers, the block views of counted drivers, the jitted frame encoder of simulators and the
 # host-side wrappers (dtc.set_mon, the float freeze-frame report, the test view ``monitor.ratio``) are left out
@@ -1097,10 +1098,12 @@ def reached_functions(mods=None) -> set[tuple[str, str]]:
 
 
 def coverage_report(float_types=("f64", "blocks"), out=None, only: tuple[str, ...] | None = None) -> float:
-    """Run the vector generator under coverage.py with NUMBA_DISABLE_JIT=1 (a subprocess that also checks that the
-    plain-Python run writes the shipped files' text) and print the branch coverage of the core's jitted functions
-    that the run-time entries reach (``reached_functions``), per module, and every branch not taken. Returns the
-    share of branches taken, %. ``only``: these scenarios alone (no comparison with the shipped files)."""
+    """Run the vector generators under coverage.py with NUMBA_DISABLE_JIT=1 (a subprocess that also checks that the
+    plain-Python run writes the shipped files: ``float_types`` names the sets, f64 / f32 the monitor step's
+    scenarios, blocks the per-block files of tools/commands/vectors.py) and print the branch coverage of the core's
+    jitted functions that the run-time entries reach (``reached_functions``), per module, and every branch not
+    taken. Returns the share of branches taken, %. ``only``: these scenarios alone (no comparison with the shipped
+    files; the per-block set is then left out)."""
     import os
     import subprocess
     import sys
@@ -1113,7 +1116,8 @@ def coverage_report(float_types=("f64", "blocks"), out=None, only: tuple[str, ..
         data = os.path.join(tmp, "cov.data")
         env = dict(os.environ, NUMBA_DISABLE_JIT="1")
         subprocess.run([sys.executable, "-m", "coverage", "run", "--branch", f"--data-file={data}", "-m",
-                        "idlemon.tools.golden", *float_types, *([f"--only={','.join(only)}"] if only else [])],
+                        "idlemon.tools.golden", *(t for t in float_types if not (only and t == "blocks")),
+                        *([f"--only={','.join(only)}"] if only else [])],
                        check=True, env=env)  # fmt: skip
         cov = coverage.Coverage(data_file=data, branch=True)
         cov.load()

@@ -4,8 +4,10 @@ scenarios call by call, float64 and float32, every state word) and the model-bas
 From one fixed scenario (seed 7, cold start z = 0.5, kv0 = 0.99, a 10 Nm load 4.0-6.5 s, valve fault at 3.2 s,
 pressure fault at 5.5 s, 2-8 s kept = 1200 frames) this writes, per block, a CSV of every frame's inputs and
 the expected outputs and state after the frame, and a CSV of the block's constant array. The composition file
-(model_fdi.csv) has bad frames injected (NaN, inf, out of range, skipped and repeated ticks, a long gap). The layout is
-described in README.md, written next to the files. Floats are written with 17 significant digits (exact float64).
+(model_fdi.csv) has bad frames injected (NaN, inf, out of range, skipped and repeated ticks, a long gap). Beside
+them: the data-driven detector alone on the same run with missing ticks (lda.csv), the J1979 handler alone under a
+low-MID mode 06 table (obd_j1979.csv), the fixed-point builds. The layout is described in README.md, written next
+to the files. Floats are written with 17 significant digits (exact float64).
 """
 
 from __future__ import annotations
@@ -383,8 +385,9 @@ file: the faulty two-cycle drive, gaps and resyncs, the 32-bit clock, bad frames
 observers' saturations, MAP jumps, learned values at key-on, the DTC life cycle, U0100, every OBD service, the
 DTC sources, calibration variants, restarts from an NVM image, the fault estimator switched on, corner paths.
 monitor_f64.txt.gz 7.9 MB (26 MB of text), monitor_f32.txt.gz 5.7 MB (20 MB). `idlemon vectors --coverage`
-measures the core's branch coverage under them (94.8 %; docs/porting.md lists every branch not taken and why
-no input reaches it).
+measures the core's branch coverage under every file of this folder, these scenarios and the per-block replays
+below (95.9 %: 890 of 928 branches; 94.8 % under the scenarios alone; docs/porting.md lists every branch not
+taken and why no input reaches it).
 
 ## Per block: the model-based core
 
@@ -450,8 +453,9 @@ def add_subparser(subparsers) -> None:
     p.add_argument("--set", choices=("all", "monitor", "blocks"), default="all",
                    help="which vectors: the monitor step's and the blocks' (all, default), or one of them")
     p.add_argument("--coverage", action="store_true",
-                   help="print the branch coverage of the core's jitted functions that a port runs, under the "
-                        "monitor vectors' scenarios (NUMBA_DISABLE_JIT=1 under coverage.py; about half a minute)")
+                   help="print the branch coverage of the core's jitted functions that a port runs, under every "
+                        "shipped vector: the monitor step's scenarios and the per-block files (NUMBA_DISABLE_JIT=1 "
+                        "under coverage.py; about half a minute)")
     p.set_defaults(func=run)
 
 
