@@ -156,3 +156,16 @@ def test_lda_replay():
         assert _close(a[6:], [float(x) for x in b[6:]]), b[0]
     seen = {int(r[5]) for r in rows}
     assert (4 | 32) in seen and 1 in seen  # ticks missing with a frame dropped, frame means
+
+
+def test_csem_replay():
+    """The C-semantics helpers at their edges (csem.csv): each case's result, the saturations included."""
+    from idlemon.firmware.core import csem
+
+    _, rows = _read("csem.csv")
+    for r in rows:
+        conv = float if r[1] == "round_half_up" else int
+        args = [conv(x) for x in r[2:4] if x != ""]
+        assert getattr(csem, r[1])(*args) == int(r[4]), r
+    assert {r[1] for r in rows} == {"round_half_up", "u32", "elapsed_ms", "mod_nonneg", "sat_add", "sat_i32"}
+    assert [r for r in rows if r[1] == "sat_add" and int(r[4]) == csem.I32_MAX]

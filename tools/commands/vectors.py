@@ -190,6 +190,7 @@ def generate(out: Path, monitor: bool = True) -> list[Path]:
     written += _fixed_vectors(out, y1, y2, th, inn)
     written += _lda_vectors(out, y1, y2, th, ci)
     written += _obd_vectors(out)
+    written += _csem_vectors(out)
     if monitor:
         written += monitor_vectors(out)
     (out / "README.md").write_text(README)
@@ -303,6 +304,36 @@ def _lda_vectors(out: Path, y1, y2, th, ical) -> list[Path]:
     return [out / "lda.csv"]
 
 
+def csem_cases() -> list[tuple]:
+    """The C-semantics helpers (firmware_py/core/csem.py) at their edges: (function, arguments...). A port's own
+    helpers (rounding, the 32-bit clock, the modulo of a counter difference, saturation) must give the same."""
+    from idlemon.firmware.core import csem
+
+    mx, mn = csem.I32_MAX, csem.I32_MIN
+    return [("round_half_up", 3200.5), ("round_half_up", 3199.5), ("round_half_up", -0.5), ("round_half_up", -1.5),
+            ("round_half_up", -2.5000000000000004), ("round_half_up", 0.49999999999999994),
+            ("round_half_up", 2.4999999999999996), ("round_half_up", 1e9 + 0.5),
+            ("u32", -1), ("u32", (1 << 32) + 5), ("u32", 123),
+            ("elapsed_ms", 5, (1 << 32) - 5), ("elapsed_ms", 0, 1), ("elapsed_ms", mx, 0), ("elapsed_ms", 1 << 31, 0),
+            ("elapsed_ms", 1000, 1000),
+            ("mod_nonneg", -3, 10), ("mod_nonneg", 13, 10), ("mod_nonneg", 0, 10), ("mod_nonneg", -9, 10),
+            ("sat_add", 5, 3), ("sat_add", mx - 10, 5), ("sat_add", mx - 10, 10), ("sat_add", mx - 1, 2),
+            ("sat_add", mx, 0), ("sat_add", mx, 7),
+            ("sat_i32", 5), ("sat_i32", -5), ("sat_i32", mx), ("sat_i32", mx + 1), ("sat_i32", mn),
+            ("sat_i32", mn - 1)]  # fmt: skip
+
+
+def csem_run(cases) -> list[list]:
+    from idlemon.firmware.core import csem
+
+    return [[k, fn, *(list(args) + [""])[:2], getattr(csem, fn)(*args)] for k, (fn, *args) in enumerate(cases)]
+
+
+def _csem_vectors(out: Path) -> list[Path]:
+    _write(out / "csem.csv", ["case", "function", "a", "b", "result"], csem_run(csem_cases()))
+    return [out / "csem.csv"]
+
+
 # The J1979 handler alone (obd_service.j1979_k, the entry of a host that serves J1979 only): its own checks that the
 # dispatcher (uds_service.handle_k) makes first, and mode 06 under a test table whose MIDs sit low in the MID range
 # (31 .. 33: the bitmap MIDs 40 .. E0 chain to nothing, a table an integrator may ship). Each request: (request
@@ -386,7 +417,7 @@ observers' saturations, MAP jumps, learned values at key-on, the DTC life cycle,
 DTC sources, calibration variants, restarts from an NVM image, the fault estimator switched on, corner paths.
 monitor_f64.txt.gz 7.9 MB (26 MB of text), monitor_f32.txt.gz 5.7 MB (20 MB). `idlemon vectors --coverage`
 measures the core's branch coverage under every file of this folder, these scenarios and the per-block replays
-below (95.9 %: 890 of 928 branches; 94.8 % under the scenarios alone; docs/porting.md lists every branch not
+below (96.2 %: 893 of 928 branches; 94.8 % under the scenarios alone; docs/porting.md lists every branch not
 taken and why no input reaches it).
 
 ## Per block: the model-based core
@@ -439,6 +470,10 @@ Files (block -> columns per frame):
   instead of E1 .. E3: the bitmap MIDs 40 .. E0 then chain to nothing); case, uds_dids, functional, n_req (0: an
   empty request), buffer (the size of `out`; one below MAX_ANSWER = 4095 is refused), request hex, answer hex
   (`-`: silent). `obd_j1979_mon.csv`: that table (test, mid, tid, uasid, hex).
+- `csem.csv`: the C-semantics helpers of firmware_py/core/csem.py at their edges (docs/porting.md, "Semantics rules"):
+  case, function (`round_half_up(a)` = floor(a + 0.5), `u32(a)`, `elapsed_ms(a, b)` on the 32-bit clock,
+  `mod_nonneg(a, b)`, `sat_add(a, b)` saturating at 2^31 - 1, `sat_i32(a)`), a, b (empty for one argument; a
+  float for round_half_up, else integers), result (an integer).
 - `bad_frames.csv`: the bad input injected into input_check.csv and model_fdi.csv (frame, what).
 - `*_cal.csv`: the block's constant array (index, name, value).
 
