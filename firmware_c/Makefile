@@ -12,7 +12,10 @@ HDRS := $(wildcard *.h)
 WARN := -std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wshadow -Werror -ffp-contract=off -fno-math-errno
 
 HOST_CC := gcc
-HOST_CFLAGS := $(WARN) -O2 -fPIC -fno-semantic-interposition
+# -O3 with link-time optimisation over the whole library (the blocks inlined into the monitor step across their
+# files): the monitor step's host figure (docs/porting.md, "Budgets"); the bits are the same as at -O2 (no
+# contraction, no reassociation: the differential tests and the benchmark compare them)
+HOST_CFLAGS := $(WARN) -O3 -flto=auto -fPIC -fno-semantic-interposition
 # calls inside the library bind to its own definitions (no PLT indirection per block call)
 HOST_LDFLAGS := -Wl,-Bsymbolic
 B := build
