@@ -183,9 +183,10 @@ static int32_t ff_nth(const idm_dtc_state_t *dtc, uint32_t k)
     return i;
 }
 
-/* J1979 encodings of the value PIDs shared by services 01 and 02 (NaN = not available) */
-int32_t idm_obd_pid_value_put(uint32_t pid, double map_kpa, double rpm, double speed_kph, double coolant_c,
-                              double iac_pct, uint8_t *out, int32_t pos, int32_t cap)
+/* J1979 encodings of the value PIDs of service 01 from the live values (NaN = not available; service 02 and the
+ * UDS snapshots: idm_obd_ff_pid_put) */
+static int32_t pid_value_put(uint32_t pid, double map_kpa, double rpm, double speed_kph, double coolant_c,
+                             double iac_pct, uint8_t *out, int32_t pos, int32_t cap)
 {
     int32_t r = NOT_SUPPORTED;
     double x = 0.0;
@@ -214,6 +215,56 @@ int32_t idm_obd_pid_value_put(uint32_t pid, double map_kpa, double rpm, double s
         if ((pos + 1) <= cap) {
             out[pos] = obd_byte(sat_round(x, 255u));
             r = pos + 1;
+        }
+    }
+    return r;
+}
+
+/* x clipped to [0, hi] */
+static uint32_t clip_u(int32_t x, int32_t hi)
+{
+    int32_t r = x;
+    if (x < 0) {
+        r = 0;
+    } else if (x > hi) {
+        r = hi;
+    } else {
+        /* inside */
+    }
+    return (uint32_t)r;
+}
+
+/* the J1979 encodings of the value PIDs from a stored freeze frame, in integers: the bytes pid_value_put gives
+ * for the scaled values (MAP / 100, rpm / 4, IAC / 100 as doubles), for every value of the fields: the exact
+ * quotients are at least 1/2000 from a rounding boundary unless they are on it, and the doubles are exact there */
+int32_t idm_obd_ff_pid_put(uint32_t pid, const idm_dtc_entry_t *e, uint8_t *out, int32_t pos, int32_t cap)
+{
+    int32_t r = NOT_SUPPORTED;
+    int32_t n = 1;
+    uint32_t v = 0u;
+    if (pid == 0x05u) {
+        v = clip_u(e->ff_coolant + 40, 255);
+    } else if (pid == 0x0Bu) { /* floor(MAP / 100 + 0.5) */
+        v = (e->ff_map <= 0) ? 0u : ((e->ff_map >= 25500) ? 255u : ((uint32_t)e->ff_map + 50u) / 100u);
+    } else if (pid == 0x0Du) {
+        v = clip_u(e->ff_speed, 255);
+    } else if (pid == 0x4Cu) { /* floor(IAC 255 / 10000 + 0.5) */
+        v = (e->ff_iac <= 0) ? 0u : ((e->ff_iac >= 10000) ? 255u : (((uint32_t)e->ff_iac * 51u) + 1000u) / 2000u);
+    } else if (pid == 0x0Cu) {
+        n = 2;
+        v = clip_u(e->ff_rpm, 65535);
+    } else {
+        n = 0;
+    }
+    if (n > 0) {
+        r = NO_ROOM;
+        if ((pos + n) <= cap) {
+            if (n == 1) {
+                out[pos] = obd_byte(v);
+                r = pos + 1;
+            } else {
+                r = idm_obd_put16(out, pos, v);
+            }
         }
     }
     return r;
@@ -271,8 +322,8 @@ static int32_t pid_01_put(uint32_t pid, const idm_dtc_state_t *dtc, const idm_li
             r = pos + 1;
         }
     } else {
-        r = idm_obd_pid_value_put(pid, (double)lf->map_kpa, (double)lf->rpm, (double)lf->speed_kph,
-                                  (double)lf->coolant_c, (double)lf->iac_pct, out, pos, cap);
+        r = pid_value_put(pid, (double)lf->map_kpa, (double)lf->rpm, (double)lf->speed_kph,
+                          (double)lf->coolant_c, (double)lf->iac_pct, out, pos, cap);
     }
     return r;
 }
@@ -327,9 +378,10 @@ static int32_t raw16_value(int32_t r, bool sg)
     return v;
 }
 
-/* mode 06 result of test j as a scan tool reads it (dtc.shown_result_k): zeros while the test has not completed
- * since a clear, or while its published result does not agree with its entry's testFailed bit */
-static void shown_result(const idm_dtc_state_t *dtc, const idm_dtc_cal_t *dcal, int32_t j, uint32_t res[3])
+/* test j's 8 bytes of a mode 06 answer (and of DID F6xx): TID, UASID, then value, min, max as a scan tool reads
+ * them (dtc.shown_result_k): zeros while the test has not completed since a clear, or while its published result
+ * does not agree with its entry's testFailed bit */
+static int32_t test_put(const idm_dtc_state_t *dtc, const idm_dtc_cal_t *dcal, int32_t j, uint8_t *out, int32_t pos)
 {
     const idm_dtc_mon_t *m = &dtc->m[j];
     bool sg = dcal->mon[j].is_signed != 0;
@@ -338,14 +390,13 @@ static void shown_result(const idm_dtc_state_t *dtc, const idm_dtc_cal_t *dcal, 
     int32_t hi = raw16_value(m->max, sg);
     bool failed = (v < lo) || (v > hi);
     bool tf = (dtc->d[dcal->mon[j].entry].status & IDM_TF) != 0;
-    res[0] = 0u;
-    res[1] = 0u;
-    res[2] = 0u;
-    if ((m->valid != 0u) && (failed == tf)) {
-        res[0] = bits(m->value);
-        res[1] = bits(m->min);
-        res[2] = bits(m->max);
-    }
+    bool shown = (m->valid != 0u) && (failed == tf);
+    int32_t p;
+    out[pos] = obd_byte(bits(dcal->mon[j].tid));
+    out[pos + 1] = obd_byte(bits(dcal->mon[j].uasid));
+    p = idm_obd_put16(out, pos + 2, shown ? (uint32_t)m->value : 0u);
+    p = idm_obd_put16(out, p, shown ? (uint32_t)m->min : 0u);
+    return idm_obd_put16(out, p, shown ? (uint32_t)m->max : 0u);
 }
 
 /* monitor data of one MID as DID F6xx carries it: the bitmap (MIDs 00, 20 ...) or per test 8 bytes TID UASID
@@ -375,13 +426,7 @@ static int32_t mode06_put(uint32_t mid, const idm_dtc_state_t *dtc, const idm_dt
                 int32_t p = pos;
                 for (j = 0; j < IDM_N_MON; j++) {
                     if (bits(dcal->mon[j].mid) == mid) {
-                        uint32_t res[3];
-                        shown_result(dtc, dcal, j, res);
-                        out[p] = obd_byte(bits(dcal->mon[j].tid));
-                        out[p + 1] = obd_byte(bits(dcal->mon[j].uasid));
-                        p = idm_obd_put16(out, p + 2, res[0]);
-                        p = idm_obd_put16(out, p, res[1]);
-                        p = idm_obd_put16(out, p, res[2]);
+                        p = test_put(dtc, dcal, j, out, p);
                     }
                 }
                 r = p;
@@ -394,6 +439,20 @@ static int32_t mode06_put(uint32_t mid, const idm_dtc_state_t *dtc, const idm_dt
 static uint32_t u32_nonneg(int32_t v)
 {
     return (v > 0) ? (uint32_t)v : 0u;
+}
+
+/* n counters as u32 each (negative: 0), if they fit below cap */
+static int32_t counters_put(const int32_t *v, int32_t n, uint8_t *out, int32_t pos, int32_t cap)
+{
+    int32_t r = NO_ROOM;
+    if ((pos + (4 * n)) <= cap) {
+        int32_t k;
+        r = pos;
+        for (k = 0; k < n; k++) {
+            r = put_u32(out, r, u32_nonneg(v[k]));
+        }
+    }
+    return r;
 }
 
 static int32_t dtc_records_put(const idm_dtc_state_t *dtc, const idm_dtc_cal_t *dcal, uint8_t *out, int32_t pos,
@@ -419,8 +478,11 @@ static int32_t dtc_records_put(const idm_dtc_state_t *dtc, const idm_dtc_cal_t *
     return r;
 }
 
-static int32_t freeze_frames_put(const idm_dtc_state_t *dtc, const idm_dtc_cal_t *dcal, uint8_t *out,
-                                 int32_t pos, int32_t cap)
+/* DID FD02 (est false): each stored freeze frame, oldest first: u16 DTC, u16 MAP, u16 rpm, u8 speed, u8 coolant
+ * + 40, u16 IAC, u32 tick; DID FD05 (est true): the fault estimator's estimates of the same frames: u16 DTC, s16
+ * valve bias 0.01 %, s16 MAP bias 0.01 kPa (0x8000: not available). A count byte first. */
+static int32_t ff_rows_put(const idm_dtc_state_t *dtc, const idm_dtc_cal_t *dcal, bool est, uint8_t *out,
+                           int32_t pos, int32_t cap)
 {
     int32_t r = NO_ROOM;
     int32_t rows = 0;
@@ -430,48 +492,24 @@ static int32_t freeze_frames_put(const idm_dtc_state_t *dtc, const idm_dtc_cal_t
             rows++;
         }
     }
-    if ((pos + 1 + (14 * rows)) <= cap) {
+    if ((pos + 1 + ((est ? 6 : 14) * rows)) <= cap) {
         int32_t p = pos + 1;
         out[pos] = obd_byte((uint32_t)rows);
         i = idm_obd_ff_next(dtc, 0u, -1);
         while (i >= 0) {
             const idm_dtc_entry_t *e = &dtc->d[i];
             p = idm_obd_put16(out, p, bits(dcal->c[i].code));
-            p = idm_obd_put16(out, p, bits(e->ff_map));
-            p = idm_obd_put16(out, p, bits(e->ff_rpm));
-            out[p] = obd_byte(bits(e->ff_speed));
-            out[p + 1] = obd_byte(bits(e->ff_coolant) + 40u);
-            p = idm_obd_put16(out, p + 2, bits(e->ff_iac));
-            p = put_u32(out, p, e->ff_tick);
-            i = idm_obd_ff_next(dtc, e->ff_seq, i);
-        }
-        r = p;
-    }
-    return r;
-}
-
-/* DID FD05: the fault estimator's estimates of each stored freeze frame (FD02's order): u16 DTC, s16 valve bias
- * 0.01 %, s16 MAP bias 0.01 kPa (0x8000: not available) */
-static int32_t ff_estimates_put(const idm_dtc_state_t *dtc, const idm_dtc_cal_t *dcal, uint8_t *out, int32_t pos,
-                                int32_t cap)
-{
-    int32_t r = NO_ROOM;
-    int32_t rows = 0;
-    int32_t i;
-    for (i = 0; i < IDM_N_DTC; i++) {
-        if (dtc->d[i].ff_seq != 0u) {
-            rows++;
-        }
-    }
-    if ((pos + 1 + (6 * rows)) <= cap) {
-        int32_t p = pos + 1;
-        out[pos] = obd_byte((uint32_t)rows);
-        i = idm_obd_ff_next(dtc, 0u, -1);
-        while (i >= 0) {
-            const idm_dtc_entry_t *e = &dtc->d[i];
-            p = idm_obd_put16(out, p, bits(dcal->c[i].code));
-            p = idm_obd_put16(out, p, bits(e->ff_fv) & 0xFFFFu);
-            p = idm_obd_put16(out, p, bits(e->ff_fp) & 0xFFFFu);
+            if (est) {
+                p = idm_obd_put16(out, p, bits(e->ff_fv) & 0xFFFFu);
+                p = idm_obd_put16(out, p, bits(e->ff_fp) & 0xFFFFu);
+            } else {
+                p = idm_obd_put16(out, p, bits(e->ff_map));
+                p = idm_obd_put16(out, p, bits(e->ff_rpm));
+                out[p] = obd_byte(bits(e->ff_speed));
+                out[p + 1] = obd_byte(bits(e->ff_coolant) + 40u);
+                p = idm_obd_put16(out, p + 2, bits(e->ff_iac));
+                p = put_u32(out, p, e->ff_tick);
+            }
             i = idm_obd_ff_next(dtc, e->ff_seq, i);
         }
         r = p;
@@ -494,39 +532,21 @@ static int32_t did_record_put(uint32_t did, bool uds, const idm_dtc_state_t *dtc
     } else if (uds && (hi == 0xF8u)) {
         r = ident_put(lo, cal, out, pos, cap);
     } else if (did == DID_COUNTERS) {
-        r = NO_ROOM;
-        if ((pos + 16) <= cap) {
-            r = put_u32(out, pos, u32_nonneg(li->frames_rx));
-            r = put_u32(out, r, u32_nonneg(li->frames_rejected));
-            r = put_u32(out, r, u32_nonneg(li->frame_gaps));
-            r = put_u32(out, r, u32_nonneg(li->alarms));
-        }
+        const int32_t v[4] = {li->frames_rx, li->frames_rejected, li->frame_gaps, li->alarms};
+        r = counters_put(v, 4, out, pos, cap);
     } else if ((did == DID_SUPERVISION) && (li->have_supervision != 0)) {
-        r = NO_ROOM;
-        if ((pos + 40) <= cap) { /* the ten counters in obd_service.SUPERVISION_FIELDS order */
-            r = put_u32(out, pos, u32_nonneg(li->sup_rx));
-            r = put_u32(out, r, u32_nonneg(li->sup_used));
-            r = put_u32(out, r, u32_nonneg(li->sup_wrong_dlc));
-            r = put_u32(out, r, u32_nonneg(li->sup_wrong_crc));
-            r = put_u32(out, r, u32_nonneg(li->sup_repeated));
-            r = put_u32(out, r, u32_nonneg(li->sup_out_of_range));
-            r = put_u32(out, r, u32_nonneg(li->sup_lost_frames));
-            r = put_u32(out, r, u32_nonneg(li->sup_late));
-            r = put_u32(out, r, u32_nonneg(li->sup_timeouts));
-            r = put_u32(out, r, u32_nonneg(li->sup_resyncs));
-        }
+        /* the ten counters in obd_service.SUPERVISION_FIELDS order */
+        const int32_t v[10] = {li->sup_rx, li->sup_used, li->sup_wrong_dlc, li->sup_wrong_crc, li->sup_repeated,
+                               li->sup_out_of_range, li->sup_lost_frames, li->sup_late, li->sup_timeouts,
+                               li->sup_resyncs};
+        r = counters_put(v, 10, out, pos, cap);
     } else if ((did == DID_ENABLE) && (li->have_enable != 0)) {
-        r = NO_ROOM;
-        if ((pos + 8) <= cap) {
-            r = put_u32(out, pos, u32_nonneg(li->valve_frames_tested));
-            r = put_u32(out, r, u32_nonneg(li->valve_frames_suspended));
-        }
+        const int32_t v[2] = {li->valve_frames_tested, li->valve_frames_suspended};
+        r = counters_put(v, 2, out, pos, cap);
     } else if (did == DID_DTC_RECORDS) {
         r = dtc_records_put(dtc, dcal, out, pos, cap);
-    } else if (did == DID_FREEZE_FRAMES) {
-        r = freeze_frames_put(dtc, dcal, out, pos, cap);
-    } else if (did == DID_FF_ESTIMATES) {
-        r = ff_estimates_put(dtc, dcal, out, pos, cap);
+    } else if ((did == DID_FREEZE_FRAMES) || (did == DID_FF_ESTIMATES)) {
+        r = ff_rows_put(dtc, dcal, did == DID_FF_ESTIMATES, out, pos, cap);
     } else {
         /* not supported */
     }
@@ -597,10 +617,7 @@ static int32_t service_02(const uint8_t *req, int32_t n, bool functional, const 
                     /* no such frame */
                 }
             } else if (row >= 0) {
-                const idm_dtc_entry_t *e = &dtc->d[row];
-                w = idm_obd_pid_value_put(pid, (double)e->ff_map / 100.0, (double)e->ff_rpm / 4.0,
-                                          (double)e->ff_speed, (double)e->ff_coolant, (double)e->ff_iac / 100.0,
-                                          out, at, CAP);
+                w = idm_obd_ff_pid_put(pid, &dtc->d[row], out, at, CAP);
             } else {
                 /* no such frame */
             }
@@ -707,14 +724,8 @@ static int32_t service_06(const uint8_t *req, int32_t n, bool functional, const 
             int32_t j;
             for (j = 0; j < IDM_N_MON; j++) {
                 if (bits(dcal->mon[j].mid) == (uint32_t)req[1]) {
-                    uint32_t res[3];
-                    shown_result(dtc, dcal, j, res);
                     out[pos] = req[1];
-                    out[pos + 1] = obd_byte(bits(dcal->mon[j].tid));
-                    out[pos + 2] = obd_byte(bits(dcal->mon[j].uasid));
-                    pos = idm_obd_put16(out, pos + 3, res[0]);
-                    pos = idm_obd_put16(out, pos, res[1]);
-                    pos = idm_obd_put16(out, pos, res[2]);
+                    pos = test_put(dtc, dcal, j, out, pos + 1);
                 }
             }
             r = (pos > 1) ? pos : 0; /* not a supported MID: no answer */

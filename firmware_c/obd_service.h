@@ -38,8 +38,7 @@ uint32_t idm_obd_j1979(const uint8_t *req, uint32_t n_req, bool functional, idm_
 /* shared with uds_service.c (the same writers the Python dispatcher imports from obd_service) */
 int32_t idm_obd_neg_uds(uint8_t *out, uint32_t sid, uint32_t nrc, bool functional);
 int32_t idm_obd_put16(uint8_t *out, int32_t pos, uint32_t v);
-int32_t idm_obd_pid_value_put(uint32_t pid, double map_kpa, double rpm, double speed_kph, double coolant_c,
-                              double iac_pct, uint8_t *out, int32_t pos, int32_t cap);
+int32_t idm_obd_ff_pid_put(uint32_t pid, const idm_dtc_entry_t *e, uint8_t *out, int32_t pos, int32_t cap);
 int32_t idm_obd_ff_next(const idm_dtc_state_t *dtc, uint32_t prev_seq, int32_t prev_i);
 bool idm_obd_clear(idm_dtc_state_t *dtc, const idm_live_i_t *li, const idm_obd_cal_t *cal);
 bool idm_obd_is_service(uint32_t sid);

@@ -114,9 +114,7 @@ static int32_t report_04(const uint8_t *req, const idm_dtc_state_t *dtc, const i
             for (k = 0; k < N_SNAPSHOT_DIDS; k++) {
                 int32_t w;
                 pos = idm_obd_put16(out, pos, snapshot_dids[k]);
-                w = idm_obd_pid_value_put(snapshot_dids[k] & 0xFFu, (double)e->ff_map / 100.0,
-                                          (double)e->ff_rpm / 4.0, (double)e->ff_speed, (double)e->ff_coolant,
-                                          (double)e->ff_iac / 100.0, out, pos, (int32_t)IDM_OBD_MAX_ANSWER);
+                w = idm_obd_ff_pid_put(snapshot_dids[k] & 0xFFu, e, out, pos, (int32_t)IDM_OBD_MAX_ANSWER);
                 pos = (w >= 0) ? w : pos; /* the five PIDs always have a value from a stored frame */
             }
         }

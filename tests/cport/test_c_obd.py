@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import ctypes as C
 
+import numba as nb
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as hst
@@ -143,3 +144,34 @@ def test_c_reads_of_stored_records_answer_as_the_kernel(clib, req, functional, s
     """Requests that read what the memory stores (freeze frames by number, 19 04 / 06 of each DTC, every extended
     record, the records DIDs, mode 06 results) on memories at the edges of their ranges."""
     _both(clib, req, functional, st, lv, obd_service.make_cal(), uds_service.make_cal(), obd_service.MAX_ANSWER)
+
+
+@nb.njit(cache=True)
+def _ff_reference(pid, values):
+    """The reference's service 02 / 19 04 encoding of one freeze-frame PID (pid_value_put of the scaled field, as
+    j1979_k and handle_k call it) for each field value: its one or two bytes, big-endian, as an integer."""
+    got = np.zeros(values.size, dtype=np.int64)
+    out = np.zeros(2, dtype=np.uint8)
+    for k in range(values.size):
+        v = values[k]
+        n = obd_service.pid_value_put(pid, v / 100.0, v / 4.0, float(v), float(v), v / 100.0, out, 0, 2)
+        got[k] = out[0] if n == 1 else (np.int64(out[0]) << 8) | out[1]
+    return got
+
+
+def test_c_freeze_frame_pids_in_integers_for_every_field_value(clib):
+    """The C handler encodes the freeze-frame PIDs (MAP, rpm, speed, coolant, IAC) from the stored integer fields
+    without a double: the same bytes as the reference's double encoding of the scaled value for every value of each
+    field's range (and past it on both sides)."""
+    fn = clib.dll.idm_obd_ff_pid_put
+    fn.restype, fn.argtypes = C.c_int32, [C.c_uint32, C.c_void_p, C.c_void_p, C.c_int32, C.c_int32]
+    entry = (C.c_int32 * dtc.D_N)()
+    out = (C.c_uint8 * 2)()
+    field = {0x0B: dtc.D_FF_MAP, 0x0C: dtc.D_FF_RPM, 0x4C: dtc.D_FF_IAC, 0x0D: dtc.D_FF_SPEED, 0x05: dtc.D_FF_COOLANT}
+    for pid, f in field.items():
+        values = np.arange(-300, 65536 + 300, dtype=np.int64) if f != dtc.D_FF_COOLANT else np.arange(-300, 600)
+        want = _ff_reference(pid, values)
+        for v, w in zip(values.tolist(), want.tolist()):
+            entry[f] = v
+            n = fn(pid, entry, out, 0, 2)
+            assert (out[0] if n == 1 else (out[0] << 8) | out[1]) == w, (hex(pid), v)
