@@ -388,35 +388,58 @@ static void mon_decide_est(const idm_mon_cal_t *cal, int32_t mb, int32_t eb, boo
               (((src_v == IDM_MON_SRC_EST) || (src_p == IDM_MON_SRC_EST)) && est_held);
 }
 
+/* the periodic reports queued at once every report_ms (mi.report_pending: one bit per DTC entry) */
+#define MON_R_VALVE (1u << (uint32_t)IDM_DTC_VALVE)
+#define MON_R_PRESSURE (1u << (uint32_t)IDM_DTC_PRESSURE)
+#define MON_R_LOST (1u << (uint32_t)IDM_DTC_LOST_COMM)
+#define MON_R_VALVE_LOW (1u << (uint32_t)IDM_DTC_VALVE_LOW)
+#define MON_R_ALL (MON_R_VALVE | MON_R_PRESSURE | MON_R_LOST | MON_R_VALVE_LOW)
+
+/* at most one test result of this frame to the DTC memory (monitor._reports): the first of P0507, P0506 (unless
+ * the valve test is suspended), P0106 (unless the tests are held), U0100 passing that is wanted: its decision
+ * changed since its last report, its periodic report is pending, or (U0100) it failed since */
 static uint32_t mon_reports(idm_mon_t *m, const idm_mon_cal_t *cal, const mon_dec_t *d, uint32_t now)
 {
     uint32_t ev = 0u;
-    bool tests = (!d->held) && (d->due || d->changed);
-    bool lost = d->due || (m->mi.lost_failing != 0);
-    if (tests && !d->suspended) {
-        ev |= mon_report(m, cal, IDM_DTC_VALVE, d->valve, now);
-        ev |= mon_report(m, cal, IDM_DTC_VALVE_LOW, d->v_low, now);
-    }
-    if (tests) {
-        ev |= mon_report(m, cal, IDM_DTC_PRESSURE, d->press, now);
-    }
-    if (lost) {
-        ev |= mon_report(m, cal, IDM_DTC_LOST_COMM, false, now);
-    }
-    if (tests) {
-        if (!d->suspended) {
-            m->mi.last_valve = d->valve ? 1 : 0;
-            m->mi.last_valve_low = d->v_low ? 1 : 0;
-        }
-        m->mi.last_press = d->press ? 1 : 0;
-    }
-    if (lost) {
-        m->mi.lost_failing = 0;
-    }
+    uint32_t pend = (uint32_t)m->mi.report_pending;
+    bool valve_go = (!d->held) && (!d->suspended);
+    int32_t idx = -1;
+    bool failed = false;
     if (d->due) {
+        pend = MON_R_ALL;
         m->mi.last_report_ms = now;
         m->mi.have_report = 1;
     }
+    if (d->held) {
+        pend &= MON_R_LOST;
+    } else if (d->suspended) {
+        pend &= ~(MON_R_VALVE | MON_R_VALVE_LOW);
+    } else {
+        /* every pending report can be made */
+    }
+    if (valve_go && (((pend & MON_R_VALVE) != 0u) || (d->valve != (m->mi.last_valve != 0)))) {
+        idx = IDM_DTC_VALVE;
+        failed = d->valve;
+        m->mi.last_valve = d->valve ? 1 : 0;
+    } else if (valve_go && (((pend & MON_R_VALVE_LOW) != 0u) || (d->v_low != (m->mi.last_valve_low != 0)))) {
+        idx = IDM_DTC_VALVE_LOW;
+        failed = d->v_low;
+        m->mi.last_valve_low = d->v_low ? 1 : 0;
+    } else if ((!d->held) && (((pend & MON_R_PRESSURE) != 0u) || (d->press != (m->mi.last_press != 0)))) {
+        idx = IDM_DTC_PRESSURE;
+        failed = d->press;
+        m->mi.last_press = d->press ? 1 : 0;
+    } else if (((pend & MON_R_LOST) != 0u) || (m->mi.lost_failing != 0)) {
+        idx = IDM_DTC_LOST_COMM;
+        m->mi.lost_failing = 0;
+    } else {
+        /* nothing wanted */
+    }
+    if (idx >= 0) {
+        pend &= ~(1u << (uint32_t)idx);
+        ev = mon_report(m, cal, idx, failed, now);
+    }
+    m->mi.report_pending = (int32_t)pend;
     return ev;
 }
 
@@ -524,7 +547,7 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
         d.due = (m->mi.have_report == 0) || (idm_elapsed_ms(now, m->mi.last_report_ms) >= cal->report_ms);
         d.changed = (d.valve != (m->mi.last_valve != 0)) || (d.press != (m->mi.last_press != 0)) ||
                     (d.v_low != (m->mi.last_valve_low != 0));
-        if (d.due || (m->mi.lost_failing != 0) || (d.changed && !d.held)) {
+        if (d.due || (m->mi.lost_failing != 0) || (m->mi.report_pending != 0) || (d.changed && !d.held)) {
             ev |= mon_reports(m, cal, &d, now);
         }
     }

@@ -79,6 +79,7 @@ typedef struct { /* the monitor's own integer state (monitor.MON_I, entry order)
     int32_t coolant_raw;
     int32_t coolant_min_raw; /* the cycle's extremes (32767 / -32768 before its first status frame) */
     int32_t coolant_max_raw;
+    int32_t report_pending;  /* periodic reports still to make, one bit per DTC entry (1 << IDM_DTC_VALVE ...) */
 } idm_mon_i_t;
 
 typedef struct { /* what the last call did (monitor.OUT; the sample as the detectors get it, float; the small

@@ -136,6 +136,8 @@ MI_COOLANT_MIN = MON_I.add("coolant_min_raw", "i32", "0.1 C", -32768, 32767,
                            "lowest coolant of the cycle, raw (32767 before its first status frame)")
 MI_COOLANT_MAX = MON_I.add("coolant_max_raw", "i32", "0.1 C", -32768, 32767,
                            "highest coolant of the cycle, raw (-32768 before its first status frame)")
+MI_REPORT_PENDING = MON_I.add("report_pending", "i32", "-", 0, 15,
+                              "periodic reports still to make, one bit per DTC entry (1 << dtc.VALVE ...)")
 NMI = MON_I.size
 COOLANT_NONE_MIN, COOLANT_NONE_MAX = 32767, -32768  # the cycle's extremes before its first status frame
 
@@ -299,7 +301,7 @@ _HSEN, _LSEN = SI_MON + MI_HAVE_SENSOR, SI_MON + MI_LAST_SENSOR_MS
 _HSTA, _LSTA, _NOW = SI_MON + MI_HAVE_STATUS, SI_MON + MI_LAST_STATUS_MS, SI_MON + MI_LAST_NOW_MS
 _HREP, _LREP = SI_MON + MI_HAVE_REPORT, SI_MON + MI_LAST_REPORT_MS
 _LV, _LP, _LVL = SI_MON + MI_LAST_VALVE, SI_MON + MI_LAST_PRESS, SI_MON + MI_LAST_VALVE_LOW
-_LOST = SI_MON + MI_LOST_FAILING
+_LOST, _RPEND = SI_MON + MI_LOST_FAILING, SI_MON + MI_REPORT_PENDING
 _CLR, _LGEN = SI_MON + MI_CLEARS_SEEN, SI_MON + MI_LEARNED_GEN
 _M6S, _M6R, _RUN = SI_MON + MI_MODE06_SAT, SI_MON + MI_MODE06_REF, SI_MON + MI_ENGINE_RUNNING
 _MAPR, _RPMR, _IACR, _COOLR = SI_MON + MI_MAP_RAW, SI_MON + MI_RPM_RAW, SI_MON + MI_IAC_RAW, SI_MON + MI_COOLANT_RAW
@@ -709,11 +711,11 @@ def _sensor(si, ci, out, V, dlc, data, now):
     out[O_VALVE_LOW] = 1 if v_low else 0
     out[O_VALVE_SUSP] = 1 if suspended else 0
     # Report a test result when it changes, and otherwise every report_ms: the DTC memory's debouncing works on
-    # time, not on the number of reports, and this keeps its cost off most frames.
+    # time, not on the number of reports, and this keeps its cost off most frames; at most one report a frame.
     due = si[_HREP] == 0 or csem.elapsed_ms(now, si[_LREP]) >= ci[_C_REP]
     changed = valve != (si[_LV] != 0) or press != (si[_LP] != 0) or v_low != (si[_LVL] != 0)
-    if due or si[_LOST] != 0 or (changed and not held):
-        ev |= _reports(si, ci, V, due, changed, held, suspended, valve, v_low, press, now)
+    if due or si[_LOST] != 0 or si[_RPEND] != 0 or (changed and not held):
+        ev |= _reports(si, ci, V, due, held, suspended, valve, v_low, press, now)
     return ev
 
 
@@ -756,34 +758,49 @@ def _decide_est(ci, mb, eb, lda_v, lda_p):
     return valve, v_low, press, held, suspended
 
 
+# the periodic reports queued at once every report_ms (MI_REPORT_PENDING: one bit per DTC entry)
+_R_VALVE, _R_PRESSURE = 1 << dtc.VALVE, 1 << dtc.PRESSURE
+_R_LOST, _R_VALVE_LOW = 1 << dtc.LOST_COMM, 1 << dtc.VALVE_LOW
+_R_ALL = _R_VALVE | _R_PRESSURE | _R_LOST | _R_VALVE_LOW
+
+
 @nb.njit(**_CORE)
-def _reports(si, ci, V, due, changed, held, suspended, valve, v_low, press, now):
-    """The test results of one frame to the DTC memory, in this order: P0507, P0506 (unless the valve test is
-    suspended), P0106 (these three unless the tests are held, when due or changed), U0100 passing (when due or
-    after it failed). One call (compiled once) for the frames that report: most frames do not."""
-    ev = 0
-    tests = not held and (due or changed)
-    for j in range(4):
-        if j == 0:
-            idx, failed, go = dtc.VALVE, valve, tests and not suspended
-        elif j == 1:
-            idx, failed, go = dtc.VALVE_LOW, v_low, tests and not suspended
-        elif j == 2:
-            idx, failed, go = dtc.PRESSURE, press, tests
-        else:
-            idx, failed, go = dtc.LOST_COMM, False, due or si[_LOST] != 0
-        if go:
-            ev |= _report(si, ci, V, idx, failed, now)
-    if tests:
-        if not suspended:
-            si[_LV] = 1 if valve else 0
-            si[_LVL] = 1 if v_low else 0
-        si[_LP] = 1 if press else 0
-    if due or si[_LOST] != 0:
-        si[_LOST] = 0
+def _reports(si, ci, V, due, held, suspended, valve, v_low, press, now):
+    """At most one test result of this frame to the DTC memory, so that no frame carries more than one report's
+    cost: the first of P0507, P0506 (these two unless the valve test is suspended), P0106 (these three unless the
+    tests are held), U0100 passing, that is wanted: its decision changed since its last report, its periodic report
+    is pending (every report_ms all four are queued at once, then made one a frame: the four entries' reports are
+    a frame apart), or (U0100) it failed since. The others wait for the next frames; a periodic report that
+    cannot be made while the tests are held or the valve test suspended is dropped, as it was before the queue.
+    One call (compiled once) for the frames that report: most frames do not."""
+    pend = si[_RPEND]
     if due:
+        pend = _R_ALL
         si[_LREP] = now
         si[_HREP] = 1
+    if held:
+        pend &= _R_LOST
+    elif suspended:
+        pend &= ~(_R_VALVE | _R_VALVE_LOW)
+    valve_go = not held and not suspended
+    idx, failed = -1, False
+    if valve_go and ((pend & _R_VALVE) != 0 or valve != (si[_LV] != 0)):
+        idx, failed = dtc.VALVE, valve
+        si[_LV] = 1 if valve else 0
+    elif valve_go and ((pend & _R_VALVE_LOW) != 0 or v_low != (si[_LVL] != 0)):
+        idx, failed = dtc.VALVE_LOW, v_low
+        si[_LVL] = 1 if v_low else 0
+    elif not held and ((pend & _R_PRESSURE) != 0 or press != (si[_LP] != 0)):
+        idx, failed = dtc.PRESSURE, press
+        si[_LP] = 1 if press else 0
+    elif (pend & _R_LOST) != 0 or si[_LOST] != 0:
+        idx = dtc.LOST_COMM
+        si[_LOST] = 0
+    ev = 0
+    if idx >= 0:
+        pend &= ~(1 << idx)
+        ev = _report(si, ci, V, idx, failed, now)
+    si[_RPEND] = pend
     return ev
 
 
