@@ -148,7 +148,8 @@ typedef struct { /* the freeze-frame values of a report, in their fields' units 
 
 void idm_dtc_init(idm_dtc_state_t *st);
 /* one raw test result with its freeze-frame values in their fields' units: integer arithmetic only (the monitor's
- * path); idm_dtc_report takes them scaled (double, NaN = not available) and quantises them first */
+ * path); idm_dtc_report takes them scaled (double, NaN = not available) and quantises them first. ff is read only
+ * for a failing result (a passing one takes no freeze frame) */
 uint32_t idm_dtc_report_raw(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t idx, bool failed, uint32_t tick,
                             const idm_dtc_ff_t *ff);
 uint32_t idm_dtc_report(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t idx, bool failed, uint32_t tick,

@@ -15,11 +15,13 @@ void idm_ic_reset(idm_ic_state_t *ist)
 int32_t idm_ic_step(idm_ic_state_t *ist, const idm_ic_cal_t *cal, float y1, float y2, float th, int32_t tick)
 {
     int32_t status;
-    if (!(idm_isfinite_f(y1) && idm_isfinite_f(y2) && idm_isfinite_f(th))) {
+    /* a sample inside the (finite) limits is finite: the reason of a rejection is looked for only on the way out */
+    bool inside = (cal->y1_min <= y1) && (y1 <= cal->y1_max) && (cal->y2_min <= y2) && (y2 <= cal->y2_max) &&
+                  (cal->th_min <= th) && (th <= cal->th_max);
+    if ((!inside) && !(idm_isfinite_f(y1) && idm_isfinite_f(y2) && idm_isfinite_f(th))) {
         ist->n_nonfinite = idm_sat_add(ist->n_nonfinite, 1);
         status = IDM_IC_REJ_NONFINITE;
-    } else if (!((cal->y1_min <= y1) && (y1 <= cal->y1_max) && (cal->y2_min <= y2) && (y2 <= cal->y2_max) &&
-                 (cal->th_min <= th) && (th <= cal->th_max))) {
+    } else if (!inside) {
         ist->n_range = idm_sat_add(ist->n_range, 1);
         status = IDM_IC_REJ_RANGE;
     } else if (tick <= ist->last_tick) {

@@ -255,17 +255,19 @@ static uint32_t mon_report(idm_mon_t *m, const idm_mon_cal_t *cal, int32_t idx, 
     uint32_t gen = m->dtc.g.gen;
     idm_dtc_ff_t ff = {0, 0, 0, 0, -40, IDM_FF_NA, IDM_FF_NA};
     mon_mode06(m, cal, idx, now);
-    if (m->mi.have_sensor != 0) {
-        ff.map = m->mi.map_raw;
-        ff.rpm = (m->mi.rpm_raw > 0) ? m->mi.rpm_raw : 0;
-        ff.iac = (m->mi.iac_raw + 5) / 10;
-    }
-    if (m->mi.have_status != 0) {
-        ff.coolant = mon_ff_coolant(m->mi.coolant_raw);
-    }
-    if (mon_est_on(m, cal)) { /* the estimates: not available while the estimator does not run */
-        ff.fv = mon_ff_est(m->est->st.fv_hat);
-        ff.fp = mon_ff_est(m->est->st.fp_hat);
+    if (failed) { /* the DTC memory reads the freeze-frame values of failing reports only */
+        if (m->mi.have_sensor != 0) {
+            ff.map = m->mi.map_raw;
+            ff.rpm = (m->mi.rpm_raw > 0) ? m->mi.rpm_raw : 0;
+            ff.iac = (m->mi.iac_raw + 5) / 10;
+        }
+        if (m->mi.have_status != 0) {
+            ff.coolant = mon_ff_coolant(m->mi.coolant_raw);
+        }
+        if (mon_est_on(m, cal)) { /* the estimates: not available while the estimator does not run */
+            ff.fv = mon_ff_est(m->est->st.fv_hat);
+            ff.fp = mon_ff_est(m->est->st.fp_hat);
+        }
     }
     (void)idm_dtc_report_raw(&m->dtc, cal->dtc, idx, failed, now, &ff);
     return (m->dtc.g.gen != gen) ? IDM_MON_EV_DTC : 0u;
@@ -447,6 +449,8 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
                            uint32_t now)
 {
     uint32_t ev = mon_on_time(m, cal, now);
+    /* mon_on_time reported U0100 failing (the frame ends a silence): this frame makes no other report */
+    bool silent = (m->sup.ignition != 0) && (m->sup.last_counter >= 0) && (m->sup.timed_out != 0);
     int32_t e2e;
     int32_t counter = 0;
     int32_t flags = 0;
@@ -547,7 +551,8 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
         d.due = (m->mi.have_report == 0) || (idm_elapsed_ms(now, m->mi.last_report_ms) >= cal->report_ms);
         d.changed = (d.valve != (m->mi.last_valve != 0)) || (d.press != (m->mi.last_press != 0)) ||
                     (d.v_low != (m->mi.last_valve_low != 0));
-        if (d.due || (m->mi.lost_failing != 0) || (m->mi.report_pending != 0) || (d.changed && !d.held)) {
+        if ((!silent) &&
+            (d.due || (m->mi.lost_failing != 0) || (m->mi.report_pending != 0) || (d.changed && !d.held))) {
             ev |= mon_reports(m, cal, &d, now);
         }
     }

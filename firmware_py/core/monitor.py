@@ -644,6 +644,8 @@ def _sensor(si, ci, out, V, dlc, data, now):
     ev = _on_time(si, ci, V, now) | _poll_clear(si, ci, V)
     out[O_KIND] = K_SENSOR
     sup = V[V_SUP]
+    # _on_time reported U0100 failing (the frame ends a silence): this frame makes no other report
+    silent = sup[SV.S_IGNITION] != 0 and sup[SV.S_LAST_COUNTER] >= 0 and sup[SV.S_TIMED_OUT] != 0
     e2e = F.e2e_check_k(ci[_C_SID], dlc, data)
     counter, flags, m_raw, s_raw, i_raw = 0, 0, 0, 0, 0
     if e2e != F.E2E_WRONG_DLC:
@@ -714,7 +716,7 @@ def _sensor(si, ci, out, V, dlc, data, now):
     # time, not on the number of reports, and this keeps its cost off most frames; at most one report a frame.
     due = si[_HREP] == 0 or csem.elapsed_ms(now, si[_LREP]) >= ci[_C_REP]
     changed = valve != (si[_LV] != 0) or press != (si[_LP] != 0) or v_low != (si[_LVL] != 0)
-    if due or si[_LOST] != 0 or si[_RPEND] != 0 or (changed and not held):
+    if not silent and (due or si[_LOST] != 0 or si[_RPEND] != 0 or (changed and not held)):
         ev |= _reports(si, ci, V, due, held, suspended, valve, v_low, press, now)
     return ev
 
