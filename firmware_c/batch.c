@@ -4,6 +4,15 @@
 #include "lda_detector.h"
 #include "model_fdi.h"
 
+/* the host library's loops inline the whole call they repeat (the blocks under it included, across files with the
+ * library's link-time optimisation), as a firmware image that links the core statically can: GCC's and clang's
+ * flatten attribute. Host code only (the core's files carry no attribute); the bits are the same. */
+#if defined(__GNUC__)
+#define IDM_FLATTEN __attribute__((flatten))
+#else
+#define IDM_FLATTEN
+#endif
+
 void idm_mfdi_run_frames(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal,
                          const idm_mfdi_cali_t *cali, const float *y1, const float *y2, const float *th,
                          const int32_t *ticks, int32_t *dec, uint32_t n)
@@ -25,7 +34,7 @@ void idm_lda_run_frames(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda
     }
 }
 
-void idm_mon_run_frames(idm_mon_t *m, const idm_mon_cal_t *cal, const int64_t *ids, const int64_t *dlcs,
+IDM_FLATTEN void idm_mon_run_frames(idm_mon_t *m, const idm_mon_cal_t *cal, const int64_t *ids, const int64_t *dlcs,
                         const uint8_t *data, const int64_t *now_ms, uint32_t *events, uint32_t n)
 {
     uint32_t k;
