@@ -171,7 +171,7 @@ def test_c_freeze_frame_pids_in_integers_for_every_field_value(clib):
     for pid, f in field.items():
         values = np.arange(-300, 65536 + 300, dtype=np.int64) if f != dtc.D_FF_COOLANT else np.arange(-300, 600)
         want = _ff_reference(pid, values)
-        for v, w in zip(values.tolist(), want.tolist()):
+        for v, w in zip(values.tolist(), want.tolist(), strict=True):
             entry[f] = v
             n = fn(pid, entry, out, 0, 2)
             assert (out[0] if n == 1 else (out[0] << 8) | out[1]) == w, (hex(pid), v)

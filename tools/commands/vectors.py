@@ -417,8 +417,8 @@ observers' saturations, MAP jumps, learned values at key-on, the DTC life cycle,
 DTC sources, calibration variants, restarts from an NVM image, the fault estimator switched on, corner paths.
 monitor_f64.txt.gz 7.9 MB (26 MB of text), monitor_f32.txt.gz 5.7 MB (20 MB). `idlemon vectors --coverage`
 measures the core's branch coverage under every file of this folder, these scenarios and the per-block replays
-below (96.2 %: 893 of 928 branches; 94.8 % under the scenarios alone; docs/porting.md lists every branch not
-taken and why no input reaches it).
+below (95.8 %: 887 of 926 branches; docs/porting.md lists every branch not taken and why no input reaches it, or, for
+four since the reports are made one a frame, that no scenario drives it yet).
 
 ## Per block: the model-based core
 
