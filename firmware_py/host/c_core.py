@@ -27,7 +27,8 @@ u32, f32 = C.c_uint32, C.c_float
 _MON_C = np.dtype([("value", "<u2"), ("min", "<u2"), ("max", "<u2"), ("valid", "u1"), ("pad0", "u1"),
                    ("c_value", "<u2"), ("c_min", "<u2"), ("c_max", "<u2"), ("c_valid", "u1"), ("c_fail", "u1")])
 DTC_WORDS = dtc.N_DTC * dtc.D_N + dtc.G_N + dtc.N_MON * _MON_C.itemsize // 4
-DEFAULT_CALS = ("frames", "sup", "ic", "mfdi", "lda", "dtc", "fe", "mfdi_i", "lda_i", "fe_i")  # idm_{name}_cal_default (_i: cali)
+# idm_{name}_cal_default (_i: idm_{name}_cali_default, the integer calibrations), in idm_mon_cal_t order
+DEFAULT_CALS = ("frames", "sup", "ic", "mfdi", "lda", "dtc", "fe", "mfdi_i", "lda_i", "fe_i")
 
 
 class CLibraryMissing(RuntimeError):
