@@ -14,6 +14,9 @@
 Helpers that are not fixtures (unique_channel, drain, BusKind, ...) are in tests/buses.py. ``make test`` runs
 the suite in two worker processes (pytest-xdist): numba's cache files are locked per entry for that
 (tests/numba_cache_lock.py), before any test module compiles or loads a kernel.
+
+Hypothesis runs without its per-example deadline: a wall-clock limit is a timed test, and on a shared machine
+an example's first call (a numba compile, a loaded neighbour) can take longer than the default 200 ms.
 """
 
 from __future__ import annotations
@@ -25,9 +28,13 @@ import threading
 import time
 
 import pytest
+from hypothesis import settings
 
 from . import numba_cache_lock
 from .buses import BUS_KINDS, BusKind, Hub, _child_pids, _open_virtual, unique_channel, vcan0_skip_reason
+
+settings.register_profile("idlemon", deadline=None)
+settings.load_profile("idlemon")
 
 numba_cache_lock.install()
 
