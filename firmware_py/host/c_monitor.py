@@ -85,10 +85,10 @@ class CMonitorCore:
         self._ref = ref = M.MonitorCore(shipped, dtype=np.float32, lda_cal_i=shipped_i)
         self.sup_cal, self.m_cal, self.l_cal = ref.sup_cal, ref.m_cal, ref.l_cal
         self.dtc_cal = ref.dtc_cal
-        # this host attaches no fault estimator to the C monitor (idm_mon_attach_estimator): the recording's
-        # estimator lanes stay empty; its arrays are the reference core's idle ones (the warm-up compiles that path)
-        self.estimator_enabled = False
-        self.e_st, self.e_cal = ref.e_st, ref.e_cal
+        # the fault estimator: none attached until the host enables it (``estimator_enabled``); until then the
+        # recording's estimator arrays are the reference core's idle ones (the warm-up compiles that path)
+        self._est: c_core.Est | None = None
+        self.e_st, self.e_ist, self.e_cal = ref.e_st, ref.e_ist, ref.e_cal
         self._step, self._tick = dll.idm_mon_step, dll.idm_mon_tick
         self._poll, self._uds = dll.idm_mon_poll_clear, dll.idm_uds_handle
         self._to_img, self._from_img = dll.idm_dtc_to_image, dll.idm_dtc_from_image
@@ -127,6 +127,34 @@ class CMonitorCore:
         self.out = np.zeros(M.NOUT, dtype=np.float64)
         self.view = OutView(self.out)
         self._sync_out()
+
+    @property
+    def estimator_enabled(self) -> bool:
+        """The fault estimator runs (calibration monitor.estimator_enabled and a state attached), as in C."""
+        return bool(self.cal.estimator) and self._est is not None
+
+    @estimator_enabled.setter
+    def estimator_enabled(self, on: bool) -> None:
+        """Switch the fault estimator on (before the first frame, as the Python core's switch): its calibration
+        switch in the C monitor's calibration, and a state of this host's attached (idm_mon_attach_estimator,
+        which resets it); off: the switch only (the C monitor then runs no estimator, as with none attached)."""
+        self._ref.estimator_enabled = bool(on)
+        self.cal.estimator = int(bool(on))
+        if on and self._est is None:
+            self._est = c_core.attach_estimator(self.dll, self.st, self._ref)
+            self.e_st, self.e_ist = _view(self._est.st, np.float32), _view(self._est.ist, np.int32)
+
+    def _set_source(self, name: str, src: int) -> None:
+        if int(src) == M.SRC_EST and not self.estimator_enabled:
+            raise ConfigError(f"monitor.dtc_source_{name}", "'estimator' needs monitor.estimator_enabled = 1")
+        setattr(self._ref, f"src_{name}", int(src))
+        setattr(self.cal, f"src_{name}", int(src))
+
+    src_valve = property(lambda self: int(self.cal.src_valve), lambda self, v: self._set_source("valve", v),
+                         doc="SRC_* of P0507 / P0506 (the C monitor's calibration)")
+    src_pressure = property(lambda self: int(self.cal.src_pressure),
+                            lambda self, v: self._set_source("pressure", v),
+                            doc="SRC_* of P0106 (the C monitor's calibration)")
 
     # ---- NVM: the C code writes and reads the images ----
     def dtc_image(self) -> bytes:

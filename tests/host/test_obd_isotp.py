@@ -109,6 +109,34 @@ def test_cli_dtc_json_and_text(virtual_bus, capsys):
     ]
 
 
+def test_cli_freeze_shows_the_fault_estimates(virtual_bus, capsys):
+    """DID FD05 beside the freeze frames: the estimates of the moment each frame was stored, "not available" for a
+    frame stored while the estimator was not running; none at all shown when no frame has one."""
+    ecu, tester, sniff, channel = virtual_bus
+    base = ["obd", "-i", "virtual", "-c", channel, "freeze"]
+    assert cli.main(base + ["--json"]) == 0
+    assert "fault_estimates" not in json.loads(capsys.readouterr().out)  # three_confirmed: the estimator was off
+    assert cli.main(base) == 0
+    assert "FD05" not in capsys.readouterr().out
+    d = ecu.state.d
+    row = {ecu.state.code(i): i for i in range(d.shape[0])}
+    d[row[0x0507], dtc.D_FF_FV], d[row[0x0507], dtc.D_FF_FP] = 23, -4  # 0.23 %, -0.04 kPa
+    d[row[0x0106], dtc.D_FF_FV], d[row[0x0106], dtc.D_FF_FP] = -1, 178
+    assert cli.main(base + ["--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["fault_estimates"] == [
+        dict(frame=0, dtc="P0106", valve_bias_pct=-0.01, map_bias_kpa=1.78),
+        dict(frame=1, dtc="P0507", valve_bias_pct=0.23, map_bias_kpa=-0.04),
+        dict(frame=2, dtc="U0100", valve_bias_pct=None, map_bias_kpa=None),
+    ]
+    assert cli.main(base) == 0
+    assert capsys.readouterr().out.splitlines()[-4:] == [
+        "fault estimates when stored (22 FD05):",
+        "  frame 0 P0106: IAC valve bias -0.01 %, MAP bias +1.78 kPa",
+        "  frame 1 P0507: IAC valve bias +0.23 %, MAP bias -0.04 kPa",
+        "  frame 2 U0100: IAC valve bias not available, MAP bias not available",
+    ]
+
+
 def test_cli_every_action(virtual_bus, capsys):
     ecu, tester, sniff, channel = virtual_bus
     assert dtc.set_monitor_result(ecu.state, 0xE1, 0x80, 3.5, 0.0, 1.0) == dtc.MON_OK  # P0507 is failed

@@ -220,7 +220,24 @@ def _freeze(client, functional, _):
             f"{r['speed_kph']} km/h, coolant {r['coolant_c']} C, IAC {r['iac_pct']:.2f} %, tick {r['tick']}"
             for r in records
         ]
+    try:  # the fault estimator's estimates of each frame (an ECU without DID FD05 answers with a negative response)
+        estimates = oc.decode_freeze_estimates(_ask(client, b"\x22\xfd\x05", functional))
+    except (NoData, oc.ObdError, ValueError):
+        estimates = None
+    shown = [e for e in estimates or () if e["valve_bias_pct"] is not None or e["map_bias_kpa"] is not None]
+    if shown:  # all "not available" = the estimator was not running: nothing to show
+        result["fault_estimates"] = estimates
+        lines.append("fault estimates when stored (22 FD05):")
+        lines += [
+            f"  frame {e['frame']} {e['dtc']}: IAC valve bias {_est(e['valve_bias_pct'], '%')}, "
+            f"MAP bias {_est(e['map_bias_kpa'], 'kPa')}"
+            for e in estimates
+        ]
     return result, "\n".join(lines)
+
+
+def _est(value, unit):
+    return "not available" if value is None else f"{value:+.2f} {unit}"
 
 
 def _mode6(client, functional, _):

@@ -321,6 +321,26 @@ def decode_freeze_records(ans: bytes) -> list[dict]:
     return out
 
 
+def decode_freeze_estimates(ans: bytes) -> list[dict]:
+    """``62 FD 05 n`` + 6 bytes per frame -> [{frame, dtc, valve_bias_pct, map_bias_kpa}]: the fault estimator's
+    estimates when each freeze frame was stored (0.01 % and 0.01 kPa, signed; -32768 = not available: None)."""
+    n = ans[3]
+    if len(ans) != 4 + 6 * n:
+        raise ValueError(f"malformed freeze frame estimates answer {ans.hex(' ')}")
+    out = []
+    for k in range(n):
+        code, fv, fp = struct.unpack_from(">Hhh", ans, 4 + 6 * k)
+        out.append(
+            dict(
+                frame=k,
+                dtc=dtc.dtc_to_str(code),
+                valve_bias_pct=None if fv == dtc.FF_NA else fv / 100,
+                map_bias_kpa=None if fp == dtc.FF_NA else fp / 100,
+            )
+        )
+    return out
+
+
 def decode_counters(ans: bytes) -> dict:
     rx, rej, gaps, alarms = struct.unpack_from(">IIII", ans, 3)
     return dict(frames_received=rx, frames_rejected=rej, frame_gaps=gaps, alarms=alarms)
