@@ -99,6 +99,33 @@ static void fe_rebalance(idm_fe_state_t *st, idm_fe_istate_t *ist, const idm_fe_
     ist->warm = cali->n_warm;
     st->s_num = p - p;
     st->s_den = p - p;
+    st->s_p0 = p - p;
+    st->s_p1 = p - p;
+}
+
+/* one frame of the key-on flow balance: the manifold equation's terms with the weights w_k that make their sum of
+ * rates the change of the mean pressure from the balance's first n_gend frames to its last n_gend frames */
+static void fe_balance_frame(idm_fe_state_t *st, const idm_fe_istate_t *ist, const idm_fe_cal_t *cal,
+                             const idm_fe_cali_t *cali, float pc, float n, float u)
+{
+    int32_t k = cali->n_gcal - ist->gcal;
+    int32_t c = k + 1;
+    float w;
+    if (cali->n_gend < c) {
+        c = cali->n_gend;
+    }
+    if ((ist->gcal - 1) < c) {
+        c = ist->gcal - 1;
+    }
+    w = (float)c * cal->inv_gend;
+    if (k < cali->n_gend) {
+        st->s_p0 += pc;
+    }
+    if (ist->gcal <= cali->n_gend) {
+        st->s_p1 += pc;
+    }
+    st->s_num += w * idm_mf_factor_num(&cal->mf, pc, n);
+    st->s_den += w * idm_mf_factor_den(&cal->mf, pc, n, u);
 }
 
 void idm_fe_reset(idm_fe_state_t *st, idm_fe_istate_t *ist)
@@ -125,6 +152,8 @@ static int32_t fe_start(idm_fe_state_t *st, idm_fe_istate_t *ist, const idm_fe_c
         ist->gcal = cali->n_gcal;
         st->s_num = p - p;
         st->s_den = p - p;
+        st->s_p0 = p - p;
+        st->s_p1 = p - p;
     }
     ist->started = 1;
     pc = p - st->fp_hat;
@@ -377,10 +406,10 @@ int32_t idm_fe_step(idm_fe_state_t *st, idm_fe_istate_t *ist, const idm_fe_cal_t
             }
             ist->warm -= 1;
             if (ist->gcal > 0) {
-                st->s_num += idm_mf_factor_num(&cal->mf, pc, n);
-                st->s_den += idm_mf_factor_den(&cal->mf, pc, n, u);
+                fe_balance_frame(st, ist, cal, cali, pc, n, u);
                 ist->gcal -= 1;
                 if ((ist->gcal == 0) && (st->s_den > z)) {
+                    st->s_num += (st->s_p1 - st->s_p0) * cal->bal_rate;
                     st->gdev = fe_clamp((st->s_num / st->s_den) - 1.0f, 0.5f); /* one division per key-on */
                     st->fv_hat = p - p;
                     st->pm_hat = fe_clamp2(pc, -40.0f, 105.0f); /* the observer again, on the new factor */

@@ -316,7 +316,7 @@ typedef struct { /* data-driven detector integer state: 18 entries, 72 bytes */
     int32_t hold; /* [frame] 0 .. 1000: frames still to skip after a transient */
 } idm_lda_istate_t;
 
-typedef struct { /* fault estimator state: 104 entries, 416 bytes */
+typedef struct { /* fault estimator state: 106 entries, 424 bytes */
     float in_y1; /* [-] -inf .. inf: the last frame's input as received, in the float type (rejected ones too: NaN possible) */
     float in_y2; /* [-] -inf .. inf: the last frame's input as received, in the float type (rejected ones too: NaN possible) */
     float in_th; /* [-] -inf .. inf: the last frame's input as received, in the float type (rejected ones too: NaN possible) */
@@ -337,6 +337,8 @@ typedef struct { /* fault estimator state: 104 entries, 416 bytes */
     float t_slow; /* [Nm] -300 .. 300: enable: its slow mean (tau_ts) */
     float s_num; /* [kPa/s] -1000000 .. 1000000: key-on flow balance: sum of the port-flow term */
     float s_den; /* [kPa/s] -1000000 .. 1000000: key-on flow balance: sum of the valve-flow term */
+    float s_p0; /* [kPa] -1000000 .. 1000000: key-on flow balance: pressure summed over its first n_gend frames */
+    float s_p1; /* [kPa] -1000000 .. 1000000: key-on flow balance: pressure summed over its last n_gend frames */
     float cv; /* [-] 0 .. 1000000000: CUSUM statistic cv; clamped to [0, smax] */
     float cvl; /* [-] 0 .. 1000000000: CUSUM statistic cvl; clamped to [0, smax] */
     float cp; /* [-] 0 .. 1000000000: CUSUM statistic cp; clamped to [0, smax] */
@@ -363,7 +365,7 @@ typedef struct { /* fault estimator integer state: 23 entries, 92 bytes */
     int32_t n_tested; /* [frame] 0 .. 2147483647: frames the valve test ran; saturating */
 } idm_fe_istate_t;
 
-typedef struct { /* fault estimator calibration: 137 entries, 548 bytes */
+typedef struct { /* fault estimator calibration: 139 entries, 556 bytes */
     idm_ic_cal_t ic; /* the entries ic_* */
     idm_manifold_cal_t mf; /* the entries mf_* */
     float p0; /* [kPa] 0 .. 100: nominal manifold pressure */
@@ -376,6 +378,8 @@ typedef struct { /* fault estimator calibration: 137 entries, 548 bytes */
     float a22; /* [1/s] -10 .. 0: torque estimate: speed pole */
     float inv_e; /* [Nm*s/rpm] -1 .. 0: torque estimate: 1 / e */
     float inv_ts; /* [1/s] 10 .. 1000: 1 / Ts */
+    float bal_rate; /* [1/s] 0 .. 1000: key-on flow balance: 1 / (n_gend Ts), its ends' pressure sums to a sum of rates */
+    float inv_gend; /* [-] 0 .. 1: key-on flow balance: 1 / n_gend */
     float jump_gate; /* [kPa] 0 .. 10: jump test: one-frame step */
     float jump_quiet; /* [-] 0 .. 1: jump test: the steps before and after, share of it */
     float glr_thr2; /* [kPa^2] 0 .. 100: step GLR: (glr_z * sd of the step estimate)^2 */
@@ -413,8 +417,9 @@ typedef struct { /* fault estimator calibration: 137 entries, 548 bytes */
     float tp[20]; /* the entries tp_0 .. tp_19: innovation 0 frames after a unit MAP step */
 } idm_fe_cal_t;
 
-typedef struct { /* fault estimator integer calibration: 5 entries, 20 bytes */
-    int32_t n_gcal; /* [frame] 1 .. 10000: key-on flow-balance frames */
+typedef struct { /* fault estimator integer calibration: 6 entries, 24 bytes */
+    int32_t n_gcal; /* [frame] 2 .. 10000: key-on flow-balance frames */
+    int32_t n_gend; /* [frame] 1 .. 5000: key-on flow balance: frames averaged at each end */
     int32_t n_warm; /* [frame] 1 .. 10000: warm-up frames */
     int32_t n_hold; /* [frame] 0 .. 10000: hold after a short gap */
     int32_t gap_reset; /* [frame] 1 .. 1000000: gap that restarts the observer */

@@ -175,6 +175,8 @@ TABLE: dict[str, dict[str, Cal]] = {
             "step GLR: ... and when the window after the onset is flat: its least-squares change, less the step "
             "template's own, within this share of the step (a valve onset is a ramp there)"),
         Cal("n_gcal", 20, "frames", "raw", "key-on: frames of the flow balance that set the flow factor"),
+        Cal("n_gend", 5, "frames", "raw",
+            "key-on flow balance: frames averaged at each of its ends for the pressure change over it"),
         Cal("n_warm", 40, "frames", "raw", "warm-up after a (re)start: tests held"),
         Cal("n_hold", 4, "frames", "raw", "tests held after a short gap (skipped ticks)"),
         Cal("gap_reset", 40, "ticks", "raw", "gap above which the observer restarts"),

@@ -77,6 +77,9 @@ K_A21 = CALIB.add("a21", "f", "rpm/(s*kPa)", 0.0, 1e4, "torque estimate: pressur
 K_A22 = CALIB.add("a22", "f", "1/s", -10.0, 0.0, "torque estimate: speed pole")
 K_INV_E = CALIB.add("inv_e", "f", "Nm*s/rpm", -1.0, 0.0, "torque estimate: 1 / e")
 K_INV_TS = CALIB.add("inv_ts", "f", "1/s", 10.0, 1000.0, "1 / Ts")
+K_BAL_RATE = CALIB.add("bal_rate", "f", "1/s", 0.0, 1000.0,
+                       "key-on flow balance: 1 / (n_gend Ts), its ends' pressure sums to a sum of rates")
+K_INV_GEND = CALIB.add("inv_gend", "f", "-", 0.0, 1.0, "key-on flow balance: 1 / n_gend")
 K_GATE = CALIB.add("jump_gate", "f", "kPa", 0.0, 10.0, "jump test: one-frame step")
 K_AFTER = CALIB.add("jump_quiet", "f", "-", 0.0, 1.0, "jump test: the steps before and after, share of it")
 K_GLR_THR2 = CALIB.add("glr_thr2", "f", "kPa^2", 0.0, 100.0, "step GLR: (glr_z * sd of the step estimate)^2")
@@ -124,7 +127,8 @@ NC = CALIB.size
 
 # ---- integer calibration layout (int64 here, int32_t in a port): frame counts ----
 CALIB_I = Layout("fault estimator integer calibration")
-KI_N_GCAL = CALIB_I.add("n_gcal", "i32", "frame", 1, 10000, "key-on flow-balance frames")
+KI_N_GCAL = CALIB_I.add("n_gcal", "i32", "frame", 2, 10000, "key-on flow-balance frames")
+KI_N_GEND = CALIB_I.add("n_gend", "i32", "frame", 1, 5000, "key-on flow balance: frames averaged at each end")
 KI_N_WARM = CALIB_I.add("n_warm", "i32", "frame", 1, 10000, "warm-up frames")
 KI_N_HOLD = CALIB_I.add("n_hold", "i32", "frame", 0, 10000, "hold after a short gap")
 KI_GAP_RESET = CALIB_I.add("gap_reset", "i32", "frame", 1, 1000000, "gap that restarts the observer")
@@ -154,6 +158,8 @@ F_TE = STATE.add("t_e", "f", "Nm", -300.0, 300.0, "enable: torque estimate low-p
 F_TSLOW = STATE.add("t_slow", "f", "Nm", -300.0, 300.0, "enable: its slow mean (tau_ts)")
 F_SNUM = STATE.add("s_num", "f", "kPa/s", -1e6, 1e6, "key-on flow balance: sum of the port-flow term")
 F_SDEN = STATE.add("s_den", "f", "kPa/s", -1e6, 1e6, "key-on flow balance: sum of the valve-flow term")
+F_SP0 = STATE.add("s_p0", "f", "kPa", -1e6, 1e6, "key-on flow balance: pressure summed over its first n_gend frames")
+F_SP1 = STATE.add("s_p1", "f", "kPa", -1e6, 1e6, "key-on flow balance: pressure summed over its last n_gend frames")
 F_CV = STATE.size
 for _t in ("cv", "cvl", "cp", "cpl"):
     STATE.add(_t, "f", "-", 0.0, 1e9, f"CUSUM statistic {_t}; clamped to [0, smax]")
@@ -275,6 +281,9 @@ def make_cal(dtype=np.float64, thresholds: dict[str, float] | None = None, fits:
     cal[K_L1] = l1
     cal[K_L2TS] = l2 * ts
     cal[K_A21], cal[K_A22], cal[K_INV_E], cal[K_INV_TS] = m["a21"], m["a22"], 1.0 / m["e_t"], 1.0 / ts
+    n_gend = _gend()
+    cal[K_BAL_RATE] = 1.0 / (n_gend * ts)
+    cal[K_INV_GEND] = 1.0 / n_gend
     g = lambda k: float(_E[k].value)  # noqa: E731
     cal[K_GATE], cal[K_AFTER] = g("jump_gate"), g("jump_quiet")
     d = glr_design(l1, l2)
@@ -322,6 +331,14 @@ def make_cal(dtype=np.float64, thresholds: dict[str, float] | None = None, fits:
     return cal
 
 
+def _gend() -> int:
+    """n_gend, checked against n_gcal: each end at most half of the balance."""
+    n_gcal, n_gend = int(_E["n_gcal"].value), int(_E["n_gend"].value)
+    if not 1 <= n_gend <= n_gcal // 2:
+        raise ConfigError("estimator.n_gend", f"must be 1 .. n_gcal / 2 = {n_gcal // 2}, got {n_gend}")
+    return n_gend
+
+
 def make_cal_i() -> np.ndarray:
     """Build the integer constant array (CALIB_I, int64) from the calibration table."""
     g = lambda k: float(_E[k].value)  # noqa: E731
@@ -329,6 +346,7 @@ def make_cal_i() -> np.ndarray:
     cali = np.zeros(NCI, dtype=np.int64)
     cali[KI_N_GCAL], cali[KI_N_WARM], cali[KI_N_HOLD], cali[KI_GAP_RESET] = (
         int(g("n_gcal")), int(g("n_warm")), int(g("n_hold")), int(g("gap_reset")))  # fmt: skip
+    cali[KI_N_GEND] = _gend()
     cali[KI_N_SUSP] = math.floor(g("en_hold_s") / ts + 0.5)
     bad = CALIB_I.out_of_range(cali)
     if bad:
@@ -478,6 +496,8 @@ def step(st, ist, cal, cali, y1, y2, theta_cmd, tick):
             ist[I_WARM] = cali[KI_N_WARM]
             st[F_SNUM] = p - p
             st[F_SDEN] = p - p
+            st[F_SP0] = p - p
+            st[F_SP1] = p - p
     e = _clamp(p - st[F_FP] - pm, 50.0)
     st[F_E] = e
 
@@ -565,6 +585,8 @@ def step(st, ist, cal, cali, y1, y2, theta_cmd, tick):
         ist[I_WARM] = cali[KI_N_WARM]
         st[F_SNUM] = p - p
         st[F_SDEN] = p - p
+        st[F_SP0] = p - p
+        st[F_SP1] = p - p
     if ist[I_WARM] > 0:
         if transient:
             ist[I_SUSP] = cali[KI_N_SUSP]
@@ -575,12 +597,25 @@ def step(st, ist, cal, cali, y1, y2, theta_cmd, tick):
                 ist[I_WARM] = cali[KI_N_WARM]
                 st[F_SNUM] = p - p
                 st[F_SDEN] = p - p
+                st[F_SP0] = p - p
+                st[F_SP1] = p - p
         ist[I_WARM] -= 1
         if ist[I_GCAL] > 0:
-            st[F_SNUM] += manifold.factor_num_at(cal, K_MF, pc, n)
-            st[F_SDEN] += manifold.factor_den_at(cal, K_MF, pc, n, u)
+            # the manifold equation summed over the balance's frames k = 0 .. n_gcal - 1 with the weights w_k that
+            # make the sum of the rates the change of the mean pressure from its first n_gend frames to its last
+            # n_gend frames: sum w_k ((1 + g) den_k - num_k) = (s_p1 - s_p0) / (n_gend Ts), no steady engine needed
+            k = cali[KI_N_GCAL] - ist[I_GCAL]
+            c = min(k + 1, cali[KI_N_GEND], ist[I_GCAL] - 1)
+            w = fconst(c, z) * cal[K_INV_GEND]
+            if k < cali[KI_N_GEND]:
+                st[F_SP0] += pc
+            if ist[I_GCAL] <= cali[KI_N_GEND]:
+                st[F_SP1] += pc
+            st[F_SNUM] += w * manifold.factor_num_at(cal, K_MF, pc, n)
+            st[F_SDEN] += w * manifold.factor_den_at(cal, K_MF, pc, n, u)
             ist[I_GCAL] -= 1
             if ist[I_GCAL] == 0 and st[F_SDEN] > z:
+                st[F_SNUM] += (st[F_SP1] - st[F_SP0]) * cal[K_BAL_RATE]
                 st[F_G] = _clamp(st[F_SNUM] / st[F_SDEN] - fconst(1.0, z), 0.5)  # one division per key-on
                 st[F_FV] = p - p
                 st[F_PM] = _clamp2(pc, -40.0, 105.0)  # the observer again from here, on the new factor
@@ -642,6 +677,8 @@ def _start(st, ist, cal, cali, p, n, u):
         ist[I_GCAL] = cali[KI_N_GCAL]
         st[F_SNUM] = p - p
         st[F_SDEN] = p - p
+        st[F_SP0] = p - p
+        st[F_SP1] = p - p
     ist[I_STARTED] = 1
     pc = p - st[F_FP]
     st[F_PM] = _clamp2(pc, -40.0, 105.0)

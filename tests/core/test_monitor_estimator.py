@@ -68,11 +68,12 @@ def test_enabled_beside_the_model_source_changes_no_decision(off, beside):
 
 def test_freeze_frame_estimates_are_those_of_the_failure(beside):
     """A freeze frame takes the estimates when its DTC fails: the MAP bias in full (a step, taken in frames), the
-    valve bias on its way up (detected 0.2-0.3 s after the onset, while the estimate converges at 4 rad/s: between
-    a fifth and a half of the size here); the valve's frame shows no MAP bias (that fault came later)."""
+    valve bias on its way up (detected 0.2-0.3 s after the onset, while the estimate converges at 4 rad/s: a
+    double pole's step response is 0.19 of the step 0.2 s after it and 0.34 after 0.3 s, less the manifold's lag,
+    so between a tenth and a half of the size); the valve's frame shows no MAP bias (that fault came later)."""
     rows = {code: (fv / 100.0, fp / 100.0) for code, fv, fp in fd05(beside)}
     fv, fp = rows[0x0507]
-    assert fp == 0.0 and 0.2 * VALVE_PCT < fv < 0.5 * VALVE_PCT, rows
+    assert fp == 0.0 and 0.1 * VALVE_PCT < fv < 0.5 * VALVE_PCT, rows
     fv, fp = rows[0x0106]
     assert abs(fp - MAP_KPA) < 0.05 * MAP_KPA and abs(fv - VALVE_PCT) < 0.1 * VALVE_PCT, rows
     ff = {f["code"]: f for f in dtc.freeze_frames(beside.dtc)}
