@@ -101,6 +101,7 @@ static void fe_rebalance(idm_fe_state_t *st, idm_fe_istate_t *ist, const idm_fe_
     st->s_den = p - p;
     st->s_p0 = p - p;
     st->s_p1 = p - p;
+    st->s_n = p - p;
 }
 
 /* one frame of the key-on flow balance: the manifold equation's terms with the weights w_k that make their sum of
@@ -126,6 +127,92 @@ static void fe_balance_frame(idm_fe_state_t *st, const idm_fe_istate_t *ist, con
     }
     st->s_num += w * idm_mf_factor_num(&cal->mf, pc, n);
     st->s_den += w * idm_mf_factor_den(&cal->mf, pc, n, u);
+    st->s_n += w * (cal->mf.c_port * (n + cal->mf.n0));
+}
+
+/* the first valve alarm of the cycle: the flow factor as learned so far */
+static void fe_capture(idm_fe_state_t *st, idm_fe_istate_t *ist)
+{
+    if ((ist->first_v < 0) && (ist->first_vl < 0)) {
+        st->lg = st->gdev;
+        ist->lgv = ist->lvalid;
+    }
+}
+
+/* the key-on check of restored learned values (fault_estimator._keyon_check): the nearest hypothesis of (valve
+ * bias kept, MAP bias kept) to the balance's flow against the learned factor, ties to the one restoring less */
+static void fe_keyon_check(idm_fe_state_t *st, idm_fe_istate_t *ist, const idm_fe_cal_t *cal)
+{
+    float z = st->s_den - st->s_den;
+    float r = st->s_num - ((1.0f + st->rg) * st->s_den);
+    float mv = (cal->kgv * st->rfv) * st->s_den;
+    float mp = st->fp_hat * st->s_n;
+    float cold = cal->keyon_cold * st->s_den;
+    float best = z;
+    int32_t bv = 0;
+    int32_t bp = 0;
+    bool first = true;
+    int32_t hv;
+    int32_t hp;
+    for (hv = 0; hv < 2; hv++) {
+        for (hp = 0; hp < 2; hp++) { /* hp 1: the MAP bias kept (only a nonzero one can go away) */
+            if ((hp != 0) || (st->fp_hat != z)) {
+                float lo = ((hv == 1) ? mv : z) - ((hp == 0) ? mp : z);
+                float d = z;
+                if (r < (lo - cold)) {
+                    d = (lo - cold) - r;
+                } else if (r > (lo + cold)) {
+                    d = (r - lo) - cold;
+                } else {
+                    /* inside the hypothesis' range: d = 0 */
+                }
+                if (first || (d < best)) {
+                    best = d;
+                    bv = hv;
+                    bp = hp;
+                    first = false;
+                }
+            }
+        }
+    }
+    if (bp == 0) { /* the sensor reads true now: the balance without the bias it took off */
+        st->s_num += mp;
+        st->fp_hat = z;
+        fe_sat_inc(&ist->n_keyon_p);
+    }
+    if (bv == 1) {
+        fe_sat_inc(&ist->n_keyon_v);
+    } else {
+        st->rfv = z;
+    }
+    ist->restored = 2;
+}
+
+void idm_fe_learned(const idm_fe_state_t *st, const idm_fe_istate_t *ist, float *out)
+{
+    bool va = (ist->first_v >= 0) || (ist->first_vl >= 0);
+    float z = st->gdev - st->gdev;
+    int32_t v = va ? ist->lgv : ist->lvalid;
+    out[IDM_FE_L_G] = va ? st->lg : st->gdev;
+    out[IDM_FE_L_FV] = va ? st->fv_hat : z;
+    out[IDM_FE_L_FP] = (ist->first_p >= 0) ? st->fp_hat : z;
+    out[IDM_FE_L_VALID] = (v != 0) ? 1.0f : z;
+}
+
+void idm_fe_reset_learned(idm_fe_state_t *st, idm_fe_istate_t *ist, const idm_fe_cal_t *cal, const float *vals)
+{
+    float g = vals[IDM_FE_L_G];
+    float fv = vals[IDM_FE_L_FV];
+    float fp = vals[IDM_FE_L_FP];
+    bool ok = vals[IDM_FE_L_VALID] > 0.5f;
+    idm_fe_reset(st, ist);
+    if (ok) {
+        st->rg = fe_clamp(g, 0.5f);
+        st->rfv = fe_clamp(fv, cal->fv_max);
+        st->fp_hat = fe_clamp(fp, cal->fp_max);
+        ist->restored = 1;
+        ist->lvalid = 1;
+    }
 }
 
 void idm_fe_reset(idm_fe_state_t *st, idm_fe_istate_t *ist)
@@ -154,6 +241,7 @@ static int32_t fe_start(idm_fe_state_t *st, idm_fe_istate_t *ist, const idm_fe_c
         st->s_den = p - p;
         st->s_p0 = p - p;
         st->s_p1 = p - p;
+        st->s_n = p - p;
     }
     ist->started = 1;
     pc = p - st->fp_hat;
@@ -410,9 +498,13 @@ int32_t idm_fe_step(idm_fe_state_t *st, idm_fe_istate_t *ist, const idm_fe_cal_t
                 ist->gcal -= 1;
                 if ((ist->gcal == 0) && (st->s_den > z)) {
                     st->s_num += (st->s_p1 - st->s_p0) * cal->bal_rate;
-                    st->gdev = fe_clamp((st->s_num / st->s_den) - 1.0f, 0.5f); /* one division per key-on */
-                    st->fv_hat = p - p;
-                    st->pm_hat = fe_clamp2(pc, -40.0f, 105.0f); /* the observer again, on the new factor */
+                    if (ist->restored == 1) {
+                        fe_keyon_check(st, ist, cal);
+                    }
+                    /* one division per key-on; a valve bias kept from the last cycle is the restored estimate's */
+                    st->gdev = fe_clamp(((st->s_num / st->s_den) - 1.0f) - (cal->kgv * st->rfv), 0.5f);
+                    st->fv_hat = st->rfv;
+                    st->pm_hat = fe_clamp2(p - st->fp_hat, -40.0f, 105.0f); /* the observer again, new factor */
                     st->e_raw = st->fp_hat;
                     fe_zero_steps(st, p);
                     ist->ghold = IDM_FE_N_WIN;
@@ -436,15 +528,20 @@ int32_t idm_fe_step(idm_fe_state_t *st, idm_fe_istate_t *ist, const idm_fe_cal_t
                 r = IDM_FE_D_SUSP | (fe_bits(st, cal) & (IDM_FE_D_VALVE | IDM_FE_D_VALVE_LOW));
             } else {
                 fe_sat_inc(&ist->n_tested);
+                if (ist->n_tested >= cali->n_learn) {
+                    ist->lvalid = 1;
+                }
                 if (fe_cusum(&st->cv, &cal->cv, fv)) {
                     r |= IDM_FE_D_VALVE;
                     if (ist->first_v < 0) {
+                        fe_capture(st, ist);
                         ist->first_v = tick;
                     }
                 }
                 if (fe_cusum(&st->cvl, &cal->cvl, fv)) {
                     r |= IDM_FE_D_VALVE_LOW;
                     if (ist->first_vl < 0) {
+                        fe_capture(st, ist);
                         ist->first_vl = tick;
                     }
                 }

@@ -22,6 +22,13 @@
 #define IDM_FE_D_VALVE_LOW ((int32_t)16)
 #define IDM_FE_D_SUSP ((int32_t)32)
 
+/* learned values (fault_estimator.L_*), kept across operation cycles */
+#define IDM_FE_L_G 0
+#define IDM_FE_L_FV 1
+#define IDM_FE_L_FP 2
+#define IDM_FE_L_VALID 3
+#define IDM_FE_NL 4
+
 typedef struct { /* the estimator's whole state: the caller's, one per monitor (apart from idm_mon_t) */
     idm_fe_state_t st;
     idm_fe_istate_t ist;
@@ -30,6 +37,11 @@ typedef struct { /* the estimator's whole state: the caller's, one per monitor (
 /* Power-on: no estimate, counters cleared; the observer starts on the next accepted frame. */
 void idm_fe_reset(idm_fe_state_t *st, idm_fe_istate_t *ist);
 /* One frame: y1 MAP [kPa], y2 speed [rpm], theta_cmd [%], tick (5 ms frames); returns the IDM_FE_D_* bits. */
+/* The values worth keeping for the next operation cycle into out[IDM_FE_NL] (fault_estimator.learned). */
+void idm_fe_learned(const idm_fe_state_t *st, const idm_fe_istate_t *ist, float *out);
+/* idm_fe_reset, then the learned values vals[IDM_FE_NL] restored when valid (fault_estimator.reset_learned); vals
+ * may be this state's own idm_fe_learned copy. */
+void idm_fe_reset_learned(idm_fe_state_t *st, idm_fe_istate_t *ist, const idm_fe_cal_t *cal, const float *vals);
 int32_t idm_fe_step(idm_fe_state_t *st, idm_fe_istate_t *ist, const idm_fe_cal_t *cal, const idm_fe_cali_t *cali,
                     float y1, float y2, float theta_cmd, int32_t tick);
 

@@ -316,7 +316,7 @@ typedef struct { /* data-driven detector integer state: 18 entries, 72 bytes */
     int32_t hold; /* [frame] 0 .. 1000: frames still to skip after a transient */
 } idm_lda_istate_t;
 
-typedef struct { /* fault estimator state: 106 entries, 424 bytes */
+typedef struct { /* fault estimator state: 110 entries, 440 bytes */
     float in_y1; /* [-] -inf .. inf: the last frame's input as received, in the float type (rejected ones too: NaN possible) */
     float in_y2; /* [-] -inf .. inf: the last frame's input as received, in the float type (rejected ones too: NaN possible) */
     float in_th; /* [-] -inf .. inf: the last frame's input as received, in the float type (rejected ones too: NaN possible) */
@@ -339,6 +339,10 @@ typedef struct { /* fault estimator state: 106 entries, 424 bytes */
     float s_den; /* [kPa/s] -1000000 .. 1000000: key-on flow balance: sum of the valve-flow term */
     float s_p0; /* [kPa] -1000000 .. 1000000: key-on flow balance: pressure summed over its first n_gend frames */
     float s_p1; /* [kPa] -1000000 .. 1000000: key-on flow balance: pressure summed over its last n_gend frames */
+    float s_n; /* [kPa/(s*kPa)] -1000000 .. 1000000: key-on flow balance: sum of the port-flow term per kPa */
+    float lg; /* [-] -0.5 .. 0.5: learned values: the flow factor - 1 at the first valve alarm */
+    float rg; /* [-] -0.5 .. 0.5: learned values: the restored flow factor - 1 (key-on check) */
+    float rfv; /* [%] -15 .. 15: learned values: the restored valve bias (0 once the key-on check found the valve repaired) */
     float cv; /* [-] 0 .. 1000000000: CUSUM statistic cv; clamped to [0, smax] */
     float cvl; /* [-] 0 .. 1000000000: CUSUM statistic cvl; clamped to [0, smax] */
     float cp; /* [-] 0 .. 1000000000: CUSUM statistic cp; clamped to [0, smax] */
@@ -346,7 +350,7 @@ typedef struct { /* fault estimator state: 106 entries, 424 bytes */
     float buf[80]; /* the entries buf_0 .. buf_79: step GLR: innovation ring buffer, mirrored (clamped to +/-50) */
 } idm_fe_state_t;
 
-typedef struct { /* fault estimator integer state: 23 entries, 92 bytes */
+typedef struct { /* fault estimator integer state: 28 entries, 112 bytes */
     idm_ic_state_t ic; /* the entries ic_* */
     int32_t started; /* [-] 0 .. 1: 1 once the first accepted frame started the observer */
     int32_t warm; /* [frame] 0 .. 10000: warm-up frames left (tests held) */
@@ -363,9 +367,14 @@ typedef struct { /* fault estimator integer state: 23 entries, 92 bytes */
     int32_t n_restart; /* [-] 0 .. 2147483647: observer restarts after a long gap; saturating */
     int32_t n_susp; /* [frame] 0 .. 2147483647: frames the valve test was suspended; saturating */
     int32_t n_tested; /* [frame] 0 .. 2147483647: frames the valve test ran; saturating */
+    int32_t restored; /* [-] 0 .. 2: learned values: 1 restored, 2 key-on check done, 0 none */
+    int32_t lvalid; /* [-] 0 .. 1: learned values: the flow factor is worth keeping */
+    int32_t lgv; /* [-] 0 .. 1: learned values: I_LVALID at the first valve alarm */
+    int32_t n_keyon_v; /* [-] 0 .. 2147483647: key-on checks that kept the valve bias */
+    int32_t n_keyon_p; /* [-] 0 .. 2147483647: key-on checks that found the MAP bias gone */
 } idm_fe_istate_t;
 
-typedef struct { /* fault estimator calibration: 139 entries, 556 bytes */
+typedef struct { /* fault estimator calibration: 140 entries, 560 bytes */
     idm_ic_cal_t ic; /* the entries ic_* */
     idm_manifold_cal_t mf; /* the entries mf_* */
     float p0; /* [kPa] 0 .. 100: nominal manifold pressure */
@@ -409,6 +418,7 @@ typedef struct { /* fault estimator calibration: 139 entries, 556 bytes */
     float en_speed; /* [rpm] 0 .. 1000: enable: speed off the set point */
     float fv_max; /* [%] 0 .. 15: valve bias estimate saturation */
     float fp_max; /* [kPa] 0 .. 100: MAP bias estimate saturation */
+    float keyon_cold; /* [-] 0 .. 0.5: key-on check: an engine's own flow factor change, cold/warm */
     idm_cusum_cal_t cv; /* the entries cv_* */
     idm_cusum_cal_t cvl; /* the entries cvl_* */
     idm_cusum_cal_t cp; /* the entries cp_* */
@@ -417,13 +427,14 @@ typedef struct { /* fault estimator calibration: 139 entries, 556 bytes */
     float tp[20]; /* the entries tp_0 .. tp_19: innovation 0 frames after a unit MAP step */
 } idm_fe_cal_t;
 
-typedef struct { /* fault estimator integer calibration: 6 entries, 24 bytes */
+typedef struct { /* fault estimator integer calibration: 7 entries, 28 bytes */
     int32_t n_gcal; /* [frame] 2 .. 10000: key-on flow-balance frames */
     int32_t n_gend; /* [frame] 1 .. 5000: key-on flow balance: frames averaged at each end */
     int32_t n_warm; /* [frame] 1 .. 10000: warm-up frames */
     int32_t n_hold; /* [frame] 0 .. 10000: hold after a short gap */
     int32_t gap_reset; /* [frame] 1 .. 1000000: gap that restarts the observer */
     int32_t n_susp; /* [frame] 0 .. 100000: enable: hold after a transient */
+    int32_t n_learn; /* [frame] 0 .. 10000000: learned values: frames tested while healthy */
 } idm_fe_cali_t;
 
 typedef struct { /* live values (float): 5 entries, 20 bytes */

@@ -193,6 +193,12 @@ TABLE: dict[str, dict[str, Cal]] = {
         Cal("en_hold_s", 1.0, "s", "scaled", "... and this long after (the transient's tail)"),
         Cal("fv_max", 6.0, "%", "scaled", "valve bias estimate saturation (faults up to 5 % are modelled)"),
         Cal("fp_max", 25.0, "kPa", "scaled", "MAP bias estimate saturation (faults up to 20 kPa are modelled)"),
+        Cal("keyon_cold", 0.02, "-", "scaled",
+            "key-on check: how far an engine's own flow factor may lie from the one it learned, either way (its "
+            "volumetric efficiency's rise when cold: 2 % for the simulated engine)"),
+        Cal("learn_min_s", 2.0, "s", "scaled",
+            "learned values: the flow factor is worth keeping after this long tested while healthy (the "
+            "observer's settling after the key-on balance, ~1.5 s)"),
         Cal("v_alt", 0.1, "%", "scaled", "valve tests: alternative |bias| of the CUSUM on the valve estimate"),
         Cal("v_sigma", 0.0083292, "%", "scaled",
             "valve tests: rms of the healthy valve estimate (fit: validation runs 0..249 of seed 0)"),

@@ -110,6 +110,7 @@ K_T_GATE = CALIB.add("en_torque", "f", "Nm", 0.0, 100.0, "enable: torque off its
 K_N_GATE = CALIB.add("en_speed", "f", "rpm", 0.0, 1000.0, "enable: speed off the set point")
 K_FV_MAX = CALIB.add("fv_max", "f", "%", 0.0, 15.0, "valve bias estimate saturation")
 K_FP_MAX = CALIB.add("fp_max", "f", "kPa", 0.0, 100.0, "MAP bias estimate saturation")
+K_COLD = CALIB.add("keyon_cold", "f", "-", 0.0, 0.5, "key-on check: an engine's own flow factor change, cold/warm")
 K_CV = CALIB.size  # four CUSUMs (cusum.CALIB each): valve up, valve low, pressure up, pressure low
 for _t in ("cv", "cvl", "cp", "cpl"):
     for _e in cusum.CALIB.entries:
@@ -133,6 +134,7 @@ KI_N_WARM = CALIB_I.add("n_warm", "i32", "frame", 1, 10000, "warm-up frames")
 KI_N_HOLD = CALIB_I.add("n_hold", "i32", "frame", 0, 10000, "hold after a short gap")
 KI_GAP_RESET = CALIB_I.add("gap_reset", "i32", "frame", 1, 1000000, "gap that restarts the observer")
 KI_N_SUSP = CALIB_I.add("n_susp", "i32", "frame", 0, 100000, "enable: hold after a transient")
+KI_N_LEARN = CALIB_I.add("n_learn", "i32", "frame", 0, 10000000, "learned values: frames tested while healthy")
 NCI = CALIB_I.size
 
 # ---- float state ----
@@ -160,6 +162,11 @@ F_SNUM = STATE.add("s_num", "f", "kPa/s", -1e6, 1e6, "key-on flow balance: sum o
 F_SDEN = STATE.add("s_den", "f", "kPa/s", -1e6, 1e6, "key-on flow balance: sum of the valve-flow term")
 F_SP0 = STATE.add("s_p0", "f", "kPa", -1e6, 1e6, "key-on flow balance: pressure summed over its first n_gend frames")
 F_SP1 = STATE.add("s_p1", "f", "kPa", -1e6, 1e6, "key-on flow balance: pressure summed over its last n_gend frames")
+F_SN = STATE.add("s_n", "f", "kPa/(s*kPa)", -1e6, 1e6, "key-on flow balance: sum of the port-flow term per kPa")
+F_LG = STATE.add("lg", "f", "-", -0.5, 0.5, "learned values: the flow factor - 1 at the first valve alarm")
+F_RG = STATE.add("rg", "f", "-", -0.5, 0.5, "learned values: the restored flow factor - 1 (key-on check)")
+F_RFV = STATE.add("rfv", "f", "%", -15.0, 15.0,
+                  "learned values: the restored valve bias (0 once the key-on check found the valve repaired)")
 F_CV = STATE.size
 for _t in ("cv", "cvl", "cp", "cpl"):
     STATE.add(_t, "f", "-", 0.0, 1e9, f"CUSUM statistic {_t}; clamped to [0, smax]")
@@ -191,6 +198,11 @@ I_N_GLR = ISTATE.add("n_glr", "i32", "-", 0, 2**31 - 1, "MAP steps taken by the 
 I_N_RESTART = ISTATE.add("n_restart", "i32", "-", 0, 2**31 - 1, "observer restarts after a long gap; saturating")
 I_N_SUSP = ISTATE.add("n_susp", "i32", "frame", 0, 2**31 - 1, "frames the valve test was suspended; saturating")
 I_N_TESTED = ISTATE.add("n_tested", "i32", "frame", 0, 2**31 - 1, "frames the valve test ran; saturating")
+I_RESTORED = ISTATE.add("restored", "i32", "-", 0, 2, "learned values: 1 restored, 2 key-on check done, 0 none")
+I_LVALID = ISTATE.add("lvalid", "i32", "-", 0, 1, "learned values: the flow factor is worth keeping")
+I_LGV = ISTATE.add("lgv", "i32", "-", 0, 1, "learned values: I_LVALID at the first valve alarm")
+I_N_KEYON_V = ISTATE.add("n_keyon_v", "i32", "-", 0, 2**31 - 1, "key-on checks that kept the valve bias")
+I_N_KEYON_P = ISTATE.add("n_keyon_p", "i32", "-", 0, 2**31 - 1, "key-on checks that found the MAP bias gone")
 NI = ISTATE.size
 
 # ---- decision bits (as model_fdi) ----
@@ -202,6 +214,13 @@ D_VALVE_LOW = 16
 D_SUSP = 32
 
 FAULTS = ("valve", "pressure")
+
+# ---- learned values (kept across operation cycles: learned / reset_learned) ----
+L_G = 0  # flow factor - 1 learned while healthy (the live one, or the one at the first valve alarm)
+L_FV = 1  # valve bias estimate [%] of a cycle with a valve alarm, else 0
+L_FP = 2  # MAP bias estimate [kPa] of a cycle with a pressure alarm, else 0
+L_VALID = 3  # 1.0: L_G was tested for n_learn frames while healthy (or restored valid); else 0.0
+NL = 4
 
 
 def linear_point() -> dict[str, float]:
@@ -315,6 +334,7 @@ def make_cal(dtype=np.float64, thresholds: dict[str, float] | None = None, fits:
     cal[K_ALPHA_TS] = 1.0 - math.exp(-ts / g("tau_ts"))
     cal[K_T_GATE], cal[K_N_GATE] = g("en_torque"), g("en_speed")
     cal[K_FV_MAX], cal[K_FP_MAX] = g("fv_max"), g("fp_max")
+    cal[K_COLD] = g("keyon_cold")
     p = test_params()
     for f, d_ in (fits or {}).items():
         p[f].update(d_)
@@ -348,6 +368,7 @@ def make_cal_i() -> np.ndarray:
         int(g("n_gcal")), int(g("n_warm")), int(g("n_hold")), int(g("gap_reset")))  # fmt: skip
     cali[KI_N_GEND] = _gend()
     cali[KI_N_SUSP] = math.floor(g("en_hold_s") / ts + 0.5)
+    cali[KI_N_LEARN] = math.floor(g("learn_min_s") / ts + 0.5)
     bad = CALIB_I.out_of_range(cali)
     if bad:
         raise ConfigError("estimator", "integer constants out of range: " + ", ".join(bad))
@@ -498,6 +519,7 @@ def step(st, ist, cal, cali, y1, y2, theta_cmd, tick):
             st[F_SDEN] = p - p
             st[F_SP0] = p - p
             st[F_SP1] = p - p
+            st[F_SN] = p - p
     e = _clamp(p - st[F_FP] - pm, 50.0)
     st[F_E] = e
 
@@ -587,6 +609,7 @@ def step(st, ist, cal, cali, y1, y2, theta_cmd, tick):
         st[F_SDEN] = p - p
         st[F_SP0] = p - p
         st[F_SP1] = p - p
+        st[F_SN] = p - p
     if ist[I_WARM] > 0:
         if transient:
             ist[I_SUSP] = cali[KI_N_SUSP]
@@ -599,6 +622,7 @@ def step(st, ist, cal, cali, y1, y2, theta_cmd, tick):
                 st[F_SDEN] = p - p
                 st[F_SP0] = p - p
                 st[F_SP1] = p - p
+                st[F_SN] = p - p
         ist[I_WARM] -= 1
         if ist[I_GCAL] > 0:
             # the manifold equation summed over the balance's frames k = 0 .. n_gcal - 1 with the weights w_k that
@@ -613,11 +637,16 @@ def step(st, ist, cal, cali, y1, y2, theta_cmd, tick):
                 st[F_SP1] += pc
             st[F_SNUM] += w * manifold.factor_num_at(cal, K_MF, pc, n)
             st[F_SDEN] += w * manifold.factor_den_at(cal, K_MF, pc, n, u)
+            st[F_SN] += w * (cal[K_MF + manifold.C_CPORT] * (n + cal[K_MF + manifold.C_N0]))
             ist[I_GCAL] -= 1
             if ist[I_GCAL] == 0 and st[F_SDEN] > z:
                 st[F_SNUM] += (st[F_SP1] - st[F_SP0]) * cal[K_BAL_RATE]
-                st[F_G] = _clamp(st[F_SNUM] / st[F_SDEN] - fconst(1.0, z), 0.5)  # one division per key-on
-                st[F_FV] = p - p
+                if ist[I_RESTORED] == 1:
+                    _keyon_check(st, ist, cal)
+                # one division per key-on; a valve bias kept from the last cycle is the restored estimate's
+                st[F_G] = _clamp(st[F_SNUM] / st[F_SDEN] - fconst(1.0, z) - cal[K_KGV] * st[F_RFV], 0.5)
+                st[F_FV] = st[F_RFV]
+                pc = p - st[F_FP]
                 st[F_PM] = _clamp2(pc, -40.0, 105.0)  # the observer again from here, on the new factor
                 st[F_ER] = st[F_FP]
                 st[F_RJ1] = p - p
@@ -640,13 +669,17 @@ def step(st, ist, cal, cali, y1, y2, theta_cmd, tick):
         d |= D_SUSP | (_bits(st, cal) & (D_VALVE | D_VALVE_LOW))
     else:
         _sat_inc(ist, I_N_TESTED)
+        if ist[I_N_TESTED] >= cali[KI_N_LEARN]:
+            ist[I_LVALID] = 1
         if cusum.step_at(st, F_CV, cal, K_CV, fv):
             d |= D_VALVE
             if ist[I_FIRST_V] < 0:
+                _capture(st, ist)
                 ist[I_FIRST_V] = tick
         if cusum.step_at(st, F_CVL, cal, K_CVL, fv):
             d |= D_VALVE_LOW
             if ist[I_FIRST_VL] < 0:
+                _capture(st, ist)
                 ist[I_FIRST_VL] = tick
         if st[F_CV] <= z and st[F_CVL] <= z:
             dg = cal[K_ALPHA_G] * fv  # healthy: the engine's own slow drift goes into the flow factor
@@ -658,6 +691,91 @@ def step(st, ist, cal, cali, y1, y2, theta_cmd, tick):
         if ist[I_FIRST_P] < 0:
             ist[I_FIRST_P] = tick
     return d
+
+
+@nb.njit(cache=True, inline="always")
+def _capture(st, ist):
+    """The first valve alarm of the cycle: the flow factor as learned so far (the transfer stopped at the onset)."""
+    if ist[I_FIRST_V] < 0 and ist[I_FIRST_VL] < 0:
+        st[F_LG] = st[F_G]
+        ist[I_LGV] = ist[I_LVALID]
+
+
+@nb.njit(cache=True)
+def _keyon_check(st, ist, cal):
+    """The key-on check of restored learned values, at the end of the flow balance (docs/estimator.md, "Learned
+    values"): r = sum w (num - (1 + g_learned) den), the balance's flow against the learned factor [kPa/s], against
+    what each hypothesis predicts: the valve bias kept adds kgv f_v den; a restored MAP bias that went away (the
+    sensor replaced) subtracts f_p s_n (the port flow of the pressure the bias took off); the engine's own factor
+    may differ from the learned one by up to keyon_cold either way (cold or warm, now or when it was learned). The
+    nearest hypothesis wins, ties to the one that restores less."""
+    z = st[F_SDEN] - st[F_SDEN]
+    r = st[F_SNUM] - (fconst(1.0, z) + st[F_RG]) * st[F_SDEN]
+    mv = cal[K_KGV] * st[F_RFV] * st[F_SDEN]
+    mp = st[F_FP] * st[F_SN]
+    cold = cal[K_COLD] * st[F_SDEN]
+    best = z
+    bv = 0
+    bp = 0
+    first = True
+    for hv in range(2):
+        for hp in range(2):  # hp 1: the MAP bias kept (only a nonzero one can go away)
+            if hp == 0 and st[F_FP] == z:
+                continue
+            lo = (mv if hv == 1 else z) - (mp if hp == 0 else z)
+            d = z
+            if r < lo - cold:
+                d = lo - cold - r
+            elif r > lo + cold:
+                d = r - lo - cold
+            if first or d < best:
+                best = d
+                bv = hv
+                bp = hp
+                first = False
+    if bp == 0:  # the sensor reads true now: the balance without the bias it took off
+        st[F_SNUM] += mp
+        st[F_FP] = z
+        _sat_inc(ist, I_N_KEYON_P)
+    if bv == 1:
+        _sat_inc(ist, I_N_KEYON_V)
+    else:
+        st[F_RFV] = z
+    ist[I_RESTORED] = 2
+
+
+@nb.njit(cache=True)
+def learned(st, ist, cal, out):
+    """Copy the values worth keeping for the next operation cycle into out[NL] (L_* above): the flow factor as
+    learned while healthy (the one at the first valve alarm once there was one), the valve bias estimate of a
+    cycle with a valve alarm, the MAP bias estimate of a cycle with a pressure alarm, and whether the factor is
+    valid (tested n_learn frames while healthy, or restored valid)."""
+    va = ist[I_FIRST_V] >= 0 or ist[I_FIRST_VL] >= 0
+    z = st[F_G] - st[F_G]
+    out[L_G] = st[F_LG] if va else st[F_G]
+    out[L_FV] = st[F_FV] if va else z
+    out[L_FP] = st[F_FP] if ist[I_FIRST_P] >= 0 else z
+    v = ist[I_LGV] if va else ist[I_LVALID]
+    out[L_VALID] = fconst(1.0, z) if v != 0 else z
+
+
+@nb.njit(cache=True)
+def reset_learned(st, ist, cal, vals):
+    """reset(), then restore learned values vals[NL] (from learned(), possibly of an earlier cycle) when valid:
+    the MAP bias estimate from the first frame (its test fails again while the sensor stays biased), the flow
+    factor and the valve bias for the key-on check at the end of the flow balance, which decides whether each
+    fault is still there (docs/estimator.md, "Learned values"). vals may be this state's own learned() copy."""
+    g = vals[L_G]
+    fv = vals[L_FV]
+    fp = vals[L_FP]
+    ok = vals[L_VALID] > fconst(0.5, g)
+    reset(st, ist)
+    if ok:
+        st[F_RG] = _clamp(g, 0.5)
+        st[F_RFV] = _clamp(fv, cal[K_FV_MAX])
+        st[F_FP] = _clamp(fp, cal[K_FP_MAX])
+        ist[I_RESTORED] = 1
+        ist[I_LVALID] = 1
 
 
 @nb.njit(cache=True, inline="always")
@@ -679,6 +797,7 @@ def _start(st, ist, cal, cali, p, n, u):
         st[F_SDEN] = p - p
         st[F_SP0] = p - p
         st[F_SP1] = p - p
+        st[F_SN] = p - p
     ist[I_STARTED] = 1
     pc = p - st[F_FP]
     st[F_PM] = _clamp2(pc, -40.0, 105.0)

@@ -17,8 +17,8 @@ per-sample array leaves the kernel: per run it writes
 
 Runs come in engines of ``n_cycles`` consecutive rows (operation cycles of one engine): the first cycle starts
 the detectors cold, each later one from the values the previous cycle learned (``model_fdi.learned`` /
-``reset_learned``, ``lda_detector.learned`` / ``reset_learned``), as the monitor does across drive cycles. The
-fault estimator keeps nothing across cycles (its flow factor is balanced again at each key-on): it is reset.
+``reset_learned``, ``lda_detector.learned`` / ``reset_learned``, ``fault_estimator.learned`` / ``reset_learned``),
+as the monitor does across drive cycles.
 ``run_chunk`` spreads the engines over numba's threads and releases the GIL: a Dask worker runs it on one thread
 (its task thread), the in-process reference on as many as it has cores. There is one kernel for both because
 the plain serial loop over the engines, called from Python, took 1.6 x the CPU time per run of the same engines
@@ -80,6 +80,7 @@ def _engine(table, e, n_cycles, use, cals, fail_k, on_tick, mag_k, first, qual, 
     eist = np.zeros(FE.NI, dtype=np.int64)
     mlearn = np.zeros(M.NL, dtype=mcal.dtype)
     llearn = np.zeros(D.NL, dtype=lcal.dtype)
+    elearn = np.zeros(FE.NL, dtype=ecal.dtype)
     on_since = np.full((3, 2), -1, dtype=np.int64)
     for c in range(n_cycles):
         r = e * n_cycles + c
@@ -92,7 +93,10 @@ def _engine(table, e, n_cycles, use, cals, fail_k, on_tick, mag_k, first, qual, 
             M.reset_learned(mst, mist, mcal, mcali, mlearn)
             D.reset_learned(lsf, lsi, lcal, lcali, llearn)
         IC.reset(lic)
-        FE.reset(est, eist)
+        if c == 0:
+            FE.reset(est, eist)
+        else:
+            FE.reset_learned(est, eist, ecal, elearn)
         n_total = int(round(row[S.COL_DURATION] / P.TS))
         plant._advance(row, x, hist, rng, TICK0, 1, by1, by2, bth, truth, False, -TICK0)  # settling, not kept
         on_since[:, :] = -1
@@ -132,6 +136,8 @@ def _engine(table, e, n_cycles, use, cals, fail_k, on_tick, mag_k, first, qual, 
             M.learned(mst, mist, mcal, mcali, mlearn)
         if use[LDA]:
             D.learned(lsf, lsi, lcal, lcali, llearn)
+        if use[EST]:
+            FE.learned(est, eist, ecal, elearn)
 
 
 @nb.njit(cache=True, parallel=True, nogil=True)

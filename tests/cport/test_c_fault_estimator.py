@@ -2,7 +2,8 @@
 hypothesis-drawn drives (noise, valve faults of either sign as ramps through the manifold, MAP sensor steps large
 and small, load steps, holds at the input box's edges, tick gaps short and long, rejected and repeated frames)
 through both from a cold start; decision bits, every float state word and every integer state word identical
-after every frame, and the default calibration identical to make_cal's."""
+after every frame, and the default calibration identical to make_cal's; the learned values across operation
+cycles (learned / reset_learned, the key-on check) the same in both."""
 
 from __future__ import annotations
 
@@ -104,3 +105,31 @@ def test_faults_are_decided_in_both(clib):
 @given(seed=st.integers(0, 2**31), n=st.integers(50, 900), kinds=KINDS)
 def test_drives_match(clib, seed, n, kinds):
     Pair(clib).run(drive(seed, n, kinds))
+
+
+def _learned_pair(pair: Pair) -> np.ndarray:
+    want = np.zeros(FE.NL, dtype=np.float32)
+    FE.learned(pair.st, pair.ist, pair.cal, want)
+    got = np.zeros(FE.NL, dtype=np.float32)
+    pair.clib.fe_learned(ptr(pair.cst), ptr(pair.cist), ptr(got))
+    assert got.view(np.uint32).tolist() == want.view(np.uint32).tolist(), (got, want)
+    return want
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 2**31), kinds=KINDS, kinds2=KINDS, fv=st.sampled_from([0.0, 0.2, -0.3]),
+       fp=st.sampled_from([0.0, 1.8, -0.5]))
+def test_learned_values_across_cycles_match(clib, seed, kinds, kinds2, fv, fp):
+    """Cycle 1 drawn as above (with the learned values forced valid so that cycle 2 restores, whatever cycle 1
+    learned), then cycle 2 from those values in both: the restored state, the key-on check and every frame."""
+    pair = Pair(clib)
+    pair.run(drive(seed, 600, kinds))
+    vals = _learned_pair(pair)
+    vals[FE.L_FV] += np.float32(fv)
+    vals[FE.L_FP] += np.float32(fp)
+    vals[FE.L_VALID] = np.float32(1.0)
+    FE.reset_learned(pair.st, pair.ist, pair.cal, vals)
+    clib.fe_reset_learned(ptr(pair.cst), ptr(pair.cist), ptr(pair.cal), ptr(vals))
+    pair.check("reset_learned")
+    pair.run(drive(seed + 1, 600, kinds2))
+    _learned_pair(pair)
