@@ -32,6 +32,7 @@
 typedef struct { /* the estimator's whole state: the caller's, one per monitor (apart from idm_mon_t) */
     idm_fe_state_t st;
     idm_fe_istate_t ist;
+    float learned[IDM_FE_NL]; /* the learned values kept across operation cycles (IDM_FE_L_*) */
 } idm_fe_t;
 
 /* Power-on: no estimate, counters cleared; the observer starts on the next accepted frame. */

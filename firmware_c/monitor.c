@@ -304,6 +304,9 @@ static uint32_t mon_poll(idm_mon_t *m, const idm_mon_cal_t *cal)
         if (cal->keep_learned != 0) {
             (void)memset(m->learned, 0, sizeof(m->learned));
             (void)memset(m->lda_learned, 0, sizeof(m->lda_learned));
+            if (m->est != NULL) { /* (the estimator keeps running: a clear does not change the engine) */
+                (void)memset(m->est->learned, 0, sizeof(m->est->learned));
+            }
             m->mi.learned_gen = idm_sat_add(m->mi.learned_gen, 1);
             idm_mfdi_reset(&m->m_st, &m->m_ist);
             ev = IDM_MON_EV_LEARNED;
@@ -574,6 +577,9 @@ static uint32_t mon_end_cycle(idm_mon_t *m, const idm_mon_cal_t *cal)
     if (cal->keep_learned != 0) {
         idm_mfdi_learned(&m->m_st, &m->m_ist, cal->mfdi, cal->mfdi_i, m->learned);
         idm_lda_learned(&m->l_sf, &m->l_si, cal->lda, cal->lda_i, m->lda_learned);
+        if (mon_est_on(m, cal)) {
+            idm_fe_learned(&m->est->st, &m->est->ist, m->est->learned);
+        }
         m->mi.learned_gen = idm_sat_add(m->mi.learned_gen, 1);
         ev |= IDM_MON_EV_LEARNED;
     }
@@ -589,8 +595,12 @@ static uint32_t mon_start_cycle(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t
     m->mi.coolant_min_raw = MON_COOLANT_NONE_MIN;
     m->mi.coolant_max_raw = MON_COOLANT_NONE_MAX;
     mon_reset_detectors(m, cal, true, m->learned, m->lda_learned);
-    if (mon_est_on(m, cal)) { /* the estimator starts cold every cycle (no learned values) */
-        idm_fe_reset(&m->est->st, &m->est->ist);
+    if (mon_est_on(m, cal)) { /* the estimator from its learned values (its key-on check decides what stays) */
+        if (cal->keep_learned != 0) {
+            idm_fe_reset_learned(&m->est->st, &m->est->ist, cal->fe, m->est->learned);
+        } else {
+            idm_fe_reset(&m->est->st, &m->est->ist);
+        }
     }
     m->mi.frozen = 0;
     return IDM_MON_EV_CYCLE_START | ((m->dtc.g.gen != gen) ? IDM_MON_EV_DTC : 0u);
@@ -738,8 +748,9 @@ void idm_mon_init(idm_mon_t *m, const idm_mon_cal_t *cal)
 void idm_mon_attach_estimator(idm_mon_t *m, idm_fe_t *est)
 {
     m->est = est;
-    if (est != NULL) {
+    if (est != NULL) { /* a fresh estimator: no state, no learned values */
         idm_fe_reset(&est->st, &est->ist);
+        (void)memset(est->learned, 0, sizeof(est->learned));
     }
 }
 

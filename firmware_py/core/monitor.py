@@ -274,6 +274,7 @@ SF_LDA_LEARNED = SF.add("lda_learned", lda_detector.NL, "data-driven learned ref
 SF_LEARNED_NOW = SF.add("learned_now", model_fdi.NL, "scratch: the learned values at a resync")
 SF_LDA_LEARNED_NOW = SF.add("lda_learned_now", lda_detector.NL, "scratch: the learned reference at a resync")
 SF_EST = SF.add("e_st", FE.NF, "fault estimator (fault_estimator F_*; used while enabled)")
+SF_ELEARNED = SF.add("e_learned", FE.NL, "fault estimator's learned values kept across cycles (fault_estimator L_*)")
 NSF = SF.size
 
 CI = Regions("integer calibration (int64 here; int32 entries)")
@@ -323,7 +324,7 @@ _MAP_F, _SPEED_F, _IAC_F, _COOL_F = F.MAP.factor, F.SPEED.factor, F.IAC.factor, 
 # indices into the tuple of block views (``_views``)
 V_SUP, V_SUPC, V_IC, V_ICC, V_MST, V_MIST, V_MCAL, V_LSF, V_LSI, V_LCAL = range(10)
 V_D, V_G, V_M, V_EV, V_C, V_MON, V_MCF, V_LRN, V_LLRN, V_LRN_NOW, V_LLRN_NOW, V_MCALI, V_LCALI = range(10, 23)
-V_EST, V_EIST, V_ECAL, V_ECALI = range(23, 27)
+V_EST, V_EIST, V_ECAL, V_ECALI, V_ELRN = range(23, 28)
 
 # the estimator's magnitude tests (indices into dtc.MONITOR_TESTS)
 _TEST_NAMES = tuple(t[0] for t in dtc.MONITOR_TESTS)
@@ -349,7 +350,7 @@ def _block_views(si, sf, ci, cf):
             sf[SF_LDA_LEARNED_NOW:SF_LDA_LEARNED_NOW + lda_detector.NL],
             ci[CI_MCALI:CI_MCALI + model_fdi.NCI], ci[CI_LCALI:CI_LCALI + lda_detector.NCI],
             sf[SF_EST:SF_EST + FE.NF], si[SI_EIST:SI_EIST + FE.NI], cf[CF_ECAL:CF_ECAL + FE.NC],
-            ci[CI_ECALI:CI_ECALI + FE.NCI])  # fmt: skip
+            ci[CI_ECALI:CI_ECALI + FE.NCI], sf[SF_ELEARNED:SF_ELEARNED + FE.NL])  # fmt: skip
 
 
 def _jit_copy(fn, name: str, doc: str, **options):
@@ -565,9 +566,13 @@ def _report(si, ci, V, idx, failed, now):
 # ---- detectors ----
 @nb.njit(**_CORE)
 def _reset_estimator(ci, V):
-    """A new operation cycle: the fault estimator starts cold (it keeps no learned values: docs/estimator.md)."""
+    """A new operation cycle: the fault estimator from its learned values (the key-on check decides what stays:
+    docs/estimator.md), or cold without keep_learned."""
     if ci[_C_EST] != 0:
-        FE.reset(V[V_EST], V[V_EIST])
+        if ci[_C_KEEP] != 0:
+            FE.reset_learned(V[V_EST], V[V_EIST], V[V_ECAL], V[V_ELRN])
+        else:
+            FE.reset(V[V_EST], V[V_EIST])
 
 
 @nb.njit(**_CORE)
@@ -602,6 +607,7 @@ def _poll_clear(si, ci, V):
         return 0
     V[V_LRN][:] = 0.0
     V[V_LLRN][:] = 0.0
+    V[V_ELRN][:] = 0.0  # (the estimator keeps running: a clear does not change the engine)
     si[_LGEN] = csem.sat_add(si[_LGEN], 1)
     model_fdi.reset(V[V_MST], V[V_MIST])
     return EV_LEARNED
@@ -819,6 +825,8 @@ def _end_cycle(si, ci, V):
     if ci[_C_KEEP] != 0:
         model_fdi.learned(V[V_MST], V[V_MIST], V[V_MCAL], V[V_MCALI], V[V_LRN])
         lda_detector.learned(V[V_LSF], V[V_LSI], V[V_LCAL], V[V_LCALI], V[V_LLRN])
+        if ci[_C_EST] != 0:
+            FE.learned(V[V_EST], V[V_EIST], V[V_ECAL], V[V_ELRN])
         si[_LGEN] = csem.sat_add(si[_LGEN], 1)
         ev |= EV_LEARNED
     return ev
@@ -1149,6 +1157,7 @@ class MonitorCore:
         self.e_ist = SI.view(self.si, "e_ist")
         self.e_cal = CF.view(self.cf, "e_cal")
         self.e_cali = CI.view(self.ci, "e_cali")
+        self.e_learned = SF.view(self.sf, "e_learned")
         # calibration
         self.sup_cal[:] = SV.make_cal()
         self.ic_cal[:] = IC.make_cal(dtype)

@@ -62,7 +62,7 @@ class State(C.Structure):
 class Est(C.Structure):
     """The fault estimator's state (idm_fe_t), the caller's: attached to a monitor when it is enabled."""
 
-    _fields_ = [("st", f32 * FE.NF), ("ist", u32 * FE.NI)]
+    _fields_ = [("st", f32 * FE.NF), ("ist", u32 * FE.NI), ("learned", f32 * FE.NL)]
 
 
 class Live(C.Structure):
@@ -214,6 +214,7 @@ def differences(st: State, core: M.MonitorCore, dll: C.CDLL | None = None, cal: 
     if est is not None:
         pairs["e_st"] = (_w(est.st), u32view(core.e_st))
         pairs["e_ist"] = (_w(est.ist), u32view(core.e_ist))
+        pairs["e_learned"] = (_w(est.learned), u32view(core.e_learned))
     bad = [k for k, (a, b) in pairs.items() if not np.array_equal(a, b)]
     o, out = st.out, core.out
     idx = {"kind": M.O_KIND, "verdict": M.O_VERDICT, "tick": M.O_TICK, "model_bits": M.O_MODEL_BITS,

@@ -94,3 +94,41 @@ def test_mode06_magnitudes_with_the_estimator_as_source():
     uasid, v, lo, hi = res[(0xE1, 0x85)]
     assert (s16(lo), s16(hi)) == (-5, 600) and s16(lo) <= s16(v) <= s16(hi)
     assert core.mode06_refused == 0 and np.isfinite(core.e_st).all()
+
+
+def _two_cycles(second: dict) -> M.MonitorCore:
+    """The estimator as the source of every DTC; cycle 1 both faults from 3 s / 8 s, cycle 2 as ``second``."""
+    core = M.MonitorCore(lda_cal.load_array())
+    core.estimator_enabled = True
+    core.src_valve = core.src_pressure = M.SRC_EST
+    base = 0
+    for cycle_id, kw in ((1, dict(valve_at=3.0, pressure_at=8.0)), (2, second)):
+        frames_ = R.stream(R.row(seed=4, duration=12.0, cold=0.5, **kw), first_cycle=cycle_id)
+        for t, fid, data in frames_:
+            core.step(fid, data, base + t)
+        base += frames_[-1][0] + 1000
+    return core
+
+
+def test_learned_values_keep_a_persistent_fault_failing():
+    """Both faults still there at the next key-on (from t = 0): the key-on check keeps the restored estimates, both
+    tests fail again in cycle 2 and both DTCs confirm (without learned values they passed in cycle 2). The valve
+    estimate of a fault present through the key-on balance carries the one-factor model's error at that cold
+    start (0.273 % here against 0.219 %): within 30 %, the MAP bias within 5 %."""
+    core = _two_cycles(dict(valve_at=0.0, pressure_at=0.0))
+    for code in (0x0507, 0x0106):
+        i = next(i for i in range(dtc.N_DTC) if core.dtc.code(i) == code)
+        assert core.dtc.status(i) & dtc.CONFIRMED and core.dtc.status(i) & dtc.TFTOC, hex(code)
+    assert core.e_ist[M.FE.I_N_KEYON_V] == 1 and core.e_ist[M.FE.I_N_KEYON_P] == 0
+    fv, fp = core.e_st[M.FE.F_FV], core.e_st[M.FE.F_FP]
+    assert abs(fv - VALVE_PCT) < 0.3 * VALVE_PCT and abs(fp - MAP_KPA) < 0.05 * MAP_KPA
+
+
+def test_learned_values_let_a_repaired_engine_pass():
+    """Valve and MAP sensor repaired while the engine was off: the key-on check finds both gone, nothing fails in
+    cycle 2 (no P0506 from the restored MAP bias either: it is not left in the innovation)."""
+    core = _two_cycles({})
+    assert core.e_ist[M.FE.I_N_KEYON_V] == 0 and core.e_ist[M.FE.I_N_KEYON_P] == 1
+    for i in range(dtc.N_DTC):
+        assert not core.dtc.status(i) & dtc.TFTOC, hex(core.dtc.code(i))
+    assert core.e_ist[M.FE.I_FIRST_V] < 0 and core.e_ist[M.FE.I_FIRST_VL] < 0 and core.e_ist[M.FE.I_FIRST_P] < 0

@@ -46,7 +46,7 @@ def test_the_counted_views_are_the_same_views():
     core = monitor.MonitorCore(lda_cal.load_array())
     args = (core.si, core.sf, core.ci, core.cf)
     v, p = counted(*args), monitor._block_views(*args)  # (the uncounted views are for jitted callers only)
-    assert len(v) == len(p) == monitor.V_ECALI + 1  # the last views: the fault estimator's
+    assert len(v) == len(p) == monitor.V_ELRN + 1  # the last views: the fault estimator's
     for a, b in zip(v, p, strict=True):
         assert a.ctypes.data == b.ctypes.data and a.shape == b.shape
     assert v[monitor.V_SUP].ctypes.data == core.sup.ctypes.data and v[monitor.V_D].shape == (dtc.N_DTC, dtc.D_N)
