@@ -18,6 +18,8 @@ BENCHES = {
     "campaign": ("idlemon.simbench.campaign.bench", "campaign engine: Dask overhead, 1 vs 2 workers, memory"),
     "estimator": ("idlemon.simbench.estimator_campaign",
                   "the fault estimator beside the paper's methods: detection against fault size, false alarms"),
+    "estimator-cycles": ("idlemon.simbench.estimator_cycles",
+                         "the fault estimator's learned values: a fault kept or repaired at the next key-on"),
 }
 
 
