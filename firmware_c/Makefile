@@ -27,12 +27,16 @@ ARM_CFLAGS := $(WARN) -Os $(ARM_FLAGS) -ffunction-sections -fdata-sections
 
 # The fixed-point build (fixed/: integer only, no float type): the host library and runner, the Cortex-M3 runner
 # (QEMU mps2-an385, soft-float ABI, no FPU) and the check that no floating-point routine is referenced.
-FIXED_SRC := fixed/model_fdi_q.c fixed/lda_q.c
-FIXED_HDRS := $(wildcard fixed/*.h)
+FIXED_SRC := fixed/model_fdi_q.c fixed/lda_q.c fixed/monitor_q.c fixed/qcal_default.c
+# the float port's integer blocks (frame codec, supervision, DTC memory), compiled with IDM_INTEGER_ONLY: their
+# headers then leave out the scaled (double) declarations
+FIXED_SHARED := frames.c supervision.c dtc.c
+FIXED_INC := -DIDM_INTEGER_ONLY -I. -Ifixed
+FIXED_HDRS := $(wildcard fixed/*.h) frames.h supervision.h dtc.h csem.h layouts.h
 FIXED_WARN := $(WARN) -Werror=double-promotion -Werror=float-conversion -Werror=float-equal
 M3_FLAGS := -mcpu=cortex-m3 -mthumb -mfloat-abi=soft
 M3_CFLAGS := $(FIXED_WARN) -Os $(M3_FLAGS) -ffunction-sections -fdata-sections
-FIXED_M3_OBJ := $(patsubst fixed/%.c,$(B)/m3/%.o,$(FIXED_SRC))
+FIXED_M3_OBJ := $(patsubst fixed/%.c,$(B)/m3/%.o,$(FIXED_SRC)) $(patsubst %.c,$(B)/m3/shared/%.o,$(FIXED_SHARED))
 
 .PHONY: all host target size ubsan clean fixed-host fixed-target fixed-check fixed-ubsan
 
@@ -79,29 +83,33 @@ $(B)/m4/vecrun.elf: $(ARM_CORE_OBJ) $(ARM_SCALED_OBJ) $(B)/m4/target/vecrun.o $(
 
 fixed-host: $(B)/host/libidq.so $(B)/host/qvecrun
 
-$(B)/host/libidq.so: $(FIXED_SRC) fixed/qbatch.c $(FIXED_HDRS) Makefile
+$(B)/host/libidq.so: $(FIXED_SRC) $(FIXED_SHARED) fixed/qbatch.c $(FIXED_HDRS) Makefile
 	@mkdir -p $(dir $@)
-	$(HOST_CC) $(FIXED_WARN) -O2 -fPIC -Ifixed -shared -o $@ $(FIXED_SRC) fixed/qbatch.c
+	$(HOST_CC) $(FIXED_WARN) -O2 -fPIC $(FIXED_INC) -shared -o $@ $(FIXED_SRC) $(FIXED_SHARED) fixed/qbatch.c
 
 # the fixed-point library with the undefined-behaviour sanitizer (signed overflow, shifts): IDQ_C_LIB=... with
 # LD_PRELOAD of libubsan runs tests/cport/test_c_fixed.py against it (docs/porting.md)
 fixed-ubsan: $(B)/ubsan/libidq.so
-$(B)/ubsan/libidq.so: $(FIXED_SRC) fixed/qbatch.c $(FIXED_HDRS) Makefile
+$(B)/ubsan/libidq.so: $(FIXED_SRC) $(FIXED_SHARED) fixed/qbatch.c $(FIXED_HDRS) Makefile
 	@mkdir -p $(dir $@)
-	$(HOST_CC) $(FIXED_WARN) -O1 -g -fsanitize=undefined -fno-sanitize-recover=all -fPIC -Ifixed -shared -o $@ \
-	    $(FIXED_SRC) fixed/qbatch.c
+	$(HOST_CC) $(FIXED_WARN) -O1 -g -fsanitize=undefined -fno-sanitize-recover=all -fPIC $(FIXED_INC) -shared \
+	    -o $@ $(FIXED_SRC) $(FIXED_SHARED) fixed/qbatch.c
 
-$(B)/host/qvecrun: $(FIXED_SRC) fixed/target/qvecrun.c $(FIXED_HDRS) Makefile
+$(B)/host/qvecrun: $(FIXED_SRC) $(FIXED_SHARED) fixed/target/qvecrun.c $(FIXED_HDRS) Makefile
 	@mkdir -p $(dir $@)
-	$(HOST_CC) $(FIXED_WARN) -O2 -Ifixed -o $@ $(FIXED_SRC) fixed/target/qvecrun.c
+	$(HOST_CC) $(FIXED_WARN) -O2 $(FIXED_INC) -o $@ $(FIXED_SRC) $(FIXED_SHARED) fixed/target/qvecrun.c
 
 $(B)/m3/%.o: fixed/%.c $(FIXED_HDRS) Makefile
 	@mkdir -p $(dir $@)
-	$(ARM_CC) $(M3_CFLAGS) -Ifixed -c -o $@ $<
+	$(ARM_CC) $(M3_CFLAGS) $(FIXED_INC) -c -o $@ $<
+
+$(B)/m3/shared/%.o: %.c $(FIXED_HDRS) Makefile
+	@mkdir -p $(dir $@)
+	$(ARM_CC) $(M3_CFLAGS) $(FIXED_INC) -c -o $@ $<
 
 $(B)/m3/target/qvecrun.o: fixed/target/qvecrun.c $(FIXED_HDRS) Makefile
 	@mkdir -p $(dir $@)
-	$(ARM_CC) $(M3_CFLAGS) -DIDM_TARGET -Ifixed -c -o $@ $<
+	$(ARM_CC) $(M3_CFLAGS) -DIDM_TARGET $(FIXED_INC) -c -o $@ $<
 
 $(B)/m3/target/startup.o: target/startup.c Makefile
 	@mkdir -p $(dir $@)
@@ -113,12 +121,13 @@ $(B)/m3/qvecrun.elf: $(FIXED_M3_OBJ) $(B)/m3/target/qvecrun.o $(B)/m3/target/sta
 	$(ARM_CC) $(M3_FLAGS) --specs=rdimon.specs -nostartfiles -T target/mps2_an386.ld -Wl,--gc-sections \
 	    -o $@ $(B)/m3/target/startup.o $(B)/m3/target/qvecrun.o $(FIXED_M3_OBJ)
 
-# integer only: no float/double token in the preprocessed core sources (their headers included, comments gone),
-# and no soft-float routine (__aeabi_f*, __aeabi_d*, conversions) referenced by the Cortex-M3 objects or linked
-# into the runner
+# integer only: no float/double token in the preprocessed core sources (their own headers included, comments
+# gone; the C library's headers, whose max_align_t names long double, left out by the preprocessor's line
+# markers), and no soft-float routine (__aeabi_f*, __aeabi_d*, conversions) referenced by the Cortex-M3 objects
+# or linked into the runner
 fixed-check: $(FIXED_M3_OBJ) $(B)/m3/qvecrun.elf
-	@for f in $(FIXED_SRC) fixed/qbatch.c; do $(ARM_CC) $(M3_FLAGS) -Ifixed -E -P $$f | \
-	    grep -nwE 'float|double|_Float[0-9]+|float_t|double_t|long double' && exit 1; done; true
+	@for f in $(FIXED_SRC) $(FIXED_SHARED) fixed/qbatch.c; do $(ARM_CC) $(M3_FLAGS) $(FIXED_INC) -E $$f | \
+	    awk '/^# [0-9]+ "/ { lib = ($$3 ~ /^"\//) } !/^#/ && !lib' | grep -nwE 'float|double|_Float[0-9]+|float_t|double_t|long double' && exit 1; done; true
 	@! arm-none-eabi-nm -u $(FIXED_M3_OBJ) | grep -E '__aeabi_(f|d|[ui]*l?2[fd])'
 	@! arm-none-eabi-nm $(B)/m3/qvecrun.elf | grep -E '__aeabi_(f|d|[ui]*l?2[fd])|__(add|sub|mul|div)[sd]f3'
 	@echo "fixed-point build: integer only (no float type in the sources, no soft-float routine linked)"

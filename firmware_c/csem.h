@@ -50,6 +50,7 @@ static inline int32_t idm_sat_add(int32_t x, int32_t n)
     return r;
 }
 
+#ifndef IDM_INTEGER_ONLY /* the scaled (double) parts: not in the integer-only (fixed-point) build */
 /* floor(y) of a finite double with |y| < 2**62 (callers check the range first). */
 static inline int64_t idm_floor_d(double y)
 {
@@ -71,5 +72,6 @@ static inline bool idm_isfinite_f(float x)
 {
     return (x == x) && ((x - x) == 0.0f);
 }
+#endif
 
 #endif

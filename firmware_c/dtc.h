@@ -133,7 +133,9 @@ typedef struct {        /* mode 06 test calibration (MC_* order) */
 typedef struct {
     idm_dtc_entry_cal_t c[IDM_N_DTC];
     idm_dtc_mon_cal_t mon[IDM_N_MON];
+#ifndef IDM_INTEGER_ONLY /* last: the integer-only build's struct is this one's prefix */
     double mon_scale[IDM_N_MON]; /* scaled units per raw bit */
+#endif
 } idm_dtc_cal_t;
 
 typedef struct { /* the freeze-frame values of a report, in their fields' units (integers) */
@@ -152,15 +154,19 @@ void idm_dtc_init(idm_dtc_state_t *st);
  * for a failing result (a passing one takes no freeze frame) */
 uint32_t idm_dtc_report_raw(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t idx, bool failed, uint32_t tick,
                             const idm_dtc_ff_t *ff);
+#ifndef IDM_INTEGER_ONLY /* the scaled (double) parts: not in the integer-only (fixed-point) build */
 uint32_t idm_dtc_report(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t idx, bool failed, uint32_t tick,
                         double map_kpa, double rpm, double speed_kph, double iac_pct, double coolant_c, double fv_pct,
                         double fp_kpa);
+#endif
 void idm_dtc_cycle_start(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, uint32_t cycle_id,
                          uint32_t events[IDM_N_DTC]);
 void idm_dtc_cycle_end(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, bool warm_up, uint32_t events[IDM_N_DTC]);
 void idm_dtc_clear(idm_dtc_state_t *st);
+#ifndef IDM_INTEGER_ONLY /* the scaled (double) parts: not in the integer-only (fixed-point) build */
 int32_t idm_dtc_set_monitor_result(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t mid, int32_t tid,
                                    double value, double vmin, double vmax);
+#endif
 /* the candidate of test row j from its raw value r (rounded; outside the 16-bit range it is clipped: SATURATED),
  * the verdict of the unrounded value (above the upper limit, below the lower) and the raw limits lo <= hi:
  * integer arithmetic only (the monitor's path; idm_dtc_set_monitor_result encodes scaled values first) */

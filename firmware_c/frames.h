@@ -27,11 +27,13 @@
 #define IDM_SENS_SPEED_RANGE 2u
 #define IDM_SENS_IAC_RANGE 4u
 
+#ifndef IDM_INTEGER_ONLY /* the scaled (double) parts: not in the integer-only (fixed-point) build */
 typedef struct {
     double factor;   /* scaled = raw * factor */
     int32_t raw_min; /* declared range on the wire */
     int32_t raw_max;
 } idm_scaling_t;
+#endif
 
 typedef struct {               /* constant: from the calibration table's "frames" section */
     uint8_t crc_table[256];    /* CRC-8 table of the polynomial e2e_crc_poly */
@@ -43,13 +45,16 @@ typedef struct {               /* constant: from the calibration table's "frames
     uint16_t status_id;        /* EngineStatus frame ID */
     int32_t counter_modulo;    /* e2e_counter_modulo */
     int32_t max_delta_counter; /* e2e_max_delta_counter */
+#ifndef IDM_INTEGER_ONLY /* the scalings last: the integer-only build's struct is this one's prefix */
     idm_scaling_t map;         /* kPa */
     idm_scaling_t speed;       /* rpm */
     idm_scaling_t iac;         /* % */
     idm_scaling_t coolant;     /* degC */
     idm_scaling_t time_since_start; /* s */
+#endif
 } idm_frames_cal_t;
 
+#ifndef IDM_INTEGER_ONLY /* the scaled (double) parts: not in the integer-only (fixed-point) build */
 typedef struct {
     int32_t status; /* IDM_E2E_* */
     int32_t counter;
@@ -71,13 +76,18 @@ typedef struct {
     double time_since_start_s;
 } idm_status_t;
 
+#endif
+
 uint8_t idm_crc8_j1850(const idm_frames_cal_t *cal, const uint8_t *data, uint32_t n, uint8_t start);
 uint8_t idm_e2e_crc(const idm_frames_cal_t *cal, uint32_t frame_id, const uint8_t data[8]);
 int32_t idm_counter_check(const idm_frames_cal_t *cal, int32_t prev, int32_t counter, int32_t *lost);
+#ifndef IDM_INTEGER_ONLY /* the scaled (double) parts: not in the integer-only (fixed-point) build */
 bool idm_to_raw(double value, const idm_scaling_t *sc, int32_t *raw);
+#endif
 
 void idm_pack_sensors_raw(const idm_frames_cal_t *cal, int32_t counter, int32_t range_flags, int32_t map_raw,
                           int32_t speed_raw, int32_t iac_raw, uint8_t out[8]);
+#ifndef IDM_INTEGER_ONLY /* the scaled (double) parts: not in the integer-only (fixed-point) build */
 int32_t idm_pack_sensors(const idm_frames_cal_t *cal, int32_t counter, double map_kpa, double speed_rpm,
                          double iac_pct, uint8_t out[8]);
 void idm_unpack_sensors(const idm_frames_cal_t *cal, const uint8_t *data, uint32_t len, idm_sensors_t *out);
@@ -85,5 +95,7 @@ bool idm_pack_status(const idm_frames_cal_t *cal, int32_t counter, bool ignition
                      bool engine_stalled, int32_t operation_cycle, double coolant_c, double time_since_start_s,
                      uint8_t out[8]);
 void idm_unpack_status(const idm_frames_cal_t *cal, const uint8_t *data, uint32_t len, idm_status_t *out);
+
+#endif
 
 #endif

@@ -52,6 +52,7 @@ typedef struct { /* input check state: 8 entries, 32 bytes */
     int32_t gap; /* [frame] 1 .. 2147483647: ticks since the previous accepted frame (1 = none skipped) */
 } idm_ic_state_t;
 
+#ifndef IDM_INTEGER_ONLY /* float members: not in the integer-only build */
 typedef struct { /* input check calibration: 6 entries, 24 bytes */
     float y1_min; /* [kPa] 0 .. 200: lowest accepted MAP (uio.in_y1_min) */
     float y1_max; /* [kPa] 0 .. 200: highest accepted MAP (uio.in_y1_max) */
@@ -60,7 +61,9 @@ typedef struct { /* input check calibration: 6 entries, 24 bytes */
     float th_min; /* [%] 0 .. 100: lowest accepted IAC command (uio.in_th_min) */
     float th_max; /* [%] 0 .. 100: highest accepted IAC command (uio.in_th_max) */
 } idm_ic_cal_t;
+#endif
 
+#ifndef IDM_INTEGER_ONLY /* float members: not in the integer-only build */
 typedef struct { /* manifold model calibration: 16 entries, 64 bytes */
     float nl; /* [enum] 0 .. 1: manifold model: 1 nonlinear, 0 the paper's linear one (uio.manifold_model) (an integer, held in the float array) */
     float a11; /* [1/s] -100 .. 0: linear model: manifold pole (uio.a11) */
@@ -79,7 +82,9 @@ typedef struct { /* manifold model calibration: 16 entries, 64 bytes */
     float p_min; /* [kPa] -200 .. 0: saturation of the model pressures, low: in_y1_min - p0 (the accepted MAP range, deviation) */
     float p_max; /* [kPa] 0 .. 200: saturation of the model pressures, high: in_y1_max - p0 */
 } idm_manifold_cal_t;
+#endif
 
+#ifndef IDM_INTEGER_ONLY /* float members: not in the integer-only build */
 typedef struct { /* UIO state: 7 entries, 28 bytes */
     float z; /* [kPa] -12.462 .. 77.538: p_u prediction for the next frame (saturated to the accepted MAP range) */
     float p_prev; /* [kPa] -12.462 .. 77.538: p_u of the last frame */
@@ -89,7 +94,9 @@ typedef struct { /* UIO state: 7 entries, 28 bytes */
     float p_u; /* [kPa] -12.462 .. 77.538: p_u output of the last frame */
     float g; /* [-] -0.5 .. 0.5: valve-flow factor - 1 (manifold.py; model_fdi saturates it) */
 } idm_uio_state_t;
+#endif
 
+#ifndef IDM_INTEGER_ONLY /* float members: not in the integer-only build */
 typedef struct { /* UIO calibration: 29 entries, 116 bytes */
     float phi; /* [-] 0 .. 1: exp((a11 - k1) Ts), the pressure channel's ZOH pole */
     float g_n; /* [kPa/rpm] -1 .. 1: ZOH gain of n into p_u */
@@ -106,7 +113,9 @@ typedef struct { /* UIO calibration: 29 entries, 116 bytes */
     float ts; /* [s] 0.0001 .. 0.1: frame period */
     idm_manifold_cal_t mf; /* the entries mf_* */
 } idm_uio_cal_t;
+#endif
 
+#ifndef IDM_INTEGER_ONLY /* float members: not in the integer-only build */
 typedef struct { /* SMO state: 6 entries, 24 bytes */
     float pm; /* [kPa] -12.462 .. 77.538: pm_hat for the current frame (saturated to the accepted MAP range) */
     float pm_prev; /* [kPa] -12.462 .. 77.538: pm_hat of the last frame */
@@ -115,7 +124,9 @@ typedef struct { /* SMO state: 6 entries, 24 bytes */
     float r_n; /* [rpm] -1000 .. 1000: speed error n - n_hat, saturated at +/-rn_max */
     float g; /* [-] -0.5 .. 0.5: valve-flow factor - 1 (manifold.py) */
 } idm_smo_state_t;
+#endif
 
+#ifndef IDM_INTEGER_ONLY /* float members: not in the integer-only build */
 typedef struct { /* SMO calibration: 29 entries, 116 bytes */
     float phi_p; /* [-] 0 .. 1: exp(a11 Ts), the linear pressure model's ZOH pole */
     float g_n; /* [kPa/rpm] -1 .. 1: ZOH gain of n into pm_hat */
@@ -132,18 +143,24 @@ typedef struct { /* SMO calibration: 29 entries, 116 bytes */
     float rn_max; /* [rpm] 1 .. 10000: saturation of r_N (smo.rn_max) */
     idm_manifold_cal_t mf; /* the entries mf_* */
 } idm_smo_cal_t;
+#endif
 
+#ifndef IDM_INTEGER_ONLY /* float members: not in the integer-only build */
 typedef struct { /* CUSUM state: 1 entries, 4 bytes */
     float s; /* [-] 0 .. 1000000000000000019884624838656: the statistic, in [0, smax] (the calibration's clamp) */
 } idm_cusum_state_t;
+#endif
 
+#ifndef IDM_INTEGER_ONLY /* float members: not in the integer-only build */
 typedef struct { /* CUSUM calibration: 4 entries, 16 bytes */
     float gain; /* [1/unit^2] -1000000000 .. 1000000000: (mu1 - mu0) / sigma^2, per unit of r squared */
     float mid; /* [unit] -1000000 .. 1000000: (mu0 + mu1) / 2, in the residual's unit */
     float h; /* [-] 0 .. 1000000000000000019884624838656: alarm threshold */
     float smax; /* [-] 0 .. 1000000000000000019884624838656: clamp of the statistic (>= h) */
 } idm_cusum_cal_t;
+#endif
 
+#ifndef IDM_INTEGER_ONLY /* float members: not in the integer-only build */
 typedef struct { /* model-based detector float state: 41 entries, 164 bytes */
     float in_y1; /* [kPa] -inf .. inf: the last frame's MAP as received (rejected ones too) */
     float in_y2; /* [rpm] -inf .. inf: the last frame's speed as received */
@@ -176,6 +193,7 @@ typedef struct { /* model-based detector float state: 41 entries, 164 bytes */
     float s_thr; /* [kPa/s] 0 .. 34140: ... and of the valve-flow term */
     float g_rest; /* [-] -0.5 .. 0.5: the flow factor - 1 restored from an earlier cycle */
 } idm_mfdi_state_t;
+#endif
 
 typedef struct { /* model-based detector integer state: 26 entries, 104 bytes */
     idm_ic_state_t ic; /* the entries ic_* */
@@ -199,6 +217,7 @@ typedef struct { /* model-based detector integer state: 26 entries, 104 bytes */
     int32_t n_sat; /* [event] 0 .. 2147483647: saturations: b_hat, the flow factor, or (once per frame) r_N / a model pressure at its limit; saturating at 2**31 - 1 */
 } idm_mfdi_istate_t;
 
+#ifndef IDM_INTEGER_ONLY /* float members: not in the integer-only build */
 typedef struct { /* model-based detector calibration: 96 entries, 384 bytes */
     idm_ic_cal_t ic; /* the entries ic_* */
     idm_uio_cal_t uio; /* the entries uio_* */
@@ -224,6 +243,7 @@ typedef struct { /* model-based detector calibration: 96 entries, 384 bytes */
     float base_max; /* [rpm] 0 .. 10000: restore limit of the r_N baseline */
     float gdev_max; /* [-] 0 .. 1: saturation and restore limit of the flow factor - 1 */
 } idm_mfdi_cal_t;
+#endif
 
 typedef struct { /* model-based detector integer calibration: 5 entries, 20 bytes */
     int32_t n_warm; /* [frame] 2 .. 100000: observer warm-up frames (n_warm) */
@@ -233,6 +253,7 @@ typedef struct { /* model-based detector integer calibration: 5 entries, 20 byte
     int32_t n_susp; /* [frame] 0 .. 100000: frames suspended after a transient (en_hold_s) */
 } idm_mfdi_cali_t;
 
+#ifndef IDM_INTEGER_ONLY /* float members: not in the integer-only build */
 typedef struct { /* data-driven detector calibration: 160 entries, 640 bytes */
     float x0_p; /* [kPa] 10 .. 100: centre of the features: y1 */
     float x0_t; /* [%] 0 .. 15: centre of the features: theta_cmd */
@@ -267,6 +288,7 @@ typedef struct { /* data-driven detector calibration: 160 entries, 640 bytes */
     float inv_dbp; /* [1/z] -100 .. 100: ... 1 / (db1 - dp1) */
     float inv_n[129]; /* the entries inv_n_0 .. inv_n_128: 1 / k, the frame means' and the initial reference's divisor */
 } idm_lda_cal_t;
+#endif
 
 typedef struct { /* data-driven detector integer calibration: 5 entries, 20 bytes */
     int32_t half; /* [sample] 1 .. 64: samples per half-frame (0.25 s / 5 ms = 50) */
@@ -276,6 +298,7 @@ typedef struct { /* data-driven detector integer calibration: 5 entries, 20 byte
     int32_t n_learn; /* [frame] 0 .. 2147483647: frames a reference must be in use to be kept (lda.learn_min_frames) */
 } idm_lda_cali_t;
 
+#ifndef IDM_INTEGER_ONLY /* float members: not in the integer-only build */
 typedef struct { /* data-driven detector float state: 16 entries, 64 bytes */
     float sp_cur; /* [kPa] -5760 .. 5760: sum of (y1 - x0p) over the current half-frame */
     float st_cur; /* [%] -960 .. 960: sum of (theta - x0t) */
@@ -294,6 +317,7 @@ typedef struct { /* data-driven detector float state: 16 entries, 64 bytes */
     float spare_14; /* [-] 0 .. 0: reserved (0) */
     float spare_15; /* [-] 0 .. 0: reserved (0) */
 } idm_lda_state_t;
+#endif
 
 typedef struct { /* data-driven detector integer state: 18 entries, 72 bytes */
     int32_t started; /* [-] 0 .. 1: 1 once a first sample was accepted */
@@ -316,6 +340,7 @@ typedef struct { /* data-driven detector integer state: 18 entries, 72 bytes */
     int32_t hold; /* [frame] 0 .. 1000: frames still to skip after a transient */
 } idm_lda_istate_t;
 
+#ifndef IDM_INTEGER_ONLY /* float members: not in the integer-only build */
 typedef struct { /* fault estimator state: 104 entries, 416 bytes */
     float in_y1; /* [-] -inf .. inf: the last frame's input as received, in the float type (rejected ones too: NaN possible) */
     float in_y2; /* [-] -inf .. inf: the last frame's input as received, in the float type (rejected ones too: NaN possible) */
@@ -343,6 +368,7 @@ typedef struct { /* fault estimator state: 104 entries, 416 bytes */
     float cpl; /* [-] 0 .. 1000000000: CUSUM statistic cpl; clamped to [0, smax] */
     float buf[80]; /* the entries buf_0 .. buf_79: step GLR: innovation ring buffer, mirrored (clamped to +/-50) */
 } idm_fe_state_t;
+#endif
 
 typedef struct { /* fault estimator integer state: 23 entries, 92 bytes */
     idm_ic_state_t ic; /* the entries ic_* */
@@ -363,6 +389,7 @@ typedef struct { /* fault estimator integer state: 23 entries, 92 bytes */
     int32_t n_tested; /* [frame] 0 .. 2147483647: frames the valve test ran; saturating */
 } idm_fe_istate_t;
 
+#ifndef IDM_INTEGER_ONLY /* float members: not in the integer-only build */
 typedef struct { /* fault estimator calibration: 137 entries, 548 bytes */
     idm_ic_cal_t ic; /* the entries ic_* */
     idm_manifold_cal_t mf; /* the entries mf_* */
@@ -412,6 +439,7 @@ typedef struct { /* fault estimator calibration: 137 entries, 548 bytes */
     float w[40]; /* the entries w_0 .. w_39: step GLR weight of window frame 0 */
     float tp[20]; /* the entries tp_0 .. tp_19: innovation 0 frames after a unit MAP step */
 } idm_fe_cal_t;
+#endif
 
 typedef struct { /* fault estimator integer calibration: 5 entries, 20 bytes */
     int32_t n_gcal; /* [frame] 1 .. 10000: key-on flow-balance frames */
@@ -421,6 +449,7 @@ typedef struct { /* fault estimator integer calibration: 5 entries, 20 bytes */
     int32_t n_susp; /* [frame] 0 .. 100000: enable: hold after a transient */
 } idm_fe_cali_t;
 
+#ifndef IDM_INTEGER_ONLY /* float members: not in the integer-only build */
 typedef struct { /* live values (float): 5 entries, 20 bytes */
     float map_kpa; /* [kPa] 0 .. 200: manifold pressure of the last accepted frame (NaN: stale) */
     float rpm; /* [rpm] 0 .. 16383.75: engine speed of the last accepted frame (NaN: stale) */
@@ -428,6 +457,7 @@ typedef struct { /* live values (float): 5 entries, 20 bytes */
     float coolant_c; /* [C] -40 .. 215: coolant temperature of the last good status frame */
     float iac_pct; /* [%] 0 .. 100: IAC command of the last accepted frame (NaN: stale) */
 } idm_live_f_t;
+#endif
 
 typedef struct { /* live values (integer): 19 entries, 76 bytes */
     int32_t engine_running; /* [-] 0 .. 1: engine running (status frame) */

@@ -14,6 +14,7 @@ what the generator would write (tests/cport/test_generated.py runs that comparis
 from __future__ import annotations
 
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -128,9 +129,16 @@ def c_init(struct: str, values, indent: str = "    ") -> str:
     return "{\n" + indent + "    " + inner + "\n" + indent + "}"
 
 
+def _integer_only(text: str) -> str:
+    """A struct with a float member, kept out of the integer-only (fixed-point) build."""
+    if re.search(r"^\s+float\s", text, re.M):
+        return f"#ifndef IDM_INTEGER_ONLY /* float members: not in the integer-only build */\n{text}\n#endif"
+    return text
+
+
 def render_layouts() -> str:
-    body = "\n\n".join(c_struct(lay, name, fa, emb) for lay, name, fa, emb in _layouts())
-    body = "\n\n".join([body, *obd_layouts()])
+    body = "\n\n".join(_integer_only(c_struct(lay, name, fa, emb)) for lay, name, fa, emb in _layouts())
+    body = "\n\n".join([body, *(_integer_only(t) for t in obd_layouts())])
     from idlemon.firmware.core import fault_estimator as FE
     from idlemon.firmware.core import lda_detector
 
