@@ -70,8 +70,9 @@ static bool mon_valve_low(int32_t src_valve, bool model_on, bool lda_on)
  * its gain, the data-driven latched alarm q_lda 2^sh or 0 (non-negative; S gm < 2^62, q_lda 2^sh < 2^63) */
 static int64_t mon_num06(int32_t src, int32_t s, int32_t gm, bool lda_on, int32_t q_lda, int32_t sh)
 {
+    const uint64_t one_u = (uint64_t)1u << (uint32_t)sh;
     int64_t model = (int64_t)s * (int64_t)gm;
-    int64_t lda = lda_on ? ((int64_t)q_lda * ((int64_t)1 << (uint32_t)sh)) : 0;
+    int64_t lda = lda_on ? ((int64_t)q_lda * (int64_t)one_u) : 0;
     int64_t r;
     if (src == IDQ_MON_SRC_MODEL) {
         r = model;
@@ -104,8 +105,10 @@ static void mon_set06_num(idq_mon_t *m, const idq_mon_cal_t *cal, int32_t t, int
 {
     const idq_mon_ical_t *mc = cal->mon;
     uint32_t sh = (uint32_t)mc->sh;
-    int64_t one = (int64_t)1 << sh;
-    int64_t r = (num + ((int64_t)1 << (sh - 1u))) >> sh; /* num >= 0 */
+    const uint64_t one_u = (uint64_t)1u << sh;
+    const int64_t one = (int64_t)one_u;
+    const uint64_t r_u = ((uint64_t)num + (one_u >> 1u)) >> sh; /* num >= 0: unsigned, the same bits */
+    int64_t r = (int64_t)r_u;
     bool above = num > ((int64_t)mc->lim[t][1] * one);
     bool below = num < ((int64_t)mc->lim[t][0] * one);
     int32_t rr = (r > (int64_t)IDM_I32_MAX) ? IDM_I32_MAX : (int32_t)r;

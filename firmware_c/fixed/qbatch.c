@@ -1,9 +1,11 @@
 /* Batch entry points of the fixed-point cores for the host library (evaluation, benchmarks): many runs of raw
  * samples in one call. Not part of the target's core. */
+#include <stddef.h>
 #include <stdint.h>
 
 #include "lda_q.h"
 #include "model_fdi_q.h"
+#include "monitor_q.h"
 
 void idq_mfdi_first_alarms(const int32_t *qc, const int32_t *y1, const int32_t *y2, const int32_t *th,
                            int32_t n_runs, int32_t n_frames, int32_t *first);
@@ -80,4 +82,53 @@ void idq_lda_run_frames(int32_t *qf, int32_t *si, const int32_t *qc, int32_t *is
     for (k = 0; k < n; k++) {
         st[k] = idq_lda_step(qf, si, qc, ist, y1[k], y2[k], th[k], ticks[k]);
     }
+}
+
+/* ---- the fixed-point monitor, for the host's ctypes binding (firmware_py/host/c_qmonitor.py) ---- */
+void idq_mon_layout(int32_t *out);
+void idq_mon_load_cleared(idq_mon_t *m, const idq_mon_cal_t *cal, const uint8_t *img, uint32_t len);
+void idq_mon_run_frames(idq_mon_t *m, const idq_mon_cal_t *cal, const int32_t *ids, const int32_t *dlcs,
+                        const uint8_t *data, const uint32_t *now_ms, uint32_t *events, int32_t n);
+
+/* out[13]: sizeof(idq_mon_t), then the offsets of mi, sup, ic, m_q, m_ist, l_q, l_si, dtc, learned, lda_learned,
+ * out, and sizeof(idm_dtc_state_t) */
+void idq_mon_layout(int32_t *out)
+{
+    out[0] = (int32_t)sizeof(idq_mon_t);
+    out[1] = (int32_t)offsetof(idq_mon_t, mi);
+    out[2] = (int32_t)offsetof(idq_mon_t, sup);
+    out[3] = (int32_t)offsetof(idq_mon_t, ic);
+    out[4] = (int32_t)offsetof(idq_mon_t, m_q);
+    out[5] = (int32_t)offsetof(idq_mon_t, m_ist);
+    out[6] = (int32_t)offsetof(idq_mon_t, l_q);
+    out[7] = (int32_t)offsetof(idq_mon_t, l_si);
+    out[8] = (int32_t)offsetof(idq_mon_t, dtc);
+    out[9] = (int32_t)offsetof(idq_mon_t, learned);
+    out[10] = (int32_t)offsetof(idq_mon_t, lda_learned);
+    out[11] = (int32_t)offsetof(idq_mon_t, out);
+    out[12] = (int32_t)sizeof(idm_dtc_state_t);
+}
+
+/* a recorded frame stream (ids[n], dlcs[n], data[8 n], now_ms[n]; a negative id is a tick at that time), the
+ * events of each call into events[n] (as monitor_q.run_frames) */
+void idq_mon_run_frames(idq_mon_t *m, const idq_mon_cal_t *cal, const int32_t *ids, const int32_t *dlcs,
+                        const uint8_t *data, const uint32_t *now_ms, uint32_t *events, int32_t n)
+{
+    int32_t k;
+    for (k = 0; k < n; k++) {
+        if (ids[k] < 0) {
+            events[k] = idq_mon_tick(m, cal, now_ms[k]);
+        } else {
+            events[k] = idq_mon_step(m, cal, (uint32_t)ids[k], (uint32_t)dlcs[k], &data[8 * k], now_ms[k]);
+        }
+    }
+}
+
+/* the host's Python OBD handler cleared a copy of the memory (its image img): the memory becomes that image, and
+ * its clear count moves as the C handler's clear would move it, so that the next poll acts on the clear */
+void idq_mon_load_cleared(idq_mon_t *m, const idq_mon_cal_t *cal, const uint8_t *img, uint32_t len)
+{
+    uint32_t clears = m->dtc.g.clears;
+    (void)idm_dtc_from_image(&m->dtc, img, len, cal->dtc);
+    m->dtc.g.clears = clears + 1u;
 }

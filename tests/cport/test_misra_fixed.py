@@ -31,7 +31,8 @@ def deviations() -> dict[str, str]:
 def test_no_misra_finding_outside_the_fixed_deviations():
     dev = deviations()
     assert dev
-    cmd = ["cppcheck", "--addon=misra", "--std=c99", "--enable=style", "-q", "--error-exitcode=0", "-Ifixed",
+    cmd = ["cppcheck", "--addon=misra", "--std=c99", "--enable=style", "-q", "--error-exitcode=0", "-Ifixed", "-I.",
+           "-DIDM_INTEGER_ONLY",
            "--template={file}:{line}: {id}", *fixed_sources()]  # fmt: skip
     r = subprocess.run(cmd, cwd=CDIR, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
