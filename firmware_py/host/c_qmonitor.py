@@ -43,6 +43,12 @@ _PROTOS = {
 }
 
 
+class CQDtcSnapshot(dtc.DtcState):
+    """The C DTC memory at one moment, as the Python memory object, with the C image it was decoded from."""
+
+    __slots__ = ("image",)
+
+
 class _Cal(C.Structure):
     _fields_ = [(n, P) for n in ("frames", "sup", "dtc", "mqc", "lqc", "mon")]
 
@@ -141,13 +147,16 @@ class CQMonitorCore:
         return self.learned_q.astype(np.int64) * Q.LEARNED_LSB
 
     @property
-    def dtc(self) -> dtc.DtcState:
-        """The C DTC memory now, decoded from its own image (a snapshot)."""
+    def dtc(self) -> CQDtcSnapshot:
+        """The C DTC memory now, decoded from its own image (a snapshot carrying that image: the NVM file's)."""
         img = self.dtc_image()
         st, status = dtc.from_image(img, self.dtc_cal)
         if status != dtc.IMG_OK:
             raise RuntimeError(f"the C core's DTC image does not decode ({dtc.IMG_STATUS_NAMES[status]})")
-        return st
+        snap = CQDtcSnapshot(self.dtc_cal)
+        snap.d[:], snap.g[:], snap.m[:] = st.d, st.g, st.m
+        snap.image = img
+        return snap
 
     # ---- calls ----
     def _sync_out(self) -> None:

@@ -117,6 +117,8 @@ def warm_up(core: MonitorCore) -> None:
     a gap the watchdog could take for silence. A throwaway core of the same configuration runs a few frames."""
     if isinstance(core, MonitorCore):
         tmp = type(core)(core.l_cal, dtype=core.dtype, lda_cal_i=core.l_cali)
+    elif hasattr(core, "warm_copy"):
+        tmp = core.warm_copy()
     else:
         tmp = type(core)(dll=core.dll)
     status = F.pack_status(0, True, True, False, 1, 80.0, 0.0)[0]
@@ -127,8 +129,10 @@ def warm_up(core: MonitorCore) -> None:
     tmp.step(0x7E8, bytearray(8), 15)
     tmp.on_time(20)
     tmp.poll_clear()
-    if isinstance(tmp, MonitorCore):
+    if isinstance(tmp, MonitorCore) or hasattr(tmp, "live_values"):
         tmp.live_values()
+    if hasattr(tmp, "sync_floats"):
+        tmp.sync_floats()
     buf = np.full((1, len(CHANNELS)), np.nan)
     _fill_row(buf, 0, tmp.m_st, tmp.m_cal, tmp.l_sf, tmp.l_si, tmp.l_cal, tmp.sup, tmp.out, np.zeros(4), False,
               np.zeros(len(_DTC_STATES)), True, tmp.e_st, tmp.e_cal, np.zeros(2))  # fmt: skip
@@ -165,9 +169,11 @@ class _Rx(can.Listener):
         self.ecu.on_error(exc)
 
 
-# The monitor cores the host runs: the jitted Python core (float64 unless ``dtype``) or the C port (float32,
-# firmware_c/ through c_monitor.CMonitorCore: frames, ticks, OBD requests and NVM images all go to the C code).
-CORES = ("python", "c")
+# The monitor cores the host runs: the jitted Python core (float64 unless ``dtype``), the C port (float32,
+# firmware_c/ through c_monitor.CMonitorCore: frames, ticks, OBD requests and NVM images all go to the C code),
+# the fixed-point core in Python (core/fixed/monitor_q.py, integer only) and its C build (firmware_c/fixed/ through
+# c_qmonitor.CQMonitorCore: frames, ticks and NVM images in C; OBD requests by the Python handler on its memory).
+CORES = ("python", "c", "fixed", "c-fixed")
 
 
 class MonitorEcu:
@@ -201,6 +207,10 @@ class MonitorEcu:
             given = None if lda_calibration is None else lda_cal.cal_array(lda_calibration, np.float32)
             given_i = None if lda_calibration is None else lda_cal.cal_int(lda_calibration)
             ccore = CMonitorCore(given, lda_cal_i=given_i)
+        elif core == "c-fixed":
+            from idlemon.firmware.host.c_qmonitor import CQMonitorCore
+
+            ccore = CQMonitorCore(lda_cal.cal_array(self.lda_calibration), lda_cal.cal_int(self.lda_calibration))
         if nvm_path is not None:
             from idlemon.firmware.host.nvm import LearnedNvm, Nvm
 
@@ -212,7 +222,12 @@ class MonitorEcu:
             state, self.nvm_status = self.nvm.load()
             self.learn_nvm = LearnedNvm(Path(nvm_path).with_name(Path(nvm_path).name + ".learn"))
             learned, _ = self.learn_nvm.load()
-        if ccore is None:
+        if ccore is None and core == "fixed":
+            from idlemon.firmware.core.fixed.monitor_q import MonitorQCore
+
+            self.core = MonitorQCore(lda_cal.cal_array(self.lda_calibration), dtc_state=state, learned=learned,
+                                     lda_cal_i=lda_cal.cal_int(self.lda_calibration))  # fmt: skip
+        elif ccore is None:
             self.core = MonitorCore(lda_cal.cal_array(self.lda_calibration), dtype=dtype, dtc_state=state,
                                     learned=learned, lda_cal_i=lda_cal.cal_int(self.lda_calibration))  # fmt: skip
         else:
@@ -220,6 +235,7 @@ class MonitorEcu:
             if learned is not None:
                 ccore.load_learned(learned)
         warm_up(self.core)
+        self._sync_floats = getattr(self.core, "sync_floats", None)
         self.recording = recording
         self.serve_obd = serve_obd
         self.tick_s = tick_s
@@ -499,6 +515,8 @@ class MonitorEcu:
         """One recording row; ``out``: the core's output by name (``core.view``; the row reads ``core.out``)."""
         core = self.core
         rec = self.recording
+        if self._sync_floats is not None:  # a fixed-point core: its Q states in engineering units for the row
+            self._sync_floats()
         _fill_row(rec.buffer, rec.pending, core.m_st, core.m_cal, core.l_sf, core.l_si, core.l_cal, core.sup, core.out,
                   self.truth, self._mil, self._dtc_row, core.estimator_enabled, core.e_st, core.e_cal,
                   self.truth_sizes)  # fmt: skip

@@ -55,7 +55,8 @@ def run(args) -> int:
     check_core(args.core)
     if args.estimator and args.core != "python":
         raise ConfigError("estimator", "the demo switches the fault estimator on in the Python core only (the C "
-                          "core takes it from its calibration at init): use --core python")
+                          "core takes it from its calibration at init, the fixed-point cores have none): use --core "
+                          "python")
     rows = [S.named(args.scenario, args.seed + i).table[0] for i in range(args.cycles)]
     channel = f"idlemon-demo-{uuid.uuid4().hex[:8]}"
     buses = [can.Bus(interface="virtual", channel=channel, receive_own_messages=False) for _ in range(2)]

@@ -21,21 +21,26 @@ def add_core_argument(p) -> None:
 
     p.add_argument("--core", choices=CORES, default="python",
                    help="python: the jitted Python core (default); c: the C port (firmware_c/, float32; "
-                        "build it with `make cport`)")  # fmt: skip
+                        "build it with `make cport`); fixed: the fixed-point core (integer only, jitted Python); "
+                        "c-fixed: its C build (firmware_c/fixed/, `make cport`)")  # fmt: skip
 
 
 def check_core(name: str) -> None:
     """Before anything opens: a C core whose library is not built (or does not match) is a ConfigError (exit 2)
     naming the command that builds it."""
-    if name != "c":
+    if name not in ("c", "c-fixed"):
         return
     from idlemon.firmware.host import c_monitor
     from idlemon.firmware.host.c_core import CLibraryMissing
+    from idlemon.firmware.host.c_fixed import FixedLib
 
     try:
-        c_monitor.library()
+        if name == "c":
+            c_monitor.library()
+        else:
+            FixedLib()
     except CLibraryMissing as exc:
-        raise ConfigError("core", f"c: {exc}") from exc
+        raise ConfigError("core", f"{name}: {exc}") from exc
 
 
 def add_subparser(subparsers) -> None:

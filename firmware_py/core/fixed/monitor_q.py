@@ -804,6 +804,10 @@ class MonitorQCore:
         out_floats(self.qout, self.out)
         poll_clear(*self.args)
 
+    def warm_copy(self) -> MonitorQCore:
+        """A throwaway core of the same configuration (the host's warm-up)."""
+        return MonitorQCore(self._ref.l_cal, lda_cal_i=self._ref.l_cali)
+
     # ---- the DTC memory: views into si ----
     @property
     def dtc(self) -> dtc.DtcState:
