@@ -132,9 +132,31 @@ def c_library():
     return c_monitor.library()
 
 
-@pytest.fixture(params=("python", "c"))
+@pytest.fixture(scope="session")
+def c_fixed_library():
+    """The C fixed-point build's host library (firmware_c/build/host/libidq.so), built from source once per
+    session."""
+    import subprocess
+
+    from .cport import cbind
+
+    missing = cbind.missing_tools()
+    if missing:
+        pytest.skip(f"the C fixed-point build needs {', '.join(missing)} (Debian packages gcc, make)")
+    with cbind.make_lock():
+        r = subprocess.run(["make", "-s", "-C", str(cbind.CDIR), "fixed-host"], capture_output=True, text=True)
+    if r.returncode != 0:
+        raise RuntimeError(f"building the C fixed-point library failed:\n{r.stdout}\n{r.stderr}")
+    from idlemon.firmware.host.c_fixed import FixedLib
+
+    return FixedLib()
+
+
+@pytest.fixture(params=("python", "c", "fixed", "c-fixed"))
 def monitor_core(request):
-    """A monitor core's name for MonitorEcu(core=...) / `idlemon monitor --core`; the C library built first."""
+    """A monitor core's name for MonitorEcu(core=...) / `idlemon monitor --core`; a C library built first."""
     if request.param == "c":
         request.getfixturevalue("c_library")
+    if request.param == "c-fixed":
+        request.getfixturevalue("c_fixed_library")
     return request.param

@@ -1,7 +1,9 @@
-"""Both monitor cores on one bus: the C port (`--core c`), the Python core in float32 (the C port's reference) and
-in float64 (the default) receive the same frames of two operation cycles with both faults, then a silence; the
-C and float32 cores answer every kind of OBD request (J1979 and OBD on UDS, clears included) with the same bytes,
-and all three report the same DTCs (what `idlemon obd dtc` shows) with the MIL on and U0100 pending."""
+"""The monitor cores on one bus: the C port (`--core c`), the Python core in float32 (the C port's reference) and
+in float64 (the default), the fixed-point core (`--core fixed`) and its C build (`--core c-fixed`) receive the same
+frames of two operation cycles with both faults, then a silence; the C and float32 cores answer every kind of OBD
+request (J1979 and OBD on UDS, clears included) with the same bytes, and so do the two fixed-point cores (and, on
+this drive, the fixed-point core as the float32 one, its mode 06 values included); all five
+report the same DTCs (what `idlemon obd dtc` shows) with the MIL on and U0100 pending."""
 
 from __future__ import annotations
 
@@ -24,7 +26,8 @@ pytestmark = pytest.mark.usefixtures("no_bus_leaks")
 
 # one short operation cycle: the valve fault from 6 s, the pressure fault from 10 s
 ROW = S.from_args(seed=5, cold=0.3, valve_fault_at=6.0, pressure_fault_at=10.0, duration=14.0).table[0]
-CORES = {"c": dict(core="c"), "float32": dict(dtype=np.float32), "float64": {}}
+CORES = {"c": dict(core="c"), "float32": dict(dtype=np.float32), "float64": {}, "fixed": dict(core="fixed"),
+         "c-fixed": dict(core="c-fixed")}
 READS = tuple(r for r in WARM_UP_REQUESTS if r[0] not in (0x04, 0x14))  # every kind but the clears
 
 
@@ -37,7 +40,7 @@ def _bus(ch):
 
 
 @pytest.fixture(scope="module")
-def answers(c_library):
+def answers(c_library, c_fixed_library):
     """The three cores after the same drive: their OBD answers to the read-only requests, their own status, the
     answer to a clear (04) and the reads again."""
     ch = unique_channel("cores")
@@ -92,3 +95,20 @@ def test_all_cores_report_the_same_dtcs(answers):
         assert _codes(after[i03]) == [] and _codes(after[i0a]) == ["P0106", "P0507"], name
         assert status["mil"] and status["supervision"]["timeouts"] == 1, name
     assert len({tuple(sorted(s[3]["dtcs"].items())) for s in answers.values()}) == 1
+
+
+def test_c_fixed_core_answers_every_request_as_the_python_fixed_core(answers):
+    c, ref = answers["c-fixed"], answers["fixed"]
+    for req, a, b in zip(READS, c[0], ref[0], strict=True):
+        assert a == b, f"request {req.hex()}: C fixed {a and a.hex()}, Python fixed {b and b.hex()}"
+    assert c[1] == ref[1] == b"\x44"
+    for req, a, b in zip(READS, c[2], ref[2], strict=True):
+        assert a == b, f"after the clear, request {req.hex()}: C fixed {a and a.hex()}, Python fixed {b and b.hex()}"
+    assert c[3]["core"] == "c-fixed" and ref[3]["core"] == "fixed"
+
+
+def test_fixed_core_answers_every_request_as_the_float32_core(answers):
+    """On this drive the fixed-point core's mode 06 values round to the float32 core's too: every answer the same."""
+    q, ref = answers["fixed"], answers["float32"]
+    for req, a, b in zip(READS + READS, q[0] + q[2], ref[0] + ref[2], strict=True):
+        assert a == b, f"request {req.hex()}: fixed {a and a.hex()}, float32 {b and b.hex()}"
