@@ -120,6 +120,19 @@ class CQMonitorCore:
         self._ans = np.zeros(obd_service.MAX_ANSWER, dtype=np.uint8)
         self._sync_out()
 
+    def set_ci(self, ci: np.ndarray) -> None:
+        """Another integer calibration (a monitor_q ``ci`` array, e.g. a vector file's) for the next calls: the
+        detectors' and the monitor's words copied into the arrays the C calibration points at (the frame codec's,
+        supervision's and the DTC memory's stay the library's: ValueError if ``ci`` differs there)."""
+        ci = np.asarray(ci, dtype=np.int64)
+        for name in ("sup_cal", "dtc_c", "dtc_mon"):
+            if not np.array_equal(Q.CI.view(ci, name), Q.CI.view(self._ref.ci, name)):
+                raise ValueError(f"the C fixed-point monitor's {name} is its library's: it cannot take another")
+        self._mqc[:] = Q.CI.view(ci, "m_qc")
+        self._lqc[:] = Q.CI.view(ci, "l_qc")
+        self._mon[:M.NMCI] = ci[Q.CI_MON:Q.CI_MON + M.NMCI]
+        self._mon[M.NMCI:] = Q.CI.view(ci, "mon_q")
+
     def _words(self, field: str, n: int) -> np.ndarray:
         o = self._off[field]
         return self._raw[o:o + 4 * n].view(np.int32)

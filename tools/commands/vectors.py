@@ -202,13 +202,16 @@ MONITOR_FILES = {"monitor_f64.txt.gz": np.float64, "monitor_f32.txt.gz": np.floa
 
 
 def monitor_vectors(out: Path) -> list[Path]:
-    """The whole monitor step's golden vectors (tools/golden.py), one file per float type."""
-    from idlemon.tools import golden
+    """The whole monitor step's golden vectors (tools/golden.py), one file per float type, and the fixed-point
+    monitor's (tools/golden_fixed.py, the same scenarios)."""
+    from idlemon.tools import golden, golden_fixed
 
     written = []
     for name, dtype in MONITOR_FILES.items():
         golden.write(out / name, golden.generate(dtype))
         written.append(out / name)
+    golden.write(out / golden_fixed.FILE, golden_fixed.generate())
+    written.append(out / golden_fixed.FILE)
     return written
 
 
@@ -401,7 +404,7 @@ def _obd_vectors(out: Path) -> list[Path]:
 
 README = """# Golden test vectors of the monitor core
 
-## The whole monitor step: `monitor_f64.txt.gz`, `monitor_f32.txt.gz`
+## The whole monitor step: `monitor_f64.txt.gz`, `monitor_f32.txt.gz`, `monitor_q.txt.gz`
 
 Scenarios through the monitor step (`monitor.step` / `tick`, the OBD dispatcher and `poll_clear`), call by call:
 the raw inputs, the event bits, the OBD answers, every state, output and live-value word after each call (changed
@@ -410,6 +413,9 @@ bit patterns in hex, so a port compares bit for bit. One file per float type of 
 gzip-compressed text (`gunzip -k` gives the plain file); the record format and how to replay it:
 docs/porting.md, "Golden vectors of the monitor step". tests/core/test_monitor_vectors.py regenerates both and
 compares them byte for byte; tests/cport/test_c_monitor_vectors.py replays the float32 set through the C monitor.
+`monitor_q.txt.gz` is the fixed-point monitor's (firmware_py/core/fixed/monitor_q.py, tools/golden_fixed.py): the
+same scenarios, integer words only (`FLOAT q`); tests/core/test_monitor_q_vectors.py regenerates it,
+tests/cport/test_c_monitor_q_vectors.py replays it through the C fixed-point monitor.
 
 20 scenarios (tools/golden.py `scenarios()`; the list with what each drives: docs/porting.md), 25,949 calls per
 file: the faulty two-cycle drive, gaps and resyncs, the 32-bit clock, bad frames, out-of-range values, the

@@ -708,12 +708,14 @@ LEARNED_LSB[M.L_VALID] = 1.0
 
 
 def learned_to_q(values) -> np.ndarray:
-    """The host's learned values (engineering units, model_fdi L_*) in their Q formats (round half up)."""
+    """The host's learned values (engineering units, model_fdi L_*) in their Q formats (round half up, saturated to
+    int32; NaN: 0)."""
     v = np.asarray(values, dtype=np.float64)
     q = np.zeros(M.NL, dtype=np.int64)
-    for i in range(M.NL):
+    for i in range(M.NL):  # saturated to int32 (a value beyond it is outside the restore limits either way)
         x = float(v[i])
-        q[i] = csem.round_half_up(x / LEARNED_LSB[i]) if math.isfinite(x) and abs(x / LEARNED_LSB[i]) < 2**31 else 0
+        q[i] = min(max(csem.round_half_up(x / LEARNED_LSB[i]), csem.I32_MIN), csem.I32_MAX) if math.isfinite(
+            x) and abs(x / LEARNED_LSB[i]) < 2**40 else (csem.I32_MAX if x > 0 else csem.I32_MIN) if x == x else 0
     q[M.L_VALID] = 1 if float(v[M.L_VALID]) != 0.0 else 0
     return q
 
@@ -754,17 +756,9 @@ class MonitorQCore:
         self.args = (self.si, self.ci, self.li, self.qout)
         self._buf = np.zeros(8, dtype=np.uint8)
         self._mv = memoryview(self._buf)
-        # the integer blocks the float core builds: copied (the monitor's own calibration, supervision, DTC)
-        self.ci[:MON.NMCI] = ref.ci[:MON.NMCI]
-        CI.view(self.ci, "sup_cal")[:] = ref.sup_cal
-        CI.view(self.ci, "dtc_c")[:] = MON.CI.view(ref.ci, "dtc_c")
-        CI.view(self.ci, "dtc_mon")[:] = MON.CI.view(ref.ci, "dtc_mon")
         self.m_qc = CI.view(self.ci, "m_qc")
         self.l_qc = CI.view(self.ci, "l_qc")
-        self.m_qc[:] = MQ.make_cal(M.make_cal(np.float64))
-        self.l_qc[:] = LQ.make_cal(np.asarray(lda_cal, np.float64), IC.make_cal(np.float64), ref.l_cali)
-        scales = [float(ref.dtc_cal.mon_scale[int(ref.ci[MON._C_ROW + t])]) for t in range(len(dtc.MONITOR_TESTS))]
-        CI.view(self.ci, "mon_q")[:] = mode06_gains(self.m_qc, scales)
+        self.recalibrate()
         self.dtc_cal = ref.dtc_cal
         self.sup_cal = CI.view(self.ci, "sup_cal")
         # the float calibrations and estimator arrays the host's recording reads (its telemetry of the float
@@ -803,6 +797,21 @@ class MonitorQCore:
         self.qout[O_TICK] = -1
         out_floats(self.qout, self.out)
         poll_clear(*self.args)
+
+    def recalibrate(self) -> None:
+        """The integer calibration ``ci`` from the float core's calibration arrays (``self._ref``: the table's,
+        or as a caller changed them): the monitor's own, supervision's and the DTC memory's integers copied, both
+        detectors' converted to their int32 formats (model_fdi_q.make_cal, lda_q.make_cal), the mode 06 gains of
+        the fixed thresholds. Host side (ConfigError for a calibration the formats cannot hold)."""
+        ref = self._ref
+        self.ci[:MON.NMCI] = ref.ci[:MON.NMCI]
+        CI.view(self.ci, "sup_cal")[:] = ref.sup_cal
+        CI.view(self.ci, "dtc_c")[:] = MON.CI.view(ref.ci, "dtc_c")
+        CI.view(self.ci, "dtc_mon")[:] = MON.CI.view(ref.ci, "dtc_mon")
+        self.m_qc[:] = MQ.make_cal(np.asarray(ref.m_cal, np.float64))
+        self.l_qc[:] = LQ.make_cal(np.asarray(ref.l_cal, np.float64), np.asarray(ref.ic_cal, np.float64), ref.l_cali)
+        scales = [float(ref.dtc_cal.mon_scale[int(ref.ci[MON._C_ROW + t])]) for t in range(len(dtc.MONITOR_TESTS))]
+        CI.view(self.ci, "mon_q")[:] = mode06_gains(self.m_qc, scales)
 
     def warm_copy(self) -> MonitorQCore:
         """A throwaway core of the same configuration (the host's warm-up)."""

@@ -1,0 +1,204 @@
+"""Golden vectors of the fixed-point monitor step (``idlemon vectors``: ``monitor_q.txt.gz``): the float sets'
+scenarios (tools/golden.py ``SCENARIOS``, the same drives, requests and calibration changes) through the
+fixed-point core (firmware_py/core/fixed/monitor_q.py), in the same record format (docs/porting.md, "Golden vectors
+of the monitor step").
+
+What differs from the float sets: the state arrays are the fixed-point core's (``si``: the monitor's own words,
+the integer blocks, both detectors' Q states and the learned values; ``li``; ``out`` int64 with the accepted
+sample's raw values), every word a w32; there is no float state, float calibration or float live array (``FLOAT
+q``); the calibration array is the fixed core's ``ci`` (its int32 detector calibrations and mode 06 gains). A
+scenario's calibration change, written against the float core's arrays (``ci`` / ``cf`` offsets of monitor.CI /
+CF), is applied to the float calibration the fixed core is built from and converted (``MonitorQCore.recalibrate``):
+the K records name the fixed ``ci`` words that changed. An OBD request is answered by the Python dispatcher on the
+core's DTC memory with the float live values made from the raw values on request (``live_arrays``), then
+``poll_clear``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from idlemon.tools import golden
+from idlemon.tools.golden import _bits, words
+
+FILE = "monitor_q.txt.gz"
+STATE = ("si", "li", "out")
+CALIB = ("ci", "obd_ci", "obd_cb")
+
+
+def entry_names(core) -> dict[str, list[str]]:
+    """region.entry names of every recorded word (region[k] where a region has no per-entry declaration)."""
+    from idlemon.firmware.core import dtc, live, model_fdi, obd_service
+    from idlemon.firmware.core import input_check as IC
+    from idlemon.firmware.core import lda_detector as LD
+    from idlemon.firmware.core import monitor as M
+    from idlemon.firmware.core import supervision as SV
+    from idlemon.firmware.core.fixed import monitor_q as Q
+    from idlemon.firmware.core.fixed import qspec as QS
+
+    lays = {"sup": SV.STATE, "ic": IC.STATE, "m_ist": model_fdi.ISTATE, "l_si": LD.ISTATE, "m_q": QS.QSTATE,
+            "l_q": QS.QLSTATE, "sup_cal": SV.CALIB, "m_qc": QS.QCALIB, "l_qc": QS.QLCALIB, "mon_q": Q.MON_Q}  # fmt: skip
+    own = {"si": M.MON_I, "ci": M.MON_CI}
+
+    def regions(reg, arr_name):
+        names = []
+        for nm, _off, n, _doc in reg.regions:
+            lay = own[arr_name] if nm == "mon" else lays.get(nm)
+            if lay is not None and lay.size == n:
+                names += [f"{nm}.{e.name}" for e in lay.entries]
+            elif nm in ("dtc_d", "dtc_c"):
+                per = dtc.D_N if nm == "dtc_d" else dtc.C_N
+                names += [f"{nm}[{dtc.ENTRY_NAMES[k // per]}][{k % per}]" for k in range(n)]
+            else:
+                names += [f"{nm}[{k}]" for k in range(n)]
+        return names
+
+    return {"si": regions(Q.SI, "si"), "li": [f"live.{e.name}" for e in live.LIVE_I.entries],
+            "out": [f"out.{e.name}" for e in M.OUT.entries], "ci": regions(Q.CI, "ci"),
+            "obd_ci": [f"obd.{e.name}" for e in obd_service.CAL_I.entries],
+            "obd_cb": [f"obd_cb[{k}]" for k in range(obd_service.NCB)]}  # fmt: skip
+
+
+class QRecorder(golden.Recorder):
+    """golden.Recorder on the fixed-point core: the same scenario calls, the fixed core's arrays recorded."""
+
+    def __init__(self):
+        super().__init__(np.float64)  # the float calibration the scenarios change is float64 (converted once)
+        from idlemon.firmware.core.fixed import monitor_q as Q
+
+        self._Q = Q
+        self._mem = (Q.SI_DTC_D, Q.SI_DTC_M + golden.dtc_n_mon())
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        c = self.core
+        return {"si": c.si, "li": c.li, "out": c.qout, "ci": c.ci, "obd_ci": self.oci, "obd_cb": self.ocb}
+
+    def _new_core(self, image: bytes | None = None, learned=None):
+        from idlemon.firmware.core import dtc
+
+        state = None if image is None else dtc.from_image(image, dtc.make_cal())[0]
+        return self._Q.MonitorQCore(self._lda[0], lda_cal_i=self._lda[1], dtc_state=state, learned=learned)
+
+    def header(self) -> None:
+        from idlemon.firmware.core import dtc
+
+        self.core = self._new_core()
+        arrs = self.arrays()
+        names = entry_names(self.core)
+        self.lines += [golden.FORMAT, "FLOAT q"]
+        for a in STATE + CALIB:
+            self.lines.append(f"ARRAY {a} {arrs[a].size} {golden.word_type(arrs[a])}")
+        for a in STATE + CALIB:
+            self.lines += [f"NAME {a} {k} {n}" for k, n in enumerate(names[a])]
+        for a in CALIB:
+            self.lines.append(f"C {a} " + " ".join(words(arrs[a])))
+        self.lines.append(f"IMAGE_BYTES {dtc.image_size(self.core.dtc.cal)}")
+
+    def scenario(self, name: str, doc: str, image: bytes | None = None, learned=None) -> None:
+        from idlemon.firmware.core import dtc
+
+        self.core = self._new_core(image, learned)
+        self.lines.append(f"S {name} {doc}")
+        if image is not None:
+            self.lines.append("I dtc " + image.hex())
+        if learned is not None:  # the host's learned values (engineering units) in their Q formats
+            self.lines.append("I learned " + " ".join(words(self.core.learned_q)))
+        arrs = self.arrays()
+        self._prev = {a: _bits(arrs[a]) for a in STATE}
+        for a in STATE:
+            self.lines.append(f"D {a} " + " ".join(words(arrs[a])))
+        self._image = dtc.to_image(self.core.dtc)
+        self.lines.append("N " + self._image.hex())
+
+    def _after(self, ev: int, answer: bytes | None = None) -> int:
+        from idlemon.firmware.core import dtc
+
+        self.calls += 1
+        self.lines.append(f"E {ev}")
+        if answer is not None:
+            self.lines.append("A " + (answer.hex() if answer else "-"))
+        mem_changed = False
+        arrs = self.arrays()
+        for a in STATE:
+            arr = arrs[a]
+            bits = _bits(arr)
+            idx = np.nonzero(bits != self._prev[a])[0]
+            if idx.size:
+                w = words(arr[idx])
+                self.lines.append(f"W {a} " + " ".join(f"{k}:{x}" for k, x in zip(idx.tolist(), w, strict=True)))
+                self._prev[a] = bits
+                if a == "si":
+                    mem_changed = bool(((idx >= self._mem[0]) & (idx < self._mem[1])).any())
+        if mem_changed:
+            img = dtc.to_image(self.core.dtc)
+            if img != self._image:
+                self.lines.append("N " + img.hex())
+                self._image = img
+        return ev
+
+    def set_cal(self, array: str, index: int, value) -> None:
+        """A scenario's change of the float core's calibration (``ci`` / ``cf`` of monitor.CI / CF) or of the OBD
+        handler's (``obd_ci``): the float arrays changed, the fixed calibration rebuilt; K records the changed
+        fixed ``ci`` words (or the OBD word)."""
+        if array == "obd_ci":
+            return super().set_cal(array, index, value)
+        from idlemon.firmware.core.errors import ConfigError
+
+        ref = self.core._ref
+        {"ci": ref.ci, "cf": ref.cf}[array][index] = value
+        before = self.core.ci.copy()
+        try:  # a change of several entries made one at a time may not convert half way (the UIO's manifold copy
+            self.core.recalibrate()  # changed, the SMO's not yet): converted once the calibration is whole again
+        except ConfigError as exc:
+            self._cal_error = exc
+            return None
+        self._cal_error = None
+        idx = np.nonzero(self.core.ci != before)[0]
+        if idx.size:
+            w = words(self.core.ci[idx])
+            self.lines.append("K ci " + " ".join(f"{k}:{x}" for k, x in zip(idx.tolist(), w, strict=True)))
+        return None
+
+    _cal_error = None
+
+    def _check_cal(self) -> None:
+        if self._cal_error is not None:
+            raise self._cal_error  # a scenario left the calibration in a state the fixed core cannot run
+
+    def tick(self, now: int) -> int:
+        self._check_cal()
+        return super().tick(now)
+
+    def frame(self, frame_id: int, data: bytes, now: int) -> int:
+        self._check_cal()
+        now &= 0xFFFFFFFF
+        ev = self.core.step(frame_id, data, now)
+        self.lines.append(f"R {frame_id:x} {len(data)} {bytes(self.core._buf).hex()} {now}")
+        return self._after(ev)
+
+    def request(self, req: bytes, functional: bool = False) -> bytes:
+        from idlemon.firmware.core import obd_service, uds_service
+
+        self._check_cal()
+        self.lines.append(f"Q {int(functional)} {req.hex() if req else '-'}")
+        c, mem = self.core, self.core.dtc
+        lf, li = c.live_arrays()
+        r = obd_service.request_array(req) if req else np.zeros(1, np.uint8)
+        n = uds_service.handle_k(r, len(req), functional, mem.d, mem.g, mem.m, mem.cal.c, mem.cal.mon, lf, li,
+                                 self.oci, self.ocb, self.out)  # fmt: skip
+        ans = bytes(self.out[:n])
+        self._after(c.poll_clear(), ans)
+        return ans
+
+
+def generate(only: tuple[str, ...] | None = None) -> str:
+    """The fixed-point vector file's text."""
+    r = QRecorder()
+    r.header()
+    for name, fn in golden.SCENARIOS.items():
+        if only and name not in only:
+            continue
+        restored = golden.RESTORED[name](np.float64) if name in golden.RESTORED else (None, None)
+        r.scenario(name, " ".join((fn.__doc__ or "").split()), *restored)
+        fn(r)
+    r.lines.append("END")
+    return "\n".join(r.lines) + "\n"
