@@ -36,7 +36,8 @@ def entry_names(core) -> dict[str, list[str]]:
     from idlemon.firmware.core.fixed import qspec as QS
 
     lays = {"sup": SV.STATE, "ic": IC.STATE, "m_ist": model_fdi.ISTATE, "l_si": LD.ISTATE, "m_q": QS.QSTATE,
-            "l_q": QS.QLSTATE, "sup_cal": SV.CALIB, "m_qc": QS.QCALIB, "l_qc": QS.QLCALIB, "mon_q": Q.MON_Q}  # fmt: skip
+            "l_q": QS.QLSTATE, "sup_cal": SV.CALIB, "m_qc": QS.QCALIB, "l_qc": QS.QLCALIB,
+            "mon_q": Q.MON_Q}  # fmt: skip
     own = {"si": M.MON_I, "ci": M.MON_CI}
 
     def regions(reg, arr_name):
