@@ -559,3 +559,10 @@ uint32_t idq_mon_poll_clear(idq_mon_t *m, const idq_mon_cal_t *cal)
 {
     return mon_poll(m, cal);
 }
+
+void idq_mon_load_cleared(idq_mon_t *m, const idq_mon_cal_t *cal, const uint8_t *img, uint32_t len)
+{
+    uint32_t clears = m->dtc.g.clears;
+    (void)idm_dtc_from_image(&m->dtc, img, len, cal->dtc);
+    m->dtc.g.clears = clears + 1u;
+}

@@ -149,6 +149,9 @@ uint32_t idq_mon_step(idq_mon_t *m, const idq_mon_cal_t *cal, uint32_t frame_id,
 uint32_t idq_mon_tick(idq_mon_t *m, const idq_mon_cal_t *cal, uint32_t now_ms);
 /* After an OBD request: notice a clear it made (the learned values go). */
 uint32_t idq_mon_poll_clear(idq_mon_t *m, const idq_mon_cal_t *cal);
+/* An OBD handler outside this build (the host's) cleared a copy of the memory, whose NVM image is img: the memory
+ * becomes that image and its clear count moves as a clear here would move it (the next poll acts on it). */
+void idq_mon_load_cleared(idq_mon_t *m, const idq_mon_cal_t *cal, const uint8_t *img, uint32_t len);
 /* The integer live values (live.LIVE_I) as of the last call, computed on request. The float live values of an OBD
  * handler are the raw values m->mi.map_raw, rpm_raw, iac_raw, coolant_raw times their DBC factors; *sensors_stale
  * and *status_stale say when they are "not available". */

@@ -86,7 +86,6 @@ void idq_lda_run_frames(int32_t *qf, int32_t *si, const int32_t *qc, int32_t *is
 
 /* ---- the fixed-point monitor, for the host's ctypes binding (firmware_py/host/c_qmonitor.py) ---- */
 void idq_mon_layout(int32_t *out);
-void idq_mon_load_cleared(idq_mon_t *m, const idq_mon_cal_t *cal, const uint8_t *img, uint32_t len);
 void idq_mon_run_frames(idq_mon_t *m, const idq_mon_cal_t *cal, const int32_t *ids, const int32_t *dlcs,
                         const uint8_t *data, const uint32_t *now_ms, uint32_t *events, int32_t n);
 
@@ -124,11 +123,3 @@ void idq_mon_run_frames(idq_mon_t *m, const idq_mon_cal_t *cal, const int32_t *i
     }
 }
 
-/* the host's Python OBD handler cleared a copy of the memory (its image img): the memory becomes that image, and
- * its clear count moves as the C handler's clear would move it, so that the next poll acts on the clear */
-void idq_mon_load_cleared(idq_mon_t *m, const idq_mon_cal_t *cal, const uint8_t *img, uint32_t len)
-{
-    uint32_t clears = m->dtc.g.clears;
-    (void)idm_dtc_from_image(&m->dtc, img, len, cal->dtc);
-    m->dtc.g.clears = clears + 1u;
-}

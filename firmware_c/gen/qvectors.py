@@ -89,3 +89,123 @@ def drive(long_runs: int = 0) -> Writer:
             w.model_run(r1[i], r2[i], r3[i], ticks)
             w.lda_run(r1[i], r2[i], r3[i], ticks + 400)
     return w
+
+
+# ---- the whole fixed-point monitor: the fixed golden vectors (tests/vectors/monitor_q.txt.gz) ----
+OP_QCAL, OP_QINIT, OP_QIMAGE, OP_QLEARNED, OP_QSTEP, OP_QTICK, OP_QCLEARED, OP_QPOLL, OP_QSTEP_OTHER = range(8, 17)
+OP_NAMES.update({OP_QSTEP: "monitor step, sensor frame", OP_QSTEP_OTHER: "monitor step, other frame",
+                 OP_QTICK: "monitor tick", OP_QPOLL: "monitor poll_clear"})  # fmt: skip
+_MON_BLOCKS = ("sup", "ic", "m_q", "m_ist", "l_q", "l_si", "learned", "lda_learned")  # the C state's order
+
+
+def _mon_result(core, ev: int) -> bytes:
+    """What the runner writes after a monitor call: events, the output struct, the CRC-32 of the state words and
+    the DTC memory's image (the Python fixed-point core's)."""
+    from idlemon.firmware.core import dtc
+    from idlemon.firmware.core import monitor as M
+    from idlemon.firmware.core.fixed import monitor_q as Q
+
+    o = core.qout
+    out = struct.pack("<4i2b10B", int(o[M.O_TICK]), int(o[M.O_Y1]), int(o[M.O_Y2]), int(o[M.O_THETA]),
+                      int(o[M.O_KIND]), int(o[M.O_VERDICT]),
+                      *(int(o[i]) for i in (M.O_MODEL_BITS, M.O_LDA_BITS, M.O_DEC_BITS, M.O_VALVE, M.O_PRESSURE,
+                                            M.O_VALVE_LOW, M.O_VALVE_SUSP, M.O_EVENTS, M.O_EST_BITS)), 0)  # fmt: skip
+    body = _u32words(core.si[:M.NMI]) + b"".join(_u32words(Q.SI.view(core.si, b)) for b in _MON_BLOCKS)
+    crc = dtc.crc32(dtc.to_image(core.dtc), dtc.crc32(body))
+    return struct.pack("<I", ev) + out + struct.pack("<I", crc)
+
+
+def monitor_drive(path: Path | None = None) -> Writer:
+    """The fixed-point golden vectors' calls (every scenario from a fresh monitor, its restores, its calibration
+    changes) as runner records, and what the Python fixed-point monitor gives for them. OBD requests are answered
+    by the Python dispatcher on the Python core's memory (the host's, as for `--core c-fixed`): a request that
+    changed the memory becomes a "cleared" record with the new image; then the poll for a clear."""
+    from idlemon.firmware.core import dtc, obd_service, uds_service
+    from idlemon.firmware.core import monitor as M
+    from idlemon.firmware.core.fixed import monitor_q as Q
+    from idlemon.tools import golden, golden_fixed
+
+    v = golden.parse(golden.read(path or ROOT / "tests" / "vectors" / golden_fixed.FILE))
+    w = Writer()
+    w.inp.clear()
+    w.out.clear()
+    ci0 = golden.to_array(v.calib["ci"], "w32")
+    oci = golden.to_array(v.calib["obd_ci"], "w32")
+    ocb = golden.to_array(v.calib["obd_cb"], "u8")
+    ans = np.zeros(obd_service.MAX_ANSWER, dtype=np.uint8)
+
+    def cal_record(ci):
+        mon = np.concatenate([ci[Q.CI_MON:Q.CI_MON + M.NMCI], Q.CI.view(ci, "mon_q")])
+        return bytes([OP_QCAL]) + _words(mon) + _words(Q.CI.view(ci, "m_qc")) + _words(Q.CI.view(ci, "l_qc"))
+
+    for sc in v.scenarios:
+        ci = ci0.copy()
+        core = Q.MonitorQCore()
+        core.ci[:] = ci
+        w.inp += cal_record(ci) + bytes([OP_QINIT])
+        if "dtc" in sc.restore:
+            img = sc.restore["dtc"]
+            w.inp += bytes([OP_QIMAGE]) + _words([len(img)]) + img
+            core.dtc = dtc.from_image(img, core.dtc_cal)[0]
+        if "learned" in sc.restore:
+            q = golden.to_array(sc.restore["learned"], "w32")
+            w.inp += bytes([OP_QLEARNED]) + _words(q)
+            core.learned_q[:] = q
+        for call in sc.calls:
+            if call.cal_changes.get("ci"):
+                ch = call.cal_changes["ci"]
+                ci[list(ch)] = golden.to_array(list(ch.values()), "w32")
+                core.ci[:] = ci
+                w.inp += cal_record(ci)
+            for i, x in call.cal_changes.get("obd_ci", {}).items():
+                oci[i] = golden.to_array([x], "w32")[0]
+            if call.kind == "R":
+                data = call.data[:call.dlc] if call.dlc <= 8 else call.data + bytes(call.dlc - 8)
+                ev = core.step(call.frame_id, data, call.now)
+                w.inp += bytes([OP_QSTEP]) + _u32words([call.frame_id, call.dlc]) + call.data + _u32words([call.now])
+            elif call.kind == "T":
+                ev = core.on_time(call.now)
+                w.inp += bytes([OP_QTICK]) + _u32words([call.now])
+            else:
+                mem = core.dtc
+                lf, li = core.live_arrays()
+                r = obd_service.request_array(call.request) if call.request else np.zeros(1, np.uint8)
+                gen = mem.generation
+                uds_service.handle_k(r, len(call.request), call.functional, mem.d, mem.g, mem.m, mem.cal.c,
+                                     mem.cal.mon, lf, li, oci, ocb, ans)  # fmt: skip
+                if mem.generation != gen:
+                    img = dtc.to_image(mem)
+                    w.inp += bytes([OP_QCLEARED]) + _words([len(img)]) + img
+                ev = core.poll_clear()
+                w.inp += bytes([OP_QPOLL])
+            w.out += _mon_result(core, ev)
+    return w
+
+
+def monitor_stream_drive() -> Writer:
+    """The step benchmark's faulty two-cycle drive (simbench/monitor_stream.py: bad CRCs, short frames, repeats,
+    foreign IDs, a sensor silence, the watchdog's ticks) through the fixed-point monitor: the drive the float
+    build's whole-monitor figures come from."""
+    from idlemon.firmware.core.fixed import monitor_q as Q
+    from idlemon.simbench import monitor_stream as MS
+
+    s = MS.faulty_two_cycles()
+    w = Writer()
+    w.inp.clear()
+    w.out.clear()
+    core = Q.MonitorQCore()
+    ci = core.ci
+    from idlemon.firmware.core import monitor as M
+
+    mon = np.concatenate([ci[Q.CI_MON:Q.CI_MON + M.NMCI], Q.CI.view(ci, "mon_q")])
+    w.inp += bytes([OP_QCAL]) + _words(mon) + _words(Q.CI.view(ci, "m_qc")) + _words(Q.CI.view(ci, "l_qc"))
+    w.inp += bytes([OP_QINIT])
+    for fid, dlc, d, t in zip(s.ids, s.dlcs, s.data, s.now_ms, strict=True):
+        if fid < 0:
+            ev = core.on_time(int(t))
+            w.inp += bytes([OP_QTICK]) + _u32words([t])
+        else:
+            ev = core.step(int(fid), bytes(d[:dlc]), int(t))
+            w.inp += bytes([OP_QSTEP]) + _u32words([fid, dlc]) + bytes(d[:8]) + _u32words([t])
+        w.out += _mon_result(core, ev)
+    return w

@@ -5,7 +5,8 @@ block-level vector file, and per whole monitor frame (idm_mon_step: typical and 
 two-cycle drive of the step benchmark, the tick and an OBD request on the monitor's memory; then beside them the
 fixed-point build's on the Cortex-M3 (no FPU, QEMU mps2-an385): ROM and RAM of its objects, its state RAM, and
 instructions per frame of each detector over the fixed golden vectors and two simulated paper-protocol runs
-(faults, loads; 23,600 frames each), checked bit for bit against the Python models.
+(faults, loads; 23,600 frames each), checked bit for bit against the Python models; and the whole fixed-point
+monitor's: ROM, state RAM and instructions per call over the fixed golden vectors and the faulty two-cycle drive.
 
 Run: ``.venv/bin/python firmware_c/gen/target_figures.py`` (or ``make cport-figures``)."""
 
@@ -93,10 +94,10 @@ def fixed_figures(long_runs: int = 2, turns: int = 1_000_000) -> bool:
     from idlemon.firmware.core.fixed import qspec
 
     qemu.make("fixed-target", "fixed-check")
-    size = qemu.core_size(build="m3")
+    size = qemu.core_size(("model_fdi_q.o", "lda_q.o"), build="m3")  # the two detectors
     m_state = 4 * (qspec.NQ + model_fdi.NI)
     l_state = 4 * (qspec.NQL + lda_detector.NI + input_check.NI)
-    print(f"fixed-point build on Cortex-M3 (-Os, soft-float ABI, no FPU; {size['objects']} objects, integer only: "
+    print(f"fixed-point detectors on Cortex-M3 (-Os, soft-float ABI, no FPU; {size['objects']} objects, integer only: "
           f"make fixed-check): ROM (text + rodata) {size['rom']} bytes, RAM (data + bss) {size['ram']} bytes")
     print(f"  state RAM (caller-owned int32 arrays): model-based {m_state} bytes, data-driven {l_state} bytes "
           f"(with its input check), both {m_state + l_state} bytes (target <= 1024); calibration "
@@ -120,7 +121,49 @@ def fixed_figures(long_runs: int = 2, turns: int = 1_000_000) -> bool:
         print(f"{qvectors.OP_NAMES.get(op, str(op)):<30} {n:>6} {total * k / n:>11.0f} {top * k:>10}")
         worst += top * k
     print(f"both detectors, worst frame of each added: {worst} instructions (target <= 2500)")
-    return rc == 0 and same
+    return rc == 0 and same and fixed_monitor_figures()
+
+
+def _mon_size(elf: Path) -> int:
+    import subprocess
+
+    r = subprocess.run(["arm-none-eabi-nm", "-S", str(elf)], capture_output=True, text=True, check=True)
+    for line in r.stdout.splitlines():
+        p = line.split()
+        if len(p) == 4 and p[3] == "mon":
+            return int(p[1], 16)
+    raise RuntimeError("the runner has no 'mon' object")
+
+
+def fixed_monitor_figures() -> bool:
+    """The whole fixed-point monitor on the Cortex-M3: ROM of its objects (the detectors, the monitor, its
+    calibration and the shared integer blocks), its state RAM (sizeof(idq_mon_t)), instructions per call over the
+    fixed golden vectors and over the step benchmark's faulty two-cycle drive; True if bit-identical."""
+    k = qemu.INSTR_PER_SYSTICK
+    own = qemu.core_size(build="m3")
+    shared = qemu.core_size(build="m3/shared")
+    print(f"\nwhole fixed-point monitor on Cortex-M3: ROM (text + rodata) {own['rom'] + shared['rom']} bytes "
+          f"({own['objects']} objects of firmware_c/fixed: {own['rom']}, the calibration among them; the frame codec, "
+          f"supervision and DTC memory compiled integer-only: {shared['rom']}), RAM of the objects "
+          f"{own['ram'] + shared['ram']} bytes; state (idq_mon_t) {_mon_size(qemu.FIXED_ELF)} bytes (target <= 1024)")
+    ok = True
+    for what, w in (("fixed golden vectors (tests/vectors/monitor_q.txt.gz)", qvectors.monitor_drive()),
+                    ("the step benchmark's faulty two-cycle drive", qvectors.monitor_stream_drive())):  # fmt: skip
+        with tempfile.TemporaryDirectory() as d:
+            (Path(d) / "vectors.bin").write_bytes(bytes(w.inp))
+            rc, text = qemu.run_target(Path(d), 600.0, qemu.FIXED_ELF, "mps2-an385")
+            same = (Path(d) / "results.bin").read_bytes() == bytes(w.out)
+        ok = ok and rc == 0 and same
+        print(f"{what}: exit {rc}, results {'identical to' if same else 'DIFFERENT from'} the Python fixed-point "
+              "monitor's")  # fmt: skip
+        print(f"{'monitor call':<30} {'calls':>7} {'instr mean':>11} {'instr max':>10}")
+        for op, (n, total, top) in sorted(qemu.op_counts(text).items()):
+            print(f"{qvectors.OP_NAMES.get(op, str(op)):<30} {n:>7} {total * k / n:>11.0f} {top * k:>10}")
+        hist = qemu.step_histogram(text)
+        n_over = sum(v for c, v in hist.items() if c * k > 2500)
+        print(f"monitor step, any frame: median {_percentile(hist, 0.5)}, 99th percentile {_percentile(hist, 0.99)}, "
+              f"max {max(hist) * k} instructions; {n_over} of {sum(hist.values())} frames over 2500")
+    return ok
 
 
 if __name__ == "__main__":

@@ -77,3 +77,35 @@ def test_cortex_m3_build_is_integer_only(tmp_path):
                     str(tmp_path / "f.o"), str(src)], check=True)  # fmt: skip
     nm = subprocess.run(["arm-none-eabi-nm", "-u", str(tmp_path / "f.o")], capture_output=True, text=True, check=True)
     assert SOFT_FLOAT.search(nm.stdout)
+
+
+@pytest.fixture(scope="module")
+def monitor_vectors(tmp_path_factory, qlib):
+    """The fixed golden vectors of the whole monitor (tests/vectors/monitor_q.txt.gz) as runner records."""
+    w = qvectors.monitor_drive()
+    d = tmp_path_factory.mktemp("qmonitor")
+    (d / "vectors.bin").write_bytes(bytes(w.inp))
+    return d, bytes(w.out)
+
+
+def test_whole_monitor_host_runner_matches_python(monitor_vectors):
+    d, want = monitor_vectors
+    r = _make("build/host/qvecrun")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert qemu.run_host(d, qemu.FIXED_HOST_RUNNER) == 0
+    got = (d / "results.bin").read_bytes()
+    assert len(got) == len(want) == 36 * 20_651
+    assert got == want
+
+
+def test_whole_monitor_on_the_cortex_m3_matches_python(monitor_vectors):
+    _need_target()
+    d, want = monitor_vectors
+    r = _make("fixed-target")
+    assert r.returncode == 0, r.stdout + r.stderr
+    (d / "results.bin").unlink(missing_ok=True)
+    rc, text = qemu.run_target(d, 300.0, qemu.FIXED_ELF, "mps2-an385")
+    assert rc == 0, text
+    assert (d / "results.bin").read_bytes() == want
+    counts = qemu.op_counts(text)
+    assert counts[qvectors.OP_QSTEP][0] + counts[qvectors.OP_QSTEP_OTHER][0] == sum(qemu.step_histogram(text).values())

@@ -6,18 +6,35 @@
  * Records (little-endian int32 words after a one-byte op): 1 model calibration (IDQ_MC_N words), 2 LDA
  * calibration (IDQ_LC_N words), 3 model reset, 4 model step (y1, y2, th, tick: writes the decision, qs, ist),
  * 5 LDA init (and its input check's reset), 6 LDA step (y1, y2, th, tick: writes the status, qf, si, ist),
- * 7 SysTick calibration (a loop of 2 n instructions; writes nothing), 0 end. On the target (IDM_TARGET) the
- * SysTick counter is read around every step and the count per op printed (one count = 40 guest instructions
- * under -icount shift=0). */
+ * 7 SysTick calibration (a loop of 2 n instructions; writes nothing), 0 end. The whole fixed-point monitor:
+ * 8 its calibration (the monitor's own words, then the two detectors'; the codec's, supervision's and the DTC
+ * memory's are the generated defaults), 9 init, 10 an NVM image restored (length, bytes), 11 learned values
+ * restored (IDQ_M_NL words), 12 a received frame (ID, length, 8 bytes, ms clock), 13 a tick (ms clock), 14 the
+ * memory cleared by the host's OBD handler (length, its image's bytes), 15 the poll for a clear: each of 12, 13,
+ * 15 writes the events, the output struct and the CRC-32 of the whole state (the monitor's words, every block's
+ * words, the learned values, then the DTC memory's NVM image). On the target (IDM_TARGET) the SysTick counter is
+ * read around every step and the count per op printed (one count = 40 guest instructions under -icount
+ * shift=0); the monitor's frames are counted as op 12 (sensor frames) and op 16 (any other frame), and a
+ * histogram of the frames' counts is printed. */
 #include <stdint.h>
 #include <stdio.h>
 #include <string.h>
 
 #include "lda_q.h"
 #include "model_fdi_q.h"
+#include "monitor_q.h"
+#include "qcal_default.h"
 
 enum { OP_END = 0, OP_MCAL = 1, OP_LCAL = 2, OP_MRESET = 3, OP_MSTEP = 4, OP_LINIT = 5, OP_LSTEP = 6,
-       OP_CALIBRATE = 7, OP_N = 8 };
+       OP_CALIBRATE = 7, OP_QCAL = 8, OP_QINIT = 9, OP_QIMAGE = 10, OP_QLEARNED = 11, OP_QSTEP = 12, OP_QTICK = 13,
+       OP_QCLEARED = 14, OP_QPOLL = 15, OP_QSTEP_OTHER = 16, OP_N = 17 };
+
+static idq_mon_t mon; /* the fixed-point monitor's state (its size: the target's state RAM) */
+static idq_mon_ical_t qical;
+static int32_t qmqc[IDQ_MC_N];
+static int32_t qlqc[IDQ_LC_N];
+static idq_mon_cal_t qcal;
+static uint8_t qimg[IDM_DTC_IMAGE_SIZE];
 
 static int32_t mqc[IDQ_MC_N];
 static int32_t lqc[IDQ_LC_N];
@@ -55,6 +72,36 @@ static void wr(const void *p, size_t n)
     (void)fwrite(p, 1u, n, fout); /* host and target are little-endian with 4-byte int32 */
 }
 
+/* after a monitor call: its events, its output and the CRC-32 of its state and of the memory's image */
+static void wr_mon(uint32_t ev)
+{
+    uint32_t crc = 0u;
+    crc = idm_crc32((const uint8_t *)&mon.mi, (uint32_t)sizeof(mon.mi), crc);
+    crc = idm_crc32((const uint8_t *)&mon.sup, (uint32_t)sizeof(mon.sup), crc);
+    crc = idm_crc32((const uint8_t *)mon.ic, (uint32_t)sizeof(mon.ic), crc);
+    crc = idm_crc32((const uint8_t *)mon.m_q, (uint32_t)sizeof(mon.m_q), crc);
+    crc = idm_crc32((const uint8_t *)mon.m_ist, (uint32_t)sizeof(mon.m_ist), crc);
+    crc = idm_crc32((const uint8_t *)mon.l_q, (uint32_t)sizeof(mon.l_q), crc);
+    crc = idm_crc32((const uint8_t *)mon.l_si, (uint32_t)sizeof(mon.l_si), crc);
+    crc = idm_crc32((const uint8_t *)mon.learned, (uint32_t)sizeof(mon.learned), crc);
+    crc = idm_crc32((const uint8_t *)mon.lda_learned, (uint32_t)sizeof(mon.lda_learned), crc);
+    idm_dtc_to_image(&mon.dtc, qcal.dtc, qimg);
+    crc = idm_crc32(qimg, (uint32_t)sizeof(qimg), crc);
+    wr(&ev, 4u);
+    wr(&mon.out, sizeof(mon.out));
+    wr(&crc, 4u);
+}
+
+static uint32_t rd_bytes(uint8_t *b, uint32_t cap)
+{
+    uint32_t n = (uint32_t)rd_i32();
+    uint32_t k = (n < cap) ? n : cap;
+    if (fread(b, 1u, k, fin) != k) {
+        return 0u;
+    }
+    return k;
+}
+
 #ifdef IDM_TARGET
 int iprintf(const char *fmt, ...); /* newlib's integer-only printf (no floating-point formatting linked) */
 #define SYST_CSR (*(volatile uint32_t *)0xE000E010u)
@@ -64,10 +111,15 @@ static uint32_t op_ticks[OP_N];
 static uint32_t op_max[OP_N];
 static uint32_t op_count[OP_N];
 static uint32_t t_start;
+#define N_HIST 256
+static uint32_t step_hist[N_HIST]; /* the monitor frames' counts, one bin per SysTick count (the last: beyond) */
 static void t0(void) { t_start = SYST_CVR; }
 static void t1(int op)
 {
     uint32_t d = (t_start - SYST_CVR) & 0xFFFFFFu;
+    if ((op == OP_QSTEP) || (op == OP_QSTEP_OTHER)) {
+        step_hist[(d < (uint32_t)N_HIST) ? d : (uint32_t)(N_HIST - 1)] += 1u;
+    }
     op_ticks[op] += d;
     op_count[op] += 1u;
     if (d > op_max[op]) {
@@ -131,6 +183,66 @@ static int run(void)
             wr(lsi, sizeof(lsi));
             wr(lic, sizeof(lic));
             break;
+        case OP_QCAL:
+            rd_words((int32_t *)&qical, (int32_t)(sizeof(qical) / 4u));
+            rd_words(qmqc, IDQ_MC_N);
+            rd_words(qlqc, IDQ_LC_N);
+            qcal.frames = &idq_frames_cal_default;
+            qcal.sup = &idq_sup_cal_default;
+            qcal.dtc = &idq_dtc_cal_default;
+            qcal.mqc = qmqc;
+            qcal.lqc = qlqc;
+            qcal.mon = &qical;
+            break;
+        case OP_QINIT:
+            idq_mon_init(&mon, &qcal);
+            break;
+        case OP_QIMAGE: {
+            uint32_t n = rd_bytes(qimg, (uint32_t)sizeof(qimg));
+            (void)idm_dtc_from_image(&mon.dtc, qimg, n, qcal.dtc);
+            break;
+        }
+        case OP_QLEARNED:
+            rd_words(mon.learned, IDQ_M_NL);
+            break;
+        case OP_QSTEP: {
+            uint8_t data[8];
+            uint32_t fid = (uint32_t)rd_i32();
+            uint32_t dlc = (uint32_t)rd_i32();
+            uint32_t now;
+            uint32_t ev;
+            if (fread(data, 1u, 8u, fin) != 8u) {
+                return 4;
+            }
+            now = (uint32_t)rd_i32();
+            t0();
+            ev = idq_mon_step(&mon, &qcal, fid, dlc, data, now);
+            t1((mon.out.kind == (int8_t)IDQ_MON_K_SENSOR) ? OP_QSTEP : OP_QSTEP_OTHER);
+            wr_mon(ev);
+            break;
+        }
+        case OP_QTICK: {
+            uint32_t now = (uint32_t)rd_i32();
+            uint32_t ev;
+            t0();
+            ev = idq_mon_tick(&mon, &qcal, now);
+            t1(op);
+            wr_mon(ev);
+            break;
+        }
+        case OP_QCLEARED: {
+            uint32_t n = rd_bytes(qimg, (uint32_t)sizeof(qimg));
+            idq_mon_load_cleared(&mon, &qcal, qimg, n);
+            break;
+        }
+        case OP_QPOLL: {
+            uint32_t ev;
+            t0();
+            ev = idq_mon_poll_clear(&mon, &qcal);
+            t1(op);
+            wr_mon(ev);
+            break;
+        }
         case OP_CALIBRATE: {
             uint32_t turns = (uint32_t)rd_i32();
             t0();
@@ -170,6 +282,11 @@ int main(void)
             if (op_count[k] != 0u) {
                 iprintf("op %d calls %lu systick_sum %lu systick_max %lu\n", k, (unsigned long)op_count[k],
                         (unsigned long)op_ticks[k], (unsigned long)op_max[k]);
+            }
+        }
+        for (k = 0; k < N_HIST; k++) {
+            if (step_hist[k] != 0u) {
+                iprintf("hist %d %lu\n", k, (unsigned long)step_hist[k]);
             }
         }
     }
