@@ -169,3 +169,22 @@ def test_no_float_operation_in_the_frame_path_source():
                                                                       "_COOL_F"), where  # fmt: skip
             if isinstance(node, ast.Name):
                 assert node.id not in ("float", "math"), where
+
+
+def test_the_host_wrapper_allocates_nothing_in_numba(stream):
+    s = stream
+    core = Q.MonitorQCore()
+    frames = [(int(i), bytes(d[:n]), int(t)) for i, n, d, t in zip(s.ids[:3000], s.dlcs[:3000], s.data[:3000],
+                                                                     s.now_ms[:3000], strict=True)]  # fmt: skip
+    core.step(*frames[0])
+    core.on_time(frames[0][2])
+    core.live_arrays()
+    with counting():
+        a0 = allocs()
+        for fid, data, t in frames[1:]:
+            if fid < 0:
+                core.on_time(t)
+            else:
+                core.step(fid, data, t)
+        core.live_arrays()
+        assert allocs() - a0 == 0
