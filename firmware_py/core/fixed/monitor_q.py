@@ -625,7 +625,7 @@ def run_frames(si, ci, li, out, ids, dlcs, data, now_ms, events):
 
 
 # ---- host side: the float live values of the OBD handler, made on request from the raw values ----
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def live_floats(si, ci, lf):
     """The OBD handler's float live values (live.LIVE_F) from the state's raw values, as the float core writes
     them: the decoded values (IEEE double products of the DBC factors), NaN once their source is stale. Host side
@@ -650,7 +650,7 @@ def live_floats(si, ci, lf):
         lf[live.L_SPEED_KPH] = 0.0
 
 
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def out_floats(qout, out):
     """monitor.OUT in float64 (the host's form) from the fixed core's int64 ``out``: y1, y2, theta decoded (NaN
     when no sample was accepted)."""
@@ -666,7 +666,7 @@ def out_floats(qout, out):
         out[O_THETA] = np.nan
 
 
-@nb.njit(cache=True)
+@nb.njit(**_CORE)
 def _to_units(q, lsb, f):
     for i in range(q.shape[0]):
         f[i] = q[i] * lsb[i]
