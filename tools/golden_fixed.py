@@ -1,6 +1,6 @@
 """Golden vectors of the fixed-point monitor step (``idlemon vectors``: ``monitor_q.txt.gz``): the float sets'
-scenarios (tools/golden.py ``SCENARIOS``, the same drives, requests and calibration changes) through the
-fixed-point core (firmware_py/core/fixed/monitor_q.py), in the same record format (docs/porting.md, "Golden vectors
+scenarios (tools/golden.py ``scenarios()``, the same drives, requests and calibration changes; ``LEFT_OUT`` the one
+that switches the fault estimator on) through the fixed-point core (firmware_py/core/fixed/monitor_q.py), in the same record format (docs/porting.md, "Golden vectors
 of the monitor step").
 
 What differs from the float sets: the state arrays are the fixed-point core's (``si``: the monitor's own words,
@@ -191,15 +191,19 @@ class QRecorder(golden.Recorder):
         return ans
 
 
+# the float sets' scenarios the fixed-point core cannot run: the fault estimator switched on (it has none)
+LEFT_OUT = {"estimator": "switches the fault estimator on; the fixed-point core has none"}
+
+
 def generate(only: tuple[str, ...] | None = None) -> str:
-    """The fixed-point vector file's text."""
+    """The fixed-point vector file's text: every scenario of the float sets (golden.scenarios()) but LEFT_OUT."""
     r = QRecorder()
     r.header()
-    for name, fn in golden.SCENARIOS.items():
-        if only and name not in only:
+    for sd in golden.scenarios():
+        if sd.name in LEFT_OUT or (only and sd.name not in only):
             continue
-        restored = golden.RESTORED[name](np.float64) if name in golden.RESTORED else (None, None)
-        r.scenario(name, " ".join((fn.__doc__ or "").split()), *restored)
-        fn(r)
+        restored = sd.restore(np.float64) if sd.restore is not None else (None, None)
+        r.scenario(sd.name, sd.doc, *restored)
+        sd.drive(r)
     r.lines.append("END")
     return "\n".join(r.lines) + "\n"

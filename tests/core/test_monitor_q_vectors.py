@@ -42,7 +42,8 @@ def test_regenerated_scenarios_are_the_shipped_ones_bit_for_bit(shipped):
 
 def test_the_file_holds_every_scenario_in_integer_words(shipped):
     v = golden.parse(shipped)
-    assert v.float_type == "q" and [s.name for s in v.scenarios] == list(golden.SCENARIOS)
+    assert v.float_type == "q"
+    assert [s.name for s in v.scenarios] == [n for n in golden.SCENARIOS if n not in golden_fixed.LEFT_OUT]
     assert {t for _, t in v.arrays.values()} == {"w32", "u8"}
     assert {c.kind for s in v.scenarios for c in s.calls} == {"R", "T", "Q"}
     ev = 0
@@ -57,8 +58,10 @@ def test_same_events_answers_and_images_as_the_float32_set(shipped):
     q = golden.parse(shipped)
     f = golden.parse(golden.read(VEC / "monitor_f32.txt.gz"))
     n = 0
-    for a, b in zip(q.scenarios, f.scenarios, strict=True):
-        assert a.name == b.name and len(a.calls) == len(b.calls)
+    fs = {s.name: s for s in f.scenarios}
+    for a in q.scenarios:
+        b = fs[a.name]
+        assert len(a.calls) == len(b.calls), a.name
         for k, (x, y) in enumerate(zip(a.calls, b.calls, strict=True)):
             assert (x.kind, x.now, x.data, x.request) == (y.kind, y.now, y.data, y.request), (a.name, k)
             assert x.events == y.events, (a.name, k)
@@ -66,3 +69,4 @@ def test_same_events_answers_and_images_as_the_float32_set(shipped):
             assert x.image == y.image, (a.name, k)
             n += 1
     assert n > 20_000
+    assert set(fs) - {s.name for s in q.scenarios} == set(golden_fixed.LEFT_OUT)

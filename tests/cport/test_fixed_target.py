@@ -94,7 +94,7 @@ def test_whole_monitor_host_runner_matches_python(monitor_vectors):
     assert r.returncode == 0, r.stdout + r.stderr
     assert qemu.run_host(d, qemu.FIXED_HOST_RUNNER) == 0
     got = (d / "results.bin").read_bytes()
-    assert len(got) == len(want) == 36 * 20_651
+    assert len(got) == len(want) > 36 * 20_000  # 36 bytes per call
     assert got == want
 
 
