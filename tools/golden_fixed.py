@@ -1,7 +1,7 @@
 """Golden vectors of the fixed-point monitor step (``idlemon vectors``: ``monitor_q.txt.gz``): the float sets'
 scenarios (tools/golden.py ``scenarios()``, the same drives, requests and calibration changes; ``LEFT_OUT`` the one
-that switches the fault estimator on) through the fixed-point core (firmware_py/core/fixed/monitor_q.py), in the same record format (docs/porting.md, "Golden vectors
-of the monitor step").
+that switches the fault estimator on) through the fixed-point core (firmware_py/core/fixed/monitor_q.py), in the
+same record format (docs/porting.md, "Golden vectors of the monitor step").
 
 What differs from the float sets: the state arrays are the fixed-point core's (``si``: the monitor's own words,
 the integer blocks, both detectors' Q states and the learned values; ``li``; ``out`` int64 with the accepted
