@@ -39,10 +39,12 @@ def add_arguments(parser) -> None:
     parser.add_argument("--estimator", action="store_true",
                         help="also the step figures with the fault estimator enabled as the source of every DTC "
                              "(monitor.estimator_enabled is 0 by default: the default figures are without it)")
-    parser.add_argument("--core", choices=("python", "c"), default="python",
+    parser.add_argument("--core", choices=("python", "c", "fixed"), default="python",
                         help="c: the step figure of the C port's monitor step (its loop entry point in the host "
                              "library, `make cport`) beside the numba step figures, with a check that the C and "
-                             "the float32 numba loops end in the same state, bit for bit; no bus figures")
+                             "the float32 numba loops end in the same state, bit for bit; fixed: the fixed-point "
+                             "monitor's step figures (numba, and its C build's loop) beside the float ones, with "
+                             "the same check between its two loops; no bus figures")
 
 
 def _core(cal, dtype, estimator: bool):
@@ -114,6 +116,87 @@ def c_step_figure(seconds: float = 60.0, repeat: int = 5, estimator: bool = Fals
     return {"estimator": estimator, "calls": s.n, "ns_per_call": best_cpu / s.n * 1e9,
             "ns_per_call_wall": best_wall / s.n * 1e9, "target_ns": 40, "state_words": words, "differ": differ,
             "library": str(c_core.LIB)}  # fmt: skip
+
+
+def fixed_step_figures(seconds: float = 60.0, repeat: int = 5) -> dict:
+    """ns per call of the fixed-point monitor step over the stream of ``step_figure``: the jitted loop
+    (monitor_q.run_frames) and the C build's loop (idq_mon_run_frames through c_qmonitor), a fresh state each
+    repeat, best of ``repeat``; then the C state words, output, image and every call's events against the numba
+    run. Raises c_core.CLibraryMissing when the C fixed-point library is not built."""
+    from idlemon.firmware.core import dtc
+    from idlemon.firmware.core import monitor as M
+    from idlemon.firmware.core.fixed import monitor_q as Q
+    from idlemon.firmware.host.c_fixed import FixedLib
+    from idlemon.firmware.host.c_qmonitor import CQMonitorCore
+    from idlemon.simbench import monitor_stream as MS
+
+    lib = FixedLib()
+    s = MS.faulty_two_cycles(seconds=seconds)
+    ev = np.zeros(s.n, np.int64)
+    Q.run_frames(*Q.MonitorQCore().args, s.ids[:100], s.dlcs[:100], s.data[:100], s.now_ms[:100], ev[:100])
+    best = {"numba": (float("inf"), float("inf")), "c": (float("inf"), float("inf"))}
+    for _ in range(max(1, repeat)):
+        q = Q.MonitorQCore()
+        w0, c0 = time.perf_counter(), time.thread_time()
+        Q.run_frames(*q.args, s.ids, s.dlcs, s.data, s.now_ms, ev)
+        c1, w1 = time.thread_time(), time.perf_counter()
+        best["numba"] = (min(best["numba"][0], c1 - c0), min(best["numba"][1], w1 - w0))
+        c = CQMonitorCore(dll=lib)
+        ids, dl, d8 = (np.ascontiguousarray(s.ids, np.int32), np.ascontiguousarray(s.dlcs, np.int32),
+                       np.ascontiguousarray(s.data, np.uint8))  # fmt: skip
+        t = np.ascontiguousarray(np.asarray(s.now_ms, np.int64) & 0xFFFFFFFF, np.uint32)
+        ev_c = np.zeros(s.n, np.uint32)
+        w0, c0 = time.perf_counter(), time.thread_time()
+        c._fn["idq_mon_run_frames"](c._pst, c._pcal, ids.ctypes.data, dl.ctypes.data, d8.ctypes.data, t.ctypes.data,
+                                    ev_c.ctypes.data, s.n)  # fmt: skip
+        c1, w1 = time.thread_time(), time.perf_counter()
+        best["c"] = (min(best["c"][0], c1 - c0), min(best["c"][1], w1 - w0))
+    c._sync_out()
+    differ = []
+    if not np.array_equal(c._mi.astype(np.int64) & 0xFFFFFFFF, q.si[:M.NMI] & 0xFFFFFFFF):
+        differ.append("the monitor's own words")
+    for name, attr in (("sup", "sup"), ("ic", "ic"), ("m_q", "m_q"), ("m_ist", "m_ist"), ("l_q", "l_q"),
+                       ("l_si", "l_si"), ("learned", "learned_q"), ("lda_learned", "lda_learned_q")):  # fmt: skip
+        if not np.array_equal(getattr(c, attr).astype(np.int64) & 0xFFFFFFFF, Q.SI.view(q.si, name) & 0xFFFFFFFF):
+            differ.append(name)
+    if c.dtc_image() != dtc.to_image(q.dtc):
+        differ.append("the DTC memory's image")
+    n_ev = int(np.count_nonzero(ev_c.astype(np.int64) != ev))
+    if n_ev:
+        differ.append(f"events of {n_ev} calls")
+    return {"calls": s.n, "numba_ns": best["numba"][0] / s.n * 1e9, "numba_ns_wall": best["numba"][1] / s.n * 1e9,
+            "c_ns": best["c"][0] / s.n * 1e9, "c_ns_wall": best["c"][1] / s.n * 1e9, "differ": differ,
+            "confirmed": [dtc.dtc_to_str(x) for x in dtc.codes_with(q.dtc, dtc.CONFIRMED)]}  # fmt: skip
+
+
+def run_fixed(args) -> int:
+    from idlemon.firmware.host import c_core
+
+    try:
+        fx = fixed_step_figures(args.step_seconds, args.repeat)
+    except c_core.CLibraryMissing as e:
+        print(f"idlemon bench monitor --core fixed: {e}", file=sys.stderr)
+        return 2
+    steps = [step_figure(args.step_seconds, args.repeat, dt) for dt in (np.float64, np.float32)]
+    if args.json:
+        print(json.dumps({"fixed": fx, "step": steps}, indent=2))
+        return 0 if not fx["differ"] else 1
+    st = steps[0]
+    print(f"whole monitor step, ns per call, best of {args.repeat} (CPU time; wall in brackets) over {st['calls']:,} "
+          f"calls: {st['frames']:,} frames ({st['sensor_frames']:,} sensor, bad ones included) and {st['ticks']:,} "
+          f"ticks of a faulty two-cycle drive")  # fmt: skip
+    for s in steps:
+        print(f"  numba, {s['dtype']} detectors: {s['ns_per_call']:6.1f} ns  ({s['ns_per_call_wall']:.1f})  "
+              f"confirmed {', '.join(s['confirmed']) or 'none'}")  # fmt: skip
+    print(f"  numba, fixed point: {fx['numba_ns']:6.1f} ns  ({fx['numba_ns_wall']:.1f})  confirmed "
+          f"{', '.join(fx['confirmed']) or 'none'}")
+    print(f"  C fixed point (C loop): {fx['c_ns']:6.1f} ns  ({fx['c_ns_wall']:.1f})")
+    if fx["differ"]:
+        print(f"C and numba fixed-point loops DIFFER at the end: {', '.join(fx['differ'])}")
+        return 1
+    print(f"C and numba fixed-point loops agree: every state word, the DTC image and the event bits of all "
+          f"{fx['calls']:,} calls")
+    return 0
 
 
 def run_c(args) -> int:
@@ -220,6 +303,12 @@ def run(args) -> int:
             if v not in (None, False):
                 raise ConfigError(name, "is a setting of the bus figures or the python core; --core c does not use it")
         return run_c(args)
+    if args.core == "fixed":
+        for name, v in (("seconds", args.seconds), ("float32", args.float32), ("estimator", args.estimator)):
+            if v not in (None, False):
+                raise ConfigError(name, "is a setting of the bus figures or the float cores; --core fixed does not "
+                                  "use it")  # fmt: skip
+        return run_fixed(args)
     args.seconds = 120.0 if args.seconds is None else args.seconds
     steps = [step_figure(args.step_seconds, args.repeat)]
     if args.float32:
