@@ -3,8 +3,8 @@
 The same tests run on `virtual` (one process), through a python-can-remote hub on 127.0.0.1 (the monitor and the
 tester as separate `idlemon` processes), and on socketcan vcan0 where it exists (skipped here with the reason).
 Faults come from the scenario or are injected through the harness frame. The DTC life cycle test runs on the C
-port's monitor too (virtual bus; its process on a hub and its silence through the watchdog are in
-test_learned_hil.py and test_cores_on_bus.py).
+port's monitor and on the fixed-point monitors too (virtual bus; the C core's process on a hub and the silence
+through the watchdog are in test_learned_hil.py and test_cores_on_bus.py).
 """
 
 from __future__ import annotations
@@ -103,15 +103,20 @@ def test_two_operation_cycles_confirm_p0106_p0507_with_mil(bus_kind, monitor):
     _two_cycles_clear(bus_kind, monitor)
 
 
-def test_two_operation_cycles_on_the_c_core(c_library, tmp_path):
-    """The same on the C port's monitor, on the virtual bus (`idlemon monitor --core c` in its own process on a
-    hub: test_learned_hil.py)."""
+@pytest.mark.parametrize("core", ["c", "fixed", "c-fixed"])
+def test_two_operation_cycles_on_the_other_cores(core, request, tmp_path):
+    """The same on the C port's monitor and on the fixed-point monitor in Python and in C, on the virtual bus
+    (`idlemon monitor --core c` in its own process on a hub: test_learned_hil.py)."""
+    if core == "c":
+        request.getfixturevalue("c_library")
+    elif core == "c-fixed":
+        request.getfixturevalue("c_fixed_library")
     ch = unique_channel("v")
     kind = BusKind("virtual", {"interface": "virtual", "channel": ch}, {"interface": "virtual", "channel": ch}, [])
-    m = InProcessMonitor(kind, tmp_path / "dtc.bin", "c")
+    m = InProcessMonitor(kind, tmp_path / "dtc.bin", core)
     try:
         _two_cycles_clear(kind, m)
-        assert m.mon.status()["core"] == "c"
+        assert m.mon.status()["core"] == core
     finally:
         m.close()
 
