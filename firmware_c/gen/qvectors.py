@@ -115,11 +115,12 @@ def _mon_result(core, ev: int) -> bytes:
     return struct.pack("<I", ev) + out + struct.pack("<I", crc)
 
 
-def monitor_drive(path: Path | None = None) -> Writer:
+def monitor_drive(path: Path | None = None, only: tuple[str, ...] | None = None) -> Writer:
     """The fixed-point golden vectors' calls (every scenario from a fresh monitor, its restores, its calibration
     changes) as runner records, and what the Python fixed-point monitor gives for them. OBD requests are answered
     by the Python dispatcher on the Python core's memory (the host's, as for `--core c-fixed`): a request that
-    changed the memory becomes a "cleared" record with the new image; then the poll for a clear."""
+    changed the memory becomes a "cleared" record with the new image; then the poll for a clear. ``only``: these
+    scenarios alone."""
     from idlemon.firmware.core import dtc, obd_service, uds_service
     from idlemon.firmware.core import monitor as M
     from idlemon.firmware.core.fixed import monitor_q as Q
@@ -139,6 +140,8 @@ def monitor_drive(path: Path | None = None) -> Writer:
         return bytes([OP_QCAL]) + _words(mon) + _words(Q.CI.view(ci, "m_qc")) + _words(Q.CI.view(ci, "l_qc"))
 
     for sc in v.scenarios:
+        if only and sc.name not in only:
+            continue
         ci = ci0.copy()
         core = Q.MonitorQCore()
         core.ci[:] = ci

@@ -18,6 +18,11 @@ def shipped():
     return golden.read(VEC / golden_fixed.FILE)
 
 
+@pytest.fixture(scope="module")
+def parsed(shipped):
+    return golden.parse(shipped)
+
+
 def _blocks(text: str) -> dict[str, str]:
     """The header (key "") and each scenario's records, by name."""
     out, name, cur = {}, "", []
@@ -40,8 +45,8 @@ def test_regenerated_scenarios_are_the_shipped_ones_bit_for_bit(shipped):
                                  f"now {b[k][:100] if k < len(b) else None!r}")  # fmt: skip
 
 
-def test_the_file_holds_every_scenario_in_integer_words(shipped):
-    v = golden.parse(shipped)
+def test_the_file_holds_every_scenario_in_integer_words(parsed):
+    v = parsed
     assert v.float_type == "q"
     assert [s.name for s in v.scenarios] == [n for n in golden.SCENARIOS if n not in golden_fixed.LEFT_OUT]
     assert {t for _, t in v.arrays.values()} == {"w32", "u8"}
@@ -54,8 +59,8 @@ def test_the_file_holds_every_scenario_in_integer_words(shipped):
     assert any(c.cal_changes.get("ci") for s in v.scenarios for c in s.calls)  # the variants, converted
 
 
-def test_same_events_answers_and_images_as_the_float32_set(shipped):
-    q = golden.parse(shipped)
+def test_same_events_answers_and_images_as_the_float32_set(parsed):
+    q = parsed
     f = golden.parse(golden.read(VEC / "monitor_f32.txt.gz"))
     n = 0
     fs = {s.name: s for s in f.scenarios}

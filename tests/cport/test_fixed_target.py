@@ -79,10 +79,16 @@ def test_cortex_m3_build_is_integer_only(tmp_path):
     assert SOFT_FLOAT.search(nm.stdout)
 
 
+# scenarios of the fixed golden vectors with frames, ticks, clears (one refused), restores and calibration changes
+# (the whole file: firmware_c/gen/target_figures.py, the C replay of every call: test_c_monitor_q_vectors.py)
+SOME = ("faulty_two_cycles", "lost_comm", "obd", "variants", "restart")
+
+
 @pytest.fixture(scope="module")
 def monitor_vectors(tmp_path_factory, qlib):
-    """The fixed golden vectors of the whole monitor (tests/vectors/monitor_q.txt.gz) as runner records."""
-    w = qvectors.monitor_drive()
+    """Scenarios of the fixed golden vectors of the whole monitor (tests/vectors/monitor_q.txt.gz) as runner
+    records."""
+    w = qvectors.monitor_drive(only=SOME)
     d = tmp_path_factory.mktemp("qmonitor")
     (d / "vectors.bin").write_bytes(bytes(w.inp))
     return d, bytes(w.out)
@@ -94,7 +100,7 @@ def test_whole_monitor_host_runner_matches_python(monitor_vectors):
     assert r.returncode == 0, r.stdout + r.stderr
     assert qemu.run_host(d, qemu.FIXED_HOST_RUNNER) == 0
     got = (d / "results.bin").read_bytes()
-    assert len(got) == len(want) > 36 * 20_000  # 36 bytes per call
+    assert len(got) == len(want) > 36 * 7_000  # 36 bytes per call
     assert got == want
 
 
