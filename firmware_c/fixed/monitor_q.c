@@ -158,13 +158,15 @@ static uint32_t mon_report(idq_mon_t *m, const idq_mon_cal_t *cal, int32_t idx, 
     uint32_t gen = m->dtc.g.gen;
     idm_dtc_ff_t ff = {0, 0, 0, 0, -40, IDM_FF_NA, IDM_FF_NA};
     mon_mode06(m, cal, idx, now);
-    if (m->mi.have_sensor != 0) {
-        ff.map = m->mi.map_raw;
-        ff.rpm = (m->mi.rpm_raw > 0) ? m->mi.rpm_raw : 0;
-        ff.iac = (m->mi.iac_raw + 5) / 10;
-    }
-    if (m->mi.have_status != 0) {
-        ff.coolant = mon_ff_coolant(m->mi.coolant_raw);
+    if (failed) { /* the DTC memory reads the freeze-frame values of failing reports only */
+        if (m->mi.have_sensor != 0) {
+            ff.map = m->mi.map_raw;
+            ff.rpm = (m->mi.rpm_raw > 0) ? m->mi.rpm_raw : 0;
+            ff.iac = (m->mi.iac_raw + 5) / 10;
+        }
+        if (m->mi.have_status != 0) {
+            ff.coolant = mon_ff_coolant(m->mi.coolant_raw);
+        }
     }
     (void)idm_dtc_report_raw(&m->dtc, cal->dtc, idx, failed, now, &ff);
     return (m->dtc.g.gen != gen) ? IDQ_MON_EV_DTC : 0u;
@@ -246,35 +248,56 @@ typedef struct { /* one frame's decisions for its reports */
     bool press;
 } mon_dec_t;
 
+/* the periodic reports queued at once every report_ms (mi.report_pending: one bit per DTC entry) */
+#define MON_R_VALVE (1u << (uint32_t)IDM_DTC_VALVE)
+#define MON_R_PRESSURE (1u << (uint32_t)IDM_DTC_PRESSURE)
+#define MON_R_LOST (1u << (uint32_t)IDM_DTC_LOST_COMM)
+#define MON_R_VALVE_LOW (1u << (uint32_t)IDM_DTC_VALVE_LOW)
+#define MON_R_ALL (MON_R_VALVE | MON_R_PRESSURE | MON_R_LOST | MON_R_VALVE_LOW)
+
+/* at most one test result of this frame to the DTC memory (monitor._reports, as firmware_c/monitor.c) */
 static uint32_t mon_reports(idq_mon_t *m, const idq_mon_cal_t *cal, const mon_dec_t *d, uint32_t now)
 {
     uint32_t ev = 0u;
-    bool tests = (!d->held) && (d->due || d->changed);
-    bool lost = d->due || (m->mi.lost_failing != 0);
-    if (tests && !d->suspended) {
-        ev |= mon_report(m, cal, IDM_DTC_VALVE, d->valve, now);
-        ev |= mon_report(m, cal, IDM_DTC_VALVE_LOW, d->v_low, now);
-    }
-    if (tests) {
-        ev |= mon_report(m, cal, IDM_DTC_PRESSURE, d->press, now);
-    }
-    if (lost) {
-        ev |= mon_report(m, cal, IDM_DTC_LOST_COMM, false, now);
-    }
-    if (tests) {
-        if (!d->suspended) {
-            m->mi.last_valve = d->valve ? 1 : 0;
-            m->mi.last_valve_low = d->v_low ? 1 : 0;
-        }
-        m->mi.last_press = d->press ? 1 : 0;
-    }
-    if (lost) {
-        m->mi.lost_failing = 0;
-    }
+    uint32_t pend = (uint32_t)m->mi.report_pending;
+    bool valve_go = (!d->held) && (!d->suspended);
+    int32_t idx = -1;
+    bool failed = false;
     if (d->due) {
+        pend = MON_R_ALL;
         m->mi.last_report_ms = now;
         m->mi.have_report = 1;
     }
+    if (d->held) {
+        pend &= MON_R_LOST;
+    } else if (d->suspended) {
+        pend &= ~(MON_R_VALVE | MON_R_VALVE_LOW);
+    } else {
+        /* every pending report can be made */
+    }
+    if (valve_go && (((pend & MON_R_VALVE) != 0u) || (d->valve != (m->mi.last_valve != 0)))) {
+        idx = IDM_DTC_VALVE;
+        failed = d->valve;
+        m->mi.last_valve = d->valve ? 1 : 0;
+    } else if (valve_go && (((pend & MON_R_VALVE_LOW) != 0u) || (d->v_low != (m->mi.last_valve_low != 0)))) {
+        idx = IDM_DTC_VALVE_LOW;
+        failed = d->v_low;
+        m->mi.last_valve_low = d->v_low ? 1 : 0;
+    } else if ((!d->held) && (((pend & MON_R_PRESSURE) != 0u) || (d->press != (m->mi.last_press != 0)))) {
+        idx = IDM_DTC_PRESSURE;
+        failed = d->press;
+        m->mi.last_press = d->press ? 1 : 0;
+    } else if (((pend & MON_R_LOST) != 0u) || (m->mi.lost_failing != 0)) {
+        idx = IDM_DTC_LOST_COMM;
+        m->mi.lost_failing = 0;
+    } else {
+        /* nothing wanted */
+    }
+    if (idx >= 0) {
+        pend &= ~(1u << (uint32_t)idx);
+        ev = mon_report(m, cal, idx, failed, now);
+    }
+    m->mi.report_pending = (int32_t)pend;
     return ev;
 }
 
@@ -292,6 +315,8 @@ static uint32_t mon_sensor(idq_mon_t *m, const idq_mon_cal_t *cal, uint32_t dlc,
     bool had_prev;
     uint32_t prev_rx;
     int32_t v;
+    /* mon_on_time reported U0100 failing (the frame ends a silence): this frame makes no other report */
+    bool silent = (m->sup.ignition != 0) && (m->sup.last_counter >= 0) && (m->sup.timed_out != 0);
     ev |= mon_poll(m, cal);
     m->out.kind = (int8_t)IDQ_MON_K_SENSOR;
     e2e = mon_e2e(cal, mc->sensor_id, dlc, data);
@@ -369,7 +394,8 @@ static uint32_t mon_sensor(idq_mon_t *m, const idq_mon_cal_t *cal, uint32_t dlc,
         d.due = (m->mi.have_report == 0) || (idm_elapsed_ms(now, m->mi.last_report_ms) >= mc->report_ms);
         d.changed = (d.valve != (m->mi.last_valve != 0)) || (d.press != (m->mi.last_press != 0)) ||
                     (d.v_low != (m->mi.last_valve_low != 0));
-        if (d.due || (m->mi.lost_failing != 0) || (d.changed && !d.held)) {
+        if ((!silent) &&
+            (d.due || (m->mi.lost_failing != 0) || (m->mi.report_pending != 0) || (d.changed && !d.held))) {
             ev |= mon_reports(m, cal, &d, now);
         }
     }

@@ -75,6 +75,7 @@ typedef struct { /* the monitor's own integer state (monitor.MON_I, entry order)
     int32_t coolant_raw;
     int32_t coolant_min_raw;
     int32_t coolant_max_raw;
+    int32_t report_pending; /* periodic reports still to make, one bit per DTC entry (1 << IDM_DTC_VALVE ...) */
 } idq_mon_i_t;
 
 typedef struct { /* what the last call did (monitor.OUT; the accepted sample as raw values, valid when tick >= 0) */

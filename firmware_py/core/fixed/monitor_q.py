@@ -93,6 +93,12 @@ from idlemon.firmware.core.monitor import (
     _NSTB,
     _NUNK,
     _OPC,
+    _R_ALL,
+    _R_LOST,
+    _R_PRESSURE,
+    _R_VALVE,
+    _R_VALVE_LOW,
+    _RPEND,
     _RPMR,
     _RUN,
     COOLANT_NONE_MAX,
@@ -363,6 +369,8 @@ def _sensor(si, ci, out, V, dlc, data, now):
     ev = _on_time(si, ci, V, now) | _poll_clear(si, ci, V)
     out[O_KIND] = K_SENSOR
     sup = V[V_SUP]
+    # _on_time reported U0100 failing (the frame ends a silence): this frame makes no other report
+    silent = sup[SV.S_IGNITION] != 0 and sup[SV.S_LAST_COUNTER] >= 0 and sup[SV.S_TIMED_OUT] != 0
     e2e = F.e2e_check_k(ci[_C_SID], dlc, data)
     counter, flags, m_raw, s_raw, i_raw = 0, 0, 0, 0, 0
     if e2e != F.E2E_WRONG_DLC:
@@ -419,37 +427,42 @@ def _sensor(si, ci, out, V, dlc, data, now):
     out[O_VALVE_SUSP] = 1 if suspended else 0
     due = si[_HREP] == 0 or csem.elapsed_ms(now, si[_LREP]) >= ci[_C_REP]
     changed = valve != (si[_LV] != 0) or press != (si[_LP] != 0) or v_low != (si[_LVL] != 0)
-    if due or si[_LOST] != 0 or (changed and not held):
-        ev |= _reports(si, ci, V, due, changed, held, suspended, valve, v_low, press, now)
+    if not silent and (due or si[_LOST] != 0 or si[_RPEND] != 0 or (changed and not held)):
+        ev |= _reports(si, ci, V, due, held, suspended, valve, v_low, press, now)
     return ev
 
 
 @nb.njit(**_CORE)
-def _reports(si, ci, V, due, changed, held, suspended, valve, v_low, press, now):
-    """The test results of one frame to the DTC memory, in monitor._reports' order and conditions."""
-    ev = 0
-    tests = not held and (due or changed)
-    for j in range(4):
-        if j == 0:
-            idx, failed, go = dtc.VALVE, valve, tests and not suspended
-        elif j == 1:
-            idx, failed, go = dtc.VALVE_LOW, v_low, tests and not suspended
-        elif j == 2:
-            idx, failed, go = dtc.PRESSURE, press, tests
-        else:
-            idx, failed, go = dtc.LOST_COMM, False, due or si[_LOST] != 0
-        if go:
-            ev |= _report(si, ci, V, idx, failed, now)
-    if tests:
-        if not suspended:
-            si[_LV] = 1 if valve else 0
-            si[_LVL] = 1 if v_low else 0
-        si[_LP] = 1 if press else 0
-    if due or si[_LOST] != 0:
-        si[_LOST] = 0
+def _reports(si, ci, V, due, held, suspended, valve, v_low, press, now):
+    """At most one test result of this frame to the DTC memory (monitor._reports' queue, order and conditions)."""
+    pend = si[_RPEND]
     if due:
+        pend = _R_ALL
         si[_LREP] = now
         si[_HREP] = 1
+    if held:
+        pend &= _R_LOST
+    elif suspended:
+        pend &= ~(_R_VALVE | _R_VALVE_LOW)
+    valve_go = not held and not suspended
+    idx, failed = -1, False
+    if valve_go and ((pend & _R_VALVE) != 0 or valve != (si[_LV] != 0)):
+        idx, failed = dtc.VALVE, valve
+        si[_LV] = 1 if valve else 0
+    elif valve_go and ((pend & _R_VALVE_LOW) != 0 or v_low != (si[_LVL] != 0)):
+        idx, failed = dtc.VALVE_LOW, v_low
+        si[_LVL] = 1 if v_low else 0
+    elif not held and ((pend & _R_PRESSURE) != 0 or press != (si[_LP] != 0)):
+        idx, failed = dtc.PRESSURE, press
+        si[_LP] = 1 if press else 0
+    elif (pend & _R_LOST) != 0 or si[_LOST] != 0:
+        idx = dtc.LOST_COMM
+        si[_LOST] = 0
+    ev = 0
+    if idx >= 0:
+        pend &= ~(1 << idx)
+        ev = _report(si, ci, V, idx, failed, now)
+    si[_RPEND] = pend
     return ev
 
 
