@@ -697,6 +697,27 @@ def sc_estimator(r: Recorder) -> None:
     d.status(False)
 
 
+def sc_estimator_keyon(r: Recorder) -> None:
+    """The fault estimator as the source of every DTC through its learned values and key-on check: a valve fault
+    and a MAP fault learned in cycle 1 (tested healthy long enough), both kept at the next key-on (the check keeps
+    both), the valve repaired with the MAP fault kept, the MAP sensor replaced (the check drops its bias), a healthy
+    cycle (nothing kept to check), a clear (the learned values forgotten), a cycle with keep_learned = 0 (cold)."""
+    M = r._M
+    ci = M.CI_MON
+    r.set_cal("ci", ci + M.MC_EST, 1)
+    r.set_cal("ci", ci + M.MC_SRC_VALVE, M.SRC_EST)
+    r.set_cal("ci", ci + M.MC_SRC_PRESSURE, M.SRC_EST)
+    d = Drive(r)
+    _cycle(d, 1, plant_run(130, 4.5, cold=0.0, valve_fault_at=2.4, pressure_fault_at=3.2))
+    _cycle(d, 2, _cut(plant_run(131, 2.1, cold=0.0, valve_fault_at=0.0, pressure_fault_at=0.0), 200))
+    _cycle(d, 3, _cut(plant_run(132, 2.1, cold=0.0, pressure_fault_at=0.0), 200))
+    _cycle(d, 4, _cut(plant_run(133, 2.1, cold=0.0), 200))
+    _cycle(d, 5, _cut(plant_run(134, 2.1, cold=0.0), 100))
+    r.request(b"\x04")
+    r.set_cal("ci", ci + M.MC_KEEP_LEARNED, 0)
+    _cycle(d, 6, _cut(plant_run(135, 2.1, cold=0.0), 100))
+
+
 def _status_raw(d: Drive, ign: bool, coolant_raw: int) -> int:
     """A status frame with a raw coolant word the sender's scaling would have saturated (valid: CRC, counter)."""
     from idlemon.firmware.core import frames as F
@@ -839,6 +860,7 @@ SCENARIOS = {
     "variants": sc_variants,
     "restart": sc_restart,
     "estimator": sc_estimator,
+    "estimator_keyon": sc_estimator_keyon,
     "corners": sc_corners,
     "restart_new_cycle": sc_restart_new_cycle,
     "learned_offset": sc_learned_offset,
