@@ -701,7 +701,8 @@ def sc_estimator_keyon(r: Recorder) -> None:
     """The fault estimator as the source of every DTC through its learned values and key-on check: a valve fault
     and a MAP fault learned in cycle 1 (tested healthy long enough), both kept at the next key-on (the check keeps
     both), the valve repaired with the MAP fault kept, the MAP sensor replaced (the check drops its bias), a healthy
-    cycle (nothing kept to check), a clear (the learned values forgotten), a cycle with keep_learned = 0 (cold)."""
+    cycle (nothing kept to check), a clear (the learned values forgotten), then with keep_learned = 0 (cold) a valve
+    bias that changes sign (less air, then more air: two valve alarms, the flow factor captured at the first)."""
     M = r._M
     ci = M.CI_MON
     r.set_cal("ci", ci + M.MC_EST, 1)
@@ -715,7 +716,9 @@ def sc_estimator_keyon(r: Recorder) -> None:
     _cycle(d, 5, _cut(plant_run(134, 2.1, cold=0.0), 100))
     r.request(b"\x04")
     r.set_cal("ci", ci + M.MC_KEEP_LEARNED, 0)
-    _cycle(d, 6, _cut(plant_run(135, 2.1, cold=0.0), 100))
+    a = plant_run(135, 2.1, cold=0.0, valve_fault_at=0.3, valve_fault_size=-0.6)
+    b = plant_run(136, 2.1, cold=0.0, valve_fault_at=0.0, valve_fault_size=0.6)
+    _cycle(d, 6, tuple(np.concatenate([x[:300], y[300:420]]) for x, y in zip(a, b, strict=True)))  # less, more air
 
 
 def _status_raw(d: Drive, ign: bool, coolant_raw: int) -> int:
