@@ -192,7 +192,8 @@ class QRecorder(golden.Recorder):
 
 
 # the float sets' scenarios the fixed-point core cannot run: the fault estimator switched on (it has none)
-LEFT_OUT = {"estimator": "switches the fault estimator on; the fixed-point core has none"}
+LEFT_OUT = {"estimator": "switches the fault estimator on; the fixed-point core has none",
+            "estimator_keyon": "the fault estimator's learned values; the fixed-point core has none"}  # fmt: skip
 
 
 def generate(only: tuple[str, ...] | None = None) -> str:

@@ -418,14 +418,14 @@ same scenarios, integer words only (`FLOAT q`); tests/core/test_monitor_q_vector
 tests/cport/test_c_monitor_q_vectors.py replays it through the C fixed-point monitor.
 
 21 scenarios (tools/golden.py `scenarios()`; the list with what each drives: docs/porting.md), 28,089 calls per
-file: the faulty two-cycle drive, gaps and resyncs, the 32-bit clock, bad frames, out-of-range values, the
-observers' saturations, MAP jumps, learned values at key-on, the DTC life cycle, U0100, every OBD service, the
-DTC sources, calibration variants, restarts from an NVM image, the fault estimator switched on and its learned
-values through its key-on check, corner paths. monitor_f64.txt.gz 8.9 MB (29 MB of text), monitor_f32.txt.gz
-6.4 MB (22 MB). `idlemon vectors --coverage` measures the core's branch coverage under every file of this folder,
-these scenarios and the per-block replays below (96.1 %: 921 of 958 branches; docs/porting.md lists every branch
-not taken and why no input reaches it, or, for two since the reports are made one a frame, that no scenario drives
-it yet).
+float file (monitor_q.txt.gz: 19 of them, 22,513 calls): the faulty two-cycle drive, gaps and resyncs, the 32-bit
+clock, bad frames, out-of-range values, the observers' saturations, MAP jumps, learned values at key-on, the DTC
+life cycle, U0100, every OBD service, the DTC sources, calibration variants, restarts from an NVM image, the fault
+estimator switched on and its learned values through its key-on check, corner paths. monitor_f64.txt.gz 8.9 MB (29
+MB of text), monitor_f32.txt.gz 6.4 MB (22 MB). `idlemon vectors --coverage` measures the core's branch coverage
+under every file of this folder, these scenarios and the per-block replays below (96.1 %: 921 of 958 branches;
+docs/porting.md lists every branch not taken and why no input reaches it, or, for two since the reports are made
+one a frame, that no scenario drives it yet).
 
 ## Per block: the model-based core
 
