@@ -20,16 +20,33 @@ qemu = gen_module("qemu")
 blockvectors = gen_module("blockvectors")
 
 
-@pytest.fixture(scope="module")
-def vectors(tmp_path_factory, clib):
-    w = blockvectors.drive()
-    d = tmp_path_factory.mktemp("vectors")
+def _blocks_ran(counts):
+    assert counts[blockvectors.OP_SUP_FRAME][0] == 1500  # every call ran on the target
+    assert counts[blockvectors.OP_OBD][0] == len(blockvectors.OBD_REQUESTS) + 1  # each request once, and a clear
+
+
+def _monitor_ran(counts):
+    n_sensor = counts[blockvectors.OP_N + 1][0]
+    assert counts[blockvectors.OP_MON_STEP][0] > n_sensor > 4000  # every frame ran on the target
+    assert counts[blockvectors.OP_MON_TICK][0] > 0 and counts[blockvectors.OP_MON_OBD][0] > 5
+
+
+# the two vector files: how each is written, and what its target run must have counted
+DRIVES = {"blocks": (blockvectors.drive, {}, _blocks_ran),
+          "monitor": (blockvectors.monitor_drive, {"seconds": 12.0}, _monitor_ran)}  # fmt: skip
+
+
+@pytest.fixture(scope="module", params=sorted(DRIVES))
+def vectors(request, tmp_path_factory, clib):
+    drive, kwargs, ran = DRIVES[request.param]
+    w = drive(**kwargs)
+    d = tmp_path_factory.mktemp(request.param)
     (d / "vectors.bin").write_bytes(bytes(w.inp))
-    return d, bytes(w.out)
+    return d, bytes(w.out), ran
 
 
 def test_host_runner_matches_python(vectors):
-    d, want = vectors
+    d, want, _ = vectors
     assert qemu.run_host(d) == 0
     got = (d / "results.bin").read_bytes()
     assert len(got) == len(want) > 100_000
@@ -40,47 +57,13 @@ def test_cortex_m4f_matches_python_and_host(vectors):
     miss = qemu.missing()
     if miss:
         pytest.skip(f"the target check needs the Debian packages {', '.join(miss)}")
-    d, want = vectors
+    d, want, ran = vectors
     qemu.make("target")
     (d / "results.bin").unlink(missing_ok=True)
     rc, text = qemu.run_target(d)
     assert rc == 0, text
     assert (d / "results.bin").read_bytes() == want
-    counts = qemu.op_counts(text)
-    assert counts[blockvectors.OP_SUP_FRAME][0] == 1500  # every call ran on the target
-    assert counts[blockvectors.OP_OBD][0] == len(blockvectors.OBD_REQUESTS) + 1  # each request once, and a clear
-
-
-@pytest.fixture(scope="module")
-def monitor_vectors(tmp_path_factory, clib):
-    w = blockvectors.monitor_drive(seconds=12.0)
-    d = tmp_path_factory.mktemp("monvectors")
-    (d / "vectors.bin").write_bytes(bytes(w.inp))
-    return d, bytes(w.out)
-
-
-def test_monitor_host_runner_matches_python(monitor_vectors):
-    d, want = monitor_vectors
-    assert qemu.run_host(d) == 0
-    got = (d / "results.bin").read_bytes()
-    assert len(got) == len(want) > 100_000
-    assert got == want
-
-
-def test_monitor_cortex_m4f_matches_python_and_host(monitor_vectors):
-    miss = qemu.missing()
-    if miss:
-        pytest.skip(f"the target check needs the Debian packages {', '.join(miss)}")
-    d, want = monitor_vectors
-    qemu.make("target")
-    (d / "results.bin").unlink(missing_ok=True)
-    rc, text = qemu.run_target(d)
-    assert rc == 0, text
-    assert (d / "results.bin").read_bytes() == want
-    counts = qemu.op_counts(text)
-    n_sensor = counts[blockvectors.OP_N + 1][0]
-    assert counts[blockvectors.OP_MON_STEP][0] > n_sensor > 4000  # every frame ran on the target
-    assert counts[blockvectors.OP_MON_TICK][0] > 0 and counts[blockvectors.OP_MON_OBD][0] > 5
+    ran(qemu.op_counts(text))
 
 
 # the float32 blocks of the per-frame path: on the Cortex-M4F (single-precision FPU) a double in them would be a
