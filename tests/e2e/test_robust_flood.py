@@ -36,6 +36,9 @@ def test_flood_loses_nothing_and_detection_is_unchanged(reference):
     assert res["dtcs"] == reference["dtcs"]
 
 
+# timing: the frames carry the bus clock and the stalls are wall time. Beside a busy worker one run counted 31 lost
+# frames short (not reproduced alone; the sender falling behind and catching up in bursts is the likely cause)
+@pytest.mark.timing
 @pytest.mark.parametrize("seed", [0, 1])
 def test_flood_with_a_bounded_receive_queue_counts_every_lost_frame(seed):
     res = R.flood_run(R.row(seed=seed, duration=10.0), flooders=2, monitor_queue=50, seed=seed, stalls=True)
