@@ -113,6 +113,10 @@ def dtc_n_mon() -> int:
 
 # ---- the recorder: one core, every call written ----------------------------------------------------------------
 class Recorder:
+    """The recorder of the float sets; golden_fixed.QRecorder changes its arrays and the hooks below."""
+
+    state, calib = STATE, CALIB  # the arrays recorded after every call, and once in the header
+
     def __init__(self, dtype):
         from idlemon.firmware.core import monitor as M
         from idlemon.firmware.core import obd_service, uds_service
@@ -133,6 +137,18 @@ class Recorder:
         return {"si": c.si, "sf": c.sf, "lf": c.lf, "li": c.li, "out": c.out, "ci": c.ci, "cf": c.cf,
                 "obd_ci": self.oci, "obd_cb": self.ocb}  # fmt: skip
 
+    def _float_word(self) -> str:
+        return word_type(self.core.sf)
+
+    def _entry_names(self) -> dict[str, list[str]]:
+        return entry_names(self.core)
+
+    def _learned_words(self) -> list[str]:
+        return words(self.core.learned)
+
+    def _live(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.core.lf, self.core.li
+
     def _new_core(self, image: bytes | None = None, learned=None):
         from idlemon.firmware.core import dtc
 
@@ -145,13 +161,13 @@ class Recorder:
 
         self.core = self._new_core()
         arrs = self.arrays()
-        names = entry_names(self.core)
-        self.lines += [FORMAT, f"FLOAT {word_type(self.core.sf)}"]
-        for a in STATE + CALIB:
+        names = self._entry_names()
+        self.lines += [FORMAT, f"FLOAT {self._float_word()}"]
+        for a in self.state + self.calib:
             self.lines.append(f"ARRAY {a} {arrs[a].size} {word_type(arrs[a])}")
-        for a in STATE + CALIB:
+        for a in self.state + self.calib:
             self.lines += [f"NAME {a} {k} {n}" for k, n in enumerate(names[a])]
-        for a in CALIB:
+        for a in self.calib:
             self.lines.append(f"C {a} " + " ".join(words(arrs[a])))
         self.lines.append(f"IMAGE_BYTES {dtc.image_size(self.core.dtc.cal)}")
 
@@ -165,10 +181,10 @@ class Recorder:
         if image is not None:
             self.lines.append("I dtc " + image.hex())
         if learned is not None:
-            self.lines.append("I learned " + " ".join(words(self.core.learned)))
+            self.lines.append("I learned " + " ".join(self._learned_words()))
         arrs = self.arrays()
-        self._prev = {a: _bits(arrs[a]) for a in STATE}
-        for a in STATE:
+        self._prev = {a: _bits(arrs[a]) for a in self.state}
+        for a in self.state:
             self.lines.append(f"D {a} " + " ".join(words(arrs[a])))
         self._image = dtc.to_image(self.core.dtc)
         self.lines.append("N " + self._image.hex())
@@ -181,9 +197,9 @@ class Recorder:
         if answer is not None:
             self.lines.append("A " + (answer.hex() if answer else "-"))
         mem_changed = False
-        for a, arr in self.arrays().items():
-            if a not in STATE:
-                continue
+        arrs = self.arrays()
+        for a in self.state:
+            arr = arrs[a]
             bits = _bits(arr)
             idx = np.nonzero(bits != self._prev[a])[0]
             if idx.size:
@@ -229,8 +245,9 @@ class Recorder:
 
         self.lines.append(f"Q {int(functional)} {req.hex() if req else '-'}")
         c, mem = self.core, self.core.dtc
+        lf, li = self._live()
         r = obd_service.request_array(req) if req else np.zeros(1, np.uint8)
-        n = uds_service.handle_k(r, len(req), functional, mem.d, mem.g, mem.m, mem.cal.c, mem.cal.mon, c.lf, c.li,
+        n = uds_service.handle_k(r, len(req), functional, mem.d, mem.g, mem.m, mem.cal.c, mem.cal.mon, lf, li,
                                  self.oci, self.ocb, self.out)  # fmt: skip
         ans = bytes(self.out[:n])
         self._after(c.poll_clear(), ans)

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 from idlemon.tools import golden
-from idlemon.tools.golden import _bits, words
+from idlemon.tools.golden import words
 
 FILE = "monitor_q.txt.gz"
 STATE = ("si", "li", "out")
@@ -79,62 +79,19 @@ class QRecorder(golden.Recorder):
         state = None if image is None else dtc.from_image(image, dtc.make_cal())[0]
         return self._Q.MonitorQCore(self._lda[0], lda_cal_i=self._lda[1], dtc_state=state, learned=learned)
 
-    def header(self) -> None:
-        from idlemon.firmware.core import dtc
+    state, calib = STATE, CALIB
 
-        self.core = self._new_core()
-        arrs = self.arrays()
-        names = entry_names(self.core)
-        self.lines += [golden.FORMAT, "FLOAT q"]
-        for a in STATE + CALIB:
-            self.lines.append(f"ARRAY {a} {arrs[a].size} {golden.word_type(arrs[a])}")
-        for a in STATE + CALIB:
-            self.lines += [f"NAME {a} {k} {n}" for k, n in enumerate(names[a])]
-        for a in CALIB:
-            self.lines.append(f"C {a} " + " ".join(words(arrs[a])))
-        self.lines.append(f"IMAGE_BYTES {dtc.image_size(self.core.dtc.cal)}")
+    def _float_word(self) -> str:
+        return "q"
 
-    def scenario(self, name: str, doc: str, image: bytes | None = None, learned=None) -> None:
-        from idlemon.firmware.core import dtc
+    def _entry_names(self) -> dict[str, list[str]]:
+        return entry_names(self.core)
 
-        self.core = self._new_core(image, learned)
-        self.lines.append(f"S {name} {doc}")
-        if image is not None:
-            self.lines.append("I dtc " + image.hex())
-        if learned is not None:  # the host's learned values (engineering units) in their Q formats
-            self.lines.append("I learned " + " ".join(words(self.core.learned_q)))
-        arrs = self.arrays()
-        self._prev = {a: _bits(arrs[a]) for a in STATE}
-        for a in STATE:
-            self.lines.append(f"D {a} " + " ".join(words(arrs[a])))
-        self._image = dtc.to_image(self.core.dtc)
-        self.lines.append("N " + self._image.hex())
+    def _learned_words(self) -> list[str]:  # the host's learned values (engineering units) in their Q formats
+        return words(self.core.learned_q)
 
-    def _after(self, ev: int, answer: bytes | None = None) -> int:
-        from idlemon.firmware.core import dtc
-
-        self.calls += 1
-        self.lines.append(f"E {ev}")
-        if answer is not None:
-            self.lines.append("A " + (answer.hex() if answer else "-"))
-        mem_changed = False
-        arrs = self.arrays()
-        for a in STATE:
-            arr = arrs[a]
-            bits = _bits(arr)
-            idx = np.nonzero(bits != self._prev[a])[0]
-            if idx.size:
-                w = words(arr[idx])
-                self.lines.append(f"W {a} " + " ".join(f"{k}:{x}" for k, x in zip(idx.tolist(), w, strict=True)))
-                self._prev[a] = bits
-                if a == "si":
-                    mem_changed = bool(((idx >= self._mem[0]) & (idx < self._mem[1])).any())
-        if mem_changed:
-            img = dtc.to_image(self.core.dtc)
-            if img != self._image:
-                self.lines.append("N " + img.hex())
-                self._image = img
-        return ev
+    def _live(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.core.live_arrays()
 
     def set_cal(self, array: str, index: int, value) -> None:
         """A scenario's change of the float core's calibration (``ci`` / ``cf`` of monitor.CI / CF) or of the OBD
@@ -171,24 +128,11 @@ class QRecorder(golden.Recorder):
 
     def frame(self, frame_id: int, data: bytes, now: int) -> int:
         self._check_cal()
-        now &= 0xFFFFFFFF
-        ev = self.core.step(frame_id, data, now)
-        self.lines.append(f"R {frame_id:x} {len(data)} {bytes(self.core._buf).hex()} {now}")
-        return self._after(ev)
+        return super().frame(frame_id, data, now)
 
     def request(self, req: bytes, functional: bool = False) -> bytes:
-        from idlemon.firmware.core import obd_service, uds_service
-
         self._check_cal()
-        self.lines.append(f"Q {int(functional)} {req.hex() if req else '-'}")
-        c, mem = self.core, self.core.dtc
-        lf, li = c.live_arrays()
-        r = obd_service.request_array(req) if req else np.zeros(1, np.uint8)
-        n = uds_service.handle_k(r, len(req), functional, mem.d, mem.g, mem.m, mem.cal.c, mem.cal.mon, lf, li,
-                                 self.oci, self.ocb, self.out)  # fmt: skip
-        ans = bytes(self.out[:n])
-        self._after(c.poll_clear(), ans)
-        return ans
+        return super().request(req, functional)
 
 
 # the float sets' scenarios the fixed-point core cannot run: the fault estimator switched on (it has none)
