@@ -781,6 +781,14 @@ def _reports(si, ci, V, due, held, suspended, valve, v_low, press, now):
     a frame apart), or (U0100) it failed since. The others wait for the next frames; a periodic report that
     cannot be made while the tests are held or the valve test suspended is dropped, as it was before the queue.
     One call (compiled once) for the frames that report: most frames do not."""
+    idx, failed = _next_report(si, due, held, suspended, valve, v_low, press, now)
+    return _report(si, ci, V, idx, failed, now) if idx >= 0 else 0
+
+
+@nb.njit(**_CORE)
+def _next_report(si, due, held, suspended, valve, v_low, press, now):
+    """The report queue of ``_reports`` (shared with the fixed-point monitor): which entry reports on this frame
+    (-1: none) and whether its test failed; the queue and the entries' last decisions updated."""
     pend = si[_RPEND]
     if due:
         pend = _R_ALL
@@ -804,12 +812,10 @@ def _reports(si, ci, V, due, held, suspended, valve, v_low, press, now):
     elif (pend & _R_LOST) != 0 or si[_LOST] != 0:
         idx = dtc.LOST_COMM
         si[_LOST] = 0
-    ev = 0
     if idx >= 0:
         pend &= ~(1 << idx)
-        ev = _report(si, ci, V, idx, failed, now)
     si[_RPEND] = pend
-    return ev
+    return idx, failed
 
 
 @nb.njit(**_CORE)

@@ -93,11 +93,6 @@ from idlemon.firmware.core.monitor import (
     _NSTB,
     _NUNK,
     _OPC,
-    _R_ALL,
-    _R_LOST,
-    _R_PRESSURE,
-    _R_VALVE,
-    _R_VALVE_LOW,
     _RPEND,
     _RPMR,
     _RUN,
@@ -435,35 +430,8 @@ def _sensor(si, ci, out, V, dlc, data, now):
 @nb.njit(**_CORE)
 def _reports(si, ci, V, due, held, suspended, valve, v_low, press, now):
     """At most one test result of this frame to the DTC memory (monitor._reports' queue, order and conditions)."""
-    pend = si[_RPEND]
-    if due:
-        pend = _R_ALL
-        si[_LREP] = now
-        si[_HREP] = 1
-    if held:
-        pend &= _R_LOST
-    elif suspended:
-        pend &= ~(_R_VALVE | _R_VALVE_LOW)
-    valve_go = not held and not suspended
-    idx, failed = -1, False
-    if valve_go and ((pend & _R_VALVE) != 0 or valve != (si[_LV] != 0)):
-        idx, failed = dtc.VALVE, valve
-        si[_LV] = 1 if valve else 0
-    elif valve_go and ((pend & _R_VALVE_LOW) != 0 or v_low != (si[_LVL] != 0)):
-        idx, failed = dtc.VALVE_LOW, v_low
-        si[_LVL] = 1 if v_low else 0
-    elif not held and ((pend & _R_PRESSURE) != 0 or press != (si[_LP] != 0)):
-        idx, failed = dtc.PRESSURE, press
-        si[_LP] = 1 if press else 0
-    elif (pend & _R_LOST) != 0 or si[_LOST] != 0:
-        idx = dtc.LOST_COMM
-        si[_LOST] = 0
-    ev = 0
-    if idx >= 0:
-        pend &= ~(1 << idx)
-        ev = _report(si, ci, V, idx, failed, now)
-    si[_RPEND] = pend
-    return ev
+    idx, failed = MON._next_report(si, due, held, suspended, valve, v_low, press, now)
+    return _report(si, ci, V, idx, failed, now) if idx >= 0 else 0
 
 
 @nb.njit(**_CORE)
