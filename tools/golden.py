@@ -66,12 +66,31 @@ def _bits(arr: np.ndarray) -> np.ndarray:
     return np.array(arr, copy=True)
 
 
+def region_names(reg, own, lays: dict) -> list[str]:
+    """The word names of a packed array (monitor.Regions ``reg``): region.entry where the region's layout is
+    declared (``own`` for the monitor's own region "mon", ``lays`` by region name), the DTC memory's per-entry
+    arrays by entry, region[k] otherwise."""
+    from idlemon.firmware.core import dtc
+
+    names = []
+    for nm, _off, n, _doc in reg.regions:
+        lay = own if nm == "mon" else lays.get(nm)
+        if lay is not None and lay.size == n:
+            names += [f"{nm}.{e.name}" for e in lay.entries]
+        elif nm in ("dtc_d", "dtc_c"):
+            per = dtc.D_N if nm == "dtc_d" else dtc.C_N
+            names += [f"{nm}[{dtc.ENTRY_NAMES[k // per]}][{k % per}]" for k in range(n)]
+        else:
+            names += [f"{nm}[{k}]" for k in range(n)]
+    return names
+
+
 def entry_names(core) -> dict[str, list[str]]:
     """Names of every word of the recorded arrays: region.entry from the declared layouts (region[k] where a block's
     region has no per-entry declaration)."""
-    from idlemon.firmware.core import dtc, live, model_fdi, obd_service
     from idlemon.firmware.core import input_check as IC
     from idlemon.firmware.core import lda_detector as LD
+    from idlemon.firmware.core import live, model_fdi, obd_service
     from idlemon.firmware.core import monitor as M
     from idlemon.firmware.core import supervision as SV
 
@@ -80,23 +99,11 @@ def entry_names(core) -> dict[str, list[str]]:
             "m_cal": model_fdi.CALIB, "l_cal": LD.CALIB, "m_cali": model_fdi.CALIB_I, "l_cali": LD.CALIB_I}  # fmt: skip
     own = {"si": M.MON_I, "ci": M.MON_CI, "cf": M.MON_CF}
 
-    def regions(reg, arr_name):
-        names = []
-        for nm, _off, n, _doc in reg.regions:
-            lay = own[arr_name] if nm == "mon" else lays.get(nm)
-            if lay is not None and lay.size == n:
-                names += [f"{nm}.{e.name}" for e in lay.entries]
-            elif nm.startswith("dtc_d") or nm == "dtc_c":
-                per = dtc.D_N if nm == "dtc_d" else dtc.C_N
-                names += [f"{nm}[{dtc.ENTRY_NAMES[k // per]}][{k % per}]" for k in range(n)]
-            else:
-                names += [f"{nm}[{k}]" for k in range(n)]
-        return names
-
-    return {"si": regions(M.SI, "si"), "sf": regions(M.SF, "sf"),
+    return {"si": region_names(M.SI, own["si"], lays), "sf": region_names(M.SF, None, lays),
             "lf": [f"live.{e.name}" for e in live.LIVE_F.entries],
             "li": [f"live.{e.name}" for e in live.LIVE_I.entries],
-            "out": [f"out.{e.name}" for e in M.OUT.entries], "ci": regions(M.CI, "ci"), "cf": regions(M.CF, "cf"),
+            "out": [f"out.{e.name}" for e in M.OUT.entries], "ci": region_names(M.CI, own["ci"], lays),
+            "cf": region_names(M.CF, own["cf"], lays),
             "obd_ci": [f"obd.{e.name}" for e in obd_service.CAL_I.entries],
             "obd_cb": [f"obd_cb[{k}]" for k in range(obd_service.NCB)]}  # fmt: skip
 

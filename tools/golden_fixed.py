@@ -27,9 +27,9 @@ CALIB = ("ci", "obd_ci", "obd_cb")
 
 def entry_names(core) -> dict[str, list[str]]:
     """region.entry names of every recorded word (region[k] where a region has no per-entry declaration)."""
-    from idlemon.firmware.core import dtc, live, model_fdi, obd_service
     from idlemon.firmware.core import input_check as IC
     from idlemon.firmware.core import lda_detector as LD
+    from idlemon.firmware.core import live, model_fdi, obd_service
     from idlemon.firmware.core import monitor as M
     from idlemon.firmware.core import supervision as SV
     from idlemon.firmware.core.fixed import monitor_q as Q
@@ -40,21 +40,8 @@ def entry_names(core) -> dict[str, list[str]]:
             "mon_q": Q.MON_Q}  # fmt: skip
     own = {"si": M.MON_I, "ci": M.MON_CI}
 
-    def regions(reg, arr_name):
-        names = []
-        for nm, _off, n, _doc in reg.regions:
-            lay = own[arr_name] if nm == "mon" else lays.get(nm)
-            if lay is not None and lay.size == n:
-                names += [f"{nm}.{e.name}" for e in lay.entries]
-            elif nm in ("dtc_d", "dtc_c"):
-                per = dtc.D_N if nm == "dtc_d" else dtc.C_N
-                names += [f"{nm}[{dtc.ENTRY_NAMES[k // per]}][{k % per}]" for k in range(n)]
-            else:
-                names += [f"{nm}[{k}]" for k in range(n)]
-        return names
-
-    return {"si": regions(Q.SI, "si"), "li": [f"live.{e.name}" for e in live.LIVE_I.entries],
-            "out": [f"out.{e.name}" for e in M.OUT.entries], "ci": regions(Q.CI, "ci"),
+    return {"si": golden.region_names(Q.SI, own["si"], lays), "li": [f"live.{e.name}" for e in live.LIVE_I.entries],
+            "out": [f"out.{e.name}" for e in M.OUT.entries], "ci": golden.region_names(Q.CI, own["ci"], lays),
             "obd_ci": [f"obd.{e.name}" for e in obd_service.CAL_I.entries],
             "obd_cb": [f"obd_cb[{k}]" for k in range(obd_service.NCB)]}  # fmt: skip
 
