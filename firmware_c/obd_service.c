@@ -1,10 +1,11 @@
 /* OBD-II service handler (see obd_service.h; every answer byte by byte: docs/obd.md, "Services").
  *
  * The writers put their bytes at out[pos] and return the new end, or NOT_SUPPORTED (nothing written) or NO_ROOM
- * (it does not fit below cap: nothing written), as the reference's do. cap is IDM_OBD_MAX_ANSWER everywhere: the
- * reference bounds services 01, 02, 09 and 19 04 by its buffer's size instead, which is at least that, and those
- * answers are shorter than 4095 bytes whatever the request (6 PIDs, one InfoType, five snapshot DIDs), so the
- * two bounds give the same answers. */
+ * (it does not fit below cap: nothing written), as the reference's do. Service 22's cap is the caller's buffer
+ * (out_size, at most IDM_OBD_MAX_ANSWER); services 01, 02, 09 and 19 04 are bounded by CAP: the reference bounds
+ * them by its buffer's size instead, which is at least IDM_OBD_MIN_ANSWER, and those answers are never longer
+ * than that whatever the request (6 PIDs, one InfoType, five snapshot DIDs), so the two bounds give the same
+ * answers. */
 #include "obd_service.h"
 
 #include "csem.h"
@@ -754,13 +755,15 @@ static int32_t service_09(const uint8_t *req, int32_t n, bool functional, const 
 }
 
 /* ISO 14229-1 service 22 on a list of DIDs, answered in request order, unsupported DIDs left out; 13 for a bad
- * length or more than max_dids, 31 when none is supported, 14 when the answer does not fit one ISO-TP message */
+ * length or more than max_dids, 31 when none is supported, 14 when the answer does not fit out (out_size bytes)
+ * or one ISO-TP message */
 int32_t idm_obd_service_22(const uint8_t *req, int32_t n, bool functional, bool uds, idm_dtc_state_t *dtc,
                            const idm_dtc_cal_t *dcal, const idm_live_f_t *lf, const idm_live_i_t *li,
-                           const idm_obd_cal_t *cal, uint8_t *out)
+                           const idm_obd_cal_t *cal, uint8_t *out, uint32_t out_size)
 {
     int32_t r = 0;
     int32_t nb = n - 1;
+    int32_t cap = (out_size < IDM_OBD_MAX_ANSWER) ? (int32_t)out_size : CAP;
     if ((nb == 0) || ((nb % 2) != 0) || ((nb / 2) > cal->i.max_dids)) {
         r = idm_obd_neg_uds(out, 0x22u, NRC_INCORRECT_LENGTH, functional);
     } else {
@@ -770,7 +773,7 @@ int32_t idm_obd_service_22(const uint8_t *req, int32_t n, bool functional, bool 
         out[0] = 0x62u;
         for (k = 1; (k < n) && (!too_long); k += 2) {
             uint32_t did = ((uint32_t)req[k] << 8u) | (uint32_t)req[k + 1];
-            int32_t w = did_record_put(did, uds, dtc, dcal, lf, li, cal, out, pos + 2, CAP);
+            int32_t w = did_record_put(did, uds, dtc, dcal, lf, li, cal, out, pos + 2, cap);
             if (w == NO_ROOM) {
                 too_long = true;
             } else if (w >= 0) {
@@ -803,7 +806,7 @@ uint32_t idm_obd_j1979(const uint8_t *req, uint32_t n_req, bool functional, idm_
                        const idm_obd_cal_t *cal, uint8_t *out, uint32_t out_size, bool uds_dids)
 {
     int32_t r = 0;
-    if ((n_req > 0u) && (out_size >= IDM_OBD_MAX_ANSWER)) {
+    if ((n_req > 0u) && (out_size >= IDM_OBD_MIN_ANSWER)) {
         /* a length beyond INT32_MAX reads as INT32_MAX: every service answers both with the same length NRC */
         int32_t n = (n_req > 0x7FFFFFFFu) ? IDM_I32_MAX : (int32_t)n_req;
         uint32_t sid = (uint32_t)req[0];
@@ -820,7 +823,7 @@ uint32_t idm_obd_j1979(const uint8_t *req, uint32_t n_req, bool functional, idm_
         } else if (sid == 0x09u) {
             r = service_09(req, n, functional, cal, out);
         } else if (sid == 0x22u) {
-            r = idm_obd_service_22(req, n, functional, uds_dids, dtc, dcal, lf, li, cal, out);
+            r = idm_obd_service_22(req, n, functional, uds_dids, dtc, dcal, lf, li, cal, out, out_size);
         } else if ((sid == 0x7Fu) || ((sid >= 0x40u) && idm_obd_is_service(sid - 0x40u))) {
             r = 0; /* an answer (another ECU's, or our own echo) is never answered */
         } else {

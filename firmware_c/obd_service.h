@@ -15,8 +15,17 @@
 #include "dtc.h"
 #include "layouts.h"
 
-/* the largest ISO-TP message on classic CAN: the least size of the answer buffer (a shorter one: no answer) */
+/* the largest ISO-TP message on classic CAN: no answer is longer */
 #define IDM_OBD_MAX_ANSWER 4095u
+
+/* The least answer buffer (a shorter one: no answer; obd_service.MIN_ANSWER): the longest answer of any request
+ * but service 22, whose answer is NRC 0x14 when it does not fit the buffer. The longest: service 02 with 6 PID /
+ * frame pairs of 4-byte bitmaps (1 + 6 * 6), service 06 on one MID holding every mode 06 test (1 + 9 N_MON), 19 42
+ * with every DTC (6 + 5 N_DTC). 64 bytes with 7 tests and 4 DTCs. */
+#define IDM_OBD_ANSWER_06 (1u + (9u * (uint32_t)IDM_N_MON))
+#define IDM_OBD_ANSWER_19 (6u + (5u * (uint32_t)IDM_N_DTC))
+#define IDM_OBD_ANSWER_0619 ((IDM_OBD_ANSWER_06 > IDM_OBD_ANSWER_19) ? IDM_OBD_ANSWER_06 : IDM_OBD_ANSWER_19)
+#define IDM_OBD_MIN_ANSWER ((IDM_OBD_ANSWER_0619 > 37u) ? IDM_OBD_ANSWER_0619 : 37u)
 
 /* protocols served (idm_obd_cal_i_t.protocol) */
 #define IDM_PROTO_J1979 ((int32_t)0)
@@ -29,8 +38,9 @@ typedef struct {
 } idm_obd_cal_t;
 
 /* The answer to one J1979 request (service ID first, n_req bytes; functional: it came on 0x7DF) written into out
- * (out_size >= IDM_OBD_MAX_ANSWER bytes, else no answer); returns its length, 0 = no answer. uds_dids: service
- * 22 also serves the J1979 data under F4xx / F6xx / F8xx (OBD on UDS). */
+ * (out_size >= IDM_OBD_MIN_ANSWER bytes, else no answer; a service 22 answer longer than out_size or
+ * IDM_OBD_MAX_ANSWER is NRC 0x14); returns its length, 0 = no answer. uds_dids: service 22 also serves the J1979
+ * data under F4xx / F6xx / F8xx (OBD on UDS). */
 uint32_t idm_obd_j1979(const uint8_t *req, uint32_t n_req, bool functional, idm_dtc_state_t *dtc,
                        const idm_dtc_cal_t *dcal, const idm_live_f_t *lf, const idm_live_i_t *li,
                        const idm_obd_cal_t *cal, uint8_t *out, uint32_t out_size, bool uds_dids);
@@ -44,6 +54,6 @@ bool idm_obd_clear(idm_dtc_state_t *dtc, const idm_live_i_t *li, const idm_obd_c
 bool idm_obd_is_service(uint32_t sid);
 int32_t idm_obd_service_22(const uint8_t *req, int32_t n, bool functional, bool uds, idm_dtc_state_t *dtc,
                            const idm_dtc_cal_t *dcal, const idm_live_f_t *lf, const idm_live_i_t *li,
-                           const idm_obd_cal_t *cal, uint8_t *out);
+                           const idm_obd_cal_t *cal, uint8_t *out, uint32_t out_size);
 
 #endif

@@ -308,7 +308,7 @@ uint32_t idm_uds_handle(const uint8_t *req, uint32_t n_req, bool functional, idm
                         const idm_obd_cal_t *cal, uint8_t *out, uint32_t out_size)
 {
     uint32_t r = 0u;
-    if ((n_req > 0u) && (out_size >= IDM_OBD_MAX_ANSWER)) {
+    if ((n_req > 0u) && (out_size >= IDM_OBD_MIN_ANSWER)) {
         int32_t n = (n_req > 0x7FFFFFFFu) ? (int32_t)0x7FFFFFFF : (int32_t)n_req;
         uint32_t sid = (uint32_t)req[0];
         int32_t proto = cal->i.protocol;
@@ -319,7 +319,7 @@ uint32_t idm_uds_handle(const uint8_t *req, uint32_t n_req, bool functional, idm
             if (sid == 0x19u) {
                 k = service_19(req, n, functional, dtc, dcal, cal, out);
             } else if (sid == 0x22u) {
-                k = idm_obd_service_22(req, n, functional, true, dtc, dcal, lf, li, cal, out);
+                k = idm_obd_service_22(req, n, functional, true, dtc, dcal, lf, li, cal, out, out_size);
             } else if (sid == 0x14u) {
                 k = service_14(req, n, functional, dtc, li, cal, out);
             } else {

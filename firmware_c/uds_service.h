@@ -11,8 +11,8 @@
 #include "obd_service.h"
 
 /* The answer to one diagnostic request (service ID first, n_req bytes; functional: it came on 0x7DF) written into
- * out (out_size >= IDM_OBD_MAX_ANSWER bytes, else no answer); returns its length, 0 = no answer. Services 04 and
- * 14 clear the DTC memory. */
+ * out (out_size >= IDM_OBD_MIN_ANSWER bytes, else no answer; a service 22 answer longer than out_size is NRC
+ * 0x14); returns its length, 0 = no answer. Services 04 and 14 clear the DTC memory. */
 uint32_t idm_uds_handle(const uint8_t *req, uint32_t n_req, bool functional, idm_dtc_state_t *dtc,
                         const idm_dtc_cal_t *dcal, const idm_live_f_t *lf, const idm_live_i_t *li,
                         const idm_obd_cal_t *cal, uint8_t *out, uint32_t out_size);

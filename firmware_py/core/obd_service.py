@@ -21,8 +21,10 @@ Kernel arguments (every one an array the caller owns, or a scalar): ``req`` uint
 ``n_req`` its length, ``functional`` 1 for the functional ID 0x7DF; the DTC memory ``d``, ``g``, ``m`` and its
 calibration ``c``, ``mon`` (``DtcState.d/.g/.m``, ``DtcCal.c/.mon``; service 04 clears the memory in place);
 the live values ``lf`` (float32 or float64) and ``li`` (int32); the calibration ``ci`` (int32, ``CAL_I``) and
-``cb`` (uint8, ``CAL_B``); ``out`` uint8 of at least ``MAX_ANSWER`` bytes. Returns the answer's length in ``out``,
-0 = no answer (also when ``out`` is shorter than ``MAX_ANSWER``: the wrappers refuse that with ValueError).
+``cb`` (uint8, ``CAL_B``); ``out`` uint8 of at least ``MIN_ANSWER`` bytes (the caller's capacity: an ECU's
+diagnostic buffer may be shorter than ISO-TP's ``MAX_ANSWER``). Returns the answer's length in ``out``, 0 = no
+answer (also when ``out`` is shorter than ``MIN_ANSWER``). Every answer but service 22's fits ``MIN_ANSWER``; a
+service 22 answer longer than ``min(len(out), MAX_ANSWER)`` is NRC 0x14 (docs/obd.md, "The answer buffer").
 """
 
 from __future__ import annotations
@@ -46,7 +48,13 @@ NRC_CONDITIONS_NOT_CORRECT = 0x22
 NRC_REQUEST_OUT_OF_RANGE = 0x31  # ISO 14229-1 (service 22 only): never an answer of services 01-0A
 NRCS_15031 = (0x10, 0x11, 0x12, 0x21, 0x22, 0x78)  # the only codes ISO 15031-5 allows services 01-0A
 FUNCTIONAL_SILENT_NRCS = frozenset((0x11, 0x12, 0x31, 0x7E, 0x7F))  # ISO 14229-1: never sent to a functional request
-MAX_ANSWER = 4095  # the largest ISO-TP message on classic CAN: the least size of the answer buffer
+MAX_ANSWER = 4095  # the largest ISO-TP message on classic CAN: no answer is longer
+# The least answer buffer the entries take: the longest answer of any request but service 22 (whose DID list the
+# tester chooses, up to max_dids DIDs: an answer longer than the buffer is NRC 0x14). The longest of them: service
+# 02 with 6 PID / frame pairs (max_pids at the top of its range) of 4-byte bitmaps, 1 + 6 * 6 bytes; service 06
+# on one MID that holds every mode 06 test, 1 + 9 * N_MON; 19 42 with every DTC, 6 + 5 * N_DTC (01, 03, 06's
+# bitmaps, 09, 10 and the other 19 reports are shorter; tests/core/test_obd_answer_buffer.py checks each). 64 here.
+MIN_ANSWER = max(1 + 6 * 6, 1 + 9 * dtc.N_MON, 6 + 5 * dtc.N_DTC)
 
 DID_COUNTERS = 0xFD00
 DID_DTC_RECORDS = 0xFD01
@@ -700,8 +708,8 @@ def _service_09(req, n, functional, cb, out):
 @nb.njit(cache=True)
 def service_22_k(req, n, functional, uds, d, g, m, c, mon, lf, li, ci, cb, out):
     """ISO 14229-1 service 22 on a list of DIDs, answered in request order, unsupported DIDs left out; 13 for a
-    bad length or more than ``max_dids``, 31 when none is supported, 14 when the answer does not fit one ISO-TP
-    message (MAX_ANSWER bytes)."""
+    bad length or more than ``max_dids``, 31 when none is supported, 14 when the answer does not fit the caller's
+    buffer ``out`` or one ISO-TP message (MAX_ANSWER bytes)."""
     nb_ = n - 1
     if nb_ == 0 or nb_ % 2 != 0 or nb_ // 2 > ci[C_MAX_DIDS]:
         return neg_uds(out, 0x22, NRC_INCORRECT_LENGTH, functional)
@@ -733,7 +741,7 @@ def j1979_k(req, n_req, functional, d, g, m, c, mon, lf, li, ci, cb, out, uds_di
     """The answer to one J1979 request (services 01-0A, 22; the module docstring lists the arguments), written
     into ``out``; returns its length, 0 = stay silent. ``uds_dids`` 1: service 22 serves F4xx / F6xx / F8xx too."""
     n = min(n_req, req.shape[0])
-    if n <= 0 or out.shape[0] < MAX_ANSWER:
+    if n <= 0 or out.shape[0] < MIN_ANSWER:
         return 0
     sid = req[0]
     if sid == 0x01:
@@ -762,7 +770,8 @@ def request_array(request) -> np.ndarray:
 
 
 def handle(
-    request: bytes, functional: bool, dtc_state, live: Live | None = None, cal: ObdCal | None = None
+    request: bytes, functional: bool, dtc_state, live: Live | None = None, cal: ObdCal | None = None,
+    buffer: int = MAX_ANSWER,
 ) -> bytes | None:
     """The answer to one J1979 request (this module's services only; the monitor's dispatcher is
     ``uds_service.handle``).
@@ -770,7 +779,8 @@ def handle(
     ``request``: the reassembled ISO-TP payload (service ID first); ``functional``: True when it came on the
     functional ID 0x7DF (then unsupported or malformed requests get silence instead of a negative response);
     ``dtc_state``: the DTC memory (``dtc.DtcState``; service 04 clears it); ``live``: the host's current values
-    (``Live``; default: none available); ``cal``: ``make_cal()``'s result (default: the calibration table's).
+    (``Live``; default: none available); ``cal``: ``make_cal()``'s result (default: the calibration table's);
+    ``buffer``: the answer buffer's size, the capacity a host gives (at least MIN_ANSWER, else no answer).
     Returns the answer bytes (positive ``SID + 0x40 ...`` or negative ``7F SID NRC``), or None to stay silent.
     Never raises on request content. Allocates its arrays per call: a host calls ``j1979_k`` (or
     ``uds_service.handle_k``) with buffers of its own instead."""
@@ -779,7 +789,7 @@ def handle(
     ci, cb = cal_arrays(cal if cal is not None else default_cal())
     lf, li = live_arrays(live)
     st = dtc_state
-    out = np.empty(MAX_ANSWER, dtype=np.uint8)
+    out = np.empty(buffer, dtype=np.uint8)
     req = request_array(request)
     k = j1979_k(req, req.size, bool(functional), st.d, st.g, st.m, st.cal.c, st.cal.mon, lf, li, ci, cb, out, 0)
     return bytes(out[:k]) if k else None

@@ -13,7 +13,8 @@ the default), and J1979's services 01-0A (and service 22 in ``j1979`` mode) go t
 
 ``handle_k``'s arguments are ``obd_service.j1979_k``'s (without its last): the request buffer and its length, the
 functional flag, the DTC arrays, the live arrays, the calibration arrays and the caller's answer buffer of at least
-``obd_service.MAX_ANSWER`` bytes; it returns the answer's length (0 = stay silent).
+``obd_service.MIN_ANSWER`` bytes (64; a shorter one gets no answer); it returns the answer's length (0 = stay
+silent). Every answer fits that minimum but service 22's, which is NRC 0x14 when it does not fit the buffer.
 
 Services (ISO 14229-1 layouts; every byte choice is listed in docs/obd.md, "OBD on UDS")
 -------------------------------------------------------------------------------------
@@ -37,7 +38,7 @@ Services (ISO 14229-1 layouts; every byte choice is listed in docs/obd.md, "OBD 
   name 20); the manufacturer DIDs FD00-FD04 as in J1979's service 22. Unsupported DIDs are left out; none supported: 31.
 
 Negative answers ``7F SID NRC``: 11 service not supported, 12 sub-function not supported, 13 wrong length,
-14 answer too long, 22 conditions not correct, 31 request out of range. To a functional request the NRCs
+14 answer too long (service 22: longer than the caller's buffer or 4,095 bytes), 22 conditions not correct, 31 request out of range. To a functional request the NRCs
 11, 12, 31 (and 7E, 7F) are not sent (ISO 14229-1); 13 and 22 are.
 """
 
@@ -322,7 +323,7 @@ def handle_k(req, n_req, functional, d, g, m, c, mon, lf, li, ci, cb, out):
     """The answer to one diagnostic request (J1979 or UDS, as ``ci[C_PROTOCOL]`` selects) written into ``out``;
     returns its length, 0 = stay silent."""
     n = min(n_req, req.shape[0])
-    if n <= 0 or out.shape[0] < obd_service.MAX_ANSWER:
+    if n <= 0 or out.shape[0] < obd_service.MIN_ANSWER:
         return 0
     sid = req[0]
     if sid == 0x7F or (sid >= 0x40 and (is_service(sid - 0x40) or obd_service.is_service(sid - 0x40))):
@@ -351,9 +352,11 @@ def handle(
     live: obd_service.Live | None = None,
     cal: obd_service.ObdCal | None = None,
     ucal: UdsCal | None = None,
+    buffer: int = obd_service.MAX_ANSWER,
 ) -> bytes | None:
-    """The answer to one diagnostic request (J1979 or UDS, as ``ucal.protocol`` selects), None = silence.
-    Allocates its arrays per call; a host calls ``handle_k`` with buffers of its own."""
+    """The answer to one diagnostic request (J1979 or UDS, as ``ucal.protocol`` selects), None = silence;
+    ``buffer``: the answer buffer's size (at least ``obd_service.MIN_ANSWER``, else silence). Allocates its arrays
+    per call; a host calls ``handle_k`` with buffers of its own."""
     if not request:
         return None
     cal = cal if cal is not None else obd_service.default_cal()
@@ -361,7 +364,7 @@ def handle(
     ci, cb = obd_service.cal_arrays(cal, ucal)
     lf, li = obd_service.live_arrays(live)
     st = dtc_state
-    out = np.empty(obd_service.MAX_ANSWER, dtype=np.uint8)
+    out = np.empty(buffer, dtype=np.uint8)
     req = obd_service.request_array(request)
     k = handle_k(req, req.size, bool(functional), st.d, st.g, st.m, st.cal.c, st.cal.mon, lf, li, ci, cb, out)
     return bytes(out[:k]) if k else None

@@ -21,6 +21,7 @@ NRC_RESPONSE_TOO_LONG = 0x14
 NRC_CONDITIONS_NOT_CORRECT = 0x22
 NRC_REQUEST_OUT_OF_RANGE = 0x31
 MAX_ANSWER = 4095
+MIN_ANSWER = 64  # the least answer buffer: the longest answer but 22's (06 on one MID holding all 7 mode 06 tests)
 DID_COUNTERS = 0xFD00
 DID_DTC_RECORDS = 0xFD01
 DID_FREEZE_FRAMES = 0xFD02
@@ -527,10 +528,19 @@ def _service_14(req, functional, st, live, cal, ucal):
 UDS_SERVICES = {0x10: _service_10, 0x14: _service_14, 0x19: _service_19, 0x22: _service_22, 0x3E: _service_3e}
 
 
-def handle(request, functional, dtc_state, live=None, cal=None, ucal=None):
-    """The answer to one diagnostic request (J1979 or UDS, as ``ucal.protocol`` selects), None = silence."""
-    if not request:
+def handle(request, functional, dtc_state, live=None, cal=None, ucal=None, buffer=MAX_ANSWER):
+    """The answer to one diagnostic request (J1979 or UDS, as ``ucal.protocol`` selects), None = silence, into an
+    answer buffer of ``buffer`` bytes: none below MIN_ANSWER; a service 22 answer longer than the buffer is NRC 14
+    (every other answer fits MIN_ANSWER)."""
+    if not request or buffer < MIN_ANSWER:
         return None
+    ans = _handle(request, functional, dtc_state, live, cal, ucal)
+    if ans is not None and ans[0] == 0x62 and len(ans) > buffer:
+        return _neg_uds(0x22, NRC_RESPONSE_TOO_LONG, functional)
+    return ans
+
+
+def _handle(request, functional, dtc_state, live, cal, ucal):
     req = bytes(request)
     cal = cal if cal is not None else obd_service.default_cal()
     ucal = ucal if ucal is not None else uds_service.default_cal()

@@ -68,11 +68,11 @@ def test_the_files_replay_state_by_state_through_the_python_step():
             assert not bad, (sc.name, k, bad)
 
 
-def test_no_service_22_answer_reaches_the_buffer_end():
-    """Why the vectors cannot reach the answer-buffer guards (NO_ROOM, docs/porting.md's not-taken table): with
-    every DTC holding a freeze frame and every live value available, the longest record of any DID (0000-FFFF,
-    with the UDS DIDs) times the most DIDs a request may name (max_dids at the top of its declared range) stays
-    inside the smallest buffer the dispatcher accepts (MAX_ANSWER)."""
+def test_service_22_answers_fit_one_isotp_message_and_one_did_the_least_buffer():
+    """With every DTC holding a freeze frame and every live value available, the longest record of any DID
+    (0000-FFFF, with the UDS DIDs) times the most DIDs a request may name (max_dids at the top of its declared
+    range) stays inside one ISO-TP message (MAX_ANSWER): only a caller's shorter buffer makes a service 22 answer
+    NRC 14 (the answer-buffer guards, driven by obd_j1979.csv), and a request of one DID fits the least buffer."""
     from idlemon.firmware.core import dtc, live, obd_service, uds_service
 
     st = dtc.init(dtc.make_cal())
@@ -87,6 +87,7 @@ def test_no_service_22_answer_reaches_the_buffer_end():
     assert longest == 1 + 14 * dtc.N_DTC  # the freeze frames' record (FD02)
     max_dids = obd_service.CAL_I.entries[obd_service.C_MAX_DIDS].hi
     assert 1 + max_dids * (2 + longest) < obd_service.MAX_ANSWER
+    assert 1 + 2 + longest <= obd_service.MIN_ANSWER
 
 
 def test_coverage_counts_what_the_run_time_entries_call():

@@ -156,6 +156,21 @@ def test_dispatcher_answers_as_the_reference(req, functional, st, lv, cal, ucal)
     assert _same_memory(mine, theirs)
 
 
+BUFFERS = hst.one_of(hst.integers(obd_service.MIN_ANSWER - 2, 320), hst.just(obd_service.MIN_ANSWER))
+
+
+@settings(max_examples=300, deadline=None)
+@given(requests, hst.booleans(), memories, lives, obd_cals, ucals, BUFFERS)
+def test_dispatcher_answers_as_the_reference_in_a_short_buffer(req, functional, st, lv, cal, ucal, buffer):
+    """A buffer shorter than ISO-TP's 4,095 bytes: the same answer, except 14 for a service 22 answer longer than
+    the buffer and silence below MIN_ANSWER."""
+    mine, theirs = st.copy(), st.copy()
+    want = ref_obd.handle(req, functional, theirs, lv, cal, ucal, buffer)
+    got = uds_service.handle(req, functional, mine, lv, cal, ucal, buffer)
+    assert got == want, (req.hex(), functional, ucal.protocol, buffer)
+    assert _same_memory(mine, theirs)
+
+
 @settings(max_examples=150, deadline=None)
 @given(requests, hst.booleans(), memories, lives, obd_cals)
 def test_j1979_handler_answers_as_the_reference(req, functional, st, lv, cal):

@@ -41,5 +41,7 @@ def test_kernel_stays_inside_its_buffers():
     assert _call(req, 1, big) == 8 and big[:2].tolist() == [0x43, 3]
     assert _call(req, 100, big) == 8  # a length beyond the request array reads only the array
     assert _call(req, 0, big) == 0 and _call(req, -5, big) == 0
-    short = np.zeros(obd_service.MAX_ANSWER - 1, dtype=np.uint8)
-    assert _call(req, 1, short) == 0 and not short.any()  # a buffer below MAX_ANSWER bytes: nothing written
+    short = np.zeros(obd_service.MIN_ANSWER - 1, dtype=np.uint8)
+    assert _call(req, 1, short) == 0 and not short.any()  # a buffer below MIN_ANSWER bytes: nothing written
+    least = np.zeros(obd_service.MIN_ANSWER, dtype=np.uint8)
+    assert _call(req, 1, least) == 8 and least[:2].tolist() == [0x43, 3]

@@ -51,7 +51,10 @@ def edge_memory(draw):
 
 
 MEMORIES = hst.one_of(memories, edge_memory())
-OUT_SIZES = hst.sampled_from([obd_service.MAX_ANSWER] * 4 + [obd_service.MAX_ANSWER + 100, obd_service.MAX_ANSWER - 1])
+OUT_SIZES = hst.one_of(
+    hst.sampled_from([obd_service.MAX_ANSWER] * 3 + [obd_service.MAX_ANSWER + 100, obd_service.MAX_ANSWER - 1]),
+    hst.sampled_from([obd_service.MIN_ANSWER - 1, obd_service.MIN_ANSWER]), hst.integers(obd_service.MIN_ANSWER, 320))
+
 
 
 def _kernel(req, functional, st, lf, li, ci, cb, out_size, uds_dids=None):
@@ -93,9 +96,22 @@ def test_c_dispatcher_answers_as_the_kernel(clib, req, functional, st, lv, cal, 
 
 
 @settings(max_examples=100, deadline=None)
-@given(requests, hst.booleans(), MEMORIES, lives, obd_cals, ucals, hst.integers(0, 1))
-def test_c_j1979_handler_answers_as_the_kernel(clib, req, functional, st, lv, cal, ucal, uds_dids):
-    _both(clib, req, functional, st, lv, cal, ucal, obd_service.MAX_ANSWER, uds_dids)
+@given(requests, hst.booleans(), MEMORIES, lives, obd_cals, ucals, hst.integers(0, 1), OUT_SIZES)
+def test_c_j1979_handler_answers_as_the_kernel(clib, req, functional, st, lv, cal, ucal, uds_dids, out_size):
+    _both(clib, req, functional, st, lv, cal, ucal, out_size, uds_dids)
+
+
+def test_c_least_buffer_is_the_kernels(clib):
+    """The C entries take a buffer from IDM_OBD_MIN_ANSWER bytes (obd_service.MIN_ANSWER) and cut a service 22
+    answer longer than it with 14, as the kernels do."""
+    st = dtc.init(CAL)
+    lv = obd_service.Live()
+    for req in (b"\x3e\x00", b"\x22" + b"\xf8\x02" * 3 + b"\xf8\x06", b"\x22" + b"\xf8\x02" * 3 + b"\xf8\x0a"):
+        for size in (obd_service.MIN_ANSWER - 1, obd_service.MIN_ANSWER):
+            for j1979 in (None, 1):
+                got = _both(clib, req, False, st, lv, obd_service.make_cal(), uds_service.make_cal(), size, j1979)
+                assert (got is None) == (size < obd_service.MIN_ANSWER), req.hex()
+                assert got in (None, b"\x7f\x22\x14") or len(got) <= size
 
 
 def test_struct_sizes_and_the_generated_calibration(clib):
