@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from idlemon.firmware.core import cusum, model_fdi, smo, uio
+from idlemon.firmware.core import cusum, model_fdi, obd_service, smo, uio
 from idlemon.firmware.core import input_check as IC
 from idlemon.tools.commands import vectors as cmd_vectors
 
@@ -112,14 +112,19 @@ def test_obd_j1979_replay():
     from idlemon.firmware.core import dtc
 
     h, rows = _read("obd_j1979.csv")
-    reqs = [(bytes.fromhex(r[5]), int(r[3]), int(r[2]), int(r[4]), int(r[1])) for r in rows]
+    reqs = [(bytes.fromhex(r[6]), int(r[3]), int(r[2]), int(r[4]), int(r[1]), int(r[5])) for r in rows]
     got, cal = cmd_vectors.obd_j1979_run(reqs)
-    assert [r[6] for r in got] == [r[6] for r in rows]
+    assert [r[7] for r in got] == [r[7] for r in rows]
+    _, lv = _read("obd_j1979_live.csv")
+    assert [r[0] for r in lv] == list(cmd_vectors.OBD_LIVE_NAMES)
     _, mon = _read("obd_j1979_mon.csv")
     assert [[int(x, 16) for x in r[1:]] for r in mon] == cal.mon[:, [dtc.MC_MID, dtc.MC_TID, dtc.MC_UASID]].tolist()
-    silent = {r[5] for r in rows if r[6] == "-"}
+    silent = {r[6] for r in rows if r[7] == "-"}
     assert {"0100", "4100", "0640"} <= silent  # the empty request / short buffer, an echo, a bitmap chaining nowhere
-    assert any(r[5] == "0100" and r[6] != "-" for r in rows)
+    assert any(r[6] == "0100" and r[7] != "-" for r in rows)
+    least = [r for r in rows if int(r[4]) == obd_service.MIN_ANSWER and r[6].startswith("22fd01fd01")]
+    assert len([r for r in least if r[7] == "7f2214"]) == len(cmd_vectors.OBD_FILL_DIDS) + 1  # each kind of DID
+    assert [len(r[7]) // 2 for r in least if r[6] == "22fd01fd01"] == [63]
 
 
 def test_generator_reproduces_shipped_vectors(tmp_path):

@@ -338,25 +338,42 @@ def _csem_vectors(out: Path) -> list[Path]:
 
 
 # The J1979 handler alone (obd_service.j1979_k, the entry of a host that serves J1979 only): its own checks that the
-# dispatcher (uds_service.handle_k) makes first, and mode 06 under a test table whose MIDs sit low in the MID range
-# (31 .. 33: the bitmap MIDs 40 .. E0 chain to nothing, a table an integrator may ship). Each request: (request
-# bytes, n_req, functional, buffer length, uds_dids).
+# dispatcher (uds_service.handle_k) makes first, mode 06 under a test table whose MIDs sit low in the MID range
+# (31 .. 33: the bitmap MIDs 40 .. E0 chain to nothing, a table an integrator may ship), and service 22 in a buffer
+# of the least size (MIN_ANSWER): two FD01 records fill 63 of its 64 bytes, so that the record of each kind of DID
+# after them does not fit (NRC 14), with the live values of OBD_LIVE available. Each request: (request bytes,
+# n_req, functional, buffer length, uds_dids, live: 0 none available, 1 OBD_LIVE).
 OBD_MIDS = {0xE1: 0x31, 0xE2: 0x32, 0xE3: 0x33}
+OBD_LIVE_NAMES = ("map_kpa", "rpm", "speed_kph", "coolant_c", "iac_pct", "engine_running", "frames_rx",
+                  "frames_rejected", "frame_gaps", "alarms", "supervision", "enable")  # fmt: skip
+OBD_LIVE = (35.5, 800.25, 12.0, 85.0, 4.9, True, 1000, 7, 3, 2, tuple(range(101, 111)), (900, 25))
+OBD_FILL_DIDS = (0xF40C, 0xF40B, 0xF400, 0xF41C, 0xF800, 0xF802, 0xF600, 0xF631, 0xFD00, 0xFD01, 0xFD02, 0xFD03,
+                 0xFD04, 0xFD05)  # fmt: skip
 
 
-def obd_requests(max_answer: int) -> list[tuple[bytes, int, int, int, int]]:
-    full = max_answer
-    reqs = [(b"\x01\x00", 0, 0, full, 0), (b"\x01\x00", 2, 0, full - 1, 0),  # empty request, short buffer
-            (b"\x41\x00", 2, 0, full, 0), (b"\x7f\x01\x11", 3, 0, full, 0), (b"\x46\x00", 2, 1, full, 0),
-            (b"\x01\x00", 2, 0, full, 0)]  # answers (echoes) stay silent; one plain request for reference
+def obd_requests(max_answer: int | None = None, min_answer: int | None = None) -> list[tuple]:
+    from idlemon.firmware.core import obd_service
+
+    full = max_answer or obd_service.MAX_ANSWER
+    least = min_answer or obd_service.MIN_ANSWER
+    reqs = [(b"\x01\x00", 0, 0, full, 0, 0), (b"\x01\x00", 2, 0, least - 1, 0, 0),  # empty request, short buffer
+            (b"\x41\x00", 2, 0, full, 0, 0), (b"\x7f\x01\x11", 3, 0, full, 0, 0), (b"\x46\x00", 2, 1, full, 0, 0),
+            (b"\x01\x00", 2, 0, full, 0, 0), (b"\x01\x00", 2, 0, least, 0, 0)]  # echoes silent; plain requests
     for mids in ((0x00,), (0x20,), (0x40,), (0xE0,), (0x00, 0x20, 0x40, 0xE0), (0x40, 0x60)):
-        reqs.append((bytes([0x06, *mids]), 1 + len(mids), 0, full, 0))
+        reqs.append((bytes([0x06, *mids]), 1 + len(mids), 0, full, 0, 0))
     for mid in (0x31, 0x32, 0x33, 0xE1):
-        reqs.append((bytes([0x06, mid]), 2, 0, full, 0))
+        reqs.append((bytes([0x06, mid]), 2, 0, full, 0, 0))
     for did in (0xF600, 0xF620, 0xF640, 0xF631, 0xF6E1):
         for fn in (0, 1):
-            reqs.append((bytes([0x22, did >> 8, did & 0xFF]), 3, fn, full, 1))
-    reqs.append((b"\x22\xf6\x00\xf6\x20\xf6\x40\xf6\x31", 9, 0, full, 1))
+            reqs.append((bytes([0x22, did >> 8, did & 0xFF]), 3, fn, full, 1, 0))
+    reqs.append((b"\x22\xf6\x00\xf6\x20\xf6\x40\xf6\x31", 9, 0, full, 1, 0))
+    fill = b"\x22\xfd\x01\xfd\x01"
+    reqs.append((fill, 5, 0, least, 1, 1))  # 63 bytes: fits
+    for did in OBD_FILL_DIDS:
+        req = fill + did.to_bytes(2, "big")
+        reqs.append((req, 7, 0, least, 1, 1))  # 14
+        reqs.append((req, 7, 0, full, 1, 1))  # the whole answer
+    reqs.append((fill + b"\xfd\x00", 7, 1, least, 1, 1))  # 14 to a functional request too
     return reqs
 
 
@@ -381,13 +398,15 @@ def obd_j1979_run(requests=None) -> tuple[list[list], object]:
     cal = dtc.make_cal(obd_low_mid_table())
     st = dtc.init(cal)
     ci, cb = obd_service.cal_arrays(obd_service.make_cal(), uds_service.make_cal())
-    lf, li = live.make(np.float64)
     rows = []
-    for k, (req, n_req, fn, buf, uds) in enumerate(requests or obd_requests(obd_service.MAX_ANSWER)):
+    for k, (req, n_req, fn, buf, uds, lv) in enumerate(requests or obd_requests()):
+        lf, li = live.make(np.float64)
+        if lv:
+            obd_service.fill_live(obd_service.Live(*OBD_LIVE), lf, li)
         r = obd_service.request_array(req)
         out = np.zeros(buf, dtype=np.uint8)
         n = obd_service.j1979_k(r, n_req, fn, st.d, st.g, st.m, cal.c, cal.mon, lf, li, ci, cb, out, uds)
-        rows.append([k, uds, fn, n_req, buf, req.hex(), bytes(out[:n]).hex() if n else "-"])
+        rows.append([k, uds, fn, n_req, buf, lv, req.hex(), bytes(out[:n]).hex() if n else "-"])
     return rows, cal
 
 
@@ -395,11 +414,15 @@ def _obd_vectors(out: Path) -> list[Path]:
     from idlemon.firmware.core import dtc
 
     rows, cal = obd_j1979_run()
-    _write(out / "obd_j1979.csv", ["case", "uds_dids", "functional", "n_req", "buffer", "request", "answer"], rows)
+    _write(out / "obd_j1979.csv", ["case", "uds_dids", "functional", "n_req", "buffer", "live", "request", "answer"],
+           rows)  # fmt: skip
+    _write(out / "obd_j1979_live.csv", ["name", "value"],
+           ([n, ";".join(map(str, v)) if isinstance(v, tuple) else int(v) if isinstance(v, bool) else v]
+            for n, v in zip(OBD_LIVE_NAMES, OBD_LIVE, strict=True)))  # fmt: skip
     _write(out / "obd_j1979_mon.csv", ["test", "mid", "tid", "uasid"],
            ([j, f"{int(m[dtc.MC_MID]):02x}", f"{int(m[dtc.MC_TID]):02x}", f"{int(m[dtc.MC_UASID]):02x}"]
             for j, m in enumerate(cal.mon)))  # fmt: skip
-    return [out / "obd_j1979.csv", out / "obd_j1979_mon.csv"]
+    return [out / "obd_j1979.csv", out / "obd_j1979_mon.csv", out / "obd_j1979_live.csv"]
 
 
 README = """# Golden test vectors of the monitor core
@@ -475,8 +498,10 @@ Files (block -> columns per frame):
   itself), each request on a fresh DTC memory (`dtc.init`) and fresh live arrays (`live.make`: nothing
   available), the shipped calibration except the mode 06 tests' MIDs, which `obd_j1979_mon.csv` gives (31 .. 33
   instead of E1 .. E3: the bitmap MIDs 40 .. E0 then chain to nothing); case, uds_dids, functional, n_req (0: an
-  empty request), buffer (the size of `out`; one below MAX_ANSWER = 4095 is refused), request hex, answer hex
-  (`-`: silent). `obd_j1979_mon.csv`: that table (test, mid, tid, uasid, hex).
+  empty request), buffer (the size of `out`; one below MIN_ANSWER = 64 is refused; service 22 answers 14 when
+  its answer is longer), live (0: nothing available, 1: the values of `obd_j1979_live.csv`: name, value, the
+  supervision and enable counters `;`-separated in obd_service.SUPERVISION_FIELDS / ENABLE_FIELDS order), request
+  hex, answer hex (`-`: silent). `obd_j1979_mon.csv`: that table (test, mid, tid, uasid, hex).
 - `csem.csv`: the C-semantics helpers of firmware_py/core/csem.py at their edges (docs/porting.md, "Semantics rules"):
   case, function (`round_half_up(a)` = floor(a + 0.5), `u32(a)`, `elapsed_ms(a, b)` on the 32-bit clock,
   `mod_nonneg(a, b)`, `sat_add(a, b)` saturating at 2^31 - 1, `sat_i32(a)`), a, b (empty for one argument; a
