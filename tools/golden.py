@@ -871,6 +871,16 @@ def sc_lda_saturation(r: Recorder) -> None:
     d.status(False)
 
 
+def sc_report_suspended(r: Recorder) -> None:
+    """A valve decision that changes while the valve test is suspended: P0507 from both detectors ("both"), the
+    model-based one first, the data-driven one during a load transient that suspends the valve test (the frames
+    that see the change make no report), reported once the test resumes."""
+    M = r._M
+    r.set_cal("ci", M.CI_MON + M.MC_SRC_VALVE, M.SRC_BOTH)
+    d = Drive(r)
+    _cycle(d, 1, plant_run(62, 4.5, cold=0.0, valve_fault_at=0.8, load_pulses=[(2.2, 2.8)]), coolant=(60.0, 90.0))
+
+
 SCENARIOS = {
     "faulty_two_cycles": sc_faulty_two_cycles,
     "gaps": sc_gaps,
@@ -893,6 +903,7 @@ SCENARIOS = {
     "learned_offset": sc_learned_offset,
     "dtc_return": sc_dtc_return,
     "lda_saturation": sc_lda_saturation,
+    "report_suspended": sc_report_suspended,
 }
 RESTORED = {"restart": restart_state,  # scenarios that start from a restored NVM image and learned values
             "restart_new_cycle": lambda dtype: (restart_state(dtype)[0], np.array([5.0, 0.1, 1.0, 1.0, 0.9])),

@@ -75,6 +75,8 @@ PROTOS = {
     "idm_learned_captures": (u32, [u8p, u32]),
     "idm_dtc_init": (None, [P]),
     "idm_dtc_report": (u32, [P, P, i32, b, u32, f64, f64, f64, f64, f64, f64, f64]),
+    "idm_dtc_report_raw": (u32, [P, P, i32, b, u32, P]),
+    "idm_dtc_set_monitor_raw": (i32, [P, P, i32, i32, b, b, i32, i32]),
     "idm_fe_reset": (None, [P, P]),
     "idm_fe_step": (i32, [P, P, P, P, f32, f32, f32, i32]),
     "idm_fe_learned": (None, [P, P, P]),

@@ -636,6 +636,25 @@ def report(
     return ev
 
 
+def report_raw(st: DtcState, idx: int, failed: bool, tick: int, ff=(0, 0, 0, 0, -40, FF_NA, FF_NA)) -> int:
+    """``report`` with the freeze-frame values already in their fields' units, integers (``ff``: MAP 0.01 kPa,
+    0.25 rpm, km/h, IAC 0.01 %, coolant C, the estimates 0.01 % and 0.01 kPa or FF_NA; ``_report_raw_k``'s
+    ranges): what the monitor reports, and the C API's ``idm_dtc_report_raw`` (a host that runs the memory on its
+    own passes its own ``idx``: EV_BAD_INDEX for one outside the table). Never raises."""
+    ev = int(_report_raw_k(st.d, st.g, st.cal.c, int(idx), bool(failed), int(tick) & 0xFFFFFFFF,
+                           *(int(x) for x in ff)))  # fmt: skip
+    if not ev & EV_BAD_INDEX:
+        _publish_k(st.m, st.cal.mon, st.d, int(idx))
+    return ev
+
+
+def set_monitor_raw(st: DtcState, j: int, r: int, above: bool, below: bool, lo: int, hi: int) -> int:
+    """The candidate result of test row j (0 .. N_MON - 1) from its raw value r (any int32: outside the test's
+    16-bit range it is clipped, MON_SATURATED), the verdict of the unrounded value and the raw limits lo <= hi:
+    ``_set_mon_raw_k``, the monitor's path and the C API's ``idm_dtc_set_monitor_raw``; MON_* bits."""
+    return int(_set_mon_raw_k(st.m, st.cal.mon, st.d, int(j), int(r), bool(above), bool(below), int(lo), int(hi)))
+
+
 def operation_cycle_start(st: DtcState, cycle_id: int | None = None) -> np.ndarray:
     """Begin an operation cycle; returns EV_* bits per entry (of the implicit end of an open cycle).
 

@@ -191,6 +191,7 @@ def generate(out: Path, monitor: bool = True) -> list[Path]:
     written += _lda_vectors(out, y1, y2, th, ci)
     written += _obd_vectors(out)
     written += _csem_vectors(out)
+    written += _dtc_vectors(out)
     if monitor:
         written += monitor_vectors(out)
     (out / "README.md").write_text(README)
@@ -423,6 +424,62 @@ def _obd_vectors(out: Path) -> list[Path]:
            ([j, f"{int(m[dtc.MC_MID]):02x}", f"{int(m[dtc.MC_TID]):02x}", f"{int(m[dtc.MC_UASID]):02x}"]
             for j, m in enumerate(cal.mon)))  # fmt: skip
     return [out / "obd_j1979.csv", out / "obd_j1979_mon.csv", out / "obd_j1979_live.csv"]
+
+
+# The DTC memory alone through its raw API (dtc.report_raw / set_monitor_raw, cycle start and end, clear: the C
+# API's idm_dtc_report_raw, idm_dtc_set_monitor_raw ...), as a host that runs the memory on its own calls it: entry
+# indexes outside the table (the monitor passes its own constants), mode 06 raw values outside a test's 16-bit
+# range (clipped, or refused where clipping would change the verdict), beside a life cycle to the MIL.
+# Each operation: (op, args); the freeze-frame values of DTC_FF.
+DTC_FF = (2246, 3201, 0, 490, 60, -32768, -32768)  # FF_NA: the estimates not available
+
+
+def dtc_ops() -> list[tuple]:
+    from idlemon.firmware.core import dtc
+
+    sg = next(j for j in range(dtc.N_MON) if dtc.make_cal().mon[j, dtc.MC_SIGNED])  # a signed test
+    return [("report_raw", -1, 1, 0), ("report_raw", dtc.N_DTC, 1, 0), ("cycle_start", 1),
+            ("report_raw", dtc.VALVE, 1, 100), ("report_raw", dtc.VALVE, 1, 200),
+            ("set_monitor_raw", 0, 150, 1, 0, 0, 100), ("set_monitor_raw", 0, -5, 0, 1, 0, 100),
+            ("set_monitor_raw", 0, 70000, 1, 0, 0, 65535), ("set_monitor_raw", 0, 70000, 1, 0, 0, 100),
+            ("set_monitor_raw", sg, -40000, 0, 1, -100, 100), ("set_monitor_raw", sg, -40000, 0, 1, -32768, 100),
+            ("set_monitor_raw", sg, -40000, 0, 0, -100, 100),
+            ("set_monitor_raw", sg, 40000, 1, 0, -100, 100), ("set_monitor_raw", sg, -150, 0, 1, -100, 100),
+            ("set_monitor_raw", sg, 50, 0, 0, -100, 100), ("cycle_end", 1), ("cycle_start", 2),
+            ("report_raw", dtc.VALVE, 1, 1100), ("report_raw", -7, 0, 1200), ("report_raw", dtc.VALVE, 0, 1300),
+            ("report_raw", dtc.VALVE, 0, 1900), ("cycle_end", 0), ("clear",), ("report_raw", dtc.N_DTC + 3, 1, 2000)]
+
+
+def dtc_run(ops=None) -> tuple[list[list], list[str]]:
+    """Each operation on one memory from ``dtc.init``: rows of the operation, its result and every word of the
+    memory (d, g, m) after it; and those words' names."""
+    from idlemon.firmware.core import dtc
+
+    st = dtc.init(dtc.make_cal())
+    names = ([f"d{i}_{n}" for i in range(dtc.N_DTC) for n in _layout_names(dtc, "D_", dtc.D_N)]
+             + _layout_names(dtc, "G_", dtc.G_N)
+             + [f"m{j}_{n}" for j in range(dtc.N_MON) for n in _layout_names(dtc, "M_", dtc.M_N)])  # fmt: skip
+    rows = []
+    for k, (op, *a) in enumerate(ops or dtc_ops()):
+        if op == "report_raw":
+            res = str(dtc.report_raw(st, a[0], bool(a[1]), a[2], DTC_FF))
+        elif op == "set_monitor_raw":
+            res = str(dtc.set_monitor_raw(st, a[0], a[1], bool(a[2]), bool(a[3]), a[4], a[5]))
+        elif op == "cycle_start":
+            res = ";".join(str(int(x)) for x in dtc.operation_cycle_start(st, a[0]))
+        elif op == "cycle_end":
+            res = ";".join(str(int(x)) for x in dtc.operation_cycle_end(st, bool(a[0])))
+        else:
+            dtc.clear(st)
+            res = ""
+        rows.append([k, op, ";".join(map(str, a)), res, *st.d.ravel(), *st.g, *st.m.ravel()])
+    return rows, names
+
+
+def _dtc_vectors(out: Path) -> list[Path]:
+    rows, names = dtc_run()
+    _write(out / "dtc_raw.csv", ["step", "op", "args", "result", *names], rows)
+    return [out / "dtc_raw.csv"]
 
 
 README = """# Golden test vectors of the monitor core
