@@ -100,3 +100,25 @@ def test_coverage_counts_what_the_run_time_entries_call():
     for f in (("monitor", "run_frames"), ("monitor", "ratio"), ("dtc", "_set_mon_k"), ("frames", "pack_sensors_k"),
               ("fault_estimator", "telemetry"), ("model_fdi", "run_frames")):
         assert f not in reached, f
+
+
+def test_porting_guide_not_taken_table_names_its_source_lines():
+    """docs/porting.md's table of the branches the vectors do not take: each row's branch is the source line of that
+    number in its function, and the rows are as many as the measured figure above the table leaves."""
+    import re
+    from pathlib import Path
+
+    import idlemon.firmware.core as core
+
+    text = (Path(__file__).resolve().parents[2] / "docs" / "porting.md").read_text()
+    m = re.search(r"Measured \(`idlemon vectors --coverage`, this commit\): ([\d,]+) of ([\d,]+) branches, "
+                  r"([\d.]+) %, (\d+) not taken", text)  # fmt: skip
+    taken, total, pct, left = int(m[1].replace(",", "")), int(m[2].replace(",", "")), float(m[3]), int(m[4])
+    assert total - taken == left and round(100.0 * taken / total, 1) == pct
+    rows = re.findall(r"^\| `(\w+)\.(\w+)` \| (\d+) -> (\d+|exit) \| `(.+?)` \|", text, re.M)
+    assert len(rows) == left
+    for mod, fn, line, _, code in rows:
+        path = Path(core.__file__).parent / f"{mod}.py"
+        src = path.read_text().splitlines()
+        assert src[int(line) - 1].split("  #")[0].strip() == code, (mod, fn, line)  # the line without its comment
+        assert any(a <= int(line) <= b for name, a, b in golden.jitted_functions(str(path)) if name == fn), (mod, fn)

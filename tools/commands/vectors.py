@@ -497,15 +497,15 @@ compares them byte for byte; tests/cport/test_c_monitor_vectors.py replays the f
 same scenarios, integer words only (`FLOAT q`); tests/core/test_monitor_q_vectors.py regenerates it,
 tests/cport/test_c_monitor_q_vectors.py replays it through the C fixed-point monitor.
 
-21 scenarios (tools/golden.py `scenarios()`; the list with what each drives: docs/porting.md), 28,089 calls per
-float file (monitor_q.txt.gz: 19 of them, 22,513 calls): the faulty two-cycle drive, gaps and resyncs, the 32-bit
+22 scenarios (tools/golden.py `scenarios()`; the list with what each drives: docs/porting.md), 29,037 calls per
+float file (monitor_q.txt.gz: 20 of them, 23,461 calls): the faulty two-cycle drive, gaps and resyncs, the 32-bit
 clock, bad frames, out-of-range values, the observers' saturations, MAP jumps, learned values at key-on, the DTC
 life cycle, U0100, every OBD service, the DTC sources, calibration variants, restarts from an NVM image, the fault
-estimator switched on and its learned values through its key-on check, corner paths. monitor_f64.txt.gz 8.9 MB (29
-MB of text), monitor_f32.txt.gz 6.4 MB (22 MB). `idlemon vectors --coverage` measures the core's branch coverage
-under every file of this folder, these scenarios and the per-block replays below (96.1 %: 921 of 958 branches;
-docs/porting.md lists every branch not taken and why no input reaches it, or, for two since the reports are made
-one a frame, that no scenario drives it yet).
+estimator switched on and its learned values through its key-on check, corner paths, a valve decision that changes
+while its test is suspended. monitor_f64.txt.gz 9.2 MB (30 MB of text), monitor_f32.txt.gz 6.6 MB (23 MB).
+`idlemon vectors --coverage` measures the core's branch coverage under every file of this folder, these scenarios
+and the per-block replays below (98.2 %: 941 of 958 branches; docs/porting.md lists every branch not taken and why
+no input reaches it).
 
 ## Per block: the model-based core
 
@@ -553,7 +553,7 @@ Files (block -> columns per frame):
 - `obd_j1979.csv`: firmware_py/core/obd_service.py `j1979_k(req, n_req, functional, d, g, m, c, mon, lf, li, ci,
   cb, out, uds_dids)`, the J1979 handler as a J1979-only host calls it (the dispatcher makes its first checks
   itself), each request on a fresh DTC memory (`dtc.init`) and fresh live arrays (`live.make`: nothing
-  available), the shipped calibration except the mode 06 tests' MIDs, which `obd_j1979_mon.csv` gives (31 .. 33
+  available, or those of `obd_j1979_live.csv`), the shipped calibration except the mode 06 tests' MIDs, which `obd_j1979_mon.csv` gives (31 .. 33
   instead of E1 .. E3: the bitmap MIDs 40 .. E0 then chain to nothing); case, uds_dids, functional, n_req (0: an
   empty request), buffer (the size of `out`; one below MIN_ANSWER = 64 is refused; service 22 answers 14 when
   its answer is longer), live (0: nothing available, 1: the values of `obd_j1979_live.csv`: name, value, the
@@ -563,6 +563,16 @@ Files (block -> columns per frame):
   case, function (`round_half_up(a)` = floor(a + 0.5), `u32(a)`, `elapsed_ms(a, b)` on the 32-bit clock,
   `mod_nonneg(a, b)`, `sat_add(a, b)` saturating at 2^31 - 1, `sat_i32(a)`), a, b (empty for one argument; a
   float for round_half_up, else integers), result (an integer).
+- `dtc_raw.csv`: the DTC memory alone through its raw API, as a host that runs it on its own calls it (firmware_py/
+  core/dtc.py `report_raw`, `set_monitor_raw`, `operation_cycle_start` / `_end`, `clear`; the C API's
+  `idm_dtc_report_raw`, `idm_dtc_set_monitor_raw`, `idm_dtc_cycle_start` / `_end`, `idm_dtc_clear` on the default
+  calibration), from `init`: entry indexes outside the table (EV_BAD_INDEX), mode 06 raw values beyond a test's
+  16-bit range (clipped: MON_SATURATED; refused where clipping would change the verdict), a life cycle to the MIL
+  and a clear; step, op, args (`;`-separated: report_raw idx, failed, tick with the freeze-frame values
+  2246, 3201, 0, 490, 60, -32768, -32768; set_monitor_raw j, r, above, below, lo, hi; cycle_start id; cycle_end
+  warm-up), result (the EV_* / MON_* bits; per entry, `;`-separated, for the cycle calls), then every word of the
+  memory after the call (d{entry}_D_*, G_*, m{test}_M_*). tests/cport/test_c_dtc_vectors.py replays it through the
+  C memory.
 - `bad_frames.csv`: the bad input injected into input_check.csv and model_fdi.csv (frame, what).
 - `*_cal.csv`: the block's constant array (index, name, value).
 
