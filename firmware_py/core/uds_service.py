@@ -38,8 +38,9 @@ Services (ISO 14229-1 layouts; every byte choice is listed in docs/obd.md, "OBD 
   name 20); the manufacturer DIDs FD00-FD04 as in J1979's service 22. Unsupported DIDs are left out; none supported: 31.
 
 Negative answers ``7F SID NRC``: 11 service not supported, 12 sub-function not supported, 13 wrong length,
-14 answer too long (service 22: longer than the caller's buffer or 4,095 bytes), 22 conditions not correct, 31 request out of range. To a functional request the NRCs
-11, 12, 31 (and 7E, 7F) are not sent (ISO 14229-1); 13 and 22 are.
+14 answer too long (service 22: longer than the caller's buffer or 4,095 bytes), 22 conditions not correct, 31
+request out of range. To a functional request the NRCs 11, 12, 31 (and 7E, 7F) are not sent (ISO 14229-1); 13, 14
+and 22 are.
 """
 
 from __future__ import annotations

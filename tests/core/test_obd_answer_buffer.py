@@ -5,7 +5,7 @@ is NRC 14 (byte-exact, on both sides of the boundary), and a shorter buffer gets
 import dataclasses
 
 import numpy as np
-from idlemon.firmware.core import dtc, obd_service, uds_service
+from idlemon.firmware.core import dtc, live, obd_service, uds_service
 from idlemon.firmware.core.calibration import TABLE
 
 MIN = obd_service.MIN_ANSWER
@@ -80,8 +80,6 @@ def test_kernel_writes_nothing_past_the_buffer():
     """A view into a larger array: the handler writes inside the buffer it is given, up to its last byte."""
     st = dtc.init(dtc.make_cal())
     ci, cb = obd_service.cal_arrays(obd_service.default_cal(), uds_service.default_cal())
-    from idlemon.firmware.core import live
-
     lf, li = live.make()
     backing = np.full(MIN + 16, 0xAA, dtype=np.uint8)
     out = backing[:MIN]

@@ -44,7 +44,8 @@ def test_c_memory_replays_dtc_raw(clib):
             got = ""
         assert got == r[3], r[:4]
         w = np.array([int(x) for x in r[4:]], dtype=np.int64)
-        want = c_core.dtc_words(w[:ND].reshape(dtc.N_DTC, dtc.D_N), w[ND:ND + NG], w[ND + NG:].reshape(dtc.N_MON, dtc.M_N))
+        want = c_core.dtc_words(w[:ND].reshape(dtc.N_DTC, dtc.D_N), w[ND : ND + NG],
+                                w[ND + NG :].reshape(dtc.N_MON, dtc.M_N))  # fmt: skip
         assert (mem == want).all(), r[:4]
         seen.add((op, got))
     assert (("report_raw", str(dtc.EV_BAD_INDEX)) in seen and ("set_monitor_raw", str(dtc.MON_REFUSED)) in seen

@@ -550,15 +550,15 @@ Files (block -> columns per frame):
   constants, then `step_checked`), float64, on the shipped LDA calibration (firmware_py/host's `lda_cal`: the
   trained file), the clean signals with 3 ticks skipped before frame 400 and 120 (more than a half-frame) before
   frame 800; out_status (the ST_* bits), sf_* / si_* (its float / integer state), ic_* (the input check's).
-- `obd_j1979.csv`: firmware_py/core/obd_service.py `j1979_k(req, n_req, functional, d, g, m, c, mon, lf, li, ci,
-  cb, out, uds_dids)`, the J1979 handler as a J1979-only host calls it (the dispatcher makes its first checks
-  itself), each request on a fresh DTC memory (`dtc.init`) and fresh live arrays (`live.make`: nothing
-  available, or those of `obd_j1979_live.csv`), the shipped calibration except the mode 06 tests' MIDs, which `obd_j1979_mon.csv` gives (31 .. 33
-  instead of E1 .. E3: the bitmap MIDs 40 .. E0 then chain to nothing); case, uds_dids, functional, n_req (0: an
-  empty request), buffer (the size of `out`; one below MIN_ANSWER = 64 is refused; service 22 answers 14 when
-  its answer is longer), live (0: nothing available, 1: the values of `obd_j1979_live.csv`: name, value, the
-  supervision and enable counters `;`-separated in obd_service.SUPERVISION_FIELDS / ENABLE_FIELDS order), request
-  hex, answer hex (`-`: silent). `obd_j1979_mon.csv`: that table (test, mid, tid, uasid, hex).
+- `obd_j1979.csv`: firmware_py/core/obd_service.py `j1979_k(req, n_req, functional, d, g, m, c, mon, lf, li, ci, cb,
+  out, uds_dids)`, the J1979 handler as a J1979-only host calls it (the dispatcher makes its first checks itself),
+  each request on a fresh DTC memory (`dtc.init`) and fresh live arrays (`live.make`: nothing available, or those of
+  `obd_j1979_live.csv`), the shipped calibration except the mode 06 tests' MIDs, which `obd_j1979_mon.csv` gives (31
+  .. 33 instead of E1 .. E3: the bitmap MIDs 40 .. E0 then chain to nothing); case, uds_dids, functional, n_req (0:
+  an empty request), buffer (the size of `out`; one below MIN_ANSWER = 64 is refused; service 22 answers 14 when its
+  answer is longer), live (0: nothing available, 1: the values of `obd_j1979_live.csv`: name, value, the supervision
+  and enable counters `;`-separated in obd_service.SUPERVISION_FIELDS / ENABLE_FIELDS order), request hex, answer
+  hex (`-`: silent). `obd_j1979_mon.csv`: that table (test, mid, tid, uasid, hex).
 - `csem.csv`: the C-semantics helpers of firmware_py/core/csem.py at their edges (docs/porting.md, "Semantics rules"):
   case, function (`round_half_up(a)` = floor(a + 0.5), `u32(a)`, `elapsed_ms(a, b)` on the 32-bit clock,
   `mod_nonneg(a, b)`, `sat_add(a, b)` saturating at 2^31 - 1, `sat_i32(a)`), a, b (empty for one argument; a
