@@ -2,7 +2,11 @@
 # and the host vector runner; `make target` cross-compiles the Cortex-M4F vector runner (build/m4/vecrun.elf).
 # Build output goes to build/ (git-ignored); nothing prebuilt is committed.
 
-CORE_SRC := frames.c supervision.c input_check.c cusum.c dtc.c manifold.c uio.c smo.c model_fdi.c fault_estimator.c lda_detector.c learned_image.c obd_service.c uds_service.c monitor.c cal_default.c
+CORE_SRC := frames.c supervision.c input_check.c cusum.c dtc.c manifold.c uio.c smo.c model_fdi.c lda_detector.c learned_image.c obd_service.c uds_service.c monitor.c cal_default.c
+# the fault estimator, a build option (IDM_WITH_ESTIMATOR, monitor.h): in the host library (`--core c`, its
+# vectors), not in the target image (build/m4/); build/m4e/ is the target build with it, for its ROM figure
+EST_SRC := fault_estimator.c
+EST_DEF := -DIDM_WITH_ESTIMATOR=1
 # the scaled (double) conveniences of the frame codec and the DTC memory: host tools, tests and the block-level
 # target vectors; the monitor works on raw values, so they are not part of the target's core
 SCALED_SRC := frames_scaled.c dtc_scaled.c
@@ -38,14 +42,15 @@ M3_FLAGS := -mcpu=cortex-m3 -mthumb -mfloat-abi=soft
 M3_CFLAGS := $(FIXED_WARN) -Os $(M3_FLAGS) -ffunction-sections -fdata-sections
 FIXED_M3_OBJ := $(patsubst fixed/%.c,$(B)/m3/%.o,$(FIXED_SRC)) $(patsubst %.c,$(B)/m3/shared/%.o,$(FIXED_SHARED))
 
-.PHONY: all host target size ubsan clean fixed-host fixed-target fixed-check fixed-ubsan
+.PHONY: all host target size objects ubsan clean fixed-host fixed-target fixed-check fixed-ubsan
 
 all: host
 host: $(B)/host/libidm.so $(B)/host/vecrun
 
-$(B)/host/libidm.so: $(CORE_SRC) $(SCALED_SRC) $(BATCH_SRC) target/abi.c $(HDRS) Makefile
+$(B)/host/libidm.so: $(CORE_SRC) $(EST_SRC) $(SCALED_SRC) $(BATCH_SRC) target/abi.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
-	$(HOST_CC) $(HOST_CFLAGS) $(HOST_LDFLAGS) -I. -shared -o $@ $(CORE_SRC) $(SCALED_SRC) $(BATCH_SRC) target/abi.c
+	$(HOST_CC) $(HOST_CFLAGS) $(HOST_LDFLAGS) $(EST_DEF) -I. -shared -o $@ $(CORE_SRC) $(EST_SRC) $(SCALED_SRC) \
+	    $(BATCH_SRC) target/abi.c
 
 $(B)/host/vecrun: $(CORE_SRC) $(SCALED_SRC) target/vecrun.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
@@ -54,17 +59,22 @@ $(B)/host/vecrun: $(CORE_SRC) $(SCALED_SRC) target/vecrun.c $(HDRS) Makefile
 # the host library with GCC's undefined-behaviour sanitizer (any UB aborts): IDM_C_LIB=build/ubsan/libidm.so with
 # LD_PRELOAD of libubsan runs the tests against it (docs/porting.md)
 ubsan: $(B)/ubsan/libidm.so
-$(B)/ubsan/libidm.so: $(CORE_SRC) $(SCALED_SRC) $(BATCH_SRC) target/abi.c $(HDRS) Makefile
+$(B)/ubsan/libidm.so: $(CORE_SRC) $(EST_SRC) $(SCALED_SRC) $(BATCH_SRC) target/abi.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
 	$(HOST_CC) $(WARN) -O1 -g -fsanitize=undefined,float-cast-overflow -fno-sanitize-recover=all -fPIC -I. -shared \
-	    -o $@ $(CORE_SRC) $(SCALED_SRC) $(BATCH_SRC) target/abi.c
+	    $(EST_DEF) -o $@ $(CORE_SRC) $(EST_SRC) $(SCALED_SRC) $(BATCH_SRC) target/abi.c
 
 ARM_CORE_OBJ := $(patsubst %.c,$(B)/m4/%.o,$(CORE_SRC))
 ARM_SCALED_OBJ := $(patsubst %.c,$(B)/m4/scaled/%.o,$(SCALED_SRC))
+ARM_EST_OBJ := $(patsubst %.c,$(B)/m4e/%.o,$(CORE_SRC) $(EST_SRC))
 
 $(B)/m4/%.o: %.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
 	$(ARM_CC) $(ARM_CFLAGS) -c -o $@ $<
+
+$(B)/m4e/%.o: %.c $(HDRS) Makefile
+	@mkdir -p $(dir $@)
+	$(ARM_CC) $(ARM_CFLAGS) $(EST_DEF) -c -o $@ $<
 
 $(B)/m4/scaled/%.o: %.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
@@ -74,7 +84,7 @@ $(B)/m4/target/%.o: target/%.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
 	$(ARM_CC) $(ARM_CFLAGS) -DIDM_TARGET -I. -c -o $@ $<
 
-target: $(B)/m4/vecrun.elf
+target: $(B)/m4/vecrun.elf $(ARM_EST_OBJ)
 
 $(B)/m4/vecrun.elf: $(ARM_CORE_OBJ) $(ARM_SCALED_OBJ) $(B)/m4/target/vecrun.o $(B)/m4/target/startup.o \
 	    target/mps2_an386.ld
@@ -134,6 +144,11 @@ fixed-check: $(FIXED_M3_OBJ) $(B)/m3/qvecrun.elf
 
 size: $(ARM_CORE_OBJ)
 	$(ARM_SIZE) -A $(ARM_CORE_OBJ)
+
+# the object names of the target image's core and of the build with the fault estimator (target_figures.py)
+objects:
+	@echo $(notdir $(ARM_CORE_OBJ))
+	@echo $(notdir $(ARM_EST_OBJ))
 
 clean:
 	rm -rf $(B)

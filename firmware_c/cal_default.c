@@ -200,6 +200,7 @@ const idm_mfdi_cali_t idm_mfdi_cali_default = {
         200
     };
 
+#if IDM_WITH_ESTIMATOR /* the fault estimator's calibration: only in a build with it */
 /* fault_estimator.make_cal(np.float32): the table's "estimator" section */
 const idm_fe_cal_t idm_fe_cal_default = {
         {
@@ -370,6 +371,7 @@ const idm_fe_cali_t idm_fe_cali_default = {
         200,
         400
     };
+#endif
 
 /* lda_cal.load_array(dtype=np.float32): the shipped calibration file */
 /* learned_image.cal_fingerprint(): CRC-32 of the model-based detector's float64 constants */

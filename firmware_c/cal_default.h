@@ -2,6 +2,7 @@
 #ifndef IDM_CAL_DEFAULT_H
 #define IDM_CAL_DEFAULT_H
 
+#include <stddef.h>
 #include <stdint.h>
 
 #include "dtc.h"
@@ -15,8 +16,15 @@ extern const idm_ic_cal_t idm_ic_cal_default;
 extern const idm_dtc_cal_t idm_dtc_cal_default;
 extern const idm_mfdi_cal_t idm_mfdi_cal_default;
 extern const idm_mfdi_cali_t idm_mfdi_cali_default;
+#if IDM_WITH_ESTIMATOR /* the fault estimator's: only in a build with it (monitor.h) */
 extern const idm_fe_cal_t idm_fe_cal_default;
 extern const idm_fe_cali_t idm_fe_cali_default;
+#define IDM_FE_CAL_DEFAULT (&idm_fe_cal_default)
+#define IDM_FE_CALI_DEFAULT (&idm_fe_cali_default)
+#else /* none: the monitor calibration's estimator pointers are NULL */
+#define IDM_FE_CAL_DEFAULT NULL
+#define IDM_FE_CALI_DEFAULT NULL
+#endif
 extern const idm_lda_cal_t idm_lda_cal_default;
 extern const idm_lda_cali_t idm_lda_cali_default;
 extern const uint32_t idm_learned_fingerprint_default;

@@ -12,6 +12,11 @@
 #define IDM_FE_N_PRE 20
 #define IDM_FE_N_POST 20
 #define IDM_FE_N_WIN 40
+/* the fault estimator is a build option (monitor.h): 1 in the host library, 0 (the default) in the target image,
+ * which then has neither its code nor its calibration */
+#ifndef IDM_WITH_ESTIMATOR
+#define IDM_WITH_ESTIMATOR 0
+#endif
 
 typedef struct { /* supervision state: 17 entries, 68 bytes */
     int32_t last_counter; /* [-] -1 .. 15: rolling counter of the last frame (-1 = none yet) */

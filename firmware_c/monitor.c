@@ -126,11 +126,20 @@ static mon_cand_t mon_cand_f(float q, int32_t lo, int32_t hi)
     return c;
 }
 
+#if IDM_WITH_ESTIMATOR
 /* the fault estimator runs: enabled by the calibration and attached */
 static bool mon_est_on(const idm_mon_t *m, const idm_mon_cal_t *cal)
 {
     return (cal->estimator != 0) && (m->est != NULL);
 }
+#endif
+
+/* idm_mon_init's status for a calibration that wants the estimator */
+#if IDM_WITH_ESTIMATOR
+#define MON_INIT_EST IDM_MON_INIT_OK
+#else
+#define MON_INIT_EST IDM_MON_INIT_NO_ESTIMATOR
+#endif
 
 /* the mode 06 indices of the estimator's magnitude tests (dtc.MONITOR_TESTS order) */
 #define MON_T_VALVE_EST 4
@@ -163,22 +172,30 @@ static void mon_mode06(idm_mon_t *m, const idm_mon_cal_t *cal, int32_t idx, uint
 {
     int32_t src_v = cal->src_valve;
     bool lda_v = m->l_si.alarm_v >= 0;
+#if IDM_WITH_ESTIMATOR
     bool est = mon_est_on(m, cal);
+#endif
     if (idx == IDM_DTC_VALVE) {
         float q;
+#if IDM_WITH_ESTIMATOR
         if ((src_v == IDM_MON_SRC_EST) && est) {
             q = m->est->st.cv * cal->ge_valve;
-        } else {
+        } else
+#endif
+        {
             q = mon_qratio(src_v, m->m_st.cv.s, cal->g_valve, lda_v, cal->q_lda_valve);
         }
         mon_set06_f(m, cal, idx, q);
     } else if (idx == IDM_DTC_PRESSURE) {
         float a;
         float b;
+#if IDM_WITH_ESTIMATOR
         if ((cal->src_pressure == IDM_MON_SRC_EST) && est) {
             a = m->est->st.cp * cal->ge_pressure;
             b = m->est->st.cpl * cal->ge_pressure_low;
-        } else {
+        } else
+#endif
+        {
             bool lda_p = m->l_si.alarm_p >= 0;
             a = mon_qratio(cal->src_pressure, m->m_st.cp.s, cal->g_pressure, lda_p, cal->q_lda_pressure);
             b = mon_qratio(cal->src_pressure, m->m_st.cpl.s, cal->g_pressure_low, lda_p, cal->q_lda_pressure);
@@ -189,8 +206,10 @@ static void mon_mode06(idm_mon_t *m, const idm_mon_cal_t *cal, int32_t idx, uint
         float q;
         if (src == IDM_MON_SRC_LDA) {
             q = 0.0f;
+#if IDM_WITH_ESTIMATOR
         } else if ((src == IDM_MON_SRC_EST) && est) {
             q = m->est->st.cvl * cal->ge_valve_low;
+#endif
         } else {
             q = mon_qratio(src, m->m_st.cvl.s, cal->g_valve_low, lda_v, cal->q_lda_valve);
         }
@@ -203,6 +222,7 @@ static void mon_mode06(idm_mon_t *m, const idm_mon_cal_t *cal, int32_t idx, uint
         c.nan = false;
         mon_set06(m, cal, idx, c);
     }
+#if IDM_WITH_ESTIMATOR
     if (est && (idx != IDM_DTC_LOST_COMM)) { /* the estimated magnitude against the entry's side */
         if (idx == IDM_DTC_VALVE) {
             mon_set06_f(m, cal, MON_T_VALVE_EST, m->est->st.fv_hat * cal->q_valve_est);
@@ -212,6 +232,7 @@ static void mon_mode06(idm_mon_t *m, const idm_mon_cal_t *cal, int32_t idx, uint
             mon_set06_f(m, cal, MON_T_PRESSURE_EST, m->est->st.fp_hat * cal->q_pressure_est);
         }
     }
+#endif
 }
 
 /* a freeze frame's coolant (whole C, -40 .. 215) of a raw coolant (0.1 C): round half up, saturated */
@@ -227,6 +248,7 @@ static int32_t mon_ff_coolant(int32_t c_raw)
     return r;
 }
 
+#if IDM_WITH_ESTIMATOR
 /* a freeze frame's estimate field (0.01 unit per bit, -32767 .. 32767) of an estimate: one product and
  * floor(. + 0.5) in float, saturated (the comparisons before the conversion); NaN: IDM_FF_NA */
 static int32_t mon_ff_est(float x)
@@ -249,6 +271,7 @@ static int32_t mon_ff_est(float x)
     }
     return r;
 }
+#endif
 
 static uint32_t mon_report(idm_mon_t *m, const idm_mon_cal_t *cal, int32_t idx, bool failed, uint32_t now)
 {
@@ -256,18 +279,21 @@ static uint32_t mon_report(idm_mon_t *m, const idm_mon_cal_t *cal, int32_t idx, 
     idm_dtc_ff_t ff = {0, 0, 0, 0, -40, IDM_FF_NA, IDM_FF_NA};
     mon_mode06(m, cal, idx, now);
     if (failed) { /* the DTC memory reads the freeze-frame values of failing reports only */
-        if (m->mi.have_sensor != 0) {
-            ff.map = m->mi.map_raw;
+        if (m->mi.have_sensor != 0u) {
+            int32_t iac = (int32_t)m->mi.iac_raw;
+            ff.map = (int32_t)m->mi.map_raw;
             ff.rpm = (m->mi.rpm_raw > 0) ? m->mi.rpm_raw : 0;
-            ff.iac = (m->mi.iac_raw + 5) / 10;
+            ff.iac = (iac + 5) / 10;
         }
-        if (m->mi.have_status != 0) {
+        if (m->mi.have_status != 0u) {
             ff.coolant = mon_ff_coolant(m->mi.coolant_raw);
         }
+#if IDM_WITH_ESTIMATOR
         if (mon_est_on(m, cal)) { /* the estimates: not available while the estimator does not run */
             ff.fv = mon_ff_est(m->est->st.fv_hat);
             ff.fp = mon_ff_est(m->est->st.fp_hat);
         }
+#endif
     }
     (void)idm_dtc_report_raw(&m->dtc, cal->dtc, idx, failed, now, &ff);
     return (m->dtc.g.gen != gen) ? IDM_MON_EV_DTC : 0u;
@@ -304,9 +330,11 @@ static uint32_t mon_poll(idm_mon_t *m, const idm_mon_cal_t *cal)
         if (cal->keep_learned != 0) {
             (void)memset(m->learned, 0, sizeof(m->learned));
             (void)memset(m->lda_learned, 0, sizeof(m->lda_learned));
+#if IDM_WITH_ESTIMATOR
             if (m->est != NULL) { /* (the estimator keeps running: a clear does not change the engine) */
                 (void)memset(m->est->learned, 0, sizeof(m->est->learned));
             }
+#endif
             m->mi.learned_gen = idm_sat_add(m->mi.learned_gen, 1);
             idm_mfdi_reset(&m->m_st, &m->m_ist);
             ev = IDM_MON_EV_LEARNED;
@@ -320,12 +348,12 @@ static uint32_t mon_on_time(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t now
     uint32_t ev = 0u;
     m->mi.last_now_ms = now;
     if (idm_sup_step_time(&m->sup, cal->sup, now) != 0) {
-        if (m->mi.frozen == 0) {
-            m->mi.frozen = 1;
+        if (m->mi.frozen == 0u) {
+            m->mi.frozen = 1u;
             ev |= IDM_MON_EV_TIMEOUT;
         }
         ev |= mon_report(m, cal, IDM_DTC_LOST_COMM, true, now);
-        m->mi.lost_failing = 1;
+        m->mi.lost_failing = 1u;
     }
     return ev;
 }
@@ -352,6 +380,7 @@ typedef struct { /* one frame's decisions for its reports */
     bool press;
 } mon_dec_t;
 
+#if IDM_WITH_ESTIMATOR
 static int32_t mon_est_dec(int32_t eb)
 {
     int32_t dec = 0;
@@ -392,6 +421,7 @@ static void mon_decide_est(const idm_mon_cal_t *cal, int32_t mb, int32_t eb, boo
     d->held = (((src_v != IDM_MON_SRC_EST) || (src_p != IDM_MON_SRC_EST)) && model_held) ||
               (((src_v == IDM_MON_SRC_EST) || (src_p == IDM_MON_SRC_EST)) && est_held);
 }
+#endif
 
 /* the periodic reports queued at once every report_ms (mi.report_pending: one bit per DTC entry) */
 #define MON_R_VALVE (1u << (uint32_t)IDM_DTC_VALVE)
@@ -413,7 +443,7 @@ static uint32_t mon_reports(idm_mon_t *m, const idm_mon_cal_t *cal, const mon_de
     if (d->due) {
         pend = MON_R_ALL;
         m->mi.last_report_ms = now;
-        m->mi.have_report = 1;
+        m->mi.have_report = 1u;
     }
     if (d->held) {
         pend &= MON_R_LOST;
@@ -422,21 +452,21 @@ static uint32_t mon_reports(idm_mon_t *m, const idm_mon_cal_t *cal, const mon_de
     } else {
         /* every pending report can be made */
     }
-    if (valve_go && (((pend & MON_R_VALVE) != 0u) || (d->valve != (m->mi.last_valve != 0)))) {
+    if (valve_go && (((pend & MON_R_VALVE) != 0u) || (d->valve != (m->mi.last_valve != 0u)))) {
         idx = IDM_DTC_VALVE;
         failed = d->valve;
-        m->mi.last_valve = d->valve ? 1 : 0;
-    } else if (valve_go && (((pend & MON_R_VALVE_LOW) != 0u) || (d->v_low != (m->mi.last_valve_low != 0)))) {
+        m->mi.last_valve = d->valve ? 1u : 0u;
+    } else if (valve_go && (((pend & MON_R_VALVE_LOW) != 0u) || (d->v_low != (m->mi.last_valve_low != 0u)))) {
         idx = IDM_DTC_VALVE_LOW;
         failed = d->v_low;
-        m->mi.last_valve_low = d->v_low ? 1 : 0;
-    } else if ((!d->held) && (((pend & MON_R_PRESSURE) != 0u) || (d->press != (m->mi.last_press != 0)))) {
+        m->mi.last_valve_low = d->v_low ? 1u : 0u;
+    } else if ((!d->held) && (((pend & MON_R_PRESSURE) != 0u) || (d->press != (m->mi.last_press != 0u)))) {
         idx = IDM_DTC_PRESSURE;
         failed = d->press;
-        m->mi.last_press = d->press ? 1 : 0;
-    } else if (((pend & MON_R_LOST) != 0u) || (m->mi.lost_failing != 0)) {
+        m->mi.last_press = d->press ? 1u : 0u;
+    } else if (((pend & MON_R_LOST) != 0u) || (m->mi.lost_failing != 0u)) {
         idx = IDM_DTC_LOST_COMM;
-        m->mi.lost_failing = 0;
+        m->mi.lost_failing = 0u;
     } else {
         /* nothing wanted */
     }
@@ -444,7 +474,7 @@ static uint32_t mon_reports(idm_mon_t *m, const idm_mon_cal_t *cal, const mon_de
         pend &= ~(1u << (uint32_t)idx);
         ev = mon_report(m, cal, idx, failed, now);
     }
-    m->mi.report_pending = (int32_t)pend;
+    m->mi.report_pending = (uint8_t)pend; /* MON_R_ALL at most */
     return ev;
 }
 
@@ -496,10 +526,10 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
         mon_dec_t d;
         m->mi.gap_ms = had_prev ? idm_elapsed_ms(now, prev_rx) : 0;
         m->mi.last_sensor_ms = now;
-        m->mi.have_sensor = 1;
-        if ((v == IDM_V_RESYNC) || (m->mi.frozen != 0)) {
+        m->mi.have_sensor = 1u;
+        if ((v == IDM_V_RESYNC) || (m->mi.frozen != 0u)) {
             mon_resync_detectors(m, cal);
-            m->mi.frozen = 0;
+            m->mi.frozen = 0u;
             ev |= IDM_MON_EV_RESYNC;
         }
         tk = m->sup.tick;
@@ -507,13 +537,9 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
         y1f = (float)m_raw / MON_MAP_UNITS;
         y2f = (float)s_raw / MON_SPEED_UNITS;
         thf = (float)i_raw / MON_IAC_UNITS;
-        m->out.tick = tk;
-        m->out.y1 = y1f;
-        m->out.y2 = y2f;
-        m->out.theta = thf;
-        m->mi.map_raw = m_raw;
-        m->mi.rpm_raw = s_raw;
-        m->mi.iac_raw = i_raw;
+        m->mi.map_raw = (uint16_t)m_raw; /* 0 .. 65535, -32768 .. 32767, 0 .. 65535: the fields' ranges */
+        m->mi.rpm_raw = (int16_t)s_raw;
+        m->mi.iac_raw = (uint16_t)i_raw;
         mb = idm_mfdi_step(&m->m_st, &m->m_ist, cal->mfdi, cal->mfdi_i, y1f, y2f, thf, tk);
         lb = idm_lda_step(&m->l_sf, &m->l_si, cal->lda, cal->lda_i, &m->ic, cal->ic, y1f, y2f, thf, tk);
         m->out.model_bits = (uint8_t)mb;
@@ -534,12 +560,15 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
         if ((mb & IDM_MFDI_D_VALVE_LOW) != 0) {
             dec |= IDM_MON_DEC_MODEL_VALVE_LOW;
         }
+#if IDM_WITH_ESTIMATOR
         if (mon_est_on(m, cal)) { /* the fault estimator, and the decisions where it is a source */
             int32_t eb = idm_fe_step(&m->est->st, &m->est->ist, cal->fe, cal->fe_i, y1f, y2f, thf, tk);
             m->out.est_bits = (uint8_t)eb;
             dec |= mon_est_dec(eb);
             mon_decide_est(cal, mb, eb, lda_v, lda_p, &d);
-        } else { /* the paper's two detectors only (the default) */
+        } else
+#endif
+        { /* the paper's two detectors only (the default) */
             d.valve = mon_combine(src_v, (mb & IDM_MFDI_D_VALVE) != 0, lda_v);
             d.v_low = mon_valve_low(src_v, (mb & IDM_MFDI_D_VALVE_LOW) != 0, lda_v);
             d.press = mon_combine(cal->src_pressure, (mb & IDM_MFDI_D_PRESS) != 0, lda_p);
@@ -551,11 +580,11 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
         m->out.pressure = d.press ? 1u : 0u;
         m->out.valve_low = d.v_low ? 1u : 0u;
         m->out.valve_suspended = d.suspended ? 1u : 0u;
-        d.due = (m->mi.have_report == 0) || (idm_elapsed_ms(now, m->mi.last_report_ms) >= cal->report_ms);
-        d.changed = (d.valve != (m->mi.last_valve != 0)) || (d.press != (m->mi.last_press != 0)) ||
-                    (d.v_low != (m->mi.last_valve_low != 0));
+        d.due = (m->mi.have_report == 0u) || (idm_elapsed_ms(now, m->mi.last_report_ms) >= cal->report_ms);
+        d.changed = (d.valve != (m->mi.last_valve != 0u)) || (d.press != (m->mi.last_press != 0u)) ||
+                    (d.v_low != (m->mi.last_valve_low != 0u));
         if ((!silent) &&
-            (d.due || (m->mi.lost_failing != 0) || (m->mi.report_pending != 0) || (d.changed && !d.held))) {
+            (d.due || (m->mi.lost_failing != 0u) || (m->mi.report_pending != 0u) || (d.changed && !d.held))) {
             ev |= mon_reports(m, cal, &d, now);
         }
     }
@@ -572,14 +601,16 @@ static uint32_t mon_end_cycle(idm_mon_t *m, const idm_mon_cal_t *cal)
         uint32_t dtc_ev[IDM_N_DTC];
         idm_dtc_cycle_end(&m->dtc, cal->dtc, warm_up, dtc_ev);
     }
-    m->mi.cycle_open = 0;
+    m->mi.cycle_open = 0u;
     ev = IDM_MON_EV_CYCLE_END | ((m->dtc.g.gen != gen) ? IDM_MON_EV_DTC : 0u);
     if (cal->keep_learned != 0) {
         idm_mfdi_learned(&m->m_st, &m->m_ist, cal->mfdi, cal->mfdi_i, m->learned);
         idm_lda_learned(&m->l_sf, &m->l_si, cal->lda, cal->lda_i, m->lda_learned);
+#if IDM_WITH_ESTIMATOR
         if (mon_est_on(m, cal)) {
             idm_fe_learned(&m->est->st, &m->est->ist, m->est->learned);
         }
+#endif
         m->mi.learned_gen = idm_sat_add(m->mi.learned_gen, 1);
         ev |= IDM_MON_EV_LEARNED;
     }
@@ -591,10 +622,11 @@ static uint32_t mon_start_cycle(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t
     uint32_t gen = m->dtc.g.gen;
     uint32_t dtc_ev[IDM_N_DTC];
     idm_dtc_cycle_start(&m->dtc, cal->dtc, cycle_id, dtc_ev);
-    m->mi.cycle_open = 1;
+    m->mi.cycle_open = 1u;
     m->mi.coolant_min_raw = MON_COOLANT_NONE_MIN;
     m->mi.coolant_max_raw = MON_COOLANT_NONE_MAX;
     mon_reset_detectors(m, cal, true, m->learned, m->lda_learned);
+#if IDM_WITH_ESTIMATOR
     if (mon_est_on(m, cal)) { /* the estimator from its learned values (its key-on check decides what stays) */
         if (cal->keep_learned != 0) {
             idm_fe_reset_learned(&m->est->st, &m->est->ist, cal->fe, m->est->learned);
@@ -602,7 +634,8 @@ static uint32_t mon_start_cycle(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t
             idm_fe_reset(&m->est->st, &m->est->ist);
         }
     }
-    m->mi.frozen = 0;
+#endif
+    m->mi.frozen = 0u;
     return IDM_MON_EV_CYCLE_START | ((m->dtc.g.gen != gen) ? IDM_MON_EV_DTC : 0u);
 }
 
@@ -622,31 +655,31 @@ static uint32_t mon_status(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
         ev = mon_poll(m, cal);
         m->mi.last_now_ms = now;
         m->mi.last_status_ms = now;
-        m->mi.have_status = 1;
-        m->mi.coolant_raw = c_raw;
-        m->mi.engine_running = 0;
+        m->mi.have_status = 1u;
+        m->mi.coolant_raw = (int16_t)c_raw; /* a signed 16-bit field */
+        m->mi.engine_running = 0u;
         if ((flags & 2u) != 0u) {
-            m->mi.engine_running = 1;
+            m->mi.engine_running = 1u;
         }
         if (ignition) {
-            if ((m->mi.cycle_open != 0) && (0 <= m->mi.op_cycle) && (m->mi.op_cycle != cyc)) {
+            if ((m->mi.cycle_open != 0u) && (0 <= m->mi.op_cycle) && (m->mi.op_cycle != cyc)) {
                 ev |= mon_end_cycle(m, cal); /* a new cycle without the ignition-off frame in between */
             }
-            if (m->mi.cycle_open == 0) {
+            if (m->mi.cycle_open == 0u) {
                 ev |= mon_start_cycle(m, cal, (uint32_t)cyc);
             }
-        } else if (m->mi.cycle_open != 0) {
+        } else if (m->mi.cycle_open != 0u) {
             ev |= mon_end_cycle(m, cal);
         } else {
             /* ignition off outside a cycle: nothing to end */
         }
         m->mi.op_cycle = cyc;
-        if (m->mi.cycle_open != 0) {
+        if (m->mi.cycle_open != 0u) {
             if (c_raw < m->mi.coolant_min_raw) {
-                m->mi.coolant_min_raw = c_raw;
+                m->mi.coolant_min_raw = (int16_t)c_raw;
             }
             if (c_raw > m->mi.coolant_max_raw) {
-                m->mi.coolant_max_raw = c_raw;
+                m->mi.coolant_max_raw = (int16_t)c_raw;
             }
         }
         idm_sup_set_ignition(&m->sup, ignition);
@@ -667,9 +700,9 @@ static int32_t mon_sum_sat(int32_t a, int32_t b)
 void idm_mon_live(const idm_mon_t *m, const idm_mon_cal_t *cal, idm_live_f_t *lf, idm_live_i_t *li)
 {
     uint32_t now = m->mi.last_now_ms;
-    bool sensors_stale = (m->mi.have_sensor == 0) || (idm_elapsed_ms(now, m->mi.last_sensor_ms) > cal->stale_ms) ||
-                         (m->mi.frozen != 0);
-    bool status_stale = (m->mi.have_status == 0) || (idm_elapsed_ms(now, m->mi.last_status_ms) > cal->stale_ms);
+    bool sensors_stale = (m->mi.have_sensor == 0u) || (idm_elapsed_ms(now, m->mi.last_sensor_ms) > cal->stale_ms) ||
+                         (m->mi.frozen != 0u);
+    bool status_stale = (m->mi.have_status == 0u) || (idm_elapsed_ms(now, m->mi.last_status_ms) > cal->stale_ms);
     const idm_sup_state_t *s = &m->sup;
     float nan_f = MON_NAN_F;
     if (sensors_stale) {
@@ -688,7 +721,7 @@ void idm_mon_live(const idm_mon_t *m, const idm_mon_cal_t *cal, idm_live_f_t *lf
     } else {
         lf->coolant_c = (float)m->mi.coolant_raw / MON_COOLANT_UNITS;
         lf->speed_kph = 0.0f; /* no speed signal on this bus: the idle monitor's vehicle stands */
-        li->engine_running = m->mi.engine_running;
+        li->engine_running = (int32_t)m->mi.engine_running;
     }
     li->have_supervision = 1;
     li->have_enable = 1;
@@ -712,13 +745,8 @@ void idm_mon_live(const idm_mon_t *m, const idm_mon_cal_t *cal, idm_live_f_t *lf
 
 static void mon_clear_out(idm_mon_out_t *o, int32_t kind)
 {
-    float nan_f = MON_NAN_F;
     o->kind = (int8_t)kind;
     o->verdict = -1;
-    o->tick = -1;
-    o->y1 = nan_f;
-    o->y2 = nan_f;
-    o->theta = nan_f;
     o->model_bits = 0u;
     o->lda_bits = 0u;
     o->dec_bits = 0u;
@@ -730,8 +758,9 @@ static void mon_clear_out(idm_mon_out_t *o, int32_t kind)
     o->est_bits = 0u;
 }
 
-void idm_mon_init(idm_mon_t *m, const idm_mon_cal_t *cal)
+int32_t idm_mon_init(idm_mon_t *m, const idm_mon_cal_t *cal)
 {
+    int32_t status = IDM_MON_INIT_OK;
     (void)memset(m, 0, sizeof(*m));
     idm_dtc_init(&m->dtc);
     m->mi.clears_seen = m->dtc.g.clears;
@@ -743,8 +772,13 @@ void idm_mon_init(idm_mon_t *m, const idm_mon_cal_t *cal)
     idm_mfdi_reset(&m->m_st, &m->m_ist);
     idm_lda_init(&m->l_sf, &m->l_si, cal->lda, cal->lda_i);
     m->out.verdict = -1;
+    if ((cal->estimator != 0) || (cal->src_valve == IDM_MON_SRC_EST) || (cal->src_pressure == IDM_MON_SRC_EST)) {
+        status = MON_INIT_EST; /* a build without the estimator refuses the calibration's wish for it */
+    }
+    return status;
 }
 
+#if IDM_WITH_ESTIMATOR
 void idm_mon_attach_estimator(idm_mon_t *m, idm_fe_t *est)
 {
     m->est = est;
@@ -753,6 +787,7 @@ void idm_mon_attach_estimator(idm_mon_t *m, idm_fe_t *est)
         (void)memset(est->learned, 0, sizeof(est->learned));
     }
 }
+#endif
 
 uint32_t idm_mon_step(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t frame_id, uint32_t dlc, const uint8_t *data,
                       uint32_t now_ms)
@@ -778,6 +813,23 @@ uint32_t idm_mon_tick(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t now_ms)
     ev = mon_on_time(m, cal, now_ms);
     m->out.events = (uint8_t)ev;
     return ev;
+}
+
+void idm_mon_sample(const idm_mon_t *m, int32_t *tick, float *y1, float *y2, float *theta)
+{
+    bool used = (m->out.kind == (int8_t)IDM_MON_K_SENSOR) && (m->out.verdict >= 0) &&
+                (m->out.verdict < (int8_t)IDM_V_REJ_DLC);
+    if (used) { /* the values mon_sensor handed the detectors */
+        *tick = m->sup.tick;
+        *y1 = (float)m->mi.map_raw / MON_MAP_UNITS;
+        *y2 = (float)m->mi.rpm_raw / MON_SPEED_UNITS;
+        *theta = (float)m->mi.iac_raw / MON_IAC_UNITS;
+    } else {
+        *tick = -1;
+        *y1 = MON_NAN_F;
+        *y2 = MON_NAN_F;
+        *theta = MON_NAN_F;
+    }
 }
 
 uint32_t idm_mon_poll_clear(idm_mon_t *m, const idm_mon_cal_t *cal)

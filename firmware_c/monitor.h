@@ -10,11 +10,22 @@
 #include <stdint.h>
 
 #include "dtc.h"
-#include "fault_estimator.h"
 #include "frames.h"
 #include "layouts.h"
 #include "lda_detector.h"
 #include "model_fdi.h"
+
+/* IDM_WITH_ESTIMATOR 1: the fault estimator is part of the build (the host library: `--core c`, the estimator's
+ * vectors); 0 (the default, the target image): it is not compiled or linked, nor its calibration, and the monitor
+ * state has no place for it. A calibration that switches it on or names it a DTC source is then refused at
+ * idm_mon_init (IDM_MON_INIT_NO_ESTIMATOR) and the monitor runs without it. */
+#if IDM_WITH_ESTIMATOR /* (its default, 0, in layouts.h) */
+#include "fault_estimator.h"
+#endif
+
+/* idm_mon_init's status bits */
+#define IDM_MON_INIT_OK ((int32_t)0)
+#define IDM_MON_INIT_NO_ESTIMATOR ((int32_t)1) /* the calibration wants the fault estimator; this build has none */
 
 /* event bits of one call (monitor.EV_*) */
 #define IDM_MON_EV_DTC ((uint32_t)1u)
@@ -48,46 +59,43 @@
 #define IDM_MON_DEC_EST_PRESSURE 64
 #define IDM_MON_DEC_EST_VALVE_LOW 128
 
-typedef struct { /* the monitor's own integer state (monitor.MON_I, entry order) */
-    int32_t cycle_open;
-    int32_t op_cycle;
-    int32_t frozen;
+typedef struct { /* the monitor's own integer state (monitor.MON_I's entries, grouped by width: each field as wide
+                 * as its declared range needs; the flags and the report bits in 8 bits, the raw values in 16) */
+    uint32_t last_sensor_ms;
+    uint32_t last_status_ms;
+    uint32_t last_now_ms;
+    uint32_t last_report_ms;
+    uint32_t clears_seen; /* the DTC memory's clear count acted on (its uint32 bits) */
+    int32_t op_cycle;     /* -1 .. 65535 */
     int32_t alarms;
     int32_t n_status;
     int32_t n_status_bad;
     int32_t n_unknown;
     int32_t gap_ms;
-    int32_t have_sensor;
-    uint32_t last_sensor_ms;
-    int32_t have_status;
-    uint32_t last_status_ms;
-    uint32_t last_now_ms;
-    int32_t have_report;
-    uint32_t last_report_ms;
-    int32_t last_valve;
-    int32_t last_press;
-    int32_t last_valve_low;
-    int32_t lost_failing;
-    uint32_t clears_seen; /* the DTC memory's clear count acted on (its uint32 bits) */
     int32_t learned_gen;
     int32_t mode06_saturated;
     int32_t mode06_refused;
-    int32_t engine_running;
-    int32_t map_raw;         /* the last received values in the frames' raw units */
-    int32_t rpm_raw;
-    int32_t iac_raw;
-    int32_t coolant_raw;
-    int32_t coolant_min_raw; /* the cycle's extremes (32767 / -32768 before its first status frame) */
-    int32_t coolant_max_raw;
-    int32_t report_pending;  /* periodic reports still to make, one bit per DTC entry (1 << IDM_DTC_VALVE ...) */
+    uint16_t map_raw;        /* the last received values in the frames' raw units */
+    int16_t rpm_raw;
+    uint16_t iac_raw;
+    int16_t coolant_raw;
+    int16_t coolant_min_raw; /* the cycle's extremes (32767 / -32768 before its first status frame) */
+    int16_t coolant_max_raw;
+    uint8_t cycle_open;
+    uint8_t frozen;
+    uint8_t have_sensor;
+    uint8_t have_status;
+    uint8_t have_report;
+    uint8_t last_valve;
+    uint8_t last_press;
+    uint8_t last_valve_low;
+    uint8_t lost_failing;
+    uint8_t engine_running;
+    uint8_t report_pending;  /* periodic reports still to make, one bit per DTC entry (1 << IDM_DTC_VALVE ...) */
 } idm_mon_i_t;
 
-typedef struct { /* what the last call did (monitor.OUT; the sample as the detectors get it, float; the small
-                 * integers in 8 bits) */
-    int32_t tick;
-    float y1;
-    float y2;
-    float theta;
+typedef struct { /* what the last call did (monitor.OUT, the small integers in 8 bits; its tick and sample are not
+                 * kept: idm_mon_sample derives them from the state) */
     int8_t kind;
     int8_t verdict;
     uint8_t model_bits;
@@ -113,7 +121,9 @@ typedef struct { /* the whole monitor state: the caller's, one per monitor */
     float learned[IDM_MFDI_NL];   /* model-based learned values kept across cycles */
     float lda_learned[IDM_LDA_NL]; /* data-driven learned reference */
     idm_mon_out_t out;
+#if IDM_WITH_ESTIMATOR
     idm_fe_t *est; /* the fault estimator's state, the caller's (idm_mon_attach_estimator); NULL = none */
+#endif
 } idm_mon_t;
 
 typedef struct { /* the monitor's calibration: its own values and the blocks' constant calibrations */
@@ -123,7 +133,7 @@ typedef struct { /* the monitor's calibration: its own values and the blocks' co
     const idm_mfdi_cal_t *mfdi;
     const idm_lda_cal_t *lda;
     const idm_dtc_cal_t *dtc;
-    const idm_fe_cal_t *fe;
+    const idm_fe_cal_t *fe;        /* the fault estimator's (NULL in a build without it: IDM_FE_CAL_DEFAULT) */
     const idm_mfdi_cali_t *mfdi_i; /* the detectors' integer calibrations */
     const idm_lda_cali_t *lda_i;
     const idm_fe_cali_t *fe_i;
@@ -134,7 +144,8 @@ typedef struct { /* the monitor's calibration: its own values and the blocks' co
     int32_t keep_learned;
     int32_t report_ms;
     int32_t stale_ms;
-    int32_t estimator;            /* 1: the fault estimator runs (when attached), a DTC source if named so */
+    int32_t estimator;            /* 1: the fault estimator runs (when attached), a DTC source if named so
+                                   * (a build without it refuses 1 at idm_mon_init) */
     int32_t mid_tid[IDM_N_MON][2]; /* mode 06 (MID, TID) of each test (the deciding ones in entry order first) */
     int32_t warmup_rise_raw;      /* warm-up cycle: coolant rose at least this much [0.1 C] ... */
     int32_t warmup_min_raw;       /* ... and reached at least this [0.1 C] */
@@ -156,12 +167,17 @@ typedef struct { /* the monitor's calibration: its own values and the blocks' co
 } idm_mon_cal_t;
 
 /* A fresh monitor: every block initialised, no cycle open (the DTC memory fresh; load an NVM image into m->dtc
- * and learned values into m->learned / m->lda_learned after this, before the first step). */
-void idm_mon_init(idm_mon_t *m, const idm_mon_cal_t *cal);
+ * and learned values into m->learned / m->lda_learned after this, before the first step). Returns the
+ * IDM_MON_INIT_* bits: IDM_MON_INIT_NO_ESTIMATOR when the calibration switches the fault estimator on or names it
+ * a DTC source in a build without it (IDM_WITH_ESTIMATOR 0; the monitor then runs without it: those DTCs decide
+ * nothing); IDM_MON_INIT_OK otherwise. */
+int32_t idm_mon_init(idm_mon_t *m, const idm_mon_cal_t *cal);
+#if IDM_WITH_ESTIMATOR
 /* Attach the fault estimator's state (the caller's; after idm_mon_init, before the first step) and reset it. It
  * runs while cal->estimator is 1; without one attached the monitor runs as with cal->estimator 0 (an "estimator"
- * DTC source then decides nothing). The target's RAM with and without it: sizeof(idm_fe_t) apart. */
+ * DTC source then decides nothing). The target's RAM with and without it: sizeof(idm_fe_t) and the pointer apart. */
 void idm_mon_attach_estimator(idm_mon_t *m, idm_fe_t *est);
+#endif
 /* One received frame: its 11-bit ID, received length, bytes (read only when dlc is 8), the 32-bit ms clock.
  * Returns the IDM_MON_EV_* bits (also in m->out.events). */
 uint32_t idm_mon_step(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t frame_id, uint32_t dlc, const uint8_t *data,
@@ -174,5 +190,9 @@ uint32_t idm_mon_poll_clear(idm_mon_t *m, const idm_mon_cal_t *cal);
  * not kept in the state, not written per frame). A value whose source has been silent for longer than the frame
  * timeout is NaN, "not available". */
 void idm_mon_live(const idm_mon_t *m, const idm_mon_cal_t *cal, idm_live_f_t *lf, idm_live_i_t *li);
+/* The last call's tick and sample as the detectors got them (monitor.OUT's tick, y1, y2, theta): the supervision
+ * tick and the last received raw values over their units, when the last call was a sensor frame the supervision
+ * accepted; else tick -1 and NaN. Derived from the state, not kept in it. */
+void idm_mon_sample(const idm_mon_t *m, int32_t *tick, float *y1, float *y2, float *theta);
 
 #endif

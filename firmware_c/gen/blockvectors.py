@@ -197,9 +197,9 @@ class Writer:
         """The monitor's state blocks as the runner writes them (vecrun.c ``mon_blocks``)."""
         c, si = self.mc, self.mc.si
         mem = c.dtc
-        blocks = (u32view(si[M.SI_MON:M.SI_MON + M.NMI]), u32view(c.sup), u32view(c.ic),
-                  c.m_st.astype("<f4"), u32view(c.m_ist), c.l_sf.astype("<f4"), u32view(c.l_si),
-                  c_core.dtc_words(mem.d, mem.g, mem.m), c.learned.astype("<f4"),
+        mi = np.frombuffer(c_core.mi_bytes(si[M.SI_MON:M.SI_MON + M.NMI]), np.uint8)  # idm_mon_i_t's widths
+        blocks = (mi, u32view(c.sup), u32view(c.ic), c.m_st.astype("<f4"), u32view(c.m_ist), c.l_sf.astype("<f4"),
+                  u32view(c.l_si), c_core.dtc_words(mem.d, mem.g, mem.m), c.learned.astype("<f4"),
                   c.lda_learned.astype("<f4"), np.asarray(c.lf, dtype="<f4"), u32view(c.li))  # fmt: skip
         return b"".join(np.ascontiguousarray(b).tobytes() for b in blocks)
 

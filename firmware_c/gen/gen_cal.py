@@ -148,7 +148,10 @@ def render_layouts() -> str:
               f"is refused above it) */\n#define IDM_LDA_HALF_MAX {lda_detector.HALF_MAX}\n"
               f"/* the fault estimator's step GLR window (estimator.glr_pre, glr_post) */\n"
               f"#define IDM_FE_N_PRE {FE.N_PRE}\n#define IDM_FE_N_POST {FE.N_POST}\n"
-              f"#define IDM_FE_N_WIN {FE.N_WIN}\n")  # fmt: skip
+              f"#define IDM_FE_N_WIN {FE.N_WIN}\n"
+              f"/* the fault estimator is a build option (monitor.h): 1 in the host library, 0 (the default) in the "
+              f"target image,\n * which then has neither its code nor its calibration */\n#ifndef IDM_WITH_ESTIMATOR\n"
+              f"#define IDM_WITH_ESTIMATOR 0\n#endif\n")  # fmt: skip
     return (f"{HEADER}#ifndef IDM_LAYOUTS_H\n#define IDM_LAYOUTS_H\n\n#include <stdint.h>\n\n{consts}\n{body}\n\n"
             "#endif\n")  # fmt: skip
 
@@ -219,10 +222,12 @@ def render_cal() -> str:
 
     from idlemon.firmware.core import fault_estimator as FE
 
+    out.append("#if IDM_WITH_ESTIMATOR /* the fault estimator's calibration: only in a build with it */")
     out.append("/* fault_estimator.make_cal(np.float32): the table's \"estimator\" section */")
     out.append("const idm_fe_cal_t idm_fe_cal_default = " + c_init("idm_fe_cal_t", FE.make_cal(np.float32)) + ";\n")
     out.append("/* fault_estimator.make_cal_i(): its integer calibration */")
-    out.append("const idm_fe_cali_t idm_fe_cali_default = " + c_init("idm_fe_cali_t", FE.make_cal_i()) + ";\n")
+    out.append("const idm_fe_cali_t idm_fe_cali_default = " + c_init("idm_fe_cali_t", FE.make_cal_i()) + ";")
+    out.append("#endif\n")
     from idlemon.firmware.host import lda_cal
 
     out.append("/* lda_cal.load_array(dtype=np.float32): the shipped calibration file */")

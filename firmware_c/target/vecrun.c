@@ -412,14 +412,16 @@ static int h_calibrate(void)
 }
 
 /* ---- the whole monitor ---- */
-static void wr_mon_out(const idm_mon_out_t *o)
+static void wr_mon_out(const idm_mon_t *m)
 {
+    const idm_mon_out_t *o = &m->out;
+    int32_t tick;
+    float y[3];
+    idm_mon_sample(m, &tick, &y[0], &y[1], &y[2]);
     wr_i32(o->kind);
     wr_i32(o->verdict);
-    wr_i32(o->tick);
-    wr(&o->y1, sizeof(o->y1));
-    wr(&o->y2, sizeof(o->y2));
-    wr(&o->theta, sizeof(o->theta));
+    wr_i32(tick);
+    wr(y, sizeof(y));
     wr_i32(o->model_bits);
     wr_i32(o->lda_bits);
     wr_i32(o->dec_bits);
@@ -470,7 +472,7 @@ static void wr_mon_result(uint32_t ev)
 {
     uint32_t crc = mon_state_crc();
     wr(&ev, 4u);
-    wr_mon_out(&mon.out);
+    wr_mon_out(&mon);
     wr(&crc, 4u);
 }
 
@@ -484,10 +486,10 @@ static int h_mon_init(void)
     mcal.mfdi = &idm_mfdi_cal_default;
     mcal.lda = &idm_lda_cal_default;
     mcal.dtc = &idm_dtc_cal_default;
-    mcal.fe = &idm_fe_cal_default;
+    mcal.fe = IDM_FE_CAL_DEFAULT;
     mcal.mfdi_i = &idm_mfdi_cali_default;
     mcal.lda_i = &idm_lda_cali_default;
-    mcal.fe_i = &idm_fe_cali_default;
+    mcal.fe_i = IDM_FE_CALI_DEFAULT;
     mcal.sensor_id = rd_i32();
     mcal.status_id = rd_i32();
     mcal.src_valve = rd_i32();
@@ -495,7 +497,7 @@ static int h_mon_init(void)
     mcal.keep_learned = rd_i32();
     mcal.report_ms = rd_i32();
     mcal.stale_ms = rd_i32();
-    mcal.estimator = rd_i32(); /* no estimator state attached here: the monitor runs without it */
+    mcal.estimator = rd_i32(); /* no estimator here: the monitor runs without it (idm_mon_init says so if on) */
     for (k = 0; k < IDM_N_MON; k++) {
         mcal.mid_tid[k][0] = rd_i32();
         mcal.mid_tid[k][1] = rd_i32();

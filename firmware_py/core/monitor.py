@@ -1237,8 +1237,10 @@ class MonitorCore:
         model_fdi.reset(self.m_st, self.m_ist)
         lda_detector.init(self.l_sf, self.l_si, self.l_cal, self.l_cali)
         FE.reset(self.e_st, self.e_ist)
-        self.out[:] = 0
+        self.out[:] = 0  # as a call that handed the detectors nothing: no tick, no sample
         self.out[O_VERDICT] = V_NONE
+        self.out[O_TICK] = -1
+        self.out[O_Y1] = self.out[O_Y2] = self.out[O_THETA] = np.nan
         refresh_live(self.si, self.sf, self.ci, self.cf, self.lf, self.li)
 
     # ---- the DTC memory: a DtcState whose arrays are views into si ----

@@ -27,6 +27,18 @@ u32, f32 = C.c_uint32, C.c_float
 _MON_C = np.dtype([("value", "<u2"), ("min", "<u2"), ("max", "<u2"), ("valid", "u1"), ("pad0", "u1"),
                    ("c_value", "<u2"), ("c_min", "<u2"), ("c_max", "<u2"), ("c_valid", "u1"), ("c_fail", "u1")])
 DTC_WORDS = dtc.N_DTC * dtc.D_N + dtc.G_N + dtc.N_MON * _MON_C.itemsize // 4
+# the C monitor's own integers (idm_mon_i_t, monitor.h): monitor.MON_I's entries grouped by width, each as wide as
+# its declared range needs (C's natural alignment: the struct's size is a multiple of 4)
+_MI_WIDTH = (("<u4", ("last_sensor_ms", "last_status_ms", "last_now_ms", "last_report_ms", "clears_seen")),
+             ("<i4", ("op_cycle", "alarms", "n_status", "n_status_bad", "n_unknown", "gap_ms", "learned_gen",
+                      "mode06_saturated", "mode06_refused")),
+             ("<u2", ("map_raw",)), ("<i2", ("rpm_raw",)), ("<u2", ("iac_raw",)),
+             ("<i2", ("coolant_raw", "coolant_min_raw", "coolant_max_raw")),
+             ("u1", ("cycle_open", "frozen", "have_sensor", "have_status", "have_report", "last_valve", "last_press",
+                     "last_valve_low", "lost_failing", "engine_running", "report_pending")))  # fmt: skip
+MI_C = np.dtype([(n, t) for t, names in _MI_WIDTH for n in names], align=True)
+if sorted(MI_C.names) != sorted(M.MON_I.names()):  # every entry once: a new MON_I entry needs its C width here
+    raise ImportError("c_core.MI_C does not hold monitor.MON_I's entries")
 # idm_{name}_cal_default (_i: idm_{name}_cali_default, the integer calibrations), in idm_mon_cal_t order
 DEFAULT_CALS = ("frames", "sup", "ic", "mfdi", "lda", "dtc", "fe", "mfdi_i", "lda_i", "fe_i")
 
@@ -46,14 +58,15 @@ def load(path: Path | None = None) -> C.CDLL:
 
 
 class Out(C.Structure):
-    _fields_ = [("tick", C.c_int32), ("y1", f32), ("y2", f32), ("theta", f32), ("kind", C.c_int8),
-                ("verdict", C.c_int8), *((n, C.c_uint8) for n in ("model_bits", "lda_bits", "dec_bits", "valve",
-                                                                  "pressure", "valve_low", "valve_suspended",
-                                                                  "events", "est_bits"))]  # fmt: skip
+    """idm_mon_out_t: the last call's small integers (its tick and sample: ``sample``)."""
+
+    _fields_ = [("kind", C.c_int8), ("verdict", C.c_int8),
+                *((n, C.c_uint8) for n in ("model_bits", "lda_bits", "dec_bits", "valve", "pressure", "valve_low",
+                                           "valve_suspended", "events", "est_bits"))]  # fmt: skip
 
 
 class State(C.Structure):
-    _fields_ = [("mi", u32 * M.NMI), ("sup", u32 * SV.NS), ("ic", u32 * input_check.NI),
+    _fields_ = [("mi", C.c_uint8 * MI_C.itemsize), ("sup", u32 * SV.NS), ("ic", u32 * input_check.NI),
                 ("m_st", f32 * model_fdi.NF), ("m_ist", u32 * model_fdi.NI), ("l_sf", f32 * lda_detector.NF),
                 ("l_si", u32 * lda_detector.NI), ("dtc", u32 * DTC_WORDS), ("learned", f32 * model_fdi.NL),
                 ("lda_learned", f32 * lda_detector.NL), ("out", Out), ("est", C.c_void_p)]  # fmt: skip
@@ -69,6 +82,31 @@ class Live(C.Structure):
     """The live values the OBD handler reads (idm_live_f_t, idm_live_i_t), as ``idm_mon_live`` computes them."""
 
     _fields_ = [("lf", f32 * live.NLF), ("li", u32 * live.NLI)]
+
+
+def mi_of(st: State) -> np.void:
+    """The C monitor's own integers as one record of ``MI_C`` (a view of the struct: fields by MON_I name)."""
+    return np.frombuffer(st.mi, dtype=MI_C)[0]
+
+
+def mi_bytes(si_mon: np.ndarray) -> bytes:
+    """The Python monitor's MON_I entries as the C struct's bytes (``MI_C``; the u32 entries as their low 32
+    bits)."""
+    rec = np.zeros(1, dtype=MI_C)
+    for e in M.MON_I.entries:
+        v = int(si_mon[e.offset])
+        rec[e.name] = v & 0xFFFFFFFF if MI_C[e.name] == np.dtype("<u4") else v
+    return rec.tobytes()
+
+
+def sample(dll: C.CDLL, st: State) -> tuple[int, float, float, float]:
+    """The last call's tick and sample as the C monitor derives them (``idm_mon_sample``; -1 and NaN when the call
+    handed the detectors no sample)."""
+    fn = dll.idm_mon_sample
+    fn.restype, fn.argtypes = None, [C.c_void_p] * 5
+    t, y = C.c_int32(), (f32 * 3)()
+    fn(C.byref(st), C.byref(t), C.byref(y, 0), C.byref(y, 4), C.byref(y, 8))
+    return int(t.value), float(y[0]), float(y[1]), float(y[2])
 
 
 def live_of(dll: C.CDLL, st: State, cal: Cal) -> Live:
@@ -137,7 +175,7 @@ class CMonitor:
         check_abi(dll)
         self.dll, P = dll, C.c_void_p
         self._init, self._run = dll.idm_mon_init, dll.idm_mon_run_frames
-        self._init.restype, self._init.argtypes = None, [P, P]
+        self._init.restype, self._init.argtypes = C.c_int32, [P, P]
         self._run.restype, self._run.argtypes = None, [P, P, P, P, P, P, P, u32]
         self.cal = make_cal(dll, core)
         self.st = State()
@@ -199,7 +237,8 @@ def differences(st: State, core: M.MonitorCore, dll: C.CDLL | None = None, cal: 
     estimator's state too when ``est`` (the C monitor's attached one) is given."""
     si, mem = core.si, core.dtc
     pairs = {
-        "mon (int)": (_w(st.mi), u32view(si[M.SI_MON:M.SI_MON + M.NMI])),
+        "mon (int)": (np.frombuffer(bytes(st.mi), np.uint8),
+                      np.frombuffer(mi_bytes(si[M.SI_MON:M.SI_MON + M.NMI]), np.uint8)),
         "sup": (_w(st.sup), u32view(core.sup)), "ic": (_w(st.ic), u32view(core.ic)),
         "m_st": (_w(st.m_st), u32view(core.m_st)), "m_ist": (_w(st.m_ist), u32view(core.m_ist)),
         "l_sf": (_w(st.l_sf), u32view(core.l_sf)), "l_si": (_w(st.l_si), u32view(core.l_si)),
@@ -217,11 +256,14 @@ def differences(st: State, core: M.MonitorCore, dll: C.CDLL | None = None, cal: 
         pairs["e_learned"] = (_w(est.learned), u32view(core.e_learned))
     bad = [k for k, (a, b) in pairs.items() if not np.array_equal(a, b)]
     o, out = st.out, core.out
-    idx = {"kind": M.O_KIND, "verdict": M.O_VERDICT, "tick": M.O_TICK, "model_bits": M.O_MODEL_BITS,
+    idx = {"kind": M.O_KIND, "verdict": M.O_VERDICT, "model_bits": M.O_MODEL_BITS,
            "lda_bits": M.O_LDA_BITS, "dec_bits": M.O_DEC_BITS, "valve": M.O_VALVE, "pressure": M.O_PRESSURE,
            "valve_low": M.O_VALVE_LOW, "valve_suspended": M.O_VALVE_SUSP, "events": M.O_EVENTS,
            "est_bits": M.O_EST_BITS}  # fmt: skip
     bad += [f"out.{k}" for k, i in idx.items() if getattr(o, k) != int(out[i])]
-    bad += [f"out.{k}" for k, i in (("y1", M.O_Y1), ("y2", M.O_Y2), ("theta", M.O_THETA))
-            if np.float32(getattr(o, k)).view(np.uint32) != np.float32(out[i]).view(np.uint32)]  # fmt: skip
+    if dll is not None:  # the tick and the sample, as idm_mon_sample derives them
+        tick, *ys = sample(dll, st)
+        bad += ["out.tick"] if tick != int(out[M.O_TICK]) else []
+        bad += [f"out.{k}" for k, i, y in zip(("y1", "y2", "theta"), (M.O_Y1, M.O_Y2, M.O_THETA), ys)
+                if np.float32(y).view(np.uint32) != np.float32(out[i]).view(np.uint32)]  # fmt: skip
     return bad

@@ -32,12 +32,12 @@ from idlemon.firmware.host import c_core, lda_cal
 P = C.c_void_p
 u8p = C.POINTER(C.c_uint8)
 _OBD_ARGS = [u8p, C.c_uint32, C.c_bool, P, P, P, P, P, u8p, C.c_uint32]
-# the C output struct's fields in the monitor.O_* array (the host reads that array, as for the Python core)
-_OUT_INT = (("kind", M.O_KIND), ("verdict", M.O_VERDICT), ("tick", M.O_TICK), ("model_bits", M.O_MODEL_BITS),
+# the C output struct's fields in the monitor.O_* array (the host reads that array, as for the Python core); the
+# tick and the sample come from idm_mon_sample
+_OUT_INT = (("kind", M.O_KIND), ("verdict", M.O_VERDICT), ("model_bits", M.O_MODEL_BITS),
             ("lda_bits", M.O_LDA_BITS), ("dec_bits", M.O_DEC_BITS), ("valve", M.O_VALVE),
             ("pressure", M.O_PRESSURE), ("valve_low", M.O_VALVE_LOW), ("valve_suspended", M.O_VALVE_SUSP),
-            ("events", M.O_EVENTS), ("est_bits", M.O_EST_BITS), ("y1", M.O_Y1), ("y2", M.O_Y2),
-            ("theta", M.O_THETA))  # fmt: skip
+            ("events", M.O_EVENTS), ("est_bits", M.O_EST_BITS))  # fmt: skip
 
 _DLL: C.CDLL | None = None
 
@@ -123,7 +123,11 @@ class CMonitorCore:
         self.learned = _view(st.learned, np.float32)
         self.lda_learned = _view(st.lda_learned, np.float32)
         self.lf, self.li = _view(self._live.lf, np.float32), _view(self._live.li, np.int32)
-        self._mi = _view(st.mi, np.int32)
+        self._mi = c_core.mi_of(st)  # a record view: the fields by MON_I name
+        self._sample = dll.idm_mon_sample
+        self._sample.restype, self._sample.argtypes = None, [P] * 5
+        self._tick_c, self._ys = C.c_int32(), (C.c_float * 3)()
+        self._ps = (C.byref(self._tick_c), C.byref(self._ys, 0), C.byref(self._ys, 4), C.byref(self._ys, 8))
         self.out = np.zeros(M.NOUT, dtype=np.float64)
         self.view = OutView(self.out)
         self._sync_out()
@@ -190,6 +194,9 @@ class CMonitorCore:
         o, out = self.st.out, self.out
         for name, i in _OUT_INT:
             out[i] = getattr(o, name)
+        self._sample(self._pst, *self._ps)
+        out[M.O_TICK] = self._tick_c.value
+        out[M.O_Y1], out[M.O_Y2], out[M.O_THETA] = self._ys
 
     def step(self, frame_id: int, data, now_ms: int) -> int:
         """One received frame (``data`` as received, any length) through idm_mon_step; EV_* bits; ``out``."""
@@ -226,17 +233,17 @@ class CMonitorCore:
         return (bytes(self._ans[:k]) if k else None), changed
 
     # ---- state by name (the C monitor's own integers) ----
-    cycle_open = property(lambda self: bool(self._mi[M.MI_CYCLE_OPEN]))
-    op_cycle = property(lambda self: int(self._mi[M.MI_OP_CYCLE]))
-    frozen = property(lambda self: bool(self._mi[M.MI_FROZEN]))
-    alarms = property(lambda self: int(self._mi[M.MI_ALARMS]))
-    n_status = property(lambda self: int(self._mi[M.MI_N_STATUS]))
-    n_status_bad = property(lambda self: int(self._mi[M.MI_N_STATUS_BAD]))
-    n_unknown = property(lambda self: int(self._mi[M.MI_N_UNKNOWN]))
-    last_now_ms = property(lambda self: int(self._mi[M.MI_LAST_NOW_MS]) & 0xFFFFFFFF)
-    learned_gen = property(lambda self: int(self._mi[M.MI_LEARNED_GEN]))
-    mode06_saturated = property(lambda self: int(self._mi[M.MI_MODE06_SAT]))
-    mode06_refused = property(lambda self: int(self._mi[M.MI_MODE06_REF]))
+    cycle_open = property(lambda self: bool(self._mi["cycle_open"]))
+    op_cycle = property(lambda self: int(self._mi["op_cycle"]))
+    frozen = property(lambda self: bool(self._mi["frozen"]))
+    alarms = property(lambda self: int(self._mi["alarms"]))
+    n_status = property(lambda self: int(self._mi["n_status"]))
+    n_status_bad = property(lambda self: int(self._mi["n_status_bad"]))
+    n_unknown = property(lambda self: int(self._mi["n_unknown"]))
+    last_now_ms = property(lambda self: int(self._mi["last_now_ms"]) & 0xFFFFFFFF)
+    learned_gen = property(lambda self: int(self._mi["learned_gen"]))
+    mode06_saturated = property(lambda self: int(self._mi["mode06_saturated"]))
+    mode06_refused = property(lambda self: int(self._mi["mode06_refused"]))
 
     def _refresh_live(self) -> None:
         self._live_fn(self._pst, self._pcal, self._plf, self._pli)

@@ -22,7 +22,7 @@ class Mon:
         self.init, self.step = d.idm_mon_init, d.idm_mon_step
         self.tick, self.poll = d.idm_mon_tick, d.idm_mon_poll_clear
         P = C.c_void_p
-        self.init.restype, self.init.argtypes = None, [P, P]
+        self.init.restype, self.init.argtypes = C.c_int32, [P, P]
         self.step.restype, self.step.argtypes = u32, [P, P, u32, u32, C.POINTER(C.c_uint8), u32]
         self.tick.restype, self.tick.argtypes = u32, [P, P, u32]
         self.poll.restype, self.poll.argtypes = u32, [P, P]
