@@ -90,10 +90,23 @@ def mon_state_size() -> int:
     raise RuntimeError("the target runner has no 'mon' object")
 
 
+def image_objects(build: str) -> set[str] | None:
+    """The object names of the float core's target builds as the Makefile lists them (``make objects``): "m4" the
+    target image (no fault estimator), "m4e" the build with it; None for another build (every object in it)."""
+    if build not in ("m4", "m4e"):
+        return None
+    r = subprocess.run(["make", "-s", "-C", str(CDIR), "objects"], capture_output=True, text=True, check=True)
+    lines = r.stdout.splitlines()
+    return set(lines[0 if build == "m4" else 1].split())
+
+
 def core_size(only: tuple[str, ...] = (), build: str = "m4") -> dict[str, int]:
     """ROM (text + rodata) and RAM (data + bss) of the core's objects alone (or of the objects named in ``only``,
-    e.g. ``("obd_service.o",)``), from arm-none-eabi-size -A; ``build="m3"``: the fixed-point build's objects."""
-    objs = sorted(p for p in (CDIR / "build" / build).glob("*.o") if not only or p.name in only)
+    e.g. ``("obd_service.o",)``), from arm-none-eabi-size -A; ``build="m4e"``: the build with the fault estimator,
+    ``"m3"``: the fixed-point build's objects."""
+    listed = image_objects(build)
+    objs = sorted(p for p in (CDIR / "build" / build).glob("*.o")
+                  if (not only or p.name in only) and (listed is None or p.name in listed))  # fmt: skip
     r = subprocess.run(["arm-none-eabi-size", "-A", *map(str, objs)], capture_output=True, text=True, check=True)
     rom = ram = 0
     for line in r.stdout.splitlines():

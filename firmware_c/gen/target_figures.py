@@ -55,6 +55,11 @@ def main() -> int:
           f"(target {BUDGET['rom']} with the OBD handler), RAM (data + bss) {size['ram']} bytes")  # fmt: skip
     print(f"  of it the OBD handler (obd_service.o, uds_service.o): ROM {obd['rom']} bytes; without it "
           f"{size['rom'] - obd['rom']} bytes")  # fmt: skip
+    est = qemu.core_size(build="m4e")
+    fe = qemu.core_size(("fault_estimator.o",), build="m4e")
+    print(f"  the target image has no fault estimator (IDM_WITH_ESTIMATOR 0); the build with it "
+          f"({est['objects']} objects): ROM {est['rom']} bytes (+{est['rom'] - size['rom']}: fault_estimator.o "
+          f"{fe['rom']}, its calibration and the monitor's wiring), RAM {est['ram']} bytes")  # fmt: skip
     w = blockvectors.drive()
     turns = 1_000_000
     # the block vector file, then a loop of 2 * turns instructions (the runner writes nothing for it)
@@ -83,7 +88,8 @@ def main() -> int:
     print(f"monitor step, any frame: median {_percentile(hist, 0.5)}, 99th percentile {_percentile(hist, 0.99)}, "
           f"max {recs[blockvectors.OP_MON_STEP][2] * k} instructions; {n_over} of {sum(hist.values())} frames over "
           f"{BUDGET['instr']}")  # fmt: skip
-    print(f"monitor state (idm_mon_t): {qemu.mon_state_size()} bytes (target {BUDGET['ram']})")
+    print(f"monitor state (idm_mon_t, the target image's): {qemu.mon_state_size()} bytes (target {BUDGET['ram']}; "
+          f"with the estimator built in, 4 more for the pointer to its state, idm_fe_t, the caller's)")
     ok_fixed = fixed_figures()
     return 0 if rc == 0 and same and rc2 == 0 and same2 and ok_fixed else 1
 
