@@ -84,7 +84,13 @@ $(B)/m4/target/%.o: target/%.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
 	$(ARM_CC) $(ARM_CFLAGS) -DIDM_TARGET -I. -c -o $@ $<
 
-target: $(B)/m4/vecrun.elf $(ARM_EST_OBJ)
+target: $(B)/m4/vecrun.elf $(ARM_EST_OBJ) $(B)/m4/image.elf
+
+# a firmware image's use of the core through its API (target/image.c), linked with --gc-sections: the ROM of what
+# the API reaches with the C library's and the compiler's routines it calls (target_figures.py)
+$(B)/m4/image.elf: $(ARM_CORE_OBJ) $(B)/m4/target/image.o $(B)/m4/target/image_io.o
+	$(ARM_CC) $(ARM_FLAGS) --specs=nosys.specs -nostartfiles -Wl,--gc-sections -Wl,-e,main -o $@ \
+	    $(B)/m4/target/image.o $(B)/m4/target/image_io.o $(ARM_CORE_OBJ)
 
 $(B)/m4/vecrun.elf: $(ARM_CORE_OBJ) $(ARM_SCALED_OBJ) $(B)/m4/target/vecrun.o $(B)/m4/target/startup.o \
 	    target/mps2_an386.ld

@@ -86,17 +86,71 @@ int32_t idm_obd_neg_uds(uint8_t *out, uint32_t sid, uint32_t nrc, bool functiona
     return n;
 }
 
-/* floor(x + 0.5) saturated to [0, hi], the comparisons first (so huge values and +/-inf saturate); x not NaN */
-static uint32_t sat_round(double x, uint32_t hi)
+/* floor(x + 0.5) of a float 0 < x < 2**24, exactly: x - trunc(x) is exact (Sterbenz) */
+static uint32_t round_pos_f(float x)
 {
+    uint32_t t = (uint32_t)x; /* truncation: floor for x > 0 */
+    float fr = x - (float)t;
+    return t + ((fr >= 0.5f) ? 1u : 0u);
+}
+
+/* the byte of a one-byte value PID from its float live value f (not NaN): floor(f + c + 0.5) saturated to
+ * [0, 255], the comparisons first, for c = 0 or 40 (coolant): what the reference's double sum f + c gives, since
+ * that sum is exact wherever the rounding can turn (and for |f| < 2**-24, where it is not, both give c) */
+static uint32_t byte_sat_f(float f, int32_t c)
+{
+    float lo = -(float)c;
     uint32_t r;
-    if (x >= (double)hi) {
-        r = hi;
-    } else if (x <= 0.0) {
+    if (f >= (255.0f + lo)) {
+        r = 255u;
+    } else if (f <= lo) {
         r = 0u;
+    } else if (f > 0.0f) {
+        r = round_pos_f(f) + (uint32_t)c;
+    } else { /* -c < f <= 0: floor(f + 0.5) = -ceil(-f - 0.5) = -(trunc(-f) + (frac(-f) > 0.5)) */
+        float a = -f;
+        uint32_t t = (uint32_t)a;
+        float fr = a - (float)t;
+        uint32_t down = t + ((fr > 0.5f) ? 1u : 0u);
+        r = (uint32_t)c - down; /* down <= c: f > -c */
+    }
+    return r;
+}
+
+/* PID 4C from the live IAC command f (not NaN): the reference's floor((f 255) / 100 + 0.5) in double, saturated
+ * to [0, 255], in integers. f 255 is exact in double and its quotient by 100 is either a half-integer exactly or
+ * at least 2**-26 / 100 from one (f is a multiple of 2**-26 where the result can exceed 0), far beyond the double
+ * rounding errors (below 1e-13): so the byte is floor((255 f + 50) / 100), computed from f's integer part t and
+ * its fraction in 2**-26 units F as (255 t + 50 + floor(255 F / 2**26)) / 100 */
+static uint32_t iac_byte_f(float f)
+{
+    uint32_t r = 0u;
+    if (f >= 100.0f) {
+        r = 255u;
+    } else if (f > 0.0f) {
+        uint32_t t = (uint32_t)f;
+        float fr = f - (float)t;                   /* exact; a multiple of 2**-26 once f >= 0.125 */
+        uint32_t fu = (uint32_t)(fr * 67108864.0f); /* fr 2**26 (truncated below 0.125, where the byte is 0) */
+        uint32_t g = (uint32_t)(((uint64_t)fu * 255u) >> 26u);
+        r = ((255u * t) + 50u + g) / 100u;
     } else {
-        int64_t k = idm_round_half_up_d(x); /* 0 < x < hi <= 65535 */
-        r = (k > (int64_t)hi) ? hi : (uint32_t)k;
+        /* f <= 0 (-0 too): 0 */
+    }
+    return r;
+}
+
+/* PID 0C from the live speed f (not NaN): floor(4 f + 0.5) saturated to [0, 65535]; 4 f is exact in float (or
+ * inf where the double is beyond 65535 too) */
+static uint32_t rpm_word_f(float f)
+{
+    float y = f * 4.0f;
+    uint32_t r = 0u;
+    if (y >= 65535.0f) {
+        r = 65535u;
+    } else if (y > 0.0f) {
+        r = round_pos_f(y);
+    } else {
+        /* 0 */
     }
     return r;
 }
@@ -184,38 +238,37 @@ static int32_t ff_nth(const idm_dtc_state_t *dtc, uint32_t k)
     return i;
 }
 
-/* J1979 encodings of the value PIDs of service 01 from the live values (NaN = not available; service 02 and the
+/* J1979 encodings of the value PIDs of service 01 from the live values (NaN = not available), in float and
+ * integer arithmetic: the bytes of the reference's double encodings for every float value (service 02 and the
  * UDS snapshots: idm_obd_ff_pid_put) */
-static int32_t pid_value_put(uint32_t pid, double map_kpa, double rpm, double speed_kph, double coolant_c,
-                             double iac_pct, uint8_t *out, int32_t pos, int32_t cap)
+static int32_t pid_value_put(uint32_t pid, const idm_live_f_t *lf, uint8_t *out, int32_t pos, int32_t cap)
 {
     int32_t r = NOT_SUPPORTED;
-    double x = 0.0;
-    bool one_byte = true;
+    float x = 0.0f;
+    int32_t n = 1;
     if (pid == 0x05u) {
-        x = coolant_c + 40.0;
+        x = lf->coolant_c;
     } else if (pid == 0x0Bu) {
-        x = map_kpa;
+        x = lf->map_kpa;
     } else if (pid == 0x0Du) {
-        x = speed_kph;
+        x = lf->speed_kph;
     } else if (pid == 0x4Cu) {
-        x = (iac_pct * 255.0) / 100.0;
+        x = lf->iac_pct;
     } else if (pid == 0x0Cu) {
-        one_byte = false;
-        if (rpm == rpm) {
-            r = NO_ROOM;
-            if ((pos + 2) <= cap) {
-                r = idm_obd_put16(out, pos, sat_round(rpm * 4.0, 65535u));
-            }
-        }
+        x = lf->rpm;
+        n = 2;
     } else {
-        one_byte = false;
+        n = 0;
     }
-    if (one_byte && (x == x)) {
+    if ((n > 0) && (x == x)) {
         r = NO_ROOM;
-        if ((pos + 1) <= cap) {
-            out[pos] = obd_byte(sat_round(x, 255u));
-            r = pos + 1;
+        if ((pos + n) <= cap) {
+            if (n == 2) {
+                r = idm_obd_put16(out, pos, rpm_word_f(x));
+            } else {
+                out[pos] = obd_byte((pid == 0x4Cu) ? iac_byte_f(x) : byte_sat_f(x, (pid == 0x05u) ? 40 : 0));
+                r = pos + 1;
+            }
         }
     }
     return r;
@@ -323,8 +376,7 @@ static int32_t pid_01_put(uint32_t pid, const idm_dtc_state_t *dtc, const idm_li
             r = pos + 1;
         }
     } else {
-        r = pid_value_put(pid, (double)lf->map_kpa, (double)lf->rpm, (double)lf->speed_kph,
-                          (double)lf->coolant_c, (double)lf->iac_pct, out, pos, cap);
+        r = pid_value_put(pid, lf, out, pos, cap);
     }
     return r;
 }

@@ -100,6 +100,20 @@ def image_objects(build: str) -> set[str] | None:
     return set(lines[0 if build == "m4" else 1].split())
 
 
+def image_size() -> dict[str, int]:
+    """ROM (text + rodata) of the linked image of target/image.c (the core through its API with --gc-sections,
+    with the C library's and the compiler's routines it calls) and the size of its main, which is not the core's."""
+    elf = CDIR / "build" / "m4" / "image.elf"
+    r = subprocess.run(["arm-none-eabi-size", "-A", str(elf)], capture_output=True, text=True, check=True)
+    rom = sum(int(p[1]) for p in (line.split() for line in r.stdout.splitlines())
+              if len(p) >= 2 and p[1].isdigit() and p[0].startswith((".text", ".rodata")))  # fmt: skip
+    r = subprocess.run(["arm-none-eabi-nm", "-S", str(elf)], capture_output=True, text=True, check=True)
+    syms = {p[3]: int(p[1], 16) for p in (line.split() for line in r.stdout.splitlines()) if len(p) == 4}
+    lib = {n: syms[n] for n in ("memset", "memcpy", "memcmp", "memmove") if n in syms}
+    soft = sorted(n for n in syms if n.startswith("__aeabi_") or n.endswith(("df3", "sf3")))
+    return {"rom": rom, "main": syms["main"], "libc": sum(lib.values()), "soft_float": len(soft)}
+
+
 def core_size(only: tuple[str, ...] = (), build: str = "m4") -> dict[str, int]:
     """ROM (text + rodata) and RAM (data + bss) of the core's objects alone (or of the objects named in ``only``,
     e.g. ``("obd_service.o",)``), from arm-none-eabi-size -A; ``build="m4e"``: the build with the fault estimator,

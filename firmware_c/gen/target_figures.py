@@ -55,6 +55,10 @@ def main() -> int:
           f"(target {BUDGET['rom']} with the OBD handler), RAM (data + bss) {size['ram']} bytes")  # fmt: skip
     print(f"  of it the OBD handler (obd_service.o, uds_service.o): ROM {obd['rom']} bytes; without it "
           f"{size['rom'] - obd['rom']} bytes")  # fmt: skip
+    img = qemu.image_size()
+    print(f"  a firmware image linked from the API (target/image.c, --gc-sections): ROM {img['rom'] - img['main']} "
+          f"bytes without its main ({img['main']}), the C library's memset / memcmp ({img['libc']}) in it, "
+          f"{img['soft_float']} software floating-point routines")  # fmt: skip
     est = qemu.core_size(build="m4e")
     fe = qemu.core_size(("fault_estimator.o",), build="m4e")
     print(f"  the target image has no fault estimator (IDM_WITH_ESTIMATOR 0); the build with it "

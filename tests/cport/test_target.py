@@ -67,7 +67,8 @@ def test_cortex_m4f_matches_python_and_host(vectors):
 
 
 # the float32 blocks of the per-frame path: on the Cortex-M4F (single-precision FPU) a double in them would be a
-# call into the software floating-point library (__aeabi_dadd, __aeabi_f2d, ...)
+# call into the software floating-point library (__aeabi_dadd, __aeabi_f2d, ...); the rest of the target image
+# (the OBD handler, the calibration) calls none either
 FLOAT_BLOCKS = ("input_check", "cusum", "manifold", "uio", "smo", "model_fdi", "lda_detector", "monitor", "frames",
                 "dtc")  # fmt: skip
 SOFT_DOUBLE = re.compile(r"^__aeabi_(d[a-z0-9]+|[a-z0-9]+2d)$")
@@ -80,13 +81,17 @@ def test_float_blocks_call_no_soft_double_on_the_target():
     qemu.make("target")
     build = Path(qemu.CDIR) / "build" / "m4"
     found = {}
-    for block in FLOAT_BLOCKS:
+    # the float blocks, and every other object of the target image (the OBD handler's PID scalings included)
+    image = sorted(o.removesuffix(".o") for o in qemu.image_objects("m4"))
+    assert set(FLOAT_BLOCKS) <= set(image) and "obd_service" in image
+    for block in image:
         r = subprocess.run(["arm-none-eabi-nm", "-u", str(build / f"{block}.o")], capture_output=True, text=True,
                            check=True)  # fmt: skip
         syms = [line.split()[-1] for line in r.stdout.splitlines() if line.strip()]
-        assert syms or block in ("manifold", "cusum", "frames"), block  # the listing works (most blocks call something)
+        if block in FLOAT_BLOCKS:  # the listing works (most blocks call something)
+            assert syms or block in ("manifold", "cusum", "frames"), block
         found[block] = [s for s in syms if SOFT_DOUBLE.match(s)]
-    assert found == {b: [] for b in FLOAT_BLOCKS}
+    assert found == {b: [] for b in image}
 
 
 def test_decoded_samples_are_the_same_float_without_a_double():
