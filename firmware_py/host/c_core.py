@@ -264,6 +264,6 @@ def differences(st: State, core: M.MonitorCore, dll: C.CDLL | None = None, cal: 
     if dll is not None:  # the tick and the sample, as idm_mon_sample derives them
         tick, *ys = sample(dll, st)
         bad += ["out.tick"] if tick != int(out[M.O_TICK]) else []
-        bad += [f"out.{k}" for k, i, y in zip(("y1", "y2", "theta"), (M.O_Y1, M.O_Y2, M.O_THETA), ys)
+        bad += [f"out.{k}" for k, i, y in zip(("y1", "y2", "theta"), (M.O_Y1, M.O_Y2, M.O_THETA), ys, strict=True)
                 if np.float32(y).view(np.uint32) != np.float32(out[i]).view(np.uint32)]  # fmt: skip
     return bad

@@ -25,8 +25,9 @@ def test_guide_example_compiles_and_its_calibration_is_the_tables(clib, tmp_path
                    "{ return &cal; }\n")  # fmt: skip
     lib = tmp_path / "libguide.so"
     host = CDIR / "build" / "host"
-    r = subprocess.run(["gcc", *FLAGS, "-DIDM_WITH_ESTIMATOR=1", "-O2", "-fPIC", "-shared", f"-I{CDIR}", "-o", str(lib), str(src),
-                        f"-L{host}", "-lidm", f"-Wl,-rpath,{host}"], capture_output=True, text=True)  # fmt: skip
+    r = subprocess.run(["gcc", *FLAGS, "-DIDM_WITH_ESTIMATOR=1", "-O2", "-fPIC", "-shared", f"-I{CDIR}", "-o",
+                        str(lib), str(src), f"-L{host}", "-lidm", f"-Wl,-rpath,{host}"],
+                       capture_output=True, text=True)  # fmt: skip
     assert r.returncode == 0, r.stderr
     # the same example compiles for the target image's build too (no estimator: its pointers NULL)
     r0 = subprocess.run(["gcc", *FLAGS, "-O2", "-c", f"-I{CDIR}", "-o", str(tmp_path / "guide0.o"), str(src)],
