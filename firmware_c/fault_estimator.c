@@ -102,6 +102,7 @@ static void fe_rebalance(idm_fe_state_t *st, idm_fe_istate_t *ist, const idm_fe_
     st->s_p0 = p - p;
     st->s_p1 = p - p;
     st->s_n = p - p;
+    st->s_denv = p - p;
 }
 
 /* one frame of the key-on flow balance: the manifold equation's terms with the weights w_k that make their sum of
@@ -127,6 +128,9 @@ static void fe_balance_frame(idm_fe_state_t *st, const idm_fe_istate_t *ist, con
     }
     st->s_num += w * idm_mf_factor_num(&cal->mf, pc, n);
     st->s_den += w * idm_mf_factor_den(&cal->mf, pc, n, u);
+    if (ist->restored != 0) { /* learned values: the valve flow also at the restored opening */
+        st->s_denv += w * idm_mf_factor_den(&cal->mf, pc, n, u + st->rfv);
+    }
     st->s_n += w * (cal->mf.c_port * (n + cal->mf.n0));
 }
 
@@ -139,64 +143,111 @@ static void fe_capture(idm_fe_state_t *st, idm_fe_istate_t *ist)
     }
 }
 
-/* the key-on check of restored learned values (fault_estimator._keyon_check): the nearest hypothesis of (valve
- * bias kept, MAP bias kept) to the balance's flow against the learned factor, ties to the one restoring less */
+/* the distance of r to the range of the key-on hypothesis (hv valve bias kept, hp MAP bias kept): its prediction
+ * (mv if the valve bias is kept, - mp if the MAP bias went away) +/- the engine's own change (cold) and the error
+ * of the learned estimates it uses (rel x each); 0 inside it */
+static float fe_hyp_dist(float r, float mv, float mp, int32_t hv, int32_t hp, float cold, float rel)
+{
+    float z = r - r;
+    float lo = z;
+    float half = cold;
+    float d = z;
+    if (hv == 1) {
+        lo = mv;
+        half = half + (rel * fe_abs(mv));
+    }
+    if (hp == 0) {
+        lo = lo - mp;
+        half = half + (rel * fe_abs(mp));
+    }
+    if (r < (lo - half)) {
+        d = (lo - half) - r;
+    } else if (r > (lo + half)) {
+        d = (r - lo) - half;
+    } else {
+        /* inside the hypothesis' range: d = 0 */
+    }
+    return d;
+}
+
+/* the key-on check of restored learned values (fault_estimator._keyon_check): the nearest hypotheses of (valve
+ * bias kept, MAP bias kept) to the balance's flow against the learned factor; of the nearest, only what all keep
+ * is kept when that is one of them, else the check is undecided (nothing restored, tests held for the cycle) */
 static void fe_keyon_check(idm_fe_state_t *st, idm_fe_istate_t *ist, const idm_fe_cal_t *cal)
 {
     float z = st->s_den - st->s_den;
-    float r = st->s_num - ((1.0f + st->rg) * st->s_den);
-    float mv = (cal->kgv * st->rfv) * st->s_den;
+    float g1 = 1.0f + st->rg;
+    float r = st->s_num - (g1 * st->s_den);
+    float mv = g1 * (st->s_denv - st->s_den);
     float mp = st->fp_hat * st->s_n;
     float cold = cal->keyon_cold * st->s_den;
-    float best = z;
-    int32_t bv = 0;
-    int32_t bp = 0;
-    bool first = true;
+    float rel = cal->keyon_rel;
+    int32_t hp0 = (st->fp_hat == z) ? 1 : 0;            /* hp 1: the MAP bias kept (only a nonzero one can go) */
+    float best = fe_hyp_dist(r, mv, mp, 0, 1, cold, rel); /* (valve gone, MAP kept): in every check */
+    int32_t bv = 1;
+    int32_t bp = 1;
     int32_t hv;
     int32_t hp;
     for (hv = 0; hv < 2; hv++) {
-        for (hp = 0; hp < 2; hp++) { /* hp 1: the MAP bias kept (only a nonzero one can go away) */
-            if ((hp != 0) || (st->fp_hat != z)) {
-                float lo = ((hv == 1) ? mv : z) - ((hp == 0) ? mp : z);
-                float d = z;
-                if (r < (lo - cold)) {
-                    d = (lo - cold) - r;
-                } else if (r > (lo + cold)) {
-                    d = (r - lo) - cold;
-                } else {
-                    /* inside the hypothesis' range: d = 0 */
+        for (hp = hp0; hp < 2; hp++) {
+            float d = fe_hyp_dist(r, mv, mp, hv, hp, cold, rel);
+            if (d < best) {
+                best = d;
+            }
+        }
+    }
+    for (hv = 0; hv < 2; hv++) {
+        for (hp = hp0; hp < 2; hp++) {
+            float d = fe_hyp_dist(r, mv, mp, hv, hp, cold, rel);
+            if (d <= best) { /* one of the nearest: keep only what it keeps too */
+                if (hv == 0) {
+                    bv = 0;
                 }
-                if (first || (d < best)) {
-                    best = d;
-                    bv = hv;
-                    bp = hp;
-                    first = false;
+                if (hp == 0) {
+                    bp = 0;
                 }
             }
         }
     }
-    if (bp == 0) { /* the sensor reads true now: the balance without the bias it took off */
+    st->rfp = st->fp_hat;
+    if (fe_hyp_dist(r, mv, mp, bv, bp, cold, rel) > best) {
+        bv = 0; /* undecided: the observer starts as without learned values (rfv, rfp keep them) */
+        bp = 0;
+        ist->restored = 3;
+    } else {
+        ist->restored = 2;
+        if (bv == 1) {
+            fe_sat_inc(&ist->n_keyon_v);
+        } else {
+            st->rfv = z;
+        }
+        if (bp == 0) {
+            fe_sat_inc(&ist->n_keyon_p);
+        }
+    }
+    if (bp == 0) { /* the sensor taken as reading true: the balance without the bias it took off */
         st->s_num += mp;
         st->fp_hat = z;
-        fe_sat_inc(&ist->n_keyon_p);
     }
-    if (bv == 1) {
-        fe_sat_inc(&ist->n_keyon_v);
-    } else {
-        st->rfv = z;
-    }
-    ist->restored = 2;
 }
 
-void idm_fe_learned(const idm_fe_state_t *st, const idm_fe_istate_t *ist, float *out)
+void idm_fe_learned(const idm_fe_state_t *st, const idm_fe_istate_t *ist, const idm_fe_cal_t *cal, float *out)
 {
     bool va = (ist->first_v >= 0) || (ist->first_vl >= 0);
     float z = st->gdev - st->gdev;
     int32_t v = va ? ist->lgv : ist->lvalid;
-    out[IDM_FE_L_G] = va ? st->lg : st->gdev;
-    out[IDM_FE_L_FV] = va ? st->fv_hat : z;
-    out[IDM_FE_L_FP] = (ist->first_p >= 0) ? st->fp_hat : z;
-    out[IDM_FE_L_VALID] = (v != 0) ? 1.0f : z;
+    if (ist->restored == 3) { /* an undecided key-on check: the values it had, for the next key-on */
+        out[IDM_FE_L_G] = st->rg;
+        out[IDM_FE_L_FV] = st->rfv;
+        out[IDM_FE_L_FP] = st->rfp;
+        out[IDM_FE_L_VALID] = 1.0f;
+    } else {
+        out[IDM_FE_L_G] = va ? st->lg : st->gdev;
+        /* the valve bias: its estimate and what the transfer moved into the factor since the alarm */
+        out[IDM_FE_L_FV] = va ? fe_clamp(st->fv_hat + ((st->gdev - st->lg) / cal->kgv), cal->fv_max) : z;
+        out[IDM_FE_L_FP] = (ist->first_p >= 0) ? st->fp_hat : z;
+        out[IDM_FE_L_VALID] = (v != 0) ? 1.0f : z;
+    }
 }
 
 void idm_fe_reset_learned(idm_fe_state_t *st, idm_fe_istate_t *ist, const idm_fe_cal_t *cal, const float *vals)
@@ -242,6 +293,7 @@ static int32_t fe_start(idm_fe_state_t *st, idm_fe_istate_t *ist, const idm_fe_c
         st->s_p0 = p - p;
         st->s_p1 = p - p;
         st->s_n = p - p;
+        st->s_denv = p - p;
     }
     ist->started = 1;
     pc = p - st->fp_hat;
@@ -501,9 +553,15 @@ int32_t idm_fe_step(idm_fe_state_t *st, idm_fe_istate_t *ist, const idm_fe_cal_t
                     if (ist->restored == 1) {
                         fe_keyon_check(st, ist, cal);
                     }
-                    /* one division per key-on; a valve bias kept from the last cycle is the restored estimate's */
-                    st->gdev = fe_clamp(((st->s_num / st->s_den) - 1.0f) - (cal->kgv * st->rfv), 0.5f);
-                    st->fv_hat = st->rfv;
+                    /* one division per key-on; a valve bias kept from the last cycle is the restored estimate's,
+                     * the factor the balance at the opening it adds */
+                    if ((ist->restored == 2) && (st->rfv != z)) {
+                        st->gdev = fe_clamp((st->s_num / st->s_denv) - 1.0f, 0.5f);
+                        st->fv_hat = st->rfv;
+                    } else {
+                        st->gdev = fe_clamp((st->s_num / st->s_den) - 1.0f, 0.5f);
+                        st->fv_hat = z;
+                    }
                     st->pm_hat = fe_clamp2(p - st->fp_hat, -40.0f, 105.0f); /* the observer again, new factor */
                     st->e_raw = st->fp_hat;
                     fe_zero_steps(st, p);
@@ -514,6 +572,8 @@ int32_t idm_fe_step(idm_fe_state_t *st, idm_fe_istate_t *ist, const idm_fe_cal_t
         } else if (ist->hold > 0) {
             ist->hold -= 1;
             r = fe_bits(st, cal) | IDM_FE_D_HOLD;
+        } else if (ist->restored == 3) { /* the key-on check could not tell which fault is still there */
+            r = IDM_FE_D_HOLD;
         } else {
             /* ---- decisions on the estimates ---- */
             float fv = st->fv_hat;

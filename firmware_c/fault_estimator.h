@@ -39,7 +39,7 @@ typedef struct { /* the estimator's whole state: the caller's, one per monitor (
 void idm_fe_reset(idm_fe_state_t *st, idm_fe_istate_t *ist);
 /* One frame: y1 MAP [kPa], y2 speed [rpm], theta_cmd [%], tick (5 ms frames); returns the IDM_FE_D_* bits. */
 /* The values worth keeping for the next operation cycle into out[IDM_FE_NL] (fault_estimator.learned). */
-void idm_fe_learned(const idm_fe_state_t *st, const idm_fe_istate_t *ist, float *out);
+void idm_fe_learned(const idm_fe_state_t *st, const idm_fe_istate_t *ist, const idm_fe_cal_t *cal, float *out);
 /* idm_fe_reset, then the learned values vals[IDM_FE_NL] restored when valid (fault_estimator.reset_learned); vals
  * may be this state's own idm_fe_learned copy. */
 void idm_fe_reset_learned(idm_fe_state_t *st, idm_fe_istate_t *ist, const idm_fe_cal_t *cal, const float *vals);

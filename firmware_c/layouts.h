@@ -346,7 +346,7 @@ typedef struct { /* data-driven detector integer state: 18 entries, 72 bytes */
 } idm_lda_istate_t;
 
 #ifndef IDM_INTEGER_ONLY /* float members: not in the integer-only build */
-typedef struct { /* fault estimator state: 110 entries, 440 bytes */
+typedef struct { /* fault estimator state: 112 entries, 448 bytes */
     float in_y1; /* [-] -inf .. inf: the last frame's input as received, in the float type (rejected ones too: NaN possible) */
     float in_y2; /* [-] -inf .. inf: the last frame's input as received, in the float type (rejected ones too: NaN possible) */
     float in_th; /* [-] -inf .. inf: the last frame's input as received, in the float type (rejected ones too: NaN possible) */
@@ -373,6 +373,8 @@ typedef struct { /* fault estimator state: 110 entries, 440 bytes */
     float lg; /* [-] -0.5 .. 0.5: learned values: the flow factor - 1 at the first valve alarm */
     float rg; /* [-] -0.5 .. 0.5: learned values: the restored flow factor - 1 (key-on check) */
     float rfv; /* [%] -15 .. 15: learned values: the restored valve bias (0 once the key-on check found the valve repaired) */
+    float rfp; /* [kPa] -100 .. 100: learned values: the restored MAP bias (kept for an undecided check) */
+    float s_denv; /* [kPa/s] -1000000 .. 1000000: key-on flow balance: sum of the valve-flow term at the restored opening theta_cmd + rfv */
     float cv; /* [-] 0 .. 1000000000: CUSUM statistic cv; clamped to [0, smax] */
     float cvl; /* [-] 0 .. 1000000000: CUSUM statistic cvl; clamped to [0, smax] */
     float cp; /* [-] 0 .. 1000000000: CUSUM statistic cp; clamped to [0, smax] */
@@ -398,7 +400,7 @@ typedef struct { /* fault estimator integer state: 28 entries, 112 bytes */
     int32_t n_restart; /* [-] 0 .. 2147483647: observer restarts after a long gap; saturating */
     int32_t n_susp; /* [frame] 0 .. 2147483647: frames the valve test was suspended; saturating */
     int32_t n_tested; /* [frame] 0 .. 2147483647: frames the valve test ran; saturating */
-    int32_t restored; /* [-] 0 .. 2: learned values: 1 restored, 2 key-on check done, 0 none */
+    int32_t restored; /* [-] 0 .. 3: learned values: 1 restored, 2 key-on check done, 3 check undecided (tests held), 0 none */
     int32_t lvalid; /* [-] 0 .. 1: learned values: the flow factor is worth keeping */
     int32_t lgv; /* [-] 0 .. 1: learned values: I_LVALID at the first valve alarm */
     int32_t n_keyon_v; /* [-] 0 .. 2147483647: key-on checks that kept the valve bias */
@@ -406,7 +408,7 @@ typedef struct { /* fault estimator integer state: 28 entries, 112 bytes */
 } idm_fe_istate_t;
 
 #ifndef IDM_INTEGER_ONLY /* float members: not in the integer-only build */
-typedef struct { /* fault estimator calibration: 140 entries, 560 bytes */
+typedef struct { /* fault estimator calibration: 141 entries, 564 bytes */
     idm_ic_cal_t ic; /* the entries ic_* */
     idm_manifold_cal_t mf; /* the entries mf_* */
     float p0; /* [kPa] 0 .. 100: nominal manifold pressure */
@@ -451,6 +453,7 @@ typedef struct { /* fault estimator calibration: 140 entries, 560 bytes */
     float fv_max; /* [%] 0 .. 15: valve bias estimate saturation */
     float fp_max; /* [kPa] 0 .. 100: MAP bias estimate saturation */
     float keyon_cold; /* [-] 0 .. 0.5: key-on check: an engine's own flow factor change, cold/warm */
+    float keyon_rel; /* [-] 0 .. 1: key-on check: the learned fault estimates' error, a share of each */
     idm_cusum_cal_t cv; /* the entries cv_* */
     idm_cusum_cal_t cvl; /* the entries cvl_* */
     idm_cusum_cal_t cp; /* the entries cp_* */

@@ -608,7 +608,7 @@ static uint32_t mon_end_cycle(idm_mon_t *m, const idm_mon_cal_t *cal)
         idm_lda_learned(&m->l_sf, &m->l_si, cal->lda, cal->lda_i, m->lda_learned);
 #if IDM_WITH_ESTIMATOR
         if (mon_est_on(m, cal)) {
-            idm_fe_learned(&m->est->st, &m->est->ist, m->est->learned);
+            idm_fe_learned(&m->est->st, &m->est->ist, cal->fe, m->est->learned);
         }
 #endif
         m->mi.learned_gen = idm_sat_add(m->mi.learned_gen, 1);

@@ -79,7 +79,7 @@ PROTOS = {
     "idm_dtc_set_monitor_raw": (i32, [P, P, i32, i32, b, b, i32, i32]),
     "idm_fe_reset": (None, [P, P]),
     "idm_fe_step": (i32, [P, P, P, P, f32, f32, f32, i32]),
-    "idm_fe_learned": (None, [P, P, P]),
+    "idm_fe_learned": (None, [P, P, P, P]),
     "idm_fe_reset_learned": (None, [P, P, P, P]),
     "idm_dtc_cycle_start": (None, [P, P, u32, P]),
     "idm_dtc_cycle_end": (None, [P, P, b, P]),

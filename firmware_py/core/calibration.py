@@ -196,6 +196,9 @@ TABLE: dict[str, dict[str, Cal]] = {
         Cal("keyon_cold", 0.02, "-", "scaled",
             "key-on check: how far an engine's own flow factor may lie from the one it learned, either way (its "
             "volumetric efficiency's rise when cold: 2 % for the simulated engine)"),
+        Cal("keyon_rel", 0.1, "-", "scaled",
+            "key-on check: the learned fault estimates' error, a share of each (the estimates 10 s after the onset: "
+            "p95 of the error 10-11 % of the size for the valve, 2.3-2.8 % for the MAP bias)"),
         Cal("learn_min_s", 2.0, "s", "scaled",
             "learned values: the flow factor is worth keeping after this long tested while healthy (the "
             "observer's settling after the key-on balance, ~1.5 s)"),

@@ -111,6 +111,7 @@ K_N_GATE = CALIB.add("en_speed", "f", "rpm", 0.0, 1000.0, "enable: speed off the
 K_FV_MAX = CALIB.add("fv_max", "f", "%", 0.0, 15.0, "valve bias estimate saturation")
 K_FP_MAX = CALIB.add("fp_max", "f", "kPa", 0.0, 100.0, "MAP bias estimate saturation")
 K_COLD = CALIB.add("keyon_cold", "f", "-", 0.0, 0.5, "key-on check: an engine's own flow factor change, cold/warm")
+K_REL = CALIB.add("keyon_rel", "f", "-", 0.0, 1.0, "key-on check: the learned fault estimates' error, a share of each")
 K_CV = CALIB.size  # four CUSUMs (cusum.CALIB each): valve up, valve low, pressure up, pressure low
 for _t in ("cv", "cvl", "cp", "cpl"):
     for _e in cusum.CALIB.entries:
@@ -167,6 +168,9 @@ F_LG = STATE.add("lg", "f", "-", -0.5, 0.5, "learned values: the flow factor - 1
 F_RG = STATE.add("rg", "f", "-", -0.5, 0.5, "learned values: the restored flow factor - 1 (key-on check)")
 F_RFV = STATE.add("rfv", "f", "%", -15.0, 15.0,
                   "learned values: the restored valve bias (0 once the key-on check found the valve repaired)")
+F_RFP = STATE.add("rfp", "f", "kPa", -100.0, 100.0, "learned values: the restored MAP bias (kept for an undecided check)")
+F_SDENV = STATE.add("s_denv", "f", "kPa/s", -1e6, 1e6,
+                    "key-on flow balance: sum of the valve-flow term at the restored opening theta_cmd + rfv")
 F_CV = STATE.size
 for _t in ("cv", "cvl", "cp", "cpl"):
     STATE.add(_t, "f", "-", 0.0, 1e9, f"CUSUM statistic {_t}; clamped to [0, smax]")
@@ -198,7 +202,8 @@ I_N_GLR = ISTATE.add("n_glr", "i32", "-", 0, 2**31 - 1, "MAP steps taken by the 
 I_N_RESTART = ISTATE.add("n_restart", "i32", "-", 0, 2**31 - 1, "observer restarts after a long gap; saturating")
 I_N_SUSP = ISTATE.add("n_susp", "i32", "frame", 0, 2**31 - 1, "frames the valve test was suspended; saturating")
 I_N_TESTED = ISTATE.add("n_tested", "i32", "frame", 0, 2**31 - 1, "frames the valve test ran; saturating")
-I_RESTORED = ISTATE.add("restored", "i32", "-", 0, 2, "learned values: 1 restored, 2 key-on check done, 0 none")
+I_RESTORED = ISTATE.add("restored", "i32", "-", 0, 3,
+                        "learned values: 1 restored, 2 key-on check done, 3 check undecided (tests held), 0 none")
 I_LVALID = ISTATE.add("lvalid", "i32", "-", 0, 1, "learned values: the flow factor is worth keeping")
 I_LGV = ISTATE.add("lgv", "i32", "-", 0, 1, "learned values: I_LVALID at the first valve alarm")
 I_N_KEYON_V = ISTATE.add("n_keyon_v", "i32", "-", 0, 2**31 - 1, "key-on checks that kept the valve bias")
@@ -335,6 +340,7 @@ def make_cal(dtype=np.float64, thresholds: dict[str, float] | None = None, fits:
     cal[K_T_GATE], cal[K_N_GATE] = g("en_torque"), g("en_speed")
     cal[K_FV_MAX], cal[K_FP_MAX] = g("fv_max"), g("fp_max")
     cal[K_COLD] = g("keyon_cold")
+    cal[K_REL] = g("keyon_rel")
     p = test_params()
     for f, d_ in (fits or {}).items():
         p[f].update(d_)
@@ -515,11 +521,7 @@ def step(st, ist, cal, cali, y1, y2, theta_cmd, tick):
         if ist[I_GCAL] > 0:  # the flow balance so far had the bias in it: start it again
             ist[I_GCAL] = cali[KI_N_GCAL]
             ist[I_WARM] = cali[KI_N_WARM]
-            st[F_SNUM] = p - p
-            st[F_SDEN] = p - p
-            st[F_SP0] = p - p
-            st[F_SP1] = p - p
-            st[F_SN] = p - p
+            _clear_balance(st, p)
     e = _clamp(p - st[F_FP] - pm, 50.0)
     st[F_E] = e
 
@@ -605,11 +607,7 @@ def step(st, ist, cal, cali, y1, y2, theta_cmd, tick):
         # a transient that began inside the key-on flow balance and showed after it: take the balance again
         ist[I_GCAL] = cali[KI_N_GCAL]
         ist[I_WARM] = cali[KI_N_WARM]
-        st[F_SNUM] = p - p
-        st[F_SDEN] = p - p
-        st[F_SP0] = p - p
-        st[F_SP1] = p - p
-        st[F_SN] = p - p
+        _clear_balance(st, p)
     if ist[I_WARM] > 0:
         if transient:
             ist[I_SUSP] = cali[KI_N_SUSP]
@@ -618,11 +616,7 @@ def step(st, ist, cal, cali, y1, y2, theta_cmd, tick):
             if ist[I_GCAL] > 0:  # the flow balance needs a quiet engine (en_hold_s after a transient): again
                 ist[I_GCAL] = cali[KI_N_GCAL]
                 ist[I_WARM] = cali[KI_N_WARM]
-                st[F_SNUM] = p - p
-                st[F_SDEN] = p - p
-                st[F_SP0] = p - p
-                st[F_SP1] = p - p
-                st[F_SN] = p - p
+                _clear_balance(st, p)
         ist[I_WARM] -= 1
         if ist[I_GCAL] > 0:
             # the manifold equation summed over the balance's frames k = 0 .. n_gcal - 1 with the weights w_k that
@@ -637,15 +631,22 @@ def step(st, ist, cal, cali, y1, y2, theta_cmd, tick):
                 st[F_SP1] += pc
             st[F_SNUM] += w * manifold.factor_num_at(cal, K_MF, pc, n)
             st[F_SDEN] += w * manifold.factor_den_at(cal, K_MF, pc, n, u)
+            if ist[I_RESTORED] != 0:  # learned values: the valve flow also at the restored opening
+                st[F_SDENV] += w * manifold.factor_den_at(cal, K_MF, pc, n, u + st[F_RFV])
             st[F_SN] += w * (cal[K_MF + manifold.C_CPORT] * (n + cal[K_MF + manifold.C_N0]))
             ist[I_GCAL] -= 1
             if ist[I_GCAL] == 0 and st[F_SDEN] > z:
                 st[F_SNUM] += (st[F_SP1] - st[F_SP0]) * cal[K_BAL_RATE]
                 if ist[I_RESTORED] == 1:
                     _keyon_check(st, ist, cal)
-                # one division per key-on; a valve bias kept from the last cycle is the restored estimate's
-                st[F_G] = _clamp(st[F_SNUM] / st[F_SDEN] - fconst(1.0, z) - cal[K_KGV] * st[F_RFV], 0.5)
-                st[F_FV] = st[F_RFV]
+                # one division per key-on; a valve bias kept from the last cycle is the restored estimate's, the
+                # factor the balance at the opening it adds
+                if ist[I_RESTORED] == 2 and st[F_RFV] != z:
+                    st[F_G] = _clamp(st[F_SNUM] / st[F_SDENV] - fconst(1.0, z), 0.5)
+                    st[F_FV] = st[F_RFV]
+                else:
+                    st[F_G] = _clamp(st[F_SNUM] / st[F_SDEN] - fconst(1.0, z), 0.5)
+                    st[F_FV] = z
                 pc = p - st[F_FP]
                 st[F_PM] = _clamp2(pc, -40.0, 105.0)  # the observer again from here, on the new factor
                 st[F_ER] = st[F_FP]
@@ -657,6 +658,8 @@ def step(st, ist, cal, cali, y1, y2, theta_cmd, tick):
     if ist[I_HOLD] > 0:
         ist[I_HOLD] -= 1
         return _bits(st, cal) | D_HOLD
+    if ist[I_RESTORED] == 3:  # the key-on check could not tell which fault is still there: no test this cycle
+        return D_HOLD
 
     # ---- decisions on the estimates ----
     d = 0
@@ -694,6 +697,17 @@ def step(st, ist, cal, cali, y1, y2, theta_cmd, tick):
 
 
 @nb.njit(cache=True, inline="always")
+def _clear_balance(st, p):
+    """The key-on flow balance's sums to zero (a key-on, or the balance again after a transient or a MAP step)."""
+    st[F_SNUM] = p - p
+    st[F_SDEN] = p - p
+    st[F_SP0] = p - p
+    st[F_SP1] = p - p
+    st[F_SN] = p - p
+    st[F_SDENV] = p - p
+
+
+@nb.njit(cache=True, inline="always")
 def _capture(st, ist):
     """The first valve alarm of the cycle: the flow factor as learned so far (the transfer stopped at the onset)."""
     if ist[I_FIRST_V] < 0 and ist[I_FIRST_VL] < 0:
@@ -701,47 +715,79 @@ def _capture(st, ist):
         ist[I_LGV] = ist[I_LVALID]
 
 
+@nb.njit(cache=True, inline="always")
+def _hyp_dist(r, mv, mp, hv, hp, cold, rel):
+    """The distance of r to the range of the key-on hypothesis (hv valve bias kept, hp MAP bias kept): its
+    prediction (mv if the valve bias is kept, - mp if the MAP bias went away) +/- the engine's own change (cold) and
+    the error of the learned estimates it uses (rel x each); 0 inside it."""
+    z = r - r
+    lo = z
+    half = cold
+    if hv == 1:
+        lo = mv
+        half = half + rel * abs(mv)
+    if hp == 0:
+        lo = lo - mp
+        half = half + rel * abs(mp)
+    d = z
+    if r < lo - half:
+        d = lo - half - r
+    elif r > lo + half:
+        d = r - lo - half
+    return d
+
+
 @nb.njit(cache=True)
 def _keyon_check(st, ist, cal):
     """The key-on check of restored learned values, at the end of the flow balance (docs/estimator.md, "Learned
     values"): r = sum w (num - (1 + g_learned) den), the balance's flow against the learned factor [kPa/s], against
-    what each hypothesis predicts: the valve bias kept adds kgv f_v den; a restored MAP bias that went away (the
-    sensor replaced) subtracts f_p s_n (the port flow of the pressure the bias took off); the engine's own factor
-    may differ from the learned one by up to keyon_cold either way (cold or warm, now or when it was learned). The
-    nearest hypothesis wins, ties to the one that restores less."""
+    what each hypothesis predicts: the valve bias kept adds (1 + g_learned) sum w (den(theta + f_v) - den(theta));
+    a restored MAP bias that went away (the sensor replaced) subtracts f_p s_n (the port flow of the pressure the
+    bias took off); the engine's own factor may differ from the learned one by up to keyon_cold either way (cold or
+    warm, now or when it was learned). Of the nearest hypotheses only what all keep is kept, when that is one of
+    them; when it is not (a valve bias kept with the sensor replaced reads like the MAP bias kept with the valve
+    repaired), the check is undecided: nothing is restored, the tests hold for the cycle and the learned values
+    stay for the next key-on."""
     z = st[F_SDEN] - st[F_SDEN]
-    r = st[F_SNUM] - (fconst(1.0, z) + st[F_RG]) * st[F_SDEN]
-    mv = cal[K_KGV] * st[F_RFV] * st[F_SDEN]
+    g1 = fconst(1.0, z) + st[F_RG]
+    r = st[F_SNUM] - g1 * st[F_SDEN]
+    mv = g1 * (st[F_SDENV] - st[F_SDEN])
     mp = st[F_FP] * st[F_SN]
     cold = cal[K_COLD] * st[F_SDEN]
-    best = z
-    bv = 0
-    bp = 0
-    first = True
+    rel = cal[K_REL]
+    hp0 = 1 if st[F_FP] == z else 0  # hp 1: the MAP bias kept (only a nonzero one can go away)
+    best = _hyp_dist(r, mv, mp, 0, 1, cold, rel)  # (valve gone, MAP kept): a hypothesis in every check
     for hv in range(2):
-        for hp in range(2):  # hp 1: the MAP bias kept (only a nonzero one can go away)
-            if hp == 0 and st[F_FP] == z:
-                continue
-            lo = (mv if hv == 1 else z) - (mp if hp == 0 else z)
-            d = z
-            if r < lo - cold:
-                d = lo - cold - r
-            elif r > lo + cold:
-                d = r - lo - cold
-            if first or d < best:
+        for hp in range(hp0, 2):
+            d = _hyp_dist(r, mv, mp, hv, hp, cold, rel)
+            if d < best:
                 best = d
-                bv = hv
-                bp = hp
-                first = False
-    if bp == 0:  # the sensor reads true now: the balance without the bias it took off
+    bv = 1
+    bp = 1
+    for hv in range(2):
+        for hp in range(hp0, 2):
+            d = _hyp_dist(r, mv, mp, hv, hp, cold, rel)
+            if d <= best:  # one of the nearest: keep only what it keeps too
+                if hv == 0:
+                    bv = 0
+                if hp == 0:
+                    bp = 0
+    st[F_RFP] = st[F_FP]
+    if _hyp_dist(r, mv, mp, bv, bp, cold, rel) > best:
+        bv = 0  # undecided: the observer starts as without learned values (rfv, rfp keep them)
+        bp = 0
+        ist[I_RESTORED] = 3
+    else:
+        ist[I_RESTORED] = 2
+        if bv == 1:
+            _sat_inc(ist, I_N_KEYON_V)
+        else:
+            st[F_RFV] = z
+        if bp == 0:
+            _sat_inc(ist, I_N_KEYON_P)
+    if bp == 0:  # the sensor taken as reading true: the balance without the bias it took off
         st[F_SNUM] += mp
         st[F_FP] = z
-        _sat_inc(ist, I_N_KEYON_P)
-    if bv == 1:
-        _sat_inc(ist, I_N_KEYON_V)
-    else:
-        st[F_RFV] = z
-    ist[I_RESTORED] = 2
 
 
 @nb.njit(cache=True)
@@ -749,11 +795,20 @@ def learned(st, ist, cal, out):
     """Copy the values worth keeping for the next operation cycle into out[NL] (L_* above): the flow factor as
     learned while healthy (the one at the first valve alarm once there was one), the valve bias estimate of a
     cycle with a valve alarm, the MAP bias estimate of a cycle with a pressure alarm, and whether the factor is
-    valid (tested n_learn frames while healthy, or restored valid)."""
+    valid (tested n_learn frames while healthy, or restored valid); after an undecided key-on check, the values
+    it was given."""
     va = ist[I_FIRST_V] >= 0 or ist[I_FIRST_VL] >= 0
     z = st[F_G] - st[F_G]
+    if ist[I_RESTORED] == 3:  # an undecided key-on check: the values it had, for the next key-on
+        out[L_G] = st[F_RG]
+        out[L_FV] = st[F_RFV]
+        out[L_FP] = st[F_RFP]
+        out[L_VALID] = fconst(1.0, z)
+        return
     out[L_G] = st[F_LG] if va else st[F_G]
-    out[L_FV] = st[F_FV] if va else z
+    # the valve bias: its estimate and what the transfer moved into the factor since the alarm (it runs again while
+    # the valve CUSUMs are at zero): the sum stays the estimate the factor of the alarm goes with
+    out[L_FV] = _clamp(st[F_FV] + (st[F_G] - st[F_LG]) / cal[K_KGV], cal[K_FV_MAX]) if va else z
     out[L_FP] = st[F_FP] if ist[I_FIRST_P] >= 0 else z
     v = ist[I_LGV] if va else ist[I_LVALID]
     out[L_VALID] = fconst(1.0, z) if v != 0 else z
@@ -793,11 +848,7 @@ def _start(st, ist, cal, cali, p, n, u):
     else:
         st[F_G] = _clamp(manifold.flow_factor_at(cal, K_MF, p, n, u), 0.5)
         ist[I_GCAL] = cali[KI_N_GCAL]
-        st[F_SNUM] = p - p
-        st[F_SDEN] = p - p
-        st[F_SP0] = p - p
-        st[F_SP1] = p - p
-        st[F_SN] = p - p
+        _clear_balance(st, p)
     ist[I_STARTED] = 1
     pc = p - st[F_FP]
     st[F_PM] = _clamp2(pc, -40.0, 105.0)

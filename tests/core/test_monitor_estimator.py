@@ -132,3 +132,28 @@ def test_learned_values_let_a_repaired_engine_pass():
     for i in range(dtc.N_DTC):
         assert not core.dtc.status(i) & dtc.TFTOC, hex(core.dtc.code(i))
     assert core.e_ist[M.FE.I_FIRST_V] < 0 and core.e_ist[M.FE.I_FIRST_VL] < 0 and core.e_ist[M.FE.I_FIRST_P] < 0
+
+
+def test_learned_values_valve_kept_sensor_replaced():
+    """The valve fault still there, the MAP sensor replaced: the key-on check tells the valve's signature (the valve
+    flow at the restored opening) from the MAP bias kept with the valve repaired, keeps the valve bias and drops the
+    MAP bias: P0507 confirms, P0106 does not fail on the new sensor."""
+    core = _two_cycles(dict(valve_at=0.0))
+    assert core.e_ist[M.FE.I_RESTORED] == 2 and core.e_ist[M.FE.I_N_KEYON_V] == 1
+    assert core.e_ist[M.FE.I_N_KEYON_P] == 1 and core.e_ist[M.FE.I_FIRST_P] < 0
+    status = {core.dtc.code(i): core.dtc.status(i) for i in range(dtc.N_DTC)}
+    assert status[0x0507] & dtc.CONFIRMED and not status[0x0106] & dtc.TFTOC
+
+
+def test_learned_values_map_kept_valve_repaired_is_undecided():
+    """The MAP bias still there, the valve repaired: this drive's key-on flow fits both 'MAP kept, valve repaired' and
+    'valve kept, sensor replaced' (no hypothesis keeps what both keep): the check restores nothing, the tests hold
+    for the cycle (no DTC fails, none passes) and the learned values stay as they were for the next key-on."""
+    core = _two_cycles(dict(pressure_at=0.0))
+    given = core.e_learned  # what cycle 2 hands on: cycle 1's values (the sizes found there), not cycle 2's
+    assert core.e_ist[M.FE.I_RESTORED] == 3
+    assert core.e_ist[M.FE.I_FIRST_V] < 0 and core.e_ist[M.FE.I_FIRST_VL] < 0 and core.e_ist[M.FE.I_FIRST_P] < 0
+    for i in range(dtc.N_DTC):
+        assert not core.dtc.status(i) & dtc.TFTOC, hex(core.dtc.code(i))
+    assert given[M.FE.L_VALID] == 1.0 and abs(given[M.FE.L_FV] - VALVE_PCT) < 0.1 * VALVE_PCT
+    assert abs(given[M.FE.L_FP] - MAP_KPA) < 0.05 * MAP_KPA

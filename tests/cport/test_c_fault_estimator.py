@@ -111,7 +111,7 @@ def _learned_pair(pair: Pair) -> np.ndarray:
     want = np.zeros(FE.NL, dtype=np.float32)
     FE.learned(pair.st, pair.ist, pair.cal, want)
     got = np.zeros(FE.NL, dtype=np.float32)
-    pair.clib.fe_learned(ptr(pair.cst), ptr(pair.cist), ptr(got))
+    pair.clib.fe_learned(ptr(pair.cst), ptr(pair.cist), ptr(pair.cal), ptr(got))
     assert got.view(np.uint32).tolist() == want.view(np.uint32).tolist(), (got, want)
     return want
 
@@ -133,3 +133,18 @@ def test_learned_values_across_cycles_match(clib, seed, kinds, kinds2, fv, fp):
     pair.check("reset_learned")
     pair.run(drive(seed + 1, 600, kinds2))
     _learned_pair(pair)
+
+
+def test_undecided_keyon_check_matches(clib):
+    """Learned values whose valve and MAP signatures are alike here (0.2 % and 1.2 kPa), cycle 2 with that MAP bias
+    from key-on: 'MAP kept, valve repaired' and 'valve kept, sensor replaced' fit alike, the key-on check is
+    undecided in both (the tests hold for the cycle) and both hand on the values they were given."""
+    pair = Pair(clib)
+    pair.run(drive(3, 600, []))
+    vals = _learned_pair(pair)
+    vals[FE.L_FV], vals[FE.L_FP], vals[FE.L_VALID] = np.float32(0.2), np.float32(1.2), np.float32(1.0)
+    FE.reset_learned(pair.st, pair.ist, pair.cal, vals)
+    clib.fe_reset_learned(ptr(pair.cst), ptr(pair.cist), ptr(pair.cal), ptr(vals))
+    seen = pair.run([(y1 + np.float32(1.2), y2, th, t) for y1, y2, th, t in drive(4, 600, [])])
+    assert pair.ist[FE.I_RESTORED] == 3 and seen == {FE.D_HOLD}
+    assert _learned_pair(pair).view(np.uint32).tolist() == vals.view(np.uint32).tolist()
