@@ -377,6 +377,8 @@ const idm_fe_cali_t idm_fe_cali_default = {
 /* lda_cal.load_array(dtype=np.float32): the shipped calibration file */
 /* learned_image.cal_fingerprint(): CRC-32 of the model-based detector's float64 constants */
 const uint32_t idm_learned_fingerprint_default = 0x20BD4DD6u;
+/* learned_image.est_fingerprint(): CRC-32 of the fault estimator's float64 constants */
+const uint32_t idm_fe_fingerprint_default = 0x9971500Bu;
 
 const idm_lda_cal_t idm_lda_cal_default = {
         0x1.92692c0000000p+4f,

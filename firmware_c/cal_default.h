@@ -28,6 +28,7 @@ extern const idm_fe_cali_t idm_fe_cali_default;
 extern const idm_lda_cal_t idm_lda_cal_default;
 extern const idm_lda_cali_t idm_lda_cali_default;
 extern const uint32_t idm_learned_fingerprint_default;
+extern const uint32_t idm_fe_fingerprint_default;
 extern const idm_obd_cal_t idm_obd_cal_default;
 
 #endif

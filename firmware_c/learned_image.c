@@ -6,9 +6,12 @@
 #include "csem.h"
 #include "dtc.h"
 
-#define LAYOUT_VERSION 2u
-#define HEAD_SIZE 16u
+#define LAYOUT_VERSION 3u
+#define HEAD_SIZE 20u
+#define V2_VERSION 2u
+#define V2_HEAD_SIZE 16u
 #define L_VALID 3
+#define E_VALID (IDM_LEARNED_E0 + IDM_FE_L_VALID)
 
 static const uint8_t lrn_magic[4] = {0x49u, 0x4Cu, 0x52u, 0x4Eu}; /* "ILRN" */
 
@@ -25,18 +28,19 @@ static uint32_t lrn_get32(const uint8_t *p)
     return ((uint32_t)p[0] << 24u) | ((uint32_t)p[1] << 16u) | ((uint32_t)p[2] << 8u) | (uint32_t)p[3];
 }
 
-void idm_learned_to_image(const float values[IDM_MFDI_NL], uint32_t captures, uint32_t fingerprint,
-                          uint8_t out[IDM_LEARNED_IMAGE_SIZE])
+void idm_learned_to_image(const float values[IDM_LEARNED_NV], uint32_t captures, uint32_t fingerprint,
+                          uint32_t e_fingerprint, uint8_t out[IDM_LEARNED_IMAGE_SIZE])
 {
     uint32_t i;
     (void)memcpy(out, lrn_magic, 4u);
     out[4] = (uint8_t)LAYOUT_VERSION;
-    out[5] = (uint8_t)IDM_MFDI_NL;
+    out[5] = (uint8_t)IDM_LEARNED_NV;
     out[6] = 0u;
     out[7] = 0u;
     lrn_put32(&out[8], fingerprint);
     lrn_put32(&out[12], captures);
-    for (i = 0u; i < (uint32_t)IDM_MFDI_NL; i++) {
+    lrn_put32(&out[16], e_fingerprint);
+    for (i = 0u; i < (uint32_t)IDM_LEARNED_NV; i++) {
         uint32_t bits;
         (void)memcpy((void *)&bits, (const void *)&values[i], 4u); /* the float's IEEE bits */
         lrn_put32(&out[HEAD_SIZE + (4u * i)], bits);
@@ -44,17 +48,17 @@ void idm_learned_to_image(const float values[IDM_MFDI_NL], uint32_t captures, ui
     lrn_put32(&out[IDM_LEARNED_IMAGE_SIZE - 4u], idm_crc32(out, IDM_LEARNED_IMAGE_SIZE - 4u, 0u));
 }
 
-static bool values_ok(const float v[IDM_MFDI_NL])
+static bool values_ok(const float v[IDM_LEARNED_NV])
 {
-    /* |value| limits per entry (L_VALID is 0 or 1 instead) */
-    static const float limits[IDM_MFDI_NL] = {145.0f, 20.0f, 20.0f, 1.0f, 0.5f};
+    /* |value| limits per entry (the L_VALIDs are 0 or 1 instead); the estimator's: its state layout's ranges */
+    static const float limits[IDM_LEARNED_NV] = {145.0f, 20.0f, 20.0f, 1.0f, 0.5f, 0.5f, 15.0f, 100.0f, 1.0f};
     bool ok = true;
     int32_t i;
-    for (i = 0; i < IDM_MFDI_NL; i++) {
+    for (i = 0; i < IDM_LEARNED_NV; i++) {
         float x = v[i];
         if (!idm_isfinite_f(x)) {
             ok = false;
-        } else if (i == L_VALID) {
+        } else if ((i == L_VALID) || (i == E_VALID)) {
             if ((x != 0.0f) && (x != 1.0f)) {
                 ok = false;
             }
@@ -67,34 +71,52 @@ static bool values_ok(const float v[IDM_MFDI_NL])
     return ok;
 }
 
-int32_t idm_learned_from_image(const uint8_t *data, uint32_t len, uint32_t fingerprint, float values[IDM_MFDI_NL])
+int32_t idm_learned_from_image(const uint8_t *data, uint32_t len, uint32_t fingerprint, uint32_t e_fingerprint,
+                               float values[IDM_LEARNED_NV])
 {
     int32_t status = IDM_IMG_OK;
-    float v[IDM_MFDI_NL];
+    float v[IDM_LEARNED_NV];
     int32_t i;
+    bool v2 = false;
     (void)memset(v, 0, sizeof(v));
     if (len == 0u) {
         status = IDM_IMG_EMPTY;
     } else if ((len < 4u) || (memcmp(data, lrn_magic, 4u) != 0)) {
         status = IDM_IMG_BAD_MAGIC;
-    } else if (len != IDM_LEARNED_IMAGE_SIZE) {
-        status = IDM_IMG_BAD_SIZE;
-    } else if (idm_crc32(data, len - 4u, 0u) != lrn_get32(&data[len - 4u])) {
-        status = IDM_IMG_BAD_CRC;
-    } else if ((data[4] != (uint8_t)LAYOUT_VERSION) || (data[5] != (uint8_t)IDM_MFDI_NL) ||
-               (lrn_get32(&data[8]) != fingerprint)) {
-        status = IDM_IMG_FOREIGN;
     } else {
-        for (i = 0; i < IDM_MFDI_NL; i++) {
-            uint32_t bits = lrn_get32(&data[HEAD_SIZE + (4u * (uint32_t)i)]);
-            (void)memcpy((void *)&v[i], (const void *)&bits, 4u);
-        }
-        if (!values_ok(v)) {
-            status = IDM_IMG_BAD_VALUE;
-            (void)memset(v, 0, sizeof(v));
+        v2 = (len == IDM_LEARNED_IMAGE_V2_SIZE) && (data[4] == (uint8_t)V2_VERSION);
+        if ((len != IDM_LEARNED_IMAGE_SIZE) && !v2) {
+            status = IDM_IMG_BAD_SIZE;
+        } else if (idm_crc32(data, len - 4u, 0u) != lrn_get32(&data[len - 4u])) {
+            status = IDM_IMG_BAD_CRC;
+        } else if (v2 ? (data[5] != (uint8_t)IDM_MFDI_NL)
+                      : ((data[4] != (uint8_t)LAYOUT_VERSION) || (data[5] != (uint8_t)IDM_LEARNED_NV))) {
+            status = IDM_IMG_FOREIGN;
+        } else if (lrn_get32(&data[8]) != fingerprint) {
+            status = IDM_IMG_FOREIGN;
+        } else {
+            uint32_t head = v2 ? V2_HEAD_SIZE : HEAD_SIZE;
+            int32_t n = v2 ? IDM_MFDI_NL : IDM_LEARNED_NV;
+            for (i = 0; i < n; i++) {
+                uint32_t bits = lrn_get32(&data[head + (4u * (uint32_t)i)]);
+                (void)memcpy((void *)&v[i], (const void *)&bits, 4u);
+            }
+            if (!values_ok(v)) {
+                status = IDM_IMG_BAD_VALUE;
+                (void)memset(v, 0, sizeof(v));
+            } else if (v2) {
+                status = IDM_IMG_NO_ESTIMATOR;
+            } else if (lrn_get32(&data[16]) != e_fingerprint) {
+                status = IDM_IMG_ESTIMATOR_FOREIGN;
+                for (i = IDM_LEARNED_E0; i < IDM_LEARNED_NV; i++) {
+                    v[i] = 0.0f;
+                }
+            } else {
+                /* the whole image */
+            }
         }
     }
-    for (i = 0; i < IDM_MFDI_NL; i++) {
+    for (i = 0; i < IDM_LEARNED_NV; i++) {
         values[i] = v[i];
     }
     return status;
@@ -103,7 +125,7 @@ int32_t idm_learned_from_image(const uint8_t *data, uint32_t len, uint32_t finge
 uint32_t idm_learned_captures(const uint8_t *data, uint32_t len)
 {
     uint32_t n = 0u;
-    if ((len == IDM_LEARNED_IMAGE_SIZE) && (memcmp(data, lrn_magic, 4u) == 0)) {
+    if (((len == IDM_LEARNED_IMAGE_SIZE) || (len == IDM_LEARNED_IMAGE_V2_SIZE)) && (memcmp(data, lrn_magic, 4u) == 0)) {
         n = lrn_get32(&data[12]);
     }
     return n;

@@ -234,7 +234,9 @@ def render_cal() -> str:
     from idlemon.firmware.core import learned_image
 
     out.append("/* learned_image.cal_fingerprint(): CRC-32 of the model-based detector's float64 constants */")
-    out.append(f"const uint32_t idm_learned_fingerprint_default = 0x{learned_image.cal_fingerprint():08X}u;\n")
+    out.append(f"const uint32_t idm_learned_fingerprint_default = 0x{learned_image.cal_fingerprint():08X}u;")
+    out.append("/* learned_image.est_fingerprint(): CRC-32 of the fault estimator's float64 constants */")
+    out.append(f"const uint32_t idm_fe_fingerprint_default = 0x{learned_image.est_fingerprint():08X}u;\n")
     lcal = lda_cal.load_array(dtype=np.float32)
     out.append("const idm_lda_cal_t idm_lda_cal_default = " + c_init("idm_lda_cal_t", lcal) + ";\n")
     out.append("/* lda_cal.cal_int(lda_cal.load()): the shipped calibration file's integer constants */")

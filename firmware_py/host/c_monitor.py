@@ -89,6 +89,7 @@ class CMonitorCore:
         # recording's estimator arrays are the reference core's idle ones (the warm-up compiles that path)
         self._est: c_core.Est | None = None
         self.e_st, self.e_ist, self.e_cal = ref.e_st, ref.e_ist, ref.e_cal
+        self.e_learned = ref.e_learned
         self._step, self._tick = dll.idm_mon_step, dll.idm_mon_tick
         self._poll, self._uds = dll.idm_mon_poll_clear, dll.idm_uds_handle
         self._to_img, self._from_img = dll.idm_dtc_to_image, dll.idm_dtc_from_image
@@ -147,6 +148,7 @@ class CMonitorCore:
         if on and self._est is None:
             self._est = c_core.attach_estimator(self.dll, self.st, self._ref)
             self.e_st, self.e_ist = _view(self._est.st, np.float32), _view(self._est.ist, np.int32)
+            self.e_learned = _view(self._est.learned, np.float32)  # the host's image restores into it
 
     def _set_source(self, name: str, src: int) -> None:
         if int(src) == M.SRC_EST and not self.estimator_enabled:

@@ -10,8 +10,10 @@ simulator sends several times what the monitor processes per second). Without it
 notifier. While a diagnostic exchange is going on (``ObdServer.busy``) the receive thread yields the processor
 after each frame, so the diagnostic threads run ahead of the sensor backlog. The DTC image is persisted
 atomically whenever it changes and at shutdown; the recording is written in column batches. With a DTC image
-the model-based detector's learned values (kept across operation cycles, monitor_core) are persisted in
-``<nvm>.learn`` (nvm.LearnedNvm) at every cycle end and after a DTC clear, and restored at start.
+the learned values of the model-based detector and of the fault estimator (kept across operation cycles,
+monitor_core) are persisted in ``<nvm>.learn`` (nvm.LearnedNvm) at every cycle end and after a DTC clear, and
+restored at start (the estimator's into its state when it is enabled, ``estimator=True``; kept as they were in the
+file while it is not).
 
 Clocks (`clock=`):
   "bus"  real time: the frames' bus timestamps (HIL, hardware, a real-time simulator)
@@ -33,7 +35,7 @@ from pathlib import Path
 import can
 import numba as nb
 import numpy as np
-from idlemon.firmware.core import csem, dtc, lda_detector, model_fdi, monitor
+from idlemon.firmware.core import csem, dtc, lda_detector, learned_image, model_fdi, monitor
 from idlemon.firmware.core import fault_estimator as FE
 from idlemon.firmware.core import frames as F
 from idlemon.firmware.core import supervision as SV
@@ -182,9 +184,12 @@ class MonitorEcu:
     def __init__(self, bus: can.BusABC, *, nvm_path: str | Path | None = None, recording=None,
                  clock: str = "bus", serve_obd: bool = True, lda_calibration: dict | None = None,
                  tick_s: float = 0.05, dtype=np.float64, obd_bus: can.BusABC | None = None,
-                 core: str = "python", truth_sizes: tuple[float, float] | None = None):  # fmt: skip
+                 core: str = "python", truth_sizes: tuple[float, float] | None = None,
+                 estimator: bool = False):  # fmt: skip
         """``core``: one of CORES (``"c"`` raises ``c_core.CLibraryMissing`` naming `make cport` when the C
-        port's host library is not built; it runs in float32 whatever ``dtype``)."""
+        port's host library is not built; it runs in float32 whatever ``dtype``). ``estimator``: run the fault
+        estimator beside the paper's detectors (calibration monitor.estimator_enabled; the Python and C cores),
+        from the learned values of the ``.learn`` file when there is one."""
         if clock not in ("bus", "sim"):
             raise ValueError(f"clock must be 'bus' or 'sim', got {clock!r}")
         if core not in CORES:
@@ -222,18 +227,28 @@ class MonitorEcu:
             state, self.nvm_status = self.nvm.load()
             self.learn_nvm = LearnedNvm(Path(nvm_path).with_name(Path(nvm_path).name + ".learn"))
             learned, _ = self.learn_nvm.load()
+        m_learned = None if learned is None else learned[:learned_image.E0]
         if ccore is None and core == "fixed":
             from idlemon.firmware.core.fixed.monitor_q import MonitorQCore
 
-            self.core = MonitorQCore(lda_cal.cal_array(self.lda_calibration), dtc_state=state, learned=learned,
+            self.core = MonitorQCore(lda_cal.cal_array(self.lda_calibration), dtc_state=state, learned=m_learned,
                                      lda_cal_i=lda_cal.cal_int(self.lda_calibration))  # fmt: skip
         elif ccore is None:
             self.core = MonitorCore(lda_cal.cal_array(self.lda_calibration), dtype=dtype, dtc_state=state,
-                                    learned=learned, lda_cal_i=lda_cal.cal_int(self.lda_calibration))  # fmt: skip
+                                    learned=m_learned, lda_cal_i=lda_cal.cal_int(self.lda_calibration))  # fmt: skip
         else:
             self.core = ccore
             if learned is not None:
-                ccore.load_learned(learned)
+                ccore.load_learned(m_learned)
+        self._e_kept = np.zeros(FE.NL)  # the estimator's values as loaded: written back unchanged while it is off
+        if learned is not None:
+            self._e_kept[:] = learned[learned_image.E0:]
+        if estimator:
+            if core in ("fixed", "c-fixed"):
+                raise ConfigError("estimator", "the fixed-point cores have no fault estimator: use core python or c")
+            self.core.estimator_enabled = True
+            if learned is not None:
+                self.core.e_learned[:] = learned[learned_image.E0:]
         warm_up(self.core)
         self._sync_floats = getattr(self.core, "sync_floats", None)
         self.recording = recording
@@ -507,9 +522,24 @@ class MonitorEcu:
         if self.core.poll_clear():  # the OBD handler cleared the memory: the learned values go too
             self._persist_learned()
 
+    def learned_values(self) -> np.ndarray:
+        """The learned values as the ``.learn`` image holds them: the model-based detector's, then the fault
+        estimator's (its state's while it runs, else those the file had)."""
+        run = self.core.estimator_enabled
+        e = self.core.e_learned if run else self._e_kept
+        return np.concatenate([np.asarray(self.core.learned, dtype=np.float64), np.asarray(e, dtype=np.float64)])
+
+    def estimator_learned_text(self) -> str:
+        """The fault estimator's learned values in words (what the next operation cycle's key-on check gets)."""
+        e = np.asarray(self.core.e_learned if self.core.estimator_enabled else self._e_kept, dtype=np.float64)
+        if e[FE.L_VALID] != 1.0:
+            return "fault estimator: no learned values (it learns from scratch)"
+        return (f"fault estimator learned values: flow factor {e[FE.L_G]:+.4f}, valve bias {e[FE.L_FV]:+.3f} %, "
+                f"MAP bias {e[FE.L_FP]:+.3f} kPa")
+
     def _persist_learned(self) -> None:
         if self.learn_nvm is not None:
-            self.learn_nvm.save(self.core.learned)
+            self.learn_nvm.save(self.learned_values())
 
     def _record(self, now_ms: int, out) -> None:
         """One recording row; ``out``: the core's output by name (``core.view``; the row reads ``core.out``)."""

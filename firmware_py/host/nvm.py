@@ -19,10 +19,12 @@ Write errors (disk full, read-only) are counted in ``write_errors`` / ``last_err
 the monitor keeps running with its memory in RAM.
 
 ``write_atomic(path, data)`` is that write (tmp, fsync, replace, directory fsync) on its own; ``LearnedNvm``
-uses it for the model-based detector's learned values (firmware_py/core/learned_image.py) in ``<path>.learn``
-next to the DTC image: ``load() -> (values or None, status)`` (a corrupt, foreign or out-of-range image is
-reported, moved aside to ``.learn.bad`` and ignored: the detector re-learns), ``save(values)``
-when the values differ from the last written ones.
+uses it for the learned values of the model-based detector and the fault estimator
+(firmware_py/core/learned_image.py) in ``<path>.learn`` next to the DTC image: ``load() -> (values or None,
+status)`` (a corrupt, foreign or out-of-range image is reported, moved aside to ``.learn.bad`` and ignored: the
+detectors re-learn; an image of the earlier layout, or with the estimator's values of another calibration, gives
+the model-based values with its status, reported, and the estimator re-learns), ``save(values)`` when the values
+differ from the last written ones.
 """
 
 from __future__ import annotations
@@ -173,10 +175,14 @@ class LearnedNvm:
             return None, self.load_status
         vals, status = learned_image.from_image(data)
         self.load_status = status
-        if status == learned_image.IMG_OK:
+        if status in learned_image.LOADED:
             self.captures = learned_image.captures(data)
             self.written_image = data
             self.load_message = f"learned values loaded from {self.path} (written {self.captures} times)"
+            if status != learned_image.IMG_OK:  # the model-based ones; the estimator's start empty
+                self.load_message += (f"; {learned_image.IMG_STATUS_NAMES[status]}: the fault estimator re-learns "
+                                      "(the file is rewritten in the current layout at the next save)")
+                log.warning(self.load_message)
             return vals, status
         if status == learned_image.IMG_EMPTY:
             self.load_message = f"no learned values at {self.path}: the detector learns from scratch"

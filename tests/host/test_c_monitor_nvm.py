@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from idlemon.firmware.core import dtc, model_fdi
+from idlemon.firmware.core import dtc, learned_image, model_fdi
 from idlemon.firmware.core.errors import ConfigError
 from idlemon.firmware.host import lda_cal
 from idlemon.firmware.host.monitor_ecu import MonitorEcu
@@ -28,12 +28,13 @@ def test_python_image_loads_into_the_c_memory_and_round_trips(c_library, tmp_pat
     py = _confirmed(cal)
     img = tmp_path / "dtc.bin"
     img.write_bytes(dtc.to_image(py))
-    learned = np.array([3.5, 0.25, 1.0, 1.0, 0.01], dtype=np.float32)
+    learned = np.array([3.5, 0.25, 1.0, 1.0, 0.01, -0.005, 0.25, 1.5, 1.0], dtype=np.float32)
     LearnedNvm(tmp_path / "dtc.bin.learn").save(learned)
-    mon = MonitorEcu(None, nvm_path=img, serve_obd=False, core="c")
+    mon = MonitorEcu(None, nvm_path=img, serve_obd=False, core="c", estimator=True)
     assert mon.nvm_status == dtc.IMG_OK and mon.core_name == "c"
     assert mon.status()["dtcs"] == {dtc.dtc_to_str(py.code(i)): py.status(i) for i in range(dtc.N_DTC)}
-    assert mon.status()["mil"] and np.array_equal(mon.core.learned, learned)
+    assert mon.status()["mil"] and np.array_equal(mon.core.learned, learned[: learned_image.E0])
+    assert np.array_equal(mon.core.e_learned, learned[learned_image.E0 :])  # the fault estimator's, in its state
     assert mon.core.dtc_image() == dtc.to_image(py)  # the C code writes the same bytes
     ans, changed = mon.core.obd_request(b"\x04", True)  # a clear through the C handler
     assert ans == b"\x44" and changed
@@ -42,7 +43,7 @@ def test_python_image_loads_into_the_c_memory_and_round_trips(c_library, tmp_pat
     after, status = dtc.from_image(img.read_bytes(), cal)
     assert status == dtc.IMG_OK and not dtc.mil_on(after) and dtc.permanent_codes(after) == [0x0106]
     vals, _ = LearnedNvm(tmp_path / "dtc.bin.learn").load()
-    assert not vals[model_fdi.L_VALID]  # the clear forgot the learned values
+    assert not vals[model_fdi.L_VALID] and not vals[learned_image.E0:].any()  # the clear forgot the learned values
 
 
 def test_corrupt_image_is_reported_by_the_c_check_and_moved_aside(c_library, tmp_path):

@@ -59,6 +59,10 @@ def add_subparser(subparsers) -> None:
     p.add_argument("--report-every", type=float, default=10.0, metavar="S",
                    help="print the counters every S seconds (0 = never)")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the final status as JSON")
+    p.add_argument("--estimator", action="store_true",
+                   help="also run the fault estimator beside the paper's detectors (calibration monitor."
+                        "estimator_enabled; the DTC sources stay; python and c cores), its learned values kept in "
+                        "FILE.learn with the others")  # fmt: skip
     add_core_argument(p)
     p.set_defaults(func=run)
 
@@ -86,6 +90,8 @@ def run(args) -> int:
     if not (args.report_every >= 0 and math.isfinite(args.report_every)):
         raise ConfigError("report-every", f"must be >= 0 seconds (0 = never), got {args.report_every}")
     check_core(args.core)
+    if args.estimator and args.core in ("fixed", "c-fixed"):
+        raise ConfigError("estimator", "the fixed-point cores have no fault estimator: use --core python or c")
     logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stderr)
     bus = busargs.open_bus(args)
     try:  # the diagnostic receive path: a second connection filtered to the OBD request IDs
@@ -99,11 +105,13 @@ def run(args) -> int:
     mon = None
     try:
         mon = MonitorEcu(bus, nvm_path=args.nvm, recording=open_recording(args), clock=args.clock,
-                         obd_bus=obd_bus, core=args.core)  # fmt: skip
+                         obd_bus=obd_bus, core=args.core, estimator=args.estimator)  # fmt: skip
         if mon.nvm is not None and mon.nvm.load_message:
             print(f"nvm: {mon.nvm.load_message}", file=sys.stderr)
         if mon.learn_nvm is not None and mon.learn_nvm.load_message:
             print(f"nvm: {mon.learn_nvm.load_message}", file=sys.stderr)
+            if args.estimator:
+                print(f"nvm: {mon.estimator_learned_text()}", file=sys.stderr)
         mon.start()
         print(f"monitor ({args.core} core) on {busargs.describe(busargs.bus_config(args))}, clock {args.clock}; "
               "Ctrl-C stops", file=sys.stderr)  # fmt: skip
