@@ -724,7 +724,8 @@ def sc_estimator(r: Recorder) -> None:
 def sc_estimator_keyon(r: Recorder) -> None:
     """The fault estimator as the source of every DTC through its learned values and key-on check: a valve fault
     and a MAP fault learned in cycle 1 (tested healthy long enough), both kept at the next key-on (the check keeps
-    both), the valve repaired with the MAP fault kept, the MAP sensor replaced (the check drops its bias), a healthy
+    both), the valve repaired with the MAP fault kept (the check undecided: 'valve kept, sensor replaced' fits as
+    well; the tests held, the values handed on), the MAP sensor replaced too (the check drops both), a healthy
     cycle (nothing kept to check), a clear (the learned values forgotten), then with keep_learned = 0 (cold) a valve
     bias that changes sign (less air, then more air: two valve alarms, the flow factor captured at the first)."""
     M = r._M
