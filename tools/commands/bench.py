@@ -20,6 +20,8 @@ BENCHES = {
                   "the fault estimator beside the paper's methods: detection against fault size, false alarms"),
     "estimator-cycles": ("idlemon.simbench.estimator_cycles",
                          "the fault estimator's learned values: a fault kept or repaired at the next key-on"),
+    "estimator-floor": ("idlemon.simbench.estimator_floor",
+                        "the fault estimator's valve estimate: its noise floor, the model's error, the smallest bias"),
 }
 
 
