@@ -129,8 +129,8 @@ def run(args) -> int:
     from idlemon.simbench.campaign import kernel as K
     from idlemon.simbench.campaign import rows as R
 
-    if not 1 <= args.runs <= 20000 or not 1 <= args.fault_runs <= 5000:
-        raise ConfigError("runs", "--runs must be 1..20000 and --fault-runs 1..5000")
+    if not 1 <= args.runs <= 50000 or not 1 <= args.fault_runs <= 5000:
+        raise ConfigError("runs", "--runs must be 1..50000 and --fault-runs 1..5000")
     if not 0.0 < args.mid <= 1.0:
         raise ConfigError("mid", f"must be in (0, 1], got {args.mid}")
     t0 = time.monotonic()
