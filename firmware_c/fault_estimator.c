@@ -182,12 +182,15 @@ static void fe_keyon_check(idm_fe_state_t *st, idm_fe_istate_t *ist, const idm_f
     float mp = st->fp_hat * st->s_n;
     float cold = cal->keyon_cold * st->s_den;
     float rel = cal->keyon_rel;
-    int32_t hp0 = (st->fp_hat == z) ? 1 : 0;            /* hp 1: the MAP bias kept (only a nonzero one can go) */
+    int32_t hp0 = 0;                                      /* hp 1: the MAP bias kept (only a nonzero one can go) */
     float best = fe_hyp_dist(r, mv, mp, 0, 1, cold, rel); /* (valve gone, MAP kept): in every check */
     int32_t bv = 1;
     int32_t bp = 1;
     int32_t hv;
     int32_t hp;
+    if (st->fp_hat == z) {
+        hp0 = 1;
+    }
     for (hv = 0; hv < 2; hv++) {
         for (hp = hp0; hp < 2; hp++) {
             float d = fe_hyp_dist(r, mv, mp, hv, hp, cold, rel);
@@ -211,8 +214,7 @@ static void fe_keyon_check(idm_fe_state_t *st, idm_fe_istate_t *ist, const idm_f
     }
     st->rfp = st->fp_hat;
     if (fe_hyp_dist(r, mv, mp, bv, bp, cold, rel) > best) {
-        bv = 0; /* undecided: the observer starts as without learned values (rfv, rfp keep them) */
-        bp = 0;
+        bp = 0; /* undecided: the observer starts as without learned values (rfv, rfp keep them) */
         ist->restored = 3;
     } else {
         ist->restored = 2;

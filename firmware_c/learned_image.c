@@ -48,6 +48,18 @@ void idm_learned_to_image(const float values[IDM_LEARNED_NV], uint32_t captures,
     lrn_put32(&out[IDM_LEARNED_IMAGE_SIZE - 4u], idm_crc32(out, IDM_LEARNED_IMAGE_SIZE - 4u, 0u));
 }
 
+/* another layout or value count than the image's size says */
+static bool lrn_foreign(const uint8_t *data, bool v2)
+{
+    bool foreign;
+    if (v2) {
+        foreign = data[5] != (uint8_t)IDM_MFDI_NL;
+    } else {
+        foreign = (data[4] != (uint8_t)LAYOUT_VERSION) || (data[5] != (uint8_t)IDM_LEARNED_NV);
+    }
+    return foreign;
+}
+
 static bool values_ok(const float v[IDM_LEARNED_NV])
 {
     /* |value| limits per entry (the L_VALIDs are 0 or 1 instead); the estimator's: its state layout's ranges */
@@ -77,26 +89,28 @@ int32_t idm_learned_from_image(const uint8_t *data, uint32_t len, uint32_t finge
     int32_t status = IDM_IMG_OK;
     float v[IDM_LEARNED_NV];
     int32_t i;
-    bool v2 = false;
     (void)memset(v, 0, sizeof(v));
     if (len == 0u) {
         status = IDM_IMG_EMPTY;
     } else if ((len < 4u) || (memcmp(data, lrn_magic, 4u) != 0)) {
         status = IDM_IMG_BAD_MAGIC;
     } else {
-        v2 = (len == IDM_LEARNED_IMAGE_V2_SIZE) && (data[4] == (uint8_t)V2_VERSION);
+        bool v2 = (len == IDM_LEARNED_IMAGE_V2_SIZE) && (data[4] == (uint8_t)V2_VERSION);
         if ((len != IDM_LEARNED_IMAGE_SIZE) && !v2) {
             status = IDM_IMG_BAD_SIZE;
         } else if (idm_crc32(data, len - 4u, 0u) != lrn_get32(&data[len - 4u])) {
             status = IDM_IMG_BAD_CRC;
-        } else if (v2 ? (data[5] != (uint8_t)IDM_MFDI_NL)
-                      : ((data[4] != (uint8_t)LAYOUT_VERSION) || (data[5] != (uint8_t)IDM_LEARNED_NV))) {
+        } else if (lrn_foreign(data, v2)) {
             status = IDM_IMG_FOREIGN;
         } else if (lrn_get32(&data[8]) != fingerprint) {
             status = IDM_IMG_FOREIGN;
         } else {
-            uint32_t head = v2 ? V2_HEAD_SIZE : HEAD_SIZE;
-            int32_t n = v2 ? IDM_MFDI_NL : IDM_LEARNED_NV;
+            uint32_t head = HEAD_SIZE;
+            int32_t n = IDM_LEARNED_NV;
+            if (v2) {
+                head = V2_HEAD_SIZE;
+                n = IDM_MFDI_NL;
+            }
             for (i = 0; i < n; i++) {
                 uint32_t bits = lrn_get32(&data[head + (4u * (uint32_t)i)]);
                 (void)memcpy((void *)&v[i], (const void *)&bits, 4u);

@@ -15,7 +15,7 @@
 #include "model_fdi.h"
 
 #define IDM_LEARNED_E0 IDM_MFDI_NL
-#define IDM_LEARNED_NV (IDM_MFDI_NL + IDM_FE_NL)
+#define IDM_LEARNED_NV 9 /* IDM_MFDI_NL + IDM_FE_NL */
 #define IDM_LEARNED_IMAGE_SIZE 60u
 #define IDM_LEARNED_IMAGE_V2_SIZE 40u
 #define IDM_IMG_BAD_VALUE ((int32_t)6)

@@ -122,12 +122,13 @@ def _quiet(tab: np.ndarray) -> np.ndarray:
 
 
 def run(args) -> int:
-    from idlemon.errors import ConfigError
     from idlemon.firmware.core import cusum
     from idlemon.firmware.core import fault_estimator as FE
     from idlemon.simbench import params as P
     from idlemon.simbench.campaign import kernel as K
     from idlemon.simbench.campaign import rows as R
+
+    from idlemon.errors import ConfigError
 
     if not 1 <= args.runs <= 50000 or not 1 <= args.fault_runs <= 5000:
         raise ConfigError("runs", "--runs must be 1..50000 and --fault-runs 1..5000")

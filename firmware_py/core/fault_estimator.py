@@ -168,7 +168,8 @@ F_LG = STATE.add("lg", "f", "-", -0.5, 0.5, "learned values: the flow factor - 1
 F_RG = STATE.add("rg", "f", "-", -0.5, 0.5, "learned values: the restored flow factor - 1 (key-on check)")
 F_RFV = STATE.add("rfv", "f", "%", -15.0, 15.0,
                   "learned values: the restored valve bias (0 once the key-on check found the valve repaired)")
-F_RFP = STATE.add("rfp", "f", "kPa", -100.0, 100.0, "learned values: the restored MAP bias (kept for an undecided check)")
+F_RFP = STATE.add("rfp", "f", "kPa", -100.0, 100.0,
+                  "learned values: the restored MAP bias (kept for an undecided check)")
 F_SDENV = STATE.add("s_denv", "f", "kPa/s", -1e6, 1e6,
                     "key-on flow balance: sum of the valve-flow term at the restored opening theta_cmd + rfv")
 F_CV = STATE.size
@@ -774,8 +775,7 @@ def _keyon_check(st, ist, cal):
                     bp = 0
     st[F_RFP] = st[F_FP]
     if _hyp_dist(r, mv, mp, bv, bp, cold, rel) > best:
-        bv = 0  # undecided: the observer starts as without learned values (rfv, rfp keep them)
-        bp = 0
+        bp = 0  # undecided: the observer starts as without learned values (rfv, rfp keep them)
         ist[I_RESTORED] = 3
     else:
         ist[I_RESTORED] = 2
