@@ -113,8 +113,8 @@ def _two_cycles(second: dict) -> M.MonitorCore:
 def test_learned_values_keep_a_persistent_fault_failing():
     """Both faults still there at the next key-on (from t = 0): the key-on check keeps the restored estimates, both
     tests fail again in cycle 2 and both DTCs confirm (without learned values they passed in cycle 2). The valve
-    estimate of a fault present through the key-on balance carries the one-factor model's error at that cold
-    start (0.273 % here against 0.219 %): within 30 %, the MAP bias within 5 %."""
+    estimate is the restored one, with the flow factor balanced at the restored opening (0.227 % here against
+    0.219 %; 0.273 % when the check used the nominal point's flow per %): within 30 %, the MAP bias within 5 %."""
     core = _two_cycles(dict(valve_at=0.0, pressure_at=0.0))
     for code in (0x0507, 0x0106):
         i = next(i for i in range(dtc.N_DTC) if core.dtc.code(i) == code)
