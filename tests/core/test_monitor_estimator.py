@@ -114,14 +114,14 @@ def test_learned_values_keep_a_persistent_fault_failing():
     """Both faults still there at the next key-on (from t = 0): the key-on check keeps the restored estimates, both
     tests fail again in cycle 2 and both DTCs confirm (without learned values they passed in cycle 2). The valve
     estimate is the restored one, with the flow factor balanced at the restored opening (0.227 % here against
-    0.219 %; 0.273 % when the check used the nominal point's flow per %): within 30 %, the MAP bias within 5 %."""
+    0.219 %; 0.273 % when the check used the nominal point's flow per %): within 10 %, the MAP bias within 5 %."""
     core = _two_cycles(dict(valve_at=0.0, pressure_at=0.0))
     for code in (0x0507, 0x0106):
         i = next(i for i in range(dtc.N_DTC) if core.dtc.code(i) == code)
         assert core.dtc.status(i) & dtc.CONFIRMED and core.dtc.status(i) & dtc.TFTOC, hex(code)
     assert core.e_ist[M.FE.I_N_KEYON_V] == 1 and core.e_ist[M.FE.I_N_KEYON_P] == 0
     fv, fp = core.e_st[M.FE.F_FV], core.e_st[M.FE.F_FP]
-    assert abs(fv - VALVE_PCT) < 0.3 * VALVE_PCT and abs(fp - MAP_KPA) < 0.05 * MAP_KPA
+    assert abs(fv - VALVE_PCT) < 0.1 * VALVE_PCT and abs(fp - MAP_KPA) < 0.05 * MAP_KPA
 
 
 def test_learned_values_let_a_repaired_engine_pass():
