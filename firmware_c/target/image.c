@@ -18,6 +18,7 @@ static idm_live_i_t li;
 static uint8_t answer[IDM_OBD_MAX_ANSWER];
 static uint8_t dtc_img[IDM_DTC_IMAGE_SIZE];
 static uint8_t lrn_img[IDM_LEARNED_IMAGE_SIZE];
+static float lrn[IDM_LEARNED_NV]; /* the image's values: the model-based detector's, then the estimator's (zeros) */
 
 int main(void);
 int main(void)
@@ -36,7 +37,14 @@ int main(void)
     image_sink = idm_mon_poll_clear(&mon, &image_cal);
     idm_dtc_to_image(&mon.dtc, &idm_dtc_cal_default, dtc_img);
     image_sink = (uint32_t)idm_dtc_from_image(&mon.dtc, dtc_img, image_sink, &idm_dtc_cal_default);
-    idm_learned_to_image(mon.learned, image_sink, idm_learned_fingerprint_default, lrn_img);
-    image_sink = (uint32_t)idm_learned_from_image(lrn_img, image_sink, idm_learned_fingerprint_default, mon.learned);
+    for (k = 0u; k < (uint32_t)IDM_MFDI_NL; k++) {
+        lrn[k] = mon.learned[k];
+    }
+    idm_learned_to_image(lrn, image_sink, idm_learned_fingerprint_default, idm_fe_fingerprint_default, lrn_img);
+    image_sink = (uint32_t)idm_learned_from_image(lrn_img, image_sink, idm_learned_fingerprint_default,
+                                                  idm_fe_fingerprint_default, lrn);
+    for (k = 0u; k < (uint32_t)IDM_MFDI_NL; k++) {
+        mon.learned[k] = lrn[k];
+    }
     return 0;
 }
