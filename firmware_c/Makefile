@@ -39,7 +39,7 @@ FIXED_INC := -DIDM_INTEGER_ONLY -I. -Ifixed
 FIXED_HDRS := $(wildcard fixed/*.h) frames.h supervision.h dtc.h csem.h layouts.h
 FIXED_WARN := $(WARN) -Werror=double-promotion -Werror=float-conversion -Werror=float-equal
 M3_FLAGS := -mcpu=cortex-m3 -mthumb -mfloat-abi=soft
-M3_CFLAGS := $(FIXED_WARN) -Os $(M3_FLAGS) -ffunction-sections -fdata-sections
+M3_CFLAGS := $(FIXED_WARN) -Os -g $(M3_FLAGS) -ffunction-sections -fdata-sections
 FIXED_M3_OBJ := $(patsubst fixed/%.c,$(B)/m3/%.o,$(FIXED_SRC)) $(patsubst %.c,$(B)/m3/shared/%.o,$(FIXED_SHARED))
 
 .PHONY: all host target size objects ubsan clean fixed-host fixed-target fixed-check fixed-ubsan
