@@ -9,10 +9,29 @@
 #define C(x) ((int64_t)qc[IDQ_MC_##x])
 #define I(x) ist[IDQ_MI_##x]
 
-/* round(sqrt(q)) for 0 <= q < 2^62, bit by bit */
-static int64_t isqrt_r(int64_t q)
+/* floor(sqrt(n)) of a 32-bit n: Newton's iteration from a power of two at or above the root, in 32-bit
+ * divisions (the sequence falls to the floor of the root and stops) */
+static uint32_t isqrt32(uint32_t n)
 {
-    const uint64_t uq = (uint64_t)q;
+    uint32_t x;
+    uint32_t y;
+    uint32_t b;
+    if (n == 0u) {
+        return 0u;
+    }
+    b = 32u - (uint32_t)__builtin_clz(n);   /* n < 2^b */
+    x = (uint32_t)1u << ((b + 1u) >> 1u);  /* >= sqrt(n), at most 2^16 */
+    y = (x + (n / x)) >> 1u;
+    while (y < x) {
+        x = y;
+        y = (x + (n / x)) >> 1u;
+    }
+    return x;
+}
+
+/* floor(sqrt(q)) for 0 <= q < 2^62, bit by bit on 64-bit values (beyond what the fast path covers) */
+static uint64_t isqrt_bits(uint64_t uq)
+{
     uint64_t r = 0u;
     uint64_t bit = (uint64_t)1u << 60u;
     uint64_t x = uq;
@@ -28,7 +47,34 @@ static int64_t isqrt_r(int64_t q)
         }
         bit >>= 2u;
     }
-    if (x > r) {
+    return r;
+}
+
+/* round(sqrt(q)) for 0 <= q < 2^62: the same integer as the Python model's bit-by-bit loop (the nearest integer
+ * to the root is unique), found with 32-bit arithmetic for the valve flow's q < 2^46 (the declared input ranges):
+ * the root of q's top 32 bits (an even shift e <= 14) scaled back is r0 <= sqrt(q) < r0 + 2^(e/2); one Newton step
+ * r0 + (q - r0^2) / (2 r0) (q - r0^2 < 2^32, 2 r0 < 2^24: a 32-bit division) lands on the floor of the root or
+ * one above it (its error is below (2^(e/2))^2 / (2 r0) <= 1/4 with r0 >= 2^(15 + e/2)). */
+static int64_t isqrt_r(int64_t q)
+{
+    const uint64_t uq = (uint64_t)q;
+    const uint32_t qh = (uint32_t)(uq >> 32u);
+    uint64_t r;
+    if (qh == 0u) {
+        r = isqrt32((uint32_t)uq);
+    } else if (qh < ((uint32_t)1u << 14u)) {
+        const uint32_t e = ((32u - (uint32_t)__builtin_clz(qh)) + 1u) & ~1u; /* q >> e < 2^32, e even, <= 14 */
+        const uint32_t r0 = isqrt32((uint32_t)(uq >> e)) << (e >> 1u);
+        const uint32_t d = (uint32_t)(uq - ((uint64_t)r0 * r0));
+        uint32_t r1 = r0 + (d / (r0 << 1u));
+        if (((uint64_t)r1 * r1) > uq) {
+            r1 -= 1u;
+        }
+        r = r1;
+    } else {
+        r = isqrt_bits(uq);
+    }
+    if ((uq - (r * r)) > r) { /* q - r^2 > r  <=>  q > (r + 1/2)^2 - 1/4 */
         r += 1u;
     }
     return (int64_t)r;
@@ -101,7 +147,7 @@ static int64_t uio_advance(const int32_t *qs, const int32_t *qc, int64_t pu, int
         z = idq_mulr(pu, C(U_PHI), IDQ_SH_U_PHI) + idq_mulr(n, C(U_GN), IDQ_SH_U_GN) +
             idq_mulr(u, C(U_GU), IDQ_SH_U_GU) + idq_mulr(p, C(U_GY), IDQ_SH_U_GY);
     } else {
-        z = advance_nl(qc, pu, n, vf, SR(UIO_G), 1, p);
+        z = advance_nl(qc, pu, n, vf, SR(G_DEV), 1, p);
     }
     return clamp_p(qc, z);
 }
@@ -113,7 +159,7 @@ static int64_t smo_advance(const int32_t *qs, const int32_t *qc, int64_t pm, int
         z = idq_mulr(pm, C(S_PHI), IDQ_SH_S_PHI) + idq_mulr(n, C(S_GN), IDQ_SH_S_GN) +
             idq_mulr(u, C(S_GU), IDQ_SH_S_GU);
     } else {
-        z = advance_nl(qc, pm, n, vf, SR(SMO_G), 0, pm);
+        z = advance_nl(qc, pm, n, vf, SR(G_DEV), 0, pm);
     }
     return clamp_p(qc, z);
 }
@@ -127,8 +173,6 @@ static void uio_init(int32_t *qs, const int32_t *qc, int64_t p0, int64_t n)
     S(UIO_N_PREV) = idq_w(n);
     S(UIO_T_RAW) = 0;
     S(UIO_T_F) = 0;
-    S(UIO_P_U) = idq_w(p);
-    S(UIO_G) = 0;
 }
 
 static int64_t uio_step(int32_t *qs, const int32_t *qc, int64_t p, int64_t n, int64_t u, int64_t vf)
@@ -141,7 +185,6 @@ static int64_t uio_step(int32_t *qs, const int32_t *qc, int64_t p, int64_t n, in
     S(UIO_T_F) = idq_w(idq_sat(SR(UIO_T_F) + idq_mulr(t_raw - SR(UIO_T_F), C(U_ALPHA_T), IDQ_SH_U_ALPHA_T),
                                IDQ_T_LO, IDQ_T_HI));
     pu = SR(UIO_Z);
-    S(UIO_P_U) = idq_w(pu);
     S(UIO_P_PREV) = idq_w(pu);
     S(UIO_N_PREV) = idq_w(n);
     S(UIO_Z) = idq_w(uio_advance(qs, qc, pu, n, u, p, vf));
@@ -151,7 +194,6 @@ static int64_t uio_step(int32_t *qs, const int32_t *qc, int64_t p, int64_t n, in
 static void uio_resync(int32_t *qs, const int32_t *qc, int64_t p, int64_t n, int64_t u, int64_t vf)
 {
     int64_t pu = SR(UIO_Z);
-    S(UIO_P_U) = idq_w(pu);
     S(UIO_P_PREV) = idq_w(pu);
     S(UIO_N_PREV) = idq_w(n);
     S(UIO_Z) = idq_w(uio_advance(qs, qc, pu, n, u, p, vf));
@@ -165,7 +207,6 @@ static void smo_init(int32_t *qs, const int32_t *qc, int64_t p0, int64_t n)
     S(SMO_N_HAT) = idq_w(n);
     S(SMO_V) = 0;
     S(SMO_R_N) = 0;
-    S(SMO_G) = 0;
 }
 
 static int64_t smo_step(int32_t *qs, const int32_t *qc, int64_t n, int64_t u, int64_t w, int64_t vf)
@@ -316,15 +357,13 @@ static int32_t keyon_check(int32_t *qs, int32_t *ist, const int32_t *qc, int64_t
     return r;
 }
 
-static int32_t init_observers(int32_t *qs, int32_t *ist, const int32_t *qc, int64_t p, int64_t n, int32_t y2)
+static int32_t init_observers(int32_t *qs, int32_t *ist, const int32_t *qc, int64_t p, int64_t n)
 {
     int64_t pc = p - SR(B_HAT);
     int64_t te;
     int64_t pm;
     uio_init(qs, qc, pc, n);
     smo_init(qs, qc, pc, n);
-    S(UIO_G) = S(G_DEV);
-    S(SMO_G) = S(G_DEV);
     I(WARM) = qc[IDQ_MC_N_WARM];
     I(HOLD) = 0;
     I(SUSP) = 0;
@@ -334,12 +373,10 @@ static int32_t init_observers(int32_t *qs, int32_t *ist, const int32_t *qc, int6
     S(T_SLOW) = idq_w(te);
     pm = SR(SMO_PM);
     S(R_P) = idq_w(idq_sat(p - pm, IDQ_RP_LO, IDQ_RP_HI));
-    S(PM_HAT) = idq_w(pm + C(P0));
-    S(N_HAT) = idq_w((int64_t)y2 * 16384);
     return alarm_bits(qs, qc) | IDQ_M_D_HOLD;
 }
 
-static int32_t start(int32_t *qs, int32_t *ist, const int32_t *qc, int64_t p, int64_t n, int64_t u, int32_t y2)
+static int32_t start(int32_t *qs, int32_t *ist, const int32_t *qc, int64_t p, int64_t n, int64_t u)
 {
     int64_t g;
     int64_t den;
@@ -365,11 +402,11 @@ static int32_t start(int32_t *qs, int32_t *ist, const int32_t *qc, int64_t p, in
         /* restored = 2: the flow factor as restored */
     }
     I(STARTED) = 1;
-    return init_observers(qs, ist, qc, p, n, y2);
+    return init_observers(qs, ist, qc, p, n);
 }
 
 /* ---------------------------------------------------------------- the step */
-static int32_t warmup(int32_t *qs, int32_t *ist, const int32_t *qc, int64_t p, int64_t n, int32_t y2, int64_t rn,
+static int32_t warmup(int32_t *qs, int32_t *ist, const int32_t *qc, int64_t p, int64_t n, int64_t rn,
                       int64_t rp, int64_t bhat, int64_t vf, int32_t transient)
 {
     if (transient != 0) {
@@ -398,7 +435,7 @@ static int32_t warmup(int32_t *qs, int32_t *ist, const int32_t *qc, int64_t p, i
             warm = I(WARM);
             te = S(T_E);
             ts = S(T_SLOW);
-            (void)init_observers(qs, ist, qc, p, n, y2);
+            (void)init_observers(qs, ist, qc, p, n);
             I(WARM) = warm;
             S(T_E) = te;
             S(T_SLOW) = ts;
@@ -411,11 +448,11 @@ static int32_t warmup(int32_t *qs, int32_t *ist, const int32_t *qc, int64_t p, i
         if ((I(RESTORED) == 2) && (I(WARM) == 0)) {
             I(RESTORED) = 0;
             if (keyon_check(qs, ist, qc, (rp - bhat) - SR(L_RP_OFF)) != 0) {
-                (void)init_observers(qs, ist, qc, p, n, y2);
+                (void)init_observers(qs, ist, qc, p, n);
             }
         }
     } else if ((I(WARM) == 0) && (keyon_check(qs, ist, qc, (rp - bhat) - SR(RP_OFF)) != 0)) {
-        (void)init_observers(qs, ist, qc, p, n, y2);
+        (void)init_observers(qs, ist, qc, p, n);
     } else {
         /* restored baseline kept */
     }
@@ -471,8 +508,6 @@ static int32_t tests(int32_t *qs, int32_t *ist, const int32_t *qc, int64_t rn, i
             const int64_t g = sat_count(ist, SR(G_DEV) + idq_mulr(rp - bhat, C(ALPHA_G), IDQ_SH_ALPHA_G),
                                         C(GDEV_MAX));
             S(G_DEV) = idq_w(g);
-            S(UIO_G) = idq_w(g);
-            S(SMO_G) = idq_w(g);
         }
     }
     r = idq_sat(bhat + rj, IDQ_RPB_LO, IDQ_RPB_HI);
@@ -506,9 +541,6 @@ int32_t idq_mfdi_step(int32_t *qs, int32_t *ist, const int32_t *qc, int32_t y1, 
     int64_t rv;
     int64_t dt;
     int32_t transient;
-    S(IN_Y1) = y1;
-    S(IN_Y2) = y2;
-    S(IN_TH) = th;
     status = input_check(ist, qc, y1, y2, th, tick);
     if (status > IDQ_ICS_GAP) {
         return alarm_bits(qs, qc) | IDQ_M_D_REJECTED;
@@ -517,7 +549,7 @@ int32_t idq_mfdi_step(int32_t *qs, int32_t *ist, const int32_t *qc, int32_t y1, 
     n = ((int64_t)y2 * 16384) - C(N0);
     u = ((int64_t)th * 65536) - C(TH0);
     if ((I(STARTED) == 0) || (I(IC_GAP) > qc[IDQ_MC_GAP_RESET])) {
-        return start(qs, ist, qc, p, n, u, y2);
+        return start(qs, ist, qc, p, n, u);
     }
     if (status == IDQ_ICS_GAP) {
         I(N_RESYNC) = idq_sat_add(I(N_RESYNC), 1);
@@ -550,20 +582,16 @@ int32_t idq_mfdi_step(int32_t *qs, int32_t *ist, const int32_t *qc, int32_t y1, 
     }
     rv = idq_sat(rn - SR(BASE), IDQ_RV_LO, IDQ_RV_HI);
     S(R_P) = idq_w(rp);
-    S(R_N) = idq_w(rn);
     S(R_J) = idq_w(rj);
     S(R_PB) = idq_w(idq_sat(bhat + rj, IDQ_RPB_LO, IDQ_RPB_HI));
     S(R_V) = idq_w(rv);
-    S(PM_HAT) = idq_w(pm + C(P0));
-    S(N_HAT) = idq_w(SR(SMO_N_HAT) + C(N0));
-    S(T_HAT) = S(UIO_T_F);
     S(T_E) = idq_w(idq_sat(SR(T_E) + idq_mulr(t_raw - SR(T_E), C(ALPHA_TE), IDQ_SH_ALPHA_TE), IDQ_T_LO, IDQ_T_HI));
     S(T_SLOW) = idq_w(idq_sat(SR(T_SLOW) + idq_mulr(SR(T_E) - SR(T_SLOW), C(ALPHA_TS), IDQ_SH_ALPHA_TS), IDQ_T_LO,
                               IDQ_T_HI));
     dt = SR(T_E) - SR(T_SLOW);
     transient = ((dt > C(T_GATE)) || (dt < -C(T_GATE)) || (n > C(N_GATE)) || (n < -C(N_GATE))) ? IDQ_TRUE : IDQ_FALSE;
     if (I(WARM) > 0) {
-        return warmup(qs, ist, qc, p, n, y2, rn, rp, bhat, vf, transient);
+        return warmup(qs, ist, qc, p, n, rn, rp, bhat, vf, transient);
     }
     if (I(HOLD) > 0) {
         I(HOLD) -= 1;

@@ -355,9 +355,6 @@ static uint32_t mon_sensor(idq_mon_t *m, const idq_mon_cal_t *cal, uint32_t dlc,
         }
         tk = m->sup.tick;
         m->out.tick = tk;
-        m->out.y1_raw = m_raw;
-        m->out.y2_raw = s_raw;
-        m->out.th_raw = i_raw;
         m->mi.map_raw = m_raw;
         m->mi.rpm_raw = s_raw;
         m->mi.iac_raw = i_raw;
@@ -525,9 +522,6 @@ static void mon_clear_out(idq_mon_out_t *o, int32_t kind)
     o->kind = (int8_t)kind;
     o->verdict = -1;
     o->tick = -1;
-    o->y1_raw = 0;
-    o->y2_raw = 0;
-    o->th_raw = 0;
     o->model_bits = 0u;
     o->lda_bits = 0u;
     o->dec_bits = 0u;

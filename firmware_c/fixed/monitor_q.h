@@ -78,11 +78,9 @@ typedef struct { /* the monitor's own integer state (monitor.MON_I, entry order)
     int32_t report_pending; /* periodic reports still to make, one bit per DTC entry (1 << IDM_DTC_VALVE ...) */
 } idq_mon_i_t;
 
-typedef struct { /* what the last call did (monitor.OUT; the accepted sample as raw values, valid when tick >= 0) */
+typedef struct { /* what the last call did (monitor.OUT; the accepted sample's raw values, when tick >= 0, are
+                  * the monitor's mi.map_raw, rpm_raw and iac_raw: not copied here) */
     int32_t tick;
-    int32_t y1_raw; /* 0.01 kPa */
-    int32_t y2_raw; /* 0.25 rpm */
-    int32_t th_raw; /* 0.001 % */
     int8_t kind;
     int8_t verdict;
     uint8_t model_bits;

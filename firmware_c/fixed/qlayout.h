@@ -2,49 +2,39 @@
 #ifndef IDQ_QLAYOUT_H
 #define IDQ_QLAYOUT_H
 
-/* fixed-point model-based detector state (int32 values of the float state, same offsets): 41 entries */
-#define IDQ_MS_IN_Y1 0
-#define IDQ_MS_IN_Y2 1
-#define IDQ_MS_IN_TH 2
-#define IDQ_MS_UIO_Z 3
-#define IDQ_MS_UIO_P_PREV 4
-#define IDQ_MS_UIO_N_PREV 5
-#define IDQ_MS_UIO_T_RAW 6
-#define IDQ_MS_UIO_T_F 7
-#define IDQ_MS_UIO_P_U 8
-#define IDQ_MS_UIO_G 9
-#define IDQ_MS_SMO_PM 10
-#define IDQ_MS_SMO_PM_PREV 11
-#define IDQ_MS_SMO_N_HAT 12
-#define IDQ_MS_SMO_V 13
-#define IDQ_MS_SMO_R_N 14
-#define IDQ_MS_SMO_G 15
-#define IDQ_MS_CV_S 16
-#define IDQ_MS_CP_S 17
-#define IDQ_MS_B_HAT 18
-#define IDQ_MS_BASE 19
-#define IDQ_MS_R_P 20
-#define IDQ_MS_R_N 21
-#define IDQ_MS_R_J 22
-#define IDQ_MS_R_PB 23
-#define IDQ_MS_R_V 24
-#define IDQ_MS_PM_HAT 25
-#define IDQ_MS_N_HAT 26
-#define IDQ_MS_T_HAT 27
-#define IDQ_MS_RP_OFF 28
-#define IDQ_MS_L_BASE 29
-#define IDQ_MS_L_RP_OFF 30
-#define IDQ_MS_CVL_S 31
-#define IDQ_MS_CPL_S 32
-#define IDQ_MS_RJ_PREV 33
-#define IDQ_MS_T_E 34
-#define IDQ_MS_T_SLOW 35
-#define IDQ_MS_G_DEV 36
-#define IDQ_MS_L_G_DEV 37
-#define IDQ_MS_S_PORT 38
-#define IDQ_MS_S_THR 39
-#define IDQ_MS_G_REST 40
-#define IDQ_MS_N 41
+/* fixed-point model-based detector state (int32 values of the float state's entries, less the derived ones, in its order): 31 entries */
+#define IDQ_MS_UIO_Z 0
+#define IDQ_MS_UIO_P_PREV 1
+#define IDQ_MS_UIO_N_PREV 2
+#define IDQ_MS_UIO_T_RAW 3
+#define IDQ_MS_UIO_T_F 4
+#define IDQ_MS_SMO_PM 5
+#define IDQ_MS_SMO_PM_PREV 6
+#define IDQ_MS_SMO_N_HAT 7
+#define IDQ_MS_SMO_V 8
+#define IDQ_MS_SMO_R_N 9
+#define IDQ_MS_CV_S 10
+#define IDQ_MS_CP_S 11
+#define IDQ_MS_B_HAT 12
+#define IDQ_MS_BASE 13
+#define IDQ_MS_R_P 14
+#define IDQ_MS_R_J 15
+#define IDQ_MS_R_PB 16
+#define IDQ_MS_R_V 17
+#define IDQ_MS_RP_OFF 18
+#define IDQ_MS_L_BASE 19
+#define IDQ_MS_L_RP_OFF 20
+#define IDQ_MS_CVL_S 21
+#define IDQ_MS_CPL_S 22
+#define IDQ_MS_RJ_PREV 23
+#define IDQ_MS_T_E 24
+#define IDQ_MS_T_SLOW 25
+#define IDQ_MS_G_DEV 26
+#define IDQ_MS_L_G_DEV 27
+#define IDQ_MS_S_PORT 28
+#define IDQ_MS_S_THR 29
+#define IDQ_MS_G_REST 30
+#define IDQ_MS_N 31
 
 /* model-based detector integer state: 26 entries */
 #define IDQ_MI_IC_LAST_TICK 0
@@ -156,7 +146,7 @@
 #define IDQ_MC_N_SUSP 77
 #define IDQ_MC_N 78
 
-/* fixed-point data-driven detector state (int32 values of the float state, same offsets): 16 entries */
+/* fixed-point data-driven detector state (int32 values of the float state, same offsets; the float state's two trailing spare entries are not kept): 14 entries */
 #define IDQ_LS_SP_CUR 0
 #define IDQ_LS_ST_CUR 1
 #define IDQ_LS_SN_CUR 2
@@ -171,9 +161,7 @@
 #define IDQ_LS_SV 11
 #define IDQ_LS_SP 12
 #define IDQ_LS_NM 13
-#define IDQ_LS_SPARE_14 14
-#define IDQ_LS_SPARE_15 15
-#define IDQ_LS_N 16
+#define IDQ_LS_N 14
 
 /* data-driven detector integer state: 18 entries */
 #define IDQ_LI_STARTED 0

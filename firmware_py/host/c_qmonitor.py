@@ -26,9 +26,11 @@ P = C.c_void_p
 _I = C.c_int32
 _U = C.c_uint32
 _FIELDS = ("mi", "sup", "ic", "m_q", "m_ist", "l_q", "l_si", "dtc", "learned", "lda_learned", "out")
-# the C output struct: int32 tick, y1_raw, y2_raw, th_raw; int8 kind, verdict; uint8 bits ... (monitor.O_*)
+# the C output struct: int32 tick; int8 kind, verdict; uint8 bits ... (monitor.O_*); the accepted sample's raw
+# values are the monitor's own (mi map_raw, rpm_raw, iac_raw)
 _OUT_U8 = ((M.O_MODEL_BITS, 2), (M.O_LDA_BITS, 3), (M.O_DEC_BITS, 4), (M.O_VALVE, 5), (M.O_PRESSURE, 6),
            (M.O_VALVE_LOW, 7), (M.O_VALVE_SUSP, 8), (M.O_EVENTS, 9), (M.O_EST_BITS, 10))  # fmt: skip
+_OUT_SIZE = 16
 _PROTOS = {
     "idq_mon_layout": (None, [P]),
     "idq_mon_init": (None, [P, P]),
@@ -103,8 +105,8 @@ class CQMonitorCore:
         self.learned_q = self._words("learned", len(ref.learned_q))
         self.lda_learned_q = self._words("lda_learned", len(ref.lda_learned_q))
         self._pdtc = self._pst + self._off["dtc"]
-        self._cout = self._raw[self._off["out"]:self._off["out"] + 28]
-        self._cout_i = self._cout[:16].view(np.int32)
+        self._cout = self._raw[self._off["out"]:self._off["out"] + _OUT_SIZE]
+        self._cout_i = self._cout[:4].view(np.int32)
         self.m_st = np.zeros(len(ref.m_st))
         self.l_sf = np.zeros(len(ref.l_sf))
         self.out = np.zeros(M.NOUT, dtype=np.float64)
@@ -174,13 +176,14 @@ class CQMonitorCore:
     # ---- calls ----
     def _sync_out(self) -> None:
         o, ci = self.out, self._cout
-        tick, y1, y2, th = (int(x) for x in self._cout_i)
-        o[M.O_KIND] = int(ci[16].view(np.int8))
-        o[M.O_VERDICT] = int(ci[17:18].view(np.int8)[0])
+        tick = int(self._cout_i[0])
+        o[M.O_KIND] = int(ci[4:5].view(np.int8)[0])
+        o[M.O_VERDICT] = int(ci[5:6].view(np.int8)[0])
         o[M.O_TICK] = tick
         for i, k in _OUT_U8:
-            o[i] = int(ci[16 + k])
+            o[i] = int(ci[4 + k])
         if tick >= 0:
+            y1, y2, th = (int(self._mi[k]) for k in (M.MI_MAP_RAW, M.MI_RPM_RAW, M.MI_IAC_RAW))
             o[M.O_Y1], o[M.O_Y2], o[M.O_THETA] = y1 * M._MAP_F, y2 * M._SPEED_F, th * M._IAC_F
         else:
             o[M.O_Y1] = o[M.O_Y2] = o[M.O_THETA] = np.nan
@@ -222,8 +225,8 @@ class CQMonitorCore:
 
     def sync_floats(self) -> None:
         """The float mirrors ``m_st`` / ``l_sf`` of the C Q states (the recording's telemetry)."""
-        self.m_st[:] = self.m_q * self._ref._m_lsb
-        self.l_sf[:] = self.l_q * self._ref._l_lsb
+        self.m_st[:] = Q.float_model_state(self.m_q, self._ref.m_qc, self._mi)
+        self.l_sf[:Q.NQL] = self.l_q * self._ref._l_lsb
 
     # ---- live values and the OBD handler ----
     def live_arrays(self) -> tuple[np.ndarray, np.ndarray]:

@@ -45,8 +45,8 @@ def _float_types(t) -> bool:
 
 _A = types.Array(types.int64, 1, "C")
 _I = types.int64
-_SIGS = {(MQ, "step"): (_A, _A, _A, _I, _I, _I, _I), (MQ, "_start"): (_A, _A, _A, _I, _I, _I, _I),
-         (MQ, "_init_observers"): (_A, _A, _A, _I, _I, _I), (MQ, "_keyon_check"): (_A, _A, _A, _I),
+_SIGS = {(MQ, "step"): (_A, _A, _A, _I, _I, _I, _I), (MQ, "_start"): (_A, _A, _A, _I, _I, _I),
+         (MQ, "_init_observers"): (_A, _A, _A, _I, _I), (MQ, "_keyon_check"): (_A, _A, _A, _I),
          (MQ, "learned"): (_A,) * 4, (MQ, "reset_learned"): (_A,) * 4,
          (LQ, "step"): (_A, _A, _A, _A, _I, _I, _I, _I), (LQ, "step_checked"): (_A, _A, _A, _I, _I, _I, _I, _I),
          (LQ, "_close_half"): (_A, _A, _A, _I), (LQ, "frame"): (_A, _A, _A, _I, _I, _I, _I),

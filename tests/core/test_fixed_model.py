@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from idlemon.firmware.core import frames, smo
+from idlemon.firmware.core import frames
 from idlemon.firmware.core import model_fdi as M
 from idlemon.firmware.core.fixed import model_fdi_q as MQ
 from idlemon.firmware.core.fixed import qspec as QS
@@ -44,7 +44,7 @@ def test_agrees_with_float32_on_quantised_runs(runs):
             assert abs(iq[slot] - i32[slot]) <= 1, (i, slot, iq[slot], i32[slot])
             n_alarm += iq[slot] >= 0
         assert (dq != d32).mean() < 1e-3, i
-        f = MQ.to_float(qs)
+        f = MQ.to_float(qs, qc)
         assert abs(f[M.F_BASE] - st32[M.F_BASE]) < 0.01  # rpm: the slow mean keeps its precision
         assert abs(f[M.F_RV] - st32[M.F_RV]) < 0.05
         assert abs(f[M.F_GDEV] - st32[M.F_GDEV]) < 1e-4
@@ -85,8 +85,8 @@ def test_saturations_are_reached_and_counted():
             MQ.step(qs, ist, qc, 10000, y2, 15000, k)
             k += 1
     assert ist[M.I_N_SAT] > 0
-    lo, hi = QS.QSTATE.entries[M.F_SMO + smo.S_RN].lo, QS.QSTATE.entries[M.F_SMO + smo.S_RN].hi  # smo r_n
-    assert lo <= qs[M.F_SMO + smo.S_RN] <= hi
+    lo, hi = QS.QSTATE.entries[MQ.S_SRN].lo, QS.QSTATE.entries[MQ.S_SRN].hi  # smo r_n
+    assert lo <= qs[MQ.S_SRN] <= hi
 
 
 def test_no_allocation_per_frame(runs):

@@ -41,7 +41,8 @@ def _check(c, exp, mem, where) -> None:
     for i in _OUT:
         assert c.out[i] == qout[i], (where, M.OUT.entries[i].name)
     if qout[M.O_TICK] >= 0:
-        assert (c._cout_i[1], c._cout_i[2], c._cout_i[3]) == tuple(qout[[M.O_Y1, M.O_Y2, M.O_THETA]]), where
+        raw = tuple(int(c._mi[k]) for k in (M.MI_MAP_RAW, M.MI_RPM_RAW, M.MI_IAC_RAW))  # the C output's raw sample
+        assert raw == tuple(qout[[M.O_Y1, M.O_Y2, M.O_THETA]]), where
     _lf, c_li = c.live_arrays()
     assert np.array_equal(c_li, li), where
     assert c.dtc_image() == dtc.to_image(mem), where

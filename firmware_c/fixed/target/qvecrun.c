@@ -87,8 +87,17 @@ static void wr_mon(uint32_t ev)
     crc = idm_crc32((const uint8_t *)mon.lda_learned, (uint32_t)sizeof(mon.lda_learned), crc);
     idm_dtc_to_image(&mon.dtc, qcal.dtc, qimg);
     crc = idm_crc32(qimg, (uint32_t)sizeof(qimg), crc);
-    wr(&ev, 4u);
-    wr(&mon.out, sizeof(mon.out));
+    {   /* the output record: tick, the accepted sample's raw values (the monitor's, 0 when none), the bytes */
+        const int32_t acc = (mon.out.tick >= 0) ? 1 : 0;
+        int32_t head[4];
+        head[0] = mon.out.tick;
+        head[1] = acc * mon.mi.map_raw;
+        head[2] = acc * mon.mi.rpm_raw;
+        head[3] = acc * mon.mi.iac_raw;
+        wr(&ev, 4u);
+        wr(head, sizeof(head));
+        wr(&mon.out.kind, sizeof(mon.out) - 4u);
+    }
     wr(&crc, 4u);
 }
 

@@ -6,8 +6,9 @@ the formats of qspec (docs/porting.md, "Fixed point"), from the raw CAN signals:
 theta_cmd in 0.001 %.
 
 ``step(qs, ist, qc, y1_raw, y2_raw, th_raw, tick) -> decision bits`` (model_fdi's bits). ``qs`` (int64 array,
-``NQ`` entries, every value in int32 and in its declared range) has the float state's layout (same names and
-offsets, model_fdi.F_*), ``ist`` is model_fdi's integer state (same layout, model_fdi.I_*), ``qc`` (int64,
+``NQ`` entries, every value in int32 and in its declared range) has the float state's entries in their order
+less those that are copies of others or written and never read (qspec.DERIVED; offsets ``F_*``, ``S_*`` here,
+``to_float`` gives the float core's layout), ``ist`` is model_fdi's integer state (same layout, model_fdi.I_*), ``qc`` (int64,
 ``NQC``) the int32 calibration built once by ``make_cal`` from the float calibration array. No float operation,
 no allocation, no division per frame (one integer division per cold start, positive operands).
 
@@ -87,11 +88,16 @@ C_CV_SMAX, C_CVL_SMAX, C_CP_SMAX, C_CPL_SMAX = _Q["cv_smax"], _Q["cvl_smax"], _Q
 C_N_WARM, C_N_HOLD, C_GAP_RESET, C_N_LEARN, C_N_SUSP = (_Q[k] for k in ("n_warm", "n_hold", "gap_reset",
                                                                         "n_learn", "n_susp"))  # fmt: skip
 
-# state offsets: the float core's
-S_UZ, S_UPPREV, S_UNPREV = M.F_UIO + uio.S_Z, M.F_UIO + uio.S_PPREV, M.F_UIO + uio.S_NPREV
-S_UTRAW, S_UTF, S_UPU, S_UG = M.F_UIO + uio.S_TRAW, M.F_UIO + uio.S_TF, M.F_UIO + uio.S_PU, M.F_UIO + uio.S_G
-S_SPM, S_SPMPREV, S_SNH = M.F_SMO + smo.S_PM, M.F_SMO + smo.S_PMPREV, M.F_SMO + smo.S_NH
-S_SV, S_SRN, S_SG = M.F_SMO + smo.S_V, M.F_SMO + smo.S_RN, M.F_SMO + smo.S_G
+# state offsets: qspec.QSTATE's (the float state's entries, less those it derives: qspec.DERIVED)
+_O = QS.QSTATE.offset
+S_UZ, S_UPPREV, S_UNPREV, S_UTRAW, S_UTF = (_O(k) for k in ("uio_z", "uio_p_prev", "uio_n_prev", "uio_t_raw",
+                                                             "uio_t_f"))  # fmt: skip
+S_SPM, S_SPMPREV, S_SNH, S_SV, S_SRN = (_O(k) for k in ("smo_pm", "smo_pm_prev", "smo_n_hat", "smo_v", "smo_r_n"))
+F_CV, F_CP, F_CVL, F_CPL = _O("cv_s"), _O("cp_s"), _O("cvl_s"), _O("cpl_s")  # the CUSUM statistics
+F_BHAT, F_BASE, F_RP, F_RJ, F_RPB, F_RV = _O("b_hat"), _O("base"), _O("r_p"), _O("r_j"), _O("r_pb"), _O("r_v")
+F_RPOFF, F_LBASE, F_LRPOFF, F_RJPREV = _O("rp_off"), _O("l_base"), _O("l_rp_off"), _O("rj_prev")
+F_TE, F_TSLOW, F_GDEV, F_LGDEV = _O("t_e"), _O("t_slow"), _O("g_dev"), _O("l_g_dev")
+F_SPORT, F_STHR, F_GREST = _O("s_port"), _O("s_thr"), _O("g_rest")
 
 # declared ranges of the state (LSBs), compile-time constants of the saturations
 def _bounds(name):
@@ -190,9 +196,21 @@ def make_state() -> tuple[np.ndarray, np.ndarray]:
     return qs, ist
 
 
-def to_float(qs: np.ndarray) -> np.ndarray:
-    """The state in engineering units (float64; host side, for comparisons and plots)."""
-    return np.array([qs[i] * e.fmt.lsb for i, e in enumerate(QS.QENTRIES)])
+def to_float(qs: np.ndarray, qc: np.ndarray) -> np.ndarray:
+    """The state in engineering units in the float core's layout (float64; host side, for comparisons and plots):
+    the kept entries converted, the derived ones (qspec.DERIVED) made from them; the frame as received (in_y1,
+    in_y2, in_th) is not kept here: NaN."""
+    f = np.full(M.NF, np.nan)
+    for i, e in enumerate(QS.QENTRIES):
+        f[M.STATE.offset(e.name)] = qs[i] * e.fmt.lsb
+    lsb = {e.name: e.fmt.lsb for e in QS.QENTRIES}
+    f[M.F_UIO + uio.S_PU] = f[M.F_UIO + uio.S_PPREV]
+    f[M.F_UIO + uio.S_G] = f[M.F_SMO + smo.S_G] = f[M.F_GDEV]
+    f[M.F_RN] = f[M.F_SMO + smo.S_RN]
+    f[M.F_PMHAT] = (qs[S_SPMPREV] + qc[C_P0]) * lsb["smo_pm_prev"]
+    f[M.F_NHAT] = (qs[S_SNH] + qc[C_N0]) * lsb["smo_n_hat"]
+    f[M.F_THAT] = f[M.F_UIO + uio.S_TF]
+    return f
 
 
 # ---------------------------------------------------------------- arithmetic helpers (integers only)
@@ -291,7 +309,7 @@ def _uio_advance(qs, qc, pu, n, u, p, vf):
         z = (mulr(pu, qc[C_U_PHI], SH_U_PHI) + mulr(n, qc[C_U_GN], SH_U_GN) + mulr(u, qc[C_U_GU], SH_U_GU)
              + mulr(p, qc[C_U_GY], SH_U_GY))  # fmt: skip
     else:
-        z = _advance_nl(qc, pu, n, vf, qs[S_UG], True, p)
+        z = _advance_nl(qc, pu, n, vf, qs[F_GDEV], True, p)
     return _clamp_p(qc, z)
 
 
@@ -300,7 +318,7 @@ def _smo_advance(qs, qc, pm, n, u, vf):
     if qc[C_MF_NL] == 0:
         z = mulr(pm, qc[C_S_PHI], SH_S_PHI) + mulr(n, qc[C_S_GN], SH_S_GN) + mulr(u, qc[C_S_GU], SH_S_GU)
     else:
-        z = _advance_nl(qc, pm, n, vf, qs[S_SG], False, pm)
+        z = _advance_nl(qc, pm, n, vf, qs[F_GDEV], False, pm)
     return _clamp_p(qc, z)
 
 
@@ -313,8 +331,6 @@ def _uio_init(qs, qc, p, n):
     qs[S_UNPREV] = n
     qs[S_UTRAW] = 0
     qs[S_UTF] = 0
-    qs[S_UPU] = p
-    qs[S_UG] = 0
 
 
 @nb.njit(cache=True, inline="always")
@@ -325,7 +341,6 @@ def _uio_step(qs, qc, p, n, u, vf):
     qs[S_UTRAW] = t_raw
     qs[S_UTF] = sat(qs[S_UTF] + mulr(t_raw - qs[S_UTF], qc[C_U_ALPHA_T], SH_U_ALPHA_T), T_LO, T_HI)
     pu = qs[S_UZ]
-    qs[S_UPU] = pu
     qs[S_UPPREV] = pu
     qs[S_UNPREV] = n
     qs[S_UZ] = _uio_advance(qs, qc, pu, n, u, p, vf)
@@ -335,7 +350,6 @@ def _uio_step(qs, qc, p, n, u, vf):
 @nb.njit(cache=True, inline="always")
 def _uio_resync(qs, qc, p, n, u, vf):
     pu = qs[S_UZ]
-    qs[S_UPU] = pu
     qs[S_UPPREV] = pu
     qs[S_UNPREV] = n
     qs[S_UZ] = _uio_advance(qs, qc, pu, n, u, p, vf)
@@ -349,7 +363,6 @@ def _smo_init(qs, qc, p, n):
     qs[S_SNH] = n
     qs[S_SV] = 0
     qs[S_SRN] = 0
-    qs[S_SG] = 0
 
 
 @nb.njit(cache=True, inline="always")
@@ -396,11 +409,11 @@ def _cusum(qs, o, qc, kg, sh, kmid, kh, ksmax, r):
 @nb.njit(cache=True, inline="always")
 def _alarm_bits(qs, qc):
     d = 0
-    if qs[M.F_CV] >= qc[C_CV_H]:
+    if qs[F_CV] >= qc[C_CV_H]:
         d |= M.D_VALVE
-    if qs[M.F_CVL] >= qc[C_CVL_H]:
+    if qs[F_CVL] >= qc[C_CVL_H]:
         d |= M.D_VALVE_LOW
-    if qs[M.F_CP] >= qc[C_CP_H] or qs[M.F_CPL] >= qc[C_CPL_H]:
+    if qs[F_CP] >= qc[C_CP_H] or qs[F_CPL] >= qc[C_CPL_H]:
         d |= M.D_PRESS
     return d
 
@@ -447,9 +460,6 @@ def _factor_ratio(ist, num, den, gmax):
 @nb.njit(cache=True)
 def step(qs, ist, qc, y1, y2, th, tick):
     """Process one frame of raw signals (0.01 kPa, 0.25 rpm, 0.001 %); return model_fdi's decision bits."""
-    qs[M.F_IN_Y1] = y1
-    qs[M.F_IN_Y2] = y2
-    qs[M.F_IN_TH] = th
     status = _input_check(ist, qc, y1, y2, th, tick)
     if status > IC.GAP:
         return _alarm_bits(qs, qc) | M.D_REJECTED
@@ -457,26 +467,26 @@ def step(qs, ist, qc, y1, y2, th, tick):
     n = (np.int64(y2) << 14) - qc[C_N0]
     u = (np.int64(th) << 16) - qc[C_TH0]
     if ist[M.I_STARTED] == 0 or ist[M.I_IC + IC.I_GAP] > qc[C_GAP_RESET]:
-        return _start(qs, ist, qc, p, n, u, y2)
+        return _start(qs, ist, qc, p, n, u)
     if status == IC.GAP:
         ist[M.I_N_RESYNC] = csem.sat_add(ist[M.I_N_RESYNC], 1)
-        qs[M.F_RP] = sat(p - qs[S_SPM], RP_LO, RP_HI)
+        qs[F_RP] = sat(p - qs[S_SPM], RP_LO, RP_HI)
         vf = _valve_flow(qc, u) if qc[C_MF_NL] != 0 else np.int64(0)
-        _uio_resync(qs, qc, p - qs[M.F_BHAT], n, u, vf)
+        _uio_resync(qs, qc, p - qs[F_BHAT], n, u, vf)
         _smo_resync(qs, qc, n, u, vf)
         ist[M.I_HOLD] = qc[C_N_HOLD]
         return _alarm_bits(qs, qc) | M.D_HOLD
 
-    bhat = qs[M.F_BHAT]
+    bhat = qs[F_BHAT]
     pm = qs[S_SPM]
     rp = sat(p - pm, RP_LO, RP_HI)
-    rj = sat(rp - qs[M.F_RP], RJ_LO, RJ_HI)
-    dj = rj - qs[M.F_RJPREV]
-    qs[M.F_RJPREV] = rj
+    rj = sat(rp - qs[F_RP], RJ_LO, RJ_HI)
+    dj = rj - qs[F_RJPREV]
+    qs[F_RJPREV] = rj
     gate, gate2 = qc[C_GATE], qc[C_GATE2]
     if (rj > gate and dj > gate2) or (rj < -gate and dj < -gate2):
         bhat = _sat_count(ist, bhat + rj, qc[C_BHAT_MAX])
-        qs[M.F_BHAT] = bhat
+        qs[F_BHAT] = bhat
         ist[M.I_N_ACCOM] = csem.sat_add(ist[M.I_N_ACCOM], 1)
         rj = np.int64(0)
     vf = _valve_flow(qc, u) if qc[C_MF_NL] != 0 else np.int64(0)  # once per frame, for both observers
@@ -487,18 +497,14 @@ def step(qs, ist, qc, y1, y2, th, tick):
     if (rn >= rmax or rn <= -rmax or qs[S_SPM] >= pmax or qs[S_SPM] <= pmin or qs[S_UZ] >= pmax
             or qs[S_UZ] <= pmin):  # fmt: skip
         ist[M.I_N_SAT] = csem.sat_add(ist[M.I_N_SAT], 1)
-    rv = sat(rn - qs[M.F_BASE], RV_LO, RV_HI)
-    qs[M.F_RP] = rp
-    qs[M.F_RN] = rn
-    qs[M.F_RJ] = rj
-    qs[M.F_RPB] = sat(bhat + rj, RPB_LO, RPB_HI)
-    qs[M.F_RV] = rv
-    qs[M.F_PMHAT] = pm + qc[C_P0]
-    qs[M.F_NHAT] = qs[S_SNH] + qc[C_N0]
-    qs[M.F_THAT] = qs[S_UTF]
-    qs[M.F_TE] = sat(qs[M.F_TE] + mulr(t_raw - qs[M.F_TE], qc[C_ALPHA_TE], SH_ALPHA_TE), T_LO, T_HI)
-    qs[M.F_TSLOW] = sat(qs[M.F_TSLOW] + mulr(qs[M.F_TE] - qs[M.F_TSLOW], qc[C_ALPHA_TS], SH_ALPHA_TS), T_LO, T_HI)
-    dt = qs[M.F_TE] - qs[M.F_TSLOW]
+    rv = sat(rn - qs[F_BASE], RV_LO, RV_HI)
+    qs[F_RP] = rp
+    qs[F_RJ] = rj
+    qs[F_RPB] = sat(bhat + rj, RPB_LO, RPB_HI)
+    qs[F_RV] = rv
+    qs[F_TE] = sat(qs[F_TE] + mulr(t_raw - qs[F_TE], qc[C_ALPHA_TE], SH_ALPHA_TE), T_LO, T_HI)
+    qs[F_TSLOW] = sat(qs[F_TSLOW] + mulr(qs[F_TE] - qs[F_TSLOW], qc[C_ALPHA_TS], SH_ALPHA_TS), T_LO, T_HI)
+    dt = qs[F_TE] - qs[F_TSLOW]
     tg, ng = qc[C_T_GATE], qc[C_N_GATE]
     transient = dt > tg or dt < -tg or n > ng or n < -ng
     if ist[M.I_WARM] > 0:
@@ -506,32 +512,32 @@ def step(qs, ist, qc, y1, y2, th, tick):
             ist[M.I_WARM] = qc[C_N_WARM]
             if ist[M.I_RESTORED] != 2 and ist[M.I_N_TESTED] == 0 and qc[C_MF_NL] != 0:
                 ist[M.I_GCAL] = qc[C_N_WARM] // 2
-                qs[M.F_SPORT] = 0
-                qs[M.F_STHR] = 0
+                qs[F_SPORT] = 0
+                qs[F_STHR] = 0
         ist[M.I_WARM] -= 1
         if ist[M.I_GCAL] > 0:
-            qs[M.F_SPORT] = sat(qs[M.F_SPORT] + _factor_num(qc, p - bhat, n), SP_LO, SP_HI)
-            qs[M.F_STHR] = sat(qs[M.F_STHR] + _factor_den(qc, n, vf), ST_LO, ST_HI)
+            qs[F_SPORT] = sat(qs[F_SPORT] + _factor_num(qc, p - bhat, n), SP_LO, SP_HI)
+            qs[F_STHR] = sat(qs[F_STHR] + _factor_den(qc, n, vf), ST_LO, ST_HI)
             ist[M.I_GCAL] -= 1
-            if ist[M.I_GCAL] == 0 and qs[M.F_STHR] > 0:
-                g = _factor_ratio(ist, qs[M.F_SPORT], qs[M.F_STHR], qc[C_GDEV_MAX])
-                d = g - qs[M.F_GREST]
+            if ist[M.I_GCAL] == 0 and qs[F_STHR] > 0:
+                g = _factor_ratio(ist, qs[F_SPORT], qs[F_STHR], qc[C_GDEV_MAX])
+                d = g - qs[F_GREST]
                 if ist[M.I_RESTORED] == 1 and (d > qc[C_G_TOL] or d < -qc[C_G_TOL]):
-                    g = qs[M.F_GREST]
-                qs[M.F_GDEV] = g
-                warm, te, ts_ = ist[M.I_WARM], qs[M.F_TE], qs[M.F_TSLOW]
-                _init_observers(qs, ist, qc, p, n, y2)
-                ist[M.I_WARM], qs[M.F_TE], qs[M.F_TSLOW] = warm, te, ts_
+                    g = qs[F_GREST]
+                qs[F_GDEV] = g
+                warm, te, ts_ = ist[M.I_WARM], qs[F_TE], qs[F_TSLOW]
+                _init_observers(qs, ist, qc, p, n)
+                ist[M.I_WARM], qs[F_TE], qs[F_TSLOW] = warm, te, ts_
                 return _alarm_bits(qs, qc) | M.D_HOLD
         if ist[M.I_RESTORED] != 1:
-            qs[M.F_BASE] = sat(rn, BASE_LO, BASE_HI)
-            qs[M.F_RPOFF] = sat(rp - bhat, RPOFF_LO, RPOFF_HI)
+            qs[F_BASE] = sat(rn, BASE_LO, BASE_HI)
+            qs[F_RPOFF] = sat(rp - bhat, RPOFF_LO, RPOFF_HI)
             if ist[M.I_RESTORED] == 2 and ist[M.I_WARM] == 0:
                 ist[M.I_RESTORED] = 0
-                if _keyon_check(qs, ist, qc, rp - bhat - qs[M.F_LRPOFF]):
-                    _init_observers(qs, ist, qc, p, n, y2)
-        elif ist[M.I_WARM] == 0 and _keyon_check(qs, ist, qc, rp - bhat - qs[M.F_RPOFF]):
-            _init_observers(qs, ist, qc, p, n, y2)
+                if _keyon_check(qs, ist, qc, rp - bhat - qs[F_LRPOFF]):
+                    _init_observers(qs, ist, qc, p, n)
+        elif ist[M.I_WARM] == 0 and _keyon_check(qs, ist, qc, rp - bhat - qs[F_RPOFF]):
+            _init_observers(qs, ist, qc, p, n)
         return _alarm_bits(qs, qc) | M.D_HOLD
     if ist[M.I_HOLD] > 0:
         ist[M.I_HOLD] -= 1
@@ -546,8 +552,8 @@ def step(qs, ist, qc, y1, y2, th, tick):
     else:
         ist[M.I_N_TESTED] = csem.sat_add(ist[M.I_N_TESTED], 1)
         had = ist[M.I_FIRST_V] >= 0 or ist[M.I_FIRST_VL] >= 0
-        up = _cusum(qs, M.F_CV, qc, C_CV_GAIN, SH_CV, C_CV_MID, C_CV_H, C_CV_SMAX, rv)
-        lo = _cusum(qs, M.F_CVL, qc, C_CVL_GAIN, SH_CVL, C_CVL_MID, C_CVL_H, C_CVL_SMAX, rv)
+        up = _cusum(qs, F_CV, qc, C_CV_GAIN, SH_CV, C_CV_MID, C_CV_H, C_CV_SMAX, rv)
+        lo = _cusum(qs, F_CVL, qc, C_CVL_GAIN, SH_CVL, C_CVL_MID, C_CVL_H, C_CVL_SMAX, rv)
         if up:
             d |= M.D_VALVE
             if ist[M.I_FIRST_V] < 0:
@@ -557,22 +563,20 @@ def step(qs, ist, qc, y1, y2, th, tick):
             if ist[M.I_FIRST_VL] < 0:
                 ist[M.I_FIRST_VL] = tick
         if (up or lo) and not had:
-            qs[M.F_LBASE] = qs[M.F_BASE]
-            qs[M.F_LRPOFF] = qs[M.F_RPOFF]
-            qs[M.F_LGDEV] = qs[M.F_GDEV]
+            qs[F_LBASE] = qs[F_BASE]
+            qs[F_LRPOFF] = qs[F_RPOFF]
+            qs[F_LGDEV] = qs[F_GDEV]
             ist[M.I_LVALID] = 1 if ist[M.I_LEARN] >= qc[C_N_LEARN] else 0
-        if qs[M.F_CV] <= 0 and qs[M.F_CVL] <= 0:
-            qs[M.F_BASE] = sat(qs[M.F_BASE] + mulr(rn - qs[M.F_BASE], qc[C_ALPHA_B], SH_ALPHA_B), BASE_LO, BASE_HI)
-            qs[M.F_RPOFF] = sat(qs[M.F_RPOFF] + mulr(rp - bhat - qs[M.F_RPOFF], qc[C_ALPHA_B], SH_ALPHA_B),
+        if qs[F_CV] <= 0 and qs[F_CVL] <= 0:
+            qs[F_BASE] = sat(qs[F_BASE] + mulr(rn - qs[F_BASE], qc[C_ALPHA_B], SH_ALPHA_B), BASE_LO, BASE_HI)
+            qs[F_RPOFF] = sat(qs[F_RPOFF] + mulr(rp - bhat - qs[F_RPOFF], qc[C_ALPHA_B], SH_ALPHA_B),
                                 RPOFF_LO, RPOFF_HI)  # fmt: skip
             ist[M.I_LEARN] = csem.sat_add(ist[M.I_LEARN], 1)
-            g = _sat_count(ist, qs[M.F_GDEV] + mulr(rp - bhat, qc[C_ALPHA_G], SH_ALPHA_G), qc[C_GDEV_MAX])
-            qs[M.F_GDEV] = g
-            qs[S_UG] = g
-            qs[S_SG] = g
+            g = _sat_count(ist, qs[F_GDEV] + mulr(rp - bhat, qc[C_ALPHA_G], SH_ALPHA_G), qc[C_GDEV_MAX])
+            qs[F_GDEV] = g
     r = sat(bhat + rj, RPB_LO, RPB_HI)
-    a = _cusum(qs, M.F_CP, qc, C_CP_GAIN, SH_CP, C_CP_MID, C_CP_H, C_CP_SMAX, r)
-    b = _cusum(qs, M.F_CPL, qc, C_CPL_GAIN, SH_CPL, C_CPL_MID, C_CPL_H, C_CPL_SMAX, r)
+    a = _cusum(qs, F_CP, qc, C_CP_GAIN, SH_CP, C_CP_MID, C_CP_H, C_CP_SMAX, r)
+    b = _cusum(qs, F_CPL, qc, C_CPL_GAIN, SH_CPL, C_CPL_MID, C_CPL_H, C_CPL_SMAX, r)
     if a or b:
         d |= M.D_PRESS
         if ist[M.I_FIRST_P] < 0:
@@ -605,9 +609,9 @@ def _input_check(ist, qc, y1, y2, th, tick):
 @nb.njit(cache=True)
 def _keyon_check(qs, ist, qc, dev):
     if dev < -qc[C_KEYON_GATE]:
-        qs[M.F_BHAT] = _sat_count(ist, qs[M.F_BHAT] + dev, qc[C_BHAT_MAX])
+        qs[F_BHAT] = _sat_count(ist, qs[F_BHAT] + dev, qc[C_BHAT_MAX])
         if ist[M.I_RESTORED] == 1:
-            qs[M.F_GDEV] = qs[M.F_GREST]
+            qs[F_GDEV] = qs[F_GREST]
         ist[M.I_N_ACCOM] = csem.sat_add(ist[M.I_N_ACCOM], 1)
         ist[M.I_N_KEYON] = csem.sat_add(ist[M.I_N_KEYON], 1)
         return True
@@ -615,7 +619,7 @@ def _keyon_check(qs, ist, qc, dev):
 
 
 @nb.njit(cache=True)
-def _start(qs, ist, qc, p, n, u, y2):
+def _start(qs, ist, qc, p, n, u):
     if ist[M.I_STARTED] != 0:
         ist[M.I_N_RESTART] = csem.sat_add(ist[M.I_N_RESTART], 1)
     elif ist[M.I_RESTORED] != 2:
@@ -624,34 +628,30 @@ def _start(qs, ist, qc, p, n, u, y2):
             if qc[C_MF_NL] != 0:
                 den = _factor_den(qc, n, _valve_flow(qc, u))
                 if den > 0:
-                    g = _factor_ratio(ist, _factor_num(qc, p - qs[M.F_BHAT], n), den, qc[C_GDEV_MAX])
-            qs[M.F_GDEV] = g
+                    g = _factor_ratio(ist, _factor_num(qc, p - qs[F_BHAT], n), den, qc[C_GDEV_MAX])
+            qs[F_GDEV] = g
         if qc[C_MF_NL] != 0:
             ist[M.I_GCAL] = qc[C_N_WARM] // 2
-            qs[M.F_SPORT] = 0
-            qs[M.F_STHR] = 0
+            qs[F_SPORT] = 0
+            qs[F_STHR] = 0
     ist[M.I_STARTED] = 1
-    return _init_observers(qs, ist, qc, p, n, y2)
+    return _init_observers(qs, ist, qc, p, n)
 
 
 @nb.njit(cache=True)
-def _init_observers(qs, ist, qc, p, n, y2):
-    pc = p - qs[M.F_BHAT]
+def _init_observers(qs, ist, qc, p, n):
+    pc = p - qs[F_BHAT]
     _uio_init(qs, qc, pc, n)
     _smo_init(qs, qc, pc, n)
-    qs[S_UG] = qs[M.F_GDEV]
-    qs[S_SG] = qs[M.F_GDEV]
     ist[M.I_WARM] = qc[C_N_WARM]
     ist[M.I_HOLD] = 0
     ist[M.I_SUSP] = 0
-    qs[M.F_RJPREV] = 0
+    qs[F_RJPREV] = 0
     te = sat(mulr(pc, qc[C_TE_P], SH_TE_P) + mulr(n, qc[C_TE_N], SH_TE_N), T_LO, T_HI)
-    qs[M.F_TE] = te
-    qs[M.F_TSLOW] = te
+    qs[F_TE] = te
+    qs[F_TSLOW] = te
     pm = qs[S_SPM]
-    qs[M.F_RP] = sat(p - pm, RP_LO, RP_HI)
-    qs[M.F_PMHAT] = pm + qc[C_P0]
-    qs[M.F_NHAT] = np.int64(y2) << 14
+    qs[F_RP] = sat(p - pm, RP_LO, RP_HI)
     return _alarm_bits(qs, qc) | M.D_HOLD
 
 
@@ -660,16 +660,16 @@ def learned(qs, ist, qc, out):
     """The values worth keeping for the next drive cycle into out[model_fdi.NL] (int64): base [N], rp_off [P],
     b_hat [P], valid (0 / 1), g_dev [G]; the same choice as model_fdi.learned."""
     if ist[M.I_FIRST_V] >= 0 or ist[M.I_FIRST_VL] >= 0:
-        out[M.L_BASE] = qs[M.F_LBASE]
-        out[M.L_RPOFF] = qs[M.F_LRPOFF]
-        out[M.L_GDEV] = qs[M.F_LGDEV]
+        out[M.L_BASE] = qs[F_LBASE]
+        out[M.L_RPOFF] = qs[F_LRPOFF]
+        out[M.L_GDEV] = qs[F_LGDEV]
         out[M.L_VALID] = 1 if ist[M.I_LVALID] != 0 else 0
     else:
-        out[M.L_BASE] = qs[M.F_BASE]
-        out[M.L_RPOFF] = qs[M.F_RPOFF]
-        out[M.L_GDEV] = qs[M.F_GDEV]
+        out[M.L_BASE] = qs[F_BASE]
+        out[M.L_RPOFF] = qs[F_RPOFF]
+        out[M.L_GDEV] = qs[F_GDEV]
         out[M.L_VALID] = 1 if ist[M.I_LEARN] >= qc[C_N_LEARN] else 0
-    out[M.L_BHAT] = qs[M.F_BHAT]
+    out[M.L_BHAT] = qs[F_BHAT]
 
 
 @nb.njit(cache=True)
@@ -683,20 +683,20 @@ def reset_learned(qs, ist, qc, vals):
     reset(qs, ist)
     bm, nm, gm = qc[C_BHAT_MAX], qc[C_BASE_MAX], qc[C_GDEV_MAX]
     if -bm <= bhat <= bm:
-        qs[M.F_BHAT] = bhat
+        qs[F_BHAT] = bhat
     if valid and -nm <= base <= nm and -bm <= rpoff <= bm:
-        qs[M.F_BASE] = base
-        qs[M.F_RPOFF] = rpoff
+        qs[F_BASE] = base
+        qs[F_RPOFF] = rpoff
         if -gm <= gdev <= gm:
-            qs[M.F_GDEV] = gdev
-            qs[M.F_GREST] = gdev
+            qs[F_GDEV] = gdev
+            qs[F_GREST] = gdev
         ist[M.I_LEARN] = qc[C_N_LEARN]
         ist[M.I_RESTORED] = 1
-    elif qs[M.F_BHAT] != 0:
+    elif qs[F_BHAT] != 0:
         ist[M.I_RESTORED] = 2
-        qs[M.F_LRPOFF] = rpoff if -bm <= rpoff <= bm else 0
+        qs[F_LRPOFF] = rpoff if -bm <= rpoff <= bm else 0
         if -gm <= gdev <= gm:
-            qs[M.F_GDEV] = gdev
+            qs[F_GDEV] = gdev
 
 
 @nb.njit(cache=True)

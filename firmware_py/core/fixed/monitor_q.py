@@ -167,7 +167,7 @@ SI_DTC_D = SI.add("dtc_d", _ND * dtc.D_N, "DTC memory per entry (dtc D_*, N_DTC 
 SI_DTC_G = SI.add("dtc_g", dtc.G_N, "DTC memory, global (dtc G_*)")
 SI_DTC_M = SI.add("dtc_m", _NM * dtc.M_N, "mode 06 results (dtc M_*, N_MON rows)")
 SI_DTC_EV = SI.add("dtc_ev", _ND, "scratch: per-entry events of a cycle end")
-SI_MQ = SI.add("m_q", NQ, "model-based detector's Q state (qspec.QSTATE, model_fdi F_* offsets)")
+SI_MQ = SI.add("m_q", NQ, "model-based detector's Q state (qspec.QSTATE, model_fdi_q F_* offsets)")
 SI_LQ = SI.add("l_q", NQL, "data-driven detector's Q state (qspec.QLSTATE, lda_detector F_* offsets)")
 SI_LRN = SI.add("learned", M.NL, "model-based learned values kept across cycles, Q (model_fdi L_*)")
 SI_LLRN = SI.add("lda_learned", L.NL, "data-driven learned reference, Q (lda_detector L_*)")
@@ -249,19 +249,19 @@ def _mode06(si, ci, V, idx, now):
     src_v = ci[_C_SRCV]
     lda_v = l_si[L.I_ALARM_V] >= 0
     if idx == dtc.VALVE:
-        _set06_num(si, ci, V, idx, _num06(src_v, qs[M.F_CV], g[_G_VALVE], lda_v, g[MQ_Q_LDA_VALVE], sh), sh)
+        _set06_num(si, ci, V, idx, _num06(src_v, qs[MQ.F_CV], g[_G_VALVE], lda_v, g[MQ_Q_LDA_VALVE], sh), sh)
     elif idx == dtc.PRESSURE:  # either side of the pressure test: the larger statistic
         src_p = ci[_C_SRCP]
         lda_p = l_si[L.I_ALARM_P] >= 0
-        a = _num06(src_p, qs[M.F_CP], g[_G_PRESS], lda_p, g[MQ_Q_LDA_PRESS], sh)
-        b = _num06(src_p, qs[M.F_CPL], g[_G_PRESS_LOW], lda_p, g[MQ_Q_LDA_PRESS], sh)
+        a = _num06(src_p, qs[MQ.F_CP], g[_G_PRESS], lda_p, g[MQ_Q_LDA_PRESS], sh)
+        b = _num06(src_p, qs[MQ.F_CPL], g[_G_PRESS_LOW], lda_p, g[MQ_Q_LDA_PRESS], sh)
         _set06_num(si, ci, V, idx, b if b > a else a, sh)
     elif idx == dtc.VALVE_LOW:  # as valve_low decides: the data-driven detector cannot name P0506 alone
         src = SRC_MODEL if src_v == SRC_EITHER else src_v
         if src == SRC_LDA:
             num = np.int64(0)
         else:
-            num = _num06(src, qs[M.F_CVL], g[_G_VALVE_LOW], lda_v, g[MQ_Q_LDA_VALVE], sh)
+            num = _num06(src, qs[MQ.F_CVL], g[_G_VALVE_LOW], lda_v, g[MQ_Q_LDA_VALVE], sh)
         _set06_num(si, ci, V, idx, num, sh)
     else:  # the gap test counts whole ms (as the float core)
         if sup[SV.S_TIMED_OUT] != 0:
@@ -647,6 +647,16 @@ def out_floats(qout, out):
         out[O_THETA] = np.nan
 
 
+def float_model_state(m_q: np.ndarray, m_qc: np.ndarray, si_mon: np.ndarray) -> np.ndarray:
+    """The model-based detector's Q state in the float core's layout and units (model_fdi_q.to_float), the frame
+    as received from the monitor's raw values of the last accepted frame (``si_mon``: the MON_I words)."""
+    f = MQ.to_float(m_q, m_qc)
+    f[M.F_IN_Y1] = int(si_mon[MON.MI_MAP_RAW]) * F.MAP.factor
+    f[M.F_IN_Y2] = int(si_mon[MON.MI_RPM_RAW]) * F.SPEED.factor
+    f[M.F_IN_TH] = int(si_mon[MON.MI_IAC_RAW]) * F.IAC.factor
+    return f
+
+
 @nb.njit(**_CORE)
 def _to_units(q, lsb, f):
     for i in range(q.shape[0]):
@@ -683,8 +693,8 @@ def _state_lsb(off: int) -> float:
 
 
 LEARNED_LSB = np.zeros(M.NL)
-LEARNED_LSB[M.L_BASE], LEARNED_LSB[M.L_RPOFF] = _state_lsb(M.F_BASE), _state_lsb(M.F_RPOFF)
-LEARNED_LSB[M.L_BHAT], LEARNED_LSB[M.L_GDEV] = _state_lsb(M.F_BHAT), _state_lsb(M.F_GDEV)
+LEARNED_LSB[M.L_BASE], LEARNED_LSB[M.L_RPOFF] = _state_lsb(MQ.F_BASE), _state_lsb(MQ.F_RPOFF)
+LEARNED_LSB[M.L_BHAT], LEARNED_LSB[M.L_GDEV] = _state_lsb(MQ.F_BHAT), _state_lsb(MQ.F_GDEV)
 LEARNED_LSB[M.L_VALID] = 1.0
 
 
@@ -758,7 +768,6 @@ class MonitorQCore:
         # float mirrors of the Q states in engineering units (the recording's telemetry): ``sync_floats``
         self.m_st = np.zeros(M.NF, dtype=np.float64)
         self.l_sf = np.zeros(L.NF, dtype=np.float64)
-        self._m_lsb = np.array([e.fmt.lsb for e in qspec.QENTRIES], dtype=np.float64)
         self._l_lsb = np.array([e.fmt.lsb for e in qspec.QLENTRIES], dtype=np.float64)
         # state
         self._dtc = dtc.DtcState(self.dtc_cal)
@@ -849,7 +858,7 @@ class MonitorQCore:
 
     def sync_floats(self) -> None:
         """The float mirrors ``m_st`` / ``l_sf`` from the Q states (host side, for the recording)."""
-        _to_units(self.m_q, self._m_lsb, self.m_st)
+        self.m_st[:] = float_model_state(self.m_q, self.m_qc, self.si)
         _to_units(self.l_q, self._l_lsb, self.l_sf)
 
     def load_learned(self, values: np.ndarray) -> None:

@@ -94,9 +94,28 @@ def _q_hi(x: float, f: Fmt) -> int:
     return math.ceil(x / f.lsb)
 
 
-QSTATE = Layout("fixed-point model-based detector state (int32 values of the float state, same offsets)")
+# Entries of the float state that the fixed-point detector does not keep: each is a copy of a kept entry or made
+# from one, or written and never read by the detector (the float core keeps them for its telemetry);
+# model_fdi_q.to_float derives them for comparisons.
+DERIVED = {
+    "in_y1": "the frame's raw MAP as received: the monitor keeps the last accepted frame's (map_raw)",
+    "in_y2": "the frame's raw speed: the monitor's rpm_raw",
+    "in_th": "the frame's raw IAC command: the monitor's iac_raw",
+    "uio_p_u": "uio_p_prev (both take the UIO's p_u at every step)",
+    "uio_g": "g_dev (the observers' copy of the flow factor: copied at every start and every update)",
+    "smo_g": "g_dev",
+    "r_n": "smo_r_n (r_N, the SMO's speed error)",
+    "pm_hat": "smo_pm_prev + P0 (the SMO's pressure estimate of the frame, absolute)",
+    "n_hat": "smo_n_hat + N0",
+    "t_hat": "uio_t_f (the UIO's low-passed torque estimate)",
+}
+
+QSTATE = Layout("fixed-point model-based detector state (int32 values of the float state's entries, less the "
+                "derived ones, in its order)")
 QENTRIES: list[QEntry] = []
 for _e in M.STATE.entries:
+    if _e.name in DERIVED:
+        continue
     _f = _STATE_FMT[_e.name]
     if _e.name in _RAW_RANGE:
         _lo, _hi = _RAW_RANGE[_e.name]
@@ -106,7 +125,7 @@ for _e in M.STATE.entries:
     QSTATE.add(_e.name, "i32", _f.unit, _q_lo(_e.lo, _f), _q_hi(_e.hi, _f), _e.doc)
     QENTRIES.append(QEntry(_e.name, _f, _e.lo, _e.hi, _e.doc))
 NQ = QSTATE.size
-assert QSTATE.names() == M.STATE.names()
+assert QSTATE.names() == tuple(n for n in M.STATE.names() if n not in DERIVED)
 
 
 # ---- coefficients: value, input and output formats, the fixed-point bound that sets the shift ----
@@ -281,9 +300,12 @@ def _hs_bound(name: str) -> int:
     return _HS_HI[name.replace("_prev", "_cur")]
 
 
-QLSTATE = Layout("fixed-point data-driven detector state (int32 values of the float state, same offsets)")
+QLSTATE = Layout("fixed-point data-driven detector state (int32 values of the float state, same offsets; the "
+                 "float state's two trailing spare entries are not kept)")
 QLENTRIES: list[QEntry] = []
 for _e in L.STATE.entries:
+    if _e.name.startswith("spare"):
+        continue
     _f = _LSTATE_FMT[_e.name]
     if _e.name in _HS_FMT:
         _b = _hs_bound(_e.name)
@@ -293,7 +315,7 @@ for _e in L.STATE.entries:
     QLSTATE.add(_e.name, "i32", _f.unit, _q_lo(_e.lo, _f), _q_hi(_e.hi, _f), _e.doc)
     QLENTRIES.append(QEntry(_e.name, _f, _e.lo, _e.hi, _e.doc))
 NQL = QLSTATE.size
-assert QLSTATE.names() == L.STATE.names()
+assert QLSTATE.names() == L.STATE.names()[:NQL] and all(n.startswith("spare") for n in L.STATE.names()[NQL:])
 
 
 @dataclass(frozen=True)
@@ -375,8 +397,6 @@ def markdown_lda_state() -> str:
     rows = ["| offset | name | format | range (unit) | range (LSBs) | bits used | meaning |",
             "|---|---|---|---|---|---|---|"]  # fmt: skip
     for e, q in zip(QLENTRIES, QLSTATE.entries, strict=True):
-        if e.name.startswith("spare"):
-            continue
         bits = 1 + math.ceil(math.log2(max(abs(q.lo), abs(q.hi), 1) + 1))
         rows.append(f"| {q.offset} | `{e.name}` | {e.fmt.name} | {_num(e.lo)} .. {_num(e.hi)} {e.fmt.unit} | "
                     f"{int(q.lo)} .. {int(q.hi)} | {bits} | {e.doc} |")  # fmt: skip
