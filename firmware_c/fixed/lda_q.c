@@ -43,14 +43,16 @@ void idq_lda_init(int32_t *qf, int32_t *si, const int32_t *qc)
     }
 }
 
+/* a frame mean: the sum of at most 2 HALF_MAX raw distances (within +/-2^21 each half, by the input ranges) times
+ * 1 / k (inv <= 2^30): 32 x 32 -> 64 products; the mean (within the largest raw distance 2^12, plus off) is int32 */
 static int64_t mean(int64_t s, int64_t inv, int64_t off)
 {
-    return idq_rshr(s * inv, IDQ_LDA_MEAN_SHIFT) + off;
+    return idq_rshr((int64_t)idq_w(s) * (int64_t)idq_w(inv), IDQ_LDA_MEAN_SHIFT) + off;
 }
 
 static int64_t zproj(int64_t w1, int32_t sh1, int64_t w2, int32_t sh2, int64_t mp, int64_t mt)
 {
-    return idq_sat(idq_mulr(mp, w1, sh1) + idq_mulr(mt, w2, sh2), IDQ_LZ_LO, IDQ_LZ_HI);
+    return idq_sat(idq_mulr32(idq_w(mp), idq_w(w1), sh1) + idq_mulr32(idq_w(mt), idq_w(w2), sh2), IDQ_LZ_LO, IDQ_LZ_HI);
 }
 
 static int64_t nllr(int64_t e, int64_t apb, int64_t inv, int64_t clip)
@@ -70,8 +72,9 @@ static void track(int32_t *qf, const int32_t *qc, int64_t z1, int64_t z2)
         const int64_t c = C(RCLIP);
         const int64_t d1 = idq_sat(z1 - FR(R1), -c, c);
         const int64_t d2 = idq_sat(z2 - FR(R2), -c, c);
-        F(R1) = idq_w(idq_sat(FR(R1) + idq_mulr(d1, a, IDQ_LSH_ALPHA), IDQ_LR_LO, IDQ_LR_HI));
-        F(R2) = idq_w(idq_sat(FR(R2) + idq_mulr(d2, a, IDQ_LSH_ALPHA), IDQ_LR_LO, IDQ_LR_HI));
+        /* |z - r| < 2^31 by the declared ranges of z and r (+/-500 and +/-1500 z): 32 x 32 -> 64 products */
+        F(R1) = idq_w(idq_sat(FR(R1) + idq_mulr32(idq_w(d1), idq_w(a), IDQ_LSH_ALPHA), IDQ_LR_LO, IDQ_LR_HI));
+        F(R2) = idq_w(idq_sat(FR(R2) + idq_mulr32(idq_w(d2), idq_w(a), IDQ_LSH_ALPHA), IDQ_LR_LO, IDQ_LR_HI));
     }
 }
 

@@ -7,6 +7,7 @@
 #define S(x) qs[IDQ_MS_##x]
 #define SR(x) ((int64_t)qs[IDQ_MS_##x])
 #define C(x) ((int64_t)qc[IDQ_MC_##x])
+#define CW(x) qc[IDQ_MC_##x] /* the int32 word, for idq_mulr32 */
 #define I(x) ist[IDQ_MI_##x]
 
 /* floor(sqrt(n)) of a 32-bit n: Newton's iteration from a power of two at or above the root, in 32-bit
@@ -114,7 +115,7 @@ static int64_t valve_flow(const int32_t *qc, int64_t u)
     if (q < 0) {
         q = 0;
     }
-    return idq_mulr(isqrt_r(q), C(M_CTHR), IDQ_SH_M_CTHR);
+    return idq_mulr32(idq_w(isqrt_r(q)), CW(M_CTHR), IDQ_SH_M_CTHR);
 }
 
 static int64_t advance_nl(const int32_t *qc, int64_t p, int64_t n, int64_t vf, int64_t g, int32_t ink, int64_t y)
@@ -123,7 +124,7 @@ static int64_t advance_nl(const int32_t *qc, int64_t p, int64_t n, int64_t vf, i
     int64_t pp = (p + C(MF_P_OFF)) - idq_mulr(g, C(MF_P_PORT), 30);
     int64_t port = idq_mulr(idq_mulr(nabs, pp, IDQ_NP_SHIFT), C(M_CPORT), IDQ_SH_M_CPORT);
     int64_t d = (vf + idq_mulr(g, vf, 30)) - port;
-    int64_t x = idq_mulr(nabs, C(M_CPORT_TS), IDQ_SH_M_CPORT_TS);
+    int64_t x = idq_mulr32(idq_w(nabs), CW(M_CPORT_TS), IDQ_SH_M_CPORT_TS);
     int64_t poly;
     if (ink != 0) {
         d += idq_mulr(y - p, C(U_K1), IDQ_SH_U_K1);
@@ -179,10 +180,10 @@ static int64_t uio_step(int32_t *qs, const int32_t *qc, int64_t p, int64_t n, in
 {
     int64_t w = ((n - SR(UIO_N_PREV)) - idq_mulr(SR(UIO_P_PREV), C(U_TS_A21), IDQ_SH_U_TS_A21)) -
                 idq_mulr(SR(UIO_N_PREV), C(U_TS_A22), IDQ_SH_U_TS_A22);
-    int64_t t_raw = idq_sat(idq_mulr(w, C(U_INV_TS_E), IDQ_SH_U_INV_TS_E), IDQ_T_LO, IDQ_T_HI);
+    int64_t t_raw = idq_sat(idq_mulr32(idq_w(w), CW(U_INV_TS_E), IDQ_SH_U_INV_TS_E), IDQ_T_LO, IDQ_T_HI);
     int64_t pu;
     S(UIO_T_RAW) = idq_w(t_raw);
-    S(UIO_T_F) = idq_w(idq_sat(SR(UIO_T_F) + idq_mulr(t_raw - SR(UIO_T_F), C(U_ALPHA_T), IDQ_SH_U_ALPHA_T),
+    S(UIO_T_F) = idq_w(idq_sat(SR(UIO_T_F) + idq_mulr32(idq_w(t_raw - SR(UIO_T_F)), CW(U_ALPHA_T), IDQ_SH_U_ALPHA_T),
                                IDQ_T_LO, IDQ_T_HI));
     pu = SR(UIO_Z);
     S(UIO_P_PREV) = idq_w(pu);
@@ -227,7 +228,7 @@ static int64_t smo_step(int32_t *qs, const int32_t *qc, int64_t n, int64_t u, in
     }
     S(SMO_N_HAT) = idq_w(nh);
     S(SMO_R_N) = idq_w(rn);
-    S(SMO_V) = idq_w(idq_sat(idq_mulr(rn, C(S_VGAIN), IDQ_SH_S_VGAIN), -C(RHO_TS), C(RHO_TS)));
+    S(SMO_V) = idq_w(idq_sat(idq_mulr32(idq_w(rn), CW(S_VGAIN), IDQ_SH_S_VGAIN), -C(RHO_TS), C(RHO_TS)));
     pm = SR(SMO_PM);
     S(SMO_PM_PREV) = idq_w(pm);
     S(SMO_PM) = idq_w(smo_advance(qs, qc, pm, n, u, vf));
@@ -500,12 +501,12 @@ static int32_t tests(int32_t *qs, int32_t *ist, const int32_t *qc, int64_t rn, i
             I(L_VALID) = (I(LEARN) >= qc[IDQ_MC_N_LEARN]) ? IDQ_TRUE : IDQ_FALSE;
         }
         if ((S(CV_S) <= 0) && (S(CVL_S) <= 0)) {
-            S(BASE) = idq_w(idq_sat(SR(BASE) + idq_mulr(rn - SR(BASE), C(ALPHA_B), IDQ_SH_ALPHA_B), IDQ_BASE_LO,
+            S(BASE) = idq_w(idq_sat(SR(BASE) + idq_mulr32(idq_w(rn - SR(BASE)), CW(ALPHA_B), IDQ_SH_ALPHA_B), IDQ_BASE_LO,
                                     IDQ_BASE_HI));
-            S(RP_OFF) = idq_w(idq_sat(SR(RP_OFF) + idq_mulr((rp - bhat) - SR(RP_OFF), C(ALPHA_B), IDQ_SH_ALPHA_B),
+            S(RP_OFF) = idq_w(idq_sat(SR(RP_OFF) + idq_mulr32(idq_w((rp - bhat) - SR(RP_OFF)), CW(ALPHA_B), IDQ_SH_ALPHA_B),
                                       IDQ_RPOFF_LO, IDQ_RPOFF_HI));
             I(LEARN) = idq_sat_add(I(LEARN), 1);
-            const int64_t g = sat_count(ist, SR(G_DEV) + idq_mulr(rp - bhat, C(ALPHA_G), IDQ_SH_ALPHA_G),
+            const int64_t g = sat_count(ist, SR(G_DEV) + idq_mulr32(idq_w(rp - bhat), CW(ALPHA_G), IDQ_SH_ALPHA_G),
                                         C(GDEV_MAX));
             S(G_DEV) = idq_w(g);
         }
@@ -585,8 +586,9 @@ int32_t idq_mfdi_step(int32_t *qs, int32_t *ist, const int32_t *qc, int32_t y1, 
     S(R_J) = idq_w(rj);
     S(R_PB) = idq_w(idq_sat(bhat + rj, IDQ_RPB_LO, IDQ_RPB_HI));
     S(R_V) = idq_w(rv);
-    S(T_E) = idq_w(idq_sat(SR(T_E) + idq_mulr(t_raw - SR(T_E), C(ALPHA_TE), IDQ_SH_ALPHA_TE), IDQ_T_LO, IDQ_T_HI));
-    S(T_SLOW) = idq_w(idq_sat(SR(T_SLOW) + idq_mulr(SR(T_E) - SR(T_SLOW), C(ALPHA_TS), IDQ_SH_ALPHA_TS), IDQ_T_LO,
+    S(T_E) = idq_w(idq_sat(SR(T_E) + idq_mulr32(idq_w(t_raw - SR(T_E)), CW(ALPHA_TE), IDQ_SH_ALPHA_TE), IDQ_T_LO,
+                           IDQ_T_HI));
+    S(T_SLOW) = idq_w(idq_sat(SR(T_SLOW) + idq_mulr32(idq_w(SR(T_E) - SR(T_SLOW)), CW(ALPHA_TS), IDQ_SH_ALPHA_TS), IDQ_T_LO,
                               IDQ_T_HI));
     dt = SR(T_E) - SR(T_SLOW);
     transient = ((dt > C(T_GATE)) || (dt < -C(T_GATE)) || (n > C(N_GATE)) || (n < -C(N_GATE))) ? IDQ_TRUE : IDQ_FALSE;

@@ -27,6 +27,17 @@ static inline int64_t idq_mulr(int64_t x, int64_t m, int32_t sh)
     return ((x * m) + half) >> sh; /* arithmetic shift of a signed value: the MISRA 10.1 deviation */
 }
 
+/* The same for an x that the declared ranges bound in int32 (a stored value, or a sum of stored values whose
+ * ranges add up below 2^31: docs/porting.md, "Fixed point"): one 32 x 32 -> 64 multiply-accumulate (SMLAL on the
+ * Cortex-M3) in place of a 64 x 64 product; the same value. */
+static inline int64_t idq_mulr32(int32_t x, int32_t m, int32_t sh)
+{
+    const uint32_t s1 = (uint32_t)sh - 1u;
+    const uint64_t uhalf = (uint64_t)1u << s1;
+    const int64_t half = (int64_t)uhalf;
+    return (((int64_t)x * (int64_t)m) + half) >> sh; /* arithmetic shift of a signed value: the MISRA 10.1 deviation */
+}
+
 /* x 2^-sh rounded half up. */
 static inline int64_t idq_rshr(int64_t x, int32_t sh)
 {

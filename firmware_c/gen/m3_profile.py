@@ -41,6 +41,9 @@ def _symbols(elf: Path) -> dict[str, tuple[int, int]]:
     return out
 
 
+_LINES: dict[int, str] = {}  # pc -> its source line (innermost), filled by _inline_chains
+
+
 def _inline_chains(elf: Path, pcs: list[int]) -> dict[int, list[str]]:
     """pc -> the functions it belongs to, innermost first (inlined ones included)."""
     if not pcs:
@@ -48,6 +51,7 @@ def _inline_chains(elf: Path, pcs: list[int]) -> dict[int, list[str]]:
     r = subprocess.run(["arm-none-eabi-addr2line", "-f", "-i", "-e", str(elf), "-a", *[hex(p) for p in pcs]],
                        capture_output=True, text=True, check=True)  # fmt: skip
     out: dict[int, list[str]] = {}
+    where = _LINES
     cur = None
     lines = r.stdout.splitlines()
     i = 0
@@ -59,6 +63,7 @@ def _inline_chains(elf: Path, pcs: list[int]) -> dict[int, list[str]]:
             i += 1
             continue
         out[cur].append(s)
+        where.setdefault(cur, lines[i + 1].rsplit("/", 1)[-1].split(" ")[0] if i + 1 < len(lines) else "?")
         i += 2  # function, then file:line
     return out
 
@@ -97,7 +102,7 @@ def _read(fifo, entry_pc, stop_pc, by_pc_fn, top):
     return kinds, worst
 
 
-def profile(stream: bool, top: int, only: tuple[str, ...] | None = None) -> int:
+def profile(stream: bool, top: int, only: tuple[str, ...] | None = None, lines: int = 0) -> int:
     elf = qemu.FIXED_ELF
     qemu.make("fixed-target")
     syms = _symbols(elf)
@@ -140,6 +145,13 @@ def profile(stream: bool, top: int, only: tuple[str, ...] | None = None) -> int:
         print(f"\ncall {idx} ({label}): {cnt} instructions")
         for fn, k in per.most_common(14):
             print(f"  {k:>5}  {fn}")
+        if lines and cnt == worst[0][0]:
+            per_line = collections.Counter()
+            for p, k in c.items():
+                per_line[_LINES.get(p, "?")] += k
+            print("  its source lines:")
+            for ln, k in per_line.most_common(lines):
+                print(f"  {k:>5}  {ln}")
     return 0
 
 
@@ -148,11 +160,12 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--stream", action="store_true", help="the faulty two-cycle drive instead of the vectors")
     ap.add_argument("--top", type=int, default=5, help="worst calls to break down")
     ap.add_argument("--only", default="", help="comma-separated scenarios of the vectors (default: all)")
+    ap.add_argument("--lines", type=int, default=0, help="the worst call's N busiest source lines")
     a = ap.parse_args(argv)
     if qemu.missing():
         print(f"needs the Debian packages: {', '.join(qemu.missing())}")
         return 2
-    return profile(a.stream, a.top, tuple(a.only.split(",")) if a.only else None)
+    return profile(a.stream, a.top, tuple(a.only.split(",")) if a.only else None, a.lines)
 
 
 if __name__ == "__main__":

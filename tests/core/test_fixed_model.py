@@ -48,6 +48,11 @@ def test_agrees_with_float32_on_quantised_runs(runs):
         assert abs(f[M.F_BASE] - st32[M.F_BASE]) < 0.01  # rpm: the slow mean keeps its precision
         assert abs(f[M.F_RV] - st32[M.F_RV]) < 0.05
         assert abs(f[M.F_GDEV] - st32[M.F_GDEV]) < 1e-4
+        # the entries the Q state derives (qspec.DERIVED) against the float core's own, after a full frame
+        assert abs(f[M.F_PMHAT] - st32[M.F_PMHAT]) < 1e-3 and abs(f[M.F_NHAT] - st32[M.F_NHAT]) < 0.05
+        assert abs(f[M.F_RN] - st32[M.F_RN]) < 0.05 and abs(f[M.F_THAT] - st32[M.F_THAT]) < 0.05
+        for k in ("uio_p_u", "uio_g", "smo_g"):
+            assert abs(f[M.STATE.offset(k)] - st32[M.STATE.offset(k)]) < 1e-3, k
     assert n_alarm >= 2  # the handful of runs has faults that alarm
 
 
