@@ -21,7 +21,7 @@ def test_bench_fdi_core_fixed_small_json(capsys):
         assert abs(a["n_detected"] - b["n_detected"]) <= 1 and abs(a["n_false_alarm"] - b["n_false_alarm"]) <= 1
         assert fx["healthy"]["false_alarms"][f]["fixed_not_float32"] == 0
         assert fx["test"]["agreement"][f]["max_frame_difference"] <= 1
-    assert fx["step_ns_per_frame"] > 0 and fx["state_bytes"] == 4 * (41 + 26)
+    assert fx["step_ns_per_frame"] > 0 and fx["state_bytes"] == 4 * (31 + 26)
 
 
 def test_bench_fdi_lda_core_c_fixed_small_json(capsys):
@@ -42,7 +42,7 @@ def test_bench_fdi_lda_core_c_fixed_small_json(capsys):
         assert abs(a["n_detected"] - b["n_detected"]) <= 1 and abs(a["n_false_alarm"] - b["n_false_alarm"]) <= 1
         assert fx["healthy"]["false_alarms"][f]["fixed_not_float32"] == 0
         assert fx["test"]["agreement"][f]["max_frame_difference"] <= 1
-    assert fx["state_bytes"] == 4 * (16 + 18 + 8)
+    assert fx["state_bytes"] == 4 * (14 + 18 + 8)
 
 
 def test_bench_fdi_core_fixed_bad_args():
