@@ -196,13 +196,16 @@ def make_state() -> tuple[np.ndarray, np.ndarray]:
     return qs, ist
 
 
+_TO_FLOAT_AT = np.array([M.STATE.offset(e.name) for e in QS.QENTRIES])  # each kept entry's float-state offset
+_TO_FLOAT_LSB = np.array([e.fmt.lsb for e in QS.QENTRIES])
+
+
 def to_float(qs: np.ndarray, qc: np.ndarray) -> np.ndarray:
     """The state in engineering units in the float core's layout (float64; host side, for comparisons and plots):
     the kept entries converted, the derived ones (qspec.DERIVED) made from them; the frame as received (in_y1,
     in_y2, in_th) is not kept here: NaN."""
     f = np.full(M.NF, np.nan)
-    for i, e in enumerate(QS.QENTRIES):
-        f[M.STATE.offset(e.name)] = qs[i] * e.fmt.lsb
+    f[_TO_FLOAT_AT] = qs * _TO_FLOAT_LSB
     lsb = {e.name: e.fmt.lsb for e in QS.QENTRIES}
     f[M.F_UIO + uio.S_PU] = f[M.F_UIO + uio.S_PPREV]
     f[M.F_UIO + uio.S_G] = f[M.F_SMO + smo.S_G] = f[M.F_GDEV]
