@@ -106,10 +106,11 @@ def profile(stream: bool, top: int, only: tuple[str, ...] | None = None, lines: 
     elf = qemu.FIXED_ELF
     qemu.make("fixed-target")
     syms = _symbols(elf)
-    objs = sorted((qemu.CDIR / "build" / "m3").glob("*.o")) + sorted((qemu.CDIR / "build" / "m3" / "shared").glob("*.o"))
+    m3 = qemu.CDIR / "build" / "m3"
+    objs = sorted(m3.glob("*.o")) + sorted((m3 / "shared").glob("*.o"))  # the monitor's objects, not the runner's
     r = subprocess.run(["arm-none-eabi-nm", *map(str, objs)], capture_output=True, text=True, check=True)
     mine = {p[2] for p in (ln.split() for ln in r.stdout.splitlines()) if len(p) == 3 and p[1] in "tT"}
-    lib = [n for n in syms if n.startswith(("__aeabi_", "__udivmoddi4", "__divdi3", "__moddi3")) or n in ("memset", "memcpy")]
+    lib = [n for n in syms if n.startswith(("__aeabi_", "__udivmoddi4")) or n in ("memset", "memcpy")]  # its callees
     ranges = [syms[n] for n in sorted(mine | {"t1", *lib}) if n in syms]
     dfilter = ",".join(f"{a:#x}+{s:#x}" for a, s in ranges if s > 0)
     entry_pc = {syms[n][0]: n for n in ENTRIES}

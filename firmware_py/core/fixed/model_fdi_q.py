@@ -8,9 +8,9 @@ theta_cmd in 0.001 %.
 ``step(qs, ist, qc, y1_raw, y2_raw, th_raw, tick) -> decision bits`` (model_fdi's bits). ``qs`` (int64 array,
 ``NQ`` entries, every value in int32 and in its declared range) has the float state's entries in their order
 less those that are copies of others or written and never read (qspec.DERIVED; offsets ``F_*``, ``S_*`` here,
-``to_float`` gives the float core's layout), ``ist`` is model_fdi's integer state (same layout, model_fdi.I_*), ``qc`` (int64,
-``NQC``) the int32 calibration built once by ``make_cal`` from the float calibration array. No float operation,
-no allocation, no division per frame (one integer division per cold start, positive operands).
+``to_float`` gives the float core's layout), ``ist`` is model_fdi's integer state (same layout, model_fdi.I_*),
+``qc`` (int64, ``NQC``) the int32 calibration built once by ``make_cal`` from the float calibration array. No
+float operation, no allocation, no division per frame (one integer division per cold start, positive operands).
 
 Arithmetic: products of two int32 in int64, every product brought to its result's format by ``mulr`` (x m + 2**(s
 - 1)) >> s, the one rounding rule (round half up, as csem.round_half_up); sums in int64; every stored value
