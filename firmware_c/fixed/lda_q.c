@@ -52,7 +52,8 @@ static int64_t mean(int64_t s, int64_t inv, int64_t off)
 
 static int64_t zproj(int64_t w1, int32_t sh1, int64_t w2, int32_t sh2, int64_t mp, int64_t mt)
 {
-    return idq_sat(idq_mulr32(idq_w(mp), idq_w(w1), sh1) + idq_mulr32(idq_w(mt), idq_w(w2), sh2), IDQ_LZ_LO, IDQ_LZ_HI);
+    return idq_sat(idq_mulr32(idq_w(mp), idq_w(w1), sh1) + idq_mulr32(idq_w(mt), idq_w(w2), sh2), IDQ_LZ_LO,
+                   IDQ_LZ_HI);
 }
 
 static int64_t nllr(int64_t e, int64_t apb, int64_t inv, int64_t clip)

@@ -501,9 +501,10 @@ static int32_t tests(int32_t *qs, int32_t *ist, const int32_t *qc, int64_t rn, i
             I(L_VALID) = (I(LEARN) >= qc[IDQ_MC_N_LEARN]) ? IDQ_TRUE : IDQ_FALSE;
         }
         if ((S(CV_S) <= 0) && (S(CVL_S) <= 0)) {
-            S(BASE) = idq_w(idq_sat(SR(BASE) + idq_mulr32(idq_w(rn - SR(BASE)), CW(ALPHA_B), IDQ_SH_ALPHA_B), IDQ_BASE_LO,
-                                    IDQ_BASE_HI));
-            S(RP_OFF) = idq_w(idq_sat(SR(RP_OFF) + idq_mulr32(idq_w((rp - bhat) - SR(RP_OFF)), CW(ALPHA_B), IDQ_SH_ALPHA_B),
+            S(BASE) = idq_w(idq_sat(SR(BASE) + idq_mulr32(idq_w(rn - SR(BASE)), CW(ALPHA_B), IDQ_SH_ALPHA_B),
+                                    IDQ_BASE_LO, IDQ_BASE_HI));
+            S(RP_OFF) = idq_w(idq_sat(SR(RP_OFF) + idq_mulr32(idq_w((rp - bhat) - SR(RP_OFF)), CW(ALPHA_B),
+                                                              IDQ_SH_ALPHA_B),
                                       IDQ_RPOFF_LO, IDQ_RPOFF_HI));
             I(LEARN) = idq_sat_add(I(LEARN), 1);
             const int64_t g = sat_count(ist, SR(G_DEV) + idq_mulr32(idq_w(rp - bhat), CW(ALPHA_G), IDQ_SH_ALPHA_G),
@@ -588,8 +589,8 @@ int32_t idq_mfdi_step(int32_t *qs, int32_t *ist, const int32_t *qc, int32_t y1, 
     S(R_V) = idq_w(rv);
     S(T_E) = idq_w(idq_sat(SR(T_E) + idq_mulr32(idq_w(t_raw - SR(T_E)), CW(ALPHA_TE), IDQ_SH_ALPHA_TE), IDQ_T_LO,
                            IDQ_T_HI));
-    S(T_SLOW) = idq_w(idq_sat(SR(T_SLOW) + idq_mulr32(idq_w(SR(T_E) - SR(T_SLOW)), CW(ALPHA_TS), IDQ_SH_ALPHA_TS), IDQ_T_LO,
-                              IDQ_T_HI));
+    S(T_SLOW) = idq_w(idq_sat(SR(T_SLOW) + idq_mulr32(idq_w(SR(T_E) - SR(T_SLOW)), CW(ALPHA_TS), IDQ_SH_ALPHA_TS),
+                              IDQ_T_LO, IDQ_T_HI));
     dt = SR(T_E) - SR(T_SLOW);
     transient = ((dt > C(T_GATE)) || (dt < -C(T_GATE)) || (n > C(N_GATE)) || (n < -C(N_GATE))) ? IDQ_TRUE : IDQ_FALSE;
     if (I(WARM) > 0) {
