@@ -157,14 +157,22 @@ def _flood_phase(n: int, seed: int, out: dict) -> None:
         out["crashes"] += res["host_errors"]
         if not bounded:
             alarms = [res["first_valve_ms"], res["first_pressure_ms"]]
-            out["detection_changed"] += alarms != [ref["first_valve_ms"], ref["first_pressure_ms"]]
+            if alarms != [ref["first_valve_ms"], ref["first_pressure_ms"]]:
+                out["detection_changed"] += 1
+                out["examples"].append(f"flood {k}: alarms {alarms}, the reference's "
+                                       f"{[ref['first_valve_ms'], ref['first_pressure_ms']]}")  # fmt: skip
         else:
             out["false_dtcs"] += sum(1 for c, v in res["dtcs"].items() if c != "U0100" and v & R.FAULT_BITS)
         keep = ("flood_frames_per_s", "sensor_attempts", "sensor_missing", "sensor_send_errors", "counted_missing",
                 "lost_before_first_received", "lost_after_last_received", "uncounted_lost_frames", "first_valve_ms",
                 "first_pressure_ms")  # fmt: skip
-        runs.append({k2: res[k2] for k2 in keep} | {"bounded_queue": bounded})
-    out["flood"] = {"reference_alarms_ms": [ref["first_valve_ms"], ref["first_pressure_ms"]], "runs": runs}
+        runs.append({k2: res[k2] for k2 in keep} | {"bounded_queue": bounded, "supervision": res["supervision"]})
+    # the reference run's own counts and supervision telemetry, so that a changed detection can be traced to it
+    ref_keep = ("sensor_attempts", "sensor_missing", "sensor_send_errors", "counted_missing", "uncounted_lost_frames",
+                "host_errors")  # fmt: skip
+    out["flood"] = {"reference_alarms_ms": [ref["first_valve_ms"], ref["first_pressure_ms"]],
+                    "reference": {k2: ref[k2] for k2 in ref_keep} | {"supervision": ref["supervision"]},
+                    "runs": runs}  # fmt: skip
 
 
 def _requests_phase(n: int, seed: int, out: dict) -> None:
