@@ -7,10 +7,7 @@ would take the fault as the engine's own."""
 
 from __future__ import annotations
 
-import json
 import signal
-import subprocess
-import sys
 import time
 
 import can
@@ -21,36 +18,12 @@ from idlemon.firmware.core import learned_image as LI
 from idlemon.simbench import params as P
 from idlemon.simbench import scenarios as S
 from idlemon.simbench.ecu import SimulatorEcu
-from idlemon.tools.tester import obd_client as oc
 from idlemon.tools.tester.obd_client import ObdClient
+
+from ..monitor_process import MonitorProcess
 
 pytestmark = [pytest.mark.usefixtures("no_bus_leaks"),
               pytest.mark.skipif(not hasattr(signal, "SIGKILL"), reason="needs SIGKILL (POSIX)")]  # fmt: skip
-
-
-class _Monitor:
-    """`idlemon monitor --estimator --nvm FILE` in its own process on the hub; its start-up lines kept."""
-
-    def __init__(self, hub, nvm):
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "idlemon.tools.cli", "monitor", "-i", "remote", "-c", hub.url, "--clock", "sim",
-             "--nvm", str(nvm), "--report-every", "0", "--estimator"],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
-        self.stderr = []
-        deadline = time.monotonic() + 60.0
-        while not self.stderr or "Ctrl-C stops" not in self.stderr[-1]:
-            self.stderr.append(self.proc.stderr.readline())
-            assert self.stderr[-1] or self.proc.poll() is None, f"monitor process died at start: {self.stderr}"
-            assert time.monotonic() < deadline, f"monitor process did not start: {self.stderr}"
-
-    def wait_for(self, client, n, timeout=60.0):
-        deadline = time.monotonic() + timeout
-        rx = -1
-        while time.monotonic() < deadline and rx < n:
-            ans = client.request(b"\x22\xfd\x00", True)
-            rx = oc.decode_counters(ans)["frames_received"] if ans else -1
-            time.sleep(0.1)
-        assert rx == n
 
 
 def _drive(hub, row, first_cycle) -> int:
@@ -77,7 +50,7 @@ def test_estimator_learned_values_survive_a_killed_monitor(hub, tmp_path):
     notifier = can.Notifier(tester, [], timeout=0.05)
     client = ObdClient(tester, notifier, timeout=2.0)
     try:
-        mon = _Monitor(hub, nvm)
+        mon = MonitorProcess(hub, nvm, "--estimator")
         try:  # cycle 1: the valve fault from 6 s
             n = _drive(hub, S.from_args(seed=2, cold=0.3, duration=12.0, valve_fault_at=6.0).table[0], 1)
             mon.wait_for(client, n)
@@ -91,17 +64,14 @@ def test_estimator_learned_values_survive_a_killed_monitor(hub, tmp_path):
         e1 = _estimator_values(learn)
         assert e1[FE.L_VALID] == 1.0 and abs(e1[FE.L_FV] - P.F_VALVE) < 0.3 * P.F_VALVE and e1[FE.L_FP] == 0.0
 
-        mon = _Monitor(hub, nvm)  # restarted: the values read back into the estimator
+        mon = MonitorProcess(hub, nvm, "--estimator")  # restarted: the values read back into the estimator
         try:
             said = [line for line in mon.stderr if "fault estimator learned values" in line]
             assert said and f"valve bias {e1[FE.L_FV]:+.3f} %" in said[0], mon.stderr
             n = _drive(hub, S.from_args(seed=3, cold=0.0, duration=8.0, valve_fault_at=0.0).table[0], 2)
             mon.wait_for(client, n)
         finally:
-            mon.proc.terminate()
-            out, err = mon.proc.communicate(timeout=30)
-        assert mon.proc.returncode == 0, err
-        json.loads(out.strip().splitlines()[-1])  # the final status, as always
+            mon.close()  # a clean stop with its final status, as always
     finally:
         client.close()
         notifier.stop()

@@ -10,11 +10,6 @@ fast-forwarded ECU.
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
-import time
-
 import can
 import pytest
 from idlemon.firmware.core import dtc, learned_image, model_fdi
@@ -24,10 +19,10 @@ from idlemon.firmware.host.monitor_ecu import MonitorEcu
 from idlemon.simbench import scenarios as S
 from idlemon.simbench.ecu import SimulatorEcu, send_harness
 from idlemon.tools.commands import obd as cmd_obd
-from idlemon.tools.tester import obd_client as oc
 from idlemon.tools.tester.obd_client import ObdClient
 
 from ..buses import unique_channel
+from ..monitor_process import MonitorProcess
 
 pytestmark = pytest.mark.usefixtures("no_bus_leaks")
 
@@ -128,39 +123,6 @@ def test_restart_between_cycles_with_nvm_still_confirms(tmp_path, monitor_core):
     assert learned_image.from_image(rewritten)[1] == learned_image.IMG_OK
 
 
-class _MonitorProcess:
-    """`idlemon monitor --nvm FILE` in its own process, on the hub; polled through OBD (frames received)."""
-
-    def __init__(self, hub, nvm, core="python"):
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "idlemon.tools.cli", "monitor", "-i", "remote", "-c", hub.url, "--clock", "sim",
-             "--nvm", str(nvm), "--report-every", "0", "--core", core],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
-        self.stderr = []
-        deadline = time.monotonic() + 60.0
-        while not self.stderr or "Ctrl-C stops" not in self.stderr[-1]:
-            self.stderr.append(self.proc.stderr.readline())
-            assert self.stderr[-1] or self.proc.poll() is None, f"monitor process died at start: {self.stderr}"
-            assert time.monotonic() < deadline, f"monitor process did not start: {self.stderr}"
-
-    def wait_for(self, client, n, timeout=60.0):
-        deadline = time.monotonic() + timeout
-        rx = -1
-        while time.monotonic() < deadline:
-            ans = client.request(b"\x22\xfd\x00", True)
-            rx = oc.decode_counters(ans)["frames_received"] if ans else -1
-            if rx >= n:
-                break
-            time.sleep(0.1)
-        assert rx == n
-
-    def close(self) -> dict:
-        self.proc.terminate()
-        out, err = self.proc.communicate(timeout=30)
-        assert self.proc.returncode == 0, err
-        return json.loads(out.strip().splitlines()[-1])
-
-
 def test_monitor_process_restarted_with_nvm_confirms_in_cycle_two(hub, tmp_path, c_library):
     nvm = tmp_path / "dtc.bin"
     tester_bus = _bus(hub.channel)
@@ -168,7 +130,7 @@ def test_monitor_process_restarted_with_nvm_confirms_in_cycle_two(hub, tmp_path,
     client = ObdClient(tester_bus, notifier, timeout=2.0)
     statuses = []
     try:
-        mon = _MonitorProcess(hub, nvm)
+        mon = MonitorProcess(hub, nvm, "--core", "python")
         try:
             ecu = _cycle_one_with_harness_fault(hub.channel, [HEALTHY], None)
             mon.wait_for(client, ecu.counters.sent[F.SENSOR_ID])
@@ -176,7 +138,7 @@ def test_monitor_process_restarted_with_nvm_confirms_in_cycle_two(hub, tmp_path,
             statuses.append(mon.close())
         assert learned_image.from_image((tmp_path / "dtc.bin.learn").read_bytes())[1] == learned_image.IMG_OK
         # restarted as the C core: the DTC image and the learned values the Python core wrote are read back
-        mon = _MonitorProcess(hub, nvm, core="c")
+        mon = MonitorProcess(hub, nvm, "--core", "c")
         try:
             assert any("learned values loaded" in line for line in mon.stderr), mon.stderr
             faulty = S.from_args(seed=3, cold=0.0, duration=20.0, valve_fault_at=0.0).table[0]
