@@ -76,13 +76,18 @@ def answers(c_library, c_fixed_library):
             b.shutdown()
 
 
+def _same_answers(got, ref, got_name, ref_name):
+    """Every read answered byte for byte alike before and after the clear, the clear acknowledged by both."""
+    for req, a, b in zip(READS, got[0], ref[0], strict=True):
+        assert a == b, f"request {req.hex()}: {got_name} {a and a.hex()}, {ref_name} {b and b.hex()}"
+    assert got[1] == ref[1] == b"\x44"
+    for req, a, b in zip(READS, got[2], ref[2], strict=True):
+        assert a == b, f"after the clear, request {req.hex()}: {got_name} {a and a.hex()}, {ref_name} {b and b.hex()}"
+
+
 def test_c_core_answers_every_request_as_the_float32_core(answers):
     c, ref = answers["c"], answers["float32"]
-    for req, a, b in zip(READS, c[0], ref[0], strict=True):
-        assert a == b, f"request {req.hex()}: C {a and a.hex()}, Python float32 {b and b.hex()}"
-    assert c[1] == ref[1] == b"\x44"
-    for req, a, b in zip(READS, c[2], ref[2], strict=True):
-        assert a == b, f"after the clear, request {req.hex()}: C {a and a.hex()}, Python float32 {b and b.hex()}"
+    _same_answers(c, ref, "C", "Python float32")
     assert c[3]["core"] == "c" and ref[3]["core"] == "python"
 
 
@@ -99,11 +104,7 @@ def test_all_cores_report_the_same_dtcs(answers):
 
 def test_c_fixed_core_answers_every_request_as_the_python_fixed_core(answers):
     c, ref = answers["c-fixed"], answers["fixed"]
-    for req, a, b in zip(READS, c[0], ref[0], strict=True):
-        assert a == b, f"request {req.hex()}: C fixed {a and a.hex()}, Python fixed {b and b.hex()}"
-    assert c[1] == ref[1] == b"\x44"
-    for req, a, b in zip(READS, c[2], ref[2], strict=True):
-        assert a == b, f"after the clear, request {req.hex()}: C fixed {a and a.hex()}, Python fixed {b and b.hex()}"
+    _same_answers(c, ref, "C fixed", "Python fixed")
     assert c[3]["core"] == "c-fixed" and ref[3]["core"] == "fixed"
 
 
