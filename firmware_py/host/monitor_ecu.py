@@ -248,7 +248,7 @@ class MonitorEcu:
                 raise ConfigError("estimator", "the fixed-point cores have no fault estimator: use core python or c")
             self.core.estimator_enabled = True
             if learned is not None:
-                self.core.e_learned[:] = learned[learned_image.E0:]
+                self.core.e_learned[:] = self._e_kept
         warm_up(self.core)
         self._sync_floats = getattr(self.core, "sync_floats", None)
         self.recording = recording
@@ -522,16 +522,18 @@ class MonitorEcu:
         if self.core.poll_clear():  # the OBD handler cleared the memory: the learned values go too
             self._persist_learned()
 
+    def _estimator_learned(self) -> np.ndarray:
+        """The fault estimator's learned values: its state's while it runs, else those the file had."""
+        return np.asarray(self.core.e_learned if self.core.estimator_enabled else self._e_kept, dtype=np.float64)
+
     def learned_values(self) -> np.ndarray:
         """The learned values as the ``.learn`` image holds them: the model-based detector's, then the fault
-        estimator's (its state's while it runs, else those the file had)."""
-        run = self.core.estimator_enabled
-        e = self.core.e_learned if run else self._e_kept
-        return np.concatenate([np.asarray(self.core.learned, dtype=np.float64), np.asarray(e, dtype=np.float64)])
+        estimator's."""
+        return np.concatenate([np.asarray(self.core.learned, dtype=np.float64), self._estimator_learned()])
 
     def estimator_learned_text(self) -> str:
         """The fault estimator's learned values in words (what the next operation cycle's key-on check gets)."""
-        e = np.asarray(self.core.e_learned if self.core.estimator_enabled else self._e_kept, dtype=np.float64)
+        e = self._estimator_learned()
         if e[FE.L_VALID] != 1.0:
             return "fault estimator: no learned values (it learns from scratch)"
         return (f"fault estimator learned values: flow factor {e[FE.L_G]:+.4f}, valve bias {e[FE.L_FV]:+.3f} %, "
