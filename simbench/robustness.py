@@ -877,7 +877,10 @@ def flood_run(r: np.ndarray, *, flooders: int = 2, monitor_queue: int = 0, seed:
                 while bus.recv(timeout=0) is not None:  # nobody reads this bus: keep its own queue empty
                     pass
 
-    mon = MonitorEcu(mon_bus, clock="bus", serve_obd=True)
+    # No wall-clock watchdog: the ECU runs faster than real time, so a pause of the sender thread (a loaded
+    # machine deschedules it for more than the 20 ms sensor timeout while the monitor drains its queue) is not a
+    # bus silence; a watchdog would take it for one, freeze the detectors and shift the alarms it compares.
+    mon = MonitorEcu(mon_bus, clock="bus", serve_obd=True, tick_s=None)
     mon.timeline_limit = 10_000
 
     def stall() -> None:

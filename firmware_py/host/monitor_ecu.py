@@ -20,6 +20,8 @@ Clocks (`clock=`):
   "sim"  simulated time for fast-forwarded runs: every EngineStatus frame is 100 ms, every sensor frame after it
          5 ms more; when nothing arrives at all, time runs at wall-clock speed, so silence still times out.
 A watchdog thread calls the core's `tick` (`on_time`) every `tick_s` so that silence is noticed without any frame.
+``tick_s=None`` runs no watchdog: for a stream faster than real time (a fast-forwarded simulator on the bus clock),
+where wall-clock silence is not bus silence; silence is then noticed from the frames' own timestamps.
 Per frame the host moves bytes only: the frame's ID, bytes and time into the step, the event bits and the step's
 output array (verdict, sample, decisions) out; it builds text only when something happened.
 """
@@ -183,7 +185,7 @@ class MonitorEcu:
 
     def __init__(self, bus: can.BusABC, *, nvm_path: str | Path | None = None, recording=None,
                  clock: str = "bus", serve_obd: bool = True, lda_calibration: dict | None = None,
-                 tick_s: float = 0.05, dtype=np.float64, obd_bus: can.BusABC | None = None,
+                 tick_s: float | None = 0.05, dtype=np.float64, obd_bus: can.BusABC | None = None,
                  core: str = "python", truth_sizes: tuple[float, float] | None = None,
                  estimator: bool = False):  # fmt: skip
         """``core``: one of CORES (``"c"`` raises ``c_core.CLibraryMissing`` naming `make cport` when the C
@@ -294,8 +296,9 @@ class MonitorEcu:
                                  lock=self.lock, on_change=self._persist, handle_fn=handle)  # fmt: skip
             self.obd.start()
         self._stop.clear()
-        self._watchdog = threading.Thread(target=self._watch, name="monitor-watchdog", daemon=True)
-        self._watchdog.start()
+        if self.tick_s is not None:
+            self._watchdog = threading.Thread(target=self._watch, name="monitor-watchdog", daemon=True)
+            self._watchdog.start()
         return self
 
     def stop(self) -> None:
