@@ -32,17 +32,31 @@ static inline int32_t idm_elapsed_ms(uint32_t now, uint32_t then)
 }
 
 /* a mod m in [0, m) for m > 0 and -m < a <= INT32_MAX - m (a difference of two counters in [0, m)):
- * (a + m) % m on non-negative operands (C and Python agree). */
+ * (a + m) % m on non-negative operands (C and Python agree). s = a + m is in (0, INT32_MAX]; below m it is its own
+ * remainder, below 2 m the remainder is s - m = a (the difference of two counters is always one of these), and
+ * only a larger a takes the division: the same value as (a + m) % m for every such input, without a division
+ * per frame. */
 static inline int32_t idm_mod_nonneg(int32_t a, int32_t m)
 {
-    return (a + m) % m;
+    int32_t s = a + m;
+    int32_t r;
+    if (s < m) {
+        r = s;
+    } else if (a < m) {
+        r = a;
+    } else {
+        r = s % m;
+    }
+    return r;
 }
 
-/* x + n saturated at INT32_MAX, for a counter x in [0, INT32_MAX] and n >= 0. */
+/* x + n saturated at INT32_MAX, for a counter x in [0, INT32_MAX] and n >= 0. Written as x > INT32_MAX - n (x + n
+ * is INT32_MAX itself at equality): with n a constant, as at most calls, one comparison with a constant, and for
+ * n = 1 no branch (x + (x != INT32_MAX)). */
 static inline int32_t idm_sat_add(int32_t x, int32_t n)
 {
     int32_t r;
-    if (n >= (IDM_I32_MAX - x)) {
+    if (x > (IDM_I32_MAX - n)) {
         r = IDM_I32_MAX;
     } else {
         r = x + n;

@@ -11,6 +11,16 @@
 #include "smo.h"
 #include "uio.h"
 
+/* |x| of a float: one sign-bit operation (GCC's builtin; <math.h>'s fabsf, an inline instruction on the targets,
+ * elsewhere). |x| > g is exactly (x > g) || (x < -g) for every x and g (negation is exact; NaN compares false
+ * both ways): the tests below that bound a value on both sides by the same limit read it once. */
+#if defined(__GNUC__)
+#define IDM_FABSF(x) __builtin_fabsf(x)
+#else
+#include <math.h>
+#define IDM_FABSF(x) fabsf(x)
+#endif
+
 #define L_BASE 0
 #define L_RPOFF 1
 #define L_BHAT 2
@@ -77,7 +87,7 @@ static bool observers_saturated(const idm_mfdi_state_t *st, const idm_mfdi_cal_t
     float rn = st->smo.r_n;
     float pm = st->smo.pm;
     float pu = st->uio.z;
-    return (rn >= rmax) || (rn <= -rmax) || (pm >= hi) || (pm <= lo) || (pu >= hi) || (pu <= lo);
+    return (IDM_FABSF(rn) >= rmax) || (pm >= hi) || (pm <= lo) || (pu >= hi) || (pu <= lo);
 }
 
 static bool keyon_check(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal, float dev)
@@ -401,7 +411,7 @@ int32_t idm_mfdi_step(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mf
         st->t_e = st->t_e + (cal->alpha_te * (t_raw - st->t_e));
         st->t_slow = st->t_slow + (cal->alpha_ts * (st->t_e - st->t_slow));
         dt = st->t_e - st->t_slow;
-        transient = (dt > cal->t_gate) || (dt < -cal->t_gate) || (n > cal->n_gate) || (n < -cal->n_gate);
+        transient = (IDM_FABSF(dt) > cal->t_gate) || (IDM_FABSF(n) > cal->n_gate);
         if (ist->warm > 0) {
             d = warm_up(st, ist, cal, cali, y2, p, n, u, rp, rn, bhat, transient);
         } else if (ist->hold > 0) {
