@@ -17,12 +17,25 @@ WARN := -std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wshadow -Werror -ffp-con
 
 HOST_CC := gcc
 # -O3 with link-time optimisation over the whole library (the blocks inlined into the monitor step across their
-# files): the monitor step's host figure (docs/porting.md, "Budgets"); the bits are the same as at -O2 (no
-# contraction, no reassociation: the differential tests and the benchmark compare them)
-HOST_CFLAGS := $(WARN) -O3 -flto=auto -fPIC -fno-semantic-interposition
+# files): the monitor step's host figure (docs/porting.md, "Figures on this host"); the bits are the same as at -O2
+# (no contraction, no reassociation: the differential tests and the benchmark compare them). Without the
+# straight-line vectoriser: on the monitor step it packs a few scalar stores and updates into vector registers
+# with more shuffles than it saves (about 20 more instructions a call)
+HOST_CFLAGS := $(WARN) -O3 -flto=auto -fPIC -fno-semantic-interposition -fno-tree-slp-vectorize
 # calls inside the library bind to its own definitions (no PLT indirection per block call)
 HOST_LDFLAGS := -Wl,-Bsymbolic
 B := build
+# Profile-guided optimisation of the host library (`make PGO=0` builds it without): the library's sources are
+# compiled instrumented and linked into a training program (target/pgo_train.c: a frame stream of its own through
+# the host's entry points) that records how often each branch goes which way; then compiled again with that
+# profile and linked into the library. The profile orders the blocks and gives the registers to the paths the
+# frames take; it changes no result (no floating-point option comes with it; the differential tests and the
+# benchmark's agreement check run on this library)
+PGO ?= 1
+HOST_SRC := $(CORE_SRC) $(EST_SRC) $(SCALED_SRC) $(BATCH_SRC) target/abi.c
+HOST_OBJ := $(patsubst %.c,$(B)/host/obj/%.o,$(HOST_SRC))
+PGO_DIR := $(abspath $(B)/host/pgo)
+HOST_COMPILE := $(HOST_CC) $(HOST_CFLAGS) $(EST_DEF) -I.
 
 ARM_CC := arm-none-eabi-gcc
 ARM_SIZE := arm-none-eabi-size
@@ -47,10 +60,20 @@ FIXED_M3_OBJ := $(patsubst fixed/%.c,$(B)/m3/%.o,$(FIXED_SRC)) $(patsubst %.c,$(
 all: host
 host: $(B)/host/libidm.so $(B)/host/vecrun
 
-$(B)/host/libidm.so: $(CORE_SRC) $(EST_SRC) $(SCALED_SRC) $(BATCH_SRC) target/abi.c $(HDRS) Makefile
+ifeq ($(PGO),1)
+$(B)/host/libidm.so: $(HOST_SRC) target/pgo_train.c $(HDRS) Makefile
+	@mkdir -p $(B)/host/obj/target
+	@rm -rf $(PGO_DIR)
+	@for f in $(HOST_SRC); do $(HOST_COMPILE) -fprofile-generate=$(PGO_DIR) -c $$f -o $(B)/host/obj/$${f%.c}.o || exit 1; done
+	$(HOST_COMPILE) -fprofile-generate=$(PGO_DIR) -o $(B)/host/pgo_train $(HOST_OBJ) target/pgo_train.c
+	$(B)/host/pgo_train
+	@for f in $(HOST_SRC); do $(HOST_COMPILE) -fprofile-use=$(PGO_DIR) -fprofile-partial-training -c $$f -o $(B)/host/obj/$${f%.c}.o || exit 1; done
+	$(HOST_COMPILE) $(HOST_LDFLAGS) -fprofile-use=$(PGO_DIR) -fprofile-partial-training -shared -o $@ $(HOST_OBJ)
+else
+$(B)/host/libidm.so: $(HOST_SRC) $(HDRS) Makefile
 	@mkdir -p $(dir $@)
-	$(HOST_CC) $(HOST_CFLAGS) $(HOST_LDFLAGS) $(EST_DEF) -I. -shared -o $@ $(CORE_SRC) $(EST_SRC) $(SCALED_SRC) \
-	    $(BATCH_SRC) target/abi.c
+	$(HOST_COMPILE) $(HOST_LDFLAGS) -shared -o $@ $(HOST_SRC)
+endif
 
 $(B)/host/vecrun: $(CORE_SRC) $(SCALED_SRC) target/vecrun.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
