@@ -70,9 +70,12 @@ static void make_stream(void)
                 put(fc->status_id, 8, d, t);
             }
             if (!silent) {
-                int32_t bias = (k > ((2u * N_CYCLE) / 3u)) ? 180 : 0; /* +1.8 kPa on the MAP sensor */
-                int32_t map = 2330 + bias + noise(10);
-                int32_t rpm = 3225 + noise(40);
+                uint32_t on_v = (cyc == 0u) ? ((2u * N_CYCLE) / 5u) : (N_CYCLE / 10u);
+                uint32_t on_p = (cyc == 0u) ? ((7u * N_CYCLE) / 10u) : (N_CYCLE / 10u);
+                int32_t bias = (k > on_p) ? 180 : 0; /* +1.8 kPa on the MAP sensor */
+                int32_t valve = (k > on_v) ? 1 : 0;  /* the valve opens more than commanded: MAP and speed up */
+                int32_t map = 2330 + bias + (60 * valve) + noise(10);
+                int32_t rpm = 3225 + (100 * valve) + noise(40);
                 int32_t iac = 5030 + noise(15);
                 idm_pack_sensors_raw(fc, cnt, 0, map, rpm, iac, d);
                 if ((k % 401u) == 400u) {
