@@ -1,9 +1,10 @@
 /* Host-only: the training run of the host library's profile-guided build (Makefile, PGO). It drives the library's
  * entry points the way the host uses them (the batch loops of the benchmarks and the evaluation, the per-frame
  * step and tick of the bus monitor) over a frame stream it makes itself: two ignition cycles of idle at a fixed
- * operating point with pseudo-random noise, a MAP sensor bias in the second half of each, a sensor silence,
- * bad frames (CRC, length, a repeated counter), status frames with a warming coolant, other IDs and watchdog
- * ticks. The profile only tells the compiler which branches are taken how often (block order, which paths get
+ * operating point with pseudo-random noise, a valve fault (MAP and speed up) and a MAP sensor bias later in the
+ * first cycle and early in the second, a sensor silence, bad frames (CRC, length, a repeated counter), status
+ * frames with a warming coolant, other IDs and watchdog ticks (not a recorded drive: the simulator's streams are
+ * the benchmarks'). The profile only tells the compiler which branches are taken how often (block order, which paths get
  * the registers); the library's results do not depend on it, bit for bit (the differential tests run on the
  * built library). The monitor's own calibration values below are the host's defaults at the time of writing:
  * they steer which paths the training takes, nothing else. */
