@@ -51,8 +51,7 @@ static inline int32_t idm_mod_nonneg(int32_t a, int32_t m)
 }
 
 /* x + n saturated at INT32_MAX, for a counter x in [0, INT32_MAX] and n >= 0. Written as x > INT32_MAX - n (x + n
- * is INT32_MAX itself at equality): with n a constant, as at most calls, one comparison with a constant, and for
- * n = 1 no branch (x + (x != INT32_MAX)). */
+ * is INT32_MAX itself at equality): with n a constant, as at most calls, one comparison of x with a constant. */
 static inline int32_t idm_sat_add(int32_t x, int32_t n)
 {
     int32_t r;
