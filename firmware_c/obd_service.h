@@ -45,15 +45,38 @@ uint32_t idm_obd_j1979(const uint8_t *req, uint32_t n_req, bool functional, idm_
                        const idm_dtc_cal_t *dcal, const idm_live_f_t *lf, const idm_live_i_t *li,
                        const idm_obd_cal_t *cal, uint8_t *out, uint32_t out_size, bool uds_dids);
 
-/* shared with uds_service.c (the same writers the Python dispatcher imports from obd_service) */
-int32_t idm_obd_neg_uds(uint8_t *out, uint32_t sid, uint32_t nrc, bool functional);
-int32_t idm_obd_put16(uint8_t *out, int32_t pos, uint32_t v);
+/* One request as the two dispatchers pass it between their services (obd_service.c, uds_service.c): the
+ * request, the memory, the live values, the calibrations and the answer buffer, whose first cap bytes the
+ * writers fill (cap = min(out_size, IDM_OBD_MAX_ANSWER); a byte at or past cap is not written: a service 22
+ * answer whose end passes cap is NRC 0x14, and no other answer is longer than IDM_OBD_MIN_ANSWER). */
+typedef struct {
+    const uint8_t *req;
+    int32_t n;          /* request length, at most INT32_MAX */
+    bool functional;    /* it came on 0x7DF */
+    bool uds_dids;      /* service 22 also serves F4xx / F6xx / F8xx */
+    idm_dtc_state_t *dtc;
+    const idm_dtc_cal_t *dcal;
+    const idm_live_f_t *lf;
+    const idm_live_i_t *li;
+    const idm_obd_cal_t *cal;
+    uint8_t *out;
+    int32_t cap;
+} idm_obd_req_t;
+
+/* a freeze frame's value PID (05 0B 0C 0D 4C) from its stored integer fields at out[pos]: the new end, -1 for
+ * another PID, -2 when it does not fit below cap (nothing written) */
 int32_t idm_obd_ff_pid_put(uint32_t pid, const idm_dtc_entry_t *e, uint8_t *out, int32_t pos, int32_t cap);
+
+/* shared with uds_service.c (the same writers the Python dispatcher imports from obd_service) */
+bool idm_obd_req_init(idm_obd_req_t *q, const uint8_t *req, uint32_t n_req, bool functional, idm_dtc_state_t *dtc,
+                      const idm_dtc_cal_t *dcal, const idm_live_f_t *lf, const idm_live_i_t *li,
+                      const idm_obd_cal_t *cal, uint8_t *out, uint32_t out_size);
+int32_t idm_obd_put(idm_obd_req_t *q, int32_t pos, uint32_t v, int32_t n);
+int32_t idm_obd_neg(idm_obd_req_t *q, uint32_t sid, uint32_t nrc, bool uds);
 int32_t idm_obd_ff_next(const idm_dtc_state_t *dtc, uint32_t prev_seq, int32_t prev_i);
-bool idm_obd_clear(idm_dtc_state_t *dtc, const idm_live_i_t *li, const idm_obd_cal_t *cal);
+bool idm_obd_clear(idm_obd_req_t *q);
 bool idm_obd_is_service(uint32_t sid);
-int32_t idm_obd_service_22(const uint8_t *req, int32_t n, bool functional, bool uds, idm_dtc_state_t *dtc,
-                           const idm_dtc_cal_t *dcal, const idm_live_f_t *lf, const idm_live_i_t *li,
-                           const idm_obd_cal_t *cal, uint8_t *out, uint32_t out_size);
+int32_t idm_obd_service_22(idm_obd_req_t *q);
+int32_t idm_obd_dispatch(idm_obd_req_t *q);
 
 #endif

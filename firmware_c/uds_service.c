@@ -17,11 +17,6 @@
 #define ALL_RECORDS 0xFFu
 #define N_SNAPSHOT_DIDS 5
 
-static uint8_t uds_byte(uint32_t v)
-{
-    return (uint8_t)(v & 0xFFu);
-}
-
 /* the failure-type byte of entry i (uds.ftb_valve ... in dtc.ENTRY_NAMES order) */
 static uint32_t ftb(const idm_obd_cal_t *cal, int32_t i)
 {
@@ -36,30 +31,27 @@ static uint32_t ftb(const idm_obd_cal_t *cal, int32_t i)
 }
 
 /* the 3-byte DTC of entry i: J2012 two-byte code << 8 | failure-type byte */
-static uint32_t dtc3(const idm_dtc_cal_t *dcal, const idm_obd_cal_t *cal, int32_t i)
+static uint32_t dtc3(idm_obd_req_t *q, int32_t i)
 {
-    return (((uint32_t)dcal->c[i].code & 0xFFFFu) << 8u) | ftb(cal, i);
+    return (((uint32_t)q->dcal->c[i].code & 0xFFFFu) << 8u) | ftb(q->cal, i);
 }
 
-static int32_t dtc_and_status(const idm_dtc_state_t *dtc, const idm_dtc_cal_t *dcal, const idm_obd_cal_t *cal,
-                              int32_t i, uint8_t *out, int32_t pos)
+/* the 3-byte DTC of entry i and its status byte (or, rec, the freeze record's number 00 in its place) */
+static int32_t dtc_and_status(idm_obd_req_t *q, int32_t i, int32_t pos, bool rec)
 {
-    uint32_t v = dtc3(dcal, cal, i);
-    out[pos] = uds_byte(v >> 16u);
-    out[pos + 1] = uds_byte(v >> 8u);
-    out[pos + 2] = uds_byte(v);
-    out[pos + 3] = uds_byte((uint32_t)dtc->d[i].status & STATUS_AVAILABILITY);
-    return pos + 4;
+    uint32_t st = rec ? FREEZE_RECORD : ((uint32_t)q->dtc->d[i].status & STATUS_AVAILABILITY);
+    return idm_obd_put(q, pos, (dtc3(q, i) << 8u) | st, 4);
 }
 
 /* entry whose 3-byte DTC is req[2..4], -1 if this memory has no such DTC */
-static int32_t entry_of(const uint8_t *req, const idm_dtc_cal_t *dcal, const idm_obd_cal_t *cal)
+static int32_t entry_of(idm_obd_req_t *q)
 {
+    const uint8_t *req = q->req;
     uint32_t want = ((uint32_t)req[2] << 16u) | ((uint32_t)req[3] << 8u) | (uint32_t)req[4];
     int32_t found = -1;
     int32_t i;
     for (i = 0; (i < IDM_N_DTC) && (found < 0); i++) {
-        if (dtc3(dcal, cal, i) == want) {
+        if (dtc3(q, i) == want) {
             found = i;
         }
     }
@@ -97,48 +89,36 @@ static int32_t ext_record(const idm_dtc_entry_t *e, uint32_t r)
     return v;
 }
 
-static int32_t report_04(const uint8_t *req, const idm_dtc_state_t *dtc, const idm_dtc_cal_t *dcal,
-                         const idm_obd_cal_t *cal, uint8_t *out)
+/* 19 04 (snapshot, record 00 or FF) and 19 06 (extended data, record 1 .. 4 or FF) of the DTC req[2..4] */
+static int32_t report_04_06(idm_obd_req_t *q, uint32_t rt)
 {
-    static const uint32_t snapshot_dids[N_SNAPSHOT_DIDS] = {0xF405u, 0xF40Bu, 0xF40Cu, 0xF40Du, 0xF44Cu};
+    static const uint8_t snapshot_pids[N_SNAPSHOT_DIDS] = {0x05u, 0x0Bu, 0x0Cu, 0x0Du, 0x4Cu}; /* DIDs F4xx */
     int32_t r = -(int32_t)NRC_REQUEST_OUT_OF_RANGE;
-    int32_t i = entry_of(req, dcal, cal);
-    if ((i >= 0) && ((req[5] == FREEZE_RECORD) || (req[5] == ALL_RECORDS))) {
-        const idm_dtc_entry_t *e = &dtc->d[i];
-        int32_t pos = dtc_and_status(dtc, dcal, cal, i, out, 2);
-        if (e->ff_seq != 0u) {
-            int32_t k;
-            out[pos] = (uint8_t)FREEZE_RECORD;
-            out[pos + 1] = (uint8_t)N_SNAPSHOT_DIDS;
-            pos += 2;
-            for (k = 0; k < N_SNAPSHOT_DIDS; k++) {
+    int32_t i = entry_of(q);
+    uint32_t rec = q->req[5];
+    bool ok = (rt == 0x04u) ? ((rec == FREEZE_RECORD) || (rec == ALL_RECORDS))
+                            : ((rec == ALL_RECORDS) || ((rec >= 1u) && (rec <= 4u)));
+    if ((i >= 0) && ok) {
+        const idm_dtc_entry_t *e = &q->dtc->d[i];
+        int32_t pos = dtc_and_status(q, i, 2, false);
+        uint32_t k;
+        if (rt == 0x06u) {
+            for (k = 1u; k <= 4u; k++) {
+                if ((rec == k) || (rec == ALL_RECORDS)) {
+                    int32_t v = ext_record(e, k);
+                    pos = idm_obd_put(q, pos, (k << 8u) | ((v > 255) ? 255u : ((v < 0) ? 0u : (uint32_t)v)), 2);
+                }
+            }
+        } else if (e->ff_seq != 0u) {
+            pos = idm_obd_put(q, pos, (uint32_t)N_SNAPSHOT_DIDS, 2); /* record 00, then the DIDs' count */
+            for (k = 0u; k < (uint32_t)N_SNAPSHOT_DIDS; k++) {
                 int32_t w;
-                pos = idm_obd_put16(out, pos, snapshot_dids[k]);
-                w = idm_obd_ff_pid_put(snapshot_dids[k] & 0xFFu, e, out, pos, (int32_t)IDM_OBD_MAX_ANSWER);
+                pos = idm_obd_put(q, pos, 0xF400u | snapshot_pids[k], 2);
+                w = idm_obd_ff_pid_put(snapshot_pids[k], e, q->out, pos, q->cap);
                 pos = (w >= 0) ? w : pos; /* the five PIDs always have a value from a stored frame */
             }
-        }
-        r = pos;
-    }
-    return r;
-}
-
-static int32_t report_06(const uint8_t *req, const idm_dtc_state_t *dtc, const idm_dtc_cal_t *dcal,
-                         const idm_obd_cal_t *cal, uint8_t *out)
-{
-    int32_t r = -(int32_t)NRC_REQUEST_OUT_OF_RANGE;
-    int32_t i = entry_of(req, dcal, cal);
-    uint32_t rec = (uint32_t)req[5];
-    if ((i >= 0) && ((rec == ALL_RECORDS) || ((rec >= 1u) && (rec <= 4u)))) {
-        int32_t pos = dtc_and_status(dtc, dcal, cal, i, out, 2);
-        uint32_t k;
-        for (k = 1u; k <= 4u; k++) {
-            if ((rec == k) || (rec == ALL_RECORDS)) {
-                int32_t v = ext_record(&dtc->d[i], k);
-                out[pos] = uds_byte(k);
-                out[pos + 1] = uds_byte((v > 255) ? 255u : ((v < 0) ? 0u : (uint32_t)v));
-                pos += 2;
-            }
+        } else {
+            /* no freeze frame stored: the DTC and its status only */
         }
         r = pos;
     }
@@ -146,15 +126,16 @@ static int32_t report_06(const uint8_t *req, const idm_dtc_state_t *dtc, const i
 }
 
 /* the positive answer of one 19 report (its length), or -NRC */
-static int32_t report(const uint8_t *req, const idm_dtc_state_t *dtc, const idm_dtc_cal_t *dcal,
-                      const idm_obd_cal_t *cal, uint8_t *out)
+static int32_t report(idm_obd_req_t *q)
 {
-    int32_t r;
+    const idm_dtc_state_t *dtc = q->dtc;
+    const uint8_t *req = q->req;
+    int32_t r = -(int32_t)NRC_REQUEST_OUT_OF_RANGE;
     int32_t i;
     int32_t pos;
     uint32_t rt = (uint32_t)req[1] & 0x7Fu;
-    out[0] = 0x59u;
-    out[1] = uds_byte(rt);
+    uint32_t sev = (uint32_t)q->cal->i.severity;
+    (void)idm_obd_put(q, 0, 0x5900u | rt, 2);
     if (rt == 0x01u) {
         uint32_t k = 0u;
         for (i = 0; i < IDM_N_DTC; i++) {
@@ -162,15 +143,12 @@ static int32_t report(const uint8_t *req, const idm_dtc_state_t *dtc, const idm_
                 k++;
             }
         }
-        out[2] = (uint8_t)STATUS_AVAILABILITY;
-        out[3] = (uint8_t)DTC_FORMAT_J2012_04;
-        r = idm_obd_put16(out, 4, k);
+        r = idm_obd_put(q, 2, ((uint32_t)STATUS_AVAILABILITY << 24u) | ((uint32_t)DTC_FORMAT_J2012_04 << 16u) | k, 4);
     } else if ((rt == 0x02u) || (rt == 0x0Au)) {
-        out[2] = (uint8_t)STATUS_AVAILABILITY;
-        pos = 3;
+        pos = idm_obd_put(q, 2, STATUS_AVAILABILITY, 1);
         for (i = 0; i < IDM_N_DTC; i++) {
             if ((rt == 0x0Au) || (((uint32_t)dtc->d[i].status & (uint32_t)req[2]) != 0u)) {
-                pos = dtc_and_status(dtc, dcal, cal, i, out, pos);
+                pos = dtc_and_status(q, i, pos, false);
             }
         }
         r = pos;
@@ -178,121 +156,96 @@ static int32_t report(const uint8_t *req, const idm_dtc_state_t *dtc, const idm_
         pos = 2;
         i = idm_obd_ff_next(dtc, 0u, -1);
         while (i >= 0) {
-            pos = dtc_and_status(dtc, dcal, cal, i, out, pos);
-            out[pos - 1] = (uint8_t)FREEZE_RECORD; /* the record number in place of the status byte */
+            pos = dtc_and_status(q, i, pos, true);
             i = idm_obd_ff_next(dtc, dtc->d[i].ff_seq, i);
         }
         r = pos;
-    } else if (rt == 0x04u) {
-        r = report_04(req, dtc, dcal, cal, out);
-    } else if (rt == 0x06u) {
-        r = report_06(req, dtc, dcal, cal, out);
+    } else if ((rt == 0x04u) || (rt == 0x06u)) {
+        r = report_04_06(q, rt);
+    } else if (req[2] != FGID_EMISSIONS) {
+        /* 42 and 55 (the only other reportTypes report_length lets through): another functional group */
     } else if (rt == 0x42u) {
-        r = -(int32_t)NRC_REQUEST_OUT_OF_RANGE;
-        if (req[2] == FGID_EMISSIONS) {
-            uint32_t sev = (uint32_t)cal->i.severity;
-            out[2] = (uint8_t)FGID_EMISSIONS;
-            out[3] = (uint8_t)STATUS_AVAILABILITY;
-            out[4] = (uint8_t)SEVERITY_AVAILABILITY;
-            out[5] = (uint8_t)DTC_FORMAT_J2012_04;
-            pos = 6;
-            for (i = 0; i < IDM_N_DTC; i++) {
-                if ((((uint32_t)dtc->d[i].status & (uint32_t)req[3]) != 0u) && ((sev & (uint32_t)req[4]) != 0u)) {
-                    out[pos] = uds_byte(sev);
-                    pos = dtc_and_status(dtc, dcal, cal, i, out, pos + 1);
-                }
+        pos = idm_obd_put(q, 2, ((uint32_t)FGID_EMISSIONS << 24u) | ((uint32_t)STATUS_AVAILABILITY << 16u) |
+                                    ((uint32_t)SEVERITY_AVAILABILITY << 8u) | DTC_FORMAT_J2012_04, 4);
+        for (i = 0; i < IDM_N_DTC; i++) {
+            if ((((uint32_t)dtc->d[i].status & (uint32_t)req[3]) != 0u) && ((sev & (uint32_t)req[4]) != 0u)) {
+                pos = dtc_and_status(q, i, idm_obd_put(q, pos, sev, 1), false);
             }
-            r = pos;
         }
-    } else { /* 0x55, the only other reportType report_length lets through */
-        r = -(int32_t)NRC_REQUEST_OUT_OF_RANGE;
-        if (req[2] == FGID_EMISSIONS) {
-            out[2] = (uint8_t)FGID_EMISSIONS;
-            out[3] = (uint8_t)STATUS_AVAILABILITY;
-            out[4] = (uint8_t)DTC_FORMAT_J2012_04;
-            pos = 5;
-            for (i = 0; i < IDM_N_DTC; i++) {
-                if (dtc->d[i].perm != 0) {
-                    pos = dtc_and_status(dtc, dcal, cal, i, out, pos);
-                }
+        r = pos;
+    } else { /* 55 */
+        pos = idm_obd_put(q, 2, ((uint32_t)FGID_EMISSIONS << 16u) | ((uint32_t)STATUS_AVAILABILITY << 8u) | DTC_FORMAT_J2012_04, 3);
+        for (i = 0; i < IDM_N_DTC; i++) {
+            if (dtc->d[i].perm != 0) {
+                pos = dtc_and_status(q, i, pos, false);
             }
-            r = pos;
         }
+        r = pos;
     }
     return r;
 }
 
-static int32_t service_19(const uint8_t *req, int32_t n, bool functional, const idm_dtc_state_t *dtc,
-                          const idm_dtc_cal_t *dcal, const idm_obd_cal_t *cal, uint8_t *out)
+static int32_t service_19(idm_obd_req_t *q)
 {
     int32_t r;
-    if (n < 2) {
-        r = idm_obd_neg_uds(out, 0x19u, NRC_INCORRECT_LENGTH, functional);
+    int32_t want = (q->n < 2) ? -1 : report_length((uint32_t)q->req[1] & 0x7Fu);
+    if (want == 0) {
+        r = idm_obd_neg(q, 0x19u, NRC_SUBFUNCTION_NOT_SUPPORTED, true);
+    } else if (q->n != want) {
+        r = idm_obd_neg(q, 0x19u, NRC_INCORRECT_LENGTH, true);
     } else {
-        int32_t want = report_length((uint32_t)req[1] & 0x7Fu);
-        if (want == 0) {
-            r = idm_obd_neg_uds(out, 0x19u, NRC_SUBFUNCTION_NOT_SUPPORTED, functional);
-        } else if (n != want) {
-            r = idm_obd_neg_uds(out, 0x19u, NRC_INCORRECT_LENGTH, functional);
+        r = report(q);
+        if (r < 0) {
+            r = idm_obd_neg(q, 0x19u, (uint32_t)-r, true);
+        } else if (((uint32_t)q->req[1] & 0x80u) != 0u) {
+            r = 0; /* suppressPosRspMsgIndicationBit */
         } else {
-            r = report(req, dtc, dcal, cal, out);
-            if (r < 0) {
-                r = idm_obd_neg_uds(out, 0x19u, (uint32_t)-r, functional);
-            } else if (((uint32_t)req[1] & 0x80u) != 0u) {
-                r = 0; /* suppressPosRspMsgIndicationBit */
-            } else {
-                /* the positive answer */
-            }
+            /* the positive answer */
         }
     }
     return r;
 }
 
 /* 10 DiagnosticSessionControl (default session only) and 3E TesterPresent: the same checks, in this order */
-static int32_t service_10_3e(uint32_t sid, const uint8_t *req, int32_t n, bool functional,
-                             const idm_obd_cal_t *cal, uint8_t *out)
+static int32_t service_10_3e(idm_obd_req_t *q, uint32_t sid)
 {
     int32_t r;
     uint32_t sub = 0x00u; /* 3E 00 */
     if (sid == 0x10u) {
         sub = 0x01u; /* 10 01: the default session */
     }
-    if (n < 2) {
-        r = idm_obd_neg_uds(out, sid, NRC_INCORRECT_LENGTH, functional);
-    } else if (((uint32_t)req[1] & 0x7Fu) != sub) {
-        r = idm_obd_neg_uds(out, sid, NRC_SUBFUNCTION_NOT_SUPPORTED, functional);
-    } else if (n != 2) {
-        r = idm_obd_neg_uds(out, sid, NRC_INCORRECT_LENGTH, functional);
-    } else if (((uint32_t)req[1] & 0x80u) != 0u) {
+    if (q->n < 2) {
+        r = idm_obd_neg(q, sid, NRC_INCORRECT_LENGTH, true);
+    } else if (((uint32_t)q->req[1] & 0x7Fu) != sub) {
+        r = idm_obd_neg(q, sid, NRC_SUBFUNCTION_NOT_SUPPORTED, true);
+    } else if (q->n != 2) {
+        r = idm_obd_neg(q, sid, NRC_INCORRECT_LENGTH, true);
+    } else if (((uint32_t)q->req[1] & 0x80u) != 0u) {
         r = 0; /* suppressPosRspMsgIndicationBit */
     } else if (sid == 0x10u) {
-        out[0] = 0x50u;
-        out[1] = 0x01u;
-        r = idm_obd_put16(out, 2, (uint32_t)cal->i.p2_ms);
-        r = idm_obd_put16(out, r, (uint32_t)cal->i.p2_star_10ms);
+        r = idm_obd_put(q, 0, 0x5001u, 2);
+        r = idm_obd_put(q, r, (uint32_t)q->cal->i.p2_ms, 2);
+        r = idm_obd_put(q, r, (uint32_t)q->cal->i.p2_star_10ms, 2);
     } else {
-        out[0] = 0x7Eu;
-        out[1] = 0x00u;
-        r = 2;
+        r = idm_obd_put(q, 0, 0x7E00u, 2);
     }
     return r;
 }
 
-static int32_t service_14(const uint8_t *req, int32_t n, bool functional, idm_dtc_state_t *dtc,
-                          const idm_live_i_t *li, const idm_obd_cal_t *cal, uint8_t *out)
+static int32_t service_14(idm_obd_req_t *q)
 {
     int32_t r;
-    if (n != 4) {
-        r = idm_obd_neg_uds(out, 0x14u, NRC_INCORRECT_LENGTH, functional);
+    const uint8_t *req = q->req;
+    if (q->n != 4) {
+        r = idm_obd_neg(q, 0x14u, NRC_INCORRECT_LENGTH, true);
     } else {
         uint32_t group = ((uint32_t)req[1] << 16u) | ((uint32_t)req[2] << 8u) | (uint32_t)req[3];
         if ((group != GROUP_EMISSIONS) && (group != GROUP_ALL)) {
-            r = idm_obd_neg_uds(out, 0x14u, NRC_REQUEST_OUT_OF_RANGE, functional);
-        } else if (!idm_obd_clear(dtc, li, cal)) {
-            r = idm_obd_neg_uds(out, 0x14u, NRC_CONDITIONS_NOT_CORRECT, functional);
+            r = idm_obd_neg(q, 0x14u, NRC_REQUEST_OUT_OF_RANGE, true);
+        } else if (!idm_obd_clear(q)) {
+            r = idm_obd_neg(q, 0x14u, NRC_CONDITIONS_NOT_CORRECT, true);
         } else {
-            out[0] = 0x54u;
-            r = 1;
+            r = idm_obd_put(q, 0, 0x54u, 1);
         }
     }
     return r;
@@ -307,30 +260,29 @@ uint32_t idm_uds_handle(const uint8_t *req, uint32_t n_req, bool functional, idm
                         const idm_dtc_cal_t *dcal, const idm_live_f_t *lf, const idm_live_i_t *li,
                         const idm_obd_cal_t *cal, uint8_t *out, uint32_t out_size)
 {
-    uint32_t r = 0u;
-    if ((n_req > 0u) && (out_size >= IDM_OBD_MIN_ANSWER)) {
-        int32_t n = (n_req > 0x7FFFFFFFu) ? (int32_t)0x7FFFFFFF : (int32_t)n_req;
+    idm_obd_req_t q;
+    int32_t k = 0;
+    if (idm_obd_req_init(&q, req, n_req, functional, dtc, dcal, lf, li, cal, out, out_size)) {
         uint32_t sid = (uint32_t)req[0];
         int32_t proto = cal->i.protocol;
-        int32_t k;
         if ((sid == 0x7Fu) || ((sid >= 0x40u) && (is_uds_service(sid - 0x40u) || idm_obd_is_service(sid - 0x40u)))) {
             k = 0; /* an answer (another ECU's, or our own echo) is never answered */
         } else if ((proto != IDM_PROTO_J1979) && is_uds_service(sid)) {
             if (sid == 0x19u) {
-                k = service_19(req, n, functional, dtc, dcal, cal, out);
+                k = service_19(&q);
             } else if (sid == 0x22u) {
-                k = idm_obd_service_22(req, n, functional, true, dtc, dcal, lf, li, cal, out, out_size);
+                q.uds_dids = true;
+                k = idm_obd_service_22(&q);
             } else if (sid == 0x14u) {
-                k = service_14(req, n, functional, dtc, li, cal, out);
+                k = service_14(&q);
             } else {
-                k = service_10_3e(sid, req, n, functional, cal, out);
+                k = service_10_3e(&q, sid);
             }
         } else if ((proto == IDM_PROTO_J1979_2) && (sid >= 0x01u) && (sid <= 0x0Au)) {
-            k = idm_obd_neg_uds(out, sid, NRC_SERVICE_NOT_SUPPORTED, functional);
+            k = idm_obd_neg(&q, sid, NRC_SERVICE_NOT_SUPPORTED, true);
         } else {
-            k = (int32_t)idm_obd_j1979(req, n_req, functional, dtc, dcal, lf, li, cal, out, out_size, false);
+            k = idm_obd_dispatch(&q);
         }
-        r = (uint32_t)k;
     }
-    return r;
+    return (uint32_t)k;
 }
