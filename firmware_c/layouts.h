@@ -259,7 +259,7 @@ typedef struct { /* model-based detector integer calibration: 5 entries, 20 byte
 } idm_mfdi_cali_t;
 
 #ifndef IDM_INTEGER_ONLY /* float members: not in the integer-only build */
-typedef struct { /* data-driven detector calibration: 160 entries, 640 bytes */
+typedef struct { /* data-driven detector calibration: 31 of its 160 entries, 124 bytes */
     float x0_p; /* [kPa] 10 .. 100: centre of the features: y1 */
     float x0_t; /* [%] 0 .. 15: centre of the features: theta_cmd */
     float w11; /* [1/kPa] -500 .. 500: z1 = w11 (y1 - x0p) + w12 (theta - x0t) */
@@ -291,7 +291,7 @@ typedef struct { /* data-driven detector calibration: 160 entries, 640 bytes */
     float inv_dbv; /* [1/z] -100 .. 100: ... 1 / (db1 - dv1) */
     float dbp; /* [z] -2000 .. 2000: after a pressure fault, the other: db1 - dp1 */
     float inv_dbp; /* [1/z] -100 .. 100: ... 1 / (db1 - dp1) */
-    float inv_n[129]; /* the entries inv_n_0 .. inv_n_128: 1 / k, the frame means' and the initial reference's divisor */
+    /* the entries inv_n_0 .. inv_n_128 are not stored: the C code derives them */
 } idm_lda_cal_t;
 #endif
 

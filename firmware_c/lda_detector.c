@@ -89,11 +89,18 @@ static void track(idm_lda_state_t *sf, const idm_lda_cal_t *cal, float z1, float
     }
 }
 
+/* 1 / n in float32 (n >= 1): the reference's table entry inv_n_n, float32(1 / n), is that correctly rounded
+ * quotient for every n of the table (the C calibration leaves the table out: 516 bytes of ROM) */
+static float inv_of(int32_t n)
+{
+    return 1.0f / (float)n;
+}
+
 static void init_reference(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_lda_cal_t *cal,
                            const idm_lda_cali_t *cali, float pm, float tm)
 {
     int32_t n = si->n_init + 1;
-    float inv = cal->inv_n[n]; /* n <= n_init <= 2 HALF_MAX */
+    float inv = inv_of(n); /* 1 <= n <= n_init <= 2 HALF_MAX */
     si->n_init = n;
     sf->r1 = sf->r1 + ((((cal->w11 * pm) + (cal->w12 * tm)) - sf->r1) * inv);
     sf->r2 = sf->r2 + ((((cal->w21 * pm) + (cal->w22 * tm)) - sf->r2) * inv);
@@ -236,7 +243,7 @@ static int32_t close_half(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_l
     if ((n_prev > 0) || (n_cur > 0)) {
         int32_t mh = cali->min_half;
         if ((n_prev >= mh) && (n_cur >= mh)) {
-            float inv = cal->inv_n[n_prev + n_cur]; /* 1 / (n_prev + n_cur), a table entry */
+            float inv = inv_of(n_prev + n_cur);
             float pm = (sf->sp_prev + sf->sp_cur) * inv;
             float tm = (sf->st_prev + sf->st_cur) * inv;
             float nm = (sf->sn_prev + sf->sn_cur) * inv;
@@ -249,7 +256,7 @@ static int32_t close_half(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_l
         }
     }
     if ((si->mode == MODE_INIT) && (n_cur >= cali->min_half)) {
-        float inv = cal->inv_n[n_cur];
+        float inv = inv_of(n_cur);
         init_reference(sf, si, cal, cali, sf->sp_cur * inv, sf->st_cur * inv);
     }
     sf->sp_prev = sf->sp_cur;

@@ -37,14 +37,20 @@ def c_struct(lay: Layout, name: str, float_array: bool = False, embeds=()) -> st
     """The C struct of a declaration. float_array: the Python array is float (every entry a float field, integer
     entries too, as the array holds them); embeds: (prefix, struct type, field) for runs of entries that are a
     sub-block's declaration embedded with a prefix (a nested struct of the same words)."""
-    lines = [f"typedef struct {{ /* {lay.title}: {lay.size} entries, {lay.size_bytes(4)} bytes */"]
+    derived = sum(1 for e in lay.entries if any(e.name.startswith(x[0]) for x in embeds if x[1] == "derived"))
+    kept = f"{lay.size - derived} of its {lay.size} entries" if derived else f"{lay.size} entries"
+    nbytes = lay.size_bytes(4) - 4 * derived
+    lines = [f"typedef struct {{ /* {lay.title}: {kept}, {nbytes} bytes */"]
     done = set()
     for e in lay.entries:
         emb = next((x for x in embeds if e.name.startswith(x[0])), None)
         if emb is not None:
             if emb[2] not in done:
                 done.add(emb[2])
-                if emb[1] == "float[]":
+                if emb[1] == "derived":
+                    n = sum(1 for x in lay.entries if x.name.startswith(emb[0]))
+                    lines.append(f"    /* the entries {emb[0]}0 .. {emb[0]}{n - 1} are not stored: the C code derives them */")
+                elif emb[1] == "float[]":
                     n = sum(1 for x in lay.entries if x.name.startswith(emb[0]))
                     docs = next((x.doc for x in lay.entries if x.name.startswith(emb[0]) and x.doc), "")
                     lines.append(f"    float {emb[2]}[{n}]; /* the entries {emb[0]}0 .. {emb[0]}{n - 1}: {docs} */")
@@ -87,7 +93,8 @@ def _layouts():
         (model_fdi.ISTATE, "idm_mfdi_istate_t", False, (("ic_", "idm_ic_state_t", "ic"),)),
         (model_fdi.CALIB, "idm_mfdi_cal_t", True, cal_emb),
         (model_fdi.CALIB_I, "idm_mfdi_cali_t", False, ()),
-        (lda_detector.CALIB, "idm_lda_cal_t", True, (("inv_n_", "float[]", "inv_n"),)),
+        # the reciprocals inv_n_k = float32(1 / k) are the C code's 1.0f / k (correctly rounded: the same values)
+        (lda_detector.CALIB, "idm_lda_cal_t", True, (("inv_n_", "derived", "inv_n"),)),
         (lda_detector.CALIB_I, "idm_lda_cali_t", False, ()),
         (lda_detector.STATE, "idm_lda_state_t", True, ()),
         (lda_detector.ISTATE, "idm_lda_istate_t", False, ()),
@@ -108,6 +115,9 @@ def c_init(struct: str, values, indent: str = "    ") -> str:
     while i < lay.size:
         e = lay.entries[i]
         sub = next((x for x in emb if e.name.startswith(x[0])), None)
+        if sub is not None and sub[1] == "derived":
+            i += sum(1 for x in lay.entries if x.name.startswith(sub[0]))
+            continue
         if sub is not None and sub[1] == "float[]":
             n = sum(1 for x in lay.entries if x.name.startswith(sub[0]))
             row = (",\n" + indent + "        ").join(f32(v) for v in values[i:i + n])

@@ -101,8 +101,13 @@ KINDS = st.lists(st.sampled_from(["valve", "pressure", "transient", "reject", "g
 
 
 def test_default_cal_and_sizes(clib):
-    got = np.ctypeslib.as_array((C.c_float * L.NCAL).from_address(clib.lda_cal_default.value))
-    assert got.view(np.uint32).tolist() == lda_cal.load_array(dtype=np.float32).view(np.uint32).tolist()
+    """The C calibration is the shipped file's up to the reciprocals table, which the C code computes instead
+    (1.0f / k): float32(1 / k), the table's entries, is the correctly rounded float32 quotient for every k."""
+    want = lda_cal.load_array(dtype=np.float32)
+    got = np.ctypeslib.as_array((C.c_float * L.K_INV_N).from_address(clib.lda_cal_default.value))
+    assert got.view(np.uint32).tolist() == want[: L.K_INV_N].view(np.uint32).tolist()
+    k = np.arange(1, L.NCAL - L.K_INV_N, dtype=np.float32)
+    assert (np.float32(1.0) / k).view(np.uint32).tolist() == want[L.K_INV_N + 1 :].view(np.uint32).tolist()
     assert L.STATE.size_bytes() == 4 * L.NF and L.ISTATE.size_bytes() == 4 * L.NI
 
 
