@@ -52,12 +52,14 @@ bool idm_obd_req_init(idm_obd_req_t *q, const uint8_t *req, uint32_t n_req, bool
 /* the n low bytes of v big-endian at out[pos] (those below cap); returns pos + n */
 int32_t idm_obd_put(idm_obd_req_t *q, int32_t pos, uint32_t v, int32_t n)
 {
-    int32_t k;
-    for (k = 0; k < n; k++) {
-        int32_t at = pos + k;
+    uint32_t x = v;
+    int32_t at = pos + n;
+    while (at > pos) { /* the last byte first */
+        at--;
         if (at < q->cap) {
-            q->out[at] = (uint8_t)((v >> (8u * ((uint32_t)n - 1u - (uint32_t)k))) & 0xFFu);
+            q->out[at] = (uint8_t)(x & 0xFFu);
         }
+        x >>= 8u;
     }
     return pos + n;
 }
@@ -362,8 +364,11 @@ static int32_t ident_put(idm_obd_req_t *q, uint32_t it, int32_t pos)
     if (n > 0) {
         int32_t k;
         for (k = 0; k < n; k++) {
-            r = idm_obd_put(q, pos + k, src[k], 1);
+            if ((pos + k) < q->cap) {
+                q->out[pos + k] = src[k];
+            }
         }
+        r = pos + n;
     }
     return r;
 }
@@ -392,11 +397,19 @@ static int32_t mid_put(idm_obd_req_t *q, uint32_t mid, int32_t pos, bool with_mi
     }
     if ((mid % 0x20u) == 0u) {
         if (mid_supported(dcal, mid)) {
+            /* the bits of base+1 .. base+0x20 that mid_supported accepts: each test's MID in the range, and
+             * base+0x20 (the only multiple of 0x20 there) when a test's MID is above it, below 0x100 */
+            int32_t top = (int32_t)mid + 0x20;
             uint32_t v = 0u;
-            uint32_t k;
-            for (k = mid + 1u; k < (mid + 0x21u); k++) {
-                if (mid_supported(dcal, k)) {
-                    v |= 1u << (mid + 0x20u - k);
+            int32_t j;
+            for (j = 0; j < IDM_N_MON; j++) {
+                int32_t m = dcal->mon[j].mid;
+                if ((m > (int32_t)mid) && (m <= top)) {
+                    v |= 1u << ((uint32_t)top - (uint32_t)m);
+                } else if ((m > top) && (top < 0x100)) {
+                    v |= 1u;
+                } else {
+                    /* outside the bitmap */
                 }
             }
             p = idm_obd_put(q, idm_obd_put(q, p, mid, lead), v, 4);
