@@ -2,7 +2,7 @@
  *
  * Table-driven: the PIDs, InfoTypes and snapshot DIDs served are constant id lists (the bitmap PIDs' bits come
  * from them), and every answer goes through one writer, idm_obd_put, which writes the n low bytes of a value
- * big-endian and leaves out any byte at or past the request's cap (min(out_size, IDM_OBD_MAX_ANSWER)). The
+ * big-endian when they fit below the request's cap (min(out_size, IDM_OBD_MAX_ANSWER)), else nothing. The
  * writers of the records return the new end, or NOT_SUPPORTED (nothing written) as the reference's do; an end
  * past cap is the reference's NO_ROOM (it does not fit): service 22 then answers NRC 0x14, and no answer of
  * another service is longer than IDM_OBD_MIN_ANSWER, the least buffer (6 PIDs, one InfoType, one MID's tests). */
@@ -49,19 +49,21 @@ bool idm_obd_req_init(idm_obd_req_t *q, const uint8_t *req, uint32_t n_req, bool
     return (n_req > 0u) && (out_size >= IDM_OBD_MIN_ANSWER);
 }
 
-/* the n low bytes of v big-endian at out[pos] (those below cap); returns pos + n */
+/* the n low bytes of v big-endian at out[pos] when they fit below cap (else none); returns pos + n */
 int32_t idm_obd_put(idm_obd_req_t *q, int32_t pos, uint32_t v, int32_t n)
 {
-    uint32_t x = v;
-    int32_t at = pos + n;
-    while (at > pos) { /* the last byte first */
-        at--;
-        if (at < q->cap) {
-            q->out[at] = (uint8_t)(x & 0xFFu);
+    int32_t end = pos + n;
+    if (end <= q->cap) {
+        uint8_t *out = q->out;
+        uint32_t x = v;
+        int32_t at = end;
+        while (at > pos) { /* the last byte first */
+            at--;
+            out[at] = (uint8_t)(x & 0xFFu);
+            x >>= 8u;
         }
-        x >>= 8u;
     }
-    return pos + n;
+    return end;
 }
 
 /* negative answer 7F sid nrc: none to a functional request for services 01-0A (ISO 15031-5), and for UDS (uds)

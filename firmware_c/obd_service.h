@@ -47,7 +47,7 @@ uint32_t idm_obd_j1979(const uint8_t *req, uint32_t n_req, bool functional, idm_
 
 /* One request as the two dispatchers pass it between their services (obd_service.c, uds_service.c): the
  * request, the memory, the live values, the calibrations and the answer buffer, whose first cap bytes the
- * writers fill (cap = min(out_size, IDM_OBD_MAX_ANSWER); a byte at or past cap is not written: a service 22
+ * writers fill (cap = min(out_size, IDM_OBD_MAX_ANSWER); nothing is written at or past cap: a service 22
  * answer whose end passes cap is NRC 0x14, and no other answer is longer than IDM_OBD_MIN_ANSWER). */
 typedef struct {
     const uint8_t *req;
