@@ -385,6 +385,12 @@ static int32_t raw16_value(uint32_t r, bool sg)
     return v;
 }
 
+/* the low byte of a field */
+static uint32_t lo8(int32_t v)
+{
+    return (uint32_t)v & 0xFFu;
+}
+
 /* the mode 06 data of MID mid at out[pos] (with_mid: the MID byte before each 32-bit bitmap or test): a bitmap
  * MID's bitmap (00, 20 ...: when supported) or each of its tests' TID, UASID, value, min, max as a scan tool reads
  * them (dtc.shown_result_k): zeros while the test has not completed since a clear, or while its published result
@@ -428,9 +434,8 @@ static int32_t mid_put(idm_obd_req_t *q, uint32_t mid, int32_t pos, bool with_mi
                 bool tf = (q->dtc->d[mc->entry].status & IDM_TF) != 0;
                 bool shown = (m->valid != 0u) && (failed == tf);
                 p = idm_obd_put(q, p, mid, lead);
-                p = idm_obd_put(q, p, (((uint32_t)mc->tid & 0xFFu) << 8u) | ((uint32_t)mc->uasid & 0xFFu), 2);
-                p = idm_obd_put(q, p, shown ? m->value : 0u, 2);
-                p = idm_obd_put(q, p, shown ? m->min : 0u, 2);
+                p = idm_obd_put(q, p, (lo8(mc->tid) << 8u) | lo8(mc->uasid), 2);
+                p = idm_obd_put(q, p, shown ? (((uint32_t)m->value << 16u) | m->min) : 0u, 4);
                 p = idm_obd_put(q, p, shown ? m->max : 0u, 2);
             }
         }
@@ -461,12 +466,9 @@ static int32_t dtc_records_put(idm_obd_req_t *q, int32_t pos)
     int32_t i;
     for (i = 0; i < IDM_N_DTC; i++) {
         const idm_dtc_entry_t *e = &q->dtc->d[i];
-        const int32_t f[5] = {e->status, e->fail_cyc, e->pass_cyc, e->warmups, e->perm};
-        int32_t k;
-        p = idm_obd_put(q, p, code_of(q, i), 2);
-        for (k = 0; k < 5; k++) {
-            p = idm_obd_put(q, p, (uint32_t)f[k], 1);
-        }
+        p = idm_obd_put(q, p, (code_of(q, i) << 8u) | lo8(e->status), 3);
+        p = idm_obd_put(q, p, (lo8(e->fail_cyc) << 24u) | (lo8(e->pass_cyc) << 16u) | (lo8(e->warmups) << 8u) |
+                                  lo8(e->perm), 4);
     }
     return p;
 }
@@ -491,14 +493,11 @@ static int32_t ff_rows_put(idm_obd_req_t *q, bool est, int32_t pos)
         const idm_dtc_entry_t *e = &dtc->d[i];
         p = idm_obd_put(q, p, code_of(q, i), 2);
         if (est) {
-            p = idm_obd_put(q, p, (uint32_t)e->ff_fv, 2);
-            p = idm_obd_put(q, p, (uint32_t)e->ff_fp, 2);
+            p = idm_obd_put(q, p, ((uint32_t)e->ff_fv << 16u) | ((uint32_t)e->ff_fp & 0xFFFFu), 4);
         } else {
-            p = idm_obd_put(q, p, (uint32_t)e->ff_map, 2);
-            p = idm_obd_put(q, p, (uint32_t)e->ff_rpm, 2);
-            p = idm_obd_put(q, p, (uint32_t)e->ff_speed, 1);
-            p = idm_obd_put(q, p, (uint32_t)e->ff_coolant + 40u, 1);
-            p = idm_obd_put(q, p, (uint32_t)e->ff_iac, 2);
+            p = idm_obd_put(q, p, ((uint32_t)e->ff_map << 16u) | ((uint32_t)e->ff_rpm & 0xFFFFu), 4);
+            p = idm_obd_put(q, p, (lo8(e->ff_speed) << 24u) | ((((uint32_t)e->ff_coolant + 40u) & 0xFFu) << 16u) |
+                                      ((uint32_t)e->ff_iac & 0xFFFFu), 4);
             p = idm_obd_put(q, p, e->ff_tick, 4);
         }
         i = idm_obd_ff_next(dtc, e->ff_seq, i);
