@@ -30,37 +30,21 @@
 #define N_PIDS_02 9
 #define N_INFOTYPES_09 5
 
-bool idm_obd_req_init(idm_obd_req_t *q, const uint8_t *req, uint32_t n_req, bool functional, idm_dtc_state_t *dtc,
-                      const idm_dtc_cal_t *dcal, const idm_live_f_t *lf, const idm_live_i_t *li,
-                      const idm_obd_cal_t *cal, uint8_t *out, uint32_t out_size)
-{
-    /* a length beyond INT32_MAX reads as INT32_MAX: every service answers both with the same length NRC */
-    q->req = req;
-    q->n = (n_req > 0x7FFFFFFFu) ? IDM_I32_MAX : (int32_t)n_req;
-    q->functional = functional;
-    q->uds_dids = false;
-    q->dtc = dtc;
-    q->dcal = dcal;
-    q->lf = lf;
-    q->li = li;
-    q->cal = cal;
-    q->out = out;
-    q->cap = (out_size < IDM_OBD_MAX_ANSWER) ? (int32_t)out_size : (int32_t)IDM_OBD_MAX_ANSWER;
-    return (n_req > 0u) && (out_size >= IDM_OBD_MIN_ANSWER);
-}
-
-/* the n low bytes of v big-endian at out[pos] when they fit below cap (else none); returns pos + n */
+/* the n (1 .. 4) low bytes of v big-endian at out[pos] when they fit below cap (else none); returns pos + n */
 int32_t idm_obd_put(idm_obd_req_t *q, int32_t pos, uint32_t v, int32_t n)
 {
     int32_t end = pos + n;
-    if (end <= q->cap) {
+    if ((end <= q->cap) && (n > 0)) { /* 1 <= n <= 4, the last byte first */
         uint8_t *out = q->out;
-        uint32_t x = v;
-        int32_t at = end;
-        while (at > pos) { /* the last byte first */
-            at--;
-            out[at] = (uint8_t)(x & 0xFFu);
-            x >>= 8u;
+        out[end - 1] = (uint8_t)(v & 0xFFu);
+        if (n > 1) {
+            out[end - 2] = (uint8_t)((v >> 8u) & 0xFFu);
+            if (n > 2) {
+                out[end - 3] = (uint8_t)((v >> 16u) & 0xFFu);
+                if (n > 3) {
+                    out[end - 4] = (uint8_t)(v >> 24u);
+                }
+            }
         }
     }
     return end;
@@ -433,10 +417,10 @@ static int32_t mid_put(idm_obd_req_t *q, uint32_t mid, int32_t pos, bool with_mi
                 bool failed = (v < raw16_value(m->min, sg)) || (v > raw16_value(m->max, sg));
                 bool tf = (q->dtc->d[mc->entry].status & IDM_TF) != 0;
                 bool shown = (m->valid != 0u) && (failed == tf);
+                uint32_t head = (lo8(mc->tid) << 24u) | (lo8(mc->uasid) << 16u);
                 p = idm_obd_put(q, p, mid, lead);
-                p = idm_obd_put(q, p, (lo8(mc->tid) << 8u) | lo8(mc->uasid), 2);
-                p = idm_obd_put(q, p, shown ? (((uint32_t)m->value << 16u) | m->min) : 0u, 4);
-                p = idm_obd_put(q, p, shown ? m->max : 0u, 2);
+                p = idm_obd_put(q, p, head | (shown ? (uint32_t)m->value : 0u), 4);
+                p = idm_obd_put(q, p, shown ? (((uint32_t)m->min << 16u) | m->max) : 0u, 4);
             }
         }
     }
@@ -560,7 +544,7 @@ static int32_t service_01(idm_obd_req_t *q)
         for (k = 1; k < q->n; k++) {
             int32_t w = pid_01_put(q, q->req[k], pos + 1);
             if (w >= 0) {
-                (void)idm_obd_put(q, pos, q->req[k], 1);
+                q->out[pos] = q->req[k]; /* below cap: the PID's bytes after it fit */
                 pos = w;
             }
         }
@@ -743,7 +727,8 @@ int32_t idm_obd_service_22(idm_obd_req_t *q)
             if (w > q->cap) {
                 too_long = true;
             } else if (w >= 0) {
-                (void)idm_obd_put(q, pos, did, 2);
+                q->out[pos] = q->req[k]; /* below cap: the record after them fits */
+                q->out[pos + 1] = q->req[k + 1];
                 pos = w;
             } else {
                 /* not supported: left out */

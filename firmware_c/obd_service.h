@@ -12,6 +12,7 @@
 #include <stdbool.h>
 #include <stdint.h>
 
+#include "csem.h"
 #include "dtc.h"
 #include "layouts.h"
 
@@ -68,9 +69,25 @@ typedef struct {
 int32_t idm_obd_ff_pid_put(uint32_t pid, const idm_dtc_entry_t *e, uint8_t *out, int32_t pos, int32_t cap);
 
 /* shared with uds_service.c (the same writers the Python dispatcher imports from obd_service) */
-bool idm_obd_req_init(idm_obd_req_t *q, const uint8_t *req, uint32_t n_req, bool functional, idm_dtc_state_t *dtc,
+/* fills q for one request; false: no answer (an empty request or a buffer below IDM_OBD_MIN_ANSWER) */
+static inline bool idm_obd_req_init(idm_obd_req_t *q, const uint8_t *req, uint32_t n_req, bool functional, idm_dtc_state_t *dtc,
                       const idm_dtc_cal_t *dcal, const idm_live_f_t *lf, const idm_live_i_t *li,
-                      const idm_obd_cal_t *cal, uint8_t *out, uint32_t out_size);
+                      const idm_obd_cal_t *cal, uint8_t *out, uint32_t out_size)
+{
+    /* a length beyond INT32_MAX reads as INT32_MAX: every service answers both with the same length NRC */
+    q->req = req;
+    q->n = (n_req > 0x7FFFFFFFu) ? IDM_I32_MAX : (int32_t)n_req;
+    q->functional = functional;
+    q->uds_dids = false;
+    q->dtc = dtc;
+    q->dcal = dcal;
+    q->lf = lf;
+    q->li = li;
+    q->cal = cal;
+    q->out = out;
+    q->cap = (out_size < IDM_OBD_MAX_ANSWER) ? (int32_t)out_size : (int32_t)IDM_OBD_MAX_ANSWER;
+    return (n_req > 0u) && (out_size >= IDM_OBD_MIN_ANSWER);
+}
 int32_t idm_obd_put(idm_obd_req_t *q, int32_t pos, uint32_t v, int32_t n);
 int32_t idm_obd_neg(idm_obd_req_t *q, uint32_t sid, uint32_t nrc, bool uds);
 int32_t idm_obd_ff_next(const idm_dtc_state_t *dtc, uint32_t prev_seq, int32_t prev_i);
