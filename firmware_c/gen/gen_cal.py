@@ -49,7 +49,8 @@ def c_struct(lay: Layout, name: str, float_array: bool = False, embeds=()) -> st
                 done.add(emb[2])
                 if emb[1] == "derived":
                     n = sum(1 for x in lay.entries if x.name.startswith(emb[0]))
-                    lines.append(f"    /* the entries {emb[0]}0 .. {emb[0]}{n - 1} are not stored: the C code derives them */")
+                    lines.append(f"    /* the entries {emb[0]}0 .. {emb[0]}{n - 1} are not stored: the C code derives "
+                                 "them */")
                 elif emb[1] == "float[]":
                     n = sum(1 for x in lay.entries if x.name.startswith(emb[0]))
                     docs = next((x.doc for x in lay.entries if x.name.startswith(emb[0]) and x.doc), "")
