@@ -2,10 +2,11 @@
  *
  * Table-driven: the PIDs, InfoTypes and snapshot DIDs served are constant id lists (the bitmap PIDs' bits come
  * from them), and every answer goes through one writer, idm_obd_put, which writes the n low bytes of a value
- * big-endian when they fit below the request's cap (min(out_size, IDM_OBD_MAX_ANSWER)), else nothing. The
- * writers of the records return the new end, or NOT_SUPPORTED (nothing written) as the reference's do; an end
- * past cap is the reference's NO_ROOM (it does not fit): service 22 then answers NRC 0x14, and no answer of
- * another service is longer than IDM_OBD_MIN_ANSWER, the least buffer (6 PIDs, one InfoType, one MID's tests). */
+ * big-endian at the request's cursor when they fit below its cap (min(out_size, IDM_OBD_MAX_ANSWER)), else
+ * nothing, and moves the cursor on. The record writers write at the cursor or answer false (not supported: nothing
+ * written, as the reference's NOT_SUPPORTED); a record whose end passes cap is the reference's NO_ROOM (it does
+ * not fit): service 22 then answers NRC 0x14, and no answer of another service is longer than IDM_OBD_MIN_ANSWER,
+ * the least buffer (6 PIDs, one InfoType, one MID's tests), so their fixed header bytes are stored directly. */
 #include "obd_service.h"
 
 #include "csem.h"
@@ -30,10 +31,11 @@
 #define N_PIDS_02 9
 #define N_INFOTYPES_09 5
 
-/* the n (1 .. 4) low bytes of v big-endian at out[pos] when they fit below cap (else none); returns pos + n */
-int32_t idm_obd_put(idm_obd_req_t *q, int32_t pos, uint32_t v, int32_t n)
+/* the n (1 .. 4) low bytes of v big-endian at the cursor when they fit below cap (else none); the cursor moves on
+ * by n either way */
+void idm_obd_put(idm_obd_req_t *q, uint32_t v, int32_t n)
 {
-    int32_t end = pos + n;
+    int32_t end = q->pos + n;
     if ((end <= q->cap) && (n > 0)) { /* 1 <= n <= 4, the last byte first */
         uint8_t *out = q->out;
         out[end - 1] = (uint8_t)(v & 0xFFu);
@@ -47,7 +49,7 @@ int32_t idm_obd_put(idm_obd_req_t *q, int32_t pos, uint32_t v, int32_t n)
             }
         }
     }
-    return end;
+    q->pos = end;
 }
 
 /* negative answer 7F sid nrc: none to a functional request for services 01-0A (ISO 15031-5), and for UDS (uds)
@@ -56,8 +58,11 @@ int32_t idm_obd_neg(idm_obd_req_t *q, uint32_t sid, uint32_t nrc, bool uds)
 {
     bool silent = (!uds) || (nrc == 0x11u) || (nrc == 0x12u) || (nrc == 0x31u) || (nrc == 0x7Eu) || (nrc == 0x7Fu);
     int32_t r = 0;
-    if (!(q->functional && silent)) {
-        r = idm_obd_put(q, 0, 0x7F0000u | ((sid & 0xFFu) << 8u) | (nrc & 0xFFu), 3);
+    if (!(q->functional && silent)) { /* out[0 .. 2]: below cap, which is at least IDM_OBD_MIN_ANSWER */
+        q->out[0] = 0x7Fu;
+        q->out[1] = (uint8_t)(sid & 0xFFu);
+        q->out[2] = (uint8_t)(nrc & 0xFFu);
+        r = 3;
     }
     return r;
 }
@@ -249,8 +254,8 @@ static uint32_t bit40(const idm_dtc_state_t *dtc, int32_t bit)
     return any_status(dtc, bit) ? 0x40u : 0u;
 }
 
-/* data bytes of one service 01 PID (also DID F4xx) */
-static int32_t pid_01_put(idm_obd_req_t *q, uint32_t pid, int32_t pos)
+/* data bytes of one service 01 PID (also DID F4xx) at the cursor; false: not supported (nothing written) */
+static bool pid_01_put(idm_obd_req_t *q, uint32_t pid)
 {
     static const uint8_t pids_01[N_PIDS_01] = {0x00u, 0x01u, 0x05u, 0x0Bu, 0x0Cu, 0x0Du, 0x1Cu, 0x20u, 0x30u,
                                                0x40u, 0x41u, 0x4Cu}; /* the PIDs served: its bitmaps' bits */
@@ -320,19 +325,23 @@ static int32_t pid_01_put(idm_obd_req_t *q, uint32_t pid, int32_t pos)
             v = (pid == 0x4Cu) ? iac_byte_f(x) : byte_sat_f(x, c, hi);
         }
     }
-    return (n > 0) ? idm_obd_put(q, pos, v, n) : NOT_SUPPORTED;
+    if (n > 0) {
+        idm_obd_put(q, v, n);
+    }
+    return n > 0;
 }
 
-/* InfoType data (VIN, CALID, CVN, ECU name) without J1979's item-count byte; 00 = the InfoType bitmap */
-static int32_t ident_put(idm_obd_req_t *q, uint32_t it, int32_t pos)
+/* InfoType data (VIN, CALID, CVN, ECU name) without J1979's item-count byte at the cursor; 00 = the InfoType
+ * bitmap; false: not supported (nothing written) */
+static bool ident_put(idm_obd_req_t *q, uint32_t it)
 {
     static const uint8_t infotypes_09[N_INFOTYPES_09] = {0x00u, 0x02u, 0x04u, 0x06u, 0x0Au};
     const idm_obd_ident_t *b = &q->cal->b;
     const uint8_t *src = b->vin;
     int32_t n = 0;
-    int32_t r = NOT_SUPPORTED;
+    bool ok = true;
     if (it == 0x00u) {
-        r = idm_obd_put(q, pos, bitmap_of(infotypes_09, N_INFOTYPES_09, 0u), 4);
+        idm_obd_put(q, bitmap_of(infotypes_09, N_INFOTYPES_09, 0u), 4);
     } else if (it == 0x02u) {
         n = (int32_t)sizeof(b->vin);
     } else if (it == 0x04u) {
@@ -345,18 +354,18 @@ static int32_t ident_put(idm_obd_req_t *q, uint32_t it, int32_t pos)
         src = b->ecu_name;
         n = (int32_t)sizeof(b->ecu_name);
     } else {
-        /* not supported */
+        ok = false;
     }
     if (n > 0) {
         int32_t k;
         for (k = 0; k < n; k++) {
-            if ((pos + k) < q->cap) {
-                q->out[pos + k] = src[k];
+            if ((q->pos + k) < q->cap) {
+                q->out[q->pos + k] = src[k];
             }
         }
-        r = pos + n;
+        q->pos += n;
     }
-    return r;
+    return ok;
 }
 
 /* 16-bit raw of a mode 06 field as its UASID reads it (two's complement for signed IDs) */
@@ -375,14 +384,13 @@ static uint32_t lo8(int32_t v)
     return (uint32_t)v & 0xFFu;
 }
 
-/* the mode 06 data of MID mid at out[pos] (with_mid: the MID byte before each 32-bit bitmap or test): a bitmap
+/* the mode 06 data of MID mid at the cursor (with_mid: the MID byte before each 32-bit bitmap or test): a bitmap
  * MID's bitmap (00, 20 ...: when supported) or each of its tests' TID, UASID, value, min, max as a scan tool reads
  * them (dtc.shown_result_k): zeros while the test has not completed since a clear, or while its published result
- * does not agree with its entry's testFailed bit. Returns the new end (pos: nothing for that MID). */
-static int32_t mid_put(idm_obd_req_t *q, uint32_t mid, int32_t pos, bool with_mid)
+ * does not agree with its entry's testFailed bit. Nothing for an MID not answered. */
+static void mid_put(idm_obd_req_t *q, uint32_t mid, bool with_mid)
 {
     const idm_dtc_cal_t *dcal = q->dcal;
-    int32_t p = pos;
     int32_t lead = 0;
     if (with_mid) {
         lead = 1;
@@ -404,7 +412,8 @@ static int32_t mid_put(idm_obd_req_t *q, uint32_t mid, int32_t pos, bool with_mi
                     /* outside the bitmap */
                 }
             }
-            p = idm_obd_put(q, idm_obd_put(q, p, mid, lead), v, 4);
+            idm_obd_put(q, mid, lead);
+            idm_obd_put(q, v, 4);
         }
     } else {
         int32_t j;
@@ -418,13 +427,12 @@ static int32_t mid_put(idm_obd_req_t *q, uint32_t mid, int32_t pos, bool with_mi
                 bool tf = (q->dtc->d[mc->entry].status & IDM_TF) != 0;
                 bool shown = (m->valid != 0u) && (failed == tf);
                 uint32_t head = (lo8(mc->tid) << 24u) | (lo8(mc->uasid) << 16u);
-                p = idm_obd_put(q, p, mid, lead);
-                p = idm_obd_put(q, p, head | (shown ? (uint32_t)m->value : 0u), 4);
-                p = idm_obd_put(q, p, shown ? (((uint32_t)m->min << 16u) | m->max) : 0u, 4);
+                idm_obd_put(q, mid, lead);
+                idm_obd_put(q, head | (shown ? (uint32_t)m->value : 0u), 4);
+                idm_obd_put(q, shown ? (((uint32_t)m->min << 16u) | m->max) : 0u, 4);
             }
         }
     }
-    return p;
 }
 
 static uint32_t code_of(idm_obd_req_t *q, int32_t i)
@@ -433,96 +441,93 @@ static uint32_t code_of(idm_obd_req_t *q, int32_t i)
 }
 
 /* n counters as u32 each (negative: 0) */
-static int32_t counters_put(idm_obd_req_t *q, const int32_t *v, int32_t n, int32_t pos)
+static void counters_put(idm_obd_req_t *q, const int32_t *v, int32_t n)
 {
-    int32_t p = pos;
     int32_t k;
     for (k = 0; k < n; k++) {
-        p = idm_obd_put(q, p, (v[k] > 0) ? (uint32_t)v[k] : 0u, 4);
+        idm_obd_put(q, (v[k] > 0) ? (uint32_t)v[k] : 0u, 4);
     }
-    return p;
 }
 
 /* DID FD01: a count byte, then per entry u16 DTC, status, failing and passing cycles, warm-ups, permanent flag */
-static int32_t dtc_records_put(idm_obd_req_t *q, int32_t pos)
+static void dtc_records_put(idm_obd_req_t *q)
 {
-    int32_t p = idm_obd_put(q, pos, (uint32_t)IDM_N_DTC, 1);
     int32_t i;
+    idm_obd_put(q, (uint32_t)IDM_N_DTC, 1);
     for (i = 0; i < IDM_N_DTC; i++) {
         const idm_dtc_entry_t *e = &q->dtc->d[i];
-        p = idm_obd_put(q, p, (code_of(q, i) << 8u) | lo8(e->status), 3);
-        p = idm_obd_put(q, p, (lo8(e->fail_cyc) << 24u) | (lo8(e->pass_cyc) << 16u) | (lo8(e->warmups) << 8u) |
-                                  lo8(e->perm), 4);
+        idm_obd_put(q, (code_of(q, i) << 8u) | lo8(e->status), 3);
+        idm_obd_put(q, (lo8(e->fail_cyc) << 24u) | (lo8(e->pass_cyc) << 16u) | (lo8(e->warmups) << 8u) | lo8(e->perm),
+                    4);
     }
-    return p;
 }
 
 /* DID FD02 (est false): each stored freeze frame, oldest first: u16 DTC, u16 MAP, u16 rpm, u8 speed, u8 coolant
  * + 40, u16 IAC, u32 tick; DID FD05 (est true): the fault estimator's estimates of the same frames: u16 DTC, s16
  * valve bias 0.01 %, s16 MAP bias 0.01 kPa (0x8000: not available). A count byte first. */
-static int32_t ff_rows_put(idm_obd_req_t *q, bool est, int32_t pos)
+static void ff_rows_put(idm_obd_req_t *q, bool est)
 {
     const idm_dtc_state_t *dtc = q->dtc;
     uint32_t rows = 0u;
-    int32_t p;
     int32_t i;
     for (i = 0; i < IDM_N_DTC; i++) {
         if (dtc->d[i].ff_seq != 0u) {
             rows++;
         }
     }
-    p = idm_obd_put(q, pos, rows, 1);
+    idm_obd_put(q, rows, 1);
     i = idm_obd_ff_next(dtc, 0u, -1);
     while (i >= 0) {
         const idm_dtc_entry_t *e = &dtc->d[i];
-        p = idm_obd_put(q, p, code_of(q, i), 2);
+        idm_obd_put(q, code_of(q, i), 2);
         if (est) {
-            p = idm_obd_put(q, p, ((uint32_t)e->ff_fv << 16u) | ((uint32_t)e->ff_fp & 0xFFFFu), 4);
+            idm_obd_put(q, ((uint32_t)e->ff_fv << 16u) | ((uint32_t)e->ff_fp & 0xFFFFu), 4);
         } else {
-            p = idm_obd_put(q, p, ((uint32_t)e->ff_map << 16u) | ((uint32_t)e->ff_rpm & 0xFFFFu), 4);
-            p = idm_obd_put(q, p, (lo8(e->ff_speed) << 24u) | ((((uint32_t)e->ff_coolant + 40u) & 0xFFu) << 16u) |
-                                      ((uint32_t)e->ff_iac & 0xFFFFu), 4);
-            p = idm_obd_put(q, p, e->ff_tick, 4);
+            idm_obd_put(q, ((uint32_t)e->ff_map << 16u) | ((uint32_t)e->ff_rpm & 0xFFFFu), 4);
+            idm_obd_put(q, (lo8(e->ff_speed) << 24u) | ((((uint32_t)e->ff_coolant + 40u) & 0xFFu) << 16u) |
+                               ((uint32_t)e->ff_iac & 0xFFFFu), 4);
+            idm_obd_put(q, e->ff_tick, 4);
         }
         i = idm_obd_ff_next(dtc, e->ff_seq, i);
     }
-    return p;
 }
 
-/* the data record of one DID (without the DID): FD00-FD05, and with uds_dids F4xx / F6xx / F8xx */
-static int32_t did_record_put(idm_obd_req_t *q, uint32_t did, int32_t pos)
+/* the data record of one DID (without the DID) at the cursor: FD00-FD05, and with uds_dids F4xx / F6xx / F8xx;
+ * false: not supported (nothing written) */
+static bool did_record_put(idm_obd_req_t *q, uint32_t did)
 {
     const idm_live_i_t *li = q->li;
-    int32_t r = NOT_SUPPORTED;
+    bool ok = true;
     uint32_t hi = did >> 8u;
     uint32_t lo = did & 0xFFu;
     if (q->uds_dids && (hi == 0xF4u)) {
-        r = pid_01_put(q, lo, pos);
+        ok = pid_01_put(q, lo);
     } else if (q->uds_dids && (hi == 0xF6u)) {
-        r = mid_put(q, lo, pos, false);
-        r = (r > pos) ? r : NOT_SUPPORTED;
+        int32_t at = q->pos;
+        mid_put(q, lo, false);
+        ok = q->pos > at;
     } else if (q->uds_dids && (hi == 0xF8u)) {
-        r = ident_put(q, lo, pos);
+        ok = ident_put(q, lo);
     } else if (did == DID_COUNTERS) {
         const int32_t v[4] = {li->frames_rx, li->frames_rejected, li->frame_gaps, li->alarms};
-        r = counters_put(q, v, 4, pos);
+        counters_put(q, v, 4);
     } else if ((did == DID_SUPERVISION) && (li->have_supervision != 0)) {
         /* the ten counters in obd_service.SUPERVISION_FIELDS order */
         const int32_t v[10] = {li->sup_rx, li->sup_used, li->sup_wrong_dlc, li->sup_wrong_crc, li->sup_repeated,
                                li->sup_out_of_range, li->sup_lost_frames, li->sup_late, li->sup_timeouts,
                                li->sup_resyncs};
-        r = counters_put(q, v, 10, pos);
+        counters_put(q, v, 10);
     } else if ((did == DID_ENABLE) && (li->have_enable != 0)) {
         const int32_t v[2] = {li->valve_frames_tested, li->valve_frames_suspended};
-        r = counters_put(q, v, 2, pos);
+        counters_put(q, v, 2);
     } else if (did == DID_DTC_RECORDS) {
-        r = dtc_records_put(q, pos);
+        dtc_records_put(q);
     } else if ((did == DID_FREEZE_FRAMES) || (did == DID_FF_ESTIMATES)) {
-        r = ff_rows_put(q, did == DID_FF_ESTIMATES, pos);
+        ff_rows_put(q, did == DID_FF_ESTIMATES);
     } else {
-        /* not supported */
+        ok = false;
     }
-    return r;
+    return ok;
 }
 
 /* --- services --------------------------------------------------------------------------------------------- */
@@ -539,16 +544,19 @@ static int32_t service_01(idm_obd_req_t *q)
     if ((q->n == 1) || ((q->n - 1) > q->cal->i.max_pids)) {
         r = neg_12(q, 0x01u);
     } else {
-        int32_t pos = idm_obd_put(q, 0, 0x41u, 1);
         int32_t k;
+        q->out[0] = 0x41u;
+        q->pos = 1;
         for (k = 1; k < q->n; k++) {
-            int32_t w = pid_01_put(q, q->req[k], pos + 1);
-            if (w >= 0) {
-                q->out[pos] = q->req[k]; /* below cap: the PID's bytes after it fit */
-                pos = w;
+            int32_t at = q->pos;
+            q->pos = at + 1;
+            if (pid_01_put(q, q->req[k])) {
+                q->out[at] = q->req[k]; /* below cap: no 01 answer is longer than IDM_OBD_MIN_ANSWER */
+            } else {
+                q->pos = at;
             }
         }
-        r = answer_or_none(pos);
+        r = answer_or_none(q->pos);
     }
     return r;
 }
@@ -589,33 +597,44 @@ static int32_t service_02(idm_obd_req_t *q)
     if (pairs == 0) {
         r = neg_12(q, 0x02u);
     } else {
-        int32_t pos = idm_obd_put(q, 0, 0x42u, 1);
         int32_t k;
+        q->out[0] = 0x42u;
+        q->pos = 1;
         for (k = 0; k < pairs; k++) {
             uint32_t pid = q->req[1 + (2 * k)];
             uint32_t frame = (step == 2) ? (uint32_t)q->req[2 + (2 * k)] : 0u;
             int32_t row = ff_nth(q->dtc, frame);
-            int32_t at = pos + step;
-            int32_t w = NOT_SUPPORTED;
-            if (is_bitmap_pid(pid)) {
+            int32_t at = q->pos;
+            bool ok = false;
+            q->pos = at + step;
+            if (is_bitmap_pid(pid) || (pid == 0x02u)) {
                 if ((row >= 0) || (frame == 0u)) {
-                    w = idm_obd_put(q, at, bitmap_of(pids_02, N_PIDS_02, pid), 4);
-                }
-            } else if (pid == 0x02u) {
-                if ((row >= 0) || (frame == 0u)) {
-                    w = idm_obd_put(q, at, (row >= 0) ? code_of(q, row) : 0u, 2);
+                    if (pid != 0x02u) {
+                        idm_obd_put(q, bitmap_of(pids_02, N_PIDS_02, pid), 4);
+                    } else {
+                        idm_obd_put(q, (row >= 0) ? code_of(q, row) : 0u, 2);
+                    }
+                    ok = true;
                 }
             } else if (row >= 0) {
-                w = idm_obd_ff_pid_put(pid, &q->dtc->d[row], q->out, at, q->cap);
+                int32_t w = idm_obd_ff_pid_put(pid, &q->dtc->d[row], q->out, q->pos, q->cap);
+                if (w >= 0) {
+                    q->pos = w;
+                    ok = true;
+                }
             } else {
                 /* no such frame */
             }
-            if (w >= 0) {
-                (void)idm_obd_put(q, pos, (step == 2) ? ((pid << 8u) | frame) : pid, step);
-                pos = w;
+            if (ok) { /* below cap: no 02 answer is longer than IDM_OBD_MIN_ANSWER */
+                q->out[at] = (uint8_t)pid;
+                if (step == 2) {
+                    q->out[at + 1] = (uint8_t)frame;
+                }
+            } else {
+                q->pos = at;
             }
         }
-        r = answer_or_none(pos);
+        r = answer_or_none(q->pos);
     }
     return r;
 }
@@ -627,17 +646,18 @@ static int32_t service_dtcs(idm_obd_req_t *q, uint32_t sid)
     if (q->n != 1) {
         r = neg_12(q, sid);
     } else {
-        int32_t pos = 2;
         int32_t i;
         int32_t bit = (sid == 0x03u) ? IDM_CONFIRMED : IDM_PENDING;
+        q->pos = 2;
         for (i = 0; i < IDM_N_DTC; i++) {
             const idm_dtc_entry_t *e = &q->dtc->d[i];
             if ((sid == 0x0Au) ? (e->perm != 0) : ((e->status & bit) != 0)) {
-                pos = idm_obd_put(q, pos, code_of(q, i), 2);
+                idm_obd_put(q, code_of(q, i), 2);
             }
         }
-        (void)idm_obd_put(q, 0, ((sid + 0x40u) << 8u) | (((uint32_t)pos - 2u) / 2u), 2);
-        r = pos;
+        q->out[0] = (uint8_t)(sid + 0x40u);
+        q->out[1] = (uint8_t)(((uint32_t)q->pos - 2u) / 2u);
+        r = q->pos;
     }
     return r;
 }
@@ -658,10 +678,14 @@ static int32_t service_04(idm_obd_req_t *q)
     int32_t r;
     if (q->n != 1) {
         r = neg_12(q, 0x04u);
-    } else if (!idm_obd_clear(q)) {
-        r = idm_obd_put(q, 0, 0x7F0422u, 3); /* conditions not correct, to a functional request too */
+    } else if (!idm_obd_clear(q)) { /* conditions not correct, to a functional request too */
+        q->out[0] = 0x7Fu;
+        q->out[1] = 0x04u;
+        q->out[2] = 0x22u;
+        r = 3;
     } else {
-        r = idm_obd_put(q, 0, 0x44u, 1);
+        q->out[0] = 0x44u;
+        r = 1;
     }
     return r;
 }
@@ -680,11 +704,12 @@ static int32_t service_06(idm_obd_req_t *q)
     if ((nm == 0) || (nm > 6) || ((!bitmaps) && (nm != 1))) {
         r = neg_12(q, 0x06u);
     } else {
-        int32_t pos = idm_obd_put(q, 0, 0x46u, 1);
+        q->out[0] = 0x46u;
+        q->pos = 1;
         for (k = 1; k < q->n; k++) {
-            pos = mid_put(q, q->req[k], pos, true);
+            mid_put(q, q->req[k], true);
         }
-        r = answer_or_none(pos); /* nothing supported: no answer */
+        r = answer_or_none(q->pos); /* nothing supported: no answer */
     }
     return r;
 }
@@ -696,15 +721,14 @@ static int32_t service_09(idm_obd_req_t *q)
         r = neg_12(q, 0x09u);
     } else {
         uint32_t it = q->req[1];
-        uint32_t head = 0x490001u | (it << 8u); /* 49 it, and for an item its count 01 */
-        int32_t at = 3;
-        if (it == 0x00u) {
-            head >>= 8u;
-            at = 2;
+        q->out[0] = 0x49u;
+        q->out[1] = (uint8_t)it;
+        q->pos = 2;
+        if (it != 0x00u) {
+            q->out[2] = 0x01u; /* an item: its count */
+            q->pos = 3;
         }
-        (void)idm_obd_put(q, 0, head, at);
-        r = ident_put(q, it, at);
-        r = (r >= 0) ? r : 0; /* not a supported InfoType: no answer */
+        r = ident_put(q, it) ? q->pos : 0; /* not a supported InfoType: no answer */
     }
     return r;
 }
@@ -718,28 +742,29 @@ int32_t idm_obd_service_22(idm_obd_req_t *q)
     if ((nb == 0) || ((nb % 2) != 0) || ((nb / 2) > q->cal->i.max_dids)) {
         r = idm_obd_neg(q, 0x22u, NRC_INCORRECT_LENGTH, true);
     } else {
-        int32_t pos = idm_obd_put(q, 0, 0x62u, 1);
         int32_t k;
         bool too_long = false;
+        q->out[0] = 0x62u;
+        q->pos = 1;
         for (k = 1; (k < q->n) && (!too_long); k += 2) {
             uint32_t did = ((uint32_t)q->req[k] << 8u) | (uint32_t)q->req[k + 1];
-            int32_t w = did_record_put(q, did, pos + 2);
-            if (w > q->cap) {
+            int32_t at = q->pos;
+            q->pos = at + 2;
+            if (!did_record_put(q, did)) {
+                q->pos = at; /* not supported: left out */
+            } else if (q->pos > q->cap) {
                 too_long = true;
-            } else if (w >= 0) {
-                q->out[pos] = q->req[k]; /* below cap: the record after them fits */
-                q->out[pos + 1] = q->req[k + 1];
-                pos = w;
             } else {
-                /* not supported: left out */
+                q->out[at] = q->req[k]; /* below cap: the record after them fits */
+                q->out[at + 1] = q->req[k + 1];
             }
         }
         if (too_long) {
             r = idm_obd_neg(q, 0x22u, NRC_RESPONSE_TOO_LONG, true);
-        } else if (pos == 1) {
+        } else if (q->pos == 1) {
             r = idm_obd_neg(q, 0x22u, NRC_REQUEST_OUT_OF_RANGE, true);
         } else {
-            r = pos;
+            r = q->pos;
         }
     }
     return r;

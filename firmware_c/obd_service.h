@@ -62,6 +62,7 @@ typedef struct {
     const idm_obd_cal_t *cal;
     uint8_t *out;
     int32_t cap;
+    int32_t pos;        /* the writers' cursor: where the next byte goes */
 } idm_obd_req_t;
 
 /* a freeze frame's value PID (05 0B 0C 0D 4C) from its stored integer fields at out[pos]: the new end, -1 for
@@ -86,9 +87,10 @@ static inline bool idm_obd_req_init(idm_obd_req_t *q, const uint8_t *req, uint32
     q->cal = cal;
     q->out = out;
     q->cap = (out_size < IDM_OBD_MAX_ANSWER) ? (int32_t)out_size : (int32_t)IDM_OBD_MAX_ANSWER;
+    q->pos = 0;
     return (n_req > 0u) && (out_size >= IDM_OBD_MIN_ANSWER);
 }
-int32_t idm_obd_put(idm_obd_req_t *q, int32_t pos, uint32_t v, int32_t n);
+void idm_obd_put(idm_obd_req_t *q, uint32_t v, int32_t n);
 int32_t idm_obd_neg(idm_obd_req_t *q, uint32_t sid, uint32_t nrc, bool uds);
 int32_t idm_obd_ff_next(const idm_dtc_state_t *dtc, uint32_t prev_seq, int32_t prev_i);
 bool idm_obd_clear(idm_obd_req_t *q);

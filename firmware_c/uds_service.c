@@ -37,10 +37,10 @@ static uint32_t dtc3(idm_obd_req_t *q, int32_t i)
 }
 
 /* the 3-byte DTC of entry i and its status byte (or, rec, the freeze record's number 00 in its place) */
-static int32_t dtc_and_status(idm_obd_req_t *q, int32_t i, int32_t pos, bool rec)
+static void dtc_and_status(idm_obd_req_t *q, int32_t i, bool rec)
 {
     uint32_t st = rec ? FREEZE_RECORD : ((uint32_t)q->dtc->d[i].status & STATUS_AVAILABILITY);
-    return idm_obd_put(q, pos, (dtc3(q, i) << 8u) | st, 4);
+    idm_obd_put(q, (dtc3(q, i) << 8u) | st, 4);
 }
 
 /* entry whose 3-byte DTC is req[2..4], -1 if this memory has no such DTC */
@@ -100,27 +100,30 @@ static int32_t report_04_06(idm_obd_req_t *q, uint32_t rt)
                             : ((rec == ALL_RECORDS) || ((rec >= 1u) && (rec <= 4u)));
     if ((i >= 0) && ok) {
         const idm_dtc_entry_t *e = &q->dtc->d[i];
-        int32_t pos = dtc_and_status(q, i, 2, false);
         uint32_t k;
+        q->pos = 2;
+        dtc_and_status(q, i, false);
         if (rt == 0x06u) {
             for (k = 1u; k <= 4u; k++) {
                 if ((rec == k) || (rec == ALL_RECORDS)) {
                     int32_t v = ext_record(e, k);
-                    pos = idm_obd_put(q, pos, (k << 8u) | ((v > 255) ? 255u : ((v < 0) ? 0u : (uint32_t)v)), 2);
+                    idm_obd_put(q, (k << 8u) | ((v > 255) ? 255u : ((v < 0) ? 0u : (uint32_t)v)), 2);
                 }
             }
         } else if (e->ff_seq != 0u) {
-            pos = idm_obd_put(q, pos, (uint32_t)N_SNAPSHOT_DIDS, 2); /* record 00, then the DIDs' count */
+            idm_obd_put(q, (uint32_t)N_SNAPSHOT_DIDS, 2); /* record 00, then the DIDs' count */
             for (k = 0u; k < (uint32_t)N_SNAPSHOT_DIDS; k++) {
                 int32_t w;
-                pos = idm_obd_put(q, pos, 0xF400u | snapshot_pids[k], 2);
-                w = idm_obd_ff_pid_put(snapshot_pids[k], e, q->out, pos, q->cap);
-                pos = (w >= 0) ? w : pos; /* the five PIDs always have a value from a stored frame */
+                idm_obd_put(q, 0xF400u | snapshot_pids[k], 2);
+                w = idm_obd_ff_pid_put(snapshot_pids[k], e, q->out, q->pos, q->cap);
+                if (w >= 0) { /* the five PIDs always have a value from a stored frame */
+                    q->pos = w;
+                }
             }
         } else {
             /* no freeze frame stored: the DTC and its status only */
         }
-        r = pos;
+        r = q->pos;
     }
     return r;
 }
@@ -132,10 +135,11 @@ static int32_t report(idm_obd_req_t *q)
     const uint8_t *req = q->req;
     int32_t r = -(int32_t)NRC_REQUEST_OUT_OF_RANGE;
     int32_t i;
-    int32_t pos;
     uint32_t rt = (uint32_t)req[1] & 0x7Fu;
     uint32_t sev = (uint32_t)q->cal->i.severity;
-    (void)idm_obd_put(q, 0, 0x5900u | rt, 2);
+    q->out[0] = 0x59u;
+    q->out[1] = (uint8_t)rt;
+    q->pos = 2;
     if (rt == 0x01u) {
         uint32_t k = 0u;
         for (i = 0; i < IDM_N_DTC; i++) {
@@ -143,44 +147,46 @@ static int32_t report(idm_obd_req_t *q)
                 k++;
             }
         }
-        r = idm_obd_put(q, 2, ((uint32_t)STATUS_AVAILABILITY << 24u) | ((uint32_t)DTC_FORMAT_J2012_04 << 16u) | k, 4);
+        idm_obd_put(q, ((uint32_t)STATUS_AVAILABILITY << 24u) | ((uint32_t)DTC_FORMAT_J2012_04 << 16u) | k, 4);
+        r = q->pos;
     } else if ((rt == 0x02u) || (rt == 0x0Au)) {
-        pos = idm_obd_put(q, 2, STATUS_AVAILABILITY, 1);
+        idm_obd_put(q, STATUS_AVAILABILITY, 1);
         for (i = 0; i < IDM_N_DTC; i++) {
             if ((rt == 0x0Au) || (((uint32_t)dtc->d[i].status & (uint32_t)req[2]) != 0u)) {
-                pos = dtc_and_status(q, i, pos, false);
+                dtc_and_status(q, i, false);
             }
         }
-        r = pos;
+        r = q->pos;
     } else if (rt == 0x03u) {
-        pos = 2;
         i = idm_obd_ff_next(dtc, 0u, -1);
         while (i >= 0) {
-            pos = dtc_and_status(q, i, pos, true);
+            dtc_and_status(q, i, true);
             i = idm_obd_ff_next(dtc, dtc->d[i].ff_seq, i);
         }
-        r = pos;
+        r = q->pos;
     } else if ((rt == 0x04u) || (rt == 0x06u)) {
         r = report_04_06(q, rt);
     } else if (req[2] != FGID_EMISSIONS) {
         /* 42 and 55 (the only other reportTypes report_length lets through): another functional group */
     } else if (rt == 0x42u) {
-        pos = idm_obd_put(q, 2, ((uint32_t)FGID_EMISSIONS << 24u) | ((uint32_t)STATUS_AVAILABILITY << 16u) |
-                                    ((uint32_t)SEVERITY_AVAILABILITY << 8u) | DTC_FORMAT_J2012_04, 4);
+        idm_obd_put(q, ((uint32_t)FGID_EMISSIONS << 24u) | ((uint32_t)STATUS_AVAILABILITY << 16u) |
+                           ((uint32_t)SEVERITY_AVAILABILITY << 8u) | DTC_FORMAT_J2012_04, 4);
         for (i = 0; i < IDM_N_DTC; i++) {
             if ((((uint32_t)dtc->d[i].status & (uint32_t)req[3]) != 0u) && ((sev & (uint32_t)req[4]) != 0u)) {
-                pos = dtc_and_status(q, i, idm_obd_put(q, pos, sev, 1), false);
+                idm_obd_put(q, sev, 1);
+                dtc_and_status(q, i, false);
             }
         }
-        r = pos;
+        r = q->pos;
     } else { /* 55 */
-        pos = idm_obd_put(q, 2, ((uint32_t)FGID_EMISSIONS << 16u) | ((uint32_t)STATUS_AVAILABILITY << 8u) | DTC_FORMAT_J2012_04, 3);
+        idm_obd_put(q, ((uint32_t)FGID_EMISSIONS << 16u) | ((uint32_t)STATUS_AVAILABILITY << 8u) | DTC_FORMAT_J2012_04,
+                    3);
         for (i = 0; i < IDM_N_DTC; i++) {
             if (dtc->d[i].perm != 0) {
-                pos = dtc_and_status(q, i, pos, false);
+                dtc_and_status(q, i, false);
             }
         }
-        r = pos;
+        r = q->pos;
     }
     return r;
 }
@@ -223,11 +229,15 @@ static int32_t service_10_3e(idm_obd_req_t *q, uint32_t sid)
     } else if (((uint32_t)q->req[1] & 0x80u) != 0u) {
         r = 0; /* suppressPosRspMsgIndicationBit */
     } else if (sid == 0x10u) {
-        r = idm_obd_put(q, 0, 0x5001u, 2);
-        r = idm_obd_put(q, r, (uint32_t)q->cal->i.p2_ms, 2);
-        r = idm_obd_put(q, r, (uint32_t)q->cal->i.p2_star_10ms, 2);
+        q->out[0] = 0x50u;
+        q->out[1] = 0x01u;
+        q->pos = 2;
+        idm_obd_put(q, ((uint32_t)q->cal->i.p2_ms << 16u) | ((uint32_t)q->cal->i.p2_star_10ms & 0xFFFFu), 4);
+        r = q->pos;
     } else {
-        r = idm_obd_put(q, 0, 0x7E00u, 2);
+        q->out[0] = 0x7Eu;
+        q->out[1] = 0x00u;
+        r = 2;
     }
     return r;
 }
@@ -245,7 +255,8 @@ static int32_t service_14(idm_obd_req_t *q)
         } else if (!idm_obd_clear(q)) {
             r = idm_obd_neg(q, 0x14u, NRC_CONDITIONS_NOT_CORRECT, true);
         } else {
-            r = idm_obd_put(q, 0, 0x54u, 1);
+            q->out[0] = 0x54u;
+            r = 1;
         }
     }
     return r;
