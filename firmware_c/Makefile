@@ -55,7 +55,7 @@ M3_FLAGS := -mcpu=cortex-m3 -mthumb -mfloat-abi=soft
 M3_CFLAGS := $(FIXED_WARN) -Os -g $(M3_FLAGS) -ffunction-sections -fdata-sections
 FIXED_M3_OBJ := $(patsubst fixed/%.c,$(B)/m3/%.o,$(FIXED_SRC)) $(patsubst %.c,$(B)/m3/shared/%.o,$(FIXED_SHARED))
 
-.PHONY: all host target size objects ubsan clean fixed-host fixed-target fixed-check fixed-ubsan
+.PHONY: all host target profile-target size objects ubsan clean fixed-host fixed-target fixed-check fixed-ubsan
 
 all: host
 host: $(B)/host/libidm.so $(B)/host/vecrun
@@ -119,6 +119,25 @@ $(B)/m4/vecrun.elf: $(ARM_CORE_OBJ) $(ARM_SCALED_OBJ) $(B)/m4/target/vecrun.o $(
 	    target/mps2_an386.ld
 	$(ARM_CC) $(ARM_FLAGS) --specs=rdimon.specs -nostartfiles -T target/mps2_an386.ld -Wl,--gc-sections \
 	    -o $@ $(B)/m4/target/startup.o $(B)/m4/target/vecrun.o $(ARM_CORE_OBJ) $(ARM_SCALED_OBJ)
+
+# the target vector runner with debug information (the same code: -g changes no instruction), for the profiler that
+# maps executed addresses to source functions (firmware_c/gen/m3_profile.py --target m4)
+ARM_G_OBJ := $(patsubst %.c,$(B)/m4g/%.o,$(CORE_SRC))
+ARM_G_SCALED_OBJ := $(patsubst %.c,$(B)/m4g/scaled/%.o,$(SCALED_SRC))
+$(B)/m4g/%.o: %.c $(HDRS) Makefile
+	@mkdir -p $(dir $@)
+	$(ARM_CC) $(ARM_CFLAGS) -g -c -o $@ $<
+$(B)/m4g/scaled/%.o: %.c $(HDRS) Makefile
+	@mkdir -p $(dir $@)
+	$(ARM_CC) $(ARM_CFLAGS) -g -c -o $@ $<
+$(B)/m4g/target/%.o: target/%.c $(HDRS) Makefile
+	@mkdir -p $(dir $@)
+	$(ARM_CC) $(ARM_CFLAGS) -g -DIDM_TARGET -I. -c -o $@ $<
+profile-target: $(B)/m4g/vecrun.elf
+$(B)/m4g/vecrun.elf: $(ARM_G_OBJ) $(ARM_G_SCALED_OBJ) $(B)/m4g/target/vecrun.o $(B)/m4g/target/startup.o \
+	    target/mps2_an386.ld
+	$(ARM_CC) $(ARM_FLAGS) --specs=rdimon.specs -nostartfiles -T target/mps2_an386.ld -Wl,--gc-sections \
+	    -o $@ $(B)/m4g/target/startup.o $(B)/m4g/target/vecrun.o $(ARM_G_OBJ) $(ARM_G_SCALED_OBJ)
 
 fixed-host: $(B)/host/libidq.so $(B)/host/qvecrun
 

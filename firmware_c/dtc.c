@@ -159,14 +159,19 @@ uint32_t idm_dtc_report_raw(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32
 {
     uint32_t ev = IDM_EV_BAD_INDEX;
     if ((idx >= 0) && (idx < IDM_N_DTC)) {
-        int32_t j;
-        int32_t tf;
         ev = report_k(st, cal, idx, failed, tick, ff);
-        tf = st->d[idx].status & IDM_TF;
-        for (j = 0; j < IDM_N_MON; j++) {
-            idm_dtc_mon_t *m = &st->m[j];
-            if ((cal->mon[j].entry == idx) && (m->c_valid != 0u) && ((int32_t)m->c_fail == tf)) {
-                publish_one(m);
+        /* the entry's held candidates are published when its testFailed bit changes (dtc._publish_k): every other
+         * candidate whose verdict is the entry's testFailed bit was published when it was set (or when the bit last
+         * changed), and a clear or an image load leaves no candidate, so the loop is a no-op unless this report
+         * changed the bit, which it does exactly when it reports EV_FAILED or EV_PASSED */
+        if ((ev & (IDM_EV_FAILED | IDM_EV_PASSED)) != 0u) {
+            int32_t j;
+            int32_t tf = st->d[idx].status & IDM_TF;
+            for (j = 0; j < IDM_N_MON; j++) {
+                idm_dtc_mon_t *m = &st->m[j];
+                if ((cal->mon[j].entry == idx) && (m->c_valid != 0u) && ((int32_t)m->c_fail == tf)) {
+                    publish_one(m);
+                }
             }
         }
     }

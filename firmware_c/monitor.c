@@ -275,10 +275,16 @@ static int32_t mon_ff_est(float x)
 
 static uint32_t mon_report(idm_mon_t *m, const idm_mon_cal_t *cal, int32_t idx, bool failed, uint32_t now)
 {
+    /* the freeze-frame values of a report without any received value (and of every passing report: the DTC
+     * memory reads the values of failing reports only) */
+    static const idm_dtc_ff_t mon_ff_none = {0, 0, 0, 0, -40, IDM_FF_NA, IDM_FF_NA};
     uint32_t gen = m->dtc.g.gen;
-    idm_dtc_ff_t ff = {0, 0, 0, 0, -40, IDM_FF_NA, IDM_FF_NA};
+    idm_dtc_ff_t ff;
+    const idm_dtc_ff_t *ffp = &mon_ff_none; /* a passing report: no copy of the values it does not read */
     mon_mode06(m, cal, idx, now);
     if (failed) { /* the DTC memory reads the freeze-frame values of failing reports only */
+        ff = mon_ff_none;
+        ffp = &ff;
         if (m->mi.have_sensor != 0u) {
             int32_t iac = (int32_t)m->mi.iac_raw;
             ff.map = (int32_t)m->mi.map_raw;
@@ -295,7 +301,7 @@ static uint32_t mon_report(idm_mon_t *m, const idm_mon_cal_t *cal, int32_t idx, 
         }
 #endif
     }
-    (void)idm_dtc_report_raw(&m->dtc, cal->dtc, idx, failed, now, &ff);
+    (void)idm_dtc_report_raw(&m->dtc, cal->dtc, idx, failed, now, ffp);
     return (m->dtc.g.gen != gen) ? IDM_MON_EV_DTC : 0u;
 }
 
