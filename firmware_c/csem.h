@@ -15,6 +15,16 @@
 
 #define IDM_I32_MAX ((int32_t)0x7FFFFFFF)
 
+/* |x| of a float: one sign-bit operation (GCC's builtin; <math.h>'s fabsf, an inline instruction on the targets,
+ * elsewhere). |x| > g is exactly (x > g) || (x < -g) for every x and g (negation is exact; NaN compares false
+ * both ways): a test that bounds a value on both sides by the same limit reads it once. */
+#if defined(__GNUC__)
+#define IDM_FABSF(x) __builtin_fabsf(x)
+#else
+#include <math.h>
+#define IDM_FABSF(x) fabsf(x)
+#endif
+
 /* now - then of two 32-bit wrapping clocks, as a signed 32-bit value (well defined for every input: no
  * implementation-defined unsigned-to-signed conversion). */
 static inline int32_t idm_elapsed_ms(uint32_t now, uint32_t then)

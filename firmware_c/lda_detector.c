@@ -352,7 +352,7 @@ void idm_lda_reset_learned(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_
     float valid = vals[L_VALID];
     float zm = IDM_LDA_Z_MAX;
     idm_lda_init(sf, si, cal, cali);
-    if ((valid > 0.5f) && (cal->alpha > 0.0f) && ((-zm) <= r1) && (r1 <= zm) && ((-zm) <= r2) && (r2 <= zm)) {
+    if ((valid > 0.5f) && (cal->alpha > 0.0f) && (IDM_FABSF(r1) <= zm) && (IDM_FABSF(r2) <= zm)) {
         sf->r1 = r1;
         sf->r2 = r2;
         si->mode = MODE_HEALTHY;

@@ -11,16 +11,6 @@
 #include "smo.h"
 #include "uio.h"
 
-/* |x| of a float: one sign-bit operation (GCC's builtin; <math.h>'s fabsf, an inline instruction on the targets,
- * elsewhere). |x| > g is exactly (x > g) || (x < -g) for every x and g (negation is exact; NaN compares false
- * both ways): the tests below that bound a value on both sides by the same limit read it once. */
-#if defined(__GNUC__)
-#define IDM_FABSF(x) __builtin_fabsf(x)
-#else
-#include <math.h>
-#define IDM_FABSF(x) fabsf(x)
-#endif
-
 #define L_BASE 0
 #define L_RPOFF 1
 #define L_BHAT 2
@@ -179,9 +169,10 @@ void idm_mfdi_learned(const idm_mfdi_state_t *st, const idm_mfdi_istate_t *ist, 
     out[L_BHAT] = st->b_hat;
 }
 
+/* -m <= x <= m, as |x| <= m (the same for every x and m, see IDM_FABSF; false for NaN) */
 static bool within(float x, float m)
 {
-    return ((-m) <= x) && (x <= m); /* false for NaN */
+    return IDM_FABSF(x) <= m;
 }
 
 void idm_mfdi_reset_learned(idm_mfdi_state_t *st, idm_mfdi_istate_t *ist, const idm_mfdi_cal_t *cal,
