@@ -137,6 +137,7 @@ class Coef:
     cmax: float  # |value| bound of the fixed-point build (make_cal refuses more)
     unit: str
     doc: str
+    mbits: int = 30  # |mantissa| <= 2**mbits (fewer bits where x itself needs more than 32: x m < 2**63)
 
     @property
     def ratio(self) -> float:
@@ -144,7 +145,7 @@ class Coef:
 
     @property
     def shift(self) -> int:
-        return math.floor(math.log2((2**30 - 1) / (self.cmax * self.ratio)))
+        return math.floor(math.log2((2**self.mbits - 1) / (self.cmax * self.ratio)))
 
     def mantissa(self, value: float) -> int:
         return csem.round_half_up(value * self.ratio * 2.0**self.shift)
@@ -413,6 +414,191 @@ def markdown_lda_coefficients(cal=None) -> str:
             "|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for k, c in LCOEFS.items():
         v = float(cal[L.CALIB.offset(c.src)])
+        m = c.mantissa(v)
+        err = abs(m * c.lsb() - v) / abs(v) if v else 0.0
+        rows.append(f"| `{k}` ({c.doc}) | {c.fin.name} -> {c.fout.name} | {_num(c.cmax)} {c.unit} | {c.shift} | "
+                    f"{c.lsb():.3g} | {v:.6g} | {m} | {err:.1e} |")  # fmt: skip
+    return "\n".join(rows)
+
+
+# =============================================================================================== fault estimator
+# The fault estimator (fault_estimator) in fixed point (estimator_q). Pressures, speeds, openings, torques, the
+# flow factor and the CUSUM statistics in the model-based detector's formats (P, N, U, T, G, S); the key-on flow
+# balance's sums in formats of their own, sized from the balance's length (make_cal checks it); the step GLR's
+# consistency checks (computed only in a candidate frame) on the window taken to C = P >> 8, where the sums of
+# squares fit int64. The balance's weights are the integers c_k (the float's w_k = c_k / n_gend): every sum is
+# n_gend times the float's, which the ratios and the key-on check's comparisons do not see.
+from idlemon.firmware.core import fault_estimator as FE  # noqa: E402  (the float estimator's declarations)
+
+SUMW = _fmt("SUMW", 0.01 * 2.0**-5, "kPa/s", "0.01 * 2^-5", "estimator: key-on flow-balance sums (weights c_k)")
+P4 = _fmt("P4", 0.01 * 2.0**-12, "kPa", "0.01 * 2^-12", "estimator: key-on balance pressure sums (P >> 4)")
+RN = _fmt("RN", 2.0**-19, "1/s", "2^-19", "estimator: key-on balance sum of the port flow per kPa")
+C = _fmt("C", 0.01 * 2.0**-8, "kPa", "0.01 * 2^-8", "estimator: step GLR consistency checks (P >> 8)")
+C2 = _fmt("C2", (0.01 * 2.0**-8) ** 2, "kPa^2", "(0.01 * 2^-8)^2", "estimator: step GLR residual sum of squares")
+E_NP_SHIFT = NP_SHIFT  # (N P) >> 27 in NP, as the model-based detector's port flow
+
+_E_STATE_FMT = {
+    "pm_hat": P, "fv_hat": U, "fp_hat": P, "gdev": G, "e": P, "e_raw": P, "rj1": P, "rj2": P, "rj3": P, "a_p": P,
+    "pc_prev": P, "n_prev": N, "t_raw": T, "t_e": T, "t_slow": T, "s_num": SUMW, "s_den": SUMW, "s_p0": P4,
+    "s_p1": P4, "s_n": RN, "lg": G, "rg": G, "rfv": U, "rfp": P, "s_denv": SUMW,
+    "cv": S, "cvl": S, "cp": S, "cpl": S,
+}  # fmt: skip
+# ranges of the fixed-point state where the float's declaration is wider than its own arithmetic can reach (it is
+# written for a float: +/-1000 kPa, +/-1e6 kPa/s): the bounds the estimator's clamps and the accepted input box
+# give, in engineering units. p = y1 - p0 is in [10, 100] - 22.462 kPa, pm_hat in [-40, 105], so e_raw in
+# +/-117.5; a one-frame step of it in +/-235; the GLR estimate |w . window| <= 50 sum |w| (sum |w| <= E_W_SUM).
+E_W_SUM = 6.0  # make_cal refuses a weight vector with a larger sum |w_j| (the shipped one: 3.30)
+_E_RANGE = {"e": (-50.0, 50.0), "e_raw": (-120.0, 120.0), "rj1": (-240.0, 240.0), "rj2": (-240.0, 240.0),
+            "rj3": (-240.0, 240.0), "a_p": (-50.0 * E_W_SUM, 50.0 * E_W_SUM),
+            "s_num": (-600000.0, 600000.0), "s_den": (-600000.0, 600000.0), "s_denv": (-600000.0, 600000.0),
+            "s_p0": (-5000.0, 5000.0), "s_p1": (-5000.0, 5000.0), "s_n": (-4000.0, 4000.0)}  # fmt: skip
+E_DERIVED = {"in_y1": "the frame's raw MAP as received (the monitor keeps the last accepted frame's)",
+             "in_y2": "the frame's raw speed", "in_th": "the frame's raw IAC command"}  # fmt: skip
+
+QESTATE = Layout("fixed-point fault estimator state (int32 values of the float state's entries, less the frame as "
+                 "received, in its order)")
+QEENTRIES: list[QEntry] = []
+for _e in FE.STATE.entries:
+    if _e.name in E_DERIVED:
+        continue
+    _f = S if _e.name in ("cv", "cvl", "cp", "cpl") else (P if _e.name.startswith("buf_") else _E_STATE_FMT[_e.name])
+    if _e.name in ("cv", "cvl", "cp", "cpl"):  # the clamp [0, smax], smax in S below 2^15
+        QESTATE.add(_e.name, "i32", _f.unit, 0, csem.I32_MAX, _e.doc)
+        QEENTRIES.append(QEntry(_e.name, _f, 0.0, csem.I32_MAX * _f.lsb, _e.doc))
+        continue
+    _lo, _hi = _E_RANGE.get(_e.name, (_e.lo, _e.hi))
+    _qlo, _qhi = _q_lo(_lo, _f), _q_hi(_hi, _f)
+    if not csem.I32_MIN <= _qlo <= _qhi <= csem.I32_MAX:
+        raise ValueError(f"estimator state {_e.name}: range {_lo} .. {_hi} does not fit int32 in {_f.name}")
+    _doc = _e.doc + ("" if _e.name not in ("s_num", "s_den", "s_denv", "s_p0", "s_p1", "s_n")
+                     else " (n_gend times the float's: the weights c_k)")  # fmt: skip
+    QESTATE.add(_e.name, "i32", _f.unit, _qlo, _qhi, _doc)
+    QEENTRIES.append(QEntry(_e.name, _f, _lo, _hi, _doc))
+NQE = QESTATE.size
+
+# the integer state: the float estimator's (same entries, same order) and one counter of its own
+QEISTATE = Layout("fixed-point fault estimator integer state (the float estimator's, then n_sat)")
+for _e in FE.ISTATE.entries:
+    QEISTATE.add(_e.name, _e.ctype, _e.unit, _e.lo, _e.hi, _e.doc)
+QEISTATE.add("n_sat", "i32", "event", 0, csem.I32_MAX,
+             "fixed-point saturations where the float estimator has no clamp of its own (its declared ranges, the "
+             "flow balance's ratio); 0 while the float stays inside them; saturating")  # fmt: skip
+NQEI = QEISTATE.size
+
+ECOEFS: dict[str, Coef] = {}
+
+
+def _ec(name, fin, fout, cmax, unit, doc, mbits=30):
+    ECOEFS[name] = Coef(name, fin, fout, cmax, unit, doc, mbits)
+    if ECOEFS[name].shift < 1:
+        raise ValueError(f"estimator coefficient {name}: shift {ECOEFS[name].shift} < 1")
+
+
+_ec("l1", P, R, 100.0, "1/s", "observer output injection on the innovation")
+_ec("l2ts", P, U, 1.0, "%/kPa", "valve-bias gain per frame, l2 Ts")
+_ec("m_cport_ts", N, X, 2.0**-9, "1/rpm", "manifold: Ts c_port, x per rpm")
+_ec("m_cport", NP, R, 0.0625, "1/(rpm*s)", "manifold: c_port, port flow per rpm kPa")
+_ec("m_cthr", U8, R, 256.0, "kPa/(s*%)", "manifold: c_thr, valve flow per % of sqrt(q)")
+_ec("m_ts", R, P, 2.0**-6, "s", "manifold: Ts, rate to pressure change")
+_ec("b_num", NP, SUMW, 0.0625, "1/(rpm*s)", "key-on balance: c_port, the port-flow term")
+_ec("b_den", N, SUMW, 0.125, "kPa/(rpm*s)", "key-on balance: c_port p_port, the valve-flow term's port part")
+_ec("b_sn", N, RN, 0.1, "1/(rpm*s)", "key-on balance: c_port, the port flow per kPa")
+_ec("b_rate", P4, SUMW, 1000.0, "1/s", "key-on balance: 1 / Ts, its ends' pressure sums to a sum of rates")
+_ec("ts_a21", P, N, 16.0, "rpm/kPa", "torque estimate: Ts a21")
+_ec("ts_a22", N, N, 0.0625, "-", "torque estimate: Ts a22")
+_ec("inv_ts_e", N, T, 16.0, "Nm/rpm", "torque estimate: 1 / (Ts e)")
+_ec("te_p", P, T, 16.0, "Nm/kPa", "start: -a21 / e, the torque of a steady pressure")
+_ec("te_n", N, T, 2.0**-6, "Nm/rpm", "start: -a22 / e")
+_ec("alpha_te", T, T, 0.125, "-", "enable: torque low-pass factor")
+_ec("alpha_ts", T, T, 2.0**-6, "-", "enable: torque slow-mean factor")
+_ec("jump_quiet", P, P, 1.0, "-", "jump test: the steps before and after, share of it")
+_ec("jump_mean3", P, P, 1.0, "-", "jump test: 3 / (window length - 2) on the sum of 38 frames (2^34 LSBs)", 28)
+_ec("inv_tp012", P, P, 1.0, "-", "jump test: 1 / (tp_0 + tp_1 + tp_2)")
+_ec("rfv2", P, U, 1.0, "%/kPa", "valve estimate after 2 frames of a unit MAP step")
+_ec("rpm2", P, P, 2.0, "-", "pressure estimate after 2 frames of a unit MAP step")
+_ec("rfvw", P, U, 1.0, "%/kPa", "valve estimate after glr_post - 1 frames of a unit MAP step")
+_ec("rpmw", P, P, 2.0, "-", "pressure estimate after glr_post - 1 frames of a unit MAP step")
+_ec("inv_l", C, C, 1.0, "-", "step GLR check: 1 / window length")
+_ec("m_stp", C, C, 1.0, "-", "step GLR check: mean of the step template over the window")
+_ec("inv_q_tp", C, C, 1.0, "-", "step GLR check: 1 / energy of the step template about the window mean")
+_ec("inv_pre", C, C, 1.0, "-", "step GLR check: 1 / glr_pre")
+_ec("inv_post", C, C, 1.0, "-", "step GLR check: 1 / glr_post")
+_ec("inv_tpm", C, C, 2.0, "-", "step GLR check: 1 / mean of the step template over glr_post frames")
+_ec("glr_dmean", C, C, 10.0, "-", "step GLR check: largest share of disagreement of the means")
+_ec("slope_w2", C, C, 1.0, "1/frame", "step GLR check: slope_w / 2 (on sum (2 i - (glr_post - 1)) b_i)")
+_ec("tpl_drop", C, C, 1.0, "-", "step GLR check: the step template's own change over the window after the onset")
+_ec("glr_slope", C, C, 10.0, "-", "step GLR check: largest change after the onset, share of the step")
+_ec("alpha_g", U, U, 2.0**-10, "-", "per-frame share of fv_hat moved into the flow factor")
+_ec("kgv", U, G, 10.0, "1/%", "flow factor per % of valve opening at the nominal point")
+_ec("inv_kgv", G, U, 100.0, "%", "learned values: 1 / kgv, the transfer back to a valve bias")
+_ec("keyon_cold", SUMW, SUMW, 0.5, "-", "key-on check: an engine's own flow factor change, cold/warm")
+_ec("keyon_rel", SUMW, SUMW, 1.0, "-", "key-on check: the learned fault estimates' error, a share of each")
+_ec("cv_gain", U, S, 16384.0, "1/%", "valve CUSUM gain (mu1 - mu0) / sigma^2")
+_ec("cvl_gain", U, S, 16384.0, "1/%", "lower valve CUSUM gain")
+_ec("cp_gain", P, S, 4096.0, "1/kPa", "MAP bias CUSUM gain")
+_ec("cpl_gain", P, S, 4096.0, "1/kPa", "lower MAP bias CUSUM gain")
+E_SH_W = 29  # the GLR weights: one shift for all (|w_j| <= 1, mantissas <= 2^29), summed exactly, rounded once
+E_SH_TP = 29  # the MAP-step template (|tp_j| <= 2): buffer corrections and the check's sum, in P and in C
+E_C_SHIFT = 8  # window -> C
+
+# constants in a quantity's own format (the float calibration's entry)
+E_CONSTS: dict[str, tuple[Fmt, str]] = {
+    "y1_min": (RAW_P, "ic_y1_min"), "y1_max": (RAW_P, "ic_y1_max"), "y2_min": (RAW_N, "ic_y2_min"),
+    "y2_max": (RAW_N, "ic_y2_max"), "th_min": (RAW_U, "ic_th_min"), "th_max": (RAW_U, "ic_th_max"),
+    "p0": (P, "p0"), "n0": (N, "n0"), "th0": (U, "th0"),
+    "mf_th_min": (U, "mf_7"), "mf_th_max": (U, "mf_8"), "mf_thr_b": (U8, "mf_5"),
+    "mf_p_off": (P, "mf_10"), "mf_p_port": (P, "mf_13"),
+    "jump_gate": (P, "jump_gate"), "t_gate": (T, "en_torque"), "n_gate": (N, "en_speed"),
+    "fv_max": (U, "fv_max"), "fp_max": (P, "fp_max"),
+    "cv_mid": (U, "cv_mid"), "cvl_mid": (U, "cvl_mid"), "cp_mid": (P, "cp_mid"), "cpl_mid": (P, "cpl_mid"),
+    "cv_h": (S, "cv_h"), "cvl_h": (S, "cvl_h"), "cp_h": (S, "cp_h"), "cpl_h": (S, "cpl_h"),
+    "cv_smax": (S, "cv_smax"), "cvl_smax": (S, "cvl_smax"), "cp_smax": (S, "cp_smax"), "cpl_smax": (S, "cpl_smax"),
+}  # fmt: skip
+E_INTS = ("n_gcal", "n_gend", "n_warm", "n_hold", "gap_reset", "n_susp", "n_learn")
+
+QECALIB = Layout("fixed-point fault estimator calibration (int32)")
+for _k, _cf in ECOEFS.items():
+    QECALIB.add(_k, "i32", "-", -(2**_cf.mbits), 2**_cf.mbits,
+                f"{_cf.doc}; mantissa, value = m * 2^-{_cf.shift} [{_cf.unit}]")  # fmt: skip
+for _k, (_f, _src) in E_CONSTS.items():
+    QECALIB.add(_k, "i32", _f.unit, csem.I32_MIN, csem.I32_MAX, f"{_src} in {_f.name} ({_f.text} {_f.unit})")
+QECALIB.add("mf_thr_c", "i32", "%^2", csem.I32_MIN, csem.I32_MAX,
+            f"thr_c in U8^2 * 2^{THR_C_SHIFT} LSBs (used << {THR_C_SHIFT})")  # fmt: skip
+QECALIB.add("x_l1", "i32", "-", 0, 2**30, "Ts l1 in X (the output injection's share of the ZOH series' x)")
+QECALIB.add("glr_thr", "i32", "kPa", 0, csem.I32_MAX, "step GLR: sqrt(glr_thr2) in P (|a_p| above it: a candidate)")
+QECALIB.add("glr_fit", "i32", "kPa^2", 0, csem.I32_MAX, "step GLR: largest residual sum of squares, in C2")
+for _k in E_INTS:
+    QECALIB.add(_k, "i32", "-", 0, csem.I32_MAX, f"integer calibration {_k} (copied)")
+for _j in range(FE.N_WIN):
+    QECALIB.add(f"w_{_j}", "i32", "-", -(2**E_SH_W), 2**E_SH_W, f"step GLR weight of window frame {_j}, m * 2^-{E_SH_W}")
+for _j in range(FE.N_POST):
+    QECALIB.add(f"tp_{_j}", "i32", "-", -(2**30), 2**30, f"innovation {_j} frames after a unit MAP step, m * 2^-{E_SH_TP}")
+NQEC = QECALIB.size
+QE = {e.name: e.offset for e in QECALIB.entries}
+
+
+def markdown_estimator_state() -> str:
+    rows = ["| offset | name | format | range (unit) | range (LSBs) | bits used | meaning |",
+            "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for e, q in zip(QEENTRIES, QESTATE.entries, strict=True):
+        if e.name.startswith("buf_") and e.name != "buf_0":
+            continue
+        bits = 1 + math.ceil(math.log2(max(abs(q.lo), abs(q.hi), 1) + 1))
+        name = "buf_0 .. buf_79" if e.name == "buf_0" else e.name
+        rows.append(f"| {q.offset} | `{name}` | {e.fmt.name} | {_num(e.lo)} .. {_num(e.hi)} {e.fmt.unit} | "
+                    f"{int(q.lo)} .. {int(q.hi)} | {bits} | {e.doc} |")  # fmt: skip
+    return "\n".join(rows)
+
+
+def markdown_estimator_coefficients(cal=None) -> str:
+    from idlemon.firmware.core.fixed import estimator_q as EQ
+
+    cal = FE.make_cal() if cal is None else cal
+    rows = ["| coefficient | x -> y | bound | shift | LSB of the coefficient | value | mantissa | relative error |",
+            "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    vals = EQ.coef_values(cal)
+    for k, c in ECOEFS.items():
+        v = vals[k]
         m = c.mantissa(v)
         err = abs(m * c.lsb() - v) / abs(v) if v else 0.0
         rows.append(f"| `{k}` ({c.doc}) | {c.fin.name} -> {c.fout.name} | {_num(c.cmax)} {c.unit} | {c.shift} | "
