@@ -38,9 +38,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "loops (float32, model and lda methods; build it with `make cport`), every figure the "
                         "Python float32 methods' (--dtype float32); fixed: also rate the fixed-point core (integer "
                         "only, from the raw CAN signals) beside the float32 core on the same quantised test runs, at "
-                        "the float reference's thresholds (model and lda methods; with --method all, the estimator "
-                        "has no fixed-point core); c-fixed: the same with the C fixed-point build (firmware_c/fixed, "
-                        "`make cport`) in place of the Python fixed-point model")  # fmt: skip
+                        "the float reference's thresholds (all three methods; the estimator also beside its float64 "
+                        "core: decisions and the estimates' differences); c-fixed: the same with the C fixed-point "
+                        "build (firmware_c/fixed, `make cport`) in place of the Python fixed-point model (model and "
+                        "lda: the estimator has no C fixed-point build yet)")  # fmt: skip
     p.add_argument("--dtype", choices=("float64", "float32"), default=None,
                    help="the Python methods' arithmetic (default float64; --core c is float32)")  # fmt: skip
     p.add_argument("--n-healthy", type=int, default=0, metavar="N",
@@ -205,6 +206,8 @@ def fixed_report(method, res: dict, test: np.ndarray, n_healthy: int, seed: int,
         fq = np.concatenate([b for _, b in pairs])
         on = E.onset_frames(table, P.T_KEEP_S)
         r = {"n_runs": len(table), "agreement": fdi_fixed.agreement(f32, fq, on, fx.frame)}
+        if hasattr(fx, "float64_report"):
+            r["vs_float64"] = fx.float64_report(on)
         if label == "test":
             r["float32"] = {f: E.rates(f32[:, j], on[:, j], on[:, 1 - j]) for j, f in enumerate(E.FAULTS)}
             r["fixed"] = {f: E.rates(fq[:, j], on[:, j], on[:, 1 - j]) for j, f in enumerate(E.FAULTS)}
@@ -216,6 +219,7 @@ def fixed_report(method, res: dict, test: np.ndarray, n_healthy: int, seed: int,
     out["seconds"] = time.perf_counter() - t0
     if not c_build:
         out["step_ns_per_frame"] = (fixed_step_ns_per_frame() if method.name == "model"
+                                    else fixed_estimator_step_ns_per_frame(fx.qc) if method.name == "estimator"
                                     else fixed_lda_step_ns_per_frame(fx.qc))  # fmt: skip
     out["state_bytes"] = fx.state_bytes
     out["calibration_bytes"] = fx.calibration_bytes
@@ -236,6 +240,26 @@ def fixed_lda_step_ns_per_frame(qc: np.ndarray, repeat: int = 20) -> float:
     for _ in range(repeat):
         t = time.perf_counter()
         LQ.run_one(qc, r1, r2, r3, TICK0, qf, si, ist)
+        times.append(time.perf_counter() - t)
+    return 1e9 * float(np.median(times)) / r1.size
+
+
+def fixed_estimator_step_ns_per_frame(qc: np.ndarray, repeat: int = 20) -> float:
+    """Time of the fixed-point estimator step (raw input check included) in its jitted single-run loop, ns/frame."""
+    from idlemon.firmware.core.fixed import estimator_q as EQ
+    from idlemon.firmware.core.fixed import model_fdi_q as MQ
+
+    b = plant.simulate_batch(S.named("fig3-faulty").table)
+    r1, r2, r3 = (np.ascontiguousarray(a[0]) for a in MQ.raw_inputs(b.y1, b.y2, b.theta))
+    ticks = np.arange(r1.size, dtype=np.int64)
+    dec = np.empty(r1.size, np.int64)
+    qs, ist = EQ.make_state()
+    EQ.run_frames(qs, ist, qc, r1, r2, r3, ticks, dec)
+    times = []
+    for _ in range(repeat):
+        EQ.reset(qs, ist)
+        t = time.perf_counter()
+        EQ.run_frames(qs, ist, qc, r1, r2, r3, ticks, dec)
         times.append(time.perf_counter() - t)
     return 1e9 * float(np.median(times)) / r1.size
 
@@ -285,6 +309,18 @@ def _fixed_table(fx: dict, method: str = "model") -> str:
                          f"fixed {a['only_fixed']}, both {a['both']} (max first-alarm difference "
                          f"{a['max_frame_difference']} frames); detected by both {a['n_detected_both']}: delay "
                          f"within one frame {dl}, identical {di}")  # fmt: skip
+    for label in ("test", "healthy"):
+        v = fx.get(label, {}).get("vs_float64")
+        if v is None:
+            continue
+        mx, p99 = v["max_abs_error"], v["p99_abs_error"]
+        lines.append(f"{label}: fixed point against float64 on the same frames: identical first alarms in "
+                     f"{v['identical_first_alarms_pct']:.2f} % of runs; "
+                     + "; ".join(f"{f} only float64 {a['only_float32']}, only fixed {a['only_fixed']}, max "
+                                 f"difference {a['max_frame_difference']} frames" for f, a in v["agreement"].items())
+                     + f"; estimates' largest difference over all frames: valve {mx['valve_pct']:.2e} % (p99 of "
+                     f"runs {p99['valve_pct']:.2e}), MAP {mx['pressure_kpa']:.2e} kPa "
+                     f"({p99['pressure_kpa']:.2e})")  # fmt: skip
     if "healthy" in fx:
         fa = fx["healthy"]["false_alarms"]
         lines.append(f"healthy ({fx['healthy']['n_runs']} runs) false alarms: "
@@ -434,9 +470,9 @@ def run(args) -> int:
     n_fit = 250 if args.n_fit is None else args.n_fit
     if n_fit < 1:
         raise ConfigError("n-fit", f"must be >= 1, got {n_fit}")
-    if args.core in ("fixed", "c-fixed") and args.method == "estimator":
-        raise ConfigError("core", "the fixed-point cores exist for the model-based and the data-driven detectors "
-                          "(--method model, lda or all), not the estimator")  # fmt: skip
+    if args.core == "c-fixed" and args.method == "estimator":
+        raise ConfigError("core", "the fault estimator has no C fixed-point build yet: --core fixed runs its Python "
+                          "fixed-point model")  # fmt: skip
     if args.n_healthy < 0 or (args.n_healthy and args.core not in ("fixed", "c-fixed")):
         raise ConfigError("n-healthy", "must be >= 0 and goes with --core fixed or c-fixed")
     if args.core == "c-fixed":  # before any simulation: the C build's library must be there
@@ -485,7 +521,7 @@ def run(args) -> int:
         if hasattr(m, "magnitudes"):  # the estimates 10 s after onset against the true sizes, test set
             th = {f: results[name]["faults"][f]["threshold"] for f in E.FAULTS}
             results[name]["magnitudes"] = _magnitudes(m, th, test, args.chunk)
-        if args.core in ("fixed", "c-fixed") and name in ("model", "lda"):
+        if args.core == "fixed" or (args.core == "c-fixed" and name in ("model", "lda")):
             results[name]["fixed"] = fixed_report(m, results[name], test, args.n_healthy, args.seed, args.chunk,
                                                   not args.no_progress, args.core == "c-fixed")  # fmt: skip
         if pop_sc is not None:
@@ -525,7 +561,7 @@ def run(args) -> int:
             if "fixed" in results[name]:
                 print(_fixed_table(results[name]["fixed"], name))
             elif args.core in ("fixed", "c-fixed"):
-                print(f"method {name}: no fixed-point core (the fixed-point models are the two detectors')")
+                print(f"method {name}: no C fixed-point build (--core fixed runs its Python fixed-point model)")
             if "population" in results[name]:
                 print(_population_table(results[name]["population"], name))
             if results[name].get("step_ns_per_frame"):

@@ -1,6 +1,8 @@
 """The fixed-point detectors (firmware_py.core.fixed) beside the float32 cores on the same runs.
 
-``FixedModel`` (the model-based detector) and ``FixedLda`` (the data-driven one) prepare both cores from the
+``FixedModel`` (the model-based detector), ``FixedLda`` (the data-driven one) and ``FixedEstimator`` (the fault
+estimator; it also runs the float64 estimator on the same frames and keeps the largest estimate differences)
+prepare both cores from the
 float reference's tuned thresholds and return, per chunk, the first alarms of the float32 core and of the fixed
 one: the Python model (firmware_py/core/fixed) or, with ``c_build``, the C fixed-point build (firmware_c/fixed,
 its host library through ctypes, one C call per chunk). Both cores see the same frames: the plant's signals
@@ -14,8 +16,10 @@ from __future__ import annotations
 
 import numba as nb
 import numpy as np
+from idlemon.firmware.core import fault_estimator as FE
 from idlemon.firmware.core import input_check as IC
 from idlemon.firmware.core import lda_detector, model_fdi
+from idlemon.firmware.core.fixed import estimator_q as EQ
 from idlemon.firmware.core.fixed import model_fdi_q as MQ
 from idlemon.simbench import fdi_eval as E
 from idlemon.simbench import params as P
@@ -159,4 +163,94 @@ class FixedLda:
         return f32, fq
 
 
-FIXED = {"model": FixedModel, "lda": FixedLda}
+_U_LSB = 0.001 * 2.0**-16  # qspec.U, qspec.P
+_P_LSB = 0.01 * 2.0**-16
+
+
+@nb.njit(cache=True, inline="always")
+def _first(first, i, k, d):
+    if first[i, 0] < 0 and (d & (FE.D_VALVE | FE.D_VALVE_LOW)) != 0:
+        first[i, 0] = k
+    if first[i, 1] < 0 and (d & FE.D_PRESS) != 0:
+        first[i, 1] = k
+
+
+@nb.njit(cache=True, parallel=True)
+def estimator_side_by_side(r1, r2, r3, qc, cal, cali, first_q, first_64, err):
+    """The fixed-point estimator and the float64 one (on the raw values times their resolutions) on each run:
+    first_* [n, 2] the first valve (either side) / MAP alarm frames (-1 none), err [n, 2] the largest |fv_hat| [%]
+    and |fp_hat| [kPa] difference over the run's frames."""
+    for i in nb.prange(r1.shape[0]):
+        qs = np.zeros(EQ.NQE, dtype=np.int64)
+        iq = np.zeros(EQ.NQEI, dtype=np.int64)
+        EQ.reset(qs, iq)
+        st = np.zeros(FE.NF)
+        ist = np.zeros(FE.NI, dtype=np.int64)
+        FE.reset(st, ist)
+        for j in range(2):
+            first_q[i, j] = -1
+            first_64[i, j] = -1
+            err[i, j] = 0.0
+        for k in range(r1.shape[1]):
+            dq = EQ.step(qs, iq, qc, r1[i, k], r2[i, k], r3[i, k], k)
+            df = FE.step(st, ist, cal, cali, r1[i, k] * 0.01, r2[i, k] * 0.25, r3[i, k] * 0.001, k)
+            _first(first_q, i, k, dq)
+            _first(first_64, i, k, df)
+            ev = abs(qs[EQ.S_FV] * _U_LSB - st[FE.F_FV])
+            ep = abs(qs[EQ.S_FP] * _P_LSB - st[FE.F_FP])
+            if ev > err[i, 0]:
+                err[i, 0] = ev
+            if ep > err[i, 1]:
+                err[i, 1] = ep
+
+
+class FixedEstimator:
+    """The fault estimator: its float32 core beside estimator_q (the rates' comparison, as the other methods), and
+    the float64 estimator beside estimator_q on the same frames (decisions and the estimates' largest
+    differences, kept in ``vs_float64``)."""
+
+    name = "estimator"
+    frame = 1
+
+    def __init__(self, method, thresholds: dict, c_build: bool = False):
+        if c_build:
+            from idlemon.errors import ConfigError
+
+            raise ConfigError("core", "the fault estimator has no C fixed-point build yet (--core fixed runs its "
+                              "Python fixed-point model)")  # fmt: skip
+        self.m32 = type(method)(np.float32)
+        self.m32.fits = method.fits
+        m64 = type(method)(np.float64)
+        m64.fits = method.fits
+        self.thresholds = thresholds
+        self.cal64 = m64.cal(thresholds)
+        self.cali = FE.make_cal_i()
+        self.qc = EQ.make_cal(self.cal64, self.cali)
+        self.state_bytes = 4 * (EQ.NQE + EQ.NQEI)
+        self.calibration_bytes = 4 * EQ.NQEC
+        self.vs_float64 = []
+
+    def first_alarms(self, chunk: E.Chunk):
+        (r1, r2, r3), q = quantised(chunk)
+        f32 = self.m32.statistics(q, self.thresholds).first
+        n = r1.shape[0]
+        fq, f64, err = np.empty((n, 2), np.int64), np.empty((n, 2), np.int64), np.empty((n, 2))
+        estimator_side_by_side(r1, r2, r3, self.qc, self.cal64, self.cali, fq, f64, err)
+        self.vs_float64.append((fq, f64, err))
+        return f32, fq
+
+    def float64_report(self, onset: np.ndarray) -> dict:
+        """The fixed-point estimator against the float64 one over the runs rated so far (call once per table)."""
+        fq = np.concatenate([a for a, _, _ in self.vs_float64])
+        f64 = np.concatenate([b for _, b, _ in self.vs_float64])
+        err = np.concatenate([c for _, _, c in self.vs_float64])
+        self.vs_float64 = []
+        return {"agreement": agreement(f64, fq, onset),
+                "identical_first_alarms_pct": float(100.0 * (fq == f64).all(axis=1).mean()),
+                "max_abs_error": {"valve_pct": float(err[:, 0].max()), "pressure_kpa": float(err[:, 1].max())},
+                "p99_abs_error": {"valve_pct": float(np.percentile(err[:, 0], 99)),
+                                  "pressure_kpa": float(np.percentile(err[:, 1], 99))}}  # fmt: skip
+
+
+
+FIXED = {"model": FixedModel, "lda": FixedLda, "estimator": FixedEstimator}

@@ -190,7 +190,8 @@ class MonitorEcu:
                  estimator: bool = False):  # fmt: skip
         """``core``: one of CORES (``"c"`` raises ``c_core.CLibraryMissing`` naming `make cport` when the C
         port's host library is not built; it runs in float32 whatever ``dtype``). ``estimator``: run the fault
-        estimator beside the paper's detectors (calibration monitor.estimator_enabled; the Python and C cores),
+        estimator beside the paper's detectors (calibration monitor.estimator_enabled; the Python, C and Python
+        fixed-point cores),
         from the learned values of the ``.learn`` file when there is one."""
         if clock not in ("bus", "sim"):
             raise ValueError(f"clock must be 'bus' or 'sim', got {clock!r}")
@@ -246,11 +247,15 @@ class MonitorEcu:
         if learned is not None:
             self._e_kept[:] = learned[learned_image.E0:]
         if estimator:
-            if core in ("fixed", "c-fixed"):
-                raise ConfigError("estimator", "the fixed-point cores have no fault estimator: use core python or c")
+            if core == "c-fixed":
+                raise ConfigError("estimator", "the C fixed-point build has no fault estimator: use core python, c "
+                                  "or fixed")  # fmt: skip
             self.core.estimator_enabled = True
             if learned is not None:
-                self.core.e_learned[:] = self._e_kept
+                if core == "fixed":  # its learned values are Q words: converted from the image's units
+                    self.core.load_estimator_learned(self._e_kept)
+                else:
+                    self.core.e_learned[:] = self._e_kept
         warm_up(self.core)
         self._sync_floats = getattr(self.core, "sync_floats", None)
         self.recording = recording

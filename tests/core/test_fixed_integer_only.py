@@ -1,5 +1,5 @@
-"""The fixed-point models (model-based and data-driven detectors) are integer-only: no float type in any jitted
-function's typed IR, no float operation in its source (AST), and the doc's Q-format tables are the
+"""The fixed-point models (model-based and data-driven detectors, fault estimator) are integer-only: no float type
+in any jitted function's typed IR, no float operation in its source (AST), and the doc's Q-format tables are the
 declaration's."""
 
 from __future__ import annotations
@@ -12,13 +12,15 @@ from pathlib import Path
 import numba as nb
 import numpy as np
 import pytest
+from idlemon.firmware.core.fixed import estimator_q as EQ
 from idlemon.firmware.core.fixed import lda_q as LQ
 from idlemon.firmware.core.fixed import model_fdi_q as MQ
 from idlemon.firmware.core.fixed import qspec as QS
 from numba.core import types
 
 ROOT = Path(__file__).resolve().parents[2]
-_JITTED = [getattr(m, n) for m in (MQ, LQ) for n in dir(m) if isinstance(getattr(m, n), nb.core.registry.CPUDispatcher)
+_JITTED = [getattr(m, n) for m in (MQ, LQ, EQ) for n in dir(m)
+           if isinstance(getattr(m, n), nb.core.registry.CPUDispatcher)
            and getattr(m, n).py_func.__module__ == m.__name__]  # fmt: skip
 
 
@@ -50,7 +52,9 @@ _SIGS = {(MQ, "step"): (_A, _A, _A, _I, _I, _I, _I), (MQ, "_start"): (_A, _A, _A
          (MQ, "learned"): (_A,) * 4, (MQ, "reset_learned"): (_A,) * 4,
          (LQ, "step"): (_A, _A, _A, _A, _I, _I, _I, _I), (LQ, "step_checked"): (_A, _A, _A, _I, _I, _I, _I, _I),
          (LQ, "_close_half"): (_A, _A, _A, _I), (LQ, "frame"): (_A, _A, _A, _I, _I, _I, _I),
-         (LQ, "_init_reference"): (_A, _A, _A, _I, _I)}  # fmt: skip
+         (LQ, "_init_reference"): (_A, _A, _A, _I, _I),
+         (EQ, "step"): (_A, _A, _A, _I, _I, _I, _I), (EQ, "_start"): (_A, _A, _A, _I, _I, _I),
+         (EQ, "_keyon_check"): (_A, _A, _A), (EQ, "learned"): (_A,) * 4, (EQ, "reset_learned"): (_A,) * 4}  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -83,7 +87,7 @@ def test_no_float_instruction_in_the_llvm_ir(fresh):
     for name, (d, sig) in fresh.items():
         ir = d.inspect_llvm(sig)
         assert "define" in ir, name  # the function's own code, not an empty module
-        if name in ("model_fdi_q.step", "lda_q.frame"):  # with the inlined helpers: their products and shifts
+        if name in ("model_fdi_q.step", "lda_q.frame", "estimator_q.step"):  # the inlined helpers' products, shifts
             assert re.search(r"\bmul\b", ir) and re.search(r"\bashr\b", ir)
         hits = sorted({m.group(0) for m in _FLOAT_LLVM.finditer(ir)})
         assert not hits, (name, hits)
@@ -109,6 +113,11 @@ def test_every_state_entry_and_coefficient_fits_its_word():
     for k, c in QS.COEFS.items():
         assert 1 <= c.shift <= 62, k
         assert abs(c.mantissa(c.cmax)) <= 2**30, k  # the bound itself fits: |x m| < 2**61 in int64
+    for e in QS.QESTATE.entries:
+        assert -(2**31) <= e.lo <= e.hi <= 2**31 - 1, e
+    for k, c in QS.ECOEFS.items():
+        assert 1 <= c.shift <= 62, k
+        assert abs(c.mantissa(c.cmax)) <= 2**c.mbits, k
 
 
 def test_porting_doc_prints_the_declaration():
@@ -116,3 +125,6 @@ def test_porting_doc_prints_the_declaration():
     assert QS.markdown_formats() in doc
     assert QS.markdown_state() in doc
     assert QS.markdown_coefficients() in doc
+    est = (ROOT / "docs" / "estimator.md").read_text()
+    assert QS.markdown_estimator_state() in est
+    assert QS.markdown_estimator_coefficients() in est

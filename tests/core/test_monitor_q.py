@@ -126,14 +126,22 @@ def test_learned_values_round_trip_through_engineering_units():
     assert np.array_equal(core2.learned_q, q)
 
 
-def test_refuses_the_fault_estimator(monkeypatch):
+def test_takes_the_fault_estimator_from_the_calibration(monkeypatch):
+    """monitor.estimator_enabled = 1 switches the fixed-point estimator on (it ran refused before it had one); a DTC
+    source "estimator" without it stays refused, as in the float core."""
     orig = CAL.value
 
     def with_estimator(section, name):
         return 1 if (section, name) == ("monitor", "estimator_enabled") else orig(section, name)
 
     monkeypatch.setattr(CAL, "value", with_estimator)
-    with pytest.raises(ConfigError, match="estimator"):
+    assert Q.MonitorQCore().estimator_enabled
+
+    def source_only(section, name):
+        return "estimator" if (section, name) == ("monitor", "dtc_source_valve") else orig(section, name)
+
+    monkeypatch.setattr(CAL, "value", source_only)
+    with pytest.raises(ConfigError, match="estimator_enabled"):
         Q.MonitorQCore()
 
 

@@ -45,7 +45,24 @@ def test_bench_fdi_lda_core_c_fixed_small_json(capsys):
     assert fx["state_bytes"] == 4 * (14 + 18 + 8)
 
 
+def test_bench_fdi_estimator_core_fixed_small_json(capsys):
+    """The fault estimator's fixed-point model beside its float32 core, and beside its float64 core on the same
+    frames (decisions and the estimates' largest differences)."""
+    rc = cli.main(["bench", "fdi", "--method", "estimator", "--core", "fixed", "--n-val", "10", "--n-test", "10",
+                   "--n-healthy", "10", "--json", "--no-progress"])  # fmt: skip
+    assert rc == 0
+    fx = json.loads(capsys.readouterr().out)["fixed"]
+    assert fx["test"]["n_runs"] == 10 and fx["healthy"]["n_runs"] == 10
+    for f in ("valve", "pressure"):
+        a, b = fx["test"]["float32"][f], fx["test"]["fixed"][f]
+        assert abs(a["n_detected"] - b["n_detected"]) <= 1 and abs(a["n_false_alarm"] - b["n_false_alarm"]) <= 1
+        assert fx["healthy"]["false_alarms"][f]["fixed_not_float32"] == 0
+    v = fx["test"]["vs_float64"]
+    assert v["agreement"]["valve"]["n_runs"] == 10 and v["max_abs_error"]["valve_pct"] < 1e-3
+    assert v["max_abs_error"]["pressure_kpa"] < 1e-3 and fx["state_bytes"] == 4 * (109 + 29)
+
+
 def test_bench_fdi_core_fixed_bad_args():
-    assert cli.main(["bench", "fdi", "--method", "estimator", "--core", "fixed", "--no-progress"]) == 2
+    assert cli.main(["bench", "fdi", "--method", "estimator", "--core", "c-fixed", "--no-progress"]) == 2
     assert cli.main(["bench", "fdi", "--n-healthy", "5", "--no-progress"]) == 2
     assert cli.main(["bench", "fdi", "--core", "fixed", "--n-healthy", "-1", "--no-progress"]) == 2

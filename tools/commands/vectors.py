@@ -240,7 +240,49 @@ def _fixed_vectors(out: Path, y1, y2, th, inn: list[str]) -> list[Path]:
            rows)  # fmt: skip
     _write(out / "model_fdi_fixed_cal.csv", ["index", "name", "value"],
            ([i, n, int(qc[i])] for i, n in enumerate(QS.QCALIB.names())))  # fmt: skip
-    return [out / "model_fdi_fixed.csv", out / "model_fdi_fixed_cal.csv", *_lda_fixed_vectors(out, r1, r2, r3, ticks)]
+    return [out / "model_fdi_fixed.csv", out / "model_fdi_fixed_cal.csv", *_lda_fixed_vectors(out, r1, r2, r3, ticks),
+            *_estimator_fixed_vectors(out, r1, r2, r3, ticks)]
+
+
+def estimator_fixed_segments(r1, r2, r3, ticks):
+    """The fixed-point fault estimator's two segments: (cycle, y1_raw, y2_raw, theta_raw, ticks) arrays; cycle 1 the
+    raw frames of model_fdi_fixed.csv (bad frames included), cycle 2 the clean frames again from the learned values
+    of cycle 1, marked valid (its key-on check) with a 0.2 kPa MAP step from frame 900 (below the jump gate: the
+    step GLR's)."""
+    c2 = r1.copy()
+    for k in (300,):
+        c2[k] = c2[k - 1]
+    r3c, r2c = r3.copy(), r2.copy()
+    r3c[301], r2c[302] = r3c[300], r2c[301]
+    c2[900:] += 20
+    return [(1, r1, r2, r3, ticks), (2, c2, r2c, r3c, np.arange(N_FRAMES, dtype=np.int64))]
+
+
+def _estimator_fixed_vectors(out: Path, r1, r2, r3, ticks) -> list[Path]:
+    """The fixed-point fault estimator (estimator_q, its raw input check included): two cycles, the second from the
+    first's learned values (estimator_fixed_segments)."""
+    from idlemon.firmware.core.fixed import estimator_q as EQ
+    from idlemon.firmware.core.fixed import qspec as QS
+
+    qc = EQ.make_cal()
+    qs, ist = EQ.make_state()
+    rows = []
+    lv = np.zeros(4, np.int64)
+    for cycle, a, b, c, t in estimator_fixed_segments(r1, r2, r3, ticks):
+        if cycle > 1:
+            EQ.learned(qs, ist, qc, lv)
+            lv[3] = 1  # L_VALID: taken as valid (cycle 1's valve alarm came before its 2 s of healthy testing)
+            EQ.reset_learned(qs, ist, qc, lv)
+        for k in range(N_FRAMES):
+            d = EQ.step(qs, ist, qc, int(a[k]), int(b[k]), int(c[k]), int(t[k]))
+            rows.append([cycle, k, int(t[k]), int(a[k]), int(b[k]), int(c[k]), d, *(int(x) for x in qs),
+                         *(int(x) for x in ist)])  # fmt: skip
+    _write(out / "estimator_fixed.csv", ["cycle", "frame", "tick", "y1_raw", "y2_raw", "theta_raw", "out_decision",
+                                         *("qs_" + x for x in QS.QESTATE.names()),
+                                         *("ist_" + x for x in QS.QEISTATE.names())], rows)  # fmt: skip
+    _write(out / "estimator_fixed_cal.csv", ["index", "name", "value"],
+           ([i, n, int(qc[i])] for i, n in enumerate(QS.QECALIB.names())))  # fmt: skip
+    return [out / "estimator_fixed.csv", out / "estimator_fixed_cal.csv"]
 
 
 def _lda_fixed_vectors(out: Path, r1, r2, r3, ticks) -> list[Path]:
@@ -545,6 +587,15 @@ Files (block -> columns per frame):
   model_fdi_fixed.csv; out_status (bits 1 frame mean, 2 rejected, 4 ticks missing, 8 valve alarm, 16 pressure
   alarm, 32 frame dropped), qf_* (its int32 state), si_* (its integer state), ic_* (the input check's).
   `lda_fixed_cal.csv`: its int32 calibration.
+- `estimator_fixed.csv`: firmware_py/core/fixed/estimator_q.py `step(qs, ist, qc, y1_raw, y2_raw, theta_raw, tick)`
+  (the fault estimator in fixed point, its raw input check included), integers only, in two cycles: cycle 1 from
+  `reset` on the raw frames of model_fdi_fixed.csv; cycle 2 from `reset_learned(qs, ist, qc, learned(cycle 1))` (its
+  key-on check; L_VALID set to 1: cycle 1's valve alarm came before the flow factor's 2 s of healthy testing) on the
+  same run's clean frames with the MAP reading 0.2 kPa higher from frame 900 (a step below the
+  jump gate: the step GLR takes it); cycle, frame, tick, the raw inputs, out_decision (fault_estimator's bits: 1
+  valve more air, 2 MAP, 4 rejected, 8 held, 16 valve less air, 32 valve test suspended), qs_* (its int32 state in
+  the formats of docs/estimator.md, "Fixed point"), ist_* (its integer state). `estimator_fixed_cal.csv`: its int32
+  calibration.
 - `lda.csv`: firmware_py/core/lda_detector.py `step(sf, si, cal, cali, ist, ical, y1, y2, theta, tick)` from
   `init` (the data-driven detector as a host running it alone calls it: its input check on input_check_cal.csv's
   constants, then `step_checked`), float64, on the shipped LDA calibration (firmware_py/host's `lda_cal`: the

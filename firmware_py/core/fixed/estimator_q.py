@@ -30,7 +30,7 @@ import math
 
 import numba as nb
 import numpy as np
-from idlemon.firmware.core import csem, cusum, manifold
+from idlemon.firmware.core import csem, manifold
 from idlemon.firmware.core import fault_estimator as FE
 from idlemon.firmware.core import input_check as IC
 from idlemon.firmware.core.errors import ConfigError
@@ -250,12 +250,12 @@ def make_state() -> tuple[np.ndarray, np.ndarray]:
 
 _TO_FLOAT_AT = np.array([FE.STATE.offset(e.name) for e in QS.QEENTRIES])
 _TO_FLOAT_LSB = np.array([e.fmt.lsb for e in QS.QEENTRIES])
-_BAL = np.array([FE.STATE.offset(k) for k in ("s_num", "s_den", "s_p0", "s_p1", "s_n", "s_denv")])
+_BAL = np.array([FE.STATE.offset(k) for k in ("s_num", "s_den", "s_n", "s_denv")])  # the weighted sums
 
 
 def to_float(qs: np.ndarray, qc: np.ndarray) -> np.ndarray:
     """The state in engineering units in the float estimator's layout (float64; host side, for comparisons and
-    plots); the balance's sums divided by n_gend (the float's weights); the frame as received: NaN."""
+    plots); the balance's weighted sums divided by n_gend (the float's weights); the frame as received: NaN."""
     f = np.full(FE.NF, np.nan)
     f[_TO_FLOAT_AT] = qs * _TO_FLOAT_LSB
     f[_BAL] /= float(qc[C_N_GEND])

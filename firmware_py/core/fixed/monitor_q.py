@@ -4,9 +4,9 @@ The same composition as the float core (firmware_py/core/monitor.py): frame code
 the DTC sources, the reports, the DTC memory and its mode 06 table, the operation cycles, the learned values, the
 clear poll, with the same entry points (numba-jitted, allocation-free, never raising):
 
-    ev = step(si, ci, li, out, frame_id, dlc, data, now_ms)   # every received frame
-    ev = tick(si, ci, li, out, now_ms)                        # periodically: silence -> U0100
-    ev = poll_clear(si, ci, li, out)                          # after an OBD request
+    ev = step(si, ci, li, out, se, ce, frame_id, dlc, data, now_ms)   # every received frame
+    ev = tick(si, ci, li, out, se, ce, now_ms)                        # periodically: silence -> U0100
+    ev = poll_clear(si, ci, li, out, se, ce)                          # after an OBD request
 
 What differs from the float core, and nothing else:
 
@@ -22,9 +22,12 @@ What differs from the float core, and nothing else:
 - nothing in the per-frame path is a float: ``out`` is int64 (monitor.OUT's offsets; y1, y2, theta hold the
   accepted frame's raw values, valid when tick >= 0), the live values are written as integers only (``li``) and
   the OBD handler's float live values are made from the raw values on request (``live_floats``, host side);
-- the fault estimator is not part of this core (it has no fixed-point model): ``monitor.estimator_enabled`` must
-  be 0 and no DTC source may be "estimator" (``MonitorQCore`` refuses them); its mode 06 tests stay "not
-  completed" and the freeze frames' estimate fields "not available", as in the float core with it off.
+- the fault estimator (``monitor.estimator_enabled``) is its fixed-point model (estimator_q), fed with the same raw
+  integers; its state, learned values and calibration are arrays of their own (``se``, ``ce``: the build without
+  the estimator has none of it, and ``si`` / ``ci`` are the same words whether it runs or not). Its mode 06 values
+  are multiply-shifts as the detectors' (its CUSUMs: raw = (S ge + 2^(sh - 1)) >> sh; its estimates: raw =
+  (x gq + 2^(sh - 1)) >> sh with gq = round(2^sh LSB / scale), the verdict of the unrounded product), the freeze
+  frames' estimate fields the same with the field's 0.01 unit, saturated to +/-32767.
 
 The arrays:
 
@@ -33,6 +36,8 @@ The arrays:
                 their resync scratch copies
     ci  int64   integer calibration: the float core's CI blocks (monitor, supervision, DTC memory), then both
                 detectors' int32 calibrations (model_fdi_q.make_cal, lda_q.make_cal) and the mode 06 gains (MON_Q)
+    se  int64   the fault estimator's Q state, integer state and learned values (SE; read while it is enabled)
+    ce  int64   its int32 calibration (estimator_q.make_cal) and its mode 06 / freeze-frame gains (MON_QE)
     li  int32   the integer live values (firmware_py/core/live.py LIVE_I)
     out int64   what the last call did (monitor.OUT offsets)
 
@@ -47,17 +52,18 @@ import math
 
 import numba as nb
 import numpy as np
-from idlemon.firmware.core import calibration as CAL
 from idlemon.firmware.core import csem, dtc, lda_detector, live, model_fdi, obd_service
+from idlemon.firmware.core import fault_estimator as FE
 from idlemon.firmware.core import frames as F
 from idlemon.firmware.core import input_check as IC
 from idlemon.firmware.core import monitor as MON
 from idlemon.firmware.core import supervision as SV
 from idlemon.firmware.core.errors import ConfigError
-from idlemon.firmware.core.fixed import lda_q, model_fdi_q, qspec
+from idlemon.firmware.core.fixed import estimator_q, lda_q, model_fdi_q, qspec
 from idlemon.firmware.core.layout import Layout
 from idlemon.firmware.core.monitor import (
     _ALM,
+    _C_EST,
     _C_KEEP,
     _C_LIM,
     _C_REP,
@@ -130,6 +136,8 @@ from idlemon.firmware.core.monitor import (
     SRC_MODEL,
     V_NONE,
     Regions,
+    _decide_est,
+    _est_dec,
     _ff_coolant,
     _set06_raw,  # fmt: skip
     combine,
@@ -139,7 +147,7 @@ from idlemon.firmware.core.monitor import (
 _CORE = {"cache": True, "_nrt": False}
 _INL = {"cache": True, "_nrt": False, "inline": "always"}
 M, L = model_fdi, lda_detector
-MQ, LQ = model_fdi_q, lda_q
+MQ, LQ, EQ = model_fdi_q, lda_q, estimator_q
 
 # ---- the mode 06 gains in integers (the float core's MON_CF for the two detectors) ----
 MON_Q = Layout("monitor calibration (integer): the fixed-point core's mode 06 gains")
@@ -153,6 +161,27 @@ MQ_Q_LDA_VALVE = MON_Q.add("q_lda_valve", "i32", "raw", 0, 65535,
                            "the data-driven detector's latched alarm (2.00) in the valve test's raw unit")
 MQ_Q_LDA_PRESS = MON_Q.add("q_lda_pressure", "i32", "raw", 0, 65535, "... in the pressure test's raw unit")
 NMQ = MON_Q.size
+
+# ---- the fault estimator's mode 06 and freeze-frame gains (the float core's MON_CF ge_* / q_*_est, _ff_est) ----
+MON_QE = Layout("monitor calibration (integer): the fixed-point fault estimator's mode 06 and freeze-frame gains")
+MQE_GE_VALVE = MON_QE.add("ge_valve", "i32", "-", 0, csem.I32_MAX,
+                          "source 'estimator': its valve CUSUM (S) to the valve test's raw unit, "
+                          "round(2^sh / (h scale))")  # fmt: skip
+MQE_GE_PRESS = MON_QE.add("ge_pressure", "i32", "-", 0, csem.I32_MAX, "... its pressure CUSUM's")
+MQE_GE_PRESS_LOW = MON_QE.add("ge_pressure_low", "i32", "-", 0, csem.I32_MAX, "... its lower pressure CUSUM's")
+MQE_GE_VALVE_LOW = MON_QE.add("ge_valve_low", "i32", "-", 0, csem.I32_MAX, "... its lower valve CUSUM's")
+MQE_SH = MON_QE.add("sh", "i32", "-", 1, 46, "the CUSUM gains' one shift")
+MQE_Q_VALVE = MON_QE.add("q_valve_est", "i32", "-", 0, csem.I32_MAX,
+                         "the valve bias estimate (U) to the valve_est test's raw unit, round(2^shq U / scale)")
+MQE_Q_VALVE_LOW = MON_QE.add("q_valve_low_est", "i32", "-", 0, csem.I32_MAX, "... to the valve_low_est test's")
+MQE_Q_PRESS = MON_QE.add("q_pressure_est", "i32", "-", 0, csem.I32_MAX,
+                         "the MAP bias estimate (P) to the pressure_est test's raw unit")
+MQE_SHQ = MON_QE.add("shq", "i32", "-", 1, 62, "the magnitude gains' one shift")
+MQE_FF_VALVE = MON_QE.add("ff_valve", "i32", "-", 0, csem.I32_MAX,
+                          "freeze frame: the valve bias estimate (U) to 0.01 % per bit, round(2^shf U / 0.01)")
+MQE_FF_PRESS = MON_QE.add("ff_pressure", "i32", "-", 0, csem.I32_MAX, "... the MAP bias (P) to 0.01 kPa per bit")
+MQE_SHF = MON_QE.add("shf", "i32", "-", 1, 62, "the freeze-frame gains' one shift")
+NMQE = MON_QE.size
 
 # ---- the packed arrays: the float core's integer blocks first (same offsets), then the fixed-point ones ----
 _ND, _NM = dtc.N_DTC, dtc.N_MON
@@ -187,6 +216,18 @@ CI_MONQ = CI.add("mon_q", NMQ, "the mode 06 gains (MON_Q)")
 NCI = CI.size
 assert CI_MON == MON.CI_MON == 0
 
+# the fault estimator's arrays: apart from si / ci (a build without the estimator has none of them)
+NQE, NQEI, NQEC = EQ.NQE, EQ.NQEI, EQ.NQEC
+SE = Regions("fault estimator state of the fixed-point monitor (int64 here; int32 entries; used while enabled)")
+SE_Q = SE.add("e_q", NQE, "the fault estimator's Q state (qspec.QESTATE, estimator_q S_* offsets)")
+SE_IST = SE.add("e_ist", NQEI, "its integer state (qspec.QEISTATE: fault_estimator I_*, then n_sat)")
+SE_LRN = SE.add("e_learned", FE.NL, "its learned values kept across cycles, Q (fault_estimator L_*: G, U, P, 0/1)")
+NSE = SE.size
+CE = Regions("fault estimator calibration of the fixed-point monitor (int64 here; int32 entries)")
+CE_QC = CE.add("e_qc", NQEC, "its int32 calibration (estimator_q.make_cal)")
+CE_MONQ = CE.add("mon_qe", NMQE, "its mode 06 and freeze-frame gains (MON_QE)")
+NCE = CE.size
+
 # the views tuple: the float core's indices where a block is the same (monitor.V_*), the Q blocks in the places
 # of the float ones (V_MST: the model-based Q state, V_MCAL: its calibration, ...)
 V_SUP, V_SUPC, V_IC, V_MST, V_MIST, V_MCAL, V_LSF, V_LSI, V_LCAL = (MON.V_SUP, MON.V_SUPC, MON.V_IC, MON.V_MST,
@@ -194,14 +235,16 @@ V_SUP, V_SUPC, V_IC, V_MST, V_MIST, V_MCAL, V_LSF, V_LSI, V_LCAL = (MON.V_SUP, M
                                                                     MON.V_LCAL)  # fmt: skip
 V_D, V_G, V_M, V_EV, V_C, V_MON, V_MCF = MON.V_D, MON.V_G, MON.V_M, MON.V_EV, MON.V_C, MON.V_MON, MON.V_MCF
 V_LRN, V_LLRN, V_LRN_NOW, V_LLRN_NOW = MON.V_LRN, MON.V_LLRN, MON.V_LRN_NOW, MON.V_LLRN_NOW
+V_EQ, V_EIST, V_ELRN, V_EQC, V_MQE = range(21, 26)  # the estimator's (the float core's V_MCALI / V_LCALI unused)
 
 _G_VALVE, _G_PRESS, _G_PRESS_LOW, _G_VALVE_LOW = MQ_GM_VALVE, MQ_GM_PRESS, MQ_GM_PRESS_LOW, MQ_GM_VALVE_LOW
 
 
 @nb.njit(**_CORE)
-def _views(si, ci):
+def _views(si, ci, se, ce):
     """The blocks' arrays as views into the packed ones (no copy); V_ICC is unused here (the data-driven
-    detector's input-check ranges are in its Q calibration), V_MCALI / V_LCALI likewise (in the Q calibrations)."""
+    detector's input-check ranges are in its Q calibration), the float core's V_MCALI / V_LCALI likewise (in the Q
+    calibrations): the estimator's views follow the 21 others."""
     sup_c = ci[CI_SUP:CI_SUP + SV.NC]
     return (si[SI_SUP:SI_SUP + SV.NS], sup_c,
             si[SI_IC:SI_IC + IC.NI], sup_c,
@@ -212,7 +255,9 @@ def _views(si, ci):
             ci[CI_DTC_C:CI_DTC_C + _ND * dtc.C_N].reshape((_ND, dtc.C_N)),
             ci[CI_DTC_MON:CI_DTC_MON + _NM * dtc.MC_N].reshape((_NM, dtc.MC_N)), ci[CI_MONQ:CI_MONQ + NMQ],
             si[SI_LRN:SI_LRN + M.NL], si[SI_LLRN:SI_LLRN + L.NL],
-            si[SI_LRN_NOW:SI_LRN_NOW + M.NL], si[SI_LLRN_NOW:SI_LLRN_NOW + L.NL])  # fmt: skip
+            si[SI_LRN_NOW:SI_LRN_NOW + M.NL], si[SI_LLRN_NOW:SI_LLRN_NOW + L.NL],
+            se[SE_Q:SE_Q + NQE], se[SE_IST:SE_IST + NQEI], se[SE_LRN:SE_LRN + FE.NL], ce[CE_QC:CE_QC + NQEC],
+            ce[CE_MONQ:CE_MONQ + NMQE])  # fmt: skip
 
 
 # ---- mode 06 ----
@@ -242,27 +287,52 @@ def _set06_num(si, ci, V, t, num, sh):
 
 
 @nb.njit(**_INL)
+def _set06_signed(si, ci, V, t, num, sh):
+    """Test t's signed candidate num (2^-sh raw units, |num| < 2^62) rounded half up, the verdict of the unrounded
+    value against the raw limits. sh >= 32 (mode06_gains_est): |raw| < 2^30, inside the float core's +/-1e9."""
+    r = (num + (np.int64(1) << (sh - 1))) >> sh
+    lo = ci[_C_LIM + 2 * t]
+    hi = ci[_C_LIM + 2 * t + 1]
+    _set06_raw(si, ci, V, t, r, num > hi * (np.int64(1) << sh), num < lo * (np.int64(1) << sh), False)
+
+
+_T_VALVE_EST, _T_VALVE_LOW_EST, _T_PRESSURE_EST = MON._T_VALVE_EST, MON._T_VALVE_LOW_EST, MON._T_PRESSURE_EST
+
+
+@nb.njit(**_INL)
 def _mode06(si, ci, V, idx, now):
-    """The mode 06 candidate of entry idx's deciding test, in its raw unit, just before its report (integers)."""
+    """The mode 06 candidates of entry idx's tests, in their raw units, just before its report (integers): the
+    deciding test's (of the entry's DTC source), and with the estimator enabled its magnitude test of the entry."""
     sup, qs, l_si, g = V[V_SUP], V[V_MST], V[V_LSI], V[V_MCF]
+    eq, ge = V[V_EQ], V[V_MQE]
     sh = g[MQ_SH]
+    she = ge[MQE_SH]
     src_v = ci[_C_SRCV]
     lda_v = l_si[L.I_ALARM_V] >= 0
     if idx == dtc.VALVE:
-        _set06_num(si, ci, V, idx, _num06(src_v, qs[MQ.F_CV], g[_G_VALVE], lda_v, g[MQ_Q_LDA_VALVE], sh), sh)
+        if src_v == SRC_EST:
+            _set06_num(si, ci, V, idx, np.int64(eq[EQ.S_CV]) * np.int64(ge[MQE_GE_VALVE]), she)
+        else:
+            _set06_num(si, ci, V, idx, _num06(src_v, qs[MQ.F_CV], g[_G_VALVE], lda_v, g[MQ_Q_LDA_VALVE], sh), sh)
     elif idx == dtc.PRESSURE:  # either side of the pressure test: the larger statistic
         src_p = ci[_C_SRCP]
-        lda_p = l_si[L.I_ALARM_P] >= 0
-        a = _num06(src_p, qs[MQ.F_CP], g[_G_PRESS], lda_p, g[MQ_Q_LDA_PRESS], sh)
-        b = _num06(src_p, qs[MQ.F_CPL], g[_G_PRESS_LOW], lda_p, g[MQ_Q_LDA_PRESS], sh)
-        _set06_num(si, ci, V, idx, b if b > a else a, sh)
+        if src_p == SRC_EST:
+            a = np.int64(eq[EQ.S_CP]) * np.int64(ge[MQE_GE_PRESS])
+            b = np.int64(eq[EQ.S_CPL]) * np.int64(ge[MQE_GE_PRESS_LOW])
+            _set06_num(si, ci, V, idx, b if b > a else a, she)
+        else:
+            lda_p = l_si[L.I_ALARM_P] >= 0
+            a = _num06(src_p, qs[MQ.F_CP], g[_G_PRESS], lda_p, g[MQ_Q_LDA_PRESS], sh)
+            b = _num06(src_p, qs[MQ.F_CPL], g[_G_PRESS_LOW], lda_p, g[MQ_Q_LDA_PRESS], sh)
+            _set06_num(si, ci, V, idx, b if b > a else a, sh)
     elif idx == dtc.VALVE_LOW:  # as valve_low decides: the data-driven detector cannot name P0506 alone
         src = SRC_MODEL if src_v == SRC_EITHER else src_v
         if src == SRC_LDA:
-            num = np.int64(0)
+            _set06_num(si, ci, V, idx, np.int64(0), sh)
+        elif src == SRC_EST:
+            _set06_num(si, ci, V, idx, np.int64(eq[EQ.S_CVL]) * np.int64(ge[MQE_GE_VALVE_LOW]), she)
         else:
-            num = _num06(src, qs[MQ.F_CVL], g[_G_VALVE_LOW], lda_v, g[MQ_Q_LDA_VALVE], sh)
-        _set06_num(si, ci, V, idx, num, sh)
+            _set06_num(si, ci, V, idx, _num06(src, qs[MQ.F_CVL], g[_G_VALVE_LOW], lda_v, g[MQ_Q_LDA_VALVE], sh), sh)
     else:  # the gap test counts whole ms (as the float core)
         if sup[SV.S_TIMED_OUT] != 0:
             r = csem.elapsed_ms(now, sup[SV.S_LAST_RX_MS])
@@ -271,12 +341,34 @@ def _mode06(si, ci, V, idx, now):
         lo = ci[_C_LIM + 2 * idx]
         hi = ci[_C_LIM + 2 * idx + 1]
         _set06_raw(si, ci, V, idx, r, r > hi, r < lo, False)
+    if ci[_C_EST] != 0 and idx != dtc.LOST_COMM:  # the estimated magnitude against the entry's side
+        shq = ge[MQE_SHQ]
+        if idx == dtc.VALVE:
+            _set06_signed(si, ci, V, _T_VALVE_EST, np.int64(eq[EQ.S_FV]) * np.int64(ge[MQE_Q_VALVE]), shq)
+        elif idx == dtc.VALVE_LOW:
+            _set06_signed(si, ci, V, _T_VALVE_LOW_EST, np.int64(eq[EQ.S_FV]) * np.int64(ge[MQE_Q_VALVE_LOW]), shq)
+        else:
+            _set06_signed(si, ci, V, _T_PRESSURE_EST, np.int64(eq[EQ.S_FP]) * np.int64(ge[MQE_Q_PRESS]), shq)
+
+
+@nb.njit(**_INL)
+def _ff_est(x, gf, sh):
+    """A freeze frame's estimate field (0.01 unit per bit, -32767 .. 32767) of a Q estimate x: (x gf + 2^(sh - 1))
+    >> sh, saturated (the comparisons before the shift), as the float core's floor(100 x + 0.5)."""
+    num = np.int64(x) * np.int64(gf)
+    lim = np.int64(32767) << sh
+    if num >= lim:
+        return 32767
+    if num <= -lim:
+        return -32767
+    return (num + (np.int64(1) << (sh - 1))) >> sh
 
 
 @nb.njit(**_INL)
 def _report(si, ci, V, idx, failed, now):
     """One test result to the DTC memory (mode 06 first; the freeze frames from the last raw values, as the float
-    core; the estimate fields not available); EV_DTC when the memory changed."""
+    core; the estimate fields from the estimator while it runs, else not available); EV_DTC when the memory
+    changed."""
     g = V[V_G]
     gen = g[dtc.G_GEN]
     _mode06(si, ci, V, idx, now)
@@ -286,14 +378,29 @@ def _report(si, ci, V, idx, failed, now):
     else:
         ff_map, ff_rpm, ff_iac = 0, 0, 0
     ff_cool = _ff_coolant(si[_COOLR]) if si[_HSTA] != 0 else -40
-    ev = dtc._report_raw_k(V[V_D], g, V[V_C], idx, failed, now, ff_map, ff_rpm, 0, ff_iac, ff_cool, dtc.FF_NA,
-                           dtc.FF_NA)  # fmt: skip
+    ff_fv, ff_fp = dtc.FF_NA, dtc.FF_NA
+    if ci[_C_EST] != 0:
+        ge = V[V_MQE]
+        ff_fv = _ff_est(V[V_EQ][EQ.S_FV], ge[MQE_FF_VALVE], ge[MQE_SHF])
+        ff_fp = _ff_est(V[V_EQ][EQ.S_FP], ge[MQE_FF_PRESS], ge[MQE_SHF])
+    ev = dtc._report_raw_k(V[V_D], g, V[V_C], idx, failed, now, ff_map, ff_rpm, 0, ff_iac, ff_cool, ff_fv, ff_fp)
     if not ev & dtc.EV_BAD_INDEX:
         dtc._publish_k(V[V_M], V[V_MON], V[V_D], idx)
     return EV_DTC if g[dtc.G_GEN] != gen else 0
 
 
 # ---- detectors ----
+@nb.njit(**_CORE)
+def _reset_estimator(ci, V):
+    """A new operation cycle: the fault estimator from its learned values (its key-on check decides what stays), or
+    cold without keep_learned."""
+    if ci[_C_EST] != 0:
+        if ci[_C_KEEP] != 0:
+            EQ.reset_learned(V[V_EQ], V[V_EIST], V[V_EQC], V[V_ELRN])
+        else:
+            EQ.reset(V[V_EQ], V[V_EIST])
+
+
 @nb.njit(**_CORE)
 def _reset_detectors(ci, V, restore, learned, lda_learned):
     IC.reset(V[V_IC])
@@ -324,6 +431,7 @@ def _poll_clear(si, ci, V):
         return 0
     V[V_LRN][:] = 0
     V[V_LLRN][:] = 0
+    V[V_ELRN][:] = 0  # (the estimator keeps running: a clear does not change the engine)
     si[_LGEN] = csem.sat_add(si[_LGEN], 1)
     MQ.reset(V[V_MST], V[V_MIST])
     return EV_LEARNED
@@ -359,8 +467,8 @@ def _lda_dec(l_si):
 
 @nb.njit(**_INL)
 def _sensor(si, ci, out, V, dlc, data, now):
-    """One EngineSensors frame: supervision, both fixed-point detectors on the accepted raw sample, the DTC sources,
-    the reports (as monitor._sensor with the fault estimator off)."""
+    """One EngineSensors frame: supervision, both fixed-point detectors (and the estimator while it is enabled) on
+    the accepted raw sample, the DTC sources, the reports (as monitor._sensor)."""
     ev = _on_time(si, ci, V, now) | _poll_clear(si, ci, V)
     out[O_KIND] = K_SENSOR
     sup = V[V_SUP]
@@ -410,11 +518,17 @@ def _sensor(si, ci, out, V, dlc, data, now):
         dec |= MON.DEC_MODEL_PRESSURE
     if mb & M.D_VALVE_LOW:
         dec |= MON.DEC_MODEL_VALVE_LOW
-    valve = combine(src_v, (mb & M.D_VALVE) != 0, lda_v)
-    v_low = valve_low(src_v, (mb & M.D_VALVE_LOW) != 0, lda_v)
-    press = combine(ci[_C_SRCP], (mb & M.D_PRESS) != 0, lda_p)
-    held = (mb & (M.D_HOLD | M.D_REJECTED)) != 0
-    suspended = (mb & M.D_SUSP) != 0 and src_v != SRC_LDA
+    if ci[_C_EST] != 0:  # the fault estimator: one call, and its decisions where it is a source
+        eb = EQ.step(V[V_EQ], V[V_EIST], V[V_EQC], m_raw, s_raw, i_raw, tk)
+        out[O_EST_BITS] = eb
+        dec |= _est_dec(eb)
+        valve, v_low, press, held, suspended = _decide_est(ci, mb, eb, lda_v, lda_p)
+    else:
+        valve = combine(src_v, (mb & M.D_VALVE) != 0, lda_v)
+        v_low = valve_low(src_v, (mb & M.D_VALVE_LOW) != 0, lda_v)
+        press = combine(ci[_C_SRCP], (mb & M.D_PRESS) != 0, lda_p)
+        held = (mb & (M.D_HOLD | M.D_REJECTED)) != 0
+        suspended = (mb & M.D_SUSP) != 0 and src_v != SRC_LDA
     out[O_DEC_BITS] = dec
     out[O_VALVE] = 1 if valve else 0
     out[O_PRESSURE] = 1 if press else 0
@@ -446,6 +560,8 @@ def _end_cycle(si, ci, V):
     if ci[_C_KEEP] != 0:
         MQ.learned(V[V_MST], V[V_MIST], V[V_MCAL], V[V_LRN])
         LQ.learned(V[V_LSF], V[V_LSI], V[V_LCAL], V[V_LLRN])
+        if ci[_C_EST] != 0:
+            EQ.learned(V[V_EQ], V[V_EIST], V[V_EQC], V[V_ELRN])
         si[_LGEN] = csem.sat_add(si[_LGEN], 1)
         ev |= EV_LEARNED
     return ev
@@ -460,6 +576,7 @@ def _start_cycle(si, ci, V, cycle_id):
     si[_CMIN] = COOLANT_NONE_MIN
     si[_CMAX] = COOLANT_NONE_MAX
     _reset_detectors(ci, V, True, V[V_LRN], V[V_LLRN])
+    _reset_estimator(ci, V)
     si[_FRZ] = 0
     return EV_CYCLE_START | (EV_DTC if g[dtc.G_GEN] != gen else 0)
 
@@ -573,30 +690,30 @@ def tick_v(si, ci, li, out, V, now_ms):
 
 
 @nb.njit(**_CORE)
-def step(si, ci, li, out, frame_id, dlc, data, now_ms):
+def step(si, ci, li, out, se, ce, frame_id, dlc, data, now_ms):
     """One received frame; returns its EV_* bits (also in out[O_EVENTS])."""
-    return step_v(si, ci, li, out, _views(si, ci), frame_id, dlc, data, now_ms)
+    return step_v(si, ci, li, out, _views(si, ci, se, ce), frame_id, dlc, data, now_ms)
 
 
 @nb.njit(**_CORE)
-def tick(si, ci, li, out, now_ms):
+def tick(si, ci, li, out, se, ce, now_ms):
     """Notice silence at ``now_ms`` (U0100, the detectors frozen). Returns EV_* bits."""
-    return tick_v(si, ci, li, out, _views(si, ci), now_ms)
+    return tick_v(si, ci, li, out, _views(si, ci, se, ce), now_ms)
 
 
 @nb.njit(**_CORE)
-def poll_clear(si, ci, li, out):
+def poll_clear(si, ci, li, out, se, ce):
     """Notice a DTC clear made by the OBD handler since the last call: EV_LEARNED when the learned values went."""
-    V = _views(si, ci)
+    V = _views(si, ci, se, ce)
     ev = _poll_clear(si, ci, V)
     _write_live(si, ci, V, li)
     return ev
 
 
 @nb.njit(**_CORE)
-def run_frames(si, ci, li, out, ids, dlcs, data, now_ms, events):
+def run_frames(si, ci, li, out, se, ce, ids, dlcs, data, now_ms, events):
     """The whole monitor over a recorded frame stream (as monitor.run_frames; a negative id is a tick)."""
-    V = _views(si, ci)
+    V = _views(si, ci, se, ce)
     for k in range(ids.shape[0]):
         if ids[k] < 0:
             events[k] = tick_v(si, ci, li, out, V, now_ms[k])
@@ -687,6 +804,61 @@ def mode06_gains(m_qc: np.ndarray, scales: list[float]) -> np.ndarray:
     return g
 
 
+def _gains(vals: list[float], sh_min: int, what: str) -> tuple[list[int], int]:
+    """round(v 2^sh) of every v with one shift sh, the largest <= 46 that keeps them below 2^31 (so that x g < 2^62
+    for an int32 x, and a raw limit or 32767 shifted by sh < 2^63)."""
+    sh = 46
+    while sh > sh_min and max(csem.round_half_up(v * 2.0**sh) for v in vals) >= 2**31:
+        sh -= 1
+    if max(csem.round_half_up(v * 2.0**sh) for v in vals) >= 2**31:
+        raise ConfigError("fixed mode 06", f"{what}: gains too large for a shift of {sh_min} or more")
+    return [csem.round_half_up(v * 2.0**sh) for v in vals], sh
+
+
+def mode06_gains_est(e_qc: np.ndarray, scales: list[float]) -> np.ndarray:
+    """MON_QE from the fixed estimator's calibration (its CUSUM thresholds h in S) and the mode 06 tests' scales
+    (dtc.MONITOR_TESTS order): its CUSUM gains round(2^sh / (h_S scale)), its magnitude gains round(2^shq LSB /
+    scale) (U: the valve bias, P: the MAP bias) and the freeze-frame gains round(2^shf LSB / 0.01)."""
+    g = np.zeros(NMQE, dtype=np.int64)
+    hs = ((MQE_GE_VALVE, EQ.C_CV_H, dtc.VALVE), (MQE_GE_PRESS, EQ.C_CP_H, dtc.PRESSURE),
+          (MQE_GE_PRESS_LOW, EQ.C_CPL_H, dtc.PRESSURE), (MQE_GE_VALVE_LOW, EQ.C_CVL_H, dtc.VALVE_LOW))  # fmt: skip
+    vals = []
+    for _, kh, entry in hs:
+        h = int(e_qc[kh])
+        if h <= 0:
+            raise ConfigError("fixed mode 06", f"estimator CUSUM threshold {h} (S) must be positive")
+        vals.append(1.0 / (h * float(scales[entry])))
+    gv, g[MQE_SH] = _gains(vals, 1, "estimator CUSUMs")
+    for (k, _, _), v in zip(hs, gv, strict=True):
+        g[k] = v
+    u, p = qspec.U.lsb, qspec.P.lsb
+    qs = ((MQE_Q_VALVE, u / scales[_T_VALVE_EST]), (MQE_Q_VALVE_LOW, u / scales[_T_VALVE_LOW_EST]),
+          (MQE_Q_PRESS, p / scales[_T_PRESSURE_EST]))  # fmt: skip
+    gq, g[MQE_SHQ] = _gains([abs(v) for _, v in qs], 32, "estimator magnitudes")
+    for (k, _), v in zip(qs, gq, strict=True):
+        g[k] = v
+    (g[MQE_FF_VALVE], g[MQE_FF_PRESS]), g[MQE_SHF] = _gains([u / 0.01, p / 0.01], 32, "freeze-frame estimates")
+    return g
+
+
+# the LSBs of the estimator's learned values (fault_estimator L_*: G, U, P, 0 / 1)
+E_LEARNED_LSB = np.array([qspec.G.lsb, qspec.U.lsb, qspec.P.lsb, 1.0])
+assert (FE.L_G, FE.L_FV, FE.L_FP, FE.L_VALID) == (0, 1, 2, 3)
+
+
+def e_learned_to_q(values) -> np.ndarray:
+    """The host's estimator learned values (engineering units, fault_estimator L_*) in their Q formats (round half
+    up; NaN or beyond int32: 0, nothing learned; L_VALID 0 / 1)."""
+    v = np.asarray(values, dtype=np.float64)
+    q = np.zeros(FE.NL, dtype=np.int64)
+    for i in range(FE.NL):
+        x = float(v[i])
+        if math.isfinite(x) and abs(x / E_LEARNED_LSB[i]) < 2**31 - 1:
+            q[i] = csem.round_half_up(x / E_LEARNED_LSB[i])
+    q[FE.L_VALID] = 1 if float(v[FE.L_VALID]) > 0.5 else 0  # as fault_estimator.reset_learned reads it
+    return q
+
+
 # the LSBs of the learned values (model_fdi L_* in the state formats of base, rp_off, b_hat, -, g_dev)
 def _state_lsb(off: int) -> float:
     return float(qspec.QENTRIES[off].fmt.lsb)
@@ -717,19 +889,15 @@ class MonitorQCore:
     values). Raises ConfigError at construction for a calibration the fixed-point core cannot run."""
 
     dtype = np.int64
-    estimator_enabled = False
 
     def __init__(self, lda_cal: np.ndarray | None = None, dtc_state: dtc.DtcState | None = None,
                  learned: np.ndarray | None = None, lda_cal_i: np.ndarray | None = None):  # fmt: skip
         """``lda_cal``, ``lda_cal_i``: the data-driven detector's float and integer constants (lda_cal.cal_array /
         cal_int of the calibration file; None: the shipped file's), converted once to the int32 calibration.
         ``dtc_state``: the DTC memory from the NVM image; ``learned``: model_fdi.NL learned values (engineering
-        units, the host's learned-value image), converted to their Q formats."""
-        if int(CAL.value("monitor", "estimator_enabled")) != 0:
-            raise ConfigError("monitor.estimator_enabled", "the fixed-point core has no fault estimator: set it to 0")
-        for name in ("dtc_source_valve", "dtc_source_pressure"):
-            if MON._source(name) == SRC_EST:
-                raise ConfigError(f"monitor.{name}", "the fixed-point core has no fault estimator")
+        units, the host's learned-value image), converted to their Q formats. The fault estimator runs as the
+        calibration says (``monitor.estimator_enabled``; ``estimator_enabled`` switches it); its learned values:
+        ``load_estimator_learned``."""
         if lda_cal is None:
             from idlemon.firmware.host import lda_cal as LC
 
@@ -744,18 +912,25 @@ class MonitorQCore:
         self.qout = np.zeros(MON.NOUT, dtype=np.int64)
         self.out = np.zeros(MON.NOUT, dtype=np.float64)
         self.view = MON.OutView(self.out)
-        self.args = (self.si, self.ci, self.li, self.qout)
+        self.se = np.zeros(NSE, dtype=np.int64)
+        self.ce = np.zeros(NCE, dtype=np.int64)
+        self.args = (self.si, self.ci, self.li, self.qout, self.se, self.ce)
         self._buf = np.zeros(8, dtype=np.uint8)
         self._mv = memoryview(self._buf)
         self.m_qc = CI.view(self.ci, "m_qc")
         self.l_qc = CI.view(self.ci, "l_qc")
+        self.e_qc = CE.view(self.ce, "e_qc")
         self.recalibrate()
         self.dtc_cal = ref.dtc_cal
         self.sup_cal = CI.view(self.ci, "sup_cal")
         # the float calibrations and estimator arrays the host's recording reads (its telemetry of the float
         # mirrors below); not used by the step
         self.m_cal, self.l_cal, self.m_cali, self.l_cali = ref.m_cal, ref.l_cal, ref.m_cali, ref.l_cali
-        self.e_st, self.e_cal = ref.e_st, ref.e_cal
+        self.e_cal = ref.e_cal
+        self.e_st = np.zeros(FE.NF, dtype=np.float64)  # float mirror of the estimator's Q state (sync_floats)
+        self.e_q = SE.view(self.se, "e_q")
+        self.e_ist = SE.view(self.se, "e_ist")
+        self.e_learned_q = SE.view(self.se, "e_learned")
         # the blocks by name
         self.sup = SI.view(self.si, "sup")
         self.ic = SI.view(self.si, "ic")
@@ -782,6 +957,7 @@ class MonitorQCore:
         IC.reset(self.ic)
         MQ.reset(self.m_q, self.m_ist)
         LQ.init(self.l_q, self.l_si, self.l_qc)
+        EQ.reset(self.e_q, self.e_ist)
         self.qout[:] = 0
         self.qout[O_VERDICT] = V_NONE
         self.qout[O_TICK] = -1
@@ -802,10 +978,24 @@ class MonitorQCore:
         self.l_qc[:] = LQ.make_cal(np.asarray(ref.l_cal, np.float64), np.asarray(ref.ic_cal, np.float64), ref.l_cali)
         scales = [float(ref.dtc_cal.mon_scale[int(ref.ci[MON._C_ROW + t])]) for t in range(len(dtc.MONITOR_TESTS))]
         CI.view(self.ci, "mon_q")[:] = mode06_gains(self.m_qc, scales)
+        self.e_qc[:] = EQ.make_cal(np.asarray(ref.e_cal, np.float64), ref.e_cali)
+        CE.view(self.ce, "mon_qe")[:] = mode06_gains_est(self.e_qc, scales)
 
     def warm_copy(self) -> MonitorQCore:
         """A throwaway core of the same configuration (the host's warm-up)."""
-        return MonitorQCore(self._ref.l_cal, lda_cal_i=self._ref.l_cali)
+        c = MonitorQCore(self._ref.l_cal, lda_cal_i=self._ref.l_cali)
+        c.estimator_enabled = self.estimator_enabled
+        return c
+
+    @property
+    def estimator_enabled(self) -> bool:
+        """The fault estimator runs (monitor.estimator_enabled; set it before the first frame)."""
+        return bool(self.ci[_C_EST])
+
+    @estimator_enabled.setter
+    def estimator_enabled(self, on: bool) -> None:
+        self._ref.ci[_C_EST] = int(bool(on))  # recalibrate copies the monitor's own words from the reference
+        self.ci[_C_EST] = int(bool(on))
 
     # ---- the DTC memory: views into si ----
     @property
@@ -857,9 +1047,21 @@ class MonitorQCore:
         return poll_clear(*self.args)
 
     def sync_floats(self) -> None:
-        """The float mirrors ``m_st`` / ``l_sf`` from the Q states (host side, for the recording)."""
+        """The float mirrors ``m_st`` / ``l_sf`` (and ``e_st`` while the estimator runs) from the Q states (host
+        side, for the recording)."""
         self.m_st[:] = float_model_state(self.m_q, self.m_qc, self.si)
         _to_units(self.l_q, self._l_lsb, self.l_sf)
+        if self.estimator_enabled:
+            self.e_st[:] = np.nan_to_num(EQ.to_float(self.e_q, self.e_qc))
+
+    def load_estimator_learned(self, values: np.ndarray) -> None:
+        """The estimator's learned values from the host's image (engineering units), before the first frame."""
+        self.e_learned_q[:] = e_learned_to_q(values)
+
+    @property
+    def e_learned(self) -> np.ndarray:
+        """The estimator's learned values in engineering units (fault_estimator L_*; the host's image)."""
+        return self.e_learned_q * E_LEARNED_LSB
 
     def load_learned(self, values: np.ndarray) -> None:
         """The model-based learned values from the host's image (engineering units), before the first frame."""

@@ -470,7 +470,7 @@ for _e in FE.STATE.entries:
     _qlo, _qhi = _q_lo(_lo, _f), _q_hi(_hi, _f)
     if not csem.I32_MIN <= _qlo <= _qhi <= csem.I32_MAX:
         raise ValueError(f"estimator state {_e.name}: range {_lo} .. {_hi} does not fit int32 in {_f.name}")
-    _doc = _e.doc + ("" if _e.name not in ("s_num", "s_den", "s_denv", "s_p0", "s_p1", "s_n")
+    _doc = _e.doc + ("" if _e.name not in ("s_num", "s_den", "s_denv", "s_n")
                      else " (n_gend times the float's: the weights c_k)")  # fmt: skip
     QESTATE.add(_e.name, "i32", _f.unit, _qlo, _qhi, _doc)
     QEENTRIES.append(QEntry(_e.name, _f, _lo, _hi, _doc))
@@ -570,9 +570,11 @@ QECALIB.add("glr_fit", "i32", "kPa^2", 0, csem.I32_MAX, "step GLR: largest resid
 for _k in E_INTS:
     QECALIB.add(_k, "i32", "-", 0, csem.I32_MAX, f"integer calibration {_k} (copied)")
 for _j in range(FE.N_WIN):
-    QECALIB.add(f"w_{_j}", "i32", "-", -(2**E_SH_W), 2**E_SH_W, f"step GLR weight of window frame {_j}, m * 2^-{E_SH_W}")
+    QECALIB.add(f"w_{_j}", "i32", "-", -(2**E_SH_W), 2**E_SH_W,
+                f"step GLR weight of window frame {_j}, m * 2^-{E_SH_W}")  # fmt: skip
 for _j in range(FE.N_POST):
-    QECALIB.add(f"tp_{_j}", "i32", "-", -(2**30), 2**30, f"innovation {_j} frames after a unit MAP step, m * 2^-{E_SH_TP}")
+    QECALIB.add(f"tp_{_j}", "i32", "-", -(2**30), 2**30,
+                f"innovation {_j} frames after a unit MAP step, m * 2^-{E_SH_TP}")  # fmt: skip
 NQEC = QECALIB.size
 QE = {e.name: e.offset for e in QECALIB.entries}
 
