@@ -1,6 +1,7 @@
 """Golden vectors of the fixed-point monitor step (``idlemon vectors``: ``monitor_q.txt.gz``): the float sets'
-scenarios (tools/golden.py ``scenarios()``, the same drives, requests and calibration changes; ``LEFT_OUT`` the one
-that switches the fault estimator on) through the fixed-point core (firmware_py/core/fixed/monitor_q.py), in the
+scenarios (tools/golden.py ``scenarios()``, the same drives, requests and calibration changes; ``LEFT_OUT`` the two
+that switch the fault estimator on, recorded apart in ``monitor_q_est.txt.gz`` with its arrays) through the
+fixed-point core (firmware_py/core/fixed/monitor_q.py), in the
 same record format (docs/porting.md, "Golden vectors of the monitor step").
 
 What differs from the float sets: the state arrays are the fixed-point core's (``si``: the monitor's own words,
@@ -122,17 +123,40 @@ class QRecorder(golden.Recorder):
         return super().request(req, functional)
 
 
-# the float sets' scenarios the fixed-point core cannot run: the fault estimator switched on (it has none)
-LEFT_OUT = {"estimator": "switches the fault estimator on; the fixed-point core has none",
-            "estimator_keyon": "the fault estimator's learned values; the fixed-point core has none"}  # fmt: skip
+# the float sets' scenarios that switch the fault estimator on: left out of FILE (whose arrays are those of the
+# build without it) and recorded in EST_FILE with the estimator's arrays (``se``, ``ce``) as well
+LEFT_OUT = {"estimator": "switches the fault estimator on (in EST_FILE, with its arrays)",
+            "estimator_keyon": "the fault estimator's learned values (in EST_FILE, with its arrays)"}  # fmt: skip
+EST_FILE = "monitor_q_est.txt.gz"
 
 
-def generate(only: tuple[str, ...] | None = None) -> str:
-    """The fixed-point vector file's text: every scenario of the float sets (golden.scenarios()) but LEFT_OUT."""
-    r = QRecorder()
+class QERecorder(QRecorder):
+    """QRecorder with the fixed-point monitor's estimator arrays recorded too: ``se`` (its Q state, integer state
+    and learned values) with the state, ``ce`` (its int32 calibration and mode 06 gains) with the calibration."""
+
+    state = ("si", "se", "li", "out")
+    calib = ("ci", "ce", "obd_ci", "obd_cb")
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {**super().arrays(), "se": self.core.se, "ce": self.core.ce}
+
+    def _entry_names(self) -> dict[str, list[str]]:
+        from idlemon.firmware.core.fixed import monitor_q as Q
+        from idlemon.firmware.core.fixed import qspec as QS
+
+        names = entry_names(self.core)
+        names["se"] = golden.region_names(Q.SE, None, {"e_q": QS.QESTATE, "e_ist": QS.QEISTATE})
+        names["ce"] = golden.region_names(Q.CE, None, {"e_qc": QS.QECALIB, "mon_qe": Q.MON_QE})
+        return names
+
+
+def generate(only: tuple[str, ...] | None = None, estimator: bool = False) -> str:
+    """The fixed-point vector file's text: every scenario of the float sets (golden.scenarios()) but LEFT_OUT;
+    with ``estimator``, EST_FILE's: the LEFT_OUT scenarios, the estimator's arrays recorded too."""
+    r = QERecorder() if estimator else QRecorder()
     r.header()
     for sd in golden.scenarios():
-        if sd.name in LEFT_OUT or (only and sd.name not in only):
+        if (sd.name in LEFT_OUT) != estimator or (only and sd.name not in only):
             continue
         restored = sd.restore(np.float64) if sd.restore is not None else (None, None)
         r.scenario(sd.name, sd.doc, *restored)

@@ -212,7 +212,8 @@ def monitor_vectors(out: Path) -> list[Path]:
         golden.write(out / name, golden.generate(dtype))
         written.append(out / name)
     golden.write(out / golden_fixed.FILE, golden_fixed.generate())
-    written.append(out / golden_fixed.FILE)
+    golden.write(out / golden_fixed.EST_FILE, golden_fixed.generate(estimator=True))
+    written += [out / golden_fixed.FILE, out / golden_fixed.EST_FILE]
     return written
 
 
@@ -537,7 +538,9 @@ docs/porting.md, "Golden vectors of the monitor step". tests/core/test_monitor_v
 compares them byte for byte; tests/cport/test_c_monitor_vectors.py replays the float32 set through the C monitor.
 `monitor_q.txt.gz` is the fixed-point monitor's (firmware_py/core/fixed/monitor_q.py, tools/golden_fixed.py): the
 same scenarios, integer words only (`FLOAT q`); tests/core/test_monitor_q_vectors.py regenerates it,
-tests/cport/test_c_monitor_q_vectors.py replays it through the C fixed-point monitor.
+tests/cport/test_c_monitor_q_vectors.py replays it through the C fixed-point monitor. `monitor_q_est.txt.gz`: the
+two scenarios that switch the fault estimator on, through the fixed-point monitor with its estimator, its arrays
+`se` / `ce` recorded too (tests/core/test_monitor_q_est_vectors.py).
 
 22 scenarios (tools/golden.py `scenarios()`; the list with what each drives: docs/porting.md), 29,037 calls per
 float file (monitor_q.txt.gz: 20 of them, 23,461 calls): the faulty two-cycle drive, gaps and resyncs, the 32-bit
