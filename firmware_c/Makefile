@@ -45,6 +45,8 @@ ARM_CFLAGS := $(WARN) -Os $(ARM_FLAGS) -ffunction-sections -fdata-sections
 # The fixed-point build (fixed/: integer only, no float type): the host library and runner, the Cortex-M3 runner
 # (QEMU mps2-an385, soft-float ABI, no FPU) and the check that no floating-point routine is referenced.
 FIXED_SRC := fixed/model_fdi_q.c fixed/lda_q.c fixed/monitor_q.c fixed/qcal_default.c
+# the fixed-point fault estimator (fixed/estimator_q.c): in the host library, not in the Cortex-M3 image
+FIXED_EST_SRC := fixed/estimator_q.c
 # the float port's integer blocks (frame codec, supervision, DTC memory), compiled with IDM_INTEGER_ONLY: their
 # headers then leave out the scaled (double) declarations
 FIXED_SHARED := frames.c supervision.c dtc.c
@@ -141,17 +143,18 @@ $(B)/m4g/vecrun.elf: $(ARM_G_OBJ) $(ARM_G_SCALED_OBJ) $(B)/m4g/target/vecrun.o $
 
 fixed-host: $(B)/host/libidq.so $(B)/host/qvecrun
 
-$(B)/host/libidq.so: $(FIXED_SRC) $(FIXED_SHARED) fixed/qbatch.c $(FIXED_HDRS) Makefile
+$(B)/host/libidq.so: $(FIXED_SRC) $(FIXED_EST_SRC) $(FIXED_SHARED) fixed/qbatch.c $(FIXED_HDRS) Makefile
 	@mkdir -p $(dir $@)
-	$(HOST_CC) $(FIXED_WARN) -O2 -fPIC $(FIXED_INC) -shared -o $@ $(FIXED_SRC) $(FIXED_SHARED) fixed/qbatch.c
+	$(HOST_CC) $(FIXED_WARN) -O2 -fPIC $(FIXED_INC) -shared -o $@ $(FIXED_SRC) $(FIXED_EST_SRC) $(FIXED_SHARED) \
+	    fixed/qbatch.c
 
 # the fixed-point library with the undefined-behaviour sanitizer (signed overflow, shifts): IDQ_C_LIB=... with
 # LD_PRELOAD of libubsan runs tests/cport/test_c_fixed.py against it (docs/porting.md)
 fixed-ubsan: $(B)/ubsan/libidq.so
-$(B)/ubsan/libidq.so: $(FIXED_SRC) $(FIXED_SHARED) fixed/qbatch.c $(FIXED_HDRS) Makefile
+$(B)/ubsan/libidq.so: $(FIXED_SRC) $(FIXED_EST_SRC) $(FIXED_SHARED) fixed/qbatch.c $(FIXED_HDRS) Makefile
 	@mkdir -p $(dir $@)
 	$(HOST_CC) $(FIXED_WARN) -O1 -g -fsanitize=undefined -fno-sanitize-recover=all -fPIC $(FIXED_INC) -shared \
-	    -o $@ $(FIXED_SRC) $(FIXED_SHARED) fixed/qbatch.c
+	    -o $@ $(FIXED_SRC) $(FIXED_EST_SRC) $(FIXED_SHARED) fixed/qbatch.c
 
 $(B)/host/qvecrun: $(FIXED_SRC) $(FIXED_SHARED) fixed/target/qvecrun.c $(FIXED_HDRS) Makefile
 	@mkdir -p $(dir $@)
@@ -184,7 +187,7 @@ $(B)/m3/qvecrun.elf: $(FIXED_M3_OBJ) $(B)/m3/target/qvecrun.o $(B)/m3/target/sta
 # markers), and no soft-float routine (__aeabi_f*, __aeabi_d*, conversions) referenced by the Cortex-M3 objects
 # or linked into the runner
 fixed-check: $(FIXED_M3_OBJ) $(B)/m3/qvecrun.elf
-	@for f in $(FIXED_SRC) $(FIXED_SHARED) fixed/qbatch.c; do $(ARM_CC) $(M3_FLAGS) $(FIXED_INC) -E $$f | \
+	@for f in $(FIXED_SRC) $(FIXED_EST_SRC) $(FIXED_SHARED) fixed/qbatch.c; do $(ARM_CC) $(M3_FLAGS) $(FIXED_INC) -E $$f | \
 	    awk '/^# [0-9]+ "/ { lib = ($$3 ~ /^"\//) } !/^#/ && !lib' | grep -nwE 'float|double|_Float[0-9]+|float_t|double_t|long double' && exit 1; done; true
 	@! arm-none-eabi-nm -u $(FIXED_M3_OBJ) | grep -E '__aeabi_(f|d|[ui]*l?2[fd])'
 	@! arm-none-eabi-nm $(B)/m3/qvecrun.elf | grep -E '__aeabi_(f|d|[ui]*l?2[fd])|__(add|sub|mul|div)[sd]f3'

@@ -66,8 +66,32 @@ def text() -> str:
         consts[f"ICS_{k}"] = getattr(IC, k)
     lines.append("/* constants */")
     lines += [f"#define IDQ_{k} {_num(v)}" for k, v in consts.items()]
+    lines += [""] + _estimator()
     lines += ["", "#endif", ""]
     return "\n".join(lines)
+
+
+def _estimator() -> list[str]:
+    """The fault estimator's fixed-point declarations (estimator_q, qspec's "fault estimator" section)."""
+    from idlemon.firmware.core import fault_estimator as FE
+    from idlemon.firmware.core.fixed import estimator_q as EQ
+
+    lines = _layout("IDQ_ES", QS.QESTATE) + [""]
+    lines += _layout("IDQ_EI", QS.QEISTATE) + [""]
+    lines += _layout("IDQ_EC", QS.QECALIB) + [""]
+    lines.append("/* shifts of the fault estimator's coefficients (from their declared bounds) */")
+    lines += [f"#define IDQ_ESH_{k.upper()} {c.shift}" for k, c in QS.ECOEFS.items()]
+    consts = {"SH_W": EQ.SH_W, "SH_TP": EQ.SH_TP, "C_SHIFT": EQ.C_SHIFT, "VF_SHIFT": EQ.VF_SHIFT,
+              "P4_SHIFT": EQ.P4_SHIFT, "RN_SHIFT": EQ.RN_SHIFT, "N_WIN": EQ.N_WIN, "N_PRE": EQ.N_PRE,
+              "N_POST": EQ.N_POST, "G_LIM": EQ.G_LIM, "E_LIM": EQ.E_LIM}  # fmt: skip
+    for k in ("PM", "FV", "ER", "RJ", "AP", "PCP", "T", "SUM", "SP", "SN"):
+        consts[f"{k}_LO"], consts[f"{k}_HI"] = getattr(EQ, f"{k}_LO"), getattr(EQ, f"{k}_HI")
+    for k in ("D_VALVE", "D_PRESS", "D_REJECTED", "D_HOLD", "D_VALVE_LOW", "D_SUSP", "L_G", "L_FV", "L_FP",
+              "L_VALID", "NL"):  # fmt: skip
+        consts[k] = getattr(FE, k)
+    lines.append("/* the fault estimator's constants */")
+    lines += [f"#define IDQ_E_{k} {_num(v)}" for k, v in consts.items()]
+    return lines
 
 
 def main(argv: list[str]) -> int:

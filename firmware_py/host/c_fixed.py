@@ -34,6 +34,10 @@ PROTOS = {
     "idq_lda_reset_learned": (None, [_P, _P, _P, _P]),
     "idq_lda_alarms": (None, [_P, _P, _P, _P, _I, _I, _I, _P]),
     "idq_lda_run_frames": (None, [_P, _P, _P, _P, _P, _P, _P, _P, _P, _I]),
+    "idq_est_reset": (None, [_P, _P]),
+    "idq_est_step": (_I, [_P, _P, _P, _I, _I, _I, _I]),
+    "idq_est_learned": (None, [_P, _P, _P, _P]),
+    "idq_est_reset_learned": (None, [_P, _P, _P, _P]),
 }
 
 

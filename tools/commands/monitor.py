@@ -61,7 +61,8 @@ def add_subparser(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="print the final status as JSON")
     p.add_argument("--estimator", action="store_true",
                    help="also run the fault estimator beside the paper's detectors (calibration monitor."
-                        "estimator_enabled; the DTC sources stay; python, c and fixed cores), its learned values kept in "
+                        "estimator_enabled; the DTC sources stay; python, c and fixed cores), its learned values "
+                        "kept in "
                         "FILE.learn with the others")  # fmt: skip
     add_core_argument(p)
     p.set_defaults(func=run)
