@@ -45,8 +45,10 @@ ARM_CFLAGS := $(WARN) -Os $(ARM_FLAGS) -ffunction-sections -fdata-sections
 # The fixed-point build (fixed/: integer only, no float type): the host library and runner, the Cortex-M3 runner
 # (QEMU mps2-an385, soft-float ABI, no FPU) and the check that no floating-point routine is referenced.
 FIXED_SRC := fixed/model_fdi_q.c fixed/lda_q.c fixed/monitor_q.c fixed/qcal_default.c
-# the fixed-point fault estimator (fixed/estimator_q.c): in the host library, not in the Cortex-M3 image
+# the fixed-point fault estimator (fixed/estimator_q.c), a build option of the fixed-point monitor
+# (IDQ_WITH_ESTIMATOR, fixed/monitor_q.h): in the host library (`--core c-fixed`), not in the Cortex-M3 image
 FIXED_EST_SRC := fixed/estimator_q.c
+FIXED_EST_DEF := -DIDQ_WITH_ESTIMATOR=1
 # the float port's integer blocks (frame codec, supervision, DTC memory), compiled with IDM_INTEGER_ONLY: their
 # headers then leave out the scaled (double) declarations
 FIXED_SHARED := frames.c supervision.c dtc.c
@@ -145,16 +147,16 @@ fixed-host: $(B)/host/libidq.so $(B)/host/qvecrun
 
 $(B)/host/libidq.so: $(FIXED_SRC) $(FIXED_EST_SRC) $(FIXED_SHARED) fixed/qbatch.c $(FIXED_HDRS) Makefile
 	@mkdir -p $(dir $@)
-	$(HOST_CC) $(FIXED_WARN) -O2 -fPIC $(FIXED_INC) -shared -o $@ $(FIXED_SRC) $(FIXED_EST_SRC) $(FIXED_SHARED) \
-	    fixed/qbatch.c
+	$(HOST_CC) $(FIXED_WARN) -O2 -fPIC $(FIXED_INC) $(FIXED_EST_DEF) -shared -o $@ $(FIXED_SRC) $(FIXED_EST_SRC) \
+	    $(FIXED_SHARED) fixed/qbatch.c
 
 # the fixed-point library with the undefined-behaviour sanitizer (signed overflow, shifts): IDQ_C_LIB=... with
 # LD_PRELOAD of libubsan runs tests/cport/test_c_fixed.py against it (docs/porting.md)
 fixed-ubsan: $(B)/ubsan/libidq.so
 $(B)/ubsan/libidq.so: $(FIXED_SRC) $(FIXED_EST_SRC) $(FIXED_SHARED) fixed/qbatch.c $(FIXED_HDRS) Makefile
 	@mkdir -p $(dir $@)
-	$(HOST_CC) $(FIXED_WARN) -O1 -g -fsanitize=undefined -fno-sanitize-recover=all -fPIC $(FIXED_INC) -shared \
-	    -o $@ $(FIXED_SRC) $(FIXED_EST_SRC) $(FIXED_SHARED) fixed/qbatch.c
+	$(HOST_CC) $(FIXED_WARN) -O1 -g -fsanitize=undefined -fno-sanitize-recover=all -fPIC $(FIXED_INC) \
+	    $(FIXED_EST_DEF) -shared -o $@ $(FIXED_SRC) $(FIXED_EST_SRC) $(FIXED_SHARED) fixed/qbatch.c
 
 $(B)/host/qvecrun: $(FIXED_SRC) $(FIXED_SHARED) fixed/target/qvecrun.c $(FIXED_HDRS) Makefile
 	@mkdir -p $(dir $@)

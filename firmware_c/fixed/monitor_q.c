@@ -9,6 +9,9 @@
 #include "lda_q.h"
 #include "model_fdi_q.h"
 #include "supervision.h"
+#if IDQ_WITH_ESTIMATOR
+#include "qfixed.h"
+#endif
 
 #define MON_COOLANT_NONE_MIN 32767
 #define MON_COOLANT_NONE_MAX (-32768)
@@ -115,11 +118,86 @@ static void mon_set06_num(idq_mon_t *m, const idq_mon_cal_t *cal, int32_t t, int
     mon_set06(m, cal, t, rr, above, below);
 }
 
+#if IDQ_WITH_ESTIMATOR
+/* the fault estimator runs: switched on by the calibration and attached */
+static bool mon_est_on(const idq_mon_t *m, const idq_mon_cal_t *cal)
+{
+    return (cal->mon->estimator != 0) && (m->est != NULL);
+}
+
+/* test t's candidate num (2^-sh raw units, >= 0) rounded half up with the shift sh (mon_set06_num's) */
+static void mon_set06_num_sh(idq_mon_t *m, const idq_mon_cal_t *cal, int32_t t, int64_t num, int32_t sh)
+{
+    const idq_mon_ical_t *mc = cal->mon;
+    const uint64_t one_u = (uint64_t)1u << (uint32_t)sh;
+    const int64_t one = (int64_t)one_u;
+    const uint64_t r_u = ((uint64_t)num + (one_u >> 1u)) >> (uint32_t)sh;
+    int64_t r = (int64_t)r_u;
+    bool above = num > ((int64_t)mc->lim[t][1] * one);
+    bool below = num < ((int64_t)mc->lim[t][0] * one);
+    int32_t rr = (r > (int64_t)IDM_I32_MAX) ? IDM_I32_MAX : (int32_t)r;
+    mon_set06(m, cal, t, rr, above, below);
+}
+
+/* test t's signed candidate num (2^-sh raw units, |num| < 2^62, sh >= 32: |raw| < 2^30) rounded half up */
+static void mon_set06_signed(idq_mon_t *m, const idq_mon_cal_t *cal, int32_t t, int64_t num, int32_t sh)
+{
+    const idq_mon_ical_t *mc = cal->mon;
+    const uint64_t one_u = (uint64_t)1u << (uint32_t)sh;
+    const int64_t one = (int64_t)one_u;
+    int64_t r = idq_rshr(num, sh);
+    mon_set06(m, cal, t, (int32_t)r, num > ((int64_t)mc->lim[t][1] * one), num < ((int64_t)mc->lim[t][0] * one));
+}
+
+/* the estimator's magnitude test of entry idx (monitor_q._mode06's last part) */
+static void mon_mode06_est(idq_mon_t *m, const idq_mon_cal_t *cal, int32_t idx)
+{
+    const idq_mon_ecal_t *ge = cal->emon;
+    const int32_t *eq = m->est->q;
+    if (idx == IDM_DTC_VALVE) {
+        mon_set06_signed(m, cal, IDM_N_DTC, (int64_t)eq[IDQ_ES_FV_HAT] * (int64_t)ge->q_valve, ge->shq);
+    } else if (idx == IDM_DTC_VALVE_LOW) {
+        mon_set06_signed(m, cal, IDM_N_DTC + 1, (int64_t)eq[IDQ_ES_FV_HAT] * (int64_t)ge->q_valve_low, ge->shq);
+    } else {
+        mon_set06_signed(m, cal, IDM_N_DTC + 2, (int64_t)eq[IDQ_ES_FP_HAT] * (int64_t)ge->q_pressure, ge->shq);
+    }
+}
+
+/* a freeze frame's estimate field (0.01 unit per bit, -32767 .. 32767) of a Q estimate x */
+static int32_t mon_ff_est(int32_t x, int32_t gf, int32_t sh)
+{
+    const int64_t num = (int64_t)x * (int64_t)gf;
+    const int64_t lim = (int64_t)32767 * (int64_t)((uint64_t)1u << (uint32_t)sh);
+    int32_t r;
+    if (num >= lim) {
+        r = 32767;
+    } else if (num <= -lim) {
+        r = -32767;
+    } else {
+        r = (int32_t)idq_rshr(num, sh);
+    }
+    return r;
+}
+#endif
+
 static void mon_mode06(idq_mon_t *m, const idq_mon_cal_t *cal, int32_t idx, uint32_t now)
 {
     const idq_mon_ical_t *mc = cal->mon;
     int32_t src_v = mc->src_valve;
     bool lda_v = m->l_si[IDQ_LI_ALARM_V] >= 0;
+#if IDQ_WITH_ESTIMATOR
+    const bool est = (m->est != NULL);
+    const idq_mon_ecal_t *ge = cal->emon;
+    if (est && (idx == IDM_DTC_VALVE) && (src_v == IDQ_MON_SRC_EST)) {
+        mon_set06_num_sh(m, cal, idx, (int64_t)m->est->q[IDQ_ES_CV] * (int64_t)ge->ge[0], ge->sh);
+    } else if (est && (idx == IDM_DTC_PRESSURE) && (mc->src_pressure == IDQ_MON_SRC_EST)) {
+        int64_t a = (int64_t)m->est->q[IDQ_ES_CP] * (int64_t)ge->ge[1];
+        int64_t b = (int64_t)m->est->q[IDQ_ES_CPL] * (int64_t)ge->ge[2];
+        mon_set06_num_sh(m, cal, idx, (b > a) ? b : a, ge->sh);
+    } else if (est && (idx == IDM_DTC_VALVE_LOW) && (src_v == IDQ_MON_SRC_EST)) {
+        mon_set06_num_sh(m, cal, idx, (int64_t)m->est->q[IDQ_ES_CVL] * (int64_t)ge->ge[3], ge->sh);
+    } else
+#endif
     if (idx == IDM_DTC_VALVE) {
         mon_set06_num(m, cal, idx, mon_num06(src_v, m->m_q[IDQ_MS_CV_S], mc->gm[0], lda_v, mc->q_lda_valve, mc->sh));
     } else if (idx == IDM_DTC_PRESSURE) {
@@ -138,6 +216,11 @@ static void mon_mode06(idq_mon_t *m, const idq_mon_cal_t *cal, int32_t idx, uint
         int32_t r = (m->sup.timed_out != 0) ? idm_elapsed_ms(now, m->sup.last_rx_ms) : m->mi.gap_ms;
         mon_set06(m, cal, idx, r, r > mc->lim[idx][1], r < mc->lim[idx][0]);
     }
+#if IDQ_WITH_ESTIMATOR
+    if (mon_est_on(m, cal) && (idx != IDM_DTC_LOST_COMM)) {
+        mon_mode06_est(m, cal, idx);
+    }
+#endif
 }
 
 /* a freeze frame's coolant (whole C, -40 .. 215) of a raw coolant (0.1 C): round half up, saturated */
@@ -167,6 +250,12 @@ static uint32_t mon_report(idq_mon_t *m, const idq_mon_cal_t *cal, int32_t idx, 
         if (m->mi.have_status != 0) {
             ff.coolant = mon_ff_coolant(m->mi.coolant_raw);
         }
+#if IDQ_WITH_ESTIMATOR
+        if (mon_est_on(m, cal)) {
+            ff.fv = mon_ff_est(m->est->q[IDQ_ES_FV_HAT], cal->emon->ff_valve, cal->emon->shf);
+            ff.fp = mon_ff_est(m->est->q[IDQ_ES_FP_HAT], cal->emon->ff_pressure, cal->emon->shf);
+        }
+#endif
     }
     (void)idm_dtc_report_raw(&m->dtc, cal->dtc, idx, failed, now, &ff);
     return (m->dtc.g.gen != gen) ? IDQ_MON_EV_DTC : 0u;
@@ -205,6 +294,11 @@ static uint32_t mon_poll(idq_mon_t *m, const idq_mon_cal_t *cal)
             (void)memset(m->lda_learned, 0, sizeof(m->lda_learned));
             m->mi.learned_gen = idm_sat_add(m->mi.learned_gen, 1);
             idq_mfdi_reset(m->m_q, m->m_ist);
+#if IDQ_WITH_ESTIMATOR
+            if (m->est != NULL) { /* (the estimator keeps running: a clear does not change the engine) */
+                (void)memset(m->est->learned, 0, sizeof(m->est->learned));
+            }
+#endif
             ev = IDQ_MON_EV_LEARNED;
         }
     }
@@ -301,6 +395,65 @@ static uint32_t mon_reports(idq_mon_t *m, const idq_mon_cal_t *cal, const mon_de
     return ev;
 }
 
+#if IDQ_WITH_ESTIMATOR
+/* the fault estimator's step on the accepted raw sample and each DTC from its source (monitor._decide_est) */
+static void mon_decide_est(idq_mon_t *m, const idq_mon_cal_t *cal, int32_t mb, bool lda_v, bool lda_p, int32_t tk,
+                           int32_t *dec, mon_dec_t *d)
+{
+    const idq_mon_ical_t *mc = cal->mon;
+    const int32_t src_v = mc->src_valve;
+    const int32_t src_p = mc->src_pressure;
+    const int32_t eb = idq_est_step(m->est->q, m->est->ist, cal->eqc, m->mi.map_raw, m->mi.rpm_raw, m->mi.iac_raw,
+                                    tk);
+    const bool model_held = (mb & (IDQ_M_D_HOLD | IDQ_M_D_REJECTED)) != 0;
+    const bool est_held = (eb & (IDQ_E_D_HOLD | IDQ_E_D_REJECTED)) != 0;
+    m->out.est_bits = (uint8_t)eb;
+    if ((eb & IDQ_E_D_VALVE) != 0) {
+        *dec |= IDQ_MON_DEC_EST_VALVE;
+    }
+    if ((eb & IDQ_E_D_PRESS) != 0) {
+        *dec |= IDQ_MON_DEC_EST_PRESSURE;
+    }
+    if ((eb & IDQ_E_D_VALVE_LOW) != 0) {
+        *dec |= IDQ_MON_DEC_EST_VALVE_LOW;
+    }
+    if (src_v == IDQ_MON_SRC_EST) {
+        d->valve = (eb & IDQ_E_D_VALVE) != 0;
+        d->v_low = (eb & IDQ_E_D_VALVE_LOW) != 0;
+        d->suspended = (eb & IDQ_E_D_SUSP) != 0;
+    } else {
+        d->valve = mon_combine(src_v, (mb & IDQ_M_D_VALVE) != 0, lda_v);
+        d->v_low = mon_valve_low(src_v, (mb & IDQ_M_D_VALVE_LOW) != 0, lda_v);
+        d->suspended = ((mb & IDQ_M_D_SUSP) != 0) && (src_v != IDQ_MON_SRC_LDA);
+    }
+    if (src_p == IDQ_MON_SRC_EST) {
+        d->press = (eb & IDQ_E_D_PRESS) != 0;
+    } else {
+        d->press = mon_combine(src_p, (mb & IDQ_M_D_PRESS) != 0, lda_p);
+    }
+    d->held = (((src_v != IDQ_MON_SRC_EST) || (src_p != IDQ_MON_SRC_EST)) && model_held) ||
+              (((src_v == IDQ_MON_SRC_EST) || (src_p == IDQ_MON_SRC_EST)) && est_held);
+}
+
+static void mon_reset_estimator(idq_mon_t *m, const idq_mon_cal_t *cal)
+{
+    if (mon_est_on(m, cal)) {
+        if (cal->mon->keep_learned != 0) {
+            idq_est_reset_learned(m->est->q, m->est->ist, cal->eqc, m->est->learned);
+        } else {
+            idq_est_reset(m->est->q, m->est->ist);
+        }
+    }
+}
+
+void idq_mon_attach_estimator(idq_mon_t *m, idq_mon_est_t *est)
+{
+    m->est = est;
+    idq_est_reset(est->q, est->ist);
+    (void)memset(est->learned, 0, sizeof(est->learned));
+}
+#endif
+
 static uint32_t mon_sensor(idq_mon_t *m, const idq_mon_cal_t *cal, uint32_t dlc, const uint8_t *data,
                            uint32_t now)
 {
@@ -378,11 +531,18 @@ static uint32_t mon_sensor(idq_mon_t *m, const idq_mon_cal_t *cal, uint32_t dlc,
         if ((mb & IDQ_M_D_VALVE_LOW) != 0) {
             dec |= IDQ_MON_DEC_MODEL_VALVE_LOW;
         }
+#if IDQ_WITH_ESTIMATOR
+        if (mon_est_on(m, cal)) {
+            mon_decide_est(m, cal, mb, lda_v, lda_p, tk, &dec, &d);
+        } else
+#endif
+        {
         d.valve = mon_combine(src_v, (mb & IDQ_M_D_VALVE) != 0, lda_v);
         d.v_low = mon_valve_low(src_v, (mb & IDQ_M_D_VALVE_LOW) != 0, lda_v);
         d.press = mon_combine(mc->src_pressure, (mb & IDQ_M_D_PRESS) != 0, lda_p);
         d.held = (mb & (IDQ_M_D_HOLD | IDQ_M_D_REJECTED)) != 0;
         d.suspended = ((mb & IDQ_M_D_SUSP) != 0) && (src_v != IDQ_MON_SRC_LDA);
+        }
         m->out.dec_bits = (uint8_t)dec;
         m->out.valve = d.valve ? 1u : 0u;
         m->out.pressure = d.press ? 1u : 0u;
@@ -415,6 +575,11 @@ static uint32_t mon_end_cycle(idq_mon_t *m, const idq_mon_cal_t *cal)
     if (mc->keep_learned != 0) {
         idq_mfdi_learned(m->m_q, m->m_ist, cal->mqc, m->learned);
         idq_lda_learned(m->l_q, m->l_si, cal->lqc, m->lda_learned);
+#if IDQ_WITH_ESTIMATOR
+        if (mon_est_on(m, cal)) {
+            idq_est_learned(m->est->q, m->est->ist, cal->eqc, m->est->learned);
+        }
+#endif
         m->mi.learned_gen = idm_sat_add(m->mi.learned_gen, 1);
         ev |= IDQ_MON_EV_LEARNED;
     }
@@ -430,6 +595,9 @@ static uint32_t mon_start_cycle(idq_mon_t *m, const idq_mon_cal_t *cal, uint32_t
     m->mi.coolant_min_raw = MON_COOLANT_NONE_MIN;
     m->mi.coolant_max_raw = MON_COOLANT_NONE_MAX;
     mon_reset_detectors(m, cal, true, m->learned, m->lda_learned);
+#if IDQ_WITH_ESTIMATOR
+    mon_reset_estimator(m, cal);
+#endif
     m->mi.frozen = 0;
     return IDQ_MON_EV_CYCLE_START | ((m->dtc.g.gen != gen) ? IDQ_MON_EV_DTC : 0u);
 }

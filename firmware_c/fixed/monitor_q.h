@@ -3,8 +3,8 @@
  * with its mode 06 table; the watchdog tick; the poll of a clear. Integer only (no float type: the shared blocks'
  * headers are compiled with IDM_INTEGER_ONLY, which leaves out their scaled double parts), bit for bit the Python
  * model. The caller owns the state (one idq_mon_t) and the calibration (idq_mon_cal_t); nothing here allocates,
- * blocks or calls a library. No fault estimator (the float core's is off by default; the fixed-point core has
- * none), so its mode 06 tests stay "not completed" and the freeze frames' estimates "not available". */
+ * blocks or calls a library. The fault estimator is a build option (IDQ_WITH_ESTIMATOR, below); without it its
+ * mode 06 tests stay "not completed" and the freeze frames' estimates "not available". */
 #ifndef IDQ_MONITOR_Q_H
 #define IDQ_MONITOR_Q_H
 
@@ -15,6 +15,17 @@
 #include "frames.h"
 #include "layouts.h"
 #include "qlayout.h"
+
+/* IDQ_WITH_ESTIMATOR 1: the fixed-point fault estimator (estimator_q.c) is part of the build (the host library); 0
+ * (the default, the Cortex-M3 image): it is not compiled, the monitor state has no place for it, and the host refuses
+ * a calibration that switches it on. With it, the caller attaches its state (idq_mon_attach_estimator) and gives
+ * its calibration (cal->eqc, cal->emon); it runs while cal->mon->estimator is 1 and one is attached. */
+#ifndef IDQ_WITH_ESTIMATOR
+#define IDQ_WITH_ESTIMATOR 0
+#endif
+#if IDQ_WITH_ESTIMATOR
+#include "estimator_q.h"
+#endif
 
 /* event bits of one call (monitor.EV_*) */
 #define IDQ_MON_EV_DTC ((uint32_t)1u)
@@ -36,6 +47,7 @@
 #define IDQ_MON_SRC_LDA 1
 #define IDQ_MON_SRC_EITHER 2
 #define IDQ_MON_SRC_BOTH 3
+#define IDQ_MON_SRC_EST 4 /* the fault estimator (IDQ_WITH_ESTIMATOR builds) */
 
 /* decision bits (monitor.DEC_*) */
 #define IDQ_MON_DEC_MODEL_VALVE 1
@@ -43,6 +55,9 @@
 #define IDQ_MON_DEC_LDA_VALVE 4
 #define IDQ_MON_DEC_LDA_PRESSURE 8
 #define IDQ_MON_DEC_MODEL_VALVE_LOW 16
+#define IDQ_MON_DEC_EST_VALVE 32
+#define IDQ_MON_DEC_EST_PRESSURE 64
+#define IDQ_MON_DEC_EST_VALVE_LOW 128
 
 typedef struct { /* the monitor's own integer state (monitor.MON_I, entry order) */
     int32_t cycle_open;
@@ -91,7 +106,7 @@ typedef struct { /* what the last call did (monitor.OUT; the accepted sample's r
     uint8_t valve_low;
     uint8_t valve_suspended;
     uint8_t events;
-    uint8_t est_bits; /* always 0 (no fault estimator) */
+    uint8_t est_bits; /* the fault estimator's bits (0 while it does not run) */
     uint8_t pad;
 } idq_mon_out_t;
 
@@ -107,7 +122,30 @@ typedef struct { /* the whole monitor state: the caller's, one per monitor */
     int32_t learned[IDQ_M_NL];  /* model-based learned values kept across cycles (Q) */
     int32_t lda_learned[IDQ_L_NL]; /* data-driven learned reference (Q) */
     idq_mon_out_t out;
+#if IDQ_WITH_ESTIMATOR
+    struct idq_mon_est *est; /* the fault estimator's state, the caller's (idq_mon_attach_estimator); NULL = none */
+#endif
 } idq_mon_t;
+
+#if IDQ_WITH_ESTIMATOR
+typedef struct idq_mon_est { /* the fault estimator's state (monitor_q.SE) */
+    int32_t q[IDQ_ES_N];           /* its Q state (qspec.QESTATE) */
+    int32_t ist[IDQ_EI_N];         /* its integer state (qspec.QEISTATE) */
+    int32_t learned[IDQ_E_NL];     /* its learned values kept across cycles (Q) */
+} idq_mon_est_t;
+
+typedef struct { /* its mode 06 and freeze-frame gains (monitor_q.MON_QE, entry order) */
+    int32_t ge[4];                 /* its valve, pressure, lower pressure, lower valve CUSUMs */
+    int32_t sh;                    /* their one shift */
+    int32_t q_valve;               /* the valve bias estimate (U) to the valve_est test's raw unit */
+    int32_t q_valve_low;           /* ... to the valve_low_est test's */
+    int32_t q_pressure;            /* the MAP bias estimate (P) to the pressure_est test's */
+    int32_t shq;                   /* their one shift (>= 32) */
+    int32_t ff_valve;              /* freeze frame: U to 0.01 % */
+    int32_t ff_pressure;           /* P to 0.01 kPa */
+    int32_t shf;                   /* their one shift */
+} idq_mon_ecal_t;
+#endif
 
 typedef struct { /* the monitor's own integer calibration: monitor.MON_CI, then monitor_q.MON_Q (entry order) */
     int32_t sensor_id;
@@ -117,7 +155,7 @@ typedef struct { /* the monitor's own integer calibration: monitor.MON_CI, then 
     int32_t keep_learned;
     int32_t report_ms;
     int32_t stale_ms;
-    int32_t estimator;             /* must be 0: no fault estimator here */
+    int32_t estimator;             /* 1: the fault estimator runs (IDQ_WITH_ESTIMATOR builds, one attached) */
     int32_t mid_tid[IDM_N_MON][2];
     int32_t warmup_rise_raw;
     int32_t warmup_min_raw;
@@ -136,10 +174,19 @@ typedef struct { /* the calibration: the monitor's own values and the blocks' co
     const int32_t *mqc; /* [IDQ_MC_N] model_fdi_q.make_cal */
     const int32_t *lqc; /* [IDQ_LC_N] lda_q.make_cal */
     const idq_mon_ical_t *mon;
+#if IDQ_WITH_ESTIMATOR
+    const int32_t *eqc;            /* [IDQ_EC_N] estimator_q.make_cal */
+    const idq_mon_ecal_t *emon;
+#endif
 } idq_mon_cal_t;
 
 /* A fresh monitor (the DTC memory fresh: load an NVM image into m->dtc and learned values after this). */
 void idq_mon_init(idq_mon_t *m, const idq_mon_cal_t *cal);
+#if IDQ_WITH_ESTIMATOR
+/* Attach the fault estimator's state (the caller's; after idq_mon_init, before the first step) and reset it (no
+ * learned values: load them into est->learned after this). */
+void idq_mon_attach_estimator(idq_mon_t *m, idq_mon_est_t *est);
+#endif
 /* One received frame: 11-bit ID, received length, bytes (read only when dlc is 8), the 32-bit ms clock.
  * Returns the IDQ_MON_EV_* bits (also in m->out.events). */
 uint32_t idq_mon_step(idq_mon_t *m, const idq_mon_cal_t *cal, uint32_t frame_id, uint32_t dlc, const uint8_t *data,

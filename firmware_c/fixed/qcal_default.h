@@ -12,5 +12,9 @@ extern const int32_t idq_mqc_default[IDQ_MC_N];
 extern const int32_t idq_lqc_default[IDQ_LC_N];
 extern const idq_mon_ical_t idq_mon_ical_default;
 extern const idq_mon_cal_t idq_mon_cal_default;
+#if IDQ_WITH_ESTIMATOR
+extern const int32_t idq_eqc_default[IDQ_EC_N];
+extern const idq_mon_ecal_t idq_mon_ecal_default;
+#endif
 
 #endif

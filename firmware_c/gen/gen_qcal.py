@@ -1,7 +1,8 @@
 """Writes firmware_c/fixed/qcal_default.c: the fixed-point monitor's constant calibration (integers only), from
 the Python fixed-point monitor of the calibration table and the shipped LDA file (monitor_q.MonitorQCore): the
 frame codec's, supervision's and the DTC memory's integer calibrations (the float port's structs without their
-scaled parts), both detectors' int32 calibrations, the monitor's own values and mode 06 gains.
+scaled parts), both detectors' int32 calibrations, the monitor's own values and mode 06 gains, and (in the build
+with IDQ_WITH_ESTIMATOR) the fault estimator's int32 calibration and gains.
 
 Run: ``.venv/bin/python firmware_c/gen/gen_qcal.py [--check]`` (``--check`` exits 1 when the file differs)."""
 
@@ -76,9 +77,21 @@ def text() -> str:
     out.append("    {" + ", ".join(str(v) for v in mq[:4]) + "},")
     out.append("    " + ", ".join(str(v) for v in mq[4:]))
     out.append("};\n")
+    eq = [int(x) for x in core.e_qc]
+    me = [int(x) for x in Q.CE.view(core.ce, "mon_qe")]
+    out.append("#if IDQ_WITH_ESTIMATOR")
+    out.append("/* estimator_q.make_cal(fault_estimator.make_cal()) */")
+    out.append("const int32_t idq_eqc_default[IDQ_EC_N] = {\n" + _rows(eq, 8) + "\n};\n")
+    out.append("/* monitor_q.MON_QE */")
+    out.append("const idq_mon_ecal_t idq_mon_ecal_default = {")
+    out.append("    {" + ", ".join(str(v) for v in me[:4]) + "},")
+    out.append("    " + ", ".join(str(v) for v in me[4:]))
+    out.append("};")
+    out.append("#endif\n")
     out.append("const idq_mon_cal_t idq_mon_cal_default = {&idq_frames_cal_default, &idq_sup_cal_default, "
                "&idq_dtc_cal_default,\n                                        idq_mqc_default, idq_lqc_default, "
-               "&idq_mon_ical_default};")  # fmt: skip
+               "&idq_mon_ical_default\n#if IDQ_WITH_ESTIMATOR\n                                        , "
+               "idq_eqc_default, &idq_mon_ecal_default\n#endif\n};")  # fmt: skip
     return "\n".join(out) + "\n"
 
 

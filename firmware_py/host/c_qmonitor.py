@@ -10,7 +10,10 @@ the Python handler on the C memory's image, and a request that changes the memor
 
 The calibration is the Python fixed-point core's (``MonitorQCore``: the table and the LDA calibration file the
 host gives), handed to the C code as its int32 arrays; the frame codec's, supervision's and the DTC memory's
-come from the library (generated from the same table, firmware_c/fixed/qcal_default.c)."""
+come from the library (generated from the same table, firmware_c/fixed/qcal_default.c).
+
+The host library is the build with the fault estimator (IDQ_WITH_ESTIMATOR): its state (``idq_mon_est_t``, the
+words of monitor_q.SE) is an int32 array here, attached to the C monitor; it runs while ``estimator_enabled``."""
 
 from __future__ import annotations
 
@@ -42,6 +45,7 @@ _PROTOS = {
     "idm_dtc_to_image": (None, [P, P, P]),
     "idm_dtc_from_image": (_I, [P, P, _U, P]),
     "idq_mon_load_cleared": (None, [P, P, P, _U]),
+    "idq_mon_attach_estimator": (None, [P, P]),
 }
 
 
@@ -52,14 +56,13 @@ class CQDtcSnapshot(dtc.DtcState):
 
 
 class _Cal(C.Structure):
-    _fields_ = [(n, P) for n in ("frames", "sup", "dtc", "mqc", "lqc", "mon")]
+    _fields_ = [(n, P) for n in ("frames", "sup", "dtc", "mqc", "lqc", "mon", "eqc", "emon")]
 
 
 class CQMonitorCore:
     """One C fixed-point monitor with MonitorQCore's host-facing interface."""
 
     dtype = np.int64
-    estimator_enabled = False
 
     def __init__(self, lda_cal_array: np.ndarray | None = None, lda_cal_i: np.ndarray | None = None,
                  dll: FixedLib | None = None):  # fmt: skip
@@ -88,12 +91,21 @@ class CQMonitorCore:
         self._lqc = np.ascontiguousarray(ref.l_qc, dtype=np.int32)
         self._mon = np.ascontiguousarray(np.concatenate([ci[Q.CI_MON:Q.CI_MON + M.NMCI],
                                                          ci[Q.CI_MONQ:Q.CI_MONQ + Q.NMQ]]), dtype=np.int32)
+        self._eqc = np.ascontiguousarray(ref.e_qc, dtype=np.int32)
+        self._emon = np.ascontiguousarray(Q.CE.view(ref.ce, "mon_qe"), dtype=np.int32)
+        self._est = np.zeros(Q.NSE, dtype=np.int32)  # idq_mon_est_t: monitor_q.SE's words
         addr = (lambda name: C.addressof(C.c_uint8.in_dll(lib.dll, name)))  # noqa: E731
         self._dtc_cal_c = addr("idq_dtc_cal_default")
         self._cal = _Cal(addr("idq_frames_cal_default"), addr("idq_sup_cal_default"), self._dtc_cal_c,
-                         self._mqc.ctypes.data, self._lqc.ctypes.data, self._mon.ctypes.data)  # fmt: skip
+                         self._mqc.ctypes.data, self._lqc.ctypes.data, self._mon.ctypes.data,
+                         self._eqc.ctypes.data, self._emon.ctypes.data)  # fmt: skip
         self._pcal = C.addressof(self._cal)
         self._fn["idq_mon_init"](self._pst, self._pcal)
+        self._fn["idq_mon_attach_estimator"](self._pst, self._est.ctypes.data)
+        self.e_q = Q.SE.view(self._est, "e_q")
+        self.e_ist = Q.SE.view(self._est, "e_ist")
+        self.e_learned_q = Q.SE.view(self._est, "e_learned")
+        self.e_qc = ref.e_qc
         # the blocks by name: views of the C state's words
         self._mi = self._words("mi", M.NMI)
         self.sup = self._words("sup", len(ref.sup))
@@ -135,13 +147,39 @@ class CQMonitorCore:
         self._mon[:M.NMCI] = ci[Q.CI_MON:Q.CI_MON + M.NMCI]
         self._mon[M.NMCI:] = Q.CI.view(ci, "mon_q")
 
+    def set_ce(self, ce: np.ndarray) -> None:
+        """Another estimator calibration (a monitor_q ``ce`` array) for the next calls."""
+        ce = np.asarray(ce, dtype=np.int64)
+        self._eqc[:] = Q.CE.view(ce, "e_qc")
+        self._emon[:] = Q.CE.view(ce, "mon_qe")
+
+    @property
+    def estimator_enabled(self) -> bool:
+        """The fault estimator runs (the calibration's monitor.estimator_enabled; set it before the first frame)."""
+        return bool(self._mon[M.MC_EST])
+
+    @estimator_enabled.setter
+    def estimator_enabled(self, on: bool) -> None:
+        self._ref.estimator_enabled = on
+        self._mon[M.MC_EST] = int(bool(on))
+
+    def load_estimator_learned(self, values: np.ndarray) -> None:
+        """The estimator's learned values from the host's image (engineering units), before the first frame."""
+        self.e_learned_q[:] = Q.e_learned_to_q(values)
+
+    @property
+    def e_learned(self) -> np.ndarray:
+        return self.e_learned_q.astype(np.int64) * Q.E_LEARNED_LSB
+
     def _words(self, field: str, n: int) -> np.ndarray:
         o = self._off[field]
         return self._raw[o:o + 4 * n].view(np.int32)
 
     def warm_copy(self) -> CQMonitorCore:
         """A throwaway core of the same configuration (the host's warm-up)."""
-        return CQMonitorCore(dll=self.dll)
+        c = CQMonitorCore(dll=self.dll)
+        c.estimator_enabled = self.estimator_enabled
+        return c
 
     # ---- NVM: the C code writes and reads the images ----
     def dtc_image(self) -> bytes:
@@ -227,6 +265,8 @@ class CQMonitorCore:
         """The float mirrors ``m_st`` / ``l_sf`` of the C Q states (the recording's telemetry)."""
         self.m_st[:] = Q.float_model_state(self.m_q, self._ref.m_qc, self._mi)
         self.l_sf[:Q.NQL] = self.l_q * self._ref._l_lsb
+        if self.estimator_enabled:
+            self.e_st[:] = np.nan_to_num(Q.EQ.to_float(self.e_q.astype(np.int64), self._ref.e_qc))
 
     # ---- live values and the OBD handler ----
     def live_arrays(self) -> tuple[np.ndarray, np.ndarray]:

@@ -190,8 +190,7 @@ class MonitorEcu:
                  estimator: bool = False):  # fmt: skip
         """``core``: one of CORES (``"c"`` raises ``c_core.CLibraryMissing`` naming `make cport` when the C
         port's host library is not built; it runs in float32 whatever ``dtype``). ``estimator``: run the fault
-        estimator beside the paper's detectors (calibration monitor.estimator_enabled; the Python, C and Python
-        fixed-point cores),
+        estimator beside the paper's detectors (calibration monitor.estimator_enabled; every core),
         from the learned values of the ``.learn`` file when there is one."""
         if clock not in ("bus", "sim"):
             raise ValueError(f"clock must be 'bus' or 'sim', got {clock!r}")
@@ -247,12 +246,9 @@ class MonitorEcu:
         if learned is not None:
             self._e_kept[:] = learned[learned_image.E0:]
         if estimator:
-            if core == "c-fixed":
-                raise ConfigError("estimator", "the C fixed-point build has no fault estimator: use core python, c "
-                                  "or fixed")  # fmt: skip
             self.core.estimator_enabled = True
             if learned is not None:
-                if core == "fixed":  # its learned values are Q words: converted from the image's units
+                if core in ("fixed", "c-fixed"):  # their learned values are Q words: converted from the image's units
                     self.core.load_estimator_learned(self._e_kept)
                 else:
                     self.core.e_learned[:] = self._e_kept

@@ -50,6 +50,26 @@ def test_faulty_two_cycles_bit_identical(cq):
     assert np.array_equal(lf_c, lf_q, equal_nan=True) and np.array_equal(li_c, li_q)
 
 
+def test_faulty_two_cycles_with_the_estimator_as_source_bit_identical(cq):
+    """The build with the fault estimator (the host library): the estimator as the source of every DTC, its state
+    and learned values attached to the C monitor: every word the Python fixed-point monitor's."""
+    s = MS.faulty_two_cycles(seconds=120.0)
+    q, c = Q.MonitorQCore(), cq()
+    for core in (q, c):
+        core.estimator_enabled = True
+    for arr in (q.ci, c._mon):
+        arr[M.MC_SRC_VALVE] = arr[M.MC_SRC_PRESSURE] = M.SRC_EST
+    ev = np.zeros(s.n, np.int64)
+    Q.run_frames(*q.args, s.ids, s.dlcs, s.data, s.now_ms, ev)
+    assert np.array_equal(c.run_frames(s.ids, s.dlcs, s.data, s.now_ms), ev)
+    _same_state(c, q)
+    for name in ("e_q", "e_ist", "e_learned_q"):
+        assert np.array_equal(getattr(c, name).astype(np.int64), getattr(q, name)), name
+    assert dtc.codes_with(q.dtc, dtc.CONFIRMED) == [0x0507, 0x0106] and q.e_ist[Q.EQ.I_N_SAT] == 0
+    assert q.e_ist[M.FE.I_FIRST_V] >= 0 and q.e_learned_q[M.FE.L_VALID] == 1
+    assert all(q.dtc.d[i, dtc.D_FF_FV] != dtc.FF_NA for i in (dtc.VALVE, dtc.PRESSURE))
+
+
 def test_a_clear_by_the_host_handler_reaches_the_c_memory(cq):
     s = MS.faulty_two_cycles(seconds=60.0, bad=False)
     q, c = Q.MonitorQCore(), cq()

@@ -4,7 +4,8 @@ dispatcher on the C memory, as `--core c-fixed` answers them): after every call 
 bits and OBD answer, and every word of the monitor's own state, supervision, both detectors' Q and integer states,
 the learned values, the output and the integer live values as the file says (its first dump and the changed words
 of each call); the C memory's NVM image wherever the file records one, and the image of the file's DTC words after
-every call."""
+every call. The same for monitor_q_est.txt.gz (the two scenarios with the fault estimator on), its state words
+``se`` as well."""
 
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ from idlemon.firmware.core.fixed import monitor_q as Q
 from idlemon.tools import golden, golden_fixed
 
 VEC = Path(__file__).parent.parent / "vectors" / golden_fixed.FILE
+VEC_EST = Path(__file__).parent.parent / "vectors" / golden_fixed.EST_FILE
 _BLOCKS = ("sup", "ic", "m_q", "m_ist", "l_q", "l_si", "learned", "lda_learned")
 _ATTR = {"learned": "learned_q", "lda_learned": "lda_learned_q"}
 _OUT = (M.O_KIND, M.O_VERDICT, M.O_TICK, M.O_MODEL_BITS, M.O_LDA_BITS, M.O_DEC_BITS, M.O_VALVE, M.O_PRESSURE,
@@ -27,6 +29,11 @@ _OUT = (M.O_KIND, M.O_VERDICT, M.O_TICK, M.O_MODEL_BITS, M.O_LDA_BITS, M.O_DEC_B
 @pytest.fixture(scope="module")
 def vectors():
     return golden.parse(golden.read(VEC))
+
+
+@pytest.fixture(scope="module")
+def vectors_est():
+    return golden.parse(golden.read(VEC_EST))
 
 
 def _u32(a) -> np.ndarray:
@@ -46,12 +53,23 @@ def _check(c, exp, mem, where) -> None:
     _lf, c_li = c.live_arrays()
     assert np.array_equal(c_li, li), where
     assert c.dtc_image() == dtc.to_image(mem), where
+    if "se" in exp:
+        for name in ("e_q", "e_ist", "e_learned"):
+            attr = "e_learned_q" if name == "e_learned" else name
+            assert np.array_equal(_u32(getattr(c, attr)), _u32(Q.SE.view(exp["se"], name))), (where, name)
 
 
 def test_the_c_fixed_monitor_replays_every_call(qlib, vectors):
+    _replay(qlib, vectors, golden_fixed.STATE, 20_000)
+
+
+def test_the_c_fixed_monitor_with_the_estimator_replays_every_call(qlib, vectors_est):
+    _replay(qlib, vectors_est, golden_fixed.QERecorder.state, 5_000)
+
+
+def _replay(qlib, v, state, n_min):
     from idlemon.firmware.host.c_qmonitor import CQMonitorCore
 
-    v = vectors
     types = {a: t for a, (_n, t) in v.arrays.items()}
     ci0 = golden.to_array(v.calib["ci"], "w32")
     oci = golden.to_array(v.calib["obd_ci"], "w32")  # the OBD handler's: changes carry over scenarios (as recorded)
@@ -61,11 +79,13 @@ def test_the_c_fixed_monitor_replays_every_call(qlib, vectors):
         assert np.array_equal(golden.to_array(v.calib["obd_cb"], "u8"), c._obd_cb)
         ci = ci0.copy()
         c.set_ci(ci)
+        if "ce" in v.calib:
+            c.set_ce(golden.to_array(v.calib["ce"], "w32"))
         if "dtc" in sc.restore:
             assert c.load_dtc_image(sc.restore["dtc"])[1] == dtc.IMG_OK
         if "learned" in sc.restore:
             c.learned_q[:] = golden.to_array(sc.restore["learned"], "w32")
-        exp = {a: golden.to_array(sc.dump[a], types[a]) for a in golden_fixed.STATE}
+        exp = {a: golden.to_array(sc.dump[a], types[a]) for a in state}
         mem = dtc.DtcState(c.dtc_cal)  # the file's DTC words as a memory (its image is what C's must be)
         mem.d = Q.SI.view(exp["si"], "dtc_d").reshape(dtc.N_DTC, dtc.D_N)
         mem.g = Q.SI.view(exp["si"], "dtc_g")
@@ -96,4 +116,4 @@ def test_the_c_fixed_monitor_replays_every_call(qlib, vectors):
             if call.image is not None:
                 assert c.dtc_image() == call.image, (sc.name, k)
             n_calls += 1
-    assert n_calls > 20_000
+    assert n_calls > n_min

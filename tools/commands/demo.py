@@ -53,9 +53,6 @@ def run(args) -> int:
     from idlemon.tools.commands.monitor import check_core
 
     check_core(args.core)
-    if args.estimator and args.core == "c-fixed":
-        raise ConfigError("estimator", "the C fixed-point build has no fault estimator yet: use --core python, c or "
-                          "fixed")  # fmt: skip
     rows = [S.named(args.scenario, args.seed + i).table[0] for i in range(args.cycles)]
     channel = f"idlemon-demo-{uuid.uuid4().hex[:8]}"
     buses = [can.Bus(interface="virtual", channel=channel, receive_own_messages=False) for _ in range(2)]

@@ -61,9 +61,8 @@ def add_subparser(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="print the final status as JSON")
     p.add_argument("--estimator", action="store_true",
                    help="also run the fault estimator beside the paper's detectors (calibration monitor."
-                        "estimator_enabled; the DTC sources stay; python, c and fixed cores), its learned values "
-                        "kept in "
-                        "FILE.learn with the others")  # fmt: skip
+                        "estimator_enabled; the DTC sources stay; every core), its learned values kept in FILE.learn "
+                        "with the others")  # fmt: skip
     add_core_argument(p)
     p.set_defaults(func=run)
 
@@ -91,9 +90,6 @@ def run(args) -> int:
     if not (args.report_every >= 0 and math.isfinite(args.report_every)):
         raise ConfigError("report-every", f"must be >= 0 seconds (0 = never), got {args.report_every}")
     check_core(args.core)
-    if args.estimator and args.core == "c-fixed":
-        raise ConfigError("estimator", "the C fixed-point build has no fault estimator yet: use --core python, c or "
-                          "fixed")  # fmt: skip
     logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stderr)
     bus = busargs.open_bus(args)
     try:  # the diagnostic receive path: a second connection filtered to the OBD request IDs
