@@ -41,7 +41,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "the float reference's thresholds (all three methods; the estimator also beside its float64 "
                         "core: decisions and the estimates' differences); c-fixed: the same with the C fixed-point "
                         "build (firmware_c/fixed, `make cport`) in place of the Python fixed-point model (model and "
-                        "lda: the estimator has no C fixed-point build yet)")  # fmt: skip
+                        "lda: the C estimator has no batch loop yet)")  # fmt: skip
     p.add_argument("--dtype", choices=("float64", "float32"), default=None,
                    help="the Python methods' arithmetic (default float64; --core c is float32)")  # fmt: skip
     p.add_argument("--n-healthy", type=int, default=0, metavar="N",
@@ -471,8 +471,8 @@ def run(args) -> int:
     if n_fit < 1:
         raise ConfigError("n-fit", f"must be >= 1, got {n_fit}")
     if args.core == "c-fixed" and args.method == "estimator":
-        raise ConfigError("core", "the fault estimator has no C fixed-point build yet: --core fixed runs its Python "
-                          "fixed-point model")  # fmt: skip
+        raise ConfigError("core", "the C fixed-point fault estimator has no batch entry point for the evaluation "
+                          "yet: --core fixed runs its Python fixed-point model")  # fmt: skip
     if args.n_healthy < 0 or (args.n_healthy and args.core not in ("fixed", "c-fixed")):
         raise ConfigError("n-healthy", "must be >= 0 and goes with --core fixed or c-fixed")
     if args.core == "c-fixed":  # before any simulation: the C build's library must be there
@@ -561,7 +561,7 @@ def run(args) -> int:
             if "fixed" in results[name]:
                 print(_fixed_table(results[name]["fixed"], name))
             elif args.core in ("fixed", "c-fixed"):
-                print(f"method {name}: no C fixed-point build (--core fixed runs its Python fixed-point model)")
+                print(f"method {name}: no C fixed-point batch loop (--core fixed runs its Python fixed-point model)")
             if "population" in results[name]:
                 print(_population_table(results[name]["population"], name))
             if results[name].get("step_ns_per_frame"):

@@ -216,8 +216,8 @@ class FixedEstimator:
         if c_build:
             from idlemon.errors import ConfigError
 
-            raise ConfigError("core", "the fault estimator has no C fixed-point build yet (--core fixed runs its "
-                              "Python fixed-point model)")  # fmt: skip
+            raise ConfigError("core", "the C fixed-point fault estimator has no batch entry point for the evaluation "
+                              "yet (--core fixed runs its Python fixed-point model)")  # fmt: skip
         self.m32 = type(method)(np.float32)
         self.m32.fits = method.fits
         m64 = type(method)(np.float64)
