@@ -19,11 +19,13 @@ cport:
 	@if command -v gcc >/dev/null; then $(MAKE) -s -C firmware_c host fixed-host; \
 	else echo "no gcc (Debian package gcc): the C port's tests will skip"; fi
 
-# two pytest worker processes (pytest-xdist; the machine's two cores), each test file in one of them: a module
+# three pytest worker processes (pytest-xdist) on the machine's two cores: the bus tests wait on wall-clock time and
+# a third worker fills those waits (7 min 44 s against 8 min 6 s with two, from an empty numba cache, measured on
+# one quiet clone; four workers gave 7 min 58 s); each test file in one of them: a module
 # fixture is made once (some compile kernels from an empty cache or start a cluster), and a file's tests that
 # build the C target never run make at the same time; tests marked timing run alone (tests/workers_plugin.py)
 test: $(STAMP) cport
-	$(VENV)/bin/python -m pytest -n 2 --dist loadfile
+	$(VENV)/bin/python -m pytest -n 3 --dist loadfile
 
 # the C port on a Cortex-M4F (QEMU): ROM/RAM of the core and instructions per block call
 cport-figures: $(STAMP)
