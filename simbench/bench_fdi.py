@@ -247,39 +247,33 @@ def fixed_lda_step_ns_per_frame(qc: np.ndarray, repeat: int = 20) -> float:
 def fixed_estimator_step_ns_per_frame(qc: np.ndarray, repeat: int = 20) -> float:
     """Time of the fixed-point estimator step (raw input check included) in its jitted single-run loop, ns/frame."""
     from idlemon.firmware.core.fixed import estimator_q as EQ
-    from idlemon.firmware.core.fixed import model_fdi_q as MQ
 
-    b = plant.simulate_batch(S.named("fig3-faulty").table)
-    r1, r2, r3 = (np.ascontiguousarray(a[0]) for a in MQ.raw_inputs(b.y1, b.y2, b.theta))
-    ticks = np.arange(r1.size, dtype=np.int64)
-    dec = np.empty(r1.size, np.int64)
-    qs, ist = EQ.make_state()
-    EQ.run_frames(qs, ist, qc, r1, r2, r3, ticks, dec)
-    times = []
-    for _ in range(repeat):
-        EQ.reset(qs, ist)
-        t = time.perf_counter()
-        EQ.run_frames(qs, ist, qc, r1, r2, r3, ticks, dec)
-        times.append(time.perf_counter() - t)
-    return 1e9 * float(np.median(times)) / r1.size
+    return _fixed_loop_ns(EQ, qc, None, repeat)
 
 
 def fixed_step_ns_per_frame(n_frames: int = 23600, repeat: int = 20) -> float:
     """Time of the fixed-point step in its jitted single-run loop (median of repeats), ns per frame."""
     from idlemon.firmware.core.fixed import model_fdi_q as MQ
 
+    return _fixed_loop_ns(MQ, MQ.make_cal(), n_frames, repeat)
+
+
+def _fixed_loop_ns(block, qc: np.ndarray, n_frames: int | None, repeat: int) -> float:
+    """Median time of ``block.run_frames`` (a fixed-point block with make_state / reset / run_frames over the raw
+    inputs) over the first ``n_frames`` frames of one fig3-faulty run (all of them if None), ns per frame."""
+    from idlemon.firmware.core.fixed import model_fdi_q as MQ
+
     b = plant.simulate_batch(S.named("fig3-faulty").table)
     r1, r2, r3 = (np.ascontiguousarray(a[0, :n_frames]) for a in MQ.raw_inputs(b.y1, b.y2, b.theta))
     ticks = np.arange(r1.size, dtype=np.int64)
     dec = np.empty(r1.size, np.int64)
-    qc = MQ.make_cal()
-    qs, ist = MQ.make_state()
-    MQ.run_frames(qs, ist, qc, r1, r2, r3, ticks, dec)
+    qs, ist = block.make_state()
+    block.run_frames(qs, ist, qc, r1, r2, r3, ticks, dec)
     times = []
     for _ in range(repeat):
-        MQ.reset(qs, ist)
+        block.reset(qs, ist)
         t = time.perf_counter()
-        MQ.run_frames(qs, ist, qc, r1, r2, r3, ticks, dec)
+        block.run_frames(qs, ist, qc, r1, r2, r3, ticks, dec)
         times.append(time.perf_counter() - t)
     return 1e9 * float(np.median(times)) / r1.size
 
