@@ -30,13 +30,18 @@ import time
 import pytest
 from hypothesis import settings
 
-from . import numba_cache_lock
+from . import compile_log, numba_cache_lock
 from .buses import BUS_KINDS, BusKind, Hub, _child_pids, _open_virtual, unique_channel, vcan0_skip_reason
 
 settings.register_profile("idlemon", deadline=None)
 settings.load_profile("idlemon")
 
 numba_cache_lock.install()
+compile_log.install()
+
+
+def pytest_runtest_logstart(nodeid, location):
+    compile_log.set_test(nodeid)
 
 
 @pytest.fixture

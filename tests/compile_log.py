@@ -1,0 +1,83 @@
+"""Where the suite's time goes to numba: with ``IDLEMON_COMPILE_LOG=FILE`` set, every numba compile (a cache
+miss) is appended to FILE as one JSON line: process, test, function, signature, nesting depth, start and
+duration. ``python -m tests.compile_log FILE`` sums it up (per test file, per kernel, kernels compiled by more
+than one worker process). Nothing is recorded without the variable.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import threading
+import time
+from collections import defaultdict
+
+_ENV = "IDLEMON_COMPILE_LOG"
+_state = {"test": "(collection)"}
+_local = threading.local()
+
+
+def set_test(nodeid: str) -> None:
+    _state["test"] = nodeid
+
+
+def install() -> None:
+    path = os.environ.get(_ENV)
+    if not path:
+        return
+    from numba.core import event
+
+    class _Listener(event.Listener):
+        def on_start(self, ev):
+            stack = getattr(_local, "stack", None)
+            if stack is None:
+                stack = _local.stack = []
+            stack.append((time.perf_counter(), time.process_time()))
+
+        def on_end(self, ev):
+            t0, c0 = _local.stack.pop()
+            d = ev.data or {}
+            disp = d.get("dispatcher")
+            name = getattr(getattr(disp, "py_func", None), "__qualname__", "?")
+            mod = getattr(getattr(disp, "py_func", None), "__module__", "?")
+            rec = {
+                "pid": os.getpid(),
+                "test": _state["test"],
+                "fn": f"{mod}.{name}",
+                "sig": str(d.get("args")),
+                "depth": len(_local.stack),
+                "t0": time.time() - (time.perf_counter() - t0),
+                "wall": time.perf_counter() - t0,
+                "cpu": time.process_time() - c0,
+            }
+            with open(path, "a") as f:
+                f.write(json.dumps(rec) + "\n")
+
+    event.register("numba:compile", _Listener())
+
+
+def summary(path: str) -> None:
+    recs = [json.loads(line) for line in open(path)]
+    top = [r for r in recs if r["depth"] == 0]
+    print(f"{len(recs)} compiles, {len(top)} outermost; outermost wall {sum(r['wall'] for r in top):.1f} s, "
+          f"cpu {sum(r['cpu'] for r in top):.1f} s")
+    by_file = defaultdict(float)
+    for r in top:
+        by_file[r["test"].split("::")[0]] += r["wall"]
+    print("\nper test file (outermost compile wall s):")
+    for k, v in sorted(by_file.items(), key=lambda kv: -kv[1])[:40]:
+        print(f"  {v:7.1f}  {k}")
+    by_kernel = defaultdict(list)
+    for r in top:
+        by_kernel[(r["fn"], r["sig"])].append(r)
+    print("\nper kernel (outermost):")
+    for (fn, sig), rs in sorted(by_kernel.items(), key=lambda kv: -sum(r["wall"] for r in kv[1]))[:60]:
+        pids = {r["pid"] for r in rs}
+        print(f"  {sum(r['wall'] for r in rs):7.1f} s x{len(rs)} in {len(pids)} proc  {fn} {sig[:90]}")
+    dup = sum(sum(r["wall"] for r in rs) - max(r["wall"] for r in rs) for rs in by_kernel.values() if len(rs) > 1)
+    print(f"\nrepeated outermost compiles: {dup:.1f} s wall")
+
+
+if __name__ == "__main__":
+    summary(sys.argv[1])
