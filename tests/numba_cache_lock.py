@@ -7,6 +7,13 @@ signatures of one function at the same moment can both pick the same number, and
 other signature's machine code. Each index file gets an advisory lock (``fcntl.flock`` on ``<index>.lock``) held
 while an entry is saved or loaded, so the read-pick-write is one step. Compiling is not serialised: two processes
 may still compile the same kernel at once, and both write the same entry.
+
+Compiling a cached function is serialised too, per function, on ``<index>.compile.lock``: from an empty cache the
+workers start with test files that need the same big kernels (the whole monitor step takes a minute of CPU), and
+each compiled them itself. With the lock, the second worker waits for the first, then loads the first's entry from
+the cache (numba's compile looks in the cache before it compiles). The call graph has no cycles, so nested compiles
+(a kernel compiling its callees) take the locks in one order and cannot deadlock; the lock is taken inside numba's
+per-process compiler lock, so threads of one process cannot deadlock on it either.
 """
 
 from __future__ import annotations
@@ -17,6 +24,8 @@ import functools
 import os
 
 from numba.core import caching
+from numba.core.compiler_lock import global_compiler_lock
+from numba.core.dispatcher import Dispatcher
 
 _PATCHED = "_idlemon_locked"
 
@@ -44,11 +53,25 @@ def _with_lock(method):
     return locked
 
 
+def _compile_locked(compile_):
+    @functools.wraps(compile_)
+    def locked(self, sig):
+        cache_file = getattr(self._cache, "_cache_file", None)  # absent: a dispatcher without cache=True
+        if cache_file is None:
+            return compile_(self, sig)
+        with global_compiler_lock, _locked(cache_file._index_path[: -len(".nbi")] + ".compile"):
+            return compile_(self, sig)
+
+    return locked
+
+
 def install() -> None:
-    """Wrap numba's index-file save, load and flush in the lock (once per process)."""
+    """Wrap numba's index-file save, load and flush, and its compile of a cached function, in the locks (once per
+    process)."""
     cls = caching.IndexDataCacheFile
     if getattr(cls, _PATCHED, False):
         return
     for name in ("save", "load", "flush"):
         setattr(cls, name, _with_lock(getattr(cls, name)))
     setattr(cls, _PATCHED, True)
+    Dispatcher.compile = _compile_locked(Dispatcher.compile)

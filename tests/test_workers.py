@@ -81,3 +81,39 @@ def test_two_processes_saving_entries_of_one_function_keep_every_entry(tmp_path)
     for who in ("a", "b"):
         for i in range(N):
             assert f.load((who, i)) == (who, i)  # present, and its own data
+
+
+COMPILER = """
+import sys, time
+sys.path.insert(0, {root!r})
+sys.path.insert(0, {mod!r})
+from tests import numba_cache_lock
+if sys.argv[3] == "locked":
+    numba_cache_lock.install()
+import kern
+who, start = sys.argv[1], float(sys.argv[2])
+time.sleep(max(0.0, start - time.time()))  # both processes ask for the kernel at the same moment
+kern.f(1.5)
+print(sum(kern.f.stats.cache_misses.values()))
+"""
+KERNEL = """
+import numba as nb
+
+@nb.njit(cache=True)
+def f(x):
+    s = 0.0
+""" + "".join(f"    s += x * {i}.0 if s < {i} else x - {i}.0\n" for i in range(60)) + """    return s
+"""
+
+
+def test_two_processes_compiling_one_kernel_compile_it_once(tmp_path):
+    """The second process waits for the first's compile and loads its cache entry."""
+    (tmp_path / "kern.py").write_text(KERNEL)
+    code = textwrap.dedent(COMPILER).format(root=str(ROOT), mod=str(tmp_path))
+    start = time.time() + 3.0  # after both interpreters have imported numba
+    argv = [[sys.executable, "-c", code, who, str(start), "locked"] for who in ("a", "b")]
+    procs = [subprocess.Popen(a, stdout=subprocess.PIPE, text=True) for a in argv]
+    outs = [p.communicate(timeout=120)[0] for p in procs]
+    assert [p.returncode for p in procs] == [0, 0]
+    # one compiled (a miss), the other loaded its entry; without the lock (argument "unlocked") both compile
+    assert sorted(int(o.split()[-1]) for o in outs) == [0, 1]

@@ -122,7 +122,8 @@ def _stream(items, t0):
             data.append(bytes(8))
         now.append(t)
     d8 = np.frombuffer(b"".join(data), dtype=np.uint8).reshape(-1, 8) if data else np.zeros((0, 8), np.uint8)
-    return (np.array(ids, np.int64), np.array(dlcs, np.int64), np.ascontiguousarray(d8),
+    # d8 copied: writable, as every other caller's (a read-only array is another signature, compiled again)
+    return (np.array(ids, np.int64), np.array(dlcs, np.int64), d8.copy(),
             np.array(now, np.int64))  # fmt: skip
 
 
