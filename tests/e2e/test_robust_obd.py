@@ -84,10 +84,14 @@ class RawTester:
     def send(self, data, fid=0x7E0, **kw):
         self.bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=kw.pop("ext", False), **kw))
 
-    def frames(self, quiet=0.15):
+    def frames(self, quiet=0.15, first=None):
+        """The frames received until none came for ``quiet`` s; ``first``: wait that long for the first one (a frame
+        that must come: a loaded machine can delay the server's answer beyond ``quiet``)."""
         out = []
-        while (m := self.bus.recv(timeout=quiet)) is not None:
+        timeout = quiet if first is None else first
+        while (m := self.bus.recv(timeout=timeout)) is not None:
             out.append(bytes(m.data))
+            timeout = quiet
         return out
 
     def answer(self, payload=b"\x01\x00", fid=0x7E0, timeout=3.0):
@@ -124,7 +128,7 @@ def test_first_frames_up_to_4095_bytes_then_nothing_or_wrong_sequence(server):
     mon, t = server
     for length in (8, 100, 4095):
         t.send(ff(length, b"\x01\x0c\x0c\x0c\x0c\x0c"))
-        assert t.frames()[0][0] >> 4 == 3  # the server's flow control
+        assert t.frames(first=3.0)[0][0] >> 4 == 3  # the server's flow control
         _serving(t)  # a new single frame aborts the reception (ISO 15765-2) and is answered
     t.send(ff(4095, b"\x01" * 6))
     t.send(cf(2, b"\0" * 7))  # wrong sequence number
@@ -143,7 +147,7 @@ def test_a_whole_4095_byte_request_is_received_and_answered(server):
     payload = bytes([0x01]) + bytes(random.Random(1).randbytes(4094))
     for _attempt in range(3):  # a server stalled for more than N_Cr (150 ms) mid-transfer drops it: ask again
         t.send(ff(4095, payload[:6]))
-        assert t.frames(quiet=0.03)[0][0] >> 4 == 3  # the CFs follow within N_Cr
+        assert t.frames(quiet=0.03, first=3.0)[0][0] >> 4 == 3  # the CFs follow within N_Cr
         pos, sn = 6, 1
         while pos < len(payload):
             t.send(cf(sn, payload[pos : pos + 7]))
@@ -163,7 +167,7 @@ def test_a_whole_4095_byte_request_is_received_and_answered(server):
 def test_flow_control_abuse_on_a_multi_frame_answer(server, abuse):
     mon, t = server
     t.send(sf(b"\x09\x02"))  # VIN: 20 bytes, a multi-frame answer
-    first = t.frames(quiet=0.1)
+    first = t.frames(quiet=0.1, first=3.0)
     assert first and first[0][0] >> 4 == 1
     if abuse is not None:
         t.send(abuse)
