@@ -1,7 +1,8 @@
 """Where the suite's time goes to numba: with ``IDLEMON_COMPILE_LOG=FILE`` set, every numba compile (a cache
 miss) is appended to FILE as one JSON line: process, test, function, signature, nesting depth, start and
-duration. ``python -m tests.compile_log FILE`` sums it up (per test file, per kernel, kernels compiled by more
-than one worker process). Nothing is recorded without the variable.
+duration; each test's start and end too (an "event" line: each worker's timeline). ``python -m
+tests.compile_log FILE`` sums it up (per test file, per kernel, kernels compiled by more than one worker process).
+Nothing is recorded without the variable.
 """
 
 from __future__ import annotations
@@ -18,8 +19,14 @@ _state = {"test": "(collection)"}
 _local = threading.local()
 
 
-def set_test(nodeid: str) -> None:
-    _state["test"] = nodeid
+def set_test(nodeid: str, finished: bool = False) -> None:
+    """The test now running (its start and end are logged too: each worker's timeline)."""
+    _state["test"] = "(between tests)" if finished else nodeid
+    path = os.environ.get(_ENV)
+    if path:
+        with open(path, "a") as f:
+            f.write(json.dumps({"pid": os.getpid(), "test": nodeid, "event": "end" if finished else "start",
+                                "t": time.time()}) + "\n")
 
 
 def install() -> None:
@@ -58,7 +65,7 @@ def install() -> None:
 
 
 def summary(path: str) -> None:
-    recs = [json.loads(line) for line in open(path)]
+    recs = [r for r in map(json.loads, open(path)) if "event" not in r]
     top = [r for r in recs if r["depth"] == 0]
     print(f"{len(recs)} compiles, {len(top)} outermost; outermost wall {sum(r['wall'] for r in top):.1f} s, "
           f"cpu {sum(r['cpu'] for r in top):.1f} s")

@@ -44,6 +44,10 @@ def pytest_runtest_logstart(nodeid, location):
     compile_log.set_test(nodeid)
 
 
+def pytest_runtest_logfinish(nodeid, location):
+    compile_log.set_test(nodeid, finished=True)
+
+
 @pytest.fixture
 def no_bus_leaks(caplog):
     gc.collect()  # buses dropped by earlier tests are closed (and logged) now, not blamed on this test
