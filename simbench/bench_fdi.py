@@ -40,8 +40,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "only, from the raw CAN signals) beside the float32 core on the same quantised test runs, at "
                         "the float reference's thresholds (all three methods; the estimator also beside its float64 "
                         "core: decisions and the estimates' differences); c-fixed: the same with the C fixed-point "
-                        "build (firmware_c/fixed, `make cport`) in place of the Python fixed-point model (model and "
-                        "lda: the C estimator has no batch loop yet)")  # fmt: skip
+                        "build (firmware_c/fixed, `make cport`, its batch loops) in place of the Python fixed-point "
+                        "model (all three methods)")  # fmt: skip
     p.add_argument("--dtype", choices=("float64", "float32"), default=None,
                    help="the Python methods' arithmetic (default float64; --core c is float32)")  # fmt: skip
     p.add_argument("--n-healthy", type=int, default=0, metavar="N",
@@ -221,6 +221,8 @@ def fixed_report(method, res: dict, test: np.ndarray, n_healthy: int, seed: int,
         out["step_ns_per_frame"] = (fixed_step_ns_per_frame() if method.name == "model"
                                     else fixed_estimator_step_ns_per_frame(fx.qc) if method.name == "estimator"
                                     else fixed_lda_step_ns_per_frame(fx.qc))  # fmt: skip
+    elif method.name == "estimator":
+        out["c_step_ns_per_frame"] = c_fixed_estimator_step_ns_per_frame(fx.lib, fx.qc)
     out["state_bytes"] = fx.state_bytes
     out["calibration_bytes"] = fx.calibration_bytes
     return out
@@ -249,6 +251,27 @@ def fixed_estimator_step_ns_per_frame(qc: np.ndarray, repeat: int = 20) -> float
     from idlemon.firmware.core.fixed import estimator_q as EQ
 
     return _fixed_loop_ns(EQ, qc, None, repeat)
+
+
+def c_fixed_estimator_step_ns_per_frame(lib, qc: np.ndarray, repeat: int = 20) -> float:
+    """Time of the C fixed-point estimator step (idq_est_step in its C loop, idq_est_run_frames) over one
+    fig3-faulty run, median of repeats from a reset, ns per frame."""
+    from idlemon.firmware.core.fixed import estimator_q as EQ
+    from idlemon.firmware.core.fixed import model_fdi_q as MQ
+    from idlemon.firmware.host.c_fixed import i32, ptr
+
+    b = plant.simulate_batch(S.named("fig3-faulty").table)
+    r1, r2, r3 = (i32(a[0]) for a in MQ.raw_inputs(b.y1, b.y2, b.theta))
+    ticks = np.arange(r1.size, dtype=np.int32)
+    dec = np.empty(r1.size, np.int32)
+    qs, ist, q = np.zeros(EQ.NQE, np.int32), np.zeros(EQ.NQEI, np.int32), i32(qc)
+    times = []
+    for _ in range(repeat + 1):  # the first: warm-up
+        lib.est_reset(ptr(qs), ptr(ist))
+        t = time.perf_counter()
+        lib.est_run_frames(ptr(qs), ptr(ist), ptr(q), ptr(r1), ptr(r2), ptr(r3), ptr(ticks), ptr(dec), r1.size)
+        times.append(time.perf_counter() - t)
+    return 1e9 * float(np.median(times[1:])) / r1.size
 
 
 def fixed_step_ns_per_frame(n_frames: int = 23600, repeat: int = 20) -> float:
@@ -323,6 +346,8 @@ def _fixed_table(fx: dict, method: str = "model") -> str:
     step = ""
     if "step_ns_per_frame" in fx:
         step = f"fixed step: {fx['step_ns_per_frame']:.1f} ns/frame (jitted loop, host CPU); "
+    elif "c_step_ns_per_frame" in fx:
+        step = f"C fixed step: {fx['c_step_ns_per_frame']:.1f} ns/frame (C loop, host CPU); "
     lines.append(f"{step}state {fx['state_bytes']} bytes, calibration {fx['calibration_bytes']} bytes (int32)")
     return "\n".join(lines)
 
@@ -464,9 +489,6 @@ def run(args) -> int:
     n_fit = 250 if args.n_fit is None else args.n_fit
     if n_fit < 1:
         raise ConfigError("n-fit", f"must be >= 1, got {n_fit}")
-    if args.core == "c-fixed" and args.method == "estimator":
-        raise ConfigError("core", "the C fixed-point fault estimator has no batch entry point for the evaluation "
-                          "yet: --core fixed runs its Python fixed-point model")  # fmt: skip
     if args.n_healthy < 0 or (args.n_healthy and args.core not in ("fixed", "c-fixed")):
         raise ConfigError("n-healthy", "must be >= 0 and goes with --core fixed or c-fixed")
     if args.core == "c-fixed":  # before any simulation: the C build's library must be there
@@ -515,7 +537,7 @@ def run(args) -> int:
         if hasattr(m, "magnitudes"):  # the estimates 10 s after onset against the true sizes, test set
             th = {f: results[name]["faults"][f]["threshold"] for f in E.FAULTS}
             results[name]["magnitudes"] = _magnitudes(m, th, test, args.chunk)
-        if args.core == "fixed" or (args.core == "c-fixed" and name in ("model", "lda")):
+        if args.core in ("fixed", "c-fixed"):
             results[name]["fixed"] = fixed_report(m, results[name], test, args.n_healthy, args.seed, args.chunk,
                                                   not args.no_progress, args.core == "c-fixed")  # fmt: skip
         if pop_sc is not None:
@@ -554,8 +576,6 @@ def run(args) -> int:
             print(_table(results[name], E.PAPER.get(name, {})))
             if "fixed" in results[name]:
                 print(_fixed_table(results[name]["fixed"], name))
-            elif args.core in ("fixed", "c-fixed"):
-                print(f"method {name}: no C fixed-point batch loop (--core fixed runs its Python fixed-point model)")
             if "population" in results[name]:
                 print(_population_table(results[name]["population"], name))
             if results[name].get("step_ns_per_frame"):

@@ -176,10 +176,13 @@ def _first(first, i, k, d):
 
 
 @nb.njit(cache=True, parallel=True)
-def estimator_side_by_side(r1, r2, r3, qc, cal, cali, first_q, first_64, err):
+def estimator_side_by_side(r1, r2, r3, qc, cal, cali, fv_given, fp_given, first_q, first_64, err):
     """The fixed-point estimator and the float64 one (on the raw values times their resolutions) on each run:
     first_* [n, 2] the first valve (either side) / MAP alarm frames (-1 none), err [n, 2] the largest |fv_hat| [%]
-    and |fp_hat| [kPa] difference over the run's frames."""
+    and |fp_hat| [kPa] difference over the run's frames. fv_given / fp_given [n, K] (int32, U and P): the
+    fixed-point estimates after every frame from another build of the model (the C one), read in place of
+    running estimator_q here (first_q is then the caller's and left as it is); of shape [0, 0], estimator_q runs."""
+    given = fv_given.shape[0] > 0
     for i in nb.prange(r1.shape[0]):
         qs = np.zeros(EQ.NQE, dtype=np.int64)
         iq = np.zeros(EQ.NQEI, dtype=np.int64)
@@ -188,36 +191,43 @@ def estimator_side_by_side(r1, r2, r3, qc, cal, cali, first_q, first_64, err):
         ist = np.zeros(FE.NI, dtype=np.int64)
         FE.reset(st, ist)
         for j in range(2):
-            first_q[i, j] = -1
+            if not given:
+                first_q[i, j] = -1
             first_64[i, j] = -1
             err[i, j] = 0.0
         for k in range(r1.shape[1]):
-            dq = EQ.step(qs, iq, qc, r1[i, k], r2[i, k], r3[i, k], k)
+            if given:
+                fvq = np.int64(fv_given[i, k])
+                fpq = np.int64(fp_given[i, k])
+            else:
+                dq = EQ.step(qs, iq, qc, r1[i, k], r2[i, k], r3[i, k], k)
+                _first(first_q, i, k, dq)
+                fvq = qs[EQ.S_FV]
+                fpq = qs[EQ.S_FP]
             df = FE.step(st, ist, cal, cali, r1[i, k] * 0.01, r2[i, k] * 0.25, r3[i, k] * 0.001, k)
-            _first(first_q, i, k, dq)
             _first(first_64, i, k, df)
-            ev = abs(qs[EQ.S_FV] * _U_LSB - st[FE.F_FV])
-            ep = abs(qs[EQ.S_FP] * _P_LSB - st[FE.F_FP])
+            ev = abs(fvq * _U_LSB - st[FE.F_FV])
+            ep = abs(fpq * _P_LSB - st[FE.F_FP])
             if ev > err[i, 0]:
                 err[i, 0] = ev
             if ep > err[i, 1]:
                 err[i, 1] = ep
 
 
+_NONE_GIVEN = np.zeros((0, 0), dtype=np.int32)
+
+
 class FixedEstimator:
     """The fault estimator: its float32 core beside estimator_q (the rates' comparison, as the other methods), and
     the float64 estimator beside estimator_q on the same frames (decisions and the estimates' largest
-    differences, kept in ``vs_float64``)."""
+    differences, kept in ``vs_float64``); with ``c_build`` the C build's batch loop (idq_est_first_alarms: its
+    first alarms and its estimates after every frame) in place of estimator_q."""
 
     name = "estimator"
     frame = 1
 
     def __init__(self, method, thresholds: dict, c_build: bool = False):
-        if c_build:
-            from idlemon.errors import ConfigError
-
-            raise ConfigError("core", "the C fixed-point fault estimator has no batch entry point for the evaluation "
-                              "yet (--core fixed runs its Python fixed-point model)")  # fmt: skip
+        self.lib = _c_lib() if c_build else None
         self.m32 = type(method)(np.float32)
         self.m32.fits = method.fits
         m64 = type(method)(np.float64)
@@ -235,7 +245,12 @@ class FixedEstimator:
         f32 = self.m32.statistics(q, self.thresholds).first
         n = r1.shape[0]
         fq, f64, err = np.empty((n, 2), np.int64), np.empty((n, 2), np.int64), np.empty((n, 2))
-        estimator_side_by_side(r1, r2, r3, self.qc, self.cal64, self.cali, fq, f64, err)
+        fv = fp = _NONE_GIVEN
+        if self.lib is not None:  # the C build's first alarms and estimates; the float64 estimator beside them
+            from idlemon.firmware.host import c_fixed
+
+            fq, fv, fp = c_fixed.est_first_alarms(self.lib, self.qc, r1, r2, r3, traces=True)
+        estimator_side_by_side(r1, r2, r3, self.qc, self.cal64, self.cali, fv, fp, fq, f64, err)
         self.vs_float64.append((fq, f64, err))
         return f32, fq
 

@@ -84,6 +84,56 @@ void idq_lda_run_frames(int32_t *qf, int32_t *si, const int32_t *qc, int32_t *is
     }
 }
 
+#if IDQ_WITH_ESTIMATOR
+void idq_est_first_alarms(const int32_t *qc, const int32_t *y1, const int32_t *y2, const int32_t *th,
+                          int32_t r0, int32_t r1, int32_t n_frames, int32_t *first, int32_t *fv, int32_t *fp);
+void idq_est_run_frames(int32_t *qs, int32_t *ist, const int32_t *qc, const int32_t *y1, const int32_t *y2,
+                        const int32_t *th, const int32_t *ticks, int32_t *dec, int32_t n);
+
+/* the fault estimator on runs r0 .. r1 - 1 of y1, y2, th [n_runs, n_frames] (each from a reset, tick = frame):
+ * first[2 r], first[2 r + 1] the first frame with a valve (either side) / MAP decision, -1 none (as
+ * simbench.fdi_fixed.estimator_side_by_side's first_q); fv, fp [n_runs, n_frames] (both NULL: not kept) the valve
+ * and MAP bias estimates (U, P) after each frame */
+void idq_est_first_alarms(const int32_t *qc, const int32_t *y1, const int32_t *y2, const int32_t *th,
+                          int32_t r0, int32_t r1, int32_t n_frames, int32_t *first, int32_t *fv, int32_t *fp)
+{
+    int32_t qs[IDQ_ES_N];
+    int32_t ist[IDQ_EI_N];
+    int32_t r;
+    int32_t k;
+    for (r = r0; r < r1; r++) {
+        const int32_t o = r * n_frames;
+        int32_t fvk = -1;
+        int32_t fpk = -1;
+        idq_est_reset(qs, ist);
+        for (k = 0; k < n_frames; k++) {
+            int32_t d = idq_est_step(qs, ist, qc, y1[o + k], y2[o + k], th[o + k], k);
+            if ((fvk < 0) && ((d & (IDQ_E_D_VALVE | IDQ_E_D_VALVE_LOW)) != 0)) {
+                fvk = k;
+            }
+            if ((fpk < 0) && ((d & IDQ_E_D_PRESS) != 0)) {
+                fpk = k;
+            }
+            if ((fv != NULL) && (fp != NULL)) {
+                fv[o + k] = qs[IDQ_ES_FV_HAT];
+                fp[o + k] = qs[IDQ_ES_FP_HAT];
+            }
+        }
+        first[2 * r] = fvk;
+        first[(2 * r) + 1] = fpk;
+    }
+}
+
+void idq_est_run_frames(int32_t *qs, int32_t *ist, const int32_t *qc, const int32_t *y1, const int32_t *y2,
+                        const int32_t *th, const int32_t *ticks, int32_t *dec, int32_t n)
+{
+    int32_t k;
+    for (k = 0; k < n; k++) {
+        dec[k] = idq_est_step(qs, ist, qc, y1[k], y2[k], th[k], ticks[k]);
+    }
+}
+#endif
+
 /* ---- the fixed-point monitor, for the host's ctypes binding (firmware_py/host/c_qmonitor.py) ---- */
 void idq_mon_layout(int32_t *out);
 void idq_mon_run_frames(idq_mon_t *m, const idq_mon_cal_t *cal, const int32_t *ids, const int32_t *dlcs,

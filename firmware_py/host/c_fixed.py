@@ -38,6 +38,8 @@ PROTOS = {
     "idq_est_step": (_I, [_P, _P, _P, _I, _I, _I, _I]),
     "idq_est_learned": (None, [_P, _P, _P, _P]),
     "idq_est_reset_learned": (None, [_P, _P, _P, _P]),
+    "idq_est_first_alarms": (None, [_P, _P, _P, _P, _I, _I, _I, _P, _P, _P]),
+    "idq_est_run_frames": (None, [_P, _P, _P, _P, _P, _P, _P, _P, _I]),
 }
 
 
@@ -90,3 +92,33 @@ def lda_alarms(lib: FixedLib, qc: np.ndarray, r1, r2, r3, tick0: int) -> np.ndar
     q = i32(qc)
     lib.lda_alarms(ptr(q), ptr(y1), ptr(y2), ptr(th), n, k, int(tick0), ptr(out))
     return out.astype(np.int64)
+
+
+def est_first_alarms(lib: FixedLib, qc: np.ndarray, r1, r2, r3, traces: bool = False, threads: int = 2):
+    """First frames [n, 2] (valve either side, MAP; -1 none) of the C fixed-point fault estimator on raw runs
+    [n, K] (each from a reset, ticks 0 .. K - 1), as simbench.fdi_fixed.estimator_side_by_side's ``first_q``; with
+    ``traces`` also its valve and MAP bias estimates after every frame (int32 [n, K] each, in U and P), else None.
+    The runs are split over ``threads`` threads (ctypes releases the GIL; each a range of runs, no shared state)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    y1, y2, th = (i32(a) for a in (r1, r2, r3))
+    n, k = y1.shape
+    out = np.empty((n, 2), dtype=np.int32)
+    fv = np.empty((n, k), dtype=np.int32) if traces else None
+    fp = np.empty((n, k), dtype=np.int32) if traces else None
+    q = i32(qc)
+    pv, pp = (ptr(fv), ptr(fp)) if traces else (None, None)
+
+    def call(a: int, b: int) -> None:
+        lib.est_first_alarms(ptr(q), ptr(y1), ptr(y2), ptr(th), a, b, k, ptr(out), pv, pp)
+
+    edges = [int(x) for x in np.linspace(0, n, max(1, threads) + 1)]
+    parts = [(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
+    if len(parts) <= 1:
+        for a, b in parts:
+            call(a, b)
+    else:
+        with ThreadPoolExecutor(len(parts)) as ex:
+            for f in [ex.submit(call, a, b) for a, b in parts]:
+                f.result()
+    return out.astype(np.int64), fv, fp

@@ -47,11 +47,22 @@ def test_bench_fdi_lda_core_c_fixed_small_json(capsys):
 
 def test_bench_fdi_estimator_core_fixed_small_json(capsys):
     """The fault estimator's fixed-point model beside its float32 core, and beside its float64 core on the same
-    frames (decisions and the estimates' largest differences)."""
-    rc = cli.main(["bench", "fdi", "--method", "estimator", "--core", "fixed", "--n-val", "10", "--n-test", "10",
-                   "--n-healthy", "10", "--json", "--no-progress"])  # fmt: skip
-    assert rc == 0
+    frames (decisions and the estimates' largest differences); its C build (--core c-fixed, when built) prints the
+    same figures."""
+    argv = ["bench", "fdi", "--method", "estimator", "--n-val", "10", "--n-test", "10", "--n-healthy", "10",
+            "--json", "--no-progress"]  # fmt: skip
+    assert cli.main([*argv, "--core", "fixed"]) == 0
     fx = json.loads(capsys.readouterr().out)["fixed"]
+    try:
+        c_fixed.FixedLib()
+    except c_core.CLibraryMissing:
+        pass
+    else:
+        assert cli.main([*argv, "--core", "c-fixed"]) == 0
+        cx = json.loads(capsys.readouterr().out)["fixed"]
+        assert cx["fixed_core"].startswith("C fixed-point build") and cx["c_step_ns_per_frame"] > 0
+        timing = ("fixed_core", "seconds", "step_ns_per_frame", "c_step_ns_per_frame")
+        assert {k: v for k, v in cx.items() if k not in timing} == {k: v for k, v in fx.items() if k not in timing}
     assert fx["test"]["n_runs"] == 10 and fx["healthy"]["n_runs"] == 10
     for f in ("valve", "pressure"):
         a, b = fx["test"]["float32"][f], fx["test"]["fixed"][f]
@@ -63,6 +74,5 @@ def test_bench_fdi_estimator_core_fixed_small_json(capsys):
 
 
 def test_bench_fdi_core_fixed_bad_args():
-    assert cli.main(["bench", "fdi", "--method", "estimator", "--core", "c-fixed", "--no-progress"]) == 2
     assert cli.main(["bench", "fdi", "--n-healthy", "5", "--no-progress"]) == 2
     assert cli.main(["bench", "fdi", "--core", "fixed", "--n-healthy", "-1", "--no-progress"]) == 2
