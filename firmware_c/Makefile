@@ -59,7 +59,8 @@ M3_FLAGS := -mcpu=cortex-m3 -mthumb -mfloat-abi=soft
 M3_CFLAGS := $(FIXED_WARN) -Os -g $(M3_FLAGS) -ffunction-sections -fdata-sections
 FIXED_M3_OBJ := $(patsubst fixed/%.c,$(B)/m3/%.o,$(FIXED_SRC)) $(patsubst %.c,$(B)/m3/shared/%.o,$(FIXED_SHARED))
 
-.PHONY: all host target profile-target size objects ubsan clean fixed-host fixed-target fixed-check fixed-ubsan
+.PHONY: all host target profile-target size objects ubsan clean fixed-host fixed-target fixed-check fixed-ubsan \
+	fixed-target-est
 
 all: host
 host: $(B)/host/libidm.so $(B)/host/vecrun
@@ -183,6 +184,32 @@ fixed-target: $(B)/m3/qvecrun.elf
 $(B)/m3/qvecrun.elf: $(FIXED_M3_OBJ) $(B)/m3/target/qvecrun.o $(B)/m3/target/startup.o target/mps2_an386.ld
 	$(ARM_CC) $(M3_FLAGS) --specs=rdimon.specs -nostartfiles -T target/mps2_an386.ld -Wl,--gc-sections \
 	    -o $@ $(B)/m3/target/startup.o $(B)/m3/target/qvecrun.o $(FIXED_M3_OBJ)
+
+# the Cortex-M3 build with the fault estimator (IDQ_WITH_ESTIMATOR 1: estimator_q.c compiled, the monitor's pointer
+# to its state, the runner's estimator records), apart in build/m3e/ for its figures (target_figures.py); the image
+# above (build/m3/) stays the build without it. The same integer-only checks on its objects and runner.
+FIXED_M3E_OBJ := $(patsubst fixed/%.c,$(B)/m3e/%.o,$(FIXED_SRC) $(FIXED_EST_SRC)) \
+	$(patsubst %.c,$(B)/m3e/shared/%.o,$(FIXED_SHARED))
+
+$(B)/m3e/%.o: fixed/%.c $(FIXED_HDRS) Makefile
+	@mkdir -p $(dir $@)
+	$(ARM_CC) $(M3_CFLAGS) $(FIXED_INC) $(FIXED_EST_DEF) -c -o $@ $<
+
+$(B)/m3e/shared/%.o: %.c $(FIXED_HDRS) Makefile
+	@mkdir -p $(dir $@)
+	$(ARM_CC) $(M3_CFLAGS) $(FIXED_INC) $(FIXED_EST_DEF) -c -o $@ $<
+
+$(B)/m3e/target/qvecrun.o: fixed/target/qvecrun.c $(FIXED_HDRS) Makefile
+	@mkdir -p $(dir $@)
+	$(ARM_CC) $(M3_CFLAGS) -DIDM_TARGET $(FIXED_INC) $(FIXED_EST_DEF) -c -o $@ $<
+
+$(B)/m3e/qvecrun.elf: $(FIXED_M3E_OBJ) $(B)/m3e/target/qvecrun.o $(B)/m3/target/startup.o target/mps2_an386.ld
+	$(ARM_CC) $(M3_FLAGS) --specs=rdimon.specs -nostartfiles -T target/mps2_an386.ld -Wl,--gc-sections \
+	    -o $@ $(B)/m3/target/startup.o $(B)/m3e/target/qvecrun.o $(FIXED_M3E_OBJ)
+
+fixed-target-est: $(B)/m3e/qvecrun.elf
+	@! arm-none-eabi-nm -u $(FIXED_M3E_OBJ) | grep -E '__aeabi_(f|d|[ui]*l?2[fd])'
+	@! arm-none-eabi-nm $(B)/m3e/qvecrun.elf | grep -E '__aeabi_(f|d|[ui]*l?2[fd])|__(add|sub|mul|div)[sd]f3'
 
 # integer only: no float/double token in the preprocessed core sources (their own headers included, comments
 # gone; the C library's headers, whose max_align_t names long double, left out by the preprocessor's line

@@ -44,7 +44,8 @@ def add_arguments(parser) -> None:
                              "library, `make cport`) beside the numba step figures, with a check that the C and "
                              "the float32 numba loops end in the same state, bit for bit; fixed: the fixed-point "
                              "monitor's step figures (numba, and its C build's loop) beside the float ones, with "
-                             "the same check between its two loops; no bus figures")
+                             "the same check between its two loops (with --estimator also with its fault estimator "
+                             "as the source of every DTC); no bus figures")
 
 
 def _core(cal, dtype, estimator: bool):
@@ -118,11 +119,23 @@ def c_step_figure(seconds: float = 60.0, repeat: int = 5, estimator: bool = Fals
             "library": str(c_core.LIB)}  # fmt: skip
 
 
-def fixed_step_figures(seconds: float = 60.0, repeat: int = 5) -> dict:
+def _fixed_estimator(core, on: bool) -> None:
+    """The fault estimator enabled as the source of every DTC (a fixed-point monitor, numba or C)."""
+    from idlemon.firmware.core import monitor as M
+
+    if on:
+        core.estimator_enabled = True
+        arr = core.ci if hasattr(core, "ci") else core._mon  # MonitorQCore's ci, CQMonitorCore's monitor words
+        arr[M.MC_SRC_VALVE] = arr[M.MC_SRC_PRESSURE] = M.SRC_EST
+
+
+def fixed_step_figures(seconds: float = 60.0, repeat: int = 5, estimator: bool = False) -> dict:
     """ns per call of the fixed-point monitor step over the stream of ``step_figure``: the jitted loop
     (monitor_q.run_frames) and the C build's loop (idq_mon_run_frames through c_qmonitor), a fresh state each
     repeat, best of ``repeat``; then the C state words, output, image and every call's events against the numba
-    run. Raises c_core.CLibraryMissing when the C fixed-point library is not built."""
+    run. ``estimator``: with the fixed-point fault estimator enabled as the source of every DTC (the C host
+    library is the build with it, IDQ_WITH_ESTIMATOR), its state words compared too. Raises
+    c_core.CLibraryMissing when the C fixed-point library is not built."""
     from idlemon.firmware.core import dtc
     from idlemon.firmware.core import monitor as M
     from idlemon.firmware.core.fixed import monitor_q as Q
@@ -133,15 +146,19 @@ def fixed_step_figures(seconds: float = 60.0, repeat: int = 5) -> dict:
     lib = FixedLib()
     s = MS.faulty_two_cycles(seconds=seconds)
     ev = np.zeros(s.n, np.int64)
-    Q.run_frames(*Q.MonitorQCore().args, s.ids[:100], s.dlcs[:100], s.data[:100], s.now_ms[:100], ev[:100])
+    q = Q.MonitorQCore()
+    _fixed_estimator(q, estimator)
+    Q.run_frames(*q.args, s.ids[:100], s.dlcs[:100], s.data[:100], s.now_ms[:100], ev[:100])
     best = {"numba": (float("inf"), float("inf")), "c": (float("inf"), float("inf"))}
     for _ in range(max(1, repeat)):
         q = Q.MonitorQCore()
+        _fixed_estimator(q, estimator)
         w0, c0 = time.perf_counter(), time.thread_time()
         Q.run_frames(*q.args, s.ids, s.dlcs, s.data, s.now_ms, ev)
         c1, w1 = time.thread_time(), time.perf_counter()
         best["numba"] = (min(best["numba"][0], c1 - c0), min(best["numba"][1], w1 - w0))
         c = CQMonitorCore(dll=lib)
+        _fixed_estimator(c, estimator)
         ids, dl, d8 = (np.ascontiguousarray(s.ids, np.int32), np.ascontiguousarray(s.dlcs, np.int32),
                        np.ascontiguousarray(s.data, np.uint8))  # fmt: skip
         t = np.ascontiguousarray(np.asarray(s.now_ms, np.int64) & 0xFFFFFFFF, np.uint32)
@@ -155,48 +172,65 @@ def fixed_step_figures(seconds: float = 60.0, repeat: int = 5) -> dict:
     differ = []
     if not np.array_equal(c._mi.astype(np.int64) & 0xFFFFFFFF, q.si[:M.NMI] & 0xFFFFFFFF):
         differ.append("the monitor's own words")
-    for name, attr in (("sup", "sup"), ("ic", "ic"), ("m_q", "m_q"), ("m_ist", "m_ist"), ("l_q", "l_q"),
-                       ("l_si", "l_si"), ("learned", "learned_q"), ("lda_learned", "lda_learned_q")):  # fmt: skip
+    blocks = [("sup", "sup"), ("ic", "ic"), ("m_q", "m_q"), ("m_ist", "m_ist"), ("l_q", "l_q"), ("l_si", "l_si"),
+              ("learned", "learned_q"), ("lda_learned", "lda_learned_q")]  # fmt: skip
+    for name, attr in blocks:
         if not np.array_equal(getattr(c, attr).astype(np.int64) & 0xFFFFFFFF, Q.SI.view(q.si, name) & 0xFFFFFFFF):
             differ.append(name)
+    if estimator:
+        for name in ("e_q", "e_ist", "e_learned_q"):
+            if not np.array_equal(getattr(c, name).astype(np.int64), getattr(q, name)):
+                differ.append(name)
     if c.dtc_image() != dtc.to_image(q.dtc):
         differ.append("the DTC memory's image")
     n_ev = int(np.count_nonzero(ev_c.astype(np.int64) != ev))
     if n_ev:
         differ.append(f"events of {n_ev} calls")
-    return {"calls": s.n, "numba_ns": best["numba"][0] / s.n * 1e9, "numba_ns_wall": best["numba"][1] / s.n * 1e9,
-            "c_ns": best["c"][0] / s.n * 1e9, "c_ns_wall": best["c"][1] / s.n * 1e9, "differ": differ,
+    return {"estimator": estimator, "calls": s.n, "numba_ns": best["numba"][0] / s.n * 1e9,
+            "numba_ns_wall": best["numba"][1] / s.n * 1e9, "c_ns": best["c"][0] / s.n * 1e9,
+            "c_ns_wall": best["c"][1] / s.n * 1e9, "differ": differ,
             "confirmed": [dtc.dtc_to_str(x) for x in dtc.codes_with(q.dtc, dtc.CONFIRMED)]}  # fmt: skip
 
 
 def run_fixed(args) -> int:
     from idlemon.firmware.host import c_core
 
+    variants = (False, True) if args.estimator else (False,)
     try:
-        fx = fixed_step_figures(args.step_seconds, args.repeat)
+        fxs = [fixed_step_figures(args.step_seconds, args.repeat, e) for e in variants]
     except c_core.CLibraryMissing as e:
         print(f"idlemon bench monitor --core fixed: {e}", file=sys.stderr)
         return 2
-    steps = [step_figure(args.step_seconds, args.repeat, dt) for dt in (np.float64, np.float32)]
+    steps = [step_figure(args.step_seconds, args.repeat, dt, e) for e in variants for dt in (np.float64, np.float32)]
     if args.json:
-        print(json.dumps({"fixed": fx, "step": steps}, indent=2))
-        return 0 if not fx["differ"] else 1
+        doc = {"fixed": fxs[0], "step": steps}
+        if args.estimator:
+            doc["fixed_estimator"] = fxs[1]
+        print(json.dumps(doc, indent=2))
+        return 0 if not any(fx["differ"] for fx in fxs) else 1
     st = steps[0]
     print(f"whole monitor step, ns per call, best of {args.repeat} (CPU time; wall in brackets) over {st['calls']:,} "
           f"calls: {st['frames']:,} frames ({st['sensor_frames']:,} sensor, bad ones included) and {st['ticks']:,} "
           f"ticks of a faulty two-cycle drive")  # fmt: skip
     for s in steps:
-        print(f"  numba, {s['dtype']} detectors: {s['ns_per_call']:6.1f} ns  ({s['ns_per_call_wall']:.1f})  "
+        est = " + estimator (DTC source)" if s["estimator"] else ""
+        print(f"  numba, {s['dtype']} detectors{est}: {s['ns_per_call']:6.1f} ns  ({s['ns_per_call_wall']:.1f})  "
               f"confirmed {', '.join(s['confirmed']) or 'none'}")  # fmt: skip
-    print(f"  numba, fixed point: {fx['numba_ns']:6.1f} ns  ({fx['numba_ns_wall']:.1f})  confirmed "
-          f"{', '.join(fx['confirmed']) or 'none'}")
-    print(f"  C fixed point (C loop): {fx['c_ns']:6.1f} ns  ({fx['c_ns_wall']:.1f})")
-    if fx["differ"]:
-        print(f"C and numba fixed-point loops DIFFER at the end: {', '.join(fx['differ'])}")
-        return 1
-    print(f"C and numba fixed-point loops agree: every state word, the DTC image and the event bits of all "
-          f"{fx['calls']:,} calls")
-    return 0
+    for fx in fxs:
+        est = " + estimator (DTC source)" if fx["estimator"] else ""
+        print(f"  numba, fixed point{est}: {fx['numba_ns']:6.1f} ns  ({fx['numba_ns_wall']:.1f})  confirmed "
+              f"{', '.join(fx['confirmed']) or 'none'}")
+        print(f"  C fixed point (C loop){est}: {fx['c_ns']:6.1f} ns  ({fx['c_ns_wall']:.1f})")
+    rc = 0
+    for fx in fxs:
+        est = " with the estimator" if fx["estimator"] else ""
+        if fx["differ"]:
+            print(f"C and numba fixed-point loops{est} DIFFER at the end: {', '.join(fx['differ'])}")
+            rc = 1
+        else:
+            print(f"C and numba fixed-point loops{est} agree: every state word, the DTC image and the event bits of "
+                  f"all {fx['calls']:,} calls")  # fmt: skip
+    return rc
 
 
 def run_c(args) -> int:
@@ -304,7 +338,7 @@ def run(args) -> int:
                 raise ConfigError(name, "is a setting of the bus figures or the python core; --core c does not use it")
         return run_c(args)
     if args.core == "fixed":
-        for name, v in (("seconds", args.seconds), ("float32", args.float32), ("estimator", args.estimator)):
+        for name, v in (("seconds", args.seconds), ("float32", args.float32)):
             if v not in (None, False):
                 raise ConfigError(name, "is a setting of the bus figures or the float cores; --core fixed does not "
                                   "use it")  # fmt: skip

@@ -98,9 +98,10 @@ OP_NAMES.update({OP_QSTEP: "monitor step, sensor frame", OP_QSTEP_OTHER: "monito
 _MON_BLOCKS = ("sup", "ic", "m_q", "m_ist", "l_q", "l_si", "learned", "lda_learned")  # the C state's order
 
 
-def _mon_result(core, ev: int) -> bytes:
+def _mon_result(core, ev: int, estimator: bool = False) -> bytes:
     """What the runner writes after a monitor call: events, the output struct, the CRC-32 of the state words and
-    the DTC memory's image (the Python fixed-point core's)."""
+    the DTC memory's image (the Python fixed-point core's); ``estimator``: the runner of the build with the fault
+    estimator, whose CRC covers its state words too (after the learned values)."""
     from idlemon.firmware.core import dtc
     from idlemon.firmware.core import monitor as M
     from idlemon.firmware.core.fixed import monitor_q as Q
@@ -111,6 +112,8 @@ def _mon_result(core, ev: int) -> bytes:
                       *(int(o[i]) for i in (M.O_MODEL_BITS, M.O_LDA_BITS, M.O_DEC_BITS, M.O_VALVE, M.O_PRESSURE,
                                             M.O_VALVE_LOW, M.O_VALVE_SUSP, M.O_EVENTS, M.O_EST_BITS)), 0)  # fmt: skip
     body = _u32words(core.si[:M.NMI]) + b"".join(_u32words(Q.SI.view(core.si, b)) for b in _MON_BLOCKS)
+    if estimator:
+        body += b"".join(_u32words(Q.SE.view(core.se, b)) for b in ("e_q", "e_ist", "e_learned"))
     crc = dtc.crc32(dtc.to_image(core.dtc), dtc.crc32(body))
     return struct.pack("<I", ev) + out + struct.pack("<I", crc)
 
@@ -211,4 +214,90 @@ def monitor_stream_drive() -> Writer:
             ev = core.step(int(fid), bytes(d[:dlc]), int(t))
             w.inp += bytes([OP_QSTEP]) + _u32words([fid, dlc]) + bytes(d[:8]) + _u32words([t])
         w.out += _mon_result(core, ev)
+    return w
+
+
+# ---- the build with the fault estimator (build/m3e/, IDQ_WITH_ESTIMATOR): its runner's records ----
+OP_ECAL, OP_ERESET, OP_ESTEP, OP_ERESTORE, OP_QECAL = range(17, 22)
+OP_NAMES[OP_ESTEP] = "fault estimator (fixed)"
+
+
+def estimator_drive(long_runs: int = 0) -> Writer:
+    """The fixed-point fault estimator's golden vectors (tests/vectors/estimator_fixed.csv: two cycles, the second
+    from the first's learned values through the key-on check, with its calibration file's words) and then
+    ``long_runs`` simulated paper-protocol runs (the detectors' runs of ``drive``, from a reset at the default
+    calibration), as runner records, and what the Python model gives for them."""
+    from idlemon.firmware.core import fault_estimator as FE
+    from idlemon.firmware.core.fixed import estimator_q as EQ
+
+    w = Writer()
+    w.inp.clear()
+    w.out.clear()
+    vec = ROOT / "tests" / "vectors"
+    with open(vec / "estimator_fixed_cal.csv", newline="") as f:
+        qc = np.array([int(r[2]) for r in list(csv.reader(f))[1:]], dtype=np.int64)
+    with open(vec / "estimator_fixed.csv", newline="") as f:
+        rows = list(csv.reader(f))[1:]
+    qs, ist = EQ.make_state()
+
+    def run(qc, frames):
+        for a in frames:
+            w.inp += bytes([OP_ESTEP]) + _words(a)
+            d = EQ.step(qs, ist, qc, *a)
+            w.out += _words([d]) + _u32words(qs) + _u32words(ist)
+
+    w.inp += bytes([OP_ECAL]) + _words(qc) + bytes([OP_ERESET])
+    EQ.reset(qs, ist)
+    cycle = int(rows[0][0])
+    for r in rows:
+        if int(r[0]) != cycle:  # a new cycle from the learned values, as the vectors' second cycle
+            cycle = int(r[0])
+            w.inp.append(OP_ERESTORE)
+            lv = np.zeros(FE.NL, dtype=np.int64)
+            EQ.learned(qs, ist, qc, lv)
+            lv[FE.L_VALID] = 1
+            EQ.reset_learned(qs, ist, qc, lv)
+        run(qc, [(int(r[3]), int(r[4]), int(r[5]), int(r[2]))])
+    if long_runs:
+        from idlemon.simbench import plant
+        from idlemon.simbench import scenarios as S
+
+        qc = EQ.make_cal()
+        w.inp += bytes([OP_ECAL]) + _words(qc)
+        b = plant.simulate_batch(S.paper_runs(np.random.default_rng(5), long_runs))
+        r1, r2, r3 = MQ.raw_inputs(b.y1, b.y2, b.theta)
+        for i in range(long_runs):
+            w.inp.append(OP_ERESET)
+            EQ.reset(qs, ist)
+            run(qc, [(int(r1[i, k]), int(r2[i, k]), int(r3[i, k]), k) for k in range(r1.shape[1])])
+    return w
+
+
+def monitor_stream_drive_estimator() -> Writer:
+    """``monitor_stream_drive`` with the fault estimator enabled as the source of every DTC (the runner of the
+    build with it: its calibration record, its state attached at init and in every result's CRC)."""
+    from idlemon.firmware.core import monitor as M
+    from idlemon.firmware.core.fixed import monitor_q as Q
+    from idlemon.simbench import monitor_stream as MS
+
+    s = MS.faulty_two_cycles()
+    w = Writer()
+    w.inp.clear()
+    w.out.clear()
+    core = Q.MonitorQCore()
+    core.estimator_enabled = True
+    core.ci[M.MC_SRC_VALVE] = core.ci[M.MC_SRC_PRESSURE] = M.SRC_EST
+    ci = core.ci
+    mon = np.concatenate([ci[Q.CI_MON:Q.CI_MON + M.NMCI], Q.CI.view(ci, "mon_q")])
+    w.inp += bytes([OP_QCAL]) + _words(mon) + _words(Q.CI.view(ci, "m_qc")) + _words(Q.CI.view(ci, "l_qc"))
+    w.inp += bytes([OP_QECAL]) + _words(core.e_qc) + _words(Q.CE.view(core.ce, "mon_qe"))
+    w.inp += bytes([OP_QINIT])
+    for fid, dlc, d, t in zip(s.ids, s.dlcs, s.data, s.now_ms, strict=True):
+        if fid < 0:
+            ev = core.on_time(int(t))
+            w.inp += bytes([OP_QTICK]) + _u32words([t])
+        else:
+            ev = core.step(int(fid), bytes(d[:dlc]), int(t))
+            w.inp += bytes([OP_QSTEP]) + _u32words([fid, dlc]) + bytes(d[:8]) + _u32words([t])
+        w.out += _mon_result(core, ev, estimator=True)
     return w

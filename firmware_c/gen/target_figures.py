@@ -6,7 +6,10 @@ two-cycle drive of the step benchmark, the tick and an OBD request on the monito
 fixed-point build's on the Cortex-M3 (no FPU, QEMU mps2-an385): ROM and RAM of its objects, its state RAM, and
 instructions per frame of each detector over the fixed golden vectors and two simulated paper-protocol runs
 (faults, loads; 23,600 frames each), checked bit for bit against the Python models; and the whole fixed-point
-monitor's: ROM, state RAM and instructions per call over the fixed golden vectors and the faulty two-cycle drive.
+monitor's: ROM, state RAM and instructions per call over the fixed golden vectors and the faulty two-cycle drive;
+then the Cortex-M3 build with the fixed-point fault estimator (IDQ_WITH_ESTIMATOR, build/m3e/): ROM and RAM, state
+RAM, instructions per frame of the estimator over its golden vectors and the two simulated runs, and of the whole
+monitor with it as the source of every DTC over the faulty two-cycle drive, bit for bit against the Python models.
 
 Run: ``.venv/bin/python firmware_c/gen/target_figures.py`` (or ``make cport-figures``)."""
 
@@ -131,7 +134,7 @@ def fixed_figures(long_runs: int = 2, turns: int = 1_000_000) -> bool:
         print(f"{qvectors.OP_NAMES.get(op, str(op)):<30} {n:>6} {total * k / n:>11.0f} {top * k:>10}")
         worst += top * k
     print(f"both detectors, worst frame of each added: {worst} instructions (target <= 2500)")
-    return rc == 0 and same and fixed_monitor_figures()
+    return rc == 0 and same and fixed_monitor_figures() and fixed_estimator_figures(long_runs, turns)
 
 
 def _mon_size(elf: Path) -> int:
@@ -173,6 +176,67 @@ def fixed_monitor_figures() -> bool:
         n_over = sum(v for c, v in hist.items() if c * k > 2500)
         print(f"monitor step, any frame: median {_percentile(hist, 0.5)}, 99th percentile {_percentile(hist, 0.99)}, "
               f"max {max(hist) * k} instructions; {n_over} of {sum(hist.values())} frames over 2500")
+    return ok
+
+
+FIXED_EST_ELF = qemu.CDIR / "build" / "m3e" / "qvecrun.elf"
+
+
+def _run_m3(w, elf: Path, timeout_s: float = 600.0) -> tuple[int, bool, str]:
+    with tempfile.TemporaryDirectory() as d:
+        (Path(d) / "vectors.bin").write_bytes(bytes(w.inp))
+        rc, text = qemu.run_target(Path(d), timeout_s, elf, "mps2-an385")
+        same = (Path(d) / "results.bin").read_bytes() == bytes(w.out)
+    return rc, same, text
+
+
+def fixed_estimator_figures(long_runs: int = 2, turns: int = 1_000_000) -> bool:
+    """The Cortex-M3 build with the fixed-point fault estimator (build/m3e/, IDQ_WITH_ESTIMATOR 1; the same
+    integer-only checks): ROM and RAM of its objects beside the build without it, its state RAM, instructions per
+    frame of idq_est_step over its golden vectors and ``long_runs`` simulated runs, and of the whole monitor with
+    it as the source of every DTC over the faulty two-cycle drive; True if bit-identical to the Python models."""
+    from idlemon.firmware.core import fault_estimator as FE
+    from idlemon.firmware.core.fixed import qspec
+
+    k = qemu.INSTR_PER_SYSTICK
+    qemu.make("fixed-target", "fixed-target-est")
+    est = qemu.core_size(("estimator_q.o",), build="m3e")
+    own, shared = qemu.core_size(build="m3e"), qemu.core_size(build="m3e/shared")
+    own0, shared0 = qemu.core_size(build="m3"), qemu.core_size(build="m3/shared")
+    rom, rom0 = own["rom"] + shared["rom"], own0["rom"] + shared0["rom"]
+    print(f"\nfixed-point monitor with the fault estimator on Cortex-M3 (IDQ_WITH_ESTIMATOR 1, build/m3e/; integer only: "
+          f"no soft-float routine referenced or linked): ROM (text + rodata) {rom} bytes (+{rom - rom0} against the "
+          f"build without it: estimator_q.o {est['rom']}, its calibration and the monitor's wiring), RAM of the "
+          f"objects {own['ram'] + shared['ram']} bytes")  # fmt: skip
+    e_state = 4 * (qspec.NQE + qspec.NQEI)
+    print(f"  state RAM: idq_mon_t {_mon_size(FIXED_EST_ELF)} bytes (with the pointer) and the estimator's "
+          f"idq_mon_est_t {e_state + 4 * FE.NL} bytes (Q state and integer state {e_state}, learned values "
+          f"{4 * FE.NL}), the caller's; its calibration {4 * qspec.NQEC} bytes (int32, constant)")  # fmt: skip
+    w = qvectors.estimator_drive(long_runs)
+    w.calibrate(turns)
+    rc, same, text = _run_m3(w, FIXED_EST_ELF)
+    print(f"estimator golden vectors (tests/vectors/estimator_fixed.csv) and {long_runs} simulated paper-protocol "
+          f"runs: exit {rc}, results {'identical to' if same else 'DIFFERENT from'} the Python fixed-point model's")
+    counts = qemu.op_counts(text)
+    _, ticks, _ = counts.pop(qvectors.OP_CALIBRATE)
+    print(f"SysTick check: a loop of {2 * turns} instructions took {ticks} counts: "
+          f"{2 * turns / ticks:.2f} instructions per count (taken as {k})")
+    print(f"{'step (per frame)':<30} {'calls':>6} {'instr mean':>11} {'instr max':>10}")
+    for op, (n, total, top) in sorted(counts.items()):
+        print(f"{qvectors.OP_NAMES.get(op, str(op)):<30} {n:>6} {total * k / n:>11.0f} {top * k:>10}")
+    ok = rc == 0 and same
+    m = qvectors.monitor_stream_drive_estimator()
+    rc2, same2, text2 = _run_m3(m, FIXED_EST_ELF)
+    ok = ok and rc2 == 0 and same2
+    print(f"the step benchmark's faulty two-cycle drive, the estimator the source of every DTC: exit {rc2}, results "
+          f"{'identical to' if same2 else 'DIFFERENT from'} the Python fixed-point monitor's")  # fmt: skip
+    print(f"{'monitor call':<30} {'calls':>7} {'instr mean':>11} {'instr max':>10}")
+    for op, (n, total, top) in sorted(qemu.op_counts(text2).items()):
+        print(f"{qvectors.OP_NAMES.get(op, str(op)):<30} {n:>7} {total * k / n:>11.0f} {top * k:>10}")
+    hist = qemu.step_histogram(text2)
+    n_over = sum(v for c, v in hist.items() if c * k > 2500)
+    print(f"monitor step, any frame: median {_percentile(hist, 0.5)}, 99th percentile {_percentile(hist, 0.99)}, "
+          f"max {max(hist) * k} instructions; {n_over} of {sum(hist.values())} frames over 2500")
     return ok
 
 

@@ -15,7 +15,11 @@
  * words, the learned values, then the DTC memory's NVM image). On the target (IDM_TARGET) the SysTick counter is
  * read around every step and the count per op printed (one count = 40 guest instructions under -icount
  * shift=0); the monitor's frames are counted as op 12 (sensor frames) and op 16 (any other frame), and a
- * histogram of the frames' counts is printed. */
+ * histogram of the frames' counts is printed. In the build with the fault estimator (IDQ_WITH_ESTIMATOR 1, build/m3e/):
+ * 17 its calibration (IDQ_EC_N words), 18 its reset, 19 its step (y1, y2, th, tick: writes the decision, qs, ist),
+ * 20 a new cycle from its learned values (learned, marked valid, restored: as its golden vectors' second cycle),
+ * 21 the monitor's estimator calibration (IDQ_EC_N words, then the idq_mon_ecal_t words); the monitor gets an
+ * estimator state attached at 9, and the CRC after a monitor call covers its words too. */
 #include <stdint.h>
 #include <stdio.h>
 #include <string.h>
@@ -27,7 +31,12 @@
 
 enum { OP_END = 0, OP_MCAL = 1, OP_LCAL = 2, OP_MRESET = 3, OP_MSTEP = 4, OP_LINIT = 5, OP_LSTEP = 6,
        OP_CALIBRATE = 7, OP_QCAL = 8, OP_QINIT = 9, OP_QIMAGE = 10, OP_QLEARNED = 11, OP_QSTEP = 12, OP_QTICK = 13,
+#if IDQ_WITH_ESTIMATOR
+       OP_QCLEARED = 14, OP_QPOLL = 15, OP_QSTEP_OTHER = 16, OP_ECAL = 17, OP_ERESET = 18, OP_ESTEP = 19,
+       OP_ERESTORE = 20, OP_QECAL = 21, OP_N = 22 };
+#else
        OP_QCLEARED = 14, OP_QPOLL = 15, OP_QSTEP_OTHER = 16, OP_N = 17 };
+#endif
 
 static idq_mon_t mon; /* the fixed-point monitor's state (its size: the target's state RAM) */
 static idq_mon_ical_t qical;
@@ -43,6 +52,14 @@ static int32_t mist[IDQ_MI_N];
 static int32_t qf[IDQ_LS_N];
 static int32_t lsi[IDQ_LI_N];
 static int32_t lic[IDQ_IC_N];
+#if IDQ_WITH_ESTIMATOR
+static int32_t eqc[IDQ_EC_N];
+static int32_t eqs[IDQ_ES_N];
+static int32_t eist[IDQ_EI_N];
+static int32_t qeqc[IDQ_EC_N];
+static idq_mon_ecal_t qecal;
+static idq_mon_est_t mest; /* the monitor's estimator state */
+#endif
 static FILE *fin;
 static FILE *fout;
 
@@ -85,6 +102,11 @@ static void wr_mon(uint32_t ev)
     crc = idm_crc32((const uint8_t *)mon.l_si, (uint32_t)sizeof(mon.l_si), crc);
     crc = idm_crc32((const uint8_t *)mon.learned, (uint32_t)sizeof(mon.learned), crc);
     crc = idm_crc32((const uint8_t *)mon.lda_learned, (uint32_t)sizeof(mon.lda_learned), crc);
+#if IDQ_WITH_ESTIMATOR
+    crc = idm_crc32((const uint8_t *)mest.q, (uint32_t)sizeof(mest.q), crc);
+    crc = idm_crc32((const uint8_t *)mest.ist, (uint32_t)sizeof(mest.ist), crc);
+    crc = idm_crc32((const uint8_t *)mest.learned, (uint32_t)sizeof(mest.learned), crc);
+#endif
     idm_dtc_to_image(&mon.dtc, qcal.dtc, qimg);
     crc = idm_crc32(qimg, (uint32_t)sizeof(qimg), crc);
     {   /* the output record: tick, the accepted sample's raw values (the monitor's, 0 when none), the bytes */
@@ -202,10 +224,48 @@ static int run(void)
             qcal.mqc = qmqc;
             qcal.lqc = qlqc;
             qcal.mon = &qical;
+#if IDQ_WITH_ESTIMATOR
+            qcal.eqc = qeqc;
+            qcal.emon = &qecal;
+#endif
             break;
         case OP_QINIT:
             idq_mon_init(&mon, &qcal);
+#if IDQ_WITH_ESTIMATOR
+            idq_mon_attach_estimator(&mon, &mest);
+#endif
             break;
+#if IDQ_WITH_ESTIMATOR
+        case OP_QECAL:
+            rd_words(qeqc, IDQ_EC_N);
+            rd_words((int32_t *)&qecal, (int32_t)(sizeof(qecal) / 4u));
+            break;
+        case OP_ECAL:
+            rd_words(eqc, IDQ_EC_N);
+            break;
+        case OP_ERESET:
+            idq_est_reset(eqs, eist);
+            break;
+        case OP_ESTEP:
+            y1 = rd_i32();
+            y2 = rd_i32();
+            th = rd_i32();
+            tick = rd_i32();
+            t0();
+            r = idq_est_step(eqs, eist, eqc, y1, y2, th, tick);
+            t1(op);
+            wr(&r, 4u);
+            wr(eqs, sizeof(eqs));
+            wr(eist, sizeof(eist));
+            break;
+        case OP_ERESTORE: {
+            int32_t lv[IDQ_E_NL];
+            idq_est_learned(eqs, eist, eqc, lv);
+            lv[IDQ_E_L_VALID] = 1; /* marked valid */
+            idq_est_reset_learned(eqs, eist, eqc, lv);
+            break;
+        }
+#endif
         case OP_QIMAGE: {
             uint32_t n = rd_bytes(qimg, (uint32_t)sizeof(qimg));
             (void)idm_dtc_from_image(&mon.dtc, qimg, n, qcal.dtc);
