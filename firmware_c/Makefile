@@ -187,15 +187,13 @@ $(B)/m3/qvecrun.elf: $(FIXED_M3_OBJ) $(B)/m3/target/qvecrun.o $(B)/m3/target/sta
 
 # the Cortex-M3 build with the fault estimator (IDQ_WITH_ESTIMATOR 1: estimator_q.c compiled, the monitor's pointer
 # to its state, the runner's estimator records), apart in build/m3e/ for its figures (target_figures.py); the image
-# above (build/m3/) stays the build without it. The same integer-only checks on its objects and runner.
-FIXED_M3E_OBJ := $(patsubst fixed/%.c,$(B)/m3e/%.o,$(FIXED_SRC) $(FIXED_EST_SRC)) \
-	$(patsubst %.c,$(B)/m3e/shared/%.o,$(FIXED_SHARED))
+# above (build/m3/) stays the build without it. Only the monitor and its calibration read the option: the
+# detectors' and the shared blocks' objects are build/m3/'s. The same integer-only checks on its objects and runner.
+FIXED_M3E_OWN := fixed/monitor_q.c fixed/qcal_default.c $(FIXED_EST_SRC)
+FIXED_M3E_OBJ := $(patsubst fixed/%.c,$(B)/m3e/%.o,$(FIXED_M3E_OWN)) \
+	$(filter-out $(B)/m3/monitor_q.o $(B)/m3/qcal_default.o,$(FIXED_M3_OBJ))
 
 $(B)/m3e/%.o: fixed/%.c $(FIXED_HDRS) Makefile
-	@mkdir -p $(dir $@)
-	$(ARM_CC) $(M3_CFLAGS) $(FIXED_INC) $(FIXED_EST_DEF) -c -o $@ $<
-
-$(B)/m3e/shared/%.o: %.c $(FIXED_HDRS) Makefile
 	@mkdir -p $(dir $@)
 	$(ARM_CC) $(M3_CFLAGS) $(FIXED_INC) $(FIXED_EST_DEF) -c -o $@ $<
 

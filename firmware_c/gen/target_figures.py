@@ -201,13 +201,17 @@ def fixed_estimator_figures(long_runs: int = 2, turns: int = 1_000_000) -> bool:
     k = qemu.INSTR_PER_SYSTICK
     qemu.make("fixed-target", "fixed-target-est")
     est = qemu.core_size(("estimator_q.o",), build="m3e")
-    own, shared = qemu.core_size(build="m3e"), qemu.core_size(build="m3e/shared")
+    # its own objects (the monitor, its calibration, the estimator: build/m3e/), the detectors' and the shared
+    # blocks' (build/m3/'s: they do not read the option)
+    parts = (qemu.core_size(build="m3e"), qemu.core_size(("model_fdi_q.o", "lda_q.o"), build="m3"),
+             qemu.core_size(build="m3/shared"))  # fmt: skip
     own0, shared0 = qemu.core_size(build="m3"), qemu.core_size(build="m3/shared")
-    rom, rom0 = own["rom"] + shared["rom"], own0["rom"] + shared0["rom"]
+    rom, rom0 = sum(p["rom"] for p in parts), own0["rom"] + shared0["rom"]
+    ram = sum(p["ram"] for p in parts)
     print(f"\nfixed-point monitor with the fault estimator on Cortex-M3 (IDQ_WITH_ESTIMATOR 1, build/m3e/; integer only: "
           f"no soft-float routine referenced or linked): ROM (text + rodata) {rom} bytes (+{rom - rom0} against the "
           f"build without it: estimator_q.o {est['rom']}, its calibration and the monitor's wiring), RAM of the "
-          f"objects {own['ram'] + shared['ram']} bytes")  # fmt: skip
+          f"objects {ram} bytes")  # fmt: skip
     e_state = 4 * (qspec.NQE + qspec.NQEI)
     print(f"  state RAM: idq_mon_t {_mon_size(FIXED_EST_ELF)} bytes (with the pointer) and the estimator's "
           f"idq_mon_est_t {e_state + 4 * FE.NL} bytes (Q state and integer state {e_state}, learned values "

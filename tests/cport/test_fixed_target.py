@@ -115,3 +115,21 @@ def test_whole_monitor_on_the_cortex_m3_matches_python(monitor_vectors):
     assert (d / "results.bin").read_bytes() == want
     counts = qemu.op_counts(text)
     assert counts[qvectors.OP_QSTEP][0] + counts[qvectors.OP_QSTEP_OTHER][0] == sum(qemu.step_histogram(text).values())
+
+
+def test_cortex_m3_build_with_the_estimator_runs_its_golden_vectors(tmp_path, qlib):
+    """The Cortex-M3 build with the fault estimator (build/m3e/, `make fixed-target-est`: its integer-only checks
+    included): the estimator's golden vectors (two cycles through the key-on check) give on QEMU the Python
+    model's decision and every state word after every frame, byte for byte."""
+    _need_target()
+    r = _make("fixed-target-est")
+    assert r.returncode == 0, r.stdout + r.stderr
+    w = qvectors.estimator_drive()
+    (tmp_path / "vectors.bin").write_bytes(bytes(w.inp))
+    elf = CDIR / "build" / "m3e" / "qvecrun.elf"
+    rc, text = qemu.run_target(tmp_path, elf=elf, board="mps2-an385")
+    assert rc == 0, text
+    got = (tmp_path / "results.bin").read_bytes()
+    assert len(got) == len(w.out) > 1_000_000 and got == bytes(w.out)
+    n = sum(1 for _ in open(qvectors.ROOT / "tests" / "vectors" / "estimator_fixed.csv")) - 1
+    assert qemu.op_counts(text)[qvectors.OP_ESTEP][0] == n  # every frame of both cycles ran on the target
