@@ -228,6 +228,9 @@ def fixed_estimator_figures(long_runs: int = 2, turns: int = 1_000_000) -> bool:
     print(f"{'step (per frame)':<30} {'calls':>6} {'instr mean':>11} {'instr max':>10}")
     for op, (n, total, top) in sorted(counts.items()):
         print(f"{qvectors.OP_NAMES.get(op, str(op)):<30} {n:>6} {total * k / n:>11.0f} {top * k:>10}")
+    hist = qemu.step_histogram(text)
+    print(f"estimator step, any frame: median {_percentile(hist, 0.5)}, 99th percentile {_percentile(hist, 0.99)}, "
+          f"99.9th {_percentile(hist, 0.999)}, max {max(hist) * k} instructions")
     ok = rc == 0 and same
     m = qvectors.monitor_stream_drive_estimator()
     rc2, same2, text2 = _run_m3(m, FIXED_EST_ELF)

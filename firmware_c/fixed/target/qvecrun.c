@@ -19,7 +19,8 @@
  * 17 its calibration (IDQ_EC_N words), 18 its reset, 19 its step (y1, y2, th, tick: writes the decision, qs, ist),
  * 20 a new cycle from its learned values (learned, marked valid, restored: as its golden vectors' second cycle),
  * 21 the monitor's estimator calibration (IDQ_EC_N words, then the idq_mon_ecal_t words); the monitor gets an
- * estimator state attached at 9, and the CRC after a monitor call covers its words too. */
+ * estimator state attached at 9, and the CRC after a monitor call covers its words too; the histogram counts the
+ * estimator's steps too (a vector file holds either the monitor's calls or the estimator's). */
 #include <stdint.h>
 #include <stdio.h>
 #include <string.h>
@@ -148,7 +149,11 @@ static void t0(void) { t_start = SYST_CVR; }
 static void t1(int op)
 {
     uint32_t d = (t_start - SYST_CVR) & 0xFFFFFFu;
+#if IDQ_WITH_ESTIMATOR
+    if ((op == OP_QSTEP) || (op == OP_QSTEP_OTHER) || (op == OP_ESTEP)) { /* a vector file has either kind */
+#else
     if ((op == OP_QSTEP) || (op == OP_QSTEP_OTHER)) {
+#endif
         step_hist[(d < (uint32_t)N_HIST) ? d : (uint32_t)(N_HIST - 1)] += 1u;
     }
     op_ticks[op] += d;
