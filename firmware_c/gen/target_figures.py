@@ -208,10 +208,10 @@ def fixed_estimator_figures(long_runs: int = 2, turns: int = 1_000_000) -> bool:
     own0, shared0 = qemu.core_size(build="m3"), qemu.core_size(build="m3/shared")
     rom, rom0 = sum(p["rom"] for p in parts), own0["rom"] + shared0["rom"]
     ram = sum(p["ram"] for p in parts)
-    print(f"\nfixed-point monitor with the fault estimator on Cortex-M3 (IDQ_WITH_ESTIMATOR 1, build/m3e/; integer only: "
-          f"no soft-float routine referenced or linked): ROM (text + rodata) {rom} bytes (+{rom - rom0} against the "
-          f"build without it: estimator_q.o {est['rom']}, its calibration and the monitor's wiring), RAM of the "
-          f"objects {ram} bytes")  # fmt: skip
+    print(f"\nfixed-point monitor with the fault estimator on Cortex-M3 (IDQ_WITH_ESTIMATOR 1, build/m3e/; integer "
+          f"only: no soft-float routine referenced or linked): ROM (text + rodata) {rom} bytes (+{rom - rom0} "
+          f"against the build without it: estimator_q.o {est['rom']}, its calibration and the monitor's wiring), RAM "
+          f"of the objects {ram} bytes")  # fmt: skip
     e_state = 4 * (qspec.NQE + qspec.NQEI)
     print(f"  state RAM: idq_mon_t {_mon_size(FIXED_EST_ELF)} bytes (with the pointer) and the estimator's "
           f"idq_mon_est_t {e_state + 4 * FE.NL} bytes (Q state and integer state {e_state}, learned values "

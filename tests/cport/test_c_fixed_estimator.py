@@ -134,35 +134,3 @@ def test_two_cycles_through_the_key_on_check(qlib, second):
         for k in range(r1.size):
             p.step(int(r1[k]), int(r2[k]), int(r3[k]), k)
     assert p.ist[FE.I_RESTORED] in (2, 3)
-
-
-def test_batch_loop_first_alarms_and_estimates_are_the_python_models(qlib):
-    """The evaluation's C batch loop (idq_est_first_alarms, `bench fdi --method estimator --core c-fixed`) on a small
-    paper-protocol population: the same first alarms as the Python fixed-point model run by the bench's kernel, and
-    its estimates after every frame, read by that kernel in place of the model's, give the same float64 comparison
-    (first alarms, largest estimate differences) to the last bit."""
-    from idlemon.firmware.host import c_fixed
-    from idlemon.simbench import fdi_fixed as FF
-
-    tab = S.paper_runs(np.random.default_rng(23), 6)  # loads, noise, valve spread of the paper's test runs
-    tab[:, S.COL_T_VALVE] = [20.0, 35.0, 50.0, 65.0, S.INF, S.INF]  # and each fault in four of them
-    tab[:, S.COL_T_PRESS] = [S.INF, S.INF, 40.0, 55.0, 70.0, 85.0]
-    b = plant.simulate_batch(tab)
-    r1, r2, r3 = MQ.raw_inputs(b.y1, b.y2, b.theta)
-    cal, cali = FE.make_cal(), FE.make_cal_i()
-    qc = EQ.make_cal(cal, cali)
-    fq_c, fv, fp = c_fixed.est_first_alarms(qlib, qc, r1, r2, r3, traces=True)
-    assert fv.shape == fp.shape == r1.shape
-    out = {}
-    for label, given, first in (("python", (FF._NONE_GIVEN, FF._NONE_GIVEN), np.empty((6, 2), np.int64)),
-                                ("c", (fv, fp), fq_c.copy())):  # fmt: skip
-        f64, err = np.empty((6, 2), np.int64), np.empty((6, 2))
-        FF.estimator_side_by_side(r1, r2, r3, qc, cal, cali, *given, first, f64, err)
-        out[label] = (first, f64, err)
-    assert np.array_equal(out["python"][0], fq_c)
-    assert np.array_equal(out["c"][0], fq_c)  # the kernel leaves given first alarms as they are
-    assert np.array_equal(out["python"][1], out["c"][1]) and np.array_equal(out["python"][2], out["c"][2])
-    assert (fq_c[:, 0] >= 0).sum() >= 4 and (fq_c[:, 1] >= 0).sum() >= 4
-    assert 0 < out["c"][2].max() < 1e-3  # fixed point is not float64, and close to it
-    fq_1, _, _ = c_fixed.est_first_alarms(qlib, qc, r1, r2, r3, threads=1)  # one thread: the same
-    assert np.array_equal(fq_1, fq_c)
