@@ -7,9 +7,10 @@ CORE_SRC := frames.c supervision.c input_check.c cusum.c dtc.c manifold.c uio.c 
 # vectors), not in the target image (build/m4/); build/m4e/ is the target build with it, for its ROM figure
 EST_SRC := fault_estimator.c
 EST_DEF := -DIDM_WITH_ESTIMATOR=1
-# the scaled (double) conveniences of the frame codec and the DTC memory: host tools, tests and the block-level
-# target vectors; the monitor works on raw values, so they are not part of the target's core
-SCALED_SRC := frames_scaled.c dtc_scaled.c
+# the scaled (double) conveniences of the frame codec and the DTC memory with their scalings (cal_scaled.c,
+# generated): host tools, tests and the block-level target vectors; the monitor works on raw values, so they are
+# not part of the target's core
+SCALED_SRC := frames_scaled.c dtc_scaled.c cal_scaled.c
 # batch entry points: for the host library (evaluation, benchmarks), not part of the target's core
 BATCH_SRC := batch.c
 HDRS := $(wildcard *.h)

@@ -30,11 +30,6 @@ const idm_frames_cal_t idm_frames_cal_default = {
     0xFFu, 0xFFu, 8u, 0u,
     0x100u, 0x200u,
     16, 3,
-    {0x1.47ae147ae147bp-7, 0, 15000}, /* map */
-    {0x1.0000000000000p-2, -2000, 32000}, /* speed */
-    {0x1.0624dd2f1a9fcp-10, 0, 65000}, /* iac */
-    {0x1.999999999999ap-4, -400, 2150}, /* coolant */
-    {0x1.999999999999ap-4, 0, 65535}, /* time_since_start */
 };
 
 const idm_sup_cal_t idm_sup_cal_default = {
@@ -70,7 +65,6 @@ const idm_dtc_cal_t idm_dtc_cal_default = {
         {0xE1, 0x85, 0xAF, 1, 3}, /* valve_low_est */
         {0xE2, 0x81, 0xFC, 1, 1}, /* pressure_est */
     },
-    {0x1.47ae147ae147bp-7, 0x1.47ae147ae147bp-7, 0x1.0000000000000p+0, 0x1.47ae147ae147bp-7, 0x1.47ae147ae147bp-7, 0x1.47ae147ae147bp-7, 0x1.47ae147ae147bp-7},
 };
 
 /* model_fdi.make_cal(np.float32): the table's manifold model */

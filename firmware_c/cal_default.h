@@ -30,5 +30,10 @@ extern const idm_lda_cali_t idm_lda_cali_default;
 extern const uint32_t idm_learned_fingerprint_default;
 extern const uint32_t idm_fe_fingerprint_default;
 extern const idm_obd_cal_t idm_obd_cal_default;
+#ifndef IDM_INTEGER_ONLY
+/* the scalings of the scaled conveniences (cal_scaled.c: host code, SCALED_SRC, not the target's core) */
+extern const idm_frames_scale_t idm_frames_scale_default;
+extern const idm_dtc_scale_t idm_dtc_scale_default;
+#endif
 
 #endif

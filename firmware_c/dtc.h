@@ -113,30 +113,36 @@ typedef struct {
     idm_dtc_mon_t m[IDM_N_MON];
 } idm_dtc_state_t;
 
-typedef struct {        /* per-DTC calibration (C_* order) */
-    int32_t code;       /* J2012 two-byte DTC */
-    int32_t fail_ticks; /* [ms] failing reports held this long before a qualified failure */
-    int32_t pass_ticks; /* [ms] passing reports held this long before a qualified pass */
-    int32_t confirm;    /* failing cycles to confirm */
-    int32_t mil_off;    /* passing cycles to switch WIR off */
-    int32_t erase;      /* warm-up cycles to erase */
+/* The calibrations hold each value in the narrowest type its range in dtc.make_cal allows (the generator's
+ * initializers are range-checked by the compiler: -Werror turns an overflowing constant into an error) */
+typedef struct {         /* per-DTC calibration (C_* order) */
+    uint16_t code;       /* J2012 two-byte DTC, 0 .. 0xFFFF */
+    int32_t fail_ticks;  /* [ms] failing reports held this long before a qualified failure, 0 .. 3,600,000 */
+    int32_t pass_ticks;  /* [ms] passing reports held this long before a qualified pass, 0 .. 3,600,000 */
+    uint8_t confirm;     /* failing cycles to confirm, 1 .. 255 */
+    uint8_t mil_off;     /* passing cycles to switch WIR off, 1 .. 255 */
+    uint8_t erase;       /* warm-up cycles to erase, 1 .. 255 */
 } idm_dtc_entry_cal_t;
 
-typedef struct {        /* mode 06 test calibration (MC_* order) */
-    int32_t mid;
-    int32_t tid;
-    int32_t uasid;
-    int32_t is_signed;
-    int32_t entry;      /* the DTC entry the test decides */
+typedef struct {         /* mode 06 test calibration (MC_* order) */
+    uint8_t mid;         /* 0x01 .. 0xFF */
+    uint8_t tid;         /* 0x01 .. 0xFF */
+    uint8_t uasid;       /* 0x01 .. 0xFF */
+    uint8_t is_signed;   /* 0 / 1 */
+    uint8_t entry;       /* the DTC entry the test decides, 0 .. IDM_N_DTC - 1 */
 } idm_dtc_mon_cal_t;
 
 typedef struct {
     idm_dtc_entry_cal_t c[IDM_N_DTC];
     idm_dtc_mon_cal_t mon[IDM_N_MON];
-#ifndef IDM_INTEGER_ONLY /* last: the integer-only build's struct is this one's prefix */
-    double mon_scale[IDM_N_MON]; /* scaled units per raw bit */
-#endif
 } idm_dtc_cal_t;
+
+#ifndef IDM_INTEGER_ONLY /* the scaled (double) parts: not in the integer-only (fixed-point) build */
+typedef struct {                 /* the mode 06 tests' scalings: idm_dtc_set_monitor_result's (dtc_scaled.c, host
+                                  * code), not the target's calibration (the monitor hands raw values) */
+    double mon_scale[IDM_N_MON]; /* scaled units per raw bit */
+} idm_dtc_scale_t;
+#endif
 
 typedef struct { /* the freeze-frame values of a report, in their fields' units (integers) */
     int32_t map;     /* 0.01 kPa, 0 .. 65535 */
@@ -164,8 +170,8 @@ void idm_dtc_cycle_start(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, uint32_t
 void idm_dtc_cycle_end(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, bool warm_up, uint32_t events[IDM_N_DTC]);
 void idm_dtc_clear(idm_dtc_state_t *st);
 #ifndef IDM_INTEGER_ONLY /* the scaled (double) parts: not in the integer-only (fixed-point) build */
-int32_t idm_dtc_set_monitor_result(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t mid, int32_t tid,
-                                   double value, double vmin, double vmax);
+int32_t idm_dtc_set_monitor_result(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, const idm_dtc_scale_t *sc,
+                                   int32_t mid, int32_t tid, double value, double vmin, double vmax);
 #endif
 /* the candidate of test row j from its raw value r (rounded; outside the 16-bit range it is clipped: SATURATED),
  * the verdict of the unrounded value (above the upper limit, below the lower) and the raw limits lo <= hi:

@@ -109,8 +109,8 @@ static int32_t ds_mon_index(const idm_dtc_cal_t *cal, int32_t mid, int32_t tid)
     return r;
 }
 
-int32_t idm_dtc_set_monitor_result(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t mid, int32_t tid,
-                                   double value, double vmin, double vmax)
+int32_t idm_dtc_set_monitor_result(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, const idm_dtc_scale_t *sc,
+                                   int32_t mid, int32_t tid, double value, double vmin, double vmax)
 {
     int32_t status = IDM_MON_UNKNOWN;
     int32_t j = ds_mon_index(cal, mid, tid);
@@ -119,9 +119,9 @@ int32_t idm_dtc_set_monitor_result(idm_dtc_state_t *st, const idm_dtc_cal_t *cal
         int32_t ca;
         int32_t cb;
         int32_t ce;
-        int32_t a = ds_encode(value, cal->mon_scale[j], sg, &ca);
-        int32_t b = ds_encode(vmin, cal->mon_scale[j], sg, &cb);
-        int32_t e = ds_encode(vmax, cal->mon_scale[j], sg, &ce);
+        int32_t a = ds_encode(value, sc->mon_scale[j], sg, &ca);
+        int32_t b = ds_encode(vmin, sc->mon_scale[j], sg, &cb);
+        int32_t e = ds_encode(vmax, sc->mon_scale[j], sg, &ce);
         int32_t lo = ds_signed16(b, sg);
         int32_t hi = ds_signed16(e, sg);
         status = IDM_MON_REFUSED;

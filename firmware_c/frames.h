@@ -45,14 +45,18 @@ typedef struct {               /* constant: from the calibration table's "frames
     uint16_t status_id;        /* EngineStatus frame ID */
     int32_t counter_modulo;    /* e2e_counter_modulo */
     int32_t max_delta_counter; /* e2e_max_delta_counter */
-#ifndef IDM_INTEGER_ONLY /* the scalings last: the integer-only build's struct is this one's prefix */
-    idm_scaling_t map;         /* kPa */
-    idm_scaling_t speed;       /* rpm */
-    idm_scaling_t iac;         /* % */
-    idm_scaling_t coolant;     /* degC */
-    idm_scaling_t time_since_start; /* s */
-#endif
 } idm_frames_cal_t;
+
+#ifndef IDM_INTEGER_ONLY /* the scaled (double) parts: not in the integer-only (fixed-point) build */
+typedef struct {                    /* the signals' scalings: the scaled conveniences' (frames_scaled.c, host code),
+                                     * not the target's calibration (the monitor decodes raw values) */
+    idm_scaling_t map;              /* kPa */
+    idm_scaling_t speed;            /* rpm */
+    idm_scaling_t iac;              /* % */
+    idm_scaling_t coolant;          /* degC */
+    idm_scaling_t time_since_start; /* s */
+} idm_frames_scale_t;
+#endif
 
 #ifndef IDM_INTEGER_ONLY /* the scaled (double) parts: not in the integer-only (fixed-point) build */
 typedef struct {
@@ -88,13 +92,15 @@ bool idm_to_raw(double value, const idm_scaling_t *sc, int32_t *raw);
 void idm_pack_sensors_raw(const idm_frames_cal_t *cal, int32_t counter, int32_t range_flags, int32_t map_raw,
                           int32_t speed_raw, int32_t iac_raw, uint8_t out[8]);
 #ifndef IDM_INTEGER_ONLY /* the scaled (double) parts: not in the integer-only (fixed-point) build */
-int32_t idm_pack_sensors(const idm_frames_cal_t *cal, int32_t counter, double map_kpa, double speed_rpm,
-                         double iac_pct, uint8_t out[8]);
-void idm_unpack_sensors(const idm_frames_cal_t *cal, const uint8_t *data, uint32_t len, idm_sensors_t *out);
-bool idm_pack_status(const idm_frames_cal_t *cal, int32_t counter, bool ignition_on, bool engine_running,
-                     bool engine_stalled, int32_t operation_cycle, double coolant_c, double time_since_start_s,
-                     uint8_t out[8]);
-void idm_unpack_status(const idm_frames_cal_t *cal, const uint8_t *data, uint32_t len, idm_status_t *out);
+int32_t idm_pack_sensors(const idm_frames_cal_t *cal, const idm_frames_scale_t *sc, int32_t counter, double map_kpa,
+                         double speed_rpm, double iac_pct, uint8_t out[8]);
+void idm_unpack_sensors(const idm_frames_cal_t *cal, const idm_frames_scale_t *sc, const uint8_t *data, uint32_t len,
+                        idm_sensors_t *out);
+bool idm_pack_status(const idm_frames_cal_t *cal, const idm_frames_scale_t *sc, int32_t counter, bool ignition_on,
+                     bool engine_running, bool engine_stalled, int32_t operation_cycle, double coolant_c,
+                     double time_since_start_s, uint8_t out[8]);
+void idm_unpack_status(const idm_frames_cal_t *cal, const idm_frames_scale_t *sc, const uint8_t *data, uint32_t len,
+                       idm_status_t *out);
 
 #endif
 

@@ -47,27 +47,28 @@ bool idm_to_raw(double value, const idm_scaling_t *sc, int32_t *raw)
     return sat;
 }
 
-int32_t idm_pack_sensors(const idm_frames_cal_t *cal, int32_t counter, double map_kpa, double speed_rpm,
-                         double iac_pct, uint8_t out[8])
+int32_t idm_pack_sensors(const idm_frames_cal_t *cal, const idm_frames_scale_t *sc, int32_t counter, double map_kpa,
+                         double speed_rpm, double iac_pct, uint8_t out[8])
 {
     int32_t m;
     int32_t s;
     int32_t i;
     int32_t flags = 0;
-    if (idm_to_raw(map_kpa, &cal->map, &m)) {
+    if (idm_to_raw(map_kpa, &sc->map, &m)) {
         flags |= (int32_t)IDM_SENS_MAP_RANGE;
     }
-    if (idm_to_raw(speed_rpm, &cal->speed, &s)) {
+    if (idm_to_raw(speed_rpm, &sc->speed, &s)) {
         flags |= (int32_t)IDM_SENS_SPEED_RANGE;
     }
-    if (idm_to_raw(iac_pct, &cal->iac, &i)) {
+    if (idm_to_raw(iac_pct, &sc->iac, &i)) {
         flags |= (int32_t)IDM_SENS_IAC_RANGE;
     }
     idm_pack_sensors_raw(cal, counter, flags, m, s, i, out);
     return flags;
 }
 
-void idm_unpack_sensors(const idm_frames_cal_t *cal, const uint8_t *data, uint32_t len, idm_sensors_t *out)
+void idm_unpack_sensors(const idm_frames_cal_t *cal, const idm_frames_scale_t *sc, const uint8_t *data, uint32_t len,
+                        idm_sensors_t *out)
 {
     if (len != (uint32_t)cal->dlc) {
         out->status = IDM_E2E_WRONG_DLC;
@@ -85,20 +86,20 @@ void idm_unpack_sensors(const idm_frames_cal_t *cal, const uint8_t *data, uint32
         }
         out->counter = (int32_t)counter;
         out->range_flags = (int32_t)flags;
-        out->map_kpa = (double)fs_get_u16le(&data[2]) * cal->map.factor;
-        out->speed_rpm = (double)fs_get_s16le(&data[4]) * cal->speed.factor;
-        out->iac_pct = (double)fs_get_u16le(&data[6]) * cal->iac.factor;
+        out->map_kpa = (double)fs_get_u16le(&data[2]) * sc->map.factor;
+        out->speed_rpm = (double)fs_get_s16le(&data[4]) * sc->speed.factor;
+        out->iac_pct = (double)fs_get_u16le(&data[6]) * sc->iac.factor;
     }
 }
 
-bool idm_pack_status(const idm_frames_cal_t *cal, int32_t counter, bool ignition_on, bool engine_running,
-                     bool engine_stalled, int32_t operation_cycle, double coolant_c, double time_since_start_s,
-                     uint8_t out[8])
+bool idm_pack_status(const idm_frames_cal_t *cal, const idm_frames_scale_t *sc, int32_t counter, bool ignition_on,
+                     bool engine_running, bool engine_stalled, int32_t operation_cycle, double coolant_c,
+                     double time_since_start_s, uint8_t out[8])
 {
     int32_t c;
     int32_t t;
-    bool fc = idm_to_raw(coolant_c, &cal->coolant, &c);
-    bool ft = idm_to_raw(time_since_start_s, &cal->time_since_start, &t);
+    bool fc = idm_to_raw(coolant_c, &sc->coolant, &c);
+    bool ft = idm_to_raw(time_since_start_s, &sc->time_since_start, &t);
     bool flag = fc || ft;
     uint32_t b1 = (uint32_t)counter & 0xFu;
     if (ignition_on) {
@@ -122,7 +123,8 @@ bool idm_pack_status(const idm_frames_cal_t *cal, int32_t counter, bool ignition
     return flag;
 }
 
-void idm_unpack_status(const idm_frames_cal_t *cal, const uint8_t *data, uint32_t len, idm_status_t *out)
+void idm_unpack_status(const idm_frames_cal_t *cal, const idm_frames_scale_t *sc, const uint8_t *data, uint32_t len,
+                       idm_status_t *out)
 {
     if (len != (uint32_t)cal->dlc) {
         out->status = IDM_E2E_WRONG_DLC;
@@ -147,7 +149,7 @@ void idm_unpack_status(const idm_frames_cal_t *cal, const uint8_t *data, uint32_
         out->engine_stalled = (b1 & 0x40u) != 0u;
         out->range_flag = (b1 & 0x80u) != 0u;
         out->operation_cycle = (int32_t)fs_get_u16le(&data[2]);
-        out->coolant_c = (double)fs_get_s16le(&data[4]) * cal->coolant.factor;
-        out->time_since_start_s = (double)fs_get_u16le(&data[6]) * cal->time_since_start.factor;
+        out->coolant_c = (double)fs_get_s16le(&data[4]) * sc->coolant.factor;
+        out->time_since_start_s = (double)fs_get_u16le(&data[6]) * sc->time_since_start.factor;
     }
 }

@@ -37,10 +37,10 @@ PROTOS = {
     "idm_counter_check": (i32, [P, i32, i32, C.POINTER(i32)]),
     "idm_to_raw": (b, [f64, P, C.POINTER(i32)]),
     "idm_pack_sensors_raw": (None, [P, i32, i32, i32, i32, i32, u8p]),
-    "idm_pack_sensors": (i32, [P, i32, f64, f64, f64, u8p]),
-    "idm_unpack_sensors": (None, [P, u8p, u32, P]),
-    "idm_pack_status": (b, [P, i32, b, b, b, i32, f64, f64, u8p]),
-    "idm_unpack_status": (None, [P, u8p, u32, P]),
+    "idm_pack_sensors": (i32, [P, P, i32, f64, f64, f64, u8p]),
+    "idm_unpack_sensors": (None, [P, P, u8p, u32, P]),
+    "idm_pack_status": (b, [P, P, i32, b, b, b, i32, f64, f64, u8p]),
+    "idm_unpack_status": (None, [P, P, u8p, u32, P]),
     "idm_sup_reset": (None, [P]),
     "idm_sup_step_frame": (i32, [P, P, u32, i32, i32, i32]),
     "idm_sup_step_time": (i32, [P, P, u32]),
@@ -84,7 +84,7 @@ PROTOS = {
     "idm_dtc_cycle_start": (None, [P, P, u32, P]),
     "idm_dtc_cycle_end": (None, [P, P, b, P]),
     "idm_dtc_clear": (None, [P]),
-    "idm_dtc_set_monitor_result": (i32, [P, P, i32, i32, f64, f64, f64]),
+    "idm_dtc_set_monitor_result": (i32, [P, P, P, i32, i32, f64, f64, f64]),
     "idm_crc32": (u32, [u8p, u32, u32]),
     "idm_dtc_to_image": (None, [P, P, u8p]),
     "idm_dtc_check_image": (i32, [u8p, u32, P]),
@@ -92,7 +92,9 @@ PROTOS = {
 }
 DEFAULT_CALS = ("idm_frames_cal_default", "idm_sup_cal_default", "idm_ic_cal_default", "idm_dtc_cal_default",
                 "idm_mfdi_cal_default", "idm_lda_cal_default", "idm_fe_cal_default", "idm_mfdi_cali_default",
-                "idm_lda_cali_default", "idm_fe_cali_default")
+                "idm_lda_cali_default", "idm_fe_cali_default",
+                # the scaled conveniences' scalings (cal_scaled.c: host code)
+                "idm_frames_scale_default", "idm_dtc_scale_default")
 
 
 def build() -> None:

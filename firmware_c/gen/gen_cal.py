@@ -5,9 +5,11 @@
   integer calibration, and its identification bytes), entry by entry in declaration order;
 - ``firmware_c/cal_default.c``: the constant calibrations of the C blocks, derived by the Python blocks' own
   ``make_cal`` functions from the one calibration table (floats as exact hex literals, float32 where the
-  detectors use float32, double where the reference computes in double).
+  detectors use float32);
+- ``firmware_c/cal_scaled.c``: the scalings (double) of the frame codec's and the DTC memory's scaled conveniences
+  (host code, not the target's: the monitor works on raw values).
 
-Run: ``.venv/bin/python firmware_c/gen/gen_cal.py`` (writes both files); ``--check`` exits 1 when a file is not
+Run: ``.venv/bin/python firmware_c/gen/gen_cal.py`` (writes the files); ``--check`` exits 1 when a file is not
 what the generator would write (tests/cport/test_generated.py runs that comparison).
 """
 
@@ -189,6 +191,18 @@ def _rows(values, per_line: int, fmt) -> str:
     return ",\n".join("        " + ", ".join(items[i:i + per_line]) for i in range(0, len(items), per_line))
 
 
+_RANGE = {"u8": (0, 0xFF), "u16": (0, 0xFFFF), "i32": (-2**31, 2**31 - 1)}
+
+
+def _fits(what: str, values, ctypes_) -> None:
+    """The DTC calibration's C fields are as narrow as dtc.make_cal's ranges allow: refuse a value that does not fit
+    (dtc.make_cal refuses it first; the compiler, with -Werror, too)."""
+    for v, t in zip(values, ctypes_, strict=True):
+        lo, hi = _RANGE[t]
+        if not lo <= v <= hi:
+            raise ValueError(f"dtc calibration {what}: {v} does not fit its C field ({t})")
+
+
 def render_cal() -> str:
     sup = SV.make_cal()
     ic = IC.make_cal(np.float32)
@@ -199,8 +213,6 @@ def render_cal() -> str:
     out.append(f"    0x{frames.CRC8_INIT:02X}u, 0x{frames.CRC8_XOROUT:02X}u, {frames.DLC}u, 0u,")
     out.append(f"    0x{frames.SENSOR_ID:03X}u, 0x{frames.STATUS_ID:03X}u,")
     out.append(f"    {frames.COUNTER_MODULO}, {frames.MAX_DELTA_COUNTER},")
-    for name in ("MAP", "SPEED", "IAC", "COOLANT", "TIME_SINCE_START"):
-        out.append(f"    {_scaling(getattr(frames, name))}, /* {name.lower()} */")
     out.append("};\n")
     out.append("const idm_sup_cal_t idm_sup_cal_default = {")
     out.append("".join(f"    {int(sup[e.offset])}, /* {e.name} */\n" for e in SV.CALIB.entries).rstrip("\n"))
@@ -212,15 +224,16 @@ def render_cal() -> str:
     out.append("    {")
     for i, name in enumerate(dtc.ENTRY_NAMES):
         c = [int(x) for x in dc.c[i]]
+        _fits(name, c, ("u16", "i32", "i32", "u8", "u8", "u8"))
         out.append(f"        {{0x{c[0]:04X}, {c[1]}, {c[2]}, {c[3]}, {c[4]}, {c[5]}}}, /* {name} "
                    f"{dtc.dtc_to_str(c[0])} */")  # fmt: skip
     out.append("    },")
     out.append("    {")
     for j, (name, _entry, _doc) in enumerate(dtc.MONITOR_TESTS):
         m = [int(x) for x in dc.mon[j]]
+        _fits(name, m, ("u8",) * len(m))
         out.append(f"        {{0x{m[0]:02X}, 0x{m[1]:02X}, 0x{m[2]:02X}, {m[3]}, {m[4]}}}, /* {name} */")
     out.append("    },")
-    out.append("    {" + ", ".join(f64(x) for x in dc.mon_scale) + "},")
     out.append("};\n")
     from idlemon.firmware.core import model_fdi
 
@@ -287,7 +300,22 @@ def obd_cal() -> list[str]:
     return out
 
 
-FILES = {"layouts.h": render_layouts, "cal_default.c": render_cal}
+def render_scaled() -> str:
+    """The scalings (double) of the scaled conveniences, host code: the frames' signals and the mode 06 tests."""
+    out = [HEADER, '#include "cal_default.h"\n',
+           "/* frames.MAP ...: the signals' scalings (factor, raw range) */",
+           "const idm_frames_scale_t idm_frames_scale_default = {"]  # fmt: skip
+    for name in ("MAP", "SPEED", "IAC", "COOLANT", "TIME_SINCE_START"):
+        out.append(f"    {_scaling(getattr(frames, name))}, /* {name.lower()} */")
+    out.append("};\n")
+    out.append("/* dtc.make_cal().mon_scale: the mode 06 tests' scaled units per raw bit */")
+    out.append("const idm_dtc_scale_t idm_dtc_scale_default = {")
+    out.append("    {" + ", ".join(f64(x) for x in dtc.make_cal().mon_scale) + "},")
+    out.append("};")
+    return "\n".join(out) + "\n"
+
+
+FILES = {"layouts.h": render_layouts, "cal_default.c": render_cal, "cal_scaled.c": render_scaled}
 
 
 def main(argv: list[str]) -> int:

@@ -66,7 +66,8 @@ static void make_stream(void)
             bool silent = (cyc == 0u) && (k >= 5000u) && (k < 5400u); /* 2 s without sensor frames */
             if ((k % 20u) == 0u) { /* status every 100 ms: ignition on, coolant 20 -> 92 C */
                 double cool = 20.0 + ((72.0 * (double)k) / (double)N_CYCLE);
-                (void)idm_pack_status(fc, scnt, true, true, false, (int32_t)cyc + 1, cool, (double)k * 0.005, d);
+                (void)idm_pack_status(fc, &idm_frames_scale_default, scnt, true, true, false, (int32_t)cyc + 1, cool,
+                                      (double)k * 0.005, d);
                 scnt = (scnt + 1) & 15;
                 put(fc->status_id, 8, d, t);
             }
@@ -96,7 +97,8 @@ static void make_stream(void)
             t += 5;
         }
         for (k = 0u; k < 10u; k++) { /* ignition off for a second between the cycles */
-            (void)idm_pack_status(fc, scnt, false, false, false, (int32_t)cyc + 1, 90.0, 0.0, d);
+            (void)idm_pack_status(fc, &idm_frames_scale_default, scnt, false, false, false, (int32_t)cyc + 1, 90.0, 0.0,
+                                  d);
             scnt = (scnt + 1) & 15;
             put(fc->status_id, 8, d, t);
             t += 100;

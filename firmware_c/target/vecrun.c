@@ -165,7 +165,7 @@ static int h_unpack(void)
     idm_sensors_t s;
     rd(data, 8u);
     t0();
-    idm_unpack_sensors(&idm_frames_cal_default, data, len, &s);
+    idm_unpack_sensors(&idm_frames_cal_default, &idm_frames_scale_default, data, len, &s);
     t1(OP_UNPACK);
     wr_i32(s.status);
     wr_i32(s.counter);
@@ -308,7 +308,7 @@ static int h_dtc_mon(void)
     double hi = rd_f64();
     int32_t s;
     t0();
-    s = idm_dtc_set_monitor_result(&dm, &idm_dtc_cal_default, mid, tid, v, lo, hi);
+    s = idm_dtc_set_monitor_result(&dm, &idm_dtc_cal_default, &idm_dtc_scale_default, mid, tid, v, lo, hi);
     t1(OP_DTC_MON);
     wr_i32(s);
     wr_dtc();

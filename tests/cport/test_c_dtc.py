@@ -88,17 +88,33 @@ class Pair:
         else:
             _, (mid, tid), v, lo, hi = op
             want = dtc.set_monitor_result(self.py, mid, tid, v, lo, hi)
-            got = clib.dtc_set_monitor_result(ptr(self.c), cal, mid, tid, v, lo, hi)
+            got = clib.dtc_set_monitor_result(ptr(self.c), cal, clib.dtc_scale_default, mid, tid, v, lo, hi)
         assert got == want, op
         self.check(op)
 
 
+class EntryCal(C.Structure):  # idm_dtc_entry_cal_t: C_* order, each field as narrow as its range
+    _fields_ = [("code", C.c_uint16), ("fail_ticks", C.c_int32), ("pass_ticks", C.c_int32),
+                ("confirm", C.c_uint8), ("mil_off", C.c_uint8), ("erase", C.c_uint8)]  # fmt: skip
+
+
+class MonCal(C.Structure):  # idm_dtc_mon_cal_t: MC_* order
+    _fields_ = [(n, C.c_uint8) for n in ("mid", "tid", "uasid", "is_signed", "entry")]
+
+
+class DtcCal(C.Structure):
+    _fields_ = [("c", EntryCal * dtc.N_DTC), ("mon", MonCal * dtc.N_MON)]
+
+
 def test_sizes_and_default_cal(clib):
     assert clib.size("dtc_state") == 4 * N_WORDS
-    raw = bytes((C.c_uint8 * clib.size("dtc_cal")).from_address(clib.dtc_cal_default.value))
-    ints = np.frombuffer(raw[: 4 * (dtc.N_DTC * dtc.C_N + dtc.N_MON * dtc.MC_N)], dtype=np.int32)
-    assert ints.tolist() == np.concatenate([CAL.c.ravel(), CAL.mon.ravel()]).tolist()
-    scale = np.frombuffer(raw[len(raw) - 8 * dtc.N_MON:], dtype=np.float64)
+    assert clib.size("dtc_cal") == C.sizeof(DtcCal)  # 100 bytes (236 as int32 words and 56 of doubles before)
+    got = DtcCal.from_address(clib.dtc_cal_default.value)
+    rows = [[getattr(got.c[i], n) for n, _ in EntryCal._fields_] for i in range(dtc.N_DTC)]
+    assert rows == CAL.c.tolist()
+    rows = [[getattr(got.mon[j], n) for n, _ in MonCal._fields_] for j in range(dtc.N_MON)]
+    assert rows == CAL.mon.tolist()
+    scale = np.ctypeslib.as_array((C.c_double * dtc.N_MON).from_address(clib.dtc_scale_default.value))
     assert scale.tobytes() == CAL.mon_scale.tobytes()
 
 

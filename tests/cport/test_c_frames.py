@@ -14,7 +14,7 @@ from .cbind import bytes_in, u8buf
 
 ANY_FLOAT = st.floats(allow_nan=True, allow_infinity=True, width=64)
 SCALED = {"MAP": F.MAP, "SPEED": F.SPEED, "IAC": F.IAC, "COOLANT": F.COOLANT, "TIME_SINCE_START": F.TIME_SINCE_START}
-# the order of the scalings inside idm_frames_cal_t, after the 272 bytes of table, bytes and ids, modulo, delta
+# the order of the scalings inside idm_frames_scale_t (the scaled conveniences' own, not the target's calibration)
 _SC_OFFSET = {"MAP": 0, "SPEED": 1, "IAC": 2, "COOLANT": 3, "TIME_SINCE_START": 4}
 
 
@@ -39,8 +39,7 @@ class Status(C.Structure):
 
 
 def scaling_ptr(clib, name):
-    base = clib.frames_cal_default.value + clib.size("frames_cal") - 5 * C.sizeof(Scaling)
-    return C.c_void_p(base + _SC_OFFSET[name] * C.sizeof(Scaling))
+    return C.c_void_p(clib.frames_scale_default.value + _SC_OFFSET[name] * C.sizeof(Scaling))
 
 
 def test_struct_sizes_match(clib):
@@ -87,7 +86,7 @@ def test_to_raw_matches(clib, name, value):
 @given(counter=st.integers(-20, 40), m=ANY_FLOAT, s=ANY_FLOAT, i=ANY_FLOAT)
 def test_pack_sensors_matches(clib, counter, m, s, i):
     out = u8buf(8)
-    flags = clib.pack_sensors(clib.frames_cal_default, counter, m, s, i, out)
+    flags = clib.pack_sensors(clib.frames_cal_default, clib.frames_scale_default, counter, m, s, i, out)
     assert (bytes(out), flags) == F.pack_sensors(counter, m, s, i)
 
 
@@ -96,7 +95,7 @@ def test_pack_sensors_matches(clib, counter, m, s, i):
 def test_unpack_sensors_matches(clib, data):
     # random bytes (mostly bad CRC), and good frames packed from raw values below
     got = Sensors()
-    clib.unpack_sensors(clib.frames_cal_default, bytes_in(data), len(data), C.byref(got))
+    clib.unpack_sensors(clib.frames_cal_default, clib.frames_scale_default, bytes_in(data), len(data), C.byref(got))
     want = F.unpack_sensors(data)
     assert (got.status, got.counter, got.range_flags) == (want.status, want.counter, want.range_flags)
     assert [bits(x) for x in (got.map_kpa, got.speed_rpm, got.iac_pct)] == [
@@ -112,7 +111,7 @@ def test_raw_roundtrip_matches(clib, counter, flags, m, s, i):
     data = F.pack_sensors_raw(counter, flags, m, s, i)
     assert bytes(out) == data
     got = Sensors()
-    clib.unpack_sensors(clib.frames_cal_default, bytes_in(data), 8, C.byref(got))
+    clib.unpack_sensors(clib.frames_cal_default, clib.frames_scale_default, bytes_in(data), 8, C.byref(got))
     want = F.unpack_sensors(data)
     assert got.status == F.E2E_OK == want.status
     assert [bits(x) for x in (got.map_kpa, got.speed_rpm, got.iac_pct)] == [
@@ -124,12 +123,12 @@ def test_raw_roundtrip_matches(clib, counter, flags, m, s, i):
        cyc=st.integers(-5, 70000), cool=ANY_FLOAT, tss=ANY_FLOAT)  # fmt: skip
 def test_status_pack_unpack_matches(clib, counter, ign, run, stall, cyc, cool, tss):
     out = u8buf(8)
-    flag = clib.pack_status(clib.frames_cal_default, counter, ign, run, stall, cyc, cool, tss, out)
+    flag = clib.pack_status(clib.frames_cal_default, clib.frames_scale_default, counter, ign, run, stall, cyc, cool, tss, out)
     data, want_flag = F.pack_status(counter, ign, run, stall, cyc, cool, tss)
     assert (bytes(out), bool(flag)) == (data, want_flag)
     for frame in (data, bytes([data[0] ^ 1]) + data[1:], data[:7]):
         got = Status()
-        clib.unpack_status(clib.frames_cal_default, bytes_in(frame), len(frame), C.byref(got))
+        clib.unpack_status(clib.frames_cal_default, clib.frames_scale_default, bytes_in(frame), len(frame), C.byref(got))
         w = F.unpack_status(frame)
         assert (got.status, got.counter, got.ignition_on, got.engine_running, got.engine_stalled, got.range_flag,
                 got.operation_cycle) == tuple(w[:7])  # fmt: skip
