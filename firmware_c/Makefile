@@ -13,6 +13,10 @@ EST_DEF := -DIDM_WITH_ESTIMATOR=1
 SCALED_SRC := frames_scaled.c dtc_scaled.c cal_scaled.c
 # batch entry points: for the host library (evaluation, benchmarks), not part of the target's core
 BATCH_SRC := batch.c
+# the monitor's calibration of the table (generated: idm_mon_cal_default), for the library, the vector runners, the
+# profile trainer and the image; an integrator's own calibration, so not in the core's objects (its size is printed
+# apart: target_figures.py)
+MONCAL_SRC := mon_cal_default.c
 HDRS := $(wildcard *.h)
 WARN := -std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wshadow -Werror -ffp-contract=off -fno-math-errno
 
@@ -33,7 +37,7 @@ B := build
 # frames take; it changes no result (no floating-point option comes with it; the differential tests and the
 # benchmark's agreement check run on this library)
 PGO ?= 1
-HOST_SRC := $(CORE_SRC) $(EST_SRC) $(SCALED_SRC) $(BATCH_SRC) target/abi.c
+HOST_SRC := $(CORE_SRC) $(EST_SRC) $(SCALED_SRC) $(BATCH_SRC) $(MONCAL_SRC) target/abi.c
 HOST_OBJ := $(patsubst %.c,$(B)/host/obj/%.o,$(HOST_SRC))
 PGO_DIR := $(abspath $(B)/host/pgo)
 HOST_COMPILE := $(HOST_CC) $(HOST_CFLAGS) $(EST_DEF) -I.
@@ -80,20 +84,21 @@ $(B)/host/libidm.so: $(HOST_SRC) $(HDRS) Makefile
 	$(HOST_COMPILE) $(HOST_LDFLAGS) -shared -o $@ $(HOST_SRC)
 endif
 
-$(B)/host/vecrun: $(CORE_SRC) $(SCALED_SRC) target/vecrun.c $(HDRS) Makefile
+$(B)/host/vecrun: $(CORE_SRC) $(SCALED_SRC) $(MONCAL_SRC) target/vecrun.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
-	$(HOST_CC) $(WARN) -O2 -I. -o $@ $(CORE_SRC) $(SCALED_SRC) target/vecrun.c
+	$(HOST_CC) $(WARN) -O2 -I. -o $@ $(CORE_SRC) $(SCALED_SRC) $(MONCAL_SRC) target/vecrun.c
 
 # the host library with GCC's undefined-behaviour sanitizer (any UB aborts): IDM_C_LIB=build/ubsan/libidm.so with
 # LD_PRELOAD of libubsan runs the tests against it (docs/porting.md)
 ubsan: $(B)/ubsan/libidm.so
-$(B)/ubsan/libidm.so: $(CORE_SRC) $(EST_SRC) $(SCALED_SRC) $(BATCH_SRC) target/abi.c $(HDRS) Makefile
+$(B)/ubsan/libidm.so: $(CORE_SRC) $(EST_SRC) $(SCALED_SRC) $(BATCH_SRC) $(MONCAL_SRC) target/abi.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
 	$(HOST_CC) $(WARN) -O1 -g -fsanitize=undefined,float-cast-overflow -fno-sanitize-recover=all -fPIC -I. -shared \
-	    $(EST_DEF) -o $@ $(CORE_SRC) $(EST_SRC) $(SCALED_SRC) $(BATCH_SRC) target/abi.c
+	    $(EST_DEF) -o $@ $(CORE_SRC) $(EST_SRC) $(SCALED_SRC) $(BATCH_SRC) $(MONCAL_SRC) target/abi.c
 
 ARM_CORE_OBJ := $(patsubst %.c,$(B)/m4/%.o,$(CORE_SRC))
-ARM_SCALED_OBJ := $(patsubst %.c,$(B)/m4/scaled/%.o,$(SCALED_SRC))
+# the target objects outside the core: the scaled conveniences and the monitor's calibration
+ARM_SCALED_OBJ := $(patsubst %.c,$(B)/m4/scaled/%.o,$(SCALED_SRC) $(MONCAL_SRC))
 ARM_EST_OBJ := $(patsubst %.c,$(B)/m4e/%.o,$(CORE_SRC) $(EST_SRC))
 
 $(B)/m4/%.o: %.c $(HDRS) Makefile
@@ -116,9 +121,9 @@ target: $(B)/m4/vecrun.elf $(ARM_EST_OBJ) $(B)/m4/image.elf
 
 # a firmware image's use of the core through its API (target/image.c), linked with --gc-sections: the ROM of what
 # the API reaches with the C library's and the compiler's routines it calls (target_figures.py)
-$(B)/m4/image.elf: $(ARM_CORE_OBJ) $(B)/m4/target/image.o $(B)/m4/target/image_io.o
+$(B)/m4/image.elf: $(ARM_CORE_OBJ) $(B)/m4/scaled/mon_cal_default.o $(B)/m4/target/image.o $(B)/m4/target/image_io.o
 	$(ARM_CC) $(ARM_FLAGS) --specs=nosys.specs -nostartfiles -Wl,--gc-sections -Wl,-e,main -o $@ \
-	    $(B)/m4/target/image.o $(B)/m4/target/image_io.o $(ARM_CORE_OBJ)
+	    $(B)/m4/target/image.o $(B)/m4/target/image_io.o $(B)/m4/scaled/mon_cal_default.o $(ARM_CORE_OBJ)
 
 $(B)/m4/vecrun.elf: $(ARM_CORE_OBJ) $(ARM_SCALED_OBJ) $(B)/m4/target/vecrun.o $(B)/m4/target/startup.o \
 	    target/mps2_an386.ld
@@ -128,7 +133,7 @@ $(B)/m4/vecrun.elf: $(ARM_CORE_OBJ) $(ARM_SCALED_OBJ) $(B)/m4/target/vecrun.o $(
 # the target vector runner with debug information (the same code: -g changes no instruction), for the profiler that
 # maps executed addresses to source functions (firmware_c/gen/m3_profile.py --target m4)
 ARM_G_OBJ := $(patsubst %.c,$(B)/m4g/%.o,$(CORE_SRC))
-ARM_G_SCALED_OBJ := $(patsubst %.c,$(B)/m4g/scaled/%.o,$(SCALED_SRC))
+ARM_G_SCALED_OBJ := $(patsubst %.c,$(B)/m4g/scaled/%.o,$(SCALED_SRC) $(MONCAL_SRC))
 $(B)/m4g/%.o: %.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
 	$(ARM_CC) $(ARM_CFLAGS) -g -c -o $@ $<

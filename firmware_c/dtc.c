@@ -121,7 +121,7 @@ static uint32_t report_k(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32_t 
                 st->g.ff_seq += 1u;
                 snapshot(e, tick, ff);
             }
-            if (((s & (uint32_t)IDM_WIR) == 0u) && (e->fail_cyc >= (c->confirm - 1))) {
+            if (((s & (uint32_t)IDM_WIR) == 0u) && (e->fail_cyc >= ((int32_t)c->confirm - 1))) {
                 if ((s & (uint32_t)IDM_CONFIRMED) == 0u) {
                     ev |= IDM_EV_CONFIRMED;
                 }
@@ -169,7 +169,7 @@ uint32_t idm_dtc_report_raw(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, int32
             int32_t tf = st->d[idx].status & IDM_TF;
             for (j = 0; j < IDM_N_MON; j++) {
                 idm_dtc_mon_t *m = &st->m[j];
-                if ((cal->mon[j].entry == idx) && (m->c_valid != 0u) && ((int32_t)m->c_fail == tf)) {
+                if (((int32_t)cal->mon[j].entry == idx) && (m->c_valid != 0u) && ((int32_t)m->c_fail == tf)) {
                     publish_one(m);
                 }
             }
@@ -204,7 +204,7 @@ static void cycle_end_k(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, bool warm
             }
             if ((s & (uint32_t)IDM_WIR) != 0u) {
                 e->pass_cyc = sat_i32(e->pass_cyc + 1, 0, 255);
-                if (e->pass_cyc >= c->mil_off) {
+                if (e->pass_cyc >= (int32_t)c->mil_off) {
                     s &= ~(uint32_t)IDM_WIR;
                     ev |= IDM_EV_MIL_OFF;
                     e->pass_cyc = 0;
@@ -225,7 +225,7 @@ static void cycle_end_k(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, bool warm
         }
         if ((!failed) && warm_up && mil_was_off && ((s & (uint32_t)IDM_CONFIRMED) != 0u)) {
             e->warmups = sat_i32(e->warmups + 1, 0, 255);
-            if (e->warmups >= c->erase) {
+            if (e->warmups >= (int32_t)c->erase) {
                 s &= ~((uint32_t)IDM_CONFIRMED | (uint32_t)IDM_PENDING | (uint32_t)IDM_WIR);
                 e->warmups = 0;
                 e->fail_cyc = 0;
@@ -302,7 +302,7 @@ int32_t idm_dtc_set_monitor_raw(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, i
                                 bool below, int32_t lo, int32_t hi)
 {
     const idm_dtc_mon_cal_t *mc = &cal->mon[j];
-    bool sg = mc->is_signed != 0;
+    bool sg = mc->is_signed != 0u;
     int32_t top = 65535;
     int32_t bottom = 0;
     int32_t status = IDM_MON_REFUSED;

@@ -102,7 +102,7 @@ static int32_t ds_mon_index(const idm_dtc_cal_t *cal, int32_t mid, int32_t tid)
     int32_t r = -1;
     int32_t j;
     for (j = 0; (j < IDM_N_MON) && (r < 0); j++) {
-        if ((cal->mon[j].mid == mid) && (cal->mon[j].tid == tid)) {
+        if (((int32_t)cal->mon[j].mid == mid) && ((int32_t)cal->mon[j].tid == tid)) {
             r = j;
         }
     }
@@ -115,7 +115,7 @@ int32_t idm_dtc_set_monitor_result(idm_dtc_state_t *st, const idm_dtc_cal_t *cal
     int32_t status = IDM_MON_UNKNOWN;
     int32_t j = ds_mon_index(cal, mid, tid);
     if (j >= 0) {
-        bool sg = cal->mon[j].is_signed != 0;
+        bool sg = cal->mon[j].is_signed != 0u;
         int32_t ca;
         int32_t cb;
         int32_t ce;

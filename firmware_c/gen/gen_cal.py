@@ -6,6 +6,9 @@
 - ``firmware_c/cal_default.c``: the constant calibrations of the C blocks, derived by the Python blocks' own
   ``make_cal`` functions from the one calibration table (floats as exact hex literals, float32 where the
   detectors use float32);
+- ``firmware_c/mon_cal_default.c``: the monitor's calibration (``idm_mon_cal_default``: the block calibrations
+  and the monitor's own values, as the host's binding fills them), for a firmware image, the vector runners and
+  the profile trainer;
 - ``firmware_c/cal_scaled.c``: the scalings (double) of the frame codec's and the DTC memory's scaled conveniences
   (host code, not the target's: the monitor works on raw values).
 
@@ -315,7 +318,42 @@ def render_scaled() -> str:
     return "\n".join(out) + "\n"
 
 
-FILES = {"layouts.h": render_layouts, "cal_default.c": render_cal, "cal_scaled.c": render_scaled}
+def render_mon_cal() -> str:
+    """The monitor's calibration idm_mon_cal_t: the block calibrations' pointers and the monitor's own values, what
+    the host's binding fills (firmware_py/host/c_core.py, ``own_cal`` of a float32 ``MonitorCore`` of the table)."""
+    import ctypes as C
+
+    from idlemon.firmware.core import monitor as M
+    from idlemon.firmware.host import c_core, lda_cal
+
+    core = M.MonitorCore(lda_cal.load_array(dtype=np.float32), dtype=np.float32)
+    ints, flts = c_core.own_cal(core)
+    ints, flts = iter(ints), iter(flts)
+    out = [HEADER, '#include "mon_cal_default.h"\n', '#include "cal_default.h"\n',
+           "/* the generated block calibrations (the fault estimator's: NULL in a build without it), then the monitor's",
+           " * own values: the calibration table's (its frames, monitor and dtc sections) */",
+           "const idm_mon_cal_t idm_mon_cal_default = {"]  # fmt: skip
+    for name, ctype in c_core.Cal._fields_:
+        if name in c_core.DEFAULT_CALS:
+            sym = f"idm_{name[:-2]}_cali_default" if name.endswith("_i") else f"idm_{name}_cal_default"
+            val = {"fe": "IDM_FE_CAL_DEFAULT", "fe_i": "IDM_FE_CALI_DEFAULT"}.get(name, f"&{sym}")
+        elif ctype is C.c_float:
+            val = f32(next(flts))
+        elif ctype is C.c_int32:
+            val = str(next(ints))
+        else:  # int32 arrays: (MID, TID) and (min, max) pairs per test, or one value per test
+            vals = [str(next(ints)) for _ in range(ctype._length_)]
+            if name in ("mid_tid", "lim"):
+                vals = [f"{{{a}, {b}}}" for a, b in zip(vals[::2], vals[1::2], strict=True)]
+            val = "{" + ", ".join(vals) + "}"
+        out.append(f"    {val}, /* {name} */")
+    assert next(ints, None) is None and next(flts, None) is None
+    out.append("};")
+    return "\n".join(out) + "\n"
+
+
+FILES = {"layouts.h": render_layouts, "cal_default.c": render_cal, "cal_scaled.c": render_scaled,
+         "mon_cal_default.c": render_mon_cal}  # fmt: skip
 
 
 def main(argv: list[str]) -> int:

@@ -7,7 +7,7 @@
 #include "monitor.h"
 #include "uds_service.h"
 
-extern idm_mon_cal_t image_cal;
+extern const idm_mon_cal_t *const image_cal;
 extern volatile uint8_t image_in[8];
 extern uint8_t image_req[IDM_OBD_MAX_ANSWER];
 extern volatile uint32_t image_sink;
@@ -28,13 +28,13 @@ int main(void)
     for (k = 0u; k < 8u; k++) {
         d[k] = image_in[k];
     }
-    image_sink = (uint32_t)idm_mon_init(&mon, &image_cal);
-    image_sink = idm_mon_step(&mon, &image_cal, image_sink, 8u, d, image_sink);
-    image_sink = idm_mon_tick(&mon, &image_cal, image_sink);
-    idm_mon_live(&mon, &image_cal, &lf, &li);
+    image_sink = (uint32_t)idm_mon_init(&mon, image_cal);
+    image_sink = idm_mon_step(&mon, image_cal, image_sink, 8u, d, image_sink);
+    image_sink = idm_mon_tick(&mon, image_cal, image_sink);
+    idm_mon_live(&mon, image_cal, &lf, &li);
     image_sink = idm_uds_handle(image_req, image_sink, image_sink != 0u, &mon.dtc, &idm_dtc_cal_default, &lf, &li,
                                 &idm_obd_cal_default, answer, sizeof(answer));
-    image_sink = idm_mon_poll_clear(&mon, &image_cal);
+    image_sink = idm_mon_poll_clear(&mon, image_cal);
     idm_dtc_to_image(&mon.dtc, &idm_dtc_cal_default, dtc_img);
     image_sink = (uint32_t)idm_dtc_from_image(&mon.dtc, dtc_img, image_sink, &idm_dtc_cal_default);
     for (k = 0u; k < (uint32_t)IDM_MFDI_NL; k++) {

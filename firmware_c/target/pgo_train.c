@@ -6,8 +6,8 @@
  * frames with a warming coolant, other IDs and watchdog ticks (not a recorded drive: the simulator's streams are
  * the benchmarks'). The profile only tells the compiler which branches are taken how often (block order, which paths get
  * the registers); the library's results do not depend on it, bit for bit (the differential tests run on the
- * built library). The monitor's own calibration values below are the host's defaults at the time of writing:
- * they steer which paths the training takes, nothing else. */
+ * built library). The monitor's calibration is the generated one (mon_cal_default.c: the host's defaults); it steers
+ * which paths the training takes, nothing else. */
 #include <stdint.h>
 #include <stdio.h>
 #include <string.h>
@@ -15,6 +15,7 @@
 #include "batch.h"
 #include "cal_default.h"
 #include "frames.h"
+#include "mon_cal_default.h"
 #include "monitor.h"
 
 #define N_CYCLE 12000u  /* sensor frames per ignition cycle: 60 s of 5 ms frames */
@@ -106,60 +107,12 @@ static void make_stream(void)
     }
 }
 
-static void mon_cal(idm_mon_cal_t *c)
-{
-    static const int32_t mid_tid[IDM_N_MON][2] = {{225, 128}, {226, 128}, {227, 128}, {225, 129}, {225, 132},
-                                                  {225, 133}, {226, 129}};
-    static const int32_t lim[IDM_N_MON][2] = {{0, 100}, {0, 100}, {0, 1250}, {0, 100}, {-600, 5}, {-5, 600},
-                                              {-15, 15}};
-    int32_t j;
-    (void)memset(c, 0, sizeof(*c));
-    c->frames = &idm_frames_cal_default;
-    c->sup = &idm_sup_cal_default;
-    c->ic = &idm_ic_cal_default;
-    c->mfdi = &idm_mfdi_cal_default;
-    c->lda = &idm_lda_cal_default;
-    c->dtc = &idm_dtc_cal_default;
-    c->fe = IDM_FE_CAL_DEFAULT;
-    c->mfdi_i = &idm_mfdi_cali_default;
-    c->lda_i = &idm_lda_cali_default;
-    c->fe_i = IDM_FE_CALI_DEFAULT;
-    c->sensor_id = idm_frames_cal_default.sensor_id;
-    c->status_id = idm_frames_cal_default.status_id;
-    c->src_valve = IDM_MON_SRC_MODEL;
-    c->src_pressure = IDM_MON_SRC_MODEL;
-    c->keep_learned = 1;
-    c->report_ms = 50;
-    c->stale_ms = 1250;
-    c->estimator = 0;
-    (void)memcpy(c->mid_tid, mid_tid, sizeof(mid_tid));
-    (void)memcpy(c->lim, lim, sizeof(lim));
-    for (j = 0; j < IDM_N_MON; j++) {
-        c->row[j] = j;
-    }
-    c->warmup_rise_raw = 220;
-    c->warmup_min_raw = 710;
-    c->g_valve = 2.69034171f;
-    c->g_pressure = 0.132706955f;
-    c->g_pressure_low = 0.132706955f;
-    c->g_valve_low = 2.69034171f;
-    c->q_lda_valve = 200.0f;
-    c->q_lda_pressure = 200.0f;
-    c->ge_valve = 0.232212514f;
-    c->ge_pressure = 0.253369838f;
-    c->ge_pressure_low = 0.253369838f;
-    c->ge_valve_low = 0.232212514f;
-    c->q_valve_est = 100.0f;
-    c->q_valve_low_est = 100.0f;
-    c->q_pressure_est = 100.0f;
-}
-
 static idm_mon_t mon;
 
 int main(void);
 int main(void)
 {
-    idm_mon_cal_t cal;
+    idm_mon_cal_t cal = idm_mon_cal_default; /* the generated calibration: the host's defaults */
     uint32_t k;
     uint32_t rep;
     uint32_t n_s = 0u;
@@ -177,7 +130,6 @@ int main(void)
     int64_t onset[2] = {8000, 10000};
     int64_t alarms[3];
     make_stream();
-    mon_cal(&cal);
     for (rep = 0u; rep < 3u; rep++) { /* the benchmarks' and the evaluation's loop */
         (void)memset(&mon, 0, sizeof(mon));
         (void)idm_mon_init(&mon, &cal);

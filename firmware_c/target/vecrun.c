@@ -23,6 +23,7 @@
 #include "input_check.h"
 #include "lda_detector.h"
 #include "model_fdi.h"
+#include "mon_cal_default.h"
 #include "monitor.h"
 #include "supervision.h"
 #include "uds_service.h"
@@ -478,18 +479,10 @@ static void wr_mon_result(uint32_t ev)
 
 static int h_mon_init(void)
 {
-    /* the monitor's own calibration, member by member; the blocks' calibrations are the defaults */
+    /* the generated calibration (its block calibrations), then the monitor's own values as the record gives them,
+     * member by member */
     int k;
-    mcal.frames = &idm_frames_cal_default;
-    mcal.sup = &idm_sup_cal_default;
-    mcal.ic = &idm_ic_cal_default;
-    mcal.mfdi = &idm_mfdi_cal_default;
-    mcal.lda = &idm_lda_cal_default;
-    mcal.dtc = &idm_dtc_cal_default;
-    mcal.fe = IDM_FE_CAL_DEFAULT;
-    mcal.mfdi_i = &idm_mfdi_cali_default;
-    mcal.lda_i = &idm_lda_cali_default;
-    mcal.fe_i = IDM_FE_CALI_DEFAULT;
+    mcal = idm_mon_cal_default;
     mcal.sensor_id = rd_i32();
     mcal.status_id = rd_i32();
     mcal.src_valve = rd_i32();

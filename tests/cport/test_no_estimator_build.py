@@ -16,30 +16,15 @@ from idlemon.firmware.host import c_core, lda_cal
 from .cbind import CDIR
 
 SHIM = r"""
-#include "cal_default.h"
-#include "monitor.h"
+#include "mon_cal_default.h"
 int32_t shim_init(int32_t estimator, int32_t src_v, int32_t src_p);
 uint32_t shim_size(void);
 static idm_mon_t mon;
 int32_t shim_init(int32_t estimator, int32_t src_v, int32_t src_p)
 {
-    static idm_mon_cal_t cal; /* zero but the block calibrations and these (the mode 06 values play no part) */
+    idm_mon_cal_t cal = idm_mon_cal_default; /* the generated calibration (no estimator pointers here) and these */
     int32_t st;
     uint8_t data[8] = {0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u};
-    cal.frames = &idm_frames_cal_default;
-    cal.sup = &idm_sup_cal_default;
-    cal.ic = &idm_ic_cal_default;
-    cal.mfdi = &idm_mfdi_cal_default;
-    cal.lda = &idm_lda_cal_default;
-    cal.dtc = &idm_dtc_cal_default;
-    cal.fe = IDM_FE_CAL_DEFAULT;
-    cal.mfdi_i = &idm_mfdi_cali_default;
-    cal.lda_i = &idm_lda_cali_default;
-    cal.fe_i = IDM_FE_CALI_DEFAULT;
-    cal.sensor_id = 0x100;
-    cal.status_id = 0x200;
-    cal.report_ms = 50;
-    cal.stale_ms = 1250;
     cal.estimator = estimator;
     cal.src_valve = src_v;
     cal.src_pressure = src_p;
@@ -62,7 +47,8 @@ def test_a_build_without_the_estimator_refuses_a_calibration_that_wants_it(clib,
     lib = tmp_path / "libnoest.so"
     r = subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off", "-O1", "-fPIC",
                         "-shared", f"-I{CDIR}", "-o", str(lib), str(tmp_path / "shim.c"),
-                        *(str(CDIR / s) for s in _core_sources())], capture_output=True, text=True)  # fmt: skip
+                        *(str(CDIR / s) for s in [*_core_sources(), "mon_cal_default.c"])],
+                       capture_output=True, text=True)  # fmt: skip
     assert r.returncode == 0, r.stderr
     d = C.CDLL(str(lib))
     d.shim_init.restype, d.shim_init.argtypes = C.c_int32, [C.c_int32] * 3

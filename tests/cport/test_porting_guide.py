@@ -1,6 +1,6 @@
-"""The integration guide's C example (docs/porting.md, "The API") compiles with the project's warning flags and
-fills the monitor's calibration with the values the host's binding takes from the calibration table (built, as
-the host library it links to, with the fault estimator: IDM_WITH_ESTIMATOR)."""
+"""The integration guide's C example (docs/porting.md, "The API") compiles with the project's warning flags, and its
+calibration, the generated idm_mon_cal_default, holds the values the host's binding takes from the calibration
+table (built, as the host library it links to, with the fault estimator: IDM_WITH_ESTIMATOR)."""
 
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ def test_guide_example_compiles_and_its_calibration_is_the_tables(clib, tmp_path
     code = re.search(r"```c\n(#include \"cal_default.h\".*?)```", text, re.S).group(1)
     src = tmp_path / "guide.c"
     src.write_text(code + "\nconst idm_mon_cal_t *guide_cal(void);\nconst idm_mon_cal_t *guide_cal(void) "
-                   "{ return &cal; }\n")  # fmt: skip
+                   "{ return cal; }\n")  # fmt: skip
     lib = tmp_path / "libguide.so"
     host = CDIR / "build" / "host"
     r = subprocess.run(["gcc", *FLAGS, "-DIDM_WITH_ESTIMATOR=1", "-O2", "-fPIC", "-shared", f"-I{CDIR}", "-o",
