@@ -302,7 +302,7 @@ int32_t idm_dtc_set_monitor_raw(idm_dtc_state_t *st, const idm_dtc_cal_t *cal, i
                                 bool below, int32_t lo, int32_t hi)
 {
     const idm_dtc_mon_cal_t *mc = &cal->mon[j];
-    bool sg = mc->is_signed != 0u;
+    bool sg = mc->is_signed != 0;
     int32_t top = 65535;
     int32_t bottom = 0;
     int32_t status = IDM_MON_REFUSED;

@@ -128,7 +128,8 @@ typedef struct {         /* mode 06 test calibration (MC_* order) */
     uint8_t mid;         /* 0x01 .. 0xFF */
     uint8_t tid;         /* 0x01 .. 0xFF */
     uint8_t uasid;       /* 0x01 .. 0xFF */
-    uint8_t is_signed;   /* 0 / 1 */
+    int32_t is_signed;   /* 0 / 1 (a word: it selects the clip range of every mode 06 candidate, and a byte load
+                          * made GCC's -Os selection 4 to 6 instructions longer per report on the Cortex-M4F) */
     uint8_t entry;       /* the DTC entry the test decides, 0 .. IDM_N_DTC - 1 */
 } idm_dtc_mon_cal_t;
 

@@ -115,7 +115,7 @@ int32_t idm_dtc_set_monitor_result(idm_dtc_state_t *st, const idm_dtc_cal_t *cal
     int32_t status = IDM_MON_UNKNOWN;
     int32_t j = ds_mon_index(cal, mid, tid);
     if (j >= 0) {
-        bool sg = cal->mon[j].is_signed != 0u;
+        bool sg = cal->mon[j].is_signed != 0;
         int32_t ca;
         int32_t cb;
         int32_t ce;

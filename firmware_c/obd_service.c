@@ -421,7 +421,7 @@ static void mid_put(idm_obd_req_t *q, uint32_t mid, bool with_mid)
             const idm_dtc_mon_cal_t *mc = &dcal->mon[j];
             if ((uint32_t)mc->mid == mid) {
                 const idm_dtc_mon_t *m = &q->dtc->m[j];
-                bool sg = mc->is_signed != 0u;
+                bool sg = mc->is_signed != 0;
                 int32_t v = raw16_value(m->value, sg);
                 bool failed = (v < raw16_value(m->min, sg)) || (v > raw16_value(m->max, sg));
                 bool tf = (q->dtc->d[mc->entry].status & IDM_TF) != 0;

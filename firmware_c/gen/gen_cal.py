@@ -234,7 +234,7 @@ def render_cal() -> str:
     out.append("    {")
     for j, (name, _entry, _doc) in enumerate(dtc.MONITOR_TESTS):
         m = [int(x) for x in dc.mon[j]]
-        _fits(name, m, ("u8",) * len(m))
+        _fits(name, m, ("u8", "u8", "u8", "i32", "u8"))
         out.append(f"        {{0x{m[0]:02X}, 0x{m[1]:02X}, 0x{m[2]:02X}, {m[3]}, {m[4]}}}, /* {name} */")
     out.append("    },")
     out.append("};\n")

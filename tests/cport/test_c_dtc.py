@@ -99,7 +99,8 @@ class EntryCal(C.Structure):  # idm_dtc_entry_cal_t: C_* order, each field as na
 
 
 class MonCal(C.Structure):  # idm_dtc_mon_cal_t: MC_* order
-    _fields_ = [(n, C.c_uint8) for n in ("mid", "tid", "uasid", "is_signed", "entry")]
+    _fields_ = [("mid", C.c_uint8), ("tid", C.c_uint8), ("uasid", C.c_uint8), ("is_signed", C.c_int32),
+                ("entry", C.c_uint8)]  # fmt: skip
 
 
 class DtcCal(C.Structure):
@@ -108,7 +109,7 @@ class DtcCal(C.Structure):
 
 def test_sizes_and_default_cal(clib):
     assert clib.size("dtc_state") == 4 * N_WORDS
-    assert clib.size("dtc_cal") == C.sizeof(DtcCal)  # 100 bytes (236 as int32 words and 56 of doubles before)
+    assert clib.size("dtc_cal") == C.sizeof(DtcCal)  # 148 bytes (236 as int32 words and 56 of doubles before)
     got = DtcCal.from_address(clib.dtc_cal_default.value)
     rows = [[getattr(got.c[i], n) for n, _ in EntryCal._fields_] for i in range(dtc.N_DTC)]
     assert rows == CAL.c.tolist()
