@@ -62,19 +62,19 @@ static bool lrn_foreign(const uint8_t *data, bool v2)
 
 static bool values_ok(const float v[IDM_LEARNED_NV])
 {
-    /* |value| limits per entry (the L_VALIDs are 0 or 1 instead); the estimator's: its state layout's ranges */
+    /* |value| limits per entry (the L_VALIDs are 0 or 1 instead); the estimator's: its state layout's ranges. A
+     * value is finite and within its limit when |x| <= m (false for NaN and +/-inf), a flag when it equals 0 or 1
+     * (-0 too; false for NaN and inf): the same answer as testing finiteness first */
     static const float limits[IDM_LEARNED_NV] = {145.0f, 20.0f, 20.0f, 1.0f, 0.5f, 0.5f, 15.0f, 100.0f, 1.0f};
     bool ok = true;
     int32_t i;
     for (i = 0; i < IDM_LEARNED_NV; i++) {
         float x = v[i];
-        if (!idm_isfinite_f(x)) {
-            ok = false;
-        } else if ((i == L_VALID) || (i == E_VALID)) {
+        if ((i == L_VALID) || (i == E_VALID)) {
             if ((x != 0.0f) && (x != 1.0f)) {
                 ok = false;
             }
-        } else if ((x > limits[i]) || (x < -limits[i])) {
+        } else if (!(IDM_FABSF(x) <= limits[i])) {
             ok = false;
         } else {
             /* in range */
