@@ -528,9 +528,7 @@ int32_t idm_dtc_from_image(idm_dtc_state_t *st, const uint8_t *data, uint32_t le
             e->ff_tick = get32(data, off + 20u);
             e->ff_fv = s16(get16(data, off + 24u));
             e->ff_fp = s16(get16(data, off + 26u));
-            e->deb = 0;
-            e->deb_t0 = 0u;
-            off += ENTRY_SIZE;
+            off += ENTRY_SIZE; /* (deb and deb_t0 stay idm_dtc_init's zeros) */
         }
         for (i = 0; i < IDM_N_MON; i++) {
             idm_dtc_mon_t *m = &st->m[i];

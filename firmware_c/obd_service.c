@@ -145,20 +145,6 @@ static bool is_bitmap_pid(uint32_t pid)
     return (pid == 0x00u) || (pid == 0x20u) || (pid == 0x40u);
 }
 
-/* mode 06 MIDs answered: 00, every test's MID, and the bitmap MIDs 20, 40 ... that chain to a higher one */
-static bool mid_supported(const idm_dtc_cal_t *dcal, uint32_t mid)
-{
-    bool yes = mid == 0u;
-    int32_t j;
-    for (j = 0; j < IDM_N_MON; j++) {
-        int32_t m = dcal->mon[j].mid;
-        if (((uint32_t)m == mid) || ((m > (int32_t)mid) && ((mid % 0x20u) == 0u) && (mid < 0x100u))) {
-            yes = true;
-        }
-    }
-    return yes;
-}
-
 /* entry of the next stored freeze frame after (prev_seq, prev_i) in (sequence, entry) order (storage order,
  * oldest first), -1 when none; start with prev_i = -1 (any prev_seq) */
 int32_t idm_obd_ff_next(const idm_dtc_state_t *dtc, uint32_t prev_seq, int32_t prev_i)
@@ -396,22 +382,27 @@ static void mid_put(idm_obd_req_t *q, uint32_t mid, bool with_mid)
         lead = 1;
     }
     if ((mid % 0x20u) == 0u) {
-        if (mid_supported(dcal, mid)) {
-            /* the bits of base+1 .. base+0x20 that mid_supported accepts: each test's MID in the range, and
-             * base+0x20 (the only multiple of 0x20 there) when a test's MID is above it, below 0x100 */
-            int32_t top = (int32_t)mid + 0x20;
-            uint32_t v = 0u;
-            int32_t j;
-            for (j = 0; j < IDM_N_MON; j++) {
-                int32_t m = dcal->mon[j].mid;
-                if ((m > (int32_t)mid) && (m <= top)) {
-                    v |= 1u << ((uint32_t)top - (uint32_t)m);
-                } else if ((m > top) && (top < 0x100)) {
-                    v |= 1u;
-                } else {
-                    /* outside the bitmap */
-                }
+        /* a bitmap MID (mid <= 0xE0: a request byte) is answered when it is 00, a test's MID, or a test's MID is
+         * above it (the reference's mid_supported): exactly when it is 00 or a test's, or its bitmap has a bit, since
+         * a test's MID above it (<= 0xFF) is either in base+1 .. base+0x20 or above base+0x20 < 0x100. The bitmap:
+         * each test's MID in the range, and base+0x20 (the only multiple of 0x20 there) when a test's MID is above */
+        int32_t top = (int32_t)mid + 0x20;
+        uint32_t v = 0u;
+        bool yes = mid == 0u;
+        int32_t j;
+        for (j = 0; j < IDM_N_MON; j++) {
+            int32_t m = dcal->mon[j].mid;
+            if ((uint32_t)m == mid) {
+                yes = true;
+            } else if ((m > (int32_t)mid) && (m <= top)) {
+                v |= 1u << ((uint32_t)top - (uint32_t)m);
+            } else if ((m > top) && (top < 0x100)) {
+                v |= 1u;
+            } else {
+                /* outside the bitmap */
             }
+        }
+        if (yes || (v != 0u)) {
             idm_obd_put(q, mid, lead);
             idm_obd_put(q, v, 4);
         }

@@ -149,14 +149,6 @@ static int32_t report(idm_obd_req_t *q)
         }
         idm_obd_put(q, ((uint32_t)STATUS_AVAILABILITY << 24u) | ((uint32_t)DTC_FORMAT_J2012_04 << 16u) | k, 4);
         r = q->pos;
-    } else if ((rt == 0x02u) || (rt == 0x0Au)) {
-        idm_obd_put(q, STATUS_AVAILABILITY, 1);
-        for (i = 0; i < IDM_N_DTC; i++) {
-            if ((rt == 0x0Au) || (((uint32_t)dtc->d[i].status & (uint32_t)req[2]) != 0u)) {
-                dtc_and_status(q, i, false);
-            }
-        }
-        r = q->pos;
     } else if (rt == 0x03u) {
         i = idm_obd_ff_next(dtc, 0u, -1);
         while (i >= 0) {
@@ -166,23 +158,38 @@ static int32_t report(idm_obd_req_t *q)
         r = q->pos;
     } else if ((rt == 0x04u) || (rt == 0x06u)) {
         r = report_04_06(q, rt);
-    } else if (req[2] != FGID_EMISSIONS) {
-        /* 42 and 55 (the only other reportTypes report_length lets through): another functional group */
-    } else if (rt == 0x42u) {
-        idm_obd_put(q, ((uint32_t)FGID_EMISSIONS << 24u) | ((uint32_t)STATUS_AVAILABILITY << 16u) |
-                           ((uint32_t)SEVERITY_AVAILABILITY << 8u) | DTC_FORMAT_J2012_04, 4);
-        for (i = 0; i < IDM_N_DTC; i++) {
-            if ((((uint32_t)dtc->d[i].status & (uint32_t)req[3]) != 0u) && ((sev & (uint32_t)req[4]) != 0u)) {
-                idm_obd_put(q, sev, 1);
-                dtc_and_status(q, i, false);
-            }
+    } else if ((rt >= 0x42u) && (req[2] != FGID_EMISSIONS)) {
+        /* 42 and 55 (the only reportTypes above 0A that report_length lets through): another functional group */
+    } else { /* 02, 0A, 42, 55: a header, then each DTC the report selects (42: each after its severity byte) */
+        uint32_t head = STATUS_AVAILABILITY;
+        int32_t nh = 1;
+        if (rt == 0x42u) {
+            head = ((uint32_t)FGID_EMISSIONS << 24u) | ((uint32_t)STATUS_AVAILABILITY << 16u) |
+                   ((uint32_t)SEVERITY_AVAILABILITY << 8u) | DTC_FORMAT_J2012_04;
+            nh = 4;
+        } else if (rt == 0x55u) {
+            head = ((uint32_t)FGID_EMISSIONS << 16u) | ((uint32_t)STATUS_AVAILABILITY << 8u) | DTC_FORMAT_J2012_04;
+            nh = 3;
+        } else {
+            /* 02, 0A: the status availability mask */
         }
-        r = q->pos;
-    } else { /* 55 */
-        idm_obd_put(q, ((uint32_t)FGID_EMISSIONS << 16u) | ((uint32_t)STATUS_AVAILABILITY << 8u) | DTC_FORMAT_J2012_04,
-                    3);
+        idm_obd_put(q, head, nh);
         for (i = 0; i < IDM_N_DTC; i++) {
-            if (dtc->d[i].perm != 0) {
+            uint32_t s = (uint32_t)dtc->d[i].status;
+            bool sel;
+            if (rt == 0x02u) {
+                sel = (s & (uint32_t)req[2]) != 0u;
+            } else if (rt == 0x0Au) {
+                sel = true;
+            } else if (rt == 0x42u) {
+                sel = ((s & (uint32_t)req[3]) != 0u) && ((sev & (uint32_t)req[4]) != 0u);
+            } else { /* 55 */
+                sel = dtc->d[i].perm != 0;
+            }
+            if (sel) {
+                if (rt == 0x42u) {
+                    idm_obd_put(q, sev, 1);
+                }
                 dtc_and_status(q, i, false);
             }
         }
