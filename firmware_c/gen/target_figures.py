@@ -55,6 +55,11 @@ def main() -> int:
           f"(target {BUDGET['rom']} with the OBD handler), RAM (data + bss) {size['ram']} bytes")  # fmt: skip
     print(f"  of it the OBD handler (obd_service.o, uds_service.o): ROM {obd['rom']} bytes; without it "
           f"{size['rom'] - obd['rom']} bytes")  # fmt: skip
+    per = ", ".join(f"{n[:-2]} {qemu.core_size((n,))['rom']}" for n in sorted(qemu.image_objects("m4") or ()))
+    print(f"  by object: {per}")
+    mcal = qemu.core_size(("mon_cal_default.o",), build="m4/scaled")
+    print(f"  the monitor's generated calibration (idm_mon_cal_default, mon_cal_default.o; not one of the core's "
+          f"objects): ROM {mcal['rom']} bytes")  # fmt: skip
     img = qemu.image_size()
     print(f"  a firmware image linked from the API (target/image.c, --gc-sections): ROM {img['rom'] - img['main']} "
           f"bytes without its main ({img['main']}), the C library's memset / memcmp ({img['libc']}) in it, "
