@@ -4,8 +4,8 @@
 
 #include "cal_default.h"
 
-/* the generated block calibrations (the fault estimator's: NULL in a build without it), then the monitor's
- * own values: the calibration table's (its frames, monitor and dtc sections) */
+/* the generated block calibrations (the fault estimator's: NULL in a build without it), then the
+ * monitor's own values: the calibration table's (its frames, monitor and dtc sections) */
 const idm_mon_cal_t idm_mon_cal_default = {
     &idm_frames_cal_default, /* frames */
     &idm_sup_cal_default, /* sup */

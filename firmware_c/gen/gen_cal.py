@@ -330,8 +330,8 @@ def render_mon_cal() -> str:
     ints, flts = c_core.own_cal(core)
     ints, flts = iter(ints), iter(flts)
     out = [HEADER, '#include "mon_cal_default.h"\n', '#include "cal_default.h"\n',
-           "/* the generated block calibrations (the fault estimator's: NULL in a build without it), then the monitor's",
-           " * own values: the calibration table's (its frames, monitor and dtc sections) */",
+           "/* the generated block calibrations (the fault estimator's: NULL in a build without it), then the",
+           " * monitor's own values: the calibration table's (its frames, monitor and dtc sections) */",
            "const idm_mon_cal_t idm_mon_cal_default = {"]  # fmt: skip
     for name, ctype in c_core.Cal._fields_:
         if name in c_core.DEFAULT_CALS:

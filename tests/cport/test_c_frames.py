@@ -123,12 +123,13 @@ def test_raw_roundtrip_matches(clib, counter, flags, m, s, i):
        cyc=st.integers(-5, 70000), cool=ANY_FLOAT, tss=ANY_FLOAT)  # fmt: skip
 def test_status_pack_unpack_matches(clib, counter, ign, run, stall, cyc, cool, tss):
     out = u8buf(8)
-    flag = clib.pack_status(clib.frames_cal_default, clib.frames_scale_default, counter, ign, run, stall, cyc, cool, tss, out)
+    cal, sc = clib.frames_cal_default, clib.frames_scale_default
+    flag = clib.pack_status(cal, sc, counter, ign, run, stall, cyc, cool, tss, out)
     data, want_flag = F.pack_status(counter, ign, run, stall, cyc, cool, tss)
     assert (bytes(out), bool(flag)) == (data, want_flag)
     for frame in (data, bytes([data[0] ^ 1]) + data[1:], data[:7]):
         got = Status()
-        clib.unpack_status(clib.frames_cal_default, clib.frames_scale_default, bytes_in(frame), len(frame), C.byref(got))
+        clib.unpack_status(cal, sc, bytes_in(frame), len(frame), C.byref(got))
         w = F.unpack_status(frame)
         assert (got.status, got.counter, got.ignition_on, got.engine_running, got.engine_stalled, got.range_flag,
                 got.operation_cycle) == tuple(w[:7])  # fmt: skip
