@@ -23,6 +23,7 @@
 #include "input_check.h"
 #include "lda_detector.h"
 #include "model_fdi.h"
+#include "mon_cal_default.h"
 #include "monitor.h"
 #include "supervision.h"
 #include "uds_service.h"
@@ -165,7 +166,7 @@ static int h_unpack(void)
     idm_sensors_t s;
     rd(data, 8u);
     t0();
-    idm_unpack_sensors(&idm_frames_cal_default, data, len, &s);
+    idm_unpack_sensors(&idm_frames_cal_default, &idm_frames_scale_default, data, len, &s);
     t1(OP_UNPACK);
     wr_i32(s.status);
     wr_i32(s.counter);
@@ -308,7 +309,7 @@ static int h_dtc_mon(void)
     double hi = rd_f64();
     int32_t s;
     t0();
-    s = idm_dtc_set_monitor_result(&dm, &idm_dtc_cal_default, mid, tid, v, lo, hi);
+    s = idm_dtc_set_monitor_result(&dm, &idm_dtc_cal_default, &idm_dtc_scale_default, mid, tid, v, lo, hi);
     t1(OP_DTC_MON);
     wr_i32(s);
     wr_dtc();
@@ -478,18 +479,10 @@ static void wr_mon_result(uint32_t ev)
 
 static int h_mon_init(void)
 {
-    /* the monitor's own calibration, member by member; the blocks' calibrations are the defaults */
+    /* the generated calibration (its block calibrations), then the monitor's own values as the record gives them,
+     * member by member */
     int k;
-    mcal.frames = &idm_frames_cal_default;
-    mcal.sup = &idm_sup_cal_default;
-    mcal.ic = &idm_ic_cal_default;
-    mcal.mfdi = &idm_mfdi_cal_default;
-    mcal.lda = &idm_lda_cal_default;
-    mcal.dtc = &idm_dtc_cal_default;
-    mcal.fe = IDM_FE_CAL_DEFAULT;
-    mcal.mfdi_i = &idm_mfdi_cali_default;
-    mcal.lda_i = &idm_lda_cali_default;
-    mcal.fe_i = IDM_FE_CALI_DEFAULT;
+    mcal = idm_mon_cal_default;
     mcal.sensor_id = rd_i32();
     mcal.status_id = rd_i32();
     mcal.src_valve = rd_i32();
