@@ -40,12 +40,12 @@ numba_cache_lock.install()
 compile_log.install()
 
 
-def pytest_runtest_logstart(nodeid, location):
-    compile_log.set_test(nodeid)
-
-
-def pytest_runtest_logfinish(nodeid, location):
-    compile_log.set_test(nodeid, finished=True)
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    # where the test runs (a worker), not in the controller that reports it
+    compile_log.set_test(item.nodeid)
+    yield
+    compile_log.set_test(item.nodeid, finished=True)
 
 
 @pytest.fixture
