@@ -1,14 +1,19 @@
 /* Input check (see input_check.h). */
 #include "input_check.h"
 
-#include <string.h>
-
 #include "csem.h"
 
 void idm_ic_reset(idm_ic_state_t *ist)
 {
-    (void)memset(ist, 0, sizeof(*ist));
+    /* every entry stored (input_check.STATE's eight) rather than memset and two stores: a resync runs this twice
+     * on one frame, and memset's set-up alone costs some 30 instructions a call on the target */
     ist->last_tick = -1;
+    ist->n_ok = 0;
+    ist->n_nonfinite = 0;
+    ist->n_range = 0;
+    ist->n_tick = 0;
+    ist->n_skipped = 0;
+    ist->n_gaps = 0;
     ist->gap = 1;
 }
 

@@ -349,17 +349,24 @@ static uint32_t mon_poll(idm_mon_t *m, const idm_mon_cal_t *cal)
     return ev;
 }
 
-static uint32_t mon_on_time(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t now)
+/* U0100's failing report that the sensor frame ending a silence left to the next call (a tick, a sensor frame or
+ * a good status frame: monitor._owed_lost), made first, at that frame's time and with the silence's length */
+static uint32_t mon_owed_lost(idm_mon_t *m, const idm_mon_cal_t *cal)
+{
+    m->mi.lost_failing = 1u;
+    return mon_report(m, cal, IDM_DTC_LOST_COMM, true, m->mi.last_sensor_ms);
+}
+
+/* silence: U0100 fails, the detectors freeze (monitor._on_time, whose U0100 reports the callers make);
+ * *timed: the stream is timed out at now */
+static uint32_t mon_on_time(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t now, bool *timed)
 {
     uint32_t ev = 0u;
     m->mi.last_now_ms = now;
-    if (idm_sup_step_time(&m->sup, cal->sup, now) != 0) {
-        if (m->mi.frozen == 0u) {
-            m->mi.frozen = 1u;
-            ev |= IDM_MON_EV_TIMEOUT;
-        }
-        ev |= mon_report(m, cal, IDM_DTC_LOST_COMM, true, now);
-        m->mi.lost_failing = 1u;
+    *timed = idm_sup_step_time(&m->sup, cal->sup, now) != 0;
+    if (*timed && (m->mi.frozen == 0u)) {
+        m->mi.frozen = 1u;
+        ev = IDM_MON_EV_TIMEOUT;
     }
     return ev;
 }
@@ -435,6 +442,8 @@ static void mon_decide_est(const idm_mon_cal_t *cal, int32_t mb, int32_t eb, boo
 #define MON_R_LOST (1u << (uint32_t)IDM_DTC_LOST_COMM)
 #define MON_R_VALVE_LOW (1u << (uint32_t)IDM_DTC_VALVE_LOW)
 #define MON_R_ALL (MON_R_VALVE | MON_R_PRESSURE | MON_R_LOST | MON_R_VALVE_LOW)
+/* the last frame that wanted a report made none (a data-driven frame evaluation): the next one does */
+#define MON_R_WAIT 16u
 
 /* at most one test result of this frame to the DTC memory (monitor._reports): the first of P0507, P0506 (unless
  * the valve test is suspended), P0106 (unless the tests are held), U0100 passing that is wanted: its decision
@@ -442,7 +451,7 @@ static void mon_decide_est(const idm_mon_cal_t *cal, int32_t mb, int32_t eb, boo
 static uint32_t mon_reports(idm_mon_t *m, const idm_mon_cal_t *cal, const mon_dec_t *d, uint32_t now)
 {
     uint32_t ev = 0u;
-    uint32_t pend = (uint32_t)m->mi.report_pending;
+    uint32_t pend = (uint32_t)m->mi.report_pending & MON_R_ALL; /* (MON_R_WAIT cleared: this frame runs the queue) */
     bool valve_go = (!d->held) && (!d->suspended);
     int32_t idx = -1;
     bool failed = false;
@@ -484,12 +493,29 @@ static uint32_t mon_reports(idm_mon_t *m, const idm_mon_cal_t *cal, const mon_de
     return ev;
 }
 
+static void mon_clear_out(idm_mon_out_t *o, int32_t kind)
+{
+    o->kind = (int8_t)kind;
+    o->verdict = -1;
+    o->model_bits = 0u;
+    o->lda_bits = 0u;
+    o->dec_bits = 0u;
+    o->valve = 0u;
+    o->pressure = 0u;
+    o->valve_low = 0u;
+    o->valve_suspended = 0u;
+    o->events = 0u;
+    o->est_bits = 0u;
+}
+
 static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc, const uint8_t *data,
                            uint32_t now)
 {
-    uint32_t ev = mon_on_time(m, cal, now);
-    /* mon_on_time reported U0100 failing (the frame ends a silence): this frame makes no other report */
-    bool silent = (m->sup.ignition != 0) && (m->sup.last_counter >= 0) && (m->sup.timed_out != 0);
+    /* a frame that makes U0100's report owed by an earlier frame makes no other report (monitor._sensor) */
+    bool owed = m->mi.lost_failing == 2u;
+    uint32_t ev = owed ? mon_owed_lost(m, cal) : 0u;
+    /* the stream is timed out at this frame (it ends the silence if accepted): no report on this frame either */
+    bool silent;
     int32_t e2e;
     int32_t counter = 0;
     int32_t flags = 0;
@@ -499,7 +525,15 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
     bool had_prev;
     uint32_t prev_rx;
     int32_t v;
-    ev |= mon_poll(m, cal);
+    m->mi.last_now_ms = now; /* mon_on_time and mon_poll written out: every frame runs them */
+    silent = idm_sup_step_time(&m->sup, cal->sup, now) != 0;
+    if (silent && (m->mi.frozen == 0u)) {
+        m->mi.frozen = 1u;
+        ev |= IDM_MON_EV_TIMEOUT;
+    }
+    if (m->dtc.g.clears != m->mi.clears_seen) {
+        ev |= mon_poll(m, cal);
+    }
     m->out.kind = (int8_t)IDM_MON_K_SENSOR;
     e2e = mon_e2e(cal, cal->sensor_id, dlc, data);
     if (e2e != IDM_E2E_WRONG_DLC) {
@@ -512,11 +546,26 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
         s_raw = mon_s16(&data[4]);
         i_raw = (int32_t)mon_u16(&data[6]);
     }
+    if (silent) { /* U0100 failing: owed by a frame the supervision may accept, else made on this frame */
+        if ((e2e == IDM_E2E_OK) && (flags == 0)) {
+            m->mi.lost_failing = 2u;
+        } else {
+            ev |= mon_report(m, cal, IDM_DTC_LOST_COMM, true, now);
+            m->mi.lost_failing = 1u;
+        }
+    }
+    silent = silent || owed;
     had_prev = m->sup.last_counter >= 0;
     prev_rx = m->sup.last_rx_ms;
     v = idm_sup_step_frame(&m->sup, cal->sup, now, e2e, counter, flags);
     m->out.verdict = (int8_t)v;
     if (v >= IDM_V_REJ_DLC) {
+        if (m->mi.lost_failing == 2u) { /* a repeated counter: the silence goes on, the report on this frame */
+            ev |= mon_report(m, cal, IDM_DTC_LOST_COMM, true, now);
+            m->mi.lost_failing = 1u;
+        }
+        mon_clear_out(&m->out, IDM_MON_K_SENSOR); /* (the verdict again, and the data-driven decisions) */
+        m->out.verdict = (int8_t)v;
         m->out.dec_bits = (uint8_t)mon_lda_dec(&m->l_si);
     } else {
         int32_t tk;
@@ -566,6 +615,7 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
         if ((mb & IDM_MFDI_D_VALVE_LOW) != 0) {
             dec |= IDM_MON_DEC_MODEL_VALVE_LOW;
         }
+        m->out.est_bits = 0u; /* (the accepted frame's output: every other field is written below) */
 #if IDM_WITH_ESTIMATOR
         if (mon_est_on(m, cal)) { /* the fault estimator, and the decisions where it is a source */
             int32_t eb = idm_fe_step(&m->est->st, &m->est->ist, cal->fe, cal->fe_i, y1f, y2f, thf, tk);
@@ -591,7 +641,13 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
                     (d.v_low != (m->mi.last_valve_low != 0u));
         if ((!silent) &&
             (d.due || (m->mi.lost_failing != 0u) || (m->mi.report_pending != 0u) || (d.changed && !d.held))) {
-            ev |= mon_reports(m, cal, &d, now);
+            /* none on a frame on which the data-driven detector evaluated a frame: they wait one frame at most
+             * (the next frame runs the queue, which clears MON_R_WAIT: monitor._sensor) */
+            if (((lb & IDM_LDA_ST_FRAME) != 0) && (((uint32_t)m->mi.report_pending & MON_R_WAIT) == 0u)) {
+                m->mi.report_pending = (uint8_t)(m->mi.report_pending | MON_R_WAIT);
+            } else {
+                ev |= mon_reports(m, cal, &d, now);
+            }
         }
     }
     return ev;
@@ -658,7 +714,10 @@ static uint32_t mon_status(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
         int32_t cyc = (int32_t)mon_u16(&data[2]);
         int32_t c_raw = mon_s16(&data[4]);
         bool ignition = (flags & 1u) != 0u;
-        ev = mon_poll(m, cal);
+        if (m->mi.lost_failing == 2u) { /* owed by the frame that ended a silence: in its cycle */
+            ev = mon_owed_lost(m, cal);
+        }
+        ev |= mon_poll(m, cal);
         m->mi.last_now_ms = now;
         m->mi.last_status_ms = now;
         m->mi.have_status = 1u;
@@ -749,20 +808,6 @@ void idm_mon_live(const idm_mon_t *m, const idm_mon_cal_t *cal, idm_live_f_t *lf
     li->valve_frames_suspended = m->m_ist.n_susp;
 }
 
-static void mon_clear_out(idm_mon_out_t *o, int32_t kind)
-{
-    o->kind = (int8_t)kind;
-    o->verdict = -1;
-    o->model_bits = 0u;
-    o->lda_bits = 0u;
-    o->dec_bits = 0u;
-    o->valve = 0u;
-    o->pressure = 0u;
-    o->valve_low = 0u;
-    o->valve_suspended = 0u;
-    o->events = 0u;
-    o->est_bits = 0u;
-}
 
 int32_t idm_mon_init(idm_mon_t *m, const idm_mon_cal_t *cal)
 {
@@ -799,14 +844,16 @@ uint32_t idm_mon_step(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t frame_id,
                       uint32_t now_ms)
 {
     uint32_t ev;
-    mon_clear_out(&m->out, IDM_MON_K_UNKNOWN);
     if (frame_id == (uint32_t)cal->sensor_id) {
-        ev = mon_sensor(m, cal, dlc, data, now_ms);
-    } else if (frame_id == (uint32_t)cal->status_id) {
-        ev = mon_status(m, cal, dlc, data, now_ms);
+        ev = mon_sensor(m, cal, dlc, data, now_ms); /* it writes every field of the output itself */
     } else {
-        m->mi.n_unknown = idm_sat_add(m->mi.n_unknown, 1);
-        ev = 0u;
+        mon_clear_out(&m->out, IDM_MON_K_UNKNOWN);
+        if (frame_id == (uint32_t)cal->status_id) {
+            ev = mon_status(m, cal, dlc, data, now_ms);
+        } else {
+            m->mi.n_unknown = idm_sat_add(m->mi.n_unknown, 1);
+            ev = 0u;
+        }
     }
     m->out.events = (uint8_t)ev;
     return ev;
@@ -814,9 +861,15 @@ uint32_t idm_mon_step(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t frame_id,
 
 uint32_t idm_mon_tick(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t now_ms)
 {
+    bool timed;
     uint32_t ev;
     mon_clear_out(&m->out, IDM_MON_K_NONE);
-    ev = mon_on_time(m, cal, now_ms);
+    ev = (m->mi.lost_failing == 2u) ? mon_owed_lost(m, cal) : 0u;
+    ev |= mon_on_time(m, cal, now_ms, &timed);
+    if (timed) {
+        ev |= mon_report(m, cal, IDM_DTC_LOST_COMM, true, now_ms);
+        m->mi.lost_failing = 1u;
+    }
     m->out.events = (uint8_t)ev;
     return ev;
 }

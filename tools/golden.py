@@ -518,6 +518,35 @@ def sc_lost_comm(r: Recorder) -> None:
     r.request(b"\x01\x0c")
 
 
+def sc_silence_end(r: Recorder) -> None:
+    """U0100's failing report that the frame ending a silence owes: made by a tick, by the next sensor frame, by a
+    status frame before it ends the cycle (ignition off right after the frame); made on the frame itself when a bad
+    CRC or a repeated counter keeps the silence going; silences without ticks (the frames alone fail U0100), back to back
+    with one frame between (the owed report made first on the frame that ends the second)."""
+    d = Drive(r)
+    y1, y2, th = plant_run(17, 3.0, cold=0.0)
+    d.status(True, 1, 60.0)
+    d.run(y1[:120], y2[:120], th[:120])
+    d.silence(2600)
+    d.sensor(float(y1[120]), float(y2[120]), float(th[120]), "repeat")  # rejected after all: the silence goes on
+    d.sensor(float(y1[120]), float(y2[120]), float(th[120]), "crc")  # rejected: U0100 failing on the frame
+    d.sensor(float(y1[121]), float(y2[121]), float(th[121]))  # ends the silence
+    r.tick(d.now + 2)  # makes the owed report
+    d.run(y1[122:220], y2[122:220], th[122:220])
+    d.silence(2600)
+    d.sensor(float(y1[220]), float(y2[220]), float(th[220]))  # ends the silence
+    d.status(False)  # the owed report first, in the cycle it belongs to
+    d.status(True, 2, 60.0)
+    d.run(y1[221:320], y2[221:320], th[221:320])
+    for _ in range(3):  # no watchdog: silences that only the frames notice
+        d.silence(1400, tick_every=1 << 20)
+        d.sensor(float(y1[320]), float(y2[320]), float(th[320]))
+    d.run(y1[321:420], y2[321:420], th[321:420])
+    r.request(b"\x03")
+    r.request(b"\x06\xe3")
+    d.status(False)
+
+
 def obd_requests() -> list[tuple[bytes, bool]]:
     """Requests over every service and answer path of the dispatcher (supported and unsupported parameters, lengths
     wrong by one, functional and physical)."""
@@ -893,6 +922,7 @@ SCENARIOS = {
     "keyon_bias_gone": sc_keyon_bias_gone,
     "dtc_life": sc_dtc_life,
     "lost_comm": sc_lost_comm,
+    "silence_end": sc_silence_end,
     "obd": sc_obd,
     "sources": sc_sources,
     "variants": sc_variants,

@@ -305,17 +305,23 @@ static uint32_t mon_poll(idq_mon_t *m, const idq_mon_cal_t *cal)
     return ev;
 }
 
-static uint32_t mon_on_time(idq_mon_t *m, const idq_mon_cal_t *cal, uint32_t now)
+/* U0100's failing report owed by the sensor frame that ended a silence (monitor._owed_lost) */
+static uint32_t mon_owed_lost(idq_mon_t *m, const idq_mon_cal_t *cal)
+{
+    m->mi.lost_failing = 1;
+    return mon_report(m, cal, IDM_DTC_LOST_COMM, true, m->mi.last_sensor_ms);
+}
+
+/* silence: U0100 fails, the detectors freeze (monitor._on_time, whose U0100 reports the callers make);
+ * *timed: the stream is timed out at now */
+static uint32_t mon_on_time(idq_mon_t *m, const idq_mon_cal_t *cal, uint32_t now, bool *timed)
 {
     uint32_t ev = 0u;
     m->mi.last_now_ms = now;
-    if (idm_sup_step_time(&m->sup, cal->sup, now) != 0) {
-        if (m->mi.frozen == 0) {
-            m->mi.frozen = 1;
-            ev |= IDQ_MON_EV_TIMEOUT;
-        }
-        ev |= mon_report(m, cal, IDM_DTC_LOST_COMM, true, now);
-        m->mi.lost_failing = 1;
+    *timed = idm_sup_step_time(&m->sup, cal->sup, now) != 0;
+    if (*timed && (m->mi.frozen == 0)) {
+        m->mi.frozen = 1;
+        ev = IDQ_MON_EV_TIMEOUT;
     }
     return ev;
 }
@@ -348,12 +354,14 @@ typedef struct { /* one frame's decisions for its reports */
 #define MON_R_LOST (1u << (uint32_t)IDM_DTC_LOST_COMM)
 #define MON_R_VALVE_LOW (1u << (uint32_t)IDM_DTC_VALVE_LOW)
 #define MON_R_ALL (MON_R_VALVE | MON_R_PRESSURE | MON_R_LOST | MON_R_VALVE_LOW)
+/* the last frame that wanted a report made none (a data-driven frame evaluation): the next one does */
+#define MON_R_WAIT 16u
 
 /* at most one test result of this frame to the DTC memory (monitor._reports, as firmware_c/monitor.c) */
 static uint32_t mon_reports(idq_mon_t *m, const idq_mon_cal_t *cal, const mon_dec_t *d, uint32_t now)
 {
     uint32_t ev = 0u;
-    uint32_t pend = (uint32_t)m->mi.report_pending;
+    uint32_t pend = (uint32_t)m->mi.report_pending & MON_R_ALL; /* (MON_R_WAIT cleared: this frame runs the queue) */
     bool valve_go = (!d->held) && (!d->suspended);
     int32_t idx = -1;
     bool failed = false;
@@ -458,7 +466,11 @@ static uint32_t mon_sensor(idq_mon_t *m, const idq_mon_cal_t *cal, uint32_t dlc,
                            uint32_t now)
 {
     const idq_mon_ical_t *mc = cal->mon;
-    uint32_t ev = mon_on_time(m, cal, now);
+    /* a frame that makes U0100's report owed by an earlier frame makes no other report (monitor._sensor) */
+    bool owed = m->mi.lost_failing == 2;
+    uint32_t ev = owed ? mon_owed_lost(m, cal) : 0u;
+    /* the stream is timed out at this frame (it ends the silence if accepted): no report on this frame either */
+    bool silent;
     int32_t e2e;
     int32_t counter = 0;
     int32_t flags = 0;
@@ -468,8 +480,7 @@ static uint32_t mon_sensor(idq_mon_t *m, const idq_mon_cal_t *cal, uint32_t dlc,
     bool had_prev;
     uint32_t prev_rx;
     int32_t v;
-    /* mon_on_time reported U0100 failing (the frame ends a silence): this frame makes no other report */
-    bool silent = (m->sup.ignition != 0) && (m->sup.last_counter >= 0) && (m->sup.timed_out != 0);
+    ev |= mon_on_time(m, cal, now, &silent);
     ev |= mon_poll(m, cal);
     m->out.kind = (int8_t)IDQ_MON_K_SENSOR;
     e2e = mon_e2e(cal, mc->sensor_id, dlc, data);
@@ -483,11 +494,24 @@ static uint32_t mon_sensor(idq_mon_t *m, const idq_mon_cal_t *cal, uint32_t dlc,
         s_raw = mon_s16(&data[4]);
         i_raw = (int32_t)mon_u16(&data[6]);
     }
+    if (silent) { /* U0100 failing: owed by a frame the supervision may accept, else made on this frame */
+        if ((e2e == IDM_E2E_OK) && (flags == 0)) {
+            m->mi.lost_failing = 2;
+        } else {
+            ev |= mon_report(m, cal, IDM_DTC_LOST_COMM, true, now);
+            m->mi.lost_failing = 1;
+        }
+    }
+    silent = silent || owed;
     had_prev = m->sup.last_counter >= 0;
     prev_rx = m->sup.last_rx_ms;
     v = idm_sup_step_frame(&m->sup, cal->sup, now, e2e, counter, flags);
     m->out.verdict = (int8_t)v;
     if (v >= IDM_V_REJ_DLC) {
+        if (m->mi.lost_failing == 2) { /* a repeated counter: the silence goes on, the report on this frame */
+            ev |= mon_report(m, cal, IDM_DTC_LOST_COMM, true, now);
+            m->mi.lost_failing = 1;
+        }
         m->out.dec_bits = (uint8_t)mon_lda_dec(m->l_si);
     } else {
         int32_t tk;
@@ -553,7 +577,15 @@ static uint32_t mon_sensor(idq_mon_t *m, const idq_mon_cal_t *cal, uint32_t dlc,
                     (d.v_low != (m->mi.last_valve_low != 0));
         if ((!silent) &&
             (d.due || (m->mi.lost_failing != 0) || (m->mi.report_pending != 0) || (d.changed && !d.held))) {
-            ev |= mon_reports(m, cal, &d, now);
+            /* none on a frame on which the data-driven detector evaluated a frame: they wait one frame at most
+             * (the next frame runs the queue, which clears MON_R_WAIT: monitor._sensor) */
+            uint32_t pend = (uint32_t)m->mi.report_pending;
+            if (((lb & IDQ_L_ST_FRAME) != 0) && ((pend & MON_R_WAIT) == 0u)) {
+                pend |= MON_R_WAIT;
+                m->mi.report_pending = (int32_t)pend;
+            } else {
+                ev |= mon_reports(m, cal, &d, now);
+            }
         }
     }
     return ev;
@@ -615,7 +647,10 @@ static uint32_t mon_status(idq_mon_t *m, const idq_mon_cal_t *cal, uint32_t dlc,
         int32_t cyc = (int32_t)mon_u16(&data[2]);
         int32_t c_raw = mon_s16(&data[4]);
         bool ignition = (flags & 1u) != 0u;
-        ev = mon_poll(m, cal);
+        if (m->mi.lost_failing == 2) { /* owed by the frame that ended a silence: in its cycle */
+            ev = mon_owed_lost(m, cal);
+        }
+        ev |= mon_poll(m, cal);
         m->mi.last_now_ms = now;
         m->mi.last_status_ms = now;
         m->mi.have_status = 1;
@@ -736,9 +771,15 @@ uint32_t idq_mon_step(idq_mon_t *m, const idq_mon_cal_t *cal, uint32_t frame_id,
 
 uint32_t idq_mon_tick(idq_mon_t *m, const idq_mon_cal_t *cal, uint32_t now_ms)
 {
+    bool timed;
     uint32_t ev;
     mon_clear_out(&m->out, IDQ_MON_K_NONE);
-    ev = mon_on_time(m, cal, now_ms);
+    ev = (m->mi.lost_failing == 2) ? mon_owed_lost(m, cal) : 0u;
+    ev |= mon_on_time(m, cal, now_ms, &timed);
+    if (timed) {
+        ev |= mon_report(m, cal, IDM_DTC_LOST_COMM, true, now_ms);
+        m->mi.lost_failing = 1;
+    }
     m->out.events = (uint8_t)ev;
     return ev;
 }

@@ -120,7 +120,9 @@ MI_LAST_REPORT_MS = MON_I.add("last_report_ms", "u32", "ms", 0, _U32, "time of t
 MI_LAST_VALVE = MON_I.add("last_valve", "i32", "-", 0, 1, "P0507 decision last reported")
 MI_LAST_PRESS = MON_I.add("last_press", "i32", "-", 0, 1, "P0106 decision last reported")
 MI_LAST_VALVE_LOW = MON_I.add("last_valve_low", "i32", "-", 0, 1, "P0506 decision last reported")
-MI_LOST_FAILING = MON_I.add("lost_failing", "i32", "-", 0, 1, "1 after U0100 failed until the next passing report")
+MI_LOST_FAILING = MON_I.add("lost_failing", "i32", "-", 0, 2,
+                            "1 after U0100 failed until the next passing report; 2: the sensor frame that ended the"
+                            " silence (at last_sensor_ms) owes U0100's failing report to the next call")
 MI_CLEARS_SEEN = MON_I.add("clears_seen", "i32", "-", 0, _I32, "DTC clears already acted on (the DTC memory's count)")
 MI_LEARNED_GEN = MON_I.add("learned_gen", "i32", "-", 0, _I32, "learned values captured or forgotten; " + _cnt)
 MI_MODE06_SAT = MON_I.add("mode06_saturated", "i32", "-", 0, _I32, "mode 06 results clipped (verdict kept); " + _cnt)
@@ -136,8 +138,10 @@ MI_COOLANT_MIN = MON_I.add("coolant_min_raw", "i32", "0.1 C", -32768, 32767,
                            "lowest coolant of the cycle, raw (32767 before its first status frame)")
 MI_COOLANT_MAX = MON_I.add("coolant_max_raw", "i32", "0.1 C", -32768, 32767,
                            "highest coolant of the cycle, raw (-32768 before its first status frame)")
-MI_REPORT_PENDING = MON_I.add("report_pending", "i32", "-", 0, 15,
-                              "periodic reports still to make, one bit per DTC entry (1 << dtc.VALVE ...)")
+MI_REPORT_PENDING = MON_I.add("report_pending", "i32", "-", 0, 31,
+                              "periodic reports still to make, one bit per DTC entry (1 << dtc.VALVE ...); 16: the"
+                              " reports wanted on the last frame that wanted one waited (a data-driven frame"
+                              " evaluation on it)")
 NMI = MON_I.size
 COOLANT_NONE_MIN, COOLANT_NONE_MAX = 32767, -32768  # the cycle's extremes before its first status frame
 
@@ -619,18 +623,32 @@ def _report_lost(si, ci, V, now):
     return _report(si, ci, V, dtc.LOST_COMM, bool(True), now)  # noqa: UP018 (the literal True is another signature)
 
 
+@nb.njit(**_CORE)
+def _owed_lost(si, ci, V):
+    """U0100's failing report that the sensor frame ending a silence left to the next call (a tick, a sensor frame
+    or a good status frame), made first, at that frame's time (last_sensor_ms) and with the silence's length (the
+    gap before it): the DTC memory sees the failure until the silence ended, as that frame would have reported it.
+    A call, compiled once: rare."""
+    si[_LOST] = 1
+    return _report_lost(si, ci, V, si[_LSEN])
+
+
 @nb.njit(**_INL)
-def _on_time(si, ci, V, now):
+def _on_time(si, ci, V, now, report):
     """Notice silence: once the sensor stream has been silent for the timeout, U0100 fails and the detectors are
-    frozen (their tests "not completed") until frames return."""
-    si[_NOW] = now
+    frozen (their tests "not completed") until frames return. ``report``: U0100's failing report made here (a
+    tick); else left to ``_sensor``, which makes it or leaves it owed once the frame is decoded."""
     ev = 0
+    if si[_LOST] == 2:
+        ev = _owed_lost(si, ci, V)
+    si[_NOW] = now
     if SV.step_time(V[V_SUP], V[V_SUPC], now):
         if si[_FRZ] == 0:
             si[_FRZ] = 1
             ev |= EV_TIMEOUT
-        ev |= _report_lost(si, ci, V, now)
-        si[_LOST] = 1
+        if report:
+            ev |= _report_lost(si, ci, V, now)
+            si[_LOST] = 1
     return ev
 
 
@@ -647,20 +665,31 @@ def _lda_dec(l_si):
 @nb.njit(**_INL)
 def _sensor(si, ci, out, V, dlc, data, now):
     """One EngineSensors frame: supervision, both detectors on the accepted sample, the DTC sources, the reports."""
-    ev = _on_time(si, ci, V, now) | _poll_clear(si, ci, V)
+    owed = si[_LOST] == 2  # this frame makes U0100's report owed by an earlier frame: no other report
+    ev = _on_time(si, ci, V, now, False) | _poll_clear(si, ci, V)
     out[O_KIND] = K_SENSOR
     sup = V[V_SUP]
-    # _on_time reported U0100 failing (the frame ends a silence): this frame makes no other report
+    # the stream is timed out at this frame (it ends the silence if accepted): no report on this frame either
     silent = sup[SV.S_IGNITION] != 0 and sup[SV.S_LAST_COUNTER] >= 0 and sup[SV.S_TIMED_OUT] != 0
     e2e = F.e2e_check_k(ci[_C_SID], dlc, data)
     counter, flags, m_raw, s_raw, i_raw = 0, 0, 0, 0, 0
     if e2e != F.E2E_WRONG_DLC:
         counter, flags, m_raw, s_raw, i_raw = F.sensors_raw_k(data)
+    if silent:  # U0100 failing: owed by a frame the supervision may accept (E2E good, no range flag), else made now
+        if e2e == F.E2E_OK and flags == 0:
+            si[_LOST] = 2
+        else:
+            ev |= _report_lost(si, ci, V, now)
+            si[_LOST] = 1
+    silent = silent or owed
     had_prev = sup[SV.S_LAST_COUNTER] >= 0
     prev_rx = sup[SV.S_LAST_RX_MS]
     v = SV.step_frame(sup, V[V_SUPC], now, e2e, counter, flags)
     out[O_VERDICT] = v
     if v >= SV.V_REJ_DLC:
+        if si[_LOST] == 2:  # a repeated counter: the silence goes on, U0100's failing report on this frame
+            ev |= _report_lost(si, ci, V, now)
+            si[_LOST] = 1
         out[O_DEC_BITS] = _lda_dec(V[V_LSI])  # the data-driven decisions stand; the model-based bits are 0
         return ev
     si[_GAP] = csem.elapsed_ms(now, prev_rx) if had_prev else 0
@@ -719,11 +748,16 @@ def _sensor(si, ci, out, V, dlc, data, now):
     out[O_VALVE_LOW] = 1 if v_low else 0
     out[O_VALVE_SUSP] = 1 if suspended else 0
     # Report a test result when it changes, and otherwise every report_ms: the DTC memory's debouncing works on
-    # time, not on the number of reports, and this keeps its cost off most frames; at most one report a frame.
+    # time, not on the number of reports, and this keeps its cost off most frames; at most one report a frame, and
+    # none on a frame on which the data-driven detector evaluated a frame (its heaviest): the reports wait for the
+    # next frame, decided there (one frame at most: _R_WAIT).
     due = si[_HREP] == 0 or csem.elapsed_ms(now, si[_LREP]) >= ci[_C_REP]
     changed = valve != (si[_LV] != 0) or press != (si[_LP] != 0) or v_low != (si[_LVL] != 0)
     if not silent and (due or si[_LOST] != 0 or si[_RPEND] != 0 or (changed and not held)):
-        ev |= _reports(si, ci, V, due, held, suspended, valve, v_low, press, now)
+        if (lb & lda_detector.ST_FRAME) != 0 and (si[_RPEND] & _R_WAIT) == 0:
+            si[_RPEND] |= _R_WAIT  # they wait one frame at most (the next frame runs the queue, which clears it)
+        else:
+            ev |= _reports(si, ci, V, due, held, suspended, valve, v_low, press, now)
     return ev
 
 
@@ -770,6 +804,7 @@ def _decide_est(ci, mb, eb, lda_v, lda_p):
 _R_VALVE, _R_PRESSURE = 1 << dtc.VALVE, 1 << dtc.PRESSURE
 _R_LOST, _R_VALVE_LOW = 1 << dtc.LOST_COMM, 1 << dtc.VALVE_LOW
 _R_ALL = _R_VALVE | _R_PRESSURE | _R_LOST | _R_VALVE_LOW
+_R_WAIT = 16  # the last frame that wanted a report made none (a data-driven frame evaluation): the next one does
 
 
 @nb.njit(**_CORE)
@@ -789,7 +824,7 @@ def _reports(si, ci, V, due, held, suspended, valve, v_low, press, now):
 def _next_report(si, due, held, suspended, valve, v_low, press, now):
     """The report queue of ``_reports`` (shared with the fixed-point monitor): which entry reports on this frame
     (-1: none) and whether its test failed; the queue and the entries' last decisions updated."""
-    pend = si[_RPEND]
+    pend = si[_RPEND] & _R_ALL  # (_R_WAIT cleared: this frame runs the queue)
     if due:
         pend = _R_ALL
         si[_LREP] = now
@@ -864,7 +899,8 @@ def _status(si, ci, out, V, dlc, data, now):
         return 0
     _counter, flags, cyc, c_raw, _t_raw = F.status_raw_k(data)
     ignition = (flags & 1) != 0
-    ev = _poll_clear(si, ci, V)
+    ev = _owed_lost(si, ci, V) if si[_LOST] == 2 else 0  # owed by the frame that ended a silence: in its cycle
+    ev |= _poll_clear(si, ci, V)
     si[_NOW] = now
     si[_LSTA] = now
     si[_HSTA] = 1
@@ -974,7 +1010,7 @@ def step_v(si, ci, lf, li, out, V, frame_id, dlc, data, now_ms):
 def tick_v(si, ci, lf, li, out, V, now_ms):
     now = csem.u32(now_ms)
     _clear_out(out, K_NONE)
-    ev = _on_time(si, ci, V, now)
+    ev = _on_time(si, ci, V, now, True)
     out[O_EVENTS] = ev
     _write_live(si, ci, V, lf, li)
     return ev

@@ -442,16 +442,27 @@ def _report_lost(si, ci, V, now):
     return _report(si, ci, V, dtc.LOST_COMM, bool(True), now)  # noqa: UP018 (the literal True is another signature)
 
 
+@nb.njit(**_CORE)
+def _owed_lost(si, ci, V):
+    """U0100's failing report owed by the sensor frame that ended a silence (monitor._owed_lost)."""
+    si[_LOST] = 1
+    return _report_lost(si, ci, V, si[_LSEN])
+
+
 @nb.njit(**_INL)
-def _on_time(si, ci, V, now):
-    si[_NOW] = now
+def _on_time(si, ci, V, now, report):
+    """Silence: U0100 fails, the detectors freeze; ``report``: the failing report made here (monitor._on_time)."""
     ev = 0
+    if si[_LOST] == 2:
+        ev = _owed_lost(si, ci, V)
+    si[_NOW] = now
     if SV.step_time(V[V_SUP], V[V_SUPC], now):
         if si[_FRZ] == 0:
             si[_FRZ] = 1
             ev |= EV_TIMEOUT
-        ev |= _report_lost(si, ci, V, now)
-        si[_LOST] = 1
+        if report:
+            ev |= _report_lost(si, ci, V, now)
+            si[_LOST] = 1
     return ev
 
 
@@ -469,20 +480,31 @@ def _lda_dec(l_si):
 def _sensor(si, ci, out, V, dlc, data, now):
     """One EngineSensors frame: supervision, both fixed-point detectors (and the estimator while it is enabled) on
     the accepted raw sample, the DTC sources, the reports (as monitor._sensor)."""
-    ev = _on_time(si, ci, V, now) | _poll_clear(si, ci, V)
+    owed = si[_LOST] == 2  # this frame makes U0100's report owed by an earlier frame: no other report
+    ev = _on_time(si, ci, V, now, False) | _poll_clear(si, ci, V)
     out[O_KIND] = K_SENSOR
     sup = V[V_SUP]
-    # _on_time reported U0100 failing (the frame ends a silence): this frame makes no other report
+    # the stream is timed out at this frame (it ends the silence if accepted): no report on this frame either
     silent = sup[SV.S_IGNITION] != 0 and sup[SV.S_LAST_COUNTER] >= 0 and sup[SV.S_TIMED_OUT] != 0
     e2e = F.e2e_check_k(ci[_C_SID], dlc, data)
     counter, flags, m_raw, s_raw, i_raw = 0, 0, 0, 0, 0
     if e2e != F.E2E_WRONG_DLC:
         counter, flags, m_raw, s_raw, i_raw = F.sensors_raw_k(data)
+    if silent:  # U0100 failing: owed by a frame the supervision may accept (E2E good, no range flag), else made now
+        if e2e == F.E2E_OK and flags == 0:
+            si[_LOST] = 2
+        else:
+            ev |= _report_lost(si, ci, V, now)
+            si[_LOST] = 1
+    silent = silent or owed
     had_prev = sup[SV.S_LAST_COUNTER] >= 0
     prev_rx = sup[SV.S_LAST_RX_MS]
     v = SV.step_frame(sup, V[V_SUPC], now, e2e, counter, flags)
     out[O_VERDICT] = v
     if v >= SV.V_REJ_DLC:
+        if si[_LOST] == 2:  # a repeated counter: the silence goes on, U0100's failing report on this frame
+            ev |= _report_lost(si, ci, V, now)
+            si[_LOST] = 1
         out[O_DEC_BITS] = _lda_dec(V[V_LSI])
         return ev
     si[_GAP] = csem.elapsed_ms(now, prev_rx) if had_prev else 0
@@ -537,7 +559,10 @@ def _sensor(si, ci, out, V, dlc, data, now):
     due = si[_HREP] == 0 or csem.elapsed_ms(now, si[_LREP]) >= ci[_C_REP]
     changed = valve != (si[_LV] != 0) or press != (si[_LP] != 0) or v_low != (si[_LVL] != 0)
     if not silent and (due or si[_LOST] != 0 or si[_RPEND] != 0 or (changed and not held)):
-        ev |= _reports(si, ci, V, due, held, suspended, valve, v_low, press, now)
+        if (lb & L.ST_FRAME) != 0 and (si[_RPEND] & MON._R_WAIT) == 0:  # wait one frame (as monitor._sensor)
+            si[_RPEND] |= MON._R_WAIT
+        else:
+            ev |= _reports(si, ci, V, due, held, suspended, valve, v_low, press, now)
     return ev
 
 
@@ -591,7 +616,8 @@ def _status(si, ci, out, V, dlc, data, now):
         return 0
     _counter, flags, cyc, c_raw, _t_raw = F.status_raw_k(data)
     ignition = (flags & 1) != 0
-    ev = _poll_clear(si, ci, V)
+    ev = _owed_lost(si, ci, V) if si[_LOST] == 2 else 0  # owed by the frame that ended a silence: in its cycle
+    ev |= _poll_clear(si, ci, V)
     si[_NOW] = now
     si[_LSTA] = now
     si[_HSTA] = 1
@@ -683,7 +709,7 @@ def step_v(si, ci, li, out, V, frame_id, dlc, data, now_ms):
 def tick_v(si, ci, li, out, V, now_ms):
     now = csem.u32(now_ms)
     _clear_out(out, K_NONE)
-    ev = _on_time(si, ci, V, now)
+    ev = _on_time(si, ci, V, now, True)
     out[O_EVENTS] = ev
     _write_live(si, ci, V, li)
     return ev
