@@ -623,12 +623,12 @@ def _report_lost(si, ci, V, now):
     return _report(si, ci, V, dtc.LOST_COMM, bool(True), now)  # noqa: UP018 (the literal True is another signature)
 
 
-@nb.njit(**_CORE)
+@nb.njit(**_INL)
 def _owed_lost(si, ci, V):
     """U0100's failing report that the sensor frame ending a silence left to the next call (a tick, a sensor frame
     or a good status frame), made first, at that frame's time (last_sensor_ms) and with the silence's length (the
-    gap before it): the DTC memory sees the failure until the silence ended, as that frame would have reported it.
-    A call, compiled once: rare."""
+    gap before it): the DTC memory sees the failure until the silence ended, as that frame would have reported it
+    (``_report_lost``: one call, compiled once)."""
     si[_LOST] = 1
     return _report_lost(si, ci, V, si[_LSEN])
 

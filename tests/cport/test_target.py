@@ -89,7 +89,7 @@ def test_float_blocks_call_no_soft_double_on_the_target():
                            check=True)  # fmt: skip
         syms = [line.split()[-1] for line in r.stdout.splitlines() if line.strip()]
         if block in FLOAT_BLOCKS:  # the listing works (most blocks call something)
-            assert syms or block in ("manifold", "cusum", "frames"), block
+            assert syms or block in ("manifold", "cusum", "frames", "input_check"), block
         found[block] = [s for s in syms if SOFT_DOUBLE.match(s)]
     assert found == {b: [] for b in image}
 

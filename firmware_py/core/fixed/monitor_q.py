@@ -442,7 +442,7 @@ def _report_lost(si, ci, V, now):
     return _report(si, ci, V, dtc.LOST_COMM, bool(True), now)  # noqa: UP018 (the literal True is another signature)
 
 
-@nb.njit(**_CORE)
+@nb.njit(**_INL)
 def _owed_lost(si, ci, V):
     """U0100's failing report owed by the sensor frame that ended a silence (monitor._owed_lost)."""
     si[_LOST] = 1
