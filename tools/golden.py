@@ -521,8 +521,8 @@ def sc_lost_comm(r: Recorder) -> None:
 def sc_silence_end(r: Recorder) -> None:
     """U0100's failing report that the frame ending a silence owes: made by a tick, by the next sensor frame, by a
     status frame before it ends the cycle (ignition off right after the frame); made on the frame itself when a bad
-    CRC or a repeated counter keeps the silence going; silences without ticks (the frames alone fail U0100), back to back
-    with one frame between (the owed report made first on the frame that ends the second)."""
+    CRC or a repeated counter keeps the silence going; silences without ticks (the frames alone fail U0100), back to
+    back with one frame between (the owed report made first on the frame that ends the second)."""
     d = Drive(r)
     y1, y2, th = plant_run(17, 3.0, cold=0.0)
     d.status(True, 1, 60.0)
