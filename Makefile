@@ -21,9 +21,10 @@ cport:
 
 # three pytest worker processes (pytest-xdist) on the machine's two cores: the bus tests wait on wall-clock time and
 # a third worker fills those waits (7 min 44 s against 8 min 6 s with two, from an empty numba cache, measured on
-# one quiet clone; four workers gave 7 min 58 s); each test file in one of them: a module
-# fixture is made once (some compile kernels from an empty cache or start a cluster), and a file's tests that
-# build the C target never run make at the same time; tests marked timing run alone (tests/workers_plugin.py)
+# one quiet clone before the compile lock below; four workers gave 7 min 58 s); each test file in one of them: a
+# module fixture is made once (some compile kernels from an empty cache or start a cluster), and a file's tests that
+# build the C target never run make at the same time; tests marked timing run alone (tests/workers_plugin.py); a
+# numba kernel is compiled by one worker, the others load it (tests/numba_cache_lock.py): 6 min 30 s from empty
 test: $(STAMP) cport
 	$(VENV)/bin/python -m pytest -n 3 --dist loadfile
 

@@ -12,7 +12,7 @@
   they are missing).
 
 Helpers that are not fixtures (unique_channel, drain, BusKind, ...) are in tests/buses.py. ``make test`` runs
-the suite in two worker processes (pytest-xdist): numba's cache files are locked per entry for that
+the suite in three worker processes (pytest-xdist): numba's cache files are locked per entry for that
 (tests/numba_cache_lock.py), before any test module compiles or loads a kernel.
 
 Hypothesis runs without its per-example deadline: a wall-clock limit is a timed test, and on a shared machine

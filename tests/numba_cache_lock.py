@@ -1,5 +1,5 @@
-"""One numba cache entry written (and read) at a time across processes: ``make test`` runs the suite in two pytest
-worker processes that share the in-tree numba cache.
+"""One numba cache entry written (and read) at a time across processes, and one compile of a kernel: ``make test``
+runs the suite in three pytest worker processes that share the in-tree numba cache.
 
 numba's cache of a function is an index file (signature -> data file name) and numbered data files. Saving an
 entry reads the index, picks the first free number, writes the index, then the data file; two processes saving two
