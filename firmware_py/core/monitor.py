@@ -542,7 +542,7 @@ def _ff_est(x):
     return int(math.floor(q + csem.fconst(0.5, q)))
 
 
-@nb.njit(**_CORE)  # not inlined: _reports and _report_lost share one compile (saves 12 s cold)
+@nb.njit(**_INL)
 def _report(si, ci, V, idx, failed, now):
     """One test result to the DTC memory (its mode 06 values first, the freeze-frame values from the last received
     raw values: MAP 0.01 kPa as received, speed 0.25 rpm (negative: 0), IAC 0.001 % rounded half up to 0.01 %,
@@ -620,7 +620,7 @@ def _poll_clear(si, ci, V):
 @nb.njit(**_CORE)
 def _report_lost(si, ci, V, now):
     """U0100's test failing (the stream timed out): a call, compiled once."""
-    return _report(si, ci, V, dtc.LOST_COMM, bool(True), now)  # noqa: UP018 (the literal True is another signature)
+    return _report(si, ci, V, dtc.LOST_COMM, True, now)
 
 
 @nb.njit(**_INL)

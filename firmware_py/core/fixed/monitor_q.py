@@ -364,7 +364,7 @@ def _ff_est(x, gf, sh):
     return (num + (np.int64(1) << (sh - 1))) >> sh
 
 
-@nb.njit(**_CORE)  # not inlined: _reports and _report_lost share one compile (saves 12 s cold)
+@nb.njit(**_INL)
 def _report(si, ci, V, idx, failed, now):
     """One test result to the DTC memory (mode 06 first; the freeze frames from the last raw values, as the float
     core; the estimate fields from the estimator while it runs, else not available); EV_DTC when the memory
@@ -439,7 +439,7 @@ def _poll_clear(si, ci, V):
 
 @nb.njit(**_CORE)
 def _report_lost(si, ci, V, now):
-    return _report(si, ci, V, dtc.LOST_COMM, bool(True), now)  # noqa: UP018 (the literal True is another signature)
+    return _report(si, ci, V, dtc.LOST_COMM, True, now)
 
 
 @nb.njit(**_INL)
