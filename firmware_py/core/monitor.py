@@ -617,10 +617,10 @@ def _poll_clear(si, ci, V):
     return EV_LEARNED
 
 
-@nb.njit(**_CORE)
+@nb.njit(**_INL)
 def _report_lost(si, ci, V, now):
-    """U0100's test failing (the stream timed out): a call, compiled once."""
-    return _report(si, ci, V, dtc.LOST_COMM, True, now)
+    f = bool(False)  # noqa: UP018 (U0100 failing through _reports' one compile: no literal, no other signature)
+    return _reports(si, ci, V, f, f, f, f, f, f, now, not f)
 
 
 @nb.njit(**_INL)
@@ -757,7 +757,7 @@ def _sensor(si, ci, out, V, dlc, data, now):
         if (lb & lda_detector.ST_FRAME) != 0 and (si[_RPEND] & _R_WAIT) == 0:
             si[_RPEND] |= _R_WAIT  # they wait one frame at most (the next frame runs the queue, which clears it)
         else:
-            ev |= _reports(si, ci, V, due, held, suspended, valve, v_low, press, now)
+            ev |= _reports(si, ci, V, due, held, suspended, valve, v_low, press, now, bool(False))  # noqa: UP018
     return ev
 
 
@@ -808,15 +808,15 @@ _R_WAIT = 16  # the last frame that wanted a report made none (a data-driven fra
 
 
 @nb.njit(**_CORE)
-def _reports(si, ci, V, due, held, suspended, valve, v_low, press, now):
+def _reports(si, ci, V, due, held, suspended, valve, v_low, press, now, lost):
     """At most one test result of this frame to the DTC memory, so that no frame carries more than one report's
     cost: the first of P0507, P0506 (these two unless the valve test is suspended), P0106 (these three unless the
     tests are held), U0100 passing, that is wanted: its decision changed since its last report, its periodic report
     is pending (every report_ms all four are queued at once, then made one a frame: the four entries' reports are
     a frame apart), or (U0100) it failed since. The others wait for the next frames; a periodic report that
     cannot be made while the tests are held or the valve test suspended is dropped, as it was before the queue.
-    One call (compiled once) for the frames that report: most frames do not."""
-    idx, failed = _next_report(si, due, held, suspended, valve, v_low, press, now)
+    One call (compiled once) for the frames that report: most frames do not; ``lost``: U0100's failing report."""
+    idx, failed = (dtc.LOST_COMM, lost) if lost else _next_report(si, due, held, suspended, valve, v_low, press, now)
     return _report(si, ci, V, idx, failed, now) if idx >= 0 else 0
 
 

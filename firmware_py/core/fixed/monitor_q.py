@@ -437,9 +437,10 @@ def _poll_clear(si, ci, V):
     return EV_LEARNED
 
 
-@nb.njit(**_CORE)
+@nb.njit(**_INL)
 def _report_lost(si, ci, V, now):
-    return _report(si, ci, V, dtc.LOST_COMM, True, now)
+    f = bool(False)  # noqa: UP018 (U0100 failing through _reports' one compile: no literal, no other signature)
+    return _reports(si, ci, V, f, f, f, f, f, f, now, not f)
 
 
 @nb.njit(**_INL)
@@ -562,14 +563,17 @@ def _sensor(si, ci, out, V, dlc, data, now):
         if (lb & L.ST_FRAME) != 0 and (si[_RPEND] & MON._R_WAIT) == 0:  # wait one frame (as monitor._sensor)
             si[_RPEND] |= MON._R_WAIT
         else:
-            ev |= _reports(si, ci, V, due, held, suspended, valve, v_low, press, now)
+            ev |= _reports(si, ci, V, due, held, suspended, valve, v_low, press, now, bool(False))  # noqa: UP018
     return ev
 
 
 @nb.njit(**_CORE)
-def _reports(si, ci, V, due, held, suspended, valve, v_low, press, now):
+def _reports(si, ci, V, due, held, suspended, valve, v_low, press, now, lost):
     """At most one test result of this frame to the DTC memory (monitor._reports' queue, order and conditions)."""
-    idx, failed = MON._next_report(si, due, held, suspended, valve, v_low, press, now)
+    if lost:  # U0100's failing report
+        idx, failed = dtc.LOST_COMM, lost
+    else:
+        idx, failed = MON._next_report(si, due, held, suspended, valve, v_low, press, now)
     return _report(si, ci, V, idx, failed, now) if idx >= 0 else 0
 
 
