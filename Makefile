@@ -24,7 +24,7 @@ cport:
 # one quiet clone before the compile lock below; four workers gave 7 min 58 s); each test file in one of them: a
 # module fixture is made once (some compile kernels from an empty cache or start a cluster), and a file's tests that
 # build the C target never run make at the same time; tests marked timing run alone (tests/workers_plugin.py); a
-# numba kernel is compiled by one worker, the others load it (tests/numba_cache_lock.py): 6 min 30 s from empty
+# numba kernel is compiled by one worker, the others load it (tests/numba_cache_lock.py): 6 min 42 s from empty
 test: $(STAMP) cport
 	$(VENV)/bin/python -m pytest -n 3 --dist loadfile
 
