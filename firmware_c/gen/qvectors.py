@@ -188,10 +188,13 @@ def monitor_drive(path: Path | None = None, only: tuple[str, ...] | None = None)
     return w
 
 
-def monitor_stream_drive() -> Writer:
+def monitor_stream_drive(estimator: bool = False) -> Writer:
     """The step benchmark's faulty two-cycle drive (simbench/monitor_stream.py: bad CRCs, short frames, repeats,
     foreign IDs, a sensor silence, the watchdog's ticks) through the fixed-point monitor: the drive the float
-    build's whole-monitor figures come from."""
+    build's whole-monitor figures come from. ``estimator``: with the fault estimator enabled as the source of every
+    DTC (the runner of the build with it: its calibration record, its state attached at init and in every result's
+    CRC)."""
+    from idlemon.firmware.core import monitor as M
     from idlemon.firmware.core.fixed import monitor_q as Q
     from idlemon.simbench import monitor_stream as MS
 
@@ -200,11 +203,14 @@ def monitor_stream_drive() -> Writer:
     w.inp.clear()
     w.out.clear()
     core = Q.MonitorQCore()
+    if estimator:
+        core.estimator_enabled = True
+        core.ci[M.MC_SRC_VALVE] = core.ci[M.MC_SRC_PRESSURE] = M.SRC_EST
     ci = core.ci
-    from idlemon.firmware.core import monitor as M
-
     mon = np.concatenate([ci[Q.CI_MON:Q.CI_MON + M.NMCI], Q.CI.view(ci, "mon_q")])
     w.inp += bytes([OP_QCAL]) + _words(mon) + _words(Q.CI.view(ci, "m_qc")) + _words(Q.CI.view(ci, "l_qc"))
+    if estimator:
+        w.inp += bytes([OP_QECAL]) + _words(core.e_qc) + _words(Q.CE.view(core.ce, "mon_qe"))
     w.inp += bytes([OP_QINIT])
     for fid, dlc, d, t in zip(s.ids, s.dlcs, s.data, s.now_ms, strict=True):
         if fid < 0:
@@ -213,7 +219,7 @@ def monitor_stream_drive() -> Writer:
         else:
             ev = core.step(int(fid), bytes(d[:dlc]), int(t))
             w.inp += bytes([OP_QSTEP]) + _u32words([fid, dlc]) + bytes(d[:8]) + _u32words([t])
-        w.out += _mon_result(core, ev)
+        w.out += _mon_result(core, ev, estimator=estimator)
     return w
 
 
@@ -273,31 +279,3 @@ def estimator_drive(long_runs: int = 0) -> Writer:
     return w
 
 
-def monitor_stream_drive_estimator() -> Writer:
-    """``monitor_stream_drive`` with the fault estimator enabled as the source of every DTC (the runner of the
-    build with it: its calibration record, its state attached at init and in every result's CRC)."""
-    from idlemon.firmware.core import monitor as M
-    from idlemon.firmware.core.fixed import monitor_q as Q
-    from idlemon.simbench import monitor_stream as MS
-
-    s = MS.faulty_two_cycles()
-    w = Writer()
-    w.inp.clear()
-    w.out.clear()
-    core = Q.MonitorQCore()
-    core.estimator_enabled = True
-    core.ci[M.MC_SRC_VALVE] = core.ci[M.MC_SRC_PRESSURE] = M.SRC_EST
-    ci = core.ci
-    mon = np.concatenate([ci[Q.CI_MON:Q.CI_MON + M.NMCI], Q.CI.view(ci, "mon_q")])
-    w.inp += bytes([OP_QCAL]) + _words(mon) + _words(Q.CI.view(ci, "m_qc")) + _words(Q.CI.view(ci, "l_qc"))
-    w.inp += bytes([OP_QECAL]) + _words(core.e_qc) + _words(Q.CE.view(core.ce, "mon_qe"))
-    w.inp += bytes([OP_QINIT])
-    for fid, dlc, d, t in zip(s.ids, s.dlcs, s.data, s.now_ms, strict=True):
-        if fid < 0:
-            ev = core.on_time(int(t))
-            w.inp += bytes([OP_QTICK]) + _u32words([t])
-        else:
-            ev = core.step(int(fid), bytes(d[:dlc]), int(t))
-            w.inp += bytes([OP_QSTEP]) + _u32words([fid, dlc]) + bytes(d[:8]) + _u32words([t])
-        w.out += _mon_result(core, ev, estimator=True)
-    return w

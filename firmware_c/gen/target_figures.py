@@ -167,20 +167,11 @@ def fixed_monitor_figures() -> bool:
     ok = True
     for what, w in (("fixed golden vectors (tests/vectors/monitor_q.txt.gz)", qvectors.monitor_drive()),
                     ("the step benchmark's faulty two-cycle drive", qvectors.monitor_stream_drive())):  # fmt: skip
-        with tempfile.TemporaryDirectory() as d:
-            (Path(d) / "vectors.bin").write_bytes(bytes(w.inp))
-            rc, text = qemu.run_target(Path(d), 600.0, qemu.FIXED_ELF, "mps2-an385")
-            same = (Path(d) / "results.bin").read_bytes() == bytes(w.out)
+        rc, same, text = _run_m3(w, qemu.FIXED_ELF)
         ok = ok and rc == 0 and same
         print(f"{what}: exit {rc}, results {'identical to' if same else 'DIFFERENT from'} the Python fixed-point "
               "monitor's")  # fmt: skip
-        print(f"{'monitor call':<30} {'calls':>7} {'instr mean':>11} {'instr max':>10}")
-        for op, (n, total, top) in sorted(qemu.op_counts(text).items()):
-            print(f"{qvectors.OP_NAMES.get(op, str(op)):<30} {n:>7} {total * k / n:>11.0f} {top * k:>10}")
-        hist = qemu.step_histogram(text)
-        n_over = sum(v for c, v in hist.items() if c * k > 2500)
-        print(f"monitor step, any frame: median {_percentile(hist, 0.5)}, 99th percentile {_percentile(hist, 0.99)}, "
-              f"max {max(hist) * k} instructions; {n_over} of {sum(hist.values())} frames over 2500")
+        _monitor_calls(text, k)
     return ok
 
 
@@ -188,11 +179,23 @@ FIXED_EST_ELF = qemu.CDIR / "build" / "m3e" / "qvecrun.elf"
 
 
 def _run_m3(w, elf: Path, timeout_s: float = 600.0) -> tuple[int, bool, str]:
+    """The vectors ``w`` through the runner ``elf`` on the Cortex-M3 board: exit code, results identical, output."""
     with tempfile.TemporaryDirectory() as d:
         (Path(d) / "vectors.bin").write_bytes(bytes(w.inp))
         rc, text = qemu.run_target(Path(d), timeout_s, elf, "mps2-an385")
         same = (Path(d) / "results.bin").read_bytes() == bytes(w.out)
     return rc, same, text
+
+
+def _monitor_calls(text: str, k: int) -> None:
+    """The fixed-point monitor runner's per-call instruction table and its step histogram (frames over 2500)."""
+    print(f"{'monitor call':<30} {'calls':>7} {'instr mean':>11} {'instr max':>10}")
+    for op, (n, total, top) in sorted(qemu.op_counts(text).items()):
+        print(f"{qvectors.OP_NAMES.get(op, str(op)):<30} {n:>7} {total * k / n:>11.0f} {top * k:>10}")
+    hist = qemu.step_histogram(text)
+    n_over = sum(v for c, v in hist.items() if c * k > 2500)
+    print(f"monitor step, any frame: median {_percentile(hist, 0.5)}, 99th percentile {_percentile(hist, 0.99)}, "
+          f"max {max(hist) * k} instructions; {n_over} of {sum(hist.values())} frames over 2500")
 
 
 def fixed_estimator_figures(long_runs: int = 2, turns: int = 1_000_000) -> bool:
@@ -237,18 +240,12 @@ def fixed_estimator_figures(long_runs: int = 2, turns: int = 1_000_000) -> bool:
     print(f"estimator step, any frame: median {_percentile(hist, 0.5)}, 99th percentile {_percentile(hist, 0.99)}, "
           f"99.9th {_percentile(hist, 0.999)}, max {max(hist) * k} instructions")
     ok = rc == 0 and same
-    m = qvectors.monitor_stream_drive_estimator()
+    m = qvectors.monitor_stream_drive(estimator=True)
     rc2, same2, text2 = _run_m3(m, FIXED_EST_ELF)
     ok = ok and rc2 == 0 and same2
     print(f"the step benchmark's faulty two-cycle drive, the estimator the source of every DTC: exit {rc2}, results "
           f"{'identical to' if same2 else 'DIFFERENT from'} the Python fixed-point monitor's")  # fmt: skip
-    print(f"{'monitor call':<30} {'calls':>7} {'instr mean':>11} {'instr max':>10}")
-    for op, (n, total, top) in sorted(qemu.op_counts(text2).items()):
-        print(f"{qvectors.OP_NAMES.get(op, str(op)):<30} {n:>7} {total * k / n:>11.0f} {top * k:>10}")
-    hist = qemu.step_histogram(text2)
-    n_over = sum(v for c, v in hist.items() if c * k > 2500)
-    print(f"monitor step, any frame: median {_percentile(hist, 0.5)}, 99th percentile {_percentile(hist, 0.99)}, "
-          f"max {max(hist) * k} instructions; {n_over} of {sum(hist.values())} frames over 2500")
+    _monitor_calls(text2, k)
     return ok
 
 
