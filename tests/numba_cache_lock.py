@@ -5,8 +5,7 @@ numba's cache of a function is an index file (signature -> data file name) and n
 entry reads the index, picks the first free number, writes the index, then the data file; two processes saving two
 signatures of one function at the same moment can both pick the same number, and the index can end up naming the
 other signature's machine code. Each index file gets an advisory lock (``fcntl.flock`` on ``<index>.lock``) held
-while an entry is saved or loaded, so the read-pick-write is one step. Compiling is not serialised: two processes
-may still compile the same kernel at once, and both write the same entry.
+while an entry is saved or loaded, so the read-pick-write is one step.
 
 Compiling a cached function is serialised too, per function, on ``<index>.compile.lock``: from an empty cache the
 workers start with test files that need the same big kernels (the whole monitor step takes a minute of CPU), and
