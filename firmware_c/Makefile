@@ -1,8 +1,16 @@
 # The C port of the monitor core. `make` builds the host shared library the tests load (build/host/libidm.so)
-# and the host vector runner; `make target` cross-compiles the Cortex-M4F vector runner (build/m4/vecrun.elf).
+# and the host vector runner; `make target` cross-compiles the Cortex-M4F vector runner (build/m4u/vecrun.elf) and the
+# core's target objects (build/m4/).
 # Build output goes to build/ (git-ignored); nothing prebuilt is committed.
 
-CORE_SRC := frames.c supervision.c input_check.c cusum.c dtc.c manifold.c uio.c smo.c model_fdi.c lda_detector.c learned_image.c obd_service.c uds_service.c monitor.c cal_default.c
+CORE_SRC := frames.c supervision.c input_check.c cusum.c dtc.c manifold.c uio.c smo.c model_fdi.c lda_detector.c learned_image.c obd_service.c monitor.c cal_default.c
+# the UDS services (ISO 14229-1 10 14 19 3E and service 22's J1979-2 DIDs F4xx / F6xx / F8xx: OBD on UDS), a build
+# option (IDM_WITH_UDS, obd_service.h): in the host library, the host runner and the target vector runner (build/m4u/:
+# every vector file has UDS requests), not in the core's target objects (build/m4/), whose J1979 handler
+# (idm_obd_j1979) answers alone; build/m4u/'s objects other than obd_service.o and uds_service.o are build/m4/'s
+# byte for byte (the option is read by obd_service.c alone: tests/cport/test_uds_option.py)
+UDS_SRC := uds_service.c
+UDS_DEF := -DIDM_WITH_UDS=1
 # the fault estimator, a build option (IDM_WITH_ESTIMATOR, monitor.h): in the host library (`--core c`, its
 # vectors), not in the target image (build/m4/); build/m4e/ is the target build with it, for its ROM figure
 EST_SRC := fault_estimator.c
@@ -37,10 +45,10 @@ B := build
 # frames take; it changes no result (no floating-point option comes with it; the differential tests and the
 # benchmark's agreement check run on this library)
 PGO ?= 1
-HOST_SRC := $(CORE_SRC) $(EST_SRC) $(SCALED_SRC) $(BATCH_SRC) $(MONCAL_SRC) target/abi.c
+HOST_SRC := $(CORE_SRC) $(UDS_SRC) $(EST_SRC) $(SCALED_SRC) $(BATCH_SRC) $(MONCAL_SRC) target/abi.c
 HOST_OBJ := $(patsubst %.c,$(B)/host/obj/%.o,$(HOST_SRC))
 PGO_DIR := $(abspath $(B)/host/pgo)
-HOST_COMPILE := $(HOST_CC) $(HOST_CFLAGS) $(EST_DEF) -I.
+HOST_COMPILE := $(HOST_CC) $(HOST_CFLAGS) $(EST_DEF) $(UDS_DEF) -I.
 
 ARM_CC := arm-none-eabi-gcc
 ARM_SIZE := arm-none-eabi-size
@@ -85,22 +93,24 @@ $(B)/host/libidm.so: $(HOST_SRC) $(HDRS) Makefile
 	$(HOST_COMPILE) $(HOST_LDFLAGS) -shared -o $@ $(HOST_SRC)
 endif
 
-$(B)/host/vecrun: $(CORE_SRC) $(SCALED_SRC) $(MONCAL_SRC) target/vecrun.c $(HDRS) Makefile
+$(B)/host/vecrun: $(CORE_SRC) $(UDS_SRC) $(SCALED_SRC) $(MONCAL_SRC) target/vecrun.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
-	$(HOST_CC) $(WARN) -O2 -I. -o $@ $(CORE_SRC) $(SCALED_SRC) $(MONCAL_SRC) target/vecrun.c
+	$(HOST_CC) $(WARN) $(UDS_DEF) -O2 -I. -o $@ $(CORE_SRC) $(UDS_SRC) $(SCALED_SRC) $(MONCAL_SRC) target/vecrun.c
 
 # the host library with GCC's undefined-behaviour sanitizer (any UB aborts): IDM_C_LIB=build/ubsan/libidm.so with
 # LD_PRELOAD of libubsan runs the tests against it (docs/porting.md)
 ubsan: $(B)/ubsan/libidm.so
-$(B)/ubsan/libidm.so: $(CORE_SRC) $(EST_SRC) $(SCALED_SRC) $(BATCH_SRC) $(MONCAL_SRC) target/abi.c $(HDRS) Makefile
+$(B)/ubsan/libidm.so: $(CORE_SRC) $(UDS_SRC) $(EST_SRC) $(SCALED_SRC) $(BATCH_SRC) $(MONCAL_SRC) target/abi.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
 	$(HOST_CC) $(WARN) -O1 -g -fsanitize=undefined,float-cast-overflow -fno-sanitize-recover=all -fPIC -I. -shared \
-	    $(EST_DEF) -o $@ $(CORE_SRC) $(EST_SRC) $(SCALED_SRC) $(BATCH_SRC) $(MONCAL_SRC) target/abi.c
+	    $(EST_DEF) $(UDS_DEF) -o $@ $(CORE_SRC) $(UDS_SRC) $(EST_SRC) $(SCALED_SRC) $(BATCH_SRC) $(MONCAL_SRC) target/abi.c
 
 ARM_CORE_OBJ := $(patsubst %.c,$(B)/m4/%.o,$(CORE_SRC))
 # the target objects outside the core: the scaled conveniences and the monitor's calibration
 ARM_SCALED_OBJ := $(patsubst %.c,$(B)/m4/scaled/%.o,$(SCALED_SRC) $(MONCAL_SRC))
 ARM_EST_OBJ := $(patsubst %.c,$(B)/m4e/%.o,$(CORE_SRC) $(EST_SRC))
+# the core with the UDS services (IDM_WITH_UDS 1): the target vector runner's
+ARM_UDS_OBJ := $(patsubst %.c,$(B)/m4u/%.o,$(CORE_SRC) $(UDS_SRC))
 
 $(B)/m4/%.o: %.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
@@ -110,6 +120,14 @@ $(B)/m4e/%.o: %.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
 	$(ARM_CC) $(ARM_CFLAGS) $(EST_DEF) -c -o $@ $<
 
+$(B)/m4u/%.o: %.c $(HDRS) Makefile
+	@mkdir -p $(dir $@)
+	$(ARM_CC) $(ARM_CFLAGS) $(UDS_DEF) -c -o $@ $<
+
+$(B)/m4u/target/%.o: target/%.c $(HDRS) Makefile
+	@mkdir -p $(dir $@)
+	$(ARM_CC) $(ARM_CFLAGS) $(UDS_DEF) -DIDM_TARGET -I. -c -o $@ $<
+
 $(B)/m4/scaled/%.o: %.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
 	$(ARM_CC) $(ARM_CFLAGS) -c -o $@ $<
@@ -118,32 +136,39 @@ $(B)/m4/target/%.o: target/%.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
 	$(ARM_CC) $(ARM_CFLAGS) -DIDM_TARGET -I. -c -o $@ $<
 
-target: $(B)/m4/vecrun.elf $(ARM_EST_OBJ) $(B)/m4/image.elf
+target: $(B)/m4u/vecrun.elf $(ARM_CORE_OBJ) $(ARM_EST_OBJ) $(B)/m4/image.elf $(B)/m4u/image.elf
 
 # a firmware image's use of the core through its API (target/image.c), linked with --gc-sections: the ROM of what
-# the API reaches with the C library's and the compiler's routines it calls (target_figures.py)
+# the API reaches with the C library's and the compiler's routines it calls (target_figures.py); build/m4/: the
+# core without the UDS services (its J1979 handler), build/m4u/: with them (the dispatcher)
 $(B)/m4/image.elf: $(ARM_CORE_OBJ) $(B)/m4/scaled/mon_cal_default.o $(B)/m4/target/image.o $(B)/m4/target/image_io.o
 	$(ARM_CC) $(ARM_FLAGS) --specs=nosys.specs -nostartfiles -Wl,--gc-sections -Wl,-e,main -o $@ \
 	    $(B)/m4/target/image.o $(B)/m4/target/image_io.o $(B)/m4/scaled/mon_cal_default.o $(ARM_CORE_OBJ)
 
-$(B)/m4/vecrun.elf: $(ARM_CORE_OBJ) $(ARM_SCALED_OBJ) $(B)/m4/target/vecrun.o $(B)/m4/target/startup.o \
+$(B)/m4u/image.elf: $(ARM_UDS_OBJ) $(B)/m4/scaled/mon_cal_default.o $(B)/m4u/target/image.o $(B)/m4/target/image_io.o
+	$(ARM_CC) $(ARM_FLAGS) --specs=nosys.specs -nostartfiles -Wl,--gc-sections -Wl,-e,main -o $@ \
+	    $(B)/m4u/target/image.o $(B)/m4/target/image_io.o $(B)/m4/scaled/mon_cal_default.o $(ARM_UDS_OBJ)
+
+# the target vector runner: the core with the UDS services (the vector files' OBD requests go through the
+# dispatcher)
+$(B)/m4u/vecrun.elf: $(ARM_UDS_OBJ) $(ARM_SCALED_OBJ) $(B)/m4u/target/vecrun.o $(B)/m4/target/startup.o \
 	    target/mps2_an386.ld
 	$(ARM_CC) $(ARM_FLAGS) --specs=rdimon.specs -nostartfiles -T target/mps2_an386.ld -Wl,--gc-sections \
-	    -o $@ $(B)/m4/target/startup.o $(B)/m4/target/vecrun.o $(ARM_CORE_OBJ) $(ARM_SCALED_OBJ)
+	    -o $@ $(B)/m4/target/startup.o $(B)/m4u/target/vecrun.o $(ARM_UDS_OBJ) $(ARM_SCALED_OBJ)
 
 # the target vector runner with debug information (the same code: -g changes no instruction), for the profiler that
 # maps executed addresses to source functions (firmware_c/gen/m3_profile.py --target m4)
-ARM_G_OBJ := $(patsubst %.c,$(B)/m4g/%.o,$(CORE_SRC))
+ARM_G_OBJ := $(patsubst %.c,$(B)/m4g/%.o,$(CORE_SRC) $(UDS_SRC))
 ARM_G_SCALED_OBJ := $(patsubst %.c,$(B)/m4g/scaled/%.o,$(SCALED_SRC) $(MONCAL_SRC))
 $(B)/m4g/%.o: %.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
-	$(ARM_CC) $(ARM_CFLAGS) -g -c -o $@ $<
+	$(ARM_CC) $(ARM_CFLAGS) $(UDS_DEF) -g -c -o $@ $<
 $(B)/m4g/scaled/%.o: %.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
 	$(ARM_CC) $(ARM_CFLAGS) -g -c -o $@ $<
 $(B)/m4g/target/%.o: target/%.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
-	$(ARM_CC) $(ARM_CFLAGS) -g -DIDM_TARGET -I. -c -o $@ $<
+	$(ARM_CC) $(ARM_CFLAGS) $(UDS_DEF) -g -DIDM_TARGET -I. -c -o $@ $<
 profile-target: $(B)/m4g/vecrun.elf
 $(B)/m4g/vecrun.elf: $(ARM_G_OBJ) $(ARM_G_SCALED_OBJ) $(B)/m4g/target/vecrun.o $(B)/m4g/target/startup.o \
 	    target/mps2_an386.ld
@@ -229,10 +254,12 @@ fixed-check: $(FIXED_M3_OBJ) $(B)/m3/qvecrun.elf
 size: $(ARM_CORE_OBJ)
 	$(ARM_SIZE) -A $(ARM_CORE_OBJ)
 
-# the object names of the target image's core and of the build with the fault estimator (target_figures.py)
+# the object names of the target image's core, of the build with the fault estimator and of the build with the UDS
+# services (target_figures.py)
 objects:
 	@echo $(notdir $(ARM_CORE_OBJ))
 	@echo $(notdir $(ARM_EST_OBJ))
+	@echo $(notdir $(ARM_UDS_OBJ))
 
 clean:
 	rm -rf $(B)

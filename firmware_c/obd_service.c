@@ -489,6 +489,7 @@ static bool did_record_put(idm_obd_req_t *q, uint32_t did)
 {
     const idm_live_i_t *li = q->li;
     bool ok = true;
+#if IDM_WITH_UDS /* OBD on UDS: the J1979 data under J1979-2's DIDs */
     uint32_t hi = did >> 8u;
     uint32_t lo = did & 0xFFu;
     if (q->uds_dids && (hi == 0xF4u)) {
@@ -499,7 +500,9 @@ static bool did_record_put(idm_obd_req_t *q, uint32_t did)
         ok = q->pos > at;
     } else if (q->uds_dids && (hi == 0xF8u)) {
         ok = ident_put(q, lo);
-    } else if (did == DID_COUNTERS) {
+    } else
+#endif
+    if (did == DID_COUNTERS) {
         const int32_t v[4] = {li->frames_rx, li->frames_rejected, li->frame_gaps, li->alarms};
         counters_put(q, v, 4);
     } else if ((did == DID_SUPERVISION) && (li->have_supervision != 0)) {

@@ -5,6 +5,11 @@
  * negative responses byte for byte as docs/obd.md lists them. Reads the DTC memory (service 04 clears it), the
  * live values (the monitor's writes) and the handler's calibration; no allocation, no static data, never fails.
  * The dispatcher of OBD on UDS (services 10 14 19 22 3E, protocol selection) is uds_service.h.
+ *
+ * IDM_WITH_UDS 1: the UDS services are part of the build (uds_service.c, and service 22's J1979-2 DIDs F4xx / F6xx /
+ * F8xx here: the host library, the vector runners); 0 (the default, the core's target objects): neither is
+ * compiled, idm_obd_j1979 is the handler a J1979 ECU calls, and uds_dids serves nothing more (those DIDs are then
+ * unsupported DIDs: left out of the answer, NRC 0x31 when none is left).
  */
 #ifndef IDM_OBD_SERVICE_H
 #define IDM_OBD_SERVICE_H
@@ -15,6 +20,10 @@
 #include "csem.h"
 #include "dtc.h"
 #include "layouts.h"
+
+#ifndef IDM_WITH_UDS
+#define IDM_WITH_UDS 0
+#endif
 
 /* the largest ISO-TP message on classic CAN: no answer is longer */
 #define IDM_OBD_MAX_ANSWER 4095u

@@ -10,6 +10,10 @@
 
 #include "obd_service.h"
 
+#if !IDM_WITH_UDS
+#error "uds_service.h: the UDS services are a build option (IDM_WITH_UDS 1, obd_service.h)"
+#endif
+
 /* The answer to one diagnostic request (service ID first, n_req bytes; functional: it came on 0x7DF) written into
  * out (out_size >= IDM_OBD_MIN_ANSWER bytes, else no answer; a service 22 answer longer than out_size is NRC
  * 0x14); returns its length, 0 = no answer. Services 04 and 14 clear the DTC memory. */

@@ -11,7 +11,7 @@ import subprocess
 from pathlib import Path
 
 CDIR = Path(__file__).resolve().parent.parent
-ELF = CDIR / "build" / "m4" / "vecrun.elf"
+ELF = CDIR / "build" / "m4u" / "vecrun.elf"  # the target runner: the core with the UDS services (IDM_WITH_UDS)
 HOST_RUNNER = CDIR / "build" / "host" / "vecrun"
 FIXED_ELF = CDIR / "build" / "m3" / "qvecrun.elf"  # the fixed-point build on the Cortex-M3 (mps2-an385)
 FIXED_HOST_RUNNER = CDIR / "build" / "host" / "qvecrun"
@@ -90,20 +90,25 @@ def mon_state_size() -> int:
     raise RuntimeError("the target runner has no 'mon' object")
 
 
+TARGET_BUILDS = ("m4", "m4e", "m4u")  # the lines of ``make objects``
+
+
 def image_objects(build: str) -> set[str] | None:
     """The object names of the float core's target builds as the Makefile lists them (``make objects``): "m4" the
-    target image (no fault estimator), "m4e" the build with it; None for another build (every object in it)."""
-    if build not in ("m4", "m4e"):
+    core's target objects (no fault estimator, no UDS services), "m4e" the build with the estimator, "m4u" the
+    build with the UDS services (the vector runner's); None for another build (every object in it)."""
+    if build not in TARGET_BUILDS:
         return None
     r = subprocess.run(["make", "-s", "-C", str(CDIR), "objects"], capture_output=True, text=True, check=True)
     lines = r.stdout.splitlines()
-    return set(lines[0 if build == "m4" else 1].split())
+    return set(lines[TARGET_BUILDS.index(build)].split())
 
 
-def image_size() -> dict[str, int]:
+def image_size(build: str = "m4") -> dict[str, int]:
     """ROM (text + rodata) of the linked image of target/image.c (the core through its API with --gc-sections,
-    with the C library's and the compiler's routines it calls) and the size of its main, which is not the core's."""
-    elf = CDIR / "build" / "m4" / "image.elf"
+    with the C library's and the compiler's routines it calls) and the size of its main, which is not the core's;
+    ``build="m4u"``: the image with the UDS services (the dispatcher instead of the J1979 handler)."""
+    elf = CDIR / "build" / build / "image.elf"
     r = subprocess.run(["arm-none-eabi-size", "-A", str(elf)], capture_output=True, text=True, check=True)
     rom = sum(int(p[1]) for p in (line.split() for line in r.stdout.splitlines())
               if len(p) >= 2 and p[1].isdigit() and p[0].startswith((".text", ".rodata")))  # fmt: skip
@@ -117,7 +122,7 @@ def image_size() -> dict[str, int]:
 def core_size(only: tuple[str, ...] = (), build: str = "m4") -> dict[str, int]:
     """ROM (text + rodata) and RAM (data + bss) of the core's objects alone (or of the objects named in ``only``,
     e.g. ``("obd_service.o",)``), from arm-none-eabi-size -A; ``build="m4e"``: the build with the fault estimator,
-    ``"m3"``: the fixed-point build's objects."""
+    ``"m4u"``: with the UDS services, ``"m3"``: the fixed-point build's objects."""
     listed = image_objects(build)
     objs = sorted(p for p in (CDIR / "build" / build).glob("*.o")
                   if (not only or p.name in only) and (listed is None or p.name in listed))  # fmt: skip

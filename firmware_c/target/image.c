@@ -1,11 +1,14 @@
 /* Target-only: a firmware image's use of the core through its documented API (init, step, tick, the live values,
- * the dispatcher, the clear poll, both NVM images), for the ROM figure of a linked image (`make image`: linked
+ * the dispatcher (or, without the UDS services, the J1979 handler), the clear poll, both NVM images), for the ROM figure of a linked image (`make image`: linked
  * with --gc-sections, so the image holds what the API reaches, with the C library's and the compiler's routines it
  * calls). The inputs come from an object of their own (image_io.c), so nothing is constant-folded away. */
 #include "cal_default.h"
 #include "learned_image.h"
 #include "monitor.h"
+#include "obd_service.h"
+#if IDM_WITH_UDS
 #include "uds_service.h"
+#endif
 
 extern const idm_mon_cal_t *const image_cal;
 extern volatile uint8_t image_in[8];
@@ -32,8 +35,13 @@ int main(void)
     image_sink = idm_mon_step(&mon, image_cal, image_sink, 8u, d, image_sink);
     image_sink = idm_mon_tick(&mon, image_cal, image_sink);
     idm_mon_live(&mon, image_cal, &lf, &li);
+#if IDM_WITH_UDS /* the dispatcher (J1979 and OBD on UDS) */
     image_sink = idm_uds_handle(image_req, image_sink, image_sink != 0u, &mon.dtc, &idm_dtc_cal_default, &lf, &li,
                                 &idm_obd_cal_default, answer, sizeof(answer));
+#else /* the J1979 handler alone */
+    image_sink = idm_obd_j1979(image_req, image_sink, image_sink != 0u, &mon.dtc, &idm_dtc_cal_default, &lf, &li,
+                               &idm_obd_cal_default, answer, sizeof(answer), false);
+#endif
     image_sink = idm_mon_poll_clear(&mon, image_cal);
     idm_dtc_to_image(&mon.dtc, &idm_dtc_cal_default, dtc_img);
     image_sink = (uint32_t)idm_dtc_from_image(&mon.dtc, dtc_img, image_sink, &idm_dtc_cal_default);

@@ -1,5 +1,5 @@
 """The Cortex-M4F profiling build (make profile-target, build/m4g/: the target runner with debug information, which
-firmware_c/gen/m3_profile.py --target m4 maps to source functions) has the target build's instructions, constants
+firmware_c/gen/m3_profile.py --target m4 maps to source functions) has the target runner's (build/m4u/) instructions, constants
 and initialised data byte for byte, so its exact counts are the target image's. Skips, naming the Debian packages,
 where the cross tools are absent."""
 
@@ -29,4 +29,4 @@ def test_profiling_build_has_the_target_code(tmp_path):
         a = _section(qemu.ELF, sec, tmp_path / "a.bin")
         b = _section(prof, sec, tmp_path / "b.bin")
         assert len(a) > (10_000 if sec == ".text" else 0)
-        assert a == b, f"{sec} differs between build/m4 and build/m4g"
+        assert a == b, f"{sec} differs between build/m4u and build/m4g"
