@@ -345,23 +345,10 @@ static bool ident_put(idm_obd_req_t *q, uint32_t it)
     if (n > 0) {
         int32_t k;
         for (k = 0; k < n; k++) {
-            if ((q->pos + k) < q->cap) {
-                q->out[q->pos + k] = src[k];
-            }
+            idm_obd_put(q, src[k], 1);
         }
-        q->pos += n;
     }
     return ok;
-}
-
-/* 16-bit raw of a mode 06 field as its UASID reads it (two's complement for signed IDs) */
-static int32_t raw16_value(uint32_t r, bool sg)
-{
-    int32_t v = (int32_t)r;
-    if (sg && (r >= 32768u)) {
-        v -= 65536;
-    }
-    return v;
 }
 
 /* the low byte of a field */
@@ -412,9 +399,11 @@ static void mid_put(idm_obd_req_t *q, uint32_t mid, bool with_mid)
             const idm_dtc_mon_cal_t *mc = &dcal->mon[j];
             if ((uint32_t)mc->mid == mid) {
                 const idm_dtc_mon_t *m = &q->dtc->m[j];
-                bool sg = mc->is_signed != 0;
-                int32_t v = raw16_value(m->value, sg);
-                bool failed = (v < raw16_value(m->min, sg)) || (v > raw16_value(m->max, sg));
+                /* the raw fields in the order of their values: a signed ID's two's complement with its sign bit
+                 * flipped compares as the values do */
+                uint32_t flip = (mc->is_signed != 0) ? 0x8000u : 0u;
+                uint32_t v = (uint32_t)m->value ^ flip;
+                bool failed = (v < ((uint32_t)m->min ^ flip)) || (v > ((uint32_t)m->max ^ flip));
                 bool tf = (q->dtc->d[mc->entry].status & IDM_TF) != 0;
                 bool shown = (m->valid != 0u) && (failed == tf);
                 uint32_t head = (lo8(mc->tid) << 24u) | (lo8(mc->uasid) << 16u);
@@ -429,99 +418,6 @@ static void mid_put(idm_obd_req_t *q, uint32_t mid, bool with_mid)
 static uint32_t code_of(idm_obd_req_t *q, int32_t i)
 {
     return (uint32_t)q->dcal->c[i].code;
-}
-
-/* n counters as u32 each (negative: 0) */
-static void counters_put(idm_obd_req_t *q, const int32_t *v, int32_t n)
-{
-    int32_t k;
-    for (k = 0; k < n; k++) {
-        idm_obd_put(q, (v[k] > 0) ? (uint32_t)v[k] : 0u, 4);
-    }
-}
-
-/* DID FD01: a count byte, then per entry u16 DTC, status, failing and passing cycles, warm-ups, permanent flag */
-static void dtc_records_put(idm_obd_req_t *q)
-{
-    int32_t i;
-    idm_obd_put(q, (uint32_t)IDM_N_DTC, 1);
-    for (i = 0; i < IDM_N_DTC; i++) {
-        const idm_dtc_entry_t *e = &q->dtc->d[i];
-        idm_obd_put(q, (code_of(q, i) << 8u) | lo8(e->status), 3);
-        idm_obd_put(q, (lo8(e->fail_cyc) << 24u) | (lo8(e->pass_cyc) << 16u) | (lo8(e->warmups) << 8u) | lo8(e->perm),
-                    4);
-    }
-}
-
-/* DID FD02 (est false): each stored freeze frame, oldest first: u16 DTC, u16 MAP, u16 rpm, u8 speed, u8 coolant
- * + 40, u16 IAC, u32 tick; DID FD05 (est true): the fault estimator's estimates of the same frames: u16 DTC, s16
- * valve bias 0.01 %, s16 MAP bias 0.01 kPa (0x8000: not available). A count byte first. */
-static void ff_rows_put(idm_obd_req_t *q, bool est)
-{
-    const idm_dtc_state_t *dtc = q->dtc;
-    uint32_t rows = 0u;
-    int32_t i;
-    for (i = 0; i < IDM_N_DTC; i++) {
-        if (dtc->d[i].ff_seq != 0u) {
-            rows++;
-        }
-    }
-    idm_obd_put(q, rows, 1);
-    i = idm_obd_ff_next(dtc, 0u, -1);
-    while (i >= 0) {
-        const idm_dtc_entry_t *e = &dtc->d[i];
-        idm_obd_put(q, code_of(q, i), 2);
-        if (est) {
-            idm_obd_put(q, ((uint32_t)e->ff_fv << 16u) | ((uint32_t)e->ff_fp & 0xFFFFu), 4);
-        } else {
-            idm_obd_put(q, ((uint32_t)e->ff_map << 16u) | ((uint32_t)e->ff_rpm & 0xFFFFu), 4);
-            idm_obd_put(q, (lo8(e->ff_speed) << 24u) | ((((uint32_t)e->ff_coolant + 40u) & 0xFFu) << 16u) |
-                               ((uint32_t)e->ff_iac & 0xFFFFu), 4);
-            idm_obd_put(q, e->ff_tick, 4);
-        }
-        i = idm_obd_ff_next(dtc, e->ff_seq, i);
-    }
-}
-
-/* the data record of one DID (without the DID) at the cursor: FD00-FD05, and with uds_dids F4xx / F6xx / F8xx;
- * false: not supported (nothing written) */
-static bool did_record_put(idm_obd_req_t *q, uint32_t did)
-{
-    const idm_live_i_t *li = q->li;
-    bool ok = true;
-#if IDM_WITH_UDS /* OBD on UDS: the J1979 data under J1979-2's DIDs */
-    uint32_t hi = did >> 8u;
-    uint32_t lo = did & 0xFFu;
-    if (q->uds_dids && (hi == 0xF4u)) {
-        ok = pid_01_put(q, lo);
-    } else if (q->uds_dids && (hi == 0xF6u)) {
-        int32_t at = q->pos;
-        mid_put(q, lo, false);
-        ok = q->pos > at;
-    } else if (q->uds_dids && (hi == 0xF8u)) {
-        ok = ident_put(q, lo);
-    } else
-#endif
-    if (did == DID_COUNTERS) {
-        const int32_t v[4] = {li->frames_rx, li->frames_rejected, li->frame_gaps, li->alarms};
-        counters_put(q, v, 4);
-    } else if ((did == DID_SUPERVISION) && (li->have_supervision != 0)) {
-        /* the ten counters in obd_service.SUPERVISION_FIELDS order */
-        const int32_t v[10] = {li->sup_rx, li->sup_used, li->sup_wrong_dlc, li->sup_wrong_crc, li->sup_repeated,
-                               li->sup_out_of_range, li->sup_lost_frames, li->sup_late, li->sup_timeouts,
-                               li->sup_resyncs};
-        counters_put(q, v, 10);
-    } else if ((did == DID_ENABLE) && (li->have_enable != 0)) {
-        const int32_t v[2] = {li->valve_frames_tested, li->valve_frames_suspended};
-        counters_put(q, v, 2);
-    } else if (did == DID_DTC_RECORDS) {
-        dtc_records_put(q);
-    } else if ((did == DID_FREEZE_FRAMES) || (did == DID_FF_ESTIMATES)) {
-        ff_rows_put(q, did == DID_FF_ESTIMATES);
-    } else {
-        ok = false;
-    }
-    return ok;
 }
 
 /* --- services --------------------------------------------------------------------------------------------- */
@@ -727,6 +623,99 @@ static int32_t service_09(idm_obd_req_t *q)
     return r;
 }
 
+#if IDM_WITH_UDS
+/* --- service 22, ReadDataByIdentifier (ISO 14229-1): a UDS service, the build option's (obd_service.h) ------- */
+
+/* n counters as u32 each (negative: 0) */
+static void counters_put(idm_obd_req_t *q, const int32_t *v, int32_t n)
+{
+    int32_t k;
+    for (k = 0; k < n; k++) {
+        idm_obd_put(q, (v[k] > 0) ? (uint32_t)v[k] : 0u, 4);
+    }
+}
+
+/* DID FD01: a count byte, then per entry u16 DTC, status, failing and passing cycles, warm-ups, permanent flag */
+static void dtc_records_put(idm_obd_req_t *q)
+{
+    int32_t i;
+    idm_obd_put(q, (uint32_t)IDM_N_DTC, 1);
+    for (i = 0; i < IDM_N_DTC; i++) {
+        const idm_dtc_entry_t *e = &q->dtc->d[i];
+        idm_obd_put(q, (code_of(q, i) << 8u) | lo8(e->status), 3);
+        idm_obd_put(q, (lo8(e->fail_cyc) << 24u) | (lo8(e->pass_cyc) << 16u) | (lo8(e->warmups) << 8u) | lo8(e->perm),
+                    4);
+    }
+}
+
+/* DID FD02 (est false): each stored freeze frame, oldest first: u16 DTC, u16 MAP, u16 rpm, u8 speed, u8 coolant
+ * + 40, u16 IAC, u32 tick; DID FD05 (est true): the fault estimator's estimates of the same frames: u16 DTC, s16
+ * valve bias 0.01 %, s16 MAP bias 0.01 kPa (0x8000: not available). A count byte first. */
+static void ff_rows_put(idm_obd_req_t *q, bool est)
+{
+    const idm_dtc_state_t *dtc = q->dtc;
+    uint32_t rows = 0u;
+    int32_t i;
+    for (i = 0; i < IDM_N_DTC; i++) {
+        if (dtc->d[i].ff_seq != 0u) {
+            rows++;
+        }
+    }
+    idm_obd_put(q, rows, 1);
+    i = idm_obd_ff_next(dtc, 0u, -1);
+    while (i >= 0) {
+        const idm_dtc_entry_t *e = &dtc->d[i];
+        idm_obd_put(q, code_of(q, i), 2);
+        if (est) {
+            idm_obd_put(q, ((uint32_t)e->ff_fv << 16u) | ((uint32_t)e->ff_fp & 0xFFFFu), 4);
+        } else {
+            idm_obd_put(q, ((uint32_t)e->ff_map << 16u) | ((uint32_t)e->ff_rpm & 0xFFFFu), 4);
+            idm_obd_put(q, (lo8(e->ff_speed) << 24u) | ((((uint32_t)e->ff_coolant + 40u) & 0xFFu) << 16u) |
+                               ((uint32_t)e->ff_iac & 0xFFFFu), 4);
+            idm_obd_put(q, e->ff_tick, 4);
+        }
+        i = idm_obd_ff_next(dtc, e->ff_seq, i);
+    }
+}
+
+/* the data record of one DID (without the DID) at the cursor: FD00-FD05, and with uds_dids F4xx / F6xx / F8xx;
+ * false: not supported (nothing written) */
+static bool did_record_put(idm_obd_req_t *q, uint32_t did)
+{
+    const idm_live_i_t *li = q->li;
+    bool ok = true;
+    uint32_t hi = did >> 8u; /* OBD on UDS: the J1979 data under J1979-2's DIDs */
+    uint32_t lo = did & 0xFFu;
+    if (q->uds_dids && (hi == 0xF4u)) {
+        ok = pid_01_put(q, lo);
+    } else if (q->uds_dids && (hi == 0xF6u)) {
+        int32_t at = q->pos;
+        mid_put(q, lo, false);
+        ok = q->pos > at;
+    } else if (q->uds_dids && (hi == 0xF8u)) {
+        ok = ident_put(q, lo);
+    } else if (did == DID_COUNTERS) {
+        const int32_t v[4] = {li->frames_rx, li->frames_rejected, li->frame_gaps, li->alarms};
+        counters_put(q, v, 4);
+    } else if ((did == DID_SUPERVISION) && (li->have_supervision != 0)) {
+        /* the ten counters in obd_service.SUPERVISION_FIELDS order */
+        const int32_t v[10] = {li->sup_rx, li->sup_used, li->sup_wrong_dlc, li->sup_wrong_crc, li->sup_repeated,
+                               li->sup_out_of_range, li->sup_lost_frames, li->sup_late, li->sup_timeouts,
+                               li->sup_resyncs};
+        counters_put(q, v, 10);
+    } else if ((did == DID_ENABLE) && (li->have_enable != 0)) {
+        const int32_t v[2] = {li->valve_frames_tested, li->valve_frames_suspended};
+        counters_put(q, v, 2);
+    } else if (did == DID_DTC_RECORDS) {
+        dtc_records_put(q);
+    } else if ((did == DID_FREEZE_FRAMES) || (did == DID_FF_ESTIMATES)) {
+        ff_rows_put(q, did == DID_FF_ESTIMATES);
+    } else {
+        ok = false;
+    }
+    return ok;
+}
+
 /* ISO 14229-1 service 22 on a list of DIDs, answered in request order, unsupported DIDs left out; 13 for a bad
  * length or more than max_dids, 31 when none is supported, 14 when the answer does not fit out (cap bytes) */
 int32_t idm_obd_service_22(idm_obd_req_t *q)
@@ -764,6 +753,8 @@ int32_t idm_obd_service_22(idm_obd_req_t *q)
     return r;
 }
 
+#endif /* IDM_WITH_UDS */
+
 bool idm_obd_is_service(uint32_t sid)
 {
     return ((sid >= 0x01u) && (sid <= 0x0Au) && (sid != 0x05u) && (sid != 0x08u)) || (sid == 0x22u);
@@ -794,9 +785,11 @@ int32_t idm_obd_dispatch(idm_obd_req_t *q)
     case 0x09u:
         r = service_09(q);
         break;
+#if IDM_WITH_UDS
     case 0x22u:
         r = idm_obd_service_22(q);
         break;
+#endif
     default:
         if ((sid == 0x7Fu) || ((sid >= 0x40u) && idm_obd_is_service(sid - 0x40u))) {
             r = 0; /* an answer (another ECU's, or our own echo) is never answered */

@@ -1,15 +1,18 @@
 /* OBD-II service handler, SAE J1979 on CAN (mirror of firmware_py/core/obd_service.py, j1979_k): one request
  * in, the answer written into the caller's buffer, its length returned (0 = stay silent).
  *
- * Services 01, 02, 03, 04, 06, 07, 09, 0A and 22 (FD00-FD04; with uds_dids also F4xx / F6xx / F8xx), answers and
+ * Services 01, 02, 03, 04, 06, 07, 09, 0A and (with IDM_WITH_UDS, below) 22 (FD00-FD05; with uds_dids also F4xx /
+ * F6xx / F8xx), answers and
  * negative responses byte for byte as docs/obd.md lists them. Reads the DTC memory (service 04 clears it), the
  * live values (the monitor's writes) and the handler's calibration; no allocation, no static data, never fails.
  * The dispatcher of OBD on UDS (services 10 14 19 22 3E, protocol selection) is uds_service.h.
  *
- * IDM_WITH_UDS 1: the UDS services are part of the build (uds_service.c, and service 22's J1979-2 DIDs F4xx / F6xx /
- * F8xx here: the host library, the vector runners); 0 (the default, the core's target objects): neither is
- * compiled, idm_obd_j1979 is the handler a J1979 ECU calls, and uds_dids serves nothing more (those DIDs are then
- * unsupported DIDs: left out of the answer, NRC 0x31 when none is left).
+ * IDM_WITH_UDS 1: the ISO 14229-1 (UDS) services are part of the build: the dispatcher of uds_service.c (10 14 19 3E,
+ * protocol selection) and service 22 ReadDataByIdentifier here, with its DIDs (the manufacturer's FD00-FD05 and
+ * the J1979-2 DIDs F4xx / F6xx / F8xx): the host library and the vector runners. 0 (the default, the core's target
+ * objects): none of them is compiled; idm_obd_j1979 is the J1979 handler a J1979 ECU calls, services 01-0A with
+ * the answers of the build with the option, and service 22 is a service it does not support (7F 22 11, silence to
+ * a functional request; uds_dids then changes nothing).
  */
 #ifndef IDM_OBD_SERVICE_H
 #define IDM_OBD_SERVICE_H
@@ -104,7 +107,9 @@ int32_t idm_obd_neg(idm_obd_req_t *q, uint32_t sid, uint32_t nrc, bool uds);
 int32_t idm_obd_ff_next(const idm_dtc_state_t *dtc, uint32_t prev_seq, int32_t prev_i);
 bool idm_obd_clear(idm_obd_req_t *q);
 bool idm_obd_is_service(uint32_t sid);
+#if IDM_WITH_UDS
 int32_t idm_obd_service_22(idm_obd_req_t *q);
+#endif
 int32_t idm_obd_dispatch(idm_obd_req_t *q);
 
 #endif
