@@ -21,6 +21,10 @@ EST_DEF := -DIDM_WITH_ESTIMATOR=1
 SCALED_SRC := frames_scaled.c dtc_scaled.c cal_scaled.c
 # batch entry points: for the host library (evaluation, benchmarks), not part of the target's core
 BATCH_SRC := batch.c
+# the blocks' entry points that no monitor path reaches (the frame encoder, the CRC over n bytes, the counter
+# classification, supervision's telemetry, the learned image's capture count): the host's and the tests', not in a
+# firmware image (a linked image drops them: --gc-sections), so not among the core's objects
+HOSTX_SRC := host_entries.c
 # the monitor's calibration of the table (generated: idm_mon_cal_default), for the library, the vector runners, the
 # profile trainer and the image; an integrator's own calibration, so not in the core's objects (its size is printed
 # apart: target_figures.py)
@@ -45,7 +49,7 @@ B := build
 # frames take; it changes no result (no floating-point option comes with it; the differential tests and the
 # benchmark's agreement check run on this library)
 PGO ?= 1
-HOST_SRC := $(CORE_SRC) $(UDS_SRC) $(EST_SRC) $(SCALED_SRC) $(BATCH_SRC) $(MONCAL_SRC) target/abi.c
+HOST_SRC := $(CORE_SRC) $(UDS_SRC) $(EST_SRC) $(SCALED_SRC) $(HOSTX_SRC) $(BATCH_SRC) $(MONCAL_SRC) target/abi.c
 HOST_OBJ := $(patsubst %.c,$(B)/host/obj/%.o,$(HOST_SRC))
 PGO_DIR := $(abspath $(B)/host/pgo)
 HOST_COMPILE := $(HOST_CC) $(HOST_CFLAGS) $(EST_DEF) $(UDS_DEF) -I.
@@ -93,21 +97,22 @@ $(B)/host/libidm.so: $(HOST_SRC) $(HDRS) Makefile
 	$(HOST_COMPILE) $(HOST_LDFLAGS) -shared -o $@ $(HOST_SRC)
 endif
 
-$(B)/host/vecrun: $(CORE_SRC) $(UDS_SRC) $(SCALED_SRC) $(MONCAL_SRC) target/vecrun.c $(HDRS) Makefile
+$(B)/host/vecrun: $(CORE_SRC) $(UDS_SRC) $(SCALED_SRC) $(HOSTX_SRC) $(MONCAL_SRC) target/vecrun.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
-	$(HOST_CC) $(WARN) $(UDS_DEF) -O2 -I. -o $@ $(CORE_SRC) $(UDS_SRC) $(SCALED_SRC) $(MONCAL_SRC) target/vecrun.c
+	$(HOST_CC) $(WARN) $(UDS_DEF) -O2 -I. -o $@ $(CORE_SRC) $(UDS_SRC) $(SCALED_SRC) $(HOSTX_SRC) $(MONCAL_SRC) \
+	    target/vecrun.c
 
 # the host library with GCC's undefined-behaviour sanitizer (any UB aborts): IDM_C_LIB=build/ubsan/libidm.so with
 # LD_PRELOAD of libubsan runs the tests against it (docs/porting.md)
 ubsan: $(B)/ubsan/libidm.so
-$(B)/ubsan/libidm.so: $(CORE_SRC) $(UDS_SRC) $(EST_SRC) $(SCALED_SRC) $(BATCH_SRC) $(MONCAL_SRC) target/abi.c $(HDRS) Makefile
+$(B)/ubsan/libidm.so: $(CORE_SRC) $(UDS_SRC) $(EST_SRC) $(SCALED_SRC) $(HOSTX_SRC) $(BATCH_SRC) $(MONCAL_SRC) target/abi.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
 	$(HOST_CC) $(WARN) -O1 -g -fsanitize=undefined,float-cast-overflow -fno-sanitize-recover=all -fPIC -I. -shared \
-	    $(EST_DEF) $(UDS_DEF) -o $@ $(CORE_SRC) $(UDS_SRC) $(EST_SRC) $(SCALED_SRC) $(BATCH_SRC) $(MONCAL_SRC) target/abi.c
+	    $(EST_DEF) $(UDS_DEF) -o $@ $(CORE_SRC) $(UDS_SRC) $(EST_SRC) $(SCALED_SRC) $(HOSTX_SRC) $(BATCH_SRC) $(MONCAL_SRC) target/abi.c
 
 ARM_CORE_OBJ := $(patsubst %.c,$(B)/m4/%.o,$(CORE_SRC))
-# the target objects outside the core: the scaled conveniences and the monitor's calibration
-ARM_SCALED_OBJ := $(patsubst %.c,$(B)/m4/scaled/%.o,$(SCALED_SRC) $(MONCAL_SRC))
+# the target objects outside the core: the scaled conveniences, the host entries and the monitor's calibration
+ARM_SCALED_OBJ := $(patsubst %.c,$(B)/m4/scaled/%.o,$(SCALED_SRC) $(HOSTX_SRC) $(MONCAL_SRC))
 ARM_EST_OBJ := $(patsubst %.c,$(B)/m4e/%.o,$(CORE_SRC) $(EST_SRC))
 # the core with the UDS services (IDM_WITH_UDS 1): the target vector runner's
 ARM_UDS_OBJ := $(patsubst %.c,$(B)/m4u/%.o,$(CORE_SRC) $(UDS_SRC))
@@ -159,7 +164,7 @@ $(B)/m4u/vecrun.elf: $(ARM_UDS_OBJ) $(ARM_SCALED_OBJ) $(B)/m4u/target/vecrun.o $
 # the target vector runner with debug information (the same code: -g changes no instruction), for the profiler that
 # maps executed addresses to source functions (firmware_c/gen/m3_profile.py --target m4)
 ARM_G_OBJ := $(patsubst %.c,$(B)/m4g/%.o,$(CORE_SRC) $(UDS_SRC))
-ARM_G_SCALED_OBJ := $(patsubst %.c,$(B)/m4g/scaled/%.o,$(SCALED_SRC) $(MONCAL_SRC))
+ARM_G_SCALED_OBJ := $(patsubst %.c,$(B)/m4g/scaled/%.o,$(SCALED_SRC) $(HOSTX_SRC) $(MONCAL_SRC))
 $(B)/m4g/%.o: %.c $(HDRS) Makefile
 	@mkdir -p $(dir $@)
 	$(ARM_CC) $(ARM_CFLAGS) $(UDS_DEF) -g -c -o $@ $<

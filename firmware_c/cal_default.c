@@ -40,15 +40,6 @@ const idm_sup_cal_t idm_sup_cal_default = {
     16, /* modulo */
 };
 
-const idm_ic_cal_t idm_ic_cal_default = {
-    0x1.4000000000000p+3f, /* y1_min */
-    0x1.9000000000000p+6f, /* y1_max */
-    0x1.2c00000000000p+8f, /* y2_min */
-    0x1.f400000000000p+10f, /* y2_max */
-    0.0f, /* th_min */
-    0x1.e000000000000p+3f, /* th_max */
-};
-
 const idm_dtc_cal_t idm_dtc_cal_default = {
     {
         {0x0507, 0, 500, 2, 3, 40}, /* valve P0507 */

@@ -12,9 +12,11 @@
 
 extern const idm_frames_cal_t idm_frames_cal_default;
 extern const idm_sup_cal_t idm_sup_cal_default;
-extern const idm_ic_cal_t idm_ic_cal_default;
 extern const idm_dtc_cal_t idm_dtc_cal_default;
 extern const idm_mfdi_cal_t idm_mfdi_cal_default;
+/* the input check's: the model-based detector's ic member (the same entries of the table; the generator checks
+ * them equal), one copy in ROM */
+#define idm_ic_cal_default (idm_mfdi_cal_default.ic)
 extern const idm_mfdi_cali_t idm_mfdi_cali_default;
 #if IDM_WITH_ESTIMATOR /* the fault estimator's: only in a build with it (monitor.h) */
 extern const idm_fe_cal_t idm_fe_cal_default;

@@ -82,6 +82,8 @@ typedef struct {
 
 #endif
 
+/* the CRC-8 over n bytes, the alive-counter classification and the sensor frame's encoder: host code
+ * (host_entries.c); the monitor checks a frame with idm_e2e_crc */
 uint8_t idm_crc8_j1850(const idm_frames_cal_t *cal, const uint8_t *data, uint32_t n, uint8_t start);
 uint8_t idm_e2e_crc(const idm_frames_cal_t *cal, uint32_t frame_id, const uint8_t data[8]);
 int32_t idm_counter_check(const idm_frames_cal_t *cal, int32_t prev, int32_t counter, int32_t *lost);

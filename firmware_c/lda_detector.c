@@ -114,17 +114,16 @@ static int32_t frame_other(idm_lda_state_t *sf, idm_lda_istate_t *si, const idm_
                            float z2, int32_t tick)
 {
     int32_t st = 0;
-    float l1;
-    float h;
+    float apb = cal->dbp; /* after a pressure fault: the valve's evidence */
+    float inv = cal->inv_dbp;
+    float h = cal->hv;
     float s1;
     if (si->first == FAULT_VALVE) {
-        l1 = nllr(e1, cal->dbv, cal->inv_dbv, cal->lclip);
+        apb = cal->dbv;
+        inv = cal->inv_dbv;
         h = cal->hp;
-    } else {
-        l1 = nllr(e1, cal->dbp, cal->inv_dbp, cal->lclip);
-        h = cal->hv;
     }
-    s1 = sat01(sf->s1 + l1, cal->s_max);
+    s1 = sat01(sf->s1 + nllr(e1, apb, inv, cal->lclip), cal->s_max);
     sf->s1 = s1;
     if (s1 >= h) {
         if (si->first == FAULT_VALVE) {

@@ -13,7 +13,7 @@
 #define L_VALID 3
 #define E_VALID (IDM_LEARNED_E0 + IDM_FE_L_VALID)
 
-static const uint8_t lrn_magic[4] = {0x49u, 0x4Cu, 0x52u, 0x4Eu}; /* "ILRN" */
+const uint8_t idm_learned_magic[4] = {0x49u, 0x4Cu, 0x52u, 0x4Eu}; /* "ILRN" */
 
 static void lrn_put32(uint8_t *p, uint32_t v)
 {
@@ -32,7 +32,7 @@ void idm_learned_to_image(const float values[IDM_LEARNED_NV], uint32_t captures,
                           uint32_t e_fingerprint, uint8_t out[IDM_LEARNED_IMAGE_SIZE])
 {
     uint32_t i;
-    (void)memcpy(out, lrn_magic, 4u);
+    (void)memcpy(out, idm_learned_magic, 4u);
     out[4] = (uint8_t)LAYOUT_VERSION;
     out[5] = (uint8_t)IDM_LEARNED_NV;
     out[6] = 0u;
@@ -92,7 +92,7 @@ int32_t idm_learned_from_image(const uint8_t *data, uint32_t len, uint32_t finge
     (void)memset(v, 0, sizeof(v));
     if (len == 0u) {
         status = IDM_IMG_EMPTY;
-    } else if ((len < 4u) || (memcmp(data, lrn_magic, 4u) != 0)) {
+    } else if ((len < 4u) || (memcmp(data, idm_learned_magic, 4u) != 0)) {
         status = IDM_IMG_BAD_MAGIC;
     } else {
         bool v2 = (len == IDM_LEARNED_IMAGE_V2_SIZE) && (data[4] == (uint8_t)V2_VERSION);
@@ -134,13 +134,4 @@ int32_t idm_learned_from_image(const uint8_t *data, uint32_t len, uint32_t finge
         values[i] = v[i];
     }
     return status;
-}
-
-uint32_t idm_learned_captures(const uint8_t *data, uint32_t len)
-{
-    uint32_t n = 0u;
-    if (((len == IDM_LEARNED_IMAGE_SIZE) || (len == IDM_LEARNED_IMAGE_V2_SIZE)) && (memcmp(data, lrn_magic, 4u) == 0)) {
-        n = lrn_get32(&data[12]);
-    }
-    return n;
 }

@@ -26,6 +26,9 @@ void idm_learned_to_image(const float values[IDM_LEARNED_NV], uint32_t captures,
                           uint32_t e_fingerprint, uint8_t out[IDM_LEARNED_IMAGE_SIZE]);
 int32_t idm_learned_from_image(const uint8_t *data, uint32_t len, uint32_t fingerprint, uint32_t e_fingerprint,
                                float values[IDM_LEARNED_NV]);
+/* the image's magic, "ILRN" */
+extern const uint8_t idm_learned_magic[4];
+/* the captures counter of an image of either layout (0: not an image); host code (host_entries.c) */
 uint32_t idm_learned_captures(const uint8_t *data, uint32_t len);
 
 #endif

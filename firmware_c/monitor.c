@@ -16,9 +16,9 @@
  * reference decodes raw * factor in double and hands the detectors that value rounded to float; raw / units in
  * float (one correctly rounded division) is the same float for every raw value of the 16-bit fields (the test
  * suite checks all of them), without a double */
-#define MON_MAP_UNITS 100.0f
-#define MON_SPEED_UNITS 4.0f
-#define MON_IAC_UNITS 1000.0f
+#define MON_MAP_UNITS IDM_MON_MAP_UNITS
+#define MON_SPEED_UNITS IDM_MON_SPEED_UNITS
+#define MON_IAC_UNITS IDM_MON_IAC_UNITS
 #define MON_COOLANT_UNITS 10.0f
 #define MON_COOLANT_NONE_MIN 32767
 #define MON_COOLANT_NONE_MAX (-32768)
@@ -872,23 +872,6 @@ uint32_t idm_mon_tick(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t now_ms)
     }
     m->out.events = (uint8_t)ev;
     return ev;
-}
-
-void idm_mon_sample(const idm_mon_t *m, int32_t *tick, float *y1, float *y2, float *theta)
-{
-    bool used = (m->out.kind == (int8_t)IDM_MON_K_SENSOR) && (m->out.verdict >= 0) &&
-                (m->out.verdict < (int8_t)IDM_V_REJ_DLC);
-    if (used) { /* the values mon_sensor handed the detectors */
-        *tick = m->sup.tick;
-        *y1 = (float)m->mi.map_raw / MON_MAP_UNITS;
-        *y2 = (float)m->mi.rpm_raw / MON_SPEED_UNITS;
-        *theta = (float)m->mi.iac_raw / MON_IAC_UNITS;
-    } else {
-        *tick = -1;
-        *y1 = MON_NAN_F;
-        *y2 = MON_NAN_F;
-        *theta = MON_NAN_F;
-    }
 }
 
 uint32_t idm_mon_poll_clear(idm_mon_t *m, const idm_mon_cal_t *cal)

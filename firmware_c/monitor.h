@@ -23,6 +23,12 @@
 #include "fault_estimator.h"
 #endif
 
+/* raw units per physical unit of the decoded signals (the DBC's factors 0.01 kPa, 0.25 rpm, 0.001 %): the
+ * detectors' samples are raw / units in float (monitor.c) */
+#define IDM_MON_MAP_UNITS 100.0f
+#define IDM_MON_SPEED_UNITS 4.0f
+#define IDM_MON_IAC_UNITS 1000.0f
+
 /* idm_mon_init's status bits */
 #define IDM_MON_INIT_OK ((int32_t)0)
 #define IDM_MON_INIT_NO_ESTIMATOR ((int32_t)1) /* the calibration wants the fault estimator; this build has none */
@@ -192,7 +198,8 @@ uint32_t idm_mon_poll_clear(idm_mon_t *m, const idm_mon_cal_t *cal);
 void idm_mon_live(const idm_mon_t *m, const idm_mon_cal_t *cal, idm_live_f_t *lf, idm_live_i_t *li);
 /* The last call's tick and sample as the detectors got them (monitor.OUT's tick, y1, y2, theta): the supervision
  * tick and the last received raw values over their units, when the last call was a sensor frame the supervision
- * accepted; else tick -1 and NaN. Derived from the state, not kept in it. */
+ * accepted; else tick -1 and NaN. Derived from the state, not kept in it. Host code (host_entries.c: the host,
+ * the vector runners), not one of the core's objects. */
 void idm_mon_sample(const idm_mon_t *m, int32_t *tick, float *y1, float *y2, float *theta);
 
 #endif

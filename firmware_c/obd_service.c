@@ -142,7 +142,7 @@ static uint32_t bitmap_of(const uint8_t *ids, int32_t n_ids, uint32_t base)
 
 static bool is_bitmap_pid(uint32_t pid)
 {
-    return (pid == 0x00u) || (pid == 0x20u) || (pid == 0x40u);
+    return ((pid & 0x1Fu) == 0u) && (pid <= 0x40u); /* 00, 20, 40 */
 }
 
 /* entry of the next stored freeze frame after (prev_seq, prev_i) in (sequence, entry) order (storage order,
@@ -399,14 +399,20 @@ static void mid_put(idm_obd_req_t *q, uint32_t mid, bool with_mid)
             const idm_dtc_mon_cal_t *mc = &dcal->mon[j];
             if ((uint32_t)mc->mid == mid) {
                 const idm_dtc_mon_t *m = &q->dtc->m[j];
+                bool tf = (q->dtc->d[mc->entry].status & IDM_TF) != 0;
+                uint32_t head = (lo8(mc->tid) << 24u) | (lo8(mc->uasid) << 16u);
                 /* the raw fields in the order of their values: a signed ID's two's complement with its sign bit
                  * flipped compares as the values do */
-                uint32_t flip = (mc->is_signed != 0) ? 0x8000u : 0u;
-                uint32_t v = (uint32_t)m->value ^ flip;
-                bool failed = (v < ((uint32_t)m->min ^ flip)) || (v > ((uint32_t)m->max ^ flip));
-                bool tf = (q->dtc->d[mc->entry].status & IDM_TF) != 0;
-                bool shown = (m->valid != 0u) && (failed == tf);
-                uint32_t head = (lo8(mc->tid) << 24u) | (lo8(mc->uasid) << 16u);
+                uint32_t flip = 0u;
+                uint32_t v;
+                bool failed;
+                bool shown;
+                if (mc->is_signed != 0) {
+                    flip = 0x8000u;
+                }
+                v = (uint32_t)m->value ^ flip;
+                failed = (v < ((uint32_t)m->min ^ flip)) || (v > ((uint32_t)m->max ^ flip));
+                shown = (m->valid != 0u) && (failed == tf);
                 idm_obd_put(q, mid, lead);
                 idm_obd_put(q, head | (shown ? (uint32_t)m->value : 0u), 4);
                 idm_obd_put(q, shown ? (((uint32_t)m->min << 16u) | m->max) : 0u, 4);
@@ -757,7 +763,8 @@ int32_t idm_obd_service_22(idm_obd_req_t *q)
 
 bool idm_obd_is_service(uint32_t sid)
 {
-    return ((sid >= 0x01u) && (sid <= 0x0Au) && (sid != 0x05u) && (sid != 0x08u)) || (sid == 0x22u);
+    /* 01 02 03 04 06 07 09 0A: the bits of 0x6DE */
+    return ((sid <= 0x0Au) && (((0x6DEu >> sid) & 1u) != 0u)) || (sid == 0x22u);
 }
 
 int32_t idm_obd_dispatch(idm_obd_req_t *q)

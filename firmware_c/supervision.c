@@ -134,17 +134,3 @@ void idm_sup_set_ignition(idm_sup_state_t *st, bool on)
         st->ignition = 1;
     }
 }
-
-void idm_sup_telemetry(const idm_sup_state_t *st, int32_t out[IDM_SUP_N_TELEMETRY])
-{
-    /* the Python reference adds the four reject counters in int64; each is at most INT32_MAX, so the sum is
-     * formed in int64 and saturated here (a difference only after 2**31 rejected frames) */
-    int64_t rej = (int64_t)st->n_dlc + (int64_t)st->n_crc + (int64_t)st->n_repeated + (int64_t)st->n_range;
-    out[0] = st->n_rx;
-    out[1] = st->n_used;
-    out[2] = (rej > (int64_t)IDM_I32_MAX) ? IDM_I32_MAX : (int32_t)rej;
-    out[3] = st->n_lost;
-    out[4] = st->n_late;
-    out[5] = st->n_timeouts;
-    out[6] = st->n_resync;
-}

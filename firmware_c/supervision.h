@@ -26,6 +26,7 @@ int32_t idm_sup_step_frame(idm_sup_state_t *st, const idm_sup_cal_t *cal, uint32
                            int32_t counter, int32_t range_flags);
 int32_t idm_sup_step_time(idm_sup_state_t *st, const idm_sup_cal_t *cal, uint32_t now_ms);
 void idm_sup_set_ignition(idm_sup_state_t *st, bool on);
+/* the seven counters of supervision.telemetry; host code (host_entries.c) */
 void idm_sup_telemetry(const idm_sup_state_t *st, int32_t out[IDM_SUP_N_TELEMETRY]);
 
 #endif

@@ -118,7 +118,9 @@ class Lib:
             fn.restype, fn.argtypes = res, args
             setattr(self, name[4:], fn)
         for name in DEFAULT_CALS:
-            setattr(self, name[4:], C.cast(C.addressof(C.c_uint8.in_dll(self.dll, name)), P))
+            # idm_ic_cal_default is the model-based calibration's first member, ic (cal_default.h)
+            sym = "idm_mfdi_cal_default" if name == "idm_ic_cal_default" else name
+            setattr(self, name[4:], C.cast(C.addressof(C.c_uint8.in_dll(self.dll, sym)), P))
 
     def size(self, what: str) -> int:
         return int(self.abi_size(ABI[what]))

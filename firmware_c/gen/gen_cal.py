@@ -220,9 +220,15 @@ def render_cal() -> str:
     out.append("const idm_sup_cal_t idm_sup_cal_default = {")
     out.append("".join(f"    {int(sup[e.offset])}, /* {e.name} */\n" for e in SV.CALIB.entries).rstrip("\n"))
     out.append("};\n")
-    out.append("const idm_ic_cal_t idm_ic_cal_default = {")
-    out.append("".join(f"    {f32(ic[e.offset])}, /* {e.name} */\n" for e in IC.CALIB.entries).rstrip("\n"))
-    out.append("};\n")
+    # the input check's calibration (the data-driven detector's) is the model-based detector's ic member, the same
+    # entries of the table: cal_default.h names it idm_ic_cal_default, one copy in ROM
+    from idlemon.firmware.core import model_fdi
+
+    mf = model_fdi.make_cal(np.float32)
+    off = {e.name: e.offset for e in model_fdi.CALIB.entries}
+    for e in IC.CALIB.entries:
+        if np.float32(mf[off["ic_" + e.name]]).tobytes() != np.float32(ic[e.offset]).tobytes():
+            raise ValueError(f"input check calibration {e.name}: not the model-based detector's ic_{e.name}")
     out.append("const idm_dtc_cal_t idm_dtc_cal_default = {")
     out.append("    {")
     for i, name in enumerate(dtc.ENTRY_NAMES):

@@ -18,7 +18,7 @@ def core_sources() -> list[str]:
     (CORE_SRC, the fault estimator EST_SRC, SCALED_SRC, BATCH_SRC)."""
     out = []
     for line in (CDIR / "Makefile").read_text().splitlines():
-        if line.startswith(("CORE_SRC :=", "EST_SRC :=", "SCALED_SRC :=", "BATCH_SRC :=")):
+        if line.startswith(("CORE_SRC :=", "UDS_SRC :=", "EST_SRC :=", "SCALED_SRC :=", "HOSTX_SRC :=", "BATCH_SRC :=")):
             out += line.split(":=", 1)[1].split()
     assert out, "firmware_c/Makefile has no CORE_SRC"
     return out
@@ -31,10 +31,11 @@ def deviations() -> dict[str, str]:
 
 
 def findings() -> dict[str, list[str]]:
-    # the configuration with the fault estimator (the host library's): the target image's build without it only
-    # leaves code out (IDM_WITH_ESTIMATOR, monitor.h), so its lines are a subset of these
+    # the configuration with the fault estimator and the UDS services (the host library's): the target image's build
+    # without them only leaves code out (IDM_WITH_ESTIMATOR, monitor.h; IDM_WITH_UDS, obd_service.h), so its lines
+    # are a subset of these
     cmd = ["cppcheck", "--addon=misra", "--std=c99", "--enable=style", "-q", "--error-exitcode=0",
-           "-DIDM_WITH_ESTIMATOR=1",
+           "-DIDM_WITH_ESTIMATOR=1", "-DIDM_WITH_UDS=1",
            "--template={file}:{line}: {id}", *core_sources()]  # fmt: skip
     r = subprocess.run(cmd, cwd=CDIR, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
