@@ -17,6 +17,11 @@
 #ifndef IDM_WITH_ESTIMATOR
 #define IDM_WITH_ESTIMATOR 0
 #endif
+/* the UDS services are a build option (obd_service.h): 1 in the host library and the vector runners, 0 (the default)
+ * in the core's target objects: the J1979 handler alone */
+#ifndef IDM_WITH_UDS
+#define IDM_WITH_UDS 0
+#endif
 
 typedef struct { /* supervision state: 17 entries, 68 bytes */
     int32_t last_counter; /* [-] -1 .. 15: rolling counter of the last frame (-1 = none yet) */

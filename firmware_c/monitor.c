@@ -752,6 +752,7 @@ static uint32_t mon_status(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
     return ev;
 }
 
+#if IDM_WITH_UDS /* the manufacturer DIDs' counters: service 22's (FD00, FD03, FD04), the UDS option's */
 static int32_t mon_sat_i32(int32_t x)
 {
     return (x < 0) ? 0 : x; /* the counters are saturating int32 already; negative never occurs */
@@ -762,32 +763,9 @@ static int32_t mon_sum_sat(int32_t a, int32_t b)
     return idm_sat_add(a, b);
 }
 
-void idm_mon_live(const idm_mon_t *m, const idm_mon_cal_t *cal, idm_live_f_t *lf, idm_live_i_t *li)
+static void mon_live_counters(const idm_mon_t *m, idm_live_i_t *li)
 {
-    uint32_t now = m->mi.last_now_ms;
-    bool sensors_stale = (m->mi.have_sensor == 0u) || (idm_elapsed_ms(now, m->mi.last_sensor_ms) > cal->stale_ms) ||
-                         (m->mi.frozen != 0u);
-    bool status_stale = (m->mi.have_status == 0u) || (idm_elapsed_ms(now, m->mi.last_status_ms) > cal->stale_ms);
     const idm_sup_state_t *s = &m->sup;
-    float nan_f = MON_NAN_F;
-    if (sensors_stale) {
-        lf->map_kpa = nan_f;
-        lf->rpm = nan_f;
-        lf->iac_pct = nan_f;
-    } else {
-        lf->map_kpa = (float)m->mi.map_raw / MON_MAP_UNITS;
-        lf->rpm = (float)m->mi.rpm_raw / MON_SPEED_UNITS;
-        lf->iac_pct = (float)m->mi.iac_raw / MON_IAC_UNITS;
-    }
-    if (status_stale) {
-        lf->coolant_c = nan_f;
-        lf->speed_kph = nan_f;
-        li->engine_running = 0;
-    } else {
-        lf->coolant_c = (float)m->mi.coolant_raw / MON_COOLANT_UNITS;
-        lf->speed_kph = 0.0f; /* no speed signal on this bus: the idle monitor's vehicle stands */
-        li->engine_running = (int32_t)m->mi.engine_running;
-    }
     li->have_supervision = 1;
     li->have_enable = 1;
     li->frames_rx = mon_sat_i32(s->n_rx);
@@ -806,6 +784,39 @@ void idm_mon_live(const idm_mon_t *m, const idm_mon_cal_t *cal, idm_live_f_t *lf
     li->sup_resyncs = s->n_resync;
     li->valve_frames_tested = m->m_ist.n_tested;
     li->valve_frames_suspended = m->m_ist.n_susp;
+}
+#endif
+
+void idm_mon_live(const idm_mon_t *m, const idm_mon_cal_t *cal, idm_live_f_t *lf, idm_live_i_t *li)
+{
+    uint32_t now = m->mi.last_now_ms;
+    bool sensors_stale = (m->mi.have_sensor == 0u) || (idm_elapsed_ms(now, m->mi.last_sensor_ms) > cal->stale_ms) ||
+                         (m->mi.frozen != 0u);
+    bool status_stale = (m->mi.have_status == 0u) || (idm_elapsed_ms(now, m->mi.last_status_ms) > cal->stale_ms);
+    float nan_f = MON_NAN_F;
+#if IDM_WITH_UDS
+    mon_live_counters(m, li);
+#else /* the counters' only reader is service 22: zeros (have_supervision, have_enable 0: not available) */
+    (void)memset(li, 0, sizeof(*li));
+#endif
+    if (sensors_stale) {
+        lf->map_kpa = nan_f;
+        lf->rpm = nan_f;
+        lf->iac_pct = nan_f;
+    } else {
+        lf->map_kpa = (float)m->mi.map_raw / MON_MAP_UNITS;
+        lf->rpm = (float)m->mi.rpm_raw / MON_SPEED_UNITS;
+        lf->iac_pct = (float)m->mi.iac_raw / MON_IAC_UNITS;
+    }
+    if (status_stale) {
+        lf->coolant_c = nan_f;
+        lf->speed_kph = nan_f;
+        li->engine_running = 0;
+    } else {
+        lf->coolant_c = (float)m->mi.coolant_raw / MON_COOLANT_UNITS;
+        lf->speed_kph = 0.0f; /* no speed signal on this bus: the idle monitor's vehicle stands */
+        li->engine_running = (int32_t)m->mi.engine_running;
+    }
 }
 
 

@@ -22,11 +22,7 @@
 
 #include "csem.h"
 #include "dtc.h"
-#include "layouts.h"
-
-#ifndef IDM_WITH_UDS
-#define IDM_WITH_UDS 0
-#endif
+#include "layouts.h" /* IDM_WITH_UDS's default, 0 */
 
 /* the largest ISO-TP message on classic CAN: no answer is longer */
 #define IDM_OBD_MAX_ANSWER 4095u

@@ -150,7 +150,9 @@ def own_cal_bytes(core: M.MonitorCore) -> bytes:
 
 def make_cal(dll: C.CDLL, core: M.MonitorCore) -> Cal:
     """The C monitor's calibration: the library's default block calibrations and ``core``'s own values."""
-    syms = (f"idm_{n[:-2]}_cali_default" if n.endswith("_i") else f"idm_{n}_cal_default" for n in DEFAULT_CALS)
+    # the input check's default calibration is the model-based one's first member, ic (firmware_c/cal_default.h)
+    syms = (f"idm_{n[:-2]}_cali_default" if n.endswith("_i") else f"idm_{'mfdi' if n == 'ic' else n}_cal_default"
+            for n in DEFAULT_CALS)  # fmt: skip
     blocks = (C.cast(C.addressof(C.c_uint8.in_dll(dll, s)), C.c_void_p) for s in syms)
     ints, flts = own_cal(core)
     n = len(_OWN_I)
