@@ -12,6 +12,9 @@
 
 #include <stdbool.h>
 #include <stdint.h>
+#if defined(__ARM_FEATURE_DSP) && defined(__GNUC__) /* the saturating add's intrinsic (idm_sat_add, below) */
+#include <arm_acle.h>
+#endif
 
 #define IDM_I32_MAX ((int32_t)0x7FFFFFFF)
 
@@ -61,7 +64,16 @@ static inline int32_t idm_mod_nonneg(int32_t a, int32_t m)
 }
 
 /* x + n saturated at INT32_MAX, for a counter x in [0, INT32_MAX] and n >= 0. Written as x > INT32_MAX - n (x + n
- * is INT32_MAX itself at equality): with n a constant, as at most calls, one comparison of x with a constant. */
+ * is INT32_MAX itself at equality): with n a constant, as at most calls, one comparison of x with a constant. On
+ * an Arm core with the DSP extension (the Cortex-M4F) the compiler's intrinsic for QADD, the signed saturating
+ * add: the same value for these operands (it saturates at INT32_MAX, and at INT32_MIN, which x + n >= 0 never
+ * reaches), one instruction instead of a compare, a branch and an add at each of the core's counters. */
+#if defined(__ARM_FEATURE_DSP) && defined(__GNUC__)
+static inline int32_t idm_sat_add(int32_t x, int32_t n)
+{
+    return __qadd(x, n);
+}
+#else
 static inline int32_t idm_sat_add(int32_t x, int32_t n)
 {
     int32_t r;
@@ -72,6 +84,7 @@ static inline int32_t idm_sat_add(int32_t x, int32_t n)
     }
     return r;
 }
+#endif
 
 #ifndef IDM_INTEGER_ONLY /* the scaled (double) parts: not in the integer-only (fixed-point) build */
 /* floor(y) of a finite double with |y| < 2**62 (callers check the range first). */

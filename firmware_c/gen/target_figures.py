@@ -1,5 +1,5 @@
-"""Prints the C port's Cortex-M4F figures: ROM and RAM of the core's objects (arm-none-eabi-size), the monitor
-state's size, and guest instructions per call on QEMU mps2-an386 (-icount shift=0, SysTick read around every call:
+"""Prints the C port's Cortex-M4F figures: ROM and RAM of the core's objects (arm-none-eabi-size; the core without
+the UDS services against the budget, the build with them beside), the monitor state's size, and guest instructions per call on QEMU mps2-an386 (-icount shift=0, SysTick read around every call:
 40 instructions per count, so a single call's figure is +/-40; the means are over all calls): per block over the
 block-level vector file, and per whole monitor frame (idm_mon_step: typical and worst case) over the faulty
 two-cycle drive of the step benchmark, the tick and an OBD request on the monitor's memory; then beside them the
@@ -24,7 +24,7 @@ import blockvectors  # noqa: E402
 import qemu  # noqa: E402
 import qvectors  # noqa: E402
 
-BUDGET = {"rom": 16384, "ram": 1024, "instr": 1500}  # the targets: ROM with the OBD handler, state, worst frame
+BUDGET = {"rom": 16384, "ram": 1024, "instr": 1500}  # the targets: ROM of the core, state, worst frame
 
 
 def _percentile(hist: dict[int, int], p: float) -> int:
@@ -53,23 +53,35 @@ def main() -> int:
     qemu.make("target")
     k = qemu.INSTR_PER_SYSTICK
     size = qemu.core_size()
-    obd = qemu.core_size(("obd_service.o", "uds_service.o"))
-    print(f"core on Cortex-M4F (-Os, {size['objects']} objects): ROM (text + rodata) {size['rom']} bytes "
-          f"(target {BUDGET['rom']} with the OBD handler), RAM (data + bss) {size['ram']} bytes")  # fmt: skip
-    print(f"  of it the OBD handler (obd_service.o, uds_service.o): ROM {obd['rom']} bytes; without it "
+    obd = qemu.core_size(("obd_service.o",))
+    left = BUDGET["rom"] - size["rom"]
+    print(f"core on Cortex-M4F (-Os, {size['objects']} objects, build/m4/: the J1979 handler, no UDS services, "
+          f"IDM_WITH_UDS 0): ROM (text + rodata) {size['rom']} bytes (target {BUDGET['rom']}: "
+          f"{'met' if left >= 0 else 'missed'}, {abs(left)} bytes {'left' if left >= 0 else 'over'}), RAM (data + "
+          f"bss) {size['ram']} bytes")  # fmt: skip
+    print(f"  of it the J1979 handler (obd_service.o): ROM {obd['rom']} bytes; without it "
           f"{size['rom'] - obd['rom']} bytes")  # fmt: skip
     per = ", ".join(f"{n[:-2]} {qemu.core_size((n,))['rom']}" for n in sorted(qemu.image_objects("m4") or ()))
     print(f"  by object: {per}")
+    uds = qemu.core_size(build="m4u")
+    diff = ", ".join(f"{n[:-2]} +{qemu.core_size((n,), build='m4u')['rom'] - qemu.core_size((n,))['rom']}"
+                     for n in ("obd_service.o", "monitor.o"))  # fmt: skip
+    print(f"  the core with the UDS services (IDM_WITH_UDS 1, build/m4u/: the dispatcher, service 22 and its DIDs; "
+          f"the target vector runner's objects): {uds['objects']} objects, ROM {uds['rom']} bytes "
+          f"(+{uds['rom'] - size['rom']}: uds_service.o {qemu.core_size(('uds_service.o',), build='m4u')['rom']}, "
+          f"{diff}), RAM {uds['ram']} bytes")  # fmt: skip
     mcal = qemu.core_size(("mon_cal_default.o",), build="m4/scaled")
     print(f"  the monitor's generated calibration (idm_mon_cal_default, mon_cal_default.o; not one of the core's "
           f"objects): ROM {mcal['rom']} bytes")  # fmt: skip
-    img = qemu.image_size()
-    print(f"  a firmware image linked from the API (target/image.c, --gc-sections): ROM {img['rom'] - img['main']} "
-          f"bytes without its main ({img['main']}), the C library's memset / memcmp ({img['libc']}) in it, "
-          f"{img['soft_float']} software floating-point routines")  # fmt: skip
+    for build, what in (("m4", "the J1979 handler"), ("m4u", "the dispatcher, with the UDS services")):
+        img = qemu.image_size(build)
+        print(f"  a firmware image linked from the API with {what} (target/image.c, --gc-sections, build/{build}/): "
+              f"ROM {img['rom'] - img['main']} bytes without its main ({img['main']}), the C library's memset / "
+              f"memcmp ({img['libc']}) and the monitor's calibration in it, {img['soft_float']} software "
+              f"floating-point routines")  # fmt: skip
     est = qemu.core_size(build="m4e")
     fe = qemu.core_size(("fault_estimator.o",), build="m4e")
-    print(f"  the target image has no fault estimator (IDM_WITH_ESTIMATOR 0); the build with it "
+    print(f"  the core has no fault estimator (IDM_WITH_ESTIMATOR 0); the build with it "
           f"({est['objects']} objects): ROM {est['rom']} bytes (+{est['rom'] - size['rom']}: fault_estimator.o "
           f"{fe['rom']}, its calibration and the monitor's wiring), RAM {est['ram']} bytes")  # fmt: skip
     w = blockvectors.drive()

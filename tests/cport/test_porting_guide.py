@@ -1,6 +1,7 @@
 """The integration guide's C example (docs/porting.md, "The API") compiles with the project's warning flags, and its
 calibration, the generated idm_mon_cal_default, holds the values the host's binding takes from the calibration
-table (built, as the host library it links to, with the fault estimator: IDM_WITH_ESTIMATOR)."""
+table (built, as the host library it links to, with the fault estimator and the UDS services: IDM_WITH_ESTIMATOR,
+IDM_WITH_UDS); it compiles for the core's target build too (neither option)."""
 
 from __future__ import annotations
 
@@ -25,11 +26,13 @@ def test_guide_example_compiles_and_its_calibration_is_the_tables(clib, tmp_path
                    "{ return cal; }\n")  # fmt: skip
     lib = tmp_path / "libguide.so"
     host = CDIR / "build" / "host"
-    r = subprocess.run(["gcc", *FLAGS, "-DIDM_WITH_ESTIMATOR=1", "-O2", "-fPIC", "-shared", f"-I{CDIR}", "-o",
+    r = subprocess.run(["gcc", *FLAGS, "-DIDM_WITH_ESTIMATOR=1", "-DIDM_WITH_UDS=1", "-O2", "-fPIC", "-shared",
+                        f"-I{CDIR}", "-o",
                         str(lib), str(src), f"-L{host}", "-lidm", f"-Wl,-rpath,{host}"],
                        capture_output=True, text=True)  # fmt: skip
     assert r.returncode == 0, r.stderr
-    # the same example compiles for the target image's build too (no estimator: its pointers NULL)
+    # the same example compiles for the core's target build too (no estimator: its pointers NULL; no UDS services:
+    # the J1979 handler)
     r0 = subprocess.run(["gcc", *FLAGS, "-O2", "-c", f"-I{CDIR}", "-o", str(tmp_path / "guide0.o"), str(src)],
                         capture_output=True, text=True)  # fmt: skip
     assert r0.returncode == 0, r0.stderr
