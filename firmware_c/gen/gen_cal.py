@@ -168,8 +168,9 @@ def render_layouts() -> str:
               f"/* the fault estimator is a build option (monitor.h): 1 in the host library, 0 (the default) in the "
               f"target image,\n * which then has neither its code nor its calibration */\n#ifndef IDM_WITH_ESTIMATOR\n"
               f"#define IDM_WITH_ESTIMATOR 0\n#endif\n"
-              f"/* the UDS services are a build option (obd_service.h): 1 in the host library and the vector runners, 0 "
-              f"(the default)\n * in the core's target objects: the J1979 handler alone */\n#ifndef IDM_WITH_UDS\n"
+              f"/* the UDS services are a build option (obd_service.h): 1 in the host library and the vector "
+              f"runners, 0 (the default)\n * in the core's target objects: the J1979 handler alone */\n"
+              f"#ifndef IDM_WITH_UDS\n"
               f"#define IDM_WITH_UDS 0\n#endif\n")  # fmt: skip
     return (f"{HEADER}#ifndef IDM_LAYOUTS_H\n#define IDM_LAYOUTS_H\n\n#include <stdint.h>\n\n{consts}\n{body}\n\n"
             "#endif\n")  # fmt: skip

@@ -1,6 +1,7 @@
 """Prints the C port's Cortex-M4F figures: ROM and RAM of the core's objects (arm-none-eabi-size; the core without
-the UDS services against the budget, the build with them beside), the monitor state's size, and guest instructions per call on QEMU mps2-an386 (-icount shift=0, SysTick read around every call:
-40 instructions per count, so a single call's figure is +/-40; the means are over all calls): per block over the
+the UDS services against the budget, the build with them beside), the monitor state's size, and guest instructions
+per call on QEMU mps2-an386 (-icount shift=0, SysTick read around every call: 40 instructions per count, so a
+single call's figure is +/-40; the means are over all calls): per block over the
 block-level vector file, and per whole monitor frame (idm_mon_step: typical and worst case) over the faulty
 two-cycle drive of the step benchmark, the tick and an OBD request on the monitor's memory; then beside them the
 fixed-point build's on the Cortex-M3 (no FPU, QEMU mps2-an385): ROM and RAM of its objects, its state RAM, and

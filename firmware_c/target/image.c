@@ -1,7 +1,8 @@
 /* Target-only: a firmware image's use of the core through its documented API (init, step, tick, the live values,
- * the dispatcher (or, without the UDS services, the J1979 handler), the clear poll, both NVM images), for the ROM figure of a linked image (`make image`: linked
- * with --gc-sections, so the image holds what the API reaches, with the C library's and the compiler's routines it
- * calls). The inputs come from an object of their own (image_io.c), so nothing is constant-folded away. */
+ * the diagnostic handler: the dispatcher with the UDS services, build/m4u/, the J1979 handler without, build/m4/;
+ * the clear poll, both NVM images), for the ROM figure of a linked image (`make target`: linked with --gc-sections,
+ * so the image holds what the API reaches, with the C library's and the compiler's routines it calls). The inputs
+ * come from an object of their own (image_io.c), so nothing is constant-folded away. */
 #include "cal_default.h"
 #include "learned_image.h"
 #include "monitor.h"

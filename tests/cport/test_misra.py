@@ -14,11 +14,13 @@ from .cbind import CDIR, ROOT
 
 
 def core_sources() -> list[str]:
-    """The core's sources, its scaled conveniences and the batch entry points as the Makefile lists them
-    (CORE_SRC, the fault estimator EST_SRC, SCALED_SRC, BATCH_SRC)."""
+    """The core's sources, its options, its scaled conveniences, host entries and the batch entry points as the
+    Makefile lists them (CORE_SRC, the UDS services UDS_SRC, the fault estimator EST_SRC, SCALED_SRC, HOSTX_SRC,
+    BATCH_SRC)."""
     out = []
     for line in (CDIR / "Makefile").read_text().splitlines():
-        if line.startswith(("CORE_SRC :=", "UDS_SRC :=", "EST_SRC :=", "SCALED_SRC :=", "HOSTX_SRC :=", "BATCH_SRC :=")):
+        if line.startswith(("CORE_SRC :=", "UDS_SRC :=", "EST_SRC :=", "SCALED_SRC :=", "HOSTX_SRC :=",
+                            "BATCH_SRC :=")):
             out += line.split(":=", 1)[1].split()
     assert out, "firmware_c/Makefile has no CORE_SRC"
     return out

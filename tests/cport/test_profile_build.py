@@ -1,7 +1,7 @@
 """The Cortex-M4F profiling build (make profile-target, build/m4g/: the target runner with debug information, which
-firmware_c/gen/m3_profile.py --target m4 maps to source functions) has the target runner's (build/m4u/) instructions, constants
-and initialised data byte for byte, so its exact counts are the target image's. Skips, naming the Debian packages,
-where the cross tools are absent."""
+firmware_c/gen/m3_profile.py --target m4 maps to source functions) has the target runner's (build/m4u/, the core
+with the UDS services) instructions, constants and initialised data byte for byte, so its exact counts are the
+target runner's. Skips, naming the Debian packages, where the cross tools are absent."""
 
 from __future__ import annotations
 

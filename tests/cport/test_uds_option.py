@@ -119,7 +119,8 @@ def test_the_option_changes_only_the_obd_handler_on_the_target():
     assert differ == ["monitor.o", "obd_service.o"]
     secs = [_sections(build / b / "monitor.o") for b in ("m4", "m4u")]
     assert sorted(n for n in secs[0].keys() | secs[1].keys() if secs[0].get(n) != secs[1].get(n)) == [
-        ".text.idm_mon_live"]
+        ".text.idm_mon_live"
+    ]
     assert qemu.core_size(("obd_service.o",))["rom"] < qemu.core_size(("obd_service.o",), build="m4u")["rom"]
 
 
