@@ -20,7 +20,7 @@ from idlemon.firmware.core import dtc, live, obd_service
 from idlemon.firmware.core import frames as F
 
 from ..core.test_obd_handler_differential import lives, obd_cals, requests, ucals
-from .cbind import CDIR, gen_module, ptr
+from .cbind import CDIR, gen_module, make_lock, ptr
 from .obd_bind import ARGS, Obd, dtc_words
 from .test_c_obd import MEMORIES, OUT_SIZES, _kernel, _live
 
@@ -111,7 +111,8 @@ def test_the_option_changes_only_the_obd_handler_on_the_target():
     miss = qemu.missing()
     if miss:
         pytest.skip(f"the target check needs the Debian packages {', '.join(miss)}")
-    qemu.make("target")
+    with make_lock():  # the other workers' builds of firmware_c/ wait
+        qemu.make("target")
     core, with_uds = qemu.image_objects("m4"), qemu.image_objects("m4u")
     assert with_uds == core | {"uds_service.o"}
     build = CDIR / "build"
