@@ -93,6 +93,19 @@ static void fe_zero_steps(idm_fe_state_t *st, float p)
 }
 
 /* the key-on flow balance again (it had a transient or a MAP step in it) */
+/* the observer's prediction moves by dlt (the balance's close starts it again on the reading): the innovations kept
+ * for the jump test move with it, so that the next frames' compare with them; its one-frame steps are kept (a step
+ * in the balance's last two frames is decided after the close, and restarts the balance) */
+static void fe_rebase(idm_fe_state_t *st, float dlt)
+{
+    int32_t j;
+    for (j = 0; j < IDM_FE_N_WIN; j++) {
+        float b = fe_clamp(st->buf[j] - dlt, 50.0f);
+        st->buf[j] = b;
+        st->buf[IDM_FE_N_WIN + j] = b;
+    }
+}
+
 static void fe_rebalance(idm_fe_state_t *st, idm_fe_istate_t *ist, const idm_fe_cali_t *cali, float p)
 {
     ist->gcal = cali->n_gcal;
@@ -354,7 +367,9 @@ static void fe_take_jump(idm_fe_state_t *st, idm_fe_istate_t *ist, const idm_fe_
     st->buf[IDM_FE_N_WIN + l1] = b;
     fe_zero_steps(st, p);
     fe_sat_inc(&ist->n_jump);
-    if (ist->gcal > 0) { /* the flow balance so far had the bias in it: start it again */
+    /* the flow balance so far had the bias in it: start it again; also in a key-on's warm-up after the balance,
+     * where the step can be one of its last two frames (decided two frames late, after its close) */
+    if ((ist->gcal > 0) || ((ist->warm > 0) && (ist->n_restart == 0))) {
         fe_rebalance(st, ist, cali, p);
     }
 }
@@ -551,6 +566,7 @@ int32_t idm_fe_step(idm_fe_state_t *st, idm_fe_istate_t *ist, const idm_fe_cal_t
                 fe_balance_frame(st, ist, cal, cali, pc, n, u);
                 ist->gcal -= 1;
                 if ((ist->gcal == 0) && (st->s_den > z)) {
+                    float pm_new;
                     st->s_num += (st->s_p1 - st->s_p0) * cal->bal_rate;
                     if (ist->restored == 1) {
                         fe_keyon_check(st, ist, cal);
@@ -564,9 +580,10 @@ int32_t idm_fe_step(idm_fe_state_t *st, idm_fe_istate_t *ist, const idm_fe_cal_t
                         st->gdev = fe_clamp((st->s_num / st->s_den) - 1.0f, 0.5f);
                         st->fv_hat = z;
                     }
-                    st->pm_hat = fe_clamp2(p - st->fp_hat, -40.0f, 105.0f); /* the observer again, new factor */
+                    pm_new = fe_clamp2(p - st->fp_hat, -40.0f, 105.0f); /* the observer again, new factor */
+                    fe_rebase(st, pm_new - st->pm_hat);
+                    st->pm_hat = pm_new;
                     st->e_raw = st->fp_hat;
-                    fe_zero_steps(st, p);
                     ist->ghold = IDM_FE_N_WIN;
                 }
             }

@@ -251,6 +251,16 @@ static void buf_set(int32_t *qs, int32_t k, int64_t b)
     qs[IDQ_ES_BUF_0 + IDQ_E_N_WIN + k] = idq_w(b);
 }
 
+/* the observer's prediction moves by dlt (the balance's close starts it again on the reading): the innovations kept
+ * for the jump test move with it; its one-frame steps are kept (fault_estimator.py, _rebase) */
+static void rebase(int32_t *qs, int64_t dlt)
+{
+    int32_t j;
+    for (j = 0; j < IDQ_E_N_WIN; j++) {
+        buf_set(qs, j, idq_sat((int64_t)qs[IDQ_ES_BUF_0 + j] - dlt, -(int64_t)IDQ_E_E_LIM, IDQ_E_E_LIM));
+    }
+}
+
 static void capture(int32_t *qs, int32_t *ist)
 {
     if ((I(FIRST_V) < 0) && (I(FIRST_VL) < 0)) {
@@ -464,7 +474,8 @@ int32_t idq_est_step(int32_t *qs, int32_t *ist, const int32_t *qc, int32_t y1, i
         S(RJ2) = 0;
         S(RJ3) = 0;
         inc(ist, IDQ_EI_N_JUMP);
-        if (I(GCAL) > 0) {
+        /* the balance had the bias in it: again; also in a key-on's warm-up, the step maybe one of its last frames */
+        if ((I(GCAL) > 0) || ((I(WARM) > 0) && (I(N_RESTART) == 0))) {
             I(GCAL) = qc[IDQ_EC_N_GCAL];
             I(WARM) = qc[IDQ_EC_N_WARM];
             clear_balance(qs);
@@ -617,12 +628,10 @@ int32_t idq_est_step(int32_t *qs, int32_t *ist, const int32_t *qc, int32_t y1, i
                     S(GDEV) = idq_w(ratio(ist, SR(S_NUM), SR(S_DEN)));
                     S(FV_HAT) = 0;
                 }
-                pc = p - SR(FP_HAT);
-                S(PM_HAT) = idq_w(idq_sat(pc, IDQ_E_PM_LO, IDQ_E_PM_HI));
+                pc = idq_sat(p - SR(FP_HAT), IDQ_E_PM_LO, IDQ_E_PM_HI);
+                rebase(qs, pc - SR(PM_HAT));
+                S(PM_HAT) = idq_w(pc);
                 S(E_RAW) = S(FP_HAT);
-                S(RJ1) = 0;
-                S(RJ2) = 0;
-                S(RJ3) = 0;
                 I(GHOLD) = IDQ_E_N_WIN;
             }
         }

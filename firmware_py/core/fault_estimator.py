@@ -519,7 +519,9 @@ def step(st, ist, cal, cali, y1, y2, theta_cmd, tick):
         st[F_RJ2] = p - p
         st[F_RJ3] = p - p
         _sat_inc(ist, I_N_JUMP)
-        if ist[I_GCAL] > 0:  # the flow balance so far had the bias in it: start it again
+        # the flow balance so far had the bias in it: start it again; also in a key-on's warm-up after the balance,
+        # where the step can be one of its last two frames (decided two frames late, after its close)
+        if ist[I_GCAL] > 0 or (ist[I_WARM] > 0 and ist[I_N_RESTART] == 0):
             ist[I_GCAL] = cali[KI_N_GCAL]
             ist[I_WARM] = cali[KI_N_WARM]
             _clear_balance(st, p)
@@ -649,11 +651,10 @@ def step(st, ist, cal, cali, y1, y2, theta_cmd, tick):
                     st[F_G] = _clamp(st[F_SNUM] / st[F_SDEN] - fconst(1.0, z), 0.5)
                     st[F_FV] = z
                 pc = p - st[F_FP]
-                st[F_PM] = _clamp2(pc, -40.0, 105.0)  # the observer again from here, on the new factor
+                pm_new = _clamp2(pc, -40.0, 105.0)  # the observer again from here, on the new factor
+                _rebase(st, pm_new - st[F_PM])
+                st[F_PM] = pm_new
                 st[F_ER] = st[F_FP]
-                st[F_RJ1] = p - p
-                st[F_RJ2] = p - p
-                st[F_RJ3] = p - p
                 ist[I_GHOLD] = N_WIN
         return _bits(st, cal) | D_HOLD
     if ist[I_HOLD] > 0:
@@ -706,6 +707,17 @@ def _clear_balance(st, p):
     st[F_SP1] = p - p
     st[F_SN] = p - p
     st[F_SDENV] = p - p
+
+
+@nb.njit(cache=True, inline="always")
+def _rebase(st, dlt):
+    """The observer's prediction moves by dlt (the balance's close starts it again on the reading): the innovations
+    kept for the jump test move with it, so that the next frames' compare with them. Its one-frame steps are kept: a
+    step in the balance's last two frames is decided after the close, and restarts the balance."""
+    for j in range(N_WIN):
+        b = _clamp(st[F_BUF + j] - dlt, 50.0)
+        st[F_BUF + j] = b
+        st[F_BUF + N_WIN + j] = b
 
 
 @nb.njit(cache=True, inline="always")

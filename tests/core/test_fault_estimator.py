@@ -70,6 +70,25 @@ def test_map_bias_of_either_sign_is_named_and_sized(size):
     assert (ist[FE.I_N_JUMP] if abs(size) > 0.3 else ist[FE.I_N_GLR]) >= 1
 
 
+def keyon_step_at(k: int) -> float:
+    """The fault time whose onset is monitoring frame k (the onset frame is the first sample at or after it)."""
+    return T0 + (k - 0.5) * TS
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+@pytest.mark.parametrize("k", [19, 20])
+def test_map_bias_in_the_key_on_balances_last_frames_is_named(k, dtype):
+    """A MAP step in the flow balance's last two frames is decided by the jump test after the balance's close
+    (two frames late): it restarts the balance and is named as the MAP with its size, never as a valve bias."""
+    dec, out, _, ist = _trace(*_signals(seed=6, cold=0.4, duration=10.0, pressure_fault_at=keyon_step_at(k)),
+                              dtype)  # fmt: skip
+    first = np.flatnonzero(dec & FE.D_PRESS)[0]
+    assert k <= first <= k + int(0.5 / TS)
+    assert not (dec & ANY_VALVE).any()
+    assert ist[FE.I_N_JUMP] == 1
+    assert abs(out[k + int(5.0 / TS), 1] - 1.797) < 0.1 * 1.797
+
+
 def test_both_faults_each_named_with_its_size():
     dec, out, _, _ = _trace(*_fig3())
     v, p = _k(20.0), _k(80.0)

@@ -120,6 +120,19 @@ def test_gaps_and_rejected_frames_like_the_float(runs):
     assert efv < 1e-4 and efp < 1e-4 and other < 1e-3
 
 
+@pytest.mark.parametrize("k", [19, 20])
+def test_map_bias_in_the_key_on_balances_last_frames_like_the_float(k):
+    """A MAP step in the flow balance's last two frames (decided after its close, restarting it): the fixed-point
+    model names it as the float64 estimator does, with the same counters."""
+    t = 2.0 + (k - 0.5) * 0.005  # onset at monitoring frame k
+    r1, r2, r3 = (x[0] for x in _raw(S.from_args(seed=6, cold=0.4, duration=10.0, pressure_fault_at=t).table))
+    slots, efv, efp, other, _ = _agree(r1, r2, r3, np.arange(r1.size, dtype=np.int64))
+    assert slots[0] == (-1, -1) and slots[1] == (-1, -1)  # no valve alarm in either
+    q, f = slots[2]
+    assert f >= k and abs(q - f) <= 1
+    assert efv < 1e-4 and efp < 1e-4 and other < 1e-3
+
+
 def _cycle_row(seed, **kw):
     return R.row(seed=seed, duration=12.0, cold=0.5, **kw)
 

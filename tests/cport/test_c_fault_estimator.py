@@ -10,6 +10,7 @@ from __future__ import annotations
 import ctypes as C
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from idlemon.firmware.core import fault_estimator as FE
@@ -99,6 +100,18 @@ def test_faults_are_decided_in_both(clib):
         for kinds in rng_kinds:
             seen |= Pair(clib).run(drive(seed, 900, kinds))
     assert any(b & FE.D_VALVE for b in seen) and any(b & FE.D_PRESS for b in seen)
+
+
+@pytest.mark.parametrize("k", [18, 19, 20, 21])
+def test_map_step_around_the_key_on_balances_close_matches(clib, k):
+    """A MAP step in the flow balance's last frames and just after it (the jump test decides it after the close):
+    both name it, with every word identical."""
+    frames = drive(k, 400, [])
+    frames = [(y1 + np.float32(1.8) if i >= k else y1, y2, th, t) for i, (y1, y2, th, t) in enumerate(frames)]
+    pair = Pair(clib)
+    seen = pair.run(frames)
+    assert any(b & FE.D_PRESS for b in seen) and not any(b & (FE.D_VALVE | FE.D_VALVE_LOW) for b in seen)
+    assert pair.ist[FE.I_N_JUMP] == 1
 
 
 @settings(max_examples=25, deadline=None)

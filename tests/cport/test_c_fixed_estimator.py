@@ -122,6 +122,20 @@ def test_differential_fuzz(qlib, run_raw, start, n, edits, learned):
     p.learned()
 
 
+@pytest.mark.parametrize("k", [19, 20])
+def test_map_step_in_the_key_on_balances_last_frames(qlib, k):
+    """A MAP step in the flow balance's last two frames, decided after its close (the balance restarts): the same
+    bits and every state word in both, the step taken as the MAP."""
+    t = 2.0 + (k - 0.5) * 0.005  # onset at monitoring frame k
+    b = plant.simulate_batch(S.from_args(seed=6, cold=0.4, duration=4.0, pressure_fault_at=t).table)
+    r1, r2, r3 = (a[0] for a in MQ.raw_inputs(b.y1, b.y2, b.theta))
+    p = Pair(qlib)
+    seen = 0
+    for i in range(r1.size):
+        seen |= p.step(int(r1[i]), int(r2[i]), int(r3[i]), i)
+    assert seen & FE.D_PRESS and not seen & (FE.D_VALVE | FE.D_VALVE_LOW) and p.ist[FE.I_N_JUMP] == 1
+
+
 @pytest.mark.parametrize("second", [dict(valve_at=0.0, pressure_at=0.0), {}, dict(valve_at=0.0),
                                     dict(pressure_at=0.0)])  # fmt: skip
 def test_two_cycles_through_the_key_on_check(qlib, second):

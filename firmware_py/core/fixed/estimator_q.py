@@ -419,6 +419,13 @@ def _buf_set(qs, k, b):
     qs[S_BUF + N_WIN + k] = b
 
 
+@nb.njit(cache=True, inline="always")
+def _rebase(qs, dlt):
+    """The observer's prediction moves by dlt at the balance's close: the kept innovations with it (fault_estimator)."""
+    for j in range(N_WIN):
+        _buf_set(qs, j, sat(qs[S_BUF + j] - dlt, -E_LIM, E_LIM))
+
+
 # ---------------------------------------------------------------- the step
 @nb.njit(cache=True)
 def step(qs, ist, qc, y1, y2, th, tick):
@@ -477,7 +484,8 @@ def step(qs, ist, qc, y1, y2, th, tick):
         qs[S_RJ2] = 0
         qs[S_RJ3] = 0
         _inc(ist, FE.I_N_JUMP)
-        if ist[FE.I_GCAL] > 0:  # the flow balance so far had the bias in it: start it again
+        # the flow balance so far had the bias in it: start it again (also in a key-on's warm-up: fault_estimator)
+        if ist[FE.I_GCAL] > 0 or (ist[FE.I_WARM] > 0 and ist[FE.I_N_RESTART] == 0):
             ist[FE.I_GCAL] = qc[C_N_GCAL]
             ist[FE.I_WARM] = qc[C_N_WARM]
             _clear_balance(qs)
@@ -594,12 +602,10 @@ def step(qs, ist, qc, y1, y2, th, tick):
                 else:
                     qs[S_G] = _ratio(ist, qs[S_SNUM], qs[S_SDEN])
                     qs[S_FV] = 0
-                pc = p - qs[S_FP]
-                qs[S_PM] = sat(pc, PM_LO, PM_HI)
+                pc = sat(p - qs[S_FP], PM_LO, PM_HI)
+                _rebase(qs, pc - qs[S_PM])
+                qs[S_PM] = pc
                 qs[S_ER] = qs[S_FP]
-                qs[S_RJ1] = 0
-                qs[S_RJ2] = 0
-                qs[S_RJ3] = 0
                 ist[FE.I_GHOLD] = N_WIN
         return _bits(qs, qc) | FE.D_HOLD
     if ist[FE.I_HOLD] > 0:
