@@ -47,6 +47,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--n-healthy", type=int, default=0, metavar="N",
                    help="with --core fixed or c-fixed: also run N healthy runs (the test distribution without "
                         "faults) through both cores and count the false alarms of either (default 0)")  # fmt: skip
+    p.add_argument("--misses", action="store_true",
+                   help="also list the test runs each method got wrong (missed, late, alarmed before the onset, "
+                        "false alarm, misisolated): run index in the test half, its faults' onsets, sizes and "
+                        "first alarms, cold start and load pulses (in --json: \"misses\")")  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--monitor-step", action="store_true",
                    help="rate the test runs through the whole monitor step (each sample encoded as an EngineSensors "
@@ -124,7 +128,7 @@ def _step_stats(method, chunk: E.Chunk, thresholds: dict) -> E.ChunkStats:
 
 
 def evaluate(method, val: np.ndarray, test: np.ndarray, n_fit: int, chunk: int, progress: bool = True,
-             float32: bool = False, monitor_step: bool = False) -> dict:  # fmt: skip
+             float32: bool = False, monitor_step: bool = False, misses: bool = False) -> dict:  # fmt: skip
     """Fit, tune on validation, rate on test. Returns the result dict of one method (JSON-ready)."""
     t0 = time.perf_counter()
     out: dict = {"method": method.name}
@@ -163,6 +167,8 @@ def evaluate(method, val: np.ndarray, test: np.ndarray, n_fit: int, chunk: int, 
         faults[f]["test"]["false_alarm_ci95"] = E.binomial_ci(te["n_false_alarm"], te["n_runs"])
         faults[f]["test"]["detection_ci95"] = E.binomial_ci(te["n_detected"], te["n_with_fault"])
     out["faults"] = faults
+    if misses:
+        out["misses"] = E.misses(tst.first, ton, test, P.T_KEEP_S)
     out["seconds"] = time.perf_counter() - t0
     out["timing"] = timing
     out["test_through"] = "monitor step" if monitor_step and method.name in ("model", "lda") else "detector batch loop"
@@ -533,7 +539,7 @@ def run(args) -> int:
         else:
             m = _method(name, dtype)
         results[name] = evaluate(m, val, test, min(n_fit, args.n_val), args.chunk, not args.no_progress,
-                                 args.float32, args.monitor_step)  # fmt: skip
+                                 args.float32, args.monitor_step, args.misses)  # fmt: skip
         if hasattr(m, "magnitudes"):  # the estimates 10 s after onset against the true sizes, test set
             th = {f: results[name]["faults"][f]["threshold"] for f in E.FAULTS}
             results[name]["magnitudes"] = _magnitudes(m, th, test, args.chunk)
@@ -567,6 +573,8 @@ def run(args) -> int:
             doc["population"] = r["population"]
         if "magnitudes" in r:
             doc["magnitudes"] = r["magnitudes"]
+        if "misses" in r:
+            doc["misses"] = r["misses"]
     else:
         doc = {"method": "all", **doc, "methods": results, "paper": E.PAPER}
     if args.json:
@@ -586,6 +594,8 @@ def run(args) -> int:
             if "float32" in results[name]:
                 print(f"float32 core: {results[name]['float32']['runs_agreeing']:.2f} % of test runs with the same "
                       f"alarms within one frame")  # fmt: skip
+            if "misses" in results[name]:
+                print(E.misses_text(name, results[name]["misses"], P.T_KEEP_S))
         if "model" in names:
             print(f"paper ({E.PAPER['model']['source']}): model-based test set pressure 100/0, valve 100/4.6 "
                   "(detection/false alarm %)")  # fmt: skip

@@ -135,6 +135,63 @@ def rates(first: np.ndarray, onset: np.ndarray, other_onset: np.ndarray) -> dict
                        iso_err.sum())  # fmt: skip
 
 
+def misses(first: np.ndarray, onset: np.ndarray, table: np.ndarray, t0: float) -> list[dict]:
+    """The runs a method got wrong, by the definitions above (first alarms and onsets [n, 2] in frames, -1 none;
+    the runs' scenario rows; t0 = the time of frame 0, s): per run its index, and per fault its onset (s and frame),
+    its size, the first alarm of its test (s) and what went wrong, if anything: 'before onset' (a false alarm),
+    'missed', 'late' (after onset + 5 s), and in a run without the fault, 'misisolated' (its test alarmed at or after
+    the other fault's onset) or 'false alarm'."""
+    w = int(round(WINDOW_S / TS))
+    out = []
+    cols = ((S.COL_T_VALVE, S.COL_F_VALVE), (S.COL_T_PRESS, S.COL_F_PRESS))
+    for i in range(first.shape[0]):
+        rec: dict = {"run": i}
+        bad = False
+        for j, f in enumerate(FAULTS):
+            fj, on, oth = int(first[i, j]), int(onset[i, j]), int(onset[i, 1 - j])
+            err = None
+            if on >= 0:
+                if 0 <= fj < on:
+                    err = "before onset"
+                elif fj < 0:
+                    err = "missed"
+                elif fj > on + w:
+                    err = "late"
+            elif fj >= 0:
+                err = "misisolated" if 0 <= oth <= fj else "false alarm"
+            bad |= err is not None
+            rec[f] = {"onset_s": float(table[i, cols[j][0]]) if on >= 0 else None,
+                      "onset_frame": on if on >= 0 else None,
+                      "size": float(table[i, cols[j][1]]) if on >= 0 else None,
+                      "first_alarm_s": t0 + fj * TS if fj >= 0 else None, "error": err}  # fmt: skip
+        if bad:
+            rec["cold"] = float(table[i, S.COL_Z])
+            rec["load_pulses_s"] = [(float(table[i, a]), float(table[i, b])) for a, b in
+                                    ((S.COL_ON1, S.COL_OFF1), (S.COL_ON2, S.COL_OFF2)) if np.isfinite(table[i, a])]
+            out.append(rec)
+    return out
+
+
+def misses_text(name: str, rows: list[dict], t0: float) -> str:
+    """misses() as lines: one per run (t0 = the time of frame 0, s)."""
+    lines = [f"method {name}: {len(rows)} test run(s) with an error (run = index in the test half; times from the "
+             f"start of the simulation, frame 0 at {t0:g} s)"]  # fmt: skip
+    for r in rows:
+        parts = []
+        for f, unit in (("valve", "%"), ("pressure", "kPa")):
+            d = r[f]
+            txt = f"{f} {d['error'] or 'ok'}"
+            if d["onset_s"] is not None:
+                txt += f" (onset {d['onset_s']:.3f} s = frame {d['onset_frame']}, {d['size']:+.3f} {unit}"
+                txt += f", first alarm {d['first_alarm_s']:.3f} s)" if d["first_alarm_s"] is not None else ")"
+            elif d["first_alarm_s"] is not None:
+                txt += f" (no fault, first alarm {d['first_alarm_s']:.3f} s)"
+            parts.append(txt)
+        loads = ", ".join(f"{a:.2f}-{b:.2f} s" for a, b in r["load_pulses_s"]) or "none"
+        lines.append(f"  run {r['run']:>5}: " + "; ".join(parts) + f"; cold {r['cold']:.2f}, load pulses {loads}")
+    return "\n".join(lines)
+
+
 def rates_from_envelopes(st: ChunkStats, j: int, h: float, onset: np.ndarray, other_onset: np.ndarray) -> dict:
     """The same rates at threshold h from the envelopes (validation: delays to ENV_STEP frames; isolation when the
     method gives pre_other)."""

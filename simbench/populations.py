@@ -16,6 +16,8 @@ Populations (docs/model-based.md, "Fault sizes and signs"):
   sizes   the paper's distribution of cold start, volumetric efficiency and load pulses, with each fault's size
           drawn over +/-[0.25, 3] x the paper's size: |multiplier| log-uniform in [0.25, 3], sign + or - with
           probability 1/2, independently per fault and run; fault onsets in U(2, 110) s so that 10 s remain
+  keyon   the paper's disturbances with one fault per run (the paper's sizes) starting in the monitoring's first
+          60 frames (0.3 s), reported by onset frame: the estimator's key-on flow balance and warm-up
   envelope the engine's idle envelope (simbench/envelope.py): altitude 0-2,500 m, ambient -20..40 degC,
           overlapping accessory steps, ramps and drops of 5-25 Nm, cold starts, kv0 spread, noise; N healthy
           runs and N faulty ones (the paper's sizes, onsets U(2, 110) s)
@@ -108,6 +110,39 @@ def _sizes(seed: int, n_runs: int) -> S.Scenarios:
 register("paper", _paper, "the paper's test runs (the paper protocol)")
 register("sizes", _sizes, "the paper's disturbances, fault sizes +/-[0.25, 3] x the paper's (log-uniform, both "
          "signs), held-out seeds", by_size_and_sign)  # fmt: skip
+
+
+KEYON_FRAMES = 60  # population `keyon`: onsets in the monitoring's first 60 frames (0.3 s)
+KEYON_GROUPS = ((0, 4), (4, 8), (8, 19), (19, 21), (21, 40), (40, KEYON_FRAMES))  # frame ranges [lo, hi) reported
+
+
+def _keyon(seed: int, n_runs: int) -> S.Scenarios:
+    """The paper's distribution with one fault per run (valve or MAP, equally likely; the paper's sizes) whose onset
+    is monitoring frame k ~ U{0 .. KEYON_FRAMES - 1}: the estimator's key-on flow balance (frames 0-20) and warm-up
+    (to frame 40) and the first tested frames."""
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 0x6E40]))
+    tab = S.paper_runs(rng, n_runs)
+    k = rng.integers(0, KEYON_FRAMES, n_runs)
+    valve = rng.integers(0, 2, n_runs) == 0
+    t = P.T_KEEP_S + (k - 0.5) * P.TS  # the onset frame is the first sample at or after the onset
+    tab[:, S.COL_T_VALVE] = np.where(valve, t, np.inf)
+    tab[:, S.COL_T_PRESS] = np.where(valve, np.inf, t)
+    for row in tab:
+        S.validate_row(row)
+    return S.Scenarios(tab, name="keyon", seed=seed)
+
+
+def by_onset_frame(sc: S.Scenarios, j: int) -> list[tuple[str, np.ndarray]]:
+    """Runs with fault j by their onset's monitoring frame, in the KEYON_GROUPS ranges."""
+    t = sc.table[:, FAULT_COLS[j][0]]
+    has = np.isfinite(t)
+    k = np.where(has, np.ceil((np.where(has, t, 0.0) - P.T_KEEP_S) / P.TS - 1e-9), -1)
+    return [(f"frames {lo}-{hi - 1}", has & (k >= lo) & (k < hi)) for lo, hi in KEYON_GROUPS]
+
+
+register("keyon", _keyon, "the paper's disturbances, one fault per run (paper sizes) with its onset in the "
+         "monitoring's first 60 frames (0.3 s: the estimator's key-on flow balance and warm-up), by onset frame",
+         by_onset_frame)  # fmt: skip
 
 
 def _envelope(seed: int, n_runs: int) -> S.Scenarios:

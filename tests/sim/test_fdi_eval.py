@@ -27,6 +27,28 @@ def test_rate_definitions():
     assert r["n_other_fault_only"] == 1 and r["isolation_error"] == 100.0
 
 
+def test_misses_lists_the_runs_with_an_error_and_what_it_was():
+    from idlemon.simbench import scenarios as S
+
+    tab = np.tile(S.blank_row(), (6, 1))
+    t0 = 2.0
+    on = np.array([[100, -1], [-1, 19], [100, 200], [-1, -1], [-1, 50], [300, -1]])
+    first = np.array([[105, -1], [60, -1], [90, 201], [-1, 7], [-1, 52], [301 + W, -1]])
+    for i, (v, p) in enumerate(on):
+        tab[i, S.COL_T_VALVE] = t0 + v * E.TS if v >= 0 else np.inf
+        tab[i, S.COL_T_PRESS] = t0 + p * E.TS if p >= 0 else np.inf
+    rows = E.misses(first, on, tab, t0)
+    got = {r["run"]: (r["valve"]["error"], r["pressure"]["error"]) for r in rows}
+    # run 0 and run 4 are right; run 1: the valve test named the MAP fault, which its own test missed
+    assert got == {1: ("misisolated", "missed"), 2: ("before onset", None), 3: (None, "false alarm"), 5: ("late", None)}
+    r1 = next(r for r in rows if r["run"] == 1)
+    assert r1["pressure"]["onset_frame"] == 19 and r1["pressure"]["size"] == S.blank_row()[S.COL_F_PRESS]
+    assert r1["valve"]["first_alarm_s"] == pytest.approx(t0 + 60 * E.TS) and r1["valve"]["onset_s"] is None
+    text = E.misses_text("estimator", rows, t0)
+    assert text.splitlines()[0].startswith("method estimator: 4 test run(s)")
+    assert "run     1: valve misisolated (no fault, first alarm 2.300 s); pressure missed (onset 2.095 s = frame 19" in text
+
+
 def test_roc_picks_the_separating_threshold():
     rng = np.random.default_rng(0)
     n = 400

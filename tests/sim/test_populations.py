@@ -37,6 +37,22 @@ def test_sizes_population_draws_both_signs_over_the_range_from_held_out_seeds():
     assert np.array_equal(populations.get("sizes").make(0, 600).table, sc.table)  # reproducible from the seed
 
 
+def test_keyon_population_puts_one_fault_per_run_in_the_first_frames():
+    from idlemon.simbench import fdi_eval as E
+    from idlemon.simbench import params as P
+
+    sc = populations.get("keyon").make(0, 400)
+    on = E.onset_frames(sc.table, P.T_KEEP_S)
+    assert ((on >= 0).sum(axis=1) == 1).all() and on.max() == populations.KEYON_FRAMES - 1 and on.max(axis=1).min() == 0
+    assert 0.4 < (on[:, 0] >= 0).mean() < 0.6
+    for j in (0, 1):
+        groups = populations.by_onset_frame(sc, j)
+        assert sum(int(m.sum()) for _, m in groups) == int((on[:, j] >= 0).sum())  # every run in one group
+        lab, m = groups[3]
+        assert lab == "frames 19-20" and set(on[m, j]) <= {19, 20}
+    assert np.array_equal(populations.get("keyon").make(0, 400).table, sc.table)
+
+
 def test_registry_adds_a_population_with_one_call_and_names_unknown_ones():
     def make(seed, n):
         sc = populations.get("paper").make(seed, n)
