@@ -46,7 +46,8 @@ def test_misses_lists_the_runs_with_an_error_and_what_it_was():
     assert r1["valve"]["first_alarm_s"] == pytest.approx(t0 + 60 * E.TS) and r1["valve"]["onset_s"] is None
     text = E.misses_text("estimator", rows, t0)
     assert text.splitlines()[0].startswith("method estimator: 4 test run(s)")
-    assert "run     1: valve misisolated (no fault, first alarm 2.300 s); pressure missed (onset 2.095 s = frame 19" in text
+    line = "run     1: valve misisolated (no fault, first alarm 2.300 s); pressure missed (onset 2.095 s = frame 19"
+    assert line in text
 
 
 def test_roc_picks_the_separating_threshold():
