@@ -48,9 +48,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="with --core fixed or c-fixed: also run N healthy runs (the test distribution without "
                         "faults) through both cores and count the false alarms of either (default 0)")  # fmt: skip
     p.add_argument("--misses", action="store_true",
-                   help="also list the test runs each method got wrong (missed, late, alarmed before the onset, "
-                        "false alarm, misisolated): run index in the test half, its faults' onsets, sizes and "
-                        "first alarms, cold start and load pulses (in --json: \"misses\")")  # fmt: skip
+                   help="also list the test runs (and a --population's runs) each method got wrong (missed, "
+                        "late, alarmed before the onset, false alarm, misisolated): run index, its faults' onsets, "
+                        "sizes and first alarms, cold start and load pulses (in --json: \"misses\")")  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--monitor-step", action="store_true",
                    help="rate the test runs through the whole monitor step (each sample encoded as an EngineSensors "
@@ -550,6 +550,9 @@ def run(args) -> int:
             th = {f: results[name]["faults"][f]["threshold"] for f in E.FAULTS}
             first = rate_population(m, th, pop_sc, args.chunk, not args.no_progress)
             results[name]["population"] = population_report(first, pop, pop_sc)
+            if args.misses:
+                results[name]["population"]["misses"] = E.misses(first, E.onset_frames(pop_sc.table, P.T_KEEP_S),
+                                                                 pop_sc.table, P.T_KEEP_S)  # fmt: skip
         results[name]["step_ns_per_frame"] = (m.step_ns_per_frame() if hasattr(m, "step_ns_per_frame")
                                               else step_ns_per_frame(dtype))  # fmt: skip
         if args.plots:
@@ -586,6 +589,9 @@ def run(args) -> int:
                 print(_fixed_table(results[name]["fixed"], name))
             if "population" in results[name]:
                 print(_population_table(results[name]["population"], name))
+                if "misses" in results[name]["population"]:
+                    print(E.misses_text(name, results[name]["population"]["misses"], P.T_KEEP_S,
+                                        f"population {pop_sc.name}"))  # fmt: skip
             if results[name].get("step_ns_per_frame"):
                 loop = "C loop" if args.core == "c" else "jitted loop"
                 print(f"step: {results[name]['step_ns_per_frame']:.1f} ns/frame ({loop}, {np.dtype(dtype).name})")

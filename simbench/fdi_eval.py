@@ -172,9 +172,9 @@ def misses(first: np.ndarray, onset: np.ndarray, table: np.ndarray, t0: float) -
     return out
 
 
-def misses_text(name: str, rows: list[dict], t0: float) -> str:
-    """misses() as lines: one per run (t0 = the time of frame 0, s)."""
-    lines = [f"method {name}: {len(rows)} test run(s) with an error (run = index in the test half; times from the "
+def misses_text(name: str, rows: list[dict], t0: float, where: str = "test half") -> str:
+    """misses() as lines: one per run (t0 = the time of frame 0, s; where: the runs' set, e.g. a population)."""
+    lines = [f"method {name}: {len(rows)} run(s) of the {where} with an error (run = index in it; times from the "
              f"start of the simulation, frame 0 at {t0:g} s)"]  # fmt: skip
     for r in rows:
         parts = []

@@ -45,7 +45,7 @@ def test_misses_lists_the_runs_with_an_error_and_what_it_was():
     assert r1["pressure"]["onset_frame"] == 19 and r1["pressure"]["size"] == S.blank_row()[S.COL_F_PRESS]
     assert r1["valve"]["first_alarm_s"] == pytest.approx(t0 + 60 * E.TS) and r1["valve"]["onset_s"] is None
     text = E.misses_text("estimator", rows, t0)
-    assert text.splitlines()[0].startswith("method estimator: 4 test run(s)")
+    assert text.splitlines()[0].startswith("method estimator: 4 run(s) of the test half with an error")
     line = "run     1: valve misisolated (no fault, first alarm 2.300 s); pressure missed (onset 2.095 s = frame 19"
     assert line in text
 
