@@ -302,7 +302,7 @@ typedef struct { /* data-driven detector calibration: 31 of its 160 entries, 124
 
 typedef struct { /* data-driven detector integer calibration: 5 entries, 20 bytes */
     int32_t half; /* [sample] 1 .. 64: samples per half-frame (0.25 s / 5 ms = 50) */
-    int32_t min_half; /* [sample] 1 .. 64: minimum valid samples in each half of a frame */
+    int32_t min_half; /* [sample] 3 .. 64: minimum valid samples in each half of a frame */
     int32_t n_init; /* [half-frame] 0 .. 128: half-frames averaged into the initial reference */
     int32_t hold; /* [frame] 0 .. 1000: frames also skipped after the last gated frame */
     int32_t n_learn; /* [frame] 0 .. 2147483647: frames a reference must be in use to be kept (lda.learn_min_frames) */

@@ -548,7 +548,7 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
     }
     if (silent) { /* U0100 failing: owed by a frame the supervision may accept, else made on this frame */
         if ((e2e == IDM_E2E_OK) && (flags == 0)) {
-            m->mi.lost_failing = 2u;
+            m->mi.lost_failing = owed ? 3u : 2u; /* 3: it would end a second silence, the first's report made */
         } else {
             ev |= mon_report(m, cal, IDM_DTC_LOST_COMM, true, now);
             m->mi.lost_failing = 1u;
@@ -559,10 +559,29 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
     prev_rx = m->sup.last_rx_ms;
     v = idm_sup_step_frame(&m->sup, cal->sup, now, e2e, counter, flags);
     m->out.verdict = (int8_t)v;
-    if (v >= IDM_V_REJ_DLC) {
-        if (m->mi.lost_failing == 2u) { /* a repeated counter: the silence goes on, the report on this frame */
-            ev |= mon_report(m, cal, IDM_DTC_LOST_COMM, true, now);
-            m->mi.lost_failing = 1u;
+    if (v < IDM_V_REJ_DLC) {
+        m->mi.gap_ms = had_prev ? idm_elapsed_ms(now, prev_rx) : 0;
+        m->mi.last_sensor_ms = now;
+        m->mi.have_sensor = 1u;
+        m->mi.map_raw = (uint16_t)m_raw; /* 0 .. 65535, -32768 .. 32767, 0 .. 65535: the fields' ranges */
+        m->mi.rpm_raw = (int16_t)s_raw;
+        m->mi.iac_raw = (uint16_t)i_raw;
+        if ((v == IDM_V_RESYNC) || (m->mi.frozen != 0u)) {
+            mon_resync_detectors(m, cal);
+            m->mi.frozen = 0u;
+            ev |= IDM_MON_EV_RESYNC;
+        }
+    }
+    /* lost_failing 3: it ends a second silence with no call since the first ended; it made that one's owed report
+     * and resynchronised the detectors, it owes its own, and its sample goes to no detector (monitor._sensor) */
+    if ((v >= IDM_V_REJ_DLC) || (m->mi.lost_failing == 3u)) {
+        if (m->mi.lost_failing >= 2u) {
+            if (v >= IDM_V_REJ_DLC) { /* a repeated counter: the silence goes on, the report on this frame */
+                ev |= mon_report(m, cal, IDM_DTC_LOST_COMM, true, now);
+                m->mi.lost_failing = 1u;
+            } else {
+                m->mi.lost_failing = 2u;
+            }
         }
         mon_clear_out(&m->out, IDM_MON_K_SENSOR); /* (the verdict again, and the data-driven decisions) */
         m->out.verdict = (int8_t)v;
@@ -579,22 +598,11 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
         bool lda_v;
         bool lda_p;
         mon_dec_t d;
-        m->mi.gap_ms = had_prev ? idm_elapsed_ms(now, prev_rx) : 0;
-        m->mi.last_sensor_ms = now;
-        m->mi.have_sensor = 1u;
-        if ((v == IDM_V_RESYNC) || (m->mi.frozen != 0u)) {
-            mon_resync_detectors(m, cal);
-            m->mi.frozen = 0u;
-            ev |= IDM_MON_EV_RESYNC;
-        }
         tk = m->sup.tick;
         /* the detectors get the samples in their float type */
         y1f = (float)m_raw / MON_MAP_UNITS;
         y2f = (float)s_raw / MON_SPEED_UNITS;
         thf = (float)i_raw / MON_IAC_UNITS;
-        m->mi.map_raw = (uint16_t)m_raw; /* 0 .. 65535, -32768 .. 32767, 0 .. 65535: the fields' ranges */
-        m->mi.rpm_raw = (int16_t)s_raw;
-        m->mi.iac_raw = (uint16_t)i_raw;
         mb = idm_mfdi_step(&m->m_st, &m->m_ist, cal->mfdi, cal->mfdi_i, y1f, y2f, thf, tk);
         lb = idm_lda_step(&m->l_sf, &m->l_si, cal->lda, cal->lda_i, &m->ic, cal->ic, y1f, y2f, thf, tk);
         m->out.model_bits = (uint8_t)mb;

@@ -859,17 +859,19 @@ def sc_dtc_return(r: Recorder) -> None:
 
 
 def _lda_short_frames(r: Recorder) -> Drive:
-    """The data-driven detector on half-frames of one sample (its integer calibration at the low end of the
-    declared ranges) with a fixed reference, the ignition on and 20 frames at the nominal point."""
+    """The data-driven detector on the shortest half-frames the declared ranges allow (MIN_HALF_LOW samples, the
+    integer calibration's low end: a frame every MIN_HALF_LOW samples) with a fixed reference, the ignition on and
+    20 half-frames at the nominal point."""
     from idlemon.firmware.core import lda_detector as LD
 
     M = r._M
-    for k, v in ((LD.KI_HALF, 1), (LD.KI_MIN_HALF, 1), (LD.KI_N_INIT, 1)):
+    n = LD.MIN_HALF_LOW
+    for k, v in ((LD.KI_HALF, n), (LD.KI_MIN_HALF, n), (LD.KI_N_INIT, 1)):
         r.set_cal("ci", M.CI_LCALI + k, v)
     r.set_cal("cf", M.CF_LCAL + LD.K_ALPHA, 0.0)
     d = Drive(r)
     d.status(True, 1, 60.0)
-    for _ in range(20):
+    for _ in range(20 * n):
         d.sensor(22.46, 800.0, 4.93)
     return d
 
@@ -891,12 +893,14 @@ def lda_midway_steps() -> tuple[int, int]:
 
 
 def sc_lda_saturation(r: Recorder) -> None:
-    """The data-driven detector's stage-1 statistic held at s_max: half-frames of one sample (its integer
+    """The data-driven detector's stage-1 statistic held at s_max: the shortest half-frames (its integer
     calibration at the low end of the declared ranges), a fixed reference, and MAP readings that put the frame
     means midway between the valve and the pressure class (a fault detected, never isolated)."""
+    from idlemon.firmware.core import lda_detector as LD
+
     d = _lda_short_frames(r)
     i, j = lda_midway_steps()
-    for _ in range(150):
+    for _ in range(150 * LD.MIN_HALF_LOW):
         d.sensor(22.46 + 0.01 * i, 800.0, 4.93 + 0.001 * j)
     d.status(False)
 

@@ -496,7 +496,7 @@ static uint32_t mon_sensor(idq_mon_t *m, const idq_mon_cal_t *cal, uint32_t dlc,
     }
     if (silent) { /* U0100 failing: owed by a frame the supervision may accept, else made on this frame */
         if ((e2e == IDM_E2E_OK) && (flags == 0)) {
-            m->mi.lost_failing = 2;
+            m->mi.lost_failing = owed ? (int32_t)3 : (int32_t)2; /* 3: a second silence, the first's report made */
         } else {
             ev |= mon_report(m, cal, IDM_DTC_LOST_COMM, true, now);
             m->mi.lost_failing = 1;
@@ -508,7 +508,7 @@ static uint32_t mon_sensor(idq_mon_t *m, const idq_mon_cal_t *cal, uint32_t dlc,
     v = idm_sup_step_frame(&m->sup, cal->sup, now, e2e, counter, flags);
     m->out.verdict = (int8_t)v;
     if (v >= IDM_V_REJ_DLC) {
-        if (m->mi.lost_failing == 2) { /* a repeated counter: the silence goes on, the report on this frame */
+        if (m->mi.lost_failing >= 2) { /* a repeated counter: the silence goes on, the report on this frame */
             ev |= mon_report(m, cal, IDM_DTC_LOST_COMM, true, now);
             m->mi.lost_failing = 1;
         }
@@ -535,6 +535,10 @@ static uint32_t mon_sensor(idq_mon_t *m, const idq_mon_cal_t *cal, uint32_t dlc,
         m->mi.map_raw = m_raw;
         m->mi.rpm_raw = s_raw;
         m->mi.iac_raw = i_raw;
+        if (m->mi.lost_failing == 3) { /* a second silence's end, the first's report made: no detector (monitor) */
+            m->mi.lost_failing = 2;
+            return ev;
+        }
         mb = idq_mfdi_step(m->m_q, m->m_ist, cal->mqc, m_raw, s_raw, i_raw, tk);
         lb = idq_lda_step(m->l_q, m->l_si, cal->lqc, m->ic, m_raw, s_raw, i_raw, tk);
         m->out.model_bits = (uint8_t)mb;

@@ -344,6 +344,106 @@ def monitor_drive(w: Writer | None = None, seconds: float = 60.0, t0: int = 2**3
     return w
 
 
+# the golden vectors of the whole monitor (tests/vectors/monitor_f32.txt.gz) through the runner: a calibration
+# record (the monitor's own values and its block calibrations), an NVM image and learned values restored after
+# init, the OBD handler's calibration
+OP_MON_CAL, OP_MON_IMAGE, OP_MON_LEARNED, OP_MON_OBD_CAL = 21, 22, 23, 24
+# the scenarios a target build without the fault estimator cannot run (they switch it on)
+NEEDS_ESTIMATOR = ("estimator", "estimator_keyon")
+
+
+def _block(arr: np.ndarray, dtype: str) -> bytes:
+    b = np.ascontiguousarray(arr, dtype=dtype).tobytes()
+    return struct.pack("<I", len(b)) + b
+
+
+def golden_drive(only: tuple[str, ...] | None = None, path=None) -> Writer:
+    """The float32 golden vectors' calls (every scenario from a fresh monitor with the file's calibration, its
+    restores and its calibration changes; the scenarios that switch the fault estimator on left out) as runner
+    records, and what the Python float32 monitor gives for them (the file's own calls, so the target replays what
+    the file holds). OBD requests go through the runner's handler on the monitor's memory with the file's OBD
+    calibration. ``only``: these scenarios alone."""
+    from pathlib import Path
+
+    from idlemon.tools import golden
+
+    v = golden.parse(golden.read(path or Path(__file__).resolve().parents[2] / "tests" / "vectors" /
+                                 "monitor_f32.txt.gz"))  # fmt: skip
+    w = Writer()
+    w.inp.clear()
+    w.out.clear()
+    lcal = lda_cal.load_array(dtype=np.float32)
+
+    def cal_record(c: M.MonitorCore) -> bytes:
+        return (struct.pack("<B", OP_MON_CAL) + c_core.own_cal_bytes(c) + _block(c.sup_cal, "<i4")
+                + _block(c.ic_cal, "<f4") + _block(c.m_cal, "<f4") + _block(c.l_cal, "<f4")
+                + _block(c.m_cali, "<i4") + _block(c.l_cali, "<i4"))  # fmt: skip
+
+    def obd_record(oci: np.ndarray, ocb: np.ndarray) -> bytes:
+        b = np.asarray(oci, dtype="<i4").tobytes() + np.asarray(ocb, dtype=np.uint8).tobytes()
+        b += bytes(-len(b) % 4)  # the struct's padding
+        return struct.pack("<BI", OP_MON_OBD_CAL, len(b)) + b
+
+    for sc in v.scenarios:
+        if (only and sc.name not in only) or sc.name in NEEDS_ESTIMATOR:
+            continue
+        img = sc.restore.get("dtc")
+        learned = golden.to_array(sc.restore["learned"], "f32") if "learned" in sc.restore else None
+
+        def core(restored: bool) -> M.MonitorCore:
+            # the recorder's fresh core (restored: with the scenario's NVM image and learned values, as it restores
+            # them), the file's calibration in it
+            k = M.MonitorCore(lcal, dtype=np.float32, dtc_state=dtc.from_image(img, dtc.make_cal())[0]
+                              if restored and img is not None else None, learned=learned if restored else None)
+            k.ci[:] = golden.to_array(v.calib["ci"], v.arrays["ci"][1])
+            k.cf[:] = golden.to_array(v.calib["cf"], v.arrays["cf"][1])
+            return k
+
+        c = w.mc = core(False)  # the state after init, before the restores (as a host restores after init)
+        oci = golden.to_array(v.calib["obd_ci"], "w32")
+        ocb = golden.to_array(v.calib["obd_cb"], "u8")
+        w.inp += cal_record(c) + obd_record(oci, ocb)
+        w.inp += struct.pack("<B", OP_MON_INIT) + c_core.own_cal_bytes(c)
+        w._mon_result(0)
+        if img is not None:
+            w.inp += struct.pack("<BI", OP_MON_IMAGE, len(img)) + img
+        if learned is not None:
+            w.inp += struct.pack("<B", OP_MON_LEARNED) + _block(learned, "<f4")
+        c = w.mc = core(True)
+        for call in sc.calls:
+            ch = call.cal_changes
+            for a in ("ci", "cf"):
+                for i, x in ch.get(a, {}).items():
+                    arr = c.ci if a == "ci" else c.cf
+                    arr[i] = golden.to_array([x], v.arrays[a][1])[0]
+            if ch.get("ci") or ch.get("cf"):
+                w.inp += cal_record(c)
+            if ch.get("obd_ci"):
+                for i, x in ch["obd_ci"].items():
+                    oci[i] = golden.to_array([x], "w32")[0]
+                w.inp += obd_record(oci, ocb)
+            if call.kind == "R":
+                data = call.data[:call.dlc] if call.dlc <= 8 else call.data + bytes(call.dlc - 8)
+                w.inp += struct.pack("<BIB", OP_MON_STEP, call.frame_id, call.dlc & 0xFF) + call.data
+                w.inp += struct.pack("<I", call.now)
+                w._mon_result(c.step(call.frame_id, data, call.now))
+            elif call.kind == "T":
+                w.mon_tick(call.now)
+            else:
+                req = call.request
+                w.inp += struct.pack("<BBH", OP_MON_OBD, int(call.functional), len(req)) + req
+                out = np.zeros(obd_service.MAX_ANSWER, dtype=np.uint8)
+                r = np.frombuffer(req, dtype=np.uint8).copy() if req else np.zeros(1, np.uint8)
+                mem = c.dtc
+                k = uds_service.handle_k(r, len(req), call.functional, mem.d, mem.g, mem.m, mem.cal.c, mem.cal.mon,
+                                         c.lf, c.li, oci, ocb, out)  # fmt: skip
+                w._w("I", k)
+                w.out += bytes(out[:k])
+                w._mon_result(c.poll_clear())
+        w.mon_dump()
+    return w
+
+
 def main(argv=None) -> int:
     """Write the vector file and the results the Python core gives for it into a directory: for a run of
     target/vecrun.c on your own target (its results.bin must equal expected.bin byte for byte)."""

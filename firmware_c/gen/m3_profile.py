@@ -12,7 +12,10 @@ calls, mean and worst instructions; then the worst calls with their instructions
 Run: ``.venv/bin/python firmware_c/gen/m3_profile.py [--stream] [--top N]`` (the fixed golden vectors; --stream:
 the step benchmark's faulty two-cycle drive); ``--target m4``: the float build over its whole-monitor vectors (the
 same faulty two-cycle drive, ``blockvectors.monitor_drive``, the vectors of ``target_figures.py``'s figures; some
-8 minutes). A diagnosis tool: ``target_figures.py`` prints the figures."""
+8 minutes); ``--target m4 --golden``: the float build over the float32 golden vectors of the whole monitor
+(tests/vectors/monitor_f32.txt.gz through ``blockvectors.golden_drive``: every scenario but the two that switch the
+fault estimator on, which the target build has not; ``--only`` picks scenarios; some 10 minutes for all). A
+diagnosis tool: ``target_figures.py`` prints the figures."""
 
 from __future__ import annotations
 
@@ -134,7 +137,7 @@ def _percentiles(v: list[int]) -> str:
 
 
 def profile(stream: bool, top: int, only: tuple[str, ...] | None = None, lines: int = 0, target: str = "m3",
-            budget: int = 0, per_kind: bool = False, fns: int = 14) -> int:  # fmt: skip
+            budget: int = 0, per_kind: bool = False, fns: int = 14, golden: bool = False) -> int:  # fmt: skip
     tc = TARGETS[target]
     elf = tc["elf"]
     qemu.make(tc["make"])
@@ -152,7 +155,7 @@ def profile(stream: bool, top: int, only: tuple[str, ...] | None = None, lines: 
     if target == "m4":
         import blockvectors
 
-        w = blockvectors.monitor_drive()
+        w = blockvectors.golden_drive(only=only) if golden else blockvectors.monitor_drive()
     else:
         w = qvectors.monitor_stream_drive() if stream else qvectors.monitor_drive(only=only)
     by_pc_fn = {}
@@ -219,13 +222,15 @@ def main(argv: list[str]) -> int:
                     help="m3: the fixed-point monitor (Cortex-M3); m4: the float monitor (Cortex-M4F)")
     ap.add_argument("--budget", type=int, default=0, help="count the steps over this many instructions")
     ap.add_argument("--per-kind", action="store_true", help="also break down the worst call of each kind")
+    ap.add_argument("--golden", action="store_true",
+                    help="with --target m4: the float32 golden vectors instead of the faulty two-cycle drive")
     ap.add_argument("--fns", type=int, default=14, help="functions listed per call broken down")
     a = ap.parse_args(argv)
     if qemu.missing():
         print(f"needs the Debian packages: {', '.join(qemu.missing())}")
         return 2
     only = tuple(a.only.split(",")) if a.only else None
-    return profile(a.stream, a.top, only, a.lines, a.target, a.budget, a.per_kind, a.fns)
+    return profile(a.stream, a.top, only, a.lines, a.target, a.budget, a.per_kind, a.fns, a.golden)
 
 
 if __name__ == "__main__":

@@ -32,6 +32,7 @@ enum {
     OP_END = 0, OP_UNPACK = 1, OP_SUP_FRAME = 2, OP_SUP_TIME = 3, OP_SUP_IGN = 4, OP_IC = 5, OP_CUSUM_CAL = 6,
     OP_CUSUM = 7, OP_DTC_REPORT = 8, OP_DTC_START = 9, OP_DTC_END = 10, OP_DTC_CLEAR = 11, OP_DTC_MON = 12,
     OP_CALIBRATE = 13, OP_MFDI = 14, OP_MFDI_RESET = 15, OP_LDA = 16, OP_OBD = 20,
+    OP_MON_CAL = 21, OP_MON_IMAGE = 22, OP_MON_LEARNED = 23, OP_MON_OBD_CAL = 24,
     OP_MON_INIT = 30, OP_MON_STEP = 31, OP_MON_TICK = 32, OP_MON_OBD = 33, OP_MON_STATE = 34, OP_N = 35
 };
 /* the monitor's steps are also counted per frame kind (out.kind) and, for sensor frames, by whether the frame
@@ -50,6 +51,17 @@ static idm_lda_istate_t lsi;
 static idm_ic_state_t lic;
 static idm_mon_t mon;
 static idm_mon_cal_t mcal;
+/* the block calibrations of a calibration record (OP_MON_CAL: the golden vectors' changes) and the OBD handler's
+ * (OP_MON_OBD_CAL); before one, the generated defaults */
+static idm_sup_cal_t vsup;
+static idm_ic_cal_t vic;
+static idm_mfdi_cal_t vmfdi;
+static idm_lda_cal_t vlda;
+static idm_mfdi_cali_t vmfdi_i;
+static idm_lda_cali_t vlda_i;
+static idm_obd_cal_t vobd;
+static const idm_obd_cal_t *ocal = &idm_obd_cal_default;
+static bool have_vcal; /* a calibration record came: its block calibrations hold for the next init too */
 static FILE *fin;
 static FILE *fout;
 static uint8_t obd_req[IDM_OBD_MAX_ANSWER];
@@ -477,12 +489,10 @@ static void wr_mon_result(uint32_t ev)
     wr(&crc, 4u);
 }
 
-static int h_mon_init(void)
+/* the monitor's own calibration values as a record gives them, member by member */
+static void rd_mon_own(void)
 {
-    /* the generated calibration (its block calibrations), then the monitor's own values as the record gives them,
-     * member by member */
     int k;
-    mcal = idm_mon_cal_default;
     mcal.sensor_id = rd_i32();
     mcal.status_id = rd_i32();
     mcal.src_valve = rd_i32();
@@ -517,9 +527,94 @@ static int h_mon_init(void)
     mcal.q_valve_est = rd_f32();
     mcal.q_valve_low_est = rd_f32();
     mcal.q_pressure_est = rd_f32();
+}
+
+static int h_mon_init(void)
+{
+    /* the generated calibration (its block calibrations, or a calibration record's), then the monitor's own values
+     * as the record gives them */
+    mcal = idm_mon_cal_default;
+    if (have_vcal) {
+        mcal.sup = &vsup;
+        mcal.ic = &vic;
+        mcal.mfdi = &vmfdi;
+        mcal.lda = &vlda;
+        mcal.mfdi_i = &vmfdi_i;
+        mcal.lda_i = &vlda_i;
+    }
+    rd_mon_own();
     idm_mon_init(&mon, &mcal);
     wr_mon_result(0u);
     return 0;
+}
+
+/* a block calibration of a record: its length in bytes, then its words, the Python core's array: the C struct is
+ * a prefix of it (the data-driven detector's reciprocals, computed at init in C, end the Python array) or the array
+ * a prefix of the struct (the OBD calibration's padding: zeros) */
+static int rd_block(void *p, size_t n)
+{
+    uint32_t len = rd_u32();
+    uint32_t k;
+    memset(p, 0, n);
+    if (len > 65536u) {
+        return 5;
+    }
+    rd(p, (len < (uint32_t)n) ? len : (uint32_t)n);
+    for (k = (uint32_t)n; k < len; k++) {
+        (void)rd_u8();
+    }
+    return 0;
+}
+
+static int h_mon_cal(void)
+{
+    /* the monitor's calibration as a record gives it, for the next calls (a scenario's, or a change within one):
+     * its own values, then the supervision, input check, model-based, data-driven, model-based integer and
+     * data-driven integer block calibrations (the frames and DTC calibrations stay the generated ones) */
+    int rc;
+    mcal = idm_mon_cal_default;
+    rd_mon_own();
+    rc = rd_block(&vsup, sizeof(vsup));
+    rc = (rc != 0) ? rc : rd_block(&vic, sizeof(vic));
+    rc = (rc != 0) ? rc : rd_block(&vmfdi, sizeof(vmfdi));
+    rc = (rc != 0) ? rc : rd_block(&vlda, sizeof(vlda));
+    rc = (rc != 0) ? rc : rd_block(&vmfdi_i, sizeof(vmfdi_i));
+    rc = (rc != 0) ? rc : rd_block(&vlda_i, sizeof(vlda_i));
+    mcal.sup = &vsup;
+    mcal.ic = &vic;
+    mcal.mfdi = &vmfdi;
+    mcal.lda = &vlda;
+    mcal.mfdi_i = &vmfdi_i;
+    mcal.lda_i = &vlda_i;
+    have_vcal = true;
+    return rc;
+}
+
+static int h_mon_image(void)
+{
+    /* an NVM image loaded into the monitor's DTC memory (after init, as a host restores it at power-on) */
+    static uint8_t img[IDM_DTC_IMAGE_SIZE];
+    uint32_t n = rd_u32();
+    if (n > sizeof(img)) {
+        return 5;
+    }
+    rd(img, n);
+    (void)idm_dtc_from_image(&mon.dtc, img, n, mcal.dtc);
+    return 0;
+}
+
+static int h_mon_learned(void)
+{
+    /* the model-based detector's learned values (after init, as a host restores them at power-on) */
+    return rd_block(&mon.learned, sizeof(mon.learned));
+}
+
+static int h_mon_obd_cal(void)
+{
+    /* the OBD handler's calibration for the next requests */
+    int rc = rd_block(&vobd, sizeof(vobd));
+    ocal = &vobd;
+    return rc;
 }
 
 static int h_mon_step(void)
@@ -569,8 +664,8 @@ static int h_mon_obd(void)
     }
     t0();
     idm_mon_live(&mon, &mcal, &mon_lf, &mon_li);
-    k = idm_uds_handle(obd_req, n, functional, &mon.dtc, &idm_dtc_cal_default, &mon_lf, &mon_li,
-                       &idm_obd_cal_default, obd_out, sizeof(obd_out));
+    k = idm_uds_handle(obd_req, n, functional, &mon.dtc, &idm_dtc_cal_default, &mon_lf, &mon_li, ocal,
+                       obd_out, sizeof(obd_out));
     t1(OP_MON_OBD);
     ev = idm_mon_poll_clear(&mon, &mcal);
     wr(&k, 4u);
@@ -601,7 +696,8 @@ static const handler_t handlers[OP_N] = {
     [OP_DTC_START] = h_dtc_start, [OP_DTC_END] = h_dtc_end, [OP_DTC_CLEAR] = h_dtc_clear, [OP_DTC_MON] = h_dtc_mon,
     [OP_CALIBRATE] = h_calibrate, [OP_MFDI] = h_mfdi, [OP_MFDI_RESET] = h_mfdi_reset, [OP_LDA] = h_lda,
     [OP_OBD] = h_obd, [OP_MON_INIT] = h_mon_init, [OP_MON_STEP] = h_mon_step, [OP_MON_TICK] = h_mon_tick,
-    [OP_MON_OBD] = h_mon_obd, [OP_MON_STATE] = h_mon_state,
+    [OP_MON_OBD] = h_mon_obd, [OP_MON_STATE] = h_mon_state, [OP_MON_CAL] = h_mon_cal, [OP_MON_IMAGE] = h_mon_image,
+    [OP_MON_LEARNED] = h_mon_learned, [OP_MON_OBD_CAL] = h_mon_obd_cal,
 };
 
 static int run(void)

@@ -124,7 +124,11 @@ NCAL = CALIB.size
 # ---- integer calibration layout (int64 here, int32_t in a port; built by lda_cal.cal_int) ----
 CALIB_I = Layout("data-driven detector integer calibration")
 KI_HALF = CALIB_I.add("half", "i32", "sample", 1, HALF_MAX, "samples per half-frame (0.25 s / 5 ms = 50)")
-KI_MIN_HALF = CALIB_I.add("min_half", "i32", "sample", 1, HALF_MAX, "minimum valid samples in each half of a frame")
+# at least MIN_HALF_LOW: the samples a half-frame needs before it closes with a frame (at most two can have come
+# since the last frame's close), so no two consecutive samples both evaluate a frame (docs/monitor.md)
+MIN_HALF_LOW = 3
+KI_MIN_HALF = CALIB_I.add("min_half", "i32", "sample", MIN_HALF_LOW, HALF_MAX,
+                          "minimum valid samples in each half of a frame")
 KI_N_INIT = CALIB_I.add("n_init", "i32", "half-frame", 0, 2 * HALF_MAX,
                         "half-frames averaged into the initial reference")
 KI_HOLD = CALIB_I.add("hold", "i32", "frame", 0, HOLD_MAX, "frames also skipped after the last gated frame")

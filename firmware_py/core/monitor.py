@@ -120,9 +120,10 @@ MI_LAST_REPORT_MS = MON_I.add("last_report_ms", "u32", "ms", 0, _U32, "time of t
 MI_LAST_VALVE = MON_I.add("last_valve", "i32", "-", 0, 1, "P0507 decision last reported")
 MI_LAST_PRESS = MON_I.add("last_press", "i32", "-", 0, 1, "P0106 decision last reported")
 MI_LAST_VALVE_LOW = MON_I.add("last_valve_low", "i32", "-", 0, 1, "P0506 decision last reported")
-MI_LOST_FAILING = MON_I.add("lost_failing", "i32", "-", 0, 2,
+MI_LOST_FAILING = MON_I.add("lost_failing", "i32", "-", 0, 3,
                             "1 after U0100 failed until the next passing report; 2: the sensor frame that ended the"
-                            " silence (at last_sensor_ms) owes U0100's failing report to the next call")
+                            " silence (at last_sensor_ms) owes U0100's failing report to the next call; 3 (within a"
+                            " call): that frame ends a second silence, the first one's owed report made")
 MI_CLEARS_SEEN = MON_I.add("clears_seen", "i32", "-", 0, _I32, "DTC clears already acted on (the DTC memory's count)")
 MI_LEARNED_GEN = MON_I.add("learned_gen", "i32", "-", 0, _I32, "learned values captured or forgotten; " + _cnt)
 MI_MODE06_SAT = MON_I.add("mode06_saturated", "i32", "-", 0, _I32, "mode 06 results clipped (verdict kept); " + _cnt)
@@ -677,7 +678,7 @@ def _sensor(si, ci, out, V, dlc, data, now):
         counter, flags, m_raw, s_raw, i_raw = F.sensors_raw_k(data)
     if silent:  # U0100 failing: owed by a frame the supervision may accept (E2E good, no range flag), else made now
         if e2e == F.E2E_OK and flags == 0:
-            si[_LOST] = 2
+            si[_LOST] = 3 if owed else 2  # 3: it would end a second silence, the first one's owed report made
         else:
             ev |= _report_lost(si, ci, V, now)
             si[_LOST] = 1
@@ -687,7 +688,7 @@ def _sensor(si, ci, out, V, dlc, data, now):
     v = SV.step_frame(sup, V[V_SUPC], now, e2e, counter, flags)
     out[O_VERDICT] = v
     if v >= SV.V_REJ_DLC:
-        if si[_LOST] == 2:  # a repeated counter: the silence goes on, U0100's failing report on this frame
+        if si[_LOST] >= 2:  # a repeated counter: the silence goes on, U0100's failing report on this frame
             ev |= _report_lost(si, ci, V, now)
             si[_LOST] = 1
         out[O_DEC_BITS] = _lda_dec(V[V_LSI])  # the data-driven decisions stand; the model-based bits are 0
@@ -710,6 +711,12 @@ def _sensor(si, ci, out, V, dlc, data, now):
     si[_MAPR] = m_raw
     si[_RPMR] = s_raw
     si[_IACR] = i_raw
+    if si[_LOST] == 3:
+        # it ends a second silence with no call since the first one ended (no watchdog tick): it made the first
+        # one's owed report and resynchronised the detectors, and owes its own; its sample goes to no detector
+        # (they restart from the next frame), so that no frame carries a report, a restart and both detectors
+        si[_LOST] = 2
+        return ev
     l_si = V[V_LSI]
     m_st = V[V_MST]
     ft = m_st.dtype.type  # the detectors get the sample in their float type (no double arithmetic in float32)

@@ -125,8 +125,9 @@ def validate(cal: dict, where: str = "calibration") -> None:
                                      "[y1_kPa, theta_cmd_pct]")  # fmt: skip
     if det["projection"] not in PROJECTIONS:
         raise ConfigError("lda_cal", f"{where}: detector.projection must be one of {list(PROJECTIONS)}")
-    if not (0 < det["min_half"] <= det["half"]):
-        raise ConfigError("lda_cal", f"{where}: detector.min_half must be in 1..{det['half']}")
+    if not (lda_detector.MIN_HALF_LOW <= det["min_half"] <= det["half"]):
+        low = lda_detector.MIN_HALF_LOW
+        raise ConfigError("lda_cal", f"{where}: detector.min_half must be in {low}..{det['half']}")
     if not (0.0 <= det["alpha"] < 1.0):
         raise ConfigError("lda_cal", f"{where}: detector.alpha must be in [0, 1)")
     for key in ("h_valve", "h_pressure", "h2", "lclip"):

@@ -493,7 +493,7 @@ def _sensor(si, ci, out, V, dlc, data, now):
         counter, flags, m_raw, s_raw, i_raw = F.sensors_raw_k(data)
     if silent:  # U0100 failing: owed by a frame the supervision may accept (E2E good, no range flag), else made now
         if e2e == F.E2E_OK and flags == 0:
-            si[_LOST] = 2
+            si[_LOST] = 3 if owed else 2  # 3: it would end a second silence, the first one's owed report made
         else:
             ev |= _report_lost(si, ci, V, now)
             si[_LOST] = 1
@@ -503,7 +503,7 @@ def _sensor(si, ci, out, V, dlc, data, now):
     v = SV.step_frame(sup, V[V_SUPC], now, e2e, counter, flags)
     out[O_VERDICT] = v
     if v >= SV.V_REJ_DLC:
-        if si[_LOST] == 2:  # a repeated counter: the silence goes on, U0100's failing report on this frame
+        if si[_LOST] >= 2:  # a repeated counter: the silence goes on, U0100's failing report on this frame
             ev |= _report_lost(si, ci, V, now)
             si[_LOST] = 1
         out[O_DEC_BITS] = _lda_dec(V[V_LSI])
@@ -523,6 +523,9 @@ def _sensor(si, ci, out, V, dlc, data, now):
     si[_MAPR] = m_raw
     si[_RPMR] = s_raw
     si[_IACR] = i_raw
+    if si[_LOST] == 3:  # it ends a second silence, the first one's report made: its sample to no detector (monitor)
+        si[_LOST] = 2
+        return ev
     l_si = V[V_LSI]
     mb = MQ.step(V[V_MST], V[V_MIST], V[V_MCAL], m_raw, s_raw, i_raw, tk)
     lb = LQ.step(V[V_LSF], l_si, V[V_LCAL], V[V_IC], m_raw, s_raw, i_raw, tk)
