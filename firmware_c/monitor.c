@@ -647,11 +647,15 @@ static uint32_t mon_sensor(idm_mon_t *m, const idm_mon_cal_t *cal, uint32_t dlc,
         d.due = (m->mi.have_report == 0u) || (idm_elapsed_ms(now, m->mi.last_report_ms) >= cal->report_ms);
         d.changed = (d.valve != (m->mi.last_valve != 0u)) || (d.press != (m->mi.last_press != 0u)) ||
                     (d.v_low != (m->mi.last_valve_low != 0u));
-        if ((!silent) &&
+        /* none on a frame that resynchronised the detectors (a counter jump; the end of a silence is silent):
+         * the wanted reports wait for the next frame (monitor._sensor) */
+        if ((!silent) && ((ev & IDM_MON_EV_RESYNC) == 0u) &&
             (d.due || (m->mi.lost_failing != 0u) || (m->mi.report_pending != 0u) || (d.changed && !d.held))) {
-            /* none on a frame on which the data-driven detector evaluated a frame: they wait one frame at most
-             * (the next frame runs the queue, which clears MON_R_WAIT: monitor._sensor) */
-            if (((lb & IDM_LDA_ST_FRAME) != 0) && (((uint32_t)m->mi.report_pending & MON_R_WAIT) == 0u)) {
+            /* none on a frame on which the data-driven detector evaluated a frame or closed a half-frame (its
+             * current half empty after it): they wait one frame at most (the next frame runs the queue, which
+             * clears MON_R_WAIT: monitor._sensor) */
+            if ((((lb & IDM_LDA_ST_FRAME) != 0) || (m->l_si.n_cur == 0)) &&
+                (((uint32_t)m->mi.report_pending & MON_R_WAIT) == 0u)) {
                 m->mi.report_pending = (uint8_t)(m->mi.report_pending | MON_R_WAIT);
             } else {
                 ev |= mon_reports(m, cal, &d, now);

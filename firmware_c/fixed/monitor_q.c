@@ -579,12 +579,12 @@ static uint32_t mon_sensor(idq_mon_t *m, const idq_mon_cal_t *cal, uint32_t dlc,
         d.due = (m->mi.have_report == 0) || (idm_elapsed_ms(now, m->mi.last_report_ms) >= mc->report_ms);
         d.changed = (d.valve != (m->mi.last_valve != 0)) || (d.press != (m->mi.last_press != 0)) ||
                     (d.v_low != (m->mi.last_valve_low != 0));
-        if ((!silent) &&
+        if ((!silent) && ((ev & IDQ_MON_EV_RESYNC) == 0u) && /* none on a resynchronising frame (monitor) */
             (d.due || (m->mi.lost_failing != 0) || (m->mi.report_pending != 0) || (d.changed && !d.held))) {
             /* none on a frame on which the data-driven detector evaluated a frame: they wait one frame at most
              * (the next frame runs the queue, which clears MON_R_WAIT: monitor._sensor) */
             uint32_t pend = (uint32_t)m->mi.report_pending;
-            if (((lb & IDQ_L_ST_FRAME) != 0) && ((pend & MON_R_WAIT) == 0u)) {
+            if ((((lb & IDQ_L_ST_FRAME) != 0) || (m->l_si[IDQ_LI_N_CUR] == 0)) && ((pend & MON_R_WAIT) == 0u)) {
                 pend |= MON_R_WAIT;
                 m->mi.report_pending = (int32_t)pend;
             } else {

@@ -700,6 +700,7 @@ def _sensor(si, ci, out, V, dlc, data, now):
         _resync_detectors(ci, V)
         si[_FRZ] = 0
         ev |= EV_RESYNC
+        silent = True  # no report on a frame that resynchronises the detectors: the wanted ones wait a frame
     tk = sup[SV.S_TICK]
     y1 = m_raw * _MAP_F
     y2 = s_raw * _SPEED_F
@@ -755,13 +756,15 @@ def _sensor(si, ci, out, V, dlc, data, now):
     out[O_VALVE_LOW] = 1 if v_low else 0
     out[O_VALVE_SUSP] = 1 if suspended else 0
     # Report a test result when it changes, and otherwise every report_ms: the DTC memory's debouncing works on
-    # time, not on the number of reports, and this keeps its cost off most frames; at most one report a frame, and
-    # none on a frame on which the data-driven detector evaluated a frame (its heaviest): the reports wait for the
-    # next frame, decided there (one frame at most: _R_WAIT).
+    # time, not on the number of reports, and this keeps its cost off most frames; at most one report a frame, none
+    # on a frame that resynchronised the detectors (silent above), and none on a frame on which the data-driven
+    # detector evaluated a frame (its heaviest) or closed a half-frame (its current half empty after the step): the
+    # reports wait for the next frame, decided there (one frame at most: _R_WAIT; with min_half >= 3 that frame
+    # never evaluates one).
     due = si[_HREP] == 0 or csem.elapsed_ms(now, si[_LREP]) >= ci[_C_REP]
     changed = valve != (si[_LV] != 0) or press != (si[_LP] != 0) or v_low != (si[_LVL] != 0)
     if not silent and (due or si[_LOST] != 0 or si[_RPEND] != 0 or (changed and not held)):
-        if (lb & lda_detector.ST_FRAME) != 0 and (si[_RPEND] & _R_WAIT) == 0:
+        if ((lb & lda_detector.ST_FRAME) != 0 or l_si[lda_detector.I_N_CUR] == 0) and (si[_RPEND] & _R_WAIT) == 0:
             si[_RPEND] |= _R_WAIT  # they wait one frame at most (the next frame runs the queue, which clears it)
         else:
             ev |= _reports(si, ci, V, due, held, suspended, valve, v_low, press, now, bool(False))  # noqa: UP018

@@ -515,6 +515,7 @@ def _sensor(si, ci, out, V, dlc, data, now):
         _resync_detectors(ci, V)
         si[_FRZ] = 0
         ev |= EV_RESYNC
+        silent = True  # no report on a frame that resynchronises the detectors: the wanted ones wait a frame
     tk = sup[SV.S_TICK]
     out[O_TICK] = tk
     out[O_Y1] = m_raw
@@ -563,7 +564,7 @@ def _sensor(si, ci, out, V, dlc, data, now):
     due = si[_HREP] == 0 or csem.elapsed_ms(now, si[_LREP]) >= ci[_C_REP]
     changed = valve != (si[_LV] != 0) or press != (si[_LP] != 0) or v_low != (si[_LVL] != 0)
     if not silent and (due or si[_LOST] != 0 or si[_RPEND] != 0 or (changed and not held)):
-        if (lb & L.ST_FRAME) != 0 and (si[_RPEND] & MON._R_WAIT) == 0:  # wait one frame (as monitor._sensor)
+        if ((lb & L.ST_FRAME) != 0 or l_si[L.I_N_CUR] == 0) and (si[_RPEND] & MON._R_WAIT) == 0:  # (monitor)
             si[_RPEND] |= MON._R_WAIT
         else:
             ev |= _reports(si, ci, V, due, held, suspended, valve, v_low, press, now, bool(False))  # noqa: UP018
