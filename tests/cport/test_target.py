@@ -3,7 +3,8 @@ build on QEMU mps2-an386: the three result streams identical byte for byte. The 
 through the frame codec, supervision, input check, CUSUM, DTC memory with its NVM image and the OBD handler, the
 clock crossing the 32-bit wrap. The whole-monitor file: a faulty two-cycle drive of the monitor step (frames as the
 simulator ECU encodes them, bad frames, foreign IDs, a silence, watchdog ticks, OBD requests with a clear, the
-clock crossing the wrap), each call's events, output and state CRC, and the whole state at check points. Skips,
+clock crossing the wrap), each call's events, output and state CRC, and the whole state at check points; and some
+scenarios of the float32 golden vectors of the whole monitor with their calibration changes and restores. Skips,
 naming the Debian packages, where the cross tools or QEMU are absent."""
 
 from __future__ import annotations
@@ -31,9 +32,17 @@ def _monitor_ran(counts):
     assert counts[blockvectors.OP_MON_TICK][0] > 0 and counts[blockvectors.OP_MON_OBD][0] > 5
 
 
-# the two vector files: how each is written, and what its target run must have counted
+def _golden_ran(counts):
+    assert counts[blockvectors.OP_MON_STEP][0] > 2000 and counts[blockvectors.OP_MON_TICK][0] > 0
+
+
+# scenarios of the float32 golden vectors (blockvectors.golden_drive): gaps and resyncs, silences without ticks,
+# calibration changes (the linear model, the shortest half-frames), a restart from an NVM image and learned values
+GOLDEN = ("gaps", "silence_end", "variants", "restart", "lda_saturation")
+# the vector files: how each is written, and what its target run must have counted
 DRIVES = {"blocks": (blockvectors.drive, {}, _blocks_ran),
-          "monitor": (blockvectors.monitor_drive, {"seconds": 12.0}, _monitor_ran)}  # fmt: skip
+          "monitor": (blockvectors.monitor_drive, {"seconds": 12.0}, _monitor_ran),
+          "golden": (blockvectors.golden_drive, {"only": GOLDEN}, _golden_ran)}  # fmt: skip
 
 
 @pytest.fixture(scope="module", params=sorted(DRIVES))
