@@ -488,7 +488,8 @@ def dtc_ops() -> list[tuple]:
             ("set_monitor_raw", sg, -40000, 0, 1, -100, 100), ("set_monitor_raw", sg, -40000, 0, 1, -32768, 100),
             ("set_monitor_raw", sg, -40000, 0, 0, -100, 100),
             ("set_monitor_raw", sg, 40000, 1, 0, -100, 100), ("set_monitor_raw", sg, -150, 0, 1, -100, 100),
-            ("set_monitor_raw", sg, 50, 0, 0, -100, 100), ("cycle_end", 1), ("cycle_start", 2),
+            ("set_monitor_raw", sg, 50, 0, 0, -100, 100), ("set_monitor_raw", 0, 10, 0, 1, 10, 100),
+            ("cycle_end", 1), ("cycle_start", 2),
             ("report_raw", dtc.VALVE, 1, 1100), ("report_raw", -7, 0, 1200), ("report_raw", dtc.VALVE, 0, 1300),
             ("report_raw", dtc.VALVE, 0, 1900), ("cycle_end", 0), ("clear",), ("report_raw", dtc.N_DTC + 3, 1, 2000)]
 
@@ -542,14 +543,14 @@ tests/cport/test_c_monitor_q_vectors.py replays it through the C fixed-point mon
 two scenarios that switch the fault estimator on, through the fixed-point monitor with its estimator, its arrays
 `se` / `ce` recorded too (tests/core/test_monitor_q_est_vectors.py).
 
-22 scenarios (tools/golden.py `scenarios()`; the list with what each drives: docs/porting.md), 29,037 calls per
-float file (monitor_q.txt.gz: 20 of them, 23,461 calls): the faulty two-cycle drive, gaps and resyncs, the 32-bit
+23 scenarios (tools/golden.py `scenarios()`; the list with what each drives: docs/porting.md), 29,865 calls per
+float file (monitor_q.txt.gz: 21 of them, 24,289 calls): the faulty two-cycle drive, gaps and resyncs, the 32-bit
 clock, bad frames, out-of-range values, the observers' saturations, MAP jumps, learned values at key-on, the DTC
 life cycle, U0100, every OBD service, the DTC sources, calibration variants, restarts from an NVM image, the fault
 estimator switched on and its learned values through its key-on check, corner paths, a valve decision that changes
 while its test is suspended. monitor_f64.txt.gz 9.2 MB (30 MB of text), monitor_f32.txt.gz 6.6 MB (23 MB).
 `idlemon vectors --coverage` measures the core's branch coverage under every file of this folder, these scenarios
-and the per-block replays below (98.2 %: 941 of 958 branches; docs/porting.md lists every branch not taken and why
+and the per-block replays below (98.3 %: 979 of 996 branches; docs/porting.md lists every branch not taken and why
 no input reaches it).
 
 ## Per block: the model-based core
@@ -621,7 +622,8 @@ Files (block -> columns per frame):
   core/dtc.py `report_raw`, `set_monitor_raw`, `operation_cycle_start` / `_end`, `clear`; the C API's
   `idm_dtc_report_raw`, `idm_dtc_set_monitor_raw`, `idm_dtc_cycle_start` / `_end`, `idm_dtc_clear` on the default
   calibration), from `init`: entry indexes outside the table (EV_BAD_INDEX), mode 06 raw values beyond a test's
-  16-bit range (clipped: MON_SATURATED; refused where clipping would change the verdict), a life cycle to the MIL
+  16-bit range (clipped: MON_SATURATED; refused where clipping would change the verdict), a value under its lower
+  limit whose rounding reached it (kept one under, failing), a life cycle to the MIL
   and a clear; step, op, args (`;`-separated: report_raw idx, failed, tick with the freeze-frame values
   2246, 3201, 0, 490, 60, -32768, -32768; set_monitor_raw j, r, above, below, lo, hi; cycle_start id; cycle_end
   warm-up), result (the EV_* / MON_* bits; per entry, `;`-separated, for the cycle calls), then every word of the
