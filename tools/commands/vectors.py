@@ -550,7 +550,7 @@ life cycle, U0100, every OBD service, the DTC sources, calibration variants, res
 estimator switched on and its learned values through its key-on check, corner paths, a valve decision that changes
 while its test is suspended. monitor_f64.txt.gz 9.2 MB (30 MB of text), monitor_f32.txt.gz 6.6 MB (23 MB).
 `idlemon vectors --coverage` measures the core's branch coverage under every file of this folder, these scenarios
-and the per-block replays below (98.3 %: 979 of 996 branches; docs/porting.md lists every branch not taken and why
+and the per-block replays below (98.3 %: 981 of 998 branches; docs/porting.md lists every branch not taken and why
 no input reaches it).
 
 ## Per block: the model-based core
