@@ -717,57 +717,57 @@ def _sensor(si, ci, out, V, dlc, data, now):
         # one's owed report and resynchronised the detectors, and owes its own; its sample goes to no detector
         # (they restart from the next frame), so that no frame carries a report, a restart and both detectors
         si[_LOST] = 2
-        return ev
-    l_si = V[V_LSI]
-    m_st = V[V_MST]
-    ft = m_st.dtype.type  # the detectors get the sample in their float type (no double arithmetic in float32)
-    mb = model_fdi.step(m_st, V[V_MIST], V[V_MCAL], V[V_MCALI], ft(y1), ft(y2), ft(th), tk)
-    lb = lda_detector.step(V[V_LSF], l_si, V[V_LCAL], V[V_LCALI], V[V_IC], V[V_ICC], ft(y1), ft(y2), ft(th), tk)
-    out[O_MODEL_BITS] = mb
-    out[O_LDA_BITS] = lb
-    if lb & (lda_detector.ST_ALARM_V | lda_detector.ST_ALARM_P):
-        si[_ALM] = csem.sat_add(si[_ALM], 1)
-        ev |= EV_ALARM
-    lda_v = l_si[lda_detector.I_ALARM_V] >= 0
-    lda_p = l_si[lda_detector.I_ALARM_P] >= 0
-    src_v = ci[_C_SRCV]
-    dec = _lda_dec(l_si)
-    if mb & model_fdi.D_VALVE:
-        dec |= DEC_MODEL_VALVE
-    if mb & model_fdi.D_PRESS:
-        dec |= DEC_MODEL_PRESSURE
-    if mb & model_fdi.D_VALVE_LOW:
-        dec |= DEC_MODEL_VALVE_LOW
-    if ci[_C_EST] != 0:  # the fault estimator: one call, and its decisions where it is a source (a call, rare path)
-        eb = FE.step(V[V_EST], V[V_EIST], V[V_ECAL], V[V_ECALI], ft(y1), ft(y2), ft(th), tk)
-        out[O_EST_BITS] = eb
-        dec |= _est_dec(eb)
-        valve, v_low, press, held, suspended = _decide_est(ci, mb, eb, lda_v, lda_p)
-    else:  # the paper's two detectors only (the default): as before the estimator was wired in
-        valve = combine(src_v, (mb & model_fdi.D_VALVE) != 0, lda_v)
-        v_low = valve_low(src_v, (mb & model_fdi.D_VALVE_LOW) != 0, lda_v)
-        press = combine(ci[_C_SRCP], (mb & model_fdi.D_PRESS) != 0, lda_p)
-        held = (mb & (model_fdi.D_HOLD | model_fdi.D_REJECTED)) != 0
-        # a suspended valve test is not completed: P0507 / P0506 get no result (neither pass nor fail)
-        suspended = (mb & model_fdi.D_SUSP) != 0 and src_v != SRC_LDA
-    out[O_DEC_BITS] = dec
-    out[O_VALVE] = 1 if valve else 0
-    out[O_PRESSURE] = 1 if press else 0
-    out[O_VALVE_LOW] = 1 if v_low else 0
-    out[O_VALVE_SUSP] = 1 if suspended else 0
-    # Report a test result when it changes, and otherwise every report_ms: the DTC memory's debouncing works on
-    # time, not on the number of reports, and this keeps its cost off most frames; at most one report a frame, none
-    # on a frame that resynchronised the detectors (silent above), and none on a frame on which the data-driven
-    # detector evaluated a frame (its heaviest) or closed a half-frame (its current half empty after the step): the
-    # reports wait for the next frame, decided there (one frame at most: _R_WAIT; with min_half >= 3 that frame
-    # never evaluates one).
-    due = si[_HREP] == 0 or csem.elapsed_ms(now, si[_LREP]) >= ci[_C_REP]
-    changed = valve != (si[_LV] != 0) or press != (si[_LP] != 0) or v_low != (si[_LVL] != 0)
-    if not silent and (due or si[_LOST] != 0 or si[_RPEND] != 0 or (changed and not held)):
-        if ((lb & lda_detector.ST_FRAME) != 0 or l_si[lda_detector.I_N_CUR] == 0) and (si[_RPEND] & _R_WAIT) == 0:
-            si[_RPEND] |= _R_WAIT  # they wait one frame at most (the next frame runs the queue, which clears it)
-        else:
-            ev |= _reports(si, ci, V, due, held, suspended, valve, v_low, press, now, bool(False))  # noqa: UP018
+    else:
+        l_si = V[V_LSI]
+        m_st = V[V_MST]
+        ft = m_st.dtype.type  # the detectors get the sample in their float type (no double arithmetic in float32)
+        mb = model_fdi.step(m_st, V[V_MIST], V[V_MCAL], V[V_MCALI], ft(y1), ft(y2), ft(th), tk)
+        lb = lda_detector.step(V[V_LSF], l_si, V[V_LCAL], V[V_LCALI], V[V_IC], V[V_ICC], ft(y1), ft(y2), ft(th), tk)
+        out[O_MODEL_BITS] = mb
+        out[O_LDA_BITS] = lb
+        if lb & (lda_detector.ST_ALARM_V | lda_detector.ST_ALARM_P):
+            si[_ALM] = csem.sat_add(si[_ALM], 1)
+            ev |= EV_ALARM
+        lda_v = l_si[lda_detector.I_ALARM_V] >= 0
+        lda_p = l_si[lda_detector.I_ALARM_P] >= 0
+        src_v = ci[_C_SRCV]
+        dec = _lda_dec(l_si)
+        if mb & model_fdi.D_VALVE:
+            dec |= DEC_MODEL_VALVE
+        if mb & model_fdi.D_PRESS:
+            dec |= DEC_MODEL_PRESSURE
+        if mb & model_fdi.D_VALVE_LOW:
+            dec |= DEC_MODEL_VALVE_LOW
+        if ci[_C_EST] != 0:  # the fault estimator: one call, and its decisions where it is a source (a call, rare path)
+            eb = FE.step(V[V_EST], V[V_EIST], V[V_ECAL], V[V_ECALI], ft(y1), ft(y2), ft(th), tk)
+            out[O_EST_BITS] = eb
+            dec |= _est_dec(eb)
+            valve, v_low, press, held, suspended = _decide_est(ci, mb, eb, lda_v, lda_p)
+        else:  # the paper's two detectors only (the default): as before the estimator was wired in
+            valve = combine(src_v, (mb & model_fdi.D_VALVE) != 0, lda_v)
+            v_low = valve_low(src_v, (mb & model_fdi.D_VALVE_LOW) != 0, lda_v)
+            press = combine(ci[_C_SRCP], (mb & model_fdi.D_PRESS) != 0, lda_p)
+            held = (mb & (model_fdi.D_HOLD | model_fdi.D_REJECTED)) != 0
+            # a suspended valve test is not completed: P0507 / P0506 get no result (neither pass nor fail)
+            suspended = (mb & model_fdi.D_SUSP) != 0 and src_v != SRC_LDA
+        out[O_DEC_BITS] = dec
+        out[O_VALVE] = 1 if valve else 0
+        out[O_PRESSURE] = 1 if press else 0
+        out[O_VALVE_LOW] = 1 if v_low else 0
+        out[O_VALVE_SUSP] = 1 if suspended else 0
+        # Report a test result when it changes, and otherwise every report_ms: the DTC memory's debouncing works on
+        # time, not on the number of reports, and this keeps its cost off most frames; at most one report a frame, none
+        # on a frame that resynchronised the detectors (silent above), and none on a frame on which the data-driven
+        # detector evaluated a frame (its heaviest) or closed a half-frame (its current half empty after the step): the
+        # reports wait for the next frame, decided there (one frame at most: _R_WAIT; with min_half >= 3 that frame
+        # never evaluates one).
+        due = si[_HREP] == 0 or csem.elapsed_ms(now, si[_LREP]) >= ci[_C_REP]
+        changed = valve != (si[_LV] != 0) or press != (si[_LP] != 0) or v_low != (si[_LVL] != 0)
+        if not silent and (due or si[_LOST] != 0 or si[_RPEND] != 0 or (changed and not held)):
+            if ((lb & lda_detector.ST_FRAME) != 0 or l_si[lda_detector.I_N_CUR] == 0) and (si[_RPEND] & _R_WAIT) == 0:
+                si[_RPEND] |= _R_WAIT  # they wait one frame at most (the next frame runs the queue, which clears it)
+            else:
+                ev |= _reports(si, ci, V, due, held, suspended, valve, v_low, press, now, bool(False))  # noqa: UP018
     return ev
 
 
