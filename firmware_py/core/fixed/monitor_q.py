@@ -526,48 +526,48 @@ def _sensor(si, ci, out, V, dlc, data, now):
     si[_IACR] = i_raw
     if si[_LOST] == 3:  # it ends a second silence, the first one's report made: its sample to no detector (monitor)
         si[_LOST] = 2
-        return ev
-    l_si = V[V_LSI]
-    mb = MQ.step(V[V_MST], V[V_MIST], V[V_MCAL], m_raw, s_raw, i_raw, tk)
-    lb = LQ.step(V[V_LSF], l_si, V[V_LCAL], V[V_IC], m_raw, s_raw, i_raw, tk)
-    out[O_MODEL_BITS] = mb
-    out[O_LDA_BITS] = lb
-    if lb & (L.ST_ALARM_V | L.ST_ALARM_P):
-        si[_ALM] = csem.sat_add(si[_ALM], 1)
-        ev |= EV_ALARM
-    lda_v = l_si[L.I_ALARM_V] >= 0
-    lda_p = l_si[L.I_ALARM_P] >= 0
-    src_v = ci[_C_SRCV]
-    dec = _lda_dec(l_si)
-    if mb & M.D_VALVE:
-        dec |= MON.DEC_MODEL_VALVE
-    if mb & M.D_PRESS:
-        dec |= MON.DEC_MODEL_PRESSURE
-    if mb & M.D_VALVE_LOW:
-        dec |= MON.DEC_MODEL_VALVE_LOW
-    if ci[_C_EST] != 0:  # the fault estimator: one call, and its decisions where it is a source
-        eb = EQ.step(V[V_EQ], V[V_EIST], V[V_EQC], m_raw, s_raw, i_raw, tk)
-        out[O_EST_BITS] = eb
-        dec |= _est_dec(eb)
-        valve, v_low, press, held, suspended = _decide_est(ci, mb, eb, lda_v, lda_p)
     else:
-        valve = combine(src_v, (mb & M.D_VALVE) != 0, lda_v)
-        v_low = valve_low(src_v, (mb & M.D_VALVE_LOW) != 0, lda_v)
-        press = combine(ci[_C_SRCP], (mb & M.D_PRESS) != 0, lda_p)
-        held = (mb & (M.D_HOLD | M.D_REJECTED)) != 0
-        suspended = (mb & M.D_SUSP) != 0 and src_v != SRC_LDA
-    out[O_DEC_BITS] = dec
-    out[O_VALVE] = 1 if valve else 0
-    out[O_PRESSURE] = 1 if press else 0
-    out[O_VALVE_LOW] = 1 if v_low else 0
-    out[O_VALVE_SUSP] = 1 if suspended else 0
-    due = si[_HREP] == 0 or csem.elapsed_ms(now, si[_LREP]) >= ci[_C_REP]
-    changed = valve != (si[_LV] != 0) or press != (si[_LP] != 0) or v_low != (si[_LVL] != 0)
-    if not silent and (due or si[_LOST] != 0 or si[_RPEND] != 0 or (changed and not held)):
-        if ((lb & L.ST_FRAME) != 0 or l_si[L.I_N_CUR] == 0) and (si[_RPEND] & MON._R_WAIT) == 0:  # (monitor)
-            si[_RPEND] |= MON._R_WAIT
+        l_si = V[V_LSI]
+        mb = MQ.step(V[V_MST], V[V_MIST], V[V_MCAL], m_raw, s_raw, i_raw, tk)
+        lb = LQ.step(V[V_LSF], l_si, V[V_LCAL], V[V_IC], m_raw, s_raw, i_raw, tk)
+        out[O_MODEL_BITS] = mb
+        out[O_LDA_BITS] = lb
+        if lb & (L.ST_ALARM_V | L.ST_ALARM_P):
+            si[_ALM] = csem.sat_add(si[_ALM], 1)
+            ev |= EV_ALARM
+        lda_v = l_si[L.I_ALARM_V] >= 0
+        lda_p = l_si[L.I_ALARM_P] >= 0
+        src_v = ci[_C_SRCV]
+        dec = _lda_dec(l_si)
+        if mb & M.D_VALVE:
+            dec |= MON.DEC_MODEL_VALVE
+        if mb & M.D_PRESS:
+            dec |= MON.DEC_MODEL_PRESSURE
+        if mb & M.D_VALVE_LOW:
+            dec |= MON.DEC_MODEL_VALVE_LOW
+        if ci[_C_EST] != 0:  # the fault estimator: one call, and its decisions where it is a source
+            eb = EQ.step(V[V_EQ], V[V_EIST], V[V_EQC], m_raw, s_raw, i_raw, tk)
+            out[O_EST_BITS] = eb
+            dec |= _est_dec(eb)
+            valve, v_low, press, held, suspended = _decide_est(ci, mb, eb, lda_v, lda_p)
         else:
-            ev |= _reports(si, ci, V, due, held, suspended, valve, v_low, press, now, bool(False))  # noqa: UP018
+            valve = combine(src_v, (mb & M.D_VALVE) != 0, lda_v)
+            v_low = valve_low(src_v, (mb & M.D_VALVE_LOW) != 0, lda_v)
+            press = combine(ci[_C_SRCP], (mb & M.D_PRESS) != 0, lda_p)
+            held = (mb & (M.D_HOLD | M.D_REJECTED)) != 0
+            suspended = (mb & M.D_SUSP) != 0 and src_v != SRC_LDA
+        out[O_DEC_BITS] = dec
+        out[O_VALVE] = 1 if valve else 0
+        out[O_PRESSURE] = 1 if press else 0
+        out[O_VALVE_LOW] = 1 if v_low else 0
+        out[O_VALVE_SUSP] = 1 if suspended else 0
+        due = si[_HREP] == 0 or csem.elapsed_ms(now, si[_LREP]) >= ci[_C_REP]
+        changed = valve != (si[_LV] != 0) or press != (si[_LP] != 0) or v_low != (si[_LVL] != 0)
+        if not silent and (due or si[_LOST] != 0 or si[_RPEND] != 0 or (changed and not held)):
+            if ((lb & L.ST_FRAME) != 0 or l_si[L.I_N_CUR] == 0) and (si[_RPEND] & MON._R_WAIT) == 0:  # (monitor)
+                si[_RPEND] |= MON._R_WAIT
+            else:
+                ev |= _reports(si, ci, V, due, held, suspended, valve, v_low, press, now, bool(False))  # noqa: UP018
     return ev
 
 
