@@ -529,18 +529,24 @@ static void rd_mon_own(void)
     mcal.q_pressure_est = rd_f32();
 }
 
+/* the monitor's calibration points at the block calibrations a calibration record gave (h_mon_cal) */
+static void mcal_use_records(void)
+{
+    mcal.sup = &vsup;
+    mcal.ic = &vic;
+    mcal.mfdi = &vmfdi;
+    mcal.lda = &vlda;
+    mcal.mfdi_i = &vmfdi_i;
+    mcal.lda_i = &vlda_i;
+}
+
 static int h_mon_init(void)
 {
     /* the generated calibration (its block calibrations, or a calibration record's), then the monitor's own values
      * as the record gives them */
     mcal = idm_mon_cal_default;
     if (have_vcal) {
-        mcal.sup = &vsup;
-        mcal.ic = &vic;
-        mcal.mfdi = &vmfdi;
-        mcal.lda = &vlda;
-        mcal.mfdi_i = &vmfdi_i;
-        mcal.lda_i = &vlda_i;
+        mcal_use_records();
     }
     rd_mon_own();
     idm_mon_init(&mon, &mcal);
@@ -580,12 +586,7 @@ static int h_mon_cal(void)
     rc = (rc != 0) ? rc : rd_block(&vlda, sizeof(vlda));
     rc = (rc != 0) ? rc : rd_block(&vmfdi_i, sizeof(vmfdi_i));
     rc = (rc != 0) ? rc : rd_block(&vlda_i, sizeof(vlda_i));
-    mcal.sup = &vsup;
-    mcal.ic = &vic;
-    mcal.mfdi = &vmfdi;
-    mcal.lda = &vlda;
-    mcal.mfdi_i = &vmfdi_i;
-    mcal.lda_i = &vlda_i;
+    mcal_use_records();
     have_vcal = true;
     return rc;
 }
