@@ -25,8 +25,10 @@ def set_test(nodeid: str, finished: bool = False) -> None:
     path = os.environ.get(_ENV)
     if path:
         with open(path, "a") as f:
+            ch = os.times()
             f.write(json.dumps({"pid": os.getpid(), "test": nodeid, "event": "end" if finished else "start",
-                                "t": time.time()}) + "\n")
+                                "t": time.time(), "cpu": time.process_time(),
+                                "child_cpu": ch.children_user + ch.children_system}) + "\n")
 
 
 def install() -> None:
@@ -82,8 +84,32 @@ def summary(path: str) -> None:
     for (fn, sig), rs in sorted(by_kernel.items(), key=lambda kv: -sum(r["wall"] for r in kv[1]))[:60]:
         pids = {r["pid"] for r in rs}
         print(f"  {sum(r['wall'] for r in rs):7.1f} s x{len(rs)} in {len(pids)} proc  {fn} {sig[:90]}")
+    _waits(path)
     dup = sum(sum(r["wall"] for r in rs) - max(r["wall"] for r in rs) for rs in by_kernel.values() if len(rs) > 1)
     print(f"\nrepeated outermost compiles: {dup:.1f} s wall")
+
+
+def _waits(path: str) -> None:
+    """Per test file: wall time, the worker's own CPU, its child processes' CPU (compilers, QEMU, the processes a
+    test starts, counted once they are waited for) and the rest: time the file waited (bus timeouts, sleeps, a
+    compile lock another worker holds)."""
+    start, rows = {}, defaultdict(lambda: [0.0, 0.0, 0.0])
+    for r in map(json.loads, open(path)):
+        if r.get("event") == "start" and "cpu" in r:
+            start[(r["pid"], r["test"])] = r
+        elif r.get("event") == "end" and (s := start.pop((r["pid"], r["test"]), None)) is not None:
+            row = rows[r["test"].split("::")[0]]
+            row[0] += r["t"] - s["t"]
+            row[1] += r["cpu"] - s["cpu"]
+            row[2] += r["child_cpu"] - s["child_cpu"]
+    if not rows:
+        return
+    tot = [sum(v[i] for v in rows.values()) for i in range(3)]
+    print(f"\ntests: wall {tot[0]:.0f} s, own cpu {tot[1]:.0f} s, child cpu {tot[2]:.0f} s, waited "
+          f"{tot[0] - tot[1] - tot[2]:.0f} s (summed over the workers)")
+    print("per test file, most waiting first (wall, own cpu, child cpu, waited; s):")
+    for k, (w, c, ch) in sorted(rows.items(), key=lambda kv: -(kv[1][0] - kv[1][1] - kv[1][2]))[:40]:
+        print(f"  {w:7.1f} {c:7.1f} {ch:7.1f} {w - c - ch:7.1f}  {k}")
 
 
 if __name__ == "__main__":

@@ -400,7 +400,7 @@ def golden_drive(only: tuple[str, ...] | None = None, path=None) -> Writer:
             return k
 
         c = w.mc = core(False)  # the state after init, before the restores (as a host restores after init)
-        oci = golden.to_array(v.calib["obd_ci"], "w32")
+        oci = golden.to_array(v.calib["obd_ci"], "w32").astype(np.int32)  # the int32 words the handler is compiled for
         ocb = golden.to_array(v.calib["obd_cb"], "u8")
         w.inp += cal_record(c) + obd_record(oci, ocb)
         w.inp += struct.pack("<B", OP_MON_INIT) + c_core.own_cal_bytes(c)

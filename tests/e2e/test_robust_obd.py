@@ -124,6 +124,16 @@ def _serving(tester):
     assert ans is not None and ans[:2] == b"\x41\x00", ans
 
 
+def _drained(mon, limit=60.0):
+    """Wait until the monitor has read every frame a flood put on its bus: a tester that sends thousands of
+    frames unpaced leaves a backlog whose reading, on a loaded machine, can outlast an answer's deadline. The
+    limit catches a server that stopped reading."""
+    deadline = time.monotonic() + limit
+    while mon.bus.queue.qsize() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert mon.bus.queue.qsize() == 0, f"the monitor stopped reading its bus: {mon.bus.queue.qsize()} frames left"
+
+
 def test_first_frames_up_to_4095_bytes_then_nothing_or_wrong_sequence(server):
     mon, t = server
     for length in (8, 100, 4095):
@@ -200,6 +210,7 @@ def test_request_flood_without_flow_control_stays_bounded_and_serving(server):
     mon, t = server
     for _ in range(500):
         t.send(sf(b"\x09\x02"))  # every answer is multi-frame; this tester never sends a flow control
+    _drained(mon)
     time.sleep(0.5)
     assert mon.obd.sender.tx_queue.qsize() <= 1  # one pending answer at most, not one per flooded request
     assert mon.obd.abandoned >= 400
@@ -220,6 +231,7 @@ def test_memory_bounded_under_repeated_abuse(server):
 
     for _ in range(50):
         round_()
+    _drained(mon)
     _serving(t)
     t.frames(quiet=0.2)
     tracemalloc.start()
@@ -227,6 +239,7 @@ def test_memory_bounded_under_repeated_abuse(server):
         base = tracemalloc.get_traced_memory()[0]
         for _ in range(300):
             round_()
+        _drained(mon)
         _serving(t)
         t.frames(quiet=0.2)
         grown = tracemalloc.get_traced_memory()[0] - base

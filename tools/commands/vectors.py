@@ -449,7 +449,7 @@ def obd_j1979_run(requests=None) -> tuple[list[list], object]:
             obd_service.fill_live(obd_service.Live(*OBD_LIVE), lf, li)
         r = obd_service.request_array(req)
         out = np.zeros(buf, dtype=np.uint8)
-        n = obd_service.j1979_k(r, n_req, fn, st.d, st.g, st.m, cal.c, cal.mon, lf, li, ci, cb, out, uds)
+        n = obd_service.j1979_k(r, n_req, bool(fn), st.d, st.g, st.m, cal.c, cal.mon, lf, li, ci, cb, out, uds)
         rows.append([k, uds, fn, n_req, buf, lv, req.hex(), bytes(out[:n]).hex() if n else "-"])
     return rows, cal
 
