@@ -1,7 +1,9 @@
 """Where the suite's time goes to numba: with ``IDLEMON_COMPILE_LOG=FILE`` set, every numba compile (a cache
 miss) is appended to FILE as one JSON line: process, test, function, signature, nesting depth, start and
 duration; each test's start and end too (an "event" line: each worker's timeline). ``python -m
-tests.compile_log FILE`` sums it up (per test file, per kernel, kernels compiled by more than one worker process).
+tests.compile_log FILE`` sums it up (per test file, per kernel, kernels compiled by more than one worker process,
+and per file the CPU its worker and child processes used and the time it waited); ``--write-order`` after FILE
+writes each file's CPU to tests/file_cpu.json, the order in which ``make test`` hands the files to its workers.
 Nothing is recorded without the variable.
 """
 
@@ -89,6 +91,17 @@ def summary(path: str) -> None:
     print(f"\nrepeated outermost compiles: {dup:.1f} s wall")
 
 
+def file_cpu(path: str) -> dict[str, float]:
+    """CPU seconds per test file (its worker's and its child processes'), from a log's test events."""
+    start, cpu = {}, defaultdict(float)
+    for r in map(json.loads, open(path)):
+        if r.get("event") == "start" and "cpu" in r:
+            start[(r["pid"], r["test"])] = r
+        elif r.get("event") == "end" and (s := start.pop((r["pid"], r["test"]), None)) is not None:
+            cpu[r["test"].split("::")[0]] += r["cpu"] - s["cpu"] + r["child_cpu"] - s["child_cpu"]
+    return {k: round(v, 1) for k, v in sorted(cpu.items(), key=lambda kv: -kv[1])}
+
+
 def _waits(path: str) -> None:
     """Per test file: wall time, the worker's own CPU, its child processes' CPU (compilers, QEMU, the processes a
     test starts, counted once they are waited for) and the rest: time the file waited (bus timeouts, sleeps, a
@@ -113,4 +126,10 @@ def _waits(path: str) -> None:
 
 
 if __name__ == "__main__":
-    summary(sys.argv[1])
+    if "--write-order" in sys.argv[2:]:  # the file order of make test's workers (tests/workers_plugin.py)
+        from .workers_plugin import ORDER_FILE
+
+        ORDER_FILE.write_text(json.dumps(file_cpu(sys.argv[1]), indent=0) + "\n")
+        print(f"wrote {ORDER_FILE}")
+    else:
+        summary(sys.argv[1])

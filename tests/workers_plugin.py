@@ -16,13 +16,18 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import json
 import os
 import shutil
 import tempfile
+from pathlib import Path
 
 import pytest
 
 MARK = "timing"
+# the CPU seconds each test file took in a measured run from an empty numba cache (its worker's CPU and its child
+# processes'; ``python -m tests.compile_log LOG --write-order`` writes it from a run's compile log)
+ORDER_FILE = Path(__file__).with_name("file_cpu.json")
 
 
 _ENV = "IDLEMON_TEST_LOCK_DIR"
@@ -34,6 +39,23 @@ def pytest_configure(config):
         # the controller of a run with workers: the workers it starts inherit the lock directory
         config._idlemon_lock_dir = tempfile.mkdtemp(prefix="idlemon-pytest-locks-")
         os.environ[_ENV] = config._idlemon_lock_dir
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """With workers, the test files in the order of the CPU they took when last measured, the most first (a file
+    not measured yet after them, in collection order): xdist hands the files out in collection order, and the
+    longest jobs first keeps both cores busy to the end (the default order left a half-idle tail of long files,
+    and started every worker on files that wait for one kernel's compile). A file's tests keep their order."""
+    if getattr(config, "workerinput", None) is None or not ORDER_FILE.exists():
+        return
+    try:
+        cpu = json.loads(ORDER_FILE.read_text())
+    except ValueError:
+        return  # a damaged order file: the collection order, as without one
+    first = {}
+    for k, item in enumerate(items):
+        first.setdefault(item.nodeid.split("::")[0], k)
+    items.sort(key=lambda it: (-float(cpu.get(f := it.nodeid.split("::")[0], 0.0)), first[f]))
 
 
 def pytest_unconfigure(config):
