@@ -39,6 +39,10 @@ def pytest_configure(config):
         # the controller of a run with workers: the workers it starts inherit the lock directory
         config._idlemon_lock_dir = tempfile.mkdtemp(prefix="idlemon-pytest-locks-")
         os.environ[_ENV] = config._idlemon_lock_dir
+        if ORDER_FILE.exists() and hasattr(config.option, "loadscopereorder"):
+            # xdist hands the files out in collection order (pytest_collection_modifyitems below sets it), not
+            # sorted by their number of tests
+            config.option.loadscopereorder = False
 
 
 def pytest_collection_modifyitems(session, config, items):
