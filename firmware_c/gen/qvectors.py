@@ -134,7 +134,7 @@ def monitor_drive(path: Path | None = None, only: tuple[str, ...] | None = None)
     w.inp.clear()
     w.out.clear()
     ci0 = golden.to_array(v.calib["ci"], "w32")
-    oci = golden.to_array(v.calib["obd_ci"], "w32")
+    oci = golden.to_array(v.calib["obd_ci"], "w32").astype(np.int32)  # the int32 words the handler is compiled for
     ocb = golden.to_array(v.calib["obd_cb"], "u8")
     ans = np.zeros(obd_service.MAX_ANSWER, dtype=np.uint8)
 

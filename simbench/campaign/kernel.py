@@ -105,7 +105,7 @@ def _engine(table, e, n_cycles, use, cals, fail_k, on_tick, mag_k, first, qual, 
         mag[r, :] = np.nan
         m0 = on_tick[r, 0] + mag_k if on_tick[r, 0] >= 0 else -1  # ticks to read the estimates at
         m1 = on_tick[r, 1] + mag_k if on_tick[r, 1] >= 0 else -1
-        tick = TICK0
+        tick = np.int64(TICK0)  # typed int64 from the start: the literal 400 had numba compile each step twice
         while tick < n_total:
             nb_ = min(BLOCK, n_total - tick)
             plant._advance(row, x, hist, rng, nb_, 1, by1, by2, bth, truth, False, 0)

@@ -32,13 +32,14 @@ def _track(lo, hi, nan, a, off):
 
 
 @nb.njit(cache=True)
-def _drive(y1, y2, th, ticks, st, ist, mcal, sf, si, li, lcal, ical, lo, hi, nan):
+def _drive(y1, y2, th, ticks, st, ist, mcal, mci, sf, si, li, lcal, lci, ical, lo, hi, nan):
     """Both detectors frame by frame; the running min / max of every state entry (model float, model int, LDA
-    float, LDA int: in that order in lo / hi / nan)."""
+    float, LDA int: in that order in lo / hi / nan). The integer calibrations come as arguments: a global array
+    is a read-only constant to numba, a signature of its own, and the steps would compile once more for it."""
     o1, o2, o3 = st.shape[0], st.shape[0] + ist.shape[0], st.shape[0] + ist.shape[0] + sf.shape[0]
     for k in range(y1.shape[0]):
-        MF.step(st, ist, mcal, MCI, y1[k], y2[k], th[k], ticks[k])
-        LD.step(sf, si, lcal, LCI, li, ical, y1[k], y2[k], th[k], ticks[k])
+        MF.step(st, ist, mcal, mci, y1[k], y2[k], th[k], ticks[k])
+        LD.step(sf, si, lcal, lci, li, ical, y1[k], y2[k], th[k], ticks[k])
         _track(lo, hi, nan, st, 0)
         _track(lo, hi, nan, ist, o1)
         _track(lo, hi, nan, sf, o2)
@@ -120,7 +121,7 @@ def test_states_stay_in_declared_ranges(segments, dtype, restored):
     n = MF.NF + MF.NI + LD.NF + LD.NI
     lo, hi, nan = np.full(n, np.inf), np.full(n, -np.inf), np.zeros(n, dtype=bool)
     args = (y1.astype(dtype), y2.astype(dtype), th.astype(dtype), ticks)
-    _drive(*args, st, ist, mcal, sf, si, li, lcal, ical, lo, hi, nan)
+    _drive(*args, st, ist, mcal, MCI, sf, si, li, lcal, LCI, ical, lo, hi, nan)
     _check(lo, hi, nan, "first cycle", dtype)
     # the next operation cycle: restore what was learned (then arbitrary learned values: NaN, inf, huge), the
     # same input again
@@ -134,7 +135,7 @@ def test_states_stay_in_declared_ranges(segments, dtype, restored):
         MF.reset_learned(st, ist, mcal, MCI, vm)
         LD.reset_learned(sf, si, lcal, LCI, vl)
         IC.reset(li)
-        _drive(*args, st, ist, mcal, sf, si, li, lcal, ical, lo, hi, nan)
+        _drive(*args, st, ist, mcal, MCI, sf, si, li, lcal, LCI, ical, lo, hi, nan)
         _check(lo, hi, nan, "restored cycle", dtype)
 
 
