@@ -461,7 +461,7 @@ def _set06_raw(si, ci, V, t, r, above, below, nan):
         si[_M6R] = csem.sat_add(si[_M6R], 1)
 
 
-@nb.njit(**_INL)
+@nb.njit(**_CORE)
 def _set06_float(si, ci, V, t, q):
     """Test t's float candidate q, already in its raw unit (one product in the detectors' type), rounded."""
     r, above, below, nan = _mode06_float(q, ci[_C_LIM + 2 * t], ci[_C_LIM + 2 * t + 1])

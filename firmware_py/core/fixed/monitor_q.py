@@ -276,7 +276,7 @@ def _num06(src, s, gm, lda_on, q_lda, sh):
     return lda if lda < model else model
 
 
-@nb.njit(**_INL)
+@nb.njit(**_CORE)
 def _set06_num(si, ci, V, t, num, sh):
     """Test t's candidate num (2^-sh raw units, >= 0) rounded half up to its raw unit; the verdict of the
     unrounded value against the raw limits (the limits' product by 2^sh is a shift of values below 2^17)."""
@@ -286,7 +286,7 @@ def _set06_num(si, ci, V, t, num, sh):
     _set06_raw(si, ci, V, t, r, num > hi * (np.int64(1) << sh), num < lo * (np.int64(1) << sh), False)
 
 
-@nb.njit(**_INL)
+@nb.njit(**_CORE)
 def _set06_signed(si, ci, V, t, num, sh):
     """Test t's signed candidate num (2^-sh raw units, |num| < 2^62) rounded half up, the verdict of the unrounded
     value against the raw limits. sh >= 32 (mode06_gains_est): |raw| < 2^30, inside the float core's +/-1e9."""
