@@ -49,7 +49,8 @@ def pytest_collection_modifyitems(session, config, items):
     """With workers, the test files in the order of the CPU they took when last measured, the most first (a file
     not measured yet after them, in collection order): xdist hands the files out in collection order, and the
     longest jobs first keeps both cores busy to the end (the default order left a half-idle tail of long files,
-    and started every worker on files that wait for one kernel's compile). A file's tests keep their order."""
+    and started every worker on files that wait for one kernel's compile). A file's tests keep their order, its
+    timing tests last."""
     if getattr(config, "workerinput", None) is None or not ORDER_FILE.exists():
         return
     try:
@@ -59,7 +60,10 @@ def pytest_collection_modifyitems(session, config, items):
     first = {}
     for k, item in enumerate(items):
         first.setdefault(item.nodeid.split("::")[0], k)
-    items.sort(key=lambda it: (-float(cpu.get(f := it.nodeid.split("::")[0], 0.0)), first[f]))
+    # within a file its timing tests last, one after the other (their locks are then taken once)
+    pos = {id(it): k for k, it in enumerate(items)}
+    items.sort(key=lambda it: (-float(cpu.get(f := it.nodeid.split("::")[0], 0.0)), first[f],
+                               it.get_closest_marker(MARK) is not None, pos[id(it)]))
 
 
 def pytest_unconfigure(config):
@@ -95,8 +99,20 @@ def pytest_runtest_protocol(item, nextitem):
         return
     turnstile, run = paths
     if item.get_closest_marker(MARK) is not None:
-        with _flock(turnstile, fcntl.LOCK_EX), _flock(run, fcntl.LOCK_EX):
+        # consecutive timing tests of this worker (a file's come last in it) keep the locks from the first to the
+        # last: each one taking them anew waited again for the other workers' running tests to end
+        held = getattr(item.config, "_idlemon_timing_held", None)
+        if held is None:
+            held = contextlib.ExitStack()
+            held.enter_context(_flock(turnstile, fcntl.LOCK_EX))
+            held.enter_context(_flock(run, fcntl.LOCK_EX))
+            item.config._idlemon_timing_held = held
+        try:
             yield
+        finally:
+            if nextitem is None or nextitem.get_closest_marker(MARK) is None:
+                item.config._idlemon_timing_held = None
+                held.close()
     else:
         with contextlib.ExitStack() as held:
             with _flock(turnstile, fcntl.LOCK_EX):
