@@ -24,7 +24,11 @@ cport:
 # one quiet clone before the compile lock below; four workers gave 7 min 58 s); each test file in one of them: a
 # module fixture is made once (some compile kernels from an empty cache or start a cluster), and a file's tests that
 # build the C target never run make at the same time; tests marked timing run alone (tests/workers_plugin.py); a
-# numba kernel is compiled by one worker, the others load it (tests/numba_cache_lock.py): 6 min 42 s from empty
+# numba kernel is compiled by one worker, the others load it (tests/numba_cache_lock.py): 6 min 42 s from empty;
+# the files are handed out in the order of the CPU each took when measured, the heaviest first (tests/file_cpu.json:
+# `IDLEMON_COMPILE_LOG=FILE make test`, then `.venv/bin/python -m tests.compile_log FILE --write-order`): without it
+# the first minute ran half idle, waiting on one kernel's compile (the order alone: 7 min 22 s of tests against
+# 7 min 22 s and 7 min 41 s; with the compiles the same day removed, 6 min 20 s; fresh clones)
 test: $(STAMP) cport
 	$(VENV)/bin/python -m pytest -n 3 --dist loadfile
 
