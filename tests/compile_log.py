@@ -86,9 +86,27 @@ def summary(path: str) -> None:
     for (fn, sig), rs in sorted(by_kernel.items(), key=lambda kv: -sum(r["wall"] for r in kv[1]))[:60]:
         pids = {r["pid"] for r in rs}
         print(f"  {sum(r['wall'] for r in rs):7.1f} s x{len(rs)} in {len(pids)} proc  {fn} {sig[:90]}")
+    _signatures(recs)
     _waits(path)
     dup = sum(sum(r["wall"] for r in rs) - max(r["wall"] for r in rs) for rs in by_kernel.values() if len(rs) > 1)
     print(f"\nrepeated outermost compiles: {dup:.1f} s wall")
+
+
+def _signatures(recs: list[dict]) -> None:
+    """The project's functions compiled for more than one signature, at any depth, the cost of all but the dearest:
+    an argument typed differently from the other callers' (an int64 array where the rest pass int32, an int flag
+    for a bool, a global array, which numba reads as a read-only constant, a literal int that numba types as its
+    own value) compiles the function, and everything inlined into it, once more."""
+    by = defaultdict(lambda: defaultdict(float))
+    for r in recs:
+        if r["fn"].startswith(("idlemon.", "tests.")):
+            by[r["fn"]][r["sig"]] += r["wall"]
+    rows = sorted(((sum(v.values()) - max(v.values()), len(v), fn) for fn, v in by.items() if len(v) > 1),
+                  reverse=True)  # fmt: skip
+    print("\nfunctions compiled for more than one signature (wall s beyond the dearest one, signatures; float64 and"
+          " float32 are two by design):")
+    for extra, n, fn in rows[:15]:
+        print(f"  {extra:7.1f}  x{n}  {fn}")
 
 
 def file_cpu(path: str) -> dict[str, float]:
