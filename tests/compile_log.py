@@ -109,21 +109,8 @@ def _signatures(recs: list[dict]) -> None:
         print(f"  {extra:7.1f}  x{n}  {fn}")
 
 
-def file_cpu(path: str) -> dict[str, float]:
-    """CPU seconds per test file (its worker's and its child processes'), from a log's test events."""
-    start, cpu = {}, defaultdict(float)
-    for r in map(json.loads, open(path)):
-        if r.get("event") == "start" and "cpu" in r:
-            start[(r["pid"], r["test"])] = r
-        elif r.get("event") == "end" and (s := start.pop((r["pid"], r["test"]), None)) is not None:
-            cpu[r["test"].split("::")[0]] += r["cpu"] - s["cpu"] + r["child_cpu"] - s["child_cpu"]
-    return {k: round(v, 1) for k, v in sorted(cpu.items(), key=lambda kv: -kv[1])}
-
-
-def _waits(path: str) -> None:
-    """Per test file: wall time, the worker's own CPU, its child processes' CPU (compilers, QEMU, the processes a
-    test starts, counted once they are waited for) and the rest: time the file waited (bus timeouts, sleeps, a
-    compile lock another worker holds)."""
+def _file_times(path: str) -> dict[str, list[float]]:
+    """Per test file [wall, own CPU, child CPU] in s, summed over its tests, from a log's test events."""
     start, rows = {}, defaultdict(lambda: [0.0, 0.0, 0.0])
     for r in map(json.loads, open(path)):
         if r.get("event") == "start" and "cpu" in r:
@@ -133,6 +120,20 @@ def _waits(path: str) -> None:
             row[0] += r["t"] - s["t"]
             row[1] += r["cpu"] - s["cpu"]
             row[2] += r["child_cpu"] - s["child_cpu"]
+    return rows
+
+
+def file_cpu(path: str) -> dict[str, float]:
+    """CPU seconds per test file (its worker's and its child processes'), the most first."""
+    cpu = {k: c + ch for k, (_w, c, ch) in _file_times(path).items()}
+    return {k: round(v, 1) for k, v in sorted(cpu.items(), key=lambda kv: -kv[1])}
+
+
+def _waits(path: str) -> None:
+    """Per test file: wall time, the worker's own CPU, its child processes' CPU (compilers, QEMU, the processes a
+    test starts, counted once they are waited for) and the rest: time the file waited (bus timeouts, sleeps, a
+    compile lock another worker holds)."""
+    rows = _file_times(path)
     if not rows:
         return
     tot = [sum(v[i] for v in rows.values()) for i in range(3)]

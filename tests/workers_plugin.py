@@ -60,10 +60,10 @@ def pytest_collection_modifyitems(session, config, items):
     first = {}
     for k, item in enumerate(items):
         first.setdefault(item.nodeid.split("::")[0], k)
-    # within a file its timing tests last, one after the other (their locks are then taken once)
-    pos = {id(it): k for k, it in enumerate(items)}
+    # within a file its timing tests last, one after the other (their locks are then taken once); the sort is
+    # stable, so the tests keep their order otherwise
     items.sort(key=lambda it: (-float(cpu.get(f := it.nodeid.split("::")[0], 0.0)), first[f],
-                               it.get_closest_marker(MARK) is not None, pos[id(it)]))
+                               it.get_closest_marker(MARK) is not None))
 
 
 def pytest_unconfigure(config):
